@@ -1,0 +1,3 @@
+from hydrocli.cli import main
+
+main()

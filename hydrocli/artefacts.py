@@ -1,0 +1,375 @@
+"""Every file hydrocli writes or reads besides the manifest: HDF5 artefacts, figures,
+summaries, run records and the output-folder lock.
+
+Artefacts are one HDF5 file per stage output.  Each dataset carries ``units`` and
+``description``; the root carries provenance (hydrocli version, stage, resolved parameters and
+their hash, input digests, seed, schema version) and the stage's JSON ``results``.  Files are
+byte-for-byte reproducible (no timestamps) and written to a temporary file, fsynced, then
+renamed into place, so a killed run never leaves a half file that looks valid.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import os
+import socket
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from hydrocli import __version__
+from hydrocli.errors import ArtefactError, LockError
+from hydrocli.stages.base import Dataset, StageOutput
+
+FORMAT = "hydrocli-artefact"
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class Artefact:
+    """A stage's artefact as read back: arrays, their units, provenance and results."""
+
+    path: Path
+    stage: str
+    provenance: dict[str, Any]
+    results: dict[str, Any]
+    data: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    descriptions: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[name]
+        except KeyError:
+            raise ArtefactError(
+                f"{self.path}: dataset {name!r} is missing from this {self.stage} artefact"
+            ) from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.data
+
+
+# --------------------------------------------------------------------------- helpers
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB)."""
+    return json.dumps(obj, sort_keys=True, ensure_ascii=True, separators=(",", ":"), default=_json)
+
+
+def _json(o: Any) -> Any:
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+def params_hash(params: Any) -> str:
+    return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
+
+
+def digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _ascii(s: str) -> np.bytes_:
+    b = s.encode("ascii", "backslashreplace")
+    return np.array(b, dtype=f"S{max(1, len(b))}")[()]
+
+
+def _as_array(value: Any) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype.kind == "U" or (arr.dtype == object and arr.size and isinstance(arr.flat[0], str)):
+        items = [str(x).encode("ascii", "backslashreplace") for x in arr.ravel()]
+        width = max([1, *map(len, items)])
+        return np.array(items, dtype=f"S{width}").reshape(arr.shape)
+    if arr.dtype == bool:
+        return arr.astype(np.uint8)
+    if arr.dtype == object:
+        raise ArtefactError(f"cannot store an object array ({arr!r:.60})")
+    return arr
+
+
+def _content_digest(arrays: dict[str, np.ndarray]) -> str:
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+@contextlib.contextmanager
+def _atomic(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it into place only on success."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp_path, path)
+        with contextlib.suppress(OSError):
+            dfd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp_path.unlink()
+
+
+# --------------------------------------------------------------------------- artefacts
+def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+    """Write a stage's output atomically and reproducibly.
+
+    Parameters
+    ----------
+    path : Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name (stored, and checked by :func:`read`).
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
+    """
+    arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
+    with _atomic(path) as tmp:
+        with h5py.File(tmp, "w", track_order=False) as f:
+            for name in sorted(arrays):
+                _write_dataset(f, name, arrays[name], output.datasets[name])
+            root = {
+                "format": FORMAT,
+                "schema_version": SCHEMA_VERSION,
+                "hydrocli_version": __version__,
+                "stage": stage,
+                "params": canonical_json(provenance.get("params", {})),
+                "params_hash": params_hash(provenance.get("params", {})),
+                "inputs": canonical_json(provenance.get("inputs", {})),
+                "seed": int(provenance.get("seed", 0)),
+                "results": canonical_json(output.results),
+                "content_digest": _content_digest(arrays),
+            }
+            for key, value in root.items():
+                f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+
+
+def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> None:
+    kwargs: dict[str, Any] = {"track_times": False}
+    if arr.ndim >= 1 and arr.size > 0:
+        kwargs.update(chunks=True, fletcher32=True)
+    d = f.create_dataset(name, data=arr, **kwargs)
+    d.attrs["units"] = _ascii(ds.units)
+    d.attrs["description"] = _ascii(ds.description)
+
+
+def read(path: Path, stage: str | None = None) -> Artefact:
+    """Read and verify an artefact.
+
+    Raises
+    ------
+    ArtefactError
+        If the file is missing, truncated, corrupt, not a hydrocli artefact, of another
+        stage, or of another schema version.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ArtefactError(f"{path}: artefact not found (run the stage that writes it first)")
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _decode(v) for k, v in f.attrs.items()}
+            if attrs.get("format") != FORMAT:
+                raise ArtefactError(f"{path}: not a hydrocli artefact")
+            if attrs.get("schema_version") != SCHEMA_VERSION:
+                raise ArtefactError(
+                    f"{path}: schema version {attrs.get('schema_version')} "
+                    f"(this hydrocli reads {SCHEMA_VERSION}); rerun the stage"
+                )
+            if stage is not None and attrs.get("stage") != stage:
+                raise ArtefactError(
+                    f"{path}: is a {attrs.get('stage')!r} artefact, expected {stage!r}"
+                )
+            art = Artefact(
+                path=path,
+                stage=str(attrs["stage"]),
+                provenance={
+                    "hydrocli_version": attrs["hydrocli_version"],
+                    "params": json.loads(attrs["params"]),
+                    "params_hash": attrs["params_hash"],
+                    "inputs": json.loads(attrs["inputs"]),
+                    "seed": int(attrs["seed"]),
+                },
+                results=json.loads(attrs["results"]),
+            )
+            raw: dict[str, np.ndarray] = {}
+            f.visititems(lambda n, o: _collect(n, o, raw, art))
+    except ArtefactError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable or corrupt artefact ({_short(exc)})") from None
+    if _content_digest(raw) != attrs.get("content_digest"):
+        raise ArtefactError(f"{path}: content digest mismatch (corrupt artefact)")
+    art.data = {k: _decode_array(v) for k, v in raw.items()}
+    return art
+
+
+def _collect(name: str, obj: Any, raw: dict, art: Artefact) -> None:
+    if isinstance(obj, h5py.Dataset):
+        raw[name] = obj[()] if obj.shape == () else obj[...]
+        art.units[name] = _decode(obj.attrs.get("units", b""))
+        art.descriptions[name] = _decode(obj.attrs.get("description", b""))
+
+
+def _decode(v: Any) -> Any:
+    if isinstance(v, bytes | np.bytes_):
+        return v.decode("ascii")
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _decode_array(a: Any) -> Any:
+    if isinstance(a, np.ndarray) and a.dtype.kind == "S":
+        return np.char.decode(a, "ascii")
+    if isinstance(a, bytes):
+        return a.decode("ascii")
+    return a
+
+
+def _short(exc: Exception) -> str:
+    return str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+
+
+def is_valid(path: Path, stage: str) -> bool:
+    try:
+        read(path, stage)
+    except ArtefactError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------- other files
+def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
+    """Save a matplotlib figure as PNG without timestamps or version metadata."""
+    import matplotlib.pyplot as plt
+
+    with _atomic(path, ".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
+    plt.close(fig)
+
+
+def write_text(path: Path, text: str) -> None:
+    with _atomic(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    with _atomic(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable JSON ({_short(exc)})") from None
+
+
+def read_table(path: Path) -> Any:
+    """Read a CSV table (e.g. ``orthogonal --from-table``) into a pandas DataFrame."""
+    import pandas as pd
+
+    try:
+        return pd.read_csv(path)
+    except FileNotFoundError:
+        from hydrocli.errors import InputError
+
+        raise InputError(f"{path}: file not found") from None
+    except Exception as exc:  # pandas raises many parser errors
+        from hydrocli.errors import InputError
+
+        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
+
+
+# --------------------------------------------------------------------------- lock
+class OutputLock:
+    """An exclusive lock on an output folder, held by one run at a time.
+
+    The lock file records the holder's PID and host; a lock whose process is gone (a killed
+    run) is taken over.
+    """
+
+    NAME = ".hydrocli.lock"
+
+    def __init__(self, folder: Path):
+        self.path = Path(folder) / self.NAME
+        self.held = False
+
+    def __enter__(self) -> OutputLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(3):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                holder = self._holder()
+                if holder is not None and _alive(holder):
+                    raise LockError(
+                        f"{self.path.parent}: another hydrocli run (pid {holder['pid']} on "
+                        f"{holder['host']}) is using this output folder; wait for it or use --output"
+                    ) from None
+                with contextlib.suppress(FileNotFoundError):
+                    self.path.unlink()  # stale lock from a killed run
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump({"pid": os.getpid(), "host": socket.gethostname()}, f)
+            self.held = True
+            return self
+        raise LockError(f"{self.path}: could not take the output-folder lock")
+
+    def _holder(self) -> dict | None:
+        try:
+            return json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            return None
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.held:
+            with contextlib.suppress(FileNotFoundError):
+                self.path.unlink()
+            self.held = False
+
+
+def _alive(holder: dict) -> bool:
+    if holder.get("host") != socket.gethostname():
+        return True  # cannot check another host's processes: assume alive
+    try:
+        os.kill(int(holder["pid"]), 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, ValueError, KeyError):
+        return True
+    return True

@@ -1,0 +1,484 @@
+"""The YAML experiment manifest: load safely, validate once, SI inside.
+
+A manifest names the experiment, its seed and output folder, the bench's physical parameters,
+the controller that closes the loop in the simulated stages, an ``artefacts`` table
+(name -> path inside the output folder) and, per stage, its parameters plus which artefacts it
+reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
+:class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
+"""
+
+from __future__ import annotations
+
+import importlib.resources
+from dataclasses import dataclass, field
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from hydrocli.errors import ManifestError
+from hydrocli.units import (
+    AngularSpeed,
+    Current,
+    Damping,
+    Displacement,
+    Duration,
+    Flow,
+    FlowPressureCoeff,
+    Force,
+    Length,
+    Mass,
+    Pressure,
+    Quantity,
+    Stiffness,
+    Voltage,
+    Volume,
+)
+
+
+class Strict(BaseModel):
+    """Base for every manifest section: unknown keys are errors."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --------------------------------------------------------------------------- bench
+class Cylinder(Strict):
+    """Double-rod (symmetric) cylinder."""
+
+    bore: Length = Field(0.063, description="piston diameter D")
+    rod: Length = Field(0.035, description="rod diameter d (both sides)")
+    stroke: Length = Field(0.1, description="stroke each side of centre (the paper's +/-100 mm)")
+    line_volume: Volume = Field(1.13e-4, description="valve-to-chamber line volume per side")
+    cross_leakage: Quantity("m^3/s/Pa", nonneg=True) = Field(  # type: ignore[valid-type]
+        1e-13, description="cross-piston leakage coefficient C_tp"
+    )
+
+    @model_validator(mode="after")
+    def _rod_smaller_than_bore(self) -> Cylinder:
+        if self.rod >= self.bore:
+            raise ValueError(f"rod ({self.rod} m) must be smaller than bore ({self.bore} m)")
+        return self
+
+
+class Fluid(Strict):
+    bulk_modulus: Pressure = Field(3.0e8, description="effective bulk modulus beta_e (with hose)")
+    density: Quantity("kg/m^3") = Field(870.0, description="oil density")  # type: ignore[valid-type]
+
+
+class Load(Strict):
+    mass: Mass = Field(159.0, description="moving mass m_t")
+    damping: Damping = Field(1.55e4, description="viscous damping B_p")
+    stiffness: Stiffness = Field(1.0e6, description="load spring stiffness K")
+
+
+class Valve(Strict):
+    """Critically-centred 4-way servo valve."""
+
+    model: str = Field("4WSE2EM6-2X", description="type designation (for the report)")
+    rated_flow: Flow = Field(20 / 60000, description="rated flow Q_n at the rated drop")
+    rated_pressure_drop: Pressure = Field(7.0e6, description="valve drop for Q_n (both edges)")
+    rated_current: Current = Field(0.81, description="current for full opening")
+    time_constant: Quantity("s", nonneg=True) = Field(  # type: ignore[valid-type]
+        2e-3, description="spool first-order time constant (0 = pure gain)"
+    )
+    null_leakage: Quantity("m^3/s/Pa", nonneg=True) = Field(  # type: ignore[valid-type]
+        2e-13, description="laminar null leakage per metering edge"
+    )
+    transition_pressure: Pressure = Field(1e5, description="laminar/turbulent regularisation")
+
+
+class Amplifier(Strict):
+    model: str = "NB2000"
+    gain: Quantity("A/V") = Field(33.75e-3, description="servo amplifier gain K_a")  # type: ignore[valid-type]
+    max_current: Current = Field(0.81, description="output current limit")
+    supply_voltage: Voltage = Field(24.0, description="supply voltage")
+
+
+class Sensor(Strict):
+    gain: Quantity("V/N") = Field(1e-3, description="force sensor gain K_fF")  # type: ignore[valid-type]
+    range: Force = Field(1.0e4, description="force range")
+    noise: Quantity("N", nonneg=True) = Field(0.0, description="measurement noise std")  # type: ignore[valid-type]
+
+
+class Pump(Strict):
+    model: str = "CBGF1018"
+    displacement: Displacement = Field(18e-6 / 6.283185307179586, description="per revolution")
+    motor_speed: AngularSpeed = Field(1440 * 6.283185307179586 / 60, description="motor speed")
+    motor_power: Quantity("W") = Field(5500.0, description="motor rating")  # type: ignore[valid-type]
+    leakage: FlowPressureCoeff = Field(5.76e-12, description="volumetric loss coefficient")
+
+
+class Relief(Strict):
+    model: str = "DBDS6G10/200"
+    pressure: Pressure = Field(6.0e6, description="cracking (set) pressure = nominal supply")
+    override: FlowPressureCoeff = Field(1e-9, description="flow per Pa above cracking")
+    rated_flow: Flow = Field(30 / 60000, description="rated flow")
+    max_pressure: Pressure = Field(20e6, description="highest settable pressure")
+
+
+class Lines(Strict):
+    supply_volume: Volume = Field(5e-4, description="pump-to-valve volume")
+    supply_bulk_modulus: Pressure = Field(3.0e8, description="bulk modulus of the supply node")
+    supply_loss: Quantity("Pa*s^2/m^6", nonneg=True) = Field(  # type: ignore[valid-type]
+        2.7e12, description="supply line loss dp = k q^2"
+    )
+    return_loss: Quantity("Pa*s^2/m^6", nonneg=True) = Field(  # type: ignore[valid-type]
+        9e11, description="return line loss dp = k q^2"
+    )
+
+
+class Bench(Strict):
+    """The bench's physical parameters (defaults: ../shared/plant-parameters.md set)."""
+
+    cylinder: Cylinder = Cylinder()
+    fluid: Fluid = Fluid()
+    load: Load = Load()
+    valve: Valve = Valve()
+    amplifier: Amplifier = Amplifier()
+    sensor: Sensor = Sensor()
+    pump: Pump = Pump()
+    relief: Relief = Relief()
+    lines: Lines = Lines()
+
+
+class Controller(Strict):
+    """Discrete incremental PID (paper Eq. 19) that closes the loop in simulated stages.
+
+    Gains act on the sensor-volt error; the output is the amplifier input voltage.
+    ``ki`` and ``kd`` are per-sample gains of the incremental form, as in the paper.
+    """
+
+    kp: float = Field(9.0, ge=0.0)
+    ki: float = Field(0.9, ge=0.0)
+    kd: float = Field(0.2, ge=0.0)
+    sample_time: Duration = Field(1e-3, description="controller sample time")
+    output_limit: Voltage = Field(24.0, description="+/- limit on the controller output")
+    derivative_filter: Quantity("s", nonneg=True) = Field(  # type: ignore[valid-type]
+        0.0, description="first-order filter time constant on the derivative (0 = none)"
+    )
+
+
+# --------------------------------------------------------------------------- stages
+class StageConfig(Strict):
+    """Common keys of every stage: the artefacts it reads and the one it writes."""
+
+    reads: list[str] = Field(default_factory=list, description="artefact names read")
+    writes: str | None = Field(None, description="artefact name written (default: stage name)")
+
+
+class ManifestModel(Strict):
+    experiment: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
+    description: str = ""
+    seed: int = Field(0, ge=0)
+    output: str | None = Field(None, description="output folder, relative to the manifest")
+    bench: Bench = Bench()
+    controller: Controller = Controller()
+    artefacts: dict[str, str] = Field(default_factory=dict)
+    stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """A loaded, validated manifest."""
+
+    path: Path
+    model: ManifestModel
+    stages: dict[str, StageConfig]  # in execution order
+    output_dir: Path
+    builtin: bool = False
+    lines: dict[tuple[str, ...], int] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def experiment(self) -> str:
+        return self.model.experiment
+
+    @property
+    def seed(self) -> int:
+        return self.model.seed
+
+    @property
+    def bench(self) -> Bench:
+        return self.model.bench
+
+    @property
+    def controller(self) -> Controller:
+        return self.model.controller
+
+    def writes(self, stage: str) -> str:
+        return self.stages[stage].writes or stage
+
+    def artefact_path(self, name: str) -> Path:
+        return self.output_dir / self.model.artefacts[name]
+
+    def producer(self, artefact: str) -> str:
+        for name in self.stages:
+            if self.writes(name) == artefact:
+                return name
+        raise KeyError(artefact)
+
+    def with_output(self, output: Path) -> Manifest:
+        return Manifest(self.path, self.model, self.stages, output, self.builtin, self.lines)
+
+
+# --------------------------------------------------------------------------- loading
+BUILTIN = {"paper", "quick"}
+
+
+def builtin_path(name: str) -> Path:
+    res = importlib.resources.files("hydrocli") / "experiments" / f"{name}.yaml"
+    return Path(str(res))
+
+
+def resolve_path(arg: str | Path | None) -> tuple[Path, bool]:
+    """Map a CLI argument to a manifest file; ``None`` or ``paper``/``quick`` are built-in."""
+    if arg is None:
+        return builtin_path("paper"), True
+    p = Path(arg)
+    if not p.exists() and str(arg) in BUILTIN:
+        return builtin_path(str(arg)), True
+    return p, False
+
+
+def load(arg: str | Path | None = None) -> Manifest:
+    """Load and validate a manifest.
+
+    Parameters
+    ----------
+    arg : str or Path, optional
+        Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
+
+    Returns
+    -------
+    Manifest
+
+    Raises
+    ------
+    ManifestError
+        On any problem, naming the file, key path and what is expected.
+    """
+    path, builtin = resolve_path(arg)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ManifestError(path, "", "file not found (expected a YAML manifest)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ManifestError(path, "", f"cannot read the file ({exc})") from None
+    data, lines = _load_yaml(path, text)
+    if not isinstance(data, dict):
+        raise ManifestError(path, "", "expected a mapping at the top level (experiment:, stages:, ...)")
+    try:
+        model = ManifestModel.model_validate(data)
+    except ValidationError as exc:
+        raise _manifest_error(path, exc, lines) from None
+    stages = _validate_stages(path, model, lines)
+    base = Path.cwd() if builtin else path.parent
+    out = base / model.output if model.output else Path.cwd() / "results" / model.experiment
+    return Manifest(path, model, stages, out, builtin, lines)
+
+
+def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
+    """Safe YAML load that also records each key's line and rejects duplicate keys."""
+    loader = yaml.SafeLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None, {}
+        lines: dict[tuple[str, ...], int] = {}
+        _walk(path, node, (), lines)
+        return loader.construct_document(node), lines
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark else "?"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ManifestError(path, where, f"YAML syntax error: {problem}") from None
+    finally:
+        loader.dispose()
+
+
+def _walk(path: Path, node: yaml.Node, key: tuple[str, ...], lines: dict) -> None:
+    if isinstance(node, yaml.MappingNode):
+        seen: set[str] = set()
+        for k, v in node.value:
+            name = str(k.value)
+            if name in seen:
+                raise ManifestError(
+                    path, ".".join((*key, name)), f"duplicate key (line {k.start_mark.line + 1})"
+                )
+            seen.add(name)
+            lines[(*key, name)] = k.start_mark.line + 1
+            _walk(path, v, (*key, name), lines)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, v in enumerate(node.value):
+            lines[(*key, str(i))] = v.start_mark.line + 1
+            _walk(path, v, (*key, str(i)), lines)
+
+
+def _manifest_error(
+    path: Path, exc: ValidationError, lines: dict, prefix: tuple[str, ...] = ()
+) -> ManifestError:
+    err = exc.errors()[0]
+    loc = tuple(str(p) for p in (*prefix, *err["loc"]))
+    key = ".".join(loc)
+    line = _nearest_line(lines, loc)
+    msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key" + _allowed_keys(exc, err)
+    elif err["type"] == "missing":
+        msg = "required key is missing"
+    elif err["type"] in ("greater_than", "greater_than_equal"):
+        msg = f"must be {'> ' if err['type'] == 'greater_than' else '>= '}{err['ctx'].get('gt', err['ctx'].get('ge'))}, got {err.get('input')!r}"
+    if line:
+        key = f"{key} (line {line})"
+    return ManifestError(path, key, msg)
+
+
+def _allowed_keys(exc: ValidationError, err: dict) -> str:
+    try:
+        model = _model_at(exc.title, err["loc"][:-1])
+    except Exception:
+        return ""
+    return f" (allowed: {', '.join(model.model_fields)})" if model else ""
+
+
+def _model_at(title: str, loc: tuple) -> type[BaseModel] | None:
+    from hydrocli import stages as registry
+
+    model: Any = {"ManifestModel": ManifestModel}.get(title) or registry.params_by_title(title)
+    for part in loc:
+        if model is None or not hasattr(model, "model_fields"):
+            return None
+        f = model.model_fields.get(part)
+        model = f.annotation if f else None
+    return model if model is not None and hasattr(model, "model_fields") else None
+
+
+def _nearest_line(lines: dict, loc: tuple[str, ...]) -> int | None:
+    for n in range(len(loc), 0, -1):
+        if loc[:n] in lines:
+            return lines[loc[:n]]
+    return None
+
+
+def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str, StageConfig]:
+    from hydrocli import stages as registry
+
+    configs: dict[str, StageConfig] = {}
+    for name, raw in model.stages.items():
+        if name not in registry.NAMES:
+            raise ManifestError(
+                path, _k(lines, "stages", name), f"unknown stage (known: {', '.join(registry.NAMES)})"
+            )
+        params = registry.params_class(name)
+        try:
+            configs[name] = params.model_validate(raw or {})
+        except ValidationError as exc:
+            raise _manifest_error(path, exc, lines, ("stages", name)) from None
+    _check_artefacts(path, model, configs, lines)
+    order = _topological(path, model, configs, lines)
+    _check_required_inputs(path, configs, order, lines)
+    return {n: configs[n] for n in order}
+
+
+def _k(lines: dict, *key: str) -> str:
+    line = _nearest_line(lines, key)
+    return ".".join(key) + (f" (line {line})" if line else "")
+
+
+def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
+    for name, rel in model.artefacts.items():
+        p = PurePosixPath(rel)
+        if p.is_absolute() or Path(rel).is_absolute() or ".." in p.parts or not rel.strip():
+            raise ManifestError(
+                path, _k(lines, "artefacts", name),
+                f"path {rel!r} must be relative and stay inside the output folder (no '..')",
+            )
+        if not rel.endswith(".h5"):
+            raise ManifestError(path, _k(lines, "artefacts", name), f"path {rel!r} must end in .h5")
+    writers: dict[str, str] = {}
+    for stage, cfg in configs.items():
+        out = cfg.writes or stage
+        if out not in model.artefacts:
+            raise ManifestError(
+                path, _k(lines, "stages", stage, "writes"),
+                f"artefact {out!r} is not in the artefacts table (add 'artefacts.{out}: {out}.h5')",
+            )
+        if out in writers:
+            raise ManifestError(
+                path, _k(lines, "stages", stage, "writes"),
+                f"artefact {out!r} is already written by stage {writers[out]!r}",
+            )
+        writers[out] = stage
+    for stage, cfg in configs.items():
+        for i, a in enumerate(cfg.reads):
+            if a not in model.artefacts:
+                raise ManifestError(
+                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    f"artefact {a!r} is not in the artefacts table",
+                )
+            if a not in writers:
+                raise ManifestError(
+                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    f"artefact {a!r} is not written by any stage in this manifest",
+                )
+            if writers[a] == stage:
+                raise ManifestError(
+                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    f"stage reads its own output {a!r}",
+                )
+
+
+def _topological(path: Path, model: ManifestModel, configs: dict, lines: dict) -> list[str]:
+    from hydrocli import stages as registry
+
+    writer = {(c.writes or s): s for s, c in configs.items()}
+    deps = {s: {writer[a] for a in c.reads} for s, c in configs.items()}
+    rank = {n: i for i, n in enumerate(registry.NAMES)}
+    order: list[str] = []
+    state: dict[str, int] = {}
+
+    def visit(s: str, trail: tuple[str, ...]) -> None:
+        if state.get(s) == 2:
+            return
+        if state.get(s) == 1:
+            cycle = " -> ".join((*trail[trail.index(s):], s))
+            raise ManifestError(path, _k(lines, "stages", s, "reads"), f"stages form a cycle: {cycle}")
+        state[s] = 1
+        for d in sorted(deps[s], key=rank.__getitem__):
+            visit(d, (*trail, s))
+        state[s] = 2
+        order.append(s)
+
+    for s in sorted(configs, key=rank.__getitem__):
+        visit(s, ())
+    return order
+
+
+def _check_required_inputs(path: Path, configs: dict, order: list[str], lines: dict) -> None:
+    from hydrocli import stages as registry
+
+    writer = {(c.writes or s): s for s, c in configs.items()}
+    for stage in order:
+        have = {writer[a] for a in configs[stage].reads}
+        for needed in registry.required_inputs(stage):
+            if needed not in have:
+                raise ManifestError(
+                    path, _k(lines, "stages", stage, "reads"),
+                    f"stage {stage!r} needs the artefact written by stage {needed!r}",
+                )
+
+
+def json_schema() -> dict[str, Any]:
+    """The manifest's JSON Schema, with each known stage's parameters spelled out."""
+    from hydrocli import stages as registry
+
+    schema = ManifestModel.model_json_schema()
+    props = {n: registry.params_class(n).model_json_schema() for n in registry.NAMES}
+    schema["properties"]["stages"] = {
+        "type": "object",
+        "description": "per stage: its parameters and the artefacts it reads and writes",
+        "properties": props,
+        "additionalProperties": False,
+    }
+    return schema

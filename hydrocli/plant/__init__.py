@@ -1,0 +1,1 @@
+"""Physics of the valve-controlled symmetric-cylinder force servo."""

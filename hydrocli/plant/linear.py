@@ -1,0 +1,140 @@
+"""Linear model of the force servo (paper Eq. 8/12/13) and exact ZOH simulation.
+
+The aggregate model from the controller output voltage to the force-sensor voltage is
+
+    G(s) = K_a K_sv (K_q / K_ce) A_p K_fF (s^2/w_m^2 + 1)
+           / ((s/w_r + 1)(s^2/w_h^2 + 2 xi_h s / w_h + 1))
+
+Units used here: the spool opening x_v is normalised (-1..1), so K_sv = 1/i_n [1/A] and
+K_q is the flow per unit opening [m^3/s]; K_ce [m^3/s/Pa]; A_p [m^2]; K_a [A/V]; K_fF [V/N].
+G is then dimensionless (V/V).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import control
+import numpy as np
+
+from hydrocli.plant.params import PlantParams
+
+#: Parameters of :class:`LinearModel`, in the order of its fields.
+PARAMETERS = (
+    "K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF", "omega_m", "omega_r", "omega_h", "xi_h", "xi_m",
+)
+
+
+@dataclass(frozen=True)
+class LinearModel:
+    """Structured transfer function of Eq. 12 (one parameter per physical quantity)."""
+
+    K_a: float
+    K_sv: float
+    K_q: float
+    K_ce: float
+    A_p: float
+    K_fF: float
+    omega_m: float
+    omega_r: float
+    omega_h: float
+    xi_h: float
+    xi_m: float = 0.0  # load damping in the numerator; the paper's Eq. 12 drops it (0)
+
+    @property
+    def gain(self) -> float:
+        """DC gain K_a K_sv (K_q/K_ce) A_p K_fF [V/V]."""
+        return self.K_a * self.K_sv * self.K_q / self.K_ce * self.A_p * self.K_fF
+
+    def num_den(self) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator coefficients (highest power first)."""
+        num = self.gain * np.array([1.0 / self.omega_m**2, 2.0 * self.xi_m / self.omega_m, 1.0])
+        den = np.polymul(
+            [1.0 / self.omega_r, 1.0],
+            [1.0 / self.omega_h**2, 2.0 * self.xi_h / self.omega_h, 1.0],
+        )
+        return num, den
+
+    def tf(self) -> control.TransferFunction:
+        """The model as a python-control transfer function."""
+        num, den = self.num_den()
+        return control.tf(num, den)
+
+    def with_(self, **changes: float) -> LinearModel:
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.0) -> LinearModel:
+    """Linearise the physics (Eq. 1-7) at an operating point and factor it into Eq. 12.
+
+    Parameters
+    ----------
+    params : PlantParams
+    p_s : float, optional
+        Supply pressure at the valve [Pa]; default the relief setting.
+    p_L : float
+        Load pressure p_1 - p_2 at the operating point [Pa].
+
+    Returns
+    -------
+    LinearModel
+        The denominator cubic of F/x_v is factored exactly: its real root gives omega_r,
+        its complex pair omega_h and xi_h.  K_q = K_v sqrt((p_s - p_L)/2) per unit opening,
+        K_ce = C_l + C_tp (null leakage of a critically centred valve plus cross leakage).
+    """
+    p = params
+    p_s = p.p_relief if p_s is None else p_s
+    if p_s <= abs(p_L):
+        raise ValueError(f"supply pressure {p_s} Pa must exceed |p_L| = {abs(p_L)} Pa")
+    K_q = p.K_v * np.sqrt((p_s - abs(p_L)) / 2.0)
+    K_ce = p.C_l + p.C_tp
+    c = p.V_t / (4.0 * p.beta_e)
+    cubic = [c * p.m_t, K_ce * p.m_t + c * p.B_p, K_ce * p.B_p + c * p.K + p.A_p**2, K_ce * p.K]
+    roots = np.roots(cubic)
+    real = roots[np.argmin(np.abs(roots.imag))].real
+    pair = roots[np.argmax(roots.imag)]
+    omega_h = float(abs(pair))
+    return LinearModel(
+        K_a=p.K_a,
+        K_sv=1.0 / p.i_n,
+        K_q=float(K_q),
+        K_ce=K_ce,
+        A_p=p.A_p,
+        K_fF=p.K_fF,
+        omega_m=float(np.sqrt(p.K / p.m_t)),
+        omega_r=float(-real),
+        omega_h=omega_h,
+        xi_h=float(-pair.real / omega_h),
+        xi_m=float(p.B_p / (2.0 * np.sqrt(p.K * p.m_t))),
+    )
+
+
+def zoh(sys: control.TransferFunction | control.StateSpace, dt: float) -> control.StateSpace:
+    """Exact zero-order-hold discretisation (as a state-space system)."""
+    return control.c2d(control.ss(sys), dt, method="zoh")
+
+
+def simulate_zoh(
+    sys: control.TransferFunction | control.StateSpace,
+    u: np.ndarray,
+    dt: float,
+    x0: np.ndarray | None = None,
+) -> np.ndarray:
+    """Response of a continuous system to a sampled input held constant between samples.
+
+    Exact for piecewise-constant inputs (do not fit with a simulator that interpolates the
+    input linearly between samples: it biases K_q and omega_r by tens of percent).
+    """
+    d = zoh(sys, dt)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (d.A, d.B, d.C, d.D))
+    x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, dtype=float)
+    u = np.asarray(u, dtype=float)
+    y = np.empty_like(u)
+    b, c, dd = B[:, 0], C[0], D[0, 0]
+    for k in range(u.size):
+        y[k] = c @ x + dd * u[k]
+        x = A @ x + b * u[k]
+    return y

@@ -1,0 +1,46 @@
+"""Stage registry.  Each stage is a module here with the same small interface:
+
+``Params``
+    a :class:`hydrocli.manifest.StageConfig` subclass: the stage's manifest keys;
+``REQUIRES``
+    names of stages whose artefacts it must read (others it reads are optional);
+``run(params, ctx) -> StageOutput``
+    pure: no file or port I/O; inputs come in ``ctx.inputs``, keyed by producer stage;
+``figures(artefact) -> dict[str, Figure]``
+    the PNG figures made from the artefact it wrote.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from types import ModuleType
+
+#: Canonical stage order (the paper's); a stage is available once its module exists.
+ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
+NAMES = tuple(n for n in ORDER if importlib.util.find_spec(f"hydrocli.stages.{n}") is not None)
+
+
+def module(name: str) -> ModuleType:
+    return importlib.import_module(f"hydrocli.stages.{name}")
+
+
+def params_class(name: str) -> type:
+    return module(name).Params
+
+
+def required_inputs(name: str) -> tuple[str, ...]:
+    return tuple(getattr(module(name), "REQUIRES", ()))
+
+
+def params_by_title(title: str) -> type | None:
+    for n in NAMES:
+        cls = params_class(n)
+        if cls.__name__ == title:
+            return cls
+    return None
+
+
+def cli_name(name: str) -> str:
+    """``pressure_sweep`` -> ``pressure-sweep``."""
+    return name.replace("_", "-")
