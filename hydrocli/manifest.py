@@ -47,8 +47,8 @@ class Strict(BaseModel):
 class Cylinder(Strict):
     """Double-rod (symmetric) cylinder."""
 
-    bore: Length = Field(0.063, description="piston diameter D")
-    rod: Length = Field(0.035, description="rod diameter d (both sides)")
+    bore: Length | None = Field(0.063, description="piston diameter D (null: sizing chooses)")
+    rod: Length | None = Field(0.035, description="rod diameter d, both sides (null: sizing chooses)")
     stroke: Length = Field(0.1, description="stroke each side of centre (the paper's +/-100 mm)")
     line_volume: Volume = Field(1.13e-4, description="valve-to-chamber line volume per side")
     cross_leakage: Quantity("m^3/s/Pa", nonneg=True) = Field(  # type: ignore[valid-type]
@@ -57,7 +57,9 @@ class Cylinder(Strict):
 
     @model_validator(mode="after")
     def _rod_smaller_than_bore(self) -> Cylinder:
-        if self.rod >= self.bore:
+        if (self.bore is None) != (self.rod is None):
+            raise ValueError("give both bore and rod, or set both to null for sizing to choose")
+        if self.rod is not None and self.bore is not None and self.rod >= self.bore:
             raise ValueError(f"rod ({self.rod} m) must be smaller than bore ({self.bore} m)")
         return self
 

@@ -91,6 +91,13 @@ def annulus_area(bore: float, rod: float) -> float:
 def from_bench(bench: Bench) -> PlantParams:
     """Build :class:`PlantParams` from the manifest's bench section."""
     cyl, valve = bench.cylinder, bench.valve
+    if cyl.bore is None or cyl.rod is None:
+        from hydrocli.errors import ManifestError
+
+        raise ManifestError(
+            "manifest", "bench.cylinder.bore",
+            "not given: the sizing stage proposes an ISO 3320 pair; write it into the manifest",
+        )
     A_p = annulus_area(cyl.bore, cyl.rod)
     return PlantParams(
         A_p=A_p,

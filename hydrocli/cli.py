@@ -1,0 +1,271 @@
+"""The ``hydrocli`` command line: thin commands over the library.
+
+Each command parses options, calls one library function and prints the result.  Errors from
+the library (:class:`~hydrocli.errors.HydroError`) become one line on stderr and the error's
+exit code; only this module knows about exit codes.
+
+Exit codes: 0 ok; 1 a stage failed, or ``status --exit-code`` found stale stages;
+2 bad manifest or input; 3 bad artefact; 4 output folder locked by another run;
+5 bench/DAQ fault or interlock; 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import os
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from hydrocli import __version__, artefacts, manifest, runner, stages
+from hydrocli.errors import HydroError, Interrupted
+
+app = typer.Typer(
+    name="hydrocli",
+    help="Reproducible experiment pipeline for electro-hydraulic force servo test benches.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+ManifestArg = Annotated[
+    str | None,
+    typer.Argument(help="YAML manifest, or 'paper' / 'quick' (built-in). Default: paper."),
+]
+Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")]
+Json = Annotated[bool, typer.Option("--json", help="Print a JSON result on stdout.")]
+Output = Annotated[
+    Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
+]
+Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
+
+
+def _err(msg: str) -> None:
+    typer.echo(f"hydrocli: error: {msg}", err=True)
+
+
+def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
+    """Map library errors to one line on stderr and the error's exit code."""
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return fn(*args, **kwargs)
+        except HydroError as exc:
+            _err(exc.message)
+            raise typer.Exit(exc.exit_code) from None
+        except KeyboardInterrupt:
+            _err(Interrupted("interrupted").message)
+            raise typer.Exit(130) from None
+        except (typer.Exit, typer.Abort):
+            raise
+        except Exception as exc:
+            if os.environ.get("HYDROCLI_DEBUG"):
+                raise
+            _err(f"internal error: {type(exc).__name__}: {exc} (set HYDROCLI_DEBUG=1 for details)")
+            raise typer.Exit(1) from None
+
+    return wrapper
+
+
+def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
+    m = manifest.load(arg)
+    return m.with_output(output.resolve()) if output else m
+
+
+def _dump(obj: Any) -> None:
+    typer.echo(json.dumps(obj, indent=2, sort_keys=True, default=str))
+
+
+class ConsoleReporter(runner.Reporter):
+    """Prints why each stage runs, and progress bars when stderr is a terminal."""
+
+    def __init__(self, quiet: bool):
+        self.quiet = quiet
+        self.bars = not quiet and sys.stderr.isatty()
+
+    def stage_start(self, stage: str, reason: str) -> None:
+        if not self.quiet:
+            typer.echo(f"> {stages.cli_name(stage)}: running ({reason})", err=True)
+
+    def stage_done(self, run: runner.StageRun) -> None:
+        if self.quiet:
+            return
+        name = stages.cli_name(run.stage)
+        if run.action == "skipped":
+            typer.echo(f"  {name}: up to date", err=True)
+        else:
+            typer.echo(f"  {name}: done in {run.seconds:.2f} s -> {run.artefact}", err=True)
+
+    @contextmanager
+    def progress(self, description: str, total: int) -> Iterator[Any]:
+        if not self.bars:
+            with runner.null_progress(description, total) as task:
+                yield task
+            return
+        from rich.progress import Progress
+
+        with Progress(transient=True, console=_stderr_console()) as bar:
+            task_id = bar.add_task(description, total=total)
+
+            class _Task:
+                def advance(self, n: int = 1) -> None:
+                    bar.advance(task_id, n)
+
+            yield _Task()
+
+
+@functools.lru_cache(maxsize=1)
+def _stderr_console() -> Any:
+    from rich.console import Console
+
+    return Console(stderr=True)
+
+
+def _execute(m: manifest.Manifest, *, quiet: bool, as_json: bool, **kw: Any) -> list[runner.StageRun]:
+    runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
+    if as_json:
+        _dump({"experiment": m.experiment, "output": str(m.output_dir),
+               "stages": [r.as_dict() for r in runs]})
+    elif kw.get("dry_run") and not quiet:
+        for r in runs:
+            typer.echo(f"{stages.cli_name(r.stage):16} {r.action:10} {r.reason}")
+    return runs
+
+
+def _force_option(force: str | None) -> bool | set[str]:
+    if force is None:
+        return False
+    if force == "all":
+        return True
+    return {s.strip().replace("-", "_") for s in force.split(",") if s.strip()}
+
+
+@app.command("run-all")
+@handle_errors
+def run_all(
+    manifest_path: ManifestArg = None,
+    force: Annotated[
+        str | None,
+        typer.Option("--force", is_flag=False, flag_value="all", metavar="[STAGE,...]",
+                     help="Rerun all stages, or only the named ones (--force=tune)."),
+    ] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="Say what would run.")] = False,
+    start: Annotated[str | None, typer.Option("--from", help="First stage to run.")] = None,
+    until: Annotated[str | None, typer.Option("--until", help="Last stage to run.")] = None,
+    output: Output = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+    strict: Strict = False,
+) -> None:
+    """Run every stage of the manifest in order, skipping those already up to date."""
+    m = _load(manifest_path, output)
+    _execute(m, quiet=quiet, as_json=as_json, force=_force_option(force), dry_run=dry_run,
+             start=start and start.replace("-", "_"), until=until and until.replace("-", "_"),
+             strict=strict)
+    if not (quiet or as_json or dry_run):
+        typer.echo(f"results in {m.output_dir}")
+
+
+@app.command()
+@handle_errors
+def status(
+    manifest_path: ManifestArg = None,
+    exit_code: Annotated[
+        bool, typer.Option("--exit-code", help="Exit 1 when any stage is not up to date.")
+    ] = False,
+    output: Output = None,
+    as_json: Json = False,
+) -> None:
+    """Show which stages are up to date, stale or missing."""
+    m = _load(manifest_path, output)
+    rows = runner.status(m)
+    if as_json:
+        _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
+    else:
+        for r in rows:
+            typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
+    if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
+        raise typer.Exit(1)
+
+
+@app.command()
+@handle_errors
+def validate(manifest_path: ManifestArg = None, as_json: Json = False) -> None:
+    """Check a manifest without running anything."""
+    m = _load(manifest_path)
+    info = {"manifest": str(m.path), "experiment": m.experiment, "valid": True,
+            "stages": [stages.cli_name(s) for s in m.stages], "output": str(m.output_dir)}
+    if as_json:
+        _dump(info)
+    else:
+        typer.echo(f"{m.path}: valid; stages: {', '.join(info['stages'])}")
+
+
+@app.command()
+@handle_errors
+def schema() -> None:
+    """Print the manifest's JSON Schema (for editors)."""
+    _dump(manifest.json_schema())
+
+
+@app.command()
+@handle_errors
+def show(
+    artefact: Annotated[Path, typer.Argument(help="An artefact (.h5) written by a stage.")],
+    as_json: Json = False,
+) -> None:
+    """Print what an artefact holds: provenance, results and datasets."""
+    art = artefacts.read(artefact)
+    if as_json:
+        _dump({"stage": art.stage, "provenance": art.provenance, "results": art.results,
+               "datasets": {k: {"shape": list(getattr(v, "shape", ())), "units": art.units[k]}
+                            for k, v in art.data.items()}})
+        return
+    typer.echo(f"{artefact}: stage {art.stage}, hydrocli {art.provenance['hydrocli_version']}, "
+               f"seed {art.provenance['seed']}, params {art.provenance['params_hash']}")
+    for name, digest in art.provenance["inputs"].items():
+        typer.echo(f"  input {name}: {digest}")
+    typer.echo("datasets:")
+    for name in sorted(art.data):
+        shape = getattr(art.data[name], "shape", ())
+        typer.echo(f"  {name:40} {str(shape):14} {art.units[name]:8} {art.descriptions[name]}")
+    typer.echo("results:")
+    for key, value in art.results.items():
+        text = json.dumps(value, default=str)
+        typer.echo(f"  {key}: {text[:100]}{'...' if len(text) > 100 else ''}")
+
+
+@app.command()
+def version() -> None:
+    """Print the hydrocli version."""
+    typer.echo(__version__)
+
+
+def _stage_command(name: str) -> Callable[..., None]:
+    def command(
+        manifest_path: ManifestArg = None,
+        force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+        output: Output = None,
+        quiet: Quiet = False,
+        as_json: Json = False,
+        strict: Strict = False,
+    ) -> None:
+        m = _load(manifest_path, output)
+        _execute(m, quiet=quiet, as_json=as_json, only=name, force=force, strict=strict)
+
+    command.__doc__ = (stages.module(name).__doc__ or name).strip().splitlines()[0]
+    return handle_errors(command)
+
+
+for _name in stages.NAMES:
+    app.command(stages.cli_name(_name))(_stage_command(_name))
+
+
+def main() -> None:
+    app()

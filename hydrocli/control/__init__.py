@@ -1,0 +1,1 @@
+"""Controllers (discrete PID, BP-neural-network PID), closed-loop simulation, step metrics."""

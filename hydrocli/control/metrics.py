@@ -1,0 +1,170 @@
+"""Step-response metrics measured relative to the step's own initial and final values.
+
+A force loop starts from a preload, not from zero, so every metric here is computed on the
+excursion ``y - y0`` from the value ``y0`` held when the step is applied (time ``t_step``) towards
+the final value ``yf``.  Times are measured from ``t_step``.
+
+Conventions (chosen to agree with :func:`control.step_info` on a step from zero at ``t[0]``):
+
+- rise time: first sample at or beyond 10 % of the excursion to the first at or beyond 90 %
+  (no interpolation between samples, like ``step_info``);
+- settling time (2 % and 5 %): time of the first sample after the last sample outside the band
+  ``|y - yf| < threshold * |yf - y0|``;
+- a settling time exists only if the response stays inside that band for at least the last 5 %
+  of the record, else it is NaN; ``settled`` means the 2 % band is held (a response that never
+  settles is never reported as a number that looks good);
+- overshoot [%]: largest excursion beyond ``yf`` in the direction of the step, relative to the
+  step size ``|yf - y0|``; 0 if the response never passes ``yf``;
+- peak: the output value at the largest excursion from ``y0``; peak_time from ``t_step``;
+- steady-state error: reference (``r`` if given, else ``yf``) minus the mean of the last 5 % of y;
+- IAE = integral |e| dt, ITAE = integral (t - t_step) |e| dt over t >= t_step, trapezoidal,
+  e = reference - y;
+- control effort: integral |u| dt over t >= t_step [V s] (the L1 norm of the command; its
+  peak |u| is ``control_peak``); NaN when ``u`` is not given.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+#: Fraction of the record used to estimate the final value and to require "stays settled".
+TAIL = 0.05
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Metrics of one step response (times in s, overshoot in percent)."""
+
+    rise_time: float
+    settling_time_2: float
+    settling_time_5: float
+    overshoot: float
+    peak: float
+    peak_time: float
+    steady_state_error: float
+    iae: float
+    itae: float
+    control_effort: float
+    settled: bool
+    y0: float = 0.0
+    yf: float = 0.0
+    control_peak: float = math.nan
+
+    def as_dict(self) -> dict:
+        """Plain JSON-able dict (floats and a bool; NaN where a metric does not exist)."""
+        return {k: (bool(v) if k == "settled" else float(v)) for k, v in asdict(self).items()}
+
+
+def step_metrics(
+    t: np.ndarray,
+    y: np.ndarray,
+    *,
+    r: float | np.ndarray | None = None,
+    y0: float | None = None,
+    yf: float | None = None,
+    u: np.ndarray | None = None,
+    t_step: float | None = None,
+) -> StepMetrics:
+    """Measure a step response.
+
+    Parameters
+    ----------
+    t, y : array_like
+        Sample times [s] and the measured output (same length).
+    r : float or array_like, optional
+        Reference: a scalar, or the reference signal (its last value is the target).
+    y0 : float, optional
+        Initial value; default ``y`` at ``t_step``.
+    yf : float, optional
+        Final value; default the reference if given, else the mean of the last 5 % of ``y``.
+    u : array_like, optional
+        Controller output, for the control-effort metrics.
+    t_step : float, optional
+        Time the step is applied; default ``t[0]``.
+
+    Returns
+    -------
+    StepMetrics
+    """
+    t = np.asarray(t, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if t.shape != y.shape or t.ndim != 1 or t.size < 2:
+        raise ValueError("t and y must be 1-D arrays of the same length (at least 2 samples)")
+    t_step = float(t[0]) if t_step is None else float(t_step)
+    k0 = int(np.searchsorted(t, t_step - 1e-12 * max(1.0, abs(t_step))))
+    if k0 >= t.size - 1:
+        raise ValueError(f"t_step={t_step} leaves fewer than 2 samples")
+    ts, ys = t[k0:] - t_step, y[k0:]
+    y_end = float(np.mean(ys[-_tail_len(ys.size):]))
+    ref = None if r is None else float(np.asarray(r, dtype=float).ravel()[-1])
+    y0 = float(ys[0]) if y0 is None else float(y0)
+    yf = (ref if ref is not None else y_end) if yf is None else float(yf)
+    target = ref if ref is not None else yf
+    e = (np.asarray(r, dtype=float)[k0:] if np.ndim(r) == 1 else target) - ys
+    step = yf - y0
+    iae = float(np.trapezoid(np.abs(e), ts))
+    itae = float(np.trapezoid(ts * np.abs(e), ts))
+    effort, upeak = _effort(u, k0, ts)
+    if step == 0.0 or not np.isfinite(step):
+        return StepMetrics(math.nan, math.nan, math.nan, math.nan, float(ys[0]), 0.0,
+                           target - y_end, iae, itae, effort, False, y0, yf, upeak)
+    sgn = math.copysign(1.0, step)
+    z = sgn * (ys - y0) / abs(step)  # normalised excursion: 0 -> 1
+    rise = _rise_time(ts, z)
+    ts2, ok2 = _settling(ts, z, 0.02)
+    ts5, _ = _settling(ts, z, 0.05)
+    settled = ok2
+    over = max(0.0, float(z.max()) - 1.0) * 100.0
+    ipk = int(np.argmax(np.abs(ys - y0)))
+    return StepMetrics(
+        rise_time=rise,
+        settling_time_2=ts2,
+        settling_time_5=ts5,
+        overshoot=over,
+        peak=float(ys[ipk]),
+        peak_time=float(ts[ipk]),
+        steady_state_error=target - y_end,
+        iae=iae,
+        itae=itae,
+        control_effort=effort,
+        settled=settled,
+        y0=y0,
+        yf=yf,
+        control_peak=upeak,
+    )
+
+
+def _tail_len(n: int) -> int:
+    return max(1, int(round(TAIL * n)))
+
+
+def _rise_time(ts: np.ndarray, z: np.ndarray) -> float:
+    lo = np.nonzero(z >= 0.1)[0]
+    hi = np.nonzero(z >= 0.9)[0]
+    if lo.size == 0 or hi.size == 0:
+        return math.nan
+    return float(ts[hi[0]] - ts[lo[0]])
+
+
+def _settling(ts: np.ndarray, z: np.ndarray, threshold: float) -> tuple[float, bool]:
+    """Settling time into ``|z - 1| < threshold`` and whether it holds for the final tail."""
+    outside = np.nonzero(np.abs(z - 1.0) >= threshold)[0]
+    first_in = 0 if outside.size == 0 else int(outside[-1]) + 1
+    if first_in >= z.size - _tail_len(z.size) + 1:
+        return math.nan, False
+    return float(ts[first_in]), True
+
+
+def _effort(u: np.ndarray | None, k0: int, ts: np.ndarray) -> tuple[float, float]:
+    if u is None:
+        return math.nan, math.nan
+    uu = np.abs(np.asarray(u, dtype=float)[k0:])
+    return float(np.trapezoid(uu, ts)), float(uu.max())
+
+
+def summarise(metrics: dict[str, StepMetrics]) -> dict[str, dict]:
+    """JSON-able ``{name: metrics.as_dict()}`` in sorted order (for results tables)."""
+    return {k: metrics[k].as_dict() for k in sorted(metrics)}

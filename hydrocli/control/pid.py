@@ -1,0 +1,309 @@
+"""Discrete incremental PID (paper Eq. 19) and sampled-data closed-loop simulation.
+
+The controller works on the force-sensor voltage error ``e = r - y`` [V] and returns the
+servo-amplifier input voltage [V]:
+
+    u(k) = sat( u(k-1) + Kp [e(k) - e(k-1)] + Ki e(k) + Kd [d(k) - d(k-1)] )
+    d(k) = a d(k-1) + (1 - a) [e(k) - e(k-1)],   a = T_f / (T_f + T_s)
+
+With no derivative filter (``T_f = 0``) ``d(k) - d(k-1) = e(k) - 2 e(k-1) + e(k-2)``: exactly
+Eq. 19.  The gains are per-sample gains of the incremental form; the equivalent continuous PID
+``Kp + Ki_c/s + Kd_c s`` at sample time ``T_s`` has ``Ki_c = Ki / T_s`` [1/s] and
+``Kd_c = Kd T_s`` [s] (see ``docs/controllers.md``).  Storing the *saturated* previous output is
+the anti-windup: the incremental form cannot wind up an integrator it does not have.
+
+:func:`simulate_loop` closes the loop around a linear plant discretised with a zero-order hold
+at the sample time (:func:`hydrocli.plant.linear.zoh`).  At sample ``k`` the controller reads
+``y(k) (+ noise)``, computes ``u(k)``, and ``u(k) (+ disturbance)`` is held until ``k + 1``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+import control
+import numpy as np
+from numba import njit
+
+from hydrocli.plant.linear import LinearModel, zoh
+
+
+class Controller(Protocol):
+    """What :func:`simulate_loop` needs from a controller (PID, BPPID)."""
+
+    sample_time: float
+
+    def reset(self) -> None: ...
+    def update(self, r: float, y: float) -> float: ...
+    @property
+    def gains(self) -> tuple[float, float, float]: ...
+
+
+class PID:
+    """Discrete incremental PID of Eq. 19 with output saturation, anti-windup and a filtered
+    derivative.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Per-sample gains of the incremental form (>= 0).
+    sample_time : float
+        Sample time T_s [s] (> 0).
+    output_limit : float
+        Symmetric output saturation [V] (> 0).
+    derivative_filter : float
+        First-order filter time constant T_f on the derivative [s] (0 = none).
+    """
+
+    def __init__(
+        self,
+        kp: float,
+        ki: float,
+        kd: float,
+        sample_time: float,
+        output_limit: float = 24.0,
+        derivative_filter: float = 0.0,
+    ) -> None:
+        for name, v in (("kp", kp), ("ki", ki), ("kd", kd), ("derivative_filter",
+                                                            derivative_filter)):
+            if not (v >= 0.0 and math.isfinite(v)):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if not (sample_time > 0.0 and math.isfinite(sample_time)):
+            raise ValueError(f"sample_time must be > 0, got {sample_time!r}")
+        if not output_limit > 0.0:
+            raise ValueError(f"output_limit must be > 0, got {output_limit!r}")
+        self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        self.sample_time = float(sample_time)
+        self.output_limit = float(output_limit)
+        self.derivative_filter = float(derivative_filter)
+        self.reset()
+
+    @classmethod
+    def from_settings(cls, c: Any) -> PID:
+        """Build from a :class:`hydrocli.manifest.Controller` (or anything with its fields)."""
+        return cls(c.kp, c.ki, c.kd, c.sample_time, c.output_limit, c.derivative_filter)
+
+    @property
+    def alpha(self) -> float:
+        """Derivative filter pole a = T_f / (T_f + T_s)."""
+        tf = self.derivative_filter
+        return tf / (tf + self.sample_time)
+
+    @property
+    def gains(self) -> tuple[float, float, float]:
+        return (self.kp, self.ki, self.kd)
+
+    def continuous_gains(self) -> tuple[float, float, float]:
+        """Equivalent continuous (Kp, Ki/T_s [1/s], Kd T_s [s])."""
+        return (self.kp, self.ki / self.sample_time, self.kd * self.sample_time)
+
+    def reset(self) -> None:
+        """Forget the signal history (u(k-1) = e(k-1) = d(k-1) = 0)."""
+        self._u = 0.0
+        self._e1 = 0.0
+        self._d1 = 0.0
+
+    def update(self, r: float, y: float) -> float:
+        """One sample: reference and measurement [V] -> controller output [V]."""
+        e = r - y
+        a = self.alpha
+        d = a * self._d1 + (1.0 - a) * (e - self._e1)
+        u = self._u + self.kp * (e - self._e1) + self.ki * e + self.kd * (d - self._d1)
+        lim = self.output_limit
+        u = lim if u > lim else (-lim if u < -lim else u)
+        self._u, self._e1, self._d1 = u, e, d
+        return u
+
+    def state(self) -> tuple[float, float, float]:
+        return (self._u, self._e1, self._d1)
+
+    def set_state(self, state: tuple[float, float, float]) -> None:
+        self._u, self._e1, self._d1 = (float(s) for s in state)
+
+    def tf_discrete(self) -> control.TransferFunction:
+        """Linear (unsaturated) controller C(z) = Kp + Ki/(1 - z^-1) + Kd (1-a)(1 - z^-1)/(1 - a z^-1).
+
+        The incremental form is the difference of this positional PID.
+        """
+        a, ts = self.alpha, self.sample_time
+        z = control.tf([1.0, 0.0], [1.0], ts)
+        one = control.tf([1.0], [1.0], ts)
+        c = self.kp * one + self.ki * z / (z - 1.0)
+        if self.kd:
+            c = c + self.kd * (1.0 - a) * (z - 1.0) / (z - a)
+        return control.minreal(c, verbose=False) if self.kd else c
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"type": "pid", "kp": self.kp, "ki": self.ki, "kd": self.kd,
+                "sample_time": self.sample_time, "output_limit": self.output_limit,
+                "derivative_filter": self.derivative_filter}
+
+    def __repr__(self) -> str:
+        return (f"PID(kp={self.kp:.6g}, ki={self.ki:.6g}, kd={self.kd:.6g}, "
+                f"sample_time={self.sample_time:g})")
+
+
+# --------------------------------------------------------------------------- plants
+def discretise(model: Any, sample_time: float) -> tuple[np.ndarray, ...]:
+    """ZOH (A, B, C, D) arrays of a LinearModel / TransferFunction / StateSpace at T_s."""
+    sys = model.tf() if isinstance(model, LinearModel) else model
+    d = zoh(sys, sample_time)
+    A, B, C, D = (np.ascontiguousarray(np.asarray(m, dtype=float)) for m in (d.A, d.B, d.C, d.D))
+    return A, B[:, 0].copy(), C[0].copy(), float(D[0, 0])
+
+
+def _observability(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    rows = [C]
+    for _ in range(A.shape[0] - 1):
+        rows.append(rows[-1] @ A)
+    return np.vstack(rows)
+
+
+def map_state(x: np.ndarray, old: tuple, new: tuple) -> np.ndarray:
+    """State of the ``new`` realisation whose free response matches ``old``'s from state x.
+
+    Used when the plant changes part-way: the two transfer functions' state-space realisations
+    do not share coordinates, so we keep the output and its free-response continuation.
+    """
+    O1 = _observability(old[0], old[2])
+    O2 = _observability(new[0], new[2])
+    n = min(O1.shape[0], O2.shape[0])
+    return np.linalg.lstsq(O2[:n], O1[:n] @ x, rcond=None)[0]
+
+
+# --------------------------------------------------------------------------- loops
+@njit(cache=True)
+def _pid_kernel(A, B, C, D, x, r, noise, dist, kp, ki, kd, a, lim, state, y_out, u_out, e_out):
+    u_prev, e1, d1 = state[0], state[1], state[2]
+    n = x.size
+    xn = np.empty(n)
+    for k in range(r.size):
+        y = D * u_prev
+        for i in range(n):
+            y += C[i] * x[i]
+        e = r[k] - (y + noise[k])
+        d = a * d1 + (1.0 - a) * (e - e1)
+        u = u_prev + kp * (e - e1) + ki * e + kd * (d - d1)
+        u = lim if u > lim else (-lim if u < -lim else u)
+        uin = u + dist[k]
+        for i in range(n):
+            s = B[i] * uin
+            for j in range(n):
+                s += A[i, j] * x[j]
+            xn[i] = s
+        x[:] = xn
+        y_out[k], u_out[k], e_out[k] = y, u, e
+        u_prev, e1, d1 = u, e, d
+    state[0], state[1], state[2] = u_prev, e1, d1
+
+
+def _generic_segment(plant, x, controller, r, noise, dist, y_out, u_out, e_out, g_out, k0):
+    A, B, C, D = plant
+    u_prev = 0.0 if k0 == 0 else u_out[k0 - 1]
+    for k in range(k0, k0 + r.size):
+        y = float(C @ x) + D * u_prev
+        ym = y + noise[k]
+        u = controller.update(float(r[k - k0]), ym)
+        x = A @ x + B * (u + dist[k])
+        y_out[k], u_out[k], e_out[k] = y, u, r[k - k0] - ym
+        g_out[k] = controller.gains
+        u_prev = u
+    return x
+
+
+def simulate_loop(
+    model: Any,
+    controller: Any,
+    r: np.ndarray,
+    sample_time: float,
+    noise: np.ndarray | None = None,
+    disturbance: np.ndarray | None = None,
+    plant_change: tuple[float, Any] | None = None,
+    reset: bool = True,
+) -> dict[str, np.ndarray]:
+    """Closed loop of ``controller`` around ``model`` sampled with a zero-order hold.
+
+    Parameters
+    ----------
+    model : LinearModel or control.TransferFunction or control.StateSpace
+        Continuous plant from controller output [V] to sensor voltage [V].
+    controller : PID or BPPID
+        Anything with ``reset()``, ``update(r, y)`` and ``gains``; its ``sample_time`` must
+        equal ``sample_time``.
+    r : ndarray
+        Reference [V] at each sample.
+    sample_time : float
+        Loop period [s].
+    noise : ndarray, optional
+        Measurement noise [V] added to what the controller reads (``y`` stays the true output).
+    disturbance : ndarray, optional
+        Input disturbance [V] added to the plant input (an input-referred load change).
+    plant_change : (time, model), optional
+        Switch to another plant at that time (state mapped by :func:`map_state`).
+    reset : bool
+        Call ``controller.reset()`` first (default).
+
+    Returns
+    -------
+    dict
+        ``t, r, y, u, e`` (n,) and ``gains`` (n, 3): the controller's (kp, ki, kd) per sample;
+        ``e`` is the error the controller saw (with noise).
+    """
+    r = np.ascontiguousarray(r, dtype=float)
+    n = r.size
+    cts = getattr(controller, "sample_time", sample_time)
+    if not math.isclose(cts, sample_time, rel_tol=1e-9):
+        raise ValueError(f"controller sample_time {cts} differs from the loop's {sample_time}")
+    noise = np.zeros(n) if noise is None else np.ascontiguousarray(noise, dtype=float)
+    dist = np.zeros(n) if disturbance is None else np.ascontiguousarray(disturbance, dtype=float)
+    if noise.shape != r.shape or dist.shape != r.shape:
+        raise ValueError("noise and disturbance must have the same length as r")
+    if reset:
+        controller.reset()
+    plants = [(0, discretise(model, sample_time))]
+    if plant_change is not None:
+        k_sw = int(round(plant_change[0] / sample_time))
+        if 0 < k_sw < n:
+            plants.append((k_sw, discretise(plant_change[1], sample_time)))
+    out = {k: np.zeros(n) for k in ("y", "u", "e")}
+    gains = np.zeros((n, 3))
+    x = np.zeros(plants[0][1][0].shape[0])
+    for i, (k0, plant) in enumerate(plants):
+        k1 = plants[i + 1][0] if i + 1 < len(plants) else n
+        if i:
+            x = map_state(x, plants[i - 1][1], plant)
+        x = _segment(plant, x, controller, r[k0:k1], noise, dist, out, gains, k0)
+    t = np.arange(n) * sample_time
+    return {"t": t, "r": r.copy(), "y": out["y"], "u": out["u"], "e": out["e"], "gains": gains}
+
+
+def _segment(plant, x, controller, r, noise, dist, out, gains, k0):
+    k1 = k0 + r.size
+    if type(controller) is PID:
+        A, B, C, D = plant
+        st = np.array(controller.state())
+        x = np.ascontiguousarray(x, dtype=float).copy()
+        ys, us, es = np.empty(r.size), np.empty(r.size), np.empty(r.size)
+        _pid_kernel(A, B, C, D, x, r, noise[k0:k1].copy(), dist[k0:k1].copy(), controller.kp,
+                    controller.ki, controller.kd, controller.alpha, controller.output_limit,
+                    st, ys, us, es)
+        out["y"][k0:k1], out["u"][k0:k1], out["e"][k0:k1] = ys, us, es
+        gains[k0:k1] = controller.gains
+        controller.set_state(tuple(st))
+        return x
+    return _generic_segment(plant, x, controller, r, noise, dist, out["y"], out["u"], out["e"],
+                            gains, k0)
+
+
+def step_response(
+    model: Any,
+    controller: Any,
+    amplitude: float = 1.0,
+    duration: float = 1.0,
+    sample_time: float | None = None,
+) -> dict[str, np.ndarray]:
+    """Closed-loop response to a reference step of ``amplitude`` [V] at t = 0 from rest."""
+    ts = controller.sample_time if sample_time is None else sample_time
+    n = int(round(duration / ts)) + 1
+    return simulate_loop(model, controller, np.full(n, float(amplitude)), ts)

@@ -1,0 +1,181 @@
+"""Standard orthogonal arrays by name, taken from pyDOE3's Taguchi tables.
+
+pyDOE3 (1.6) labels a few of its tables with a different mix of levels than the columns hold
+(``"L27(2^1 3^12)"`` is all 3-level, ``"L36(3^23)"`` is 2^11 3^12) and its ``"L64(2^31)"`` is
+not orthogonal; here every array is named after the levels its columns actually hold
+(``L<runs>(<levels>^<count> ...)``), and only arrays whose every pair of columns is balanced are
+offered.  The classical L18(2^1 3^7) is built from pyDOE3's L18(6^1 3^6) by the replacement
+method: the 6-level column becomes a 2-level and a 3-level column (6 = 2 x 3 full factorial),
+which keeps every pair of columns balanced.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pyDOE3
+
+#: pyDOE3 tables to skip: ``L64(2^31)`` in pyDOE3 1.6 has unbalanced column pairs.
+_SKIP = {"L64(2^31)"}
+
+
+@dataclass(frozen=True)
+class Array:
+    """One orthogonal array.
+
+    Attributes
+    ----------
+    name : str
+        Standard name, e.g. ``"L16(4^5)"``.
+    table : np.ndarray
+        Runs x columns matrix of zero-based levels.
+    """
+
+    name: str
+    table: np.ndarray
+
+    @property
+    def runs(self) -> int:
+        return int(self.table.shape[0])
+
+    @property
+    def levels(self) -> tuple[int, ...]:
+        """Number of levels of each column."""
+        return column_levels(self.table)
+
+
+def column_levels(table: np.ndarray) -> tuple[int, ...]:
+    """Number of distinct levels in each column of ``table``."""
+    return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
+
+
+def standard_name(runs: int, levels: Sequence[int]) -> str:
+    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities."""
+    counts = sorted(Counter(levels).items())
+    return f"L{runs}(" + " ".join(f"{s}^{n}" for s, n in counts) + ")"
+
+
+def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
+    """Replace an (a*b)-level first column by an a-level and a b-level column."""
+    col = table[:, 0]
+    return np.column_stack([col // b, col % b, table[:, 1:]])
+
+
+@lru_cache(maxsize=1)
+def catalogue() -> dict[str, Array]:
+    """All offered arrays, smallest first, keyed by standard name."""
+    found: dict[str, Array] = {}
+    for raw in pyDOE3.list_orthogonal_arrays():
+        if raw in _SKIP:
+            continue
+        table = np.asarray(pyDOE3.get_orthogonal_array(raw), dtype=np.int64)
+        arrays = [table]
+        if raw.startswith("L18(6^1"):
+            arrays.append(_split_first_column(table, 2, 3))
+        for t in arrays:
+            t = np.ascontiguousarray(t)
+            t.setflags(write=False)
+            name = standard_name(t.shape[0], column_levels(t))
+            found[name] = Array(name, t)
+    # Among equal run counts prefer fewer levels per column (L16(2^15) before L16(4^5),
+    # the classical L18(2^1 3^7) before L18(3^6 6^1)).
+    order = sorted(found.values(), key=lambda a: (a.runs, max(a.levels), a.name))
+    return {a.name: a for a in order}
+
+
+def names() -> list[str]:
+    """Names of the offered arrays, smallest first."""
+    return list(catalogue())
+
+
+_NAME = re.compile(r"^L(\d+)(?:\((.*)\))?$")
+
+
+def _parse(name: str) -> tuple[int, frozenset | None] | None:
+    """``"L18(6^1 3^6)"`` -> (18, {(3, 6), (6, 1)}); ``"L9"`` -> (9, None)."""
+    m = _NAME.match(re.sub(r"\s+", " ", name.strip()).upper())
+    if not m:
+        return None
+    if m.group(2) is None:
+        return int(m.group(1)), None
+    terms = re.findall(r"(\d+)\^(\d+)", m.group(2))
+    if not terms or len(terms) != len(m.group(2).split()):
+        return None
+    return int(m.group(1)), frozenset((int(s), int(n)) for s, n in terms)
+
+
+def get(name: str) -> Array:
+    """An array by name: ``"L16(4^5)"``; the order of the level terms and spaces do not matter
+    (``"L18(6^1 3^6)"`` works); a bare ``"L9"`` works when only one array has that many runs.
+
+    Raises
+    ------
+    ValueError
+        Naming the known arrays.
+    """
+    parsed = _parse(str(name))
+    matches = []
+    if parsed is not None:
+        runs, terms = parsed
+        for arr in catalogue().values():
+            if arr.runs == runs and (terms is None or terms == frozenset(Counter(arr.levels).items())):
+                matches.append(arr)
+    if len(matches) == 1:
+        return matches[0]
+    if len(matches) > 1:
+        raise ValueError(
+            f"orthogonal array {name!r} is ambiguous ({', '.join(a.name for a in matches)})"
+        )
+    raise ValueError(f"unknown orthogonal array {name!r} (known: {', '.join(names())})")
+
+
+def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
+    """Columns of ``array`` for factors with these level counts, or None if they do not fit.
+
+    Factors take, in order, the first free column with exactly their number of levels (for the
+    paper's five 4-level factors in L16(4^5) this is columns 0-4, the layout of its Table 3).
+    """
+    free = list(range(len(array.levels)))
+    columns: list[int] = []
+    for n in level_counts:
+        col = next((c for c in free if array.levels[c] == n), None)
+        if col is None:
+            return None
+        free.remove(col)
+        columns.append(col)
+    return columns
+
+
+def smallest_fitting(level_counts: Sequence[int]) -> Array:
+    """The smallest offered array with a column of the right level count for every factor.
+
+    Raises
+    ------
+    ValueError
+        If no array fits (saying what was asked for).
+    """
+    for arr in catalogue().values():
+        if assign(arr, level_counts) is not None:
+            return arr
+    asked = ", ".join(f"{n}x{s}-level" for s, n in sorted(Counter(level_counts).items()))
+    raise ValueError(
+        f"no standard orthogonal array fits {len(level_counts)} factors ({asked}); "
+        f"known: {', '.join(names())}"
+    )
+
+
+def is_orthogonal(table: np.ndarray) -> bool:
+    """True if every pair of columns holds each of its level pairs equally often."""
+    table = np.asarray(table)
+    levels = column_levels(table)
+    for i, j in itertools.combinations(range(table.shape[1]), 2):
+        pairs = Counter(zip(table[:, i].tolist(), table[:, j].tolist(), strict=True))
+        if len(pairs) != levels[i] * levels[j] or len(set(pairs.values())) != 1:
+            return False
+    return True

@@ -1,0 +1,82 @@
+"""Reference integrations of the nonlinear plant with general-purpose ODE solvers.
+
+Same model (the compiled :func:`hydrocli.plant.nonlinear.rhs`) and the same sampled
+controller as :func:`hydrocli.plant.nonlinear.simulate_closed_loop`, but each sample interval is
+integrated by ``scipy.integrate.solve_ivp`` (restarted at every sample, because the held command
+jumps there).  Used by the accuracy tests and ``benchmarks/plant_speed.py``; far too slow for
+the stages.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from hydrocli.manifest import Controller
+from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.params import PlantParams
+
+
+class PID:
+    """Eq. 19 incremental PID exactly as the compiled loop runs it (for the reference loops)."""
+
+    def __init__(self, controller: Controller):
+        c = controller
+        tf, ts = float(c.derivative_filter), float(c.sample_time)
+        self.kp, self.ki, self.kd, self.ulim = c.kp, c.ki, c.kd, c.output_limit
+        self.alpha = tf / (tf + ts) if tf > 0 else 0.0
+        self.u = 0.0
+        self.e1: float | None = None
+        self.d1 = 0.0
+
+    def __call__(self, e: float) -> float:
+        if self.e1 is None:
+            self.e1, self.d1 = e, 0.0
+        d = self.alpha * self.d1 + (1.0 - self.alpha) * (e - self.e1)
+        u = self.u + self.kp * (e - self.e1) + self.ki * e + self.kd * (d - self.d1)
+        self.u = min(max(u, -self.ulim), self.ulim)
+        self.e1, self.d1 = e, d
+        return self.u
+
+
+def plant_rhs(par: np.ndarray):
+    """``f(t, y, cmd)`` for general solvers, wrapping the compiled right-hand side."""
+
+    def f(t, y, cmd):
+        out = np.empty(6)
+        nl.rhs(np.asarray(y, dtype=float), cmd, par, out)
+        return out
+
+    return f
+
+
+def closed_loop(
+    params: PlantParams,
+    controller: Controller,
+    force_ref: np.ndarray,
+    p_relief: float | None = None,
+    method: str = "LSODA",
+    rtol: float = 1e-9,
+    atol: float | np.ndarray | None = None,
+) -> np.ndarray:
+    """Force [N] of one scenario, every sample, integrated by ``solve_ivp``.
+
+    ``atol`` defaults to a per-state scale (1e-9 opening, 1e-3 Pa, 1e-12 m, 1e-10 m/s).
+    """
+    par = nl.pack(params, p_relief, 1)[0]
+    s = nl.initial_state(params, p_relief, 1)[0]
+    atol = np.array([1e-9, 1e-3, 1e-3, 1e-12, 1e-10, 1e-3]) if atol is None else atol
+    f = plant_rhs(par)
+    ts = float(controller.sample_time)
+    pid = PID(controller)
+    force_ref = np.asarray(force_ref, dtype=float)
+    out = np.empty(force_ref.size)
+    for k, r in enumerate(force_ref):
+        out[k] = params.A_p * (s[1] - s[2])
+        u = pid(params.K_fF * (r - out[k]))
+        cmd = float(nl.opening_command(u, par))
+        sol = solve_ivp(f, (0.0, ts), s, method=method, rtol=rtol, atol=atol, args=(cmd,))
+        s = sol.y[:, -1].copy()
+        if params.tau_v <= 0:
+            s[0] = cmd
+    return out

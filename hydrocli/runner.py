@@ -1,0 +1,293 @@
+"""Stage order, up-to-date checks, the output-folder lock, progress and run records.
+
+A stage is up to date when its artefact exists, is a valid artefact of that stage, and was made
+from the same resolved parameters, the same input digests and the same hydrocli version.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from hydrocli import __version__, artefacts, stages
+from hydrocli.errors import ArtefactError, HydroError, Interrupted, StageError
+from hydrocli.manifest import Manifest
+from hydrocli.stages.base import StageContext, null_progress
+
+UP_TO_DATE, STALE, MISSING, INVALID = "up-to-date", "stale", "missing", "invalid"
+RUN_RECORD = "run-record.json"
+
+
+@dataclass
+class StageStatus:
+    """Where one stage stands: its state, the reason, and its artefact path."""
+
+    stage: str
+    state: str
+    reason: str
+    artefact: Path
+
+    def as_dict(self) -> dict[str, str]:
+        return {"stage": self.stage, "state": self.state, "reason": self.reason,
+                "artefact": str(self.artefact)}
+
+
+@dataclass
+class StageRun:
+    stage: str
+    action: str  # ran | skipped | failed | would-run
+    reason: str
+    seconds: float = 0.0
+    results: dict[str, Any] = field(default_factory=dict)
+    artefact: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"stage": self.stage, "action": self.action, "reason": self.reason,
+                "seconds": round(self.seconds, 3), "artefact": self.artefact,
+                "results": self.results}
+
+
+def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
+    """Everything the stage's output depends on besides its inputs (hashed into the artefact)."""
+    return {
+        "stage": manifest.stages[stage].model_dump(mode="json"),
+        "bench": manifest.bench.model_dump(mode="json"),
+        "controller": manifest.controller.model_dump(mode="json"),
+    }
+
+
+def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
+    out: dict[str, str | None] = {}
+    for name in manifest.stages[stage].reads:
+        p = manifest.artefact_path(name)
+        out[name] = artefacts.digest(p) if p.exists() else None
+    return out
+
+
+def status(manifest: Manifest) -> list[StageStatus]:
+    """State of every stage, in execution order; staleness propagates downstream."""
+    result: list[StageStatus] = []
+    changed: set[str] = set()
+    for stage in manifest.stages:
+        st = _stage_status(manifest, stage, changed)
+        if st.state != UP_TO_DATE:
+            changed.add(manifest.writes(stage))
+        result.append(st)
+    return result
+
+
+def _stage_status(manifest: Manifest, stage: str, changed: set[str]) -> StageStatus:
+    path = manifest.artefact_path(manifest.writes(stage))
+    if not path.exists():
+        return StageStatus(stage, MISSING, "no artefact yet", path)
+    try:
+        art = artefacts.read(path, stage)
+    except ArtefactError as exc:
+        return StageStatus(stage, INVALID, exc.message, path)
+    upstream = [a for a in manifest.stages[stage].reads if a in changed]
+    if upstream:
+        return StageStatus(stage, STALE, f"input {upstream[0]!r} will change", path)
+    prov = art.provenance
+    if prov["hydrocli_version"] != __version__:
+        return StageStatus(stage, STALE, f"made by hydrocli {prov['hydrocli_version']}", path)
+    if prov["params_hash"] != artefacts.params_hash(stage_params(manifest, stage)):
+        return StageStatus(stage, STALE, _changed_key(prov["params"], stage_params(manifest, stage)), path)
+    if prov["seed"] != manifest.seed:
+        return StageStatus(stage, STALE, "seed changed", path)
+    if prov["inputs"] != _input_digests(manifest, stage):
+        return StageStatus(stage, STALE, "an input artefact changed", path)
+    return StageStatus(stage, UP_TO_DATE, "artefact matches parameters and inputs", path)
+
+
+def _changed_key(old: dict, new: dict, prefix: str = "") -> str:
+    """Name the first parameter that differs (why a stage reruns)."""
+    for key in sorted(set(old) | set(new)):
+        a, b = old.get(key), new.get(key)
+        if a != b:
+            if isinstance(a, dict) and isinstance(b, dict):
+                return _changed_key(a, b, f"{prefix}{key}.")
+            label = f"{prefix}{key}".removeprefix("stage.")
+            return f"parameter {label} changed ({a!r} -> {b!r})"
+    return "parameters changed"
+
+
+def select(manifest: Manifest, *, only: str | None = None, start: str | None = None,
+           until: str | None = None) -> list[str]:
+    """Stages to consider, in order, honouring ``--from`` / ``--until`` / a single stage."""
+    order = list(manifest.stages)
+    for name, opt in ((only, "stage"), (start, "--from"), (until, "--until")):
+        if name is not None and name not in order:
+            raise StageError(
+                f"{manifest.path}: {opt} {stages.cli_name(name)!r} is not a stage of this manifest "
+                f"(stages: {', '.join(map(stages.cli_name, order))})"
+            )
+    if only is not None:
+        return [only]
+    i = order.index(start) if start else 0
+    j = order.index(until) + 1 if until else len(order)
+    return order[i:j]
+
+
+class Reporter:
+    """Receives progress events; the CLI supplies one that prints (or stays quiet)."""
+
+    def stage_start(self, stage: str, reason: str) -> None: ...
+    def stage_done(self, run: StageRun) -> None: ...
+    def progress(self, description: str, total: int) -> Any:
+        return null_progress(description, total)
+
+
+def run(
+    manifest: Manifest,
+    *,
+    only: str | None = None,
+    start: str | None = None,
+    until: str | None = None,
+    force: bool | set[str] = False,
+    dry_run: bool = False,
+    strict: bool = False,
+    options: dict[str, Any] | None = None,
+    reporter: Reporter | None = None,
+) -> list[StageRun]:
+    """Run the selected stages in order, skipping those already up to date.
+
+    Parameters
+    ----------
+    manifest : Manifest
+    only, start, until : str, optional
+        One stage only, or the first / last stage of the range.
+    force : bool or set of str
+        Rerun everything (True) or the named stages even when up to date.
+    dry_run : bool
+        Report what would run without running or locking anything.
+    strict : bool
+        Make a failed design check (``results["checks_failed"]``) an error.
+    options : dict, optional
+        CLI-only options passed to stages as ``ctx.options``.
+    reporter : Reporter, optional
+
+    Returns
+    -------
+    list of StageRun
+    """
+    reporter = reporter or Reporter()
+    chosen = select(manifest, only=only, start=start, until=until)
+    if dry_run:
+        return _plan(manifest, chosen, force)
+    with artefacts.OutputLock(manifest.output_dir), _sigterm_as_interrupt():
+        runs: list[StageRun] = []
+        for stage in chosen:
+            st = next(s for s in status(manifest) if s.stage == stage)
+            forced = force is True or (isinstance(force, set) and stage in force)
+            if st.state == UP_TO_DATE and not forced:
+                r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
+                reporter.stage_done(r)
+                runs.append(r)
+                continue
+            reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
+            reporter.stage_start(stage, reason)
+            runs.append(_run_stage(manifest, stage, reason, strict, options or {}, reporter))
+        return runs
+
+
+def _plan(manifest: Manifest, chosen: list[str], force: bool | set[str]) -> list[StageRun]:
+    plan = []
+    for st in status(manifest):
+        if st.stage not in chosen:
+            continue
+        forced = force is True or (isinstance(force, set) and st.stage in force)
+        if st.state == UP_TO_DATE and not forced:
+            plan.append(StageRun(st.stage, "skipped", "up to date", artefact=str(st.artefact)))
+        else:
+            plan.append(StageRun(st.stage, "would-run", "forced" if forced else st.reason,
+                                 artefact=str(st.artefact)))
+    return plan
+
+
+def _run_stage(manifest: Manifest, stage: str, reason: str, strict: bool,
+               options: dict[str, Any], reporter: Reporter) -> StageRun:
+    mod = stages.module(stage)
+    cfg = manifest.stages[stage]
+    out_path = manifest.artefact_path(manifest.writes(stage))
+    inputs = {
+        manifest.producer(a): artefacts.read(manifest.artefact_path(a), manifest.producer(a))
+        for a in cfg.reads
+    }
+    ctx = StageContext(
+        stage=stage, bench=manifest.bench, controller=manifest.controller, seed=manifest.seed,
+        inputs=inputs, progress=reporter.progress,
+        options={"manifest_dir": manifest.path.parent, "output_dir": manifest.output_dir,
+                 "artefact_path": out_path, **options},
+    )
+    started = time.perf_counter()
+    wall = datetime.now(UTC).isoformat(timespec="seconds")
+    try:
+        output = mod.run(cfg, ctx)
+        provenance = {"params": stage_params(manifest, stage), "seed": manifest.seed,
+                      "inputs": _input_digests(manifest, stage)}
+        artefacts.write(out_path, stage, output, provenance)
+        art = artefacts.read(out_path, stage)
+        _write_figures(manifest, stage, mod, art)
+        if hasattr(mod, "summary_markdown"):
+            artefacts.write_text(out_path.with_suffix(".md"), mod.summary_markdown(art))
+    except KeyboardInterrupt:
+        _record(manifest, stage, wall, time.perf_counter() - started, "interrupted")
+        raise Interrupted(f"{stage}: interrupted; earlier artefacts are intact") from None
+    except HydroError:
+        _record(manifest, stage, wall, time.perf_counter() - started, "failed")
+        raise
+    seconds = time.perf_counter() - started
+    _record(manifest, stage, wall, seconds, "ran")
+    result = StageRun(stage, "ran", reason, seconds, output.results, str(out_path))
+    reporter.stage_done(result)
+    failed = output.results.get("checks_failed") or []
+    if strict and failed:
+        raise StageError(f"{stage}: design check(s) failed under --strict: {', '.join(failed)}")
+    return result
+
+
+def figure_dir(manifest: Manifest, stage: str) -> Path:
+    return manifest.output_dir / "figures" / stage
+
+
+def _write_figures(manifest: Manifest, stage: str, mod: Any, art: artefacts.Artefact) -> None:
+    figs = mod.figures(art) if hasattr(mod, "figures") else {}
+    for name, fig in figs.items():
+        artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png")
+
+
+def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcome: str) -> None:
+    """Wall-clock run records live beside the artefacts, never inside them."""
+    path = manifest.output_dir / RUN_RECORD
+    try:
+        record = artefacts.read_json(path) or {"runs": []}
+    except ArtefactError:
+        record = {"runs": []}
+    record["runs"] = (record.get("runs", []) + [{
+        "stage": stage, "started": started, "seconds": round(seconds, 3), "outcome": outcome,
+        "hydrocli_version": __version__, "manifest": str(manifest.path),
+    }])[-500:]
+    artefacts.write_json(path, record)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (cron timeouts, CI cancels) unwinds like Ctrl-C, so cleanup code runs."""
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    try:
+        previous: Callable | int | None = signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not in the main thread
+        previous = None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
