@@ -122,9 +122,10 @@ class PID:
         self._u, self._e1, self._d1 = (float(s) for s in state)
 
     def tf_discrete(self) -> control.TransferFunction:
-        """Linear (unsaturated) controller C(z) = Kp + Ki/(1 - z^-1) + Kd (1-a)(1 - z^-1)/(1 - a z^-1).
+        """Linear (unsaturated) controller as a discrete transfer function.
 
-        The incremental form is the difference of this positional PID.
+        C(z) = Kp + Ki / (1 - z^-1) + Kd (1 - a)(1 - z^-1) / (1 - a z^-1); the incremental
+        form is the difference of this positional PID.
         """
         a, ts = self.alpha, self.sample_time
         z = control.tf([1.0, 0.0], [1.0], ts)
