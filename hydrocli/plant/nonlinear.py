@@ -1,4 +1,4 @@
-"""Nonlinear force-servo simulator: valve-controlled symmetric cylinder fed by a relief-valve supply.
+"""Nonlinear force-servo simulator: valve-controlled symmetric cylinder, relief-valve supply.
 
 Model (SI, gauge pressures, tank at 0 Pa)
 -----------------------------------------
@@ -84,15 +84,17 @@ def pack(params: PlantParams, p_relief: np.ndarray | float | None = None, n: int
 
 
 def settled_supply_pressure(params: PlantParams, p_relief: np.ndarray | float | None = None):
-    """Supply pressure with the valve closed: pump flow balanced by pump loss and relief flow.
+    """Supply pressure with the valve closed: pump flow balanced by losses and relief flow.
 
     This is the highest pressure the supply can hold at (near) zero valve flow, so
     ``A_p * settled_supply_pressure`` is the largest reachable static force.
     """
     p = params
     pr = np.asarray(p.p_relief if p_relief is None else p_relief, dtype=float)
-    closed = p.Q_pump / p.C_pump if p.C_pump > 0 else np.inf
-    over = (p.Q_pump + p.K_rv * pr) / (p.C_pump + p.K_rv)
+    # the closed critically-centred valve still draws its null leakage, C_l p_s in total
+    loss = p.C_pump + p.C_l
+    closed = p.Q_pump / loss if loss > 0 else np.inf
+    over = (p.Q_pump + p.K_rv * pr) / (loss + p.K_rv)
     return np.where(closed <= pr, closed, over)
 
 
@@ -195,7 +197,7 @@ def opening_command(u, par):
 
 @numba.njit(cache=True)
 def advance(s, u, par, dt, n_steps):
-    """Integrate one scenario's state ``s`` in place for ``n_steps`` of ``dt`` at command ``u`` [V]."""
+    """Integrate one state ``s`` in place: ``n_steps`` of ``dt`` at command ``u`` [V]."""
     k1 = np.empty(_NSTATE)
     k2 = np.empty(_NSTATE)
     k3 = np.empty(_NSTATE)
@@ -274,7 +276,7 @@ def _open_loop(state0, par, u, noise, dt, n_sub):
 
 # --------------------------------------------------------------------------- public API
 def substeps(sample_time: float, dt: float | None = None) -> tuple[float, int]:
-    """Integrator step and substeps per sample: the largest step <= ``dt`` that divides the sample."""
+    """Integrator step and substeps per sample: the largest step <= ``dt`` dividing the sample."""
     dt_max = DT_MAX if dt is None else float(dt)
     if dt_max <= 0 or sample_time <= 0:
         raise ValueError("dt and sample_time must be positive")
