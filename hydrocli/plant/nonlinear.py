@@ -234,17 +234,14 @@ def _closed_loop(state0, par, ref, noise, gains, dt, n_sub):
         k4 = np.empty(_NSTATE)
         tmp = np.empty(_NSTATE)
         kp, ki, kd, ulim, alpha = gains[0], gains[1], gains[2], gains[3], gains[4]
+        # history zeroed (u, e, d at k-1 = 0): the loop was at rest with zero error, as
+        # hydrocli.control.pid.PID.reset does -- a step at k = 0 gets its proportional kick
         u = 0.0
         e1 = 0.0
         d1 = 0.0
-        started = False
         for k in range(N):
             fm = p[_AP] * (s[1] - s[2]) + noise[i, k]
             e = p[_KFF] * (ref[i, k] - fm)  # sensor-volt error
-            if not started:
-                e1 = e  # no derivative kick from the (unknown) error before the first sample
-                d1 = 0.0
-                started = True
             # Eq. 19 with an optional first-order filter on the difference term
             d = alpha * d1 + (1.0 - alpha) * (e - e1)
             u = u + kp * (e - e1) + ki * e + kd * (d - d1)

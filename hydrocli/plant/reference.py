@@ -12,31 +12,10 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from hydrocli.control.pid import PID
 from hydrocli.manifest import Controller
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.params import PlantParams
-
-
-class PID:
-    """Eq. 19 incremental PID exactly as the compiled loop runs it (for the reference loops)."""
-
-    def __init__(self, controller: Controller):
-        c = controller
-        tf, ts = float(c.derivative_filter), float(c.sample_time)
-        self.kp, self.ki, self.kd, self.ulim = c.kp, c.ki, c.kd, c.output_limit
-        self.alpha = tf / (tf + ts) if tf > 0 else 0.0
-        self.u = 0.0
-        self.e1: float | None = None
-        self.d1 = 0.0
-
-    def __call__(self, e: float) -> float:
-        if self.e1 is None:
-            self.e1, self.d1 = e, 0.0
-        d = self.alpha * self.d1 + (1.0 - self.alpha) * (e - self.e1)
-        u = self.u + self.kp * (e - self.e1) + self.ki * e + self.kd * (d - self.d1)
-        self.u = min(max(u, -self.ulim), self.ulim)
-        self.e1, self.d1 = e, d
-        return self.u
 
 
 def plant_rhs(par: np.ndarray):
@@ -68,12 +47,12 @@ def closed_loop(
     atol = np.array([1e-9, 1e-3, 1e-3, 1e-12, 1e-10, 1e-3]) if atol is None else atol
     f = plant_rhs(par)
     ts = float(controller.sample_time)
-    pid = PID(controller)
+    pid = PID.from_settings(controller)
     force_ref = np.asarray(force_ref, dtype=float)
     out = np.empty(force_ref.size)
     for k, r in enumerate(force_ref):
         out[k] = params.A_p * (s[1] - s[2])
-        u = pid(params.K_fF * (r - out[k]))
+        u = pid.update(params.K_fF * r, params.K_fF * out[k])
         cmd = float(nl.opening_command(u, par))
         sol = solve_ivp(f, (0.0, ts), s, method=method, rtol=rtol, atol=atol, args=(cmd,))
         s = sol.y[:, -1].copy()
