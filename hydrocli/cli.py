@@ -138,22 +138,15 @@ def _execute(m: manifest.Manifest, *, quiet: bool, as_json: bool, **kw: Any) -> 
     return runs
 
 
-def _force_option(force: str | None) -> bool | set[str]:
-    if force is None:
-        return False
-    if force == "all":
-        return True
-    return {s.strip().replace("-", "_") for s in force.split(",") if s.strip()}
-
-
 @app.command("run-all")
 @handle_errors
 def run_all(
     manifest_path: ManifestArg = None,
     force: Annotated[
-        str | None,
-        typer.Option("--force", is_flag=False, flag_value="all", metavar="[STAGE,...]",
-                     help="Rerun all stages, or only the named ones (--force=tune)."),
+        bool, typer.Option("--force", help="Rerun all stages; '--force STAGE' reruns one.")
+    ] = False,
+    force_stage: Annotated[
+        list[str] | None, typer.Option("--force-stage", hidden=True, help="Rerun this stage.")
     ] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Say what would run.")] = False,
     start: Annotated[str | None, typer.Option("--from", help="First stage to run.")] = None,
@@ -165,7 +158,8 @@ def run_all(
 ) -> None:
     """Run every stage of the manifest in order, skipping those already up to date."""
     m = _load(manifest_path, output)
-    _execute(m, quiet=quiet, as_json=as_json, force=_force_option(force), dry_run=dry_run,
+    forced: bool | set[str] = force or {f.replace("-", "_") for f in force_stage or []}
+    _execute(m, quiet=quiet, as_json=as_json, force=forced, dry_run=dry_run,
              start=start and start.replace("-", "_"), until=until and until.replace("-", "_"),
              strict=strict)
     if not (quiet or as_json or dry_run):
@@ -267,5 +261,29 @@ for _name in stages.NAMES:
     app.command(stages.cli_name(_name))(_stage_command(_name))
 
 
+def _rewrite_force(argv: list[str]) -> list[str]:
+    """``run-all --force STAGE`` / ``--force=STAGE`` -> ``--force-stage STAGE``.
+
+    ``--force`` alone (or followed by a manifest path or another option) forces every stage.
+    """
+    names = {stages.cli_name(n) for n in stages.NAMES} | set(stages.NAMES)
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a.startswith("--force="):
+            out += [f"--force-stage={s}" for s in a.split("=", 1)[1].split(",") if s]
+        elif a == "--force" and i + 1 < len(argv) and argv[i + 1] in names:
+            out += ["--force-stage", argv[i + 1]]
+            i += 1
+        else:
+            out.append(a)
+        i += 1
+    return out
+
+
 def main() -> None:
-    app()
+    args = sys.argv[1:]
+    if args and args[0] == "run-all":
+        args = _rewrite_force(args)
+    app(args, prog_name="hydrocli")

@@ -255,7 +255,6 @@ Message = Hello | Ident | Configure | Start | Stop | Valve | Sample | Fault | Ac
 _IDENT = struct.Struct("<Bf")
 _CONF = struct.Struct("<fBfffH")
 _VALVE = struct.Struct("<If")
-_SAMPLE = struct.Struct("<IIif")
 _FAULT = struct.Struct("<Bf")
 _ACK = struct.Struct("<HB")
 _NACK = struct.Struct("<HBB")

@@ -155,7 +155,9 @@ def anova(
     dof = np.empty(len(factors), dtype=np.int64)
     for j in range(len(factors)):
         lv = np.unique(levels[:, j])
-        SS[j] = sum((levels[:, j] == v).sum() * (y[levels[:, j] == v].mean() - grand) ** 2 for v in lv)
+        means = np.array([y[levels[:, j] == v].mean() for v in lv])
+        counts = np.array([(levels[:, j] == v).sum() for v in lv])
+        SS[j] = float((counts * (means - grand) ** 2).sum())
         dof[j] = lv.size - 1
     SS_e0 = max(SS_total - float(SS.sum()), 0.0)  # unassigned columns (and rounding)
     dof_e0 = int(dof_total - dof.sum())

@@ -124,7 +124,8 @@ def get(name: str) -> Array:
     if parsed is not None:
         runs, terms = parsed
         for arr in catalogue().values():
-            if arr.runs == runs and (terms is None or terms == frozenset(Counter(arr.levels).items())):
+            mix = frozenset(Counter(arr.levels).items())
+            if arr.runs == runs and (terms is None or terms == mix):
                 matches.append(arr)
     if len(matches) == 1:
         return matches[0]

@@ -138,3 +138,98 @@ def simulate_zoh(
         y[k] = c @ x + dd * u[k]
         x = A @ x + b * u[k]
     return y
+
+
+# --------------------------------------------------------------------------- numerical
+def operating_point(
+    params: PlantParams, p_s: float | None = None, p_L: float = 0.0
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """Equilibrium of the nonlinear plant holding the load pressure ``p_L``.
+
+    The relief is set (:func:`~hydrocli.plant.nonlinear.cracking_for_supply`) so that the
+    valve-closed supply pressure is ``p_s``; the opening that balances the leakage, the
+    chamber pressures, piston position and supply pressure are solved with
+    ``scipy.optimize.fsolve``.
+
+    Returns
+    -------
+    state : ndarray
+        ``[x_v, p1, p2, x, v, p_s]`` at equilibrium.
+    cmd : float
+        Opening command holding it (equal to ``x_v``).
+    par : ndarray
+        The packed parameter row used (with the chosen relief setting).
+    """
+    from scipy.optimize import fsolve
+
+    from hydrocli.plant import nonlinear as nl
+
+    p = params
+    p_s = p.p_relief if p_s is None else float(p_s)
+    par = nl.pack(p, float(nl.cracking_for_supply(p, p_s)), 1)[0]
+    # unknowns scaled to O(1): opening, pressures [MPa], position [mm]
+    scale = np.array([1e-3, 1e6, 1e6, 1e-3, 1e6])
+    out = np.empty(6)
+
+    def residual(z: np.ndarray) -> np.ndarray:
+        xv, p1, p2, x, ps = z * scale
+        nl.rhs(np.array([xv, p1, p2, x, 0.0, ps]), xv, par, out)
+        return np.array([out[1] * 1e-9, out[2] * 1e-9, out[4] * 1e-3, out[5] * 1e-9,
+                         (p1 - p2 - p_L) * 1e-6])
+
+    leak = (p.C_l + p.C_tp) * p_L / (p.K_v * np.sqrt(max(p_s - abs(p_L), 1.0) / 2.0))
+    z0 = np.array([leak, (p_s + p_L) / 2, (p_s - p_L) / 2, p.A_p * p_L / p.K, p_s]) / scale
+    z, _, ok, msg = fsolve(residual, z0, full_output=True, xtol=1e-13)
+    if ok != 1:
+        raise ValueError(f"no equilibrium at p_s={p_s} Pa, p_L={p_L} Pa: {msg}")
+    xv, p1, p2, x, ps = z * scale
+    return np.array([xv, p1, p2, x, 0.0, ps]), float(xv), par
+
+
+def linearise(
+    params: PlantParams, p_s: float | None = None, p_L: float = 0.0
+) -> control.StateSpace:
+    """Numerical (central-difference) linearisation of the nonlinear simulator.
+
+    Parameters
+    ----------
+    params : PlantParams
+    p_s : float, optional
+        Valve-closed supply pressure at the operating point [Pa] (default ``params.p_relief``).
+    p_L : float
+        Load pressure held at the operating point [Pa].
+
+    Returns
+    -------
+    control.StateSpace
+        From the amplifier input [V] to the sensor output [V], unsaturated, states
+        ``[x_v, p1, p2, x, v, p_s]`` (``x_v`` dropped when ``tau_v = 0``).  With
+        ``tau_v = 0`` it is comparable to :meth:`LinearModel.tf` of :func:`from_physical`
+        plus the slow common-mode and supply-node poles the Eq. 12 structure leaves out.
+    """
+    from hydrocli.plant import nonlinear as nl
+
+    s0, cmd, par = operating_point(params, p_s, p_L)
+    h = np.array([1e-7, 10.0, 10.0, 1e-9, 1e-8, 10.0])
+    if cmd != 0.0:
+        h[0] = min(h[0], abs(cmd) / 10.0)  # stay on one side of the valve's null
+
+    def f(s: np.ndarray, c: float) -> np.ndarray:
+        out = np.empty(6)
+        nl.rhs(s, c, par, out)
+        return out
+
+    n = 6
+    A = np.empty((n, n))
+    for j in range(n):
+        e = np.zeros(n)
+        e[j] = h[j]
+        A[:, j] = (f(s0 + e, cmd) - f(s0 - e, cmd)) / (2 * h[j])
+    B = ((f(s0, cmd + h[0]) - f(s0, cmd - h[0])) / (2 * h[0]))[:, None]
+    C = np.array([[0.0, params.A_p, -params.A_p, 0.0, 0.0, 0.0]])
+    if params.tau_v <= 0:
+        # x_v follows the command: the derivative w.r.t. the command is the x_v column
+        B = ((f(s0, cmd + h[0]) - f(s0, cmd - h[0])) / (2 * h[0]))[1:, None]
+        A, C = A[1:, 1:], C[:, 1:]
+    gain_in = params.K_a / params.i_n  # volts -> opening, below the current limit
+    return control.ss(A, B * gain_in, C * params.K_fF, 0.0)

@@ -98,6 +98,20 @@ def settled_supply_pressure(params: PlantParams, p_relief: np.ndarray | float | 
     return np.where(closed <= pr, closed, over)
 
 
+def cracking_for_supply(params: PlantParams, p_s: np.ndarray | float) -> np.ndarray:
+    """Relief cracking setting whose settled (valve-closed) supply pressure is ``p_s``.
+
+    Inverse of :func:`settled_supply_pressure`: the paper's "relief valve operating
+    pressure" is what the gauge shows with the pump flow passing the relief, i.e. the
+    cracking setting plus the override at that flow.  Settings the pump cannot reach are
+    returned unchanged (the relief then stays shut and ``p_s`` is pump-limited).
+    """
+    p = params
+    ps = np.asarray(p_s, dtype=float)
+    over_flow = p.Q_pump - (p.C_pump + p.C_l) * ps
+    return np.where(over_flow > 0, ps - over_flow / p.K_rv if p.K_rv > 0 else ps, ps)
+
+
 def max_force(params: PlantParams, p_relief: np.ndarray | float | None = None):
     """Largest static force the supply can give, ``A_p p_s`` at the settled supply pressure [N]."""
     return params.A_p * settled_supply_pressure(params, p_relief)

@@ -1,0 +1,142 @@
+"""One interface for every bench target, and the simulator target.
+
+A *target* is whatever closes the loop on the far side of the controller: the nonlinear plant
+(:class:`SimulatorTarget`) or a real DAQ board over a serial link
+(:class:`hydrocli.daq.serial_target.SerialTarget`).  Both are *device-timed*: the target
+produces one :class:`Reading` per sample period, and the valve command written after reading
+sample ``k`` is what the device holds over the interval ``(k, k+1]``.  ``Reading.cmd_seq``
+tells which command the device actually applied, so the host counts overruns exactly (a command
+that arrived after the next tick).
+
+Life cycle: ``open()`` -> ``configure(cfg)`` -> ``start()`` -> (``read()`` / ``write_valve()``)*
+-> ``stop()`` -> ``close()``; ``start()`` after ``stop()`` begins a new run from rest.
+``safe()`` forces the valve to the safe value (0 V) and stops the stream; it never raises.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from hydrocli.daq.protocol import Configure
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sample as the host sees it (SI units)."""
+
+    seq: int  # device sample counter, 0 at start
+    t: float  # device time since start [s]
+    force: float  # [N]
+    p1: float  # [Pa]
+    p2: float  # [Pa]
+    p_s: float  # [Pa]
+    cmd_seq: int = -1  # seq of the sample whose valve command was applied before this sample
+    valve: float = 0.0  # valve command the device applied [V]
+
+
+class Target(Protocol):
+    """What the closed loop needs from a bench target."""
+
+    name: str
+    identity: str
+    link_errors: dict[str, int]
+
+    def open(self) -> None: ...
+    def configure(self, cfg: Configure) -> None: ...
+    def start(self) -> None: ...
+    def read(self, timeout: float) -> Reading: ...
+    def write_valve(self, volts: float, ref_seq: int) -> None: ...
+    def stop(self) -> None: ...
+    def safe(self) -> None: ...
+    def close(self) -> None: ...
+
+
+class Plant(Protocol):
+    """The plant interface of :class:`hydrocli.plant.nonlinear.NonlinearPlant`."""
+
+    def reset(self) -> None: ...
+    def advance(self, u_volts: float, duration: float) -> dict[str, float]: ...
+
+
+def sensor_noise(rng: np.random.Generator, force_std: float, pressure_std: float) -> np.ndarray:
+    """Noise on (force, p1, p2, p_s) for one sample."""
+    return rng.standard_normal(4) * np.array([force_std, pressure_std, pressure_std, pressure_std])
+
+
+class SimulatorTarget:
+    """The nonlinear plant stepped at the loop rate, with sensor noise.
+
+    Parameters
+    ----------
+    plant : Plant
+        A :class:`~hydrocli.plant.nonlinear.NonlinearPlant` (or anything with its interface).
+    rng : numpy.random.Generator
+        Source of the sensor noise (seeded: same seed, same run).
+    force_noise, pressure_noise : float
+        Standard deviation of the force [N] and pressure [Pa] noise.
+    realtime : bool
+        Pace samples to wall-clock time (like a device); default as fast as possible.
+    """
+
+    name = "simulator"
+
+    def __init__(self, plant: Plant, rng: np.random.Generator, force_noise: float = 0.0,
+                 pressure_noise: float = 0.0, realtime: bool = False,
+                 clock: Any = time.perf_counter):
+        self.plant, self.rng = plant, rng
+        self.force_noise, self.pressure_noise = float(force_noise), float(pressure_noise)
+        self.realtime, self.clock = realtime, clock
+        self.identity = "hydrocli simulator (nonlinear plant)"
+        self.link_errors: dict[str, int] = {}
+        self.cfg: Configure | None = None
+        self._running = False
+
+    def open(self) -> None:
+        pass
+
+    def configure(self, cfg: Configure) -> None:
+        self.cfg = cfg
+
+    def start(self) -> None:
+        if self.cfg is None:
+            raise RuntimeError("configure() before start()")
+        self.plant.reset()
+        self._k, self._u, self._cmd = 0, 0.0, -1
+        self._state = self.plant.advance(0.0, 0.0)
+        self._t0 = self.clock()
+        self._running = True
+
+    def read(self, timeout: float) -> Reading:
+        period = 1.0 / self.cfg.rate
+        if self._k > 0:
+            self._state = self.plant.advance(self._u, period)
+        if self.realtime:
+            delay = self._t0 + self._k * period - self.clock()
+            if delay > 0:
+                time.sleep(delay)
+        s = self._state
+        n = sensor_noise(self.rng, self.force_noise, self.pressure_noise)
+        r = Reading(self._k, self._k * period, s["force"] + n[0], s["p1"] + n[1],
+                    s["p2"] + n[2], s["p_s"] + n[3], self._cmd, self._u)
+        self._k += 1
+        self._cmd = -1  # until the host answers this sample
+        return r
+
+    def write_valve(self, volts: float, ref_seq: int) -> None:
+        lim = self.cfg.valve_limit if self.cfg else math.inf
+        self._u = min(max(float(volts), -lim), lim)
+        self._cmd = ref_seq
+
+    def stop(self) -> None:
+        self._u, self._running = 0.0, False
+
+    def safe(self) -> None:
+        self.stop()
+
+    def close(self) -> None:
+        self._running = False

@@ -1,0 +1,126 @@
+"""Responses of the orthogonal-test runs: each row's linear model in the closed loop.
+
+Every run is the manifest's discrete PID (paper Eq. 19) closing the loop around one
+:class:`~hydrocli.plant.linear.LinearModel`, simulated by exact zero-order hold at the
+controller's sample time, from rest, for a reference step.  The runs are independent and each is
+a compiled (numba) loop of a few milliseconds, so they are simply run one after another.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, step_response
+from hydrocli.plant.linear import LinearModel, zoh
+
+#: Responses recorded for every run, with units (overshoot relative to the step size).
+RESPONSES = {
+    "overshoot": "%",
+    "rise_time": "s",
+    "settling_time": "s",
+    "peak": "V",
+    "iae": "V*s",
+}
+#: Run flags (bit mask).
+UNSTABLE = 1  # the linear closed loop has a pole on/outside the unit circle, or y diverged
+NOT_SETTLED = 2  # never stays inside the 2 % band (settling time NaN)
+SATURATED = 4  # the controller output hit its limit (the run is then not purely linear)
+FLAGS = {"unstable": UNSTABLE, "not_settled": NOT_SETTLED, "saturated": SATURATED}
+
+
+@dataclass(frozen=True)
+class Runs:
+    """Simulated runs.
+
+    Attributes
+    ----------
+    t : (n,) sample times [s]
+    y, u : (runs, n) sensor output [V] and controller output [V]
+    values : dict of response name -> (runs,) array (NaN where undefined)
+    flags : (runs,) int bit mask of :data:`FLAGS`
+    pole_radius : (runs,) largest closed-loop pole magnitude of the linear loop
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    values: dict[str, np.ndarray]
+    flags: np.ndarray
+    pole_radius: np.ndarray
+
+
+def pole_radius(model: LinearModel, pid: PID) -> float:
+    """Largest |z| of the unsaturated closed loop C(z) G_zoh(z) / (1 + C(z) G_zoh(z))."""
+    plant = control.ss2tf(zoh(model.tf(), pid.sample_time))
+    loop = control.feedback(pid.tf_discrete() * plant, 1)
+    return float(np.max(np.abs(loop.poles())))
+
+
+def simulate(
+    models: Sequence[LinearModel],
+    controller: object,
+    amplitude: float,
+    duration: float,
+    advance: Callable[[int], None] | None = None,
+) -> Runs:
+    """Closed-loop step response and metrics of every model.
+
+    Parameters
+    ----------
+    models : sequence of LinearModel
+    controller : hydrocli.manifest.Controller
+        The manifest's PID settings.
+    amplitude : float
+        Reference step [V of the sensor signal].
+    duration : float
+        Record length [s].
+    advance : callable, optional
+        Called with 1 after each run (progress bar).
+
+    Returns
+    -------
+    Runs
+        Unstable runs have every response NaN; runs that never settle have a NaN settling
+        time but keep the other responses (they are defined relative to the reference).
+    """
+    pid = PID.from_settings(controller)
+    ys, us, flags, radius = [], [], [], []
+    values = {k: np.full(len(models), np.nan) for k in RESPONSES}
+    t = np.zeros(0)
+    for i, model in enumerate(models):
+        out = step_response(model, pid, amplitude=amplitude, duration=duration)
+        t, y, u = out["t"], out["y"], out["u"]
+        rho = pole_radius(model, pid)
+        flag = 0
+        if rho >= 1.0 or not np.isfinite(y).all() or np.abs(y).max() > 1e3 * abs(amplitude):
+            flag |= UNSTABLE
+        if np.abs(u).max() >= pid.output_limit * (1 - 1e-9):
+            flag |= SATURATED
+        if not flag & UNSTABLE:
+            m = step_metrics(t, y, r=amplitude, y0=0.0, u=u)
+            row = {"overshoot": m.overshoot, "rise_time": m.rise_time,
+                   "settling_time": m.settling_time_2, "peak": m.peak, "iae": m.iae}
+            for k, v in row.items():
+                values[k][i] = v
+            if not m.settled:
+                flag |= NOT_SETTLED
+        else:
+            flag |= NOT_SETTLED
+        ys.append(np.where(np.isfinite(y), y, np.nan))
+        us.append(u)
+        flags.append(flag)
+        radius.append(rho)
+        if advance is not None:
+            advance(1)
+    return Runs(t, np.array(ys), np.array(us), values, np.array(flags, dtype=np.int64),
+                np.array(radius))
+
+
+def flag_names(flag: int) -> list[str]:
+    """``5`` -> ``["unstable", "saturated"]``."""
+    return [name for name, bit in FLAGS.items() if flag & bit]

@@ -1,0 +1,530 @@
+"""Orthogonal test: which model parameters move the closed-loop response most (paper Tables 2-4).
+
+Each factor is a parameter of the linear model (:data:`hydrocli.plant.linear.PARAMETERS`) with
+a list of levels.  Levels are given either as absolute values with units
+(``levels: ["214 rad/s", "244 rad/s", ...]``) or as multipliers of the bench's nominal value
+(``scale: [0.7, 1.0, 1.3, 1.6]``; the nominal model is the bench's physics linearised at the
+relief pressure).  Every row of the orthogonal array is one model; its closed-loop step response
+with the manifest's PID gives overshoot, rise time, settling time (2 %), peak and IAE.  The range
+analysis (K, k, R) and ANOVA per response rank the factors; the top ``select`` of the
+``rank_by`` response go to ``results["selected"]`` for the identification stage.
+
+With ``--from-table runs.csv`` the same analysis runs on a table of levels (or values) and
+measured responses instead of simulations (:func:`analyse_table`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, ValidationInfo, field_validator, model_validator
+
+from hydrocli.doe import analysis, arrays, responses
+from hydrocli.errors import InputError
+from hydrocli.manifest import StageConfig, Strict
+from hydrocli.plant.linear import PARAMETERS, LinearModel, from_physical
+from hydrocli.plant.params import from_bench
+from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.units import Duration, Voltage, to_si
+
+REQUIRES: tuple[str, ...] = ()
+
+#: SI unit of each linear-model parameter (x_v is normalised, so K_sv is 1/A, K_q m^3/s).
+UNITS = {
+    "K_a": "A/V", "K_sv": "1/A", "K_q": "m^3/s", "K_ce": "m^3/s/Pa", "A_p": "m^2",
+    "K_fF": "V/N", "omega_m": "rad/s", "omega_r": "rad/s", "omega_h": "rad/s",
+    "xi_h": "", "xi_m": "",
+}
+
+#: The paper's Table 2 (in its own, unstated units), misprint corrected (E level 4 "30" = 304),
+#: with its letters and names.  Reference only: the defaults below keep its relative spreads.
+PAPER_TABLE2 = {
+    "K_sv": ("A", [8, 11.11, 14, 17]),
+    "K_q": ("B", [7, 10, 13, 16]),
+    "K_ce": ("C", [6.4, 9.4, 12.4, 15.4]),
+    "omega_r": ("D", [0.168, 0.268, 0.368, 0.468]),
+    "omega_h": ("E", [214, 244, 274, 304]),
+}
+#: The paper's printed Table 4 range R (overshoot) -- reference, shown beside ours.
+PAPER_TABLE4_R = {"K_sv": 0.11825, "K_q": 0.146, "K_ce": 0.1265, "omega_r": 0.186,
+                  "omega_h": 0.018}
+
+
+def _paper_default_factors() -> dict[str, Any]:
+    """The paper's five factors: its level spreads relative to level 2, as scales of our
+    nominal model; omega_h absolute (our nominal 244 rad/s is the paper's level 2)."""
+    out: dict[str, Any] = {}
+    for name, (_, lv) in PAPER_TABLE2.items():
+        if name == "omega_h":
+            out[name] = Factor(levels=[float(v) for v in lv])
+        else:
+            out[name] = Factor(scale=[round(v / lv[1], 4) for v in lv])
+    return out
+
+
+class Factor(Strict):
+    """Levels of one factor: absolute values (``levels``) or multipliers (``scale``)."""
+
+    levels: list[float | str] | None = Field(
+        None, description="absolute level values, with units (e.g. '214 rad/s'); bare = SI"
+    )
+    scale: list[float] | None = Field(
+        None, description="levels as multiples of the nominal model's value"
+    )
+
+    @model_validator(mode="after")
+    def _one_kind(self) -> Factor:
+        given = [k for k in ("levels", "scale") if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of 'levels' (absolute) or 'scale' (x nominal)")
+        values = getattr(self, given[0])
+        if len(values) < 2:
+            raise ValueError(f"'{given[0]}' needs at least 2 levels, got {len(values)}")
+        if self.scale is not None:
+            _check_positive("scale", self.scale)
+        return self
+
+    @property
+    def count(self) -> int:
+        return len(self.levels if self.levels is not None else self.scale or [])
+
+
+def _check_positive(what: str, values: Sequence[float]) -> None:
+    for i, v in enumerate(values, 1):
+        if not (math.isfinite(v) and v > 0):
+            raise ValueError(f"{what} level {i} must be a positive number, got {v!r}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"{what} levels must be distinct, got {list(values)}")
+
+
+class Params(StageConfig):
+    """Manifest keys of the ``orthogonal`` stage."""
+
+    factors: dict[str, Factor] = Field(
+        default_factory=_paper_default_factors,
+        description="linear-model parameter -> its levels (column order = factor order)",
+    )
+    array: str = Field(
+        "auto", validate_default=True,
+        description="orthogonal array, e.g. 'L16(4^5)', or 'auto' for the smallest that fits",
+    )
+    response: Literal["closed_loop_step"] = Field(
+        "closed_loop_step", description="what each run simulates (the manifest's PID loop)"
+    )
+    amplitude: Voltage = Field(1.0, description="reference step, sensor volts (1 V = 1 kN)")
+    duration: Duration = Field(2.0, description="simulated time per run")
+    rank_by: Literal["overshoot", "rise_time", "settling_time", "peak", "iae"] = Field(
+        "overshoot", description="response whose range R ranks the factors (paper: overshoot)"
+    )
+    goal: Literal["min", "max"] = Field("min", description="best level: lowest or highest mean")
+    select: int = Field(2, ge=1, description="how many top-ranked factors to identify")
+    pool: Literal["auto"] | int | list[str] = Field(
+        "auto", description="ANOVA pooling: 'auto', a number of weakest factors, or names"
+    )
+
+    @field_validator("factors", mode="before")
+    @classmethod
+    def _lists_are_levels(cls, v: Any) -> Any:
+        if isinstance(v, dict):
+            return {k: ({"levels": x} if isinstance(x, list) else x) for k, x in v.items()}
+        return v
+
+    @field_validator("factors")
+    @classmethod
+    def _known_and_si(cls, v: dict[str, Factor]) -> dict[str, Factor]:
+        if not v:
+            raise ValueError("give at least one factor")
+        out = {}
+        for name, f in v.items():
+            if name not in PARAMETERS:
+                raise ValueError(
+                    f"factor {name!r} is not a linear-model parameter (known: {', '.join(PARAMETERS)})"
+                )
+            if f.levels is None:
+                out[name] = f
+                continue
+            unit = UNITS[name] or "dimensionless"
+            try:
+                si = [to_si(x, unit) for x in f.levels]
+                _check_positive("", si)
+            except ValueError as exc:
+                raise ValueError(f"factor {name!r}: {str(exc).strip()}") from None
+            out[name] = Factor(levels=si)
+        return out
+
+    @field_validator("array")
+    @classmethod
+    def _array_fits(cls, v: str, info: ValidationInfo) -> str:
+        factors = info.data.get("factors")
+        if not factors:
+            return v
+        counts = [f.count for f in factors.values()]
+        if v.strip().lower() == "auto":
+            arrays.smallest_fitting(counts)
+            return "auto"
+        arr = arrays.get(v)
+        if arrays.assign(arr, counts) is None:
+            have = ", ".join(str(n) for n in arr.levels)
+            need = ", ".join(f"{k}: {f.count}" for k, f in factors.items())
+            raise ValueError(
+                f"{arr.name} has no room for these factors (levels {need}; its columns have "
+                f"{have} levels); change the level counts or use 'auto'"
+            )
+        return arr.name
+
+    @field_validator("select")
+    @classmethod
+    def _select_fits(cls, v: int, info: ValidationInfo) -> int:
+        factors = info.data.get("factors")
+        if factors and v > len(factors):
+            raise ValueError(f"select={v} exceeds the {len(factors)} factors")
+        return v
+
+    @field_validator("pool")
+    @classmethod
+    def _pool_known(cls, v: Any, info: ValidationInfo) -> Any:
+        factors = info.data.get("factors")
+        if factors and isinstance(v, list):
+            bad = [f for f in v if f not in factors]
+            if bad:
+                raise ValueError(f"cannot pool {bad}: not factors ({', '.join(factors)})")
+            if len(set(v)) >= len(factors):
+                raise ValueError("cannot pool every factor")
+        if factors and isinstance(v, int) and not 0 <= v < len(factors):
+            raise ValueError(f"pool must be between 0 and {len(factors) - 1}, got {v}")
+        return v
+
+
+# --------------------------------------------------------------------------- design
+def design(params: Params) -> tuple[arrays.Array, list[int], np.ndarray]:
+    """The array, the column of each factor, and the (runs, factors) zero-based levels."""
+    counts = [f.count for f in params.factors.values()]
+    arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
+    columns = arrays.assign(arr, counts)
+    assert columns is not None  # checked by the Params validator
+    return arr, columns, arr.table[:, columns]
+
+
+def level_values(params: Params, nominal: LinearModel) -> dict[str, list[float]]:
+    """SI value of each level of each factor."""
+    base = nominal.as_dict()
+    return {
+        name: list(f.levels) if f.levels is not None else [s * base[name] for s in f.scale or []]
+        for name, f in params.factors.items()
+    }
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Simulate every row of the array and analyse the responses (or analyse a given table)."""
+    table = ctx.options.get("from_table")
+    if table is not None:
+        return analyse_table(table, params)
+    nominal = from_physical(from_bench(ctx.bench))
+    arr, columns, levels = design(params)
+    names = list(params.factors)
+    values = level_values(params, nominal)
+    X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in levels])
+    models = [nominal.with_(**dict(zip(names, map(float, row), strict=True))) for row in X]
+    with ctx.progress("orthogonal runs", len(models)) as task:
+        sim = responses.simulate(models, ctx.controller, params.amplitude, params.duration,
+                                 task.advance)
+    datasets = _design_datasets(names, levels, X, arr.table)
+    datasets.update(_run_datasets(sim, params.amplitude))
+    ana, res = _analyse(levels, sim.values, names, params, len(models) - 1, X)
+    datasets.update(ana)
+    res.update({
+        "array": arr.name, "runs": len(models), "mode": "simulated",
+        "factors": {f: {"column": c + 1, "levels": values[f], "unit": UNITS[f],
+                        "given_as": "levels" if params.factors[f].levels is not None else "scale",
+                        "nominal": nominal.as_dict()[f]}
+                    for f, c in zip(names, columns, strict=True)},
+        "unassigned_columns": len(arr.levels) - len(columns),
+        "flags": {k: [i + 1 for i, fl in enumerate(sim.flags) if fl & bit]
+                  for k, bit in responses.FLAGS.items()},
+        "paper": _paper_reference(),
+    })
+    return StageOutput(datasets, res)
+
+
+# --------------------------------------------------------------------------- analysis
+def _analyse(
+    levels: np.ndarray, values: dict[str, np.ndarray], names: list[str], params: Params,
+    dof_total: int, X: np.ndarray,
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """Range analysis and ANOVA of every response; ranking by ``params.rank_by``."""
+    ds: dict[str, Dataset] = {}
+    per: dict[str, Any] = {}
+    for resp, y in values.items():
+        ra = analysis.range_analysis(levels, y, names, params.goal)
+        unit = responses.RESPONSES.get(resp, "")
+        ds[f"range/{resp}/K"] = Dataset(ra.K, unit, "K_mn: response summed over level n")
+        ds[f"range/{resp}/k"] = Dataset(ra.k, unit, "k_mn: mean response at level n")
+        ds[f"range/{resp}/n"] = Dataset(ra.n, "", "valid runs at each level")
+        ds[f"range/{resp}/R"] = Dataset(ra.R, unit, "R_m = max_n k_mn - min_n k_mn")
+        ds[f"range/{resp}/best"] = Dataset(ra.best, "", f"best level (1-based, {params.goal})")
+        entry: dict[str, Any] = {
+            "unit": unit, "n_valid": int(np.isfinite(y).sum()),
+            "K": {f: _nums(ra.K[j]) for j, f in enumerate(names)},
+            "k": {f: _nums(ra.k[j]) for j, f in enumerate(names)},
+            "R": {f: _num(ra.R[j]) for j, f in enumerate(names)},
+            "best_level": {f: int(ra.best[j]) for j, f in enumerate(names)},
+            "best_value": {f: _best_value(X, levels, j, int(ra.best[j]))
+                           for j, f in enumerate(names)},
+            "ranking": ra.ranking,
+        }
+        entry["anova"] = _anova(levels, y, names, params, dof_total, resp, ds)
+        per[resp] = entry
+    rank_by = params.rank_by if params.rank_by in values else next(iter(values))
+    ranking = per[rank_by]["ranking"]
+    select = min(params.select, len(names))
+    res = {"rank_by": rank_by, "goal": params.goal, "ranking": ranking,
+           "selected": ranking[:select], "responses": per}
+    return ds, res
+
+
+def _best_value(X: np.ndarray, levels: np.ndarray, j: int, best: int) -> float | None:
+    rows = np.nonzero(levels[:, j] == best - 1)[0]
+    return _num(X[rows[0], j]) if best > 0 and rows.size else None
+
+
+def _anova(levels: np.ndarray, y: np.ndarray, names: list[str], params: Params,
+           dof_total: int, resp: str, ds: dict[str, Dataset]) -> dict[str, Any]:
+    if not np.isfinite(y).all():
+        return {"skipped": f"{int((~np.isfinite(y)).sum())} run(s) without a value"}
+    pool = params.pool
+    if isinstance(pool, list):
+        pool = [p for p in pool if p in names]
+    try:
+        an = analysis.anova(levels, y, names, dof_total=dof_total, pool=pool)
+    except ValueError as exc:
+        return {"skipped": str(exc)}
+    for key, arr, unit in (("SS", an.SS, ""), ("dof", an.dof, ""), ("MS", an.MS, ""),
+                           ("F", an.F, ""), ("p", an.p, ""), ("contribution", an.contribution, "%")):
+        ds[f"anova/{resp}/{key}"] = Dataset(arr, unit, f"ANOVA {key} per factor (NaN = pooled)")
+    ds[f"anova/{resp}/pooled"] = Dataset(np.array([f in an.pooled for f in names]), "",
+                                         "factor pooled into the error term")
+    return {
+        "pooled": an.pooled, "dof_error": an.dof_error, "SS_error": an.SS_error,
+        "SS_total": an.SS_total,
+        "SS": dict(zip(names, _nums(an.SS), strict=True)),
+        "F": dict(zip(names, _nums(an.F), strict=True)),
+        "p": dict(zip(names, _nums(an.p), strict=True)),
+        "contribution": dict(zip(names, _nums(an.contribution), strict=True)),
+    }
+
+
+def _num(x: Any) -> float | None:
+    """JSON-safe float (NaN -> None)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _nums(a: Any) -> list[float | None]:
+    return [_num(v) for v in np.asarray(a, dtype=float).ravel()]
+
+
+def _design_datasets(names: list[str], levels: np.ndarray, X: np.ndarray,
+                     table: np.ndarray | None) -> dict[str, Dataset]:
+    ds = {
+        "design/factors": Dataset(np.array(names), "", "factor names (columns of levels/values)"),
+        "design/levels": Dataset(levels + 1, "", "level of each factor in each run (1-based)"),
+    }
+    if table is not None:
+        ds["design/array"] = Dataset(table + 1, "", "the full orthogonal array (1-based)")
+    for j, f in enumerate(names):
+        ds[f"design/values/{f}"] = Dataset(X[:, j], UNITS.get(f, ""), f"value of {f} per run")
+    return ds
+
+
+def _run_datasets(sim: responses.Runs, amplitude: float) -> dict[str, Dataset]:
+    ds = {f"runs/{k}": Dataset(v, responses.RESPONSES[k], f"{k} of each run (NaN: undefined)")
+          for k, v in sim.values.items()}
+    ds["runs/flags"] = Dataset(sim.flags, "", "bit mask: 1 unstable, 2 not settled, 4 saturated")
+    ds["runs/pole_radius"] = Dataset(sim.pole_radius, "", "largest |z| of the linear loop")
+    ds["step/t"] = Dataset(sim.t, "s", "time axis of the step responses")
+    ds["step/y"] = Dataset(sim.y, "V", "sensor output per run (rows) for the reference step")
+    ds["step/u"] = Dataset(sim.u, "V", "controller output per run")
+    ds["step/r"] = Dataset(float(amplitude), "V", "reference step")
+    return ds
+
+
+def _paper_reference() -> dict[str, Any]:
+    return {
+        "array": "L16(4^5)",
+        "table2_levels": {k: {"letter": a, "levels": lv} for k, (a, lv) in PAPER_TABLE2.items()},
+        "table4_R_overshoot": PAPER_TABLE4_R,
+        "table4_ranking": sorted(PAPER_TABLE4_R, key=lambda k: -PAPER_TABLE4_R[k]),
+        "identified": ["K_q", "omega_r"],
+        "note": "Table 2 E level 4 printed '30' (= 304); Table 3 uses D levels 0.186..0.486 "
+                "where Table 2 says 0.168..0.468; Table 4 column C (K1 3, k1 0.75, R 0.1265) "
+                "disagrees with Table 3's data (3.023, 0.75575, 0.13225); the text after "
+                "Table 4 names omega_h, to which Table 4 gives the smallest R.",
+    }
+
+
+# --------------------------------------------------------------------------- from a table
+_IGNORED = {"run", "runs", "serial", "serial_number", "no", "index", "trial"}
+
+
+def analyse_table(
+    df: Any, params: Params | None = None, responses_: Sequence[str] | None = None,
+    factors: Sequence[str] | None = None,
+) -> StageOutput:
+    """Range analysis and ANOVA of a table of levels (or values) and measured responses.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        One row per run.  Factor columns hold levels (1, 2, ...) or the actual values; the
+        distinct values of each column, sorted, are its levels.
+    params : Params, optional
+        ``rank_by``, ``goal``, ``select``, ``pool`` (defaults if not given).
+    responses_ : sequence of str, optional
+        Response columns; default every numeric column that is not a factor (and not ``run``).
+    factors : sequence of str, optional
+        Factor columns; default the columns named after linear-model parameters
+        (``K_sv``, ``K_q``, ...).
+
+    Returns
+    -------
+    StageOutput
+
+    Raises
+    ------
+    InputError
+        When no factor or response column is found, or a named column is missing or not
+        numeric.
+    """
+    import pandas as pd
+
+    params = params or Params()
+    cols = [str(c) for c in df.columns]
+    factors = list(factors) if factors else [c for c in cols if c in PARAMETERS]
+    if not factors:
+        raise InputError(
+            f"no factor columns in the table (columns: {', '.join(cols)}); name them after "
+            f"linear-model parameters ({', '.join(PARAMETERS)})"
+        )
+    resp = list(responses_) if responses_ else [
+        c for c in cols if c not in factors and c.lower() not in _IGNORED
+        and pd.api.types.is_numeric_dtype(df[c])
+    ]
+    if not resp:
+        raise InputError("no response columns in the table (numeric columns besides factors)")
+    for c in [*factors, *resp]:
+        if c not in cols:
+            raise InputError(f"column {c!r} is not in the table (columns: {', '.join(cols)})")
+        if not pd.api.types.is_numeric_dtype(df[c]):
+            raise InputError(f"column {c!r} must be numeric")
+    X = df[factors].to_numpy(dtype=float)
+    if not np.isfinite(X).all():
+        raise InputError("factor columns must have a value in every row")
+    levels = np.column_stack([np.unique(X[:, j], return_inverse=True)[1]
+                              for j in range(len(factors))]).astype(np.int64)
+    values = {r: df[r].to_numpy(dtype=float) for r in resp}
+    datasets = _design_datasets(factors, levels, X, None)
+    for r, y in values.items():
+        datasets[f"runs/{r}"] = Dataset(y, "", f"measured {r} of each run")
+    ana, res = _analyse(levels, values, factors, params, len(df) - 1, X)
+    datasets.update(ana)
+    res.update({
+        "mode": "table", "runs": len(df), "orthogonal": arrays.is_orthogonal(levels),
+        "factors": {f: {"levels": sorted(set(X[:, j].tolist()))} for j, f in enumerate(factors)},
+    })
+    return StageOutput(datasets, res)
+
+
+def format_table(results: dict[str, Any], response: str | None = None) -> str:
+    """The K/k/R table of one response (default ``rank_by``) as text, like the paper's Table 4."""
+    resp = response or results["rank_by"]
+    entry = results["responses"][resp]
+    names = list(entry["R"])
+    nlev = max(len(v) for v in entry["K"].values())
+    width = max(10, *(len(n) + 2 for n in names))
+    lines = [f"range analysis of {resp}" + (f" [{entry['unit']}]" if entry["unit"] else "")
+             + f" ({entry['n_valid']} runs)",
+             " " * 6 + "".join(f"{n:>{width}}" for n in names)]
+    for key in ("K", "k"):
+        for i in range(nlev):
+            row = [entry[key][n][i] if i < len(entry[key][n]) else None for n in names]
+            lines.append(f"{key}{i + 1:<5}" + "".join(_fmt(v, width) for v in row))
+    lines.append(f"{'R':<6}" + "".join(_fmt(entry["R"][n], width) for n in names))
+    lines.append(f"{'best':<6}" + "".join(f"{entry['best_level'][n]:>{width}}" for n in names))
+    lines.append(f"ranking: {' > '.join(entry['ranking'])}")
+    an = entry.get("anova") or {}
+    if "contribution" in an:
+        lines.append("ANOVA: " + ", ".join(
+            f"{n} {an['contribution'][n]:.1f} %" + (" (pooled)" if n in an["pooled"] else
+                                                     _fmt_f(an["F"][n]))
+            for n in names) + f"; error dof {an['dof_error']}")
+    elif an:
+        lines.append(f"ANOVA skipped: {an.get('skipped')}")
+    lines.append(f"selected: {', '.join(results['selected'])}")
+    return "\n".join(lines)
+
+
+def _fmt(v: float | None, width: int) -> str:
+    return f"{'nan':>{width}}" if v is None else f"{v:>{width}.5g}"
+
+
+def _fmt_f(F: float | None) -> str:
+    return "" if F is None else f" (F {F:.3g})"
+
+
+# --------------------------------------------------------------------------- figures
+def figures(artefact: Any) -> dict[str, Any]:
+    """Main-effects plot (mean response per level, one panel per factor) and, for simulated
+    runs, all step responses overlaid."""
+    figs = {"main_effects": _main_effects(artefact)}
+    if "step/y" in artefact:
+        figs["step_responses"] = _step_responses(artefact)
+    return figs
+
+
+def _main_effects(art: Any) -> Any:
+    from matplotlib.figure import Figure
+
+    res = art.results
+    resp = res["rank_by"]
+    names = [str(n) for n in art["design/factors"]]
+    k = np.asarray(art[f"range/{resp}/k"], dtype=float)
+    fig = Figure(figsize=(2.6 * len(names) + 1, 3.2), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
+    unit = res["responses"][resp]["unit"]
+    for j, (ax, name) in enumerate(zip(axes, names, strict=True)):
+        vals = res["factors"][name]["levels"]
+        kk = k[j, : len(vals)]
+        ax.plot(range(1, len(vals) + 1), kk, "o-")
+        ax.set_xticks(range(1, len(vals) + 1), [f"{v:.3g}" for v in vals], fontsize=7)
+        r = res["responses"][resp]["R"][name]
+        ax.set_title(f"{name}  R={r:.3g}" if r is not None else name, fontsize=9)
+        ax.set_xlabel(f"level [{UNITS.get(name, '')}]" if UNITS.get(name) else "level", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel(f"mean {resp}" + (f" [{unit}]" if unit else ""))
+    fig.suptitle(f"Main effects on {resp}; ranking {' > '.join(res['ranking'])}", fontsize=10)
+    return fig
+
+
+def _step_responses(art: Any) -> Any:
+    from matplotlib.figure import Figure
+
+    t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
+    r = float(art["step/r"])
+    flags = np.asarray(art["runs/flags"])
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.subplots()
+    for i, row in enumerate(y):
+        bad = bool(flags[i] & responses.UNSTABLE)
+        ax.plot(t, row, lw=0.8, ls="--" if bad else "-", label=f"run {i + 1}" + (" (unstable)"
+                                                                                 if bad else ""))
+    ax.axhline(r, color="k", lw=0.8, ls=":")
+    ax.set_ylim(-0.2 * abs(r), 1.8 * abs(r))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("sensor output [V]")
+    ax.set_title(f"Closed-loop step responses of the {art.results['array']} runs", fontsize=10)
+    ax.legend(fontsize=6, ncol=2 if len(y) > 10 else 1, loc="lower right")
+    ax.grid(alpha=0.3)
+    return fig

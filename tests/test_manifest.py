@@ -1,0 +1,146 @@
+"""Manifest loading and validation, through the real CLI where it matters."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+
+from hydrocli import manifest
+from hydrocli.errors import ManifestError
+from tests.conftest import load_builtin
+
+
+def test_paper_manifest_loads_with_si_values():
+    m = manifest.load("paper")
+    assert m.builtin
+    assert m.experiment == "paper"
+    assert m.bench.cylinder.bore == pytest.approx(0.063)
+    assert m.bench.valve.rated_flow == pytest.approx(20 / 60000)
+    assert m.bench.pump.motor_speed == pytest.approx(1440 * 2 * 3.141592653589793 / 60)
+    assert m.bench.pump.displacement * 2 * 3.141592653589793 == pytest.approx(18e-6)
+    assert "sizing" in m.stages
+
+
+def test_builtin_output_is_under_cwd(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert manifest.load(None).output_dir == tmp_path / "results" / "paper"
+
+
+def test_output_is_relative_to_the_manifest(write_manifest):
+    p = write_manifest()
+    assert manifest.load(p).output_dir == p.parent / "out"
+
+
+def _set(data: dict, path: str, value):
+    keys = path.split(".")
+    d = data
+    for k in keys[:-1]:
+        d = d.setdefault(k, {})
+    d[keys[-1]] = value
+    return data
+
+
+def _del(data: dict, path: str):
+    keys = path.split(".")
+    d = data
+    for k in keys[:-1]:
+        d = d[k]
+    del d[keys[-1]]
+    return data
+
+
+BAD = {
+    "unknown top-level key": (lambda d: _set(d, "colour", "red"), "colour"),
+    "unknown bench key": (lambda d: _set(d, "bench.cylinder.bores", "63 mm"), "bench.cylinder.bores"),
+    "unknown stage key": (
+        lambda d: _set(d, "stages.sizing.requirements.max_lod", "10 kN"),
+        "stages.sizing.requirements.max_lod",
+    ),
+    "wrong unit": (lambda d: _set(d, "bench.cylinder.bore", "63 MPa"), "bench.cylinder.bore"),
+    "unparseable quantity": (lambda d: _set(d, "bench.fluid.bulk_modulus", "lots"), "bench.fluid.bulk_modulus"),
+    "negative bore": (lambda d: _set(d, "bench.cylinder.bore", "-63 mm"), "bench.cylinder.bore"),
+    "zero mass": (lambda d: _set(d, "bench.load.mass", 0), "bench.load.mass"),
+    "rod >= bore": (lambda d: _set(d, "bench.cylinder.rod", "70 mm"), "bench.cylinder"),
+    "negative max load": (
+        lambda d: _set(d, "stages.sizing.requirements.max_load", "-10 kN"),
+        "stages.sizing.requirements.max_load",
+    ),
+    "wrong type": (lambda d: _set(d, "seed", "abc"), "seed"),
+    "negative seed": (lambda d: _set(d, "seed", -1), "seed"),
+    "bad experiment name": (lambda d: _set(d, "experiment", "../x"), "experiment"),
+    "unknown stage": (lambda d: _set(d, "stages.polish", {}), "stages.polish"),
+    "missing artefact": (lambda d: _del(d, "artefacts.sizing"), "stages.sizing.writes"),
+    "read of unknown artefact": (lambda d: _set(d, "stages.sizing.reads", ["nope"]), "stages.sizing.reads.0"),
+    "read of own output": (
+        lambda d: _set(d, "stages.sizing.reads", ["sizing"]), "stages.sizing.reads.0"
+    ),
+    "absolute artefact path": (lambda d: _set(d, "artefacts.sizing", "/tmp/x.h5"), "artefacts.sizing"),
+    "escaping artefact path": (lambda d: _set(d, "artefacts.sizing", "../x.h5"), "artefacts.sizing"),
+    "not .h5": (lambda d: _set(d, "artefacts.sizing", "x.csv"), "artefacts.sizing"),
+    "missing experiment": (lambda d: _del(d, "experiment"), "experiment"),
+    "efficiency > 1": (
+        lambda d: _set(d, "stages.sizing.requirements.volumetric_efficiency", 1.5),
+        "stages.sizing.requirements.volumetric_efficiency",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_manifest_exit_2_one_line_naming_key(case, cli, write_manifest):
+    mutate, key = BAD[case]
+    path = write_manifest(mutate(copy.deepcopy(load_builtin())))
+    result = cli("validate", str(path))
+    assert result.exit_code == 2, result.output
+    err = result.stderr.strip()
+    assert len(err.splitlines()) == 1, err
+    assert str(path) in err and key in err, err
+    assert "Traceback" not in result.output
+
+
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("experiment: x\nstages: [\n", "YAML syntax error"),
+        ("- just\n- a list\n", "mapping at the top level"),
+        ("experiment: x\nseed: 1\nseed: 2\n", "duplicate key"),
+        ("experiment: x\nbench: !!python/object/apply:os.system ['echo hi']\n", "YAML"),
+    ],
+)
+def test_bad_yaml_is_a_one_line_error(text, needle, cli, write_manifest):
+    path = write_manifest(text=text)
+    result = cli("validate", str(path))
+    assert result.exit_code == 2
+    assert needle in result.stderr and len(result.stderr.strip().splitlines()) == 1
+
+
+def test_unknown_key_names_its_line(write_manifest):
+    data = load_builtin()
+    data["bench"]["load"]["masss"] = 3
+    path = write_manifest(data)
+    with pytest.raises(ManifestError, match=r"bench\.load\.masss \(line \d+\): unknown key"):
+        manifest.load(path)
+
+
+def test_missing_file_is_exit_2(cli, tmp_path):
+    result = cli("validate", str(tmp_path / "nope.yaml"))
+    assert result.exit_code == 2 and "file not found" in result.stderr
+
+
+def test_schema_command_prints_json_schema(cli):
+    import json
+
+    result = cli("schema")
+    schema = json.loads(result.stdout)
+    assert "bench" in schema["properties"]
+    assert "sizing" in schema["properties"]["stages"]["properties"]
+
+
+def test_units_convert_to_si():
+    from hydrocli.units import to_si
+
+    assert to_si("20 L/min", "m^3/s") == pytest.approx(20 / 60000)
+    assert to_si("6 MPa", "Pa") == 6e6
+    assert to_si(3, "Pa") == 3.0
+    with pytest.raises(ValueError, match="wrong unit"):
+        to_si("6 mm", "Pa")
