@@ -39,6 +39,10 @@ UNITS = {
     "xi_h": "", "xi_m": "",
 }
 
+#: Parameters that enter Eq. 12 only through the DC gain K_a K_sv K_q / K_ce A_p K_fF: from
+#: a response at most one of them can be identified (the others are confounded with it).
+GAIN_GROUP = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
+
 #: The paper's Table 2 (in its own, unstated units), misprint corrected (E level 4 "30" = 304),
 #: with its letters and names.  Reference only: the defaults below keep its relative spreads.
 PAPER_TABLE2 = {
@@ -121,6 +125,9 @@ class Params(StageConfig):
     )
     goal: Literal["min", "max"] = Field("min", description="best level: lowest or highest mean")
     select: int = Field(2, ge=1, description="how many top-ranked factors to identify")
+    distinct: bool = Field(
+        True, description="select at most one of the gain-only parameters (K_sv, K_q, K_ce, ...)"
+    )
     pool: Literal["auto"] | int | list[str] = Field(
         "auto", description="ANOVA pooling: 'auto', a number of weakest factors, or names"
     )
@@ -140,9 +147,8 @@ class Params(StageConfig):
         out = {}
         for name, f in v.items():
             if name not in PARAMETERS:
-                raise ValueError(
-                    f"factor {name!r} is not a linear-model parameter (known: {', '.join(PARAMETERS)})"
-                )
+                known = ", ".join(PARAMETERS)
+                raise ValueError(f"factor {name!r} is not a linear-model parameter ({known})")
             if f.levels is None:
                 out[name] = f
                 continue
@@ -279,10 +285,34 @@ def _analyse(
         per[resp] = entry
     rank_by = params.rank_by if params.rank_by in values else next(iter(values))
     ranking = per[rank_by]["ranking"]
-    select = min(params.select, len(names))
+    selected, skipped = select_factors(ranking, params.select, params.distinct)
     res = {"rank_by": rank_by, "goal": params.goal, "ranking": ranking,
-           "selected": ranking[:select], "responses": per}
+           "selected": selected, "responses": per}
+    if skipped:
+        res["not_selected_confounded"] = skipped
     return ds, res
+
+
+def select_factors(
+    ranking: list[str], n: int, distinct: bool = True
+) -> tuple[list[str], list[str]]:
+    """The top ``n`` of ``ranking``; with ``distinct``, skipping any gain-only parameter after
+    the first (they are confounded in Eq. 12, so identifying two of them is ill-posed).
+
+    Returns
+    -------
+    selected, skipped : list of str
+    """
+    selected: list[str] = []
+    skipped: list[str] = []
+    for f in ranking:
+        if len(selected) == n:
+            break
+        if distinct and f in GAIN_GROUP and any(s in GAIN_GROUP for s in selected):
+            skipped.append(f)
+            continue
+        selected.append(f)
+    return selected, skipped
 
 
 def _best_value(X: np.ndarray, levels: np.ndarray, j: int, best: int) -> float | None:
@@ -301,8 +331,9 @@ def _anova(levels: np.ndarray, y: np.ndarray, names: list[str], params: Params,
         an = analysis.anova(levels, y, names, dof_total=dof_total, pool=pool)
     except ValueError as exc:
         return {"skipped": str(exc)}
-    for key, arr, unit in (("SS", an.SS, ""), ("dof", an.dof, ""), ("MS", an.MS, ""),
-                           ("F", an.F, ""), ("p", an.p, ""), ("contribution", an.contribution, "%")):
+    columns = (("SS", an.SS, ""), ("dof", an.dof, ""), ("MS", an.MS, ""), ("F", an.F, ""),
+               ("p", an.p, ""), ("contribution", an.contribution, "%"))
+    for key, arr, unit in columns:
         ds[f"anova/{resp}/{key}"] = Dataset(arr, unit, f"ANOVA {key} per factor (NaN = pooled)")
     ds[f"anova/{resp}/pooled"] = Dataset(np.array([f in an.pooled for f in names]), "",
                                          "factor pooled into the error term")
