@@ -127,7 +127,9 @@ def _stderr_console() -> Any:
     return Console(stderr=True)
 
 
-def _execute(m: manifest.Manifest, *, quiet: bool, as_json: bool, **kw: Any) -> list[runner.StageRun]:
+def _execute(
+    m: manifest.Manifest, *, quiet: bool, as_json: bool, **kw: Any
+) -> list[runner.StageRun]:
     runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
     if as_json:
         _dump({"experiment": m.experiment, "output": str(m.output_dir),

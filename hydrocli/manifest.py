@@ -48,7 +48,7 @@ class Cylinder(Strict):
     """Double-rod (symmetric) cylinder."""
 
     bore: Length | None = Field(0.063, description="piston diameter D (null: sizing chooses)")
-    rod: Length | None = Field(0.035, description="rod diameter d, both sides (null: sizing chooses)")
+    rod: Length | None = Field(0.035, description="rod diameter d (null: sizing chooses)")
     stroke: Length = Field(0.1, description="stroke each side of centre (the paper's +/-100 mm)")
     line_volume: Volume = Field(1.13e-4, description="valve-to-chamber line volume per side")
     cross_leakage: Quantity("m^3/s/Pa", nonneg=True) = Field(  # type: ignore[valid-type]
@@ -269,7 +269,7 @@ def load(arg: str | Path | None = None) -> Manifest:
         raise ManifestError(path, "", f"cannot read the file ({exc})") from None
     data, lines = _load_yaml(path, text)
     if not isinstance(data, dict):
-        raise ManifestError(path, "", "expected a mapping at the top level (experiment:, stages:, ...)")
+        raise ManifestError(path, "", "expected a mapping at the top level (experiment:, ...)")
     try:
         model = ManifestModel.model_validate(data)
     except ValidationError as exc:
@@ -330,7 +330,9 @@ def _manifest_error(
     elif err["type"] == "missing":
         msg = "required key is missing"
     elif err["type"] in ("greater_than", "greater_than_equal"):
-        msg = f"must be {'> ' if err['type'] == 'greater_than' else '>= '}{err['ctx'].get('gt', err['ctx'].get('ge'))}, got {err.get('input')!r}"
+        ctx = err["ctx"]
+        op, bound = (">", ctx.get("gt")) if "gt" in ctx else (">=", ctx.get("ge"))
+        msg = f"must be {op} {bound}, got {err.get('input')!r}"
     if line:
         key = f"{key} (line {line})"
     return ManifestError(path, key, msg)
@@ -370,7 +372,8 @@ def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str,
     for name, raw in model.stages.items():
         if name not in registry.NAMES:
             raise ManifestError(
-                path, _k(lines, "stages", name), f"unknown stage (known: {', '.join(registry.NAMES)})"
+                path, _k(lines, "stages", name),
+                f"unknown stage (known: {', '.join(registry.NAMES)})",
             )
         params = registry.params_class(name)
         try:
@@ -445,7 +448,9 @@ def _topological(path: Path, model: ManifestModel, configs: dict, lines: dict) -
             return
         if state.get(s) == 1:
             cycle = " -> ".join((*trail[trail.index(s):], s))
-            raise ManifestError(path, _k(lines, "stages", s, "reads"), f"stages form a cycle: {cycle}")
+            raise ManifestError(
+                path, _k(lines, "stages", s, "reads"), f"stages form a cycle: {cycle}"
+            )
         state[s] = 1
         for d in sorted(deps[s], key=rank.__getitem__):
             visit(d, (*trail, s))

@@ -97,7 +97,8 @@ def _stage_status(manifest: Manifest, stage: str, changed: set[str]) -> StageSta
     if prov["hydrocli_version"] != __version__:
         return StageStatus(stage, STALE, f"made by hydrocli {prov['hydrocli_version']}", path)
     if prov["params_hash"] != artefacts.params_hash(stage_params(manifest, stage)):
-        return StageStatus(stage, STALE, _changed_key(prov["params"], stage_params(manifest, stage)), path)
+        reason = _changed_key(prov["params"], stage_params(manifest, stage))
+        return StageStatus(stage, STALE, reason, path)
     if prov["seed"] != manifest.seed:
         return StageStatus(stage, STALE, "seed changed", path)
     if prov["inputs"] != _input_digests(manifest, stage):

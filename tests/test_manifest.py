@@ -52,13 +52,19 @@ def _del(data: dict, path: str):
 
 BAD = {
     "unknown top-level key": (lambda d: _set(d, "colour", "red"), "colour"),
-    "unknown bench key": (lambda d: _set(d, "bench.cylinder.bores", "63 mm"), "bench.cylinder.bores"),
+    "unknown bench key": (
+        lambda d: _set(d, "bench.cylinder.bores", "63 mm"),
+        "bench.cylinder.bores",
+    ),
     "unknown stage key": (
         lambda d: _set(d, "stages.sizing.requirements.max_lod", "10 kN"),
         "stages.sizing.requirements.max_lod",
     ),
     "wrong unit": (lambda d: _set(d, "bench.cylinder.bore", "63 MPa"), "bench.cylinder.bore"),
-    "unparseable quantity": (lambda d: _set(d, "bench.fluid.bulk_modulus", "lots"), "bench.fluid.bulk_modulus"),
+    "unparseable quantity": (
+        lambda d: _set(d, "bench.fluid.bulk_modulus", "lots"),
+        "bench.fluid.bulk_modulus",
+    ),
     "negative bore": (lambda d: _set(d, "bench.cylinder.bore", "-63 mm"), "bench.cylinder.bore"),
     "zero mass": (lambda d: _set(d, "bench.load.mass", 0), "bench.load.mass"),
     "rod >= bore": (lambda d: _set(d, "bench.cylinder.rod", "70 mm"), "bench.cylinder"),
@@ -71,12 +77,22 @@ BAD = {
     "bad experiment name": (lambda d: _set(d, "experiment", "../x"), "experiment"),
     "unknown stage": (lambda d: _set(d, "stages.polish", {}), "stages.polish"),
     "missing artefact": (lambda d: _del(d, "artefacts.sizing"), "stages.sizing.writes"),
-    "read of unknown artefact": (lambda d: _set(d, "stages.sizing.reads", ["nope"]), "stages.sizing.reads.0"),
-    "read of own output": (
-        lambda d: _set(d, "stages.sizing.reads", ["sizing"]), "stages.sizing.reads.0"
+    "read of unknown artefact": (
+        lambda d: _set(d, "stages.sizing.reads", ["nope"]),
+        "stages.sizing.reads.0",
     ),
-    "absolute artefact path": (lambda d: _set(d, "artefacts.sizing", "/tmp/x.h5"), "artefacts.sizing"),
-    "escaping artefact path": (lambda d: _set(d, "artefacts.sizing", "../x.h5"), "artefacts.sizing"),
+    "read of own output": (
+        lambda d: _set(d, "stages.sizing.reads", ["sizing"]),
+        "stages.sizing.reads.0",
+    ),
+    "absolute artefact path": (
+        lambda d: _set(d, "artefacts.sizing", "/tmp/x.h5"),
+        "artefacts.sizing",
+    ),
+    "escaping artefact path": (
+        lambda d: _set(d, "artefacts.sizing", "../x.h5"),
+        "artefacts.sizing",
+    ),
     "not .h5": (lambda d: _set(d, "artefacts.sizing", "x.csv"), "artefacts.sizing"),
     "missing experiment": (lambda d: _del(d, "experiment"), "experiment"),
     "efficiency > 1": (

@@ -55,14 +55,18 @@ def test_natural_frequency_and_gains(paper):
     vt = 2 * (a * 0.1 + 1.13e-4)
     kh = 4 * 3e8 * a**2 / vt
     assert q(paper, "hydraulic_stiffness") == pytest.approx(kh, rel=1e-3)
-    assert q(paper, "omega_h_with_load_spring") == pytest.approx(math.sqrt((kh + 1e6) / 159), rel=1e-3)
+    assert q(paper, "omega_h_with_load_spring") == pytest.approx(
+        math.sqrt((kh + 1e6) / 159), rel=1e-3
+    )
     assert q(paper, "sensor_gain") == pytest.approx(1e-3)
     assert q(paper, "amplifier_gain") == pytest.approx(0.81 / 24)
 
 
 def test_pipe_barlow_and_velocity(paper):
     # t = p d / (2 sigma / S): p = max(6, 6.96) MPa, d = 16 mm, sigma = 410 MPa / 6
-    assert q(paper, "pipe_wall_needed") == pytest.approx(6.9602e6 * 0.016 / (2 * 410e6 / 6), rel=1e-3)
+    assert q(paper, "pipe_wall_needed") == pytest.approx(
+        6.9602e6 * 0.016 / (2 * 410e6 / 6), rel=1e-3
+    )
     v = 25.92 * 0.92 / 60000 / (math.pi / 4 * 0.016**2)
     assert q(paper, "pipe_velocity") == pytest.approx(v, rel=1e-9)
     assert check(paper, "pipe_wall_holds_pressure")["passed"]

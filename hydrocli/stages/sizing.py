@@ -68,7 +68,9 @@ class Params(StageConfig):
 REQUIRES: tuple[str, ...] = ()
 
 
-def choose_cylinder(max_load: float, p_s: float, ratio: float, rod_ratio: float) -> tuple[float, float]:
+def choose_cylinder(
+    max_load: float, p_s: float, ratio: float, rod_ratio: float
+) -> tuple[float, float]:
     """Smallest ISO 3320 bore (with the nearest standard rod) that keeps p_L <= ratio * p_s.
 
     Raises
@@ -156,7 +158,8 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         _check("motor_power_sufficient", power, bench.pump.motor_power, "W", "<="),
         _check("valve_flow_covers_demand", q_valve, q_demand, "m^3/s", ">="),
         _check("relief_rated_flow_covers_pump", bench.relief.rated_flow, q_pump_th, "m^3/s", ">="),
-        _check("relief_range_covers_working_pressure", bench.relief.max_pressure, p_work, "Pa", ">="),
+        _check("relief_range_covers_working_pressure", bench.relief.max_pressure, p_work, "Pa",
+               ">="),
         _check("force_reachable_at_rated_pressure", A_p * p_s, req.max_load, "N", ">="),
     ]
     if req.pipe_inner_diameter is not None and req.pipe_wall is not None:
@@ -239,7 +242,7 @@ def figures(art: Any) -> dict[str, Figure]:
     ax.axvline(0, color="k", lw=0.8)
     ax.invert_yaxis()
     ax.set_xlabel("margin relative to limit [%]  (negative = check fails)")
-    for yi, c, m in zip(y, checks, rel, strict=True):
+    for yi, m in zip(y, rel, strict=True):
         ax.annotate(f"{m:+.0f} %", (m, yi), xytext=(4 if m >= 0 else -4, 0),
                     textcoords="offset points", va="center", ha="left" if m >= 0 else "right",
                     fontsize=8)
