@@ -346,15 +346,19 @@ def _exact(p: bytes, n: int) -> bytes:
     return p
 
 
+def _text(p: bytes) -> str:
+    return p.decode("utf-8", "replace")
+
+
 _DECODERS = {
     MsgType.HELLO: lambda p: Hello(_exact(p, 1)[0]),
-    MsgType.IDENT: lambda p: Ident(*_IDENT.unpack_from(p), p[_IDENT.size:].decode("utf-8", "replace")),
+    MsgType.IDENT: lambda p: Ident(*_IDENT.unpack_from(p), _text(p[_IDENT.size:])),
     MsgType.CONFIGURE: _configure,
     MsgType.START: lambda p: (_exact(p, 0), Start())[1],
     MsgType.STOP: lambda p: (_exact(p, 0), Stop())[1],
     MsgType.VALVE: lambda p: Valve(*_VALVE.unpack(p)),
     MsgType.SAMPLE: _sample,
-    MsgType.FAULT: lambda p: Fault(*_FAULT.unpack_from(p), p[_FAULT.size:].decode("utf-8", "replace")),
+    MsgType.FAULT: lambda p: Fault(*_FAULT.unpack_from(p), _text(p[_FAULT.size:])),
     MsgType.ACK: lambda p: Ack(*_ACK.unpack(p)),
     MsgType.NACK: lambda p: Nack(*_NACK.unpack(p)),
 }

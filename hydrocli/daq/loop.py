@@ -1,0 +1,325 @@
+"""The closed loop on a bench target, its safety interlocks and its incremental recording.
+
+:func:`run_loop` runs one controller against one target for a given command profile.  Every
+sample is checked against the :class:`Interlocks` (force and pressure limits, sensor range, a
+stuck force sensor) and the host watchdog (a sample must arrive within ``sample_timeout``; at
+most ``max_missed`` consecutive samples may be lost).  Rows are recorded into memory and, every
+``block`` rows, appended to a *sink* (e.g. :class:`hydrocli.artefacts.Recording`, a chunked
+HDF5 file flushed as it grows).
+
+On any trip, device fault, lost link, Ctrl-C or SIGTERM the loop puts the target in its safe
+state (valve 0 V, stream stopped), appends the rows recorded so far, marks the sink
+``aborted`` with the reason and raises :class:`~hydrocli.errors.DAQError` (exit 5) -- or
+:class:`~hydrocli.errors.Interrupted` (exit 130) for a signal -- with a one-line message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from hydrocli.daq.target import Reading, Target
+from hydrocli.errors import DAQError, HydroError, Interrupted
+
+#: Recorded columns: name -> (dtype, units, description).
+COLUMNS: dict[str, tuple[str, str, str]] = {
+    "t": ("f8", "s", "device time since start"),
+    "seq": ("i8", "", "device sample sequence number"),
+    "cmd_seq": ("i8", "", "sample whose valve command the device applied (-1 none)"),
+    "command": ("f8", "N", "force command r"),
+    "force": ("f8", "N", "measured force y"),
+    "error": ("f8", "N", "tracking error r - y"),
+    "valve": ("f8", "V", "valve command sent (controller output u)"),
+    "valve_applied": ("f8", "V", "valve command the device applied over the last period"),
+    "kp": ("f8", "", "controller gain Kp at this sample"),
+    "ki": ("f8", "", "controller gain Ki at this sample"),
+    "kd": ("f8", "", "controller gain Kd at this sample"),
+    "p1": ("f8", "Pa", "chamber 1 pressure"),
+    "p2": ("f8", "Pa", "chamber 2 pressure"),
+    "p_s": ("f8", "Pa", "supply pressure"),
+    "overrun": ("u1", "", "1 if the previous command reached the device too late"),
+    "period": ("f8", "s", "host time between this sample and the previous one"),
+    "latency": ("f8", "s", "host time from receiving the sample to sending the command"),
+}
+HOST_TIMING = ("period", "latency")
+
+
+class Controller(Protocol):
+    def update(self, r: float, y: float) -> float: ...
+    @property
+    def gains(self) -> tuple[float, float, float]: ...
+
+
+class Sink(Protocol):
+    """Where recorded rows go as they are made (an incremental file, or nothing)."""
+
+    where: str
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None: ...
+    def close(self, status: str, reason: str = "") -> None: ...
+
+
+class NullSink:
+    """Keeps nothing (the rows are still returned by :func:`run_loop`)."""
+
+    where = "memory"
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        pass
+
+    def close(self, status: str, reason: str = "") -> None:
+        self.status, self.reason = status, reason
+
+
+@dataclass(frozen=True)
+class Interlocks:
+    """Host-side safety limits (the device gets the same limits in CONFIGURE).
+
+    Attributes
+    ----------
+    force_limit : |force| above this trips [N]
+    pressure_limit : any pressure above this trips [Pa]
+    force_range : sensor range [N]; a reading beyond 1.2 x range means a broken sensor
+    sample_timeout : host watchdog: longest wait for a sample [s]
+    max_missed : most consecutive samples that may be lost on the link
+    stuck_samples : identical force readings, while the error is large, that mean a stuck sensor
+    stuck_error : "large" tracking error for the stuck-sensor check [N]
+    """
+
+    force_limit: float
+    pressure_limit: float
+    force_range: float
+    sample_timeout: float
+    max_missed: int = 3
+    stuck_samples: int = 50
+    stuck_error: float = 200.0
+
+    def check(self, s: Reading, r: float, stuck: int) -> str | None:
+        """The reason this reading must stop the run, or None."""
+        named = (("force", s.force), ("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s))
+        for name, v in named:
+            if not math.isfinite(v):
+                return f"sensor: {name} reads {v}"
+        if abs(s.force) > self.force_limit:
+            return (f"interlock: force {s.force:.0f} N beyond the +/-{self.force_limit:.0f} N "
+                    f"limit at t = {s.t:.3f} s")
+        for name, p in named[1:]:
+            if p > self.pressure_limit:
+                return (f"interlock: {name} {p / 1e6:.2f} MPa beyond the "
+                        f"{self.pressure_limit / 1e6:.2f} MPa limit at t = {s.t:.3f} s")
+            if p < -1e6:
+                return f"sensor: {name} reads {p / 1e6:.2f} MPa (out of range; check wiring)"
+        if abs(s.force) > 1.2 * self.force_range:
+            return f"sensor: force reads {s.force:.0f} N, beyond its {self.force_range:.0f} N range"
+        if stuck >= self.stuck_samples:
+            return (f"sensor: force stuck at {s.force:.1f} N for {stuck} samples while the "
+                    f"error is {r - s.force:.0f} N")
+        return None
+
+
+@dataclass
+class LoopResult:
+    """Rows recorded by one run, and its link statistics."""
+
+    data: dict[str, np.ndarray]
+    missed: int = 0
+    link_errors: dict[str, int] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- signals
+class _StopFlag:
+    reason: str | None = None
+
+
+@contextlib.contextmanager
+def stop_on_signals() -> Iterator[_StopFlag]:
+    """Turn SIGINT/SIGTERM into a flag the loop checks once per sample.
+
+    The loop then stops between samples (no half-written frame); a second signal raises
+    KeyboardInterrupt at once, in case the loop is stuck.
+    """
+    flag = _StopFlag()
+
+    def handler(signum: int, frame: Any) -> None:
+        if flag.reason is not None:
+            raise KeyboardInterrupt
+        flag.reason = signal.Signals(signum).name
+
+    previous = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, handler)
+    try:
+        yield flag
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
+
+
+# --------------------------------------------------------------------------- the loop
+class _Rows:
+    """Preallocated columns, appended to the sink every ``block`` rows."""
+
+    def __init__(self, n: int, names: tuple[str, ...], sink: Sink, group: str, block: int):
+        self.cols = {c: np.zeros(n, dtype=COLUMNS[c][0]) for c in names}
+        self.units = {c: COLUMNS[c][1] for c in names}
+        self.sink, self.group, self.block = sink, group, max(1, block)
+        self.n = self.saved = 0
+
+    def add(self, **row: float) -> None:
+        i = self.n
+        for c, arr in self.cols.items():
+            arr[i] = row[c]
+        self.n += 1
+        if self.n - self.saved >= self.block:
+            self.flush()
+
+    def flush(self) -> None:
+        if self.n > self.saved:
+            self.sink.append(self.group, {c: a[self.saved:self.n] for c, a in self.cols.items()},
+                             self.units)
+            self.saved = self.n
+
+    def data(self) -> dict[str, np.ndarray]:
+        return {c: a[: self.n].copy() for c, a in self.cols.items()}
+
+
+def run_loop(target: Target, controller: Controller, command: np.ndarray, *, K_fF: float,
+             interlocks: Interlocks, sink: Sink | None = None, group: str = "run",
+             host_timing: bool = True, block: int = 200,
+             clock: Callable[[], float] = time.perf_counter,
+             on_block: Callable[[int], None] | None = None) -> LoopResult:
+    """Run ``controller`` against a started ``target`` for ``len(command)`` samples.
+
+    Parameters
+    ----------
+    target : Target
+        Configured and started; this function writes valve commands and reads samples only.
+    controller : Controller
+        ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``.
+    command : ndarray
+        Force command per sample [N].
+    K_fF : float
+        Sensor gain [V/N]: the controller works in sensor volts, as in the paper.
+    interlocks : Interlocks
+    sink : Sink, optional
+        Receives rows every ``block`` samples (and the rest on abort).
+    group : str
+        Name of this run in the sink (the controller's name).
+    host_timing : bool
+        Record host wall-clock ``period`` and ``latency`` (off for the as-fast-as-possible
+        simulator, whose artefact is then byte-reproducible).
+    on_block : callable, optional
+        Called with the number of new samples after each block (progress bars).
+
+    Returns
+    -------
+    LoopResult
+
+    Raises
+    ------
+    DAQError
+        A trip, fault or lost link; the target is safe and the rows so far are in the sink.
+    Interrupted
+        SIGINT/SIGTERM; same guarantees.
+    """
+    sink = sink or NullSink()
+    names = tuple(c for c in COLUMNS if host_timing or c not in HOST_TIMING)
+    rows = _Rows(len(command), names, sink, group, block)
+    state = {"missed": 0}
+    with stop_on_signals() as flag:
+        try:
+            _samples(target, controller, command, K_fF, interlocks, rows, flag, state, clock,
+                     on_block)
+        except BaseException as exc:
+            target.safe()
+            rows.flush()
+            reason, err = _reason(exc, flag)
+            sink.close("aborted", f"{group}: {reason}")
+            raise err(f"{group}: {reason}; valve set to 0 V, stream stopped, {rows.n} samples "
+                      f"saved in {sink.where}") from None
+    rows.flush()
+    return LoopResult(rows.data(), state["missed"], dict(target.link_errors))
+
+
+def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]:
+    if isinstance(exc, _Signalled | KeyboardInterrupt):
+        return f"interrupted by {flag.reason or 'SIGINT'}", Interrupted
+    if isinstance(exc, HydroError):
+        return exc.message, DAQError
+    return f"internal error {type(exc).__name__}: {exc}", DAQError
+
+
+class _Signalled(Exception):
+    pass
+
+
+def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: float,
+             lock: Interlocks, rows: _Rows, flag: _StopFlag, state: dict, clock: Callable,
+             on_block: Callable[[int], None] | None) -> None:
+    last_seq, last_force, stuck, t_prev = -1, math.nan, 0, math.nan
+    n = len(command)
+    while last_seq < n - 1:
+        if flag.reason:
+            raise _Signalled(flag.reason)
+        s = target.read(lock.sample_timeout)
+        t_rx = clock()
+        gap = s.seq - last_seq - 1
+        if gap < 0:
+            raise DAQError(f"link: sample sequence went back from {last_seq} to {s.seq}")
+        if gap > lock.max_missed:
+            raise DAQError(f"link: {gap} consecutive samples lost (seq {last_seq + 1}.."
+                           f"{s.seq - 1}; link errors: {_errors(target)})")
+        state["missed"] += gap
+        r = float(command[min(s.seq, n - 1)])  # the profile runs on the device clock
+        stuck = stuck + 1 if (s.force == last_force and abs(r - s.force) > lock.stuck_error) else 0
+        reason = lock.check(s, r, stuck)
+        if reason:
+            raise DAQError(reason)
+        u = controller.update(r * K_fF, s.force * K_fF)
+        target.write_valve(u, s.seq)
+        t_tx = clock()
+        kp, ki, kd = controller.gains
+        rows.add(t=s.t, seq=s.seq, cmd_seq=s.cmd_seq, command=r, force=s.force,
+                 error=r - s.force, valve=u, valve_applied=s.valve, kp=kp, ki=ki, kd=kd,
+                 p1=s.p1, p2=s.p2, p_s=s.p_s, overrun=int(s.seq > 0 and s.cmd_seq != s.seq - 1),
+                 period=t_rx - t_prev, latency=t_tx - t_rx)
+        last_seq, last_force, t_prev = s.seq, s.force, t_rx
+        if on_block and rows.n % rows.block == 0:
+            on_block(rows.block)
+
+
+def _errors(target: Target) -> str:
+    errs = {k: v for k, v in target.link_errors.items() if v}
+    return ", ".join(f"{k} {v}" for k, v in errs.items()) or "none"
+
+
+# --------------------------------------------------------------------------- statistics
+def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
+    """Loop-timing statistics of one run (host period/latency percentiles, overruns)."""
+    out: dict[str, Any] = {"samples": int(data["seq"].size), "rate": 1.0 / nominal,
+                           "overruns": int(data["overrun"].sum())}
+    if "period" in data and data["period"].size > 2:
+        period = data["period"][1:]
+        lat = data["latency"]
+        jitter = np.abs(period - nominal)
+        out.update(
+            period_p50=float(np.percentile(period, 50)),
+            period_p99=float(np.percentile(period, 99)),
+            period_max=float(period.max()),
+            jitter_p50=float(np.percentile(jitter, 50)),
+            jitter_p99=float(np.percentile(jitter, 99)),
+            jitter_max=float(jitter.max()),
+            latency_p50=float(np.percentile(lat, 50)),
+            latency_p99=float(np.percentile(lat, 99)),
+            latency_max=float(lat.max()),
+        )
+    return out
