@@ -73,7 +73,9 @@ class PlainTF:
 
     def __post_init__(self) -> None:
         if self.na < 1 or not 0 <= self.nb <= self.na:
-            raise ValueError(f"need 0 <= numerator order ({self.nb}) <= denominator order ({self.na}), na >= 1")
+            raise ValueError(
+                f"need 0 <= numerator order ({self.nb}) <= denominator order ({self.na}) >= 1"
+            )
 
     @property
     def names(self) -> tuple[str, ...]:
