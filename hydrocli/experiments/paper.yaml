@@ -66,6 +66,8 @@ controller:          # the paper's empirically tuned PID (Eq. 19, per-sample gai
 
 artefacts:
   sizing: sizing.h5
+  pressure_sweep: pressure_sweep.h5
+  orthogonal: orthogonal.h5
 
 stages:
   sizing:
@@ -77,3 +79,31 @@ stages:
       max_piston_speed: 0.08 m/s      # assumed: the paper gives none
       pipe_inner_diameter: 16 mm      # Table 1
       pipe_wall: 2 mm                 # Table 1
+  pressure_sweep:             # paper Figs 2-3: relief pressure x step force on the nonlinear plant
+    writes: pressure_sweep
+    pressures: [4.246 MPa, 4.468 MPa, 4.684 MPa, 4.904 MPa, 5.122 MPa, 5.34 MPa, 5.558 MPa,
+                5.776 MPa, 5.994 MPa, 6.225 MPa, 6.375 MPa]   # the paper's 11 points
+    pressure_is: supply         # relief "operating pressure" = settled supply (gauge) pressure
+    forces: [1 kN, 2 kN, 3 kN, 4 kN, 5 kN, 6 kN, 7 kN, 8 kN, 9 kN, 10 kN]
+    duration: 1 s
+    criterion: iae              # also computed: late_mean_abs, peak
+    late_window: 0.2 s
+    fit_degrees: [2, 3, 4]
+    degree: 3
+  orthogonal:                 # Tables 2-4: five factors at four levels in L16(4^5)
+    writes: orthogonal
+    array: L16(4^5)
+    # The paper's level numbers are in unstated scaled units; here each factor keeps the
+    # paper's spread relative to its level 2, applied to our nominal model (scale: x nominal),
+    # except omega_h, whose levels are absolute (our nominal 244 rad/s is the paper's level 2).
+    factors:
+      K_sv: {scale: [0.7201, 1.0, 1.2601, 1.5302]}       # paper A: 8, 11.11, 14, 17
+      K_q: {scale: [0.7, 1.0, 1.3, 1.6]}                 # paper B: 7, 10, 13, 16
+      K_ce: {scale: [0.6809, 1.0, 1.3191, 1.6383]}       # paper C: 6.4, 9.4, 12.4, 15.4
+      omega_r: {scale: [0.6269, 1.0, 1.3731, 1.7463]}    # paper D: 0.168 ... 0.468 (Table 2)
+      omega_h: {levels: [214 rad/s, 244 rad/s, 274 rad/s, 304 rad/s]}  # paper E ("30" = 304)
+    response: closed_loop_step  # unit step through the manifest's PID, as the paper
+    amplitude: 1 V              # sensor volts: 1 kN
+    duration: 2 s
+    rank_by: overshoot          # the paper's evaluation index
+    select: 2                   # parameters handed to identify

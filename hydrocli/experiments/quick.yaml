@@ -66,6 +66,8 @@ controller:          # the paper's empirically tuned PID (Eq. 19, per-sample gai
 
 artefacts:
   sizing: sizing.h5
+  pressure_sweep: pressure_sweep.h5
+  orthogonal: orthogonal.h5
 
 stages:
   sizing:
@@ -77,3 +79,23 @@ stages:
       max_piston_speed: 0.08 m/s      # assumed: the paper gives none
       pipe_inner_diameter: 16 mm      # Table 1
       pipe_wall: 2 mm                 # Table 1
+  pressure_sweep:             # small grid for CI
+    writes: pressure_sweep
+    pressures: [4.3 MPa, 5 MPa, 5.7 MPa, 6.4 MPa]
+    forces: [2 kN, 6 kN, 10 kN]
+    duration: 0.5 s
+    criterion: iae
+    late_window: 0.1 s
+    fit_degrees: [2, 3]
+    degree: 2
+  orthogonal:                 # small design for CI: four factors at three levels, L9(3^4)
+    writes: orthogonal
+    array: auto
+    factors:
+      K_q: {scale: [0.8, 1.0, 1.2]}
+      omega_r: {scale: [0.7, 1.0, 1.3]}
+      omega_h: {levels: [214 rad/s, 244 rad/s, 274 rad/s]}
+      xi_h: {scale: [0.8, 1.0, 1.2]}
+    duration: 0.5 s
+    rank_by: overshoot
+    select: 2

@@ -526,13 +526,19 @@ def _main_effects(art: Any) -> Any:
     axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
     unit = res["responses"][resp]["unit"]
     for j, (ax, name) in enumerate(zip(axes, names, strict=True)):
-        vals = res["factors"][name]["levels"]
+        info = res["factors"][name]
+        vals = info["levels"]
         kk = k[j, : len(vals)]
         ax.plot(range(1, len(vals) + 1), kk, "o-")
-        ax.set_xticks(range(1, len(vals) + 1), [f"{v:.3g}" for v in vals], fontsize=7)
+        if info.get("given_as") == "scale":  # label by multiplier: the values are long numbers
+            ticks = [f"{v / info['nominal']:.3g}x" for v in vals]
+        else:
+            ticks = [f"{v:.3g}" for v in vals]
+        ax.set_xticks(range(1, len(vals) + 1), ticks, fontsize=7)
         r = res["responses"][resp]["R"][name]
         ax.set_title(f"{name}  R={r:.3g}" if r is not None else name, fontsize=9)
-        ax.set_xlabel(f"level [{UNITS.get(name, '')}]" if UNITS.get(name) else "level", fontsize=8)
+        xunit = "x nominal" if info.get("given_as") == "scale" else UNITS.get(name, "")
+        ax.set_xlabel(f"level [{xunit}]" if xunit else "level", fontsize=8)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel(f"mean {resp}" + (f" [{unit}]" if unit else ""))
     fig.suptitle(f"Main effects on {resp}; ranking {' > '.join(res['ranking'])}", fontsize=10)
@@ -545,13 +551,20 @@ def _step_responses(art: Any) -> Any:
     t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
     r = float(art["step/r"])
     flags = np.asarray(art["runs/flags"])
+    settle = np.asarray(art["runs/settling_time"], dtype=float)
+    # Show the transients: up to twice the slowest settling time of the runs that settle.
+    t_end = min(float(t[-1]), 2.0 * np.nanmax(settle)) if np.isfinite(settle).any() else t[-1]
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     for i, row in enumerate(y):
-        bad = bool(flags[i] & responses.UNSTABLE)
-        ax.plot(t, row, lw=0.8, ls="--" if bad else "-", label=f"run {i + 1}" + (" (unstable)"
-                                                                                 if bad else ""))
+        if flags[i] & responses.UNSTABLE:
+            ax.plot(t, row, lw=0.5, color="0.6", alpha=0.5, zorder=1,
+                    label=f"run {i + 1} (unstable)")
+        else:
+            ax.plot(t, row, lw=0.9, zorder=2, label=f"run {i + 1}")
     ax.axhline(r, color="k", lw=0.8, ls=":")
+    ax.axhspan(0.98 * r, 1.02 * r, color="k", alpha=0.06, lw=0, label="2 % band")
+    ax.set_xlim(0, t_end)
     ax.set_ylim(-0.2 * abs(r), 1.8 * abs(r))
     ax.set_xlabel("t [s]")
     ax.set_ylabel("sensor output [V]")
