@@ -260,7 +260,36 @@ def _stage_command(name: str) -> Callable[..., None]:
 
 
 for _name in stages.NAMES:
-    app.command(stages.cli_name(_name))(_stage_command(_name))
+    if _name != "orthogonal":  # has its own command below (--from-table)
+        app.command(stages.cli_name(_name))(_stage_command(_name))
+
+
+@app.command("orthogonal")
+@handle_errors
+def orthogonal_command(
+    manifest_path: ManifestArg = None,
+    from_table: Annotated[Path | None, typer.Option(
+        "--from-table", help="Only analyse this CSV of levels/values and measured responses.")
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+    output: Output = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+    strict: Strict = False,
+) -> None:
+    """Orthogonal test: rank the model parameters by their effect on the step response."""
+    from hydrocli.stages import orthogonal
+
+    m = _load(manifest_path, output)
+    if from_table is None:
+        _execute(m, quiet=quiet, as_json=as_json, only="orthogonal", force=force, strict=strict)
+        return
+    params = m.stages.get("orthogonal") or orthogonal.Params()
+    out = orthogonal.analyse_table(artefacts.read_table(from_table), params)
+    if as_json:
+        _dump(out.results)
+    elif not quiet:
+        typer.echo(orthogonal.format_table(out.results))
 
 
 def _rewrite_force(argv: list[str]) -> list[str]:
