@@ -147,7 +147,13 @@ class PID:
 
 # --------------------------------------------------------------------------- plants
 def discretise(model: Any, sample_time: float) -> tuple[np.ndarray, ...]:
-    """ZOH (A, B, C, D) arrays of a LinearModel / TransferFunction / StateSpace at T_s."""
+    """ZOH (A, B, C, D) arrays of a LinearModel / TransferFunction / StateSpace at T_s.
+
+    A tuple ``(A, B, C, D)`` is taken as already discretised at T_s and passed through (so
+    callers that simulate one plant many times discretise it once).
+    """
+    if isinstance(model, tuple):
+        return model
     sys = model.tf() if isinstance(model, LinearModel) else model
     d = zoh(sys, sample_time)
     A, B, C, D = (np.ascontiguousarray(np.asarray(m, dtype=float)) for m in (d.A, d.B, d.C, d.D))

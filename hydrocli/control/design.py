@@ -1,0 +1,205 @@
+"""Fixed-gain PID design on a linear model: optimised baseline and stability margins.
+
+:func:`optimise_pid` finds per-sample gains (Eq. 19) that minimise the ITAE of the sampled
+unit-step response subject to an overshoot limit and a control-effort limit (peak |u|), both as
+penalties, with a closed-loop stability check: a global search
+(:func:`scipy.optimize.differential_evolution`, seeded) over log-gains, polished by
+Nelder-Mead.  :func:`loop_margins` gives gain and phase margins of the sampled loop
+``C(z) G_zoh(z)`` with :func:`control.stability_margins`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+from scipy import optimize
+
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, discretise, step_response
+from hydrocli.plant.linear import LinearModel, zoh
+
+#: Penalty weight per unit of constraint violation (relative to the ITAE of a sluggish loop).
+PENALTY = 10.0
+
+
+def _tf(model: Any) -> control.TransferFunction:
+    return model.tf() if isinstance(model, LinearModel) else control.tf(model)
+
+
+def loop_tf(model: Any, pid: PID) -> control.TransferFunction:
+    """Open loop L(z) = C(z) G(z) with G sampled by a zero-order hold at the PID's T_s."""
+    g = control.ss2tf(zoh(_tf(model), pid.sample_time))
+    return pid.tf_discrete() * g
+
+
+def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
+    """State matrix of the sampled loop over [x, u(k-1), e(k-1), d(k-1)] (r = 0, D ignored).
+
+    From Eq. 19 with the filtered derivative: e = -C x,
+    u = u1 + (kp + ki + kd(1-a)) e - (kp + kd(1-a)) e1 - kd(1-a) d1.
+    """
+    A, B, C, _ = plant
+    n = A.shape[0]
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    ce, ce1, cd1 = kp + ki + kd * (1 - a), -(kp + kd * (1 - a)), -kd * (1 - a)
+    u_row = np.concatenate([-ce * C, [1.0, ce1, cd1]])         # u(k) in terms of the state
+    e_row = np.concatenate([-C, [0.0, 0.0, 0.0]])
+    d_row = a * np.eye(1, n + 3, n + 2)[0] + (1 - a) * (e_row - np.eye(1, n + 3, n + 1)[0])
+    M = np.zeros((n + 3, n + 3))
+    M[:n, :n] = A
+    M[:n] += np.outer(B, u_row)
+    M[n], M[n + 1], M[n + 2] = u_row, e_row, d_row
+    return M
+
+
+def closed_loop_stable(model: Any, pid: PID) -> bool:
+    """All closed-loop poles strictly inside the unit circle (linear, unsaturated loop)."""
+    plant = discretise(model, pid.sample_time)
+    rho = np.abs(np.linalg.eigvals(closed_loop_matrix(plant, pid)))
+    return bool(np.all(rho < 1.0 - 1e-9))
+
+
+def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
+    """Gain margin [dB], phase margin [deg], their crossover frequencies [rad/s], stability.
+
+    Infinite margins (no crossing) are reported as ``None``; JSON-able.
+    """
+    L = loop_tf(model, pid)
+    gms, pms, _sm, wpcs, wgcs, _wms = control.stability_margins(L, returnall=True)
+    # The PID integrator on a near-integrating plant gives a -180 deg crossing at w -> 0
+    # (a lower gain margin); the usual "gain margin" is how far the gain may *rise*.
+    upper = [(g, w) for g, w in zip(gms, wpcs, strict=True) if g > 1.0 and w > 1e-9]
+    # A sampled loop of relative degree 1 reaches -180 deg exactly at the Nyquist frequency,
+    # where stability_margins does not look: check z = -1 directly.
+    l_nyq = complex(L(-1.0))
+    if l_nyq.real < 0.0 and abs(l_nyq.imag) < 1e-9 * max(1.0, abs(l_nyq)) and -l_nyq.real < 1:
+        upper.append((-1.0 / l_nyq.real, math.pi / pid.sample_time))
+    lower = [(g, w) for g, w in zip(gms, wpcs, strict=True) if 0.0 < g < 1.0]
+    gm_up, w_up = min(upper) if upper else (math.inf, math.nan)
+    gm_lo, _ = max(lower) if lower else (0.0, math.nan)
+    pm_i = int(np.argmin(np.abs(pms))) if len(pms) else -1
+
+    def num(x: float) -> float | None:
+        return float(x) if np.isfinite(x) else None
+
+    return {
+        "gain_margin_db": num(20.0 * math.log10(gm_up)) if np.isfinite(gm_up) else None,
+        "lower_gain_margin_db": num(20.0 * math.log10(gm_lo)) if gm_lo > 0 else None,
+        "phase_crossover": num(w_up),
+        "phase_margin_deg": num(pms[pm_i]) if pm_i >= 0 else None,
+        "gain_crossover": num(wgcs[pm_i]) if pm_i >= 0 else None,
+        "stable": closed_loop_stable(model, pid),
+    }
+
+
+@dataclass
+class OptimisedPID:
+    """Result of :func:`optimise_pid` (scikit-learn style: learned values end in ``_``)."""
+
+    pid_: PID
+    cost_: float
+    n_evaluations_: int
+    info_: dict[str, Any] = field(default_factory=dict)
+
+
+def step_cost(
+    model: Any,
+    pid: PID,
+    *,
+    duration: float = 1.0,
+    amplitude: float = 1.0,
+    overshoot_max: float = 5.0,
+    effort_max: float | None = None,
+) -> float:
+    """ITAE of the sampled step response plus penalties for overshoot and peak |u| limits.
+
+    Unstable or non-finite responses cost ``inf``-like large values (so any optimiser avoids
+    them); the penalty is linear in the violation so the search sees a slope.
+    """
+    model = discretise(model, pid.sample_time)
+    if not closed_loop_stable(model, pid):
+        return 1e6
+    out = step_response(model, pid, amplitude=amplitude, duration=duration)
+    if not np.all(np.isfinite(out["y"])):
+        return 1e6
+    m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
+    scale = abs(amplitude) * duration**2 / 2.0   # ITAE of an output stuck at zero
+    cost = m.itae / scale
+    cost += PENALTY * max(0.0, m.overshoot - overshoot_max) / 100.0
+    if effort_max is not None:
+        cost += PENALTY * max(0.0, m.control_peak - effort_max) / effort_max
+    if not m.settled:
+        cost += PENALTY * 0.1
+    return float(cost)
+
+
+def optimise_pid(
+    model: Any,
+    sample_time: float,
+    *,
+    bounds: tuple[tuple[float, float], ...] = ((0.01, 100.0), (1e-5, 10.0), (1e-5, 10.0)),
+    duration: float = 1.0,
+    amplitude: float = 1.0,
+    overshoot_max: float = 5.0,
+    effort_max: float | None = None,
+    output_limit: float = 24.0,
+    derivative_filter: float = 0.0,
+    seed: int = 0,
+    maxiter: int = 30,
+    popsize: int = 10,
+    x0: tuple[float, float, float] | None = None,
+) -> OptimisedPID:
+    """Fixed (kp, ki, kd) per-sample gains minimising :func:`step_cost` on ``model``.
+
+    Parameters
+    ----------
+    model : LinearModel or TransferFunction
+        Continuous plant (V -> V); sampled with a zero-order hold at ``sample_time``.
+    bounds : ((lo, hi),) * 3
+        Search ranges of kp, ki, kd (searched in log10; lo > 0).
+    overshoot_max : float
+        Allowed overshoot [%] before the penalty starts.
+    effort_max : float, optional
+        Allowed peak |u| [V] for the step (default: no limit beyond the output saturation).
+    seed : int
+        Seed of the global search (reproducible).
+    x0 : (kp, ki, kd), optional
+        A starting point included in the initial population (e.g. the manifest's gains).
+
+    Returns
+    -------
+    OptimisedPID
+    """
+    model = discretise(model, sample_time)   # once, not per evaluation
+    lo = np.log10([b[0] for b in bounds])
+    hi = np.log10([b[1] for b in bounds])
+    evals = [0]
+
+    def make(x: np.ndarray) -> PID:
+        g = np.clip(10.0 ** np.asarray(x), 10.0**lo, 10.0**hi)
+        return PID(*g, sample_time, output_limit, derivative_filter)
+
+    def cost(x: np.ndarray) -> float:
+        evals[0] += 1
+        return step_cost(model, make(x), duration=duration, amplitude=amplitude,
+                         overshoot_max=overshoot_max, effort_max=effort_max)
+
+    rng = np.random.default_rng(seed)
+    init = lo + (hi - lo) * rng.random((popsize * 3, 3))
+    if x0 is not None:
+        init[0] = np.clip(np.log10(np.maximum(x0, 10.0**lo)), lo, hi)
+    de = optimize.differential_evolution(
+        cost, list(zip(lo, hi, strict=True)), init=init, maxiter=maxiter, seed=seed,
+        polish=False, tol=1e-6, updating="immediate",
+    )
+    nm = optimize.minimize(cost, de.x, method="Nelder-Mead",
+                           options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300})
+    best = nm if nm.fun <= de.fun else de
+    pid = make(best.x)
+    return OptimisedPID(pid, float(best.fun), evals[0],
+                        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)})
