@@ -1,0 +1,357 @@
+"""Stage ``pressure_sweep``: the optimal working (relief) pressure, paper Figs 2-3.
+
+For each relief-valve operating pressure and each step force command the closed loop (the
+manifest's controller on the nonlinear plant) is simulated from a preload; the force error is
+measured three ways (IAE, mean |error| over a late window, peak error); one of them, summed over
+the forces, is fitted by polynomials in the pressure, and the fitted minimum is the optimal
+working pressure.  How robust that optimum is gets reported beside it: the raw best grid point,
+the fitted minimum for every degree asked, whether each is interior or at an edge of the range,
+and the design rule p_L(max load) <= 2/3 p_s at the optimum.
+
+"Relief valve operating pressure" is read as the supply pressure the gauge shows with the
+valve closed and the pump flow passing the relief (``pressure_is: supply``, the default), so
+``A_p p_s`` is the largest force reachable at that pressure; ``pressure_is: cracking`` takes
+the values as cracking settings instead (the supply then sits above them by the override).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from matplotlib.figure import Figure
+from numpy.polynomial import Polynomial
+from pydantic import Field, field_validator, model_validator
+
+from hydrocli.manifest import StageConfig
+from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.params import from_bench
+from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.units import Duration, Force, Pressure, Quantity
+
+#: The paper's result, shown beside ours (never used to compute anything).
+PAPER_OPTIMAL_PRESSURE = 5.58e6
+#: The paper's 11 relief pressures [MPa] ("4.25 MPa ~ 6.4 MPa divided into 11 points").
+PAPER_PRESSURES_MPA = (4.246, 4.468, 4.684, 4.904, 5.122, 5.34, 5.558, 5.776, 5.994, 6.225, 6.375)
+MEASURES = ("iae", "late_mean_abs", "peak")
+UNITS = {"iae": "N*s", "late_mean_abs": "N", "peak": "N"}
+LOAD_PRESSURE_RATIO = 2.0 / 3.0
+
+NonnegDuration = Quantity("s", nonneg=True)
+NonnegForce = Quantity("N", nonneg=True)
+
+
+class Params(StageConfig):
+    """Manifest keys of ``stages.pressure_sweep``."""
+
+    pressures: list[Pressure] = Field(
+        default_factory=lambda: [p * 1e6 for p in PAPER_PRESSURES_MPA],
+        description="relief-valve operating pressures swept (default: the paper's 11 points)",
+    )
+    pressure_is: Literal["supply", "cracking"] = Field(
+        "supply", description="pressures are the settled supply (gauge) or the cracking setting"
+    )
+    forces: list[Force] = Field(
+        default_factory=lambda: [1e3 * k for k in range(1, 11)],
+        description="step force commands (default 1-10 kN)",
+    )
+    preload: NonnegForce = Field(0.0, description="force held before the step")  # type: ignore[valid-type]
+    preload_time: NonnegDuration = Field(  # type: ignore[valid-type]
+        0.0, description="how long the preload is held before the step"
+    )
+    duration: Duration = Field(1.0, description="simulated time after the step")
+    criterion: Literal["iae", "late_mean_abs", "peak"] = Field(
+        "iae", description="error measure summed over forces and fitted"
+    )
+    late_window: Duration = Field(0.2, description="window at the end for late_mean_abs")
+    fit_degrees: list[int] = Field([2, 3, 4], description="polynomial degrees fitted and reported")
+    degree: int = Field(3, ge=1, description="degree whose minimum is the optimal pressure")
+    fit_points: int = Field(2001, ge=11, description="evaluation points for the fitted minimum")
+
+    @field_validator("pressures", "forces")
+    @classmethod
+    def _non_empty(cls, v: list[float]) -> list[float]:
+        if not v:
+            raise ValueError("the sweep grid is empty: give at least one value")
+        if len(set(v)) != len(v):
+            raise ValueError("contains duplicate values")
+        return v
+
+    @field_validator("fit_degrees")
+    @classmethod
+    def _degrees(cls, v: list[int]) -> list[int]:
+        if not v or any(d < 1 for d in v):
+            raise ValueError("give one or more polynomial degrees >= 1")
+        return v
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Params:
+        n = len(self.pressures)
+        for d in sorted({*self.fit_degrees, self.degree}):
+            if d >= n:
+                key = "degree" if d == self.degree else "fit_degrees"
+                raise ValueError(
+                    f"{key}: degree {d} needs more than {n} pressures (degree < number of points)"
+                )
+        if self.late_window > self.duration:
+            raise ValueError(
+                f"late_window ({self.late_window} s) exceeds duration ({self.duration} s)"
+            )
+        return self
+
+
+REQUIRES: tuple[str, ...] = ()
+
+
+# --------------------------------------------------------------------------- analysis
+def error_measures(
+    force: np.ndarray, ref: float, sample_time: float, late_window: float
+) -> dict[str, np.ndarray]:
+    """Force error of step responses ``force`` (..., n_samples) after a step to ``ref``.
+
+    Returns
+    -------
+    dict
+        ``iae`` = sum |e| T_s [N s]; ``late_mean_abs`` = mean |e| over the last
+        ``late_window`` [N]; ``peak`` = |max F - ref| [N], the overshoot if the response
+        passes the command, the shortfall if it never reaches it.
+    """
+    e = np.abs(ref - force)
+    n_late = max(1, int(round(late_window / sample_time)))
+    return {
+        "iae": e.sum(axis=-1) * sample_time,
+        "late_mean_abs": e[..., -n_late:].mean(axis=-1),
+        "peak": np.abs(force.max(axis=-1) - ref),
+    }
+
+
+def fitted_minimum(
+    p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001
+) -> dict[str, Any]:
+    """Fit ``y(p)`` with a polynomial and find its minimum on the swept range.
+
+    Returns
+    -------
+    dict
+        ``pressure`` of the minimum, ``value`` there, ``interior`` (a stationary point inside
+        the range, not an end), ``coefficients`` (in the fit's scaled domain, as numpy's
+        ``Polynomial.fit``), ``domain``, and ``r2`` (coefficient of determination).
+    """
+    poly = Polynomial.fit(p, y, degree)
+    lo, hi = float(np.min(p)), float(np.max(p))
+    grid = np.linspace(lo, hi, n_eval)
+    cands = [lo, hi, *grid]
+    roots = poly.deriv().roots()
+    real = roots[np.abs(roots.imag) < 1e-9].real
+    cands += [r for r in real if lo < r < hi]
+    cands = np.array(cands)
+    vals = poly(cands)
+    k = int(np.argmin(vals))
+    span = hi - lo
+    at_edge = min(abs(cands[k] - lo), abs(cands[k] - hi)) <= 1e-6 * span
+    resid = y - poly(p)
+    ss = float(np.sum((y - np.mean(y)) ** 2))
+    return {
+        "degree": degree,
+        "pressure": float(cands[k]),
+        "value": float(vals[k]),
+        "interior": bool(not at_edge),
+        "coefficients": [float(c) for c in poly.coef],
+        "domain": [float(d) for d in poly.domain],
+        "r2": float(1.0 - np.sum(resid**2) / ss) if ss > 0 else 1.0,
+    }
+
+
+def _reference(params: Params, n_pre: int, n_step: int) -> np.ndarray:
+    forces = np.asarray(params.forces, dtype=float)
+    ref = np.empty((forces.size, n_pre + n_step))
+    ref[:, :n_pre] = params.preload
+    ref[:, n_pre:] = forces[:, None]
+    return ref
+
+
+# --------------------------------------------------------------------------- stage
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Simulate the grid, measure the errors, fit the summed error, report the optimum."""
+    plant = from_bench(ctx.bench)
+    ctrl = ctx.controller
+    ts = float(ctrl.sample_time)
+    pressures = np.sort(np.asarray(params.pressures, dtype=float))
+    forces = np.asarray(params.forces, dtype=float)
+    n_pre = int(round(params.preload_time / ts))
+    n_step = max(2, int(round(params.duration / ts)))
+    ref = _reference(params, n_pre, n_step)
+    if params.pressure_is == "supply":
+        cracking = nl.cracking_for_supply(plant, pressures)
+    else:
+        cracking = pressures.copy()
+    supply = nl.settled_supply_pressure(plant, cracking)
+    f_max = nl.max_force(plant, cracking)
+    noise = float(ctx.bench.sensor.noise)
+    rng = ctx.rng("noise")
+
+    nP, nF = pressures.size, forces.size
+    resp = np.empty((nP, nF, n_pre + n_step))
+    with ctx.progress("pressure sweep", nP) as task:
+        for i in range(nP):
+            # one batch per pressure: all forces at once, the progress bar moves per pressure
+            res = nl.simulate_closed_loop(plant, ctrl, ref, float(cracking[i]),
+                                          noise_std=noise, rng=rng)
+            resp[i] = res.force
+            task.advance(1)
+    after = resp[:, :, n_pre:]
+    errors = {m: np.empty((nP, nF)) for m in MEASURES}
+    for j, f in enumerate(forces):
+        for m, v in error_measures(after[:, j], f, ts, params.late_window).items():
+            errors[m][:, j] = v
+    unreachable = np.abs(forces)[None, :] > f_max[:, None]
+    summed = {m: errors[m].sum(axis=1) for m in MEASURES}
+    return _output(params, plant.A_p, pressures, cracking, supply, f_max, forces, ref, resp,
+                   errors, unreachable, summed, ts)
+
+
+def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, errors,
+            unreachable, summed, ts) -> StageOutput:
+    crit = params.criterion
+    y = summed[crit]
+    degrees = sorted({*params.fit_degrees, params.degree})
+    fits = {d: fitted_minimum(pressures, y, d, params.fit_points) for d in degrees}
+    chosen = fits[params.degree]
+    p_opt = chosen["pressure"]
+    raw_best = int(np.argmin(y))
+    p_L_max = float(np.max(np.abs(forces)) / A_p)
+    limit = LOAD_PRESSURE_RATIO * p_opt
+    grid = np.linspace(pressures.min(), pressures.max(), 201)
+    ds: dict[str, Dataset] = {
+        "pressures": Dataset(pressures, "Pa", "relief operating pressures swept (settled supply)"
+                             if params.pressure_is == "supply" else "relief cracking settings"),
+        "cracking_pressures": Dataset(cracking, "Pa", "relief cracking setting simulated"),
+        "supply_pressures": Dataset(supply, "Pa", "settled supply pressure, valve closed"),
+        "max_force": Dataset(f_max, "N", "A_p * settled supply pressure: largest static force"),
+        "forces": Dataset(forces, "N", "step force commands"),
+        "unreachable": Dataset(unreachable.astype(np.uint8), "",
+                               "1 where the command exceeds A_p p_s (pressure x force)"),
+        "summed_error": Dataset(y, UNITS[crit], f"{crit} summed over forces, per pressure"),
+        "response/t": Dataset(np.arange(ref.shape[1]) * ts, "s", "time (step at preload_time)"),
+        "response/force": Dataset(resp, "N", "cylinder force A_p (p1 - p2), pressure x force x t"),
+        "fit/pressure": Dataset(grid, "Pa", "pressures where the fitted curves are evaluated"),
+    }
+    for m in MEASURES:
+        ds[f"error/{m}"] = Dataset(errors[m], UNITS[m], f"{m} per pressure x force")
+        ds[f"summed/{m}"] = Dataset(summed[m], UNITS[m], f"{m} summed over forces")
+    for d, fit in fits.items():
+        poly = Polynomial(fit["coefficients"], domain=fit["domain"])
+        ds[f"fit/degree_{d}"] = Dataset(poly(grid), UNITS[crit], f"degree-{d} fit of summed error")
+    minima = [f["pressure"] for f in fits.values()]
+    results = {
+        "criterion": crit,
+        "degree": params.degree,
+        "optimal_pressure": p_opt,
+        "optimal_pressure_interior": chosen["interior"],
+        "raw_best_pressure": float(pressures[raw_best]),
+        "raw_best_at_edge": bool(raw_best in (0, pressures.size - 1)),
+        "fits": {str(d): {k: f[k] for k in ("pressure", "value", "interior", "r2")}
+                 for d, f in fits.items()},
+        "fitted_minimum_spread": float(max(minima) - min(minima)),
+        "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
+        "error_units": UNITS,
+        "unreachable": [[float(pressures[i]), float(forces[j])]
+                        for i, j in zip(*np.nonzero(unreachable), strict=True)],
+        "load_pressure_check": {
+            "max_force": float(np.max(np.abs(forces))), "p_L_max": p_L_max,
+            "limit": limit, "ratio": LOAD_PRESSURE_RATIO, "passed": bool(p_L_max <= limit),
+            "supply_needed": p_L_max / LOAD_PRESSURE_RATIO,
+        },
+        "checks_failed": [] if p_L_max <= limit else ["load_pressure_within_2/3_supply"],
+        "paper_optimal_pressure": PAPER_OPTIMAL_PRESSURE,
+        "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima),
+    }
+    return StageOutput(ds, results)
+
+
+def _note(p_opt: float, interior: bool, raw: float, minima: list[float]) -> str:
+    where = "inside the range" if interior else "at the edge of the range"
+    return (
+        f"fitted optimum {p_opt / 1e6:.3f} MPa ({where}); raw best grid point {raw / 1e6:.3f} MPa;"
+        f" fitted minima over degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f} MPa;"
+        f" paper: {PAPER_OPTIMAL_PRESSURE / 1e6:.2f} MPa (AMESim model, criterion and fit degree"
+        " not given; reference only)"
+    )
+
+
+# --------------------------------------------------------------------------- figures
+def figures(artefact: Any) -> dict[str, Figure]:
+    """Error surface (Fig. 2), summed-error fit (Fig. 3), step responses at three pressures."""
+    return {"error_surface": _surface(artefact), "error_fit": _fit(artefact),
+            "step_responses": _steps(artefact)}
+
+
+def _surface(art: Any) -> Figure:
+    crit = art.results["criterion"]
+    P, F = art["pressures"] / 1e6, art["forces"] / 1e3
+    E = art[f"error/{crit}"]
+    fig = Figure(figsize=(7, 5))
+    ax = fig.add_subplot(projection="3d")
+    if P.size > 1 and F.size > 1:
+        PP, FF = np.meshgrid(P, F, indexing="ij")
+        ax.plot_surface(PP, FF, E, cmap="viridis", edgecolor="k", linewidth=0.2)
+    else:
+        ax.scatter(np.repeat(P, F.size), np.tile(F, P.size), E.ravel())
+    bad = art["unreachable"].astype(bool)
+    if bad.any():
+        i, j = np.nonzero(bad)
+        ax.scatter(P[i], F[j], E[i, j], color="red", s=30, label="unreachable (F > A_p p_s)")
+        ax.legend(loc="upper right")
+    ax.set_xlabel("relief pressure [MPa]")
+    ax.set_ylabel("force command [kN]")
+    ax.set_zlabel(f"{crit} [{art.units.get(f'error/{crit}', '')}]")
+    ax.set_title("Force error over pressure and command (cf. paper Fig. 2)")
+    return fig
+
+
+def _fit(art: Any) -> Figure:
+    r = art.results
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
+    P = art["pressures"] / 1e6
+    ax.plot(P, art["summed_error"], "ko", label="simulated (sum over forces)")
+    grid = art["fit/pressure"] / 1e6
+    for d, fit in sorted(r["fits"].items(), key=lambda kv: int(kv[0])):
+        style = "-" if int(d) == r["degree"] else "--"
+        ax.plot(grid, art[f"fit/degree_{d}"], style,
+                label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
+                + ("" if fit["interior"] else " (edge)"))
+    ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="our optimum")
+    ax.axvline(r["paper_optimal_pressure"] / 1e6, color="grey", ls=":", lw=1,
+               label=f"paper {r['paper_optimal_pressure'] / 1e6:.2f} MPa (reference)")
+    ax.set_xlabel("relief pressure [MPa]")
+    ax.set_ylabel(f"summed {r['criterion']} [{r['error_units'][r['criterion']]}]")
+    ax.set_title("Summed error and polynomial fits (cf. paper Fig. 3)")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _steps(art: Any) -> Figure:
+    P = art["pressures"]
+    t = art["response/t"]
+    resp = art["response/force"]
+    forces = art["forces"]
+    p_opt = art.results["optimal_pressure"]
+    picks = sorted({0, int(np.argmin(np.abs(P - p_opt))), P.size - 1})
+    fig = Figure(figsize=(9, 3.6))
+    axes = fig.subplots(1, len(picks), sharey=True, squeeze=False)[0]
+    for ax, i in zip(axes, picks, strict=True):
+        for j, f in enumerate(forces):
+            ax.plot(t, resp[i, j] / 1e3, lw=1, color=f"C{j % 10}")
+            ax.axhline(f / 1e3, color=f"C{j % 10}", lw=0.5, ls=":")
+        tags = [n for n, k in (("lowest", 0), ("highest", P.size - 1)) if k == i]
+        if i == int(np.argmin(np.abs(P - p_opt))):
+            tags.append("optimum")
+        ax.set_title(f"{P[i] / 1e6:.3f} MPa ({', '.join(tags)})")
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("force [kN]")
+    fig.suptitle("Step responses at the lowest, optimal and highest pressure")
+    fig.tight_layout()
+    return fig

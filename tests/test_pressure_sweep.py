@@ -1,0 +1,159 @@
+"""Stage pressure_sweep: validation, error measures, fits, unreachable forces, CLI end to end."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from hydrocli import artefacts
+from hydrocli.manifest import Bench, Controller
+from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.params import from_bench
+from hydrocli.stages import pressure_sweep as ps
+from hydrocli.stages.base import StageContext
+
+TINY = {"pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"], "forces": ["3 kN", "9.5 kN"],
+        "duration": "0.4 s", "late_window": "0.1 s", "fit_degrees": [2], "degree": 2}
+
+
+def ctx(controller: Controller | None = None) -> StageContext:
+    return StageContext("pressure_sweep", Bench(), controller or Controller(), seed=1)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return ps.run(ps.Params.model_validate(TINY), ctx())
+
+
+# --------------------------------------------------------------------------- params
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [({"pressures": []}, "pressures"), ({"forces": []}, "forces"),
+     ({"pressures": ["0 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+     ({"pressures": ["-1 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+     ({"degree": 3}, "degree"), ({"fit_degrees": [2, 4]}, "fit_degrees"),
+     ({"late_window": "1 s"}, "late_window"), ({"criterion": "rms"}, "criterion"),
+     ({"pressures": ["5 MPa", "5 MPa", "6 MPa"]}, "pressures")],
+)
+def test_bad_settings_raise_naming_the_key(change, key):
+    with pytest.raises(ValidationError) as info:
+        ps.Params.model_validate({**TINY, **change})
+    assert key in str(info.value)
+
+
+def test_defaults_are_the_papers_grid():
+    p = ps.Params()
+    assert len(p.pressures) == 11 and p.pressures[0] == pytest.approx(4.246e6)
+    assert p.pressures[-1] == pytest.approx(6.375e6)
+    assert p.forces == [1e3 * k for k in range(1, 11)]
+
+
+# --------------------------------------------------------------------------- analysis
+def test_error_measures_on_known_signals():
+    ts = 0.01
+    t = np.arange(100) * ts
+    overshoot = np.where(t < 0.5, 1200.0, 1000.0)  # 200 N above, then exact
+    short = np.full(100, 900.0)  # never reaches: 100 N short
+    m = ps.error_measures(np.stack([overshoot, short]), 1000.0, ts, late_window=0.2)
+    np.testing.assert_allclose(m["iae"], [200 * 0.5, 100 * 1.0])
+    np.testing.assert_allclose(m["late_mean_abs"], [0.0, 100.0])
+    np.testing.assert_allclose(m["peak"], [200.0, 100.0])
+
+
+def test_fitted_minimum_interior_and_edge():
+    p = np.linspace(4e6, 6e6, 9)
+    inner = ps.fitted_minimum(p, (p - 5.3e6) ** 2 * 1e-9 + 7.0, 2)
+    assert inner["interior"] and inner["pressure"] == pytest.approx(5.3e6, rel=1e-6)
+    assert inner["r2"] == pytest.approx(1.0)
+    falling = ps.fitted_minimum(p, 1e7 / p, 3)
+    assert not falling["interior"] and falling["pressure"] == pytest.approx(6e6)
+
+
+# --------------------------------------------------------------------------- run
+def test_tiny_sweep_flags_unreachable_force(tiny):
+    d, r = tiny.datasets, tiny.results
+    f_max = d["max_force"].data
+    # A_p p_s at 4.3 MPa is ~9.27 kN < 9.5 kN; at 5.2 and 6.2 MPa it is reachable
+    assert f_max[0] < 9.5e3 < f_max[1]
+    np.testing.assert_array_equal(d["unreachable"].data, [[0, 1], [0, 0], [0, 0]])
+    assert r["unreachable"] == [[4.3e6, 9.5e3]]
+    # the unreachable step never gets there: a large late error, bounded by the supply
+    late = d["error/late_mean_abs"].data
+    assert late[0, 1] > 100.0 and late[1, 1] < 0.2 * late[0, 1]
+    assert d["response/force"].data[0, 1].max() <= f_max[0] + 1.0
+
+
+def test_tiny_sweep_results_and_reference_only_paper_value(tiny):
+    r = tiny.results
+    assert r["paper_optimal_pressure"] == 5.58e6
+    assert 4.3e6 <= r["optimal_pressure"] <= 6.2e6
+    assert r["raw_best_pressure"] in (4.3e6, 5.2e6, 6.2e6)
+    assert set(r["fits"]) == {"2"}
+    s = tiny.datasets["summed_error"].data
+    assert np.allclose(s, tiny.datasets["error/iae"].data.sum(axis=1))
+    chk = r["load_pressure_check"]
+    assert chk["p_L_max"] == pytest.approx(9.5e3 / from_bench(Bench()).A_p)
+    assert chk["passed"] == (chk["p_L_max"] <= 2 / 3 * r["optimal_pressure"])
+
+
+def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
+    d = tiny.datasets
+    np.testing.assert_allclose(d["supply_pressures"].data, d["pressures"].data, rtol=1e-12)
+    np.testing.assert_allclose(
+        nl.settled_supply_pressure(from_bench(Bench()), d["cracking_pressures"].data),
+        d["pressures"].data, rtol=1e-12)
+
+
+def test_controller_gain_changes_the_result(tiny):
+    other = ps.run(ps.Params.model_validate(TINY), ctx(Controller(kp=4.0)))
+    a, b = tiny.datasets["summed_error"].data, other.datasets["summed_error"].data
+    assert np.all(np.abs(a - b) > 1e-3 * np.abs(a))
+
+
+# --------------------------------------------------------------------------- CLI
+def manifest(stage: dict, controller: dict | None = None) -> dict:
+    return {"experiment": "tiny", "output": "out", "controller": controller or {},
+            "artefacts": {"pressure_sweep": "pressure_sweep.h5"},
+            "stages": {"pressure_sweep": stage}}
+
+
+def test_cli_end_to_end_tiny_grid(cli, write_manifest):
+    path = write_manifest(manifest(TINY))
+    res = cli("pressure-sweep", str(path), "-q", "--json")
+    assert res.exit_code == 0, res.output
+    out = path.parent / "out"
+    art = artefacts.read(out / "pressure_sweep.h5", "pressure_sweep")
+    assert art["error/iae"].shape == (3, 2)
+    assert json.loads(res.stdout)["stages"][0]["results"]["optimal_pressure"] == pytest.approx(
+        art.results["optimal_pressure"])
+    for name in ("error_surface", "error_fit", "step_responses"):
+        assert (out / "figures" / "pressure_sweep" / f"{name}.png").stat().st_size > 5_000
+    # reproducible: a forced rerun writes the same bytes
+    first = (out / "pressure_sweep.h5").read_bytes()
+    assert cli("pressure-sweep", str(path), "-q", "--force").exit_code == 0
+    assert (out / "pressure_sweep.h5").read_bytes() == first
+
+
+def test_cli_controller_gain_in_manifest_changes_sweep(cli, write_manifest):
+    results = []
+    for kp in (9.0, 5.0):
+        path = write_manifest(manifest(TINY, {"kp": kp}), name=f"m{kp}.yaml")
+        res = cli("pressure-sweep", str(path), "-q", "--json", "-o", str(path.parent / f"o{kp}"))
+        assert res.exit_code == 0, res.output
+        results.append(json.loads(res.stdout)["stages"][0]["results"]["summed_error"]["iae"])
+    assert not np.allclose(results[0], results[1], rtol=1e-3)
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [({"pressures": []}, "pressures"), ({"pressures": ["-2 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+     ({"degree": 3}, "degree")],
+)
+def test_cli_bad_settings_exit_2(cli, write_manifest, change, key):
+    path = write_manifest(manifest({**TINY, **change}))
+    res = cli("pressure-sweep", str(path))
+    assert res.exit_code == 2
+    assert key in res.stderr and "Traceback" not in res.output
