@@ -164,7 +164,7 @@ def smallest_fitting(level_counts: Sequence[int]) -> Array:
     for arr in catalogue().values():
         if assign(arr, level_counts) is not None:
             return arr
-    asked = ", ".join(f"{n}x{s}-level" for s, n in sorted(Counter(level_counts).items()))
+    asked = ", ".join(f"{n} at {s} levels" for s, n in sorted(Counter(level_counts).items()))
     raise ValueError(
         f"no standard orthogonal array fits {len(level_counts)} factors ({asked}); "
         f"known: {', '.join(names())}"
