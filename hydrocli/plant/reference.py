@@ -59,3 +59,42 @@ def closed_loop(
         if params.tau_v <= 0:
             s[0] = cmd
     return out
+
+
+def state_scale() -> np.ndarray:
+    """Typical magnitudes of ``[x_v, p1, p2, x, v, p_s]``, for absolute tolerances."""
+    return np.array([1.0, 1e6, 1e6, 1e-2, 1e-1, 1e6])
+
+
+def closed_loop_nlsys(
+    params: PlantParams,
+    controller: Controller,
+    force_ref: np.ndarray,
+    p_relief: float | None = None,
+    method: str = "RK45",
+    rtol: float = 1e-6,
+) -> np.ndarray:
+    """As :func:`closed_loop`, with the plant as a python-control ``nlsys`` integrated by
+    ``control.input_output_response`` over each sample interval."""
+    import control
+
+    par = nl.pack(params, p_relief, 1)[0]
+    s = nl.initial_state(params, p_relief, 1)[0]
+    f = plant_rhs(par)
+    sys = control.nlsys(lambda t, x, u, _p: f(t, x, float(u[0])), None,
+                        inputs=1, states=6, outputs=6, name="force_servo")
+    kw = {"rtol": rtol, "atol": rtol * state_scale()}
+    ts = float(controller.sample_time)
+    pid = PID.from_settings(controller)
+    force_ref = np.asarray(force_ref, dtype=float)
+    out = np.empty(force_ref.size)
+    for k, r in enumerate(force_ref):
+        out[k] = params.A_p * (s[1] - s[2])
+        u = pid.update(params.K_fF * r, params.K_fF * out[k])
+        cmd = float(nl.opening_command(u, par))
+        res = control.input_output_response(sys, [0.0, ts], U=cmd, X0=s,
+                                            solve_ivp_method=method, solve_ivp_kwargs=kw)
+        s = np.asarray(res.states)[:, -1].copy()
+        if params.tau_v <= 0:
+            s[0] = cmd
+    return out
