@@ -373,3 +373,36 @@ def _alive(holder: dict) -> bool:
     except (PermissionError, ValueError, KeyError):
         return True
     return True
+
+
+# --------------------------------------------------------------------------- imported data
+def read_signals(path: Path) -> dict[str, np.ndarray]:
+    """Read the columns of a recorded data file (CSV with a header row, or HDF5).
+
+    CSV: one column per header name (pandas).  HDF5: every 1-D dataset, keyed by its path
+    inside the file (``"force"``, ``"run1/force"``).  Values are returned as read; the caller
+    checks names, types and sampling.
+
+    Raises
+    ------
+    InputError
+        If the file is missing or cannot be parsed.
+    """
+    from hydrocli.errors import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: data file not found")
+    if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
+        cols: dict[str, np.ndarray] = {}
+        try:
+            with h5py.File(path, "r") as f:
+                f.visititems(
+                    lambda n, o: cols.__setitem__(n, o[...])
+                    if isinstance(o, h5py.Dataset) and o.ndim == 1 else None
+                )
+        except OSError as exc:
+            raise InputError(f"{path}: cannot read as HDF5 ({_short(exc)})") from None
+        return cols
+    table = read_table(path)
+    return {str(c): table[c].to_numpy() for c in table.columns}

@@ -1,0 +1,457 @@
+"""``datagen``: an identification data set -- simulated through the nonlinear plant, or imported.
+
+Simulated (paper Figs 6-8): an excitation drives the **nonlinear** plant
+(:mod:`hydrocli.plant.nonlinear`), not the linear model it is meant to identify, either in
+closed loop with the manifest's controller (the excitation is the force command, in N; as the
+paper's AMESim model) or in open loop (the excitation is the valve command, in V).
+
+Sampling.  The controller runs at ``controller.sample_time``; the data are recorded at
+``sample_time`` (paper: 0.01 s), which must be an integer multiple ``k`` of it.  The recorded
+force is the sensor signal at each recording instant (with noise, then ADC quantisation); the
+recorded plant input ``u`` is the mean of the controller output over the recording interval
+that follows -- its zero-order-hold equivalent (it preserves the integral, which is what a
+near-integrating plant responds to), so a ZOH model at ``sample_time`` applies.  Inside each
+controller sample the plant is integrated with a fixed RK4 step (``integrator_step``), fine
+enough that the record does not depend on it (tested).
+
+Imported: a CSV or HDF5 recording of the real bench (time, plant input in V, measured force,
+optionally the force command), column names and units from the manifest, checked (columns
+present, numeric, finite, time increasing, uniform sampling unless ``resample`` is set,
+plausible units) and turned into the same artefact.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from matplotlib.figure import Figure
+from pydantic import Field, model_validator
+
+from hydrocli import signals
+from hydrocli.errors import InputError
+from hydrocli.manifest import StageConfig, Strict
+from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.units import Duration, Pressure, Quantity, to_si
+
+Hz = Quantity("Hz")
+Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
+
+
+# --------------------------------------------------------------------------- excitation
+class _Excitation(Strict):
+    low: Level = Field(0.0, description="lowest level: N in closed loop, V in open loop")
+    high: Level = Field("10 kN", description="highest level: N in closed loop, V in open loop")
+
+
+class RandomSteps(_Excitation):
+    """Piecewise-constant uniform random levels (the paper: 1002 steps in 10 s, 0-10 kN)."""
+
+    kind: Literal["random_steps"] = "random_steps"
+    n_steps: int = Field(1002, ge=1, description="number of levels over the duration")
+
+
+class Prbs(_Excitation):
+    """Maximum-length binary sequence between low and high."""
+
+    kind: Literal["prbs"] = "prbs"
+    hold: Duration = Field(0.01, description="bit (clock) period")
+    nbits: int = Field(10, ge=2, le=30, description="shift-register length (period 2^n - 1)")
+
+
+class Gbn(_Excitation):
+    """Generalised binary noise: switches with probability p_switch every hold."""
+
+    kind: Literal["gbn"] = "gbn"
+    hold: Duration = Field(0.01, description="clock period")
+    p_switch: float = Field(0.1, gt=0.0, le=1.0, description="switching probability per tick")
+
+
+class Chirp(_Excitation):
+    """Swept sine over the duration."""
+
+    kind: Literal["chirp"] = "chirp"
+    f0: Hz = Field(0.1, description="start frequency")
+    f1: Hz = Field(20.0, description="end frequency")
+    method: Literal["linear", "logarithmic"] = "logarithmic"
+
+
+class Multisine(_Excitation):
+    """Harmonics of 1/duration in [f_min, f_max]."""
+
+    kind: Literal["multisine"] = "multisine"
+    f_min: Hz = Field(0.1, description="lowest frequency")
+    f_max: Hz = Field(20.0, description="highest frequency")
+    n_lines: int | None = Field(None, ge=1, description="number of lines (default: all)")
+    phases: Literal["schroeder", "random"] = "schroeder"
+
+
+Excitation = Annotated[
+    RandomSteps | Prbs | Gbn | Chirp | Multisine, Field(discriminator="kind")
+]
+
+
+class Adc(Strict):
+    """Quantisation of the force-sensor voltage."""
+
+    bits: int = Field(12, ge=1, le=32)
+    low: Quantity("V", positive=False) = Field(0.0, description="lowest ADC voltage")  # type: ignore[valid-type]
+    high: Quantity("V", positive=False) = Field(10.0, description="highest ADC voltage")  # type: ignore[valid-type]
+
+    @model_validator(mode="after")
+    def _range(self) -> Adc:
+        if not self.high > self.low:
+            raise ValueError(f"high ({self.high} V) must exceed low ({self.low} V)")
+        return self
+
+
+# --------------------------------------------------------------------------- import
+class ImportUnits(Strict):
+    time: str = Field("s", description="unit of the time column")
+    input: str = Field("V", description="unit of the plant-input (valve command) column")
+    force: str = Field("N", description="unit of the force column (a force, or V of the sensor)")
+    command: str = Field("N", description="unit of the force-command column")
+
+    @model_validator(mode="after")
+    def _dimensions(self) -> ImportUnits:
+        for key, allowed in (("time", ("s",)), ("input", ("V",)), ("force", ("N", "V")),
+                             ("command", ("N", "V"))):
+            unit = getattr(self, key)
+            if not any(_converts(unit, a) for a in allowed):
+                raise ValueError(
+                    f"units.{key} = {unit!r} is not a unit of {' or '.join(allowed)}"
+                )
+        return self
+
+
+def _converts(unit: str, target: str) -> bool:
+    try:
+        to_si(f"1 {unit}", target)
+    except ValueError:
+        return False
+    return True
+
+
+class ImportSpec(Strict):
+    """A recording of the real bench to use instead of simulated data."""
+
+    file: str = Field(description="CSV or HDF5 file, relative to the manifest's folder")
+    time: str = Field("time", description="time column")
+    input: str = Field("u", description="plant-input column (controller output / valve command)")
+    force: str = Field("force", description="measured-force column")
+    command: str | None = Field(None, description="force-command column (optional)")
+    units: ImportUnits = ImportUnits()
+    resample: Duration | None = Field(
+        None, description="resample onto this uniform sample time (input held, force linear)"
+    )
+    sampling_tolerance: float = Field(
+        1e-3, gt=0.0, description="relative jitter of the sample period accepted as uniform"
+    )
+
+
+# --------------------------------------------------------------------------- params
+class Params(StageConfig):
+    """Manifest keys of the ``datagen`` stage."""
+
+    configuration: Literal["closed_loop", "open_loop"] = Field(
+        "closed_loop", description="closed loop with the manifest's controller, or open loop"
+    )
+    duration: Duration = Field(10.0, description="length of the experiment")
+    sample_time: Duration = Field(
+        0.01, description="recording sample time (an integer multiple of the controller's)"
+    )
+    excitation: Excitation = Field(default_factory=RandomSteps)
+    noise_std: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
+        None, description="force-sensor noise std (default: bench.sensor.noise)"
+    )
+    adc: Adc | None = Field(None, description="quantise the sensor voltage (default: none)")
+    supply_pressure: Pressure | None = Field(None, description="relief setting (default: bench)")
+    integrator_step: Duration | None = Field(
+        None, description="largest RK4 step inside a controller sample (default: the plant's)"
+    )
+    import_: ImportSpec | None = Field(
+        None, alias="import", description="use a recording instead of simulating"
+    )
+
+    model_config = {**StageConfig.model_config, "populate_by_name": True}
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Params:
+        if self.import_ is not None:
+            clash = self.model_fields_set & {
+                "configuration", "excitation", "noise_std", "adc", "supply_pressure",
+                "integrator_step", "duration", "sample_time",
+            }
+            if clash:
+                raise ValueError(
+                    f"import: a recording is used, so {', '.join(sorted(clash))} cannot be set"
+                )
+            return self
+        unit = "N" if self.configuration == "closed_loop" else "V"
+        ex = self.excitation
+        low = _level(ex.low, unit, "excitation.low")
+        high = _level(ex.high, unit, "excitation.high")
+        if not high > low:
+            raise ValueError(
+                f"excitation.high ({high} {unit}) must exceed excitation.low ({low} {unit})"
+            )
+        if self.sample_time > self.duration / 10:
+            raise ValueError(f"sample_time ({self.sample_time} s) leaves < 10 samples in duration")
+        return self
+
+
+def _level(value: Level, unit: str, key: str) -> float:
+    try:
+        return to_si(value, unit)
+    except ValueError as exc:
+        raise ValueError(f"{key}: {exc} (levels are in {unit} in this configuration)") from None
+
+
+# --------------------------------------------------------------------------- run
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Simulate (or import) the identification record."""
+    if params.import_ is not None:
+        return _imported(params.import_, ctx)
+    return _simulated(params, ctx)
+
+
+def _excite(params: Params, t: np.ndarray, ctx: StageContext) -> np.ndarray:
+    unit = "N" if params.configuration == "closed_loop" else "V"
+    ex = params.excitation
+    low, high = _level(ex.low, unit, "low"), _level(ex.high, unit, "high")
+    rng = ctx.rng("excitation")
+    T = params.duration
+    if isinstance(ex, RandomSteps):
+        return signals.random_steps(t, ex.n_steps, T, low, high, rng)
+    if isinstance(ex, Prbs):
+        return signals.prbs(t, ex.hold, low, high, ex.nbits)
+    if isinstance(ex, Gbn):
+        return signals.gbn(t, ex.hold, ex.p_switch, low, high, rng)
+    if isinstance(ex, Chirp):
+        return signals.chirp(t, ex.f0, ex.f1, T, low, high, ex.method)
+    return signals.multisine(t, ex.f_min, ex.f_max, T, low, high, ex.n_lines, ex.phases, rng)
+
+
+def decimation(sample_time: float, controller_time: float) -> int:
+    """Controller samples per recording sample; error unless it is a whole number."""
+    k = sample_time / controller_time
+    if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
+        raise InputError(
+            f"stages.datagen.sample_time ({sample_time:g} s) must be an integer multiple of "
+            f"controller.sample_time ({controller_time:g} s)"
+        )
+    return int(round(k))
+
+
+def _simulated(params: Params, ctx: StageContext) -> StageOutput:
+    from hydrocli.plant import nonlinear
+    from hydrocli.plant.params import from_bench
+
+    plant = from_bench(ctx.bench)
+    noise = ctx.bench.sensor.noise if params.noise_std is None else params.noise_std
+    n = int(round(params.duration / params.sample_time))
+    closed = params.configuration == "closed_loop"
+    k = decimation(params.sample_time, ctx.controller.sample_time) if closed else 1
+    ts_sim = params.sample_time / k
+    t_sim = np.arange(n * k) * ts_sim
+    excitation = _excite(params, t_sim, ctx)
+    kw = dict(p_relief=params.supply_pressure, dt=params.integrator_step,
+              noise_std=noise, rng=ctx.rng("noise"))
+    with ctx.progress("nonlinear plant", 1) as task:
+        if closed:
+            sim = nonlinear.simulate_closed_loop(plant, ctx.controller, excitation, **kw)
+        else:
+            sim = nonlinear.simulate_open_loop(plant, excitation, params.sample_time, **kw)
+        task.advance(1)
+    y_meas = sim.force_meas[0, ::k]
+    if params.adc is not None:
+        a = params.adc
+        y_meas = signals.quantise(y_meas * plant.K_fF, a.bits, a.low, a.high) / plant.K_fF
+    rec = {
+        "t": np.arange(n) * params.sample_time,
+        "u": signals.hold_mean(sim.u[0], k),
+        "y": y_meas,
+        "y_true": sim.force[0, ::k],
+        "p_s": sim.p_s[0, ::k],
+        "x": sim.x[0, ::k],
+    }
+    if closed:
+        rec["command"] = excitation[::k]
+    h, n_sub = nonlinear.substeps(ts_sim, params.integrator_step)
+    how = {
+        "source": "simulated",
+        "configuration": params.configuration,
+        "excitation": params.excitation.model_dump(),
+        "noise_std_N": noise,
+        "adc": params.adc.model_dump() if params.adc else None,
+        "supply_pressure_Pa": plant.p_relief if params.supply_pressure is None
+        else params.supply_pressure,
+        "simulation_sample_time_s": ts_sim,
+        "controller_samples_per_record_sample": k,
+        "integrator_step_s": h,
+        "reachable": bool(np.all(sim.reachable)),
+        "u_recording": "mean of the controller output over each recording interval" if k > 1
+        else "controller output held over the interval",
+    }
+    return StageOutput(_datasets(rec), _summary(rec, params.sample_time, how))
+
+
+def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
+    from hydrocli import artefacts
+
+    path = Path(spec.file)
+    if not path.is_absolute():
+        path = Path(ctx.options.get("manifest_dir") or ".") / path
+    cols = artefacts.read_signals(path)
+    t = _column(cols, spec.time, path) * to_si(f"1 {spec.units.time}", "s")
+    u = _column(cols, spec.input, path) * to_si(f"1 {spec.units.input}", "V")
+    y = _force(_column(cols, spec.force, path), spec.units.force, ctx)
+    cmd = None if spec.command is None else _force(
+        _column(cols, spec.command, path), spec.units.command, ctx)
+    _check_time(t, path, spec)
+    dt_raw = np.diff(t)
+    period = float(np.median(dt_raw))
+    jitter = float(np.max(np.abs(dt_raw - period)) / period)
+    resampled = False
+    if jitter > spec.sampling_tolerance:
+        if spec.resample is None:
+            raise InputError(
+                f"{path}: column {spec.time!r}: sampling is not uniform (period {period:g} s, "
+                f"jitter {100 * jitter:.3g} % > {100 * spec.sampling_tolerance:g} %); set "
+                "stages.datagen.import.resample to a sample time"
+            )
+    if spec.resample is not None:
+        t, (u, y, cmd) = _resample(t, u, y, cmd, spec.resample)
+        period, resampled = spec.resample, True
+    t = t - t[0]  # the record starts at 0, as the paper's "start time set to 0"
+    _check_plausible(y, spec, path, ctx)
+    rec = {"t": t, "u": u, "y": y}
+    if cmd is not None:
+        rec["command"] = cmd
+    how = {
+        "source": "imported",
+        "file": spec.file,
+        "sha256": artefacts.digest(path),
+        "columns": {"time": spec.time, "input": spec.input, "force": spec.force,
+                    "command": spec.command},
+        "units": spec.units.model_dump(),
+        "resampled": resampled,
+        "jitter": jitter,
+    }
+    return StageOutput(_datasets(rec), _summary(rec, period, how))
+
+
+def _column(cols: dict[str, Any], name: str, path: Path) -> np.ndarray:
+    if name not in cols:
+        raise InputError(
+            f"{path}: column {name!r} not found (columns: {', '.join(sorted(cols)) or 'none'})"
+        )
+    try:
+        x = np.asarray(cols[name], dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{path}: column {name!r} is not numeric") from None
+    bad = np.flatnonzero(~np.isfinite(x))
+    if bad.size:
+        raise InputError(
+            f"{path}: column {name!r} has {bad.size} missing or non-finite value(s) "
+            f"(first at data row {bad[0] + 1})"
+        )
+    if x.size < 20:
+        raise InputError(f"{path}: column {name!r} has only {x.size} rows (need >= 20)")
+    return x
+
+
+def _force(x: np.ndarray, unit: str, ctx: StageContext) -> np.ndarray:
+    if _converts(unit, "N"):
+        return x * to_si(f"1 {unit}", "N")
+    return x * to_si(f"1 {unit}", "V") / ctx.bench.sensor.gain  # sensor volts -> N
+
+
+def _check_time(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
+    steps = np.diff(t)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        raise InputError(
+            f"{path}: column {spec.time!r}: time is not strictly increasing "
+            f"(data row {bad[0] + 2}: {t[bad[0] + 1]:g} after {t[bad[0]]:g})"
+        )
+    period = float(np.median(steps))
+    if not 1e-6 <= period <= 10.0:
+        raise InputError(
+            f"{path}: column {spec.time!r}: median sample period {period:g} s is implausible; "
+            f"check stages.datagen.import.units.time ({spec.units.time!r})"
+        )
+
+
+def _check_plausible(y: np.ndarray, spec: ImportSpec, path: Path, ctx: StageContext) -> None:
+    limit = 10.0 * ctx.bench.sensor.range
+    if np.max(np.abs(y)) > limit:
+        raise InputError(
+            f"{path}: column {spec.force!r}: |force| up to {np.max(np.abs(y)):.4g} N, over 10x "
+            f"the sensor range; check stages.datagen.import.units.force ({spec.units.force!r})"
+        )
+
+
+def _resample(t, u, y, cmd, ts):
+    grid = np.arange(t[0], t[-1] + 1e-12 * ts, ts)
+    idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 1)
+    u_new = u[idx]  # the valve command is held between its samples
+    y_new = np.interp(grid, t, y)
+    c_new = None if cmd is None else np.interp(grid, t, cmd)
+    return grid, (u_new, y_new, c_new)
+
+
+# --------------------------------------------------------------------------- output
+_DESCRIPTIONS = {
+    "t": ("s", "time of each recorded sample"),
+    "u": ("V", "plant input: controller output (valve command), ZOH-equivalent per sample"),
+    "y": ("N", "measured force (with sensor noise and ADC quantisation where simulated)"),
+    "y_true": ("N", "noise-free simulated force"),
+    "command": ("N", "force command (the excitation in closed loop)"),
+    "p_s": ("Pa", "supply pressure at the valve"),
+    "x": ("m", "piston position"),
+}
+
+
+def _datasets(rec: dict[str, np.ndarray]) -> dict[str, Dataset]:
+    return {k: Dataset(np.asarray(v, float), *_DESCRIPTIONS[k]) for k, v in rec.items()}
+
+
+def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
+    y, u = rec["y"], rec["u"]
+    out = {
+        **how,
+        "samples": int(y.size),
+        "sample_time_s": float(sample_time),
+        "duration_s": float(y.size * sample_time),
+        "force_N": {"min": float(y.min()), "max": float(y.max()), "mean": float(y.mean())},
+        "u_V": {"min": float(u.min()), "max": float(u.max()), "rms": float(np.sqrt(np.mean(u**2)))},
+    }
+    if "y_true" in rec:
+        out["noise_rms_N"] = float(np.sqrt(np.mean((y - rec["y_true"]) ** 2)))
+    if "command" in rec:
+        out["tracking_rms_N"] = float(np.sqrt(np.mean((rec["command"] - y) ** 2)))
+    out["paper_reference"] = {"steps": 1002, "duration_s": 10.0, "range_N": [0.0, 1e4],
+                              "sample_time_s": 0.01}
+    return out
+
+
+def figures(artefact: Any) -> dict[str, Figure]:
+    """Input and output of the record (paper Fig. 8)."""
+    fig = Figure(figsize=(8, 5.5))
+    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    t = artefact["t"]
+    if "command" in artefact:
+        ax1.step(t, artefact["command"] / 1e3, where="post", lw=0.5, color="0.6", label="command")
+    ax1.plot(t, artefact["y"] / 1e3, lw=0.9, label="measured force")
+    ax1.set_ylabel("force [kN]")
+    ax1.legend(loc="upper right", fontsize=8)
+    ax1.set_title(f"identification data ({artefact.results.get('source', '')})")
+    ax2.step(t, artefact["u"], where="post", lw=0.7, color="C1")
+    ax2.set_ylabel("plant input u [V]")
+    ax2.set_xlabel("time [s]")
+    for ax in (ax1, ax2):
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    return {"input_output": fig}
