@@ -406,3 +406,34 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
         return cols
     table = read_table(path)
     return {str(c): table[c].to_numpy() for c in table.columns}
+
+
+# --------------------------------------------------------------------------- compare / export
+def read_yaml(path: Path) -> Any:
+    """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file."""
+    import yaml
+
+    from hydrocli.errors import InputError
+
+    try:
+        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"{path}: cannot read as YAML ({_short(exc)})") from None
+
+
+def write_csv(path: Path, frame: Any) -> None:
+    """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN")."""
+    with _atomic(path, ".csv") as tmp:
+        frame.to_csv(tmp, index=False, na_rep="NaN", lineterminator="\n")
+
+
+def write_mat(path: Path, variables: dict[str, Any]) -> None:
+    """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`."""
+    import scipy.io
+
+    with _atomic(path, ".mat") as tmp:
+        with open(tmp, "wb") as f:
+            scipy.io.savemat(f, variables, long_field_names=True, oned_as="column",
+                             do_compression=True)

@@ -243,6 +243,67 @@ def version() -> None:
     typer.echo(__version__)
 
 
+@app.command()
+@handle_errors
+def compare(
+    a: Annotated[Path, typer.Argument(help="Reference: output folder (a baseline) or artefact.")],
+    b: Annotated[Path, typer.Argument(help="Candidate: output folder or artefact.")],
+    rtol: Annotated[float | None, typer.Option(
+        "--rtol", help="Relative tolerance (default 1e-9).")] = None,
+    atol: Annotated[float | None, typer.Option(
+        "--atol", help="Absolute tolerance (default 0).")] = None,
+    tolerances: Annotated[Path | None, typer.Option(
+        "--tolerances", "-t", help="YAML/JSON tolerance file (default, keys, ignore).")] = None,
+    ignore: Annotated[list[str] | None, typer.Option(
+        "--ignore", help="Skip keys matching this glob, e.g. 'sizing.paper.*'.")] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """Compare the results of two output folders or artefacts; exit 1 outside tolerance."""
+    from hydrocli import compare as cmp
+
+    result = cmp.compare(a, b, cmp.load_tolerances(tolerances, rtol, atol, ignore))
+    if as_json:
+        _dump(result.as_dict())
+    elif not quiet:
+        typer.echo(cmp.format_table(result))
+    if not result.ok:
+        raise typer.Exit(1)
+
+
+@app.command()
+@handle_errors
+def dag(
+    manifest_path: ManifestArg = None,
+    fmt: Annotated[str, typer.Option(
+        "--format", "-f", help="text | dot | mermaid | json")] = "text",
+) -> None:
+    """Print the stage graph (stages, and the artefacts on their edges)."""
+    from hydrocli import dag as graph
+
+    typer.echo(graph.render(graph.build(_load(manifest_path)), fmt))
+
+
+@app.command()
+@handle_errors
+def export(
+    artefact: Annotated[Path, typer.Argument(help="An artefact (.h5) written by a stage.")],
+    fmt: Annotated[str, typer.Option("--format", "-f", help="csv (a folder) | mat")] = "csv",
+    output: Annotated[Path | None, typer.Option(
+        "--output", "-o", help="Folder (csv) or file (mat); default beside the artefact.")] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """Export an artefact as CSV files (with units) or a MATLAB .mat file."""
+    from hydrocli import export as exporter
+
+    result = exporter.export(artefact, fmt, output)
+    if as_json:
+        _dump(result.as_dict())
+    elif not quiet:
+        typer.echo(f"{artefact} -> {result.output} ({len(result.files)} file(s))")
+
+
 def _stage_command(name: str) -> Callable[..., None]:
     def command(
         manifest_path: ManifestArg = None,

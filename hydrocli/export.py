@@ -1,0 +1,228 @@
+"""Export an artefact for people who live in other tools: a folder of CSVs, or a MATLAB .mat.
+
+CSV (``--format csv``): a folder (default ``<artefact>-csv/`` beside the artefact) holding
+
+- ``scalars.csv`` -- every 0-D dataset: ``dataset, value, units, description``;
+- one CSV per HDF5 group and length of its 1-D datasets (``checks.csv``; ``step.csv``; the root
+  group is ``data.csv``; a group with 1-D datasets of several lengths gives ``<group>_n<N>.csv``),
+  one column per dataset headed ``name [units]`` (just ``name`` when unitless);
+- one CSV per 2-D dataset (``<group>__<name>.csv``), rows along the first axis, columns
+  ``name_0 [units]``, ``name_1 [units]``, ...; higher-dimensional datasets are flattened to 2-D
+  along the first axis (``index.csv`` keeps the true shape);
+- ``index.csv`` -- where each dataset went: ``dataset, file, column, shape, units,
+  description``;
+- ``results.json`` and ``provenance.json`` -- the stage's key results and provenance.
+
+Numbers are written in their shortest exact (round-trip) form, NaN as ``NaN``.
+
+MAT (``--format mat``, default ``<artefact>.mat`` beside it; MATLAB v5 via
+:func:`scipy.io.savemat`): one variable per dataset, its path mapped to a valid MATLAB name
+(``step/y`` -> ``step_y``: letters, digits and ``_``, starting with a letter, at most 63
+characters, never a keyword; clashes get ``_2``, ``_3``...).  1-D datasets are column vectors,
+string arrays cell arrays.  Beside them: structs ``units``, ``descriptions`` and
+``dataset_paths`` (variable name -> units / description / original path), and the character
+arrays ``stage``, ``results_json`` and ``provenance_json`` (MATLAB: ``jsondecode``).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydrocli import artefacts
+from hydrocli.errors import InputError
+
+FORMATS = ("csv", "mat")
+MATLAB_NAMELENGTHMAX = 63
+MATLAB_KEYWORDS = frozenset(
+    "break case catch classdef continue else elseif end for function global if otherwise "
+    "parfor persistent return spmd switch try while".split()
+)
+MAT_RESERVED = frozenset({"units", "descriptions", "dataset_paths", "stage", "results_json",
+                          "provenance_json"})
+
+
+@dataclass
+class ExportResult:
+    """What an export wrote: the output path (file or folder) and every file in it."""
+
+    artefact: Path
+    format: str
+    output: Path
+    files: list[Path] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"artefact": str(self.artefact), "format": self.format, "output": str(self.output),
+                "files": [str(p) for p in self.files]}
+
+
+def default_output(artefact: Path, fmt: str) -> Path:
+    """``results/x/sizing.h5`` -> ``results/x/sizing-csv/`` or ``results/x/sizing.mat``."""
+    artefact = Path(artefact)
+    if fmt == "csv":
+        return artefact.with_name(artefact.stem + "-csv")
+    return artefact.with_suffix(".mat")
+
+
+def export(artefact: Path, fmt: str, output: Path | None = None) -> ExportResult:
+    """Export an artefact as a folder of CSVs or a MATLAB .mat file.
+
+    Parameters
+    ----------
+    artefact : Path
+        A ``.h5`` artefact written by a stage.
+    fmt : {"csv", "mat"}
+    output : Path, optional
+        Folder (csv) or file (mat); see :func:`default_output`.
+
+    Returns
+    -------
+    ExportResult
+
+    Raises
+    ------
+    InputError
+        Unknown format (exit 2).
+    ArtefactError
+        The artefact is missing or corrupt (exit 3).
+    """
+    if fmt not in FORMATS:
+        raise InputError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    art = artefacts.read(Path(artefact))
+    out = Path(output) if output is not None else default_output(Path(artefact), fmt)
+    result = ExportResult(Path(artefact), fmt, out)
+    if fmt == "csv":
+        result.files = to_csv(art, out)
+    else:
+        artefacts.write_mat(out, mat_variables(art))
+        result.files = [out]
+    return result
+
+
+# --------------------------------------------------------------------------- CSV
+def _header(name: str, units: str) -> str:
+    return f"{name} [{units}]" if units else name
+
+
+def _group_and_name(path: str) -> tuple[str, str]:
+    group, _, name = path.rpartition("/")
+    return group, name
+
+
+def _file_stem(group: str) -> str:
+    stem = group.replace("/", "__") if group else "data"
+    # never shadow the fixed files of the folder
+    return f"group_{stem}" if stem in ("scalars", "index") else stem
+
+
+def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
+    """Write the CSV folder described in the module docstring; return the files written."""
+    import pandas as pd
+
+    if folder.exists() and not folder.is_dir():
+        raise InputError(f"{folder}: exists and is not a folder (CSV export writes a folder)")
+    index: list[dict[str, Any]] = []
+    tables: dict[str, dict[str, Any]] = {}
+    scalars: list[dict[str, Any]] = []
+    by_group: dict[str, set[int]] = {}
+    for path in sorted(art.data):
+        arr = np.asarray(art.data[path])
+        if arr.ndim == 1:
+            by_group.setdefault(_group_and_name(path)[0], set()).add(arr.shape[0])
+    for path in sorted(art.data):
+        arr, units = np.asarray(art.data[path]), art.units.get(path, "")
+        row = {"dataset": path, "shape": "x".join(map(str, arr.shape)) or "scalar",
+               "units": units, "description": art.descriptions.get(path, "")}
+        group, name = _group_and_name(path)
+        if arr.ndim == 0:
+            scalars.append({"dataset": path, "value": arr.item(), "units": units,
+                            "description": row["description"]})
+            index.append({**row, "file": "scalars.csv", "column": "value"})
+        elif arr.ndim == 1:
+            stem = _file_stem(group)
+            if len(by_group[group]) > 1:
+                stem += f"_n{arr.shape[0]}"
+            tables.setdefault(f"{stem}.csv", {})[_header(name, units)] = arr
+            index.append({**row, "file": f"{stem}.csv", "column": _header(name, units)})
+        else:
+            fname = f"{_file_stem(path)}.csv"
+            flat = arr.reshape(arr.shape[0], -1)
+            tables[fname] = {_header(f"{name}_{j}", units): flat[:, j]
+                             for j in range(flat.shape[1])}
+            index.append({**row, "file": fname, "column": _header(f"{name}_*", units)})
+    written: list[Path] = []
+    frames = {name: pd.DataFrame(cols) for name, cols in tables.items()}
+    if scalars:
+        frames["scalars.csv"] = pd.DataFrame(scalars, columns=["dataset", "value", "units",
+                                                               "description"])
+    frames["index.csv"] = pd.DataFrame(index, columns=["dataset", "file", "column", "shape",
+                                                       "units", "description"])
+    for name in sorted(frames):
+        artefacts.write_csv(folder / name, frames[name])
+        written.append(folder / name)
+    for name, obj in (("results.json", art.results), ("provenance.json", art.provenance)):
+        artefacts.write_json(folder / name, obj)
+        written.append(folder / name)
+    return written
+
+
+# --------------------------------------------------------------------------- MAT
+def matlab_name(path: str, taken: set[str]) -> str:
+    """Map a dataset path to a valid, unused MATLAB variable / field name.
+
+    >>> matlab_name("step/y", set())
+    'step_y'
+    >>> matlab_name("2nd order/end", set())
+    'x2nd_order_end'
+    """
+    name = re.sub(r"[^A-Za-z0-9_]", "_", path).strip("_") or "x"
+    if not name[0].isalpha():
+        name = "x" + name
+    name = name[:MATLAB_NAMELENGTHMAX]
+    if name in MATLAB_KEYWORDS or name in MAT_RESERVED:
+        name = name[: MATLAB_NAMELENGTHMAX - 1] + "_"
+    base, n = name, 1
+    while name in taken:
+        n += 1
+        suffix = f"_{n}"
+        name = base[: MATLAB_NAMELENGTHMAX - len(suffix)] + suffix
+    taken.add(name)
+    return name
+
+
+def _mat_value(value: Any) -> Any:
+    arr = np.asarray(value)
+    if arr.dtype.kind in "US":
+        if arr.ndim == 0:
+            return str(arr.item())
+        cells = np.empty(arr.shape, dtype=object)
+        for idx in np.ndindex(arr.shape):
+            cells[idx] = str(arr[idx])
+        return cells.reshape(-1, 1) if arr.ndim == 1 else cells
+    return arr
+
+
+def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
+    """The variables of the .mat export (see the module docstring)."""
+    taken: set[str] = set()
+    variables: dict[str, Any] = {}
+    units: dict[str, str] = {}
+    descriptions: dict[str, str] = {}
+    paths: dict[str, str] = {}
+    for path in sorted(art.data):
+        name = matlab_name(path, taken)
+        variables[name] = _mat_value(art.data[path])
+        units[name] = art.units.get(path, "")
+        descriptions[name] = art.descriptions.get(path, "")
+        paths[name] = path
+    variables.update(
+        units=units, descriptions=descriptions, dataset_paths=paths, stage=art.stage,
+        results_json=json.dumps(art.results, sort_keys=True, default=artefacts._json),
+        provenance_json=json.dumps(art.provenance, sort_keys=True, default=artefacts._json),
+    )
+    return variables
