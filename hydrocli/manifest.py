@@ -12,7 +12,7 @@ from __future__ import annotations
 import importlib.resources
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -170,6 +170,24 @@ class StageConfig(Strict):
     writes: str | None = Field(None, description="artefact name written (default: stage name)")
 
 
+class ExecutorSettings(Strict):
+    """Where batch simulations run (see :mod:`hydrocli.executors`); the CLI's ``--executor`` /
+    ``--scheduler`` override it.  Never part of a stage's parameters: the artefact is the same
+    whichever executor made it."""
+
+    kind: Literal["serial", "processes", "dask"] = Field(
+        "serial", description="serial (this process), processes (local cores) or dask")
+    scheduler: str | None = Field(
+        None, pattern=r"^([a-z][a-z0-9+]*://\S+|[^\s:/]+:\d+)$",
+        description="Dask scheduler address, e.g. tcp://host:8786 (kind dask)")
+    workers: int | None = Field(None, ge=1, description="worker processes (default: all cores)")
+    threads: int | None = Field(
+        None, ge=1, description="numba threads per batch (default: 1 on workers, all if serial)")
+    batch_size: int | None = Field(None, ge=1, description="scenarios per batch (default: auto)")
+    retries: int = Field(2, ge=0, description="resubmissions of a batch whose worker was lost")
+    timeout: Duration = Field(10.0, description="how long to wait for the Dask scheduler")
+
+
 class ManifestModel(Strict):
     experiment: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     description: str = ""
@@ -177,6 +195,7 @@ class ManifestModel(Strict):
     output: str | None = Field(None, description="output folder, relative to the manifest")
     bench: Bench = Bench()
     controller: Controller = Controller()
+    executor: ExecutorSettings = ExecutorSettings()
     artefacts: dict[str, str] = Field(default_factory=dict)
     stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
 

@@ -1,0 +1,406 @@
+"""Where batch simulations run: in this process, on every local core, or on a Dask cluster.
+
+A stage splits its independent scenarios (pressure x force cells, orthogonal-array rows, Monte
+Carlo draws) into batches and calls :meth:`Executor.map_batches`; each batch is one call of a
+module-level (picklable) function, which typically hands the whole batch to the numba-compiled
+simulator.  Results come back *in batch order*, whatever finished first, so the artefact is
+byte-identical whichever executor ran it.  Anything random must be drawn before batching (from
+``ctx.rng``): a batch never owns an RNG, so results cannot depend on the number of workers.
+
+Kinds
+-----
+``serial``
+    The calling process.  numba's ``prange`` already spreads a batch over all cores.
+``processes``
+    A :class:`concurrent.futures.ProcessPoolExecutor` with one worker per local core (default).
+    Workers start with ``forkserver`` (``spawn`` where unavailable), never plain ``fork``:
+    numba's OpenMP and workqueue threading layers are not fork-safe once the parent has run a
+    parallel kernel (a forked child can deadlock on the inherited, dead thread pool), and the
+    runner may well have run one in an earlier stage.  The fork server is a fresh interpreter
+    that preloads hydrocli, so each worker is a cheap fork of a clean process whose numba
+    machine code comes from the on-disk cache (``cache=True``).  Each task is pinned to
+    ``threads`` numba threads (default 1), so workers x threads never oversubscribe the cores.
+    A worker that dies (OOM killer, segfault) breaks the pool; the unfinished batches are
+    resubmitted to a fresh pool, up to ``retries`` times.
+``dask``
+    A :class:`distributed.Client` connected to ``scheduler`` (``tcp://host:8786``).  Batches are
+    submitted with ``client.map(..., retries=...)``; a worker lost mid-run is handled by the
+    scheduler, which reschedules its tasks on the remaining workers (up to Dask's
+    ``distributed.scheduler.allowed-failures``).  The workers need the same hydrocli installed.
+
+Faults
+------
+An unreachable scheduler or a lost pool is an :class:`ExecutorError` (exit 1) naming the
+address; a malformed setting is an :class:`~hydrocli.errors.InputError` (exit 2).  On Ctrl-C
+(``KeyboardInterrupt``) outstanding batches are cancelled (Dask futures released, pool workers
+terminated) and the interrupt propagates, so the runner writes nothing for the stage.
+"""
+
+from __future__ import annotations
+
+import atexit
+import math
+import multiprocessing
+import os
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from pydantic import ValidationError
+
+from hydrocli.errors import HydroError, InputError
+from hydrocli.manifest import ExecutorSettings
+
+KINDS = ("serial", "processes", "dask")
+#: Batches per worker when no batch size is given: enough to balance uneven batches, few
+#: enough that per-batch overhead (pickling, scheduling) stays small.
+BATCHES_PER_WORKER = 4
+
+
+class ExecutorError(HydroError):
+    """The execution engine failed: scheduler unreachable, workers lost beyond retries."""
+
+    exit_code = 1
+
+
+# --------------------------------------------------------------------------- settings
+def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
+    """The executor settings in ``options["executor"]`` (a kind, a dict or the model).
+
+    Parameters
+    ----------
+    options : dict, optional
+        A stage's ``ctx.options``; ``options["executor"]`` may be missing (serial), a kind
+        name, a mapping of :class:`~hydrocli.manifest.ExecutorSettings` fields or the model.
+
+    Returns
+    -------
+    ExecutorSettings
+    """
+    raw = (options or {}).get("executor")
+    if raw is None:
+        return ExecutorSettings()
+    if isinstance(raw, ExecutorSettings):
+        return raw
+    if isinstance(raw, str):
+        raw = {"kind": raw}
+    try:
+        return ExecutorSettings.model_validate(dict(raw))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        key = ".".join(str(p) for p in first["loc"]) or "executor"
+        raise InputError(f"executor.{key}: {first['msg'].removeprefix('Value error, ')}") from None
+
+
+def merge(base: ExecutorSettings | None, kind: str | None = None,
+          scheduler: str | None = None) -> ExecutorSettings:
+    """Command-line ``--executor`` / ``--scheduler`` over the manifest's ``executor:`` section.
+
+    ``--scheduler`` alone implies ``dask``; switching kind drops settings of the old kind.
+    """
+    base = base or ExecutorSettings()
+    if kind is None and scheduler is None:
+        return base
+    data = base.model_dump()
+    if kind is not None and kind != base.kind:
+        data.update(kind=kind, scheduler=None)
+    if scheduler is not None:
+        data.update(kind=kind or "dask", scheduler=scheduler)
+    return settings({"executor": data})
+
+
+def get_executor(options: dict[str, Any] | None = None) -> Executor:
+    """The executor a stage should use, from ``ctx.options["executor"]``.
+
+    Parameters
+    ----------
+    options : dict, optional
+        A stage's ``ctx.options`` (see :func:`settings`).
+
+    Returns
+    -------
+    Executor
+        Use it as a context manager or just call :meth:`Executor.map_batches`; engines
+        (process pools, Dask clients) are reused across stages of one run and closed at exit.
+    """
+    s = settings(options)
+    cls = {"serial": SerialExecutor, "processes": ProcessExecutor, "dask": DaskExecutor}[s.kind]
+    return cls(s)
+
+
+def split(n: int, batch_size: int) -> list[slice]:
+    """Contiguous slices of ``range(n)`` of at most ``batch_size`` items, in order."""
+    if batch_size < 1:
+        raise ValueError("batch_size must be >= 1")
+    return [slice(i, min(i + batch_size, n)) for i in range(0, n, batch_size)]
+
+
+def _run_batch(fn: Callable[[Any], Any], batch: Any, threads: int | None) -> Any:
+    """Run one batch, pinning numba to ``threads`` threads in this (worker) thread.
+
+    ``numba.set_num_threads`` is per calling thread, so it is set on every call: Dask runs
+    tasks on a thread pool, not on the thread that imported numba.
+    """
+    if threads is not None and "numba" in sys.modules:
+        import numba
+
+        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    return fn(batch)
+
+
+# --------------------------------------------------------------------------- executors
+class Executor:
+    """Runs ``fn`` over batches of independent items and returns the results in order."""
+
+    kind = "serial"
+
+    def __init__(self, s: ExecutorSettings):
+        self.settings = s
+        self.workers = self._workers(s)
+        self.threads = s.threads
+
+    @staticmethod
+    def _workers(s: ExecutorSettings) -> int:
+        return 1
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        pass
+
+    def describe(self) -> str:
+        return f"{self.kind} ({self.workers} worker{'s' if self.workers != 1 else ''})"
+
+    def batch_size(self, n: int, suggested: int | None = None) -> int:
+        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic."""
+        size = self.settings.batch_size or suggested
+        if size is None:
+            size = n if self.workers == 1 else math.ceil(n / (BATCHES_PER_WORKER * self.workers))
+        return max(1, min(int(size), max(n, 1)))
+
+    def map_batches(self, fn: Callable[[Any], Any], items: Sequence[Any] | Any,
+                    batch_size: int | None = None, progress: Any = None) -> list[Any]:
+        """Call ``fn(items[a:b])`` for consecutive batches; return the results in batch order.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level function (or a :func:`functools.partial` of one) taking a slice of
+            ``items``; it must not draw random numbers (draw them before, into ``items``).
+        items : sequence or ndarray
+            Independent scenarios; sliced along the first axis.
+        batch_size : int, optional
+            The stage's preferred batch size (memory, vectorisation); the manifest's
+            ``executor.batch_size`` overrides it.
+        progress : object with ``advance(n)``, optional
+            Advanced by the batch length as each batch finishes.
+
+        Returns
+        -------
+        list
+            ``fn``'s result for each batch, in order of the batches.
+        """
+        n = len(items)
+        if n == 0:
+            return []
+        slices = split(n, self.batch_size(n, batch_size))
+        return self._map(fn, [items[s] for s in slices], progress)
+
+    def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:
+        out = []
+        for b in batches:
+            out.append(_run_batch(fn, b, self.threads))
+            _advance(progress, len(b))
+        return out
+
+
+def _advance(progress: Any, n: int) -> None:
+    if progress is not None:
+        progress.advance(n)
+
+
+class SerialExecutor(Executor):
+    """Batches one after another in the calling process (numba threads: all cores)."""
+
+    kind = "serial"
+
+
+# ---- processes
+_POOLS: dict[tuple, ProcessPoolExecutor] = {}
+
+
+def _init_worker() -> None:
+    # Ctrl-C goes to the whole process group; only the parent should react (it cancels and
+    # terminates us), otherwise every worker prints its own KeyboardInterrupt traceback.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _mp_context() -> multiprocessing.context.BaseContext:
+    methods = multiprocessing.get_all_start_methods()
+    if "forkserver" in methods:
+        ctx = multiprocessing.get_context("forkserver")
+        # Preloaded into the fork server once, so workers fork with numpy/numba/hydrocli
+        # already imported (a fresh ``spawn`` would re-import them per worker).
+        ctx.set_forkserver_preload(["hydrocli.plant.nonlinear"])
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+class ProcessExecutor(Executor):
+    """Batches on a pool of local worker processes (default: one per core)."""
+
+    kind = "processes"
+
+    @staticmethod
+    def _workers(s: ExecutorSettings) -> int:
+        return s.workers or os.cpu_count() or 1
+
+    def __init__(self, s: ExecutorSettings):
+        super().__init__(s)
+        self.threads = s.threads or 1
+
+    def _pool(self) -> ProcessPoolExecutor:
+        key = (self.workers,)
+        pool = _POOLS.get(key)
+        if pool is None:
+            pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(),
+                                       initializer=_init_worker)
+            _POOLS[key] = pool
+        return pool
+
+    def _discard_pool(self, terminate: bool) -> None:
+        pool = _POOLS.pop((self.workers,), None)
+        if pool is None:
+            return
+        if terminate:
+            # Python 3.11 has no public way to stop running tasks; without this a Ctrl-C
+            # would wait for every running batch to finish.
+            for proc in list(getattr(pool, "_processes", {}).values()):
+                proc.terminate()
+        pool.shutdown(wait=not terminate, cancel_futures=True)
+
+    def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:
+        results: dict[int, Any] = {}
+        attempts = 0
+        while True:
+            todo = [i for i in range(len(batches)) if i not in results]
+            try:
+                self._collect(fn, batches, todo, results, progress)
+                return [results[i] for i in range(len(batches))]
+            except BrokenProcessPool:
+                self._discard_pool(terminate=True)
+                attempts += 1
+                if attempts > self.settings.retries:
+                    raise ExecutorError(
+                        f"processes executor: a worker process died {attempts} times "
+                        f"(out of memory? try a smaller executor.batch_size)") from None
+            except BaseException:
+                self._discard_pool(terminate=True)
+                raise
+
+    def _collect(self, fn: Callable, batches: list[Any], todo: list[int],
+                 results: dict[int, Any], progress: Any) -> None:
+        pool = self._pool()
+        futures: dict[Future, int] = {
+            pool.submit(_run_batch, fn, batches[i], self.threads): i for i in todo
+        }
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                results[futures[f]] = f.result()
+                _advance(progress, len(batches[futures[f]]))
+
+
+@atexit.register
+def shutdown() -> None:
+    """Close the cached process pools and Dask clients (also run at interpreter exit)."""
+    for pool in list(_POOLS.values()):
+        pool.shutdown(wait=False, cancel_futures=True)
+    _POOLS.clear()
+    for client in list(_CLIENTS.values()):
+        try:
+            client.close()
+        except Exception:  # noqa: BLE001 - best effort at interpreter exit
+            pass
+    _CLIENTS.clear()
+
+
+# ---- dask
+_CLIENTS: dict[str, Any] = {}
+
+
+def connect(address: str, timeout: float) -> Any:
+    """A :class:`distributed.Client` for ``address`` (cached), or a one-line ExecutorError."""
+    client = _CLIENTS.get(address)
+    if client is not None and client.status == "running":
+        return client
+    from distributed import Client
+
+    try:
+        client = Client(address, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ExecutorError(
+            f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
+            f"({type(exc).__name__}); start one with 'dask scheduler' or use "
+            f"--executor processes") from None
+    except ValueError as exc:  # malformed address, unknown protocol
+        raise InputError(f"executor.scheduler: {address!r} is not a scheduler address "
+                         f"({exc})") from None
+    _CLIENTS[address] = client
+    return client
+
+
+class DaskExecutor(Executor):
+    """Batches as tasks on a Dask ``distributed`` cluster."""
+
+    kind = "dask"
+
+    def __init__(self, s: ExecutorSettings):
+        if not s.scheduler:
+            raise InputError("executor.scheduler: the dask executor needs a scheduler address "
+                             "(--scheduler tcp://host:8786)")
+        super().__init__(s)
+        self.threads = s.threads or 1
+        self._client: Any = None
+
+    @property
+    def client(self) -> Any:
+        if self._client is None:
+            self._client = connect(self.settings.scheduler, self.settings.timeout)
+            self.workers = max(1, sum(self._client.nthreads().values()))
+        return self._client
+
+    def batch_size(self, n: int, suggested: int | None = None) -> int:
+        _ = self.client  # the worker count decides the automatic batch size
+        return super().batch_size(n, suggested)
+
+    def describe(self) -> str:
+        return f"dask at {self.settings.scheduler} ({self.workers} threads)"
+
+    def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        client = self.client
+        n = len(batches)
+        futures = client.map(_run_batch, [fn] * n, batches, [self.threads] * n,
+                             retries=self.settings.retries, pure=False)
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures, loop=client.loop):
+                _advance(progress, len(batches[index[f.key]]))
+            return client.gather(futures)
+        except KilledWorker as exc:
+            raise ExecutorError(
+                f"dask at {self.settings.scheduler}: a batch killed its workers repeatedly "
+                f"({exc}); try a smaller executor.batch_size") from None
+        except BaseException:
+            client.cancel(futures)
+            raise
+        finally:
+            del futures

@@ -1,0 +1,243 @@
+"""Executors: same results in order whichever engine runs the batches; faults handled."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+from functools import partial
+
+import numpy as np
+import pytest
+
+from hydrocli import executors
+from hydrocli.errors import InputError
+from hydrocli.executors import ExecutorError, get_executor, merge, settings, split
+from hydrocli.manifest import Bench, Controller, ExecutorSettings
+from hydrocli.plant import nonlinear
+from hydrocli.plant.params import from_bench
+
+N_SAMPLES = 200
+
+
+def sweep_batch(params, controller, batch: np.ndarray) -> np.ndarray:
+    """IAE of force steps: one (p_relief, force) scenario per row, on the numba simulator."""
+    ref = np.repeat(batch[:, 1:2], N_SAMPLES, axis=1)
+    res = nonlinear.simulate_closed_loop(params, controller, ref, p_relief=batch[:, 0])
+    return np.abs(res.force - ref).sum(axis=1) * controller.sample_time
+
+
+def slow_batch(batch: np.ndarray, delay: float = 0.15) -> np.ndarray:
+    time.sleep(delay)  # long enough that a worker can be killed while others are busy
+    return np.sin(batch) * batch.sum()
+
+
+def _items(n_p: int = 5, n_f: int = 6) -> np.ndarray:
+    P, F = np.meshgrid(np.linspace(4.3e6, 6.4e6, n_p), np.linspace(1e3, 1e4, n_f), indexing="ij")
+    return np.column_stack([P.ravel(), F.ravel()])
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50) as c:
+        yield c
+        executors.shutdown()  # close our cached client before its scheduler goes away
+
+
+@pytest.fixture(scope="module")
+def sweep_fn():
+    return partial(sweep_batch, from_bench(Bench()), Controller())
+
+
+def _dask(cluster, **kw) -> dict:
+    return {"executor": {"kind": "dask", "scheduler": cluster.scheduler_address, **kw}}
+
+
+# --------------------------------------------------------------------------- batching
+def test_split_covers_in_order():
+    parts = split(10, 4)
+    assert parts == [slice(0, 4), slice(4, 8), slice(8, 10)]
+    with pytest.raises(ValueError):
+        split(3, 0)
+
+
+def test_automatic_batch_size_balances_workers():
+    ex = get_executor({"executor": {"kind": "processes", "workers": 2}})
+    assert ex.batch_size(100) == 13  # 4 batches per worker
+    assert get_executor({}).batch_size(100) == 100  # serial: one batch
+    assert get_executor({"executor": {"kind": "serial", "batch_size": 7}}).batch_size(100, 50) == 7
+    assert ex.batch_size(3, suggested=50) == 3
+
+
+def test_empty_items():
+    assert get_executor({}).map_batches(np.sum, np.zeros((0, 2))) == []
+
+
+# --------------------------------------------------------------------------- same results
+def test_every_executor_gives_identical_results(cluster, sweep_fn):
+    items = _items()
+    ref = np.concatenate(get_executor({}).map_batches(sweep_fn, items))
+    assert ref.shape == (30,) and np.all(np.isfinite(ref)) and np.ptp(ref) > 0
+    runs = {
+        "serial/batch 4": ({"executor": {"kind": "serial", "batch_size": 4}}, None),
+        "processes/2": ({"executor": {"kind": "processes", "workers": 2}}, None),
+        "processes/1 batch 7": ({"executor": {"kind": "processes", "workers": 1}}, 7),
+        "dask/2": (_dask(cluster), None),
+        "dask batch 3": (_dask(cluster, batch_size=3), None),
+    }
+    for name, (opts, bs) in runs.items():
+        out = np.concatenate(get_executor(opts).map_batches(sweep_fn, items, batch_size=bs))
+        assert out.tobytes() == ref.tobytes(), name
+
+
+def test_results_come_back_in_batch_order_when_batches_finish_out_of_order(cluster):
+    # the first batch is slowest, so it finishes last on a 2-worker engine
+    items = np.arange(6.0)
+    fn = partial(_delay_first)
+    expect = [_delay_first(items[i:i + 1], sleep=False) for i in range(6)]
+    for opts in ({"executor": {"kind": "processes", "workers": 2, "batch_size": 1}},
+                 _dask(cluster, batch_size=1)):
+        got = get_executor(opts).map_batches(fn, items)
+        assert [g.tolist() for g in got] == [e.tolist() for e in expect]
+
+
+def _delay_first(batch: np.ndarray, sleep: bool = True) -> np.ndarray:
+    if sleep and batch[0] == 0:
+        time.sleep(0.5)
+    return batch * 10
+
+
+def test_progress_advances_by_items():
+    class P:
+        n = 0
+
+        def advance(self, k: int = 1) -> None:
+            self.n += k
+
+    p = P()
+    get_executor({"executor": {"kind": "serial", "batch_size": 4}}).map_batches(
+        np.sum, np.arange(10), progress=p)
+    assert p.n == 10
+
+
+# --------------------------------------------------------------------------- faults
+class _KillOnFirstResult:
+    """A progress sink that kills one worker process as soon as the first batch is back."""
+
+    def __init__(self, pids):
+        self.pids, self.killed = pids, None
+
+    def advance(self, n: int = 1) -> None:
+        if self.killed is None:
+            self.killed = self.pids()[-1]
+            os.kill(self.killed, signal.SIGKILL)
+
+
+def test_dask_worker_killed_mid_run_does_not_change_result(cluster):
+    from distributed import Client
+
+    items = np.arange(24.0)
+    expect = np.concatenate(get_executor({}).map_batches(slow_batch, items, batch_size=2))
+    with Client(cluster.scheduler_address, set_as_default=False) as c:
+        killer = _KillOnFirstResult(lambda: sorted(c.run(os.getpid).values()))
+        got = get_executor(_dask(cluster, batch_size=2)).map_batches(slow_batch, items,
+                                                                      progress=killer)
+        assert killer.killed is not None
+        assert np.concatenate(got).tobytes() == expect.tobytes()
+        c.wait_for_workers(2, timeout=30)  # the nanny restarts it for the next tests
+
+
+def test_process_worker_killed_mid_run_is_resubmitted():
+    items = np.arange(16.0)
+    expect = np.concatenate(get_executor({}).map_batches(slow_batch, items, batch_size=2))
+    ex = get_executor({"executor": {"kind": "processes", "workers": 2, "batch_size": 2}})
+    killer = _KillOnFirstResult(
+        lambda: sorted(p.pid for p in executors._POOLS[(2,)]._processes.values()))
+    got = ex.map_batches(slow_batch, items, progress=killer)
+    assert killer.killed is not None
+    assert np.concatenate(got).tobytes() == expect.tobytes()
+
+
+def test_process_worker_dying_every_time_is_one_error():
+    ex = get_executor({"executor": {"kind": "processes", "workers": 1, "retries": 1}})
+    with pytest.raises(ExecutorError, match="died 2 times"):
+        ex.map_batches(_die, np.arange(2.0))
+
+
+def _die(batch):
+    os._exit(1)
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_unreachable_scheduler_is_one_line_naming_the_address():
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    ex = get_executor({"executor": {"kind": "dask", "scheduler": address, "timeout": "1 s"}})
+    with pytest.raises(ExecutorError) as err:
+        ex.map_batches(np.sum, np.arange(4))
+    assert address in err.value.message and "\n" not in err.value.message
+    assert err.value.exit_code == 1
+
+
+class _InterruptOnFirstResult:
+    def advance(self, n: int = 1) -> None:
+        raise KeyboardInterrupt
+
+
+def test_ctrl_c_cancels_outstanding_dask_batches(cluster):
+    from distributed import Client
+
+    ex = get_executor(_dask(cluster, batch_size=1))
+    with pytest.raises(KeyboardInterrupt):
+        ex.map_batches(slow_batch, np.arange(20.0), progress=_InterruptOnFirstResult())
+    with Client(cluster.scheduler_address, set_as_default=False) as c:
+        deadline = time.monotonic() + 10
+        while any(c.processing().values()) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not any(c.processing().values())  # nothing left running or queued
+
+
+def test_ctrl_c_terminates_process_workers():
+    ex = get_executor({"executor": {"kind": "processes", "workers": 2, "batch_size": 1}})
+    ex.map_batches(slow_batch, np.arange(2.0))  # start the pool
+    procs = list(executors._POOLS[(2,)]._processes.values())
+    with pytest.raises(KeyboardInterrupt):
+        ex.map_batches(slow_batch, np.arange(20.0), progress=_InterruptOnFirstResult())
+    assert (2,) not in executors._POOLS
+    for p in procs:
+        p.join(timeout=5)
+        assert not p.is_alive()
+
+
+# --------------------------------------------------------------------------- settings
+def test_settings_from_kind_dict_or_model():
+    assert settings({}).kind == "serial"
+    assert settings({"executor": "processes"}).kind == "processes"
+    s = ExecutorSettings(kind="dask", scheduler="tcp://h:8786")
+    assert settings({"executor": s}) is s
+    with pytest.raises(InputError, match="executor.kind"):
+        settings({"executor": "threads"})
+    with pytest.raises(InputError, match="executor.scheduler"):
+        settings({"executor": {"kind": "dask", "scheduler": "not an address"}})
+
+
+def test_dask_without_scheduler_is_an_input_error():
+    with pytest.raises(InputError, match="--scheduler"):
+        get_executor({"executor": "dask"})
+
+
+def test_command_line_overrides_manifest():
+    base = ExecutorSettings(kind="dask", scheduler="tcp://h:8786", batch_size=50)
+    assert merge(base) is base
+    s = merge(base, kind="processes")
+    assert (s.kind, s.scheduler, s.batch_size) == ("processes", None, 50)
+    s = merge(ExecutorSettings(), scheduler="tcp://other:1")
+    assert (s.kind, s.scheduler) == ("dask", "tcp://other:1")
+    assert merge(base, kind="dask").scheduler == "tcp://h:8786"
