@@ -27,6 +27,7 @@ import time
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -89,6 +90,8 @@ class Device:
         self.plant, self.rng = plant, rng
         self.noise = (float(force_noise), float(pressure_noise))
         self.faults, self.identity, self.max_rate = tuple(faults), identity, max_rate
+        plant.advance(0.0, 1e-4)  # load the compiled integrator now, not at the first tick
+        plant.reset()
         self.decoder = P.Decoder()
         self.cfg: P.Configure | None = None
         self.streaming = self.disconnected = self.stalled = False
@@ -263,10 +266,11 @@ class _Link:
             self.sock.close() if self.sock is not None else os.close(self.fd)
 
 
-def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf_counter) -> str:
+def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf_counter,
+             should_stop: Callable[[], bool] = lambda: False) -> str:
     """Serve one connected host in real time until it leaves or a disconnect fault fires."""
     next_tick: float | None = None
-    while True:
+    while not should_stop():
         now = clock()
         wait = 0.05 if next_tick is None else max(0.0, next_tick - now)
         ready, _, _ = select.select([link], [], [], wait)
@@ -289,6 +293,7 @@ def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf
                 next_tick = now
         if device.disconnected:
             return "disconnect fault"
+    return "stopped"
 
 
 def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
@@ -328,3 +333,35 @@ def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
             finally:
                 device.streaming = False
                 link.close()
+
+
+def run_emulator(bench: Any, *, pty: bool = False, tcp: str | None = None,
+                 faults: list[str] | tuple[str, ...] = (), seed: int = 0,
+                 force_noise: float | None = None, pressure_noise: float = 0.0,
+                 announce: Callable[[str], None] = print) -> None:
+    """Build a :class:`Device` on the nonlinear plant of ``bench`` and :func:`serve` it.
+
+    Raises
+    ------
+    InputError
+        For a bad fault switch or link choice (one line naming it).
+    """
+    from hydrocli.errors import InputError
+    from hydrocli.plant.nonlinear import NonlinearPlant
+    from hydrocli.plant.params import from_bench
+
+    if pty == bool(tcp):
+        raise InputError("daq-emulator: give exactly one of --pty or --tcp HOST:PORT")
+    if tcp and not tcp.rpartition(":")[2].isdigit():
+        raise InputError(f"daq-emulator: --tcp {tcp!r}: expected HOST:PORT, e.g. 127.0.0.1:5555")
+    try:
+        specs = tuple(parse_fault(f) for f in faults)
+    except ValueError as exc:
+        raise InputError(f"daq-emulator: --fault: {exc}") from None
+    noise = bench.sensor.noise if force_noise is None else force_noise
+    device = Device(NonlinearPlant(from_bench(bench)), np.random.default_rng(seed), noise,
+                    pressure_noise, specs)
+    try:
+        serve(device, pty=pty, tcp=tcp, announce=announce)
+    except OSError as exc:
+        raise InputError(f"daq-emulator: cannot open the link: {exc}") from None

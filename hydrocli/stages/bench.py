@@ -1,0 +1,302 @@
+"""Bench validation: the tuned controllers in closed loop on the simulator or a real DAQ.
+
+Paper: "Experiment", Figs 17-18 (5000 N step; PID settles in 0.8 s, BP-PID in 0.4 s on the
+authors' bench -- shown beside our numbers, never used to compute them).
+
+Each controller from the tune artefact runs on the command profile (default: the paper's
+5000 N step, then a few other levels) at the controllers' sample rate, against the target the
+manifest names (``target: simulator`` or ``serial``; the CLI's ``--target/--port/--baud``
+override it).  See :mod:`hydrocli.daq.loop` for the interlocks and what happens on a fault.
+
+Recording: ``run()`` does no file I/O itself.  A bench run must nevertheless be written *while*
+it runs, so the runner passes a recorder factory in ``ctx.options["recorder"]`` (a callable
+``recorder(attrs) -> Sink``, an :class:`hydrocli.artefacts.Recording` on
+``<artefact>.recording.h5``) for stages that set ``RECORDS = True``.  Without one (tests,
+library use) the rows are kept in memory only.  The recording ends ``complete`` -- the same
+rows are then in the artefact -- or ``aborted`` with the reason, holding every sample up to the
+fault.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID
+from hydrocli.daq import protocol as P
+from hydrocli.daq.loop import COLUMNS, Interlocks, NullSink, run_loop, timing_stats
+from hydrocli.daq.target import SimulatorTarget
+from hydrocli.errors import HydroError, StageError
+from hydrocli.manifest import StageConfig, Strict
+from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.units import Duration, Force, Pressure, Quantity
+
+REQUIRES = ("tune",)
+RECORDS = True  # the runner passes ctx.options["recorder"]
+
+#: The authors' bench (paper, Experiment): reference values shown beside ours only.
+PAPER = {"pid": {"settling_time": 0.8}, "bppid": {"settling_time": 0.4},
+         "note": "paper Fig. 18, 5000 N step on the authors' bench (criterion not stated)"}
+
+
+class Step(Strict):
+    force: Quantity("N", nonneg=True) = Field(description="force command")  # type: ignore[valid-type]
+    duration: Duration = Field(description="how long the command holds")
+
+
+DEFAULT_PROFILE = (Step(force=0.0, duration=0.1), Step(force=5000.0, duration=1.5),
+                   Step(force=2000.0, duration=1.0), Step(force=8000.0, duration=1.0),
+                   Step(force=5000.0, duration=1.0))
+
+
+class Params(StageConfig):
+    target: Literal["simulator", "serial"] = Field("simulator", description="bench target")
+    port: str | None = Field(None, description="serial device, pty path or socket://host:port")
+    baud: int = Field(921600, gt=0, description="serial baud rate")
+    realtime: bool = Field(False, description="pace the simulator to wall-clock time")
+    rate: Quantity("Hz") | None = Field(  # type: ignore[valid-type]
+        None, description="loop rate; default the tuned controllers' sample rate")
+    profile: tuple[Step, ...] = Field(DEFAULT_PROFILE, description="force command segments")
+    controllers: list[str] | None = Field(None, description="controllers to run (default all)")
+    force_limit: Force = Field(1.05e4, description="interlock on |force|")
+    pressure_limit: Pressure | None = Field(
+        None, description="interlock on any pressure; default 1.5 x the relief setting")
+    watchdog: Duration = Field(0.05, description="device watchdog: valve to 0 V without commands")
+    sample_timeout: Duration | None = Field(
+        None, description="host watchdog on missing samples; default max(20 ms, 5 periods)")
+    max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
+    force_noise: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
+        None, description="simulator force-sensor noise std; default bench.sensor.noise")
+    pressure_noise: Quantity("Pa", nonneg=True) = Field(  # type: ignore[valid-type]
+        0.0, description="simulator pressure-sensor noise std")
+    valve_limit: Quantity("V") | None = Field(  # type: ignore[valid-type]
+        None, description="device clamp on the valve command; default the amplifier supply")
+    flush_every: int = Field(200, ge=1, description="samples per recorded (flushed) block")
+
+    @field_validator("profile")
+    @classmethod
+    def _two_segments(cls, v: tuple[Step, ...]) -> tuple[Step, ...]:
+        if len(v) < 2:
+            raise ValueError("needs at least two segments (an initial level and a step)")
+        return v
+
+
+# --------------------------------------------------------------------------- run
+def command_profile(profile: tuple[Step, ...], period: float) -> tuple[np.ndarray, np.ndarray]:
+    """Force command per sample and the sample index where each segment starts."""
+    counts = [max(1, round(s.duration / period)) for s in profile]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+    return np.repeat([s.force for s in profile], counts).astype(float), starts
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    controllers = _controllers(params, ctx)
+    period = _period(params, controllers)
+    command, starts = command_profile(params.profile, period)
+    kind = ctx.options.get("target") or params.target
+    cfg = _configure(params, ctx, period)
+    lock = _interlocks(params, ctx, period)
+    host_timing = kind == "serial" or params.realtime
+    target = _target(kind, params, ctx)
+    target.open()
+    sink = _sink(ctx, kind, target, period)
+    datasets: dict[str, Dataset] = {}
+    per: dict[str, Any] = {}
+    try:
+        for name, ctrl in controllers.items():
+            if kind == "simulator":
+                target.rng = ctx.rng("noise", name)
+            target.configure(cfg)
+            target.start()
+            with ctx.progress(f"bench {name}", len(command)) as task:
+                res = run_loop(target, ctrl, command, K_fF=ctx.bench.sensor.gain,
+                               interlocks=lock, sink=sink, group=name, host_timing=host_timing,
+                               block=params.flush_every, on_block=task.advance)
+            target.stop()
+            for col, arr in res.data.items():
+                datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
+            per[name] = _summary(res, command, starts, period, params)
+    except HydroError as exc:
+        sink.close("aborted", exc.message)  # no-op if the loop already closed it
+        raise
+    finally:
+        target.close()
+    sink.close("complete")
+    results = {"target": kind, "identity": target.identity, "rate": 1.0 / period,
+               "samples_per_run": int(command.size), "controllers": per, "paper": PAPER,
+               "table": _table(per)}
+    return StageOutput(datasets, results)
+
+
+def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
+    tune = ctx.inputs.get("tune")
+    if tune is None:
+        found: dict[str, Any] = {"pid": PID.from_settings(ctx.controller)}
+    else:
+        found = dict(_load_controllers(tune))
+    if params.controllers is not None:
+        missing = [c for c in params.controllers if c not in found]
+        if missing:
+            raise StageError(f"bench: controller(s) {', '.join(missing)} not in the tune "
+                             f"artefact (has: {', '.join(found)})")
+        found = {c: found[c] for c in params.controllers}
+    return found
+
+
+def _load_controllers(tune: Any) -> dict[str, Any]:
+    try:
+        from hydrocli.stages.tune import load_controllers
+    except ImportError:
+        try:
+            from hydrocli.control import load_controllers  # type: ignore[attr-defined]
+        except ImportError:
+            raise StageError("bench: this hydrocli cannot read controllers from the tune "
+                             "artefact (no load_controllers)") from None
+    return load_controllers(tune)
+
+
+def _period(params: Params, controllers: dict[str, Any]) -> float:
+    times = {round(float(c.sample_time), 12) for c in controllers.values()}
+    if len(times) != 1:
+        raise StageError(f"bench: controllers have different sample times {sorted(times)}")
+    ts = times.pop()
+    if params.rate is not None and not math.isclose(params.rate * ts, 1.0, rel_tol=1e-9):
+        raise StageError(
+            f"bench: rate {params.rate:g} Hz differs from the controllers' sample time "
+            f"{ts:g} s (their per-sample gains hold at that rate only); tune at the bench "
+            "rate (controller.sample_time) or drop stages.bench.rate")
+    return ts
+
+
+def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
+    return P.Configure(rate=1.0 / period, channels=tuple(P.ALL_CHANNELS),
+                       force_limit=params.force_limit,
+                       pressure_limit=_pressure_limit(params, ctx),
+                       valve_limit=params.valve_limit or ctx.bench.amplifier.supply_voltage,
+                       watchdog=params.watchdog)
+
+
+def _pressure_limit(params: Params, ctx: StageContext) -> float:
+    return params.pressure_limit or 1.5 * ctx.bench.relief.pressure
+
+
+def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
+    timeout = params.sample_timeout or max(0.02, 5 * period)
+    rng = ctx.bench.sensor.range
+    return Interlocks(force_limit=params.force_limit, pressure_limit=_pressure_limit(params, ctx),
+                      force_range=rng, sample_timeout=timeout, max_missed=params.max_missed,
+                      stuck_error=0.02 * rng)
+
+
+def _target(kind: str, params: Params, ctx: StageContext) -> Any:
+    if kind == "simulator":
+        from hydrocli.plant.nonlinear import NonlinearPlant
+        from hydrocli.plant.params import from_bench
+
+        noise = ctx.bench.sensor.noise if params.force_noise is None else params.force_noise
+        return SimulatorTarget(NonlinearPlant(from_bench(ctx.bench)), ctx.rng("noise"),
+                               noise, params.pressure_noise, realtime=params.realtime)
+    from hydrocli.daq.serial_target import SerialTarget
+
+    port = ctx.options.get("port") or params.port
+    if not port:
+        raise StageError("bench: target 'serial' needs a port (--port or stages.bench.port)")
+    return SerialTarget(port, int(ctx.options.get("baud") or params.baud))
+
+
+def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
+    factory = ctx.options.get("recorder")
+    if factory is None:
+        return NullSink()
+    return factory({"target": kind, "identity": target.identity, "rate": 1.0 / period})
+
+
+def _summary(res: Any, command: np.ndarray, starts: np.ndarray, period: float,
+             params: Params) -> dict[str, Any]:
+    t, y, u = res.data["t"], res.data["force"], res.data["valve"]
+    levels = []
+    bounds = [*starts.tolist(), command.size]
+    for i in range(1, len(starts)):
+        a, b = bounds[i], bounds[i + 1]
+        sel = (res.data["seq"] >= a) & (res.data["seq"] < b)
+        if sel.sum() < 3:
+            continue
+        y0 = float(command[a - 1])
+        m = step_metrics(t[sel], y[sel], r=float(command[a]), y0=y0, u=u[sel])
+        levels.append({"from": y0, "to": float(command[a]), **m.as_dict()})
+    kp, ki, kd = (res.data[g] for g in ("kp", "ki", "kd"))
+    return {"step": levels[0] if levels else {}, "levels": levels,
+            "timing": timing_stats(res.data, period), "missed": res.missed,
+            "link_errors": res.link_errors,
+            "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])]}
+
+
+def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for name, s in per.items():
+        step = s.get("step", {})
+        ref = PAPER.get("bppid" if "bp" in name.lower() else "pid", {})
+        rows.append({"controller": name, "settling_time_2": step.get("settling_time_2"),
+                     "overshoot": step.get("overshoot"),
+                     "paper_settling_time": ref.get("settling_time")})
+    return rows
+
+
+# --------------------------------------------------------------------------- report
+def figures(artefact: Any) -> dict[str, Any]:
+    from matplotlib.figure import Figure
+
+    names = list(artefact.results.get("controllers", {}))
+    figs: dict[str, Any] = {}
+    for key, col, label in (("response", "force", "force [N]"),
+                            ("tracking_error", "error", "error r - y [N]"),
+                            ("valve_command", "valve", "valve command [V]")):
+        fig = Figure(figsize=(7, 4))
+        ax = fig.add_subplot()
+        for n in names:
+            ax.plot(artefact[f"{n}/t"], artefact[f"{n}/{col}"], label=n, lw=1)
+        if key == "response" and names:
+            ax.plot(artefact[f"{names[0]}/t"], artefact[f"{names[0]}/command"], "k--", lw=0.8,
+                    label="command")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(label)
+        ax.set_title(f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}"
+                     + (" -- cf. paper Fig. 18" if key == "response" else ""))
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        figs[key] = fig
+    timed = [n for n in names if f"{n}/period" in artefact]
+    if timed:
+        fig = Figure(figsize=(7, 4))
+        ax = fig.add_subplot()
+        for n in timed:
+            ax.hist(artefact[f"{n}/period"][1:] * 1e3, bins=60, alpha=0.6, label=n)
+        ax.set_xlabel("loop period [ms]")
+        ax.set_ylabel("samples")
+        ax.set_yscale("log")
+        ax.legend()
+        figs["loop_period"] = fig
+    return figs
+
+
+def summary_markdown(artefact: Any) -> str:
+    """The bench table beside the paper's figures (reference values only)."""
+    r = artefact.results
+    lines = [f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)", "",
+             "| controller | settling 2 % [s] | overshoot [%] | overruns | paper settling [s] |",
+             "|---|---|---|---|---|"]
+    for row in r.get("table", []):
+        s = r["controllers"][row["controller"]]
+        lines.append(f"| {row['controller']} | {_fmt(row['settling_time_2'])} | "
+                     f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} | "
+                     f"{_fmt(row['paper_settling_time'])} |")
+    lines += ["", f"Paper values: {PAPER['note']}.", ""]
+    return "\n".join(lines)
+
+
+def _fmt(v: Any) -> str:
+    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3g}"
