@@ -375,6 +375,100 @@ def _alive(holder: dict) -> bool:
     return True
 
 
+# --------------------------------------------------------------------------- recordings
+RECORDING_FORMAT = "hydrocli-recording"
+
+
+class Recording:
+    """An HDF5 file written while a bench run goes on, so a fault or a kill loses nothing.
+
+    Each group (one per controller run) holds chunked, resizable, ``fletcher32`` 1-D datasets;
+    :meth:`append` adds a block of rows and flushes, so a killed process leaves a file that
+    is readable up to the last block.  :meth:`close` records ``status`` (``complete`` or
+    ``aborted``) and the reason.  Unlike artefacts this file is not atomic or reproducible:
+    it is the raw record of what the bench did, written in place.
+
+    Parameters
+    ----------
+    path : Path
+        The file (e.g. ``bench.partial.h5`` beside the bench artefact).
+    attrs : dict, optional
+        Root attributes (strings or numbers), e.g. the target and its identity.
+    chunk : int
+        Rows per chunk.
+    """
+
+    def __init__(self, path: Path, attrs: dict[str, Any] | None = None, chunk: int = 1024):
+        self.path = Path(path)
+        self.where = str(self.path)
+        self.chunk = int(chunk)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
+        for key, value in {"format": RECORDING_FORMAT, "status": "running", "reason": "",
+                           "hydrocli_version": __version__, **(attrs or {})}.items():
+            self.set_attr(key, value)
+        self.f.flush()
+
+    def set_attr(self, key: str, value: Any) -> None:
+        if self.f is not None:
+            self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Append equal-length 1-D columns to ``group`` and flush."""
+        if self.f is None:
+            raise ArtefactError(f"{self.path}: recording already closed")
+        g = self.f.require_group(group)
+        for name, values in block.items():
+            arr = np.asarray(values)
+            if name not in g:
+                d = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=arr.dtype,
+                                     chunks=(self.chunk,), fletcher32=True, track_times=False)
+                d.attrs["units"] = _ascii(units.get(name, ""))
+            d = g[name]
+            n = d.shape[0]
+            d.resize((n + arr.size,))
+            d[n:] = arr
+        self.f.flush()
+
+    def close(self, status: str, reason: str = "") -> None:
+        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file."""
+        if self.f is None:
+            return
+        self.set_attr("status", status)
+        self.set_attr("reason", reason)
+        self.f.close()
+        self.f = None
+
+    def discard(self) -> None:
+        """Close and delete (the complete data went into the artefact)."""
+        if self.f is not None:
+            self.f.close()
+            self.f = None
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+
+
+def read_recording(path: Path) -> dict[str, Any]:
+    """Read a :class:`Recording`: ``{"attrs": {...}, "groups": {group: {column: array}}}``.
+
+    Raises
+    ------
+    ArtefactError
+        If the file is missing or not a hydrocli recording.
+    """
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _decode(v) for k, v in f.attrs.items()}
+            if attrs.get("format") != RECORDING_FORMAT:
+                raise ArtefactError(f"{path}: not a hydrocli recording")
+            groups = {g: {n: d[...] for n, d in f[g].items()} for g in f}
+    except ArtefactError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable recording ({_short(exc)})") from None
+    return {"attrs": attrs, "groups": groups}
+
+
 # --------------------------------------------------------------------------- imported data
 def read_signals(path: Path) -> dict[str, np.ndarray]:
     """Read the columns of a recorded data file (CSV with a header row, or HDF5).
@@ -406,6 +500,18 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
         return cols
     table = read_table(path)
     return {str(c): table[c].to_numpy() for c in table.columns}
+
+
+# --------------------------------------------------------------------------- report inputs
+def read_pngs(folder: Path) -> dict[str, bytes]:
+    """The PNG figures in ``folder`` (name without suffix -> bytes), sorted by name.
+
+    A missing folder gives an empty dict (the stage made no figures, or has not run).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p.read_bytes() for p in sorted(folder.glob("*.png"))}
 
 
 # --------------------------------------------------------------------------- compare / export

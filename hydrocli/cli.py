@@ -23,7 +23,7 @@ from typing import Annotated, Any
 import typer
 
 from hydrocli import __version__, artefacts, manifest, runner, stages
-from hydrocli.errors import HydroError, Interrupted
+from hydrocli.errors import HydroError, InputError, Interrupted
 
 app = typer.Typer(
     name="hydrocli",
@@ -43,6 +43,11 @@ Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
 Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
+ExecutorOpt = Annotated[str | None, typer.Option(
+    "--executor", help="serial | processes | dask: where batch simulations run "
+    "(default: the manifest's executor.kind, else serial).")]
+SchedulerOpt = Annotated[str | None, typer.Option(
+    "--scheduler", help="Dask scheduler address, tcp://host:8786 (implies --executor dask).")]
 
 
 def _err(msg: str) -> None:
@@ -128,8 +133,14 @@ def _stderr_console() -> Any:
 
 
 def _execute(
-    m: manifest.Manifest, *, quiet: bool, as_json: bool, **kw: Any
+    m: manifest.Manifest, *, quiet: bool, as_json: bool, executor: str | None = None,
+    scheduler: str | None = None, **kw: Any
 ) -> list[runner.StageRun]:
+    from hydrocli.executors import merge
+
+    # the CLI's --executor/--scheduler override the manifest's executor: section
+    kw["options"] = {"executor": merge(m.model.executor, executor, scheduler),
+                     **(kw.get("options") or {})}
     runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
     if as_json:
         _dump({"experiment": m.experiment, "output": str(m.output_dir),
@@ -157,13 +168,15 @@ def run_all(
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Run every stage of the manifest in order, skipping those already up to date."""
     m = _load(manifest_path, output)
     forced: bool | set[str] = force or {f.replace("-", "_") for f in force_stage or []}
     _execute(m, quiet=quiet, as_json=as_json, force=forced, dry_run=dry_run,
              start=start and start.replace("-", "_"), until=until and until.replace("-", "_"),
-             strict=strict)
+             strict=strict, executor=executor, scheduler=scheduler)
     if not (quiet or as_json or dry_run):
         typer.echo(f"results in {m.output_dir}")
 
@@ -312,16 +325,19 @@ def _stage_command(name: str) -> Callable[..., None]:
         quiet: Quiet = False,
         as_json: Json = False,
         strict: Strict = False,
+        executor: ExecutorOpt = None,
+        scheduler: SchedulerOpt = None,
     ) -> None:
         m = _load(manifest_path, output)
-        _execute(m, quiet=quiet, as_json=as_json, only=name, force=force, strict=strict)
+        _execute(m, quiet=quiet, as_json=as_json, only=name, force=force, strict=strict,
+                 executor=executor, scheduler=scheduler)
 
     command.__doc__ = (stages.module(name).__doc__ or name).strip().splitlines()[0]
     return handle_errors(command)
 
 
 for _name in stages.NAMES:
-    if _name != "orthogonal":  # has its own command below (--from-table)
+    if _name not in ("orthogonal", "bench"):  # have their own commands below
         app.command(stages.cli_name(_name))(_stage_command(_name))
 
 
@@ -337,13 +353,16 @@ def orthogonal_command(
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
+    executor: ExecutorOpt = None,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Orthogonal test: rank the model parameters by their effect on the step response."""
     from hydrocli.stages import orthogonal
 
     m = _load(manifest_path, output)
     if from_table is None:
-        _execute(m, quiet=quiet, as_json=as_json, only="orthogonal", force=force, strict=strict)
+        _execute(m, quiet=quiet, as_json=as_json, only="orthogonal", force=force, strict=strict,
+                 executor=executor, scheduler=scheduler)
         return
     params = m.stages.get("orthogonal") or orthogonal.Params()
     out = orthogonal.analyse_table(artefacts.read_table(from_table), params)
@@ -351,6 +370,54 @@ def orthogonal_command(
         _dump(out.results)
     elif not quiet:
         typer.echo(orthogonal.format_table(out.results))
+
+
+@app.command("bench")
+@handle_errors
+def bench_command(
+    manifest_path: ManifestArg = None,
+    target: Annotated[str | None, typer.Option(
+        "--target", help="simulator | serial (default: the manifest's).")] = None,
+    port: Annotated[str | None, typer.Option(
+        "--port", help="Serial device, pty path or socket://HOST:PORT.")] = None,
+    baud: Annotated[int | None, typer.Option("--baud", help="Serial baud rate.")] = None,
+    force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+    output: Output = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+    strict: Strict = False,
+) -> None:
+    """Bench validation: the tuned controllers in closed loop on the simulator or a DAQ."""
+    if target not in (None, "simulator", "serial"):
+        raise InputError(f"--target {target!r}: expected 'simulator' or 'serial'")
+    opts = {k: v for k, v in {"target": target, "port": port, "baud": baud}.items() if v}
+    hardware = (target or "") == "serial" or port is not None  # a real bench always runs
+    m = _load(manifest_path, output)
+    _execute(m, quiet=quiet, as_json=as_json, only="bench", force=force or hardware,
+             strict=strict, options=opts)
+
+
+@app.command("daq-emulator")
+@handle_errors
+def daq_emulator(
+    manifest_path: ManifestArg = None,
+    pty: Annotated[bool, typer.Option("--pty", help="Serve on a new pty; print its path.")] = False,
+    tcp: Annotated[str | None, typer.Option(
+        "--tcp", help="Serve on HOST:PORT (e.g. 127.0.0.1:5555); print the socket:// URL.")
+    ] = None,
+    fault: Annotated[list[str] | None, typer.Option(
+        "--fault", help="Inject a fault: KIND@SECONDS[:VALUE] with KIND one of drop, crc, "
+        "stall, disconnect, stuck, overshoot (repeatable).")] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Sensor-noise seed.")] = 0,
+    noise: Annotated[float | None, typer.Option(
+        "--noise", help="Force-sensor noise std [N] (default: bench.sensor.noise).")] = None,
+) -> None:
+    """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
+    from hydrocli.daq.emulator import run_emulator
+
+    m = _load(manifest_path)
+    run_emulator(m.bench, pty=pty, tcp=tcp, faults=fault or [], seed=seed, force_noise=noise,
+                 announce=lambda line: print(line, flush=True))
 
 
 def _rewrite_force(argv: list[str]) -> list[str]:

@@ -226,6 +226,9 @@ def _run_stage(manifest: Manifest, stage: str, reason: str, strict: bool,
         options={"manifest_dir": manifest.path.parent, "output_dir": manifest.output_dir,
                  "artefact_path": out_path, **options},
     )
+    if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
+        rec = out_path.with_suffix(".recording.h5")
+        ctx.options.setdefault("recorder", lambda attrs=None: artefacts.Recording(rec, attrs))
     started = time.perf_counter()
     wall = datetime.now(UTC).isoformat(timespec="seconds")
     try:
