@@ -91,8 +91,8 @@ def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
         return ExecutorSettings.model_validate(dict(raw))
     except ValidationError as exc:
         first = exc.errors()[0]
-        key = ".".join(str(p) for p in first["loc"]) or "executor"
-        raise InputError(f"executor.{key}: {first['msg'].removeprefix('Value error, ')}") from None
+        key = ".".join(["executor", *(str(p) for p in first["loc"])])
+        raise InputError(f"{key}: {first['msg'].removeprefix('Value error, ')}") from None
 
 
 def merge(base: ExecutorSettings | None, kind: str | None = None,

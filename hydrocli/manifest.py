@@ -187,6 +187,13 @@ class ExecutorSettings(Strict):
     retries: int = Field(2, ge=0, description="resubmissions of a batch whose worker was lost")
     timeout: Duration = Field(10.0, description="how long to wait for the Dask scheduler")
 
+    @model_validator(mode="after")
+    def _dask_needs_scheduler(self) -> ExecutorSettings:
+        if self.kind == "dask" and not self.scheduler:
+            raise ValueError("kind dask needs a scheduler address (scheduler: tcp://host:8786, "
+                             "or --scheduler on the command line)")
+        return self
+
 
 class ManifestModel(Strict):
     experiment: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
