@@ -1,0 +1,135 @@
+"""The closed loop on the simulator target: interlocks, abort handling, incremental recording."""
+
+import numpy as np
+import pytest
+
+from hydrocli import artefacts
+from hydrocli.control.pid import PID
+from hydrocli.daq import protocol as P
+from hydrocli.daq.loop import Interlocks, run_loop, timing_stats
+from hydrocli.daq.target import Reading, SimulatorTarget
+from hydrocli.errors import DAQError
+from hydrocli.manifest import Bench
+from hydrocli.plant.nonlinear import NonlinearPlant
+from hydrocli.plant.params import from_bench
+
+RATE = 500.0
+LOCKS = Interlocks(force_limit=1.05e4, pressure_limit=9e6, force_range=1e4, sample_timeout=0.05)
+
+
+def simulator(noise=0.0, seed=0):
+    t = SimulatorTarget(NonlinearPlant(from_bench(Bench())), np.random.default_rng(seed), noise)
+    t.configure(P.Configure(RATE, valve_limit=24.0))
+    t.start()
+    return t
+
+
+def step(n=200, lead=25, level=5000.0):
+    return np.r_[np.zeros(lead), np.full(n - lead, level)]
+
+
+def pid():
+    return PID(9.0, 0.9, 0.2, 1 / RATE)
+
+
+def test_step_reaches_the_command_and_records_every_column():
+    res = run_loop(simulator(), pid(), step(), K_fF=1e-3, interlocks=LOCKS, host_timing=False)
+    d = res.data
+    assert d["seq"].tolist() == list(range(200))
+    assert d["force"][-1] == pytest.approx(5000.0, rel=0.01)
+    assert np.allclose(d["error"], d["command"] - d["force"])
+    assert d["overrun"].sum() == 0 and "period" not in d
+    assert (d["cmd_seq"][1:] == d["seq"][:-1]).all()
+    assert d["p_s"].min() > 1e6 and d["kp"].tolist() == [9.0] * 200
+    stats = timing_stats(d, 1 / RATE)
+    assert stats["samples"] == 200 and stats["overruns"] == 0
+
+
+def test_same_seed_same_run():
+    a = run_loop(simulator(5.0, 1), pid(), step(), K_fF=1e-3, interlocks=LOCKS, host_timing=False)
+    b = run_loop(simulator(5.0, 1), pid(), step(), K_fF=1e-3, interlocks=LOCKS, host_timing=False)
+    assert all(np.array_equal(a.data[k], b.data[k]) for k in a.data)
+
+
+def test_force_interlock_trips_safe_and_keeps_the_data(tmp_path):
+    target = simulator()
+    rec = artefacts.Recording(tmp_path / "bench.recording.h5", {"target": "simulator"})
+    lock = Interlocks(force_limit=3000.0, pressure_limit=9e6, force_range=1e4,
+                      sample_timeout=0.05)
+    with pytest.raises(DAQError, match=r"pid: interlock: force \d+ N beyond the \+/-3000 N") as e:
+        run_loop(target, pid(), step(), K_fF=1e-3, interlocks=lock, sink=rec, group="pid",
+                 block=10)
+    assert "valve set to 0 V" in str(e.value) and str(rec.path) in str(e.value)
+    assert target._u == 0.0 and not target._running
+    back = artefacts.read_recording(rec.path)
+    assert back["attrs"]["status"] == "aborted" and "interlock" in back["attrs"]["reason"]
+    f = back["groups"]["pid"]["force"]
+    n = int(str(e.value).split(" samples saved")[0].rsplit(" ", 1)[1])
+    assert f.size == n > 25 and np.abs(f).max() <= 3000.0  # every checked sample is there
+    assert back["groups"]["pid"]["period"].size == n
+
+
+class _Scripted:
+    """A target that replays readings (for link and sensor faults without a plant)."""
+
+    name, identity = "scripted", "test"
+
+    def __init__(self, readings):
+        self.readings, self.link_errors, self.safe_calls = list(readings), {}, 0
+
+    def read(self, timeout):
+        if not self.readings:
+            raise DAQError("no sample from the DAQ for 50 ms (stream stalled)")
+        return self.readings.pop(0)
+
+    def write_valve(self, volts, ref_seq):
+        pass
+
+    def safe(self):
+        self.safe_calls += 1
+
+
+def _r(seq, force=0.0, p=3e6):
+    return Reading(seq, seq / RATE, force, p, p, 6e6, seq - 1)
+
+
+@pytest.mark.parametrize("readings, message", [
+    ([_r(0), _r(1), _r(6)], "4 consecutive samples lost"),
+    ([_r(0), _r(2), _r(1)], "sequence went back"),
+    ([_r(0), _r(1, p=9.5e6)], "p1 9.50 MPa beyond"),
+    ([_r(0), _r(1, p=-3e6)], "out of range"),
+    ([_r(0), _r(1, force=float("nan"))], "force reads nan"),
+    ([_r(k, force=12.5) for k in range(60)], "force stuck at 12.5 N for 50 samples"),
+    ([_r(0)], "stream stalled"),
+])
+def test_link_and_sensor_faults_stop_the_loop(readings, message):
+    target = _Scripted(readings)
+    with pytest.raises(DAQError, match=message):
+        run_loop(target, pid(), np.full(100, 5000.0), K_fF=1e-3, interlocks=LOCKS)
+    assert target.safe_calls == 1
+
+
+def test_small_gaps_are_counted_not_fatal():
+    readings = [_r(0), _r(2), _r(3), _r(6)] + [_r(k, force=k) for k in range(7, 10)]
+    res = run_loop(_Scripted(readings), pid(), np.full(10, 5.0), K_fF=1e-3, interlocks=LOCKS)
+    assert res.missed == 3 and res.data["seq"].tolist() == [0, 2, 3, 6, 7, 8, 9]
+
+
+def test_recording_round_trip_and_complete_status(tmp_path):
+    rec = artefacts.Recording(tmp_path / "r.h5", {"rate": 500.0})
+    for k in range(3):
+        rec.append("a", {"x": np.arange(k * 4, k * 4 + 4.0), "n": np.arange(4)}, {"x": "N"})
+    rec.close("complete")
+    back = artefacts.read_recording(tmp_path / "r.h5")
+    assert back["attrs"]["status"] == "complete" and back["attrs"]["rate"] == 500.0
+    assert back["groups"]["a"]["x"].tolist() == list(range(12))
+    with pytest.raises(Exception, match="not a hydrocli recording"):
+        artefacts.read_recording(_plain(tmp_path / "p.h5"))
+
+
+def _plain(path):
+    import h5py
+
+    with h5py.File(path, "w") as f:
+        f["x"] = 1
+    return path
