@@ -26,6 +26,14 @@ def test_saturation_and_no_windup():
     assert pid.update(-1.0, 0.0) < 2.0 - 1.0
 
 
+def test_proportional_action_survives_saturation():
+    pid = PID(2.0, 0.0, 0.0, 0.01, output_limit=1.0)
+    assert [pid.update(10.0, 0.0) for _ in range(5)] == [1.0] * 5
+    # positional meaning kept: u = Kp e once inside the limits (feeding back the saturated
+    # u(k-1) would give 1 + 2 (0.25 - 10) -> -1 instead)
+    assert pid.update(0.25, 0.0) == pytest.approx(0.5)
+
+
 def test_linear_part_equals_its_transfer_function():
     pid = PID(3.0, 0.2, 0.7, 0.001, output_limit=1e9, derivative_filter=0.004)
     e = np.random.default_rng(1).normal(size=200)

@@ -172,7 +172,8 @@ class BPPID:
 
     def reset(self) -> None:
         """Forget the signal history; the learned weights stay."""
-        self._u = self._u2 = 0.0
+        self._v = 0.0                 # unsaturated accumulator (see hydrocli.control.pid)
+        self._u = self._u2 = 0.0      # applied (saturated) outputs u(k-1), u(k-2)
         self._e1 = self._d1 = 0.0
         self._y1: float | None = None
         self._cache: tuple | None = None
@@ -192,13 +193,18 @@ class BPPID:
         a = self.alpha
         d = a * self._d1 + (1.0 - a) * (e - self._e1)
         du_dK = np.array([e - self._e1, e, d - self._d1])
-        u = self._u + float(K @ du_dK)
+        v = self._v + K[0] * du_dK[0] + K[2] * du_dK[2]
+        vi = v + K[1] * e
         lim = self.output_limit
-        if abs(u) >= lim:
-            u = math.copysign(lim, u)
-            du_dK = np.zeros(3)   # saturated: the output no longer depends on the gains
+        if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+            v = vi                    # conditional integration (anti-windup), as in PID
+        if abs(v) >= lim:
+            u = math.copysign(lim, v)
+            du_dK = np.zeros(3)       # saturated: the output no longer depends on the gains
+        else:
+            u = v
         self._cache, self._du_dK = cache, du_dK
-        self._u2, self._u = self._u, u
+        self._v, self._u2, self._u = v, self._u, u
         self._e1, self._d1, self._y1 = e, d, y
         self._gains = (float(K[0]), float(K[1]), float(K[2]))
         return u

@@ -3,14 +3,19 @@
 The controller works on the force-sensor voltage error ``e = r - y`` [V] and returns the
 servo-amplifier input voltage [V]:
 
-    u(k) = sat( u(k-1) + Kp [e(k) - e(k-1)] + Ki e(k) + Kd [d(k) - d(k-1)] )
+    v(k) = v(k-1) + Kp [e(k) - e(k-1)] + Ki e(k) + Kd [d(k) - d(k-1)],   u(k) = sat(v(k))
     d(k) = a d(k-1) + (1 - a) [e(k) - e(k-1)],   a = T_f / (T_f + T_s)
 
 With no derivative filter (``T_f = 0``) ``d(k) - d(k-1) = e(k) - 2 e(k-1) + e(k-2)``: exactly
-Eq. 19.  The gains are per-sample gains of the incremental form; the equivalent continuous PID
-``Kp + Ki_c/s + Kd_c s`` at sample time ``T_s`` has ``Ki_c = Ki / T_s`` [1/s] and
-``Kd_c = Kd T_s`` [s] (see ``docs/controllers.md``).  Storing the *saturated* previous output is
-the anti-windup: the incremental form cannot wind up an integrator it does not have.
+Eq. 19 while the output is inside its limits.  The gains are per-sample gains of the
+incremental form; the equivalent continuous PID ``Kp + Ki_c/s + Kd_c s`` at sample time ``T_s``
+has ``Ki_c = Ki / T_s`` [1/s] and ``Kd_c = Kd T_s`` [s] (see ``docs/controllers.md``).
+
+Anti-windup is conditional integration: while ``v`` is beyond a limit and the error pushes it
+further out, the ``Ki e(k)`` increment is skipped.  ``v`` is then the positional
+``Kp e + I + Kd d`` with a clamped integral ``I``.  (The common alternative -- feeding back the
+*saturated* ``u(k-1)`` -- loses the proportional action after a saturated step: the loop then
+recovers at the pace of the integral alone, seconds for a small ``Ki``.)
 
 :func:`simulate_loop` closes the loop around a linear plant discretised with a zero-order hold
 at the sample time (:func:`hydrocli.plant.linear.zoh`).  At sample ``k`` the controller reads
@@ -99,7 +104,7 @@ class PID:
         return (self.kp, self.ki / self.sample_time, self.kd * self.sample_time)
 
     def reset(self) -> None:
-        """Forget the signal history (u(k-1) = e(k-1) = d(k-1) = 0)."""
+        """Forget the signal history (v(k-1) = e(k-1) = d(k-1) = 0)."""
         self._u = 0.0
         self._e1 = 0.0
         self._d1 = 0.0
@@ -109,11 +114,13 @@ class PID:
         e = r - y
         a = self.alpha
         d = a * self._d1 + (1.0 - a) * (e - self._e1)
-        u = self._u + self.kp * (e - self._e1) + self.ki * e + self.kd * (d - self._d1)
+        v = self._u + self.kp * (e - self._e1) + self.kd * (d - self._d1)
+        vi = v + self.ki * e
         lim = self.output_limit
-        u = lim if u > lim else (-lim if u < -lim else u)
-        self._u, self._e1, self._d1 = u, e, d
-        return u
+        if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+            v = vi          # integrate unless that pushes a saturated output further out
+        self._u, self._e1, self._d1 = v, e, d
+        return lim if v > lim else (-lim if v < -lim else v)
 
     def state(self) -> tuple[float, float, float]:
         return (self._u, self._e1, self._d1)
@@ -182,17 +189,21 @@ def map_state(x: np.ndarray, old: tuple, new: tuple) -> np.ndarray:
 # --------------------------------------------------------------------------- loops
 @njit(cache=True)
 def _pid_kernel(A, B, C, D, x, r, noise, dist, kp, ki, kd, a, lim, state, y_out, u_out, e_out):
-    u_prev, e1, d1 = state[0], state[1], state[2]
+    v_prev, e1, d1 = state[0], state[1], state[2]
+    u_held = lim if v_prev > lim else (-lim if v_prev < -lim else v_prev)
     n = x.size
     xn = np.empty(n)
     for k in range(r.size):
-        y = D * u_prev
+        y = D * u_held
         for i in range(n):
             y += C[i] * x[i]
         e = r[k] - (y + noise[k])
         d = a * d1 + (1.0 - a) * (e - e1)
-        u = u_prev + kp * (e - e1) + ki * e + kd * (d - d1)
-        u = lim if u > lim else (-lim if u < -lim else u)
+        v = v_prev + kp * (e - e1) + kd * (d - d1)
+        vi = v + ki * e
+        if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+            v = vi
+        u = lim if v > lim else (-lim if v < -lim else v)
         uin = u + dist[k]
         for i in range(n):
             s = B[i] * uin
@@ -201,8 +212,8 @@ def _pid_kernel(A, B, C, D, x, r, noise, dist, kp, ki, kd, a, lim, state, y_out,
             xn[i] = s
         x[:] = xn
         y_out[k], u_out[k], e_out[k] = y, u, e
-        u_prev, e1, d1 = u, e, d
-    state[0], state[1], state[2] = u_prev, e1, d1
+        v_prev, e1, d1, u_held = v, e, d, u
+    state[0], state[1], state[2] = v_prev, e1, d1
 
 
 def _generic_segment(plant, x, controller, r, noise, dist, y_out, u_out, e_out, g_out, k0):
