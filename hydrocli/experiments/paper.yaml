@@ -68,6 +68,8 @@ artefacts:
   sizing: sizing.h5
   pressure_sweep: pressure_sweep.h5
   orthogonal: orthogonal.h5
+  datagen: datagen.h5
+  identify: identify.h5
 
 stages:
   sizing:
@@ -107,3 +109,20 @@ stages:
     duration: 2 s
     rank_by: overshoot          # the paper's evaluation index
     select: 2                   # parameters handed to identify
+  datagen:                    # paper Figs 6-8: the paper's "random" source through the nonlinear plant
+    writes: datagen
+    configuration: closed_loop  # with the manifest's PID, as the paper's AMESim model
+    duration: 10 s
+    sample_time: 10 ms          # the paper's; a multiple of controller.sample_time
+    excitation: {kind: random_steps, n_steps: 1002, low: 0 N, high: 10 kN}
+    noise_std: 10 N             # assumed: 0.1 % of the 10 kN range
+    adc: {bits: 12, low: -10 V, high: 10 V}   # assumed acquisition of the 0-10 V sensor
+  identify:                   # Eq. 13-15, Figs 9-11: the parameters the orthogonal stage selected
+    reads: [datagen, orthogonal]
+    writes: identify
+    estimation: {start: 0 s, stop: 5 s}     # the paper's "select range": first 5 s
+    validation: {start: 5 s, stop: 10 s}    # ... and last 5 s
+    offset: none
+    svf: {kind: poisson, cutoff: 30 rad/s}  # equation-error start values
+    initial: estimated          # initial-condition convention of the output-error fit
+    plain_tf: {nb: 2, na: 3}    # unstructured comparison

@@ -68,6 +68,8 @@ artefacts:
   sizing: sizing.h5
   pressure_sweep: pressure_sweep.h5
   orthogonal: orthogonal.h5
+  datagen: datagen.h5
+  identify: identify.h5
 
 stages:
   sizing:
@@ -99,3 +101,16 @@ stages:
     duration: 0.5 s
     rank_by: overshoot
     select: 2
+  datagen:                    # short record for CI
+    writes: datagen
+    configuration: closed_loop
+    duration: 3 s
+    sample_time: 10 ms
+    excitation: {kind: random_steps, n_steps: 300, low: 0 N, high: 10 kN}
+    noise_std: 10 N
+  identify:
+    reads: [datagen, orthogonal]
+    writes: identify
+    estimation: {start: 0 s, stop: 1.5 s}
+    validation: {start: 1.5 s, stop: 3 s}
+    svf: {kind: poisson, cutoff: 30 rad/s}
