@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from hydrocli import artefacts, manifest, runner
 from hydrocli.artefacts import OutputLock
 from tests.conftest import load_builtin
@@ -20,7 +22,7 @@ def test_second_run_all_runs_nothing(cli, write_manifest):
 
 
 def test_changing_a_parameter_reruns_the_stage_and_says_why(cli, write_manifest):
-    data = load_builtin()
+    data = load_builtin(only=("sizing",))
     path = write_manifest(data)
     assert cli("run-all", str(path), "-q").exit_code == 0
     data["stages"]["sizing"]["requirements"]["max_load"] = "8 kN"
@@ -33,7 +35,7 @@ def test_changing_a_parameter_reruns_the_stage_and_says_why(cli, write_manifest)
 
 
 def test_bench_change_makes_every_stage_stale(cli, write_manifest):
-    data = load_builtin()
+    data = load_builtin(only=("sizing",))
     path = write_manifest(data)
     cli("run-all", str(path), "-q")
     data["bench"]["load"]["mass"] = "200 kg"
@@ -96,3 +98,108 @@ def test_show_prints_datasets_and_results(cli, write_manifest):
     res = cli("show", str(art))
     assert res.exit_code == 0 and "quantities/annulus_area" in res.stdout and "m^2" in res.stdout
     assert cli("show", str(path)).exit_code == 3
+
+
+# --------------------------------------------------------------------------- a two-stage chain
+class _Fake:
+    """A tiny stage module: ``alpha`` writes a number, ``beta`` doubles what alpha wrote."""
+
+    def __init__(self, name, requires=()):
+        import numpy as np
+        from pydantic import Field
+
+        from hydrocli.manifest import StageConfig
+        from hydrocli.stages.base import Dataset, StageOutput
+
+        class Params(StageConfig):
+            gain: float = Field(1.0, gt=0)
+
+        Params.__name__ = f"{name.title()}Params"
+        self.Params, self.REQUIRES, self.calls = Params, requires, 0
+        self._np, self._Dataset, self._Out = np, Dataset, StageOutput
+        self.__doc__ = f"fake stage {name}"
+
+    def run(self, params, ctx):
+        self.calls += 1
+        base = ctx.inputs["alpha"]["x"] if "alpha" in ctx.inputs else 1.0
+        return self._Out({"x": self._Dataset(self._np.float64(base * params.gain), "", "")})
+
+
+@pytest.fixture
+def chain(monkeypatch, write_manifest):
+    from hydrocli import stages
+
+    fakes = {"alpha": _Fake("alpha"), "beta": _Fake("beta", ("alpha",))}
+    real_module = stages.module
+    monkeypatch.setattr(stages, "NAMES", (*stages.NAMES, "alpha", "beta"))
+    monkeypatch.setattr(stages, "module", lambda n: fakes.get(n) or real_module(n))
+    data = {
+        "experiment": "chain",
+        "artefacts": {"a": "a.h5", "b": "b.h5"},
+        "stages": {"beta": {"reads": ["a"], "writes": "b"}, "alpha": {"writes": "a"}},
+    }
+    return fakes, data, write_manifest
+
+
+def test_order_comes_from_reads_and_writes(chain):
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+    assert list(m.stages) == ["alpha", "beta"]
+
+
+def test_change_reruns_that_stage_and_those_after_it(chain):
+    fakes, data, write = chain
+    path = write(data)
+    runner.run(manifest.load(path))
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (1, 1)
+    runner.run(manifest.load(path))
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (1, 1)
+    data["stages"]["alpha"]["gain"] = 3.0
+    write(data)
+    states = [s.state for s in runner.status(manifest.load(path))]
+    assert states == ["stale", "stale"]
+    runner.run(manifest.load(path))
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (2, 2)
+    b = artefacts.read(manifest.load(path).artefact_path("b"), "beta")
+    assert b["x"] == 3.0
+    data["stages"]["beta"]["gain"] = 2.0
+    write(data)
+    runner.run(manifest.load(path))
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (2, 3)
+
+
+def test_until_and_from(chain):
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+    runner.run(m, until="alpha")
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (1, 0)
+    runner.run(m, start="beta")
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (1, 1)
+
+
+def test_cycle_and_missing_required_input_are_manifest_errors(chain, cli):
+    fakes, data, write = chain
+    data["stages"]["alpha"]["reads"] = ["b"]
+    res = cli("validate", str(write(data)))
+    assert res.exit_code == 2 and "cycle" in res.stderr
+    data["stages"]["alpha"]["reads"] = []
+    data["stages"]["beta"]["reads"] = []
+    res = cli("validate", str(write(data)))
+    assert res.exit_code == 2 and "needs the artefact written by stage 'alpha'" in res.stderr
+
+
+def test_failing_stage_leaves_earlier_artefacts(chain, cli):
+    fakes, data, write = chain
+    path = write(data)
+
+    def boom(params, ctx):
+        from hydrocli.errors import StageError
+
+        raise StageError("beta: the plant went unstable")
+
+    fakes["beta"].run = boom
+    res = cli("run-all", str(path))
+    assert res.exit_code == 1 and "went unstable" in res.stderr
+    m = manifest.load(path)
+    assert artefacts.is_valid(m.artefact_path("a"), "alpha")
+    assert not m.artefact_path("b").exists()

@@ -94,7 +94,7 @@ def test_strict_makes_failed_check_an_error(cli, write_manifest):
 
 
 def test_sizing_writes_artefact_summary_and_figure(cli, write_manifest):
-    path = write_manifest(load_builtin())
+    path = write_manifest(load_builtin(only=("sizing",)))
     assert cli("sizing", str(path), "-q").exit_code == 0
     out = path.parent / "out"
     assert "FAIL" in (out / "sizing.md").read_text()
