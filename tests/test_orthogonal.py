@@ -227,3 +227,15 @@ def test_cli_from_table_prints_the_range_table(cli, tmp_path):
     assert res["selected"] == ["omega_r", "K_q"]
     missing = cli("orthogonal", "--from-table", str(tmp_path / "nope.csv"))
     assert missing.exit_code == 2 and "nope.csv" in missing.stderr
+
+
+def test_batched_runs_give_the_same_result_as_one_batch():
+    # (process and Dask executors return batches in the same order: tests/test_executors.py)
+    params = small_params()
+    serial = orthogonal.run(params, ctx())
+    c = StageContext("orthogonal", Bench(), Controller(), 0,
+                     options={"executor": {"kind": "serial", "batch_size": 1}})
+    par = orthogonal.run(params, c)
+    assert par.results == serial.results
+    for k, ds in serial.datasets.items():
+        np.testing.assert_array_equal(np.asarray(par.datasets[k].data), np.asarray(ds.data))

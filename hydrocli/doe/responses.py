@@ -2,8 +2,9 @@
 
 Every run is the manifest's discrete PID (paper Eq. 19) closing the loop around one
 :class:`~hydrocli.plant.linear.LinearModel`, simulated by exact zero-order hold at the
-controller's sample time, from rest, for a reference step.  The runs are independent and each is
-a compiled (numba) loop of a few milliseconds, so they are simply run one after another.
+controller's sample time, from rest, for a reference step.  The runs are independent: the stage
+hands batches of models to :func:`simulate` through :mod:`hydrocli.executors` and joins the
+batches with :func:`concat` (each run is a compiled numba loop of a few milliseconds).
 """
 
 from __future__ import annotations
@@ -119,6 +120,18 @@ def simulate(
             advance(1)
     return Runs(t, np.array(ys), np.array(us), values, np.array(flags, dtype=np.int64),
                 np.array(radius))
+
+
+def concat(parts: Sequence[Runs]) -> Runs:
+    """Join the :class:`Runs` of consecutive batches (in batch order)."""
+    return Runs(
+        parts[0].t,
+        np.concatenate([p.y for p in parts]),
+        np.concatenate([p.u for p in parts]),
+        {k: np.concatenate([p.values[k] for p in parts]) for k in RESPONSES},
+        np.concatenate([p.flags for p in parts]),
+        np.concatenate([p.pole_radius for p in parts]),
+    )
 
 
 def flag_names(flag: int) -> list[str]:

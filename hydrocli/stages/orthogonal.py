@@ -17,11 +17,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import partial
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from hydrocli import executors
 from hydrocli.doe import analysis, arrays, responses
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
@@ -234,9 +236,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     values = level_values(params, nominal)
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in levels])
     models = [nominal.with_(**dict(zip(names, map(float, row), strict=True))) for row in X]
+    batch = partial(responses.simulate, controller=ctx.controller,
+                    amplitude=params.amplitude, duration=params.duration)
     with ctx.progress("orthogonal runs", len(models)) as task:
-        sim = responses.simulate(models, ctx.controller, params.amplitude, params.duration,
-                                 task.advance)
+        parts = executors.get_executor(ctx.options).map_batches(batch, models, progress=task)
+    sim = responses.concat(parts)
     datasets = _design_datasets(names, levels, X, arr.table)
     datasets.update(_run_datasets(sim, params.amplitude))
     ana, res = _analyse(levels, sim.values, names, params, len(models) - 1, X)
