@@ -543,3 +543,11 @@ def write_mat(path: Path, variables: dict[str, Any]) -> None:
         with open(tmp, "wb") as f:
             scipy.io.savemat(f, variables, long_field_names=True, oned_as="column",
                              do_compression=True)
+
+
+def read_text(path: Path) -> str | None:
+    """A UTF-8 text file's content, or None if it does not exist (generated docs)."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None

@@ -177,8 +177,12 @@ def run_all(
     _execute(m, quiet=quiet, as_json=as_json, force=forced, dry_run=dry_run,
              start=start and start.replace("-", "_"), until=until and until.replace("-", "_"),
              strict=strict, executor=executor, scheduler=scheduler)
-    if not (quiet or as_json or dry_run):
-        typer.echo(f"results in {m.output_dir}")
+    if not dry_run:
+        built = _build_report(m, strict=False)
+        if not (quiet or as_json):
+            typer.echo(f"results in {m.output_dir}")
+            if built is not None:
+                typer.echo(f"report: {built.html}")
 
 
 @app.command()
@@ -315,6 +319,60 @@ def export(
         _dump(result.as_dict())
     elif not quiet:
         typer.echo(f"{artefact} -> {result.output} ({len(result.files)} file(s))")
+
+
+def _build_report(m: manifest.Manifest, *, strict: bool = True) -> Any:
+    """Build the report; after ``run-all`` (``strict=False``) a failure only warns, since the
+    stages' artefacts are already written."""
+    from hydrocli import report
+
+    if strict:
+        return report.build(m)
+    try:
+        return report.build(m)
+    except Exception as exc:  # noqa: BLE001 - the run itself succeeded
+        _err(f"report not written: {getattr(exc, 'message', None) or exc}")
+        return None
+
+
+@app.command()
+@handle_errors
+def report(
+    manifest_path: ManifestArg = None,
+    output: Output = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """Write report.html (self-contained) and report.md into the output folder."""
+    built = _build_report(_load(manifest_path, output))
+    if as_json:
+        _dump(built.as_dict())
+    elif not quiet:
+        typer.echo(f"report: {built.html}")
+        typer.echo(f"summary: {built.markdown}")
+
+
+@app.command()
+@handle_errors
+def docs(
+    check: Annotated[bool, typer.Option(
+        "--check", help="Only compare; exit 1 if a generated doc is out of date.")] = False,
+    folder: Annotated[Path, typer.Option("--dir", help="Docs folder.")] = Path("docs"),
+    no_artefacts: Annotated[bool, typer.Option(
+        "--no-artefacts", help="Only the manifest reference (no quick run).")] = False,
+    quiet: Quiet = False,
+) -> None:
+    """Generate docs/manifest.md (from the schema) and docs/artefacts.md (from a quick run)."""
+    from hydrocli.report import docs as gen
+
+    rows = gen.generate(folder, check=check, artefact_docs=not no_artefacts)
+    for r in rows:
+        if not quiet:
+            state = ("out of date" if check else "written") if r.changed else "up to date"
+            typer.echo(f"{r.path}: {state}")
+    if check and any(r.changed for r in rows):
+        _err("generated docs are out of date; run 'hydrocli docs'")
+        raise typer.Exit(1)
 
 
 def _stage_command(name: str) -> Callable[..., None]:

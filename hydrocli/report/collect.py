@@ -1,0 +1,177 @@
+"""Gather what the report shows: stage states, results, figures and provenance.
+
+Pure reading: artefacts through :mod:`hydrocli.artefacts`, nothing written here.  A stage whose
+artefact is absent (or unreadable) becomes a "not run" section; the report never fails because
+one stage is missing or has changed its results.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hydrocli import __version__, artefacts, runner, stages
+from hydrocli.errors import ArtefactError
+from hydrocli.manifest import Manifest
+from hydrocli.report.sections import spec_for
+from hydrocli.report.spec import MISSING, Comparison, Table, compare, fmt, lookup
+
+NOT_IN_MANIFEST = "not in manifest"
+
+
+@dataclass
+class StageSection:
+    """Everything the report shows for one stage."""
+
+    name: str
+    title: str
+    paper_section: str
+    summary: str
+    state: str
+    reason: str
+    artefact: str = ""
+    digest: str = ""
+    provenance: dict[str, Any] = field(default_factory=dict)
+    results: dict[str, Any] | None = None
+    rows: list[tuple[str, str]] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    comparisons: list[Comparison] = field(default_factory=list)
+    figures: dict[str, bytes] = field(default_factory=dict)
+    figure_files: dict[str, str] = field(default_factory=dict)
+    all_results: list[tuple[str, str]] = field(default_factory=list)
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def ran(self) -> bool:
+        return self.results is not None
+
+    @property
+    def cli(self) -> str:
+        return stages.cli_name(self.name)
+
+
+@dataclass
+class Report:
+    experiment: str
+    description: str
+    manifest: str
+    manifest_digest: str
+    builtin: bool
+    seed: int
+    version: str
+    output_dir: Path
+    sections: list[StageSection]
+
+    @property
+    def comparisons(self) -> list[Comparison]:
+        return [c for s in self.sections for c in s.comparisons]
+
+
+def collect(manifest: Manifest) -> Report:
+    """Read every stage's artefact (where present) and assemble the report's content."""
+    states = {s.stage: s for s in runner.status(manifest)}
+    names = list(stages.ORDER) + [n for n in manifest.stages if n not in stages.ORDER]
+    sections = [_section(manifest, name, states.get(name)) for name in names]
+    return Report(
+        experiment=manifest.experiment, description=manifest.model.description.strip(),
+        manifest=str(manifest.path), manifest_digest=artefacts.digest(manifest.path),
+        builtin=manifest.builtin, seed=manifest.seed, version=__version__,
+        output_dir=manifest.output_dir, sections=sections,
+    )
+
+
+def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> StageSection:
+    spec = spec_for(name)
+    summary = _summary(name)
+    if st is None:
+        sec = StageSection(name, spec.title, spec.paper_section, summary, NOT_IN_MANIFEST,
+                           "the manifest has no such stage")
+    else:
+        sec = StageSection(name, spec.title, spec.paper_section, summary, st.state, st.reason,
+                           artefact=_rel(st.artefact, manifest.output_dir))
+        if st.state in (runner.UP_TO_DATE, runner.STALE):
+            _fill(sec, manifest, st.artefact)
+    ran = sec.ran
+    sec.comparisons = [compare(name, row, sec.results, ran) for row in spec.paper]
+    if not ran:
+        return sec
+    r = sec.results or {}
+    sec.rows = [(row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit))
+                for row in spec.rows]
+    for make in spec.tables:
+        try:
+            table = make(r)
+        except Exception as exc:  # a changed result layout must not break the report
+            sec.problems.append(f"table {getattr(make, '__name__', '?')}: "
+                                f"{type(exc).__name__}: {exc}")
+            continue
+        if table is not None and table.title not in {t.title for t in sec.tables}:
+            sec.tables.append(table)
+    sec.all_results = flatten(r)
+    return sec
+
+
+def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
+    try:
+        art = artefacts.read(path, sec.name)
+    except ArtefactError as exc:
+        sec.state, sec.reason = runner.INVALID, exc.message
+        return
+    sec.results = art.results
+    sec.provenance = art.provenance
+    sec.digest = artefacts.digest(path)
+    folder = runner.figure_dir(manifest, sec.name)
+    sec.figures = artefacts.read_pngs(folder)
+    sec.figure_files = {n: _rel(folder / f"{n}.png", manifest.output_dir) for n in sec.figures}
+    if not sec.figures:
+        sec.figures = _render_figures(sec, art)
+
+
+def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, bytes]:
+    """Figures made in memory when the figure files are absent (e.g. a copied artefact)."""
+    try:
+        mod = stages.module(sec.name)
+        figs = mod.figures(art) if hasattr(mod, "figures") else {}
+    except Exception as exc:
+        sec.problems.append(f"figures: {type(exc).__name__}: {exc}")
+        return {}
+    out = {}
+    for name, fig in sorted(figs.items()):
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
+        out[name] = buf.getvalue()
+    return out
+
+
+def _summary(name: str) -> str:
+    try:
+        doc = stages.module(name).__doc__ or ""
+    except ImportError:
+        return ""
+    first = doc.strip().split("\n\n")[0]
+    return " ".join(first.split())
+
+
+def _rel(path: Path, base: Path) -> str:
+    try:
+        return str(Path(path).relative_to(base))
+    except ValueError:
+        return str(path)
+
+
+def flatten(obj: Any, prefix: str = "", depth: int = 0, limit: int = 300) -> list[tuple[str, str]]:
+    """Every scalar in the results as (dotted key, text), for the "all results" listing."""
+    out: list[tuple[str, str]] = []
+    if isinstance(obj, dict) and depth < 4:
+        for k, v in obj.items():
+            out += flatten(v, f"{prefix}.{k}" if prefix else str(k), depth + 1, limit)
+            if len(out) >= limit:
+                return out[:limit]
+    elif isinstance(obj, list) and obj and all(isinstance(v, dict) for v in obj) and depth < 4:
+        for i, v in enumerate(obj[:20]):
+            out += flatten(v, f"{prefix}.{i}", depth + 1, limit)
+    else:
+        out.append((prefix, fmt(obj if obj is not None else MISSING)))
+    return out

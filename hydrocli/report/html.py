@@ -1,0 +1,230 @@
+"""The report as one self-contained HTML page.
+
+Figures are embedded as base64 PNG ``data:`` URIs and the style sheet is inline, so the file
+opens anywhere without a network.  A few lines of inline script only mark, after loading,
+whether every image decoded (``data-report-check`` on ``<html>``); the browser test reads it.
+"""
+
+from __future__ import annotations
+
+import base64
+from html import escape
+
+from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
+from hydrocli.report.spec import Comparison, Table
+
+_CSS = """
+:root{--fg:#1d2430;--muted:#5d6877;--line:#d9dee5;--bg:#fff;--soft:#f4f6f9;--ok:#1f7a3d;
+--warn:#9a6300;--bad:#b3261e;--accent:#1f5fa8}
+*{box-sizing:border-box}
+body{margin:0;font:15px/1.5 system-ui,-apple-system,"Segoe UI",Roboto,sans-serif;color:var(--fg);
+background:var(--bg)}
+main{max-width:1100px;margin:0 auto;padding:24px 28px 64px}
+h1{font-size:26px;margin:0 0 4px}h2{font-size:21px;margin:40px 0 8px;padding-top:12px;
+border-top:2px solid var(--line)}h3{font-size:16px;margin:22px 0 6px}
+p.lead{color:var(--muted);margin:0 0 16px}
+a{color:var(--accent)}
+nav{display:flex;flex-wrap:wrap;gap:6px;margin:12px 0 8px}
+nav a{padding:3px 10px;border:1px solid var(--line);border-radius:14px;text-decoration:none;
+font-size:13px;background:var(--soft)}
+table{border-collapse:collapse;margin:8px 0 12px;font-size:13.5px;width:auto;max-width:100%}
+th,td{border:1px solid var(--line);padding:4px 8px;text-align:left;vertical-align:top}
+th{background:var(--soft);font-weight:600}
+td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+.scroll{overflow-x:auto}
+.badge{display:inline-block;padding:1px 8px;border-radius:10px;font-size:12px;font-weight:600;
+white-space:nowrap;border:1px solid currentColor}
+.agrees,.up-to-date{color:var(--ok)}.differs,.stale,.invalid{color:var(--warn)}
+.not-run,.missing,.not-in-manifest,.not-reported,.not-comparable{color:var(--muted)}
+.fail{color:var(--bad);font-weight:600}
+figure{margin:12px 0 18px}figure img{max-width:100%;height:auto;border:1px solid var(--line)}
+figcaption{font-size:13px;color:var(--muted)}
+.note{font-size:13px;color:var(--muted)}
+details{margin:8px 0}summary{cursor:pointer;color:var(--accent)}
+code{font:12.5px ui-monospace,SFMono-Regular,Menlo,monospace;background:var(--soft);
+padding:0 3px;border-radius:3px;word-break:break-all}
+table.cmp{width:100%}table.cmp td:last-child{min-width:20em}
+.notrun{padding:10px 14px;background:var(--soft);border-left:4px solid var(--line)}
+"""
+
+# Marks load problems for the browser test (and anyone curious); the report needs no script.
+_SCRIPT = """
+(function(){var errs=0;
+window.addEventListener('error',function(){errs++;},true);
+window.addEventListener('load',function(){var imgs=document.images,bad=0;
+for(var i=0;i<imgs.length;i++){if(!imgs[i].complete||imgs[i].naturalWidth===0){bad++;}}
+document.documentElement.setAttribute('data-report-check',
+'images='+imgs.length+';broken='+bad+';errors='+errs);});})();
+"""
+
+
+def render(report: Report) -> str:
+    """The whole page as a string (deterministic: no timestamps)."""
+    parts = [
+        "<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>hydrocli report: {escape(report.experiment)}</title>",
+        f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>", "</head>", "<body><main>",
+        f"<h1>hydrocli report: {escape(report.experiment)}</h1>",
+        f'<p class="lead">{escape(report.description)}</p>' if report.description else "",
+        _nav(report), _overview(report), _comparison(report), _provenance(report),
+    ]
+    parts += [_section(s) for s in report.sections]
+    parts += ["</main></body>", "</html>", ""]
+    return "\n".join(p for p in parts if p)
+
+
+def _nav(report: Report) -> str:
+    links = ['<a href="#overview">overview</a>', '<a href="#paper">paper comparison</a>',
+             '<a href="#provenance">provenance</a>']
+    links += [f'<a href="#stage-{s.name}">{escape(s.cli)}</a>' for s in report.sections]
+    return "<nav>" + "".join(links) + "</nav>"
+
+
+def _badge(text: str) -> str:
+    cls = text.replace(" ", "-")
+    return f'<span class="badge {escape(cls)}">{escape(text)}</span>'
+
+
+def _state(s: StageSection) -> str:
+    if s.ran:
+        return s.state
+    return NOT_IN_MANIFEST if s.state == NOT_IN_MANIFEST else "not run"
+
+
+def _overview(report: Report) -> str:
+    rows = []
+    for s in report.sections:
+        failed = (s.results or {}).get("checks_failed") or []
+        extra = f' <span class="fail">{len(failed)} check(s) failed</span>' if failed else ""
+        why = s.reason if not s.ran or s.state != "up-to-date" else ""
+        rows.append([f'<a href="#stage-{s.name}">{escape(s.cli)}</a>', escape(s.title),
+                     _badge(_state(s)) + extra, escape(why), escape(s.paper_section)])
+    return ('<h2 id="overview">Overview</h2>'
+            + _table(["stage", "what", "state", "why", "paper"], rows, raw=True))
+
+
+def _comparison(report: Report) -> str:
+    rows = [_comparison_row(c, show_stage=True) for c in report.comparisons]
+    counts: dict[str, int] = {}
+    for c in report.comparisons:
+        counts[c.verdict] = counts.get(c.verdict, 0) + 1
+    summary = ", ".join(f"{n} {v}" for v, n in counts.items())
+    return ('<h2 id="paper">Paper comparison</h2>'
+            '<p class="note">Every number the paper reports, beside what this run measured. '
+            'The paper\'s values are references only; nothing here is fitted to them. '
+            f'({escape(summary)})</p>'
+            + _table(["stage", "quantity", "paper", "this run", "Δ", "", "why they differ"],
+                     rows, raw=True, numeric="auto", cls="cmp"))
+
+
+def _comparison_row(c: Comparison, show_stage: bool) -> list[str]:
+    row = [escape(c.label), escape(c.paper), escape(c.ours), escape(c.delta), _badge(c.verdict),
+           escape(c.note)]
+    return ([escape(c.stage.replace("_", "-"))] if show_stage else []) + row
+
+
+def _provenance(report: Report) -> str:
+    head = [["manifest", f"<code>{escape(report.manifest)}</code>"
+             + (" (built-in)" if report.builtin else "")],
+            ["manifest sha256", f"<code>{escape(report.manifest_digest)}</code>"],
+            ["seed", escape(str(report.seed))], ["hydrocli version", escape(report.version)],
+            ["output folder", f"<code>{escape(str(report.output_dir))}</code>"]]
+    rows = []
+    for s in report.sections:
+        if not s.ran:
+            continue
+        p = s.provenance
+        inputs = "<br>".join(f"{escape(k)}: <code>{escape(str(v)[:16])}</code>"
+                             for k, v in sorted((p.get("inputs") or {}).items())) or "—"
+        rows.append([escape(s.cli), f"<code>{escape(s.artefact)}</code>",
+                     f"<code>{escape(s.digest[:16])}</code>",
+                     f"<code>{escape(str(p.get('params_hash', '')))}</code>",
+                     escape(str(p.get("seed", ""))), escape(str(p.get("hydrocli_version", ""))),
+                     inputs])
+    return ('<h2 id="provenance">Provenance</h2>'
+            + _table(["", ""], head, raw=True, show_header=False)
+            + _table(["stage", "artefact", "sha256", "params hash", "seed", "hydrocli",
+                      "input digests (sha256)"], rows, raw=True)
+            + '<p class="note">Digests are the first 16 hex digits of SHA-256; artefacts are '
+              'byte-for-byte reproducible from the same manifest and seed.</p>')
+
+
+def _section(s: StageSection) -> str:
+    out = [f'<h2 id="stage-{s.name}">{escape(s.title)} <code>{escape(s.cli)}</code> '
+           f"{_badge(_state(s))}</h2>"]
+    if s.paper_section:
+        out.append(f'<p class="note">Paper: {escape(s.paper_section)}</p>')
+    if s.summary:
+        out.append(f"<p>{_rst(s.summary)}</p>")
+    if not s.ran:
+        hint = (f"Run <code>hydrocli {escape(s.cli)} MANIFEST</code> to produce it."
+                if s.state != NOT_IN_MANIFEST else "Add the stage to the manifest to run it.")
+        out.append(f'<p class="notrun">Not run: {escape(s.reason)}. {hint}</p>')
+    else:
+        if s.state != "up-to-date":
+            out.append(f'<p class="notrun">Stale: {escape(s.reason)}; shown as last run.</p>')
+        if s.rows:
+            out.append("<h3>Key results</h3>"
+                       + _table(["quantity", "value"], [list(r) for r in s.rows], numeric=(1,)))
+        out += [_named_table(t) for t in s.tables]
+    if s.comparisons:
+        out.append("<h3>Beside the paper</h3>" + _table(
+            ["quantity", "paper", "this run", "Δ", "", "why they differ"],
+            [_comparison_row(c, show_stage=False) for c in s.comparisons], raw=True,
+            numeric="auto", cls="cmp"))
+    if s.figures:
+        out.append("<h3>Figures</h3>")
+        out += [_figure(s, n, png) for n, png in s.figures.items()]
+    if s.problems:
+        out.append('<p class="fail">' + "<br>".join(map(escape, s.problems)) + "</p>")
+    if s.all_results:
+        out.append("<details><summary>All results of this stage</summary>"
+                   + _table(["key", "value"], [list(r) for r in s.all_results]) + "</details>")
+    return "\n".join(out)
+
+
+def _rst(text: str) -> str:
+    """Escape, and show RST ``literals`` (from docstrings) as code."""
+    parts = escape(text).split("``")
+    return "".join(f"<code>{p}</code>" if i % 2 else p for i, p in enumerate(parts))
+
+
+def _figure(s: StageSection, name: str, png: bytes) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    caption = name.replace("_", " ")
+    src = s.figure_files.get(name)
+    if src:
+        caption += f" — <code>{escape(src)}</code>"
+    return (f'<figure><img alt="{escape(s.cli)}: {escape(name)}" '
+            f'src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>')
+
+
+def _named_table(t: Table) -> str:
+    note = f'<p class="note">{escape(t.note)}</p>' if t.note else ""
+    return f"<h3>{escape(t.title)}</h3>" + _table(t.header, t.rows, numeric="auto") + note
+
+
+def _table(header: list[str], rows: list[list[str]], *, raw: bool = False,
+           show_header: bool = True, numeric: tuple[int, ...] | str = (), cls: str = "") -> str:
+    """An HTML table; cells are escaped unless ``raw``; ``numeric`` columns right-aligned."""
+    def cell(i: int, text: str) -> str:
+        num = (numeric == "auto" and i > 0 and _looks_numeric(text)) or (
+            isinstance(numeric, tuple) and i in numeric)
+        body = text if raw else escape(text)
+        return f'<td class="num">{body}</td>' if num else f"<td>{body}</td>"
+
+    head = ("<tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>"
+            if show_header else "")
+    body = "".join("<tr>" + "".join(cell(i, c) for i, c in enumerate(r)) + "</tr>" for r in rows)
+    attr = f' class="{cls}"' if cls else ""
+    return f'<div class="scroll"><table{attr}>{head}{body}</table></div>'
+
+
+def _looks_numeric(text: str) -> bool:
+    t = text.split(" ")[0].replace(",", "").lstrip("+-")
+    try:
+        float(t)
+    except ValueError:
+        return False
+    return True

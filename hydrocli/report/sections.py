@@ -1,0 +1,480 @@
+"""The report's per-stage content: key rows, paper comparisons and extra tables.
+
+Edit here when a stage's results change: every entry is a key path into the stage's
+``results`` (several candidates may be given; the first present wins), so a renamed or missing
+key shows as "—" instead of breaking the report.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
+
+MPa = 1e-6
+LPM = 6e4
+
+#: The paper's Table 4 as printed (range analysis of overshoot; factor letters A-E), shown
+#: when the orthogonal stage does not carry it in ``results["paper"]``.
+PAPER_TABLE4 = {
+    "K_sv": ("A", [2.482, 2.696, 2.955, 2.934], [0.6205, 0.674, 0.73875, 0.7335], 0.11825),
+    "K_q": ("B", [2.446, 2.733, 2.858, 3.03], [0.6115, 0.68325, 0.7145, 0.7575], 0.146),
+    "K_ce": ("C", [3.0, 2.867, 2.683, 2.494], [0.75, 0.71675, 0.67075, 0.6235], 0.1265),
+    "omega_r": ("D", [2.356, 2.698, 2.913, 3.1], [0.589, 0.6745, 0.72825, 0.775], 0.186),
+    "omega_h": ("E", [2.772, 2.723, 2.795, 2.777], [0.693, 0.68075, 0.69875, 0.69425], 0.018),
+}
+
+
+# --------------------------------------------------------------------------- helpers
+def nested_table(key: str, title: str, columns: tuple[tuple[str, str, float, str], ...] = (),
+                 note: str = "") -> Any:
+    """A table factory for a results dict of dicts (rows = outer keys).
+
+    ``columns``: (inner dotted key, header, scale, format); default every scalar inner key.
+    """
+
+    def make(r: dict) -> Table | None:
+        data = lookup(r, key)
+        if not isinstance(data, dict) or not data:
+            return None
+        if isinstance(next(iter(data.values())), list):  # list-of-rows form
+            return None
+        cols = columns or tuple((k, k, 1.0, ".4g") for k in _scalar_keys(data))
+        rows = [[str(name)] + [fmt(lookup(v, c[0]) if isinstance(v, dict) else MISSING,
+                                   c[2], c[3]) for c in cols] for name, v in data.items()]
+        return Table(title, [""] + [c[1] for c in cols], rows, note)
+
+    return make
+
+
+def _scalar_keys(data: dict) -> list[str]:
+    keys: list[str] = []
+    for v in data.values():
+        if isinstance(v, dict):
+            keys += [k for k, x in v.items() if isinstance(x, int | float | str | bool)
+                     and k not in keys]
+    return keys[:10]
+
+
+def rows_table(key: str, title: str, note: str = "") -> Any:
+    """A table factory for a results list of flat dicts (e.g. ``bench``'s ``table``)."""
+
+    def make(r: dict) -> Table | None:
+        data = lookup(r, key)
+        if not isinstance(data, list) or not data or not isinstance(data[0], dict):
+            return None
+        cols = [k for k in data[0] if isinstance(data[0][k], int | float | str | bool | None)]
+        return Table(title, cols, [[fmt(d.get(c)) for c in cols] for d in data], note)
+
+    return make
+
+
+# --------------------------------------------------------------------------- sizing
+def _sizing_checks(r: dict) -> Table | None:
+    checks = r.get("checks")
+    if not isinstance(checks, list):
+        return None
+    rows = [[str(c.get("name", "")).replace("_", " "), fmt(c.get("value")),
+             f"{c.get('kind', '')} {fmt(c.get('limit'))}", fmt(c.get("margin"), spec=".3g",
+                                                               unit=c.get("unit", "")),
+             "pass" if c.get("passed") else "FAIL"] for c in checks]
+    return Table("Design checks", ["check", "value", "limit", "margin", "result"], rows)
+
+
+def _rod_note(r: dict) -> str:
+    return (f"paper's 4.25 MPa implies d = {r['implied_rod_for_paper_pressure'] * 1e3:.1f} mm "
+            f"at D = {r['bore'] * 1e3:.0f} mm; Table 1's d = {r['rod'] * 1e3:.0f} mm leaves a "
+            f"smaller annulus, hence a higher p_L")
+
+
+SIZING = StageSpec(
+    "sizing", "Design sizing", "Hydraulic control system design, Table 1",
+    rows=(
+        Row("bore", "piston diameter D", "mm", 1e3), Row("rod", "rod diameter d", "mm", 1e3),
+        Row("annulus_area", "annulus area A_p", "mm²", 1e6),
+        Row("max_load_pressure", "load pressure p_L at max load", "MPa", MPa),
+        Row("required_supply_pressure", "supply pressure p_L / (2/3)", "MPa", MPa),
+        Row("flow_demand", "flow demand", "L/min", LPM),
+        Row("pump_flow", "pump flow", "L/min", LPM),
+        Row("motor_power_needed", "motor power needed", "kW", 1e-3),
+        Row("valve_flow_at_drop", "valve flow at design drop", "L/min", LPM),
+        Row("pressure_line_diameter", "pressure-line diameter", "mm", 1e3),
+        Row("omega_h_with_load_spring", "ω_h (with load spring)", "rad/s"),
+        Row("sensor_gain", "sensor gain K_fF", "mV/N", 1e3),
+        Row("amplifier_gain", "amplifier gain K_a", "mA/V", 1e3),
+        Row("checks_failed", "failed checks"),
+    ),
+    paper=(
+        PaperRow("max cylinder inlet (load) pressure", "max_load_pressure",
+                 "paper.max_inlet_pressure", 4.25e6, "MPa", MPa, ".3f", note=_rod_note),
+        PaperRow("max working pressure (p_L ≤ 2/3 p_s)", "required_supply_pressure",
+                 "paper.max_working_pressure", 6.375e6, "MPa", MPa, ".3f",
+                 note="1.5 × p_L: follows from the load pressure above"),
+        PaperRow("sensor gain K_fF (Eq. 10)", "sensor_gain", "paper.sensor_gain", 1e-3,
+                 "mV/N", 1e3, ".3g"),
+        PaperRow("amplifier gain K_a (Eq. 11)", "amplifier_gain", "paper.amplifier_gain",
+                 33.75e-3, "mA/V", 1e3, ".4g"),
+    ),
+    tables=(_sizing_checks,),
+)
+
+
+# --------------------------------------------------------------------------- pressure sweep
+def _sweep_fits(r: dict) -> Table | None:
+    fits = r.get("fits")
+    if not isinstance(fits, dict) or not fits:
+        return None
+    rows = [[str(deg), fmt(f.get("pressure"), MPa, ".3f", "MPa"), fmt(f.get("interior")),
+             fmt(f.get("r2"), spec=".4f"), fmt(f.get("value"))] for deg, f in fits.items()]
+    return Table("Polynomial fits of the summed error (paper Fig. 3)",
+                 ["degree", "fitted minimum", "interior", "R²", "error at minimum"], rows,
+                 "The optimum is robust only if the degrees agree and the minimum is interior.")
+
+
+def _sweep_note(r: dict) -> str:
+    text = ("paper: AMESim model with unpublished parameters, criterion 'cumulative error'; "
+            f"ours: criterion {r.get('criterion', '?')}, degree-{r.get('degree', '?')} fit")
+    spread = r.get("fitted_minimum_spread")
+    if isinstance(spread, int | float):
+        text += f"; fitted minima over degrees spread {spread * MPa:.2f} MPa"
+    return text
+
+
+PRESSURE_SWEEP = StageSpec(
+    "pressure_sweep", "Pressure sweep", "Figs 2–3 (optimal working pressure)",
+    rows=(
+        Row("criterion", "error criterion"), Row("degree", "fit degree"),
+        Row("optimal_pressure", "optimal working pressure (fit)", "MPa", MPa, ".3f"),
+        Row("optimal_pressure_interior", "fitted minimum inside the range"),
+        Row("raw_best_pressure", "best grid point", "MPa", MPa, ".3f"),
+        Row("raw_best_at_edge", "best grid point at the edge"),
+        Row("fitted_minimum_spread", "spread of fitted minima (degrees)", "MPa", MPa, ".3f"),
+        Row("load_pressure_check.passed", "p_L(max load) ≤ 2/3 p_s at the optimum"),
+        Row(lambda r: len(r["unreachable"]), "unreachable (pressure, force) points"),
+        Row("note", "note"),
+    ),
+    paper=(
+        PaperRow("optimal working pressure", "optimal_pressure",
+                 ("paper.optimal_pressure", "paper_optimal_pressure"), 5.58e6, "MPa", MPa,
+                 ".3f", note=_sweep_note),
+    ),
+    tables=(_sweep_fits,),
+)
+
+
+# --------------------------------------------------------------------------- orthogonal
+def _resp(r: dict) -> dict:
+    return (r.get("responses") or {}).get(r.get("rank_by", "overshoot")) or {}
+
+
+def _range_table(r: dict) -> Table | None:
+    e = _resp(r)
+    if not isinstance(e.get("R"), dict):
+        return None
+    names = list(e["R"])
+    nlev = max((len(v) for v in (e.get("K") or {}).values()), default=0)
+    letters = (lookup(r, "paper.table2_levels") or {}) if lookup(r, "paper.table2_levels") \
+        is not MISSING else {}
+    head = [""] + [f"{(letters.get(n) or {}).get('letter', '')} {n}".strip() for n in names]
+    rows = []
+    for key in ("K", "k"):
+        for i in range(nlev):
+            rows.append([f"{key}{i + 1}"] + [fmt(_at(e.get(key, {}).get(n), i)) for n in names])
+    rows.append(["R"] + [fmt(e["R"].get(n)) for n in names])
+    rank = e.get("ranking") or []
+    rows.append(["rank"] + [str(rank.index(n) + 1) if n in rank else DASH for n in names])
+    rows.append(["best level"] + [fmt((e.get("best_level") or {}).get(n)) for n in names])
+    unit = e.get("unit", "")
+    return Table(f"Range analysis of {r.get('rank_by', 'overshoot')}"
+                 + (f" [{unit}]" if unit else "") + f" (this run, {r.get('array', '')})",
+                 head, rows, f"selected for identification: {fmt(r.get('selected'))}")
+
+
+def _at(v: Any, i: int) -> Any:
+    return v[i] if isinstance(v, list) and i < len(v) else MISSING
+
+
+def _paper_table4(r: dict) -> Table | None:
+    names = list(PAPER_TABLE4)
+    rows = []
+    for key, idx in (("K", 1), ("k", 2)):
+        for i in range(4):
+            rows.append([f"{key}{i + 1}"] + [fmt(PAPER_TABLE4[n][idx][i]) for n in names])
+    paper_r = lookup(r, "paper.table4_R_overshoot")
+    rows.append(["R"] + [fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3])
+                         for n in names])
+    order = sorted(names, key=lambda n: -PAPER_TABLE4[n][3])
+    rows.append(["rank"] + [str(order.index(n) + 1) for n in names])
+    return Table("Paper Table 4 (overshoot, as printed)",
+                 [""] + [f"{PAPER_TABLE4[n][0]} {n}" for n in names], rows,
+                 "Paper's text identifies K_q and omega_r. " + str(lookup(r, "paper.note")
+                                                                  if lookup(r, "paper.note")
+                                                                  is not MISSING else ""))
+
+
+def _selected_note(r: dict) -> str:
+    text = f"our ranking by {r.get('rank_by')}: {' > '.join(r.get('ranking', []))}"
+    skipped = r.get("not_selected_confounded")
+    if skipped:
+        text += (f"; {', '.join(skipped)} skipped: enters Eq. 12 only through the DC gain, "
+                 "confounded with the gain parameter already selected")
+    return text
+
+
+_R_NOTE = ("units differ: the paper prints overshoot 0.5–0.9 as '%' on levels in unstated "
+           "units; ours is % overshoot on this run's levels — compare rankings")
+
+
+def _r_row(name: str, letter: str, printed: float) -> PaperRow:
+    return PaperRow(f"Table 4 range R, {letter} ({name})",
+                    lambda r, n=name: _resp(r)["R"][n], f"paper.table4_R_overshoot.{name}",
+                    printed, spec=".4g", comparable=False, note=_R_NOTE)
+
+
+ORTHOGONAL = StageSpec(
+    "orthogonal", "Orthogonal test", "Tables 2–4 (which parameters to identify)",
+    rows=(
+        Row("array", "orthogonal array"), Row("runs", "runs"), Row("mode", "mode"),
+        Row("rank_by", "ranked by"), Row("ranking", "ranking (largest R first)"),
+        Row("selected", "selected for identification"),
+        Row("not_selected_confounded", "skipped (confounded gain parameters)"),
+        Row("flags.unstable", "unstable runs"), Row("flags.not_settled", "runs not settled"),
+    ),
+    paper=(
+        PaperRow("orthogonal array", "array", "paper.array", "L16(4^5)",
+                 note="the manifest's factors and level counts decide the array"),
+        *(_r_row(n, v[0], v[3]) for n, v in PAPER_TABLE4.items()),
+        PaperRow("Table 4 ranking (largest R first)", "ranking", "paper.table4_ranking",
+                 ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"], comparable=False,
+                 note="different plant, levels and units; see the two range tables"),
+        PaperRow("chosen parameters to identify", "selected", "paper.identified",
+                 ["K_q", "omega_r"], note=_selected_note),
+    ),
+    tables=(_range_table, _paper_table4),
+)
+
+
+# --------------------------------------------------------------------------- datagen
+DATAGEN = StageSpec(
+    "datagen", "Identification data", "Figs 6–8 (excitation and response)",
+    rows=(
+        Row("source", "source"), Row("configuration", "configuration"),
+        Row("excitation.kind", "excitation"), Row("excitation.n_steps", "random steps"),
+        Row("samples", "samples"), Row("sample_time_s", "sample time", "s"),
+        Row("duration_s", "duration", "s"), Row("force_N.min", "force min", "N"),
+        Row("force_N.max", "force max", "N"), Row("u_V.rms", "input rms", "V"),
+        Row("noise_rms_N", "noise rms", "N"), Row("tracking_rms_N", "tracking error rms", "N"),
+        Row("reachable", "all forces reachable"), Row("file", "imported from"),
+    ),
+    paper=(
+        PaperRow("random steps in the record", ("excitation.n_steps", "steps"),
+                 ("paper_reference.steps", "paper.steps"), 1002, spec="d", tol=0.0,
+                 note="the manifest's choice (quick: a shorter record)"),
+        PaperRow("record duration", "duration_s", ("paper_reference.duration_s",
+                                                    "paper.duration_s"), 10.0, "s", spec=".3g",
+                 note="the manifest's choice"),
+        PaperRow("sample time", "sample_time_s", ("paper_reference.sample_time_s",
+                                                   "paper.sample_time_s"), 0.01, "s", spec=".3g",
+                 note="the manifest's choice"),
+    ),
+)
+
+
+# --------------------------------------------------------------------------- identify
+def _convention(r: dict) -> str:
+    return str(lookup(r, ("initial", "fit_convention")) if lookup(
+        r, ("initial", "fit_convention")) is not MISSING else "estimated")
+
+
+def _fit(estimator: str, window: str) -> Any:
+    return lambda r: r["fit_percent"][estimator if estimator != "final" else "oe_nls"][window][
+        _convention(r)] if estimator != "final" else r["fit_percent_final"][window][_convention(r)]
+
+
+def _fit_note(window: str) -> Any:
+    def note(r: dict) -> str:
+        conv = (r.get("fit_percent_final") or {}).get(window) or {}
+        each = ", ".join(f"{k} {v:.1f} %" for k, v in conv.items() if isinstance(v, int | float))
+        return ("paper: AMESim data, initial-state convention not stated; ours by convention: "
+                + (each or "—"))
+    return note
+
+
+def _fit_table(r: dict) -> Table | None:
+    fits = r.get("fit_percent")
+    if not isinstance(fits, dict) or not fits:
+        return None
+    conv = _convention(r)
+    windows = [w for w in ("raw_full", "raw_estimation", "raw_validation", "estimation",
+                           "validation") if any(w in (v or {}) for v in fits.values())]
+    rows = [[name] + [fmt(lookup(v, f"{w}.{conv}"), spec=".1f") for w in windows]
+            for name, v in fits.items() if isinstance(v, dict)]
+    return Table(f"Fit % by model and window (initial state: {conv})", ["model"] + windows, rows,
+                 "raw_* = the raw pass (whole record, no preprocessing; paper Fig. 9); "
+                 "estimation/validation = after preprocessing (paper Fig. 11). "
+                 "fit = 100 (1 - |y - ŷ| / |y - mean y|).")
+
+
+def _estimates_table(r: dict) -> Table | None:
+    est = r.get("estimators")
+    if not isinstance(est, dict):
+        return None
+    rows = []
+    for name, e in est.items():
+        if not isinstance(e, dict):
+            continue
+        for par, value in (e.get("parameters") or {}).items():
+            rel = lookup(e, f"relative_std_error.{par}")
+            rows.append([name, par, fmt(value), fmt(rel, 100.0, ".2g", "%"),
+                         fmt(lookup(e, f"ci95.{par}")), fmt(e.get("converged")),
+                         fmt(e.get("iterations"))])
+    return Table("Estimates (standard errors and 95 % intervals)",
+                 ["estimator", "parameter", "value", "rel. std error", "95 % interval",
+                  "converged", "iterations"], rows) if rows else None
+
+
+IDENTIFY = StageSpec(
+    "identify", "Identification", "Eq. 12–15, Figs 9–11",
+    rows=(
+        Row("free", "identified parameters"), Row("parameters_source", "chosen by"),
+        Row("parameters.K_q", "K_q", "m³/s", 1.0, ".4g"),
+        Row("parameters.omega_r", "ω_r", "rad/s", 1.0, ".4g"),
+        Row("model_source", "model used downstream"), Row("dc_gain", "DC gain", "V/V"),
+        Row(_fit("final", "estimation"), "fit, estimation window", "%", 1.0, ".1f"),
+        Row(_fit("final", "validation"), "fit, validation window", "%", 1.0, ".1f"),
+        Row(_fit("plain_tf", "validation"), "plain TF fit, validation window", "%", 1.0, ".1f"),
+        Row("estimators.oe_nls.converged", "output-error fit converged"),
+        Row("io", "input → output"), Row("warnings", "warnings"),
+    ),
+    paper=(
+        PaperRow("fit before preprocessing (whole record)", _fit("raw_oe_nls", "raw_full"),
+                 ("paper_reference.fit_before_percent", "paper.fit_before"), 45.7, "%",
+                 spec=".1f", tol=0.1, note=_fit_note("raw_full")),
+        PaperRow("fit after preprocessing (validation window)", _fit("final", "validation"),
+                 ("paper_reference.fit_after_percent", "paper.fit_after"), 78.4, "%",
+                 spec=".1f", tol=0.1, note=_fit_note("validation")),
+        PaperRow("K_q (flow gain)", "parameters.K_q", ("paper_reference.K_q", "paper.K_q"),
+                 3.78e-5, spec=".3g", comparable=False,
+                 note="the paper's K_q multiplies its own normalised numerator "
+                      "(107.74 s² + 8.62e4) in unstated units; ours is m³/s per unit opening"),
+        PaperRow("ω_r", "parameters.omega_r", ("paper_reference.omega_r", "paper.omega_r"),
+                 0.277, spec=".3g", comparable=False,
+                 note="the paper calls it a 'stiffness damping ratio' (unit unstated); ours is "
+                      "the real pole of Eq. 12 in rad/s"),
+    ),
+    tables=(_fit_table, _estimates_table),
+)
+
+
+# --------------------------------------------------------------------------- tune
+def _step(controller: str, metric: str = "settling_time_2") -> Any:
+    """A metric of the first scenario's first segment (the paper's unit step)."""
+    def get(r: dict) -> Any:
+        first = next(iter(r["metrics"].values()))[controller]
+        return next(iter(first.values()))[metric]
+    return get
+
+
+def _improvement(r: dict) -> float:
+    pid, bp = _step("pid")(r), _step("bppid")(r)
+    return 100.0 * (pid - bp) / pid
+
+
+def _explained(prefix: str, default: str) -> Any:
+    """The stage's own explanation from its ``comparison`` rows, if it wrote one."""
+    def note(r: dict) -> str:
+        for row in r.get("comparison") or []:
+            if str(row.get("quantity", "")).startswith(prefix) and row.get("explanation"):
+                return str(row["explanation"])
+        return default
+    return note
+
+
+_GAIN_NOTE = ("per-sample gains at our sample time; the paper gives neither the network's "
+              "initial weights, learning rate, gain ranges nor its sample time")
+
+
+def _gain(i: int) -> Any:
+    return lambda r: r["controllers"]["bppid"]["final_gains"][i]
+
+
+TUNE = StageSpec(
+    "tune", "Controller tuning", "Eq. 16–24, Figs 12–16",
+    rows=(
+        Row("model.source", "plant model"), Row("sample_time", "sample time", "s"),
+        Row("controller_order", "controllers"),
+        Row(_step("pid"), "PID settling time (2 %)", "s", 1.0, ".3g"),
+        Row(_step("optimised"), "optimised PID settling time (2 %)", "s", 1.0, ".3g"),
+        Row(_step("bppid"), "BP-PID settling time (2 %)", "s", 1.0, ".3g"),
+        Row(_step("pid", "overshoot"), "PID overshoot", "%", 1.0, ".3g"),
+        Row(_step("optimised", "overshoot"), "optimised PID overshoot", "%", 1.0, ".3g"),
+        Row(_step("bppid", "overshoot"), "BP-PID overshoot", "%", 1.0, ".3g"),
+        Row("controllers.pid.initial_gains", "PID gains (kp, ki, kd per sample)"),
+        Row("controllers.optimised.initial_gains", "optimised PID gains"),
+        Row("controllers.bppid.final_gains", "BP-PID final gains"),
+        Row("controllers.pid.margins.gm", "PID gain margin"),
+        Row("controllers.pid.margins.pm", "PID phase margin", "°"),
+    ),
+    paper=(
+        PaperRow("PID settling time (unit step)", _step("pid"),
+                 ("paper.pid_settling_time", "paper.pid.settling_time"), 0.9, "s", spec=".3g",
+                 tol=0.15, note=_explained("PID settling", "criterion and plant differ")),
+        PaperRow("BP-PID settling time (unit step)", _step("bppid"),
+                 ("paper.bppid_settling_time", "paper.bppid.settling_time"), 0.02, "s",
+                 spec=".3g", tol=0.15, note=_explained("BP-PID settling", "")),
+        PaperRow("BP-PID improvement over PID", _improvement,
+                 ("paper.improvement_percent", "paper.improvement"), 96.0, "%", spec=".0f",
+                 tol=0.05, note=_explained("settling-time improvement", "")),
+        *(PaperRow(f"BP-PID final {g}", _gain(i), f"paper.bppid_final_gains.{i}", v,
+                   spec=".3g", tol=0.15, note=_GAIN_NOTE)
+          for i, (g, v) in enumerate((("Kp", 0.53), ("Ki", 0.49), ("Kd", 0.39)))),
+        PaperRow("PID gains used (kp, ki, kd)", "controllers.pid.initial_gains",
+                 "paper.pid_gains", [9.0, 0.9, 0.2], spec=".3g",
+                 note="the manifest's controller gains"),
+    ),
+    tables=(rows_table("table", "Step metrics per scenario and controller"),
+            rows_table("comparison", "The tuning stage's own comparison with the paper")),
+)
+
+
+# --------------------------------------------------------------------------- bench
+_BENCH_NOTE = ("our bench is the simulator (or your DAQ) running the manifest's plant; the "
+               "paper's is its physical rig, settling criterion unstated")
+
+
+def _bench_step(controller: str) -> Any:
+    return lambda r: r["controllers"][controller]["step"]["settling_time_2"]
+
+
+BENCH = StageSpec(
+    "bench", "Bench validation", "Figs 17–18 (5000 N step)",
+    rows=(Row("target", "target"), Row("identity", "device"), Row("rate", "loop rate", "Hz"),
+          Row("samples_per_run", "samples per controller"),
+          Row(_bench_step("pid"), "PID settling (first step, 2 %)", "s", 1.0, ".3g"),
+          Row(_bench_step("bppid"), "BP-PID settling (first step, 2 %)", "s", 1.0, ".3g")),
+    paper=(
+        PaperRow("bench PID settling (5000 N step)", _bench_step("pid"),
+                 ("paper.pid.settling_time", "paper.pid_settling_time"), 0.8, "s",
+                 spec=".3g", tol=0.15, note=_BENCH_NOTE),
+        PaperRow("bench BP-PID settling (5000 N step)", _bench_step("bppid"),
+                 ("paper.bppid.settling_time", "paper.bppid_settling_time"), 0.4, "s",
+                 spec=".3g", tol=0.15, note=_BENCH_NOTE),
+    ),
+    tables=(rows_table("table", "Bench step (first step of the profile) beside the paper"),
+            nested_table("controllers", "Per controller", (
+                ("step.settling_time_2", "settling 2 % [s]", 1.0, ".3g"),
+                ("step.overshoot", "overshoot [%]", 1.0, ".3g"),
+                ("step.rise_time", "rise time [s]", 1.0, ".3g"),
+                ("timing.overruns", "overruns", 1.0, "g"),
+                ("missed", "missed samples", 1.0, "g"),
+                ("final_gains", "final gains", 1.0, ".3g")))),
+)
+
+
+SPECS: dict[str, StageSpec] = {s.name: s for s in
+                               (SIZING, PRESSURE_SWEEP, ORTHOGONAL, DATAGEN, IDENTIFY, TUNE, BENCH)}
+
+
+def spec_for(stage: str) -> StageSpec:
+    """The stage's spec; a stage without one gets a generic section (all scalar results)."""
+    return SPECS.get(stage) or StageSpec(stage, stage.replace("_", " ").capitalize(), "")

@@ -1,0 +1,195 @@
+"""What the report shows for each stage: a small, data-driven mapping.
+
+Each stage contributes a :class:`StageSpec`: key-result rows (a dotted path into the
+artefact's ``results`` -> label, unit, scale), paper-comparison rows (our key beside the
+paper's value, read from ``results["paper"]`` where the stage stores it, else the number
+printed in the paper) and optional extra tables.  Keys are looked up leniently: a key a stage
+does not (yet) write shows as "—", so stages can change without breaking the report.
+
+The paper's numbers here are for display beside ours only; nothing computes with them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+MISSING = object()
+DASH = "—"
+
+Keys = str | Sequence[str] | Callable[[dict], Any]
+
+
+def lookup(results: dict | None, keys: Keys | None) -> Any:
+    """First value found among dotted ``keys`` (``"fits.2.pressure"``), or :data:`MISSING`.
+
+    ``keys`` may also be a callable of the results (for derived values); an exception inside
+    it (a key it needs is absent) gives :data:`MISSING`.
+    """
+    if results is None or keys is None:
+        return MISSING
+    if callable(keys):
+        try:
+            value = keys(results)
+        except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError, AttributeError):
+            return MISSING
+        return MISSING if value is None else value
+    for key in [keys] if isinstance(keys, str) else keys:
+        value = _path(results, key.split("."))
+        if value is not MISSING and value is not None:
+            return value
+    return MISSING
+
+
+def _path(obj: Any, parts: list[str]) -> Any:
+    for part in parts:
+        if isinstance(obj, dict) and part in obj:
+            obj = obj[part]
+        elif isinstance(obj, list) and _index_ok(part, len(obj)):
+            obj = obj[int(part)]
+        else:
+            return MISSING
+    return obj
+
+
+def _index_ok(part: str, n: int) -> bool:
+    return part.lstrip("-").isdigit() and -n <= int(part) < n
+
+
+def fmt(value: Any, scale: float = 1.0, spec: str = ".4g", unit: str = "") -> str:
+    """A value for display: numbers scaled and formatted, lists joined, absent -> "—"."""
+    if value is MISSING or value is None:
+        return DASH
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, int | float):
+        if isinstance(value, float) and not math.isfinite(value):
+            return "not finite" if not math.isnan(value) else "n/a"
+        scaled = value * scale if scale != 1.0 else value
+        try:
+            text = format(scaled, spec)
+        except ValueError:  # e.g. an integer format for a float
+            text = format(scaled, ".4g")
+        return f"{text} {unit}".strip()
+    if isinstance(value, list | tuple):
+        if len(value) > 8:
+            return f"{len(value)} values"
+        return ", ".join(fmt(v, scale, spec) for v in value) + (f" {unit}" if unit else "")
+    if isinstance(value, dict):
+        return f"{len(value)} entries"
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Row:
+    """One key result: ``key`` (dotted path(s) or callable) shown as ``value*scale unit``."""
+
+    key: Keys
+    label: str
+    unit: str = ""
+    scale: float = 1.0
+    spec: str = ".4g"
+
+
+@dataclass(frozen=True)
+class PaperRow:
+    """One number the paper reports, beside ours.
+
+    ``ours``: where our value is; ``paper``: where the stage stores the paper's value (in its
+    results), ``printed``: the value as printed in the paper (used when the stage does not
+    store it, so the table is complete even for stages that have not run).  ``tol`` is the
+    relative difference still called agreement; ``comparable=False`` marks numbers in units
+    or conventions that differ (then no agreement is claimed).  ``note`` says why they differ
+    (a string, or a callable of the results).
+    """
+
+    label: str
+    ours: Keys | None
+    paper: Keys | None
+    printed: Any
+    unit: str = ""
+    scale: float = 1.0
+    spec: str = ".4g"
+    tol: float = 0.05
+    comparable: bool = True
+    note: str | Callable[[dict], str] = ""
+
+
+@dataclass
+class Table:
+    """A plain table for both renderers."""
+
+    title: str
+    header: list[str]
+    rows: list[list[str]]
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    name: str
+    title: str
+    paper_section: str
+    rows: tuple[Row, ...] = ()
+    paper: tuple[PaperRow, ...] = ()
+    tables: tuple[Callable[[dict], Table | None], ...] = field(default=())
+
+
+# --------------------------------------------------------------------------- comparison
+@dataclass
+class Comparison:
+    stage: str
+    label: str
+    paper: str
+    ours: str
+    delta: str
+    verdict: str  # agrees | differs | not comparable | not run | not reported
+    note: str
+
+
+def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Comparison:
+    """Our value beside the paper's, the relative difference and a short reason."""
+    paper_value = lookup(results, row.paper) if results is not None else MISSING
+    if paper_value is MISSING:
+        paper_value = row.printed
+    ours = lookup(results, row.ours) if ran else MISSING
+    paper_txt = fmt(paper_value, row.scale, row.spec, row.unit)
+    if not ran:
+        return Comparison(stage, row.label, paper_txt, DASH, DASH, "not run", "")
+    if ours is MISSING:
+        return Comparison(stage, row.label, paper_txt, DASH, DASH, "not reported",
+                          "this stage's results have no such value")
+    delta, verdict = _delta(ours, paper_value, row)
+    note = ""
+    if verdict != "agrees":
+        try:
+            note = row.note(results or {}) if callable(row.note) else row.note
+        except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):
+            note = ""
+    return Comparison(stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit),
+                      delta, verdict, note)
+
+
+def _delta(ours: Any, paper: Any, row: PaperRow) -> tuple[str, str]:
+    numeric = all(isinstance(v, int | float) and not isinstance(v, bool) for v in (ours, paper))
+    if numeric:
+        if not (math.isfinite(ours) and math.isfinite(paper)):
+            return DASH, "differs"
+        rel = (ours - paper) / abs(paper) if paper else math.inf
+        if not row.comparable:
+            return DASH, "not comparable"
+        text = f"{100 * rel:+.0f} %" if math.isfinite(rel) and abs(rel) < 1e3 else \
+            f"x {ours / paper:.3g}" if paper else DASH
+        return text, "agrees" if abs(rel) <= row.tol else "differs"
+    if isinstance(ours, list | tuple) and isinstance(paper, list | tuple):
+        same = list(map(str, ours)) == list(map(str, paper))
+        same_set = set(map(str, ours)) == set(map(str, paper))
+        if not row.comparable:
+            return DASH, "not comparable"
+        return ("same" if same else "same set" if same_set else "different"), \
+            "agrees" if same_set else "differs"
+    if not row.comparable:
+        return DASH, "not comparable"
+    return DASH, "agrees" if str(ours) == str(paper) else "differs"
