@@ -113,3 +113,17 @@ def test_bad_shapes_and_steps_raise():
         nl.substeps(1e-3, -1.0)
     h, n = nl.substeps(1e-3, 3e-4)
     assert n == 4 and h == pytest.approx(2.5e-4)
+
+
+def test_compiled_controller_is_control_pid_exactly():
+    from hydrocli.control.pid import PID
+
+    # a 10 kN step saturates the 24 V output (kp 9 on 10 V error): anti-windup is exercised
+    ctrl = CTRL.model_copy(update={"derivative_filter": 2e-3})
+    ref = np.r_[np.full(150, 10e3), np.full(150, 2e3)]
+    res = nl.simulate_closed_loop(PARAMS, ctrl, ref, noise_std=20.0, rng=np.random.default_rng(3))
+    pid = PID.from_settings(ctrl)
+    meas = res.force_meas[0]
+    u = [pid.update(PARAMS.K_fF * r, PARAMS.K_fF * y) for r, y in zip(ref, meas, strict=True)]
+    assert np.max(np.abs(res.u[0])) == pytest.approx(ctrl.output_limit)
+    np.testing.assert_allclose(res.u[0], u, rtol=0, atol=1e-9)

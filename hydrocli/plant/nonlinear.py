@@ -256,14 +256,20 @@ def _closed_loop(state0, par, ref, noise, gains, dt, n_sub):
         for k in range(N):
             fm = p[_AP] * (s[1] - s[2]) + noise[i, k]
             e = p[_KFF] * (ref[i, k] - fm)  # sensor-volt error
-            # Eq. 19 with an optional first-order filter on the difference term
+            # Eq. 19 with an optional first-order filter on the difference term and
+            # conditional integration (the anti-windup of hydrocli.control.pid.PID.update):
+            # the integral increment is skipped when it would push a saturated output further
             d = alpha * d1 + (1.0 - alpha) * (e - e1)
-            u = u + kp * (e - e1) + ki * e + kd * (d - d1)
-            u = min(max(u, -ulim), ulim)  # clamping the accumulated output = anti-windup
+            v = u + kp * (e - e1) + kd * (d - d1)
+            vi = v + ki * e
+            if not ((vi > ulim and e > 0.0) or (vi < -ulim and e < 0.0)):
+                v = vi
+            u = v
             e1 = e
             d1 = d
-            _record(rec, i, k, s, p, u, noise[i, k])
-            _rk4(s, opening_command(u, p), p, dt, n_sub, k1, k2, k3, k4, tmp)
+            out = min(max(v, -ulim), ulim)
+            _record(rec, i, k, s, p, out, noise[i, k])
+            _rk4(s, opening_command(out, p), p, dt, n_sub, k1, k2, k3, k4, tmp)
     return rec
 
 
@@ -339,7 +345,9 @@ def simulate_closed_loop(
     params : PlantParams
     controller : Controller
         Incremental PID of Eq. 19: per-sample gains on the sensor-volt error, output in volts
-        to the amplifier, clamped to ``+-output_limit``; run every ``sample_time``.
+        to the amplifier, clamped to ``+-output_limit``, conditional-integration anti-windup
+        (the same arithmetic as :meth:`hydrocli.control.pid.PID.update`); run every
+        ``sample_time``.
     force_ref : ndarray
         ``(n_scenarios, n_samples)`` or ``(n_samples,)`` reference force [N], held per sample.
     p_relief : float or ndarray, optional
