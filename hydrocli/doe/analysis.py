@@ -196,7 +196,7 @@ def _choose_pool(
         if not 0 <= pool < len(factors):
             raise ValueError(f"pool must be between 0 and {len(factors) - 1}, got {pool}")
         return weakest[:pool]
-    names = list(pool)
+    names = [str(f) for f in pool] if not isinstance(pool, str | bool) else [pool]
     unknown = [f for f in names if f not in factors]
     if unknown:
         raise ValueError(f"cannot pool unknown factor(s) {unknown} (factors: {factors})")

@@ -47,7 +47,7 @@ GAIN_GROUP = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
 
 #: The paper's Table 2 (in its own, unstated units), misprint corrected (E level 4 "30" = 304),
 #: with its letters and names.  Reference only: the defaults below keep its relative spreads.
-PAPER_TABLE2 = {
+PAPER_TABLE2: dict[str, tuple[str, list[float]]] = {
     "K_sv": ("A", [8, 11.11, 14, 17]),
     "K_q": ("B", [7, 10, 13, 16]),
     "K_ce": ("C", [6.4, 9.4, 12.4, 15.4]),
@@ -160,7 +160,7 @@ class Params(StageConfig):
                 _check_positive("", si)
             except ValueError as exc:
                 raise ValueError(f"factor {name!r}: {str(exc).strip()}") from None
-            out[name] = Factor(levels=si)
+            out[name] = Factor(levels=list[float | str](si))
         return out
 
     @field_validator("array")
@@ -220,7 +220,8 @@ def level_values(params: Params, nominal: LinearModel) -> dict[str, list[float]]
     """SI value of each level of each factor."""
     base = nominal.as_dict()
     return {
-        name: list(f.levels) if f.levels is not None else [s * base[name] for s in f.scale or []]
+        name: [float(v) for v in f.levels] if f.levels is not None
+        else [s * base[name] for s in f.scale or []]
         for name, f in params.factors.items()
     }
 
