@@ -1,8 +1,8 @@
 """Fixed-gain PID design on a linear model: optimised baseline and stability margins.
 
 :func:`optimise_pid` finds per-sample gains (Eq. 19) that minimise the ITAE of the sampled
-unit-step response subject to an overshoot limit and a control-effort limit (peak |u|), both as
-penalties, with a closed-loop stability check: a global search
+unit-step response, with penalties for overshoot, control effort (peak |u|) and poorly damped
+closed-loop poles, and a closed-loop stability check: a global search
 (:func:`scipy.optimize.differential_evolution`, seeded) over log-gains, polished by
 Nelder-Mead.  :func:`loop_margins` gives gain and phase margins of the sampled loop
 ``C(z) G_zoh(z)`` with :func:`control.stability_margins`.
@@ -11,6 +11,7 @@ Nelder-Mead.  :func:`loop_margins` gives gain and phase margins of the sampled l
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,11 +58,27 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
     return M
 
 
+def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
+    """Closed-loop poles in z (linear, unsaturated loop; the extra z = 0 poles included)."""
+    return np.linalg.eigvals(closed_loop_matrix(discretise(model, pid.sample_time), pid))
+
+
 def closed_loop_stable(model: Any, pid: PID) -> bool:
     """All closed-loop poles strictly inside the unit circle (linear, unsaturated loop)."""
-    plant = discretise(model, pid.sample_time)
-    rho = np.abs(np.linalg.eigvals(closed_loop_matrix(plant, pid)))
-    return bool(np.all(rho < 1.0 - 1e-9))
+    return bool(np.all(np.abs(closed_loop_poles(model, pid)) < 1.0 - 1e-9))
+
+
+def worst_damping(poles_z: np.ndarray, sample_time: float) -> float:
+    """Smallest damping ratio of the poles' continuous equivalents s = ln(z) / T_s.
+
+    Catches what ITAE alone rewards: a pole near z = -1 (the loop chattering at the Nyquist
+    frequency) has a damping ratio near zero even when the loop is stable.
+    """
+    z = poles_z[np.abs(poles_z) > 1e-9].astype(complex)
+    if z.size == 0:
+        return 1.0
+    sp = np.log(z) / sample_time
+    return float(np.min(-sp.real / np.abs(sp)))
 
 
 def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
@@ -70,7 +87,9 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
     Infinite margins (no crossing) are reported as ``None``; JSON-able.
     """
     L = loop_tf(model, pid)
-    gms, pms, _sm, wpcs, wgcs, _wms = control.stability_margins(L, returnall=True)
+    with warnings.catch_warnings():   # its 'poly' -> 'frd' fallback notice is not for users
+        warnings.simplefilter("ignore", UserWarning)
+        gms, pms, _sm, wpcs, wgcs, _wms = control.stability_margins(L, returnall=True)
     # The PID integrator on a near-integrating plant gives a -180 deg crossing at w -> 0
     # (a lower gain margin); the usual "gain margin" is how far the gain may *rise*.
     upper = [(g, w) for g, w in zip(gms, wpcs, strict=True) if g > 1.0 and w > 1e-9]
@@ -115,14 +134,19 @@ def step_cost(
     amplitude: float = 1.0,
     overshoot_max: float = 5.0,
     effort_max: float | None = None,
+    damping_min: float = 0.0,
 ) -> float:
-    """ITAE of the sampled step response plus penalties for overshoot and peak |u| limits.
+    """ITAE of the sampled step response plus penalties for overshoot, peak |u| and damping.
+
+    ``damping_min`` is the least damping ratio allowed for any closed-loop pole
+    (:func:`worst_damping`).
 
     Unstable or non-finite responses cost ``inf``-like large values (so any optimiser avoids
     them); the penalty is linear in the violation so the search sees a slope.
     """
     model = discretise(model, pid.sample_time)
-    if not closed_loop_stable(model, pid):
+    poles = closed_loop_poles(model, pid)
+    if not np.all(np.abs(poles) < 1.0 - 1e-9):
         return 1e6
     out = step_response(model, pid, amplitude=amplitude, duration=duration)
     if not np.all(np.isfinite(out["y"])):
@@ -135,6 +159,8 @@ def step_cost(
         cost += PENALTY * max(0.0, m.control_peak - effort_max) / effort_max
     if not m.settled:
         cost += PENALTY * 0.1
+    if damping_min > 0.0:
+        cost += PENALTY * max(0.0, damping_min - worst_damping(poles, pid.sample_time))
     return float(cost)
 
 
@@ -147,6 +173,7 @@ def optimise_pid(
     amplitude: float = 1.0,
     overshoot_max: float = 5.0,
     effort_max: float | None = None,
+    damping_min: float = 0.3,
     output_limit: float = 24.0,
     derivative_filter: float = 0.0,
     seed: int = 0,
@@ -166,6 +193,9 @@ def optimise_pid(
         Allowed overshoot [%] before the penalty starts.
     effort_max : float, optional
         Allowed peak |u| [V] for the step (default: no limit beyond the output saturation).
+    damping_min : float
+        Least damping ratio of any closed-loop pole (keeps the loop from chattering at the
+        Nyquist frequency, which ITAE alone does not see).
     seed : int
         Seed of the global search (reproducible).
     x0 : (kp, ki, kd), optional
@@ -187,7 +217,8 @@ def optimise_pid(
     def cost(x: np.ndarray) -> float:
         evals[0] += 1
         return step_cost(model, make(x), duration=duration, amplitude=amplitude,
-                         overshoot_max=overshoot_max, effort_max=effort_max)
+                         overshoot_max=overshoot_max, effort_max=effort_max,
+                         damping_min=damping_min)
 
     rng = np.random.default_rng(seed)
     init = lo + (hi - lo) * rng.random((popsize * 3, 3))

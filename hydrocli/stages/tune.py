@@ -29,7 +29,13 @@ from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-from hydrocli.control.design import loop_margins, optimise_pid, step_cost
+from hydrocli.control.design import (
+    closed_loop_poles,
+    loop_margins,
+    optimise_pid,
+    step_cost,
+    worst_damping,
+)
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, discretise, simulate_loop
 from hydrocli.control.store import load_controllers, to_datasets
@@ -91,6 +97,7 @@ class BPPIDSettings(Strict):
 class OptimiserSettings(Strict):
     overshoot_max: float = Field(5.0, ge=0.0, description="allowed overshoot [%]")
     effort_max: Voltage | None = Field(None, description="allowed peak |u| (default: limit)")
+    damping_min: float = Field(0.3, ge=0.0, lt=1.0, description="least closed-loop pole damping")
     kp_bounds: tuple[float, float] = Field((0.01, 100.0), description="kp search range")
     ki_bounds: tuple[float, float] = Field((1e-5, 10.0), description="ki search range")
     kd_bounds: tuple[float, float] = Field((1e-5, 10.0), description="kd search range")
@@ -117,14 +124,16 @@ class Scenario(Strict):
     after: float | None = Field(None, description="reference after change_at [V] (default same)")
 
 
-DEFAULT_SCENARIOS = (
-    Scenario(name="unit_step"),
-    Scenario(name="force_2kN", force=2000.0),
-    Scenario(name="force_5kN", force=5000.0),
-    Scenario(name="force_8kN", force=8000.0),
-    Scenario(name="plant_change", change_at=0.5, change_gain=0.5, after=2.0),
-    Scenario(name="noise", noise=10.0),
-)
+def default_scenarios(duration: float) -> tuple[Scenario, ...]:
+    """Unit step (paper), three force levels, a halved plant gain half-way, sensor noise."""
+    return (
+        Scenario(name="unit_step"),
+        Scenario(name="force_2kN", force=2000.0),
+        Scenario(name="force_5kN", force=5000.0),
+        Scenario(name="force_8kN", force=8000.0),
+        Scenario(name="plant_change", change_at=duration / 2, change_gain=0.5, after=2.0),
+        Scenario(name="noise", noise=10.0),
+    )
 
 
 class Params(StageConfig):
@@ -137,18 +146,29 @@ class Params(StageConfig):
     duration: Duration = Field(1.0, description="simulated time per scenario")
     bppid: BPPIDSettings = BPPIDSettings()
     optimiser: OptimiserSettings = OptimiserSettings()
-    scenarios: tuple[Scenario, ...] = Field(DEFAULT_SCENARIOS, min_length=1)
+    scenarios: tuple[Scenario, ...] = Field(
+        default_scenarios(1.0), min_length=1,
+        description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise")
 
-    @model_validator(mode="after")
-    def _unique(self) -> Params:
-        names = [s.name for s in self.scenarios]
+    @field_validator("scenarios")
+    @classmethod
+    def _scenarios(cls, v: tuple[Scenario, ...], info: Any) -> tuple[Scenario, ...]:
+        names = [s.name for s in v]
         if len(set(names)) != len(names):
             raise ValueError(f"scenario names must be unique, got {names}")
+        duration = info.data.get("duration")
+        for s in v:
+            if duration is not None and s.change_at is not None and s.change_at >= duration:
+                raise ValueError(f"scenario {s.name}: change_at ({s.change_at:g} s) must be "
+                                 f"< duration ({duration:g} s)")
+        return v
+
+    @model_validator(mode="after")
+    def _defaults(self) -> Params:
+        if "scenarios" not in self.model_fields_set:   # defaults follow the duration
+            object.__setattr__(self, "scenarios", default_scenarios(self.duration))
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers listed twice: {self.controllers}")
-        for s in self.scenarios:
-            if s.change_at is not None and s.change_at >= self.duration:
-                raise ValueError(f"scenario {s.name}: change_at must be < duration")
         return self
 
 
@@ -200,7 +220,8 @@ def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, x0: tup
     seed = int(ctx.rng("optimiser").integers(2**31 - 1))
     res = optimise_pid(plant, ts, bounds=(o.kp_bounds, o.ki_bounds, o.kd_bounds),
                        duration=params.duration, overshoot_max=o.overshoot_max,
-                       effort_max=o.effort_max, output_limit=c.output_limit,
+                       effort_max=o.effort_max, damping_min=o.damping_min,
+                       output_limit=c.output_limit,
                        derivative_filter=c.derivative_filter, seed=seed, maxiter=o.maxiter,
                        popsize=o.popsize, x0=x0)
     return res.pid_, {"cost": res.cost_, "evaluations": res.n_evaluations_, "seed": seed}
@@ -279,7 +300,9 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
             entry["margins"] = loop_margins(tf, c)
             entry["step_cost"] = step_cost(tf, c, duration=params.duration,
                                            overshoot_max=params.optimiser.overshoot_max,
-                                           effort_max=params.optimiser.effort_max)
+                                           effort_max=params.optimiser.effort_max,
+                                           damping_min=params.optimiser.damping_min)
+            entry["worst_damping"] = worst_damping(closed_loop_poles(tf, c), ts)
         else:
             first = params.scenarios[0].name
             entry["final_gains"] = list(exported[name].gains)
@@ -293,6 +316,7 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
         "sample_time": ts,
         "duration": params.duration,
         "controller_order": list(ctrls),
+        "scenario_order": [sc.name for sc in params.scenarios],
         "controllers": out_c,
         "metrics": metrics,
         "table": _table(metrics),
@@ -303,7 +327,7 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
 
 def _table(metrics: dict) -> list[dict[str, Any]]:
     rows = []
-    for sc, per in metrics.items():
+    for sc, per in metrics.items():   # insertion order: scenarios, then controllers
         for name, segs in per.items():
             for seg, m in segs.items():
                 rows.append({"scenario": sc, "controller": name, "segment": seg,
@@ -355,7 +379,7 @@ def figures(art: Any) -> dict[str, Figure]:
     """Step responses compared (Figs 12/16), BP-PID gains (Fig 15), control effort."""
     r = art.results
     names = r["controller_order"]
-    scen = list(r["metrics"])
+    scen = r["scenario_order"]
     figs = {"step_responses": _fig_steps(art, scen[0], names)}
     bp = [n for n in names if r["controllers"][n]["type"] == "bppid"]
     if bp:

@@ -1,0 +1,154 @@
+"""The tune stage: controllers compared on a model, artefact round trip, settings errors."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from hydrocli import artefacts
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID
+from hydrocli.errors import InputError
+from hydrocli.manifest import Bench, Controller
+from hydrocli.plant.linear import from_physical
+from hydrocli.plant.params import from_bench
+from hydrocli.stages import tune
+from hydrocli.stages.base import StageContext
+from tests.conftest import load_builtin
+
+SMALL = {
+    "duration": 0.3,
+    "optimiser": {"maxiter": 4, "popsize": 4},
+    "scenarios": [{"name": "unit_step"}, {"name": "force_5kN", "force": "5 kN"},
+                  {"name": "plant_change", "change_at": 0.15, "change_gain": 0.5, "after": 2.0},
+                  {"name": "noise", "noise": "10 N"}],
+}
+
+
+def _ctx(inputs=None):
+    return StageContext("tune", Bench(), Controller(), 7, inputs=inputs or {})
+
+
+@pytest.fixture(scope="module")
+def nominal():
+    params = tune.Params.model_validate({"model": "nominal", **SMALL})
+    return params, tune.run(params, _ctx())
+
+
+def test_runs_all_controllers_and_scenarios(nominal):
+    params, out = nominal
+    r = out.results
+    assert r["model"]["source"] == "nominal"
+    assert r["controller_order"] == ["pid", "optimised", "bppid"]
+    assert set(r["metrics"]) == {"unit_step", "force_5kN", "plant_change", "noise"}
+    assert set(r["metrics"]["plant_change"]["pid"]) == {"step", "after_change"}
+    assert r["controllers"]["pid"]["initial_gains"] == [9.0, 0.9, 0.2]      # manifest default
+    assert r["controllers"]["pid"]["continuous_gains"] == pytest.approx([9.0, 900.0, 2e-4])
+    assert r["controllers"]["pid"]["margins"]["stable"]
+    # the optimiser beats the paper gains on its own cost
+    assert r["controllers"]["optimised"]["step_cost"] < r["controllers"]["pid"]["step_cost"]
+    n = int(round(0.3 / 1e-3)) + 1
+    assert out.datasets["unit_step/t"].data.shape == (n,)
+    assert out.datasets["unit_step/bppid/gains"].data.shape == (n, 3)
+    assert out.datasets["force_5kN/pid/r"].data[-1] == pytest.approx(5.0)   # 5 kN * 1 mV/N
+    quantities = [row["quantity"] for row in r["comparison"]]
+    assert any("BP-PID settling" in q for q in quantities)
+    assert all(row["explanation"] for row in r["comparison"])
+
+
+def test_noise_only_reaches_the_controller(nominal):
+    _, out = nominal
+    d = out.datasets
+    seen = d["noise/pid/r"].data - d["noise/pid/e"].data        # what the controller read
+    assert np.std(seen - d["noise/pid/y"].data) == pytest.approx(0.01, rel=0.2)
+
+
+def test_reproducible(nominal):
+    params, out = nominal
+    again = tune.run(params, _ctx())
+    assert artefacts.canonical_json(again.results) == artefacts.canonical_json(out.results)
+    np.testing.assert_array_equal(again.datasets["noise/bppid/y"].data,
+                                  out.datasets["noise/bppid/y"].data)
+
+
+def test_artefact_round_trip_rebuilds_controllers(nominal, tmp_path):
+    params, out = nominal
+    path = tmp_path / "tune.h5"
+    artefacts.write(path, "tune", out, {"params": params.model_dump(), "seed": 7})
+    art = artefacts.read(path, "tune")
+    ctrls = tune.load_controllers(art)
+    assert list(ctrls) == ["pid", "optimised", "bppid"]
+    assert isinstance(ctrls["pid"], PID) and ctrls["pid"].gains == (9.0, 0.9, 0.2)
+    bp = ctrls["bppid"]
+    assert isinstance(bp, BPPID) and bp.learning
+    # exported = trained on the first scenario: its weights are not the initial ones
+    final = art.results["controllers"]["bppid"]["final_gains"]
+    assert final != art.results["controllers"]["bppid"]["initial_gains"]
+    np.testing.assert_array_equal(bp.weights["W1"], art["controllers/bppid/W1"])
+    figs = tune.figures(art)
+    assert {"step_responses", "bppid_gains", "control_effort"} <= set(figs)
+    assert all(isinstance(f, Figure) for f in figs.values())
+    md = tune.summary_markdown(art)
+    assert "| PID settling time" in md and "0.9" in md
+
+
+def test_identified_model_is_used():
+    m = from_physical(from_bench(Bench())).with_(K_q=2e-4)
+    num, den = m.num_den()
+    art = _FakeArtefact({"model/num": num, "model/den": den})
+    params = tune.Params.model_validate({**SMALL, "controllers": ["pid"],
+                                         "scenarios": [{"name": "unit_step"}]})
+    out = tune.run(params, _ctx({"identify": art}))
+    assert out.results["model"]["source"] == "identified"
+    assert out.results["model"]["num"] == pytest.approx(list(num))
+    ref = tune.run(tune.Params.model_validate({**SMALL, "model": "nominal",
+                                               "controllers": ["pid"],
+                                               "scenarios": [{"name": "unit_step"}]}), _ctx())
+    assert not np.allclose(out.datasets["unit_step/pid/y"].data,
+                           ref.datasets["unit_step/pid/y"].data)
+
+
+class _FakeArtefact:
+    def __init__(self, data):
+        self.data = data
+
+    def __getitem__(self, k):
+        return self.data[k]
+
+
+def test_identified_model_missing_is_an_input_error():
+    with pytest.raises(InputError, match="identify"):
+        tune.run(tune.Params.model_validate(SMALL), _ctx())
+
+
+def test_non_settling_controller_is_reported_as_such():
+    params = tune.Params.model_validate({
+        "model": "nominal", "duration": 0.3, "controllers": ["pid"],
+        "pid": {"kp": 0.05, "ki": 0.0001, "kd": 0.0}, "scenarios": [{"name": "unit_step"}]})
+    m = tune.run(params, _ctx()).results["metrics"]["unit_step"]["pid"]["step"]
+    assert m["settled"] is False and math.isnan(m["settling_time_2"])
+
+
+@pytest.mark.parametrize("bad, key", [
+    ({"pid": {"kp": -1, "ki": 0.9, "kd": 0.2}}, "pid.kp"),
+    ({"sample_time": "0 s"}, "sample_time"),
+    ({"bppid": {"hidden": 0}}, "bppid.hidden"),
+    ({"bppid": {"kp_range": [5, 1]}}, "bppid.kp_range"),
+    ({"scenarios": [{"name": "a", "change_at": "2 s"}]}, "scenarios"),
+])
+def test_bad_settings_exit_2_naming_the_key(cli, write_manifest, bad, key):
+    data = _with_tune(load_builtin())
+    data["stages"]["tune"].update(bad)
+    res = cli("validate", str(write_manifest(data)))
+    assert res.exit_code == 2
+    assert f"stages.tune.{key}" in res.output
+    assert "Traceback" not in res.output
+
+
+def _with_tune(data: dict) -> dict:
+    data["artefacts"].setdefault("tune", "tune.h5")
+    data["stages"].setdefault("tune", {"reads": ["identify"], "writes": "tune"})
+    return data
