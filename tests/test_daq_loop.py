@@ -65,7 +65,9 @@ def test_force_interlock_trips_safe_and_keeps_the_data(tmp_path):
     assert back["attrs"]["status"] == "aborted" and "interlock" in back["attrs"]["reason"]
     f = back["groups"]["pid"]["force"]
     n = int(str(e.value).split(" samples saved")[0].rsplit(" ", 1)[1])
-    assert f.size == n > 25 and np.abs(f).max() <= 3000.0  # every checked sample is there
+    assert f.size == n > 25  # every sample up to and including the one that tripped
+    assert np.abs(f[:-1]).max() <= 3000.0 < f[-1]
+    assert back["groups"]["pid"]["valve"][-1] == 0.0
     assert back["groups"]["pid"]["period"].size == n
 
 

@@ -282,16 +282,19 @@ def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: 
         r = float(command[min(s.seq, n - 1)])  # the profile runs on the device clock
         stuck = stuck + 1 if (s.force == last_force and abs(r - s.force) > lock.stuck_error) else 0
         reason = lock.check(s, r, stuck)
-        if reason:
-            raise DAQError(reason)
-        u = controller.update(r * K_fF, s.force * K_fF)
-        target.write_valve(u, s.seq)
+        if reason:  # record the offending sample too (with the safe valve value), then stop
+            u = 0.0
+        else:
+            u = controller.update(r * K_fF, s.force * K_fF)
+            target.write_valve(u, s.seq)
         t_tx = clock()
         kp, ki, kd = controller.gains
         rows.add(t=s.t, seq=s.seq, cmd_seq=s.cmd_seq, command=r, force=s.force,
                  error=r - s.force, valve=u, valve_applied=s.valve, kp=kp, ki=ki, kd=kd,
                  p1=s.p1, p2=s.p2, p_s=s.p_s, overrun=int(s.seq > 0 and s.cmd_seq != s.seq - 1),
                  period=t_rx - t_prev, latency=t_tx - t_rx)
+        if reason:
+            raise DAQError(reason)
         last_seq, last_force, t_prev = s.seq, s.force, t_rx
         if on_block and rows.n % rows.block == 0:
             on_block(rows.block)

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import io
+import select
+import socket
 import time
 from typing import Any
 
@@ -20,7 +23,8 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Reading
 from hydrocli.errors import DAQError
 
-#: Port read timeout [s]: short, so a blocked read returns to check deadlines and signals.
+#: Longest wait for bytes per read [s]: short, so waits return to check deadlines and signals.
+#: The port itself is opened non-blocking (timeout 0); waiting is a select() on it.
 POLL = 0.002
 
 
@@ -58,9 +62,10 @@ class SerialTarget:
         if self.port is None:
             try:
                 self.port = serial.serial_for_url(
-                    self.url, baudrate=self.baud, timeout=POLL, write_timeout=0.5)
+                    self.url, baudrate=self.baud, timeout=0, write_timeout=0.5)
             except (serial.SerialException, OSError, ValueError) as exc:
                 raise DAQError(f"cannot open DAQ port {self.url}: {_short(exc)}") from None
+            _no_delay(self.port)
         self._send(P.Stop())  # a device left streaming by a killed run: quiet it first
         time.sleep(0.01)
         with contextlib.suppress(serial.SerialException, OSError):
@@ -179,8 +184,15 @@ class SerialTarget:
             self._receive()
 
     def _receive(self) -> None:
+        """Wait up to POLL for bytes, then take all there are (one frame may span reads)."""
         try:
-            data = self.port.read(max(1, self.port.in_waiting))
+            try:
+                ready = select.select([self.port], [], [], POLL)[0]
+            except (AttributeError, TypeError, ValueError, io.UnsupportedOperation):
+                ready = [self.port] if self.port.in_waiting else []  # no fileno (loop://)
+                if not ready:
+                    time.sleep(POLL)
+            data = self.port.read(1 << 16) if ready else b""
         except (serial.SerialException, OSError) as exc:
             raise DAQError(f"DAQ link lost: {_short(exc)}") from None
         if not data:
@@ -191,6 +203,15 @@ class SerialTarget:
                 self._pending.append(P.decode(f))
             except ValueError:
                 self.decoder.errors["payload"] = self.decoder.errors.get("payload", 0) + 1
+
+
+def _no_delay(port: Any) -> None:
+    """Disable Nagle on ``socket://`` ports: pyserial leaves it on, and a 23-byte VALVE frame
+    would otherwise wait for the previous one's ACK (tens of ms at every sample)."""
+    sock = getattr(port, "_socket", None)
+    if sock is not None:
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
 
 
 def _enum_name(enum: Any, value: int) -> str:

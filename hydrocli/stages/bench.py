@@ -148,14 +148,8 @@ def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
 
 
 def _load_controllers(tune: Any) -> dict[str, Any]:
-    try:
-        from hydrocli.stages.tune import load_controllers
-    except ImportError:
-        try:
-            from hydrocli.control import load_controllers  # type: ignore[attr-defined]
-        except ImportError:
-            raise StageError("bench: this hydrocli cannot read controllers from the tune "
-                             "artefact (no load_controllers)") from None
+    from hydrocli.control.store import load_controllers
+
     return load_controllers(tune)
 
 

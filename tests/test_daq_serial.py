@@ -1,0 +1,204 @@
+"""The bench stage over a real serial link: the emulator on a pty (in a thread or a
+subprocess) and on a loopback socket, every injected fault, and SIGTERM mid-run.
+
+Runs are short (under 0.5 s of device time at 200 Hz, a rate that a loaded CI machine keeps
+without many late commands) and every wait is bounded.
+"""
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import threading
+import tty
+
+import numpy as np
+import pytest
+
+from hydrocli import artefacts
+from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link
+from hydrocli.errors import DAQError, Interrupted
+from hydrocli.manifest import Bench, Controller
+from hydrocli.plant.nonlinear import NonlinearPlant
+from hydrocli.plant.params import from_bench
+from hydrocli.stages import bench
+from hydrocli.stages.base import StageContext
+
+RATE = 200.0
+PROFILE = [{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 0.4}]
+N = round(0.44 * RATE)
+# modest gains: robust to the odd command that arrives one sample late
+CTRL = Controller(kp=3, ki=0.5, kd=0.0, sample_time=1 / RATE)
+
+
+def params(**kw) -> bench.Params:
+    # generous watchdogs: CI machines are loaded, and a false stall would be a flaky test
+    kw = {"sample_timeout": 0.25, "watchdog": 0.5, "profile": PROFILE, **kw}
+    return bench.Params(**kw)
+
+
+def context(tmp_path, **options) -> StageContext:
+    path = tmp_path / "bench.recording.h5"
+    options.setdefault("recorder", lambda attrs=None: artefacts.Recording(path, attrs))
+    return StageContext(stage="bench", bench=Bench(), controller=CTRL, seed=3, options=options)
+
+
+@contextlib.contextmanager
+def emulator_pty(*faults: str):
+    """The emulator's device on a fresh pty, served in real time by a thread."""
+    dev = Device(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0),
+                 faults=tuple(parse_fault(f) for f in faults))
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    stop = threading.Event()
+
+    def serve():
+        link = _Link(fd=master)
+        try:
+            run_link(link, dev, should_stop=stop.is_set)
+        finally:
+            link.close()
+            os.close(slave)
+
+    th = threading.Thread(target=serve, daemon=True)
+    th.start()
+    try:
+        yield os.ttyname(slave), dev
+    finally:
+        stop.set()
+        th.join(5)
+
+
+def recording(tmp_path) -> dict:
+    return artefacts.read_recording(tmp_path / "bench.recording.h5")
+
+
+def test_serial_matches_simulator_within_noise(tmp_path):
+    sim = bench.run(params(), context(tmp_path / "sim"))
+    with emulator_pty() as (port, dev):
+        out = bench.run(params(), context(tmp_path, target="serial", port=port))
+    r = out.results
+    assert r["target"] == "serial" and "emulator" in r["identity"]
+    assert recording(tmp_path)["attrs"]["status"] == "complete"
+    assert not dev.streaming and dev.u == 0.0
+    timing = r["controllers"]["pid"]["timing"]
+    assert {"period_p50", "period_p99", "latency_max", "overruns"} <= set(timing)
+    assert "pid/period" in out.datasets and "pid/period" not in sim.datasets
+    force = out.datasets["pid/force"].data
+    applied = out.datasets["pid/valve_applied"].data
+    assert force.shape == sim.datasets["pid/force"].data.shape == (N,)
+    # Open loop: the simulator target fed the valve commands the emulator applied gives the
+    # same forces (float32 on the wire) -- the two targets are the same plant.
+    replay = _replay(applied)
+    assert np.abs(replay - force).max() < 1.0
+    # Closed loop: the same response, unless many commands arrived late (a loaded machine);
+    # those are counted, and each late command delays the loop by a sample.
+    if timing["overruns"] <= 0.05 * N:
+        a = sim.datasets["pid/force"].data
+        assert np.sqrt(np.mean((a - force) ** 2)) < 0.05 * 5000.0
+
+
+def _replay(applied: np.ndarray) -> np.ndarray:
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.target import SimulatorTarget
+
+    t = SimulatorTarget(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0))
+    t.configure(P.Configure(RATE, valve_limit=24.0))
+    t.start()
+    out = []
+    for k in range(applied.size):
+        out.append(t.read(1.0).force)
+        if k + 1 < applied.size:
+            t.write_valve(applied[k + 1], k)  # what the device held over (k, k+1]
+    return np.array(out)
+
+
+@pytest.mark.parametrize("fault, message", [
+    ("drop@0.1:20", "consecutive samples lost"),
+    ("crc@0.1:20", r"consecutive samples lost .*crc \d+"),
+    ("stall@0.1", "stream stalled"),
+    ("disconnect@0.1", "link lost"),
+    ("stuck@0.02:0", "force stuck at 0.0 N"),
+    ("overshoot@0.1", r"interlock: force 12600 N beyond"),
+])
+def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
+    with emulator_pty(fault) as (port, dev):
+        with pytest.raises(DAQError, match=message) as e:
+            bench.run(params(), context(tmp_path, target="serial", port=port))
+        if "disconnect" not in fault:
+            assert not dev.streaming and dev.u == 0.0  # the host put the device in safe state
+    assert "valve set to 0 V" in str(e.value)
+    rec = recording(tmp_path)
+    assert rec["attrs"]["status"] == "aborted" and rec["attrs"]["reason"].startswith("pid: ")
+    seq = rec["groups"]["pid"]["seq"]
+    assert seq.size > 0 and seq[-1] >= 0.1 * RATE - 1  # all samples up to the fault
+    assert f"{seq.size} samples saved" in str(e.value)
+
+
+def test_nack_on_a_rate_the_device_cannot_do(tmp_path):
+    ctx = context(tmp_path, target="serial")
+    ctx.controller = Controller(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
+    with emulator_pty() as (port, _), pytest.raises(DAQError, match="exceeds the device"):
+        ctx.options["port"] = port
+        bench.run(params(), ctx)
+
+
+def test_no_device_is_a_clear_error(tmp_path):
+    with pytest.raises(DAQError, match="cannot open DAQ port /nonexistent"):
+        bench.run(params(), context(tmp_path, target="serial", port="/nonexistent/tty"))
+
+
+def test_socket_emulator_subprocess(tmp_path):
+    """``hydrocli daq-emulator --tcp 127.0.0.1:0`` in a subprocess, reached via socket://."""
+    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--tcp",
+                             "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        url = _first_line(proc, 60)
+        assert url.startswith("socket://127.0.0.1:")
+        small = [{"force": 0, "duration": 0.04}, {"force": 1000, "duration": 0.4}]
+        out = bench.run(params(profile=small), context(tmp_path, target="serial", port=url))
+        assert out.datasets["pid/force"].data.shape == (N,)
+        assert recording(tmp_path)["attrs"]["status"] == "complete"
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def _first_line(proc: subprocess.Popen, timeout: float) -> str:
+    box: list[str] = []
+    th = threading.Thread(target=lambda: box.append(proc.stdout.readline()), daemon=True)
+    th.start()
+    th.join(timeout)
+    if not box or not box[0]:
+        proc.kill()
+        pytest.fail(f"emulator did not start: {proc.stderr.read() if proc.poll() else ''}")
+    return box[0].strip()
+
+
+def test_sigterm_mid_run_saves_and_stops(tmp_path):
+    """SIGTERM arrives during the run (sent from the progress callback, so exactly mid-run)."""
+    blocks = []
+
+    @contextlib.contextmanager
+    def progress(description, total):
+        class Task:
+            def advance(self, n=1):
+                blocks.append(n)
+                if len(blocks) == 2:
+                    os.kill(os.getpid(), signal.SIGTERM)
+
+        yield Task()
+
+    ctx = context(tmp_path)
+    ctx.progress = progress
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(Interrupted, match="pid: interrupted by SIGTERM; valve set to 0 V") as e:
+        bench.run(params(flush_every=20, realtime=True), ctx)
+    assert signal.getsignal(signal.SIGTERM) is before  # handler restored
+    rec = recording(tmp_path)
+    assert rec["attrs"]["status"] == "aborted" and "SIGTERM" in rec["attrs"]["reason"]
+    n = rec["groups"]["pid"]["seq"].size
+    assert n >= 40 and f"{n} samples saved" in str(e.value)
+    assert Interrupted.exit_code != 0
