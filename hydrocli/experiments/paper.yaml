@@ -70,6 +70,7 @@ artefacts:
   orthogonal: orthogonal.h5
   datagen: datagen.h5
   identify: identify.h5
+  tune: tune.h5
 
 stages:
   sizing:
@@ -126,3 +127,12 @@ stages:
     svf: {kind: poisson, cutoff: 30 rad/s}  # equation-error start values
     initial: estimated          # initial-condition convention of the output-error fit
     plain_tf: {nb: 2, na: 3}    # unstructured comparison
+  tune:                       # Figs 12-16: the manifest's PID, BP-PID 4-12-3, and an optimised PID
+    reads: [identify]
+    writes: tune
+    model: identified           # the identify artefact's model/num, model/den
+    duration: 1 s
+    controllers: [pid, optimised, bppid]
+    bppid: {hidden: 12, learning_rate: 5, momentum: 0.05, sensitivity: model, export: trained}
+    optimiser: {overshoot_max: 5, damping_min: 0.3}
+    # scenarios (default): unit_step, force_2kN/5kN/8kN, plant_change (K_q x 0.5 half-way), noise

@@ -70,6 +70,7 @@ artefacts:
   orthogonal: orthogonal.h5
   datagen: datagen.h5
   identify: identify.h5
+  tune: tune.h5
 
 stages:
   sizing:
@@ -114,3 +115,12 @@ stages:
     estimation: {start: 0 s, stop: 1.5 s}
     validation: {start: 1.5 s, stop: 3 s}
     svf: {kind: poisson, cutoff: 30 rad/s}
+  tune:                       # short scenarios, small optimiser search
+    reads: [identify]
+    writes: tune
+    duration: 0.3 s
+    optimiser: {maxiter: 5, popsize: 5}
+    scenarios:
+      - {name: unit_step}
+      - {name: force_5kN, force: 5 kN}
+      - {name: plant_change, change_at: 0.15 s, change_gain: 0.5, after: 2.0}
