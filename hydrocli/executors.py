@@ -58,6 +58,10 @@ KINDS = ("serial", "processes", "dask")
 #: Batches per worker when no batch size is given: enough to balance uneven batches, few
 #: enough that per-batch overhead (pickling, scheduling) stays small.
 BATCHES_PER_WORKER = 4
+#: Imported once into the fork server, so each worker forks with them (and numpy, scipy,
+#: numba, python-control) already loaded instead of importing them per worker.
+PRELOAD = ("hydrocli.plant.nonlinear", "hydrocli.control.pid", "hydrocli.control.bppid",
+           "hydrocli.control.metrics", "hydrocli.doe.responses")
 
 
 class ExecutorError(HydroError):
@@ -245,7 +249,7 @@ def _mp_context() -> multiprocessing.context.BaseContext:
         ctx = multiprocessing.get_context("forkserver")
         # Preloaded into the fork server once, so workers fork with numpy/numba/hydrocli
         # already imported (a fresh ``spawn`` would re-import them per worker).
-        ctx.set_forkserver_preload(["hydrocli.plant.nonlinear"])
+        ctx.set_forkserver_preload(list(PRELOAD))
         return ctx
     return multiprocessing.get_context("spawn")
 

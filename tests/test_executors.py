@@ -84,7 +84,7 @@ def test_every_executor_gives_identical_results(cluster, sweep_fn):
     runs = {
         "serial/batch 4": ({"executor": {"kind": "serial", "batch_size": 4}}, None),
         "processes/2": ({"executor": {"kind": "processes", "workers": 2}}, None),
-        "processes/1 batch 7": ({"executor": {"kind": "processes", "workers": 1}}, 7),
+        "processes/2 batch 7": ({"executor": {"kind": "processes", "workers": 2}}, 7),
         "dask/2": (_dask(cluster), None),
         "dask batch 3": (_dask(cluster, batch_size=3), None),
     }

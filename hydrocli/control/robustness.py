@@ -1,0 +1,175 @@
+"""Monte Carlo robustness of tuned controllers over plant-parameter spreads.
+
+Manufacturing tolerances (valve flow gain, leakage, bulk modulus, load) move the parameters of
+the structured model (Eq. 12, :class:`~hydrocli.plant.linear.LinearModel`).  Each draw scales
+the chosen parameters of the centre model by random factors; every controller then runs the
+same reference from rest on that plant (a BP-PID starts each draw from the same weights and
+learns online, as in the tuning scenarios), and the step metrics are recorded.  The
+distributions of settling time and overshoot say how far the paper's adaptivity claim for the
+BP-PID holds once the plant is not exactly the one it was tuned on.
+
+All factors are drawn before batching, from the stage's seeded generator, so the result is the
+same whichever executor (and however many workers) ran the draws.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from functools import partial
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, field_validator, model_validator
+
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import discretise, simulate_loop
+from hydrocli.manifest import Strict
+from hydrocli.plant.linear import PARAMETERS, LinearModel
+
+#: Metrics recorded per draw and controller, with units.
+METRICS = {"settling_time": "s", "overshoot": "%", "iae": "V*s", "settled": ""}
+#: Normal draws are truncated at this many standard deviations (keeps parameters positive).
+TRUNCATE = 3.0
+
+
+class RobustnessSettings(Strict):
+    """``stages.tune.robustness``: the Monte Carlo over plant-parameter spreads."""
+
+    draws: int = Field(200, ge=2, description="number of random plants")
+    distribution: Literal["normal", "uniform"] = Field(
+        "normal", description="normal (truncated at 3 sigma) or uniform factors")
+    spreads: dict[str, float] = Field(
+        default_factory=lambda: {"K_q": 0.1, "omega_r": 0.2, "omega_h": 0.1, "xi_h": 0.2},
+        description="LinearModel parameter -> relative std (normal) or half-width (uniform)")
+    scenario: str | None = Field(
+        None, description="tuning scenario whose reference is used (default: the first)")
+
+    @field_validator("spreads")
+    @classmethod
+    def _known(cls, v: dict[str, float]) -> dict[str, float]:
+        if not v:
+            raise ValueError("give at least one parameter spread, e.g. {K_q: 0.1}")
+        for name, s in v.items():
+            if name not in PARAMETERS:
+                raise ValueError(f"unknown parameter {name!r} (known: {', '.join(PARAMETERS)})")
+            if not (0.0 <= s < 1.0):
+                raise ValueError(f"spread of {name} must be in [0, 1), got {s}")
+        return v
+
+    @model_validator(mode="after")
+    def _positive(self) -> RobustnessSettings:
+        if self.distribution == "normal":
+            for name, s in self.spreads.items():
+                if s * TRUNCATE >= 1.0:
+                    raise ValueError(f"spreads.{name}: a normal spread must be < "
+                                     f"{1 / TRUNCATE:.3f} so the parameter stays positive")
+        return self
+
+
+def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.ndarray:
+    """Multipliers, ``(draws, len(spreads))``, in the order of ``settings.spreads``."""
+    s = np.array(list(settings.spreads.values()))
+    shape = (settings.draws, s.size)
+    if settings.distribution == "normal":
+        z = np.clip(rng.standard_normal(shape), -TRUNCATE, TRUNCATE)
+    else:
+        z = rng.uniform(-1.0, 1.0, shape)
+    return 1.0 + z * s
+
+
+def evaluate_batch(centre: Mapping[str, float], names: Sequence[str],
+                   controllers: Mapping[str, Any], r: np.ndarray, sample_time: float,
+                   factors: np.ndarray) -> np.ndarray:
+    """Metrics of every controller on the plant of every row of ``factors``.
+
+    Module-level so executors can ship it to worker processes.
+
+    Returns
+    -------
+    ndarray
+        ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled),
+        overshoot, IAE, settled (1/0), in the order of :data:`METRICS`.
+    """
+    base = LinearModel(**centre)
+    t = np.arange(r.size) * sample_time
+    out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)
+    for i, row in enumerate(factors):
+        model = base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)})
+        plant = discretise(model, sample_time)
+        for j, ctrl in enumerate(controllers.values()):
+            c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
+            sim = simulate_loop(plant, c, r, sample_time)
+            if not np.all(np.isfinite(sim["y"])):
+                out[i, j, 3] = 0.0
+                continue
+            m = step_metrics(t, sim["y"], r=r, u=sim["u"])
+            out[i, j] = (m.settling_time_2, m.overshoot, m.iae, float(m.settled))
+    return out
+
+
+def monte_carlo(centre: Mapping[str, float], controllers: Mapping[str, Any], r: np.ndarray,
+                sample_time: float, settings: RobustnessSettings, rng: np.random.Generator,
+                executor: Any, progress: Any = None) -> tuple[np.ndarray, np.ndarray]:
+    """Draw the plants and evaluate every controller on them.
+
+    Parameters
+    ----------
+    centre : mapping
+        The :class:`LinearModel` parameters the spreads are relative to.
+    controllers : mapping of name -> PID or BPPID
+        Picklable controllers in their initial state.
+    r : ndarray
+        Reference [V] per sample.
+    sample_time : float
+    settings : RobustnessSettings
+    rng : numpy.random.Generator
+        The stage's seeded stream (all draws are made here, before batching).
+    executor : hydrocli.executors.Executor
+    progress : object with ``advance(n)``, optional
+
+    Returns
+    -------
+    factors : ndarray (draws, parameters)
+    values : ndarray (draws, controllers, metrics)
+    """
+    factors = draw_factors(settings, rng)
+    fn = partial(evaluate_batch, dict(centre), tuple(settings.spreads), dict(controllers),
+                 np.ascontiguousarray(r, dtype=float), float(sample_time))
+    parts = executor.map_batches(fn, factors, progress=progress)
+    return factors, np.concatenate(parts)
+
+
+def _stats(x: np.ndarray) -> dict[str, float | None]:
+    ok = x[np.isfinite(x)]
+    if ok.size == 0:
+        return {k: None for k in ("mean", "median", "p05", "p95", "min", "max")}
+    q = np.percentile(ok, [5, 50, 95])
+    return {"mean": float(ok.mean()), "median": float(q[1]), "p05": float(q[0]),
+            "p95": float(q[2]), "min": float(ok.min()), "max": float(ok.max())}
+
+
+def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, Any]]:
+    """Per controller: distribution of settling time, overshoot and IAE; settled fraction."""
+    keys = list(METRICS)
+    out: dict[str, dict[str, Any]] = {}
+    for j, name in enumerate(names):
+        v = values[:, j]
+        settled = v[:, keys.index("settled")]
+        out[name] = {k: _stats(v[:, keys.index(k)]) for k in keys if k != "settled"}
+        out[name]["settled_fraction"] = float(np.mean(settled == 1.0))
+        out[name]["diverged"] = int(np.sum(np.isnan(v[:, keys.index("iae")])))
+    return out
+
+
+def verdict(summary: Mapping[str, Mapping[str, Any]]) -> str:
+    """One sentence comparing the controllers' median and 95th-percentile settling times."""
+    parts = []
+    for name, s in summary.items():
+        st = s["settling_time"]
+        if st["median"] is None:
+            parts.append(f"{name}: never settled")
+            continue
+        parts.append(f"{name}: median {st['median']:.3g} s, p95 {st['p95']:.3g} s, "
+                     f"settled in {100 * s['settled_fraction']:.0f} % of draws")
+    return "; ".join(parts)
+

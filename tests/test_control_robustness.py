@@ -1,0 +1,105 @@
+"""Monte Carlo robustness: seeded draws, per-draw metrics, same result on every executor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from hydrocli import executors
+from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, discretise, simulate_loop
+from hydrocli.control.robustness import (
+    METRICS,
+    TRUNCATE,
+    RobustnessSettings,
+    draw_factors,
+    evaluate_batch,
+    monte_carlo,
+    summarise,
+    verdict,
+)
+from hydrocli.manifest import Bench, Controller
+from hydrocli.plant.linear import from_physical
+from hydrocli.plant.params import from_bench
+
+TS = 1e-3
+
+
+@pytest.fixture(scope="module")
+def setup():
+    lm = from_physical(from_bench(Bench()))
+    pid = PID.from_settings(Controller())
+    bp = BPPID(TS, 6, learning_rate=5.0, sensitivity=model_jacobian(discretise(lm, TS), TS),
+               weights=init_weights(6, np.random.default_rng(3)))
+    return lm, {"pid": pid, "bppid": bp}, np.ones(301)
+
+
+def test_settings_are_checked():
+    with pytest.raises(ValidationError, match="unknown parameter"):
+        RobustnessSettings(spreads={"K_x": 0.1})
+    with pytest.raises(ValidationError, match="stays positive"):
+        RobustnessSettings(spreads={"K_q": 0.4})
+    RobustnessSettings(spreads={"K_q": 0.4}, distribution="uniform")
+    with pytest.raises(ValidationError, match=r"\[0, 1\)"):
+        RobustnessSettings(spreads={"K_q": 1.0}, distribution="uniform")
+    with pytest.raises(ValidationError, match="at least one"):
+        RobustnessSettings(spreads={})
+
+
+def test_draws_are_seeded_and_bounded():
+    s = RobustnessSettings(draws=500, spreads={"K_q": 0.1, "xi_h": 0.3})
+    a = draw_factors(s, np.random.default_rng(7))
+    assert a.shape == (500, 2)
+    assert np.array_equal(a, draw_factors(s, np.random.default_rng(7)))
+    assert np.all(np.abs(a - 1) <= TRUNCATE * np.array([0.1, 0.3]) + 1e-12)
+    assert 0.08 < np.std(a[:, 0]) < 0.12
+    u = draw_factors(s.model_copy(update={"distribution": "uniform"}), np.random.default_rng(7))
+    assert np.all(np.abs(u - 1) <= np.array([0.1, 0.3]))
+
+
+def test_unit_factors_reproduce_the_nominal_loop(setup):
+    lm, ctrls, r = setup
+    out = evaluate_batch(lm.as_dict(), ("K_q",), {"pid": ctrls["pid"]}, r, TS, np.ones((1, 1)))
+    sim = simulate_loop(lm, ctrls["pid"], r, TS)
+    m = step_metrics(np.arange(r.size) * TS, sim["y"], r=r, u=sim["u"])
+    assert out.shape == (1, 1, len(METRICS))
+    np.testing.assert_allclose(out[0, 0, :3], [m.settling_time_2, m.overshoot, m.iae])
+
+
+def test_lower_flow_gain_slows_the_pid_loop(setup):
+    lm, ctrls, r = setup
+    out = evaluate_batch(lm.as_dict(), ("K_q",), {"pid": ctrls["pid"]}, r, TS,
+                         np.array([[0.5], [1.0]]))
+    assert out[0, 0, 2] > out[1, 0, 2]  # IAE grows as the loop gain halves
+
+
+def test_same_result_serial_and_processes_and_bppid_restarts_each_draw(setup):
+    lm, ctrls, r = setup
+    s = RobustnessSettings(draws=6)
+    runs = {}
+    for kind, opts in {"serial": {"kind": "serial"},
+                       "processes": {"kind": "processes", "workers": 2, "batch_size": 2}}.items():
+        f, v = monte_carlo(lm.as_dict(), ctrls, r, TS, s, np.random.default_rng(1),
+                           executors.get_executor({"executor": opts}))
+        runs[kind] = (f.tobytes(), v.tobytes())
+        assert v.shape == (6, 2, len(METRICS))
+    assert runs["serial"] == runs["processes"]
+    # the first draw evaluated alone gives the same numbers: no state leaks between draws
+    f = draw_factors(s, np.random.default_rng(1))
+    alone = evaluate_batch(lm.as_dict(), tuple(s.spreads), ctrls, r, TS, f[3:4])
+    np.testing.assert_array_equal(alone[0], np.frombuffer(runs["serial"][1]).reshape(6, 2, -1)[3])
+
+
+def test_summary_counts_settled_and_ignores_nan():
+    v = np.full((4, 1, len(METRICS)), np.nan)
+    v[:, 0, 0] = [0.1, 0.2, np.nan, 0.3]
+    v[:, 0, 1] = 5.0
+    v[:, 0, 2] = 1.0
+    v[:, 0, 3] = [1, 1, 0, 1]
+    s = summarise(["pid"], v)["pid"]
+    assert s["settled_fraction"] == 0.75
+    assert s["settling_time"]["median"] == pytest.approx(0.2)
+    assert s["diverged"] == 0
+    assert "median 0.2 s" in verdict({"pid": s})
