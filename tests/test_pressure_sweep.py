@@ -113,6 +113,20 @@ def test_controller_gain_changes_the_result(tiny):
     assert np.all(np.abs(a - b) > 1e-3 * np.abs(a))
 
 
+def test_batching_and_noise_do_not_change_the_result():
+    noisy = Bench.model_validate({"sensor": {"noise": "10 N"}})
+    params = ps.Params.model_validate({**TINY, "pressures": ["5 MPa", "6 MPa", "6.3 MPa"]})
+    a = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=4))
+    b = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=4,
+                                    options={"executor": {"kind": "serial", "batch_size": 1}}))
+    c = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=5))
+    np.testing.assert_array_equal(a.datasets["response/force"].data,
+                                  b.datasets["response/force"].data)
+    assert not np.array_equal(a.datasets["response/force"].data,
+                              c.datasets["response/force"].data)
+    assert a.results["monotonic"] in ("falling", "rising", "no")
+
+
 # --------------------------------------------------------------------------- CLI
 def manifest(stage: dict, controller: dict | None = None) -> dict:
     return {"experiment": "tiny", "output": "out", "controller": controller or {},

@@ -337,6 +337,7 @@ def simulate_closed_loop(
     dt: float | None = None,
     noise_std: float = 0.0,
     rng: np.random.Generator | None = None,
+    noise: np.ndarray | None = None,
 ) -> SimResult:
     """Closed-loop force control of a batch of scenarios from the settled (valve-closed) state.
 
@@ -359,6 +360,9 @@ def simulate_closed_loop(
         ``force_meas``).
     rng : numpy.random.Generator, optional
         Source of the noise.
+    noise : ndarray, optional
+        The sensor noise itself [N], shaped like ``force_ref`` (overrides ``noise_std``):
+        for callers that draw it before splitting scenarios into batches.
 
     Returns
     -------
@@ -372,7 +376,11 @@ def simulate_closed_loop(
     tf = float(controller.derivative_filter)
     alpha = tf / (tf + ts) if tf > 0 else 0.0
     gains = np.array([controller.kp, controller.ki, controller.kd, controller.output_limit, alpha])
-    rec = _closed_loop(s0, par, ref, _noise(ref.shape, noise_std, rng), gains, h, n_sub)
+    if noise is None:
+        noise = _noise(ref.shape, noise_std, rng)
+    else:
+        noise = np.ascontiguousarray(np.broadcast_to(np.asarray(noise, dtype=float), ref.shape))
+    rec = _closed_loop(s0, par, ref, noise, gains, h, n_sub)
     reachable = np.max(np.abs(ref), axis=1) <= max_force(params, pr)
     return _result(rec, ts, reachable)
 

@@ -16,6 +16,7 @@ the values as cracking settings instead (the supply then sits above them by the 
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any, Literal
 
 import numpy as np
@@ -23,6 +24,7 @@ from matplotlib.figure import Figure
 from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli import executors
 from hydrocli.manifest import StageConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.params import from_bench
@@ -162,6 +164,14 @@ def fitted_minimum(
     }
 
 
+def simulate_cells(rows: np.ndarray, plant, controller) -> np.ndarray:
+    """Force responses of sweep cells ``[cracking, ref(n), noise(n)]`` (one batch, picklable)."""
+    n = (rows.shape[1] - 1) // 2
+    res = nl.simulate_closed_loop(plant, controller, rows[:, 1:1 + n], rows[:, 0],
+                                  noise=rows[:, 1 + n:])
+    return res.force
+
+
 def _reference(params: Params, n_pre: int, n_step: int) -> np.ndarray:
     forces = np.asarray(params.forces, dtype=float)
     ref = np.empty((forces.size, n_pre + n_step))
@@ -191,14 +201,18 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     rng = ctx.rng("noise")
 
     nP, nF = pressures.size, forces.size
-    resp = np.empty((nP, nF, n_pre + n_step))
-    with ctx.progress("pressure sweep", nP) as task:
-        for i in range(nP):
-            # one batch per pressure: all forces at once, the progress bar moves per pressure
-            res = nl.simulate_closed_loop(plant, ctrl, ref, float(cracking[i]),
-                                          noise_std=noise, rng=rng)
-            resp[i] = res.force
-            task.advance(1)
+    n = ref.shape[1]
+    # one row per (pressure, force) cell: cracking setting, then the reference, then the sensor
+    # noise -- drawn here, before batching, so the result cannot depend on the executor
+    rows = np.empty((nP * nF, 1 + 2 * n))
+    rows[:, 0] = np.repeat(cracking, nF)
+    rows[:, 1:1 + n] = np.tile(ref, (nP, 1))
+    rows[:, 1 + n:] = rng.normal(0.0, noise, (nP * nF, n)) if noise > 0 else 0.0
+    batch = partial(simulate_cells, plant=plant, controller=ctrl)
+    with ctx.progress("pressure sweep", nP * nF) as task:
+        parts = executors.get_executor(ctx.options).map_batches(
+            batch, rows, batch_size=nF, progress=task)
+    resp = np.concatenate(parts).reshape(nP, nF, n)
     after = resp[:, :, n_pre:]
     errors = {m: np.empty((nP, nF)) for m in MEASURES}
     for j, f in enumerate(forces):
@@ -243,6 +257,11 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
         poly = Polynomial(fit["coefficients"], domain=fit["domain"])
         ds[f"fit/degree_{d}"] = Dataset(poly(grid), UNITS[crit], f"degree-{d} fit of summed error")
     minima = [f["pressure"] for f in fits.values()]
+    by_measure = {}
+    for m in MEASURES:
+        fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
+        by_measure[m] = {"raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
+                         "fitted_minimum": fm["pressure"], "interior": fm["interior"]}
     results = {
         "criterion": crit,
         "degree": params.degree,
@@ -253,6 +272,8 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
         "fits": {str(d): {k: f[k] for k in ("pressure", "value", "interior", "r2")}
                  for d, f in fits.items()},
         "fitted_minimum_spread": float(max(minima) - min(minima)),
+        "by_measure": by_measure,
+        "monotonic": _trend(y),
         "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
         "error_units": UNITS,
         "unreachable": [[float(pressures[i]), float(forces[j])]
@@ -264,18 +285,34 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
         },
         "checks_failed": [] if p_L_max <= limit else ["load_pressure_within_2/3_supply"],
         "paper_optimal_pressure": PAPER_OPTIMAL_PRESSURE,
-        "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima),
+        "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima, _trend(y)),
     }
     return StageOutput(ds, results)
 
 
-def _note(p_opt: float, interior: bool, raw: float, minima: list[float]) -> str:
+def _trend(y: np.ndarray) -> str:
+    """``falling`` / ``rising`` if the summed error is monotonic over the pressures, else ``no``."""
+    d = np.diff(y)
+    if d.size and np.all(d < 0):
+        return "falling"
+    if d.size and np.all(d > 0):
+        return "rising"
+    return "no"
+
+
+def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: str) -> str:
     where = "inside the range" if interior else "at the edge of the range"
+    why = ""
+    if trend == "falling":
+        why = (" The summed error falls monotonically with pressure (K_q grows with"
+               " sqrt(p_s - p_L), so the fixed-gain loop gets faster and the supply limit recedes):"
+               " the best pressure is the top of the range, and an interior fitted minimum is an"
+               " artefact of the polynomial, not of the data.")
     return (
-        f"fitted optimum {p_opt / 1e6:.3f} MPa ({where}); raw best grid point {raw / 1e6:.3f} MPa;"
-        f" fitted minima over degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f} MPa;"
-        f" paper: {PAPER_OPTIMAL_PRESSURE / 1e6:.2f} MPa (AMESim model, criterion and fit degree"
-        " not given; reference only)"
+        f"Fitted optimum {p_opt / 1e6:.3f} MPa ({where}); raw best grid point {raw / 1e6:.3f} MPa;"
+        f" fitted minima over the degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f}"
+        f" MPa.{why} Paper: {PAPER_OPTIMAL_PRESSURE / 1e6:.2f} MPa from an AMESim model whose"
+        " parameters, error measure and fit degree it does not give (reference only)."
     )
 
 
