@@ -12,12 +12,11 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, step_response
-from hydrocli.plant.linear import LinearModel, zoh
+from hydrocli.control.pid import PID, discretise, step_response
+from hydrocli.plant.linear import LinearModel
 
 #: Responses recorded for every run, with units (overshoot relative to the step size).
 RESPONSES = {
@@ -55,11 +54,26 @@ class Runs:
     pole_radius: np.ndarray
 
 
-def pole_radius(model: LinearModel, pid: PID) -> float:
-    """Largest |z| of the unsaturated closed loop C(z) G_zoh(z) / (1 + C(z) G_zoh(z))."""
-    plant = control.ss2tf(zoh(model.tf(), pid.sample_time))
-    loop = control.feedback(pid.tf_discrete() * plant, 1)
-    return float(np.max(np.abs(loop.poles())))
+def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
+    """Largest |z| of the unsaturated closed loop around a ZOH plant ``(A, B, C, D)``.
+
+    The loop's state is the plant state plus the controller's (v(k-1), e(k-1), d(k-1)); one
+    sample of Eq. 19 (as :func:`hydrocli.control.pid.simulate_loop` runs it) with r = 0 is a
+    linear map z -> M z, built here column by column; the loop is stable iff max |eig M| < 1.
+    """
+    A, B, C, D = plant
+    n = A.shape[0]
+    a, kp, ki, kd = pid.alpha, pid.kp, pid.ki, pid.kd
+
+    def step(z: np.ndarray) -> np.ndarray:
+        x, v1, e1, d1 = z[:n], z[n], z[n + 1], z[n + 2]
+        e = -(C @ x + D * v1)
+        d = a * d1 + (1.0 - a) * (e - e1)
+        v = v1 + kp * (e - e1) + kd * (d - d1) + ki * e
+        return np.concatenate([A @ x + B * v, [v, e, d]])
+
+    M = np.column_stack([step(col) for col in np.eye(n + 3)])
+    return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
 def simulate(
@@ -94,9 +108,10 @@ def simulate(
     values = {k: np.full(len(models), np.nan) for k in RESPONSES}
     t = np.zeros(0)
     for i, model in enumerate(models):
-        out = step_response(model, pid, amplitude=amplitude, duration=duration)
+        plant = discretise(model, pid.sample_time)  # once, for the loop and its poles
+        out = step_response(plant, pid, amplitude=amplitude, duration=duration)
         t, y, u = out["t"], out["y"], out["u"]
-        rho = pole_radius(model, pid)
+        rho = pole_radius(plant, pid)
         flag = 0
         if rho >= 1.0 or not np.isfinite(y).all() or np.abs(y).max() > 1e3 * abs(amplitude):
             flag |= UNSTABLE
