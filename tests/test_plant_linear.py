@@ -26,12 +26,12 @@ def slowest_real(poles: np.ndarray, near: float) -> float:
     return float(real[np.argmin(np.abs(real + near))])
 
 
-@pytest.mark.parametrize("p_s", [4.5e6, 6e6])
+@pytest.mark.parametrize(("p_s", "p_L"), [(4.5e6, 0.0), (6e6, 0.0), (6e6, 2e6), (5e6, -3e6)])
 @pytest.mark.parametrize("tau_v", [0.0, 2e-3])
-def test_numerical_linearisation_matches_physical_poles(p_s, tau_v):
+def test_numerical_linearisation_matches_physical_poles(p_s, p_L, tau_v):
     params = PARAMS.with_(tau_v=tau_v)
-    model = linear.from_physical(params, p_s, 0.0)
-    sys = linear.linearise(params, p_s, 0.0)
+    model = linear.from_physical(params, p_s, p_L)
+    sys = linear.linearise(params, p_s, p_L)
     poles = np.linalg.eigvals(sys.A)
     pair = hydraulic_pair(poles)
     assert abs(pair) == pytest.approx(model.omega_h, rel=0.02)

@@ -83,14 +83,18 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
     LinearModel
         The denominator cubic of F/x_v is factored exactly: its real root gives omega_r,
         its complex pair omega_h and xi_h.  K_q = K_v sqrt((p_s - p_L)/2) per unit opening,
-        K_ce = C_l + C_tp (null leakage of a critically centred valve plus cross leakage).
+        K_ce = C_l + C_tp (null leakage of a critically centred valve plus cross leakage) plus,
+        away from p_L = 0, the orifice term of Eq. 3 at the opening that holds p_L.
     """
     p = params
     p_s = p.p_relief if p_s is None else p_s
     if p_s <= abs(p_L):
         raise ValueError(f"supply pressure {p_s} Pa must exceed |p_L| = {abs(p_L)} Pa")
     K_q = p.K_v * np.sqrt((p_s - abs(p_L)) / 2.0)
-    K_ce = p.C_l + p.C_tp
+    # Eq. 3 at the operating opening x_v0 that holds p_L against the leakage
+    # (K_q x_v0 = (C_l + C_tp) |p_L|): K_c = C_l + K_q x_v0 / (2 (p_s - |p_L|)); 0 at p_L = 0
+    x_v0 = (p.C_l + p.C_tp) * abs(p_L) / K_q
+    K_ce = p.C_l + p.C_tp + K_q * x_v0 / (2.0 * (p_s - abs(p_L)))
     c = p.V_t / (4.0 * p.beta_e)
     cubic = [c * p.m_t, K_ce * p.m_t + c * p.B_p, K_ce * p.B_p + c * p.K + p.A_p**2, K_ce * p.K]
     roots = np.roots(cubic)
