@@ -1,0 +1,117 @@
+"""The bench stage on the simulator target: controllers from a tune artefact, results,
+reproducible artefact bytes, figures, the summary table and parameter validation."""
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from hydrocli import artefacts
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID
+from hydrocli.control.store import to_datasets
+from hydrocli.errors import StageError
+from hydrocli.manifest import Bench, Controller
+from hydrocli.stages import bench
+from hydrocli.stages.base import StageContext, StageOutput
+
+TS = 0.002
+PROFILE = [{"force": 0, "duration": 0.02}, {"force": 5000, "duration": 0.3},
+           {"force": 3000, "duration": 0.2}]
+
+
+@pytest.fixture(scope="module")
+def tune(tmp_path_factory):
+    """A tune artefact holding a PID and a BP-PID (as the tune stage stores them)."""
+    ds = {**to_datasets("pid", PID(9.0, 0.9, 0.2, TS)),
+          **to_datasets("bppid", BPPID(TS, kp_range=(0, 12), ki_range=(0, 1.2),
+                                       kd_range=(0, 0.3), rng=np.random.default_rng(1)))}
+    path = tmp_path_factory.mktemp("tune") / "tune.h5"
+    artefacts.write(path, "tune", StageOutput(ds, {}), {"seed": 0})
+    return artefacts.read(path, "tune")
+
+
+def ctx(tune=None, **options):
+    return StageContext(stage="bench", bench=Bench(), controller=Controller(sample_time=TS),
+                        seed=7, inputs={"tune": tune} if tune else {}, options=options)
+
+
+def test_runs_every_tuned_controller_with_metrics(tune):
+    out = bench.run(bench.Params(profile=PROFILE), ctx(tune))
+    r = out.results
+    assert set(r["controllers"]) == {"pid", "bppid"} and r["target"] == "simulator"
+    assert r["rate"] == pytest.approx(500.0) and r["samples_per_run"] == 260
+    for name in ("pid", "bppid"):
+        c = r["controllers"][name]
+        assert [lv["to"] for lv in c["levels"]] == [5000.0, 3000.0]
+        assert c["step"]["from"] == 0.0 and "settling_time_2" in c["step"]
+        assert c["timing"]["overruns"] == 0 and c["missed"] == 0
+        assert out.datasets[f"{name}/force"].units == "N"
+    assert r["controllers"]["pid"]["step"]["rise_time"] > 0
+    kp = out.datasets["bppid/kp"].data
+    assert np.ptp(kp) > 0  # BP-PID keeps learning online on the bench
+    assert np.ptp(out.datasets["pid/kp"].data) == 0
+    paper = {row["controller"]: row["paper_settling_time"] for row in r["table"]}
+    assert paper == {"pid": 0.8, "bppid": 0.4}
+
+
+def test_same_manifest_same_artefact_bytes(tune, tmp_path):
+    params = bench.Params(profile=PROFILE, force_noise=20.0)
+    paths = []
+    for i in range(2):
+        out = bench.run(params, ctx(tune))
+        paths.append(tmp_path / f"b{i}.h5")
+        artefacts.write(paths[-1], "bench", out, {"seed": 7})
+    assert paths[0].read_bytes() == paths[1].read_bytes()
+
+
+def test_figures_and_summary(tune, tmp_path):
+    out = bench.run(bench.Params(profile=PROFILE, controllers=["pid"]), ctx(tune))
+    artefacts.write(tmp_path / "bench.h5", "bench", out, {"seed": 7})
+    art = artefacts.read(tmp_path / "bench.h5", "bench")
+    figs = bench.figures(art)
+    assert set(figs) == {"response", "tracking_error", "valve_command"}  # no host timing
+    md = bench.summary_markdown(art)
+    assert "| pid |" in md and "0.8" in md and "paper" in md.lower()
+
+
+def test_without_a_tune_artefact_uses_the_manifest_controller():
+    out = bench.run(bench.Params(profile=PROFILE), ctx())
+    assert list(out.results["controllers"]) == ["pid"]
+
+
+def test_recorder_gets_every_sample(tune, tmp_path):
+    path = tmp_path / "bench.recording.h5"
+    c = ctx(tune, recorder=lambda attrs=None: artefacts.Recording(path, attrs))
+    out = bench.run(bench.Params(profile=PROFILE, flush_every=50), c)
+    rec = artefacts.read_recording(path)
+    assert rec["attrs"]["status"] == "complete" and rec["attrs"]["target"] == "simulator"
+    for name in ("pid", "bppid"):
+        assert np.array_equal(rec["groups"][name]["force"], out.datasets[f"{name}/force"].data)
+
+
+def test_unknown_controller_and_rate_mismatch(tune):
+    with pytest.raises(StageError, match="optimised.*not in the tune artefact"):
+        bench.run(bench.Params(profile=PROFILE, controllers=["optimised"]), ctx(tune))
+    with pytest.raises(StageError, match="rate 100 Hz differs"):
+        bench.run(bench.Params(profile=PROFILE, rate="100 Hz"), ctx(tune))
+    with pytest.raises(StageError, match="needs a port"):
+        bench.run(bench.Params(profile=PROFILE), ctx(tune, target="serial"))
+
+
+@pytest.mark.parametrize("bad", [
+    {"target": "usb"},
+    {"profile": [{"force": 5000, "duration": 1}]},
+    {"profile": [{"force": "5 kN", "duration": "-1 s"}, {"force": 0, "duration": 1}]},
+    {"force_limit": "5 MPa"},
+    {"max_missed": -1},
+    {"typo": 1},
+])
+def test_bad_params_are_rejected(bad):
+    with pytest.raises(ValidationError):
+        bench.Params(**bad)
+
+
+def test_command_profile():
+    cmd, starts = bench.command_profile(bench.Params(profile=PROFILE).profile, TS)
+    assert cmd.size == 10 + 150 + 100 and starts.tolist() == [0, 10, 160]
+    assert cmd[9] == 0.0 and cmd[10] == 5000.0 and cmd[-1] == 3000.0
