@@ -115,7 +115,7 @@ def _comparison(report: Report) -> str:
             'The paper\'s values are references only; nothing here is fitted to them. '
             f'({escape(summary)})</p>'
             + _table(["stage", "quantity", "paper", "this run", "Δ", "", "why they differ"],
-                     rows, raw=True, numeric="auto", cls="cmp"))
+                     rows, raw=True, numeric=(2, 3, 4), cls="cmp"))
 
 
 def _comparison_row(c: Comparison, show_stage: bool) -> list[str]:
@@ -172,7 +172,7 @@ def _section(s: StageSection) -> str:
         out.append("<h3>Beside the paper</h3>" + _table(
             ["quantity", "paper", "this run", "Δ", "", "why they differ"],
             [_comparison_row(c, show_stage=False) for c in s.comparisons], raw=True,
-            numeric="auto", cls="cmp"))
+            numeric=(1, 2, 3), cls="cmp"))
     if s.figures:
         out.append("<h3>Figures</h3>")
         out += [_figure(s, n, png) for n, png in s.figures.items()]
@@ -209,8 +209,8 @@ def _table(header: list[str], rows: list[list[str]], *, raw: bool = False,
            show_header: bool = True, numeric: tuple[int, ...] | str = (), cls: str = "") -> str:
     """An HTML table; cells are escaped unless ``raw``; ``numeric`` columns right-aligned."""
     def cell(i: int, text: str) -> str:
-        num = (numeric == "auto" and i > 0 and _looks_numeric(text)) or (
-            isinstance(numeric, tuple) and i in numeric)
+        num = (numeric == "auto" and i > 0 or isinstance(numeric, tuple) and i in numeric) \
+            and _looks_numeric(text)
         body = text if raw else escape(text)
         return f'<td class="num">{body}</td>' if num else f"<td>{body}</td>"
 

@@ -199,10 +199,11 @@ def _paper_table4(r: dict) -> Table | None:
     rows = []
     for key, idx in (("K", 1), ("k", 2)):
         for i in range(4):
-            rows.append([f"{key}{i + 1}"] + [fmt(PAPER_TABLE4[n][idx][i]) for n in names])
+            rows.append([f"{key}{i + 1}"] + [fmt(PAPER_TABLE4[n][idx][i], spec=".6g")
+                                              for n in names])
     paper_r = lookup(r, "paper.table4_R_overshoot")
-    rows.append(["R"] + [fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3])
-                         for n in names])
+    rows.append(["R"] + [fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3],
+                             spec=".6g") for n in names])
     order = sorted(names, key=lambda n: -PAPER_TABLE4[n][3])
     rows.append(["rank"] + [str(order.index(n) + 1) for n in names])
     return Table("Paper Table 4 (overshoot, as printed)",
@@ -291,9 +292,11 @@ def _fit(estimator: str, window: str) -> Any:
         _convention(r)] if estimator != "final" else r["fit_percent_final"][window][_convention(r)]
 
 
-def _fit_note(window: str) -> Any:
+def _fit_note(estimator: str, window: str) -> Any:
     def note(r: dict) -> str:
-        conv = (r.get("fit_percent_final") or {}).get(window) or {}
+        src = r.get("fit_percent_final") if estimator == "final" else \
+            (r.get("fit_percent") or {}).get(estimator)
+        conv = (src or {}).get(window) or {}
         each = ", ".join(f"{k} {v:.1f} %" for k, v in conv.items() if isinstance(v, int | float))
         return ("paper: AMESim data, initial-state convention not stated; ours by convention: "
                 + (each or "—"))
@@ -349,10 +352,10 @@ IDENTIFY = StageSpec(
     paper=(
         PaperRow("fit before preprocessing (whole record)", _fit("raw_oe_nls", "raw_full"),
                  ("paper_reference.fit_before_percent", "paper.fit_before"), 45.7, "%",
-                 spec=".1f", tol=0.1, note=_fit_note("raw_full")),
+                 spec=".1f", tol=0.1, note=_fit_note("raw_oe_nls", "raw_full")),
         PaperRow("fit after preprocessing (validation window)", _fit("final", "validation"),
                  ("paper_reference.fit_after_percent", "paper.fit_after"), 78.4, "%",
-                 spec=".1f", tol=0.1, note=_fit_note("validation")),
+                 spec=".1f", tol=0.1, note=_fit_note("final", "validation")),
         PaperRow("K_q (flow gain)", "parameters.K_q", ("paper_reference.K_q", "paper.K_q"),
                  3.78e-5, spec=".3g", comparable=False,
                  note="the paper's K_q multiplies its own normalised numerator "

@@ -33,7 +33,7 @@ def lookup(results: dict | None, keys: Keys | None) -> Any:
     if callable(keys):
         try:
             value = keys(results)
-        except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError, AttributeError):
+        except Exception:  # a derived value whose inputs are absent or odd: not reported
             return MISSING
         return MISSING if value is None else value
     for key in [keys] if isinstance(keys, str) else keys:
@@ -74,6 +74,8 @@ def fmt(value: Any, scale: float = 1.0, spec: str = ".4g", unit: str = "") -> st
             text = format(scaled, ".4g")
         return f"{text} {unit}".strip()
     if isinstance(value, list | tuple):
+        if not value:
+            return "none"
         if len(value) > 8:
             return f"{len(value)} values"
         return ", ".join(fmt(v, scale, spec) for v in value) + (f" {unit}" if unit else "")
@@ -166,7 +168,7 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
     if verdict != "agrees":
         try:
             note = row.note(results or {}) if callable(row.note) else row.note
-        except (KeyError, IndexError, TypeError, ValueError, ZeroDivisionError):
+        except Exception:  # a note built from absent results: leave it out
             note = ""
     return Comparison(stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit),
                       delta, verdict, note)

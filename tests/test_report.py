@@ -1,0 +1,192 @@
+"""The report: built by run-all from the quick manifest, self-contained, every section, stages
+that have not run shown as such, deterministic, tolerant of changed results -- and it loads in
+headless Chromium with no console errors and every image rendered."""
+
+from __future__ import annotations
+
+import base64
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from hydrocli import artefacts, manifest, report, stages
+from hydrocli.report import collect, docs, sections, spec
+from tests.conftest import load_builtin
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                  "--no-first-run", "--disable-background-networking",
+                  "--disable-component-update", "--disable-sync", "--hide-scrollbars"]
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    """One run-all of the built-in quick manifest (the report is its last step)."""
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    out = tmp_path_factory.mktemp("quick") / "out"
+    res = CliRunner().invoke(app, ["run-all", "quick", "--output", str(out)],
+                             catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    return {"out": out, "stdout": res.stdout, "manifest": manifest.load("quick").with_output(out)}
+
+
+def _html(quick) -> str:
+    return (quick["out"] / report.HTML_NAME).read_text(encoding="utf-8")
+
+
+def test_run_all_ends_with_the_report_path(quick):
+    html_path = quick["out"] / report.HTML_NAME
+    assert f"report: {html_path}" in quick["stdout"]
+    assert html_path.exists() and (quick["out"] / report.MD_NAME).exists()
+
+
+def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick):
+    html = _html(quick)
+    md = (quick["out"] / report.MD_NAME).read_text(encoding="utf-8")
+    for name in stages.ORDER:
+        assert f'id="stage-{name}"' in html
+        assert f"(`{stages.cli_name(name)}`)" in md
+    for s in sections.SPECS.values():
+        for row in s.paper:
+            assert row.label in md, row.label
+    for printed in ("4.250 MPa", "6.375 MPa", "5.580 MPa", "45.7 %", "78.4 %", "3.78e-05",
+                    "0.277", "0.9 s", "0.02 s", "0.53", "0.49", "0.39", "0.8 s", "0.4 s"):
+        assert printed in md, printed
+    m = quick["manifest"]
+    for name in m.stages:  # every stage of the quick manifest ran, so none is "not run"
+        assert f"## {sections.spec_for(name).title} (`{stages.cli_name(name)}`): up-to-date" in md
+
+
+def test_provenance_names_manifest_seed_version_and_digests(quick):
+    html = _html(quick)
+    m = quick["manifest"]
+    assert artefacts.digest(m.path) in html
+    assert str(m.seed) in html and "hydrocli version" in html
+    for name in m.stages:
+        digest = artefacts.digest(m.artefact_path(m.writes(name)))
+        assert digest[:16] in html
+        art = artefacts.read(m.artefact_path(m.writes(name)), name)
+        for d in art.provenance["inputs"].values():
+            assert d[:16] in html
+
+
+def test_html_is_self_contained(quick):
+    html = _html(quick)
+    assert "<link" not in html and "@import" not in html
+    assert not re.search(r"""(src|href)=["'](https?:|//|file:)""", html)
+    srcs = re.findall(r'<img [^>]*src="([^"]+)"', html)
+    figures = sorted((quick["out"] / "figures").rglob("*.png"))
+    assert figures and len(srcs) == len(figures)
+    for src in srcs:
+        assert src.startswith("data:image/png;base64,")
+        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_report_is_deterministic(quick):
+    m = quick["manifest"]
+    first = _html(quick)
+    report.build(m)
+    assert _html(quick) == first
+
+
+def test_missing_artefacts_are_shown_as_not_run(quick, tmp_path):
+    out = tmp_path / "partial"
+    shutil.copytree(quick["out"], out)
+    m = quick["manifest"].with_output(out)
+    removed = m.artefact_path(m.writes("identify"))
+    removed.unlink()
+    rep = collect.collect(m)
+    by = {s.name: s for s in rep.sections}
+    assert not by["identify"].ran and by["identify"].state == "missing"
+    assert by["sizing"].ran
+    assert {c.verdict for c in by["identify"].comparisons} == {"not run"}
+    built = report.build(m)
+    assert "identify" in built.stages_not_run
+    md = built.markdown.read_text(encoding="utf-8")
+    assert "## Identification (`identify`): not run" in md
+
+
+def test_report_on_a_manifest_that_never_ran(cli, write_manifest):
+    data = load_builtin()
+    path = write_manifest(data)
+    res = cli("report", str(path), "--json")
+    assert res.exit_code == 0, res.output
+    html = (path.parent / "out" / report.HTML_NAME).read_text(encoding="utf-8")
+    assert html.count("Not run:") == len(stages.ORDER)
+
+
+def test_sections_tolerate_absent_and_odd_results():
+    odd = {"fits": {"2": {}}, "checks": [{}], "responses": {"overshoot": {"R": {"a": None}}},
+           "rank_by": "overshoot", "metrics": {}, "controllers": {"pid": 3},
+           "table": [{"x": 1}], "fit_percent": {"m": {"validation": {"estimated": 1.0}}}}
+    for s in sections.SPECS.values():
+        for results in ({}, odd):
+            for row in s.rows:
+                spec.fmt(spec.lookup(results, row.key))
+            for row in s.paper:
+                c = spec.compare(s.name, row, results, ran=True)
+                assert c.verdict in ("agrees", "differs", "not comparable", "not reported")
+            for make in s.tables:
+                make(results)
+    assert spec.compare("x", sections.SIZING.paper[0], {}, True).ours == spec.DASH
+
+
+def test_comparison_verdicts():
+    row = spec.PaperRow("p", "v", "paper.v", 10.0, tol=0.05, note="why")
+    assert spec.compare("s", row, {"v": 10.2}, True).verdict == "agrees"
+    c = spec.compare("s", row, {"v": 12.0, "paper": {"v": 11.0}}, True)
+    assert (c.verdict, c.paper, c.note) == ("differs", "11", "why")  # stage's value wins
+    assert spec.compare("s", row, None, False).verdict == "not run"
+    sets = spec.PaperRow("sel", "sel", None, ["K_q", "omega_r"])
+    assert spec.compare("s", sets, {"sel": ["omega_r", "K_q"]}, True).verdict == "agrees"
+    assert spec.compare("s", sets, {"sel": ["K_ce", "K_q"]}, True).verdict == "differs"
+
+
+def test_artefact_docs_match_a_quick_run(quick):
+    """docs/artefacts.md is generated from a quick run; regenerate with `hydrocli docs`."""
+    committed = (ROOT / "docs" / docs.ARTEFACTS_DOC).read_text(encoding="utf-8")
+    assert docs.artefact_reference(quick["out"]) == committed, \
+        "docs/artefacts.md is out of date: run `hydrocli docs`"
+
+
+# --------------------------------------------------------------------------- browser
+def _chromium() -> str | None:
+    found = shutil.which("chromium") or shutil.which("chromium-browser")
+    if found is None and os.environ.get("CI") == "true":
+        pytest.fail("chromium is required in CI (.ci/run installs Debian's chromium package)")
+    if found is None:
+        pytest.skip("no chromium on this machine")
+    return found
+
+
+def _browser(exe: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
+                          capture_output=True, text=True, timeout=90, check=False)
+
+
+def test_report_renders_in_headless_chromium(quick, tmp_path):
+    exe = _chromium()
+    page = (quick["out"] / report.HTML_NAME).resolve().as_uri()
+    n_images = len(list((quick["out"] / "figures").rglob("*.png")))
+    dom = _browser(exe, tmp_path / "p1", "--enable-logging=stderr", "--v=0",
+                   "--virtual-time-budget=5000", "--dump-dom", page)
+    assert dom.returncode == 0, dom.stderr[-2000:]
+    mark = re.search(r'data-report-check="([^"]*)"', dom.stdout)
+    assert mark, "the page's load check did not run"
+    assert mark.group(1) == f"images={n_images};broken=0;errors=0"
+    console = [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln]
+    assert not console, console
+    shot = tmp_path / "report.png"
+    res = _browser(exe, tmp_path / "p2", "--window-size=1200,2400", f"--screenshot={shot}", page)
+    assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]
+    assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and shot.stat().st_size > 20_000
+    keep = os.environ.get("HYDROCLI_SCREENSHOT")
+    if keep:  # for a human to look at
+        shutil.copy(shot, keep)
