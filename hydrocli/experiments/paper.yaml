@@ -71,6 +71,7 @@ artefacts:
   datagen: datagen.h5
   identify: identify.h5
   tune: tune.h5
+  bench: bench.h5
 
 stages:
   sizing:
@@ -136,3 +137,13 @@ stages:
     bppid: {hidden: 12, learning_rate: 5, momentum: 0.05, sensitivity: model, export: trained}
     optimiser: {overshoot_max: 5, damping_min: 0.3}
     # scenarios (default): unit_step, force_2kN/5kN/8kN, plant_change (K_q x 0.5 half-way), noise
+  bench:                      # "Experiment", Figs 17-18: the tuned controllers in closed loop
+    reads: [tune]
+    writes: bench
+    target: simulator           # a real bench: hydrocli bench --target serial --port /dev/ttyUSB0
+    # rate: the tuned controllers' sample rate (controller.sample_time: 1 ms -> 1 kHz); the
+    # paper's bench ran at 100 Hz, which needs controllers tuned at 10 ms
+    # profile (default): 0 N 0.1 s, the paper's 5 kN step 1.5 s, then 2 kN, 8 kN, 5 kN 1 s each
+    force_noise: 10 N           # assumed, as datagen: 0.1 % of the 10 kN range
+    force_limit: 10.5 kN        # interlocks (host and device)
+    watchdog: 50 ms             # device: valve to 0 V without commands

@@ -71,6 +71,7 @@ artefacts:
   datagen: datagen.h5
   identify: identify.h5
   tune: tune.h5
+  bench: bench.h5
 
 stages:
   sizing:
@@ -124,3 +125,10 @@ stages:
       - {name: unit_step}
       - {name: force_5kN, force: 5 kN}
       - {name: plant_change, change_at: 0.15 s, change_gain: 0.5, after: 2.0}
+  bench:                      # short profile on the simulator
+    reads: [tune]
+    writes: bench
+    profile:
+      - {force: 0 N, duration: 0.05 s}
+      - {force: 5 kN, duration: 0.5 s}
+      - {force: 2 kN, duration: 0.3 s}
