@@ -71,3 +71,8 @@ def test_nan_runs_are_left_out_of_range_analysis_and_refused_by_anova():
     assert ra.n.tolist() == [[2, 1], [2, 1]]
     with pytest.raises(ValueError, match="finite"):
         analysis.anova(L4[:, :2], y, ["A", "B"])
+
+
+def test_anova_refuses_more_factor_dof_than_runs():
+    with pytest.raises(ValueError, match="degrees of freedom"):
+        analysis.anova(L4[:3], Y[:3], ["A", "B", "C"])

@@ -72,7 +72,7 @@ def test_paper_table3_range_analysis_cell_by_cell_against_table4():
     # identifies (flow gain K_q and omega_r), not omega_h as its text after Table 4 says
     assert res["ranking"] == ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"]
     assert res["selected"] == ["omega_r", "K_q"]
-    assert res["orthogonal"] is True
+    assert res["orthogonal"] is True and res["warnings"] == []
     an = ov["anova"]
     assert an["pooled"] == ["omega_h"] and an["dof_error"] == 3
     assert sum(an["contribution"].values()) == pytest.approx(100.0)
@@ -86,6 +86,9 @@ def test_table_with_level_numbers_gives_the_same_analysis():
     a = orthogonal.analyse_table(df).results["responses"]["overshoot"]
     b = orthogonal.analyse_table(coded).results["responses"]["overshoot"]
     assert a["R"] == pytest.approx(b["R"]) and a["K"] == b["K"]
+    unbalanced = orthogonal.analyse_table(df.drop(index=[15]))
+    assert not unbalanced.results["orthogonal"] and "not orthogonal" in unbalanced.results[
+        "warnings"][0]
 
 
 def test_table_errors_are_input_errors():
@@ -97,7 +100,7 @@ def test_table_errors_are_input_errors():
     bad = df.astype({"overshoot": str})
     bad.loc[0, "overshoot"] = "n/a"
     with pytest.raises(InputError, match="'overshoot' must be numeric"):
-        orthogonal.analyse_table(bad, responses_=["overshoot"])
+        orthogonal.analyse_table(bad, responses=["overshoot"])
 
 
 # --------------------------------------------------------------------------- simulated runs
@@ -149,6 +152,7 @@ def test_unstable_run_is_flagged_and_the_stage_completes():
     assert res["flags"]["unstable"] == [3, 4]
     assert res["responses"]["overshoot"]["n_valid"] == 2
     assert "skipped" in res["responses"]["overshoot"]["anova"]
+    assert any(w.startswith("overshoot: 2 of 4 runs") for w in res["warnings"])
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 

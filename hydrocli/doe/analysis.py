@@ -161,6 +161,9 @@ def anova(
         dof[j] = lv.size - 1
     SS_e0 = max(SS_total - float(SS.sum()), 0.0)  # unassigned columns (and rounding)
     dof_e0 = int(dof_total - dof.sum())
+    if dof_e0 < 0:
+        raise ValueError(f"the factors need {int(dof.sum())} degrees of freedom, the runs give "
+                         f"only {dof_total}")
     pooled = _choose_pool(list(factors), SS, dof, SS_e0, dof_e0, pool)
     mask = np.array([f in pooled for f in factors])
     SS_e = SS_e0 + float(SS[mask].sum())

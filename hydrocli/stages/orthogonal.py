@@ -24,7 +24,8 @@ import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
 from hydrocli import executors
-from hydrocli.doe import analysis, arrays, responses
+from hydrocli.doe import analysis, arrays
+from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel, from_physical
@@ -237,11 +238,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     values = level_values(params, nominal)
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in levels])
     models = [nominal.with_(**dict(zip(names, map(float, row), strict=True))) for row in X]
-    batch = partial(responses.simulate, controller=ctx.controller,
+    batch = partial(simulation.simulate, controller=ctx.controller,
                     amplitude=params.amplitude, duration=params.duration)
     with ctx.progress("orthogonal runs", len(models)) as task:
         parts = executors.get_executor(ctx.options).map_batches(batch, models, progress=task)
-    sim = responses.concat(parts)
+    sim = simulation.concat(parts)
     datasets = _design_datasets(names, levels, X, arr.table)
     datasets.update(_run_datasets(sim, params.amplitude))
     ana, res = _analyse(levels, sim.values, names, params, len(models) - 1, X)
@@ -254,7 +255,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                     for f, c in zip(names, columns, strict=True)},
         "unassigned_columns": len(arr.levels) - len(columns),
         "flags": {k: [i + 1 for i, fl in enumerate(sim.flags) if fl & bit]
-                  for k, bit in responses.FLAGS.items()},
+                  for k, bit in simulation.FLAGS.items()},
         "paper": _paper_reference(),
     })
     return StageOutput(datasets, res)
@@ -263,14 +264,14 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 # --------------------------------------------------------------------------- analysis
 def _analyse(
     levels: np.ndarray, values: dict[str, np.ndarray], names: list[str], params: Params,
-    dof_total: int, X: np.ndarray,
+    dof_total: int, X: np.ndarray, orthogonal: bool = True,
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
     """Range analysis and ANOVA of every response; ranking by ``params.rank_by``."""
     ds: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
     for resp, y in values.items():
         ra = analysis.range_analysis(levels, y, names, params.goal)
-        unit = responses.RESPONSES.get(resp, "")
+        unit = simulation.RESPONSES.get(resp, "")
         ds[f"range/{resp}/K"] = Dataset(ra.K, unit, "K_mn: response summed over level n")
         ds[f"range/{resp}/k"] = Dataset(ra.k, unit, "k_mn: mean response at level n")
         ds[f"range/{resp}/n"] = Dataset(ra.n, "", "valid runs at each level")
@@ -286,13 +287,19 @@ def _analyse(
                            for j, f in enumerate(names)},
             "ranking": ra.ranking,
         }
-        entry["anova"] = _anova(levels, y, names, params, dof_total, resp, ds)
+        entry["anova"] = (_anova(levels, y, names, params, dof_total, resp, ds) if orthogonal
+                          else {"skipped": "the design is not orthogonal"})
         per[resp] = entry
     rank_by = params.rank_by if params.rank_by in values else next(iter(values))
     ranking = per[rank_by]["ranking"]
     selected, skipped = select_factors(ranking, params.select, params.distinct)
+    warnings = [
+        f"{r}: {len(y) - per[r]['n_valid']} of {len(y)} runs without a value; its level means "
+        "average the remaining runs, so the design is no longer balanced for it"
+        for r, y in values.items() if per[r]["n_valid"] < len(y)
+    ]
     res = {"rank_by": rank_by, "goal": params.goal, "ranking": ranking,
-           "selected": selected, "responses": per}
+           "selected": selected, "responses": per, "warnings": warnings}
     if skipped:
         res["not_selected_confounded"] = skipped
     return ds, res
@@ -375,8 +382,8 @@ def _design_datasets(names: list[str], levels: np.ndarray, X: np.ndarray,
     return ds
 
 
-def _run_datasets(sim: responses.Runs, amplitude: float) -> dict[str, Dataset]:
-    ds = {f"runs/{k}": Dataset(v, responses.RESPONSES[k], f"{k} of each run (NaN: undefined)")
+def _run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
+    ds = {f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
           for k, v in sim.values.items()}
     ds["runs/flags"] = Dataset(sim.flags, "", "bit mask: 1 unstable, 2 not settled, 4 saturated")
     ds["runs/pole_radius"] = Dataset(sim.pole_radius, "", "largest |z| of the linear loop")
@@ -406,7 +413,7 @@ _IGNORED = {"run", "runs", "serial", "serial_number", "no", "index", "trial"}
 
 
 def analyse_table(
-    df: Any, params: Params | None = None, responses_: Sequence[str] | None = None,
+    df: Any, params: Params | None = None, responses: Sequence[str] | None = None,
     factors: Sequence[str] | None = None,
 ) -> StageOutput:
     """Range analysis and ANOVA of a table of levels (or values) and measured responses.
@@ -418,7 +425,7 @@ def analyse_table(
         distinct values of each column, sorted, are its levels.
     params : Params, optional
         ``rank_by``, ``goal``, ``select``, ``pool`` (defaults if not given).
-    responses_ : sequence of str, optional
+    responses : sequence of str, optional
         Response columns; default every numeric column that is not a factor (and not ``run``).
     factors : sequence of str, optional
         Factor columns; default the columns named after linear-model parameters
@@ -444,7 +451,7 @@ def analyse_table(
             f"no factor columns in the table (columns: {', '.join(cols)}); name them after "
             f"linear-model parameters ({', '.join(PARAMETERS)})"
         )
-    resp = list(responses_) if responses_ else [
+    resp = list(responses) if responses else [
         c for c in cols if c not in factors and c.lower() not in _IGNORED
         and pd.api.types.is_numeric_dtype(df[c])
     ]
@@ -464,10 +471,14 @@ def analyse_table(
     datasets = _design_datasets(factors, levels, X, None)
     for r, y in values.items():
         datasets[f"runs/{r}"] = Dataset(y, "", f"measured {r} of each run")
-    ana, res = _analyse(levels, values, factors, params, len(df) - 1, X)
+    balanced = arrays.is_orthogonal(levels)
+    ana, res = _analyse(levels, values, factors, params, len(df) - 1, X, balanced)
     datasets.update(ana)
+    if not balanced:
+        res["warnings"].append("the table's design is not orthogonal (some column pair is not "
+                               "balanced): the factor effects are partly confounded")
     res.update({
-        "mode": "table", "runs": len(df), "orthogonal": arrays.is_orthogonal(levels),
+        "mode": "table", "runs": len(df), "orthogonal": balanced,
         "factors": {f: {"levels": sorted(set(X[:, j].tolist()))} for j, f in enumerate(factors)},
     })
     return StageOutput(datasets, res)
@@ -499,6 +510,7 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
     elif an:
         lines.append(f"ANOVA skipped: {an.get('skipped')}")
     lines.append(f"selected: {', '.join(results['selected'])}")
+    lines += [f"warning: {w}" for w in results.get("warnings", [])]
     return "\n".join(lines)
 
 
@@ -562,7 +574,7 @@ def _step_responses(art: Any) -> Any:
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     for i, row in enumerate(y):
-        if flags[i] & responses.UNSTABLE:
+        if flags[i] & simulation.UNSTABLE:
             ax.plot(t, row, lw=0.5, color="0.6", alpha=0.5, zorder=1,
                     label=f"run {i + 1} (unstable)")
         else:
