@@ -177,16 +177,29 @@ def _join(*parts: str) -> str:
 
 
 def _variants(node: dict, defs: dict) -> dict[str, dict]:
-    """Discriminated union (``oneOf`` + ``discriminator``): kind -> object schema."""
-    disc = node.get("discriminator")
-    if not disc or "oneOf" not in node:
+    """A union of models (``oneOf``, with or without a discriminator): kind -> object schema.
+
+    The kind of each variant is its discriminator value, else the ``const`` / single ``enum``
+    / default of its ``kind`` property, else its title.
+    """
+    disc = node.get("discriminator") or {}
+    if disc.get("mapping"):
+        pairs = [(k, _resolve({"$ref": ref}, defs)) for k, ref in disc["mapping"].items()]
+    else:
+        pairs = [(None, _resolve(n, defs)) for n in node.get("oneOf", [])]
+    objects = [(k, t) for k, t in pairs if t.get("type") == "object" and t.get("properties")]
+    if len(objects) < 2:
         return {}
-    out = {}
-    for kind, ref in (disc.get("mapping") or {}).items():
-        target = _resolve({"$ref": ref}, defs)
-        if target.get("properties"):
-            out[kind] = target
-    return out
+    key = disc.get("propertyName", "kind")
+    return {k or _kind_of(t, key): t for k, t in objects}
+
+
+def _kind_of(model: dict, key: str) -> str:
+    prop = model.get("properties", {}).get(key, {})
+    for cand in (prop.get("const"), *(prop.get("enum") or [])[:1], prop.get("default")):
+        if isinstance(cand, str):
+            return cand
+    return str(model.get("title", "?"))
 
 
 def _list_of_model(node: dict, defs: dict) -> dict | None:
