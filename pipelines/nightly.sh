@@ -12,7 +12,8 @@
 #   -t, --tolerances   tolerance file for `hydrocli compare`                [$NIGHTLY_TOLERANCES]
 #   -l, --log          log file (appended)                      [$NIGHTLY_LOG, OUTPUT/nightly.log]
 #   --force            rerun every stage even when its artefact is up to date
-#   --update-baseline  after the run, make this run the baseline (accept a deliberate change)
+#   --update-baseline  after the run, make this run the baseline (accept a deliberate change;
+#                      differences are logged, the exit code is 0)
 #   -q, --quiet        write to the log only (for cron: no mail unless something fails)
 # With no baseline yet, the run becomes the baseline (first night).  The comparison is saved
 # as OUTPUT/compare.json, what ran as OUTPUT/run-all.json.  HYDROCLI overrides the command
@@ -33,7 +34,7 @@ update_baseline=0
 quiet=0
 read -r -a hydrocli <<<"${HYDROCLI:-hydrocli}"
 
-usage() { sed -n '2,25s/^# \{0,1\}//p' "$0"; }
+usage() { sed -n '2,26s/^# \{0,1\}//p' "$0"; }
 need() { [[ -n "${2:-}" ]] || { echo "nightly.sh: $1 needs a value" >&2; exit 2; }; }
 
 while (($#)); do
@@ -113,6 +114,7 @@ for s in json.load(open(sys.argv[1]))["stages"]:
     print(f"  {s['stage']}: {s['action']} ({s['reason']}; {s['seconds']} s)")
 PY
     say "run-all finished"
+    if ((dated)); then ln -sfn "$(basename "$output")" "$root/latest"; fi
 
     "${hydrocli[@]}" status "$manifest" --output "$output" --exit-code >"$output/status.txt" || rc=$?
     if ((rc)); then
@@ -135,8 +137,12 @@ PY
         1) summarise "$output/compare.json"; say "REGRESSION: results differ from $baseline" ;;
         *) say "FAILED: compare exited with $rc"; return "$rc" ;;
     esac
-    if ((update_baseline)); then store_baseline; fi
-    if ((dated)); then ln -sfn "$(basename "$output")" "$root/latest"; fi
+    if ((update_baseline)); then
+        # a deliberate change: the differences above are logged, then accepted
+        store_baseline
+        ((rc == 0)) || say "accepted: the differences above are the new baseline"
+        return 0
+    fi
     return "$rc"
 }
 

@@ -59,11 +59,19 @@ for stage in "${stages[@]}"; do
     say "   $stage finished in $((SECONDS - start)) s"
 done
 
-# The report command is newer than the stages; skip it (with a note) where it does not exist.
-if "${hydrocli[@]}" report --help >/dev/null 2>&1; then
-    say "== report"
-    "${hydrocli[@]}" report "$manifest" "${common[@]+"${common[@]}"}"
-else
+# The report command is newer than the stages: where this hydrocli lacks it (the CLI then
+# says "No such command"), skip it with a note; any other failure is the script's failure.
+say "== report"
+errors="$(mktemp)"
+trap 'rm -f "$errors"' EXIT
+rc=0
+"${hydrocli[@]}" report "$manifest" "${common[@]+"${common[@]}"}" 2>"$errors" || rc=$?
+if ((rc)) && grep -q "No such command" "$errors"; then
     say "this hydrocli has no 'report' command; skipping the report"
+elif ((rc)); then
+    cat "$errors" >&2
+    exit "$rc"
+else
+    cat "$errors" >&2
 fi
 echo "reproduce-paper: done (${#stages[@]} stage(s))"
