@@ -156,6 +156,18 @@ def test_unstable_run_is_flagged_and_the_stage_completes():
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
+def test_mixed_level_factors_use_l18():
+    params = small_params(factors={"xi_h": {"scale": [0.8, 1.2]},
+                                   "K_q": {"scale": [0.8, 1.0, 1.2]},
+                                   "omega_h": {"levels": [220, 244, 270]}}, duration="0.2 s")
+    res = orthogonal.run(params, ctx()).results
+    assert res["array"] == "L18(2^1 3^7)" and res["runs"] == 18
+    assert [res["factors"][f]["column"] for f in ("xi_h", "K_q", "omega_h")] == [1, 2, 3]
+    K = res["responses"]["iae"]["K"]
+    assert [len(K[f]) for f in ("xi_h", "K_q", "omega_h")] == [2, 3, 3]
+    assert res["responses"]["iae"]["anova"]["dof_error"] == 17 - 1 - 2 - 2
+
+
 def test_gain_only_parameters_are_not_selected_twice():
     assert orthogonal.select_factors(["K_ce", "K_q", "omega_r"], 2) == (
         ["K_ce", "omega_r"], ["K_q"])

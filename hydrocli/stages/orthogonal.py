@@ -269,6 +269,7 @@ def _analyse(
     """Range analysis and ANOVA of every response; ranking by ``params.rank_by``."""
     ds: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
+    nlev = [int(levels[:, j].max()) + 1 for j in range(len(names))]
     for resp, y in values.items():
         ra = analysis.range_analysis(levels, y, names, params.goal)
         unit = simulation.RESPONSES.get(resp, "")
@@ -279,8 +280,8 @@ def _analyse(
         ds[f"range/{resp}/best"] = Dataset(ra.best, "", f"best level (1-based, {params.goal})")
         entry: dict[str, Any] = {
             "unit": unit, "n_valid": int(np.isfinite(y).sum()),
-            "K": {f: _nums(ra.K[j]) for j, f in enumerate(names)},
-            "k": {f: _nums(ra.k[j]) for j, f in enumerate(names)},
+            "K": {f: _nums(ra.K[j, : nlev[j]]) for j, f in enumerate(names)},
+            "k": {f: _nums(ra.k[j, : nlev[j]]) for j, f in enumerate(names)},
             "R": {f: _num(ra.R[j]) for j, f in enumerate(names)},
             "best_level": {f: int(ra.best[j]) for j, f in enumerate(names)},
             "best_value": {f: _best_value(X, levels, j, int(ra.best[j]))
