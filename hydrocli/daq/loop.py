@@ -166,30 +166,33 @@ def stop_on_signals() -> Iterator[_StopFlag]:
 
 # --------------------------------------------------------------------------- the loop
 class _Rows:
-    """Preallocated columns, appended to the sink every ``block`` rows."""
+    """Preallocated rows (one float64 row per sample: one assignment, not one per column),
+    appended to the sink every ``block`` rows as typed columns."""
 
     def __init__(self, n: int, names: tuple[str, ...], sink: Sink, group: str, block: int):
-        self.cols = {c: np.zeros(n, dtype=COLUMNS[c][0]) for c in names}
+        self.names = names
+        self.buf = np.zeros((n, len(names)))
         self.units = {c: COLUMNS[c][1] for c in names}
         self.sink, self.group, self.block = sink, group, max(1, block)
         self.n = self.saved = 0
 
-    def add(self, **row: float) -> None:
-        i = self.n
-        for c, arr in self.cols.items():
-            arr[i] = row[c]
+    def add(self, row: tuple[float, ...]) -> None:
+        """``row`` in :data:`COLUMNS` order (host-timing columns last, dropped if unused)."""
+        self.buf[self.n] = row[: len(self.names)]
         self.n += 1
         if self.n - self.saved >= self.block:
             self.flush()
 
+    def _columns(self, a: int, b: int) -> dict[str, np.ndarray]:
+        return {c: self.buf[a:b, j].astype(COLUMNS[c][0]) for j, c in enumerate(self.names)}
+
     def flush(self) -> None:
         if self.n > self.saved:
-            self.sink.append(self.group, {c: a[self.saved:self.n] for c, a in self.cols.items()},
-                             self.units)
+            self.sink.append(self.group, self._columns(self.saved, self.n), self.units)
             self.saved = self.n
 
     def data(self) -> dict[str, np.ndarray]:
-        return {c: a[: self.n].copy() for c, a in self.cols.items()}
+        return self._columns(0, self.n)
 
 
 def run_loop(target: Target, controller: Controller, command: np.ndarray, *, K_fF: float,
@@ -289,10 +292,9 @@ def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: 
             target.write_valve(u, s.seq)
         t_tx = clock()
         kp, ki, kd = controller.gains
-        rows.add(t=s.t, seq=s.seq, cmd_seq=s.cmd_seq, command=r, force=s.force,
-                 error=r - s.force, valve=u, valve_applied=s.valve, kp=kp, ki=ki, kd=kd,
-                 p1=s.p1, p2=s.p2, p_s=s.p_s, overrun=int(s.seq > 0 and s.cmd_seq != s.seq - 1),
-                 period=t_rx - t_prev, latency=t_tx - t_rx)
+        rows.add((s.t, s.seq, s.cmd_seq, r, s.force, r - s.force, u, s.valve, kp, ki, kd,
+                  s.p1, s.p2, s.p_s, s.seq > 0 and s.cmd_seq != s.seq - 1,
+                  t_rx - t_prev, t_tx - t_rx))
         if reason:
             raise DAQError(reason)
         last_seq, last_force, t_prev = s.seq, s.force, t_rx

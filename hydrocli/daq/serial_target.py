@@ -175,8 +175,7 @@ class SerialTarget:
                 if isinstance(m, P.Fault):
                     self._streaming = False
                     detail = m.text or f"value {m.value:g}"
-                    raise DAQError(f"DAQ fault: {_enum_name(P.FaultCode, m.code)} ({detail}); "
-                                   "device valve at 0 V")
+                    raise DAQError(f"DAQ fault: {_enum_name(P.FaultCode, m.code)} ({detail})")
                 if want(m):
                     return m
             if time.monotonic() >= deadline:
