@@ -551,3 +551,16 @@ def read_text(path: Path) -> str | None:
         return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
         return None
+
+
+def hdf5_format(path: Path) -> str | None:
+    """The root ``format`` attribute of an HDF5 file ("" if absent), None if not readable.
+
+    Lets ``compare`` skip HDF5 files in an output folder that are not artefacts (bench
+    recordings, imported data) while a truncated artefact still fails loudly in :func:`read`.
+    """
+    try:
+        with h5py.File(path, "r") as f:
+            return str(_decode(f.attrs.get("format", "")))
+    except (OSError, ValueError):
+        return None

@@ -11,7 +11,8 @@ folder) or two artefact files, and compares the ``results`` stored in each artef
 
 ``A`` is the reference (a baseline: any earlier output folder), ``B`` the candidate.  An
 artefact of ``A`` missing from ``B`` is a difference; one only in ``B`` (a stage the baseline
-did not have) is listed but is not a regression.
+did not have) is listed but is not a regression.  Other HDF5 files in a folder (bench
+recordings) are not compared.
 
 Tolerances come from ``--rtol`` / ``--atol`` and optionally a YAML/JSON tolerance file::
 
@@ -202,10 +203,18 @@ def compare(a: Path, b: Path, tolerances: Tolerances | None = None) -> Compariso
 
 
 def _listing(folder: Path) -> list[str]:
-    """Artefacts in an output folder (recursively), skipping temporary and hidden files."""
-    found = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*.h5")
-                   if p.is_file() and not any(part.startswith(".") for part in
-                                              p.relative_to(folder).parts))
+    """Artefacts in an output folder (recursively).
+
+    Skips hidden and temporary files, and HDF5 files that are not artefacts (bench
+    recordings, imported data); an unreadable ``.h5`` is kept, so a corrupt artefact fails.
+    """
+    found = []
+    for p in sorted(folder.rglob("*.h5")):
+        rel = p.relative_to(folder)
+        if not p.is_file() or any(part.startswith(".") for part in rel.parts):
+            continue
+        if artefacts.hdf5_format(p) in (None, artefacts.FORMAT):
+            found.append(rel.as_posix())
     if not found:
         raise InputError(f"{folder}: no artefacts (*.h5) in this folder")
     return found

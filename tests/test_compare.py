@@ -105,6 +105,8 @@ def test_folders_match_artefacts_by_path(tmp_path):
     fake(tmp_path / "a" / "sub" / "two.h5", RESULTS, stage="two")
     fake(tmp_path / "b" / "three.h5", RESULTS, stage="three")
     (tmp_path / "b" / ".one.h5.x.tmp").write_bytes(b"half")  # a killed run's temp file
+    rec = artefacts.Recording(tmp_path / "a" / "bench.recording.h5")  # not an artefact
+    rec.close("aborted", "interlock")
     cmp = compare(tmp_path / "a", tmp_path / "b")
     assert cmp.artefacts == ["one.h5"]
     assert [(d.artefact, d.reason) for d in cmp.differences] == [("sub/two.h5", "artefact missing")]
