@@ -140,7 +140,7 @@ def test_non_settling_controller_is_reported_as_such():
     ({"scenarios": [{"name": "a", "change_at": "2 s"}]}, "scenarios"),
 ])
 def test_bad_settings_exit_2_naming_the_key(cli, write_manifest, bad, key):
-    data = _with_tune(load_builtin())
+    data = _with_tune(load_builtin())  # the whole quick manifest, with its tune stage
     data["stages"]["tune"].update(bad)
     res = cli("validate", str(write_manifest(data)))
     assert res.exit_code == 2
@@ -152,3 +152,20 @@ def _with_tune(data: dict) -> dict:
     data["artefacts"].setdefault("tune", "tune.h5")
     data["stages"].setdefault("tune", {"reads": ["identify"], "writes": "tune"})
     return data
+
+
+def test_cli_run_all_tunes_on_the_identified_model(cli, write_manifest):
+    data = load_builtin(only=("datagen", "identify", "tune"))
+    data["stages"]["identify"].update(reads=["datagen"], parameters=["K_q", "omega_r"])
+    path = write_manifest(data)
+    res = cli("run-all", str(path), "-q")
+    assert res.exit_code == 0, res.output
+    out = path.parent / "out"
+    art = artefacts.read(out / "tune.h5", "tune")
+    assert art.results["model"]["source"] == "identified"
+    ident = artefacts.read(out / "identify.h5", "identify")
+    assert art.results["model"]["den"] == pytest.approx(list(ident["model/den"]))
+    assert set(tune.load_controllers(art)) == {"pid", "optimised", "bppid"}
+    figs = {p.name for p in (out / "figures" / "tune").iterdir()}
+    assert {"step_responses.png", "bppid_gains.png", "control_effort.png"} <= figs
+    assert (out / "tune.md").exists()
