@@ -7,6 +7,7 @@
 default: {rtol: 1.0e-9, atol: 0.0}
 ignore:
   - "*.paper.*"            # the paper's reference values: constants, not results of the run
+  - "bench.*timing*"       # host loop timing: varies run to run on a real DAQ / realtime sim
 keys:
   "*fit*":          {atol: 0.5}      # fit % (percentage points)
   "*settling*":     {rtol: 0.05}
