@@ -152,7 +152,7 @@ def test_unstable_run_is_flagged_and_the_stage_completes():
     assert res["flags"]["unstable"] == [3, 4]
     assert res["responses"]["overshoot"]["n_valid"] == 2
     assert "skipped" in res["responses"]["overshoot"]["anova"]
-    assert any(w.startswith("overshoot: 2 of 4 runs") for w in res["warnings"])
+    assert any(w.startswith("overshoot, rise_time, settling_time, peak, iae: 2 of 4 runs") for w in res["warnings"])
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
@@ -232,6 +232,8 @@ def test_cli_runs_the_stage_and_writes_artefact_and_figures(cli, write_manifest)
         assert (p.parent / "out" / "figures" / "orthogonal" / f"{name}.png").stat().st_size > 0
     figs = orthogonal.figures(art)
     assert set(figs) == {"main_effects", "step_responses"}
+    md = (p.parent / "out" / "orthogonal.md").read_text()
+    assert "| R |" in md and art.results["selected"][0] in md
 
 
 def test_cli_from_table_prints_the_range_table(cli, tmp_path):

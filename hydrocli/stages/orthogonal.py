@@ -294,10 +294,14 @@ def _analyse(
     rank_by = params.rank_by if params.rank_by in values else next(iter(values))
     ranking = per[rank_by]["ranking"]
     selected, skipped = select_factors(ranking, params.select, params.distinct)
+    missing: dict[int, list[str]] = {}
+    for r, y in values.items():
+        if per[r]["n_valid"] < len(y):
+            missing.setdefault(len(y) - per[r]["n_valid"], []).append(r)
     warnings = [
-        f"{r}: {len(y) - per[r]['n_valid']} of {len(y)} runs without a value; its level means "
-        "average the remaining runs, so the design is no longer balanced for it"
-        for r, y in values.items() if per[r]["n_valid"] < len(y)
+        f"{', '.join(rs)}: {n} of {len(levels)} runs without a value; level means average the "
+        "remaining runs, so the design is no longer balanced for them"
+        for n, rs in sorted(missing.items())
     ]
     res = {"rank_by": rank_by, "goal": params.goal, "ranking": ranking,
            "selected": selected, "responses": per, "warnings": warnings}
@@ -513,6 +517,52 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
     lines.append(f"selected: {', '.join(results['selected'])}")
     lines += [f"warning: {w}" for w in results.get("warnings", [])]
     return "\n".join(lines)
+
+
+def summary_markdown(art: Any) -> str:
+    """Markdown: design, K/k/R table and ANOVA of the ranking response, ranking and selection,
+    flagged runs and warnings, and the paper's Table 4 R beside ours."""
+    r = art.results
+    resp = r["rank_by"]
+    e = r["responses"][resp]
+    names = [str(n) for n in art["design/factors"]]  # results come back with sorted keys
+    unit = f" [{e['unit']}]" if e["unit"] else ""
+    lines = [f"# Orthogonal test ({r.get('array', 'table')}, {r['runs']} runs, {r['mode']})", "",
+             f"## Range analysis of {resp}{unit}", "",
+             "| | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    nlev = max(len(v) for v in e["K"].values())
+    for key in ("K", "k"):
+        for i in range(nlev):
+            cells = [e[key][n][i] if i < len(e[key][n]) else None for n in names]
+            lines.append(f"| {key}{i + 1} | " + " | ".join(_md(v) for v in cells) + " |")
+    lines.append("| R | " + " | ".join(_md(e["R"][n]) for n in names) + " |")
+    lines.append("| best level | " + " | ".join(str(e["best_level"][n]) for n in names) + " |")
+    if r["mode"] == "simulated":
+        paper = [PAPER_TABLE4_R.get(n) for n in names]
+        lines.append("| paper Table 4 R | " + " | ".join(_md(v) for v in paper) + " |")
+    lines += ["", f"Ranking: {' > '.join(r['ranking'])}; selected for identification: "
+              f"**{', '.join(r['selected'])}**"
+              + (f" ({', '.join(r['not_selected_confounded'])} skipped: gain-only, confounded)"
+                 if r.get("not_selected_confounded") else "")]
+    an = e.get("anova") or {}
+    if "contribution" in an:
+        lines += ["", "| ANOVA | SS | F | p | contribution % |", "|---|---:|---:|---:|---:|"]
+        for n in names:
+            pooled = n in an["pooled"]
+            lines.append(f"| {n}{' (pooled)' if pooled else ''} | {_md(an['SS'][n])} | "
+                         f"{_md(an['F'][n])} | {_md(an['p'][n])} | {an['contribution'][n]:.1f} |")
+        lines.append(f"| error | {_md(an['SS_error'])} | dof {an['dof_error']} | | |")
+    elif an:
+        lines += ["", f"ANOVA skipped: {an.get('skipped')}"]
+    for k, runs in (r.get("flags") or {}).items():
+        if runs:
+            lines.append(f"\n{k.replace('_', ' ')} runs: {', '.join(map(str, runs))}")
+    lines += [f"\nWarning: {w}" for w in r.get("warnings", [])]
+    return "\n".join(lines) + "\n"
+
+
+def _md(v: float | None) -> str:
+    return "-" if v is None else f"{v:.4g}"
 
 
 def _fmt(v: float | None, width: int) -> str:
