@@ -18,7 +18,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg
 from scipy import signal as sps
 
 from hydrocli.plant.linear import LinearModel
@@ -118,11 +117,31 @@ def discretise(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray,
     M[0, :n] = -den[1:]
     M[1:n, : n - 1] = np.eye(n - 1)
     M[0, n] = 1.0
-    E = linalg.expm(M * dt)
+    E = _expm(M * dt)
     Ad, Bd = E[:n, :n], E[:n, n]
     a = np.poly(Ad).real
     b = np.poly(Ad - np.outer(Bd, c)).real - a + D * a
     return b, a
+
+
+def _expm(M: np.ndarray) -> np.ndarray:
+    """Matrix exponential of a small matrix: Taylor series (order 14) with scaling and squaring.
+
+    Uses only matrix products: ``scipy.linalg.expm`` calls LAPACK, whose thread start-up
+    dominates for a 4x4 matrix on a busy machine (100x slower), and the fit calls this ~1000
+    times.  The scaled matrix has 1-norm <= 0.5, where the truncation error is < 1e-17.
+    """
+    norm = float(np.abs(M).sum(axis=0).max())
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    A = M / 2.0**s
+    E = np.eye(M.shape[0]) + A
+    term = A
+    for k in range(2, 15):
+        term = term @ A / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 def free_basis(b: np.ndarray, a: np.ndarray, n_samples: int) -> np.ndarray:

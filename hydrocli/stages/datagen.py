@@ -27,7 +27,7 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 from matplotlib.figure import Figure
-from pydantic import Field, model_validator
+from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli import signals
 from hydrocli.errors import InputError
@@ -87,8 +87,18 @@ class Multisine(_Excitation):
     phases: Literal["schroeder", "random"] = "schroeder"
 
 
+def _kind(v: Any) -> str | None:
+    return v.get("kind", "random_steps") if isinstance(v, dict) else getattr(v, "kind", None)
+
+
+#: One of the excitations, chosen by ``kind`` (default ``random_steps``).
 Excitation = Annotated[
-    RandomSteps | Prbs | Gbn | Chirp | Multisine, Field(discriminator="kind")
+    Annotated[RandomSteps, Tag("random_steps")]
+    | Annotated[Prbs, Tag("prbs")]
+    | Annotated[Gbn, Tag("gbn")]
+    | Annotated[Chirp, Tag("chirp")]
+    | Annotated[Multisine, Tag("multisine")],
+    Discriminator(_kind),
 ]
 
 
@@ -233,6 +243,15 @@ def _excite(params: Params, t: np.ndarray, ctx: StageContext) -> np.ndarray:
     return signals.multisine(t, ex.f_min, ex.f_max, T, low, high, ex.n_lines, ex.phases, rng)
 
 
+def _excitation_record(params: Params) -> dict:
+    """The excitation's settings with its levels in SI (N closed loop, V open loop)."""
+    unit = "N" if params.configuration == "closed_loop" else "V"
+    rec = params.excitation.model_dump()
+    rec.update(low=_level(rec["low"], unit, "low"), high=_level(rec["high"], unit, "high"),
+               unit=unit)
+    return rec
+
+
 def decimation(sample_time: float, controller_time: float) -> int:
     """Controller samples per recording sample; error unless it is a whole number."""
     k = sample_time / controller_time
@@ -282,7 +301,7 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     how = {
         "source": "simulated",
         "configuration": params.configuration,
-        "excitation": params.excitation.model_dump(),
+        "excitation": _excitation_record(params),
         "noise_std_N": noise,
         "adc": params.adc.model_dump() if params.adc else None,
         "supply_pressure_Pa": plant.p_relief if params.supply_pressure is None

@@ -78,6 +78,10 @@ class Params(StageConfig):
     parameters: list[str] | None = Field(
         None, description="LinearModel parameters to identify (default: the orthogonal selection)"
     )
+    fixed: dict[str, float] = Field(
+        default_factory=dict,
+        description="override nominal values of model parameters (SI), e.g. from a datasheet",
+    )
     estimation: TimeWindow = Field(TimeWindow(start=0.0, stop=5.0), description="paper: first 5 s")
     validation: TimeWindow = Field(TimeWindow(start=5.0, stop=None), description="paper: last 5 s")
     offset: Literal["none", "initial", "mean"] = "none"
@@ -93,6 +97,15 @@ class Params(StageConfig):
     plain_tf: Plain | None = Field(Plain(), description="plain TF fitted for comparison")
     residual_lags: int = Field(25, ge=1)
     require_convergence: bool = Field(False, description="fail unless the OE fit converged")
+
+    @field_validator("fixed")
+    @classmethod
+    def _fixed_known(cls, v: dict[str, float]) -> dict[str, float]:
+        fields = list(LinearModel.__dataclass_fields__)
+        bad = [n for n in v if n not in fields]
+        if bad:
+            raise ValueError(f"unknown parameter(s) {bad}; known: {fields}")
+        return v
 
     @field_validator("parameters")
     @classmethod
@@ -122,7 +135,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     y = y * K_fF  # the plant model's output is the sensor voltage
     dt = float(t[1] - t[0])
     free, source, warnings = _free_parameters(params, ctx)
-    nominal = from_physical(from_bench(ctx.bench))
+    nominal = from_physical(from_bench(ctx.bench)).with_(**params.fixed)
     structure = Structured(nominal, tuple(free))
     try:
         prep = prepare(
@@ -259,7 +272,8 @@ def _plain(params: Params, prep, start: LinearModel, warnings: list[str]) -> dic
         theta0 = p.theta_of(num, den)
     else:
         theta0 = svf.estimate_.values
-    oe = OutputErrorNLS(p, params.initial, params.max_nfev)
+    # six correlated coefficients need more evaluations than two physical parameters
+    oe = OutputErrorNLS(p, params.initial, 3 * params.max_nfev)
     oe.fit(prep.u[: est.stop], prep.y[est], prep.dt, theta0, start=est.start)
     if not oe.estimate_.converged:
         warnings.append(f"plain TF: output-error fit did not converge ({oe.estimate_.message})")

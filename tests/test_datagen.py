@@ -1,0 +1,187 @@
+"""datagen: nonlinear-plant excitation (closed and open loop) and import of recordings."""
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from hydrocli.errors import InputError
+from hydrocli.manifest import Bench, Controller
+from hydrocli.stages import datagen
+from hydrocli.stages.base import StageContext
+
+DATA = Path(__file__).parent / "data"
+
+
+def ctx(seed=1, **options):
+    return StageContext("datagen", Bench(), Controller(), seed, options=options)
+
+
+def params(**kw):
+    kw.setdefault("duration", 1.0)
+    kw.setdefault("excitation", {"kind": "random_steps", "n_steps": 100, "high": "10 kN"})
+    return datagen.Params.model_validate(kw)
+
+
+def test_closed_loop_record():
+    out = datagen.run(params(noise_std="20 N"), ctx())
+    d = {k: v.data for k, v in out.datasets.items()}
+    assert set(d) == {"t", "u", "y", "y_true", "command", "p_s", "x"}
+    assert all(v.shape == (100,) for v in d.values())
+    np.testing.assert_allclose(np.diff(d["t"]), 0.01)
+    assert d["command"].min() >= 0 and d["command"].max() <= 1e4
+    assert np.abs(d["u"]).max() <= Controller().output_limit + 1e-9
+    r = out.results
+    assert r["controller_samples_per_record_sample"] == 10
+    assert r["noise_rms_N"] == pytest.approx(20.0, rel=0.3)
+    assert r["source"] == "simulated" and r["excitation"]["high"] == 1e4
+
+
+def test_closed_loop_follows_slow_steps():
+    p = params(excitation={"kind": "random_steps", "n_steps": 5, "low": "2 kN", "high": "8 kN"})
+    d = datagen.run(p, ctx()).datasets
+    assert np.corrcoef(d["command"].data, d["y_true"].data)[0, 1] > 0.9
+
+
+def test_reproducible_and_seeded():
+    a = datagen.run(params(noise_std="5 N"), ctx(seed=3)).datasets
+    b = datagen.run(params(noise_std="5 N"), ctx(seed=3)).datasets
+    c = datagen.run(params(noise_std="5 N"), ctx(seed=4)).datasets
+    for k in a:
+        np.testing.assert_array_equal(a[k].data, b[k].data)
+    assert not np.array_equal(a["command"].data, c["command"].data)
+
+
+def test_integrator_step_independence():
+    """The record does not depend on the RK4 step: dt and dt/2 agree to well under 1 N."""
+    coarse = datagen.run(params(integrator_step="0.25 ms"), ctx()).datasets
+    fine = datagen.run(params(integrator_step="0.125 ms"), ctx()).datasets
+    assert coarse["t"].data.size == fine["t"].data.size
+    err = np.max(np.abs(coarse["y_true"].data - fine["y_true"].data))
+    assert err < 1.0  # N, of a 0-10 kN signal
+    assert np.max(np.abs(coarse["u"].data - fine["u"].data)) < 1e-2  # V
+
+
+def test_adc_quantisation():
+    out = datagen.run(params(adc={"bits": 8, "low": "-10 V", "high": "10 V"}), ctx()).datasets
+    step = 20.0 / 255 / 1e-3  # N per code
+    codes = (out["y"].data + 1e4) / step
+    np.testing.assert_allclose(codes, np.round(codes), atol=1e-6)
+
+
+def test_sample_time_must_be_a_multiple_of_the_controller():
+    with pytest.raises(InputError, match="integer multiple of controller.sample_time"):
+        datagen.run(params(sample_time="2.5 ms"), ctx())
+
+
+@pytest.mark.parametrize("kind", ["prbs", "gbn", "chirp", "multisine"])
+def test_open_loop_excitations(kind):
+    p = params(configuration="open_loop", sample_time="1 ms", duration=0.5,
+               excitation={"kind": kind, "low": "-0.05 V", "high": "0.05 V"})
+    out = datagen.run(p, ctx())
+    d = out.datasets
+    assert "command" not in d
+    assert d["u"].data.min() >= -0.05 - 1e-12 and d["u"].data.max() <= 0.05 + 1e-12
+    assert np.ptp(d["y_true"].data) > 0
+
+
+def test_levels_take_the_configuration_unit():
+    with pytest.raises(ValidationError, match="excitation.high"):
+        params(configuration="open_loop")  # 10 kN is not a voltage
+    with pytest.raises(ValidationError, match="must exceed"):
+        params(excitation={"kind": "random_steps", "low": "5 kN", "high": "1 kN"})
+
+
+# --------------------------------------------------------------------------- import
+def imp(**kw):
+    spec = {"file": "recording.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}
+    spec.update(kw)
+    return datagen.Params.model_validate({"import": spec})
+
+
+def test_import_csv_relative_to_manifest():
+    out = datagen.run(imp(), ctx(manifest_dir=DATA))
+    d = out.datasets
+    assert d["t"].data.size == 400 and d["t"].data[0] == 0.0
+    assert out.results["source"] == "imported"
+    assert out.results["sample_time_s"] == pytest.approx(0.01)
+    assert len(out.results["sha256"]) == 64
+    assert d["y"].data[0] == 0.0 and d["y"].data.max() > 1e3
+
+
+def test_import_units_and_sensor_volts(tmp_path):
+    src = (DATA / "recording.csv").read_text().splitlines()
+    rows = [src[0]] + [
+        f"{float(a) * 1000:g},{float(b) * 1000:g},{float(c) * 1e-3:g}"  # ms, mV, sensor V
+        for a, b, c in (r.split(",") for r in src[1:])
+    ]
+    (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
+    out = datagen.run(imp(file="r.csv", units={"time": "ms", "input": "mV", "force": "V"}),
+                      ctx(manifest_dir=tmp_path))
+    ref = datagen.run(imp(), ctx(manifest_dir=DATA))
+    for k in ("t", "u", "y"):
+        np.testing.assert_allclose(out.datasets[k].data, ref.datasets[k].data, rtol=1e-5)
+
+
+def test_import_hdf5(tmp_path):
+    ref = datagen.run(imp(), ctx(manifest_dir=DATA)).datasets
+    with h5py.File(tmp_path / "r.h5", "w") as f:
+        f["run/time_s"] = ref["t"].data
+        f["run/valve_V"] = ref["u"].data
+        f["run/force_N"] = ref["y"].data
+    out = datagen.run(imp(file="r.h5", time="run/time_s", input="run/valve_V",
+                          force="run/force_N"), ctx(manifest_dir=tmp_path))
+    np.testing.assert_array_equal(out.datasets["y"].data, ref["y"].data)
+
+
+@pytest.mark.parametrize(
+    "kw, message",
+    [
+        ({"file": "recording_missing_column.csv"}, "column 'force_N' not found"),
+        ({"file": "recording_nonmonotonic.csv"}, "not strictly increasing \\(data row 102"),
+        ({"file": "recording_nan.csv"}, "'force_N' has 1 missing .* data row 58"),
+        ({"file": "recording_jitter.csv"}, "sampling is not uniform"),
+        ({"units": {"force": "kN"}}, "over 10x the sensor range; check .*units.force"),
+        ({"units": {"time": "h"}}, "implausible; check .*units.time"),
+        ({"file": "nothere.csv"}, "data file not found"),
+    ],
+)
+def test_bad_imports(kw, message):
+    with pytest.raises(InputError, match=message) as exc:
+        datagen.run(imp(**kw), ctx(manifest_dir=DATA))
+    assert str(DATA) in str(exc.value) or "nothere" in str(exc.value)
+
+
+def test_jitter_resampled():
+    out = datagen.run(imp(file="recording_jitter.csv", resample="10 ms"), ctx(manifest_dir=DATA))
+    assert out.results["resampled"] is True
+    np.testing.assert_allclose(np.diff(out.datasets["t"].data), 0.01)
+
+
+def test_import_unit_dimension_checked_at_load():
+    with pytest.raises(ValidationError, match="units.force = 'kg'"):
+        imp(units={"force": "kg"})
+    with pytest.raises(ValidationError, match="excitation cannot be set"):
+        datagen.Params.model_validate({"import": {"file": "x.csv"}, "excitation": {}})
+
+
+def test_bad_import_exit_code_2(cli, write_manifest, tmp_path):
+    (tmp_path / "rec.csv").write_text((DATA / "recording_nan.csv").read_text())
+    m = {"experiment": "imp", "output": "out", "artefacts": {"datagen": "datagen.h5"},
+         "stages": {"datagen": {"import": {"file": "rec.csv", "time": "time_s",
+                                           "input": "valve_V", "force": "force_N"}}}}
+    r = cli("datagen", str(write_manifest(m)))
+    assert r.exit_code == 2
+    assert "rec.csv: column 'force_N' has 1 missing" in r.output
+    assert "Traceback" not in r.output
+
+
+def test_figure(tmp_path):
+    from hydrocli import artefacts
+
+    out = datagen.run(params(), ctx())
+    artefacts.write(tmp_path / "d.h5", "datagen", out, {})
+    figs = datagen.figures(artefacts.read(tmp_path / "d.h5"))
+    assert set(figs) == {"input_output"}

@@ -1,0 +1,174 @@
+"""identify: the stage on nonlinear-plant data, parameter sources, convergence reporting."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hydrocli import artefacts
+from hydrocli.errors import InputError, StageError
+from hydrocli.manifest import Bench, Controller
+from hydrocli.stages import datagen, identify
+from hydrocli.stages.base import StageContext
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def record(tmp_path_factory):
+    """A 4 s closed-loop record of the nonlinear plant (paper excitation density), as read back."""
+    p = datagen.Params.model_validate({
+        "duration": "4 s", "noise_std": "10 N",
+        "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
+    })
+    out = datagen.run(p, StageContext("datagen", Bench(), Controller(), 7))
+    path = tmp_path_factory.mktemp("dg") / "datagen.h5"
+    artefacts.write(path, "datagen", out, {})
+    return artefacts.read(path, "datagen")
+
+
+class FakeOrthogonal:
+    path = Path("orthogonal.h5")
+
+    def __init__(self, selected):
+        self.results = {"selected": selected}
+
+
+def ctx(record, **inputs):
+    return StageContext("identify", Bench(), Controller(), 1, inputs={"datagen": record, **inputs})
+
+
+def params(**kw):
+    kw.setdefault("estimation", {"start": "0 s", "stop": "2 s"})
+    kw.setdefault("validation", {"start": "2 s", "stop": "4 s"})
+    return identify.Params.model_validate(kw)
+
+
+@pytest.fixture(scope="module")
+def result(record):
+    return identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+
+
+def test_nonlinear_plant_validation_fit(result):
+    r = result.results
+    assert r["model_source"] == "oe_nls" and r["estimators"]["oe_nls"]["converged"]
+    fit = r["fit_percent"]["oe_nls"]
+    for window in ("estimation", "validation", "raw_full"):
+        assert set(fit[window]) == {"zero", "carried", "estimated"}
+    # The linear model cannot capture the valve's sqrt(p_s - p_L) asymmetry and the output
+    # saturation, so the fit is far from 100 %; it must still clearly beat the mean (0 %) and
+    # the nominal linearisation, which does not describe this operating range at all.
+    assert fit["validation"]["carried"] > 30.0
+    assert fit["validation"]["estimated"] >= fit["validation"]["carried"] - 1.0
+    assert fit["validation"]["zero"] < fit["validation"]["carried"]  # the IC matters
+    assert r["fit_percent"]["nominal"]["validation"]["carried"] < fit["validation"]["carried"]
+    assert r["paper_reference"]["fit_after_percent"] == 78.4  # shown beside ours only
+
+
+def test_model_for_the_tune_stage(result):
+    d = result.datasets
+    num, den = d["model/num"].data, d["model/den"].data
+    m = result.results["model"]
+    assert result.results["parameters"] == {"K_q": m["K_q"], "omega_r": m["omega_r"]}
+    from hydrocli.plant.linear import LinearModel
+
+    ref_num, ref_den = LinearModel(**m).num_den()
+    np.testing.assert_allclose(num, ref_num)
+    np.testing.assert_allclose(den, ref_den)
+    assert float(d["model/dc_gain"].data) == pytest.approx(num[-1] / den[-1])
+    poles = d["model/poles"].data
+    assert poles.shape == (3, 2) and np.all(poles[:, 0] < 0)  # identified model is stable
+    e = result.results["estimators"]["oe_nls"]
+    for n in ("K_q", "omega_r"):
+        lo, hi = e["ci95"][n]
+        assert lo < e["parameters"][n] < hi and e["std_error"][n] > 0
+
+
+def test_residual_analysis_reported(result):
+    res = result.results["residuals"]["validation"]
+    assert res["confidence"] == 0.99 and res["autocorr_bound"] > 0
+    assert result.datasets["residuals/validation/xcorr"].data.shape == (51,)
+
+
+def test_manifest_parameters_win_over_orthogonal(record):
+    out = identify.run(params(parameters=["K_q"], plain_tf=None),
+                       ctx(record, orthogonal=FakeOrthogonal(["omega_h", "xi_h"])))
+    assert out.results["free"] == ["K_q"] and out.results["parameters_source"] == "manifest"
+
+
+def test_orthogonal_selection_confounded_gain_dropped(record):
+    out = identify.run(params(plain_tf=None),
+                       ctx(record, orthogonal=FakeOrthogonal(["omega_r", "K_q", "K_ce"])))
+    assert out.results["free"] == ["omega_r", "K_q"]
+    assert out.results["parameters_source"] == "orthogonal"
+    assert any("K_ce is confounded" in w for w in out.results["warnings"])
+
+
+def test_no_parameters_is_an_error(record):
+    with pytest.raises(InputError, match="no parameters to identify"):
+        identify.run(params(), ctx(record))
+    with pytest.raises(ValueError, match="at most one"):
+        params(parameters=["K_q", "K_sv"])
+    with pytest.raises(ValueError, match="unknown parameter"):
+        params(parameters=["K_q"], fixed={"Kce": 1.0})
+
+
+def test_non_convergence_reported_not_success(record):
+    out = identify.run(params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None),
+                       ctx(record))
+    r = out.results
+    assert r["estimators"]["oe_nls"]["converged"] is False
+    assert r["model_source"] == "svf_ls"
+    assert any("did not converge" in w for w in r["warnings"])
+    with pytest.raises(StageError, match="did not converge"):
+        identify.run(params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None,
+                            require_convergence=True), ctx(record))
+
+
+def test_imported_linear_record_recovers_its_parameters():
+    """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
+    dg = datagen.run(
+        datagen.Params.model_validate({"import": {
+            "file": "recording.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}}),
+        StageContext("datagen", Bench(), Controller(), 1, options={"manifest_dir": DATA}),
+    )
+
+    class Art:
+        data = {k: v.data for k, v in dg.datasets.items()}
+
+        def __getitem__(self, k):
+            return self.data[k]
+
+    true = json.loads((DATA / "recording.json").read_text())  # the generating model
+    fixed = {k: v for k, v in true.items() if k not in ("K_q", "omega_r")}
+    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed),
+                       ctx(Art()))
+    p = out.results["parameters"]
+    # CSV rounding (1e-3 N) is the only noise: the structure is exact, so tight tolerances
+    assert p["omega_r"] == pytest.approx(true["omega_r"], rel=1e-3)
+    assert p["K_q"] == pytest.approx(true["K_q"], rel=1e-3)
+    assert out.results["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.9
+
+
+def test_figures(result, tmp_path):
+    path = tmp_path / "identify.h5"
+    artefacts.write(path, "identify", result, {})
+    figs = identify.figures(artefacts.read(path, "identify"))
+    assert set(figs) == {"fit_raw", "windows", "fit_windows", "residuals"}
+
+
+def test_run_all_writes_the_model(cli, write_manifest):
+    m = {"experiment": "ident", "output": "out", "seed": 3,
+         "artefacts": {"datagen": "datagen.h5", "identify": "identify.h5"},
+         "stages": {
+             "datagen": {"duration": "2 s", "excitation": {"n_steps": 200}},
+             "identify": {"reads": ["datagen"], "parameters": ["K_q", "omega_r"],
+                          "estimation": {"stop": "1 s"}, "validation": {"start": "1 s"}},
+         }}
+    path = write_manifest(m)
+    r = cli("run-all", str(path))
+    assert r.exit_code == 0, r.output
+    art = artefacts.read(path.parent / "out" / "identify.h5", "identify")
+    assert art["model/num"].size == 3 and art["model/den"].size == 4
+    assert (path.parent / "out" / "figures" / "identify").is_dir()
