@@ -148,7 +148,8 @@ class BPPID:
         self.lo = np.array([kp_range[0], ki_range[0], kd_range[0]], dtype=float)
         self.span = np.array([kp_range[1], ki_range[1], kd_range[1]], dtype=float) - self.lo
         self.learning_rate, self.momentum = float(learning_rate), float(momentum)
-        self.sensitivity = sensitivity if sensitivity == "sign" else float(sensitivity)
+        self.sensitivity: str | float = (sensitivity if sensitivity == "sign"
+                                         else float(sensitivity))
         self.output_limit, self.signal_scale = float(output_limit), float(signal_scale)
         self.derivative_filter = float(derivative_filter)
         self.learning = bool(learning)
@@ -179,7 +180,8 @@ class BPPID:
         self._cache: tuple | None = None
         self._du_dK = np.zeros(3)
         o, _ = forward(self.weights, np.zeros(4))
-        self._gains = tuple(float(g) for g in self.lo + self.span * o)
+        kp, ki, kd = (float(g) for g in self.lo + self.span * o)
+        self._gains = (kp, ki, kd)
 
     def update(self, r: float, y: float) -> float:
         """One sample: learn from the new measurement, then compute gains and the output."""
@@ -210,10 +212,11 @@ class BPPID:
         return u
 
     def _learn(self, e: float, y: float) -> None:
-        if self.sensitivity == "sign":
-            J = float(np.sign((y - self._y1) * (self._u - self._u2)))
-        else:
+        assert self._cache is not None and self._y1 is not None
+        if isinstance(self.sensitivity, float):
             J = self.sensitivity
+        else:
+            J = float(np.sign((y - self._y1) * (self._u - self._u2)))
         if J == 0.0:
             return
         g = online_gradient(self.weights, self._cache, self.span, self._du_dK, e, J)

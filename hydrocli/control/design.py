@@ -211,8 +211,8 @@ def optimise_pid(
     evals = [0]
 
     def make(x: np.ndarray) -> PID:
-        g = np.clip(10.0 ** np.asarray(x), 10.0**lo, 10.0**hi)
-        return PID(*g, sample_time, output_limit, derivative_filter)
+        kp, ki, kd = np.clip(10.0 ** np.asarray(x), 10.0**lo, 10.0**hi)
+        return PID(kp, ki, kd, sample_time, output_limit, derivative_filter)
 
     def cost(x: np.ndarray) -> float:
         evals[0] += 1

@@ -103,7 +103,7 @@ def step_metrics(
     y0 = float(ys[0]) if y0 is None else float(y0)
     yf = (ref if ref is not None else y_end) if yf is None else float(yf)
     target = ref if ref is not None else yf
-    e = (np.asarray(r, dtype=float)[k0:] if np.ndim(r) == 1 else target) - ys
+    e = (np.asarray(r, dtype=float)[k0:] if r is not None and np.ndim(r) == 1 else target) - ys
     step = yf - y0
     iae = float(np.trapezoid(np.abs(e), ts))
     itae = float(np.trapezoid(ts * np.abs(e), ts))

@@ -153,7 +153,7 @@ class PID:
 
 
 # --------------------------------------------------------------------------- plants
-def discretise(model: Any, sample_time: float) -> tuple[np.ndarray, ...]:
+def discretise(model: Any, sample_time: float) -> tuple[Any, ...]:
     """ZOH (A, B, C, D) arrays of a LinearModel / TransferFunction / StateSpace at T_s.
 
     A tuple ``(A, B, C, D)`` is taken as already discretised at T_s and passed through (so

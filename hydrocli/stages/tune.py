@@ -140,7 +140,7 @@ class Params(StageConfig):
     model: Literal["identified", "nominal"] = Field(
         "identified", description="plant: the identify artefact's model, or the bench's physics")
     controllers: list[Literal["pid", "optimised", "bppid"]] = Field(
-        list(CONTROLLERS), min_length=1, description="controllers to compare")
+        ["pid", "optimised", "bppid"], min_length=1, description="controllers to compare")
     pid: PIDGains | None = Field(None, description="fixed PID gains (default: controller:)")
     sample_time: Duration | None = Field(None, description="default controller.sample_time")
     duration: Duration = Field(1.0, description="simulated time per scenario")
@@ -264,16 +264,16 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                 sc.change_at, discretise(sc.change_gain * tf, ts))
             datasets[f"{sc.name}/t"] = Dataset(np.arange(n) * ts, "s", "time")
             metrics[sc.name] = {}
-            for name, ctrl in ctrls.items():
+            for key, ctrl in ctrls.items():
                 c = ctrl.copy() if isinstance(ctrl, BPPID) else ctrl
                 sim = simulate_loop(plant, c, r, ts, noise=noise, plant_change=change)
-                datasets.update(_series(sc.name, name, sim))
-                metrics[sc.name][name] = _segments(sc, sim, ts)
+                datasets.update(_series(sc.name, key, sim))
+                metrics[sc.name][key] = _segments(sc, sim, ts)
                 if i == 0 and isinstance(c, BPPID) and params.bppid.export == "trained":
-                    exported[name] = c
+                    exported[key] = c
                 task.advance()
-    for name, c in exported.items():
-        datasets.update(to_datasets(name, c))
+    for key, c in exported.items():
+        datasets.update(to_datasets(key, c))
     results = _results(params, ctrls, exported, metrics, info, tf, source, ts)
     return StageOutput(datasets, results)
 
