@@ -74,7 +74,9 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
     ----------
     params : PlantParams
     p_s : float, optional
-        Supply pressure at the valve [Pa]; default the relief setting.
+        Supply pressure at the valve [Pa]; default the settled supply pressure of the
+        relief setting (cracking pressure plus the override at the pump's flow), i.e. the
+        pressure the nonlinear simulator starts from.
     p_L : float
         Load pressure p_1 - p_2 at the operating point [Pa].
 
@@ -87,7 +89,10 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
         away from p_L = 0, the orifice term of Eq. 3 at the opening that holds p_L.
     """
     p = params
-    p_s = p.p_relief if p_s is None else p_s
+    if p_s is None:
+        from hydrocli.plant.nonlinear import settled_supply_pressure
+
+        p_s = float(settled_supply_pressure(p))
     if p_s <= abs(p_L):
         raise ValueError(f"supply pressure {p_s} Pa must exceed |p_L| = {abs(p_L)} Pa")
     K_q = p.K_v * np.sqrt((p_s - abs(p_L)) / 2.0)
