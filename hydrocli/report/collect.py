@@ -63,6 +63,8 @@ class Report:
     version: str
     output_dir: Path
     sections: list[StageSection]
+    manifest_text: str = ""
+    environment: dict[str, str] = field(default_factory=dict)
 
     @property
     def comparisons(self) -> list[Comparison]:
@@ -79,7 +81,22 @@ def collect(manifest: Manifest) -> Report:
         manifest=str(manifest.path), manifest_digest=artefacts.digest(manifest.path),
         builtin=manifest.builtin, seed=manifest.seed, version=__version__,
         output_dir=manifest.output_dir, sections=sections,
+        manifest_text=artefacts.read_text(manifest.path) or "", environment=environment(),
     )
+
+
+def environment() -> dict[str, str]:
+    """Versions of Python and the numerical libraries (results can depend on them)."""
+    import platform
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for dist in ("numpy", "scipy", "control", "numba", "h5py"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
 
 
 def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> StageSection:

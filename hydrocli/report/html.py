@@ -41,6 +41,7 @@ figure{margin:12px 0 18px}figure img{max-width:100%;height:auto;border:1px solid
 figcaption{font-size:13px;color:var(--muted)}
 .note{font-size:13px;color:var(--muted)}
 details{margin:8px 0}summary{cursor:pointer;color:var(--accent)}
+pre{background:var(--soft);padding:10px;overflow-x:auto}pre code{word-break:normal}
 code{font:12.5px ui-monospace,SFMono-Regular,Menlo,monospace;background:var(--soft);
 padding:0 3px;border-radius:3px;word-break:break-all}
 table.cmp{width:100%}table.cmp td:last-child{min-width:20em}
@@ -129,6 +130,7 @@ def _provenance(report: Report) -> str:
              + (" (built-in)" if report.builtin else "")],
             ["manifest sha256", f"<code>{escape(report.manifest_digest)}</code>"],
             ["seed", escape(str(report.seed))], ["hydrocli version", escape(report.version)],
+            ["environment", escape(", ".join(f"{k} {v}" for k, v in report.environment.items()))],
             ["output folder", f"<code>{escape(str(report.output_dir))}</code>"]]
     rows = []
     for s in report.sections:
@@ -147,7 +149,10 @@ def _provenance(report: Report) -> str:
             + _table(["stage", "artefact", "sha256", "params hash", "seed", "hydrocli",
                       "input digests (sha256)"], rows, raw=True)
             + '<p class="note">Digests are the first 16 hex digits of SHA-256; artefacts are '
-              'byte-for-byte reproducible from the same manifest and seed.</p>')
+              'byte-for-byte reproducible from the same manifest and seed.</p>'
+            + (f"<details><summary>The manifest as run</summary><pre><code>"
+               f"{escape(report.manifest_text)}</code></pre></details>"
+               if report.manifest_text else ""))
 
 
 def _section(s: StageSection) -> str:

@@ -45,7 +45,9 @@ def render(report: Report) -> str:
     out += table(["", ""], [["manifest", f"`{report.manifest}`" + (" (built-in)" if
                                                                       report.builtin else "")],
                             ["manifest sha256", f"`{report.manifest_digest}`"],
-                            ["seed", str(report.seed)], ["hydrocli version", report.version]])
+                            ["seed", str(report.seed)], ["hydrocli version", report.version],
+                            ["environment", ", ".join(f"{k} {v}" for k, v in
+                                                      report.environment.items())]])
     out += table(["stage", "artefact", "sha256", "params hash", "inputs"],
                  [[s.cli, f"`{s.artefact}`", f"`{s.digest[:16]}`",
                    f"`{s.provenance.get('params_hash', '')}`",
