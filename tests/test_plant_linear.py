@@ -86,3 +86,10 @@ def test_small_closed_loop_steps_agree():
     y_lin = _linear_closed_loop(model, PARAMS.tau_v, ctrl, ref * PARAMS.K_fF) / PARAMS.K_fF
     assert np.max(np.abs(sim.force[0] - y_lin)) < 0.01 * force  # measured ~0.3 %
     assert sim.force[0, -1] == pytest.approx(force, rel=0.02)  # it did respond
+
+
+def test_default_supply_is_where_the_simulator_settles():
+    model = linear.from_physical(PARAMS)
+    p_s = float(nl.settled_supply_pressure(PARAMS))
+    assert p_s > PARAMS.p_relief  # the relief's override at the pump flow
+    assert model.K_q == pytest.approx(PARAMS.K_v * np.sqrt(p_s / 2.0))
