@@ -59,6 +59,18 @@ def test_runs_all_controllers_and_scenarios(nominal):
     assert all(row["explanation"] for row in r["comparison"])
 
 
+def test_learning_effect_is_measured_against_the_frozen_network(nominal):
+    _, out = nominal
+    eff = out.results["bppid_learning"]
+    assert set(eff) == {"unit_step", "force_5kN", "plant_change", "noise"}
+    assert all(np.isfinite(v["improvement_percent"]) for v in eff.values())
+    frozen = tune.Params.model_validate({**SMALL, "model": "nominal", "controllers": ["bppid"],
+                                         "bppid": {"learning": False},
+                                         "scenarios": [{"name": "unit_step"}]})
+    v = tune.run(frozen, _ctx()).results["bppid_learning"]["unit_step"]
+    assert v["improvement_percent"] == 0.0 and v["iae_learning"] == v["iae_frozen"]
+
+
 def test_noise_only_reaches_the_controller(nominal):
     _, out = nominal
     d = out.datasets

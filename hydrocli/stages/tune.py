@@ -255,6 +255,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     datasets: dict[str, Dataset] = {}
     metrics: dict[str, dict[str, Any]] = {}
     exported = dict(ctrls)
+    learning: dict[str, dict[str, float]] = {}
     K_fF = ctx.bench.sensor.gain
     with ctx.progress("tune scenarios", len(params.scenarios) * len(ctrls)) as task:
         for i, sc in enumerate(params.scenarios):
@@ -269,13 +270,36 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                 sim = simulate_loop(plant, c, r, ts, noise=noise, plant_change=change)
                 datasets.update(_series(sc.name, key, sim))
                 metrics[sc.name][key] = _segments(sc, sim, ts)
-                if i == 0 and isinstance(c, BPPID) and params.bppid.export == "trained":
-                    exported[key] = c
+                if isinstance(c, BPPID):
+                    learning[sc.name] = _learning_effect(plant, ctrl, r, ts, noise, change, sim)
+                    if i == 0 and params.bppid.export == "trained":
+                        exported[key] = c
                 task.advance()
     for key, c in exported.items():
         datasets.update(to_datasets(key, c))
     results = _results(params, ctrls, exported, metrics, info, tf, source, ts)
+    if learning:
+        results["bppid_learning"] = learning
+        results["comparison"].extend(_learning_rows(learning))
     return StageOutput(datasets, results)
+
+
+def _learning_effect(plant, initial: BPPID, r, ts, noise, change, sim) -> dict[str, float]:
+    """IAE with online learning vs the same initial network frozen: does learning help?"""
+    frozen = initial.copy()
+    frozen.learning = False
+    ref = simulate_loop(plant, frozen, r, ts, noise=noise, plant_change=change)
+    iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
+    return {"iae_learning": iae(sim), "iae_frozen": iae(ref),
+            "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(ref)) if iae(ref) else math.nan}
+
+
+def _learning_rows(learning: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
+    return [{"quantity": f"BP-PID online learning vs frozen initial network, {sc}: IAE change [%]",
+             "paper": None, "ours": v["improvement_percent"],
+             "explanation": "the paper's adaptivity claim, measured: positive = learning lowers "
+             "the whole-run IAE against the same seeded network with learning off"}
+            for sc, v in learning.items()]
 
 
 def _series(sc: str, name: str, sim: dict) -> dict[str, Dataset]:
