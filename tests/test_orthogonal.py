@@ -152,7 +152,8 @@ def test_unstable_run_is_flagged_and_the_stage_completes():
     assert res["flags"]["unstable"] == [3, 4]
     assert res["responses"]["overshoot"]["n_valid"] == 2
     assert "skipped" in res["responses"]["overshoot"]["anova"]
-    assert any(w.startswith("overshoot, rise_time, settling_time, peak, iae: 2 of 4 runs") for w in res["warnings"])
+    lead = "overshoot, rise_time, settling_time, peak, iae: 2 of 4 runs"
+    assert any(w.startswith(lead) for w in res["warnings"])
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
