@@ -129,14 +129,13 @@ class SVFLeastSquares:
         s: PlainTF = self.structure
         lam = self.cutoff
         X = np.hstack([U[:, ::-1], -Y[:, :0:-1]])  # columns b_nb..b_0, a_na..a_1 (scaled)
-        coef, *_ = np.linalg.lstsq(X, Y[:, 0], rcond=None)
-        r = Y[:, 0] - X @ coef
+        coef, r, cov_c = _lstsq(X, Y[:, 0])
         dof = X.shape[0] - X.shape[1]
         kb = np.arange(s.nb, -1, -1)
         ka = np.arange(s.na, 0, -1)
         scale = np.concatenate([lam ** (-kb.astype(float)), lam ** (-ka.astype(float))])
         theta = coef * scale
-        cov = covariance(X, r, dof) * np.outer(scale, scale)
+        cov = cov_c * np.outer(scale, scale)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
         return Estimate(
             "svf_ls", s.names, theta, cov, np.c_[theta - half, theta + half],
@@ -166,10 +165,8 @@ class SVFLeastSquares:
         else:
             target = target - phi_rho / m0.omega_r
         X = np.column_stack(cols)
-        coef, *_ = np.linalg.lstsq(X, target, rcond=None)
-        r = target - X @ coef
+        coef, r, cov_lin = _lstsq(X, target)
         dof = X.shape[0] - X.shape[1]
-        cov_lin = covariance(X, r, dof)
         values, jac, names_lin = [], [], []
         if gain_name is not None:
             lin = coef[0]
@@ -184,7 +181,10 @@ class SVFLeastSquares:
         order = [names_lin.index(n) for n in s.free]
         values = np.array(values)[order]
         J = np.diag(np.array(jac)[order])
-        cov = J @ cov_lin[np.ix_(order, order)] @ J.T  # delta method
+        with np.errstate(invalid="ignore"):
+            cov = J @ cov_lin[np.ix_(order, order)] @ J.T  # delta method
+        if not np.all(np.isfinite(cov)):
+            cov = np.full(cov.shape, np.inf)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
         notes = []
         if np.any(values <= 0):
@@ -216,6 +216,20 @@ class SVFLeastSquares:
             int(res.nfev), bool(res.status > 0), int(res.status),
             "equation error nonlinear in these parameters: least_squares, " + res.message,
         )
+
+
+def _lstsq(X: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Least squares on unit-norm columns (regressors may differ by 20 decades, e.g. 1/K_ce).
+
+    Returns the coefficients, the residual and the coefficients' covariance.
+    """
+    norms = np.linalg.norm(X, axis=0)
+    norms[norms == 0] = 1.0
+    Xs = X / norms
+    coef_s, *_ = np.linalg.lstsq(Xs, target, rcond=None)
+    r = target - Xs @ coef_s
+    cov_s = covariance(Xs, r, X.shape[0] - X.shape[1])
+    return coef_s / norms, r, cov_s / np.outer(norms, norms)
 
 
 def _is_linear(s: Structured) -> bool:

@@ -181,6 +181,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         for key in ("lags", "autocorr", "xlags", "xcorr"):
             ds[f"residuals/{name}/{key}"] = Dataset(ra[key], "", f"{key} of the {name} residuals")
         ds[f"residuals/{name}/e"] = Dataset(e, "V", f"residual y - y_hat ({name}, estimated IC)")
+    if resid["validation"]["autocorr_outside"] > 0.01 * params.residual_lags + 1:
+        pre["oe"].notes.append(
+            "validation residuals are not white (autocorrelation outside the 99 % bound): the "
+            "model misses dynamics or nonlinearity, and the standard errors, which assume white "
+            "residuals, understate the real uncertainty"
+        )
     results = {
         "parameters": dict(zip(free, map(float, [getattr(final, n) for n in free]), strict=True)),
         "model": final.as_dict(),
@@ -333,8 +339,9 @@ def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[s
         ds[f"fit/{name}/y"] = Dataset(w.y_win, "V", f"measured sensor voltage ({name})")
         convs = ("zero", "carried", "estimated") if name == "validation" else (initial,)
         for conv in convs:
+            which = "raw-record model" if name.startswith("raw") else "final model"
             ds[f"fit/{name}/y_hat_{conv}"] = Dataset(
-                simulate_window(*tf, w, conv), "V", f"final model output ({name}, {conv} IC)")
+                simulate_window(*tf, w, conv), "V", f"{which} output ({name}, {conv} IC)")
     return ds
 
 
