@@ -138,6 +138,8 @@ def step_responses(art: Any) -> Any:
     settle = np.asarray(art["runs/settling_time"], dtype=float)
     # Show the transients: up to twice the slowest settling time of the runs that settle.
     t_end = min(float(t[-1]), 2.0 * np.nanmax(settle)) if np.isfinite(settle).any() else t[-1]
+    k_end = int(np.searchsorted(t, t_end, side="right"))
+    t, y = t[:k_end], y[:, :k_end]  # draw only what is shown
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.subplots()
     for i, row in enumerate(y):
