@@ -14,9 +14,10 @@ Kinds
 ``processes``
     A :class:`concurrent.futures.ProcessPoolExecutor` with one worker per local core (default).
     Workers start with ``forkserver`` (``spawn`` where unavailable), never plain ``fork``:
-    numba's OpenMP and workqueue threading layers are not fork-safe once the parent has run a
-    parallel kernel (a forked child can deadlock on the inherited, dead thread pool), and the
-    runner may well have run one in an earlier stage.  The fork server is a fresh interpreter
+    without TBB installed numba's ``prange`` runs on its ``omp`` threading layer (GNU libgomp),
+    which is not fork-safe -- a child forked after the parent ran a parallel kernel (the
+    ``serial`` executor, or an earlier stage of the same run) inherits a dead thread pool and
+    numba terminates it.  The fork server is a fresh interpreter
     that preloads hydrocli, so each worker is a cheap fork of a clean process whose numba
     machine code comes from the on-disk cache (``cache=True``).  Each task is pinned to
     ``threads`` numba threads (default 1), so workers x threads never oversubscribe the cores.
@@ -39,12 +40,13 @@ terminated) and the interrupt propagates, so the runner writes nothing for the s
 from __future__ import annotations
 
 import atexit
+import contextlib
 import math
 import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -243,6 +245,31 @@ def _init_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+@contextlib.contextmanager
+def _deferred_interrupts() -> Iterator[None]:
+    """Hold Ctrl-C / SIGTERM while workers are being started, then raise it.
+
+    ``submit`` starts worker processes; interrupted half-way, a started worker would not yet
+    be registered with the pool, so it could not be terminated and would die noisily after
+    we exit.  Deferring the interrupt by the few moments a start takes avoids that.
+    """
+    caught: list[int] = []
+    previous: dict[int, Any] = {}
+    try:
+        for s in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(s) not in (signal.SIG_IGN, None):
+                previous[s] = signal.signal(s, lambda n, f: caught.append(n))
+    except ValueError:  # not the main thread: signals are not delivered here anyway
+        pass
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+        if caught:
+            signal.raise_signal(caught[0])  # now handled as it would have been
+
+
 def _mp_context() -> multiprocessing.context.BaseContext:
     methods = multiprocessing.get_all_start_methods()
     if "forkserver" in methods:
@@ -282,9 +309,12 @@ class ProcessExecutor(Executor):
             return
         if terminate:
             # Python 3.11 has no public way to stop running tasks; without this a Ctrl-C
-            # would wait for every running batch to finish.
-            for proc in list(getattr(pool, "_processes", {}).values()):
+            # would wait for every running batch to finish.  Joined, so no worker outlives us.
+            procs = list(getattr(pool, "_processes", {}).values())
+            for proc in procs:
                 proc.terminate()
+            for proc in procs:
+                proc.join(timeout=5)
         pool.shutdown(wait=not terminate, cancel_futures=True)
 
     def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:
@@ -308,10 +338,11 @@ class ProcessExecutor(Executor):
 
     def _collect(self, fn: Callable, batches: list[Any], todo: list[int],
                  results: dict[int, Any], progress: Any) -> None:
-        pool = self._pool()
-        futures: dict[Future, int] = {
-            pool.submit(_run_batch, fn, batches[i], self.threads): i for i in todo
-        }
+        with _deferred_interrupts():
+            pool = self._pool()
+            futures: dict[Future, int] = {
+                pool.submit(_run_batch, fn, batches[i], self.threads): i for i in todo
+            }
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)

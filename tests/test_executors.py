@@ -241,3 +241,106 @@ def test_command_line_overrides_manifest():
     s = merge(ExecutorSettings(), scheduler="tcp://other:1")
     assert (s.kind, s.scheduler) == ("dask", "tcp://other:1")
     assert merge(base, kind="dask").scheduler == "tcp://h:8786"
+
+
+# --------------------------------------------------------------------------- stages and CLI
+SWEEP = {"writes": "pressure_sweep", "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
+         "forces": ["3 kN", "6 kN", "9.5 kN"], "duration": "0.3 s", "late_window": "0.1 s",
+         "fit_degrees": [2], "degree": 2}
+ORTHO = {"writes": "orthogonal", "factors": {"K_q": {"scale": [0.8, 1.0, 1.2]},
+                                             "omega_h": {"scale": [0.9, 1.0, 1.1]}},
+         "duration": "0.3 s", "select": 1}
+
+
+def _sweep_manifest(**extra) -> dict:
+    return {"experiment": "exec", "output": "out", "seed": 3, "bench": {"sensor": {"noise": "5 N"}},
+            "artefacts": {"pressure_sweep": "pressure_sweep.h5", "orthogonal": "orthogonal.h5"},
+            "stages": {"pressure_sweep": SWEEP, "orthogonal": ORTHO}, **extra}
+
+
+def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
+    from hydrocli import artefacts, manifest, runner
+    from hydrocli.stages import module
+    from hydrocli.stages.base import StageContext
+
+    m = manifest.load(write_manifest(_sweep_manifest()))
+    kinds = {"serial": {"kind": "serial"},
+             "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
+             "dask": {"kind": "dask", "scheduler": cluster.scheduler_address, "batch_size": 1}}
+    blobs = {}
+    for name, opts in kinds.items():
+        blobs[name] = []
+        for stage in ("pressure_sweep", "orthogonal"):  # what the runner does, minus figures
+            ctx = StageContext(stage, m.bench, m.controller, m.seed, options={"executor": opts})
+            out = module(stage).run(m.stages[stage], ctx)
+            path = tmp_path / name / f"{stage}.h5"
+            artefacts.write(path, stage, out, {"params": runner.stage_params(m, stage),
+                                               "seed": m.seed, "inputs": {}})
+            blobs[name].append(path.read_bytes())
+    assert blobs["processes"] == blobs["serial"]
+    assert blobs["dask"] == blobs["serial"]
+
+
+def test_cli_unreachable_scheduler_exits_1_naming_it(cli, write_manifest):
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    path = write_manifest(_sweep_manifest(executor={"timeout": "1 s"}))
+    res = cli("pressure-sweep", str(path), "-q", "--scheduler", address)
+    assert res.exit_code == 1
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and address in lines[0] and lines[0].startswith("hydrocli: error:")
+    assert not (path.parent / "out" / "pressure_sweep.h5").exists()
+
+
+def test_cli_bad_executor_exits_2(cli, write_manifest):
+    path = write_manifest(_sweep_manifest())
+    res = cli("run-all", str(path), "-q", "--executor", "threads")
+    assert res.exit_code == 2 and "executor.kind" in res.output
+
+
+def test_manifest_executor_section_is_used_and_cli_overrides_it(cli, write_manifest):
+    path = write_manifest(_sweep_manifest(executor={"kind": "processes", "workers": 2}))
+    res = cli("pressure-sweep", str(path), "-q", "--executor", "serial")
+    assert res.exit_code == 0, res.output
+    first = (path.parent / "out" / "pressure_sweep.h5").read_bytes()
+    res = cli("pressure-sweep", str(path), "-q", "--force")  # the manifest's processes
+    assert res.exit_code == 0, res.output
+    assert (path.parent / "out" / "pressure_sweep.h5").read_bytes() == first
+
+
+def test_ctrl_c_during_a_process_sweep_writes_nothing_and_leaves_no_workers(write_manifest):
+    import subprocess
+    import sys
+    import uuid
+
+    big = {**SWEEP, "pressures": [f"{4.3 + 0.1 * i:.1f} MPa" for i in range(20)],
+           "forces": [f"{k} kN" for k in range(1, 11)], "duration": "20 s"}
+    path = write_manifest(_sweep_manifest(stages={"pressure_sweep": big}))
+    mark = uuid.uuid4().hex
+    env = {**os.environ, "HYDROCLI_TEST_MARK": mark}
+    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "pressure-sweep", str(path),
+                             "--executor", "processes"], stderr=subprocess.PIPE, text=True,
+                            env=env, cwd=path.parent)
+    assert "running" in proc.stderr.readline()  # the stage has started
+    time.sleep(2.0)  # the pool is up and batches are running
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    assert not (path.parent / "out" / "pressure_sweep.h5").exists()
+    deadline = time.monotonic() + 10
+    while _marked(mark) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _marked(mark)  # no worker or fork server outlives the run
+
+
+def _marked(mark: str) -> list[int]:
+    pids = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/environ", "rb") as f:
+                    if mark.encode() in f.read():
+                        pids.append(int(d))
+            except OSError:
+                continue
+    return pids
