@@ -85,6 +85,20 @@ def test_model_for_the_tune_stage(result):
         assert lo < e["parameters"][n] < hi and e["std_error"][n] > 0
 
 
+def test_paper_procedure_reported_beside(result):
+    c = result.results["closed_loop_paper_procedure"]
+    assert set(c["parameters"]) == {"K_q", "omega_r"}
+    assert set(c["fit_percent"]["validation"]) == {"zero", "carried", "estimated"}
+    assert c["estimator"]["converged"] in (True, False)
+
+
+def test_reproducible(record, result):
+    again = identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+    assert again.results == result.results
+    for k, d in result.datasets.items():
+        np.testing.assert_array_equal(d.data, again.datasets[k].data)
+
+
 def test_residual_analysis_reported(result):
     res = result.results["residuals"]["validation"]
     assert res["confidence"] == 0.99 and res["autocorr_bound"] > 0

@@ -9,8 +9,9 @@ Sampling.  The controller runs at ``controller.sample_time``; the data are recor
 ``sample_time`` (paper: 0.01 s), which must be an integer multiple ``k`` of it.  The recorded
 force is the sensor signal at each recording instant (with noise, then ADC quantisation); the
 recorded plant input ``u`` is the mean of the controller output over the recording interval
-that follows -- its zero-order-hold equivalent (it preserves the integral, which is what a
-near-integrating plant responds to), so a ZOH model at ``sample_time`` applies.  Inside each
+that follows (the recorded force command likewise) -- its zero-order-hold equivalent (it
+preserves the integral, which is what a near-integrating plant responds to), so a ZOH model
+at ``sample_time`` applies.  Inside each
 controller sample the plant is integrated with a fixed RK4 step (``integrator_step``), fine
 enough that the record does not depend on it (tested).
 
@@ -296,7 +297,7 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
         "x": sim.x[0, ::k],
     }
     if closed:
-        rec["command"] = excitation[::k]
+        rec["command"] = signals.hold_mean(excitation, k)  # ZOH equivalent, as u
     h, n_sub = nonlinear.substeps(ts_sim, params.integrator_step)
     how = {
         "source": "simulated",
@@ -427,7 +428,7 @@ _DESCRIPTIONS = {
     "u": ("V", "plant input: controller output (valve command), ZOH-equivalent per sample"),
     "y": ("N", "measured force (with sensor noise and ADC quantisation where simulated)"),
     "y_true": ("N", "noise-free simulated force"),
-    "command": ("N", "force command (the excitation in closed loop)"),
+    "command": ("N", "force command (closed-loop excitation), mean over each recording interval"),
     "p_s": ("Pa", "supply pressure at the valve"),
     "x": ("m", "piston position"),
 }

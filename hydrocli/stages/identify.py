@@ -97,6 +97,9 @@ class Params(StageConfig):
     plain_tf: Plain | None = Field(Plain(), description="plain TF fitted for comparison")
     residual_lags: int = Field(25, ge=1)
     require_convergence: bool = Field(False, description="fail unless the OE fit converged")
+    closed_loop_fit: bool = Field(
+        True, description="also fit Eq. 13 from force command to force, the paper's procedure"
+    )
 
     @field_validator("fixed")
     @classmethod
@@ -207,6 +210,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "warnings": warnings,
         "paper_reference": PAPER_REFERENCE,
     }
+    closed = _closed_loop(params, structure, dg, t, y, K_fF, warnings)
+    if closed is not None:
+        results["closed_loop_paper_procedure"] = closed
     if plain is not None:
         results["estimators"]["plain_tf_svf"] = plain["svf"].as_dict()
         results["estimators"]["plain_tf_oe"] = plain["oe"].as_dict()
@@ -262,6 +268,31 @@ def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[st
                         f"({oe.estimate_.message})")
     return {"svf": e_svf, "oe": oe.estimate_, "svf_tf": (svf.num_, svf.den_),
             "oe_tf": (oe.num_, oe.den_), "start": start, "structure": structure}
+
+
+def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | None:
+    """The paper's procedure: Eq. 13 fitted from the force command (as sensor volts) to the
+    force.  That is the closed loop's response, not the plant's, so it is reported beside the
+    plant model, never used as it; its fit % is the one comparable to the paper's."""
+    if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
+        return None
+    r = np.asarray(dg["command"], float) * K_fF
+    prep = prepare(t, r, y, (params.estimation.start, params.estimation.stop),
+                   (params.validation.start, params.validation.stop), params.offset,
+                   params.lowpass, params.lowpass_order, params.decimate)
+    fit = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings,
+                    "closed loop")
+    windows = {name: Window(prep.u, prep.y, prep.dt, getattr(prep, name))
+               for name in ("estimation", "validation")}
+    e = fit["oe"]
+    return {
+        "io": "force command K_fF r [V] -> K_fF F [V] (closed loop, the paper's data)",
+        "parameters": dict(zip(e.names, map(float, e.values), strict=True)),
+        "estimator": e.as_dict(),
+        "fit_percent": fit_table({"oe_nls": fit["oe_tf"]}, windows)["oe_nls"],
+        "num": fit["oe_tf"][0].tolist(),
+        "den": fit["oe_tf"][1].tolist(),
+    }
 
 
 def _plain(params: Params, prep, start: LinearModel, warnings: list[str]) -> dict | None:
