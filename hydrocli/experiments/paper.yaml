@@ -118,7 +118,7 @@ stages:
     sample_time: 10 ms          # the paper's; a multiple of controller.sample_time
     excitation: {kind: random_steps, n_steps: 1002, low: 0 N, high: 10 kN}
     noise_std: 10 N             # assumed: 0.1 % of the 10 kN range
-    adc: {bits: 12, low: -10 V, high: 10 V}   # assumed acquisition of the 0-10 V sensor
+    adc: {bits: 12, low: -12 V, high: 12 V}   # assumed: 12-bit +-12 V input (no clipping at 10 V)
   identify:                   # Eq. 13-15, Figs 9-11: the parameters the orthogonal stage selected
     reads: [datagen, orthogonal]
     writes: identify
