@@ -76,8 +76,11 @@ import json, sys
 c = json.load(open(sys.argv[1]))
 print(f"  {len(c['artefacts'])} artefact(s), {c['compared_keys']} key(s) compared, "
       f"{c['ignored_keys']} ignored, {len(c['differences'])} difference(s)")
+def short(v, width=40):
+    text = repr(v)
+    return text if len(text) <= width else text[: width - 3] + "..."
 for d in c["differences"][:25]:
-    print(f"  {d['artefact']}: {d['key']}: {d['a']!r} -> {d['b']!r} ({d['reason']})")
+    print(f"  {d['artefact']}: {d['key']}: {short(d['a'])} -> {short(d['b'])} ({d['reason']})")
 if len(c["differences"]) > 25:
     print(f"  ... {len(c['differences']) - 25} more in {sys.argv[1]}")
 for rel in c["only_in_b"]:
