@@ -273,13 +273,15 @@ def compare(
         "--tolerances", "-t", help="YAML/JSON tolerance file (default, keys, ignore).")] = None,
     ignore: Annotated[list[str] | None, typer.Option(
         "--ignore", help="Skip keys matching this glob, e.g. 'sizing.paper.*'.")] = None,
+    datasets: Annotated[bool, typer.Option(
+        "--datasets", help="Also compare the arrays (keys '<stage>:<dataset>').")] = False,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
     """Compare the results of two output folders or artefacts; exit 1 outside tolerance."""
     from hydrocli import compare as cmp
 
-    result = cmp.compare(a, b, cmp.load_tolerances(tolerances, rtol, atol, ignore))
+    result = cmp.compare(a, b, cmp.load_tolerances(tolerances, rtol, atol, ignore), datasets)
     if as_json:
         _dump(result.as_dict())
     elif not quiet:

@@ -24,7 +24,8 @@ Tolerances come from ``--rtol`` / ``--atol`` and optionally a YAML/JSON toleranc
       "tune.*settling*": {rtol: 0.05}
 
 A key is named ``<stage>.<path>``, e.g. ``sizing.omega_h`` or ``sizing.checks[0].margin``;
-patterns use :mod:`fnmatch` (``*`` also matches dots).
+patterns use :mod:`fnmatch` (``*`` also matches dots).  With ``--datasets`` the arrays are
+compared too, keyed ``<stage>:<dataset path>`` (``datagen:force``), under the same tolerances.
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from hydrocli import artefacts
 from hydrocli.errors import InputError
@@ -157,7 +160,8 @@ class Comparison:
                 "differences": [d.as_dict() for d in self.differences]}
 
 
-def compare(a: Path, b: Path, tolerances: Tolerances | None = None) -> Comparison:
+def compare(a: Path, b: Path, tolerances: Tolerances | None = None,
+            datasets: bool = False) -> Comparison:
     """Compare two output folders, or two artefact files.
 
     Parameters
@@ -167,6 +171,9 @@ def compare(a: Path, b: Path, tolerances: Tolerances | None = None) -> Compariso
     b : Path
         Candidate, of the same kind as ``a``.
     tolerances : Tolerances, optional
+    datasets : bool
+        Also compare the datasets (arrays), keyed ``<stage>:<dataset path>``: shapes and
+        units exactly, numbers elementwise within the key's tolerance, strings exactly.
 
     Returns
     -------
@@ -190,14 +197,14 @@ def compare(a: Path, b: Path, tolerances: Tolerances | None = None) -> Compariso
         raise InputError(f"{a} and {b}: compare two output folders or two artefact files")
     result = Comparison(a, b)
     if not a.is_dir():
-        _compare_files(result, a, b, a.name, tol)
+        _compare_files(result, a, b, a.name, tol, datasets)
         return result
     in_a, in_b = _listing(a), _listing(b)
     for rel in sorted(in_a):
         if rel not in in_b:
             result.differences.append(Difference(rel, "*", "present", None, "artefact missing"))
             continue
-        _compare_files(result, a / rel, b / rel, rel, tol)
+        _compare_files(result, a / rel, b / rel, rel, tol, datasets)
     result.only_in_b = sorted(set(in_b) - set(in_a))
     return result
 
@@ -220,7 +227,8 @@ def _listing(folder: Path) -> list[str]:
     return found
 
 
-def _compare_files(result: Comparison, pa: Path, pb: Path, label: str, tol: Tolerances) -> None:
+def _compare_files(result: Comparison, pa: Path, pb: Path, label: str, tol: Tolerances,
+                   datasets: bool = False) -> None:
     art_a, art_b = artefacts.read(pa), artefacts.read(pb)
     result.artefacts.append(label)
     if art_a.stage != art_b.stage:
@@ -228,6 +236,45 @@ def _compare_files(result: Comparison, pa: Path, pb: Path, label: str, tol: Tole
                                              "different stages"))
         return
     _walk(result, label, art_a.stage, art_a.results, art_b.results, tol)
+    if datasets:
+        for name in sorted(set(art_a.data) | set(art_b.data)):
+            key = f"{art_a.stage}:{name}"
+            if tol.ignored(key):
+                result.ignored_keys += 1
+                continue
+            result.compared_keys += 1
+            diff = _dataset(label, key, art_a, art_b, name, tol.for_key(key))
+            if diff is not None:
+                result.differences.append(diff)
+
+
+def _dataset(label: str, key: str, art_a: artefacts.Artefact, art_b: artefacts.Artefact,
+             name: str, tol: Tolerance) -> Difference | None:
+    """One dataset: present, same shape and units, values within tolerance."""
+    if name not in art_a.data or name not in art_b.data:
+        return Difference(label, key, name in art_a.data, name in art_b.data,
+                          "missing in B" if name in art_a.data else "missing in A")
+    x, y = np.asarray(art_a.data[name]), np.asarray(art_b.data[name])
+    if x.shape != y.shape:
+        return Difference(label, key, f"shape {x.shape}", f"shape {y.shape}", "shape differs")
+    if art_a.units[name] != art_b.units[name]:
+        return Difference(label, key, art_a.units[name], art_b.units[name], "units differ")
+    if x.dtype.kind not in "biuf" or y.dtype.kind not in "biuf":
+        same = x.tolist() == y.tolist()
+        return None if same else Difference(label, key, "...", "...", "values differ")
+    x, y = x.astype(float), y.astype(float)
+    if np.allclose(y, x, rtol=tol.rtol, atol=tol.atol, equal_nan=True):
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.abs(y - x)
+        finite = np.isfinite(err)
+        worst = float(err[finite].max()) if finite.any() else math.inf
+        rel = np.where(x != 0, err / np.abs(x), np.where(err == 0, 0.0, np.inf))
+        rel_max = float(np.nanmax(rel)) if rel.size else 0.0
+    n_bad = int(np.count_nonzero(~np.isclose(y, x, rtol=tol.rtol, atol=tol.atol,
+                                             equal_nan=True)))
+    return Difference(label, key, f"{x.size} values", f"{n_bad} outside",
+                      f"outside rtol={tol.rtol:g} atol={tol.atol:g}", worst, rel_max)
 
 
 def _walk(result: Comparison, label: str, key: str, a: Any, b: Any, tol: Tolerances) -> None:

@@ -167,3 +167,37 @@ def test_a_changed_manifest_parameter_is_a_regression(tmp_path, write_manifest):
     assert compare(outs[0], outs[1]).ok
     cmp = compare(outs[0], outs[2], load_tolerances(None, rtol=1e-3, ignore=["*.paper.*"]))
     assert "sizing.bore" in keys(cmp) and "sizing.max_load_pressure" in keys(cmp)
+
+
+def _with_data(path: Path, **data) -> Path:
+    base = {"t": Dataset(np.arange(3.0), "s", "time"),
+            "names": Dataset(np.array(["a", "b"]), "", "")}
+    base.update(data)
+    artefacts.write(path, "fake", StageOutput(base, {"x": 1.0}), {"params": {}, "seed": 1})
+    return path
+
+
+@pytest.mark.parametrize(("data", "reason"), [
+    ({"t": Dataset(np.array([0.0, 1.0, 2.1]), "s", "")}, "outside rtol=1e-09 atol=0"),
+    ({"t": Dataset(np.arange(4.0), "s", "")}, "shape differs"),
+    ({"t": Dataset(np.arange(3.0), "ms", "")}, "units differ"),
+    ({"names": Dataset(np.array(["a", "c"]), "", "")}, "values differ"),
+    ({"extra": Dataset(1.0, "", "")}, "missing in A"),
+])
+def test_datasets_are_compared_on_request(tmp_path, data, reason):
+    a = _with_data(tmp_path / "a.h5")
+    b = _with_data(tmp_path / "b.h5", **data)
+    assert compare(a, b).ok  # results alone agree
+    cmp = compare(a, b, datasets=True)
+    assert [(d.key, d.reason) for d in cmp.differences] == [
+        (f"fake:{next(iter(data))}", reason)]
+    assert compare(a, b, load_tolerances(None, ignore=["fake:*"]), datasets=True).ok
+
+
+def test_dataset_tolerance_and_worst_difference(tmp_path):
+    a = _with_data(tmp_path / "a.h5")
+    b = _with_data(tmp_path / "b.h5", t=Dataset(np.array([0.0, 1.001, 2.0]), "s", ""))
+    d = compare(a, b, datasets=True).differences[0]
+    assert d.abs_diff == pytest.approx(1e-3) and d.rel_diff == pytest.approx(1e-3)
+    assert d.b == "1 outside"
+    assert compare(a, b, load_tolerances(None, rtol=1e-2), datasets=True).ok
