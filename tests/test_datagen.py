@@ -90,6 +90,8 @@ def test_open_loop_excitations(kind):
 def test_levels_take_the_configuration_unit():
     with pytest.raises(ValidationError, match="excitation.high"):
         params(configuration="open_loop")  # 10 kN is not a voltage
+    with pytest.raises(ValidationError, match="kind must be one of random_steps"):
+        params(excitation={"kind": "sine"})
     with pytest.raises(ValidationError, match="must exceed"):
         params(excitation={"kind": "random_steps", "low": "5 kN", "high": "1 kN"})
 

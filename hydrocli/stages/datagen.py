@@ -99,7 +99,11 @@ Excitation = Annotated[
     | Annotated[Gbn, Tag("gbn")]
     | Annotated[Chirp, Tag("chirp")]
     | Annotated[Multisine, Tag("multisine")],
-    Discriminator(_kind),
+    Discriminator(
+        _kind,
+        custom_error_type="excitation_kind",
+        custom_error_message="kind must be one of random_steps, prbs, gbn, chirp, multisine",
+    ),
 ]
 
 
