@@ -4,13 +4,16 @@
 # tolerances.  Everything is logged to a file; the exit code says what happened.
 #
 # Usage: pipelines/nightly.sh [-m MANIFEST] [-b BASELINE] [-o OUTPUT] [-l LOG]
-#                             [-t TOLERANCES] [--force] [--update-baseline] [-q]
+#                             [-t TOLERANCES] [--datasets] [--report] [--force]
+#                             [--update-baseline] [-q]
 #   -m, --manifest     manifest, or built-in 'paper' / 'quick'        [$HYDROCLI_MANIFEST, paper]
 #   -r, --root         root of the dated output folders        [$NIGHTLY_ROOT, results/nightly]
 #   -o, --output       output folder                       [$NIGHTLY_OUTPUT, ROOT/YYYY-MM-DD]
 #   -b, --baseline     baseline: any earlier output folder        [$NIGHTLY_BASELINE, ROOT/baseline]
 #   -t, --tolerances   tolerance file for `hydrocli compare`                [$NIGHTLY_TOLERANCES]
 #   -l, --log          log file (appended)                      [$NIGHTLY_LOG, OUTPUT/nightly.log]
+#   --datasets         compare the artefacts' arrays too, not only their key results
+#   --report           also build the HTML/Markdown report in the output folder
 #   --force            rerun every stage even when its artefact is up to date
 #   --update-baseline  after the run, make this run the baseline (accept a deliberate change;
 #                      differences are logged, the exit code is 0)
@@ -30,11 +33,13 @@ baseline="${NIGHTLY_BASELINE:-}"
 tolerances="${NIGHTLY_TOLERANCES:-}"
 log="${NIGHTLY_LOG:-}"
 force=0
+datasets=0
+report=0
 update_baseline=0
 quiet=0
 read -r -a hydrocli <<<"${HYDROCLI:-hydrocli}"
 
-usage() { sed -n '2,26s/^# \{0,1\}//p' "$0"; }
+usage() { sed -n '2,29s/^# \{0,1\}//p' "$0"; }
 need() { [[ -n "${2:-}" ]] || { echo "nightly.sh: $1 needs a value" >&2; exit 2; }; }
 
 while (($#)); do
@@ -46,6 +51,8 @@ while (($#)); do
         -t|--tolerances) need "$1" "${2:-}"; tolerances="$2"; shift 2 ;;
         -l|--log) need "$1" "${2:-}"; log="$2"; shift 2 ;;
         --force) force=1; shift ;;
+        --datasets) datasets=1; shift ;;
+        --report) report=1; shift ;;
         --update-baseline) update_baseline=1; shift ;;
         -q|--quiet) quiet=1; shift ;;
         -h|--help) usage; exit 0 ;;
@@ -126,6 +133,11 @@ PY
         return "$rc"
     fi
     say "status: every stage up to date"
+    if ((report)); then
+        "${hydrocli[@]}" report "$manifest" --output "$output" --quiet || rc=$?
+        if ((rc)); then say "FAILED: report exited with $rc"; return "$rc"; fi
+        say "report built in $output"
+    fi
 
     if [[ ! -d "$baseline" ]]; then
         say "no baseline at $baseline yet: this run becomes the baseline"
@@ -134,6 +146,7 @@ PY
     fi
     local cmp_opts=(--json)
     [[ -n "$tolerances" ]] && cmp_opts+=(--tolerances "$tolerances")
+    ((datasets)) && cmp_opts+=(--datasets)
     "${hydrocli[@]}" compare "$baseline" "$output" "${cmp_opts[@]}" >"$output/compare.json" || rc=$?
     case "$rc" in
         0) summarise "$output/compare.json"; say "OK: no regression against $baseline" ;;

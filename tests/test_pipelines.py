@@ -109,6 +109,10 @@ def test_nightly_logic(fake, tmp_path):
     # later nights compare; each failure keeps its exit code
     res, calls = fake("nightly.sh", "-r", str(root))
     assert res.returncode == 0 and calls == ["run-all", "status", "compare"]
+    res, calls = fake("nightly.sh", "-r", str(root), "--datasets", "--report")
+    assert res.returncode == 0 and calls == ["run-all", "status", "report", "compare"]
+    assert "--datasets" in (tmp_path / "calls.txt").read_text()
+    assert fake("nightly.sh", "-r", str(root), "--report", FAKE_RC_report="3")[0].returncode == 3
     assert fake("nightly.sh", "-r", str(root), FAKE_RC_compare="1")[0].returncode == 1
     assert fake("nightly.sh", "-r", str(root), FAKE_RC_compare="3")[0].returncode == 3
     res, calls = fake("nightly.sh", "-r", str(root), FAKE_RC_status="1")
