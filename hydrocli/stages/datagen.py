@@ -223,6 +223,15 @@ def _level(value: Level, unit: str, key: str) -> float:
         raise ValueError(f"{key}: {exc} (levels are in {unit} in this configuration)") from None
 
 
+def external_files(params: Params) -> list[str]:
+    """Files outside the output folder this stage reads (relative to the manifest's folder).
+
+    A runner should add their digests to the up-to-date check, so that editing the recording
+    reruns the stage (``results["sha256"]`` records the digest of the file that was used).
+    """
+    return [params.import_.file] if params.import_ is not None else []
+
+
 # --------------------------------------------------------------------------- run
 def run(params: Params, ctx: StageContext) -> StageOutput:
     """Simulate (or import) the identification record."""
