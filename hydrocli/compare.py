@@ -135,8 +135,20 @@ class Difference:
     rel_diff: float | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"artefact": self.artefact, "key": self.key, "a": self.a, "b": self.b,
-                "reason": self.reason, "abs_diff": self.abs_diff, "rel_diff": self.rel_diff}
+        """JSON-ready; NaN and infinities become strings, so the output is strict JSON."""
+        return _strict({"artefact": self.artefact, "key": self.key, "a": self.a, "b": self.b,
+                        "reason": self.reason, "abs_diff": self.abs_diff,
+                        "rel_diff": self.rel_diff})
+
+
+def _strict(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)  # "nan", "inf", "-inf"
+    if isinstance(v, dict):
+        return {k: _strict(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_strict(x) for x in v]
+    return v
 
 
 @dataclass

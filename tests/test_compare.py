@@ -139,6 +139,11 @@ def test_cli_exit_codes_and_json(tmp_path, cli):
     assert res.exit_code == 1
     data = json.loads(res.stdout)
     assert data["ok"] is False and data["differences"][0]["key"] == "fake.x"
+    c = fake(tmp_path / "c.h5", changed(nan=0.0, x=0.0))
+    strict = json.loads(cli("compare", str(c), str(a), "--json").stdout,
+                        parse_constant=lambda tok: pytest.fail(f"non-strict JSON {tok}"))
+    assert {d["key"]: d["b"] for d in strict["differences"]}["fake.nan"] == "nan"
+    assert {d["key"]: d["rel_diff"] for d in strict["differences"]}["fake.x"] == "inf"
     assert "fake.x" in cli("compare", str(a), str(b)).output
     assert cli("compare", str(a), str(b), "--rtol", "1").exit_code == 0
     assert cli("compare", str(a), str(b), "--ignore", "fake.x", "--quiet").exit_code == 0
