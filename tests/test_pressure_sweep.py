@@ -127,6 +127,22 @@ def test_batching_and_noise_do_not_change_the_result():
     assert a.results["monotonic"] in ("falling", "rising", "no")
 
 
+def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
+    from hydrocli.errors import InputError
+
+    open_bench = Bench.model_validate({"cylinder": {"bore": None, "rod": None}})
+    params = ps.Params.model_validate({**TINY, "forces": ["9.5 kN"]})
+    with pytest.raises(InputError, match="sizing"):
+        ps.run(params, StageContext("pressure_sweep", open_bench, Controller(), seed=1))
+    sized = {"quantities/bore": 0.08, "quantities/rod": 0.045}  # an ISO pair, A_p = 3.43e-3
+    out = ps.run(params, StageContext("pressure_sweep", open_bench, Controller(), seed=1,
+                                      inputs={"sizing": sized}))
+    area = np.pi / 4 * (0.08**2 - 0.045**2)
+    expected = area * np.array([4.3e6, 5.2e6, 6.2e6])
+    np.testing.assert_allclose(out.datasets["max_force"].data, expected)
+    assert out.results["unreachable"] == []
+
+
 # --------------------------------------------------------------------------- CLI
 def manifest(stage: dict, controller: dict | None = None) -> dict:
     return {"experiment": "tiny", "output": "out", "controller": controller or {},

@@ -27,7 +27,7 @@ from pydantic import Field, field_validator, model_validator
 from hydrocli import executors
 from hydrocli.manifest import StageConfig
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.params import from_bench
+from hydrocli.plant.context import plant_params
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
@@ -183,7 +183,7 @@ def _reference(params: Params, n_pre: int, n_step: int) -> np.ndarray:
 # --------------------------------------------------------------------------- stage
 def run(params: Params, ctx: StageContext) -> StageOutput:
     """Simulate the grid, measure the errors, fit the summed error, report the optimum."""
-    plant = from_bench(ctx.bench)
+    plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     ctrl = ctx.controller
     ts = float(ctrl.sample_time)
     pressures = np.sort(np.asarray(params.pressures, dtype=float))
