@@ -11,13 +11,14 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 import tty
 
 import numpy as np
 import pytest
 
 from hydrocli import artefacts
-from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link
+from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link, serve
 from hydrocli.errors import DAQError, Interrupted
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.nonlinear import NonlinearPlant
@@ -70,6 +71,18 @@ def emulator_pty(*faults: str):
         th.join(5)
 
 
+def eventually(cond, timeout=2.0) -> bool:
+    """The emulator thread handles the host's last bytes asynchronously: wait for it."""
+    deadline = time.monotonic() + timeout
+    while not cond() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return cond()
+
+
+def device_safe(dev) -> bool:
+    return eventually(lambda: not dev.streaming and dev.u == 0.0)
+
+
 def recording(tmp_path) -> dict:
     return artefacts.read_recording(tmp_path / "bench.recording.h5")
 
@@ -81,7 +94,7 @@ def test_serial_matches_simulator_within_noise(tmp_path):
     r = out.results
     assert r["target"] == "serial" and "emulator" in r["identity"]
     assert recording(tmp_path)["attrs"]["status"] == "complete"
-    assert not dev.streaming and dev.u == 0.0
+    assert device_safe(dev)
     timing = r["controllers"]["pid"]["timing"]
     assert {"period_p50", "period_p99", "latency_max", "overruns"} <= set(timing)
     assert "pid/period" in out.datasets and "pid/period" not in sim.datasets
@@ -127,7 +140,7 @@ def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
         with pytest.raises(DAQError, match=message) as e:
             bench.run(params(), context(tmp_path, target="serial", port=port))
         if "disconnect" not in fault:
-            assert not dev.streaming and dev.u == 0.0  # the host put the device in safe state
+            assert device_safe(dev)  # the host put the device in the safe state
     assert "valve set to 0 V" in str(e.value)
     rec = recording(tmp_path)
     assert rec["attrs"]["status"] == "aborted" and rec["attrs"]["reason"].startswith("pid: ")
@@ -149,21 +162,79 @@ def test_no_device_is_a_clear_error(tmp_path):
         bench.run(params(), context(tmp_path, target="serial", port="/nonexistent/tty"))
 
 
-def test_socket_emulator_subprocess(tmp_path):
-    """``hydrocli daq-emulator --tcp 127.0.0.1:0`` in a subprocess, reached via socket://."""
-    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--tcp",
-                             "127.0.0.1:0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+def test_socket_emulator(tmp_path):
+    """The emulator on a loopback TCP socket, reached through pyserial's socket:// URL."""
+    dev = Device(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0))
+    urls, stop = [], threading.Event()
+    th = threading.Thread(target=serve, args=(dev,), daemon=True,
+                          kwargs={"tcp": "127.0.0.1:0", "announce": urls.append,
+                                  "should_stop": stop.is_set})
+    th.start()
     try:
-        url = _first_line(proc, 60)
-        assert url.startswith("socket://127.0.0.1:")
+        for _ in range(100):
+            if urls:
+                break
+            time.sleep(0.05)
+        assert urls and urls[0].startswith("socket://127.0.0.1:")
         small = [{"force": 0, "duration": 0.04}, {"force": 1000, "duration": 0.4}]
-        out = bench.run(params(profile=small), context(tmp_path, target="serial", port=url))
+        out = bench.run(params(profile=small), context(tmp_path, target="serial", port=urls[0]))
         assert out.datasets["pid/force"].data.shape == (N,)
         assert recording(tmp_path)["attrs"]["status"] == "complete"
     finally:
+        stop.set()
+        th.join(5)
+
+
+def _tune_artefact(folder):
+    from hydrocli.control.pid import PID
+    from hydrocli.control.store import to_datasets
+    from hydrocli.stages.base import StageOutput
+
+    ds = to_datasets("pid", PID(CTRL.kp, CTRL.ki, CTRL.kd, CTRL.sample_time))
+    artefacts.write(folder / "tune.h5", "tune", StageOutput(ds, {}), {"seed": 0})
+
+
+def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
+    """`hydrocli daq-emulator --pty` in its own process; `hydrocli bench --target serial`."""
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    _tune_artefact(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--pty"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = _first_line(proc, 60)
+        assert port.startswith("/dev/")
+        res = CliRunner().invoke(app, ["bench", "quick", "-o", str(tmp_path), "--target",
+                                       "serial", "--port", port, "--json"])
+    finally:
         proc.terminate()
         proc.wait(10)
+    assert res.exit_code == 0, res.output
+    art = artefacts.read(tmp_path / "bench.h5", "bench")
+    assert art.results["target"] == "serial" and "emulator" in art.results["identity"]
+    assert art["pid/seq"].size == round(0.85 * RATE)  # quick's profile: 0.05 + 0.5 + 0.3 s
+    assert artefacts.read_recording(tmp_path / "bench.recording.h5")["attrs"]["status"] == \
+        "complete"
+
+
+def test_cli_fault_is_one_line_and_exit_5(tmp_path):
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    _tune_artefact(tmp_path)
+    with emulator_pty("stall@0.1") as (port, dev):
+        res = CliRunner().invoke(app, ["bench", "quick", "-o", str(tmp_path), "--target",
+                                       "serial", "--port", port])
+        assert device_safe(dev)
+    assert res.exit_code == DAQError.exit_code
+    err = [line for line in res.output.splitlines() if "error" in line]
+    assert len(err) == 1 and "stream stalled" in err[0] and "samples saved" in err[0]
+    rec = artefacts.read_recording(tmp_path / "bench.recording.h5")
+    assert rec["attrs"]["status"] == "aborted"
+    assert not (tmp_path / "bench.h5").exists()  # no artefact that looks complete
 
 
 def _first_line(proc: subprocess.Popen, timeout: float) -> str:

@@ -297,7 +297,8 @@ def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf
 
 
 def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
-          announce: Callable[[str], None] = print) -> None:
+          announce: Callable[[str], None] = print,
+          should_stop: Callable[[], bool] = lambda: False) -> None:
     """Run the emulator over a pty or a TCP socket until killed.
 
     Parameters
@@ -309,6 +310,8 @@ def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
         ``HOST:PORT`` to listen on (port 0 = any free port); announces ``socket://HOST:PORT``.
     announce : callable
         Receives the one line a host needs to connect.
+    should_stop : callable
+        Polled a few times a second; True ends the service (tests, embedding).
     """
     if pty:
         master, slave = os.openpty()
@@ -316,7 +319,7 @@ def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
         announce(os.ttyname(slave))
         link = _Link(fd=master)
         try:
-            run_link(link, device)
+            run_link(link, device, should_stop=should_stop)
         finally:
             link.close()
             os.close(slave)
@@ -325,11 +328,15 @@ def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
     with socket.create_server((host or "127.0.0.1", int(port))) as server:
         h, p = server.getsockname()[:2]
         announce(f"socket://{h}:{p}")
-        while not device.disconnected:
-            conn, _ = server.accept()
+        server.settimeout(0.2)
+        while not (device.disconnected or should_stop()):
+            try:
+                conn, _ = server.accept()
+            except TimeoutError:
+                continue
             link = _Link(sock=conn)
             try:
-                run_link(link, device)
+                run_link(link, device, should_stop=should_stop)
             finally:
                 device.streaming = False
                 link.close()

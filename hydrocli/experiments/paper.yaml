@@ -146,4 +146,4 @@ stages:
     # profile (default): 0 N 0.1 s, the paper's 5 kN step 1.5 s, then 2 kN, 8 kN, 5 kN 1 s each
     force_noise: 10 N           # assumed, as datagen: 0.1 % of the 10 kN range
     force_limit: 10.5 kN        # interlocks (host and device)
-    watchdog: 50 ms             # device: valve to 0 V without commands
+    watchdog: 100 ms            # device: valve to 0 V without commands

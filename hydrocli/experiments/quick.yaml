@@ -128,6 +128,8 @@ stages:
   bench:                      # short profile on the simulator
     reads: [tune]
     writes: bench
+    watchdog: 0.5 s             # generous: CI machines are loaded (real benches: 100 ms)
+    sample_timeout: 0.25 s
     profile:
       - {force: 0 N, duration: 0.05 s}
       - {force: 5 kN, duration: 0.5 s}

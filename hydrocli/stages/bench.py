@@ -65,9 +65,9 @@ class Params(StageConfig):
     force_limit: Force = Field(1.05e4, description="interlock on |force|")
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting")
-    watchdog: Duration = Field(0.05, description="device watchdog: valve to 0 V without commands")
+    watchdog: Duration = Field(0.1, description="device watchdog: valve to 0 V without commands")
     sample_timeout: Duration | None = Field(
-        None, description="host watchdog on missing samples; default max(20 ms, 5 periods)")
+        None, description="host watchdog on missing samples; default max(100 ms, 10 periods)")
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
     force_noise: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None, description="simulator force-sensor noise std; default bench.sensor.noise")
@@ -179,7 +179,9 @@ def _pressure_limit(params: Params, ctx: StageContext) -> float:
 
 
 def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
-    timeout = params.sample_timeout or max(0.02, 5 * period)
+    # 100 ms: a general-purpose OS can deschedule the host for tens of ms; the device's own
+    # watchdog keeps the hardware safe meanwhile
+    timeout = params.sample_timeout or max(0.1, 10 * period)
     rng = ctx.bench.sensor.range
     return Interlocks(force_limit=params.force_limit, pressure_limit=_pressure_limit(params, ctx),
                       force_range=rng, sample_timeout=timeout, max_missed=params.max_missed,
@@ -233,7 +235,7 @@ def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for name, s in per.items():
         step = s.get("step", {})
-        ref = PAPER.get("bppid" if "bp" in name.lower() else "pid", {})
+        ref = PAPER.get("bppid" if "bp" in name.lower() else name, {})  # no paper "optimised"
         rows.append({"controller": name, "settling_time_2": step.get("settling_time_2"),
                      "overshoot": step.get("overshoot"),
                      "paper_settling_time": ref.get("settling_time")})
