@@ -354,8 +354,8 @@ def run_emulator(bench: Any, *, pty: bool = False, tcp: str | None = None,
         For a bad fault switch or link choice (one line naming it).
     """
     from hydrocli.errors import InputError
+    from hydrocli.plant.context import plant_params
     from hydrocli.plant.nonlinear import NonlinearPlant
-    from hydrocli.plant.params import from_bench
 
     if pty == bool(tcp):
         raise InputError("daq-emulator: give exactly one of --pty or --tcp HOST:PORT")
@@ -366,7 +366,7 @@ def run_emulator(bench: Any, *, pty: bool = False, tcp: str | None = None,
     except ValueError as exc:
         raise InputError(f"daq-emulator: --fault: {exc}") from None
     noise = bench.sensor.noise if force_noise is None else force_noise
-    device = Device(NonlinearPlant(from_bench(bench)), np.random.default_rng(seed), noise,
+    device = Device(NonlinearPlant(plant_params(bench)), np.random.default_rng(seed), noise,
                     pressure_noise, specs)
     try:
         serve(device, pty=pty, tcp=tcp, announce=announce)

@@ -190,11 +190,12 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
 
 def _target(kind: str, params: Params, ctx: StageContext) -> Any:
     if kind == "simulator":
+        from hydrocli.plant.context import plant_params
         from hydrocli.plant.nonlinear import NonlinearPlant
-        from hydrocli.plant.params import from_bench
 
         noise = ctx.bench.sensor.noise if params.force_noise is None else params.force_noise
-        return SimulatorTarget(NonlinearPlant(from_bench(ctx.bench)), ctx.rng("noise"),
+        plant = NonlinearPlant(plant_params(ctx.bench, ctx.inputs))
+        return SimulatorTarget(plant, ctx.rng("noise"),
                                noise, params.pressure_noise, realtime=params.realtime)
     from hydrocli.daq.serial_target import SerialTarget
 
