@@ -89,11 +89,11 @@ class Params(StageConfig):
     @model_validator(mode="after")
     def _consistent(self) -> Params:
         n = len(self.pressures)
-        for d in sorted({*self.fit_degrees, self.degree}):
-            if d >= n:
-                key = "degree" if d == self.degree else "fit_degrees"
+        for key, degrees in (("degree", [self.degree]), ("fit_degrees", self.fit_degrees)):
+            if max(degrees) >= n:
                 raise ValueError(
-                    f"{key}: degree {d} needs more than {n} pressures (degree < number of points)"
+                    f"{key}: a degree-{max(degrees)} fit needs at least {max(degrees) + 1} "
+                    f"pressures, the grid has {n} (degree < number of points)"
                 )
         if self.late_window > self.duration:
             raise ValueError(
