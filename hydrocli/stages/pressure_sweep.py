@@ -142,11 +142,10 @@ def fitted_minimum(
     poly = Polynomial.fit(p, y, degree)
     lo, hi = float(np.min(p)), float(np.max(p))
     grid = np.linspace(lo, hi, n_eval)
-    cands = [lo, hi, *grid]
     roots = poly.deriv().roots()
     real = roots[np.abs(roots.imag) < 1e-9].real
-    cands += [r for r in real if lo < r < hi]
-    cands = np.array(cands)
+    # the ends, a dense grid and the exact stationary points inside the range
+    cands = np.concatenate([[lo, hi], grid, real[(real > lo) & (real < hi)]])
     vals = poly(cands)
     k = int(np.argmin(vals))
     span = hi - lo
