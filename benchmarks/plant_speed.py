@@ -14,7 +14,9 @@ a few scenarios.  The peers are slow: by default they run all 110 scenarios (~2 
 ``--subset 11`` times them on 11 spread scenarios and scales the time to all 110 (the cost
 per scenario does not depend on the others).
 
-Run:  python benchmarks/plant_speed.py [--repeats 5] [--subset 11] [--markdown]
+Wall times are medians over ``--repeats`` (ours, default 5) and ``--peer-repeats`` (default 1).
+
+Run:  python benchmarks/plant_speed.py [--repeats 5] [--peer-repeats 1] [--subset 11] [--markdown]
 """
 
 from __future__ import annotations
@@ -77,6 +79,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5, help="repeats for our timing (median)")
     ap.add_argument("--subset", type=int, default=0,
                     help="time the peers on this many spread scenarios, scaled (0 = all 110)")
+    ap.add_argument("--peer-repeats", type=int, default=1,
+                    help="repeats for the peers' timing (median; they take minutes each)")
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per scenario")
     ap.add_argument("--markdown", action="store_true", help="also print a README table")
     a = ap.parse_args()
@@ -121,7 +125,11 @@ def main() -> None:
     for name, fn in peers.items():
         print(f"{name}: tolerance search on the 10 kN steps at both ends")
         tol, _ = loosest(fn, hard, cracking, ref, exact)
-        wall, out = peer_batch(lambda r, c, f=fn, t=tol: f(r, c, t), idx, cracking, ref)
+        walls = []
+        for _ in range(a.peer_repeats):
+            w, out = peer_batch(lambda r, c, f=fn, t=tol: f(r, c, t), idx, cracking, ref)
+            walls.append(w)
+        wall = statistics.median(walls)
         err = float(np.max(np.abs(out - exact[idx])))
         rows.append((name, f"rtol = {tol:.0e}", wall * n / idx.size, idx.size < n, err))
 
