@@ -46,6 +46,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -150,11 +151,16 @@ def _run_batch(fn: Callable[[Any], Any], batch: Any, threads: int | None) -> Any
     ``numba.set_num_threads`` is per calling thread, so it is set on every call: Dask runs
     tasks on a thread pool, not on the thread that imported numba.
     """
-    if threads is not None and "numba" in sys.modules:
-        import numba
+    if threads is None or "numba" not in sys.modules:
+        return fn(batch)
+    import numba
 
-        numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
-    return fn(batch)
+    previous = numba.get_num_threads()
+    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    try:
+        return fn(batch)
+    finally:
+        numba.set_num_threads(previous)  # scoped to the batch: the caller's setting stays
 
 
 # --------------------------------------------------------------------------- executors
@@ -423,8 +429,13 @@ class DaskExecutor(Executor):
 
         client = self.client
         n = len(batches)
-        futures = client.map(_run_batch, [fn] * n, batches, [self.threads] * n,
-                             retries=self.settings.retries, pure=False)
+        with warnings.catch_warnings():
+            # The batches travel inside the task graph rather than being scattered to the
+            # workers first: scattered data dies with its worker, whereas a task whose
+            # arguments live in the graph can be rerun elsewhere when its worker is lost.
+            warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
+            futures = client.map(_run_batch, [fn] * n, batches, [self.threads] * n,
+                                 retries=self.settings.retries, pure=False)
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for f in as_completed(futures, loop=client.loop):

@@ -110,6 +110,23 @@ def _delay_first(batch: np.ndarray, sleep: bool = True) -> np.ndarray:
     return batch * 10
 
 
+def _numba_threads(batch: np.ndarray) -> np.ndarray:
+    import numba
+
+    return np.full(len(batch), numba.get_num_threads())
+
+
+def test_numba_threads_are_pinned_per_batch_and_restored():
+    import numba
+
+    before = numba.get_num_threads()
+    pinned = get_executor({"executor": {"kind": "serial", "threads": 1}})
+    assert np.concatenate(pinned.map_batches(_numba_threads, np.arange(3))).tolist() == [1] * 3
+    assert numba.get_num_threads() == before
+    workers = get_executor({"executor": {"kind": "processes", "workers": 2}})
+    assert set(np.concatenate(workers.map_batches(_numba_threads, np.arange(4.0)))) == {1}
+
+
 def test_progress_advances_by_items():
     class P:
         n = 0
