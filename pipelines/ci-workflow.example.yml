@@ -42,7 +42,9 @@ jobs:
         with: {python-version: "3.11", cache: pip}
       - run: pip install -e .
       - run: hydrocli validate quick
-      - run: hydrocli dag quick --format mermaid >> "$GITHUB_STEP_SUMMARY"
+      - name: Stage graph in the job summary (GitHub renders Mermaid)
+        run: |
+          { echo '```mermaid'; hydrocli dag quick --format mermaid; echo '```'; } >> "$GITHUB_STEP_SUMMARY"
       - run: pipelines/reproduce-paper.sh quick --output results/ci-quick
       - run: hydrocli status quick --output results/ci-quick --exit-code
       - uses: actions/upload-artifact@v4

@@ -26,7 +26,7 @@ SCRIPTS = ("reproduce-paper.sh", "nightly.sh")
 
 
 def bash(script: str, *args: str, cwd: Path, env: dict | None = None) -> Any:
-    full_env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", **(env or {})}
+    full_env = {**os.environ, **(env or {})}
     return subprocess.run(["bash", str(PIPELINES / script), *args], cwd=cwd, env=full_env,
                           capture_output=True, text=True, timeout=300)
 
