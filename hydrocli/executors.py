@@ -242,6 +242,14 @@ class SerialExecutor(Executor):
 
 
 # ---- processes
+def local_cores() -> int:
+    """Cores this process may run on (respects CPU affinity, e.g. ``taskset``, cgroups)."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 _POOLS: dict[tuple, ProcessPoolExecutor] = {}
 
 
@@ -294,7 +302,7 @@ class ProcessExecutor(Executor):
 
     @staticmethod
     def _workers(s: ExecutorSettings) -> int:
-        return s.workers or os.cpu_count() or 1
+        return s.workers or local_cores()
 
     def __init__(self, s: ExecutorSettings):
         super().__init__(s)
