@@ -74,11 +74,13 @@ def test_model_for_the_tune_stage(result):
     from hydrocli.plant.linear import LinearModel
 
     ref_num, ref_den = LinearModel(**m).num_den()
+    tau = result.results["valve_time_constant_s"]
+    assert tau == Bench().valve.time_constant > 0  # the bench's known spool lag, by default
     np.testing.assert_allclose(num, ref_num)
-    np.testing.assert_allclose(den, ref_den)
+    np.testing.assert_allclose(den, np.polymul(ref_den, [tau, 1.0]))
     assert float(d["model/dc_gain"].data) == pytest.approx(num[-1] / den[-1])
     poles = d["model/poles"].data
-    assert poles.shape == (3, 2) and np.all(poles[:, 0] < 0)  # identified model is stable
+    assert poles.shape == (4, 2) and np.all(poles[:, 0] < 0)  # identified model is stable
     e = result.results["estimators"]["oe_nls"]
     for n in ("K_q", "omega_r"):
         lo, hi = e["ci95"][n]
@@ -103,6 +105,12 @@ def test_residual_analysis_reported(result):
     res = result.results["residuals"]["validation"]
     assert res["confidence"] == 0.99 and res["autocorr_bound"] > 0
     assert result.datasets["residuals/validation/xcorr"].data.shape == (51,)
+
+
+def test_pure_gain_valve_is_eq13(record):
+    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None,
+                              valve_time_constant="0 s", closed_loop_fit=False), ctx(record))
+    assert out.datasets["model/den"].data.size == 4 and out.results["structure"] == "Eq. 13"
 
 
 def test_manifest_parameters_win_over_orthogonal(record):
@@ -156,8 +164,8 @@ def test_imported_linear_record_recovers_its_parameters():
 
     true = json.loads((DATA / "recording.json").read_text())  # the generating model
     fixed = {k: v for k, v in true.items() if k not in ("K_q", "omega_r")}
-    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed),
-                       ctx(Art()))
+    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed,
+                              valve_time_constant=0.0), ctx(Art()))  # generated without lag
     p = out.results["parameters"]
     # CSV rounding (1e-3 N) is the only noise: the structure is exact, so tight tolerances
     assert p["omega_r"] == pytest.approx(true["omega_r"], rel=1e-3)
@@ -184,5 +192,5 @@ def test_run_all_writes_the_model(cli, write_manifest):
     r = cli("run-all", str(path))
     assert r.exit_code == 0, r.output
     art = artefacts.read(path.parent / "out" / "identify.h5", "identify")
-    assert art["model/num"].size == 3 and art["model/den"].size == 4
+    assert art["model/num"].size == 3 and art["model/den"].size == 5  # Eq. 13 x valve lag
     assert (path.parent / "out" / "figures" / "identify").is_dir()

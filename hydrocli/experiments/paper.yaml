@@ -127,7 +127,9 @@ stages:
     offset: none
     svf: {kind: poisson, cutoff: 30 rad/s}  # equation-error start values
     initial: estimated          # initial-condition convention of the output-error fit
-    plain_tf: {nb: 2, na: 3}    # unstructured comparison
+    plain_tf: {nb: 2, na: 4}    # unstructured comparison, same orders as the structure
+    # valve_time_constant: default bench.valve.time_constant (2 ms) -> Eq. 13 x 1/(tau s + 1);
+    # 0 s gives Eq. 13 exactly (the paper's pure-gain valve, Eq. 9)
   tune:                       # Figs 12-16: the manifest's PID, BP-PID 4-12-3, and an optimised PID
     reads: [identify]
     writes: tune

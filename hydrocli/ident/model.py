@@ -31,10 +31,16 @@ CONVENTIONS = ("zero", "carried", "estimated")
 # --------------------------------------------------------------------------- structures
 @dataclass(frozen=True)
 class Structured:
-    """Eq. 13 with the parameters ``free`` identified and the others held at ``nominal``."""
+    """Eq. 13 with the parameters ``free`` identified and the others held at ``nominal``.
+
+    ``tau_v > 0`` appends the servo valve's known first-order lag ``1/(tau_v s + 1)`` (Eq. 9
+    treats the valve as a pure gain; a bench whose spool lag is not negligible at the data's
+    sample rate is better described with it).
+    """
 
     nominal: LinearModel
     free: tuple[str, ...]
+    tau_v: float = 0.0
 
     def __post_init__(self) -> None:
         fields = LinearModel.__dataclass_fields__
@@ -60,7 +66,12 @@ class Structured:
         return self.nominal.with_(**{n: float(v) for n, v in zip(self.free, theta, strict=True)})
 
     def num_den(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return self.model(theta).num_den()
+        num, den = self.model(theta).num_den()
+        return num, self.valve_factor(den)
+
+    def valve_factor(self, den: np.ndarray) -> np.ndarray:
+        """``den`` times the valve lag (unchanged for a pure-gain valve)."""
+        return np.polymul(den, [self.tau_v, 1.0]) if self.tau_v > 0 else den
 
 
 @dataclass(frozen=True)
@@ -196,6 +207,8 @@ def respond(
         if y is None:
             raise ValueError("the 'estimated' convention needs the measured output")
         basis = free_basis(b, a, yz.size)
+        if not (np.all(np.isfinite(basis)) and np.all(np.isfinite(yz))):
+            return np.full(yz.size, np.nan)  # an unstable model overflowed
         x0, *_ = np.linalg.lstsq(basis, y - yz, rcond=None)
         return yz + basis @ x0
     raise ValueError(f"unknown initial-condition convention {convention!r}; use {CONVENTIONS}")

@@ -147,10 +147,12 @@ class SVFLeastSquares:
         s: Structured = self.structure
         m0 = s.nominal
         num0, _ = m0.num_den()
-        d_h = np.array([1.0 / m0.omega_h**2, 2.0 * m0.xi_h / m0.omega_h, 1.0])
+        # the fixed part of the denominator: hydraulic pair (and the valve lag, if any)
+        d_h = s.valve_factor(np.array([1.0 / m0.omega_h**2, 2.0 * m0.xi_h / m0.omega_h, 1.0]))
+        n_h = d_h.size
         lam = self.cutoff
-        z = Y[:, :3] @ self._scaled(d_h)  # D_h(p) F y
-        phi_rho = -(Y[:, 1:4] @ self._scaled(d_h)) * lam  # -p D_h(p) F y
+        z = Y[:, :n_h] @ self._scaled(d_h)  # D_h(p) F y
+        phi_rho = -(Y[:, 1 : n_h + 1] @ self._scaled(d_h)) * lam  # -p D_h(p) F y
         b_part = U @ self._scaled(num0)  # B(p) F u at the nominal gain
         gain_name = next((n for n in s.free if n in GAIN_PARAMETERS), None)
         cols, target = [], z.copy()

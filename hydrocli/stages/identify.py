@@ -69,7 +69,7 @@ class Svf(Strict):
 
 class Plain(Strict):
     nb: int = Field(2, ge=0, description="numerator order")
-    na: int = Field(3, ge=1, description="denominator order")
+    na: int = Field(4, ge=1, description="denominator order")
 
 
 class Params(StageConfig):
@@ -77,6 +77,10 @@ class Params(StageConfig):
 
     parameters: list[str] | None = Field(
         None, description="LinearModel parameters to identify (default: the orthogonal selection)"
+    )
+    valve_time_constant: Quantity("s", nonneg=True) | None = Field(  # type: ignore[valid-type]
+        None, description="known spool lag added to Eq. 13 (default: bench.valve.time_constant; "
+        "0 = Eq. 13 exactly, the paper's pure-gain valve)",
     )
     fixed: dict[str, float] = Field(
         default_factory=dict,
@@ -139,7 +143,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     dt = float(t[1] - t[0])
     free, source, warnings = _free_parameters(params, ctx)
     nominal = from_physical(from_bench(ctx.bench)).with_(**params.fixed)
-    structure = Structured(nominal, tuple(free))
+    tau_v = (ctx.bench.valve.time_constant if params.valve_time_constant is None
+             else params.valve_time_constant)
+    structure = Structured(nominal, tuple(free), tau_v)
     try:
         prep = prepare(
             t, u, y,
@@ -153,10 +159,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     raw = _identify(structure, params, u, y, dt, full, warnings, "raw")
     pre = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "")
     final, model_source = _choose(pre, params, warnings)
-    plain = _plain(params, prep, structure.model(pre["oe"].values), warnings)
+    plain = _plain(params, prep, structure.num_den(pre["oe"].values), warnings)
 
-    models = {"nominal": nominal.num_den(), "svf_ls": pre["svf_tf"], "oe_nls": pre["oe_tf"],
-              "raw_oe_nls": raw["oe_tf"]}
+    models = {"nominal": structure.num_den(structure.theta0), "svf_ls": pre["svf_tf"],
+              "oe_nls": pre["oe_tf"], "raw_oe_nls": raw["oe_tf"]}
     if plain is not None:
         models["plain_tf"] = plain["oe_tf"]
     windows = {
@@ -167,7 +173,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "validation": Window(prep.u, prep.y, prep.dt, prep.validation),
     }
     table = fit_table(models, windows)
-    final_tf = final.num_den()
+    final_tf = final.num_den()[0], structure.valve_factor(final.num_den()[1])
     ds = _model_datasets("model", *final_tf, "identified plant G(s), u [V] -> sensor [V]")
     ds |= _model_datasets("model_svf", *pre["svf_tf"], "SVF equation-error model")
     ds |= _model_datasets("model_raw", *raw["oe_tf"], "output-error model on the raw record")
@@ -194,6 +200,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "parameters": dict(zip(free, map(float, [getattr(final, n) for n in free]), strict=True)),
         "model": final.as_dict(),
         "model_source": model_source,
+        "structure": "Eq. 13" + (f" x 1/({tau_v:g} s + 1) (valve lag)" if tau_v > 0 else ""),
+        "valve_time_constant_s": tau_v,
         "free": list(free),
         "parameters_source": source,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
@@ -295,7 +303,7 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     }
 
 
-def _plain(params: Params, prep, start: LinearModel, warnings: list[str]) -> dict | None:
+def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | None:
     """Plain TF of the manifest's orders: SVF, then OE started from the structured OE model."""
     if params.plain_tf is None:
         return None
@@ -304,7 +312,7 @@ def _plain(params: Params, prep, start: LinearModel, warnings: list[str]) -> dic
     svf = SVFLeastSquares(p, params.svf.kind, params.svf.cutoff,
                           max(params.svf.order or 0, p.na) or None)
     svf.fit(prep.u[est], prep.y[est], prep.dt)
-    num, den = start.num_den()
+    num, den = start
     if p.nb >= num.size - 1 and p.na >= den.size - 1:
         theta0 = p.theta_of(num, den)
     else:
