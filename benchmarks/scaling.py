@@ -64,6 +64,25 @@ def options(kind: str, workers: int, cluster) -> dict:
     }[kind]}
 
 
+def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
+    """Wall time of the tune stage's Monte Carlo: PID + BP-PID (python loop) per draw."""
+    from hydrocli.control import robustness as rb
+    from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+    from hydrocli.control.pid import PID, discretise
+    from hydrocli.plant.linear import from_physical
+    from hydrocli.plant.params import from_bench
+
+    ts, lm = 1e-3, from_physical(from_bench(Bench()))
+    bp = BPPID(ts, 12, learning_rate=5.0, sensitivity=model_jacobian(discretise(lm, ts), ts),
+               weights=init_weights(12, np.random.default_rng(0)))
+    ctrls = {"pid": PID.from_settings(Controller()), "bppid": bp}
+    t = time.perf_counter()
+    _, values = rb.monte_carlo(lm.as_dict(), ctrls, np.ones(501), ts,
+                               rb.RobustnessSettings(draws=draws), np.random.default_rng(1),
+                               executors.get_executor(opts))
+    return time.perf_counter() - t, values.tobytes()
+
+
 def per_batch_overhead(opts: dict, n_batches: int = 200) -> float:
     """Wall time per batch of a no-op batch function (scheduling + pickling round trip)."""
     ex = executors.get_executor(opts)
@@ -81,6 +100,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=0.5, help="simulated seconds per step")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--robustness", type=int, default=64, metavar="DRAWS",
+                    help="also time the tune robustness Monte Carlo (0: skip)")
     args = ap.parse_args(argv)
 
     print(f"{os.cpu_count()} cores; load average before: "
@@ -115,6 +136,15 @@ def main(argv: list[str] | None = None) -> int:
                   f"({1e3 * best / _count(params):.3f} ms/scenario)", flush=True)
 
     _table(times, {n: _count(grid(n, args.duration)) for n in args.sizes}, args.duration)
+    if args.robustness:
+        print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
+        first = None
+        for kind in args.executors:
+            dt, digest = robustness(options(kind, args.workers, cluster), args.robustness)
+            first = first or (dt, digest)
+            if digest != first[1]:
+                raise SystemExit(f"{kind}: robustness results differ from the first run")
+            print(f"  {kind:10} {dt:7.2f} s ({first[0] / dt:.2f}x)", flush=True)
     for kind in ("processes", "dask"):
         if kind in args.executors:
             per = per_batch_overhead(options(kind, args.workers, cluster))

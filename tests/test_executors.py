@@ -337,7 +337,10 @@ def test_ctrl_c_during_a_process_sweep_writes_nothing_and_leaves_no_workers(writ
     proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "pressure-sweep", str(path),
                              "--executor", "processes"], stderr=subprocess.PIPE, text=True,
                             env=env, cwd=path.parent)
-    assert "running" in proc.stderr.readline()  # the stage has started
+    head = [proc.stderr.readline() for _ in range(1)]
+    while "running" not in head[-1] and head[-1] and len(head) < 50:
+        head.append(proc.stderr.readline())
+    assert "running" in head[-1], head  # the stage has started
     time.sleep(2.0)  # the pool is up and batches are running
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
