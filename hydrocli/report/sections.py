@@ -40,11 +40,17 @@ def nested_table(key: str, title: str, columns: tuple[tuple[str, str, float, str
         if isinstance(next(iter(data.values())), list):  # list-of-rows form
             return None
         cols = columns or tuple((k, k, 1.0, ".4g") for k in _scalar_keys(data))
-        rows = [[str(name)] + [fmt(lookup(v, c[0]) if isinstance(v, dict) else MISSING,
-                                   c[2], c[3]) for c in cols] for name, v in data.items()]
+        rows = [[str(name)] + [_nested_cell(v, c) for c in cols] for name, v in data.items()]
         return Table(title, [""] + [c[1] for c in cols], rows, note)
 
     return make
+
+
+def _nested_cell(v: Any, col: tuple[str, str, float, str]) -> str:
+    value = lookup(v, col[0]) if isinstance(v, dict) else MISSING
+    if "settl" in col[0] and (value is None or isinstance(value, float) and value != value):
+        return "not settled"
+    return fmt(value, col[2], col[3])
 
 
 def _scalar_keys(data: dict) -> list[str]:
@@ -56,17 +62,36 @@ def _scalar_keys(data: dict) -> list[str]:
     return keys[:10]
 
 
+_FIRST = ("scenario", "controller", "segment", "quantity", "paper", "ours")
+_LAST = ("explanation", "note")
+
+
 def rows_table(key: str, title: str, note: str = "") -> Any:
-    """A table factory for a results list of flat dicts (e.g. ``bench``'s ``table``)."""
+    """A table factory for a results list of flat dicts (e.g. ``bench``'s ``table``).
+
+    Columns: names first (scenario, controller, ...), numbers, long text last -- JSON objects
+    come back with sorted keys, so the order is set here.
+    """
 
     def make(r: dict) -> Table | None:
         data = lookup(r, key)
         if not isinstance(data, list) or not data or not isinstance(data[0], dict):
             return None
-        cols = [k for k in data[0] if isinstance(data[0][k], int | float | str | bool | None)]
-        return Table(title, cols, [[fmt(d.get(c)) for c in cols] for d in data], note)
+        keys = [k for k in data[0] if isinstance(data[0][k], int | float | str | bool | list
+                                                      | None)]
+        cols = ([k for k in _FIRST if k in keys] + [k for k in keys if k not in _FIRST + _LAST]
+                + [k for k in _LAST if k in keys])
+        rows = [[cell(c, d.get(c)) for c in cols] for d in data]
+        return Table(title, [c.replace("_", " ") for c in cols], rows, note)
 
     return make
+
+
+def cell(key: str, value: Any) -> str:
+    """A table cell; an undefined settling time reads "not settled", not "n/a"."""
+    if "settl" in key and (value is None or isinstance(value, float) and value != value):
+        return "not settled"
+    return fmt(value)
 
 
 # --------------------------------------------------------------------------- sizing
@@ -370,11 +395,20 @@ IDENTIFY = StageSpec(
 
 
 # --------------------------------------------------------------------------- tune
+def _first_scenario(r: dict) -> str:
+    """The manifest's first scenario (the paper's unit step): ``table`` keeps the order,
+    ``metrics`` (a JSON object) does not."""
+    table = r.get("table") or []
+    if table and isinstance(table[0], dict) and table[0].get("scenario") in r["metrics"]:
+        return str(table[0]["scenario"])
+    return "unit_step" if "unit_step" in r["metrics"] else next(iter(r["metrics"]))
+
+
 def _step(controller: str, metric: str = "settling_time_2") -> Any:
-    """A metric of the first scenario's first segment (the paper's unit step)."""
+    """A metric of the first scenario's step segment for one controller."""
     def get(r: dict) -> Any:
-        first = next(iter(r["metrics"].values()))[controller]
-        return next(iter(first.values()))[metric]
+        segs = r["metrics"][_first_scenario(r)][controller]
+        return (segs.get("step") or next(iter(segs.values())))[metric]
     return get
 
 
@@ -415,8 +449,12 @@ TUNE = StageSpec(
         Row("controllers.pid.initial_gains", "PID gains (kp, ki, kd per sample)"),
         Row("controllers.optimised.initial_gains", "optimised PID gains"),
         Row("controllers.bppid.final_gains", "BP-PID final gains"),
-        Row("controllers.pid.margins.gm", "PID gain margin"),
-        Row("controllers.pid.margins.pm", "PID phase margin", "°"),
+        Row("controllers.pid.margins.gain_margin_db", "PID gain margin", "dB", 1.0, ".3g"),
+        Row("controllers.pid.margins.phase_margin_deg", "PID phase margin", "°", 1.0, ".3g"),
+        Row("controllers.optimised.margins.gain_margin_db", "optimised PID gain margin", "dB",
+            1.0, ".3g"),
+        Row("controllers.optimised.margins.phase_margin_deg", "optimised PID phase margin", "°",
+            1.0, ".3g"),
     ),
     paper=(
         PaperRow("PID settling time (unit step)", _step("pid"),

@@ -163,15 +163,21 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
     if ours is MISSING:
         return Comparison(stage, row.label, paper_txt, DASH, DASH, "not reported",
                           "this stage's results have no such value")
+    if isinstance(ours, float) and not math.isfinite(ours):
+        text = "not settled" if "settl" in row.label.lower() else fmt(ours)
+        return Comparison(stage, row.label, paper_txt, text, DASH, "differs",
+                          _note(row, results))
     delta, verdict = _delta(ours, paper_value, row)
-    note = ""
-    if verdict != "agrees":
-        try:
-            note = row.note(results or {}) if callable(row.note) else row.note
-        except Exception:  # a note built from absent results: leave it out
-            note = ""
+    note = _note(row, results) if verdict != "agrees" else ""
     return Comparison(stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit),
                       delta, verdict, note)
+
+
+def _note(row: PaperRow, results: dict | None) -> str:
+    try:
+        return row.note(results or {}) if callable(row.note) else row.note
+    except Exception:  # a note built from absent results: leave it out
+        return ""
 
 
 def _delta(ours: Any, paper: Any, row: PaperRow) -> tuple[str, str]:
