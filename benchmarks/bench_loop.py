@@ -79,8 +79,11 @@ def per_step_cost(n: int = 20000) -> dict[str, float]:
         out[name] = (time.perf_counter() - t0) / n
     sim = SimulatorTarget(NonlinearPlant(from_bench(Bench())), rng, 10.0)
     sim.configure(P.Configure(1000.0, valve_limit=24.0))
-    sim.start()
     lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=0.2)
+    sim.start()
+    run_loop(sim, PID(9.0, 0.9, 0.2, 1e-3), np.full(100, 3000.0), K_fF=1e-3,  # load the
+             interlocks=lock, host_timing=False)                             # numba cache
+    sim.start()
     t0 = time.perf_counter()
     run_loop(sim, PID(9.0, 0.9, 0.2, 1e-3), np.full(n // 4, 3000.0), K_fF=1e-3,
              interlocks=lock, host_timing=False)

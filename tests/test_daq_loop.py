@@ -135,3 +135,36 @@ def _plain(path):
     with h5py.File(path, "w") as f:
         f["x"] = 1
     return path
+
+
+KILLED_CHILD = """
+import sys, numpy as np
+from hydrocli.artefacts import Recording
+rec = Recording(sys.argv[1], {"target": "test"})
+k = 0
+while True:
+    rec.append("pid", {"seq": np.arange(k, k + 100), "force": np.full(100, 1.0)}, {})
+    k += 100
+    print(k, flush=True)
+"""
+
+
+def test_a_killed_writer_leaves_a_readable_recording(tmp_path):
+    """SIGKILL (no cleanup at all): the file is readable up to the last flushed block."""
+    import signal
+    import subprocess
+    import sys
+
+    path = tmp_path / "bench.recording.h5"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_CHILD, str(path)],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        for _ in range(3):
+            flushed = int(proc.stdout.readline())
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    back = artefacts.read_recording(path)
+    assert back["attrs"]["status"] == "running"  # never closed: it was killed
+    seq = back["groups"]["pid"]["seq"]
+    assert seq.size >= flushed and np.array_equal(seq, np.arange(seq.size))
