@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 import sys
 from collections.abc import Callable, Iterator
@@ -83,8 +84,19 @@ def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
     return m.with_output(output.resolve()) if output else m
 
 
+def _strict_json(obj: Any) -> Any:
+    """NaN/inf (e.g. 'not settled') become null so that --json output is strict JSON."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _strict_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_strict_json(v) for v in obj]
+    return obj
+
+
 def _dump(obj: Any) -> None:
-    typer.echo(json.dumps(obj, indent=2, sort_keys=True, default=str))
+    typer.echo(json.dumps(_strict_json(obj), indent=2, sort_keys=True, default=str, allow_nan=False))
 
 
 class ConsoleReporter(runner.Reporter):
@@ -392,7 +404,7 @@ def _stage_command(name: str) -> Callable[..., None]:
         _execute(m, quiet=quiet, as_json=as_json, only=name, force=force, strict=strict,
                  executor=executor, scheduler=scheduler)
 
-    command.__doc__ = (stages.module(name).__doc__ or name).strip().splitlines()[0]
+    command.__doc__ = stages.summary(name)
     return handle_errors(command)
 
 

@@ -41,6 +41,16 @@ def params_by_title(title: str) -> type | None:
     return None
 
 
+def summary(name: str) -> str:
+    """First line of the stage module's docstring, read without importing it (fast CLI start)."""
+    import ast
+
+    spec = importlib.util.find_spec(f"hydrocli.stages.{name}")
+    source = open(spec.origin, encoding="utf-8").read() if spec and spec.origin else ""
+    doc = ast.get_docstring(ast.parse(source)) or name
+    return doc.strip().splitlines()[0]
+
+
 def cli_name(name: str) -> str:
     """``pressure_sweep`` -> ``pressure-sweep``."""
     return name.replace("_", "-")
