@@ -96,7 +96,8 @@ def _strict_json(obj: Any) -> Any:
 
 
 def _dump(obj: Any) -> None:
-    typer.echo(json.dumps(_strict_json(obj), indent=2, sort_keys=True, default=str, allow_nan=False))
+    text = json.dumps(_strict_json(obj), indent=2, sort_keys=True, default=str, allow_nan=False)
+    typer.echo(text)
 
 
 class ConsoleReporter(runner.Reporter):
