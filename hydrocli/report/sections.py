@@ -162,6 +162,8 @@ def _sweep_note(r: dict) -> str:
     spread = r.get("fitted_minimum_spread")
     if isinstance(spread, int | float):
         text += f"; fitted minima over degrees spread {spread * MPa:.2f} MPa"
+    if r.get("optimal_pressure_interior") is False:
+        text += "; our minimum lies at the edge of the swept range (the error still falls there)"
     return text
 
 
@@ -361,6 +363,11 @@ def _estimates_table(r: dict) -> Table | None:
                   "converged", "iterations"], rows) if rows else None
 
 
+def _not_identified(r: dict) -> str:
+    return (f"not identified in this run: the free parameters were {', '.join(r['free'])} "
+            f"(chosen by {r.get('parameters_source', 'the manifest')})")
+
+
 IDENTIFY = StageSpec(
     "identify", "Identification", "Eq. 12–15, Figs 9–11",
     rows=(
@@ -382,11 +389,11 @@ IDENTIFY = StageSpec(
                  ("paper_reference.fit_after_percent", "paper.fit_after"), 78.4, "%",
                  spec=".1f", tol=0.1, note=_fit_note("final", "validation")),
         PaperRow("K_q (flow gain)", "parameters.K_q", ("paper_reference.K_q", "paper.K_q"),
-                 3.78e-5, spec=".3g", comparable=False,
+                 3.78e-5, spec=".3g", comparable=False, missing=_not_identified,
                  note="the paper's K_q multiplies its own normalised numerator "
                       "(107.74 s² + 8.62e4) in unstated units; ours is m³/s per unit opening"),
         PaperRow("ω_r", "parameters.omega_r", ("paper_reference.omega_r", "paper.omega_r"),
-                 0.277, spec=".3g", comparable=False,
+                 0.277, spec=".3g", comparable=False, missing=_not_identified,
                  note="the paper calls it a 'stiffness damping ratio' (unit unstated); ours is "
                       "the real pole of Eq. 12 in rad/s"),
     ),

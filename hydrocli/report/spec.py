@@ -117,6 +117,7 @@ class PaperRow:
     tol: float = 0.05
     comparable: bool = True
     note: str | Callable[[dict], str] = ""
+    missing: str | Callable[[dict], str] = "this stage's results have no such value"
 
 
 @dataclass
@@ -162,7 +163,7 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
         return Comparison(stage, row.label, paper_txt, DASH, DASH, "not run", "")
     if ours is MISSING:
         return Comparison(stage, row.label, paper_txt, DASH, DASH, "not reported",
-                          "this stage's results have no such value")
+                          _note(row, results, row.missing))
     if isinstance(ours, float) and not math.isfinite(ours):
         text = "not settled" if "settl" in row.label.lower() else fmt(ours)
         return Comparison(stage, row.label, paper_txt, text, DASH, "differs",
@@ -173,11 +174,12 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
                       delta, verdict, note)
 
 
-def _note(row: PaperRow, results: dict | None) -> str:
+def _note(row: PaperRow, results: dict | None, note: Any = None) -> str:
+    note = row.note if note is None else note
     try:
-        return row.note(results or {}) if callable(row.note) else row.note
+        return note(results or {}) if callable(note) else note
     except Exception:  # a note built from absent results: leave it out
-        return ""
+        return "" if note is row.note else "this stage's results have no such value"
 
 
 def _delta(ours: Any, paper: Any, row: PaperRow) -> tuple[str, str]:
