@@ -78,13 +78,22 @@ def t_quantile(dof: int, level: float = 0.95) -> float:
 
 
 def covariance(jac: np.ndarray, residual: np.ndarray, dof: int) -> np.ndarray:
-    """``s^2 (J^T J)^-1`` with ``s^2 = ||r||^2 / dof``; ``inf`` where ``J`` is rank deficient."""
+    """``s^2 (J^T J)^-1`` with ``s^2 = ||r||^2 / dof``; ``inf`` where ``J`` is rank deficient.
+
+    The columns are normalised first, so parameters of very different magnitude (a plain TF's
+    coefficients span decades) are not mistaken for a rank deficiency.
+    """
+    jac = np.asarray(jac, dtype=float)
     s2 = float(residual @ residual) / max(dof, 1)
-    jtj = jac.T @ jac
+    norms = np.linalg.norm(jac, axis=0)
+    if not np.all(np.isfinite(jac)) or np.any(norms == 0):
+        return np.full((jac.shape[1],) * 2, np.inf)
+    js = jac / norms
+    jtj = js.T @ js
     try:
         cond = np.linalg.cond(jtj)
     except np.linalg.LinAlgError:
         cond = np.inf
     if not np.isfinite(cond) or cond > 1e14:
         return np.full(jtj.shape, np.inf)
-    return s2 * np.linalg.inv(jtj)
+    return s2 * np.linalg.inv(jtj) / np.outer(norms, norms)

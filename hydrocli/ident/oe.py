@@ -88,14 +88,21 @@ class OutputErrorNLS:
         if not plain and np.any(theta_start <= 0):
             raise ValueError("output-error start values must be positive (log parametrisation)")
 
+        # relative steps: a plain TF's coefficients span decades, and the finite-difference
+        # Jacobian steps in q must be relative to each coefficient's size
+        scale = np.where(theta_start != 0, theta_start, 1.0)
+
         def theta_of(q: np.ndarray) -> np.ndarray:
-            return theta_start + q if plain else theta_start * np.exp(q)
+            return scale * (1.0 + q) if plain else theta_start * np.exp(q)
 
         def resid(q: np.ndarray) -> np.ndarray:
             num, den = self.structure.num_den(theta_of(q))
-            with np.errstate(all="ignore"):
-                b, a = discretise(num, den, dt)
-                r = y - respond(b, a, u, y, self.initial, start)
+            try:
+                with np.errstate(all="ignore"):
+                    b, a = discretise(num, den, dt)
+                    r = y - respond(b, a, u, y, self.initial, start)
+            except (np.linalg.LinAlgError, ValueError):  # overflowed on the way
+                return np.full(y.size, _BLOWUP)
             if not np.all(np.isfinite(r)):
                 return np.full(y.size, _BLOWUP)
             return r
@@ -110,7 +117,9 @@ class OutputErrorNLS:
         cov_q = covariance(res.jac, res.fun, dof)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov_q), 0, None))
         if plain:
-            cov, ci = cov_q, np.c_[theta - half, theta + half]
+            cov = cov_q * np.outer(scale, scale)
+            half = half * np.abs(scale)
+            ci = np.c_[theta - half, theta + half]
         else:
             cov = cov_q * np.outer(theta, theta)  # delta method from log space
             ci = np.c_[theta * np.exp(-half), theta * np.exp(half)]
