@@ -173,6 +173,33 @@ def test_imported_linear_record_recovers_its_parameters():
     assert out.results["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.9
 
 
+def test_small_signal_open_loop_agrees_with_the_linearisation():
+    """Open-loop small-signal data of the nonlinear plant: Eq. 13 x valve lag reproduces them
+    and the identified K_q omega_r (the integrator gain, which these data fix) matches the
+    linearisation; K_q and omega_r separately are nearly collinear, and that is reported."""
+    p = datagen.Params.model_validate({
+        "configuration": "open_loop", "duration": "2 s", "sample_time": "1 ms",
+        "excitation": {"kind": "prbs", "hold": "5 ms", "low": "-0.05 V", "high": "0.05 V",
+                       "nbits": 9}})
+    dg = datagen.run(p, StageContext("datagen", Bench(), Controller(), 1))
+
+    class Art:
+        data = {k: v.data for k, v in dg.datasets.items()}
+
+        def __getitem__(self, k):
+            return self.data[k]
+
+    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None,
+                              estimation={"stop": "1 s"}, validation={"start": "1 s"}),
+                       ctx(Art()))
+    r = out.results
+    assert r["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.0
+    got = r["parameters"]["K_q"] * r["parameters"]["omega_r"]
+    nominal = r["nominal_parameters"]["K_q"] * r["nominal_parameters"]["omega_r"]
+    assert got == pytest.approx(nominal, rel=0.02)
+    assert any("nearly collinear" in w for w in r["warnings"])
+
+
 def test_figures(result, tmp_path):
     path = tmp_path / "identify.h5"
     artefacts.write(path, "identify", result, {})

@@ -30,6 +30,7 @@ from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
+from hydrocli.ident.estimate import Estimate
 from hydrocli.ident.evaluate import Window, fit_table, simulate_window
 from hydrocli.ident.fit import residual_analysis
 from hydrocli.ident.model import GAIN_PARAMETERS, PlainTF, Structured
@@ -190,6 +191,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         for key in ("lags", "autocorr", "xlags", "xcorr"):
             ds[f"residuals/{name}/{key}"] = Dataset(ra[key], "", f"{key} of the {name} residuals")
         ds[f"residuals/{name}/e"] = Dataset(e, "V", f"residual y - y_hat ({name}, estimated IC)")
+    _collinearity(pre["oe"], warnings)
     if resid["validation"]["autocorr_outside"] > 0.01 * params.residual_lags + 1:
         pre["oe"].notes.append(
             "validation residuals are not white (autocorrelation outside the 99 % bound): the "
@@ -323,6 +325,18 @@ def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | No
     if not oe.estimate_.converged:
         warnings.append(f"plain TF: output-error fit did not converge ({oe.estimate_.message})")
     return {"svf": svf.estimate_, "oe": oe.estimate_, "oe_tf": (oe.num_, oe.den_)}
+
+
+def _collinearity(e: Estimate, warnings: list[str], limit: float = 0.99) -> None:
+    """Warn when two parameters are nearly collinear: the data fix mainly a combination."""
+    c = e.correlation
+    for i in range(len(e.names)):
+        for j in range(i + 1, len(e.names)):
+            if np.isfinite(c[i, j]) and abs(c[i, j]) > limit:
+                warnings.append(
+                    f"{e.names[i]} and {e.names[j]} are nearly collinear (correlation "
+                    f"{c[i, j]:+.4f}): these data determine mainly their combination"
+                )
 
 
 def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel, str]:
