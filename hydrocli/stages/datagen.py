@@ -13,7 +13,8 @@ that follows (the recorded force command likewise) -- its zero-order-hold equiva
 preserves the integral, which is what a near-integrating plant responds to), so a ZOH model
 at ``sample_time`` applies.  Inside each
 controller sample the plant is integrated with a fixed RK4 step (``integrator_step``), fine
-enough that the record does not depend on it (tested).
+enough that the record does not depend on it (tested).  Sensor noise is added inside the loop
+(the controller sees it); ADC quantisation is applied to the recorded force only.
 
 Imported: a CSV or HDF5 recording of the real bench (time, plant input in V, measured force,
 optionally the force command), column names and units from the manifest, checked (columns
