@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import re
+import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -409,12 +410,14 @@ def _dtype(a: Any) -> str:
             "b": "bool"}.get(kind, type(a).__name__ if not kind else kind)
 
 
-def quick_output(folder: Path | None = None) -> Path:
-    """Run (or bring up to date) the built-in ``quick`` manifest; return its output folder."""
-    m = manifest.load("quick")
-    if folder is not None:
-        m = m.with_output(Path(folder))
-    runner.run(m)
+def quick_output(folder: Path) -> Path:
+    """Run every stage of the built-in ``quick`` manifest afresh into ``folder``.
+
+    Forced, because "up to date" does not cover a change of the stage code itself, and the
+    layout must be the current code's.
+    """
+    m = manifest.load("quick").with_output(Path(folder))
+    runner.run(m, force=True)
     return m.output_dir
 
 
@@ -437,9 +440,11 @@ def generate(docs_dir: Path, *, check: bool = False, artefact_docs: bool = True,
         Each file and whether it differed from the generated text.
     """
     texts = {MANIFEST_DOC: manifest_reference()}
-    if artefact_docs:
-        out = quick_output(quick_dir)
-        texts[ARTEFACTS_DOC] = artefact_reference(out)
+    if artefact_docs and quick_dir is not None:
+        texts[ARTEFACTS_DOC] = artefact_reference(quick_output(quick_dir))
+    elif artefact_docs:
+        with tempfile.TemporaryDirectory(prefix="hydrocli-docs-") as tmp:
+            texts[ARTEFACTS_DOC] = artefact_reference(quick_output(Path(tmp) / "quick"))
     result = []
     for name, text in texts.items():
         path = Path(docs_dir) / name
