@@ -8,7 +8,7 @@ from the SAMPLE's ``cmd_seq``).  Then the per-step cost of each controller, and 
 loop step on the simulator target (plant included).
 
     python benchmarks/bench_loop.py              # ~30 s
-    python benchmarks/bench_loop.py --markdown   # the README table
+    python benchmarks/bench_loop.py --rt 50      # host and emulator under SCHED_FIFO 50
 """
 
 from __future__ import annotations
@@ -96,9 +96,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="device time per rate")
     ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--rt", type=int, default=0, metavar="PRIO",
+                    help="run host and emulator under SCHED_FIFO at this priority (Linux)")
     args = ap.parse_args()
     load = os.getloadavg()
     proc, port = start_emulator()
+    if args.rt:  # what a lab PC would do for a 1 kHz loop (needs CAP_SYS_NICE)
+        for pid in (0, proc.pid):
+            os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(args.rt))
     try:
         runs = {rate: serial_run(port, rate, args.seconds) for rate in GAINS}
     finally:
@@ -107,7 +112,8 @@ def main() -> None:
     costs = per_step_cost()
     ms = 1e3
     print(f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
-          f"{os.cpu_count()} CPUs")
+          f"{os.cpu_count()} CPUs; scheduling: "
+          f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}")
     print()
     print("| rate | samples | period p50 / p99 / max [ms] | jitter p50 / p99 / max [ms] "
           "| latency p50 / p99 / max [ms] | overruns | lost |")

@@ -15,6 +15,11 @@ it runs, so the runner passes a recorder factory in ``ctx.options["recorder"]`` 
 library use) the rows are kept in memory only.  The recording ends ``complete`` -- the same
 rows are then in the artefact -- or ``aborted`` with the reason, holding every sample up to the
 fault.
+
+Ports: with ``target: serial`` the stage talks to the DAQ through :mod:`hydrocli.daq` (the one
+package that touches ports); the simulator target does no I/O, and as fast as possible it
+records no wall-clock timing, so its artefact is byte-reproducible.  Serial and real-time runs
+record host loop timing (period, latency), which no run repeats exactly.
 """
 
 from __future__ import annotations
@@ -120,8 +125,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
             per[name] = _summary(res, command, starts, period, params)
-    except HydroError as exc:
-        sink.close("aborted", exc.message)  # no-op if the loop already closed it
+    except BaseException as exc:  # also Ctrl-C between runs or during the handshake
+        target.safe()
+        reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
+        sink.close("aborted", reason)  # no-op if the loop already closed it
         raise
     finally:
         target.close()
