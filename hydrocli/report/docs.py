@@ -347,6 +347,9 @@ res = jsondecode(h5readatt(f, '/', 'results'));     % the stage's key results
 h5disp(f)                                           % everything in the file
 ```
 
+(`results` may hold `NaN` for an undefined value, e.g. a response that never settles; if your
+MATLAB's `jsondecode` rejects it, decode `strrep(txt, 'NaN', 'null')`.)
+
 Python (h5py; `pandas.read_hdf` does not apply: these are plain HDF5 files, not PyTables):
 
 ```python
