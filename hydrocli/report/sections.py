@@ -16,7 +16,7 @@ LPM = 6e4
 
 #: The paper's Table 4 as printed (range analysis of overshoot; factor letters A-E), shown
 #: when the orthogonal stage does not carry it in ``results["paper"]``.
-PAPER_TABLE4 = {
+PAPER_TABLE4: dict[str, tuple[str, list[float], list[float], float]] = {
     "K_sv": ("A", [2.482, 2.696, 2.955, 2.934], [0.6205, 0.674, 0.73875, 0.7335], 0.11825),
     "K_q": ("B", [2.446, 2.733, 2.858, 3.03], [0.6115, 0.68325, 0.7145, 0.7575], 0.146),
     "K_ce": ("C", [3.0, 2.867, 2.683, 2.494], [0.75, 0.71675, 0.67075, 0.6235], 0.1265),
@@ -221,13 +221,17 @@ def _at(v: Any, i: int) -> Any:
     return v[i] if isinstance(v, list) and i < len(v) else MISSING
 
 
+def _level(name: str, idx: int, i: int) -> float:
+    entry = PAPER_TABLE4[name]
+    return (entry[1] if idx == 1 else entry[2])[i]
+
+
 def _paper_table4(r: dict) -> Table | None:
     names = list(PAPER_TABLE4)
     rows = []
     for key, idx in (("K", 1), ("k", 2)):
         for i in range(4):
-            rows.append([f"{key}{i + 1}"] + [fmt(PAPER_TABLE4[n][idx][i], spec=".6g")
-                                              for n in names])
+            rows.append([f"{key}{i + 1}"] + [fmt(_level(n, idx, i), spec=".6g") for n in names])
     paper_r = lookup(r, "paper.table4_R_overshoot")
     rows.append(["R"] + [fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3],
                              spec=".6g") for n in names])
@@ -254,9 +258,12 @@ _R_NOTE = ("units differ: the paper prints overshoot 0.5–0.9 as '%' on levels 
 
 
 def _r_row(name: str, letter: str, printed: float) -> PaperRow:
-    return PaperRow(f"Table 4 range R, {letter} ({name})",
-                    lambda r, n=name: _resp(r)["R"][n], f"paper.table4_R_overshoot.{name}",
-                    printed, spec=".4g", comparable=False, note=_R_NOTE)
+    def ours(r: dict) -> Any:
+        return _resp(r)["R"][name]
+
+    return PaperRow(f"Table 4 range R, {letter} ({name})", ours,
+                    f"paper.table4_R_overshoot.{name}", printed, spec=".4g", comparable=False,
+                    note=_R_NOTE)
 
 
 ORTHOGONAL = StageSpec(
