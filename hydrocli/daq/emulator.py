@@ -289,8 +289,12 @@ def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf
         if now >= next_tick:
             link.write(device.tick())
             next_tick += device.period
-            if now - next_tick > 0.1:  # far behind (machine stalled): resynchronise
-                next_tick = now
+            late = clock() - next_tick
+            if late > device.period:
+                # Descheduled by the OS for more than a period: pause the device clock (its
+                # plant runs on ticks, so it simply waits) instead of bursting the missed ticks
+                # faster than any host could answer them.
+                next_tick += math.ceil(late / device.period) * device.period
         if device.disconnected:
             return "disconnect fault"
     return "stopped"
