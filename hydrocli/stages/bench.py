@@ -266,6 +266,9 @@ def figures(artefact: Any) -> dict[str, Any]:
         if key == "response" and names:
             ax.plot(artefact[f"{names[0]}/t"], artefact[f"{names[0]}/command"], "k--", lw=0.8,
                     label="command")
+            ax.text(0.99, 0.03, _settling_note(artefact.results), transform=ax.transAxes,
+                    ha="right", va="bottom", fontsize=7, family="monospace",
+                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"})
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
         ax.set_title(f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}"
@@ -285,6 +288,16 @@ def figures(artefact: Any) -> dict[str, Any]:
         ax.legend()
         figs["loop_period"] = fig
     return figs
+
+
+def _settling_note(results: dict[str, Any]) -> str:
+    """First step's 2 % settling time per controller, beside the paper's bench values."""
+    lines = ["first step, 2 % settling (paper's bench)"]
+    for row in results.get("table", []):
+        paper = row["paper_settling_time"]
+        lines.append(f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s"
+                     + (f" ({paper:g} s)" if paper is not None else ""))
+    return "\n".join(lines)
 
 
 def summary_markdown(artefact: Any) -> str:
