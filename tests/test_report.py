@@ -12,9 +12,10 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 
 from hydrocli import artefacts, manifest, report, stages
-from hydrocli.report import collect, docs, sections, spec
+from hydrocli.report import collect, docs, markdown, sections, spec
 from tests.conftest import load_builtin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -112,6 +113,20 @@ def test_missing_artefacts_are_shown_as_not_run(quick, tmp_path):
     assert "identify" in built.stages_not_run
     md = built.markdown.read_text(encoding="utf-8")
     assert "## Identification (`identify`): not run" in md
+
+
+def test_stale_stages_are_shown_with_the_reason(quick, tmp_path):
+    out = tmp_path / "stale"
+    shutil.copytree(quick["out"], out)
+    data = load_builtin()
+    data["bench"]["load"]["mass"] = "200 kg"
+    path = tmp_path / "changed.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    rep = collect.collect(manifest.load(path).with_output(out))
+    states = {s.name: s.state for s in rep.sections if s.ran}
+    assert states and set(states.values()) == {"stale"}
+    md = markdown.render(rep)
+    assert "Stale: parameter bench.load.mass changed" in md
 
 
 def test_report_on_a_manifest_that_never_ran(cli, write_manifest):
