@@ -187,3 +187,20 @@ def test_figure(tmp_path):
     artefacts.write(tmp_path / "d.h5", "datagen", out, {})
     figs = datagen.figures(artefacts.read(tmp_path / "d.h5"))
     assert set(figs) == {"input_output"}
+
+
+def test_exported_csv_imports_back(cli, tmp_path):
+    """`hydrocli export --format csv` of a datagen artefact is a valid import recording."""
+    from hydrocli import artefacts
+
+    out = datagen.run(params(noise_std="5 N"), ctx())
+    artefacts.write(tmp_path / "datagen.h5", "datagen", out, {})
+    r = cli("export", str(tmp_path / "datagen.h5"), "--format", "csv")
+    assert r.exit_code == 0, r.output
+    csv = next(tmp_path.glob("datagen-csv/data.csv"))
+    spec = {"file": str(csv), "time": "t [s]", "input": "u [V]", "force": "y [N]",
+            "command": "command [N]"}
+    back = datagen.run(datagen.Params.model_validate({"import": spec}), ctx())
+    for k in ("t", "u", "y", "command"):
+        np.testing.assert_allclose(back.datasets[k].data, out.datasets[k].data, rtol=1e-12,
+                                   atol=1e-9)
