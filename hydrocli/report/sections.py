@@ -263,7 +263,8 @@ def _r_row(name: str, letter: str, printed: float) -> PaperRow:
 
     return PaperRow(f"Table 4 range R, {letter} ({name})", ours,
                     f"paper.table4_R_overshoot.{name}", printed, spec=".4g", comparable=False,
-                    note=_R_NOTE)
+                    note=_R_NOTE, missing=lambda r: f"{name} is not a factor of this run's "
+                    f"design ({', '.join(_resp(r)['R'])})")
 
 
 ORTHOGONAL = StageSpec(
@@ -272,7 +273,8 @@ ORTHOGONAL = StageSpec(
         Row("array", "orthogonal array"), Row("runs", "runs"), Row("mode", "mode"),
         Row("rank_by", "ranked by"), Row("ranking", "ranking (largest R first)"),
         Row("selected", "selected for identification"),
-        Row("not_selected_confounded", "skipped (confounded gain parameters)"),
+        Row(lambda r: r.get("not_selected_confounded", []),
+            "skipped (confounded gain parameters)"),
         Row("flags.unstable", "unstable runs"), Row("flags.not_settled", "runs not settled"),
     ),
     paper=(
