@@ -116,35 +116,40 @@ def main(argv: list[str] | None = None) -> int:
         print(f"LocalCluster start: {time.perf_counter() - t0:.2f} s")
     sweep(grid(2, 0.01), {})  # compile / load the numba cache in this process
 
-    times: dict[str, dict[int, float]] = {}
-    reference: dict[int, bytes] = {}
+    # engines first, then every size on every executor in turn (repeats interleaved), so
+    # that a change in the machine's load hits all executors alike
+    times: dict[str, dict[int, float]] = {k: {} for k in args.executors}
     for kind in args.executors:
-        opts = options(kind, args.workers, cluster)
-        start, _ = sweep(grid(2, 0.01), opts)
+        start, _ = sweep(grid(2, 0.01), options(kind, args.workers, cluster))
         print(f"{kind}: engine start + first sweep {start:.2f} s")
-        times[kind] = {}
-        for n in args.sizes:
-            params = grid(n, args.duration)
-            best, out = math.inf, np.zeros(0)
-            for _ in range(args.repeat):
-                dt, out = sweep(params, opts)
-                best = min(best, dt)
-            if reference.setdefault(n, out.tobytes()) != out.tobytes():
-                raise SystemExit(f"{kind}: responses for {n} scenarios differ from the first run")
-            times[kind][n] = best
-            print(f"  {_count(params):6d} scenarios: {best:8.3f} s "
-                  f"({1e3 * best / _count(params):.3f} ms/scenario)", flush=True)
+    for n in args.sizes:
+        params = grid(n, args.duration)
+        reference = None
+        for _ in range(args.repeat):
+            for kind in args.executors:
+                dt, out = sweep(params, options(kind, args.workers, cluster))
+                times[kind][n] = min(times[kind].get(n, math.inf), dt)
+                reference = out.tobytes() if reference is None else reference
+                if out.tobytes() != reference:
+                    raise SystemExit(f"{kind}: responses for {n} scenarios differ")
+        print(f"  {_count(params):6d} scenarios: " + ", ".join(
+            f"{k} {times[k][n]:.3f} s" for k in args.executors), flush=True)
 
     _table(times, {n: _count(grid(n, args.duration)) for n in args.sizes}, args.duration)
     if args.robustness:
         print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
-        first = None
-        for kind in args.executors:
-            dt, digest = robustness(options(kind, args.workers, cluster), args.robustness)
-            first = first or (dt, digest)
-            if digest != first[1]:
-                raise SystemExit(f"{kind}: robustness results differ from the first run")
-            print(f"  {kind:10} {dt:7.2f} s ({first[0] / dt:.2f}x)", flush=True)
+        best: dict[str, float] = {}
+        digests = set()
+        for _ in range(args.repeat):
+            for kind in args.executors:
+                dt, digest = robustness(options(kind, args.workers, cluster), args.robustness)
+                best[kind] = min(best.get(kind, math.inf), dt)
+                digests.add(digest)
+        if len(digests) != 1:
+            raise SystemExit("robustness results differ between executors")
+        base = best[args.executors[0]]
+        for kind, dt in best.items():
+            print(f"  {kind:10} {dt:7.2f} s ({base / dt:.2f}x)", flush=True)
     for kind in ("processes", "dask"):
         if kind in args.executors:
             per = per_batch_overhead(options(kind, args.workers, cluster))
