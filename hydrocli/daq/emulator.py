@@ -94,13 +94,21 @@ class Device:
         plant.reset()
         self.decoder = P.Decoder()
         self.cfg: P.Configure | None = None
-        self.streaming = self.disconnected = self.stalled = False
+        self.streaming = self.disconnected = self.stalled = self.safe = False
         self._seq = 0
-        self.k = 0
+        self.k, self.u, self.cmd_ref, self.last_cmd_k = 0, 0.0, -1, 0
+        self._budget: dict[str, float] = {}
 
     @property
     def period(self) -> float:
         return 1.0 / self.cfg.rate if self.cfg else math.inf
+
+    @property
+    def c(self) -> P.Configure:
+        """The configuration (only used once CONFIGURE has been accepted)."""
+        if self.cfg is None:
+            raise RuntimeError("device not configured")
+        return self.cfg
 
     # ----------------------------------------------------------------- host -> device
     def handle(self, data: bytes) -> bytes:
@@ -130,7 +138,7 @@ class Device:
                 return self._send(P.Ack(f.seq, f.type))
             case P.Valve():
                 if self.streaming and not self.safe:
-                    lim = self.cfg.valve_limit
+                    lim = self.c.valve_limit
                     self.u = min(max(msg.volts, -lim), lim)
                     self.cmd_ref, self.last_cmd_k = msg.ref_seq, self.k
                 return b""
@@ -153,7 +161,7 @@ class Device:
         self.streaming, self.safe, self.stalled = True, False, False
         self._faulted: set[str] = set()
         self._stuck: float | None = None
-        self._budget = {s.kind: s.arg for s in self.faults if s.kind in ("drop", "crc")}
+        self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in ("drop", "crc")}
 
     # ----------------------------------------------------------------- device clock
     def tick(self) -> bytes:
@@ -164,9 +172,9 @@ class Device:
         t = self.k * self.period
         if self.k > 0:
             self.state = self.plant.advance(0.0 if self.safe else self.u, self.period)
-        if not self.safe and (self.k - self.last_cmd_k) * self.period > self.cfg.watchdog:
+        if not self.safe and (self.k - self.last_cmd_k) * self.period > self.c.watchdog:
             out.append(self._trip(P.FaultCode.WATCHDOG, 0.0, "no valve command within the "
-                                  f"{self.cfg.watchdog * 1e3:.0f} ms watchdog"))
+                                  f"{self.c.watchdog * 1e3:.0f} ms watchdog"))
         values = self._measure(t)
         sample = P.Sample(self.k, t, self.cmd_ref, 0.0 if self.safe else self.u, values)
         self.cmd_ref = -1
@@ -186,21 +194,21 @@ class Device:
                     self._stuck = v[0] if spec.arg is None else spec.arg
                 v[0] = self._stuck
             else:
-                v[0] = 1.2 * self.cfg.force_limit if spec.arg is None else spec.arg
-        chans = self.cfg.channels
+                v[0] = 1.2 * self.c.force_limit if spec.arg is None else spec.arg
+        chans = self.c.channels
         return tuple(v[c] for c in P.ALL_CHANNELS if c in chans)
 
     def _check_limits(self, values: tuple[float, ...]) -> bytes:
         if self.safe:
             return b""
-        if abs(values[0]) > self.cfg.force_limit:
+        if abs(values[0]) > self.c.force_limit:
             return self._trip(P.FaultCode.FORCE_LIMIT, values[0],
-                              f"force {values[0]:.0f} N beyond {self.cfg.force_limit:.0f} N")
+                              f"force {values[0]:.0f} N beyond {self.c.force_limit:.0f} N")
         for p in values[1:]:
-            if p > self.cfg.pressure_limit:
+            if p > self.c.pressure_limit:
                 return self._trip(P.FaultCode.PRESSURE_LIMIT, p,
                                   f"pressure {p / 1e6:.2f} MPa beyond "
-                                  f"{self.cfg.pressure_limit / 1e6:.2f} MPa")
+                                  f"{self.c.pressure_limit / 1e6:.2f} MPa")
         return b""
 
     def _trip(self, code: P.FaultCode, value: float, text: str) -> bytes:
@@ -230,7 +238,7 @@ class Device:
 class _Link:
     """A non-blocking byte link (pty master fd or TCP socket) with an output buffer."""
 
-    def __init__(self, fd: int | None = None, sock: socket.socket | None = None):
+    def __init__(self, fd: int = -1, sock: socket.socket | None = None):
         self.fd, self.sock, self.out = fd, sock, b""
         if sock is not None:
             sock.setblocking(False)

@@ -19,8 +19,10 @@ from __future__ import annotations
 
 import binascii
 import struct
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
+from typing import ClassVar
 
 SYNC = b"\xa5\x5a"
 VERSION = 1
@@ -178,7 +180,7 @@ class Decoder:
 @dataclass(frozen=True)
 class Hello:
     version: int = VERSION
-    TYPE = MsgType.HELLO
+    TYPE: ClassVar[MsgType] = MsgType.HELLO
 
 
 @dataclass(frozen=True)
@@ -186,7 +188,7 @@ class Ident:
     version: int
     max_rate: float  # highest sample rate the device supports [Hz]
     identity: str  # free text: vendor, model, serial number, firmware
-    TYPE = MsgType.IDENT
+    TYPE: ClassVar[MsgType] = MsgType.IDENT
 
 
 @dataclass(frozen=True)
@@ -197,24 +199,24 @@ class Configure:
     pressure_limit: float = 2.0e7  # [Pa]
     valve_limit: float = 10.0  # [V], the device clamps commands to +/- this
     watchdog: float = 0.05  # [s]
-    TYPE = MsgType.CONFIGURE
+    TYPE: ClassVar[MsgType] = MsgType.CONFIGURE
 
 
 @dataclass(frozen=True)
 class Start:
-    TYPE = MsgType.START
+    TYPE: ClassVar[MsgType] = MsgType.START
 
 
 @dataclass(frozen=True)
 class Stop:
-    TYPE = MsgType.STOP
+    TYPE: ClassVar[MsgType] = MsgType.STOP
 
 
 @dataclass(frozen=True)
 class Valve:
     ref_seq: int  # sample_seq of the SAMPLE this command answers (for latency/overruns)
     volts: float
-    TYPE = MsgType.VALVE
+    TYPE: ClassVar[MsgType] = MsgType.VALVE
 
 
 @dataclass(frozen=True)
@@ -224,7 +226,7 @@ class Sample:
     cmd_seq: int  # ref_seq of the VALVE command applied during the last interval (-1 = none)
     valve: float  # valve command applied [V]
     values: tuple[float, ...] = field(default=())  # configured channels, in Channel order
-    TYPE = MsgType.SAMPLE
+    TYPE: ClassVar[MsgType] = MsgType.SAMPLE
 
 
 @dataclass(frozen=True)
@@ -232,14 +234,14 @@ class Fault:
     code: int
     value: float = 0.0
     text: str = ""
-    TYPE = MsgType.FAULT
+    TYPE: ClassVar[MsgType] = MsgType.FAULT
 
 
 @dataclass(frozen=True)
 class Ack:
     ref_seq: int  # frame seq of the acknowledged command
     ref_type: int
-    TYPE = MsgType.ACK
+    TYPE: ClassVar[MsgType] = MsgType.ACK
 
 
 @dataclass(frozen=True)
@@ -247,7 +249,7 @@ class Nack:
     ref_seq: int
     ref_type: int
     reason: int
-    TYPE = MsgType.NACK
+    TYPE: ClassVar[MsgType] = MsgType.NACK
 
 
 Message = Hello | Ident | Configure | Start | Stop | Valve | Sample | Fault | Ack | Nack
@@ -350,15 +352,25 @@ def _text(p: bytes) -> str:
     return p.decode("utf-8", "replace")
 
 
-_DECODERS = {
+def _ident(p: bytes) -> Ident:
+    version, max_rate = _IDENT.unpack_from(p)
+    return Ident(version, max_rate, _text(p[_IDENT.size:]))
+
+
+def _fault(p: bytes) -> Fault:
+    code, value = _FAULT.unpack_from(p)
+    return Fault(code, value, _text(p[_FAULT.size:]))
+
+
+_DECODERS: dict[MsgType, Callable[[bytes], Message]] = {
     MsgType.HELLO: lambda p: Hello(_exact(p, 1)[0]),
-    MsgType.IDENT: lambda p: Ident(*_IDENT.unpack_from(p), _text(p[_IDENT.size:])),
+    MsgType.IDENT: _ident,
     MsgType.CONFIGURE: _configure,
     MsgType.START: lambda p: (_exact(p, 0), Start())[1],
     MsgType.STOP: lambda p: (_exact(p, 0), Stop())[1],
     MsgType.VALVE: lambda p: Valve(*_VALVE.unpack(p)),
     MsgType.SAMPLE: _sample,
-    MsgType.FAULT: lambda p: Fault(*_FAULT.unpack_from(p), _text(p[_FAULT.size:])),
+    MsgType.FAULT: _fault,
     MsgType.ACK: lambda p: Ack(*_ACK.unpack(p)),
     MsgType.NACK: lambda p: Nack(*_NACK.unpack(p)),
 }

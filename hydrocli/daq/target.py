@@ -112,6 +112,8 @@ class SimulatorTarget:
         self._running = True
 
     def read(self, timeout: float) -> Reading:
+        if self.cfg is None:
+            raise RuntimeError("configure() and start() before read()")
         period = 1.0 / self.cfg.rate
         if self._k > 0:
             self._state = self.plant.advance(self._u, period)

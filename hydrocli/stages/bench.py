@@ -44,7 +44,7 @@ REQUIRES = ("tune",)
 RECORDS = True  # the runner passes ctx.options["recorder"]
 
 #: The authors' bench (paper, Experiment): reference values shown beside ours only.
-PAPER = {"pid": {"settling_time": 0.8}, "bppid": {"settling_time": 0.4},
+PAPER: dict[str, Any] = {"pid": {"settling_time": 0.8}, "bppid": {"settling_time": 0.4},
          "note": "paper Fig. 18, 5000 N step on the authors' bench (criterion not stated)"}
 
 
