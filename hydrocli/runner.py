@@ -63,10 +63,15 @@ def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
 
 
 def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
+    """Digests of the input artefacts and of any outside file the stage reads (a recording)."""
     out: dict[str, str | None] = {}
     for name in manifest.stages[stage].reads:
         p = manifest.artefact_path(name)
         out[name] = artefacts.digest(p) if p.exists() else None
+    external = getattr(stages.module(stage), "external_files", None)
+    for rel in external(manifest.stages[stage]) if external else []:
+        p = manifest.path.parent / rel
+        out[f"file:{rel}"] = artefacts.digest(p) if p.is_file() else None
     return out
 
 

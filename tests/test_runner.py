@@ -203,3 +203,20 @@ def test_failing_stage_leaves_earlier_artefacts(chain, cli):
     m = manifest.load(path)
     assert artefacts.is_valid(m.artefact_path("a"), "alpha")
     assert not m.artefact_path("b").exists()
+
+
+def test_editing_an_imported_recording_reruns_datagen(cli, write_manifest, tmp_path):
+    from pathlib import Path
+
+    data_dir = Path(__file__).parent / "data"
+    rec = tmp_path / "rec.csv"
+    rec.write_text((data_dir / "recording.csv").read_text())
+    m = {"experiment": "imp", "output": "out", "artefacts": {"datagen": "datagen.h5"},
+         "stages": {"datagen": {"import": {"file": "rec.csv", "time": "time_s",
+                                           "input": "valve_V", "force": "force_N"}}}}
+    path = write_manifest(m)
+    assert cli("run-all", str(path), "-q").exit_code == 0
+    assert cli("status", str(path), "--exit-code").exit_code == 0
+    rec.write_text(rec.read_text().replace("\n", "\n", 1) + "\n")  # same data, other bytes
+    res = cli("status", str(path), "--json")
+    assert json.loads(res.stdout)["stages"][0]["state"] == "stale"
