@@ -280,9 +280,9 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     from hydrocli.plant import nonlinear
-    from hydrocli.plant.params import from_bench
+    from hydrocli.plant.context import plant_params
 
-    plant = from_bench(ctx.bench)
+    plant = plant_params(ctx.bench, ctx.inputs)
     noise = ctx.bench.sensor.noise if params.noise_std is None else params.noise_std
     n = int(round(params.duration / params.sample_time))
     closed = params.configuration == "closed_loop"

@@ -38,8 +38,8 @@ from hydrocli.ident.oe import OutputErrorNLS
 from hydrocli.ident.preprocess import prepare
 from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import StageConfig, Strict
+from hydrocli.plant.context import plant_params
 from hydrocli.plant.linear import LinearModel, from_physical
-from hydrocli.plant.params import from_bench
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
@@ -143,7 +143,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     y = y * K_fF  # the plant model's output is the sensor voltage
     dt = float(t[1] - t[0])
     free, source, warnings = _free_parameters(params, ctx)
-    nominal = from_physical(from_bench(ctx.bench)).with_(**params.fixed)
+    nominal = from_physical(plant_params(ctx.bench, ctx.inputs)).with_(**params.fixed)
     tau_v = (ctx.bench.valve.time_constant if params.valve_time_constant is None
              else params.valve_time_constant)
     structure = Structured(nominal, tuple(free), tau_v)

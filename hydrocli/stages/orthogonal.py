@@ -28,8 +28,8 @@ from hydrocli.doe import analysis, arrays, present
 from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
+from hydrocli.plant.context import plant_params
 from hydrocli.plant.linear import PARAMETERS, LinearModel, from_physical
-from hydrocli.plant.params import from_bench
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Voltage, to_si
 
@@ -232,7 +232,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     table = ctx.options.get("from_table")
     if table is not None:
         return analyse_table(table, params)
-    nominal = from_physical(from_bench(ctx.bench))
+    nominal = from_physical(plant_params(ctx.bench, ctx.inputs))
     arr, columns, levels = design(params)
     names = list(params.factors)
     values = level_values(params, nominal)

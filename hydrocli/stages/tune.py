@@ -186,10 +186,10 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
     if params.model == "identified":
         raise InputError("tune: model 'identified' needs the identify artefact (add "
                          "'reads: [identify]'), or set stages.tune.model: nominal")
+    from hydrocli.plant.context import plant_params
     from hydrocli.plant.linear import from_physical
-    from hydrocli.plant.params import from_bench
 
-    return from_physical(from_bench(ctx.bench)).tf(), "nominal"
+    return from_physical(plant_params(ctx.bench, ctx.inputs)).tf(), "nominal"
 
 
 def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
