@@ -9,7 +9,7 @@ from hydrocli import artefacts
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.control.store import to_datasets
-from hydrocli.errors import StageError
+from hydrocli.errors import InputError, StageError
 from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
@@ -94,7 +94,7 @@ def test_unknown_controller_and_rate_mismatch(tune):
         bench.run(bench.Params(profile=PROFILE, controllers=["optimised"]), ctx(tune))
     with pytest.raises(StageError, match="rate 100 Hz differs"):
         bench.run(bench.Params(profile=PROFILE, rate="100 Hz"), ctx(tune))
-    with pytest.raises(StageError, match="needs a port"):
+    with pytest.raises(InputError, match="needs a port"):
         bench.run(bench.Params(profile=PROFILE), ctx(tune, target="serial"))
 
 

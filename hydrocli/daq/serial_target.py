@@ -64,7 +64,10 @@ class SerialTarget:
                 self.port = serial.serial_for_url(
                     self.url, baudrate=self.baud, timeout=0, write_timeout=0.5)
             except (serial.SerialException, OSError, ValueError) as exc:
-                raise DAQError(f"cannot open DAQ port {self.url}: {_short(exc)}") from None
+                # pyserial nests the OS error in its own text: keep the innermost reason
+                reason = _short(exc).rsplit("] ", 1)[-1].split(": '")[0]
+                raise DAQError(f"cannot open DAQ port {self.url}: {reason} "
+                               "(check --port / stages.bench.port)") from None
             _no_delay(self.port)
         self._send(P.Stop())  # a device left streaming by a killed run: quiet it first
         time.sleep(0.01)

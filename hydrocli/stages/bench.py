@@ -35,7 +35,7 @@ from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import COLUMNS, Interlocks, NullSink, run_loop, timing_stats
 from hydrocli.daq.target import SimulatorTarget
-from hydrocli.errors import HydroError, StageError
+from hydrocli.errors import HydroError, InputError, StageError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
@@ -208,7 +208,7 @@ def _target(kind: str, params: Params, ctx: StageContext) -> Any:
 
     port = ctx.options.get("port") or params.port
     if not port:
-        raise StageError("bench: target 'serial' needs a port (--port or stages.bench.port)")
+        raise InputError("bench: target 'serial' needs a port (--port or stages.bench.port)")
     return SerialTarget(port, int(ctx.options.get("baud") or params.baud))
 
 
