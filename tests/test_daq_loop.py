@@ -168,3 +168,29 @@ def test_a_killed_writer_leaves_a_readable_recording(tmp_path):
     assert back["attrs"]["status"] == "running"  # never closed: it was killed
     seq = back["groups"]["pid"]["seq"]
     assert seq.size >= flushed and np.array_equal(seq, np.arange(seq.size))
+
+
+def test_background_sink_keeps_order_and_reports_write_errors(tmp_path):
+    from hydrocli.daq.loop import BackgroundSink
+
+    rec = artefacts.Recording(tmp_path / "r.h5")
+    bg = BackgroundSink(rec)
+    for k in range(20):
+        bg.append("a", {"x": np.arange(k * 5, k * 5 + 5)}, {})
+    bg.close("complete")
+    assert artefacts.read_recording(tmp_path / "r.h5")["groups"]["a"]["x"].tolist() == \
+        list(range(100))
+
+    class Broken:
+        where = "broken.h5"
+
+        def append(self, *a):
+            raise OSError("disk full")
+
+        def close(self, status, reason=""):
+            self.status = status
+
+    bg = BackgroundSink(Broken())
+    bg.append("a", {"x": np.zeros(1)}, {})
+    with pytest.raises(DAQError, match="recording to broken.h5 failed: disk full"):
+        bg.close("complete")

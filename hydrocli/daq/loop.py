@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import queue
 import signal
 import threading
 import time
@@ -77,6 +78,46 @@ class NullSink:
 
     def close(self, status: str, reason: str = "") -> None:
         self.status, self.reason = status, reason
+
+
+class BackgroundSink:
+    """Runs another sink's appends on a worker thread, in order, so that disk I/O (an HDF5
+    append and flush takes milliseconds, with tails of tens) never delays the loop.
+
+    :meth:`close` first drains the queue, so every row handed over is in the file before the
+    run's outcome is recorded.  A write error is raised (as DAQError) at the next append.
+    """
+
+    def __init__(self, sink: Sink):
+        self.sink, self.where = sink, sink.where
+        self._queue: queue.SimpleQueue = queue.SimpleQueue()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._work, name="hydrocli-recorder", daemon=True)
+        self._thread.start()
+
+    def _work(self) -> None:
+        while (item := self._queue.get()) is not None:
+            if self._error is None:
+                try:
+                    self.sink.append(*item)
+                except BaseException as exc:  # reported to the loop at its next append
+                    self._error = exc
+
+    def _check(self) -> None:
+        if self._error is not None:
+            raise DAQError(f"recording to {self.where} failed: {self._error}")
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        self._check()
+        self._queue.put((group, block, units))
+
+    def close(self, status: str, reason: str = "") -> None:
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        self.sink.close(status, reason)
+        if status != "aborted":
+            self._check()
 
 
 @dataclass(frozen=True)

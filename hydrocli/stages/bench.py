@@ -33,7 +33,14 @@ from pydantic import Field, field_validator
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import COLUMNS, Interlocks, NullSink, run_loop, timing_stats
+from hydrocli.daq.loop import (
+    COLUMNS,
+    BackgroundSink,
+    Interlocks,
+    NullSink,
+    run_loop,
+    timing_stats,
+)
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import HydroError, InputError, StageError
 from hydrocli.manifest import StageConfig, Strict
@@ -216,7 +223,8 @@ def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
     factory = ctx.options.get("recorder")
     if factory is None:
         return NullSink()
-    return factory({"target": kind, "identity": target.identity, "rate": 1.0 / period})
+    return BackgroundSink(factory({"target": kind, "identity": target.identity,
+                                   "rate": 1.0 / period}))
 
 
 def _summary(res: Any, command: np.ndarray, starts: np.ndarray, period: float,
