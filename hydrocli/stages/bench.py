@@ -79,7 +79,7 @@ class Params(StageConfig):
         None, description="interlock on any pressure; default 1.5 x the relief setting")
     watchdog: Duration = Field(0.1, description="device watchdog: valve to 0 V without commands")
     sample_timeout: Duration | None = Field(
-        None, description="host watchdog on missing samples; default max(100 ms, 10 periods)")
+        None, description="host watchdog on missing samples; default max(250 ms, 10 periods)")
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
     force_noise: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None, description="simulator force-sensor noise std; default bench.sensor.noise")
@@ -193,9 +193,9 @@ def _pressure_limit(params: Params, ctx: StageContext) -> float:
 
 
 def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
-    # 100 ms: a general-purpose OS can deschedule the host for tens of ms; the device's own
-    # watchdog keeps the hardware safe meanwhile
-    timeout = params.sample_timeout or max(0.1, 10 * period)
+    # generous: a general-purpose OS can deschedule a process for tens of ms (measured up to
+    # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
+    timeout = params.sample_timeout or max(0.25, 10 * period)
     rng = ctx.bench.sensor.range
     return Interlocks(force_limit=params.force_limit, pressure_limit=_pressure_limit(params, ctx),
                       force_range=rng, sample_timeout=timeout, max_missed=params.max_missed,
