@@ -290,9 +290,12 @@ def figures(artefact: Any) -> dict[str, Any]:
         ax = fig.add_subplot()
         for n in timed:
             ax.hist(artefact[f"{n}/period"][1:] * 1e3, bins=60, alpha=0.6, label=n)
-        ax.set_xlabel("loop period [ms]")
+        nominal = 1e3 / float(artefact.results.get("rate", 1e3))
+        ax.axvline(nominal, color="k", ls="--", lw=0.8, label=f"nominal {nominal:g} ms")
+        ax.set_xlabel("host loop period [ms]")
         ax.set_ylabel("samples")
         ax.set_yscale("log")
+        ax.set_title(f"bench ({artefact.results.get('target')}): loop period")
         ax.legend()
         figs["loop_period"] = fig
     return figs
