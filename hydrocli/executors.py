@@ -344,8 +344,9 @@ class ProcessExecutor(Executor):
                 attempts += 1
                 if attempts > self.settings.retries:
                     raise ExecutorError(
-                        f"processes executor: a worker process died {attempts} times "
-                        f"(out of memory? try a smaller executor.batch_size)") from None
+                        f"processes executor: a worker process died {attempts} times (killed, "
+                        f"out of memory, or it could not start: see any messages above); try "
+                        f"a smaller executor.batch_size, or --executor serial") from None
             except BaseException:
                 self._discard_pool(terminate=True)
                 raise
