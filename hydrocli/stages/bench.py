@@ -81,6 +81,9 @@ class Params(StageConfig):
     sample_timeout: Duration | None = Field(
         None, description="host watchdog on missing samples; default max(250 ms, 10 periods)")
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
+    stuck_samples: int = Field(
+        50, ge=0, description="identical force readings, while the error exceeds 2 % of the "
+        "sensor range, that mean a stuck sensor (0 = no check)")
     force_noise: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None, description="simulator force-sensor noise std; default bench.sensor.noise")
     pressure_noise: Quantity("Pa", nonneg=True) = Field(  # type: ignore[valid-type]
@@ -199,7 +202,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
     rng = ctx.bench.sensor.range
     return Interlocks(force_limit=params.force_limit, pressure_limit=_pressure_limit(params, ctx),
                       force_range=rng, sample_timeout=timeout, max_missed=params.max_missed,
-                      stuck_error=0.02 * rng)
+                      stuck_samples=params.stuck_samples or 2**62, stuck_error=0.02 * rng)
 
 
 def _target(kind: str, params: Params, ctx: StageContext) -> Any:
