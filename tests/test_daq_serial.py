@@ -273,3 +273,27 @@ def test_sigterm_mid_run_saves_and_stops(tmp_path):
     n = rec["groups"]["pid"]["seq"].size
     assert n >= 40 and f"{n} samples saved" in str(e.value)
     assert Interrupted.exit_code != 0
+
+
+def test_device_side_fault_report_reaches_the_host():
+    """The device's own force limit (tighter than the host's) trips: FAULT -> DAQError."""
+    from hydrocli.control.pid import PID
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.loop import Interlocks, run_loop
+    from hydrocli.daq.serial_target import SerialTarget
+
+    with emulator_pty() as (port, dev):
+        t = SerialTarget(port)
+        t.open()
+        try:
+            t.configure(P.Configure(RATE, force_limit=3000.0, valve_limit=24.0, watchdog=0.5))
+            t.start()
+            lenient = Interlocks(force_limit=1e5, pressure_limit=1e9, force_range=1e5,
+                                 sample_timeout=0.25)
+            with pytest.raises(DAQError, match=r"DAQ fault: force limit \(force \d+ N beyond "
+                                               r"3000 N\); valve set to 0 V"):
+                run_loop(t, PID(CTRL.kp, CTRL.ki, CTRL.kd, CTRL.sample_time),
+                         np.full(N, 5000.0), K_fF=1e-3, interlocks=lenient)
+            assert dev.safe
+        finally:
+            t.close()
