@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+import graphlib
 import json
 import re
 
-import networkx as nx
 import pytest
 from conftest import load_builtin
 
@@ -55,8 +55,10 @@ def test_dot_is_a_well_formed_digraph(graph):
     assert dot.startswith('digraph "quick" {') and dot.endswith("}")
     assert dot.count("{") == dot.count("}")
     edges = _dot_edges(dot)
-    g = nx.DiGraph([(a, b) for a, b, _ in edges])
-    assert nx.is_directed_acyclic_graph(g)
+    graph_in: dict[str, set[str]] = {}
+    for a, b, _ in edges:
+        graph_in.setdefault(b, set()).add(a)
+    list(graphlib.TopologicalSorter(graph_in).static_order())  # raises CycleError on a cycle
     assert ("sizing", "orthogonal", 'label="sizing.h5"') in edges
     dashed = 'label="sweep/pressure sweep.h5", style=dashed'
     assert ("pressure_sweep", "orthogonal", dashed) in edges
