@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import re
 from types import ModuleType
 
 #: Canonical stage order (the paper's); a stage is available once its module exists.
@@ -47,8 +48,10 @@ def summary(name: str) -> str:
 
     spec = importlib.util.find_spec(f"hydrocli.stages.{name}")
     source = open(spec.origin, encoding="utf-8").read() if spec and spec.origin else ""
-    doc = ast.get_docstring(ast.parse(source)) or name
-    return doc.strip().splitlines()[0]
+    line = (ast.get_docstring(ast.parse(source)) or name).strip().splitlines()[0]
+    # module docstrings open with "Stage ``name``: what it does." -- keep what it does
+    line = re.sub(r"^(Stage\s+)?``[a-z_]+``\s*:\s*", "", line)
+    return line[:1].upper() + line[1:]
 
 
 def cli_name(name: str) -> str:
