@@ -35,7 +35,7 @@ TRUNCATE = 3.0
 class RobustnessSettings(Strict):
     """``stages.tune.robustness``: the Monte Carlo over plant-parameter spreads."""
 
-    draws: int = Field(200, ge=2, description="number of random plants")
+    draws: int = Field(100, ge=2, description="number of random plants")
     distribution: Literal["normal", "uniform"] = Field(
         "normal", description="normal (truncated at 3 sigma) or uniform factors")
     spreads: dict[str, float] = Field(

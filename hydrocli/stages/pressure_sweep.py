@@ -163,11 +163,19 @@ def fitted_minimum(
     }
 
 
-def simulate_cells(rows: np.ndarray, plant, controller) -> np.ndarray:
-    """Force responses of sweep cells ``[cracking, ref(n), noise(n)]`` (one batch, picklable)."""
-    n = (rows.shape[1] - 1) // 2
-    res = nl.simulate_closed_loop(plant, controller, rows[:, 1:1 + n], rows[:, 0],
-                                  noise=rows[:, 1 + n:])
+def simulate_cells(rows: np.ndarray, plant, controller, n_pre: int, n: int,
+                   preload: float) -> np.ndarray:
+    """Force responses of sweep cells ``[cracking, force, noise(n) if any]`` (one batch).
+
+    Picklable for the executors.  The reference (``preload`` for ``n_pre`` samples, then the
+    step) is rebuilt here from the cell's force rather than shipped: a batch sent to a worker
+    then carries 2 numbers per cell, plus the noise only when there is any.
+    """
+    ref = np.empty((rows.shape[0], n))
+    ref[:, :n_pre] = preload
+    ref[:, n_pre:] = rows[:, 1:2]
+    noise = rows[:, 2:] if rows.shape[1] > 2 else None
+    res = nl.simulate_closed_loop(plant, controller, ref, rows[:, 0], noise=noise)
     return res.force
 
 
@@ -201,13 +209,15 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
     nP, nF = pressures.size, forces.size
     n = ref.shape[1]
-    # one row per (pressure, force) cell: cracking setting, then the reference, then the sensor
-    # noise -- drawn here, before batching, so the result cannot depend on the executor
-    rows = np.empty((nP * nF, 1 + 2 * n))
+    # one row per (pressure, force) cell: cracking setting, force, then any sensor noise --
+    # drawn here, before batching, so the result cannot depend on the executor
+    rows = np.empty((nP * nF, 2 + (n if noise > 0 else 0)))
     rows[:, 0] = np.repeat(cracking, nF)
-    rows[:, 1:1 + n] = np.tile(ref, (nP, 1))
-    rows[:, 1 + n:] = rng.normal(0.0, noise, (nP * nF, n)) if noise > 0 else 0.0
-    batch = partial(simulate_cells, plant=plant, controller=ctrl)
+    rows[:, 1] = np.tile(forces, nP)
+    if noise > 0:
+        rows[:, 2:] = rng.normal(0.0, noise, (nP * nF, n))
+    batch = partial(simulate_cells, plant=plant, controller=ctrl, n_pre=n_pre, n=n,
+                    preload=float(params.preload))
     with ctx.progress("pressure sweep", nP * nF) as task:
         parts = executors.get_executor(ctx.options).map_batches(
             batch, rows, batch_size=nF, progress=task)

@@ -28,6 +28,8 @@ import numpy as np
 from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli import executors
+from hydrocli.control import robustness as rb
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 from hydrocli.control.design import (
     closed_loop_poles,
@@ -146,6 +148,9 @@ class Params(StageConfig):
     duration: Duration = Field(1.0, description="simulated time per scenario")
     bppid: BPPIDSettings = BPPIDSettings()
     optimiser: OptimiserSettings = OptimiserSettings()
+    robustness: rb.RobustnessSettings | None = Field(
+        None, description="Monte Carlo over plant-parameter spreads: settling-time and "
+        "overshoot distributions per controller (runs on the --executor)")
     scenarios: tuple[Scenario, ...] = Field(
         default_scenarios(1.0), min_length=1,
         description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise")
@@ -169,6 +174,10 @@ class Params(StageConfig):
             object.__setattr__(self, "scenarios", default_scenarios(self.duration))
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers listed twice: {self.controllers}")
+        rob, names = self.robustness, [s.name for s in self.scenarios]
+        if rob is not None and rob.scenario is not None and rob.scenario not in names:
+            raise ValueError(f"robustness.scenario {rob.scenario!r} is not a scenario "
+                             f"(scenarios: {', '.join(names)})")
         return self
 
 
@@ -281,7 +290,46 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     if learning:
         results["bppid_learning"] = learning
         results["comparison"].extend(_learning_rows(learning))
+    if params.robustness is not None:
+        rob_datasets, results["robustness"] = _robustness(params, ctx, ctrls, source, ts, n)
+        datasets.update(rob_datasets)
     return StageOutput(datasets, results)
+
+
+def _robustness(params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str,
+                ts: float, n: int) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """Every controller, from its initial state, on plants drawn around the tuned model.
+
+    The spreads scale parameters of the structured model (Eq. 12): the identify artefact's
+    ``results["model"]``, or the bench's linearised physics with ``model: nominal``.  Only the
+    scenario's reference is used (not its noise or plant change).
+    """
+    s = params.robustness
+    assert s is not None
+    sc = next(x for x in params.scenarios if x.name == (s.scenario or params.scenarios[0].name))
+    r = _reference(sc, n, ts, ctx.bench.sensor.gain)
+    art = ctx.inputs.get("identify")
+    if source == "identified" and art is not None and "model" in art.results:
+        centre = dict(art.results["model"])
+    else:
+        from hydrocli.plant.context import plant_params
+        from hydrocli.plant.linear import from_physical
+
+        centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
+    with ctx.progress("robustness draws", s.draws) as task:
+        factors, values = rb.monte_carlo(centre, ctrls, r, ts, s, ctx.rng("robustness"),
+                                         executors.get_executor(ctx.options), task)
+    names = list(ctrls)
+    ds = {"robustness/factors": Dataset(
+        factors, "", f"parameter multipliers per draw: {', '.join(s.spreads)}")}
+    for j, name in enumerate(names):
+        for k, (metric, unit) in enumerate(rb.METRICS.items()):
+            ds[f"robustness/{name}/{metric}"] = Dataset(
+                values[:, j, k], unit, f"{metric} per draw ({sc.name}; NaN: undefined)")
+    summary = rb.summarise(names, values)
+    return ds, {"draws": s.draws, "distribution": s.distribution, "spreads": dict(s.spreads),
+                "scenario": sc.name, "centre": source, "summary": summary,
+                "verdict": rb.verdict(summary)}
 
 
 def _learning_effect(plant, initial: BPPID, r, ts, noise, change, sim) -> dict[str, float]:
@@ -411,9 +459,29 @@ def figures(art: Any) -> dict[str, Figure]:
                                                                          "plant_change")]
                                          or scen[:1], bp[0])
     figs["control_effort"] = _fig_effort(art, scen, names)
+    if "robustness" in r:
+        figs["robustness"] = _fig_robustness(art, names)
     if len(scen) > 1:
         figs["scenarios"] = _fig_scenarios(art, scen, names)
     return figs
+
+
+def _fig_robustness(art: Any, names: list[str]) -> Figure:
+    rob = art.results["robustness"]
+    sym = "sd " if rob["distribution"] == "normal" else "+/-"
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, (metric, label) in zip(axes, (("settling_time", "settling time (2 %) [s]"),
+                                          ("overshoot", "overshoot [%]")), strict=True):
+        data = [art[f"robustness/{n}/{metric}"] for n in names]
+        data = [d[np.isfinite(d)] for d in data]
+        ax.boxplot(data, tick_labels=names, whis=(5, 95), showfliers=True)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{rob['draws']} plants drawn around the {rob['centre']} model "
+                 f"({', '.join(f'{k} {sym}{100 * v:g} %' for k, v in rob['spreads'].items())}); "
+                 "whiskers 5-95 %", fontsize=9)
+    return fig
 
 
 def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
@@ -509,6 +577,17 @@ def summary_markdown(art: Any) -> str:
                      f"{_fmt(row['settling_time_5'], 'not settled')} | "
                      f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
                      f"{_fmt(row['control_effort'])} |")
+    if "robustness" in r:
+        rob = r["robustness"]
+        lines += ["", f"## Robustness: {rob['draws']} plants ({rob['distribution']}, "
+                  f"{rob['scenario']})", "",
+                  "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
+                  "overshoot p95 [%] | settled |", "|---|---|---|---|---|---|"]
+        for name, s in rob["summary"].items():
+            st, ov = s["settling_time"], s["overshoot"]
+            lines.append(f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
+                         f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
+                         f"{100 * s['settled_fraction']:.0f} % |")
     return "\n".join(lines) + "\n"
 
 
