@@ -83,6 +83,22 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
     return time.perf_counter() - t, values.tobytes()
 
 
+def simulator_only(params: ps.Params, opts: dict) -> float:
+    """Wall time of just the executor map of the stage's batch function (no stage work)."""
+    from functools import partial
+
+    from hydrocli.plant.params import from_bench
+
+    n = round(params.duration / Controller().sample_time)
+    rows = np.column_stack([np.repeat(params.pressures, len(params.forces)),
+                            np.tile(params.forces, len(params.pressures))])
+    fn = partial(ps.simulate_cells, plant=from_bench(Bench()), controller=Controller(),
+                 n_pre=0, n=n, preload=0.0)
+    t = time.perf_counter()
+    executors.get_executor(opts).map_batches(fn, rows, batch_size=len(params.forces))
+    return time.perf_counter() - t
+
+
 def per_batch_overhead(opts: dict, n_batches: int = 200) -> float:
     """Wall time per batch of a no-op batch function (scheduling + pickling round trip)."""
     ex = executors.get_executor(opts)
@@ -136,6 +152,15 @@ def main(argv: list[str] | None = None) -> int:
             f"{k} {times[k][n]:.3f} s" for k in args.executors), flush=True)
 
     _table(times, {n: _count(grid(n, args.duration)) for n in args.sizes}, args.duration)
+    big = grid(max(args.sizes), args.duration)
+    only: dict[str, float] = {}
+    for _ in range(args.repeat):
+        for kind in args.executors:
+            dt = simulator_only(big, options(kind, args.workers, cluster))
+            only[kind] = min(only.get(kind, math.inf), dt)
+    base = only[args.executors[0]]
+    print(f"\nsimulator batches only ({_count(big)} scenarios, no stage work in the parent): "
+          + ", ".join(f"{k} {v:.3f} s ({base / v:.2f}x)" for k, v in only.items()))
     if args.robustness:
         print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
         best: dict[str, float] = {}
