@@ -412,8 +412,11 @@ IDENTIFY = StageSpec(
 
 # --------------------------------------------------------------------------- tune
 def _first_scenario(r: dict) -> str:
-    """The manifest's first scenario (the paper's unit step): ``table`` keeps the order,
-    ``metrics`` (a JSON object) does not."""
+    """The manifest's first scenario (the paper's unit step): ``scenario_order`` and ``table``
+    keep the order, ``metrics`` (a JSON object) does not."""
+    order = r.get("scenario_order") or []
+    if order and order[0] in r["metrics"]:
+        return str(order[0])
     table = r.get("table") or []
     if table and isinstance(table[0], dict) and table[0].get("scenario") in r["metrics"]:
         return str(table[0]["scenario"])
