@@ -389,8 +389,12 @@ def connect(address: str, timeout: float) -> Any:
     client = _CLIENTS.get(address)
     if client is not None and client.status == "running":
         return client
-    from distributed import Client
-
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ExecutorError(
+            "executor 'dask' needs Dask's distributed: pip install 'hydrocli[dask]'"
+        ) from None
     try:
         client = Client(address, timeout=timeout, set_as_default=False)
     except (OSError, TimeoutError) as exc:
