@@ -468,6 +468,8 @@ TUNE = StageSpec(
         Row("controllers.pid.initial_gains", "PID gains (kp, ki, kd per sample)"),
         Row("controllers.optimised.initial_gains", "optimised PID gains"),
         Row("controllers.bppid.final_gains", "BP-PID final gains"),
+        Row("robustness.draws", "robustness: plants drawn"),
+        Row("robustness.verdict", "robustness verdict"),
         Row("controllers.pid.margins.gain_margin_db", "PID gain margin", "dB", 1.0, ".3g"),
         Row("controllers.pid.margins.phase_margin_deg", "PID phase margin", "°", 1.0, ".3g"),
         Row("controllers.optimised.margins.gain_margin_db", "optimised PID gain margin", "dB",
@@ -493,7 +495,13 @@ TUNE = StageSpec(
                  note="the manifest's controller gains"),
     ),
     tables=(rows_table("table", "Step metrics per scenario and controller"),
-            rows_table("comparison", "The tuning stage's own comparison with the paper")),
+            rows_table("comparison", "The tuning stage's own comparison with the paper"),
+            nested_table("robustness.summary", "Robustness: Monte Carlo over plant spreads", (
+                ("settling_time.median", "settling median [s]", 1.0, ".3g"),
+                ("settling_time.p95", "settling p95 [s]", 1.0, ".3g"),
+                ("overshoot.median", "overshoot median [%]", 1.0, ".3g"),
+                ("overshoot.p95", "overshoot p95 [%]", 1.0, ".3g"),
+                ("settled_fraction", "settled [%]", 100.0, ".0f")))),
 )
 
 
