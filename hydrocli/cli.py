@@ -145,6 +145,11 @@ def _stderr_console() -> Any:
     return Console(stderr=True)
 
 
+def _runs_json(m: manifest.Manifest, runs: list[runner.StageRun], **extra: Any) -> dict:
+    return {"experiment": m.experiment, "output": str(m.output_dir),
+            "stages": [r.as_dict() for r in runs], **extra}
+
+
 def _execute(
     m: manifest.Manifest, *, quiet: bool, as_json: bool, executor: str | None = None,
     scheduler: str | None = None, **kw: Any
@@ -156,8 +161,7 @@ def _execute(
                      **(kw.get("options") or {})}
     runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
     if as_json:
-        _dump({"experiment": m.experiment, "output": str(m.output_dir),
-               "stages": [r.as_dict() for r in runs]})
+        _dump(_runs_json(m, runs))
     elif kw.get("dry_run") and not quiet:
         for r in runs:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.action:10} {r.reason}")
@@ -187,15 +191,17 @@ def run_all(
     """Run every stage of the manifest in order, skipping those already up to date."""
     m = _load(manifest_path, output)
     forced: bool | set[str] = force or {f.replace("-", "_") for f in force_stage or []}
-    _execute(m, quiet=quiet, as_json=as_json, force=forced, dry_run=dry_run,
-             start=start and start.replace("-", "_"), until=until and until.replace("-", "_"),
-             strict=strict, executor=executor, scheduler=scheduler)
-    if not dry_run:
-        built = _build_report(m, strict=False)
-        if not (quiet or as_json):
-            typer.echo(f"results in {m.output_dir}")
-            if built is not None:
-                typer.echo(f"report: {built.html}")
+    runs = _execute(m, quiet=quiet or as_json, as_json=False, force=forced, dry_run=dry_run,
+                    start=start and start.replace("-", "_"),
+                    until=until and until.replace("-", "_"),
+                    strict=strict, executor=executor, scheduler=scheduler)
+    built = None if dry_run else _build_report(m, strict=False)
+    if as_json:
+        _dump(_runs_json(m, runs, report=str(built.html) if built else None))
+    elif not (quiet or dry_run):
+        typer.echo(f"results in {m.output_dir}")
+        if built is not None:
+            typer.echo(f"report: {built.html}")
 
 
 @app.command()
@@ -409,12 +415,6 @@ def _stage_command(name: str) -> Callable[..., None]:
     return handle_errors(command)
 
 
-for _name in stages.NAMES:
-    if _name not in ("orthogonal", "bench"):  # have their own commands below
-        app.command(stages.cli_name(_name))(_stage_command(_name))
-
-
-@app.command("orthogonal")
 @handle_errors
 def orthogonal_command(
     manifest_path: ManifestArg = None,
@@ -445,7 +445,6 @@ def orthogonal_command(
         typer.echo(orthogonal.format_table(out.results))
 
 
-@app.command("bench")
 @handle_errors
 def bench_command(
     manifest_path: ManifestArg = None,
@@ -468,6 +467,14 @@ def bench_command(
     m = _load(manifest_path, output)
     _execute(m, quiet=quiet, as_json=as_json, only="bench", force=force or hardware,
              strict=strict, options=opts)
+
+
+# stage commands in pipeline order; orthogonal and bench have extra options (above)
+_SPECIAL = {"orthogonal": orthogonal_command, "bench": bench_command}
+for _name in stages.NAMES:
+    app.command(stages.cli_name(_name), rich_help_panel="Stages")(
+        _SPECIAL.get(_name) or _stage_command(_name)
+    )
 
 
 @app.command("daq-emulator")
