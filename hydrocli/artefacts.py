@@ -346,7 +346,8 @@ class OutputLock:
                 if holder is not None and _alive(holder):
                     raise LockError(
                         f"{self.path.parent}: another hydrocli run (pid {holder['pid']} on "
-                        f"{holder['host']}) is using this output folder; wait for it or use --output"
+                        f"{holder['host']}) is using this output folder; wait for it or use "
+                        "--output"
                     ) from None
                 with contextlib.suppress(FileNotFoundError):
                     self.path.unlink()  # stale lock from a killed run
