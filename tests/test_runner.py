@@ -220,3 +220,19 @@ def test_editing_an_imported_recording_reruns_datagen(cli, write_manifest, tmp_p
     rec.write_text(rec.read_text().replace("\n", "\n", 1) + "\n")  # same data, other bytes
     res = cli("status", str(path), "--json")
     assert json.loads(res.stdout)["stages"][0]["state"] == "stale"
+
+
+def test_interrupt_while_drawing_figures_leaves_the_stage_to_rerun(chain, monkeypatch):
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+
+    def interrupted(art):
+        raise KeyboardInterrupt
+
+    fakes["alpha"].figures = interrupted
+    from hydrocli.errors import Interrupted
+
+    with pytest.raises(Interrupted):
+        runner.run(m)
+    assert not m.artefact_path("a").exists()
+    assert runner.status(m)[0].state == runner.MISSING
