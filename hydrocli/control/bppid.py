@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli.control.pid import discretise
+from hydrocli.control.pid import derivative_pole, discretise
 
 
 def hidden_size(n_inputs: int = 4, n_outputs: int = 3, a: float = 9.0) -> int:
@@ -164,8 +164,7 @@ class BPPID:
     # ------------------------------------------------------------------ interface
     @property
     def alpha(self) -> float:
-        tf = self.derivative_filter
-        return tf / (tf + self.sample_time)
+        return derivative_pole(self.derivative_filter, self.sample_time)
 
     @property
     def gains(self) -> tuple[float, float, float]:

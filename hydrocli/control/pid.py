@@ -45,6 +45,11 @@ class Controller(Protocol):
     def gains(self) -> tuple[float, float, float]: ...
 
 
+
+def derivative_pole(filter_time: float, sample_time: float) -> float:
+    """Pole a = T_f / (T_f + T_s) of the first-order filter on the derivative (0 = none)."""
+    return filter_time / (filter_time + sample_time)
+
 class PID:
     """Discrete incremental PID of Eq. 19 with output saturation, anti-windup and a filtered
     derivative.
@@ -92,8 +97,7 @@ class PID:
     @property
     def alpha(self) -> float:
         """Derivative filter pole a = T_f / (T_f + T_s)."""
-        tf = self.derivative_filter
-        return tf / (tf + self.sample_time)
+        return derivative_pole(self.derivative_filter, self.sample_time)
 
     @property
     def gains(self) -> tuple[float, float, float]:

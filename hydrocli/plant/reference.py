@@ -29,6 +29,26 @@ def plant_rhs(par: np.ndarray):
     return f
 
 
+def _sampled_loop(params, controller, force_ref, p_relief, integrate) -> np.ndarray:
+    """The manifest's PID closing the loop once per sample; ``integrate(f, s, cmd, ts)``
+    advances the plant state ``s`` over one sample with the command held."""
+    par = nl.pack(params, p_relief, 1)[0]
+    s = nl.initial_state(params, p_relief, 1)[0]
+    f = plant_rhs(par)
+    ts = float(controller.sample_time)
+    pid = PID.from_settings(controller)
+    force_ref = np.asarray(force_ref, dtype=float)
+    out = np.empty(force_ref.size)
+    for k, r in enumerate(force_ref):
+        out[k] = params.A_p * (s[1] - s[2])
+        u = pid.update(params.K_fF * r, params.K_fF * out[k])
+        cmd = float(nl.opening_command(u, par))
+        s = integrate(f, s, cmd, ts)
+        if params.tau_v <= 0:
+            s[0] = cmd
+    return out
+
+
 def closed_loop(
     params: PlantParams,
     controller: Controller,
@@ -42,23 +62,13 @@ def closed_loop(
 
     ``atol`` defaults to a per-state scale (1e-9 opening, 1e-3 Pa, 1e-12 m, 1e-10 m/s).
     """
-    par = nl.pack(params, p_relief, 1)[0]
-    s = nl.initial_state(params, p_relief, 1)[0]
     atol = np.array([1e-9, 1e-3, 1e-3, 1e-12, 1e-10, 1e-3]) if atol is None else atol
-    f = plant_rhs(par)
-    ts = float(controller.sample_time)
-    pid = PID.from_settings(controller)
-    force_ref = np.asarray(force_ref, dtype=float)
-    out = np.empty(force_ref.size)
-    for k, r in enumerate(force_ref):
-        out[k] = params.A_p * (s[1] - s[2])
-        u = pid.update(params.K_fF * r, params.K_fF * out[k])
-        cmd = float(nl.opening_command(u, par))
+
+    def integrate(f, s, cmd, ts):
         sol = solve_ivp(f, (0.0, ts), s, method=method, rtol=rtol, atol=atol, args=(cmd,))
-        s = sol.y[:, -1].copy()
-        if params.tau_v <= 0:
-            s[0] = cmd
-    return out
+        return sol.y[:, -1].copy()
+
+    return _sampled_loop(params, controller, force_ref, p_relief, integrate)
 
 
 def state_scale() -> np.ndarray:
@@ -78,23 +88,17 @@ def closed_loop_nlsys(
     ``control.input_output_response`` over each sample interval."""
     import control
 
-    par = nl.pack(params, p_relief, 1)[0]
-    s = nl.initial_state(params, p_relief, 1)[0]
-    f = plant_rhs(par)
-    sys = control.nlsys(lambda t, x, u, _p: f(t, x, float(u[0])), None,
-                        inputs=1, states=6, outputs=6, name="force_servo")
     kw = {"rtol": rtol, "atol": rtol * state_scale()}
-    ts = float(controller.sample_time)
-    pid = PID.from_settings(controller)
-    force_ref = np.asarray(force_ref, dtype=float)
-    out = np.empty(force_ref.size)
-    for k, r in enumerate(force_ref):
-        out[k] = params.A_p * (s[1] - s[2])
-        u = pid.update(params.K_fF * r, params.K_fF * out[k])
-        cmd = float(nl.opening_command(u, par))
+    systems: dict[str, control.NonlinearIOSystem] = {}
+
+    def integrate(f, s, cmd, ts):
+        sys = systems.get("plant")
+        if sys is None:
+            sys = systems["plant"] = control.nlsys(
+                lambda t, x, u, _p: f(t, x, float(u[0])), None,
+                inputs=1, states=6, outputs=6, name="force_servo")
         res = control.input_output_response(sys, [0.0, ts], U=cmd, X0=s,
                                             solve_ivp_method=method, solve_ivp_kwargs=kw)
-        s = np.asarray(res.states)[:, -1].copy()
-        if params.tau_v <= 0:
-            s[0] = cmd
-    return out
+        return np.asarray(res.states)[:, -1].copy()
+
+    return _sampled_loop(params, controller, force_ref, p_relief, integrate)
