@@ -36,8 +36,11 @@ GAINS = {100.0: (1.0, 0.3, 0.0), 1000.0: (2.0, 0.1, 0.0)}  # robust to late comm
 
 
 def start_emulator() -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "daq-emulator", "--pty"],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydrocli", "daq-emulator", "--pty"],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline().strip()
     if not line:
         proc.kill()
@@ -54,8 +57,7 @@ def serial_run(port: str, rate: float, seconds: float) -> dict:
         n = int(seconds * rate)
         command = np.r_[np.zeros(n // 20), np.full(n - n // 20, 3000.0)]
         lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=0.5)
-        res = run_loop(target, PID(*GAINS[rate], 1 / rate), command, K_fF=1e-3,
-                       interlocks=lock)
+        res = run_loop(target, PID(*GAINS[rate], 1 / rate), command, K_fF=1e-3, interlocks=lock)
         target.stop()
     finally:
         target.close()
@@ -69,10 +71,11 @@ def per_step_cost(n: int = 20000) -> dict[str, float]:
     rng = np.random.default_rng(0)
     y = rng.normal(5.0, 0.01, n)
     out = {}
-    for name, ctrl in (("PID (Eq. 19)", PID(9.0, 0.9, 0.2, 1e-3)),
-                       ("BP-PID 4-12-3, learning", BPPID(1e-3, rng=np.random.default_rng(1))),
-                       ("BP-PID 4-12-3, frozen", BPPID(1e-3, rng=np.random.default_rng(1),
-                                                        learning=False))):
+    for name, ctrl in (
+        ("PID (Eq. 19)", PID(9.0, 0.9, 0.2, 1e-3)),
+        ("BP-PID 4-12-3, learning", BPPID(1e-3, rng=np.random.default_rng(1))),
+        ("BP-PID 4-12-3, frozen", BPPID(1e-3, rng=np.random.default_rng(1), learning=False)),
+    ):
         t0 = time.perf_counter()
         for v in y:
             ctrl.update(5.0, v)
@@ -81,14 +84,27 @@ def per_step_cost(n: int = 20000) -> dict[str, float]:
     sim.configure(P.Configure(1000.0, valve_limit=24.0))
     lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=0.2)
     sim.start()
-    run_loop(sim, PID(9.0, 0.9, 0.2, 1e-3), np.full(100, 3000.0), K_fF=1e-3,  # load the
-             interlocks=lock, host_timing=False)                             # numba cache
+    run_loop(
+        sim,
+        PID(9.0, 0.9, 0.2, 1e-3),
+        np.full(100, 3000.0),
+        K_fF=1e-3,  # load the
+        interlocks=lock,
+        host_timing=False,
+    )  # numba cache
     sim.start()
     t0 = time.perf_counter()
-    run_loop(sim, PID(9.0, 0.9, 0.2, 1e-3), np.full(n // 4, 3000.0), K_fF=1e-3,
-             interlocks=lock, host_timing=False)
+    run_loop(
+        sim,
+        PID(9.0, 0.9, 0.2, 1e-3),
+        np.full(n // 4, 3000.0),
+        K_fF=1e-3,
+        interlocks=lock,
+        host_timing=False,
+    )
     out["whole loop step, simulator target (PID + plant + checks + record)"] = (
-        time.perf_counter() - t0) / (n // 4)
+        time.perf_counter() - t0
+    ) / (n // 4)
     return out
 
 
@@ -96,8 +112,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0, help="device time per rate")
     ap.add_argument("--markdown", action="store_true")
-    ap.add_argument("--rt", type=int, default=0, metavar="PRIO",
-                    help="run host and emulator under SCHED_FIFO at this priority (Linux)")
+    ap.add_argument(
+        "--rt",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="run host and emulator under SCHED_FIFO at this priority (Linux)",
+    )
     args = ap.parse_args()
     load = os.getloadavg()
     proc, port = start_emulator()
@@ -111,20 +132,26 @@ def main() -> None:
         proc.wait(10)
     costs = per_step_cost()
     ms = 1e3
-    print(f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
-          f"{os.cpu_count()} CPUs; scheduling: "
-          f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}")
+    print(
+        f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
+        f"{os.cpu_count()} CPUs; scheduling: "
+        f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}"
+    )
     print()
-    print("| rate | samples | period p50 / p99 / max [ms] | jitter p50 / p99 / max [ms] "
-          "| latency p50 / p99 / max [ms] | overruns | lost |")
+    print(
+        "| rate | samples | period p50 / p99 / max [ms] | jitter p50 / p99 / max [ms] "
+        "| latency p50 / p99 / max [ms] | overruns | lost |"
+    )
     print("|---:|---:|---|---|---|---:|---:|")
     for rate, s in runs.items():
-        print(f"| {rate:g} Hz | {s['samples']} | {s['period_p50'] * ms:.3f} / "
-              f"{s['period_p99'] * ms:.3f} / {s['period_max'] * ms:.2f} | "
-              f"{s['jitter_p50'] * ms:.3f} / {s['jitter_p99'] * ms:.3f} / "
-              f"{s['jitter_max'] * ms:.2f} | {s['latency_p50'] * ms:.3f} / "
-              f"{s['latency_p99'] * ms:.3f} / {s['latency_max'] * ms:.2f} | "
-              f"{s['overruns']} ({100 * s['overruns'] / s['samples']:.1f} %) | {s['missed']} |")
+        print(
+            f"| {rate:g} Hz | {s['samples']} | {s['period_p50'] * ms:.3f} / "
+            f"{s['period_p99'] * ms:.3f} / {s['period_max'] * ms:.2f} | "
+            f"{s['jitter_p50'] * ms:.3f} / {s['jitter_p99'] * ms:.3f} / "
+            f"{s['jitter_max'] * ms:.2f} | {s['latency_p50'] * ms:.3f} / "
+            f"{s['latency_p99'] * ms:.3f} / {s['latency_max'] * ms:.2f} | "
+            f"{s['overruns']} ({100 * s['overruns'] / s['samples']:.1f} %) | {s['missed']} |"
+        )
     print()
     print("| per step | mean [us] |")
     print("|---|---:|")

@@ -77,10 +77,18 @@ def loosest(fn, idx, cracking, ref, exact) -> tuple[float, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="repeats for our timing (median)")
-    ap.add_argument("--subset", type=int, default=0,
-                    help="time the peers on this many spread scenarios, scaled (0 = all 110)")
-    ap.add_argument("--peer-repeats", type=int, default=1,
-                    help="repeats for the peers' timing (median; they take minutes each)")
+    ap.add_argument(
+        "--subset",
+        type=int,
+        default=0,
+        help="time the peers on this many spread scenarios, scaled (0 = all 110)",
+    )
+    ap.add_argument(
+        "--peer-repeats",
+        type=int,
+        default=1,
+        help="repeats for the peers' timing (median; they take minutes each)",
+    )
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per scenario")
     ap.add_argument("--markdown", action="store_true", help="also print a README table")
     a = ap.parse_args()
@@ -89,38 +97,52 @@ def main() -> None:
     ts = float(ctrl.sample_time)
     plant, cracking, ref = scenarios(a.duration, ts)
     n = ref.shape[0]
-    print(f"paper sweep: {n} scenarios x {a.duration:g} s, sample {ts * 1e3:g} ms, "
-          f"numba threads {numba.get_num_threads()}")
+    print(
+        f"paper sweep: {n} scenarios x {a.duration:g} s, sample {ts * 1e3:g} ms, "
+        f"numba threads {numba.get_num_threads()}"
+    )
 
     nl.simulate_closed_loop(plant, ctrl, ref[:2], cracking[:2])  # compile / load the cache
     exact = nl.simulate_closed_loop(plant, ctrl, ref, cracking, dt=1e-5).force
     chk = [0, 9, n - 1]  # lowest pressure 1 kN / 10 kN, highest 10 kN
-    radau = np.stack([reference.closed_loop(plant, ctrl, ref[i], float(cracking[i]),
-                                            method="Radau", rtol=1e-10) for i in chk])
-    print(f"reference RK4 dt=1e-5 s vs Radau rtol 1e-10 ({len(chk)} scenarios): "
-          f"max {np.max(np.abs(radau - exact[chk])):.2e} N")
+    radau = np.stack(
+        [
+            reference.closed_loop(
+                plant, ctrl, ref[i], float(cracking[i]), method="Radau", rtol=1e-10
+            )
+            for i in chk
+        ]
+    )
+    print(
+        f"reference RK4 dt=1e-5 s vs Radau rtol 1e-10 ({len(chk)} scenarios): "
+        f"max {np.max(np.abs(radau - exact[chk])):.2e} N"
+    )
 
     rows = []
     t_ours, res = timed(lambda: nl.simulate_closed_loop(plant, ctrl, ref, cracking), a.repeats)
     h, n_sub = nl.substeps(ts)
     err_ours = float(np.max(np.abs(res.force - exact)))
-    rows.append(("hydrocli numba RK4 (all threads)", f"dt = {h * 1e6:g} us", t_ours, False,
-                 err_ours))
+    rows.append(
+        ("hydrocli numba RK4 (all threads)", f"dt = {h * 1e6:g} us", t_ours, False, err_ours)
+    )
     before = numba.get_num_threads()
     numba.set_num_threads(1)
     t_one, _ = timed(lambda: nl.simulate_closed_loop(plant, ctrl, ref, cracking), a.repeats)
     numba.set_num_threads(before)
     rows.append(("hydrocli numba RK4 (1 thread)", f"dt = {h * 1e6:g} us", t_one, False, err_ours))
 
-    idx = (np.unique(np.linspace(0, n - 1, a.subset).round().astype(int)) if a.subset
-           else np.arange(n))
+    idx = (
+        np.unique(np.linspace(0, n - 1, a.subset).round().astype(int)) if a.subset else np.arange(n)
+    )
     hard = np.array([9, n - 1])  # the 10 kN steps at both ends of the pressure range
 
     peers = {
         "scipy solve_ivp LSODA": lambda r, c, t: reference.closed_loop(
-            plant, ctrl, r, c, method="LSODA", rtol=t, atol=t * reference.state_scale()),
+            plant, ctrl, r, c, method="LSODA", rtol=t, atol=t * reference.state_scale()
+        ),
         "python-control nlsys (RK45)": lambda r, c, t: reference.closed_loop_nlsys(
-            plant, ctrl, r, c, method="RK45", rtol=t),
+            plant, ctrl, r, c, method="RK45", rtol=t
+        ),
     }
     for name, fn in peers.items():
         print(f"{name}: tolerance search on the 10 kN steps at both ends")
@@ -134,22 +156,30 @@ def main() -> None:
         rows.append((name, f"rtol = {tol:.0e}", wall * n / idx.size, idx.size < n, err))
 
     print()
-    print(f"{'method':34s} {'setting':14s} {'sweep [s]':>10s} {'vs ours':>8s} "
-          f"{'vs 1 thr':>8s} {'max |dF| [N]':>13s}")
+    print(
+        f"{'method':34s} {'setting':14s} {'sweep [s]':>10s} {'vs ours':>8s} "
+        f"{'vs 1 thr':>8s} {'max |dF| [N]':>13s}"
+    )
     for name, setting, wall, extrap, err in rows:
         mark = "*" if extrap else " "
-        print(f"{name:34s} {setting:14s} {wall:9.3f}{mark} {wall / t_ours:7.1f}x "
-              f"{wall / t_one:7.1f}x {err:13.3g}")
+        print(
+            f"{name:34s} {setting:14s} {wall:9.3f}{mark} {wall / t_ours:7.1f}x "
+            f"{wall / t_one:7.1f}x {err:13.3g}"
+        )
     if any(r[3] for r in rows):
         print(f"* timed on {idx.size} of {n} scenarios, scaled to {n}")
     if a.markdown:
-        print("\n| method | setting | paper sweep wall time [s] | slower than ours "
-              "(all threads / 1 thread) | max force error [N] |")
+        print(
+            "\n| method | setting | paper sweep wall time [s] | slower than ours "
+            "(all threads / 1 thread) | max force error [N] |"
+        )
         print("|---|---|---:|---:|---:|")
         for name, setting, wall, extrap, err in rows:
             w = f"{wall:.3f}" + (" (scaled)" if extrap else "")
-            print(f"| {name} | {setting} | {w} | {wall / t_ours:.1f}x / {wall / t_one:.1f}x "
-                  f"| {err:.2g} |")
+            print(
+                f"| {name} | {setting} | {w} | {wall / t_ours:.1f}x / {wall / t_one:.1f}x "
+                f"| {err:.2g} |"
+            )
 
 
 if __name__ == "__main__":

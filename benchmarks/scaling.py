@@ -43,9 +43,14 @@ def grid(n: int, duration: float) -> ps.Params:
     """About ``n`` scenarios: relief pressures 4.25-6.4 MPa x step forces 1-10 kN."""
     n_f = max(1, round(math.sqrt(n))) if n >= 100 else max(1, n // 2)
     n_p = max(2, round(n / n_f))
-    return ps.Params(pressures=list(np.linspace(4.25e6, 6.4e6, n_p)),
-                     forces=list(np.linspace(1e3, 1e4, n_f)), duration=duration,
-                     fit_degrees=[1], degree=1, late_window=min(0.2, duration))
+    return ps.Params(
+        pressures=list(np.linspace(4.25e6, 6.4e6, n_p)),
+        forces=list(np.linspace(1e3, 1e4, n_f)),
+        duration=duration,
+        fit_degrees=[1],
+        degree=1,
+        late_window=min(0.2, duration),
+    )
 
 
 def sweep(params: ps.Params, opts: dict) -> tuple[float, np.ndarray]:
@@ -56,12 +61,14 @@ def sweep(params: ps.Params, opts: dict) -> tuple[float, np.ndarray]:
 
 
 def options(kind: str, workers: int, cluster) -> dict:
-    return {"executor": {
-        "serial-1": {"kind": "serial", "threads": 1},
-        "serial": {"kind": "serial"},
-        "processes": {"kind": "processes", "workers": workers},
-        "dask": {"kind": "dask", "scheduler": getattr(cluster, "scheduler_address", None)},
-    }[kind]}
+    return {
+        "executor": {
+            "serial-1": {"kind": "serial", "threads": 1},
+            "serial": {"kind": "serial"},
+            "processes": {"kind": "processes", "workers": workers},
+            "dask": {"kind": "dask", "scheduler": getattr(cluster, "scheduler_address", None)},
+        }[kind]
+    }
 
 
 def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
@@ -73,13 +80,24 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
     from hydrocli.plant.params import from_bench
 
     ts, lm = 1e-3, from_physical(from_bench(Bench()))
-    bp = BPPID(ts, 12, learning_rate=5.0, sensitivity=model_jacobian(discretise(lm, ts), ts),
-               weights=init_weights(12, np.random.default_rng(0)))
+    bp = BPPID(
+        ts,
+        12,
+        learning_rate=5.0,
+        sensitivity=model_jacobian(discretise(lm, ts), ts),
+        weights=init_weights(12, np.random.default_rng(0)),
+    )
     ctrls = {"pid": PID.from_settings(Controller()), "bppid": bp}
     t = time.perf_counter()
-    _, values = rb.monte_carlo(lm.as_dict(), ctrls, np.ones(501), ts,
-                               rb.RobustnessSettings(draws=draws), np.random.default_rng(1),
-                               executors.get_executor(opts))
+    _, values = rb.monte_carlo(
+        lm.as_dict(),
+        ctrls,
+        np.ones(501),
+        ts,
+        rb.RobustnessSettings(draws=draws),
+        np.random.default_rng(1),
+        executors.get_executor(opts),
+    )
     return time.perf_counter() - t, values.tobytes()
 
 
@@ -90,10 +108,20 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
     from hydrocli.plant.params import from_bench
 
     n = round(params.duration / Controller().sample_time)
-    rows = np.column_stack([np.repeat(params.pressures, len(params.forces)),
-                            np.tile(params.forces, len(params.pressures))])
-    fn = partial(ps.simulate_cells, plant=from_bench(Bench()), controller=Controller(),
-                 n_pre=0, n=n, preload=0.0)
+    rows = np.column_stack(
+        [
+            np.repeat(params.pressures, len(params.forces)),
+            np.tile(params.forces, len(params.pressures)),
+        ]
+    )
+    fn = partial(
+        ps.simulate_cells,
+        plant=from_bench(Bench()),
+        controller=Controller(),
+        n_pre=0,
+        n=n,
+        preload=0.0,
+    )
     t = time.perf_counter()
     executors.get_executor(opts).map_batches(fn, rows, batch_size=len(params.forces))
     return time.perf_counter() - t
@@ -116,19 +144,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=0.5, help="simulated seconds per step")
     ap.add_argument("--workers", type=int, default=os.cpu_count() or 1)
     ap.add_argument("--repeat", type=int, default=2)
-    ap.add_argument("--robustness", type=int, default=64, metavar="DRAWS",
-                    help="also time the tune robustness Monte Carlo (0: skip)")
+    ap.add_argument(
+        "--robustness",
+        type=int,
+        default=64,
+        metavar="DRAWS",
+        help="also time the tune robustness Monte Carlo (0: skip)",
+    )
     args = ap.parse_args(argv)
 
-    print(f"{os.cpu_count()} cores; load average before: "
-          f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(
+        f"{os.cpu_count()} cores; load average before: "
+        f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}"
+    )
     cluster = None
     if "dask" in args.executors:
         from distributed import LocalCluster
 
         t0 = time.perf_counter()
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=50)
+        cluster = LocalCluster(
+            n_workers=args.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=50,
+        )
         print(f"LocalCluster start: {time.perf_counter() - t0:.2f} s")
     sweep(grid(2, 0.01), {})  # compile / load the numba cache in this process
 
@@ -148,8 +188,11 @@ def main(argv: list[str] | None = None) -> int:
                 reference = out.tobytes() if reference is None else reference
                 if out.tobytes() != reference:
                     raise SystemExit(f"{kind}: responses for {n} scenarios differ")
-        print(f"  {_count(params):6d} scenarios: " + ", ".join(
-            f"{k} {times[k][n]:.3f} s" for k in args.executors), flush=True)
+        print(
+            f"  {_count(params):6d} scenarios: "
+            + ", ".join(f"{k} {times[k][n]:.3f} s" for k in args.executors),
+            flush=True,
+        )
 
     _table(times, {n: _count(grid(n, args.duration)) for n in args.sizes}, args.duration)
     big = grid(max(args.sizes), args.duration)
@@ -159,8 +202,10 @@ def main(argv: list[str] | None = None) -> int:
             dt = simulator_only(big, options(kind, args.workers, cluster))
             only[kind] = min(only.get(kind, math.inf), dt)
     base = only[args.executors[0]]
-    print(f"\nsimulator batches only ({_count(big)} scenarios, no stage work in the parent): "
-          + ", ".join(f"{k} {v:.3f} s ({base / v:.2f}x)" for k, v in only.items()))
+    print(
+        f"\nsimulator batches only ({_count(big)} scenarios, no stage work in the parent): "
+        + ", ".join(f"{k} {v:.3f} s ({base / v:.2f}x)" for k, v in only.items())
+    )
     if args.robustness:
         print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
         best: dict[str, float] = {}
@@ -178,8 +223,10 @@ def main(argv: list[str] | None = None) -> int:
     for kind in ("processes", "dask"):
         if kind in args.executors:
             per = per_batch_overhead(options(kind, args.workers, cluster))
-            print(f"{kind}: per-batch overhead {1e3 * per:.2f} ms "
-                  f"(no-op batches, {args.workers} workers)")
+            print(
+                f"{kind}: per-batch overhead {1e3 * per:.2f} ms "
+                f"(no-op batches, {args.workers} workers)"
+            )
     print(f"load average after: {', '.join(f'{x:.2f}' for x in os.getloadavg())}")
     executors.shutdown()
     if cluster is not None:
@@ -193,8 +240,10 @@ def _count(params: ps.Params) -> int:
 
 def _table(times: dict, actual: dict[int, int], duration: float) -> None:
     base = "serial-1" if "serial-1" in times else next(iter(times))
-    print(f"\nWall time [s] of the sweep, {duration:g} s per step (best of runs); "
-          f"speed-up vs {base} in brackets")
+    print(
+        f"\nWall time [s] of the sweep, {duration:g} s per step (best of runs); "
+        f"speed-up vs {base} in brackets"
+    )
     print("| scenarios | " + " | ".join(times) + " |")
     print("|---:|" + "---:|" * len(times))
     for n, count in actual.items():

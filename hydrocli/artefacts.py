@@ -412,8 +412,13 @@ class Recording:
         self.chunk = int(chunk)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
-        for key, value in {"format": RECORDING_FORMAT, "status": "running", "reason": "",
-                           "hydrocli_version": __version__, **(attrs or {})}.items():
+        for key, value in {
+            "format": RECORDING_FORMAT,
+            "status": "running",
+            "reason": "",
+            "hydrocli_version": __version__,
+            **(attrs or {}),
+        }.items():
             self.set_attr(key, value)
         self.f.flush()
 
@@ -429,8 +434,15 @@ class Recording:
         for name, values in block.items():
             arr = np.asarray(values)
             if name not in g:
-                d = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=arr.dtype,
-                                     chunks=(self.chunk,), fletcher32=True, track_times=False)
+                d = g.create_dataset(
+                    name,
+                    shape=(0,),
+                    maxshape=(None,),
+                    dtype=arr.dtype,
+                    chunks=(self.chunk,),
+                    fletcher32=True,
+                    track_times=False,
+                )
                 d.attrs["units"] = _ascii(units.get(name, ""))
             d = g[name]
             n = d.shape[0]
@@ -500,8 +512,11 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
         try:
             with h5py.File(path, "r") as f:
                 f.visititems(
-                    lambda n, o: cols.__setitem__(n, o[...])
-                    if isinstance(o, h5py.Dataset) and o.ndim == 1 else None
+                    lambda n, o: (
+                        cols.__setitem__(n, o[...])
+                        if isinstance(o, h5py.Dataset) and o.ndim == 1
+                        else None
+                    )
                 )
         except OSError as exc:
             raise InputError(f"{path}: cannot read as HDF5 ({_short(exc)})") from None
@@ -549,8 +564,9 @@ def write_mat(path: Path, variables: dict[str, Any]) -> None:
 
     with _atomic(path, ".mat") as tmp:
         with open(tmp, "wb") as f:
-            scipy.io.savemat(f, variables, long_field_names=True, oned_as="column",
-                             do_compression=True)
+            scipy.io.savemat(
+                f, variables, long_field_names=True, oned_as="column", do_compression=True
+            )
 
 
 def read_text(path: Path) -> str | None:

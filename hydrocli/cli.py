@@ -44,11 +44,20 @@ Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
 Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
-ExecutorOpt = Annotated[str | None, typer.Option(
-    "--executor", help="serial | processes | dask: where batch simulations run "
-    "(default: the manifest's executor.kind, else serial).")]
-SchedulerOpt = Annotated[str | None, typer.Option(
-    "--scheduler", help="Dask scheduler address, tcp://host:8786 (implies --executor dask).")]
+ExecutorOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--executor",
+        help="serial | processes | dask: where batch simulations run "
+        "(default: the manifest's executor.kind, else serial).",
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler", help="Dask scheduler address, tcp://host:8786 (implies --executor dask)."
+    ),
+]
 
 
 def _err(msg: str) -> None:
@@ -146,19 +155,30 @@ def _stderr_console() -> Any:
 
 
 def _runs_json(m: manifest.Manifest, runs: list[runner.StageRun], **extra: Any) -> dict:
-    return {"experiment": m.experiment, "output": str(m.output_dir),
-            "stages": [r.as_dict() for r in runs], **extra}
+    return {
+        "experiment": m.experiment,
+        "output": str(m.output_dir),
+        "stages": [r.as_dict() for r in runs],
+        **extra,
+    }
 
 
 def _execute(
-    m: manifest.Manifest, *, quiet: bool, as_json: bool, executor: str | None = None,
-    scheduler: str | None = None, **kw: Any
+    m: manifest.Manifest,
+    *,
+    quiet: bool,
+    as_json: bool,
+    executor: str | None = None,
+    scheduler: str | None = None,
+    **kw: Any,
 ) -> list[runner.StageRun]:
     from hydrocli.executors import merge
 
     # the CLI's --executor/--scheduler override the manifest's executor: section
-    kw["options"] = {"executor": merge(m.model.executor, executor, scheduler),
-                     **(kw.get("options") or {})}
+    kw["options"] = {
+        "executor": merge(m.model.executor, executor, scheduler),
+        **(kw.get("options") or {}),
+    }
     runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
     if as_json:
         _dump(_runs_json(m, runs))
@@ -191,10 +211,18 @@ def run_all(
     """Run every stage of the manifest in order, skipping those already up to date."""
     m = _load(manifest_path, output)
     forced: bool | set[str] = force or {f.replace("-", "_") for f in force_stage or []}
-    runs = _execute(m, quiet=quiet or as_json, as_json=False, force=forced, dry_run=dry_run,
-                    start=start and start.replace("-", "_"),
-                    until=until and until.replace("-", "_"),
-                    strict=strict, executor=executor, scheduler=scheduler)
+    runs = _execute(
+        m,
+        quiet=quiet or as_json,
+        as_json=False,
+        force=forced,
+        dry_run=dry_run,
+        start=start and start.replace("-", "_"),
+        until=until and until.replace("-", "_"),
+        strict=strict,
+        executor=executor,
+        scheduler=scheduler,
+    )
     built = None if dry_run else _build_report(m, strict=False)
     if as_json:
         _dump(_runs_json(m, runs, report=str(built.html) if built else None))
@@ -231,8 +259,13 @@ def status(
 def validate(manifest_path: ManifestArg = None, as_json: Json = False) -> None:
     """Check a manifest without running anything."""
     m = _load(manifest_path)
-    info = {"manifest": str(m.path), "experiment": m.experiment, "valid": True,
-            "stages": [stages.cli_name(s) for s in m.stages], "output": str(m.output_dir)}
+    info = {
+        "manifest": str(m.path),
+        "experiment": m.experiment,
+        "valid": True,
+        "stages": [stages.cli_name(s) for s in m.stages],
+        "output": str(m.output_dir),
+    }
     if as_json:
         _dump(info)
     else:
@@ -255,12 +288,22 @@ def show(
     """Print what an artefact holds: provenance, results and datasets."""
     art = artefacts.read(artefact)
     if as_json:
-        _dump({"stage": art.stage, "provenance": art.provenance, "results": art.results,
-               "datasets": {k: {"shape": list(getattr(v, "shape", ())), "units": art.units[k]}
-                            for k, v in art.data.items()}})
+        _dump(
+            {
+                "stage": art.stage,
+                "provenance": art.provenance,
+                "results": art.results,
+                "datasets": {
+                    k: {"shape": list(getattr(v, "shape", ())), "units": art.units[k]}
+                    for k, v in art.data.items()
+                },
+            }
+        )
         return
-    typer.echo(f"{artefact}: stage {art.stage}, hydrocli {art.provenance['hydrocli_version']}, "
-               f"seed {art.provenance['seed']}, params {art.provenance['params_hash']}")
+    typer.echo(
+        f"{artefact}: stage {art.stage}, hydrocli {art.provenance['hydrocli_version']}, "
+        f"seed {art.provenance['seed']}, params {art.provenance['params_hash']}"
+    )
     for name, digest in art.provenance["inputs"].items():
         typer.echo(f"  input {name}: {digest}")
     typer.echo("datasets:")
@@ -284,16 +327,25 @@ def version() -> None:
 def compare(
     a: Annotated[Path, typer.Argument(help="Reference: output folder (a baseline) or artefact.")],
     b: Annotated[Path, typer.Argument(help="Candidate: output folder or artefact.")],
-    rtol: Annotated[float | None, typer.Option(
-        "--rtol", help="Relative tolerance (default 1e-9).")] = None,
-    atol: Annotated[float | None, typer.Option(
-        "--atol", help="Absolute tolerance (default 0).")] = None,
-    tolerances: Annotated[Path | None, typer.Option(
-        "--tolerances", "-t", help="YAML/JSON tolerance file (default, keys, ignore).")] = None,
-    ignore: Annotated[list[str] | None, typer.Option(
-        "--ignore", help="Skip keys matching this glob, e.g. 'sizing.paper.*'.")] = None,
-    datasets: Annotated[bool, typer.Option(
-        "--datasets", help="Also compare the arrays (keys '<stage>:<dataset>').")] = False,
+    rtol: Annotated[
+        float | None, typer.Option("--rtol", help="Relative tolerance (default 1e-9).")
+    ] = None,
+    atol: Annotated[
+        float | None, typer.Option("--atol", help="Absolute tolerance (default 0).")
+    ] = None,
+    tolerances: Annotated[
+        Path | None,
+        typer.Option(
+            "--tolerances", "-t", help="YAML/JSON tolerance file (default, keys, ignore)."
+        ),
+    ] = None,
+    ignore: Annotated[
+        list[str] | None,
+        typer.Option("--ignore", help="Skip keys matching this glob, e.g. 'sizing.paper.*'."),
+    ] = None,
+    datasets: Annotated[
+        bool, typer.Option("--datasets", help="Also compare the arrays (keys '<stage>:<dataset>').")
+    ] = False,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
@@ -313,8 +365,9 @@ def compare(
 @handle_errors
 def dag(
     manifest_path: ManifestArg = None,
-    fmt: Annotated[str, typer.Option(
-        "--format", "-f", help="text | dot | mermaid | json")] = "text",
+    fmt: Annotated[
+        str, typer.Option("--format", "-f", help="text | dot | mermaid | json")
+    ] = "text",
 ) -> None:
     """Print the stage graph (stages, and the artefacts on their edges)."""
     from hydrocli import dag as graph
@@ -327,8 +380,12 @@ def dag(
 def export(
     artefact: Annotated[Path, typer.Argument(help="An artefact (.h5) written by a stage.")],
     fmt: Annotated[str, typer.Option("--format", "-f", help="csv (a folder) | mat")] = "csv",
-    output: Annotated[Path | None, typer.Option(
-        "--output", "-o", help="Folder (csv) or file (mat); default beside the artefact.")] = None,
+    output: Annotated[
+        Path | None,
+        typer.Option(
+            "--output", "-o", help="Folder (csv) or file (mat); default beside the artefact."
+        ),
+    ] = None,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
@@ -376,11 +433,14 @@ def report(
 @app.command()
 @handle_errors
 def docs(
-    check: Annotated[bool, typer.Option(
-        "--check", help="Only compare; exit 1 if a generated doc is out of date.")] = False,
+    check: Annotated[
+        bool,
+        typer.Option("--check", help="Only compare; exit 1 if a generated doc is out of date."),
+    ] = False,
     folder: Annotated[Path, typer.Option("--dir", help="Docs folder.")] = Path("docs"),
-    no_artefacts: Annotated[bool, typer.Option(
-        "--no-artefacts", help="Only the manifest reference (no quick run).")] = False,
+    no_artefacts: Annotated[
+        bool, typer.Option("--no-artefacts", help="Only the manifest reference (no quick run).")
+    ] = False,
     quiet: Quiet = False,
 ) -> None:
     """Generate docs/manifest.md (from the schema) and docs/artefacts.md (from a quick run)."""
@@ -408,8 +468,16 @@ def _stage_command(name: str) -> Callable[..., None]:
         scheduler: SchedulerOpt = None,
     ) -> None:
         m = _load(manifest_path, output)
-        _execute(m, quiet=quiet, as_json=as_json, only=name, force=force, strict=strict,
-                 executor=executor, scheduler=scheduler)
+        _execute(
+            m,
+            quiet=quiet,
+            as_json=as_json,
+            only=name,
+            force=force,
+            strict=strict,
+            executor=executor,
+            scheduler=scheduler,
+        )
 
     command.__doc__ = stages.summary(name)
     return handle_errors(command)
@@ -418,8 +486,11 @@ def _stage_command(name: str) -> Callable[..., None]:
 @handle_errors
 def orthogonal_command(
     manifest_path: ManifestArg = None,
-    from_table: Annotated[Path | None, typer.Option(
-        "--from-table", help="Only analyse this CSV of levels/values and measured responses.")
+    from_table: Annotated[
+        Path | None,
+        typer.Option(
+            "--from-table", help="Only analyse this CSV of levels/values and measured responses."
+        ),
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
     output: Output = None,
@@ -434,8 +505,16 @@ def orthogonal_command(
 
     m = _load(manifest_path, output)
     if from_table is None:
-        _execute(m, quiet=quiet, as_json=as_json, only="orthogonal", force=force, strict=strict,
-                 executor=executor, scheduler=scheduler)
+        _execute(
+            m,
+            quiet=quiet,
+            as_json=as_json,
+            only="orthogonal",
+            force=force,
+            strict=strict,
+            executor=executor,
+            scheduler=scheduler,
+        )
         return
     params = m.stages.get("orthogonal") or orthogonal.Params()
     out = orthogonal.analyse_table(artefacts.read_table(from_table), params)
@@ -448,10 +527,12 @@ def orthogonal_command(
 @handle_errors
 def bench_command(
     manifest_path: ManifestArg = None,
-    target: Annotated[str | None, typer.Option(
-        "--target", help="simulator | serial (default: the manifest's).")] = None,
-    port: Annotated[str | None, typer.Option(
-        "--port", help="Serial device, pty path or socket://HOST:PORT.")] = None,
+    target: Annotated[
+        str | None, typer.Option("--target", help="simulator | serial (default: the manifest's).")
+    ] = None,
+    port: Annotated[
+        str | None, typer.Option("--port", help="Serial device, pty path or socket://HOST:PORT.")
+    ] = None,
     baud: Annotated[int | None, typer.Option("--baud", help="Serial baud rate.")] = None,
     force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
     output: Output = None,
@@ -465,8 +546,15 @@ def bench_command(
     opts = {k: v for k, v in {"target": target, "port": port, "baud": baud}.items() if v}
     hardware = (target or "") == "serial" or port is not None  # a real bench always runs
     m = _load(manifest_path, output)
-    _execute(m, quiet=quiet, as_json=as_json, only="bench", force=force or hardware,
-             strict=strict, options=opts)
+    _execute(
+        m,
+        quiet=quiet,
+        as_json=as_json,
+        only="bench",
+        force=force or hardware,
+        strict=strict,
+        options=opts,
+    )
 
 
 # stage commands in pipeline order; orthogonal and bench have extra options (above)
@@ -482,22 +570,39 @@ for _name in stages.NAMES:
 def daq_emulator(
     manifest_path: ManifestArg = None,
     pty: Annotated[bool, typer.Option("--pty", help="Serve on a new pty; print its path.")] = False,
-    tcp: Annotated[str | None, typer.Option(
-        "--tcp", help="Serve on HOST:PORT (e.g. 127.0.0.1:5555); print the socket:// URL.")
+    tcp: Annotated[
+        str | None,
+        typer.Option(
+            "--tcp", help="Serve on HOST:PORT (e.g. 127.0.0.1:5555); print the socket:// URL."
+        ),
     ] = None,
-    fault: Annotated[list[str] | None, typer.Option(
-        "--fault", help="Inject a fault: KIND@SECONDS[:VALUE] with KIND one of drop, crc, "
-        "stall, disconnect, stuck, overshoot (repeatable).")] = None,
+    fault: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--fault",
+            help="Inject a fault: KIND@SECONDS[:VALUE] with KIND one of drop, crc, "
+            "stall, disconnect, stuck, overshoot (repeatable).",
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Sensor-noise seed.")] = 0,
-    noise: Annotated[float | None, typer.Option(
-        "--noise", help="Force-sensor noise std [N] (default: bench.sensor.noise).")] = None,
+    noise: Annotated[
+        float | None,
+        typer.Option("--noise", help="Force-sensor noise std [N] (default: bench.sensor.noise)."),
+    ] = None,
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
     from hydrocli.daq.emulator import run_emulator
 
     m = _load(manifest_path)
-    run_emulator(m.bench, pty=pty, tcp=tcp, faults=fault or [], seed=seed, force_noise=noise,
-                 announce=lambda line: print(line, flush=True))
+    run_emulator(
+        m.bench,
+        pty=pty,
+        tcp=tcp,
+        faults=fault or [],
+        seed=seed,
+        force_noise=noise,
+        announce=lambda line: print(line, flush=True),
+    )
 
 
 def _rewrite_force(argv: list[str]) -> list[str]:

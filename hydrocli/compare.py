@@ -70,8 +70,12 @@ class Tolerances:
         return self.default
 
 
-def load_tolerances(path: Path | None, rtol: float | None = None,
-                    atol: float | None = None, ignore: list[str] | None = None) -> Tolerances:
+def load_tolerances(
+    path: Path | None,
+    rtol: float | None = None,
+    atol: float | None = None,
+    ignore: list[str] | None = None,
+) -> Tolerances:
     """Tolerances from an optional file; command-line values override the file's default.
 
     Raises
@@ -83,8 +87,10 @@ def load_tolerances(path: Path | None, rtol: float | None = None,
     if path is not None:
         tol = _parse_tolerances(Path(path), artefacts.read_yaml(Path(path)))
     base = tol.default
-    tol.default = Tolerance(base.rtol if rtol is None else _nonneg(rtol, "--rtol"),
-                            base.atol if atol is None else _nonneg(atol, "--atol"))
+    tol.default = Tolerance(
+        base.rtol if rtol is None else _nonneg(rtol, "--rtol"),
+        base.atol if atol is None else _nonneg(atol, "--atol"),
+    )
     tol.ignore += list(ignore or [])
     return tol
 
@@ -101,16 +107,21 @@ def _parse_tolerances(path: Path, data: Any) -> Tolerances:
     if not isinstance(keys, dict):
         raise InputError(f"{path}: keys: expected a mapping of key pattern -> {{rtol, atol}}")
     default = _parse_tol(path, "default", data.get("default") or {}, Tolerance())
-    return Tolerances(default, {str(k): _parse_tol(path, f"keys.{k}", v, default)
-                                for k, v in keys.items()}, list(ignore))
+    return Tolerances(
+        default,
+        {str(k): _parse_tol(path, f"keys.{k}", v, default) for k, v in keys.items()},
+        list(ignore),
+    )
 
 
 def _parse_tol(path: Path, where: str, raw: Any, base: Tolerance) -> Tolerance:
     if not isinstance(raw, dict) or set(raw) - {"rtol", "atol"}:
         raise InputError(f"{path}: {where}: expected {{rtol: number, atol: number}}")
     try:
-        return Tolerance(_nonneg(float(raw.get("rtol", base.rtol)), f"{where}.rtol"),
-                         _nonneg(float(raw.get("atol", base.atol)), f"{where}.atol"))
+        return Tolerance(
+            _nonneg(float(raw.get("rtol", base.rtol)), f"{where}.rtol"),
+            _nonneg(float(raw.get("atol", base.atol)), f"{where}.atol"),
+        )
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: {where}: {exc}") from None
 
@@ -136,9 +147,17 @@ class Difference:
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready; NaN and infinities become strings, so the output is strict JSON."""
-        return _strict({"artefact": self.artefact, "key": self.key, "a": self.a, "b": self.b,
-                        "reason": self.reason, "abs_diff": self.abs_diff,
-                        "rel_diff": self.rel_diff})
+        return _strict(
+            {
+                "artefact": self.artefact,
+                "key": self.key,
+                "a": self.a,
+                "b": self.b,
+                "reason": self.reason,
+                "abs_diff": self.abs_diff,
+                "rel_diff": self.rel_diff,
+            }
+        )
 
 
 def _strict(v: Any) -> Any:
@@ -166,14 +185,21 @@ class Comparison:
         return not self.differences
 
     def as_dict(self) -> dict[str, Any]:
-        return {"a": str(self.a), "b": str(self.b), "ok": self.ok, "artefacts": self.artefacts,
-                "only_in_b": self.only_in_b, "compared_keys": self.compared_keys,
-                "ignored_keys": self.ignored_keys,
-                "differences": [d.as_dict() for d in self.differences]}
+        return {
+            "a": str(self.a),
+            "b": str(self.b),
+            "ok": self.ok,
+            "artefacts": self.artefacts,
+            "only_in_b": self.only_in_b,
+            "compared_keys": self.compared_keys,
+            "ignored_keys": self.ignored_keys,
+            "differences": [d.as_dict() for d in self.differences],
+        }
 
 
-def compare(a: Path, b: Path, tolerances: Tolerances | None = None,
-            datasets: bool = False) -> Comparison:
+def compare(
+    a: Path, b: Path, tolerances: Tolerances | None = None, datasets: bool = False
+) -> Comparison:
     """Compare two output folders, or two artefact files.
 
     Parameters
@@ -239,13 +265,15 @@ def _listing(folder: Path) -> list[str]:
     return found
 
 
-def _compare_files(result: Comparison, pa: Path, pb: Path, label: str, tol: Tolerances,
-                   datasets: bool = False) -> None:
+def _compare_files(
+    result: Comparison, pa: Path, pb: Path, label: str, tol: Tolerances, datasets: bool = False
+) -> None:
     art_a, art_b = artefacts.read(pa), artefacts.read(pb)
     result.artefacts.append(label)
     if art_a.stage != art_b.stage:
-        result.differences.append(Difference(label, "stage", art_a.stage, art_b.stage,
-                                             "different stages"))
+        result.differences.append(
+            Difference(label, "stage", art_a.stage, art_b.stage, "different stages")
+        )
         return
     _walk(result, label, art_a.stage, art_a.results, art_b.results, tol)
     if datasets:
@@ -260,12 +288,23 @@ def _compare_files(result: Comparison, pa: Path, pb: Path, label: str, tol: Tole
                 result.differences.append(diff)
 
 
-def _dataset(label: str, key: str, art_a: artefacts.Artefact, art_b: artefacts.Artefact,
-             name: str, tol: Tolerance) -> Difference | None:
+def _dataset(
+    label: str,
+    key: str,
+    art_a: artefacts.Artefact,
+    art_b: artefacts.Artefact,
+    name: str,
+    tol: Tolerance,
+) -> Difference | None:
     """One dataset: present, same shape and units, values within tolerance."""
     if name not in art_a.data or name not in art_b.data:
-        return Difference(label, key, name in art_a.data, name in art_b.data,
-                          "missing in B" if name in art_a.data else "missing in A")
+        return Difference(
+            label,
+            key,
+            name in art_a.data,
+            name in art_b.data,
+            "missing in B" if name in art_a.data else "missing in A",
+        )
     x, y = np.asarray(art_a.data[name]), np.asarray(art_b.data[name])
     if x.shape != y.shape:
         return Difference(label, key, f"shape {x.shape}", f"shape {y.shape}", "shape differs")
@@ -283,10 +322,16 @@ def _dataset(label: str, key: str, art_a: artefacts.Artefact, art_b: artefacts.A
         worst = float(err[finite].max()) if finite.any() else math.inf
         rel = np.where(x != 0, err / np.abs(x), np.where(err == 0, 0.0, np.inf))
         rel_max = float(np.nanmax(rel)) if rel.size else 0.0
-    n_bad = int(np.count_nonzero(~np.isclose(y, x, rtol=tol.rtol, atol=tol.atol,
-                                             equal_nan=True)))
-    return Difference(label, key, f"{x.size} values", f"{n_bad} outside",
-                      f"outside rtol={tol.rtol:g} atol={tol.atol:g}", worst, rel_max)
+    n_bad = int(np.count_nonzero(~np.isclose(y, x, rtol=tol.rtol, atol=tol.atol, equal_nan=True)))
+    return Difference(
+        label,
+        key,
+        f"{x.size} values",
+        f"{n_bad} outside",
+        f"outside rtol={tol.rtol:g} atol={tol.atol:g}",
+        worst,
+        rel_max,
+    )
 
 
 def _walk(result: Comparison, label: str, key: str, a: Any, b: Any, tol: Tolerances) -> None:
@@ -299,17 +344,26 @@ def _walk(result: Comparison, label: str, key: str, a: Any, b: Any, tol: Toleran
             if k not in b or k not in a:
                 if not tol.ignored(sub):
                     result.compared_keys += 1
-                    result.differences.append(Difference(
-                        label, sub, a.get(k), b.get(k),
-                        "missing in B" if k not in b else "missing in A"))
+                    result.differences.append(
+                        Difference(
+                            label,
+                            sub,
+                            a.get(k),
+                            b.get(k),
+                            "missing in B" if k not in b else "missing in A",
+                        )
+                    )
                 continue
             _walk(result, label, sub, a[k], b[k], tol)
         return
     if isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             result.compared_keys += 1
-            result.differences.append(Difference(label, key, f"length {len(a)}",
-                                                 f"length {len(b)}", "list length differs"))
+            result.differences.append(
+                Difference(
+                    label, key, f"length {len(a)}", f"length {len(b)}", "list length differs"
+                )
+            )
             return
         for i, (x, y) in enumerate(zip(a, b, strict=True)):
             _walk(result, label, f"{key}[{i}]", x, y, tol)
@@ -328,19 +382,24 @@ def _leaf(label: str, key: str, a: Any, b: Any, tol: Tolerance) -> Difference | 
     if _is_number(a) and _is_number(b):
         fa, fb = float(a), float(b)
         if math.isnan(fa) or math.isnan(fb):
-            return None if math.isnan(fa) and math.isnan(fb) else Difference(
-                label, key, a, b, "NaN on one side")
+            return (
+                None
+                if math.isnan(fa) and math.isnan(fb)
+                else Difference(label, key, a, b, "NaN on one side")
+            )
         if math.isinf(fa) or math.isinf(fb):
             return None if fa == fb else Difference(label, key, a, b, "infinite value differs")
         err = abs(fb - fa)
         if err <= tol.atol + tol.rtol * abs(fa):
             return None
         rel = err / abs(fa) if fa else math.inf
-        return Difference(label, key, a, b, f"outside rtol={tol.rtol:g} atol={tol.atol:g}",
-                          err, rel)
+        return Difference(
+            label, key, a, b, f"outside rtol={tol.rtol:g} atol={tol.atol:g}", err, rel
+        )
     if type(a) is not type(b) and not (_is_number(a) and _is_number(b)):
-        return Difference(label, key, a, b,
-                          f"type differs ({type(a).__name__} -> {type(b).__name__})")
+        return Difference(
+            label, key, a, b, f"type differs ({type(a).__name__} -> {type(b).__name__})"
+        )
     return None if a == b else Difference(label, key, a, b, "differs")
 
 
@@ -349,8 +408,10 @@ def format_table(cmp: Comparison, limit: int = 200) -> str:
     """A plain-text table of the differences (at most ``limit`` rows), then a summary line."""
     lines = []
     if cmp.differences:
-        rows = [(d.artefact, d.key, _short(d.a), _short(d.b), _rel(d), d.reason)
-                for d in cmp.differences[:limit]]
+        rows = [
+            (d.artefact, d.key, _short(d.a), _short(d.b), _rel(d), d.reason)
+            for d in cmp.differences[:limit]
+        ]
         head = ("artefact", "key", "A", "B", "rel.diff", "reason")
         widths = [max(len(r[i]) for r in [head, *rows]) for i in range(len(head))]
         for r in [head, tuple("-" * w for w in widths), *rows]:
@@ -360,8 +421,10 @@ def format_table(cmp: Comparison, limit: int = 200) -> str:
     for rel in cmp.only_in_b:
         lines.append(f"new in B (not compared): {rel}")
     verdict = "OK" if cmp.ok else f"{len(cmp.differences)} difference(s) outside tolerance"
-    lines.append(f"{verdict}: {len(cmp.artefacts)} artefact(s), {cmp.compared_keys} key(s) "
-                 f"compared, {cmp.ignored_keys} ignored")
+    lines.append(
+        f"{verdict}: {len(cmp.artefacts)} artefact(s), {cmp.compared_keys} key(s) "
+        f"compared, {cmp.ignored_keys} ignored"
+    )
     return "\n".join(lines)
 
 

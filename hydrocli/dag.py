@@ -46,9 +46,15 @@ class Graph:
     def as_dict(self) -> dict:
         return {
             "experiment": self.experiment,
-            "stages": [{"stage": s, "writes": self.writes[s], "path": self.paths[self.writes[s]],
-                        "reads": [e.artefact for e in self.edges if e.consumer == s]}
-                       for s in self.stages],
+            "stages": [
+                {
+                    "stage": s,
+                    "writes": self.writes[s],
+                    "path": self.paths[self.writes[s]],
+                    "reads": [e.artefact for e in self.edges if e.consumer == s],
+                }
+                for s in self.stages
+            ],
             "edges": [e.__dict__ for e in self.edges],
         }
 
@@ -90,8 +96,12 @@ def render(graph: Graph, fmt: str = "text") -> str:
     InputError
         For an unknown format.
     """
-    renderers = {"text": to_text, "dot": to_dot, "mermaid": to_mermaid,
-                 "json": lambda g: json.dumps(g.as_dict(), indent=2, sort_keys=True)}
+    renderers = {
+        "text": to_text,
+        "dot": to_dot,
+        "mermaid": to_mermaid,
+        "json": lambda g: json.dumps(g.as_dict(), indent=2, sort_keys=True),
+    }
     if fmt not in renderers:
         raise InputError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     return renderers[fmt](graph)
@@ -104,13 +114,17 @@ def to_text(graph: Graph) -> str:
     for i, s in enumerate(graph.stages, 1):
         reads = [e.artefact + ("" if e.required else "?") for e in graph.edges if e.consumer == s]
         art = graph.writes[s]
-        lines.append(f"{i:2}. {registry.cli_name(s):{width}}  reads: {', '.join(reads) or '-'}"
-                     f"  writes: {art} ({graph.paths[art]})")
+        lines.append(
+            f"{i:2}. {registry.cli_name(s):{width}}  reads: {', '.join(reads) or '-'}"
+            f"  writes: {art} ({graph.paths[art]})"
+        )
     if graph.edges:
         lines += ["", "edges (? = optional input):"]
         for e in graph.edges:
-            lines.append(f"  {registry.cli_name(e.producer)} --[{e.artefact}"
-                         f"{'' if e.required else '?'}]--> {registry.cli_name(e.consumer)}")
+            lines.append(
+                f"  {registry.cli_name(e.producer)} --[{e.artefact}"
+                f"{'' if e.required else '?'}]--> {registry.cli_name(e.consumer)}"
+            )
     return "\n".join(lines)
 
 
@@ -121,15 +135,20 @@ def _leaves(graph: Graph) -> list[str]:
 
 def to_dot(graph: Graph) -> str:
     """Graphviz DOT: stages are boxes, edges carry the artefact; final outputs are notes."""
-    lines = [f"digraph {_quote(graph.experiment)} {{", "  rankdir=LR;",
-             '  node [shape=box, style=rounded, fontname="Helvetica"];',
-             '  edge [fontname="Helvetica", fontsize=10];']
+    lines = [
+        f"digraph {_quote(graph.experiment)} {{",
+        "  rankdir=LR;",
+        '  node [shape=box, style=rounded, fontname="Helvetica"];',
+        '  edge [fontname="Helvetica", fontsize=10];',
+    ]
     for s in graph.stages:
         lines.append(f"  {_quote(s)} [label={_quote(registry.cli_name(s))}];")
     for e in graph.edges:
         style = "" if e.required else ", style=dashed"
-        lines.append(f"  {_quote(e.producer)} -> {_quote(e.consumer)} "
-                     f"[label={_quote(graph.paths[e.artefact])}{style}];")
+        lines.append(
+            f"  {_quote(e.producer)} -> {_quote(e.consumer)} "
+            f"[label={_quote(graph.paths[e.artefact])}{style}];"
+        )
     for s in _leaves(graph):
         node = _quote("artefact:" + graph.writes[s])
         lines.append(f"  {node} [shape=note, label={_quote(graph.paths[graph.writes[s]])}];")
@@ -149,8 +168,9 @@ def to_mermaid(graph: Graph) -> str:
         lines.append(f'  {_mid(s)}["{_mlabel(registry.cli_name(s))}"]')
     for e in graph.edges:
         arrow = "-->" if e.required else "-.->"
-        lines.append(f'  {_mid(e.producer)} {arrow}|"{_mlabel(graph.paths[e.artefact])}"| '
-                     f"{_mid(e.consumer)}")
+        lines.append(
+            f'  {_mid(e.producer)} {arrow}|"{_mlabel(graph.paths[e.artefact])}"| {_mid(e.consumer)}'
+        )
     for s in _leaves(graph):
         node = _mid(graph.writes[s], "a_")
         lines.append(f'  {node}[/"{_mlabel(graph.paths[graph.writes[s]])}"/]')

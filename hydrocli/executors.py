@@ -63,8 +63,13 @@ KINDS = ("serial", "processes", "dask")
 BATCHES_PER_WORKER = 4
 #: Imported once into the fork server, so each worker forks with them (and numpy, scipy,
 #: numba, python-control) already loaded instead of importing them per worker.
-PRELOAD = ("hydrocli.plant.nonlinear", "hydrocli.control.pid", "hydrocli.control.bppid",
-           "hydrocli.control.metrics", "hydrocli.doe.responses")
+PRELOAD = (
+    "hydrocli.plant.nonlinear",
+    "hydrocli.control.pid",
+    "hydrocli.control.bppid",
+    "hydrocli.control.metrics",
+    "hydrocli.doe.responses",
+)
 
 
 class ExecutorError(HydroError):
@@ -102,8 +107,9 @@ def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
         raise InputError(f"{key}: {first['msg'].removeprefix('Value error, ')}") from None
 
 
-def merge(base: ExecutorSettings | None, kind: str | None = None,
-          scheduler: str | None = None) -> ExecutorSettings:
+def merge(
+    base: ExecutorSettings | None, kind: str | None = None, scheduler: str | None = None
+) -> ExecutorSettings:
     """Command-line ``--executor`` / ``--scheduler`` over the manifest's ``executor:`` section.
 
     ``--scheduler`` alone implies ``dask``; switching kind drops settings of the old kind.
@@ -194,8 +200,13 @@ class Executor:
             size = n if self.workers == 1 else math.ceil(n / (BATCHES_PER_WORKER * self.workers))
         return max(1, min(int(size), max(n, 1)))
 
-    def map_batches(self, fn: Callable[[Any], Any], items: Sequence[Any] | Any,
-                    batch_size: int | None = None, progress: Any = None) -> list[Any]:
+    def map_batches(
+        self,
+        fn: Callable[[Any], Any],
+        items: Sequence[Any] | Any,
+        batch_size: int | None = None,
+        progress: Any = None,
+    ) -> list[Any]:
         """Call ``fn(items[a:b])`` for consecutive batches; return the results in batch order.
 
         Parameters
@@ -312,8 +323,9 @@ class ProcessExecutor(Executor):
         key = (self.workers,)
         pool = _POOLS.get(key)
         if pool is None:
-            pool = ProcessPoolExecutor(self.workers, mp_context=_mp_context(),
-                                       initializer=_init_worker)
+            pool = ProcessPoolExecutor(
+                self.workers, mp_context=_mp_context(), initializer=_init_worker
+            )
             _POOLS[key] = pool
         return pool
 
@@ -346,13 +358,20 @@ class ProcessExecutor(Executor):
                     raise ExecutorError(
                         f"processes executor: a worker process died {attempts} times (killed, "
                         f"out of memory, or it could not start: see any messages above); try "
-                        f"a smaller executor.batch_size, or --executor serial") from None
+                        f"a smaller executor.batch_size, or --executor serial"
+                    ) from None
             except BaseException:
                 self._discard_pool(terminate=True)
                 raise
 
-    def _collect(self, fn: Callable, batches: list[Any], todo: list[int],
-                 results: dict[int, Any], progress: Any) -> None:
+    def _collect(
+        self,
+        fn: Callable,
+        batches: list[Any],
+        todo: list[int],
+        results: dict[int, Any],
+        progress: Any,
+    ) -> None:
         with _deferred_interrupts():
             pool = self._pool()
             futures: dict[Future, int] = {
@@ -401,10 +420,12 @@ def connect(address: str, timeout: float) -> Any:
         raise ExecutorError(
             f"cannot reach the Dask scheduler at {address} within {timeout:g} s "
             f"({type(exc).__name__}); start one with 'dask scheduler' or use "
-            f"--executor processes") from None
+            f"--executor processes"
+        ) from None
     except ValueError as exc:  # malformed address, unknown protocol
-        raise InputError(f"executor.scheduler: {address!r} is not a scheduler address "
-                         f"({exc})") from None
+        raise InputError(
+            f"executor.scheduler: {address!r} is not a scheduler address ({exc})"
+        ) from None
     _CLIENTS[address] = client
     return client
 
@@ -416,8 +437,10 @@ class DaskExecutor(Executor):
 
     def __init__(self, s: ExecutorSettings):
         if not s.scheduler:
-            raise InputError("executor.scheduler: the dask executor needs a scheduler address "
-                             "(--scheduler tcp://host:8786)")
+            raise InputError(
+                "executor.scheduler: the dask executor needs a scheduler address "
+                "(--scheduler tcp://host:8786)"
+            )
         super().__init__(s)
         self.threads = s.threads or 1
         self._client: Any = None
@@ -447,8 +470,14 @@ class DaskExecutor(Executor):
             # workers first: scattered data dies with its worker, whereas a task whose
             # arguments live in the graph can be rerun elsewhere when its worker is lost.
             warnings.filterwarnings("ignore", "Sending large graph", UserWarning)
-            futures = client.map(_run_batch, [fn] * n, batches, [self.threads] * n,
-                                 retries=self.settings.retries, pure=False)
+            futures = client.map(
+                _run_batch,
+                [fn] * n,
+                batches,
+                [self.threads] * n,
+                retries=self.settings.retries,
+                pure=False,
+            )
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for f in as_completed(futures, loop=client.loop):
@@ -457,7 +486,8 @@ class DaskExecutor(Executor):
         except KilledWorker as exc:
             raise ExecutorError(
                 f"dask at {self.settings.scheduler}: a batch killed its workers repeatedly "
-                f"({exc}); try a smaller executor.batch_size") from None
+                f"({exc}); try a smaller executor.batch_size"
+            ) from None
         except BaseException:
             client.cancel(futures)
             raise

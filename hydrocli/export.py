@@ -43,8 +43,9 @@ MATLAB_KEYWORDS = frozenset(
     "break case catch classdef continue else elseif end for function global if otherwise "
     "parfor persistent return spmd switch try while".split()
 )
-MAT_RESERVED = frozenset({"units", "descriptions", "dataset_paths", "stage", "results_json",
-                          "provenance_json"})
+MAT_RESERVED = frozenset(
+    {"units", "descriptions", "dataset_paths", "stage", "results_json", "provenance_json"}
+)
 
 
 @dataclass
@@ -57,8 +58,12 @@ class ExportResult:
     files: list[Path] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"artefact": str(self.artefact), "format": self.format, "output": str(self.output),
-                "files": [str(p) for p in self.files]}
+        return {
+            "artefact": str(self.artefact),
+            "format": self.format,
+            "output": str(self.output),
+            "files": [str(p) for p in self.files],
+        }
 
 
 def default_output(artefact: Path, fmt: str) -> Path:
@@ -136,12 +141,22 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
             by_group.setdefault(_group_and_name(path)[0], set()).add(arr.shape[0])
     for path in sorted(art.data):
         arr, units = np.asarray(art.data[path]), art.units.get(path, "")
-        row = {"dataset": path, "shape": "x".join(map(str, arr.shape)) or "scalar",
-               "units": units, "description": art.descriptions.get(path, "")}
+        row = {
+            "dataset": path,
+            "shape": "x".join(map(str, arr.shape)) or "scalar",
+            "units": units,
+            "description": art.descriptions.get(path, ""),
+        }
         group, name = _group_and_name(path)
         if arr.ndim == 0:
-            scalars.append({"dataset": path, "value": arr.item(), "units": units,
-                            "description": row["description"]})
+            scalars.append(
+                {
+                    "dataset": path,
+                    "value": arr.item(),
+                    "units": units,
+                    "description": row["description"],
+                }
+            )
             index.append({**row, "file": "scalars.csv", "column": "value"})
         elif arr.ndim == 1:
             stem = _file_stem(group)
@@ -152,16 +167,19 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
         else:
             fname = f"{_file_stem(path)}.csv"
             flat = arr.reshape(arr.shape[0], -1)
-            tables[fname] = {_header(f"{name}_{j}", units): flat[:, j]
-                             for j in range(flat.shape[1])}
+            tables[fname] = {
+                _header(f"{name}_{j}", units): flat[:, j] for j in range(flat.shape[1])
+            }
             index.append({**row, "file": fname, "column": _header(f"{name}_*", units)})
     written: list[Path] = []
     frames = {name: pd.DataFrame(cols) for name, cols in tables.items()}
     if scalars:
-        frames["scalars.csv"] = pd.DataFrame(scalars, columns=["dataset", "value", "units",
-                                                               "description"])
-    frames["index.csv"] = pd.DataFrame(index, columns=["dataset", "file", "column", "shape",
-                                                       "units", "description"])
+        frames["scalars.csv"] = pd.DataFrame(
+            scalars, columns=["dataset", "value", "units", "description"]
+        )
+    frames["index.csv"] = pd.DataFrame(
+        index, columns=["dataset", "file", "column", "shape", "units", "description"]
+    )
     for name in sorted(frames):
         artefacts.write_csv(folder / name, frames[name])
         written.append(folder / name)
@@ -221,7 +239,10 @@ def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
         descriptions[name] = art.descriptions.get(path, "")
         paths[name] = path
     variables.update(
-        units=units, descriptions=descriptions, dataset_paths=paths, stage=art.stage,
+        units=units,
+        descriptions=descriptions,
+        dataset_paths=paths,
+        stage=art.stage,
         results_json=json.dumps(art.results, sort_keys=True, default=artefacts._json),
         provenance_json=json.dumps(art.provenance, sort_keys=True, default=artefacts._json),
     )

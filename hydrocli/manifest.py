@@ -176,13 +176,17 @@ class ExecutorSettings(Strict):
     whichever executor made it."""
 
     kind: Literal["serial", "processes", "dask"] = Field(
-        "serial", description="serial (this process), processes (local cores) or dask")
+        "serial", description="serial (this process), processes (local cores) or dask"
+    )
     scheduler: str | None = Field(
-        None, pattern=r"^([a-z][a-z0-9+]*://\S+|[^\s:/]+:\d+)$",
-        description="Dask scheduler address, e.g. tcp://host:8786 (kind dask)")
+        None,
+        pattern=r"^([a-z][a-z0-9+]*://\S+|[^\s:/]+:\d+)$",
+        description="Dask scheduler address, e.g. tcp://host:8786 (kind dask)",
+    )
     workers: int | None = Field(None, ge=1, description="worker processes (default: all cores)")
     threads: int | None = Field(
-        None, ge=1, description="numba threads per batch (default: 1 on workers, all if serial)")
+        None, ge=1, description="numba threads per batch (default: 1 on workers, all if serial)"
+    )
     batch_size: int | None = Field(None, ge=1, description="scenarios per batch (default: auto)")
     retries: int = Field(2, ge=0, description="resubmissions of a batch whose worker was lost")
     timeout: Duration = Field(10.0, description="how long to wait for the Dask scheduler")
@@ -190,8 +194,10 @@ class ExecutorSettings(Strict):
     @model_validator(mode="after")
     def _dask_needs_scheduler(self) -> ExecutorSettings:
         if self.kind == "dask" and not self.scheduler:
-            raise ValueError("kind dask needs a scheduler address (scheduler: tcp://host:8786, "
-                             "or --scheduler on the command line)")
+            raise ValueError(
+                "kind dask needs a scheduler address (scheduler: tcp://host:8786, "
+                "or --scheduler on the command line)"
+            )
         return self
 
 
@@ -398,7 +404,8 @@ def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str,
     for name, raw in model.stages.items():
         if name not in registry.NAMES:
             raise ManifestError(
-                path, _k(lines, "stages", name),
+                path,
+                _k(lines, "stages", name),
                 f"unknown stage (known: {', '.join(registry.NAMES)})",
             )
         params = registry.params_class(name)
@@ -422,7 +429,8 @@ def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dic
         p = PurePosixPath(rel)
         if p.is_absolute() or Path(rel).is_absolute() or ".." in p.parts or not rel.strip():
             raise ManifestError(
-                path, _k(lines, "artefacts", name),
+                path,
+                _k(lines, "artefacts", name),
                 f"path {rel!r} must be relative and stay inside the output folder (no '..')",
             )
         if not rel.endswith(".h5"):
@@ -432,12 +440,14 @@ def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dic
         out = cfg.writes or stage
         if out not in model.artefacts:
             raise ManifestError(
-                path, _k(lines, "stages", stage, "writes"),
+                path,
+                _k(lines, "stages", stage, "writes"),
                 f"artefact {out!r} is not in the artefacts table (add 'artefacts.{out}: {out}.h5')",
             )
         if out in writers:
             raise ManifestError(
-                path, _k(lines, "stages", stage, "writes"),
+                path,
+                _k(lines, "stages", stage, "writes"),
                 f"artefact {out!r} is already written by stage {writers[out]!r}",
             )
         writers[out] = stage
@@ -445,17 +455,20 @@ def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dic
         for i, a in enumerate(cfg.reads):
             if a not in model.artefacts:
                 raise ManifestError(
-                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    path,
+                    _k(lines, "stages", stage, "reads", str(i)),
                     f"artefact {a!r} is not in the artefacts table",
                 )
             if a not in writers:
                 raise ManifestError(
-                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    path,
+                    _k(lines, "stages", stage, "reads", str(i)),
                     f"artefact {a!r} is not written by any stage in this manifest",
                 )
             if writers[a] == stage:
                 raise ManifestError(
-                    path, _k(lines, "stages", stage, "reads", str(i)),
+                    path,
+                    _k(lines, "stages", stage, "reads", str(i)),
                     f"stage reads its own output {a!r}",
                 )
 
@@ -473,7 +486,7 @@ def _topological(path: Path, model: ManifestModel, configs: dict, lines: dict) -
         if state.get(s) == 2:
             return
         if state.get(s) == 1:
-            cycle = " -> ".join((*trail[trail.index(s):], s))
+            cycle = " -> ".join((*trail[trail.index(s) :], s))
             raise ManifestError(
                 path, _k(lines, "stages", s, "reads"), f"stages form a cycle: {cycle}"
             )
@@ -497,7 +510,8 @@ def _check_required_inputs(path: Path, configs: dict, order: list[str], lines: d
         for needed in registry.required_inputs(stage):
             if needed not in have:
                 raise ManifestError(
-                    path, _k(lines, "stages", stage, "reads"),
+                    path,
+                    _k(lines, "stages", stage, "reads"),
                     f"stage {stage!r} needs the artefact written by stage {needed!r}",
                 )
 

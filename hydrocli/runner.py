@@ -34,8 +34,12 @@ class StageStatus:
     artefact: Path
 
     def as_dict(self) -> dict[str, str]:
-        return {"stage": self.stage, "state": self.state, "reason": self.reason,
-                "artefact": str(self.artefact)}
+        return {
+            "stage": self.stage,
+            "state": self.state,
+            "reason": self.reason,
+            "artefact": str(self.artefact),
+        }
 
 
 @dataclass
@@ -48,9 +52,14 @@ class StageRun:
     artefact: str = ""
 
     def as_dict(self) -> dict[str, Any]:
-        return {"stage": self.stage, "action": self.action, "reason": self.reason,
-                "seconds": round(self.seconds, 3), "artefact": self.artefact,
-                "results": self.results}
+        return {
+            "stage": self.stage,
+            "action": self.action,
+            "reason": self.reason,
+            "seconds": round(self.seconds, 3),
+            "artefact": self.artefact,
+            "results": self.results,
+        }
 
 
 def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
@@ -123,8 +132,13 @@ def _changed_key(old: dict, new: dict, prefix: str = "") -> str:
     return "parameters changed"
 
 
-def select(manifest: Manifest, *, only: str | None = None, start: str | None = None,
-           until: str | None = None) -> list[str]:
+def select(
+    manifest: Manifest,
+    *,
+    only: str | None = None,
+    start: str | None = None,
+    until: str | None = None,
+) -> list[str]:
     """Stages to consider, in order, honouring ``--from`` / ``--until`` / a single stage."""
     order = list(manifest.stages)
     for name, opt in ((only, "stage"), (start, "--from"), (until, "--until")):
@@ -211,13 +225,25 @@ def _plan(manifest: Manifest, chosen: list[str], force: bool | set[str]) -> list
         if st.state == UP_TO_DATE and not forced:
             plan.append(StageRun(st.stage, "skipped", "up to date", artefact=str(st.artefact)))
         else:
-            plan.append(StageRun(st.stage, "would-run", "forced" if forced else st.reason,
-                                 artefact=str(st.artefact)))
+            plan.append(
+                StageRun(
+                    st.stage,
+                    "would-run",
+                    "forced" if forced else st.reason,
+                    artefact=str(st.artefact),
+                )
+            )
     return plan
 
 
-def _run_stage(manifest: Manifest, stage: str, reason: str, strict: bool,
-               options: dict[str, Any], reporter: Reporter) -> StageRun:
+def _run_stage(
+    manifest: Manifest,
+    stage: str,
+    reason: str,
+    strict: bool,
+    options: dict[str, Any],
+    reporter: Reporter,
+) -> StageRun:
     mod = stages.module(stage)
     cfg = manifest.stages[stage]
     out_path = manifest.artefact_path(manifest.writes(stage))
@@ -226,10 +252,18 @@ def _run_stage(manifest: Manifest, stage: str, reason: str, strict: bool,
         for a in cfg.reads
     }
     ctx = StageContext(
-        stage=stage, bench=manifest.bench, controller=manifest.controller, seed=manifest.seed,
-        inputs=inputs, progress=reporter.progress,
-        options={"manifest_dir": manifest.path.parent, "output_dir": manifest.output_dir,
-                 "artefact_path": out_path, **options},
+        stage=stage,
+        bench=manifest.bench,
+        controller=manifest.controller,
+        seed=manifest.seed,
+        inputs=inputs,
+        progress=reporter.progress,
+        options={
+            "manifest_dir": manifest.path.parent,
+            "output_dir": manifest.output_dir,
+            "artefact_path": out_path,
+            **options,
+        },
     )
     if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
         rec = out_path.with_suffix(".recording.h5")
@@ -238,8 +272,11 @@ def _run_stage(manifest: Manifest, stage: str, reason: str, strict: bool,
     wall = datetime.now(UTC).isoformat(timespec="seconds")
     try:
         output = mod.run(cfg, ctx)
-        provenance = {"params": stage_params(manifest, stage), "seed": manifest.seed,
-                      "inputs": _input_digests(manifest, stage)}
+        provenance = {
+            "params": stage_params(manifest, stage),
+            "seed": manifest.seed,
+            "inputs": _input_digests(manifest, stage),
+        }
         artefacts.write(out_path, stage, output, provenance)
         try:
             art = artefacts.read(out_path, stage)
@@ -284,16 +321,26 @@ def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcom
         record = artefacts.read_json(path) or {"runs": []}
     except ArtefactError:
         record = {"runs": []}
-    record["runs"] = (record.get("runs", []) + [{
-        "stage": stage, "started": started, "seconds": round(seconds, 3), "outcome": outcome,
-        "hydrocli_version": __version__, "manifest": str(manifest.path),
-    }])[-500:]
+    record["runs"] = (
+        record.get("runs", [])
+        + [
+            {
+                "stage": stage,
+                "started": started,
+                "seconds": round(seconds, 3),
+                "outcome": outcome,
+                "hydrocli_version": __version__,
+                "manifest": str(manifest.path),
+            }
+        ]
+    )[-500:]
     artefacts.write_json(path, record)
 
 
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM (cron timeouts, CI cancels) unwinds like Ctrl-C, so cleanup code runs."""
+
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
 

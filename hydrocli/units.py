@@ -54,16 +54,29 @@ def to_si(value: Any, unit: str) -> float:
         return float(q.to(unit).magnitude) if not isinstance(q, int | float) else float(q)
     except pint.DimensionalityError:
         raise ValueError(
-            f"{value!r} has the wrong unit: expected {unit} or compatible "
-            f"(e.g. '{_example(unit)}')"
+            f"{value!r} has the wrong unit: expected {unit} or compatible (e.g. '{_example(unit)}')"
         ) from None
 
 
 _EXAMPLES = {
-    "Pa": "6 MPa", "m": "63 mm", "N": "10 kN", "m^3/s": "20 L/min", "s": "10 ms",
-    "kg": "159 kg", "m^2": "2155 mm^2", "m^3": "0.5 L", "rad/s": "1440 rpm",
-    "m^3/rad": "18 mL/rev", "A": "810 mA", "V": "24 V", "W": "5.5 kW", "m/s": "0.1 m/s",
-    "A/V": "33.75 mA/V", "V/N": "1 mV/N", "N/m": "1e6 N/m", "N*s/m": "1.55e4 N*s/m",
+    "Pa": "6 MPa",
+    "m": "63 mm",
+    "N": "10 kN",
+    "m^3/s": "20 L/min",
+    "s": "10 ms",
+    "kg": "159 kg",
+    "m^2": "2155 mm^2",
+    "m^3": "0.5 L",
+    "rad/s": "1440 rpm",
+    "m^3/rad": "18 mL/rev",
+    "A": "810 mA",
+    "V": "24 V",
+    "W": "5.5 kW",
+    "m/s": "0.1 m/s",
+    "A/V": "33.75 mA/V",
+    "V/N": "1 mV/N",
+    "N/m": "1e6 N/m",
+    "N*s/m": "1.55e4 N*s/m",
 }
 
 

@@ -15,24 +15,43 @@ from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
 
 TS = 0.002
-PROFILE = [{"force": 0, "duration": 0.02}, {"force": 5000, "duration": 0.3},
-           {"force": 3000, "duration": 0.2}]
+PROFILE = [
+    {"force": 0, "duration": 0.02},
+    {"force": 5000, "duration": 0.3},
+    {"force": 3000, "duration": 0.2},
+]
 
 
 @pytest.fixture(scope="module")
 def tune(tmp_path_factory):
     """A tune artefact holding a PID and a BP-PID (as the tune stage stores them)."""
-    ds = {**to_datasets("pid", PID(9.0, 0.9, 0.2, TS)),
-          **to_datasets("bppid", BPPID(TS, kp_range=(0, 12), ki_range=(0, 1.2),
-                                       kd_range=(0, 0.3), rng=np.random.default_rng(1)))}
+    ds = {
+        **to_datasets("pid", PID(9.0, 0.9, 0.2, TS)),
+        **to_datasets(
+            "bppid",
+            BPPID(
+                TS,
+                kp_range=(0, 12),
+                ki_range=(0, 1.2),
+                kd_range=(0, 0.3),
+                rng=np.random.default_rng(1),
+            ),
+        ),
+    }
     path = tmp_path_factory.mktemp("tune") / "tune.h5"
     artefacts.write(path, "tune", StageOutput(ds, {}), {"seed": 0})
     return artefacts.read(path, "tune")
 
 
 def ctx(tune=None, **options):
-    return StageContext(stage="bench", bench=Bench(), controller=Controller(sample_time=TS),
-                        seed=7, inputs={"tune": tune} if tune else {}, options=options)
+    return StageContext(
+        stage="bench",
+        bench=Bench(),
+        controller=Controller(sample_time=TS),
+        seed=7,
+        inputs={"tune": tune} if tune else {},
+        options=options,
+    )
 
 
 def test_runs_every_tuned_controller_with_metrics(tune):
@@ -98,14 +117,17 @@ def test_unknown_controller_and_rate_mismatch(tune):
         bench.run(bench.Params(profile=PROFILE), ctx(tune, target="serial"))
 
 
-@pytest.mark.parametrize("bad", [
-    {"target": "usb"},
-    {"profile": [{"force": 5000, "duration": 1}]},
-    {"profile": [{"force": "5 kN", "duration": "-1 s"}, {"force": 0, "duration": 1}]},
-    {"force_limit": "5 MPa"},
-    {"max_missed": -1},
-    {"typo": 1},
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"target": "usb"},
+        {"profile": [{"force": 5000, "duration": 1}]},
+        {"profile": [{"force": "5 kN", "duration": "-1 s"}, {"force": 0, "duration": 1}]},
+        {"force_limit": "5 MPa"},
+        {"max_missed": -1},
+        {"typo": 1},
+    ],
+)
 def test_bad_params_are_rejected(bad):
     with pytest.raises(ValidationError):
         bench.Params(**bad)

@@ -16,8 +16,14 @@ from hydrocli.errors import ArtefactError, InputError
 from hydrocli.stages.base import Dataset, StageOutput
 
 RESULTS = {
-    "x": 1.0, "n": 3, "s": "PID", "flag": True, "none": None, "nan": math.nan,
-    "lst": [1.0, 2.0, 3.0], "nested": {"y": 2.0, "checks": [{"name": "a", "margin": 0.5}]},
+    "x": 1.0,
+    "n": 3,
+    "s": "PID",
+    "flag": True,
+    "none": None,
+    "nan": math.nan,
+    "lst": [1.0, 2.0, 3.0],
+    "nested": {"y": 2.0, "checks": [{"name": "a", "margin": 0.5}]},
 }
 
 
@@ -44,19 +50,24 @@ def test_identical_artefacts_agree(tmp_path):
     assert "OK" in format_table(cmp)
 
 
-@pytest.mark.parametrize(("change", "key"), [
-    ({"s": "BP-PID"}, "fake.s"),
-    ({"flag": False}, "fake.flag"),
-    ({"none": 0.0}, "fake.none"),
-    ({"n": "3"}, "fake.n"),
-    ({"nan": 1.0}, "fake.nan"),
-    ({"lst": [1.0, 2.5, 3.0]}, "fake.lst[1]"),
-    ({"lst": [1.0, 2.0]}, "fake.lst"),
-    ({"nested": {"y": 2.0, "checks": [{"name": "a", "margin": 0.6}]}},
-     "fake.nested.checks[0].margin"),
-    ({"nested": {"y": 2.0}}, "fake.nested.checks"),
-    ({"extra": 1}, "fake.extra"),
-])
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ({"s": "BP-PID"}, "fake.s"),
+        ({"flag": False}, "fake.flag"),
+        ({"none": 0.0}, "fake.none"),
+        ({"n": "3"}, "fake.n"),
+        ({"nan": 1.0}, "fake.nan"),
+        ({"lst": [1.0, 2.5, 3.0]}, "fake.lst[1]"),
+        ({"lst": [1.0, 2.0]}, "fake.lst"),
+        (
+            {"nested": {"y": 2.0, "checks": [{"name": "a", "margin": 0.6}]}},
+            "fake.nested.checks[0].margin",
+        ),
+        ({"nested": {"y": 2.0}}, "fake.nested.checks"),
+        ({"extra": 1}, "fake.extra"),
+    ],
+)
 def test_each_kind_of_change_is_found(tmp_path, change, key):
     a = fake(tmp_path / "a.h5", RESULTS)
     b = fake(tmp_path / "b.h5", changed(**change))
@@ -79,8 +90,10 @@ def test_tolerance_file_per_key_and_ignore(tmp_path):
     a = fake(tmp_path / "a.h5", RESULTS)
     b = fake(tmp_path / "b.h5", changed(x=1.05, s="other", lst=[1.0, 2.0, 3.3]))
     tol_file = tmp_path / "tol.yaml"
-    tol_file.write_text("default: {rtol: 1.0e-6}\nignore: ['fake.s']\n"
-                        "keys:\n  'fake.x': {rtol: 0.1}\n  'fake.lst*': {atol: 0.2}\n")
+    tol_file.write_text(
+        "default: {rtol: 1.0e-6}\nignore: ['fake.s']\n"
+        "keys:\n  'fake.x': {rtol: 0.1}\n  'fake.lst*': {atol: 0.2}\n"
+    )
     tol = load_tolerances(tol_file)
     assert tol.for_key("fake.x") == Tolerance(0.1, 0.0)
     assert tol.for_key("fake.lst[2]") == Tolerance(1e-6, 0.2)
@@ -90,8 +103,18 @@ def test_tolerance_file_per_key_and_ignore(tmp_path):
     assert keys(compare(a, b, load_tolerances(tol_file, atol=1.0))) == ["fake.lst[2]"]
 
 
-@pytest.mark.parametrize("text", ["[1, 2]", "default: {rtol: -1}", "keys: {x: {bogus: 1}}",
-                                  "default: {rtol: abc}", "unknown: 1", "ignore: 3", "a: [b"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "[1, 2]",
+        "default: {rtol: -1}",
+        "keys: {x: {bogus: 1}}",
+        "default: {rtol: abc}",
+        "unknown: 1",
+        "ignore: 3",
+        "a: [b",
+    ],
+)
 def test_bad_tolerance_file_is_an_input_error(tmp_path, text):
     p = tmp_path / "tol.yaml"
     p.write_text(text)
@@ -140,8 +163,10 @@ def test_cli_exit_codes_and_json(tmp_path, cli):
     data = json.loads(res.stdout)
     assert data["ok"] is False and data["differences"][0]["key"] == "fake.x"
     c = fake(tmp_path / "c.h5", changed(nan=0.0, x=0.0))
-    strict = json.loads(cli("compare", str(c), str(a), "--json").stdout,
-                        parse_constant=lambda tok: pytest.fail(f"non-strict JSON {tok}"))
+    strict = json.loads(
+        cli("compare", str(c), str(a), "--json").stdout,
+        parse_constant=lambda tok: pytest.fail(f"non-strict JSON {tok}"),
+    )
     assert {d["key"]: d["b"] for d in strict["differences"]}["fake.nan"] == "nan"
     assert {d["key"]: d["rel_diff"] for d in strict["differences"]}["fake.x"] == "inf"
     assert "fake.x" in cli("compare", str(a), str(b)).output
@@ -175,27 +200,31 @@ def test_a_changed_manifest_parameter_is_a_regression(tmp_path, write_manifest):
 
 
 def _with_data(path: Path, **data) -> Path:
-    base = {"t": Dataset(np.arange(3.0), "s", "time"),
-            "names": Dataset(np.array(["a", "b"]), "", "")}
+    base = {
+        "t": Dataset(np.arange(3.0), "s", "time"),
+        "names": Dataset(np.array(["a", "b"]), "", ""),
+    }
     base.update(data)
     artefacts.write(path, "fake", StageOutput(base, {"x": 1.0}), {"params": {}, "seed": 1})
     return path
 
 
-@pytest.mark.parametrize(("data", "reason"), [
-    ({"t": Dataset(np.array([0.0, 1.0, 2.1]), "s", "")}, "outside rtol=1e-09 atol=0"),
-    ({"t": Dataset(np.arange(4.0), "s", "")}, "shape differs"),
-    ({"t": Dataset(np.arange(3.0), "ms", "")}, "units differ"),
-    ({"names": Dataset(np.array(["a", "c"]), "", "")}, "values differ"),
-    ({"extra": Dataset(1.0, "", "")}, "missing in A"),
-])
+@pytest.mark.parametrize(
+    ("data", "reason"),
+    [
+        ({"t": Dataset(np.array([0.0, 1.0, 2.1]), "s", "")}, "outside rtol=1e-09 atol=0"),
+        ({"t": Dataset(np.arange(4.0), "s", "")}, "shape differs"),
+        ({"t": Dataset(np.arange(3.0), "ms", "")}, "units differ"),
+        ({"names": Dataset(np.array(["a", "c"]), "", "")}, "values differ"),
+        ({"extra": Dataset(1.0, "", "")}, "missing in A"),
+    ],
+)
 def test_datasets_are_compared_on_request(tmp_path, data, reason):
     a = _with_data(tmp_path / "a.h5")
     b = _with_data(tmp_path / "b.h5", **data)
     assert compare(a, b).ok  # results alone agree
     cmp = compare(a, b, datasets=True)
-    assert [(d.key, d.reason) for d in cmp.differences] == [
-        (f"fake:{next(iter(data))}", reason)]
+    assert [(d.key, d.reason) for d in cmp.differences] == [(f"fake:{next(iter(data))}", reason)]
     assert compare(a, b, load_tolerances(None, ignore=["fake:*"]), datasets=True).ok
 
 

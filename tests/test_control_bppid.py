@@ -49,7 +49,7 @@ def test_online_gradient_matches_finite_differences():
 
 def test_backward_matches_finite_differences_of_outputs():
     rng = np.random.default_rng(2)
-    w = init_weights(4, rng, scale=2.0)   # large weights: saturating units expose slips
+    w = init_weights(4, rng, scale=2.0)  # large weights: saturating units expose slips
     p, c = rng.normal(size=4), rng.normal(size=3)
     _, cache = forward(w, p)
     g = backward(w, cache, c)
@@ -58,42 +58,60 @@ def test_backward_matches_finite_differences_of_outputs():
     for idx in np.ndindex(W1.shape):
         wp = {k: v.copy() for k, v in w.items()}
         wp["W1"][idx] += h
-        assert g["W1"][idx] == pytest.approx((forward(wp, p)[0] - forward(w, p)[0]) @ c / h,
-                                             rel=1e-4, abs=1e-8)
+        assert g["W1"][idx] == pytest.approx(
+            (forward(wp, p)[0] - forward(w, p)[0]) @ c / h, rel=1e-4, abs=1e-8
+        )
 
 
 def test_update_rule_applies_momentum_once():
     rng = np.random.default_rng(0)
-    c = BPPID(0.01, hidden=5, learning_rate=0.3, momentum=0.5, sensitivity=1.0, rng=rng,
-              kp_range=(0, 5), ki_range=(0, 0.5), kd_range=(0, 1))
+    c = BPPID(
+        0.01,
+        hidden=5,
+        learning_rate=0.3,
+        momentum=0.5,
+        sensitivity=1.0,
+        rng=rng,
+        kp_range=(0, 5),
+        ki_range=(0, 0.5),
+        kd_range=(0, 1),
+    )
     w0 = {k: v.copy() for k, v in c.weights.items()}
     c.update(1.0, 0.0)
     _, cache1 = forward(w0, c._cache[0])
     du1 = c._du_dK.copy()
-    c.update(1.0, 0.2)                      # first learning step: dW1 = -eta g1
+    c.update(1.0, 0.2)  # first learning step: dW1 = -eta g1
     g1 = online_gradient(w0, cache1, c.span, du1, 0.8, 1.0)
     w1 = {k: w0[k] - 0.3 * g1[k] for k in w0}
     for k in w0:
         np.testing.assert_allclose(c.weights[k], w1[k], rtol=1e-12, atol=1e-15)
     _, cache2 = forward(w1, c._cache[0])
     du2 = c._du_dK.copy()
-    c.update(1.0, 0.5)                      # dW2 = -eta g2 + alpha dW1 (once)
+    c.update(1.0, 0.5)  # dW2 = -eta g2 + alpha dW1 (once)
     g2 = online_gradient(w1, cache2, c.span, du2, 0.5, 1.0)
     for k in w0:
-        np.testing.assert_allclose(c.weights[k], w1[k] - 0.3 * g2[k] + 0.5 * (w1[k] - w0[k]),
-                                   rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(
+            c.weights[k], w1[k] - 0.3 * g2[k] + 0.5 * (w1[k] - w0[k]), rtol=1e-12, atol=1e-15
+        )
 
 
 def test_learning_improves_on_initial_gains():
-    plant = control.tf([2.0], [0.05, 1.0, 0.0])   # integrating plant, initial gains far too low
+    plant = control.tf([2.0], [0.05, 1.0, 0.0])  # integrating plant, initial gains far too low
     ts, n = 0.01, 3000
     r = np.where((np.arange(n) // 300) % 2 == 0, 1.0, -1.0)
     iae = {}
     for lr in (0.0, 0.3):
         w = init_weights(12, np.random.default_rng(3))
-        w["b2"] = np.full(3, -3.0)                # logistic outputs ~0.05 of the range
-        c = BPPID(ts, kp_range=(0, 5), ki_range=(0, 0.05), kd_range=(0, 1), learning_rate=lr,
-                  weights=w, sensitivity=1.0)
+        w["b2"] = np.full(3, -3.0)  # logistic outputs ~0.05 of the range
+        c = BPPID(
+            ts,
+            kp_range=(0, 5),
+            ki_range=(0, 0.05),
+            kd_range=(0, 1),
+            learning_rate=lr,
+            weights=w,
+            sensitivity=1.0,
+        )
         out = simulate_loop(plant, c, r, ts)
         iae[lr] = np.abs(out["e"][-600:]).sum() * ts
         if lr:
@@ -102,7 +120,7 @@ def test_learning_improves_on_initial_gains():
 
 
 def test_model_jacobian_is_first_markov_parameter():
-    plant = control.tf([6.0], [1.0, 3.0])           # 2 * 3 / (s + 3)
+    plant = control.tf([6.0], [1.0, 3.0])  # 2 * 3 / (s + 3)
     assert model_jacobian(plant, 0.1) == pytest.approx(2.0 * (1.0 - np.exp(-0.3)), rel=1e-9)
 
 

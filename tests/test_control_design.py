@@ -26,9 +26,8 @@ def test_closed_loop_matrix_poles_equal_feedback_poles():
     M = closed_loop_matrix(discretise(MODEL, TS), pid)
     ref = control.poles(control.feedback(loop_tf(MODEL, pid), 1))
     ours = np.sort_complex(np.linalg.eigvals(M))
-    ours = ours[np.abs(ours) > 1e-9]            # the extra states add poles at z = 0
-    np.testing.assert_allclose(np.sort(np.abs(ours))[-len(ref):], np.sort(np.abs(ref)),
-                               rtol=1e-6)
+    ours = ours[np.abs(ours) > 1e-9]  # the extra states add poles at z = 0
+    np.testing.assert_allclose(np.sort(np.abs(ours))[-len(ref) :], np.sort(np.abs(ref)), rtol=1e-6)
 
 
 def test_gain_margin_marks_the_stability_boundary():
@@ -39,9 +38,10 @@ def test_gain_margin_marks_the_stability_boundary():
     for f, stable in ((0.95, True), (1.05, False)):
         scaled = PID(*(f * k * g for g in pid.gains), TS, output_limit=1e9)
         assert closed_loop_stable(MODEL, scaled) is stable
-    out = step_response(MODEL, PID(*(1.2 * k * g for g in pid.gains), TS, output_limit=1e9),
-                        duration=0.5)
-    assert np.abs(out["y"]).max() > 100      # unstable in simulation too
+    out = step_response(
+        MODEL, PID(*(1.2 * k * g for g in pid.gains), TS, output_limit=1e9), duration=0.5
+    )
+    assert np.abs(out["y"]).max() > 100  # unstable in simulation too
 
 
 def test_optimiser_beats_paper_gains_on_its_own_cost():
@@ -52,7 +52,7 @@ def test_optimiser_beats_paper_gains_on_its_own_cost():
     assert res.cost_ == pytest.approx(step_cost(MODEL, res.pid_, **kw))
     assert closed_loop_stable(MODEL, res.pid_)
     again = optimise_pid(MODEL, TS, seed=1, maxiter=8, popsize=6, x0=paper.gains, **kw)
-    assert again.pid_.gains == res.pid_.gains          # seeded: reproducible
+    assert again.pid_.gains == res.pid_.gains  # seeded: reproducible
 
 
 def test_cost_punishes_instability():

@@ -9,10 +9,10 @@ import pytest
 from hydrocli.control.metrics import step_metrics
 
 SYSTEMS = [
-    control.tf([1.0], [1.0, 1.0]),                      # first order
-    control.tf([4.0], [1.0, 0.8, 4.0]),                 # underdamped second order
-    control.tf([2.0], [0.1, 1.0, 1.0]),                 # overdamped, gain 2
-    control.tf([-0.5, 10.0], [0.05, 1.2, 3.0, 10.0]),   # third order, zero
+    control.tf([1.0], [1.0, 1.0]),  # first order
+    control.tf([4.0], [1.0, 0.8, 4.0]),  # underdamped second order
+    control.tf([2.0], [0.1, 1.0, 1.0]),  # overdamped, gain 2
+    control.tf([-0.5, 10.0], [0.05, 1.2, 3.0, 10.0]),  # third order, zero
 ]
 
 
@@ -58,7 +58,7 @@ def test_step_from_preload_matches_shifted_step_info(sys, amp):
 
 def test_never_settling_response_is_not_settled():
     t = np.linspace(0.0, 20.0, 2001)
-    y = 1.0 - np.cos(2.0 * t)   # undamped oscillation about 1
+    y = 1.0 - np.cos(2.0 * t)  # undamped oscillation about 1
     m = step_metrics(t, y, r=1.0)
     assert not m.settled
     assert math.isnan(m.settling_time_2) and math.isnan(m.settling_time_5)
@@ -69,7 +69,7 @@ def test_never_settling_response_is_not_settled():
 
 def test_response_that_never_reaches_the_reference():
     t = np.linspace(0.0, 5.0, 501)
-    y = 0.5 * (1.0 - np.exp(-3.0 * t))   # settles at half the reference
+    y = 0.5 * (1.0 - np.exp(-3.0 * t))  # settles at half the reference
     m = step_metrics(t, y, r=1.0)
     assert not m.settled and math.isnan(m.rise_time)
     assert m.steady_state_error == pytest.approx(0.5, rel=1e-3)
@@ -78,7 +78,7 @@ def test_response_that_never_reaches_the_reference():
 
 def test_entering_band_only_at_the_end_is_not_settled():
     t = np.linspace(0.0, 1.0, 1001)
-    y = np.minimum(t / 0.99, 1.0)      # reaches 1 at 0.99 s, 1 % of the record before the end
+    y = np.minimum(t / 0.99, 1.0)  # reaches 1 at 0.99 s, 1 % of the record before the end
     assert not step_metrics(t, y, r=1.0).settled
     assert step_metrics(t, np.minimum(t / 0.5, 1.0), r=1.0).settled
 
@@ -88,8 +88,8 @@ def test_integral_and_effort_metrics():
     y = 1.0 - np.exp(-5.0 * t)
     u = 2.0 * np.exp(-5.0 * t)
     m = step_metrics(t, y, r=np.ones_like(t), u=u)
-    assert m.iae == pytest.approx(0.2, rel=1e-3)          # int e^-5t = 1/5
-    assert m.itae == pytest.approx(0.04, rel=1e-3)        # int t e^-5t = 1/25
+    assert m.iae == pytest.approx(0.2, rel=1e-3)  # int e^-5t = 1/5
+    assert m.itae == pytest.approx(0.04, rel=1e-3)  # int t e^-5t = 1/25
     assert m.control_effort == pytest.approx(0.4, rel=1e-3)
     assert m.control_peak == 2.0
     assert m.steady_state_error == pytest.approx(0.0, abs=1e-4)

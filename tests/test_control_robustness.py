@@ -31,8 +31,13 @@ TS = 1e-3
 def setup():
     lm = from_physical(from_bench(Bench()))
     pid = PID.from_settings(Controller())
-    bp = BPPID(TS, 6, learning_rate=5.0, sensitivity=model_jacobian(discretise(lm, TS), TS),
-               weights=init_weights(6, np.random.default_rng(3)))
+    bp = BPPID(
+        TS,
+        6,
+        learning_rate=5.0,
+        sensitivity=model_jacobian(discretise(lm, TS), TS),
+        weights=init_weights(6, np.random.default_rng(3)),
+    )
     return lm, {"pid": pid, "bppid": bp}, np.ones(301)
 
 
@@ -70,8 +75,9 @@ def test_unit_factors_reproduce_the_nominal_loop(setup):
 
 def test_lower_flow_gain_slows_the_pid_loop(setup):
     lm, ctrls, r = setup
-    out = evaluate_batch(lm.as_dict(), ("K_q",), {"pid": ctrls["pid"]}, r, TS,
-                         np.array([[0.5], [1.0]]))
+    out = evaluate_batch(
+        lm.as_dict(), ("K_q",), {"pid": ctrls["pid"]}, r, TS, np.array([[0.5], [1.0]])
+    )
     assert out[0, 0, 2] > out[1, 0, 2]  # IAE grows as the loop gain halves
 
 
@@ -79,10 +85,19 @@ def test_same_result_serial_and_processes_and_bppid_restarts_each_draw(setup):
     lm, ctrls, r = setup
     s = RobustnessSettings(draws=6)
     runs = {}
-    for kind, opts in {"serial": {"kind": "serial"},
-                       "processes": {"kind": "processes", "workers": 2, "batch_size": 2}}.items():
-        f, v = monte_carlo(lm.as_dict(), ctrls, r, TS, s, np.random.default_rng(1),
-                           executors.get_executor({"executor": opts}))
+    for kind, opts in {
+        "serial": {"kind": "serial"},
+        "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
+    }.items():
+        f, v = monte_carlo(
+            lm.as_dict(),
+            ctrls,
+            r,
+            TS,
+            s,
+            np.random.default_rng(1),
+            executors.get_executor({"executor": opts}),
+        )
         runs[kind] = (f.tobytes(), v.tobytes())
         assert v.shape == (6, 2, len(METRICS))
     assert runs["serial"] == runs["processes"]

@@ -123,12 +123,15 @@ def test_stop_acknowledged_and_valve_zero():
     assert d.tick() == b""
 
 
-@pytest.mark.parametrize("text, spec", [
-    ("drop@0.2:5", FaultSpec("drop", 0.2, 5.0)),
-    ("stall@1", FaultSpec("stall", 1.0, None)),
-    ("crc@0", FaultSpec("crc", 0.0, 10.0)),
-    ("stuck@0.5:100", FaultSpec("stuck", 0.5, 100.0)),
-])
+@pytest.mark.parametrize(
+    "text, spec",
+    [
+        ("drop@0.2:5", FaultSpec("drop", 0.2, 5.0)),
+        ("stall@1", FaultSpec("stall", 1.0, None)),
+        ("crc@0", FaultSpec("crc", 0.0, 10.0)),
+        ("stuck@0.5:100", FaultSpec("stuck", 0.5, 100.0)),
+    ],
+)
 def test_parse_fault(text, spec):
     assert parse_fault(text) == spec
 

@@ -54,11 +54,9 @@ def test_same_seed_same_run():
 def test_force_interlock_trips_safe_and_keeps_the_data(tmp_path):
     target = simulator()
     rec = artefacts.Recording(tmp_path / "bench.recording.h5", {"target": "simulator"})
-    lock = Interlocks(force_limit=3000.0, pressure_limit=9e6, force_range=1e4,
-                      sample_timeout=0.05)
+    lock = Interlocks(force_limit=3000.0, pressure_limit=9e6, force_range=1e4, sample_timeout=0.05)
     with pytest.raises(DAQError, match=r"pid: interlock: force \d+ N beyond the \+/-3000 N") as e:
-        run_loop(target, pid(), step(), K_fF=1e-3, interlocks=lock, sink=rec, group="pid",
-                 block=10)
+        run_loop(target, pid(), step(), K_fF=1e-3, interlocks=lock, sink=rec, group="pid", block=10)
     assert "valve set to 0 V" in str(e.value) and str(rec.path) in str(e.value)
     assert target._u == 0.0 and not target._running
     back = artefacts.read_recording(rec.path)
@@ -95,15 +93,18 @@ def _r(seq, force=0.0, p=3e6):
     return Reading(seq, seq / RATE, force, p, p, 6e6, seq - 1)
 
 
-@pytest.mark.parametrize("readings, message", [
-    ([_r(0), _r(1), _r(6)], "4 consecutive samples lost"),
-    ([_r(0), _r(2), _r(1)], "sequence went back"),
-    ([_r(0), _r(1, p=9.5e6)], "p1 9.50 MPa beyond"),
-    ([_r(0), _r(1, p=-3e6)], "out of range"),
-    ([_r(0), _r(1, force=float("nan"))], "force reads nan"),
-    ([_r(k, force=12.5) for k in range(60)], "force stuck at 12.5 N for 50 samples"),
-    ([_r(0)], "stream stalled"),
-])
+@pytest.mark.parametrize(
+    "readings, message",
+    [
+        ([_r(0), _r(1), _r(6)], "4 consecutive samples lost"),
+        ([_r(0), _r(2), _r(1)], "sequence went back"),
+        ([_r(0), _r(1, p=9.5e6)], "p1 9.50 MPa beyond"),
+        ([_r(0), _r(1, p=-3e6)], "out of range"),
+        ([_r(0), _r(1, force=float("nan"))], "force reads nan"),
+        ([_r(k, force=12.5) for k in range(60)], "force stuck at 12.5 N for 50 samples"),
+        ([_r(0)], "stream stalled"),
+    ],
+)
 def test_link_and_sensor_faults_stop_the_loop(readings, message):
     target = _Scripted(readings)
     with pytest.raises(DAQError, match=message):
@@ -156,8 +157,9 @@ def test_a_killed_writer_leaves_a_readable_recording(tmp_path):
     import sys
 
     path = tmp_path / "bench.recording.h5"
-    proc = subprocess.Popen([sys.executable, "-c", KILLED_CHILD, str(path)],
-                            stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", KILLED_CHILD, str(path)], stdout=subprocess.PIPE, text=True
+    )
     try:
         for _ in range(3):
             flushed = int(proc.stdout.readline())
@@ -178,8 +180,9 @@ def test_background_sink_keeps_order_and_reports_write_errors(tmp_path):
     for k in range(20):
         bg.append("a", {"x": np.arange(k * 5, k * 5 + 5)}, {})
     bg.close("complete")
-    assert artefacts.read_recording(tmp_path / "r.h5")["groups"]["a"]["x"].tolist() == \
-        list(range(100))
+    assert artefacts.read_recording(tmp_path / "r.h5")["groups"]["a"]["x"].tolist() == list(
+        range(100)
+    )
 
     class Broken:
         where = "broken.h5"

@@ -82,7 +82,7 @@ def test_resync_after_garbage():
     dec = P.Decoder()
     got = []
     for i in range(0, len(stream), 5):  # arrives in pieces
-        frames, _ = dec.feed(stream[i:i + 5])
+        frames, _ = dec.feed(stream[i : i + 5])
         got += [P.decode(f) for f in frames]
     assert got == msgs
     assert dec.errors["garbage"] > 0 or dec.errors["length"] > 0

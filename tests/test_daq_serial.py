@@ -48,8 +48,11 @@ def context(tmp_path, **options) -> StageContext:
 @contextlib.contextmanager
 def emulator_pty(*faults: str):
     """The emulator's device on a fresh pty, served in real time by a thread."""
-    dev = Device(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0),
-                 faults=tuple(parse_fault(f) for f in faults))
+    dev = Device(
+        NonlinearPlant(from_bench(Bench())),
+        np.random.default_rng(0),
+        faults=tuple(parse_fault(f) for f in faults),
+    )
     master, slave = os.openpty()
     tty.setraw(slave)
     stop = threading.Event()
@@ -127,14 +130,17 @@ def _replay(applied: np.ndarray) -> np.ndarray:
     return np.array(out)
 
 
-@pytest.mark.parametrize("fault, message", [
-    ("drop@0.1:20", "consecutive samples lost"),
-    ("crc@0.1:20", r"consecutive samples lost .*crc \d+"),
-    ("stall@0.1", "stream stalled"),
-    ("disconnect@0.1", "link lost"),
-    ("stuck@0.02:0", "force stuck at 0.0 N"),
-    ("overshoot@0.1", r"interlock: force 12600 N beyond"),
-])
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("drop@0.1:20", "consecutive samples lost"),
+        ("crc@0.1:20", r"consecutive samples lost .*crc \d+"),
+        ("stall@0.1", "stream stalled"),
+        ("disconnect@0.1", "link lost"),
+        ("stuck@0.02:0", "force stuck at 0.0 N"),
+        ("overshoot@0.1", r"interlock: force 12600 N beyond"),
+    ],
+)
 def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
     with emulator_pty(fault) as (port, dev):
         with pytest.raises(DAQError, match=message) as e:
@@ -166,9 +172,12 @@ def test_socket_emulator(tmp_path):
     """The emulator on a loopback TCP socket, reached through pyserial's socket:// URL."""
     dev = Device(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0))
     urls, stop = [], threading.Event()
-    th = threading.Thread(target=serve, args=(dev,), daemon=True,
-                          kwargs={"tcp": "127.0.0.1:0", "announce": urls.append,
-                                  "should_stop": stop.is_set})
+    th = threading.Thread(
+        target=serve,
+        args=(dev,),
+        daemon=True,
+        kwargs={"tcp": "127.0.0.1:0", "announce": urls.append, "should_stop": stop.is_set},
+    )
     th.start()
     try:
         for _ in range(100):
@@ -201,13 +210,19 @@ def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
     from hydrocli.cli import app
 
     _tune_artefact(tmp_path)
-    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--pty"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--pty"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         port = _first_line(proc, 60)
         assert port.startswith("/dev/")
-        res = CliRunner().invoke(app, ["bench", "quick", "-o", str(tmp_path), "--target",
-                                       "serial", "--port", port, "--json"])
+        res = CliRunner().invoke(
+            app,
+            ["bench", "quick", "-o", str(tmp_path), "--target", "serial", "--port", port, "--json"],
+        )
     finally:
         proc.terminate()
         proc.wait(10)
@@ -215,8 +230,9 @@ def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
     art = artefacts.read(tmp_path / "bench.h5", "bench")
     assert art.results["target"] == "serial" and "emulator" in art.results["identity"]
     assert art["pid/seq"].size == round(0.85 * RATE)  # quick's profile: 0.05 + 0.5 + 0.3 s
-    assert artefacts.read_recording(tmp_path / "bench.recording.h5")["attrs"]["status"] == \
-        "complete"
+    assert (
+        artefacts.read_recording(tmp_path / "bench.recording.h5")["attrs"]["status"] == "complete"
+    )
 
 
 def test_cli_fault_is_one_line_and_exit_5(tmp_path):
@@ -226,8 +242,9 @@ def test_cli_fault_is_one_line_and_exit_5(tmp_path):
 
     _tune_artefact(tmp_path)
     with emulator_pty("stall@0.1") as (port, dev):
-        res = CliRunner().invoke(app, ["bench", "quick", "-o", str(tmp_path), "--target",
-                                       "serial", "--port", port])
+        res = CliRunner().invoke(
+            app, ["bench", "quick", "-o", str(tmp_path), "--target", "serial", "--port", port]
+        )
         assert device_safe(dev)
     assert res.exit_code == DAQError.exit_code
     err = [line for line in res.output.splitlines() if "error" in line]
@@ -288,12 +305,21 @@ def test_device_side_fault_report_reaches_the_host():
         try:
             t.configure(P.Configure(RATE, force_limit=3000.0, valve_limit=24.0, watchdog=0.5))
             t.start()
-            lenient = Interlocks(force_limit=1e5, pressure_limit=1e9, force_range=1e5,
-                                 sample_timeout=0.25)
-            with pytest.raises(DAQError, match=r"DAQ fault: force limit \(force \d+ N beyond "
-                                               r"3000 N\); valve set to 0 V"):
-                run_loop(t, PID(CTRL.kp, CTRL.ki, CTRL.kd, CTRL.sample_time),
-                         np.full(N, 5000.0), K_fF=1e-3, interlocks=lenient)
+            lenient = Interlocks(
+                force_limit=1e5, pressure_limit=1e9, force_range=1e5, sample_timeout=0.25
+            )
+            with pytest.raises(
+                DAQError,
+                match=r"DAQ fault: force limit \(force \d+ N beyond "
+                r"3000 N\); valve set to 0 V",
+            ):
+                run_loop(
+                    t,
+                    PID(CTRL.kp, CTRL.ki, CTRL.kd, CTRL.sample_time),
+                    np.full(N, 5000.0),
+                    K_fF=1e-3,
+                    interlocks=lenient,
+                )
             assert dev.safe
         finally:
             t.close()

@@ -78,8 +78,12 @@ def test_sample_time_must_be_a_multiple_of_the_controller():
 
 @pytest.mark.parametrize("kind", ["prbs", "gbn", "chirp", "multisine"])
 def test_open_loop_excitations(kind):
-    p = params(configuration="open_loop", sample_time="1 ms", duration=0.5,
-               excitation={"kind": kind, "low": "-0.05 V", "high": "0.05 V"})
+    p = params(
+        configuration="open_loop",
+        sample_time="1 ms",
+        duration=0.5,
+        excitation={"kind": kind, "low": "-0.05 V", "high": "0.05 V"},
+    )
     out = datagen.run(p, ctx())
     d = out.datasets
     assert "command" not in d
@@ -115,13 +119,18 @@ def test_import_csv_relative_to_manifest():
 
 def test_import_units_and_sensor_volts(tmp_path):
     src = (DATA / "recording.csv").read_text().splitlines()
-    rows = [src[0]] + [
-        f"{float(a) * 1000:g},{float(b) * 1000:g},{float(c) * 1e-3:g}"  # ms, mV, sensor V
-        for a, b, c in (r.split(",") for r in src[1:])
-    ]
+    rows = (
+        [src[0]]
+        + [
+            f"{float(a) * 1000:g},{float(b) * 1000:g},{float(c) * 1e-3:g}"  # ms, mV, sensor V
+            for a, b, c in (r.split(",") for r in src[1:])
+        ]
+    )
     (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
-    out = datagen.run(imp(file="r.csv", units={"time": "ms", "input": "mV", "force": "V"}),
-                      ctx(manifest_dir=tmp_path))
+    out = datagen.run(
+        imp(file="r.csv", units={"time": "ms", "input": "mV", "force": "V"}),
+        ctx(manifest_dir=tmp_path),
+    )
     ref = datagen.run(imp(), ctx(manifest_dir=DATA))
     for k in ("t", "u", "y"):
         np.testing.assert_allclose(out.datasets[k].data, ref.datasets[k].data, rtol=1e-5)
@@ -133,8 +142,10 @@ def test_import_hdf5(tmp_path):
         f["run/time_s"] = ref["t"].data
         f["run/valve_V"] = ref["u"].data
         f["run/force_N"] = ref["y"].data
-    out = datagen.run(imp(file="r.h5", time="run/time_s", input="run/valve_V",
-                          force="run/force_N"), ctx(manifest_dir=tmp_path))
+    out = datagen.run(
+        imp(file="r.h5", time="run/time_s", input="run/valve_V", force="run/force_N"),
+        ctx(manifest_dir=tmp_path),
+    )
     np.testing.assert_array_equal(out.datasets["y"].data, ref["y"].data)
 
 
@@ -171,9 +182,21 @@ def test_import_unit_dimension_checked_at_load():
 
 def test_bad_import_exit_code_2(cli, write_manifest, tmp_path):
     (tmp_path / "rec.csv").write_text((DATA / "recording_nan.csv").read_text())
-    m = {"experiment": "imp", "output": "out", "artefacts": {"datagen": "datagen.h5"},
-         "stages": {"datagen": {"import": {"file": "rec.csv", "time": "time_s",
-                                           "input": "valve_V", "force": "force_N"}}}}
+    m = {
+        "experiment": "imp",
+        "output": "out",
+        "artefacts": {"datagen": "datagen.h5"},
+        "stages": {
+            "datagen": {
+                "import": {
+                    "file": "rec.csv",
+                    "time": "time_s",
+                    "input": "valve_V",
+                    "force": "force_N",
+                }
+            }
+        },
+    }
     r = cli("datagen", str(write_manifest(m)))
     assert r.exit_code == 2
     assert "rec.csv: column 'force_N' has 1 missing" in r.output
@@ -198,9 +221,15 @@ def test_exported_csv_imports_back(cli, tmp_path):
     r = cli("export", str(tmp_path / "datagen.h5"), "--format", "csv")
     assert r.exit_code == 0, r.output
     csv = next(tmp_path.glob("datagen-csv/data.csv"))
-    spec = {"file": str(csv), "time": "t [s]", "input": "u [V]", "force": "y [N]",
-            "command": "command [N]"}
+    spec = {
+        "file": str(csv),
+        "time": "t [s]",
+        "input": "u [V]",
+        "force": "y [N]",
+        "command": "command [N]",
+    }
     back = datagen.run(datagen.Params.model_validate({"import": spec}), ctx())
     for k in ("t", "u", "y", "command"):
-        np.testing.assert_allclose(back.datasets[k].data, out.datasets[k].data, rtol=1e-12,
-                                   atol=1e-9)
+        np.testing.assert_allclose(
+            back.datasets[k].data, out.datasets[k].data, rtol=1e-12, atol=1e-9
+        )

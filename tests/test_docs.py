@@ -13,8 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_committed_manifest_reference_matches_the_schema():
     committed = (ROOT / "docs" / docs.MANIFEST_DOC).read_text(encoding="utf-8")
-    assert committed == docs.manifest_reference(), \
+    assert committed == docs.manifest_reference(), (
         "docs/manifest.md is out of date: run `hydrocli docs`"
+    )
 
 
 def _leaf_names(node: dict, defs: dict, seen: set[str], out: set[str]) -> None:
@@ -51,8 +52,9 @@ def test_reference_names_every_key_with_its_unit_and_default():
     assert not missing, f"keys without a row: {missing}"
     bore = next(ln for ln in rows if ln.startswith("| `bench.cylinder.bore`"))
     assert "| m |" in bore and "`0.063`" in bore
-    assert any(ln.startswith("| `stages.sizing.requirements.max_load` ") and "| N |" in ln
-               for ln in rows)
+    assert any(
+        ln.startswith("| `stages.sizing.requirements.max_load` ") and "| N |" in ln for ln in rows
+    )
     assert any(ln.startswith("| `experiment` ") and "**required**" in ln for ln in rows)
 
 

@@ -7,8 +7,16 @@ import pytest
 
 from hydrocli.doe import arrays
 
-REQUIRED = ["L4(2^3)", "L8(2^7)", "L9(3^4)", "L16(4^5)", "L16(2^15)", "L18(2^1 3^7)",
-            "L25(5^6)", "L27(3^13)"]
+REQUIRED = [
+    "L4(2^3)",
+    "L8(2^7)",
+    "L9(3^4)",
+    "L16(4^5)",
+    "L16(2^15)",
+    "L18(2^1 3^7)",
+    "L25(5^6)",
+    "L27(3^13)",
+]
 
 
 @pytest.mark.parametrize("name", arrays.names())
@@ -21,9 +29,16 @@ def test_every_shipped_array_is_orthogonal(name):
 
 
 def test_required_arrays_are_offered_with_their_shapes():
-    shapes = {"L4(2^3)": (4, 3), "L8(2^7)": (8, 7), "L9(3^4)": (9, 4), "L16(4^5)": (16, 5),
-              "L16(2^15)": (16, 15), "L18(2^1 3^7)": (18, 8), "L25(5^6)": (25, 6),
-              "L27(3^13)": (27, 13)}
+    shapes = {
+        "L4(2^3)": (4, 3),
+        "L8(2^7)": (8, 7),
+        "L9(3^4)": (9, 4),
+        "L16(4^5)": (16, 5),
+        "L16(2^15)": (16, 15),
+        "L18(2^1 3^7)": (18, 8),
+        "L25(5^6)": (25, 6),
+        "L27(3^13)": (27, 13),
+    }
     for name in REQUIRED:
         assert arrays.get(name).table.shape == shapes[name]
     assert arrays.get("L18(2^1 3^7)").levels == (2,) + (3,) * 7
@@ -47,9 +62,17 @@ def test_lookup_ignores_case_spacing_and_term_order():
 
 @pytest.mark.parametrize(
     ("counts", "expected"),
-    [([4] * 5, "L16(4^5)"), ([2] * 3, "L4(2^3)"), ([2] * 4, "L8(2^7)"), ([3] * 4, "L9(3^4)"),
-     ([3] * 5, "L18(2^1 3^7)"), ([2] + [3] * 7, "L18(2^1 3^7)"), ([5] * 3, "L25(5^6)"),
-     ([3] * 9, "L27(3^13)"), ([2] * 12, "L16(2^15)")],
+    [
+        ([4] * 5, "L16(4^5)"),
+        ([2] * 3, "L4(2^3)"),
+        ([2] * 4, "L8(2^7)"),
+        ([3] * 4, "L9(3^4)"),
+        ([3] * 5, "L18(2^1 3^7)"),
+        ([2] + [3] * 7, "L18(2^1 3^7)"),
+        ([5] * 3, "L25(5^6)"),
+        ([3] * 9, "L27(3^13)"),
+        ([2] * 12, "L16(2^15)"),
+    ],
 )
 def test_smallest_fitting_array(counts, expected):
     assert arrays.smallest_fitting(counts).name == expected

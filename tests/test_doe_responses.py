@@ -23,7 +23,8 @@ def test_pole_radius_matches_the_transfer_function_loop(scale, tf):
     g = control.ss2tf(zoh(model.tf(), pid.sample_time))
     ref = np.max(np.abs(control.feedback(pid.tf_discrete() * g, 1).poles()))
     assert responses.pole_radius(discretise(model, pid.sample_time), pid) == pytest.approx(
-        ref, rel=1e-9)
+        ref, rel=1e-9
+    )
 
 
 def test_flags_and_nan_for_unstable_and_unsettled_runs():

@@ -41,8 +41,9 @@ def _items(n_p: int = 5, n_f: int = 6) -> np.ndarray:
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None, silence_logs=50) as c:
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=50
+    ) as c:
         yield c
         executors.shutdown()  # close our cached client before its scheduler goes away
 
@@ -97,9 +98,11 @@ def test_results_come_back_in_batch_order_when_batches_finish_out_of_order(clust
     # the first batch is slowest, so it finishes last on a 2-worker engine
     items = np.arange(6.0)
     fn = partial(_delay_first)
-    expect = [_delay_first(items[i:i + 1], sleep=False) for i in range(6)]
-    for opts in ({"executor": {"kind": "processes", "workers": 2, "batch_size": 1}},
-                 _dask(cluster, batch_size=1)):
+    expect = [_delay_first(items[i : i + 1], sleep=False) for i in range(6)]
+    for opts in (
+        {"executor": {"kind": "processes", "workers": 2, "batch_size": 1}},
+        _dask(cluster, batch_size=1),
+    ):
         got = get_executor(opts).map_batches(fn, items)
         assert [g.tolist() for g in got] == [e.tolist() for e in expect]
 
@@ -136,7 +139,8 @@ def test_progress_advances_by_items():
 
     p = P()
     get_executor({"executor": {"kind": "serial", "batch_size": 4}}).map_batches(
-        np.sum, np.arange(10), progress=p)
+        np.sum, np.arange(10), progress=p
+    )
     assert p.n == 10
 
 
@@ -160,8 +164,9 @@ def test_dask_worker_killed_mid_run_does_not_change_result(cluster):
     expect = np.concatenate(get_executor({}).map_batches(slow_batch, items, batch_size=2))
     with Client(cluster.scheduler_address, set_as_default=False) as c:
         killer = _KillOnFirstResult(lambda: sorted(c.run(os.getpid).values()))
-        got = get_executor(_dask(cluster, batch_size=2)).map_batches(slow_batch, items,
-                                                                      progress=killer)
+        got = get_executor(_dask(cluster, batch_size=2)).map_batches(
+            slow_batch, items, progress=killer
+        )
         assert killer.killed is not None
         assert np.concatenate(got).tobytes() == expect.tobytes()
         c.wait_for_workers(2, timeout=30)  # the nanny restarts it for the next tests
@@ -172,7 +177,8 @@ def test_process_worker_killed_mid_run_is_resubmitted():
     expect = np.concatenate(get_executor({}).map_batches(slow_batch, items, batch_size=2))
     ex = get_executor({"executor": {"kind": "processes", "workers": 2, "batch_size": 2}})
     killer = _KillOnFirstResult(
-        lambda: sorted(p.pid for p in executors._POOLS[(2,)]._processes.values()))
+        lambda: sorted(p.pid for p in executors._POOLS[(2,)]._processes.values())
+    )
     got = ex.map_batches(slow_batch, items, progress=killer)
     assert killer.killed is not None
     assert np.concatenate(got).tobytes() == expect.tobytes()
@@ -261,18 +267,33 @@ def test_command_line_overrides_manifest():
 
 
 # --------------------------------------------------------------------------- stages and CLI
-SWEEP = {"writes": "pressure_sweep", "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
-         "forces": ["3 kN", "6 kN", "9.5 kN"], "duration": "0.3 s", "late_window": "0.1 s",
-         "fit_degrees": [2], "degree": 2}
-ORTHO = {"writes": "orthogonal", "factors": {"K_q": {"scale": [0.8, 1.0, 1.2]},
-                                             "omega_h": {"scale": [0.9, 1.0, 1.1]}},
-         "duration": "0.3 s", "select": 1}
+SWEEP = {
+    "writes": "pressure_sweep",
+    "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
+    "forces": ["3 kN", "6 kN", "9.5 kN"],
+    "duration": "0.3 s",
+    "late_window": "0.1 s",
+    "fit_degrees": [2],
+    "degree": 2,
+}
+ORTHO = {
+    "writes": "orthogonal",
+    "factors": {"K_q": {"scale": [0.8, 1.0, 1.2]}, "omega_h": {"scale": [0.9, 1.0, 1.1]}},
+    "duration": "0.3 s",
+    "select": 1,
+}
 
 
 def _sweep_manifest(**extra) -> dict:
-    return {"experiment": "exec", "output": "out", "seed": 3, "bench": {"sensor": {"noise": "5 N"}},
-            "artefacts": {"pressure_sweep": "pressure_sweep.h5", "orthogonal": "orthogonal.h5"},
-            "stages": {"pressure_sweep": SWEEP, "orthogonal": ORTHO}, **extra}
+    return {
+        "experiment": "exec",
+        "output": "out",
+        "seed": 3,
+        "bench": {"sensor": {"noise": "5 N"}},
+        "artefacts": {"pressure_sweep": "pressure_sweep.h5", "orthogonal": "orthogonal.h5"},
+        "stages": {"pressure_sweep": SWEEP, "orthogonal": ORTHO},
+        **extra,
+    }
 
 
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
@@ -281,9 +302,11 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
     from hydrocli.stages.base import StageContext
 
     m = manifest.load(write_manifest(_sweep_manifest()))
-    kinds = {"serial": {"kind": "serial"},
-             "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
-             "dask": {"kind": "dask", "scheduler": cluster.scheduler_address, "batch_size": 1}}
+    kinds = {
+        "serial": {"kind": "serial"},
+        "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
+        "dask": {"kind": "dask", "scheduler": cluster.scheduler_address, "batch_size": 1},
+    }
     blobs = {}
     for name, opts in kinds.items():
         blobs[name] = []
@@ -291,8 +314,12 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
             ctx = StageContext(stage, m.bench, m.controller, m.seed, options={"executor": opts})
             out = module(stage).run(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"
-            artefacts.write(path, stage, out, {"params": runner.stage_params(m, stage),
-                                               "seed": m.seed, "inputs": {}})
+            artefacts.write(
+                path,
+                stage,
+                out,
+                {"params": runner.stage_params(m, stage), "seed": m.seed, "inputs": {}},
+            )
             blobs[name].append(path.read_bytes())
     assert blobs["processes"] == blobs["serial"]
     assert blobs["dask"] == blobs["serial"]
@@ -329,14 +356,22 @@ def test_ctrl_c_during_a_process_sweep_writes_nothing_and_leaves_no_workers(writ
     import sys
     import uuid
 
-    big = {**SWEEP, "pressures": [f"{4.3 + 0.1 * i:.1f} MPa" for i in range(20)],
-           "forces": [f"{k} kN" for k in range(1, 11)], "duration": "20 s"}
+    big = {
+        **SWEEP,
+        "pressures": [f"{4.3 + 0.1 * i:.1f} MPa" for i in range(20)],
+        "forces": [f"{k} kN" for k in range(1, 11)],
+        "duration": "20 s",
+    }
     path = write_manifest(_sweep_manifest(stages={"pressure_sweep": big}))
     mark = uuid.uuid4().hex
     env = {**os.environ, "HYDROCLI_TEST_MARK": mark}
-    proc = subprocess.Popen([sys.executable, "-m", "hydrocli", "pressure-sweep", str(path),
-                             "--executor", "processes"], stderr=subprocess.PIPE, text=True,
-                            env=env, cwd=path.parent)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "hydrocli", "pressure-sweep", str(path), "--executor", "processes"],
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        cwd=path.parent,
+    )
     head = [proc.stderr.readline() for _ in range(1)]
     while "running" not in head[-1] and head[-1] and len(head) < 50:
         head.append(proc.stderr.readline())

@@ -93,11 +93,25 @@ def test_csv_round_trip(art_path, tmp_path):
 def test_csv_layout_groups_by_group_and_length(art_path, tmp_path):
     folder = export(art_path, "csv", tmp_path / "x").output
     names = sorted(p.name for p in folder.iterdir())
-    assert names == ["2nd-order.csv", "cube.csv", "data.csv", "index.csv", "provenance.json",
-                     "results.json", "runs_n2.csv", "runs_n3.csv", "scalars.csv", "step__y.csv"]
+    assert names == [
+        "2nd-order.csv",
+        "cube.csv",
+        "data.csv",
+        "index.csv",
+        "provenance.json",
+        "results.json",
+        "runs_n2.csv",
+        "runs_n3.csv",
+        "scalars.csv",
+        "step__y.csv",
+    ]
     assert list(pd.read_csv(folder / "data.csv").columns) == ["force [N]", "t [s]"]
     assert list(pd.read_csv(folder / "runs_n3.csv").columns) == [
-        "flags", "name", "overshoot [%]", "passed"]
+        "flags",
+        "name",
+        "overshoot [%]",
+        "passed",
+    ]
     assert list(pd.read_csv(folder / "step__y.csv").columns) == [f"y_{j} [V]" for j in range(4)]
     assert "NaN" in (folder / "runs_n3.csv").read_text()
 
@@ -163,8 +177,9 @@ def test_errors_and_cli(art_path, tmp_path, cli):
     (tmp_path / "file").write_text("x")
     with pytest.raises(InputError):
         export(art_path, "csv", tmp_path / "file")
-    res = cli("export", str(art_path), "--format", "mat", "--output", str(tmp_path / "o.mat"),
-              "--json")
+    res = cli(
+        "export", str(art_path), "--format", "mat", "--output", str(tmp_path / "o.mat"), "--json"
+    )
     assert res.exit_code == 0 and json.loads(res.stdout)["files"] == [str(tmp_path / "o.mat")]
     assert "fake-csv" in cli("export", str(art_path)).output
     assert cli("export", str(art_path), "--format", "xlsx").exit_code == 2

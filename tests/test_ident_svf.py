@@ -59,8 +59,9 @@ def test_plain_tf(data):
     est = SVFLeastSquares(p, cutoff=30.0).fit(u, y, DT)
     num, den = true.num_den()
     assert est.num_[-1] == pytest.approx(num[-1], rel=0.01)  # static gain
-    np.testing.assert_allclose(np.sort(np.roots(est.den_).real), np.sort(np.roots(den).real),
-                               rtol=0.02)
+    np.testing.assert_allclose(
+        np.sort(np.roots(est.den_).real), np.sort(np.roots(den).real), rtol=0.02
+    )
 
 
 def test_window_too_short(data):

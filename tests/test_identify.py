@@ -18,10 +18,13 @@ DATA = Path(__file__).parent / "data"
 @pytest.fixture(scope="module")
 def record(tmp_path_factory):
     """A 4 s closed-loop record of the nonlinear plant (paper excitation density), as read back."""
-    p = datagen.Params.model_validate({
-        "duration": "4 s", "noise_std": "10 N",
-        "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
-    })
+    p = datagen.Params.model_validate(
+        {
+            "duration": "4 s",
+            "noise_std": "10 N",
+            "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
+        }
+    )
     out = datagen.run(p, StageContext("datagen", Bench(), Controller(), 7))
     path = tmp_path_factory.mktemp("dg") / "datagen.h5"
     artefacts.write(path, "datagen", out, {})
@@ -108,20 +111,30 @@ def test_residual_analysis_reported(result):
 
 
 def test_pure_gain_valve_is_eq13(record):
-    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None,
-                              valve_time_constant="0 s", closed_loop_fit=False), ctx(record))
+    out = identify.run(
+        params(
+            parameters=["K_q", "omega_r"],
+            plain_tf=None,
+            valve_time_constant="0 s",
+            closed_loop_fit=False,
+        ),
+        ctx(record),
+    )
     assert out.datasets["model/den"].data.size == 4 and out.results["structure"] == "Eq. 13"
 
 
 def test_manifest_parameters_win_over_orthogonal(record):
-    out = identify.run(params(parameters=["K_q"], plain_tf=None),
-                       ctx(record, orthogonal=FakeOrthogonal(["omega_h", "xi_h"])))
+    out = identify.run(
+        params(parameters=["K_q"], plain_tf=None),
+        ctx(record, orthogonal=FakeOrthogonal(["omega_h", "xi_h"])),
+    )
     assert out.results["free"] == ["K_q"] and out.results["parameters_source"] == "manifest"
 
 
 def test_orthogonal_selection_confounded_gain_dropped(record):
-    out = identify.run(params(plain_tf=None),
-                       ctx(record, orthogonal=FakeOrthogonal(["omega_r", "K_q", "K_ce"])))
+    out = identify.run(
+        params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "K_q", "K_ce"]))
+    )
     assert out.results["free"] == ["omega_r", "K_q"]
     assert out.results["parameters_source"] == "orthogonal"
     assert any("K_ce is confounded" in w for w in out.results["warnings"])
@@ -137,22 +150,35 @@ def test_no_parameters_is_an_error(record):
 
 
 def test_non_convergence_reported_not_success(record):
-    out = identify.run(params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None),
-                       ctx(record))
+    out = identify.run(
+        params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None), ctx(record)
+    )
     r = out.results
     assert r["estimators"]["oe_nls"]["converged"] is False
     assert r["model_source"] == "svf_ls"
     assert any("did not converge" in w for w in r["warnings"])
     with pytest.raises(StageError, match="did not converge"):
-        identify.run(params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None,
-                            require_convergence=True), ctx(record))
+        identify.run(
+            params(
+                parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None, require_convergence=True
+            ),
+            ctx(record),
+        )
 
 
 def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
-        datagen.Params.model_validate({"import": {
-            "file": "recording.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}}),
+        datagen.Params.model_validate(
+            {
+                "import": {
+                    "file": "recording.csv",
+                    "time": "time_s",
+                    "input": "valve_V",
+                    "force": "force_N",
+                }
+            }
+        ),
         StageContext("datagen", Bench(), Controller(), 1, options={"manifest_dir": DATA}),
     )
 
@@ -164,8 +190,10 @@ def test_imported_linear_record_recovers_its_parameters():
 
     true = json.loads((DATA / "recording.json").read_text())  # the generating model
     fixed = {k: v for k, v in true.items() if k not in ("K_q", "omega_r")}
-    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed,
-                              valve_time_constant=0.0), ctx(Art()))  # generated without lag
+    out = identify.run(
+        params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed, valve_time_constant=0.0),
+        ctx(Art()),
+    )  # generated without lag
     p = out.results["parameters"]
     # CSV rounding (1e-3 N) is the only noise: the structure is exact, so tight tolerances
     assert p["omega_r"] == pytest.approx(true["omega_r"], rel=1e-3)
@@ -177,10 +205,20 @@ def test_small_signal_open_loop_agrees_with_the_linearisation():
     """Open-loop small-signal data of the nonlinear plant: Eq. 13 x valve lag reproduces them
     and the identified K_q omega_r (the integrator gain, which these data fix) matches the
     linearisation; K_q and omega_r separately are nearly collinear, and that is reported."""
-    p = datagen.Params.model_validate({
-        "configuration": "open_loop", "duration": "2 s", "sample_time": "1 ms",
-        "excitation": {"kind": "prbs", "hold": "5 ms", "low": "-0.05 V", "high": "0.05 V",
-                       "nbits": 9}})
+    p = datagen.Params.model_validate(
+        {
+            "configuration": "open_loop",
+            "duration": "2 s",
+            "sample_time": "1 ms",
+            "excitation": {
+                "kind": "prbs",
+                "hold": "5 ms",
+                "low": "-0.05 V",
+                "high": "0.05 V",
+                "nbits": 9,
+            },
+        }
+    )
     dg = datagen.run(p, StageContext("datagen", Bench(), Controller(), 1))
 
     class Art:
@@ -189,9 +227,15 @@ def test_small_signal_open_loop_agrees_with_the_linearisation():
         def __getitem__(self, k):
             return self.data[k]
 
-    out = identify.run(params(parameters=["K_q", "omega_r"], plain_tf=None,
-                              estimation={"stop": "1 s"}, validation={"start": "1 s"}),
-                       ctx(Art()))
+    out = identify.run(
+        params(
+            parameters=["K_q", "omega_r"],
+            plain_tf=None,
+            estimation={"stop": "1 s"},
+            validation={"start": "1 s"},
+        ),
+        ctx(Art()),
+    )
     r = out.results
     assert r["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.0
     got = r["parameters"]["K_q"] * r["parameters"]["omega_r"]
@@ -208,13 +252,21 @@ def test_figures(result, tmp_path):
 
 
 def test_run_all_writes_the_model(cli, write_manifest):
-    m = {"experiment": "ident", "output": "out", "seed": 3,
-         "artefacts": {"datagen": "datagen.h5", "identify": "identify.h5"},
-         "stages": {
-             "datagen": {"duration": "2 s", "excitation": {"n_steps": 200}},
-             "identify": {"reads": ["datagen"], "parameters": ["K_q", "omega_r"],
-                          "estimation": {"stop": "1 s"}, "validation": {"start": "1 s"}},
-         }}
+    m = {
+        "experiment": "ident",
+        "output": "out",
+        "seed": 3,
+        "artefacts": {"datagen": "datagen.h5", "identify": "identify.h5"},
+        "stages": {
+            "datagen": {"duration": "2 s", "excitation": {"n_steps": 200}},
+            "identify": {
+                "reads": ["datagen"],
+                "parameters": ["K_q", "omega_r"],
+                "estimation": {"stop": "1 s"},
+                "validation": {"start": "1 s"},
+            },
+        },
+    }
     path = write_manifest(m)
     r = cli("run-all", str(path))
     assert r.exit_code == 0, r.output

@@ -26,10 +26,18 @@ FACTORS = ["K_sv", "K_q", "K_ce", "omega_r", "omega_h"]  # the paper's A..E
 
 # The paper's Table 4 as printed (range analysis of Table 3's overshoot), columns A..E.
 TABLE4 = {
-    "K": [[2.482, 2.446, 3, 2.356, 2.772], [2.696, 2.733, 2.867, 2.698, 2.723],
-          [2.955, 2.858, 2.683, 2.913, 2.795], [2.934, 3.03, 2.494, 3.1, 2.777]],
-    "k": [[0.6205, 0.6115, 0.75, 0.589, 0.693], [0.674, 0.68325, 0.71675, 0.6745, 0.68075],
-          [0.73875, 0.7145, 0.67075, 0.72825, 0.69875], [0.7335, 0.7575, 0.6235, 0.775, 0.69425]],
+    "K": [
+        [2.482, 2.446, 3, 2.356, 2.772],
+        [2.696, 2.733, 2.867, 2.698, 2.723],
+        [2.955, 2.858, 2.683, 2.913, 2.795],
+        [2.934, 3.03, 2.494, 3.1, 2.777],
+    ],
+    "k": [
+        [0.6205, 0.6115, 0.75, 0.589, 0.693],
+        [0.674, 0.68325, 0.71675, 0.6745, 0.68075],
+        [0.73875, 0.7145, 0.67075, 0.72825, 0.69875],
+        [0.7335, 0.7575, 0.6235, 0.775, 0.69425],
+    ],
     "R": [0.11825, 0.146, 0.1265, 0.186, 0.018],
 }
 # Cells of the print that Table 3's own data do not give: (row, level index or None, column).
@@ -87,8 +95,10 @@ def test_table_with_level_numbers_gives_the_same_analysis():
     b = orthogonal.analyse_table(coded).results["responses"]["overshoot"]
     assert a["R"] == pytest.approx(b["R"]) and a["K"] == b["K"]
     unbalanced = orthogonal.analyse_table(df.drop(index=[15]))
-    assert not unbalanced.results["orthogonal"] and "not orthogonal" in unbalanced.results[
-        "warnings"][0]
+    assert (
+        not unbalanced.results["orthogonal"]
+        and "not orthogonal" in unbalanced.results["warnings"][0]
+    )
 
 
 def test_table_errors_are_input_errors():
@@ -105,10 +115,14 @@ def test_table_errors_are_input_errors():
 
 # --------------------------------------------------------------------------- simulated runs
 def small_params(**kw) -> orthogonal.Params:
-    base = {"factors": {"K_q": {"scale": [0.8, 1.2]}, "omega_h": {"levels": ["220 rad/s",
-                                                                              "270 rad/s"]},
-                        "xi_h": {"scale": [0.8, 1.2]}},
-            "duration": "0.4 s"}
+    base = {
+        "factors": {
+            "K_q": {"scale": [0.8, 1.2]},
+            "omega_h": {"levels": ["220 rad/s", "270 rad/s"]},
+            "xi_h": {"scale": [0.8, 1.2]},
+        },
+        "duration": "0.4 s",
+    }
     base.update(kw)
     return orthogonal.Params.model_validate(base)
 
@@ -121,8 +135,9 @@ def test_simulated_design_values_and_responses():
     L4 = arrays.get("L4(2^3)").table
     np.testing.assert_array_equal(ds["design/levels"].data, L4 + 1)
     nominal = from_physical(from_bench(Bench()))
-    np.testing.assert_allclose(ds["design/values/K_q"].data, nominal.K_q * np.array(
-        [0.8, 1.2])[L4[:, 0]])
+    np.testing.assert_allclose(
+        ds["design/values/K_q"].data, nominal.K_q * np.array([0.8, 1.2])[L4[:, 0]]
+    )
     np.testing.assert_allclose(ds["design/values/omega_h"].data, [220, 270, 220, 270])
     # run 3 is the model with those values, simulated and measured on its own
     m = nominal.with_(K_q=nominal.K_q * 1.2, omega_h=220.0, xi_h=nominal.xi_h * 1.2)
@@ -140,8 +155,13 @@ def test_simulated_design_values_and_responses():
 
 
 def test_unstable_run_is_flagged_and_the_stage_completes():
-    params = small_params(factors={"K_q": {"scale": [1.0, 20.0]}, "omega_h": {"scale": [1, 1.1]},
-                                   "xi_h": {"scale": [1, 1.1]}})
+    params = small_params(
+        factors={
+            "K_q": {"scale": [1.0, 20.0]},
+            "omega_h": {"scale": [1, 1.1]},
+            "xi_h": {"scale": [1, 1.1]},
+        }
+    )
     out = orthogonal.run(params, ctx())
     flags = out.datasets["runs/flags"].data
     unstable = (flags & 1).astype(bool)
@@ -158,9 +178,14 @@ def test_unstable_run_is_flagged_and_the_stage_completes():
 
 
 def test_mixed_level_factors_use_l18():
-    params = small_params(factors={"xi_h": {"scale": [0.8, 1.2]},
-                                   "K_q": {"scale": [0.8, 1.0, 1.2]},
-                                   "omega_h": {"levels": [220, 244, 270]}}, duration="0.2 s")
+    params = small_params(
+        factors={
+            "xi_h": {"scale": [0.8, 1.2]},
+            "K_q": {"scale": [0.8, 1.0, 1.2]},
+            "omega_h": {"levels": [220, 244, 270]},
+        },
+        duration="0.2 s",
+    )
     res = orthogonal.run(params, ctx()).results
     assert res["array"] == "L18(2^1 3^7)" and res["runs"] == 18
     assert [res["factors"][f]["column"] for f in ("xi_h", "K_q", "omega_h")] == [1, 2, 3]
@@ -171,9 +196,13 @@ def test_mixed_level_factors_use_l18():
 
 def test_gain_only_parameters_are_not_selected_twice():
     assert orthogonal.select_factors(["K_ce", "K_q", "omega_r"], 2) == (
-        ["K_ce", "omega_r"], ["K_q"])
+        ["K_ce", "omega_r"],
+        ["K_q"],
+    )
     assert orthogonal.select_factors(["K_ce", "K_q", "omega_r"], 2, distinct=False)[0] == [
-        "K_ce", "K_q"]
+        "K_ce",
+        "K_q",
+    ]
 
 
 def test_paper_defaults_keep_the_paper_level_spreads():
@@ -194,19 +223,38 @@ def _manifest(write_manifest, **stage):
 
 BAD = {
     "unknown parameter": ({"factors": {"K_x": {"scale": [1, 2, 3]}}}, "factors", "K_x"),
-    "wrong level count": ({"array": "L9(3^4)", "factors": {"K_q": {"scale": [1, 2, 3, 4]}}},
-                          "array", "L9(3^4)"),
-    "non-positive level": ({"factors": {"omega_h": {"levels": ["-214 rad/s", "244 rad/s"]}}},
-                           "factors", "omega_h"),
+    "wrong level count": (
+        {"array": "L9(3^4)", "factors": {"K_q": {"scale": [1, 2, 3, 4]}}},
+        "array",
+        "L9(3^4)",
+    ),
+    "non-positive level": (
+        {"factors": {"omega_h": {"levels": ["-214 rad/s", "244 rad/s"]}}},
+        "factors",
+        "omega_h",
+    ),
     "zero scale": ({"factors": {"K_q": {"scale": [0, 1]}}}, "factors", "positive"),
-    "wrong unit": ({"factors": {"omega_h": {"levels": ["214 Pa", "244 Pa"]}}}, "factors",
-                   "omega_h"),
-    "no array fits": ({"factors": {"K_q": {"scale": [1, 2, 3, 4, 5, 6, 7]},
-                                   "xi_h": {"scale": [1, 2, 3, 4, 5, 6, 7]}}}, "array",
-                      "no standard orthogonal array"),
+    "wrong unit": (
+        {"factors": {"omega_h": {"levels": ["214 Pa", "244 Pa"]}}},
+        "factors",
+        "omega_h",
+    ),
+    "no array fits": (
+        {
+            "factors": {
+                "K_q": {"scale": [1, 2, 3, 4, 5, 6, 7]},
+                "xi_h": {"scale": [1, 2, 3, 4, 5, 6, 7]},
+            }
+        },
+        "array",
+        "no standard orthogonal array",
+    ),
     "unknown array": ({"array": "L7"}, "array", "unknown orthogonal array"),
-    "both kinds": ({"factors": {"K_q": {"scale": [1, 2], "levels": [1e-4, 2e-4]}}}, "factors",
-                   "exactly one"),
+    "both kinds": (
+        {"factors": {"K_q": {"scale": [1, 2], "levels": [1e-4, 2e-4]}}},
+        "factors",
+        "exactly one",
+    ),
     "select too many": ({"select": 9}, "select", "exceeds"),
 }
 
@@ -252,8 +300,13 @@ def test_batched_runs_give_the_same_result_as_one_batch():
     # (process and Dask executors return batches in the same order: tests/test_executors.py)
     params = small_params()
     serial = orthogonal.run(params, ctx())
-    c = StageContext("orthogonal", Bench(), Controller(), 0,
-                     options={"executor": {"kind": "serial", "batch_size": 1}})
+    c = StageContext(
+        "orthogonal",
+        Bench(),
+        Controller(),
+        0,
+        options={"executor": {"kind": "serial", "batch_size": 1}},
+    )
     par = orthogonal.run(params, c)
     assert par.results == serial.results
     for k, ds in serial.datasets.items():

@@ -27,8 +27,14 @@ SCRIPTS = ("reproduce-paper.sh", "nightly.sh")
 
 def bash(script: str, *args: str, cwd: Path, env: dict | None = None) -> Any:
     full_env = {**os.environ, **(env or {})}
-    return subprocess.run(["bash", str(PIPELINES / script), *args], cwd=cwd, env=full_env,
-                          capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        ["bash", str(PIPELINES / script), *args],
+        cwd=cwd,
+        env=full_env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 @pytest.fixture
@@ -45,8 +51,11 @@ def altered_copy(src: Path, dst: Path, key: str, factor: float) -> None:
     art = artefacts.read(dst / "sizing.h5")
     ds = {n: Dataset(v, art.units[n], art.descriptions[n]) for n, v in art.data.items()}
     results = {**art.results, key: art.results[key] * factor}
-    prov = {"params": art.provenance["params"], "seed": art.provenance["seed"],
-            "inputs": art.provenance["inputs"]}
+    prov = {
+        "params": art.provenance["params"],
+        "seed": art.provenance["seed"],
+        "inputs": art.provenance["inputs"],
+    }
     artefacts.write(dst / "sizing.h5", "sizing", StageOutput(ds, results), prov)
 
 
@@ -149,8 +158,11 @@ def test_examples_parse():
 
     assert load_tolerances(PIPELINES / "tolerances.example.yaml").ignored("sizing.paper.x")
     assert tol["default"]["rtol"] > 0
-    cron = [ln for ln in (PIPELINES / "crontab.example").read_text().splitlines()
-            if ln.strip() and not ln.startswith("#") and "=" not in ln.split()[0]]
+    cron = [
+        ln
+        for ln in (PIPELINES / "crontab.example").read_text().splitlines()
+        if ln.strip() and not ln.startswith("#") and "=" not in ln.split()[0]
+    ]
     assert cron and all(len(ln.split()) > 5 for ln in cron)
     assert any("pipelines/nightly.sh" in ln for ln in cron)
 

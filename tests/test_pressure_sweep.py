@@ -15,8 +15,14 @@ from hydrocli.plant.params import from_bench
 from hydrocli.stages import pressure_sweep as ps
 from hydrocli.stages.base import StageContext
 
-TINY = {"pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"], "forces": ["3 kN", "9.5 kN"],
-        "duration": "0.4 s", "late_window": "0.1 s", "fit_degrees": [2], "degree": 2}
+TINY = {
+    "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
+    "forces": ["3 kN", "9.5 kN"],
+    "duration": "0.4 s",
+    "late_window": "0.1 s",
+    "fit_degrees": [2],
+    "degree": 2,
+}
 
 
 def ctx(controller: Controller | None = None) -> StageContext:
@@ -31,12 +37,17 @@ def tiny():
 # --------------------------------------------------------------------------- params
 @pytest.mark.parametrize(
     ("change", "key"),
-    [({"pressures": []}, "pressures"), ({"forces": []}, "forces"),
-     ({"pressures": ["0 MPa", "5 MPa", "6 MPa"]}, "pressures"),
-     ({"pressures": ["-1 MPa", "5 MPa", "6 MPa"]}, "pressures"),
-     ({"degree": 3}, "degree"), ({"fit_degrees": [2, 4]}, "fit_degrees"),
-     ({"late_window": "1 s"}, "late_window"), ({"criterion": "rms"}, "criterion"),
-     ({"pressures": ["5 MPa", "5 MPa", "6 MPa"]}, "pressures")],
+    [
+        ({"pressures": []}, "pressures"),
+        ({"forces": []}, "forces"),
+        ({"pressures": ["0 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+        ({"pressures": ["-1 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+        ({"degree": 3}, "degree"),
+        ({"fit_degrees": [2, 4]}, "fit_degrees"),
+        ({"late_window": "1 s"}, "late_window"),
+        ({"criterion": "rms"}, "criterion"),
+        ({"pressures": ["5 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+    ],
 )
 def test_bad_settings_raise_naming_the_key(change, key):
     with pytest.raises(ValidationError) as info:
@@ -104,7 +115,9 @@ def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
     np.testing.assert_allclose(d["supply_pressures"].data, d["pressures"].data, rtol=1e-12)
     np.testing.assert_allclose(
         nl.settled_supply_pressure(from_bench(Bench()), d["cracking_pressures"].data),
-        d["pressures"].data, rtol=1e-12)
+        d["pressures"].data,
+        rtol=1e-12,
+    )
 
 
 def test_controller_gain_changes_the_result(tiny):
@@ -117,13 +130,21 @@ def test_batching_and_noise_do_not_change_the_result():
     noisy = Bench.model_validate({"sensor": {"noise": "10 N"}})
     params = ps.Params.model_validate({**TINY, "pressures": ["5 MPa", "6 MPa", "6.3 MPa"]})
     a = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=4))
-    b = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=4,
-                                    options={"executor": {"kind": "serial", "batch_size": 1}}))
+    b = ps.run(
+        params,
+        StageContext(
+            "pressure_sweep",
+            noisy,
+            Controller(),
+            seed=4,
+            options={"executor": {"kind": "serial", "batch_size": 1}},
+        ),
+    )
     c = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=5))
-    np.testing.assert_array_equal(a.datasets["response/force"].data,
-                                  b.datasets["response/force"].data)
-    assert not np.array_equal(a.datasets["response/force"].data,
-                              c.datasets["response/force"].data)
+    np.testing.assert_array_equal(
+        a.datasets["response/force"].data, b.datasets["response/force"].data
+    )
+    assert not np.array_equal(a.datasets["response/force"].data, c.datasets["response/force"].data)
     assert a.results["monotonic"] in ("falling", "rising", "no")
 
 
@@ -135,8 +156,10 @@ def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
     with pytest.raises(InputError, match="sizing"):
         ps.run(params, StageContext("pressure_sweep", open_bench, Controller(), seed=1))
     sized = {"quantities/bore": 0.08, "quantities/rod": 0.045}  # an ISO pair, A_p = 3.43e-3
-    out = ps.run(params, StageContext("pressure_sweep", open_bench, Controller(), seed=1,
-                                      inputs={"sizing": sized}))
+    out = ps.run(
+        params,
+        StageContext("pressure_sweep", open_bench, Controller(), seed=1, inputs={"sizing": sized}),
+    )
     area = np.pi / 4 * (0.08**2 - 0.045**2)
     expected = area * np.array([4.3e6, 5.2e6, 6.2e6])
     np.testing.assert_allclose(out.datasets["max_force"].data, expected)
@@ -145,9 +168,13 @@ def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
 
 # --------------------------------------------------------------------------- CLI
 def manifest(stage: dict, controller: dict | None = None) -> dict:
-    return {"experiment": "tiny", "output": "out", "controller": controller or {},
-            "artefacts": {"pressure_sweep": "pressure_sweep.h5"},
-            "stages": {"pressure_sweep": stage}}
+    return {
+        "experiment": "tiny",
+        "output": "out",
+        "controller": controller or {},
+        "artefacts": {"pressure_sweep": "pressure_sweep.h5"},
+        "stages": {"pressure_sweep": stage},
+    }
 
 
 def test_cli_end_to_end_tiny_grid(cli, write_manifest):
@@ -158,7 +185,8 @@ def test_cli_end_to_end_tiny_grid(cli, write_manifest):
     art = artefacts.read(out / "pressure_sweep.h5", "pressure_sweep")
     assert art["error/iae"].shape == (3, 2)
     assert json.loads(res.stdout)["stages"][0]["results"]["optimal_pressure"] == pytest.approx(
-        art.results["optimal_pressure"])
+        art.results["optimal_pressure"]
+    )
     for name in ("error_surface", "error_fit", "step_responses"):
         assert (out / "figures" / "pressure_sweep" / f"{name}.png").stat().st_size > 5_000
     # reproducible: a forced rerun writes the same bytes
@@ -179,8 +207,11 @@ def test_cli_controller_gain_in_manifest_changes_sweep(cli, write_manifest):
 
 @pytest.mark.parametrize(
     ("change", "key"),
-    [({"pressures": []}, "pressures"), ({"pressures": ["-2 MPa", "5 MPa", "6 MPa"]}, "pressures"),
-     ({"degree": 3}, "degree")],
+    [
+        ({"pressures": []}, "pressures"),
+        ({"pressures": ["-2 MPa", "5 MPa", "6 MPa"]}, "pressures"),
+        ({"degree": 3}, "degree"),
+    ],
 )
 def test_cli_bad_settings_exit_2(cli, write_manifest, change, key):
     path = write_manifest(manifest({**TINY, **change}))

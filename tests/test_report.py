@@ -19,10 +19,18 @@ from hydrocli.report import collect, docs, markdown, sections, spec
 from tests.conftest import load_builtin
 
 ROOT = Path(__file__).resolve().parents[1]
-CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-                  "--no-first-run", "--disable-background-networking",
-                  "--disable-component-update", "--disable-sync", "--hide-scrollbars",
-                  "--disable-dev-shm-usage"]  # containers often have a tiny /dev/shm
+CHROMIUM_FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--hide-scrollbars",
+    "--disable-dev-shm-usage",
+]  # containers often have a tiny /dev/shm
 
 
 @pytest.fixture(scope="module")
@@ -33,8 +41,9 @@ def quick(tmp_path_factory):
     from hydrocli.cli import app
 
     out = tmp_path_factory.mktemp("quick") / "out"
-    res = CliRunner().invoke(app, ["run-all", "quick", "--output", str(out)],
-                             catch_exceptions=False)
+    res = CliRunner().invoke(
+        app, ["run-all", "quick", "--output", str(out)], catch_exceptions=False
+    )
     assert res.exit_code == 0, res.output
     return {"out": out, "stdout": res.stdout, "manifest": manifest.load("quick").with_output(out)}
 
@@ -58,8 +67,22 @@ def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick):
     for s in sections.SPECS.values():
         for row in s.paper:
             assert row.label in md, row.label
-    for printed in ("4.250 MPa", "6.375 MPa", "5.580 MPa", "45.7 %", "78.4 %", "3.78e-05",
-                    "0.277", "0.9 s", "0.02 s", "0.53", "0.49", "0.39", "0.8 s", "0.4 s"):
+    for printed in (
+        "4.250 MPa",
+        "6.375 MPa",
+        "5.580 MPa",
+        "45.7 %",
+        "78.4 %",
+        "3.78e-05",
+        "0.277",
+        "0.9 s",
+        "0.02 s",
+        "0.53",
+        "0.49",
+        "0.39",
+        "0.8 s",
+        "0.4 s",
+    ):
         assert printed in md, printed
     m = quick["manifest"]
     for name in m.stages:  # every stage of the quick manifest ran, so none is "not run"
@@ -139,9 +162,16 @@ def test_report_on_a_manifest_that_never_ran(cli, write_manifest):
 
 
 def test_sections_tolerate_absent_and_odd_results():
-    odd = {"fits": {"2": {}}, "checks": [{}], "responses": {"overshoot": {"R": {"a": None}}},
-           "rank_by": "overshoot", "metrics": {}, "controllers": {"pid": 3},
-           "table": [{"x": 1}], "fit_percent": {"m": {"validation": {"estimated": 1.0}}}}
+    odd = {
+        "fits": {"2": {}},
+        "checks": [{}],
+        "responses": {"overshoot": {"R": {"a": None}}},
+        "rank_by": "overshoot",
+        "metrics": {},
+        "controllers": {"pid": 3},
+        "table": [{"x": 1}],
+        "fit_percent": {"m": {"validation": {"estimated": 1.0}}},
+    }
     for s in sections.SPECS.values():
         for results in ({}, odd):
             for row in s.rows:
@@ -168,8 +198,9 @@ def test_comparison_verdicts():
 def test_artefact_docs_match_a_quick_run(quick):
     """docs/artefacts.md is generated from a quick run; regenerate with `hydrocli docs`."""
     committed = (ROOT / "docs" / docs.ARTEFACTS_DOC).read_text(encoding="utf-8")
-    assert docs.artefact_reference(quick["out"]) == committed, \
+    assert docs.artefact_reference(quick["out"]) == committed, (
         "docs/artefacts.md is out of date: run `hydrocli docs`"
+    )
 
 
 # --------------------------------------------------------------------------- browser
@@ -183,16 +214,28 @@ def _chromium() -> str | None:
 
 
 def _browser(exe: str, profile: Path, *args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
-                          capture_output=True, text=True, timeout=90, check=False)
+    return subprocess.run(
+        [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", *args],
+        capture_output=True,
+        text=True,
+        timeout=90,
+        check=False,
+    )
 
 
 def test_report_renders_in_headless_chromium(quick, tmp_path):
     exe = _chromium()
     page = (quick["out"] / report.HTML_NAME).resolve().as_uri()
     n_images = len(list((quick["out"] / "figures").rglob("*.png")))
-    dom = _browser(exe, tmp_path / "p1", "--enable-logging=stderr", "--v=0",
-                   "--virtual-time-budget=5000", "--dump-dom", page)
+    dom = _browser(
+        exe,
+        tmp_path / "p1",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=5000",
+        "--dump-dom",
+        page,
+    )
     assert dom.returncode == 0, dom.stderr[-2000:]
     mark = re.search(r'data-report-check="([^"]*)"', dom.stdout)
     assert mark, "the page's load check did not run"

@@ -211,9 +211,21 @@ def test_editing_an_imported_recording_reruns_datagen(cli, write_manifest, tmp_p
     data_dir = Path(__file__).parent / "data"
     rec = tmp_path / "rec.csv"
     rec.write_text((data_dir / "recording.csv").read_text())
-    m = {"experiment": "imp", "output": "out", "artefacts": {"datagen": "datagen.h5"},
-         "stages": {"datagen": {"import": {"file": "rec.csv", "time": "time_s",
-                                           "input": "valve_V", "force": "force_N"}}}}
+    m = {
+        "experiment": "imp",
+        "output": "out",
+        "artefacts": {"datagen": "datagen.h5"},
+        "stages": {
+            "datagen": {
+                "import": {
+                    "file": "rec.csv",
+                    "time": "time_s",
+                    "input": "valve_V",
+                    "force": "force_N",
+                }
+            }
+        },
+    }
     path = write_manifest(m)
     assert cli("run-all", str(path), "-q").exit_code == 0
     assert cli("status", str(path), "--exit-code").exit_code == 0

@@ -22,9 +22,12 @@ from tests.conftest import load_builtin
 SMALL = {
     "duration": 0.3,
     "optimiser": {"maxiter": 4, "popsize": 4},
-    "scenarios": [{"name": "unit_step"}, {"name": "force_5kN", "force": "5 kN"},
-                  {"name": "plant_change", "change_at": 0.15, "change_gain": 0.5, "after": 2.0},
-                  {"name": "noise", "noise": "10 N"}],
+    "scenarios": [
+        {"name": "unit_step"},
+        {"name": "force_5kN", "force": "5 kN"},
+        {"name": "plant_change", "change_at": 0.15, "change_gain": 0.5, "after": 2.0},
+        {"name": "noise", "noise": "10 N"},
+    ],
 }
 
 
@@ -45,7 +48,7 @@ def test_runs_all_controllers_and_scenarios(nominal):
     assert r["controller_order"] == ["pid", "optimised", "bppid"]
     assert set(r["metrics"]) == {"unit_step", "force_5kN", "plant_change", "noise"}
     assert set(r["metrics"]["plant_change"]["pid"]) == {"step", "after_change"}
-    assert r["controllers"]["pid"]["initial_gains"] == [9.0, 0.9, 0.2]      # manifest default
+    assert r["controllers"]["pid"]["initial_gains"] == [9.0, 0.9, 0.2]  # manifest default
     assert r["controllers"]["pid"]["continuous_gains"] == pytest.approx([9.0, 900.0, 2e-4])
     assert r["controllers"]["pid"]["margins"]["stable"]
     # the optimiser beats the paper gains on its own cost
@@ -53,7 +56,7 @@ def test_runs_all_controllers_and_scenarios(nominal):
     n = int(round(0.3 / 1e-3)) + 1
     assert out.datasets["unit_step/t"].data.shape == (n,)
     assert out.datasets["unit_step/bppid/gains"].data.shape == (n, 3)
-    assert out.datasets["force_5kN/pid/r"].data[-1] == pytest.approx(5.0)   # 5 kN * 1 mV/N
+    assert out.datasets["force_5kN/pid/r"].data[-1] == pytest.approx(5.0)  # 5 kN * 1 mV/N
     quantities = [row["quantity"] for row in r["comparison"]]
     assert any("BP-PID settling" in q for q in quantities)
     assert all(row["explanation"] for row in r["comparison"])
@@ -64,9 +67,15 @@ def test_learning_effect_is_measured_against_the_frozen_network(nominal):
     eff = out.results["bppid_learning"]
     assert set(eff) == {"unit_step", "force_5kN", "plant_change", "noise"}
     assert all(np.isfinite(v["improvement_percent"]) for v in eff.values())
-    frozen = tune.Params.model_validate({**SMALL, "model": "nominal", "controllers": ["bppid"],
-                                         "bppid": {"learning": False},
-                                         "scenarios": [{"name": "unit_step"}]})
+    frozen = tune.Params.model_validate(
+        {
+            **SMALL,
+            "model": "nominal",
+            "controllers": ["bppid"],
+            "bppid": {"learning": False},
+            "scenarios": [{"name": "unit_step"}],
+        }
+    )
     v = tune.run(frozen, _ctx()).results["bppid_learning"]["unit_step"]
     assert v["improvement_percent"] == 0.0 and v["iae_learning"] == v["iae_frozen"]
 
@@ -74,7 +83,7 @@ def test_learning_effect_is_measured_against_the_frozen_network(nominal):
 def test_noise_only_reaches_the_controller(nominal):
     _, out = nominal
     d = out.datasets
-    seen = d["noise/pid/r"].data - d["noise/pid/e"].data        # what the controller read
+    seen = d["noise/pid/r"].data - d["noise/pid/e"].data  # what the controller read
     assert np.std(seen - d["noise/pid/y"].data) == pytest.approx(0.01, rel=0.2)
 
 
@@ -82,8 +91,9 @@ def test_reproducible(nominal):
     params, out = nominal
     again = tune.run(params, _ctx())
     assert artefacts.canonical_json(again.results) == artefacts.canonical_json(out.results)
-    np.testing.assert_array_equal(again.datasets["noise/bppid/y"].data,
-                                  out.datasets["noise/bppid/y"].data)
+    np.testing.assert_array_equal(
+        again.datasets["noise/bppid/y"].data, out.datasets["noise/bppid/y"].data
+    )
 
 
 def test_artefact_round_trip_rebuilds_controllers(nominal, tmp_path):
@@ -111,16 +121,26 @@ def test_identified_model_is_used():
     m = from_physical(from_bench(Bench())).with_(K_q=2e-4)
     num, den = m.num_den()
     art = _FakeArtefact({"model/num": num, "model/den": den})
-    params = tune.Params.model_validate({**SMALL, "controllers": ["pid"],
-                                         "scenarios": [{"name": "unit_step"}]})
+    params = tune.Params.model_validate(
+        {**SMALL, "controllers": ["pid"], "scenarios": [{"name": "unit_step"}]}
+    )
     out = tune.run(params, _ctx({"identify": art}))
     assert out.results["model"]["source"] == "identified"
     assert out.results["model"]["num"] == pytest.approx(list(num))
-    ref = tune.run(tune.Params.model_validate({**SMALL, "model": "nominal",
-                                               "controllers": ["pid"],
-                                               "scenarios": [{"name": "unit_step"}]}), _ctx())
-    assert not np.allclose(out.datasets["unit_step/pid/y"].data,
-                           ref.datasets["unit_step/pid/y"].data)
+    ref = tune.run(
+        tune.Params.model_validate(
+            {
+                **SMALL,
+                "model": "nominal",
+                "controllers": ["pid"],
+                "scenarios": [{"name": "unit_step"}],
+            }
+        ),
+        _ctx(),
+    )
+    assert not np.allclose(
+        out.datasets["unit_step/pid/y"].data, ref.datasets["unit_step/pid/y"].data
+    )
 
 
 class _FakeArtefact:
@@ -137,20 +157,29 @@ def test_identified_model_missing_is_an_input_error():
 
 
 def test_non_settling_controller_is_reported_as_such():
-    params = tune.Params.model_validate({
-        "model": "nominal", "duration": 0.3, "controllers": ["pid"],
-        "pid": {"kp": 0.05, "ki": 0.0001, "kd": 0.0}, "scenarios": [{"name": "unit_step"}]})
+    params = tune.Params.model_validate(
+        {
+            "model": "nominal",
+            "duration": 0.3,
+            "controllers": ["pid"],
+            "pid": {"kp": 0.05, "ki": 0.0001, "kd": 0.0},
+            "scenarios": [{"name": "unit_step"}],
+        }
+    )
     m = tune.run(params, _ctx()).results["metrics"]["unit_step"]["pid"]["step"]
     assert m["settled"] is False and math.isnan(m["settling_time_2"])
 
 
-@pytest.mark.parametrize("bad, key", [
-    ({"pid": {"kp": -1, "ki": 0.9, "kd": 0.2}}, "pid.kp"),
-    ({"sample_time": "0 s"}, "sample_time"),
-    ({"bppid": {"hidden": 0}}, "bppid.hidden"),
-    ({"bppid": {"kp_range": [5, 1]}}, "bppid.kp_range"),
-    ({"scenarios": [{"name": "a", "change_at": "2 s"}]}, "scenarios"),
-])
+@pytest.mark.parametrize(
+    "bad, key",
+    [
+        ({"pid": {"kp": -1, "ki": 0.9, "kd": 0.2}}, "pid.kp"),
+        ({"sample_time": "0 s"}, "sample_time"),
+        ({"bppid": {"hidden": 0}}, "bppid.hidden"),
+        ({"bppid": {"kp_range": [5, 1]}}, "bppid.kp_range"),
+        ({"scenarios": [{"name": "a", "change_at": "2 s"}]}, "scenarios"),
+    ],
+)
 def test_bad_settings_exit_2_naming_the_key(cli, write_manifest, bad, key):
     data = _with_tune(load_builtin())  # the whole quick manifest, with its tune stage
     data["stages"]["tune"].update(bad)

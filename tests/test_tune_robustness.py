@@ -12,16 +12,20 @@ from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 
-SMALL = {"model": "nominal", "duration": 0.3, "controllers": ["pid", "bppid"],
-         "scenarios": [{"name": "unit_step"}, {"name": "force_5kN", "force": "5 kN"}],
-         "robustness": {"draws": 6, "scenario": "force_5kN",
-                        "spreads": {"K_q": 0.15, "omega_h": 0.1}}}
+SMALL = {
+    "model": "nominal",
+    "duration": 0.3,
+    "controllers": ["pid", "bppid"],
+    "scenarios": [{"name": "unit_step"}, {"name": "force_5kN", "force": "5 kN"}],
+    "robustness": {"draws": 6, "scenario": "force_5kN", "spreads": {"K_q": 0.15, "omega_h": 0.1}},
+}
 
 
 def _run(options: dict | None = None, **change) -> tuple[tune.Params, object]:
     params = tune.Params.model_validate({**SMALL, **change})
-    return params, tune.run(params, StageContext("tune", Bench(), Controller(), 7,
-                                                 options=options or {}))
+    return params, tune.run(
+        params, StageContext("tune", Bench(), Controller(), 7, options=options or {})
+    )
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +68,9 @@ def test_seed_changes_the_draws(serial):
     _, a = serial
     params = tune.Params.model_validate(SMALL)
     b = tune.run(params, StageContext("tune", Bench(), Controller(), 8))
-    assert not np.array_equal(a.datasets["robustness/factors"].data,
-                              b.datasets["robustness/factors"].data)
+    assert not np.array_equal(
+        a.datasets["robustness/factors"].data, b.datasets["robustness/factors"].data
+    )
 
 
 def test_off_by_default():
@@ -73,11 +78,14 @@ def test_off_by_default():
     assert params.robustness is None
 
 
-@pytest.mark.parametrize(("bad", "match"), [
-    ({"scenario": "nope"}, "not a scenario"),
-    ({"spreads": {"K_zz": 0.1}}, "unknown parameter"),
-    ({"draws": 1}, "greater than or equal"),
-])
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [
+        ({"scenario": "nope"}, "not a scenario"),
+        ({"spreads": {"K_zz": 0.1}}, "unknown parameter"),
+        ({"draws": 1}, "greater than or equal"),
+    ],
+)
 def test_bad_settings(bad, match):
     with pytest.raises(ValidationError, match=match):
         tune.Params.model_validate({**SMALL, "robustness": {**SMALL["robustness"], **bad}})

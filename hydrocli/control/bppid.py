@@ -65,7 +65,7 @@ def forward(w: dict, p: np.ndarray) -> tuple[np.ndarray, tuple]:
 def backward(w: dict, cache: tuple, dL_do: np.ndarray) -> dict:
     """Gradient of a loss with respect to the weights, given dL/do at the outputs."""
     p, z1, a1, z2, o = cache
-    d2 = dL_do * o * (1.0 - o)          # logistic'(z2), at the pre-activation z2
+    d2 = dL_do * o * (1.0 - o)  # logistic'(z2), at the pre-activation z2
     d1 = (w["W2"].T @ d2) * (1.0 - a1 * a1)  # tanh'(z1) = 1 - tanh(z1)^2
     return {"W1": np.outer(d1, p), "b1": d1, "W2": np.outer(d2, a1), "b2": d2}
 
@@ -135,8 +135,11 @@ class BPPID:
             raise ValueError(f"sample_time must be > 0, got {sample_time!r}")
         if hidden < 1:
             raise ValueError(f"hidden must be >= 1, got {hidden}")
-        for name, (lo, hi) in (("kp_range", kp_range), ("ki_range", ki_range),
-                               ("kd_range", kd_range)):
+        for name, (lo, hi) in (
+            ("kp_range", kp_range),
+            ("ki_range", ki_range),
+            ("kd_range", kd_range),
+        ):
             if not 0.0 <= lo < hi:
                 raise ValueError(f"{name} must satisfy 0 <= lo < hi, got {(lo, hi)}")
         if learning_rate < 0.0 or not 0.0 <= momentum < 1.0:
@@ -148,8 +151,7 @@ class BPPID:
         self.lo = np.array([kp_range[0], ki_range[0], kd_range[0]], dtype=float)
         self.span = np.array([kp_range[1], ki_range[1], kd_range[1]], dtype=float) - self.lo
         self.learning_rate, self.momentum = float(learning_rate), float(momentum)
-        self.sensitivity: str | float = (sensitivity if sensitivity == "sign"
-                                         else float(sensitivity))
+        self.sensitivity: str | float = sensitivity if sensitivity == "sign" else float(sensitivity)
         self.output_limit, self.signal_scale = float(output_limit), float(signal_scale)
         self.derivative_filter = float(derivative_filter)
         self.learning = bool(learning)
@@ -172,8 +174,8 @@ class BPPID:
 
     def reset(self) -> None:
         """Forget the signal history; the learned weights stay."""
-        self._v = 0.0                 # unsaturated accumulator (see hydrocli.control.pid)
-        self._u = self._u2 = 0.0      # applied (saturated) outputs u(k-1), u(k-2)
+        self._v = 0.0  # unsaturated accumulator (see hydrocli.control.pid)
+        self._u = self._u2 = 0.0  # applied (saturated) outputs u(k-1), u(k-2)
         self._e1 = self._d1 = 0.0
         self._y1: float | None = None
         self._cache: tuple | None = None
@@ -187,8 +189,14 @@ class BPPID:
         e = r - y
         if self.learning and self._cache is not None and self.learning_rate > 0.0:
             self._learn(e, y)
-        p = np.array([r / self.signal_scale, y / self.signal_scale, e / self.signal_scale,
-                      self._u / self.output_limit])
+        p = np.array(
+            [
+                r / self.signal_scale,
+                y / self.signal_scale,
+                e / self.signal_scale,
+                self._u / self.output_limit,
+            ]
+        )
         o, cache = forward(self.weights, p)
         K = self.lo + self.span * o
         a = self.alpha
@@ -198,10 +206,10 @@ class BPPID:
         vi = v + K[1] * e
         lim = self.output_limit
         if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
-            v = vi                    # conditional integration (anti-windup), as in PID
+            v = vi  # conditional integration (anti-windup), as in PID
         if abs(v) >= lim:
             u = math.copysign(lim, v)
-            du_dK = np.zeros(3)       # saturated: the output no longer depends on the gains
+            du_dK = np.zeros(3)  # saturated: the output no longer depends on the gains
         else:
             u = v
         self._cache, self._du_dK = cache, du_dK
@@ -231,13 +239,19 @@ class BPPID:
         """Everything needed to rebuild this controller (JSON-able)."""
         hi = self.lo + self.span
         return {
-            "type": "bppid", "sample_time": self.sample_time, "hidden": self.hidden,
+            "type": "bppid",
+            "sample_time": self.sample_time,
+            "hidden": self.hidden,
             "kp_range": [float(self.lo[0]), float(hi[0])],
             "ki_range": [float(self.lo[1]), float(hi[1])],
-            "kd_range": [float(self.lo[2]), float(hi[2])], "learning_rate": self.learning_rate,
-            "momentum": self.momentum, "sensitivity": self.sensitivity,
-            "output_limit": self.output_limit, "derivative_filter": self.derivative_filter,
-            "signal_scale": self.signal_scale, "learning": self.learning,
+            "kd_range": [float(self.lo[2]), float(hi[2])],
+            "learning_rate": self.learning_rate,
+            "momentum": self.momentum,
+            "sensitivity": self.sensitivity,
+            "output_limit": self.output_limit,
+            "derivative_filter": self.derivative_filter,
+            "signal_scale": self.signal_scale,
+            "learning": self.learning,
             "weights": {k: v.tolist() for k, v in self.weights.items()},
             "velocity": {k: v.tolist() for k, v in self.velocity.items()},
         }
@@ -248,8 +262,9 @@ class BPPID:
         s = dict(state)
         s.pop("type", None)
         velocity = s.pop("velocity", None)
-        s["kp_range"], s["ki_range"], s["kd_range"] = (tuple(s[k]) for k in
-                                                       ("kp_range", "ki_range", "kd_range"))
+        s["kp_range"], s["ki_range"], s["kd_range"] = (
+            tuple(s[k]) for k in ("kp_range", "ki_range", "kd_range")
+        )
         c = cls(**s)
         if velocity is not None:
             c.velocity = {k: np.array(v, dtype=float) for k, v in velocity.items()}

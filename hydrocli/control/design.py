@@ -48,7 +48,7 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
     kp, ki, kd = pid.gains
     a = pid.alpha
     ce, ce1, cd1 = kp + ki + kd * (1 - a), -(kp + kd * (1 - a)), -kd * (1 - a)
-    u_row = np.concatenate([-ce * C, [1.0, ce1, cd1]])         # u(k) in terms of the state
+    u_row = np.concatenate([-ce * C, [1.0, ce1, cd1]])  # u(k) in terms of the state
     e_row = np.concatenate([-C, [0.0, 0.0, 0.0]])
     d_row = a * np.eye(1, n + 3, n + 2)[0] + (1 - a) * (e_row - np.eye(1, n + 3, n + 1)[0])
     M = np.zeros((n + 3, n + 3))
@@ -87,7 +87,7 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
     Infinite margins (no crossing) are reported as ``None``; JSON-able.
     """
     L = loop_tf(model, pid)
-    with warnings.catch_warnings():   # its 'poly' -> 'frd' fallback notice is not for users
+    with warnings.catch_warnings():  # its 'poly' -> 'frd' fallback notice is not for users
         warnings.simplefilter("ignore", UserWarning)
         gms, pms, _sm, wpcs, wgcs, _wms = control.stability_margins(L, returnall=True)
     # The PID integrator on a near-integrating plant gives a -180 deg crossing at w -> 0
@@ -152,7 +152,7 @@ def step_cost(
     if not np.all(np.isfinite(out["y"])):
         return 1e6
     m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
-    scale = abs(amplitude) * duration**2 / 2.0   # ITAE of an output stuck at zero
+    scale = abs(amplitude) * duration**2 / 2.0  # ITAE of an output stuck at zero
     cost = m.itae / scale
     cost += PENALTY * max(0.0, m.overshoot - overshoot_max) / 100.0
     if effort_max is not None:
@@ -205,7 +205,7 @@ def optimise_pid(
     -------
     OptimisedPID
     """
-    model = discretise(model, sample_time)   # once, not per evaluation
+    model = discretise(model, sample_time)  # once, not per evaluation
     lo = np.log10([b[0] for b in bounds])
     hi = np.log10([b[1] for b in bounds])
     evals = [0]
@@ -216,21 +216,38 @@ def optimise_pid(
 
     def cost(x: np.ndarray) -> float:
         evals[0] += 1
-        return step_cost(model, make(x), duration=duration, amplitude=amplitude,
-                         overshoot_max=overshoot_max, effort_max=effort_max,
-                         damping_min=damping_min)
+        return step_cost(
+            model,
+            make(x),
+            duration=duration,
+            amplitude=amplitude,
+            overshoot_max=overshoot_max,
+            effort_max=effort_max,
+            damping_min=damping_min,
+        )
 
     rng = np.random.default_rng(seed)
     init = lo + (hi - lo) * rng.random((popsize * 3, 3))
     if x0 is not None:
         init[0] = np.clip(np.log10(np.maximum(x0, 10.0**lo)), lo, hi)
     de = optimize.differential_evolution(
-        cost, list(zip(lo, hi, strict=True)), init=init, maxiter=maxiter, seed=seed,
-        polish=False, tol=1e-6, updating="immediate",
+        cost,
+        list(zip(lo, hi, strict=True)),
+        init=init,
+        maxiter=maxiter,
+        seed=seed,
+        polish=False,
+        tol=1e-6,
+        updating="immediate",
     )
-    nm = optimize.minimize(cost, de.x, method="Nelder-Mead",
-                           options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300})
+    nm = optimize.minimize(
+        cost, de.x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300}
+    )
     best = nm if nm.fun <= de.fun else de
     pid = make(best.x)
-    return OptimisedPID(pid, float(best.fun), evals[0],
-                        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)})
+    return OptimisedPID(
+        pid,
+        float(best.fun),
+        evals[0],
+        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)},
+    )

@@ -98,7 +98,7 @@ def step_metrics(
     if k0 >= t.size - 1:
         raise ValueError(f"t_step={t_step} leaves fewer than 2 samples")
     ts, ys = t[k0:] - t_step, y[k0:]
-    y_end = float(np.mean(ys[-_tail_len(ys.size):]))
+    y_end = float(np.mean(ys[-_tail_len(ys.size) :]))
     ref = None if r is None else float(np.asarray(r, dtype=float).ravel()[-1])
     y0 = float(ys[0]) if y0 is None else float(y0)
     yf = (ref if ref is not None else y_end) if yf is None else float(yf)
@@ -109,8 +109,22 @@ def step_metrics(
     itae = float(np.trapezoid(ts * np.abs(e), ts))
     effort, upeak = _effort(u, k0, ts)
     if step == 0.0 or not np.isfinite(step):
-        return StepMetrics(math.nan, math.nan, math.nan, math.nan, float(ys[0]), 0.0,
-                           target - y_end, iae, itae, effort, False, y0, yf, upeak)
+        return StepMetrics(
+            math.nan,
+            math.nan,
+            math.nan,
+            math.nan,
+            float(ys[0]),
+            0.0,
+            target - y_end,
+            iae,
+            itae,
+            effort,
+            False,
+            y0,
+            yf,
+            upeak,
+        )
     sgn = math.copysign(1.0, step)
     z = sgn * (ys - y0) / abs(step)  # normalised excursion: 0 -> 1
     rise = _rise_time(ts, z)

@@ -45,10 +45,10 @@ class Controller(Protocol):
     def gains(self) -> tuple[float, float, float]: ...
 
 
-
 def derivative_pole(filter_time: float, sample_time: float) -> float:
     """Pole a = T_f / (T_f + T_s) of the first-order filter on the derivative (0 = none)."""
     return filter_time / (filter_time + sample_time)
+
 
 class PID:
     """Discrete incremental PID of Eq. 19 with output saturation, anti-windup and a filtered
@@ -75,8 +75,12 @@ class PID:
         output_limit: float = 24.0,
         derivative_filter: float = 0.0,
     ) -> None:
-        for name, v in (("kp", kp), ("ki", ki), ("kd", kd), ("derivative_filter",
-                                                            derivative_filter)):
+        for name, v in (
+            ("kp", kp),
+            ("ki", ki),
+            ("kd", kd),
+            ("derivative_filter", derivative_filter),
+        ):
             if not (v >= 0.0 and math.isfinite(v)):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
         if not (sample_time > 0.0 and math.isfinite(sample_time)):
@@ -122,7 +126,7 @@ class PID:
         vi = v + self.ki * e
         lim = self.output_limit
         if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
-            v = vi          # integrate unless that pushes a saturated output further out
+            v = vi  # integrate unless that pushes a saturated output further out
         self._u, self._e1, self._d1 = v, e, d
         return lim if v > lim else (-lim if v < -lim else v)
 
@@ -147,13 +151,21 @@ class PID:
         return control.minreal(c, verbose=False) if self.kd else c
 
     def as_dict(self) -> dict[str, Any]:
-        return {"type": "pid", "kp": self.kp, "ki": self.ki, "kd": self.kd,
-                "sample_time": self.sample_time, "output_limit": self.output_limit,
-                "derivative_filter": self.derivative_filter}
+        return {
+            "type": "pid",
+            "kp": self.kp,
+            "ki": self.ki,
+            "kd": self.kd,
+            "sample_time": self.sample_time,
+            "output_limit": self.output_limit,
+            "derivative_filter": self.derivative_filter,
+        }
 
     def __repr__(self) -> str:
-        return (f"PID(kp={self.kp:.6g}, ki={self.ki:.6g}, kd={self.kd:.6g}, "
-                f"sample_time={self.sample_time:g})")
+        return (
+            f"PID(kp={self.kp:.6g}, ki={self.ki:.6g}, kd={self.kd:.6g}, "
+            f"sample_time={self.sample_time:g})"
+        )
 
 
 # --------------------------------------------------------------------------- plants
@@ -307,15 +319,32 @@ def _segment(plant, x, controller, r, noise, dist, out, gains, k0):
         st = np.array(controller.state())
         x = np.ascontiguousarray(x, dtype=float).copy()
         ys, us, es = np.empty(r.size), np.empty(r.size), np.empty(r.size)
-        _pid_kernel(A, B, C, D, x, r, noise[k0:k1].copy(), dist[k0:k1].copy(), controller.kp,
-                    controller.ki, controller.kd, controller.alpha, controller.output_limit,
-                    st, ys, us, es)
+        _pid_kernel(
+            A,
+            B,
+            C,
+            D,
+            x,
+            r,
+            noise[k0:k1].copy(),
+            dist[k0:k1].copy(),
+            controller.kp,
+            controller.ki,
+            controller.kd,
+            controller.alpha,
+            controller.output_limit,
+            st,
+            ys,
+            us,
+            es,
+        )
         out["y"][k0:k1], out["u"][k0:k1], out["e"][k0:k1] = ys, us, es
         gains[k0:k1] = controller.gains
         controller.set_state(tuple(st))
         return x
-    return _generic_segment(plant, x, controller, r, noise, dist, out["y"], out["u"], out["e"],
-                            gains, k0)
+    return _generic_segment(
+        plant, x, controller, r, noise, dist, out["y"], out["u"], out["e"], gains, k0
+    )
 
 
 def step_response(

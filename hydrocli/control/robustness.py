@@ -37,12 +37,15 @@ class RobustnessSettings(Strict):
 
     draws: int = Field(100, ge=2, description="number of random plants")
     distribution: Literal["normal", "uniform"] = Field(
-        "normal", description="normal (truncated at 3 sigma) or uniform factors")
+        "normal", description="normal (truncated at 3 sigma) or uniform factors"
+    )
     spreads: dict[str, float] = Field(
         default_factory=lambda: {"K_q": 0.1, "omega_r": 0.2, "omega_h": 0.1, "xi_h": 0.2},
-        description="LinearModel parameter -> relative std (normal) or half-width (uniform)")
+        description="LinearModel parameter -> relative std (normal) or half-width (uniform)",
+    )
     scenario: str | None = Field(
-        None, description="tuning scenario whose reference is used (default: the first)")
+        None, description="tuning scenario whose reference is used (default: the first)"
+    )
 
     @field_validator("spreads")
     @classmethod
@@ -61,8 +64,10 @@ class RobustnessSettings(Strict):
         if self.distribution == "normal":
             for name, s in self.spreads.items():
                 if s * TRUNCATE >= 1.0:
-                    raise ValueError(f"spreads.{name}: a normal spread must be < "
-                                     f"{1 / TRUNCATE:.3f} so the parameter stays positive")
+                    raise ValueError(
+                        f"spreads.{name}: a normal spread must be < "
+                        f"{1 / TRUNCATE:.3f} so the parameter stays positive"
+                    )
         return self
 
 
@@ -77,9 +82,14 @@ def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.n
     return 1.0 + z * s
 
 
-def evaluate_batch(centre: Mapping[str, float], names: Sequence[str],
-                   controllers: Mapping[str, Any], r: np.ndarray, sample_time: float,
-                   factors: np.ndarray) -> np.ndarray:
+def evaluate_batch(
+    centre: Mapping[str, float],
+    names: Sequence[str],
+    controllers: Mapping[str, Any],
+    r: np.ndarray,
+    sample_time: float,
+    factors: np.ndarray,
+) -> np.ndarray:
     """Metrics of every controller on the plant of every row of ``factors``.
 
     Module-level so executors can ship it to worker processes.
@@ -107,9 +117,16 @@ def evaluate_batch(centre: Mapping[str, float], names: Sequence[str],
     return out
 
 
-def monte_carlo(centre: Mapping[str, float], controllers: Mapping[str, Any], r: np.ndarray,
-                sample_time: float, settings: RobustnessSettings, rng: np.random.Generator,
-                executor: Any, progress: Any = None) -> tuple[np.ndarray, np.ndarray]:
+def monte_carlo(
+    centre: Mapping[str, float],
+    controllers: Mapping[str, Any],
+    r: np.ndarray,
+    sample_time: float,
+    settings: RobustnessSettings,
+    rng: np.random.Generator,
+    executor: Any,
+    progress: Any = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Draw the plants and evaluate every controller on them.
 
     Parameters
@@ -133,8 +150,14 @@ def monte_carlo(centre: Mapping[str, float], controllers: Mapping[str, Any], r: 
     values : ndarray (draws, controllers, metrics)
     """
     factors = draw_factors(settings, rng)
-    fn = partial(evaluate_batch, dict(centre), tuple(settings.spreads), dict(controllers),
-                 np.ascontiguousarray(r, dtype=float), float(sample_time))
+    fn = partial(
+        evaluate_batch,
+        dict(centre),
+        tuple(settings.spreads),
+        dict(controllers),
+        np.ascontiguousarray(r, dtype=float),
+        float(sample_time),
+    )
     parts = executor.map_batches(fn, factors, progress=progress)
     return factors, np.concatenate(parts)
 
@@ -144,8 +167,14 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
     if ok.size == 0:
         return {k: None for k in ("mean", "median", "p05", "p95", "min", "max")}
     q = np.percentile(ok, [5, 50, 95])
-    return {"mean": float(ok.mean()), "median": float(q[1]), "p05": float(q[0]),
-            "p95": float(q[2]), "min": float(ok.min()), "max": float(ok.max())}
+    return {
+        "mean": float(ok.mean()),
+        "median": float(q[1]),
+        "p05": float(q[0]),
+        "p95": float(q[2]),
+        "min": float(ok.min()),
+        "max": float(ok.max()),
+    }
 
 
 def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, Any]]:
@@ -169,7 +198,8 @@ def verdict(summary: Mapping[str, Mapping[str, Any]]) -> str:
         if st["median"] is None:
             parts.append(f"{name}: never settled")
             continue
-        parts.append(f"{name}: median {st['median']:.3g} s, p95 {st['p95']:.3g} s, "
-                     f"settled in {100 * s['settled_fraction']:.0f} % of draws")
+        parts.append(
+            f"{name}: median {st['median']:.3g} s, p95 {st['p95']:.3g} s, "
+            f"settled in {100 * s['settled_fraction']:.0f} % of draws"
+        )
     return "; ".join(parts)
-

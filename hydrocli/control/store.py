@@ -51,8 +51,11 @@ def to_datasets(name: str, controller: PID | BPPID) -> dict[str, Dataset]:
     text = json.dumps(settings_of(controller), sort_keys=True, separators=(",", ":"))
     out = {
         f"{base}/settings": Dataset(text, "", f"{name}: complete controller settings (JSON)"),
-        f"{base}/gains": Dataset(np.array(controller.gains, dtype=float), "",
-                                 f"{name}: initial per-sample (kp, ki, kd) of Eq. 19"),
+        f"{base}/gains": Dataset(
+            np.array(controller.gains, dtype=float),
+            "",
+            f"{name}: initial per-sample (kp, ki, kd) of Eq. 19",
+        ),
     }
     if isinstance(controller, BPPID):
         for k, v in controller.weights.items():
@@ -76,8 +79,10 @@ def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
     """
     names = _names(artefact)
     if not names:
-        raise ArtefactError(f"{getattr(artefact, 'path', 'artefact')}: holds no controllers "
-                            f"(expected {PREFIX}/<name>/settings)")
+        raise ArtefactError(
+            f"{getattr(artefact, 'path', 'artefact')}: holds no controllers "
+            f"(expected {PREFIX}/<name>/settings)"
+        )
     out: dict[str, PID | BPPID] = {}
     for name in names:
         raw = artefact[f"{PREFIX}/{name}/settings"]
@@ -86,14 +91,16 @@ def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
         try:
             out[name] = from_settings(json.loads(text))
         except (ValueError, TypeError, KeyError) as exc:
-            raise ArtefactError(f"controller {name!r} in the tune artefact is unreadable "
-                                f"({exc})") from None
+            raise ArtefactError(
+                f"controller {name!r} in the tune artefact is unreadable ({exc})"
+            ) from None
     return out
 
 
 def _names(artefact: Any) -> list[str]:
     data = getattr(artefact, "data", artefact)
-    found = sorted(k.split("/")[1] for k in data
-                   if k.startswith(PREFIX + "/") and k.endswith("/settings"))
+    found = sorted(
+        k.split("/")[1] for k in data if k.startswith(PREFIX + "/") and k.endswith("/settings")
+    )
     order = list(getattr(artefact, "results", {}).get("controller_order", []))
     return [n for n in order if n in found] + [n for n in found if n not in order]

@@ -36,8 +36,14 @@ from hydrocli.daq.target import Plant, sensor_noise
 
 IDENTITY = "hydrocli daq-emulator (nonlinear plant)"
 MAX_RATE = 5000.0
-KINDS = {"drop": 10.0, "crc": 10.0, "stall": None, "disconnect": None, "stuck": None,
-         "overshoot": None}
+KINDS = {
+    "drop": 10.0,
+    "crc": 10.0,
+    "stall": None,
+    "disconnect": None,
+    "stuck": None,
+    "overshoot": None,
+}
 
 
 @dataclass(frozen=True)
@@ -84,9 +90,16 @@ class Device:
         Faults to inject in every run.
     """
 
-    def __init__(self, plant: Plant, rng: np.random.Generator, force_noise: float = 0.0,
-                 pressure_noise: float = 0.0, faults: tuple[FaultSpec, ...] = (),
-                 identity: str = IDENTITY, max_rate: float = MAX_RATE):
+    def __init__(
+        self,
+        plant: Plant,
+        rng: np.random.Generator,
+        force_noise: float = 0.0,
+        pressure_noise: float = 0.0,
+        faults: tuple[FaultSpec, ...] = (),
+        identity: str = IDENTITY,
+        max_rate: float = MAX_RATE,
+    ):
         self.plant, self.rng = plant, rng
         self.noise = (float(force_noise), float(pressure_noise))
         self.faults, self.identity, self.max_rate = tuple(faults), identity, max_rate
@@ -145,8 +158,12 @@ class Device:
         return self._send(P.Nack(f.seq, f.type, P.NackReason.UNKNOWN_TYPE))
 
     def _configure(self, f: P.Frame, cfg: P.Configure) -> bytes:
-        ok = (0 < cfg.rate <= self.max_rate and P.Channel.FORCE in cfg.channels
-              and cfg.watchdog > 0 and cfg.valve_limit > 0)
+        ok = (
+            0 < cfg.rate <= self.max_rate
+            and P.Channel.FORCE in cfg.channels
+            and cfg.watchdog > 0
+            and cfg.valve_limit > 0
+        )
         if self.streaming:
             return self._send(P.Nack(f.seq, f.type, P.NackReason.BAD_STATE))
         if not ok:
@@ -173,8 +190,13 @@ class Device:
         if self.k > 0:
             self.state = self.plant.advance(0.0 if self.safe else self.u, self.period)
         if not self.safe and (self.k - self.last_cmd_k) * self.period > self.c.watchdog:
-            out.append(self._trip(P.FaultCode.WATCHDOG, 0.0, "no valve command within the "
-                                  f"{self.c.watchdog * 1e3:.0f} ms watchdog"))
+            out.append(
+                self._trip(
+                    P.FaultCode.WATCHDOG,
+                    0.0,
+                    f"no valve command within the {self.c.watchdog * 1e3:.0f} ms watchdog",
+                )
+            )
         values = self._measure(t)
         sample = P.Sample(self.k, t, self.cmd_ref, 0.0 if self.safe else self.u, values)
         self.cmd_ref = -1
@@ -202,13 +224,18 @@ class Device:
         if self.safe:
             return b""
         if abs(values[0]) > self.c.force_limit:
-            return self._trip(P.FaultCode.FORCE_LIMIT, values[0],
-                              f"force {values[0]:.0f} N beyond {self.c.force_limit:.0f} N")
+            return self._trip(
+                P.FaultCode.FORCE_LIMIT,
+                values[0],
+                f"force {values[0]:.0f} N beyond {self.c.force_limit:.0f} N",
+            )
         for p in values[1:]:
             if p > self.c.pressure_limit:
-                return self._trip(P.FaultCode.PRESSURE_LIMIT, p,
-                                  f"pressure {p / 1e6:.2f} MPa beyond "
-                                  f"{self.c.pressure_limit / 1e6:.2f} MPa")
+                return self._trip(
+                    P.FaultCode.PRESSURE_LIMIT,
+                    p,
+                    f"pressure {p / 1e6:.2f} MPa beyond {self.c.pressure_limit / 1e6:.2f} MPa",
+                )
         return b""
 
     def _trip(self, code: P.FaultCode, value: float, text: str) -> bytes:
@@ -222,8 +249,9 @@ class Device:
         for spec in self._active(t, "drop", "crc"):
             if self._budget.get(spec.kind, 0) > 0:
                 self._budget[spec.kind] -= 1
-                return b"" if spec.kind == "drop" else frame[:-2] + bytes(
-                    b ^ 0xFF for b in frame[-2:])
+                return (
+                    b"" if spec.kind == "drop" else frame[:-2] + bytes(b ^ 0xFF for b in frame[-2:])
+                )
         return frame
 
     def _active(self, t: float, *kinds: str) -> list[FaultSpec]:
@@ -262,7 +290,7 @@ class _Link:
     def write(self, data: bytes) -> None:
         self.out += data
         if len(self.out) > 1 << 16:  # host not reading: drop the oldest, like a full FIFO
-            self.out = self.out[-(1 << 16):]
+            self.out = self.out[-(1 << 16) :]
         try:
             n = self.sock.send(self.out) if self.sock is not None else os.write(self.fd, self.out)
             self.out = self.out[n:]
@@ -274,8 +302,12 @@ class _Link:
             self.sock.close() if self.sock is not None else os.close(self.fd)
 
 
-def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf_counter,
-             should_stop: Callable[[], bool] = lambda: False) -> str:
+def run_link(
+    link: _Link,
+    device: Device,
+    clock: Callable[[], float] = time.perf_counter,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> str:
     """Serve one connected host in real time until it leaves or a disconnect fault fires."""
     next_tick: float | None = None
     while not should_stop():
@@ -308,9 +340,14 @@ def run_link(link: _Link, device: Device, clock: Callable[[], float] = time.perf
     return "stopped"
 
 
-def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
-          announce: Callable[[str], None] = print,
-          should_stop: Callable[[], bool] = lambda: False) -> None:
+def serve(
+    device: Device,
+    *,
+    pty: bool = False,
+    tcp: str | None = None,
+    announce: Callable[[str], None] = print,
+    should_stop: Callable[[], bool] = lambda: False,
+) -> None:
     """Run the emulator over a pty or a TCP socket until killed.
 
     Parameters
@@ -354,10 +391,17 @@ def serve(device: Device, *, pty: bool = False, tcp: str | None = None,
                 link.close()
 
 
-def run_emulator(bench: Any, *, pty: bool = False, tcp: str | None = None,
-                 faults: list[str] | tuple[str, ...] = (), seed: int = 0,
-                 force_noise: float | None = None, pressure_noise: float = 0.0,
-                 announce: Callable[[str], None] = print) -> None:
+def run_emulator(
+    bench: Any,
+    *,
+    pty: bool = False,
+    tcp: str | None = None,
+    faults: list[str] | tuple[str, ...] = (),
+    seed: int = 0,
+    force_noise: float | None = None,
+    pressure_noise: float = 0.0,
+    announce: Callable[[str], None] = print,
+) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``bench`` and :func:`serve` it.
 
     Raises
@@ -378,8 +422,13 @@ def run_emulator(bench: Any, *, pty: bool = False, tcp: str | None = None,
     except ValueError as exc:
         raise InputError(f"daq-emulator: --fault: {exc}") from None
     noise = bench.sensor.noise if force_noise is None else force_noise
-    device = Device(NonlinearPlant(plant_params(bench)), np.random.default_rng(seed), noise,
-                    pressure_noise, specs)
+    device = Device(
+        NonlinearPlant(plant_params(bench)),
+        np.random.default_rng(seed),
+        noise,
+        pressure_noise,
+        specs,
+    )
     try:
         serve(device, pty=pty, tcp=tcp, announce=announce)
     except OSError as exc:

@@ -150,19 +150,25 @@ class Interlocks:
             if not math.isfinite(v):
                 return f"sensor: {name} reads {v}"
         if abs(s.force) > self.force_limit:
-            return (f"interlock: force {s.force:.0f} N beyond the +/-{self.force_limit:.0f} N "
-                    f"limit at t = {s.t:.3f} s")
+            return (
+                f"interlock: force {s.force:.0f} N beyond the +/-{self.force_limit:.0f} N "
+                f"limit at t = {s.t:.3f} s"
+            )
         for name, p in named[1:]:
             if p > self.pressure_limit:
-                return (f"interlock: {name} {p / 1e6:.2f} MPa beyond the "
-                        f"{self.pressure_limit / 1e6:.2f} MPa limit at t = {s.t:.3f} s")
+                return (
+                    f"interlock: {name} {p / 1e6:.2f} MPa beyond the "
+                    f"{self.pressure_limit / 1e6:.2f} MPa limit at t = {s.t:.3f} s"
+                )
             if p < -1e6:
                 return f"sensor: {name} reads {p / 1e6:.2f} MPa (out of range; check wiring)"
         if abs(s.force) > 1.2 * self.force_range:
             return f"sensor: force reads {s.force:.0f} N, beyond its {self.force_range:.0f} N range"
         if stuck >= self.stuck_samples:
-            return (f"sensor: force stuck at {s.force:.1f} N for {stuck} samples while the "
-                    f"error is {r - s.force:.0f} N")
+            return (
+                f"sensor: force stuck at {s.force:.1f} N for {stuck} samples while the "
+                f"error is {r - s.force:.0f} N"
+            )
         return None
 
 
@@ -236,11 +242,20 @@ class _Rows:
         return self._columns(0, self.n)
 
 
-def run_loop(target: Target, controller: Controller, command: np.ndarray, *, K_fF: float,
-             interlocks: Interlocks, sink: Sink | None = None, group: str = "run",
-             host_timing: bool = True, block: int = 200,
-             clock: Callable[[], float] = time.perf_counter,
-             on_block: Callable[[int], None] | None = None) -> LoopResult:
+def run_loop(
+    target: Target,
+    controller: Controller,
+    command: np.ndarray,
+    *,
+    K_fF: float,
+    interlocks: Interlocks,
+    sink: Sink | None = None,
+    group: str = "run",
+    host_timing: bool = True,
+    block: int = 200,
+    clock: Callable[[], float] = time.perf_counter,
+    on_block: Callable[[int], None] | None = None,
+) -> LoopResult:
     """Run ``controller`` against a started ``target`` for ``len(command)`` samples.
 
     Parameters
@@ -281,15 +296,18 @@ def run_loop(target: Target, controller: Controller, command: np.ndarray, *, K_f
     state = {"missed": 0}
     with stop_on_signals() as flag:
         try:
-            _samples(target, controller, command, K_fF, interlocks, rows, flag, state, clock,
-                     on_block)
+            _samples(
+                target, controller, command, K_fF, interlocks, rows, flag, state, clock, on_block
+            )
         except BaseException as exc:
             target.safe()
             rows.flush()
             reason, err = _reason(exc, flag)
             sink.close("aborted", f"{group}: {reason}")
-            raise err(f"{group}: {reason}; valve set to 0 V, stream stopped, {rows.n} samples "
-                      f"saved in {sink.where}") from None
+            raise err(
+                f"{group}: {reason}; valve set to 0 V, stream stopped, {rows.n} samples "
+                f"saved in {sink.where}"
+            ) from None
     rows.flush()
     return LoopResult(rows.data(), state["missed"], dict(target.link_errors))
 
@@ -306,9 +324,18 @@ class _Signalled(Exception):
     pass
 
 
-def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: float,
-             lock: Interlocks, rows: _Rows, flag: _StopFlag, state: dict, clock: Callable,
-             on_block: Callable[[int], None] | None) -> None:
+def _samples(
+    target: Target,
+    controller: Controller,
+    command: np.ndarray,
+    K_fF: float,
+    lock: Interlocks,
+    rows: _Rows,
+    flag: _StopFlag,
+    state: dict,
+    clock: Callable,
+    on_block: Callable[[int], None] | None,
+) -> None:
     last_seq, last_force, stuck, t_prev = -1, math.nan, 0, math.nan
     n = len(command)
     while last_seq < n - 1:
@@ -320,8 +347,10 @@ def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: 
         if gap < 0:
             raise DAQError(f"link: sample sequence went back from {last_seq} to {s.seq}")
         if gap > lock.max_missed:
-            raise DAQError(f"link: {gap} consecutive samples lost (seq {last_seq + 1}.."
-                           f"{s.seq - 1}; link errors: {_errors(target)})")
+            raise DAQError(
+                f"link: {gap} consecutive samples lost (seq {last_seq + 1}.."
+                f"{s.seq - 1}; link errors: {_errors(target)})"
+            )
         state["missed"] += gap
         r = float(command[min(s.seq, n - 1)])  # the profile runs on the device clock
         stuck = stuck + 1 if (s.force == last_force and abs(r - s.force) > lock.stuck_error) else 0
@@ -333,9 +362,27 @@ def _samples(target: Target, controller: Controller, command: np.ndarray, K_fF: 
             target.write_valve(u, s.seq)
         t_tx = clock()
         kp, ki, kd = controller.gains
-        rows.add((s.t, s.seq, s.cmd_seq, r, s.force, r - s.force, u, s.valve, kp, ki, kd,
-                  s.p1, s.p2, s.p_s, s.seq > 0 and s.cmd_seq != s.seq - 1,
-                  t_rx - t_prev, t_tx - t_rx))
+        rows.add(
+            (
+                s.t,
+                s.seq,
+                s.cmd_seq,
+                r,
+                s.force,
+                r - s.force,
+                u,
+                s.valve,
+                kp,
+                ki,
+                kd,
+                s.p1,
+                s.p2,
+                s.p_s,
+                s.seq > 0 and s.cmd_seq != s.seq - 1,
+                t_rx - t_prev,
+                t_tx - t_rx,
+            )
+        )
         if reason:
             raise DAQError(reason)
         last_seq, last_force, t_prev = s.seq, s.force, t_rx
@@ -351,8 +398,11 @@ def _errors(target: Target) -> str:
 # --------------------------------------------------------------------------- statistics
 def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
     """Loop-timing statistics of one run (host period/latency percentiles, overruns)."""
-    out: dict[str, Any] = {"samples": int(data["seq"].size), "rate": 1.0 / nominal,
-                           "overruns": int(data["overrun"].sum())}
+    out: dict[str, Any] = {
+        "samples": int(data["seq"].size),
+        "rate": 1.0 / nominal,
+        "overruns": int(data["overrun"].sum()),
+    }
     if "period" in data and data["period"].size > 2:
         period = data["period"][1:]
         lat = data["latency"]

@@ -139,7 +139,7 @@ def decode_frames(buf: bytes) -> tuple[list[Frame], bytes, list[FrameError]]:
             keep = 1 if n > i and buf[-1] == SYNC[0] else 0  # a sync byte split across reads
             if n - keep > i:
                 errors.append(FrameError("garbage", n - keep - i))
-            return frames, buf[n - keep:], errors
+            return frames, buf[n - keep :], errors
         if j > i:
             errors.append(FrameError("garbage", j - i))
         if n - j < HEADER_SIZE:
@@ -152,13 +152,13 @@ def decode_frames(buf: bytes) -> tuple[list[Frame], bytes, list[FrameError]]:
         end = j + HEADER_SIZE + length + 2
         if end > n:
             return frames, buf[j:], errors
-        body = buf[j + len(SYNC): end - 2]
+        body = buf[j + len(SYNC) : end - 2]
         (crc,) = struct.unpack_from("<H", buf, end - 2)
         if crc != crc16(body):
             errors.append(FrameError("crc", 1))
             i = j + 1
             continue
-        frames.append(Frame(msg_type, seq, bytes(body[_HEADER.size:])))
+        frames.append(Frame(msg_type, seq, bytes(body[_HEADER.size :])))
         i = end
 
 
@@ -283,8 +283,12 @@ def encode_payload(msg: Message) -> bytes:
             return _IDENT.pack(msg.version, msg.max_rate) + msg.identity.encode("utf-8")
         case Configure():
             return _CONF.pack(
-                msg.rate, channel_mask(msg.channels), msg.force_limit, msg.pressure_limit,
-                msg.valve_limit, round(msg.watchdog * 1e3),
+                msg.rate,
+                channel_mask(msg.channels),
+                msg.force_limit,
+                msg.pressure_limit,
+                msg.valve_limit,
+                round(msg.watchdog * 1e3),
             )
         case Start() | Stop():
             return b""
@@ -292,8 +296,13 @@ def encode_payload(msg: Message) -> bytes:
             return _VALVE.pack(msg.ref_seq & 0xFFFFFFFF, msg.volts)
         case Sample():
             cmd = _NO_CMD if msg.cmd_seq < 0 else msg.cmd_seq & 0xFFFFFFFF
-            head = struct.pack("<IIIf", msg.sample_seq & 0xFFFFFFFF,
-                               round(msg.timestamp * 1e6) & 0xFFFFFFFF, cmd, msg.valve)
+            head = struct.pack(
+                "<IIIf",
+                msg.sample_seq & 0xFFFFFFFF,
+                round(msg.timestamp * 1e6) & 0xFFFFFFFF,
+                cmd,
+                msg.valve,
+            )
             return head + struct.pack(f"<{len(msg.values)}f", *msg.values)
         case Fault():
             return _FAULT.pack(msg.code, msg.value) + msg.text.encode("utf-8")
@@ -354,12 +363,12 @@ def _text(p: bytes) -> str:
 
 def _ident(p: bytes) -> Ident:
     version, max_rate = _IDENT.unpack_from(p)
-    return Ident(version, max_rate, _text(p[_IDENT.size:]))
+    return Ident(version, max_rate, _text(p[_IDENT.size :]))
 
 
 def _fault(p: bytes) -> Fault:
     code, value = _FAULT.unpack_from(p)
-    return Fault(code, value, _text(p[_FAULT.size:]))
+    return Fault(code, value, _text(p[_FAULT.size :]))
 
 
 _DECODERS: dict[MsgType, Callable[[bytes], Message]] = {

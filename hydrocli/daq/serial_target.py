@@ -45,8 +45,9 @@ class SerialTarget:
 
     name = "serial"
 
-    def __init__(self, url: str, baud: int = 921600, reply_timeout: float = 2.0,
-                 transport: Any = None):
+    def __init__(
+        self, url: str, baud: int = 921600, reply_timeout: float = 2.0, transport: Any = None
+    ):
         self.url, self.baud, self.reply_timeout = url, int(baud), float(reply_timeout)
         self.port = transport
         self.decoder = P.Decoder()
@@ -62,12 +63,14 @@ class SerialTarget:
         if self.port is None:
             try:
                 self.port = serial.serial_for_url(
-                    self.url, baudrate=self.baud, timeout=0, write_timeout=0.5)
+                    self.url, baudrate=self.baud, timeout=0, write_timeout=0.5
+                )
             except (serial.SerialException, OSError, ValueError) as exc:
                 # pyserial nests the OS error in its own text: keep the innermost reason
                 reason = _short(exc).rsplit("] ", 1)[-1].split(": '")[0]
-                raise DAQError(f"cannot open DAQ port {self.url}: {reason} "
-                               "(check --port / stages.bench.port)") from None
+                raise DAQError(
+                    f"cannot open DAQ port {self.url}: {reason} (check --port / stages.bench.port)"
+                ) from None
             _no_delay(self.port)
         self._send(P.Stop())  # a device left streaming by a killed run: quiet it first
         time.sleep(0.01)
@@ -78,7 +81,8 @@ class SerialTarget:
         if ident.version != P.VERSION:
             raise DAQError(
                 f"{self.url}: device speaks protocol v{ident.version}, this hydrocli speaks "
-                f"v{P.VERSION}; update the firmware or hydrocli")
+                f"v{P.VERSION}; update the firmware or hydrocli"
+            )
         self.identity, self.max_rate = ident.identity, ident.max_rate
 
     def _handshake(self) -> P.Ident:
@@ -88,8 +92,10 @@ class SerialTarget:
             msg = self._wait(lambda m: isinstance(m, P.Ident), min(0.25, self.reply_timeout))
             if msg is not None:
                 return msg
-        raise DAQError(f"{self.url}: no reply to HELLO within {self.reply_timeout:g} s "
-                       "(is the DAQ connected and running hydrocli firmware?)")
+        raise DAQError(
+            f"{self.url}: no reply to HELLO within {self.reply_timeout:g} s "
+            "(is the DAQ connected and running hydrocli firmware?)"
+        )
 
     def close(self) -> None:
         if self.port is not None:
@@ -100,8 +106,9 @@ class SerialTarget:
     # ----------------------------------------------------------------- commands
     def configure(self, cfg: P.Configure) -> None:
         if self.max_rate and cfg.rate > self.max_rate:
-            raise DAQError(f"{self.url}: rate {cfg.rate:g} Hz exceeds the device's "
-                           f"{self.max_rate:g} Hz")
+            raise DAQError(
+                f"{self.url}: rate {cfg.rate:g} Hz exceeds the device's {self.max_rate:g} Hz"
+            )
         self.cfg = cfg
         self._command(cfg)
 
@@ -142,8 +149,9 @@ class SerialTarget:
         v = msg.values
         if len(v) < 4:
             raise DAQError(f"sample has {len(v)} channels, expected force, p1, p2, p_s")
-        return Reading(msg.sample_seq, msg.timestamp, v[0], v[1], v[2], v[3], msg.cmd_seq,
-                       msg.valve)
+        return Reading(
+            msg.sample_seq, msg.timestamp, v[0], v[1], v[2], v[3], msg.cmd_seq, msg.valve
+        )
 
     # ----------------------------------------------------------------- plumbing
     def _send(self, msg: P.Message) -> int:
@@ -163,8 +171,9 @@ class SerialTarget:
 
         ans = self._wait(reply, self.reply_timeout)
         if ans is None:
-            raise DAQError(f"{self.url}: no ACK for {msg.TYPE.name} within "
-                           f"{self.reply_timeout:g} s")
+            raise DAQError(
+                f"{self.url}: no ACK for {msg.TYPE.name} within {self.reply_timeout:g} s"
+            )
         if isinstance(ans, P.Nack):
             reason = _enum_name(P.NackReason, ans.reason)
             raise DAQError(f"{self.url}: device refused {msg.TYPE.name} ({reason})")

@@ -85,9 +85,15 @@ class SimulatorTarget:
 
     name = "simulator"
 
-    def __init__(self, plant: Plant, rng: np.random.Generator, force_noise: float = 0.0,
-                 pressure_noise: float = 0.0, realtime: bool = False,
-                 clock: Any = time.perf_counter):
+    def __init__(
+        self,
+        plant: Plant,
+        rng: np.random.Generator,
+        force_noise: float = 0.0,
+        pressure_noise: float = 0.0,
+        realtime: bool = False,
+        clock: Any = time.perf_counter,
+    ):
         self.plant, self.rng = plant, rng
         self.force_noise, self.pressure_noise = float(force_noise), float(pressure_noise)
         self.realtime, self.clock = realtime, clock
@@ -123,8 +129,16 @@ class SimulatorTarget:
                 time.sleep(delay)
         s = self._state
         n = sensor_noise(self.rng, self.force_noise, self.pressure_noise)
-        r = Reading(self._k, self._k * period, s["force"] + n[0], s["p1"] + n[1],
-                    s["p2"] + n[2], s["p_s"] + n[3], self._cmd, self._u)
+        r = Reading(
+            self._k,
+            self._k * period,
+            s["force"] + n[0],
+            s["p1"] + n[1],
+            s["p2"] + n[2],
+            s["p_s"] + n[3],
+            self._cmd,
+            self._u,
+        )
         self._k += 1
         self._cmd = -1  # until the host answers this sample
         return r

@@ -12,6 +12,15 @@ from hydrocli.doe.arrays import (
 )
 
 __all__ = [
-    "Anova", "Array", "RangeAnalysis", "anova", "assign", "catalogue", "get", "is_orthogonal",
-    "names", "range_analysis", "smallest_fitting",
+    "Anova",
+    "Array",
+    "RangeAnalysis",
+    "anova",
+    "assign",
+    "catalogue",
+    "get",
+    "is_orthogonal",
+    "names",
+    "range_analysis",
+    "smallest_fitting",
 ]

@@ -162,8 +162,9 @@ def anova(
     SS_e0 = max(SS_total - float(SS.sum()), 0.0)  # unassigned columns (and rounding)
     dof_e0 = int(dof_total - dof.sum())
     if dof_e0 < 0:
-        raise ValueError(f"the factors need {int(dof.sum())} degrees of freedom, the runs give "
-                         f"only {dof_total}")
+        raise ValueError(
+            f"the factors need {int(dof.sum())} degrees of freedom, the runs give only {dof_total}"
+        )
     pooled = _choose_pool(list(factors), SS, dof, SS_e0, dof_e0, pool)
     mask = np.array([f in pooled for f in factors])
     SS_e = SS_e0 + float(SS[mask].sum())
@@ -172,15 +173,32 @@ def anova(
     MS_e = SS_e / dof_e if dof_e > 0 else np.nan
     with np.errstate(divide="ignore", invalid="ignore"):
         F = np.where(mask, np.nan, MS / MS_e)
-    p = np.where(np.isfinite(F), stats.f.sf(np.where(np.isfinite(F), F, 0.0), dof, max(dof_e, 1)),
-                 np.nan)
+    p = np.where(
+        np.isfinite(F), stats.f.sf(np.where(np.isfinite(F), F, 0.0), dof, max(dof_e, 1)), np.nan
+    )
     contribution = 100.0 * SS / SS_total if SS_total > 0 else np.zeros_like(SS)
-    return Anova(list(factors), SS, dof, MS, F, p, contribution, pooled, SS_e, dof_e,
-                 SS_total, int(dof_total))
+    return Anova(
+        list(factors),
+        SS,
+        dof,
+        MS,
+        F,
+        p,
+        contribution,
+        pooled,
+        SS_e,
+        dof_e,
+        SS_total,
+        int(dof_total),
+    )
 
 
 def _choose_pool(
-    factors: list[str], SS: np.ndarray, dof: np.ndarray, SS_e: float, dof_e: int,
+    factors: list[str],
+    SS: np.ndarray,
+    dof: np.ndarray,
+    SS_e: float,
+    dof_e: int,
     pool: str | int | Sequence[str],
 ) -> list[str]:
     weakest = [factors[j] for j in np.argsort(SS / dof, kind="stable")]

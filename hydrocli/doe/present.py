@@ -19,9 +19,12 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
     names = list(entry["R"])
     nlev = max(len(v) for v in entry["K"].values())
     width = max(10, *(len(n) + 2 for n in names))
-    lines = [f"range analysis of {resp}" + (f" [{entry['unit']}]" if entry["unit"] else "")
-             + f" ({entry['n_valid']} runs)",
-             " " * 6 + "".join(f"{n:>{width}}" for n in names)]
+    lines = [
+        f"range analysis of {resp}"
+        + (f" [{entry['unit']}]" if entry["unit"] else "")
+        + f" ({entry['n_valid']} runs)",
+        " " * 6 + "".join(f"{n:>{width}}" for n in names),
+    ]
     for key in ("K", "k"):
         for i in range(nlev):
             row = [entry[key][n][i] if i < len(entry[key][n]) else None for n in names]
@@ -31,10 +34,15 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
     lines.append(f"ranking: {' > '.join(entry['ranking'])}")
     an = entry.get("anova") or {}
     if "contribution" in an:
-        lines.append("ANOVA: " + ", ".join(
-            f"{n} {an['contribution'][n]:.1f} %" + (" (pooled)" if n in an["pooled"] else
-                                                     _fmt_f(an["F"][n]))
-            for n in names) + f"; error dof {an['dof_error']}")
+        lines.append(
+            "ANOVA: "
+            + ", ".join(
+                f"{n} {an['contribution'][n]:.1f} %"
+                + (" (pooled)" if n in an["pooled"] else _fmt_f(an["F"][n]))
+                for n in names
+            )
+            + f"; error dof {an['dof_error']}"
+        )
     elif an:
         lines.append(f"ANOVA skipped: {an.get('skipped')}")
     lines.append(f"selected: {', '.join(results['selected'])}")
@@ -50,9 +58,14 @@ def summary_markdown(art: Any) -> str:
     e = r["responses"][resp]
     names = [str(n) for n in art["design/factors"]]  # results come back with sorted keys
     unit = f" [{e['unit']}]" if e["unit"] else ""
-    lines = [f"# Orthogonal test ({r.get('array', 'table')}, {r['runs']} runs, {r['mode']})", "",
-             f"## Range analysis of {resp}{unit}", "",
-             "| | " + " | ".join(names) + " |", "|---|" + "---:|" * len(names)]
+    lines = [
+        f"# Orthogonal test ({r.get('array', 'table')}, {r['runs']} runs, {r['mode']})",
+        "",
+        f"## Range analysis of {resp}{unit}",
+        "",
+        "| | " + " | ".join(names) + " |",
+        "|---|" + "---:|" * len(names),
+    ]
     nlev = max(len(v) for v in e["K"].values())
     for key in ("K", "k"):
         for i in range(nlev):
@@ -64,17 +77,25 @@ def summary_markdown(art: Any) -> str:
         paper_r = (r.get("paper") or {}).get("table4_R_overshoot") or {}
         paper = [paper_r.get(n) for n in names]
         lines.append("| paper Table 4 R | " + " | ".join(_md(v) for v in paper) + " |")
-    lines += ["", f"Ranking: {' > '.join(r['ranking'])}; selected for identification: "
-              f"**{', '.join(r['selected'])}**"
-              + (f" ({', '.join(r['not_selected_confounded'])} skipped: gain-only, confounded)"
-                 if r.get("not_selected_confounded") else "")]
+    lines += [
+        "",
+        f"Ranking: {' > '.join(r['ranking'])}; selected for identification: "
+        f"**{', '.join(r['selected'])}**"
+        + (
+            f" ({', '.join(r['not_selected_confounded'])} skipped: gain-only, confounded)"
+            if r.get("not_selected_confounded")
+            else ""
+        ),
+    ]
     an = e.get("anova") or {}
     if "contribution" in an:
         lines += ["", "| ANOVA | SS | F | p | contribution % |", "|---|---:|---:|---:|---:|"]
         for n in names:
             pooled = n in an["pooled"]
-            lines.append(f"| {n}{' (pooled)' if pooled else ''} | {_md(an['SS'][n])} | "
-                         f"{_md(an['F'][n])} | {_md(an['p'][n])} | {an['contribution'][n]:.1f} |")
+            lines.append(
+                f"| {n}{' (pooled)' if pooled else ''} | {_md(an['SS'][n])} | "
+                f"{_md(an['F'][n])} | {_md(an['p'][n])} | {an['contribution'][n]:.1f} |"
+            )
         lines.append(f"| error | {_md(an['SS_error'])} | dof {an['dof_error']} | | |")
     elif an:
         lines += ["", f"ANOVA skipped: {an.get('skipped')}"]
@@ -144,8 +165,9 @@ def step_responses(art: Any) -> Any:
     ax = fig.subplots()
     for i, row in enumerate(y):
         if flags[i] & UNSTABLE:
-            ax.plot(t, row, lw=0.5, color="0.6", alpha=0.5, zorder=1,
-                    label=f"run {i + 1} (unstable)")
+            ax.plot(
+                t, row, lw=0.5, color="0.6", alpha=0.5, zorder=1, label=f"run {i + 1} (unstable)"
+            )
         else:
             ax.plot(t, row, lw=0.9, zorder=2, label=f"run {i + 1}")
     ax.axhline(r, color="k", lw=0.8, ls=":")

@@ -119,8 +119,13 @@ def simulate(
             flag |= SATURATED
         if not flag & UNSTABLE:
             m = step_metrics(t, y, r=amplitude, y0=0.0, u=u)
-            row = {"overshoot": m.overshoot, "rise_time": m.rise_time,
-                   "settling_time": m.settling_time_2, "peak": m.peak, "iae": m.iae}
+            row = {
+                "overshoot": m.overshoot,
+                "rise_time": m.rise_time,
+                "settling_time": m.settling_time_2,
+                "peak": m.peak,
+                "iae": m.iae,
+            }
             for k, v in row.items():
                 values[k][i] = v
             if not m.settled:
@@ -133,8 +138,9 @@ def simulate(
         radius.append(rho)
         if advance is not None:
             advance(1)
-    return Runs(t, np.array(ys), np.array(us), values, np.array(flags, dtype=np.int64),
-                np.array(radius))
+    return Runs(
+        t, np.array(ys), np.array(us), values, np.array(flags, dtype=np.int64), np.array(radius)
+    )
 
 
 def concat(parts: Sequence[Runs]) -> Runs:

@@ -108,8 +108,14 @@ class OutputErrorNLS:
             return r
 
         res = optimize.least_squares(
-            resid, np.zeros(theta_start.size), method="trf", x_scale="jac",
-            max_nfev=self.max_nfev, ftol=self.ftol, xtol=self.xtol, gtol=self.gtol,
+            resid,
+            np.zeros(theta_start.size),
+            method="trf",
+            x_scale="jac",
+            max_nfev=self.max_nfev,
+            ftol=self.ftol,
+            xtol=self.xtol,
+            gtol=self.gtol,
         )
         theta = theta_of(res.x)
         n_state = (self.structure.num_den(theta)[1].size - 1) if self.initial == "estimated" else 0
@@ -125,15 +131,27 @@ class OutputErrorNLS:
             ci = np.c_[theta * np.exp(-half), theta * np.exp(half)]
         notes = []
         if not np.all(np.isfinite(cov)):
-            notes.append("Jacobian rank deficient at the solution: parameters not identifiable "
-                         "from these data (standard errors infinite)")
+            notes.append(
+                "Jacobian rank deficient at the solution: parameters not identifiable "
+                "from these data (standard errors infinite)"
+            )
         blown = bool(np.all(res.fun == _BLOWUP))
         if blown:
             notes.append("the simulation overflowed (unstable model) at the final parameters")
         self.estimate_ = Estimate(
-            "oe_nls", tuple(self.structure.names), theta, cov, ci, float(res.cost), dof,
-            int(res.njev or 0), int(res.nfev), bool(res.status > 0 and not blown), int(res.status),
-            str(res.message), notes,
+            "oe_nls",
+            tuple(self.structure.names),
+            theta,
+            cov,
+            ci,
+            float(res.cost),
+            dof,
+            int(res.njev or 0),
+            int(res.nfev),
+            bool(res.status > 0 and not blown),
+            int(res.status),
+            str(res.message),
+            notes,
         )
         self.num_, self.den_ = self.structure.num_den(theta)
         self.y_hat_ = y - res.fun

@@ -103,10 +103,16 @@ def prepare(
     record["sample_time"] = dt
     est = window(t, *estimation, "estimation")
     val = window(t, *validation, "validation")
-    record["estimation"] = {"start_s": float(t[est][0]), "stop_s": float(t[est][-1] + dt),
-                            "samples": est.stop - est.start}
-    record["validation"] = {"start_s": float(t[val][0]), "stop_s": float(t[val][-1] + dt),
-                            "samples": val.stop - val.start}
+    record["estimation"] = {
+        "start_s": float(t[est][0]),
+        "stop_s": float(t[est][-1] + dt),
+        "samples": est.stop - est.start,
+    }
+    record["validation"] = {
+        "start_s": float(t[val][0]),
+        "stop_s": float(t[val][-1] + dt),
+        "samples": val.stop - val.start,
+    }
     if offset == "none":
         u0 = y0 = 0.0
     elif offset == "initial":

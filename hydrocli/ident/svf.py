@@ -138,8 +138,18 @@ class SVFLeastSquares:
         cov = cov_c * np.outer(scale, scale)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
         return Estimate(
-            "svf_ls", s.names, theta, cov, np.c_[theta - half, theta + half],
-            0.5 * float(r @ r), dof, 1, 1, True, 1, "linear least squares (lstsq)",
+            "svf_ls",
+            s.names,
+            theta,
+            cov,
+            np.c_[theta - half, theta + half],
+            0.5 * float(r @ r),
+            dof,
+            1,
+            1,
+            True,
+            1,
+            "linear least squares (lstsq)",
         )
 
     def _fit_linear(self, U: np.ndarray, Y: np.ndarray) -> Estimate:
@@ -192,9 +202,19 @@ class SVFLeastSquares:
         if np.any(values <= 0):
             notes.append("an estimate is not positive: the equation-error fit is not physical")
         return Estimate(
-            "svf_ls", s.names, values, cov, np.c_[values - half, values + half],
-            0.5 * float(r @ r), dof, 1, 1, True, 1,
-            "linear least squares in (gain, 1/omega_r) (lstsq)", notes,
+            "svf_ls",
+            s.names,
+            values,
+            cov,
+            np.c_[values - half, values + half],
+            0.5 * float(r @ r),
+            dof,
+            1,
+            1,
+            True,
+            1,
+            "linear least squares in (gain, 1/omega_r) (lstsq)",
+            notes,
         )
 
     def _fit_nonlinear(self, U: np.ndarray, Y: np.ndarray) -> Estimate:
@@ -214,8 +234,17 @@ class SVFLeastSquares:
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov_q), 0, None))
         ci = np.c_[values * np.exp(-half), values * np.exp(half)]
         return Estimate(
-            "svf_ls", s.names, values, cov, ci, float(res.cost), dof, int(res.nfev),
-            int(res.nfev), bool(res.status > 0), int(res.status),
+            "svf_ls",
+            s.names,
+            values,
+            cov,
+            ci,
+            float(res.cost),
+            dof,
+            int(res.nfev),
+            int(res.nfev),
+            bool(res.status > 0),
+            int(res.status),
             "equation error nonlinear in these parameters: least_squares, " + res.message,
         )
 

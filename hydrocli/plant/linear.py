@@ -21,7 +21,17 @@ from hydrocli.plant.params import PlantParams
 
 #: Parameters of :class:`LinearModel`, in the order of its fields.
 PARAMETERS = (
-    "K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF", "omega_m", "omega_r", "omega_h", "xi_h", "xi_m",
+    "K_a",
+    "K_sv",
+    "K_q",
+    "K_ce",
+    "A_p",
+    "K_fF",
+    "omega_m",
+    "omega_r",
+    "omega_h",
+    "xi_h",
+    "xi_m",
 )
 
 
@@ -183,8 +193,9 @@ def operating_point(
     def residual(z: np.ndarray) -> np.ndarray:
         xv, p1, p2, x, ps = z * scale
         nl.rhs(np.array([xv, p1, p2, x, 0.0, ps]), xv, par, out)
-        return np.array([out[1] * 1e-9, out[2] * 1e-9, out[4] * 1e-3, out[5] * 1e-9,
-                         (p1 - p2 - p_L) * 1e-6])
+        return np.array(
+            [out[1] * 1e-9, out[2] * 1e-9, out[4] * 1e-3, out[5] * 1e-9, (p1 - p2 - p_L) * 1e-6]
+        )
 
     leak = (p.C_l + p.C_tp) * p_L / (p.K_v * np.sqrt(max(p_s - abs(p_L), 1.0) / 2.0))
     z0 = np.array([leak, (p_s + p_L) / 2, (p_s - p_L) / 2, p.A_p * p_L / p.K, p_s]) / scale

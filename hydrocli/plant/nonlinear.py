@@ -37,8 +37,32 @@ from hydrocli.plant.params import PlantParams
 
 # Packed parameter vector (one row per scenario) -- numba kernels index it by these constants.
 (
-    _AP, _XMAX, _V0, _BETA, _M, _B, _K, _CTP, _KV, _CL, _DPTR, _TAUV, _IN, _IMAX, _KA,
-    _KFF, _QP, _CP, _PREL, _KRV, _VS, _BETAS, _KS, _KR, _KSTOP, _BSTOP,
+    _AP,
+    _XMAX,
+    _V0,
+    _BETA,
+    _M,
+    _B,
+    _K,
+    _CTP,
+    _KV,
+    _CL,
+    _DPTR,
+    _TAUV,
+    _IN,
+    _IMAX,
+    _KA,
+    _KFF,
+    _QP,
+    _CP,
+    _PREL,
+    _KRV,
+    _VS,
+    _BETAS,
+    _KS,
+    _KR,
+    _KSTOP,
+    _BSTOP,
 ) = range(26)
 _NPAR = 26
 _NSTATE = 6
@@ -72,11 +96,37 @@ def pack(params: PlantParams, p_relief: np.ndarray | float | None = None, n: int
     p = params
     # end stops: a stiff spring (10x the hydraulic stiffness) with near-critical damping
     k_stop = 10.0 * (p.K_h + p.K)
-    row = np.array([
-        p.A_p, p.x_max, p.V_0, p.beta_e, p.m_t, p.B_p, p.K, p.C_tp, p.K_v, p.C_l, p.dp_tr,
-        p.tau_v, p.i_n, p.i_max, p.K_a, p.K_fF, p.Q_pump, p.C_pump, p.p_relief, p.K_rv, p.V_s,
-        p.beta_s, p.k_s, p.k_r, k_stop, 2.0 * math.sqrt(k_stop * p.m_t),
-    ], dtype=np.float64)
+    row = np.array(
+        [
+            p.A_p,
+            p.x_max,
+            p.V_0,
+            p.beta_e,
+            p.m_t,
+            p.B_p,
+            p.K,
+            p.C_tp,
+            p.K_v,
+            p.C_l,
+            p.dp_tr,
+            p.tau_v,
+            p.i_n,
+            p.i_max,
+            p.K_a,
+            p.K_fF,
+            p.Q_pump,
+            p.C_pump,
+            p.p_relief,
+            p.K_rv,
+            p.V_s,
+            p.beta_s,
+            p.k_s,
+            p.k_r,
+            k_stop,
+            2.0 * math.sqrt(k_stop * p.m_t),
+        ],
+        dtype=np.float64,
+    )
     rows = np.tile(row, (n, 1))
     if p_relief is not None:
         rows[:, _PREL] = np.broadcast_to(np.asarray(p_relief, dtype=np.float64), (n,))
@@ -449,6 +499,11 @@ class NonlinearPlant:
         s, p = self.state, self.params
         x_v = s[0] if p.tau_v > 0 else float(opening_command(self._u, self._par))
         return {
-            "force": float(p.A_p * (s[1] - s[2])), "p1": float(s[1]), "p2": float(s[2]),
-            "p_s": float(s[5]), "x": float(s[3]), "v": float(s[4]), "x_v": float(x_v),
+            "force": float(p.A_p * (s[1] - s[2])),
+            "p1": float(s[1]),
+            "p2": float(s[2]),
+            "p_s": float(s[5]),
+            "x": float(s[3]),
+            "v": float(s[4]),
+            "x_v": float(x_v),
         }

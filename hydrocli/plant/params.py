@@ -95,7 +95,8 @@ def from_bench(bench: Bench) -> PlantParams:
         from hydrocli.errors import ManifestError
 
         raise ManifestError(
-            "manifest", "bench.cylinder.bore",
+            "manifest",
+            "bench.cylinder.bore",
             "not given: the sizing stage proposes an ISO 3320 pair; write it into the manifest",
         )
     A_p = annulus_area(cyl.bore, cyl.rod)

@@ -95,10 +95,16 @@ def closed_loop_nlsys(
         sys = systems.get("plant")
         if sys is None:
             sys = systems["plant"] = control.nlsys(
-                lambda t, x, u, _p: f(t, x, float(u[0])), None,
-                inputs=1, states=6, outputs=6, name="force_servo")
-        res = control.input_output_response(sys, [0.0, ts], U=cmd, X0=s,
-                                            solve_ivp_method=method, solve_ivp_kwargs=kw)
+                lambda t, x, u, _p: f(t, x, float(u[0])),
+                None,
+                inputs=1,
+                states=6,
+                outputs=6,
+                name="force_servo",
+            )
+        res = control.input_output_response(
+            sys, [0.0, ts], U=cmd, X0=s, solve_ivp_method=method, solve_ivp_kwargs=kw
+        )
         return np.asarray(res.states)[:, -1].copy()
 
     return _sampled_loop(params, controller, force_ref, p_relief, integrate)

@@ -29,9 +29,13 @@ class Built:
     comparisons: dict[str, int]
 
     def as_dict(self) -> dict:
-        return {"html": str(self.html), "markdown": str(self.markdown),
-                "stages_run": self.stages_run, "stages_not_run": self.stages_not_run,
-                "comparisons": self.comparisons}
+        return {
+            "html": str(self.html),
+            "markdown": str(self.markdown),
+            "stages_run": self.stages_run,
+            "stages_not_run": self.stages_not_run,
+            "comparisons": self.comparisons,
+        }
 
 
 def build(manifest: Manifest) -> Built:
@@ -57,6 +61,10 @@ def build(manifest: Manifest) -> Built:
     counts: dict[str, int] = {}
     for c in report.comparisons:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
-    return Built(out / HTML_NAME, out / MD_NAME,
-                 [s.name for s in report.sections if s.ran],
-                 [s.name for s in report.sections if not s.ran], counts)
+    return Built(
+        out / HTML_NAME,
+        out / MD_NAME,
+        [s.name for s in report.sections if s.ran],
+        [s.name for s in report.sections if not s.ran],
+        counts,
+    )

@@ -77,11 +77,17 @@ def collect(manifest: Manifest) -> Report:
     names = list(stages.ORDER) + [n for n in manifest.stages if n not in stages.ORDER]
     sections = [_section(manifest, name, states.get(name)) for name in names]
     return Report(
-        experiment=manifest.experiment, description=manifest.model.description.strip(),
-        manifest=str(manifest.path), manifest_digest=artefacts.digest(manifest.path),
-        builtin=manifest.builtin, seed=manifest.seed, version=__version__,
-        output_dir=manifest.output_dir, sections=sections,
-        manifest_text=artefacts.read_text(manifest.path) or "", environment=environment(),
+        experiment=manifest.experiment,
+        description=manifest.model.description.strip(),
+        manifest=str(manifest.path),
+        manifest_digest=artefacts.digest(manifest.path),
+        builtin=manifest.builtin,
+        seed=manifest.seed,
+        version=__version__,
+        output_dir=manifest.output_dir,
+        sections=sections,
+        manifest_text=artefacts.read_text(manifest.path) or "",
+        environment=environment(),
     )
 
 
@@ -103,11 +109,24 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
     spec = spec_for(name)
     summary = _summary(name)
     if st is None:
-        sec = StageSection(name, spec.title, spec.paper_section, summary, NOT_IN_MANIFEST,
-                           "the manifest has no such stage")
+        sec = StageSection(
+            name,
+            spec.title,
+            spec.paper_section,
+            summary,
+            NOT_IN_MANIFEST,
+            "the manifest has no such stage",
+        )
     else:
-        sec = StageSection(name, spec.title, spec.paper_section, summary, st.state, st.reason,
-                           artefact=_rel(st.artefact, manifest.output_dir))
+        sec = StageSection(
+            name,
+            spec.title,
+            spec.paper_section,
+            summary,
+            st.state,
+            st.reason,
+            artefact=_rel(st.artefact, manifest.output_dir),
+        )
         if st.state in (runner.UP_TO_DATE, runner.STALE):
             _fill(sec, manifest, st.artefact)
     ran = sec.ran
@@ -115,14 +134,16 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
     if not ran:
         return sec
     r = sec.results or {}
-    sec.rows = [(row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit))
-                for row in spec.rows]
+    sec.rows = [
+        (row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit)) for row in spec.rows
+    ]
     for make in spec.tables:
         try:
             table = make(r)
         except Exception as exc:  # a changed result layout must not break the report
-            sec.problems.append(f"table {getattr(make, '__name__', '?')}: "
-                                f"{type(exc).__name__}: {exc}")
+            sec.problems.append(
+                f"table {getattr(make, '__name__', '?')}: {type(exc).__name__}: {exc}"
+            )
             continue
         if table is not None and table.title not in {t.title for t in sec.tables}:
             sec.tables.append(table)

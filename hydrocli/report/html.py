@@ -62,13 +62,22 @@ document.documentElement.setAttribute('data-report-check',
 def render(report: Report) -> str:
     """The whole page as a string (deterministic: no timestamps)."""
     parts = [
-        "<!DOCTYPE html>", '<html lang="en">', "<head>", '<meta charset="utf-8">',
+        "<!DOCTYPE html>",
+        '<html lang="en">',
+        "<head>",
+        '<meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>hydrocli report: {escape(report.experiment)}</title>",
-        f"<style>{_CSS}</style>", f"<script>{_SCRIPT}</script>", "</head>", "<body><main>",
+        f"<style>{_CSS}</style>",
+        f"<script>{_SCRIPT}</script>",
+        "</head>",
+        "<body><main>",
         f"<h1>hydrocli report: {escape(report.experiment)}</h1>",
         f'<p class="lead">{escape(report.description)}</p>' if report.description else "",
-        _nav(report), _overview(report), _comparison(report), _provenance(report),
+        _nav(report),
+        _overview(report),
+        _comparison(report),
+        _provenance(report),
     ]
     parts += [_section(s) for s in report.sections]
     parts += ["</main></body>", "</html>", ""]
@@ -76,8 +85,11 @@ def render(report: Report) -> str:
 
 
 def _nav(report: Report) -> str:
-    links = ['<a href="#overview">overview</a>', '<a href="#paper">paper comparison</a>',
-             '<a href="#provenance">provenance</a>']
+    links = [
+        '<a href="#overview">overview</a>',
+        '<a href="#paper">paper comparison</a>',
+        '<a href="#provenance">provenance</a>',
+    ]
     links += [f'<a href="#stage-{s.name}">{escape(s.cli)}</a>' for s in report.sections]
     return "<nav>" + "".join(links) + "</nav>"
 
@@ -99,10 +111,18 @@ def _overview(report: Report) -> str:
         failed = (s.results or {}).get("checks_failed") or []
         extra = f' <span class="fail">{len(failed)} check(s) failed</span>' if failed else ""
         why = s.reason if not s.ran or s.state != "up-to-date" else ""
-        rows.append([f'<a href="#stage-{s.name}">{escape(s.cli)}</a>', escape(s.title),
-                     _badge(_state(s)) + extra, escape(why), escape(s.paper_section)])
-    return ('<h2 id="overview">Overview</h2>'
-            + _table(["stage", "what", "state", "why", "paper"], rows, raw=True))
+        rows.append(
+            [
+                f'<a href="#stage-{s.name}">{escape(s.cli)}</a>',
+                escape(s.title),
+                _badge(_state(s)) + extra,
+                escape(why),
+                escape(s.paper_section),
+            ]
+        )
+    return '<h2 id="overview">Overview</h2>' + _table(
+        ["stage", "what", "state", "why", "paper"], rows, raw=True
+    )
 
 
 def _comparison(report: Report) -> str:
@@ -111,81 +131,142 @@ def _comparison(report: Report) -> str:
     for c in report.comparisons:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
     summary = ", ".join(f"{n} {v}" for v, n in counts.items())
-    return ('<h2 id="paper">Paper comparison</h2>'
-            '<p class="note">Every number the paper reports, beside what this run measured. '
-            'The paper\'s values are references only; nothing here is fitted to them. '
-            f'({escape(summary)})</p>'
-            + _table(["stage", "quantity", "paper", "this run", "Δ", "", "why they differ"],
-                     rows, raw=True, numeric=(2, 3, 4), cls="cmp"))
+    return (
+        '<h2 id="paper">Paper comparison</h2>'
+        '<p class="note">Every number the paper reports, beside what this run measured. '
+        "The paper's values are references only; nothing here is fitted to them. "
+        f"({escape(summary)})</p>"
+        + _table(
+            ["stage", "quantity", "paper", "this run", "Δ", "", "why they differ"],
+            rows,
+            raw=True,
+            numeric=(2, 3, 4),
+            cls="cmp",
+        )
+    )
 
 
 def _comparison_row(c: Comparison, show_stage: bool) -> list[str]:
-    row = [escape(c.label), escape(c.paper), escape(c.ours), escape(c.delta), _badge(c.verdict),
-           escape(c.note)]
+    row = [
+        escape(c.label),
+        escape(c.paper),
+        escape(c.ours),
+        escape(c.delta),
+        _badge(c.verdict),
+        escape(c.note),
+    ]
     return ([escape(c.stage.replace("_", "-"))] if show_stage else []) + row
 
 
 def _provenance(report: Report) -> str:
-    head = [["manifest", f"<code>{escape(report.manifest)}</code>"
-             + (" (built-in)" if report.builtin else "")],
-            ["manifest sha256", f"<code>{escape(report.manifest_digest)}</code>"],
-            ["seed", escape(str(report.seed))], ["hydrocli version", escape(report.version)],
-            ["environment", escape(", ".join(f"{k} {v}" for k, v in report.environment.items()))],
-            ["output folder", f"<code>{escape(str(report.output_dir))}</code>"]]
+    head = [
+        [
+            "manifest",
+            f"<code>{escape(report.manifest)}</code>" + (" (built-in)" if report.builtin else ""),
+        ],
+        ["manifest sha256", f"<code>{escape(report.manifest_digest)}</code>"],
+        ["seed", escape(str(report.seed))],
+        ["hydrocli version", escape(report.version)],
+        ["environment", escape(", ".join(f"{k} {v}" for k, v in report.environment.items()))],
+        ["output folder", f"<code>{escape(str(report.output_dir))}</code>"],
+    ]
     rows = []
     for s in report.sections:
         if not s.ran:
             continue
         p = s.provenance
-        inputs = "<br>".join(f"{escape(k)}: <code>{escape(str(v)[:16])}</code>"
-                             for k, v in sorted((p.get("inputs") or {}).items())) or "—"
-        rows.append([escape(s.cli), f"<code>{escape(s.artefact)}</code>",
-                     f"<code>{escape(s.digest[:16])}</code>",
-                     f"<code>{escape(str(p.get('params_hash', '')))}</code>",
-                     escape(str(p.get("seed", ""))), escape(str(p.get("hydrocli_version", ""))),
-                     inputs])
-    return ('<h2 id="provenance">Provenance</h2>'
-            + _table(["", ""], head, raw=True, show_header=False)
-            + _table(["stage", "artefact", "sha256", "params hash", "seed", "hydrocli",
-                      "input digests (sha256)"], rows, raw=True)
-            + '<p class="note">Digests are the first 16 hex digits of SHA-256; artefacts are '
-              'byte-for-byte reproducible from the same manifest and seed.</p>'
-            + (f"<details><summary>The manifest as run</summary><pre><code>"
-               f"{escape(report.manifest_text)}</code></pre></details>"
-               if report.manifest_text else ""))
+        inputs = (
+            "<br>".join(
+                f"{escape(k)}: <code>{escape(str(v)[:16])}</code>"
+                for k, v in sorted((p.get("inputs") or {}).items())
+            )
+            or "—"
+        )
+        rows.append(
+            [
+                escape(s.cli),
+                f"<code>{escape(s.artefact)}</code>",
+                f"<code>{escape(s.digest[:16])}</code>",
+                f"<code>{escape(str(p.get('params_hash', '')))}</code>",
+                escape(str(p.get("seed", ""))),
+                escape(str(p.get("hydrocli_version", ""))),
+                inputs,
+            ]
+        )
+    return (
+        '<h2 id="provenance">Provenance</h2>'
+        + _table(["", ""], head, raw=True, show_header=False)
+        + _table(
+            [
+                "stage",
+                "artefact",
+                "sha256",
+                "params hash",
+                "seed",
+                "hydrocli",
+                "input digests (sha256)",
+            ],
+            rows,
+            raw=True,
+        )
+        + '<p class="note">Digests are the first 16 hex digits of SHA-256; artefacts are '
+        "byte-for-byte reproducible from the same manifest and seed.</p>"
+        + (
+            f"<details><summary>The manifest as run</summary><pre><code>"
+            f"{escape(report.manifest_text)}</code></pre></details>"
+            if report.manifest_text
+            else ""
+        )
+    )
 
 
 def _section(s: StageSection) -> str:
-    out = [f'<h2 id="stage-{s.name}">{escape(s.title)} <code>{escape(s.cli)}</code> '
-           f"{_badge(_state(s))}</h2>"]
+    out = [
+        f'<h2 id="stage-{s.name}">{escape(s.title)} <code>{escape(s.cli)}</code> '
+        f"{_badge(_state(s))}</h2>"
+    ]
     if s.paper_section:
         out.append(f'<p class="note">Paper: {escape(s.paper_section)}</p>')
     if s.summary:
         out.append(f"<p>{_rst(s.summary)}</p>")
     if not s.ran:
-        hint = (f"Run <code>hydrocli {escape(s.cli)} MANIFEST</code> to produce it."
-                if s.state != NOT_IN_MANIFEST else "Add the stage to the manifest to run it.")
+        hint = (
+            f"Run <code>hydrocli {escape(s.cli)} MANIFEST</code> to produce it."
+            if s.state != NOT_IN_MANIFEST
+            else "Add the stage to the manifest to run it."
+        )
         out.append(f'<p class="notrun">Not run: {escape(s.reason)}. {hint}</p>')
     else:
         if s.state != "up-to-date":
             out.append(f'<p class="notrun">Stale: {escape(s.reason)}; shown as last run.</p>')
         if s.rows:
-            out.append("<h3>Key results</h3>"
-                       + _table(["quantity", "value"], [list(r) for r in s.rows], numeric=(1,)))
+            out.append(
+                "<h3>Key results</h3>"
+                + _table(["quantity", "value"], [list(r) for r in s.rows], numeric=(1,))
+            )
         out += [_named_table(t) for t in s.tables]
     if s.comparisons:
-        out.append("<h3>Beside the paper</h3>" + _table(
-            ["quantity", "paper", "this run", "Δ", "", "why they differ"],
-            [_comparison_row(c, show_stage=False) for c in s.comparisons], raw=True,
-            numeric=(1, 2, 3), cls="cmp"))
+        out.append(
+            "<h3>Beside the paper</h3>"
+            + _table(
+                ["quantity", "paper", "this run", "Δ", "", "why they differ"],
+                [_comparison_row(c, show_stage=False) for c in s.comparisons],
+                raw=True,
+                numeric=(1, 2, 3),
+                cls="cmp",
+            )
+        )
     if s.figures:
         out.append("<h3>Figures</h3>")
         out += [_figure(s, n, png) for n, png in s.figures.items()]
     if s.problems:
         out.append('<p class="fail">' + "<br>".join(map(escape, s.problems)) + "</p>")
     if s.all_results:
-        out.append("<details><summary>All results of this stage</summary>"
-                   + _table(["key", "value"], [list(r) for r in s.all_results]) + "</details>")
+        out.append(
+            "<details><summary>All results of this stage</summary>"
+            + _table(["key", "value"], [list(r) for r in s.all_results])
+            + "</details>"
+        )
     return "\n".join(out)
 
 
@@ -201,8 +282,10 @@ def _figure(s: StageSection, name: str, png: bytes) -> str:
     src = s.figure_files.get(name)
     if src:
         caption += f" — <code>{escape(src)}</code>"
-    return (f'<figure><img alt="{escape(s.cli)}: {escape(name)}" '
-            f'src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>')
+    return (
+        f'<figure><img alt="{escape(s.cli)}: {escape(name)}" '
+        f'src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>'
+    )
 
 
 def _named_table(t: Table) -> str:
@@ -210,17 +293,27 @@ def _named_table(t: Table) -> str:
     return f"<h3>{escape(t.title)}</h3>" + _table(t.header, t.rows, numeric="auto") + note
 
 
-def _table(header: list[str], rows: list[list[str]], *, raw: bool = False,
-           show_header: bool = True, numeric: tuple[int, ...] | str = (), cls: str = "") -> str:
+def _table(
+    header: list[str],
+    rows: list[list[str]],
+    *,
+    raw: bool = False,
+    show_header: bool = True,
+    numeric: tuple[int, ...] | str = (),
+    cls: str = "",
+) -> str:
     """An HTML table; cells are escaped unless ``raw``; ``numeric`` columns right-aligned."""
+
     def cell(i: int, text: str) -> str:
-        num = (numeric == "auto" and i > 0 or isinstance(numeric, tuple) and i in numeric) \
-            and _looks_numeric(text)
+        num = (
+            numeric == "auto" and i > 0 or isinstance(numeric, tuple) and i in numeric
+        ) and _looks_numeric(text)
         body = text if raw else escape(text)
         return f'<td class="num">{body}</td>' if num else f"<td>{body}</td>"
 
-    head = ("<tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>"
-            if show_header else "")
+    head = (
+        "<tr>" + "".join(f"<th>{escape(h)}</th>" for h in header) + "</tr>" if show_header else ""
+    )
     body = "".join("<tr>" + "".join(cell(i, c) for i, c in enumerate(r)) + "</tr>" for r in rows)
     attr = f' class="{cls}"' if cls else ""
     return f'<div class="scroll"><table{attr}>{head}{body}</table></div>'

@@ -12,8 +12,10 @@ def _cell(text: str) -> str:
 
 def table(header: list[str], rows: list[list[str]]) -> list[str]:
     """A GitHub-flavoured Markdown table."""
-    lines = ["| " + " | ".join(map(_cell, header)) + " |",
-             "|" + "|".join("---" for _ in header) + "|"]
+    lines = [
+        "| " + " | ".join(map(_cell, header)) + " |",
+        "|" + "|".join("---" for _ in header) + "|",
+    ]
     lines += ["| " + " | ".join(map(_cell, r)) + " |" for r in rows]
     return lines + [""]
 
@@ -34,26 +36,49 @@ def render(report: Report) -> str:
         out += [report.description, ""]
     out += ["Open `report.html` (beside this file) for the full report with embedded figures.", ""]
     out += ["## Overview", ""]
-    out += table(["stage", "what", "state", "paper"],
-                 [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections])
-    out += ["## Paper comparison", "",
-            "Every number the paper reports beside this run's; the paper's values are "
-            "references only.", ""]
-    out += table(["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
-                 [_cmp(c, True) for c in report.comparisons])
+    out += table(
+        ["stage", "what", "state", "paper"],
+        [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections],
+    )
+    out += [
+        "## Paper comparison",
+        "",
+        "Every number the paper reports beside this run's; the paper's values are references only.",
+        "",
+    ]
+    out += table(
+        ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
+        [_cmp(c, True) for c in report.comparisons],
+    )
     out += ["## Provenance", ""]
-    out += table(["", ""], [["manifest", f"`{report.manifest}`" + (" (built-in)" if
-                                                                      report.builtin else "")],
-                            ["manifest sha256", f"`{report.manifest_digest}`"],
-                            ["seed", str(report.seed)], ["hydrocli version", report.version],
-                            ["environment", ", ".join(f"{k} {v}" for k, v in
-                                                      report.environment.items())]])
-    out += table(["stage", "artefact", "sha256", "params hash", "inputs"],
-                 [[s.cli, f"`{s.artefact}`", f"`{s.digest[:16]}`",
-                   f"`{s.provenance.get('params_hash', '')}`",
-                   ", ".join(f"{k} `{str(v)[:16]}`" for k, v in
-                             sorted((s.provenance.get("inputs") or {}).items())) or "—"]
-                  for s in report.sections if s.ran])
+    out += table(
+        ["", ""],
+        [
+            ["manifest", f"`{report.manifest}`" + (" (built-in)" if report.builtin else "")],
+            ["manifest sha256", f"`{report.manifest_digest}`"],
+            ["seed", str(report.seed)],
+            ["hydrocli version", report.version],
+            ["environment", ", ".join(f"{k} {v}" for k, v in report.environment.items())],
+        ],
+    )
+    out += table(
+        ["stage", "artefact", "sha256", "params hash", "inputs"],
+        [
+            [
+                s.cli,
+                f"`{s.artefact}`",
+                f"`{s.digest[:16]}`",
+                f"`{s.provenance.get('params_hash', '')}`",
+                ", ".join(
+                    f"{k} `{str(v)[:16]}`"
+                    for k, v in sorted((s.provenance.get("inputs") or {}).items())
+                )
+                or "—",
+            ]
+            for s in report.sections
+            if s.ran
+        ],
+    )
     for s in report.sections:
         out += _section(s)
     return "\n".join(out).rstrip() + "\n"
@@ -75,8 +100,10 @@ def _section(s: StageSection) -> list[str]:
         out += _table(t)
     if s.comparisons:
         out += ["Beside the paper:", ""]
-        out += table(["quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
-                     [_cmp(c, False) for c in s.comparisons])
+        out += table(
+            ["quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
+            [_cmp(c, False) for c in s.comparisons],
+        )
     for name, path in s.figure_files.items():
         out += [f"![{s.cli}: {name}]({path})", ""]
     return out

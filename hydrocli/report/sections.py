@@ -26,8 +26,9 @@ PAPER_TABLE4: dict[str, tuple[str, list[float], list[float], float]] = {
 
 
 # --------------------------------------------------------------------------- helpers
-def nested_table(key: str, title: str, columns: tuple[tuple[str, str, float, str], ...] = (),
-                 note: str = "") -> Any:
+def nested_table(
+    key: str, title: str, columns: tuple[tuple[str, str, float, str], ...] = (), note: str = ""
+) -> Any:
     """A table factory for a results dict of dicts (rows = outer keys).
 
     ``columns``: (inner dotted key, header, scale, format); default every scalar inner key.
@@ -57,8 +58,9 @@ def _scalar_keys(data: dict) -> list[str]:
     keys: list[str] = []
     for v in data.values():
         if isinstance(v, dict):
-            keys += [k for k, x in v.items() if isinstance(x, int | float | str | bool)
-                     and k not in keys]
+            keys += [
+                k for k, x in v.items() if isinstance(x, int | float | str | bool) and k not in keys
+            ]
     return keys[:10]
 
 
@@ -77,10 +79,14 @@ def rows_table(key: str, title: str, note: str = "") -> Any:
         data = lookup(r, key)
         if not isinstance(data, list) or not data or not isinstance(data[0], dict):
             return None
-        keys = [k for k in data[0] if isinstance(data[0][k], int | float | str | bool | list
-                                                      | None)]
-        cols = ([k for k in _FIRST if k in keys] + [k for k in keys if k not in _FIRST + _LAST]
-                + [k for k in _LAST if k in keys])
+        keys = [
+            k for k in data[0] if isinstance(data[0][k], int | float | str | bool | list | None)
+        ]
+        cols = (
+            [k for k in _FIRST if k in keys]
+            + [k for k in keys if k not in _FIRST + _LAST]
+            + [k for k in _LAST if k in keys]
+        )
         rows = [[cell(c, d.get(c)) for c in cols] for d in data]
         return Table(title, [c.replace("_", " ") for c in cols], rows, note)
 
@@ -99,23 +105,34 @@ def _sizing_checks(r: dict) -> Table | None:
     checks = r.get("checks")
     if not isinstance(checks, list):
         return None
-    rows = [[str(c.get("name", "")).replace("_", " "), fmt(c.get("value")),
-             f"{c.get('kind', '')} {fmt(c.get('limit'))}", fmt(c.get("margin"), spec=".3g",
-                                                               unit=c.get("unit", "")),
-             "pass" if c.get("passed") else "FAIL"] for c in checks]
+    rows = [
+        [
+            str(c.get("name", "")).replace("_", " "),
+            fmt(c.get("value")),
+            f"{c.get('kind', '')} {fmt(c.get('limit'))}",
+            fmt(c.get("margin"), spec=".3g", unit=c.get("unit", "")),
+            "pass" if c.get("passed") else "FAIL",
+        ]
+        for c in checks
+    ]
     return Table("Design checks", ["check", "value", "limit", "margin", "result"], rows)
 
 
 def _rod_note(r: dict) -> str:
-    return (f"paper's 4.25 MPa implies d = {r['implied_rod_for_paper_pressure'] * 1e3:.1f} mm "
-            f"at D = {r['bore'] * 1e3:.0f} mm; Table 1's d = {r['rod'] * 1e3:.0f} mm leaves a "
-            f"smaller annulus, hence a higher p_L")
+    return (
+        f"paper's 4.25 MPa implies d = {r['implied_rod_for_paper_pressure'] * 1e3:.1f} mm "
+        f"at D = {r['bore'] * 1e3:.0f} mm; Table 1's d = {r['rod'] * 1e3:.0f} mm leaves a "
+        f"smaller annulus, hence a higher p_L"
+    )
 
 
 SIZING = StageSpec(
-    "sizing", "Design sizing", "Hydraulic control system design, Table 1",
+    "sizing",
+    "Design sizing",
+    "Hydraulic control system design, Table 1",
     rows=(
-        Row("bore", "piston diameter D", "mm", 1e3), Row("rod", "rod diameter d", "mm", 1e3),
+        Row("bore", "piston diameter D", "mm", 1e3),
+        Row("rod", "rod diameter d", "mm", 1e3),
         Row("annulus_area", "annulus area A_p", "mm²", 1e6),
         Row("max_load_pressure", "load pressure p_L at max load", "MPa", MPa),
         Row("required_supply_pressure", "supply pressure p_L / (2/3)", "MPa", MPa),
@@ -130,15 +147,44 @@ SIZING = StageSpec(
         Row("checks_failed", "failed checks"),
     ),
     paper=(
-        PaperRow("max cylinder inlet (load) pressure", "max_load_pressure",
-                 "paper.max_inlet_pressure", 4.25e6, "MPa", MPa, ".3f", note=_rod_note),
-        PaperRow("max working pressure (p_L ≤ 2/3 p_s)", "required_supply_pressure",
-                 "paper.max_working_pressure", 6.375e6, "MPa", MPa, ".3f",
-                 note="1.5 × p_L: follows from the load pressure above"),
-        PaperRow("sensor gain K_fF (Eq. 10)", "sensor_gain", "paper.sensor_gain", 1e-3,
-                 "mV/N", 1e3, ".3g"),
-        PaperRow("amplifier gain K_a (Eq. 11)", "amplifier_gain", "paper.amplifier_gain",
-                 33.75e-3, "mA/V", 1e3, ".4g"),
+        PaperRow(
+            "max cylinder inlet (load) pressure",
+            "max_load_pressure",
+            "paper.max_inlet_pressure",
+            4.25e6,
+            "MPa",
+            MPa,
+            ".3f",
+            note=_rod_note,
+        ),
+        PaperRow(
+            "max working pressure (p_L ≤ 2/3 p_s)",
+            "required_supply_pressure",
+            "paper.max_working_pressure",
+            6.375e6,
+            "MPa",
+            MPa,
+            ".3f",
+            note="1.5 × p_L: follows from the load pressure above",
+        ),
+        PaperRow(
+            "sensor gain K_fF (Eq. 10)",
+            "sensor_gain",
+            "paper.sensor_gain",
+            1e-3,
+            "mV/N",
+            1e3,
+            ".3g",
+        ),
+        PaperRow(
+            "amplifier gain K_a (Eq. 11)",
+            "amplifier_gain",
+            "paper.amplifier_gain",
+            33.75e-3,
+            "mA/V",
+            1e3,
+            ".4g",
+        ),
     ),
     tables=(_sizing_checks,),
 )
@@ -149,16 +195,29 @@ def _sweep_fits(r: dict) -> Table | None:
     fits = r.get("fits")
     if not isinstance(fits, dict) or not fits:
         return None
-    rows = [[str(deg), fmt(f.get("pressure"), MPa, ".3f", "MPa"), fmt(f.get("interior")),
-             fmt(f.get("r2"), spec=".4f"), fmt(f.get("value"))] for deg, f in fits.items()]
-    return Table("Polynomial fits of the summed error (paper Fig. 3)",
-                 ["degree", "fitted minimum", "interior", "R²", "error at minimum"], rows,
-                 "The optimum is robust only if the degrees agree and the minimum is interior.")
+    rows = [
+        [
+            str(deg),
+            fmt(f.get("pressure"), MPa, ".3f", "MPa"),
+            fmt(f.get("interior")),
+            fmt(f.get("r2"), spec=".4f"),
+            fmt(f.get("value")),
+        ]
+        for deg, f in fits.items()
+    ]
+    return Table(
+        "Polynomial fits of the summed error (paper Fig. 3)",
+        ["degree", "fitted minimum", "interior", "R²", "error at minimum"],
+        rows,
+        "The optimum is robust only if the degrees agree and the minimum is interior.",
+    )
 
 
 def _sweep_note(r: dict) -> str:
-    text = ("paper: AMESim model with unpublished parameters, criterion 'cumulative error'; "
-            f"ours: criterion {r.get('criterion', '?')}, degree-{r.get('degree', '?')} fit")
+    text = (
+        "paper: AMESim model with unpublished parameters, criterion 'cumulative error'; "
+        f"ours: criterion {r.get('criterion', '?')}, degree-{r.get('degree', '?')} fit"
+    )
     spread = r.get("fitted_minimum_spread")
     if isinstance(spread, int | float):
         text += f"; fitted minima over degrees spread {spread * MPa:.2f} MPa"
@@ -168,9 +227,12 @@ def _sweep_note(r: dict) -> str:
 
 
 PRESSURE_SWEEP = StageSpec(
-    "pressure_sweep", "Pressure sweep", "Figs 2–3 (optimal working pressure)",
+    "pressure_sweep",
+    "Pressure sweep",
+    "Figs 2–3 (optimal working pressure)",
     rows=(
-        Row("criterion", "error criterion"), Row("degree", "fit degree"),
+        Row("criterion", "error criterion"),
+        Row("degree", "fit degree"),
         Row("optimal_pressure", "optimal working pressure (fit)", "MPa", MPa, ".3f"),
         Row("optimal_pressure_interior", "fitted minimum inside the range"),
         Row("raw_best_pressure", "best grid point", "MPa", MPa, ".3f"),
@@ -181,9 +243,16 @@ PRESSURE_SWEEP = StageSpec(
         Row("note", "note"),
     ),
     paper=(
-        PaperRow("optimal working pressure", "optimal_pressure",
-                 ("paper.optimal_pressure", "paper_optimal_pressure"), 5.58e6, "MPa", MPa,
-                 ".3f", note=_sweep_note),
+        PaperRow(
+            "optimal working pressure",
+            "optimal_pressure",
+            ("paper.optimal_pressure", "paper_optimal_pressure"),
+            5.58e6,
+            "MPa",
+            MPa,
+            ".3f",
+            note=_sweep_note,
+        ),
     ),
     tables=(_sweep_fits,),
 )
@@ -200,8 +269,11 @@ def _range_table(r: dict) -> Table | None:
         return None
     names = list(e["R"])
     nlev = max((len(v) for v in (e.get("K") or {}).values()), default=0)
-    letters = (lookup(r, "paper.table2_levels") or {}) if lookup(r, "paper.table2_levels") \
-        is not MISSING else {}
+    letters = (
+        (lookup(r, "paper.table2_levels") or {})
+        if lookup(r, "paper.table2_levels") is not MISSING
+        else {}
+    )
     head = [""] + [f"{(letters.get(n) or {}).get('letter', '')} {n}".strip() for n in names]
     rows = []
     for key in ("K", "k"):
@@ -212,9 +284,14 @@ def _range_table(r: dict) -> Table | None:
     rows.append(["rank"] + [str(rank.index(n) + 1) if n in rank else DASH for n in names])
     rows.append(["best level"] + [fmt((e.get("best_level") or {}).get(n)) for n in names])
     unit = e.get("unit", "")
-    return Table(f"Range analysis of {r.get('rank_by', 'overshoot')}"
-                 + (f" [{unit}]" if unit else "") + f" (this run, {r.get('array', '')})",
-                 head, rows, f"selected for identification: {fmt(r.get('selected'))}")
+    return Table(
+        f"Range analysis of {r.get('rank_by', 'overshoot')}"
+        + (f" [{unit}]" if unit else "")
+        + f" (this run, {r.get('array', '')})",
+        head,
+        rows,
+        f"selected for identification: {fmt(r.get('selected'))}",
+    )
 
 
 def _at(v: Any, i: int) -> Any:
@@ -233,59 +310,98 @@ def _paper_table4(r: dict) -> Table | None:
         for i in range(4):
             rows.append([f"{key}{i + 1}"] + [fmt(_level(n, idx, i), spec=".6g") for n in names])
     paper_r = lookup(r, "paper.table4_R_overshoot")
-    rows.append(["R"] + [fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3],
-                             spec=".6g") for n in names])
+    rows.append(
+        ["R"]
+        + [
+            fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3], spec=".6g")
+            for n in names
+        ]
+    )
     order = sorted(names, key=lambda n: -PAPER_TABLE4[n][3])
     rows.append(["rank"] + [str(order.index(n) + 1) for n in names])
-    return Table("Paper Table 4 (overshoot, as printed)",
-                 [""] + [f"{PAPER_TABLE4[n][0]} {n}" for n in names], rows,
-                 "Paper's text identifies K_q and omega_r. " + str(lookup(r, "paper.note")
-                                                                  if lookup(r, "paper.note")
-                                                                  is not MISSING else ""))
+    return Table(
+        "Paper Table 4 (overshoot, as printed)",
+        [""] + [f"{PAPER_TABLE4[n][0]} {n}" for n in names],
+        rows,
+        "Paper's text identifies K_q and omega_r. "
+        + str(lookup(r, "paper.note") if lookup(r, "paper.note") is not MISSING else ""),
+    )
 
 
 def _selected_note(r: dict) -> str:
     text = f"our ranking by {r.get('rank_by')}: {' > '.join(r.get('ranking', []))}"
     skipped = r.get("not_selected_confounded")
     if skipped:
-        text += (f"; {', '.join(skipped)} skipped: enters Eq. 12 only through the DC gain, "
-                 "confounded with the gain parameter already selected")
+        text += (
+            f"; {', '.join(skipped)} skipped: enters Eq. 12 only through the DC gain, "
+            "confounded with the gain parameter already selected"
+        )
     return text
 
 
-_R_NOTE = ("units differ: the paper prints overshoot 0.5–0.9 as '%' on levels in unstated "
-           "units; ours is % overshoot on this run's levels — compare rankings")
+_R_NOTE = (
+    "units differ: the paper prints overshoot 0.5–0.9 as '%' on levels in unstated "
+    "units; ours is % overshoot on this run's levels — compare rankings"
+)
 
 
 def _r_row(name: str, letter: str, printed: float) -> PaperRow:
     def ours(r: dict) -> Any:
         return _resp(r)["R"][name]
 
-    return PaperRow(f"Table 4 range R, {letter} ({name})", ours,
-                    f"paper.table4_R_overshoot.{name}", printed, spec=".4g", comparable=False,
-                    note=_R_NOTE, missing=lambda r: f"{name} is not a factor of this run's "
-                    f"design ({', '.join(_resp(r)['R'])})")
+    return PaperRow(
+        f"Table 4 range R, {letter} ({name})",
+        ours,
+        f"paper.table4_R_overshoot.{name}",
+        printed,
+        spec=".4g",
+        comparable=False,
+        note=_R_NOTE,
+        missing=lambda r: (
+            f"{name} is not a factor of this run's design ({', '.join(_resp(r)['R'])})"
+        ),
+    )
 
 
 ORTHOGONAL = StageSpec(
-    "orthogonal", "Orthogonal test", "Tables 2–4 (which parameters to identify)",
+    "orthogonal",
+    "Orthogonal test",
+    "Tables 2–4 (which parameters to identify)",
     rows=(
-        Row("array", "orthogonal array"), Row("runs", "runs"), Row("mode", "mode"),
-        Row("rank_by", "ranked by"), Row("ranking", "ranking (largest R first)"),
+        Row("array", "orthogonal array"),
+        Row("runs", "runs"),
+        Row("mode", "mode"),
+        Row("rank_by", "ranked by"),
+        Row("ranking", "ranking (largest R first)"),
         Row("selected", "selected for identification"),
-        Row(lambda r: r.get("not_selected_confounded", []),
-            "skipped (confounded gain parameters)"),
-        Row("flags.unstable", "unstable runs"), Row("flags.not_settled", "runs not settled"),
+        Row(lambda r: r.get("not_selected_confounded", []), "skipped (confounded gain parameters)"),
+        Row("flags.unstable", "unstable runs"),
+        Row("flags.not_settled", "runs not settled"),
     ),
     paper=(
-        PaperRow("orthogonal array", "array", "paper.array", "L16(4^5)",
-                 note="the manifest's factors and level counts decide the array"),
+        PaperRow(
+            "orthogonal array",
+            "array",
+            "paper.array",
+            "L16(4^5)",
+            note="the manifest's factors and level counts decide the array",
+        ),
         *(_r_row(n, v[0], v[3]) for n, v in PAPER_TABLE4.items()),
-        PaperRow("Table 4 ranking (largest R first)", "ranking", "paper.table4_ranking",
-                 ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"], comparable=False,
-                 note="different plant, levels and units; see the two range tables"),
-        PaperRow("chosen parameters to identify", "selected", "paper.identified",
-                 ["K_q", "omega_r"], note=_selected_note),
+        PaperRow(
+            "Table 4 ranking (largest R first)",
+            "ranking",
+            "paper.table4_ranking",
+            ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"],
+            comparable=False,
+            note="different plant, levels and units; see the two range tables",
+        ),
+        PaperRow(
+            "chosen parameters to identify",
+            "selected",
+            "paper.identified",
+            ["K_q", "omega_r"],
+            note=_selected_note,
+        ),
     ),
     tables=(_range_table, _paper_table4),
 )
@@ -293,49 +409,87 @@ ORTHOGONAL = StageSpec(
 
 # --------------------------------------------------------------------------- datagen
 DATAGEN = StageSpec(
-    "datagen", "Identification data", "Figs 6–8 (excitation and response)",
+    "datagen",
+    "Identification data",
+    "Figs 6–8 (excitation and response)",
     rows=(
-        Row("source", "source"), Row("configuration", "configuration"),
-        Row("excitation.kind", "excitation"), Row("excitation.n_steps", "random steps"),
-        Row("samples", "samples"), Row("sample_time_s", "sample time", "s"),
-        Row("duration_s", "duration", "s"), Row("force_N.min", "force min", "N"),
-        Row("force_N.max", "force max", "N"), Row("u_V.rms", "input rms", "V"),
-        Row("noise_rms_N", "noise rms", "N"), Row("tracking_rms_N", "tracking error rms", "N"),
-        Row("reachable", "all forces reachable"), Row("file", "imported from"),
+        Row("source", "source"),
+        Row("configuration", "configuration"),
+        Row("excitation.kind", "excitation"),
+        Row("excitation.n_steps", "random steps"),
+        Row("samples", "samples"),
+        Row("sample_time_s", "sample time", "s"),
+        Row("duration_s", "duration", "s"),
+        Row("force_N.min", "force min", "N"),
+        Row("force_N.max", "force max", "N"),
+        Row("u_V.rms", "input rms", "V"),
+        Row("noise_rms_N", "noise rms", "N"),
+        Row("tracking_rms_N", "tracking error rms", "N"),
+        Row("reachable", "all forces reachable"),
+        Row("file", "imported from"),
     ),
     paper=(
-        PaperRow("random steps in the record", ("excitation.n_steps", "steps"),
-                 ("paper_reference.steps", "paper.steps"), 1002, spec="d", tol=0.0,
-                 note="the manifest's choice (quick: a shorter record)"),
-        PaperRow("record duration", "duration_s", ("paper_reference.duration_s",
-                                                    "paper.duration_s"), 10.0, "s", spec=".3g",
-                 note="the manifest's choice"),
-        PaperRow("sample time", "sample_time_s", ("paper_reference.sample_time_s",
-                                                   "paper.sample_time_s"), 0.01, "s", spec=".3g",
-                 note="the manifest's choice"),
+        PaperRow(
+            "random steps in the record",
+            ("excitation.n_steps", "steps"),
+            ("paper_reference.steps", "paper.steps"),
+            1002,
+            spec="d",
+            tol=0.0,
+            note="the manifest's choice (quick: a shorter record)",
+        ),
+        PaperRow(
+            "record duration",
+            "duration_s",
+            ("paper_reference.duration_s", "paper.duration_s"),
+            10.0,
+            "s",
+            spec=".3g",
+            note="the manifest's choice",
+        ),
+        PaperRow(
+            "sample time",
+            "sample_time_s",
+            ("paper_reference.sample_time_s", "paper.sample_time_s"),
+            0.01,
+            "s",
+            spec=".3g",
+            note="the manifest's choice",
+        ),
     ),
 )
 
 
 # --------------------------------------------------------------------------- identify
 def _convention(r: dict) -> str:
-    return str(lookup(r, ("initial", "fit_convention")) if lookup(
-        r, ("initial", "fit_convention")) is not MISSING else "estimated")
+    return str(
+        lookup(r, ("initial", "fit_convention"))
+        if lookup(r, ("initial", "fit_convention")) is not MISSING
+        else "estimated"
+    )
 
 
 def _fit(estimator: str, window: str) -> Any:
-    return lambda r: r["fit_percent"][estimator if estimator != "final" else "oe_nls"][window][
-        _convention(r)] if estimator != "final" else r["fit_percent_final"][window][_convention(r)]
+    return lambda r: (
+        r["fit_percent"][estimator if estimator != "final" else "oe_nls"][window][_convention(r)]
+        if estimator != "final"
+        else r["fit_percent_final"][window][_convention(r)]
+    )
 
 
 def _fit_note(estimator: str, window: str) -> Any:
     def note(r: dict) -> str:
-        src = r.get("fit_percent_final") if estimator == "final" else \
-            (r.get("fit_percent") or {}).get(estimator)
+        src = (
+            r.get("fit_percent_final")
+            if estimator == "final"
+            else (r.get("fit_percent") or {}).get(estimator)
+        )
         conv = (src or {}).get(window) or {}
         each = ", ".join(f"{k} {v:.1f} %" for k, v in conv.items() if isinstance(v, int | float))
-        return ("paper: AMESim data, initial-state convention not stated; ours by convention: "
-                + (each or "—"))
+        return "paper: AMESim data, initial-state convention not stated; ours by convention: " + (
+            each or "—"
+        )
+
     return note
 
 
@@ -344,14 +498,24 @@ def _fit_table(r: dict) -> Table | None:
     if not isinstance(fits, dict) or not fits:
         return None
     conv = _convention(r)
-    windows = [w for w in ("raw_full", "raw_estimation", "raw_validation", "estimation",
-                           "validation") if any(w in (v or {}) for v in fits.values())]
-    rows = [[name] + [fmt(lookup(v, f"{w}.{conv}"), spec=".1f") for w in windows]
-            for name, v in fits.items() if isinstance(v, dict)]
-    return Table(f"Fit % by model and window (initial state: {conv})", ["model"] + windows, rows,
-                 "raw_* = the raw pass (whole record, no preprocessing; paper Fig. 9); "
-                 "estimation/validation = after preprocessing (paper Fig. 11). "
-                 "fit = 100 (1 - |y - ŷ| / |y - mean y|).")
+    windows = [
+        w
+        for w in ("raw_full", "raw_estimation", "raw_validation", "estimation", "validation")
+        if any(w in (v or {}) for v in fits.values())
+    ]
+    rows = [
+        [name] + [fmt(lookup(v, f"{w}.{conv}"), spec=".1f") for w in windows]
+        for name, v in fits.items()
+        if isinstance(v, dict)
+    ]
+    return Table(
+        f"Fit % by model and window (initial state: {conv})",
+        ["model"] + windows,
+        rows,
+        "raw_* = the raw pass (whole record, no preprocessing; paper Fig. 9); "
+        "estimation/validation = after preprocessing (paper Fig. 11). "
+        "fit = 100 (1 - |y - ŷ| / |y - mean y|).",
+    )
 
 
 def _estimates_table(r: dict) -> Table | None:
@@ -364,47 +528,104 @@ def _estimates_table(r: dict) -> Table | None:
             continue
         for par, value in (e.get("parameters") or {}).items():
             rel = lookup(e, f"relative_std_error.{par}")
-            rows.append([name, par, fmt(value), fmt(rel, 100.0, ".2g", "%"),
-                         fmt(lookup(e, f"ci95.{par}")), fmt(e.get("converged")),
-                         fmt(e.get("iterations"))])
-    return Table("Estimates (standard errors and 95 % intervals)",
-                 ["estimator", "parameter", "value", "rel. std error", "95 % interval",
-                  "converged", "iterations"], rows) if rows else None
+            rows.append(
+                [
+                    name,
+                    par,
+                    fmt(value),
+                    fmt(rel, 100.0, ".2g", "%"),
+                    fmt(lookup(e, f"ci95.{par}")),
+                    fmt(e.get("converged")),
+                    fmt(e.get("iterations")),
+                ]
+            )
+    return (
+        Table(
+            "Estimates (standard errors and 95 % intervals)",
+            [
+                "estimator",
+                "parameter",
+                "value",
+                "rel. std error",
+                "95 % interval",
+                "converged",
+                "iterations",
+            ],
+            rows,
+        )
+        if rows
+        else None
+    )
 
 
 def _not_identified(r: dict) -> str:
-    return (f"not identified in this run: the free parameters were {', '.join(r['free'])} "
-            f"(chosen by {r.get('parameters_source', 'the manifest')})")
+    return (
+        f"not identified in this run: the free parameters were {', '.join(r['free'])} "
+        f"(chosen by {r.get('parameters_source', 'the manifest')})"
+    )
 
 
 IDENTIFY = StageSpec(
-    "identify", "Identification", "Eq. 12–15, Figs 9–11",
+    "identify",
+    "Identification",
+    "Eq. 12–15, Figs 9–11",
     rows=(
-        Row("free", "identified parameters"), Row("parameters_source", "chosen by"),
+        Row("free", "identified parameters"),
+        Row("parameters_source", "chosen by"),
         Row("parameters.K_q", "K_q", "m³/s", 1.0, ".4g"),
         Row("parameters.omega_r", "ω_r", "rad/s", 1.0, ".4g"),
-        Row("model_source", "model used downstream"), Row("dc_gain", "DC gain", "V/V"),
+        Row("model_source", "model used downstream"),
+        Row("dc_gain", "DC gain", "V/V"),
         Row(_fit("final", "estimation"), "fit, estimation window", "%", 1.0, ".1f"),
         Row(_fit("final", "validation"), "fit, validation window", "%", 1.0, ".1f"),
         Row(_fit("plain_tf", "validation"), "plain TF fit, validation window", "%", 1.0, ".1f"),
         Row("estimators.oe_nls.converged", "output-error fit converged"),
-        Row("io", "input → output"), Row("warnings", "warnings"),
+        Row("io", "input → output"),
+        Row("warnings", "warnings"),
     ),
     paper=(
-        PaperRow("fit before preprocessing (whole record)", _fit("raw_oe_nls", "raw_full"),
-                 ("paper_reference.fit_before_percent", "paper.fit_before"), 45.7, "%",
-                 spec=".1f", tol=0.1, note=_fit_note("raw_oe_nls", "raw_full")),
-        PaperRow("fit after preprocessing (validation window)", _fit("final", "validation"),
-                 ("paper_reference.fit_after_percent", "paper.fit_after"), 78.4, "%",
-                 spec=".1f", tol=0.1, note=_fit_note("final", "validation")),
-        PaperRow("K_q (flow gain)", "parameters.K_q", ("paper_reference.K_q", "paper.K_q"),
-                 3.78e-5, spec=".3g", comparable=False, missing=_not_identified,
-                 note="the paper's K_q multiplies its own normalised numerator "
-                      "(107.74 s² + 8.62e4) in unstated units; ours is m³/s per unit opening"),
-        PaperRow("ω_r", "parameters.omega_r", ("paper_reference.omega_r", "paper.omega_r"),
-                 0.277, spec=".3g", comparable=False, missing=_not_identified,
-                 note="the paper calls it a 'stiffness damping ratio' (unit unstated); ours is "
-                      "the real pole of Eq. 12 in rad/s"),
+        PaperRow(
+            "fit before preprocessing (whole record)",
+            _fit("raw_oe_nls", "raw_full"),
+            ("paper_reference.fit_before_percent", "paper.fit_before"),
+            45.7,
+            "%",
+            spec=".1f",
+            tol=0.1,
+            note=_fit_note("raw_oe_nls", "raw_full"),
+        ),
+        PaperRow(
+            "fit after preprocessing (validation window)",
+            _fit("final", "validation"),
+            ("paper_reference.fit_after_percent", "paper.fit_after"),
+            78.4,
+            "%",
+            spec=".1f",
+            tol=0.1,
+            note=_fit_note("final", "validation"),
+        ),
+        PaperRow(
+            "K_q (flow gain)",
+            "parameters.K_q",
+            ("paper_reference.K_q", "paper.K_q"),
+            3.78e-5,
+            spec=".3g",
+            comparable=False,
+            missing=_not_identified,
+            note="the paper's K_q multiplies its own normalised numerator "
+            "(107.74 s² + 8.62e4) in unstated units; ours is m³/s per unit opening",
+        ),
+        PaperRow(
+            "ω_r",
+            "parameters.omega_r",
+            ("paper_reference.omega_r", "paper.omega_r"),
+            0.277,
+            spec=".3g",
+            comparable=False,
+            missing=_not_identified,
+            note="the paper calls it a 'stiffness damping ratio' (unit unstated); ours is "
+            "the real pole of Eq. 12 in rad/s",
+        ),
     ),
     tables=(_fit_table, _estimates_table),
 )
@@ -425,9 +646,11 @@ def _first_scenario(r: dict) -> str:
 
 def _step(controller: str, metric: str = "settling_time_2") -> Any:
     """A metric of the first scenario's step segment for one controller."""
+
     def get(r: dict) -> Any:
         segs = r["metrics"][_first_scenario(r)][controller]
         return (segs.get("step") or next(iter(segs.values())))[metric]
+
     return get
 
 
@@ -438,16 +661,20 @@ def _improvement(r: dict) -> float:
 
 def _explained(prefix: str, default: str) -> Any:
     """The stage's own explanation from its ``comparison`` rows, if it wrote one."""
+
     def note(r: dict) -> str:
         for row in r.get("comparison") or []:
             if str(row.get("quantity", "")).startswith(prefix) and row.get("explanation"):
                 return str(row["explanation"])
         return default
+
     return note
 
 
-_GAIN_NOTE = ("per-sample gains at our sample time; the paper gives neither the network's "
-              "initial weights, learning rate, gain ranges nor its sample time")
+_GAIN_NOTE = (
+    "per-sample gains at our sample time; the paper gives neither the network's "
+    "initial weights, learning rate, gain ranges nor its sample time"
+)
 
 
 def _gain(i: int) -> Any:
@@ -455,9 +682,12 @@ def _gain(i: int) -> Any:
 
 
 TUNE = StageSpec(
-    "tune", "Controller tuning", "Eq. 16–24, Figs 12–16",
+    "tune",
+    "Controller tuning",
+    "Eq. 16–24, Figs 12–16",
     rows=(
-        Row("model.source", "plant model"), Row("sample_time", "sample time", "s"),
+        Row("model.source", "plant model"),
+        Row("sample_time", "sample time", "s"),
         Row("controller_order", "controllers"),
         Row(_step("pid"), "PID settling time (2 %)", "s", 1.0, ".3g"),
         Row(_step("optimised"), "optimised PID settling time (2 %)", "s", 1.0, ".3g"),
@@ -472,42 +702,96 @@ TUNE = StageSpec(
         Row("robustness.verdict", "robustness verdict"),
         Row("controllers.pid.margins.gain_margin_db", "PID gain margin", "dB", 1.0, ".3g"),
         Row("controllers.pid.margins.phase_margin_deg", "PID phase margin", "°", 1.0, ".3g"),
-        Row("controllers.optimised.margins.gain_margin_db", "optimised PID gain margin", "dB",
-            1.0, ".3g"),
-        Row("controllers.optimised.margins.phase_margin_deg", "optimised PID phase margin", "°",
-            1.0, ".3g"),
+        Row(
+            "controllers.optimised.margins.gain_margin_db",
+            "optimised PID gain margin",
+            "dB",
+            1.0,
+            ".3g",
+        ),
+        Row(
+            "controllers.optimised.margins.phase_margin_deg",
+            "optimised PID phase margin",
+            "°",
+            1.0,
+            ".3g",
+        ),
     ),
     paper=(
-        PaperRow("PID settling time (unit step)", _step("pid"),
-                 ("paper.pid_settling_time", "paper.pid.settling_time"), 0.9, "s", spec=".3g",
-                 tol=0.15, note=_explained("PID settling", "criterion and plant differ")),
-        PaperRow("BP-PID settling time (unit step)", _step("bppid"),
-                 ("paper.bppid_settling_time", "paper.bppid.settling_time"), 0.02, "s",
-                 spec=".3g", tol=0.15, note=_explained("BP-PID settling", "")),
-        PaperRow("BP-PID improvement over PID", _improvement,
-                 ("paper.improvement_percent", "paper.improvement"), 96.0, "%", spec=".0f",
-                 tol=0.05, note=_explained("settling-time improvement", "")),
-        *(PaperRow(f"BP-PID final {g}", _gain(i), f"paper.bppid_final_gains.{i}", v,
-                   spec=".3g", tol=0.15, note=_GAIN_NOTE)
-          for i, (g, v) in enumerate((("Kp", 0.53), ("Ki", 0.49), ("Kd", 0.39)))),
-        PaperRow("PID gains used (kp, ki, kd)", "controllers.pid.initial_gains",
-                 "paper.pid_gains", [9.0, 0.9, 0.2], spec=".3g",
-                 note="the manifest's controller gains"),
+        PaperRow(
+            "PID settling time (unit step)",
+            _step("pid"),
+            ("paper.pid_settling_time", "paper.pid.settling_time"),
+            0.9,
+            "s",
+            spec=".3g",
+            tol=0.15,
+            note=_explained("PID settling", "criterion and plant differ"),
+        ),
+        PaperRow(
+            "BP-PID settling time (unit step)",
+            _step("bppid"),
+            ("paper.bppid_settling_time", "paper.bppid.settling_time"),
+            0.02,
+            "s",
+            spec=".3g",
+            tol=0.15,
+            note=_explained("BP-PID settling", ""),
+        ),
+        PaperRow(
+            "BP-PID improvement over PID",
+            _improvement,
+            ("paper.improvement_percent", "paper.improvement"),
+            96.0,
+            "%",
+            spec=".0f",
+            tol=0.05,
+            note=_explained("settling-time improvement", ""),
+        ),
+        *(
+            PaperRow(
+                f"BP-PID final {g}",
+                _gain(i),
+                f"paper.bppid_final_gains.{i}",
+                v,
+                spec=".3g",
+                tol=0.15,
+                note=_GAIN_NOTE,
+            )
+            for i, (g, v) in enumerate((("Kp", 0.53), ("Ki", 0.49), ("Kd", 0.39)))
+        ),
+        PaperRow(
+            "PID gains used (kp, ki, kd)",
+            "controllers.pid.initial_gains",
+            "paper.pid_gains",
+            [9.0, 0.9, 0.2],
+            spec=".3g",
+            note="the manifest's controller gains",
+        ),
     ),
-    tables=(rows_table("table", "Step metrics per scenario and controller"),
-            rows_table("comparison", "The tuning stage's own comparison with the paper"),
-            nested_table("robustness.summary", "Robustness: Monte Carlo over plant spreads", (
+    tables=(
+        rows_table("table", "Step metrics per scenario and controller"),
+        rows_table("comparison", "The tuning stage's own comparison with the paper"),
+        nested_table(
+            "robustness.summary",
+            "Robustness: Monte Carlo over plant spreads",
+            (
                 ("settling_time.median", "settling median [s]", 1.0, ".3g"),
                 ("settling_time.p95", "settling p95 [s]", 1.0, ".3g"),
                 ("overshoot.median", "overshoot median [%]", 1.0, ".3g"),
                 ("overshoot.p95", "overshoot p95 [%]", 1.0, ".3g"),
-                ("settled_fraction", "settled [%]", 100.0, ".0f")))),
+                ("settled_fraction", "settled [%]", 100.0, ".0f"),
+            ),
+        ),
+    ),
 )
 
 
 # --------------------------------------------------------------------------- bench
-_BENCH_NOTE = ("our bench is the simulator (or your DAQ) running the manifest's plant; the "
-               "paper's is its physical rig, settling criterion unstated")
+_BENCH_NOTE = (
+    "our bench is the simulator (or your DAQ) running the manifest's plant; the "
+    "paper's is its physical rig, settling criterion unstated"
+)
 
 
 def _bench_step(controller: str) -> Any:
@@ -515,32 +799,60 @@ def _bench_step(controller: str) -> Any:
 
 
 BENCH = StageSpec(
-    "bench", "Bench validation", "Figs 17–18 (5000 N step)",
-    rows=(Row("target", "target"), Row("identity", "device"), Row("rate", "loop rate", "Hz"),
-          Row("samples_per_run", "samples per controller"),
-          Row(_bench_step("pid"), "PID settling (first step, 2 %)", "s", 1.0, ".3g"),
-          Row(_bench_step("bppid"), "BP-PID settling (first step, 2 %)", "s", 1.0, ".3g")),
-    paper=(
-        PaperRow("bench PID settling (5000 N step)", _bench_step("pid"),
-                 ("paper.pid.settling_time", "paper.pid_settling_time"), 0.8, "s",
-                 spec=".3g", tol=0.15, note=_BENCH_NOTE),
-        PaperRow("bench BP-PID settling (5000 N step)", _bench_step("bppid"),
-                 ("paper.bppid.settling_time", "paper.bppid_settling_time"), 0.4, "s",
-                 spec=".3g", tol=0.15, note=_BENCH_NOTE),
+    "bench",
+    "Bench validation",
+    "Figs 17–18 (5000 N step)",
+    rows=(
+        Row("target", "target"),
+        Row("identity", "device"),
+        Row("rate", "loop rate", "Hz"),
+        Row("samples_per_run", "samples per controller"),
+        Row(_bench_step("pid"), "PID settling (first step, 2 %)", "s", 1.0, ".3g"),
+        Row(_bench_step("bppid"), "BP-PID settling (first step, 2 %)", "s", 1.0, ".3g"),
     ),
-    tables=(rows_table("table", "Bench step (first step of the profile) beside the paper"),
-            nested_table("controllers", "Per controller", (
+    paper=(
+        PaperRow(
+            "bench PID settling (5000 N step)",
+            _bench_step("pid"),
+            ("paper.pid.settling_time", "paper.pid_settling_time"),
+            0.8,
+            "s",
+            spec=".3g",
+            tol=0.15,
+            note=_BENCH_NOTE,
+        ),
+        PaperRow(
+            "bench BP-PID settling (5000 N step)",
+            _bench_step("bppid"),
+            ("paper.bppid.settling_time", "paper.bppid_settling_time"),
+            0.4,
+            "s",
+            spec=".3g",
+            tol=0.15,
+            note=_BENCH_NOTE,
+        ),
+    ),
+    tables=(
+        rows_table("table", "Bench step (first step of the profile) beside the paper"),
+        nested_table(
+            "controllers",
+            "Per controller",
+            (
                 ("step.settling_time_2", "settling 2 % [s]", 1.0, ".3g"),
                 ("step.overshoot", "overshoot [%]", 1.0, ".3g"),
                 ("step.rise_time", "rise time [s]", 1.0, ".3g"),
                 ("timing.overruns", "overruns", 1.0, "g"),
                 ("missed", "missed samples", 1.0, "g"),
-                ("final_gains", "final gains", 1.0, ".3g")))),
+                ("final_gains", "final gains", 1.0, ".3g"),
+            ),
+        ),
+    ),
 )
 
 
-SPECS: dict[str, StageSpec] = {s.name: s for s in
-                               (SIZING, PRESSURE_SWEEP, ORTHOGONAL, DATAGEN, IDENTIFY, TUNE, BENCH)}
+SPECS: dict[str, StageSpec] = {
+    s.name: s for s in (SIZING, PRESSURE_SWEEP, ORTHOGONAL, DATAGEN, IDENTIFY, TUNE, BENCH)
+}
 
 
 def spec_for(stage: str) -> StageSpec:

@@ -162,16 +162,23 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
     if not ran:
         return Comparison(stage, row.label, paper_txt, DASH, DASH, "not run", "")
     if ours is MISSING:
-        return Comparison(stage, row.label, paper_txt, DASH, DASH, "not reported",
-                          _note(row, results, row.missing))
+        return Comparison(
+            stage,
+            row.label,
+            paper_txt,
+            DASH,
+            DASH,
+            "not reported",
+            _note(row, results, row.missing),
+        )
     if isinstance(ours, float) and not math.isfinite(ours):
         text = "not settled" if "settl" in row.label.lower() else fmt(ours)
-        return Comparison(stage, row.label, paper_txt, text, DASH, "differs",
-                          _note(row, results))
+        return Comparison(stage, row.label, paper_txt, text, DASH, "differs", _note(row, results))
     delta, verdict = _delta(ours, paper_value, row)
     note = _note(row, results) if verdict != "agrees" else ""
-    return Comparison(stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit),
-                      delta, verdict, note)
+    return Comparison(
+        stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit), delta, verdict, note
+    )
 
 
 def _note(row: PaperRow, results: dict | None, note: Any = None) -> str:
@@ -190,16 +197,22 @@ def _delta(ours: Any, paper: Any, row: PaperRow) -> tuple[str, str]:
         rel = (ours - paper) / abs(paper) if paper else math.inf
         if not row.comparable:
             return DASH, "not comparable"
-        text = f"{100 * rel:+.0f} %" if math.isfinite(rel) and abs(rel) < 1e3 else \
-            f"x {ours / paper:.3g}" if paper else DASH
+        text = (
+            f"{100 * rel:+.0f} %"
+            if math.isfinite(rel) and abs(rel) < 1e3
+            else f"x {ours / paper:.3g}"
+            if paper
+            else DASH
+        )
         return text, "agrees" if abs(rel) <= row.tol else "differs"
     if isinstance(ours, list | tuple) and isinstance(paper, list | tuple):
         same = list(map(str, ours)) == list(map(str, paper))
         same_set = set(map(str, ours)) == set(map(str, paper))
         if not row.comparable:
             return DASH, "not comparable"
-        return ("same" if same else "same set" if same_set else "different"), \
-            "agrees" if same_set else "differs"
+        return (
+            "same" if same else "same set" if same_set else "different"
+        ), "agrees" if same_set else "differs"
     if not row.comparable:
         return DASH, "not comparable"
     return DASH, "agrees" if str(ours) == str(paper) else "differs"

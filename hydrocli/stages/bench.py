@@ -51,8 +51,11 @@ REQUIRES = ("tune",)
 RECORDS = True  # the runner passes ctx.options["recorder"]
 
 #: The authors' bench (paper, Experiment): reference values shown beside ours only.
-PAPER: dict[str, Any] = {"pid": {"settling_time": 0.8}, "bppid": {"settling_time": 0.4},
-         "note": "paper Fig. 18, 5000 N step on the authors' bench (criterion not stated)"}
+PAPER: dict[str, Any] = {
+    "pid": {"settling_time": 0.8},
+    "bppid": {"settling_time": 0.4},
+    "note": "paper Fig. 18, 5000 N step on the authors' bench (criterion not stated)",
+}
 
 
 class Step(Strict):
@@ -60,9 +63,13 @@ class Step(Strict):
     duration: Duration = Field(description="how long the command holds")
 
 
-DEFAULT_PROFILE = (Step(force=0.0, duration=0.1), Step(force=5000.0, duration=1.5),
-                   Step(force=2000.0, duration=1.0), Step(force=8000.0, duration=1.0),
-                   Step(force=5000.0, duration=1.0))
+DEFAULT_PROFILE = (
+    Step(force=0.0, duration=0.1),
+    Step(force=5000.0, duration=1.5),
+    Step(force=2000.0, duration=1.0),
+    Step(force=8000.0, duration=1.0),
+    Step(force=5000.0, duration=1.0),
+)
 
 
 class Params(StageConfig):
@@ -71,25 +78,34 @@ class Params(StageConfig):
     baud: int = Field(921600, gt=0, description="serial baud rate")
     realtime: bool = Field(False, description="pace the simulator to wall-clock time")
     rate: Quantity("Hz") | None = Field(  # type: ignore[valid-type]
-        None, description="loop rate; default the tuned controllers' sample rate")
+        None, description="loop rate; default the tuned controllers' sample rate"
+    )
     profile: tuple[Step, ...] = Field(DEFAULT_PROFILE, description="force command segments")
     controllers: list[str] | None = Field(None, description="controllers to run (default all)")
     force_limit: Force = Field(1.05e4, description="interlock on |force|")
     pressure_limit: Pressure | None = Field(
-        None, description="interlock on any pressure; default 1.5 x the relief setting")
+        None, description="interlock on any pressure; default 1.5 x the relief setting"
+    )
     watchdog: Duration = Field(0.1, description="device watchdog: valve to 0 V without commands")
     sample_timeout: Duration | None = Field(
-        None, description="host watchdog on missing samples; default max(250 ms, 10 periods)")
+        None, description="host watchdog on missing samples; default max(250 ms, 10 periods)"
+    )
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
     stuck_samples: int = Field(
-        50, ge=0, description="identical force readings, while the error exceeds 2 % of the "
-        "sensor range, that mean a stuck sensor (0 = no check)")
+        50,
+        ge=0,
+        description="identical force readings, while the error exceeds 2 % of the "
+        "sensor range, that mean a stuck sensor (0 = no check)",
+    )
     force_noise: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
-        None, description="simulator force-sensor noise std; default bench.sensor.noise")
+        None, description="simulator force-sensor noise std; default bench.sensor.noise"
+    )
     pressure_noise: Quantity("Pa", nonneg=True) = Field(  # type: ignore[valid-type]
-        0.0, description="simulator pressure-sensor noise std")
+        0.0, description="simulator pressure-sensor noise std"
+    )
     valve_limit: Quantity("V") | None = Field(  # type: ignore[valid-type]
-        None, description="device clamp on the valve command; default the amplifier supply")
+        None, description="device clamp on the valve command; default the amplifier supply"
+    )
     flush_every: int = Field(200, ge=1, description="samples per recorded (flushed) block")
 
     @field_validator("profile")
@@ -128,9 +144,18 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             target.configure(cfg)
             target.start()
             with ctx.progress(f"bench {name}", len(command)) as task:
-                res = run_loop(target, ctrl, command, K_fF=ctx.bench.sensor.gain,
-                               interlocks=lock, sink=sink, group=name, host_timing=host_timing,
-                               block=params.flush_every, on_block=task.advance)
+                res = run_loop(
+                    target,
+                    ctrl,
+                    command,
+                    K_fF=ctx.bench.sensor.gain,
+                    interlocks=lock,
+                    sink=sink,
+                    group=name,
+                    host_timing=host_timing,
+                    block=params.flush_every,
+                    on_block=task.advance,
+                )
             target.stop()
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
@@ -143,9 +168,15 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     finally:
         target.close()
     sink.close("complete")
-    results = {"target": kind, "identity": target.identity, "rate": 1.0 / period,
-               "samples_per_run": int(command.size), "controllers": per, "paper": PAPER,
-               "table": _table(per)}
+    results = {
+        "target": kind,
+        "identity": target.identity,
+        "rate": 1.0 / period,
+        "samples_per_run": int(command.size),
+        "controllers": per,
+        "paper": PAPER,
+        "table": _table(per),
+    }
     return StageOutput(datasets, results)
 
 
@@ -158,8 +189,10 @@ def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
     if params.controllers is not None:
         missing = [c for c in params.controllers if c not in found]
         if missing:
-            raise StageError(f"bench: controller(s) {', '.join(missing)} not in the tune "
-                             f"artefact (has: {', '.join(found)})")
+            raise StageError(
+                f"bench: controller(s) {', '.join(missing)} not in the tune "
+                f"artefact (has: {', '.join(found)})"
+            )
         found = {c: found[c] for c in params.controllers}
     return found
 
@@ -179,16 +212,20 @@ def _period(params: Params, controllers: dict[str, Any]) -> float:
         raise StageError(
             f"bench: rate {params.rate:g} Hz differs from the controllers' sample time "
             f"{ts:g} s (their per-sample gains hold at that rate only); tune at the bench "
-            "rate (controller.sample_time) or drop stages.bench.rate")
+            "rate (controller.sample_time) or drop stages.bench.rate"
+        )
     return ts
 
 
 def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
-    return P.Configure(rate=1.0 / period, channels=tuple(P.ALL_CHANNELS),
-                       force_limit=params.force_limit,
-                       pressure_limit=_pressure_limit(params, ctx),
-                       valve_limit=params.valve_limit or ctx.bench.amplifier.supply_voltage,
-                       watchdog=params.watchdog)
+    return P.Configure(
+        rate=1.0 / period,
+        channels=tuple(P.ALL_CHANNELS),
+        force_limit=params.force_limit,
+        pressure_limit=_pressure_limit(params, ctx),
+        valve_limit=params.valve_limit or ctx.bench.amplifier.supply_voltage,
+        watchdog=params.watchdog,
+    )
 
 
 def _pressure_limit(params: Params, ctx: StageContext) -> float:
@@ -200,9 +237,15 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
     # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
     timeout = params.sample_timeout or max(0.25, 10 * period)
     rng = ctx.bench.sensor.range
-    return Interlocks(force_limit=params.force_limit, pressure_limit=_pressure_limit(params, ctx),
-                      force_range=rng, sample_timeout=timeout, max_missed=params.max_missed,
-                      stuck_samples=params.stuck_samples or 2**62, stuck_error=0.02 * rng)
+    return Interlocks(
+        force_limit=params.force_limit,
+        pressure_limit=_pressure_limit(params, ctx),
+        force_range=rng,
+        sample_timeout=timeout,
+        max_missed=params.max_missed,
+        stuck_samples=params.stuck_samples or 2**62,
+        stuck_error=0.02 * rng,
+    )
 
 
 def _target(kind: str, params: Params, ctx: StageContext) -> Any:
@@ -212,8 +255,9 @@ def _target(kind: str, params: Params, ctx: StageContext) -> Any:
 
         noise = ctx.bench.sensor.noise if params.force_noise is None else params.force_noise
         plant = NonlinearPlant(plant_params(ctx.bench, ctx.inputs))
-        return SimulatorTarget(plant, ctx.rng("noise"),
-                               noise, params.pressure_noise, realtime=params.realtime)
+        return SimulatorTarget(
+            plant, ctx.rng("noise"), noise, params.pressure_noise, realtime=params.realtime
+        )
     from hydrocli.daq.serial_target import SerialTarget
 
     port = ctx.options.get("port") or params.port
@@ -226,12 +270,14 @@ def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
     factory = ctx.options.get("recorder")
     if factory is None:
         return NullSink()
-    return BackgroundSink(factory({"target": kind, "identity": target.identity,
-                                   "rate": 1.0 / period}))
+    return BackgroundSink(
+        factory({"target": kind, "identity": target.identity, "rate": 1.0 / period})
+    )
 
 
-def _summary(res: Any, command: np.ndarray, starts: np.ndarray, period: float,
-             params: Params) -> dict[str, Any]:
+def _summary(
+    res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
+) -> dict[str, Any]:
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
     levels = []
     bounds = [*starts.tolist(), command.size]
@@ -244,10 +290,14 @@ def _summary(res: Any, command: np.ndarray, starts: np.ndarray, period: float,
         m = step_metrics(t[sel], y[sel], r=float(command[a]), y0=y0, u=u[sel])
         levels.append({"from": y0, "to": float(command[a]), **m.as_dict()})
     kp, ki, kd = (res.data[g] for g in ("kp", "ki", "kd"))
-    return {"step": levels[0] if levels else {}, "levels": levels,
-            "timing": timing_stats(res.data, period), "missed": res.missed,
-            "link_errors": res.link_errors,
-            "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])]}
+    return {
+        "step": levels[0] if levels else {},
+        "levels": levels,
+        "timing": timing_stats(res.data, period),
+        "missed": res.missed,
+        "link_errors": res.link_errors,
+        "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])],
+    }
 
 
 def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
@@ -255,9 +305,14 @@ def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
     for name, s in per.items():
         step = s.get("step", {})
         ref = PAPER.get("bppid" if "bp" in name.lower() else name, {})  # no paper "optimised"
-        rows.append({"controller": name, "settling_time_2": step.get("settling_time_2"),
-                     "overshoot": step.get("overshoot"),
-                     "paper_settling_time": ref.get("settling_time")})
+        rows.append(
+            {
+                "controller": name,
+                "settling_time_2": step.get("settling_time_2"),
+                "overshoot": step.get("overshoot"),
+                "paper_settling_time": ref.get("settling_time"),
+            }
+        )
     return rows
 
 
@@ -267,23 +322,40 @@ def figures(artefact: Any) -> dict[str, Any]:
 
     names = list(artefact.results.get("controllers", {}))
     figs: dict[str, Any] = {}
-    for key, col, label in (("response", "force", "force [N]"),
-                            ("tracking_error", "error", "error r - y [N]"),
-                            ("valve_command", "valve", "valve command [V]")):
+    for key, col, label in (
+        ("response", "force", "force [N]"),
+        ("tracking_error", "error", "error r - y [N]"),
+        ("valve_command", "valve", "valve command [V]"),
+    ):
         fig = Figure(figsize=(7, 4))
         ax = fig.add_subplot()
         for n in names:
             ax.plot(artefact[f"{n}/t"], artefact[f"{n}/{col}"], label=n, lw=1)
         if key == "response" and names:
-            ax.plot(artefact[f"{names[0]}/t"], artefact[f"{names[0]}/command"], "k--", lw=0.8,
-                    label="command")
-            ax.text(0.99, 0.03, _settling_note(artefact.results), transform=ax.transAxes,
-                    ha="right", va="bottom", fontsize=7, family="monospace",
-                    bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"})
+            ax.plot(
+                artefact[f"{names[0]}/t"],
+                artefact[f"{names[0]}/command"],
+                "k--",
+                lw=0.8,
+                label="command",
+            )
+            ax.text(
+                0.99,
+                0.03,
+                _settling_note(artefact.results),
+                transform=ax.transAxes,
+                ha="right",
+                va="bottom",
+                fontsize=7,
+                family="monospace",
+                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
+            )
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
-        ax.set_title(f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}"
-                     + (" -- cf. paper Fig. 18" if key == "response" else ""))
+        ax.set_title(
+            f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}"
+            + (" -- cf. paper Fig. 18" if key == "response" else "")
+        )
         ax.grid(True, alpha=0.3)
         ax.legend()
         figs[key] = fig
@@ -309,22 +381,29 @@ def _settling_note(results: dict[str, Any]) -> str:
     lines = ["first step, 2 % settling (paper's bench)"]
     for row in results.get("table", []):
         paper = row["paper_settling_time"]
-        lines.append(f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s"
-                     + (f" ({paper:g} s)" if paper is not None else ""))
+        lines.append(
+            f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s"
+            + (f" ({paper:g} s)" if paper is not None else "")
+        )
     return "\n".join(lines)
 
 
 def summary_markdown(artefact: Any) -> str:
     """The bench table beside the paper's figures (reference values only)."""
     r = artefact.results
-    lines = [f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)", "",
-             "| controller | settling 2 % [s] | overshoot [%] | overruns | paper settling [s] |",
-             "|---|---|---|---|---|"]
+    lines = [
+        f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",
+        "",
+        "| controller | settling 2 % [s] | overshoot [%] | overruns | paper settling [s] |",
+        "|---|---|---|---|---|",
+    ]
     for row in r.get("table", []):
         s = r["controllers"][row["controller"]]
-        lines.append(f"| {row['controller']} | {_fmt(row['settling_time_2'])} | "
-                     f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} | "
-                     f"{_fmt(row['paper_settling_time'])} |")
+        lines.append(
+            f"| {row['controller']} | {_fmt(row['settling_time_2'])} | "
+            f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} | "
+            f"{_fmt(row['paper_settling_time'])} |"
+        )
     lines += ["", f"Paper values: {PAPER['note']}.", ""]
     return "\n".join(lines)
 

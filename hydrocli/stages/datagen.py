@@ -131,13 +131,15 @@ class ImportUnits(Strict):
 
     @model_validator(mode="after")
     def _dimensions(self) -> ImportUnits:
-        for key, allowed in (("time", ("s",)), ("input", ("V",)), ("force", ("N", "V")),
-                             ("command", ("N", "V"))):
+        for key, allowed in (
+            ("time", ("s",)),
+            ("input", ("V",)),
+            ("force", ("N", "V")),
+            ("command", ("N", "V")),
+        ):
             unit = getattr(self, key)
             if not any(_converts(unit, a) for a in allowed):
-                raise ValueError(
-                    f"units.{key} = {unit!r} is not a unit of {' or '.join(allowed)}"
-                )
+                raise ValueError(f"units.{key} = {unit!r} is not a unit of {' or '.join(allowed)}")
         return self
 
 
@@ -196,8 +198,14 @@ class Params(StageConfig):
     def _consistent(self) -> Params:
         if self.import_ is not None:
             clash = self.model_fields_set & {
-                "configuration", "excitation", "noise_std", "adc", "supply_pressure",
-                "integrator_step", "duration", "sample_time",
+                "configuration",
+                "excitation",
+                "noise_std",
+                "adc",
+                "supply_pressure",
+                "integrator_step",
+                "duration",
+                "sample_time",
             }
             if clash:
                 raise ValueError(
@@ -262,8 +270,9 @@ def _excitation_record(params: Params) -> dict:
     """The excitation's settings with its levels in SI (N closed loop, V open loop)."""
     unit = "N" if params.configuration == "closed_loop" else "V"
     rec = params.excitation.model_dump()
-    rec.update(low=_level(rec["low"], unit, "low"), high=_level(rec["high"], unit, "high"),
-               unit=unit)
+    rec.update(
+        low=_level(rec["low"], unit, "low"), high=_level(rec["high"], unit, "high"), unit=unit
+    )
     return rec
 
 
@@ -290,8 +299,12 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     ts_sim = params.sample_time / k
     t_sim = np.arange(n * k) * ts_sim
     excitation = _excite(params, t_sim, ctx)
-    kw = dict(p_relief=params.supply_pressure, dt=params.integrator_step,
-              noise_std=noise, rng=ctx.rng("noise"))
+    kw = dict(
+        p_relief=params.supply_pressure,
+        dt=params.integrator_step,
+        noise_std=noise,
+        rng=ctx.rng("noise"),
+    )
     with ctx.progress("nonlinear plant", 1) as task:
         if closed:
             sim = nonlinear.simulate_closed_loop(plant, ctx.controller, excitation, **kw)
@@ -319,13 +332,15 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
         "excitation": _excitation_record(params),
         "noise_std_N": noise,
         "adc": params.adc.model_dump() if params.adc else None,
-        "supply_pressure_Pa": plant.p_relief if params.supply_pressure is None
+        "supply_pressure_Pa": plant.p_relief
+        if params.supply_pressure is None
         else params.supply_pressure,
         "simulation_sample_time_s": ts_sim,
         "controller_samples_per_record_sample": k,
         "integrator_step_s": h,
         "reachable": bool(np.all(sim.reachable)),
-        "u_recording": "mean of the controller output over each recording interval" if k > 1
+        "u_recording": "mean of the controller output over each recording interval"
+        if k > 1
         else "controller output held over the interval",
     }
     return StageOutput(_datasets(rec), _summary(rec, params.sample_time, how))
@@ -341,8 +356,11 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     t = _column(cols, spec.time, path) * to_si(f"1 {spec.units.time}", "s")
     u = _column(cols, spec.input, path) * to_si(f"1 {spec.units.input}", "V")
     y = _force(_column(cols, spec.force, path), spec.units.force, ctx)
-    cmd = None if spec.command is None else _force(
-        _column(cols, spec.command, path), spec.units.command, ctx)
+    cmd = (
+        None
+        if spec.command is None
+        else _force(_column(cols, spec.command, path), spec.units.command, ctx)
+    )
     _check_time(t, path, spec)
     dt_raw = np.diff(t)
     period = float(np.median(dt_raw))
@@ -367,8 +385,12 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
         "source": "imported",
         "file": spec.file,
         "sha256": artefacts.digest(path),
-        "columns": {"time": spec.time, "input": spec.input, "force": spec.force,
-                    "command": spec.command},
+        "columns": {
+            "time": spec.time,
+            "input": spec.input,
+            "force": spec.force,
+            "command": spec.command,
+        },
         "units": spec.units.model_dump(),
         "resampled": resampled,
         "jitter": jitter,
@@ -466,8 +488,12 @@ def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
         out["noise_rms_N"] = float(np.sqrt(np.mean((y - rec["y_true"]) ** 2)))
     if "command" in rec:
         out["tracking_rms_N"] = float(np.sqrt(np.mean((rec["command"] - y) ** 2)))
-    out["paper_reference"] = {"steps": 1002, "duration_s": 10.0, "range_N": [0.0, 1e4],
-                              "sample_time_s": 0.01}
+    out["paper_reference"] = {
+        "steps": 1002,
+        "duration_s": 10.0,
+        "range_N": [0.0, 1e4],
+        "sample_time_s": 0.01,
+    }
     return out
 
 

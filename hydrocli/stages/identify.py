@@ -46,7 +46,10 @@ from hydrocli.units import AngularSpeed, Duration, Quantity
 REQUIRES = ("datagen",)
 
 PAPER_REFERENCE = {
-    "fit_before_percent": 45.7, "fit_after_percent": 78.4, "K_q": 3.78e-5, "omega_r": 0.277,
+    "fit_before_percent": 45.7,
+    "fit_after_percent": 78.4,
+    "K_q": 3.78e-5,
+    "omega_r": 0.277,
     "note": "paper values for its AMESim model and units; reference only, not comparable 1:1",
 }
 
@@ -80,7 +83,8 @@ class Params(StageConfig):
         None, description="LinearModel parameters to identify (default: the orthogonal selection)"
     )
     valve_time_constant: Quantity("s", nonneg=True) | None = Field(  # type: ignore[valid-type]
-        None, description="known spool lag added to Eq. 13 (default: bench.valve.time_constant; "
+        None,
+        description="known spool lag added to Eq. 13 (default: bench.valve.time_constant; "
         "0 = Eq. 13 exactly, the paper's pure-gain valve)",
     )
     fixed: dict[str, float] = Field(
@@ -144,15 +148,23 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     dt = float(t[1] - t[0])
     free, source, warnings = _free_parameters(params, ctx)
     nominal = from_physical(plant_params(ctx.bench, ctx.inputs)).with_(**params.fixed)
-    tau_v = (ctx.bench.valve.time_constant if params.valve_time_constant is None
-             else params.valve_time_constant)
+    tau_v = (
+        ctx.bench.valve.time_constant
+        if params.valve_time_constant is None
+        else params.valve_time_constant
+    )
     structure = Structured(nominal, tuple(free), tau_v)
     try:
         prep = prepare(
-            t, u, y,
+            t,
+            u,
+            y,
             (params.estimation.start, params.estimation.stop),
             (params.validation.start, params.validation.stop),
-            params.offset, params.lowpass, params.lowpass_order, params.decimate,
+            params.offset,
+            params.lowpass,
+            params.lowpass_order,
+            params.decimate,
         )
     except ValueError as exc:
         raise InputError(f"stages.identify: {exc}") from None
@@ -162,8 +174,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     final, model_source = _choose(pre, params, warnings)
     plain = _plain(params, prep, structure.num_den(pre["oe"].values), warnings)
 
-    models = {"nominal": structure.num_den(structure.theta0), "svf_ls": pre["svf_tf"],
-              "oe_nls": pre["oe_tf"], "raw_oe_nls": raw["oe_tf"]}
+    models = {
+        "nominal": structure.num_den(structure.theta0),
+        "svf_ls": pre["svf_tf"],
+        "oe_nls": pre["oe_tf"],
+        "raw_oe_nls": raw["oe_tf"],
+    }
     if plain is not None:
         models["plain_tf"] = plain["oe_tf"]
     windows = {
@@ -180,8 +196,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     ds |= _model_datasets("model_raw", *raw["oe_tf"], "output-error model on the raw record")
     if plain is not None:
         ds |= _model_datasets("model_plain", *plain["oe_tf"], "plain TF, output error")
-    ds |= _fit_datasets({"raw_full": raw["oe_tf"], "estimation": final_tf,
-                         "validation": final_tf}, windows, params.initial)
+    ds |= _fit_datasets(
+        {"raw_full": raw["oe_tf"], "estimation": final_tf, "validation": final_tf},
+        windows,
+        params.initial,
+    )
     resid = {}
     for name in ("estimation", "validation"):
         w = windows[name]
@@ -209,8 +228,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
         "sample_time_s": prep.dt,
-        "estimators": {"svf_ls": pre["svf"].as_dict(), "oe_nls": pre["oe"].as_dict(),
-                       "raw_svf_ls": raw["svf"].as_dict(), "raw_oe_nls": raw["oe"].as_dict()},
+        "estimators": {
+            "svf_ls": pre["svf"].as_dict(),
+            "oe_nls": pre["oe"].as_dict(),
+            "raw_svf_ls": raw["svf"].as_dict(),
+            "raw_oe_nls": raw["oe"].as_dict(),
+        },
         "oe_start": pre["start"],
         "fit_percent": table,
         "fit_percent_final": table["oe_nls" if model_source == "oe_nls" else "svf_ls"],
@@ -274,10 +297,17 @@ def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[st
     oe = OutputErrorNLS(structure, params.initial, params.max_nfev)
     oe.fit(u[: est.stop], y[est], dt, theta0, start=est.start)
     if not oe.estimate_.converged:
-        warnings.append(f"{tag or 'preprocessed'}: output-error fit did not converge "
-                        f"({oe.estimate_.message})")
-    return {"svf": e_svf, "oe": oe.estimate_, "svf_tf": (svf.num_, svf.den_),
-            "oe_tf": (oe.num_, oe.den_), "start": start, "structure": structure}
+        warnings.append(
+            f"{tag or 'preprocessed'}: output-error fit did not converge ({oe.estimate_.message})"
+        )
+    return {
+        "svf": e_svf,
+        "oe": oe.estimate_,
+        "svf_tf": (svf.num_, svf.den_),
+        "oe_tf": (oe.num_, oe.den_),
+        "start": start,
+        "structure": structure,
+    }
 
 
 def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | None:
@@ -287,13 +317,24 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
         return None
     r = np.asarray(dg["command"], float) * K_fF
-    prep = prepare(t, r, y, (params.estimation.start, params.estimation.stop),
-                   (params.validation.start, params.validation.stop), params.offset,
-                   params.lowpass, params.lowpass_order, params.decimate)
-    fit = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings,
-                    "closed loop")
-    windows = {name: Window(prep.u, prep.y, prep.dt, getattr(prep, name))
-               for name in ("estimation", "validation")}
+    prep = prepare(
+        t,
+        r,
+        y,
+        (params.estimation.start, params.estimation.stop),
+        (params.validation.start, params.validation.stop),
+        params.offset,
+        params.lowpass,
+        params.lowpass_order,
+        params.decimate,
+    )
+    fit = _identify(
+        structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "closed loop"
+    )
+    windows = {
+        name: Window(prep.u, prep.y, prep.dt, getattr(prep, name))
+        for name in ("estimation", "validation")
+    }
     e = fit["oe"]
     return {
         "io": "force command K_fF r [V] -> K_fF F [V] (closed loop, the paper's data)",
@@ -311,8 +352,9 @@ def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | No
         return None
     p = PlainTF(params.plain_tf.nb, params.plain_tf.na)
     est = prep.estimation
-    svf = SVFLeastSquares(p, params.svf.kind, params.svf.cutoff,
-                          max(params.svf.order or 0, p.na) or None)
+    svf = SVFLeastSquares(
+        p, params.svf.kind, params.svf.cutoff, max(params.svf.order or 0, p.na) or None
+    )
     svf.fit(prep.u[est], prep.y[est], prep.dt)
     num, den = start
     if p.nb >= num.size - 1 and p.na >= den.size - 1:
@@ -378,8 +420,9 @@ def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
         f"{prefix}/zeros": Dataset(_pairs(np.roots(num)), "rad/s", f"{what}: zeros [re, im]"),
     }
     dc = _dc_gain(num, den)
-    out[f"{prefix}/dc_gain"] = Dataset(np.float64(np.nan if dc is None else dc), "V/V",
-                                       f"{what}: static gain")
+    out[f"{prefix}/dc_gain"] = Dataset(
+        np.float64(np.nan if dc is None else dc), "V/V", f"{what}: static gain"
+    )
     return out
 
 
@@ -394,7 +437,8 @@ def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[s
         for conv in convs:
             which = "raw-record model" if name.startswith("raw") else "final model"
             ds[f"fit/{name}/y_hat_{conv}"] = Dataset(
-                simulate_window(*tf, w, conv), "V", f"{which} output ({name}, {conv} IC)")
+                simulate_window(*tf, w, conv), "V", f"{which} output ({name}, {conv} IC)"
+            )
     return ds
 
 
@@ -411,8 +455,13 @@ def _fig_raw(art: Any) -> Figure:
     ax.plot(t, art["fit/raw_full/y"], lw=0.8, color="k", label="measured")
     key = next(k for k in art.data if k.startswith("fit/raw_full/y_hat_"))
     conv = key.rsplit("_", 1)[-1]
-    ax.plot(t, art[key], lw=0.8, color="C0",
-            label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv))
+    ax.plot(
+        t,
+        art[key],
+        lw=0.8,
+        color="C0",
+        label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv),
+    )
     ref = art.results.get("paper_reference", {}).get("fit_before_percent")
     ax.set_title(f"before preprocessing (paper Fig. 9; the paper's fit: {ref} %)")
     ax.set_xlabel("time [s]")
@@ -446,13 +495,19 @@ def _fig_fit(art: Any) -> Figure:
     key = next(k for k in art.data if k.startswith("fit/estimation/y_hat_"))
     conv = key.rsplit("_", 1)[-1]
     ax1.plot(art["fit/estimation/t"], art["fit/estimation/y"], lw=0.8, color="k", label="measured")
-    ax1.plot(art["fit/estimation/t"], art[key], lw=0.8,
-             label=_fit_label(art, src, "estimation", conv))
+    ax1.plot(
+        art["fit/estimation/t"], art[key], lw=0.8, label=_fit_label(art, src, "estimation", conv)
+    )
     ax1.set_title("estimation window")
     ax2.plot(art["fit/validation/t"], art["fit/validation/y"], lw=0.8, color="k", label="measured")
     for conv, style in (("carried", "-"), ("estimated", "--"), ("zero", ":")):
-        ax2.plot(art["fit/validation/t"], art[f"fit/validation/y_hat_{conv}"], style, lw=0.8,
-                 label=_fit_label(art, src, "validation", conv))
+        ax2.plot(
+            art["fit/validation/t"],
+            art[f"fit/validation/y_hat_{conv}"],
+            style,
+            lw=0.8,
+            label=_fit_label(art, src, "validation", conv),
+        )
     ref = art.results.get("paper_reference", {}).get("fit_after_percent")
     ax2.set_title(f"validation window (paper Fig. 11; the paper's fit: {ref} %)")
     for ax in (ax1, ax2):
@@ -474,8 +529,10 @@ def _fig_residuals(art: Any) -> Figure:
     lags, xl = art["residuals/validation/lags"], art["residuals/validation/xlags"]
     ax1.stem(lags, art["residuals/validation/autocorr"], basefmt=" ")
     ax2.stem(xl, art["residuals/validation/xcorr"], basefmt=" ")
-    for ax, b, title in ((ax1, r.get("autocorr_bound"), "residual autocorrelation"),
-                         (ax2, r.get("xcorr_bound"), "input-residual cross-correlation")):
+    for ax, b, title in (
+        (ax1, r.get("autocorr_bound"), "residual autocorrelation"),
+        (ax2, r.get("xcorr_bound"), "input-residual cross-correlation"),
+    ):
         if b is not None:
             ax.axhspan(-b, b, color="C2", alpha=0.15, label=f"{100 * r['confidence']:.0f} % bound")
         ax.set_title(title)

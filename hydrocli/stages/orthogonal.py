@@ -37,9 +37,17 @@ REQUIRES: tuple[str, ...] = ()
 
 #: SI unit of each linear-model parameter (x_v is normalised, so K_sv is 1/A, K_q m^3/s).
 UNITS = {
-    "K_a": "A/V", "K_sv": "1/A", "K_q": "m^3/s", "K_ce": "m^3/s/Pa", "A_p": "m^2",
-    "K_fF": "V/N", "omega_m": "rad/s", "omega_r": "rad/s", "omega_h": "rad/s",
-    "xi_h": "", "xi_m": "",
+    "K_a": "A/V",
+    "K_sv": "1/A",
+    "K_q": "m^3/s",
+    "K_ce": "m^3/s/Pa",
+    "A_p": "m^2",
+    "K_fF": "V/N",
+    "omega_m": "rad/s",
+    "omega_r": "rad/s",
+    "omega_h": "rad/s",
+    "xi_h": "",
+    "xi_m": "",
 }
 
 #: Parameters that enter Eq. 12 only through the DC gain K_a K_sv K_q / K_ce A_p K_fF: from
@@ -56,8 +64,7 @@ PAPER_TABLE2: dict[str, tuple[str, list[float]]] = {
     "omega_h": ("E", [214, 244, 274, 304]),
 }
 #: The paper's printed Table 4 range R (overshoot) -- reference, shown beside ours.
-PAPER_TABLE4_R = {"K_sv": 0.11825, "K_q": 0.146, "K_ce": 0.1265, "omega_r": 0.186,
-                  "omega_h": 0.018}
+PAPER_TABLE4_R = {"K_sv": 0.11825, "K_q": 0.146, "K_ce": 0.1265, "omega_r": 0.186, "omega_h": 0.018}
 
 
 def _paper_default_factors() -> dict[str, Any]:
@@ -115,7 +122,8 @@ class Params(StageConfig):
         description="linear-model parameter -> its levels (column order = factor order)",
     )
     array: str = Field(
-        "auto", validate_default=True,
+        "auto",
+        validate_default=True,
         description="orthogonal array, e.g. 'L16(4^5)', or 'auto' for the smallest that fits",
     )
     response: Literal["closed_loop_step"] = Field(
@@ -221,7 +229,8 @@ def level_values(params: Params, nominal: LinearModel) -> dict[str, list[float]]
     """SI value of each level of each factor."""
     base = nominal.as_dict()
     return {
-        name: [float(v) for v in f.levels] if f.levels is not None
+        name: [float(v) for v in f.levels]
+        if f.levels is not None
         else [s * base[name] for s in f.scale or []]
         for name, f in params.factors.items()
     }
@@ -238,8 +247,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     values = level_values(params, nominal)
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in levels])
     models = [nominal.with_(**dict(zip(names, map(float, row), strict=True))) for row in X]
-    batch = partial(simulation.simulate, controller=ctx.controller,
-                    amplitude=params.amplitude, duration=params.duration)
+    batch = partial(
+        simulation.simulate,
+        controller=ctx.controller,
+        amplitude=params.amplitude,
+        duration=params.duration,
+    )
     with ctx.progress("orthogonal runs", len(models)) as task:
         parts = executors.get_executor(ctx.options).map_batches(batch, models, progress=task)
     sim = simulation.concat(parts)
@@ -247,24 +260,41 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     datasets.update(_run_datasets(sim, params.amplitude))
     ana, res = _analyse(levels, sim.values, names, params, len(models) - 1, X)
     datasets.update(ana)
-    res.update({
-        "array": arr.name, "runs": len(models), "mode": "simulated",
-        "factors": {f: {"column": c + 1, "levels": values[f], "unit": UNITS[f],
-                        "given_as": "levels" if params.factors[f].levels is not None else "scale",
-                        "nominal": nominal.as_dict()[f]}
-                    for f, c in zip(names, columns, strict=True)},
-        "unassigned_columns": len(arr.levels) - len(columns),
-        "flags": {k: [i + 1 for i, fl in enumerate(sim.flags) if fl & bit]
-                  for k, bit in simulation.FLAGS.items()},
-        "paper": _paper_reference(),
-    })
+    res.update(
+        {
+            "array": arr.name,
+            "runs": len(models),
+            "mode": "simulated",
+            "factors": {
+                f: {
+                    "column": c + 1,
+                    "levels": values[f],
+                    "unit": UNITS[f],
+                    "given_as": "levels" if params.factors[f].levels is not None else "scale",
+                    "nominal": nominal.as_dict()[f],
+                }
+                for f, c in zip(names, columns, strict=True)
+            },
+            "unassigned_columns": len(arr.levels) - len(columns),
+            "flags": {
+                k: [i + 1 for i, fl in enumerate(sim.flags) if fl & bit]
+                for k, bit in simulation.FLAGS.items()
+            },
+            "paper": _paper_reference(),
+        }
+    )
     return StageOutput(datasets, res)
 
 
 # --------------------------------------------------------------------------- analysis
 def _analyse(
-    levels: np.ndarray, values: dict[str, np.ndarray], names: list[str], params: Params,
-    dof_total: int, X: np.ndarray, orthogonal: bool = True,
+    levels: np.ndarray,
+    values: dict[str, np.ndarray],
+    names: list[str],
+    params: Params,
+    dof_total: int,
+    X: np.ndarray,
+    orthogonal: bool = True,
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
     """Range analysis and ANOVA of every response; ranking by ``params.rank_by``."""
     ds: dict[str, Dataset] = {}
@@ -279,17 +309,22 @@ def _analyse(
         ds[f"range/{resp}/R"] = Dataset(ra.R, unit, "R_m = max_n k_mn - min_n k_mn")
         ds[f"range/{resp}/best"] = Dataset(ra.best, "", f"best level (1-based, {params.goal})")
         entry: dict[str, Any] = {
-            "unit": unit, "n_valid": int(np.isfinite(y).sum()),
+            "unit": unit,
+            "n_valid": int(np.isfinite(y).sum()),
             "K": {f: _nums(ra.K[j, : nlev[j]]) for j, f in enumerate(names)},
             "k": {f: _nums(ra.k[j, : nlev[j]]) for j, f in enumerate(names)},
             "R": {f: _num(ra.R[j]) for j, f in enumerate(names)},
             "best_level": {f: int(ra.best[j]) for j, f in enumerate(names)},
-            "best_value": {f: _best_value(X, levels, j, int(ra.best[j]))
-                           for j, f in enumerate(names)},
+            "best_value": {
+                f: _best_value(X, levels, j, int(ra.best[j])) for j, f in enumerate(names)
+            },
             "ranking": ra.ranking,
         }
-        entry["anova"] = (_anova(levels, y, names, params, dof_total, resp, ds) if orthogonal
-                          else {"skipped": "the design is not orthogonal"})
+        entry["anova"] = (
+            _anova(levels, y, names, params, dof_total, resp, ds)
+            if orthogonal
+            else {"skipped": "the design is not orthogonal"}
+        )
         per[resp] = entry
     rank_by = params.rank_by if params.rank_by in values else next(iter(values))
     ranking = per[rank_by]["ranking"]
@@ -303,8 +338,14 @@ def _analyse(
         "remaining runs, so the design is no longer balanced for them"
         for n, rs in sorted(missing.items())
     ]
-    res = {"rank_by": rank_by, "goal": params.goal, "ranking": ranking,
-           "selected": selected, "responses": per, "warnings": warnings}
+    res = {
+        "rank_by": rank_by,
+        "goal": params.goal,
+        "ranking": ranking,
+        "selected": selected,
+        "responses": per,
+        "warnings": warnings,
+    }
     if skipped:
         res["not_selected_confounded"] = skipped
     return ds, res
@@ -337,8 +378,15 @@ def _best_value(X: np.ndarray, levels: np.ndarray, j: int, best: int) -> float |
     return _num(X[rows[0], j]) if best > 0 and rows.size else None
 
 
-def _anova(levels: np.ndarray, y: np.ndarray, names: list[str], params: Params,
-           dof_total: int, resp: str, ds: dict[str, Dataset]) -> dict[str, Any]:
+def _anova(
+    levels: np.ndarray,
+    y: np.ndarray,
+    names: list[str],
+    params: Params,
+    dof_total: int,
+    resp: str,
+    ds: dict[str, Dataset],
+) -> dict[str, Any]:
     if not np.isfinite(y).all():
         return {"skipped": f"{int((~np.isfinite(y)).sum())} run(s) without a value"}
     pool = params.pool
@@ -348,14 +396,23 @@ def _anova(levels: np.ndarray, y: np.ndarray, names: list[str], params: Params,
         an = analysis.anova(levels, y, names, dof_total=dof_total, pool=pool)
     except ValueError as exc:
         return {"skipped": str(exc)}
-    columns = (("SS", an.SS, ""), ("dof", an.dof, ""), ("MS", an.MS, ""), ("F", an.F, ""),
-               ("p", an.p, ""), ("contribution", an.contribution, "%"))
+    columns = (
+        ("SS", an.SS, ""),
+        ("dof", an.dof, ""),
+        ("MS", an.MS, ""),
+        ("F", an.F, ""),
+        ("p", an.p, ""),
+        ("contribution", an.contribution, "%"),
+    )
     for key, arr, unit in columns:
         ds[f"anova/{resp}/{key}"] = Dataset(arr, unit, f"ANOVA {key} per factor (NaN = pooled)")
-    ds[f"anova/{resp}/pooled"] = Dataset(np.array([f in an.pooled for f in names]), "",
-                                         "factor pooled into the error term")
+    ds[f"anova/{resp}/pooled"] = Dataset(
+        np.array([f in an.pooled for f in names]), "", "factor pooled into the error term"
+    )
     return {
-        "pooled": an.pooled, "dof_error": an.dof_error, "SS_error": an.SS_error,
+        "pooled": an.pooled,
+        "dof_error": an.dof_error,
+        "SS_error": an.SS_error,
         "SS_total": an.SS_total,
         "SS": dict(zip(names, _nums(an.SS), strict=True)),
         "F": dict(zip(names, _nums(an.F), strict=True)),
@@ -374,8 +431,9 @@ def _nums(a: Any) -> list[float | None]:
     return [_num(v) for v in np.asarray(a, dtype=float).ravel()]
 
 
-def _design_datasets(names: list[str], levels: np.ndarray, X: np.ndarray,
-                     table: np.ndarray | None) -> dict[str, Dataset]:
+def _design_datasets(
+    names: list[str], levels: np.ndarray, X: np.ndarray, table: np.ndarray | None
+) -> dict[str, Dataset]:
     ds = {
         "design/factors": Dataset(np.array(names), "", "factor names (columns of levels/values)"),
         "design/levels": Dataset(levels + 1, "", "level of each factor in each run (1-based)"),
@@ -388,8 +446,10 @@ def _design_datasets(names: list[str], levels: np.ndarray, X: np.ndarray,
 
 
 def _run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
-    ds = {f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
-          for k, v in sim.values.items()}
+    ds = {
+        f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
+        for k, v in sim.values.items()
+    }
     ds["runs/flags"] = Dataset(sim.flags, "", "bit mask: 1 unstable, 2 not settled, 4 saturated")
     ds["runs/pole_radius"] = Dataset(sim.pole_radius, "", "largest |z| of the linear loop")
     ds["step/t"] = Dataset(sim.t, "s", "time axis of the step responses")
@@ -407,9 +467,9 @@ def _paper_reference() -> dict[str, Any]:
         "table4_ranking": sorted(PAPER_TABLE4_R, key=lambda k: -PAPER_TABLE4_R[k]),
         "identified": ["K_q", "omega_r"],
         "note": "Table 2 E level 4 printed '30' (= 304); Table 3 uses D levels 0.186..0.486 "
-                "where Table 2 says 0.168..0.468; Table 4 column C (K1 3, k1 0.75, R 0.1265) "
-                "disagrees with Table 3's data (3.023, 0.75575, 0.13225); the text after "
-                "Table 4 names omega_h, to which Table 4 gives the smallest R.",
+        "where Table 2 says 0.168..0.468; Table 4 column C (K1 3, k1 0.75, R 0.1265) "
+        "disagrees with Table 3's data (3.023, 0.75575, 0.13225); the text after "
+        "Table 4 names omega_h, to which Table 4 gives the smallest R.",
     }
 
 
@@ -418,7 +478,9 @@ _IGNORED = {"run", "runs", "serial", "serial_number", "no", "index", "trial"}
 
 
 def analyse_table(
-    df: Any, params: Params | None = None, responses: Sequence[str] | None = None,
+    df: Any,
+    params: Params | None = None,
+    responses: Sequence[str] | None = None,
     factors: Sequence[str] | None = None,
 ) -> StageOutput:
     """Range analysis and ANOVA of a table of levels (or values) and measured responses.
@@ -456,10 +518,17 @@ def analyse_table(
             f"no factor columns in the table (columns: {', '.join(cols)}); name them after "
             f"linear-model parameters ({', '.join(PARAMETERS)})"
         )
-    resp = list(responses) if responses else [
-        c for c in cols if c not in factors and c.lower() not in _IGNORED
-        and pd.api.types.is_numeric_dtype(df[c])
-    ]
+    resp = (
+        list(responses)
+        if responses
+        else [
+            c
+            for c in cols
+            if c not in factors
+            and c.lower() not in _IGNORED
+            and pd.api.types.is_numeric_dtype(df[c])
+        ]
+    )
     if not resp:
         raise InputError("no response columns in the table (numeric columns besides factors)")
     for c in [*factors, *resp]:
@@ -470,8 +539,9 @@ def analyse_table(
     X = df[factors].to_numpy(dtype=float)
     if not np.isfinite(X).all():
         raise InputError("factor columns must have a value in every row")
-    levels = np.column_stack([np.unique(X[:, j], return_inverse=True)[1]
-                              for j in range(len(factors))]).astype(np.int64)
+    levels = np.column_stack(
+        [np.unique(X[:, j], return_inverse=True)[1] for j in range(len(factors))]
+    ).astype(np.int64)
     values = {r: df[r].to_numpy(dtype=float) for r in resp}
     datasets = _design_datasets(factors, levels, X, None)
     for r, y in values.items():
@@ -480,12 +550,20 @@ def analyse_table(
     ana, res = _analyse(levels, values, factors, params, len(df) - 1, X, balanced)
     datasets.update(ana)
     if not balanced:
-        res["warnings"].append("the table's design is not orthogonal (some column pair is not "
-                               "balanced): the factor effects are partly confounded")
-    res.update({
-        "mode": "table", "runs": len(df), "orthogonal": balanced,
-        "factors": {f: {"levels": sorted(set(X[:, j].tolist()))} for j, f in enumerate(factors)},
-    })
+        res["warnings"].append(
+            "the table's design is not orthogonal (some column pair is not "
+            "balanced): the factor effects are partly confounded"
+        )
+    res.update(
+        {
+            "mode": "table",
+            "runs": len(df),
+            "orthogonal": balanced,
+            "factors": {
+                f: {"levels": sorted(set(X[:, j].tolist()))} for j, f in enumerate(factors)
+            },
+        }
+    )
     return StageOutput(datasets, res)
 
 

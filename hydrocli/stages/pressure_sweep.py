@@ -127,9 +127,7 @@ def error_measures(
     }
 
 
-def fitted_minimum(
-    p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001
-) -> dict[str, Any]:
+def fitted_minimum(p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001) -> dict[str, Any]:
     """Fit ``y(p)`` with a polynomial and find its minimum on the swept range.
 
     Returns
@@ -163,8 +161,9 @@ def fitted_minimum(
     }
 
 
-def simulate_cells(rows: np.ndarray, plant, controller, n_pre: int, n: int,
-                   preload: float) -> np.ndarray:
+def simulate_cells(
+    rows: np.ndarray, plant, controller, n_pre: int, n: int, preload: float
+) -> np.ndarray:
     """Force responses of sweep cells ``[cracking, force, noise(n) if any]`` (one batch).
 
     Picklable for the executors.  The reference (``preload`` for ``n_pre`` samples, then the
@@ -216,11 +215,18 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     rows[:, 1] = np.tile(forces, nP)
     if noise > 0:
         rows[:, 2:] = rng.normal(0.0, noise, (nP * nF, n))
-    batch = partial(simulate_cells, plant=plant, controller=ctrl, n_pre=n_pre, n=n,
-                    preload=float(params.preload))
+    batch = partial(
+        simulate_cells,
+        plant=plant,
+        controller=ctrl,
+        n_pre=n_pre,
+        n=n,
+        preload=float(params.preload),
+    )
     with ctx.progress("pressure sweep", nP * nF) as task:
         parts = executors.get_executor(ctx.options).map_batches(
-            batch, rows, batch_size=nF, progress=task)
+            batch, rows, batch_size=nF, progress=task
+        )
     resp = np.concatenate(parts).reshape(nP, nF, n)
     after = resp[:, :, n_pre:]
     errors = {m: np.empty((nP, nF)) for m in MEASURES}
@@ -229,12 +235,38 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             errors[m][:, j] = v
     unreachable = np.abs(forces)[None, :] > f_max[:, None]
     summed = {m: errors[m].sum(axis=1) for m in MEASURES}
-    return _output(params, plant.A_p, pressures, cracking, supply, f_max, forces, ref, resp,
-                   errors, unreachable, summed, ts)
+    return _output(
+        params,
+        plant.A_p,
+        pressures,
+        cracking,
+        supply,
+        f_max,
+        forces,
+        ref,
+        resp,
+        errors,
+        unreachable,
+        summed,
+        ts,
+    )
 
 
-def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, errors,
-            unreachable, summed, ts) -> StageOutput:
+def _output(
+    params,
+    A_p,
+    pressures,
+    cracking,
+    supply,
+    f_max,
+    forces,
+    ref,
+    resp,
+    errors,
+    unreachable,
+    summed,
+    ts,
+) -> StageOutput:
     crit = params.criterion
     y = summed[crit]
     degrees = sorted({*params.fit_degrees, params.degree})
@@ -246,14 +278,22 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
     limit = LOAD_PRESSURE_RATIO * p_opt
     grid = np.linspace(pressures.min(), pressures.max(), 201)
     ds: dict[str, Dataset] = {
-        "pressures": Dataset(pressures, "Pa", "relief operating pressures swept (settled supply)"
-                             if params.pressure_is == "supply" else "relief cracking settings"),
+        "pressures": Dataset(
+            pressures,
+            "Pa",
+            "relief operating pressures swept (settled supply)"
+            if params.pressure_is == "supply"
+            else "relief cracking settings",
+        ),
         "cracking_pressures": Dataset(cracking, "Pa", "relief cracking setting simulated"),
         "supply_pressures": Dataset(supply, "Pa", "settled supply pressure, valve closed"),
         "max_force": Dataset(f_max, "N", "A_p * settled supply pressure: largest static force"),
         "forces": Dataset(forces, "N", "step force commands"),
-        "unreachable": Dataset(unreachable.astype(np.uint8), "",
-                               "1 where the command exceeds A_p p_s (pressure x force)"),
+        "unreachable": Dataset(
+            unreachable.astype(np.uint8),
+            "",
+            "1 where the command exceeds A_p p_s (pressure x force)",
+        ),
         "summed_error": Dataset(y, UNITS[crit], f"{crit} summed over forces, per pressure"),
         "response/t": Dataset(np.arange(ref.shape[1]) * ts, "s", "time (step at preload_time)"),
         "response/force": Dataset(resp, "N", "cylinder force A_p (p1 - p2), pressure x force x t"),
@@ -269,8 +309,11 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
     by_measure = {}
     for m in MEASURES:
         fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
-        by_measure[m] = {"raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
-                         "fitted_minimum": fm["pressure"], "interior": fm["interior"]}
+        by_measure[m] = {
+            "raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
+            "fitted_minimum": fm["pressure"],
+            "interior": fm["interior"],
+        }
     results = {
         "criterion": crit,
         "degree": params.degree,
@@ -278,18 +321,25 @@ def _output(params, A_p, pressures, cracking, supply, f_max, forces, ref, resp, 
         "optimal_pressure_interior": chosen["interior"],
         "raw_best_pressure": float(pressures[raw_best]),
         "raw_best_at_edge": bool(raw_best in (0, pressures.size - 1)),
-        "fits": {str(d): {k: f[k] for k in ("pressure", "value", "interior", "r2")}
-                 for d, f in fits.items()},
+        "fits": {
+            str(d): {k: f[k] for k in ("pressure", "value", "interior", "r2")}
+            for d, f in fits.items()
+        },
         "fitted_minimum_spread": float(max(minima) - min(minima)),
         "by_measure": by_measure,
         "monotonic": _trend(y),
         "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
         "error_units": UNITS,
-        "unreachable": [[float(pressures[i]), float(forces[j])]
-                        for i, j in zip(*np.nonzero(unreachable), strict=True)],
+        "unreachable": [
+            [float(pressures[i]), float(forces[j])]
+            for i, j in zip(*np.nonzero(unreachable), strict=True)
+        ],
         "load_pressure_check": {
-            "max_force": float(np.max(np.abs(forces))), "p_L_max": p_L_max,
-            "limit": limit, "ratio": LOAD_PRESSURE_RATIO, "passed": bool(p_L_max <= limit),
+            "max_force": float(np.max(np.abs(forces))),
+            "p_L_max": p_L_max,
+            "limit": limit,
+            "ratio": LOAD_PRESSURE_RATIO,
+            "passed": bool(p_L_max <= limit),
             "supply_needed": p_L_max / LOAD_PRESSURE_RATIO,
         },
         "checks_failed": [] if p_L_max <= limit else ["load_pressure_within_2/3_supply"],
@@ -313,10 +363,12 @@ def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: 
     where = "inside the range" if interior else "at the edge of the range"
     why = ""
     if trend == "falling":
-        why = (" The summed error falls monotonically with pressure (K_q grows with"
-               " sqrt(p_s - p_L), so the fixed-gain loop gets faster and the supply limit recedes):"
-               " the best pressure is the top of the range, and an interior fitted minimum is an"
-               " artefact of the polynomial, not of the data.")
+        why = (
+            " The summed error falls monotonically with pressure (K_q grows with"
+            " sqrt(p_s - p_L), so the fixed-gain loop gets faster and the supply limit recedes):"
+            " the best pressure is the top of the range, and an interior fitted minimum is an"
+            " artefact of the polynomial, not of the data."
+        )
     return (
         f"Fitted optimum {p_opt / 1e6:.3f} MPa ({where}); raw best grid point {raw / 1e6:.3f} MPa;"
         f" fitted minima over the degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f}"
@@ -328,8 +380,11 @@ def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: 
 # --------------------------------------------------------------------------- figures
 def figures(artefact: Any) -> dict[str, Figure]:
     """Error surface (Fig. 2), summed-error fit (Fig. 3), step responses at three pressures."""
-    return {"error_surface": _surface(artefact), "error_fit": _fit(artefact),
-            "step_responses": _steps(artefact)}
+    return {
+        "error_surface": _surface(artefact),
+        "error_fit": _fit(artefact),
+        "step_responses": _steps(artefact),
+    }
 
 
 def _surface(art: Any) -> Figure:
@@ -364,12 +419,21 @@ def _fit(art: Any) -> Figure:
     grid = art["fit/pressure"] / 1e6
     for d, fit in sorted(r["fits"].items(), key=lambda kv: int(kv[0])):
         style = "-" if int(d) == r["degree"] else "--"
-        ax.plot(grid, art[f"fit/degree_{d}"], style,
-                label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
-                + ("" if fit["interior"] else " (edge)"))
+        ax.plot(
+            grid,
+            art[f"fit/degree_{d}"],
+            style,
+            label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
+            + ("" if fit["interior"] else " (edge)"),
+        )
     ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="our optimum")
-    ax.axvline(r["paper_optimal_pressure"] / 1e6, color="grey", ls=":", lw=1,
-               label=f"paper {r['paper_optimal_pressure'] / 1e6:.2f} MPa (reference)")
+    ax.axvline(
+        r["paper_optimal_pressure"] / 1e6,
+        color="grey",
+        ls=":",
+        lw=1,
+        label=f"paper {r['paper_optimal_pressure'] / 1e6:.2f} MPa (reference)",
+    )
     ax.set_xlabel("relief pressure [MPa]")
     ax.set_ylabel(f"summed {r['criterion']} [{r['error_units'][r['criterion']]}]")
     ax.set_title("Summed error and polynomial fits (cf. paper Fig. 3)")

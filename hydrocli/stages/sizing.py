@@ -21,13 +21,53 @@ from hydrocli.units import Force, Length, Pressure, Quantity, Speed, Voltage
 
 #: ISO 3320 cylinder bores and piston-rod diameters [mm].
 ISO3320_BORES = (8, 10, 12, 16, 20, 25, 32, 40, 50, 63, 80, 100, 125, 160, 200, 250, 320, 400, 500)
-ISO3320_RODS = (4, 5, 6, 8, 10, 12, 14, 16, 18, 20, 22, 25, 28, 32, 36, 40, 45, 50, 56, 63, 70,
-                80, 90, 100, 110, 125, 140, 160, 180, 200, 220, 250, 280, 320, 360)
+ISO3320_RODS = (
+    4,
+    5,
+    6,
+    8,
+    10,
+    12,
+    14,
+    16,
+    18,
+    20,
+    22,
+    25,
+    28,
+    32,
+    36,
+    40,
+    45,
+    50,
+    56,
+    63,
+    70,
+    80,
+    90,
+    100,
+    110,
+    125,
+    140,
+    160,
+    180,
+    200,
+    220,
+    250,
+    280,
+    320,
+    360,
+)
 
 #: Values printed in the paper, shown beside ours in results (never used to compute).
-PAPER = {"max_inlet_pressure": 4.25e6, "max_working_pressure": 6.375e6,
-         "pressure_line_inner_diameter": 0.016, "pressure_line_wall": 0.002,
-         "sensor_gain": 1e-3, "amplifier_gain": 33.75e-3}
+PAPER = {
+    "max_inlet_pressure": 4.25e6,
+    "max_working_pressure": 6.375e6,
+    "pressure_line_inner_diameter": 0.016,
+    "pressure_line_wall": 0.002,
+    "sensor_gain": 1e-3,
+    "amplifier_gain": 33.75e-3,
+}
 
 Ratio = Quantity("")
 
@@ -49,8 +89,10 @@ class Requirements(Strict):
     pipe_wall: Length | None = Field(0.002, description="wall of the chosen pipe, or null")
     sensor_output_range: Voltage = Field(10.0, description="sensor output span at full range")
     amplifier_input_range: Voltage | None = Field(
-        None, description="amplifier input span for max current (default: its supply voltage, "
-        "the paper's Eq. 11 convention)")
+        None,
+        description="amplifier input span for max current (default: its supply voltage, "
+        "the paper's Eq. 11 convention)",
+    )
     rod_ratio: float = Field(0.56, gt=0, lt=1, description="d/D used when choosing an ISO pair")
 
 
@@ -91,8 +133,15 @@ def choose_cylinder(
 def _check(name: str, value: float, limit: float, unit: str, kind: str) -> dict[str, Any]:
     """``kind`` '<=' passes when value <= limit; '>=' when value >= limit."""
     margin = limit - value if kind == "<=" else value - limit
-    return {"name": name, "value": value, "limit": limit, "unit": unit, "kind": kind,
-            "margin": margin, "passed": bool(margin >= 0)}
+    return {
+        "name": name,
+        "value": value,
+        "limit": limit,
+        "unit": unit,
+        "kind": kind,
+        "margin": margin,
+        "passed": bool(margin >= 0),
+    }
 
 
 def size(req: Requirements, bench: Bench) -> dict[str, Any]:
@@ -100,8 +149,9 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
     cyl = bench.cylinder
     chosen = cyl.bore is None or cyl.rod is None
     if chosen:
-        bore, rod = choose_cylinder(req.max_load, req.rated_pressure, req.load_pressure_ratio,
-                                    req.rod_ratio)
+        bore, rod = choose_cylinder(
+            req.max_load, req.rated_pressure, req.load_pressure_ratio, req.rod_ratio
+        )
     else:
         bore, rod = cyl.bore, cyl.rod
     A_p = annulus_area(bore, rod)
@@ -144,13 +194,18 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         "suction_line_diameter": (d_suction, "m", "suction line"),
         "hydraulic_stiffness": (K_h, "N/m", "K_h = 4 beta_e A_p^2 / V_t"),
         "omega_h": (math.sqrt(K_h / m_t), "rad/s", "sqrt(4 beta_e A_p^2 / (V_t m_t))"),
-        "omega_h_with_load_spring": (math.sqrt((K_h + bench.load.stiffness) / m_t), "rad/s",
-                                     "sqrt((K_h + K) / m_t)"),
+        "omega_h_with_load_spring": (
+            math.sqrt((K_h + bench.load.stiffness) / m_t),
+            "rad/s",
+            "sqrt((K_h + K) / m_t)",
+        ),
         "sensor_gain": (req.sensor_output_range / bench.sensor.range, "V/N", "U_max / F_range"),
         "amplifier_gain": (bench.amplifier.max_current / u_in, "A/V", "i_max / U_in"),
         "implied_rod_for_paper_pressure": (
             math.sqrt(max(bore**2 - 4 * req.max_load / (math.pi * PAPER["max_inlet_pressure"]), 0)),
-            "m", "rod diameter that would give the paper's 4.25 MPa at this bore"),
+            "m",
+            "rod diameter that would give the paper's 4.25 MPa at this bore",
+        ),
     }
     checks = [
         _check("load_pressure_within_2/3_supply", p_L, req.load_pressure_ratio * p_s, "Pa", "<="),
@@ -158,8 +213,9 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         _check("motor_power_sufficient", power, bench.pump.motor_power, "W", "<="),
         _check("valve_flow_covers_demand", q_valve, q_demand, "m^3/s", ">="),
         _check("relief_rated_flow_covers_pump", bench.relief.rated_flow, q_pump_th, "m^3/s", ">="),
-        _check("relief_range_covers_working_pressure", bench.relief.max_pressure, p_work, "Pa",
-               ">="),
+        _check(
+            "relief_range_covers_working_pressure", bench.relief.max_pressure, p_work, "Pa", ">="
+        ),
         _check("force_reachable_at_rated_pressure", A_p * p_s, req.max_load, "N", ">="),
     ]
     if req.pipe_inner_diameter is not None and req.pipe_wall is not None:
@@ -167,27 +223,40 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         q["pipe_wall_needed"] = (p_pipe * d_i / (2 * sigma), "m", "Barlow: t = p d / (2 sigma/S)")
         q["pipe_velocity"] = (4 * q_pump / (math.pi * d_i**2), "m/s", "mean velocity, chosen pipe")
         checks += [
-            _check("pipe_diameter_keeps_velocity", q["pipe_velocity"][0],
-                   req.pressure_line_velocity, "m/s", "<="),
+            _check(
+                "pipe_diameter_keeps_velocity",
+                q["pipe_velocity"][0],
+                req.pressure_line_velocity,
+                "m/s",
+                "<=",
+            ),
             _check("pipe_wall_holds_pressure", wall, q["pipe_wall_needed"][0], "m", ">="),
         ]
     else:
-        q["pipe_wall_needed"] = (p_pipe * d_pressure / (2 * sigma), "m",
-                                 "Barlow wall for the computed pressure-line diameter")
+        q["pipe_wall_needed"] = (
+            p_pipe * d_pressure / (2 * sigma),
+            "m",
+            "Barlow wall for the computed pressure-line diameter",
+        )
     return {"quantities": q, "checks": checks, "cylinder_chosen": chosen}
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
     sized = size(params.requirements, ctx.bench)
-    datasets = {f"quantities/{k}": Dataset(np.float64(v), u, d)
-                for k, (v, u, d) in sized["quantities"].items()}
+    datasets = {
+        f"quantities/{k}": Dataset(np.float64(v), u, d)
+        for k, (v, u, d) in sized["quantities"].items()
+    }
     checks = sized["checks"]
     datasets["checks/name"] = Dataset([c["name"] for c in checks], "", "design check")
     datasets["checks/passed"] = Dataset(np.array([c["passed"] for c in checks]), "", "1 = pass")
     datasets["checks/value"] = Dataset(np.array([c["value"] for c in checks]), "", "value")
     datasets["checks/limit"] = Dataset(np.array([c["limit"] for c in checks]), "", "limit")
-    datasets["checks/margin"] = Dataset(np.array([c["margin"] for c in checks]), "",
-                                        "limit - value (<=) or value - limit (>=); < 0 fails")
+    datasets["checks/margin"] = Dataset(
+        np.array([c["margin"] for c in checks]),
+        "",
+        "limit - value (<=) or value - limit (>=); < 0 fails",
+    )
     datasets["checks/unit"] = Dataset([c["unit"] for c in checks], "", "unit of value/limit")
     results = {
         **{k: v for k, (v, _, _) in sized["quantities"].items()},
@@ -200,17 +269,37 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 # --------------------------------------------------------------------------- presentation
-_SHOW = (("annulus_area", 1e6, "mm^2"), ("max_load_pressure", 1e-6, "MPa"),
-         ("required_supply_pressure", 1e-6, "MPa"), ("flow_demand", 6e4, "L/min"),
-         ("pump_flow", 6e4, "L/min"), ("motor_power_needed", 1e-3, "kW"),
-         ("valve_flow_at_drop", 6e4, "L/min"), ("pressure_line_diameter", 1e3, "mm"),
-         ("pipe_wall_needed", 1e3, "mm"), ("omega_h_with_load_spring", 1, "rad/s"),
-         ("sensor_gain", 1e3, "mV/N"), ("amplifier_gain", 1e3, "mA/V"))
+_SHOW = (
+    ("annulus_area", 1e6, "mm^2"),
+    ("max_load_pressure", 1e-6, "MPa"),
+    ("required_supply_pressure", 1e-6, "MPa"),
+    ("flow_demand", 6e4, "L/min"),
+    ("pump_flow", 6e4, "L/min"),
+    ("motor_power_needed", 1e-3, "kW"),
+    ("valve_flow_at_drop", 6e4, "L/min"),
+    ("pressure_line_diameter", 1e3, "mm"),
+    ("pipe_wall_needed", 1e3, "mm"),
+    ("omega_h_with_load_spring", 1, "rad/s"),
+    ("sensor_gain", 1e3, "mV/N"),
+    ("amplifier_gain", 1e3, "mA/V"),
+)
 
-_PAPER_ROWS = (("max_load_pressure", "max_inlet_pressure", 1e-6, "MPa",
-                "paper's 4.25 MPa needs d = {rod_mm:.1f} mm; Table 1 says 35 mm"),
-               ("required_supply_pressure", "max_working_pressure", 1e-6, "MPa",
-                "1.5 x p_L; follows from the load pressure above"))
+_PAPER_ROWS = (
+    (
+        "max_load_pressure",
+        "max_inlet_pressure",
+        1e-6,
+        "MPa",
+        "paper's 4.25 MPa needs d = {rod_mm:.1f} mm; Table 1 says 35 mm",
+    ),
+    (
+        "required_supply_pressure",
+        "max_working_pressure",
+        1e-6,
+        "MPa",
+        "1.5 x p_L; follows from the load pressure above",
+    ),
+)
 
 
 def summary_markdown(art: Any) -> str:
@@ -219,12 +308,18 @@ def summary_markdown(art: Any) -> str:
     lines = ["# Sizing", "", "| quantity | value | unit |", "|---|---:|---|"]
     lines += [f"| {k} | {r[k] * s:.4g} | {u} |" for k, s, u in _SHOW if k in r]
     lines += ["", "| check | value | limit | margin | result |", "|---|---:|---:|---:|---|"]
-    lines += [f"| {c['name']} | {c['value']:.4g} | {c['limit']:.4g} | {c['margin']:.3g} "
-              f"{c['unit']} | {'pass' if c['passed'] else '**FAIL**'} |" for c in r["checks"]]
+    lines += [
+        f"| {c['name']} | {c['value']:.4g} | {c['limit']:.4g} | {c['margin']:.3g} "
+        f"{c['unit']} | {'pass' if c['passed'] else '**FAIL**'} |"
+        for c in r["checks"]
+    ]
     lines += ["", "| vs paper | ours | paper | note |", "|---|---:|---:|---|"]
     for ours, paper, s, u, note in _PAPER_ROWS:
-        lines.append(f"| {ours} | {r[ours] * s:.3f} {u} | {r['paper'][paper] * s:.3f} {u} | "
-                     + note.format(rod_mm=r["implied_rod_for_paper_pressure"] * 1e3) + " |")
+        lines.append(
+            f"| {ours} | {r[ours] * s:.3f} {u} | {r['paper'][paper] * s:.3f} {u} | "
+            + note.format(rod_mm=r["implied_rod_for_paper_pressure"] * 1e3)
+            + " |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -243,11 +338,20 @@ def figures(art: Any) -> dict[str, Figure]:
     ax.invert_yaxis()
     ax.set_xlabel("margin relative to limit [%]  (negative = check fails)")
     for yi, m in zip(y, rel, strict=True):
-        ax.annotate(f"{m:+.0f} %", (m, yi), xytext=(4 if m >= 0 else -4, 0),
-                    textcoords="offset points", va="center", ha="left" if m >= 0 else "right",
-                    fontsize=8)
-    ax.set_title(f"Sizing checks, D = {r['bore'] * 1e3:.0f} mm, d = {r['rod'] * 1e3:.0f} mm\n"
-                 f"p_L at max load = {r['max_load_pressure'] * 1e-6:.2f} MPa "
-                 f"(paper: {r['paper']['max_inlet_pressure'] * 1e-6:.2f} MPa)", fontsize=10)
+        ax.annotate(
+            f"{m:+.0f} %",
+            (m, yi),
+            xytext=(4 if m >= 0 else -4, 0),
+            textcoords="offset points",
+            va="center",
+            ha="left" if m >= 0 else "right",
+            fontsize=8,
+        )
+    ax.set_title(
+        f"Sizing checks, D = {r['bore'] * 1e3:.0f} mm, d = {r['rod'] * 1e3:.0f} mm\n"
+        f"p_L at max load = {r['max_load_pressure'] * 1e-6:.2f} MPa "
+        f"(paper: {r['paper']['max_inlet_pressure'] * 1e-6:.2f} MPa)",
+        fontsize=10,
+    )
     ax.margins(x=0.15)
     return {"checks": fig}

@@ -83,12 +83,15 @@ class BPPIDSettings(Strict):
     ki_range: tuple[float, float] = Field((0.0, 2.0), description="Ki output range (per sample)")
     kd_range: tuple[float, float] = Field((0.0, 1.0), description="Kd output range (per sample)")
     sensitivity: Literal["model", "sign"] = Field(
-        "model", description="plant dy/du: the model's first Markov parameter, or the sign of "
-        "the measured increments (unreliable on an integrating plant)")
+        "model",
+        description="plant dy/du: the model's first Markov parameter, or the sign of "
+        "the measured increments (unreliable on an integrating plant)",
+    )
     init_scale: float = Field(0.5, gt=0.0, description="initial weights uniform(-s, s)")
     learning: bool = Field(True, description="online learning on")
     export: Literal["trained", "initial"] = Field(
-        "trained", description="weights given to the bench: after the first scenario, or initial")
+        "trained", description="weights given to the bench: after the first scenario, or initial"
+    )
 
     @field_validator("kp_range", "ki_range", "kd_range")
     @classmethod
@@ -119,10 +122,12 @@ class Scenario(Strict):
     amplitude: float = Field(1.0, description="reference step [sensor V] (unit step = 1)")
     force: Force | None = Field(None, description="step as a force (overrides amplitude)")
     noise: Quantity("N", nonneg=True) = Field(  # type: ignore[valid-type]
-        0.0, description="force-sensor noise std")
+        0.0, description="force-sensor noise std"
+    )
     change_at: Duration | None = Field(None, description="time of a plant change")
-    change_gain: float = Field(1.0, gt=0.0, description="plant gain factor after the change "
-                               "(a flow-gain K_q change)")
+    change_gain: float = Field(
+        1.0, gt=0.0, description="plant gain factor after the change (a flow-gain K_q change)"
+    )
     after: float | None = Field(None, description="reference after change_at [V] (default same)")
 
 
@@ -140,20 +145,26 @@ def default_scenarios(duration: float) -> tuple[Scenario, ...]:
 
 class Params(StageConfig):
     model: Literal["identified", "nominal"] = Field(
-        "identified", description="plant: the identify artefact's model, or the bench's physics")
+        "identified", description="plant: the identify artefact's model, or the bench's physics"
+    )
     controllers: list[Literal["pid", "optimised", "bppid"]] = Field(
-        ["pid", "optimised", "bppid"], min_length=1, description="controllers to compare")
+        ["pid", "optimised", "bppid"], min_length=1, description="controllers to compare"
+    )
     pid: PIDGains | None = Field(None, description="fixed PID gains (default: controller:)")
     sample_time: Duration | None = Field(None, description="default controller.sample_time")
     duration: Duration = Field(1.0, description="simulated time per scenario")
     bppid: BPPIDSettings = BPPIDSettings()
     optimiser: OptimiserSettings = OptimiserSettings()
     robustness: rb.RobustnessSettings | None = Field(
-        None, description="Monte Carlo over plant-parameter spreads: settling-time and "
-        "overshoot distributions per controller (runs on the --executor)")
+        None,
+        description="Monte Carlo over plant-parameter spreads: settling-time and "
+        "overshoot distributions per controller (runs on the --executor)",
+    )
     scenarios: tuple[Scenario, ...] = Field(
-        default_scenarios(1.0), min_length=1,
-        description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise")
+        default_scenarios(1.0),
+        min_length=1,
+        description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise",
+    )
 
     @field_validator("scenarios")
     @classmethod
@@ -164,20 +175,24 @@ class Params(StageConfig):
         duration = info.data.get("duration")
         for s in v:
             if duration is not None and s.change_at is not None and s.change_at >= duration:
-                raise ValueError(f"scenario {s.name}: change_at ({s.change_at:g} s) must be "
-                                 f"< duration ({duration:g} s)")
+                raise ValueError(
+                    f"scenario {s.name}: change_at ({s.change_at:g} s) must be "
+                    f"< duration ({duration:g} s)"
+                )
         return v
 
     @model_validator(mode="after")
     def _defaults(self) -> Params:
-        if "scenarios" not in self.model_fields_set:   # defaults follow the duration
+        if "scenarios" not in self.model_fields_set:  # defaults follow the duration
             object.__setattr__(self, "scenarios", default_scenarios(self.duration))
         if len(set(self.controllers)) != len(self.controllers):
             raise ValueError(f"controllers listed twice: {self.controllers}")
         rob, names = self.robustness, [s.name for s in self.scenarios]
         if rob is not None and rob.scenario is not None and rob.scenario not in names:
-            raise ValueError(f"robustness.scenario {rob.scenario!r} is not a scenario "
-                             f"(scenarios: {', '.join(names)})")
+            raise ValueError(
+                f"robustness.scenario {rob.scenario!r} is not a scenario "
+                f"(scenarios: {', '.join(names)})"
+            )
         return self
 
 
@@ -189,12 +204,16 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
         num = np.asarray(art["model/num"], dtype=float).ravel()
         den = np.asarray(art["model/den"], dtype=float).ravel()
         if den.size < 2 or not np.all(np.isfinite(np.concatenate([num, den]))):
-            raise InputError("tune: the identify artefact's model/num, model/den are not a "
-                             "finite transfer function")
+            raise InputError(
+                "tune: the identify artefact's model/num, model/den are not a "
+                "finite transfer function"
+            )
         return control.tf(num, den), "identified"
     if params.model == "identified":
-        raise InputError("tune: model 'identified' needs the identify artefact (add "
-                         "'reads: [identify]'), or set stages.tune.model: nominal")
+        raise InputError(
+            "tune: model 'identified' needs the identify artefact (add "
+            "'reads: [identify]'), or set stages.tune.model: nominal"
+        )
     from hydrocli.plant.context import plant_params
     from hydrocli.plant.linear import from_physical
 
@@ -205,7 +224,7 @@ def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
     amp = sc.force * K_fF if sc.force is not None else sc.amplitude
     r = np.full(n, float(amp))
     if sc.change_at is not None and sc.after is not None:
-        r[int(round(sc.change_at / ts)):] = sc.after
+        r[int(round(sc.change_at / ts)) :] = sc.after
     return r
 
 
@@ -219,20 +238,41 @@ def _bppid(params: Params, ctx: StageContext, ts: float, plant: Any) -> BPPID:
     b, c = params.bppid, ctx.controller
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
     w = init_weights(b.hidden, ctx.rng("bppid", "weights"), b.init_scale)
-    return BPPID(ts, b.hidden, b.kp_range, b.ki_range, b.kd_range, b.learning_rate, b.momentum,
-                 sens, c.output_limit, c.derivative_filter,
-                 ctx.bench.sensor.range * ctx.bench.sensor.gain, weights=w, learning=b.learning)
+    return BPPID(
+        ts,
+        b.hidden,
+        b.kp_range,
+        b.ki_range,
+        b.kd_range,
+        b.learning_rate,
+        b.momentum,
+        sens,
+        c.output_limit,
+        c.derivative_filter,
+        ctx.bench.sensor.range * ctx.bench.sensor.gain,
+        weights=w,
+        learning=b.learning,
+    )
 
 
 def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, x0: tuple) -> tuple:
     o, c = params.optimiser, ctx.controller
     seed = int(ctx.rng("optimiser").integers(2**31 - 1))
-    res = optimise_pid(plant, ts, bounds=(o.kp_bounds, o.ki_bounds, o.kd_bounds),
-                       duration=params.duration, overshoot_max=o.overshoot_max,
-                       effort_max=o.effort_max, damping_min=o.damping_min,
-                       output_limit=c.output_limit,
-                       derivative_filter=c.derivative_filter, seed=seed, maxiter=o.maxiter,
-                       popsize=o.popsize, x0=x0)
+    res = optimise_pid(
+        plant,
+        ts,
+        bounds=(o.kp_bounds, o.ki_bounds, o.kd_bounds),
+        duration=params.duration,
+        overshoot_max=o.overshoot_max,
+        effort_max=o.effort_max,
+        damping_min=o.damping_min,
+        output_limit=c.output_limit,
+        derivative_filter=c.derivative_filter,
+        seed=seed,
+        maxiter=o.maxiter,
+        popsize=o.popsize,
+        x0=x0,
+    )
     return res.pid_, {"cost": res.cost_, "evaluations": res.n_evaluations_, "seed": seed}
 
 
@@ -270,8 +310,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         for i, sc in enumerate(params.scenarios):
             r = _reference(sc, n, ts, K_fF)
             noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
-            change = None if sc.change_at is None else (
-                sc.change_at, discretise(sc.change_gain * tf, ts))
+            change = (
+                None
+                if sc.change_at is None
+                else (sc.change_at, discretise(sc.change_gain * tf, ts))
+            )
             datasets[f"{sc.name}/t"] = Dataset(np.arange(n) * ts, "s", "time")
             metrics[sc.name] = {}
             for key, ctrl in ctrls.items():
@@ -296,8 +339,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     return StageOutput(datasets, results)
 
 
-def _robustness(params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str,
-                ts: float, n: int) -> tuple[dict[str, Dataset], dict[str, Any]]:
+def _robustness(
+    params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str, ts: float, n: int
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
     """Every controller, from its initial state, on plants drawn around the tuned model.
 
     The spreads scale parameters of the structured model (Eq. 12): the identify artefact's
@@ -317,19 +361,37 @@ def _robustness(params: Params, ctx: StageContext, ctrls: dict[str, Any], source
 
         centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
     with ctx.progress("robustness draws", s.draws) as task:
-        factors, values = rb.monte_carlo(centre, ctrls, r, ts, s, ctx.rng("robustness"),
-                                         executors.get_executor(ctx.options), task)
+        factors, values = rb.monte_carlo(
+            centre,
+            ctrls,
+            r,
+            ts,
+            s,
+            ctx.rng("robustness"),
+            executors.get_executor(ctx.options),
+            task,
+        )
     names = list(ctrls)
-    ds = {"robustness/factors": Dataset(
-        factors, "", f"parameter multipliers per draw: {', '.join(s.spreads)}")}
+    ds = {
+        "robustness/factors": Dataset(
+            factors, "", f"parameter multipliers per draw: {', '.join(s.spreads)}"
+        )
+    }
     for j, name in enumerate(names):
         for k, (metric, unit) in enumerate(rb.METRICS.items()):
             ds[f"robustness/{name}/{metric}"] = Dataset(
-                values[:, j, k], unit, f"{metric} per draw ({sc.name}; NaN: undefined)")
+                values[:, j, k], unit, f"{metric} per draw ({sc.name}; NaN: undefined)"
+            )
     summary = rb.summarise(names, values)
-    return ds, {"draws": s.draws, "distribution": s.distribution, "spreads": dict(s.spreads),
-                "scenario": sc.name, "centre": source, "summary": summary,
-                "verdict": rb.verdict(summary)}
+    return ds, {
+        "draws": s.draws,
+        "distribution": s.distribution,
+        "spreads": dict(s.spreads),
+        "scenario": sc.name,
+        "centre": source,
+        "summary": summary,
+        "verdict": rb.verdict(summary),
+    }
 
 
 def _learning_effect(plant, initial: BPPID, r, ts, noise, change, sim) -> dict[str, float]:
@@ -338,16 +400,24 @@ def _learning_effect(plant, initial: BPPID, r, ts, noise, change, sim) -> dict[s
     frozen.learning = False
     ref = simulate_loop(plant, frozen, r, ts, noise=noise, plant_change=change)
     iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
-    return {"iae_learning": iae(sim), "iae_frozen": iae(ref),
-            "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(ref)) if iae(ref) else math.nan}
+    return {
+        "iae_learning": iae(sim),
+        "iae_frozen": iae(ref),
+        "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(ref)) if iae(ref) else math.nan,
+    }
 
 
 def _learning_rows(learning: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
-    return [{"quantity": f"BP-PID online learning vs frozen initial network, {sc}: IAE change [%]",
-             "paper": None, "ours": v["improvement_percent"],
-             "explanation": "the paper's adaptivity claim, measured: positive = learning lowers "
-             "the whole-run IAE against the same seeded network with learning off"}
-            for sc, v in learning.items()]
+    return [
+        {
+            "quantity": f"BP-PID online learning vs frozen initial network, {sc}: IAE change [%]",
+            "paper": None,
+            "ours": v["improvement_percent"],
+            "explanation": "the paper's adaptivity claim, measured: positive = learning lowers "
+            "the whole-run IAE against the same seeded network with learning off",
+        }
+        for sc, v in learning.items()
+    ]
 
 
 def _series(sc: str, name: str, sim: dict) -> dict[str, Dataset]:
@@ -365,21 +435,28 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
     num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
     out_c: dict[str, Any] = {}
     for name, c in ctrls.items():
-        entry: dict[str, Any] = {"type": "bppid" if isinstance(c, BPPID) else "pid",
-                                 "initial_gains": list(c.gains)}
+        entry: dict[str, Any] = {
+            "type": "bppid" if isinstance(c, BPPID) else "pid",
+            "initial_gains": list(c.gains),
+        }
         if isinstance(c, PID):
             entry["continuous_gains"] = list(c.continuous_gains())
             entry["margins"] = loop_margins(tf, c)
-            entry["step_cost"] = step_cost(tf, c, duration=params.duration,
-                                           overshoot_max=params.optimiser.overshoot_max,
-                                           effort_max=params.optimiser.effort_max,
-                                           damping_min=params.optimiser.damping_min)
+            entry["step_cost"] = step_cost(
+                tf,
+                c,
+                duration=params.duration,
+                overshoot_max=params.optimiser.overshoot_max,
+                effort_max=params.optimiser.effort_max,
+                damping_min=params.optimiser.damping_min,
+            )
             entry["worst_damping"] = worst_damping(closed_loop_poles(tf, c), ts)
         else:
             first = params.scenarios[0].name
             entry["final_gains"] = list(exported[name].gains)
-            entry["exported"] = params.bppid.export + (f" (after {first})" if
-                                                      params.bppid.export == "trained" else "")
+            entry["exported"] = params.bppid.export + (
+                f" (after {first})" if params.bppid.export == "trained" else ""
+            )
         out_c[name] = entry
     if "optimiser" in info:
         out_c["optimised"]["optimiser"] = info["optimiser"]
@@ -399,13 +476,29 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
 
 def _table(metrics: dict) -> list[dict[str, Any]]:
     rows = []
-    for sc, per in metrics.items():   # insertion order: scenarios, then controllers
+    for sc, per in metrics.items():  # insertion order: scenarios, then controllers
         for name, segs in per.items():
             for seg, m in segs.items():
-                rows.append({"scenario": sc, "controller": name, "segment": seg,
-                             **{k: m[k] for k in ("settling_time_2", "settling_time_5",
-                                                  "overshoot", "rise_time", "iae", "itae",
-                                                  "control_effort", "settled")}})
+                rows.append(
+                    {
+                        "scenario": sc,
+                        "controller": name,
+                        "segment": seg,
+                        **{
+                            k: m[k]
+                            for k in (
+                                "settling_time_2",
+                                "settling_time_5",
+                                "overshoot",
+                                "rise_time",
+                                "iae",
+                                "itae",
+                                "control_effort",
+                                "settled",
+                            )
+                        },
+                    }
+                )
     return rows
 
 
@@ -415,34 +508,68 @@ def comparison(metrics: dict, ctrls: dict, first: str) -> list[dict[str, Any]]:
     ts = {k: v["settling_time_2"] for k, v in m.items()}
     rows: list[dict[str, Any]] = []
     if "pid" in ts:
-        rows.append({"quantity": "PID settling time (2 %) [s]",
-                     "paper": PAPER["pid_settling_time"], "ours": ts["pid"], "explanation": (
-                         "same per-sample gains on our identified/sampled model; the paper's "
-                         "Simulink setup (sample time, gain convention, band) is not stated")})
+        rows.append(
+            {
+                "quantity": "PID settling time (2 %) [s]",
+                "paper": PAPER["pid_settling_time"],
+                "ours": ts["pid"],
+                "explanation": (
+                    "same per-sample gains on our identified/sampled model; the paper's "
+                    "Simulink setup (sample time, gain convention, band) is not stated"
+                ),
+            }
+        )
     if "bppid" in ts:
-        rows.append({"quantity": "BP-PID settling time (2 %) [s]",
-                     "paper": PAPER["bppid_settling_time"], "ours": ts["bppid"],
-                     "explanation": "online learning from seeded weights; the paper gives neither "
-                     "its initial weights, learning rate nor gain ranges"})
+        rows.append(
+            {
+                "quantity": "BP-PID settling time (2 %) [s]",
+                "paper": PAPER["bppid_settling_time"],
+                "ours": ts["bppid"],
+                "explanation": "online learning from seeded weights; the paper gives neither "
+                "its initial weights, learning rate nor gain ranges",
+            }
+        )
     if "pid" in ts and "bppid" in ts:
         imp = 100.0 * (ts["pid"] - ts["bppid"]) / ts["pid"] if ts["pid"] else math.nan
-        rows.append({"quantity": "settling-time improvement BP-PID vs PID [%]",
-                     "paper": PAPER["improvement_percent"], "ours": imp,
-                     "explanation": "paper's own numbers give (0.9-0.02)/0.9 = 97.8 % (and its "
-                     "text says 0.75 s shorter): its 96 % is not reproducible from them"})
-        rows.append({"quantity": "BP-PID final (kp, ki, kd)",
-                     "paper": PAPER["bppid_final_gains"], "ours": ctrls["bppid"]["final_gains"],
-                     "explanation": "per-sample gains at our sample time; the paper's ranges "
-                     "and sample time are not given, so the values are not comparable 1:1"})
+        rows.append(
+            {
+                "quantity": "settling-time improvement BP-PID vs PID [%]",
+                "paper": PAPER["improvement_percent"],
+                "ours": imp,
+                "explanation": "paper's own numbers give (0.9-0.02)/0.9 = 97.8 % (and its "
+                "text says 0.75 s shorter): its 96 % is not reproducible from them",
+            }
+        )
+        rows.append(
+            {
+                "quantity": "BP-PID final (kp, ki, kd)",
+                "paper": PAPER["bppid_final_gains"],
+                "ours": ctrls["bppid"]["final_gains"],
+                "explanation": "per-sample gains at our sample time; the paper's ranges "
+                "and sample time are not given, so the values are not comparable 1:1",
+            }
+        )
     if "optimised" in ts:
-        rows.append({"quantity": "optimised PID settling time (2 %) [s]", "paper": None,
-                     "ours": ts["optimised"], "explanation": "the strong baseline the paper "
-                     "omits: fixed gains minimising ITAE with overshoot/effort limits"})
+        rows.append(
+            {
+                "quantity": "optimised PID settling time (2 %) [s]",
+                "paper": None,
+                "ours": ts["optimised"],
+                "explanation": "the strong baseline the paper "
+                "omits: fixed gains minimising ITAE with overshoot/effort limits",
+            }
+        )
     for k in ("pid", "optimised", "bppid"):
         if k in m:
-            rows.append({"quantity": f"{k} overshoot [%]", "paper": None,
-                         "ours": m[k]["overshoot"], "explanation": "paper: PID 'a certain "
-                         "amount', BP-PID 'not significantly reduced' (no number given)"})
+            rows.append(
+                {
+                    "quantity": f"{k} overshoot [%]",
+                    "paper": None,
+                    "ours": m[k]["overshoot"],
+                    "explanation": "paper: PID 'a certain "
+                    "amount', BP-PID 'not significantly reduced' (no number given)",
+                }
+            )
     return rows
 
 
@@ -455,9 +582,9 @@ def figures(art: Any) -> dict[str, Figure]:
     figs = {"step_responses": _fig_steps(art, scen[0], names)}
     bp = [n for n in names if r["controllers"][n]["type"] == "bppid"]
     if bp:
-        figs["bppid_gains"] = _fig_gains(art, [s for s in scen if s in ("unit_step",
-                                                                         "plant_change")]
-                                         or scen[:1], bp[0])
+        figs["bppid_gains"] = _fig_gains(
+            art, [s for s in scen if s in ("unit_step", "plant_change")] or scen[:1], bp[0]
+        )
     figs["control_effort"] = _fig_effort(art, scen, names)
     if "robustness" in r:
         figs["robustness"] = _fig_robustness(art, names)
@@ -471,16 +598,22 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
     sym = "sd " if rob["distribution"] == "normal" else "+/-"
     fig = Figure(figsize=(10, 4), layout="constrained")
     axes = fig.subplots(1, 2)
-    for ax, (metric, label) in zip(axes, (("settling_time", "settling time (2 %) [s]"),
-                                          ("overshoot", "overshoot [%]")), strict=True):
+    for ax, (metric, label) in zip(
+        axes,
+        (("settling_time", "settling time (2 %) [s]"), ("overshoot", "overshoot [%]")),
+        strict=True,
+    ):
         data = [art[f"robustness/{n}/{metric}"] for n in names]
         data = [d[np.isfinite(d)] for d in data]
         ax.boxplot(data, tick_labels=names, whis=(5, 95), showfliers=True)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    fig.suptitle(f"{rob['draws']} plants drawn around the {rob['centre']} model "
-                 f"({', '.join(f'{k} {sym}{100 * v:g} %' for k, v in rob['spreads'].items())}); "
-                 "whiskers 5-95 %", fontsize=9)
+    fig.suptitle(
+        f"{rob['draws']} plants drawn around the {rob['centre']} model "
+        f"({', '.join(f'{k} {sym}{100 * v:g} %' for k, v in rob['spreads'].items())}); "
+        "whiskers 5-95 %",
+        fontsize=9,
+    )
     return fig
 
 
@@ -495,8 +628,10 @@ def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
         ax.plot(t, art[f"{sc}/{n}/y"], label=lab)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("force-sensor output [V]")
-    ax.set_title(f"{sc}: step responses (paper Figs 12, 16; paper t_s: PID 0.9 s, BP-PID 0.02 s)",
-                 fontsize=10)
+    ax.set_title(
+        f"{sc}: step responses (paper Figs 12, 16; paper t_s: PID 0.9 s, BP-PID 0.02 s)",
+        fontsize=10,
+    )
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig
@@ -553,7 +688,7 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
             ax.plot(t, art[f"{sc}/{n}/y"], label=n, lw=1)
         ax.set_title(sc, fontsize=9)
         ax.grid(alpha=0.3)
-    for ax in axes[len(scen):]:
+    for ax in axes[len(scen) :]:
         ax.set_visible(False)
     axes[0].legend(fontsize=7)
     fig.supxlabel("time [s]")
@@ -564,30 +699,48 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
 def summary_markdown(art: Any) -> str:
     """The comparison with the paper and the metrics table, as Markdown."""
     r = art.results
-    lines = [f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s", "",
-             "| quantity | paper | ours | why they differ |", "|---|---|---|---|"]
+    lines = [
+        f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s",
+        "",
+        "| quantity | paper | ours | why they differ |",
+        "|---|---|---|---|",
+    ]
     for row in r["comparison"]:
-        lines.append(f"| {row['quantity']} | {_fmt(row['paper'])} | {_fmt(row['ours'])} | "
-                     f"{row['explanation']} |")
-    lines += ["", "| scenario | controller | segment | t_s 2 % [s] | t_s 5 % [s] | overshoot [%] "
-              "| IAE | effort [V s] |", "|---|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {row['quantity']} | {_fmt(row['paper'])} | {_fmt(row['ours'])} | "
+            f"{row['explanation']} |"
+        )
+    lines += [
+        "",
+        "| scenario | controller | segment | t_s 2 % [s] | t_s 5 % [s] | overshoot [%] "
+        "| IAE | effort [V s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     for row in r["table"]:
-        lines.append(f"| {row['scenario']} | {row['controller']} | {row['segment']} | "
-                     f"{_fmt(row['settling_time_2'], 'not settled')} | "
-                     f"{_fmt(row['settling_time_5'], 'not settled')} | "
-                     f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
-                     f"{_fmt(row['control_effort'])} |")
+        lines.append(
+            f"| {row['scenario']} | {row['controller']} | {row['segment']} | "
+            f"{_fmt(row['settling_time_2'], 'not settled')} | "
+            f"{_fmt(row['settling_time_5'], 'not settled')} | "
+            f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
+            f"{_fmt(row['control_effort'])} |"
+        )
     if "robustness" in r:
         rob = r["robustness"]
-        lines += ["", f"## Robustness: {rob['draws']} plants ({rob['distribution']}, "
-                  f"{rob['scenario']})", "",
-                  "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
-                  "overshoot p95 [%] | settled |", "|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## Robustness: {rob['draws']} plants ({rob['distribution']}, {rob['scenario']})",
+            "",
+            "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
+            "overshoot p95 [%] | settled |",
+            "|---|---|---|---|---|---|",
+        ]
         for name, s in rob["summary"].items():
             st, ov = s["settling_time"], s["overshoot"]
-            lines.append(f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
-                         f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
-                         f"{100 * s['settled_fraction']:.0f} % |")
+            lines.append(
+                f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
+                f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
+                f"{100 * s['settled_fraction']:.0f} % |"
+            )
     return "\n".join(lines) + "\n"
 
 

@@ -29,8 +29,9 @@ def main() -> None:
     rows = [f"{a:.2f},{b:.6f},{c:.3f}" for a, b, c in zip(t, u, force, strict=True)]
     header = "time_s,valve_V,force_N"
     write("recording.csv", header, rows)
-    write("recording_missing_column.csv", "time_s,valve_V",
-          [",".join(r.split(",")[:2]) for r in rows])
+    write(
+        "recording_missing_column.csv", "time_s,valve_V", [",".join(r.split(",")[:2]) for r in rows]
+    )
     bad = rows.copy()
     bad[100], bad[101] = bad[101], bad[100]
     write("recording_nonmonotonic.csv", header, bad)
@@ -38,8 +39,11 @@ def main() -> None:
     bad[57] = bad[57].rsplit(",", 1)[0] + ","
     write("recording_nan.csv", header, bad)
     jitter = t + np.where(np.arange(t.size) % 7 == 3, 0.004, 0.0)
-    write("recording_jitter.csv", header,
-          [f"{a:.3f}," + r.split(",", 1)[1] for a, r in zip(jitter, rows, strict=True)])
+    write(
+        "recording_jitter.csv",
+        header,
+        [f"{a:.3f}," + r.split(",", 1)[1] for a, r in zip(jitter, rows, strict=True)],
+    )
 
 
 def write(name: str, header: str, rows: list[str]) -> None:
