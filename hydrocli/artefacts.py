@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import h5py
 import numpy as np
@@ -87,7 +87,8 @@ def digest(path: Path) -> str:
 
 def _ascii(s: str) -> np.bytes_:
     b = s.encode("ascii", "backslashreplace")
-    return np.array(b, dtype=f"S{max(1, len(b))}")[()]
+    # indexing a 0-d bytes array gives its np.bytes_ scalar (numpy types it as an array)
+    return cast(np.bytes_, np.array(b, dtype=f"S{max(1, len(b))}")[()])
 
 
 def _as_array(value: Any) -> np.ndarray:

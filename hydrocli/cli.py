@@ -259,17 +259,18 @@ def status(
 def validate(manifest_path: ManifestArg = None, as_json: Json = False) -> None:
     """Check a manifest without running anything."""
     m = _load(manifest_path)
+    names = [stages.cli_name(s) for s in m.stages]
     info = {
         "manifest": str(m.path),
         "experiment": m.experiment,
         "valid": True,
-        "stages": [stages.cli_name(s) for s in m.stages],
+        "stages": names,
         "output": str(m.output_dir),
     }
     if as_json:
         _dump(info)
     else:
-        typer.echo(f"{m.path}: valid; stages: {', '.join(info['stages'])}")
+        typer.echo(f"{m.path}: valid; stages: {', '.join(names)}")
 
 
 @app.command()
@@ -516,7 +517,9 @@ def orthogonal_command(
             scheduler=scheduler,
         )
         return
-    params = m.stages.get("orthogonal") or orthogonal.Params()
+    params = m.stages.get("orthogonal")
+    if not isinstance(params, orthogonal.Params):  # no orthogonal stage in the manifest
+        params = orthogonal.Params()
     out = orthogonal.analyse_table(artefacts.read_table(from_table), params)
     if as_json:
         _dump(out.results)

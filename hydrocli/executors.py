@@ -162,7 +162,9 @@ def _run_batch(fn: Callable[[Any], Any], batch: Any, threads: int | None) -> Any
     import numba
 
     previous = numba.get_num_threads()
-    numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+    # numba.config sets its attributes from the environment at import time (untyped)
+    ceiling = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+    numba.set_num_threads(max(1, min(threads, ceiling)))
     try:
         return fn(batch)
     finally:
@@ -289,8 +291,8 @@ def _deferred_interrupts() -> Iterator[None]:
     try:
         yield
     finally:
-        for s, h in previous.items():
-            signal.signal(s, h)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
         if caught:
             signal.raise_signal(caught[0])  # now handled as it would have been
 
@@ -442,13 +444,14 @@ class DaskExecutor(Executor):
                 "(--scheduler tcp://host:8786)"
             )
         super().__init__(s)
+        self.scheduler: str = s.scheduler
         self.threads = s.threads or 1
         self._client: Any = None
 
     @property
     def client(self) -> Any:
         if self._client is None:
-            self._client = connect(self.settings.scheduler, self.settings.timeout)
+            self._client = connect(self.scheduler, self.settings.timeout)
             self.workers = max(1, sum(self._client.nthreads().values()))
         return self._client
 

@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic_core import ErrorDetails
 
 from hydrocli.errors import ManifestError
 from hydrocli.units import (
@@ -370,7 +371,7 @@ def _manifest_error(
     return ManifestError(path, key, msg)
 
 
-def _allowed_keys(exc: ValidationError, err: dict) -> str:
+def _allowed_keys(exc: ValidationError, err: ErrorDetails) -> str:
     try:
         model = _model_at(exc.title, err["loc"][:-1])
     except Exception:

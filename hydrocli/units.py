@@ -14,8 +14,15 @@ from pydantic import BeforeValidator, Field, WithJsonSchema
 
 
 @lru_cache(maxsize=1)
-def registry() -> pint.UnitRegistry:
-    ureg = pint.UnitRegistry()
+def registry() -> pint.UnitRegistry[Any]:
+    """The shared pint unit registry (with ``rev`` defined as one revolution).
+
+    Returns
+    -------
+    pint.UnitRegistry
+        Built on first call and cached.
+    """
+    ureg: pint.UnitRegistry[Any] = pint.UnitRegistry()
     ureg.define("rev = revolution")
     return ureg
 
@@ -47,7 +54,7 @@ def to_si(value: Any, unit: str) -> float:
         raise ValueError(f"expected a quantity in {unit} (e.g. '{_example(unit)}'), got {value!r}")
     ureg = registry()
     try:
-        q = ureg.Quantity(value.strip())
+        q: pint.Quantity[Any] = ureg.Quantity(value.strip())
     except Exception as exc:  # pint raises several unrelated types
         raise ValueError(f"cannot read {value!r} as a quantity in {unit}") from exc
     try:
@@ -86,11 +93,11 @@ def _example(unit: str) -> str:
 
 def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     """A pydantic field type holding an SI float parsed from a number or a unit string."""
-    bound = {"gt": 0.0} if positive and not nonneg else ({"ge": 0.0} if nonneg else {})
+    bound = Field(gt=0.0) if positive and not nonneg else (Field(ge=0.0) if nonneg else Field())
     return Annotated[
         float,
         BeforeValidator(lambda v: to_si(v, unit)),
-        Field(**bound),
+        bound,
         WithJsonSchema(
             {
                 "anyOf": [{"type": "number"}, {"type": "string"}],
@@ -106,6 +113,7 @@ Length = Quantity("m")
 Force = Quantity("N")
 Flow = Quantity("m^3/s")
 Duration = Quantity("s")
+Frequency = Quantity("Hz")
 Mass = Quantity("kg")
 Volume = Quantity("m^3")
 Speed = Quantity("m/s")

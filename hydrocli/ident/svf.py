@@ -179,19 +179,19 @@ class SVFLeastSquares:
         X = np.column_stack(cols)
         coef, r, cov_lin = _lstsq(X, target)
         dof = X.shape[0] - X.shape[1]
-        values, jac, names_lin = [], [], []
+        physical, jac, names_lin = [], [], []
         if gain_name is not None:
             lin = coef[0]
-            values.append(1.0 / lin if gain_name == "K_ce" else lin)
+            physical.append(1.0 / lin if gain_name == "K_ce" else lin)
             jac.append(-1.0 / lin**2 if gain_name == "K_ce" else 1.0)
             names_lin.append(gain_name)
         if "omega_r" in s.free:
             rho = coef[-1]
-            values.append(1.0 / rho)
+            physical.append(1.0 / rho)
             jac.append(-1.0 / rho**2)
             names_lin.append("omega_r")
         order = [names_lin.index(n) for n in s.free]
-        values = np.array(values)[order]
+        values = np.array(physical)[order]
         J = np.diag(np.array(jac)[order])
         with np.errstate(invalid="ignore"):
             cov = J @ cov_lin[np.ix_(order, order)] @ J.T  # delta method

@@ -370,7 +370,8 @@ def _noise(shape, noise_std: float, rng: np.random.Generator | None) -> np.ndarr
 def _result(rec: np.ndarray, sample_time: float, reachable: np.ndarray) -> SimResult:
     n_samples = rec.shape[2]
     t = np.arange(n_samples) * sample_time
-    return SimResult(t, *rec, reachable=reachable)
+    force, force_meas, u, x_v, p1, p2, p_s, x, v = rec  # the 9 recorded rows, in order
+    return SimResult(t, force, force_meas, u, x_v, p1, p2, p_s, x, v, reachable)
 
 
 def _scenarios(params, p_relief, n):

@@ -16,6 +16,10 @@ import importlib
 import importlib.util
 import re
 from types import ModuleType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the manifest imports this registry at run time, not the other way
+    from hydrocli.manifest import StageConfig
 
 #: Canonical stage order (the paper's); a stage is available once its module exists.
 ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
@@ -26,7 +30,7 @@ def module(name: str) -> ModuleType:
     return importlib.import_module(f"hydrocli.stages.{name}")
 
 
-def params_class(name: str) -> type:
+def params_class(name: str) -> type[StageConfig]:
     return module(name).Params
 
 
@@ -34,7 +38,7 @@ def required_inputs(name: str) -> tuple[str, ...]:
     return tuple(getattr(module(name), "REQUIRES", ()))
 
 
-def params_by_title(title: str) -> type | None:
+def params_by_title(title: str) -> type[StageConfig] | None:
     for n in NAMES:
         cls = params_class(n)
         if cls.__name__ == title:

@@ -35,9 +35,8 @@ from hydrocli import signals
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
-from hydrocli.units import Duration, Pressure, Quantity, to_si
+from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
-Hz = Quantity("Hz")
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
 
@@ -74,8 +73,8 @@ class Chirp(_Excitation):
     """Swept sine over the duration."""
 
     kind: Literal["chirp"] = "chirp"
-    f0: Hz = Field(0.1, description="start frequency")
-    f1: Hz = Field(20.0, description="end frequency")
+    f0: Frequency = Field(0.1, description="start frequency")
+    f1: Frequency = Field(20.0, description="end frequency")
     method: Literal["linear", "logarithmic"] = "logarithmic"
 
 
@@ -83,8 +82,8 @@ class Multisine(_Excitation):
     """Harmonics of 1/duration in [f_min, f_max]."""
 
     kind: Literal["multisine"] = "multisine"
-    f_min: Hz = Field(0.1, description="lowest frequency")
-    f_max: Hz = Field(20.0, description="highest frequency")
+    f_min: Frequency = Field(0.1, description="lowest frequency")
+    f_max: Frequency = Field(20.0, description="highest frequency")
     n_lines: int | None = Field(None, ge=1, description="number of lines (default: all)")
     phases: Literal["schroeder", "random"] = "schroeder"
 

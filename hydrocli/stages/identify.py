@@ -192,10 +192,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     table = fit_table(models, windows)
     final_tf = final.num_den()[0], structure.valve_factor(final.num_den()[1])
     ds = _model_datasets("model", *final_tf, "identified plant G(s), u [V] -> sensor [V]")
-    ds |= _model_datasets("model_svf", *pre["svf_tf"], "SVF equation-error model")
-    ds |= _model_datasets("model_raw", *raw["oe_tf"], "output-error model on the raw record")
+    ds |= _model_datasets("model_svf", *_num_den(pre["svf_tf"]), "SVF equation-error model")
+    ds |= _model_datasets(
+        "model_raw", *_num_den(raw["oe_tf"]), "output-error model on the raw record"
+    )
     if plain is not None:
-        ds |= _model_datasets("model_plain", *plain["oe_tf"], "plain TF, output error")
+        ds |= _model_datasets("model_plain", *_num_den(plain["oe_tf"]), "plain TF, output error")
     ds |= _fit_datasets(
         {"raw_full": raw["oe_tf"], "estimation": final_tf, "validation": final_tf},
         windows,
@@ -411,6 +413,11 @@ def _pairs(z: np.ndarray) -> np.ndarray:
     return np.c_[z.real, z.imag] if z.size else np.zeros((0, 2))
 
 
+def _num_den(tf: Any) -> tuple[np.ndarray, np.ndarray]:
+    num, den = tf  # a (numerator, denominator) pair, highest power of s first
+    return num, den
+
+
 def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
     num, den = np.asarray(num, float), np.asarray(den, float)
     out = {
@@ -437,7 +444,7 @@ def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[s
         for conv in convs:
             which = "raw-record model" if name.startswith("raw") else "final model"
             ds[f"fit/{name}/y_hat_{conv}"] = Dataset(
-                simulate_window(*tf, w, conv), "V", f"{which} output ({name}, {conv} IC)"
+                simulate_window(*_num_den(tf), w, conv), "V", f"{which} output ({name}, {conv} IC)"
             )
     return ds
 

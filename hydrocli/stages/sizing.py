@@ -148,12 +148,12 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
     """Compute the sizing quantities and checks (pure; SI in, SI out)."""
     cyl = bench.cylinder
     chosen = cyl.bore is None or cyl.rod is None
-    if chosen:
+    if cyl.bore is not None and cyl.rod is not None:
+        bore, rod = cyl.bore, cyl.rod
+    else:
         bore, rod = choose_cylinder(
             req.max_load, req.rated_pressure, req.load_pressure_ratio, req.rod_ratio
         )
-    else:
-        bore, rod = cyl.bore, cyl.rod
     A_p = annulus_area(bore, rod)
     p_L = req.max_load / A_p
     p_s = req.rated_pressure
