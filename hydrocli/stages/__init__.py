@@ -21,24 +21,86 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:  # the manifest imports this registry at run time, not the other way
     from hydrocli.manifest import StageConfig
 
+__all__ = [
+    "ORDER",
+    "NAMES",
+    "module",
+    "params_class",
+    "required_inputs",
+    "params_by_title",
+    "summary",
+    "cli_name",
+]
+
 #: Canonical stage order (the paper's); a stage is available once its module exists.
 ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
 NAMES = tuple(n for n in ORDER if importlib.util.find_spec(f"hydrocli.stages.{n}") is not None)
 
 
 def module(name: str) -> ModuleType:
+    """The stage module ``hydrocli.stages.<name>`` (imported on first use).
+
+    Parameters
+    ----------
+    name : str
+        Stage name as in the manifest, e.g. ``"pressure_sweep"``.
+
+    Returns
+    -------
+    types.ModuleType
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If no stage of that name exists.
+    """
     return importlib.import_module(f"hydrocli.stages.{name}")
 
 
 def params_class(name: str) -> type[StageConfig]:
+    """The pydantic model of a stage's manifest keys (its module's ``Params``).
+
+    Parameters
+    ----------
+    name : str
+        Stage name, e.g. ``"tune"``.
+
+    Returns
+    -------
+    type[hydrocli.manifest.StageConfig]
+    """
     return module(name).Params
 
 
 def required_inputs(name: str) -> tuple[str, ...]:
+    """Stages whose artefacts the stage ``name`` must read (its module's ``REQUIRES``).
+
+    Parameters
+    ----------
+    name : str
+        Stage name.
+
+    Returns
+    -------
+    tuple of str
+        Producer stage names; empty when the stage needs no input artefact.
+    """
     return tuple(getattr(module(name), "REQUIRES", ()))
 
 
 def params_by_title(title: str) -> type[StageConfig] | None:
+    """The stage ``Params`` class whose class name is ``title`` (as pydantic errors name it).
+
+    Parameters
+    ----------
+    title : str
+        A model title from a :class:`pydantic.ValidationError`.
+
+    Returns
+    -------
+    type[hydrocli.manifest.StageConfig] or None
+        ``None`` when no stage's ``Params`` has that name.
+    """
     for n in NAMES:
         cls = params_class(n)
         if cls.__name__ == title:
@@ -47,7 +109,18 @@ def params_by_title(title: str) -> type[StageConfig] | None:
 
 
 def summary(name: str) -> str:
-    """First line of the stage module's docstring, read without importing it (fast CLI start)."""
+    """First line of the stage module's docstring, read without importing it (fast CLI start).
+
+    Parameters
+    ----------
+    name : str
+        Stage name.
+
+    Returns
+    -------
+    str
+        What the stage does, capitalised, without the leading "Stage ``name``:".
+    """
     import ast
 
     spec = importlib.util.find_spec(f"hydrocli.stages.{name}")
@@ -59,5 +132,15 @@ def summary(name: str) -> str:
 
 
 def cli_name(name: str) -> str:
-    """``pressure_sweep`` -> ``pressure-sweep``."""
+    """The stage name as the CLI spells it: ``pressure_sweep`` -> ``pressure-sweep``.
+
+    Parameters
+    ----------
+    name : str
+        Stage name as in the manifest.
+
+    Returns
+    -------
+    str
+    """
     return name.replace("_", "-")

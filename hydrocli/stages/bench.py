@@ -47,6 +47,8 @@ from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
+__all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "summary_markdown"]
+
 REQUIRES = ("tune",)
 RECORDS = True  # the runner passes ctx.options["recorder"]
 
@@ -59,6 +61,16 @@ PAPER: dict[str, Any] = {
 
 
 class Step(Strict):
+    """One segment of the bench's force command profile.
+
+    Parameters
+    ----------
+    force : float
+        Force command held over the segment [N] (manifest: a number or e.g. ``"5 kN"``).
+    duration : float
+        How long the command holds [s].
+    """
+
     force: Quantity("N", nonneg=True) = Field(description="force command")  # type: ignore[valid-type]
     duration: Duration = Field(description="how long the command holds")
 
@@ -73,6 +85,8 @@ DEFAULT_PROFILE = (
 
 
 class Params(StageConfig):
+    """Manifest keys of the ``bench`` stage: target, command profile and interlocks."""
+
     target: Literal["simulator", "serial"] = Field("simulator", description="bench target")
     port: str | None = Field(None, description="serial device, pty path or socket://host:port")
     baud: int = Field(921600, gt=0, description="serial baud rate")
@@ -118,13 +132,55 @@ class Params(StageConfig):
 
 # --------------------------------------------------------------------------- run
 def command_profile(profile: tuple[Step, ...], period: float) -> tuple[np.ndarray, np.ndarray]:
-    """Force command per sample and the sample index where each segment starts."""
+    """Force command per sample and the sample index where each segment starts.
+
+    Parameters
+    ----------
+    profile : tuple of Step
+        The command segments, in order.
+    period : float
+        Loop sample period [s]; each segment lasts ``max(1, round(duration / period))`` samples.
+
+    Returns
+    -------
+    command : numpy.ndarray
+        Force command per sample [N], float64.
+    starts : numpy.ndarray
+        Index of the first sample of each segment, int.
+    """
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
     return np.repeat([s.force for s in profile], counts).astype(float), starts
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Run each tuned controller in closed loop on the bench target and summarise the steps.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Bench, controller and seed from the manifest; ``ctx.inputs["tune"]`` holds the tuned
+        controllers (without it, the manifest's PID runs alone); ``ctx.options`` may override
+        ``target``/``port``/``baud`` and carry the ``recorder`` factory.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Per controller the recorded columns (``<controller>/<column>``: time [s], force [N],
+        valve command [V], pressures [Pa], ...) and ``results`` with per-step settling time [s],
+        overshoot [%], loop overruns and the paper's reference values.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        On a serial target without a port, or an unknown controller name.
+    hydrocli.errors.StageError
+        When the controllers' sample times differ or disagree with ``rate``.
+    hydrocli.errors.HydroError
+        When an interlock trips or the link fails; the recording is then closed ``aborted``.
+    """
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
     command, starts = command_profile(params.profile, period)
@@ -318,6 +374,18 @@ def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
 
 # --------------------------------------------------------------------------- report
 def figures(artefact: Any) -> dict[str, Any]:
+    """Response, tracking error and valve command of every controller, one figure each.
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The bench stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (force in N, valve command in V, time in s).
+    """
     from matplotlib.figure import Figure
 
     names = list(artefact.results.get("controllers", {}))
@@ -389,7 +457,18 @@ def _settling_note(results: dict[str, Any]) -> str:
 
 
 def summary_markdown(artefact: Any) -> str:
-    """The bench table beside the paper's figures (reference values only)."""
+    """The bench table beside the paper's figures (reference values only).
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The bench stage's artefact.
+
+    Returns
+    -------
+    str
+        Markdown: one row per controller with settling time [s], overshoot [%] and overruns.
+    """
     r = artefact.results
     lines = [
         f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",

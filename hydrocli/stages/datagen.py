@@ -37,6 +37,22 @@ from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
+__all__ = [
+    "RandomSteps",
+    "Prbs",
+    "Gbn",
+    "Chirp",
+    "Multisine",
+    "Adc",
+    "ImportUnits",
+    "ImportSpec",
+    "Params",
+    "external_files",
+    "run",
+    "decimation",
+    "figures",
+]
+
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
 
@@ -49,14 +65,14 @@ class _Excitation(Strict):
 class RandomSteps(_Excitation):
     """Piecewise-constant uniform random levels (the paper: 1002 steps in 10 s, 0-10 kN)."""
 
-    kind: Literal["random_steps"] = "random_steps"
+    kind: Literal["random_steps"] = Field("random_steps", description="excitation type")
     n_steps: int = Field(1002, ge=1, description="number of levels over the duration")
 
 
 class Prbs(_Excitation):
     """Maximum-length binary sequence between low and high."""
 
-    kind: Literal["prbs"] = "prbs"
+    kind: Literal["prbs"] = Field("prbs", description="excitation type")
     hold: Duration = Field(0.01, description="bit (clock) period")
     nbits: int = Field(10, ge=2, le=30, description="shift-register length (period 2^n - 1)")
 
@@ -64,7 +80,7 @@ class Prbs(_Excitation):
 class Gbn(_Excitation):
     """Generalised binary noise: switches with probability p_switch every hold."""
 
-    kind: Literal["gbn"] = "gbn"
+    kind: Literal["gbn"] = Field("gbn", description="excitation type")
     hold: Duration = Field(0.01, description="clock period")
     p_switch: float = Field(0.1, gt=0.0, le=1.0, description="switching probability per tick")
 
@@ -72,20 +88,24 @@ class Gbn(_Excitation):
 class Chirp(_Excitation):
     """Swept sine over the duration."""
 
-    kind: Literal["chirp"] = "chirp"
+    kind: Literal["chirp"] = Field("chirp", description="excitation type")
     f0: Frequency = Field(0.1, description="start frequency")
     f1: Frequency = Field(20.0, description="end frequency")
-    method: Literal["linear", "logarithmic"] = "logarithmic"
+    method: Literal["linear", "logarithmic"] = Field(
+        "logarithmic", description="frequency sweep law"
+    )
 
 
 class Multisine(_Excitation):
     """Harmonics of 1/duration in [f_min, f_max]."""
 
-    kind: Literal["multisine"] = "multisine"
+    kind: Literal["multisine"] = Field("multisine", description="excitation type")
     f_min: Frequency = Field(0.1, description="lowest frequency")
     f_max: Frequency = Field(20.0, description="highest frequency")
     n_lines: int | None = Field(None, ge=1, description="number of lines (default: all)")
-    phases: Literal["schroeder", "random"] = "schroeder"
+    phases: Literal["schroeder", "random"] = Field(
+        "schroeder", description="phases of the lines (Schroeder: low crest factor)"
+    )
 
 
 def _kind(v: Any) -> str | None:
@@ -110,7 +130,7 @@ Excitation = Annotated[
 class Adc(Strict):
     """Quantisation of the force-sensor voltage."""
 
-    bits: int = Field(12, ge=1, le=32)
+    bits: int = Field(12, ge=1, le=32, description="ADC resolution")
     low: Quantity("V", positive=False) = Field(0.0, description="lowest ADC voltage")  # type: ignore[valid-type]
     high: Quantity("V", positive=False) = Field(10.0, description="highest ADC voltage")  # type: ignore[valid-type]
 
@@ -123,6 +143,8 @@ class Adc(Strict):
 
 # --------------------------------------------------------------------------- import
 class ImportUnits(Strict):
+    """Units of the imported recording's columns (converted to s, V and N on import)."""
+
     time: str = Field("s", description="unit of the time column")
     input: str = Field("V", description="unit of the plant-input (valve command) column")
     force: str = Field("N", description="unit of the force column (a force, or V of the sensor)")
@@ -158,7 +180,7 @@ class ImportSpec(Strict):
     input: str = Field("u", description="plant-input column (controller output / valve command)")
     force: str = Field("force", description="measured-force column")
     command: str | None = Field(None, description="force-command column (optional)")
-    units: ImportUnits = ImportUnits()
+    units: ImportUnits = Field(ImportUnits(), description="units of the columns")
     resample: Duration | None = Field(
         None, description="resample onto this uniform sample time (input held, force linear)"
     )
@@ -178,7 +200,9 @@ class Params(StageConfig):
     sample_time: Duration = Field(
         0.01, description="recording sample time (an integer multiple of the controller's)"
     )
-    excitation: Excitation = Field(default_factory=RandomSteps)
+    excitation: Excitation = Field(
+        default_factory=RandomSteps, description="the excitation signal;"
+    )
     noise_std: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None, description="force-sensor noise std (default: bench.sensor.noise)"
     )
@@ -236,13 +260,46 @@ def external_files(params: Params) -> list[str]:
 
     A runner should add their digests to the up-to-date check, so that editing the recording
     reruns the stage (``results["sha256"]`` records the digest of the file that was used).
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+
+    Returns
+    -------
+    list of str
+        The imported recording's path, or an empty list when the record is simulated.
     """
     return [params.import_.file] if params.import_ is not None else []
 
 
 # --------------------------------------------------------------------------- run
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Simulate (or import) the identification record."""
+    """Simulate (or import) the identification record.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Bench, controller and seed from the manifest; ``ctx.inputs`` may hold earlier stages'
+        artefacts (e.g. sizing's chosen cylinder); ``ctx.options["manifest_dir"]`` resolves an
+        imported file.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Datasets ``t`` [s], ``u`` (plant input) [V], ``y`` (measured force) [N], and for a
+        simulation also ``y_true`` [N], ``p_s`` [Pa], ``x`` [m] and ``command`` [N or V];
+        ``results`` says how the record was made (source, excitation, noise [N], sample times [s]).
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the sample time is not a whole multiple of the controller's, or an imported file is
+        missing a column, is not uniformly sampled or has implausible values.
+    """
     if params.import_ is not None:
         return _imported(params.import_, ctx)
     return _simulated(params, ctx)
@@ -276,7 +333,25 @@ def _excitation_record(params: Params) -> dict:
 
 
 def decimation(sample_time: float, controller_time: float) -> int:
-    """Controller samples per recording sample; error unless it is a whole number."""
+    """Controller samples per recording sample; error unless it is a whole number.
+
+    Parameters
+    ----------
+    sample_time : float
+        Recording sample time [s].
+    controller_time : float
+        Controller sample time [s].
+
+    Returns
+    -------
+    int
+        ``sample_time / controller_time``, rounded.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``sample_time`` is not an integer multiple (>= 1) of ``controller_time``.
+    """
     k = sample_time / controller_time
     if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
         raise InputError(
@@ -497,7 +572,18 @@ def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Input and output of the record (paper Fig. 8)."""
+    """Input and output of the record (paper Fig. 8).
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The datagen stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (force in kN, plant input in V, time in s).
+    """
     fig = Figure(figsize=(8, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     t = artefact["t"]

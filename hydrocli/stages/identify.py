@@ -43,6 +43,8 @@ from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
+__all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Params", "run", "figures"]
+
 REQUIRES = ("datagen",)
 
 PAPER_REFERENCE = {
@@ -55,6 +57,8 @@ PAPER_REFERENCE = {
 
 
 class TimeWindow(Strict):
+    """A time window of the record (times in s from the record start)."""
+
     start: Quantity("s", nonneg=True) = Field(0.0, description="window start")  # type: ignore[valid-type]
     stop: Duration | None = Field(None, description="window end (default: end of record)")
 
@@ -66,12 +70,16 @@ class TimeWindow(Strict):
 
 
 class Svf(Strict):
+    """The state-variable filter of the SVF equation-error estimator."""
+
     kind: Literal["poisson", "butterworth"] = Field("poisson", description="SVF filter family")
     cutoff: AngularSpeed = Field(30.0, description="filter corner lambda")
     order: int | None = Field(None, ge=1, le=8, description="filter order (default: model order)")
 
 
 class Plain(Strict):
+    """Orders of the plain transfer function fitted for comparison."""
+
     nb: int = Field(2, ge=0, description="numerator order")
     na: int = Field(4, ge=1, description="denominator order")
 
@@ -93,18 +101,20 @@ class Params(StageConfig):
     )
     estimation: TimeWindow = Field(TimeWindow(start=0.0, stop=5.0), description="paper: first 5 s")
     validation: TimeWindow = Field(TimeWindow(start=5.0, stop=None), description="paper: last 5 s")
-    offset: Literal["none", "initial", "mean"] = "none"
+    offset: Literal["none", "initial", "mean"] = Field(
+        "none", description="offset removal: none, first-sample values, or estimation means"
+    )
     lowpass: AngularSpeed | None = Field(None, description="zero-phase low-pass corner")
-    lowpass_order: int = Field(4, ge=1, le=10)
-    decimate: int = Field(1, ge=1, le=100)
-    svf: Svf = Svf()
+    lowpass_order: int = Field(4, ge=1, le=10, description="Butterworth order of the low-pass")
+    decimate: int = Field(1, ge=1, le=100, description="keep one sample in this many")
+    svf: Svf = Field(Svf(), description="state-variable filter of the equation-error fit")
     initial: Literal["estimated", "zero", "carried"] = Field(
         "estimated", description="initial-condition convention during the output-error fit"
     )
     start: Literal["svf", "nominal"] = Field("svf", description="output-error start values")
     max_nfev: int = Field(200, ge=1, description="residual evaluations allowed")
     plain_tf: Plain | None = Field(Plain(), description="plain TF fitted for comparison")
-    residual_lags: int = Field(25, ge=1)
+    residual_lags: int = Field(25, ge=1, description="lags of the residual correlation tests")
     require_convergence: bool = Field(False, description="fail unless the OE fit converged")
     closed_loop_fit: bool = Field(
         True, description="also fit Eq. 13 from force command to force, the paper's procedure"
@@ -140,7 +150,31 @@ class Params(StageConfig):
 
 # --------------------------------------------------------------------------- run
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Identify the plant model from the datagen record."""
+    """Identify the plant model from the datagen record.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.inputs["datagen"]`` is the record (t [s], u [V], y [N]); ``ctx.inputs`` may also
+        hold the orthogonal stage's parameter selection; ``ctx.bench`` gives the nominal model
+        and the sensor gain [V/N].
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Datasets of the identified models (``model*/num``, ``den``, ``poles``/``zeros`` [rad/s]),
+        of the fits per window (``fit/<window>/...`` [V]) and of the residuals; ``results``
+        with the identified parameters (SI), fit percentages, estimator details and warnings.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the windows do not fit the record or no parameters to identify are known.
+    hydrocli.errors.StageError
+        If ``require_convergence`` is set and the output-error fit did not converge.
+    """
     dg = ctx.inputs["datagen"]
     K_fF = ctx.bench.sensor.gain
     t, u, y = (np.asarray(dg[k], float) for k in ("t", "u", "y"))
@@ -550,7 +584,18 @@ def _fig_residuals(art: Any) -> Figure:
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Fit before preprocessing (Fig. 9), windows (Fig. 10), fit after (Fig. 11), residuals."""
+    """Fit before preprocessing (Fig. 9), windows (Fig. 10), fit after (Fig. 11), residuals.
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The identify stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (sensor voltage in V, time in s).
+    """
     return {
         "fit_raw": _fig_raw(artefact),
         "windows": _fig_windows(artefact),

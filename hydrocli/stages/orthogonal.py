@@ -33,6 +33,18 @@ from hydrocli.plant.linear import PARAMETERS, LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Voltage, to_si
 
+__all__ = [
+    "REQUIRES",
+    "Factor",
+    "Params",
+    "design",
+    "level_values",
+    "run",
+    "select_factors",
+    "analyse_table",
+    "figures",
+]
+
 REQUIRES: tuple[str, ...] = ()
 
 #: SI unit of each linear-model parameter (x_v is normalised, so K_sv is 1/A, K_q m^3/s).
@@ -103,6 +115,7 @@ class Factor(Strict):
 
     @property
     def count(self) -> int:
+        """Number of levels of the factor."""
         return len(self.levels if self.levels is not None else self.scale or [])
 
 
@@ -217,7 +230,22 @@ class Params(StageConfig):
 
 # --------------------------------------------------------------------------- design
 def design(params: Params) -> tuple[arrays.Array, list[int], np.ndarray]:
-    """The array, the column of each factor, and the (runs, factors) zero-based levels."""
+    """The array, the column of each factor, and the (runs, factors) zero-based levels.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``factors`` and ``array``).
+
+    Returns
+    -------
+    array : hydrocli.doe.arrays.Array
+        The orthogonal array used (``auto``: the smallest that fits the factors' level counts).
+    columns : list of int
+        Zero-based array column of each factor, in the order of ``params.factors``.
+    levels : numpy.ndarray
+        ``(runs, factors)`` zero-based level indices.
+    """
     counts = [f.count for f in params.factors.values()]
     arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
     columns = arrays.assign(arr, counts)
@@ -226,7 +254,20 @@ def design(params: Params) -> tuple[arrays.Array, list[int], np.ndarray]:
 
 
 def level_values(params: Params, nominal: LinearModel) -> dict[str, list[float]]:
-    """SI value of each level of each factor."""
+    """SI value of each level of each factor.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys; a factor gives absolute ``levels`` or ``scale`` multipliers.
+    nominal : hydrocli.plant.linear.LinearModel
+        The nominal model whose values ``scale`` multiplies.
+
+    Returns
+    -------
+    dict of str to list of float
+        Factor name -> its level values, in the parameter's SI unit (see ``UNITS``).
+    """
     base = nominal.as_dict()
     return {
         name: [float(v) for v in f.levels]
@@ -237,7 +278,28 @@ def level_values(params: Params, nominal: LinearModel) -> dict[str, list[float]]
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Simulate every row of the array and analyse the responses (or analyse a given table)."""
+    """Simulate every row of the array and analyse the responses (or analyse a given table).
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Bench and controller give the nominal model and the loop; ``ctx.options`` may hold the
+        executor settings and a ``from_table`` of measured responses to analyse instead.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        The design, each run's step response (``step/...``: time [s], force [N]), the
+        responses (overshoot [%], rise/settling time [s], ...), range analysis and ANOVA;
+        ``results`` with the ranking, the selected factors and the paper's reference values.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If a table given in ``from_table`` has no factor or response column.
+    """
     table = ctx.options.get("from_table")
     if table is not None:
         return analyse_table(table, params)
@@ -354,12 +416,24 @@ def _analyse(
 def select_factors(
     ranking: list[str], n: int, distinct: bool = True
 ) -> tuple[list[str], list[str]]:
-    """The top ``n`` of ``ranking``; with ``distinct``, skipping any gain-only parameter after
-    the first (they are confounded in Eq. 12, so identifying two of them is ill-posed).
+    """The top ``n`` of ``ranking``, optionally one gain-only parameter at most.
+
+    With ``distinct``, any gain-only parameter after the first is skipped (they are confounded
+    in Eq. 12, so identifying two of them is ill-posed).
+
+    Parameters
+    ----------
+    ranking : list of str
+        Factor names, most influential first.
+    n : int
+        Number of factors to select.
+    distinct : bool, optional
+        Skip gain-only parameters confounded with one already selected.
 
     Returns
     -------
     selected, skipped : list of str
+        The chosen factors, and those passed over as confounded.
     """
     selected: list[str] = []
     skipped: list[str] = []
@@ -573,8 +647,20 @@ summary_markdown = present.summary_markdown
 
 # --------------------------------------------------------------------------- figures
 def figures(artefact: Any) -> dict[str, Any]:
-    """Main-effects plot (mean response per level, one panel per factor) and, for simulated
-    runs, all step responses overlaid."""
+    """Main-effects plot and, for simulated runs, all step responses overlaid.
+
+    The main-effects plot shows the mean response per level, one panel per factor.
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The orthogonal stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (force in N, time in s).
+    """
     figs = {"main_effects": present.main_effects(artefact)}
     if "step/y" in artefact:
         figs["step_responses"] = present.step_responses(artefact)

@@ -31,6 +31,16 @@ from hydrocli.plant.context import plant_params
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
+__all__ = [
+    "REQUIRES",
+    "Params",
+    "error_measures",
+    "fitted_minimum",
+    "simulate_cells",
+    "run",
+    "figures",
+]
+
 #: The paper's result, shown beside ours (never used to compute anything).
 PAPER_OPTIMAL_PRESSURE = 5.58e6
 #: The paper's 11 relief pressures [MPa] ("4.25 MPa ~ 6.4 MPa divided into 11 points").
@@ -111,6 +121,17 @@ def error_measures(
 ) -> dict[str, np.ndarray]:
     """Force error of step responses ``force`` (..., n_samples) after a step to ``ref``.
 
+    Parameters
+    ----------
+    force : numpy.ndarray
+        Force responses [N], shaped ``(..., n_samples)``, starting at the step.
+    ref : float
+        The commanded force after the step [N].
+    sample_time : float
+        Sample period of ``force`` [s].
+    late_window : float
+        Length of the final window that ``late_mean_abs`` averages over [s].
+
     Returns
     -------
     dict
@@ -130,11 +151,22 @@ def error_measures(
 def fitted_minimum(p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001) -> dict[str, Any]:
     """Fit ``y(p)`` with a polynomial and find its minimum on the swept range.
 
+    Parameters
+    ----------
+    p : numpy.ndarray
+        Swept pressures [Pa].
+    y : numpy.ndarray
+        The summed error at each pressure (unit of the error measure).
+    degree : int
+        Degree of the fitted polynomial.
+    n_eval : int, optional
+        Points of the dense grid searched for the minimum, besides the stationary points.
+
     Returns
     -------
     dict
-        ``pressure`` of the minimum, ``value`` there, ``interior`` (a stationary point inside
-        the range, not an end), ``coefficients`` (in the fit's scaled domain, as numpy's
+        ``pressure`` of the minimum [Pa], ``value`` there, ``interior`` (a stationary point
+        inside the range, not an end), ``coefficients`` (in the fit's scaled domain, as numpy's
         ``Polynomial.fit``), ``domain``, and ``r2`` (coefficient of determination).
     """
     poly = Polynomial.fit(p, y, degree)
@@ -169,6 +201,27 @@ def simulate_cells(
     Picklable for the executors.  The reference (``preload`` for ``n_pre`` samples, then the
     step) is rebuilt here from the cell's force rather than shipped: a batch sent to a worker
     then carries 2 numbers per cell, plus the noise only when there is any.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        One row per cell: relief cracking pressure [Pa], step force [N], then ``n`` samples of
+        sensor noise [N] when the bench has any.
+    plant : hydrocli.plant.params.PlantParams
+        The plant.
+    controller : hydrocli.manifest.Controller
+        The PID settings run in closed loop.
+    n_pre : int
+        Samples of the preload before the step.
+    n : int
+        Samples per response in total.
+    preload : float
+        Force held before the step [N].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(cells, n)`` force responses [N].
     """
     ref = np.empty((rows.shape[0], n))
     ref[:, :n_pre] = preload
@@ -188,7 +241,23 @@ def _reference(params: Params, n_pre: int, n_step: int) -> np.ndarray:
 
 # --------------------------------------------------------------------------- stage
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Simulate the grid, measure the errors, fit the summed error, report the optimum."""
+    """Simulate the grid, measure the errors, fit the summed error, report the optimum.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (pressures [Pa], forces [N], durations [s], fit degrees).
+    ctx : hydrocli.stages.base.StageContext
+        Bench and controller of the closed loop; ``ctx.inputs`` may hold sizing's cylinder;
+        ``ctx.options`` may hold the executor settings.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        The grid (pressures [Pa], forces [N]), each cell's step response [N], the error
+        measures per cell and summed per pressure; ``results`` with the fitted optimum
+        pressure [Pa] per measure and degree, and a note on where the minimum lies.
+    """
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     ctrl = ctx.controller
     ts = float(ctrl.sample_time)
@@ -379,7 +448,18 @@ def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: 
 
 # --------------------------------------------------------------------------- figures
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Error surface (Fig. 2), summed-error fit (Fig. 3), step responses at three pressures."""
+    """Error surface (Fig. 2), summed-error fit (Fig. 3), step responses at three pressures.
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The pressure-sweep stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (pressure in MPa, force in N, time in s).
+    """
     return {
         "error_surface": _surface(artefact),
         "error_fit": _fit(artefact),

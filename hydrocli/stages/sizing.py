@@ -19,6 +19,17 @@ from hydrocli.plant.params import annulus_area
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Force, Length, Pressure, Quantity, Speed, Voltage
 
+__all__ = [
+    "REQUIRES",
+    "Requirements",
+    "Params",
+    "choose_cylinder",
+    "size",
+    "run",
+    "summary_markdown",
+    "figures",
+]
+
 #: ISO 3320 cylinder bores and piston-rod diameters [mm].
 ISO3320_BORES = (8, 10, 12, 16, 20, 25, 32, 40, 50, 63, 80, 100, 125, 160, 200, 250, 320, 400, 500)
 ISO3320_RODS = (
@@ -73,6 +84,8 @@ Ratio = Quantity("")
 
 
 class Requirements(Strict):
+    """What the bench must achieve, and the design rules the sizing applies (SI units)."""
+
     max_load: Force = Field(1.0e4, description="largest force the bench must apply")
     rated_pressure: Pressure = Field(6.0e6, description="rated system (relief) pressure p_s")
     stroke: Length = Field(0.1, description="stroke each side of centre")
@@ -97,7 +110,11 @@ class Requirements(Strict):
 
 
 class Params(StageConfig):
-    requirements: Requirements = Requirements()
+    """Manifest keys of the ``sizing`` stage."""
+
+    requirements: Requirements = Field(
+        Requirements(), description="what the bench must achieve and the design rules"
+    )
 
     @model_validator(mode="after")
     def _pipe_pair(self) -> Params:
@@ -114,6 +131,22 @@ def choose_cylinder(
     max_load: float, p_s: float, ratio: float, rod_ratio: float
 ) -> tuple[float, float]:
     """Smallest ISO 3320 bore (with the nearest standard rod) that keeps p_L <= ratio * p_s.
+
+    Parameters
+    ----------
+    max_load : float
+        Largest force the cylinder must apply [N].
+    p_s : float
+        Rated supply (relief) pressure [Pa].
+    ratio : float
+        Design limit of the load pressure, ``p_L / p_s`` (e.g. 2/3).
+    rod_ratio : float
+        Rod-to-bore diameter ratio ``d/D`` the rod is chosen nearest to.
+
+    Returns
+    -------
+    bore, rod : float
+        Bore and rod diameters [m].
 
     Raises
     ------
@@ -145,7 +178,27 @@ def _check(name: str, value: float, limit: float, unit: str, kind: str) -> dict[
 
 
 def size(req: Requirements, bench: Bench) -> dict[str, Any]:
-    """Compute the sizing quantities and checks (pure; SI in, SI out)."""
+    """Compute the sizing quantities and checks (pure; SI in, SI out).
+
+    Parameters
+    ----------
+    req : Requirements
+        What the bench must achieve.
+    bench : hydrocli.manifest.Bench
+        The bench hardware; a cylinder without bore or rod is chosen here.
+
+    Returns
+    -------
+    dict
+        ``quantities``: name -> (value, SI unit, description); ``checks``: one dict per design
+        check (``name``, ``value``, ``limit``, ``unit``, ``kind``, ``margin``, ``passed``);
+        ``cylinder_chosen``: whether the cylinder was chosen rather than given.
+
+    Raises
+    ------
+    ValueError
+        If the cylinder must be chosen and no ISO 3320 bore is large enough.
+    """
     cyl = bench.cylinder
     chosen = cyl.bore is None or cyl.rod is None
     if cyl.bore is not None and cyl.rod is not None:
@@ -242,6 +295,21 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (the requirements).
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.bench`` is the hardware to check.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Datasets ``quantities/<name>`` (SI, unit attribute) and ``checks/...``; ``results``
+        with the same quantities, the checks and the cylinder chosen [m].
+    """
     sized = size(params.requirements, ctx.bench)
     datasets = {
         f"quantities/{k}": Dataset(np.float64(v), u, d)
@@ -303,7 +371,17 @@ _PAPER_ROWS = (
 
 
 def summary_markdown(art: Any) -> str:
-    """Markdown table of quantities, checks and the paper comparison."""
+    """Markdown table of quantities, checks and the paper comparison.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The sizing stage's artefact.
+
+    Returns
+    -------
+    str
+    """
     r = art.results
     lines = ["# Sizing", "", "| quantity | value | unit |", "|---|---:|---|"]
     lines += [f"| {k} | {r[k] * s:.4g} | {u} |" for k, s, u in _SHOW if k in r]
@@ -324,7 +402,17 @@ def summary_markdown(art: Any) -> str:
 
 
 def figures(art: Any) -> dict[str, Figure]:
-    """A check chart: each design check's margin relative to its limit."""
+    """A check chart: each design check's margin relative to its limit.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The sizing stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+    """
     r = art.results
     checks = r["checks"]
     fig = Figure(figsize=(8, 0.5 * len(checks) + 1.5), layout="constrained")

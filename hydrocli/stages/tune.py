@@ -46,7 +46,21 @@ from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Quantity, Voltage
 
-__all__ = ["Params", "REQUIRES", "run", "figures", "load_controllers", "summary_markdown"]
+__all__ = [
+    "Params",
+    "REQUIRES",
+    "run",
+    "figures",
+    "load_controllers",
+    "summary_markdown",
+    "PIDGains",
+    "BPPIDSettings",
+    "OptimiserSettings",
+    "Scenario",
+    "default_scenarios",
+    "plant_model",
+    "comparison",
+]
 
 REQUIRES = ("identify",)
 
@@ -70,12 +84,16 @@ def _range(name: str, v: tuple[float, float]) -> tuple[float, float]:
 
 
 class PIDGains(Strict):
+    """Fixed per-sample PID gains (Eq. 19, on the sensor-volt error, output in V)."""
+
     kp: float = Field(ge=0.0, description="proportional gain (per sample, Eq. 19)")
     ki: float = Field(ge=0.0, description="integral gain per sample (continuous Ki = ki/Ts)")
     kd: float = Field(ge=0.0, description="derivative gain per sample (continuous Kd = kd*Ts)")
 
 
 class BPPIDSettings(Strict):
+    """The BP-neural-network PID: network size, online learning and gain ranges."""
+
     hidden: int = Field(12, ge=1, description="hidden-layer neurons (paper 12; Eq. 16)")
     learning_rate: float = Field(5.0, ge=0.0, description="eta of the online update")
     momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
@@ -100,6 +118,8 @@ class BPPIDSettings(Strict):
 
 
 class OptimiserSettings(Strict):
+    """The PID gain search: constraints and differential-evolution budget."""
+
     overshoot_max: float = Field(5.0, ge=0.0, description="allowed overshoot [%]")
     effort_max: Voltage | None = Field(None, description="allowed peak |u| (default: limit)")
     damping_min: float = Field(0.3, ge=0.0, lt=1.0, description="least closed-loop pole damping")
@@ -118,6 +138,8 @@ class OptimiserSettings(Strict):
 
 
 class Scenario(Strict):
+    """One simulated test: a reference step, with optional noise and plant change."""
+
     name: str = Field(pattern=r"^[A-Za-z0-9_]+$", description="scenario name")
     amplitude: float = Field(1.0, description="reference step [sensor V] (unit step = 1)")
     force: Force | None = Field(None, description="step as a force (overrides amplitude)")
@@ -132,7 +154,17 @@ class Scenario(Strict):
 
 
 def default_scenarios(duration: float) -> tuple[Scenario, ...]:
-    """Unit step (paper), three force levels, a halved plant gain half-way, sensor noise."""
+    """Unit step (paper), three force levels, a halved plant gain half-way, sensor noise.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time per scenario [s]; the plant change happens at half of it.
+
+    Returns
+    -------
+    tuple of Scenario
+    """
     return (
         Scenario(name="unit_step"),
         Scenario(name="force_2kN", force=2000.0),
@@ -144,6 +176,8 @@ def default_scenarios(duration: float) -> tuple[Scenario, ...]:
 
 
 class Params(StageConfig):
+    """Manifest keys of the ``tune`` stage."""
+
     model: Literal["identified", "nominal"] = Field(
         "identified", description="plant: the identify artefact's model, or the bench's physics"
     )
@@ -153,8 +187,10 @@ class Params(StageConfig):
     pid: PIDGains | None = Field(None, description="fixed PID gains (default: controller:)")
     sample_time: Duration | None = Field(None, description="default controller.sample_time")
     duration: Duration = Field(1.0, description="simulated time per scenario")
-    bppid: BPPIDSettings = BPPIDSettings()
-    optimiser: OptimiserSettings = OptimiserSettings()
+    bppid: BPPIDSettings = Field(BPPIDSettings(), description="the BP-PID controller")
+    optimiser: OptimiserSettings = Field(
+        OptimiserSettings(), description="the optimised PID's gain search"
+    )
     robustness: rb.RobustnessSettings | None = Field(
         None,
         description="Monte Carlo over plant-parameter spreads: settling-time and "
@@ -198,7 +234,28 @@ class Params(StageConfig):
 
 # --------------------------------------------------------------------------- run
 def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunction, str]:
-    """The continuous plant (V -> V) and where it came from."""
+    """The continuous plant (V -> V) and where it came from.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``model``: identified or nominal).
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.inputs["identify"]`` holds the identified model; ``ctx.bench`` the physics.
+
+    Returns
+    -------
+    plant : control.TransferFunction
+        Controller output [V] -> sensor voltage [V], continuous time.
+    source : str
+        ``"identified"`` or ``"nominal"``.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``model`` is ``identified`` but there is no identify artefact, or its model is not a
+        finite transfer function.
+    """
     art = ctx.inputs.get("identify")
     if art is not None and params.model == "identified":
         num = np.asarray(art["model/num"], dtype=float).ravel()
@@ -287,6 +344,30 @@ def _segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Tune and compare the PID, the optimised PID and the BP-PID on every scenario.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.inputs["identify"]`` gives the plant model (or the bench's physics with
+        ``model: nominal``); ``ctx.controller`` the PID gains and sample time [s];
+        ``ctx.options`` may hold the executor settings for the robustness runs.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Per scenario and controller the time series (``<scenario>/<controller>/...``:
+        reference and output [V], control effort [V], gains), the exported controllers, and
+        ``results`` with step metrics (settling time [s], overshoot [%], ...), the comparison
+        with the paper and, if asked, the robustness distributions.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the plant model cannot be had (see :func:`plant_model`).
+    """
     ts = params.sample_time or ctx.controller.sample_time
     tf, source = plant_model(params, ctx)
     plant = discretise(tf, ts)
@@ -503,7 +584,23 @@ def _table(metrics: dict) -> list[dict[str, Any]]:
 
 
 def comparison(metrics: dict, ctrls: dict, first: str) -> list[dict[str, Any]]:
-    """Our numbers beside the paper's, each with a one-line explanation."""
+    """Our numbers beside the paper's, each with a one-line explanation.
+
+    Parameters
+    ----------
+    metrics : dict
+        Scenario -> controller -> segment -> step metrics (as in ``results["metrics"]``).
+    ctrls : dict
+        Controller name -> the controller that was run.
+    first : str
+        The scenario compared with the paper (the first one, the paper's unit step).
+
+    Returns
+    -------
+    list of dict
+        One row per quantity: ``quantity`` (with its unit), ``paper``, ``ours``,
+        ``explanation``.
+    """
     m = {k: v["step"] for k, v in metrics.get(first, {}).items()}
     ts = {k: v["settling_time_2"] for k, v in m.items()}
     rows: list[dict[str, Any]] = []
@@ -575,7 +672,18 @@ def comparison(metrics: dict, ctrls: dict, first: str) -> list[dict[str, Any]]:
 
 # --------------------------------------------------------------------------- figures
 def figures(art: Any) -> dict[str, Figure]:
-    """Step responses compared (Figs 12/16), BP-PID gains (Fig 15), control effort."""
+    """Step responses compared (Figs 12/16), BP-PID gains (Fig 15), control effort.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (sensor voltage in V, time in s).
+    """
     r = art.results
     names = r["controller_order"]
     scen = r["scenario_order"]
@@ -697,7 +805,17 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
 
 
 def summary_markdown(art: Any) -> str:
-    """The comparison with the paper and the metrics table, as Markdown."""
+    """The comparison with the paper and the metrics table, as Markdown.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact.
+
+    Returns
+    -------
+    str
+    """
     r = art.results
     lines = [
         f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s",
