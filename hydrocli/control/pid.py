@@ -29,7 +29,6 @@ from typing import Any, Protocol
 
 import control
 import numpy as np
-from numba import njit
 
 from hydrocli.plant.linear import LinearModel, zoh
 
@@ -203,36 +202,8 @@ def map_state(x: np.ndarray, old: tuple, new: tuple) -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- loops
-@njit(cache=True)
-def _pid_kernel(A, B, C, D, x, r, noise, dist, kp, ki, kd, a, lim, state, y_out, u_out, e_out):
-    v_prev, e1, d1 = state[0], state[1], state[2]
-    u_held = lim if v_prev > lim else (-lim if v_prev < -lim else v_prev)
-    n = x.size
-    xn = np.empty(n)
-    for k in range(r.size):
-        y = D * u_held
-        for i in range(n):
-            y += C[i] * x[i]
-        e = r[k] - (y + noise[k])
-        d = a * d1 + (1.0 - a) * (e - e1)
-        v = v_prev + kp * (e - e1) + kd * (d - d1)
-        vi = v + ki * e
-        if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
-            v = vi
-        u = lim if v > lim else (-lim if v < -lim else v)
-        uin = u + dist[k]
-        for i in range(n):
-            s = B[i] * uin
-            for j in range(n):
-                s += A[i, j] * x[j]
-            xn[i] = s
-        x[:] = xn
-        y_out[k], u_out[k], e_out[k] = y, u, e
-        v_prev, e1, d1, u_held = v, e, d, u
-    state[0], state[1], state[2] = v_prev, e1, d1
-
-
 def _generic_segment(plant, x, controller, r, noise, dist, y_out, u_out, e_out, g_out, k0):
+    """The readable reference loop: ``controller.update`` once per sample, in Python."""
     A, B, C, D = plant
     u_prev = 0.0 if k0 == 0 else u_out[k0 - 1]
     for k in range(k0, k0 + r.size):
@@ -255,6 +226,7 @@ def simulate_loop(
     disturbance: np.ndarray | None = None,
     plant_change: tuple[float, Any] | None = None,
     reset: bool = True,
+    compiled: bool = True,
 ) -> dict[str, np.ndarray]:
     """Closed loop of ``controller`` around ``model`` sampled with a zero-order hold.
 
@@ -277,6 +249,10 @@ def simulate_loop(
         Switch to another plant at that time (state mapped by :func:`map_state`).
     reset : bool
         Call ``controller.reset()`` first (default).
+    compiled : bool
+        Run a PID or BPPID in the compiled kernel (:mod:`hydrocli.control.kernels`, default);
+        False runs the readable reference, ``controller.update`` per sample in Python (any
+        controller with the interface always runs there).
 
     Returns
     -------
@@ -300,6 +276,15 @@ def simulate_loop(
         k_sw = int(round(plant_change[0] / sample_time))
         if 0 < k_sw < n:
             plants.append((k_sw, discretise(plant_change[1], sample_time)))
+    t = np.arange(n) * sample_time
+    if compiled and _has_kernel(controller):
+        from hydrocli.control import kernels
+
+        change = [(plants[1][0], plants[1][1])] if len(plants) > 1 else None
+        sim = kernels.simulate_batch([plants[0][1]], controller, r, noise, dist, change)
+        kernels.unpack(controller, *(a[0] for a in sim["state"]))
+        y, u, e, g = (sim[k][0] for k in ("y", "u", "e", "gains"))
+        return {"t": t, "r": r.copy(), "y": y, "u": u, "e": e, "gains": g}
     out = {k: np.zeros(n) for k in ("y", "u", "e")}
     gains = np.zeros((n, 3))
     x = np.zeros(plants[0][1][0].shape[0])
@@ -307,44 +292,19 @@ def simulate_loop(
         k1 = plants[i + 1][0] if i + 1 < len(plants) else n
         if i:
             x = map_state(x, plants[i - 1][1], plant)
-        x = _segment(plant, x, controller, r[k0:k1], noise, dist, out, gains, k0)
-    t = np.arange(n) * sample_time
+        x = _generic_segment(
+            plant, x, controller, r[k0:k1], noise, dist, out["y"], out["u"], out["e"], gains, k0
+        )
     return {"t": t, "r": r.copy(), "y": out["y"], "u": out["u"], "e": out["e"], "gains": gains}
 
 
-def _segment(plant, x, controller, r, noise, dist, out, gains, k0):
-    k1 = k0 + r.size
+def _has_kernel(controller: Any) -> bool:
+    """A PID or BPPID exactly (a subclass may change ``update``: it runs the reference)."""
     if type(controller) is PID:
-        A, B, C, D = plant
-        st = np.array(controller.state())
-        x = np.ascontiguousarray(x, dtype=float).copy()
-        ys, us, es = np.empty(r.size), np.empty(r.size), np.empty(r.size)
-        _pid_kernel(
-            A,
-            B,
-            C,
-            D,
-            x,
-            r,
-            noise[k0:k1].copy(),
-            dist[k0:k1].copy(),
-            controller.kp,
-            controller.ki,
-            controller.kd,
-            controller.alpha,
-            controller.output_limit,
-            st,
-            ys,
-            us,
-            es,
-        )
-        out["y"][k0:k1], out["u"][k0:k1], out["e"][k0:k1] = ys, us, es
-        gains[k0:k1] = controller.gains
-        controller.set_state(tuple(st))
-        return x
-    return _generic_segment(
-        plant, x, controller, r, noise, dist, out["y"], out["u"], out["e"], gains, k0
-    )
+        return True
+    from hydrocli.control.bppid import BPPID
+
+    return type(controller) is BPPID
 
 
 def step_response(

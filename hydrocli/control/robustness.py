@@ -21,8 +21,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli.control import kernels
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import discretise, simulate_loop
+from hydrocli.control.pid import discretise
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
 
@@ -92,7 +93,9 @@ def evaluate_batch(
 ) -> np.ndarray:
     """Metrics of every controller on the plant of every row of ``factors``.
 
-    Module-level so executors can ship it to worker processes.
+    Module-level so executors can ship it to worker processes.  Each controller runs all
+    rows in one compiled batch (:func:`hydrocli.control.kernels.simulate_batch`), every row
+    from the controller's initial state.
 
     Returns
     -------
@@ -103,16 +106,23 @@ def evaluate_batch(
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
     out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)
-    for i, row in enumerate(factors):
-        model = base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)})
-        plant = discretise(model, sample_time)
-        for j, ctrl in enumerate(controllers.values()):
-            c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
-            sim = simulate_loop(plant, c, r, sample_time)
-            if not np.all(np.isfinite(sim["y"])):
+    plants = [
+        discretise(
+            base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)}),
+            sample_time,
+        )
+        for row in factors
+    ]
+    for j, ctrl in enumerate(controllers.values()):
+        c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
+        c.reset()
+        sim = kernels.simulate_batch(plants, c, r)
+        for i in range(len(factors)):
+            y, u = sim["y"][i], sim["u"][i]
+            if not np.all(np.isfinite(y)):
                 out[i, j, 3] = 0.0
                 continue
-            m = step_metrics(t, sim["y"], r=r, u=sim["u"])
+            m = step_metrics(t, y, r=r, u=u)
             out[i, j] = (m.settling_time_2, m.overshoot, m.iae, float(m.settled))
     return out
 

@@ -238,6 +238,15 @@ class _Rows:
             self.sink.append(self.group, self._columns(self.saved, self.n), self.units)
             self.saved = self.n
 
+    def add_rows(self, block: np.ndarray) -> None:
+        """Several rows at once (the columns in :data:`COLUMNS` order, no host timing)."""
+        for start in range(0, len(block), self.block):
+            part = block[start : start + self.block]
+            self.buf[self.n : self.n + len(part)] = part[:, : len(self.names)]
+            self.n += len(part)
+            if self.n - self.saved >= self.block:
+                self.flush()
+
     def data(self) -> dict[str, np.ndarray]:
         return self._columns(0, self.n)
 
@@ -294,11 +303,18 @@ def run_loop(
     names = tuple(c for c in COLUMNS if host_timing or c not in HOST_TIMING)
     rows = _Rows(len(command), names, sink, group, block)
     state = {"missed": 0}
+    compiled = not host_timing and getattr(target, "compiled", False) and _has_kernel(controller)
     with stop_on_signals() as flag:
         try:
-            _samples(
-                target, controller, command, K_fF, interlocks, rows, flag, state, clock, on_block
-            )
+            if compiled:
+                _compiled_samples(
+                    target, controller, command, K_fF, interlocks, rows, flag, on_block
+                )
+            else:
+                _samples(
+                    target, controller, command, K_fF, interlocks, rows, flag, state, clock,
+                    on_block,
+                )  # fmt: skip
         except BaseException as exc:
             target.safe()
             rows.flush()
@@ -388,6 +404,65 @@ def _samples(
         last_seq, last_force, t_prev = s.seq, s.force, t_rx
         if on_block and rows.n % rows.block == 0:
             on_block(rows.block)
+
+
+def _has_kernel(controller: Any) -> bool:
+    from hydrocli.control.pid import _has_kernel
+
+    return _has_kernel(controller)
+
+
+def _compiled_samples(
+    target: Any,
+    controller: Any,
+    command: np.ndarray,
+    K_fF: float,
+    lock: Interlocks,
+    rows: _Rows,
+    flag: _StopFlag,
+    on_block: Callable[[int], None] | None,
+) -> None:
+    """:func:`_samples` for the simulator target, a block of samples per compiled call.
+
+    Same rows, interlocks and trip messages; signals are seen between blocks.
+    """
+    from hydrocli.control import kernels
+
+    packed = kernels.pack(controller)
+    limits = np.array(
+        [
+            lock.force_limit,
+            lock.pressure_limit,
+            lock.force_range,
+            float(lock.stuck_samples),
+            lock.stuck_error,
+        ]
+    )
+    loop_state = np.array([math.nan, 0.0])
+    command = np.ascontiguousarray(command, dtype=float)
+    n = len(command)
+    try:
+        while rows.n < n:
+            if flag.reason:
+                raise _Signalled(flag.reason)
+            count = min(rows.block - rows.n % rows.block, n - rows.n)
+            block = target.run_compiled(packed, command, K_fF, limits, loop_state, count)
+            rows.add_rows(block)
+            if len(block) < count:  # the last row tripped: the same message as _samples
+                raise DAQError(_trip_reason(lock, block[-1], int(loop_state[1])))
+            if on_block and rows.n % rows.block == 0:
+                on_block(rows.block)
+    finally:
+        kernels.unpack(controller, *packed[1:])
+
+
+def _trip_reason(lock: Interlocks, row: np.ndarray, stuck: int) -> str:
+    c = {name: row[j] for j, name in enumerate(COLUMNS) if j < len(row)}
+    s = Reading(
+        int(c["seq"]), c["t"], c["force"], c["p1"], c["p2"], c["p_s"], int(c["cmd_seq"]),
+        c["valve_applied"],
+    )  # fmt: skip
+    return lock.check(s, c["command"], stuck) or "interlock"
 
 
 def _errors(target: Target) -> str:

@@ -143,6 +143,60 @@ class SimulatorTarget:
         self._cmd = -1  # until the host answers this sample
         return r
 
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`run_compiled` may replace per-sample reads (not when paced)."""
+        return not self.realtime and hasattr(self.plant, "state") and hasattr(self.plant, "_par")
+
+    def run_compiled(
+        self,
+        packed: tuple,
+        command: np.ndarray,
+        K_fF: float,
+        limits: np.ndarray,
+        loop_state: np.ndarray,
+        count: int,
+    ) -> np.ndarray:
+        """The next ``count`` samples with the controller in the compiled kernel.
+
+        Same samples as ``count`` rounds of :meth:`read` and :meth:`write_valve` around
+        ``controller.update`` (:func:`hydrocli.daq.loop.run_loop`), with the host interlocks
+        ``limits = [force_limit, pressure_limit, force_range, stuck_samples, stuck_error]``
+        checked per sample; ``loop_state = [last_force, stuck]`` carries between calls.
+
+        Returns
+        -------
+        ndarray
+            The recorded rows (:data:`hydrocli.control.kernels.BENCH_COLUMNS`); fewer than
+            ``count`` when the last one tripped an interlock (the controller was not run on it).
+        """
+        from hydrocli.control import kernels
+        from hydrocli.plant.nonlinear import substeps
+
+        if self.cfg is None:
+            raise RuntimeError("configure() and start() before run_compiled()")
+        period = 1.0 / self.cfg.rate
+        h, n_sub = substeps(period, self.plant.dt_max)
+        noise = self.rng.standard_normal((count, 4)) * np.array(
+            [self.force_noise, self.pressure_noise, self.pressure_noise, self.pressure_noise]
+        )
+        sim = np.array([self._u, self._cmd, loop_state[0], loop_state[1]], dtype=float)
+        lock = np.append(np.asarray(limits, dtype=float), self.cfg.valve_limit)
+        rec = np.empty((count, len(kernels.BENCH_COLUMNS)))
+        cp, cs, w, vel = packed
+        k0 = self._k
+        plant = self.plant
+        m = kernels.bench_block(
+            plant.state, plant._par, h, n_sub, period, sim, command, noise, K_fF, lock,
+            cp, cs, w, vel, rec, k0, k0 + count,
+        )  # fmt: skip
+        if m > 1 or k0 > 0:
+            plant._u = float(rec[m - 1, 7])  # the command held over the last interval
+        self._k = k0 + m
+        self._u, self._cmd = float(sim[0]), int(sim[1])
+        loop_state[:] = sim[2:]
+        return rec[:m]
+
     def write_valve(self, volts: float, ref_seq: int) -> None:
         lim = self.cfg.valve_limit if self.cfg else math.inf
         self._u = min(max(float(volts), -lim), lim)

@@ -29,6 +29,7 @@ from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli import executors
+from hydrocli.control import kernels
 from hydrocli.control import robustness as rb
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 from hydrocli.control.design import (
@@ -39,7 +40,7 @@ from hydrocli.control.design import (
     worst_damping,
 )
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise, simulate_loop
+from hydrocli.control.pid import PID, discretise
 from hydrocli.control.store import load_controllers, to_datasets
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
@@ -386,28 +387,28 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     metrics: dict[str, dict[str, Any]] = {}
     exported = dict(ctrls)
     learning: dict[str, dict[str, float]] = {}
-    K_fF = ctx.bench.sensor.gain
+    inputs = [_scenario_inputs(sc, ctx, tf, n, ts) for sc in params.scenarios]
+    sims: dict[str, list[dict]] = {}
     with ctx.progress("tune scenarios", len(params.scenarios) * len(ctrls)) as task:
-        for i, sc in enumerate(params.scenarios):
-            r = _reference(sc, n, ts, K_fF)
-            noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
-            change = (
-                None
-                if sc.change_at is None
-                else (sc.change_at, discretise(sc.change_gain * tf, ts))
-            )
-            datasets[f"{sc.name}/t"] = Dataset(np.arange(n) * ts, "s", "time")
-            metrics[sc.name] = {}
-            for key, ctrl in ctrls.items():
-                c = ctrl.copy() if isinstance(ctrl, BPPID) else ctrl
-                sim = simulate_loop(plant, c, r, ts, noise=noise, plant_change=change)
-                datasets.update(_series(sc.name, key, sim))
-                metrics[sc.name][key] = _segments(sc, sim, ts)
-                if isinstance(c, BPPID):
-                    learning[sc.name] = _learning_effect(plant, ctrl, r, ts, noise, change, sim)
-                    if i == 0 and params.bppid.export == "trained":
-                        exported[key] = c
-                task.advance()
+        for key, ctrl in ctrls.items():
+            c = ctrl.copy() if isinstance(ctrl, BPPID) else ctrl
+            sims[key], state = _run_scenarios(plant, c, inputs, ts)
+            if isinstance(c, BPPID):
+                frozen = ctrl.copy()
+                frozen.learning = False
+                ref, _ = _run_scenarios(plant, frozen, inputs, ts)
+                for sc, a, b in zip(params.scenarios, sims[key], ref, strict=True):
+                    learning[sc.name] = _learning_effect(a, b)
+                if params.bppid.export == "trained":  # as it ended the first scenario
+                    kernels.unpack(c, *(a[0] for a in state))
+                    exported[key] = c
+            task.advance(len(params.scenarios))
+    for i, sc in enumerate(params.scenarios):  # datasets in scenario, controller order
+        datasets[f"{sc.name}/t"] = Dataset(np.arange(n) * ts, "s", "time")
+        metrics[sc.name] = {}
+        for key in ctrls:
+            datasets.update(_series(sc.name, key, sims[key][i]))
+            metrics[sc.name][key] = _segments(sc, sims[key][i], ts)
     for key, c in exported.items():
         datasets.update(to_datasets(key, c))
     results = _results(params, ctrls, exported, metrics, info, tf, source, ts)
@@ -475,16 +476,38 @@ def _robustness(
     }
 
 
-def _learning_effect(plant, initial: BPPID, r, ts, noise, change, sim) -> dict[str, float]:
+def _scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float) -> tuple:
+    """Reference, sensor noise (or None) and plant change (or None) of one scenario."""
+    K_fF = ctx.bench.sensor.gain
+    r = _reference(sc, n, ts, K_fF)
+    noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
+    if sc.change_at is None:
+        return r, noise, None
+    return r, noise, (int(round(sc.change_at / ts)), discretise(sc.change_gain * tf, ts))
+
+
+def _run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple[list, tuple]:
+    """Every scenario from rest in one compiled batch; per-scenario results and end states."""
+    c.reset()
+    n = inputs[0][0].size
+    r = np.array([x[0] for x in inputs])
+    noise = np.array([np.zeros(n) if x[1] is None else x[1] for x in inputs])
+    out = kernels.simulate_batch([plant] * len(inputs), c, r, noise, changes=[x[2] for x in inputs])
+    t = np.arange(n) * ts
+    sims = [
+        {"t": t, "r": r[i], **{k: out[k][i] for k in ("y", "u", "e", "gains")}}
+        for i in range(len(inputs))
+    ]
+    return sims, out["state"]
+
+
+def _learning_effect(sim: dict, frozen: dict) -> dict[str, float]:
     """IAE with online learning vs the same initial network frozen: does learning help?"""
-    frozen = initial.copy()
-    frozen.learning = False
-    ref = simulate_loop(plant, frozen, r, ts, noise=noise, plant_change=change)
     iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
     return {
         "iae_learning": iae(sim),
-        "iae_frozen": iae(ref),
-        "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(ref)) if iae(ref) else math.nan,
+        "iae_frozen": iae(frozen),
+        "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(frozen)) if iae(frozen) else math.nan,
     }
 
 
