@@ -30,6 +30,19 @@ from numba import njit
 
 from hydrocli.plant import nonlinear as nl
 
+__all__ = [
+    "BENCH_COLUMNS",
+    "BPPID_KIND",
+    "PID_KIND",
+    "bench_block",
+    "controller_step",
+    "n_state",
+    "pack",
+    "simulate_batch",
+    "unpack",
+]
+
+#: Controller kinds in the packed settings ``cp[0]``.
 PID_KIND, BPPID_KIND = 0.0, 1.0
 
 # settings cp
@@ -57,13 +70,35 @@ _V, _U, _U2, _E1, _D1, _Y1, _CACHED, _DU, _G, _P, _O, _A1 = 0, 1, 2, 3, 4, 5, 6,
 
 
 def n_state(hidden: int) -> int:
-    """Length of the packed signal state for ``hidden`` neurons (0 for a PID)."""
+    """Length of the packed signal state.
+
+    Parameters
+    ----------
+    hidden : int
+        Hidden-layer neurons of a BP-PID (0 for a PID).
+
+    Returns
+    -------
+    int
+    """
     return _A1 + hidden
 
 
 # --------------------------------------------------------------------------- packing
 def pack(controller: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``(cp, cs, w, vel)`` of a PID or BPPID in its current state."""
+    """Pack a controller for the kernels.
+
+    Parameters
+    ----------
+    controller : PID or BPPID
+        In its current state (exactly these classes: a subclass may change ``update``).
+
+    Returns
+    -------
+    cp, cs, w, vel : ndarray
+        Settings, signal state, flat weights ``W1, b1, W2, b2`` and their momentum (empty
+        for a PID).
+    """
     from hydrocli.control.bppid import BPPID
     from hydrocli.control.pid import PID
 
@@ -122,7 +157,15 @@ def _unflat(a: np.ndarray, h: int) -> dict[str, np.ndarray]:
 
 
 def unpack(controller: Any, cs: np.ndarray, w: np.ndarray, vel: np.ndarray) -> None:
-    """Write a packed state (one row) back into ``controller`` (in place)."""
+    """Write a packed state (one row) back into ``controller``, in place.
+
+    Parameters
+    ----------
+    controller : PID or BPPID
+        The controller that was packed (same settings).
+    cs, w, vel : ndarray
+        Signal state, weights and momentum as :func:`pack` lays them out.
+    """
     from hydrocli.control.pid import PID
 
     if type(controller) is PID:
@@ -243,7 +286,22 @@ def _bppid_step(cp, cs, w, vel, scratch, r, y):
 
 @njit(cache=True)
 def controller_step(cp, cs, w, vel, scratch, r, y):
-    """One sample of the packed controller: reference and measurement [V] -> output [V]."""
+    """One sample of a packed controller (updates ``cs``, ``w``, ``vel`` in place).
+
+    Parameters
+    ----------
+    cp, cs, w, vel : ndarray
+        As :func:`pack`.
+    scratch : ndarray
+        Work space of at least ``hidden`` floats.
+    r, y : float
+        Reference and measurement [V].
+
+    Returns
+    -------
+    float
+        Controller output [V] (saturated).
+    """
     if cp[_KIND] == PID_KIND:
         return _pid_step(cp, cs, r, y)
     return _bppid_step(cp, cs, w, vel, scratch, r, y)
@@ -353,7 +411,7 @@ def simulate_batch(
     _linear_rows(A, B, C, D, X, R, NOISE, DIST, np.zeros(rows, np.int64), k_sw, every, *args)
     switched = np.flatnonzero(k_sw < n)
     if switched.size:
-        new = [changes[m][1] for m in switched]
+        new = [ch[1] for m in switched if (ch := changes[m]) is not None]
         A2, B2, C2, D2 = _stack(new)
         X2 = np.array([map_state(X[m], plants[m], p) for m, p in zip(switched, new, strict=True)])
         idx = np.arange(switched.size)
@@ -396,12 +454,44 @@ def bench_block(
 ):
     """Samples ``k0..k1-1`` of a bench run on the simulator target, compiled.
 
-    ``s`` plant state, ``sim = [u_applied, cmd_seq, last_force, stuck]`` (updated in place),
-    ``command`` the whole force profile [N], ``noise`` ``(k1-k0, 4)`` sensor noise, ``lock =
-    [force_limit, pressure_limit, force_range, stuck_samples, stuck_error, valve_limit]``.
-    Fills ``rec`` (rows x :data:`BENCH_COLUMNS`) and returns how many rows it wrote; a sample
-    the interlocks reject is recorded (valve 0 V, controller not updated) and ends the block.
-    Same arithmetic as ``SimulatorTarget.read/write_valve`` and ``daq.loop._samples``.
+    Same arithmetic as ``SimulatorTarget.read/write_valve`` around ``controller.update`` in
+    ``hydrocli.daq.loop``; a sample the interlocks reject is recorded (valve 0 V, controller
+    not run) and ends the block.
+
+    Parameters
+    ----------
+    s : ndarray
+        Plant state (updated in place).
+    par : ndarray
+        Packed plant parameters (:func:`hydrocli.plant.nonlinear.pack`, one row).
+    h : float
+        Integrator step [s].
+    n_sub : int
+        Integrator steps per sample.
+    period : float
+        Sample period [s].
+    sim : ndarray
+        ``[u_applied, cmd_seq, last_force, stuck]``, updated in place.
+    command : ndarray
+        The whole force profile [N].
+    noise : ndarray
+        ``(k1 - k0, 4)`` noise on force, p1, p2, p_s.
+    K_fF : float
+        Sensor gain [V/N].
+    lock : ndarray
+        ``[force_limit, pressure_limit, force_range, stuck_samples, stuck_error,
+        valve_limit]``.
+    cp, cs, w, vel : ndarray
+        The packed controller (:func:`pack`), updated in place.
+    rec : ndarray
+        ``(k1 - k0, len(BENCH_COLUMNS))`` rows to fill.
+    k0, k1 : int
+        Sample range.
+
+    Returns
+    -------
+    int
+        Rows written (fewer than ``k1 - k0`` when the last one tripped).
     """
     k1_ = np.empty(nl._NSTATE)
     k2_ = np.empty(nl._NSTATE)

@@ -280,7 +280,9 @@ def simulate_loop(
     if compiled and _has_kernel(controller):
         from hydrocli.control import kernels
 
-        change = [(plants[1][0], plants[1][1])] if len(plants) > 1 else None
+        change: list[tuple[int, tuple] | None] | None = (
+            [(plants[1][0], plants[1][1])] if len(plants) > 1 else None
+        )
         sim = kernels.simulate_batch([plants[0][1]], controller, r, noise, dist, change)
         kernels.unpack(controller, *(a[0] for a in sim["state"]))
         y, u, e, g = (sim[k][0] for k in ("y", "u", "e", "gains"))

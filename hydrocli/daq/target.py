@@ -175,8 +175,9 @@ class SimulatorTarget:
 
         if self.cfg is None:
             raise RuntimeError("configure() and start() before run_compiled()")
+        plant: Any = self.plant  # a NonlinearPlant (see compiled)
         period = 1.0 / self.cfg.rate
-        h, n_sub = substeps(period, self.plant.dt_max)
+        h, n_sub = substeps(period, plant.dt_max)
         noise = self.rng.standard_normal((count, 4)) * np.array(
             [self.force_noise, self.pressure_noise, self.pressure_noise, self.pressure_noise]
         )
@@ -185,7 +186,6 @@ class SimulatorTarget:
         rec = np.empty((count, len(kernels.BENCH_COLUMNS)))
         cp, cs, w, vel = packed
         k0 = self._k
-        plant = self.plant
         m = kernels.bench_block(
             plant.state, plant._par, h, n_sub, period, sim, command, noise, K_fF, lock,
             cp, cs, w, vel, rec, k0, k0 + count,
