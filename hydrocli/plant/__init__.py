@@ -1,1 +1,3 @@
 """Physics of the valve-controlled symmetric-cylinder force servo."""
+
+__all__ = []

@@ -13,20 +13,27 @@ from hydrocli.errors import InputError
 from hydrocli.manifest import Bench
 from hydrocli.plant.params import PlantParams, from_bench
 
+__all__ = ["sized_bench", "plant_params"]
+
 
 def sized_bench(bench: Bench, inputs: dict[str, Any] | None = None) -> Bench:
     """``bench`` with a cylinder left to sizing filled in from the sizing artefact.
 
     Parameters
     ----------
-    bench : Bench
+    bench : hydrocli.manifest.Bench
         The manifest's bench section.
     inputs : dict, optional
         A stage's ``ctx.inputs`` (producer stage -> Artefact).
 
+    Returns
+    -------
+    hydrocli.manifest.Bench
+        ``bench`` itself when bore and rod are given, else a copy with the sized ones [m].
+
     Raises
     ------
-    InputError
+    hydrocli.errors.InputError
         If the bore or rod is left open and no sizing artefact is read.
     """
     cyl = bench.cylinder
@@ -44,5 +51,22 @@ def sized_bench(bench: Bench, inputs: dict[str, Any] | None = None) -> Bench:
 
 
 def plant_params(bench: Bench, inputs: dict[str, Any] | None = None) -> PlantParams:
-    """:func:`~hydrocli.plant.params.from_bench` of :func:`sized_bench`."""
+    """The plant to simulate: :func:`~hydrocli.plant.params.from_bench` of :func:`sized_bench`.
+
+    Parameters
+    ----------
+    bench : hydrocli.manifest.Bench
+        The manifest's bench section.
+    inputs : dict, optional
+        A stage's ``ctx.inputs`` (producer stage -> Artefact); read for a sized cylinder.
+
+    Returns
+    -------
+    hydrocli.plant.params.PlantParams
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the bore or rod is left open and no sizing artefact is read.
+    """
     return from_bench(sized_bench(bench, inputs))

@@ -19,6 +19,8 @@ import numpy as np
 
 from hydrocli.plant.params import PlantParams
 
+__all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_point", "linearise"]
+
 #: Parameters of :class:`LinearModel`, in the order of its fields.
 PARAMETERS = (
     "K_a",
@@ -37,7 +39,37 @@ PARAMETERS = (
 
 @dataclass(frozen=True)
 class LinearModel:
-    """Structured transfer function of Eq. 12 (one parameter per physical quantity)."""
+    """Structured transfer function of Eq. 12 (one parameter per physical quantity).
+
+    G(s) = K_a K_sv (K_q/K_ce) A_p K_fF (s^2/omega_m^2 + 2 xi_m s/omega_m + 1)
+    / ((s/omega_r + 1)(s^2/omega_h^2 + 2 xi_h s/omega_h + 1)), amplifier input [V] to
+    sensor output [V].
+
+    Parameters
+    ----------
+    K_a : float
+        Servo-amplifier gain [A/V].
+    K_sv : float
+        Valve gain, spool opening per current [1/A].
+    K_q : float
+        Flow gain per unit opening [m^3/s].
+    K_ce : float
+        Total flow-pressure coefficient [m^3/s/Pa].
+    A_p : float
+        Piston area [m^2].
+    K_fF : float
+        Force-sensor gain [V/N].
+    omega_m : float
+        Load (mechanical) natural frequency of the numerator [rad/s].
+    omega_r : float
+        Real pole, the hydraulic-spring / leakage corner [rad/s].
+    omega_h : float
+        Hydraulic natural frequency [rad/s].
+    xi_h : float
+        Hydraulic damping ratio [-].
+    xi_m : float, optional
+        Load damping ratio in the numerator [-]; the paper's Eq. 12 drops it (0).
+    """
 
     K_a: float
     K_sv: float
@@ -71,9 +103,26 @@ class LinearModel:
         return control.tf(num, den)
 
     def with_(self, **changes: float) -> LinearModel:
+        """A copy with some parameters changed.
+
+        Parameters
+        ----------
+        **changes : float
+            Field name -> new value (SI).
+
+        Returns
+        -------
+        LinearModel
+        """
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
+        """The parameters as a plain dict (field name -> SI value).
+
+        Returns
+        -------
+        dict of str to float
+        """
         return asdict(self)
 
 
@@ -132,7 +181,20 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
 
 
 def zoh(sys: control.TransferFunction | control.StateSpace, dt: float) -> control.StateSpace:
-    """Exact zero-order-hold discretisation (as a state-space system)."""
+    """Exact zero-order-hold discretisation (as a state-space system).
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous-time system.
+    dt : float
+        Sample period [s].
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete system, sample time ``dt``.
+    """
     return control.c2d(control.ss(sys), dt, method="zoh")
 
 
@@ -146,6 +208,22 @@ def simulate_zoh(
 
     Exact for piecewise-constant inputs (do not fit with a simulator that interpolates the
     input linearly between samples: it biases K_q and omega_r by tens of percent).
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous-time SISO system.
+    u : numpy.ndarray
+        Input per sample (unit of the system's input, e.g. V).
+    dt : float
+        Sample period [s].
+    x0 : numpy.ndarray, optional
+        Initial state of the discretised system (default zero).
+
+    Returns
+    -------
+    numpy.ndarray
+        Output per sample, same length as ``u``.
     """
     d = zoh(sys, dt)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (d.A, d.B, d.C, d.D))
@@ -169,6 +247,15 @@ def operating_point(
     valve-closed supply pressure is ``p_s``; the opening that balances the leakage, the
     chamber pressures, piston position and supply pressure are solved with
     ``scipy.optimize.fsolve``.
+
+    Parameters
+    ----------
+    params : PlantParams
+        The plant (SI units).
+    p_s : float, optional
+        Valve-closed supply pressure [Pa] (default ``params.p_relief``).
+    p_L : float, optional
+        Load pressure p_1 - p_2 to hold [Pa].
 
     Returns
     -------

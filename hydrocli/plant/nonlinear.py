@@ -35,6 +35,22 @@ import numpy as np
 from hydrocli.manifest import Controller
 from hydrocli.plant.params import PlantParams
 
+__all__ = [
+    "SimResult",
+    "pack",
+    "settled_supply_pressure",
+    "cracking_for_supply",
+    "max_force",
+    "initial_state",
+    "rhs",
+    "opening_command",
+    "advance",
+    "substeps",
+    "simulate_closed_loop",
+    "simulate_open_loop",
+    "NonlinearPlant",
+]
+
 # Packed parameter vector (one row per scenario) -- numba kernels index it by these constants.
 (
     _AP,
@@ -75,6 +91,29 @@ class SimResult:
     """Recorded signals, shaped ``(n_scenarios, n_samples)`` at the sample period.
 
     Each sample holds the state at ``t[k]`` and the command applied over ``[t[k], t[k+1])``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s], ``(n_samples,)``.
+    force : numpy.ndarray
+        Actuator force [N].
+    force_meas : numpy.ndarray
+        Measured force (with sensor noise) [N].
+    u : numpy.ndarray
+        Controller output, the amplifier input [V].
+    x_v : numpy.ndarray
+        Normalised spool opening [-], in [-1, 1].
+    p1, p2 : numpy.ndarray
+        Chamber pressures [Pa].
+    p_s : numpy.ndarray
+        Supply pressure [Pa].
+    x : numpy.ndarray
+        Piston position [m].
+    v : numpy.ndarray
+        Piston velocity [m/s].
+    reachable : numpy.ndarray
+        Per scenario, whether the supply can give the commanded force (bool).
     """
 
     t: np.ndarray
@@ -92,7 +131,22 @@ class SimResult:
 
 # --------------------------------------------------------------------------- parameters
 def pack(params: PlantParams, p_relief: np.ndarray | float | None = None, n: int = 1) -> np.ndarray:
-    """Pack the parameters into an ``(n, 26)`` array, one row per scenario."""
+    """Pack the parameters into an ``(n, 26)`` array, one row per scenario.
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    p_relief : float or numpy.ndarray, optional
+        Relief cracking pressure [Pa], one per scenario or shared (default ``params.p_relief``).
+    n : int, optional
+        Number of scenarios (rows).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 26)`` float64, the layout the compiled kernels read.
+    """
     p = params
     # end stops: a stiff spring (10x the hydraulic stiffness) with near-critical damping
     k_stop = 10.0 * (p.K_h + p.K)
@@ -138,6 +192,18 @@ def settled_supply_pressure(params: PlantParams, p_relief: np.ndarray | float | 
 
     This is the highest pressure the supply can hold at (near) zero valve flow, so
     ``A_p * settled_supply_pressure`` is the largest reachable static force.
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    p_relief : float or numpy.ndarray, optional
+        Relief cracking pressure [Pa], one per scenario or shared (default ``params.p_relief``).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Settled supply pressure [Pa], shaped as ``p_relief``.
     """
     p = params
     pr = np.asarray(p.p_relief if p_relief is None else p_relief, dtype=float)
@@ -155,6 +221,18 @@ def cracking_for_supply(params: PlantParams, p_s: np.ndarray | float) -> np.ndar
     pressure" is what the gauge shows with the pump flow passing the relief, i.e. the
     cracking setting plus the override at that flow.  Settings the pump cannot reach are
     returned unchanged (the relief then stays shut and ``p_s`` is pump-limited).
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    p_s : float or numpy.ndarray
+        Wanted settled supply pressure(s) [Pa].
+
+    Returns
+    -------
+    numpy.ndarray
+        Relief cracking pressure(s) [Pa].
     """
     p = params
     ps = np.asarray(p_s, dtype=float)
@@ -163,12 +241,40 @@ def cracking_for_supply(params: PlantParams, p_s: np.ndarray | float) -> np.ndar
 
 
 def max_force(params: PlantParams, p_relief: np.ndarray | float | None = None):
-    """Largest static force the supply can give, ``A_p p_s`` at the settled supply pressure [N]."""
+    """Largest static force the supply can give, ``A_p p_s`` at the settled supply pressure [N].
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    p_relief : float or numpy.ndarray, optional
+        Relief cracking pressure [Pa], one per scenario or shared (default ``params.p_relief``).
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Force [N], shaped as ``p_relief``.
+    """
     return params.A_p * settled_supply_pressure(params, p_relief)
 
 
 def initial_state(params: PlantParams, p_relief: np.ndarray | float | None = None, n: int = 1):
-    """Settled state with the valve closed: ``p1 = p2 = p_s/2`` (null-leakage balance)."""
+    """Settled state with the valve closed: ``p1 = p2 = p_s/2`` (null-leakage balance).
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    p_relief : float or numpy.ndarray, optional
+        Relief cracking pressure [Pa], one per scenario or shared (default ``params.p_relief``).
+    n : int, optional
+        Number of scenarios.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 6)`` states ``[x_v, p1, p2, x, v, p_s]`` (SI).
+    """
     ps = np.broadcast_to(settled_supply_pressure(params, p_relief), (n,))
     s = np.zeros((n, _NSTATE))
     s[:, 1] = s[:, 2] = 0.5 * ps
@@ -343,7 +449,27 @@ def _open_loop(state0, par, u, noise, dt, n_sub):
 
 # --------------------------------------------------------------------------- public API
 def substeps(sample_time: float, dt: float | None = None) -> tuple[float, int]:
-    """Integrator step and substeps per sample: the largest step <= ``dt`` dividing the sample."""
+    """Integrator step and substeps per sample: the largest step <= ``dt`` dividing the sample.
+
+    Parameters
+    ----------
+    sample_time : float
+        Sample period [s].
+    dt : float, optional
+        Largest integrator step [s] (default the module's ``DT_MAX``).
+
+    Returns
+    -------
+    h : float
+        Integrator step [s].
+    n_sub : int
+        Steps per sample.
+
+    Raises
+    ------
+    ValueError
+        If ``dt`` or ``sample_time`` is not positive.
+    """
     dt_max = DT_MAX if dt is None else float(dt)
     if dt_max <= 0 or sample_time <= 0:
         raise ValueError("dt and sample_time must be positive")
@@ -448,6 +574,27 @@ def simulate_open_loop(
     """Response to valve-command volts held per sample, from the settled state.
 
     ``reachable`` is all True here (there is no force command to compare against).
+
+    Parameters
+    ----------
+    params : hydrocli.plant.params.PlantParams
+        The plant (SI units).
+    u : numpy.ndarray
+        Amplifier input [V] per sample, ``(n_samples,)`` or ``(n_scenarios, n_samples)``.
+    sample_time : float
+        Sample period [s].
+    p_relief : float or numpy.ndarray, optional
+        Relief cracking pressure [Pa], one per scenario or shared (default ``params.p_relief``).
+    dt : float, optional
+        Largest integrator step [s].
+    noise_std : float, optional
+        Force-sensor noise standard deviation [N] added to ``force_meas``.
+    rng : numpy.random.Generator, optional
+        Source of the noise (default a fresh unseeded generator).
+
+    Returns
+    -------
+    SimResult
     """
     ub = _batch(u)
     n = ub.shape[0]
@@ -463,6 +610,7 @@ class NonlinearPlant:
     Parameters
     ----------
     params : PlantParams
+        The plant (SI units).
     p_relief : float, optional
         Relief setting [Pa] (default ``params.p_relief``).
     dt : float, optional
@@ -483,6 +631,13 @@ class NonlinearPlant:
 
     def advance(self, u_volts: float, duration: float) -> dict[str, float]:
         """Hold the command ``u_volts`` [V] for ``duration`` [s]; return the new state.
+
+        Parameters
+        ----------
+        u_volts : float
+            Amplifier input [V].
+        duration : float
+            How long it is held [s]; 0 only reports the state.
 
         Returns
         -------

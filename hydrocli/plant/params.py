@@ -12,30 +12,49 @@ from typing import Any
 
 from hydrocli.manifest import Bench
 
+__all__ = ["PlantParams", "annulus_area", "from_bench"]
+
 
 @dataclass(frozen=True)
 class PlantParams:
     """Physical parameters of the bench, SI units.
 
-    Attributes
+    Parameters
     ----------
-    A_p : piston annulus area [m^2]
-    x_max : stroke each side of centre [m]
-    V_0 : chamber volume at mid stroke, incl. line [m^3]; V_t = 2 V_0
-    beta_e : effective bulk modulus [Pa]
-    m_t, B_p, K : moving mass [kg], viscous damping [N s/m], load stiffness [N/m]
-    C_tp : cross-piston leakage [m^3/s/Pa]
-    Q_n, dp_n : valve rated flow [m^3/s] at rated drop [Pa] (both edges)
-    K_v : per-edge flow coefficient at full opening [m^3/s/sqrt(Pa)] = Q_n / sqrt(dp_n/2)
-    C_l : per-edge laminar null leakage [m^3/s/Pa]
-    dp_tr : laminar/turbulent transition pressure for the sqrt regularisation [Pa]
-    tau_v : spool time constant [s] (0 = pure gain)
-    i_n : rated valve current [A]; i_max : amplifier current limit [A]
-    K_a : amplifier gain [A/V]; K_fF : sensor gain [V/N]
-    Q_pump : theoretical pump flow [m^3/s]; C_pump : pump loss coefficient [m^3/s/Pa]
-    p_relief : relief cracking pressure [Pa]; K_rv : relief override gradient [m^3/s/Pa]
-    V_s, beta_s : supply-node volume [m^3] and bulk modulus [Pa]
-    k_s, k_r : supply / return line loss coefficients [Pa s^2/m^6]
+    A_p : float
+        Piston annulus area [m^2].
+    x_max : float
+        Stroke each side of centre [m].
+    V_0 : float
+        Chamber volume at mid stroke, incl. line [m^3]; V_t = 2 V_0.
+    beta_e : float
+        Effective bulk modulus [Pa].
+    m_t, B_p, K : float
+        Moving mass [kg], viscous damping [N s/m], load stiffness [N/m].
+    C_tp : float
+        Cross-piston leakage [m^3/s/Pa].
+    Q_n, dp_n : float
+        Valve rated flow [m^3/s] at rated drop [Pa] (both edges).
+    K_v : float
+        Per-edge flow coefficient at full opening [m^3/s/sqrt(Pa)] = Q_n / sqrt(dp_n/2).
+    C_l : float
+        Per-edge laminar null leakage [m^3/s/Pa].
+    dp_tr : float
+        Laminar/turbulent transition pressure for the sqrt regularisation [Pa].
+    tau_v : float
+        Spool time constant [s] (0 = pure gain).
+    i_n, i_max : float
+        Rated valve current [A]; amplifier current limit [A].
+    K_a, K_fF : float
+        Amplifier gain [A/V]; force-sensor gain [V/N].
+    Q_pump, C_pump : float
+        Theoretical pump flow [m^3/s]; pump loss coefficient [m^3/s/Pa].
+    p_relief, K_rv : float
+        Relief cracking pressure [Pa]; relief override gradient [m^3/s/Pa].
+    V_s, beta_s : float
+        Supply-node volume [m^3] and bulk modulus [Pa].
+    k_s, k_r : float
+        Supply / return line loss coefficients [Pa s^2/m^6].
     """
 
     A_p: float
@@ -76,20 +95,64 @@ class PlantParams:
         return 4.0 * self.beta_e * self.A_p**2 / self.V_t
 
     def with_(self, **changes: float) -> PlantParams:
-        """A copy with some parameters changed (e.g. ``p_relief``)."""
+        """A copy with some parameters changed (e.g. ``p_relief``).
+
+        Parameters
+        ----------
+        **changes : float
+            Field name -> new value (SI).
+
+        Returns
+        -------
+        PlantParams
+        """
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
+        """The parameters as a plain dict (field name -> SI value).
+
+        Returns
+        -------
+        dict of str to float
+        """
         return asdict(self)
 
 
 def annulus_area(bore: float, rod: float) -> float:
-    """Effective area of a double-rod cylinder, pi/4 (D^2 - d^2) [m^2]."""
+    """Effective area of a double-rod cylinder, pi/4 (D^2 - d^2) [m^2].
+
+    Parameters
+    ----------
+    bore : float
+        Bore diameter D [m].
+    rod : float
+        Rod diameter d [m].
+
+    Returns
+    -------
+    float
+        Annulus area [m^2].
+    """
     return math.pi / 4.0 * (bore**2 - rod**2)
 
 
 def from_bench(bench: Bench) -> PlantParams:
-    """Build :class:`PlantParams` from the manifest's bench section."""
+    """Build :class:`PlantParams` from the manifest's bench section.
+
+    Parameters
+    ----------
+    bench : hydrocli.manifest.Bench
+        The bench hardware (SI units); the cylinder's bore and rod must be given.
+
+    Returns
+    -------
+    PlantParams
+
+    Raises
+    ------
+    hydrocli.errors.ManifestError
+        If the bore or rod is not given (left to the sizing stage).
+    """
     cyl, valve = bench.cylinder, bench.valve
     if cyl.bore is None or cyl.rod is None:
         from hydrocli.errors import ManifestError
