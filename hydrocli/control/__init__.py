@@ -9,6 +9,8 @@ Modules: :mod:`~hydrocli.control.pid` (Eq. 19 PID, ZOH loop simulation),
 
 from typing import Any
 
+__all__ = []
+
 
 def __getattr__(name: str) -> Any:
     # lazy, so importing hydrocli.control.pid does not pull in the artefact layer

@@ -33,12 +33,36 @@ import numpy as np
 
 from hydrocli.control.pid import derivative_pole, discretise
 
+__all__ = [
+    "hidden_size",
+    "init_weights",
+    "forward",
+    "backward",
+    "online_gradient",
+    "model_jacobian",
+    "BPPID",
+]
+
 
 def hidden_size(n_inputs: int = 4, n_outputs: int = 3, a: float = 9.0) -> int:
     """Hidden-layer size rule of Eq. 16, read as ``round(sqrt(S + S_2) + a)``, a in 1..10.
 
     The printed form puts ``a`` inside the root, which cannot give the paper's 12 neurons for
     4 inputs and 3 outputs (it tops out at sqrt(17) ~ 4); the usual rule with a = 9 gives 12.
+
+    Parameters
+    ----------
+    n_inputs : int, optional
+        Input neurons S.
+    n_outputs : int, optional
+        Output neurons S_2.
+    a : float, optional
+        The rule's constant, 1..10.
+
+    Returns
+    -------
+    int
+        Hidden neurons.
     """
     if not 1.0 <= a <= 10.0:
         raise ValueError(f"a must be within 1..10, got {a}")
@@ -46,7 +70,22 @@ def hidden_size(n_inputs: int = 4, n_outputs: int = 3, a: float = 9.0) -> int:
 
 
 def init_weights(hidden: int, rng: np.random.Generator, scale: float = 0.5) -> dict:
-    """Seeded uniform(-scale, scale) weights of a 4-hidden-3 network."""
+    """Seeded uniform(-scale, scale) weights of a 4-hidden-3 network.
+
+    Parameters
+    ----------
+    hidden : int
+        Hidden-layer neurons.
+    rng : numpy.random.Generator
+        Source of the weights (seeded, for reproducible controllers).
+    scale : float, optional
+        Half-width of the uniform distribution.
+
+    Returns
+    -------
+    dict
+        ``W1`` (hidden, 4), ``b1`` (hidden,), ``W2`` (3, hidden), ``b2`` (3,).
+    """
     if hidden < 1:
         raise ValueError(f"hidden must be >= 1, got {hidden}")
     u = lambda *shape: rng.uniform(-scale, scale, size=shape)  # noqa: E731
@@ -54,7 +93,22 @@ def init_weights(hidden: int, rng: np.random.Generator, scale: float = 0.5) -> d
 
 
 def forward(w: dict, p: np.ndarray) -> tuple[np.ndarray, tuple]:
-    """Network outputs o (3,) in (0, 1) and the cache for :func:`backward`."""
+    """Network outputs o (3,) in (0, 1) and the cache for :func:`backward`.
+
+    Parameters
+    ----------
+    w : dict
+        Network weights ``W1`` (hidden, 4), ``b1`` (hidden,), ``W2`` (3, hidden), ``b2`` (3,).
+    p : numpy.ndarray
+        The 4 normalised inputs.
+
+    Returns
+    -------
+    o : numpy.ndarray
+        Logistic outputs (3,), scaled to (kp, ki, kd) by the caller.
+    cache : tuple
+        Intermediate values :func:`backward` needs.
+    """
     z1 = w["W1"] @ p + w["b1"]
     a1 = np.tanh(z1)
     z2 = w["W2"] @ a1 + w["b2"]
@@ -63,7 +117,22 @@ def forward(w: dict, p: np.ndarray) -> tuple[np.ndarray, tuple]:
 
 
 def backward(w: dict, cache: tuple, dL_do: np.ndarray) -> dict:
-    """Gradient of a loss with respect to the weights, given dL/do at the outputs."""
+    """Gradient of a loss with respect to the weights, given dL/do at the outputs.
+
+    Parameters
+    ----------
+    w : dict
+        Network weights ``W1`` (hidden, 4), ``b1`` (hidden,), ``W2`` (3, hidden), ``b2`` (3,).
+    cache : tuple
+        The cache :func:`forward` returned for the same input.
+    dL_do : numpy.ndarray
+        Derivative of the loss with respect to the 3 outputs.
+
+    Returns
+    -------
+    dict
+        dL/dW with the keys and shapes of ``w``.
+    """
     p, z1, a1, z2, o = cache
     d2 = dL_do * o * (1.0 - o)  # logistic'(z2), at the pre-activation z2
     d1 = (w["W2"].T @ d2) * (1.0 - a1 * a1)  # tanh'(z1) = 1 - tanh(z1)^2
@@ -76,13 +145,46 @@ def online_gradient(
     """dE/dW of ``E = e(k+1)^2 / 2`` at the current weights (Eq. 22-24).
 
     ``e(k+1) = r - y(k+1)`` with ``dy(k+1)/du(k) = J`` and ``du(k)/dK = du_dK``.
+
+    Parameters
+    ----------
+    w : dict
+        Network weights ``W1`` (hidden, 4), ``b1`` (hidden,), ``W2`` (3, hidden), ``b2`` (3,).
+    cache : tuple
+        The cache :func:`forward` returned for the same input.
+    span : numpy.ndarray
+        Width (hi - lo) of each gain's range: dK/do.
+    du_dK : numpy.ndarray
+        Derivative of the output u(k) [V] with respect to (kp, ki, kd).
+    e_next : float
+        The error e(k+1) [V].
+    J : float
+        Plant sensitivity dy(k+1)/du(k) [V/V].
+
+    Returns
+    -------
+    dict
+        dE/dW with the keys and shapes of ``w``.
     """
     dL_dK = -e_next * J * du_dK
     return backward(w, cache, dL_dK * span)
 
 
 def model_jacobian(model: Any, sample_time: float) -> float:
-    """dy(k+1)/du(k) of the ZOH-sampled model: its first Markov parameter C B (+ D)."""
+    """dy(k+1)/du(k) of the ZOH-sampled model: its first Markov parameter C B (+ D).
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, V -> V.
+    sample_time : float
+        Sample period [s] of the zero-order hold.
+
+    Returns
+    -------
+    float
+        Sensitivity [V/V].
+    """
     A, B, C, D = discretise(model, sample_time)
     return float(C @ B)
 
@@ -104,13 +206,23 @@ class BPPID:
         Plant sensitivity dy/du: sign of the measured increments, or a fixed number (e.g. from
         :func:`model_jacobian`).
     output_limit, derivative_filter, signal_scale : float
-        As :class:`PID`; signal_scale normalises the volt inputs (sensor full scale).
+        As :class:`PID` (output limit [V], derivative filter time constant [s]);
+        signal_scale [V] normalises the volt inputs (sensor full scale).
     weights : dict, optional
         Initial weights (default: :func:`init_weights` with ``rng``).
     rng : numpy Generator, optional
         For the initial weights (pass ``ctx.rng(...)`` so they are seeded).
     learning : bool
         Online learning on (default) or frozen weights.
+    init_scale : float
+        Half-width of the uniform initial weights (used when ``weights`` is not given).
+
+    Raises
+    ------
+    ValueError
+        On a non-positive sample time, an empty hidden layer, a gain range not
+        ``0 <= lo < hi``, a negative learning rate, a momentum outside [0, 1) or an
+        unknown ``sensitivity``.
     """
 
     def __init__(
@@ -166,10 +278,12 @@ class BPPID:
     # ------------------------------------------------------------------ interface
     @property
     def alpha(self) -> float:
+        """Pole of the first-order derivative filter in z (0: no filtering)."""
         return derivative_pole(self.derivative_filter, self.sample_time)
 
     @property
     def gains(self) -> tuple[float, float, float]:
+        """The current per-sample gains (kp, ki, kd)."""
         return self._gains
 
     def reset(self) -> None:
@@ -185,7 +299,20 @@ class BPPID:
         self._gains = (kp, ki, kd)
 
     def update(self, r: float, y: float) -> float:
-        """One sample: learn from the new measurement, then compute gains and the output."""
+        """One sample: learn from the new measurement, then compute gains and the output.
+
+        Parameters
+        ----------
+        r : float
+            Reference [V] (sensor volts).
+        y : float
+            Measured output [V].
+
+        Returns
+        -------
+        float
+            Controller output [V], clamped to ``+-output_limit``.
+        """
         e = r - y
         if self.learning and self._cache is not None and self.learning_rate > 0.0:
             self._learn(e, y)
@@ -258,7 +385,17 @@ class BPPID:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> BPPID:
-        """Rebuild from :meth:`state_dict` (the learned weights and momentum included)."""
+        """Rebuild from :meth:`state_dict` (the learned weights and momentum included).
+
+        Parameters
+        ----------
+        state : dict
+            What :meth:`state_dict` returned.
+
+        Returns
+        -------
+        BPPID
+        """
         s = dict(state)
         s.pop("type", None)
         velocity = s.pop("velocity", None)
@@ -271,6 +408,12 @@ class BPPID:
         return c
 
     def copy(self) -> BPPID:
+        """An independent copy (weights, momentum and settings; the signal history reset).
+
+        Returns
+        -------
+        BPPID
+        """
         return BPPID.from_state(self.state_dict())
 
     def __repr__(self) -> str:

@@ -23,6 +23,18 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, discretise, step_response
 from hydrocli.plant.linear import LinearModel, zoh
 
+__all__ = [
+    "loop_tf",
+    "closed_loop_matrix",
+    "closed_loop_poles",
+    "closed_loop_stable",
+    "worst_damping",
+    "loop_margins",
+    "OptimisedPID",
+    "step_cost",
+    "optimise_pid",
+]
+
 #: Penalty weight per unit of constraint violation (relative to the ITAE of a sluggish loop).
 PENALTY = 10.0
 
@@ -32,7 +44,20 @@ def _tf(model: Any) -> control.TransferFunction:
 
 
 def loop_tf(model: Any, pid: PID) -> control.TransferFunction:
-    """Open loop L(z) = C(z) G(z) with G sampled by a zero-order hold at the PID's T_s."""
+    """Open loop L(z) = C(z) G(z) with G sampled by a zero-order hold at the PID's T_s.
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, controller output [V] -> sensor voltage [V].
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+
+    Returns
+    -------
+    control.TransferFunction
+        Discrete-time open loop, sample time T_s.
+    """
     g = control.ss2tf(zoh(_tf(model), pid.sample_time))
     return pid.tf_discrete() * g
 
@@ -42,6 +67,18 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
 
     From Eq. 19 with the filtered derivative: e = -C x,
     u = u1 + (kp + ki + kd(1-a)) e - (kp + kd(1-a)) e1 - kd(1-a) d1.
+
+    Parameters
+    ----------
+    plant : tuple
+        ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n + 3, n + 3)`` state matrix of the unsaturated closed loop.
     """
     A, B, C, _ = plant
     n = A.shape[0]
@@ -59,12 +96,38 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
 
 
 def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
-    """Closed-loop poles in z (linear, unsaturated loop; the extra z = 0 poles included)."""
+    """Closed-loop poles in z (linear, unsaturated loop; the extra z = 0 poles included).
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, controller output [V] -> sensor voltage [V].
+        A ZOH-sampled ``(A, B, C, D)`` tuple is used as is.
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex poles in the z-plane.
+    """
     return np.linalg.eigvals(closed_loop_matrix(discretise(model, pid.sample_time), pid))
 
 
 def closed_loop_stable(model: Any, pid: PID) -> bool:
-    """All closed-loop poles strictly inside the unit circle (linear, unsaturated loop)."""
+    """All closed-loop poles strictly inside the unit circle (linear, unsaturated loop).
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, controller output [V] -> sensor voltage [V].
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+
+    Returns
+    -------
+    bool
+    """
     return bool(np.all(np.abs(closed_loop_poles(model, pid)) < 1.0 - 1e-9))
 
 
@@ -73,6 +136,18 @@ def worst_damping(poles_z: np.ndarray, sample_time: float) -> float:
 
     Catches what ITAE alone rewards: a pole near z = -1 (the loop chattering at the Nyquist
     frequency) has a damping ratio near zero even when the loop is stable.
+
+    Parameters
+    ----------
+    poles_z : numpy.ndarray
+        Discrete-time poles.
+    sample_time : float
+        T_s [s].
+
+    Returns
+    -------
+    float
+        Damping ratio [-] (1 when all poles are at z = 0).
     """
     z = poles_z[np.abs(poles_z) > 1e-9].astype(complex)
     if z.size == 0:
@@ -85,6 +160,19 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
     """Gain margin [dB], phase margin [deg], their crossover frequencies [rad/s], stability.
 
     Infinite margins (no crossing) are reported as ``None``; JSON-able.
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, controller output [V] -> sensor voltage [V].
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+
+    Returns
+    -------
+    dict
+        ``gain_margin_db`` (gain may rise), ``lower_gain_margin_db`` (may fall),
+        ``phase_crossover`` [rad/s], ``phase_margin_deg``, ``gain_crossover`` [rad/s], ``stable``.
     """
     L = loop_tf(model, pid)
     with warnings.catch_warnings():  # its 'poly' -> 'frd' fallback notice is not for users
@@ -118,7 +206,19 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
 
 @dataclass
 class OptimisedPID:
-    """Result of :func:`optimise_pid` (scikit-learn style: learned values end in ``_``)."""
+    """Result of :func:`optimise_pid` (scikit-learn style: learned values end in ``_``).
+
+    Parameters
+    ----------
+    pid_ : hydrocli.control.pid.PID
+        The best controller found.
+    cost_ : float
+        Its :func:`step_cost`.
+    n_evaluations_ : int
+        Cost evaluations the search used.
+    info_ : dict, optional
+        Search details (JSON-able).
+    """
 
     pid_: PID
     cost_: float
@@ -143,6 +243,28 @@ def step_cost(
 
     Unstable or non-finite responses cost ``inf``-like large values (so any optimiser avoids
     them); the penalty is linear in the violation so the search sees a slope.
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
+        Continuous plant, controller output [V] -> sensor voltage [V].
+    pid : hydrocli.control.pid.PID
+        The controller (per-sample gains, sample time T_s [s]).
+    duration : float, optional
+        Simulated time [s].
+    amplitude : float, optional
+        Reference step [V].
+    overshoot_max : float, optional
+        Allowed overshoot [%] before the penalty starts.
+    effort_max : float, optional
+        Allowed peak |u| [V] (default: no limit beyond the output saturation).
+    damping_min : float, optional
+        Least damping ratio [-] of any closed-loop pole.
+
+    Returns
+    -------
+    float
+        The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
     model = discretise(model, pid.sample_time)
     poles = closed_loop_poles(model, pid)
@@ -187,8 +309,14 @@ def optimise_pid(
     ----------
     model : LinearModel or TransferFunction
         Continuous plant (V -> V); sampled with a zero-order hold at ``sample_time``.
+    sample_time : float
+        Controller sample time T_s [s].
     bounds : ((lo, hi),) * 3
         Search ranges of kp, ki, kd (searched in log10; lo > 0).
+    duration : float
+        Simulated step time [s].
+    amplitude : float
+        Reference step [V].
     overshoot_max : float
         Allowed overshoot [%] before the penalty starts.
     effort_max : float, optional
@@ -196,8 +324,16 @@ def optimise_pid(
     damping_min : float
         Least damping ratio of any closed-loop pole (keeps the loop from chattering at the
         Nyquist frequency, which ITAE alone does not see).
+    output_limit : float
+        Controller output clamp [V].
+    derivative_filter : float
+        Time constant of the derivative filter [s] (0: unfiltered).
     seed : int
         Seed of the global search (reproducible).
+    maxiter : int
+        Differential-evolution generations.
+    popsize : int
+        Population per searched parameter.
     x0 : (kp, ki, kd), optional
         A starting point included in the initial population (e.g. the manifest's gains).
 

@@ -30,13 +30,46 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+__all__ = ["StepMetrics", "step_metrics", "summarise"]
+
 #: Fraction of the record used to estimate the final value and to require "stays settled".
 TAIL = 0.05
 
 
 @dataclass(frozen=True)
 class StepMetrics:
-    """Metrics of one step response (times in s, overshoot in percent)."""
+    """Metrics of one step response (times in s, overshoot in percent).
+
+    The definitions are in the module docstring.  ``y`` is in the unit of the measured output
+    (V or N); "unit of y" below means that unit.
+
+    Parameters
+    ----------
+    rise_time : float
+        10 % to 90 % of the excursion [s]; NaN if never reached.
+    settling_time_2, settling_time_5 : float
+        Time to stay within 2 % / 5 % of the step [s]; NaN if it does not settle.
+    overshoot : float
+        Largest excursion beyond ``yf``, relative to the step [%].
+    peak : float
+        Output at the largest excursion from ``y0`` (unit of y).
+    peak_time : float
+        When the peak occurs, from the step [s].
+    steady_state_error : float
+        Reference minus the mean of the last 5 % of y (unit of y).
+    iae : float
+        Integral of |e| dt (unit of y times s).
+    itae : float
+        Integral of (t - t_step) |e| dt (unit of y times s^2).
+    control_effort : float
+        Integral of |u| dt [V s]; NaN when ``u`` was not given.
+    settled : bool
+        Whether the response holds the 2 % band at the end of the record.
+    y0, yf : float, optional
+        Output held when the step is applied and the final value (unit of y).
+    control_peak : float, optional
+        Peak |u| [V]; NaN when ``u`` was not given.
+    """
 
     rise_time: float
     settling_time_2: float
@@ -180,5 +213,15 @@ def _effort(u: np.ndarray | None, k0: int, ts: np.ndarray) -> tuple[float, float
 
 
 def summarise(metrics: dict[str, StepMetrics]) -> dict[str, dict]:
-    """JSON-able ``{name: metrics.as_dict()}`` in sorted order (for results tables)."""
+    """JSON-able ``{name: metrics.as_dict()}`` in sorted order (for results tables).
+
+    Parameters
+    ----------
+    metrics : dict of str to StepMetrics
+        Name (e.g. controller) -> its metrics.
+
+    Returns
+    -------
+    dict of str to dict
+    """
     return {k: metrics[k].as_dict() for k in sorted(metrics)}

@@ -32,20 +32,64 @@ import numpy as np
 
 from hydrocli.plant.linear import LinearModel, zoh
 
+__all__ = [
+    "Controller",
+    "derivative_pole",
+    "PID",
+    "discretise",
+    "map_state",
+    "simulate_loop",
+    "step_response",
+]
+
 
 class Controller(Protocol):
     """What :func:`simulate_loop` needs from a controller (PID, BPPID)."""
 
     sample_time: float
 
-    def reset(self) -> None: ...
-    def update(self, r: float, y: float) -> float: ...
+    def reset(self) -> None:
+        """Forget the signal history."""
+        ...
+
+    def update(self, r: float, y: float) -> float:
+        """One sample: reference and measurement -> controller output.
+
+        Parameters
+        ----------
+        r : float
+            Reference [V].
+        y : float
+            Measured output [V].
+
+        Returns
+        -------
+        float
+            Controller output [V].
+        """
+        ...
+
     @property
-    def gains(self) -> tuple[float, float, float]: ...
+    def gains(self) -> tuple[float, float, float]:
+        """The per-sample gains (kp, ki, kd) in use."""
+        ...
 
 
 def derivative_pole(filter_time: float, sample_time: float) -> float:
-    """Pole a = T_f / (T_f + T_s) of the first-order filter on the derivative (0 = none)."""
+    """Pole a = T_f / (T_f + T_s) of the first-order filter on the derivative (0 = none).
+
+    Parameters
+    ----------
+    filter_time : float
+        Filter time constant T_f [s] (0: no filter).
+    sample_time : float
+        Sample time T_s [s].
+
+    Returns
+    -------
+    float
+        The pole a, in [0, 1).
+    """
     return filter_time / (filter_time + sample_time)
 
 
@@ -94,7 +138,17 @@ class PID:
 
     @classmethod
     def from_settings(cls, c: Any) -> PID:
-        """Build from a :class:`hydrocli.manifest.Controller` (or anything with its fields)."""
+        """Build from a :class:`hydrocli.manifest.Controller` (or anything with its fields).
+
+        Parameters
+        ----------
+        c : hydrocli.manifest.Controller
+            Gains (per sample), sample time [s], output limit [V], derivative filter [s].
+
+        Returns
+        -------
+        PID
+        """
         return cls(c.kp, c.ki, c.kd, c.sample_time, c.output_limit, c.derivative_filter)
 
     @property
@@ -104,6 +158,7 @@ class PID:
 
     @property
     def gains(self) -> tuple[float, float, float]:
+        """The per-sample gains (kp, ki, kd)."""
         return (self.kp, self.ki, self.kd)
 
     def continuous_gains(self) -> tuple[float, float, float]:
@@ -117,7 +172,20 @@ class PID:
         self._d1 = 0.0
 
     def update(self, r: float, y: float) -> float:
-        """One sample: reference and measurement [V] -> controller output [V]."""
+        """One sample: reference and measurement [V] -> controller output [V].
+
+        Parameters
+        ----------
+        r : float
+            Reference [V].
+        y : float
+            Measured output [V].
+
+        Returns
+        -------
+        float
+            Controller output [V], clamped to ``+-output_limit``.
+        """
         e = r - y
         a = self.alpha
         d = a * self._d1 + (1.0 - a) * (e - self._e1)
@@ -130,9 +198,23 @@ class PID:
         return lim if v > lim else (-lim if v < -lim else v)
 
     def state(self) -> tuple[float, float, float]:
+        """The signal history (v(k-1), e(k-1), d(k-1)), to restore with :meth:`set_state`.
+
+        Returns
+        -------
+        tuple of float
+            Unsaturated output [V], error [V], filtered derivative [V].
+        """
         return (self._u, self._e1, self._d1)
 
     def set_state(self, state: tuple[float, float, float]) -> None:
+        """Restore a signal history saved by :meth:`state`.
+
+        Parameters
+        ----------
+        state : tuple of float
+            (v(k-1), e(k-1), d(k-1)) [V].
+        """
         self._u, self._e1, self._d1 = (float(s) for s in state)
 
     def tf_discrete(self) -> control.TransferFunction:
@@ -150,6 +232,12 @@ class PID:
         return control.minreal(c, verbose=False) if self.kd else c
 
     def as_dict(self) -> dict[str, Any]:
+        """The settings as a JSON-able dict (``type: pid``, gains, times in s, limit in V).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "type": "pid",
             "kp": self.kp,
@@ -173,6 +261,19 @@ def discretise(model: Any, sample_time: float) -> tuple[Any, ...]:
 
     A tuple ``(A, B, C, D)`` is taken as already discretised at T_s and passed through (so
     callers that simulate one plant many times discretise it once).
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction or control.StateSpace
+        Continuous plant, controller output [V] -> sensor voltage [V]; a ZOH-sampled
+        ``(A, B, C, D)`` tuple (from :func:`discretise`) is used as is.
+    sample_time : float
+        T_s [s].
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, D)``: (n, n), (n,), (n,) arrays and a float.
     """
     if isinstance(model, tuple):
         return model
@@ -194,6 +295,18 @@ def map_state(x: np.ndarray, old: tuple, new: tuple) -> np.ndarray:
 
     Used when the plant changes part-way: the two transfer functions' state-space realisations
     do not share coordinates, so we keep the output and its free-response continuation.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        State of the ``old`` realisation.
+    old, new : tuple
+        ZOH-sampled ``(A, B, C, D)`` of the plant before and after the change.
+
+    Returns
+    -------
+    numpy.ndarray
+        State of ``new`` (least-squares match of the free responses).
     """
     O1 = _observability(old[0], old[2])
     O2 = _observability(new[0], new[2])
@@ -316,7 +429,27 @@ def step_response(
     duration: float = 1.0,
     sample_time: float | None = None,
 ) -> dict[str, np.ndarray]:
-    """Closed-loop response to a reference step of ``amplitude`` [V] at t = 0 from rest."""
+    """Closed-loop response to a reference step of ``amplitude`` [V] at t = 0 from rest.
+
+    Parameters
+    ----------
+    model : hydrocli.plant.linear.LinearModel or control.TransferFunction or control.StateSpace
+        Continuous plant, controller output [V] -> sensor voltage [V]; a ZOH-sampled
+        ``(A, B, C, D)`` tuple (from :func:`discretise`) is used as is.
+    controller : PID or BPPID
+        The controller.
+    amplitude : float, optional
+        Reference step [V].
+    duration : float, optional
+        Simulated time [s].
+    sample_time : float, optional
+        T_s [s] (default the controller's).
+
+    Returns
+    -------
+    dict
+        As :func:`simulate_loop`.
+    """
     ts = controller.sample_time if sample_time is None else sample_time
     n = int(round(duration / ts)) + 1
     return simulate_loop(model, controller, np.full(n, float(amplitude)), ts)

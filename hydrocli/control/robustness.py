@@ -27,6 +27,15 @@ from hydrocli.control.pid import discretise
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
 
+__all__ = [
+    "RobustnessSettings",
+    "draw_factors",
+    "evaluate_batch",
+    "monte_carlo",
+    "summarise",
+    "verdict",
+]
+
 #: Metrics recorded per draw and controller, with units.
 METRICS = {"settling_time": "s", "overshoot": "%", "iae": "V*s", "settled": ""}
 #: Normal draws are truncated at this many standard deviations (keeps parameters positive).
@@ -73,7 +82,20 @@ class RobustnessSettings(Strict):
 
 
 def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.ndarray:
-    """Multipliers, ``(draws, len(spreads))``, in the order of ``settings.spreads``."""
+    """Multipliers, ``(draws, len(spreads))``, in the order of ``settings.spreads``.
+
+    Parameters
+    ----------
+    settings : RobustnessSettings
+        Number of draws, distribution and relative spreads.
+    rng : numpy.random.Generator
+        The seeded stream the draws come from.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``1 + z * spread`` per draw and parameter (z truncated normal or uniform in [-1, 1]).
+    """
     s = np.array(list(settings.spreads.values()))
     shape = (settings.draws, s.size)
     if settings.distribution == "normal":
@@ -97,11 +119,26 @@ def evaluate_batch(
     rows in one compiled batch (:func:`hydrocli.control.kernels.simulate_batch`), every row
     from the controller's initial state.
 
+    Parameters
+    ----------
+    centre : mapping of str to float
+        :class:`~hydrocli.plant.linear.LinearModel` parameters (SI) the factors multiply.
+    names : sequence of str
+        Parameter of each column of ``factors``.
+    controllers : mapping of str to PID or BPPID
+        The controllers, in their initial state (each draw starts from a copy).
+    r : numpy.ndarray
+        Reference per sample [V].
+    sample_time : float
+        T_s [s].
+    factors : numpy.ndarray
+        ``(rows, len(names))`` multipliers, as from :func:`draw_factors`.
+
     Returns
     -------
     ndarray
-        ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled),
-        overshoot, IAE, settled (1/0), in the order of :data:`METRICS`.
+        ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled) [s],
+        overshoot [%], IAE [V s], settled (1/0), in the order of :data:`METRICS`.
     """
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
@@ -188,7 +225,21 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
 
 
 def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, Any]]:
-    """Per controller: distribution of settling time, overshoot and IAE; settled fraction."""
+    """Per controller: distribution of settling time, overshoot and IAE; settled fraction.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Controller of each column of ``values``.
+    values : numpy.ndarray
+        ``(draws, controllers, len(METRICS))`` from :func:`evaluate_batch`.
+
+    Returns
+    -------
+    dict
+        Controller -> metric -> statistics (median, percentiles; ``None`` where undefined),
+        plus ``settled_fraction`` and the number of ``diverged`` draws.
+    """
     keys = list(METRICS)
     out: dict[str, dict[str, Any]] = {}
     for j, name in enumerate(names):
@@ -201,7 +252,17 @@ def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, A
 
 
 def verdict(summary: Mapping[str, Mapping[str, Any]]) -> str:
-    """One sentence comparing the controllers' median and 95th-percentile settling times."""
+    """One sentence comparing the controllers' median and 95th-percentile settling times.
+
+    Parameters
+    ----------
+    summary : mapping
+        What :func:`summarise` returned.
+
+    Returns
+    -------
+    str
+    """
     parts = []
     for name, s in summary.items():
         st = s["settling_time"]
