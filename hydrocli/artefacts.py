@@ -121,10 +121,10 @@ def _umask() -> int:
 
 
 @contextlib.contextmanager
-def _atomic(path: Path, suffix: str = ".tmp") -> Iterator[Path]:
+def _atomic(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it into place only on success."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -279,7 +279,7 @@ def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
     """Save a matplotlib figure as PNG without timestamps or version metadata."""
     import matplotlib.pyplot as plt
 
-    with _atomic(path, ".png") as tmp:
+    with _atomic(path) as tmp:
         fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
     plt.close(fig)
 
@@ -327,61 +327,216 @@ def read_table(path: Path) -> Any:
 class OutputLock:
     """An exclusive lock on an output folder, held by one run at a time.
 
-    The lock file records the holder's PID and host; a lock whose process is gone (a killed
-    run) is taken over.
+    The lock is the operating system's (``fcntl.flock`` on ``.hydrocli.lock``): the kernel
+    releases it when the holder exits however it exits, so a killed run never leaves a lock
+    behind and two runs can never both hold it.  The lock file itself is never deleted (only
+    ``hydrocli unlock --force`` does, see :func:`clear_lock`); a holder that finds the file
+    replaced under it retries on the new one.  Who holds the lock (pid, host, start time) is
+    written atomically to ``.hydrocli.lock.owner`` for messages only.  On taking the lock,
+    leftover temporary files of killed writes (``.*.tmp``) are removed.
     """
 
     NAME = ".hydrocli.lock"
+    OWNER = ".hydrocli.lock.owner"
 
     def __init__(self, folder: Path):
-        self.path = Path(folder) / self.NAME
+        self.folder = Path(folder)
+        self.path = self.folder / self.NAME
+        self.owner = self.folder / self.OWNER
         self.held = False
+        self._fd: int | None = None
 
     def __enter__(self) -> OutputLock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        for _ in range(3):
-            try:
-                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                holder = self._holder()
-                if holder is not None and _alive(holder):
-                    raise LockError(
-                        f"{self.path.parent}: another hydrocli run (pid {holder['pid']} on "
-                        f"{holder['host']}) is using this output folder; wait for it or use "
-                        "--output"
-                    ) from None
-                with contextlib.suppress(FileNotFoundError):
-                    self.path.unlink()  # stale lock from a killed run
-                continue
-            with os.fdopen(fd, "w") as f:
-                json.dump({"pid": os.getpid(), "host": socket.gethostname()}, f)
-            self.held = True
-            return self
-        raise LockError(f"{self.path}: could not take the output-folder lock")
-
-    def _holder(self) -> dict | None:
-        try:
-            return json.loads(self.path.read_text())
-        except (OSError, ValueError):
-            return None
+        for _ in range(10):
+            fd = _open_lock_file(self.path)
+            if not _try_flock(fd, self.path):
+                os.close(fd)
+                raise LockError(_held_message(self.folder, self.owner))
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # the lock file was replaced (hydrocli unlock --force): lock the new one
+        else:
+            raise LockError(f"{self.path}: the lock file keeps changing; is 'unlock' looping?")
+        self._fd, self.held = fd, True
+        with contextlib.suppress(OSError):
+            write_text(self.owner, json.dumps(_owner_record()) + "\n")
+        remove_leftovers(self.folder)
+        return self
 
     def __exit__(self, *exc: Any) -> None:
-        if self.held:
-            with contextlib.suppress(FileNotFoundError):
-                self.path.unlink()
-            self.held = False
+        if self._fd is None:
+            return
+        with contextlib.suppress(OSError):
+            self.owner.unlink()  # before releasing, so the next holder's record is never lost
+        os.close(self._fd)  # releases the lock
+        self._fd, self.held = None, False
 
 
-def _alive(holder: dict) -> bool:
-    if holder.get("host") != socket.gethostname():
-        return True  # cannot check another host's processes: assume alive
+def _open_lock_file(path: Path) -> int:
+    from hydrocli.errors import EnvironmentFailure
+
     try:
-        os.kill(int(holder["pid"]), 0)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+    except IsADirectoryError:
+        raise EnvironmentFailure(
+            f"{path}: the lock path is a directory; remove it (rmdir) and rerun"
+        ) from None
+    except OSError as exc:
+        raise EnvironmentFailure(
+            io_message(exc, path, "cannot create the output-folder lock")
+        ) from None
+
+
+def _try_flock(fd: int, path: Path) -> bool:
+    import fcntl
+
+    from hydrocli.errors import EnvironmentFailure
+
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return False
+    except OSError as exc:  # ENOLCK, EOPNOTSUPP: a file system without locks
+        os.close(fd)
+        raise EnvironmentFailure(
+            f"{path}: this file system does not support file locks ({exc.strerror}); "
+            "use --output on a local disk"
+        ) from None
+    return True
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        st = os.stat(path, follow_symlinks=False)
+    except FileNotFoundError:
+        return False
+    mine = os.fstat(fd)
+    return (st.st_dev, st.st_ino) == (mine.st_dev, mine.st_ino)
+
+
+def _owner_record() -> dict[str, Any]:
+    from datetime import UTC, datetime
+
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": datetime.now(UTC).isoformat(timespec="seconds"),
+    }
+
+
+def lock_owner(folder: Path) -> dict[str, Any] | None:
+    """The owner record of a folder's lock (pid, host, started), None if absent or unreadable."""
+    try:
+        rec = json.loads((Path(folder) / OutputLock.OWNER).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+def _held_message(folder: Path, owner: Path) -> str:
+    rec = lock_owner(folder)
+    if rec is None:
+        who = "another hydrocli run (owner not recorded yet)"
+    else:
+        who = (
+            f"another hydrocli run (pid {rec.get('pid')} on {rec.get('host')}, "
+            f"since {rec.get('started', '?')})"
+        )
+    return (
+        f"{folder}: {who} is using this output folder; wait for it, use --output, or if that "
+        f"run is gone (another host crashed) clear it with 'hydrocli unlock MANIFEST --force'"
+    )
+
+
+def clear_lock(folder: Path, *, force: bool = False) -> str:
+    """Clear a folder's lock: what ``hydrocli unlock`` does.
+
+    A lock no process holds is simply cleaned (owner record, leftover temporary files).  A held
+    lock is only broken with ``force``, and never when its owner is a live process on this
+    host: the lock file is then deleted, so later runs lock a fresh file.
+
+    Returns
+    -------
+    str
+        One line saying what was done.
+
+    Raises
+    ------
+    LockError
+        If the lock is held and ``force`` is not given, or its owner is alive on this host.
+    """
+    folder = Path(folder)
+    path = folder / OutputLock.NAME
+    if not path.exists() and not path.is_symlink():
+        return f"{folder}: not locked"
+    try:
+        with OutputLock(folder):
+            pass
+        return f"{folder}: not locked (cleaned up)"
+    except LockError:
+        pass
+    rec = lock_owner(folder) or {}
+    if rec.get("host") == socket.gethostname() and _pid_alive(rec.get("pid")):
+        raise LockError(
+            f"{folder}: held by pid {rec.get('pid')} on this host, which is running; "
+            "stop it (kill) instead of clearing its lock"
+        )
+    if not force:
+        raise LockError(_held_message(folder, folder / OutputLock.OWNER))
+    path.unlink()
+    with contextlib.suppress(OSError):
+        (folder / OutputLock.OWNER).unlink()
+    return f"{folder}: lock of pid {rec.get('pid', '?')} on {rec.get('host', '?')} cleared"
+
+
+def _pid_alive(pid: Any) -> bool:
+    try:
+        os.kill(int(pid), 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, ValueError, KeyError):
+    except (PermissionError, ValueError, TypeError, OverflowError):
         return True
     return True
+
+
+#: Temporary files of :func:`_atomic` are named ``.<name>.<random>.tmp``.
+TMP_GLOB = ".*.tmp"
+
+
+def remove_leftovers(folder: Path) -> list[Path]:
+    """Delete the temporary files killed writes left in ``folder`` (call with the lock held)."""
+    removed = []
+    for root, dirs, files in os.walk(folder):  # does not follow symlinked folders
+        for name in files:
+            p = Path(root) / name
+            if p.match(TMP_GLOB) and not p.is_symlink():
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
+        dirs[:] = [d for d in dirs if not (Path(root) / d).is_symlink()]
+    return removed
+
+
+def io_message(exc: OSError, path: Path | str, what: str) -> str:
+    """One line for an operating-system failure: what failed, where, and what to do."""
+    import errno
+
+    hints = {
+        errno.EROFS: "the file system is read-only; use --output on a writable folder",
+        errno.EACCES: "permission denied; use --output on a folder you can write",
+        errno.EPERM: "operation not permitted; use --output on a folder you can write",
+        errno.ENOSPC: "the disk is full; free space and rerun",
+        errno.EDQUOT: "the disk quota is exceeded; free space and rerun",
+        errno.ENAMETOOLONG: "the path is too long; use a shorter --output or artefact name",
+        errno.ENOTDIR: "a part of the path is a file, not a folder",
+        errno.EEXIST: "a file is in the way",
+        errno.EISDIR: "a folder is in the way",
+        errno.ELOOP: "too many symbolic links (or a symlink where none is allowed)",
+    }
+    where = getattr(exc, "filename", None) or path
+    hint = hints.get(exc.errno or 0, exc.strerror or type(exc).__name__)
+    return f"{where}: {what}: {hint}"
 
 
 # --------------------------------------------------------------------------- recordings
@@ -555,7 +710,7 @@ def read_yaml(path: Path) -> Any:
 
 def write_csv(path: Path, frame: Any) -> None:
     """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN")."""
-    with _atomic(path, ".csv") as tmp:
+    with _atomic(path) as tmp:
         frame.to_csv(tmp, index=False, na_rep="NaN", lineterminator="\n")
 
 
@@ -563,7 +718,7 @@ def write_mat(path: Path, variables: dict[str, Any]) -> None:
     """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`."""
     import scipy.io
 
-    with _atomic(path, ".mat") as tmp:
+    with _atomic(path) as tmp:
         with open(tmp, "wb") as f:
             scipy.io.savemat(
                 f, variables, long_field_names=True, oned_as="column", do_compression=True

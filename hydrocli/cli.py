@@ -6,7 +6,8 @@ exit code; only this module knows about exit codes.
 
 Exit codes: 0 ok; 1 a stage failed, or ``status --exit-code`` found stale stages;
 2 bad manifest or input; 3 bad artefact; 4 output folder locked by another run;
-5 bench/DAQ fault or interlock; 130 interrupted.
+5 bench/DAQ fault or interlock; 6 the operating system refused (read-only or full disk,
+permissions, a path in the way); 130 interrupted.
 """
 
 from __future__ import annotations
@@ -315,6 +316,20 @@ def show(
     for key, value in art.results.items():
         text = json.dumps(value, default=str)
         typer.echo(f"  {key}: {text[:100]}{'...' if len(text) > 100 else ''}")
+
+
+@app.command()
+@handle_errors
+def unlock(
+    manifest_path: ManifestArg = None,
+    output: Output = None,
+    force: Annotated[
+        bool, typer.Option("--force", help="Break a lock whose holder is gone (another host).")
+    ] = False,
+) -> None:
+    """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
+    m = _load(manifest_path, output)
+    typer.echo(artefacts.clear_lock(m.output_dir, force=force))
 
 
 @app.command()

@@ -64,3 +64,9 @@ class Interrupted(HydroError):
     """The run was interrupted (Ctrl-C or SIGTERM)."""
 
     exit_code = 130
+
+
+class EnvironmentFailure(HydroError):
+    """The operating system refused (read-only or full disk, permissions, a path in the way)."""
+
+    exit_code = 6

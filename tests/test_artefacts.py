@@ -151,4 +151,4 @@ def test_lock_refuses_a_live_holder_and_takes_over_a_stale_one(tmp_path):
     lock.write_text(json.dumps({"pid": dead.pid, "host": socket.gethostname()}))
     with artefacts.OutputLock(tmp_path) as held:
         assert held.held
-    assert not lock.exists()
+    assert lock.exists()  # the OS lock is released, the file stays (never deleted racily)
