@@ -15,6 +15,7 @@ import hashlib
 import json
 import os
 import socket
+import stat
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -29,7 +30,13 @@ from hydrocli.errors import ArtefactError, LockError
 from hydrocli.stages.base import Dataset, StageOutput
 
 FORMAT = "hydrocli-artefact"
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2  # 2: the content digest covers dataset labels and root attributes
+
+#: Results JSON longer than this goes into a dataset (HDF5 caps an attribute at 64 KiB).
+RESULTS_ATTR_MAX = 48_000
+RESULTS_DATASET = "_hydrocli/results"
+#: A dataset that declares more bytes than this is refused unread (a crafted or damaged file).
+MAX_DATASET_BYTES = 4 << 30
 
 
 @dataclass
@@ -104,13 +111,19 @@ def _as_array(value: Any) -> np.ndarray:
     return arr
 
 
-def _content_digest(arrays: dict[str, np.ndarray]) -> str:
+def _content_digest(
+    arrays: dict[str, np.ndarray], labels: dict[str, tuple[str, str]], root: dict[str, Any]
+) -> str:
+    """SHA-256 over every dataset (name, dtype, shape, bytes, units, description) and every
+    root attribute but the digest itself, so one changed digit anywhere is detected."""
     h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
         h.update(name.encode())
         h.update(str(a.dtype).encode() + str(a.shape).encode())
         h.update(a.tobytes())
+        h.update(canonical_json(list(labels.get(name, ("", "")))).encode())
+    h.update(canonical_json({k: v for k, v in root.items() if k != "content_digest"}).encode())
     return h.hexdigest()
 
 
@@ -122,9 +135,16 @@ def _umask() -> int:
 
 @contextlib.contextmanager
 def _atomic(path: Path) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; rename it into place only on success."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    """Yield a temporary path beside ``path``; rename it into place only on success.
+
+    An operating-system failure (read-only or full disk, a folder in the way, ...) becomes an
+    :class:`~hydrocli.errors.EnvironmentFailure` naming the file and what to do.
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _env_failure(exc, path) from None
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -139,9 +159,29 @@ def _atomic(path: Path) -> Iterator[Path]:
                 os.fsync(dfd)
             finally:
                 os.close(dfd)
+    except OSError as exc:
+        if _errno(exc) is None:
+            raise
+        raise _env_failure(exc, path) from None
     finally:
-        with contextlib.suppress(FileNotFoundError):
+        with contextlib.suppress(OSError):
             tmp_path.unlink()
+
+
+def _errno(exc: OSError) -> int | None:
+    """The errno of an OSError, also when HDF5 only spells it in the message."""
+    if exc.errno:
+        return exc.errno
+    import re
+
+    m = re.search(r"errno = (\d+)", str(exc))
+    return int(m.group(1)) if m else None
+
+
+def _env_failure(exc: OSError, path: Path) -> Exception:
+    from hydrocli.errors import EnvironmentFailure
+
+    return EnvironmentFailure(io_message(exc, path, "cannot write"))
 
 
 # --------------------------------------------------------------------------- artefacts
@@ -160,22 +200,27 @@ def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any
         ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
     """
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
+    labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
+    results = canonical_json(output.results)
+    root: dict[str, Any] = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "hydrocli_version": __version__,
+        "stage": stage,
+        "params": canonical_json(provenance.get("params", {})),
+        "params_hash": params_hash(provenance.get("params", {})),
+        "inputs": canonical_json(provenance.get("inputs", {})),
+        "seed": int(provenance.get("seed", 0)),
+    }
+    if len(results) <= RESULTS_ATTR_MAX:
+        root["results"] = results
+    root["content_digest"] = _content_digest(arrays, labels, {**root, "results": results})
     with _atomic(path) as tmp:
         with h5py.File(tmp, "w", track_order=False) as f:
             for name in sorted(arrays):
                 _write_dataset(f, name, arrays[name], output.datasets[name])
-            root = {
-                "format": FORMAT,
-                "schema_version": SCHEMA_VERSION,
-                "hydrocli_version": __version__,
-                "stage": stage,
-                "params": canonical_json(provenance.get("params", {})),
-                "params_hash": params_hash(provenance.get("params", {})),
-                "inputs": canonical_json(provenance.get("inputs", {})),
-                "seed": int(provenance.get("seed", 0)),
-                "results": canonical_json(output.results),
-                "content_digest": _content_digest(arrays),
-            }
+            if "results" not in root:  # too long for an attribute: a scalar string dataset
+                f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
             for key, value in root.items():
                 f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
@@ -195,55 +240,129 @@ def read(path: Path, stage: str | None = None) -> Artefact:
     Raises
     ------
     ArtefactError
-        If the file is missing, truncated, corrupt, not a hydrocli artefact, of another
-        stage, or of another schema version.
+        If the file is missing, not a regular file, truncated, corrupt (any dataset, label or
+        root attribute differs from what the content digest covers), not a hydrocli artefact,
+        of another stage, or of another schema version.
     """
     path = Path(path)
-    if not path.exists():
-        raise ArtefactError(f"{path}: artefact not found (run the stage that writes it first)")
+    check_regular(path, "artefact", "run the stage that writes it first")
+    raw: dict[str, np.ndarray] = {}
+    labels: dict[str, tuple[str, str]] = {}
     try:
         with h5py.File(path, "r") as f:
             attrs = {k: _decode(v) for k, v in f.attrs.items()}
-            if attrs.get("format") != FORMAT:
-                raise ArtefactError(f"{path}: not a hydrocli artefact")
-            if attrs.get("schema_version") != SCHEMA_VERSION:
-                raise ArtefactError(
-                    f"{path}: schema version {attrs.get('schema_version')} "
-                    f"(this hydrocli reads {SCHEMA_VERSION}); rerun the stage"
-                )
-            if stage is not None and attrs.get("stage") != stage:
-                raise ArtefactError(
-                    f"{path}: is a {attrs.get('stage')!r} artefact, expected {stage!r}"
-                )
-            art = Artefact(
-                path=path,
-                stage=str(attrs["stage"]),
-                provenance={
-                    "hydrocli_version": attrs["hydrocli_version"],
-                    "params": json.loads(attrs["params"]),
-                    "params_hash": attrs["params_hash"],
-                    "inputs": json.loads(attrs["inputs"]),
-                    "seed": int(attrs["seed"]),
-                },
-                results=json.loads(attrs["results"]),
-            )
-            raw: dict[str, np.ndarray] = {}
-            f.visititems(lambda n, o: _collect(n, o, raw, art))
+            _check_header(path, attrs, stage)
+            results = _results_text(f, attrs)
+            f.visititems(lambda n, o: _collect(path, n, o, raw, labels))
+        if _content_digest(raw, labels, {**attrs, "results": results}) != attrs["content_digest"]:
+            raise ArtefactError(f"{path}: content digest mismatch (corrupt artefact)")
+        art = Artefact(
+            path=path,
+            stage=attrs["stage"],
+            provenance={
+                "hydrocli_version": attrs["hydrocli_version"],
+                "params": _json_object(attrs["params"]),
+                "params_hash": attrs["params_hash"],
+                "inputs": _json_object(attrs["inputs"]),
+                "seed": attrs["seed"],
+            },
+            results=_json_object(results),
+        )
     except ArtefactError:
         raise
-    except (OSError, KeyError, ValueError) as exc:
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise ArtefactError(f"{path}: unreadable or corrupt artefact ({_short(exc)})") from None
-    if _content_digest(raw) != attrs.get("content_digest"):
-        raise ArtefactError(f"{path}: content digest mismatch (corrupt artefact)")
     art.data = {k: _decode_array(v) for k, v in raw.items()}
+    art.units = {k: u for k, (u, _) in labels.items()}
+    art.descriptions = {k: d for k, (_, d) in labels.items()}
     return art
 
 
-def _collect(name: str, obj: Any, raw: dict, art: Artefact) -> None:
-    if isinstance(obj, h5py.Dataset):
-        raw[name] = obj[()] if obj.shape == () else obj[...]
-        art.units[name] = _decode(obj.attrs.get("units", b""))
-        art.descriptions[name] = _decode(obj.attrs.get("description", b""))
+def check_regular(path: Path, what: str, hint: str) -> None:
+    """Refuse anything but a regular file before opening it (a FIFO would block forever).
+
+    Raises
+    ------
+    ArtefactError
+        If ``path`` is missing or is a folder, FIFO, device or socket.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise ArtefactError(f"{path}: {what} not found ({hint})") from None
+    except OSError as exc:
+        raise ArtefactError(io_message(exc, path, f"cannot read the {what}")) from None
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO or device, not a file"
+        raise ArtefactError(f"{path}: {what} is {kind}; remove it and rerun the stage")
+
+
+#: Root attributes every artefact carries, and their type once decoded.
+_ROOT_TYPES: dict[str, type] = {
+    "format": str,
+    "schema_version": int,
+    "hydrocli_version": str,
+    "stage": str,
+    "params": str,
+    "params_hash": str,
+    "inputs": str,
+    "seed": int,
+    "content_digest": str,
+}
+
+
+def _check_header(path: Path, attrs: dict[str, Any], stage: str | None) -> None:
+    if attrs.get("format") != FORMAT:
+        raise ArtefactError(f"{path}: not a hydrocli artefact")
+    if attrs.get("schema_version") != SCHEMA_VERSION:
+        raise ArtefactError(
+            f"{path}: schema version {attrs.get('schema_version')!r:.20} "
+            f"(this hydrocli reads {SCHEMA_VERSION}); rerun the stage"
+        )
+    for key, kind in _ROOT_TYPES.items():
+        value = attrs.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise ArtefactError(
+                f"{path}: root attribute {key!r} is missing or not a {kind.__name__} "
+                "(corrupt artefact)"
+            )
+    if stage is not None and attrs["stage"] != stage:
+        raise ArtefactError(f"{path}: is a {attrs['stage']!r:.40} artefact, expected {stage!r}")
+
+
+def _results_text(f: h5py.File, attrs: dict[str, Any]) -> str:
+    value = attrs["results"] if "results" in attrs else _decode(f[RESULTS_DATASET][()])
+    if not isinstance(value, str):
+        raise TypeError("results is not a string")
+    return value
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    obj = json.loads(text)
+    if not isinstance(obj, dict):
+        raise TypeError("expected a JSON object")
+    return obj
+
+
+def _collect(
+    path: Path, name: str, obj: Any, raw: dict, labels: dict[str, tuple[str, str]]
+) -> None:
+    if name.split("/")[0] == RESULTS_DATASET.split("/")[0] or not isinstance(obj, h5py.Dataset):
+        return
+    if obj.external or obj.is_virtual:
+        raise ArtefactError(f"{path}: dataset {name!r} points outside the file (refused)")
+    nbytes = (obj.size or 0) * obj.dtype.itemsize
+    if nbytes > MAX_DATASET_BYTES:
+        raise ArtefactError(
+            f"{path}: dataset {name!r} declares {nbytes / 2**30:.1f} GiB (damaged or crafted)"
+        )
+    raw[name] = obj[()] if obj.shape == () else obj[...]
+    labels[name] = (_label(obj.attrs.get("units", b"")), _label(obj.attrs.get("description", b"")))
+
+
+def _label(v: Any) -> str:
+    v = _decode(v)
+    return v if isinstance(v, str) else repr(v)
 
 
 def _decode(v: Any) -> Any:
@@ -534,8 +653,9 @@ def io_message(exc: OSError, path: Path | str, what: str) -> str:
         errno.EISDIR: "a folder is in the way",
         errno.ELOOP: "too many symbolic links (or a symlink where none is allowed)",
     }
-    where = getattr(exc, "filename", None) or path
-    hint = hints.get(exc.errno or 0, exc.strerror or type(exc).__name__)
+    code = _errno(exc) or 0
+    hint = hints.get(code) or (os.strerror(code) if code else _short(exc))
+    where = path if exc.filename is None else exc.filename
     return f"{where}: {what}: {hint}"
 
 

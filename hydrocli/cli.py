@@ -25,7 +25,7 @@ from typing import Annotated, Any
 import typer
 
 from hydrocli import __version__, artefacts, manifest, runner, stages
-from hydrocli.errors import HydroError, InputError, Interrupted
+from hydrocli.errors import EnvironmentFailure, HydroError, InputError, Interrupted
 
 app = typer.Typer(
     name="hydrocli",
@@ -80,6 +80,12 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             raise typer.Exit(130) from None
         except (typer.Exit, typer.Abort):
             raise
+        except BrokenPipeError:  # the reader went away (``show | head``): quiet, like Unix tools
+            _silence_stdout()
+            raise typer.Exit(141) from None
+        except OSError as exc:
+            _err(artefacts.io_message(exc, getattr(exc, "filename", None) or "?", "failed"))
+            raise typer.Exit(EnvironmentFailure.exit_code) from None
         except Exception as exc:
             if os.environ.get("HYDROCLI_DEBUG"):
                 raise
@@ -87,6 +93,15 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             raise typer.Exit(1) from None
 
     return wrapper
+
+
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null so that the interpreter's final flush cannot fail again."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
 
 
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:

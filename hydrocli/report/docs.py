@@ -406,7 +406,10 @@ seed give byte-identical files.
 - Root attributes: `format` (`hydrocli-artefact`), `schema_version`, `hydrocli_version`,
   `stage`, `params` (the resolved stage, bench and controller parameters, JSON), `params_hash`,
   `inputs` (JSON: artefact name → SHA-256 of the input file), `seed`, `results` (JSON: the key
-  numbers the report shows) and `content_digest` (SHA-256 over all datasets).
+  numbers the report shows; longer than 48 kB it is the string dataset `_hydrocli/results`
+  instead) and `content_digest` (SHA-256 over every dataset with its `units` and
+  `description`, and every other root attribute: one changed digit anywhere is a damaged
+  artefact).
 
 ## Opening an artefact
 
