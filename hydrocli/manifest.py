@@ -10,6 +10,7 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 from __future__ import annotations
 
 import importlib.resources
+import posixpath
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 from typing import Any, Literal
@@ -37,11 +38,19 @@ from hydrocli.units import (
     Volume,
 )
 
+#: Largest seed: numpy's SeedSequence takes any non-negative int, the artefact stores an int64.
+SEED_MAX = 2**63 - 1
+#: Bounds on what a manifest may ask for, so that validation and runs stay fast and in memory.
+MAX_MANIFEST_BYTES = 1 << 20
+MAX_YAML_NODES = 100_000  # after alias expansion
+MAX_YAML_DEPTH = 40
+MAX_SAMPLES = 10_000_000  # samples in one record: duration / sample time
+
 
 class Strict(BaseModel):
     """Base for every manifest section: unknown keys are errors."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # --------------------------------------------------------------------------- bench
@@ -205,7 +214,9 @@ class ExecutorSettings(Strict):
 class ManifestModel(Strict):
     experiment: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
     description: str = ""
-    seed: int = Field(0, ge=0)
+    seed: int = Field(
+        0, ge=0, le=SEED_MAX, description="random seed, 0 .. 2**63-1 (stored as an int64)"
+    )
     output: str | None = Field(None, description="output folder, relative to the manifest")
     bench: Bench = Bench()
     controller: Controller = Controller()
@@ -294,12 +305,7 @@ def load(arg: str | Path | None = None) -> Manifest:
         On any problem, naming the file, key path and what is expected.
     """
     path, builtin = resolve_path(arg)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ManifestError(path, "", "file not found (expected a YAML manifest)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ManifestError(path, "", f"cannot read the file ({exc})") from None
+    text = _read_bounded(path)
     data, lines = _load_yaml(path, text)
     if not isinstance(data, dict):
         raise ManifestError(path, "", "expected a mapping at the top level (experiment:, ...)")
@@ -313,6 +319,27 @@ def load(arg: str | Path | None = None) -> Manifest:
     return Manifest(path, model, stages, out, builtin, lines)
 
 
+def _read_bounded(path: Path) -> str:
+    """The manifest's text, reading at most :data:`MAX_MANIFEST_BYTES` (``/dev/zero`` ends)."""
+    try:
+        if path.is_dir():
+            raise ManifestError(path, "", "is a folder (expected a YAML manifest)")
+        with open(path, "rb") as f:
+            data = f.read(MAX_MANIFEST_BYTES + 1)
+    except FileNotFoundError:
+        raise ManifestError(path, "", "file not found (expected a YAML manifest)") from None
+    except OSError as exc:
+        raise ManifestError(path, "", f"cannot read the file ({exc.strerror or exc})") from None
+    if len(data) > MAX_MANIFEST_BYTES:
+        raise ManifestError(
+            path, "", f"larger than {MAX_MANIFEST_BYTES >> 10} KiB (not a manifest)"
+        )
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ManifestError(path, "", f"not UTF-8 text (byte {exc.start})") from None
+
+
 def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
     """Safe YAML load that also records each key's line and rejects duplicate keys."""
     loader = yaml.SafeLoader(text)
@@ -321,8 +348,10 @@ def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
         if node is None:
             return None, {}
         lines: dict[tuple[str, ...], int] = {}
-        _walk(path, node, (), lines)
+        _walk(path, node, (), lines, _Budget())
         return loader.construct_document(node), lines
+    except RecursionError:
+        raise ManifestError(path, "", f"nested deeper than {MAX_YAML_DEPTH} levels") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else "?"
@@ -332,22 +361,44 @@ def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
         loader.dispose()
 
 
-def _walk(path: Path, node: yaml.Node, key: tuple[str, ...], lines: dict) -> None:
+@dataclass
+class _Budget:
+    """Nodes visited so far (aliases count each time they are used) and the open ancestors."""
+
+    nodes: int = 0
+    open: set[int] = field(default_factory=set)
+
+
+def _walk(path: Path, node: yaml.Node, key: tuple[str, ...], lines: dict, budget: _Budget) -> None:
+    budget.nodes += 1
+    where = ".".join(key)
+    if budget.nodes > MAX_YAML_NODES:
+        raise ManifestError(
+            path, where, f"more than {MAX_YAML_NODES} values after expanding aliases"
+        )
+    if len(key) > MAX_YAML_DEPTH:
+        raise ManifestError(path, where, f"nested deeper than {MAX_YAML_DEPTH} levels")
+    if id(node) in budget.open:
+        raise ManifestError(path, where, "a YAML alias refers to itself (recursive structure)")
     if isinstance(node, yaml.MappingNode):
+        budget.open.add(id(node))
         seen: set[str] = set()
         for k, v in node.value:
-            name = str(k.value)
+            name = str(k.value)[:80]
             if name in seen:
                 raise ManifestError(
                     path, ".".join((*key, name)), f"duplicate key (line {k.start_mark.line + 1})"
                 )
             seen.add(name)
             lines[(*key, name)] = k.start_mark.line + 1
-            _walk(path, v, (*key, name), lines)
+            _walk(path, v, (*key, name), lines, budget)
+        budget.open.discard(id(node))
     elif isinstance(node, yaml.SequenceNode):
+        budget.open.add(id(node))
         for i, v in enumerate(node.value):
             lines[(*key, str(i))] = v.start_mark.line + 1
-            _walk(path, v, (*key, str(i)), lines)
+            _walk(path, v, (*key, str(i)), lines, budget)
+        budget.open.discard(id(node))
 
 
 def _manifest_error(
@@ -362,13 +413,16 @@ def _manifest_error(
         msg = "unknown key" + _allowed_keys(exc, err)
     elif err["type"] == "missing":
         msg = "required key is missing"
-    elif err["type"] in ("greater_than", "greater_than_equal"):
+    elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         ctx = err["ctx"]
-        op, bound = (">", ctx.get("gt")) if "gt" in ctx else (">=", ctx.get("ge"))
-        msg = f"must be {op} {bound}, got {err.get('input')!r}"
+        op, bound = next((o, ctx[k]) for k, o in _BOUNDS.items() if k in ctx)
+        msg = f"must be {op} {bound:g}, got {err.get('input')!r:.40}"
     if line:
         key = f"{key} (line {line})"
     return ManifestError(path, key, msg)
+
+
+_BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
 
 
 def _allowed_keys(exc: ValidationError, err: ErrorDetails) -> str:
@@ -415,6 +469,7 @@ def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str,
         except ValidationError as exc:
             raise _manifest_error(path, exc, lines, ("stages", name)) from None
     _check_artefacts(path, model, configs, lines)
+    _check_record_lengths(path, model, configs, lines)
     order = _topological(path, model, configs, lines)
     _check_required_inputs(path, configs, order, lines)
     return {n: configs[n] for n in order}
@@ -425,8 +480,51 @@ def _k(lines: dict, *key: str) -> str:
     return ".".join(key) + (f" (line {line})" if line else "")
 
 
+def _record_seconds(cfg: StageConfig) -> float:
+    """How long the stage's record is: its ``duration``, or the sum of its profile's segments."""
+    duration = getattr(cfg, "duration", None)
+    if isinstance(duration, float):
+        return duration
+    segments = getattr(cfg, "profile", None) or []
+    return float(sum(getattr(seg, "duration", 0.0) or 0.0 for seg in segments))
+
+
+def _check_record_lengths(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
+    """Refuse records longer than :data:`MAX_SAMPLES` at the finest sample time they use."""
+    for stage, cfg in configs.items():
+        steps = [model.controller.sample_time, getattr(cfg, "sample_time", None)]
+        step = min(s for s in steps if isinstance(s, float))
+        samples = _record_seconds(cfg) / step
+        if samples > MAX_SAMPLES:
+            raise ManifestError(
+                path,
+                _k(lines, "stages", stage, "duration"),
+                f"{samples:.3g} samples at a {step:g} s sample time (at most {MAX_SAMPLES:g}); "
+                "shorten the record or lengthen the sample time",
+            )
+
+
+#: Files stages write beside an artefact ``x.h5``: the bench recording ``x.recording.h5``.
+RESERVED_SUFFIXES = (".recording.h5",)
+
+
 def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
+    files: dict[str, str] = {}
     for name, rel in model.artefacts.items():
+        norm = posixpath.normpath(rel.strip()).casefold()
+        if norm in files:
+            raise ManifestError(
+                path,
+                _k(lines, "artefacts", name),
+                f"path {rel!r} is the same file as artefact {files[norm]!r}",
+            )
+        if norm.endswith(RESERVED_SUFFIXES):
+            raise ManifestError(
+                path,
+                _k(lines, "artefacts", name),
+                f"path {rel!r} ends in {RESERVED_SUFFIXES[0]!r}, reserved for bench recordings",
+            )
+        files[norm] = name
         p = PurePosixPath(rel)
         if p.is_absolute() or Path(rel).is_absolute() or ".." in p.parts or not rel.strip():
             raise ManifestError(

@@ -6,6 +6,8 @@ A bare number is taken as already SI.
 
 from __future__ import annotations
 
+import math
+import re
 from functools import lru_cache
 from typing import Annotated, Any
 
@@ -27,13 +29,24 @@ def registry() -> pint.UnitRegistry[Any]:
     return ureg
 
 
+#: "<number> <unit>": a decimal number, then a unit made of names, small integer powers and
+#: ``*`` ``/`` or spaces.  Nothing else is read, so no expression is ever evaluated.
+_NUMBER = r"[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d{1,3})?"
+_NAME = r"[A-Za-z\u00b5\u03bc\u00b0\u03a9%][A-Za-z_\u00b5\u03bc\u00b0\u03a9%]{0,30}"
+_POWER = r"(?:\s*(?:\^|\*\*)\s*-?[1-9])?"
+_UNIT = rf"{_NAME}{_POWER}(?:\s*(?:[*/\u00b7]|\s)\s*{_NAME}{_POWER}){{0,8}}"
+_QUANTITY = re.compile(rf"\s*({_NUMBER})\s*({_UNIT})?\s*")
+_MAX_TEXT = 80
+
+
 def to_si(value: Any, unit: str) -> float:
-    """Convert ``value`` (number or ``"<number> <unit>"`` string) to a float in ``unit``.
+    """Convert ``value`` (number or ``"<number> <unit>"`` string) to a finite float in ``unit``.
 
     Parameters
     ----------
     value : float, int or str
-        A bare number (taken as SI) or a quantity string such as ``"6 MPa"``.
+        A bare number (taken as SI) or a quantity string such as ``"6 MPa"``: a decimal number
+        and a unit (names, ``*``, ``/``, powers up to 9), never an expression.
     unit : str
         The SI unit the caller works in, e.g. ``"Pa"`` or ``"m^3/s"``.
 
@@ -44,25 +57,41 @@ def to_si(value: Any, unit: str) -> float:
     Raises
     ------
     ValueError
-        With a message saying which unit was expected.
+        With a message saying which unit was expected, or that the value is not finite.
     """
-    if isinstance(value, bool):
+    if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise ValueError(f"expected a quantity in {unit} (e.g. '{_example(unit)}'), got {value!r}")
     if isinstance(value, int | float):
-        return float(value)
-    if not isinstance(value, str):
-        raise ValueError(f"expected a quantity in {unit} (e.g. '{_example(unit)}'), got {value!r}")
+        return _finite(float(value) if abs(value) < 1e308 else math.inf, value, unit)
+    m = _QUANTITY.fullmatch(value) if len(value) <= _MAX_TEXT else None
+    if m is None:
+        raise ValueError(
+            f"cannot read {value[:_MAX_TEXT]!r} as a quantity in {unit}: expected a number and "
+            f"a unit, e.g. '{_example(unit)}'"
+        )
+    number = _finite(float(m.group(1)), value, unit)
+    if not m.group(2):
+        return number
     ureg = registry()
     try:
-        q: pint.Quantity[Any] = ureg.Quantity(value.strip())
+        q: pint.Quantity[Any] = ureg.Quantity(number, ureg.parse_units(m.group(2)))
     except Exception as exc:  # pint raises several unrelated types
-        raise ValueError(f"cannot read {value!r} as a quantity in {unit}") from exc
+        raise ValueError(f"cannot read {value!r} as a quantity in {unit}: unknown unit") from exc
     try:
-        return float(q.to(unit).magnitude) if not isinstance(q, int | float) else float(q)
+        si = float(q.to(unit).magnitude)
     except pint.DimensionalityError:
         raise ValueError(
             f"{value!r} has the wrong unit: expected {unit} or compatible (e.g. '{_example(unit)}')"
         ) from None
+    except (OverflowError, ArithmeticError):
+        si = math.inf
+    return _finite(si, value, unit)
+
+
+def _finite(x: float, value: Any, unit: str) -> float:
+    if not math.isfinite(x):
+        raise ValueError(f"{value!r:.40} is not a finite quantity in {unit}")
+    return x
 
 
 _EXAMPLES = {
@@ -91,18 +120,66 @@ def _example(unit: str) -> str:
     return _EXAMPLES.get(unit, f"1 {unit}")
 
 
+#: The largest plausible magnitude (SI) of each kind of quantity on a hydraulic test bench:
+#: generous, but finite, so that a typo (``1e300``, ``12 parsecs``) is an error at validation.
+LIMITS = {
+    "Pa": 1e10,  # 10 GPa: above any pressure or oil bulk modulus
+    "m": 100.0,
+    "N": 1e8,
+    "m^3/s": 10.0,
+    "s": 1e6,  # ~11.6 days
+    "kg": 1e6,
+    "m^2": 100.0,
+    "m^3": 100.0,
+    "m/s": 100.0,
+    "rad/s": 1e6,
+    "m^3/rad": 1.0,
+    "A": 1e3,
+    "V": 1e4,
+    "W": 1e8,
+    "N/m": 1e12,
+    "N*s/m": 1e10,
+    "m^3/s/Pa": 1e-3,
+    "A/V": 1e3,
+    "V/N": 1e3,
+    "kg/m^3": 1e5,
+    "Pa*s^2/m^6": 1e20,
+    "Hz": 1e6,
+}
+DEFAULT_LIMIT = 1e12
+
+
+def limit(unit: str) -> float:
+    """The largest magnitude accepted for a quantity in ``unit`` (see :data:`LIMITS`)."""
+    return LIMITS.get(unit, DEFAULT_LIMIT)
+
+
 def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
-    """A pydantic field type holding an SI float parsed from a number or a unit string."""
-    bound = Field(gt=0.0) if positive and not nonneg else (Field(ge=0.0) if nonneg else Field())
+    """A pydantic field type holding a finite SI float parsed from a number or a unit string.
+
+    The magnitude is at most :func:`limit` (``unit``); ``positive`` (default) requires > 0,
+    ``nonneg`` >= 0, neither allows negative values down to minus the limit.
+    """
+    top = limit(unit)
+    bound: dict[str, float] = {"le": top}
+    if positive and not nonneg:
+        bound["gt"] = 0.0
+    elif nonneg:
+        bound["ge"] = 0.0
+    else:
+        bound["ge"] = -top
+    limits = {"exclusiveMinimum" if "gt" in bound else "minimum": bound.get("gt", bound.get("ge"))}
     return Annotated[
         float,
         BeforeValidator(lambda v: to_si(v, unit)),
-        bound,
+        Field(**bound),  # type: ignore[arg-type]
         WithJsonSchema(
             {
                 "anyOf": [{"type": "number"}, {"type": "string"}],
                 "description": f"quantity in {unit} (bare number = SI), e.g. '{_example(unit)}'",
                 "x-unit": unit,
+                **limits,
+                "maximum": top,  # in SI; a number or, for a string, its value in SI
             }
         ),
     ]

@@ -60,6 +60,15 @@ def manifest_reference() -> str:
         "are errors that name the key and its line. Editors can validate against "
         "`hydrocli schema` (JSON Schema).",
         "",
+        "Limits: a quantity is a decimal number and a unit, never an expression (`2**10 mm` is "
+        "an error); it must be finite and within the plausible range its row states (e.g. at "
+        "most 100 m for a length, 10 GPa for a pressure). Other numbers must be finite. A "
+        "record may hold at most 10 million samples (`duration` / the finest sample time); the "
+        "`seed` is 0 .. 2**63-1. The file may be at most 1 MiB, nested at most 40 levels and "
+        "expand to at most 100 000 values (YAML aliases count each time they are used); two "
+        "artefacts may not name the same file, and `*.recording.h5` is reserved for bench "
+        "recordings.",
+        "",
         "Sections: [top level](#top-level) · "
         + " · ".join(f"[{s}](#{_anchor(s)})" for s in _section_names(props, defs)),
         "",
