@@ -161,24 +161,22 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     ``nonneg`` >= 0, neither allows negative values down to minus the limit.
     """
     top = limit(unit)
-    bound: dict[str, float] = {"le": top}
     if positive and not nonneg:
-        bound["gt"] = 0.0
+        low, bound = {"exclusiveMinimum": 0.0}, Field(gt=0.0, le=top)
     elif nonneg:
-        bound["ge"] = 0.0
+        low, bound = {"minimum": 0.0}, Field(ge=0.0, le=top)
     else:
-        bound["ge"] = -top
-    limits = {"exclusiveMinimum" if "gt" in bound else "minimum": bound.get("gt", bound.get("ge"))}
+        low, bound = {"minimum": -top}, Field(ge=-top, le=top)
     return Annotated[
         float,
         BeforeValidator(lambda v: to_si(v, unit)),
-        Field(**bound),  # type: ignore[arg-type]
+        bound,
         WithJsonSchema(
             {
                 "anyOf": [{"type": "number"}, {"type": "string"}],
                 "description": f"quantity in {unit} (bare number = SI), e.g. '{_example(unit)}'",
                 "x-unit": unit,
-                **limits,
+                **low,
                 "maximum": top,  # in SI; a number or, for a string, its value in SI
             }
         ),
