@@ -2,3 +2,5 @@
 (state-variable-filter least squares and output-error nonlinear least squares), fit % and
 residual analysis.
 """
+
+__all__ = []

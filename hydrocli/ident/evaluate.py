@@ -9,10 +9,24 @@ import numpy as np
 from hydrocli.ident.fit import fit_percent
 from hydrocli.ident.model import CONVENTIONS, discretise, respond
 
+__all__ = ["Window", "simulate_window", "fit_table"]
+
 
 @dataclass(frozen=True)
 class Window:
-    """A window ``sl`` of a record (``u``, ``y`` from the record start, sample time ``dt``)."""
+    """A window ``sl`` of a record (``u``, ``y`` from the record start, sample time ``dt``).
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Plant input of the whole record [V].
+    y : numpy.ndarray
+        Measured output of the whole record (sensor voltage) [V].
+    dt : float
+        Sample time [s].
+    sl : slice
+        The window's samples.
+    """
 
     u: np.ndarray
     y: np.ndarray
@@ -21,11 +35,27 @@ class Window:
 
     @property
     def y_win(self) -> np.ndarray:
+        """The measured output on the window [V]."""
         return self.y[self.sl]
 
 
 def simulate_window(num: np.ndarray, den: np.ndarray, w: Window, convention: str) -> np.ndarray:
-    """Model output on the window under ``convention`` (see :func:`~.model.respond`)."""
+    """Model output on the window under ``convention`` (see :func:`~.model.respond`).
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Continuous transfer function coefficients, highest power of s first.
+    w : Window
+        The data window.
+    convention : {"zero", "carried", "estimated"}
+        Initial-condition convention.
+
+    Returns
+    -------
+    numpy.ndarray
+        Simulated output on the window [V].
+    """
     b, a = discretise(num, den, w.dt)
     with np.errstate(all="ignore"):
         if convention == "carried":
@@ -36,7 +66,20 @@ def simulate_window(num: np.ndarray, den: np.ndarray, w: Window, convention: str
 def fit_table(
     models: dict[str, tuple[np.ndarray, np.ndarray]], windows: dict[str, Window]
 ) -> dict[str, dict[str, dict[str, float | None]]]:
-    """``{model: {window: {convention: fit %}}}`` (``None`` where the simulation overflows)."""
+    """``{model: {window: {convention: fit %}}}`` (``None`` where the simulation overflows).
+
+    Parameters
+    ----------
+    models : dict of str to (num, den)
+        Continuous transfer functions, highest power of s first.
+    windows : dict of str to Window
+        The data windows.
+
+    Returns
+    -------
+    dict
+        Fit percentages (see :func:`~hydrocli.ident.fit.fit_percent`), rounded to 3 decimals.
+    """
     table: dict = {}
     for m, (num, den) in models.items():
         table[m] = {}

@@ -11,9 +11,29 @@ from __future__ import annotations
 import numpy as np
 from scipy import stats
 
+__all__ = ["fit_percent", "residual_analysis"]
+
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``; ``nan`` for a constant ``y``."""
+    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``; ``nan`` for a constant ``y``.
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        Measured output.
+    y_hat : numpy.ndarray
+        Model output, same shape and unit.
+
+    Returns
+    -------
+    float
+        Normalised-RMSE fit [%] (100 = perfect, can be negative).
+
+    Raises
+    ------
+    ValueError
+        If the shapes differ.
+    """
     y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
     if y.shape != y_hat.shape:
         raise ValueError(f"shapes differ: {y.shape} vs {y_hat.shape}")

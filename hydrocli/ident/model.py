@@ -22,6 +22,8 @@ from scipy import signal as sps
 
 from hydrocli.plant.linear import LinearModel
 
+__all__ = ["Structured", "PlainTF", "discretise", "free_basis", "respond", "simulate"]
+
 #: Parameters that enter G(s) only through its static gain K_a K_sv K_q A_p K_fF / K_ce.
 GAIN_PARAMETERS = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
 #: Initial-condition conventions understood by :func:`respond`.
@@ -36,6 +38,21 @@ class Structured:
     ``tau_v > 0`` appends the servo valve's known first-order lag ``1/(tau_v s + 1)`` (Eq. 9
     treats the valve as a pure gain; a bench whose spool lag is not negligible at the data's
     sample rate is better described with it).
+
+    Parameters
+    ----------
+    nominal : hydrocli.plant.linear.LinearModel
+        Values of the parameters that are not identified (SI).
+    free : tuple of str
+        The :class:`~hydrocli.plant.linear.LinearModel` parameters to identify (at most one
+        of the gain-only parameters).
+    tau_v : float, optional
+        Known valve time constant [s] (0: pure-gain valve).
+
+    Raises
+    ------
+    ValueError
+        On an unknown parameter name or more than one gain-only parameter.
     """
 
     nominal: LinearModel
@@ -56,27 +73,75 @@ class Structured:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Names of the identified parameters (``free``)."""
         return self.free
 
     @property
     def theta0(self) -> np.ndarray:
+        """Start values: the nominal values of the free parameters (SI)."""
         return np.array([getattr(self.nominal, n) for n in self.free], dtype=float)
 
     def model(self, theta: np.ndarray) -> LinearModel:
+        """The linear model with the free parameters set to ``theta``.
+
+        Parameters
+        ----------
+        theta : numpy.ndarray
+            Values of the free parameters (SI), in the order of :attr:`names`.
+
+        Returns
+        -------
+        hydrocli.plant.linear.LinearModel
+        """
         return self.nominal.with_(**{n: float(v) for n, v in zip(self.free, theta, strict=True)})
 
     def num_den(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator of the model at ``theta`` (valve lag included).
+
+        Parameters
+        ----------
+        theta : numpy.ndarray
+            Values of the free parameters (SI).
+
+        Returns
+        -------
+        num, den : numpy.ndarray
+            Highest power of s first; V -> V.
+        """
         num, den = self.model(theta).num_den()
         return num, self.valve_factor(den)
 
     def valve_factor(self, den: np.ndarray) -> np.ndarray:
-        """``den`` times the valve lag (unchanged for a pure-gain valve)."""
+        """``den`` times the valve lag (unchanged for a pure-gain valve).
+
+        Parameters
+        ----------
+        den : numpy.ndarray
+            Denominator coefficients, highest power of s first.
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return np.polymul(den, [self.tau_v, 1.0]) if self.tau_v > 0 else den
 
 
 @dataclass(frozen=True)
 class PlainTF:
-    """``(b_m s^m + ... + b_0) / (a_n s^n + ... + a_1 s + 1)``; theta = [b_m..b_0, a_n..a_1]."""
+    """``(b_m s^m + ... + b_0) / (a_n s^n + ... + a_1 s + 1)``; theta = [b_m..b_0, a_n..a_1].
+
+    Parameters
+    ----------
+    nb : int
+        Numerator order m (0 <= m <= n).
+    na : int
+        Denominator order n (>= 1).
+
+    Raises
+    ------
+    ValueError
+        If the orders are not ``0 <= nb <= na >= 1``.
+    """
 
     nb: int
     na: int
@@ -89,16 +154,40 @@ class PlainTF:
 
     @property
     def names(self) -> tuple[str, ...]:
+        """Coefficient names ``b_m .. b_0, a_n .. a_1``."""
         b = tuple(f"b{k}" for k in range(self.nb, -1, -1))
         a = tuple(f"a{k}" for k in range(self.na, 0, -1))
         return b + a
 
     def num_den(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Numerator and denominator of the TF with coefficients ``theta``.
+
+        Parameters
+        ----------
+        theta : numpy.ndarray
+            ``[b_m..b_0, a_n..a_1]``.
+
+        Returns
+        -------
+        num, den : numpy.ndarray
+            Highest power of s first (``den`` ends in 1).
+        """
         theta = np.asarray(theta, dtype=float)
         return theta[: self.nb + 1].copy(), np.append(theta[self.nb + 1 :], 1.0)
 
     def theta_of(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
-        """Parameter vector of a TF (normalised so the constant term of ``den`` is 1)."""
+        """Parameter vector of a TF (normalised so the constant term of ``den`` is 1).
+
+        Parameters
+        ----------
+        num, den : numpy.ndarray
+            Continuous transfer function coefficients, highest power of s first.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``[b_m..b_0, a_n..a_1]``.
+        """
         num, den = np.atleast_1d(num) / den[-1], np.atleast_1d(den) / den[-1]
         num = np.concatenate([np.zeros(self.nb + 1 - num.size), num])[-(self.nb + 1) :]
         return np.concatenate([num, den[-(self.na + 1) : -1]])
@@ -112,6 +201,23 @@ def discretise(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray,
     ``scipy.signal.lfilter``.  Built from the controllable canonical form, one block matrix
     exponential ``expm([[A, B], [0, 0]] dt)`` and ``num = poly(A_d - B_d C) - poly(A_d) +
     D poly(A_d)`` -- about 20x faster than ``scipy.signal.cont2discrete``.
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Continuous transfer function coefficients, highest power of s first.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    b, a : numpy.ndarray
+        Discrete TF coefficients in powers of z^-1.
+
+    Raises
+    ------
+    ValueError
+        If the TF is improper.
     """
     den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
     num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
@@ -156,7 +262,20 @@ def _expm(M: np.ndarray) -> np.ndarray:
 
 
 def free_basis(b: np.ndarray, a: np.ndarray, n_samples: int) -> np.ndarray:
-    """Free responses of the discrete system, one column per initial-state direction."""
+    """Free responses of the discrete system, one column per initial-state direction.
+
+    Parameters
+    ----------
+    b, a : numpy.ndarray
+        Discrete TF from :func:`discretise`.
+    n_samples : int
+        Length of each response.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n_samples, order)``.
+    """
     n = max(a.size, b.size) - 1
     basis = np.empty((n_samples, n))
     zeros = np.zeros(n_samples)
@@ -215,6 +334,23 @@ def respond(
 
 
 def simulate(num: np.ndarray, den: np.ndarray, u: np.ndarray, dt: float, **kwargs) -> np.ndarray:
-    """ZOH simulation of a continuous TF: :func:`discretise` then :func:`respond`."""
+    """ZOH simulation of a continuous TF: :func:`discretise` then :func:`respond`.
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Continuous transfer function coefficients, highest power of s first.
+    u : numpy.ndarray
+        Input per sample [V].
+    dt : float
+        Sample time [s].
+    **kwargs
+        Passed to :func:`respond` (``y``, ``convention``, ``start``).
+
+    Returns
+    -------
+    numpy.ndarray
+        Simulated output.
+    """
     b, a = discretise(num, den, dt)
     return respond(b, a, np.asarray(u, dtype=float), **kwargs)

@@ -16,6 +16,8 @@ from scipy import optimize
 from hydrocli.ident.estimate import Estimate, covariance, t_quantile
 from hydrocli.ident.model import CONVENTIONS, PlainTF, discretise, respond
 
+__all__ = ["OutputErrorNLS"]
+
 #: Residual returned for parameter values whose simulation overflows (an unstable model).
 _BLOWUP = 1e6
 

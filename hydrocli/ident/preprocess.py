@@ -22,12 +22,30 @@ from scipy import signal as sps
 
 from hydrocli.signals import hold_mean
 
+__all__ = ["Prepared", "window", "prepare"]
+
 OFFSETS = ("none", "initial", "mean")
 
 
 @dataclass
 class Prepared:
-    """Processed full record plus the two windows (as index slices into it)."""
+    """Processed full record plus the two windows (as index slices into it).
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time [s] after decimation.
+    u : numpy.ndarray
+        Plant input [V], processed.
+    y : numpy.ndarray
+        Measured output [V], processed.
+    dt : float
+        Sample time [s] after decimation.
+    estimation, validation : slice
+        The two windows, as slices of ``t``.
+    record : dict, optional
+        What was done (offsets, low-pass, decimation), JSON-able.
+    """
 
     t: np.ndarray
     u: np.ndarray
@@ -39,7 +57,28 @@ class Prepared:
 
 
 def window(t: np.ndarray, start: float, stop: float | None, name: str) -> slice:
-    """Indices of ``start <= t < stop`` (``stop=None``: to the end); error if empty."""
+    """Indices of ``start <= t < stop`` (``stop=None``: to the end); error if empty.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample times [s], increasing.
+    start : float
+        Window start [s].
+    stop : float or None
+        Window end [s] (excluded); ``None`` for the record's end.
+    name : str
+        Window name for the error message.
+
+    Returns
+    -------
+    slice
+
+    Raises
+    ------
+    ValueError
+        If the window holds fewer than 10 samples.
+    """
     eps = 1e-9 * (t[1] - t[0]) if t.size > 1 else 0.0
     i0 = int(np.searchsorted(t, start - eps, side="left"))
     i1 = t.size if stop is None else int(np.searchsorted(t, stop - eps, side="left"))

@@ -25,6 +25,8 @@ from scipy import signal as sps
 from hydrocli.ident.estimate import Estimate, covariance, t_quantile
 from hydrocli.ident.model import GAIN_PARAMETERS, PlainTF, Structured
 
+__all__ = ["filtered", "transient_samples", "SVFLeastSquares"]
+
 
 def _filter_poly(kind: str, cutoff: float, order: int) -> tuple[np.ndarray, np.ndarray]:
     if kind == "poisson":  # lambda^n / (s + lambda)^n
@@ -39,7 +41,35 @@ def _filter_poly(kind: str, cutoff: float, order: int) -> tuple[np.ndarray, np.n
 def filtered(
     x: np.ndarray, dt: float, n_deriv: int, kind: str, cutoff: float, order: int, hold: str
 ) -> np.ndarray:
-    """Columns ``(p/cutoff)^k F(p) x`` for ``k = 0..n_deriv`` (``hold`` = ``zoh`` or ``foh``)."""
+    """Columns ``(p/cutoff)^k F(p) x`` for ``k = 0..n_deriv`` (``hold`` = ``zoh`` or ``foh``).
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Signal per sample.
+    dt : float
+        Sample time [s].
+    n_deriv : int
+        Highest filtered derivative.
+    kind : {"poisson", "butterworth"}
+        Filter family F.
+    cutoff : float
+        Filter corner lambda [rad/s].
+    order : int
+        Filter order (>= ``n_deriv``).
+    hold : {"zoh", "foh"}
+        Inter-sample assumption of the discretisation (input held, output linear).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(x.size, n_deriv + 1)``.
+
+    Raises
+    ------
+    ValueError
+        If ``order < n_deriv``.
+    """
     if order < n_deriv:
         raise ValueError(f"SVF order ({order}) must be >= the model's order ({n_deriv})")
     fb, fa = _filter_poly(kind, cutoff, order)
@@ -52,7 +82,23 @@ def filtered(
 
 
 def transient_samples(kind: str, cutoff: float, order: int, dt: float) -> int:
-    """Samples to discard while the filters forget their (inconsistent) zero initial state."""
+    """Samples to discard while the filters forget their (inconsistent) zero initial state.
+
+    Parameters
+    ----------
+    kind : str
+        Filter family (the settling estimate is the same for both).
+    cutoff : float
+        Filter corner [rad/s].
+    order : int
+        Filter order.
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    int
+    """
     settle = (order + 3.0 * np.sqrt(order)) / cutoff
     return int(np.ceil(settle / dt))
 
@@ -86,6 +132,27 @@ class SVFLeastSquares:
         self.order = order
 
     def fit(self, u: np.ndarray, y: np.ndarray, dt: float) -> SVFLeastSquares:
+        """Estimate the structure's parameters from a record.
+
+        Parameters
+        ----------
+        u : numpy.ndarray
+            Plant input per sample [V].
+        y : numpy.ndarray
+            Measured output per sample [V].
+        dt : float
+            Sample time [s].
+
+        Returns
+        -------
+        SVFLeastSquares
+            ``self``, with the fitted attributes set.
+
+        Raises
+        ------
+        ValueError
+            If the window is too short for the filter transient.
+        """
         s = self.structure
         na, nb = self._orders()
         order = self.order or na
