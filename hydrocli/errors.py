@@ -5,9 +5,26 @@ Only :mod:`hydrocli.cli` turns these into exit codes; library code raises them.
 
 from __future__ import annotations
 
+__all__ = [
+    "HydroError",
+    "ManifestError",
+    "InputError",
+    "ArtefactError",
+    "StageError",
+    "LockError",
+    "DAQError",
+    "Interrupted",
+]
+
 
 class HydroError(Exception):
-    """Base of every error hydrocli reports to a user (one line, no traceback)."""
+    """Base of every error hydrocli reports to a user (one line, no traceback).
+
+    Parameters
+    ----------
+    message : str
+        The one-line message the user sees.
+    """
 
     exit_code = 1
 
@@ -20,7 +37,17 @@ class HydroError(Exception):
 
 
 class ManifestError(HydroError):
-    """The manifest (or a value in it) is not what a stage expects."""
+    """The manifest (or a value in it) is not what a stage expects.
+
+    Parameters
+    ----------
+    file : str or pathlib.Path
+        The manifest file.
+    key : str
+        Dotted key of the value (with its line, when known); empty for the whole file.
+    expected : str
+        What was expected instead.
+    """
 
     exit_code = 2
 

@@ -12,6 +12,8 @@ from __future__ import annotations
 import numpy as np
 from scipy import signal as sps
 
+__all__ = ["random_steps", "prbs", "gbn", "chirp", "multisine", "hold_mean", "quantise"]
+
 
 def _check_levels(low: float, high: float) -> None:
     if not high > low:
@@ -60,6 +62,22 @@ def prbs(t: np.ndarray, hold: float, low: float, high: float, nbits: int = 10) -
 
     Deterministic (``scipy.signal.max_len_seq`` from the all-ones state); the sequence repeats
     after ``2**nbits - 1`` bits.  Its spectrum is flat up to about ``0.44 / hold`` Hz.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample instants [s], starting at 0.
+    hold : float
+        Bit (clock) period [s].
+    low, high : float
+        The two levels / the range spanned (unit of the caller: N or V).
+    nbits : int, optional
+        Shift-register length.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``low`` or ``high`` per sample instant.
     """
     _check_levels(low, high)
     if hold <= 0:
@@ -81,6 +99,24 @@ def gbn(
 
     Small ``p_switch`` puts more power at low frequencies (mean dwell ``hold / p_switch``),
     which suits slow plants better than a PRBS of the same clock.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample instants [s], starting at 0.
+    hold : float
+        Clock period [s].
+    p_switch : float
+        Switching probability per tick, in (0, 1].
+    low, high : float
+        The two levels / the range spanned (unit of the caller: N or V).
+    rng : numpy.random.Generator
+        Source of the switching decisions.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``low`` or ``high`` per sample instant.
     """
     _check_levels(low, high)
     if hold <= 0:
@@ -104,7 +140,25 @@ def chirp(
     high: float,
     method: str = "logarithmic",
 ) -> np.ndarray:
-    """Swept sine from ``f0`` to ``f1`` Hz over ``duration``, spanning ``[low, high]``."""
+    """Swept sine from ``f0`` to ``f1`` Hz over ``duration``, spanning ``[low, high]``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Sample instants [s], starting at 0.
+    f0, f1 : float
+        Start and end frequency [Hz].
+    duration : float
+        Sweep length [s].
+    low, high : float
+        The two levels / the range spanned (unit of the caller: N or V).
+    method : {"linear", "logarithmic"}, optional
+        Frequency sweep law.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     _check_levels(low, high)
     s = sps.chirp(np.asarray(t, dtype=float), f0=f0, t1=duration, f1=f1, method=method, phi=-90)
     return 0.5 * (low + high) + 0.5 * (high - low) * s
@@ -125,10 +179,20 @@ def multisine(
 
     Parameters
     ----------
+    t : numpy.ndarray
+        Sample instants [s], starting at 0.
+    f_min, f_max : float
+        Band of the harmonics [Hz].
+    duration : float
+        Period of the signal [s] (the harmonics are multiples of ``1/duration``).
+    low, high : float
+        The two levels / the range spanned (unit of the caller: N or V).
     n_lines : int, optional
         Number of harmonics, spread evenly over the band (default: every harmonic in it).
     phases : {"schroeder", "random"}
         Schroeder phases give a low crest factor deterministically; random phases need ``rng``.
+    rng : numpy.random.Generator, optional
+        Source of random phases.
 
     Returns
     -------
@@ -163,6 +227,18 @@ def hold_mean(x: np.ndarray, factor: int) -> np.ndarray:
 
     The mean of a held command over a recording interval is its zero-order-hold equivalent for
     the integrating part of a plant: the integral over the interval is preserved.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Signal, samples on the last axis.
+    factor : int
+        Block length (samples).
+
+    Returns
+    -------
+    numpy.ndarray
+        One mean per block (an incomplete last block is dropped).
     """
     x = np.asarray(x, dtype=float)
     n = x.shape[-1] // factor
@@ -170,7 +246,21 @@ def hold_mean(x: np.ndarray, factor: int) -> np.ndarray:
 
 
 def quantise(x: np.ndarray, bits: int, lo: float, hi: float) -> np.ndarray:
-    """Mid-tread ADC quantisation to ``bits`` over ``[lo, hi]``, with clipping at the range."""
+    """Mid-tread ADC quantisation to ``bits`` over ``[lo, hi]``, with clipping at the range.
+
+    Parameters
+    ----------
+    x : numpy.ndarray
+        Signal (e.g. sensor voltage [V]).
+    bits : int
+        ADC resolution.
+    lo, hi : float
+        ADC input range, same unit as ``x``.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
     if bits < 1:
         raise ValueError(f"bits must be >= 1, got {bits}")
     q = (hi - lo) / (2**bits - 1)

@@ -14,6 +14,8 @@ from typing import Annotated, Any
 import pint
 from pydantic import BeforeValidator, Field, WithJsonSchema
 
+__all__ = ["registry", "to_si", "Quantity"]
+
 
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry[Any]:
@@ -159,6 +161,20 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
 
     The magnitude is at most :func:`limit` (``unit``); ``positive`` (default) requires > 0,
     ``nonneg`` >= 0, neither allows negative values down to minus the limit.
+
+    Parameters
+    ----------
+    unit : str
+        The SI unit the field holds, e.g. ``"Pa"``.
+    positive : bool, optional
+        Require a value > 0 (the default).
+    nonneg : bool, optional
+        Require a value >= 0 instead (wins over ``positive``).
+
+    Returns
+    -------
+    typing.Annotated
+        ``Annotated[float, ...]`` with the parser, the bounds and its JSON Schema.
     """
     top = limit(unit)
     if positive and not nonneg:

@@ -49,12 +49,6 @@ PENDING = {
     "hydrocli.daq.protocol",
     "hydrocli.daq.serial_target",
     "hydrocli.daq.target",
-    "hydrocli.doe",
-    "hydrocli.doe.analysis",
-    "hydrocli.doe.arrays",
-    "hydrocli.doe.present",
-    "hydrocli.doe.responses",
-    "hydrocli.errors",
     "hydrocli.executors",
     "hydrocli.export",
     "hydrocli.manifest",
@@ -67,8 +61,6 @@ PENDING = {
     "hydrocli.report.sections",
     "hydrocli.report.spec",
     "hydrocli.runner",
-    "hydrocli.signals",
-    "hydrocli.units",
 }
 
 

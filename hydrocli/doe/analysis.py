@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import stats
 
+__all__ = ["RangeAnalysis", "Anova", "range_analysis", "anova"]
+
 
 @dataclass(frozen=True)
 class RangeAnalysis:

@@ -21,6 +21,18 @@ from functools import lru_cache
 import numpy as np
 import pyDOE3
 
+__all__ = [
+    "Array",
+    "column_levels",
+    "standard_name",
+    "catalogue",
+    "names",
+    "get",
+    "assign",
+    "smallest_fitting",
+    "is_orthogonal",
+]
+
 #: pyDOE3 tables to skip: ``L64(2^31)`` in pyDOE3 1.6 has unbalanced column pairs.
 _SKIP = {"L64(2^31)"}
 
@@ -42,6 +54,7 @@ class Array:
 
     @property
     def runs(self) -> int:
+        """Number of runs (rows)."""
         return int(self.table.shape[0])
 
     @property
@@ -51,12 +64,34 @@ class Array:
 
 
 def column_levels(table: np.ndarray) -> tuple[int, ...]:
-    """Number of distinct levels in each column of ``table``."""
+    """Number of distinct levels in each column of ``table``.
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        Runs x columns matrix of zero-based levels.
+
+    Returns
+    -------
+    tuple of int
+    """
     return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
 
 
 def standard_name(runs: int, levels: Sequence[int]) -> str:
-    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities."""
+    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities.
+
+    Parameters
+    ----------
+    runs : int
+        Number of runs.
+    levels : sequence of int
+        Number of levels of each column.
+
+    Returns
+    -------
+    str
+    """
     counts = sorted(Counter(levels).items())
     return f"L{runs}(" + " ".join(f"{s}^{n}" for s, n in counts) + ")"
 
@@ -111,8 +146,18 @@ def _parse(name: str) -> tuple[int, frozenset | None] | None:
 
 
 def get(name: str) -> Array:
-    """An array by name: ``"L16(4^5)"``; the order of the level terms and spaces do not matter
-    (``"L18(6^1 3^6)"`` works); a bare ``"L9"`` works when only one array has that many runs.
+    """An array by name: ``"L16(4^5)"``; the order of the level terms and spaces do not matter.
+
+    ``"L18(6^1 3^6)"`` works; a bare ``"L9"`` works when only one array has that many runs.
+
+    Parameters
+    ----------
+    name : str
+        The array's name.
+
+    Returns
+    -------
+    Array
 
     Raises
     ------
@@ -141,6 +186,18 @@ def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
 
     Factors take, in order, the first free column with exactly their number of levels (for the
     paper's five 4-level factors in L16(4^5) this is columns 0-4, the layout of its Table 3).
+
+    Parameters
+    ----------
+    array : Array
+        The orthogonal array.
+    level_counts : sequence of int
+        Number of levels of each factor, in order.
+
+    Returns
+    -------
+    list of int or None
+        Zero-based column of each factor.
     """
     free = list(range(len(array.levels)))
     columns: list[int] = []
@@ -155,6 +212,15 @@ def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
 
 def smallest_fitting(level_counts: Sequence[int]) -> Array:
     """The smallest offered array with a column of the right level count for every factor.
+
+    Parameters
+    ----------
+    level_counts : sequence of int
+        Number of levels of each factor.
+
+    Returns
+    -------
+    Array
 
     Raises
     ------
@@ -172,7 +238,17 @@ def smallest_fitting(level_counts: Sequence[int]) -> Array:
 
 
 def is_orthogonal(table: np.ndarray) -> bool:
-    """True if every pair of columns holds each of its level pairs equally often."""
+    """True if every pair of columns holds each of its level pairs equally often.
+
+    Parameters
+    ----------
+    table : numpy.ndarray
+        Runs x columns matrix of zero-based levels.
+
+    Returns
+    -------
+    bool
+    """
     table = np.asarray(table)
     levels = column_levels(table)
     for i, j in itertools.combinations(range(table.shape[1]), 2):

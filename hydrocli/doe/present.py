@@ -11,9 +11,23 @@ import numpy as np
 
 from hydrocli.doe.responses import UNSTABLE
 
+__all__ = ["format_table", "summary_markdown", "main_effects", "step_responses"]
+
 
 def format_table(results: dict[str, Any], response: str | None = None) -> str:
-    """The K/k/R table of one response (default ``rank_by``) as text, like the paper's Table 4."""
+    """The K/k/R table of one response (default ``rank_by``) as text, like the paper's Table 4.
+
+    Parameters
+    ----------
+    results : dict
+        The orthogonal stage's ``results``.
+    response : str, optional
+        Response to show (default the one the factors are ranked by).
+
+    Returns
+    -------
+    str
+    """
     resp = response or results["rank_by"]
     entry = results["responses"][resp]
     names = list(entry["R"])
@@ -51,8 +65,20 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
 
 
 def summary_markdown(art: Any) -> str:
-    """Markdown: design, K/k/R table and ANOVA of the ranking response, ranking and selection,
-    flagged runs and warnings, and the paper's Table 4 R beside ours."""
+    """Markdown summary of the orthogonal stage.
+
+    Design, K/k/R table and ANOVA of the ranking response, ranking and selection, flagged runs
+    and warnings, and the paper's Table 4 R beside ours.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The orthogonal stage's artefact.
+
+    Returns
+    -------
+    str
+    """
     r = art.results
     resp = r["rank_by"]
     e = r["responses"][resp]
@@ -119,7 +145,17 @@ def _fmt_f(F: float | None) -> str:
 
 
 def main_effects(art: Any) -> Any:
-    """Mean response per level of each factor (one panel per factor)."""
+    """Mean response per level of each factor (one panel per factor).
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The orthogonal stage's artefact.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
     from matplotlib.figure import Figure
 
     res = art.results
@@ -150,7 +186,18 @@ def main_effects(art: Any) -> Any:
 
 
 def step_responses(art: Any) -> Any:
-    """All runs' closed-loop step responses overlaid (unstable runs in grey)."""
+    """All runs' closed-loop step responses overlaid (unstable runs in grey).
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The orthogonal stage's artefact.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Sensor voltage [V] against time [s].
+    """
     from matplotlib.figure import Figure
 
     t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)

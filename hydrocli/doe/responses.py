@@ -18,6 +18,8 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, discretise, step_response
 from hydrocli.plant.linear import LinearModel
 
+__all__ = ["Runs", "pole_radius", "simulate", "concat", "flag_names"]
+
 #: Responses recorded for every run, with units (overshoot relative to the step size).
 RESPONSES = {
     "overshoot": "%",
@@ -60,6 +62,17 @@ def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
     The loop's state is the plant state plus the controller's (v(k-1), e(k-1), d(k-1)); one
     sample of Eq. 19 (as :func:`hydrocli.control.pid.simulate_loop` runs it) with r = 0 is a
     linear map z -> M z, built here column by column; the loop is stable iff max |eig M| < 1.
+
+    Parameters
+    ----------
+    plant : tuple of numpy.ndarray
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller.
+
+    Returns
+    -------
+    float
     """
     A, B, C, D = plant
     n = A.shape[0]
@@ -144,7 +157,17 @@ def simulate(
 
 
 def concat(parts: Sequence[Runs]) -> Runs:
-    """Join the :class:`Runs` of consecutive batches (in batch order)."""
+    """Join the :class:`Runs` of consecutive batches (in batch order).
+
+    Parameters
+    ----------
+    parts : sequence of Runs
+        One per batch.
+
+    Returns
+    -------
+    Runs
+    """
     return Runs(
         parts[0].t,
         np.concatenate([p.y for p in parts]),
@@ -156,5 +179,15 @@ def concat(parts: Sequence[Runs]) -> Runs:
 
 
 def flag_names(flag: int) -> list[str]:
-    """``5`` -> ``["unstable", "saturated"]``."""
+    """``5`` -> ``["unstable", "saturated"]``.
+
+    Parameters
+    ----------
+    flag : int
+        Bit mask of :data:`FLAGS`.
+
+    Returns
+    -------
+    list of str
+    """
     return [name for name, bit in FLAGS.items() if flag & bit]
