@@ -14,6 +14,7 @@ __all__ = [
     "LockError",
     "DAQError",
     "Interrupted",
+    "EnvironmentFailure",
 ]
 
 

@@ -14,7 +14,7 @@ from typing import Annotated, Any
 import pint
 from pydantic import BeforeValidator, Field, WithJsonSchema
 
-__all__ = ["registry", "to_si", "Quantity"]
+__all__ = ["registry", "to_si", "Quantity", "limit"]
 
 
 @lru_cache(maxsize=1)
@@ -152,7 +152,18 @@ DEFAULT_LIMIT = 1e12
 
 
 def limit(unit: str) -> float:
-    """The largest magnitude accepted for a quantity in ``unit`` (see :data:`LIMITS`)."""
+    """The largest magnitude accepted for a quantity in ``unit`` (see :data:`LIMITS`).
+
+    Parameters
+    ----------
+    unit : str
+        SI unit, e.g. ``"Pa"``.
+
+    Returns
+    -------
+    float
+        The limit in ``unit`` (``DEFAULT_LIMIT`` for a unit not listed).
+    """
     return LIMITS.get(unit, DEFAULT_LIMIT)
 
 
