@@ -118,3 +118,16 @@ def test_summary_counts_settled_and_ignores_nan():
     assert s["settling_time"]["median"] == pytest.approx(0.2)
     assert s["diverged"] == 0
     assert "median 0.2 s" in verdict({"pid": s})
+
+
+def test_default_and_paper_draws_are_enough_for_p5_p95():
+    """1,000 draws: the empirical p95 is within about +/-1.4 percentile points (95 %)."""
+    from hydrocli import manifest
+    from hydrocli.stages import tune
+
+    assert RobustnessSettings().draws == 1000
+    half_width = 1.96 * np.sqrt(0.05 * 0.95 / 1000)
+    assert half_width < 0.014
+    m = manifest.load("paper")
+    params = tune.Params.model_validate(m.stages["tune"].model_dump(exclude={"reads", "writes"}))
+    assert params.robustness is not None and params.robustness.draws >= 1000

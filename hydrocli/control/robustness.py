@@ -8,6 +8,12 @@ learns online, as in the tuning scenarios), and the step metrics are recorded.  
 distributions of settling time and overshoot say how far the paper's adaptivity claim for the
 BP-PID holds once the plant is not exactly the one it was tuned on.
 
+How many draws: the empirical p-quantile of n draws sits at a true quantile with a standard
+error of ``sqrt(p (1 - p) / n)`` in probability.  For the p5 and p95 that summarise the
+distributions, 1,000 draws give 0.7 percentile points (95 % interval about +/-1.4 points: the
+reported p95 is a true 93.6-96.4 % quantile); the former 64 gave +/-5.4 points, i.e. a "p95"
+anywhere between the 90th and the 100th percentile.  Hence the default of 1,000.
+
 All factors are drawn before batching, from the stage's seeded generator, so the result is the
 same whichever executor (and however many workers) ran the draws.
 """
@@ -45,7 +51,12 @@ TRUNCATE = 3.0
 class RobustnessSettings(Strict):
     """``stages.tune.robustness``: the Monte Carlo over plant-parameter spreads."""
 
-    draws: int = Field(100, ge=2, description="number of random plants")
+    draws: int = Field(
+        1000,
+        ge=2,
+        description="number of random plants (1000: the p5/p95 estimates then lie within "
+        "about +/-1.4 percentile points, 95 % confidence)",
+    )
     distribution: Literal["normal", "uniform"] = Field(
         "normal", description="normal (truncated at 3 sigma) or uniform factors"
     )

@@ -141,7 +141,8 @@ stages:
     # scenarios (default): unit_step, force_2kN/5kN/8kN, plant_change (K_q x 0.5 half-way), noise
     # Monte Carlo over manufacturing/operating spreads (relative std, truncated normal): how the
     # BP-PID's adaptivity claim holds up against fixed gains on plants that are not the model
-    robustness: {draws: 64, spreads: {K_q: 0.1, omega_r: 0.2, omega_h: 0.1, xi_h: 0.2}}
+    # (draws: the default 1000, enough for +/-1.4 percentile points on the p5/p95)
+    robustness: {spreads: {K_q: 0.1, omega_r: 0.2, omega_h: 0.1, xi_h: 0.2}}
   bench:                      # "Experiment", Figs 17-18: the tuned controllers in closed loop
     reads: [tune]
     writes: bench
