@@ -29,6 +29,37 @@ from hydrocli import __version__
 from hydrocli.errors import ArtefactError, LockError
 from hydrocli.stages.base import Dataset, StageOutput
 
+__all__ = [
+    "Artefact",
+    "canonical_json",
+    "params_hash",
+    "digest",
+    "write",
+    "read",
+    "check_regular",
+    "is_valid",
+    "save_figure",
+    "write_text",
+    "write_bytes",
+    "write_json",
+    "read_json",
+    "read_table",
+    "OutputLock",
+    "lock_owner",
+    "clear_lock",
+    "remove_leftovers",
+    "io_message",
+    "Recording",
+    "read_recording",
+    "read_signals",
+    "read_pngs",
+    "read_yaml",
+    "write_csv",
+    "write_mat",
+    "read_text",
+    "hdf5_format",
+]
+
 FORMAT = "hydrocli-artefact"
 SCHEMA_VERSION = 2  # 2: the content digest covers dataset labels and root attributes
 
@@ -41,7 +72,28 @@ MAX_DATASET_BYTES = 4 << 30
 
 @dataclass
 class Artefact:
-    """A stage's artefact as read back: arrays, their units, provenance and results."""
+    """A stage's artefact as read back: arrays, their units, provenance and results.
+
+    ``artefact["name"]`` is the array ``name`` (an :class:`~hydrocli.errors.ArtefactError`
+    naming the file if it is missing); ``"name" in artefact`` tests for it.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The HDF5 file it was read from.
+    stage : str
+        The stage that wrote it.
+    provenance : dict
+        Manifest, parameters, inputs' digests and versions the stage ran with.
+    results : dict
+        The stage's JSON-able summary (SI unless a key names its unit).
+    data : dict of str to numpy.ndarray, optional
+        Dataset path -> array.
+    units : dict of str to str, optional
+        Dataset path -> its unit.
+    descriptions : dict of str to str, optional
+        Dataset path -> its one-line description.
+    """
 
     path: Path
     stage: str
@@ -65,7 +117,18 @@ class Artefact:
 
 # --------------------------------------------------------------------------- helpers
 def canonical_json(obj: Any) -> str:
-    """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB)."""
+    """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
+
+    Parameters
+    ----------
+    obj : object
+        JSON-able value (numpy scalars and arrays are converted).
+
+    Returns
+    -------
+    str
+        Compact, deterministic JSON.
+    """
     return json.dumps(obj, sort_keys=True, ensure_ascii=True, separators=(",", ":"), default=_json)
 
 
@@ -80,11 +143,33 @@ def _json(o: Any) -> Any:
 
 
 def params_hash(params: Any) -> str:
+    """Short content hash of a stage's parameters (first 16 hex digits of SHA-256).
+
+    Parameters
+    ----------
+    params : object
+        JSON-able parameters (hashed via :func:`canonical_json`).
+
+    Returns
+    -------
+    str
+    """
     return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
 
 
 def digest(path: Path) -> str:
-    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id)."""
+    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
@@ -237,6 +322,17 @@ def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> Non
 def read(path: Path, stage: str | None = None) -> Artefact:
     """Read and verify an artefact.
 
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str, optional
+        The stage it must come from (default: any).
+
+    Returns
+    -------
+    Artefact
+
     Raises
     ------
     ArtefactError
@@ -280,6 +376,15 @@ def read(path: Path, stage: str | None = None) -> Artefact:
 
 def check_regular(path: Path, what: str, hint: str) -> None:
     """Refuse anything but a regular file before opening it (a FIFO would block forever).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file to check.
+    what : str
+        What the file is, for the message (e.g. ``"artefact"``).
+    hint : str
+        What to do about it, appended to the message.
 
     Raises
     ------
@@ -386,6 +491,19 @@ def _short(exc: Exception) -> str:
 
 
 def is_valid(path: Path, stage: str) -> bool:
+    """Whether ``path`` is a readable, uncorrupted artefact of ``stage``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str
+        The stage it must come from.
+
+    Returns
+    -------
+    bool
+    """
     try:
         read(path, stage)
     except ArtefactError:
@@ -395,7 +513,17 @@ def is_valid(path: Path, stage: str) -> bool:
 
 # --------------------------------------------------------------------------- other files
 def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
-    """Save a matplotlib figure as PNG without timestamps or version metadata."""
+    """Save a matplotlib figure as PNG without timestamps or version metadata.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : pathlib.Path
+        Destination ``.png`` (written atomically).
+    dpi : int, optional
+        Resolution [dots per inch].
+    """
     import matplotlib.pyplot as plt
 
     with _atomic(path) as tmp:
@@ -404,20 +532,78 @@ def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
+    """Write a UTF-8 text file atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    text : str
+        The content.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
     with _atomic(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
 
 
 def write_bytes(path: Path, data: bytes) -> None:
+    """Write a binary file atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    data : bytes
+        The content.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
     with _atomic(path) as tmp:
         tmp.write_bytes(data)
 
 
 def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON with sorted keys, atomically.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    obj : object
+        JSON-able value (numpy values are converted).
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
     write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=_json) + "\n")
 
 
 def read_json(path: Path) -> Any:
+    """Read a JSON file; ``None`` if it does not exist.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    object or None
+
+    Raises
+    ------
+    ArtefactError
+        If the file exists but cannot be read or parsed.
+    """
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -427,7 +613,22 @@ def read_json(path: Path) -> Any:
 
 
 def read_table(path: Path) -> Any:
-    """Read a CSV table (e.g. ``orthogonal --from-table``) into a pandas DataFrame."""
+    """Read a CSV table (e.g. ``orthogonal --from-table``) into a pandas DataFrame.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The CSV file (header row first).
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the file is missing or cannot be parsed as CSV.
+    """
     import pandas as pd
 
     try:
@@ -453,6 +654,11 @@ class OutputLock:
     replaced under it retries on the new one.  Who holds the lock (pid, host, start time) is
     written atomically to ``.hydrocli.lock.owner`` for messages only.  On taking the lock,
     leftover temporary files of killed writes (``.*.tmp``) are removed.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The output folder to lock (``with OutputLock(folder): ...``).
     """
 
     NAME = ".hydrocli.lock"
@@ -545,7 +751,17 @@ def _owner_record() -> dict[str, Any]:
 
 
 def lock_owner(folder: Path) -> dict[str, Any] | None:
-    """The owner record of a folder's lock (pid, host, started), None if absent or unreadable."""
+    """The owner record of a folder's lock (pid, host, started), None if absent or unreadable.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The output folder.
+
+    Returns
+    -------
+    dict or None
+    """
     try:
         rec = json.loads((Path(folder) / OutputLock.OWNER).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -574,6 +790,13 @@ def clear_lock(folder: Path, *, force: bool = False) -> str:
     A lock no process holds is simply cleaned (owner record, leftover temporary files).  A held
     lock is only broken with ``force``, and never when its owner is a live process on this
     host: the lock file is then deleted, so later runs lock a fresh file.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The output folder.
+    force : bool, optional
+        Break a lock held by a process that is not alive on this host.
 
     Returns
     -------
@@ -624,7 +847,18 @@ TMP_GLOB = ".*.tmp"
 
 
 def remove_leftovers(folder: Path) -> list[Path]:
-    """Delete the temporary files killed writes left in ``folder`` (call with the lock held)."""
+    """Delete the temporary files killed writes left in ``folder`` (call with the lock held).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The output folder (searched recursively, symlinked folders not followed).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
     removed = []
     for root, dirs, files in os.walk(folder):  # does not follow symlinked folders
         for name in files:
@@ -638,7 +872,21 @@ def remove_leftovers(folder: Path) -> list[Path]:
 
 
 def io_message(exc: OSError, path: Path | str, what: str) -> str:
-    """One line for an operating-system failure: what failed, where, and what to do."""
+    """One line for an operating-system failure: what failed, where, and what to do.
+
+    Parameters
+    ----------
+    exc : OSError
+        The failure.
+    path : pathlib.Path or str
+        The file concerned (the exception's own file name wins when it has one).
+    what : str
+        What was being done, e.g. ``"cannot write"``.
+
+    Returns
+    -------
+    str
+    """
     import errno
 
     hints = {
@@ -699,11 +947,35 @@ class Recording:
         self.f.flush()
 
     def set_attr(self, key: str, value: Any) -> None:
+        """Set a root attribute (strings stored as fixed-length ASCII).
+
+        Parameters
+        ----------
+        key : str
+            Attribute name.
+        value : str or float or int
+            Attribute value.
+        """
         if self.f is not None:
             self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Append equal-length 1-D columns to ``group`` and flush."""
+        """Append equal-length 1-D columns to ``group`` and flush.
+
+        Parameters
+        ----------
+        group : str
+            Group name (one per controller run).
+        block : dict of str to numpy.ndarray
+            Column name -> the new rows.
+        units : dict of str to str
+            Column name -> unit, stored with a new dataset.
+
+        Raises
+        ------
+        ArtefactError
+            If the recording is already closed.
+        """
         if self.f is None:
             raise ArtefactError(f"{self.path}: recording already closed")
         g = self.f.require_group(group)
@@ -727,7 +999,15 @@ class Recording:
         self.f.flush()
 
     def close(self, status: str, reason: str = "") -> None:
-        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file."""
+        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file.
+
+        Parameters
+        ----------
+        status : str
+            ``"complete"`` or ``"aborted"``.
+        reason : str, optional
+            Why the run was aborted.
+        """
         if self.f is None:
             return
         self.set_attr("status", status)
@@ -746,6 +1026,15 @@ class Recording:
 
 def read_recording(path: Path) -> dict[str, Any]:
     """Read a :class:`Recording`: ``{"attrs": {...}, "groups": {group: {column: array}}}``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The recording file.
+
+    Returns
+    -------
+    dict
 
     Raises
     ------
@@ -772,6 +1061,15 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
     CSV: one column per header name (pandas).  HDF5: every 1-D dataset, keyed by its path
     inside the file (``"force"``, ``"run1/force"``).  Values are returned as read; the caller
     checks names, types and sampling.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The data file (``.csv``, ``.h5`` or ``.hdf5``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
 
     Raises
     ------
@@ -806,6 +1104,15 @@ def read_pngs(folder: Path) -> dict[str, bytes]:
     """The PNG figures in ``folder`` (name without suffix -> bytes), sorted by name.
 
     A missing folder gives an empty dict (the stage made no figures, or has not run).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        A stage's figure folder.
+
+    Returns
+    -------
+    dict of str to bytes
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -815,7 +1122,23 @@ def read_pngs(folder: Path) -> dict[str, bytes]:
 
 # --------------------------------------------------------------------------- compare / export
 def read_yaml(path: Path) -> Any:
-    """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file."""
+    """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    object
+        The parsed content.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the file is missing or cannot be parsed.
+    """
     import yaml
 
     from hydrocli.errors import InputError
@@ -829,13 +1152,29 @@ def read_yaml(path: Path) -> Any:
 
 
 def write_csv(path: Path, frame: Any) -> None:
-    """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN")."""
+    """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN").
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    frame : pandas.DataFrame
+        The table.
+    """
     with _atomic(path) as tmp:
         frame.to_csv(tmp, index=False, na_rep="NaN", lineterminator="\n")
 
 
 def write_mat(path: Path, variables: dict[str, Any]) -> None:
-    """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`."""
+    """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    variables : dict
+        MATLAB variable name -> value.
+    """
     import scipy.io
 
     with _atomic(path) as tmp:
@@ -846,7 +1185,17 @@ def write_mat(path: Path, variables: dict[str, Any]) -> None:
 
 
 def read_text(path: Path) -> str | None:
-    """A UTF-8 text file's content, or None if it does not exist (generated docs)."""
+    """A UTF-8 text file's content, or None if it does not exist (generated docs).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str or None
+    """
     try:
         return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -858,6 +1207,15 @@ def hdf5_format(path: Path) -> str | None:
 
     Lets ``compare`` skip HDF5 files in an output folder that are not artefacts (bench
     recordings, imported data) while a truncated artefact still fails loudly in :func:`read`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str or None
     """
     try:
         with h5py.File(path, "r") as f:

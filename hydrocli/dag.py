@@ -17,12 +17,26 @@ from hydrocli import stages as registry
 from hydrocli.errors import InputError
 from hydrocli.manifest import Manifest
 
+__all__ = ["Edge", "Graph", "build", "render", "to_text", "to_dot", "to_mermaid"]
+
 FORMATS = ("text", "dot", "mermaid", "json")
 
 
 @dataclass(frozen=True)
 class Edge:
-    """``producer`` writes ``artefact``, which ``consumer`` reads."""
+    """``producer`` writes ``artefact``, which ``consumer`` reads.
+
+    Parameters
+    ----------
+    producer : str
+        Stage that writes the artefact.
+    artefact : str
+        Artefact name.
+    consumer : str
+        Stage that reads it.
+    required : bool
+        Whether the consumer needs it (else it reads it when present).
+    """
 
     producer: str
     artefact: str
@@ -32,7 +46,21 @@ class Edge:
 
 @dataclass
 class Graph:
-    """Stages in execution order, the artefacts table and the edges between stages."""
+    """Stages in execution order, the artefacts table and the edges between stages.
+
+    Parameters
+    ----------
+    experiment : str
+        The manifest's experiment name.
+    stages : list of str
+        Stages in execution order.
+    writes : dict of str to str
+        Stage -> the artefact name it writes.
+    paths : dict of str to str
+        Artefact name -> path relative to the output folder.
+    edges : list of Edge, optional
+        Who reads what.
+    """
 
     experiment: str
     stages: list[str]
@@ -41,9 +69,26 @@ class Graph:
     edges: list[Edge] = field(default_factory=list)
 
     def consumers(self, artefact: str) -> list[str]:
+        """Stages that read ``artefact``.
+
+        Parameters
+        ----------
+        artefact : str
+            Artefact name.
+
+        Returns
+        -------
+        list of str
+        """
         return [e.consumer for e in self.edges if e.artefact == artefact]
 
     def as_dict(self) -> dict:
+        """JSON-able form: per stage what it writes and reads, and the edges.
+
+        Returns
+        -------
+        dict
+        """
         return {
             "experiment": self.experiment,
             "stages": [
@@ -91,6 +136,17 @@ def _requires(stage: str) -> tuple[str, ...]:
 def render(graph: Graph, fmt: str = "text") -> str:
     """Render the graph as ``text``, ``dot``, ``mermaid`` or ``json``.
 
+    Parameters
+    ----------
+    graph : Graph
+        The pipeline graph from :func:`build`.
+    fmt : {"text", "dot", "mermaid", "json"}, optional
+        Output format.
+
+    Returns
+    -------
+    str
+
     Raises
     ------
     InputError
@@ -108,7 +164,17 @@ def render(graph: Graph, fmt: str = "text") -> str:
 
 
 def to_text(graph: Graph) -> str:
-    """One line per stage (what it reads and writes), then one line per edge."""
+    """One line per stage (what it reads and writes), then one line per edge.
+
+    Parameters
+    ----------
+    graph : Graph
+        The pipeline graph from :func:`build`.
+
+    Returns
+    -------
+    str
+    """
     width = max([len(registry.cli_name(s)) for s in graph.stages] + [5])
     lines = [f"experiment {graph.experiment}: {len(graph.stages)} stage(s)", ""]
     for i, s in enumerate(graph.stages, 1):
@@ -134,7 +200,17 @@ def _leaves(graph: Graph) -> list[str]:
 
 
 def to_dot(graph: Graph) -> str:
-    """Graphviz DOT: stages are boxes, edges carry the artefact; final outputs are notes."""
+    """Graphviz DOT: stages are boxes, edges carry the artefact; final outputs are notes.
+
+    Parameters
+    ----------
+    graph : Graph
+        The pipeline graph from :func:`build`.
+
+    Returns
+    -------
+    str
+    """
     lines = [
         f"digraph {_quote(graph.experiment)} {{",
         "  rankdir=LR;",
@@ -162,7 +238,17 @@ def _quote(s: str) -> str:
 
 
 def to_mermaid(graph: Graph) -> str:
-    """Mermaid flowchart (left to right); optional inputs use dotted arrows."""
+    """Mermaid flowchart (left to right); optional inputs use dotted arrows.
+
+    Parameters
+    ----------
+    graph : Graph
+        The pipeline graph from :func:`build`.
+
+    Returns
+    -------
+    str
+    """
     lines = ["flowchart LR"]
     for s in graph.stages:
         lines.append(f'  {_mid(s)}["{_mlabel(registry.cli_name(s))}"]')

@@ -20,13 +20,36 @@ from hydrocli.errors import ArtefactError, HydroError, Interrupted, StageError
 from hydrocli.manifest import Manifest
 from hydrocli.stages.base import StageContext, null_progress
 
+__all__ = [
+    "StageStatus",
+    "StageRun",
+    "stage_params",
+    "status",
+    "select",
+    "Reporter",
+    "run",
+    "figure_dir",
+]
+
 UP_TO_DATE, STALE, MISSING, INVALID = "up-to-date", "stale", "missing", "invalid"
 RUN_RECORD = "run-record.json"
 
 
 @dataclass
 class StageStatus:
-    """Where one stage stands: its state, the reason, and its artefact path."""
+    """Where one stage stands: its state, the reason, and its artefact path.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    state : str
+        ``up-to-date``, ``stale``, ``missing`` or ``invalid``.
+    reason : str
+        Why, in a few words (e.g. which input changed).
+    artefact : pathlib.Path
+        Where its artefact is (or would be) written.
+    """
 
     stage: str
     state: str
@@ -34,6 +57,12 @@ class StageStatus:
     artefact: Path
 
     def as_dict(self) -> dict[str, str]:
+        """JSON-able form (the artefact path as a string).
+
+        Returns
+        -------
+        dict of str to str
+        """
         return {
             "stage": self.stage,
             "state": self.state,
@@ -44,6 +73,24 @@ class StageStatus:
 
 @dataclass
 class StageRun:
+    """What the runner did with one stage.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    action : str
+        ``ran``, ``skipped``, ``failed`` or ``would-run`` (dry run).
+    reason : str
+        Why (e.g. "parameters changed", "up to date").
+    seconds : float, optional
+        Wall-clock time the stage took [s].
+    results : dict, optional
+        The stage's ``results`` (when it ran).
+    artefact : str, optional
+        Path of the artefact written.
+    """
+
     stage: str
     action: str  # ran | skipped | failed | would-run
     reason: str
@@ -52,6 +99,12 @@ class StageRun:
     artefact: str = ""
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON-able form (seconds rounded to ms).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "stage": self.stage,
             "action": self.action,
@@ -63,7 +116,20 @@ class StageRun:
 
 
 def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
-    """Everything the stage's output depends on besides its inputs (hashed into the artefact)."""
+    """Everything the stage's output depends on besides its inputs (hashed into the artefact).
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest.
+    stage : str
+        Stage name.
+
+    Returns
+    -------
+    dict
+        JSON-able ``stage`` (its parameters), ``bench`` and ``controller`` sections.
+    """
     return {
         "stage": manifest.stages[stage].model_dump(mode="json"),
         "bench": manifest.bench.model_dump(mode="json"),
@@ -85,7 +151,17 @@ def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
 
 
 def status(manifest: Manifest) -> list[StageStatus]:
-    """State of every stage, in execution order; staleness propagates downstream."""
+    """State of every stage, in execution order; staleness propagates downstream.
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest.
+
+    Returns
+    -------
+    list of StageStatus
+    """
     result: list[StageStatus] = []
     changed: set[str] = set()
     for stage in manifest.stages:
@@ -139,7 +215,28 @@ def select(
     start: str | None = None,
     until: str | None = None,
 ) -> list[str]:
-    """Stages to consider, in order, honouring ``--from`` / ``--until`` / a single stage."""
+    """Stages to consider, in order, honouring ``--from`` / ``--until`` / a single stage.
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest.
+    only : str, optional
+        Run this stage only.
+    start : str, optional
+        First stage of the range (``--from``).
+    until : str, optional
+        Last stage of the range (``--until``).
+
+    Returns
+    -------
+    list of str
+
+    Raises
+    ------
+    hydrocli.errors.StageError
+        If a named stage is not in the manifest.
+    """
     order = list(manifest.stages)
     for name, opt in ((only, "stage"), (start, "--from"), (until, "--until")):
         if name is not None and name not in order:
@@ -157,9 +254,43 @@ def select(
 class Reporter:
     """Receives progress events; the CLI supplies one that prints (or stays quiet)."""
 
-    def stage_start(self, stage: str, reason: str) -> None: ...
-    def stage_done(self, run: StageRun) -> None: ...
+    def stage_start(self, stage: str, reason: str) -> None:
+        """A stage is about to run.
+
+        Parameters
+        ----------
+        stage : str
+            Stage name.
+        reason : str
+            Why it runs.
+        """
+        ...
+
+    def stage_done(self, run: StageRun) -> None:
+        """A stage finished (ran, was skipped or failed).
+
+        Parameters
+        ----------
+        run : StageRun
+            What happened.
+        """
+        ...
+
     def progress(self, description: str, total: int) -> Any:
+        """A progress context for a long loop inside a stage.
+
+        Parameters
+        ----------
+        description : str
+            What is being done.
+        total : int
+            Units of work.
+
+        Returns
+        -------
+        contextlib.AbstractContextManager
+            Yields a task with ``advance(n)``.
+        """
         return null_progress(description, total)
 
 
@@ -305,6 +436,19 @@ def _run_stage(
 
 
 def figure_dir(manifest: Manifest, stage: str) -> Path:
+    """Folder of a stage's PNG figures: ``<output>/figures/<stage>``.
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest.
+    stage : str
+        Stage name.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     return manifest.output_dir / "figures" / stage
 
 

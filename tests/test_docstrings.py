@@ -39,10 +39,8 @@ NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
 PENDING = {
     "hydrocli",
-    "hydrocli.artefacts",
     "hydrocli.compare",
     "hydrocli.control.store",
-    "hydrocli.dag",
     "hydrocli.daq",
     "hydrocli.daq.emulator",
     "hydrocli.daq.loop",
@@ -60,7 +58,6 @@ PENDING = {
     "hydrocli.report.markdown",
     "hydrocli.report.sections",
     "hydrocli.report.spec",
-    "hydrocli.runner",
 }
 
 
