@@ -218,6 +218,11 @@ class ManifestModel(Strict):
         0, ge=0, le=SEED_MAX, description="random seed, 0 .. 2**63-1 (stored as an int64)"
     )
     output: str | None = Field(None, description="output folder, relative to the manifest")
+    reference: Literal["paper"] | None = Field(
+        None,
+        description="published study to compare this run with in the report (paper: Fang, "
+        "Wang & Zhang 2024); absent: the report covers this bench only",
+    )
     bench: Bench = Bench()
     controller: Controller = Controller()
     executor: ExecutorSettings = ExecutorSettings()

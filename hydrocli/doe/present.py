@@ -15,7 +15,7 @@ __all__ = ["format_table", "summary_markdown", "main_effects", "step_responses"]
 
 
 def format_table(results: dict[str, Any], response: str | None = None) -> str:
-    """The K/k/R table of one response (default ``rank_by``) as text, like the paper's Table 4.
+    """The K/k/R table of one response (default ``rank_by``) as text.
 
     Parameters
     ----------
@@ -68,7 +68,7 @@ def summary_markdown(art: Any) -> str:
     """Markdown summary of the orthogonal stage.
 
     Design, K/k/R table and ANOVA of the ranking response, ranking and selection, flagged runs
-    and warnings, and the paper's Table 4 R beside ours.
+    and warnings.
 
     Parameters
     ----------
@@ -99,10 +99,6 @@ def summary_markdown(art: Any) -> str:
             lines.append(f"| {key}{i + 1} | " + " | ".join(_md(v) for v in cells) + " |")
     lines.append("| R | " + " | ".join(_md(e["R"][n]) for n in names) + " |")
     lines.append("| best level | " + " | ".join(str(e["best_level"][n]) for n in names) + " |")
-    if r["mode"] == "simulated":
-        paper_r = (r.get("paper") or {}).get("table4_R_overshoot") or {}
-        paper = [paper_r.get(n) for n in names]
-        lines.append("| paper Table 4 R | " + " | ".join(_md(v) for v in paper) + " |")
     lines += [
         "",
         f"Ranking: {' > '.join(r['ranking'])}; selected for identification: "

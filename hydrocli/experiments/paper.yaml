@@ -7,6 +7,7 @@ description: >
   Servo-valve-controlled symmetric cylinder, closed-loop force control; 6 MPa rated,
   10 kN maximum load, +/-100 mm stroke.
 seed: 20240201
+reference: paper              # the report compares this run with the paper's numbers
 
 bench:
   cylinder:
@@ -149,7 +150,12 @@ stages:
     target: simulator           # a real bench: hydrocli bench --target serial --port /dev/ttyUSB0
     # rate: the tuned controllers' sample rate (controller.sample_time: 1 ms -> 1 kHz); the
     # paper's bench ran at 100 Hz, which needs controllers tuned at 10 ms
-    # profile (default): 0 N 0.1 s, the paper's 5 kN step 1.5 s, then 2 kN, 8 kN, 5 kN 1 s each
+    profile:                    # the paper's 5 kN step (Fig. 18), then a few other levels
+      - {force: 0 N, duration: 0.1 s}
+      - {force: 5 kN, duration: 1.5 s}
+      - {force: 2 kN, duration: 1 s}
+      - {force: 8 kN, duration: 1 s}
+      - {force: 5 kN, duration: 1 s}
     force_noise: 10 N           # assumed, as datagen: 0.1 % of the 10 kN range
     force_limit: 10.5 kN        # interlocks (host and device)
     watchdog: 100 ms            # device: valve to 0 V without commands

@@ -27,7 +27,7 @@ class StageSection:
 
     name: str
     title: str
-    paper_section: str
+    paper_section: str  # "" unless the manifest asks for the paper comparison
     summary: str
     state: str
     reason: str
@@ -65,6 +65,7 @@ class Report:
     sections: list[StageSection]
     manifest_text: str = ""
     environment: dict[str, str] = field(default_factory=dict)
+    reference: str | None = None  # the manifest's ``reference`` (``"paper"``) or None
 
     @property
     def comparisons(self) -> list[Comparison]:
@@ -72,7 +73,17 @@ class Report:
 
 
 def collect(manifest: Manifest) -> Report:
-    """Read every stage's artefact (where present) and assemble the report's content."""
+    """Read every stage's artefact (where present) and assemble the report's content.
+
+    Parameters
+    ----------
+    manifest : Manifest
+        The run's manifest; with ``reference: paper`` the report compares with the paper.
+
+    Returns
+    -------
+    Report
+    """
     states = {s.stage: s for s in runner.status(manifest)}
     names = list(stages.ORDER) + [n for n in manifest.stages if n not in stages.ORDER]
     sections = [_section(manifest, name, states.get(name)) for name in names]
@@ -88,6 +99,7 @@ def collect(manifest: Manifest) -> Report:
         sections=sections,
         manifest_text=artefacts.read_text(manifest.path) or "",
         environment=environment(),
+        reference=manifest.model.reference,
     )
 
 
@@ -108,11 +120,13 @@ def environment() -> dict[str, str]:
 def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> StageSection:
     spec = spec_for(name)
     summary = _summary(name)
+    with_paper = manifest.model.reference == "paper"
+    section = spec.paper_section if with_paper else ""
     if st is None:
         sec = StageSection(
             name,
             spec.title,
-            spec.paper_section,
+            section,
             summary,
             NOT_IN_MANIFEST,
             "the manifest has no such stage",
@@ -121,7 +135,7 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
         sec = StageSection(
             name,
             spec.title,
-            spec.paper_section,
+            section,
             summary,
             st.state,
             st.reason,
@@ -130,14 +144,15 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
         if st.state in (runner.UP_TO_DATE, runner.STALE):
             _fill(sec, manifest, st.artefact)
     ran = sec.ran
-    sec.comparisons = [compare(name, row, sec.results, ran) for row in spec.paper]
+    paper_rows = spec.paper if with_paper else ()
+    sec.comparisons = [compare(name, row, sec.results, ran) for row in paper_rows]
     if not ran:
         return sec
     r = sec.results or {}
     sec.rows = [
         (row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit)) for row in spec.rows
     ]
-    for make in spec.tables:
+    for make in (spec.paper_tables if with_paper else ()) + spec.tables:
         try:
             table = make(r)
         except Exception as exc:  # a changed result layout must not break the report

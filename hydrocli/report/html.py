@@ -76,7 +76,7 @@ def render(report: Report) -> str:
         f'<p class="lead">{escape(report.description)}</p>' if report.description else "",
         _nav(report),
         _overview(report),
-        _comparison(report),
+        _comparison(report) if report.reference == "paper" else "",
         _provenance(report),
     ]
     parts += [_section(s) for s in report.sections]
@@ -85,11 +85,10 @@ def render(report: Report) -> str:
 
 
 def _nav(report: Report) -> str:
-    links = [
-        '<a href="#overview">overview</a>',
-        '<a href="#paper">paper comparison</a>',
-        '<a href="#provenance">provenance</a>',
-    ]
+    links = ['<a href="#overview">overview</a>']
+    if report.reference == "paper":
+        links.append('<a href="#paper">paper comparison</a>')
+    links.append('<a href="#provenance">provenance</a>')
     links += [f'<a href="#stage-{s.name}">{escape(s.cli)}</a>' for s in report.sections]
     return "<nav>" + "".join(links) + "</nav>"
 
@@ -106,23 +105,21 @@ def _state(s: StageSection) -> str:
 
 
 def _overview(report: Report) -> str:
+    with_paper = report.reference == "paper"
     rows = []
     for s in report.sections:
         failed = (s.results or {}).get("checks_failed") or []
         extra = f' <span class="fail">{len(failed)} check(s) failed</span>' if failed else ""
         why = s.reason if not s.ran or s.state != "up-to-date" else ""
-        rows.append(
-            [
-                f'<a href="#stage-{s.name}">{escape(s.cli)}</a>',
-                escape(s.title),
-                _badge(_state(s)) + extra,
-                escape(why),
-                escape(s.paper_section),
-            ]
-        )
-    return '<h2 id="overview">Overview</h2>' + _table(
-        ["stage", "what", "state", "why", "paper"], rows, raw=True
-    )
+        row = [
+            f'<a href="#stage-{s.name}">{escape(s.cli)}</a>',
+            escape(s.title),
+            _badge(_state(s)) + extra,
+            escape(why),
+        ]
+        rows.append(row + ([escape(s.paper_section)] if with_paper else []))
+    header = ["stage", "what", "state", "why"] + (["paper"] if with_paper else [])
+    return '<h2 id="overview">Overview</h2>' + _table(header, rows, raw=True)
 
 
 def _comparison(report: Report) -> str:

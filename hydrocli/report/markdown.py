@@ -30,26 +30,43 @@ def _cmp(c: Comparison, stage: bool) -> list[str]:
 
 
 def render(report: Report) -> str:
-    """The summary as Markdown text (deterministic)."""
+    """The summary as Markdown text (deterministic).
+
+    Parameters
+    ----------
+    report : Report
+        What :func:`hydrocli.report.collect.collect` gathered.
+
+    Returns
+    -------
+    str
+        The paper comparison is included only when ``report.reference`` is ``"paper"``.
+    """
     out = [f"# hydrocli report: {report.experiment}", ""]
     if report.description:
         out += [report.description, ""]
     out += ["Open `report.html` (beside this file) for the full report with embedded figures.", ""]
     out += ["## Overview", ""]
-    out += table(
-        ["stage", "what", "state", "paper"],
-        [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections],
-    )
-    out += [
-        "## Paper comparison",
-        "",
-        "Every number the paper reports beside this run's; the paper's values are references only.",
-        "",
-    ]
-    out += table(
-        ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
-        [_cmp(c, True) for c in report.comparisons],
-    )
+    if report.reference == "paper":
+        out += table(
+            ["stage", "what", "state", "paper"],
+            [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections],
+        )
+        out += [
+            "## Paper comparison",
+            "",
+            "Every number the paper reports beside this run's; the paper's values are "
+            "references only.",
+            "",
+        ]
+        out += table(
+            ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
+            [_cmp(c, True) for c in report.comparisons],
+        )
+    else:
+        out += table(
+            ["stage", "what", "state"], [[s.cli, s.title, _state(s)] for s in report.sections]
+        )
     out += ["## Provenance", ""]
     out += table(
         ["", ""],

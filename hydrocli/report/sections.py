@@ -1,28 +1,20 @@
 """The report's per-stage content: key rows, paper comparisons and extra tables.
 
 Edit here when a stage's results change: every entry is a key path into the stage's
-``results`` (several candidates may be given; the first present wins), so a renamed or missing
-key shows as "—" instead of breaking the report.
+``results`` (one spelling per quantity, listed in docs/artefacts.md), so a missing key shows as
+"—" instead of breaking the report.  The paper's numbers come from :mod:`hydrocli.paper`; the
+paper rows and tables appear only for a manifest with ``reference: paper``.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
+from hydrocli import paper
 from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
 
 MPa = 1e-6
 LPM = 6e4
-
-#: The paper's Table 4 as printed (range analysis of overshoot; factor letters A-E), shown
-#: when the orthogonal stage does not carry it in ``results["paper"]``.
-PAPER_TABLE4: dict[str, tuple[str, list[float], list[float], float]] = {
-    "K_sv": ("A", [2.482, 2.696, 2.955, 2.934], [0.6205, 0.674, 0.73875, 0.7335], 0.11825),
-    "K_q": ("B", [2.446, 2.733, 2.858, 3.03], [0.6115, 0.68325, 0.7145, 0.7575], 0.146),
-    "K_ce": ("C", [3.0, 2.867, 2.683, 2.494], [0.75, 0.71675, 0.67075, 0.6235], 0.1265),
-    "omega_r": ("D", [2.356, 2.698, 2.913, 3.1], [0.589, 0.6745, 0.72825, 0.775], 0.186),
-    "omega_h": ("E", [2.772, 2.723, 2.795, 2.777], [0.693, 0.68075, 0.69875, 0.69425], 0.018),
-}
 
 
 # --------------------------------------------------------------------------- helpers
@@ -119,17 +111,21 @@ def _sizing_checks(r: dict) -> Table | None:
 
 
 def _rod_note(r: dict) -> str:
+    """The paper's inlet pressure against this run's cylinder (computed, not typed in)."""
+    p_paper = paper.value("max_inlet_pressure")
+    load = r["max_load_pressure"] * r["annulus_area"]
+    rod = paper.implied_rod(r["bore"], load, p_paper)
+    higher = r["max_load_pressure"] > p_paper
     return (
-        f"paper's 4.25 MPa implies d = {r['implied_rod_for_paper_pressure'] * 1e3:.1f} mm "
-        f"at D = {r['bore'] * 1e3:.0f} mm; Table 1's d = {r['rod'] * 1e3:.0f} mm leaves a "
-        f"smaller annulus, hence a higher p_L"
+        f"paper's {p_paper * MPa:.2f} MPa implies d = {rod * 1e3:.1f} mm "
+        f"at D = {r['bore'] * 1e3:.0f} mm; this run's d = {r['rod'] * 1e3:.0f} mm leaves a "
+        + ("smaller annulus, hence a higher p_L" if higher else "larger annulus, hence a lower p_L")
     )
 
 
 SIZING = StageSpec(
     "sizing",
     "Design sizing",
-    "Hydraulic control system design, Table 1",
     rows=(
         Row("bore", "piston diameter D", "mm", 1e3),
         Row("rod", "rod diameter d", "mm", 1e3),
@@ -150,40 +146,36 @@ SIZING = StageSpec(
         PaperRow(
             "max cylinder inlet (load) pressure",
             "max_load_pressure",
-            "paper.max_inlet_pressure",
-            4.25e6,
-            "MPa",
-            MPa,
-            ".3f",
+            "max_inlet_pressure",
+            unit="MPa",
+            scale=MPa,
+            spec=".3f",
             note=_rod_note,
         ),
         PaperRow(
             "max working pressure (p_L ≤ 2/3 p_s)",
             "required_supply_pressure",
-            "paper.max_working_pressure",
-            6.375e6,
-            "MPa",
-            MPa,
-            ".3f",
+            "max_working_pressure",
+            unit="MPa",
+            scale=MPa,
+            spec=".3f",
             note="1.5 × p_L: follows from the load pressure above",
         ),
         PaperRow(
             "sensor gain K_fF (Eq. 10)",
             "sensor_gain",
-            "paper.sensor_gain",
-            1e-3,
-            "mV/N",
-            1e3,
-            ".3g",
+            "sensor_gain",
+            unit="mV/N",
+            scale=1e3,
+            spec=".3g",
         ),
         PaperRow(
             "amplifier gain K_a (Eq. 11)",
             "amplifier_gain",
-            "paper.amplifier_gain",
-            33.75e-3,
-            "mA/V",
-            1e3,
-            ".4g",
+            "amplifier_gain",
+            unit="mA/V",
+            scale=1e3,
+            spec=".4g",
         ),
     ),
     tables=(_sizing_checks,),
@@ -206,7 +198,7 @@ def _sweep_fits(r: dict) -> Table | None:
         for deg, f in fits.items()
     ]
     return Table(
-        "Polynomial fits of the summed error (paper Fig. 3)",
+        "Polynomial fits of the summed error",
         ["degree", "fitted minimum", "interior", "R²", "error at minimum"],
         rows,
         "The optimum is robust only if the degrees agree and the minimum is interior.",
@@ -229,7 +221,6 @@ def _sweep_note(r: dict) -> str:
 PRESSURE_SWEEP = StageSpec(
     "pressure_sweep",
     "Pressure sweep",
-    "Figs 2–3 (optimal working pressure)",
     rows=(
         Row("criterion", "error criterion"),
         Row("degree", "fit degree"),
@@ -246,11 +237,10 @@ PRESSURE_SWEEP = StageSpec(
         PaperRow(
             "optimal working pressure",
             "optimal_pressure",
-            ("paper.optimal_pressure", "paper_optimal_pressure"),
-            5.58e6,
-            "MPa",
-            MPa,
-            ".3f",
+            "optimal_pressure",
+            unit="MPa",
+            scale=MPa,
+            spec=".3f",
             note=_sweep_note,
         ),
     ),
@@ -263,68 +253,68 @@ def _resp(r: dict) -> dict:
     return (r.get("responses") or {}).get(r.get("rank_by", "overshoot")) or {}
 
 
-def _range_table(r: dict) -> Table | None:
-    e = _resp(r)
-    if not isinstance(e.get("R"), dict):
-        return None
-    names = list(e["R"])
-    nlev = max((len(v) for v in (e.get("K") or {}).values()), default=0)
-    letters = (
-        (lookup(r, "paper.table2_levels") or {})
-        if lookup(r, "paper.table2_levels") is not MISSING
-        else {}
-    )
-    head = [""] + [f"{(letters.get(n) or {}).get('letter', '')} {n}".strip() for n in names]
-    rows = []
-    for key in ("K", "k"):
-        for i in range(nlev):
-            rows.append([f"{key}{i + 1}"] + [fmt(_at(e.get(key, {}).get(n), i)) for n in names])
-    rows.append(["R"] + [fmt(e["R"].get(n)) for n in names])
-    rank = e.get("ranking") or []
-    rows.append(["rank"] + [str(rank.index(n) + 1) if n in rank else DASH for n in names])
-    rows.append(["best level"] + [fmt((e.get("best_level") or {}).get(n)) for n in names])
-    unit = e.get("unit", "")
-    return Table(
-        f"Range analysis of {r.get('rank_by', 'overshoot')}"
-        + (f" [{unit}]" if unit else "")
-        + f" (this run, {r.get('array', '')})",
-        head,
-        rows,
-        f"selected for identification: {fmt(r.get('selected'))}",
-    )
+def _range_table_for(letters: dict[str, str]) -> Any:
+    """The run's range analysis; factor columns headed with the paper's letters, if given."""
+
+    def make(r: dict) -> Table | None:
+        e = _resp(r)
+        if not isinstance(e.get("R"), dict):
+            return None
+        names = list(e["R"])
+        nlev = max((len(v) for v in (e.get("K") or {}).values()), default=0)
+        head = [""] + [f"{letters.get(n, '')} {n}".strip() for n in names]
+        rows = []
+        for key in ("K", "k"):
+            for i in range(nlev):
+                rows.append([f"{key}{i + 1}"] + [fmt(_at(e.get(key, {}).get(n), i)) for n in names])
+        rows.append(["R"] + [fmt(e["R"].get(n)) for n in names])
+        rank = e.get("ranking") or []
+        rows.append(["rank"] + [str(rank.index(n) + 1) if n in rank else DASH for n in names])
+        rows.append(["best level"] + [fmt((e.get("best_level") or {}).get(n)) for n in names])
+        unit = e.get("unit", "")
+        return Table(
+            f"Range analysis of {r.get('rank_by', 'overshoot')}"
+            + (f" [{unit}]" if unit else "")
+            + f" (this run, {r.get('array', '')})",
+            head,
+            rows,
+            f"selected for identification: {fmt(r.get('selected'))}",
+        )
+
+    return make
 
 
 def _at(v: Any, i: int) -> Any:
     return v[i] if isinstance(v, list) and i < len(v) else MISSING
 
 
-def _level(name: str, idx: int, i: int) -> float:
-    entry = PAPER_TABLE4[name]
-    return (entry[1] if idx == 1 else entry[2])[i]
+_TABLE_MISPRINTS = ("table2_E_level4", "table3_D_levels", "table4_column_C")
+
+
+def _misprint_text(key: str) -> str:
+    m = paper.misprint(key)
+    return f"{m.where}: {m.reason}"
 
 
 def _paper_table4(r: dict) -> Table | None:
-    names = list(PAPER_TABLE4)
+    names = list(paper.TABLE4)
     rows = []
-    for key, idx in (("K", 1), ("k", 2)):
+    for key, idx in (("K", 0), ("k", 1)):
         for i in range(4):
-            rows.append([f"{key}{i + 1}"] + [fmt(_level(n, idx, i), spec=".6g") for n in names])
-    paper_r = lookup(r, "paper.table4_R_overshoot")
-    rows.append(
-        ["R"]
-        + [
-            fmt(paper_r.get(n) if isinstance(paper_r, dict) else PAPER_TABLE4[n][3], spec=".6g")
-            for n in names
-        ]
-    )
-    order = sorted(names, key=lambda n: -PAPER_TABLE4[n][3])
+            rows.append(
+                [f"{key}{i + 1}"] + [fmt(paper.TABLE4[n][idx][i], spec=".6g") for n in names]
+            )
+    rows.append(["R"] + [fmt(paper.TABLE4[n][2], spec=".6g") for n in names])
+    order = list(paper.value("table4_ranking"))
     rows.append(["rank"] + [str(order.index(n) + 1) for n in names])
+    wrong = paper.misprint("identified_parameters_text")
     return Table(
         "Paper Table 4 (overshoot, as printed)",
-        [""] + [f"{PAPER_TABLE4[n][0]} {n}" for n in names],
+        [""] + [f"{paper.FACTOR_LETTERS[n]} {n}" for n in names],
         rows,
-        "Paper's text identifies K_q and omega_r. "
-        + str(lookup(r, "paper.note") if lookup(r, "paper.note") is not MISSING else ""),
+        f"Paper's abstract and conclusion identify {' and '.join(wrong.corrected)}; "
+        + "; ".join(_misprint_text(k) for k in (*_TABLE_MISPRINTS, wrong.key))
+        + ".",
     )
 
 
@@ -345,15 +335,15 @@ _R_NOTE = (
 )
 
 
-def _r_row(name: str, letter: str, printed: float) -> PaperRow:
+def _r_row(i: int, name: str) -> PaperRow:
     def ours(r: dict) -> Any:
         return _resp(r)["R"][name]
 
     return PaperRow(
-        f"Table 4 range R, {letter} ({name})",
+        f"Table 4 range R, {paper.FACTOR_LETTERS[name]} ({name})",
         ours,
-        f"paper.table4_R_overshoot.{name}",
-        printed,
+        "table4_R",
+        index=i,
         spec=".4g",
         comparable=False,
         note=_R_NOTE,
@@ -366,7 +356,6 @@ def _r_row(name: str, letter: str, printed: float) -> PaperRow:
 ORTHOGONAL = StageSpec(
     "orthogonal",
     "Orthogonal test",
-    "Tables 2–4 (which parameters to identify)",
     rows=(
         Row("array", "orthogonal array"),
         Row("runs", "runs"),
@@ -382,28 +371,26 @@ ORTHOGONAL = StageSpec(
         PaperRow(
             "orthogonal array",
             "array",
-            "paper.array",
-            "L16(4^5)",
+            "orthogonal_array",
             note="the manifest's factors and level counts decide the array",
         ),
-        *(_r_row(n, v[0], v[3]) for n, v in PAPER_TABLE4.items()),
+        *(_r_row(i, n) for i, n in enumerate(paper.FACTOR_LETTERS)),
         PaperRow(
             "Table 4 ranking (largest R first)",
             "ranking",
-            "paper.table4_ranking",
-            ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"],
+            "table4_ranking",
             comparable=False,
             note="different plant, levels and units; see the two range tables",
         ),
         PaperRow(
             "chosen parameters to identify",
             "selected",
-            "paper.identified",
-            ["K_q", "omega_r"],
+            "identified_parameters",
             note=_selected_note,
         ),
     ),
-    tables=(_range_table, _paper_table4),
+    tables=(_range_table_for({}),),
+    paper_tables=(_range_table_for(paper.FACTOR_LETTERS), _paper_table4),
 )
 
 
@@ -411,48 +398,44 @@ ORTHOGONAL = StageSpec(
 DATAGEN = StageSpec(
     "datagen",
     "Identification data",
-    "Figs 6–8 (excitation and response)",
     rows=(
         Row("source", "source"),
         Row("configuration", "configuration"),
         Row("excitation.kind", "excitation"),
         Row("excitation.n_steps", "random steps"),
         Row("samples", "samples"),
-        Row("sample_time_s", "sample time", "s"),
-        Row("duration_s", "duration", "s"),
-        Row("force_N.min", "force min", "N"),
-        Row("force_N.max", "force max", "N"),
-        Row("u_V.rms", "input rms", "V"),
-        Row("noise_rms_N", "noise rms", "N"),
-        Row("tracking_rms_N", "tracking error rms", "N"),
+        Row("sample_time", "sample time", "s"),
+        Row("duration", "duration", "s"),
+        Row("force.min", "force min", "N"),
+        Row("force.max", "force max", "N"),
+        Row("u.rms", "input rms", "V"),
+        Row("noise_rms", "noise rms", "N"),
+        Row("tracking_rms", "tracking error rms", "N"),
         Row("reachable", "all forces reachable"),
         Row("file", "imported from"),
     ),
     paper=(
         PaperRow(
             "random steps in the record",
-            ("excitation.n_steps", "steps"),
-            ("paper_reference.steps", "paper.steps"),
-            1002,
+            "excitation.n_steps",
+            "datagen_steps",
             spec="d",
             tol=0.0,
             note="the manifest's choice (quick: a shorter record)",
         ),
         PaperRow(
             "record duration",
-            "duration_s",
-            ("paper_reference.duration_s", "paper.duration_s"),
-            10.0,
-            "s",
+            "duration",
+            "datagen_duration",
+            unit="s",
             spec=".3g",
             note="the manifest's choice",
         ),
         PaperRow(
             "sample time",
-            "sample_time_s",
-            ("paper_reference.sample_time_s", "paper.sample_time_s"),
-            0.01,
-            "s",
+            "sample_time",
+            "datagen_sample_time",
+            unit="s",
             spec=".3g",
             note="the manifest's choice",
         ),
@@ -462,11 +445,7 @@ DATAGEN = StageSpec(
 
 # --------------------------------------------------------------------------- identify
 def _convention(r: dict) -> str:
-    return str(
-        lookup(r, ("initial", "fit_convention"))
-        if lookup(r, ("initial", "fit_convention")) is not MISSING
-        else "estimated"
-    )
+    return str(r["initial"])
 
 
 def _fit(estimator: str, window: str) -> Any:
@@ -512,8 +491,8 @@ def _fit_table(r: dict) -> Table | None:
         f"Fit % by model and window (initial state: {conv})",
         ["model"] + windows,
         rows,
-        "raw_* = the raw pass (whole record, no preprocessing; paper Fig. 9); "
-        "estimation/validation = after preprocessing (paper Fig. 11). "
+        "raw_* = the raw pass (whole record, no preprocessing); "
+        "estimation/validation = after preprocessing. "
         "fit = 100 (1 - |y - ŷ| / |y - mean y|).",
     )
 
@@ -568,7 +547,6 @@ def _not_identified(r: dict) -> str:
 IDENTIFY = StageSpec(
     "identify",
     "Identification",
-    "Eq. 12–15, Figs 9–11",
     rows=(
         Row("free", "identified parameters"),
         Row("parameters_source", "chosen by"),
@@ -587,9 +565,8 @@ IDENTIFY = StageSpec(
         PaperRow(
             "fit before preprocessing (whole record)",
             _fit("raw_oe_nls", "raw_full"),
-            ("paper_reference.fit_before_percent", "paper.fit_before"),
-            45.7,
-            "%",
+            "fit_before_percent",
+            unit="%",
             spec=".1f",
             tol=0.1,
             note=_fit_note("raw_oe_nls", "raw_full"),
@@ -597,9 +574,8 @@ IDENTIFY = StageSpec(
         PaperRow(
             "fit after preprocessing (validation window)",
             _fit("final", "validation"),
-            ("paper_reference.fit_after_percent", "paper.fit_after"),
-            78.4,
-            "%",
+            "fit_after_percent",
+            unit="%",
             spec=".1f",
             tol=0.1,
             note=_fit_note("final", "validation"),
@@ -607,8 +583,7 @@ IDENTIFY = StageSpec(
         PaperRow(
             "K_q (flow gain)",
             "parameters.K_q",
-            ("paper_reference.K_q", "paper.K_q"),
-            3.78e-5,
+            "K_q",
             spec=".3g",
             comparable=False,
             missing=_not_identified,
@@ -618,8 +593,7 @@ IDENTIFY = StageSpec(
         PaperRow(
             "ω_r",
             "parameters.omega_r",
-            ("paper_reference.omega_r", "paper.omega_r"),
-            0.277,
+            "omega_r",
             spec=".3g",
             comparable=False,
             missing=_not_identified,
@@ -633,15 +607,9 @@ IDENTIFY = StageSpec(
 
 # --------------------------------------------------------------------------- tune
 def _first_scenario(r: dict) -> str:
-    """The manifest's first scenario (the paper's unit step): ``scenario_order`` and ``table``
-    keep the order, ``metrics`` (a JSON object) does not."""
-    order = r.get("scenario_order") or []
-    if order and order[0] in r["metrics"]:
-        return str(order[0])
-    table = r.get("table") or []
-    if table and isinstance(table[0], dict) and table[0].get("scenario") in r["metrics"]:
-        return str(table[0]["scenario"])
-    return "unit_step" if "unit_step" in r["metrics"] else next(iter(r["metrics"]))
+    """The manifest's first scenario (``scenario_order`` keeps the order; ``metrics``, a JSON
+    object, does not)."""
+    return str(r["scenario_order"][0])
 
 
 def _step(controller: str, metric: str = "settling_time_2") -> Any:
@@ -659,16 +627,14 @@ def _improvement(r: dict) -> float:
     return 100.0 * (pid - bp) / pid
 
 
-def _explained(prefix: str, default: str) -> Any:
-    """The stage's own explanation from its ``comparison`` rows, if it wrote one."""
-
-    def note(r: dict) -> str:
-        for row in r.get("comparison") or []:
-            if str(row.get("quantity", "")).startswith(prefix) and row.get("explanation"):
-                return str(row["explanation"])
-        return default
-
-    return note
+def _improvement_note(r: dict) -> str:
+    m = paper.misprint("improvement_percent")
+    t_pid, t_bp = paper.value("pid_settling_time"), paper.value("bppid_settling_time")
+    return (
+        f"paper's own numbers give ({t_pid:g}-{t_bp:g})/{t_pid:g} = {m.corrected:.1f} % (and "
+        f"its text says {paper.value('bppid_settling_reduction'):g} s shorter): its "
+        f"{m.printed:.0f} % is not reproducible from them"
+    )
 
 
 _GAIN_NOTE = (
@@ -684,7 +650,6 @@ def _gain(i: int) -> Any:
 TUNE = StageSpec(
     "tune",
     "Controller tuning",
-    "Eq. 16–24, Figs 12–16",
     rows=(
         Row("model.source", "plant model"),
         Row("sample_time", "sample time", "s"),
@@ -721,57 +686,65 @@ TUNE = StageSpec(
         PaperRow(
             "PID settling time (unit step)",
             _step("pid"),
-            ("paper.pid_settling_time", "paper.pid.settling_time"),
-            0.9,
-            "s",
+            "pid_settling_time",
+            unit="s",
             spec=".3g",
             tol=0.15,
-            note=_explained("PID settling", "criterion and plant differ"),
+            note="same per-sample gains on our identified/sampled model; the paper's "
+            "Simulink setup (sample time, gain convention, band) is not stated",
         ),
         PaperRow(
             "BP-PID settling time (unit step)",
             _step("bppid"),
-            ("paper.bppid_settling_time", "paper.bppid.settling_time"),
-            0.02,
-            "s",
+            "bppid_settling_time",
+            unit="s",
             spec=".3g",
             tol=0.15,
-            note=_explained("BP-PID settling", ""),
+            note="online learning from seeded weights; the paper gives neither "
+            "its initial weights, learning rate nor gain ranges",
         ),
         PaperRow(
             "BP-PID improvement over PID",
             _improvement,
-            ("paper.improvement_percent", "paper.improvement"),
-            96.0,
-            "%",
+            "improvement_percent",
+            unit="%",
             spec=".0f",
             tol=0.05,
-            note=_explained("settling-time improvement", ""),
+            note=_improvement_note,
         ),
         *(
             PaperRow(
                 f"BP-PID final {g}",
                 _gain(i),
-                f"paper.bppid_final_gains.{i}",
-                v,
+                "bppid_final_gains",
+                index=i,
                 spec=".3g",
                 tol=0.15,
                 note=_GAIN_NOTE,
             )
-            for i, (g, v) in enumerate((("Kp", 0.53), ("Ki", 0.49), ("Kd", 0.39)))
+            for i, g in enumerate(("Kp", "Ki", "Kd"))
         ),
         PaperRow(
             "PID gains used (kp, ki, kd)",
             "controllers.pid.initial_gains",
-            "paper.pid_gains",
-            [9.0, 0.9, 0.2],
+            "pid_gains",
             spec=".3g",
             note="the manifest's controller gains",
         ),
     ),
     tables=(
         rows_table("table", "Step metrics per scenario and controller"),
-        rows_table("comparison", "The tuning stage's own comparison with the paper"),
+        nested_table(
+            "bppid_learning",
+            "BP-PID online learning vs the same network frozen (whole-run IAE)",
+            (
+                ("iae_learning", "IAE learning", 1.0, ".4g"),
+                ("iae_frozen", "IAE frozen", 1.0, ".4g"),
+                ("improvement_percent", "change [%]", 1.0, ".3g"),
+            ),
+            "positive = learning lowers the whole-run IAE against the same seeded network "
+            "with learning off",
+        ),
         nested_table(
             "robustness.summary",
             "Robustness: Monte Carlo over plant spreads",
@@ -801,7 +774,6 @@ def _bench_step(controller: str) -> Any:
 BENCH = StageSpec(
     "bench",
     "Bench validation",
-    "Figs 17–18 (5000 N step)",
     rows=(
         Row("target", "target"),
         Row("identity", "device"),
@@ -814,9 +786,8 @@ BENCH = StageSpec(
         PaperRow(
             "bench PID settling (5000 N step)",
             _bench_step("pid"),
-            ("paper.pid.settling_time", "paper.pid_settling_time"),
-            0.8,
-            "s",
+            "bench_pid_settling_time",
+            unit="s",
             spec=".3g",
             tol=0.15,
             note=_BENCH_NOTE,
@@ -824,16 +795,15 @@ BENCH = StageSpec(
         PaperRow(
             "bench BP-PID settling (5000 N step)",
             _bench_step("bppid"),
-            ("paper.bppid.settling_time", "paper.bppid_settling_time"),
-            0.4,
-            "s",
+            "bench_bppid_settling_time",
+            unit="s",
             spec=".3g",
             tol=0.15,
             note=_BENCH_NOTE,
         ),
     ),
     tables=(
-        rows_table("table", "Bench step (first step of the profile) beside the paper"),
+        rows_table("table", "Bench step (first step of the profile)"),
         nested_table(
             "controllers",
             "Per controller",
@@ -856,5 +826,15 @@ SPECS: dict[str, StageSpec] = {
 
 
 def spec_for(stage: str) -> StageSpec:
-    """The stage's spec; a stage without one gets a generic section (all scalar results)."""
-    return SPECS.get(stage) or StageSpec(stage, stage.replace("_", " ").capitalize(), "")
+    """The stage's spec; a stage without one gets a generic section (all scalar results).
+
+    Parameters
+    ----------
+    stage : str
+        The stage's name.
+
+    Returns
+    -------
+    StageSpec
+    """
+    return SPECS.get(stage) or StageSpec(stage, stage.replace("_", " ").capitalize())

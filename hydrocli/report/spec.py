@@ -1,12 +1,12 @@
 """What the report shows for each stage: a small, data-driven mapping.
 
 Each stage contributes a :class:`StageSpec`: key-result rows (a dotted path into the
-artefact's ``results`` -> label, unit, scale), paper-comparison rows (our key beside the
-paper's value, read from ``results["paper"]`` where the stage stores it, else the number
-printed in the paper) and optional extra tables.  Keys are looked up leniently: a key a stage
-does not (yet) write shows as "—", so stages can change without breaking the report.
+artefact's ``results`` -> label, unit, scale), paper-comparison rows (our key beside a number
+of :mod:`hydrocli.paper`, shown only for a manifest with ``reference: paper``) and optional
+extra tables.  Result keys have one spelling each (docs/artefacts.md); a key a stage did not
+write (e.g. a stage that stopped early) shows as "—".
 
-The paper's numbers here are for display beside ours only; nothing computes with them.
+The paper's numbers are for display beside ours only; nothing computes with them.
 """
 
 from __future__ import annotations
@@ -16,6 +16,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from hydrocli import paper
+
 MISSING = object()
 DASH = "—"
 
@@ -23,10 +25,21 @@ Keys = str | Sequence[str] | Callable[[dict], Any]
 
 
 def lookup(results: dict | None, keys: Keys | None) -> Any:
-    """First value found among dotted ``keys`` (``"fits.2.pressure"``), or :data:`MISSING`.
+    """The value at the dotted key ``keys`` (``"fits.2.pressure"``), or :data:`MISSING`.
 
-    ``keys`` may also be a callable of the results (for derived values); an exception inside
-    it (a key it needs is absent) gives :data:`MISSING`.
+    Parameters
+    ----------
+    results : dict or None
+        A stage's results.
+    keys : str, sequence of str, callable or None
+        A dotted path (a sequence: the first path present wins), or a callable of the results
+        (for derived values; an exception inside it -- a key it needs is absent -- gives
+        :data:`MISSING`).
+
+    Returns
+    -------
+    Any
+        The value, or :data:`MISSING`.
     """
     if results is None or keys is None:
         return MISSING
@@ -99,18 +112,18 @@ class Row:
 class PaperRow:
     """One number the paper reports, beside ours.
 
-    ``ours``: where our value is; ``paper``: where the stage stores the paper's value (in its
-    results), ``printed``: the value as printed in the paper (used when the stage does not
-    store it, so the table is complete even for stages that have not run).  ``tol`` is the
-    relative difference still called agreement; ``comparable=False`` marks numbers in units
-    or conventions that differ (then no agreement is claimed).  ``note`` says why they differ
-    (a string, or a callable of the results).
+    ``ours``: where our value is; ``ref``: the key of the paper's value in
+    :data:`hydrocli.paper.REFERENCES` (``index`` picks one element of a tuple value).
+    ``unit``/``scale``/``spec`` display both values.  ``tol`` is the relative difference still
+    called agreement; ``comparable=False`` marks numbers in units or conventions that differ
+    (then no agreement is claimed).  ``note`` says why they differ (a string, or a callable of
+    the results).
     """
 
     label: str
     ours: Keys | None
-    paper: Keys | None
-    printed: Any
+    ref: str
+    index: int | None = None
     unit: str = ""
     scale: float = 1.0
     spec: str = ".4g"
@@ -118,6 +131,12 @@ class PaperRow:
     comparable: bool = True
     note: str | Callable[[dict], str] = ""
     missing: str | Callable[[dict], str] = "this stage's results have no such value"
+
+    @property
+    def printed(self) -> Any:
+        """The paper's value (SI), from :mod:`hydrocli.paper`."""
+        v = paper.value(self.ref)
+        return v[self.index] if self.index is not None else v
 
 
 @dataclass
@@ -134,10 +153,15 @@ class Table:
 class StageSpec:
     name: str
     title: str
-    paper_section: str
     rows: tuple[Row, ...] = ()
     paper: tuple[PaperRow, ...] = ()
     tables: tuple[Callable[[dict], Table | None], ...] = field(default=())
+    paper_tables: tuple[Callable[[dict], Table | None], ...] = field(default=())
+
+    @property
+    def paper_section(self) -> str:
+        """Where the paper treats this step of the study ("" if it does not)."""
+        return paper.STAGE_SECTIONS.get(self.name, "")
 
 
 # --------------------------------------------------------------------------- comparison
@@ -153,10 +177,24 @@ class Comparison:
 
 
 def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Comparison:
-    """Our value beside the paper's, the relative difference and a short reason."""
-    paper_value = lookup(results, row.paper) if results is not None else MISSING
-    if paper_value is MISSING:
-        paper_value = row.printed
+    """Our value beside the paper's, the relative difference and a short reason.
+
+    Parameters
+    ----------
+    stage : str
+        The stage's name.
+    row : PaperRow
+        What to compare.
+    results : dict or None
+        The stage's results.
+    ran : bool
+        Whether the stage has results to show.
+
+    Returns
+    -------
+    Comparison
+    """
+    paper_value = row.printed
     ours = lookup(results, row.ours) if ran else MISSING
     paper_txt = fmt(paper_value, row.scale, row.spec, row.unit)
     if not ran:

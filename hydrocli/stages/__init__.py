@@ -32,7 +32,7 @@ __all__ = [
     "cli_name",
 ]
 
-#: Canonical stage order (the paper's); a stage is available once its module exists.
+#: Canonical stage order (the study's); a stage is available once its module exists.
 ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
 NAMES = tuple(n for n in ORDER if importlib.util.find_spec(f"hydrocli.stages.{n}") is not None)
 

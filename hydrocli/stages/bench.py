@@ -1,10 +1,7 @@
 """Bench validation: the tuned controllers in closed loop on the simulator or a real DAQ.
 
-Paper: "Experiment", Figs 17-18 (5000 N step; PID settles in 0.8 s, BP-PID in 0.4 s on the
-authors' bench -- shown beside our numbers, never used to compute them).
-
-Each controller from the tune artefact runs on the command profile (default: the paper's
-5000 N step, then a few other levels) at the controllers' sample rate, against the target the
+Each controller from the tune artefact runs on the command profile (default: a 5000 N step,
+then a few other levels) at the controllers' sample rate, against the target the
 manifest names (``target: simulator`` or ``serial``; the CLI's ``--target/--port/--baud``
 override it).  See :mod:`hydrocli.daq.loop` for the interlocks and what happens on a fault.
 
@@ -52,13 +49,6 @@ __all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "s
 REQUIRES = ("tune",)
 RECORDS = True  # the runner passes ctx.options["recorder"]
 
-#: The authors' bench (paper, Experiment): reference values shown beside ours only.
-PAPER: dict[str, Any] = {
-    "pid": {"settling_time": 0.8},
-    "bppid": {"settling_time": 0.4},
-    "note": "paper Fig. 18, 5000 N step on the authors' bench (criterion not stated)",
-}
-
 
 class Step(Strict):
     """One segment of the bench's force command profile.
@@ -75,6 +65,7 @@ class Step(Strict):
     duration: Duration = Field(description="how long the command holds")
 
 
+# TODO(issue 13): derive the levels from the bench (fractions of bench.sensor.range)
 DEFAULT_PROFILE = (
     Step(force=0.0, duration=0.1),
     Step(force=5000.0, duration=1.5),
@@ -170,7 +161,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.stages.base.StageOutput
         Per controller the recorded columns (``<controller>/<column>``: time [s], force [N],
         valve command [V], pressures [Pa], ...) and ``results`` with per-step settling time [s],
-        overshoot [%], loop overruns and the paper's reference values.
+        overshoot [%] and loop overruns.
 
     Raises
     ------
@@ -230,7 +221,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "rate": 1.0 / period,
         "samples_per_run": int(command.size),
         "controllers": per,
-        "paper": PAPER,
         "table": _table(per),
     }
     return StageOutput(datasets, results)
@@ -360,13 +350,11 @@ def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for name, s in per.items():
         step = s.get("step", {})
-        ref = PAPER.get("bppid" if "bp" in name.lower() else name, {})  # no paper "optimised"
         rows.append(
             {
                 "controller": name,
                 "settling_time_2": step.get("settling_time_2"),
                 "overshoot": step.get("overshoot"),
-                "paper_settling_time": ref.get("settling_time"),
             }
         )
     return rows
@@ -420,10 +408,7 @@ def figures(artefact: Any) -> dict[str, Any]:
             )
         ax.set_xlabel("t [s]")
         ax.set_ylabel(label)
-        ax.set_title(
-            f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}"
-            + (" -- cf. paper Fig. 18" if key == "response" else "")
-        )
+        ax.set_title(f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}")
         ax.grid(True, alpha=0.3)
         ax.legend()
         figs[key] = fig
@@ -445,19 +430,15 @@ def figures(artefact: Any) -> dict[str, Any]:
 
 
 def _settling_note(results: dict[str, Any]) -> str:
-    """First step's 2 % settling time per controller, beside the paper's bench values."""
-    lines = ["first step, 2 % settling (paper's bench)"]
+    """First step's 2 % settling time per controller."""
+    lines = ["first step, 2 % settling"]
     for row in results.get("table", []):
-        paper = row["paper_settling_time"]
-        lines.append(
-            f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s"
-            + (f" ({paper:g} s)" if paper is not None else "")
-        )
+        lines.append(f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s")
     return "\n".join(lines)
 
 
 def summary_markdown(artefact: Any) -> str:
-    """The bench table beside the paper's figures (reference values only).
+    """The bench table: first-step settling, overshoot and loop overruns per controller.
 
     Parameters
     ----------
@@ -473,17 +454,16 @@ def summary_markdown(artefact: Any) -> str:
     lines = [
         f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",
         "",
-        "| controller | settling 2 % [s] | overshoot [%] | overruns | paper settling [s] |",
-        "|---|---|---|---|---|",
+        "| controller | settling 2 % [s] | overshoot [%] | overruns |",
+        "|---|---|---|---|",
     ]
     for row in r.get("table", []):
         s = r["controllers"][row["controller"]]
         lines.append(
             f"| {row['controller']} | {_fmt(row['settling_time_2'])} | "
-            f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} | "
-            f"{_fmt(row['paper_settling_time'])} |"
+            f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} |"
         )
-    lines += ["", f"Paper values: {PAPER['note']}.", ""]
+    lines.append("")
     return "\n".join(lines)
 
 

@@ -1,12 +1,12 @@
 """``datagen``: an identification data set -- simulated through the nonlinear plant, or imported.
 
-Simulated (paper Figs 6-8): an excitation drives the **nonlinear** plant
+Simulated: an excitation drives the **nonlinear** plant
 (:mod:`hydrocli.plant.nonlinear`), not the linear model it is meant to identify, either in
-closed loop with the manifest's controller (the excitation is the force command, in N; as the
-paper's AMESim model) or in open loop (the excitation is the valve command, in V).
+closed loop with the manifest's controller (the excitation is the force command, in N) or in
+open loop (the excitation is the valve command, in V).
 
 Sampling.  The controller runs at ``controller.sample_time``; the data are recorded at
-``sample_time`` (paper: 0.01 s), which must be an integer multiple ``k`` of it.  The recorded
+``sample_time``, which must be an integer multiple ``k`` of it.  The recorded
 force is the sensor signal at each recording instant (with noise, then ADC quantisation); the
 recorded plant input ``u`` is the mean of the controller output over the recording interval
 that follows (the recorded force command likewise) -- its zero-order-hold equivalent (it
@@ -63,9 +63,10 @@ class _Excitation(Strict):
 
 
 class RandomSteps(_Excitation):
-    """Piecewise-constant uniform random levels (the paper: 1002 steps in 10 s, 0-10 kN)."""
+    """Piecewise-constant uniform random levels."""
 
     kind: Literal["random_steps"] = Field("random_steps", description="excitation type")
+    # TODO(issue 13): derive from the bench (record length, plant bandwidth)
     n_steps: int = Field(1002, ge=1, description="number of levels over the duration")
 
 
@@ -196,6 +197,7 @@ class Params(StageConfig):
     configuration: Literal["closed_loop", "open_loop"] = Field(
         "closed_loop", description="closed loop with the manifest's controller, or open loop"
     )
+    # TODO(issue 13): derive duration and sample time from the bench (plant bandwidth)
     duration: Duration = Field(10.0, description="length of the experiment")
     sample_time: Duration = Field(
         0.01, description="recording sample time (an integer multiple of the controller's)"
@@ -404,14 +406,14 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
         "source": "simulated",
         "configuration": params.configuration,
         "excitation": _excitation_record(params),
-        "noise_std_N": noise,
+        "noise_std": noise,
         "adc": params.adc.model_dump() if params.adc else None,
-        "supply_pressure_Pa": plant.p_relief
+        "supply_pressure": plant.p_relief
         if params.supply_pressure is None
         else params.supply_pressure,
-        "simulation_sample_time_s": ts_sim,
+        "simulation_sample_time": ts_sim,
         "controller_samples_per_record_sample": k,
-        "integrator_step_s": h,
+        "integrator_step": h,
         "reachable": bool(np.all(sim.reachable)),
         "u_recording": "mean of the controller output over each recording interval"
         if k > 1
@@ -450,7 +452,7 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     if spec.resample is not None:
         t, (u, y, cmd) = _resample(t, u, y, cmd, spec.resample)
         period, resampled = spec.resample, True
-    t = t - t[0]  # the record starts at 0, as the paper's "start time set to 0"
+    t = t - t[0]  # the record starts at 0
     _check_plausible(y, spec, path, ctx)
     rec = {"t": t, "u": u, "y": y}
     if cmd is not None:
@@ -553,26 +555,20 @@ def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
     out = {
         **how,
         "samples": int(y.size),
-        "sample_time_s": float(sample_time),
-        "duration_s": float(y.size * sample_time),
-        "force_N": {"min": float(y.min()), "max": float(y.max()), "mean": float(y.mean())},
-        "u_V": {"min": float(u.min()), "max": float(u.max()), "rms": float(np.sqrt(np.mean(u**2)))},
+        "sample_time": float(sample_time),
+        "duration": float(y.size * sample_time),
+        "force": {"min": float(y.min()), "max": float(y.max()), "mean": float(y.mean())},
+        "u": {"min": float(u.min()), "max": float(u.max()), "rms": float(np.sqrt(np.mean(u**2)))},
     }
     if "y_true" in rec:
-        out["noise_rms_N"] = float(np.sqrt(np.mean((y - rec["y_true"]) ** 2)))
+        out["noise_rms"] = float(np.sqrt(np.mean((y - rec["y_true"]) ** 2)))
     if "command" in rec:
-        out["tracking_rms_N"] = float(np.sqrt(np.mean((rec["command"] - y) ** 2)))
-    out["paper_reference"] = {
-        "steps": 1002,
-        "duration_s": 10.0,
-        "range_N": [0.0, 1e4],
-        "sample_time_s": 0.01,
-    }
+        out["tracking_rms"] = float(np.sqrt(np.mean((rec["command"] - y) ** 2)))
     return out
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Input and output of the record (paper Fig. 8).
+    """Input and output of the record.
 
     Parameters
     ----------

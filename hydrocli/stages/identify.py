@@ -1,7 +1,7 @@
-"""``identify``: fit the plant model G(s) (paper Eq. 13) to the datagen record; honest fit %.
+"""``identify``: fit the plant model G(s) (Eq. 13) to the datagen record; honest fit %.
 
-What is identified.  The paper fits its AMESim data with the structured TF of Eq. 13 and two
-free parameters (K_q and omega_r).  The tuning stage needs the *plant*, from the controller
+What is identified.  The structured TF of Eq. 13 with a few free parameters.  The tuning stage
+needs the *plant*, from the controller
 output u [V] to the force-sensor voltage y = K_fF F [V], so that is the model fitted here --
 with the parameters named in the manifest (``parameters:``, which wins) or else those the
 orthogonal stage selected (``results["selected"]`` of its artefact), the rest fixed at the
@@ -13,7 +13,7 @@ output-error fit on the exact ZOH simulation (:mod:`hydrocli.ident.oe`) started 
 from the nominal values when (a) is not physical, or when ``start: nominal``).  Both are
 reported with standard errors, 95 % intervals, iterations, cost and convergence.
 
-Two passes, as the paper's Figs 9 and 11: *raw* (the whole record, no preprocessing) and
+Two passes: *raw* (the whole record, no preprocessing) and
 *preprocessed* (estimation/validation windows, offset, filter, decimation as in the manifest).
 Fit % is reported for every model, window and initial-condition convention (zero, carried over
 from the record start, estimated); they differ a lot on a slow plant.  The artefact's
@@ -46,14 +46,6 @@ from hydrocli.units import AngularSpeed, Duration, Quantity
 __all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Params", "run", "figures"]
 
 REQUIRES = ("datagen",)
-
-PAPER_REFERENCE = {
-    "fit_before_percent": 45.7,
-    "fit_after_percent": 78.4,
-    "K_q": 3.78e-5,
-    "omega_r": 0.277,
-    "note": "paper values for its AMESim model and units; reference only, not comparable 1:1",
-}
 
 
 class TimeWindow(Strict):
@@ -93,14 +85,19 @@ class Params(StageConfig):
     valve_time_constant: Quantity("s", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None,
         description="known spool lag added to Eq. 13 (default: bench.valve.time_constant; "
-        "0 = Eq. 13 exactly, the paper's pure-gain valve)",
+        "0 = Eq. 13 exactly, a pure-gain valve)",
     )
     fixed: dict[str, float] = Field(
         default_factory=dict,
         description="override nominal values of model parameters (SI), e.g. from a datasheet",
     )
-    estimation: TimeWindow = Field(TimeWindow(start=0.0, stop=5.0), description="paper: first 5 s")
-    validation: TimeWindow = Field(TimeWindow(start=5.0, stop=None), description="paper: last 5 s")
+    # TODO(issue 13): derive from the record (e.g. first and second half)
+    estimation: TimeWindow = Field(
+        TimeWindow(start=0.0, stop=5.0), description="estimation window of the record"
+    )
+    validation: TimeWindow = Field(
+        TimeWindow(start=5.0, stop=None), description="validation window of the record"
+    )
     offset: Literal["none", "initial", "mean"] = Field(
         "none", description="offset removal: none, first-sample values, or estimation means"
     )
@@ -117,7 +114,7 @@ class Params(StageConfig):
     residual_lags: int = Field(25, ge=1, description="lags of the residual correlation tests")
     require_convergence: bool = Field(False, description="fail unless the OE fit converged")
     closed_loop_fit: bool = Field(
-        True, description="also fit Eq. 13 from force command to force, the paper's procedure"
+        True, description="also fit Eq. 13 from force command to force (closed-loop data)"
     )
 
     @field_validator("fixed")
@@ -258,12 +255,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "model": final.as_dict(),
         "model_source": model_source,
         "structure": "Eq. 13" + (f" x 1/({tau_v:g} s + 1) (valve lag)" if tau_v > 0 else ""),
-        "valve_time_constant_s": tau_v,
+        "valve_time_constant": tau_v,
         "free": list(free),
         "parameters_source": source,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
-        "sample_time_s": prep.dt,
+        "sample_time": prep.dt,
         "estimators": {
             "svf_ls": pre["svf"].as_dict(),
             "oe_nls": pre["oe"].as_dict(),
@@ -271,17 +268,17 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             "raw_oe_nls": raw["oe"].as_dict(),
         },
         "oe_start": pre["start"],
+        "initial": params.initial,
         "fit_percent": table,
         "fit_percent_final": table["oe_nls" if model_source == "oe_nls" else "svf_ls"],
         "preprocessing": prep.record,
         "residuals": resid,
         "dc_gain": _dc_gain(*final_tf),
         "warnings": warnings,
-        "paper_reference": PAPER_REFERENCE,
     }
     closed = _closed_loop(params, structure, dg, t, y, K_fF, warnings)
     if closed is not None:
-        results["closed_loop_paper_procedure"] = closed
+        results["closed_loop"] = closed
     if plain is not None:
         results["estimators"]["plain_tf_svf"] = plain["svf"].as_dict()
         results["estimators"]["plain_tf_oe"] = plain["oe"].as_dict()
@@ -347,9 +344,9 @@ def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[st
 
 
 def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | None:
-    """The paper's procedure: Eq. 13 fitted from the force command (as sensor volts) to the
-    force.  That is the closed loop's response, not the plant's, so it is reported beside the
-    plant model, never used as it; its fit % is the one comparable to the paper's."""
+    """Eq. 13 fitted from the force command (as sensor volts) to the force.  That is the closed
+    loop's response, not the plant's, so it is reported beside the plant model, never used as
+    it."""
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
         return None
     r = np.asarray(dg["command"], float) * K_fF
@@ -373,7 +370,7 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     }
     e = fit["oe"]
     return {
-        "io": "force command K_fF r [V] -> K_fF F [V] (closed loop, the paper's data)",
+        "io": "force command K_fF r [V] -> K_fF F [V] (closed loop)",
         "parameters": dict(zip(e.names, map(float, e.values), strict=True)),
         "estimator": e.as_dict(),
         "fit_percent": fit_table({"oe_nls": fit["oe_tf"]}, windows)["oe_nls"],
@@ -503,8 +500,7 @@ def _fig_raw(art: Any) -> Figure:
         color="C0",
         label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv),
     )
-    ref = art.results.get("paper_reference", {}).get("fit_before_percent")
-    ax.set_title(f"before preprocessing (paper Fig. 9; the paper's fit: {ref} %)")
+    ax.set_title("before preprocessing")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("sensor voltage [V]")
     ax.legend(fontsize=8, loc="upper right")
@@ -521,7 +517,7 @@ def _fig_windows(art: Any) -> Figure:
     for name, color in (("estimation", "C0"), ("validation", "C1")):
         w = pre.get(name, {})
         ax.axvspan(w.get("start_s", 0), w.get("stop_s", 0), color=color, alpha=0.15, label=name)
-    ax.set_title("select range: estimation and validation windows (paper Fig. 10)")
+    ax.set_title("select range: estimation and validation windows")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("sensor voltage [V]")
     ax.legend(fontsize=8, loc="upper right")
@@ -549,8 +545,7 @@ def _fig_fit(art: Any) -> Figure:
             lw=0.8,
             label=_fit_label(art, src, "validation", conv),
         )
-    ref = art.results.get("paper_reference", {}).get("fit_after_percent")
-    ax2.set_title(f"validation window (paper Fig. 11; the paper's fit: {ref} %)")
+    ax2.set_title("validation window")
     for ax in (ax1, ax2):
         ax.set_ylabel("sensor voltage [V]")
         ax.legend(fontsize=8, loc="upper right")
@@ -584,7 +579,7 @@ def _fig_residuals(art: Any) -> Figure:
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Fit before preprocessing (Fig. 9), windows (Fig. 10), fit after (Fig. 11), residuals.
+    """Fit before preprocessing, estimation/validation windows, fit after, residuals.
 
     Parameters
     ----------

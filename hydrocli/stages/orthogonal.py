@@ -1,4 +1,4 @@
-"""Orthogonal test: which model parameters move the closed-loop response most (paper Tables 2-4).
+"""Orthogonal test: which model parameters move the closed-loop response most.
 
 Each factor is a parameter of the linear model (:data:`hydrocli.plant.linear.PARAMETERS`) with
 a list of levels.  Levels are given either as absolute values with units
@@ -66,29 +66,15 @@ UNITS = {
 #: a response at most one of them can be identified (the others are confounded with it).
 GAIN_GROUP = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
 
-#: The paper's Table 2 (in its own, unstated units), misprint corrected (E level 4 "30" = 304),
-#: with its letters and names.  Reference only: the defaults below keep its relative spreads.
-PAPER_TABLE2: dict[str, tuple[str, list[float]]] = {
-    "K_sv": ("A", [8, 11.11, 14, 17]),
-    "K_q": ("B", [7, 10, 13, 16]),
-    "K_ce": ("C", [6.4, 9.4, 12.4, 15.4]),
-    "omega_r": ("D", [0.168, 0.268, 0.368, 0.468]),
-    "omega_h": ("E", [214, 244, 274, 304]),
-}
-#: The paper's printed Table 4 range R (overshoot) -- reference, shown beside ours.
-PAPER_TABLE4_R = {"K_sv": 0.11825, "K_q": 0.146, "K_ce": 0.1265, "omega_r": 0.186, "omega_h": 0.018}
+#: Default factors: five parameters of Eq. 12 at four levels, as multiples of the bench's
+#: nominal (linearised) model.
+DEFAULT_FACTORS = ("K_sv", "K_q", "K_ce", "omega_r", "omega_h")
+DEFAULT_SCALE = (0.7, 0.9, 1.1, 1.3)
 
 
-def _paper_default_factors() -> dict[str, Any]:
-    """The paper's five factors: its level spreads relative to level 2, as scales of our
-    nominal model; omega_h absolute (our nominal 244 rad/s is the paper's level 2)."""
-    out: dict[str, Any] = {}
-    for name, (_, lv) in PAPER_TABLE2.items():
-        if name == "omega_h":
-            out[name] = Factor(levels=[float(v) for v in lv])
-        else:
-            out[name] = Factor(scale=[round(v / lv[1], 4) for v in lv])
-    return out
+def _default_factors() -> dict[str, Any]:
+    """Every default factor at :data:`DEFAULT_SCALE` times its nominal value."""
+    return {name: Factor(scale=list(DEFAULT_SCALE)) for name in DEFAULT_FACTORS}
 
 
 class Factor(Strict):
@@ -131,7 +117,7 @@ class Params(StageConfig):
     """Manifest keys of the ``orthogonal`` stage."""
 
     factors: dict[str, Factor] = Field(
-        default_factory=_paper_default_factors,
+        default_factory=_default_factors,
         description="linear-model parameter -> its levels (column order = factor order)",
     )
     array: str = Field(
@@ -145,7 +131,7 @@ class Params(StageConfig):
     amplitude: Voltage = Field(1.0, description="reference step, sensor volts (1 V = 1 kN)")
     duration: Duration = Field(2.0, description="simulated time per run")
     rank_by: Literal["overshoot", "rise_time", "settling_time", "peak", "iae"] = Field(
-        "overshoot", description="response whose range R ranks the factors (paper: overshoot)"
+        "overshoot", description="response whose range R ranks the factors"
     )
     goal: Literal["min", "max"] = Field("min", description="best level: lowest or highest mean")
     select: int = Field(2, ge=1, description="how many top-ranked factors to identify")
@@ -293,7 +279,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.stages.base.StageOutput
         The design, each run's step response (``step/...``: time [s], force [N]), the
         responses (overshoot [%], rise/settling time [s], ...), range analysis and ANOVA;
-        ``results`` with the ranking, the selected factors and the paper's reference values.
+        ``results`` with the ranking and the selected factors.
 
     Raises
     ------
@@ -342,7 +328,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                 k: [i + 1 for i, fl in enumerate(sim.flags) if fl & bit]
                 for k, bit in simulation.FLAGS.items()
             },
-            "paper": _paper_reference(),
         }
     )
     return StageOutput(datasets, res)
@@ -531,20 +516,6 @@ def _run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
     ds["step/u"] = Dataset(sim.u, "V", "controller output per run")
     ds["step/r"] = Dataset(float(amplitude), "V", "reference step")
     return ds
-
-
-def _paper_reference() -> dict[str, Any]:
-    return {
-        "array": "L16(4^5)",
-        "table2_levels": {k: {"letter": a, "levels": lv} for k, (a, lv) in PAPER_TABLE2.items()},
-        "table4_R_overshoot": PAPER_TABLE4_R,
-        "table4_ranking": sorted(PAPER_TABLE4_R, key=lambda k: -PAPER_TABLE4_R[k]),
-        "identified": ["K_q", "omega_r"],
-        "note": "Table 2 E level 4 printed '30' (= 304); Table 3 uses D levels 0.186..0.486 "
-        "where Table 2 says 0.168..0.468; Table 4 column C (K1 3, k1 0.75, R 0.1265) "
-        "disagrees with Table 3's data (3.023, 0.75575, 0.13225); the text after "
-        "Table 4 names omega_h, to which Table 4 gives the smallest R.",
-    }
 
 
 # --------------------------------------------------------------------------- from a table

@@ -1,4 +1,4 @@
-"""Stage ``pressure_sweep``: the optimal working (relief) pressure, paper Figs 2-3.
+"""Stage ``pressure_sweep``: the optimal working (relief) pressure.
 
 For each relief-valve operating pressure and each step force command the closed loop (the
 manifest's controller on the nonlinear plant) is simulated from a preload; the force error is
@@ -36,15 +36,19 @@ __all__ = [
     "Params",
     "error_measures",
     "fitted_minimum",
+    "grid",
     "simulate_cells",
     "run",
     "figures",
 ]
 
-#: The paper's result, shown beside ours (never used to compute anything).
-PAPER_OPTIMAL_PRESSURE = 5.58e6
-#: The paper's 11 relief pressures [MPa] ("4.25 MPa ~ 6.4 MPa divided into 11 points").
-PAPER_PRESSURES_MPA = (4.246, 4.468, 4.684, 4.904, 5.122, 5.34, 5.558, 5.776, 5.994, 6.225, 6.375)
+#: Default grid, relative to the bench: pressures as fractions of ``bench.relief.pressure``,
+#: forces as fractions of ``bench.sensor.range``.
+# TODO(issue 13): derive the band from the bench (lowest pressure that reaches the max load
+# up to the relief valve's rating).
+DEFAULT_PRESSURE_BAND = (0.7, 1.05)
+DEFAULT_PRESSURE_POINTS = 11
+DEFAULT_FORCE_FRACTIONS = tuple(k / 10 for k in range(1, 11))
 MEASURES = ("iae", "late_mean_abs", "peak")
 UNITS = {"iae": "N*s", "late_mean_abs": "N", "peak": "N"}
 LOAD_PRESSURE_RATIO = 2.0 / 3.0
@@ -56,16 +60,17 @@ NonnegForce = Quantity("N", nonneg=True)
 class Params(StageConfig):
     """Manifest keys of ``stages.pressure_sweep``."""
 
-    pressures: list[Pressure] = Field(
-        default_factory=lambda: [p * 1e6 for p in PAPER_PRESSURES_MPA],
-        description="relief-valve operating pressures swept (default: the paper's 11 points)",
+    pressures: list[Pressure] | None = Field(
+        None,
+        description="relief-valve operating pressures swept (default: 11 points from 70 % to "
+        "105 % of bench.relief.pressure)",
     )
     pressure_is: Literal["supply", "cracking"] = Field(
         "supply", description="pressures are the settled supply (gauge) or the cracking setting"
     )
-    forces: list[Force] = Field(
-        default_factory=lambda: [1e3 * k for k in range(1, 11)],
-        description="step force commands (default 1-10 kN)",
+    forces: list[Force] | None = Field(
+        None,
+        description="step force commands (default: 10 %, 20 %, ... 100 % of bench.sensor.range)",
     )
     preload: NonnegForce = Field(0.0, description="force held before the step")  # type: ignore[valid-type]
     preload_time: NonnegDuration = Field(  # type: ignore[valid-type]
@@ -82,7 +87,9 @@ class Params(StageConfig):
 
     @field_validator("pressures", "forces")
     @classmethod
-    def _non_empty(cls, v: list[float]) -> list[float]:
+    def _non_empty(cls, v: list[float] | None) -> list[float] | None:
+        if v is None:
+            return v
         if not v:
             raise ValueError("the sweep grid is empty: give at least one value")
         if len(set(v)) != len(v):
@@ -98,7 +105,7 @@ class Params(StageConfig):
 
     @model_validator(mode="after")
     def _consistent(self) -> Params:
-        n = len(self.pressures)
+        n = DEFAULT_PRESSURE_POINTS if self.pressures is None else len(self.pressures)
         for key, degrees in (("degree", [self.degree]), ("fit_degrees", self.fit_degrees)):
             if max(degrees) >= n:
                 raise ValueError(
@@ -113,6 +120,35 @@ class Params(StageConfig):
 
 
 REQUIRES: tuple[str, ...] = ()
+
+
+def grid(params: Params, bench: Any) -> tuple[np.ndarray, np.ndarray]:
+    """The swept pressures (sorted) and step forces: the manifest's, or the bench-relative
+    defaults.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's parameters.
+    bench : Bench
+        The manifest's bench (relief setting and sensor range for the defaults).
+
+    Returns
+    -------
+    pressures, forces : ndarray
+        [Pa] and [N].
+    """
+    if params.pressures is None:
+        lo, hi = DEFAULT_PRESSURE_BAND
+        p_r = float(bench.relief.pressure)
+        pressures = np.linspace(lo * p_r, hi * p_r, DEFAULT_PRESSURE_POINTS)
+    else:
+        pressures = np.asarray(params.pressures, dtype=float)
+    if params.forces is None:
+        forces = float(bench.sensor.range) * np.asarray(DEFAULT_FORCE_FRACTIONS)
+    else:
+        forces = np.asarray(params.forces, dtype=float)
+    return np.sort(pressures), forces
 
 
 # --------------------------------------------------------------------------- analysis
@@ -231,8 +267,7 @@ def simulate_cells(
     return res.force
 
 
-def _reference(params: Params, n_pre: int, n_step: int) -> np.ndarray:
-    forces = np.asarray(params.forces, dtype=float)
+def _reference(params: Params, forces: np.ndarray, n_pre: int, n_step: int) -> np.ndarray:
     ref = np.empty((forces.size, n_pre + n_step))
     ref[:, :n_pre] = params.preload
     ref[:, n_pre:] = forces[:, None]
@@ -261,11 +296,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     ctrl = ctx.controller
     ts = float(ctrl.sample_time)
-    pressures = np.sort(np.asarray(params.pressures, dtype=float))
-    forces = np.asarray(params.forces, dtype=float)
+    pressures, forces = grid(params, ctx.bench)
     n_pre = int(round(params.preload_time / ts))
     n_step = max(2, int(round(params.duration / ts)))
-    ref = _reference(params, n_pre, n_step)
+    ref = _reference(params, forces, n_pre, n_step)
     if params.pressure_is == "supply":
         cracking = nl.cracking_for_supply(plant, pressures)
     else:
@@ -412,7 +446,6 @@ def _output(
             "supply_needed": p_L_max / LOAD_PRESSURE_RATIO,
         },
         "checks_failed": [] if p_L_max <= limit else ["load_pressure_within_2/3_supply"],
-        "paper_optimal_pressure": PAPER_OPTIMAL_PRESSURE,
         "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima, _trend(y)),
     }
     return StageOutput(ds, results)
@@ -441,14 +474,13 @@ def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: 
     return (
         f"Fitted optimum {p_opt / 1e6:.3f} MPa ({where}); raw best grid point {raw / 1e6:.3f} MPa;"
         f" fitted minima over the degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f}"
-        f" MPa.{why} Paper: {PAPER_OPTIMAL_PRESSURE / 1e6:.2f} MPa from an AMESim model whose"
-        " parameters, error measure and fit degree it does not give (reference only)."
+        f" MPa.{why}"
     )
 
 
 # --------------------------------------------------------------------------- figures
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Error surface (Fig. 2), summed-error fit (Fig. 3), step responses at three pressures.
+    """Error surface, summed-error fit, step responses at three pressures.
 
     Parameters
     ----------
@@ -486,7 +518,7 @@ def _surface(art: Any) -> Figure:
     ax.set_xlabel("relief pressure [MPa]")
     ax.set_ylabel("force command [kN]")
     ax.set_zlabel(f"{crit} [{art.units.get(f'error/{crit}', '')}]")
-    ax.set_title("Force error over pressure and command (cf. paper Fig. 2)")
+    ax.set_title("Force error over pressure and command")
     return fig
 
 
@@ -506,17 +538,10 @@ def _fit(art: Any) -> Figure:
             label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
             + ("" if fit["interior"] else " (edge)"),
         )
-    ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="our optimum")
-    ax.axvline(
-        r["paper_optimal_pressure"] / 1e6,
-        color="grey",
-        ls=":",
-        lw=1,
-        label=f"paper {r['paper_optimal_pressure'] / 1e6:.2f} MPa (reference)",
-    )
+    ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="optimum")
     ax.set_xlabel("relief pressure [MPa]")
     ax.set_ylabel(f"summed {r['criterion']} [{r['error_units'][r['criterion']]}]")
-    ax.set_title("Summed error and polynomial fits (cf. paper Fig. 3)")
+    ax.set_title("Summed error and polynomial fits")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return fig

@@ -1,8 +1,9 @@
 """Stage ``sizing``: size and check the bench's components from its requirements.
 
-Paper section "Hydraulic control system design" and Table 1.  Every computed quantity is a
-dataset with units; every check is recorded as pass/fail with its margin.  A failed check is
-reported, not hidden; ``--strict`` makes it an error.
+Every computed quantity is a dataset with units; every check is recorded as pass/fail with its
+margin.  Requirements the manifest does not give come from the bench section (the sensor range
+is the largest load, the relief setting the rated pressure, the cylinder's stroke the stroke).
+A failed check is reported, not hidden; ``--strict`` makes it an error.
 """
 
 from __future__ import annotations
@@ -70,25 +71,21 @@ ISO3320_RODS = (
     360,
 )
 
-#: Values printed in the paper, shown beside ours in results (never used to compute).
-PAPER = {
-    "max_inlet_pressure": 4.25e6,
-    "max_working_pressure": 6.375e6,
-    "pressure_line_inner_diameter": 0.016,
-    "pressure_line_wall": 0.002,
-    "sensor_gain": 1e-3,
-    "amplifier_gain": 33.75e-3,
-}
-
 Ratio = Quantity("")
 
 
 class Requirements(Strict):
     """What the bench must achieve, and the design rules the sizing applies (SI units)."""
 
-    max_load: Force = Field(1.0e4, description="largest force the bench must apply")
-    rated_pressure: Pressure = Field(6.0e6, description="rated system (relief) pressure p_s")
-    stroke: Length = Field(0.1, description="stroke each side of centre")
+    max_load: Force | None = Field(
+        None, description="largest force the bench must apply (default: bench.sensor.range)"
+    )
+    rated_pressure: Pressure | None = Field(
+        None, description="rated system pressure p_s (default: bench.relief.pressure)"
+    )
+    stroke: Length | None = Field(
+        None, description="stroke each side of centre (default: bench.cylinder.stroke)"
+    )
     max_piston_speed: Speed = Field(0.08, description="largest piston speed under load")
     load_pressure_ratio: float = Field(2 / 3, gt=0, lt=1, description="design limit p_L / p_s")
     volumetric_efficiency: float = Field(0.92, gt=0, le=1, description="pump eta_v")
@@ -98,13 +95,14 @@ class Requirements(Strict):
     suction_line_velocity: Speed = Field(1.0, description="allowed mean velocity, suction line")
     pipe_tensile_strength: Pressure = Field(410e6, description="pipe material strength (steel 20)")
     pipe_safety_factor: float = Field(6.0, gt=1, description="on tensile strength (Barlow)")
-    pipe_inner_diameter: Length | None = Field(0.016, description="pipe chosen (Table 1), or null")
-    pipe_wall: Length | None = Field(0.002, description="wall of the chosen pipe, or null")
+    pipe_inner_diameter: Length | None = Field(
+        None, description="inner diameter of the pipe chosen, or null (computed)"
+    )
+    pipe_wall: Length | None = Field(None, description="wall of the chosen pipe, or null")
     sensor_output_range: Voltage = Field(10.0, description="sensor output span at full range")
     amplifier_input_range: Voltage | None = Field(
         None,
-        description="amplifier input span for max current (default: its supply voltage, "
-        "the paper's Eq. 11 convention)",
+        description="amplifier input span for max current (default: its supply voltage)",
     )
     rod_ratio: float = Field(0.56, gt=0, lt=1, description="d/D used when choosing an ISO pair")
 
@@ -177,13 +175,38 @@ def _check(name: str, value: float, limit: float, unit: str, kind: str) -> dict[
     }
 
 
+def resolve(req: Requirements, bench: Bench) -> Requirements:
+    """The requirements with every unset one taken from the bench section.
+
+    Parameters
+    ----------
+    req : Requirements
+        As in the manifest.
+    bench : Bench
+        The manifest's bench.
+
+    Returns
+    -------
+    Requirements
+        ``max_load`` = sensor range, ``rated_pressure`` = relief setting, ``stroke`` = the
+        cylinder's stroke, where not given.
+    """
+    derived = {
+        "max_load": bench.sensor.range,
+        "rated_pressure": bench.relief.pressure,
+        "stroke": bench.cylinder.stroke,
+    }
+    unset = {k: v for k, v in derived.items() if getattr(req, k) is None}
+    return req.model_copy(update=unset) if unset else req
+
+
 def size(req: Requirements, bench: Bench) -> dict[str, Any]:
     """Compute the sizing quantities and checks (pure; SI in, SI out).
 
     Parameters
     ----------
     req : Requirements
-        What the bench must achieve.
+        What the bench must achieve (unset ones come from ``bench``, see :func:`resolve`).
     bench : hydrocli.manifest.Bench
         The bench hardware; a cylinder without bore or rod is chosen here.
 
@@ -199,6 +222,8 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
     ValueError
         If the cylinder must be chosen and no ISO 3320 bore is large enough.
     """
+    req = resolve(req, bench)
+    assert req.max_load is not None and req.rated_pressure is not None and req.stroke is not None
     cyl = bench.cylinder
     chosen = cyl.bore is None or cyl.rod is None
     if cyl.bore is not None and cyl.rod is not None:
@@ -254,11 +279,6 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         ),
         "sensor_gain": (req.sensor_output_range / bench.sensor.range, "V/N", "U_max / F_range"),
         "amplifier_gain": (bench.amplifier.max_current / u_in, "A/V", "i_max / U_in"),
-        "implied_rod_for_paper_pressure": (
-            math.sqrt(max(bore**2 - 4 * req.max_load / (math.pi * PAPER["max_inlet_pressure"]), 0)),
-            "m",
-            "rod diameter that would give the paper's 4.25 MPa at this bore",
-        ),
     }
     checks = [
         _check("load_pressure_within_2/3_supply", p_L, req.load_pressure_ratio * p_s, "Pa", "<="),
@@ -331,7 +351,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "cylinder_chosen": sized["cylinder_chosen"],
         "checks": checks,
         "checks_failed": [c["name"] for c in checks if not c["passed"]],
-        "paper": PAPER,
     }
     return StageOutput(datasets, results)
 
@@ -352,26 +371,9 @@ _SHOW = (
     ("amplifier_gain", 1e3, "mA/V"),
 )
 
-_PAPER_ROWS = (
-    (
-        "max_load_pressure",
-        "max_inlet_pressure",
-        1e-6,
-        "MPa",
-        "paper's 4.25 MPa needs d = {rod_mm:.1f} mm; Table 1 says 35 mm",
-    ),
-    (
-        "required_supply_pressure",
-        "max_working_pressure",
-        1e-6,
-        "MPa",
-        "1.5 x p_L; follows from the load pressure above",
-    ),
-)
-
 
 def summary_markdown(art: Any) -> str:
-    """Markdown table of quantities, checks and the paper comparison.
+    """Markdown tables of the quantities and the design checks.
 
     Parameters
     ----------
@@ -391,13 +393,6 @@ def summary_markdown(art: Any) -> str:
         f"{c['unit']} | {'pass' if c['passed'] else '**FAIL**'} |"
         for c in r["checks"]
     ]
-    lines += ["", "| vs paper | ours | paper | note |", "|---|---:|---:|---|"]
-    for ours, paper, s, u, note in _PAPER_ROWS:
-        lines.append(
-            f"| {ours} | {r[ours] * s:.3f} {u} | {r['paper'][paper] * s:.3f} {u} | "
-            + note.format(rod_mm=r["implied_rod_for_paper_pressure"] * 1e3)
-            + " |"
-        )
     return "\n".join(lines) + "\n"
 
 
@@ -437,8 +432,7 @@ def figures(art: Any) -> dict[str, Figure]:
         )
     ax.set_title(
         f"Sizing checks, D = {r['bore'] * 1e3:.0f} mm, d = {r['rod'] * 1e3:.0f} mm\n"
-        f"p_L at max load = {r['max_load_pressure'] * 1e-6:.2f} MPa "
-        f"(paper: {r['paper']['max_inlet_pressure'] * 1e-6:.2f} MPa)",
+        f"p_L at max load = {r['max_load_pressure'] * 1e-6:.2f} MPa",
         fontsize=10,
     )
     ax.margins(x=0.15)

@@ -1,12 +1,12 @@
 """Stage ``tune``: compare PID, BP-PID and an optimised PID on the identified model.
 
-Paper: "Research on control methods", Eq. 16-24, Figs 12-16.  The plant is the identified
+The plant is the identified
 continuous transfer function (identify artefact, datasets ``model/num`` and ``model/den``,
 highest power first, V -> V), sampled with a zero-order hold at the controller sample time; or,
 with ``model: nominal``, the linearised physics of the manifest's bench.
 
 Controllers
-    ``pid``        the manifest's fixed gains (paper: Kp 9, Ki 0.9, Kd 0.2, per sample);
+    ``pid``        the manifest's fixed gains (per sample, Eq. 19);
     ``optimised``  fixed gains minimising ITAE with overshoot and peak-|u| limits (scipy);
     ``bppid``      the 4-12-3 BP network tuning Eq. 19 online, from seeded initial weights.
 Each runs every scenario (unit step, force levels, a plant-gain change part-way, sensor noise)
@@ -14,8 +14,8 @@ from rest; BP-PID starts every scenario from the same initial weights and learns
 
 Artefact: per scenario ``<scenario>/t`` and ``<scenario>/<controller>/{r,y,u,e,gains}``; the
 tuned controllers under ``controllers/`` (:mod:`hydrocli.control.store`; rebuild them with
-:func:`load_controllers`); ``results`` has the metrics table, margins, and the comparison with
-the paper's reference values (shown beside ours, never used to compute them).
+:func:`load_controllers`); ``results`` has the metrics table, margins, the robustness summary
+and the effect of the BP-PID's online learning.
 """
 
 from __future__ import annotations
@@ -65,15 +65,6 @@ __all__ = [
 
 REQUIRES = ("identify",)
 
-#: The paper's numbers (reference values shown beside ours; never used to compute).
-PAPER = {
-    "pid_settling_time": 0.9,
-    "bppid_settling_time": 0.02,
-    "improvement_percent": 96.0,
-    "bppid_final_gains": [0.53, 0.49, 0.39],
-    "pid_gains": [9.0, 0.9, 0.2],
-}
-
 CONTROLLERS = ("pid", "optimised", "bppid")
 
 
@@ -95,7 +86,7 @@ class PIDGains(Strict):
 class BPPIDSettings(Strict):
     """The BP-neural-network PID: network size, online learning and gain ranges."""
 
-    hidden: int = Field(12, ge=1, description="hidden-layer neurons (paper 12; Eq. 16)")
+    hidden: int = Field(12, ge=1, description="hidden-layer neurons (Eq. 16)")
     learning_rate: float = Field(5.0, ge=0.0, description="eta of the online update")
     momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
     kp_range: tuple[float, float] = Field((0.0, 20.0), description="Kp output range")
@@ -155,7 +146,7 @@ class Scenario(Strict):
 
 
 def default_scenarios(duration: float) -> tuple[Scenario, ...]:
-    """Unit step (paper), three force levels, a halved plant gain half-way, sensor noise.
+    """Unit step, three force levels, a halved plant gain half-way, sensor noise.
 
     Parameters
     ----------
@@ -361,8 +352,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.stages.base.StageOutput
         Per scenario and controller the time series (``<scenario>/<controller>/...``:
         reference and output [V], control effort [V], gains), the exported controllers, and
-        ``results`` with step metrics (settling time [s], overshoot [%], ...), the comparison
-        with the paper and, if asked, the robustness distributions.
+        ``results`` with step metrics (settling time [s], overshoot [%], ...), the effect of
+        the BP-PID's online learning and, if asked, the robustness distributions.
 
     Raises
     ------
@@ -414,7 +405,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     results = _results(params, ctrls, exported, metrics, info, tf, source, ts)
     if learning:
         results["bppid_learning"] = learning
-        results["comparison"].extend(_learning_rows(learning))
     if params.robustness is not None:
         rob_datasets, results["robustness"] = _robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
@@ -511,19 +501,6 @@ def _learning_effect(sim: dict, frozen: dict) -> dict[str, float]:
     }
 
 
-def _learning_rows(learning: dict[str, dict[str, float]]) -> list[dict[str, Any]]:
-    return [
-        {
-            "quantity": f"BP-PID online learning vs frozen initial network, {sc}: IAE change [%]",
-            "paper": None,
-            "ours": v["improvement_percent"],
-            "explanation": "the paper's adaptivity claim, measured: positive = learning lowers "
-            "the whole-run IAE against the same seeded network with learning off",
-        }
-        for sc, v in learning.items()
-    ]
-
-
 def _series(sc: str, name: str, sim: dict) -> dict[str, Dataset]:
     base = f"{sc}/{name}"
     return {
@@ -573,8 +550,6 @@ def _results(params, ctrls, exported, metrics, info, tf, source, ts) -> dict[str
         "controllers": out_c,
         "metrics": metrics,
         "table": _table(metrics),
-        "paper": PAPER,
-        "comparison": comparison(metrics, out_c, params.scenarios[0].name),
     }
 
 
@@ -606,107 +581,9 @@ def _table(metrics: dict) -> list[dict[str, Any]]:
     return rows
 
 
-def comparison(metrics: dict, ctrls: dict, first: str) -> list[dict[str, Any]]:
-    """Our numbers beside the paper's, each with a one-line explanation.
-
-    Parameters
-    ----------
-    metrics : dict
-        Scenario -> controller -> segment -> step metrics (as in ``results["metrics"]``).
-    ctrls : dict
-        Controller name -> the controller that was run.
-    first : str
-        The scenario compared with the paper (the first one, the paper's unit step).
-
-    Returns
-    -------
-    list of dict
-        One row per quantity: ``quantity`` (with its unit), ``paper``, ``ours``,
-        ``explanation``.
-    """
-    m = {k: v["step"] for k, v in metrics.get(first, {}).items()}
-    ts = {k: v["settling_time_2"] for k, v in m.items()}
-    rows: list[dict[str, Any]] = []
-    if "pid" in ts:
-        rows.append(
-            {
-                "quantity": "PID settling time (2 %) [s]",
-                "paper": PAPER["pid_settling_time"],
-                "ours": ts["pid"],
-                "explanation": (
-                    "same per-sample gains on our identified/sampled model; the paper's "
-                    "Simulink setup (sample time, gain convention, band) is not stated"
-                ),
-            }
-        )
-    if "bppid" in ts:
-        rows.append(
-            {
-                "quantity": "BP-PID settling time (2 %) [s]",
-                "paper": PAPER["bppid_settling_time"],
-                "ours": ts["bppid"],
-                "explanation": "online learning from seeded weights; the paper gives neither "
-                "its initial weights, learning rate nor gain ranges",
-            }
-        )
-    if "pid" in ts and "bppid" in ts:
-        imp = 100.0 * (ts["pid"] - ts["bppid"]) / ts["pid"] if ts["pid"] else math.nan
-        rows.append(
-            {
-                "quantity": "settling-time improvement BP-PID vs PID [%]",
-                "paper": PAPER["improvement_percent"],
-                "ours": imp,
-                "explanation": "paper's own numbers give (0.9-0.02)/0.9 = 97.8 % (and its "
-                "text says 0.75 s shorter): its 96 % is not reproducible from them",
-            }
-        )
-        rows.append(
-            {
-                "quantity": "BP-PID final (kp, ki, kd)",
-                "paper": PAPER["bppid_final_gains"],
-                "ours": ctrls["bppid"]["final_gains"],
-                "explanation": "per-sample gains at our sample time; the paper's ranges "
-                "and sample time are not given, so the values are not comparable 1:1",
-            }
-        )
-    if "optimised" in ts:
-        rows.append(
-            {
-                "quantity": "optimised PID settling time (2 %) [s]",
-                "paper": None,
-                "ours": ts["optimised"],
-                "explanation": "the strong baseline the paper "
-                "omits: fixed gains minimising ITAE with overshoot/effort limits",
-            }
-        )
-    for k in ("pid", "optimised", "bppid"):
-        if k in m:
-            rows.append(
-                {
-                    "quantity": f"{k} overshoot [%]",
-                    "paper": None,
-                    "ours": m[k]["overshoot"],
-                    "explanation": "paper: PID 'a certain "
-                    "amount', BP-PID 'not significantly reduced' (no number given)",
-                }
-            )
-    return rows
-
-
 # --------------------------------------------------------------------------- figures
 def figures(art: Any) -> dict[str, Figure]:
-    """Step responses compared (Figs 12/16), BP-PID gains (Fig 15), control effort.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The tune stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (sensor voltage in V, time in s).
-    """
+    """Step responses compared, BP-PID gains, control effort, robustness, scenarios."""
     r = art.results
     names = r["controller_order"]
     scen = r["scenario_order"]
@@ -760,7 +637,7 @@ def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("force-sensor output [V]")
     ax.set_title(
-        f"{sc}: step responses (paper Figs 12, 16; paper t_s: PID 0.9 s, BP-PID 0.02 s)",
+        f"{sc}: step responses",
         fontsize=10,
     )
     ax.legend(fontsize=8)
@@ -776,7 +653,7 @@ def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
         t = art[f"{sc}/t"]
         for j, lab in enumerate(("Kp", "Ki", "Kd")):
             ax.plot(t, g[:, j], label=f"{lab} (final {g[-1, j]:.3g})")
-        ax.set_title(f"BP-PID gains, {sc} (paper Fig. 15: final 0.53 / 0.49 / 0.39)", fontsize=10)
+        ax.set_title(f"BP-PID gains, {sc}", fontsize=10)
         ax.set_ylabel("per-sample gain")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
@@ -828,7 +705,7 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
 
 
 def summary_markdown(art: Any) -> str:
-    """The comparison with the paper and the metrics table, as Markdown.
+    """The metrics table, the BP-PID's online-learning effect and robustness, as Markdown.
 
     Parameters
     ----------
@@ -843,16 +720,6 @@ def summary_markdown(art: Any) -> str:
     lines = [
         f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s",
         "",
-        "| quantity | paper | ours | why they differ |",
-        "|---|---|---|---|",
-    ]
-    for row in r["comparison"]:
-        lines.append(
-            f"| {row['quantity']} | {_fmt(row['paper'])} | {_fmt(row['ours'])} | "
-            f"{row['explanation']} |"
-        )
-    lines += [
-        "",
         "| scenario | controller | segment | t_s 2 % [s] | t_s 5 % [s] | overshoot [%] "
         "| IAE | effort [V s] |",
         "|---|---|---|---|---|---|---|---|",
@@ -865,6 +732,19 @@ def summary_markdown(art: Any) -> str:
             f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
             f"{_fmt(row['control_effort'])} |"
         )
+    if "bppid_learning" in r:
+        lines += [
+            "",
+            "## BP-PID online learning vs the same network frozen (whole-run IAE)",
+            "",
+            "| scenario | IAE learning | IAE frozen | change [%] |",
+            "|---|---|---|---|",
+        ]
+        for sc, v in r["bppid_learning"].items():
+            lines.append(
+                f"| {sc} | {_fmt(v['iae_learning'])} | {_fmt(v['iae_frozen'])} | "
+                f"{_fmt(v['improvement_percent'])} |"
+            )
     if "robustness" in r:
         rob = r["robustness"]
         lines += [
