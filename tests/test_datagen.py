@@ -35,7 +35,7 @@ def test_closed_loop_record():
     assert np.abs(d["u"]).max() <= Controller().output_limit + 1e-9
     r = out.results
     assert r["controller_samples_per_record_sample"] == 10
-    assert r["noise_rms_N"] == pytest.approx(20.0, rel=0.3)
+    assert r["noise_rms"] == pytest.approx(20.0, rel=0.3)
     assert r["source"] == "simulated" and r["excitation"]["high"] == 1e4
 
 
@@ -112,7 +112,7 @@ def test_import_csv_relative_to_manifest():
     d = out.datasets
     assert d["t"].data.size == 400 and d["t"].data[0] == 0.0
     assert out.results["source"] == "imported"
-    assert out.results["sample_time_s"] == pytest.approx(0.01)
+    assert out.results["sample_time"] == pytest.approx(0.01)
     assert len(out.results["sha256"]) == 64
     assert d["y"].data[0] == 0.0 and d["y"].data.max() > 1e3
 

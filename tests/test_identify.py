@@ -66,7 +66,8 @@ def test_nonlinear_plant_validation_fit(result):
     assert fit["validation"]["estimated"] >= fit["validation"]["carried"] - 1.0
     assert fit["validation"]["zero"] < fit["validation"]["carried"]  # the IC matters
     assert r["fit_percent"]["nominal"]["validation"]["carried"] < fit["validation"]["carried"]
-    assert r["paper_reference"]["fit_after_percent"] == 78.4  # shown beside ours only
+    assert not [k for k in r if "paper" in k]  # the paper is the report's business
+    assert r["initial"] == "estimated"  # the convention of fit_percent_final's headline
 
 
 def test_model_for_the_tune_stage(result):
@@ -77,7 +78,7 @@ def test_model_for_the_tune_stage(result):
     from hydrocli.plant.linear import LinearModel
 
     ref_num, ref_den = LinearModel(**m).num_den()
-    tau = result.results["valve_time_constant_s"]
+    tau = result.results["valve_time_constant"]
     assert tau == Bench().valve.time_constant > 0  # the bench's known spool lag, by default
     np.testing.assert_allclose(num, ref_num)
     np.testing.assert_allclose(den, np.polymul(ref_den, [tau, 1.0]))
@@ -90,8 +91,8 @@ def test_model_for_the_tune_stage(result):
         assert lo < e["parameters"][n] < hi and e["std_error"][n] > 0
 
 
-def test_paper_procedure_reported_beside(result):
-    c = result.results["closed_loop_paper_procedure"]
+def test_closed_loop_fit_reported_beside(result):
+    c = result.results["closed_loop"]
     assert set(c["parameters"]) == {"K_q", "omega_r"}
     assert set(c["fit_percent"]["validation"]) == {"zero", "carried", "estimated"}
     assert c["estimator"]["converged"] in (True, False)

@@ -205,11 +205,10 @@ def test_gain_only_parameters_are_not_selected_twice():
     ]
 
 
-def test_paper_defaults_keep_the_paper_level_spreads():
+def test_default_factors_are_relative_to_the_nominal_model():
     p = orthogonal.Params()
     assert list(p.factors) == FACTORS
-    assert p.factors["K_q"].scale == [0.7, 1.0, 1.3, 1.6]
-    assert p.factors["omega_h"].levels == [214, 244, 274, 304]
+    assert all(f.scale == [0.7, 0.9, 1.1, 1.3] and f.levels is None for f in p.factors.values())
     arr, cols, _ = orthogonal.design(p)
     assert arr.name == "L16(4^5)" and cols == [0, 1, 2, 3, 4]
 

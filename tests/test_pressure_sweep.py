@@ -55,11 +55,19 @@ def test_bad_settings_raise_naming_the_key(change, key):
     assert key in str(info.value)
 
 
-def test_defaults_are_the_papers_grid():
+def test_default_grid_is_relative_to_the_bench():
     p = ps.Params()
-    assert len(p.pressures) == 11 and p.pressures[0] == pytest.approx(4.246e6)
-    assert p.pressures[-1] == pytest.approx(6.375e6)
-    assert p.forces == [1e3 * k for k in range(1, 11)]
+    assert p.pressures is None and p.forces is None  # the bench decides
+    bench = Bench.model_validate({"relief": {"pressure": "10 MPa"}, "sensor": {"range": "20 kN"}})
+    pressures, forces = ps.grid(p, bench)
+    assert pressures.size == 11
+    assert pressures[0] == pytest.approx(7e6) and pressures[-1] == pytest.approx(10.5e6)
+    np.testing.assert_allclose(forces, [2e3 * k for k in range(1, 11)])
+    given = ps.Params.model_validate(
+        {"pressures": ["6 MPa", "5 MPa"], "degree": 1, "fit_degrees": [1], "forces": ["1 kN"]}
+    )
+    pressures, forces = ps.grid(given, bench)
+    assert pressures.tolist() == [5e6, 6e6] and forces.tolist() == [1e3]  # manifest wins
 
 
 # --------------------------------------------------------------------------- analysis
@@ -97,9 +105,9 @@ def test_tiny_sweep_flags_unreachable_force(tiny):
     assert d["response/force"].data[0, 1].max() <= f_max[0] + 1.0
 
 
-def test_tiny_sweep_results_and_reference_only_paper_value(tiny):
+def test_tiny_sweep_results(tiny):
     r = tiny.results
-    assert r["paper_optimal_pressure"] == 5.58e6
+    assert not [k for k in r if "paper" in k]  # the paper is the report's business
     assert 4.3e6 <= r["optimal_pressure"] <= 6.2e6
     assert r["raw_best_pressure"] in (4.3e6, 5.2e6, 6.2e6)
     assert set(r["fits"]) == {"2"}

@@ -48,6 +48,20 @@ def quick(tmp_path_factory):
     return {"out": out, "stdout": res.stdout, "manifest": manifest.load("quick").with_output(out)}
 
 
+@pytest.fixture(scope="module")
+def quick_paper(quick, tmp_path_factory):
+    """The same artefacts, reported for the quick manifest plus ``reference: paper``."""
+    out = tmp_path_factory.mktemp("quick_paper") / "out"
+    shutil.copytree(quick["out"], out)
+    data = load_builtin()
+    data["reference"] = "paper"
+    path = out.parent / "quick_paper.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    m = manifest.load(path).with_output(out)
+    built = report.build(m)
+    return {"out": out, "manifest": m, "built": built}
+
+
 def _html(quick) -> str:
     return (quick["out"] / report.HTML_NAME).read_text(encoding="utf-8")
 
@@ -58,9 +72,9 @@ def test_run_all_ends_with_the_report_path(quick):
     assert html_path.exists() and (quick["out"] / report.MD_NAME).exists()
 
 
-def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick):
-    html = _html(quick)
-    md = (quick["out"] / report.MD_NAME).read_text(encoding="utf-8")
+def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick_paper):
+    html = _html(quick_paper)
+    md = (quick_paper["out"] / report.MD_NAME).read_text(encoding="utf-8")
     for name in stages.ORDER:
         assert f'id="stage-{name}"' in html
         assert f"(`{stages.cli_name(name)}`)" in md
@@ -84,9 +98,29 @@ def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick):
         "0.4 s",
     ):
         assert printed in md, printed
-    m = quick["manifest"]
+    m = quick_paper["manifest"]
     for name in m.stages:  # every stage of the quick manifest ran, so none is "not run"
         assert f"## {sections.spec_for(name).title} (`{stages.cli_name(name)}`): up-to-date" in md
+    assert "## Paper comparison" in md and 'id="paper"' in html
+    assert "Paper Table 4 (overshoot, as printed)" in md
+    assert quick_paper["built"].comparisons  # verdict counts for run-all --json
+
+
+def test_without_reference_the_report_has_no_paper_rows_or_wording(quick):
+    """The quick manifest asks for no reference: its report is about its own bench only."""
+    md = (quick["out"] / report.MD_NAME).read_text(encoding="utf-8")
+    html = _html(quick)
+    manifest_text = re.search(r"<pre><code>.*?</code></pre>", html, re.S)
+    page = html.replace(manifest_text.group(0), "") if manifest_text else html
+    for text in (md, page):  # the user's own manifest (its comments) may say "paper"
+        text = text.replace(str(quick["manifest"].path), "").replace(str(ROOT), "")
+        assert "paper" not in text.lower(), [
+            ln for ln in text.splitlines() if "paper" in ln.lower()
+        ][:5]
+    rep = collect.collect(quick["manifest"])
+    assert rep.reference is None and not rep.comparisons
+    for printed in ("4.250 MPa", "5.580 MPa", "45.7 %", "78.4 %", "3.78e-05"):
+        assert printed not in md, printed
 
 
 def test_provenance_names_manifest_seed_version_and_digests(quick):
@@ -121,10 +155,10 @@ def test_report_is_deterministic(quick):
     assert _html(quick) == first
 
 
-def test_missing_artefacts_are_shown_as_not_run(quick, tmp_path):
+def test_missing_artefacts_are_shown_as_not_run(quick_paper, tmp_path):
     out = tmp_path / "partial"
-    shutil.copytree(quick["out"], out)
-    m = quick["manifest"].with_output(out)
+    shutil.copytree(quick_paper["out"], out)
+    m = quick_paper["manifest"].with_output(out)
     removed = m.artefact_path(m.writes("identify"))
     removed.unlink()
     rep = collect.collect(m)
@@ -179,20 +213,26 @@ def test_sections_tolerate_absent_and_odd_results():
             for row in s.paper:
                 c = spec.compare(s.name, row, results, ran=True)
                 assert c.verdict in ("agrees", "differs", "not comparable", "not reported")
-            for make in s.tables:
-                make(results)
+            for make in s.tables + s.paper_tables:
+                try:
+                    make(results)
+                except (KeyError, TypeError):  # collect() records these as problems
+                    pass
     assert spec.compare("x", sections.SIZING.paper[0], {}, True).ours == spec.DASH
 
 
 def test_comparison_verdicts():
-    row = spec.PaperRow("p", "v", "paper.v", 10.0, tol=0.05, note="why")
-    assert spec.compare("s", row, {"v": 10.2}, True).verdict == "agrees"
-    c = spec.compare("s", row, {"v": 12.0, "paper": {"v": 11.0}}, True)
-    assert (c.verdict, c.paper, c.note) == ("differs", "11", "why")  # stage's value wins
+    row = spec.PaperRow("p", "v", "pid_settling_time", unit="s", tol=0.05, note="why")
+    assert row.printed == 0.9  # from hydrocli.paper, not from the stage's results
+    assert spec.compare("s", row, {"v": 0.92}, True).verdict == "agrees"
+    c = spec.compare("s", row, {"v": 1.2, "paper": {"v": 1.1}}, True)
+    assert (c.verdict, c.paper, c.delta, c.note) == ("differs", "0.9 s", "+33 %", "why")
     assert spec.compare("s", row, None, False).verdict == "not run"
-    sets = spec.PaperRow("sel", "sel", None, ["K_q", "omega_r"])
+    sets = spec.PaperRow("sel", "sel", "identified_parameters")
     assert spec.compare("s", sets, {"sel": ["omega_r", "K_q"]}, True).verdict == "agrees"
     assert spec.compare("s", sets, {"sel": ["K_ce", "K_q"]}, True).verdict == "differs"
+    gain = spec.PaperRow("kd", "g", "bppid_final_gains", index=2)
+    assert gain.printed == 0.39
 
 
 def test_artefact_docs_match_a_quick_run(quick):

@@ -57,9 +57,7 @@ def test_runs_all_controllers_and_scenarios(nominal):
     assert out.datasets["unit_step/t"].data.shape == (n,)
     assert out.datasets["unit_step/bppid/gains"].data.shape == (n, 3)
     assert out.datasets["force_5kN/pid/r"].data[-1] == pytest.approx(5.0)  # 5 kN * 1 mV/N
-    quantities = [row["quantity"] for row in r["comparison"]]
-    assert any("BP-PID settling" in q for q in quantities)
-    assert all(row["explanation"] for row in r["comparison"])
+    assert "comparison" not in r and "paper" not in r  # the report compares with the paper
 
 
 def test_learning_effect_is_measured_against_the_frozen_network(nominal):
@@ -114,7 +112,8 @@ def test_artefact_round_trip_rebuilds_controllers(nominal, tmp_path):
     assert {"step_responses", "bppid_gains", "control_effort"} <= set(figs)
     assert all(isinstance(f, Figure) for f in figs.values())
     md = tune.summary_markdown(art)
-    assert "| PID settling time" in md and "0.9" in md
+    assert "| unit_step | pid | step |" in md and "paper" not in md.lower()
+    assert "BP-PID online learning vs the same network frozen" in md
 
 
 def test_identified_model_is_used():
