@@ -69,8 +69,14 @@ def test_runs_every_tuned_controller_with_metrics(tune):
     kp = out.datasets["bppid/kp"].data
     assert np.ptp(kp) > 0  # BP-PID keeps learning online on the bench
     assert np.ptp(out.datasets["pid/kp"].data) == 0
-    paper = {row["controller"]: row["paper_settling_time"] for row in r["table"]}
-    assert paper == {"pid": 0.8, "bppid": 0.4}
+    table = {row["controller"]: row for row in r["table"]}
+    assert set(table) == {"pid", "bppid"} and "paper" not in r
+    for name, row in table.items():
+        step = r["controllers"][name]["step"]
+        assert (row["settling_time_2"], row["overshoot"]) == (
+            step["settling_time_2"],
+            step["overshoot"],
+        )
 
 
 def test_same_manifest_same_artefact_bytes(tune, tmp_path):
@@ -90,7 +96,7 @@ def test_figures_and_summary(tune, tmp_path):
     figs = bench.figures(art)
     assert set(figs) == {"response", "tracking_error", "valve_command"}  # no host timing
     md = bench.summary_markdown(art)
-    assert "| pid |" in md and "0.8" in md and "paper" in md.lower()
+    assert "| pid |" in md and "overruns" in md and "paper" not in md.lower()
 
 
 def test_without_a_tune_artefact_uses_the_manifest_controller():
