@@ -443,6 +443,7 @@ Python (h5py; `pandas.read_hdf` does not apply: these are plain HDF5 files, not 
 
 ```python
 import h5py, json, pandas as pd
+
 with h5py.File("results/quick/datagen.h5") as f:
     df = pd.DataFrame({k: f[k][()] for k in ("t", "u", "y")})
     units = {k: f[k].attrs["units"].decode() for k in ("t", "u", "y")}

@@ -25,6 +25,7 @@ __all__ = [
     "Requirements",
     "Params",
     "choose_cylinder",
+    "resolve",
     "size",
     "run",
     "summary_markdown",

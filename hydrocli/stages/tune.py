@@ -60,7 +60,6 @@ __all__ = [
     "Scenario",
     "default_scenarios",
     "plant_model",
-    "comparison",
 ]
 
 REQUIRES = ("identify",)
