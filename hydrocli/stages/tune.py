@@ -582,7 +582,18 @@ def _table(metrics: dict) -> list[dict[str, Any]]:
 
 # --------------------------------------------------------------------------- figures
 def figures(art: Any) -> dict[str, Figure]:
-    """Step responses compared, BP-PID gains, control effort, robustness, scenarios."""
+    """Step responses compared, BP-PID gains, control effort, robustness, scenarios.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (sensor voltage in V, time in s).
+    """
     r = art.results
     names = r["controller_order"]
     scen = r["scenario_order"]
