@@ -293,7 +293,10 @@ _TABLE_MISPRINTS = ("table2_E_level4", "table3_D_levels", "table4_column_C")
 
 def _misprint_text(key: str) -> str:
     m = paper.misprint(key)
-    return f"{m.where}: {m.reason}"
+    return (
+        f"{m.where}: {m.reason} (printed {fmt(m.printed, spec='.6g')}; "
+        f"corrected {fmt(m.corrected, spec='.6g')})"
+    )
 
 
 def _paper_table4(r: dict) -> Table | None:
