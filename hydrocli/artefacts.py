@@ -271,7 +271,21 @@ def _env_failure(exc: OSError, path: Path) -> Exception:
 
 # --------------------------------------------------------------------------- artefacts
 def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
-    """Write a stage's output atomically and reproducibly.
+    """Write a stage's output atomically and reproducibly (see :func:`pending`)."""
+    with pending(path, stage, output, provenance):
+        pass
+
+
+@contextlib.contextmanager
+def pending(
+    path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]
+) -> Iterator[Artefact]:
+    """Write the artefact to a temporary file and yield it as read back; it is renamed into
+    place only when the block ends without an error.
+
+    What the block writes from the artefact (figures, summary) therefore lands before the
+    artefact itself: a run killed at any point never leaves an artefact without them, so the
+    stage is never taken for up to date with its figures missing.
 
     Parameters
     ----------
@@ -283,7 +297,20 @@ def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any
         Datasets and results.
     provenance : dict
         ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
+
+    Yields
+    ------
+    Artefact
+        The artefact as it will be (``path`` set to the destination).
     """
+    with _atomic(path) as tmp:
+        _write_h5(tmp, stage, output, provenance)
+        art = read(tmp, stage)
+        art.path = path
+        yield art
+
+
+def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
     labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
     results = canonical_json(output.results)
@@ -300,14 +327,13 @@ def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any
     if len(results) <= RESULTS_ATTR_MAX:
         root["results"] = results
     root["content_digest"] = _content_digest(arrays, labels, {**root, "results": results})
-    with _atomic(path) as tmp:
-        with h5py.File(tmp, "w", track_order=False) as f:
-            for name in sorted(arrays):
-                _write_dataset(f, name, arrays[name], output.datasets[name])
-            if "results" not in root:  # too long for an attribute: a scalar string dataset
-                f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
-            for key, value in root.items():
-                f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+    with h5py.File(tmp, "w", track_order=False) as f:
+        for name in sorted(arrays):
+            _write_dataset(f, name, arrays[name], output.datasets[name])
+        if "results" not in root:  # too long for an attribute: a scalar string dataset
+            f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
+        for key, value in root.items():
+            f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
 
 def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> None:

@@ -408,17 +408,12 @@ def _run_stage(
             "seed": manifest.seed,
             "inputs": _input_digests(manifest, stage),
         }
-        artefacts.write(out_path, stage, output, provenance)
-        try:
-            art = artefacts.read(out_path, stage)
+        # figures and summary first, the artefact last: a kill anywhere leaves no artefact
+        # without them, so the stage reruns whole
+        with artefacts.pending(out_path, stage, output, provenance) as art:
             _write_figures(manifest, stage, mod, art)
             if hasattr(mod, "summary_markdown"):
                 artefacts.write_text(out_path.with_suffix(".md"), mod.summary_markdown(art))
-        except BaseException:
-            # figures or summary missing: drop the artefact so that the stage is not taken
-            # for up to date and reruns whole next time
-            out_path.unlink(missing_ok=True)
-            raise
     except KeyboardInterrupt:
         _record(manifest, stage, wall, time.perf_counter() - started, "interrupted")
         raise Interrupted(f"{stage}: interrupted; earlier artefacts are intact") from None
