@@ -1,3 +1,18 @@
-from hydrocli.cli import main
+"""``python -m hydrocli`` and the ``hydrocli`` script: signal handlers first, then the CLI."""
 
-main()
+from hydrocli import interrupts
+
+
+def main() -> None:
+    """Install the signal handlers before anything heavy is imported, then run the CLI."""
+    interrupts.install()
+    try:
+        from hydrocli.cli import main as cli_main
+
+        cli_main()
+    except KeyboardInterrupt:  # during start-up, before the CLI's own handling
+        interrupts.exit_now()
+
+
+if __name__ == "__main__":
+    main()

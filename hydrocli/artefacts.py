@@ -25,7 +25,7 @@ from typing import Any, cast
 import h5py
 import numpy as np
 
-from hydrocli import __version__
+from hydrocli import __version__, interrupts
 from hydrocli.errors import ArtefactError, LockError
 from hydrocli.stages.base import Dataset, StageOutput
 
@@ -709,6 +709,7 @@ class OutputLock:
         else:
             raise LockError(f"{self.path}: the lock file keeps changing; is 'unlock' looping?")
         self._fd, self.held = fd, True
+        interrupts.on_second_signal(id(self), self._drop_owner)
         with contextlib.suppress(OSError):
             write_text(self.owner, json.dumps(_owner_record()) + "\n")
         remove_leftovers(self.folder)
@@ -717,10 +718,14 @@ class OutputLock:
     def __exit__(self, *exc: Any) -> None:
         if self._fd is None:
             return
-        with contextlib.suppress(OSError):
-            self.owner.unlink()  # before releasing, so the next holder's record is never lost
+        self._drop_owner()  # before releasing, so the next holder's record is never lost
         os.close(self._fd)  # releases the lock
+        interrupts.on_second_signal(id(self), None)
         self._fd, self.held = None, False
+
+    def _drop_owner(self) -> None:
+        with contextlib.suppress(OSError):
+            self.owner.unlink()
 
 
 def _open_lock_file(path: Path) -> int:

@@ -24,7 +24,7 @@ from typing import Annotated, Any
 
 import typer
 
-from hydrocli import __version__, artefacts, manifest, runner, stages
+from hydrocli import __version__, artefacts, interrupts, manifest, runner, stages
 from hydrocli.errors import EnvironmentFailure, HydroError, InputError, Interrupted
 
 app = typer.Typer(
@@ -660,7 +660,17 @@ def _rewrite_force(argv: list[str]) -> list[str]:
 
 
 def main() -> None:
+    """The ``hydrocli`` command: exit 130 whenever a SIGINT/SIGTERM arrived, even one whose
+    KeyboardInterrupt a finaliser swallowed; leave without interpreter shutdown then."""
+    interrupts.install()
     args = sys.argv[1:]
     if args and args[0] == "run-all":
         args = _rewrite_force(args)
-    app(args, prog_name="hydrocli")
+    try:
+        app(args, prog_name="hydrocli")
+    except SystemExit as exc:
+        if exc.code == Interrupted.exit_code or interrupts.requested():
+            interrupts.exit_now(None if exc.code == Interrupted.exit_code else "interrupted")
+        raise
+    except KeyboardInterrupt:
+        interrupts.exit_now()

@@ -15,7 +15,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, stages
+from hydrocli import __version__, artefacts, interrupts, stages
 from hydrocli.errors import ArtefactError, HydroError, Interrupted, StageError
 from hydrocli.manifest import Manifest
 from hydrocli.stages.base import StageContext, null_progress
@@ -334,6 +334,7 @@ def run(
     with artefacts.OutputLock(manifest.output_dir), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         for stage in chosen:
+            interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
             st = next(s for s in status(manifest) if s.stage == stage)
             forced = force is True or (isinstance(force, set) and stage in force)
             if st.state == UP_TO_DATE and not forced:
@@ -414,6 +415,7 @@ def _run_stage(
             _write_figures(manifest, stage, mod, art)
             if hasattr(mod, "summary_markdown"):
                 artefacts.write_text(out_path.with_suffix(".md"), mod.summary_markdown(art))
+            interrupts.check()
     except KeyboardInterrupt:
         _record(manifest, stage, wall, time.perf_counter() - started, "interrupted")
         raise Interrupted(f"{stage}: interrupted; earlier artefacts are intact") from None
@@ -478,7 +480,13 @@ def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcom
 
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
-    """SIGTERM (cron timeouts, CI cancels) unwinds like Ctrl-C, so cleanup code runs."""
+    """SIGTERM (cron timeouts, CI cancels) unwinds like Ctrl-C, so cleanup code runs.
+
+    The CLI installs :mod:`hydrocli.interrupts` first thing; then this does nothing.
+    """
+    if interrupts.installed():
+        yield
+        return
 
     def handler(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt

@@ -114,10 +114,20 @@ class BackgroundSink:
     def close(self, status: str, reason: str = "") -> None:
         if self._thread.is_alive():
             self._queue.put(None)
-            self._thread.join()
+            _join_through_interrupts(self._thread)
         self.sink.close(status, reason)
         if status != "aborted":
             self._check()
+
+
+def _join_through_interrupts(thread: threading.Thread) -> None:
+    """Join the recorder even through a Ctrl-C: the HDF5 file must not be closed (nor the
+    interpreter shut down) while the recorder is mid-append, which can hang or crash."""
+    while thread.is_alive():
+        try:
+            thread.join()
+        except KeyboardInterrupt:
+            continue
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,92 @@
+"""Ctrl-C and SIGTERM: one behaviour from the CLI's first instant to its exit.
+
+:func:`install` (called before anything heavy is imported) makes SIGINT and SIGTERM raise
+:class:`KeyboardInterrupt` in the main thread, so cleanup code runs and the exit code is 130
+whenever the signal arrives (start-up, a stage, the report).  A second signal exits at once
+(130) after the registered quick cleanups (e.g. dropping the lock's owner record; the OS lock
+itself goes with the process).  An interrupt that was swallowed (raised inside a finaliser,
+where Python only prints "Exception ignored") is remembered: :func:`check` re-raises it and
+:func:`requested` lets the CLI exit 130 instead of 0.
+
+Only the standard library is imported here, so installing costs nothing.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable
+from typing import Any
+
+__all__ = ["install", "requested", "check", "on_second_signal", "exit_now"]
+
+EXIT_CODE = 130
+_state = {"signals": 0, "installed": False}
+_cleanups: dict[int, Callable[[], None]] = {}
+
+
+def install() -> None:
+    """Route SIGINT and SIGTERM to :func:`_handler` (main thread only; idempotent)."""
+    if _state["installed"] or threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _handler)
+    _state["installed"] = True
+
+
+def installed() -> bool:
+    """Whether :func:`install` has run in this process."""
+    return bool(_state["installed"])
+
+
+def _handler(signum: int, frame: Any) -> None:
+    _state["signals"] += 1
+    if _state["signals"] > 1:
+        exit_now(f"{signal.Signals(signum).name} again: stopping now")
+    raise KeyboardInterrupt
+
+
+def requested() -> bool:
+    """Whether a SIGINT/SIGTERM has arrived (even if its KeyboardInterrupt was swallowed)."""
+    return _state["signals"] > 0
+
+
+def check() -> None:
+    """Raise KeyboardInterrupt if a signal arrived whose exception was swallowed."""
+    if requested():
+        raise KeyboardInterrupt
+
+
+def on_second_signal(key: int, cleanup: Callable[[], None] | None) -> None:
+    """Register (or, with None, drop) a quick cleanup run before an immediate exit."""
+    if cleanup is None:
+        _cleanups.pop(key, None)
+    else:
+        _cleanups[key] = cleanup
+
+
+def exit_now(message: str | None = "interrupted") -> None:
+    """Run the quick cleanups, print one line and leave with 130 without finalisation.
+
+    Skipping interpreter shutdown is deliberate: a thread stopped mid-write (an HDF5 append)
+    can hold a library lock that shutdown would wait on forever.  Artefacts are written
+    atomically, so nothing half-written is left that looks valid.
+    """
+    for fn in list(_cleanups.values()):
+        try:
+            fn()
+        except Exception:  # noqa: BLE001 - best effort, we are leaving
+            pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except Exception:  # noqa: BLE001
+            pass
+    if message:
+        try:
+            os.write(2, f"hydrocli: error: {message}\n".encode())
+        except OSError:
+            pass
+    os._exit(EXIT_CODE)

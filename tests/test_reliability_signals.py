@@ -1,0 +1,91 @@
+"""Ctrl-C and SIGTERM: 130 from the first instant to the last, a second signal exits at once
+with the lock released, and an interrupt swallowed by a finaliser still exits 130."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hydrocli import artefacts, manifest
+from hydrocli.artefacts import OutputLock
+
+
+def _env() -> dict[str, str]:
+    return {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[1])}
+
+
+def _hydrocli(*args: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "hydrocli", *args],
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+SWALLOWED = r"""
+import os, signal, sys, time
+sys.argv = ["hydrocli", "validate", "quick"]
+from hydrocli import interrupts
+interrupts.install()
+from hydrocli import manifest
+real = manifest.load
+class Finaliser:
+    def __del__(self):  # a KeyboardInterrupt raised in here is only "Exception ignored"
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.2)
+def load(*args, **kwargs):
+    Finaliser()
+    return real(*args, **kwargs)
+manifest.load = load
+from hydrocli.__main__ import main
+main()
+"""
+
+
+def test_an_interrupt_swallowed_by_a_finaliser_still_exits_130():
+    proc = subprocess.run(
+        [sys.executable, "-c", SWALLOWED], env=_env(), capture_output=True, text=True, timeout=60
+    )
+    assert "Exception ignored" in proc.stderr  # Python did swallow it
+    assert proc.returncode == 130, proc.stderr
+
+
+@pytest.mark.parametrize("command", ["validate", "report"])
+def test_sigterm_at_any_moment_is_130_or_done(tmp_path, command):
+    args = [command, "quick"] + (["-o", str(tmp_path / "out")] if command == "report" else [])
+    for delay in (0.15, 0.4, 0.8, 1.3):
+        proc = _hydrocli(*args)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode in (0, 130), (delay, proc.returncode, err)
+        assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+
+
+def test_a_second_signal_exits_at_once_with_the_lock_released(tmp_path):
+    out = tmp_path / "out"
+    proc = _hydrocli("run-all", "quick", "-q", "-o", str(out))
+    deadline = time.monotonic() + 60
+    while artefacts.lock_owner(out) is None and time.monotonic() < deadline:
+        time.sleep(0.05)  # wait until the run holds the lock
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    started = time.monotonic()
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - started < 10
+    assert "Traceback" not in err
+    assert artefacts.lock_owner(out) is None
+    with OutputLock(out) as lock:
+        assert lock.held
+    assert manifest.load("quick").stages  # the manifest is untouched
