@@ -41,6 +41,16 @@ import numpy as np
 from hydrocli import artefacts
 from hydrocli.errors import InputError
 
+__all__ = [
+    "Tolerance",
+    "Tolerances",
+    "load_tolerances",
+    "Difference",
+    "Comparison",
+    "compare",
+    "format_table",
+]
+
 DEFAULT_RTOL = 1e-9
 DEFAULT_ATOL = 0.0
 
@@ -48,22 +58,64 @@ DEFAULT_ATOL = 0.0
 # --------------------------------------------------------------------------- tolerances
 @dataclass(frozen=True)
 class Tolerance:
+    """Numbers agree when ``|a - b| <= atol + rtol * |a|``.
+
+    Parameters
+    ----------
+    rtol : float, optional
+        Relative tolerance [-].
+    atol : float, optional
+        Absolute tolerance, in the key's own unit.
+    """
+
     rtol: float = DEFAULT_RTOL
     atol: float = DEFAULT_ATOL
 
 
 @dataclass
 class Tolerances:
-    """Default tolerance, per-key overrides (glob -> Tolerance) and ignored key globs."""
+    """Default tolerance, per-key overrides (glob -> Tolerance) and ignored key globs.
+
+    Parameters
+    ----------
+    default : Tolerance, optional
+        For keys no pattern matches.
+    keys : dict of str to Tolerance, optional
+        Key glob (e.g. ``"tune:metrics.*"``) -> tolerance; the first match wins.
+    ignore : list of str, optional
+        Key globs not compared.
+    """
 
     default: Tolerance = field(default_factory=Tolerance)
     keys: dict[str, Tolerance] = field(default_factory=dict)
     ignore: list[str] = field(default_factory=list)
 
     def ignored(self, key: str) -> bool:
+        """Whether ``key`` matches an ignore glob.
+
+        Parameters
+        ----------
+        key : str
+            A result or dataset key, ``<stage>:<path>``.
+
+        Returns
+        -------
+        bool
+        """
         return any(fnmatch.fnmatchcase(key, p) for p in self.ignore)
 
     def for_key(self, key: str) -> Tolerance:
+        """The tolerance of ``key``: the first matching glob's, else the default.
+
+        Parameters
+        ----------
+        key : str
+            A result or dataset key, ``<stage>:<path>``.
+
+        Returns
+        -------
+        Tolerance
+        """
         for pattern, tol in self.keys.items():
             if fnmatch.fnmatchcase(key, pattern):
                 return tol
@@ -77,6 +129,19 @@ def load_tolerances(
     ignore: list[str] | None = None,
 ) -> Tolerances:
     """Tolerances from an optional file; command-line values override the file's default.
+
+    Parameters
+    ----------
+    path : pathlib.Path or None
+        YAML/JSON tolerance file (``default``, ``keys``, ``ignore``), or None.
+    rtol, atol : float, optional
+        ``--rtol`` / ``--atol``: override the default tolerance.
+    ignore : list of str, optional
+        ``--ignore`` globs, added to the file's.
+
+    Returns
+    -------
+    Tolerances
 
     Raises
     ------
@@ -135,7 +200,21 @@ def _nonneg(x: float, name: str) -> float:
 # --------------------------------------------------------------------------- comparison
 @dataclass(frozen=True)
 class Difference:
-    """One key that differs: both values, the excess over tolerance and a reason."""
+    """One key that differs: both values, the excess over tolerance and a reason.
+
+    Parameters
+    ----------
+    artefact : str
+        Artefact (stage) name.
+    key : str
+        The key, ``<stage>:<path>``.
+    a, b : object
+        Reference and candidate values.
+    reason : str
+        Why they differ, in a few words.
+    abs_diff, rel_diff : float, optional
+        ``|a - b|`` and ``|a - b| / |a|`` for numbers.
+    """
 
     artefact: str
     key: str
@@ -172,6 +251,22 @@ def _strict(v: Any) -> Any:
 
 @dataclass
 class Comparison:
+    """The outcome of :func:`compare`: what was compared and every difference.
+
+    Parameters
+    ----------
+    a, b : pathlib.Path
+        Reference and candidate (folders or artefact files).
+    artefacts : list of str, optional
+        Artefacts present on both sides (compared).
+    only_in_b : list of str, optional
+        Artefacts only the candidate has.
+    differences : list of Difference, optional
+        Every key that differs.
+    compared_keys, ignored_keys : int, optional
+        How many keys were compared and ignored.
+    """
+
     a: Path
     b: Path
     artefacts: list[str] = field(default_factory=list)  # compared (present on both sides)
@@ -182,9 +277,16 @@ class Comparison:
 
     @property
     def ok(self) -> bool:
+        """Whether nothing differs."""
         return not self.differences
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON-able form (strict JSON: NaN and infinities as strings).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "a": str(self.a),
             "b": str(self.b),
@@ -405,7 +507,19 @@ def _leaf(label: str, key: str, a: Any, b: Any, tol: Tolerance) -> Difference | 
 
 # --------------------------------------------------------------------------- rendering
 def format_table(cmp: Comparison, limit: int = 200) -> str:
-    """A plain-text table of the differences (at most ``limit`` rows), then a summary line."""
+    """A plain-text table of the differences (at most ``limit`` rows), then a summary line.
+
+    Parameters
+    ----------
+    cmp : Comparison
+        What :func:`compare` returned.
+    limit : int, optional
+        Most rows shown.
+
+    Returns
+    -------
+    str
+    """
     lines = []
     if cmp.differences:
         rows = [

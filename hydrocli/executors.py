@@ -57,6 +57,21 @@ from pydantic import ValidationError
 from hydrocli.errors import HydroError, InputError
 from hydrocli.manifest import ExecutorSettings
 
+__all__ = [
+    "ExecutorError",
+    "settings",
+    "merge",
+    "get_executor",
+    "split",
+    "Executor",
+    "SerialExecutor",
+    "local_cores",
+    "ProcessExecutor",
+    "shutdown",
+    "connect",
+    "DaskExecutor",
+]
+
 KINDS = ("serial", "processes", "dask")
 #: Batches per worker when no batch size is given: enough to balance uneven batches, few
 #: enough that per-batch overhead (pickling, scheduling) stays small.
@@ -113,6 +128,19 @@ def merge(
     """Command-line ``--executor`` / ``--scheduler`` over the manifest's ``executor:`` section.
 
     ``--scheduler`` alone implies ``dask``; switching kind drops settings of the old kind.
+
+    Parameters
+    ----------
+    base : hydrocli.manifest.ExecutorSettings or None
+        The manifest's section (default settings when None).
+    kind : str, optional
+        ``--executor``: ``serial``, ``processes`` or ``dask``.
+    scheduler : str, optional
+        ``--scheduler`` address, e.g. ``tcp://host:8786``.
+
+    Returns
+    -------
+    hydrocli.manifest.ExecutorSettings
     """
     base = base or ExecutorSettings()
     if kind is None and scheduler is None:
@@ -145,7 +173,24 @@ def get_executor(options: dict[str, Any] | None = None) -> Executor:
 
 
 def split(n: int, batch_size: int) -> list[slice]:
-    """Contiguous slices of ``range(n)`` of at most ``batch_size`` items, in order."""
+    """Contiguous slices of ``range(n)`` of at most ``batch_size`` items, in order.
+
+    Parameters
+    ----------
+    n : int
+        Number of items.
+    batch_size : int
+        Most items per slice (>= 1).
+
+    Returns
+    -------
+    list of slice
+
+    Raises
+    ------
+    ValueError
+        If ``batch_size < 1``.
+    """
     if batch_size < 1:
         raise ValueError("batch_size must be >= 1")
     return [slice(i, min(i + batch_size, n)) for i in range(0, n, batch_size)]
@@ -173,7 +218,15 @@ def _run_batch(fn: Callable[[Any], Any], batch: Any, threads: int | None) -> Any
 
 # --------------------------------------------------------------------------- executors
 class Executor:
-    """Runs ``fn`` over batches of independent items and returns the results in order."""
+    """Runs ``fn`` over batches of independent items and returns the results in order.
+
+    This base class runs them serially in the calling process.
+
+    Parameters
+    ----------
+    s : hydrocli.manifest.ExecutorSettings
+        The executor section (workers, threads, batch size, scheduler, timeout [s]).
+    """
 
     kind = "serial"
 
@@ -193,10 +246,29 @@ class Executor:
         pass
 
     def describe(self) -> str:
+        """One line naming the executor and its workers, e.g. ``"processes (4 workers)"``.
+
+        Returns
+        -------
+        str
+        """
         return f"{self.kind} ({self.workers} worker{'s' if self.workers != 1 else ''})"
 
     def batch_size(self, n: int, suggested: int | None = None) -> int:
-        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic."""
+        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic.
+
+        Parameters
+        ----------
+        n : int
+            Number of items.
+        suggested : int, optional
+            The stage's batch size (e.g. one pressure's forces).
+
+        Returns
+        -------
+        int
+            Between 1 and ``n``.
+        """
         size = self.settings.batch_size or suggested
         if size is None:
             size = n if self.workers == 1 else math.ceil(n / (BATCHES_PER_WORKER * self.workers))
@@ -309,7 +381,13 @@ def _mp_context() -> multiprocessing.context.BaseContext:
 
 
 class ProcessExecutor(Executor):
-    """Batches on a pool of local worker processes (default: one per core)."""
+    """Batches on a pool of local worker processes (default: one per core).
+
+    Parameters
+    ----------
+    s : hydrocli.manifest.ExecutorSettings
+        The executor section (workers, threads, batch size, scheduler, timeout [s]).
+    """
 
     kind = "processes"
 
@@ -406,7 +484,26 @@ _CLIENTS: dict[str, Any] = {}
 
 
 def connect(address: str, timeout: float) -> Any:
-    """A :class:`distributed.Client` for ``address`` (cached), or a one-line ExecutorError."""
+    """A :class:`distributed.Client` for ``address`` (cached), or a one-line ExecutorError.
+
+    Parameters
+    ----------
+    address : str
+        Scheduler address, e.g. ``tcp://host:8786``.
+    timeout : float
+        Connection timeout [s].
+
+    Returns
+    -------
+    distributed.Client
+
+    Raises
+    ------
+    ExecutorError
+        If distributed is not installed or the scheduler cannot be reached.
+    hydrocli.errors.InputError
+        If ``address`` is not a scheduler address.
+    """
     client = _CLIENTS.get(address)
     if client is not None and client.status == "running":
         return client
@@ -433,7 +530,18 @@ def connect(address: str, timeout: float) -> Any:
 
 
 class DaskExecutor(Executor):
-    """Batches as tasks on a Dask ``distributed`` cluster."""
+    """Batches as tasks on a Dask ``distributed`` cluster.
+
+    Parameters
+    ----------
+    s : hydrocli.manifest.ExecutorSettings
+        The executor section (workers, threads, batch size, scheduler, timeout [s]).
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If no scheduler address is given.
+    """
 
     kind = "dask"
 
@@ -450,16 +558,37 @@ class DaskExecutor(Executor):
 
     @property
     def client(self) -> Any:
+        """The connected client (connects on first use; the worker count is then known)."""
         if self._client is None:
             self._client = connect(self.scheduler, self.settings.timeout)
             self.workers = max(1, sum(self._client.nthreads().values()))
         return self._client
 
     def batch_size(self, n: int, suggested: int | None = None) -> int:
+        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic.
+
+        Parameters
+        ----------
+        n : int
+            Number of items.
+        suggested : int, optional
+            The stage's batch size (e.g. one pressure's forces).
+
+        Returns
+        -------
+        int
+            Between 1 and ``n``.
+        """
         _ = self.client  # the worker count decides the automatic batch size
         return super().batch_size(n, suggested)
 
     def describe(self) -> str:
+        """One line naming the scheduler and its worker threads.
+
+        Returns
+        -------
+        str
+        """
         return f"dask at {self.settings.scheduler} ({self.workers} threads)"
 
     def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:

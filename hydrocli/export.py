@@ -37,6 +37,8 @@ import numpy as np
 from hydrocli import artefacts
 from hydrocli.errors import InputError
 
+__all__ = ["ExportResult", "default_output", "export", "to_csv", "matlab_name", "mat_variables"]
+
 FORMATS = ("csv", "mat")
 MATLAB_NAMELENGTHMAX = 63
 MATLAB_KEYWORDS = frozenset(
@@ -50,7 +52,19 @@ MAT_RESERVED = frozenset(
 
 @dataclass
 class ExportResult:
-    """What an export wrote: the output path (file or folder) and every file in it."""
+    """What an export wrote: the output path (file or folder) and every file in it.
+
+    Parameters
+    ----------
+    artefact : pathlib.Path
+        The exported artefact.
+    format : str
+        ``"csv"`` or ``"mat"``.
+    output : pathlib.Path
+        The CSV folder or the ``.mat`` file.
+    files : list of pathlib.Path, optional
+        Every file written.
+    """
 
     artefact: Path
     format: str
@@ -58,6 +72,12 @@ class ExportResult:
     files: list[Path] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
+        """JSON-able form (paths as strings).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "artefact": str(self.artefact),
             "format": self.format,
@@ -67,7 +87,19 @@ class ExportResult:
 
 
 def default_output(artefact: Path, fmt: str) -> Path:
-    """``results/x/sizing.h5`` -> ``results/x/sizing-csv/`` or ``results/x/sizing.mat``."""
+    """``results/x/sizing.h5`` -> ``results/x/sizing-csv/`` or ``results/x/sizing.mat``.
+
+    Parameters
+    ----------
+    artefact : pathlib.Path
+        The artefact file.
+    fmt : {"csv", "mat"}
+        Export format.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     artefact = Path(artefact)
     if fmt == "csv":
         return artefact.with_name(artefact.stem + "-csv")
@@ -126,7 +158,24 @@ def _file_stem(group: str) -> str:
 
 
 def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
-    """Write the CSV folder described in the module docstring; return the files written."""
+    """Write the CSV folder described in the module docstring; return the files written.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The artefact to export.
+    folder : pathlib.Path
+        Destination folder (created).
+
+    Returns
+    -------
+    list of pathlib.Path
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``folder`` exists and is not a folder.
+    """
     import pandas as pd
 
     if folder.exists() and not folder.is_dir():
@@ -197,6 +246,17 @@ def matlab_name(path: str, taken: set[str]) -> str:
     'step_y'
     >>> matlab_name("2nd order/end", set())
     'x2nd_order_end'
+
+    Parameters
+    ----------
+    path : str
+        Dataset path inside the artefact.
+    taken : set of str
+        Names already used (the new name is added).
+
+    Returns
+    -------
+    str
     """
     name = re.sub(r"[^A-Za-z0-9_]", "_", path).strip("_") or "x"
     if not name[0].isalpha():
@@ -226,7 +286,18 @@ def _mat_value(value: Any) -> Any:
 
 
 def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
-    """The variables of the .mat export (see the module docstring)."""
+    """The variables of the .mat export (see the module docstring).
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The artefact to export.
+
+    Returns
+    -------
+    dict
+        MATLAB variable name -> value.
+    """
     taken: set[str] = set()
     variables: dict[str, Any] = {}
     units: dict[str, str] = {}

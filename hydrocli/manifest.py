@@ -38,6 +38,29 @@ from hydrocli.units import (
     Volume,
 )
 
+__all__ = [
+    "Strict",
+    "Cylinder",
+    "Fluid",
+    "Load",
+    "Valve",
+    "Amplifier",
+    "Sensor",
+    "Pump",
+    "Relief",
+    "Lines",
+    "Bench",
+    "Controller",
+    "StageConfig",
+    "ExecutorSettings",
+    "ManifestModel",
+    "Manifest",
+    "builtin_path",
+    "resolve_path",
+    "load",
+    "json_schema",
+]
+
 #: Largest seed: numpy's SeedSequence takes any non-negative int, the artefact stores an int64.
 SEED_MAX = 2**63 - 1
 #: Bounds on what a manifest may ask for, so that validation and runs stay fast and in memory.
@@ -75,11 +98,15 @@ class Cylinder(Strict):
 
 
 class Fluid(Strict):
+    """The hydraulic oil."""
+
     bulk_modulus: Pressure = Field(3.0e8, description="effective bulk modulus beta_e (with hose)")
     density: Quantity("kg/m^3") = Field(870.0, description="oil density")  # type: ignore[valid-type]
 
 
 class Load(Strict):
+    """The mechanical load driven by the rod (mass, damping, spring)."""
+
     mass: Mass = Field(159.0, description="moving mass m_t")
     damping: Damping = Field(1.55e4, description="viscous damping B_p")
     stiffness: Stiffness = Field(1.0e6, description="load spring stiffness K")
@@ -102,20 +129,26 @@ class Valve(Strict):
 
 
 class Amplifier(Strict):
-    model: str = "NB2000"
+    """The servo amplifier: controller voltage in, valve current out."""
+
+    model: str = Field("NB2000", description="type designation (for the report)")
     gain: Quantity("A/V") = Field(33.75e-3, description="servo amplifier gain K_a")  # type: ignore[valid-type]
     max_current: Current = Field(0.81, description="output current limit")
     supply_voltage: Voltage = Field(24.0, description="supply voltage")
 
 
 class Sensor(Strict):
+    """The force sensor: force in, voltage out."""
+
     gain: Quantity("V/N") = Field(1e-3, description="force sensor gain K_fF")  # type: ignore[valid-type]
     range: Force = Field(1.0e4, description="force range")
     noise: Quantity("N", nonneg=True) = Field(0.0, description="measurement noise std")  # type: ignore[valid-type]
 
 
 class Pump(Strict):
-    model: str = "CBGF1018"
+    """The fixed-displacement pump and its motor."""
+
+    model: str = Field("CBGF1018", description="type designation (for the report)")
     displacement: Displacement = Field(18e-6 / 6.283185307179586, description="per revolution")
     motor_speed: AngularSpeed = Field(1440 * 6.283185307179586 / 60, description="motor speed")
     motor_power: Quantity("W") = Field(5500.0, description="motor rating")  # type: ignore[valid-type]
@@ -123,7 +156,9 @@ class Pump(Strict):
 
 
 class Relief(Strict):
-    model: str = "DBDS6G10/200"
+    """The relief valve that sets the supply pressure."""
+
+    model: str = Field("DBDS6G10/200", description="type designation (for the report)")
     pressure: Pressure = Field(6.0e6, description="cracking (set) pressure = nominal supply")
     override: FlowPressureCoeff = Field(1e-9, description="flow per Pa above cracking")
     rated_flow: Flow = Field(30 / 60000, description="rated flow")
@@ -131,6 +166,8 @@ class Relief(Strict):
 
 
 class Lines(Strict):
+    """The supply node and the supply/return line losses."""
+
     supply_volume: Volume = Field(5e-4, description="pump-to-valve volume")
     supply_bulk_modulus: Pressure = Field(3.0e8, description="bulk modulus of the supply node")
     supply_loss: Quantity("Pa*s^2/m^6", nonneg=True) = Field(  # type: ignore[valid-type]
@@ -144,15 +181,15 @@ class Lines(Strict):
 class Bench(Strict):
     """The bench's physical parameters (defaults: ../shared/plant-parameters.md set)."""
 
-    cylinder: Cylinder = Cylinder()
-    fluid: Fluid = Fluid()
-    load: Load = Load()
-    valve: Valve = Valve()
-    amplifier: Amplifier = Amplifier()
-    sensor: Sensor = Sensor()
-    pump: Pump = Pump()
-    relief: Relief = Relief()
-    lines: Lines = Lines()
+    cylinder: Cylinder = Field(Cylinder(), description="the actuator")
+    fluid: Fluid = Field(Fluid(), description="the hydraulic oil")
+    load: Load = Field(Load(), description="the mechanical load on the rod")
+    valve: Valve = Field(Valve(), description="the servo valve")
+    amplifier: Amplifier = Field(Amplifier(), description="the servo amplifier")
+    sensor: Sensor = Field(Sensor(), description="the force sensor")
+    pump: Pump = Field(Pump(), description="the pump and its motor")
+    relief: Relief = Field(Relief(), description="the relief valve that sets the supply pressure")
+    lines: Lines = Field(Lines(), description="the supply and return lines")
 
 
 class Controller(Strict):
@@ -162,9 +199,9 @@ class Controller(Strict):
     ``ki`` and ``kd`` are per-sample gains of the incremental form, as in the paper.
     """
 
-    kp: float = Field(9.0, ge=0.0)
-    ki: float = Field(0.9, ge=0.0)
-    kd: float = Field(0.2, ge=0.0)
+    kp: float = Field(9.0, ge=0.0, description="proportional gain [V/V]")
+    ki: float = Field(0.9, ge=0.0, description="integral gain per sample [V/V]")
+    kd: float = Field(0.2, ge=0.0, description="derivative gain per sample [V/V]")
     sample_time: Duration = Field(1e-3, description="controller sample time")
     output_limit: Voltage = Field(24.0, description="+/- limit on the controller output")
     derivative_filter: Quantity("s", nonneg=True) = Field(  # type: ignore[valid-type]
@@ -212,8 +249,13 @@ class ExecutorSettings(Strict):
 
 
 class ManifestModel(Strict):
-    experiment: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-    description: str = ""
+    """The manifest file's top level, as validated (stages checked separately)."""
+
+    experiment: str = Field(
+        pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$",
+        description="experiment name (letters, digits, _ . -): the default output folder",
+    )
+    description: str = Field("", description="free text shown in the report")
     seed: int = Field(
         0, ge=0, le=SEED_MAX, description="random seed, 0 .. 2**63-1 (stored as an int64)"
     )
@@ -223,16 +265,40 @@ class ManifestModel(Strict):
         description="published study to compare this run with in the report (paper: Fang, "
         "Wang & Zhang 2024); absent: the report covers this bench only",
     )
-    bench: Bench = Bench()
-    controller: Controller = Controller()
-    executor: ExecutorSettings = ExecutorSettings()
-    artefacts: dict[str, str] = Field(default_factory=dict)
-    stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
+    bench: Bench = Field(Bench(), description="the bench hardware")
+    controller: Controller = Field(Controller(), description="the PID of the simulated loop")
+    executor: ExecutorSettings = Field(
+        ExecutorSettings(),
+        description="where batch simulations run (see `hydrocli.executors`); the CLI's "
+        "`--executor` / `--scheduler` override it; never part of a stage's parameters",
+    )
+    artefacts: dict[str, str] = Field(
+        default_factory=dict, description="artefact name -> path relative to the output folder"
+    )
+    stages: dict[str, dict[str, Any]] = Field(
+        default_factory=dict, description="the stages to run and their parameters"
+    )
 
 
 @dataclass(frozen=True)
 class Manifest:
-    """A loaded, validated manifest."""
+    """A loaded, validated manifest.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The manifest file.
+    model : ManifestModel
+        Its validated top level.
+    stages : dict of str to StageConfig
+        Stage name -> its validated ``Params``, in execution order.
+    output_dir : pathlib.Path
+        Where the artefacts go.
+    builtin : bool, optional
+        Whether it is one of the packaged manifests (``paper``, ``quick``).
+    lines : dict, optional
+        Key path -> line number in the file (for error messages).
+    """
 
     path: Path
     model: ManifestModel
@@ -243,33 +309,86 @@ class Manifest:
 
     @property
     def experiment(self) -> str:
+        """The experiment name."""
         return self.model.experiment
 
     @property
     def seed(self) -> int:
+        """The random seed every stage's generators derive from."""
         return self.model.seed
 
     @property
     def bench(self) -> Bench:
+        """The bench section (SI units)."""
         return self.model.bench
 
     @property
     def controller(self) -> Controller:
+        """The controller section."""
         return self.model.controller
 
     def writes(self, stage: str) -> str:
+        """Name of the artefact ``stage`` writes (default: the stage name).
+
+        Parameters
+        ----------
+        stage : str
+            Stage name.
+
+        Returns
+        -------
+        str
+        """
         return self.stages[stage].writes or stage
 
     def artefact_path(self, name: str) -> Path:
+        """Path of the artefact called ``name``.
+
+        Parameters
+        ----------
+        name : str
+            Artefact name.
+
+        Returns
+        -------
+        pathlib.Path
+        """
         return self.output_dir / self.model.artefacts[name]
 
     def producer(self, artefact: str) -> str:
+        """The stage that writes the artefact ``artefact``.
+
+        Parameters
+        ----------
+        artefact : str
+            Artefact name.
+
+        Returns
+        -------
+        str
+
+        Raises
+        ------
+        KeyError
+            If no stage writes it.
+        """
         for name in self.stages:
             if self.writes(name) == artefact:
                 return name
         raise KeyError(artefact)
 
     def with_output(self, output: Path) -> Manifest:
+        """The same manifest writing to another output folder (``--output``).
+
+        Parameters
+        ----------
+        output : pathlib.Path
+            The output folder.
+
+        Returns
+        -------
+        Manifest
+        """
         return Manifest(self.path, self.model, self.stages, output, self.builtin, self.lines)
 
 
@@ -278,12 +397,36 @@ BUILTIN = {"paper", "quick"}
 
 
 def builtin_path(name: str) -> Path:
+    """The packaged manifest ``name`` (``paper`` or ``quick``).
+
+    Parameters
+    ----------
+    name : str
+        Built-in manifest name.
+
+    Returns
+    -------
+    pathlib.Path
+    """
     res = importlib.resources.files("hydrocli") / "experiments" / f"{name}.yaml"
     return Path(str(res))
 
 
 def resolve_path(arg: str | Path | None) -> tuple[Path, bool]:
-    """Map a CLI argument to a manifest file; ``None`` or ``paper``/``quick`` are built-in."""
+    """Map a CLI argument to a manifest file; ``None`` or ``paper``/``quick`` are built-in.
+
+    Parameters
+    ----------
+    arg : str or pathlib.Path or None
+        The CLI's manifest argument.
+
+    Returns
+    -------
+    path : pathlib.Path
+        The manifest file.
+    builtin : bool
+        Whether it is a packaged manifest.
+    """
     if arg is None:
         return builtin_path("paper"), True
     p = Path(arg)

@@ -39,7 +39,6 @@ NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
 PENDING = {
     "hydrocli",
-    "hydrocli.compare",
     "hydrocli.control.store",
     "hydrocli.daq",
     "hydrocli.daq.emulator",
@@ -47,9 +46,6 @@ PENDING = {
     "hydrocli.daq.protocol",
     "hydrocli.daq.serial_target",
     "hydrocli.daq.target",
-    "hydrocli.executors",
-    "hydrocli.export",
-    "hydrocli.manifest",
     "hydrocli.plant.reference",
     "hydrocli.report",
     "hydrocli.report.collect",
