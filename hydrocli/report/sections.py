@@ -302,11 +302,11 @@ def _misprint_text(key: str) -> str:
 def _paper_table4(r: dict) -> Table | None:
     names = list(paper.TABLE4)
     rows = []
-    for key, idx in (("K", 0), ("k", 1)):
+    sums = {n: paper.TABLE4[n][0] for n in names}  # K: level sums
+    means = {n: paper.TABLE4[n][1] for n in names}  # k: level means
+    for key, column in (("K", sums), ("k", means)):
         for i in range(4):
-            rows.append(
-                [f"{key}{i + 1}"] + [fmt(paper.TABLE4[n][idx][i], spec=".6g") for n in names]
-            )
+            rows.append([f"{key}{i + 1}"] + [fmt(column[n][i], spec=".6g") for n in names])
     rows.append(["R"] + [fmt(paper.TABLE4[n][2], spec=".6g") for n in names])
     order = list(paper.value("table4_ranking"))
     rows.append(["rank"] + [str(order.index(n) + 1) for n in names])
