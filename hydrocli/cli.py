@@ -430,13 +430,13 @@ def export(
         typer.echo(f"{artefact} -> {result.output} ({len(result.files)} file(s))")
 
 
-def _build_report(m: manifest.Manifest, *, strict: bool = True) -> Any:
+def _build_report(m: manifest.Manifest, *, strict: bool = True, force: bool = False) -> Any:
     """Build the report; after ``run-all`` (``strict=False``) a failure only warns, since the
     stages' artefacts are already written."""
     from hydrocli import report
 
     if strict:
-        return report.build(m)
+        return report.build(m, force=force)
     try:
         return report.build(m)
     except Exception as exc:  # noqa: BLE001 - the run itself succeeded
@@ -451,9 +451,12 @@ def report(
     output: Output = None,
     quiet: Quiet = False,
     as_json: Json = False,
+    force: Annotated[
+        bool, typer.Option("--force", help="Rewrite it even when nothing it shows changed.")
+    ] = False,
 ) -> None:
     """Write report.html (self-contained) and report.md into the output folder."""
-    built = _build_report(_load(manifest_path, output))
+    built = _build_report(_load(manifest_path, output), force=force)
     if as_json:
         _dump(built.as_dict())
     elif not quiet:

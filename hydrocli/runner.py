@@ -333,11 +333,15 @@ def run(
         return _plan(manifest, chosen, force)
     with artefacts.OutputLock(manifest.output_dir), _sigterm_as_interrupt():
         runs: list[StageRun] = []
+        states: dict[str, StageStatus] = {}
         for stage in chosen:
             interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
-            st = next(s for s in status(manifest) if s.stage == stage)
+            # the states change only when a stage runs: checked again after each run only
+            states = states or {s.stage: s for s in status(manifest)}
+            st = states[stage]
             forced = force is True or (isinstance(force, set) and stage in force)
             if st.state == UP_TO_DATE and not forced:
+                _figures_if_missing(manifest, stage)
                 r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
                 reporter.stage_done(r)
                 runs.append(r)
@@ -345,6 +349,7 @@ def run(
             reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
             reporter.stage_start(stage, reason)
             runs.append(_run_stage(manifest, stage, reason, strict, options or {}, reporter))
+            states = {}
         return runs
 
 
@@ -453,6 +458,17 @@ def _write_figures(manifest: Manifest, stage: str, mod: Any, art: artefacts.Arte
     figs = mod.figures(art) if hasattr(mod, "figures") else {}
     for name, fig in figs.items():
         artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png")
+
+
+def _figures_if_missing(manifest: Manifest, stage: str) -> None:
+    """Figures are made when the stage runs; an up-to-date stage whose figure folder is gone
+    (deleted, or a copied artefact) gets them again, else nothing is touched."""
+    mod = stages.module(stage)
+    folder = figure_dir(manifest, stage)
+    if not hasattr(mod, "figures") or (folder.is_dir() and any(folder.glob("*.png"))):
+        return
+    art = artefacts.read(manifest.artefact_path(manifest.writes(stage)), stage)
+    _write_figures(manifest, stage, mod, art)
 
 
 def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcome: str) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -50,3 +51,26 @@ def write_manifest(tmp_path: Path):
         return p
 
     return write
+
+
+@dataclass(frozen=True)
+class QuickRun:
+    """The output folder of a run-all of the quick manifest, and what it printed."""
+
+    out: Path
+    stdout: str
+
+
+@pytest.fixture(scope="session")
+def quick_run(tmp_path_factory) -> QuickRun:
+    """One run-all of the built-in quick manifest for the whole session.
+
+    Shared by the end-to-end tests: read it, never change it -- copy the folder
+    (``shutil.copytree``) to alter anything.
+    """
+    out = tmp_path_factory.mktemp("quick_run") / "out"
+    res = CliRunner().invoke(
+        app, ["run-all", "quick", "--output", str(out)], catch_exceptions=False
+    )
+    assert res.exit_code == 0, res.output
+    return QuickRun(out, res.stdout)

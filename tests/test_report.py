@@ -34,18 +34,14 @@ CHROMIUM_FLAGS = [
 
 
 @pytest.fixture(scope="module")
-def quick(tmp_path_factory):
-    """One run-all of the built-in quick manifest (the report is its last step)."""
-    from typer.testing import CliRunner
-
-    from hydrocli.cli import app
-
-    out = tmp_path_factory.mktemp("quick") / "out"
-    res = CliRunner().invoke(
-        app, ["run-all", "quick", "--output", str(out)], catch_exceptions=False
-    )
-    assert res.exit_code == 0, res.output
-    return {"out": out, "stdout": res.stdout, "manifest": manifest.load("quick").with_output(out)}
+def quick(quick_run):
+    """The session's run-all of the built-in quick manifest (the report is its last step)."""
+    out = quick_run.out
+    return {
+        "out": out,
+        "stdout": quick_run.stdout,
+        "manifest": manifest.load("quick").with_output(out),
+    }
 
 
 @pytest.fixture(scope="module")
@@ -151,7 +147,7 @@ def test_html_is_self_contained(quick):
 def test_report_is_deterministic(quick):
     m = quick["manifest"]
     first = _html(quick)
-    report.build(m)
+    assert report.build(m, force=True).rebuilt
     assert _html(quick) == first
 
 

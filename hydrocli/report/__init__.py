@@ -8,10 +8,13 @@ data-driven mapping in :mod:`hydrocli.report.sections`.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from hydrocli import artefacts
+from hydrocli import __version__, artefacts
 from hydrocli.manifest import Manifest
 
 HTML_NAME = "report.html"
@@ -27,6 +30,7 @@ class Built:
     stages_run: list[str]
     stages_not_run: list[str]
     comparisons: dict[str, int]
+    rebuilt: bool = True
 
     def as_dict(self) -> dict:
         return {
@@ -38,12 +42,17 @@ class Built:
         }
 
 
-def build(manifest: Manifest) -> Built:
+def build(manifest: Manifest, force: bool = False) -> Built:
     """Write ``report.html`` and ``report.md`` into the manifest's output folder.
+
+    Both files carry a digest of what they were made from (:func:`inputs_digest`); when it
+    has not changed the files are left alone (not even their times change).
 
     Parameters
     ----------
     manifest : Manifest
+    force : bool
+        Rewrite the report even when its inputs have not changed.
 
     Returns
     -------
@@ -55,16 +64,107 @@ def build(manifest: Manifest) -> Built:
 
     out = manifest.output_dir
     with artefacts.OutputLock(out):
+        digest = inputs_digest(manifest)
+        kept = None if force else _unchanged(out, digest)
+        if kept is not None:
+            return kept
         report = collect(manifest)
-        artefacts.write_text(out / HTML_NAME, html.render(report))
-        artefacts.write_text(out / MD_NAME, markdown.render(report))
-    counts: dict[str, int] = {}
-    for c in report.comparisons:
-        counts[c.verdict] = counts.get(c.verdict, 0) + 1
+        counts: dict[str, int] = {}
+        for c in report.comparisons:
+            counts[c.verdict] = counts.get(c.verdict, 0) + 1
+        built = Built(
+            out / HTML_NAME,
+            out / MD_NAME,
+            [s.name for s in report.sections if s.ran],
+            [s.name for s in report.sections if not s.ran],
+            counts,
+        )
+        stamp = _stamp(digest, built)
+        page = html.render(report)
+        page = (
+            page.replace("</body>", stamp + "\n</body>", 1) if "</body>" in page else page + stamp
+        )
+        artefacts.write_text(out / HTML_NAME, page)
+        artefacts.write_text(
+            out / MD_NAME, markdown.render(report).rstrip("\n") + "\n\n" + stamp + "\n"
+        )
+    return built
+
+
+# --------------------------------------------------------------------------- rebuild check
+_STAMP = re.compile(r"<!-- hydrocli report inputs (\{.*?\}) -->")
+#: Files of the output folder the report does not show (or writes itself).
+_NOT_SHOWN = {HTML_NAME, MD_NAME, "run-record.json"}
+
+
+def inputs_digest(manifest: Manifest) -> str:
+    """SHA-256 of everything the report is made from.
+
+    The manifest (path, bytes and resolved settings), every file of the output folder but
+    the report itself, the run record and hidden files (artefacts, figures, summaries; by
+    content; the stages' states follow from these), hydrocli's version and environment, and
+    the source of the report and the stages (the report's template and text).  Like a
+    stage's up-to-date check: same digest, same report.
+
+    Parameters
+    ----------
+    manifest : Manifest
+
+    Returns
+    -------
+    str
+    """
+    from hydrocli.report.collect import environment
+
+    h = hashlib.sha256(b"hydrocli-report-1\0")
+
+    def add(*parts: object) -> None:
+        for p in parts:
+            h.update(str(p).encode() + b"\0")
+
+    add(__version__, json.dumps(environment(), sort_keys=True), manifest.path)
+    add(artefacts.digest(manifest.path) if manifest.path.is_file() else "-")
+    add(manifest.output_dir, artefacts.canonical_json(manifest.model.model_dump(mode="json")))
+    for name, cfg in manifest.stages.items():
+        add(name, artefacts.canonical_json(cfg.model_dump(mode="json")))
+    out = manifest.output_dir
+    for f in sorted(out.rglob("*")):
+        rel = f.relative_to(out)
+        if f.is_file() and rel.as_posix() not in _NOT_SHOWN and not rel.name.startswith("."):
+            add(rel.as_posix(), artefacts.digest(f))
+    package = Path(__file__).resolve().parent.parent
+    for f in sorted([*package.glob("report/*.py"), *package.glob("stages/*.py")]):
+        add(f.relative_to(package).as_posix(), artefacts.digest(f))
+    for f in sorted(package.glob("paper.py")):
+        add(f.name, artefacts.digest(f))
+    return h.hexdigest()
+
+
+def _stamp(digest: str, built: Built) -> str:
+    info = {k: v for k, v in built.as_dict().items() if k not in ("html", "markdown", "rebuilt")}
+    return f"<!-- hydrocli report inputs {json.dumps({'digest': digest, **info})} -->"
+
+
+def _unchanged(out: Path, digest: str) -> Built | None:
+    """The report as it is, when both files carry the stamp of these inputs."""
+    stamps = []
+    for name in (HTML_NAME, MD_NAME):
+        text = artefacts.read_text(out / name) if (out / name).is_file() else None
+        m = _STAMP.search(text or "")
+        if m is None:
+            return None
+        stamps.append(m.group(1))
+    try:
+        info = json.loads(stamps[1])
+    except ValueError:
+        return None
+    if stamps[0] != stamps[1] or info.get("digest") != digest:
+        return None
     return Built(
         out / HTML_NAME,
         out / MD_NAME,
-        [s.name for s in report.sections if s.ran],
-        [s.name for s in report.sections if not s.ran],
-        counts,
+        list(info.get("stages_run", [])),
+        list(info.get("stages_not_run", [])),
+        dict(info.get("comparisons", {})),
+        rebuilt=False,
     )
