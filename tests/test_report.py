@@ -231,6 +231,22 @@ def test_comparison_verdicts():
     assert gain.printed == 0.39
 
 
+def test_every_result_key_is_documented_once(quick):
+    """docs/artefacts.md lists every key a stage writes, with its unit and meaning."""
+    from hydrocli.stages import result_keys
+
+    m = quick["manifest"]
+    for name in m.stages:
+        art = artefacts.read(m.artefact_path(m.writes(name)), name)
+        assert not result_keys.undocumented(name, art.results), name
+        for key, k in result_keys.RESULT_KEYS[name].items():
+            assert k.meaning, (name, key)
+            assert not re.search(r"_(s|N|V|Pa)$", key), f"unit in the key: {name}.{key}"
+    committed = (ROOT / "docs" / docs.ARTEFACTS_DOC).read_text(encoding="utf-8")
+    assert "| `sample_time` | s | record sample time |" in committed
+    assert result_keys.undocumented("tune", {"comparison": [], "sample_time": 1}) == ["comparison"]
+
+
 def test_artefact_docs_match_a_quick_run(quick):
     """docs/artefacts.md is generated from a quick run; regenerate with `hydrocli docs`."""
     committed = (ROOT / "docs" / docs.ARTEFACTS_DOC).read_text(encoding="utf-8")

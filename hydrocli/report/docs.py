@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import artefacts, manifest, runner, stages
+from hydrocli.stages import result_keys
 
 MANIFEST_DOC = "manifest.md"
 ARTEFACTS_DOC = "artefacts.md"
@@ -499,9 +500,22 @@ def artefact_reference(output_dir: Path, manifest_obj: manifest.Manifest | None 
                 f"| `{ds}` | {ndim or 'scalar'} | {kind} | {_cell(art.units.get(ds, ''))}"
                 f" | {_cell(_clean(art.descriptions.get(ds, '')))} |"
             )
-        keys = ", ".join(f"`{k}`" for k in art.results)
-        out += ["", f"`results` keys: {keys or '—'}", ""]
+        out += ["", *_result_keys(name, art.results), ""]
     return "\n".join(out).rstrip() + "\n"
+
+
+def _result_keys(stage: str, results: dict) -> list[str]:
+    """The stage's ``results`` keys as a table (unit, meaning), undocumented ones flagged."""
+    known = result_keys.RESULT_KEYS.get(stage, {})
+    lines = [
+        f"`results` keys of `{stage}` (SI units):",
+        "",
+        "| key | unit | meaning |",
+        "|---|---|---|",
+    ]
+    lines += [f"| `{k}` | {_cell(v.unit)} | {_cell(v.meaning)} |" for k, v in known.items()]
+    lines += [f"| `{k}` | ? | **undocumented** |" for k in result_keys.undocumented(stage, results)]
+    return lines
 
 
 def _dtype(a: Any) -> str:
