@@ -58,6 +58,7 @@ __all__ = [
     "write_mat",
     "read_text",
     "hdf5_format",
+    "pending",
 ]
 
 FORMAT = "hydrocli-artefact"
@@ -271,7 +272,24 @@ def _env_failure(exc: OSError, path: Path) -> Exception:
 
 # --------------------------------------------------------------------------- artefacts
 def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
-    """Write a stage's output atomically and reproducibly (see :func:`pending`)."""
+    """Write a stage's output atomically and reproducibly (see :func:`pending`).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name (stored, and checked by :func:`read`).
+    output : hydrocli.stages.base.StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write.
+    """
     with pending(path, stage, output, provenance):
         pass
 

@@ -20,7 +20,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["install", "requested", "check", "on_second_signal", "exit_now"]
+__all__ = ["install", "requested", "check", "on_second_signal", "exit_now", "installed"]
 
 EXIT_CODE = 130
 _state = {"signals": 0, "installed": False}
@@ -60,7 +60,15 @@ def check() -> None:
 
 
 def on_second_signal(key: int, cleanup: Callable[[], None] | None) -> None:
-    """Register (or, with None, drop) a quick cleanup run before an immediate exit."""
+    """Register (or, with None, drop) a quick cleanup run before an immediate exit.
+
+    Parameters
+    ----------
+    key : int
+        Identifies the registration (e.g. ``id(owner)``); a new cleanup replaces the old one.
+    cleanup : callable or None
+        Called with no arguments by :func:`exit_now`; None removes the registration.
+    """
     if cleanup is None:
         _cleanups.pop(key, None)
     else:
@@ -73,6 +81,11 @@ def exit_now(message: str | None = "interrupted") -> None:
     Skipping interpreter shutdown is deliberate: a thread stopped mid-write (an HDF5 append)
     can hold a library lock that shutdown would wait on forever.  Artefacts are written
     atomically, so nothing half-written is left that looks valid.
+
+    Parameters
+    ----------
+    message : str or None, optional
+        The line printed to stderr (None: print nothing).
     """
     for fn in list(_cleanups.values()):
         try:
