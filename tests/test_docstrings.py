@@ -40,12 +40,6 @@ NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 PENDING = {
     "hydrocli",
     "hydrocli.control.store",
-    "hydrocli.daq",
-    "hydrocli.daq.emulator",
-    "hydrocli.daq.loop",
-    "hydrocli.daq.protocol",
-    "hydrocli.daq.serial_target",
-    "hydrocli.daq.target",
     "hydrocli.plant.reference",
     "hydrocli.report",
     "hydrocli.report.collect",
@@ -139,9 +133,14 @@ def _own_init(cls: type) -> bool:
     return getattr(init, "__qualname__", "") == f"{cls.__qualname__}.__init__"
 
 
+def _generated_doc(cls: type) -> bool:
+    """Whether ``cls.__doc__`` is the signature :func:`dataclasses.dataclass` makes up."""
+    return dataclasses.is_dataclass(cls) and (cls.__doc__ or "").startswith(f"{cls.__name__}(")
+
+
 def check_class(where: str, cls: type) -> list[str]:
     """Problems with a class docstring, its constructor and its public methods."""
-    if not cls.__doc__ or not inspect.getdoc(cls):
+    if not cls.__doc__ or not inspect.getdoc(cls) or _generated_doc(cls):
         return [f"{where}: no docstring"]
     doc = _doc(cls, ClassDoc)
     documented = _names(doc["Parameters"]) | _names(doc["Attributes"])
@@ -272,6 +271,15 @@ def test_checker_flags_constructor_and_methods() -> None:
         "S: parameter 'offset' is not documented",
         "S.read: no docstring",
     ]
+
+
+@dataclasses.dataclass
+class _Undocumented:
+    gain: float
+
+
+def test_checker_does_not_take_a_dataclass_signature_for_a_docstring() -> None:
+    assert check_class("U", _Undocumented) == ["U: no docstring"]
 
 
 def test_checker_flags_a_module_without_all() -> None:

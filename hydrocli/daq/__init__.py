@@ -5,3 +5,5 @@ codec (:mod:`~hydrocli.daq.protocol`, pure functions over bytes) / driver
 (:mod:`~hydrocli.daq.serial_target`, named quantities and one-line errors).  The closed loop,
 its interlocks and its incremental recording are in :mod:`~hydrocli.daq.loop`.
 """
+
+__all__ = []

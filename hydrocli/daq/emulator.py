@@ -34,6 +34,8 @@ import numpy as np
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Plant, sensor_noise
 
+__all__ = ["FaultSpec", "parse_fault", "Device", "run_link", "serve", "run_emulator"]
+
 IDENTITY = "hydrocli daq-emulator (nonlinear plant)"
 MAX_RATE = 5000.0
 KINDS = {
@@ -48,6 +50,19 @@ KINDS = {
 
 @dataclass(frozen=True)
 class FaultSpec:
+    """A fault to inject: ``kind`` at time ``at``, with an optional value.
+
+    Parameters
+    ----------
+    kind : str
+        One of :data:`KINDS` (``drop``, ``crc``, ``stall``, ``disconnect``, ``stuck``,
+        ``overshoot``).
+    at : float
+        Time after START when it starts [s].
+    arg : float, optional
+        Its value (e.g. samples to drop), default per kind.
+    """
+
     kind: str
     at: float
     arg: float | None = None
@@ -55,6 +70,15 @@ class FaultSpec:
 
 def parse_fault(text: str) -> FaultSpec:
     """Parse ``KIND@T[:ARG]`` (e.g. ``drop@0.2:5``).
+
+    Parameters
+    ----------
+    text : str
+        The ``--fault`` switch.
+
+    Returns
+    -------
+    FaultSpec
 
     Raises
     ------
@@ -88,6 +112,10 @@ class Device:
         Noise standard deviations [N], [Pa].
     faults : sequence of FaultSpec
         Faults to inject in every run.
+    identity : str
+        What IDENT reports (vendor, model, firmware).
+    max_rate : float
+        Highest sample rate IDENT reports and CONFIGURE accepts [Hz].
     """
 
     def __init__(
@@ -114,6 +142,7 @@ class Device:
 
     @property
     def period(self) -> float:
+        """Sample period [s] (infinite until configured)."""
         return 1.0 / self.cfg.rate if self.cfg else math.inf
 
     @property
@@ -125,7 +154,18 @@ class Device:
 
     # ----------------------------------------------------------------- host -> device
     def handle(self, data: bytes) -> bytes:
-        """Process bytes from the host; return the bytes to send back."""
+        """Process bytes from the host; return the bytes to send back.
+
+        Parameters
+        ----------
+        data : bytes
+            Bytes received from the host (any framing boundaries).
+
+        Returns
+        -------
+        bytes
+            Reply frames (IDENT, ACK, NACK, ...), possibly empty.
+        """
         frames, _ = self.decoder.feed(data)
         return b"".join(self._on_frame(f) for f in frames)
 
@@ -308,7 +348,24 @@ def run_link(
     clock: Callable[[], float] = time.perf_counter,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> str:
-    """Serve one connected host in real time until it leaves or a disconnect fault fires."""
+    """Serve one connected host in real time until it leaves or a disconnect fault fires.
+
+    Parameters
+    ----------
+    link : _Link
+        The connected pty or socket.
+    device : Device
+        The emulated device.
+    clock : callable, optional
+        Wall clock [s] the sample ticks follow.
+    should_stop : callable, optional
+        Polled between ticks; True ends the session (tests).
+
+    Returns
+    -------
+    str
+        Why the session ended.
+    """
     next_tick: float | None = None
     while not should_stop():
         now = clock()
@@ -403,6 +460,25 @@ def run_emulator(
     announce: Callable[[str], None] = print,
 ) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``bench`` and :func:`serve` it.
+
+    Parameters
+    ----------
+    bench : hydrocli.manifest.Bench
+        The bench whose plant the device measures.
+    pty : bool, optional
+        Serve on a new pseudo-terminal (its path is announced).
+    tcp : str, optional
+        Serve on ``HOST:PORT`` instead.
+    faults : sequence of str, optional
+        ``--fault`` switches, ``KIND@T[:ARG]``.
+    seed : int, optional
+        Seed of the sensor noise.
+    force_noise : float, optional
+        Force noise standard deviation [N] (default ``bench.sensor.noise``).
+    pressure_noise : float, optional
+        Pressure noise standard deviation [Pa].
+    announce : callable, optional
+        Receives the one-line "listening on ..." message.
 
     Raises
     ------

@@ -30,6 +30,18 @@ import numpy as np
 from hydrocli.daq.target import Reading, Target
 from hydrocli.errors import DAQError, HydroError, Interrupted
 
+__all__ = [
+    "Controller",
+    "Sink",
+    "NullSink",
+    "BackgroundSink",
+    "Interlocks",
+    "LoopResult",
+    "stop_on_signals",
+    "run_loop",
+    "timing_stats",
+]
+
 #: Recorded columns: name -> (dtype, units, description).
 COLUMNS: dict[str, tuple[str, str, str]] = {
     "t": ("f8", "s", "device time since start"),
@@ -54,9 +66,29 @@ HOST_TIMING = ("period", "latency")
 
 
 class Controller(Protocol):
-    def update(self, r: float, y: float) -> float: ...
+    """What :func:`run_loop` needs from a controller (PID, BPPID)."""
+
+    def update(self, r: float, y: float) -> float:
+        """One sample: reference and measurement [V] -> controller output [V].
+
+        Parameters
+        ----------
+        r : float
+            Reference [V] (sensor volts).
+        y : float
+            Measured output [V].
+
+        Returns
+        -------
+        float
+            Valve command [V].
+        """
+        ...
+
     @property
-    def gains(self) -> tuple[float, float, float]: ...
+    def gains(self) -> tuple[float, float, float]:
+        """The per-sample gains (kp, ki, kd) in use."""
+        ...
 
 
 class Sink(Protocol):
@@ -64,8 +96,31 @@ class Sink(Protocol):
 
     where: str
 
-    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None: ...
-    def close(self, status: str, reason: str = "") -> None: ...
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Record a block of rows of one run.
+
+        Parameters
+        ----------
+        group : str
+            The run (controller) the rows belong to.
+        block : dict of str to numpy.ndarray
+            Column name -> the new rows (equal lengths).
+        units : dict of str to str
+            Column name -> unit.
+        """
+        ...
+
+    def close(self, status: str, reason: str = "") -> None:
+        """End the recording: ``complete``, or ``aborted`` with the reason.
+
+        Parameters
+        ----------
+        status : str
+            ``"complete"`` or ``"aborted"``.
+        reason : str, optional
+            Why the run was aborted.
+        """
+        ...
 
 
 class NullSink:
@@ -74,9 +129,29 @@ class NullSink:
     where = "memory"
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Record a block of rows of one run.
+
+        Parameters
+        ----------
+        group : str
+            The run (controller) the rows belong to.
+        block : dict of str to numpy.ndarray
+            Column name -> the new rows (equal lengths).
+        units : dict of str to str
+            Column name -> unit.
+        """
         pass
 
     def close(self, status: str, reason: str = "") -> None:
+        """End the recording: ``complete``, or ``aborted`` with the reason.
+
+        Parameters
+        ----------
+        status : str
+            ``"complete"`` or ``"aborted"``.
+        reason : str, optional
+            Why the run was aborted.
+        """
         self.status, self.reason = status, reason
 
 
@@ -86,6 +161,11 @@ class BackgroundSink:
 
     :meth:`close` first drains the queue, so every row handed over is in the file before the
     run's outcome is recorded.  A write error is raised (as DAQError) at the next append.
+
+    Parameters
+    ----------
+    sink : Sink
+        The sink that does the writing (e.g. a :class:`~hydrocli.artefacts.Recording`).
     """
 
     def __init__(self, sink: Sink):
@@ -108,10 +188,35 @@ class BackgroundSink:
             raise DAQError(f"recording to {self.where} failed: {self._error}")
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Record a block of rows of one run.
+
+        Parameters
+        ----------
+        group : str
+            The run (controller) the rows belong to.
+        block : dict of str to numpy.ndarray
+            Column name -> the new rows (equal lengths).
+        units : dict of str to str
+            Column name -> unit.
+
+        Raises
+        ------
+        hydrocli.errors.DAQError
+            If an earlier append failed on the worker thread.
+        """
         self._check()
         self._queue.put((group, block, units))
 
     def close(self, status: str, reason: str = "") -> None:
+        """End the recording: ``complete``, or ``aborted`` with the reason.
+
+        Parameters
+        ----------
+        status : str
+            ``"complete"`` or ``"aborted"``.
+        reason : str, optional
+            Why the run was aborted.
+        """
         if self._thread.is_alive():
             self._queue.put(None)
             _join_through_interrupts(self._thread)
@@ -154,7 +259,21 @@ class Interlocks:
     stuck_error: float = 200.0
 
     def check(self, s: Reading, r: float, stuck: int) -> str | None:
-        """The reason this reading must stop the run, or None."""
+        """The reason this reading must stop the run, or None.
+
+        Parameters
+        ----------
+        s : hydrocli.daq.target.Reading
+            The sample just read.
+        r : float
+            Force command for it [N].
+        stuck : int
+            Consecutive identical force readings so far.
+
+        Returns
+        -------
+        str or None
+        """
         named = (("force", s.force), ("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s))
         for name, v in named:
             if not math.isfinite(v):
@@ -184,7 +303,17 @@ class Interlocks:
 
 @dataclass
 class LoopResult:
-    """Rows recorded by one run, and its link statistics."""
+    """Rows recorded by one run, and its link statistics.
+
+    Parameters
+    ----------
+    data : dict of str to numpy.ndarray
+        Column (see :data:`COLUMNS`) -> values per sample.
+    missed : int, optional
+        Samples lost on the link.
+    link_errors : dict of str to int, optional
+        Decoder error counts (``crc``, ``length``, ``garbage``).
+    """
 
     data: dict[str, np.ndarray]
     missed: int = 0
@@ -295,6 +424,10 @@ def run_loop(
     host_timing : bool
         Record host wall-clock ``period`` and ``latency`` (off for the as-fast-as-possible
         simulator, whose artefact is then byte-reproducible).
+    block : int
+        Rows per sink append (and per ``on_block`` call).
+    clock : callable
+        Host wall clock [s] for the timing columns.
     on_block : callable, optional
         Called with the number of new samples after each block (progress bars).
 
@@ -482,7 +615,21 @@ def _errors(target: Target) -> str:
 
 # --------------------------------------------------------------------------- statistics
 def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
-    """Loop-timing statistics of one run (host period/latency percentiles, overruns)."""
+    """Loop-timing statistics of one run (host period/latency percentiles, overruns).
+
+    Parameters
+    ----------
+    data : dict of str to numpy.ndarray
+        The run's columns (``seq``, ``overrun`` and, with host timing, ``period``, ``latency``).
+    nominal : float
+        Nominal sample period [s].
+
+    Returns
+    -------
+    dict
+        ``samples``, ``rate`` [Hz], ``overruns`` and, with host timing, period and latency
+        percentiles [s].
+    """
     out: dict[str, Any] = {
         "samples": int(data["seq"].size),
         "rate": 1.0 / nominal,

@@ -24,6 +24,34 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import ClassVar
 
+__all__ = [
+    "MsgType",
+    "Channel",
+    "FaultCode",
+    "NackReason",
+    "crc16",
+    "Frame",
+    "FrameError",
+    "encode_frame",
+    "decode_frames",
+    "Decoder",
+    "Hello",
+    "Ident",
+    "Configure",
+    "Start",
+    "Stop",
+    "Valve",
+    "Sample",
+    "Fault",
+    "Ack",
+    "Nack",
+    "channel_mask",
+    "mask_channels",
+    "encode_payload",
+    "encode",
+    "decode",
+]
+
 SYNC = b"\xa5\x5a"
 VERSION = 1
 MAX_PAYLOAD = 512
@@ -33,6 +61,8 @@ OVERHEAD = HEADER_SIZE + 2
 
 
 class MsgType(IntEnum):
+    """Frame type byte of each message."""
+
     HELLO = 0x01
     IDENT = 0x02
     CONFIGURE = 0x10
@@ -58,6 +88,8 @@ ALL_CHANNELS = (Channel.FORCE, Channel.P1, Channel.P2, Channel.PS)
 
 
 class FaultCode(IntEnum):
+    """Why the device reports a FAULT (it then forces the valve to 0 V)."""
+
     WATCHDOG = 1  # no VALVE command within the watchdog period: valve forced to 0 V
     FORCE_LIMIT = 2  # |force| above the configured limit
     PRESSURE_LIMIT = 3  # a pressure above the configured limit
@@ -67,6 +99,8 @@ class FaultCode(IntEnum):
 
 
 class NackReason(IntEnum):
+    """Why the device refused a command."""
+
     BAD_VERSION = 1
     BAD_CONFIG = 2
     NOT_CONFIGURED = 3
@@ -77,12 +111,34 @@ class NackReason(IntEnum):
 
 # --------------------------------------------------------------------------- framing
 def crc16(data: bytes) -> int:
-    """CRC-16/CCITT-FALSE of ``data`` (``binascii.crc_hqx`` with init 0xFFFF)."""
+    """CRC-16/CCITT-FALSE of ``data`` (``binascii.crc_hqx`` with init 0xFFFF).
+
+    Parameters
+    ----------
+    data : bytes
+        The bytes covered.
+
+    Returns
+    -------
+    int
+    """
     return binascii.crc_hqx(data, 0xFFFF)
 
 
 @dataclass(frozen=True)
 class Frame:
+    """One decoded, CRC-checked frame.
+
+    Parameters
+    ----------
+    type : int
+        Message type byte (:class:`MsgType`).
+    seq : int
+        Frame sequence number.
+    payload : bytes
+        The message payload.
+    """
+
     type: int
     seq: int
     payload: bytes
@@ -90,7 +146,15 @@ class Frame:
 
 @dataclass(frozen=True)
 class FrameError:
-    """Something the decoder skipped: ``kind`` is ``crc``, ``length`` or ``garbage``."""
+    """Something the decoder skipped: ``kind`` is ``crc``, ``length`` or ``garbage``.
+
+    Parameters
+    ----------
+    kind : str
+        ``crc``, ``length`` or ``garbage``.
+    skipped : int
+        Bytes skipped.
+    """
 
     kind: str
     skipped: int
@@ -98,6 +162,19 @@ class FrameError:
 
 def encode_frame(msg_type: int, seq: int, payload: bytes = b"") -> bytes:
     """One frame on the wire.
+
+    Parameters
+    ----------
+    msg_type : int
+        Message type byte (:class:`MsgType`).
+    seq : int
+        Frame sequence number.
+    payload : bytes, optional
+        The message payload.
+
+    Returns
+    -------
+    bytes
 
     Raises
     ------
@@ -170,6 +247,20 @@ class Decoder:
         self.errors: dict[str, int] = {"crc": 0, "length": 0, "garbage": 0}
 
     def feed(self, data: bytes) -> tuple[list[Frame], list[FrameError]]:
+        """Decode the frames completed by ``data`` (the rest is kept for the next call).
+
+        Parameters
+        ----------
+        data : bytes
+            Bytes just received.
+
+        Returns
+        -------
+        frames : list of Frame
+            Complete, CRC-checked frames, in order.
+        errors : list of FrameError
+            What was skipped (also counted in ``self.errors``).
+        """
         frames, self.rest, errs = decode_frames(self.rest + data)
         for e in errs:
             self.errors[e.kind] += e.skipped if e.kind == "garbage" else 1
@@ -179,12 +270,32 @@ class Decoder:
 # --------------------------------------------------------------------------- messages
 @dataclass(frozen=True)
 class Hello:
+    """HELLO: the host opens the session.
+
+    Parameters
+    ----------
+    version : int, optional
+        Protocol version the host speaks.
+    """
+
     version: int = VERSION
     TYPE: ClassVar[MsgType] = MsgType.HELLO
 
 
 @dataclass(frozen=True)
 class Ident:
+    """IDENT: the device's answer to HELLO.
+
+    Parameters
+    ----------
+    version : int
+        Protocol version the device speaks.
+    max_rate : float
+        Highest sample rate the device supports [Hz].
+    identity : str
+        Free text: vendor, model, serial number, firmware.
+    """
+
     version: int
     max_rate: float  # highest sample rate the device supports [Hz]
     identity: str  # free text: vendor, model, serial number, firmware
@@ -193,6 +304,24 @@ class Ident:
 
 @dataclass(frozen=True)
 class Configure:
+    """CONFIGURE: the run's sample rate, channels and device-side limits.
+
+    Parameters
+    ----------
+    rate : float
+        Sample rate [Hz].
+    channels : tuple of int, optional
+        Channels to stream (:class:`Channel`).
+    force_limit : float, optional
+        Device interlock on |force| [N].
+    pressure_limit : float, optional
+        Device interlock on any pressure [Pa].
+    valve_limit : float, optional
+        The device clamps valve commands to +/- this [V].
+    watchdog : float, optional
+        Valve to 0 V when no command arrives for this long [s].
+    """
+
     rate: float  # sample rate [Hz]
     channels: tuple[int, ...] = tuple(ALL_CHANNELS)
     force_limit: float = 1.1e4  # [N]
@@ -204,16 +333,30 @@ class Configure:
 
 @dataclass(frozen=True)
 class Start:
+    """START: begin streaming samples."""
+
     TYPE: ClassVar[MsgType] = MsgType.START
 
 
 @dataclass(frozen=True)
 class Stop:
+    """STOP: stop streaming; the valve goes to 0 V."""
+
     TYPE: ClassVar[MsgType] = MsgType.STOP
 
 
 @dataclass(frozen=True)
 class Valve:
+    """VALVE: the command for the next interval.
+
+    Parameters
+    ----------
+    ref_seq : int
+        ``sample_seq`` of the SAMPLE this command answers (for latency and overruns).
+    volts : float
+        Valve command [V].
+    """
+
     ref_seq: int  # sample_seq of the SAMPLE this command answers (for latency/overruns)
     volts: float
     TYPE: ClassVar[MsgType] = MsgType.VALVE
@@ -221,6 +364,22 @@ class Valve:
 
 @dataclass(frozen=True)
 class Sample:
+    """SAMPLE: one device-timed sample.
+
+    Parameters
+    ----------
+    sample_seq : int
+        Device sample counter (u32), 0 at START.
+    timestamp : float
+        Device clock since START [s] (sent as u32 microseconds).
+    cmd_seq : int
+        ``ref_seq`` of the VALVE command applied during the last interval (-1 = none).
+    valve : float
+        Valve command applied [V].
+    values : tuple of float, optional
+        The configured channels, in :class:`Channel` order (force [N], pressures [Pa]).
+    """
+
     sample_seq: int  # device sample counter (u32), 0 at START
     timestamp: float  # device clock since START [s] (sent as u32 microseconds)
     cmd_seq: int  # ref_seq of the VALVE command applied during the last interval (-1 = none)
@@ -231,6 +390,18 @@ class Sample:
 
 @dataclass(frozen=True)
 class Fault:
+    """FAULT: the device stopped on a fault (valve forced to 0 V).
+
+    Parameters
+    ----------
+    code : int
+        :class:`FaultCode`.
+    value : float, optional
+        The offending value (SI), when there is one.
+    text : str, optional
+        Free-text detail.
+    """
+
     code: int
     value: float = 0.0
     text: str = ""
@@ -239,6 +410,16 @@ class Fault:
 
 @dataclass(frozen=True)
 class Ack:
+    """ACK: a command was accepted.
+
+    Parameters
+    ----------
+    ref_seq : int
+        Frame seq of the acknowledged command.
+    ref_type : int
+        Its message type.
+    """
+
     ref_seq: int  # frame seq of the acknowledged command
     ref_type: int
     TYPE: ClassVar[MsgType] = MsgType.ACK
@@ -246,6 +427,18 @@ class Ack:
 
 @dataclass(frozen=True)
 class Nack:
+    """NACK: a command was refused.
+
+    Parameters
+    ----------
+    ref_seq : int
+        Frame seq of the refused command.
+    ref_type : int
+        Its message type.
+    reason : int
+        :class:`NackReason`.
+    """
+
     ref_seq: int
     ref_type: int
     reason: int
@@ -264,6 +457,17 @@ _NO_CMD = 0xFFFFFFFF
 
 
 def channel_mask(channels: tuple[int, ...]) -> int:
+    """Bit mask of ``channels`` (bit ``c`` set for channel ``c``).
+
+    Parameters
+    ----------
+    channels : tuple of int
+        :class:`Channel` numbers.
+
+    Returns
+    -------
+    int
+    """
     mask = 0
     for c in channels:
         mask |= 1 << int(c)
@@ -271,11 +475,32 @@ def channel_mask(channels: tuple[int, ...]) -> int:
 
 
 def mask_channels(mask: int) -> tuple[int, ...]:
+    """Channels of a bit mask, in increasing order.
+
+    Parameters
+    ----------
+    mask : int
+        Channel bit mask.
+
+    Returns
+    -------
+    tuple of int
+    """
     return tuple(c for c in ALL_CHANNELS if mask >> int(c) & 1)
 
 
 def encode_payload(msg: Message) -> bytes:
-    """The payload bytes of one message (its frame type is ``msg.TYPE``)."""
+    """The payload bytes of one message (its frame type is ``msg.TYPE``).
+
+    Parameters
+    ----------
+    msg : Message
+        One of the message dataclasses (:class:`Hello`, :class:`Configure`, :class:`Valve`, ...).
+
+    Returns
+    -------
+    bytes
+    """
     match msg:
         case Hello():
             return bytes([msg.version])
@@ -314,12 +539,33 @@ def encode_payload(msg: Message) -> bytes:
 
 
 def encode(msg: Message, seq: int) -> bytes:
-    """The complete frame for ``msg`` with frame sequence number ``seq``."""
+    """The complete frame for ``msg`` with frame sequence number ``seq``.
+
+    Parameters
+    ----------
+    msg : Message
+        One of the message dataclasses (:class:`Hello`, :class:`Configure`, :class:`Valve`, ...).
+    seq : int
+        Frame sequence number.
+
+    Returns
+    -------
+    bytes
+    """
     return encode_frame(msg.TYPE, seq, encode_payload(msg))
 
 
 def decode(frame: Frame) -> Message:
     """The message in a (CRC-checked) frame.
+
+    Parameters
+    ----------
+    frame : Frame
+        A frame from :func:`decode_frames`.
+
+    Returns
+    -------
+    Message
 
     Raises
     ------

@@ -23,6 +23,8 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Reading
 from hydrocli.errors import DAQError
 
+__all__ = ["SerialTarget"]
+
 #: Longest wait for bytes per read [s]: short, so waits return to check deadlines and signals.
 #: The port itself is opened non-blocking (timeout 0); waiting is a select() on it.
 POLL = 0.002
@@ -98,6 +100,7 @@ class SerialTarget:
         )
 
     def close(self) -> None:
+        """Close the link."""
         if self.port is not None:
             with contextlib.suppress(Exception):
                 self.port.close()
@@ -105,6 +108,14 @@ class SerialTarget:
 
     # ----------------------------------------------------------------- commands
     def configure(self, cfg: P.Configure) -> None:
+        """Send the run's configuration; takes effect at the next :meth:`start`.
+
+        Parameters
+        ----------
+        cfg : hydrocli.daq.protocol.Configure
+            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
+            watchdog [s].
+        """
         if self.max_rate and cfg.rate > self.max_rate:
             raise DAQError(
                 f"{self.url}: rate {cfg.rate:g} Hz exceeds the device's {self.max_rate:g} Hz"
@@ -113,6 +124,7 @@ class SerialTarget:
         self._command(cfg)
 
     def start(self) -> None:
+        """Start streaming samples (a new run from rest)."""
         self._pending.clear()
         self._command(P.Start())
         self._streaming = True
@@ -132,11 +144,29 @@ class SerialTarget:
             self.port.flush()
 
     def write_valve(self, volts: float, ref_seq: int) -> None:
+        """Command the valve for the interval after sample ``ref_seq``.
+
+        Parameters
+        ----------
+        volts : float
+            Valve command [V] (the device clamps it to its valve limit).
+        ref_seq : int
+            Sequence number of the sample this command answers.
+        """
         self._send(P.Valve(ref_seq, float(volts)))
 
     # ----------------------------------------------------------------- samples
     def read(self, timeout: float) -> Reading:
         """The next sample.
+
+        Parameters
+        ----------
+        timeout : float
+            Longest wait for it [s].
+
+        Returns
+        -------
+        hydrocli.daq.target.Reading
 
         Raises
         ------

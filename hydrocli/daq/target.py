@@ -24,10 +24,30 @@ import numpy as np
 
 from hydrocli.daq.protocol import Configure
 
+__all__ = ["Reading", "Target", "Plant", "sensor_noise", "SimulatorTarget"]
+
 
 @dataclass(frozen=True)
 class Reading:
-    """One sample as the host sees it (SI units)."""
+    """One sample as the host sees it (SI units).
+
+    Parameters
+    ----------
+    seq : int
+        Device sample counter, 0 at start.
+    t : float
+        Device time since start [s].
+    force : float
+        Measured force [N].
+    p1, p2 : float
+        Chamber pressures [Pa].
+    p_s : float
+        Supply pressure [Pa].
+    cmd_seq : int, optional
+        ``seq`` of the sample whose valve command was applied before this one (-1: none).
+    valve : float, optional
+        Valve command the device applied [V].
+    """
 
     seq: int  # device sample counter, 0 at start
     t: float  # device time since start [s]
@@ -46,25 +66,106 @@ class Target(Protocol):
     identity: str
     link_errors: dict[str, int]
 
-    def open(self) -> None: ...
-    def configure(self, cfg: Configure) -> None: ...
-    def start(self) -> None: ...
-    def read(self, timeout: float) -> Reading: ...
-    def write_valve(self, volts: float, ref_seq: int) -> None: ...
-    def stop(self) -> None: ...
-    def safe(self) -> None: ...
-    def close(self) -> None: ...
+    def open(self) -> None:
+        """Open the link (or prepare the simulator)."""
+        ...
+
+    def configure(self, cfg: Configure) -> None:
+        """Send the run's configuration; takes effect at the next :meth:`start`.
+
+        Parameters
+        ----------
+        cfg : hydrocli.daq.protocol.Configure
+            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
+            watchdog [s].
+        """
+        ...
+
+    def start(self) -> None:
+        """Start streaming samples (a new run from rest)."""
+        ...
+
+    def read(self, timeout: float) -> Reading:
+        """The next sample.
+
+        Parameters
+        ----------
+        timeout : float
+            Longest wait for it [s].
+
+        Returns
+        -------
+        hydrocli.daq.target.Reading
+        """
+        ...
+
+    def write_valve(self, volts: float, ref_seq: int) -> None:
+        """Command the valve for the interval after sample ``ref_seq``.
+
+        Parameters
+        ----------
+        volts : float
+            Valve command [V] (the device clamps it to its valve limit).
+        ref_seq : int
+            Sequence number of the sample this command answers.
+        """
+        ...
+
+    def stop(self) -> None:
+        """Stop the stream; the valve goes to 0 V."""
+        ...
+
+    def safe(self) -> None:
+        """Force the valve to the safe value (0 V) and stop; never raises."""
+        ...
+
+    def close(self) -> None:
+        """Close the link."""
+        ...
 
 
 class Plant(Protocol):
     """The plant interface of :class:`hydrocli.plant.nonlinear.NonlinearPlant`."""
 
-    def reset(self) -> None: ...
-    def advance(self, u_volts: float, duration: float) -> dict[str, float]: ...
+    def reset(self) -> None:
+        """Back to the settled state (valve closed)."""
+        ...
+
+    def advance(self, u_volts: float, duration: float) -> dict[str, float]:
+        """Hold ``u_volts`` [V] for ``duration`` [s] and return the new state.
+
+        Parameters
+        ----------
+        u_volts : float
+            Amplifier input [V].
+        duration : float
+            How long it is held [s].
+
+        Returns
+        -------
+        dict of str to float
+            ``force`` [N], ``p1``, ``p2``, ``p_s`` [Pa], ...
+        """
+        ...
 
 
 def sensor_noise(rng: np.random.Generator, force_std: float, pressure_std: float) -> np.ndarray:
-    """Noise on (force, p1, p2, p_s) for one sample."""
+    """Noise on (force, p1, p2, p_s) for one sample.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of the noise.
+    force_std : float
+        Force noise standard deviation [N].
+    pressure_std : float
+        Pressure noise standard deviation [Pa].
+
+    Returns
+    -------
+    numpy.ndarray
+        4 values: [N, Pa, Pa, Pa].
+    """
     return rng.standard_normal(4) * np.array([force_std, pressure_std, pressure_std, pressure_std])
 
 
@@ -81,6 +182,8 @@ class SimulatorTarget:
         Standard deviation of the force [N] and pressure [Pa] noise.
     realtime : bool
         Pace samples to wall-clock time (like a device); default as fast as possible.
+    clock : callable, optional
+        Wall clock [s] used for pacing (``time.perf_counter``; tests inject a fake).
     """
 
     name = "simulator"
@@ -103,12 +206,22 @@ class SimulatorTarget:
         self._running = False
 
     def open(self) -> None:
+        """Open the link (or prepare the simulator)."""
         pass
 
     def configure(self, cfg: Configure) -> None:
+        """Send the run's configuration; takes effect at the next :meth:`start`.
+
+        Parameters
+        ----------
+        cfg : hydrocli.daq.protocol.Configure
+            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
+            watchdog [s].
+        """
         self.cfg = cfg
 
     def start(self) -> None:
+        """Start streaming samples (a new run from rest)."""
         if self.cfg is None:
             raise RuntimeError("configure() before start()")
         self.plant.reset()
@@ -118,6 +231,17 @@ class SimulatorTarget:
         self._running = True
 
     def read(self, timeout: float) -> Reading:
+        """The next sample.
+
+        Parameters
+        ----------
+        timeout : float
+            Longest wait for it [s].
+
+        Returns
+        -------
+        hydrocli.daq.target.Reading
+        """
         if self.cfg is None:
             raise RuntimeError("configure() and start() before read()")
         period = 1.0 / self.cfg.rate
@@ -164,6 +288,21 @@ class SimulatorTarget:
         ``limits = [force_limit, pressure_limit, force_range, stuck_samples, stuck_error]``
         checked per sample; ``loop_state = [last_force, stuck]`` carries between calls.
 
+        Parameters
+        ----------
+        packed : tuple
+            The controller packed for the kernel: ``(cp, cs, w, vel)``.
+        command : numpy.ndarray
+            Force command [N] for each of the ``count`` samples.
+        K_fF : float
+            Force-sensor gain [V/N].
+        limits : numpy.ndarray
+            ``[force_limit N, pressure_limit Pa, force_range N, stuck_samples, stuck_error N]``.
+        loop_state : numpy.ndarray
+            ``[last_force N, stuck count]``, updated in place.
+        count : int
+            Samples to run.
+
         Returns
         -------
         ndarray
@@ -198,15 +337,27 @@ class SimulatorTarget:
         return rec[:m]
 
     def write_valve(self, volts: float, ref_seq: int) -> None:
+        """Command the valve for the interval after sample ``ref_seq``.
+
+        Parameters
+        ----------
+        volts : float
+            Valve command [V] (the device clamps it to its valve limit).
+        ref_seq : int
+            Sequence number of the sample this command answers.
+        """
         lim = self.cfg.valve_limit if self.cfg else math.inf
         self._u = min(max(float(volts), -lim), lim)
         self._cmd = ref_seq
 
     def stop(self) -> None:
+        """Stop the stream; the valve goes to 0 V."""
         self._u, self._running = 0.0, False
 
     def safe(self) -> None:
+        """Force the valve to the safe value (0 V) and stop; never raises."""
         self.stop()
 
     def close(self) -> None:
+        """Close the link."""
         self._running = False
