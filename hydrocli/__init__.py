@@ -2,6 +2,8 @@
 
 import os as _os
 
+__all__ = ["__version__"]
+
 __version__ = "0.1.0"
 
 # The pipeline's linear algebra is on small matrices (4x4 ZOH exponentials, design solves):

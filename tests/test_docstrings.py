@@ -38,16 +38,8 @@ import hydrocli
 NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
 PENDING = {
-    "hydrocli",
     "hydrocli.control.store",
     "hydrocli.plant.reference",
-    "hydrocli.report",
-    "hydrocli.report.collect",
-    "hydrocli.report.docs",
-    "hydrocli.report.html",
-    "hydrocli.report.markdown",
-    "hydrocli.report.sections",
-    "hydrocli.report.spec",
 }
 
 

@@ -17,13 +17,27 @@ from pathlib import Path
 from hydrocli import __version__, artefacts
 from hydrocli.manifest import Manifest
 
+__all__ = ["Built", "build", "inputs_digest"]
+
 HTML_NAME = "report.html"
 MD_NAME = "report.md"
 
 
 @dataclass(frozen=True)
 class Built:
-    """Where the report went, and a one-line count of what it shows."""
+    """Where the report went, and a one-line count of what it shows.
+
+    Parameters
+    ----------
+    html, markdown : pathlib.Path
+        ``report.html`` and ``report.md``.
+    stages_run, stages_not_run : list of str
+        Stages with and without results.
+    comparisons : dict of str to int
+        Verdict (``agrees``, ``differs``, ...) -> how many paper comparisons have it.
+    rebuilt : bool, optional
+        False when the report was up to date and left alone.
+    """
 
     html: Path
     markdown: Path
@@ -33,6 +47,12 @@ class Built:
     rebuilt: bool = True
 
     def as_dict(self) -> dict:
+        """JSON-able form (paths as strings; ``rebuilt`` left out).
+
+        Returns
+        -------
+        dict
+        """
         return {
             "html": str(self.html),
             "markdown": str(self.markdown),

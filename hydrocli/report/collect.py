@@ -18,12 +18,46 @@ from hydrocli.manifest import Manifest
 from hydrocli.report.sections import spec_for
 from hydrocli.report.spec import MISSING, Comparison, Table, compare, fmt, lookup
 
+__all__ = ["StageSection", "Report", "collect", "environment", "flatten"]
+
 NOT_IN_MANIFEST = "not in manifest"
 
 
 @dataclass
 class StageSection:
-    """Everything the report shows for one stage."""
+    """Everything the report shows for one stage.
+
+    Parameters
+    ----------
+    name, title : str
+        Stage name and its heading.
+    paper_section : str
+        Where the paper treats this step ("" unless the manifest asks for the paper comparison).
+    summary : str
+        One line on what the stage does.
+    state, reason : str
+        Its :func:`hydrocli.runner.status` and why.
+    artefact, digest : str, optional
+        Its artefact path and SHA-256.
+    provenance : dict, optional
+        The artefact's provenance.
+    results : dict or None, optional
+        Its results (None: not run).
+    rows : list of (str, str), optional
+        Key results, label -> formatted value with unit.
+    tables : list of Table, optional
+        Tables built from the results.
+    comparisons : list of PaperComparison, optional
+        Our numbers beside the paper's.
+    figures : dict of str to bytes, optional
+        Figure name -> PNG bytes.
+    figure_files : dict of str to str, optional
+        Figure name -> its file, relative to the output folder.
+    all_results : list of (str, str), optional
+        Every scalar result, dotted key -> text (see :func:`flatten`).
+    problems : list of str, optional
+        What went wrong reading it.
+    """
 
     name: str
     title: str
@@ -45,15 +79,43 @@ class StageSection:
 
     @property
     def ran(self) -> bool:
+        """Whether the stage has results to show."""
         return self.results is not None
 
     @property
     def cli(self) -> str:
+        """The stage's CLI command name (``pressure-sweep``)."""
         return stages.cli_name(self.name)
 
 
 @dataclass
 class Report:
+    """The report's content, for both renderers.
+
+    Parameters
+    ----------
+    experiment, description : str
+        From the manifest.
+    manifest, manifest_digest : str
+        The manifest file and its SHA-256.
+    builtin : bool
+        Whether it is a packaged manifest.
+    seed : int
+        The manifest's seed.
+    version : str
+        hydrocli's version.
+    output_dir : pathlib.Path
+        The output folder.
+    sections : list of StageSection
+        One per stage, in pipeline order.
+    manifest_text : str, optional
+        The manifest's text (shown in full).
+    environment : dict of str to str, optional
+        Python and library versions.
+    reference : str or None, optional
+        The manifest's ``reference`` (``"paper"``) or None.
+    """
+
     experiment: str
     description: str
     manifest: str
@@ -69,6 +131,7 @@ class Report:
 
     @property
     def comparisons(self) -> list[Comparison]:
+        """Every paper comparison of every section, in order."""
         return [c for s in self.sections for c in s.comparisons]
 
 
@@ -215,7 +278,23 @@ def _rel(path: Path, base: Path) -> str:
 
 
 def flatten(obj: Any, prefix: str = "", depth: int = 0, limit: int = 300) -> list[tuple[str, str]]:
-    """Every scalar in the results as (dotted key, text), for the "all results" listing."""
+    """Every scalar in the results as (dotted key, text), for the "all results" listing.
+
+    Parameters
+    ----------
+    obj : object
+        A results value (dicts and lists of dicts are walked, 4 levels deep at most).
+    prefix : str, optional
+        Dotted key of ``obj``.
+    depth : int, optional
+        Current depth (recursion).
+    limit : int, optional
+        Most entries returned.
+
+    Returns
+    -------
+    list of (str, str)
+    """
     out: list[tuple[str, str]] = []
     if isinstance(obj, dict) and depth < 4:
         for k, v in obj.items():

@@ -19,6 +19,15 @@ from typing import Any
 from hydrocli import artefacts, manifest, runner, stages
 from hydrocli.stages import result_keys
 
+__all__ = [
+    "Key",
+    "manifest_reference",
+    "artefact_reference",
+    "quick_output",
+    "DocStatus",
+    "generate",
+]
+
 MANIFEST_DOC = "manifest.md"
 ARTEFACTS_DOC = "artefacts.md"
 _GENERATED = (
@@ -30,6 +39,22 @@ _GENERATED = (
 # --------------------------------------------------------------------------- manifest
 @dataclass(frozen=True)
 class Key:
+    """One row of the manifest reference.
+
+    Parameters
+    ----------
+    path : str
+        Dotted key (``bench.cylinder.bore``).
+    type : str
+        Its type, in words.
+    unit : str
+        SI unit of a quantity ("" otherwise).
+    default : str
+        Default, formatted (or "**required**").
+    description : str
+        What it is, with its bounds.
+    """
+
     path: str
     type: str
     unit: str
@@ -530,6 +555,16 @@ def quick_output(folder: Path) -> Path:
 
     Forced, because "up to date" does not cover a change of the stage code itself, and the
     layout must be the current code's.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        Output folder.
+
+    Returns
+    -------
+    pathlib.Path
+        The output folder written.
     """
     m = manifest.load("quick").with_output(Path(folder))
     runner.run(m, force=True)
@@ -539,6 +574,16 @@ def quick_output(folder: Path) -> Path:
 # --------------------------------------------------------------------------- writing
 @dataclass(frozen=True)
 class DocStatus:
+    """One generated file and whether it differed from the generated text.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+    changed : bool
+        Whether it was (or, with ``check``, would be) rewritten.
+    """
+
     path: Path
     changed: bool
 
@@ -553,6 +598,17 @@ def generate(
     """Write (or, with ``check``, only compare) the generated docs in ``docs_dir``.
 
     Files are rewritten only when their content changes, so a second call does nothing.
+
+    Parameters
+    ----------
+    docs_dir : pathlib.Path
+        The docs folder.
+    check : bool, optional
+        Compare only; write nothing.
+    artefact_docs : bool, optional
+        Also generate ``artefacts.md`` (runs the quick manifest).
+    quick_dir : pathlib.Path, optional
+        Where the quick run goes (default a temporary folder).
 
     Returns
     -------

@@ -13,6 +13,8 @@ from html import escape
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import Comparison, Table
 
+__all__ = ["render"]
+
 _CSS = """
 :root{--fg:#1d2430;--muted:#5d6877;--line:#d9dee5;--bg:#fff;--soft:#f4f6f9;--ok:#1f7a3d;
 --warn:#9a6300;--bad:#b3261e;--accent:#1f5fa8}
@@ -60,7 +62,18 @@ document.documentElement.setAttribute('data-report-check',
 
 
 def render(report: Report) -> str:
-    """The whole page as a string (deterministic: no timestamps)."""
+    """The whole page as a string (deterministic: no timestamps).
+
+    Parameters
+    ----------
+    report : hydrocli.report.collect.Report
+        What to show.
+
+    Returns
+    -------
+    str
+        A self-contained HTML page (figures inlined).
+    """
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en">',

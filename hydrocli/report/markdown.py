@@ -5,13 +5,28 @@ from __future__ import annotations
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import Comparison, Table
 
+__all__ = ["table", "render"]
+
 
 def _cell(text: str) -> str:
     return str(text).replace("|", "\\|").replace("\n", " ")
 
 
 def table(header: list[str], rows: list[list[str]]) -> list[str]:
-    """A GitHub-flavoured Markdown table."""
+    """A GitHub-flavoured Markdown table.
+
+    Parameters
+    ----------
+    header : list of str
+        Column headings.
+    rows : list of list of str
+        Cells.
+
+    Returns
+    -------
+    list of str
+        Its lines.
+    """
     lines = [
         "| " + " | ".join(map(_cell, header)) + " |",
         "|" + "|".join("---" for _ in header) + "|",

@@ -13,6 +13,8 @@ from typing import Any
 from hydrocli import paper
 from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
 
+__all__ = ["nested_table", "rows_table", "cell", "spec_for"]
+
 MPa = 1e-6
 LPM = 6e4
 
@@ -24,6 +26,22 @@ def nested_table(
     """A table factory for a results dict of dicts (rows = outer keys).
 
     ``columns``: (inner dotted key, header, scale, format); default every scalar inner key.
+
+    Parameters
+    ----------
+    key : str
+        Dotted key of the dict of dicts in the results.
+    title : str
+        Table title.
+    columns : tuple of (str, str, float, str), optional
+        The columns to show.
+    note : str, optional
+        Shown under the table.
+
+    Returns
+    -------
+    callable
+        ``make(results) -> Table or None``.
     """
 
     def make(r: dict) -> Table | None:
@@ -65,6 +83,20 @@ def rows_table(key: str, title: str, note: str = "") -> Any:
 
     Columns: names first (scenario, controller, ...), numbers, long text last -- JSON objects
     come back with sorted keys, so the order is set here.
+
+    Parameters
+    ----------
+    key : str
+        Dotted key of the list in the results.
+    title : str
+        Table title.
+    note : str, optional
+        Shown under the table.
+
+    Returns
+    -------
+    callable
+        ``make(results) -> Table or None``.
     """
 
     def make(r: dict) -> Table | None:
@@ -86,7 +118,19 @@ def rows_table(key: str, title: str, note: str = "") -> Any:
 
 
 def cell(key: str, value: Any) -> str:
-    """A table cell; an undefined settling time reads "not settled", not "n/a"."""
+    """A table cell; an undefined settling time reads "not settled", not "n/a".
+
+    Parameters
+    ----------
+    key : str
+        The column's key.
+    value : object
+        The value.
+
+    Returns
+    -------
+    str
+    """
     if "settl" in key and (value is None or isinstance(value, float) and value != value):
         return "not settled"
     return fmt(value)

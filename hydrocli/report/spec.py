@@ -18,6 +18,8 @@ from typing import Any
 
 from hydrocli import paper
 
+__all__ = ["lookup", "fmt", "Row", "PaperRow", "Table", "StageSpec", "Comparison", "compare"]
+
 MISSING = object()
 DASH = "—"
 
@@ -72,7 +74,23 @@ def _index_ok(part: str, n: int) -> bool:
 
 
 def fmt(value: Any, scale: float = 1.0, spec: str = ".4g", unit: str = "") -> str:
-    """A value for display: numbers scaled and formatted, lists joined, absent -> "—"."""
+    """A value for display: numbers scaled and formatted, lists joined, absent -> "—".
+
+    Parameters
+    ----------
+    value : object
+        The value (SI).
+    scale : float, optional
+        Multiplier for display (e.g. 1e-6 for MPa).
+    spec : str, optional
+        Format spec of numbers.
+    unit : str, optional
+        Appended after numbers.
+
+    Returns
+    -------
+    str
+    """
     if value is MISSING or value is None:
         return DASH
     if isinstance(value, bool):
@@ -99,7 +117,21 @@ def fmt(value: Any, scale: float = 1.0, spec: str = ".4g", unit: str = "") -> st
 
 @dataclass(frozen=True)
 class Row:
-    """One key result: ``key`` (dotted path(s) or callable) shown as ``value*scale unit``."""
+    """One key result: ``key`` (dotted path(s) or callable) shown as ``value*scale unit``.
+
+    Parameters
+    ----------
+    key : str or tuple of str or callable
+        Where the value is in the results.
+    label : str
+        Row label.
+    unit : str, optional
+        Display unit.
+    scale : float, optional
+        Multiplier from SI to the display unit.
+    spec : str, optional
+        Number format.
+    """
 
     key: Keys
     label: str
@@ -118,6 +150,27 @@ class PaperRow:
     called agreement; ``comparable=False`` marks numbers in units or conventions that differ
     (then no agreement is claimed).  ``note`` says why they differ (a string, or a callable of
     the results).
+
+    Parameters
+    ----------
+    label : str
+        Row label.
+    ours : str or tuple of str or callable or None
+        Where our value is in the results.
+    ref : str
+        Key of the paper's value.
+    index : int, optional
+        Element of a tuple value.
+    unit, scale, spec : optional
+        Display unit, multiplier from SI, number format.
+    tol : float, optional
+        Relative difference still called agreement [-].
+    comparable : bool, optional
+        False for numbers in different units or conventions.
+    note : str or callable, optional
+        Why they differ.
+    missing : str or callable, optional
+        Shown when our results lack the value.
     """
 
     label: str
@@ -141,7 +194,19 @@ class PaperRow:
 
 @dataclass
 class Table:
-    """A plain table for both renderers."""
+    """A plain table for both renderers.
+
+    Parameters
+    ----------
+    title : str
+        Table title.
+    header : list of str
+        Column headings.
+    rows : list of list of str
+        Cells.
+    note : str, optional
+        Shown under the table.
+    """
 
     title: str
     header: list[str]
@@ -151,6 +216,22 @@ class Table:
 
 @dataclass(frozen=True)
 class StageSpec:
+    """What the report shows for one stage.
+
+    Parameters
+    ----------
+    name, title : str
+        Stage name and heading.
+    rows : tuple of Row, optional
+        Key results.
+    paper : tuple of PaperRow, optional
+        Numbers compared with the paper.
+    tables : tuple of callable, optional
+        ``make(results) -> Table or None``.
+    paper_tables : tuple of callable, optional
+        Tables shown only with the paper comparison.
+    """
+
     name: str
     title: str
     rows: tuple[Row, ...] = ()
@@ -167,6 +248,20 @@ class StageSpec:
 # --------------------------------------------------------------------------- comparison
 @dataclass
 class Comparison:
+    """One paper number beside ours, as shown.
+
+    Parameters
+    ----------
+    stage, label : str
+        Stage and row label.
+    paper, ours, delta : str
+        Formatted paper value, our value and their relative difference.
+    verdict : str
+        ``agrees``, ``differs``, ``not comparable``, ``not run`` or ``not reported``.
+    note : str
+        Why.
+    """
+
     stage: str
     label: str
     paper: str
