@@ -226,3 +226,37 @@ def test_cli_bad_settings_exit_2(cli, write_manifest, change, key):
     res = cli("pressure-sweep", str(path))
     assert res.exit_code == 2
     assert key in res.stderr and "Traceback" not in res.output
+
+
+def test_monotone_summed_error_flags_the_fitted_minimum_and_fails_the_checks():
+    """The sweep labels every fitted minimum and lists the optimum's checks (issue 19)."""
+    y = 866.0 * np.exp(-(np.linspace(4.25e6, 6.375e6, 11) - 4.25e6) / 2.0e5)
+    p = np.linspace(4.25e6, 6.375e6, 11)
+    fit = ps.fitted_minimum(p, y, 2)
+    assert fit["interior"]  # the polynomial has a vertex inside: the trap
+    v = ps._judge(p, y, fit["pressure"], 0.01)
+    assert v.verdict == "spurious"
+    names = {c["name"]: c for c in ps._optimum_checks(v, 2, "late_mean_abs")}
+    assert not names["optimum_bracketed_by_data"]["passed"]
+    assert not names["fitted_minimum_near_data_minimum"]["passed"]
+    assert "spurious" in names["fitted_minimum_near_data_minimum"]["message"]
+
+
+def test_sweep_results_carry_verdicts_and_checks(tiny):
+    r = tiny.results
+    assert r["optimum_verdict"]["verdict"] in ("supported", "displaced", "at edge", "spurious")
+    assert {f["minimum"] for f in r["fits"].values()} <= {
+        "supported",
+        "displaced",
+        "at edge",
+        "spurious",
+    }
+    assert all("minimum" in m and "trend" in m for m in r["by_measure"].values())
+    names = [c["name"] for c in r["checks"]]
+    assert names == [
+        "load_pressure_within_2/3_supply",
+        "optimum_bracketed_by_data",
+        "fitted_minimum_near_data_minimum",
+    ]
+    assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
+    assert all(c["message"] for c in r["checks"])

@@ -238,14 +238,19 @@ def _sweep_fits(r: dict) -> Table | None:
             fmt(f.get("interior")),
             fmt(f.get("r2"), spec=".4f"),
             fmt(f.get("value")),
+            fmt(f.get("minimum")),
         ]
         for deg, f in fits.items()
     ]
+    verdict = r.get("optimum_verdict") or {}
     return Table(
         "Polynomial fits of the summed error",
-        ["degree", "fitted minimum", "interior", "R²", "error at minimum"],
+        ["degree", "fitted minimum", "interior", "R²", "error at minimum", "against the data"],
         rows,
-        "The optimum is robust only if the degrees agree and the minimum is interior.",
+        "The optimum is robust only if the degrees agree and the minimum is interior and the "
+        "data's own (supported: the data rise on both sides of it; spurious: the data are "
+        "monotone or flat, the minimum is the polynomial's)."
+        + (f" Chosen fit: {verdict['verdict']}: {verdict['reason']}." if verdict else ""),
     )
 
 
@@ -273,6 +278,7 @@ PRESSURE_SWEEP = StageSpec(
         Row("raw_best_pressure", "best grid point", "MPa", MPa, ".3f"),
         Row("raw_best_at_edge", "best grid point at the edge"),
         Row("fitted_minimum_spread", "spread of fitted minima (degrees)", "MPa", MPa, ".3f"),
+        Row("optimum_verdict.verdict", "fitted minimum against the data"),
         Row("load_pressure_check.passed", "p_L(max load) ≤ 2/3 p_s at the optimum"),
         Row(lambda r: len(r["unreachable"]), "unreachable (pressure, force) points"),
         Row("note", "note"),

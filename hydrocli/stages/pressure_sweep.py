@@ -25,6 +25,7 @@ from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli import executors
+from hydrocli.doe.optimum import MinimumVerdict, judge_minimum
 from hydrocli.manifest import StageConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import plant_params
@@ -84,6 +85,15 @@ class Params(StageConfig):
     fit_degrees: list[int] = Field([2, 3, 4], description="polynomial degrees fitted and reported")
     degree: int = Field(3, ge=1, description="degree whose minimum is the optimal pressure")
     fit_points: int = Field(2001, ge=11, description="evaluation points for the fitted minimum")
+    tie_tolerance: float = Field(
+        0.01,
+        ge=0.0,
+        lt=1.0,
+        description="differences of the summed error below this fraction of its largest value "
+        "are ties, not steps, when judging whether a fitted minimum is the data's (default "
+        "1 %: well above a noise-free simulation's solver noise, below any step that would "
+        "move the optimum)",
+    )
 
     @field_validator("pressures", "forces")
     @classmethod
@@ -409,14 +419,20 @@ def _output(
         poly = Polynomial(fit["coefficients"], domain=fit["domain"])
         ds[f"fit/degree_{d}"] = Dataset(poly(grid), UNITS[crit], f"degree-{d} fit of summed error")
     minima = [f["pressure"] for f in fits.values()]
+    judged = {d: _judge(pressures, y, f["pressure"], params.tie_tolerance) for d, f in fits.items()}
+    verdict = judged[params.degree]
     by_measure = {}
     for m in MEASURES:
         fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
+        jm = _judge(pressures, summed[m], fm["pressure"], params.tie_tolerance)
         by_measure[m] = {
             "raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
             "fitted_minimum": fm["pressure"],
             "interior": fm["interior"],
+            "minimum": jm.verdict,
+            "trend": jm.trend,
         }
+    checks = [_load_check(p_L_max, limit), *_optimum_checks(verdict, params.degree, crit)]
     results = {
         "criterion": crit,
         "degree": params.degree,
@@ -425,9 +441,13 @@ def _output(
         "raw_best_pressure": float(pressures[raw_best]),
         "raw_best_at_edge": bool(raw_best in (0, pressures.size - 1)),
         "fits": {
-            str(d): {k: f[k] for k in ("pressure", "value", "interior", "r2")}
+            str(d): {
+                **{k: f[k] for k in ("pressure", "value", "interior", "r2")},
+                "minimum": judged[d].verdict,
+            }
             for d, f in fits.items()
         },
+        "optimum_verdict": verdict.as_dict(),
         "fitted_minimum_spread": float(max(minima) - min(minima)),
         "by_measure": by_measure,
         "monotonic": _trend(y),
@@ -445,10 +465,71 @@ def _output(
             "passed": bool(p_L_max <= limit),
             "supply_needed": p_L_max / LOAD_PRESSURE_RATIO,
         },
-        "checks_failed": [] if p_L_max <= limit else ["load_pressure_within_2/3_supply"],
-        "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima, _trend(y)),
+        "checks": checks,
+        "checks_failed": [c["name"] for c in checks if not c["passed"]],
+        "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima, _trend(y))
+        + f" Fitted minimum {verdict.verdict}: {verdict.reason}.",
     }
     return StageOutput(ds, results)
+
+
+def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVerdict:
+    """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
+    return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
+
+
+def _check(name: str, value: float, limit: float, unit: str, kind: str, message: str) -> dict:
+    """One check in the shared layout (docs: CHECKS_CONVENTION; kind '<=' or '>=')."""
+    margin = limit - value if kind == "<=" else value - limit
+    passed = bool(np.isfinite(value) and margin >= 0)
+    return {
+        "name": name,
+        "value": float(value),
+        "limit": float(limit),
+        "unit": unit,
+        "kind": kind,
+        "margin": float(margin),
+        "passed": passed,
+        "message": message,
+    }
+
+
+def _load_check(p_L_max: float, limit: float) -> dict:
+    return _check(
+        "load_pressure_within_2/3_supply",
+        p_L_max,
+        limit,
+        "Pa",
+        "<=",
+        f"p_L at the largest force {p_L_max / 1e6:.3f} MPa "
+        + ("is within" if p_L_max <= limit else "exceeds")
+        + f" 2/3 of the optimum, {limit / 1e6:.3f} MPa",
+    )
+
+
+def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
+    """Is the optimum the data's: bracketed by higher points, and the fit's minimum near it."""
+    what = f"the degree-{degree} fit's minimum of the summed {crit} ({v.verdict})"
+    return [
+        _check(
+            "optimum_bracketed_by_data",
+            v.bracket,
+            v.tolerance,
+            "",
+            ">=",
+            f"{what}: {v.reason}"
+            if v.bracket < v.tolerance
+            else f"the data rise by {v.bracket:.4g} or more on both sides of their best point",
+        ),
+        _check(
+            "fitted_minimum_near_data_minimum",
+            v.distance,
+            v.spacing,
+            "Pa",
+            "<=",
+            f"{what}: {v.reason}",
+        ),
+    ]
 
 
 def _trend(y: np.ndarray) -> str:
@@ -536,7 +617,9 @@ def _fit(art: Any) -> Figure:
             art[f"fit/degree_{d}"],
             style,
             label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
-            + ("" if fit["interior"] else " (edge)"),
+            + (
+                f" ({fit['minimum']})" if "minimum" in fit else "" if fit["interior"] else " (edge)"
+            ),
         )
     ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="optimum")
     ax.set_xlabel("relief pressure [MPa]")

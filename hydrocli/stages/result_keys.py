@@ -68,9 +68,23 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "optimal_pressure_interior": _K("", "whether that minimum lies inside the swept range"),
         "raw_best_pressure": _K("Pa", "grid pressure with the least summed error"),
         "raw_best_at_edge": _K("", "whether that grid point is the lowest or highest pressure"),
-        "fits": _K("", "per degree: pressure [Pa], value, interior, r2 of the fit"),
+        "fits": _K(
+            "", "per degree: pressure [Pa], value, interior, r2 of the fit, minimum (verdict)"
+        ),
+        "optimum_verdict": _K(
+            "",
+            "the chosen fit's minimum against the data: verdict (supported, displaced, at edge, "
+            "spurious), trend, bracket, distance, spacing [Pa], tolerance, reason",
+        ),
+        "checks": _K(
+            "", "checks: name, value, limit, unit, kind (<=, >=), margin, passed, message"
+        ),
         "fitted_minimum_spread": _K("Pa", "max - min of the fitted minima over the degrees"),
-        "by_measure": _K("", "per error measure: raw_best_pressure, fitted_minimum [Pa], interior"),
+        "by_measure": _K(
+            "",
+            "per error measure: raw_best_pressure, fitted_minimum [Pa], interior, minimum "
+            "(verdict), trend",
+        ),
         "monotonic": _K("", "falling / rising if the summed error is monotonic, else no"),
         "summed_error": _K("", "per measure: error summed over the forces, one per pressure"),
         "error_units": _K("", "unit of each error measure (N*s or N)"),

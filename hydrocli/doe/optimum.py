@@ -1,0 +1,223 @@
+"""Is a fitted minimum an optimum of the data, or an artefact of the fit?
+
+A polynomial fitted to a swept response always has a vertex (degree 2) or stationary points
+(degree 3 and up), and one of them can land inside the swept range even when the data have
+no minimum there: data that fall monotonically are fitted by a convex parabola whose vertex
+sits short of the last point.  :func:`judge_minimum` compares the fitted minimum with what the
+data themselves show -- their trend over the range and whether their best point is bracketed
+by higher points on both sides -- and labels it:
+
+``supported``
+    the data have an interior minimum (higher points on both sides, by more than the
+    tolerance) and the fitted minimum lies within one grid spacing of it;
+``displaced``
+    the data have a minimum, but the fitted one lies more than a grid spacing away from it;
+``at edge``
+    the data are best at an end of the range and so is the fit: there is no optimum inside
+    the range, only a direction in which to extend it;
+``spurious``
+    the data are monotone (or flat) within the tolerance, yet the fit reports an interior
+    minimum -- or the data are flat, so no point is better than another.
+
+Pure functions of arrays: no units, no files.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "SUPPORTED",
+    "DISPLACED",
+    "AT_EDGE",
+    "SPURIOUS",
+    "MinimumVerdict",
+    "trend",
+    "judge_minimum",
+]
+
+SUPPORTED = "supported"
+DISPLACED = "displaced"
+AT_EDGE = "at edge"
+SPURIOUS = "spurious"
+
+
+def trend(y: Any, tolerance: float = 0.0) -> str:
+    """The trend of ``y`` over its (sorted) abscissa, steps within ``tolerance`` read as ties.
+
+    Parameters
+    ----------
+    y : array_like
+        Values in the order of increasing abscissa.
+    tolerance : float, optional
+        Largest difference (unit of ``y``) read as noise, not as a step.
+
+    Returns
+    -------
+    str
+        ``"flat"`` (the whole spread is within the tolerance), ``"falling"`` (no step rises by
+        more than the tolerance and the last value is below the first by more than it),
+        ``"rising"`` (the mirror image), or ``"no"`` (neither: the data turn).
+    """
+    y = np.asarray(y, dtype=float)
+    if y.size < 2 or float(np.ptp(y)) <= tolerance:
+        return "flat"
+    d = np.diff(y)
+    if np.all(d <= tolerance) and y[-1] < y[0] - tolerance:
+        return "falling"
+    if np.all(d >= -tolerance) and y[-1] > y[0] + tolerance:
+        return "rising"
+    return "no"
+
+
+@dataclass(frozen=True)
+class MinimumVerdict:
+    """What the data say about a fitted minimum.
+
+    Attributes
+    ----------
+    verdict : str
+        :data:`SUPPORTED`, :data:`DISPLACED`, :data:`AT_EDGE` or :data:`SPURIOUS`.
+    trend : str
+        The data's trend (:func:`trend`).
+    fitted : float
+        Abscissa of the fitted minimum.
+    fitted_interior : bool
+        Whether the fitted minimum lies strictly inside the range.
+    data_best : float
+        Abscissa of the data's least value.
+    bracket : float
+        How far the data rise above their least value on the lower of its two sides (0 when
+        the least value is at an end); unit of the data.
+    distance : float
+        ``|fitted - data_best|``.
+    spacing : float
+        The grid spacing beside the data's best point (the larger neighbouring gap).
+    tolerance : float
+        The tolerance used (unit of the data).
+    reason : str
+        The verdict in one sentence.
+    """
+
+    verdict: str
+    trend: str
+    fitted: float
+    fitted_interior: bool
+    data_best: float
+    bracket: float
+    distance: float
+    spacing: float
+    tolerance: float
+    reason: str
+
+    @property
+    def spurious(self) -> bool:
+        """True when the fitted minimum is an artefact of the fit."""
+        return self.verdict == SPURIOUS
+
+    def as_dict(self) -> dict[str, Any]:
+        """The verdict as plain JSON-able values."""
+        return asdict(self)
+
+
+def _bracket(y: np.ndarray, k: int) -> float:
+    left = float(np.max(y[:k]) - y[k]) if k > 0 else 0.0
+    right = float(np.max(y[k + 1 :]) - y[k]) if k < y.size - 1 else 0.0
+    return min(left, right)
+
+
+def _spacing(x: np.ndarray, k: int) -> float:
+    gaps = np.diff(x)
+    near = [gaps[i] for i in (k - 1, k) if 0 <= i < gaps.size]
+    return float(max(near)) if near else 0.0
+
+
+def judge_minimum(
+    x: Any,
+    y: Any,
+    fitted: float,
+    tolerance: float = 0.0,
+    *,
+    scale: float = 1.0,
+    unit: str = "",
+) -> MinimumVerdict:
+    """Judge the fitted minimum ``fitted`` of data ``y(x)`` against the data themselves.
+
+    Parameters
+    ----------
+    x, y : array_like
+        The data (any order; sorted by ``x`` here).  At least two points.
+    fitted : float
+        Abscissa of the fitted curve's minimum on the range of ``x``.
+    tolerance : float, optional
+        Differences of ``y`` up to this are read as noise (ties), not as steps.
+    scale, unit : float, str, optional
+        How the reason shows abscissae (``scale=1e-6, unit="MPa"`` for pascals).
+
+    Returns
+    -------
+    MinimumVerdict
+
+    Raises
+    ------
+    ValueError
+        If there are fewer than two points or ``x`` and ``y`` differ in length.
+    """
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or x.size < 2:
+        raise ValueError("judge_minimum needs two equally long 1-D arrays of 2 or more points")
+    order = np.argsort(x, kind="stable")
+    x, y = x[order], y[order]
+    tol = float(max(tolerance, 0.0))
+    t = trend(y, tol)
+    k = int(np.argmin(y))
+    span = float(x[-1] - x[0])
+    interior = bool(min(fitted - x[0], x[-1] - fitted) > 1e-6 * span)
+    bracket = _bracket(y, k)
+    distance = abs(float(fitted) - float(x[k]))
+    spacing = _spacing(x, k)
+    verdict = _verdict(t, interior, bracket > tol, distance <= spacing * (1 + 1e-9))
+
+    def at(v: float) -> str:
+        return f"{v * scale:.4g} {unit}".strip()
+
+    reasons = {
+        SUPPORTED: f"the data have a minimum near {at(x[k])} (higher on both sides) and the "
+        f"fitted minimum at {at(fitted)} lies within one grid step of it",
+        DISPLACED: f"the data's best point is {at(x[k])}, but the fitted minimum at "
+        f"{at(fitted)} lies {at(distance)} from it, more than the grid step {at(spacing)}",
+        AT_EDGE: f"the data are best at the {'high' if k == x.size - 1 else 'low'} end "
+        f"({at(x[k])}) and so is the fit: no optimum inside the range",
+        SPURIOUS: (
+            "the data are flat within the tolerance: no point of the range is better"
+            if t == "flat"
+            else f"the data are {t} over the whole range (best at {at(x[k])}), yet the fit "
+            f"puts a minimum at {at(fitted)}: an artefact of the polynomial, not of the data"
+        ),
+    }
+    return MinimumVerdict(
+        verdict,
+        t,
+        float(fitted),
+        interior,
+        float(x[k]),
+        bracket,
+        distance,
+        spacing,
+        tol,
+        reasons[verdict],
+    )
+
+
+def _verdict(t: str, interior: bool, bracketed: bool, near: bool) -> str:
+    if t == "flat":
+        return SPURIOUS
+    if t in ("falling", "rising"):
+        return SPURIOUS if interior else AT_EDGE
+    if bracketed:
+        return SUPPORTED if near else DISPLACED
+    return DISPLACED if interior and not near else AT_EDGE
