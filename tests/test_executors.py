@@ -376,7 +376,12 @@ def test_ctrl_c_during_a_process_sweep_writes_nothing_and_leaves_no_workers(writ
     while "running" not in head[-1] and head[-1] and len(head) < 50:
         head.append(proc.stderr.readline())
     assert "running" in head[-1], head  # the stage has started
-    time.sleep(2.0)  # the pool is up and batches are running
+    # the pool is up (a worker process carries the mark): interrupt now, while its batches run
+    # (an event, not a fixed sleep: under load the sweep could finish first, or not yet start)
+    deadline = time.monotonic() + 60
+    while len(_marked(mark)) < 2 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert proc.poll() is None and len(_marked(mark)) >= 2, "no worker started"
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
