@@ -203,6 +203,7 @@ def _tune_artefact(folder):
     artefacts.write(folder / "tune.h5", "tune", StageOutput(ds, {}), {"seed": 0})
 
 
+@pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
     """`hydrocli daq-emulator --pty` in its own process; `hydrocli bench --target serial`."""
     from typer.testing import CliRunner

@@ -167,6 +167,7 @@ def test_examples_parse():
     assert any("pipelines/nightly.sh" in ln for ln in cron)
 
 
+@pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_reproduce_runs_each_stage_then_the_report(small, tmp_path):
     res = bash("reproduce-paper.sh", str(small), "--output", str(tmp_path / "out"), cwd=tmp_path)
     assert res.returncode == 0, res.stderr
@@ -175,6 +176,7 @@ def test_reproduce_runs_each_stage_then_the_report(small, tmp_path):
     assert "== report" in res.stdout
 
 
+@pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_nightly_passes_unchanged_and_catches_a_regression(small, tmp_path):
     baseline = tmp_path / "baseline"
     runner.run(manifest.load(small).with_output(baseline))

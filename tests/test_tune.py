@@ -194,13 +194,8 @@ def _with_tune(data: dict) -> dict:
     return data
 
 
-def test_cli_run_all_tunes_on_the_identified_model(cli, write_manifest):
-    data = load_builtin(only=("datagen", "identify", "tune"))
-    data["stages"]["identify"].update(reads=["datagen"], parameters=["K_q", "omega_r"])
-    path = write_manifest(data)
-    res = cli("run-all", str(path), "-q")
-    assert res.exit_code == 0, res.output
-    out = path.parent / "out"
+def test_cli_run_all_tunes_on_the_identified_model(quick_run):
+    out = quick_run.out  # the quick manifest: datagen -> identify -> tune (identified model)
     art = artefacts.read(out / "tune.h5", "tune")
     assert art.results["model"]["source"] == "identified"
     ident = artefacts.read(out / "identify.h5", "identify")

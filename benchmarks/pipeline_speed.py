@@ -1,0 +1,228 @@
+"""The pipeline's speed, measured side by side in one run (issue 15's table).
+
+    python benchmarks/pipeline_speed.py              # ~1-2 min on 2 idle cores
+    python benchmarks/pipeline_speed.py --repeat 5 --manifest quick
+
+What is measured (wall clock, the median of ``--repeat`` runs unless noted):
+
+* each compiled closed loop against its readable Python reference as the peer, per sample
+  and as a ratio: the Eq. 19 PID and the 4-12-3 BP-PID (learning, frozen) on the identified
+  ZOH model (a forced run's ``identify`` artefact, the paper manifest's tune settings), and
+  the bench's simulator target (nonlinear RK4 plant, interlocks) with PID and BP-PID;
+* the robustness Monte Carlo: 1,000 draws x the tuned controllers, compiled, serial;
+* ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
+  that import, ``hydrocli --help``, ``status``, ``validate`` and a no-op ``run-all``;
+* a forced ``run-all``: total wall time and each stage's own time (its ``--json`` output).
+
+The load average is printed before and after: on a shared machine the numbers move with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import os
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+def load() -> str:
+    a, b, c = os.getloadavg()
+    return f"{a:.2f} {b:.2f} {c:.2f}"
+
+
+def wall(cmd: list[str], repeat: int) -> float:
+    """Median wall time of a command [s] (it must succeed)."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def import_time_self() -> float:
+    """What ``-X importtime`` reports for ``import hydrocli.cli`` (cumulative, [s])."""
+    cmd = [sys.executable, "-X", "importtime", "-c", "import hydrocli.cli"]
+    err = subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True, text=True).stderr
+    rows = [r for r in err.splitlines() if r.rstrip().endswith(" hydrocli.cli")]
+    return int(re.split(r"\s*\|\s*", rows[-1])[1]) / 1e6
+
+
+def forced_run(manifest: str, out: Path) -> tuple[float, dict[str, float]]:
+    hydro = [sys.executable, "-m", "hydrocli"]
+    t = time.perf_counter()
+    res = subprocess.run(
+        [*hydro, "run-all", manifest, "--force", "--json", "--output", str(out)],
+        env=ENV, cwd=ROOT, check=True, capture_output=True, text=True,
+    )  # fmt: skip
+    total = time.perf_counter() - t
+    stages = {s["stage"]: s["seconds"] for s in json.loads(res.stdout)["stages"]}
+    return total, stages
+
+
+def per_step(fn, n_steps: int, repeat: int) -> float:
+    """Median time of ``fn()`` per step [us]."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times) / n_steps * 1e6
+
+
+def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
+    """(what, compiled us/step, reference us/step) for each closed loop."""
+    import control
+
+    from hydrocli import artefacts
+    from hydrocli.control.pid import discretise, simulate_loop
+    from hydrocli.control.store import load_controllers
+
+    ident = artefacts.read(out / "identify.h5", "identify")
+    tune = load_controllers(artefacts.read(out / "tune.h5", "tune"))
+    pid, bp = tune["pid"], tune["bppid"]
+    ts = pid.sample_time
+    num, den = (np.asarray(ident[k], dtype=float).ravel() for k in ("model/num", "model/den"))
+    plant = discretise(control.tf(num, den), ts)
+    r = np.full(int(round(1.0 / ts)) + 1, 1.0)
+    n = r.size
+    rows = []
+    frozen = bp.copy()
+    frozen.learning = False
+    learning = bp.copy()
+    learning.learning = True
+    for name, c in (("PID (Eq. 19), linear ZOH plant", pid), (
+        f"BP-PID 4-{bp.hidden}-3 learning, linear ZOH plant", learning), (
+        f"BP-PID 4-{bp.hidden}-3 frozen, linear ZOH plant", frozen)):  # fmt: skip
+        fast = per_step(lambda c=c: simulate_loop(plant, copy.deepcopy(c), r, ts), n, repeat)
+        ref = per_step(
+            lambda c=c: simulate_loop(plant, copy.deepcopy(c), r, ts, compiled=False),
+            n,
+            max(1, repeat // 2),
+        )
+        rows.append((name, fast, ref))
+    rows += bench_rows(pid, learning, repeat)
+    return rows
+
+
+def bench_rows(pid, bp, repeat: int) -> list[tuple[str, float, float]]:
+    from hydrocli.control.bppid import BPPID
+    from hydrocli.control.pid import PID
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.loop import Interlocks, run_loop
+    from hydrocli.daq.target import SimulatorTarget
+    from hydrocli.manifest import Bench
+    from hydrocli.plant.nonlinear import NonlinearPlant
+    from hydrocli.plant.params import from_bench
+
+    class RefPID(PID):  # a subclass runs the per-sample Python loop
+        pass
+
+    class RefBPPID(BPPID):
+        pass
+
+    rate = 1.0 / pid.sample_time
+    command = np.r_[np.zeros(100), np.full(1500, 5000.0), np.full(1000, 2000.0)]
+    lock = Interlocks(1.05e4, 9e6, 1e4, 0.25)
+
+    def run(c):
+        t = SimulatorTarget(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0), 10.0)
+        t.configure(P.Configure(rate, valve_limit=24.0))
+        t.start()
+        run_loop(t, c, command, K_fF=1e-3, interlocks=lock, host_timing=False)
+
+    ref_pid = RefPID(pid.kp, pid.ki, pid.kd, pid.sample_time, pid.output_limit)
+    ref_bp = RefBPPID.from_state(bp.state_dict())
+    n = command.size
+    return [
+        (
+            "bench simulator target (nonlinear RK4 plant), PID",
+            per_step(lambda: run(copy.deepcopy(pid)), n, repeat),
+            per_step(lambda: run(ref_pid), n, max(1, repeat // 2)),
+        ),
+        (
+            f"bench simulator target, BP-PID 4-{bp.hidden}-3 learning",
+            per_step(lambda: run(copy.deepcopy(bp)), n, repeat),
+            per_step(lambda: run(copy.deepcopy(ref_bp)), n, max(1, repeat // 2)),
+        ),
+    ]
+
+
+def robustness(out: Path, draws: int) -> float:
+    """Wall time [s] of ``draws`` Monte Carlo plants x the tuned controllers (serial)."""
+    from hydrocli import artefacts
+    from hydrocli.control import robustness as rb
+    from hydrocli.control.store import load_controllers
+
+    centre = artefacts.read(out / "identify.h5", "identify").results["model"]
+    tune = artefacts.read(out / "tune.h5", "tune")
+    ctrls = load_controllers(tune)
+    ts = next(iter(ctrls.values())).sample_time
+    s = rb.RobustnessSettings(draws=draws)
+    factors = rb.draw_factors(s, np.random.default_rng(0))
+    r = np.full(int(round(1.0 / ts)) + 1, 1.0)
+    t = time.perf_counter()
+    rb.evaluate_batch(centre, tuple(s.spreads), ctrls, r, ts, factors)
+    return time.perf_counter() - t
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--manifest", default="paper")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--draws", type=int, default=1000)
+    args = ap.parse_args()
+    hydro = [sys.executable, "-m", "hydrocli"]
+    print(f"load average before: {load()}  (cores: {os.cpu_count()})")
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "out"
+        forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
+        forced = [forced_run(args.manifest, out) for _ in range(args.repeat)]
+        total = statistics.median(f[0] for f in forced)
+        stage_s = {k: statistics.median(f[1][k] for f in forced) for k in forced[0][1]}
+        m = [args.manifest, "--output", str(out)]
+        cli = {
+            "python -X importtime -c 'import hydrocli.cli' (self-reported)": import_time_self(),
+            "python -c 'import hydrocli.cli'": wall(
+                [sys.executable, "-c", "import hydrocli.cli"], args.repeat
+            ),
+            "hydrocli --help": wall([*hydro, "--help"], args.repeat),
+            "hydrocli status": wall([*hydro, "status", *m], args.repeat),
+            "hydrocli validate": wall([*hydro, "validate", args.manifest], args.repeat),
+            "hydrocli run-all (everything up to date)": wall([*hydro, "run-all", *m], args.repeat),
+        }
+        loops = kernels(out, args.repeat)
+        mc = robustness(out, args.draws)
+    print()
+    print("| closed loop | compiled [us/sample] | Python reference [us/sample] | speed-up |")
+    print("|---|---:|---:|---:|")
+    for name, fast, ref in loops:
+        print(f"| {name} | {fast:.2f} | {ref:.1f} | {ref / fast:.0f}x |")
+    print()
+    print("| what | wall [s] |")
+    print("|---|---:|")
+    print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} |")
+    for name, s in cli.items():
+        print(f"| `{name}` | {s:.2f} |")
+    print(f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} |")
+    for stage, s in stage_s.items():
+        print(f"| stage {stage} (forced) | {s:.2f} |")
+    print()
+    print(f"load average after: {load()}; median of {args.repeat} runs")
+
+
+if __name__ == "__main__":
+    main()
