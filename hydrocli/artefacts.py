@@ -19,6 +19,7 @@ import stat
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, cast
 
@@ -50,6 +51,7 @@ __all__ = [
     "remove_leftovers",
     "io_message",
     "Recording",
+    "keep_real_bench_recording",
     "read_recording",
     "read_signals",
     "read_pngs",
@@ -984,6 +986,7 @@ class Recording:
         self.where = str(self.path)
         self.chunk = int(chunk)
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.kept = keep_real_bench_recording(self.path)
         self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
         for key, value in {
             "format": RECORDING_FORMAT,
@@ -993,6 +996,8 @@ class Recording:
             **(attrs or {}),
         }.items():
             self.set_attr(key, value)
+        if self.kept is not None:
+            self.set_attr("previous_serial_recording", str(self.kept))
         self.f.flush()
 
     def set_attr(self, key: str, value: Any) -> None:
@@ -1071,6 +1076,40 @@ class Recording:
             self.f = None
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
+
+
+def keep_real_bench_recording(path: Path) -> Path | None:
+    """Move a recording of a real bench (``target = serial``) out of the way of a new one.
+
+    A real-bench record cannot be made again, so it is never overwritten: it is renamed to
+    ``<name>.<modification time>.h5`` beside it (e.g. ``bench.recording.20260101T120000.h5``).
+
+    Parameters
+    ----------
+    path : Path
+        Where the new recording is about to be written.
+
+    Returns
+    -------
+    Path or None
+        Where the old recording now is, or None if there was none to keep.
+    """
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            target = _decode(f.attrs.get("target", ""))
+    except (OSError, ValueError):
+        return None  # no file, or not a readable recording: nothing real to keep
+    if target != "serial":
+        return None
+    stamp = datetime.fromtimestamp(path.stat().st_mtime, UTC).strftime("%Y%m%dT%H%M%S")
+    kept = path.with_name(f"{path.stem}.{stamp}{path.suffix}")
+    n = 1
+    while kept.exists():
+        kept = path.with_name(f"{path.stem}.{stamp}-{n}{path.suffix}")
+        n += 1
+    path.rename(kept)
+    return kept
 
 
 def read_recording(path: Path) -> dict[str, Any]:

@@ -579,6 +579,10 @@ def bench_command(
     """Bench validation: the tuned controllers in closed loop on the simulator or a DAQ."""
     if target not in (None, "simulator", "serial"):
         raise InputError(f"--target {target!r}: expected 'simulator' or 'serial'")
+    if port is not None and target == "simulator":
+        raise InputError(f"--port {port!r} names a DAQ, but --target is 'simulator'; drop one")
+    if port is not None:
+        target = "serial"  # a given port means the real bench, never a silent simulator run
     opts = {k: v for k, v in {"target": target, "port": port, "baud": baud}.items() if v}
     hardware = (target or "") == "serial" or port is not None  # a real bench always runs
     m = _load(manifest_path, output)
@@ -616,8 +620,8 @@ def daq_emulator(
         list[str] | None,
         typer.Option(
             "--fault",
-            help="Inject a fault: KIND@SECONDS[:VALUE] with KIND one of drop, crc, "
-            "stall, disconnect, stuck, overshoot (repeatable).",
+            help="Inject a fault: KIND@SECONDS[:VALUE] (repeatable); kinds in "
+            "docs/daq-protocol.md section 9, e.g. drop, crc, stall, disconnect, loss, nan.",
         ),
     ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Sensor-noise seed.")] = 0,
@@ -625,6 +629,15 @@ def daq_emulator(
         float | None,
         typer.Option("--noise", help="Force-sensor noise std [N] (default: bench.sensor.noise)."),
     ] = None,
+    listen_all: Annotated[
+        bool,
+        typer.Option(
+            "--listen-all", help="Allow --tcp on every interface (0.0.0.0, ::): anyone can connect."
+        ),
+    ] = False,
+    protocol: Annotated[
+        int, typer.Option("--protocol", help="Highest protocol version to speak (1 or 2).")
+    ] = 2,
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
     from hydrocli.daq.emulator import run_emulator
@@ -638,6 +651,8 @@ def daq_emulator(
         seed=seed,
         force_noise=noise,
         announce=lambda line: print(line, flush=True),
+        listen_all=listen_all,
+        max_version=protocol,
     )
 
 

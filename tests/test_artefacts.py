@@ -152,3 +152,22 @@ def test_lock_refuses_a_live_holder_and_takes_over_a_stale_one(tmp_path):
     with artefacts.OutputLock(tmp_path) as held:
         assert held.held
     assert lock.exists()  # the OS lock is released, the file stays (never deleted racily)
+
+
+def test_a_real_bench_recording_is_never_overwritten(tmp_path):
+    """Before: a simulated run silently replaced bench.recording.h5 from the real bench."""
+    import numpy as np
+
+    path = tmp_path / "bench.recording.h5"
+    real = artefacts.Recording(path, {"target": "serial"})
+    real.append("pid", {"seq": np.arange(5)}, {})
+    real.close("complete")
+    sim = artefacts.Recording(path, {"target": "simulator"})
+    sim.close("complete")
+    kept = sorted(tmp_path.glob("bench.recording.*.h5"))
+    assert len(kept) == 1 and sim.kept == kept[0]
+    back = artefacts.read_recording(kept[0])
+    assert back["attrs"]["target"] == "serial" and back["groups"]["pid"]["seq"].size == 5
+    assert artefacts.read_recording(path)["attrs"]["previous_serial_recording"] == str(kept[0])
+    artefacts.Recording(path, {"target": "simulator"}).close("complete")  # sim over sim: fine
+    assert len(sorted(tmp_path.glob("bench.recording.*.h5"))) == 1

@@ -14,6 +14,8 @@ from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
 
+ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
+
 TS = 0.002
 PROFILE = [
     {"force": 0, "duration": 0.02},
@@ -143,3 +145,43 @@ def test_command_profile():
     cmd, starts = bench.command_profile(bench.Params(profile=PROFILE).profile, TS)
     assert cmd.size == 10 + 150 + 100 and starts.tolist() == [0, 10, 160]
     assert cmd[9] == 0.0 and cmd[10] == 5000.0 and cmd[-1] == 3000.0
+
+
+@pytest.mark.parametrize("watchdog", ["70 s", "0.4 ms", "10.5 ms"])
+def test_a_watchdog_the_wire_cannot_carry_is_a_manifest_error(watchdog):
+    """Before: '70 s' passed validation and died with 'ushort format'; '0.4 ms' was sent as 0."""
+    with pytest.raises(ValidationError, match="whole milliseconds 1 .. 65535 ms"):
+        bench.Params(watchdog=watchdog)
+    assert bench.Params(watchdog="65.535 s").watchdog == pytest.approx(65.535)
+
+
+def test_cli_watchdog_out_of_range_is_exit_2(tmp_path):
+    import yaml
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    m = yaml.safe_load((ROOT / "experiments" / "quick.yaml").read_text())
+    m.setdefault("stages", {}).setdefault("bench", {})["watchdog"] = "70 s"
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(m))
+    res = CliRunner().invoke(app, ["validate", str(tmp_path / "m.yaml")])
+    assert res.exit_code == 2
+    assert "stages.bench.watchdog" in res.output and "whole milliseconds" in res.output
+
+
+def test_cli_port_means_the_serial_target(tmp_path):
+    """Before: `bench --port /dev/ttyUSB0` without --target ran the simulator."""
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    out = tmp_path / "out"
+    out.mkdir()
+    ds = to_datasets("pid", PID(3.0, 0.5, 0.0, 0.005))
+    artefacts.write(out / "tune.h5", "tune", StageOutput(ds, {}), {"seed": 0})
+    res = CliRunner().invoke(app, ["bench", "quick", "-o", str(out), "--port", "/nonexistent/tty"])
+    assert res.exit_code == 5 and "cannot open DAQ port /nonexistent/tty" in res.output
+    res = CliRunner().invoke(
+        app, ["bench", "quick", "-o", str(out), "--port", "/dev/x", "--target", "simulator"]
+    )
+    assert res.exit_code == 2 and "--port '/dev/x' names a DAQ" in res.output

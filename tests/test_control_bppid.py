@@ -154,3 +154,13 @@ def test_hidden_size_and_bad_settings():
         BPPID(0.001, kp_range=(-1.0, 2.0))
     with pytest.raises(ValueError, match="sample_time"):
         BPPID(0.0)
+
+
+def test_nan_input_gives_zero_and_leaves_the_weights():
+    c = BPPID(0.002, rng=np.random.default_rng(0))
+    c.update(1.0, 0.0)
+    before = {k: v.copy() for k, v in c.weights.items()}
+    assert c.update(1.0, float("nan")) == 0.0
+    assert all(np.array_equal(before[k], c.weights[k]) for k in before)
+    c.update(1.0, 0.1)
+    assert all(np.isfinite(v).all() for v in c.weights.values())

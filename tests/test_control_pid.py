@@ -104,3 +104,10 @@ def test_linear_model_plant_and_sample_time_check():
     assert np.isfinite(out["y"]).all() and out["y"].max() > 0.5
     with pytest.raises(ValueError, match="sample_time"):
         simulate_loop(m, PID(1.0, 0.1, 0.0, 0.001), np.ones(10), 0.002)
+
+
+def test_pid_clamp_is_nan_safe():
+    c = PID(9.0, 0.9, 0.2, 0.002)
+    assert c.update(1.0, float("nan")) == 0.0
+    assert c.state() == (0.0, 0.0, 0.0)  # the history is not poisoned
+    assert c.update(1.0, 0.0) == pytest.approx(9.0 + 0.9 + 0.2)

@@ -140,3 +140,221 @@ def test_parse_fault(text, spec):
 def test_parse_fault_rejects(text):
     with pytest.raises(ValueError):
         parse_fault(text)
+
+
+# --------------------------------------------------------------------------- issue 16
+def test_nan_valve_is_refused_and_never_applied():
+    """Before: a NaN command was applied; the plant went NaN and |nan| > limit never tripped."""
+    d = device()
+    run(d, 2, volts=1.0)
+    (nack,) = messages(d.handle(P.encode(P.Valve(2, float("nan")), 5)))
+    assert isinstance(nack, P.Nack) and nack.reason == P.NackReason.BAD_PAYLOAD
+    assert d.u == 1.0
+
+
+def test_nan_channel_trips_fault_4():
+    d = device(FaultSpec("nan", 0.02, 2.0), rate=100.0)
+    out = run(d, 5)
+    faults = [m for m in out if isinstance(m, P.Fault)]
+    assert [f.code for f in faults] == [P.FaultCode.SENSOR] and d.safe
+
+
+@pytest.mark.parametrize("code", [4, 5, 6])
+def test_injected_fault_codes_latch(code):
+    d = device(FaultSpec("fault", 0.02, float(code)), rate=100.0)
+    out = run(d, 6, volts=2.0)
+    assert [m.code for m in out if isinstance(m, P.Fault)] == [code]
+    samples = [m for m in out if isinstance(m, P.Sample)]
+    assert len(samples) == 6 and samples[-1].valve == 0.0  # still streaming, at 0 V
+
+
+def test_version_negotiation():
+    d = Device(FakePlant(), np.random.default_rng(0))
+    (ident,) = messages(d.handle(P.encode(P.Hello(2), 0)))
+    assert ident.version == 2 and ident.buffer > 0 and ident.capabilities == 7
+    v1 = Device(FakePlant(), np.random.default_rng(0), max_version=1)
+    (ident,) = messages(v1.handle(P.encode(P.Hello(2), 0)))
+    assert ident.version == 1  # a v1 device answers in its own version
+    (nack,) = messages(d.handle(P.encode(P.Hello(0), 1)))
+    assert isinstance(nack, P.Nack) and nack.reason == P.NackReason.BAD_VERSION
+
+
+def test_replies_in_each_state():
+    d = Device(FakePlant(), np.random.default_rng(0))
+    (ack,) = messages(d.handle(P.encode(P.Stop(), 1)))  # STOP while idle
+    assert isinstance(ack, P.Ack)
+    assert messages(d.handle(P.encode(P.Valve(0, 1.0), 2))) == []  # VALVE while stopped
+    assert d.u == 0.0
+    d = device()
+    (nack,) = messages(d.handle(P.encode(P.Start(), 3)))  # START while streaming
+    assert nack.reason == P.NackReason.BAD_STATE
+
+
+def _v2_device(*faults, rate=100.0, ctrl=None, profile=(0.0, 2.0, 2.0, 2.0)):
+    d = Device(FakePlant(), np.random.default_rng(0), faults=tuple(faults))
+    messages(d.handle(P.encode(P.Hello(2), 0)))
+    ctrl = ctrl or P.PidGains(0.5, 0.25, 0.0, 10.0, 0.0, 2.0**-10)
+    for i, m in enumerate([P.Configure(rate, valve_limit=10.0, watchdog=0.5), ctrl]):
+        (ack,) = messages(d.handle(P.encode(m, i + 1, 2)))
+        assert isinstance(ack, P.Ack), ack
+    (ack,) = messages(d.handle(P.encode(P.Setpoints(0, tuple(1e3 * v for v in profile)), 3, 2)))
+    assert isinstance(ack, P.Ack)
+    (ack,) = messages(d.handle(P.encode(P.Start(P.StartMode.DEVICE_RUN), 4, 2)))
+    assert isinstance(ack, P.Ack)
+    return d
+
+
+def test_device_run_uses_the_simulator_controller_code():
+    """The emulator's loop is hydrocli.control.pid.PID on the table, tick by tick."""
+    from hydrocli.control.pid import PID
+
+    d = _v2_device()
+    out = [m for _ in range(10) for m in messages(d.tick())]
+    assert all(isinstance(m, P.DSample) for m in out)
+    assert [m.sample_seq for m in out] == list(range(10))
+    ref = PID(0.5, 0.25, 0.0, 0.01, 10.0)
+    for m in out:
+        kf = 2.0**-10
+        assert m.valve == pytest.approx(ref.update(m.setpoint * kf, m.values[0] * kf))
+        assert m.gains == (0.5, 0.25, 0.0)
+    assert [bool(m.flags & P.FLAG_HELD) for m in out] == [False] * 4 + [True] * 6
+    assert out[-1].values[0] > 100.0  # the loop closed on the plant
+
+
+def test_device_run_frozen_bppid():
+    from hydrocli.control.bppid import BPPID
+
+    ref = BPPID(0.01, hidden=3, rng=np.random.default_rng(2), learning=False)
+    w = ref.weights
+    msg = P.BppidWeights(
+        3,
+        tuple(ref.lo),
+        tuple(ref.span),
+        ref.output_limit,
+        0.0,
+        ref.signal_scale,
+        1e-3,
+        tuple(w["W1"].ravel()),
+        tuple(w["b1"]),
+        tuple(w["W2"].ravel()),
+        tuple(w["b2"]),
+    )
+    d = _v2_device(ctrl=msg)
+    ref = d.controller  # built from the downloaded (float32) weights
+    out = [m for _ in range(5) for m in messages(d.tick())]
+    assert isinstance(ref, BPPID) and not ref.learning
+    assert len({m.gains for m in out}) > 1  # the frozen network still schedules the gains
+
+
+def test_device_run_watchdog_counts_any_host_frame():
+    d = _v2_device(rate=100.0)
+    for _ in range(30):
+        d.tick()
+        d.handle(P.encode(P.Heartbeat(), 9, 2))
+    assert not d.safe
+    out = [m for _ in range(60) for m in messages(d.tick())]  # 0.6 s without a frame
+    assert [m.code for m in out if isinstance(m, P.Fault)] == [P.FaultCode.WATCHDOG]
+    assert out[-1].flags & P.FLAG_SAFE and out[-1].valve == 0.0
+
+
+def test_device_run_refusals():
+    d = Device(FakePlant(), np.random.default_rng(0))
+    messages(d.handle(P.encode(P.Hello(2), 0)))
+    messages(d.handle(P.encode(P.Configure(100.0), 1, 2)))
+    (nack,) = messages(d.handle(P.encode(P.Start(1), 2, 2)))  # no controller, no table
+    assert nack.reason == P.NackReason.NOT_CONFIGURED
+    bad = P.PidGains(-1.0, 0.0, 0.0, 10.0, 0.0, 1e-3)
+    (nack,) = messages(d.handle(P.encode(bad, 3, 2)))
+    assert nack.reason == P.NackReason.BAD_PAYLOAD
+
+
+@pytest.mark.parametrize(
+    "kind, errors",
+    [("truncate", {"crc"}), ("fakelen", {"crc"}), ("garbage", {"garbage"})],
+)
+def test_frame_faults_cost_at_most_their_frame(kind, errors):
+    d = device(FaultSpec(kind, 0.02, 2.0), rate=100.0)
+    dec = P.Decoder()
+    seqs = []
+    for _ in range(8):
+        frames, _ = dec.feed(d.tick())
+        msgs = [P.decode(f) for f in frames]
+        seqs += [m.sample_seq for m in msgs if isinstance(m, P.Sample)]
+    lost = set(range(8)) - set(seqs)
+    assert len(lost) <= 2 if kind != "garbage" else lost == set()
+    assert {k for k, v in dec.errors.items() if v} & (errors | {"length", "header"})
+
+
+def test_tcp_addresses_are_validated():
+    from hydrocli.daq.emulator import split_tcp
+
+    assert split_tcp("127.0.0.1:5555") == ("127.0.0.1", 5555)
+    with pytest.raises(ValueError, match="port 99999 is not within 0 .. 65535"):
+        split_tcp("127.0.0.1:99999")
+    for everyone in ("0.0.0.0:0", ":5555", "[::]:0"):
+        with pytest.raises(ValueError, match="every network interface.*--listen-all"):
+            split_tcp(everyone)
+    assert split_tcp("0.0.0.0:0", allow_all=True) == ("0.0.0.0", 0)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--tcp", "127.0.0.1:99999"], "port 99999 is not within 0 .. 65535"),
+        (["--tcp", "0:0"], "every network interface"),
+        (["--tcp", "0.0.0.0:0"], "every network interface"),
+        (["--pty", "--fault", "melt@1"], "unknown fault 'melt'"),
+    ],
+)
+def test_cli_emulator_bad_link_is_exit_2(args, message):
+    """Before: --tcp 127.0.0.1:99999 was an internal error and 0:0 bound every interface."""
+    from typer.testing import CliRunner
+
+    from hydrocli.cli import app
+
+    res = CliRunner().invoke(app, ["daq-emulator", "quick", *args])
+    assert res.exit_code == 2 and message in res.output
+
+
+def test_a_connection_reset_does_not_kill_the_emulator():
+    """Before: a client that reset its connection (RST) killed the emulator's serve loop."""
+    import socket
+    import struct
+    import threading
+    import time
+
+    from hydrocli.daq.emulator import serve
+
+    d = device()
+    d.streaming = False
+    urls, stop = [], threading.Event()
+    th = threading.Thread(
+        target=serve,
+        args=(d,),
+        kwargs={"tcp": "127.0.0.1:0", "announce": urls.append, "should_stop": stop.is_set},
+        daemon=True,
+    )
+    th.start()
+    try:
+        while not urls:
+            time.sleep(0.01)
+        host, port = urls[0].removeprefix("socket://").rsplit(":", 1)
+        for _ in range(2):  # reset mid-stream, twice
+            s = socket.create_connection((host, int(port)))
+            s.sendall(P.encode(P.Start(), 1))
+            time.sleep(0.05)
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            s.close()  # RST, with samples still being sent
+            time.sleep(0.1)
+        assert th.is_alive()
+        s = socket.create_connection((host, int(port)))
+        s.sendall(P.encode(P.Hello(1), 0))
+        s.settimeout(2.0)
+        got = b""
+        while not P.decode_frames(got)[0]:
+            got += s.recv(4096)
+        assert isinstance(P.decode(P.decode_frames(got)[0][0]), P.Ident)
+        s.close()
+    finally:
+        stop.set()
+        th.join(5)

@@ -87,6 +87,7 @@ class _Scripted:
 
     def safe(self):
         self.safe_calls += 1
+        return "scripted: safe"
 
 
 def _r(seq, force=0.0, p=3e6):
@@ -197,3 +198,69 @@ def test_background_sink_keeps_order_and_reports_write_errors(tmp_path):
     bg.append("a", {"x": np.zeros(1)}, {})
     with pytest.raises(DAQError, match="recording to broken.h5 failed: disk full"):
         bg.close("complete")
+
+
+# --------------------------------------------------------------------------- issue 16
+def test_a_broken_sensor_is_not_reported_as_an_interlock_trip():
+    """Before: force_limit was checked first, so 13 kN from a 10 kN sensor was a 'trip'."""
+    target = _Scripted([_r(0), _r(1, force=13000.0)])
+    with pytest.raises(DAQError, match=r"sensor: force reads 13000 N, beyond 1.2 x its 10000 N"):
+        run_loop(target, pid(), np.full(100, 5000.0), K_fF=1e-3, interlocks=LOCKS)
+
+
+def test_the_lost_fraction_is_bounded_not_only_consecutive_misses():
+    """Before: every other frame lost (50 %) completed without a word."""
+    target = _Scripted([_r(k) for k in range(0, 100, 2)])
+    with pytest.raises(DAQError, match=r"link: 4 of 9 samples lost \(44.4 %, more than 1 %"):
+        run_loop(target, pid(), np.full(100, 5.0), K_fF=1e-3, interlocks=LOCKS)
+
+
+def test_lost_samples_are_reported():
+    readings = [_r(k) for k in range(200) if k not in (50, 120)]
+    res = run_loop(_Scripted(readings), pid(), np.full(200, 5.0), K_fF=1e-3, interlocks=LOCKS)
+    assert res.missed == 2 and res.expected == 200 and res.lost_fraction == 0.01
+
+
+def test_a_half_rate_device_is_a_fault():
+    """Before: a device stamping 2 ms per sample at a configured 1 kHz completed normally."""
+    readings = [Reading(k, 2 * k / RATE, 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(10)]
+    with pytest.raises(DAQError, match=r"device clock: sample 1 .* runs at 250 Hz, configured 500"):
+        run_loop(
+            _Scripted(readings), pid(), np.full(10, 5.0), K_fF=1e-3, interlocks=LOCKS, rate=RATE
+        )
+
+
+def test_device_timestamps_may_wrap():
+    wrap = 2**32 * 1e-6
+    k0 = int(wrap * RATE) - 3
+    readings = [Reading(k, (k / RATE) % wrap, 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(k0, k0 + 6)]
+    command = np.full(k0 + 6, 5.0)
+    target = _Scripted(readings)
+    loop = run_loop(target, pid(), command[: k0 + 6], K_fF=1e-3, interlocks=_lenient(), rate=RATE)
+    assert loop.data["seq"].size == 6
+
+
+def _lenient():
+    return Interlocks(1.05e4, 9e6, 1e4, 0.05, max_missed=10**9, max_lost_fraction=1.0)
+
+
+class _NaNController:
+    gains = (1.0, 0.0, 0.0)
+
+    def update(self, r, y):
+        return float("nan")
+
+
+def test_a_non_finite_controller_output_is_never_written():
+    class Recorder(_Scripted):
+        def __init__(self, readings):
+            super().__init__(readings)
+            self.written = []
+
+        def write_valve(self, volts, ref_seq):
+            self.written.append(volts)
+
+    target = Recorder([_r(0), _r(1)])
+    with pytest.raises(DAQError, match=r"controller: output nan V \(not sent"):
+        run_loop(target, _NaNController(), np.full(10, 5.0), K_fF=1e-3, interlocks=LOCKS)
+    assert target.written == [] and target.safe_calls == 1

@@ -138,7 +138,15 @@ def _replay(applied: np.ndarray) -> np.ndarray:
         ("stall@0.1", "stream stalled"),
         ("disconnect@0.1", "link lost"),
         ("stuck@0.02:0", "force stuck at 0.0 N"),
-        ("overshoot@0.1", r"interlock: force 12600 N beyond"),
+        ("overshoot@0.1:11000", r"interlock: force 11000 N beyond"),
+        ("overshoot@0.1", r"sensor: force reads 12600 N, beyond 1.2 x its 10000 N range"),
+        ("nan@0.1:2", r"sensor: p2 reads nan"),
+        ("range@0.1", r"sensor: p1 reads -5.00 MPa"),
+        ("loss@0.1", r"link: \d+ of \d+ samples lost \(\d+\.\d %"),
+        ("fault@0.1:5", r"DAQ fault: overrun \(injected fault 5\)"),
+        ("fault@0.1:6", r"DAQ fault: internal"),
+        ("slowclock@0:0.5", r"device clock: sample 1 stamped t = 0.010000 s.*runs at 100 Hz"),
+        ("nack-valve@0.1", r"device refused VALVE \(seq \d+\): bad payload"),
     ],
 )
 def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
@@ -147,12 +155,36 @@ def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
             bench.run(params(), context(tmp_path, target="serial", port=port))
         if "disconnect" not in fault:
             assert device_safe(dev)  # the host put the device in the safe state
-    assert "valve set to 0 V" in str(e.value)
+    # each step of the safe sequence is reported as it went, in the message and the file
+    if "disconnect" in fault:
+        truth = "safe state: VALVE 0 V not sent (link lost"
+        assert "STOP not sent (link lost" in str(e.value)
+    else:
+        truth = "safe state: VALVE 0 V sent, STOP acknowledged"
+    assert truth in str(e.value) and "valve set to 0 V" not in str(e.value)
     rec = recording(tmp_path)
     assert rec["attrs"]["status"] == "aborted" and rec["attrs"]["reason"].startswith("pid: ")
+    assert truth in rec["attrs"]["reason"]
     seq = rec["groups"]["pid"]["seq"]
-    assert seq.size > 0 and seq[-1] >= 0.1 * RATE - 1  # all samples up to the fault
+    start = 0 if fault.startswith("slowclock") else 0.1 * RATE - 1
+    assert seq.size > 0 and seq[-1] >= start  # all samples up to the fault
     assert f"{seq.size} samples saved" in str(e.value)
+
+
+class MemorySink:
+    where = "memory"
+
+    def __init__(self):
+        self.blocks = []
+
+    def append(self, group, block, units):
+        self.blocks.append(block)
+
+    def close(self, status, reason=""):
+        self.status, self.reason = status, reason
+
+    def column(self, name):
+        return np.concatenate([b[name] for b in self.blocks])
 
 
 def test_nack_on_a_rate_the_device_cannot_do(tmp_path):
@@ -283,7 +315,9 @@ def test_sigterm_mid_run_saves_and_stops(tmp_path):
     ctx = context(tmp_path)
     ctx.progress = progress
     before = signal.getsignal(signal.SIGTERM)
-    with pytest.raises(Interrupted, match="pid: interrupted by SIGTERM; valve set to 0 V") as e:
+    with pytest.raises(
+        Interrupted, match="pid: interrupted by SIGTERM; safe state: valve set to 0 V"
+    ) as e:
         bench.run(params(flush_every=20, realtime=True), ctx)
     assert signal.getsignal(signal.SIGTERM) is before  # handler restored
     rec = recording(tmp_path)
@@ -309,10 +343,11 @@ def test_device_side_fault_report_reaches_the_host():
             lenient = Interlocks(
                 force_limit=1e5, pressure_limit=1e9, force_range=1e5, sample_timeout=0.25
             )
+            sink = MemorySink()
             with pytest.raises(
                 DAQError,
                 match=r"DAQ fault: force limit \(force \d+ N beyond "
-                r"3000 N\); valve set to 0 V",
+                r"3000 N\); safe state: VALVE 0 V sent, STOP acknowledged",
             ):
                 run_loop(
                     t,
@@ -320,7 +355,12 @@ def test_device_side_fault_report_reaches_the_host():
                     np.full(N, 5000.0),
                     K_fF=1e-3,
                     interlocks=lenient,
+                    sink=sink,
                 )
             assert dev.safe
+            # the host read on after the FAULT: the latched safe state (0 V) is recorded
+            force, applied = sink.column("force"), sink.column("valve_applied")
+            trip = int(np.argmax(force > 3000.0))
+            assert applied.size > trip + 3 and (applied[trip + 1 :] == 0.0).all()
         finally:
             t.close()

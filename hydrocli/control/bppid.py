@@ -301,6 +301,8 @@ class BPPID:
     def update(self, r: float, y: float) -> float:
         """One sample: learn from the new measurement, then compute gains and the output.
 
+        A non-finite input gives 0 V and changes nothing (no NaN reaches the weights).
+
         Parameters
         ----------
         r : float
@@ -314,6 +316,8 @@ class BPPID:
             Controller output [V], clamped to ``+-output_limit``.
         """
         e = r - y
+        if not math.isfinite(e):
+            return 0.0
         if self.learning and self._cache is not None and self.learning_rate > 0.0:
             self._learn(e, y)
         p = np.array(

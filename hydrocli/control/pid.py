@@ -174,6 +174,9 @@ class PID:
     def update(self, r: float, y: float) -> float:
         """One sample: reference and measurement [V] -> controller output [V].
 
+        A non-finite input gives 0 V (the safe output) and leaves the history as it was, so
+        one NaN reading cannot poison the integrator (NaN would pass any clamp).
+
         Parameters
         ----------
         r : float
@@ -187,6 +190,8 @@ class PID:
             Controller output [V], clamped to ``+-output_limit``.
         """
         e = r - y
+        if not math.isfinite(e):
+            return 0.0
         a = self.alpha
         d = a * self._d1 + (1.0 - a) * (e - self._e1)
         v = self._u + self.kp * (e - self._e1) + self.kd * (d - self._d1)

@@ -5,20 +5,20 @@ nonlinear plant in real time, with switches that inject faults.
 per sample period, time counted in ticks -- so it is deterministic and tested without a port.
 :func:`serve` runs it in real time over a pty (``os.openpty``) or a loopback TCP socket.
 
-Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START:
+It speaks protocol v1 and v2 (``max_version``).  In v2 it runs the *device-run loop*: the
+controller downloaded with CONTROLLER is built with the same code the simulator target uses
+(:class:`hydrocli.control.pid.PID`, :class:`hydrocli.control.bppid.BPPID` with frozen weights)
+and closes the loop at every tick on the setpoint table (SETPOINTS).
 
-``drop@T:N``        drop N sample frames (default 10)
-``crc@T:N``         send N sample frames with a corrupted CRC (default 10)
-``stall@T``         stop sending anything (the device keeps running)
-``disconnect@T``    close the link
-``stuck@T[:V]``     the force channel sticks at V newtons (default: its value at T)
-``overshoot@T[:F]`` the force reads F newtons (default 1.2 x the configured force limit)
+Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START (see
+:data:`KINDS` and ``docs/daq-protocol.md`` section 8 for the list).
 """
 
 from __future__ import annotations
 
 import contextlib
 import errno
+import ipaddress
 import math
 import os
 import select
@@ -31,21 +31,39 @@ from typing import Any
 
 import numpy as np
 
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Plant, sensor_noise
 
-__all__ = ["FaultSpec", "parse_fault", "Device", "run_link", "serve", "run_emulator"]
+__all__ = ["FaultSpec", "parse_fault", "Device", "run_link", "serve", "split_tcp", "run_emulator"]
 
 IDENTITY = "hydrocli daq-emulator (nonlinear plant)"
 MAX_RATE = 5000.0
-KINDS = {
-    "drop": 10.0,
-    "crc": 10.0,
-    "stall": None,
-    "disconnect": None,
-    "stuck": None,
-    "overshoot": None,
+BUFFER = 4096  # samples the device holds while the host does not read (4.1 s at 1 kHz)
+PROFILE_CAPACITY = 1 << 20  # setpoints the device's table holds (17 min at 1 kHz)
+#: Fault kinds and their default argument.
+KINDS: dict[str, float | None] = {
+    "drop": 10.0,  # N SAMPLE frames not sent
+    "crc": 10.0,  # N SAMPLE frames with a corrupted CRC
+    "stall": None,  # nothing sent any more
+    "disconnect": None,  # link closed
+    "stuck": None,  # force stuck at V (default its value at T)
+    "overshoot": None,  # force reads F (default 1.2 x force_limit)
+    "garbage": 64.0,  # N garbage bytes (with fake sync patterns) before the next frame
+    "truncate": 3.0,  # N SAMPLE frames cut in half
+    "fakelen": 3.0,  # N SAMPLE frames whose length field is another plausible length
+    "nan": 1.0,  # pressure channel ARG (1 p1, 2 p2, 3 p_s) reads NaN
+    "range": -5e6,  # p1 reads ARG Pa (default -5 MPa: out of range)
+    "fault": 4.0,  # the device reports FAULT ARG (4 sensor, 5 overrun, 6 internal), latches
+    "slowclock": 0.5,  # the device ticks at ARG x the configured rate (stamps tell the truth)
+    "loss": 0.5,  # a fraction ARG of SAMPLE frames lost (0.5: every other one; 1: all)
+    "nack-hello": None,  # NACK every HELLO (bad version)
+    "short-ident": None,  # IDENT with a 3-byte payload
+    "version": 3.0,  # IDENT claims protocol version ARG
+    "nack-valve": None,  # NACK the first VALVE after T (bad payload)
 }
+HANDSHAKE = ("nack-hello", "short-ident", "version")
 
 
 @dataclass(frozen=True)
@@ -69,7 +87,7 @@ class FaultSpec:
 
 
 def parse_fault(text: str) -> FaultSpec:
-    """Parse ``KIND@T[:ARG]`` (e.g. ``drop@0.2:5``).
+    """Parse ``KIND@T[:ARG]`` (e.g. ``drop@0.2:5``); ``KIND`` alone means ``KIND@0``.
 
     Parameters
     ----------
@@ -99,6 +117,51 @@ def parse_fault(text: str) -> FaultSpec:
     return FaultSpec(kind, t, a)
 
 
+def _controller(msg: P.PidGains | P.BppidWeights, period: float, limit: float) -> Any:
+    """The downloaded controller, built with the simulator target's code."""
+    a = min(max(msg.alpha, 0.0), 0.999999)
+    tf = a * period / (1.0 - a)  # alpha = T_f / (T_f + T_s)
+    out = min(msg.output_limit, limit)
+    if isinstance(msg, P.PidGains):
+        return PID(msg.kp, msg.ki, msg.kd, period, out, tf)
+    h = msg.hidden
+    lo, hi = np.array(msg.lo), np.array(msg.lo) + np.array(msg.span)
+    weights = {
+        "W1": np.reshape(msg.W1, (h, 4)),
+        "b1": np.array(msg.b1),
+        "W2": np.reshape(msg.W2, (3, h)),
+        "b2": np.array(msg.b2),
+    }
+    return BPPID(
+        period,
+        h,
+        (lo[0], hi[0]),
+        (lo[1], hi[1]),
+        (lo[2], hi[2]),
+        output_limit=out,
+        derivative_filter=tf,
+        signal_scale=msg.signal_scale,
+        weights=weights,
+        learning=False,
+    )
+
+
+def _valid_controller(msg: P.PidGains | P.BppidWeights) -> bool:
+    nums = [v for v in msg.__dict__.values() if isinstance(v, float)]
+    if isinstance(msg, P.BppidWeights):
+        nums += [*msg.lo, *msg.span, *msg.W1, *msg.b1, *msg.W2, *msg.b2]
+        gains_ok = min(msg.lo) >= 0 and min(msg.span) > 0
+    else:
+        gains_ok = min(msg.kp, msg.ki, msg.kd) >= 0
+    return (
+        all(math.isfinite(v) for v in nums)
+        and gains_ok
+        and msg.output_limit > 0
+        and 0 <= msg.alpha < 1
+        and msg.sensor_gain > 0
+    )
+
+
 class Device:
     """The device side of the protocol (what firmware on a DAQ board would do).
 
@@ -116,6 +179,10 @@ class Device:
         What IDENT reports (vendor, model, firmware).
     max_rate : float
         Highest sample rate IDENT reports and CONFIGURE accepts [Hz].
+    max_version : int
+        Highest protocol version the device speaks (1 emulates a v1 device).
+    buffer : int
+        Samples its FIFO holds while the host does not read (v2 IDENT).
     """
 
     def __init__(
@@ -127,23 +194,40 @@ class Device:
         faults: tuple[FaultSpec, ...] = (),
         identity: str = IDENTITY,
         max_rate: float = MAX_RATE,
+        max_version: int = P.VERSION,
+        buffer: int = BUFFER,
     ):
         self.plant, self.rng = plant, rng
         self.noise = (float(force_noise), float(pressure_noise))
         self.faults, self.identity, self.max_rate = tuple(faults), identity, max_rate
+        self.max_version, self.buffer = int(max_version), int(buffer)
         plant.advance(0.0, 1e-4)  # load the compiled integrator now, not at the first tick
         plant.reset()
         self.decoder = P.Decoder()
         self.cfg: P.Configure | None = None
+        self.version = 1
         self.streaming = self.disconnected = self.stalled = self.safe = False
+        self.mode = P.StartMode.HOST_RUN
+        self.download: P.PidGains | P.BppidWeights | None = None
+        self.controller: Any = None
+        self.table = np.zeros(0)
+        self.table_len = 0
         self._seq = 0
-        self.k, self.u, self.cmd_ref, self.last_cmd_k = 0, 0.0, -1, 0
+        self.k, self.u, self.cmd_ref, self.last_cmd_k, self.last_host_k = 0, 0.0, -1, 0, 0
+        self.overruns = 0
         self._budget: dict[str, float] = {}
+        self._faulted: set[str] = set()
 
     @property
     def period(self) -> float:
-        """Sample period [s] (infinite until configured)."""
+        """The configured sample period [s]."""
         return 1.0 / self.cfg.rate if self.cfg else math.inf
+
+    @property
+    def tick_interval(self) -> float:
+        """The device's actual tick interval [s] (longer than the period with ``slowclock``)."""
+        slow = self._first("slowclock")
+        return self.period / slow.arg if slow and slow.arg else self.period
 
     @property
     def c(self) -> P.Configure:
@@ -170,55 +254,127 @@ class Device:
         return b"".join(self._on_frame(f) for f in frames)
 
     def _on_frame(self, f: P.Frame) -> bytes:
+        self.last_host_k = self.k  # any valid frame shows the host is alive
         try:
             msg = P.decode(f)
         except ValueError:
             known = f.type in {m.value for m in P.MsgType}
             reason = P.NackReason.BAD_PAYLOAD if known else P.NackReason.UNKNOWN_TYPE
-            return self._send(P.Nack(f.seq, f.type, reason))
+            return self._nack(f, reason)
         match msg:
             case P.Hello():
-                return self._send(P.Ident(P.VERSION, self.max_rate, self.identity))
+                return self._hello(f, msg)
             case P.Configure():
                 return self._configure(f, msg)
             case P.Start():
-                if self.cfg is None:
-                    return self._send(P.Nack(f.seq, f.type, P.NackReason.NOT_CONFIGURED))
-                self._start()
-                return self._send(P.Ack(f.seq, f.type))
+                return self._start_cmd(f, msg)
             case P.Stop():
                 self.streaming, self.u = False, 0.0
-                return self._send(P.Ack(f.seq, f.type))
-            case P.Valve():
-                if self.streaming and not self.safe:
-                    lim = self.c.valve_limit
-                    self.u = min(max(msg.volts, -lim), lim)
-                    self.cmd_ref, self.last_cmd_k = msg.ref_seq, self.k
+                return self._ack(f)  # also when idle: STOP is always safe to send
+            case P.PidGains() | P.BppidWeights():
+                return self._load(f, msg)
+            case P.Setpoints():
+                return self._setpoints(f, msg)
+            case P.Heartbeat():
                 return b""
-        return self._send(P.Nack(f.seq, f.type, P.NackReason.UNKNOWN_TYPE))
+            case P.Valve():
+                return self._valve(f, msg)
+        return self._nack(f, P.NackReason.UNKNOWN_TYPE)  # a device -> host type
+
+    def _hello(self, f: P.Frame, msg: P.Hello) -> bytes:
+        if self._first("nack-hello"):
+            return self._nack(f, P.NackReason.BAD_VERSION)
+        if self._first("short-ident"):
+            return self._send_raw(P.MsgType.IDENT, b"\x01\x00\x00")
+        if msg.version < 1:
+            return self._nack(f, P.NackReason.BAD_VERSION)
+        self.version = min(msg.version, self.max_version)
+        claim = self._first("version")
+        version = int(claim.arg) if claim and claim.arg else self.version
+        caps = 0
+        if self.version >= 2:
+            caps = sum(1 << b for b in P.Capability)
+        ident = P.Ident(version, self.max_rate, self.identity, caps, self.buffer, PROFILE_CAPACITY)
+        return self._send(ident)
 
     def _configure(self, f: P.Frame, cfg: P.Configure) -> bytes:
+        values = (cfg.rate, cfg.force_limit, cfg.pressure_limit, cfg.valve_limit)
         ok = (
-            0 < cfg.rate <= self.max_rate
+            all(math.isfinite(v) for v in values)
+            and 0 < cfg.rate <= self.max_rate
             and P.Channel.FORCE in cfg.channels
             and cfg.watchdog > 0
             and cfg.valve_limit > 0
+            and cfg.force_limit > 0
+            and cfg.pressure_limit > 0
         )
         if self.streaming:
-            return self._send(P.Nack(f.seq, f.type, P.NackReason.BAD_STATE))
+            return self._nack(f, P.NackReason.BAD_STATE)
         if not ok:
-            return self._send(P.Nack(f.seq, f.type, P.NackReason.BAD_CONFIG))
+            return self._nack(f, P.NackReason.BAD_CONFIG)
         self.cfg = cfg
-        return self._send(P.Ack(f.seq, f.type))
+        return self._ack(f)
 
-    def _start(self) -> None:
+    def _start_cmd(self, f: P.Frame, msg: P.Start) -> bytes:
+        if self.cfg is None:
+            return self._nack(f, P.NackReason.NOT_CONFIGURED)
+        if self.streaming:
+            return self._nack(f, P.NackReason.BAD_STATE)
+        if msg.mode == P.StartMode.DEVICE_RUN:
+            if self.version < 2 or self.download is None or self.table_len == 0:
+                return self._nack(f, P.NackReason.NOT_CONFIGURED)
+        elif msg.mode != P.StartMode.HOST_RUN:
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)
+        self._start(P.StartMode(msg.mode))
+        return self._ack(f)
+
+    def _load(self, f: P.Frame, msg: P.PidGains | P.BppidWeights) -> bytes:
+        if self.version < 2:
+            return self._nack(f, P.NackReason.UNKNOWN_TYPE)
+        if self.streaming:
+            return self._nack(f, P.NackReason.BAD_STATE)
+        if not _valid_controller(msg):
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)
+        self.download = msg
+        return self._ack(f)
+
+    def _setpoints(self, f: P.Frame, msg: P.Setpoints) -> bytes:
+        end = msg.first + len(msg.values)
+        if self.version < 2:
+            return self._nack(f, P.NackReason.UNKNOWN_TYPE)
+        if end > PROFILE_CAPACITY or not all(math.isfinite(v) for v in msg.values):
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)
+        if self.table.size < end:
+            grown = np.zeros(max(end, 2 * self.table.size, 1024))
+            grown[: self.table.size] = self.table
+            self.table = grown
+        self.table[msg.first : end] = msg.values
+        self.table_len = max(self.table_len, end)
+        return self._ack(f)
+
+    def _valve(self, f: P.Frame, msg: P.Valve) -> bytes:
+        if not math.isfinite(msg.volts):
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)  # never applied
+        if self.streaming and self._active_once("nack-valve"):
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)
+        if self.streaming and not self.safe and self.mode == P.StartMode.HOST_RUN:
+            lim = self.c.valve_limit
+            self.u = min(max(msg.volts, -lim), lim)
+            self.cmd_ref, self.last_cmd_k = msg.ref_seq, self.k
+        return b""  # VALVE is never acknowledged; ignored while stopped, latched or device-run
+
+    def _start(self, mode: P.StartMode) -> None:
         self.plant.reset()
         self.state = self.plant.advance(0.0, 0.0)
-        self.k, self.u, self.cmd_ref, self.last_cmd_k = 0, 0.0, -1, 0
-        self.streaming, self.safe, self.stalled = True, False, False
-        self._faulted: set[str] = set()
+        self.k, self.u, self.cmd_ref, self.last_cmd_k, self.last_host_k = 0, 0.0, -1, 0, 0
+        self.streaming, self.safe, self.stalled, self.mode = True, False, False, mode
+        self.overruns = 0
+        self._faulted = set()
         self._stuck: float | None = None
-        self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in ("drop", "crc")}
+        self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in _COUNTED}
+        self.controller = None
+        if mode == P.StartMode.DEVICE_RUN and self.download is not None:
+            self.controller = _controller(self.download, self.period, self.c.valve_limit)
 
     # ----------------------------------------------------------------- device clock
     def tick(self) -> bytes:
@@ -226,43 +382,79 @@ class Device:
         if not self.streaming:
             return b""
         out = []
-        t = self.k * self.period
+        dt = self.tick_interval
+        t = self._time()
         if self.k > 0:
-            self.state = self.plant.advance(0.0 if self.safe else self.u, self.period)
-        if not self.safe and (self.k - self.last_cmd_k) * self.period > self.c.watchdog:
-            out.append(
-                self._trip(
-                    P.FaultCode.WATCHDOG,
-                    0.0,
-                    f"no valve command within the {self.c.watchdog * 1e3:.0f} ms watchdog",
-                )
-            )
+            self.state = self.plant.advance(0.0 if self.safe else self.u, dt)
+        out.append(self._watchdog())
         values = self._measure(t)
-        sample = P.Sample(self.k, t, self.cmd_ref, 0.0 if self.safe else self.u, values)
-        self.cmd_ref = -1
-        frame = self._send(sample)
-        out.insert(0, self._inject(t, frame))
-        out.append(self._check_limits(values))
+        trip = self._check_limits(values)
+        sample: P.Sample | P.DSample
+        if self.mode == P.StartMode.DEVICE_RUN:
+            sample = self._control(t, values)
+        else:
+            sample = P.Sample(self.k, t, self.cmd_ref, 0.0 if self.safe else self.u, values)
+            self.cmd_ref = -1
+        out.insert(0, self._inject(t, self._send(sample)))
+        out.append(trip)  # the SAMPLE that showed the trip comes first, then the FAULT
+        out.append(self._forced_fault(t))
         self.k += 1
         return b"" if self.stalled else b"".join(out)
+
+    def _time(self) -> float:
+        """The device's timestamp of this tick (its own clock: slow with ``slowclock``)."""
+        return self.k * self.tick_interval
+
+    def _control(self, t: float, values: tuple[float, ...]) -> P.DSample:
+        """The device-run loop: controller output from this tick's reading and setpoint."""
+        held = self.k >= self.table_len
+        r = float(self.table[min(self.k, self.table_len - 1)])
+        kf = self.download.sensor_gain if self.download else 1.0
+        if self.safe or self.controller is None:
+            self.u, gains = 0.0, (0.0, 0.0, 0.0)
+        else:
+            u = self.controller.update(r * kf, values[0] * kf)
+            lim = self.c.valve_limit
+            self.u = min(max(u, -lim), lim) if math.isfinite(u) else 0.0
+            gains = self.controller.gains
+        flags = (P.FLAG_SAFE if self.safe else 0) | (P.FLAG_HELD if held else 0)
+        return P.DSample(self.k, t, r, self.u, gains, flags, self.overruns, values)
+
+    def _watchdog(self) -> bytes:
+        if self.safe:
+            return b""
+        if self.mode == P.StartMode.DEVICE_RUN:
+            since, what = self.last_host_k, "host frame"
+        else:
+            since, what = self.last_cmd_k, "valve command"
+        if (self.k - since) * self.period > self.c.watchdog:
+            text = f"no {what} within the {self.c.watchdog * 1e3:.0f} ms watchdog"
+            return self._trip(P.FaultCode.WATCHDOG, 0.0, text)
+        return b""
 
     def _measure(self, t: float) -> tuple[float, ...]:
         s = self.state
         n = sensor_noise(self.rng, *self.noise)
         v = [s["force"] + n[0], s["p1"] + n[1], s["p2"] + n[2], s["p_s"] + n[3]]
-        for spec in self._active(t, "stuck", "overshoot"):
+        for spec in self._active(t, "stuck", "overshoot", "nan", "range"):
             if spec.kind == "stuck":
                 if self._stuck is None:
                     self._stuck = v[0] if spec.arg is None else spec.arg
                 v[0] = self._stuck
-            else:
+            elif spec.kind == "overshoot":
                 v[0] = 1.2 * self.c.force_limit if spec.arg is None else spec.arg
+            elif spec.kind == "nan":
+                v[min(3, max(1, int(spec.arg or 1)))] = math.nan
+            else:
+                v[1] = spec.arg if spec.arg is not None else -5e6
         chans = self.c.channels
         return tuple(v[c] for c in P.ALL_CHANNELS if c in chans)
 
     def _check_limits(self, values: tuple[float, ...]) -> bytes:
         if self.safe:
             return b""
+        if not all(math.isfinite(v) for v in values):
+            return self._trip(P.FaultCode.SENSOR, math.nan, "a channel reads NaN")
         if abs(values[0]) > self.c.force_limit:
             return self._trip(
                 P.FaultCode.FORCE_LIMIT,
@@ -278,7 +470,15 @@ class Device:
                 )
         return b""
 
-    def _trip(self, code: P.FaultCode, value: float, text: str) -> bytes:
+    def _forced_fault(self, t: float) -> bytes:
+        for spec in self._active(t, "fault"):
+            if "fault" not in self._faulted:
+                self._faulted.add("fault")
+                code = int(spec.arg or P.FaultCode.SENSOR)
+                return self._trip(code, 0.0, f"injected fault {code}")
+        return b""
+
+    def _trip(self, code: int, value: float, text: str) -> bytes:
         self.safe, self.u = True, 0.0  # safe state: valve 0 V until the next START
         return self._send(P.Fault(int(code), float(value), text))
 
@@ -286,28 +486,74 @@ class Device:
         for spec in self._active(t, "stall", "disconnect"):
             self.stalled = True
             self.disconnected |= spec.kind == "disconnect"
-        for spec in self._active(t, "drop", "crc"):
+        for spec in self._active(t, "loss"):
+            every = max(1, round(1.0 / (spec.arg or 0.5)))
+            if self.k % every == 0:
+                return b""
+        for spec in self._active(t, *_COUNTED):
             if self._budget.get(spec.kind, 0) > 0:
                 self._budget[spec.kind] -= 1
-                return (
-                    b"" if spec.kind == "drop" else frame[:-2] + bytes(b ^ 0xFF for b in frame[-2:])
-                )
+                return _corrupt(spec.kind, frame, self.rng, spec.arg)
         return frame
 
     def _active(self, t: float, *kinds: str) -> list[FaultSpec]:
         return [s for s in self.faults if s.kind in kinds and t >= s.at - 1e-12]
 
+    def _active_once(self, kind: str) -> bool:
+        if kind in self._faulted or not self._active(self._time(), kind):
+            return False
+        self._faulted.add(kind)
+        return True
+
+    def _first(self, kind: str) -> FaultSpec | None:
+        return next((s for s in self.faults if s.kind == kind), None)
+
+    def _ack(self, f: P.Frame) -> bytes:
+        return self._send(P.Ack(f.seq, f.type))
+
+    def _nack(self, f: P.Frame, reason: int) -> bytes:
+        return self._send(P.Nack(f.seq, f.type, int(reason)))
+
     def _send(self, msg: P.Message) -> bytes:
         seq, self._seq = self._seq, (self._seq + 1) & 0xFFFF
-        return P.encode(msg, seq)
+        return P.encode(msg, seq, self.version)
+
+    def _send_raw(self, msg_type: int, payload: bytes) -> bytes:
+        seq, self._seq = self._seq, (self._seq + 1) & 0xFFFF
+        return P.encode_frame(msg_type, seq, payload, self.version)
+
+
+_COUNTED = ("drop", "crc", "garbage", "truncate", "fakelen")
+
+
+def _corrupt(kind: str, frame: bytes, rng: np.random.Generator, arg: float | None) -> bytes:
+    if kind == "drop":
+        return b""
+    if kind == "crc":
+        return frame[:-2] + bytes(b ^ 0xFF for b in frame[-2:])
+    if kind == "truncate":
+        return frame[: len(frame) // 2]
+    if kind == "fakelen":  # another length the type allows: only the CRCs can tell
+        fake = bytearray(frame)
+        length = int.from_bytes(fake[5:7], "little")
+        fake[5:7] = (length - 4 if length > 20 else length + 4).to_bytes(2, "little")
+        return bytes(fake)
+    junk = bytearray(rng.integers(0, 256, 64, dtype=np.uint8).tobytes())
+    junk[10:13] = b"\xa5\x5a\x30"  # a fake sync + SAMPLE type inside the garbage
+    return bytes(junk) + frame  # garbage, once per budget unit (64 B)
 
 
 # --------------------------------------------------------------------------- real time
 class _Link:
-    """A non-blocking byte link (pty master fd or TCP socket) with an output buffer."""
+    """A non-blocking byte link (pty master fd or TCP socket) with an output buffer.
 
-    def __init__(self, fd: int = -1, sock: socket.socket | None = None):
-        self.fd, self.sock, self.out = fd, sock, b""
+    The output buffer is the device's sample FIFO: while the host does not read it holds up
+    to ``limit`` bytes (then drops the oldest, like a full FIFO).
+    """
+
+    def __init__(self, fd: int = -1, sock: socket.socket | None = None, limit: int = 1 << 16):
+        self.fd, self.sock, self.out, self.limit = fd, sock, b"", int(limit)
+        self.gone = False
         if sock is not None:
             sock.setblocking(False)
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
@@ -319,23 +565,33 @@ class _Link:
 
     def read(self) -> bytes | None:
         """Bytes available (b"" if none); None when the other side has gone."""
+        if self.gone:
+            return None
         try:
             data = self.sock.recv(4096) if self.sock is not None else os.read(self.fd, 4096)
         except (BlockingIOError, InterruptedError):
             return b""
         except OSError as exc:
-            return None if exc.errno in (errno.EIO, errno.ECONNRESET) else b""
+            gone = exc.errno in (errno.EIO, errno.ECONNRESET, errno.EPIPE, errno.ENOTCONN)
+            return None if gone else b""
         return data if data or self.sock is None else None
 
     def write(self, data: bytes) -> None:
+        """Queue and send what the link takes; a reset or closed peer marks the link gone."""
+        if self.gone:
+            return
         self.out += data
-        if len(self.out) > 1 << 16:  # host not reading: drop the oldest, like a full FIFO
-            self.out = self.out[-(1 << 16) :]
+        if len(self.out) > self.limit:  # host not reading: drop the oldest, like a full FIFO
+            self.out = self.out[-self.limit :]
+        if not self.out:
+            return
         try:
             n = self.sock.send(self.out) if self.sock is not None else os.write(self.fd, self.out)
             self.out = self.out[n:]
         except (BlockingIOError, InterruptedError):
             pass
+        except OSError:  # ECONNRESET, EPIPE, EIO: the host went away
+            self.gone = True
 
     def close(self) -> None:
         with contextlib.suppress(OSError):
@@ -349,6 +605,11 @@ def run_link(
     should_stop: Callable[[], bool] = lambda: False,
 ) -> str:
     """Serve one connected host in real time until it leaves or a disconnect fault fires.
+
+    Host-run: when the emulator itself is descheduled for more than a period it pauses its
+    clock (a burst of ticks would be answered late anyway).  Device-run: it catches up the
+    missed ticks (the plant runs on ticks, the samples are buffered) and counts each tick it
+    ran more than a period late as a device overrun (reported in DSAMPLE).
 
     Parameters
     ----------
@@ -377,24 +638,34 @@ def run_link(
                 return "host disconnected"
             if data:
                 link.write(device.handle(data))
+        if link.gone:
+            return "host disconnected"
         if not device.streaming:
             next_tick = None
+            link.write(b"")  # flush what is queued
             continue
         now = clock()
         if next_tick is None:
             next_tick = now
-        if now >= next_tick:
+        while now >= next_tick and device.streaming:
             link.write(device.tick())
-            next_tick += device.period
+            next_tick += device.tick_interval
             late = clock() - next_tick
-            if late > device.period:
-                # Descheduled by the OS for more than a period: pause the device clock (its
-                # plant runs on ticks, so it simply waits) instead of bursting the missed ticks
-                # faster than any host could answer them.
-                next_tick += math.ceil(late / device.period) * device.period
+            if late <= device.tick_interval:
+                break
+            if device.mode != P.StartMode.DEVICE_RUN:
+                next_tick += math.ceil(late / device.tick_interval) * device.tick_interval
+                break
+            device.overruns += 1  # running behind: catch up, tick by tick
+            now = clock()
         if device.disconnected:
             return "disconnect fault"
     return "stopped"
+
+
+def _frame_limit(device: Device) -> int:
+    """Bytes of the device FIFO: ``buffer`` DSAMPLE frames with every channel."""
+    return max(1 << 16, device.buffer * (P.OVERHEAD_V2 + P.LENGTHS[P.MsgType.DSAMPLE][1]))
 
 
 def serve(
@@ -423,29 +694,75 @@ def serve(
         master, slave = os.openpty()
         tty.setraw(slave)  # no echo, no line discipline: a byte pipe like a USB CDC port
         announce(os.ttyname(slave))
-        link = _Link(fd=master)
+        link = _Link(fd=master, limit=_frame_limit(device))
         try:
             run_link(link, device, should_stop=should_stop)
         finally:
             link.close()
             os.close(slave)
         return
-    host, _, port = (tcp or "127.0.0.1:0").rpartition(":")
-    with socket.create_server((host or "127.0.0.1", int(port))) as server:
+    host, port = split_tcp(tcp or "127.0.0.1:0", allow_all=True)
+    with socket.create_server((host, port)) as server:
         h, p = server.getsockname()[:2]
         announce(f"socket://{h}:{p}")
         server.settimeout(0.2)
         while not (device.disconnected or should_stop()):
             try:
                 conn, _ = server.accept()
-            except TimeoutError:
-                continue
-            link = _Link(sock=conn)
+            except (TimeoutError, ConnectionError, InterruptedError):
+                continue  # a client that reset before accept() is just gone
+            link = _Link(sock=conn, limit=_frame_limit(device))
             try:
                 run_link(link, device, should_stop=should_stop)
             finally:
                 device.streaming = False
                 link.close()
+
+
+def split_tcp(text: str, allow_all: bool = False) -> tuple[str, int]:
+    """``HOST:PORT`` -> (host, port), with port 0 .. 65535.
+
+    Parameters
+    ----------
+    text : str
+        The ``--tcp`` argument.
+    allow_all : bool, optional
+        Accept an address that listens on every interface (``--listen-all``).
+
+    Returns
+    -------
+    (str, int)
+
+    Raises
+    ------
+    ValueError
+        For a malformed address, a port out of range, or (unless ``allow_all``) an address
+        that listens on every interface (``0.0.0.0``, ``::``, empty).
+    """
+    host, sep, port = text.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not port.isdigit():
+        raise ValueError(f"--tcp {text!r}: expected HOST:PORT, e.g. 127.0.0.1:5555")
+    if not 0 <= int(port) <= 65535:
+        raise ValueError(f"--tcp {text!r}: port {port} is not within 0 .. 65535")
+    if not allow_all and _all_interfaces(host):
+        raise ValueError(
+            f"--tcp {text!r} listens on every network interface (anyone on the network could "
+            "drive the emulated bench); use 127.0.0.1, or add --listen-all to mean it"
+        )
+    return host or "0.0.0.0", int(port)
+
+
+def _all_interfaces(host: str) -> bool:
+    """True if binding ``host`` listens on every interface (``""``, ``0``, ``0.0.0.0``,
+    ``::``, or a name that resolves to one of them)."""
+    if host in ("", "*"):
+        return True
+    try:
+        infos = socket.getaddrinfo(host, None, proto=socket.IPPROTO_TCP)
+    except (OSError, UnicodeError):
+        return False  # an unknown name: binding it fails with its own message
+    return any(ipaddress.ip_address(str(i[4][0]).split("%")[0]).is_unspecified for i in infos)
 
 
 def run_emulator(
@@ -458,6 +775,8 @@ def run_emulator(
     force_noise: float | None = None,
     pressure_noise: float = 0.0,
     announce: Callable[[str], None] = print,
+    listen_all: bool = False,
+    max_version: int = P.VERSION,
 ) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``bench`` and :func:`serve` it.
 
@@ -479,6 +798,10 @@ def run_emulator(
         Pressure noise standard deviation [Pa].
     announce : callable, optional
         Receives the one-line "listening on ..." message.
+    listen_all : bool, optional
+        Allow a ``--tcp`` address that listens on every interface.
+    max_version : int, optional
+        Highest protocol version the device speaks (1 emulates a v1 device).
 
     Raises
     ------
@@ -491,12 +814,14 @@ def run_emulator(
 
     if pty == bool(tcp):
         raise InputError("daq-emulator: give exactly one of --pty or --tcp HOST:PORT")
-    if tcp and not tcp.rpartition(":")[2].isdigit():
-        raise InputError(f"daq-emulator: --tcp {tcp!r}: expected HOST:PORT, e.g. 127.0.0.1:5555")
+    if max_version not in P.VERSIONS:
+        raise InputError(f"daq-emulator: --protocol {max_version}: expected one of 1, 2")
     try:
+        if tcp:
+            split_tcp(tcp, allow_all=listen_all)
         specs = tuple(parse_fault(f) for f in faults)
     except ValueError as exc:
-        raise InputError(f"daq-emulator: --fault: {exc}") from None
+        raise InputError(f"daq-emulator: {exc}") from None
     noise = bench.sensor.noise if force_noise is None else force_noise
     device = Device(
         NonlinearPlant(plant_params(bench)),
@@ -504,6 +829,7 @@ def run_emulator(
         noise,
         pressure_noise,
         specs,
+        max_version=max_version,
     )
     try:
         serve(device, pty=pty, tcp=tcp, announce=announce)

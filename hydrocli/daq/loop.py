@@ -27,7 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hydrocli.daq.target import Reading, Target
+from hydrocli.daq.target import DAQFault, Reading, Target
 from hydrocli.errors import DAQError, HydroError, Interrupted
 
 __all__ = [
@@ -248,6 +248,11 @@ class Interlocks:
     max_missed : most consecutive samples that may be lost on the link
     stuck_samples : identical force readings, while the error is large, that mean a stuck sensor
     stuck_error : "large" tracking error for the stuck-sensor check [N]
+    max_lost_fraction : most samples lost in all (beyond ``max_missed``), as a fraction of those
+        expected so far
+    clock_tolerance : largest difference between a device timestamp and ``seq / rate``, in
+        periods (a device that does not keep its configured rate)
+    fault_tail : after a device FAULT, how long the host keeps recording the stream [s]
     """
 
     force_limit: float
@@ -257,9 +262,15 @@ class Interlocks:
     max_missed: int = 3
     stuck_samples: int = 50
     stuck_error: float = 200.0
+    max_lost_fraction: float = 0.01
+    clock_tolerance: float = 0.5
+    fault_tail: float = 0.05
 
     def check(self, s: Reading, r: float, stuck: int) -> str | None:
         """The reason this reading must stop the run, or None.
+
+        Plausibility comes first: a reading no sensor can give (non-finite, beyond 1.2 x the
+        force range, a pressure below -1 MPa) is a broken sensor, not an interlock trip.
 
         Parameters
         ----------
@@ -274,25 +285,38 @@ class Interlocks:
         -------
         str or None
         """
+        return self._plausible(s) or self._limits(s) or self._stuck(s, r, stuck)
+
+    def _plausible(self, s: Reading) -> str | None:
         named = (("force", s.force), ("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s))
         for name, v in named:
             if not math.isfinite(v):
                 return f"sensor: {name} reads {v}"
+        if abs(s.force) > 1.2 * self.force_range:
+            return (
+                f"sensor: force reads {s.force:.0f} N, beyond 1.2 x its "
+                f"{self.force_range:.0f} N range (broken sensor or wiring)"
+            )
+        for name, p in named[1:]:
+            if p < -1e6:
+                return f"sensor: {name} reads {p / 1e6:.2f} MPa (out of range; check wiring)"
+        return None
+
+    def _limits(self, s: Reading) -> str | None:
         if abs(s.force) > self.force_limit:
             return (
                 f"interlock: force {s.force:.0f} N beyond the +/-{self.force_limit:.0f} N "
                 f"limit at t = {s.t:.3f} s"
             )
-        for name, p in named[1:]:
+        for name, p in (("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s)):
             if p > self.pressure_limit:
                 return (
                     f"interlock: {name} {p / 1e6:.2f} MPa beyond the "
                     f"{self.pressure_limit / 1e6:.2f} MPa limit at t = {s.t:.3f} s"
                 )
-            if p < -1e6:
-                return f"sensor: {name} reads {p / 1e6:.2f} MPa (out of range; check wiring)"
-        if abs(s.force) > 1.2 * self.force_range:
-            return f"sensor: force reads {s.force:.0f} N, beyond its {self.force_range:.0f} N range"
+        return None
+
+    def _stuck(self, s: Reading, r: float, stuck: int) -> str | None:
         if stuck >= self.stuck_samples:
             return (
                 f"sensor: force stuck at {s.force:.1f} N for {stuck} samples while the "
@@ -312,12 +336,23 @@ class LoopResult:
     missed : int, optional
         Samples lost on the link.
     link_errors : dict of str to int, optional
-        Decoder error counts (``crc``, ``length``, ``garbage``).
+        Decoder error counts (``crc``, ``header``, ``length``, ``garbage``, ``payload``).
+    expected : int, optional
+        Samples the device should have sent (the last ``seq`` + 1).
+    warnings : list of str, optional
+        What was worth saying but did not stop the run.
     """
 
     data: dict[str, np.ndarray]
     missed: int = 0
     link_errors: dict[str, int] = field(default_factory=dict)
+    expected: int = 0  # samples the device should have sent
+    warnings: list[str] = field(default_factory=list)
+
+    @property
+    def lost_fraction(self) -> float:
+        """Lost samples as a fraction of those expected (0 when none were expected)."""
+        return self.missed / self.expected if self.expected else 0.0
 
 
 # --------------------------------------------------------------------------- signals
@@ -392,7 +427,7 @@ class _Rows:
 
 def run_loop(
     target: Target,
-    controller: Controller,
+    controller: Controller | None,
     command: np.ndarray,
     *,
     K_fF: float,
@@ -403,6 +438,9 @@ def run_loop(
     block: int = 200,
     clock: Callable[[], float] = time.perf_counter,
     on_block: Callable[[int], None] | None = None,
+    rate: float | None = None,
+    device_run: bool = False,
+    heartbeat: float = 0.1,
 ) -> LoopResult:
     """Run ``controller`` against a started ``target`` for ``len(command)`` samples.
 
@@ -410,8 +448,9 @@ def run_loop(
     ----------
     target : Target
         Configured and started; this function writes valve commands and reads samples only.
-    controller : Controller
-        ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``.
+    controller : Controller or None
+        ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``; None when the
+        device runs the loop (``device_run``).
     command : ndarray
         Force command per sample [N].
     K_fF : float
@@ -430,6 +469,15 @@ def run_loop(
         Host wall clock [s] for the timing columns.
     on_block : callable, optional
         Called with the number of new samples after each block (progress bars).
+    rate : float, optional
+        Configured sample rate [Hz] to check the device timestamps against (default the
+        target's configuration, if it has one).
+    device_run : bool
+        The device runs the downloaded controller: the host only supervises and records
+        (the setpoint, valve and gains come from the device), sending a heartbeat every
+        ``heartbeat`` seconds.
+    heartbeat : float
+        Seconds between HEARTBEATs in device-run.
 
     Returns
     -------
@@ -439,36 +487,54 @@ def run_loop(
     ------
     DAQError
         A trip, fault or lost link; the target is safe and the rows so far are in the sink.
+        The message says what the safe sequence achieved and where the samples are.
     Interrupted
         SIGINT/SIGTERM; same guarantees.
     """
     sink = sink or NullSink()
     names = tuple(c for c in COLUMNS if host_timing or c not in HOST_TIMING)
     rows = _Rows(len(command), names, sink, group, block)
-    state = {"missed": 0}
-    compiled = not host_timing and getattr(target, "compiled", False) and _has_kernel(controller)
+    cfg = getattr(target, "cfg", None)
+    run = _Run(
+        target,
+        controller,
+        command,
+        K_fF,
+        interlocks,
+        rows,
+        clock,
+        on_block,
+        rate or (cfg.rate if cfg is not None else None),
+        device_run,
+        heartbeat,
+    )
+    compiled = (
+        not host_timing
+        and not device_run
+        and getattr(target, "compiled", False)
+        and _has_kernel(controller)
+    )
     with stop_on_signals() as flag:
         try:
             if compiled:
                 _compiled_samples(
                     target, controller, command, K_fF, interlocks, rows, flag, on_block
                 )
+                run.last_seq = rows.n - 1
             else:
-                _samples(
-                    target, controller, command, K_fF, interlocks, rows, flag, state, clock,
-                    on_block,
-                )  # fmt: skip
+                run.samples(flag)
         except BaseException as exc:
-            target.safe()
+            if isinstance(exc, DAQFault):
+                run.record_tail()  # the device keeps streaming after a trip: record it
+            safe = target.safe()
             rows.flush()
             reason, err = _reason(exc, flag)
-            sink.close("aborted", f"{group}: {reason}")
+            sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
             raise err(
-                f"{group}: {reason}; valve set to 0 V, stream stopped, {rows.n} samples "
-                f"saved in {sink.where}"
+                f"{group}: {reason}; safe state: {safe}; {rows.n} samples saved in {sink.where}"
             ) from None
     rows.flush()
-    return LoopResult(rows.data(), state["missed"], dict(target.link_errors))
+    return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
 
 
 def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]:
@@ -483,70 +549,151 @@ class _Signalled(Exception):
     pass
 
 
-def _samples(
-    target: Target,
-    controller: Controller,
-    command: np.ndarray,
-    K_fF: float,
-    lock: Interlocks,
-    rows: _Rows,
-    flag: _StopFlag,
-    state: dict,
-    clock: Callable,
-    on_block: Callable[[int], None] | None,
-) -> None:
-    last_seq, last_force, stuck, t_prev = -1, math.nan, 0, math.nan
-    n = len(command)
-    while last_seq < n - 1:
-        if flag.reason:
-            raise _Signalled(flag.reason)
-        s = target.read(lock.sample_timeout)
-        t_rx = clock()
-        gap = s.seq - last_seq - 1
-        if gap < 0:
-            raise DAQError(f"link: sample sequence went back from {last_seq} to {s.seq}")
-        if gap > lock.max_missed:
-            raise DAQError(
-                f"link: {gap} consecutive samples lost (seq {last_seq + 1}.."
-                f"{s.seq - 1}; link errors: {_errors(target)})"
-            )
-        state["missed"] += gap
-        r = float(command[min(s.seq, n - 1)])  # the profile runs on the device clock
-        stuck = stuck + 1 if (s.force == last_force and abs(r - s.force) > lock.stuck_error) else 0
-        reason = lock.check(s, r, stuck)
-        if reason:  # record the offending sample too (with the safe valve value), then stop
-            u = 0.0
-        else:
-            u = controller.update(r * K_fF, s.force * K_fF)
-            target.write_valve(u, s.seq)
-        t_tx = clock()
-        kp, ki, kd = controller.gains
-        rows.add(
-            (
-                s.t,
-                s.seq,
-                s.cmd_seq,
-                r,
-                s.force,
-                r - s.force,
-                u,
-                s.valve,
-                kp,
-                ki,
-                kd,
-                s.p1,
-                s.p2,
-                s.p_s,
-                s.seq > 0 and s.cmd_seq != s.seq - 1,
-                t_rx - t_prev,
-                t_tx - t_rx,
-            )
-        )
+class _Run:
+    """The state of one run: what was received, lost and checked so far."""
+
+    def __init__(
+        self,
+        target: Target,
+        controller: Controller | None,
+        command: np.ndarray,
+        K_fF: float,
+        lock: Interlocks,
+        rows: _Rows,
+        clock: Callable[[], float],
+        on_block: Callable[[int], None] | None,
+        rate: float | None,
+        device_run: bool,
+        heartbeat: float,
+    ):
+        self.target, self.controller, self.command, self.K_fF = target, controller, command, K_fF
+        self.lock, self.rows, self.clock, self.on_block = lock, rows, clock, on_block
+        self.rate, self.device_run, self.heartbeat = rate, device_run, heartbeat
+        self.last_seq, self.last_force, self.stuck, self.t_prev = -1, math.nan, 0, math.nan
+        self.missed = 0
+        self.warnings: list[str] = []
+        self.t_beat = -math.inf
+        self.dev_over0: int | None = None
+
+    @property
+    def expected(self) -> int:
+        return self.last_seq + 1
+
+    def samples(self, flag: _StopFlag) -> None:
+        n = len(self.command)
+        while self.last_seq < n - 1:
+            if flag.reason:
+                raise _Signalled(flag.reason)
+            self._beat()
+            s = self.target.read(self.lock.sample_timeout)
+            self.step(s, self.clock())
+
+    def _beat(self) -> None:
+        if self.device_run:
+            now = self.clock()
+            if now - self.t_beat >= self.heartbeat:
+                self.target.heartbeat()  # type: ignore[attr-defined]
+                self.t_beat = now
+
+    def step(self, s: Reading, t_rx: float) -> None:
+        """Check one reading, answer it (host-run), record it; raise to end the run."""
+        self._check_link(s)
+        n = len(self.command)
+        r = float(self.command[min(s.seq, n - 1)])  # the profile runs on the device clock
+        if self.device_run and math.isfinite(s.setpoint):
+            r = s.setpoint
+        lock = self.lock
+        same = s.force == self.last_force and abs(r - s.force) > lock.stuck_error
+        self.stuck = self.stuck + 1 if same else 0
+        reason = lock.check(s, r, self.stuck) or self._check_clock(s)
+        u = 0.0
+        if self.device_run:
+            u = s.valve
+        elif not reason:
+            assert self.controller is not None  # host-run has a controller
+            u = self.controller.update(r * self.K_fF, s.force * self.K_fF)
+            if math.isfinite(u):
+                self.target.write_valve(u, s.seq)
+            else:
+                reason, u = f"controller: output {u} V (not sent; valve held at 0 V)", 0.0
+        t_tx = self.clock()
+        self._record(s, r, u, t_rx, t_tx)
         if reason:
             raise DAQError(reason)
-        last_seq, last_force, t_prev = s.seq, s.force, t_rx
-        if on_block and rows.n % rows.block == 0:
-            on_block(rows.block)
+        self.last_seq, self.last_force, self.t_prev = s.seq, s.force, t_rx
+        if self.on_block and self.rows.n % self.rows.block == 0:
+            self.on_block(self.rows.block)
+
+    def _gains(self, s: Reading) -> tuple[float, float, float]:
+        if self.device_run:
+            return s.gains or (math.nan, math.nan, math.nan)
+        assert self.controller is not None
+        return self.controller.gains
+
+    def _overrun(self, s: Reading) -> bool:
+        if self.device_run:  # the device counts the ticks it was late for
+            if self.dev_over0 is None:
+                self.dev_over0 = s.device_overruns
+            late = s.device_overruns > self.dev_over0
+            self.dev_over0 = s.device_overruns
+            return late
+        return s.seq > 0 and s.cmd_seq != s.seq - 1
+
+    def _record(self, s: Reading, r: float, u: float, t_rx: float, t_tx: float) -> None:
+        kp, ki, kd = self._gains(s)
+        row = (s.t, s.seq, s.cmd_seq, r, s.force, r - s.force, u, s.valve, kp, ki, kd)
+        self.rows.add((*row, s.p1, s.p2, s.p_s, self._overrun(s), t_rx - self.t_prev, t_tx - t_rx))
+
+    def _check_link(self, s: Reading) -> None:
+        lock = self.lock
+        gap = s.seq - self.last_seq - 1
+        if gap < 0:
+            raise DAQError(f"link: sample sequence went back from {self.last_seq} to {s.seq}")
+        if gap > lock.max_missed:
+            raise DAQError(
+                f"link: {gap} consecutive samples lost (seq {self.last_seq + 1}.."
+                f"{s.seq - 1}; link errors: {_errors(self.target)})"
+            )
+        self.missed += gap
+        expected = s.seq + 1
+        if self.missed > lock.max_missed and self.missed > lock.max_lost_fraction * expected:
+            raise DAQError(
+                f"link: {self.missed} of {expected} samples lost "
+                f"({100 * self.missed / expected:.1f} %, more than "
+                f"{100 * lock.max_lost_fraction:g} %; link errors: {_errors(self.target)})"
+            )
+
+    def _check_clock(self, s: Reading) -> str | None:
+        """A device timestamp far from ``seq / rate``: the device does not keep its rate."""
+        if not self.rate:
+            return None
+        nominal = s.seq / self.rate
+        wrap = 2**32 * 1e-6
+        diff = (s.t - nominal + wrap / 2) % wrap - wrap / 2  # u32 microseconds wrap (71 min)
+        if abs(diff) > self.lock.clock_tolerance / self.rate + 2e-6 and s.seq > 0:
+            actual = s.seq / (nominal + diff)
+            return (
+                f"device clock: sample {s.seq} stamped t = {s.t:.6f} s, expected "
+                f"{nominal:.6f} s: the device runs at {actual:.4g} Hz, configured "
+                f"{self.rate:g} Hz"
+            )
+        return None
+
+    def record_tail(self) -> None:
+        """After a device FAULT, record what the device streams for ``fault_tail`` seconds
+        (its latched safe state: valve 0 V), so the trip itself is in the recording."""
+        deadline = self.clock() + self.lock.fault_tail
+        while self.clock() < deadline and self.last_seq < len(self.command) - 1:
+            try:
+                s = self.target.read(max(0.0, deadline - self.clock()))
+            except (HydroError, OSError):
+                return
+            if s.seq <= self.last_seq:
+                return
+            t_rx = self.clock()
+            r = float(self.command[min(s.seq, len(self.command) - 1)])
+            self._record(s, r, 0.0, t_rx, t_rx)
+            self.last_seq, self.t_prev = s.seq, t_rx
 
 
 def _has_kernel(controller: Any) -> bool:
@@ -565,7 +712,7 @@ def _compiled_samples(
     flag: _StopFlag,
     on_block: Callable[[int], None] | None,
 ) -> None:
-    """:func:`_samples` for the simulator target, a block of samples per compiled call.
+    """:meth:`_Run.samples` for the simulator target, a block of samples per compiled call.
 
     Same rows, interlocks and trip messages; signals are seen between blocks.
     """
@@ -591,7 +738,7 @@ def _compiled_samples(
             count = min(rows.block - rows.n % rows.block, n - rows.n)
             block = target.run_compiled(packed, command, K_fF, limits, loop_state, count)
             rows.add_rows(block)
-            if len(block) < count:  # the last row tripped: the same message as _samples
+            if len(block) < count:  # the last row tripped: the same message as _Run.step
                 raise DAQError(_trip_reason(lock, block[-1], int(loop_state[1])))
             if on_block and rows.n % rows.block == 0:
                 on_block(rows.block)

@@ -5,6 +5,10 @@ Layers (like PyMeasure): the *transport* is a pyserial port opened with
 work); the *codec* is :mod:`hydrocli.daq.protocol` (pure functions over bytes); this *driver*
 turns frames into named quantities (:class:`~hydrocli.daq.target.Reading`) and turns every
 link problem into a one-line :class:`~hydrocli.errors.DAQError`.
+
+The protocol version is negotiated at HELLO: the host offers v2; a v1 device answers IDENT v1
+(or NACKs the version, and the host offers v1).  Device-run control (controller downloaded,
+the device closes the loop) needs v2.
 """
 
 from __future__ import annotations
@@ -12,15 +16,18 @@ from __future__ import annotations
 import collections
 import contextlib
 import io
+import math
 import select
 import socket
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import serial
 
 from hydrocli.daq import protocol as P
-from hydrocli.daq.target import Reading
+from hydrocli.daq.target import DAQFault, Reading
 from hydrocli.errors import DAQError
 
 __all__ = ["SerialTarget"]
@@ -28,6 +35,14 @@ __all__ = ["SerialTarget"]
 #: Longest wait for bytes per read [s]: short, so waits return to check deadlines and signals.
 #: The port itself is opened non-blocking (timeout 0); waiting is a select() on it.
 POLL = 0.002
+
+
+@dataclass(frozen=True)
+class _Malformed:
+    """A CRC-good frame whose payload did not decode (kept so that handshakes can say so)."""
+
+    frame: P.Frame
+    error: str
 
 
 class SerialTarget:
@@ -43,25 +58,41 @@ class SerialTarget:
         How long to wait for IDENT / ACK [s].
     transport : object, optional
         An already-open pyserial-like port (tests); default ``serial.serial_for_url(url)``.
+    version : int
+        Highest protocol version to offer at HELLO (default :data:`~protocol.VERSION`).
+    safe_timeout : float
+        How long :meth:`safe` waits for the STOP's ACK [s].
     """
 
     name = "serial"
 
     def __init__(
-        self, url: str, baud: int = 921600, reply_timeout: float = 2.0, transport: Any = None
+        self,
+        url: str,
+        baud: int = 921600,
+        reply_timeout: float = 2.0,
+        transport: Any = None,
+        version: int = P.VERSION,
+        safe_timeout: float = 0.5,
     ):
         self.url, self.baud, self.reply_timeout = url, int(baud), float(reply_timeout)
+        self.safe_timeout = float(safe_timeout)
         self.port = transport
+        self.offer = int(version)
+        self.version = 1  # until negotiated
         self.decoder = P.Decoder()
         self.identity, self.max_rate = "", 0.0
+        self.ident: P.Ident | None = None
         self.link_errors = self.decoder.errors
+        self.cfg: P.Configure | None = None
+        self.mode = P.StartMode.HOST_RUN
         self._seq = 0
-        self._pending: collections.deque[P.Message] = collections.deque()
+        self._pending: collections.deque[Any] = collections.deque()
         self._streaming = False
 
     # ----------------------------------------------------------------- transport
     def open(self) -> None:
-        """Open the port and handshake (HELLO -> IDENT with a matching protocol version)."""
+        """Open the port and handshake (HELLO -> IDENT with a version both sides speak)."""
         if self.port is None:
             try:
                 self.port = serial.serial_for_url(
@@ -76,24 +107,39 @@ class SerialTarget:
             _no_delay(self.port)
         self._send(P.Stop())  # a device left streaming by a killed run: quiet it first
         time.sleep(0.01)
-        with contextlib.suppress(serial.SerialException, OSError):
+        with contextlib.suppress(serial.SerialException, OSError, AttributeError):
             self.port.reset_input_buffer()
         self.decoder.rest = b""
-        ident = self._handshake()
-        if ident.version != P.VERSION:
-            raise DAQError(
-                f"{self.url}: device speaks protocol v{ident.version}, this hydrocli speaks "
-                f"v{P.VERSION}; update the firmware or hydrocli"
-            )
+        self._pending.clear()
+        ident = self._handshake(self.offer)
+        self.version, self.ident = ident.version, ident
         self.identity, self.max_rate = ident.identity, ident.max_rate
 
-    def _handshake(self) -> P.Ident:
+    def _handshake(self, offer: int) -> P.Ident:
+        """HELLO(offer) until IDENT; a NACK(bad version) to v2 falls back to v1."""
         deadline = time.monotonic() + self.reply_timeout
         while time.monotonic() < deadline:
-            self._send(P.Hello())
-            msg = self._wait(lambda m: isinstance(m, P.Ident), min(0.25, self.reply_timeout))
-            if msg is not None:
+            self._send(P.Hello(offer))
+            msg = self._wait(_answers_hello, min(0.25, self.reply_timeout))
+            if msg is None:
+                continue
+            if isinstance(msg, P.Ident):
+                if msg.version not in P.VERSIONS or msg.version > offer:
+                    raise DAQError(
+                        f"{self.url}: device answered HELLO v{offer} with protocol "
+                        f"v{msg.version}; this hydrocli speaks v1 .. v{P.VERSION}; update the "
+                        "firmware or hydrocli"
+                    )
                 return msg
+            if isinstance(msg, _Malformed):
+                raise DAQError(
+                    f"{self.url}: malformed IDENT from the device ({msg.error}; an IDENT "
+                    f"carries at least 5 B: u8 version, f32 max_rate)"
+                )
+            reason = _enum_name(P.NackReason, msg.reason)
+            if msg.reason == P.NackReason.BAD_VERSION and offer > 1:
+                return self._handshake(offer - 1)
+            raise DAQError(f"{self.url}: device refused HELLO v{offer} ({reason})")
         raise DAQError(
             f"{self.url}: no reply to HELLO within {self.reply_timeout:g} s "
             "(is the DAQ connected and running hydrocli firmware?)"
@@ -105,6 +151,18 @@ class SerialTarget:
             with contextlib.suppress(Exception):
                 self.port.close()
             self.port = None
+
+    @property
+    def can_run_on_device(self) -> bool:
+        """True for a v2 device that runs a downloaded PID on a downloaded setpoint table."""
+        caps = self.ident.capabilities if self.ident else 0
+        need = (1 << P.Capability.DEVICE_PID) | (1 << P.Capability.PROFILE)
+        return self.version >= 2 and caps & need == need
+
+    @property
+    def buffer(self) -> int:
+        """Samples the device buffers while the host does not read (v2 IDENT; 0 if unknown)."""
+        return self.ident.buffer if self.ident else 0
 
     # ----------------------------------------------------------------- commands
     def configure(self, cfg: P.Configure) -> None:
@@ -123,25 +181,102 @@ class SerialTarget:
         self.cfg = cfg
         self._command(cfg)
 
-    def start(self) -> None:
-        """Start streaming samples (a new run from rest)."""
+    def load_controller(self, msg: P.PidGains | P.BppidWeights) -> None:
+        """Download the device-run controller (v2; acknowledged).
+
+        Parameters
+        ----------
+        msg : PidGains or BppidWeights
+            The controller, in sensor volts.
+        """
+        self._need_v2("a device-run controller")
+        self._command(msg)
+
+    def load_setpoints(self, first: int, values: Sequence[float], wait: bool = True) -> None:
+        """Write force setpoints into the device's table (v2), in frames of
+        :data:`~hydrocli.daq.protocol.MAX_SETPOINTS`.
+
+        Parameters
+        ----------
+        first : int
+            Device tick of ``values[0]``.
+        values : sequence of float
+            Force setpoints [N].
+        wait : bool, optional
+            Wait for each ACK (before START); False while streaming.
+        """
+        self._need_v2("setpoints")
+        for i in range(0, len(values), P.MAX_SETPOINTS):
+            chunk = tuple(float(v) for v in values[i : i + P.MAX_SETPOINTS])
+            msg = P.Setpoints(first + i, chunk)
+            self._command(msg) if wait else self._send(msg)
+
+    def heartbeat(self) -> None:
+        """Tell the device the host is alive (v2 device-run supervision; no reply)."""
+        self._send(P.Heartbeat())
+
+    def start(self, mode: int = P.StartMode.HOST_RUN) -> None:
+        """Start streaming samples (a new run from rest).
+
+        Parameters
+        ----------
+        mode : int, optional
+            :class:`~hydrocli.daq.protocol.StartMode`: host-run (default) or device-run (v2).
+        """
+        if mode != P.StartMode.HOST_RUN:
+            self._need_v2("a device-run loop")
         self._pending.clear()
-        self._command(P.Start())
+        self._command(P.Start(mode))
+        self.mode = P.StartMode(mode)
         self._streaming = True
 
     def stop(self) -> None:
         """Valve to 0 V, then STOP (acknowledged)."""
         self._streaming = False
-        self._send(P.Valve(0xFFFFFFFF, 0.0))
+        self._send(P.Valve(P.NO_SEQ, 0.0))
         self._command(P.Stop())
 
-    def safe(self) -> None:
-        """Best effort, never raises: valve 0 V and STOP, without waiting for the ACK."""
+    def safe(self) -> str:
+        """Every step of the safe sequence, each tried on its own; never raises.
+
+        Returns
+        -------
+        str
+            What reached the device, e.g. ``"VALVE 0 V sent, STOP acknowledged"`` or
+            ``"VALVE 0 V not sent (link lost: ...), STOP not sent (...)"``.
+        """
         self._streaming = False
+        steps = [self._try(lambda: self._send(P.Valve(P.NO_SEQ, 0.0)), "VALVE 0 V")]
+        try:
+            seq = self._send(P.Stop())
+        except Exception as exc:
+            steps.append(f"STOP not sent ({_why(exc)})")
+        else:
+            steps.append(self._stop_ack(seq))
         with contextlib.suppress(Exception):
-            self._send(P.Valve(0xFFFFFFFF, 0.0))
-            self._send(P.Stop())
             self.port.flush()
+        return ", ".join(steps)
+
+    def _try(self, action: Any, what: str) -> str:
+        try:
+            action()
+        except Exception as exc:
+            return f"{what} not sent ({_why(exc)})"
+        return f"{what} sent"
+
+    def _stop_ack(self, seq: int) -> str:
+        def reply(m: Any) -> bool:
+            return isinstance(m, P.Ack | P.Nack) and m.ref_seq == seq
+
+        try:
+            ans = self._wait(reply, self.safe_timeout, raise_faults=False)
+        except Exception as exc:
+            return f"STOP sent, no ACK ({_why(exc)})"
+        if ans is None:
+            return f"STOP sent, not acknowledged within {self.safe_timeout:g} s"
+        if isinstance(ans, P.Nack):
+            return f"STOP refused ({_enum_name(P.NackReason, ans.reason)})"
+        return "STOP acknowledged"
 
     def write_valve(self, volts: float, ref_seq: int) -> None:
         """Command the valve for the interval after sample ``ref_seq``.
@@ -153,11 +288,13 @@ class SerialTarget:
         ref_seq : int
             Sequence number of the sample this command answers.
         """
+        if not math.isfinite(volts):
+            raise DAQError(f"refusing to send a non-finite valve command ({volts} V)")
         self._send(P.Valve(ref_seq, float(volts)))
 
     # ----------------------------------------------------------------- samples
     def read(self, timeout: float) -> Reading:
-        """The next sample.
+        """The next sample (SAMPLE in host-run, DSAMPLE in device-run).
 
         Parameters
         ----------
@@ -170,25 +307,49 @@ class SerialTarget:
 
         Raises
         ------
+        DAQFault
+            On a device FAULT report (the stream goes on: read on to record the trip).
         DAQError
-            On a device FAULT report, a lost link, or no sample within ``timeout``.
+            On a NACK, a lost link, a malformed sample or no sample within ``timeout``.
         """
-        msg = self._wait(lambda m: isinstance(m, P.Sample), timeout)
+        want = P.DSample if self.mode == P.StartMode.DEVICE_RUN else P.Sample
+        msg = self._wait(lambda m: isinstance(m, want), timeout, refuse=True)
         if msg is None:
             raise DAQError(f"no sample from the DAQ for {timeout * 1e3:.0f} ms (stream stalled)")
         v = msg.values
         if len(v) < 4:
             raise DAQError(f"sample has {len(v)} channels, expected force, p1, p2, p_s")
+        if isinstance(msg, P.DSample):
+            return Reading(
+                msg.sample_seq,
+                msg.timestamp,
+                v[0],
+                v[1],
+                v[2],
+                v[3],
+                msg.sample_seq - 1,
+                msg.valve,
+                setpoint=msg.setpoint,
+                gains=msg.gains,
+                flags=msg.flags,
+                device_overruns=msg.overruns,
+            )
         return Reading(
             msg.sample_seq, msg.timestamp, v[0], v[1], v[2], v[3], msg.cmd_seq, msg.valve
         )
 
     # ----------------------------------------------------------------- plumbing
+    def _need_v2(self, what: str) -> None:
+        if self.version < 2:
+            raise DAQError(
+                f"{self.url}: {what} needs protocol v2; the device speaks v{self.version}"
+            )
+
     def _send(self, msg: P.Message) -> int:
         seq = self._seq
         self._seq = (self._seq + 1) & 0xFFFF
         try:
-            self.port.write(P.encode(msg, seq))
+            self.port.write(P.encode(msg, seq, self.version))
         except (serial.SerialException, OSError) as exc:
             raise DAQError(f"DAQ link lost while sending {msg.TYPE.name}: {_short(exc)}") from None
         return seq
@@ -196,7 +357,7 @@ class SerialTarget:
     def _command(self, msg: P.Message) -> None:
         seq = self._send(msg)
 
-        def reply(m: P.Message) -> bool:
+        def reply(m: Any) -> bool:
             return isinstance(m, P.Ack | P.Nack) and m.ref_seq == seq
 
         ans = self._wait(reply, self.reply_timeout)
@@ -208,20 +369,32 @@ class SerialTarget:
             reason = _enum_name(P.NackReason, ans.reason)
             raise DAQError(f"{self.url}: device refused {msg.TYPE.name} ({reason})")
 
-    def _wait(self, want: Any, timeout: float) -> Any:
-        """Read until a message satisfying ``want`` arrives (FAULT raises); None on timeout."""
+    def _wait(
+        self, want: Any, timeout: float, raise_faults: bool = True, refuse: bool = False
+    ) -> Any:
+        """Read until a message satisfying ``want`` arrives; None on timeout.
+
+        A FAULT raises :class:`DAQFault` (unless ``raise_faults`` is off); with ``refuse`` an
+        unsolicited NACK (the device refused something mid-run, section 6) raises DAQError.
+        """
         deadline = time.monotonic() + timeout
+        last = False
         while True:
             while self._pending:
                 m = self._pending.popleft()
-                if isinstance(m, P.Fault):
-                    self._streaming = False
-                    detail = m.text or f"value {m.value:g}"
-                    raise DAQError(f"DAQ fault: {_enum_name(P.FaultCode, m.code)} ({detail})")
+                if isinstance(m, P.Fault) and raise_faults:
+                    raise DAQFault(m.code, m.value, m.text)
                 if want(m):
                     return m
-            if time.monotonic() >= deadline:
+                if refuse and isinstance(m, P.Nack):
+                    what = _enum_name(P.MsgType, m.ref_type).upper()
+                    reason = _enum_name(P.NackReason, m.reason)
+                    raise DAQError(f"device refused {what} (seq {m.ref_seq}): {reason}")
+            if last:
                 return None
+            # one more look after the deadline: a process stopped past it (SIGSTOP, a long
+            # deschedule) finds the bytes that arrived meanwhile before calling it a timeout
+            last = time.monotonic() >= deadline
             self._receive()
 
     def _receive(self) -> None:
@@ -242,8 +415,17 @@ class SerialTarget:
         for f in frames:
             try:
                 self._pending.append(P.decode(f))
-            except ValueError:
+            except ValueError as exc:
                 self.decoder.errors["payload"] = self.decoder.errors.get("payload", 0) + 1
+                self._pending.append(_Malformed(f, str(exc)))
+
+
+def _answers_hello(m: Any) -> bool:
+    if isinstance(m, P.Ident):
+        return True
+    if isinstance(m, _Malformed):
+        return m.frame.type == P.MsgType.IDENT
+    return isinstance(m, P.Nack) and m.ref_type == P.MsgType.HELLO
 
 
 def _no_delay(port: Any) -> None:
@@ -260,6 +442,11 @@ def _enum_name(enum: Any, value: int) -> str:
         return enum(value).name.lower().replace("_", " ")
     except ValueError:
         return f"code {value}"
+
+
+def _why(exc: BaseException) -> str:
+    text = getattr(exc, "message", None) or _short(exc)
+    return text.removeprefix("DAQ ")
 
 
 def _short(exc: BaseException) -> str:

@@ -10,7 +10,8 @@ that arrived after the next tick).
 
 Life cycle: ``open()`` -> ``configure(cfg)`` -> ``start()`` -> (``read()`` / ``write_valve()``)*
 -> ``stop()`` -> ``close()``; ``start()`` after ``stop()`` begins a new run from rest.
-``safe()`` forces the valve to the safe value (0 V) and stops the stream; it never raises.
+``safe()`` forces the valve to the safe value (0 V) and stops the stream; it never raises and
+returns what reached the device (each step's outcome), for the run's abort reason.
 """
 
 from __future__ import annotations
@@ -22,9 +23,33 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hydrocli.daq.protocol import Configure
+from hydrocli.daq.protocol import Configure, FaultCode
+from hydrocli.errors import DAQError
 
-__all__ = ["Reading", "Target", "Plant", "sensor_noise", "SimulatorTarget"]
+
+class DAQFault(DAQError):
+    """The device reported a FAULT (it is in its latched safe state and keeps streaming).
+
+    Parameters
+    ----------
+    code : int
+        :class:`~hydrocli.daq.protocol.FaultCode`.
+    value : float, optional
+        The offending reading.
+    text : str, optional
+        The device's text.
+    """
+
+    def __init__(self, code: int, value: float = 0.0, text: str = ""):
+        try:
+            name = FaultCode(code).name.lower().replace("_", " ")
+        except ValueError:
+            name = f"code {code}"
+        super().__init__(f"DAQ fault: {name} ({text or f'value {value:g}'})")
+        self.code, self.value, self.text = code, value, text
+
+
+__all__ = ["DAQFault", "Reading", "Target", "Plant", "sensor_noise", "SimulatorTarget"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +72,14 @@ class Reading:
         ``seq`` of the sample whose valve command was applied before this one (-1: none).
     valve : float, optional
         Valve command the device applied [V].
+    setpoint : float, optional
+        Device-run: the force setpoint the device used [N].
+    gains : tuple of float, optional
+        Device-run: the gains (kp, ki, kd) the device used.
+    flags : int, optional
+        Device-run: DSAMPLE flags (latched safe state, setpoint held).
+    device_overruns : int, optional
+        Device-run: ticks the device ran late since START.
     """
 
     seq: int  # device sample counter, 0 at start
@@ -57,6 +90,10 @@ class Reading:
     p_s: float  # [Pa]
     cmd_seq: int = -1  # seq of the sample whose valve command was applied before this sample
     valve: float = 0.0  # valve command the device applied [V]
+    setpoint: float = math.nan  # device-run: the force setpoint the device used [N]
+    gains: tuple[float, float, float] | None = None  # device-run: the gains the device used
+    flags: int = 0  # device-run: DSAMPLE flags (safe state, setpoint held)
+    device_overruns: int = 0  # device-run: ticks the device was late for since START
 
 
 class Target(Protocol):
@@ -115,8 +152,14 @@ class Target(Protocol):
         """Stop the stream; the valve goes to 0 V."""
         ...
 
-    def safe(self) -> None:
-        """Force the valve to the safe value (0 V) and stop; never raises."""
+    def safe(self) -> str:
+        """Force the valve to the safe value (0 V) and stop; never raises.
+
+        Returns
+        -------
+        str
+            What reached the device, step by step (for the abort reason).
+        """
         ...
 
     def close(self) -> None:
@@ -354,9 +397,16 @@ class SimulatorTarget:
         """Stop the stream; the valve goes to 0 V."""
         self._u, self._running = 0.0, False
 
-    def safe(self) -> None:
-        """Force the valve to the safe value (0 V) and stop; never raises."""
+    def safe(self) -> str:
+        """Force the valve to the safe value (0 V) and stop; never raises.
+
+        Returns
+        -------
+        str
+            What was done (the simulator always succeeds).
+        """
         self.stop()
+        return "valve set to 0 V, stream stopped (simulator)"
 
     def close(self) -> None:
         """Close the link."""

@@ -91,11 +91,18 @@ class Params(StageConfig):
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"
     )
-    watchdog: Duration = Field(0.1, description="device watchdog: valve to 0 V without commands")
+    watchdog: Duration = Field(
+        0.1,
+        description="device watchdog: valve to 0 V without commands "
+        "(whole milliseconds, 1 ms .. 65.535 s: what the protocol carries)",
+    )
     sample_timeout: Duration | None = Field(
         None, description="host watchdog on missing samples; default max(250 ms, 10 periods)"
     )
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
+    max_lost_fraction: float = Field(
+        0.01, ge=0, le=1, description="most samples lost in all, as a fraction of those sent"
+    )
     stuck_samples: int = Field(
         50,
         ge=0,
@@ -112,6 +119,12 @@ class Params(StageConfig):
         None, description="device clamp on the valve command; default the amplifier supply"
     )
     flush_every: int = Field(200, ge=1, description="samples per recorded (flushed) block")
+
+    @field_validator("watchdog")
+    @classmethod
+    def _wire_watchdog(cls, v: float) -> float:
+        P.watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
+        return v
 
     @field_validator("profile")
     @classmethod
@@ -289,6 +302,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
         force_range=rng,
         sample_timeout=timeout,
         max_missed=params.max_missed,
+        max_lost_fraction=params.max_lost_fraction,
         stuck_samples=params.stuck_samples or 2**62,
         stuck_error=0.02 * rng,
     )
