@@ -1173,18 +1173,54 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
         cols: dict[str, np.ndarray] = {}
         try:
             with h5py.File(path, "r") as f:
-                f.visititems(
-                    lambda n, o: (
-                        cols.__setitem__(n, o[...])
-                        if isinstance(o, h5py.Dataset) and o.ndim == 1
-                        else None
-                    )
-                )
-        except OSError as exc:
+                f.visititems(lambda n, o: _imported_column(path, n, o, cols))
+        except ArtefactError as exc:
+            raise InputError(exc.message) from None
+        except (OSError, ValueError, TypeError) as exc:
             raise InputError(f"{path}: cannot read as HDF5 ({_short(exc)})") from None
         return cols
     table = read_table(path)
     return {str(c): table[c].to_numpy() for c in table.columns}
+
+
+def _imported_column(path: Path, name: str, obj: Any, cols: dict[str, np.ndarray]) -> None:
+    """Collect a 1-D dataset of an imported file; never read data stored outside the file
+    (external storage, virtual datasets: an untrusted recording could point at any file)."""
+    if not isinstance(obj, h5py.Dataset) or obj.ndim != 1:
+        return
+    if obj.external or obj.is_virtual:
+        raise ArtefactError(f"{path}: dataset {name!r} is stored outside the file (refused)")
+    if (obj.size or 0) * obj.dtype.itemsize > MAX_DATASET_BYTES:
+        raise ArtefactError(f"{path}: dataset {name!r} is larger than the import limit")
+    cols[name] = obj[...]
+
+
+def confine(path: Path, root: Path) -> Path:
+    """Refuse a write that would leave ``root`` through a symbolic link.
+
+    ``path`` itself must not be a symlink, and its folder, with every link resolved, must lie
+    inside ``root`` (resolved too: a symlinked output folder itself is the user's choice).
+
+    Raises
+    ------
+    EnvironmentFailure
+        Naming the link to remove.
+    """
+    from hydrocli.errors import EnvironmentFailure
+
+    top = Path(root).resolve()
+    if path.is_symlink():
+        raise EnvironmentFailure(
+            f"{path}: is a symbolic link; hydrocli does not write through links in the output "
+            "folder (remove it)"
+        )
+    real = path.parent.resolve()
+    if real != top and top not in real.parents:
+        raise EnvironmentFailure(
+            f"{path}: its folder leads outside the output folder {root} through a symbolic "
+            f"link (to {real}); remove the link"
+        )
+    return path
 
 
 # --------------------------------------------------------------------------- report inputs

@@ -689,6 +689,11 @@ def main() -> None:
     except SystemExit as exc:
         if exc.code == Interrupted.exit_code or interrupts.requested():
             interrupts.exit_now(None if exc.code == Interrupted.exit_code else "interrupted")
+        try:
+            sys.stdout.flush()  # here, not at interpreter exit, so that a closed pipe is quiet
+        except BrokenPipeError:
+            _silence_stdout()
+            raise SystemExit(141) from None
         raise
     except KeyboardInterrupt:
         interrupts.exit_now()

@@ -339,9 +339,9 @@ def compare(
     if not a.is_dir():
         _compare_files(result, a, b, a.name, tol, datasets)
         return result
-    in_a, in_b = _listing(a), _listing(b)
+    in_a, in_b = _listing(a), _listing(b, required=False)
     for rel in sorted(in_a):
-        if rel not in in_b:
+        if rel not in in_b and not (b / rel).exists():  # a foreign file there fails (exit 3)
             result.differences.append(Difference(rel, "*", "present", None, "artefact missing"))
             continue
         _compare_files(result, a / rel, b / rel, rel, tol, datasets)
@@ -349,7 +349,7 @@ def compare(
     return result
 
 
-def _listing(folder: Path) -> list[str]:
+def _listing(folder: Path, required: bool = True) -> list[str]:
     """Artefacts in an output folder (recursively).
 
     Skips hidden and temporary files, and HDF5 files that are not artefacts (bench
@@ -362,7 +362,7 @@ def _listing(folder: Path) -> list[str]:
             continue
         if artefacts.hdf5_format(p) in (None, artefacts.FORMAT):
             found.append(rel.as_posix())
-    if not found:
+    if not found and required:
         raise InputError(f"{folder}: no artefacts (*.h5) in this folder")
     return found
 

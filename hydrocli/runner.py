@@ -16,7 +16,13 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import __version__, artefacts, interrupts, stages
-from hydrocli.errors import ArtefactError, HydroError, Interrupted, StageError
+from hydrocli.errors import (
+    ArtefactError,
+    EnvironmentFailure,
+    HydroError,
+    Interrupted,
+    StageError,
+)
 from hydrocli.manifest import Manifest
 from hydrocli.stages.base import StageContext, null_progress
 
@@ -331,7 +337,7 @@ def run(
     chosen = select(manifest, only=only, start=start, until=until)
     if dry_run:
         return _plan(manifest, chosen, force)
-    with artefacts.OutputLock(manifest.output_dir), _sigterm_as_interrupt():
+    with _output_lock(manifest, chosen, force), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         states: dict[str, StageStatus] = {}
         for stage in chosen:
@@ -402,8 +408,10 @@ def _run_stage(
             **options,
         },
     )
+    for target in (out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"):
+        artefacts.confine(target, manifest.output_dir)
     if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
-        rec = out_path.with_suffix(".recording.h5")
+        rec = artefacts.confine(out_path.with_suffix(".recording.h5"), manifest.output_dir)
         ctx.options.setdefault("recorder", lambda attrs=None: artefacts.Recording(rec, attrs))
     started = time.perf_counter()
     wall = datetime.now(UTC).isoformat(timespec="seconds")
@@ -492,6 +500,26 @@ def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcom
         ]
     )[-500:]
     artefacts.write_json(path, record)
+
+
+@contextlib.contextmanager
+def _output_lock(manifest: Manifest, chosen: list[str], force: bool | set[str]) -> Iterator[None]:
+    """The output-folder lock; a complete archive on a read-only disk needs none to be read.
+
+    When the lock cannot be created (read-only file system, no permission) and every chosen
+    stage is up to date, the run goes on without it: it writes nothing.
+    """
+    try:
+        lock = artefacts.OutputLock(manifest.output_dir).__enter__()
+    except EnvironmentFailure:
+        if any(r.action != "skipped" for r in _plan(manifest, chosen, force)):
+            raise
+        yield
+        return
+    try:
+        yield
+    finally:
+        lock.__exit__(None, None, None)
 
 
 @contextlib.contextmanager
