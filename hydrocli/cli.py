@@ -16,6 +16,7 @@ import functools
 import json
 import math
 import os
+import re
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -61,8 +62,20 @@ SchedulerOpt = Annotated[
 ]
 
 
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def _printable(text: str) -> str:
+    """Control characters (newlines, terminal escapes from a crafted file) shown escaped."""
+    return _CONTROL.sub(lambda m: repr(m.group())[1:-1], text)
+
+
+def _echo(text: str) -> None:
+    typer.echo(_printable(text))
+
+
 def _err(msg: str) -> None:
-    typer.echo(f"hydrocli: error: {msg}", err=True)
+    typer.echo(f"hydrocli: error: {_printable(msg)}", err=True)
 
 
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -317,20 +330,20 @@ def show(
             }
         )
         return
-    typer.echo(
+    _echo(
         f"{artefact}: stage {art.stage}, hydrocli {art.provenance['hydrocli_version']}, "
         f"seed {art.provenance['seed']}, params {art.provenance['params_hash']}"
     )
     for name, digest in art.provenance["inputs"].items():
-        typer.echo(f"  input {name}: {digest}")
-    typer.echo("datasets:")
+        _echo(f"  input {name}: {digest}")
+    _echo("datasets:")
     for name in sorted(art.data):
         shape = getattr(art.data[name], "shape", ())
-        typer.echo(f"  {name:40} {str(shape):14} {art.units[name]:8} {art.descriptions[name]}")
-    typer.echo("results:")
+        _echo(f"  {name:40} {str(shape):14} {art.units[name]:8} {art.descriptions[name]}")
+    _echo("results:")
     for key, value in art.results.items():
         text = json.dumps(value, default=str)
-        typer.echo(f"  {key}: {text[:100]}{'...' if len(text) > 100 else ''}")
+        _echo(f"  {key}: {text[:100]}{'...' if len(text) > 100 else ''}")
 
 
 @app.command()

@@ -550,7 +550,11 @@ def _walk(path: Path, node: yaml.Node, key: tuple[str, ...], lines: dict, budget
 
 
 def _manifest_error(
-    path: Path, exc: ValidationError, lines: dict, prefix: tuple[str, ...] = ()
+    path: Path,
+    exc: ValidationError,
+    lines: dict,
+    prefix: tuple[str, ...] = (),
+    root: type[BaseModel] | None = None,
 ) -> ManifestError:
     err = exc.errors()[0]
     loc = tuple(str(p) for p in (*prefix, *err["loc"]))
@@ -558,7 +562,7 @@ def _manifest_error(
     line = _nearest_line(lines, loc)
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
-        msg = "unknown key" + _allowed_keys(exc, err)
+        msg = "unknown key" + _allowed_keys(exc, err, root)
     elif err["type"] == "missing":
         msg = "required key is missing"
     elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
@@ -573,18 +577,26 @@ def _manifest_error(
 _BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
 
 
-def _allowed_keys(exc: ValidationError, err: ErrorDetails) -> str:
+def _allowed_keys(
+    exc: ValidationError, err: ErrorDetails, root: type[BaseModel] | None = None
+) -> str:
+    """The keys allowed where an unknown one was found (``root``: the validated model, needed
+    for stages, whose parameter classes all share one title)."""
     try:
-        model = _model_at(exc.title, err["loc"][:-1])
+        model = _model_at(exc.title, err["loc"][:-1], root)
     except Exception:
         return ""
     return f" (allowed: {', '.join(model.model_fields)})" if model else ""
 
 
-def _model_at(title: str, loc: tuple) -> type[BaseModel] | None:
+def _model_at(
+    title: str, loc: tuple, root: type[BaseModel] | None = None
+) -> type[BaseModel] | None:
     from hydrocli import stages as registry
 
-    model: Any = {"ManifestModel": ManifestModel}.get(title) or registry.params_by_title(title)
+    model: Any = (
+        root or {"ManifestModel": ManifestModel}.get(title) or registry.params_by_title(title)
+    )
     for part in loc:
         if model is None or not hasattr(model, "model_fields"):
             return None
@@ -615,7 +627,7 @@ def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str,
         try:
             configs[name] = params.model_validate(raw or {})
         except ValidationError as exc:
-            raise _manifest_error(path, exc, lines, ("stages", name)) from None
+            raise _manifest_error(path, exc, lines, ("stages", name), params) from None
     _check_artefacts(path, model, configs, lines)
     _check_record_lengths(path, model, configs, lines)
     order = _topological(path, model, configs, lines)

@@ -143,3 +143,11 @@ def test_a_folder_in_place_of_an_artefact_is_one_clear_line(cli, ran):
     res = cli("run-all", str(path), "-q")
     assert res.exit_code == 6 and "folder" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_show_escapes_terminal_sequences_from_a_crafted_artefact(cli, tmp_path):
+    p = tmp_path / "a.h5"
+    out = StageOutput({"x": Dataset(np.ones(3), "N", "red \x1b[31m alert\nsecond line")}, {})
+    artefacts.write(p, "sizing", out, PROV)
+    res = cli("show", str(p))
+    assert res.exit_code == 0 and "\x1b" not in res.stdout and "alert\\nsecond" in res.stdout

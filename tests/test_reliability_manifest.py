@@ -86,3 +86,18 @@ def test_plausible_values_still_validate(cli, write_manifest):
     text = _text_with(("bench", "cylinder", "bore"), "2.5 in")
     res = cli("validate", str(write_manifest(text=text)))
     assert res.exit_code == 0, res.output
+
+
+def test_unknown_stage_key_lists_that_stages_keys(cli, write_manifest):
+    data = load_builtin("quick")
+    data["output"] = "out"
+    data["stages"]["tune"]["polish"] = 1
+    res = cli("validate", str(write_manifest(data)))
+    assert res.exit_code == 2 and "scenarios" in res.stderr and "requirements" not in res.stderr
+
+
+def test_control_characters_in_a_key_stay_on_one_line(cli, write_manifest):
+    text = 'experiment: x\n"bad\\nkey\\u001b[31m": 1\n'
+    res = cli("validate", str(write_manifest(text=text)))
+    assert res.exit_code == 2 and len(res.stderr.strip().splitlines()) == 1
+    assert "\x1b" not in res.stderr
