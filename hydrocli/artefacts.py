@@ -61,6 +61,7 @@ __all__ = [
     "read_text",
     "hdf5_format",
     "pending",
+    "confine",
 ]
 
 FORMAT = "hydrocli-artefact"
@@ -1200,6 +1201,18 @@ def confine(path: Path, root: Path) -> Path:
 
     ``path`` itself must not be a symlink, and its folder, with every link resolved, must lie
     inside ``root`` (resolved too: a symlinked output folder itself is the user's choice).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file about to be written.
+    root : pathlib.Path
+        The output folder it must stay in.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, unchanged.
 
     Raises
     ------
