@@ -186,3 +186,20 @@ def test_bench_kernel_trips_like_the_python_loop():
     )
     assert a is None and b is None
     assert ea == eb and "interlock: force" in ea and "beyond the +/-3000 N" in ea
+
+
+def test_structured_model_discretises_to_the_same_numbers_as_python_control():
+    """The direct scipy ZOH of a LinearModel (one per Monte Carlo draw) is python-control's."""
+    from hydrocli.plant.linear import LinearModel, zoh
+
+    base = LinearModel(0.03375, 1 / 0.81, 3e-4, 1.5e-11, 2.155e-3, 1e-3, 79.3, 2.4, 244.0, 0.2, 0.6)
+    rng = np.random.default_rng(1)
+    for f in 1.0 + 0.2 * rng.standard_normal((50, 3)):
+        m = base.with_(
+            K_q=base.K_q * f[0], omega_r=base.omega_r * f[1], omega_h=base.omega_h * f[2]
+        )
+        d = zoh(m.tf(), TS)
+        fast = discretise(m, TS)
+        for a, b in zip(fast[:3], (d.A, d.B[:, 0], d.C[0]), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert fast[3] == d.D[0, 0]

@@ -282,10 +282,24 @@ def discretise(model: Any, sample_time: float) -> tuple[Any, ...]:
     """
     if isinstance(model, tuple):
         return model
-    sys = model.tf() if isinstance(model, LinearModel) else model
+    if isinstance(model, LinearModel):
+        return _zoh_arrays(*model.num_den(), sample_time)
+    sys = model
     d = zoh(sys, sample_time)
     A, B, C, D = (np.ascontiguousarray(np.asarray(m, dtype=float)) for m in (d.A, d.B, d.C, d.D))
     return A, B[:, 0].copy(), C[0].copy(), float(D[0, 0])
+
+
+def _zoh_arrays(num: np.ndarray, den: np.ndarray, sample_time: float) -> tuple[Any, ...]:
+    """ZOH ``(A, B, C, D)`` of ``num/den`` straight from scipy: the realisation and the matrix
+    exponential python-control's ``c2d(ss(tf(num, den)))`` computes (the same numbers, tested),
+    without its system objects (~4x faster: the Monte Carlo discretises a plant per draw)."""
+    from scipy import signal
+
+    A, B, C, D = signal.tf2ss(num, den)
+    Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), sample_time, method="zoh")
+    A_, B_, C_ = (np.ascontiguousarray(np.asarray(m, dtype=float)) for m in (Ad, Bd, Cd))
+    return A_, B_[:, 0].copy(), C_[0].copy(), float(Dd[0, 0])
 
 
 def _observability(A: np.ndarray, C: np.ndarray) -> np.ndarray:
