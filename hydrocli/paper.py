@@ -25,9 +25,11 @@ from typing import Any
 __all__ = [
     "Reference",
     "Misprint",
+    "Claim",
     "Run",
     "REFERENCES",
     "MISPRINTS",
+    "CLAIMS",
     "TABLE2",
     "TABLE3",
     "TABLE4",
@@ -36,6 +38,7 @@ __all__ = [
     "reference",
     "value",
     "misprint",
+    "claim",
     "range_analysis",
     "expand_eq14",
     "implied_rod",
@@ -102,6 +105,34 @@ class Misprint:
     unit: str
     reason: str
     kind: str = "misprint"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One statement of the paper -- a number or a sentence -- that the audit checks.
+
+    Attributes
+    ----------
+    key : str
+        Unique name; also the name of the check in :mod:`hydrocli.report.claims` that
+        evaluates it (``check`` when several claims share one).
+    where : str
+        Place in the paper (equation, table, figure, section).
+    quote : str
+        The claim as the paper states it, quoted briefly (ellipses mark cuts).
+    check : str
+        The check that evaluates it (default: ``key``).
+    """
+
+    key: str
+    where: str
+    quote: str
+    check: str = ""
+
+    @property
+    def check_name(self) -> str:
+        """The name of the check that evaluates this claim."""
+        return self.check or self.key
 
 
 @dataclass(frozen=True)
@@ -597,3 +628,254 @@ def misprint(key: str) -> Misprint:
         return MISPRINTS[key]
     except KeyError:
         raise KeyError(f"no known misprint {key!r}") from None
+
+
+# --------------------------------------------------------------------------- claims
+def _claims(*items: Claim) -> tuple[Claim, ...]:
+    keys = [c.key for c in items]
+    dup = {k for k in keys if keys.count(k) > 1}
+    if dup:
+        raise ValueError(f"duplicate paper claims {sorted(dup)}")
+    return items
+
+
+#: Every claim of the paper the audit checks, in the paper's order: each numbered equation,
+#: table and figure, and the sentences of the abstract and the conclusion.
+CLAIMS: tuple[Claim, ...] = _claims(
+    # --- design
+    Claim(
+        "design_requirements",
+        "Hydraulic control system design, text",
+        "rated pressure ... 6MPa, the maximum load is 10KN, ... stroke ... 100mm",
+    ),
+    Claim("fig1_circuit", "Fig. 1", "hydraulic control system schematic diagram"),
+    Claim(
+        "table1_components",
+        "Table 1; Conclusion",
+        "After calculating the selection of each component ... (Table 1); 'the calculation "
+        "and selection of hydraulic components were completed'",
+    ),
+    Claim("load_pressure_rule", "Hydraulic control system design, text", "P_L <= 2/3 P_s"),
+    Claim(
+        "max_inlet_pressure",
+        "Hydraulic control system design, text",
+        "the maximum pressure of the hydraulic cylinder inlet is 4.25MPa",
+    ),
+    Claim(
+        "max_working_pressure",
+        "Hydraulic control system design, text",
+        "So the maximum working pressure of the hydraulic control system is 6.375MPa",
+    ),
+    Claim(
+        "no_change_above_6375",
+        "Hydraulic control system design, text",
+        "When Ps>6.375MPa, the simulation data ... have no change",
+    ),
+    Claim(
+        "changes_in_band",
+        "Hydraulic control system design, text",
+        "When P_s is 4.25~6.375MPa, the relevant performance ... shows obvious changes",
+    ),
+    # --- pressure sweep (Figs 2-3)
+    Claim(
+        "fig2_grid",
+        "Fig. 2, text",
+        "4.25MPa~6.4MPa is divided into 11 points (4.246, ..., 6.375)",
+    ),
+    Claim(
+        "fig2_no_effect_below_2kN",
+        "Fig. 2, text",
+        "the system input force is below 2000N, and the relief valve operating pressure has "
+        "almost no effect",
+    ),
+    Claim(
+        "fig2_worst_at_lowest_pressure",
+        "Fig. 2, text",
+        "2000~10000N ... the error ... shows obvious fluctuation. It is most obvious ... at "
+        "4.25MPa ... insufficient system pressure",
+    ),
+    Claim(
+        "fig3_optimum",
+        "Fig. 3, text; Abstract; Conclusion",
+        "the relief valve pressure is 5.58 MPa when the system input and output are minimal",
+    ),
+    Claim(
+        "fig3_polynomial_minimum",
+        "Fig. 3, text",
+        "11 points for curve fitting using 'Polynomial' ... minimum ... 5.58MPa",
+    ),
+    # --- modelling (Eq. 1-13, Figs 4-5)
+    Claim("fig4_control_scheme", "Fig. 4", "control scheme diagram of electro-hydraulic servo"),
+    Claim(
+        "eq1_4_valve_coefficients",
+        "Eq. 1-4",
+        "q_L = K_q x_v - K_c p_L ... K_p = 2(p_s - p_L)/x_v = K_q/K_c",
+    ),
+    Claim(
+        "eq5_7_cylinder",
+        "Eq. 5-7",
+        "continuity q_L = A_p dx_p/dt + C_tp p_L + V_t/(4 beta_e) dp_L/dt; force balance",
+    ),
+    Claim(
+        "eq8_cylinder_tf",
+        "Eq. 8",
+        "G_h(s) = K_sv/(A_p K_ce) (s^2/w_m^2 + 1) / ((s/w_r + 1)(s^2/w_h^2 + 2 xi_h/w_h s + 1))",
+    ),
+    Claim("eq9_valve_gain", "Eq. 9", "the servo valve is directly regarded as a proportional link"),
+    Claim("eq10_sensor_gain", "Eq. 10; Table 1", "K_fF = 10V / 10000N = 1e-3 V/N (0~1000kg)"),
+    Claim("eq11_amplifier_gain", "Eq. 11", "K_a = 810mA / 24V = 33.75mA/V"),
+    Claim(
+        "eq12_13_system_model",
+        "Eq. 12-13",
+        "G(s) = K_a K_sv K_q/K_ce A_p K_fF (s^2/w_m^2 + 1) / ((s/w_r + 1)(...))",
+    ),
+    # --- orthogonal test (Tables 2-4)
+    Claim(
+        "table2_levels",
+        "Table 2",
+        "five factors and four levels (E: 214, 244, 274, 30)",
+    ),
+    Claim(
+        "table3_array",
+        "Table 3, text",
+        "this test is a five-factor four-level test, so L16(4^5) is the most appropriate",
+    ),
+    Claim("table3_D_levels", "Table 3", "D (Wr) 0.186, 0.286, 0.386, 0.486"),
+    Claim("table4_recomputed", "Table 4", "extreme variance analysis (K, k, R) of Table 3"),
+    Claim(
+        "table4_text_ranking",
+        "text after Table 4",
+        "flow gain coefficient and hydraulic cylinder intrinsic frequency have the greatest "
+        "influence",
+    ),
+    Claim(
+        "identified_parameters",
+        "Abstract; Conclusion",
+        "flow gain coefficient and stiffness damping ratio as the important parameters to be "
+        "identified",
+    ),
+    Claim(
+        "overshoot_as_index",
+        "Abstract; Conclusion",
+        "take the system response overshooting amount as the evaluation index",
+    ),
+    # --- identification (Eq. 14-15, Figs 5-11)
+    Claim("fig5_procedure", "Fig. 5", "flowchart for model parameter identification"),
+    Claim(
+        "eq14_order",
+        "Eq. 14, text",
+        "a fifth-order, two-unknown parameter transfer function",
+    ),
+    Claim("eq14_hydraulic_pair", "Eq. 14", "(1/59536 s^2 + 1.64e-3 s + 1)"),
+    Claim("eq14_omega_m", "Eq. 14", "K_q (107.74 s^2 + 8.62e4)"),
+    Claim(
+        "eq15_expansion",
+        "Eq. 15",
+        "G(s) = (5.92e-2 s^2 + 3.26) / (6.02e-5 s^3 + 5.92e-2 s^2 + 1.64e-3 s + 1)",
+    ),
+    Claim("eq15_poles", "Eq. 15 vs Eq. 14", "Eq. 15 is Eq. 14 with Kq = 3.78e-5, Wr = 0.277"),
+    Claim("eq15_dc_gain", "Eq. 15", "DC gain 3.26 (numerator constant over denominator's)"),
+    Claim(
+        "fig6_8_data",
+        "Figs 6-8, text",
+        "1002 groups of step signals ... in 10s ... 0 to 10000 ... sampling time ... 0.01",
+    ),
+    Claim("fig9_fit", "Fig. 9, text", "the fit is not satisfactory, only 45.7%"),
+    Claim(
+        "fig10_windows",
+        "Fig. 10, text",
+        "the first 5s for model identification, and the last 5s for data validation",
+    ),
+    Claim("fig11_fit", "Fig. 11, text", "The fit ... is 78.4%, which is a significant improvement"),
+    Claim(
+        "fig11_parameters",
+        "Fig. 11, text",
+        "Kq-flow gain coefficient is 3.78e-5 and the Wr-stiffness damping ratio is 0.277",
+    ),
+    Claim(
+        "accurate_model",
+        "Abstract; Conclusion",
+        "use least squares to identify the parameters to obtain an accurate model",
+    ),
+    # --- control (Eq. 16-24, Figs 12-16)
+    Claim(
+        "fig12_pid",
+        "Fig. 12, text",
+        "Kp=9, Ki=0.9, Kd=0.2 ... reaches a steady state in 0.9s ... a certain amount of overshoot",
+    ),
+    Claim("fig13_scheme", "Fig. 13", "ui, ug, uf, u are used as inputs to the BP neural network"),
+    Claim(
+        "eq16_hidden_neurons",
+        "Eq. 16; Fig. 14",
+        "s_1 = sqrt(S + S_2 + (1~10)) ... The number of neurons in the hidden layer is 12",
+    ),
+    Claim(
+        "eq17_18_activations",
+        "Eq. 17-18",
+        "logistic function for the output layer ... tanh ... for the hidden layer",
+    ),
+    Claim("eq19_pid_law", "Eq. 19", "u(k) = u(k-1) + K_p[u_g(k) - u_g(k-1)] + K_I u_g(k) + ..."),
+    Claim(
+        "eq20_24_learning",
+        "Eq. 20-24",
+        "weight coefficients are updated using the gradient descent method",
+    ),
+    Claim("fig15_gains", "Fig. 15, text; Conclusion", "Kp=0.53, Ki=0.49, Kd=0.39"),
+    Claim("fig16_settling", "Fig. 16, text; Abstract", "the overtime ts is only 0.02 s"),
+    Claim(
+        "fig16_overshoot",
+        "Fig. 16, text",
+        "the amount of overshoot has not been significantly reduced",
+    ),
+    Claim(
+        "fig16_shortened",
+        "Fig. 16, text",
+        "the tuning time of BP-PID is shortened by 0.75s compared with the traditional PID",
+    ),
+    Claim(
+        "improvement_96",
+        "Abstract; Conclusion",
+        "The adjustment time ... is 0.02s, which is 96% higher than ... traditional PID",
+    ),
+    Claim(
+        "adaptive_control",
+        "Fig. 16, text; Abstract; Conclusion",
+        "When the load ... is changed ... adjust the weights ... Realize the ... adaptive control",
+    ),
+    # --- experiment (Figs 17-18)
+    Claim("fig17_bench", "Fig. 17", "general assembly of the test stand"),
+    Claim(
+        "fig18_pid",
+        "Fig. 18, text",
+        "The input force is 5000 N. The adjustment time ... is 0.8s, and the overshoot is large",
+    ),
+    Claim(
+        "fig18_bppid",
+        "Fig. 18, text",
+        "the adjustment time ... is 0.4s, with a slight decrease in the overshooting amount",
+    ),
+    Claim("fig19_reference", "Experiment, text", "Figure 19 shows the test bench using the BP-PID"),
+)
+
+
+def claim(key: str) -> Claim:
+    """The claim ``key`` of :data:`CLAIMS`.
+
+    Parameters
+    ----------
+    key : str
+        A key of one of :data:`CLAIMS`.
+
+    Returns
+    -------
+    Claim
+
+    Raises
+    ------
+    KeyError
+        If the paper makes no such claim here (the message names the key).
+    """
+    for c in CLAIMS:
+        if c.key == key:
+            return c
+    raise KeyError(f"no paper claim {key!r}")

@@ -86,9 +86,13 @@ def build(manifest: Manifest, force: bool = False) -> Built:
     with artefacts.OutputLock(out):
         digest = inputs_digest(manifest)
         kept = None if force else _unchanged(out, digest)
-        if kept is not None:
+        if kept is not None and not _claims_missing(manifest):
             return kept
         report = collect(manifest)
+        if report.claims:  # beside the report, before it: a stamped report implies them
+            from hydrocli.report import claims
+
+            claims.write(out, report.claims)
         counts: dict[str, int] = {}
         for c in report.comparisons:
             counts[c.verdict] = counts.get(c.verdict, 0) + 1
@@ -114,7 +118,14 @@ def build(manifest: Manifest, force: bool = False) -> Built:
 # --------------------------------------------------------------------------- rebuild check
 _STAMP = re.compile(r"<!-- hydrocli report inputs (\{.*?\}) -->")
 #: Files of the output folder the report does not show (or writes itself).
-_NOT_SHOWN = {HTML_NAME, MD_NAME, "run-record.json"}
+_NOT_SHOWN = {HTML_NAME, MD_NAME, "run-record.json", "claims.csv", "claims.json"}
+
+
+def _claims_missing(manifest: Manifest) -> bool:
+    """True when the paper audit's files should be beside the report but are not."""
+    out = manifest.output_dir
+    wanted = manifest.model.reference == "paper"
+    return wanted and not all((out / n).is_file() for n in ("claims.csv", "claims.json"))
 
 
 def inputs_digest(manifest: Manifest) -> str:

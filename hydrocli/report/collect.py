@@ -18,7 +18,7 @@ from hydrocli.manifest import Manifest
 from hydrocli.report.sections import spec_for
 from hydrocli.report.spec import MISSING, Comparison, Table, compare, fmt, lookup
 
-__all__ = ["StageSection", "Report", "collect", "environment", "flatten"]
+__all__ = ["StageSection", "Report", "collect", "environment", "flatten", "paper_claims"]
 
 NOT_IN_MANIFEST = "not in manifest"
 
@@ -114,6 +114,8 @@ class Report:
         Python and library versions.
     reference : str or None, optional
         The manifest's ``reference`` (``"paper"``) or None.
+    claims : list of hydrocli.report.claims.ClaimRow, optional
+        The paper audit's rows (only with ``reference: paper``).
     """
 
     experiment: str
@@ -128,6 +130,7 @@ class Report:
     manifest_text: str = ""
     environment: dict[str, str] = field(default_factory=dict)
     reference: str | None = None  # the manifest's ``reference`` (``"paper"``) or None
+    claims: list[Any] = field(default_factory=list)  # claims.ClaimRow, with the paper only
 
     @property
     def comparisons(self) -> list[Comparison]:
@@ -163,7 +166,30 @@ def collect(manifest: Manifest) -> Report:
         manifest_text=artefacts.read_text(manifest.path) or "",
         environment=environment(),
         reference=manifest.model.reference,
+        claims=paper_claims(manifest, sections),
     )
+
+
+def paper_claims(manifest: Manifest, sections: list[StageSection]) -> list[Any]:
+    """The paper audit's rows (:mod:`hydrocli.report.claims`), for ``reference: paper`` only.
+
+    Parameters
+    ----------
+    manifest : Manifest
+        The run's manifest.
+    sections : list of StageSection
+        The stages' sections, as collected.
+
+    Returns
+    -------
+    list of hydrocli.report.claims.ClaimRow
+        Empty unless the manifest asks for the paper comparison.
+    """
+    if manifest.model.reference != "paper":
+        return []
+    from hydrocli.report import claims
+
+    return claims.evaluate(claims.Evidence.read(manifest.output_dir, sections))
 
 
 def environment() -> dict[str, str]:

@@ -38,6 +38,8 @@ td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 white-space:nowrap;border:1px solid currentColor}
 .agrees,.up-to-date{color:var(--ok)}.differs,.stale,.invalid{color:var(--warn)}
 .not-run,.missing,.not-in-manifest,.not-reported,.not-comparable{color:var(--muted)}
+.reproduced{color:var(--ok)}.self-contradicted{color:var(--bad)}
+.not-testable-here{color:var(--muted)}
 .fail{color:var(--bad);font-weight:600}
 figure{margin:12px 0 18px}figure img{max-width:100%;height:auto;border:1px solid var(--line)}
 figcaption{font-size:13px;color:var(--muted)}
@@ -90,6 +92,7 @@ def render(report: Report) -> str:
         _nav(report),
         _overview(report),
         _comparison(report) if report.reference == "paper" else "",
+        _errata(report) if report.reference == "paper" else "",
         _provenance(report),
     ]
     parts += [_section(s) for s in report.sections]
@@ -101,6 +104,7 @@ def _nav(report: Report) -> str:
     links = ['<a href="#overview">overview</a>']
     if report.reference == "paper":
         links.append('<a href="#paper">paper comparison</a>')
+        links.append('<a href="#errata">errata and claims</a>')
     links.append('<a href="#provenance">provenance</a>')
     links += [f'<a href="#stage-{s.name}">{escape(s.cli)}</a>' for s in report.sections]
     return "<nav>" + "".join(links) + "</nav>"
@@ -154,6 +158,49 @@ def _comparison(report: Report) -> str:
             cls="cmp",
         )
     )
+
+
+def _errata(report: Report) -> str:
+    """The paper's misprints together, then every claim with this run's verdict."""
+    from hydrocli.report.claims import misprint_rows, verdict_counts
+
+    mis = _table(
+        ["where", "kind", "printed", "corrected", "why"],
+        [[escape(c) for c in row] for row in misprint_rows()],
+        raw=True,
+        cls="cmp",
+    )
+    rows = [
+        [
+            escape(r.claim),
+            escape(r.where),
+            escape(r.measured),
+            _verdict_badge(r.verdict),
+            escape(r.reason),
+        ]
+        for r in report.claims
+    ]
+    counts = ", ".join(f"{n} {v}" for v, n in verdict_counts(report.claims).items())
+    return (
+        '<h2 id="errata">Errata and claims</h2>'
+        "<h3>Misprints and inconsistencies</h3>"
+        '<p class="note">Numbers the paper prints that its own other numbers contradict, '
+        "computed from those numbers.</p>" + mis + "<h3>Claims, one by one</h3>"
+        '<p class="note">Every numbered equation, table and figure of the paper and each '
+        "claim of its abstract and conclusion, checked against this run or against the "
+        f"paper's own numbers ({escape(counts)}). Also as <code>claims.csv</code> and "
+        "<code>claims.json</code> beside this report.</p>"
+        + _table(["claim", "place", "this run", "verdict", "reason"], rows, raw=True, cls="cmp")
+    )
+
+
+def _verdict_badge(verdict: str) -> str:
+    """A claim's verdict badge (the self-contradiction verdict gets a short class name)."""
+    from hydrocli.report.claims import SELF
+
+    if verdict == SELF:
+        return f'<span class="badge self-contradicted">{escape(verdict)}</span>'
+    return _badge(verdict)
 
 
 def _comparison_row(c: Comparison, show_stage: bool) -> list[str]:

@@ -78,6 +78,7 @@ def render(report: Report) -> str:
             ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
             [_cmp(c, True) for c in report.comparisons],
         )
+        out += _errata(report)
     else:
         out += table(
             ["stage", "what", "state"], [[s.cli, s.title, _state(s)] for s in report.sections]
@@ -114,6 +115,23 @@ def render(report: Report) -> str:
     for s in report.sections:
         out += _section(s)
     return "\n".join(out).rstrip() + "\n"
+
+
+def _errata(report: Report) -> list[str]:
+    """The paper's misprints together, then every claim with this run's verdict."""
+    from hydrocli.report.claims import misprint_rows, verdict_counts
+
+    counts = ", ".join(f"{n} {v}" for v, n in verdict_counts(report.claims).items())
+    out = ["## Errata and claims", "", "**Misprints and inconsistencies**", ""]
+    out += table(["where", "kind", "printed", "corrected", "why"], misprint_rows())
+    out += [
+        f"**Claims, one by one** ({counts}; also `claims.csv` and `claims.json` beside this file)",
+        "",
+    ]
+    return out + table(
+        ["claim", "place", "this run", "verdict", "reason"],
+        [[r.claim, r.where, r.measured, r.verdict, r.reason] for r in report.claims],
+    )
 
 
 def _section(s: StageSection) -> list[str]:

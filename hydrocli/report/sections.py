@@ -212,6 +212,13 @@ SIZING = StageSpec(
             unit="mV/N",
             scale=1e3,
             spec=".3g",
+            comparable=False,
+            note=lambda r: (
+                "convention: Eq. 10 reads Table 1's 1000 kg as 10 kN (g = 10); with "
+                f"g = {paper.G0} it is "
+                f"{paper.misprint('sensor_gain_convention').corrected * 1e3:.4g} mV/N; "
+                "this run's gain is the manifest's (equal to Eq. 10 by construction)"
+            ),
         ),
         PaperRow(
             "amplifier gain K_a (Eq. 11)",
@@ -220,6 +227,9 @@ SIZING = StageSpec(
             unit="mA/V",
             scale=1e3,
             spec=".4g",
+            comparable=False,
+            note="convention: 810 mA / 24 V divides by the amplifier's supply voltage, not its "
+            "input span (not given); this run's gain is the manifest's (equal by construction)",
         ),
     ),
     tables=(_sizing_checks,),
