@@ -29,7 +29,7 @@ from hydrocli.daq.serial_target import SerialTarget
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 #: Gains that keep the nonlinear plant stable at each rate (per-sample gains of Eq. 19).
 GAINS = {100.0: (1.0, 0.3, 0.0), 1000.0: (2.0, 0.1, 0.0)}  # robust to late commands

@@ -28,10 +28,10 @@ import time
 import numba
 import numpy as np
 
+from hydrocli.control import reference
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant import reference
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 from hydrocli.stages.pressure_sweep import Params as SweepParams
 
 TOLERANCES = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)

@@ -77,7 +77,7 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
     from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
     from hydrocli.control.pid import PID, discretise
     from hydrocli.plant.linear import from_physical
-    from hydrocli.plant.params import from_bench
+    from hydrocli.stages.physics import from_bench
 
     ts, lm = 1e-3, from_physical(from_bench(Bench()))
     bp = BPPID(
@@ -105,7 +105,7 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
     """Wall time of just the executor map of the stage's batch function (no stage work)."""
     from functools import partial
 
-    from hydrocli.plant.params import from_bench
+    from hydrocli.stages.physics import from_bench
 
     n = round(params.duration / Controller().sample_time)
     rows = np.column_stack(

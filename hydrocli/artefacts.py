@@ -28,7 +28,7 @@ import numpy as np
 
 from hydrocli import __version__, interrupts
 from hydrocli.errors import ArtefactError, LockError
-from hydrocli.stages.base import Dataset, StageOutput
+from hydrocli.outputs import Dataset, StageOutput
 
 __all__ = [
     "Artefact",

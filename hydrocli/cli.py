@@ -202,12 +202,11 @@ def _execute(
     **kw: Any,
 ) -> list[runner.StageRun]:
     from hydrocli.executors import merge
+    from hydrocli.sources import RunOptions
 
     # the CLI's --executor/--scheduler override the manifest's executor: section
-    kw["options"] = {
-        "executor": merge(m.model.executor, executor, scheduler),
-        **(kw.get("options") or {}),
-    }
+    bench = kw.pop("bench", {})
+    kw["options"] = RunOptions(merge(m.model.executor, executor, scheduler), **bench)
     runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
     if as_json:
         _dump(_runs_json(m, runs))
@@ -491,7 +490,7 @@ def docs(
     quiet: Quiet = False,
 ) -> None:
     """Generate docs/manifest.md (from the schema) and docs/artefacts.md (from a quick run)."""
-    from hydrocli.report import docs as gen
+    from hydrocli import docgen as gen
 
     rows = gen.generate(folder, check=check, artefact_docs=not no_artefacts)
     for r in rows:
@@ -596,7 +595,7 @@ def bench_command(
         raise InputError(f"--port {port!r} names a DAQ, but --target is 'simulator'; drop one")
     if port is not None:
         target = "serial"  # a given port means the real bench, never a silent simulator run
-    opts = {k: v for k, v in {"target": target, "port": port, "baud": baud}.items() if v}
+    opts = {"target": target, "port": port, "baud": baud}
     hardware = (target or "") == "serial" or port is not None  # a real bench always runs
     m = _load(manifest_path, output)
     _execute(
@@ -606,7 +605,7 @@ def bench_command(
         only="bench",
         force=force or hardware,
         strict=strict,
-        options=opts,
+        bench=opts,
     )
 
 
@@ -654,15 +653,16 @@ def daq_emulator(
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
     from hydrocli.daq.emulator import run_emulator
+    from hydrocli.stages.physics import plant_params
 
     m = _load(manifest_path)
     run_emulator(
-        m.bench,
+        plant_params(m.bench),
         pty=pty,
         tcp=tcp,
         faults=fault or [],
         seed=seed,
-        force_noise=noise,
+        force_noise=m.bench.sensor.noise if noise is None else noise,
         announce=lambda line: print(line, flush=True),
         listen_all=listen_all,
         max_version=protocol,

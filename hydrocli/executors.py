@@ -100,7 +100,7 @@ def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
     Parameters
     ----------
     options : dict, optional
-        A stage's ``ctx.options``; ``options["executor"]`` may be missing (serial), a kind
+        The run's options; ``options["executor"]`` may be missing (serial), a kind
         name, a mapping of :class:`~hydrocli.manifest.ExecutorSettings` fields or the model.
 
     Returns
@@ -154,12 +154,12 @@ def merge(
 
 
 def get_executor(options: dict[str, Any] | None = None) -> Executor:
-    """The executor a stage should use, from ``ctx.options["executor"]``.
+    """The executor a stage should use (the runner puts it in ``ctx.executor``).
 
     Parameters
     ----------
     options : dict, optional
-        A stage's ``ctx.options`` (see :func:`settings`).
+        ``{"executor": settings}`` (see :func:`settings`).
 
     Returns
     -------

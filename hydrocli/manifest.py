@@ -5,6 +5,10 @@ the controller that closes the loop in the simulated stages, an ``artefacts`` ta
 (name -> path inside the output folder) and, per stage, its parameters plus which artefacts it
 reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
+
+This module holds schemas only and imports no stage: the stage sections are validated against
+the :class:`StageRegistry` that :mod:`hydrocli.stages` hands over (:func:`use_stages`, called
+when that package is imported), or one passed to :func:`load` explicitly.
 """
 
 from __future__ import annotations
@@ -13,7 +17,7 @@ import importlib.resources
 import posixpath
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal
+from typing import Any, Literal, Protocol
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -392,6 +396,40 @@ class Manifest:
         return Manifest(self.path, self.model, self.stages, output, self.builtin, self.lines)
 
 
+# --------------------------------------------------------------------------- stage registry
+class StageRegistry(Protocol):
+    """What validating the ``stages:`` section needs to know (:mod:`hydrocli.stages` is one)."""
+
+    NAMES: tuple[str, ...]
+
+    def params_class(self, name: str) -> type[StageConfig]: ...
+    def required_inputs(self, name: str) -> tuple[str, ...]: ...
+
+
+_REGISTRY: list[StageRegistry] = []
+
+
+def use_stages(registry: StageRegistry) -> None:
+    """Make ``registry`` the default for :func:`load` and :func:`json_schema`.
+
+    Parameters
+    ----------
+    registry : StageRegistry
+        The known stages; :mod:`hydrocli.stages` registers itself when imported.
+    """
+    _REGISTRY[:] = [registry]
+
+
+def _stages(registry: StageRegistry | None) -> StageRegistry:
+    if registry is not None:
+        return registry
+    if not _REGISTRY:
+        raise RuntimeError(
+            "hydrocli.manifest: no stage registry (import hydrocli.stages, or pass stages=)"
+        )
+    return _REGISTRY[0]
+
+
 # --------------------------------------------------------------------------- loading
 BUILTIN = {"paper", "quick"}
 
@@ -435,13 +473,15 @@ def resolve_path(arg: str | Path | None) -> tuple[Path, bool]:
     return p, False
 
 
-def load(arg: str | Path | None = None) -> Manifest:
+def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> Manifest:
     """Load and validate a manifest.
 
     Parameters
     ----------
     arg : str or Path, optional
         Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
+    stages : StageRegistry, optional
+        The known stages (default: :mod:`hydrocli.stages`, once imported).
 
     Returns
     -------
@@ -452,6 +492,7 @@ def load(arg: str | Path | None = None) -> Manifest:
     ManifestError
         On any problem, naming the file, key path and what is expected.
     """
+    registry = _stages(stages)
     path, builtin = resolve_path(arg)
     text = _read_bounded(path)
     data, lines = _load_yaml(path, text)
@@ -460,11 +501,11 @@ def load(arg: str | Path | None = None) -> Manifest:
     try:
         model = ManifestModel.model_validate(data)
     except ValidationError as exc:
-        raise _manifest_error(path, exc, lines) from None
-    stages = _validate_stages(path, model, lines)
+        raise _manifest_error(path, exc, lines, ManifestModel) from None
+    configs = _validate_stages(path, model, lines, registry)
     base = Path.cwd() if builtin else path.parent
     out = base / model.output if model.output else Path.cwd() / "results" / model.experiment
-    return Manifest(path, model, stages, out, builtin, lines)
+    return Manifest(path, model, configs, out, builtin, lines)
 
 
 def _read_bounded(path: Path) -> str:
@@ -553,8 +594,8 @@ def _manifest_error(
     path: Path,
     exc: ValidationError,
     lines: dict,
+    root: type[BaseModel],
     prefix: tuple[str, ...] = (),
-    root: type[BaseModel] | None = None,
 ) -> ManifestError:
     err = exc.errors()[0]
     loc = tuple(str(p) for p in (*prefix, *err["loc"]))
@@ -562,7 +603,7 @@ def _manifest_error(
     line = _nearest_line(lines, loc)
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
-        msg = "unknown key" + _allowed_keys(exc, err, root)
+        msg = "unknown key" + _allowed_keys(root, err)
     elif err["type"] == "missing":
         msg = "required key is missing"
     elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
@@ -577,26 +618,17 @@ def _manifest_error(
 _BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
 
 
-def _allowed_keys(
-    exc: ValidationError, err: ErrorDetails, root: type[BaseModel] | None = None
-) -> str:
-    """The keys allowed where an unknown one was found (``root``: the validated model, needed
-    for stages, whose parameter classes all share one title)."""
+def _allowed_keys(root: type[BaseModel], err: ErrorDetails) -> str:
     try:
-        model = _model_at(exc.title, err["loc"][:-1], root)
+        model = _model_at(root, err["loc"][:-1])
     except Exception:
         return ""
     return f" (allowed: {', '.join(model.model_fields)})" if model else ""
 
 
-def _model_at(
-    title: str, loc: tuple, root: type[BaseModel] | None = None
-) -> type[BaseModel] | None:
-    from hydrocli import stages as registry
-
-    model: Any = (
-        root or {"ManifestModel": ManifestModel}.get(title) or registry.params_by_title(title)
-    )
+def _model_at(root: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
+    """The model of the mapping at ``loc`` inside ``root`` (None if not a plain model)."""
+    model: Any = root
     for part in loc:
         if model is None or not hasattr(model, "model_fields"):
             return None
@@ -612,9 +644,9 @@ def _nearest_line(lines: dict, loc: tuple[str, ...]) -> int | None:
     return None
 
 
-def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str, StageConfig]:
-    from hydrocli import stages as registry
-
+def _validate_stages(
+    path: Path, model: ManifestModel, lines: dict, registry: StageRegistry
+) -> dict[str, StageConfig]:
     configs: dict[str, StageConfig] = {}
     for name, raw in model.stages.items():
         if name not in registry.NAMES:
@@ -627,11 +659,11 @@ def _validate_stages(path: Path, model: ManifestModel, lines: dict) -> dict[str,
         try:
             configs[name] = params.model_validate(raw or {})
         except ValidationError as exc:
-            raise _manifest_error(path, exc, lines, ("stages", name), params) from None
+            raise _manifest_error(path, exc, lines, params, ("stages", name)) from None
     _check_artefacts(path, model, configs, lines)
     _check_record_lengths(path, model, configs, lines)
-    order = _topological(path, model, configs, lines)
-    _check_required_inputs(path, configs, order, lines)
+    order = _topological(path, configs, lines, registry)
+    _check_required_inputs(path, configs, order, lines, registry)
     return {n: configs[n] for n in order}
 
 
@@ -732,9 +764,7 @@ def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dic
                 )
 
 
-def _topological(path: Path, model: ManifestModel, configs: dict, lines: dict) -> list[str]:
-    from hydrocli import stages as registry
-
+def _topological(path: Path, configs: dict, lines: dict, registry: StageRegistry) -> list[str]:
     writer = {(c.writes or s): s for s, c in configs.items()}
     deps = {s: {writer[a] for a in c.reads} for s, c in configs.items()}
     rank = {n: i for i, n in enumerate(registry.NAMES)}
@@ -760,9 +790,9 @@ def _topological(path: Path, model: ManifestModel, configs: dict, lines: dict) -
     return order
 
 
-def _check_required_inputs(path: Path, configs: dict, order: list[str], lines: dict) -> None:
-    from hydrocli import stages as registry
-
+def _check_required_inputs(
+    path: Path, configs: dict, order: list[str], lines: dict, registry: StageRegistry
+) -> None:
     writer = {(c.writes or s): s for s, c in configs.items()}
     for stage in order:
         have = {writer[a] for a in configs[stage].reads}
@@ -775,10 +805,19 @@ def _check_required_inputs(path: Path, configs: dict, order: list[str], lines: d
                 )
 
 
-def json_schema() -> dict[str, Any]:
-    """The manifest's JSON Schema, with each known stage's parameters spelled out."""
-    from hydrocli import stages as registry
+def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
+    """The manifest's JSON Schema, with each known stage's parameters spelled out.
 
+    Parameters
+    ----------
+    stages : StageRegistry, optional
+        The known stages (default: :mod:`hydrocli.stages`, once imported).
+
+    Returns
+    -------
+    dict
+    """
+    registry = _stages(stages)
     schema = ManifestModel.model_json_schema()
     props = {n: registry.params_class(n).model_json_schema() for n in registry.NAMES}
     schema["properties"]["stages"] = {

@@ -24,7 +24,8 @@ from hydrocli.errors import (
     StageError,
 )
 from hydrocli.manifest import Manifest
-from hydrocli.stages.base import StageContext, null_progress
+from hydrocli.outputs import null_progress
+from hydrocli.sources import RunOptions, stage_context
 
 __all__ = [
     "StageStatus",
@@ -309,7 +310,7 @@ def run(
     force: bool | set[str] = False,
     dry_run: bool = False,
     strict: bool = False,
-    options: dict[str, Any] | None = None,
+    options: RunOptions | None = None,
     reporter: Reporter | None = None,
 ) -> list[StageRun]:
     """Run the selected stages in order, skipping those already up to date.
@@ -325,8 +326,8 @@ def run(
         Report what would run without running or locking anything.
     strict : bool
         Make a failed design check (``results["checks_failed"]``) an error.
-    options : dict, optional
-        CLI-only options passed to stages as ``ctx.options``.
+    options : RunOptions, optional
+        Command-line choices (executor, bench target) that are no stage's parameters.
     reporter : Reporter, optional
 
     Returns
@@ -354,7 +355,7 @@ def run(
                 continue
             reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
             reporter.stage_start(stage, reason)
-            runs.append(_run_stage(manifest, stage, reason, strict, options or {}, reporter))
+            runs.append(_run_stage(manifest, stage, reason, strict, options, reporter))
             states = {}
         return runs
 
@@ -384,7 +385,7 @@ def _run_stage(
     stage: str,
     reason: str,
     strict: bool,
-    options: dict[str, Any],
+    options: RunOptions | None,
     reporter: Reporter,
 ) -> StageRun:
     mod = stages.module(stage)
@@ -394,28 +395,17 @@ def _run_stage(
         manifest.producer(a): artefacts.read(manifest.artefact_path(a), manifest.producer(a))
         for a in cfg.reads
     }
-    ctx = StageContext(
-        stage=stage,
-        bench=manifest.bench,
-        controller=manifest.controller,
-        seed=manifest.seed,
-        inputs=inputs,
-        progress=reporter.progress,
-        options={
-            "manifest_dir": manifest.path.parent,
-            "output_dir": manifest.output_dir,
-            "artefact_path": out_path,
-            **options,
-        },
-    )
-    for target in (out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"):
-        artefacts.confine(target, manifest.output_dir)
+    writes = [out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"]
     if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
-        rec = artefacts.confine(out_path.with_suffix(".recording.h5"), manifest.output_dir)
-        ctx.options.setdefault("recorder", lambda attrs=None: artefacts.Recording(rec, attrs))
+        writes.append(out_path.with_suffix(".recording.h5"))
+    for target in writes:
+        artefacts.confine(target, manifest.output_dir)
     started = time.perf_counter()
     wall = datetime.now(UTC).isoformat(timespec="seconds")
     try:
+        # the runner opens what the stage reads (recordings) and builds what it drives (the
+        # bench target, the recording sink, the executor): the stage itself stays pure
+        ctx = stage_context(manifest, stage, mod, inputs, options, reporter.progress)
         output = mod.run(cfg, ctx)
         provenance = {
             "params": stage_params(manifest, stage),

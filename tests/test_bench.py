@@ -5,12 +5,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from hydrocli import artefacts
+from hydrocli import artefacts, sources
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.control.store import to_datasets
 from hydrocli.errors import InputError, StageError
 from hydrocli.manifest import Bench, Controller
+from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
 
@@ -45,15 +46,19 @@ def tune(tmp_path_factory):
     return artefacts.read(path, "tune")
 
 
-def ctx(tune=None, **options):
-    return StageContext(
+def ctx(tune=None, params=None, recorder=None, **options):
+    """What the runner hands the bench stage: a simulator (or serial) target, a recorder."""
+    c = StageContext(
         stage="bench",
         bench=Bench(),
         controller=Controller(sample_time=TS),
         seed=7,
         inputs={"tune": tune} if tune else {},
-        options=options,
+        recorder=recorder,
     )
+    p = params or bench.Params(profile=PROFILE)
+    c.target = sources.bench_target(p, c.bench, c.inputs, c.rng("noise"), RunOptions(**options))
+    return c
 
 
 def test_runs_every_tuned_controller_with_metrics(tune):
@@ -85,7 +90,7 @@ def test_same_manifest_same_artefact_bytes(tune, tmp_path):
     params = bench.Params(profile=PROFILE, force_noise=20.0)
     paths = []
     for i in range(2):
-        out = bench.run(params, ctx(tune))
+        out = bench.run(params, ctx(tune, params))  # the target carries the noise
         paths.append(tmp_path / f"b{i}.h5")
         artefacts.write(paths[-1], "bench", out, {"seed": 7})
     assert paths[0].read_bytes() == paths[1].read_bytes()

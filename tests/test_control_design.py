@@ -15,7 +15,7 @@ from hydrocli.control.design import (
 from hydrocli.control.pid import PID, discretise, step_response
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 MODEL = from_physical(from_bench(Bench()))
 TS = 1e-3

@@ -13,7 +13,7 @@ from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 TS = 1e-3
 N = 800

@@ -22,7 +22,7 @@ from hydrocli.control.robustness import (
 )
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 TS = 1e-3
 

@@ -11,7 +11,7 @@ from hydrocli.daq.target import Reading, SimulatorTarget
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 RATE = 500.0
 LOCKS = Interlocks(force_limit=1.05e4, pressure_limit=9e6, force_range=1e4, sample_timeout=0.05)

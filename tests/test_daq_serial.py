@@ -17,14 +17,15 @@ import tty
 import numpy as np
 import pytest
 
-from hydrocli import artefacts
+from hydrocli import artefacts, sources
 from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link, serve
 from hydrocli.errors import DAQError, Interrupted
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.plant.params import from_bench
+from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.physics import from_bench
 
 RATE = 200.0
 PROFILE = [{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 0.4}]
@@ -39,10 +40,13 @@ def params(**kw) -> bench.Params:
     return bench.Params(**kw)
 
 
-def context(tmp_path, **options) -> StageContext:
-    path = tmp_path / "bench.recording.h5"
-    options.setdefault("recorder", lambda attrs=None: artefacts.Recording(path, attrs))
-    return StageContext(stage="bench", bench=Bench(), controller=CTRL, seed=3, options=options)
+def context(tmp_path, p=None, **options) -> StageContext:
+    """What the runner hands the bench stage: the target (built, not opened), a recorder."""
+    recorder = sources.recorder(tmp_path / "bench.recording.h5")
+    ctx = StageContext(stage="bench", bench=Bench(), controller=CTRL, seed=3, recorder=recorder)
+    opts = RunOptions(**options)
+    ctx.target = sources.bench_target(p or params(), ctx.bench, {}, ctx.rng("noise"), opts)
+    return ctx
 
 
 @contextlib.contextmanager
@@ -188,10 +192,9 @@ class MemorySink:
 
 
 def test_nack_on_a_rate_the_device_cannot_do(tmp_path):
-    ctx = context(tmp_path, target="serial")
-    ctx.controller = Controller(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
     with emulator_pty() as (port, _), pytest.raises(DAQError, match="exceeds the device"):
-        ctx.options["port"] = port
+        ctx = context(tmp_path, target="serial", port=port)
+        ctx.controller = Controller(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
         bench.run(params(), ctx)
 
 
@@ -312,13 +315,14 @@ def test_sigterm_mid_run_saves_and_stops(tmp_path):
 
         yield Task()
 
-    ctx = context(tmp_path)
+    p = params(flush_every=20, realtime=True)
+    ctx = context(tmp_path, p)
     ctx.progress = progress
     before = signal.getsignal(signal.SIGTERM)
     with pytest.raises(
         Interrupted, match="pid: interrupted by SIGTERM; safe state: valve set to 0 V"
     ) as e:
-        bench.run(params(flush_every=20, realtime=True), ctx)
+        bench.run(p, ctx)
     assert signal.getsignal(signal.SIGTERM) is before  # handler restored
     rec = recording(tmp_path)
     assert rec["attrs"]["status"] == "aborted" and "SIGTERM" in rec["attrs"]["reason"]

@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
+from hydrocli import sources
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import datagen
@@ -15,8 +16,13 @@ from hydrocli.stages.base import StageContext
 DATA = Path(__file__).parent / "data"
 
 
-def ctx(seed=1, **options):
-    return StageContext("datagen", Bench(), Controller(), seed, options=options)
+def ctx(seed=1, files=None):
+    return StageContext("datagen", Bench(), Controller(), seed, files=files or {})
+
+
+def run_import(p, folder):
+    """Run an import as the runner does: it reads the file, the stage gets the columns."""
+    return datagen.run(p, ctx(files=sources.imported_files(datagen, p, folder)))
 
 
 def params(**kw):
@@ -108,7 +114,7 @@ def imp(**kw):
 
 
 def test_import_csv_relative_to_manifest():
-    out = datagen.run(imp(), ctx(manifest_dir=DATA))
+    out = run_import(imp(), DATA)
     d = out.datasets
     assert d["t"].data.size == 400 and d["t"].data[0] == 0.0
     assert out.results["source"] == "imported"
@@ -127,24 +133,20 @@ def test_import_units_and_sensor_volts(tmp_path):
         ]
     )
     (tmp_path / "r.csv").write_text("\n".join(rows) + "\n")
-    out = datagen.run(
-        imp(file="r.csv", units={"time": "ms", "input": "mV", "force": "V"}),
-        ctx(manifest_dir=tmp_path),
-    )
-    ref = datagen.run(imp(), ctx(manifest_dir=DATA))
+    out = run_import(imp(file="r.csv", units={"time": "ms", "input": "mV", "force": "V"}), tmp_path)
+    ref = run_import(imp(), DATA)
     for k in ("t", "u", "y"):
         np.testing.assert_allclose(out.datasets[k].data, ref.datasets[k].data, rtol=1e-5)
 
 
 def test_import_hdf5(tmp_path):
-    ref = datagen.run(imp(), ctx(manifest_dir=DATA)).datasets
+    ref = run_import(imp(), DATA).datasets
     with h5py.File(tmp_path / "r.h5", "w") as f:
         f["run/time_s"] = ref["t"].data
         f["run/valve_V"] = ref["u"].data
         f["run/force_N"] = ref["y"].data
-    out = datagen.run(
-        imp(file="r.h5", time="run/time_s", input="run/valve_V", force="run/force_N"),
-        ctx(manifest_dir=tmp_path),
+    out = run_import(
+        imp(file="r.h5", time="run/time_s", input="run/valve_V", force="run/force_N"), tmp_path
     )
     np.testing.assert_array_equal(out.datasets["y"].data, ref["y"].data)
 
@@ -163,12 +165,12 @@ def test_import_hdf5(tmp_path):
 )
 def test_bad_imports(kw, message):
     with pytest.raises(InputError, match=message) as exc:
-        datagen.run(imp(**kw), ctx(manifest_dir=DATA))
+        run_import(imp(**kw), DATA)
     assert str(DATA) in str(exc.value) or "nothere" in str(exc.value)
 
 
 def test_jitter_resampled():
-    out = datagen.run(imp(file="recording_jitter.csv", resample="10 ms"), ctx(manifest_dir=DATA))
+    out = run_import(imp(file="recording_jitter.csv", resample="10 ms"), DATA)
     assert out.results["resampled"] is True
     np.testing.assert_allclose(np.diff(out.datasets["t"].data), 0.01)
 
@@ -228,7 +230,7 @@ def test_exported_csv_imports_back(cli, tmp_path):
         "force": "y [N]",
         "command": "command [N]",
     }
-    back = datagen.run(datagen.Params.model_validate({"import": spec}), ctx())
+    back = run_import(datagen.Params.model_validate({"import": spec}), Path("."))
     for k in ("t", "u", "y", "command"):
         np.testing.assert_allclose(
             back.datasets[k].data, out.datasets[k].data, rtol=1e-12, atol=1e-9

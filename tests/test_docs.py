@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from hydrocli import docgen as docs
 from hydrocli import manifest
-from hydrocli.report import docs
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -39,7 +39,7 @@ NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
 PENDING = {
     "hydrocli.control.store",
-    "hydrocli.plant.reference",
+    "hydrocli.control.reference",
 }
 
 

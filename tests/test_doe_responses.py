@@ -10,7 +10,7 @@ from hydrocli.control.pid import PID, discretise
 from hydrocli.doe import responses
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.linear import from_physical, zoh
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 NOMINAL = from_physical(from_bench(Bench()))
 

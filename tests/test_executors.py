@@ -16,7 +16,7 @@ from hydrocli.errors import InputError
 from hydrocli.executors import ExecutorError, get_executor, merge, settings, split
 from hydrocli.manifest import Bench, Controller, ExecutorSettings
 from hydrocli.plant import nonlinear
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 N_SAMPLES = 200
 
@@ -312,7 +312,9 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
     for name, opts in kinds.items():
         blobs[name] = []
         for stage in ("pressure_sweep", "orthogonal"):  # what the runner does, minus figures
-            ctx = StageContext(stage, m.bench, m.controller, m.seed, options={"executor": opts})
+            ctx = StageContext(
+                stage, m.bench, m.controller, m.seed, executor=get_executor({"executor": opts})
+            )
             out = module(stage).run(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"
             artefacts.write(

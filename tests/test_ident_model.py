@@ -7,7 +7,7 @@ import pytest
 from hydrocli.ident.model import PlainTF, Structured, discretise, respond, simulate
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical, simulate_zoh
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,7 @@ from hydrocli.ident.model import PlainTF, Structured, simulate
 from hydrocli.ident.oe import OutputErrorNLS
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 DT = 0.01
 

@@ -8,7 +8,7 @@ from hydrocli.ident.model import PlainTF, Structured, simulate
 from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 DT = 0.001  # SVF is exact only as the sampling gets fast against the dynamics
 

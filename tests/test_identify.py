@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hydrocli import artefacts
+from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
 from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import datagen, identify
@@ -167,20 +167,20 @@ def test_non_convergence_reported_not_success(record):
         )
 
 
+IMPORT = {
+    "import": {"file": "recording.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}
+}
+
+
+def _files(folder):
+    return sources.imported_files(datagen, datagen.Params.model_validate(IMPORT), folder)
+
+
 def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
-        datagen.Params.model_validate(
-            {
-                "import": {
-                    "file": "recording.csv",
-                    "time": "time_s",
-                    "input": "valve_V",
-                    "force": "force_N",
-                }
-            }
-        ),
-        StageContext("datagen", Bench(), Controller(), 1, options={"manifest_dir": DATA}),
+        datagen.Params.model_validate(IMPORT),
+        StageContext("datagen", Bench(), Controller(), 1, files=_files(DATA)),
     )
 
     class Art:

@@ -14,11 +14,12 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, step_response
 from hydrocli.doe import arrays
 from hydrocli.errors import InputError
+from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
 from hydrocli.stages import orthogonal
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.physics import from_bench
 from tests.conftest import load_builtin
 
 TABLE3 = Path(__file__).parent / "data" / "paper_table3.csv"
@@ -304,7 +305,7 @@ def test_batched_runs_give_the_same_result_as_one_batch():
         Bench(),
         Controller(),
         0,
-        options={"executor": {"kind": "serial", "batch_size": 1}},
+        executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
     )
     par = orthogonal.run(params, c)
     assert par.results == serial.results

@@ -10,7 +10,7 @@ from hydrocli.control.pid import PID
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant import linear
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 PARAMS = from_bench(Bench())
 

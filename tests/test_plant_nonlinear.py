@@ -6,10 +6,10 @@ import numba
 import numpy as np
 import pytest
 
+from hydrocli.control import reference
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant import reference
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 PARAMS = from_bench(Bench())
 CTRL = Controller()

@@ -9,11 +9,12 @@ import pytest
 from pydantic import ValidationError
 
 from hydrocli import artefacts
+from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.params import from_bench
 from hydrocli.stages import pressure_sweep as ps
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.physics import from_bench
 
 TINY = {
     "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
@@ -145,7 +146,7 @@ def test_batching_and_noise_do_not_change_the_result():
             noisy,
             Controller(),
             seed=4,
-            options={"executor": {"kind": "serial", "batch_size": 1}},
+            executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
         ),
     )
     c = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=5))

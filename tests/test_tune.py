@@ -14,9 +14,9 @@ from hydrocli.control.pid import PID
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, Controller
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
 from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.physics import from_bench
 from tests.conftest import load_builtin
 
 SMALL = {

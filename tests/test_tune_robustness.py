@@ -8,6 +8,7 @@ from pydantic import ValidationError
 
 from hydrocli import artefacts
 from hydrocli.control.robustness import METRICS
+from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, Controller
 from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
@@ -23,9 +24,8 @@ SMALL = {
 
 def _run(options: dict | None = None, **change) -> tuple[tune.Params, object]:
     params = tune.Params.model_validate({**SMALL, **change})
-    return params, tune.run(
-        params, StageContext("tune", Bench(), Controller(), 7, options=options or {})
-    )
+    ctx = StageContext("tune", Bench(), Controller(), 7, executor=get_executor(options))
+    return params, tune.run(params, ctx)
 
 
 @pytest.fixture(scope="module")

@@ -22,7 +22,7 @@ import numpy as np
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.errors import ArtefactError
-from hydrocli.stages.base import Dataset
+from hydrocli.outputs import Dataset
 
 PREFIX = "controllers"
 

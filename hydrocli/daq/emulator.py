@@ -766,19 +766,22 @@ def _all_interfaces(host: str) -> bool:
 
 
 def run_emulator(
-    bench: Any,
+    params: Any,
     *,
     pty: bool = False,
     tcp: str | None = None,
     faults: list[str] | tuple[str, ...] = (),
     seed: int = 0,
-    force_noise: float | None = None,
+    force_noise: float = 0.0,
     pressure_noise: float = 0.0,
     announce: Callable[[str], None] = print,
     listen_all: bool = False,
     max_version: int = P.VERSION,
 ) -> None:
-    """Build a :class:`Device` on the nonlinear plant of ``bench`` and :func:`serve` it.
+    """Build a :class:`Device` on the nonlinear plant of ``params`` and :func:`serve` it.
+
+    ``params`` is a :class:`~hydrocli.plant.params.PlantParams` (the CLI builds it from the
+    manifest's bench section); ``force_noise`` is the force-sensor noise std [N].
 
     Parameters
     ----------
@@ -809,7 +812,6 @@ def run_emulator(
         For a bad fault switch or link choice (one line naming it).
     """
     from hydrocli.errors import InputError
-    from hydrocli.plant.context import plant_params
     from hydrocli.plant.nonlinear import NonlinearPlant
 
     if pty == bool(tcp):
@@ -822,11 +824,10 @@ def run_emulator(
         specs = tuple(parse_fault(f) for f in faults)
     except ValueError as exc:
         raise InputError(f"daq-emulator: {exc}") from None
-    noise = bench.sensor.noise if force_noise is None else force_noise
     device = Device(
-        NonlinearPlant(plant_params(bench)),
+        NonlinearPlant(params),
         np.random.default_rng(seed),
-        noise,
+        force_noise,
         pressure_noise,
         specs,
         max_version=max_version,

@@ -32,8 +32,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from hydrocli.manifest import Controller
-from hydrocli.plant.params import PlantParams
+from hydrocli.plant.params import PIDSettings, PlantParams
 
 __all__ = [
     "SimResult",
@@ -508,7 +507,7 @@ def _scenarios(params, p_relief, n):
 
 def simulate_closed_loop(
     params: PlantParams,
-    controller: Controller,
+    controller: PIDSettings,
     force_ref: np.ndarray,
     p_relief: np.ndarray | float | None = None,
     dt: float | None = None,
@@ -521,7 +520,7 @@ def simulate_closed_loop(
     Parameters
     ----------
     params : PlantParams
-    controller : Controller
+    controller : PIDSettings
         Incremental PID of Eq. 19: per-sample gains on the sensor-volt error, output in volts
         to the amplifier, clamped to ``+-output_limit``, conditional-integration anti-windup
         (the same arithmetic as :meth:`hydrocli.control.pid.PID.update`); run every

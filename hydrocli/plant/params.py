@@ -1,7 +1,9 @@
-"""Flat SI parameter set of the force-servo plant, built from the manifest's bench section.
+"""Flat SI parameter sets of the force-servo plant and of the PID that closes its loop.
 
 Names follow the paper's nomenclature (A_p, V_t, beta_e, C_tp, K_q, ...).  The nonlinear
-simulator, the linear model and the sizing stage all start from :class:`PlantParams`.
+simulator, the linear model and the sizing stage all start from :class:`PlantParams`.  Both
+are plain frozen dataclasses: the physics never sees the manifest's (pydantic) models; the
+stages build these from the manifest (:mod:`hydrocli.stages.physics`).
 """
 
 from __future__ import annotations
@@ -10,9 +12,7 @@ import math
 from dataclasses import asdict, dataclass, replace
 from typing import Any
 
-from hydrocli.manifest import Bench
-
-__all__ = ["PlantParams", "annulus_area", "from_bench"]
+__all__ = ["PIDSettings", "PlantParams", "annulus_area"]
 
 
 @dataclass(frozen=True)
@@ -118,6 +118,26 @@ class PlantParams:
         return asdict(self)
 
 
+@dataclass(frozen=True)
+class PIDSettings:
+    """The discrete incremental PID (paper Eq. 19) that closes the loop in the simulator.
+
+    Attributes
+    ----------
+    kp, ki, kd : per-sample gains of the incremental form, on the sensor-volt error [V/V]
+    sample_time : controller sample time [s]
+    output_limit : +/- limit on the controller output (amplifier input) [V]
+    derivative_filter : first-order filter time constant on the derivative [s] (0 = none)
+    """
+
+    kp: float
+    ki: float
+    kd: float
+    sample_time: float
+    output_limit: float
+    derivative_filter: float = 0.0
+
+
 def annulus_area(bore: float, rod: float) -> float:
     """Effective area of a double-rod cylinder, pi/4 (D^2 - d^2) [m^2].
 
@@ -134,60 +154,3 @@ def annulus_area(bore: float, rod: float) -> float:
         Annulus area [m^2].
     """
     return math.pi / 4.0 * (bore**2 - rod**2)
-
-
-def from_bench(bench: Bench) -> PlantParams:
-    """Build :class:`PlantParams` from the manifest's bench section.
-
-    Parameters
-    ----------
-    bench : hydrocli.manifest.Bench
-        The bench hardware (SI units); the cylinder's bore and rod must be given.
-
-    Returns
-    -------
-    PlantParams
-
-    Raises
-    ------
-    hydrocli.errors.ManifestError
-        If the bore or rod is not given (left to the sizing stage).
-    """
-    cyl, valve = bench.cylinder, bench.valve
-    if cyl.bore is None or cyl.rod is None:
-        from hydrocli.errors import ManifestError
-
-        raise ManifestError(
-            "manifest",
-            "bench.cylinder.bore",
-            "not given: the sizing stage proposes an ISO 3320 pair; write it into the manifest",
-        )
-    A_p = annulus_area(cyl.bore, cyl.rod)
-    return PlantParams(
-        A_p=A_p,
-        x_max=cyl.stroke,
-        V_0=A_p * cyl.stroke + cyl.line_volume,
-        beta_e=bench.fluid.bulk_modulus,
-        m_t=bench.load.mass,
-        B_p=bench.load.damping,
-        K=bench.load.stiffness,
-        C_tp=cyl.cross_leakage,
-        Q_n=valve.rated_flow,
-        dp_n=valve.rated_pressure_drop,
-        K_v=valve.rated_flow / math.sqrt(valve.rated_pressure_drop / 2.0),
-        C_l=valve.null_leakage,
-        dp_tr=valve.transition_pressure,
-        tau_v=valve.time_constant,
-        i_n=valve.rated_current,
-        i_max=bench.amplifier.max_current,
-        K_a=bench.amplifier.gain,
-        K_fF=bench.sensor.gain,
-        Q_pump=bench.pump.displacement * bench.pump.motor_speed,
-        C_pump=bench.pump.leakage,
-        p_relief=bench.relief.pressure,
-        K_rv=bench.relief.override,
-        V_s=bench.lines.supply_volume,
-        beta_s=bench.lines.supply_bulk_modulus,
-        k_s=bench.lines.supply_loss,
-        k_r=bench.lines.return_loss,
-    )

@@ -5,7 +5,9 @@
 ``REQUIRES``
     names of stages whose artefacts it must read (others it reads are optional);
 ``run(params, ctx) -> StageOutput``
-    pure: no file or port I/O; inputs come in ``ctx.inputs``, keyed by producer stage;
+    pure: no file or port I/O; inputs come in ``ctx.inputs``, keyed by producer stage, and
+    what it drives or imports (executor, bench target, recorder, files) is injected in ``ctx``
+    by the runner (:mod:`hydrocli.sources`);
 ``figures(artefact) -> dict[str, Figure]``
     the PNG figures made from the artefact it wrote.
 """
@@ -15,11 +17,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import re
+import sys
 from types import ModuleType
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # the manifest imports this registry at run time, not the other way
-    from hydrocli.manifest import StageConfig
+from hydrocli import manifest
+from hydrocli.manifest import StageConfig
 
 __all__ = [
     "ORDER",
@@ -27,7 +29,6 @@ __all__ = [
     "module",
     "params_class",
     "required_inputs",
-    "params_by_title",
     "summary",
     "cli_name",
 ]
@@ -88,26 +89,6 @@ def required_inputs(name: str) -> tuple[str, ...]:
     return tuple(getattr(module(name), "REQUIRES", ()))
 
 
-def params_by_title(title: str) -> type[StageConfig] | None:
-    """The stage ``Params`` class whose class name is ``title`` (as pydantic errors name it).
-
-    Parameters
-    ----------
-    title : str
-        A model title from a :class:`pydantic.ValidationError`.
-
-    Returns
-    -------
-    type[hydrocli.manifest.StageConfig] or None
-        ``None`` when no stage's ``Params`` has that name.
-    """
-    for n in NAMES:
-        cls = params_class(n)
-        if cls.__name__ == title:
-            return cls
-    return None
-
-
 def summary(name: str) -> str:
     """First line of the stage module's docstring, read without importing it (fast CLI start).
 
@@ -144,3 +125,8 @@ def cli_name(name: str) -> str:
     str
     """
     return name.replace("_", "-")
+
+
+# manifest validation checks the stage sections against this registry (manifest.py imports
+# no stage module)
+manifest.use_stages(sys.modules[__name__])

@@ -5,8 +5,10 @@ then a few other levels) at the controllers' sample rate, against the target the
 manifest names (``target: simulator`` or ``serial``; the CLI's ``--target/--port/--baud``
 override it).  See :mod:`hydrocli.daq.loop` for the interlocks and what happens on a fault.
 
-Recording: ``run()`` does no file I/O itself.  A bench run must nevertheless be written *while*
-it runs, so the runner passes a recorder factory in ``ctx.options["recorder"]`` (a callable
+Target and recording: ``run()`` opens no port and no file itself.  The runner builds the
+target (:func:`hydrocli.sources.bench_target`, for stages that set ``TARGET = True``) and hands
+it over unopened in ``ctx.target``; the stage opens, drives and closes it.  A bench run must be
+written *while* it runs, so the runner passes a recorder factory in ``ctx.recorder`` (a callable
 ``recorder(attrs) -> Sink``, an :class:`hydrocli.artefacts.Recording` on
 ``<artefact>.recording.h5``) for stages that set ``RECORDS = True``.  Without one (tests,
 library use) the rows are kept in memory only.  The recording ends ``complete`` -- the same
@@ -38,8 +40,7 @@ from hydrocli.daq.loop import (
     run_loop,
     timing_stats,
 )
-from hydrocli.daq.target import SimulatorTarget
-from hydrocli.errors import HydroError, InputError, StageError
+from hydrocli.errors import HydroError, StageError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
@@ -47,7 +48,8 @@ from hydrocli.units import Duration, Force, Pressure, Quantity
 __all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "summary_markdown"]
 
 REQUIRES = ("tune",)
-RECORDS = True  # the runner passes ctx.options["recorder"]
+RECORDS = True  # the runner passes ctx.recorder
+TARGET = True  # the runner passes ctx.target (simulator or serial, not yet opened)
 
 
 class Step(Strict):
@@ -166,8 +168,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         The stage's manifest keys.
     ctx : hydrocli.stages.base.StageContext
         Bench, controller and seed from the manifest; ``ctx.inputs["tune"]`` holds the tuned
-        controllers (without it, the manifest's PID runs alone); ``ctx.options`` may override
-        ``target``/``port``/``baud`` and carry the ``recorder`` factory.
+        controllers (without it, the manifest's PID runs alone); ``ctx.target`` is the bench
+        target (built by the runner, opened and closed here); ``ctx.recorder``, if given, makes
+        the recording written while the run goes.
 
     Returns
     -------
@@ -178,29 +181,31 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
     Raises
     ------
-    hydrocli.errors.InputError
-        On a serial target without a port, or an unknown controller name.
     hydrocli.errors.StageError
-        When the controllers' sample times differ or disagree with ``rate``.
+        On an unknown controller name, when the controllers' sample times differ or disagree
+        with ``rate``, or without a target.
     hydrocli.errors.HydroError
         When an interlock trips or the link fails; the recording is then closed ``aborted``.
     """
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
     command, starts = command_profile(params.profile, period)
-    kind = ctx.options.get("target") or params.target
+    target = ctx.target
+    if target is None:
+        raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
+    kind = target.name
     cfg = _configure(params, ctx, period)
     lock = _interlocks(params, ctx, period)
     host_timing = kind == "serial" or params.realtime
-    target = _target(kind, params, ctx)
-    target.open()
-    sink = _sink(ctx, kind, target, period)
+    sink: Any = NullSink()
     datasets: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
     try:
+        target.open()  # inside the try: a failed handshake still closes the port
+        sink = _sink(ctx, kind, target, period)
         for name, ctrl in controllers.items():
             if kind == "simulator":
-                target.rng = ctx.rng("noise", name)
+                target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
             target.configure(cfg)
             target.start()
             with ctx.progress(f"bench {name}", len(command)) as task:
@@ -308,26 +313,8 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
     )
 
 
-def _target(kind: str, params: Params, ctx: StageContext) -> Any:
-    if kind == "simulator":
-        from hydrocli.plant.context import plant_params
-        from hydrocli.plant.nonlinear import NonlinearPlant
-
-        noise = ctx.bench.sensor.noise if params.force_noise is None else params.force_noise
-        plant = NonlinearPlant(plant_params(ctx.bench, ctx.inputs))
-        return SimulatorTarget(
-            plant, ctx.rng("noise"), noise, params.pressure_noise, realtime=params.realtime
-        )
-    from hydrocli.daq.serial_target import SerialTarget
-
-    port = ctx.options.get("port") or params.port
-    if not port:
-        raise InputError("bench: target 'serial' needs a port (--port or stages.bench.port)")
-    return SerialTarget(port, int(ctx.options.get("baud") or params.baud))
-
-
 def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
-    factory = ctx.options.get("recorder")
+    factory = ctx.recorder
     if factory is None:
         return NullSink()
     return BackgroundSink(

@@ -286,8 +286,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         The stage's manifest keys.
     ctx : hydrocli.stages.base.StageContext
         Bench, controller and seed from the manifest; ``ctx.inputs`` may hold earlier stages'
-        artefacts (e.g. sizing's chosen cylinder); ``ctx.options["manifest_dir"]`` resolves an
-        imported file.
+        artefacts (e.g. sizing's chosen cylinder); ``ctx.files`` holds an imported recording,
+        read by the runner (:func:`hydrocli.sources.imported_files`).
 
     Returns
     -------
@@ -365,7 +365,7 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     from hydrocli.plant import nonlinear
-    from hydrocli.plant.context import plant_params
+    from hydrocli.stages.physics import pid_settings, plant_params
 
     plant = plant_params(ctx.bench, ctx.inputs)
     noise = ctx.bench.sensor.noise if params.noise_std is None else params.noise_std
@@ -383,7 +383,9 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     )
     with ctx.progress("nonlinear plant", 1) as task:
         if closed:
-            sim = nonlinear.simulate_closed_loop(plant, ctx.controller, excitation, **kw)
+            sim = nonlinear.simulate_closed_loop(
+                plant, pid_settings(ctx.controller), excitation, **kw
+            )
         else:
             sim = nonlinear.simulate_open_loop(plant, excitation, params.sample_time, **kw)
         task.advance(1)
@@ -423,12 +425,13 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
-    from hydrocli import artefacts
-
-    path = Path(spec.file)
-    if not path.is_absolute():
-        path = Path(ctx.options.get("manifest_dir") or ".") / path
-    cols = artefacts.read_signals(path)
+    recording = ctx.files.get(spec.file)  # read by the runner (hydrocli.sources)
+    if recording is None:
+        raise InputError(
+            f"stages.datagen.import.file: {spec.file!r} was not handed to the stage "
+            "(the runner reads it: hydrocli.sources.imported_files)"
+        )
+    path, cols = recording.path, recording.columns
     t = _column(cols, spec.time, path) * to_si(f"1 {spec.units.time}", "s")
     u = _column(cols, spec.input, path) * to_si(f"1 {spec.units.input}", "V")
     y = _force(_column(cols, spec.force, path), spec.units.force, ctx)
@@ -460,7 +463,7 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     how = {
         "source": "imported",
         "file": spec.file,
-        "sha256": artefacts.digest(path),
+        "sha256": recording.sha256,
         "columns": {
             "time": spec.time,
             "input": spec.input,

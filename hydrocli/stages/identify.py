@@ -38,9 +38,9 @@ from hydrocli.ident.oe import OutputErrorNLS
 from hydrocli.ident.preprocess import prepare
 from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import StageConfig, Strict
-from hydrocli.plant.context import plant_params
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.physics import plant_params
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
 __all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Params", "run", "figures"]

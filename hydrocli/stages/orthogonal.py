@@ -23,14 +23,13 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from hydrocli import executors
 from hydrocli.doe import analysis, arrays, present
 from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
-from hydrocli.plant.context import plant_params
 from hydrocli.plant.linear import PARAMETERS, LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.physics import plant_params
 from hydrocli.units import Duration, Voltage, to_si
 
 __all__ = [
@@ -271,8 +270,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     params : Params
         The stage's manifest keys.
     ctx : hydrocli.stages.base.StageContext
-        Bench and controller give the nominal model and the loop; ``ctx.options`` may hold the
-        executor settings and a ``from_table`` of measured responses to analyse instead.
+        Bench and controller give the nominal model and the loop; ``ctx.executor`` runs the
+        rows; ``ctx.from_table`` may hold a table of measured responses to analyse instead.
 
     Returns
     -------
@@ -286,9 +285,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         If a table given in ``from_table`` has no factor or response column.
     """
-    table = ctx.options.get("from_table")
-    if table is not None:
-        return analyse_table(table, params)
+    if ctx.from_table is not None:
+        return analyse_table(ctx.from_table, params)
     nominal = from_physical(plant_params(ctx.bench, ctx.inputs))
     arr, columns, levels = design(params)
     names = list(params.factors)
@@ -302,7 +300,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         duration=params.duration,
     )
     with ctx.progress("orthogonal runs", len(models)) as task:
-        parts = executors.get_executor(ctx.options).map_batches(batch, models, progress=task)
+        parts = ctx.executor.map_batches(batch, models, progress=task)
     sim = simulation.concat(parts)
     datasets = _design_datasets(names, levels, X, arr.table)
     datasets.update(_run_datasets(sim, params.amplitude))

@@ -24,12 +24,11 @@ from matplotlib.figure import Figure
 from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli import executors
 from hydrocli.doe.optimum import MinimumVerdict, judge_minimum
 from hydrocli.manifest import StageConfig
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.context import plant_params
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.physics import pid_settings, plant_params
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
 __all__ = [
@@ -294,7 +293,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         The stage's manifest keys (pressures [Pa], forces [N], durations [s], fit degrees).
     ctx : hydrocli.stages.base.StageContext
         Bench and controller of the closed loop; ``ctx.inputs`` may hold sizing's cylinder;
-        ``ctx.options`` may hold the executor settings.
+        ``ctx.executor`` runs the batches of cells.
 
     Returns
     -------
@@ -304,7 +303,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         pressure [Pa] per measure and degree, and a note on where the minimum lies.
     """
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
-    ctrl = ctx.controller
+    ctrl = pid_settings(ctx.controller)
     ts = float(ctrl.sample_time)
     pressures, forces = grid(params, ctx.bench)
     n_pre = int(round(params.preload_time / ts))
@@ -337,9 +336,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         preload=float(params.preload),
     )
     with ctx.progress("pressure sweep", nP * nF) as task:
-        parts = executors.get_executor(ctx.options).map_batches(
-            batch, rows, batch_size=nF, progress=task
-        )
+        parts = ctx.executor.map_batches(batch, rows, batch_size=nF, progress=task)
     resp = np.concatenate(parts).reshape(nP, nF, n)
     after = resp[:, :, n_pre:]
     errors = {m: np.empty((nP, nF)) for m in MEASURES}

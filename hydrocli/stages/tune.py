@@ -28,7 +28,6 @@ import numpy as np
 from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli import executors
 from hydrocli.control import kernels
 from hydrocli.control import robustness as rb
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
@@ -262,8 +261,8 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
             "tune: model 'identified' needs the identify artefact (add "
             "'reads: [identify]'), or set stages.tune.model: nominal"
         )
-    from hydrocli.plant.context import plant_params
     from hydrocli.plant.linear import from_physical
+    from hydrocli.stages.physics import plant_params
 
     return from_physical(plant_params(ctx.bench, ctx.inputs)).tf(), "nominal"
 
@@ -344,7 +343,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     ctx : hydrocli.stages.base.StageContext
         ``ctx.inputs["identify"]`` gives the plant model (or the bench's physics with
         ``model: nominal``); ``ctx.controller`` the PID gains and sample time [s];
-        ``ctx.options`` may hold the executor settings for the robustness runs.
+        ``ctx.executor`` runs the robustness draws.
 
     Returns
     -------
@@ -427,8 +426,8 @@ def _robustness(
     if source == "identified" and art is not None and "model" in art.results:
         centre = dict(art.results["model"])
     else:
-        from hydrocli.plant.context import plant_params
         from hydrocli.plant.linear import from_physical
+        from hydrocli.stages.physics import plant_params
 
         centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
     with ctx.progress("robustness draws", s.draws) as task:
@@ -439,7 +438,7 @@ def _robustness(
             ts,
             s,
             ctx.rng("robustness"),
-            executors.get_executor(ctx.options),
+            ctx.executor,
             task,
         )
     names = list(ctrls)

@@ -14,7 +14,7 @@ from hydrocli import signals
 from hydrocli.ident.model import simulate
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
-from hydrocli.plant.params import from_bench
+from hydrocli.stages.physics import from_bench
 
 HERE = Path(__file__).parent
 

@@ -3,8 +3,9 @@
 Same model (the compiled :func:`hydrocli.plant.nonlinear.rhs`) and the same sampled
 controller as :func:`hydrocli.plant.nonlinear.simulate_closed_loop`, but each sample interval is
 integrated by ``scipy.integrate.solve_ivp`` (restarted at every sample, because the held command
-jumps there).  Used by the accuracy tests and ``benchmarks/plant_speed.py``; far too slow for
-the stages.
+jumps there).  It lives in control/, not plant/, because it closes the loop with the
+:class:`~hydrocli.control.pid.PID` itself.  Used by the accuracy tests and
+``benchmarks/plant_speed.py``; far too slow for the stages.
 """
 
 from __future__ import annotations
@@ -13,9 +14,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from hydrocli.control.pid import PID
-from hydrocli.manifest import Controller
 from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.params import PlantParams
+from hydrocli.plant.params import PIDSettings, PlantParams
 
 
 def plant_rhs(par: np.ndarray):
@@ -30,7 +30,7 @@ def plant_rhs(par: np.ndarray):
 
 
 def _sampled_loop(params, controller, force_ref, p_relief, integrate) -> np.ndarray:
-    """The manifest's PID closing the loop once per sample; ``integrate(f, s, cmd, ts)``
+    """The loop's PID closing the loop once per sample; ``integrate(f, s, cmd, ts)``
     advances the plant state ``s`` over one sample with the command held."""
     par = nl.pack(params, p_relief, 1)[0]
     s = nl.initial_state(params, p_relief, 1)[0]
@@ -51,7 +51,7 @@ def _sampled_loop(params, controller, force_ref, p_relief, integrate) -> np.ndar
 
 def closed_loop(
     params: PlantParams,
-    controller: Controller,
+    controller: PIDSettings,
     force_ref: np.ndarray,
     p_relief: float | None = None,
     method: str = "LSODA",
@@ -78,7 +78,7 @@ def state_scale() -> np.ndarray:
 
 def closed_loop_nlsys(
     params: PlantParams,
-    controller: Controller,
+    controller: PIDSettings,
     force_ref: np.ndarray,
     p_relief: float | None = None,
     method: str = "RK45",

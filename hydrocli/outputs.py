@@ -1,0 +1,378 @@
+"""What a stage receives and returns: the neutral vocabulary of the pipeline.
+
+A stage is a function ``run(params, ctx) -> StageOutput``.  Everything it needs besides its
+parameters comes in the :class:`StageContext`: the bench and controller sections, the seed,
+the artefacts it reads (already loaded, in memory), and the *injected* sources -- an executor
+for batches of simulations, a bench target, a recording sink factory, imported recordings.
+The runner builds them (:mod:`hydrocli.sources`); a stage never opens a file or a port.
+
+This module sits low in the layers (just above :mod:`hydrocli.manifest`) so that both the
+stages and the artefact writer (:mod:`hydrocli.artefacts`) can use it; see
+docs/architecture.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
+
+from hydrocli.manifest import Bench, Controller
+
+__all__ = [
+    "Dataset",
+    "Executor",
+    "ImportedFile",
+    "InProcessExecutor",
+    "RecordingSink",
+    "StageContext",
+    "StageOutput",
+    "Target",
+    "Task",
+    "null_progress",
+]
+
+
+class Dataset(NamedTuple):
+    """An array with its unit and a one-line description (both stored as HDF5 attributes).
+
+    Parameters
+    ----------
+    data : array_like
+        The values (any array or scalar h5py can store).
+    units : str, optional
+        Unit of ``data`` (SI, e.g. ``"N"`` or ``"V"``); empty for dimensionless values.
+    description : str, optional
+        One line saying what the values are.
+    """
+
+    data: Any
+    units: str = ""
+    description: str = ""
+
+
+@dataclass
+class StageOutput:
+    """A stage's result: datasets (path -> Dataset) and a JSON-able ``results`` summary.
+
+    ``results`` holds the key numbers (shown by ``show``/``--json``, compared by ``compare``,
+    used by the report); big arrays belong in ``datasets``.
+
+    Parameters
+    ----------
+    datasets : dict of str to Dataset
+        HDF5 dataset path (e.g. ``"fit/validation/y"``) -> array with unit and description.
+    results : dict, optional
+        JSON-able summary of the stage (numbers in SI units, unless a key names its unit).
+    """
+
+    datasets: dict[str, Dataset]
+    results: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- progress
+class Task(Protocol):
+    """A progress-bar task: what ``ctx.progress(...)`` yields."""
+
+    def advance(self, n: int = 1) -> None:
+        """Mark ``n`` more units of work as done.
+
+        Parameters
+        ----------
+        n : int, optional
+            Units of work completed since the last call.
+        """
+        ...
+
+
+class _NullTask:
+    def advance(self, n: int = 1) -> None:
+        pass
+
+
+@contextmanager
+def null_progress(description: str, total: int) -> Iterator[Task]:
+    """A progress context that shows nothing (library use, tests, ``--quiet``).
+
+    Parameters
+    ----------
+    description : str
+        What is being counted (ignored).
+    total : int
+        How many steps there are (ignored).
+
+    Yields
+    ------
+    Task
+        A task whose ``advance`` does nothing.
+    """
+    yield _NullTask()
+
+
+# --------------------------------------------------------------------------- injected sources
+class Executor(Protocol):
+    """Runs ``fn`` over batches of independent items, results in batch order
+    (:class:`hydrocli.executors.Executor` is the full implementation)."""
+
+    def map_batches(
+        self,
+        fn: Callable[[Any], Any],
+        items: Sequence[Any] | Any,
+        batch_size: int | None = None,
+        progress: Any = None,
+    ) -> list[Any]:
+        """Call ``fn(items[a:b])`` for consecutive batches; return the results in batch order.
+
+        Parameters
+        ----------
+        fn : callable
+            A module-level (picklable) function taking a slice of ``items``; it must not draw
+            random numbers (draw them before, into ``items``).
+        items : sequence or ndarray
+            Independent scenarios, sliced along the first axis.
+        batch_size : int, optional
+            The stage's preferred batch size.
+        progress : Task, optional
+            Advanced by each batch's length as it finishes.
+
+        Returns
+        -------
+        list
+            ``fn``'s result per batch, in order of the batches.
+        """
+        ...
+
+
+class InProcessExecutor:
+    """Batches one after another in this process: the executor a stage gets by default.
+
+    Parameters
+    ----------
+    batch_size : int, optional
+        Items per batch (default: the stage's preference, else everything in one batch).
+    """
+
+    def __init__(self, batch_size: int | None = None):
+        self.forced = batch_size
+
+    def map_batches(
+        self,
+        fn: Callable[[Any], Any],
+        items: Sequence[Any] | Any,
+        batch_size: int | None = None,
+        progress: Any = None,
+    ) -> list[Any]:
+        """Call ``fn(items[a:b])`` for consecutive batches; return the results in order.
+
+        Parameters
+        ----------
+        fn : callable
+            Takes a slice of ``items``.
+        items : sequence or ndarray
+            Independent scenarios, sliced along the first axis.
+        batch_size : int, optional
+            The stage's preferred batch size.
+        progress : Task, optional
+            Advanced by each batch's length.
+
+        Returns
+        -------
+        list
+            ``fn``'s result per batch.
+        """
+        n = len(items)
+        size = max(1, min(int(self.forced or batch_size or n or 1), max(n, 1)))
+        out = []
+        for a in range(0, n, size):
+            part = items[a : a + size]
+            out.append(fn(part))
+            if progress is not None:
+                progress.advance(len(part))
+        return out
+
+
+class Target(Protocol):
+    """A bench target as the bench stage drives it: the nonlinear-plant simulator or a DAQ
+    behind a serial link, built (not yet opened) by the runner.
+
+    The same interface as :class:`hydrocli.daq.target.Target` (which names the protocol's
+    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`.
+    """
+
+    name: str
+    identity: str
+    link_errors: dict[str, int]
+
+    def open(self) -> None:
+        """Connect (a serial target handshakes here); may raise DAQError."""
+        ...
+
+    def configure(self, cfg: Any) -> None:
+        """Set rate, channels and device-side limits.
+
+        Parameters
+        ----------
+        cfg : hydrocli.daq.protocol.Configure
+            The run's configuration.
+        """
+        ...
+
+    def start(self) -> None:
+        """Begin a run from rest."""
+        ...
+
+    def read(self, timeout: float) -> Any:
+        """The next sample.
+
+        Parameters
+        ----------
+        timeout : float
+            How long to wait for it [s].
+
+        Returns
+        -------
+        hydrocli.daq.target.Reading
+        """
+        ...
+
+    def write_valve(self, volts: float, ref_seq: int) -> None:
+        """Send the valve command answering sample ``ref_seq``.
+
+        Parameters
+        ----------
+        volts : float
+            Valve command [V].
+        ref_seq : int
+            The sample it answers.
+        """
+        ...
+
+    def stop(self) -> None:
+        """End the run: valve to 0 V, stream stopped."""
+        ...
+
+    def safe(self) -> None:
+        """Force the valve to 0 V and stop the stream; never raises."""
+        ...
+
+    def close(self) -> None:
+        """Release the link (also after a failed :meth:`open`)."""
+        ...
+
+
+class RecordingSink(Protocol):
+    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`;
+    the loop's view of it is :class:`hydrocli.daq.loop.Sink`)."""
+
+    where: str
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Append equal-length columns to ``group``.
+
+        Parameters
+        ----------
+        group : str
+            The run's group (the controller's name).
+        block : dict of str to ndarray
+            Column name -> the new rows.
+        units : dict of str to str
+            Column name -> unit.
+        """
+        ...
+
+    def close(self, status: str, reason: str = "") -> None:
+        """Record the outcome and close.
+
+        Parameters
+        ----------
+        status : str
+            ``complete`` or ``aborted``.
+        reason : str, optional
+            Why it was aborted.
+        """
+        ...
+
+
+@dataclass(frozen=True)
+class ImportedFile:
+    """A file outside the output folder that a stage analyses (a recording), already read.
+
+    Attributes
+    ----------
+    path : Path
+        Where it was read from (for messages; the stage does not open it).
+    columns : dict of str to ndarray
+        Its columns by header name.
+    sha256 : str
+        Digest of the file's bytes (provenance).
+    """
+
+    path: Path
+    columns: dict[str, Any]
+    sha256: str
+
+
+# --------------------------------------------------------------------------- context
+@dataclass
+class StageContext:
+    """Everything a stage may use besides its own parameters.
+
+    Attributes
+    ----------
+    stage : str
+        The stage's name (seeds its random streams).
+    bench, controller : Bench, Controller
+        The manifest's sections.
+    seed : int
+        The manifest's seed.
+    inputs : dict
+        Producer stage -> the artefact it wrote (read by the runner).
+    progress : callable
+        ``progress(description, total)`` -> context manager yielding a :class:`Task`.
+    executor : Executor
+        Where batches of simulations run (default: in this process).
+    target : Target, optional
+        The bench target (bench stage only), built but not opened.
+    recorder : callable, optional
+        ``recorder(attrs) -> RecordingSink`` for stages that write while they run; without one
+        the rows stay in memory.
+    files : dict
+        Imported files the stage's parameters name (manifest path string -> ImportedFile).
+    from_table : object, optional
+        A table of measured responses to analyse instead of simulating (orthogonal).
+    """
+
+    stage: str
+    bench: Bench
+    controller: Controller
+    seed: int
+    inputs: dict[str, Any] = field(default_factory=dict)
+    progress: Callable[[str, int], Any] = null_progress
+    executor: Executor = field(default_factory=InProcessExecutor)
+    target: Target | None = None
+    recorder: Callable[..., RecordingSink] | None = None
+    files: dict[str, ImportedFile] = field(default_factory=dict)
+    from_table: Any = None
+
+    def rng(self, *stream: int | str) -> np.random.Generator:
+        """A generator seeded from the manifest seed, the stage name and ``stream``.
+
+        Each stage (and each named stream in it) gets independent, reproducible numbers.
+
+        Parameters
+        ----------
+        *stream : int or str
+            Names of the stream within the stage.
+
+        Returns
+        -------
+        numpy.random.Generator
+        """
+        words = [self.stage, *map(str, stream)]
+        digest = hashlib.sha256("/".join(words).encode()).digest()
+        return np.random.default_rng([self.seed, int.from_bytes(digest[:8], "little")])

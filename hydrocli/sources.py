@@ -1,0 +1,207 @@
+"""What the runner injects into a stage: the files, ports and engines a stage must not open.
+
+Stages are pure (:mod:`hydrocli.outputs`): ``run(params, ctx)`` computes from its parameters,
+the artefacts it reads and what arrives in ``ctx``.  This module builds the injected part:
+
+- :func:`imported_files`: recordings a stage's parameters name (``stages.datagen.import``),
+  read and digested here -- the stage gets their columns and digest;
+- :func:`bench_target`: the bench target, a :class:`~hydrocli.daq.target.SimulatorTarget` on
+  the nonlinear plant or a :class:`~hydrocli.daq.serial_target.SerialTarget` (built, not
+  opened: the stage opens and closes it inside its own ``try``);
+- :func:`recorder`: the factory of the incremental recording a bench run writes while it runs;
+- :func:`stage_context`: the whole :class:`~hydrocli.outputs.StageContext` of one stage.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydrocli import artefacts, executors
+from hydrocli.errors import InputError
+from hydrocli.manifest import Bench, ExecutorSettings, Manifest
+from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
+
+__all__ = [
+    "RunOptions",
+    "bench_target",
+    "imported_files",
+    "recorder",
+    "stage_context",
+]
+
+
+@dataclass(frozen=True)
+class RunOptions:
+    """Command-line choices that are not part of any stage's parameters.
+
+    Attributes
+    ----------
+    executor : ExecutorSettings, optional
+        Where batches run (default: serial; the CLI merges the manifest's ``executor:``
+        section with ``--executor`` / ``--scheduler``).
+    target : str, optional
+        ``simulator`` or ``serial`` for the bench stage (default: the manifest's).
+    port : str, optional
+        Serial device, pty path or ``socket://HOST:PORT`` (default: the manifest's).
+    baud : int, optional
+        Serial baud rate (default: the manifest's).
+    """
+
+    executor: ExecutorSettings | None = None
+    target: str | None = None
+    port: str | None = None
+    baud: int | None = None
+
+
+def imported_files(stage_module: Any, params: Any, folder: Path) -> dict[str, ImportedFile]:
+    """Read the outside files a stage's parameters name (``external_files(params)``).
+
+    Parameters
+    ----------
+    stage_module : module
+        The stage's module; one without ``external_files`` reads none.
+    params : StageConfig
+        The stage's parameters.
+    folder : Path
+        Where relative paths start (the manifest's folder).
+
+    Returns
+    -------
+    dict
+        The manifest's path string -> :class:`~hydrocli.outputs.ImportedFile`.
+
+    Raises
+    ------
+    InputError
+        If a file is missing or cannot be parsed (one line naming it).
+    """
+    external = getattr(stage_module, "external_files", None)
+    out: dict[str, ImportedFile] = {}
+    for rel in external(params) if external else []:
+        path = Path(rel)
+        if not path.is_absolute():
+            path = Path(folder) / path
+        columns = artefacts.read_signals(path)
+        out[rel] = ImportedFile(path, columns, artefacts.digest(path))
+    return out
+
+
+def bench_target(
+    params: Any,
+    bench: Bench,
+    inputs: dict[str, Any],
+    rng: np.random.Generator,
+    options: RunOptions | None = None,
+) -> Target:
+    """The bench target the bench stage's parameters and the command line name.
+
+    Parameters
+    ----------
+    params : hydrocli.stages.bench.Params
+        The bench stage's parameters (``target``, ``port``, ``baud``, simulator noise).
+    bench : Bench
+        The manifest's bench section (the simulated plant; default sensor noise).
+    inputs : dict
+        The stage's input artefacts (a cylinder left to sizing comes from sizing's).
+    rng : numpy.random.Generator
+        The simulator's sensor-noise source.
+    options : RunOptions, optional
+        ``--target`` / ``--port`` / ``--baud``.
+
+    Returns
+    -------
+    Target
+        Built but not opened.
+
+    Raises
+    ------
+    InputError
+        For a serial target without a port.
+    """
+    opts = options or RunOptions()
+    kind = opts.target or params.target
+    if kind == "simulator":
+        from hydrocli.daq.target import SimulatorTarget
+        from hydrocli.plant.nonlinear import NonlinearPlant
+        from hydrocli.stages.physics import plant_params
+
+        noise = bench.sensor.noise if params.force_noise is None else params.force_noise
+        plant = NonlinearPlant(plant_params(bench, inputs))
+        return SimulatorTarget(plant, rng, noise, params.pressure_noise, realtime=params.realtime)
+    from hydrocli.daq.serial_target import SerialTarget
+
+    port = opts.port or params.port
+    if not port:
+        raise InputError("bench: target 'serial' needs a port (--port or stages.bench.port)")
+    return SerialTarget(port, int(opts.baud or params.baud))
+
+
+def recorder(path: Path) -> Callable[..., RecordingSink]:
+    """``factory(attrs) -> Recording`` on ``path`` (opened when the stage calls it).
+
+    Parameters
+    ----------
+    path : Path
+        The recording file, e.g. ``bench.recording.h5`` beside the artefact.
+
+    Returns
+    -------
+    callable
+    """
+
+    def factory(attrs: dict[str, Any] | None = None) -> RecordingSink:
+        return artefacts.Recording(path, attrs)
+
+    return factory
+
+
+def stage_context(
+    manifest: Manifest,
+    stage: str,
+    stage_module: Any,
+    inputs: dict[str, Any],
+    options: RunOptions | None = None,
+    progress: Callable[[str, int], Any] = null_progress,
+) -> StageContext:
+    """Everything ``stage`` receives besides its parameters, as the runner hands it over.
+
+    Parameters
+    ----------
+    manifest : Manifest
+    stage : str
+    stage_module : module
+        The stage's module: ``external_files`` (files it imports), ``RECORDS`` (writes a
+        recording while it runs) and ``TARGET`` (drives a bench target) say what it needs.
+    inputs : dict
+        Producer stage -> the artefact it wrote, already read.
+    options : RunOptions, optional
+    progress : callable, optional
+
+    Returns
+    -------
+    StageContext
+    """
+    opts = options or RunOptions()
+    cfg = manifest.stages[stage]
+    ctx = StageContext(
+        stage=stage,
+        bench=manifest.bench,
+        controller=manifest.controller,
+        seed=manifest.seed,
+        inputs=inputs,
+        progress=progress,
+        executor=executors.get_executor({"executor": opts.executor}),
+        files=imported_files(stage_module, cfg, manifest.path.parent),
+    )
+    out_path = manifest.artefact_path(manifest.writes(stage))
+    if getattr(stage_module, "RECORDS", False):
+        rec = artefacts.confine(out_path.with_suffix(".recording.h5"), manifest.output_dir)
+        ctx.recorder = recorder(rec)
+    if getattr(stage_module, "TARGET", False):
+        ctx.target = bench_target(cfg, manifest.bench, inputs, ctx.rng("noise"), opts)
+    return ctx
