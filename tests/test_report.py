@@ -15,7 +15,8 @@ import pytest
 import yaml
 
 from hydrocli import artefacts, manifest, report, stages
-from hydrocli.report import collect, docs, markdown, sections, spec
+from hydrocli import docgen as docs
+from hydrocli.report import collect, markdown, sections, spec
 from tests.conftest import load_builtin
 
 ROOT = Path(__file__).resolve().parents[1]
