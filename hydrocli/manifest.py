@@ -59,6 +59,8 @@ __all__ = [
     "ExecutorSettings",
     "ManifestModel",
     "Manifest",
+    "StageRegistry",
+    "use_stages",
     "builtin_path",
     "resolve_path",
     "load",
@@ -398,12 +400,43 @@ class Manifest:
 
 # --------------------------------------------------------------------------- stage registry
 class StageRegistry(Protocol):
-    """What validating the ``stages:`` section needs to know (:mod:`hydrocli.stages` is one)."""
+    """What validating the ``stages:`` section needs to know (:mod:`hydrocli.stages` is one).
+
+    Attributes
+    ----------
+    NAMES : tuple of str
+        The known stages, in canonical order (it breaks ties in the execution order).
+    """
 
     NAMES: tuple[str, ...]
 
-    def params_class(self, name: str) -> type[StageConfig]: ...
-    def required_inputs(self, name: str) -> tuple[str, ...]: ...
+    def params_class(self, name: str) -> type[StageConfig]:
+        """The pydantic model of a stage's manifest keys.
+
+        Parameters
+        ----------
+        name : str
+            A name in :attr:`NAMES`.
+
+        Returns
+        -------
+        type[StageConfig]
+        """
+        ...
+
+    def required_inputs(self, name: str) -> tuple[str, ...]:
+        """Stages whose artefacts ``name`` must read.
+
+        Parameters
+        ----------
+        name : str
+            A name in :attr:`NAMES`.
+
+        Returns
+        -------
+        tuple of str
+        """
+        ...
 
 
 _REGISTRY: list[StageRegistry] = []
