@@ -27,7 +27,6 @@ import time
 import tty
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
@@ -35,6 +34,7 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Plant, sensor_noise
+from hydrocli.plant.params import PlantParams
 
 __all__ = ["FaultSpec", "parse_fault", "Device", "run_link", "serve", "split_tcp", "run_emulator"]
 
@@ -766,7 +766,7 @@ def _all_interfaces(host: str) -> bool:
 
 
 def run_emulator(
-    params: Any,
+    params: PlantParams,
     *,
     pty: bool = False,
     tcp: str | None = None,
@@ -780,13 +780,10 @@ def run_emulator(
 ) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``params`` and :func:`serve` it.
 
-    ``params`` is a :class:`~hydrocli.plant.params.PlantParams` (the CLI builds it from the
-    manifest's bench section); ``force_noise`` is the force-sensor noise std [N].
-
     Parameters
     ----------
-    bench : hydrocli.manifest.Bench
-        The bench whose plant the device measures.
+    params : hydrocli.plant.params.PlantParams
+        The plant the device measures (the CLI builds it from the manifest's bench section).
     pty : bool, optional
         Serve on a new pseudo-terminal (its path is announced).
     tcp : str, optional
@@ -796,7 +793,7 @@ def run_emulator(
     seed : int, optional
         Seed of the sensor noise.
     force_noise : float, optional
-        Force noise standard deviation [N] (default ``bench.sensor.noise``).
+        Force noise standard deviation [N] (the CLI's default: ``bench.sensor.noise``).
     pressure_noise : float, optional
         Pressure noise standard deviation [Pa].
     announce : callable, optional
