@@ -201,7 +201,8 @@ class Target(Protocol):
     behind a serial link, built (not yet opened) by the runner.
 
     The same interface as :class:`hydrocli.daq.target.Target` (which names the protocol's
-    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`.
+    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`; mypy checks
+    that the two agree (sources.bench_target returns one as the other).
     """
 
     name: str
@@ -256,8 +257,14 @@ class Target(Protocol):
         """End the run: valve to 0 V, stream stopped."""
         ...
 
-    def safe(self) -> None:
-        """Force the valve to 0 V and stop the stream; never raises."""
+    def safe(self) -> str:
+        """Force the valve to 0 V and stop the stream; never raises.
+
+        Returns
+        -------
+        str
+            What reached the device, step by step (for the abort reason).
+        """
         ...
 
     def close(self) -> None:
