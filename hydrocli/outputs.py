@@ -34,6 +34,8 @@ __all__ = [
     "StageOutput",
     "Target",
     "Task",
+    "check",
+    "checks_failed",
     "null_progress",
 ]
 
@@ -73,6 +75,70 @@ class StageOutput:
 
     datasets: dict[str, Dataset]
     results: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- checks
+def check(
+    name: str, value: float, limit: float, unit: str, kind: str, message: str = ""
+) -> dict[str, Any]:
+    """One entry of a stage's ``results["checks"]`` (docs: tools' CHECKS_CONVENTION).
+
+    Parameters
+    ----------
+    name : str
+        Short identifier of the check (e.g. ``"validation_fit"``).
+    value : float
+        The measured number.
+    limit : float
+        The threshold.
+    unit : str
+        Unit of ``value`` and ``limit`` (empty if dimensionless).
+    kind : str
+        ``"<="`` passes when ``value <= limit``, ``">="`` when ``value >= limit``.
+    message : str, optional
+        One line a person reads in the report (what was found against what).
+
+    Returns
+    -------
+    dict
+        ``name, value, limit, unit, kind, margin, passed, message``; a non-finite value fails
+        (and is stored as ``None``, JSON-safe).
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is neither ``"<="`` nor ``">="``.
+    """
+    if kind not in ("<=", ">="):
+        raise ValueError(f"check {name!r}: kind must be '<=' or '>=', got {kind!r}")
+    v, lim = float(value), float(limit)
+    finite = bool(np.isfinite(v))
+    margin = (lim - v if kind == "<=" else v - lim) if finite else float("nan")
+    return {
+        "name": name,
+        "value": v if finite else None,
+        "limit": lim,
+        "unit": unit,
+        "kind": kind,
+        "margin": margin if finite else None,
+        "passed": bool(finite and margin >= 0),
+        "message": message,
+    }
+
+
+def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
+    """Names of the checks that did not pass (``results["checks_failed"]``).
+
+    Parameters
+    ----------
+    checks : sequence of dict
+        Entries built by :func:`check`.
+
+    Returns
+    -------
+    list of str
+    """
+    return [c["name"] for c in checks if not c["passed"]]
 
 
 # --------------------------------------------------------------------------- progress
