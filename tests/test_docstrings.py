@@ -37,10 +37,7 @@ import hydrocli
 
 NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
-PENDING = {
-    "hydrocli.control.store",
-    "hydrocli.control.reference",
-}
+PENDING: set[str] = set()  # every public module is documented
 
 
 def public_modules() -> list[str]:

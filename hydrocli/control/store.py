@@ -24,18 +24,46 @@ from hydrocli.control.pid import PID
 from hydrocli.errors import ArtefactError
 from hydrocli.outputs import Dataset
 
+__all__ = ["settings_of", "from_settings", "to_datasets", "load_controllers"]
+
 PREFIX = "controllers"
 
 
 def settings_of(controller: PID | BPPID) -> dict[str, Any]:
-    """The controller's complete JSON-able settings."""
+    """The controller's complete JSON-able settings.
+
+    Parameters
+    ----------
+    controller : hydrocli.control.pid.PID or hydrocli.control.bppid.BPPID
+        The controller.
+
+    Returns
+    -------
+    dict
+        ``PID.as_dict()`` or ``BPPID.state_dict()`` (with ``type``).
+    """
     if isinstance(controller, BPPID):
         return controller.state_dict()
     return controller.as_dict()
 
 
 def from_settings(settings: dict[str, Any]) -> PID | BPPID:
-    """Inverse of :func:`settings_of`."""
+    """Inverse of :func:`settings_of`.
+
+    Parameters
+    ----------
+    settings : dict
+        What :func:`settings_of` returned.
+
+    Returns
+    -------
+    hydrocli.control.pid.PID or hydrocli.control.bppid.BPPID
+
+    Raises
+    ------
+    ValueError
+        For an unknown controller ``type``.
+    """
     s = dict(settings)
     kind = s.pop("type", None)
     if kind == "pid":
@@ -46,7 +74,19 @@ def from_settings(settings: dict[str, Any]) -> PID | BPPID:
 
 
 def to_datasets(name: str, controller: PID | BPPID) -> dict[str, Dataset]:
-    """Datasets that store ``controller`` under ``controllers/<name>/``."""
+    """Datasets that store ``controller`` under ``controllers/<name>/``.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name (``pid``, ``optimised``, ``bppid``).
+    controller : hydrocli.control.pid.PID or hydrocli.control.bppid.BPPID
+        The controller.
+
+    Returns
+    -------
+    dict of str to hydrocli.outputs.Dataset
+    """
     base = f"{PREFIX}/{name}"
     text = json.dumps(settings_of(controller), sort_keys=True, separators=(",", ":"))
     out = {
