@@ -159,7 +159,7 @@ def test_import_hdf5(tmp_path):
         ({"file": "recording_nan.csv"}, "'force_N' has 1 missing .* data row 58"),
         ({"file": "recording_jitter.csv"}, "sampling is not uniform"),
         ({"units": {"force": "kN"}}, "over 10x the sensor range; check .*units.force"),
-        ({"units": {"time": "h"}}, "implausible; check .*units.time"),
+        ({"units": {"time": "h"}}, "implausible .*check .*units.time"),
         ({"file": "nothere.csv"}, "data file not found"),
     ],
 )
@@ -235,3 +235,39 @@ def test_exported_csv_imports_back(cli, tmp_path):
         np.testing.assert_allclose(
             back.datasets[k].data, out.datasets[k].data, rtol=1e-12, atol=1e-9
         )
+
+
+@pytest.mark.parametrize("period", [10.0, 10e-6])
+def test_implausible_sample_period_exit_code_2(cli, write_manifest, tmp_path, period):
+    """A period of exactly 10 s (ms read as s) or 10 us (us read as s) is refused, one line."""
+    rows = ["time_s,valve_V,force_N"] + [f"{k * period!r},0.1,{100.0 * k}" for k in range(50)]
+    (tmp_path / "rec.csv").write_text("\n".join(rows) + "\n")
+    m = {
+        "experiment": "imp",
+        "output": "out",
+        "artefacts": {"datagen": "datagen.h5"},
+        "stages": {
+            "datagen": {
+                "import": {
+                    "file": "rec.csv",
+                    "time": "time_s",
+                    "input": "valve_V",
+                    "force": "force_N",
+                }
+            }
+        },
+    }
+    r = cli("datagen", str(write_manifest(m)))
+    assert r.exit_code == 2, r.output
+    assert f"median sample period {period:g} s is implausible" in r.output
+    errors = [line for line in r.output.splitlines() if "error" in line]
+    assert "Traceback" not in r.output and len(errors) == 1
+
+
+def test_resample_brings_a_fast_record_into_range(tmp_path):
+    rows = ["time_s,valve_V,force_N"] + [f"{k * 2e-5!r},0.1,{float(k)}" for k in range(5000)]
+    (tmp_path / "rec.csv").write_text("\n".join(rows) + "\n")
+    out = run_import(imp(file="rec.csv", resample="1 ms"), tmp_path)
+    assert out.results["sample_time"] == pytest.approx(1e-3)
+    with pytest.raises(ValidationError, match="resample .* must lie between"):
+        imp(resample="1 s")

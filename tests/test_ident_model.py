@@ -74,3 +74,15 @@ def test_plain_tf_roundtrip():
     np.testing.assert_allclose(num, [1.0, 2.0])
     np.testing.assert_allclose(den, [0.5, 1.5, 1.0])
     assert p.names == ("b1", "b0", "a2", "a1")
+
+
+def test_plain_tf_of_a_lower_order_tf_pads_with_zeros():
+    """Eq. 13 without valve lag (2/3) into the default plain TF (2/4): 7 values for 7 names."""
+    p = PlainTF(2, 4)
+    theta = p.theta_of(np.array([1.0, 0.0, 3.0]), np.array([2.0, 1.0, 1.0, 1.0]))
+    assert theta.size == len(p.names) == 7
+    num, den = p.num_den(theta)
+    np.testing.assert_allclose(num, [1.0, 0.0, 3.0])
+    np.testing.assert_allclose(den, [0.0, 2.0, 1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="does not fit"):
+        PlainTF(1, 2).theta_of(np.array([1.0]), np.array([1.0, 1.0, 1.0, 1.0]))

@@ -112,16 +112,15 @@ def test_residual_analysis_reported(result):
 
 
 def test_pure_gain_valve_is_eq13(record):
+    """valve_time_constant 0 with the default plain TF (2/4) used to crash in zip()."""
     out = identify.run(
-        params(
-            parameters=["K_q", "omega_r"],
-            plain_tf=None,
-            valve_time_constant="0 s",
-            closed_loop_fit=False,
-        ),
+        params(parameters=["K_q", "omega_r"], valve_time_constant="0 s", closed_loop_fit=False),
         ctx(record),
     )
     assert out.datasets["model/den"].data.size == 4 and out.results["structure"] == "Eq. 13"
+    assert out.datasets["model_plain/den"].data.size == 5
+    plain = out.results["estimators"]["plain_tf_oe"]
+    assert len(plain["parameters"]) == 7
 
 
 def test_manifest_parameters_win_over_orthogonal(record):

@@ -186,11 +186,25 @@ class PlainTF:
         Returns
         -------
         numpy.ndarray
-            ``[b_m..b_0, a_n..a_1]``.
+            ``[b_m..b_0, a_n..a_1]`` (leading coefficients 0 where the TF's orders are lower).
+
+        Raises
+        ------
+        ValueError
+            If the TF's orders exceed ``nb`` or ``na``.
         """
-        num, den = np.atleast_1d(num) / den[-1], np.atleast_1d(den) / den[-1]
-        num = np.concatenate([np.zeros(self.nb + 1 - num.size), num])[-(self.nb + 1) :]
-        return np.concatenate([num, den[-(self.na + 1) : -1]])
+        num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
+        den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
+        if num.size > self.nb + 1 or den.size > self.na + 1:
+            raise ValueError(
+                f"a TF of orders {num.size - 1}/{den.size - 1} does not fit PlainTF"
+                f"({self.nb}, {self.na})"
+            )
+        num, den = num / den[-1], den / den[-1]
+        # lower orders than the structure's: the missing leading coefficients are 0
+        num = np.concatenate([np.zeros(self.nb + 1 - num.size), num])
+        den = np.concatenate([np.zeros(self.na + 1 - den.size), den])
+        return np.concatenate([num, den[:-1]])
 
 
 # --------------------------------------------------------------------------- simulation

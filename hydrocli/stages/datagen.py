@@ -55,6 +55,16 @@ __all__ = [
 
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
+#: Plausible sample periods of an imported record [s].  Above 0.1 s (10 Hz) the record's
+#: Nyquist frequency (31 rad/s) lies below any hydraulic force loop's crossover: nothing of
+#: the dynamics a controller is tuned on is in it (and a period of 10 s is almost always a
+#: time column in ms read as s).  Below 100 us (10 kHz, beyond any servo valve's bandwidth)
+#: the record is oversampled for a model of a few poles and the output-error fit slows down
+#: for nothing (and 10 us is usually a column in us read as s): set ``import.resample``.
+SAMPLE_PERIOD_MIN, SAMPLE_PERIOD_MAX = 1e-4, 0.1
+#: Lowest raw period accepted when ``import.resample`` brings it into the range above [s].
+SAMPLE_PERIOD_RAW_MIN = 1e-6
+
 
 # --------------------------------------------------------------------------- excitation
 class _Excitation(Strict):
@@ -183,11 +193,23 @@ class ImportSpec(Strict):
     command: str | None = Field(None, description="force-command column (optional)")
     units: ImportUnits = Field(ImportUnits(), description="units of the columns")
     resample: Duration | None = Field(
-        None, description="resample onto this uniform sample time (input held, force linear)"
+        None,
+        description="resample onto this uniform sample time (input held, force linear); "
+        "0.1 ms to 0.1 s",
     )
     sampling_tolerance: float = Field(
         1e-3, gt=0.0, description="relative jitter of the sample period accepted as uniform"
     )
+
+    @model_validator(mode="after")
+    def _resample_range(self) -> ImportSpec:
+        r = self.resample
+        if r is not None and not SAMPLE_PERIOD_MIN <= r <= SAMPLE_PERIOD_MAX:
+            raise ValueError(
+                f"resample ({r:g} s) must lie between {SAMPLE_PERIOD_MIN:g} and "
+                f"{SAMPLE_PERIOD_MAX:g} s (a force-servo record: 10 Hz to 10 kHz)"
+            )
+        return self
 
 
 # --------------------------------------------------------------------------- params
@@ -512,10 +534,13 @@ def _check_time(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
             f"(data row {bad[0] + 2}: {t[bad[0] + 1]:g} after {t[bad[0]]:g})"
         )
     period = float(np.median(steps))
-    if not 1e-6 <= period <= 10.0:
+    low = SAMPLE_PERIOD_RAW_MIN if spec.resample is not None else SAMPLE_PERIOD_MIN
+    if not low <= period <= SAMPLE_PERIOD_MAX:
         raise InputError(
-            f"{path}: column {spec.time!r}: median sample period {period:g} s is implausible; "
-            f"check stages.datagen.import.units.time ({spec.units.time!r})"
+            f"{path}: column {spec.time!r}: median sample period {period:g} s is implausible "
+            f"for a force-servo record (expected {low:g} to {SAMPLE_PERIOD_MAX:g} s); check "
+            f"stages.datagen.import.units.time ({spec.units.time!r})"
+            + ("" if spec.resample is not None else " or set import.resample")
         )
 
 

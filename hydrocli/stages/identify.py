@@ -389,7 +389,7 @@ def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | No
         p, params.svf.kind, params.svf.cutoff, max(params.svf.order or 0, p.na) or None
     )
     svf.fit(prep.u[est], prep.y[est], prep.dt)
-    num, den = start
+    num, den = _pad_order(start[0], start[1], p.na, prep.dt)
     if p.nb >= num.size - 1 and p.na >= den.size - 1:
         theta0 = p.theta_of(num, den)
     else:
@@ -400,6 +400,20 @@ def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | No
     if not oe.estimate_.converged:
         warnings.append(f"plain TF: output-error fit did not converge ({oe.estimate_.message})")
     return {"svf": svf.estimate_, "oe": oe.estimate_, "oe_tf": (oe.num_, oe.den_)}
+
+
+def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
+    """Raise the denominator to order ``na`` with lags a decade above the Nyquist frequency.
+
+    The start model of a plain TF of higher order than the structure (Eq. 13 without the
+    valve lag is third order, the default plain TF fourth): the extra poles are far outside
+    the data's band, so the start model's response is the structure's, with every
+    coefficient non-zero (a zero leading coefficient would drop the order in the fit).
+    """
+    tau = dt / (10.0 * np.pi)
+    while den.size - 1 < na:
+        den = np.polymul(den, [tau, 1.0])
+    return num, den
 
 
 def _collinearity(e: Estimate, warnings: list[str], limit: float = 0.99) -> None:
