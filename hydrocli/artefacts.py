@@ -832,7 +832,8 @@ def _held_message(folder: Path, owner: Path) -> str:
         )
     return (
         f"{folder}: {who} is using this output folder; wait for it, use --output, or if that "
-        f"run is gone (another host crashed) clear it with 'hydrocli unlock MANIFEST --force'"
+        f"run is gone (another host crashed) clear it with "
+        f"'hydrocli unlock --output {folder} --force'"
     )
 
 

@@ -34,7 +34,31 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    context_settings={"help_option_names": ["-h", "--help"]},
 )
+
+
+def _print_version(value: bool) -> None:
+    if value:
+        typer.echo(__version__)
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    show_version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            "-V",
+            callback=_print_version,
+            is_eager=True,
+            help="Print the hydrocli version and exit.",
+        ),
+    ] = False,
+) -> None:
+    """Reproducible experiment pipeline for electro-hydraulic force servo test benches."""
+
 
 ManifestArg = Annotated[
     str | None,
@@ -268,6 +292,7 @@ def status(
         bool, typer.Option("--exit-code", help="Exit 1 when any stage is not up to date.")
     ] = False,
     output: Output = None,
+    quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
     """Show which stages are up to date, stale or missing."""
@@ -275,7 +300,7 @@ def status(
     rows = runner.status(m)
     if as_json:
         _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
-    else:
+    elif not quiet:
         for r in rows:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
     if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
@@ -284,7 +309,9 @@ def status(
 
 @app.command()
 @handle_errors
-def validate(manifest_path: ManifestArg = None, as_json: Json = False) -> None:
+def validate(
+    manifest_path: ManifestArg = None, quiet: Quiet = False, as_json: Json = False
+) -> None:
     """Check a manifest without running anything."""
     m = _load(manifest_path)
     names = [stages.cli_name(s) for s in m.stages]
@@ -297,25 +324,29 @@ def validate(manifest_path: ManifestArg = None, as_json: Json = False) -> None:
     }
     if as_json:
         _dump(info)
-    else:
+    elif not quiet:
         typer.echo(f"{m.path}: valid; stages: {', '.join(names)}")
 
 
 @app.command()
 @handle_errors
-def schema() -> None:
-    """Print the manifest's JSON Schema (for editors)."""
-    _dump(manifest.json_schema())
+def schema(quiet: Quiet = False, as_json: Json = False) -> None:
+    """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
+    if not quiet:
+        _dump(manifest.json_schema())
 
 
 @app.command()
 @handle_errors
 def show(
     artefact: Annotated[Path, typer.Argument(help="An artefact (.h5) written by a stage.")],
+    quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
     """Print what an artefact holds: provenance, results and datasets."""
-    art = artefacts.read(artefact)
+    art = artefacts.read(artefact)  # with --quiet: only the check that it is a valid artefact
+    if quiet and not as_json:
+        return
     if as_json:
         _dump(
             {
@@ -353,16 +384,26 @@ def unlock(
     force: Annotated[
         bool, typer.Option("--force", help="Break a lock whose holder is gone (another host).")
     ] = False,
+    quiet: Quiet = False,
+    as_json: Json = False,
 ) -> None:
     """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
     m = _load(manifest_path, output)
-    typer.echo(artefacts.clear_lock(m.output_dir, force=force))
+    message = artefacts.clear_lock(m.output_dir, force=force)
+    if as_json:
+        _dump({"output": str(m.output_dir), "message": message})
+    elif not quiet:
+        _echo(message)
 
 
 @app.command()
-def version() -> None:
-    """Print the hydrocli version."""
-    typer.echo(__version__)
+@handle_errors
+def version(quiet: Quiet = False, as_json: Json = False) -> None:
+    """Print the hydrocli version (also: hydrocli --version)."""
+    if as_json:
+        _dump({"version": __version__})
+    elif not quiet:
+        typer.echo(__version__)
 
 
 @app.command()
@@ -411,11 +452,15 @@ def dag(
     fmt: Annotated[
         str, typer.Option("--format", "-f", help="text | dot | mermaid | json")
     ] = "text",
+    quiet: Quiet = False,
+    as_json: Json = False,
 ) -> None:
-    """Print the stage graph (stages, and the artefacts on their edges)."""
+    """Print the stage graph (stages, and the artefacts on their edges); --json = --format json."""
     from hydrocli import dag as graph
 
-    typer.echo(graph.render(graph.build(_load(manifest_path)), fmt))
+    text = graph.render(graph.build(_load(manifest_path)), "json" if as_json else fmt)
+    if as_json or not quiet:
+        typer.echo(text)
 
 
 @app.command()
@@ -488,15 +533,21 @@ def docs(
         bool, typer.Option("--no-artefacts", help="Only the manifest reference (no quick run).")
     ] = False,
     quiet: Quiet = False,
+    as_json: Json = False,
 ) -> None:
     """Generate docs/manifest.md (from the schema) and docs/artefacts.md (from a quick run)."""
     from hydrocli import docgen as gen
 
     rows = gen.generate(folder, check=check, artefact_docs=not no_artefacts)
-    for r in rows:
-        if not quiet:
-            state = ("out of date" if check else "written") if r.changed else "up to date"
-            typer.echo(f"{r.path}: {state}")
+    states = {
+        str(r.path): ("out of date" if check else "written") if r.changed else "up to date"
+        for r in rows
+    }
+    if as_json:
+        _dump({"docs": [{"path": p, "state": st} for p, st in states.items()]})
+    elif not quiet:
+        for path, state in states.items():
+            typer.echo(f"{path}: {state}")
     if check and any(r.changed for r in rows):
         _err("generated docs are out of date; run 'hydrocli docs'")
         raise typer.Exit(1)
@@ -650,6 +701,8 @@ def daq_emulator(
     protocol: Annotated[
         int, typer.Option("--protocol", help="Highest protocol version to speak (1 or 2).")
     ] = 2,
+    quiet: Quiet = False,
+    as_json: Json = False,
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
     from hydrocli.daq.emulator import run_emulator
@@ -663,10 +716,18 @@ def daq_emulator(
         faults=fault or [],
         seed=seed,
         force_noise=m.bench.sensor.noise if noise is None else noise,
-        announce=lambda line: print(line, flush=True),
+        announce=lambda line: _announce(line, quiet=quiet, as_json=as_json),
         listen_all=listen_all,
         max_version=protocol,
     )
+
+
+def _announce(address: str, *, quiet: bool, as_json: bool) -> None:
+    """The emulator's address (pty path or socket:// URL), as text or one JSON line."""
+    if as_json:
+        print(json.dumps({"port": address}), flush=True)
+    elif not quiet:
+        print(address, flush=True)
 
 
 def _rewrite_force(argv: list[str]) -> list[str]:

@@ -55,7 +55,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from hydrocli.errors import HydroError, InputError
-from hydrocli.manifest import ExecutorSettings
+from hydrocli.manifest import ExecutorSettings, pattern_message
 
 __all__ = [
     "ExecutorError",
@@ -119,7 +119,11 @@ def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
     except ValidationError as exc:
         first = exc.errors()[0]
         key = ".".join(["executor", *(str(p) for p in first["loc"])])
-        raise InputError(f"{key}: {first['msg'].removeprefix('Value error, ')}") from None
+        msg = first["msg"].removeprefix("Value error, ")
+        if first["type"] == "string_pattern_mismatch":
+            field = ExecutorSettings.model_fields.get(str(first["loc"][-1]))
+            msg = pattern_message(first, field.description if field else None)
+        raise InputError(f"{key}: {msg}") from None
 
 
 def merge(

@@ -3,14 +3,18 @@
 CSV (``--format csv``): a folder (default ``<artefact>-csv/`` beside the artefact) holding
 
 - ``scalars.csv`` -- every 0-D dataset: ``dataset, value, units, description``;
-- one CSV per HDF5 group and length of its 1-D datasets (``checks.csv``; ``step.csv``; the root
-  group is ``data.csv``; a group with 1-D datasets of several lengths gives ``<group>_n<N>.csv``),
-  one column per dataset headed ``name [units]`` (just ``name`` when unitless);
-- one CSV per 2-D dataset (``<group>__<name>.csv``), rows along the first axis, columns
+- one table per record: per HDF5 group and length of its 1-D datasets (``checks.csv``;
+  ``unit_step__pid.csv``; the root group is ``data.csv``; a group with 1-D datasets of several
+  lengths gives ``<group>_n<N>.csv``), one column per dataset headed ``name [units]`` (just
+  ``name`` when unitless).  A record's time axis -- ``t`` of its group or of the nearest
+  enclosing group, same length -- is its first column, so time and signals never need joining
+  (``unit_step/t`` heads ``unit_step__pid.csv``, ``unit_step__bppid.csv``, ...); 2-D per-sample
+  datasets of a record (``gains``: samples x 3) join it as ``gains_0``, ``gains_1``, ...;
+- one CSV per other 2-D dataset (``<group>__<name>.csv``), rows along the first axis, columns
   ``name_0 [units]``, ``name_1 [units]``, ...; higher-dimensional datasets are flattened to 2-D
   along the first axis (``index.csv`` keeps the true shape);
 - ``index.csv`` -- where each dataset went: ``dataset, file, column, shape, units,
-  description``;
+  description`` (a time axis shared by several records has one row per table);
 - ``results.json`` and ``provenance.json`` -- the stage's key results and provenance.
 
 Numbers are written in their shortest exact (round-trip) form, NaN as ``NaN``.
@@ -157,6 +161,63 @@ def _file_stem(group: str) -> str:
     return f"group_{stem}" if stem in ("scalars", "index") else stem
 
 
+def _time_axis(art: artefacts.Artefact, group: str, length: int) -> str | None:
+    """The record's time axis: ``t`` of the group or of the nearest enclosing group that has
+    one of the same length (``unit_step/t`` for ``unit_step/pid/y``)."""
+    parts = group.split("/") if group else []
+    for i in range(len(parts), -1, -1):
+        path = "/".join([*parts[:i], "t"])
+        arr = art.data.get(path)
+        if arr is not None and np.ndim(arr) == 1 and np.shape(arr)[0] == length:
+            return path
+    return None
+
+
+class _Tables:
+    """The CSV tables being laid out: file -> header -> column, and where each dataset went."""
+
+    def __init__(self, art: artefacts.Artefact):
+        self.art = art
+        self.columns: dict[str, dict[str, Any]] = {}
+        self.index: list[dict[str, Any]] = []
+        self.lengths: dict[str, set[int]] = {}
+        for path in art.data:
+            if np.ndim(art.data[path]) == 1:
+                group = _group_and_name(path)[0]
+                self.lengths.setdefault(group, set()).add(np.shape(art.data[path])[0])
+
+    def file(self, group: str, length: int) -> str:
+        stem = _file_stem(group)
+        if len(self.lengths.get(group, ())) > 1:
+            stem += f"_n{length}"
+        return f"{stem}.csv"
+
+    def row(self, path: str) -> dict[str, Any]:
+        arr = np.asarray(self.art.data[path])
+        return {
+            "dataset": path,
+            "shape": "x".join(map(str, arr.shape)) or "scalar",
+            "units": self.art.units.get(path, ""),
+            "description": self.art.descriptions.get(path, ""),
+        }
+
+    def add(self, file: str, path: str, header: str, values: Any) -> None:
+        table = self.columns.setdefault(file, {})
+        if header not in table:
+            table[header] = values
+            self.index.append({**self.row(path), "file": file, "column": header})
+
+    def add_record(self, group: str, length: int, path: str) -> str:
+        """A 1-D signal into its record's table, with the record's time axis first."""
+        file = self.file(group, length)
+        time = _time_axis(self.art, group, length)
+        if time is not None:
+            self.add(file, time, _header("t", self.art.units.get(time, "")), self.art.data[time])
+        name = _group_and_name(path)[1]
+        self.add(file, path, _header(name, self.art.units.get(path, "")), self.art.data[path])
+        return file
+
+
 def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     """Write the CSV folder described in the module docstring; return the files written.
 
@@ -180,55 +241,45 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
 
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: exists and is not a folder (CSV export writes a folder)")
-    index: list[dict[str, Any]] = []
-    tables: dict[str, dict[str, Any]] = {}
+    tables = _Tables(art)
     scalars: list[dict[str, Any]] = []
-    by_group: dict[str, set[int]] = {}
+    times = {_time_axis(art, *_group_len(art, p)) for p in art.data if np.ndim(art.data[p]) == 1}
     for path in sorted(art.data):
         arr = np.asarray(art.data[path])
-        if arr.ndim == 1:
-            by_group.setdefault(_group_and_name(path)[0], set()).add(arr.shape[0])
-    for path in sorted(art.data):
-        arr, units = np.asarray(art.data[path]), art.units.get(path, "")
-        row = {
-            "dataset": path,
-            "shape": "x".join(map(str, arr.shape)) or "scalar",
-            "units": units,
-            "description": art.descriptions.get(path, ""),
-        }
         group, name = _group_and_name(path)
         if arr.ndim == 0:
-            scalars.append(
-                {
-                    "dataset": path,
-                    "value": arr.item(),
-                    "units": units,
-                    "description": row["description"],
-                }
-            )
-            index.append({**row, "file": "scalars.csv", "column": "value"})
-        elif arr.ndim == 1:
-            stem = _file_stem(group)
-            if len(by_group[group]) > 1:
-                stem += f"_n{arr.shape[0]}"
-            tables.setdefault(f"{stem}.csv", {})[_header(name, units)] = arr
-            index.append({**row, "file": f"{stem}.csv", "column": _header(name, units)})
-        else:
-            fname = f"{_file_stem(path)}.csv"
-            flat = arr.reshape(arr.shape[0], -1)
-            tables[fname] = {
-                _header(f"{name}_{j}", units): flat[:, j] for j in range(flat.shape[1])
-            }
-            index.append({**row, "file": fname, "column": _header(f"{name}_*", units)})
-    written: list[Path] = []
-    frames = {name: pd.DataFrame(cols) for name, cols in tables.items()}
+            row = tables.row(path)
+            scalars.append({k: row[k] for k in ("dataset", "units", "description")})
+            scalars[-1]["value"] = arr.item()
+            tables.index.append({**row, "file": "scalars.csv", "column": "value"})
+        elif arr.ndim == 1 and not (path in times and _only_time(tables, path)):
+            tables.add_record(group, arr.shape[0], path)
+    for path in sorted(art.data):  # 2-D and higher: per-sample columns of a record, or a file
+        arr = np.asarray(art.data[path])
+        if arr.ndim < 2:
+            continue
+        group, name = _group_and_name(path)
+        flat = arr.reshape(arr.shape[0], -1)
+        record = _time_axis(art, group, arr.shape[0])
+        file = tables.file(group, arr.shape[0]) if record else f"{_file_stem(path)}.csv"
+        if record:
+            tables.add(file, record, _header("t", art.units.get(record, "")), art.data[record])
+        units = art.units.get(path, "")
+        tables.columns.setdefault(file, {}).update(
+            {_header(f"{name}_{j}", units): flat[:, j] for j in range(flat.shape[1])}
+        )
+        tables.index.append(
+            {**tables.row(path), "file": file, "column": _header(f"{name}_*", units)}
+        )
+    frames = {name: pd.DataFrame(cols) for name, cols in tables.columns.items()}
     if scalars:
         frames["scalars.csv"] = pd.DataFrame(
             scalars, columns=["dataset", "value", "units", "description"]
         )
     frames["index.csv"] = pd.DataFrame(
-        index, columns=["dataset", "file", "column", "shape", "units", "description"]
+        tables.index, columns=["dataset", "file", "column", "shape", "units", "description"]
     )
+    written: list[Path] = []
     for name in sorted(frames):
         artefacts.write_csv(folder / name, frames[name])
         written.append(folder / name)
@@ -236,6 +287,32 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
         artefacts.write_json(folder / name, obj)
         written.append(folder / name)
     return written
+
+
+def _group_len(art: artefacts.Artefact, path: str) -> tuple[str, int]:
+    return _group_and_name(path)[0], int(np.shape(art.data[path])[0])
+
+
+def _only_time(tables: _Tables, path: str) -> bool:
+    """A time axis whose own group has no other signal of its length: it appears only in the
+    records of the groups below (``unit_step/t`` in ``unit_step__pid.csv``, ...)."""
+    group, length = _group_len(tables.art, path)
+    siblings = [
+        p
+        for p, v in tables.art.data.items()
+        if p != path
+        and _group_and_name(p)[0] == group
+        and np.ndim(v) in (1, 2)
+        and np.shape(v)[0] == length
+    ]
+    below = [
+        p
+        for p, v in tables.art.data.items()
+        if np.ndim(v) >= 1
+        and _group_and_name(p)[0] != group
+        and _time_axis(tables.art, _group_and_name(p)[0], np.shape(v)[0]) == path
+    ]
+    return not siblings and bool(below)
 
 
 # --------------------------------------------------------------------------- MAT

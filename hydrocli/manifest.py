@@ -65,6 +65,7 @@ __all__ = [
     "resolve_path",
     "load",
     "json_schema",
+    "pattern_message",
 ]
 
 #: Largest seed: numpy's SeedSequence takes any non-negative int, the artefact stores an int64.
@@ -643,12 +644,40 @@ def _manifest_error(
         ctx = err["ctx"]
         op, bound = next((o, ctx[k]) for k, o in _BOUNDS.items() if k in ctx)
         msg = f"must be {op} {bound:g}, got {err.get('input')!r:.40}"
+    elif err["type"] == "string_pattern_mismatch":
+        msg = pattern_message(err, _field_description(root, err))
     if line:
         key = f"{key} (line {line})"
     return ManifestError(path, key, msg)
 
 
 _BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+
+
+def pattern_message(err: ErrorDetails, description: str | None) -> str:
+    """A string that does not have the required form, said in words rather than as a regex.
+
+    Parameters
+    ----------
+    err : pydantic_core.ErrorDetails
+        A ``string_pattern_mismatch`` error.
+    description : str or None
+        The field's description (what it should look like).
+
+    Returns
+    -------
+    str
+    """
+    what = description or "a value of the documented form"
+    return f"{err.get('input')!r:.60} is not valid; expected {what}"
+
+
+def _field_description(root: type[BaseModel], err: ErrorDetails) -> str | None:
+    try:
+        model = _model_at(root, err["loc"][:-1])
+        return model.model_fields[str(err["loc"][-1])].description if model else None
+    except Exception:
+        return None
 
 
 def _allowed_keys(root: type[BaseModel], err: ErrorDetails) -> str:

@@ -43,6 +43,11 @@ def art_path(tmp_path) -> Path:
         "runs/levels": Dataset(np.array([1.0, 2.0]), "", "different length in the same group"),
         "cube": Dataset(np.arange(24.0).reshape(2, 3, 4), "m", "3-D"),
         "2nd-order/end": Dataset(np.array([7.0]), "rad/s", "needs a valid MATLAB name"),
+        # a record like tune's: the time axis one group up, per-sample gains (samples x 3)
+        "unit_step/t": Dataset(np.arange(5) * 1e-3, "s", "time"),
+        "unit_step/pid/y": Dataset(np.linspace(0.0, 1.0, 5), "V", "output"),
+        "unit_step/pid/gains": Dataset(np.arange(15.0).reshape(5, 3), "", "per-sample gains"),
+        "unit_step/bppid/y": Dataset(np.linspace(1.0, 2.0, 5), "V", "output"),
     }
     path = tmp_path / "fake.h5"
     artefacts.write(path, "fake", StageOutput(ds, RESULTS), {"params": {"k": 1}, "seed": 3})
@@ -72,7 +77,7 @@ def test_csv_round_trip(art_path, tmp_path):
     folder = res.output
     assert folder == default_output(art_path, "csv") == tmp_path / "fake-csv"
     index = pd.read_csv(folder / "index.csv", keep_default_na=False)
-    assert sorted(index["dataset"]) == sorted(art.data)
+    assert set(index["dataset"]) == set(art.data)
     for row in index.itertuples():
         want = np.asarray(art.data[row.dataset])
         assert row.units == art.units[row.dataset]
@@ -84,7 +89,9 @@ def test_csv_round_trip(art_path, tmp_path):
             _assert_same(want, _csv_column(folder, row.file, row.column))
         else:
             table = pd.read_csv(folder / row.file)
-            _assert_same(want.reshape(want.shape[0], -1), table.to_numpy())
+            prefix = row.column.split("*")[0]
+            cols = [c for c in table.columns if c.startswith(prefix)]
+            _assert_same(want.reshape(want.shape[0], -1), table[cols].to_numpy())
             assert row.shape == "x".join(map(str, want.shape))
     assert json.loads((folder / "results.json").read_text()) == RESULTS
     assert json.loads((folder / "provenance.json").read_text())["seed"] == 3
@@ -104,8 +111,16 @@ def test_csv_layout_groups_by_group_and_length(art_path, tmp_path):
         "runs_n3.csv",
         "scalars.csv",
         "step__y.csv",
+        "unit_step__bppid.csv",
+        "unit_step__pid.csv",
     ]
-    assert list(pd.read_csv(folder / "data.csv").columns) == ["force [N]", "t [s]"]
+    assert list(pd.read_csv(folder / "data.csv").columns) == ["t [s]", "force [N]"]
+    # one table per record: time first, its signals and per-sample columns beside it
+    pid = pd.read_csv(folder / "unit_step__pid.csv")
+    assert list(pid.columns) == ["t [s]", "y [V]", "gains_0", "gains_1", "gains_2"]
+    np.testing.assert_array_equal(pid["t [s]"], np.arange(5) * 1e-3)
+    np.testing.assert_array_equal(pid["gains_2"], [2.0, 5.0, 8.0, 11.0, 14.0])
+    assert list(pd.read_csv(folder / "unit_step__bppid.csv").columns) == ["t [s]", "y [V]"]
     assert list(pd.read_csv(folder / "runs_n3.csv").columns) == [
         "flags",
         "name",
