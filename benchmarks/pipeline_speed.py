@@ -88,7 +88,7 @@ def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
     import control
 
     from hydrocli import artefacts
-    from hydrocli.control.pid import discretise, simulate_loop
+    from hydrocli.control.pid import discretise_plant, simulate_loop
     from hydrocli.control.store import load_controllers
 
     ident = artefacts.read(out / "identify.h5", "identify")
@@ -96,7 +96,7 @@ def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
     pid, bp = tune["pid"], tune["bppid"]
     ts = pid.sample_time
     num, den = (np.asarray(ident[k], dtype=float).ravel() for k in ("model/num", "model/den"))
-    plant = discretise(control.tf(num, den), ts)
+    plant = discretise_plant(control.tf(num, den), ts)
     r = np.full(int(round(1.0 / ts)) + 1, 1.0)
     n = r.size
     rows = []

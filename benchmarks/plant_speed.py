@@ -29,7 +29,7 @@ import numba
 import numpy as np
 
 from hydrocli.control import reference
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
 from hydrocli.stages.pressure_sweep import Params as SweepParams
@@ -93,7 +93,7 @@ def main() -> None:
     ap.add_argument("--markdown", action="store_true", help="also print a README table")
     a = ap.parse_args()
 
-    ctrl = Controller()
+    ctrl = ControllerConfig()
     ts = float(ctrl.sample_time)
     plant, cracking, ref = scenarios(a.duration, ts)
     n = ref.shape[0]

@@ -34,7 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydrocli import executors  # noqa: E402
-from hydrocli.manifest import Bench, Controller  # noqa: E402
+from hydrocli.manifest import Bench, ControllerConfig  # noqa: E402
 from hydrocli.stages import pressure_sweep as ps  # noqa: E402
 from hydrocli.stages.base import StageContext  # noqa: E402
 
@@ -54,7 +54,7 @@ def grid(n: int, duration: float) -> ps.Params:
 
 
 def sweep(params: ps.Params, opts: dict) -> tuple[float, np.ndarray]:
-    ctx = StageContext("pressure_sweep", Bench(), Controller(), seed=0, options=opts)
+    ctx = StageContext("pressure_sweep", Bench(), ControllerConfig(), seed=0, options=opts)
     t = time.perf_counter()
     out = ps.run(params, ctx)
     return time.perf_counter() - t, out.datasets["response/force"].data
@@ -75,7 +75,7 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
     """Wall time of the tune stage's Monte Carlo: PID + BP-PID (python loop) per draw."""
     from hydrocli.control import robustness as rb
     from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-    from hydrocli.control.pid import PID, discretise
+    from hydrocli.control.pid import PID, discretise_plant
     from hydrocli.plant.linear import from_physical
     from hydrocli.stages.physics import from_bench
 
@@ -84,10 +84,10 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
         ts,
         12,
         learning_rate=5.0,
-        sensitivity=model_jacobian(discretise(lm, ts), ts),
+        sensitivity=model_jacobian(discretise_plant(lm, ts), ts),
         weights=init_weights(12, np.random.default_rng(0)),
     )
-    ctrls = {"pid": PID.from_settings(Controller()), "bppid": bp}
+    ctrls = {"pid": PID.from_settings(ControllerConfig()), "bppid": bp}
     t = time.perf_counter()
     _, values = rb.monte_carlo(
         lm.as_dict(),
@@ -107,7 +107,7 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
 
     from hydrocli.stages.physics import from_bench
 
-    n = round(params.duration / Controller().sample_time)
+    n = round(params.duration / ControllerConfig().sample_time)
     rows = np.column_stack(
         [
             np.repeat(params.pressures, len(params.forces)),
@@ -117,7 +117,7 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
     fn = partial(
         ps.simulate_cells,
         plant=from_bench(Bench()),
-        controller=Controller(),
+        controller=ControllerConfig(),
         n_pre=0,
         n=n,
         preload=0.0,

@@ -46,7 +46,7 @@ __all__ = [
     "Tolerances",
     "load_tolerances",
     "Difference",
-    "Comparison",
+    "ArtefactDiff",
     "compare",
     "format_table",
 ]
@@ -250,7 +250,7 @@ def _strict(v: Any) -> Any:
 
 
 @dataclass
-class Comparison:
+class ArtefactDiff:
     """The outcome of :func:`compare`: what was compared and every difference.
 
     Parameters
@@ -301,7 +301,7 @@ class Comparison:
 
 def compare(
     a: Path, b: Path, tolerances: Tolerances | None = None, datasets: bool = False
-) -> Comparison:
+) -> ArtefactDiff:
     """Compare two output folders, or two artefact files.
 
     Parameters
@@ -317,7 +317,7 @@ def compare(
 
     Returns
     -------
-    Comparison
+    ArtefactDiff
         ``ok`` is False when anything is outside tolerance or missing from ``b``.
 
     Raises
@@ -335,7 +335,7 @@ def compare(
             raise InputError(f"{p}: no such file or folder")
     if a.is_dir() != b.is_dir():
         raise InputError(f"{a} and {b}: compare two output folders or two artefact files")
-    result = Comparison(a, b)
+    result = ArtefactDiff(a, b)
     if not a.is_dir():
         _compare_files(result, a, b, a.name, tol, datasets)
         return result
@@ -368,7 +368,7 @@ def _listing(folder: Path, required: bool = True) -> list[str]:
 
 
 def _compare_files(
-    result: Comparison, pa: Path, pb: Path, label: str, tol: Tolerances, datasets: bool = False
+    result: ArtefactDiff, pa: Path, pb: Path, label: str, tol: Tolerances, datasets: bool = False
 ) -> None:
     art_a, art_b = artefacts.read(pa), artefacts.read(pb)
     result.artefacts.append(label)
@@ -436,7 +436,7 @@ def _dataset(
     )
 
 
-def _walk(result: Comparison, label: str, key: str, a: Any, b: Any, tol: Tolerances) -> None:
+def _walk(result: ArtefactDiff, label: str, key: str, a: Any, b: Any, tol: Tolerances) -> None:
     if tol.ignored(key):
         result.ignored_keys += 1
         return
@@ -506,12 +506,12 @@ def _leaf(label: str, key: str, a: Any, b: Any, tol: Tolerance) -> Difference | 
 
 
 # --------------------------------------------------------------------------- rendering
-def format_table(cmp: Comparison, limit: int = 200) -> str:
+def format_table(cmp: ArtefactDiff, limit: int = 200) -> str:
     """A plain-text table of the differences (at most ``limit`` rows), then a summary line.
 
     Parameters
     ----------
-    cmp : Comparison
+    cmp : ArtefactDiff
         What :func:`compare` returned.
     limit : int, optional
         Most rows shown.

@@ -54,7 +54,7 @@ __all__ = [
     "Relief",
     "Lines",
     "Bench",
-    "Controller",
+    "ControllerConfig",
     "StageConfig",
     "ExecutorSettings",
     "ManifestModel",
@@ -199,7 +199,7 @@ class Bench(Strict):
     lines: Lines = Field(Lines(), description="the supply and return lines")
 
 
-class Controller(Strict):
+class ControllerConfig(Strict):
     """Discrete incremental PID (paper Eq. 19) that closes the loop in simulated stages.
 
     Gains act on the sensor-volt error; the output is the amplifier input voltage.
@@ -273,7 +273,9 @@ class ManifestModel(Strict):
         "Wang & Zhang 2024); absent: the report covers this bench only",
     )
     bench: Bench = Field(Bench(), description="the bench hardware")
-    controller: Controller = Field(Controller(), description="the PID of the simulated loop")
+    controller: ControllerConfig = Field(
+        ControllerConfig(), description="the PID of the simulated loop"
+    )
     executor: ExecutorSettings = Field(
         ExecutorSettings(),
         description="where batch simulations run (see `hydrocli.executors`); the CLI's "
@@ -330,7 +332,7 @@ class Manifest:
         return self.model.bench
 
     @property
-    def controller(self) -> Controller:
+    def controller(self) -> ControllerConfig:
         """The controller section."""
         return self.model.controller
 

@@ -22,7 +22,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 
 __all__ = [
     "Dataset",
@@ -399,7 +399,7 @@ class StageContext:
     ----------
     stage : str
         The stage's name (seeds its random streams).
-    bench, controller : Bench, Controller
+    bench, controller : Bench, ControllerConfig
         The manifest's sections.
     seed : int
         The manifest's seed.
@@ -422,7 +422,7 @@ class StageContext:
 
     stage: str
     bench: Bench
-    controller: Controller
+    controller: ControllerConfig
     seed: int
     inputs: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[str, int], Any] = null_progress

@@ -10,7 +10,7 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.control.store import to_datasets
 from hydrocli.errors import InputError, StageError
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
@@ -51,7 +51,7 @@ def ctx(tune=None, params=None, recorder=None, **options):
     c = StageContext(
         stage="bench",
         bench=Bench(),
-        controller=Controller(sample_time=TS),
+        controller=ControllerConfig(sample_time=TS),
         seed=7,
         inputs={"tune": tune} if tune else {},
         recorder=recorder,

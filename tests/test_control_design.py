@@ -12,7 +12,7 @@ from hydrocli.control.design import (
     optimise_pid,
     step_cost,
 )
-from hydrocli.control.pid import PID, discretise, step_response
+from hydrocli.control.pid import PID, discretise_plant, step_response
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench
@@ -23,7 +23,7 @@ TS = 1e-3
 
 def test_closed_loop_matrix_poles_equal_feedback_poles():
     pid = PID(5.0, 0.2, 0.3, TS, derivative_filter=0.002)
-    M = closed_loop_matrix(discretise(MODEL, TS), pid)
+    M = closed_loop_matrix(discretise_plant(MODEL, TS), pid)
     ref = control.poles(control.feedback(loop_tf(MODEL, pid), 1))
     ours = np.sort_complex(np.linalg.eigvals(M))
     ours = ours[np.abs(ours) > 1e-9]  # the extra states add poles at z = 0

@@ -6,7 +6,7 @@ import pytest
 
 from hydrocli.control import kernels
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-from hydrocli.control.pid import PID, discretise, simulate_loop
+from hydrocli.control.pid import PID, discretise_plant, simulate_loop
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import Interlocks, run_loop
 from hydrocli.daq.target import SimulatorTarget
@@ -19,7 +19,7 @@ TS = 1e-3
 N = 800
 # a third-order force loop like the identified one (V -> V): slow leakage pole, hydraulic pair
 TF = control.tf([1.6e6], [1.0, 140.0, 1.2e5, 1.5e6])
-PLANT = discretise(TF, TS)
+PLANT = discretise_plant(TF, TS)
 RTOL = 1e-12
 
 
@@ -39,7 +39,7 @@ def scenario(kind):
         noise = 0.02 * rng.normal(size=N)
         dist = np.where(np.arange(N) > N // 2, 0.5, 0.0)
     elif kind == "plant_change":
-        change = (N // 2 * TS, discretise(0.5 * TF, TS))
+        change = (N // 2 * TS, discretise_plant(0.5 * TF, TS))
     elif kind == "saturation":  # far beyond what the output limit can reach, then back
         r[: N // 2], r[N // 2 :] = 40.0, 0.5
     return r, noise, dist, change
@@ -107,7 +107,7 @@ def test_unpacked_state_continues_like_the_reference():
 
 
 def test_batch_rows_are_independent_and_start_from_the_same_state():
-    plants = [discretise(g * TF, TS) for g in (0.7, 1.0, 1.3)]
+    plants = [discretise_plant(g * TF, TS) for g in (0.7, 1.0, 1.3)]
     r = np.array([np.full(N, a) for a in (1.0, 2.0, 0.5)])
     batch = kernels.simulate_batch(plants, bppid("model", True), r)
     for i, p in enumerate(plants):
@@ -117,7 +117,7 @@ def test_batch_rows_are_independent_and_start_from_the_same_state():
     assert not np.allclose(batch["y"][0], batch["y"][2])
     with pytest.raises(ValueError, match="one state size"):
         kernels.simulate_batch(
-            [PLANT, discretise(control.tf([1.0], [1.0, 1.0]), TS)],
+            [PLANT, discretise_plant(control.tf([1.0], [1.0, 1.0]), TS)],
             PID(1.0, 0.1, 0.0, TS),
             np.ones(5),
         )
@@ -199,7 +199,7 @@ def test_structured_model_discretises_to_the_same_numbers_as_python_control():
             K_q=base.K_q * f[0], omega_r=base.omega_r * f[1], omega_h=base.omega_h * f[2]
         )
         d = zoh(m.tf(), TS)
-        fast = discretise(m, TS)
+        fast = discretise_plant(m, TS)
         for a, b in zip(fast[:3], (d.A, d.B[:, 0], d.C[0]), strict=True):
             np.testing.assert_array_equal(a, b)
         assert fast[3] == d.D[0, 0]

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from hydrocli.control.pid import PID, simulate_loop, step_response
-from hydrocli.manifest import Controller
+from hydrocli.manifest import ControllerConfig
 from hydrocli.plant.linear import LinearModel, zoh
 
 
@@ -43,7 +43,7 @@ def test_linear_part_equals_its_transfer_function():
 
 
 def test_from_settings_and_continuous_gains():
-    c = Controller(kp=9.0, ki=0.9, kd=0.2, sample_time=0.001)
+    c = ControllerConfig(kp=9.0, ki=0.9, kd=0.2, sample_time=0.001)
     pid = PID.from_settings(c)
     assert pid.gains == (9.0, 0.9, 0.2)
     assert pid.continuous_gains() == pytest.approx((9.0, 900.0, 2e-4))

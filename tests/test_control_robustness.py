@@ -9,7 +9,7 @@ from pydantic import ValidationError
 from hydrocli import executors
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise, simulate_loop
+from hydrocli.control.pid import PID, discretise_plant, simulate_loop
 from hydrocli.control.robustness import (
     METRICS,
     TRUNCATE,
@@ -20,7 +20,7 @@ from hydrocli.control.robustness import (
     summarise,
     verdict,
 )
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench
 
@@ -30,12 +30,12 @@ TS = 1e-3
 @pytest.fixture(scope="module")
 def setup():
     lm = from_physical(from_bench(Bench()))
-    pid = PID.from_settings(Controller())
+    pid = PID.from_settings(ControllerConfig())
     bp = BPPID(
         TS,
         6,
         learning_rate=5.0,
-        sensitivity=model_jacobian(discretise(lm, TS), TS),
+        sensitivity=model_jacobian(discretise_plant(lm, TS), TS),
         weights=init_weights(6, np.random.default_rng(3)),
     )
     return lm, {"pid": pid, "bppid": bp}, np.ones(301)

@@ -20,7 +20,7 @@ import pytest
 from hydrocli import artefacts, sources
 from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link, serve
 from hydrocli.errors import DAQError, Interrupted
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
@@ -31,7 +31,7 @@ RATE = 200.0
 PROFILE = [{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 0.4}]
 N = round(0.44 * RATE)
 # modest gains: robust to the odd command that arrives one sample late
-CTRL = Controller(kp=3, ki=0.5, kd=0.0, sample_time=1 / RATE)
+CTRL = ControllerConfig(kp=3, ki=0.5, kd=0.0, sample_time=1 / RATE)
 
 
 def params(**kw) -> bench.Params:
@@ -194,7 +194,7 @@ class MemorySink:
 def test_nack_on_a_rate_the_device_cannot_do(tmp_path):
     with emulator_pty() as (port, _), pytest.raises(DAQError, match="exceeds the device"):
         ctx = context(tmp_path, target="serial", port=port)
-        ctx.controller = Controller(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
+        ctx.controller = ControllerConfig(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
         bench.run(params(), ctx)
 
 

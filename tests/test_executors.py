@@ -14,7 +14,7 @@ import pytest
 from hydrocli import executors
 from hydrocli.errors import InputError
 from hydrocli.executors import ExecutorError, get_executor, merge, settings, split
-from hydrocli.manifest import Bench, Controller, ExecutorSettings
+from hydrocli.manifest import Bench, ControllerConfig, ExecutorSettings
 from hydrocli.plant import nonlinear
 from hydrocli.stages.physics import from_bench
 
@@ -50,7 +50,7 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def sweep_fn():
-    return partial(sweep_batch, from_bench(Bench()), Controller())
+    return partial(sweep_batch, from_bench(Bench()), ControllerConfig())
 
 
 def _dask(cluster, **kw) -> dict:

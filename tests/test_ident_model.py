@@ -4,7 +4,7 @@ import control
 import numpy as np
 import pytest
 
-from hydrocli.ident.model import PlainTF, Structured, discretise, respond, simulate
+from hydrocli.ident.model import PlainTF, Structured, respond, simulate, zoh_coefficients
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical, simulate_zoh
 from hydrocli.stages.physics import from_bench
@@ -18,7 +18,7 @@ def nominal():
 @pytest.mark.parametrize("dt", [0.01, 0.001])
 def test_discretise_matches_control_c2d(nominal, dt):
     num, den = nominal.num_den()
-    b, a = discretise(num, den, dt)
+    b, a = zoh_coefficients(num, den, dt)
     ref = control.c2d(control.tf(num, den), dt, method="zoh")
     rb, ra = np.ravel(ref.num[0][0]), np.ravel(ref.den[0][0])
     rb = np.concatenate([np.zeros(a.size - rb.size), rb]) / ra[0]
@@ -34,7 +34,7 @@ def test_simulate_matches_linear_simulate_zoh(nominal):
 
 
 def test_biproper_tf():
-    b, a = discretise([2.0, 1.0], [1.0, 1.0], 0.1)  # (2s+1)/(s+1) = 2 - 1/(s+1)
+    b, a = zoh_coefficients([2.0, 1.0], [1.0, 1.0], 0.1)  # (2s+1)/(s+1) = 2 - 1/(s+1)
     y = simulate([2.0, 1.0], [1.0, 1.0], np.ones(50), 0.1)
     assert y[0] == pytest.approx(2.0)
     assert y[-1] == pytest.approx(1.0, abs=1e-2)
@@ -43,7 +43,7 @@ def test_biproper_tf():
 def test_conventions(nominal):
     """Estimated IC reproduces a response from an unknown state; zero does not; carried = slice."""
     num, den = nominal.with_(omega_r=0.5).num_den()
-    b, a = discretise(num, den, 0.01)
+    b, a = zoh_coefficients(num, den, 0.01)
     u = np.random.default_rng(1).uniform(0.0, 0.1, 400)  # leaves a large state at the window
     y_full = respond(b, a, u)
     w = slice(200, 400)

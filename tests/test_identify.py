@@ -8,7 +8,7 @@ import pytest
 
 from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.stages import datagen, identify
 from hydrocli.stages.base import StageContext
 
@@ -25,7 +25,7 @@ def record(tmp_path_factory):
             "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
         }
     )
-    out = datagen.run(p, StageContext("datagen", Bench(), Controller(), 7))
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 7))
     path = tmp_path_factory.mktemp("dg") / "datagen.h5"
     artefacts.write(path, "datagen", out, {})
     return artefacts.read(path, "datagen")
@@ -39,7 +39,9 @@ class FakeOrthogonal:
 
 
 def ctx(record, **inputs):
-    return StageContext("identify", Bench(), Controller(), 1, inputs={"datagen": record, **inputs})
+    return StageContext(
+        "identify", Bench(), ControllerConfig(), 1, inputs={"datagen": record, **inputs}
+    )
 
 
 def params(**kw):
@@ -179,7 +181,7 @@ def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
         datagen.Params.model_validate(IMPORT),
-        StageContext("datagen", Bench(), Controller(), 1, files=_files(DATA)),
+        StageContext("datagen", Bench(), ControllerConfig(), 1, files=_files(DATA)),
     )
 
     class Art:
@@ -219,7 +221,7 @@ def test_small_signal_open_loop_agrees_with_the_linearisation():
             },
         }
     )
-    dg = datagen.run(p, StageContext("datagen", Bench(), Controller(), 1))
+    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 1))
 
     class Art:
         data = {k: v.data for k, v in dg.datasets.items()}

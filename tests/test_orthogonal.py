@@ -15,7 +15,7 @@ from hydrocli.control.pid import PID, step_response
 from hydrocli.doe import arrays
 from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages import orthogonal
 from hydrocli.stages.base import StageContext
@@ -46,7 +46,7 @@ MISPRINTS = {("K", 0, "K_ce"), ("k", 0, "K_ce"), ("R", None, "K_ce")}
 
 
 def ctx() -> StageContext:
-    return StageContext("orthogonal", Bench(), Controller(), 0)
+    return StageContext("orthogonal", Bench(), ControllerConfig(), 0)
 
 
 # --------------------------------------------------------------------------- paper table
@@ -142,7 +142,7 @@ def test_simulated_design_values_and_responses():
     np.testing.assert_allclose(ds["design/values/omega_h"].data, [220, 270, 220, 270])
     # run 3 is the model with those values, simulated and measured on its own
     m = nominal.with_(K_q=nominal.K_q * 1.2, omega_h=220.0, xi_h=nominal.xi_h * 1.2)
-    sim = step_response(m, PID.from_settings(Controller()), amplitude=1.0, duration=0.4)
+    sim = step_response(m, PID.from_settings(ControllerConfig()), amplitude=1.0, duration=0.4)
     met = step_metrics(sim["t"], sim["y"], r=1.0, y0=0.0, u=sim["u"])
     assert ds["runs/overshoot"].data[2] == pytest.approx(met.overshoot)
     assert ds["runs/settling_time"].data[2] == pytest.approx(met.settling_time_2)
@@ -303,7 +303,7 @@ def test_batched_runs_give_the_same_result_as_one_batch():
     c = StageContext(
         "orthogonal",
         Bench(),
-        Controller(),
+        ControllerConfig(),
         0,
         executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
     )

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hydrocli.control.pid import PID
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import linear
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
@@ -61,7 +61,7 @@ def test_operating_point_holds_the_load_pressure():
     assert np.max(np.abs(out[1:])) < 1e-3
 
 
-def _linear_closed_loop(model: linear.LinearModel, tau_v: float, ctrl: Controller, ref_v):
+def _linear_closed_loop(model: linear.LinearModel, tau_v: float, ctrl: ControllerConfig, ref_v):
     g = model.tf()
     if tau_v > 0:
         g = g * control.tf([1.0], [tau_v, 1.0])
@@ -78,7 +78,7 @@ def _linear_closed_loop(model: linear.LinearModel, tau_v: float, ctrl: Controlle
 
 
 def test_small_closed_loop_steps_agree():
-    ctrl = Controller()
+    ctrl = ControllerConfig()
     force = 100.0  # p_L = 46 kPa: small against p_s
     ref = np.full(800, force)
     sim = nl.simulate_closed_loop(PARAMS, ctrl, ref, nl.cracking_for_supply(PARAMS, 6e6))

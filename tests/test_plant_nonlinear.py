@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from hydrocli.control import reference
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
 
 PARAMS = from_bench(Bench())
-CTRL = Controller()
+CTRL = ControllerConfig()
 
 
 def steps(force: float, n: int, preload_samples: int = 0) -> np.ndarray:

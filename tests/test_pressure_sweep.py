@@ -10,7 +10,7 @@ from pydantic import ValidationError
 
 from hydrocli import artefacts
 from hydrocli.executors import get_executor
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages import pressure_sweep as ps
 from hydrocli.stages.base import StageContext
@@ -26,8 +26,8 @@ TINY = {
 }
 
 
-def ctx(controller: Controller | None = None) -> StageContext:
-    return StageContext("pressure_sweep", Bench(), controller or Controller(), seed=1)
+def ctx(controller: ControllerConfig | None = None) -> StageContext:
+    return StageContext("pressure_sweep", Bench(), controller or ControllerConfig(), seed=1)
 
 
 @pytest.fixture(scope="module")
@@ -130,7 +130,7 @@ def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
 
 
 def test_controller_gain_changes_the_result(tiny):
-    other = ps.run(ps.Params.model_validate(TINY), ctx(Controller(kp=4.0)))
+    other = ps.run(ps.Params.model_validate(TINY), ctx(ControllerConfig(kp=4.0)))
     a, b = tiny.datasets["summed_error"].data, other.datasets["summed_error"].data
     assert np.all(np.abs(a - b) > 1e-3 * np.abs(a))
 
@@ -138,18 +138,18 @@ def test_controller_gain_changes_the_result(tiny):
 def test_batching_and_noise_do_not_change_the_result():
     noisy = Bench.model_validate({"sensor": {"noise": "10 N"}})
     params = ps.Params.model_validate({**TINY, "pressures": ["5 MPa", "6 MPa", "6.3 MPa"]})
-    a = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=4))
+    a = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=4))
     b = ps.run(
         params,
         StageContext(
             "pressure_sweep",
             noisy,
-            Controller(),
+            ControllerConfig(),
             seed=4,
             executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
         ),
     )
-    c = ps.run(params, StageContext("pressure_sweep", noisy, Controller(), seed=5))
+    c = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=5))
     np.testing.assert_array_equal(
         a.datasets["response/force"].data, b.datasets["response/force"].data
     )
@@ -163,11 +163,13 @@ def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
     open_bench = Bench.model_validate({"cylinder": {"bore": None, "rod": None}})
     params = ps.Params.model_validate({**TINY, "forces": ["9.5 kN"]})
     with pytest.raises(InputError, match="sizing"):
-        ps.run(params, StageContext("pressure_sweep", open_bench, Controller(), seed=1))
+        ps.run(params, StageContext("pressure_sweep", open_bench, ControllerConfig(), seed=1))
     sized = {"quantities/bore": 0.08, "quantities/rod": 0.045}  # an ISO pair, A_p = 3.43e-3
     out = ps.run(
         params,
-        StageContext("pressure_sweep", open_bench, Controller(), seed=1, inputs={"sizing": sized}),
+        StageContext(
+            "pressure_sweep", open_bench, ControllerConfig(), seed=1, inputs={"sizing": sized}
+        ),
     )
     area = np.pi / 4 * (0.08**2 - 0.045**2)
     expected = area * np.array([4.3e6, 5.2e6, 6.2e6])

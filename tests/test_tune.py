@@ -12,7 +12,7 @@ from hydrocli import artefacts
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.errors import InputError
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
@@ -32,7 +32,7 @@ SMALL = {
 
 
 def _ctx(inputs=None):
-    return StageContext("tune", Bench(), Controller(), 7, inputs=inputs or {})
+    return StageContext("tune", Bench(), ControllerConfig(), 7, inputs=inputs or {})
 
 
 @pytest.fixture(scope="module")

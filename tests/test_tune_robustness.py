@@ -9,7 +9,7 @@ from pydantic import ValidationError
 from hydrocli import artefacts
 from hydrocli.control.robustness import METRICS
 from hydrocli.executors import get_executor
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 
@@ -24,7 +24,7 @@ SMALL = {
 
 def _run(options: dict | None = None, **change) -> tuple[tune.Params, object]:
     params = tune.Params.model_validate({**SMALL, **change})
-    ctx = StageContext("tune", Bench(), Controller(), 7, executor=get_executor(options))
+    ctx = StageContext("tune", Bench(), ControllerConfig(), 7, executor=get_executor(options))
     return params, tune.run(params, ctx)
 
 
@@ -67,7 +67,7 @@ def test_artefact_identical_on_processes_and_figure_made(serial, tmp_path):
 def test_seed_changes_the_draws(serial):
     _, a = serial
     params = tune.Params.model_validate(SMALL)
-    b = tune.run(params, StageContext("tune", Bench(), Controller(), 8))
+    b = tune.run(params, StageContext("tune", Bench(), ControllerConfig(), 8))
     assert not np.array_equal(
         a.datasets["robustness/factors"].data, b.datasets["robustness/factors"].data
     )

@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli.control.pid import derivative_pole, discretise
+from hydrocli.control.pid import derivative_pole, discretise_plant
 
 __all__ = [
     "hidden_size",
@@ -185,7 +185,7 @@ def model_jacobian(model: Any, sample_time: float) -> float:
     float
         Sensitivity [V/V].
     """
-    A, B, C, D = discretise(model, sample_time)
+    A, B, C, D = discretise_plant(model, sample_time)
     return float(C @ B)
 
 

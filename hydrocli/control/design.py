@@ -20,7 +20,7 @@ import numpy as np
 from scipy import optimize
 
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise, step_response
+from hydrocli.control.pid import PID, discretise_plant, step_response
 from hydrocli.plant.linear import LinearModel, zoh
 
 __all__ = [
@@ -111,7 +111,7 @@ def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
     numpy.ndarray
         Complex poles in the z-plane.
     """
-    return np.linalg.eigvals(closed_loop_matrix(discretise(model, pid.sample_time), pid))
+    return np.linalg.eigvals(closed_loop_matrix(discretise_plant(model, pid.sample_time), pid))
 
 
 def closed_loop_stable(model: Any, pid: PID) -> bool:
@@ -266,7 +266,7 @@ def step_cost(
     float
         The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
-    model = discretise(model, pid.sample_time)
+    model = discretise_plant(model, pid.sample_time)
     poles = closed_loop_poles(model, pid)
     if not np.all(np.abs(poles) < 1.0 - 1e-9):
         return 1e6
@@ -341,7 +341,7 @@ def optimise_pid(
     -------
     OptimisedPID
     """
-    model = discretise(model, sample_time)  # once, not per evaluation
+    model = discretise_plant(model, sample_time)  # once, not per evaluation
     lo = np.log10([b[0] for b in bounds])
     hi = np.log10([b[1] for b in bounds])
     evals = [0]

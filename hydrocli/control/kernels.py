@@ -370,7 +370,7 @@ def simulate_batch(
     Parameters
     ----------
     plants : list of (A, B, C, D)
-        One discretised plant per row (:func:`hydrocli.control.pid.discretise`), all of one
+        One discretised plant per row (:func:`hydrocli.control.pid.discretise_plant`), all of one
         state size.
     controller : PID or BPPID
     r : ndarray

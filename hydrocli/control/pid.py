@@ -33,17 +33,17 @@ import numpy as np
 from hydrocli.plant.linear import LinearModel, zoh
 
 __all__ = [
-    "Controller",
+    "DiscreteController",
     "derivative_pole",
     "PID",
-    "discretise",
+    "discretise_plant",
     "map_state",
     "simulate_loop",
     "step_response",
 ]
 
 
-class Controller(Protocol):
+class DiscreteController(Protocol):
     """What :func:`simulate_loop` needs from a controller (PID, BPPID)."""
 
     sample_time: float
@@ -138,11 +138,11 @@ class PID:
 
     @classmethod
     def from_settings(cls, c: Any) -> PID:
-        """Build from a :class:`hydrocli.manifest.Controller` (or anything with its fields).
+        """Build from a :class:`hydrocli.manifest.ControllerConfig` (or anything with its fields).
 
         Parameters
         ----------
-        c : hydrocli.manifest.Controller
+        c : hydrocli.manifest.ControllerConfig
             Gains (per sample), sample time [s], output limit [V], derivative filter [s].
 
         Returns
@@ -261,7 +261,7 @@ class PID:
 
 
 # --------------------------------------------------------------------------- plants
-def discretise(model: Any, sample_time: float) -> tuple[Any, ...]:
+def discretise_plant(model: Any, sample_time: float) -> tuple[Any, ...]:
     """ZOH (A, B, C, D) arrays of a LinearModel / TransferFunction / StateSpace at T_s.
 
     A tuple ``(A, B, C, D)`` is taken as already discretised at T_s and passed through (so
@@ -271,7 +271,7 @@ def discretise(model: Any, sample_time: float) -> tuple[Any, ...]:
     ----------
     model : hydrocli.plant.linear.LinearModel or control.TransferFunction or control.StateSpace
         Continuous plant, controller output [V] -> sensor voltage [V]; a ZOH-sampled
-        ``(A, B, C, D)`` tuple (from :func:`discretise`) is used as is.
+        ``(A, B, C, D)`` tuple (from :func:`discretise_plant`) is used as is.
     sample_time : float
         T_s [s].
 
@@ -403,11 +403,11 @@ def simulate_loop(
         raise ValueError("noise and disturbance must have the same length as r")
     if reset:
         controller.reset()
-    plants = [(0, discretise(model, sample_time))]
+    plants = [(0, discretise_plant(model, sample_time))]
     if plant_change is not None:
         k_sw = int(round(plant_change[0] / sample_time))
         if 0 < k_sw < n:
-            plants.append((k_sw, discretise(plant_change[1], sample_time)))
+            plants.append((k_sw, discretise_plant(plant_change[1], sample_time)))
     t = np.arange(n) * sample_time
     if compiled and _has_kernel(controller):
         from hydrocli.control import kernels
@@ -454,7 +454,7 @@ def step_response(
     ----------
     model : hydrocli.plant.linear.LinearModel or control.TransferFunction or control.StateSpace
         Continuous plant, controller output [V] -> sensor voltage [V]; a ZOH-sampled
-        ``(A, B, C, D)`` tuple (from :func:`discretise`) is used as is.
+        ``(A, B, C, D)`` tuple (from :func:`discretise_plant`) is used as is.
     controller : PID or BPPID
         The controller.
     amplitude : float, optional

@@ -29,7 +29,7 @@ from pydantic import Field, field_validator, model_validator
 
 from hydrocli.control import kernels
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import discretise
+from hydrocli.control.pid import discretise_plant
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
 
@@ -155,7 +155,7 @@ def evaluate_batch(
     t = np.arange(r.size) * sample_time
     out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)
     plants = [
-        discretise(
+        discretise_plant(
             base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)}),
             sample_time,
         )

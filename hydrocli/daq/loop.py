@@ -31,7 +31,7 @@ from hydrocli.daq.target import DAQFault, Reading, Target
 from hydrocli.errors import DAQError, HydroError, Interrupted
 
 __all__ = [
-    "Controller",
+    "ForceController",
     "Sink",
     "NullSink",
     "BackgroundSink",
@@ -65,7 +65,7 @@ COLUMNS: dict[str, tuple[str, str, str]] = {
 HOST_TIMING = ("period", "latency")
 
 
-class Controller(Protocol):
+class ForceController(Protocol):
     """What :func:`run_loop` needs from a controller (PID, BPPID)."""
 
     def update(self, r: float, y: float) -> float:
@@ -427,7 +427,7 @@ class _Rows:
 
 def run_loop(
     target: Target,
-    controller: Controller | None,
+    controller: ForceController | None,
     command: np.ndarray,
     *,
     K_fF: float,
@@ -448,7 +448,7 @@ def run_loop(
     ----------
     target : Target
         Configured and started; this function writes valve commands and reads samples only.
-    controller : Controller or None
+    controller : ForceController or None
         ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``; None when the
         device runs the loop (``device_run``).
     command : ndarray
@@ -555,7 +555,7 @@ class _Run:
     def __init__(
         self,
         target: Target,
-        controller: Controller | None,
+        controller: ForceController | None,
         command: np.ndarray,
         K_fF: float,
         lock: Interlocks,

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise, step_response
+from hydrocli.control.pid import PID, discretise_plant, step_response
 from hydrocli.plant.linear import LinearModel
 
 __all__ = ["Runs", "pole_radius", "simulate", "concat", "flag_names"]
@@ -101,7 +101,7 @@ def simulate(
     Parameters
     ----------
     models : sequence of LinearModel
-    controller : hydrocli.manifest.Controller
+    controller : hydrocli.manifest.ControllerConfig
         The manifest's PID settings.
     amplitude : float
         Reference step [V of the sensor signal].
@@ -121,7 +121,7 @@ def simulate(
     values = {k: np.full(len(models), np.nan) for k in RESPONSES}
     t = np.zeros(0)
     for i, model in enumerate(models):
-        plant = discretise(model, pid.sample_time)  # once, for the loop and its poles
+        plant = discretise_plant(model, pid.sample_time)  # once, for the loop and its poles
         out = step_response(plant, pid, amplitude=amplitude, duration=duration)
         t, y, u = out["t"], out["y"], out["u"]
         rho = pole_radius(plant, pid)

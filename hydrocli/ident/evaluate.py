@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from hydrocli.ident.fit import fit_percent
-from hydrocli.ident.model import CONVENTIONS, discretise, respond
+from hydrocli.ident.model import CONVENTIONS, respond, zoh_coefficients
 
 __all__ = ["Window", "simulate_window", "fit_table"]
 
@@ -56,7 +56,7 @@ def simulate_window(num: np.ndarray, den: np.ndarray, w: Window, convention: str
     numpy.ndarray
         Simulated output on the window [V].
     """
-    b, a = discretise(num, den, w.dt)
+    b, a = zoh_coefficients(num, den, w.dt)
     with np.errstate(all="ignore"):
         if convention == "carried":
             return respond(b, a, w.u[: w.sl.stop], convention="carried", start=w.sl.start)

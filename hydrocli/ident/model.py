@@ -6,7 +6,7 @@ Two structures share one interface (``names``, ``theta0``, ``num_den(theta)``):
   with a few free physical parameters and the rest fixed at their nominal values;
 * :class:`PlainTF` -- an unstructured transfer function of given orders (for comparison).
 
-The output-error fit simulates the model hundreds of times, so :func:`discretise` computes the
+The output-error fit simulates the model hundreds of times, so :func:`zoh_coefficients` computes the
 exact ZOH equivalent with one small matrix exponential and the simulation is a
 ``scipy.signal.lfilter`` call.  The initial condition is handled by :func:`respond` under one
 of three conventions (zero state, state estimated by least squares, or state carried over from
@@ -22,7 +22,7 @@ from scipy import signal as sps
 
 from hydrocli.plant.linear import LinearModel
 
-__all__ = ["Structured", "PlainTF", "discretise", "free_basis", "respond", "simulate"]
+__all__ = ["Structured", "PlainTF", "zoh_coefficients", "free_basis", "respond", "simulate"]
 
 #: Parameters that enter G(s) only through its static gain K_a K_sv K_q A_p K_fF / K_ce.
 GAIN_PARAMETERS = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
@@ -208,7 +208,7 @@ class PlainTF:
 
 
 # --------------------------------------------------------------------------- simulation
-def discretise(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+def zoh_coefficients(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold equivalent of a proper continuous TF (highest power first).
 
     Returns the discrete ``(b, a)`` in powers of ``z^-1`` with ``a[0] = 1``, ready for
@@ -281,7 +281,7 @@ def free_basis(b: np.ndarray, a: np.ndarray, n_samples: int) -> np.ndarray:
     Parameters
     ----------
     b, a : numpy.ndarray
-        Discrete TF from :func:`discretise`.
+        Discrete TF from :func:`zoh_coefficients`.
     n_samples : int
         Length of each response.
 
@@ -313,7 +313,7 @@ def respond(
     Parameters
     ----------
     b, a : ndarray
-        Discrete TF from :func:`discretise`.
+        Discrete TF from :func:`zoh_coefficients`.
     u : ndarray
         Input.  For ``"carried"`` this is the record from its start (at rest) up to the end of
         the window, and ``start`` is the window's first sample.
@@ -348,7 +348,7 @@ def respond(
 
 
 def simulate(num: np.ndarray, den: np.ndarray, u: np.ndarray, dt: float, **kwargs) -> np.ndarray:
-    """ZOH simulation of a continuous TF: :func:`discretise` then :func:`respond`.
+    """ZOH simulation of a continuous TF: :func:`zoh_coefficients` then :func:`respond`.
 
     Parameters
     ----------
@@ -366,5 +366,5 @@ def simulate(num: np.ndarray, den: np.ndarray, u: np.ndarray, dt: float, **kwarg
     numpy.ndarray
         Simulated output.
     """
-    b, a = discretise(num, den, dt)
+    b, a = zoh_coefficients(num, den, dt)
     return respond(b, a, np.asarray(u, dtype=float), **kwargs)

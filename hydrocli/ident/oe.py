@@ -1,7 +1,7 @@
 """Output-error nonlinear least squares on the zero-order-hold simulation error.
 
 Minimises ``||y - y_hat(theta)||^2`` where ``y_hat`` is the model's exact ZOH response at the
-data's sample time (:func:`hydrocli.ident.model.discretise`), with
+data's sample time (:func:`hydrocli.ident.model.zoh_coefficients`), with
 ``scipy.optimize.least_squares``.  Physical parameters are fitted in log space (they stay
 positive and are scaled alike); a plain TF's coefficients are fitted directly with
 ``x_scale="jac"``.  Under the ``estimated`` initial-condition convention the initial state is
@@ -14,7 +14,7 @@ import numpy as np
 from scipy import optimize
 
 from hydrocli.ident.estimate import Estimate, covariance, t_quantile
-from hydrocli.ident.model import CONVENTIONS, PlainTF, discretise, respond
+from hydrocli.ident.model import CONVENTIONS, PlainTF, respond, zoh_coefficients
 
 __all__ = ["OutputErrorNLS"]
 
@@ -101,7 +101,7 @@ class OutputErrorNLS:
             num, den = self.structure.num_den(theta_of(q))
             try:
                 with np.errstate(all="ignore"):
-                    b, a = discretise(num, den, dt)
+                    b, a = zoh_coefficients(num, den, dt)
                     r = y - respond(b, a, u, y, self.initial, start)
             except (np.linalg.LinAlgError, ValueError):  # overflowed on the way
                 return np.full(y.size, _BLOWUP)

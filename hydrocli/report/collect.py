@@ -16,7 +16,7 @@ from hydrocli import __version__, artefacts, runner, stages
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
 from hydrocli.report.sections import spec_for
-from hydrocli.report.spec import MISSING, Comparison, Table, compare, fmt, lookup
+from hydrocli.report.spec import MISSING, PaperComparison, Table, compare, fmt, lookup
 
 __all__ = ["StageSection", "Report", "collect", "environment", "flatten", "paper_claims"]
 
@@ -71,7 +71,7 @@ class StageSection:
     results: dict[str, Any] | None = None
     rows: list[tuple[str, str]] = field(default_factory=list)
     tables: list[Table] = field(default_factory=list)
-    comparisons: list[Comparison] = field(default_factory=list)
+    comparisons: list[PaperComparison] = field(default_factory=list)
     figures: dict[str, bytes] = field(default_factory=dict)
     figure_files: dict[str, str] = field(default_factory=dict)
     all_results: list[tuple[str, str]] = field(default_factory=list)
@@ -133,7 +133,7 @@ class Report:
     claims: list[Any] = field(default_factory=list)  # claims.ClaimRow, with the paper only
 
     @property
-    def comparisons(self) -> list[Comparison]:
+    def comparisons(self) -> list[PaperComparison]:
         """Every paper comparison of every section, in order."""
         return [c for s in self.sections for c in s.comparisons]
 

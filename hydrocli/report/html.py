@@ -11,7 +11,7 @@ import base64
 from html import escape
 
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
-from hydrocli.report.spec import Comparison, Table
+from hydrocli.report.spec import PaperComparison, Table
 
 __all__ = ["render"]
 
@@ -203,7 +203,7 @@ def _verdict_badge(verdict: str) -> str:
     return _badge(verdict)
 
 
-def _comparison_row(c: Comparison, show_stage: bool) -> list[str]:
+def _comparison_row(c: PaperComparison, show_stage: bool) -> list[str]:
     row = [
         escape(c.label),
         escape(c.paper),

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
-from hydrocli.report.spec import Comparison, Table
+from hydrocli.report.spec import PaperComparison, Table
 
 __all__ = ["table", "render"]
 
@@ -39,7 +39,7 @@ def _state(s: StageSection) -> str:
     return s.state if s.ran else (NOT_IN_MANIFEST if s.state == NOT_IN_MANIFEST else "not run")
 
 
-def _cmp(c: Comparison, stage: bool) -> list[str]:
+def _cmp(c: PaperComparison, stage: bool) -> list[str]:
     row = [c.label, c.paper, c.ours, c.delta, c.verdict, c.note]
     return ([c.stage.replace("_", "-")] if stage else []) + row
 

@@ -18,7 +18,7 @@ from typing import Any
 
 from hydrocli import paper
 
-__all__ = ["lookup", "fmt", "Row", "PaperRow", "Table", "StageSpec", "Comparison", "compare"]
+__all__ = ["lookup", "fmt", "Row", "PaperRow", "Table", "StageSpec", "PaperComparison", "compare"]
 
 MISSING = object()
 DASH = "—"
@@ -247,7 +247,7 @@ class StageSpec:
 
 # --------------------------------------------------------------------------- comparison
 @dataclass
-class Comparison:
+class PaperComparison:
     """One paper number beside ours, as shown.
 
     Parameters
@@ -271,7 +271,7 @@ class Comparison:
     note: str
 
 
-def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Comparison:
+def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> PaperComparison:
     """Our value beside the paper's, the relative difference and a short reason.
 
     Parameters
@@ -287,15 +287,15 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
 
     Returns
     -------
-    Comparison
+    PaperComparison
     """
     paper_value = row.printed
     ours = lookup(results, row.ours) if ran else MISSING
     paper_txt = fmt(paper_value, row.scale, row.spec, row.unit)
     if not ran:
-        return Comparison(stage, row.label, paper_txt, DASH, DASH, "not run", "")
+        return PaperComparison(stage, row.label, paper_txt, DASH, DASH, "not run", "")
     if ours is MISSING:
-        return Comparison(
+        return PaperComparison(
             stage,
             row.label,
             paper_txt,
@@ -306,10 +306,12 @@ def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> Compa
         )
     if isinstance(ours, float) and not math.isfinite(ours):
         text = "not settled" if "settl" in row.label.lower() else fmt(ours)
-        return Comparison(stage, row.label, paper_txt, text, DASH, "differs", _note(row, results))
+        return PaperComparison(
+            stage, row.label, paper_txt, text, DASH, "differs", _note(row, results)
+        )
     delta, verdict = _delta(ours, paper_value, row)
     note = _note(row, results) if verdict != "agrees" else ""
-    return Comparison(
+    return PaperComparison(
         stage, row.label, paper_txt, fmt(ours, row.scale, row.spec, row.unit), delta, verdict, note
     )
 

@@ -15,7 +15,7 @@ import math
 from typing import Any
 
 from hydrocli.errors import InputError, ManifestError
-from hydrocli.manifest import Bench, Controller
+from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.params import PIDSettings, PlantParams, annulus_area
 
 __all__ = ["from_bench", "pid_settings", "plant_params", "sized_bench"]
@@ -76,12 +76,12 @@ def from_bench(bench: Bench) -> PlantParams:
     )
 
 
-def pid_settings(controller: Controller) -> PIDSettings:
+def pid_settings(controller: ControllerConfig) -> PIDSettings:
     """The manifest's controller section as the simulator's :class:`PIDSettings`.
 
     Parameters
     ----------
-    controller : Controller
+    controller : ControllerConfig
         The manifest's controller section (or anything with its fields).
 
     Returns

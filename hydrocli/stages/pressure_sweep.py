@@ -254,7 +254,7 @@ def simulate_cells(
         sensor noise [N] when the bench has any.
     plant : hydrocli.plant.params.PlantParams
         The plant.
-    controller : hydrocli.manifest.Controller
+    controller : hydrocli.manifest.ControllerConfig
         The PID settings run in closed loop.
     n_pre : int
         Samples of the preload before the step.

@@ -39,7 +39,7 @@ from hydrocli.control.design import (
     worst_damping,
 )
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.store import load_controllers, to_datasets
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
@@ -360,7 +360,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     """
     ts = params.sample_time or ctx.controller.sample_time
     tf, source = plant_model(params, ctx)
-    plant = discretise(tf, ts)
+    plant = discretise_plant(tf, ts)
     n = int(round(params.duration / ts)) + 1
     pid = _fixed_pid(params, ctx, ts)
     ctrls: dict[str, Any] = {}
@@ -471,7 +471,7 @@ def _scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float
     noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
     if sc.change_at is None:
         return r, noise, None
-    return r, noise, (int(round(sc.change_at / ts)), discretise(sc.change_gain * tf, ts))
+    return r, noise, (int(round(sc.change_at / ts)), discretise_plant(sc.change_gain * tf, ts))
 
 
 def _run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple[list, tuple]:
