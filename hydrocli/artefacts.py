@@ -345,6 +345,8 @@ def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, 
         "inputs": canonical_json(provenance.get("inputs", {})),
         "seed": int(provenance.get("seed", 0)),
     }
+    if provenance.get("code"):  # what code made it (hydrocli.sourcecode.stage_code)
+        root["code"] = canonical_json(provenance["code"])
     if len(results) <= RESULTS_ATTR_MAX:
         root["results"] = results
     root["content_digest"] = _content_digest(arrays, labels, {**root, "results": results})
@@ -408,6 +410,7 @@ def read(path: Path, stage: str | None = None) -> Artefact:
                 "params_hash": attrs["params_hash"],
                 "inputs": _json_object(attrs["inputs"]),
                 "seed": attrs["seed"],
+                "code": _json_object(attrs["code"]) if "code" in attrs else {},
             },
             results=_json_object(results),
         )

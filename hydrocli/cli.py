@@ -70,6 +70,14 @@ Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
 Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
+IgnoreCode = Annotated[
+    bool,
+    typer.Option(
+        "--ignore-code",
+        help="A changed hydrocli source or numpy/scipy/control/numba/h5py version alone "
+        "does not make a stage stale.",
+    ),
+]
 ExecutorOpt = Annotated[
     str | None,
     typer.Option(
@@ -257,6 +265,7 @@ def run_all(
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
+    ignore_code: IgnoreCode = False,
     executor: ExecutorOpt = None,
     scheduler: SchedulerOpt = None,
 ) -> None:
@@ -272,6 +281,7 @@ def run_all(
         start=start and start.replace("-", "_"),
         until=until and until.replace("-", "_"),
         strict=strict,
+        ignore_code=ignore_code,
         executor=executor,
         scheduler=scheduler,
     )
@@ -294,10 +304,11 @@ def status(
     output: Output = None,
     quiet: Quiet = False,
     as_json: Json = False,
+    ignore_code: IgnoreCode = False,
 ) -> None:
-    """Show which stages are up to date, stale or missing."""
+    """Show which stages are up to date, stale or missing, and why."""
     m = _load(manifest_path, output)
-    rows = runner.status(m)
+    rows = runner.status(m, ignore_code=ignore_code)
     if as_json:
         _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
     elif not quiet:
@@ -561,6 +572,7 @@ def _stage_command(name: str) -> Callable[..., None]:
         quiet: Quiet = False,
         as_json: Json = False,
         strict: Strict = False,
+        ignore_code: IgnoreCode = False,
         executor: ExecutorOpt = None,
         scheduler: SchedulerOpt = None,
     ) -> None:
@@ -572,6 +584,7 @@ def _stage_command(name: str) -> Callable[..., None]:
             only=name,
             force=force,
             strict=strict,
+            ignore_code=ignore_code,
             executor=executor,
             scheduler=scheduler,
         )
@@ -594,6 +607,7 @@ def orthogonal_command(
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
+    ignore_code: IgnoreCode = False,
     executor: ExecutorOpt = None,
     scheduler: SchedulerOpt = None,
 ) -> None:
@@ -609,6 +623,7 @@ def orthogonal_command(
             only="orthogonal",
             force=force,
             strict=strict,
+            ignore_code=ignore_code,
             executor=executor,
             scheduler=scheduler,
         )
@@ -638,6 +653,7 @@ def bench_command(
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
+    ignore_code: IgnoreCode = False,
 ) -> None:
     """Bench validation: the tuned controllers in closed loop on the simulator or a DAQ."""
     if target not in (None, "simulator", "serial"):
@@ -656,6 +672,7 @@ def bench_command(
         only="bench",
         force=force or hardware,
         strict=strict,
+        ignore_code=ignore_code,
         bench=opts,
     )
 

@@ -440,7 +440,10 @@ seed give byte-identical files.
 - 1-D signals of one record share a time axis dataset (`t`, or `<group>/t`).
 - Root attributes: `format` (`hydrocli-artefact`), `schema_version`, `hydrocli_version`,
   `stage`, `params` (the resolved stage, bench and controller parameters, JSON), `params_hash`,
-  `inputs` (JSON: artefact name → SHA-256 of the input file), `seed`, `results` (JSON: the key
+  `inputs` (JSON: artefact name → SHA-256 of the input file), `seed`, `code` (JSON: the
+  SHA-256 of the hydrocli source the stage ran -- its module, what it imports, the runner --
+  with each file's digest, and the numpy/scipy/control/numba/h5py versions; a change makes
+  the stage stale, `--ignore-code` opts out), `results` (JSON: the key
   numbers the report shows; longer than 48 kB it is the string dataset `_hydrocli/results`
   instead) and `content_digest` (SHA-256 over every dataset with its `units` and
   `description`, and every other root attribute: one changed digit anywhere is a damaged

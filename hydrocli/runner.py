@@ -1,7 +1,10 @@
 """Stage order, up-to-date checks, the output-folder lock, progress and run records.
 
 A stage is up to date when its artefact exists, is a valid artefact of that stage, and was made
-from the same resolved parameters, the same input digests and the same hydrocli version.
+from the same resolved parameters, the same input digests, the same hydrocli version and the
+same code: the source of the stage's module and of every hydrocli module it imports, the runner,
+and the versions of numpy, scipy, control, numba and h5py (:mod:`hydrocli.sourcecode`;
+``ignore_code`` / ``--ignore-code`` leaves the code out).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, interrupts, stages
+from hydrocli import __version__, artefacts, interrupts, sourcecode, stages
 from hydrocli.errors import (
     ArtefactError,
     EnvironmentFailure,
@@ -31,6 +34,7 @@ __all__ = [
     "StageStatus",
     "StageRun",
     "stage_params",
+    "stage_code",
     "status",
     "select",
     "Reporter",
@@ -157,13 +161,16 @@ def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
     return out
 
 
-def status(manifest: Manifest) -> list[StageStatus]:
+def status(manifest: Manifest, *, ignore_code: bool = False) -> list[StageStatus]:
     """State of every stage, in execution order; staleness propagates downstream.
 
     Parameters
     ----------
     manifest : hydrocli.manifest.Manifest
         The loaded manifest.
+    ignore_code : bool, optional
+        Do not count a change of hydrocli's source or of a library version
+        (:mod:`hydrocli.sourcecode`) as a reason to rerun (``--ignore-code``).
 
     Returns
     -------
@@ -172,14 +179,33 @@ def status(manifest: Manifest) -> list[StageStatus]:
     result: list[StageStatus] = []
     changed: set[str] = set()
     for stage in manifest.stages:
-        st = _stage_status(manifest, stage, changed)
+        st = _stage_status(manifest, stage, changed, ignore_code)
         if st.state != UP_TO_DATE:
             changed.add(manifest.writes(stage))
         result.append(st)
     return result
 
 
-def _stage_status(manifest: Manifest, stage: str, changed: set[str]) -> StageStatus:
+def stage_code(stage: str) -> dict[str, Any]:
+    """The code record of a stage: its module, what it imports, and the runner that writes it.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+
+    Returns
+    -------
+    dict
+        See :func:`hydrocli.sourcecode.stage_code`.
+    """
+    name = getattr(stages.module(stage), "__name__", "")  # a stage outside hydrocli: no file
+    return sourcecode.stage_code([name, __name__])
+
+
+def _stage_status(
+    manifest: Manifest, stage: str, changed: set[str], ignore_code: bool = False
+) -> StageStatus:
     path = manifest.artefact_path(manifest.writes(stage))
     if not path.exists():
         return StageStatus(stage, MISSING, "no artefact yet", path)
@@ -198,6 +224,9 @@ def _stage_status(manifest: Manifest, stage: str, changed: set[str]) -> StageSta
         return StageStatus(stage, STALE, reason, path)
     if prov["seed"] != manifest.seed:
         return StageStatus(stage, STALE, "seed changed", path)
+    code = None if ignore_code else sourcecode.code_change(prov.get("code"), stage_code(stage))
+    if code:
+        return StageStatus(stage, STALE, code, path)
     if prov["inputs"] != _input_digests(manifest, stage):
         return StageStatus(stage, STALE, "an input artefact changed", path)
     return StageStatus(stage, UP_TO_DATE, "artefact matches parameters and inputs", path)
@@ -312,6 +341,7 @@ def run(
     strict: bool = False,
     options: RunOptions | None = None,
     reporter: Reporter | None = None,
+    ignore_code: bool = False,
 ) -> list[StageRun]:
     """Run the selected stages in order, skipping those already up to date.
 
@@ -329,6 +359,8 @@ def run(
     options : RunOptions, optional
         Command-line choices (executor, bench target) that are no stage's parameters.
     reporter : Reporter, optional
+    ignore_code : bool, optional
+        A changed hydrocli source or library version alone does not rerun a stage.
 
     Returns
     -------
@@ -337,14 +369,14 @@ def run(
     reporter = reporter or Reporter()
     chosen = select(manifest, only=only, start=start, until=until)
     if dry_run:
-        return _plan(manifest, chosen, force)
-    with _output_lock(manifest, chosen, force), _sigterm_as_interrupt():
+        return _plan(manifest, chosen, force, ignore_code)
+    with _output_lock(manifest, chosen, force, ignore_code), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         states: dict[str, StageStatus] = {}
         for stage in chosen:
             interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
             # the states change only when a stage runs: checked again after each run only
-            states = states or {s.stage: s for s in status(manifest)}
+            states = states or {s.stage: s for s in status(manifest, ignore_code=ignore_code)}
             st = states[stage]
             forced = force is True or (isinstance(force, set) and stage in force)
             if st.state == UP_TO_DATE and not forced:
@@ -360,9 +392,11 @@ def run(
         return runs
 
 
-def _plan(manifest: Manifest, chosen: list[str], force: bool | set[str]) -> list[StageRun]:
+def _plan(
+    manifest: Manifest, chosen: list[str], force: bool | set[str], ignore_code: bool = False
+) -> list[StageRun]:
     plan = []
-    for st in status(manifest):
+    for st in status(manifest, ignore_code=ignore_code):
         if st.stage not in chosen:
             continue
         forced = force is True or (isinstance(force, set) and st.stage in force)
@@ -411,6 +445,7 @@ def _run_stage(
             "params": stage_params(manifest, stage),
             "seed": manifest.seed,
             "inputs": _input_digests(manifest, stage),
+            "code": stage_code(stage),
         }
         # figures and summary first, the artefact last: a kill anywhere leaves no artefact
         # without them, so the stage reruns whole
@@ -493,7 +528,9 @@ def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcom
 
 
 @contextlib.contextmanager
-def _output_lock(manifest: Manifest, chosen: list[str], force: bool | set[str]) -> Iterator[None]:
+def _output_lock(
+    manifest: Manifest, chosen: list[str], force: bool | set[str], ignore_code: bool = False
+) -> Iterator[None]:
     """The output-folder lock; a complete archive on a read-only disk needs none to be read.
 
     When the lock cannot be created (read-only file system, no permission) and every chosen
@@ -502,7 +539,7 @@ def _output_lock(manifest: Manifest, chosen: list[str], force: bool | set[str]) 
     try:
         lock = artefacts.OutputLock(manifest.output_dir).__enter__()
     except EnvironmentFailure:
-        if any(r.action != "skipped" for r in _plan(manifest, chosen, force)):
+        if any(r.action != "skipped" for r in _plan(manifest, chosen, force, ignore_code)):
             raise
         yield
         return

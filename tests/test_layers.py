@@ -4,7 +4,8 @@ Layers, lowest first.  A module may import any module of a lower layer, and a si
 own layer only if that sibling is listed before it; it never imports upwards.
 
 1. ``hydrocli`` (the package root: ``__version__`` only), ``interrupts`` (signal handling,
-   standard library only), ``errors``, ``units``, ``paper``: no dependencies inside hydrocli
+   standard library only), ``errors``, ``units``, ``paper``, ``sourcecode`` (digest of the
+   package's own source): no dependencies inside hydrocli
    beyond each other.  ``paper`` holds the paper's numbers and is read by ``report/`` only.
 2. ``manifest`` (the YAML schemas, nothing else), then ``outputs`` (what stages receive and
    return: ``Dataset``, ``StageOutput``, ``StageContext``, the progress ``Task``, and the small
@@ -36,7 +37,7 @@ import hydrocli
 PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("hydrocli", "interrupts", "errors", "units", "paper"),
+    ("hydrocli", "interrupts", "errors", "units", "paper", "sourcecode"),
     ("manifest", "outputs"),
     ("plant", "signals"),
     ("control",),

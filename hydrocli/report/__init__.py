@@ -14,7 +14,7 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from hydrocli import __version__, artefacts
+from hydrocli import __version__, artefacts, sourcecode, stages
 from hydrocli.manifest import Manifest
 
 __all__ = ["Built", "build", "inputs_digest"]
@@ -134,7 +134,8 @@ def inputs_digest(manifest: Manifest) -> str:
     The manifest (path, bytes and resolved settings), every file of the output folder but
     the report itself, the run record and hidden files (artefacts, figures, summaries; by
     content; the stages' states follow from these), hydrocli's version and environment, and
-    the source of the report and the stages (the report's template and text).  Like a
+    the source of the report and the stages and everything they import
+    (:func:`hydrocli.sourcecode.source_digest`).  Like a
     stage's up-to-date check: same digest, same report.
 
     Parameters
@@ -163,11 +164,9 @@ def inputs_digest(manifest: Manifest) -> str:
         rel = f.relative_to(out)
         if f.is_file() and rel.as_posix() not in _NOT_SHOWN and not rel.name.startswith("."):
             add(rel.as_posix(), artefacts.digest(f))
-    package = Path(__file__).resolve().parent.parent
-    for f in sorted([*package.glob("report/*.py"), *package.glob("stages/*.py")]):
-        add(f.relative_to(package).as_posix(), artefacts.digest(f))
-    for f in sorted(package.glob("paper.py")):
-        add(f.name, artefacts.digest(f))
+    # the report's own code and every stage module (their figures and summaries), with all
+    # they import: the same source digest a stage's up-to-date check uses
+    add(sourcecode.source_digest([__name__, *(stages.module(n).__name__ for n in stages.NAMES)]))
     return h.hexdigest()
 
 

@@ -195,15 +195,10 @@ def paper_claims(manifest: Manifest, sections: list[StageSection]) -> list[Any]:
 def environment() -> dict[str, str]:
     """Versions of Python and the numerical libraries (results can depend on them)."""
     import platform
-    from importlib import metadata
 
-    out = {"python": platform.python_version()}
-    for dist in ("numpy", "scipy", "control", "numba", "h5py"):
-        try:
-            out[dist] = metadata.version(dist)
-        except metadata.PackageNotFoundError:
-            continue
-    return out
+    from hydrocli import sourcecode
+
+    return {"python": platform.python_version(), **sourcecode.library_versions()}
 
 
 def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> StageSection:

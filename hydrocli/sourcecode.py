@@ -1,0 +1,214 @@
+"""What code made an artefact: a digest of hydrocli's own source and the library versions.
+
+A stage's output depends on the source of its module and of everything that module imports
+inside hydrocli (found statically: every ``import`` / ``from ... import`` of a ``hydrocli``
+module, at module level or inside a function), on the runner that writes it, and on the
+numerical libraries.  :func:`stage_code` records this; :func:`code_change` says what differs,
+so ``hydrocli status`` can say "code changed: hydrocli source (stages/tune.py)" or "code
+changed: numpy 2.1.0 -> 2.2.0".  The report's rebuild digest uses the same
+:func:`source_digest`.
+
+Files are hashed by content (not by time) and each file is read once per process while it is
+unchanged, so the check costs a few milliseconds.
+"""
+
+from __future__ import annotations
+
+import ast
+import functools
+import hashlib
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "LIBRARIES",
+    "PACKAGE",
+    "library_versions",
+    "module_files",
+    "source_digest",
+    "stage_code",
+    "code_change",
+]
+
+#: Libraries whose version can change a result (the numerics, and the HDF5 writer).
+LIBRARIES = ("numpy", "scipy", "control", "numba", "h5py")
+#: The imported hydrocli package's folder (the installed or PYTHONPATH copy that runs).
+PACKAGE = Path(__file__).resolve().parent
+
+
+@functools.lru_cache(maxsize=1)
+def library_versions() -> dict[str, str]:
+    """Installed versions of :data:`LIBRARIES` (absent ones are left out).
+
+    Returns
+    -------
+    dict of str to str
+        Distribution name -> version string.
+    """
+    from importlib import metadata
+
+    out: dict[str, str] = {}
+    for dist in LIBRARIES:
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            continue
+    return out
+
+
+def _modules() -> dict[str, Path]:
+    """Every module of the package: dotted name -> file."""
+    out = {}
+    for f in PACKAGE.rglob("*.py"):
+        rel = f.relative_to(PACKAGE.parent).with_suffix("")
+        parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+        out[".".join(parts)] = f
+    return out
+
+
+@functools.lru_cache(maxsize=512)
+def _file_info(path: Path, mtime_ns: int, size: int) -> tuple[str, frozenset[str]]:
+    """SHA-256 of a file and the absolute module names it imports (cached while unchanged)."""
+    data = path.read_bytes()
+    names: set[str] = set()
+    try:
+        tree = ast.parse(data)
+    except SyntaxError:
+        tree = None
+    package = _module_of(path).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    for node in ast.walk(tree) if tree is not None else ():
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                head = package[: len(package) - node.level + 1]
+                base = ".".join([*head, *([base] if base else [])])
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names)
+    return hashlib.sha256(data).hexdigest(), frozenset(n for n in names if n.startswith("hydrocli"))
+
+
+def _module_of(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    return ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+
+
+def _info(path: Path) -> tuple[str, frozenset[str]]:
+    st = path.stat()
+    return _file_info(path, st.st_mtime_ns, st.st_size)
+
+
+def module_files(modules: Iterable[str]) -> list[Path]:
+    """The files of ``modules`` and of every hydrocli module they import, transitively.
+
+    Importing ``hydrocli.a.b`` also runs ``hydrocli/__init__.py`` and ``hydrocli/a/__init__.py``,
+    so those count too.
+
+    Parameters
+    ----------
+    modules : iterable of str
+        Dotted module names, e.g. ``"hydrocli.stages.tune"``.
+
+    Returns
+    -------
+    list of pathlib.Path
+        Sorted by path.
+    """
+    known = _modules()
+    seen: set[str] = set()
+    todo = list(modules)
+    while todo:
+        name = todo.pop()
+        parts = name.split(".")
+        for i in range(1, len(parts) + 1):
+            mod = ".".join(parts[:i])
+            if mod in known and mod not in seen:
+                seen.add(mod)
+                todo.extend(_info(known[mod])[1])
+    return sorted(known[m] for m in seen)
+
+
+def source_digest(modules: Iterable[str]) -> str:
+    """SHA-256 over the source of ``modules`` and everything they import within hydrocli.
+
+    Parameters
+    ----------
+    modules : iterable of str
+        Dotted module names.
+
+    Returns
+    -------
+    str
+        Hex digest over (relative path, content digest) of each file, sorted.
+    """
+    return _digest(_file_digests(modules))
+
+
+def _file_digests(modules: Iterable[str]) -> dict[str, str]:
+    return {
+        f.relative_to(PACKAGE).as_posix(): _info(f)[0][:16] for f in module_files(list(modules))
+    }
+
+
+def _digest(files: dict[str, str]) -> str:
+    h = hashlib.sha256(b"hydrocli-source-1\0")
+    for rel in sorted(files):
+        h.update(f"{rel}\0{files[rel]}\0".encode())
+    return h.hexdigest()
+
+
+def stage_code(modules: Iterable[str]) -> dict[str, Any]:
+    """The code record stored in an artefact's provenance.
+
+    Parameters
+    ----------
+    modules : iterable of str
+        The stage's module and the modules that write its artefact (the runner).
+
+    Returns
+    -------
+    dict
+        ``source`` (digest), ``files`` (path inside the package -> first 16 hex digits of its
+        SHA-256) and ``libraries`` (:func:`library_versions`).  Paths are relative, so the
+        record is the same wherever the package or the output folder lives.
+    """
+    files = _file_digests(modules)
+    return {"source": _digest(files), "files": files, "libraries": library_versions()}
+
+
+def code_change(old: dict[str, Any] | None, new: dict[str, Any]) -> str | None:
+    """Why the code that made an artefact is not the code that would make it now.
+
+    Parameters
+    ----------
+    old : dict or None
+        The artefact's record (:func:`stage_code` when it was written); empty or None for an
+        artefact from before code was recorded.
+    new : dict
+        :func:`stage_code` now.
+
+    Returns
+    -------
+    str or None
+        E.g. ``"code changed: hydrocli source (stages/tune.py)"``, ``"code changed: numpy
+        2.1.0 -> 2.2.0"``; None when nothing changed.
+    """
+    if not old:
+        return "code changed: not recorded in the artefact (made before hydrocli recorded it)"
+    parts = []
+    if old.get("source") != new["source"]:
+        a, b = old.get("files") or {}, new["files"]
+        changed = sorted(k for k in set(a) | set(b) if a.get(k) != b.get(k))
+        shown = ", ".join(changed[:3]) + (
+            f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        )
+        parts.append(f"hydrocli source ({shown})" if shown else "hydrocli source")
+    a, b = old.get("libraries") or {}, new["libraries"]
+    for lib in sorted(set(a) | set(b)):
+        if a.get(lib) != b.get(lib):
+            parts.append(f"{lib} {a.get(lib, 'absent')} -> {b.get(lib, 'absent')}")
+    return "code changed: " + "; ".join(parts) if parts else None

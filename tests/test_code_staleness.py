@@ -1,0 +1,107 @@
+"""Code-aware reruns (issue 18): a changed hydrocli source or library version makes a stage
+stale, and ``--ignore-code`` opts out."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import hydrocli
+from hydrocli import artefacts, manifest, runner, sourcecode
+
+
+def _hydrocli(package_root: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(package_root)}
+    return subprocess.run(
+        [sys.executable, "-m", "hydrocli", *args],
+        env=env,
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+
+
+def test_editing_a_stage_module_makes_status_stale(tmp_path, write_manifest):
+    """A temporary copy of the package, edited: status goes stale naming the file."""
+    copy = tmp_path / "site"
+    shutil.copytree(
+        Path(hydrocli.__file__).parent,
+        copy / "hydrocli",
+        ignore=shutil.ignore_patterns("__pycache__"),
+    )
+    m = write_manifest()  # the quick manifest, sizing only
+    res = _hydrocli(copy, "sizing", str(m), "--quiet", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
+    assert res.returncode == 0 and "up-to-date" in res.stdout, res.stdout + res.stderr
+
+    # a module the sizing stage does not import: still up to date
+    (copy / "hydrocli" / "report" / "html.py").open("a").write("\n# unrelated edit\n")
+    res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
+    assert res.returncode == 0, res.stdout
+
+    stage = copy / "hydrocli" / "stages" / "sizing.py"
+    stage.write_text(stage.read_text() + "\nEDITED = True\n")
+    res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
+    assert res.returncode == 1
+    line = next(x for x in res.stdout.splitlines() if x.startswith("sizing"))
+    assert "stale" in line and "code changed: hydrocli source (stages/sizing.py)" in line
+
+    res = _hydrocli(copy, "status", str(m), "--exit-code", "--ignore-code", cwd=tmp_path)
+    assert res.returncode == 0, res.stdout
+    res = _hydrocli(copy, "run-all", str(m), "--dry-run", "--ignore-code", cwd=tmp_path)
+    assert "skipped" in res.stdout and "would-run" not in res.stdout
+    res = _hydrocli(copy, "run-all", str(m), "--dry-run", cwd=tmp_path)
+    assert "would-run" in res.stdout and "code changed" in res.stdout
+
+
+def test_library_version_change_is_named(tmp_path, write_manifest, monkeypatch):
+    m = manifest.load(write_manifest()).with_output(tmp_path / "out")
+    runner.run(m)
+    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE]
+    real = sourcecode.library_versions()
+    monkeypatch.setattr(sourcecode, "library_versions", lambda: {**real, "numpy": "0.0.1"})
+    (st,) = runner.status(m)
+    assert st.state == runner.STALE
+    assert st.reason == f"code changed: numpy {real['numpy']} -> 0.0.1"
+    assert runner.status(m, ignore_code=True)[0].state == runner.UP_TO_DATE
+
+
+def test_code_record_is_in_the_provenance_and_bytes_stay_reproducible(tmp_path, write_manifest):
+    path = write_manifest()
+    outs = [tmp_path / "a", tmp_path / "deeper" / "b"]
+    for out in outs:
+        runner.run(manifest.load(path).with_output(out))
+    a, b = (artefacts.read(o / "sizing.h5") for o in outs)
+    code = a.provenance["code"]
+    assert code == runner.stage_code("sizing")
+    assert "stages/sizing.py" in code["files"] and "runner.py" in code["files"]
+    assert "report/html.py" not in code["files"]
+    assert set(code["libraries"]) >= {"numpy", "scipy", "h5py"}
+    assert (outs[0] / "sizing.h5").read_bytes() == (outs[1] / "sizing.h5").read_bytes()
+
+
+def test_artefact_without_a_code_record_is_stale(tmp_path, write_manifest, monkeypatch):
+    """An artefact from before code was recorded cannot be trusted to match this code."""
+    m = manifest.load(write_manifest()).with_output(tmp_path / "out")
+    monkeypatch.setattr(runner, "stage_code", lambda stage: {})
+    runner.run(m)
+    monkeypatch.undo()
+    (st,) = runner.status(m)
+    assert st.state == runner.STALE and "not recorded" in st.reason
+
+
+def test_source_digest_follows_imports_and_is_cached():
+    files = {
+        p.relative_to(sourcecode.PACKAGE).as_posix()
+        for p in sourcecode.module_files(["hydrocli.stages.sizing"])
+    }
+    assert {"__init__.py", "stages/__init__.py", "stages/sizing.py"} <= files
+    assert not any(f.startswith("report/") for f in files)
+    d = sourcecode.source_digest(["hydrocli.stages.sizing"])
+    assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])
+    assert d != sourcecode.source_digest(["hydrocli.stages.tune"])
