@@ -27,7 +27,7 @@ import h5py
 import numpy as np
 
 from hydrocli import __version__, interrupts
-from hydrocli.errors import ArtefactError, LockError
+from hydrocli.errors import ArtefactError, HydroError, LockError
 from hydrocli.outputs import Dataset, StageOutput
 
 __all__ = [
@@ -249,7 +249,7 @@ def _atomic(path: Path) -> Iterator[Path]:
             finally:
                 os.close(dfd)
     except OSError as exc:
-        if _errno(exc) is None:
+        if isinstance(exc, HydroError) or _errno(exc) is None:  # ours (LockError, ...) as is
             raise
         raise _env_failure(exc, path) from None
     finally:
@@ -734,8 +734,12 @@ class OutputLock:
             raise LockError(f"{self.path}: the lock file keeps changing; is 'unlock' looping?")
         self._fd, self.held = fd, True
         interrupts.on_second_signal(id(self), self._drop_owner)
-        with contextlib.suppress(OSError):
+        try:
             write_text(self.owner, json.dumps(_owner_record()) + "\n")
+        except HydroError:  # EnvironmentFailure is an OSError too, but it is reported
+            raise
+        except OSError:
+            pass
         remove_leftovers(self.folder)
         return self
 

@@ -4,10 +4,11 @@ Each command parses options, calls one library function and prints the result.  
 the library (:class:`~hydrocli.errors.HydroError`) become one line on stderr and the error's
 exit code; only this module knows about exit codes.
 
-Exit codes: 0 ok; 1 a stage failed, or ``status --exit-code`` found stale stages;
-2 bad manifest or input; 3 bad artefact; 4 output folder locked by another run;
-5 bench/DAQ fault or interlock; 6 the operating system refused (read-only or full disk,
-permissions, a path in the way); 130 interrupted.
+Exit codes (named in :mod:`hydrocli.errors`, ``EXIT_*``; this module writes no literal one):
+0 ok; 1 a stage failed, or ``status --exit-code`` found stale stages; 2 bad manifest, input or
+option; 3 bad artefact; 4 output folder locked by another run; 5 bench/DAQ fault or interlock;
+6 the operating system refused (read-only or full disk, permissions, a path in the way);
+130 interrupted; 141 stdout closed by its reader.
 """
 
 from __future__ import annotations
@@ -26,7 +27,15 @@ from typing import Annotated, Any
 import typer
 
 from hydrocli import __version__, artefacts, interrupts, manifest, runner, stages
-from hydrocli.errors import EnvironmentFailure, HydroError, InputError, Interrupted
+from hydrocli.errors import (
+    EXIT_BROKEN_PIPE,
+    EXIT_ENVIRONMENT,
+    EXIT_FAILED,
+    EXIT_INTERRUPTED,
+    HydroError,
+    InputError,
+    Interrupted,
+)
 
 app = typer.Typer(
     name="hydrocli",
@@ -122,20 +131,20 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             raise typer.Exit(exc.exit_code) from None
         except KeyboardInterrupt:
             _err(Interrupted("interrupted").message)
-            raise typer.Exit(130) from None
+            raise typer.Exit(EXIT_INTERRUPTED) from None
         except (typer.Exit, typer.Abort):
             raise
         except BrokenPipeError:  # the reader went away (``show | head``): quiet, like Unix tools
             _silence_stdout()
-            raise typer.Exit(141) from None
+            raise typer.Exit(EXIT_BROKEN_PIPE) from None
         except OSError as exc:
             _err(artefacts.io_message(exc, getattr(exc, "filename", None) or "?", "failed"))
-            raise typer.Exit(EnvironmentFailure.exit_code) from None
+            raise typer.Exit(EXIT_ENVIRONMENT) from None
         except Exception as exc:
             if os.environ.get("HYDROCLI_DEBUG"):
                 raise
             _err(f"internal error: {type(exc).__name__}: {exc} (set HYDROCLI_DEBUG=1 for details)")
-            raise typer.Exit(1) from None
+            raise typer.Exit(EXIT_FAILED) from None
 
     return wrapper
 
@@ -315,7 +324,7 @@ def status(
         for r in rows:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
     if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command()
@@ -453,7 +462,7 @@ def compare(
     elif not quiet:
         typer.echo(cmp.format_table(result))
     if not result.ok:
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)
 
 
 @app.command()
@@ -561,7 +570,7 @@ def docs(
             typer.echo(f"{path}: {state}")
     if check and any(r.changed for r in rows):
         _err("generated docs are out of date; run 'hydrocli docs'")
-        raise typer.Exit(1)
+        raise typer.Exit(EXIT_FAILED)
 
 
 def _stage_command(name: str) -> Callable[..., None]:
@@ -784,7 +793,7 @@ def main() -> None:
             sys.stdout.flush()  # here, not at interpreter exit, so that a closed pipe is quiet
         except BrokenPipeError:
             _silence_stdout()
-            raise SystemExit(141) from None
+            raise SystemExit(EXIT_BROKEN_PIPE) from None
         raise
     except KeyboardInterrupt:
         interrupts.exit_now()

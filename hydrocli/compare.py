@@ -183,12 +183,10 @@ def _parse_tol(path: Path, where: str, raw: Any, base: Tolerance) -> Tolerance:
     if not isinstance(raw, dict) or set(raw) - {"rtol", "atol"}:
         raise InputError(f"{path}: {where}: expected {{rtol: number, atol: number}}")
     try:
-        return Tolerance(
-            _nonneg(float(raw.get("rtol", base.rtol)), f"{where}.rtol"),
-            _nonneg(float(raw.get("atol", base.atol)), f"{where}.atol"),
-        )
+        rtol, atol = float(raw.get("rtol", base.rtol)), float(raw.get("atol", base.atol))
     except (TypeError, ValueError) as exc:
         raise InputError(f"{path}: {where}: {exc}") from None
+    return Tolerance(_nonneg(rtol, f"{where}.rtol"), _nonneg(atol, f"{where}.atol"))
 
 
 def _nonneg(x: float, name: str) -> float:

@@ -1,11 +1,65 @@
 """One error hierarchy; each error carries the message a user sees and the exit code.
 
-Only :mod:`hydrocli.cli` turns these into exit codes; library code raises them.
+Only :mod:`hydrocli.cli` turns these into exit codes; library code raises them.  Every exit
+code the command line uses is named here (``EXIT_*``); the CLI writes no literal code.
+
+The errors also sit in Python's own hierarchy, so that library callers can catch them the
+usual way: :class:`ManifestError` and :class:`InputError` are :class:`ValueError` s (a bad
+value from the user); :class:`LockError` and :class:`EnvironmentFailure` are :class:`OSError` s
+(the operating system refused, or another process holds the folder).  :class:`ArtefactError`
+(a damaged or foreign file's *content*) and :class:`DAQError` (which also covers a tripped
+interlock: the bench working as designed) are not ``OSError`` s: a caller retrying I/O on
+``OSError`` must not retry on a corrupt artefact or swallow a force-limit trip.
 """
 
 from __future__ import annotations
 
+#: Success.
+EXIT_OK = 0
+#: A stage failed (or a design check under ``--strict``), ``status --exit-code`` found a stage
+#: not up to date, ``compare`` found a difference, ``docs --check`` found a stale doc, or an
+#: internal error.
+EXIT_FAILED = 1
+#: A bad manifest, input file or option (click's own usage errors are 2 as well).
+EXIT_USAGE = 2
+#: A damaged, foreign or wrong-schema artefact.
+EXIT_ARTEFACT = 3
+#: Another run holds the output folder.
+EXIT_LOCKED = 4
+#: The bench link or device failed, or an interlock tripped.
+EXIT_DAQ = 5
+#: The operating system refused (read-only or full disk, permissions, a path in the way).
+EXIT_ENVIRONMENT = 6
+#: Interrupted by Ctrl-C or SIGTERM (128 + SIGINT).
+EXIT_INTERRUPTED = 130
+#: stdout's reader went away (``hydrocli show x.h5 | head``; 128 + SIGPIPE), as Unix tools do.
+EXIT_BROKEN_PIPE = 141
+
+#: Every exit code with its meaning, lowest first (the CLI's help and README list them).
+EXIT_CODES = {
+    EXIT_OK: "success",
+    EXIT_FAILED: "a stage or check failed, stale stages (status --exit-code), differences "
+    "(compare), stale docs (docs --check), internal error",
+    EXIT_USAGE: "bad manifest, input or option",
+    EXIT_ARTEFACT: "bad artefact",
+    EXIT_LOCKED: "output folder locked by another run",
+    EXIT_DAQ: "bench/DAQ fault or interlock",
+    EXIT_ENVIRONMENT: "the operating system refused (disk, permissions, a path in the way)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C, SIGTERM)",
+    EXIT_BROKEN_PIPE: "stdout closed by its reader",
+}
+
 __all__ = [
+    "EXIT_OK",
+    "EXIT_FAILED",
+    "EXIT_USAGE",
+    "EXIT_ARTEFACT",
+    "EXIT_LOCKED",
+    "EXIT_DAQ",
+    "EXIT_ENVIRONMENT",
+    "EXIT_INTERRUPTED",
+    "EXIT_BROKEN_PIPE",
+    "EXIT_CODES",
     "HydroError",
     "ManifestError",
     "InputError",
@@ -27,7 +81,7 @@ class HydroError(Exception):
         The one-line message the user sees.
     """
 
-    exit_code = 1
+    exit_code = EXIT_FAILED
 
     def __init__(self, message: str):
         super().__init__(message)
@@ -37,8 +91,8 @@ class HydroError(Exception):
         return self.message
 
 
-class ManifestError(HydroError):
-    """The manifest (or a value in it) is not what a stage expects.
+class ManifestError(HydroError, ValueError):
+    """The manifest (or a value in it) is not what a stage expects (a :class:`ValueError`).
 
     Parameters
     ----------
@@ -50,7 +104,7 @@ class ManifestError(HydroError):
         What was expected instead.
     """
 
-    exit_code = 2
+    exit_code = EXIT_USAGE
 
     def __init__(self, file: object, key: str, expected: str):
         where = f"{file}: {key}" if key else f"{file}"
@@ -58,43 +112,45 @@ class ManifestError(HydroError):
         self.file, self.key, self.expected = file, key, expected
 
 
-class InputError(HydroError):
-    """A user-supplied input other than the manifest (data file, table, option) is bad."""
+class InputError(HydroError, ValueError):
+    """A user-supplied input other than the manifest (data file, table, option) is bad (a
+    :class:`ValueError`)."""
 
-    exit_code = 2
+    exit_code = EXIT_USAGE
 
 
 class ArtefactError(HydroError):
     """An artefact is missing, truncated, corrupt, foreign or of the wrong stage/schema."""
 
-    exit_code = 3
+    exit_code = EXIT_ARTEFACT
 
 
 class StageError(HydroError):
     """A stage could not produce its result (e.g. a failed design check under --strict)."""
 
-    exit_code = 1
+    exit_code = EXIT_FAILED
 
 
-class LockError(HydroError):
-    """Another run holds the output folder."""
+class LockError(HydroError, OSError):
+    """Another run holds the output folder (an :class:`OSError`, like a refused ``flock``)."""
 
-    exit_code = 4
+    exit_code = EXIT_LOCKED
 
 
 class DAQError(HydroError):
     """The bench link or device failed, or an interlock tripped."""
 
-    exit_code = 5
+    exit_code = EXIT_DAQ
 
 
 class Interrupted(HydroError):
     """The run was interrupted (Ctrl-C or SIGTERM)."""
 
-    exit_code = 130
+    exit_code = EXIT_INTERRUPTED
 
 
-class EnvironmentFailure(HydroError):
-    """The operating system refused (read-only or full disk, permissions, a path in the way)."""
+class EnvironmentFailure(HydroError, OSError):
+    """The operating system refused (read-only or full disk, permissions, a path in the way);
+    an :class:`OSError`."""
 
-    exit_code = 6
+    exit_code = EXIT_ENVIRONMENT

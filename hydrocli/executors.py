@@ -54,7 +54,7 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from hydrocli.errors import HydroError, InputError
+from hydrocli.errors import EXIT_FAILED, HydroError, InputError
 from hydrocli.manifest import ExecutorSettings, pattern_message
 
 __all__ = [
@@ -90,7 +90,7 @@ PRELOAD = (
 class ExecutorError(HydroError):
     """The execution engine failed: scheduler unreachable, workers lost beyond retries."""
 
-    exit_code = 1
+    exit_code = EXIT_FAILED
 
 
 # --------------------------------------------------------------------------- settings

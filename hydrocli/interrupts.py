@@ -8,7 +8,8 @@ itself goes with the process).  An interrupt that was swallowed (raised inside a
 where Python only prints "Exception ignored") is remembered: :func:`check` re-raises it and
 :func:`requested` lets the CLI exit 130 instead of 0.
 
-Only the standard library is imported here, so installing costs nothing.
+Only the standard library (and :mod:`hydrocli.errors`, for the exit code) is imported here,
+so installing costs nothing.
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
+from hydrocli.errors import EXIT_INTERRUPTED
+
 __all__ = ["install", "requested", "check", "on_second_signal", "exit_now", "installed"]
 
-EXIT_CODE = 130
+EXIT_CODE = EXIT_INTERRUPTED
 _state = {"signals": 0, "installed": False}
 _cleanups: dict[int, Callable[[], None]] = {}
 

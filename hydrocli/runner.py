@@ -23,6 +23,7 @@ from hydrocli.errors import (
     ArtefactError,
     EnvironmentFailure,
     HydroError,
+    InputError,
     Interrupted,
     StageError,
 )
@@ -270,20 +271,27 @@ def select(
 
     Raises
     ------
-    hydrocli.errors.StageError
-        If a named stage is not in the manifest.
+    hydrocli.errors.InputError
+        If a named stage is not in the manifest, or ``--from`` comes after ``--until`` (an
+        empty range runs nothing: it is an error, not a silent no-op).
     """
     order = list(manifest.stages)
+    listed = ", ".join(map(stages.cli_name, order))
     for name, opt in ((only, "stage"), (start, "--from"), (until, "--until")):
         if name is not None and name not in order:
-            raise StageError(
+            raise InputError(
                 f"{manifest.path}: {opt} {stages.cli_name(name)!r} is not a stage of this manifest "
-                f"(stages: {', '.join(map(stages.cli_name, order))})"
+                f"(stages: {listed})"
             )
     if only is not None:
         return [only]
     i = order.index(start) if start else 0
     j = order.index(until) + 1 if until else len(order)
+    if start is not None and until is not None and i >= j:
+        raise InputError(
+            f"{manifest.path}: --from {stages.cli_name(start)!r} comes after --until "
+            f"{stages.cli_name(until)!r}: no stage to run (order: {listed})"
+        )
     return order[i:j]
 
 

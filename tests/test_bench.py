@@ -9,7 +9,7 @@ from hydrocli import artefacts, sources
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.control.store import to_datasets
-from hydrocli.errors import InputError, StageError
+from hydrocli.errors import DAQError, InputError, StageError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
@@ -190,3 +190,39 @@ def test_cli_port_means_the_serial_target(tmp_path):
         app, ["bench", "quick", "-o", str(out), "--port", "/dev/x", "--target", "simulator"]
     )
     assert res.exit_code == 2 and "--port '/dev/x' names a DAQ" in res.output
+
+
+class _DeadLink:
+    """A serial-like target whose handshake fails: the stage must still close it."""
+
+    name, identity, link_errors = "serial", "", {}
+
+    def __init__(self):
+        self.calls = []
+
+    def open(self):
+        self.calls.append("open")
+        raise DAQError("/dev/ttyX: no reply to HELLO within 2 s")
+
+    def safe(self):
+        self.calls.append("safe")
+        return "nothing reached the device"
+
+    def close(self):
+        self.calls.append("close")
+
+
+def test_a_failed_handshake_still_closes_the_target(tune, tmp_path):
+    c = ctx(tune, recorder=sources.recorder(tmp_path / "bench.recording.h5"))
+    c.target = link = _DeadLink()
+    with pytest.raises(DAQError, match="no reply to HELLO"):
+        bench.run(bench.Params(profile=PROFILE), c)
+    assert link.calls == ["open", "safe", "close"]
+    assert not (tmp_path / "bench.recording.h5").exists()  # nothing recorded, nothing opened
+
+
+def test_the_stage_opens_no_target_of_its_own(tune):
+    c = ctx(tune)
+    c.target = None
+    with pytest.raises(StageError, match="no target given"):
+        bench.run(bench.Params(profile=PROFILE), c)

@@ -271,3 +271,15 @@ def test_resample_brings_a_fast_record_into_range(tmp_path):
     assert out.results["sample_time"] == pytest.approx(1e-3)
     with pytest.raises(ValidationError, match="resample .* must lie between"):
         imp(resample="1 s")
+
+
+def test_the_stage_reads_no_file_itself(tmp_path):
+    """The runner reads the recording (sources.imported_files); the stage only gets arrays."""
+    (tmp_path / "recording.csv").write_text((DATA / "recording.csv").read_text())
+    with pytest.raises(InputError, match="'recording.csv' was not handed to the stage"):
+        datagen.run(imp(), ctx())  # no files in the context: no silent read from disk
+    files = sources.imported_files(datagen, imp(), tmp_path)
+    assert files["recording.csv"].path == tmp_path / "recording.csv"
+    (tmp_path / "recording.csv").unlink()  # gone from disk: the stage still has the columns
+    out = datagen.run(imp(), ctx(files=files))
+    assert out.results["sha256"] == files["recording.csv"].sha256

@@ -3,10 +3,10 @@
 Layers, lowest first.  A module may import any module of a lower layer, and a sibling of its
 own layer only if that sibling is listed before it; it never imports upwards.
 
-1. ``hydrocli`` (the package root: ``__version__`` only), ``interrupts`` (signal handling,
-   standard library only), ``errors``, ``units``, ``paper``, ``sourcecode`` (digest of the
-   package's own source): no dependencies inside hydrocli
-   beyond each other.  ``paper`` holds the paper's numbers and is read by ``report/`` only.
+1. ``hydrocli`` (the package root: ``__version__`` only), ``errors`` (the error classes and
+   every exit code), ``interrupts`` (signal handling), ``units``, ``paper``, ``sourcecode``
+   (digest of the package's own source): no dependencies inside hydrocli beyond each other.
+   ``paper`` holds the paper's numbers and is read by ``report/`` only.
 2. ``manifest`` (the YAML schemas, nothing else), then ``outputs`` (what stages receive and
    return: ``Dataset``, ``StageOutput``, ``StageContext``, the progress ``Task``, and the small
    protocols of injected things: ``Executor``, ``Target``, ``RecordingSink``).
@@ -32,12 +32,14 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 import hydrocli
 
 PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("hydrocli", "interrupts", "errors", "units", "paper", "sourcecode"),
+    ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode"),
     ("manifest", "outputs"),
     ("plant", "signals"),
     ("control",),
@@ -193,3 +195,34 @@ def test_the_checker_sees_function_level_relative_and_dynamic_imports(tmp_path):
     assert "hydrocli/plant/x.py:6: plant imports hydrocli.manifest; plant never may" in got
     assert "hydrocli/plant/x.py:8: plant imports pydantic; plant never may" in got
     assert len(got) == 7, got
+
+
+def test_manifest_validates_stage_sections_against_the_registry_it_is_handed(tmp_path):
+    """manifest.py knows no stage: the registry (hydrocli.stages by default) is handed in."""
+    from hydrocli import manifest
+    from hydrocli.errors import ManifestError
+    from hydrocli.manifest import StageConfig
+
+    class Polish(StageConfig):
+        grit: int = 120
+
+    class Registry:
+        NAMES = ("polish",)
+
+        @staticmethod
+        def params_class(name: str) -> type[StageConfig]:
+            return Polish
+
+        @staticmethod
+        def required_inputs(name: str) -> tuple[str, ...]:
+            return ()
+
+    path = tmp_path / "m.yaml"
+    path.write_text("experiment: x\nartefacts: {polish: p.h5}\nstages:\n  polish: {grit: 400}\n")
+    m = manifest.load(path, stages=Registry())
+    assert m.stages["polish"] == Polish(grit=400)
+    with pytest.raises(ManifestError, match=r"stages.polish \(line 4\): unknown stage"):
+        manifest.load(path)  # the default registry: hydrocli.stages has no 'polish'
+    path.write_text("experiment: x\nartefacts: {polish: p.h5}\nstages:\n  polish: {mesh: 1}\n")
+    with pytest.raises(ManifestError, match=r"polish.mesh \(line 4\): unknown key \(allowed: "):
+        manifest.load(path, stages=Registry())

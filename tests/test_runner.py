@@ -77,7 +77,7 @@ def test_concurrent_run_is_refused(cli, write_manifest):
 
 def test_unknown_from_stage_is_an_error(cli, write_manifest):
     res = cli("run-all", str(write_manifest()), "--from", "polish")
-    assert res.exit_code == 1 and "not a stage of this manifest" in res.stderr
+    assert res.exit_code == 2 and "not a stage of this manifest" in res.stderr
 
 
 def test_invalid_artefact_is_rerun(cli, write_manifest):
