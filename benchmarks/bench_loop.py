@@ -1,20 +1,32 @@
-"""Bench-loop performance: the closed loop against the DAQ emulator over a real pty.
+"""Bench-loop performance: host-run and device-run loops against the DAQ emulator over a pty,
+with the host stalled.
 
 Not a test.  Starts ``hydrocli daq-emulator --pty`` in a subprocess (its own process, like a
-device), runs a PID on a force step through the serial driver at 100 Hz and 1 kHz, and reports
-the host loop period (p50/p99/max), its jitter, the host latency (sample received -> command
-sent) and the overruns (commands the device received after its next tick, counted exactly
-from the SAMPLE's ``cmd_seq``).  Then the per-step cost of each controller, and of one whole
-loop step on the simulator target (plant included).
+device) and runs a PID on a square-wave force command through the serial driver at 100 Hz and
+1 kHz, in both modes side by side:
 
-    python benchmarks/bench_loop.py              # ~30 s
-    python benchmarks/bench_loop.py --rt 50      # host and emulator under SCHED_FIFO 50
+* host-run: the host answers every SAMPLE with a VALVE (overruns counted exactly from the
+  SAMPLE's ``cmd_seq``: commands the device received after its next tick);
+* device-run (protocol v2): the PID and the profile are downloaded, the device closes the loop
+  on its own clock and the host records from the buffered DSAMPLE stream (overruns: ticks the
+  device itself ran late, from DSAMPLE).
+
+During each run a helper process stops the host (SIGSTOP) for ``--stall`` seconds, ``--stalls``
+times, evenly spread.  The host-run device watchdog is set longer than the stall (2 s) so the
+run shows what a stalled host does to the loop instead of ending at the first stall; the
+device-run supervisor watchdog is 3 s.  Then the per-step cost of each controller, and of one
+whole loop step on the simulator target (plant included).
+
+    python benchmarks/bench_loop.py                   # 60 s per run, 4 runs: ~5 min
+    python benchmarks/bench_loop.py --seconds 20      # shorter
+    python benchmarks/bench_loop.py --rt 50           # host and emulator under SCHED_FIFO 50
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -25,45 +37,100 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import Interlocks, run_loop, timing_stats
-from hydrocli.daq.serial_target import SerialTarget
+from hydrocli.daq.serial_target import SerialTarget, start_on_device
 from hydrocli.daq.target import SimulatorTarget
+from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages.physics import from_bench
 
 #: Gains that keep the nonlinear plant stable at each rate (per-sample gains of Eq. 19).
 GAINS = {100.0: (1.0, 0.3, 0.0), 1000.0: (2.0, 0.1, 0.0)}  # robust to late commands
+WATCHDOG = {"host": 2.0, "device": 3.0}  # [s]: longer than the stalls (see the docstring)
+
+STALLER = """
+import os, signal, sys, time
+pid, stall, at = int(sys.argv[1]), float(sys.argv[2]), [float(t) for t in sys.argv[3:]]
+t0 = time.monotonic()
+for t in at:
+    time.sleep(max(0.0, t0 + t - time.monotonic()))
+    os.kill(pid, signal.SIGSTOP)
+    time.sleep(stall)
+    os.kill(pid, signal.SIGCONT)
+"""
 
 
 def start_emulator() -> tuple[subprocess.Popen, str]:
     proc = subprocess.Popen(
         [sys.executable, "-m", "hydrocli", "daq-emulator", "--pty"],
         stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
         text=True,
     )
     line = proc.stdout.readline().strip()
     if not line:
         proc.kill()
-        raise SystemExit("the emulator did not start")
+        raise SystemExit(f"the emulator did not start: {proc.stderr.read()}")
     return proc, line
 
 
-def serial_run(port: str, rate: float, seconds: float) -> dict:
+def square_wave(n: int, rate: float, every: float = 1.6) -> np.ndarray:
+    """Force command [N]: 0 for 0.5 s, then 2000 / 4000 N alternating every ``every`` seconds
+    (1.6 s puts a step inside each 1 s stall of a 60 s run with two stalls)."""
+    k = np.arange(n) / rate
+    return np.where(k < 0.5, 0.0, np.where((k // every) % 2 == 0, 2000.0, 4000.0))
+
+
+def stall_host(seconds: float, stall: float, count: int) -> subprocess.Popen:
+    """A helper process that SIGSTOPs this process ``count`` times for ``stall`` seconds."""
+    at = [seconds * (i + 1) / (count + 1) for i in range(count)]
+    args = [str(os.getpid()), str(stall), *map(str, at)]
+    return subprocess.Popen([sys.executable, "-c", STALLER, *args])
+
+
+def serial_run(
+    port: str, rate: float, seconds: float, mode: str, stall: float, stalls: int
+) -> dict:
+    """One run of ``mode`` (``host`` or ``device``) with the host stalled; its statistics."""
     target = SerialTarget(port)
     target.open()
+    n = int(seconds * rate)
+    command = square_wave(n, rate)
+    pid = PID(*GAINS[rate], 1 / rate)
+    lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=WATCHDOG[mode] + 1.0)
+    out: dict = {"mode": mode, "rate": rate}
+    staller = None
     try:
-        target.configure(P.Configure(rate, valve_limit=24.0, watchdog=0.5))
-        target.start()
-        n = int(seconds * rate)
-        command = np.r_[np.zeros(n // 20), np.full(n - n // 20, 3000.0)]
-        lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=0.5)
-        res = run_loop(target, PID(*GAINS[rate], 1 / rate), command, K_fF=1e-3, interlocks=lock)
+        target.configure(P.Configure(rate, valve_limit=24.0, watchdog=WATCHDOG[mode]))
+        if mode == "device":
+            start_on_device(target, pid, command, 1e-3)
+        else:
+            target.start()
+        staller = stall_host(seconds, stall, stalls)
+        t0 = time.perf_counter()
+        res = run_loop(
+            target,
+            None if mode == "device" else pid,
+            command,
+            K_fF=1e-3,
+            interlocks=lock,
+            device_run=mode == "device",
+        )
+        out["wall"] = time.perf_counter() - t0
         target.stop()
+        out.update(timing_stats(res.data, 1 / rate))
+        out["missed"], out["expected"] = res.missed, res.expected
+        err = res.data["error"][int(0.5 * rate) :]
+        out["rms_error"] = float(np.sqrt(np.mean(err**2)))
+        out["late_ticks"] = int(res.data["overrun"].sum())
+    except DAQError as exc:
+        out["aborted"] = exc.message
     finally:
+        if staller is not None:
+            staller.wait(seconds + 10)
+            os.kill(os.getpid(), signal.SIGCONT)  # never leave the host stopped
         target.close()
-    stats = timing_stats(res.data, 1 / rate)
-    stats["missed"] = res.missed
-    return stats
+    return out
 
 
 def per_step_cost(n: int = 20000) -> dict[str, float]:
@@ -110,8 +177,11 @@ def per_step_cost(n: int = 20000) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=5.0, help="device time per rate")
-    ap.add_argument("--markdown", action="store_true")
+    ap.add_argument("--seconds", type=float, default=60.0, help="device time per run [s]")
+    ap.add_argument("--stall", type=float, default=1.0, help="each host stall [s]")
+    ap.add_argument("--stalls", type=int, default=2, help="host stalls per run")
+    ap.add_argument("--modes", default="host,device", help="comma-separated: host, device")
+    ap.add_argument("--no-costs", action="store_true", help="skip the per-step costs")
     ap.add_argument(
         "--rt",
         type=int,
@@ -125,33 +195,49 @@ def main() -> None:
     if args.rt:  # what a lab PC would do for a 1 kHz loop (needs CAP_SYS_NICE)
         for pid in (0, proc.pid):
             os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(args.rt))
+    runs = []
     try:
-        runs = {rate: serial_run(port, rate, args.seconds) for rate in GAINS}
+        for rate in GAINS:
+            for mode in args.modes.split(","):
+                runs.append(serial_run(port, rate, args.seconds, mode, args.stall, args.stalls))
+                print(f"  done: {mode}-run {rate:g} Hz", file=sys.stderr, flush=True)
     finally:
         proc.terminate()
         proc.wait(10)
-    costs = per_step_cost()
     ms = 1e3
     print(
         f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
         f"{os.cpu_count()} CPUs; scheduling: "
-        f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}"
+        f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}; "
+        f"{args.seconds:g} s per run, host stopped {args.stalls} x {args.stall:g} s"
     )
     print()
     print(
-        "| rate | samples | period p50 / p99 / max [ms] | jitter p50 / p99 / max [ms] "
-        "| latency p50 / p99 / max [ms] | overruns | lost |"
+        "| mode | rate | samples | lost | overruns (*) | longest host gap [s] "
+        "| host period p50 / p99 [ms] | latency p99 [ms] | rms error [N] |"
     )
-    print("|---:|---:|---|---|---|---:|---:|")
-    for rate, s in runs.items():
+    print("|---|---:|---:|---:|---:|---:|---|---:|---:|")
+    for s in runs:
+        head = f"| {s['mode']}-run | {s['rate']:g} Hz |"
+        if "aborted" in s:
+            print(f"{head} aborted: {s['aborted']} | | | | | | |")
+            continue
         print(
-            f"| {rate:g} Hz | {s['samples']} | {s['period_p50'] * ms:.3f} / "
-            f"{s['period_p99'] * ms:.3f} / {s['period_max'] * ms:.2f} | "
-            f"{s['jitter_p50'] * ms:.3f} / {s['jitter_p99'] * ms:.3f} / "
-            f"{s['jitter_max'] * ms:.2f} | {s['latency_p50'] * ms:.3f} / "
-            f"{s['latency_p99'] * ms:.3f} / {s['latency_max'] * ms:.2f} | "
-            f"{s['overruns']} ({100 * s['overruns'] / s['samples']:.1f} %) | {s['missed']} |"
+            f"{head} {s['samples']} | {s['missed']} | "
+            f"{s['overruns']} ({100 * s['overruns'] / s['samples']:.1f} %) | "
+            f"{s['period_max']:.2f} | {s['period_p50'] * ms:.3f} / {s['period_p99'] * ms:.3f} | "
+            f"{s['latency_p99'] * ms:.3f} | {s['rms_error']:.1f} |"
         )
+    print()
+    print(
+        "(*) host-run: commands that reached the device after its next tick (the loop ran "
+        "open for those ticks). device-run: ticks the emulator process itself ran more than a "
+        "period late (descheduled by the OS; it catches up and its plant advances exactly one "
+        "tick per sample, so the emulated loop is unaffected; a real device reports FAULT 5)."
+    )
+    if args.no_costs:
+        return
+    costs = per_step_cost()
     print()
     print("| per step | mean [us] |")
     print("|---|---:|")

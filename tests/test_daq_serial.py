@@ -368,3 +368,58 @@ def test_device_side_fault_report_reaches_the_host():
             assert applied.size > trip + 3 and (applied[trip + 1 :] == 0.0).all()
         finally:
             t.close()
+
+
+def test_device_run_loop_matches_the_simulator(tmp_path):
+    """loop: device downloads the PID and the profile; the emulator closes the loop with the
+    same controller code as the simulator target, so the two force traces agree."""
+    sim = bench.run(params(force_noise=0.0), context(tmp_path / "sim"))
+    with emulator_pty() as (port, dev):
+        out = bench.run(params(loop="device"), context(tmp_path, target="serial", port=port))
+        assert device_safe(dev) and dev.mode == 1
+    r = out.results["controllers"]["pid"]
+    assert r["loop"] == "device" and r["missed"] == 0 and r["timing"]["overruns"] >= 0
+    rec = recording(tmp_path)
+    assert rec["attrs"]["status"] == "complete"
+    force, ref = out.datasets["pid/force"].data, sim.datasets["pid/force"].data
+    assert force.shape == ref.shape == (N,)
+    assert np.abs(force - ref).max() < 1e-3 * 5000.0  # float32 on the wire only
+    assert np.allclose(out.datasets["pid/valve"].data, out.datasets["pid/valve_applied"].data)
+    assert out.datasets["pid/kp"].data.tolist() == [pytest.approx(CTRL.kp)] * N
+
+
+@pytest.mark.slow
+def test_device_run_survives_a_host_stall(tmp_path):
+    """The host stops for 0.6 s (SIGSTOP from another process) mid-run: device-run loses no
+    sample and the loop never waits (the device's own watchdog is the 3 s supervisor).  The
+    emulator runs in its own process, as a device would."""
+    stopper = (
+        "import os, signal, sys, time; pid = int(sys.argv[1]); time.sleep(float(sys.argv[2]));"
+        "os.kill(pid, signal.SIGSTOP); time.sleep(0.6); os.kill(pid, signal.SIGCONT)"
+    )
+    profile = [{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 2.0}]
+    emu = subprocess.Popen(
+        [sys.executable, "-m", "hydrocli", "daq-emulator", "--pty"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        port = _first_line(emu, 60)
+        proc = subprocess.Popen([sys.executable, "-c", stopper, str(os.getpid()), "1.0"])
+        try:
+            out = bench.run(
+                params(loop="device", profile=profile),
+                context(tmp_path, target="serial", port=port),
+            )
+        finally:
+            proc.wait(10)
+            os.kill(os.getpid(), signal.SIGCONT)
+    finally:
+        emu.terminate()
+        emu.wait(10)
+    r = out.results["controllers"]["pid"]
+    n = round(2.04 * RATE)
+    assert out.datasets["pid/seq"].data.tolist() == list(range(n))
+    assert r["missed"] == 0 and r["loop"] == "device"
+    assert np.nanmax(out.datasets["pid/period"].data) > 0.5  # the host really was stopped

@@ -30,7 +30,7 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.target import DAQFault, Reading
 from hydrocli.errors import DAQError
 
-__all__ = ["SerialTarget"]
+__all__ = ["SerialTarget", "controller_message", "start_on_device"]
 
 #: Longest wait for bytes per read [s]: short, so waits return to check deadlines and signals.
 #: The port itself is opened non-blocking (timeout 0); waiting is a select() on it.
@@ -246,6 +246,8 @@ class SerialTarget:
             ``"VALVE 0 V not sent (link lost: ...), STOP not sent (...)"``.
         """
         self._streaming = False
+        if self.port is None:
+            return "nothing sent (the port is not open)"
         steps = [self._try(lambda: self._send(P.Valve(P.NO_SEQ, 0.0)), "VALVE 0 V")]
         try:
             seq = self._send(P.Stop())
@@ -418,6 +420,94 @@ class SerialTarget:
             except ValueError as exc:
                 self.decoder.errors["payload"] = self.decoder.errors.get("payload", 0) + 1
                 self._pending.append(_Malformed(f, str(exc)))
+
+
+def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.BppidWeights:
+    """The CONTROLLER message that makes a device run ``controller`` (protocol v2).
+
+    Parameters
+    ----------
+    controller : PID or BPPID
+        A :class:`hydrocli.control.pid.PID`, or a :class:`hydrocli.control.bppid.BPPID` with
+        frozen weights (``learning=False``).
+    sensor_gain : float
+        K_fF [V/N]: the device converts setpoints and force to sensor volts with it.
+
+    Returns
+    -------
+    PidGains or BppidWeights
+
+    Raises
+    ------
+    DAQError
+        For an online-learning BP-PID (its learning step is not part of the protocol: it runs
+        host-run only) or a controller of another kind.
+    """
+    from hydrocli.control.bppid import BPPID
+    from hydrocli.control.pid import PID
+
+    if isinstance(controller, PID):
+        c = controller
+        return P.PidGains(c.kp, c.ki, c.kd, c.output_limit, c.alpha, sensor_gain)
+    if isinstance(controller, BPPID):
+        if controller.learning:
+            raise DAQError(
+                "an online-learning BP-PID runs host-run only (the protocol downloads frozen "
+                "weights); set loop: host, or freeze the network"
+            )
+        w = controller.weights
+        lo, span = controller.lo, controller.span
+        return P.BppidWeights(
+            controller.hidden,
+            (float(lo[0]), float(lo[1]), float(lo[2])),
+            (float(span[0]), float(span[1]), float(span[2])),
+            controller.output_limit,
+            controller.alpha,
+            controller.signal_scale,
+            sensor_gain,
+            tuple(float(v) for v in w["W1"].ravel()),
+            tuple(float(v) for v in w["b1"]),
+            tuple(float(v) for v in w["W2"].ravel()),
+            tuple(float(v) for v in w["b2"]),
+        )
+    raise DAQError(f"no device-run form for a {type(controller).__name__} controller")
+
+
+def start_on_device(
+    target: SerialTarget, controller: Any, command: Any, sensor_gain: float
+) -> None:
+    """Download ``controller`` and the setpoint profile, then START the device-run loop.
+
+    Parameters
+    ----------
+    target : SerialTarget
+        Opened and configured, speaking protocol v2.
+    controller : PID or BPPID
+        See :func:`controller_message`.
+    command : array_like
+        Force setpoint per tick [N] (the device holds the last one past the end).
+    sensor_gain : float
+        K_fF [V/N].
+
+    Raises
+    ------
+    DAQError
+        If the device cannot run the loop (v1, no capability, table too small) or refuses.
+    """
+    if not target.can_run_on_device:
+        raise DAQError(
+            f"{target.url}: the device cannot run the loop itself (protocol v{target.version}, "
+            "no device-run capability); use loop: host"
+        )
+    ident = target.ident
+    if ident is not None and ident.profile_capacity and len(command) > ident.profile_capacity:
+        raise DAQError(
+            f"{target.url}: profile of {len(command)} setpoints exceeds the device's table "
+            f"of {ident.profile_capacity}"
+        )
+    target.load_controller(controller_message(controller, sensor_gain))
+    target.load_setpoints(0, [float(v) for v in command])
+    target.start(P.StartMode.DEVICE_RUN)
 
 
 def _answers_hello(m: Any) -> bool:

@@ -23,6 +23,7 @@ record host loop timing (period, latency), which no run repeats exactly.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any, Literal
 
@@ -40,7 +41,7 @@ from hydrocli.daq.loop import (
     run_loop,
     timing_stats,
 )
-from hydrocli.errors import HydroError, StageError
+from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.units import Duration, Force, Pressure, Quantity
@@ -121,8 +122,19 @@ class Params(StageConfig):
         None, description="device clamp on the valve command; default the amplifier supply"
     )
     flush_every: int = Field(200, ge=1, description="samples per recorded (flushed) block")
+    loop: Literal["host", "device"] = Field(
+        "host",
+        description="who closes the loop on a serial target: the host (any controller), or "
+        "the DAQ (protocol v2: the PID or a frozen BP-PID and the profile are downloaded; an "
+        "online-learning BP-PID still runs on the host)",
+    )
+    supervisor_watchdog: Duration = Field(
+        3.0,
+        description="device-run: the DAQ goes safe after this long without a host frame "
+        "(longer than the host stalls to ride through, shorter than the DAQ's buffer)",
+    )
 
-    @field_validator("watchdog")
+    @field_validator("watchdog", "supervisor_watchdog")
     @classmethod
     def _wire_watchdog(cls, v: float) -> float:
         P.watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
@@ -206,29 +218,38 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         for name, ctrl in controllers.items():
             if kind == "simulator":
                 target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
-            target.configure(cfg)
-            target.start()
+            on_device = _on_device(params, kind, ctrl)
+            _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
             with ctx.progress(f"bench {name}", len(command)) as task:
                 res = run_loop(
                     target,
-                    ctrl,
+                    None if on_device else ctrl,
                     command,
                     K_fF=ctx.bench.sensor.gain,
-                    interlocks=lock,
+                    interlocks=_supervising(lock, params) if on_device else lock,
                     sink=sink,
                     group=name,
                     host_timing=host_timing,
                     block=params.flush_every,
                     on_block=task.advance,
+                    device_run=on_device,
                 )
             target.stop()
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
             per[name] = _summary(res, command, starts, period, params)
+            per[name]["loop"] = "device" if on_device else "host"
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
-        target.safe()
+        safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
-        sink.close("aborted", reason)  # no-op if the loop already closed it
+        if "safe state:" in reason:  # the loop said it all (and closed the recording)
+            raise
+        saved = sum(int(v["timing"]["samples"]) for v in per.values())
+        sink.close("aborted", f"{reason}; safe state: {safe}")
+        if isinstance(exc, DAQError):  # a fault between runs: say the same three things
+            raise DAQError(
+                f"{reason}; safe state: {safe}; {saved} samples saved in {sink.where}"
+            ) from None
         raise
     finally:
         target.close()
@@ -292,6 +313,37 @@ def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
     )
 
 
+def _on_device(params: Params, kind: str, ctrl: Any) -> bool:
+    """Device-run for this controller: asked for, on a DAQ, and downloadable (an
+    online-learning BP-PID stays host-run)."""
+    return params.loop == "device" and kind == "serial" and not getattr(ctrl, "learning", False)
+
+
+def _start(
+    target: Any,
+    cfg: P.Configure,
+    params: Params,
+    ctrl: Any,
+    command: np.ndarray,
+    sensor_gain: float,
+    on_device: bool,
+) -> None:
+    if not on_device:
+        target.configure(cfg)
+        target.start()
+        return
+    from hydrocli.daq.serial_target import start_on_device
+
+    target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
+    start_on_device(target, ctrl, command, sensor_gain)
+
+
+def _supervising(lock: Interlocks, params: Params) -> Interlocks:
+    """Device-run: the device's buffer covers host stalls, so the host waits longer."""
+    timeout = max(lock.sample_timeout, params.supervisor_watchdog)
+    return dataclasses.replace(lock, sample_timeout=timeout)
+
+
 def _pressure_limit(params: Params, ctx: StageContext) -> float:
     return params.pressure_limit or 1.5 * ctx.bench.relief.pressure
 
@@ -342,6 +394,8 @@ def _summary(
         "levels": levels,
         "timing": timing_stats(res.data, period),
         "missed": res.missed,
+        "expected": res.expected,
+        "lost_fraction": res.lost_fraction,
         "link_errors": res.link_errors,
         "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])],
     }
