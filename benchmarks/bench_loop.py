@@ -20,6 +20,7 @@ whole loop step on the simulator target (plant included).
     python benchmarks/bench_loop.py                   # 60 s per run, 4 runs: ~5 min
     python benchmarks/bench_loop.py --seconds 20      # shorter
     python benchmarks/bench_loop.py --rt 50           # host and emulator under SCHED_FIFO 50
+    python benchmarks/bench_loop.py --device-rt 50    # only the emulator (the device) real-time
 """
 
 from __future__ import annotations
@@ -189,12 +190,22 @@ def main() -> None:
         metavar="PRIO",
         help="run host and emulator under SCHED_FIFO at this priority (Linux)",
     )
+    ap.add_argument(
+        "--device-rt",
+        type=int,
+        default=0,
+        metavar="PRIO",
+        help="run only the emulator (the device) under SCHED_FIFO: a dedicated controller "
+        "board beside a general-purpose host",
+    )
     args = ap.parse_args()
     load = os.getloadavg()
     proc, port = start_emulator()
     if args.rt:  # what a lab PC would do for a 1 kHz loop (needs CAP_SYS_NICE)
         for pid in (0, proc.pid):
             os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(args.rt))
+    if args.device_rt:
+        os.sched_setscheduler(proc.pid, os.SCHED_FIFO, os.sched_param(args.device_rt))
     runs = []
     try:
         for rate in GAINS:
@@ -208,7 +219,7 @@ def main() -> None:
     print(
         f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
         f"{os.cpu_count()} CPUs; scheduling: "
-        f"{f'SCHED_FIFO {args.rt}' if args.rt else 'default (SCHED_OTHER)'}; "
+        f"{_scheduling(args)}; "
         f"{args.seconds:g} s per run, host stopped {args.stalls} x {args.stall:g} s"
     )
     print()
@@ -243,6 +254,14 @@ def main() -> None:
     print("|---|---:|")
     for name, t in costs.items():
         print(f"| {name} | {t * 1e6:.1f} |")
+
+
+def _scheduling(args: argparse.Namespace) -> str:
+    if args.rt:
+        return f"host and emulator SCHED_FIFO {args.rt}"
+    if args.device_rt:
+        return f"emulator SCHED_FIFO {args.device_rt}, host default (SCHED_OTHER)"
+    return "default (SCHED_OTHER)"
 
 
 if __name__ == "__main__":

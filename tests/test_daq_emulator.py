@@ -358,3 +358,14 @@ def test_a_connection_reset_does_not_kill_the_emulator():
     finally:
         stop.set()
         th.join(5)
+
+
+def test_the_trip_sample_carries_the_valve_held_before_the_check():
+    """Section 6: the SAMPLE that shows the trip carries the command held while it was
+    measured; the FAULT follows it; later SAMPLEs show 0 V."""
+    d = device(FaultSpec("overshoot", 0.05), rate=100.0, force_limit=4000.0)
+    out = run(d, 8, volts=1.5)
+    i = next(j for j, m in enumerate(out) if isinstance(m, P.Fault))
+    trip, after = out[i - 1], [m for m in out[i + 1 :] if isinstance(m, P.Sample)]
+    assert isinstance(trip, P.Sample) and trip.values[0] > 4000.0 and trip.valve == 1.5
+    assert after and all(m.valve == 0.0 and m.cmd_seq == -1 for m in after)

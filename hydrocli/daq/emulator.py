@@ -385,8 +385,9 @@ class Device:
         out = []
         dt = self.tick_interval
         t = self._time()
+        held = 0.0 if self.safe else self.u  # what the valve held over the period just ended
         if self.k > 0:
-            self.state = self.plant.advance(0.0 if self.safe else self.u, dt)
+            self.state = self.plant.advance(held, dt)
         out.append(self._watchdog())
         values = self._measure(t)
         trip = self._check_limits(values)
@@ -394,7 +395,7 @@ class Device:
         if self.mode == P.StartMode.DEVICE_RUN:
             sample = self._control(t, values)
         else:
-            sample = P.Sample(self.k, t, self.cmd_ref, 0.0 if self.safe else self.u, values)
+            sample = P.Sample(self.k, t, self.cmd_ref, held, values)
             self.cmd_ref = -1
         out.insert(0, self._inject(t, self._send(sample)))
         out.append(trip)  # the SAMPLE that showed the trip comes first, then the FAULT

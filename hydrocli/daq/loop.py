@@ -775,7 +775,7 @@ def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
     -------
     dict
         ``samples``, ``rate`` [Hz], ``overruns`` and, with host timing, period and latency
-        percentiles [s].
+        percentiles [s] and ``host_rate``, the sample rate measured by the host's clock [Hz].
     """
     out: dict[str, Any] = {
         "samples": int(data["seq"].size),
@@ -796,5 +796,8 @@ def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
             latency_p50=float(np.percentile(lat, 50)),
             latency_p99=float(np.percentile(lat, 99)),
             latency_max=float(lat.max()),
+            # samples per second of host time: a device off its rate shows here even when its
+            # timestamps claim the configured rate (host stalls only delay, they average out)
+            host_rate=float((data["seq"][-1] - data["seq"][0]) / period.sum()),
         )
     return out
