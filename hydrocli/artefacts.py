@@ -52,6 +52,7 @@ __all__ = [
     "io_message",
     "Recording",
     "keep_real_bench_recording",
+    "keep_real_bench_artefact",
     "read_recording",
     "read_signals",
     "read_pngs",
@@ -1087,6 +1088,46 @@ class Recording:
             self.path.unlink()
 
 
+def keep_real_bench_artefact(path: Path, new_target: str) -> Path | None:
+    """Move a bench artefact made on a real bench (``results.target = serial``) out of the
+    way before a run on another target replaces it (``<name>.<modification time>.h5``).
+
+    Parameters
+    ----------
+    path : Path
+        The artefact about to be written.
+    new_target : str
+        The target of the run about to write it; a serial run replaces a serial artefact as
+        usual (its recording is kept by :func:`keep_real_bench_recording`).
+
+    Returns
+    -------
+    Path or None
+        Where the old artefact now is, or None if nothing was kept.
+    """
+    path = Path(path)
+    if new_target == "serial" or not path.exists():
+        return None
+    try:
+        old = read(path)
+    except ArtefactError:
+        return None
+    if old.results.get("target") != "serial":
+        return None
+    return _rename_aside(path)
+
+
+def _rename_aside(path: Path) -> Path:
+    stamp = datetime.fromtimestamp(path.stat().st_mtime, UTC).strftime("%Y%m%dT%H%M%S")
+    kept = path.with_name(f"{path.stem}.{stamp}{path.suffix}")
+    n = 1
+    while kept.exists():
+        kept = path.with_name(f"{path.stem}.{stamp}-{n}{path.suffix}")
+        n += 1
+    path.rename(kept)
+    return kept
+
+
 def keep_real_bench_recording(path: Path) -> Path | None:
     """Move a recording of a real bench (``target = serial``) out of the way of a new one.
 
@@ -1111,14 +1152,7 @@ def keep_real_bench_recording(path: Path) -> Path | None:
         return None  # no file, or not a readable recording: nothing real to keep
     if target != "serial":
         return None
-    stamp = datetime.fromtimestamp(path.stat().st_mtime, UTC).strftime("%Y%m%dT%H%M%S")
-    kept = path.with_name(f"{path.stem}.{stamp}{path.suffix}")
-    n = 1
-    while kept.exists():
-        kept = path.with_name(f"{path.stem}.{stamp}-{n}{path.suffix}")
-        n += 1
-    path.rename(kept)
-    return kept
+    return _rename_aside(path)
 
 
 def read_recording(path: Path) -> dict[str, Any]:

@@ -449,6 +449,8 @@ def _run_stage(
         # bench target, the recording sink, the executor): the stage itself stays pure
         ctx = stage_context(manifest, stage, mod, inputs, options, reporter.progress)
         output = mod.run(cfg, ctx)
+        if getattr(mod, "RECORDS", False):  # a real bench's result is never overwritten
+            artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))
         provenance = {
             "params": stage_params(manifest, stage),
             "seed": manifest.seed,

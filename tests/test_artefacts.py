@@ -171,3 +171,15 @@ def test_a_real_bench_recording_is_never_overwritten(tmp_path):
     assert artefacts.read_recording(path)["attrs"]["previous_serial_recording"] == str(kept[0])
     artefacts.Recording(path, {"target": "simulator"}).close("complete")  # sim over sim: fine
     assert len(sorted(tmp_path.glob("bench.recording.*.h5"))) == 1
+
+
+def test_a_real_bench_artefact_is_kept_aside_from_a_simulated_run(tmp_path):
+    """Before: a simulated run replaced bench.h5 from the real bench."""
+    path = tmp_path / "bench.h5"
+    artefacts.write(path, "bench", StageOutput({}, {"target": "serial"}), {"seed": 0})
+    assert artefacts.keep_real_bench_artefact(path, "serial") is None  # serial over serial
+    kept = artefacts.keep_real_bench_artefact(path, "simulator")
+    assert kept is not None and not path.exists()
+    assert artefacts.read(kept, "bench").results["target"] == "serial"
+    artefacts.write(path, "bench", StageOutput({}, {"target": "simulator"}), {"seed": 0})
+    assert artefacts.keep_real_bench_artefact(path, "simulator") is None

@@ -50,12 +50,13 @@ def context(tmp_path, p=None, **options) -> StageContext:
 
 
 @contextlib.contextmanager
-def emulator_pty(*faults: str):
+def emulator_pty(*faults: str, max_version: int = 2):
     """The emulator's device on a fresh pty, served in real time by a thread."""
     dev = Device(
         NonlinearPlant(from_bench(Bench())),
         np.random.default_rng(0),
         faults=tuple(parse_fault(f) for f in faults),
+        max_version=max_version,
     )
     master, slave = os.openpty()
     tty.setraw(slave)
@@ -423,3 +424,26 @@ def test_device_run_survives_a_host_stall(tmp_path):
     assert out.datasets["pid/seq"].data.tolist() == list(range(n))
     assert r["missed"] == 0 and r["loop"] == "device"
     assert np.nanmax(out.datasets["pid/period"].data) > 0.5  # the host really was stopped
+
+
+def test_a_v1_device_still_works_and_refuses_device_run_clearly(tmp_path):
+    with emulator_pty(max_version=1) as (port, dev):
+        out = bench.run(params(), context(tmp_path / "v1", target="serial", port=port))
+        assert dev.version == 1 and out.results["controllers"]["pid"]["loop"] == "host"
+        with pytest.raises(DAQError, match="cannot run the loop itself \\(protocol v1"):
+            bench.run(params(loop="device"), context(tmp_path, target="serial", port=port))
+    assert recording(tmp_path)["attrs"]["status"] == "aborted"
+
+
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("nack-hello", r"device refused HELLO v1 \(bad version\)"),
+        ("short-ident", r"malformed IDENT"),
+        ("version@0:3", r"answered HELLO v2 with protocol v3"),
+    ],
+)
+def test_handshake_faults_over_a_pty(tmp_path, fault, message):
+    with emulator_pty(fault) as (port, _), pytest.raises(DAQError, match=message) as e:
+        bench.run(params(), context(tmp_path, target="serial", port=port))
+    assert "safe state:" in str(e.value)
