@@ -1,0 +1,144 @@
+"""Figures of the ``tune`` stage: step responses, BP-PID gains, effort, robustness."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["figures"]
+
+
+def figures(art: Any) -> dict[str, Figure]:
+    """Step responses compared, BP-PID gains, control effort, robustness, scenarios.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (sensor voltage in V, time in s).
+    """
+    r = art.results
+    names = r["controller_order"]
+    scen = r["scenario_order"]
+    figs = {"step_responses": _fig_steps(art, scen[0], names)}
+    bp = [n for n in names if r["controllers"][n]["type"] == "bppid"]
+    if bp:
+        figs["bppid_gains"] = _fig_gains(
+            art, [s for s in scen if s in ("unit_step", "plant_change")] or scen[:1], bp[0]
+        )
+    figs["control_effort"] = _fig_effort(art, scen, names)
+    if "robustness" in r:
+        figs["robustness"] = _fig_robustness(art, names)
+    if len(scen) > 1:
+        figs["scenarios"] = _fig_scenarios(art, scen, names)
+    return figs
+
+
+def _fig_robustness(art: Any, names: list[str]) -> Figure:
+    rob = art.results["robustness"]
+    sym = "sd " if rob["distribution"] == "normal" else "+/-"
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, (metric, label) in zip(
+        axes,
+        (("settling_time", "settling time (2 %) [s]"), ("overshoot", "overshoot [%]")),
+        strict=True,
+    ):
+        data = [art[f"robustness/{n}/{metric}"] for n in names]
+        data = [d[np.isfinite(d)] for d in data]
+        ax.boxplot(data, tick_labels=names, whis=(5, 95), showfliers=True)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    fig.suptitle(
+        f"{rob['draws']} plants drawn around the {rob['centre']} model "
+        f"({', '.join(f'{k} {sym}{100 * v:g} %' for k, v in rob['spreads'].items())}); "
+        "whiskers 5-95 %",
+        fontsize=9,
+    )
+    return fig
+
+
+def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
+    fig = Figure(figsize=(8, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    t = art[f"{sc}/t"]
+    ax.plot(t, art[f"{sc}/{names[0]}/r"], "k--", lw=0.8, label="reference")
+    for n in names:
+        ts = art.results["metrics"][sc][n]["step"]["settling_time_2"]
+        lab = f"{n} (t_s,2% = {ts:.3f} s)" if np.isfinite(ts) else f"{n} (not settled)"
+        ax.plot(t, art[f"{sc}/{n}/y"], label=lab)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force-sensor output [V]")
+    ax.set_title(
+        f"{sc}: step responses",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
+    fig = Figure(figsize=(8, 2.6 * len(scen) + 0.5), layout="constrained")
+    axes = fig.subplots(len(scen), 1, squeeze=False)[:, 0]
+    for ax, sc in zip(axes, scen, strict=True):
+        g = art[f"{sc}/{name}/gains"]
+        t = art[f"{sc}/t"]
+        for j, lab in enumerate(("Kp", "Ki", "Kd")):
+            ax.plot(t, g[:, j], label=f"{lab} (final {g[-1, j]:.3g})")
+        ax.set_title(f"BP-PID gains, {sc}", fontsize=10)
+        ax.set_ylabel("per-sample gain")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("time [s]")
+    return fig
+
+
+def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
+    fig = Figure(figsize=(10, 4), layout="constrained")
+    ax1, ax2 = fig.subplots(1, 2)
+    t = art[f"{scen[0]}/t"]
+    for n in names:
+        ax1.plot(t, art[f"{scen[0]}/{n}/u"], label=n)
+    ax1.set_xlabel("time [s]")
+    ax1.set_ylabel("controller output u [V]")
+    ax1.set_title(f"control signal, {scen[0]}", fontsize=10)
+    ax1.legend(fontsize=8)
+    ax1.grid(alpha=0.3)
+    w = 0.8 / len(names)
+    x = np.arange(len(scen))
+    for i, n in enumerate(names):
+        vals = [art.results["metrics"][s][n]["step"]["control_effort"] for s in scen]
+        ax2.bar(x + i * w, vals, w, label=n)
+    ax2.set_xticks(x + w * (len(names) - 1) / 2, scen, rotation=30, fontsize=8)
+    ax2.set_ylabel("integral |u| dt [V s]")
+    ax2.set_title("control effort per scenario (first step)", fontsize=10)
+    ax2.legend(fontsize=8)
+    return fig
+
+
+def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
+    cols = min(3, len(scen))
+    rows = math.ceil(len(scen) / cols)
+    fig = Figure(figsize=(4 * cols, 3 * rows), layout="constrained")
+    axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False)).ravel()
+    for ax, sc in zip(axes, scen, strict=False):
+        t = art[f"{sc}/t"]
+        ax.plot(t, art[f"{sc}/{names[0]}/r"], "k--", lw=0.8)
+        for n in names:
+            ax.plot(t, art[f"{sc}/{n}/y"], label=n, lw=1)
+        ax.set_title(sc, fontsize=9)
+        ax.grid(alpha=0.3)
+    for ax in axes[len(scen) :]:
+        ax.set_visible(False)
+    axes[0].legend(fontsize=7)
+    fig.supxlabel("time [s]")
+    fig.supylabel("output [V]")
+    return fig

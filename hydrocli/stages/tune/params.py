@@ -1,0 +1,179 @@
+"""Manifest keys of the ``tune`` stage: controllers, optimiser, BP-PID, scenarios."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from hydrocli.control import robustness as rb
+from hydrocli.manifest import StageConfig, Strict
+from hydrocli.units import Duration, Force, Quantity, Voltage
+
+__all__ = [
+    "Params",
+    "PIDGains",
+    "BPPIDSettings",
+    "OptimiserSettings",
+    "Scenario",
+    "default_scenarios",
+]
+
+CONTROLLERS = ("pid", "optimised", "bppid")
+
+
+def _range(name: str, v: tuple[float, float]) -> tuple[float, float]:
+    lo, hi = v
+    if not (0.0 <= lo < hi and math.isfinite(hi)):
+        raise ValueError(f"{name} must be [lo, hi] with 0 <= lo < hi, got {list(v)}")
+    return v
+
+
+class PIDGains(Strict):
+    """Fixed per-sample PID gains (Eq. 19, on the sensor-volt error, output in V)."""
+
+    kp: float = Field(ge=0.0, description="proportional gain (per sample, Eq. 19)")
+    ki: float = Field(ge=0.0, description="integral gain per sample (continuous Ki = ki/Ts)")
+    kd: float = Field(ge=0.0, description="derivative gain per sample (continuous Kd = kd*Ts)")
+
+
+class BPPIDSettings(Strict):
+    """The BP-neural-network PID: network size, online learning and gain ranges."""
+
+    hidden: int = Field(12, ge=1, description="hidden-layer neurons (Eq. 16)")
+    learning_rate: float = Field(5.0, ge=0.0, description="eta of the online update")
+    momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
+    kp_range: tuple[float, float] = Field((0.0, 20.0), description="Kp output range")
+    ki_range: tuple[float, float] = Field((0.0, 2.0), description="Ki output range (per sample)")
+    kd_range: tuple[float, float] = Field((0.0, 1.0), description="Kd output range (per sample)")
+    sensitivity: Literal["model", "sign"] = Field(
+        "model",
+        description="plant dy/du: the model's first Markov parameter, or the sign of "
+        "the measured increments (unreliable on an integrating plant)",
+    )
+    init_scale: float = Field(0.5, gt=0.0, description="initial weights uniform(-s, s)")
+    learning: bool = Field(True, description="online learning on")
+    export: Literal["trained", "initial"] = Field(
+        "trained", description="weights given to the bench: after the first scenario, or initial"
+    )
+
+    @field_validator("kp_range", "ki_range", "kd_range")
+    @classmethod
+    def _ok(cls, v: tuple[float, float], info: Any) -> tuple[float, float]:
+        return _range(info.field_name, v)
+
+
+class OptimiserSettings(Strict):
+    """The PID gain search: constraints and differential-evolution budget."""
+
+    overshoot_max: float = Field(5.0, ge=0.0, description="allowed overshoot [%]")
+    effort_max: Voltage | None = Field(None, description="allowed peak |u| (default: limit)")
+    damping_min: float = Field(0.3, ge=0.0, lt=1.0, description="least closed-loop pole damping")
+    kp_bounds: tuple[float, float] = Field((0.01, 100.0), description="kp search range")
+    ki_bounds: tuple[float, float] = Field((1e-5, 10.0), description="ki search range")
+    kd_bounds: tuple[float, float] = Field((1e-5, 10.0), description="kd search range")
+    maxiter: int = Field(30, ge=1, description="differential-evolution generations")
+    popsize: int = Field(10, ge=2, description="population per parameter")
+
+    @field_validator("kp_bounds", "ki_bounds", "kd_bounds")
+    @classmethod
+    def _ok(cls, v: tuple[float, float], info: Any) -> tuple[float, float]:
+        if v[0] <= 0.0:
+            raise ValueError(f"{info.field_name} lower bound must be > 0 (searched in log)")
+        return _range(info.field_name, v)
+
+
+class Scenario(Strict):
+    """One simulated test: a reference step, with optional noise and plant change."""
+
+    name: str = Field(pattern=r"^[A-Za-z0-9_]+$", description="scenario name")
+    amplitude: float = Field(1.0, description="reference step [sensor V] (unit step = 1)")
+    force: Force | None = Field(None, description="step as a force (overrides amplitude)")
+    noise: Quantity("N", nonneg=True) = Field(  # type: ignore[valid-type]
+        0.0, description="force-sensor noise std"
+    )
+    change_at: Duration | None = Field(None, description="time of a plant change")
+    change_gain: float = Field(
+        1.0, gt=0.0, description="plant gain factor after the change (a flow-gain K_q change)"
+    )
+    after: float | None = Field(None, description="reference after change_at [V] (default same)")
+
+
+def default_scenarios(duration: float) -> tuple[Scenario, ...]:
+    """Unit step, three force levels, a halved plant gain half-way, sensor noise.
+
+    Parameters
+    ----------
+    duration : float
+        Simulated time per scenario [s]; the plant change happens at half of it.
+
+    Returns
+    -------
+    tuple of Scenario
+    """
+    return (
+        Scenario(name="unit_step"),
+        Scenario(name="force_2kN", force=2000.0),
+        Scenario(name="force_5kN", force=5000.0),
+        Scenario(name="force_8kN", force=8000.0),
+        Scenario(name="plant_change", change_at=duration / 2, change_gain=0.5, after=2.0),
+        Scenario(name="noise", noise=10.0),
+    )
+
+
+class Params(StageConfig):
+    """Manifest keys of the ``tune`` stage."""
+
+    model: Literal["identified", "nominal"] = Field(
+        "identified", description="plant: the identify artefact's model, or the bench's physics"
+    )
+    controllers: list[Literal["pid", "optimised", "bppid"]] = Field(
+        ["pid", "optimised", "bppid"], min_length=1, description="controllers to compare"
+    )
+    pid: PIDGains | None = Field(None, description="fixed PID gains (default: controller:)")
+    sample_time: Duration | None = Field(None, description="default controller.sample_time")
+    duration: Duration = Field(1.0, description="simulated time per scenario")
+    bppid: BPPIDSettings = Field(BPPIDSettings(), description="the BP-PID controller")
+    optimiser: OptimiserSettings = Field(
+        OptimiserSettings(), description="the optimised PID's gain search"
+    )
+    robustness: rb.RobustnessSettings | None = Field(
+        None,
+        description="Monte Carlo over plant-parameter spreads: settling-time and "
+        "overshoot distributions per controller (runs on the --executor)",
+    )
+    scenarios: tuple[Scenario, ...] = Field(
+        default_scenarios(1.0),
+        min_length=1,
+        description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise",
+    )
+
+    @field_validator("scenarios")
+    @classmethod
+    def _scenarios(cls, v: tuple[Scenario, ...], info: Any) -> tuple[Scenario, ...]:
+        names = [s.name for s in v]
+        if len(set(names)) != len(names):
+            raise ValueError(f"scenario names must be unique, got {names}")
+        duration = info.data.get("duration")
+        for s in v:
+            if duration is not None and s.change_at is not None and s.change_at >= duration:
+                raise ValueError(
+                    f"scenario {s.name}: change_at ({s.change_at:g} s) must be "
+                    f"< duration ({duration:g} s)"
+                )
+        return v
+
+    @model_validator(mode="after")
+    def _defaults(self) -> Params:
+        if "scenarios" not in self.model_fields_set:  # defaults follow the duration
+            object.__setattr__(self, "scenarios", default_scenarios(self.duration))
+        if len(set(self.controllers)) != len(self.controllers):
+            raise ValueError(f"controllers listed twice: {self.controllers}")
+        rob, names = self.robustness, [s.name for s in self.scenarios]
+        if rob is not None and rob.scenario is not None and rob.scenario not in names:
+            raise ValueError(
+                f"robustness.scenario {rob.scenario!r} is not a scenario "
+                f"(scenarios: {', '.join(names)})"
+            )
+        return self

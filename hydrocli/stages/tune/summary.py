@@ -1,0 +1,79 @@
+"""Markdown summary of the ``tune`` stage."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["summary_markdown"]
+
+
+def summary_markdown(art: Any) -> str:
+    """The metrics table, the BP-PID's online-learning effect and robustness, as Markdown.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact.
+
+    Returns
+    -------
+    str
+    """
+    r = art.results
+    lines = [
+        f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s",
+        "",
+        "| scenario | controller | segment | t_s 2 % [s] | t_s 5 % [s] | overshoot [%] "
+        "| IAE | effort [V s] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in r["table"]:
+        lines.append(
+            f"| {row['scenario']} | {row['controller']} | {row['segment']} | "
+            f"{_fmt(row['settling_time_2'], 'not settled')} | "
+            f"{_fmt(row['settling_time_5'], 'not settled')} | "
+            f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
+            f"{_fmt(row['control_effort'])} |"
+        )
+    if "bppid_learning" in r:
+        lines += [
+            "",
+            "## BP-PID online learning vs the same network frozen (whole-run IAE)",
+            "",
+            "| scenario | IAE learning | IAE frozen | change [%] |",
+            "|---|---|---|---|",
+        ]
+        for sc, v in r["bppid_learning"].items():
+            lines.append(
+                f"| {sc} | {_fmt(v['iae_learning'])} | {_fmt(v['iae_frozen'])} | "
+                f"{_fmt(v['improvement_percent'])} |"
+            )
+    if "robustness" in r:
+        rob = r["robustness"]
+        lines += [
+            "",
+            f"## Robustness: {rob['draws']} plants ({rob['distribution']}, {rob['scenario']})",
+            "",
+            "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
+            "overshoot p95 [%] | settled |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, s in rob["summary"].items():
+            st, ov = s["settling_time"], s["overshoot"]
+            lines.append(
+                f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
+                f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
+                f"{100 * s['settled_fraction']:.0f} % |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(v: Any, nan: str = "n/a") -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, list):
+        return " / ".join(_fmt(x) for x in v)
+    if isinstance(v, float):
+        return nan if math.isnan(v) else f"{v:.4g}"
+    return str(v)
