@@ -717,6 +717,7 @@ TUNE = StageSpec(
         Row("model.source", "plant model"),
         Row("sample_time", "sample time", "s"),
         Row("controller_order", "controllers"),
+        Row("headline", "BP-PID credit (initial gains vs learning)"),
         Row(_step("pid"), "PID settling time (2 %)", "s", 1.0, ".3g"),
         Row(_step("optimised"), "optimised PID settling time (2 %)", "s", 1.0, ".3g"),
         Row(_step("bppid"), "BP-PID settling time (2 %)", "s", 1.0, ".3g"),
@@ -797,6 +798,21 @@ TUNE = StageSpec(
     ),
     tables=(
         rows_table("table", "Step metrics per scenario and controller"),
+        nested_table(
+            "bppid_credit.variants",
+            "BP-PID: learning vs the same network frozen vs a fixed PID at its initial gains "
+            "(first scenario, over the seeded networks)",
+            (
+                ("settling_time_2.mean", "t_s mean [s]", 1.0, ".3g"),
+                ("settling_time_2.std", "t_s sd [s]", 1.0, ".2g"),
+                ("overshoot.mean", "overshoot mean [%]", 1.0, ".3g"),
+                ("overshoot.std", "overshoot sd [%]", 1.0, ".2g"),
+                ("iae.mean", "IAE mean", 1.0, ".4g"),
+                ("iae.std", "IAE sd", 1.0, ".2g"),
+            ),
+            "the fixed PID at the network's initial gains shows what the random initial "
+            "weights give without any learning",
+        ),
         nested_table(
             "bppid_learning",
             "BP-PID online learning vs the same network frozen (whole-run IAE)",

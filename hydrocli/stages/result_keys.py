@@ -169,6 +169,13 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "metrics": _K("", "scenario -> controller -> segment -> step metrics (s, %, V s)"),
         "table": _K("", "the same metrics as rows: scenario, controller, segment, ..."),
         "bppid_learning": _K("", "per scenario: IAE learning vs frozen [V s], change [%]"),
+        "bppid_credit": _K(
+            "",
+            "learning vs a fixed PID at the network's initial gains and vs the frozen network, "
+            "over bppid.credit_seeds networks: per variant statistics (s, %, V s), paired "
+            "learning effects, seed 0's values (if bppid is run)",
+        ),
+        "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
         "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
     },
     "bench": {

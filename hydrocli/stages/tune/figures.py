@@ -33,6 +33,8 @@ def figures(art: Any) -> dict[str, Figure]:
         figs["bppid_gains"] = _fig_gains(
             art, [s for s in scen if s in ("unit_step", "plant_change")] or scen[:1], bp[0]
         )
+    if "bppid_credit" in r:
+        figs["bppid_credit"] = _fig_credit(art)
     figs["control_effort"] = _fig_effort(art, scen, names)
     if "robustness" in r:
         figs["robustness"] = _fig_robustness(art, names)
@@ -142,3 +144,47 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
     fig.supxlabel("time [s]")
     fig.supylabel("output [V]")
     return fig
+
+
+_LABELS = {
+    "learning": "BP-PID (learning)",
+    "frozen": "same network, frozen",
+    "initial_gains": "fixed PID at its initial gains",
+}
+
+
+def _fig_credit(art: Any) -> Figure:
+    """Seed 0's responses (manifest PID and the three BP-PID variants); per-seed spread."""
+    c = art.results["bppid_credit"]
+    sc = c["scenario"]
+    fig = Figure(figsize=(11, 4.2), layout="constrained")
+    ax1, ax2, ax3 = fig.subplots(1, 3, width_ratios=(2.2, 1, 1))
+    t = art[f"{sc}/t"]
+    if "pid" in art.results["controller_order"]:
+        ax1.plot(t, art[f"{sc}/pid/y"], color="0.5", lw=1, label="manifest PID")
+    for v, lab in _LABELS.items():
+        ax1.plot(t, art[f"credit/seed0/{v}/y"], lw=1, label=lab)
+    ax1.set_xlim(0, min(t[-1], 4 * max(1e-3, _finite_max(art, "credit/initial_gains"))))
+    ax1.set_xlabel("time [s]")
+    ax1.set_ylabel("output [V]")
+    ax1.set_title(f"{sc}, the tuned network (seed 0)", fontsize=10)
+    ax1.legend(fontsize=7)
+    ax1.grid(alpha=0.3)
+    for ax, metric, label in (
+        (ax2, "overshoot", "overshoot [%]"),
+        (ax3, "iae", "IAE [V s]"),
+    ):
+        data = [art[f"credit/{v}/{metric}"] for v in _LABELS]
+        ax.boxplot([d[np.isfinite(d)] for d in data], tick_labels=["learn", "frozen", "fixed"])
+        for i, d in enumerate(data):
+            ax.plot(np.full(d.size, i + 1.0), d, ".", color="k", alpha=0.4, ms=3)
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.set_title(f"{c['seeds']} seeded networks", fontsize=9)
+    return fig
+
+
+def _finite_max(art: Any, prefix: str) -> float:
+    x = art[f"{prefix}/settling_time_2"]
+    x = x[np.isfinite(x)]
+    return float(x.max()) if x.size else 0.25

@@ -57,6 +57,13 @@ class BPPIDSettings(Strict):
     export: Literal["trained", "initial"] = Field(
         "trained", description="weights given to the bench: after the first scenario, or initial"
     )
+    credit_seeds: int = Field(
+        20,
+        ge=2,
+        description="networks (seed 0: the tuned one) over which the learning effect is "
+        "measured against a fixed PID at their initial gains and the frozen network "
+        "(20: the mean's standard error is about a quarter of the seed-to-seed spread)",
+    )
 
     @field_validator("kp_range", "ki_range", "kd_range")
     @classmethod

@@ -36,6 +36,8 @@ def summary_markdown(art: Any) -> str:
             f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
             f"{_fmt(row['control_effort'])} |"
         )
+    if "bppid_credit" in r:
+        lines += ["", *_credit(r["bppid_credit"])]
     if "bppid_learning" in r:
         lines += [
             "",
@@ -67,6 +69,39 @@ def summary_markdown(art: Any) -> str:
                 f"{100 * s['settled_fraction']:.0f} % |"
             )
     return "\n".join(lines) + "\n"
+
+
+def _credit(c: dict[str, Any]) -> list[str]:
+    """The headline and the variants' statistics over the seeded networks."""
+    out = [
+        "## BP-PID: its initial gains and its learning, apart",
+        "",
+        c["headline"],
+        "",
+        f"{c['scenario']}, mean +/- sd over {c['seeds']} seeded networks (seed 0 in brackets):",
+        "",
+        "| controller | t_s 2 % [s] | overshoot [%] | IAE |",
+        "|---|---|---|---|",
+    ]
+    if c.get("pid"):
+        p = c["pid"]
+        out.append(
+            f"| manifest PID | {_fmt(p['settling_time_2'], 'not settled')} | "
+            f"{_fmt(p['overshoot'])} | {_fmt(p['iae'])} |"
+        )
+    names = {
+        "learning": "BP-PID, learning",
+        "frozen": "same network, frozen",
+        "initial_gains": "fixed PID at its initial gains",
+    }
+    for v, label in names.items():
+        st, s0 = c["variants"][v], c["seed0"][v]
+        cells = [
+            f"{_fmt(st[m]['mean'])} +/- {_fmt(st[m]['std'])} ({_fmt(s0[m])})"
+            for m in ("settling_time_2", "overshoot", "iae")
+        ]
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+    return out
 
 
 def _fmt(v: Any, nan: str = "n/a") -> str:

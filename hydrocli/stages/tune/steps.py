@@ -1,0 +1,574 @@
+"""Named steps of the ``tune`` stage: plant, controllers, scenarios, results."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import control
+import numpy as np
+
+from hydrocli.control import kernels
+from hydrocli.control import robustness as rb
+from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+from hydrocli.control.design import (
+    closed_loop_poles,
+    loop_margins,
+    optimise_pid,
+    step_cost,
+    worst_damping,
+)
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, discretise_plant
+from hydrocli.errors import InputError
+from hydrocli.stages.base import Dataset, StageContext
+from hydrocli.stages.tune.params import Params, Scenario
+
+__all__ = [
+    "plant_model",
+    "make_bppid",
+    "build_controllers",
+    "scenario_inputs",
+    "run_scenarios",
+    "simulate",
+    "scenario_datasets",
+    "segments",
+    "results_of",
+    "robustness",
+]
+
+
+def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunction, str]:
+    """The continuous plant (V -> V) and where it came from.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``model``: identified or nominal).
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.inputs["identify"]`` holds the identified model; ``ctx.bench`` the physics.
+
+    Returns
+    -------
+    plant : control.TransferFunction
+        Controller output [V] -> sensor voltage [V], continuous time.
+    source : str
+        ``"identified"`` or ``"nominal"``.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``model`` is ``identified`` but there is no identify artefact, or its model is not a
+        finite transfer function.
+    """
+    art = ctx.inputs.get("identify")
+    if art is not None and params.model == "identified":
+        num = np.asarray(art["model/num"], dtype=float).ravel()
+        den = np.asarray(art["model/den"], dtype=float).ravel()
+        if den.size < 2 or not np.all(np.isfinite(np.concatenate([num, den]))):
+            raise InputError(
+                "tune: the identify artefact's model/num, model/den are not a "
+                "finite transfer function"
+            )
+        return control.tf(num, den), "identified"
+    if params.model == "identified":
+        raise InputError(
+            "tune: model 'identified' needs the identify artefact (add "
+            "'reads: [identify]'), or set stages.tune.model: nominal"
+        )
+    from hydrocli.plant.linear import from_physical
+    from hydrocli.stages.physics import plant_params
+
+    return from_physical(plant_params(ctx.bench, ctx.inputs)).tf(), "nominal"
+
+
+def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
+    amp = sc.force * K_fF if sc.force is not None else sc.amplitude
+    r = np.full(n, float(amp))
+    if sc.change_at is not None and sc.after is not None:
+        r[int(round(sc.change_at / ts)) :] = sc.after
+    return r
+
+
+def _fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
+    g = params.pid or ctx.controller
+    c = ctx.controller
+    return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter)
+
+
+def make_bppid(
+    params: Params, ctx: StageContext, ts: float, plant: tuple, rng: np.random.Generator
+) -> BPPID:
+    """The BP-PID of the manifest with initial weights drawn from ``rng``.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``bppid``).
+    ctx : hydrocli.stages.base.StageContext
+        Controller output limit, derivative filter and the bench's sensor scale.
+    ts : float
+        Sample time [s].
+    plant : tuple
+        The ZOH-sampled plant (its first Markov parameter with ``sensitivity: model``).
+    rng : numpy.random.Generator
+        Source of the initial weights.
+
+    Returns
+    -------
+    hydrocli.control.bppid.BPPID
+    """
+    b, c = params.bppid, ctx.controller
+    sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
+    w = init_weights(b.hidden, rng, b.init_scale)
+    return BPPID(
+        ts,
+        b.hidden,
+        b.kp_range,
+        b.ki_range,
+        b.kd_range,
+        b.learning_rate,
+        b.momentum,
+        sens,
+        c.output_limit,
+        c.derivative_filter,
+        ctx.bench.sensor.range * ctx.bench.sensor.gain,
+        weights=w,
+        learning=b.learning,
+    )
+
+
+def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, x0: tuple) -> tuple:
+    o, c = params.optimiser, ctx.controller
+    seed = int(ctx.rng("optimiser").integers(2**31 - 1))
+    res = optimise_pid(
+        plant,
+        ts,
+        bounds=(o.kp_bounds, o.ki_bounds, o.kd_bounds),
+        duration=params.duration,
+        overshoot_max=o.overshoot_max,
+        effort_max=o.effort_max,
+        damping_min=o.damping_min,
+        output_limit=c.output_limit,
+        derivative_filter=c.derivative_filter,
+        seed=seed,
+        maxiter=o.maxiter,
+        popsize=o.popsize,
+        x0=x0,
+    )
+    return res.pid_, {"cost": res.cost_, "evaluations": res.n_evaluations_, "seed": seed}
+
+
+def build_controllers(
+    params: Params, ctx: StageContext, ts: float, plant: tuple
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The controllers the manifest lists, in its order, and what their design found.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Controller settings, bench (sensor scale) and seeded streams.
+    ts : float
+        Controller sample time [s].
+    plant : tuple
+        The ZOH-sampled plant ``(A, B, C, D)`` at ``ts``.
+
+    Returns
+    -------
+    controllers : dict
+        Name -> PID or BPPID in its initial state.
+    info : dict
+        ``optimiser``: cost, evaluations and seed of the optimised PID's search (if run).
+    """
+    pid = _fixed_pid(params, ctx, ts)
+    ctrls: dict[str, Any] = {}
+    info: dict[str, Any] = {}
+    for name in params.controllers:
+        if name == "pid":
+            ctrls[name] = pid
+        elif name == "optimised":
+            ctrls[name], info["optimiser"] = _optimised(params, ctx, ts, plant, pid.gains)
+        else:
+            ctrls[name] = make_bppid(params, ctx, ts, plant, ctx.rng("bppid", "weights"))
+    return ctrls, info
+
+
+def simulate(
+    params: Params,
+    ctx: StageContext,
+    ctrls: dict[str, Any],
+    plant: tuple,
+    inputs: list[tuple],
+    ts: float,
+) -> tuple[dict[str, list[dict]], dict[str, Any], dict[str, dict[str, float]]]:
+    """Every controller on every scenario; the exported controllers; the learning effect.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``bppid.export``).
+    ctx : hydrocli.stages.base.StageContext
+        For the progress display.
+    ctrls : dict
+        Name -> controller in its initial state (not changed).
+    plant : tuple
+        The ZOH-sampled plant.
+    inputs : list of tuple
+        Per scenario, what :func:`scenario_inputs` returned.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    sims : dict
+        Name -> per scenario the time series (``t, r, y, u, e, gains``).
+    exported : dict
+        Name -> the controller handed to the bench (a BP-PID trained on the first scenario
+        with ``export: trained``).
+    learning : dict
+        Scenario -> whole-run IAE with learning and with the same network frozen.
+    """
+    sims: dict[str, list[dict]] = {}
+    exported = dict(ctrls)
+    learning: dict[str, dict[str, float]] = {}
+    with ctx.progress("tune scenarios", len(params.scenarios) * len(ctrls)) as task:
+        for key, ctrl in ctrls.items():
+            c = ctrl.copy() if isinstance(ctrl, BPPID) else ctrl
+            sims[key], state = run_scenarios(plant, c, inputs, ts)
+            if isinstance(c, BPPID):
+                frozen = ctrl.copy()
+                frozen.learning = False
+                ref, _ = run_scenarios(plant, frozen, inputs, ts)
+                for sc, a, b in zip(params.scenarios, sims[key], ref, strict=True):
+                    learning[sc.name] = _learning_effect(a, b)
+                if params.bppid.export == "trained":  # as it ended the first scenario
+                    kernels.unpack(c, *(a[0] for a in state))
+                    exported[key] = c
+            task.advance(len(params.scenarios))
+    return sims, exported, learning
+
+
+def scenario_datasets(
+    params: Params, ctrls: dict[str, Any], sims: dict[str, list[dict]], n: int, ts: float
+) -> tuple[dict[str, Dataset], dict[str, dict[str, Any]]]:
+    """The time series as datasets and the step metrics, in scenario then controller order.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (the scenarios).
+    ctrls : dict
+        Name -> controller (the order of the datasets).
+    sims : dict
+        What :func:`simulate` returned.
+    n : int
+        Samples per scenario.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    datasets : dict
+        ``<scenario>/t`` and ``<scenario>/<controller>/{r,y,u,e,gains}``.
+    metrics : dict
+        Scenario -> controller -> segment (``step``, ``after_change``) -> step metrics.
+    """
+    datasets: dict[str, Dataset] = {}
+    metrics: dict[str, dict[str, Any]] = {}
+    for i, sc in enumerate(params.scenarios):
+        datasets[f"{sc.name}/t"] = Dataset(np.arange(n) * ts, "s", "time")
+        metrics[sc.name] = {}
+        for key in ctrls:
+            datasets.update(_series(sc.name, key, sims[key][i]))
+            metrics[sc.name][key] = segments(sc, sims[key][i], ts)
+    return datasets, metrics
+
+
+def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
+    """Step metrics of one simulated scenario: the step, and after the plant change if any.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (its ``change_at`` splits the run).
+    sim : dict
+        ``t, y, r, u`` of the run.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    dict
+        ``step`` (and ``after_change``) -> :meth:`StepMetrics.as_dict`.
+    """
+    t, y, r, u = sim["t"], sim["y"], sim["r"], sim["u"]
+    if sc.change_at is None:
+        return {"step": step_metrics(t, y, r=r, u=u).as_dict()}
+    k = int(round(sc.change_at / ts))
+    out = {"step": step_metrics(t[:k], y[:k], r=r[:k], u=u[:k]).as_dict()}
+    out["after_change"] = step_metrics(t[k:], y[k:], r=r[k:], u=u[k:], t_step=t[k]).as_dict()
+    return out
+
+
+def robustness(
+    params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str, ts: float, n: int
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """Every controller, from its initial state, on plants drawn around the tuned model.
+
+    The spreads scale parameters of the structured model (Eq. 12): the identify artefact's
+    ``results["model"]``, or the bench's linearised physics with ``model: nominal``.  Only the
+    scenario's reference is used (not its noise or plant change).
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``robustness``).
+    ctx : hydrocli.stages.base.StageContext
+        Inputs, bench, seeded stream, executor and progress.
+    ctrls : dict
+        Name -> controller in its initial state.
+    source : str
+        ``identified`` or ``nominal``.
+    ts : float
+        Sample time [s].
+    n : int
+        Samples per draw.
+
+    Returns
+    -------
+    datasets : dict
+        Factors per draw and the metrics per controller and draw.
+    summary : dict
+        Settings, distributions and verdict.
+    """
+    s = params.robustness
+    assert s is not None
+    sc = next(x for x in params.scenarios if x.name == (s.scenario or params.scenarios[0].name))
+    r = _reference(sc, n, ts, ctx.bench.sensor.gain)
+    art = ctx.inputs.get("identify")
+    if source == "identified" and art is not None and "model" in art.results:
+        centre = dict(art.results["model"])
+    else:
+        from hydrocli.plant.linear import from_physical
+        from hydrocli.stages.physics import plant_params
+
+        centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
+    with ctx.progress("robustness draws", s.draws) as task:
+        factors, values = rb.monte_carlo(
+            centre,
+            ctrls,
+            r,
+            ts,
+            s,
+            ctx.rng("robustness"),
+            ctx.executor,
+            task,
+        )
+    names = list(ctrls)
+    ds = {
+        "robustness/factors": Dataset(
+            factors, "", f"parameter multipliers per draw: {', '.join(s.spreads)}"
+        )
+    }
+    for j, name in enumerate(names):
+        for k, (metric, unit) in enumerate(rb.METRICS.items()):
+            ds[f"robustness/{name}/{metric}"] = Dataset(
+                values[:, j, k], unit, f"{metric} per draw ({sc.name}; NaN: undefined)"
+            )
+    summary = rb.summarise(names, values)
+    return ds, {
+        "draws": s.draws,
+        "distribution": s.distribution,
+        "spreads": dict(s.spreads),
+        "scenario": sc.name,
+        "centre": source,
+        "summary": summary,
+        "verdict": rb.verdict(summary),
+    }
+
+
+def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float) -> tuple:
+    """Reference, sensor noise (or None) and plant change (or None) of one scenario.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    ctx : hydrocli.stages.base.StageContext
+        The bench's sensor gain and the seeded noise stream.
+    tf : control.TransferFunction
+        The continuous plant (scaled by ``change_gain`` after ``change_at``).
+    n : int
+        Samples.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    tuple
+        ``(r, noise or None, (sample, plant) or None)``.
+    """
+    K_fF = ctx.bench.sensor.gain
+    r = _reference(sc, n, ts, K_fF)
+    noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
+    if sc.change_at is None:
+        return r, noise, None
+    return r, noise, (int(round(sc.change_at / ts)), discretise_plant(sc.change_gain * tf, ts))
+
+
+def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple[list, tuple]:
+    """Every scenario from rest in one compiled batch; per-scenario results and end states.
+
+    Parameters
+    ----------
+    plant : tuple
+        The ZOH-sampled plant.
+    c : PID or BPPID
+        The controller (reset first; each scenario starts from its state).
+    inputs : list of tuple
+        Per scenario, what :func:`scenario_inputs` returned.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    sims : list of dict
+        ``t, r, y, u, e, gains`` per scenario.
+    state : tuple
+        The packed end states ``(cs, w, vel)`` (rows: scenarios).
+    """
+    c.reset()
+    n = inputs[0][0].size
+    r = np.array([x[0] for x in inputs])
+    noise = np.array([np.zeros(n) if x[1] is None else x[1] for x in inputs])
+    out = kernels.simulate_batch([plant] * len(inputs), c, r, noise, changes=[x[2] for x in inputs])
+    t = np.arange(n) * ts
+    sims = [
+        {"t": t, "r": r[i], **{k: out[k][i] for k in ("y", "u", "e", "gains")}}
+        for i in range(len(inputs))
+    ]
+    return sims, out["state"]
+
+
+def _learning_effect(sim: dict, frozen: dict) -> dict[str, float]:
+    """IAE with online learning vs the same initial network frozen: does learning help?"""
+    iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
+    return {
+        "iae_learning": iae(sim),
+        "iae_frozen": iae(frozen),
+        "improvement_percent": 100.0 * (1.0 - iae(sim) / iae(frozen)) if iae(frozen) else math.nan,
+    }
+
+
+def _series(sc: str, name: str, sim: dict) -> dict[str, Dataset]:
+    base = f"{sc}/{name}"
+    return {
+        f"{base}/r": Dataset(sim["r"], "V", "reference (sensor volts)"),
+        f"{base}/y": Dataset(sim["y"], "V", "plant output (sensor volts, without noise)"),
+        f"{base}/u": Dataset(sim["u"], "V", "controller output (amplifier input)"),
+        f"{base}/e": Dataset(sim["e"], "V", "error seen by the controller"),
+        f"{base}/gains": Dataset(sim["gains"], "", "per-sample (kp, ki, kd) in use"),
+    }
+
+
+def results_of(
+    params: Params,
+    ctrls: dict[str, Any],
+    exported: dict[str, Any],
+    metrics: dict[str, Any],
+    info: dict[str, Any],
+    tf: Any,
+    source: str,
+    ts: float,
+) -> dict[str, Any]:
+    """The stage's results: model, controllers (gains, margins, cost), metrics and table.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctrls, exported : dict
+        Name -> controller as tuned / as handed to the bench.
+    metrics : dict
+        From :func:`scenario_datasets`.
+    info : dict
+        From :func:`build_controllers`.
+    tf : control.TransferFunction
+        The continuous plant.
+    source : str
+        ``identified`` or ``nominal``.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    dict
+    """
+    num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
+    out_c: dict[str, Any] = {}
+    for name, c in ctrls.items():
+        entry: dict[str, Any] = {
+            "type": "bppid" if isinstance(c, BPPID) else "pid",
+            "initial_gains": list(c.gains),
+        }
+        if isinstance(c, PID):
+            entry["continuous_gains"] = list(c.continuous_gains())
+            entry["margins"] = loop_margins(tf, c)
+            entry["step_cost"] = step_cost(
+                tf,
+                c,
+                duration=params.duration,
+                overshoot_max=params.optimiser.overshoot_max,
+                effort_max=params.optimiser.effort_max,
+                damping_min=params.optimiser.damping_min,
+            )
+            entry["worst_damping"] = worst_damping(closed_loop_poles(tf, c), ts)
+        else:
+            first = params.scenarios[0].name
+            entry["final_gains"] = list(exported[name].gains)
+            entry["exported"] = params.bppid.export + (
+                f" (after {first})" if params.bppid.export == "trained" else ""
+            )
+        out_c[name] = entry
+    if "optimiser" in info:
+        out_c["optimised"]["optimiser"] = info["optimiser"]
+    return {
+        "model": {"source": source, "num": num, "den": den},
+        "sample_time": ts,
+        "duration": params.duration,
+        "controller_order": list(ctrls),
+        "scenario_order": [sc.name for sc in params.scenarios],
+        "controllers": out_c,
+        "metrics": metrics,
+        "table": _table(metrics),
+    }
+
+
+def _table(metrics: dict) -> list[dict[str, Any]]:
+    rows = []
+    for sc, per in metrics.items():  # insertion order: scenarios, then controllers
+        for name, segs in per.items():
+            for seg, m in segs.items():
+                rows.append(
+                    {
+                        "scenario": sc,
+                        "controller": name,
+                        "segment": seg,
+                        **{
+                            k: m[k]
+                            for k in (
+                                "settling_time_2",
+                                "settling_time_5",
+                                "overshoot",
+                                "rise_time",
+                                "iae",
+                                "itae",
+                                "control_effort",
+                                "settled",
+                            )
+                        },
+                    }
+                )
+    return rows
