@@ -12,7 +12,7 @@ import pytest
 from hydrocli import artefacts
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, step_response
-from hydrocli.doe import arrays
+from hydrocli.doe import arrays, responses
 from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
@@ -82,6 +82,9 @@ def test_paper_table3_range_analysis_cell_by_cell_against_table4():
     assert res["ranking"] == ["omega_r", "K_q", "K_ce", "K_sv", "omega_h"]
     assert res["selected"] == ["omega_r", "K_q"]
     assert res["orthogonal"] is True and res["warnings"] == []
+    assert res["conclusion"] == "ranked" and res["selection_source"] == "range"
+    assert res["checks_failed"] == [] and [c["name"] for c in res["checks"]] == ["ranking_effect"]
+    assert "skipped" in res["robustness"]
     an = ov["anova"]
     assert an["pooled"] == ["omega_h"] and an["dof_error"] == 3
     assert sum(an["contribution"].values()) == pytest.approx(100.0)
@@ -135,7 +138,8 @@ def test_simulated_design_values_and_responses():
     assert res["array"] == "L4(2^3)" and res["runs"] == 4 and res["unassigned_columns"] == 0
     L4 = arrays.get("L4(2^3)").table
     np.testing.assert_array_equal(ds["design/levels"].data, L4 + 1)
-    nominal = from_physical(from_bench(Bench()))
+    nominal = from_physical(from_bench(Bench()), valve_lag=True)  # the spool lag is in
+    assert nominal.tau_v == Bench().valve.time_constant > 0
     np.testing.assert_allclose(
         ds["design/values/K_q"].data, nominal.K_q * np.array([0.8, 1.2])[L4[:, 0]]
     )
@@ -155,27 +159,111 @@ def test_simulated_design_values_and_responses():
     assert orthogonal.run(params, ctx()).results == res  # deterministic
 
 
-def test_unstable_run_is_flagged_and_the_stage_completes():
-    params = small_params(
+def unstable_params(**kw) -> orthogonal.Params:
+    return small_params(
         factors={
             "K_q": {"scale": [1.0, 20.0]},
             "omega_h": {"scale": [1, 1.1]},
             "xi_h": {"scale": [1, 1.1]},
-        }
+        },
+        **kw,
     )
-    out = orthogonal.run(params, ctx())
-    flags = out.datasets["runs/flags"].data
-    unstable = (flags & 1).astype(bool)
-    assert unstable.tolist() == [False, False, True, True]  # K_q x 20 in runs 3 and 4
-    assert np.isnan(out.datasets["runs/overshoot"].data[unstable]).all()
-    assert (out.datasets["runs/pole_radius"].data[unstable] >= 1).all()
-    res = out.results
-    assert res["flags"]["unstable"] == [3, 4]
-    assert res["responses"]["overshoot"]["n_valid"] == 2
-    assert "skipped" in res["responses"]["overshoot"]["anova"]
-    lead = "overshoot, rise_time, settling_time, peak, iae: 2 of 4 runs"
-    assert any(w.startswith(lead) for w in res["warnings"])
+
+
+def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
+    out = orthogonal.run(unstable_params(), ctx())
+    res, ds = out.results, out.datasets
+    spread = res["spread"]
+    assert spread["unstable_as_requested"] == [3, 4]  # K_q x 20 in runs 3 and 4
+    assert 0 < spread["used"] < 1 and "shrunk" in spread["reason"]
+    assert any("shrunk" in w for w in res["warnings"])
+    # the levels used are the requested multipliers to the power of the spread used
+    nominal = from_physical(from_bench(Bench()), valve_lag=True)
+    assert res["factors"]["K_q"]["levels"][1] == pytest.approx(nominal.K_q * 20.0 ** spread["used"])
+    # every run was simulated, stable, with a value: nothing dropped
+    assert (ds["runs/pole_radius"].data < 1).all() and not (ds["runs/flags"].data & 1).any()
+    assert np.isfinite(ds["runs/overshoot"].data).all()
+    assert res["responses"]["overshoot"]["n_valid"] == 4
+    assert "runs_stable" not in res["checks_failed"]
+    # one step larger would have made a run unstable (the spread is the largest of the grid)
+    bigger = min(s for s in orthogonal.steps.SPREADS if s > spread["used"])
+    values = orthogonal.level_values(unstable_params(), nominal, bigger)
+    levels = ds["design/levels"].data - 1
+    _, models = orthogonal.steps.models_for(levels, ["K_q", "omega_h", "xi_h"], values, nominal)
+    assert (responses.radii(models, Controller()) >= 1).any()
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
+
+
+def test_unstable_runs_are_refused_naming_run_and_levels():
+    with pytest.raises(InputError, match=r"run 3 \(and 1 more\) has an unstable closed loop.*K_q="):
+        orthogonal.run(unstable_params(on_unstable="refuse"), ctx())
+
+
+def test_unstable_absolute_levels_cannot_be_shrunk():
+    nominal = from_physical(from_bench(Bench()), valve_lag=True)
+    params = small_params(
+        factors={"K_q": {"levels": [nominal.K_q, 20 * nominal.K_q]}, "xi_h": {"levels": [0.2, 0.3]}}
+    )
+    with pytest.raises(InputError, match="narrow the absolute levels"):
+        orthogonal.run(params, ctx())
+
+
+def test_nominal_model_matches_the_nonlinear_plant_with_the_spool_lag():
+    res = orthogonal.run(small_params(), ctx()).results
+    info = res["nominal_check"]
+    assert info["force"] == pytest.approx(0.005 * Bench().sensor.range)  # 50 N
+    assert info["valve_time_constant"] == Bench().valve.time_constant
+    assert info["max_difference"] < 1.0  # % of the step
+    assert info["max_difference_without_lag"] > 5.0  # Eq. 12 as printed misses the lag
+    ov = info["overshoot"]
+    assert abs(ov["linear"] - ov["nonlinear"]) < 1.0 < ov["nonlinear"] - ov["linear_without_lag"]
+    (c,) = [c for c in res["checks"] if c["name"] == "nominal_matches_plant"]
+    assert c["passed"] and c["limit"] == 5.0 and c["value"] == info["max_difference"]
+
+
+def test_robustness_and_sensitivity_are_reported_beside_r():
+    res = orthogonal.run(small_params(), ctx()).results
+    rob = res["robustness"]
+    assert rob["array"] == "L4(2^3)" and rob["assignments"] == 6  # 3! assignments of L4
+    assert set(rob["in_selection"]) == {"K_q", "omega_h", "xi_h"}
+    sens = res["sensitivity"]
+    assert sens["step"] == 0.05 and set(sens["ranking"]) == {"K_q", "omega_h", "xi_h"}
+    # the derivative is a central difference of the overshoot at nominal x exp(+-h)
+    nominal = from_physical(from_bench(Bench()), valve_lag=True)
+    pid = PID.from_settings(Controller())
+
+    def overshoot(m):
+        out = step_response(m, pid, amplitude=1.0, duration=0.4)
+        return step_metrics(out["t"], out["y"], r=1.0, y0=0.0).overshoot
+
+    h = 0.05
+    up, down = (nominal.with_(xi_h=nominal.xi_h * np.exp(s * h)) for s in (1, -1))
+    d = (overshoot(up) - overshoot(down)) / (2 * h)
+    assert sens["per_response"]["overshoot"]["xi_h"] == pytest.approx(d, rel=1e-9)
+    names = {c["name"] for c in res["checks"]}
+    assert {"ranking_effect", "ranking_robust", "sensitivity_agrees", "runs_stable"} <= names
+    assert res["checks_failed"] == [c["name"] for c in res["checks"] if not c["passed"]]
+
+
+def test_no_conclusion_falls_back_to_the_largest_sensitivities():
+    res = orthogonal.run(small_params(min_effect=0.99), ctx()).results
+    assert res["conclusion"] == "no conclusion" and "ranking_effect" in res["checks_failed"]
+    assert "% of its spread" in res["conclusion_reason"]
+    assert res["selection_source"] == "fallback" and "sensitivit" in res["fallback_rule"]
+    s = res["sensitivity"]["per_response"]["overshoot"]
+    by_s = sorted(s, key=lambda f: -abs(s[f]))[:2]
+    assert res["selected"] == by_s and res["selected_by_range"] == res["ranking"][:2]
+    fixed = orthogonal.run(small_params(min_effect=0.99, fallback=["omega_r"]), ctx()).results
+    assert fixed["selected"] == ["omega_r"] and "fallback" in fixed["fallback_rule"]
+
+
+def test_a_flat_response_gives_no_conclusion():
+    # xi_m sits in the numerator only at 2 xi_m s / omega_m: +-1e-6 changes nothing visible
+    params = small_params(
+        factors={"xi_m": {"scale": [1.0, 1.000001]}, "omega_m": {"scale": [1.0, 1.000001]}}
+    )
+    res = orthogonal.run(params, ctx()).results
+    assert res["conclusion"] == "no conclusion" and res["selection_source"] == "fallback"
 
 
 def test_mixed_level_factors_use_l18():
@@ -280,7 +368,15 @@ def test_cli_runs_the_stage_and_writes_artefact_and_figures(cli, write_manifest)
     for name in ("main_effects", "step_responses"):
         assert (p.parent / "out" / "figures" / "orthogonal" / f"{name}.png").stat().st_size > 0
     figs = orthogonal.figures(art)
-    assert set(figs) == {"main_effects", "step_responses"}
+    assert set(figs) == {
+        "main_effects",
+        "step_responses",
+        "sensitivity",
+        "robustness",
+        "nominal_check",
+    }
+    for name in figs:
+        assert (p.parent / "out" / "figures" / "orthogonal" / f"{name}.png").stat().st_size > 0
     md = (p.parent / "out" / "orthogonal.md").read_text()
     assert "| R |" in md and art.results["selected"][0] in md
 

@@ -18,7 +18,16 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, discretise_plant, step_response
 from hydrocli.plant.linear import LinearModel
 
-__all__ = ["Runs", "pole_radius", "simulate", "concat", "flag_names"]
+__all__ = [
+    "Runs",
+    "pole_radius",
+    "radii",
+    "simulate",
+    "concat",
+    "flag_names",
+    "sensitivity_models",
+    "sensitivities",
+]
 
 #: Responses recorded for every run, with units (overshoot relative to the step size).
 RESPONSES = {
@@ -87,6 +96,71 @@ def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
 
     M = np.column_stack([step(col) for col in np.eye(n + 3)])
     return float(np.max(np.abs(np.linalg.eigvals(M))))
+
+
+def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
+    """Largest closed-loop pole magnitude of each model's loop, before any simulation.
+
+    Parameters
+    ----------
+    models : sequence of LinearModel
+        The runs' plants.
+    controller : hydrocli.manifest.Controller
+        The manifest's PID settings.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(runs,)``; a run is stable iff its value is below 1.
+    """
+    pid = PID.from_settings(controller)
+    return np.array([pole_radius(discretise(m, pid.sample_time), pid) for m in models])
+
+
+def sensitivity_models(
+    nominal: LinearModel, names: Sequence[str], step: float
+) -> list[LinearModel]:
+    """The models of a central difference in log parameter at ``nominal``.
+
+    Parameters
+    ----------
+    nominal : LinearModel
+        The point of the derivatives.
+    names : sequence of str
+        Parameters to perturb, one at a time.
+    step : float
+        Step in ln(parameter): each is multiplied by ``exp(+step)`` and ``exp(-step)``.
+
+    Returns
+    -------
+    list of LinearModel
+        ``[up_0, down_0, up_1, down_1, ...]`` (see :func:`sensitivities`).
+    """
+    base = nominal.as_dict()
+    return [
+        nominal.with_(**{n: base[n] * float(np.exp(sign * step))})
+        for n in names
+        for sign in (1.0, -1.0)
+    ]
+
+
+def sensitivities(runs: Runs, step: float) -> dict[str, np.ndarray]:
+    """d(response) / d ln(parameter) from the runs of :func:`sensitivity_models`.
+
+    Parameters
+    ----------
+    runs : Runs
+        The simulated ``[up_0, down_0, ...]`` models.
+    step : float
+        The step in ln(parameter) they were built with.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        Response -> ``(parameters,)`` derivatives [response unit per unit of ln]; NaN where
+        either side has no value (unstable or not settled).
+    """
+    return {k: (v[0::2] - v[1::2]) / (2.0 * step) for k, v in runs.values.items()}
 
 
 def simulate(

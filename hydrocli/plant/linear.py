@@ -34,6 +34,7 @@ PARAMETERS = (
     "omega_h",
     "xi_h",
     "xi_m",
+    "tau_v",
 )
 
 
@@ -69,6 +70,9 @@ class LinearModel:
         Hydraulic damping ratio [-].
     xi_m : float, optional
         Load damping ratio in the numerator [-]; the paper's Eq. 12 drops it (0).
+    tau_v : float, optional
+        Spool first-order lag [s]: ``tau_v > 0`` multiplies the denominator by
+        ``(tau_v s + 1)``; the paper's Eq. 12 treats the valve as a pure gain (0).
     """
 
     K_a: float
@@ -82,6 +86,7 @@ class LinearModel:
     omega_h: float
     xi_h: float
     xi_m: float = 0.0  # load damping in the numerator; the paper's Eq. 12 drops it (0)
+    tau_v: float = 0.0  # spool lag; the paper's Eq. 12 has none (0)
 
     @property
     def gain(self) -> float:
@@ -95,6 +100,8 @@ class LinearModel:
             [1.0 / self.omega_r, 1.0],
             [1.0 / self.omega_h**2, 2.0 * self.xi_h / self.omega_h, 1.0],
         )
+        if self.tau_v > 0:
+            den = np.polymul(den, [self.tau_v, 1.0])
         return num, den
 
     def tf(self) -> control.TransferFunction:
@@ -126,7 +133,9 @@ class LinearModel:
         return asdict(self)
 
 
-def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.0) -> LinearModel:
+def from_physical(
+    params: PlantParams, p_s: float | None = None, p_L: float = 0.0, valve_lag: bool = False
+) -> LinearModel:
     """Linearise the physics (Eq. 1-7) at an operating point and factor it into Eq. 12.
 
     Parameters
@@ -138,6 +147,9 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
         pressure the nonlinear simulator starts from.
     p_L : float
         Load pressure p_1 - p_2 at the operating point [Pa].
+    valve_lag : bool, optional
+        Keep the bench's spool lag (``tau_v = params.tau_v``) so that the model matches
+        :func:`linearise` of the nonlinear plant; default False: Eq. 12's pure-gain valve.
 
     Returns
     -------
@@ -177,6 +189,7 @@ def from_physical(params: PlantParams, p_s: float | None = None, p_L: float = 0.
         omega_h=omega_h,
         xi_h=float(-pair.real / omega_h),
         xi_m=float(p.B_p / (2.0 * np.sqrt(p.K * p.m_t))),
+        tau_v=float(p.tau_v) if valve_lag else 0.0,
     )
 
 

@@ -1,17 +1,14 @@
-"""Presenting an orthogonal-test result: the K/k/R table as text and Markdown, the main-effects
-plot and the overlaid step responses.  Everything here reads only the stage's ``results`` (and,
-for figures, its artefact), so it works on a fresh run and on an artefact read back.
+"""The orthogonal test in words: the K/k/R table as text (CLI) and the stage's Markdown summary.
+
+Everything here reads only the stage's ``results`` (and the artefact's factor order), so it
+works on a fresh run and on an artefact read back.
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from hydrocli.doe.responses import UNSTABLE
-
-__all__ = ["format_table", "summary_markdown", "main_effects", "step_responses"]
+__all__ = ["format_table", "summary_markdown"]
 
 
 def format_table(results: dict[str, Any], response: str | None = None) -> str:
@@ -59,7 +56,15 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
         )
     elif an:
         lines.append(f"ANOVA skipped: {an.get('skipped')}")
-    lines.append(f"selected: {', '.join(results['selected'])}")
+    lines.append(
+        f"selected: {', '.join(results['selected'])} "
+        f"({results.get('selection_source', 'range')}"
+        + (f": {results['fallback_rule']}" if results.get("fallback_rule") else "")
+        + ")"
+    )
+    if results.get("conclusion") == "no conclusion":
+        lines.append(f"no conclusion: {results.get('conclusion_reason', '')}")
+    lines += [f"check failed: {c['message']}" for c in results.get("checks", []) if not c["passed"]]
     lines += [f"warning: {w}" for w in results.get("warnings", [])]
     return "\n".join(lines)
 
@@ -124,8 +129,68 @@ def summary_markdown(art: Any) -> str:
     for k, runs in (r.get("flags") or {}).items():
         if runs:
             lines.append(f"\n{k.replace('_', ' ')} runs: {', '.join(map(str, runs))}")
+    lines += _conclusion_md(r) + _sensitivity_md(r, names) + _checks_md(r)
     lines += [f"\nWarning: {w}" for w in r.get("warnings", [])]
     return "\n".join(lines) + "\n"
+
+
+def _conclusion_md(r: dict[str, Any]) -> list[str]:
+    out = ["", "## Conclusion", ""]
+    if r.get("conclusion") == "no conclusion":
+        out.append(f"**No conclusion**: {r.get('conclusion_reason', '')}.")
+        out.append(
+            f"Identify gets the fallback **{', '.join(r['selected'])}** "
+            f"({r.get('fallback_rule', '')}), not the range selection "
+            f"{', '.join(r.get('selected_by_range') or [])}."
+        )
+    else:
+        out.append(f"Selected for identification by range: **{', '.join(r['selected'])}**.")
+    rob = r.get("robustness") or {}
+    if "same" in rob:
+        out.append(
+            f"\nRobustness: the same selection in {100 * rob['same']:.0f} % of "
+            f"{rob['assignments']} factor-to-column assignments of {rob['array']} "
+            f"(threshold {100 * rob['threshold']:g} %); selections: "
+            + ", ".join(f"{k} {v}" for k, v in rob["selections"].items())
+        )
+    elif rob:
+        out.append(f"\nRobustness not evaluated: {rob.get('skipped')}")
+    sp = r.get("spread") or {}
+    if sp.get("used", 1.0) < 1.0:
+        out.append(f"\nSpread: {sp['reason']}.")
+    return out
+
+
+def _sensitivity_md(r: dict[str, Any], names: list[str]) -> list[str]:
+    sens = r.get("sensitivity")
+    if not sens:
+        return []
+    resp = r["rank_by"]
+    e = r["responses"][resp]
+    d = sens["per_response"][resp]
+    out = [
+        "",
+        f"## R beside the local sensitivity d {resp} / d ln p at nominal",
+        "",
+        "| factor | R | d/d ln p | predicted R |",
+        "|---|---:|---:|---:|",
+    ]
+    for n in names:
+        out.append(f"| {n} | {_md(e['R'][n])} | {_md(d[n])} | {_md(sens['predicted_R'][n])} |")
+    return out
+
+
+def _checks_md(r: dict[str, Any]) -> list[str]:
+    checks = r.get("checks") or []
+    if not checks:
+        return []
+    out = ["", "## Checks", "", "| check | value | limit | passed | |", "|---|---:|---:|---|---|"]
+    for c in checks:
+        out.append(
+            f"| {c['name']} | {_md(c['value'])} {c['unit']} | {c['kind']} {_md(c['limit'])} | "
+            f"{'yes' if c['passed'] else '**no**'} | {c['message']} |"
+        )
+    return out
 
 
 def _md(v: float | None) -> str:
@@ -138,88 +203,3 @@ def _fmt(v: float | None, width: int) -> str:
 
 def _fmt_f(F: float | None) -> str:
     return "" if F is None else f" (F {F:.3g})"
-
-
-def main_effects(art: Any) -> Any:
-    """Mean response per level of each factor (one panel per factor).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    from matplotlib.figure import Figure
-
-    res = art.results
-    resp = res["rank_by"]
-    names = [str(n) for n in art["design/factors"]]
-    k = np.asarray(art[f"range/{resp}/k"], dtype=float)
-    fig = Figure(figsize=(2.6 * len(names) + 1, 3.2), layout="constrained")
-    axes = np.atleast_1d(fig.subplots(1, len(names), sharey=True))
-    unit = res["responses"][resp]["unit"]
-    for j, (ax, name) in enumerate(zip(axes, names, strict=True)):
-        info = res["factors"][name]
-        vals = info["levels"]
-        kk = k[j, : len(vals)]
-        ax.plot(range(1, len(vals) + 1), kk, "o-")
-        if info.get("given_as") == "scale":  # label by multiplier: the values are long numbers
-            ticks = [f"{v / info['nominal']:.3g}x" for v in vals]
-        else:
-            ticks = [f"{v:.3g}" for v in vals]
-        ax.set_xticks(range(1, len(vals) + 1), ticks, fontsize=7)
-        rr = res["responses"][resp]["R"][name]
-        ax.set_title(f"{name}  R={rr:.3g}" if rr is not None else name, fontsize=9)
-        xunit = "x nominal" if info.get("given_as") == "scale" else info.get("unit", "")
-        ax.set_xlabel(f"level [{xunit}]" if xunit else "level", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel(f"mean {resp}" + (f" [{unit}]" if unit else ""))
-    fig.suptitle(f"Main effects on {resp}; ranking {' > '.join(res['ranking'])}", fontsize=10)
-    return fig
-
-
-def step_responses(art: Any) -> Any:
-    """All runs' closed-loop step responses overlaid (unstable runs in grey).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Sensor voltage [V] against time [s].
-    """
-    from matplotlib.figure import Figure
-
-    t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
-    r = float(art["step/r"])
-    flags = np.asarray(art["runs/flags"])
-    settle = np.asarray(art["runs/settling_time"], dtype=float)
-    # Show the transients: up to twice the slowest settling time of the runs that settle.
-    t_end = min(float(t[-1]), 2.0 * np.nanmax(settle)) if np.isfinite(settle).any() else t[-1]
-    k_end = int(np.searchsorted(t, t_end, side="right"))
-    t, y = t[:k_end], y[:, :k_end]  # draw only what is shown
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.subplots()
-    for i, row in enumerate(y):
-        if flags[i] & UNSTABLE:
-            ax.plot(
-                t, row, lw=0.5, color="0.6", alpha=0.5, zorder=1, label=f"run {i + 1} (unstable)"
-            )
-        else:
-            ax.plot(t, row, lw=0.9, zorder=2, label=f"run {i + 1}")
-    ax.axhline(r, color="k", lw=0.8, ls=":")
-    ax.axhspan(0.98 * r, 1.02 * r, color="k", alpha=0.06, lw=0, label="2 % band")
-    ax.set_xlim(0, t_end)
-    ax.set_ylim(-0.2 * abs(r), 1.8 * abs(r))
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("sensor output [V]")
-    ax.set_title(f"Closed-loop step responses of the {art.results['array']} runs", fontsize=10)
-    ax.legend(fontsize=6, ncol=2 if len(y) > 10 else 1, loc="lower right")
-    ax.grid(alpha=0.3)
-    return fig
