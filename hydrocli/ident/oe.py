@@ -103,7 +103,7 @@ class OutputErrorNLS:
                 with np.errstate(all="ignore"):
                     b, a = zoh_coefficients(num, den, dt)
                     r = y - respond(b, a, u, y, self.initial, start)
-            except (np.linalg.LinAlgError, ValueError):  # overflowed on the way
+            except (np.linalg.LinAlgError, ValueError, OverflowError):  # overflowed on the way
                 return np.full(y.size, _BLOWUP)
             if not np.all(np.isfinite(r)):
                 return np.full(y.size, _BLOWUP)
