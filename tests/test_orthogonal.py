@@ -190,7 +190,7 @@ def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
     values = orthogonal.level_values(unstable_params(), nominal, bigger)
     levels = ds["design/levels"].data - 1
     _, models = orthogonal.steps.models_for(levels, ["K_q", "omega_h", "xi_h"], values, nominal)
-    assert (responses.radii(models, Controller()) >= 1).any()
+    assert (responses.radii(models, ControllerConfig()) >= 1).any()
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
@@ -230,7 +230,7 @@ def test_robustness_and_sensitivity_are_reported_beside_r():
     assert sens["step"] == 0.05 and set(sens["ranking"]) == {"K_q", "omega_h", "xi_h"}
     # the derivative is a central difference of the overshoot at nominal x exp(+-h)
     nominal = from_physical(from_bench(Bench()), valve_lag=True)
-    pid = PID.from_settings(Controller())
+    pid = PID.from_settings(ControllerConfig())
 
     def overshoot(m):
         out = step_response(m, pid, amplitude=1.0, duration=0.4)

@@ -105,7 +105,7 @@ def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
     ----------
     models : sequence of LinearModel
         The runs' plants.
-    controller : hydrocli.manifest.Controller
+    controller : hydrocli.manifest.ControllerConfig
         The manifest's PID settings.
 
     Returns
@@ -114,7 +114,7 @@ def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
         ``(runs,)``; a run is stable iff its value is below 1.
     """
     pid = PID.from_settings(controller)
-    return np.array([pole_radius(discretise(m, pid.sample_time), pid) for m in models])
+    return np.array([pole_radius(discretise_plant(m, pid.sample_time), pid) for m in models])
 
 
 def sensitivity_models(
