@@ -205,13 +205,13 @@ def test_device_run_exchange():
 def test_bench_closes_the_port_when_the_handshake_fails(tmp_path):
     """Before: target.open() sat outside bench.run's try/finally, so a failed handshake left
     the port open."""
-    from hydrocli.manifest import Bench, Controller
+    from hydrocli.manifest import Bench, ControllerConfig
     from hydrocli.stages import bench
     from hydrocli.stages.base import StageContext
 
     port = ScriptedPort([(P.Stop(), []), (P.Hello(2), [nack(P.NackReason.BAD_STATE)])])
     ctx = StageContext(
-        stage="bench", bench=Bench(), controller=Controller(sample_time=0.005), seed=0
+        stage="bench", bench=Bench(), controller=ControllerConfig(sample_time=0.005), seed=0
     )
     ctx.target = SerialTarget("scripted", transport=port, reply_timeout=0.2)
     with pytest.raises(DAQError, match=r"device refused HELLO v2 \(bad state\)"):
