@@ -45,9 +45,75 @@ def test_pump_flow_at_motor_speed(paper):
     assert q(paper, "pump_flow") * 60000 == pytest.approx(25.92 * 0.92, rel=1e-9)
 
 
-def test_valve_flow_at_actual_drop(paper):
-    # drop at the design point: 6 MPa / 3 = 2 MPa -> 20 L/min sqrt(2/7) = 10.69 L/min
-    assert q(paper, "valve_flow_at_drop") * 60000 == pytest.approx(20 * math.sqrt(2 / 7), rel=1e-9)
+def test_valve_flow_at_the_real_drop_fails_the_paper_bench(paper):
+    # at the max load the valve is left p_s - p_L = 6 - 10 kN / 2.1551e-3 m^2 = 1.3599 MPa;
+    # q = q_N sqrt(dp / dp_N) = 20 L/min sqrt(1.3599 / 7) = 8.815 L/min, against the
+    # demand A_p v = 2.1551e-3 m^2 x 0.08 m/s = 10.345 L/min: the check fails
+    dp = 6e6 - 1e4 / (math.pi / 4 * (0.063**2 - 0.035**2))
+    assert q(paper, "valve_pressure_drop") == pytest.approx(dp, rel=1e-12)
+    assert dp == pytest.approx(1.3599e6, rel=1e-4)
+    assert q(paper, "valve_flow_at_drop") * 60000 == pytest.approx(8.815, abs=5e-4)
+    c = check(paper, "valve_flow_covers_demand")
+    assert not c["passed"]
+    assert c["value"] * 60000 == pytest.approx(8.815, abs=5e-4)
+    assert c["limit"] * 60000 == pytest.approx(10.345, abs=5e-4)
+    assert "8.815 L/min" in c["message"] and "10.34 L/min" in c["message"]
+
+
+def test_valve_flow_at_drop_hand_values():
+    assert sizing.valve_flow_at_drop(20.0, 7e6, 7e6) == 20.0
+    assert sizing.valve_flow_at_drop(20.0, 7e6, 1.75e6) == pytest.approx(10.0)  # sqrt(1/4)
+    assert sizing.valve_flow_at_drop(20.0, 7e6, -1e6) == 0.0  # p_L above p_s: no flow
+
+
+def test_motor_power_counts_volumetric_efficiency_once(paper):
+    # P = p Q_th / eta_m with p = max(6, 4.6401 x 1.5) MPa = 6.9602 MPa, Q_th = 18 mL x 24 /s
+    # = 4.32e-4 m^3/s, eta_m = 0.9 -> 3.341 kW (the old p Q_th / (eta_v eta_m) gave 3.631)
+    assert sizing.motor_power_needed(6.9602e6, 4.32e-4, 0.9) == pytest.approx(3341.0, abs=0.5)
+    assert q(paper, "motor_power_needed") == pytest.approx(3340.9, abs=0.5)
+    # the same as the delivered hydraulic power over the total efficiency
+    p, q_th, ev, em = 6.9602e6, 4.32e-4, 0.92, 0.9
+    assert sizing.motor_power_needed(p, q_th, em) == pytest.approx(p * (ev * q_th) / (ev * em))
+
+
+def test_unset_requirements_come_from_the_bench():
+    bench = Bench.model_validate(
+        {"sensor": {"range": 5e3}, "relief": {"pressure": 10e6}, "cylinder": {"stroke": 0.05}}
+    )
+    sized = sizing.size(sizing.Requirements(), bench)
+    req = sized["requirements"]
+    assert req["max_load"] == {"value": 5e3, "unit": "N", "from": "bench.sensor.range"}
+    assert req["rated_pressure"]["value"] == 10e6
+    assert req["stroke"]["from"] == "bench.cylinder.stroke"
+    # the speed is what the valve gives at the max load: q_N sqrt((p_s - p_L)/dp_N) / A_p
+    a = math.pi / 4 * (0.063**2 - 0.035**2)
+    v = 20 / 60000 * math.sqrt((10e6 - 5e3 / a) / 7e6) / a
+    assert req["max_piston_speed"]["value"] == pytest.approx(v, rel=1e-12)
+    assert req["max_piston_speed"]["from"] != "manifest"
+    # ... so the valve is not checked against itself
+    assert "valve_flow_covers_demand" not in {c["name"] for c in sized["checks"]}
+
+
+def test_every_check_carries_a_message(paper):
+    for c in paper["checks"]:
+        assert c["message"] and set(c) >= {"name", "value", "limit", "unit", "kind", "margin"}
+
+
+def test_load_beyond_the_rated_pressure_fails_visibly():
+    bench = Bench.model_validate({"sensor": {"range": 20e3}})
+    sized = sizing.size(sizing.Requirements(max_load=20e3), bench)
+    failed = {c["name"] for c in sized["checks"] if not c["passed"]}
+    # 20 kN / 2.1551e-3 m^2 = 9.28 MPa > 6 MPa: not reachable; the valve has no drop left
+    assert {"force_reachable_at_rated_pressure", "load_pressure_within_2/3_supply"} <= failed
+    assert q(sized, "valve_flow_at_drop") == 0.0
+
+
+def test_no_iso_bore_is_a_one_line_input_error():
+    from hydrocli.errors import InputError
+
+    bench = Bench.model_validate({"cylinder": {"bore": None, "rod": None}})
+    with pytest.raises(InputError, match=r"requirements.max_load 100000 kN .* no ISO 3320"):
+        sizing.size(sizing.Requirements(max_load=1e8), bench)
 
 
 def test_natural_frequency_and_gains(paper):
@@ -99,3 +165,12 @@ def test_sizing_writes_artefact_summary_and_figure(cli, write_manifest):
     out = path.parent / "out"
     assert "FAIL" in (out / "sizing.md").read_text()
     assert (out / "figures" / "sizing" / "checks.png").stat().st_size > 10_000
+
+
+def test_impossible_requirement_exits_2_in_one_line(cli, write_manifest):
+    data = load_builtin(only=("sizing",))
+    data["bench"]["cylinder"].update({"bore": None, "rod": None})
+    data["stages"]["sizing"]["requirements"]["max_load"] = "100 MN"
+    res = cli("sizing", str(write_manifest(data)), "-q")
+    assert res.exit_code == 2
+    assert "requirements.max_load" in res.stderr and len(res.stderr.strip().splitlines()) == 1

@@ -154,6 +154,22 @@ def _sizing_checks(r: dict) -> Table | None:
     return Table("Design checks", ["check", "value", "limit", "margin", "result"], rows)
 
 
+def _sizing_requirements(r: dict) -> Table | None:
+    req = r.get("requirements")
+    if not isinstance(req, dict):
+        return None
+    shown = {"N": (1e-3, "kN"), "Pa": (MPa, "MPa"), "m": (1e3, "mm")}
+    rows = []
+    for k, v in req.items():
+        if not isinstance(v, dict):
+            continue
+        scale, unit = shown.get(v.get("unit", ""), (1.0, v.get("unit", "")))
+        rows.append(
+            [k.replace("_", " "), fmt(v.get("value"), scale, unit=unit), str(v.get("from"))]
+        )
+    return Table("Requirements", ["requirement", "value", "from"], rows)
+
+
 def _rod_note(r: dict) -> str:
     """The paper's inlet pressure against this run's cylinder (computed, not typed in)."""
     p_paper = paper.value("max_inlet_pressure")
@@ -179,7 +195,8 @@ SIZING = StageSpec(
         Row("flow_demand", "flow demand", "L/min", LPM),
         Row("pump_flow", "pump flow", "L/min", LPM),
         Row("motor_power_needed", "motor power needed", "kW", 1e-3),
-        Row("valve_flow_at_drop", "valve flow at design drop", "L/min", LPM),
+        Row("valve_pressure_drop", "valve drop p_s - p_L at max load", "MPa", MPa),
+        Row("valve_flow_at_drop", "valve flow at that drop", "L/min", LPM),
         Row("pressure_line_diameter", "pressure-line diameter", "mm", 1e3),
         Row("omega_h_with_load_spring", "ω_h (with load spring)", "rad/s"),
         Row("sensor_gain", "sensor gain K_fF", "mV/N", 1e3),
@@ -232,7 +249,7 @@ SIZING = StageSpec(
             "input span (not given); this run's gain is the manifest's (equal by construction)",
         ),
     ),
-    tables=(_sizing_checks,),
+    tables=(_sizing_requirements, _sizing_checks),
 )
 
 

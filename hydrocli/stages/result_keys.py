@@ -44,8 +44,8 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "pump_flow_theoretical": _K("m^3/s", "pump displacement x motor speed"),
         "pump_flow": _K("m^3/s", "theoretical pump flow x eta_v"),
         "pump_displacement_needed": _K("m^3/rev", "flow demand / (n eta_v)"),
-        "motor_power_needed": _K("W", "p Q_th / (eta_v eta_m)"),
-        "valve_pressure_drop": _K("Pa", "p_s - p_L at the design load point"),
+        "motor_power_needed": _K("W", "max(p_s, p_L / (2/3)) Q_th / eta_m (eta_v cancels)"),
+        "valve_pressure_drop": _K("Pa", "p_s - p_L: the valve's drop at the max load"),
         "valve_flow_at_drop": _K("m^3/s", "valve flow at that drop, q_N sqrt(dp / dp_N)"),
         "pressure_line_diameter": _K("m", "sqrt(4 Q / (pi v)), pressure line"),
         "return_line_diameter": _K("m", "return line"),
@@ -58,7 +58,14 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "pipe_wall_needed": _K("m", "Barlow wall thickness for the pressure line"),
         "pipe_velocity": _K("m/s", "mean velocity in the chosen pipe (if a pipe is given)"),
         "cylinder_chosen": _K("", "true if the cylinder was chosen rather than given"),
-        "checks": _K("", "design checks: name, value, limit, unit, kind (<=, >=), margin, passed"),
+        "requirements": _K(
+            "",
+            "max_load, rated_pressure, stroke, max_piston_speed: value (SI), unit, from "
+            "(manifest, or the bench key it was derived from)",
+        ),
+        "checks": _K(
+            "", "design checks: name, value, limit, unit, kind (<=, >=), margin, passed, message"
+        ),
         "checks_failed": _K("", "names of the failed checks"),
     },
     "pressure_sweep": {
