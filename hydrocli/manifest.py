@@ -273,6 +273,13 @@ class ManifestModel(Strict):
         "Wang & Zhang 2024); absent: the report covers this bench only",
     )
     bench: Bench = Field(Bench(), description="the bench hardware")
+    operating_pressure: Literal["sweep"] | Pressure = Field(
+        "sweep",
+        description="supply pressure (settled gauge pressure, valve closed) at which datagen, "
+        "identify, tune and bench run: sweep (the pressure sweep's chosen pressure, when the "
+        "manifest has that stage; else bench.relief.pressure) or a pressure (pinned); each "
+        "of those stages records the value and its source",
+    )
     controller: ControllerConfig = Field(
         ControllerConfig(), description="the PID of the simulated loop"
     )
@@ -409,9 +416,17 @@ class StageRegistry(Protocol):
     ----------
     NAMES : tuple of str
         The known stages, in canonical order (it breaks ties in the execution order).
+    OPERATING_STAGES : tuple of str
+        Stages that run at the study's operating point (``operating_pressure``).
+    OPERATING_SOURCE : str
+        The stage whose chosen pressure ``operating_pressure: sweep`` takes; the operating
+        stages read its artefact implicitly.
     """
 
     NAMES: tuple[str, ...]
+    #: stages that run at the study's operating point, and the stage that chooses it
+    OPERATING_STAGES: tuple[str, ...]
+    OPERATING_SOURCE: str
 
     def params_class(self, name: str) -> type[StageConfig]:
         """The pydantic model of a stage's manifest keys.
@@ -725,10 +740,27 @@ def _validate_stages(
         except ValidationError as exc:
             raise _manifest_error(path, exc, lines, params, ("stages", name)) from None
     _check_artefacts(path, model, configs, lines)
+    configs = _operating_reads(model, configs, registry)
     _check_record_lengths(path, model, configs, lines)
     order = _topological(path, configs, lines, registry)
     _check_required_inputs(path, configs, order, lines, registry)
     return {n: configs[n] for n in order}
+
+
+def _operating_reads(
+    model: ManifestModel, configs: dict[str, StageConfig], registry: StageRegistry
+) -> dict[str, StageConfig]:
+    """Under ``operating_pressure: sweep`` the operating stages read the sweep's artefact."""
+    source = getattr(registry, "OPERATING_SOURCE", None)
+    if model.operating_pressure != "sweep" or source not in configs:
+        return configs
+    art = configs[source].writes or source
+    out = dict(configs)
+    for name in getattr(registry, "OPERATING_STAGES", ()):
+        cfg = configs.get(name)
+        if cfg is not None and art not in cfg.reads:
+            out[name] = cfg.model_copy(update={"reads": [*cfg.reads, art]})
+    return out
 
 
 def _k(lines: dict, *key: str) -> str:

@@ -418,6 +418,9 @@ class StageContext:
         Imported files the stage's parameters name (manifest path string -> ImportedFile).
     from_table : object, optional
         A table of measured responses to analyse instead of simulating (orthogonal).
+    operating_point : object, optional
+        The study's operating point (:class:`hydrocli.plant.context.OperatingPoint`) for the
+        stages that run at it; ``bench.relief.pressure`` is then already set for it.
     """
 
     stage: str
@@ -431,6 +434,7 @@ class StageContext:
     recorder: Callable[..., RecordingSink] | None = None
     files: dict[str, ImportedFile] = field(default_factory=dict)
     from_table: Any = None
+    operating_point: Any = None
 
     def rng(self, *stream: int | str) -> np.random.Generator:
         """A generator seeded from the manifest seed, the stage name and ``stream``.

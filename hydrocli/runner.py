@@ -140,13 +140,17 @@ def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
     Returns
     -------
     dict
-        JSON-able ``stage`` (its parameters), ``bench`` and ``controller`` sections.
+        JSON-able ``stage`` (its parameters), ``bench`` and ``controller`` sections, and the
+        manifest's ``operating_pressure`` for the stages that run at it.
     """
-    return {
+    out: dict[str, Any] = {
         "stage": manifest.stages[stage].model_dump(mode="json"),
         "bench": manifest.bench.model_dump(mode="json"),
         "controller": manifest.controller.model_dump(mode="json"),
     }
+    if stage in stages.OPERATING_STAGES:
+        out["operating_pressure"] = manifest.model.operating_pressure
+    return out
 
 
 def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
@@ -451,6 +455,9 @@ def _run_stage(
         output = mod.run(cfg, ctx)
         if getattr(mod, "RECORDS", False):  # a real bench's result is never overwritten
             artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))
+        if ctx.operating_point is not None:  # which operating point it ran at, and why
+            for key, value in ctx.operating_point.as_results().items():
+                output.results.setdefault(key, value)
         provenance = {
             "params": stage_params(manifest, stage),
             "seed": manifest.seed,

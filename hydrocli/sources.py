@@ -21,15 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli import artefacts, executors
+from hydrocli import artefacts, executors, stages
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ExecutorSettings, Manifest
 from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
+from hydrocli.stages import physics
 
 __all__ = [
     "RunOptions",
     "bench_target",
     "imported_files",
+    "operating_point",
     "recorder",
     "stage_context",
 ]
@@ -188,20 +190,50 @@ def stage_context(
     """
     opts = options or RunOptions()
     cfg = manifest.stages[stage]
+    op = operating_point(manifest, stage, inputs)
+    bench = manifest.bench if op is None else physics.bench_at(manifest.bench, op)
     ctx = StageContext(
         stage=stage,
-        bench=manifest.bench,
+        bench=bench,
         controller=manifest.controller,
         seed=manifest.seed,
         inputs=inputs,
         progress=progress,
         executor=executors.get_executor({"executor": opts.executor}),
         files=imported_files(stage_module, cfg, manifest.path.parent),
+        operating_point=op,
     )
     out_path = manifest.artefact_path(manifest.writes(stage))
     if getattr(stage_module, "RECORDS", False):
         rec = artefacts.confine(out_path.with_suffix(".recording.h5"), manifest.output_dir)
         ctx.recorder = recorder(rec)
     if getattr(stage_module, "TARGET", False):
-        ctx.target = bench_target(cfg, manifest.bench, inputs, ctx.rng("noise"), opts)
+        ctx.target = bench_target(cfg, bench, inputs, ctx.rng("noise"), opts)
     return ctx
+
+
+def operating_point(manifest: Manifest, stage: str, inputs: dict[str, Any]) -> Any:
+    """The study's operating point for ``stage``, or None if it does not run at one.
+
+    Parameters
+    ----------
+    manifest : Manifest
+    stage : str
+    inputs : dict
+        The stage's input artefacts (the pressure sweep's, under ``operating_pressure: sweep``).
+
+    Returns
+    -------
+    hydrocli.plant.context.OperatingPoint or None
+        A relief setting the stage's own parameters give (``supply_pressure``) wins.
+    """
+    if stage not in stages.OPERATING_STAGES:
+        return None
+    own = getattr(manifest.stages[stage], "supply_pressure", None)
+    return physics.operating_point(
+        manifest.model.operating_pressure,
+        manifest.bench,
+        inputs,
+        override=own,
+        override_key=f"stages.{stage}.supply_pressure",
+    )

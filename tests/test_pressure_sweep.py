@@ -9,6 +9,7 @@ import pytest
 from pydantic import ValidationError
 
 from hydrocli import artefacts
+from hydrocli.doe.optimum import MinimumVerdict
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
@@ -62,8 +63,18 @@ def test_default_grid_is_relative_to_the_bench():
     bench = Bench.model_validate({"relief": {"pressure": "10 MPa"}, "sensor": {"range": "20 kN"}})
     pressures, forces = ps.grid(p, bench)
     assert pressures.size == 11
-    assert pressures[0] == pytest.approx(7e6) and pressures[-1] == pytest.approx(10.5e6)
+    # by hand: A_p = pi/4 (63^2 - 35^2) mm^2 = 2.1551e-3 m^2; 20 kN -> p_L = 9.2803 MPa; lines
+    # (2.7e12 + 9e11) Pa s^2/m^6 at the valve's 20 L/min (below the pump's 25.92): 0.4 MPa;
+    # top: max(10 MPa relief, 9.2803 / (2/3) = 13.920 MPa), within the relief's 20 MPa range
+    a = np.pi / 4 * (0.063**2 - 0.035**2)
+    lo = 20e3 / a + 3.6e12 * (20 / 60000) ** 2
+    assert pressures[0] == pytest.approx(lo, rel=1e-9) and lo == pytest.approx(9.6803e6, rel=1e-4)
+    assert pressures[-1] == pytest.approx(20e3 / a * 1.5, rel=1e-9)
     np.testing.assert_allclose(forces, [2e3 * k for k in range(1, 11)])
+    # the max load comes from sizing's requirement when the sweep reads it
+    sizing = type("Art", (), {"results": {"requirements": {"max_load": {"value": 5e3}}}})()
+    _, forces = ps.grid(p, bench, {"sizing": sizing})
+    np.testing.assert_allclose(forces, [5e2 * k for k in range(1, 11)])
     given = ps.Params.model_validate(
         {"pressures": ["6 MPa", "5 MPa"], "degree": 1, "fit_degrees": [1], "forces": ["1 kN"]}
     )
@@ -260,6 +271,40 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
         "load_pressure_within_2/3_supply",
         "optimum_bracketed_by_data",
         "fitted_minimum_near_data_minimum",
+        "operating_pressure_inside_swept_range",
     ]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     assert all(c["message"] for c in r["checks"])
+
+
+def test_no_settable_pressure_reaches_the_load_is_one_line_exit_2(cli, write_manifest):
+    # 60 kN on the 2.1551e-3 m^2 annulus needs 27.8 MPa; the relief valve goes to 20 MPa
+    data = manifest({"duration": "0.2 s", "late_window": "0.1 s", "max_load": "60 kN"})
+    res = cli("pressure-sweep", str(write_manifest(data)), "-q")
+    assert res.exit_code == 2
+    assert "max load 60 kN" in res.stderr and "bench.relief.max_pressure" in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+
+
+def _verdict(name: str) -> MinimumVerdict:
+    return MinimumVerdict(name, "no", 5.2e6, True, 5.3e6, 10.0, 1e5, 2e5, 1.0, "because")
+
+
+def test_operating_pressure_rule():
+    """Only a supported fitted minimum is passed on; otherwise the raw best swept point."""
+    assert ps.operating_choice(_verdict("supported"), 5.2e6, 5.3e6)[0] == 5.2e6
+    for name in ("spurious", "displaced", "at edge"):
+        p, rule = ps.operating_choice(_verdict(name), 5.2e6, 5.3e6)
+        assert p == 5.3e6 and name in rule and "raw best" in rule
+
+
+def test_sweep_passes_on_a_pressure_and_its_relief_setting(tiny):
+    r = tiny.results
+    assert r["operating_pressure"] in (r["optimal_pressure"], r["raw_best_pressure"])
+    plant = from_bench(Bench())
+    # supply pressures: the relief setting is the cracking pressure that settles there
+    assert r["relief_setting"] == pytest.approx(
+        float(nl.cracking_for_supply(plant, r["operating_pressure"]))
+    )
+    inside = next(c for c in r["checks"] if c["name"] == "operating_pressure_inside_swept_range")
+    assert inside["passed"] == (r["operating_pressure"] not in (4.3e6, 6.2e6))

@@ -136,7 +136,54 @@ def _overview(report: Report) -> str:
         ]
         rows.append(row + ([escape(s.paper_section)] if with_paper else []))
     header = ["stage", "what", "state", "why"] + (["paper"] if with_paper else [])
-    return '<h2 id="overview">Overview</h2>' + _table(header, rows, raw=True)
+    return (
+        '<h2 id="overview">Overview</h2>'
+        + _verdict(report)
+        + _table(header, rows, raw=True)
+        + _warnings(report)
+        + _chain(report)
+    )
+
+
+def _verdict(report: Report) -> str:
+    from hydrocli.report import overview
+
+    v = overview.verdict(report.sections)
+    cls = {overview.PASSED: "up-to-date", overview.FAILED: "fail"}.get(v.state, "stale")
+    return (
+        f'<p class="verdict" data-verdict="{escape(v.state)}">'
+        f'<span class="badge {cls}">{escape(v.state)}</span> {escape(v.text)}</p>'
+    )
+
+
+def _warnings(report: Report) -> str:
+    from hydrocli.report import overview
+
+    found = overview.warnings(report.sections)
+    if not found:
+        return ""
+    return '<h3 id="warnings">Warnings: failed checks</h3>' + _table(
+        ["stage", "check", "value", "threshold", "what it means"],
+        [w.row() for w in found],
+        numeric=(2, 3),
+    )
+
+
+def _chain(report: Report) -> str:
+    from hydrocli.report import overview
+
+    rows = overview.chain(report.sections)
+    if not rows:
+        return ""
+    return (
+        '<h3 id="operating-point">Operating pressure through the study</h3>'
+        '<p class="note">The pressure sweep chooses the supply pressure; each later stage '
+        "records the one it ran at and where it came from (manifest key "
+        "<code>operating_pressure</code>).</p>"
+        + _table(
+            ["stage", "supply pressure", "relief setting", "from", "how"], rows, numeric=(1, 2)
+        )
+    )
 
 
 def _comparison(report: Report) -> str:

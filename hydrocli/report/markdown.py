@@ -67,6 +67,7 @@ def render(report: Report) -> str:
             ["stage", "what", "state", "paper"],
             [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections],
         )
+        out += _overview_checks(report)
         out += [
             "## Paper comparison",
             "",
@@ -83,6 +84,7 @@ def render(report: Report) -> str:
         out += table(
             ["stage", "what", "state"], [[s.cli, s.title, _state(s)] for s in report.sections]
         )
+        out += _overview_checks(report)
     out += ["## Provenance", ""]
     out += table(
         ["", ""],
@@ -115,6 +117,25 @@ def render(report: Report) -> str:
     for s in report.sections:
         out += _section(s)
     return "\n".join(out).rstrip() + "\n"
+
+
+def _overview_checks(report: Report) -> list[str]:
+    """The verdict, every failed check, and the operating pressure's chain."""
+    from hydrocli.report import overview
+
+    v = overview.verdict(report.sections)
+    out = [f"**Verdict: {v.state}** — {v.text}", ""]
+    found = overview.warnings(report.sections)
+    if found:
+        out += ["**Warnings: failed checks**", ""]
+        out += table(
+            ["stage", "check", "value", "threshold", "what it means"], [w.row() for w in found]
+        )
+    rows = overview.chain(report.sections)
+    if rows:
+        out += ["**Operating pressure through the study**", ""]
+        out += table(["stage", "supply pressure", "relief setting", "from", "how"], rows)
+    return out
 
 
 def _errata(report: Report) -> list[str]:

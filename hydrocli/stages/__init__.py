@@ -26,6 +26,8 @@ from hydrocli.manifest import StageConfig
 __all__ = [
     "ORDER",
     "NAMES",
+    "OPERATING_STAGES",
+    "OPERATING_SOURCE",
     "module",
     "params_class",
     "required_inputs",
@@ -36,6 +38,10 @@ __all__ = [
 #: Canonical stage order (the study's); a stage is available once its module exists.
 ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
 NAMES = tuple(n for n in ORDER if importlib.util.find_spec(f"hydrocli.stages.{n}") is not None)
+#: Stages that run at the study's operating point (``operating_pressure``), and the stage whose
+#: chosen pressure ``operating_pressure: sweep`` takes (see :mod:`hydrocli.stages.physics`).
+OPERATING_STAGES = ("datagen", "identify", "tune", "bench")
+OPERATING_SOURCE = "pressure_sweep"
 
 
 def module(name: str) -> ModuleType:

@@ -7,6 +7,13 @@ this module converts.
 A manifest may leave the cylinder to the ``sizing`` stage (``bench.cylinder.bore: null`` and
 ``rod: null``: choose an ISO 3320 pair).  Simulating stages then take the chosen bore and rod
 from the sizing artefact, so the plant they simulate is the one that stage sized.
+
+The study's operating point (:func:`operating_point`): the stages in :data:`OPERATING_STAGES`
+run at one supply pressure -- the pressure sweep's chosen one (``operating_pressure: sweep``,
+the default, when the manifest has that stage), a pinned one (``operating_pressure: 5 MPa``),
+or, without a sweep, the bench's relief setting.  The runner hands each of them the bench with
+its relief set for that point (:func:`bench_at`), so every ``plant_params(ctx.bench, ...)``
+simulates there, and records the point in the stage's results.
 """
 
 from __future__ import annotations
@@ -16,9 +23,20 @@ from typing import Any
 
 from hydrocli.errors import InputError, ManifestError
 from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.plant.context import OperatingPoint, at_relief, at_supply
 from hydrocli.plant.params import PIDSettings, PlantParams, annulus_area
+from hydrocli.stages import OPERATING_SOURCE, OPERATING_STAGES
 
-__all__ = ["from_bench", "pid_settings", "plant_params", "sized_bench"]
+__all__ = [
+    "OPERATING_STAGES",
+    "OPERATING_SOURCE",
+    "bench_at",
+    "from_bench",
+    "operating_point",
+    "pid_settings",
+    "plant_params",
+    "sized_bench",
+]
 
 
 def from_bench(bench: Bench) -> PlantParams:
@@ -146,3 +164,73 @@ def plant_params(bench: Bench, inputs: dict[str, Any] | None = None) -> PlantPar
     PlantParams
     """
     return from_bench(sized_bench(bench, inputs))
+
+
+def operating_point(
+    setting: str | float,
+    bench: Bench,
+    inputs: dict[str, Any] | None = None,
+    override: float | None = None,
+    override_key: str = "",
+) -> OperatingPoint:
+    """The supply pressure a stage runs at, and where it comes from.
+
+    Parameters
+    ----------
+    setting : str or float
+        The manifest's ``operating_pressure``: ``"sweep"`` or a supply pressure [Pa].
+    bench : Bench
+        The manifest's bench section (its relief setting is the fallback).
+    inputs : dict, optional
+        The stage's ``ctx.inputs``; under ``"sweep"`` the pressure sweep's artefact, when
+        present, gives the point (its ``operating_pressure`` and ``relief_setting``).
+    override : float, optional
+        A relief setting the stage's own parameters pin [Pa] (e.g. datagen's
+        ``supply_pressure``); it wins over everything.
+    override_key : str, optional
+        That parameter's manifest key, recorded as the source.
+
+    Returns
+    -------
+    hydrocli.plant.context.OperatingPoint
+    """
+    inputs = inputs or {}
+    plant = plant_params(bench, inputs)
+    if override is not None:
+        return at_relief(plant, override, override_key, "the stage's own relief setting")
+    if setting != "sweep":
+        return at_supply(plant, float(setting), "operating_pressure", "pinned in the manifest")
+    sweep = inputs.get(OPERATING_SOURCE)
+    if sweep is None:
+        return at_relief(
+            plant,
+            bench.relief.pressure,
+            "bench.relief.pressure",
+            "no pressure sweep in the manifest: the bench's relief setting",
+        )
+    r = sweep.results if hasattr(sweep, "results") else sweep
+    return OperatingPoint(
+        float(r["operating_pressure"]),
+        float(r["relief_setting"]),
+        OPERATING_SOURCE,
+        str(r.get("operating_pressure_rule", "")),
+    )
+
+
+def bench_at(bench: Bench, op: OperatingPoint) -> Bench:
+    """``bench`` with its relief valve set for the operating point ``op``.
+
+    Parameters
+    ----------
+    bench : Bench
+        The manifest's bench section.
+    op : hydrocli.plant.context.OperatingPoint
+        Where to operate.
+
+    Returns
+    -------
+    Bench
+        ``relief.pressure`` = ``op.relief_setting`` (the rest unchanged).
+    """
+    relief = bench.relief.model_copy(update={"pressure": op.relief_setting})
+    return bench.model_copy(update={"relief": relief})

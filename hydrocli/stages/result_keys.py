@@ -75,6 +75,13 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "optimal_pressure_interior": _K("", "whether that minimum lies inside the swept range"),
         "raw_best_pressure": _K("Pa", "grid pressure with the least summed error"),
         "raw_best_at_edge": _K("", "whether that grid point is the lowest or highest pressure"),
+        "operating_pressure": _K(
+            "Pa", "supply pressure passed on to the later stages (operating_pressure: sweep)"
+        ),
+        "relief_setting": _K("Pa", "relief cracking setting that gives the operating pressure"),
+        "operating_pressure_rule": _K(
+            "", "which pressure is passed on and why (fitted minimum if supported, else raw best)"
+        ),
         "fits": _K(
             "", "per degree: pressure [Pa], value, interior, r2 of the fit, minimum (verdict)"
         ),
@@ -130,6 +137,12 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "sensitivity": _K("", "d response / d ln p at nominal, beside R (simulated)"),
     },
     "datagen": {
+        "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+        "operating_pressure_source": _K(
+            "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+        ),
+        "operating_pressure_detail": _K("", "how the source chose it, in words"),
+        "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "source": _K("", "simulated or imported"),
         "configuration": _K("", "closed_loop or open_loop (simulated)"),
         "excitation": _K("", "kind, levels and settings of the excitation (simulated)"),
@@ -156,6 +169,12 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "tracking_rms": _K("N", "rms of command minus force (if there is a command)"),
     },
     "identify": {
+        "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+        "operating_pressure_source": _K(
+            "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+        ),
+        "operating_pressure_detail": _K("", "how the source chose it, in words"),
+        "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "parameters": _K("SI", "identified values of the free parameters"),
         "model": _K("SI", "every LinearModel parameter of the model used downstream"),
         "model_source": _K("", "oe_nls, or svf_ls if the output-error fit did not converge"),
@@ -178,6 +197,12 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "closed_loop": _K("", "Eq. 13 fitted from force command to force (if closed_loop_fit)"),
     },
     "tune": {
+        "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+        "operating_pressure_source": _K(
+            "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+        ),
+        "operating_pressure_detail": _K("", "how the source chose it, in words"),
+        "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "model": _K("", "plant model used: source, num, den (V -> V, highest power first)"),
         "sample_time": _K("s", "controller sample time"),
         "duration": _K("s", "simulated time per scenario"),
@@ -197,6 +222,12 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
     },
     "bench": {
+        "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+        "operating_pressure_source": _K(
+            "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+        ),
+        "operating_pressure_detail": _K("", "how the source chose it, in words"),
+        "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "target": _K("", "simulator or serial"),
         "identity": _K("", "what the target says it is"),
         "rate": _K("Hz", "loop rate"),

@@ -12,43 +12,63 @@ and the design rule p_L(max load) <= 2/3 p_s at the optimum.
 valve closed and the pump flow passing the relief (``pressure_is: supply``, the default), so
 ``A_p p_s`` is the largest force reachable at that pressure; ``pressure_is: cracking`` takes
 the values as cracking settings instead (the supply then sits above them by the override).
+
+Defaults come from the bench (:func:`default_band`): the pressures span from the lowest supply
+that reaches the max load, plus the lines' loss at the valve's rated flow, up to the rated
+pressure or what the 2/3 rule asks, whichever is higher, capped by the relief valve's range;
+the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep reads it, else
+the sensor range).
+
+The chosen operating pressure (``operating_pressure`` in the results) is what the later stages
+run at under ``operating_pressure: sweep``: the fitted minimum when the data support it
+(verdict ``supported``), else the raw best swept point -- a spurious, displaced or edge
+minimum is not passed on as if it were an optimum, and the checks say so.
+
+Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import partial
 from typing import Any, Literal
 
 import numpy as np
-from matplotlib.figure import Figure
 from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.doe.optimum import MinimumVerdict, judge_minimum
-from hydrocli.manifest import StageConfig
+from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
+from hydrocli.errors import InputError
+from hydrocli.manifest import Bench, StageConfig
+from hydrocli.outputs import check, checks_failed
 from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.context import at_relief, at_supply
+from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.pressure_sweep.figures import figures
+from hydrocli.stages.pressure_sweep.summary import summary_markdown
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
 __all__ = [
     "REQUIRES",
     "Params",
+    "default_band",
+    "Grid",
+    "operating_choice",
+    "max_load",
     "error_measures",
     "fitted_minimum",
     "grid",
     "simulate_cells",
     "run",
     "figures",
+    "summary_markdown",
 ]
 
-#: Default grid, relative to the bench: pressures as fractions of ``bench.relief.pressure``,
-#: forces as fractions of ``bench.sensor.range``.
-# TODO(issue 13): derive the band from the bench (lowest pressure that reaches the max load
-# up to the relief valve's rating).
-DEFAULT_PRESSURE_BAND = (0.7, 1.05)
+#: Default grid, relative to the bench: pressures over :func:`default_band`, forces as
+#: fractions of the max load.
 DEFAULT_PRESSURE_POINTS = 11
-DEFAULT_FORCE_FRACTIONS = tuple(k / 10 for k in range(1, 11))
 MEASURES = ("iae", "late_mean_abs", "peak")
 UNITS = {"iae": "N*s", "late_mean_abs": "N", "peak": "N"}
 LOAD_PRESSURE_RATIO = 2.0 / 3.0
@@ -62,15 +82,21 @@ class Params(StageConfig):
 
     pressures: list[Pressure] | None = Field(
         None,
-        description="relief-valve operating pressures swept (default: 11 points from 70 % to "
-        "105 % of bench.relief.pressure)",
+        description="relief-valve operating pressures swept (default: 11 points from the "
+        "lowest supply that reaches max_load plus the lines' loss at the valve's rated flow, up "
+        "to max(bench.relief.pressure, p_L / (2/3)), capped by bench.relief.max_pressure)",
     )
     pressure_is: Literal["supply", "cracking"] = Field(
         "supply", description="pressures are the settled supply (gauge) or the cracking setting"
     )
     forces: list[Force] | None = Field(
         None,
-        description="step force commands (default: 10 %, 20 %, ... 100 % of bench.sensor.range)",
+        description="step force commands (default: 10 %, 20 %, ... 100 % of max_load)",
+    )
+    max_load: Force | None = Field(
+        None,
+        description="largest force the bench must apply (default: the sizing stage's "
+        "requirement when the sweep reads the sizing artefact, else bench.sensor.range)",
     )
     preload: NonnegForce = Field(0.0, description="force held before the step")  # type: ignore[valid-type]
     preload_time: NonnegDuration = Field(  # type: ignore[valid-type]
@@ -131,7 +157,76 @@ class Params(StageConfig):
 REQUIRES: tuple[str, ...] = ()
 
 
-def grid(params: Params, bench: Any) -> tuple[np.ndarray, np.ndarray]:
+def max_load(params: Params, bench: Bench, inputs: dict[str, Any] | None = None) -> float:
+    """The largest force the sweep aims at: the manifest's, sizing's, or the sensor range.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's parameters.
+    bench : Bench
+        The manifest's bench.
+    inputs : dict, optional
+        The stage's ``ctx.inputs`` (the sizing artefact, if read).
+
+    Returns
+    -------
+    float
+        [N].
+    """
+    if params.max_load is not None:
+        return float(params.max_load)
+    sizing = (inputs or {}).get("sizing")
+    req = getattr(sizing, "results", {}).get("requirements") if sizing is not None else None
+    if isinstance(req, dict) and "max_load" in req:
+        return float(req["max_load"]["value"])
+    return float(bench.sensor.range)
+
+
+def default_band(plant: PlantParams, bench: Bench, load: float) -> tuple[float, float]:
+    """The default swept supply pressures' range, from the bench.
+
+    From the lowest supply that holds ``load`` (``p_L = load / A_p``) plus the supply and
+    return lines' loss at the valve's rated flow (capped by the pump's), ``(k_s + k_r) q^2``,
+    up to the higher of the rated setting (``bench.relief.pressure``) and what the 2/3 rule
+    asks (``p_L / (2/3)``), capped by the relief valve's range (``bench.relief.max_pressure``).
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The bench's plant.
+    bench : Bench
+        The manifest's bench.
+    load : float
+        The max load [N].
+
+    Returns
+    -------
+    lo, hi : float
+        [Pa].
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        When no pressure the relief valve can be set to reaches the load (one line).
+    """
+    p_L = load / plant.A_p
+    q = min(plant.Q_n, plant.Q_pump)
+    lo = p_L + (plant.k_s + plant.k_r) * q**2
+    hi = min(bench.relief.max_pressure, max(bench.relief.pressure, p_L / LOAD_PRESSURE_RATIO))
+    if lo >= hi:
+        raise InputError(
+            f"pressure_sweep: the max load {load / 1e3:.4g} kN needs a supply of "
+            f"{lo / 1e6:.3g} MPa (p_L {p_L / 1e6:.3g} MPa + line losses); the relief valve "
+            f"goes to {bench.relief.max_pressure / 1e6:.3g} MPa (bench.relief.max_pressure): "
+            "give stages.pressure_sweep.pressures or a larger cylinder"
+        )
+    return lo, hi
+
+
+def grid(
+    params: Params, bench: Bench, inputs: dict[str, Any] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """The swept pressures (sorted) and step forces: the manifest's, or the bench-relative
     defaults.
 
@@ -140,21 +235,23 @@ def grid(params: Params, bench: Any) -> tuple[np.ndarray, np.ndarray]:
     params : Params
         The stage's parameters.
     bench : Bench
-        The manifest's bench (relief setting and sensor range for the defaults).
+        The manifest's bench (see :func:`default_band` and :func:`max_load`).
+    inputs : dict, optional
+        The stage's ``ctx.inputs`` (a cylinder or max load from sizing).
 
     Returns
     -------
     pressures, forces : ndarray
         [Pa] and [N].
     """
+    load = max_load(params, bench, inputs)
     if params.pressures is None:
-        lo, hi = DEFAULT_PRESSURE_BAND
-        p_r = float(bench.relief.pressure)
-        pressures = np.linspace(lo * p_r, hi * p_r, DEFAULT_PRESSURE_POINTS)
+        lo, hi = default_band(plant_params(bench, inputs), bench, load)
+        pressures = np.linspace(lo, hi, DEFAULT_PRESSURE_POINTS)
     else:
         pressures = np.asarray(params.pressures, dtype=float)
     if params.forces is None:
-        forces = float(bench.sensor.range) * np.asarray(DEFAULT_FORCE_FRACTIONS)
+        forces = load * np.arange(1, 11) / 10
     else:
         forces = np.asarray(params.forces, dtype=float)
     return np.sort(pressures), forces
@@ -284,152 +381,184 @@ def _reference(params: Params, forces: np.ndarray, n_pre: int, n_step: int) -> n
 
 
 # --------------------------------------------------------------------------- stage
+@dataclass(frozen=True)
+class Grid:
+    """The swept grid and how each pressure is simulated.
+
+    Attributes
+    ----------
+    pressures : ndarray
+        Swept pressures as given (settled supply or cracking, see ``pressure_is``) [Pa].
+    cracking, supply : ndarray
+        Relief cracking setting simulated, and the settled supply it gives, per pressure [Pa].
+    max_force : ndarray
+        ``A_p`` x settled supply, per pressure [N].
+    forces : ndarray
+        Step force commands [N].
+    ref : ndarray
+        ``(forces, samples)`` force command, preload then step [N].
+    sample_time : float
+        Controller sample time [s].
+    """
+
+    pressures: np.ndarray
+    cracking: np.ndarray
+    supply: np.ndarray
+    max_force: np.ndarray
+    forces: np.ndarray
+    ref: np.ndarray
+    sample_time: float
+
+
+def _grid(params: Params, ctx: StageContext, plant: PlantParams) -> Grid:
+    ts = float(ctx.controller.sample_time)
+    pressures, forces = grid(params, ctx.bench, ctx.inputs)
+    n_pre = int(round(params.preload_time / ts))
+    n_step = max(2, int(round(params.duration / ts)))
+    if params.pressure_is == "supply":
+        cracking = nl.cracking_for_supply(plant, pressures)
+    else:
+        cracking = pressures.copy()
+    return Grid(
+        pressures,
+        cracking,
+        nl.settled_supply_pressure(plant, cracking),
+        nl.max_force(plant, cracking),
+        forces,
+        _reference(params, forces, n_pre, n_step),
+        ts,
+    )
+
+
+def _simulate(params: Params, ctx: StageContext, plant: PlantParams, g: Grid) -> np.ndarray:
+    """Every cell's force response, ``(pressures, forces, samples)`` [N]."""
+    nP, nF = g.pressures.size, g.forces.size
+    n = g.ref.shape[1]
+    noise = float(ctx.bench.sensor.noise)
+    # one row per (pressure, force) cell: cracking setting, force, then any sensor noise --
+    # drawn here, before batching, so the result cannot depend on the executor
+    rows = np.empty((nP * nF, 2 + (n if noise > 0 else 0)))
+    rows[:, 0] = np.repeat(g.cracking, nF)
+    rows[:, 1] = np.tile(g.forces, nP)
+    if noise > 0:
+        rows[:, 2:] = ctx.rng("noise").normal(0.0, noise, (nP * nF, n))
+    batch = partial(
+        simulate_cells,
+        plant=plant,
+        controller=pid_settings(ctx.controller),
+        n_pre=int(round(params.preload_time / g.sample_time)),
+        n=n,
+        preload=float(params.preload),
+    )
+    with ctx.progress("pressure sweep", nP * nF) as task:
+        parts = ctx.executor.map_batches(batch, rows, batch_size=nF, progress=task)
+    return np.concatenate(parts).reshape(nP, nF, n)
+
+
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Simulate the grid, measure the errors, fit the summed error, report the optimum.
+    """Simulate the grid, measure the errors, fit the summed error, choose the pressure.
 
     Parameters
     ----------
     params : Params
         The stage's manifest keys (pressures [Pa], forces [N], durations [s], fit degrees).
     ctx : hydrocli.stages.base.StageContext
-        Bench and controller of the closed loop; ``ctx.inputs`` may hold sizing's cylinder;
-        ``ctx.executor`` runs the batches of cells.
+        Bench and controller of the closed loop; ``ctx.inputs`` may hold sizing's cylinder
+        and max load; ``ctx.executor`` runs the batches of cells.
 
     Returns
     -------
     hydrocli.stages.base.StageOutput
         The grid (pressures [Pa], forces [N]), each cell's step response [N], the error
         measures per cell and summed per pressure; ``results`` with the fitted optimum
-        pressure [Pa] per measure and degree, and a note on where the minimum lies.
+        pressure [Pa] per measure and degree, its verdict, the operating pressure passed on
+        (and the rule that chose it), and the checks.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        When the default band is empty: no settable pressure reaches the max load.
     """
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
-    ctrl = pid_settings(ctx.controller)
-    ts = float(ctrl.sample_time)
-    pressures, forces = grid(params, ctx.bench)
-    n_pre = int(round(params.preload_time / ts))
-    n_step = max(2, int(round(params.duration / ts)))
-    ref = _reference(params, forces, n_pre, n_step)
-    if params.pressure_is == "supply":
-        cracking = nl.cracking_for_supply(plant, pressures)
-    else:
-        cracking = pressures.copy()
-    supply = nl.settled_supply_pressure(plant, cracking)
-    f_max = nl.max_force(plant, cracking)
-    noise = float(ctx.bench.sensor.noise)
-    rng = ctx.rng("noise")
-
-    nP, nF = pressures.size, forces.size
-    n = ref.shape[1]
-    # one row per (pressure, force) cell: cracking setting, force, then any sensor noise --
-    # drawn here, before batching, so the result cannot depend on the executor
-    rows = np.empty((nP * nF, 2 + (n if noise > 0 else 0)))
-    rows[:, 0] = np.repeat(cracking, nF)
-    rows[:, 1] = np.tile(forces, nP)
-    if noise > 0:
-        rows[:, 2:] = rng.normal(0.0, noise, (nP * nF, n))
-    batch = partial(
-        simulate_cells,
-        plant=plant,
-        controller=ctrl,
-        n_pre=n_pre,
-        n=n,
-        preload=float(params.preload),
-    )
-    with ctx.progress("pressure sweep", nP * nF) as task:
-        parts = ctx.executor.map_batches(batch, rows, batch_size=nF, progress=task)
-    resp = np.concatenate(parts).reshape(nP, nF, n)
+    g = _grid(params, ctx, plant)
+    resp = _simulate(params, ctx, plant, g)
+    n_pre = int(round(params.preload_time / g.sample_time))
     after = resp[:, :, n_pre:]
+    nP, nF = g.pressures.size, g.forces.size
     errors = {m: np.empty((nP, nF)) for m in MEASURES}
-    for j, f in enumerate(forces):
-        for m, v in error_measures(after[:, j], f, ts, params.late_window).items():
+    for j, f in enumerate(g.forces):
+        for m, v in error_measures(after[:, j], f, g.sample_time, params.late_window).items():
             errors[m][:, j] = v
-    unreachable = np.abs(forces)[None, :] > f_max[:, None]
-    summed = {m: errors[m].sum(axis=1) for m in MEASURES}
-    return _output(
-        params,
-        plant.A_p,
-        pressures,
-        cracking,
-        supply,
-        f_max,
-        forces,
-        ref,
-        resp,
-        errors,
-        unreachable,
-        summed,
-        ts,
-    )
+    return _output(params, plant, g, resp, errors)
+
+
+def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:
+    crit = params.criterion
+    unreachable = np.abs(g.forces)[None, :] > g.max_force[:, None]
+    ds: dict[str, Dataset] = {
+        "pressures": Dataset(
+            g.pressures,
+            "Pa",
+            "relief operating pressures swept (settled supply)"
+            if params.pressure_is == "supply"
+            else "relief cracking settings",
+        ),
+        "cracking_pressures": Dataset(g.cracking, "Pa", "relief cracking setting simulated"),
+        "supply_pressures": Dataset(g.supply, "Pa", "settled supply pressure, valve closed"),
+        "max_force": Dataset(g.max_force, "N", "A_p * settled supply pressure: largest force"),
+        "forces": Dataset(g.forces, "N", "step force commands"),
+        "unreachable": Dataset(
+            unreachable.astype(np.uint8),
+            "",
+            "1 where the command exceeds A_p p_s (pressure x force)",
+        ),
+        "summed_error": Dataset(
+            errors[crit].sum(axis=1), UNITS[crit], f"{crit} summed over forces, per pressure"
+        ),
+        "response/t": Dataset(
+            np.arange(g.ref.shape[1]) * g.sample_time, "s", "time (step at preload_time)"
+        ),
+        "response/force": Dataset(resp, "N", "cylinder force A_p (p1 - p2), pressure x force x t"),
+    }
+    for m in MEASURES:
+        ds[f"error/{m}"] = Dataset(errors[m], UNITS[m], f"{m} per pressure x force")
+        ds[f"summed/{m}"] = Dataset(errors[m].sum(axis=1), UNITS[m], f"{m} summed over forces")
+    return ds
 
 
 def _output(
-    params,
-    A_p,
-    pressures,
-    cracking,
-    supply,
-    f_max,
-    forces,
-    ref,
-    resp,
-    errors,
-    unreachable,
-    summed,
-    ts,
+    params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict
 ) -> StageOutput:
     crit = params.criterion
+    pressures, forces = g.pressures, g.forces
+    summed = {m: errors[m].sum(axis=1) for m in MEASURES}
     y = summed[crit]
     degrees = sorted({*params.fit_degrees, params.degree})
     fits = {d: fitted_minimum(pressures, y, d, params.fit_points) for d in degrees}
     chosen = fits[params.degree]
     p_opt = chosen["pressure"]
     raw_best = int(np.argmin(y))
-    p_L_max = float(np.max(np.abs(forces)) / A_p)
+    p_L_max = float(np.max(np.abs(forces)) / plant.A_p)
     limit = LOAD_PRESSURE_RATIO * p_opt
-    grid = np.linspace(pressures.min(), pressures.max(), 201)
-    ds: dict[str, Dataset] = {
-        "pressures": Dataset(
-            pressures,
-            "Pa",
-            "relief operating pressures swept (settled supply)"
-            if params.pressure_is == "supply"
-            else "relief cracking settings",
-        ),
-        "cracking_pressures": Dataset(cracking, "Pa", "relief cracking setting simulated"),
-        "supply_pressures": Dataset(supply, "Pa", "settled supply pressure, valve closed"),
-        "max_force": Dataset(f_max, "N", "A_p * settled supply pressure: largest static force"),
-        "forces": Dataset(forces, "N", "step force commands"),
-        "unreachable": Dataset(
-            unreachable.astype(np.uint8),
-            "",
-            "1 where the command exceeds A_p p_s (pressure x force)",
-        ),
-        "summed_error": Dataset(y, UNITS[crit], f"{crit} summed over forces, per pressure"),
-        "response/t": Dataset(np.arange(ref.shape[1]) * ts, "s", "time (step at preload_time)"),
-        "response/force": Dataset(resp, "N", "cylinder force A_p (p1 - p2), pressure x force x t"),
-        "fit/pressure": Dataset(grid, "Pa", "pressures where the fitted curves are evaluated"),
-    }
-    for m in MEASURES:
-        ds[f"error/{m}"] = Dataset(errors[m], UNITS[m], f"{m} per pressure x force")
-        ds[f"summed/{m}"] = Dataset(summed[m], UNITS[m], f"{m} summed over forces")
+    ds = _datasets(params, g, resp, errors)
+    fine = np.linspace(pressures.min(), pressures.max(), 201)
+    ds["fit/pressure"] = Dataset(fine, "Pa", "pressures where the fitted curves are evaluated")
     for d, fit in fits.items():
         poly = Polynomial(fit["coefficients"], domain=fit["domain"])
-        ds[f"fit/degree_{d}"] = Dataset(poly(grid), UNITS[crit], f"degree-{d} fit of summed error")
+        ds[f"fit/degree_{d}"] = Dataset(poly(fine), UNITS[crit], f"degree-{d} fit of summed error")
     minima = [f["pressure"] for f in fits.values()]
     judged = {d: _judge(pressures, y, f["pressure"], params.tie_tolerance) for d, f in fits.items()}
     verdict = judged[params.degree]
-    by_measure = {}
-    for m in MEASURES:
-        fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
-        jm = _judge(pressures, summed[m], fm["pressure"], params.tie_tolerance)
-        by_measure[m] = {
-            "raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
-            "fitted_minimum": fm["pressure"],
-            "interior": fm["interior"],
-            "minimum": jm.verdict,
-            "trend": jm.trend,
-        }
-    checks = [_load_check(p_L_max, limit), *_optimum_checks(verdict, params.degree, crit)]
+    op_pressure, rule = operating_choice(verdict, p_opt, float(pressures[raw_best]))
+    op = (at_supply if params.pressure_is == "supply" else at_relief)(
+        plant, op_pressure, "pressure_sweep", rule
+    )
+    unreachable = ds["unreachable"].data.astype(bool)
+    checks = [
+        _load_check(p_L_max, limit),
+        *_optimum_checks(verdict, params.degree, crit),
+        _inside_check(pressures, op_pressure),
+    ]
     results = {
         "criterion": crit,
         "degree": params.degree,
@@ -437,6 +566,9 @@ def _output(
         "optimal_pressure_interior": chosen["interior"],
         "raw_best_pressure": float(pressures[raw_best]),
         "raw_best_at_edge": bool(raw_best in (0, pressures.size - 1)),
+        "operating_pressure": op.supply_pressure,
+        "relief_setting": op.relief_setting,
+        "operating_pressure_rule": rule,
         "fits": {
             str(d): {
                 **{k: f[k] for k in ("pressure", "value", "interior", "r2")},
@@ -446,7 +578,7 @@ def _output(
         },
         "optimum_verdict": verdict.as_dict(),
         "fitted_minimum_spread": float(max(minima) - min(minima)),
-        "by_measure": by_measure,
+        "by_measure": _by_measure(params, pressures, summed),
         "monotonic": _trend(y),
         "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
         "error_units": UNITS,
@@ -463,11 +595,57 @@ def _output(
             "supply_needed": p_L_max / LOAD_PRESSURE_RATIO,
         },
         "checks": checks,
-        "checks_failed": [c["name"] for c in checks if not c["passed"]],
+        "checks_failed": checks_failed(checks),
         "note": _note(p_opt, chosen["interior"], pressures[raw_best], minima, _trend(y))
-        + f" Fitted minimum {verdict.verdict}: {verdict.reason}.",
+        + f" Fitted minimum {verdict.verdict}: {verdict.reason}. Passed on: {rule}.",
     }
     return StageOutput(ds, results)
+
+
+def _by_measure(params: Params, pressures: np.ndarray, summed: dict) -> dict[str, Any]:
+    out = {}
+    for m in MEASURES:
+        fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
+        jm = _judge(pressures, summed[m], fm["pressure"], params.tie_tolerance)
+        out[m] = {
+            "raw_best_pressure": float(pressures[int(np.argmin(summed[m]))]),
+            "fitted_minimum": fm["pressure"],
+            "interior": fm["interior"],
+            "minimum": jm.verdict,
+            "trend": jm.trend,
+        }
+    return out
+
+
+def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) -> tuple[float, str]:
+    """The pressure the sweep passes on to the later stages, and the rule that chose it.
+
+    The fitted minimum when the data support it; otherwise (a spurious, displaced or edge
+    minimum) the raw best swept point: a polynomial's vertex is not passed on as an optimum
+    the data do not show.
+
+    Parameters
+    ----------
+    verdict : hydrocli.doe.optimum.MinimumVerdict
+        The chosen fit's minimum judged against the data.
+    fitted : float
+        That fitted minimum [Pa].
+    raw_best : float
+        The swept pressure with the least summed error [Pa].
+
+    Returns
+    -------
+    pressure : float
+        [Pa].
+    rule : str
+        One line: which of the two, and why.
+    """
+    if verdict.verdict == SUPPORTED:
+        return fitted, f"the fitted minimum {fitted / 1e6:.4g} MPa (supported by the data)"
+    return raw_best, (
+        f"the raw best swept point {raw_best / 1e6:.4g} MPa: the fitted minimum "
+        f"({fitted / 1e6:.4g} MPa) is {verdict.verdict}"
+    )
 
 
 def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVerdict:
@@ -475,24 +653,8 @@ def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVe
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
 
 
-def _check(name: str, value: float, limit: float, unit: str, kind: str, message: str) -> dict:
-    """One check in the shared layout (docs: CHECKS_CONVENTION; kind '<=' or '>=')."""
-    margin = limit - value if kind == "<=" else value - limit
-    passed = bool(np.isfinite(value) and margin >= 0)
-    return {
-        "name": name,
-        "value": float(value),
-        "limit": float(limit),
-        "unit": unit,
-        "kind": kind,
-        "margin": float(margin),
-        "passed": passed,
-        "message": message,
-    }
-
-
 def _load_check(p_L_max: float, limit: float) -> dict:
-    return _check(
+    return check(
         "load_pressure_within_2/3_supply",
         p_L_max,
         limit,
@@ -504,11 +666,34 @@ def _load_check(p_L_max: float, limit: float) -> dict:
     )
 
 
+def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
+    """The pressure passed on lies inside the swept range, by at least half a grid step."""
+    lo, hi = float(pressures.min()), float(pressures.max())
+    step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
+    inside = min(chosen - lo, hi - chosen)
+    edge = "the lowest" if chosen - lo <= hi - chosen else "the highest"
+    return check(
+        "operating_pressure_inside_swept_range",
+        inside,
+        step,
+        "Pa",
+        ">=",
+        f"the pressure passed on, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
+        f"{edge} swept pressure ("
+        + (
+            "inside the range"
+            if inside >= step
+            else "at the edge: the best pressure may lie beyond the range; extend it"
+        )
+        + ")",
+    )
+
+
 def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
     """Is the optimum the data's: bracketed by higher points, and the fit's minimum near it."""
     what = f"the degree-{degree} fit's minimum of the summed {crit} ({v.verdict})"
     return [
-        _check(
+        check(
             "optimum_bracketed_by_data",
             v.bracket,
             v.tolerance,
@@ -518,7 +703,7 @@ def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
             if v.bracket < v.tolerance
             else f"the data rise by {v.bracket:.4g} or more on both sides of their best point",
         ),
-        _check(
+        check(
             "fitted_minimum_near_data_minimum",
             v.distance,
             v.spacing,
@@ -554,99 +739,3 @@ def _note(p_opt: float, interior: bool, raw: float, minima: list[float], trend: 
         f" fitted minima over the degrees span {min(minima) / 1e6:.3f}-{max(minima) / 1e6:.3f}"
         f" MPa.{why}"
     )
-
-
-# --------------------------------------------------------------------------- figures
-def figures(artefact: Any) -> dict[str, Figure]:
-    """Error surface, summed-error fit, step responses at three pressures.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The pressure-sweep stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (pressure in MPa, force in N, time in s).
-    """
-    return {
-        "error_surface": _surface(artefact),
-        "error_fit": _fit(artefact),
-        "step_responses": _steps(artefact),
-    }
-
-
-def _surface(art: Any) -> Figure:
-    crit = art.results["criterion"]
-    P, F = art["pressures"] / 1e6, art["forces"] / 1e3
-    E = art[f"error/{crit}"]
-    fig = Figure(figsize=(7, 5))
-    ax = fig.add_subplot(projection="3d")
-    if P.size > 1 and F.size > 1:
-        PP, FF = np.meshgrid(P, F, indexing="ij")
-        ax.plot_surface(PP, FF, E, cmap="viridis", edgecolor="k", linewidth=0.2)
-    else:
-        ax.scatter(np.repeat(P, F.size), np.tile(F, P.size), E.ravel())
-    bad = art["unreachable"].astype(bool)
-    if bad.any():
-        i, j = np.nonzero(bad)
-        ax.scatter(P[i], F[j], E[i, j], color="red", s=30, label="unreachable (F > A_p p_s)")
-        ax.legend(loc="upper right")
-    ax.set_xlabel("relief pressure [MPa]")
-    ax.set_ylabel("force command [kN]")
-    ax.set_zlabel(f"{crit} [{art.units.get(f'error/{crit}', '')}]")
-    ax.set_title("Force error over pressure and command")
-    return fig
-
-
-def _fit(art: Any) -> Figure:
-    r = art.results
-    fig = Figure(figsize=(7, 4.5))
-    ax = fig.add_subplot()
-    P = art["pressures"] / 1e6
-    ax.plot(P, art["summed_error"], "ko", label="simulated (sum over forces)")
-    grid = art["fit/pressure"] / 1e6
-    for d, fit in sorted(r["fits"].items(), key=lambda kv: int(kv[0])):
-        style = "-" if int(d) == r["degree"] else "--"
-        ax.plot(
-            grid,
-            art[f"fit/degree_{d}"],
-            style,
-            label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
-            + (
-                f" ({fit['minimum']})" if "minimum" in fit else "" if fit["interior"] else " (edge)"
-            ),
-        )
-    ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="optimum")
-    ax.set_xlabel("relief pressure [MPa]")
-    ax.set_ylabel(f"summed {r['criterion']} [{r['error_units'][r['criterion']]}]")
-    ax.set_title("Summed error and polynomial fits")
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
-    return fig
-
-
-def _steps(art: Any) -> Figure:
-    P = art["pressures"]
-    t = art["response/t"]
-    resp = art["response/force"]
-    forces = art["forces"]
-    p_opt = art.results["optimal_pressure"]
-    picks = sorted({0, int(np.argmin(np.abs(P - p_opt))), P.size - 1})
-    fig = Figure(figsize=(9, 3.6))
-    axes = fig.subplots(1, len(picks), sharey=True, squeeze=False)[0]
-    for ax, i in zip(axes, picks, strict=True):
-        for j, f in enumerate(forces):
-            ax.plot(t, resp[i, j] / 1e3, lw=1, color=f"C{j % 10}")
-            ax.axhline(f / 1e3, color=f"C{j % 10}", lw=0.5, ls=":")
-        tags = [n for n, k in (("lowest", 0), ("highest", P.size - 1)) if k == i]
-        if i == int(np.argmin(np.abs(P - p_opt))):
-            tags.append("optimum")
-        ax.set_title(f"{P[i] / 1e6:.3f} MPa ({', '.join(tags)})")
-        ax.set_xlabel("t [s]")
-        ax.grid(alpha=0.3)
-    axes[0].set_ylabel("force [kN]")
-    fig.suptitle("Step responses at the lowest, optimal and highest pressure")
-    fig.tight_layout()
-    return fig

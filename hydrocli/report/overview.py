@@ -1,0 +1,234 @@
+"""The report's overview: one verdict, every failed check as a warning, the study's chain.
+
+The verdict is green ("all checks passed") only when every stage of the manifest ran and no
+check of any stage failed; each failed check becomes a warning naming the stage, the check,
+its number and its threshold, and the stage's own one-line message (the stages build their
+checks with :func:`hydrocli.outputs.check`).  The chain shows how the study's operating point
+flowed: the pressure sweep's optimum, its verdict and the pressure it passed on, then the
+supply pressure each later stage ran at and where that came from.
+
+Both renderers (:mod:`.html`, :mod:`.markdown`) use these rows; nothing here formats HTML.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from hydrocli.report.collect import StageSection
+
+__all__ = [
+    "PASSED",
+    "FAILED",
+    "INCOMPLETE",
+    "CheckWarning",
+    "Verdict",
+    "warnings",
+    "verdict",
+    "chain",
+    "show_value",
+]
+
+PASSED, FAILED, INCOMPLETE = "all checks passed", "checks failed", "incomplete"
+
+#: SI unit -> (scale, unit shown) for check values.
+_SHOWN = {
+    "Pa": (1e-6, "MPa"),
+    "m^3/s": (6e4, "L/min"),
+    "N": (1e-3, "kN"),
+    "W": (1e-3, "kW"),
+    "m": (1e3, "mm"),
+}
+
+
+def show_value(value: Any, unit: str) -> str:
+    """A check's number in the unit a reader expects (MPa, L/min, kN, kW, mm).
+
+    Parameters
+    ----------
+    value : float or None
+        In SI units (None: not finite).
+    unit : str
+        Its SI unit.
+
+    Returns
+    -------
+    str
+    """
+    if value is None:
+        return "not finite"
+    if not isinstance(value, int | float):
+        return str(value)
+    scale, shown = _SHOWN.get(unit, (1.0, unit))
+    return f"{value * scale:.4g} {shown}".strip()
+
+
+@dataclass(frozen=True)
+class CheckWarning:
+    """One failed check of one stage.
+
+    Attributes
+    ----------
+    stage : str
+        The stage's CLI name.
+    check : str
+        The check's name.
+    value, threshold : str
+        Its number and its limit (with the comparison), formatted with units.
+    message : str
+        The stage's one line on it.
+    """
+
+    stage: str
+    check: str
+    value: str
+    threshold: str
+    message: str
+
+    def row(self) -> list[str]:
+        """The warning as table cells: stage, check, value, threshold, message.
+
+        Returns
+        -------
+        list of str
+        """
+        return [self.stage, self.check, self.value, self.threshold, self.message]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The overview's verdict.
+
+    Attributes
+    ----------
+    state : str
+        :data:`PASSED`, :data:`FAILED` or :data:`INCOMPLETE`.
+    text : str
+        One sentence: how many checks of how many stages, what is missing.
+    """
+
+    state: str
+    text: str
+
+    @property
+    def green(self) -> bool:
+        """True only when every stage ran and every check passed."""
+        return self.state == PASSED
+
+
+def _checks(s: StageSection) -> list[dict[str, Any]]:
+    checks = (s.results or {}).get("checks")
+    return [c for c in checks if isinstance(c, dict)] if isinstance(checks, list) else []
+
+
+def warnings(sections: Sequence[StageSection]) -> list[CheckWarning]:
+    """Every failed check of every stage that ran, in pipeline order.
+
+    A stage that lists a name in ``checks_failed`` without a matching check still gets a
+    warning (its number unknown).
+
+    Parameters
+    ----------
+    sections : sequence of StageSection
+        The report's stage sections.
+
+    Returns
+    -------
+    list of CheckWarning
+    """
+    out = []
+    for s in sections:
+        if not s.ran:
+            continue
+        checks = _checks(s)
+        named = {c.get("name") for c in checks}
+        for c in checks:
+            if c.get("passed"):
+                continue
+            unit = str(c.get("unit", ""))
+            out.append(
+                CheckWarning(
+                    s.cli,
+                    str(c.get("name", "")),
+                    show_value(c.get("value"), unit),
+                    f"{c.get('kind', '')} {show_value(c.get('limit'), unit)}".strip(),
+                    str(c.get("message", "")),
+                )
+            )
+        for name in (s.results or {}).get("checks_failed") or []:
+            if name not in named:
+                out.append(CheckWarning(s.cli, str(name), "?", "?", "listed as failed"))
+    return out
+
+
+def verdict(sections: Sequence[StageSection]) -> Verdict:
+    """Green only when every stage ran and every check of every stage passed.
+
+    Parameters
+    ----------
+    sections : sequence of StageSection
+        The report's stage sections (stages not in the manifest are ignored).
+
+    Returns
+    -------
+    Verdict
+    """
+    present = [s for s in sections if s.ran or s.state != "not in manifest"]
+    ran = [s for s in present if s.ran]
+    n_checks = sum(len(_checks(s)) for s in ran)
+    failed = warnings(ran)
+    missing = [s.cli for s in present if not s.ran]
+    stale = [s.cli for s in ran if s.state != "up-to-date"]
+    if failed:
+        by_stage = sorted({w.stage for w in failed}, key=[s.cli for s in ran].index)
+        return Verdict(
+            FAILED,
+            f"{len(failed)} of {n_checks} checks failed (in {', '.join(by_stage)})"
+            + (f"; not run: {', '.join(missing)}" if missing else ""),
+        )
+    if missing or stale:
+        what = [f"not run: {', '.join(missing)}"] if missing else []
+        what += [f"stale: {', '.join(stale)}"] if stale else []
+        return Verdict(INCOMPLETE, f"{n_checks} checks passed; " + "; ".join(what))
+    return Verdict(PASSED, f"all {n_checks} checks of {len(ran)} stages passed")
+
+
+def _mpa(x: Any) -> str:
+    return f"{x / 1e6:.4g} MPa" if isinstance(x, int | float) else "—"
+
+
+def chain(sections: Sequence[StageSection]) -> list[list[str]]:
+    """The operating point's path through the study: one row per stage that records one.
+
+    Parameters
+    ----------
+    sections : sequence of StageSection
+        The report's stage sections.
+
+    Returns
+    -------
+    list of list of str
+        Rows ``[stage, supply pressure, relief setting, from, how]``; the pressure sweep's row
+        gives its fitted optimum and verdict, and the pressure it passed on.  Empty when no
+        stage recorded an operating point.
+    """
+    rows = []
+    for s in sections:
+        r = s.results or {}
+        if not s.ran or "operating_pressure" not in r:
+            continue
+        if "operating_pressure_rule" in r:  # the stage that chooses it
+            v = (r.get("optimum_verdict") or {}).get("verdict", "?")
+            how = (
+                f"fitted optimum {_mpa(r.get('optimal_pressure'))} ({v}); passed on "
+                f"{r['operating_pressure_rule']}"
+            )
+            source = "chosen here"
+        else:
+            how = str(r.get("operating_pressure_detail", ""))
+            source = str(r.get("operating_pressure_source", "?"))
+        rows.append(
+            [s.cli, _mpa(r["operating_pressure"]), _mpa(r.get("relief_setting")), source, how]
+        )
+    return rows

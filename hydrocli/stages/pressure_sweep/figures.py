@@ -1,0 +1,113 @@
+"""The pressure sweep's figures: error surface, summed-error fits, step responses."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+__all__ = ["figures"]
+
+
+def figures(artefact: Any) -> dict[str, Figure]:
+    """Error surface, summed-error fit, step responses at three pressures.
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        The pressure-sweep stage's artefact.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Figure name -> figure (pressure in MPa, force in N, time in s).
+    """
+    return {
+        "error_surface": _surface(artefact),
+        "error_fit": _fit(artefact),
+        "step_responses": _steps(artefact),
+    }
+
+
+def _surface(art: Any) -> Figure:
+    crit = art.results["criterion"]
+    P, F = art["pressures"] / 1e6, art["forces"] / 1e3
+    E = art[f"error/{crit}"]
+    fig = Figure(figsize=(7, 5))
+    ax = fig.add_subplot(projection="3d")
+    if P.size > 1 and F.size > 1:
+        PP, FF = np.meshgrid(P, F, indexing="ij")
+        ax.plot_surface(PP, FF, E, cmap="viridis", edgecolor="k", linewidth=0.2)
+    else:
+        ax.scatter(np.repeat(P, F.size), np.tile(F, P.size), E.ravel())
+    bad = art["unreachable"].astype(bool)
+    if bad.any():
+        i, j = np.nonzero(bad)
+        ax.scatter(P[i], F[j], E[i, j], color="red", s=30, label="unreachable (F > A_p p_s)")
+        ax.legend(loc="upper right")
+    ax.set_xlabel("relief pressure [MPa]")
+    ax.set_ylabel("force command [kN]")
+    ax.set_zlabel(f"{crit} [{art.units.get(f'error/{crit}', '')}]")
+    ax.set_title("Force error over pressure and command")
+    return fig
+
+
+def _fit(art: Any) -> Figure:
+    r = art.results
+    fig = Figure(figsize=(7, 4.5))
+    ax = fig.add_subplot()
+    P = art["pressures"] / 1e6
+    ax.plot(P, art["summed_error"], "ko", label="simulated (sum over forces)")
+    grid = art["fit/pressure"] / 1e6
+    for d, fit in sorted(r["fits"].items(), key=lambda kv: int(kv[0])):
+        style = "-" if int(d) == r["degree"] else "--"
+        ax.plot(
+            grid,
+            art[f"fit/degree_{d}"],
+            style,
+            label=f"degree {d}: min {fit['pressure'] / 1e6:.3f} MPa"
+            + (
+                f" ({fit['minimum']})" if "minimum" in fit else "" if fit["interior"] else " (edge)"
+            ),
+        )
+    ax.axvline(r["optimal_pressure"] / 1e6, color="C3", lw=1, label="fitted optimum")
+    if "operating_pressure" in r:
+        ax.axvline(
+            r["operating_pressure"] / 1e6,
+            color="k",
+            lw=1.5,
+            ls=":",
+            label=f"passed on: {r['operating_pressure'] / 1e6:.3f} MPa",
+        )
+    ax.set_xlabel("relief pressure [MPa]")
+    ax.set_ylabel(f"summed {r['criterion']} [{r['error_units'][r['criterion']]}]")
+    ax.set_title("Summed error and polynomial fits")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return fig
+
+
+def _steps(art: Any) -> Figure:
+    P = art["pressures"]
+    t = art["response/t"]
+    resp = art["response/force"]
+    forces = art["forces"]
+    p_opt = art.results["optimal_pressure"]
+    picks = sorted({0, int(np.argmin(np.abs(P - p_opt))), P.size - 1})
+    fig = Figure(figsize=(9, 3.6))
+    axes = fig.subplots(1, len(picks), sharey=True, squeeze=False)[0]
+    for ax, i in zip(axes, picks, strict=True):
+        for j, f in enumerate(forces):
+            ax.plot(t, resp[i, j] / 1e3, lw=1, color=f"C{j % 10}")
+            ax.axhline(f / 1e3, color=f"C{j % 10}", lw=0.5, ls=":")
+        tags = [n for n, k in (("lowest", 0), ("highest", P.size - 1)) if k == i]
+        if i == int(np.argmin(np.abs(P - p_opt))):
+            tags.append("optimum")
+        ax.set_title(f"{P[i] / 1e6:.3f} MPa ({', '.join(tags)})")
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("force [kN]")
+    fig.suptitle("Step responses at the lowest, optimal and highest pressure")
+    fig.tight_layout()
+    return fig
