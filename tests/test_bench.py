@@ -180,14 +180,23 @@ def test_cli_port_means_the_serial_target(tmp_path):
 
     from hydrocli.cli import app
 
+    import yaml
+
     out = tmp_path / "out"
     out.mkdir()
     ds = to_datasets("pid", PID(3.0, 0.5, 0.0, 0.005))
     artefacts.write(out / "tune.h5", "tune", StageOutput(ds, {}), {"seed": 0})
-    res = CliRunner().invoke(app, ["bench", "quick", "-o", str(out), "--port", "/nonexistent/tty"])
+    # pinned: the bench stage then reads no pressure sweep (operating_pressure: sweep would)
+    m = yaml.safe_load((ROOT / "experiments" / "quick.yaml").read_text())
+    m["operating_pressure"] = "6 MPa"
+    quick = tmp_path / "quick.yaml"
+    quick.write_text(yaml.safe_dump(m))
+    res = CliRunner().invoke(
+        app, ["bench", str(quick), "-o", str(out), "--port", "/nonexistent/tty"]
+    )
     assert res.exit_code == 5 and "cannot open DAQ port /nonexistent/tty" in res.output
     res = CliRunner().invoke(
-        app, ["bench", "quick", "-o", str(out), "--port", "/dev/x", "--target", "simulator"]
+        app, ["bench", str(quick), "-o", str(out), "--port", "/dev/x", "--target", "simulator"]
     )
     assert res.exit_code == 2 and "--port '/dev/x' names a DAQ" in res.output
 
