@@ -176,11 +176,10 @@ def test_cli_watchdog_out_of_range_is_exit_2(tmp_path):
 
 def test_cli_port_means_the_serial_target(tmp_path):
     """Before: `bench --port /dev/ttyUSB0` without --target ran the simulator."""
+    import yaml
     from typer.testing import CliRunner
 
     from hydrocli.cli import app
-
-    import yaml
 
     out = tmp_path / "out"
     out.mkdir()
