@@ -201,6 +201,13 @@ def test_imported_linear_record_recovers_its_parameters():
     assert p["omega_r"] == pytest.approx(true["omega_r"], rel=1e-3)
     assert p["K_q"] == pytest.approx(true["K_q"], rel=1e-3)
     assert out.results["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.9
+    a = out.results["audit"]  # no truth for a recording: data only, no static-gain check
+    assert a["truth"].startswith("none") and "linearisation" not in a["dc_gain"]
+    assert "dc_gain_factor" not in [c["name"] for c in out.results["checks"]]
+    assert "audit/data/magnitude" in out.datasets
+    assert "audit/linearisation/magnitude" not in out.datasets
+    assert out.results["checks"][0]["name"] == "validation_fit"
+    assert out.results["checks"][0]["passed"]
 
 
 def test_small_signal_open_loop_agrees_with_the_linearisation():
@@ -246,11 +253,56 @@ def test_small_signal_open_loop_agrees_with_the_linearisation():
     assert any("nearly collinear" in w for w in r["warnings"])
 
 
-def test_figures(result, tmp_path):
+def test_figures_and_summary(result, tmp_path):
     path = tmp_path / "identify.h5"
     artefacts.write(path, "identify", result, {})
-    figs = identify.figures(artefacts.read(path, "identify"))
-    assert set(figs) == {"fit_raw", "windows", "fit_windows", "residuals"}
+    art = artefacts.read(path, "identify")
+    figs = identify.figures(art)
+    assert set(figs) == {"fit_raw", "windows", "fit_windows", "residuals", "bode_audit"}
+    md = identify.summary_markdown(art)
+    assert "## Audit" in md and "dc_gain_factor" in md and "**FAIL**" in md
+
+
+def test_audit_against_the_linearisation(result):
+    """A simulated 4 s record at 10 ms: the truth is known, and the audit says what it sees."""
+    r = result.results
+    a = r["audit"]
+    assert a["truth"].startswith("linearisation of the nonlinear simulator")
+    assert a["band"]["high"] == pytest.approx(np.pi / 0.01)  # random steps at 10 ms: Nyquist
+    assert a["band"]["low"] == pytest.approx(2 * np.pi / 2.0)  # the 2 s estimation window
+    dc = a["dc_gain"]
+    assert dc["model"] == pytest.approx(r["dc_gain"])
+    assert dc["ratio"] == pytest.approx(dc["model"] / dc["linearisation"])
+    lo, hi = dc["linearisation_range"]
+    assert lo < dc["linearisation"] < hi  # the plant's gain falls with the load
+    assert len(a["poles"]["linearisation"]) == 6 and len(a["poles"]["model"]) == 4
+    assert a["record"]["record_needed"] > 10 * a["record"]["estimation_window"]
+    assert a["errors"]["max_magnitude_error_db"] >= a["errors"]["rms_magnitude_error_db"] > 0
+    names = [c["name"] for c in r["checks"]]
+    assert names == ["validation_fit", "relative_std_error", "dc_gain_factor", "crossover_in_band"]
+    by = {c["name"]: c for c in r["checks"]}
+    # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so
+    assert not by["dc_gain_factor"]["passed"] and by["dc_gain_factor"]["value"] > 1.5
+    assert "would see it" not in by["dc_gain_factor"]["message"]
+    assert "needs about" in by["dc_gain_factor"]["message"]
+    # the manifest's loop crosses over above the 314 rad/s Nyquist frequency of 10 ms data
+    assert by["crossover_in_band"]["value"] > np.pi / 0.01 and not by["crossover_in_band"]["passed"]
+    assert set(r["checks_failed"]) >= {"dc_gain_factor", "crossover_in_band"}
+    assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
+    d = result.datasets
+    assert d["audit/model/magnitude_low"].data.shape == d["audit/omega"].data.shape
+    assert np.all(d["audit/model/magnitude_low"].data <= d["audit/model/magnitude_high"].data)
+    assert "audit/linearisation/magnitude" in d and "audit/data/coherence" in d
+    assert r["experiment"]["configuration"] == "closed_loop"
+
+
+def test_plain_tf_uncertainty_and_nominal_fit_are_commented(result):
+    w = " ".join(result.results["warnings"])
+    rel = result.results["estimators"]["plain_tf_oe"]["relative_std_error"]
+    if max(v for v in rel.values() if v is not None) > 0.1:
+        assert "do not determine its coefficients" in w
+    if result.results["fit_percent"]["nominal"]["raw_full"]["estimated"] < 0:
+        assert "worse than the record's mean" in w
 
 
 def test_run_all_writes_the_model(cli, write_manifest):

@@ -23,10 +23,10 @@ converge, the SVF model, with a warning -- an error under ``require_convergence`
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
-from matplotlib.figure import Figure
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
@@ -38,12 +38,28 @@ from hydrocli.ident.oe import OutputErrorNLS
 from hydrocli.ident.preprocess import prepare
 from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import StageConfig, Strict
+from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.identify import audit
+from hydrocli.stages.identify.figures import figures
+from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
-__all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Params", "run", "figures"]
+__all__ = [
+    "REQUIRES",
+    "TimeWindow",
+    "Svf",
+    "Plain",
+    "Checks",
+    "Params",
+    "Record",
+    "Fits",
+    "run",
+    "figures",
+    "summary_markdown",
+]
 
 REQUIRES = ("datagen",)
 
@@ -76,6 +92,31 @@ class Plain(Strict):
     na: int = Field(4, ge=1, description="denominator order")
 
 
+class Checks(Strict):
+    """Thresholds of identify's checks (``results["checks"]``)."""
+
+    min_validation_fit: float = Field(
+        70.0,
+        description="lowest validation fit [%] to trust the model: below 70 % the simulated "
+        "output leaves over 30 % of the measured variation unexplained on data it was not "
+        "fitted to, a visible misfit in any step or tracking plot",
+    )
+    max_relative_std_error: float = Field(
+        0.1,
+        gt=0.0,
+        description="largest relative standard error of an identified parameter: 10 % is a "
+        "95 % interval of about +-20 %, the spread of the plant's own tolerances (flow gain, "
+        "leakage); beyond it the data do not pin the parameter down",
+    )
+    max_dc_gain_factor: float = Field(
+        1.5,
+        gt=1.0,
+        description="simulated runs: the identified static gain may differ from the simulator's "
+        "linearisation at the record's operating point by at most this factor either way "
+        "(1.5: about the gain change of the plant itself across a +-20 % load band)",
+    )
+
+
 class Params(StageConfig):
     """Manifest keys of the ``identify`` stage."""
 
@@ -91,15 +132,18 @@ class Params(StageConfig):
         default_factory=dict,
         description="override nominal values of model parameters (SI), e.g. from a datasheet",
     )
-    # TODO(issue 13): derive from the record (e.g. first and second half)
-    estimation: TimeWindow = Field(
-        TimeWindow(start=0.0, stop=5.0), description="estimation window of the record"
+    estimation: TimeWindow | None = Field(
+        None, description="estimation window of the record (default: its first half)"
     )
-    validation: TimeWindow = Field(
-        TimeWindow(start=5.0, stop=None), description="validation window of the record"
+    validation: TimeWindow | None = Field(
+        None, description="validation window of the record (default: its second half)"
     )
     offset: Literal["none", "initial", "mean"] = Field(
-        "none", description="offset removal: none, first-sample values, or estimation means"
+        "none",
+        description="offset removal: none, first-sample values, or estimation means (with "
+        "none the model must also explain the mean force by the mean input: its static gain "
+        "is then the secant F/u, which the valve's flow asymmetry under a dither makes smaller "
+        "than the small-signal gain; mean assumes a record stationary around its means)",
     )
     lowpass: AngularSpeed | None = Field(None, description="zero-phase low-pass corner")
     lowpass_order: int = Field(4, ge=1, le=10, description="Butterworth order of the low-pass")
@@ -116,6 +160,7 @@ class Params(StageConfig):
     closed_loop_fit: bool = Field(
         True, description="also fit Eq. 13 from force command to force (closed-loop data)"
     )
+    checks: Checks = Field(Checks(), description="thresholds of the stage's checks")
 
     @field_validator("fixed")
     @classmethod
@@ -172,11 +217,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.StageError
         If ``require_convergence`` is set and the output-error fit did not converge.
     """
-    dg = ctx.inputs["datagen"]
-    K_fF = ctx.bench.sensor.gain
-    t, u, y = (np.asarray(dg[k], float) for k in ("t", "u", "y"))
-    y = y * K_fF  # the plant model's output is the sensor voltage
-    dt = float(t[1] - t[0])
+    rec = _record(ctx)
     free, source, warnings = _free_parameters(params, ctx)
     nominal = from_physical(plant_params(ctx.bench, ctx.inputs)).with_(**params.fixed)
     tau_v = (
@@ -185,104 +226,329 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         else params.valve_time_constant
     )
     structure = Structured(nominal, tuple(free), tau_v)
-    try:
-        prep = prepare(
-            t,
-            u,
-            y,
-            (params.estimation.start, params.estimation.stop),
-            (params.validation.start, params.validation.stop),
-            params.offset,
-            params.lowpass,
-            params.lowpass_order,
-            params.decimate,
-        )
-    except ValueError as exc:
-        raise InputError(f"stages.identify: {exc}") from None
-    full = slice(0, t.size)
-    raw = _identify(structure, params, u, y, dt, full, warnings, "raw")
-    pre = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "")
-    final, model_source = _choose(pre, params, warnings)
-    plain = _plain(params, prep, structure.num_den(pre["oe"].values), warnings)
-
-    models = {
-        "nominal": structure.num_den(structure.theta0),
-        "svf_ls": pre["svf_tf"],
-        "oe_nls": pre["oe_tf"],
-        "raw_oe_nls": raw["oe_tf"],
-    }
-    if plain is not None:
-        models["plain_tf"] = plain["oe_tf"]
-    windows = {
-        "raw_full": Window(u, y, dt, full),
-        "raw_estimation": Window(u, y, dt, _rescale(prep.estimation, params.decimate)),
-        "raw_validation": Window(u, y, dt, _rescale(prep.validation, params.decimate)),
-        "estimation": Window(prep.u, prep.y, prep.dt, prep.estimation),
-        "validation": Window(prep.u, prep.y, prep.dt, prep.validation),
-    }
-    table = fit_table(models, windows)
-    final_tf = final.num_den()[0], structure.valve_factor(final.num_den()[1])
-    ds = _model_datasets("model", *final_tf, "identified plant G(s), u [V] -> sensor [V]")
-    ds |= _model_datasets("model_svf", *_num_den(pre["svf_tf"]), "SVF equation-error model")
-    ds |= _model_datasets(
-        "model_raw", *_num_den(raw["oe_tf"]), "output-error model on the raw record"
-    )
-    if plain is not None:
-        ds |= _model_datasets("model_plain", *_num_den(plain["oe_tf"]), "plain TF, output error")
-    ds |= _fit_datasets(
-        {"raw_full": raw["oe_tf"], "estimation": final_tf, "validation": final_tf},
-        windows,
-        params.initial,
-    )
-    resid = {}
-    for name in ("estimation", "validation"):
-        w = windows[name]
-        e = w.y_win - simulate_window(*final_tf, w, "estimated")
-        ra = residual_analysis(e, w.u[w.sl], params.residual_lags)
-        resid[name] = {k: v for k, v in ra.items() if np.ndim(v) == 0}
-        for key in ("lags", "autocorr", "xlags", "xcorr"):
-            ds[f"residuals/{name}/{key}"] = Dataset(ra[key], "", f"{key} of the {name} residuals")
-        ds[f"residuals/{name}/e"] = Dataset(e, "V", f"residual y - y_hat ({name}, estimated IC)")
-    _collinearity(pre["oe"], warnings)
+    prep = _prepare(params, rec.t, rec.u, rec.y)
+    fits = _fit_all(structure, params, rec, prep, warnings)
+    windows = _windows(rec, prep, params)
+    table = fit_table(_models(structure, fits), windows)
+    ds = _model_and_fit_datasets(fits, windows, params)
+    resid = _residuals(fits.final_tf, windows, params, ds)
     if resid["validation"]["autocorr_outside"] > 0.01 * params.residual_lags + 1:
-        pre["oe"].notes.append(
+        fits.pre["oe"].notes.append(
             "validation residuals are not white (autocorrelation outside the 99 % bound): the "
             "model misses dynamics or nonlinearity, and the standard errors, which assume white "
             "residuals, understate the real uncertainty"
         )
+    _collinearity(fits.pre["oe"], warnings)
+    _plain_uncertainty(fits.plain, params, warnings)
+    _nominal_note(table, params, warnings)
+    a = audit.audit(fits, structure, prep, rec.dg, ctx)
+    ds |= a.datasets
+    checks = _checks(params, table, fits, a.results)
     results = {
-        "parameters": dict(zip(free, map(float, [getattr(final, n) for n in free]), strict=True)),
-        "model": final.as_dict(),
-        "model_source": model_source,
+        "parameters": dict(
+            zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
+        ),
+        "model": fits.final.as_dict(),
+        "model_source": fits.model_source,
         "structure": "Eq. 13" + (f" x 1/({tau_v:g} s + 1) (valve lag)" if tau_v > 0 else ""),
         "valve_time_constant": tau_v,
         "free": list(free),
         "parameters_source": source,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
+        "experiment": _experiment(rec.dg),
         "sample_time": prep.dt,
-        "estimators": {
-            "svf_ls": pre["svf"].as_dict(),
-            "oe_nls": pre["oe"].as_dict(),
-            "raw_svf_ls": raw["svf"].as_dict(),
-            "raw_oe_nls": raw["oe"].as_dict(),
-        },
-        "oe_start": pre["start"],
+        "estimators": _estimators(fits),
+        "oe_start": fits.pre["start"],
         "initial": params.initial,
         "fit_percent": table,
-        "fit_percent_final": table["oe_nls" if model_source == "oe_nls" else "svf_ls"],
+        "fit_percent_final": table["oe_nls" if fits.model_source == "oe_nls" else "svf_ls"],
         "preprocessing": prep.record,
         "residuals": resid,
-        "dc_gain": _dc_gain(*final_tf),
+        "dc_gain": _dc_gain(*fits.final_tf),
+        "audit": a.results,
+        "checks": checks,
+        "checks_failed": checks_failed(checks),
         "warnings": warnings,
     }
-    closed = _closed_loop(params, structure, dg, t, y, K_fF, warnings)
+    closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF, warnings)
     if closed is not None:
         results["closed_loop"] = closed
-    if plain is not None:
-        results["estimators"]["plain_tf_svf"] = plain["svf"].as_dict()
-        results["estimators"]["plain_tf_oe"] = plain["oe"].as_dict()
     return StageOutput(ds, results)
+
+
+@dataclass(frozen=True)
+class Record:
+    """The datagen record as the model sees it: sensor volts out, controller volts in.
+
+    Parameters
+    ----------
+    t, u, y : numpy.ndarray
+        Time [s], plant input [V], sensor voltage K_fF F [V].
+    dt : float
+        Sample time [s].
+    K_fF : float
+        Sensor gain [V/N].
+    dg : Any
+        The datagen artefact (its ``results`` say how the record was made).
+    """
+
+    t: np.ndarray
+    u: np.ndarray
+    y: np.ndarray
+    dt: float
+    K_fF: float
+    dg: Any
+
+
+def _record(ctx: StageContext) -> Record:
+    dg = ctx.inputs["datagen"]
+    K_fF = ctx.bench.sensor.gain
+    t, u, y = (np.asarray(dg[k], float) for k in ("t", "u", "y"))
+    return Record(t, u, y * K_fF, float(t[1] - t[0]), K_fF, dg)
+
+
+def _windows_of(params: Params, t: np.ndarray) -> tuple[tuple, tuple]:
+    """Estimation and validation windows in s; unset ones are the record's halves."""
+    half = 0.5 * (t[-1] + (t[1] - t[0]))
+    est = params.estimation if params.estimation is not None else TimeWindow(stop=half)
+    val = params.validation if params.validation is not None else TimeWindow(start=half)
+    return (est.start, est.stop), (val.start, val.stop)
+
+
+def _prepare(params: Params, t: np.ndarray, u: np.ndarray, y: np.ndarray):
+    est, val = _windows_of(params, t)
+    try:
+        return prepare(
+            t, u, y, est, val, params.offset, params.lowpass, params.lowpass_order, params.decimate
+        )
+    except ValueError as exc:
+        raise InputError(f"stages.identify: {exc}") from None
+
+
+@dataclass
+class Fits:
+    """The estimates of one run: raw pass, preprocessed pass, plain TF, the model chosen.
+
+    Parameters
+    ----------
+    raw, pre : dict
+        :func:`_identify` results of the raw and the preprocessed pass.
+    plain : dict or None
+        The plain TF's SVF and output-error estimates.
+    final : hydrocli.plant.linear.LinearModel
+        The model handed downstream.
+    model_source : str
+        Which estimator it came from.
+    final_tf : tuple
+        Its (num, den), valve lag included.
+    """
+
+    raw: dict
+    pre: dict
+    plain: dict | None
+    final: LinearModel
+    model_source: str
+    final_tf: tuple
+
+
+def _fit_all(structure, params: Params, rec: Record, prep, warnings: list[str]) -> Fits:
+    full = slice(0, rec.t.size)
+    raw = _identify(structure, params, rec.u, rec.y, rec.dt, full, warnings, "raw")
+    pre = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "")
+    final, model_source = _choose(pre, params, warnings)
+    plain = _plain(params, prep, structure.num_den(pre["oe"].values), warnings)
+    num, den = final.num_den()
+    return Fits(raw, pre, plain, final, model_source, (num, structure.valve_factor(den)))
+
+
+def _models(structure, fits: Fits) -> dict:
+    models = {
+        "nominal": structure.num_den(structure.theta0),
+        "svf_ls": fits.pre["svf_tf"],
+        "oe_nls": fits.pre["oe_tf"],
+        "raw_oe_nls": fits.raw["oe_tf"],
+    }
+    if fits.plain is not None:
+        models["plain_tf"] = fits.plain["oe_tf"]
+    return models
+
+
+def _windows(rec: Record, prep, params: Params) -> dict[str, Window]:
+    u, y, dt = rec.u, rec.y, rec.dt
+    return {
+        "raw_full": Window(u, y, dt, slice(0, rec.t.size)),
+        "raw_estimation": Window(u, y, dt, _rescale(prep.estimation, params.decimate)),
+        "raw_validation": Window(u, y, dt, _rescale(prep.validation, params.decimate)),
+        "estimation": Window(prep.u, prep.y, prep.dt, prep.estimation),
+        "validation": Window(prep.u, prep.y, prep.dt, prep.validation),
+    }
+
+
+def _model_and_fit_datasets(fits: Fits, windows: dict, params: Params) -> dict[str, Dataset]:
+    ds = _model_datasets(
+        "model", *_num_den(fits.final_tf), "identified plant G(s), u [V] -> sensor [V]"
+    )
+    ds |= _model_datasets("model_svf", *_num_den(fits.pre["svf_tf"]), "SVF equation-error model")
+    ds |= _model_datasets(
+        "model_raw", *_num_den(fits.raw["oe_tf"]), "output-error model on the raw record"
+    )
+    if fits.plain is not None:
+        ds |= _model_datasets(
+            "model_plain", *_num_den(fits.plain["oe_tf"]), "plain TF, output error"
+        )
+    ds |= _fit_datasets(
+        {
+            "raw_full": fits.raw["oe_tf"],
+            "estimation": fits.final_tf,
+            "validation": fits.final_tf,
+        },
+        windows,
+        params.initial,
+    )
+    return ds
+
+
+def _residuals(final_tf: tuple, windows: dict, params: Params, ds: dict) -> dict:
+    """Residual tests of the final model on both windows (datasets added to ``ds``)."""
+    resid = {}
+    for name in ("estimation", "validation"):
+        w = windows[name]
+        e = w.y_win - simulate_window(*_num_den(final_tf), w, "estimated")
+        ra = residual_analysis(e, w.u[w.sl], params.residual_lags)
+        resid[name] = {k: v for k, v in ra.items() if np.ndim(v) == 0}
+        for key in ("lags", "autocorr", "xlags", "xcorr"):
+            ds[f"residuals/{name}/{key}"] = Dataset(ra[key], "", f"{key} of the {name} residuals")
+        ds[f"residuals/{name}/e"] = Dataset(e, "V", f"residual y - y_hat ({name}, estimated IC)")
+    return resid
+
+
+def _estimators(fits: Fits) -> dict:
+    out = {
+        "svf_ls": fits.pre["svf"].as_dict(),
+        "oe_nls": fits.pre["oe"].as_dict(),
+        "raw_svf_ls": fits.raw["svf"].as_dict(),
+        "raw_oe_nls": fits.raw["oe"].as_dict(),
+    }
+    if fits.plain is not None:
+        out["plain_tf_svf"] = fits.plain["svf"].as_dict()
+        out["plain_tf_oe"] = fits.plain["oe"].as_dict()
+    return out
+
+
+def _experiment(dg: Any) -> dict:
+    """How the record was made, as identify used it (``configuration``: closed or open loop)."""
+    r = getattr(dg, "results", {}) or {}
+    source = r.get("source", "unknown")
+    configuration = r.get("configuration") or (
+        "closed_loop" if "command" in getattr(dg, "data", {}) else "open_loop"
+    )
+    approach = (
+        "direct: u -> y of closed-loop data (the controller output is the plant input)"
+        if configuration == "closed_loop"
+        else "open loop: u is the excitation"
+    )
+    return {"source": source, "configuration": configuration, "approach": approach}
+
+
+def _checks(params: Params, table: dict, fits: Fits, a: dict) -> list[dict]:
+    """The stage's conclusions, each against its threshold (CHECKS_CONVENTION)."""
+    c = params.checks
+    src = "oe_nls" if fits.model_source == "oe_nls" else "svf_ls"
+    fit = table[src]["validation"][params.initial]
+    fit = float("nan") if fit is None else fit
+    out = [
+        check(
+            "validation_fit",
+            fit,
+            c.min_validation_fit,
+            "%",
+            ">=",
+            f"validation fit {fit:.1f} % ({params.initial} initial state) "
+            + ("meets" if fit >= c.min_validation_fit else "is below")
+            + f" the {c.min_validation_fit:g} % trust threshold",
+        )
+    ]
+    e = fits.pre["oe" if src == "oe_nls" else "svf"]
+    rse = 100.0 * float(np.max(e.std_error / np.abs(e.values))) if fits.final else float("nan")
+    worst = e.names[int(np.argmax(e.std_error / np.abs(e.values)))]
+    out.append(
+        check(
+            "relative_std_error",
+            rse,
+            100.0 * c.max_relative_std_error,
+            "%",
+            "<=",
+            f"largest relative standard error {rse:.3g} % ({worst}) against "
+            f"{100 * c.max_relative_std_error:g} %",
+        )
+    )
+    dc = a["dc_gain"]
+    if dc.get("ratio") is not None:
+        ratio = dc["ratio"]
+        factor = max(ratio, 1.0 / ratio) if ratio > 0 else float("inf")
+        out.append(
+            check(
+                "dc_gain_factor",
+                factor,
+                c.max_dc_gain_factor,
+                "x",
+                "<=",
+                f"identified static gain {dc['model']:.3g} vs the simulator's linearisation "
+                f"{dc['linearisation']:.3g} at {a['operating_point']['force'] / 1e3:.3g} kN: "
+                f"off by {factor:.3g}x (limit {c.max_dc_gain_factor:g}x); the record lasts "
+                f"{a['record']['duration']:.3g} s, seeing the slowest pole "
+                f"(tau {a['record']['slowest_time_constant']:.3g} s) needs about "
+                f"{a['record']['record_needed']:.3g} s",
+            )
+        )
+    wc, band = a["crossover"]["model"], a["band"]
+    out.append(
+        check(
+            "crossover_in_band",
+            float("nan") if wc is None else wc,
+            band["high"],
+            "rad/s",
+            "<=",
+            "the manifest's loop on the model never reaches unit gain"
+            if wc is None
+            else f"loop crossover {wc:.4g} rad/s (manifest PID on the model) "
+            + ("inside" if wc <= band["high"] else "above")
+            + f" the validated band's top {band['high']:.4g} rad/s ({band['high_reason']}): "
+            + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
+        )
+    )
+    return out
+
+
+def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) -> None:
+    """Say so when the plain TF's coefficients are not determined by the data."""
+    if plain is None:
+        return
+    e = plain["oe"]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = e.std_error / np.abs(e.values)
+    worst = float(np.nanmax(rel)) if np.any(np.isfinite(rel)) else float("inf")
+    if not worst <= params.checks.max_relative_std_error:
+        warnings.append(
+            f"plain TF {params.plain_tf.nb}/{params.plain_tf.na}: relative standard errors "  # type: ignore[union-attr]
+            f"up to {100 * worst:.3g} % (> {100 * params.checks.max_relative_std_error:g} %): "
+            "these data do not determine its coefficients (over-parametrised); compare its "
+            "fit, not its numbers"
+        )
+
+
+def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
+    """Explain a nominal model that fits worse than the record's mean (fit < 0 %)."""
+    fit = (table.get("nominal", {}).get("raw_full") or {}).get(params.initial)
+    if fit is not None and fit < 0:
+        warnings.append(
+            f"the nominal model (the bench's Eq. 13 linearised at zero load) fits {fit:.0f} % "
+            "on the raw record, worse than the record's mean: simulated open loop from u, its "
+            "slow leakage pole integrates every input offset the linearisation does not "
+            "predict (the valve's load-dependent flow gain, the controller's holding "
+            "command) into a drift; the audit compares models in the frequency domain instead"
+        )
 
 
 def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str, list[str]]:
@@ -350,17 +616,7 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
         return None
     r = np.asarray(dg["command"], float) * K_fF
-    prep = prepare(
-        t,
-        r,
-        y,
-        (params.estimation.start, params.estimation.stop),
-        (params.validation.start, params.validation.stop),
-        params.offset,
-        params.lowpass,
-        params.lowpass_order,
-        params.decimate,
-    )
+    prep = _prepare(params, t, r, y)
     fit = _identify(
         structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "closed loop"
     )
@@ -492,122 +748,3 @@ def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[s
                 simulate_window(*_num_den(tf), w, conv), "V", f"{which} output ({name}, {conv} IC)"
             )
     return ds
-
-
-# --------------------------------------------------------------------------- figures
-def _fit_label(art: Any, model: str, window: str, conv: str) -> str:
-    f = art.results.get("fit_percent", {}).get(model, {}).get(window, {}).get(conv)
-    return f"{conv} IC, fit {f:.1f} %" if f is not None else f"{conv} IC"
-
-
-def _fig_raw(art: Any) -> Figure:
-    fig = Figure(figsize=(8, 3.5))
-    ax = fig.subplots()
-    t = art["fit/raw_full/t"]
-    ax.plot(t, art["fit/raw_full/y"], lw=0.8, color="k", label="measured")
-    key = next(k for k in art.data if k.startswith("fit/raw_full/y_hat_"))
-    conv = key.rsplit("_", 1)[-1]
-    ax.plot(
-        t,
-        art[key],
-        lw=0.8,
-        color="C0",
-        label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv),
-    )
-    ax.set_title("before preprocessing")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("sensor voltage [V]")
-    ax.legend(fontsize=8, loc="upper right")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
-
-
-def _fig_windows(art: Any) -> Figure:
-    fig = Figure(figsize=(8, 3.2))
-    ax = fig.subplots()
-    ax.plot(art["fit/raw_full/t"], art["fit/raw_full/y"], lw=0.7, color="k")
-    pre = art.results.get("preprocessing", {})
-    for name, color in (("estimation", "C0"), ("validation", "C1")):
-        w = pre.get(name, {})
-        ax.axvspan(w.get("start_s", 0), w.get("stop_s", 0), color=color, alpha=0.15, label=name)
-    ax.set_title("select range: estimation and validation windows")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("sensor voltage [V]")
-    ax.legend(fontsize=8, loc="upper right")
-    fig.tight_layout()
-    return fig
-
-
-def _fig_fit(art: Any) -> Figure:
-    fig = Figure(figsize=(8, 6))
-    ax1, ax2 = fig.subplots(2, 1)
-    src = art.results.get("model_source", "oe_nls")
-    key = next(k for k in art.data if k.startswith("fit/estimation/y_hat_"))
-    conv = key.rsplit("_", 1)[-1]
-    ax1.plot(art["fit/estimation/t"], art["fit/estimation/y"], lw=0.8, color="k", label="measured")
-    ax1.plot(
-        art["fit/estimation/t"], art[key], lw=0.8, label=_fit_label(art, src, "estimation", conv)
-    )
-    ax1.set_title("estimation window")
-    ax2.plot(art["fit/validation/t"], art["fit/validation/y"], lw=0.8, color="k", label="measured")
-    for conv, style in (("carried", "-"), ("estimated", "--"), ("zero", ":")):
-        ax2.plot(
-            art["fit/validation/t"],
-            art[f"fit/validation/y_hat_{conv}"],
-            style,
-            lw=0.8,
-            label=_fit_label(art, src, "validation", conv),
-        )
-    ax2.set_title("validation window")
-    for ax in (ax1, ax2):
-        ax.set_ylabel("sensor voltage [V]")
-        ax.legend(fontsize=8, loc="upper right")
-        ax.grid(True, alpha=0.3)
-    ax2.set_xlabel("time [s]")
-    fig.tight_layout()
-    return fig
-
-
-def _fig_residuals(art: Any) -> Figure:
-    fig = Figure(figsize=(8, 6.5))
-    ax0, ax1, ax2 = fig.subplots(3, 1)
-    r = art.results.get("residuals", {}).get("validation", {})
-    ax0.plot(art["fit/validation/t"], art["residuals/validation/e"], lw=0.7)
-    ax0.set_title("validation residual (estimated IC)")
-    ax0.set_ylabel("e [V]")
-    lags, xl = art["residuals/validation/lags"], art["residuals/validation/xlags"]
-    ax1.stem(lags, art["residuals/validation/autocorr"], basefmt=" ")
-    ax2.stem(xl, art["residuals/validation/xcorr"], basefmt=" ")
-    for ax, b, title in (
-        (ax1, r.get("autocorr_bound"), "residual autocorrelation"),
-        (ax2, r.get("xcorr_bound"), "input-residual cross-correlation"),
-    ):
-        if b is not None:
-            ax.axhspan(-b, b, color="C2", alpha=0.15, label=f"{100 * r['confidence']:.0f} % bound")
-        ax.set_title(title)
-        ax.legend(fontsize=8, loc="upper right")
-    ax2.set_xlabel("lag [samples]")
-    fig.tight_layout()
-    return fig
-
-
-def figures(artefact: Any) -> dict[str, Figure]:
-    """Fit before preprocessing, estimation/validation windows, fit after, residuals.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The identify stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (sensor voltage in V, time in s).
-    """
-    return {
-        "fit_raw": _fig_raw(artefact),
-        "windows": _fig_windows(artefact),
-        "fit_windows": _fig_fit(artefact),
-        "residuals": _fig_residuals(artefact),
-    }

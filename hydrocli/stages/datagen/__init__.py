@@ -28,13 +28,13 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from matplotlib.figure import Figure
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli import signals
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.datagen.figures import figures
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
 __all__ = [
@@ -593,34 +593,3 @@ def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
     if "command" in rec:
         out["tracking_rms"] = float(np.sqrt(np.mean((rec["command"] - y) ** 2)))
     return out
-
-
-def figures(artefact: Any) -> dict[str, Figure]:
-    """Input and output of the record.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The datagen stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (force in kN, plant input in V, time in s).
-    """
-    fig = Figure(figsize=(8, 5.5))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    t = artefact["t"]
-    if "command" in artefact:
-        ax1.step(t, artefact["command"] / 1e3, where="post", lw=0.5, color="0.6", label="command")
-    ax1.plot(t, artefact["y"] / 1e3, lw=0.9, label="measured force")
-    ax1.set_ylabel("force [kN]")
-    ax1.legend(loc="upper right", fontsize=8)
-    ax1.set_title(f"identification data ({artefact.results.get('source', '')})")
-    ax2.step(t, artefact["u"], where="post", lw=0.7, color="C1")
-    ax2.set_ylabel("plant input u [V]")
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return {"input_output": fig}

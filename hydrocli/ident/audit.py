@@ -1,0 +1,331 @@
+"""Audit of an identified model: frequency responses, the band the data support, comparison
+with a reference (the simulator's linearisation, or an empirical estimate from the data).
+
+* :func:`valid_band` -- the frequencies an identification record can speak for: above the
+  lowest frequency the estimation window resolves (one period in it), below the Nyquist
+  frequency and the excitation's upper band edge;
+* :func:`empirical_tf` -- a non-parametric transfer-function estimate from the record
+  (``scipy.signal.csd`` / ``welch``): from the command to both signals when the loop was
+  closed (the command is uncorrelated with the noise the loop feeds back), else ``u -> y``;
+* :func:`confidence_band` -- the model's frequency response over parameter draws from the
+  estimate's covariance (log-normal: the output-error fit works in log space);
+* :func:`compare` -- static-gain ratio and magnitude/phase errors over a band.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import signal as sps
+
+from hydrocli.ident.estimate import Estimate
+
+__all__ = [
+    "Band",
+    "EmpiricalTF",
+    "frequency_grid",
+    "response",
+    "ss_response",
+    "valid_band",
+    "empirical_tf",
+    "confidence_band",
+    "compare",
+    "magnitude_db",
+    "phase_deg",
+]
+
+
+@dataclass(frozen=True)
+class Band:
+    """A frequency band [rad/s] and what bounds it.
+
+    Parameters
+    ----------
+    low, high : float
+        Edges [rad/s].
+    low_reason, high_reason : str
+        What sets each edge (e.g. ``"estimation window"``, ``"Nyquist frequency"``).
+    """
+
+    low: float
+    high: float
+    low_reason: str
+    high_reason: str
+
+    def as_dict(self) -> dict:
+        """JSON-able form: ``low``, ``high`` [rad/s] and the reasons."""
+        return {
+            "low": float(self.low),
+            "high": float(self.high),
+            "low_reason": self.low_reason,
+            "high_reason": self.high_reason,
+        }
+
+
+@dataclass(frozen=True)
+class EmpiricalTF:
+    """A non-parametric frequency-response estimate.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        Frequencies [rad/s] (DC excluded).
+    H : numpy.ndarray
+        Complex response at ``omega``.
+    coherence : numpy.ndarray
+        Magnitude-squared coherence of the estimate's input and output, 0..1.
+    method : str
+        How it was estimated (one line).
+    """
+
+    omega: np.ndarray
+    H: np.ndarray
+    coherence: np.ndarray
+    method: str
+
+
+def frequency_grid(low: float, high: float, n: int = 200) -> np.ndarray:
+    """``n`` log-spaced frequencies from ``low`` to ``high`` [rad/s].
+
+    Parameters
+    ----------
+    low, high : float
+        Band edges [rad/s], ``0 < low < high``.
+    n : int, optional
+        Number of points.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    return np.logspace(np.log10(low), np.log10(high), n)
+
+
+def response(num: np.ndarray, den: np.ndarray, omega: np.ndarray) -> np.ndarray:
+    """Frequency response of a continuous TF (highest power of s first).
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Coefficients.
+    omega : numpy.ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex ``G(j omega)``.
+    """
+    s = 1j * np.asarray(omega, dtype=float)
+    return np.polyval(np.asarray(num, float), s) / np.polyval(np.asarray(den, float), s)
+
+
+def ss_response(
+    A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: np.ndarray
+) -> np.ndarray:
+    """Frequency response ``C (j omega I - A)^-1 B + D`` of a SISO state-space model.
+
+    Parameters
+    ----------
+    A, B, C, D : numpy.ndarray
+        State-space matrices (continuous time).
+    omega : numpy.ndarray
+        Frequencies [rad/s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex response.
+    """
+    A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
+    d = float(np.asarray(D, dtype=float).ravel()[0]) if np.size(D) else 0.0
+    eye = np.eye(A.shape[0])
+    b = B.reshape(-1)
+    c = C.reshape(-1)
+    return np.array([c @ np.linalg.solve(1j * w * eye - A, b) + d for w in omega])
+
+
+def magnitude_db(H: np.ndarray) -> np.ndarray:
+    """``20 log10 |H|`` [dB].
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        Complex response.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(np.abs(H))
+
+
+def phase_deg(H: np.ndarray) -> np.ndarray:
+    """Unwrapped phase [deg] (unwrapped along the frequency axis).
+
+    Parameters
+    ----------
+    H : numpy.ndarray
+        Complex response.
+
+    Returns
+    -------
+    numpy.ndarray
+    """
+    return np.degrees(np.unwrap(np.angle(H)))
+
+
+def valid_band(window: float, dt: float, excitation_high: float | None = None) -> Band:
+    """The band an identification record supports.
+
+    Parameters
+    ----------
+    window : float
+        Length of the estimation window [s]: below ``2 pi / window`` it holds less than one
+        period, so a model's response there is extrapolated, not identified.
+    dt : float
+        Sample time [s]: nothing above the Nyquist frequency ``pi / dt`` is in the data.
+    excitation_high : float, optional
+        Upper band edge of the excitation [rad/s] (-3 dB of its spectrum); above it the input
+        carries little power and the model is assumed rather than identified.
+
+    Returns
+    -------
+    Band
+    """
+    low = 2.0 * np.pi / window
+    nyquist = np.pi / dt
+    if excitation_high is not None and excitation_high < nyquist:
+        return Band(low, float(excitation_high), "estimation window", "excitation band edge")
+    return Band(low, nyquist, "estimation window", "Nyquist frequency")
+
+
+def empirical_tf(
+    u: np.ndarray,
+    y: np.ndarray,
+    dt: float,
+    command: np.ndarray | None = None,
+    segments: int = 8,
+) -> EmpiricalTF:
+    """Welch estimate of the transfer function ``u -> y`` from a record.
+
+    Parameters
+    ----------
+    u, y : numpy.ndarray
+        Plant input and output (same sample instants).
+    dt : float
+        Sample time [s].
+    command : numpy.ndarray, optional
+        The closed loop's command: then ``H = S_ry / S_ru`` (indirect estimate, consistent
+        under feedback because the command is uncorrelated with the noise), and the
+        coherence is that of ``r -> y``.  Without it, ``H = S_uy / S_uu`` (H1).
+    segments : int, optional
+        About this many Hann-windowed segments (50 % overlap) are averaged.
+
+    Returns
+    -------
+    EmpiricalTF
+    """
+    u, y = np.asarray(u, float), np.asarray(y, float)
+    nper = int(2 ** np.floor(np.log2(max(16, u.size // max(1, segments)))))
+    nper = min(nper, u.size)
+    fs = 1.0 / dt
+    kw = dict(fs=fs, nperseg=nper, detrend="constant")
+    if command is not None:
+        r = np.asarray(command, float)
+        f, s_ry = sps.csd(r, y, **kw)
+        _, s_ru = sps.csd(r, u, **kw)
+        _, coh = sps.coherence(r, y, **kw)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = s_ry / s_ru
+        method = f"S_ry / S_ru (command -> force over command -> input), Welch, {nper} samples"
+    else:
+        f, s_uy = sps.csd(u, y, **kw)
+        _, s_uu = sps.welch(u, **kw)
+        _, coh = sps.coherence(u, y, **kw)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = s_uy / s_uu
+        method = f"S_uy / S_uu (H1), Welch, {nper} samples"
+    keep = f > 0
+    return EmpiricalTF(2.0 * np.pi * f[keep], H[keep], coh[keep], method)
+
+
+def confidence_band(
+    structure: object,
+    estimate: Estimate,
+    omega: np.ndarray,
+    rng: np.random.Generator,
+    draws: int = 200,
+    level: float = 0.95,
+) -> dict[str, np.ndarray] | None:
+    """Pointwise band of the model's Bode plot over parameter draws from the covariance.
+
+    Parameters are drawn log-normally, ``theta exp(q)`` with ``q ~ N(0, cov / theta theta^T)``
+    (the output-error fit's log parametrisation, where its covariance is linearised).
+
+    Parameters
+    ----------
+    structure : hydrocli.ident.model.Structured
+        The model structure (``num_den(theta)``).
+    estimate : Estimate
+        The fit: ``values`` and ``cov``.
+    omega : numpy.ndarray
+        Frequencies [rad/s].
+    rng : numpy.random.Generator
+        Source of the draws.
+    draws : int, optional
+        Number of parameter draws.
+    level : float, optional
+        Coverage of the band.
+
+    Returns
+    -------
+    dict or None
+        ``magnitude_low/high`` [dB] and ``phase_low/high`` [deg] at ``omega``; ``None`` when
+        the covariance is not finite (parameters not identifiable).
+    """
+    theta = np.asarray(estimate.values, float)
+    cov = np.asarray(estimate.cov, float)
+    if not (np.all(np.isfinite(cov)) and np.all(theta > 0)):
+        return None
+    cov_q = cov / np.outer(theta, theta)
+    q = rng.multivariate_normal(np.zeros(theta.size), cov_q, size=draws, method="eigh")
+    mags, phases = [], []
+    for row in q:
+        num, den = structure.num_den(theta * np.exp(row))  # type: ignore[attr-defined]
+        H = response(num, den, omega)
+        mags.append(magnitude_db(H))
+        phases.append(phase_deg(H))
+    a = 50.0 * (1.0 - level)
+    m, p = np.array(mags), np.array(phases)
+    return {
+        "magnitude_low": np.percentile(m, a, axis=0),
+        "magnitude_high": np.percentile(m, 100.0 - a, axis=0),
+        "phase_low": np.percentile(p, a, axis=0),
+        "phase_high": np.percentile(p, 100.0 - a, axis=0),
+    }
+
+
+def compare(model: np.ndarray, reference: np.ndarray) -> dict[str, float]:
+    """Magnitude and phase errors of a model's response against a reference, over a grid.
+
+    Parameters
+    ----------
+    model, reference : numpy.ndarray
+        Complex responses on the same frequencies (the band to judge).
+
+    Returns
+    -------
+    dict
+        ``max_magnitude_error_db``, ``rms_magnitude_error_db`` and ``max_phase_error_deg``
+        (the phase difference wrapped to +-180 deg).
+    """
+    dm = magnitude_db(model) - magnitude_db(reference)
+    dp = np.degrees(np.angle(model / reference))
+    return {
+        "max_magnitude_error_db": float(np.max(np.abs(dm))),
+        "rms_magnitude_error_db": float(np.sqrt(np.mean(dm**2))),
+        "max_phase_error_deg": float(np.max(np.abs(dp))),
+    }

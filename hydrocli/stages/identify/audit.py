@@ -1,0 +1,234 @@
+"""The identify stage's audit: the identified model against the truth where it is known.
+
+A simulated record was made by the nonlinear simulator, so its linearisation at the record's
+operating point (:func:`hydrocli.plant.linear.linearise`, at the mean recorded force and the
+supply pressure the simulator settled at) is the truth the model should match over the band
+the data support.  An imported record has no truth: the same Bode plot shows an empirical
+transfer-function estimate from the data instead (it is shown for simulated runs too).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import control
+import numpy as np
+
+from hydrocli.control.design import loop_tf
+from hydrocli.control.pid import PID
+from hydrocli.ident import audit as ia
+from hydrocli.plant.linear import linearise
+from hydrocli.plant.nonlinear import settled_supply_pressure
+from hydrocli.stages.base import Dataset, StageContext
+from hydrocli.stages.physics import plant_params
+
+__all__ = ["Audit", "RECORD_FACTOR", "audit", "gain_crossover"]
+
+#: Record length in slowest time constants of the plant that sees its static gain (the
+#: datagen design rule; the estimation half then lasts 5 tau, a step settles to < 1 %).
+RECORD_FACTOR = 10.0
+#: Parameter draws for the model's confidence band.
+DRAWS = 200
+
+
+@dataclass
+class Audit:
+    """What the audit found: JSON-able ``results`` and the Bode curves as ``datasets``.
+
+    Parameters
+    ----------
+    results : dict
+        Band, DC gains, errors, poles, crossovers (see :func:`audit`).
+    datasets : dict of str to Dataset
+        ``audit/...`` curves for the figure.
+    """
+
+    results: dict = field(default_factory=dict)
+    datasets: dict = field(default_factory=dict)
+
+
+def gain_crossover(num: np.ndarray, den: np.ndarray, pid: PID) -> float | None:
+    """Highest frequency where the sampled loop ``C(z) G_zoh(z)`` has unit gain [rad/s].
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Continuous plant, controller output [V] -> sensor [V].
+    pid : hydrocli.control.pid.PID
+        The manifest's controller.
+
+    Returns
+    -------
+    float or None
+        ``None`` if the loop gain never crosses 1 below the controller's Nyquist frequency.
+    """
+    L = loop_tf(control.tf(num, den), pid)
+    w = np.logspace(-3, np.log10(np.pi / pid.sample_time) - 1e-6, 4000)
+    mag = np.abs(np.asarray(L(np.exp(1j * w * pid.sample_time))).ravel())
+    above = np.flatnonzero(mag >= 1.0)
+    if above.size == 0 or above[-1] == w.size - 1:
+        return None
+    k = above[-1]  # log-linear interpolation of |L| = 1 between k and k + 1
+    a, b = np.log(mag[k]), np.log(mag[k + 1])
+    f = a / (a - b) if a != b else 0.0
+    return float(np.exp(np.log(w[k]) + f * (np.log(w[k + 1]) - np.log(w[k]))))
+
+
+def _truth(dg: Any, ctx: StageContext, y_volts: np.ndarray) -> dict | None:
+    """The simulator's linearisation at the record's operating point (simulated runs only)."""
+    r = getattr(dg, "results", {}) or {}
+    if r.get("source") != "simulated":
+        return None
+    plant = plant_params(ctx.bench, ctx.inputs)
+    p_s = float(settled_supply_pressure(plant, r.get("supply_pressure", plant.p_relief)))
+    force = y_volts / plant.K_fF
+    op, lo, hi = float(np.mean(force)), *np.percentile(force, [5.0, 95.0])
+
+    def lin(F: float) -> control.StateSpace:
+        return linearise(plant, p_s, F / plant.A_p)
+
+    ss = lin(op)
+    poles = np.linalg.eigvals(np.asarray(ss.A, float))
+    return {
+        "ss": ss,
+        "operating_point": {
+            "force": op,
+            "load_pressure": op / plant.A_p,
+            "supply_pressure": p_s,
+        },
+        "dc_gain": float(np.real(control.dcgain(ss))),
+        "dc_gain_range": sorted(float(np.real(control.dcgain(lin(F)))) for F in (lo, hi)),
+        "force_range": [float(lo), float(hi)],
+        "poles": poles,
+        "slowest_time_constant": float(1.0 / np.min(np.abs(poles.real))),
+    }
+
+
+def _pairs(z: np.ndarray) -> list[list[float]]:
+    z = np.asarray(z, complex)
+    z = z[np.argsort(np.abs(z))]
+    return [[float(v.real), float(v.imag)] for v in z]
+
+
+def audit(fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext) -> Audit:
+    """Compare the identified model with the truth (simulated) or the data (always).
+
+    Parameters
+    ----------
+    fits : hydrocli.stages.identify.Fits
+        The run's estimates (``final_tf``, ``pre["oe"]``).
+    structure : hydrocli.ident.model.Structured
+        The identified structure (for the confidence band's parameter draws).
+    prep : hydrocli.ident.preprocess.Prepared
+        The preprocessed record (sample time, estimation window).
+    dg : hydrocli.artefacts.Artefact
+        The datagen artefact.
+    ctx : hydrocli.stages.base.StageContext
+        Bench and controller of the manifest; ``ctx.rng("audit")`` draws the parameters.
+
+    Returns
+    -------
+    Audit
+        ``results``: ``band`` [rad/s], ``dc_gain`` (model, linearisation, ratio, range),
+        ``errors`` over the band (dB, deg), ``poles`` side by side [rad/s], ``crossover``
+        [rad/s] of the manifest's loop on the model (and on the linearisation), the record's
+        length against the one that would see the slowest pole, and the empirical estimate's
+        method; ``datasets`` the Bode curves.
+    """
+    num, den = fits.final_tf
+    est_window = (prep.estimation.stop - prep.estimation.start) * prep.dt
+    edge = ((getattr(dg, "results", {}) or {}).get("excitation_band") or {}).get("high")
+    band = ia.valid_band(est_window, prep.dt, edge)
+    truth = _truth(dg, ctx, np.asarray(dg["y"], float) * ctx.bench.sensor.gain)
+    lo = min(band.low, 1.0 / truth["slowest_time_constant"]) / 3 if truth else band.low / 3
+    pid = PID.from_settings(ctx.controller)
+    wc = gain_crossover(num, den, pid)
+    w = ia.frequency_grid(lo, max(np.pi / prep.dt, 1.5 * (wc or 0.0)), 300)
+    H = ia.response(num, den, w)
+    ds = {
+        "audit/omega": Dataset(w, "rad/s", "frequencies of the audit's Bode curves"),
+        "audit/model/magnitude": Dataset(ia.magnitude_db(H), "dB", "identified model |G|"),
+        "audit/model/phase": Dataset(ia.phase_deg(H), "deg", "identified model phase"),
+    }
+    cb = ia.confidence_band(structure, fits.pre["oe"], w, ctx.rng("audit"), DRAWS)
+    for k, v in (cb or {}).items():
+        unit = "dB" if k.startswith("magnitude") else "deg"
+        ds[f"audit/model/{k}"] = Dataset(v, unit, f"identified model, 95 % band: {k}")
+    emp = _empirical(dg, prep.dt, ctx.bench.sensor.gain)
+    ds |= {
+        "audit/data/omega": Dataset(emp.omega, "rad/s", "frequencies of the empirical estimate"),
+        "audit/data/magnitude": Dataset(ia.magnitude_db(emp.H), "dB", "empirical |G| (Welch)"),
+        "audit/data/phase": Dataset(
+            np.degrees(np.angle(emp.H)), "deg", "empirical phase (wrapped)"
+        ),
+        "audit/data/coherence": Dataset(emp.coherence, "", "coherence of the estimate"),
+    }
+    out: dict[str, Any] = {
+        "truth": "none: imported record (the Bode plot shows the empirical estimate)",
+        "band": band.as_dict(),
+        "empirical": emp.method,
+        "dc_gain": {"model": _dc(num, den)},
+        "poles": {"model": _pairs(np.roots(den))},
+        "crossover": {"model": wc, "controller": "manifest PID"},
+        "confidence_band": "95 % of 200 parameter draws from the covariance"
+        if cb
+        else "none: the covariance is not finite",
+        "record": {
+            "estimation_window": est_window,
+            "duration": float(len(dg["t"]) * (dg["t"][1] - dg["t"][0])),
+        },
+    }
+    if truth is not None:
+        _against_truth(out, ds, truth, num, den, w, band, pid)
+    return Audit(out, ds)
+
+
+def _against_truth(out, ds, truth, num, den, w, band, pid) -> None:
+    ss = truth["ss"]
+    A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
+    Ht = ia.ss_response(A, B, C, D, w)
+    ds["audit/linearisation/magnitude"] = Dataset(
+        ia.magnitude_db(Ht), "dB", "simulator's linearisation |G| at the operating point"
+    )
+    ds["audit/linearisation/phase"] = Dataset(
+        ia.phase_deg(Ht), "deg", "simulator's linearisation phase at the operating point"
+    )
+    inside = (w >= band.low) & (w <= band.high)
+    Hm = ia.response(num, den, w)
+    model_dc = out["dc_gain"]["model"]
+    out["truth"] = "linearisation of the nonlinear simulator at the record's operating point"
+    out["operating_point"] = truth["operating_point"]
+    out["dc_gain"].update(
+        linearisation=truth["dc_gain"],
+        ratio=(model_dc / truth["dc_gain"]) if model_dc is not None else None,
+        linearisation_range=truth["dc_gain_range"],
+        force_range=truth["force_range"],
+    )
+    out["errors"] = ia.compare(Hm[inside], Ht[inside]) if inside.any() else {}
+    out["poles"]["linearisation"] = _pairs(truth["poles"])
+    num_t, den_t = control.ss2tf(ss).num[0][0], control.ss2tf(ss).den[0][0]
+    out["crossover"]["linearisation"] = gain_crossover(np.ravel(num_t), np.ravel(den_t), pid)
+    tau = truth["slowest_time_constant"]
+    out["record"].update(
+        slowest_time_constant=tau,
+        record_needed=RECORD_FACTOR * tau,
+        record_factor=RECORD_FACTOR,
+    )
+
+
+def _dc(num: np.ndarray, den: np.ndarray) -> float | None:
+    return float(num[-1] / den[-1]) if den[-1] != 0 else None
+
+
+def _empirical(dg: Any, dt: float, K_fF: float) -> ia.EmpiricalTF:
+    u = np.asarray(dg["u"], float)
+    y = np.asarray(dg["y"], float) * K_fF
+    step = max(1, int(round(dt / float(dg["t"][1] - dg["t"][0]))))
+    cmd = np.asarray(dg["command"], float) * K_fF if "command" in getattr(dg, "data", {}) else None
+    emp = ia.empirical_tf(u[::step], y[::step], dt, None if cmd is None else cmd[::step])
+    # the sampled record lags the continuous model by the hold's half sample: remove it
+    H = emp.H * np.exp(0.5j * emp.omega * dt)
+    return ia.EmpiricalTF(
+        emp.omega, H, emp.coherence, emp.method + ", half-sample hold delay removed"
+    )
