@@ -195,6 +195,15 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "dc_gain": _K("V/V", "DC gain of the model used downstream"),
         "warnings": _K("", "what weakens the identification"),
         "closed_loop": _K("", "Eq. 13 fitted from force command to force (if closed_loop_fit)"),
+        "experiment": _K("", "how the record was made: source, configuration, approach"),
+        "audit": _K(
+            "",
+            "model against the truth (simulated: the linearisation at the operating point) "
+            "and the data: band [rad/s], dc_gain, errors [dB, deg], poles [rad/s], crossover "
+            "[rad/s], record [s]",
+        ),
+        "checks": _K("", "each conclusion against its threshold (name, value, limit, passed)"),
+        "checks_failed": _K("", "names of the failed checks"),
     },
     "tune": {
         "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
