@@ -22,11 +22,11 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from hydrocli import __version__, artefacts, interrupts, manifest, runner, stages
+from hydrocli import __version__, interrupts, manifest, stages
 from hydrocli.errors import (
     EXIT_BROKEN_PIPE,
     EXIT_ENVIRONMENT,
@@ -36,6 +36,28 @@ from hydrocli.errors import (
     InputError,
     Interrupted,
 )
+
+
+class _Lazy:
+    """A module imported on first use: ``hydrocli --help`` and ``validate`` never load the
+    artefact layer (h5py, numpy) or the runner."""
+
+    def __init__(self, name: str):
+        self._name = name
+
+    def __getattr__(self, attr: str) -> Any:
+        import importlib
+
+        return getattr(importlib.import_module(self._name), attr)
+
+
+if TYPE_CHECKING:
+    from hydrocli import artefacts, runner
+
+    _Reporter = runner.Reporter
+else:
+    artefacts, runner = _Lazy("hydrocli.artefacts"), _Lazy("hydrocli.runner")
+    _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
 
 app = typer.Typer(
     name="hydrocli",
@@ -179,7 +201,7 @@ def _dump(obj: Any) -> None:
     typer.echo(text)
 
 
-class ConsoleReporter(runner.Reporter):
+class ConsoleReporter(_Reporter):
     """Prints why each stage runs, and progress bars when stderr is a terminal."""
 
     def __init__(self, quiet: bool):

@@ -1,6 +1,7 @@
 """Physical quantities in manifests: ``"63 mm"``, ``"6 MPa"``, ``"20 L/min"`` -> SI floats.
 
-Units are parsed once, at manifest load, with pint; everything inside hydrocli is SI.
+Units are parsed once, at manifest load, with pint (an SI prefix on the unit itself, "6 MPa",
+without it); everything inside hydrocli is SI.
 A bare number is taken as already SI.
 """
 
@@ -9,12 +10,15 @@ from __future__ import annotations
 import math
 import re
 from functools import lru_cache
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
-import pint
 from pydantic import BeforeValidator, Field, WithJsonSchema
 
 __all__ = ["registry", "to_si", "Quantity", "limit"]
+
+
+if TYPE_CHECKING:
+    import pint
 
 
 @lru_cache(maxsize=1)
@@ -26,6 +30,8 @@ def registry() -> pint.UnitRegistry[Any]:
     pint.UnitRegistry
         Built on first call and cached.
     """
+    import pint  # only when a quantity carries a unit (pint takes ~0.5 s to load)
+
     ureg: pint.UnitRegistry[Any] = pint.UnitRegistry()
     ureg.define("rev = revolution")
     return ureg
@@ -72,8 +78,13 @@ def to_si(value: Any, unit: str) -> float:
             f"a unit, e.g. '{_example(unit)}'"
         )
     number = _finite(float(m.group(1)), value, unit)
-    if not m.group(2):
+    if not m.group(2) or m.group(2) == unit:
         return number
+    prefixed = _si_prefixed(number, m.group(2), unit)
+    if prefixed is not None:
+        return _finite(prefixed, value, unit)
+    import pint  # loaded by registry()
+
     ureg = registry()
     try:
         q: pint.Quantity[Any] = ureg.Quantity(number, ureg.parse_units(m.group(2)))
@@ -88,6 +99,20 @@ def to_si(value: Any, unit: str) -> float:
     except (OverflowError, ArithmeticError):
         si = math.inf
     return _finite(si, value, unit)
+
+
+#: SI prefixes of a plain unit symbol ("6 MPa" for Pa, "10 ms" for s) read without pint: most
+#: manifest quantities, so that loading a manifest seldom needs pint (~0.5 s to import).  The
+#: same numbers as pint's conversion (tested).
+_PREFIXES = {"k": 1e3, "M": 1e6, "G": 1e9, "m": 1e-3, "u": 1e-6, "µ": 1e-6, "n": 1e-9}
+_PREFIXABLE = frozenset({"Pa", "m", "N", "s", "V", "A", "W", "Hz"})  # not kg: no "mkg"
+
+
+def _si_prefixed(number: float, text: str, unit: str) -> float | None:
+    if unit in _PREFIXABLE and len(text) == len(unit) + 1 and text[1:] == unit:
+        factor = _PREFIXES.get(text[0])
+        return None if factor is None else number * factor
+    return None
 
 
 def _finite(x: float, value: Any, unit: str) -> float:

@@ -22,16 +22,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from functools import partial
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.control import kernels
-from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import discretise_plant
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
+
+if TYPE_CHECKING:  # imported where used (light imports)
+    pass
+
 
 __all__ = [
     "RobustnessSettings",
@@ -151,6 +152,10 @@ def evaluate_batch(
         ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled) [s],
         overshoot [%], IAE [V s], settled (1/0), in the order of :data:`METRICS`.
     """
+    from hydrocli.control import kernels
+    from hydrocli.control.metrics import step_metrics
+    from hydrocli.control.pid import discretise_plant
+
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
     out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)

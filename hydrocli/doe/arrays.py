@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
-import pyDOE3
 
 __all__ = [
     "Array",
@@ -105,6 +104,8 @@ def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
 @lru_cache(maxsize=1)
 def catalogue() -> dict[str, Array]:
     """All offered arrays, smallest first, keyed by standard name."""
+    import pyDOE3
+
     found: dict[str, Array] = {}
     for raw in pyDOE3.list_orthogonal_arrays():
         if raw in _SKIP:

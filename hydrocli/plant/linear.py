@@ -13,11 +13,15 @@ G is then dimensionless (V/V).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from hydrocli.plant.params import PlantParams
+
+if TYPE_CHECKING:  # imported where used (light imports)
+    import control
+
 
 __all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_point", "linearise"]
 
@@ -106,6 +110,8 @@ class LinearModel:
 
     def tf(self) -> control.TransferFunction:
         """The model as a python-control transfer function."""
+        import control
+
         num, den = self.num_den()
         return control.tf(num, den)
 
@@ -208,6 +214,8 @@ def zoh(sys: control.TransferFunction | control.StateSpace, dt: float) -> contro
     control.StateSpace
         The discrete system, sample time ``dt``.
     """
+    import control
+
     return control.c2d(control.ss(sys), dt, method="zoh")
 
 
@@ -327,6 +335,8 @@ def linearise(
         ``tau_v = 0`` it is comparable to :meth:`LinearModel.tf` of :func:`from_physical`
         plus the slow common-mode and supply-node poles the Eq. 12 structure leaves out.
     """
+    import control
+
     from hydrocli.plant import nonlinear as nl
 
     s0, cmd, par = operating_point(params, p_s, p_L)

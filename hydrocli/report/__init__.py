@@ -79,15 +79,15 @@ def build(manifest: Manifest, force: bool = False) -> Built:
     Built
         The two paths and a summary of what the report contains.
     """
-    from hydrocli.report import html, markdown
-    from hydrocli.report.collect import collect
-
     out = manifest.output_dir
     with artefacts.OutputLock(out):
         digest = inputs_digest(manifest)
         kept = None if force else _unchanged(out, digest)
         if kept is not None and not _claims_missing(manifest):
             return kept
+        from hydrocli.report import html, markdown  # only to rebuild
+        from hydrocli.report.collect import collect
+
         report = collect(manifest)
         if report.claims:  # beside the report, before it: a stamped report implies them
             from hydrocli.report import claims

@@ -30,8 +30,6 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, field_validator
 
-from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import (
     COLUMNS,
@@ -266,6 +264,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
+    from hydrocli.control.pid import PID
+
     tune = ctx.inputs.get("tune")
     if tune is None:
         found: dict[str, Any] = {"pid": PID.from_settings(ctx.controller)}
@@ -377,6 +377,8 @@ def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
 def _summary(
     res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
 ) -> dict[str, Any]:
+    from hydrocli.control.metrics import step_metrics
+
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
     levels = []
     bounds = [*starts.tolist(), command.size]

@@ -30,7 +30,6 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
-from hydrocli import signals
 from hydrocli.errors import InputError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -330,6 +329,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _excite(params: Params, t: np.ndarray, ctx: StageContext) -> np.ndarray:
+    from hydrocli import signals
+
     unit = "N" if params.configuration == "closed_loop" else "V"
     ex = params.excitation
     low, high = _level(ex.low, unit, "low"), _level(ex.high, unit, "high")
@@ -386,6 +387,7 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 
 def _simulated(params: Params, ctx: StageContext) -> StageOutput:
+    from hydrocli import signals
     from hydrocli.plant import nonlinear
     from hydrocli.stages.physics import pid_settings, plant_params
 

@@ -3,9 +3,11 @@ known, the experiment design against it)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from matplotlib.figure import Figure
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from matplotlib.figure import Figure
+
 
 __all__ = ["figures"]
 
@@ -23,6 +25,8 @@ def figures(artefact: Any) -> dict[str, Figure]:
     dict of str to matplotlib.figure.Figure
         Figure name -> figure (force in kN, plant input in V, time in s).
     """
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 5.5))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     t = artefact["t"]

@@ -24,28 +24,26 @@ converge, the SVF model, with a warning -- an error under ``require_convergence`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
-from hydrocli.ident.estimate import Estimate
-from hydrocli.ident.evaluate import Window, fit_table, simulate_window
-from hydrocli.ident.fit import residual_analysis
-from hydrocli.ident.model import GAIN_PARAMETERS, PlainTF, Structured
-from hydrocli.ident.oe import OutputErrorNLS
-from hydrocli.ident.preprocess import prepare
-from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
-from hydrocli.stages.identify import audit
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params
 from hydrocli.units import AngularSpeed, Duration, Quantity
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from hydrocli.ident.estimate import Estimate
+    from hydrocli.ident.evaluate import Window
+    from hydrocli.ident.model import Structured
+
 
 __all__ = [
     "REQUIRES",
@@ -174,6 +172,8 @@ class Params(StageConfig):
     @field_validator("parameters")
     @classmethod
     def _known(cls, v: list[str] | None) -> list[str] | None:
+        from hydrocli.ident.model import GAIN_PARAMETERS
+
         if v is None:
             return v
         if not v:
@@ -217,6 +217,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.StageError
         If ``require_convergence`` is set and the output-error fit did not converge.
     """
+    from hydrocli.ident.evaluate import fit_table
+    from hydrocli.ident.model import Structured
+    from hydrocli.stages.identify import audit
+
     rec = _record(ctx)
     free, source, warnings = _free_parameters(params, ctx)
     nominal = from_physical(plant_params(ctx.bench, ctx.inputs)).with_(**params.fixed)
@@ -317,6 +321,8 @@ def _windows_of(params: Params, t: np.ndarray) -> tuple[tuple, tuple]:
 
 
 def _prepare(params: Params, t: np.ndarray, u: np.ndarray, y: np.ndarray):
+    from hydrocli.ident.preprocess import prepare
+
     est, val = _windows_of(params, t)
     try:
         return prepare(
@@ -375,6 +381,8 @@ def _models(structure, fits: Fits) -> dict:
 
 
 def _windows(rec: Record, prep, params: Params) -> dict[str, Window]:
+    from hydrocli.ident.evaluate import Window
+
     u, y, dt = rec.u, rec.y, rec.dt
     return {
         "raw_full": Window(u, y, dt, slice(0, rec.t.size)),
@@ -411,6 +419,9 @@ def _model_and_fit_datasets(fits: Fits, windows: dict, params: Params) -> dict[s
 
 def _residuals(final_tf: tuple, windows: dict, params: Params, ds: dict) -> dict:
     """Residual tests of the final model on both windows (datasets added to ``ds``)."""
+    from hydrocli.ident.evaluate import simulate_window
+    from hydrocli.ident.fit import residual_analysis
+
     resid = {}
     for name in ("estimation", "validation"):
         w = windows[name]
@@ -553,6 +564,8 @@ def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
 
 def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str, list[str]]:
     """Manifest ``parameters`` win; else the orthogonal selection; else an error."""
+    from hydrocli.ident.model import GAIN_PARAMETERS
+
     warnings: list[str] = []
     if params.parameters is not None:
         return list(params.parameters), "manifest", warnings
@@ -582,6 +595,9 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
 
 def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
+    from hydrocli.ident.oe import OutputErrorNLS
+    from hydrocli.ident.svf import SVFLeastSquares
+
     try:
         svf = SVFLeastSquares(structure, params.svf.kind, params.svf.cutoff, params.svf.order)
         svf.fit(u[est], y[est], dt)
@@ -613,6 +629,8 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     """Eq. 13 fitted from the force command (as sensor volts) to the force.  That is the closed
     loop's response, not the plant's, so it is reported beside the plant model, never used as
     it."""
+    from hydrocli.ident.evaluate import Window, fit_table
+
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
         return None
     r = np.asarray(dg["command"], float) * K_fF
@@ -637,6 +655,10 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
 
 def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | None:
     """Plain TF of the manifest's orders: SVF, then OE started from the structured OE model."""
+    from hydrocli.ident.model import PlainTF
+    from hydrocli.ident.oe import OutputErrorNLS
+    from hydrocli.ident.svf import SVFLeastSquares
+
     if params.plain_tf is None:
         return None
     p = PlainTF(params.plain_tf.nb, params.plain_tf.na)
@@ -685,6 +707,7 @@ def _collinearity(e: Estimate, warnings: list[str], limit: float = 0.99) -> None
 
 
 def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel, str]:
+
     s: Structured = pre["structure"]
     if pre["oe"].converged:
         return s.model(pre["oe"].values), "oe_nls"
@@ -735,6 +758,8 @@ def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
 
 
 def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[str, Dataset]:
+    from hydrocli.ident.evaluate import simulate_window
+
     ds: dict[str, Dataset] = {}
     for name, tf in tfs.items():
         w = windows[name]

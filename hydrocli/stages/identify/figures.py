@@ -4,10 +4,13 @@ simulator's linearisation where the run is simulated)."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from matplotlib.figure import Figure
+
 
 __all__ = ["figures"]
 
@@ -18,6 +21,8 @@ def _fit_label(art: Any, model: str, window: str, conv: str) -> str:
 
 
 def _fig_raw(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 3.5))
     ax = fig.subplots()
     t = art["fit/raw_full/t"]
@@ -41,6 +46,8 @@ def _fig_raw(art: Any) -> Figure:
 
 
 def _fig_windows(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 3.2))
     ax = fig.subplots()
     ax.plot(art["fit/raw_full/t"], art["fit/raw_full/y"], lw=0.7, color="k")
@@ -57,6 +64,8 @@ def _fig_windows(art: Any) -> Figure:
 
 
 def _fig_fit(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 6))
     ax1, ax2 = fig.subplots(2, 1)
     src = art.results.get("model_source", "oe_nls")
@@ -87,6 +96,8 @@ def _fig_fit(art: Any) -> Figure:
 
 
 def _fig_residuals(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 6.5))
     ax0, ax1, ax2 = fig.subplots(3, 1)
     r = art.results.get("residuals", {}).get("validation", {})
@@ -135,6 +146,8 @@ def figures(artefact: Any) -> dict[str, Figure]:
 
 def _fig_bode(art: Any) -> Figure:
     """Bode plot of the data (Welch), the model with its 95 % band, and the linearisation."""
+    from matplotlib.figure import Figure
+
     a = art.results.get("audit", {})
     fig = Figure(figsize=(8, 6.5))
     ax_m, ax_p = fig.subplots(2, 1, sharex=True)

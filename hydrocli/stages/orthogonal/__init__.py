@@ -22,12 +22,11 @@ The stage's figures are in :mod:`.figures`, its summary in :mod:`.summary`.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from hydrocli.doe import arrays
-from hydrocli.doe import responses as simulation
 from hydrocli.outputs import check
 from hydrocli.stages.base import StageContext, StageOutput
 from hydrocli.stages.orthogonal import steps
@@ -50,6 +49,10 @@ from hydrocli.stages.orthogonal.ranking import (
 )
 from hydrocli.stages.orthogonal.steps import level_values
 from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from hydrocli.doe import responses as simulation
+
 
 __all__ = [
     "DEFAULT_FACTORS",
@@ -121,6 +124,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         If a table given in ``from_table`` has no factor or response column, or a run's
         closed loop is unstable and cannot be made stable (see ``on_unstable``).
     """
+    from hydrocli.doe import responses as simulation
+
     if ctx.from_table is not None:
         return analyse_table(ctx.from_table, params)
     nominal, plant = steps.nominal_model(ctx)
@@ -160,6 +165,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 def _stable_check(runs: simulation.Runs) -> dict[str, Any]:
     """``runs_stable``: how many runs of the design were simulated unstable (0 expected)."""
+    from hydrocli.doe import responses as simulation
+
     bad = [i + 1 for i, f in enumerate(runs.flags) if f & simulation.UNSTABLE]
     return check(
         "runs_stable",
@@ -180,6 +187,8 @@ def _simulated_results(
     runs: simulation.Runs,
     spread_info: dict[str, Any],
 ) -> dict[str, Any]:
+    from hydrocli.doe import responses as simulation
+
     base = nominal.as_dict()
     return {
         "array": dsg.array.name,

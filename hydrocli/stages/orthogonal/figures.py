@@ -9,8 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli.doe.responses import UNSTABLE
-
 __all__ = [
     "figures",
     "main_effects",
@@ -103,6 +101,8 @@ def step_responses(art: Any) -> Any:
         Sensor voltage [V] against time [s].
     """
     from matplotlib.figure import Figure
+
+    from hydrocli.doe.responses import UNSTABLE
 
     t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
     r = float(art["step/r"])

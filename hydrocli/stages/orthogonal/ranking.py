@@ -14,8 +14,6 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli.doe import analysis, arrays
-from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
 from hydrocli.plant.linear import PARAMETERS
@@ -70,6 +68,9 @@ def analyse(
         ``rank_by, goal, ranking, selected, responses, warnings`` (and
         ``not_selected_confounded`` when a gain-only factor was passed over).
     """
+    from hydrocli.doe import analysis
+    from hydrocli.doe import responses as simulation
+
     ds: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
     nlev = [int(levels[:, j].max()) + 1 for j in range(len(names))]
@@ -172,6 +173,8 @@ def _anova(
     resp: str,
     ds: dict[str, Dataset],
 ) -> dict[str, Any]:
+    from hydrocli.doe import analysis
+
     if not np.isfinite(y).all():
         return {"skipped": f"{int((~np.isfinite(y)).sum())} run(s) without a value"}
     pool = params.pool
@@ -394,6 +397,8 @@ def analyse_table(
         numeric.
     """
     import pandas as pd
+
+    from hydrocli.doe import arrays
 
     params = params or Params()
     cols = [str(c) for c in df.columns]

@@ -17,23 +17,23 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hydrocli.control.pid import PID, step_response
 from hydrocli.doe import arrays
-from hydrocli.doe import responses as simulation
-from hydrocli.doe import robustness as perm
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
-from hydrocli.plant import nonlinear as nl
-from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.orthogonal.params import UNITS, Params
 from hydrocli.stages.orthogonal.ranking import select_factors, selection_key
 from hydrocli.stages.physics import pid_settings, plant_params
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from hydrocli.doe import responses as simulation
+    from hydrocli.plant.linear import LinearModel
+
 
 __all__ = [
     "Design",
@@ -114,6 +114,8 @@ def make_design(params: Params, ctx: StageContext) -> Design:
     -------
     Design
     """
+    from hydrocli.doe import robustness as perm
+
     counts = [f.count for f in params.factors.values()]
     arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
     columns = arrays.assign(arr, counts)
@@ -138,6 +140,8 @@ def nominal_model(ctx: StageContext) -> tuple[LinearModel, PlantParams]:
         the nonlinear simulator starts from).
     plant : PlantParams
     """
+    from hydrocli.plant.linear import from_physical
+
     plant = plant_params(ctx.bench, ctx.inputs)
     return from_physical(plant, valve_lag=True), plant
 
@@ -168,6 +172,9 @@ def nominal_check(
     info : dict
         Step force, overshoots [%] and the difference without the spool lag.
     """
+    from hydrocli.control.pid import PID, step_response
+    from hydrocli.plant import nonlinear as nl
+
     force = params.check_force or 0.005 * float(ctx.bench.sensor.range)
     pid = PID.from_settings(ctx.controller)
     n = int(round(params.duration / pid.sample_time)) + 1
@@ -301,6 +308,8 @@ def stable_spread(
         run stable (the nominal loop itself, or absolute levels, are unstable): the message
         names the runs and their factor levels.
     """
+    from hydrocli.doe import responses as simulation
+
     design_rows = design.index(design.levels)
     unstable_first: list[int] = []
     for spread in SPREADS:
@@ -379,6 +388,8 @@ def simulate(models: list[LinearModel], params: Params, ctx: StageContext) -> si
     -------
     hydrocli.doe.responses.Runs
     """
+    from hydrocli.doe import responses as simulation
+
     batch = partial(
         simulation.simulate,
         controller=ctx.controller,
@@ -404,6 +415,8 @@ def take(runs: simulation.Runs, idx: np.ndarray | slice) -> simulation.Runs:
     -------
     Runs
     """
+    from hydrocli.doe import responses as simulation
+
     return simulation.Runs(
         runs.t,
         runs.y[idx],
@@ -428,6 +441,8 @@ def run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
     -------
     dict of str to Dataset
     """
+    from hydrocli.doe import responses as simulation
+
     ds = {
         f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
         for k, v in sim.values.items()
@@ -466,6 +481,8 @@ def robustness(
         ``ranking_robust`` [% of assignments giving the same selection]; None when the array
         offers a single assignment.
     """
+    from hydrocli.doe import robustness as perm
+
     if len(design.assignments) < 2:
         return {"skipped": "the array offers a single factor-to-column assignment"}, None
     lookup = {tuple(int(v) for v in r): float(y) for r, y in zip(design.rows, y_rows, strict=True)}
@@ -536,6 +553,8 @@ def sensitivity(
         ``sensitivity_agrees`` [% of the range selection also selected by |S|]; None when a
         derivative is undefined (an unstable or unsettled perturbed run).
     """
+    from hydrocli.doe import responses as simulation
+
     S = simulation.sensitivities(runs, params.sensitivity_step)
     resp = res["rank_by"]
     s = S[resp]

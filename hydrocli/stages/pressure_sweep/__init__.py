@@ -31,17 +31,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, StageConfig
 from hydrocli.outputs import check, checks_failed
-from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_relief, at_supply
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -49,6 +47,10 @@ from hydrocli.stages.physics import pid_settings, plant_params
 from hydrocli.stages.pressure_sweep.figures import figures
 from hydrocli.stages.pressure_sweep.summary import summary_markdown
 from hydrocli.units import Duration, Force, Pressure, Quantity
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from hydrocli.doe.optimum import MinimumVerdict
+
 
 __all__ = [
     "REQUIRES",
@@ -365,6 +367,8 @@ def simulate_cells(
     numpy.ndarray
         ``(cells, n)`` force responses [N].
     """
+    from hydrocli.plant import nonlinear as nl
+
     ref = np.empty((rows.shape[0], n))
     ref[:, :n_pre] = preload
     ref[:, n_pre:] = rows[:, 1:2]
@@ -411,6 +415,8 @@ class Grid:
 
 
 def _grid(params: Params, ctx: StageContext, plant: PlantParams) -> Grid:
+    from hydrocli.plant import nonlinear as nl
+
     ts = float(ctx.controller.sample_time)
     pressures, forces = grid(params, ctx.bench, ctx.inputs)
     n_pre = int(round(params.preload_time / ts))
@@ -640,6 +646,8 @@ def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) ->
     rule : str
         One line: which of the two, and why.
     """
+    from hydrocli.doe.optimum import SUPPORTED
+
     if verdict.verdict == SUPPORTED:
         return fitted, f"the fitted minimum {fitted / 1e6:.4g} MPa (supported by the data)"
     return raw_best, (
@@ -650,6 +658,8 @@ def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) ->
 
 def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVerdict:
     """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
+    from hydrocli.doe.optimum import judge_minimum
+
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
 
 

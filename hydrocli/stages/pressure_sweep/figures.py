@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from matplotlib.figure import Figure
+
 
 __all__ = ["figures"]
 
@@ -31,6 +34,8 @@ def figures(artefact: Any) -> dict[str, Figure]:
 
 
 def _surface(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     crit = art.results["criterion"]
     P, F = art["pressures"] / 1e6, art["forces"] / 1e3
     E = art[f"error/{crit}"]
@@ -54,6 +59,8 @@ def _surface(art: Any) -> Figure:
 
 
 def _fit(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     r = art.results
     fig = Figure(figsize=(7, 4.5))
     ax = fig.add_subplot()
@@ -89,6 +96,8 @@ def _fit(art: Any) -> Figure:
 
 
 def _steps(art: Any) -> Figure:
+    from matplotlib.figure import Figure
+
     P = art["pressures"]
     t = art["response/t"]
     resp = art["response/force"]

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from matplotlib.figure import Figure
+
 
 __all__ = ["figures"]
 
@@ -22,6 +25,8 @@ def figures(art: Any) -> dict[str, Figure]:
     -------
     dict of str to matplotlib.figure.Figure
     """
+    from matplotlib.figure import Figure
+
     r = art.results
     checks = r["checks"]
     fig = Figure(figsize=(8, 0.5 * len(checks) + 1.5), layout="constrained")

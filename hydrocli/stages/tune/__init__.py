@@ -20,8 +20,8 @@ and the effect of the BP-PID's online learning.
 
 from __future__ import annotations
 
-from hydrocli.control.pid import discretise_plant
-from hydrocli.control.store import load_controllers, to_datasets
+from typing import TYPE_CHECKING, Any
+
 from hydrocli.stages.base import StageContext, StageOutput
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
@@ -36,6 +36,10 @@ from hydrocli.stages.tune.params import (
 )
 from hydrocli.stages.tune.steps import plant_model
 from hydrocli.stages.tune.summary import summary_markdown
+
+if TYPE_CHECKING:
+    from hydrocli.control.bppid import BPPID
+    from hydrocli.control.pid import PID
 
 __all__ = [
     "Params",
@@ -81,6 +85,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         If the plant model cannot be had (see :func:`plant_model`).
     """
+    from hydrocli.control.pid import discretise_plant
+    from hydrocli.control.store import to_datasets
+
     ts = params.sample_time or ctx.controller.sample_time
     tf, source = plant_model(params, ctx)
     plant = discretise_plant(tf, ts)
@@ -104,3 +111,21 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
     return StageOutput(datasets, results)
+
+
+def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
+    """The tuned controllers of a tune artefact (:func:`hydrocli.control.store.load_controllers`).
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        A tune artefact.
+
+    Returns
+    -------
+    dict
+        ``{name: PID | BPPID}`` in the stored order.
+    """
+    from hydrocli.control.store import load_controllers as load
+
+    return load(artefact)

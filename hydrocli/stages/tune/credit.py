@@ -19,16 +19,17 @@ minus reference) over the seeds are the learning effect, reported with their spr
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from hydrocli.control.bppid import BPPID
-from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.tune.params import Params
 from hydrocli.stages.tune.steps import make_bppid, run_scenarios
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from hydrocli.control.bppid import BPPID
+
 
 __all__ = ["VARIANTS", "bppid_credit", "headline"]
 
@@ -45,6 +46,8 @@ def _networks(params: Params, ctx: StageContext, tuned: BPPID, ts: float, plant:
 
 
 def _variants(net: BPPID) -> dict[str, Any]:
+    from hydrocli.control.pid import PID
+
     frozen = net.copy()
     frozen.learning = False
     fixed = PID(*net.gains, net.sample_time, net.output_limit, net.derivative_filter)
@@ -52,6 +55,8 @@ def _variants(net: BPPID) -> dict[str, Any]:
 
 
 def _metrics(sim: dict) -> tuple[float, float, float]:
+    from hydrocli.control.metrics import step_metrics
+
     m = step_metrics(sim["t"], sim["y"], r=sim["r"], u=sim["u"])
     iae = float(np.trapezoid(np.abs(sim["r"] - sim["y"]), sim["t"]))
     return m.settling_time_2, m.overshoot, iae

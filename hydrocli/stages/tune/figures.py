@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    from matplotlib.figure import Figure
+
 
 __all__ = ["figures"]
 
@@ -44,6 +47,8 @@ def figures(art: Any) -> dict[str, Figure]:
 
 
 def _fig_robustness(art: Any, names: list[str]) -> Figure:
+    from matplotlib.figure import Figure
+
     rob = art.results["robustness"]
     sym = "sd " if rob["distribution"] == "normal" else "+/-"
     fig = Figure(figsize=(10, 4), layout="constrained")
@@ -68,6 +73,8 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
 
 
 def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
     t = art[f"{sc}/t"]
@@ -88,6 +95,8 @@ def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
 
 
 def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(8, 2.6 * len(scen) + 0.5), layout="constrained")
     axes = fig.subplots(len(scen), 1, squeeze=False)[:, 0]
     for ax, sc in zip(axes, scen, strict=True):
@@ -104,6 +113,8 @@ def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
 
 
 def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
     t = art[f"{scen[0]}/t"]
@@ -127,6 +138,8 @@ def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
 
 
 def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
+    from matplotlib.figure import Figure
+
     cols = min(3, len(scen))
     rows = math.ceil(len(scen) / cols)
     fig = Figure(figsize=(4 * cols, 3 * rows), layout="constrained")
@@ -155,6 +168,8 @@ _LABELS = {
 
 def _fig_credit(art: Any) -> Figure:
     """Seed 0's responses (manifest PID and the three BP-PID variants); per-seed spread."""
+    from matplotlib.figure import Figure
+
     c = art.results["bppid_credit"]
     sc = c["scenario"]
     fig = Figure(figsize=(11, 4.2), layout="constrained")

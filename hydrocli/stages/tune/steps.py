@@ -3,26 +3,21 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
-from hydrocli.control import kernels
 from hydrocli.control import robustness as rb
-from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-from hydrocli.control.design import (
-    closed_loop_poles,
-    loop_margins,
-    optimise_pid,
-    step_cost,
-    worst_damping,
-)
-from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.errors import InputError
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.tune.params import Params, Scenario
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import control
+
+    from hydrocli.control.bppid import BPPID
+    from hydrocli.control.pid import PID
+
 
 __all__ = [
     "plant_model",
@@ -61,6 +56,8 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
         If ``model`` is ``identified`` but there is no identify artefact, or its model is not a
         finite transfer function.
     """
+    import control
+
     art = ctx.inputs.get("identify")
     if art is not None and params.model == "identified":
         num = np.asarray(art["model/num"], dtype=float).ravel()
@@ -91,6 +88,8 @@ def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
 
 
 def _fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
+    from hydrocli.control.pid import PID
+
     g = params.pid or ctx.controller
     c = ctx.controller
     return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter)
@@ -118,6 +117,8 @@ def make_bppid(
     -------
     hydrocli.control.bppid.BPPID
     """
+    from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+
     b, c = params.bppid, ctx.controller
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
     w = init_weights(b.hidden, rng, b.init_scale)
@@ -139,6 +140,8 @@ def make_bppid(
 
 
 def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, x0: tuple) -> tuple:
+    from hydrocli.control.design import optimise_pid
+
     o, c = params.optimiser, ctx.controller
     seed = int(ctx.rng("optimiser").integers(2**31 - 1))
     res = optimise_pid(
@@ -230,6 +233,9 @@ def simulate(
     learning : dict
         Scenario -> whole-run IAE with learning and with the same network frozen.
     """
+    from hydrocli.control import kernels
+    from hydrocli.control.bppid import BPPID
+
     sims: dict[str, list[dict]] = {}
     exported = dict(ctrls)
     learning: dict[str, dict[str, float]] = {}
@@ -303,6 +309,8 @@ def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
     dict
         ``step`` (and ``after_change``) -> :meth:`StepMetrics.as_dict`.
     """
+    from hydrocli.control.metrics import step_metrics
+
     t, y, r, u = sim["t"], sim["y"], sim["r"], sim["u"]
     if sc.change_at is None:
         return {"step": step_metrics(t, y, r=r, u=u).as_dict()}
@@ -410,6 +418,8 @@ def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float)
     tuple
         ``(r, noise or None, (sample, plant) or None)``.
     """
+    from hydrocli.control.pid import discretise_plant
+
     K_fF = ctx.bench.sensor.gain
     r = _reference(sc, n, ts, K_fF)
     noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
@@ -439,6 +449,8 @@ def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple
     state : tuple
         The packed end states ``(cs, w, vel)`` (rows: scenarios).
     """
+    from hydrocli.control import kernels
+
     c.reset()
     n = inputs[0][0].size
     r = np.array([x[0] for x in inputs])
@@ -506,6 +518,10 @@ def results_of(
     -------
     dict
     """
+    from hydrocli.control.bppid import BPPID
+    from hydrocli.control.design import closed_loop_poles, loop_margins, step_cost, worst_damping
+    from hydrocli.control.pid import PID
+
     num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
     out_c: dict[str, Any] = {}
     for name, c in ctrls.items():

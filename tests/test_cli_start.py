@@ -1,0 +1,81 @@
+"""A CLI that starts at once: the stage parameter schemas and ``--help`` load no numerical
+library; ``validate`` loads none of the simulation/plotting stack (units may need pint)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from hydrocli import units
+
+#: What the stages compute and plot with (pint imports the top-level scipy package only).
+STACK = ("matplotlib", "numba", "control", "scipy.linalg", "scipy.signal", "scipy.optimize",
+         "scipy.stats", "scipy.integrate")  # fmt: skip
+HEAVY = (*STACK, "scipy", "pint", "h5py", "dask")
+
+
+def loaded_after(code: str) -> list[str]:
+    """The heavy (sub)packages a fresh interpreter holds after running ``code``."""
+    probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
+    out = subprocess.run(
+        [sys.executable, "-c", probe], capture_output=True, text=True, check=True
+    ).stdout
+    modules = set(json.loads(out.splitlines()[-1]))
+    return [m for m in (*HEAVY, "numpy") if m in modules]
+
+
+def test_stage_schemas_and_the_cli_import_without_the_numerical_stack():
+    loaded = loaded_after(
+        "import hydrocli.cli\nfrom hydrocli import stages\n"
+        "for s in stages.NAMES: stages.params_class(s).model_json_schema()"
+    )
+    assert not set(loaded) & set(HEAVY), loaded
+
+
+def test_help_loads_no_numerical_library():
+    loaded = loaded_after(
+        "import sys\nfrom hydrocli.cli import app\nsys.argv = ['hydrocli', '--help']\n"
+        "try:\n    app()\nexcept SystemExit:\n    pass"
+    )
+    assert loaded == [], loaded
+
+
+@pytest.mark.parametrize("name", ["paper", "quick"])
+def test_validate_loads_no_simulation_or_plotting_library(name):
+    """scipy may load: pint imports it, and so does pyDOE3 (the orthogonal-array catalogue
+    the orthogonal stage's design is checked against)."""
+    loaded = loaded_after(
+        "import sys\nfrom hydrocli.cli import app\n"
+        f"sys.argv = ['hydrocli', 'validate', '{name}']\n"
+        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
+    )
+    assert not set(loaded) & {"matplotlib", "numba", "control"}, loaded
+
+
+@pytest.mark.parametrize("unit", ["Pa", "m", "N", "s", "V", "A", "W", "Hz"])
+@pytest.mark.parametrize("prefix", ["", "k", "M", "G", "m", "u", "µ", "n"])
+def test_si_prefixes_read_without_pint_give_pint_s_numbers(unit, prefix):
+    ureg = units.registry()
+    text = prefix + unit
+    numbers = np.concatenate(
+        [np.round(np.random.default_rng(3).uniform(0, 1e4, 300), 3), [0.1, 0.3, 63, 2155, 6.4]]
+    )
+    for x in numbers:
+        got = units.to_si(f"{float(x)!r} {text}", unit)
+        ref = float(ureg.Quantity(float(x), ureg.parse_units(text)).to(unit).magnitude)
+        assert got == ref, (x, text)
+
+
+def test_other_units_still_go_through_pint():
+    assert units.to_si("20 L/min", "m^3/s") == pytest.approx(20e-3 / 60)
+    assert units.to_si("1440 rpm", "rad/s") == pytest.approx(1440 * 2 * np.pi / 60)
+    assert units.to_si("63 cm", "m") == pytest.approx(0.63)
+    assert units.to_si("159 kg", "kg") == 159.0 and units.to_si("2 g", "kg") == 0.002
+    with pytest.raises(ValueError, match="wrong unit"):
+        units.to_si("6 MN", "Pa")
+    with pytest.raises(ValueError, match="unknown unit"):
+        units.to_si("5 mkg", "kg")  # as pint: no prefix on a prefixed unit
