@@ -75,6 +75,12 @@ MAX_MANIFEST_BYTES = 1 << 20
 MAX_YAML_NODES = 100_000  # after alias expansion
 MAX_YAML_DEPTH = 40
 MAX_SAMPLES = 10_000_000  # samples in one record: duration / sample time
+#: The memory rule for every count and size a manifest gives: the largest array a stage would
+#: allocate from them must fit in ARRAY_BUDGET_BYTES of float64 values.  A bare count (levels,
+#: evaluation points, draws, neurons, seeds, ...) sizes at least one axis, so it is held to
+#: MAX_ARRAY_VALUES itself; a stage states its larger products in StageConfig.array_sizes.
+ARRAY_BUDGET_BYTES = 256 << 20
+MAX_ARRAY_VALUES = ARRAY_BUDGET_BYTES // 8
 
 
 class Strict(BaseModel):
@@ -222,6 +228,24 @@ class StageConfig(Strict):
 
     reads: list[str] = Field(default_factory=list, description="artefact names read")
     writes: str | None = Field(None, description="artefact name written (default: stage name)")
+
+    def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
+        """The largest arrays the stage would allocate from products of its keys.
+
+        Validation refuses any above :data:`MAX_ARRAY_VALUES` (a bare count is checked
+        without this method); a stage whose arrays multiply counts overrides it.
+
+        Parameters
+        ----------
+        sample_time : float
+            The manifest's controller sample time [s].
+
+        Returns
+        -------
+        dict of str to (float, str)
+            Dotted key inside the stage -> (values in that array, what the array is).
+        """
+        return {}
 
 
 class ExecutorSettings(Strict):
@@ -742,6 +766,7 @@ def _validate_stages(
     _check_artefacts(path, model, configs, lines)
     configs = _operating_reads(model, configs, registry)
     _check_record_lengths(path, model, configs, lines)
+    _check_array_sizes(path, model, configs, lines)
     order = _topological(path, configs, lines, registry)
     _check_required_inputs(path, configs, order, lines, registry)
     return {n: configs[n] for n in order}
@@ -790,6 +815,43 @@ def _check_record_lengths(path: Path, model: ManifestModel, configs: dict, lines
                 f"{samples:.3g} samples at a {step:g} s sample time (at most {MAX_SAMPLES:g}); "
                 "shorten the record or lengthen the sample time",
             )
+
+
+def _counts(node: Any, key: tuple[str, ...]) -> dict[tuple[str, ...], int]:
+    """Every integer inside a stage's validated parameters, by key path (aliases used)."""
+    if isinstance(node, bool):
+        return {}
+    if isinstance(node, int):
+        return {key: node}
+    if isinstance(node, BaseModel):
+        fields = type(node).model_fields
+        items = [(f.alias or n, getattr(node, n)) for n, f in fields.items()]
+    elif isinstance(node, dict):
+        items = [(str(k), v) for k, v in node.items()]
+    elif isinstance(node, list | tuple):
+        items = [(str(i), v) for i, v in enumerate(node)]
+    else:
+        return {}
+    out: dict[tuple[str, ...], int] = {}
+    for k, v in items:
+        out.update(_counts(v, (*key, k)))
+    return out
+
+
+def _check_array_sizes(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
+    """Refuse a count or product of counts making an array over :data:`ARRAY_BUDGET_BYTES`."""
+    budget = f"at most {MAX_ARRAY_VALUES} values, {ARRAY_BUDGET_BYTES >> 20} MiB of float64"
+    for stage, cfg in configs.items():
+        sizes = {k: (float(v), "a count sizes an array") for k, v in _counts(cfg, ()).items()}
+        for dotted, size in cfg.array_sizes(model.controller.sample_time).items():
+            sizes[tuple(dotted.split("."))] = size
+        for key, (values, what) in sizes.items():
+            if values > MAX_ARRAY_VALUES:
+                raise ManifestError(
+                    path,
+                    _k(lines, "stages", stage, *key),
+                    f"{values:.3g} values in one array ({what}); {budget}",
+                )
 
 
 #: Files stages write beside an artefact ``x.h5``: the bench recording ``x.recording.h5``.

@@ -273,6 +273,26 @@ def test_resample_brings_a_fast_record_into_range(tmp_path):
         imp(resample="1 s")
 
 
+def test_a_resample_beyond_the_record_budget_is_refused_before_allocating(cli, write_manifest):
+    """2000 s at 0.1 ms would be 2e7 samples: one line, exit 2, at import."""
+    folder = write_manifest(text="x: 1").parent
+    rows = ["time_s,valve_V,force_N"] + [f"{k / 20!r},0.1,{float(k % 7)}" for k in range(40001)]
+    (folder / "rec.csv").write_text("\n".join(rows) + "\n")
+    spec = {"file": "rec.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}
+    m = {
+        "experiment": "imp",
+        "artefacts": {"datagen": "datagen.h5"},
+        "stages": {"datagen": {"import": {**spec, "resample": "0.1 ms"}}},
+    }
+    r = cli("datagen", str(write_manifest(m)))
+    assert r.exit_code == 2, r.output
+    errors = [x for x in r.output.splitlines() if "error" in x]
+    assert len(errors) == 1 and "Traceback" not in r.output, r.output
+    line = errors[0]
+    assert "rec.csv: stages.datagen.import.resample" in line and "2e+07 samples" in line, line
+    assert "at most 1e+07" in line
+
+
 def test_the_stage_reads_no_file_itself(tmp_path):
     """The runner reads the recording (sources.imported_files); the stage only gets arrays."""
     (tmp_path / "recording.csv").write_text((DATA / "recording.csv").read_text())

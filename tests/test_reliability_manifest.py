@@ -21,13 +21,14 @@ def _check(cli, *args: str, match: str | None = None) -> None:
     assert elapsed < 5, elapsed
 
 
-def _text_with(key_path: tuple[str, ...], value) -> str:
+def _text_with(key_path: tuple[str, ...], value, *more: tuple[tuple[str, ...], object]) -> str:
     data = load_builtin("quick")
     data["output"] = "out"
-    node = data
-    for k in key_path[:-1]:
-        node = node[k]
-    node[key_path[-1]] = value
+    for path, v in ((key_path, value), *more):
+        node = data
+        for k in path[:-1]:
+            node = node.setdefault(k, {})
+        node[path[-1]] = v
     return yaml.safe_dump(data, sort_keys=False)
 
 
@@ -44,6 +45,13 @@ BAD_VALUES = [
     (("stages", "datagen", "duration"), "1e9 s", "<= 1e+06"),
     (("stages", "datagen", "duration"), "1e5 s", "samples"),
     (("stages", "datagen", "sample_time"), "1 ps", "samples"),
+    (("stages", "datagen", "sample_time"), "1 ps", "samples"),
+    (("stages", "datagen", "excitation", "n_steps"), 10**9, "excitation.n_steps"),
+    (("stages", "pressure_sweep", "fit_points"), 10**9, "pressure_sweep.fit_points"),
+    (("stages", "tune", "optimiser", "popsize"), 10**9, "256 MiB"),
+    (("stages", "tune", "robustness"), {"draws": 10**9}, "robustness.draws"),
+    (("stages", "orthogonal", "permutations"), 10**12, "orthogonal.permutations"),
+    (("stages", "bench", "flush_every"), 10**9, "bench.flush_every"),
     (("seed",), 2**64, "seed"),
     (("artefacts", "pressure_sweep"), "./sizing.h5", "same file as artefact 'sizing'"),
     (("artefacts", "pressure_sweep"), "sub/../sizing.h5", "same file"),
@@ -54,6 +62,37 @@ BAD_VALUES = [
 @pytest.mark.parametrize(("key", "value", "match"), BAD_VALUES, ids=lambda x: str(x)[:30])
 def test_absurd_values_are_rejected_at_validation(cli, write_manifest, key, value, match):
     _check(cli, str(write_manifest(text=_text_with(key, value))), match=match)
+
+
+#: Counts each within the budget whose product is an array beyond it: (edits, key, what).
+BAD_PRODUCTS = [
+    (
+        [(("stages", "tune", "duration"), "900 s"), (("stages", "tune", "scenarios"), None)],
+        "tune.scenarios",
+        "scenarios x samples",
+    ),
+    (
+        [(("stages", "tune", "duration"), "100 s"), (("stages", "tune", "robustness"), {})],
+        "tune.robustness.draws",
+        "draws x samples",
+    ),
+    (
+        [(("stages", "pressure_sweep", "duration"), "5000 s")],
+        "pressure_sweep.forces",
+        "pressures x forces x samples",
+    ),
+]
+
+
+@pytest.mark.parametrize(("edits", "key", "what"), BAD_PRODUCTS, ids=lambda x: str(x)[:40])
+def test_products_of_counts_beyond_the_array_budget_are_rejected(
+    cli, write_manifest, edits, key, what
+):
+    """The memory rule: the largest array a stage allocates fits in 256 MiB of float64."""
+    edits = [(k, [{"name": f"s{i}"} for i in range(40)] if v is None else v) for k, v in edits]
+    text = _text_with(*edits[0], *edits[1:])
+    _check(cli, str(write_manifest(text=text)), match=key)
+    assert what in cli("validate", str(write_manifest(text=text))).stderr
 
 
 def test_alias_bomb_is_bounded(cli, write_manifest):

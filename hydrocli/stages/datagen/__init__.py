@@ -31,7 +31,7 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli.errors import InputError
-from hydrocli.manifest import StageConfig, Strict
+from hydrocli.manifest import MAX_SAMPLES, StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.datagen.figures import figures
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
@@ -476,6 +476,7 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
                 f"jitter {100 * jitter:.3g} % > {100 * spec.sampling_tolerance:g} %); set "
                 "stages.datagen.import.resample to a sample time"
             )
+    _check_length(t, path, spec)
     if spec.resample is not None:
         t, (u, y, cmd) = _resample(t, u, y, cmd, spec.resample)
         period, resampled = spec.resample, True
@@ -543,6 +544,22 @@ def _check_time(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
             f"for a force-servo record (expected {low:g} to {SAMPLE_PERIOD_MAX:g} s); check "
             f"stages.datagen.import.units.time ({spec.units.time!r})"
             + ("" if spec.resample is not None else " or set import.resample")
+        )
+
+
+def _check_length(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
+    """Refuse a record, as read or as resampled, longer than :data:`MAX_SAMPLES` samples
+    (checked before the resampled grid is allocated)."""
+    span = float(t[-1] - t[0])
+    if spec.resample is None:
+        samples, how = float(t.size), "rows"
+    else:
+        samples, how = span / spec.resample + 1, f"samples resampled at {spec.resample:g} s"
+    if samples > MAX_SAMPLES:
+        raise InputError(
+            f"{path}: stages.datagen.import.resample: the {span:g} s record gives {samples:.3g} "
+            f"{how} (at most {MAX_SAMPLES:g} samples); lengthen import.resample or cut the "
+            "recording"
         )
 
 

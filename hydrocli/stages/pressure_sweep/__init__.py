@@ -155,6 +155,24 @@ class Params(StageConfig):
             )
         return self
 
+    def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
+        """The step responses of every cell, held together: pressures x forces x samples.
+
+        Parameters
+        ----------
+        sample_time : float
+            The controller sample time [s] the loop runs at.
+
+        Returns
+        -------
+        dict of str to (float, str)
+        """
+        n_p = DEFAULT_PRESSURE_POINTS if self.pressures is None else len(self.pressures)
+        n_f = len(DEFAULT_FORCE_FRACTIONS) if self.forces is None else len(self.forces)
+        samples = (self.preload_time + self.duration) / sample_time + 1
+        key = "forces" if self.forces is not None else "pressures"
+        return {key: (n_p * n_f * samples, "pressures x forces x samples of each step response")}
+
 
 REQUIRES: tuple[str, ...] = ()
 

@@ -184,3 +184,24 @@ class Params(StageConfig):
                 f"(scenarios: {', '.join(names)})"
             )
         return self
+
+    def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
+        """Every scenario's record, and every Monte Carlo draw's, simulated in one batch.
+
+        Parameters
+        ----------
+        sample_time : float
+            The manifest's controller sample time (used unless ``sample_time`` is set) [s].
+
+        Returns
+        -------
+        dict of str to (float, str)
+        """
+        samples = self.duration / (self.sample_time or sample_time) + 1
+        out = {"scenarios": (len(self.scenarios) * samples, "scenarios x samples per scenario")}
+        if self.robustness is not None:
+            out["robustness.draws"] = (
+                self.robustness.draws * samples,
+                "draws x samples per scenario: a serial run simulates them in one batch",
+            )
+        return out
