@@ -71,6 +71,7 @@ __all__ = [
 #: Default grid, relative to the bench: pressures over :func:`default_band`, forces as
 #: fractions of the max load.
 DEFAULT_PRESSURE_POINTS = 11
+DEFAULT_FORCE_POINTS = 10  # 10 %, 20 %, ... 100 % of the max load
 MEASURES = ("iae", "late_mean_abs", "peak")
 UNITS = {"iae": "N*s", "late_mean_abs": "N", "peak": "N"}
 LOAD_PRESSURE_RATIO = 2.0 / 3.0
@@ -168,7 +169,7 @@ class Params(StageConfig):
         dict of str to (float, str)
         """
         n_p = DEFAULT_PRESSURE_POINTS if self.pressures is None else len(self.pressures)
-        n_f = len(DEFAULT_FORCE_FRACTIONS) if self.forces is None else len(self.forces)
+        n_f = DEFAULT_FORCE_POINTS if self.forces is None else len(self.forces)
         samples = (self.preload_time + self.duration) / sample_time + 1
         key = "forces" if self.forces is not None else "pressures"
         return {key: (n_p * n_f * samples, "pressures x forces x samples of each step response")}
@@ -271,7 +272,7 @@ def grid(
     else:
         pressures = np.asarray(params.pressures, dtype=float)
     if params.forces is None:
-        forces = load * np.arange(1, 11) / 10
+        forces = load * np.arange(1, DEFAULT_FORCE_POINTS + 1) / DEFAULT_FORCE_POINTS
     else:
         forces = np.asarray(params.forces, dtype=float)
     return np.sort(pressures), forces
