@@ -13,6 +13,10 @@ CSV (``--format csv``): a folder (default ``<artefact>-csv/`` beside the artefac
 - one CSV per other 2-D dataset (``<group>__<name>.csv``), rows along the first axis, columns
   ``name_0 [units]``, ``name_1 [units]``, ...; higher-dimensional datasets are flattened to 2-D
   along the first axis (``index.csv`` keeps the true shape);
+- names never collide silently: a table whose file name another took first (groups ``a/b``
+  and ``a__b`` both give ``a__b.csv``) becomes ``a__b_2.csv``, a column whose header another
+  dataset of the table took (1-D ``gains_0`` beside 2-D ``gains``) becomes ``gains_2_0``, ...,
+  in sorted-path order (the same on every export);
 - ``index.csv`` -- where each dataset went: ``dataset, file, column, shape, units,
   description`` (a time axis shared by several records has one row per table);
 - ``results.json`` and ``provenance.json`` -- the stage's key results and provenance.
@@ -173,24 +177,57 @@ def _time_axis(art: artefacts.Artefact, group: str, length: int) -> str | None:
     return None
 
 
+def _unique(name: str, units: str, taken: Any) -> str:
+    """``name``, or ``name_2``, ``name_3``, ... -- the first whose header is not taken."""
+    base, k = name, 1
+    while _header(name, units) in taken:
+        k += 1
+        name = f"{base}_{k}"
+    return name
+
+
+#: Files of the CSV folder that no table may take.
+_FIXED_FILES = ("scalars.csv", "index.csv")
+
+
 class _Tables:
-    """The CSV tables being laid out: file -> header -> column, and where each dataset went."""
+    """The CSV tables being laid out: file -> header -> column, and where each dataset went.
+
+    Names never collide silently: a table whose file name another table took first (group
+    ``a/b`` and group ``a__b``; a 2-D ``a/b`` and a record of group ``a__b``) gets ``_2``,
+    ``_3``, ... in the order datasets are laid out (sorted paths), and so does a column whose
+    header another dataset of the table took (1-D ``gains_0`` beside 2-D ``gains``);
+    ``index.csv`` says where each went.
+    """
 
     def __init__(self, art: artefacts.Artefact):
         self.art = art
         self.columns: dict[str, dict[str, Any]] = {}
         self.index: list[dict[str, Any]] = []
         self.lengths: dict[str, set[int]] = {}
+        self.owners: dict[str, tuple] = {f: ("fixed", f) for f in _FIXED_FILES}
+        self.files: dict[tuple, str] = {}
+        self.headers: dict[str, dict[str, Any]] = {}  # file -> header -> what it holds
         for path in art.data:
             if np.ndim(art.data[path]) == 1:
                 group = _group_and_name(path)[0]
                 self.lengths.setdefault(group, set()).add(np.shape(art.data[path])[0])
 
+    def _claim(self, owner: tuple, stem: str) -> str:
+        if owner not in self.files:
+            name = _unique(stem, "", {f[: -len(".csv")] for f in self.owners})
+            self.owners[f"{name}.csv"] = owner
+            self.files[owner] = f"{name}.csv"
+        return self.files[owner]
+
     def file(self, group: str, length: int) -> str:
         stem = _file_stem(group)
         if len(self.lengths.get(group, ())) > 1:
             stem += f"_n{length}"
-        return f"{stem}.csv"
+        return self._claim(("record", group, length), stem)
+
+    def matrix_file(self, path: str) -> str:
+        return self._claim(("matrix", path), _file_stem(path))
 
     def row(self, path: str) -> dict[str, Any]:
         arr = np.asarray(self.art.data[path])
@@ -201,20 +238,37 @@ class _Tables:
             "description": self.art.descriptions.get(path, ""),
         }
 
-    def add(self, file: str, path: str, header: str, values: Any) -> None:
-        table = self.columns.setdefault(file, {})
-        if header not in table:
-            table[header] = values
-            self.index.append({**self.row(path), "file": file, "column": header})
+    def add(self, file: str, path: str, name: str, values: Any) -> None:
+        units = self.art.units.get(path, "")
+        taken = self.headers.setdefault(file, {})
+        if path in taken.values():  # a time axis shared by the record's signals: once
+            return
+        header = _header(_unique(name, units, taken), units)
+        taken[header] = path
+        self.columns.setdefault(file, {})[header] = values
+        self.index.append({**self.row(path), "file": file, "column": header})
+
+    def add_columns(self, file: str, path: str, name: str, flat: np.ndarray) -> None:
+        """A 2-D dataset as columns ``name_0``, ``name_1``, ...; ``name_2_0``, ... if taken."""
+        units = self.art.units.get(path, "")
+        taken = self.headers.setdefault(file, {})
+        base, k = name, 1
+        while any(_header(f"{name}_{j}", units) in taken for j in range(flat.shape[1])):
+            k += 1
+            name = f"{base}_{k}"
+        for j in range(flat.shape[1]):
+            header = _header(f"{name}_{j}", units)
+            taken[header] = (path, j)
+            self.columns.setdefault(file, {})[header] = flat[:, j]
+        self.index.append({**self.row(path), "file": file, "column": _header(f"{name}_*", units)})
 
     def add_record(self, group: str, length: int, path: str) -> str:
         """A 1-D signal into its record's table, with the record's time axis first."""
         file = self.file(group, length)
         time = _time_axis(self.art, group, length)
         if time is not None:
-            self.add(file, time, _header("t", self.art.units.get(time, "")), self.art.data[time])
-        name = _group_and_name(path)[1]
-        self.add(file, path, _header(name, self.art.units.get(path, "")), self.art.data[path])
+            self.add(file, time, "t", self.art.data[time])
+        self.add(file, path, _group_and_name(path)[1], self.art.data[path])
         return file
 
 
@@ -261,16 +315,10 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
         group, name = _group_and_name(path)
         flat = arr.reshape(arr.shape[0], -1)
         record = _time_axis(art, group, arr.shape[0])
-        file = tables.file(group, arr.shape[0]) if record else f"{_file_stem(path)}.csv"
+        file = tables.file(group, arr.shape[0]) if record else tables.matrix_file(path)
         if record:
-            tables.add(file, record, _header("t", art.units.get(record, "")), art.data[record])
-        units = art.units.get(path, "")
-        tables.columns.setdefault(file, {}).update(
-            {_header(f"{name}_{j}", units): flat[:, j] for j in range(flat.shape[1])}
-        )
-        tables.index.append(
-            {**tables.row(path), "file": file, "column": _header(f"{name}_*", units)}
-        )
+            tables.add(file, record, "t", art.data[record])
+        tables.add_columns(file, path, name, flat)
     frames = {name: pd.DataFrame(cols) for name, cols in tables.columns.items()}
     if scalars:
         frames["scalars.csv"] = pd.DataFrame(

@@ -199,3 +199,36 @@ def test_errors_and_cli(art_path, tmp_path, cli):
     assert "fake-csv" in cli("export", str(art_path)).output
     assert cli("export", str(art_path), "--format", "xlsx").exit_code == 2
     assert cli("export", str(tmp_path / "missing.h5")).exit_code == 3
+
+
+def test_colliding_names_are_disambiguated_never_dropped(tmp_path):
+    """``a/b`` (2-D) and ``a__b/y`` would share ``a__b.csv``; groups ``a/b`` and ``a__b`` too;
+    a 1-D ``g/gains_0`` and the columns of a 2-D ``g/gains``: each dataset keeps its own place,
+    the same on every export, and index.csv says where."""
+    ds = {
+        "a/b": Dataset(np.arange(8.0).reshape(4, 2), "V", "2-D, not a record"),
+        "a__b/y": Dataset(np.array([10.0, 11.0, 12.0, 13.0]), "N", "record of group a__b"),
+        "p/q/y": Dataset(np.array([1.0, 2.0, 3.0]), "N", "record of group p/q"),
+        "p__q/y": Dataset(np.array([4.0, 5.0, 6.0]), "N", "record of group p__q"),
+        "g/t": Dataset(np.arange(3.0), "s", "time"),
+        "g/gains": Dataset(np.arange(6.0).reshape(3, 2), "", "per-sample"),
+        "g/gains_0": Dataset(np.array([7.0, 8.0, 9.0]), "", "1-D named like a column"),
+    }
+    path = tmp_path / "clash.h5"
+    artefacts.write(path, "fake", StageOutput(ds, {}), {})
+    folder = export(path, "csv", tmp_path / "x").output
+    index = pd.read_csv(folder / "index.csv", keep_default_na=False)
+    assert set(index["dataset"]) == set(ds)
+    places = list(zip(index["file"], index["column"], strict=True))
+    assert len(set(places)) == len(places), places
+    for row in index.itertuples():
+        want = np.asarray(ds[row.dataset].data)
+        table = pd.read_csv(folder / row.file)
+        if want.ndim == 1:
+            np.testing.assert_array_equal(table[row.column], want)
+        else:
+            cols = [row.column.replace("*", str(j)) for j in range(want.shape[1])]
+            np.testing.assert_array_equal(table[cols].to_numpy(), want)
+    again = export(path, "csv", tmp_path / "y").output
+    for f in sorted(p.name for p in folder.iterdir()):
+        assert (folder / f).read_bytes() == (again / f).read_bytes(), f
