@@ -506,11 +506,21 @@ def _stages(registry: StageRegistry | None) -> StageRegistry:
 
 
 # --------------------------------------------------------------------------- loading
-BUILTIN = {"paper", "quick"}
+#: Packaged manifests: the paper's study, its quick variant, and six benches of other sizes.
+BUILTIN = {
+    "paper",
+    "quick",
+    "small",
+    "large",
+    "low-pressure",
+    "stiff-load",
+    "soft-load",
+    "slow-valve",
+}
 
 
 def builtin_path(name: str) -> Path:
-    """The packaged manifest ``name`` (``paper`` or ``quick``).
+    """The packaged manifest ``name`` (one of :data:`BUILTIN`).
 
     Parameters
     ----------

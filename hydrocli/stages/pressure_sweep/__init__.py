@@ -85,7 +85,7 @@ class Params(StageConfig):
 
     pressures: list[Pressure] | None = Field(
         None,
-        description="relief-valve operating pressures swept (default: 11 points from the "
+        description="relief-valve operating pressures swept (default: `points` pressures from the "
         "lowest supply that reaches max_load plus the lines' loss at the valve's rated flow, up "
         "to max(bench.relief.pressure, p_L / (2/3)), capped by bench.relief.max_pressure)",
     )
@@ -94,7 +94,14 @@ class Params(StageConfig):
     )
     forces: list[Force] | None = Field(
         None,
-        description="step force commands (default: 10 %, 20 %, ... 100 % of max_load)",
+        description="step force commands (default: force_points steps up to max_load: 10 %, "
+        "20 %, ... 100 % for the default 10)",
+    )
+    points: int = Field(
+        DEFAULT_PRESSURE_POINTS, ge=2, le=101, description="pressures of the default band"
+    )
+    force_points: int = Field(
+        DEFAULT_FORCE_POINTS, ge=1, le=100, description="forces of the default grid: max_load k / n, k = 1 .. n"
     )
     max_load: Force | None = Field(
         None,
@@ -143,7 +150,7 @@ class Params(StageConfig):
 
     @model_validator(mode="after")
     def _consistent(self) -> Params:
-        n = DEFAULT_PRESSURE_POINTS if self.pressures is None else len(self.pressures)
+        n = self.points if self.pressures is None else len(self.pressures)
         for key, degrees in (("degree", [self.degree]), ("fit_degrees", self.fit_degrees)):
             if max(degrees) >= n:
                 raise ValueError(
@@ -168,8 +175,8 @@ class Params(StageConfig):
         -------
         dict of str to (float, str)
         """
-        n_p = DEFAULT_PRESSURE_POINTS if self.pressures is None else len(self.pressures)
-        n_f = DEFAULT_FORCE_POINTS if self.forces is None else len(self.forces)
+        n_p = self.points if self.pressures is None else len(self.pressures)
+        n_f = self.force_points if self.forces is None else len(self.forces)
         samples = (self.preload_time + self.duration) / sample_time + 1
         key = "forces" if self.forces is not None else "pressures"
         return {key: (n_p * n_f * samples, "pressures x forces x samples of each step response")}
@@ -268,11 +275,11 @@ def grid(
     load = max_load(params, bench, inputs)
     if params.pressures is None:
         lo, hi = default_band(plant_params(bench, inputs), bench, load)
-        pressures = np.linspace(lo, hi, DEFAULT_PRESSURE_POINTS)
+        pressures = np.linspace(lo, hi, params.points)
     else:
         pressures = np.asarray(params.pressures, dtype=float)
     if params.forces is None:
-        forces = load * np.arange(1, DEFAULT_FORCE_POINTS + 1) / DEFAULT_FORCE_POINTS
+        forces = load * np.arange(1, params.force_points + 1) / params.force_points
     else:
         forces = np.asarray(params.forces, dtype=float)
     return np.sort(pressures), forces
