@@ -101,7 +101,10 @@ class Params(StageConfig):
         DEFAULT_PRESSURE_POINTS, ge=2, le=101, description="pressures of the default band"
     )
     force_points: int = Field(
-        DEFAULT_FORCE_POINTS, ge=1, le=100, description="forces of the default grid: max_load k / n, k = 1 .. n"
+        DEFAULT_FORCE_POINTS,
+        ge=1,
+        le=100,
+        description="forces of the default grid: max_load k / n, k = 1 .. n",
     )
     max_load: Force | None = Field(
         None,
