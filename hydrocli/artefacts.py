@@ -40,6 +40,8 @@ __all__ = [
     "check_regular",
     "is_valid",
     "save_figure",
+    "figure_bytes",
+    "FIGURE_METADATA",
     "write_text",
     "write_bytes",
     "write_json",
@@ -563,23 +565,65 @@ def is_valid(path: Path, stage: str) -> bool:
 
 
 # --------------------------------------------------------------------------- other files
-def save_figure(fig: Any, path: Path, dpi: int = 110) -> None:
-    """Save a matplotlib figure as PNG without timestamps or version metadata.
+#: Figure formats: matplotlib's metadata entries that would carry a time or a version (left
+#: out, so that the same figure gives the same bytes).
+FIGURE_METADATA: dict[str, dict[str, None]] = {
+    "png": {"Software": None},
+    "svg": {"Date": None, "Creator": None},
+    "pdf": {"CreationDate": None, "ModDate": None, "Producer": None, "Creator": None},
+}
+
+
+def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 110, salt: str = "hydrocli") -> bytes:
+    """A matplotlib figure as PNG, SVG or PDF bytes, without timestamps or version metadata.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    fmt : {"png", "svg", "pdf"}
+        Format.
+    dpi : int, optional
+        Resolution of a PNG [dots per inch].
+    salt : str, optional
+        Seeds the element ids of an SVG (give each figure of one page its own).
+
+    Returns
+    -------
+    bytes
+    """
+    import io
+
+    import matplotlib
+
+    buf = io.BytesIO()
+    with matplotlib.rc_context({"svg.hashsalt": salt}):
+        fig.savefig(buf, format=fmt, dpi=dpi, metadata=FIGURE_METADATA[fmt])
+    return buf.getvalue()
+
+
+def save_figure(fig: Any, path: Path, dpi: int = 110, close: bool = True) -> None:
+    """Save a matplotlib figure (format from the suffix: .png, .svg, .pdf) reproducibly.
 
     Parameters
     ----------
     fig : matplotlib.figure.Figure
         The figure.
     path : pathlib.Path
-        Destination ``.png`` (written atomically).
+        Destination (written atomically).
     dpi : int, optional
         Resolution [dots per inch].
+    close : bool, optional
+        Close the figure afterwards (False to save it in another format next).
     """
     import matplotlib.pyplot as plt
 
+    fmt = Path(path).suffix.lstrip(".").lower()
+    data = figure_bytes(fig, fmt, dpi, salt=Path(path).stem)
     with _atomic(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi, metadata={"Software": None})
-    plt.close(fig)
+        tmp.write_bytes(data)
+    if close:
+        plt.close(fig)
 
 
 def write_text(path: Path, text: str) -> None:

@@ -101,6 +101,14 @@ Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
 Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
+FigureFormat = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--figure-format",
+        help="png | svg | pdf: also write each figure in this format into figures/ "
+        "(repeatable; the PNG is always written).",
+    ),
+]
 IgnoreCode = Annotated[
     bool,
     typer.Option(
@@ -178,6 +186,17 @@ def _silence_stdout() -> None:
         os.dup2(devnull, sys.stdout.fileno())
     except (OSError, ValueError):
         pass
+
+
+def _formats(given: list[str] | None) -> tuple[str, ...]:
+    """``--figure-format`` values, checked (one-line error, exit 2)."""
+    out = tuple(f.lower() for f in given or [])
+    bad = [f for f in out if f not in runner.FIGURE_FORMATS]
+    if bad:
+        raise InputError(
+            f"--figure-format {bad[0]!r}: expected one of {', '.join(runner.FIGURE_FORMATS)}"
+        )
+    return out
 
 
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
@@ -292,11 +311,20 @@ def run_all(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Say what would run.")] = False,
     start: Annotated[str | None, typer.Option("--from", help="First stage to run.")] = None,
     until: Annotated[str | None, typer.Option("--until", help="Last stage to run.")] = None,
+    inputs_from: Annotated[
+        Path | None,
+        typer.Option(
+            "--inputs-from",
+            help="Copy the artefacts the chosen stages need but do not make (with --from) "
+            "from this output folder.",
+        ),
+    ] = None,
     output: Output = None,
     quiet: Quiet = False,
     as_json: Json = False,
     strict: Strict = False,
     ignore_code: IgnoreCode = False,
+    figure_format: FigureFormat = None,
     executor: ExecutorOpt = None,
     scheduler: SchedulerOpt = None,
 ) -> None:
@@ -311,8 +339,10 @@ def run_all(
         dry_run=dry_run,
         start=start and start.replace("-", "_"),
         until=until and until.replace("-", "_"),
+        inputs_from=inputs_from,
         strict=strict,
         ignore_code=ignore_code,
+        figure_formats=_formats(figure_format),
         executor=executor,
         scheduler=scheduler,
     )
@@ -489,6 +519,43 @@ def compare(
 
 @app.command()
 @handle_errors
+def runs(
+    folders: Annotated[
+        list[Path], typer.Argument(help="Output folders, one row each (e.g. results/nightly/*).")
+    ],
+    key: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--key",
+            "-k",
+            help="Result key or glob, e.g. 'tune.metrics.*.pid.step.settling_time_2' "
+            "(repeatable; default: a few key results of every stage).",
+        ),
+    ] = None,
+    as_csv: Annotated[bool, typer.Option("--csv", help="Print CSV instead of a table.")] = False,
+    trend: Annotated[
+        Path | None,
+        typer.Option("--trend", help="Also draw the numeric keys over the runs into this PNG."),
+    ] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """Key results across output folders: rows = runs, columns = result keys."""
+    from hydrocli import runs as across
+
+    table = across.collect(list(folders), key)
+    if trend is not None:
+        artefacts.save_figure(across.trend_figure(table), trend.with_suffix(".png"))
+    if as_json:
+        _dump(table.as_dict())
+    elif as_csv:
+        typer.echo(table.to_csv(), nl=False)
+    elif not quiet:
+        _echo(table.to_text())
+
+
+@app.command()
+@handle_errors
 def dag(
     manifest_path: ManifestArg = None,
     fmt: Annotated[
@@ -604,6 +671,7 @@ def _stage_command(name: str) -> Callable[..., None]:
         as_json: Json = False,
         strict: Strict = False,
         ignore_code: IgnoreCode = False,
+        figure_format: FigureFormat = None,
         executor: ExecutorOpt = None,
         scheduler: SchedulerOpt = None,
     ) -> None:
@@ -616,6 +684,7 @@ def _stage_command(name: str) -> Callable[..., None]:
             force=force,
             strict=strict,
             ignore_code=ignore_code,
+            figure_formats=_formats(figure_format),
             executor=executor,
             scheduler=scheduler,
         )
@@ -639,6 +708,7 @@ def orthogonal_command(
     as_json: Json = False,
     strict: Strict = False,
     ignore_code: IgnoreCode = False,
+    figure_format: FigureFormat = None,
     executor: ExecutorOpt = None,
     scheduler: SchedulerOpt = None,
 ) -> None:
@@ -655,6 +725,7 @@ def orthogonal_command(
             force=force,
             strict=strict,
             ignore_code=ignore_code,
+            figure_formats=_formats(figure_format),
             executor=executor,
             scheduler=scheduler,
         )
@@ -685,6 +756,7 @@ def bench_command(
     as_json: Json = False,
     strict: Strict = False,
     ignore_code: IgnoreCode = False,
+    figure_format: FigureFormat = None,
 ) -> None:
     """Bench validation: the tuned controllers in closed loop on the simulator or a DAQ."""
     if target not in (None, "simulator", "serial"):
@@ -704,6 +776,7 @@ def bench_command(
         force=force or hardware,
         strict=strict,
         ignore_code=ignore_code,
+        figure_formats=_formats(figure_format),
         bench=opts,
     )
 

@@ -49,6 +49,7 @@ __all__ = [
     "ArtefactDiff",
     "compare",
     "format_table",
+    "artefact_files",
 ]
 
 DEFAULT_RTOL = 1e-9
@@ -337,7 +338,7 @@ def compare(
     if not a.is_dir():
         _compare_files(result, a, b, a.name, tol, datasets)
         return result
-    in_a, in_b = _listing(a), _listing(b, required=False)
+    in_a, in_b = artefact_files(a), artefact_files(b, required=False)
     for rel in sorted(in_a):
         if rel not in in_b and not (b / rel).exists():  # a foreign file there fails (exit 3)
             result.differences.append(Difference(rel, "*", "present", None, "artefact missing"))
@@ -347,11 +348,28 @@ def compare(
     return result
 
 
-def _listing(folder: Path, required: bool = True) -> list[str]:
+def artefact_files(folder: Path, required: bool = True) -> list[str]:
     """Artefacts in an output folder (recursively).
 
     Skips hidden and temporary files, and HDF5 files that are not artefacts (bench
     recordings, imported data); an unreadable ``.h5`` is kept, so a corrupt artefact fails.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        An output folder.
+    required : bool, optional
+        A folder without artefacts is an error.
+
+    Returns
+    -------
+    list of str
+        Paths relative to ``folder`` (POSIX), sorted.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``required`` and the folder holds no artefact.
     """
     found = []
     for p in sorted(folder.rglob("*.h5")):

@@ -192,7 +192,7 @@ class Lines(Strict):
 
 
 class Bench(Strict):
-    """The bench's physical parameters (defaults: ../shared/plant-parameters.md set)."""
+    """The bench's physical parameters (defaults: the set of docs/plant-parameters.md)."""
 
     cylinder: Cylinder = Field(Cylinder(), description="the actuator")
     fluid: Fluid = Field(Fluid(), description="the hydraulic oil")

@@ -36,6 +36,8 @@ __all__ = [
     "StageRun",
     "stage_params",
     "stage_code",
+    "upstream",
+    "take_inputs",
     "status",
     "select",
     "Reporter",
@@ -354,6 +356,8 @@ def run(
     options: RunOptions | None = None,
     reporter: Reporter | None = None,
     ignore_code: bool = False,
+    figure_formats: tuple[str, ...] = (),
+    inputs_from: Path | None = None,
 ) -> list[StageRun]:
     """Run the selected stages in order, skipping those already up to date.
 
@@ -373,6 +377,18 @@ def run(
     reporter : Reporter, optional
     ignore_code : bool, optional
         A changed hydrocli source or library version alone does not rerun a stage.
+    figure_formats : tuple of str, optional
+        Formats written beside each figure's PNG: ``"svg"``, ``"pdf"`` (the PNG is always
+        written: the report embeds it).
+    inputs_from : pathlib.Path, optional
+        Another output folder: the artefacts the chosen stages read but do not write (and
+        those they depend on) are copied from it first, with their figures and summaries
+        (``--inputs-from``; an artefact already here must be the same file).
+
+    Raises
+    ------
+    hydrocli.errors.ArtefactError
+        If a chosen stage's input is missing and no chosen stage writes it (exit 3).
 
     Returns
     -------
@@ -382,6 +398,10 @@ def run(
     chosen = select(manifest, only=only, start=start, until=until)
     if dry_run:
         return _plan(manifest, chosen, force, ignore_code)
+    if inputs_from is not None and not dry_run:
+        with _output_lock(manifest, chosen, True):
+            take_inputs(manifest, chosen, Path(inputs_from))
+    _check_inputs(manifest, chosen, inputs_from)
     with _output_lock(manifest, chosen, force, ignore_code), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         states: dict[str, StageStatus] = {}
@@ -392,16 +412,115 @@ def run(
             st = states[stage]
             forced = force is True or (isinstance(force, set) and stage in force)
             if st.state == UP_TO_DATE and not forced:
-                _figures_if_missing(manifest, stage)
+                _figures_if_missing(manifest, stage, figure_formats)
                 r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
                 reporter.stage_done(r)
                 runs.append(r)
                 continue
             reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
             reporter.stage_start(stage, reason)
-            runs.append(_run_stage(manifest, stage, reason, strict, options, reporter))
+            runs.append(
+                _run_stage(manifest, stage, reason, strict, options, reporter, figure_formats)
+            )
             states = {}
         return runs
+
+
+def upstream(manifest: Manifest, chosen: list[str]) -> list[str]:
+    """Artefacts the chosen stages need but do not write, and everything those depend on.
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest.
+    chosen : list of str
+        Stages that will run.
+
+    Returns
+    -------
+    list of str
+        Artefact names, in stage order.
+    """
+    made = {manifest.writes(s) for s in chosen}
+    need: set[str] = set()
+    todo = [a for s in chosen for a in manifest.stages[s].reads if a not in made]
+    while todo:
+        name = todo.pop()
+        if name in need:
+            continue
+        need.add(name)
+        todo += list(manifest.stages[manifest.producer(name)].reads)
+    return [manifest.writes(s) for s in manifest.stages if manifest.writes(s) in need]
+
+
+def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Path]:
+    """Copy the :func:`upstream` artefacts of ``chosen`` from another output folder.
+
+    Each artefact comes with its Markdown summary and figure folder; the copy is byte for
+    byte, so its digest (and the up-to-date check of the stages reading it) is unchanged.
+
+    Parameters
+    ----------
+    manifest : hydrocli.manifest.Manifest
+        The loaded manifest (its output folder receives the copies).
+    chosen : list of str
+        Stages that will run.
+    folder : pathlib.Path
+        The output folder to take them from.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The artefacts copied (those already here and identical are left alone).
+
+    Raises
+    ------
+    hydrocli.errors.ArtefactError
+        If one is missing or corrupt in ``folder``, or here already with other bytes.
+    """
+    import shutil
+
+    copied = []
+    for name in upstream(manifest, chosen):
+        here = manifest.artefact_path(name)
+        rel = here.relative_to(manifest.output_dir)
+        there = folder / rel
+        stage = manifest.producer(name)
+        artefacts.read(there, stage)  # exists, is whole, is of that stage
+        if here.exists():
+            if artefacts.digest(here) != artefacts.digest(there):
+                raise ArtefactError(
+                    f"{here}: exists and differs from {there}; remove it, or drop --inputs-from"
+                )
+            continue
+        artefacts.confine(here, manifest.output_dir)
+        artefacts.write_bytes(here, there.read_bytes())
+        summary = there.with_suffix(".md")
+        if summary.is_file():
+            artefacts.write_text(here.with_suffix(".md"), summary.read_text(encoding="utf-8"))
+        figs = folder / "figures" / stage
+        if figs.is_dir() and not figure_dir(manifest, stage).exists():
+            shutil.copytree(
+                figs, artefacts.confine(figure_dir(manifest, stage), manifest.output_dir)
+            )
+        copied.append(here)
+    return copied
+
+
+def _check_inputs(manifest: Manifest, chosen: list[str], inputs_from: Path | None) -> None:
+    """A chosen stage whose input no chosen stage writes needs that artefact here already."""
+    made = {manifest.writes(s) for s in chosen}
+    for stage in chosen:
+        for name in manifest.stages[stage].reads:
+            path = manifest.artefact_path(name)
+            if name in made or path.exists():
+                continue
+            first = stages.cli_name(manifest.producer(name))
+            raise ArtefactError(
+                f"{path}: {stages.cli_name(stage)} reads artefact {name!r}, which is not in "
+                f"this output folder; run from an earlier stage (--from {first}) or take it "
+                "from another output folder (--inputs-from DIR)"
+            )
 
 
 def _plan(
@@ -433,6 +552,7 @@ def _run_stage(
     strict: bool,
     options: RunOptions | None,
     reporter: Reporter,
+    figure_formats: tuple[str, ...] = (),
 ) -> StageRun:
     mod = stages.module(stage)
     cfg = manifest.stages[stage]
@@ -467,7 +587,7 @@ def _run_stage(
         # figures and summary first, the artefact last: a kill anywhere leaves no artefact
         # without them, so the stage reruns whole
         with artefacts.pending(out_path, stage, output, provenance) as art:
-            _write_figures(manifest, stage, mod, art)
+            _write_figures(manifest, stage, mod, art, figure_formats)
             if hasattr(mod, "summary_markdown"):
                 artefacts.write_text(out_path.with_suffix(".md"), mod.summary_markdown(art))
             interrupts.check()
@@ -504,21 +624,38 @@ def figure_dir(manifest: Manifest, stage: str) -> Path:
     return manifest.output_dir / "figures" / stage
 
 
-def _write_figures(manifest: Manifest, stage: str, mod: Any, art: artefacts.Artefact) -> None:
+#: Figure formats ``--figure-format`` accepts (PNG is always written).
+FIGURE_FORMATS = ("png", "svg", "pdf")
+
+
+def _write_figures(
+    manifest: Manifest,
+    stage: str,
+    mod: Any,
+    art: artefacts.Artefact,
+    formats: tuple[str, ...] = (),
+) -> None:
     figs = mod.figures(art) if hasattr(mod, "figures") else {}
+    extra = [f for f in dict.fromkeys(formats) if f != "png"]
     for name, fig in figs.items():
-        artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png")
+        artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png", close=not extra)
+        for i, fmt in enumerate(extra):
+            path = figure_dir(manifest, stage) / f"{name}.{fmt}"
+            artefacts.save_figure(fig, path, close=i == len(extra) - 1)
 
 
-def _figures_if_missing(manifest: Manifest, stage: str) -> None:
+def _figures_if_missing(manifest: Manifest, stage: str, formats: tuple[str, ...] = ()) -> None:
     """Figures are made when the stage runs; an up-to-date stage whose figure folder is gone
-    (deleted, or a copied artefact) gets them again, else nothing is touched."""
+    (deleted, or a copied artefact), or lacks a format asked for now (``--figure-format``),
+    gets them again, else nothing is touched."""
     mod = stages.module(stage)
     folder = figure_dir(manifest, stage)
-    if not hasattr(mod, "figures") or (folder.is_dir() and any(folder.glob("*.png"))):
+    if not hasattr(mod, "figures"):
+        return
+    if folder.is_dir() and all(any(folder.glob(f"*.{f}")) for f in ("png", *formats)):
         return
     art = artefacts.read(manifest.artefact_path(manifest.writes(stage)), stage)
-    _write_figures(manifest, stage, mod, art)
+    _write_figures(manifest, stage, mod, art, formats)
 
 
 def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcome: str) -> None:

@@ -17,7 +17,7 @@ own layer only if that sibling is listed before it; it never imports upwards.
 7. ``artefacts`` (all file I/O), ``executors`` (where batches run), ``sources`` (builds what
    the runner injects into a stage: the bench target, the recording sink, imported
    recordings).
-8. ``dag``, ``runner``, ``compare``, ``export``.
+8. ``dag``, ``runner``, ``compare``, ``export``, ``runs`` (key results across folders).
 9. ``report`` (reads artefacts and the paper module).
 10. ``docgen`` (generated docs: runs the pipeline), ``cli``, ``__main__``.
 
@@ -46,7 +46,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ident", "doe", "daq"),
     ("stages",),
     ("artefacts", "executors", "sources"),
-    ("dag", "runner", "compare", "export"),
+    ("dag", "runner", "compare", "export", "runs"),
     ("report",),
     ("docgen", "cli", "__main__"),
 )

@@ -140,9 +140,16 @@ def test_html_is_self_contained(quick):
     srcs = re.findall(r'<img [^>]*src="([^"]+)"', html)
     figures = sorted((quick["out"] / "figures").rglob("*.png"))
     assert figures and len(srcs) == len(figures)
+    svgs = 0
     for src in srcs:
-        assert src.startswith("data:image/png;base64,")
-        assert base64.b64decode(src.split(",", 1)[1])[:8] == b"\x89PNG\r\n\x1a\n"
+        data = base64.b64decode(src.split(",", 1)[1])
+        if src.startswith("data:image/svg+xml;base64,"):  # a zoomable time-series figure
+            svgs += 1
+            assert b"<svg" in data and not re.search(rb"""href=["'](https?:|//|file:)""", data)
+        else:
+            assert src.startswith("data:image/png;base64,")
+            assert data[:8] == b"\x89PNG\r\n\x1a\n"
+    assert svgs >= 5
 
 
 def test_report_is_deterministic(quick):
@@ -292,7 +299,14 @@ def test_report_renders_in_headless_chromium(quick, tmp_path):
     assert dom.returncode == 0, dom.stderr[-2000:]
     mark = re.search(r'data-report-check="([^"]*)"', dom.stdout)
     assert mark, "the page's load check did not run"
-    assert mark.group(1) == f"images={n_images};broken=0;errors=0"
+    zoomable = sum(
+        1
+        for stage, names in sections.ZOOMABLE.items()
+        for n in names
+        if (quick["out"] / "figures" / stage / f"{n}.png").is_file()
+    )
+    assert zoomable >= 5  # the time-series figures: SVG with wheel zoom and drag pan
+    assert mark.group(1) == f"images={n_images};broken=0;errors=0;zoomable={zoomable}"
     console = [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln]
     assert not console, console
     shot = tmp_path / "report.png"
@@ -302,3 +316,45 @@ def test_report_renders_in_headless_chromium(quick, tmp_path):
     keep = os.environ.get("HYDROCLI_SCREENSHOT")
     if keep:  # for a human to look at
         shutil.copy(shot, keep)
+
+
+def test_report_prints_as_a_clean_a4_document(quick_paper, tmp_path):
+    """Chromium's print layout: A4 pages, nothing past the right margin (no clipped table),
+    the widest tables' last columns present, no zoom controls or navigation printed."""
+    exe = _chromium()
+    if not (shutil.which("pdfinfo") and shutil.which("pdftotext")):
+        pytest.skip("poppler-utils (pdfinfo, pdftotext) not installed")
+    page = (quick_paper["out"] / report.HTML_NAME).resolve().as_uri()
+    pdf = tmp_path / "report.pdf"
+    res = _browser(
+        exe,
+        tmp_path / "p3",
+        "--no-pdf-header-footer",
+        "--virtual-time-budget=5000",
+        f"--print-to-pdf={pdf}",
+        page,
+    )
+    assert res.returncode == 0 and pdf.is_file(), res.stderr[-2000:]
+    info = subprocess.run(["pdfinfo", str(pdf)], capture_output=True, text=True).stdout
+    assert re.search(r"Page size:\s+59[45]\.\d+ x 84[12]\.\d+ pts \(A4\)", info), info
+    pages = int(re.search(r"Pages:\s+(\d+)", info).group(1))
+    assert pages >= 5
+    bbox = subprocess.run(
+        ["pdftotext", "-bbox", str(pdf), "-"], capture_output=True, text=True
+    ).stdout
+    widths = [float(w) for w in re.findall(r'<page width="([\d.]+)"', bbox)]
+    right = [float(x) for x in re.findall(r'xMax="([\d.]+)"', bbox)]
+    assert widths and right
+    margin = 12 / 25.4 * 72  # the print style sheet's right margin, 12 mm [pt]
+    assert max(right) <= widths[0] - margin + 1.0, "text beyond the right margin: clipped"
+    text = subprocess.run(["pdftotext", str(pdf), "-"], capture_output=True, text=True).stdout
+    flat = " ".join(text.split())
+    for words in ("why they differ", "input digests (sha256)", "settling time 2 % [s]"):
+        assert words in flat, words
+    assert "double-click resets" not in flat  # zoom controls are screen-only
+    keep = os.environ.get("HYDROCLI_SCREENSHOT")
+    if keep and shutil.which("pdftoppm"):  # for a human to look at: the first pages
+        subprocess.run(
+            ["pdftoppm", "-png", "-r", "60", "-f", "1", "-l", "4", str(pdf), f"{keep}-print"],
+            check=False,
+        )

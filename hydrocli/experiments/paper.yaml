@@ -1,6 +1,6 @@
 # The study as published: Fang, Wang & Zhang, "Design and Control System Research of
 # Hydraulic Pressure Test Bench".  Components from the paper's Table 1; physical values the
-# paper does not give are the reasoned set of docs/plant-parameters (marked "assumed").
+# paper does not give are the reasoned set of docs/plant-parameters.md (marked "assumed").
 # Output: ./results/paper/ (relative to where hydrocli runs) unless `output:` is set.
 experiment: paper
 description: >

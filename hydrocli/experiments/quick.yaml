@@ -1,6 +1,6 @@
 # A small, fast variant of the paper manifest (for CI and a first look).
 # Hydraulic Pressure Test Bench".  Components from the paper's Table 1; physical values the
-# paper does not give are the reasoned set of docs/plant-parameters (marked "assumed").
+# paper does not give are the reasoned set of docs/plant-parameters.md (marked "assumed").
 # Output: ./results/paper/ (relative to where hydrocli runs) unless `output:` is set.
 experiment: quick
 description: >

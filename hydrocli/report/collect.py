@@ -7,7 +7,6 @@ one stage is missing or has changed its results.
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,6 +52,8 @@ class StageSection:
         Figure name -> PNG bytes.
     figure_files : dict of str to str, optional
         Figure name -> its file, relative to the output folder.
+    zoomable : dict of str to bytes, optional
+        Figure name -> SVG bytes of the figures shown with zoom and pan (time series).
     all_results : list of (str, str), optional
         Every scalar result, dotted key -> text (see :func:`flatten`).
     problems : list of str, optional
@@ -74,6 +75,7 @@ class StageSection:
     comparisons: list[PaperComparison] = field(default_factory=list)
     figures: dict[str, bytes] = field(default_factory=dict)
     figure_files: dict[str, str] = field(default_factory=dict)
+    zoomable: dict[str, bytes] = field(default_factory=dict)
     all_results: list[tuple[str, str]] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
@@ -264,6 +266,28 @@ def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
     sec.figure_files = {n: _rel(folder / f"{n}.png", manifest.output_dir) for n in sec.figures}
     if not sec.figures:
         sec.figures = _render_figures(sec, art)
+    sec.zoomable = _zoomable(sec, art, folder)
+
+
+def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[str, bytes]:
+    """SVGs of the stage's zoomable figures: the figure folder's (``--figure-format svg``), or
+    drawn now from the artefact."""
+    from hydrocli.report.sections import ZOOMABLE
+
+    names = [n for n in sec.figures if n in ZOOMABLE.get(sec.name, ())]
+    out = {n: (folder / f"{n}.svg").read_bytes() for n in names if (folder / f"{n}.svg").is_file()}
+    todo = [n for n in names if n not in out]
+    if not todo:
+        return out
+    try:
+        figs = stages.module(sec.name).figures(art)
+    except Exception as exc:
+        sec.problems.append(f"zoomable figures: {type(exc).__name__}: {exc}")
+        return out
+    for n in todo:
+        if n in figs:
+            out[n] = artefacts.figure_bytes(figs[n], "svg", salt=f"{sec.name}-{n}")
+    return {n: out[n] for n in names if n in out}
 
 
 def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, bytes]:
@@ -276,9 +300,7 @@ def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, byt
         return {}
     out = {}
     for name, fig in sorted(figs.items()):
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-        out[name] = buf.getvalue()
+        out[name] = artefacts.figure_bytes(fig, "png")
     return out
 
 

@@ -1,8 +1,11 @@
 """The report as one self-contained HTML page.
 
-Figures are embedded as base64 PNG ``data:`` URIs and the style sheet is inline, so the file
-opens anywhere without a network.  A few lines of inline script only mark, after loading,
-whether every image decoded (``data-report-check`` on ``<html>``); the browser test reads it.
+Figures are embedded as base64 ``data:`` URIs (PNG; SVG for the time-series figures of
+:data:`hydrocli.report.sections.ZOOMABLE`) and the style sheet is inline, so the file opens
+anywhere without a network.  A few lines of inline script give the SVG figures wheel zoom
+and drag pan and mark, after loading, whether every image decoded (``data-report-check`` on
+``<html>``); the browser test reads it.  A print style sheet lays the page out as A4: no
+navigation, no zoom controls, tables wrapped to the page width, figures kept whole.
 """
 
 from __future__ import annotations
@@ -50,16 +53,73 @@ code{font:12.5px ui-monospace,SFMono-Regular,Menlo,monospace;background:var(--so
 padding:0 3px;border-radius:3px;word-break:break-all}
 table.cmp{width:100%}table.cmp td:last-child{min-width:20em}
 .notrun{padding:10px 14px;background:var(--soft);border-left:4px solid var(--line)}
+.zoom-box{overflow:hidden;position:relative;border:1px solid var(--line);cursor:grab;
+touch-action:none}
+.zoom-box.active{outline:2px solid var(--accent);outline-offset:1px}
+.zoom-box img{display:block;width:100%;height:auto;border:0;transform-origin:0 0;
+user-select:none;-webkit-user-drag:none}
+.zoom-bar{display:flex;gap:6px;align-items:center;margin:4px 0;font-size:12.5px;
+color:var(--muted)}
+.zoom-bar button{font:inherit;padding:0 8px;border:1px solid var(--line);border-radius:4px;
+background:var(--soft);cursor:pointer}
+details.full{margin:-6px 0 18px}
+@page{size:A4;margin:14mm 12mm 14mm 12mm}
+@media print{
+body{font-size:9.5pt;line-height:1.35}
+main{max-width:none;padding:0}
+nav,.zoom-bar,details,script{display:none!important}
+h1{font-size:17pt}h2{font-size:13pt;margin:14pt 0 4pt;break-after:avoid}
+h3{font-size:10.5pt;margin:8pt 0 3pt;break-after:avoid}
+.scroll{overflow:visible}
+table,table.cmp{width:100%;font-size:7.5pt;break-inside:auto}
+tr{break-inside:avoid}
+th,td{padding:1.5pt 3pt;white-space:normal;overflow-wrap:break-word;hyphens:auto}
+td.num{white-space:normal}
+table.cmp td:last-child{min-width:0}
+code{font-size:7pt;word-break:break-all}
+figure{break-inside:avoid;margin:6pt 0}
+figure img,.zoom-box img{max-width:100%;max-height:125mm;width:auto;transform:none!important}
+.zoom-box{border:0;overflow:visible}
+a{color:inherit;text-decoration:none}
+.badge{border:0;padding:0}
+}
 """
 
-# Marks load problems for the browser test (and anyone curious); the report needs no script.
+# Marks load problems for the browser test (and anyone curious), and gives the time-series
+# figures wheel zoom and drag pan (click a figure first, so that the wheel still scrolls the
+# page); the report reads fine without script.
 _SCRIPT = """
 (function(){var errs=0;
 window.addEventListener('error',function(){errs++;},true);
+function zoomable(box){var img=box.querySelector('img'),s=1,x=0,y=0,drag=null;
+function clamp(){var w=box.clientWidth,h=box.clientHeight;
+x=Math.min(0,Math.max(w-w*s,x));y=Math.min(0,Math.max(h-h*s,y));}
+function show(){clamp();img.style.transform='translate('+x+'px,'+y+'px) scale('+s+')';}
+function at(f,cx,cy){var n=Math.min(40,Math.max(1,s*f));x=cx-(cx-x)*n/s;y=cy-(cy-y)*n/s;
+s=n;show();}
+function mid(f){at(f,box.clientWidth/2,box.clientHeight/2);}
+function reset(){s=1;x=0;y=0;show();}
+box.addEventListener('wheel',function(e){if(!box.classList.contains('active')){return;}
+e.preventDefault();var r=box.getBoundingClientRect();
+at(e.deltaY<0?1.25:0.8,e.clientX-r.left,e.clientY-r.top);},{passive:false});
+box.addEventListener('mousedown',function(e){box.classList.add('active');box.focus();
+drag={x:e.clientX-x,y:e.clientY-y};e.preventDefault();});
+window.addEventListener('mousemove',function(e){if(drag){x=e.clientX-drag.x;
+y=e.clientY-drag.y;show();}});
+window.addEventListener('mouseup',function(){drag=null;});
+box.addEventListener('dblclick',reset);
+box.addEventListener('blur',function(){box.classList.remove('active');});
+box.addEventListener('keydown',function(e){if(e.key==='+'||e.key==='='){mid(1.25);}
+else if(e.key==='-'){mid(0.8);}else if(e.key==='0'){reset();}});
+var bar=box.nextElementSibling;if(bar){bar.addEventListener('click',function(e){
+var a=e.target.getAttribute('data-zoom');if(a==='in'){mid(1.25);}
+else if(a==='out'){mid(0.8);}else if(a==='reset'){reset();}});}}
 window.addEventListener('load',function(){var imgs=document.images,bad=0;
 for(var i=0;i<imgs.length;i++){if(!imgs[i].complete||imgs[i].naturalWidth===0){bad++;}}
+var boxes=document.querySelectorAll('.zoom-box');
+for(var j=0;j<boxes.length;j++){zoomable(boxes[j]);}
 document.documentElement.setAttribute('data-report-check',
-'images='+imgs.length+';broken='+bad+';errors='+errs);});})();
+'images='+imgs.length+';broken='+bad+';errors='+errs+';zoomable='+boxes.length);});})();
 """
 
 
@@ -362,7 +422,17 @@ def _section(s: StageSection) -> str:
         )
     if s.figures:
         out.append("<h3>Figures</h3>")
-        out += [_figure(s, n, png) for n, png in s.figures.items()]
+        for n, png in s.figures.items():
+            if n.endswith("_full") and n.removesuffix("_full") in s.figures:
+                continue  # shown on demand under the trimmed figure
+            out.append(_figure(s, n, png))
+            full = f"{n}_full"
+            if full in s.figures:
+                out.append(
+                    '<details class="full"><summary>whole record</summary>'
+                    + _figure(s, full, s.figures[full])
+                    + "</details>"
+                )
     if s.problems:
         out.append('<p class="fail">' + "<br>".join(map(escape, s.problems)) + "</p>")
     if s.all_results:
@@ -381,14 +451,28 @@ def _rst(text: str) -> str:
 
 
 def _figure(s: StageSection, name: str, png: bytes) -> str:
-    data = base64.b64encode(png).decode("ascii")
     caption = name.replace("_", " ")
     src = s.figure_files.get(name)
     if src:
         caption += f" — <code>{escape(src)}</code>"
+    alt = f"{escape(s.cli)}: {escape(name)}"
+    svg = s.zoomable.get(name)
+    if svg is None:
+        data = base64.b64encode(png).decode("ascii")
+        return (
+            f'<figure><img alt="{alt}" src="data:image/png;base64,{data}">'
+            f"<figcaption>{caption}</figcaption></figure>"
+        )
+    data = base64.b64encode(svg).decode("ascii")
     return (
-        f'<figure><img alt="{escape(s.cli)}: {escape(name)}" '
-        f'src="data:image/png;base64,{data}"><figcaption>{caption}</figcaption></figure>'
+        f'<figure><div class="zoom-box" tabindex="0"><img alt="{alt}" '
+        f'src="data:image/svg+xml;base64,{data}"></div>'
+        '<div class="zoom-bar"><button type="button" data-zoom="in">+</button>'
+        '<button type="button" data-zoom="out">&minus;</button>'
+        '<button type="button" data-zoom="reset">reset</button>'
+        "<span>click the figure, then wheel to zoom and drag to pan; double-click resets"
+        "</span></div>"
+        f"<figcaption>{caption}</figcaption></figure>"
     )
 
 

@@ -13,7 +13,16 @@ from typing import Any
 from hydrocli import paper
 from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
 
-__all__ = ["nested_table", "rows_table", "cell", "spec_for"]
+__all__ = [
+    "nested_table",
+    "rows_table",
+    "header",
+    "cell",
+    "spec_for",
+    "ENGINEERING",
+    "METRIC_UNITS",
+    "ZOOMABLE",
+]
 
 MPa = 1e-6
 LPM = 6e4
@@ -59,6 +68,8 @@ def nested_table(
 
 def _nested_cell(v: Any, col: tuple[str, str, float, str]) -> str:
     value = lookup(v, col[0]) if isinstance(v, dict) else MISSING
+    if col[0].startswith("paper") and (value is None or value is MISSING):
+        return "— (not in the paper)"
     if "settl" in col[0] and (value is None or isinstance(value, float) and value != value):
         return "not settled"
     return fmt(value, col[2], col[3])
@@ -76,9 +87,38 @@ def _scalar_keys(data: dict) -> list[str]:
 
 _FIRST = ("scenario", "controller", "segment", "quantity", "paper", "ours")
 _LAST = ("explanation", "note")
+#: Units of the step-metric columns (control.metrics; the bench's force in N, the model's
+#: sensor output in V): a header reads "settling time 2 % [s]".
+METRIC_UNITS = {
+    "settling_time_2": "s",
+    "settling_time_5": "s",
+    "rise_time": "s",
+    "peak_time": "s",
+    "overshoot": "%",
+}
+_HEADERS = {"settling_time_2": "settling time 2 %", "settling_time_5": "settling time 5 %"}
 
 
-def rows_table(key: str, title: str, note: str = "") -> Any:
+def header(key: str, units: dict[str, str] | None = None) -> str:
+    """A column heading with its unit: ``settling_time_2`` -> ``settling time 2 % [s]``.
+
+    Parameters
+    ----------
+    key : str
+        The column's results key.
+    units : dict of str to str, optional
+        Units of further keys (beside :data:`METRIC_UNITS`).
+
+    Returns
+    -------
+    str
+    """
+    unit = {**METRIC_UNITS, **(units or {})}.get(key, "")
+    text = _HEADERS.get(key, key.replace("_", " "))
+    return f"{text} [{unit}]" if unit else text
+
+
+def rows_table(key: str, title: str, note: str = "", units: dict[str, str] | None = None) -> Any:
     """A table factory for a results list of flat dicts (e.g. ``bench``'s ``table``).
 
     Columns: names first (scenario, controller, ...), numbers, long text last -- JSON objects
@@ -92,6 +132,8 @@ def rows_table(key: str, title: str, note: str = "") -> Any:
         Table title.
     note : str, optional
         Shown under the table.
+    units : dict of str to str, optional
+        Units of columns beyond the step metrics (:data:`METRIC_UNITS`), e.g. ``{"iae": "V*s"}``.
 
     Returns
     -------
@@ -112,7 +154,7 @@ def rows_table(key: str, title: str, note: str = "") -> Any:
             + [k for k in _LAST if k in keys]
         )
         rows = [[cell(c, d.get(c)) for c in cols] for d in data]
-        return Table(title, [c.replace("_", " ") for c in cols], rows, note)
+        return Table(title, [header(c, units) for c in cols], rows, note)
 
     return make
 
@@ -131,27 +173,50 @@ def cell(key: str, value: Any) -> str:
     -------
     str
     """
-    if "settl" in key and (value is None or isinstance(value, float) and value != value):
+    undefined = value is None or isinstance(value, float) and value != value
+    if key.startswith("paper") and undefined:
+        return "— (not in the paper)"
+    if "settl" in key and undefined:
         return "not settled"
     return fmt(value)
 
 
 # --------------------------------------------------------------------------- sizing
+#: SI unit of a design check -> (display unit, scale from SI): engineering units in tables.
+ENGINEERING = {
+    "Pa": ("MPa", MPa),
+    "m^3/s": ("L/min", LPM),
+    "W": ("kW", 1e-3),
+    "m": ("mm", 1e3),
+    "m^2": ("mm²", 1e6),
+    "m/s": ("m/s", 1.0),
+    "m^3/rev": ("cm³/rev", 1e6),
+}
+
+
 def _sizing_checks(r: dict) -> Table | None:
     checks = r.get("checks")
     if not isinstance(checks, list):
         return None
-    rows = [
-        [
-            str(c.get("name", "")).replace("_", " "),
-            fmt(c.get("value")),
-            f"{c.get('kind', '')} {fmt(c.get('limit'))}",
-            fmt(c.get("margin"), spec=".3g", unit=c.get("unit", "")),
-            "pass" if c.get("passed") else "FAIL",
-        ]
-        for c in checks
-    ]
-    return Table("Design checks", ["check", "value", "limit", "margin", "result"], rows)
+    rows = []
+    for c in checks:
+        si = str(c.get("unit", ""))
+        unit, scale = ENGINEERING.get(si, (si, 1.0))
+        rows.append(
+            [
+                str(c.get("name", "")).replace("_", " "),
+                fmt(c.get("value"), scale, ".4g", unit),
+                f"{c.get('kind', '')} {fmt(c.get('limit'), scale, '.4g', unit)}",
+                fmt(c.get("margin"), scale, ".3g", unit),
+                "pass" if c.get("passed") else "FAIL",
+            ]
+        )
+    return Table(
+        "Design checks",
+        ["check", "value", "limit", "margin", "result"],
+        rows,
+        "values in engineering units (the artefact keeps SI: Pa, m³/s, W, m)",
+    )
 
 
 def _sizing_requirements(r: dict) -> Table | None:
@@ -270,9 +335,17 @@ def _sweep_fits(r: dict) -> Table | None:
         for deg, f in fits.items()
     ]
     verdict = r.get("optimum_verdict") or {}
+    unit = (r.get("error_units") or {}).get(str(r.get("criterion", "")), "")
     return Table(
         "Polynomial fits of the summed error",
-        ["degree", "fitted minimum", "interior", "R²", "error at minimum", "against the data"],
+        [
+            "degree",
+            "fitted minimum",
+            "interior",
+            "R²",
+            f"error at minimum [{unit}]" if unit else "error at minimum",
+            "against the data",
+        ],
         rows,
         "The optimum is robust only if the degrees agree and the minimum is interior and the "
         "data's own (supported: the data rise on both sides of it; spurious: the data are "
@@ -433,6 +506,16 @@ def _r_row(i: int, name: str) -> PaperRow:
     )
 
 
+def _run_numbers(flag: str) -> Any:
+    """``flags.unstable`` ([16]) as "run #16" (a run number, never read as a count)."""
+
+    def get(r: dict) -> str:
+        runs = r["flags"][flag]
+        return ", ".join(f"#{n}" for n in runs) if runs else "none"
+
+    return get
+
+
 ORTHOGONAL = StageSpec(
     "orthogonal",
     "Orthogonal test",
@@ -444,8 +527,8 @@ ORTHOGONAL = StageSpec(
         Row("ranking", "ranking (largest R first)"),
         Row("selected", "selected for identification"),
         Row(lambda r: r.get("not_selected_confounded", []), "skipped (confounded gain parameters)"),
-        Row("flags.unstable", "unstable runs"),
-        Row("flags.not_settled", "runs not settled"),
+        Row(_run_numbers("unstable"), "unstable runs (run numbers)"),
+        Row(_run_numbers("not_settled"), "runs not settled (run numbers)"),
     ),
     paper=(
         PaperRow(
@@ -800,7 +883,7 @@ TUNE = StageSpec(
                 "bppid_final_gains",
                 index=i,
                 spec=".3g",
-                tol=0.15,
+                comparable=False,
                 note=_GAIN_NOTE,
             )
             for i, g in enumerate(("Kp", "Ki", "Kd"))
@@ -814,7 +897,12 @@ TUNE = StageSpec(
         ),
     ),
     tables=(
-        rows_table("table", "Step metrics per scenario and controller"),
+        rows_table(
+            "table",
+            "Step metrics per scenario and controller",
+            "first step of each scenario on the model; signals in sensor volts",
+            units={"iae": "V·s", "itae": "V·s²", "control_effort": "V·s"},
+        ),
         nested_table(
             "bppid_credit.variants",
             "BP-PID: learning vs the same network frozen vs a fixed PID at its initial gains "
@@ -834,8 +922,8 @@ TUNE = StageSpec(
             "bppid_learning",
             "BP-PID online learning vs the same network frozen (whole-run IAE)",
             (
-                ("iae_learning", "IAE learning", 1.0, ".4g"),
-                ("iae_frozen", "IAE frozen", 1.0, ".4g"),
+                ("iae_learning", "IAE learning [V·s]", 1.0, ".4g"),
+                ("iae_frozen", "IAE frozen [V·s]", 1.0, ".4g"),
                 ("improvement_percent", "change [%]", 1.0, ".3g"),
             ),
             "positive = learning lowers the whole-run IAE against the same seeded network "
@@ -899,7 +987,7 @@ BENCH = StageSpec(
         ),
     ),
     tables=(
-        rows_table("table", "Bench step (first step of the profile)"),
+        rows_table("table", "Bench step (first step of the profile)"),  # s and % (METRIC_UNITS)
         nested_table(
             "controllers",
             "Per controller",
@@ -914,6 +1002,18 @@ BENCH = StageSpec(
         ),
     ),
 )
+
+
+#: Figures the HTML report shows with wheel zoom and drag pan (time series: a long record or a
+#: fast transient is worth a close look); the others are plain images.
+ZOOMABLE: dict[str, frozenset[str]] = {
+    "pressure_sweep": frozenset({"step_responses"}),
+    "orthogonal": frozenset({"step_responses"}),
+    "datagen": frozenset({"input_output"}),
+    "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals"}),
+    "tune": frozenset({"step_responses", "step_responses_full", "bppid_gains", "scenarios"}),
+    "bench": frozenset({"response", "tracking_error", "valve_command"}),
+}
 
 
 SPECS: dict[str, StageSpec] = {

@@ -25,21 +25,24 @@ def figures(artefact: Any) -> dict[str, Figure]:
     dict of str to matplotlib.figure.Figure
         Figure name -> figure (force in kN, plant input in V, time in s).
     """
-    from matplotlib.figure import Figure
+    from hydrocli.stages.plotting import whole_and_zoom
 
-    fig = Figure(figsize=(8, 5.5))
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
     t = artefact["t"]
-    if "command" in artefact:
-        ax1.step(t, artefact["command"] / 1e3, where="post", lw=0.5, color="0.6", label="command")
-    ax1.plot(t, artefact["y"] / 1e3, lw=0.9, label="measured force")
-    ax1.set_ylabel("force [kN]")
-    ax1.legend(loc="upper right", fontsize=8)
-    ax1.set_title(f"identification data ({artefact.results.get('source', '')})")
-    ax2.step(t, artefact["u"], where="post", lw=0.7, color="C1")
-    ax2.set_ylabel("plant input u [V]")
-    ax2.set_xlabel("time [s]")
-    for ax in (ax1, ax2):
-        ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+
+    def force(ax: Any) -> None:
+        if "command" in artefact:
+            ax.step(
+                t, artefact["command"] / 1e3, where="post", lw=0.5, color="0.6", label="command"
+            )
+        ax.plot(t, artefact["y"] / 1e3, lw=0.9, label="measured force")
+        ax.legend(loc="upper right", fontsize=8)
+
+    def plant_input(ax: Any) -> None:
+        ax.step(t, artefact["u"], where="post", lw=0.7, color="C1")
+
+    fig = whole_and_zoom(
+        [(force, "force [kN]"), (plant_input, "plant input u [V]")],
+        t,
+        f"identification data ({artefact.results.get('source', '')})",
+    )
     return {"input_output": fig}

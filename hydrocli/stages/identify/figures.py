@@ -21,28 +21,24 @@ def _fit_label(art: Any, model: str, window: str, conv: str) -> str:
 
 
 def _fig_raw(art: Any) -> Figure:
-    from matplotlib.figure import Figure
+    from hydrocli.stages.plotting import whole_and_zoom
 
-    fig = Figure(figsize=(8, 3.5))
-    ax = fig.subplots()
     t = art["fit/raw_full/t"]
-    ax.plot(t, art["fit/raw_full/y"], lw=0.8, color="k", label="measured")
     key = next(k for k in art.data if k.startswith("fit/raw_full/y_hat_"))
     conv = key.rsplit("_", 1)[-1]
-    ax.plot(
-        t,
-        art[key],
-        lw=0.8,
-        color="C0",
-        label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv),
-    )
-    ax.set_title("before preprocessing")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("sensor voltage [V]")
-    ax.legend(fontsize=8, loc="upper right")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
-    return fig
+
+    def draw(ax: Any) -> None:
+        ax.plot(t, art["fit/raw_full/y"], lw=0.8, color="k", label="measured")
+        ax.plot(
+            t,
+            art[key],
+            lw=0.8,
+            color="C0",
+            label="model from the raw record, " + _fit_label(art, "raw_oe_nls", "raw_full", conv),
+        )
+        ax.legend(fontsize=7, loc="upper right")
+
+    return whole_and_zoom([(draw, "sensor voltage [V]")], t, "before preprocessing")
 
 
 def _fig_windows(art: Any) -> Figure:
@@ -64,35 +60,38 @@ def _fig_windows(art: Any) -> Figure:
 
 
 def _fig_fit(art: Any) -> Figure:
-    from matplotlib.figure import Figure
+    from hydrocli.stages.plotting import whole_and_zoom
 
-    fig = Figure(figsize=(8, 6))
-    ax1, ax2 = fig.subplots(2, 1)
     src = art.results.get("model_source", "oe_nls")
     key = next(k for k in art.data if k.startswith("fit/estimation/y_hat_"))
-    conv = key.rsplit("_", 1)[-1]
-    ax1.plot(art["fit/estimation/t"], art["fit/estimation/y"], lw=0.8, color="k", label="measured")
-    ax1.plot(
-        art["fit/estimation/t"], art[key], lw=0.8, label=_fit_label(art, src, "estimation", conv)
+    est_conv = key.rsplit("_", 1)[-1]
+    t_est, t_val = art["fit/estimation/t"], art["fit/validation/t"]
+
+    def estimation(ax: Any) -> None:
+        ax.plot(t_est, art["fit/estimation/y"], lw=0.8, color="k", label="measured")
+        ax.plot(t_est, art[key], lw=0.8, label=_fit_label(art, src, "estimation", est_conv))
+        ax.legend(fontsize=7, loc="upper right")
+
+    def validation(ax: Any) -> None:
+        ax.plot(t_val, art["fit/validation/y"], lw=0.8, color="k", label="measured")
+        for conv, style in (("carried", "-"), ("estimated", "--"), ("zero", ":")):
+            ax.plot(
+                t_val,
+                art[f"fit/validation/y_hat_{conv}"],
+                style,
+                lw=0.8,
+                label=_fit_label(art, src, "validation", conv),
+            )
+        ax.legend(fontsize=7, loc="upper right")
+
+    return whole_and_zoom(
+        [
+            (estimation, "estimation window [V]", t_est),
+            (validation, "validation window [V]", t_val),
+        ],
+        t_est,
+        "fit after preprocessing (sensor voltage)",
     )
-    ax1.set_title("estimation window")
-    ax2.plot(art["fit/validation/t"], art["fit/validation/y"], lw=0.8, color="k", label="measured")
-    for conv, style in (("carried", "-"), ("estimated", "--"), ("zero", ":")):
-        ax2.plot(
-            art["fit/validation/t"],
-            art[f"fit/validation/y_hat_{conv}"],
-            style,
-            lw=0.8,
-            label=_fit_label(art, src, "validation", conv),
-        )
-    ax2.set_title("validation window")
-    for ax in (ax1, ax2):
-        ax.set_ylabel("sensor voltage [V]")
-        ax.legend(fontsize=8, loc="upper right")
-        ax.grid(True, alpha=0.3)
-    ax2.set_xlabel("time [s]")
-    fig.tight_layout()
-    return fig
 
 
 def _fig_residuals(art: Any) -> Figure:

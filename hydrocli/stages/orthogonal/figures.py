@@ -117,20 +117,7 @@ def step_responses(art: Any) -> Any:
     ax = fig.subplots()
     for i, row in enumerate(y):
         if flags[i] & UNSTABLE:
-            (line,) = ax.plot(
-                t, row, lw=1.4, ls="--", color="tab:red", zorder=3, label=f"run {i + 1} (unstable)"
-            )
-            inside = np.nonzero((row >= lo) & (row <= hi))[0]
-            k = int(inside[-1]) if inside.size else 0
-            ax.annotate(
-                f"{i + 1}",
-                (t[k], float(np.clip(row[k], lo, hi))),
-                color="tab:red",
-                fontsize=8,
-                fontweight="bold",
-                xytext=(3, 0),
-                textcoords="offset points",
-            )
+            _unstable_run(ax, t, row, i + 1, lo, hi)
         else:
             ax.plot(t, row, lw=0.9, zorder=2, label=f"run {i + 1}")
     ax.axhline(r, color="k", lw=0.8, ls=":")
@@ -142,7 +129,11 @@ def step_responses(art: Any) -> Any:
     n_bad = int(np.count_nonzero(flags & UNSTABLE))
     ax.set_title(
         f"Closed-loop step responses of the {art.results['array']} runs"
-        + (f" ({n_bad} unstable, dashed red)" if n_bad else " (every run stable)"),
+        + (
+            f" ({n_bad} unstable: dashed red, cut where they leave)"
+            if n_bad
+            else " (every run stable)"
+        ),
         fontsize=10,
     )
     ax.legend(fontsize=6, ncol=2 if len(y) > 10 else 1, loc="lower right")
@@ -300,3 +291,26 @@ def nominal_check(art: Any) -> Any:
     ax.legend(fontsize=8, loc="lower right")
     ax.grid(alpha=0.3)
     return fig
+
+
+def _unstable_run(ax: Any, t: np.ndarray, y: np.ndarray, run: int, lo: float, hi: float) -> None:
+    """An unstable run up to where it leaves [lo, hi] (its divergent oscillation would ink
+    over the whole plot), a cross there, and its run number: "unstable run #16"."""
+    outside = np.flatnonzero(~np.isfinite(y) | (y < lo) | (y > hi))
+    k = int(outside[0]) if outside.size else len(y)
+    label = f"unstable run #{run}"
+    if k < len(y):
+        label += f" (leaves the plot at {t[k]:.3g} s)"
+    ax.plot(t[:k], y[:k], color="tab:red", ls="--", lw=1.4, zorder=3, label=label)
+    if k < len(y):
+        x_mark, y_mark = t[k], float(np.clip(y[k] if np.isfinite(y[k]) else hi, lo, hi))
+        ax.plot([x_mark], [y_mark], "x", color="tab:red", ms=9, mew=2, zorder=4)
+        ax.annotate(
+            f"unstable run #{run}",
+            (x_mark, y_mark),
+            xytext=(8, -12 if y_mark >= hi else 8),
+            textcoords="offset points",
+            color="tab:red",
+            fontsize=8,
+            fontweight="bold",
+        )

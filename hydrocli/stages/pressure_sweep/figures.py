@@ -34,28 +34,36 @@ def figures(artefact: Any) -> dict[str, Figure]:
 
 
 def _surface(art: Any) -> Figure:
+    """Heat map of the error over pressure x force; the colour scale is set by the cells the
+    supply can reach (an unreachable cell's error is the missing force, not tracking)."""
     from matplotlib.figure import Figure
 
     crit = art.results["criterion"]
     P, F = art["pressures"] / 1e6, art["forces"] / 1e3
-    E = art[f"error/{crit}"]
-    fig = Figure(figsize=(7, 5))
-    ax = fig.add_subplot(projection="3d")
-    if P.size > 1 and F.size > 1:
-        PP, FF = np.meshgrid(P, F, indexing="ij")
-        ax.plot_surface(PP, FF, E, cmap="viridis", edgecolor="k", linewidth=0.2)
-    else:
-        ax.scatter(np.repeat(P, F.size), np.tile(F, P.size), E.ravel())
+    E = np.asarray(art[f"error/{crit}"], dtype=float)
     bad = art["unreachable"].astype(bool)
+    shown = np.where(bad, np.nan, E)
+    fig = Figure(figsize=(7, 4.8), layout="constrained")
+    ax = fig.add_subplot()
+    mesh = ax.pcolormesh(_edges(P), _edges(F), shown.T, cmap="viridis", shading="flat")
+    unit = art.units.get(f"error/{crit}", "")
+    fig.colorbar(mesh, ax=ax, label=f"{crit} [{unit}] (reachable cells)")
     if bad.any():
         i, j = np.nonzero(bad)
-        ax.scatter(P[i], F[j], E[i, j], color="red", s=30, label="unreachable (F > A_p p_s)")
-        ax.legend(loc="upper right")
+        ax.scatter(P[i], F[j], marker="x", color="#c0392b", s=40, label="unreachable (F > A_p p_s)")
+        ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("relief pressure [MPa]")
     ax.set_ylabel("force command [kN]")
-    ax.set_zlabel(f"{crit} [{art.units.get(f'error/{crit}', '')}]")
     ax.set_title("Force error over pressure and command")
     return fig
+
+
+def _edges(x: np.ndarray) -> np.ndarray:
+    """Cell edges around centres ``x`` (midpoints; a single value gets a unit-wide cell)."""
+    if x.size == 1:
+        return np.array([x[0] - 0.5, x[0] + 0.5])
+    mid = (x[1:] + x[:-1]) / 2
+    return np.concatenate([[2 * x[0] - mid[0]], mid, [2 * x[-1] - mid[-1]]])
 
 
 def _fit(art: Any) -> Figure:
@@ -98,6 +106,8 @@ def _fit(art: Any) -> Figure:
 def _steps(art: Any) -> Figure:
     from matplotlib.figure import Figure
 
+    from hydrocli.stages.plotting import active_end
+
     P = art["pressures"]
     t = art["response/t"]
     resp = art["response/force"]
@@ -115,6 +125,7 @@ def _steps(art: Any) -> Figure:
             tags.append("optimum")
         ax.set_title(f"{P[i] / 1e6:.3f} MPa ({', '.join(tags)})")
         ax.set_xlabel("t [s]")
+        ax.set_xlim(float(t[0]), active_end(t, list(resp[i])))
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("force [kN]")
     fig.suptitle("Step responses at the lowest, optimal and highest pressure")

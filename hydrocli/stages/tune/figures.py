@@ -30,7 +30,10 @@ def figures(art: Any) -> dict[str, Figure]:
     r = art.results
     names = r["controller_order"]
     scen = r["scenario_order"]
-    figs = {"step_responses": _fig_steps(art, scen[0], names)}
+    figs = {
+        "step_responses": _fig_steps(art, scen[0], names, trim=True),
+        "step_responses_full": _fig_steps(art, scen[0], names, trim=False),
+    }
     bp = [n for n in names if r["controllers"][n]["type"] == "bppid"]
     if bp:
         figs["bppid_gains"] = _fig_gains(
@@ -72,12 +75,18 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
     return fig
 
 
-def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
+def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
+    """Step responses; ``trim``: only until every signal has stopped changing."""
     from matplotlib.figure import Figure
+
+    from hydrocli.stages.plotting import active_end
 
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
     t = art[f"{sc}/t"]
+    if trim:
+        ys = [art[f"{sc}/{names[0]}/r"], *(art[f"{sc}/{n}/y"] for n in names)]
+        ax.set_xlim(float(t[0]), active_end(t, ys))
     ax.plot(t, art[f"{sc}/{names[0]}/r"], "k--", lw=0.8, label="reference")
     for n in names:
         ts = art.results["metrics"][sc][n]["step"]["settling_time_2"]
@@ -86,7 +95,7 @@ def _fig_steps(art: Any, sc: str, names: list[str]) -> Figure:
     ax.set_xlabel("time [s]")
     ax.set_ylabel("force-sensor output [V]")
     ax.set_title(
-        f"{sc}: step responses",
+        f"{sc}: step responses" + ("" if trim else " (whole record)"),
         fontsize=10,
     )
     ax.legend(fontsize=8)

@@ -1,0 +1,234 @@
+"""Key results across output folders: one row per run, one column per chosen result key.
+
+``hydrocli runs results/nightly/*`` reads every artefact of each folder and shows the chosen
+``results`` keys side by side (like ``dvc exp show``), as text, JSON or CSV, and draws a trend
+figure (one panel per numeric key, runs in the order given) for nightly baselines.
+
+Keys are ``<stage>.<dotted key>`` with ``[i]`` for list elements -- the spelling of
+``hydrocli compare`` -- and may be globs (:mod:`fnmatch`: ``tune.metrics.*.pid.step.settling*``);
+a glob becomes one column per key it matches, in the order met.
+"""
+
+from __future__ import annotations
+
+import csv
+import fnmatch
+import io
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from hydrocli import artefacts
+from hydrocli.compare import artefact_files
+from hydrocli.errors import InputError
+
+__all__ = ["DEFAULT_KEYS", "RunsTable", "collect", "results_of", "trend_figure"]
+
+#: The key results a nightly baseline is watched for, when no ``--key`` is given.
+DEFAULT_KEYS = (
+    "sizing.max_load_pressure",
+    "pressure_sweep.optimal_pressure",
+    "identify.parameters.*",
+    "tune.metrics.unit_step.*.step.settling_time_2",
+    "tune.metrics.unit_step.*.step.overshoot",
+    "bench.controllers.*.step.settling_time_2",
+)
+
+
+@dataclass
+class RunsTable:
+    """Rows = runs (output folders), columns = result keys.
+
+    Parameters
+    ----------
+    runs : list of str
+        The folders, as given.
+    keys : list of str
+        Columns: the result keys matched.
+    values : list of dict, optional
+        Per run: key -> value (a key the run lacks is absent).
+    """
+
+    runs: list[str]
+    keys: list[str]
+    values: list[dict[str, Any]] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-able form: ``keys`` and one ``{"run", "results"}`` per row (absent: null).
+
+        Returns
+        -------
+        dict
+        """
+        return {
+            "keys": self.keys,
+            "runs": [
+                {"run": r, "results": {k: v.get(k) for k in self.keys}}
+                for r, v in zip(self.runs, self.values, strict=True)
+            ],
+        }
+
+    def to_csv(self) -> str:
+        """CSV text: a ``run`` column, then one column per key (absent: empty).
+
+        Returns
+        -------
+        str
+        """
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["run", *self.keys])
+        for run, vals in zip(self.runs, self.values, strict=True):
+            w.writerow([run, *(_csv_cell(vals.get(k)) for k in self.keys)])
+        return buf.getvalue()
+
+    def to_text(self) -> str:
+        """An aligned text table, keys as columns (absent: ``-``).
+
+        Returns
+        -------
+        str
+        """
+        rows = [["run", *self.keys]] + [
+            [run, *(_text_cell(vals.get(k)) for k in self.keys)]
+            for run, vals in zip(self.runs, self.values, strict=True)
+        ]
+        widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+        lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+        return "\n".join(line.rstrip() for line in lines)
+
+
+def _csv_cell(v: Any) -> str:
+    if v is None:
+        return ""
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def _text_cell(v: Any) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.6g}"
+    return str(v)
+
+
+def results_of(folder: Path) -> dict[str, Any]:
+    """Every scalar result of every artefact in an output folder, flattened.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        An output folder.
+
+    Returns
+    -------
+    dict
+        ``<stage>.<dotted key>`` (``[i]`` for list elements) -> value, in artefact order.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If ``folder`` is not a folder or holds no artefacts (exit 2).
+    hydrocli.errors.ArtefactError
+        If an artefact is corrupt (exit 3).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not an output folder")
+    out: dict[str, Any] = {}
+    for rel in artefact_files(folder):
+        art = artefacts.read(folder / rel)
+        _flatten(art.stage, art.results, out)
+    return out
+
+
+def _flatten(key: str, value: Any, out: dict[str, Any]) -> None:
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _flatten(f"{key}.{k}", v, out)
+    elif isinstance(value, list) and any(isinstance(v, dict | list) for v in value):
+        for i, v in enumerate(value):
+            _flatten(f"{key}[{i}]", v, out)
+    else:
+        out[key] = value
+
+
+def collect(folders: list[Path], keys: list[str] | None = None) -> RunsTable:
+    """The table of ``keys`` (globs) across ``folders``.
+
+    Parameters
+    ----------
+    folders : list of pathlib.Path
+        Output folders, one row each, in this order.
+    keys : list of str, optional
+        Result keys or globs (default :data:`DEFAULT_KEYS`).
+
+    Returns
+    -------
+    RunsTable
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        No folders, a folder without artefacts, or a key no run has (exit 2).
+    """
+    if not folders:
+        raise InputError("runs: give at least one output folder")
+    patterns = list(keys or DEFAULT_KEYS)
+    values = [results_of(Path(f)) for f in folders]
+    columns: list[str] = []
+    for pattern in patterns:
+        found = [k for vals in values for k in vals if fnmatch.fnmatchcase(k, pattern)]
+        if not found and keys:
+            raise InputError(
+                f"--key {pattern!r}: no run has such a result (keys look like "
+                f"'tune.metrics.unit_step.pid.step.settling_time_2'; 'hydrocli show' lists them)"
+            )
+        columns += [k for k in dict.fromkeys(found) if k not in columns]
+    return RunsTable([str(f) for f in folders], columns, values)
+
+
+def trend_figure(table: RunsTable) -> Any:
+    """One panel per numeric key: its value over the runs, in the order given.
+
+    Parameters
+    ----------
+    table : RunsTable
+        From :func:`collect`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If no chosen key is numeric.
+    """
+    from matplotlib.figure import Figure
+
+    numeric = [
+        k
+        for k in table.keys
+        if any(_is_number(v.get(k)) for v in table.values)
+        and all(v.get(k) is None or _is_number(v.get(k)) for v in table.values)
+    ]
+    if not numeric:
+        raise InputError("runs --trend: none of the chosen keys is a number")
+    labels = [Path(r).name or r for r in table.runs]
+    fig = Figure(figsize=(8, 1.9 * len(numeric) + 0.8), layout="constrained")
+    axes = fig.subplots(len(numeric), 1, sharex=True, squeeze=False)[:, 0]
+    x = list(range(len(labels)))
+    for ax, key in zip(axes, numeric, strict=True):
+        y = [float(v[key]) if _is_number(v.get(key)) else math.nan for v in table.values]
+        ax.plot(x, y, "o-", lw=1, ms=4)
+        ax.set_title(key, fontsize=8, loc="left")
+        ax.grid(alpha=0.3)
+    axes[-1].set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
+    fig.suptitle("key results across runs", fontsize=10)
+    return fig
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)

@@ -1,0 +1,134 @@
+"""Figure helpers shared by the stages: where a step response stops changing, and long
+records drawn whole beside a zoomed window (a 10 s record at 1 kHz is solid ink otherwise).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+__all__ = ["active_end", "zoom_window", "whole_and_zoom"]
+
+
+def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005) -> float:
+    """The time after which every signal stays within ``tol`` of its span around its final value.
+
+    Plus a quarter of the transient (at least 5 samples) as margin, capped at the record's end:
+    the time-axis limit that shows the whole transient and a little of the steady state.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time axis [s].
+    signals : sequence of numpy.ndarray
+        Signals on ``t`` (non-finite samples count as changing).
+    tol : float, optional
+        Band, as a fraction of each signal's span.
+
+    Returns
+    -------
+    float
+        Time [s].
+    """
+    t = np.asarray(t, dtype=float)
+    last = 0
+    for y in signals:
+        y = np.asarray(y, dtype=float)
+        finite = y[np.isfinite(y)]
+        if finite.size == 0:
+            return float(t[-1])
+        span = float(np.ptp(finite)) or 1.0
+        moving = np.flatnonzero(~np.isfinite(y) | (np.abs(y - y[-1]) > tol * span))
+        last = max(last, int(moving[-1]) + 1 if moving.size else 0)
+    if last >= len(t) - 1:
+        return float(t[-1])
+    dt = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    end = t[last] + max(0.25 * (t[last] - t[0]), 5 * dt)
+    return float(min(t[-1], end))
+
+
+def zoom_window(t: np.ndarray, width: float | None = None) -> tuple[float, float]:
+    """A window of a long record worth a close look: ``width`` (default: a tenth of the
+    record, at most 1 s) centred at 35 % of it.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Time axis [s].
+    width : float, optional
+        Window length [s].
+
+    Returns
+    -------
+    (float, float)
+        Start and end [s].
+    """
+    t0, t1 = float(t[0]), float(t[-1])
+    w = min(width or min(1.0, (t1 - t0) / 10), t1 - t0)
+    start = min(max(t0, t0 + 0.35 * (t1 - t0) - w / 2), t1 - w)
+    return start, start + w
+
+
+def whole_and_zoom(
+    panels: Sequence[tuple[Any, ...]],
+    t: np.ndarray,
+    title: str,
+    window: tuple[float, float] | None = None,
+) -> Any:
+    """One row per panel: the whole record on the left, a zoomed window on the right.
+
+    Parameters
+    ----------
+    panels : sequence of (callable, str) or (callable, str, numpy.ndarray)
+        ``draw(ax)`` draws a panel's lines on an axis; the string is its y label; a third
+        element is the panel's own time axis (a row of another record gets its own window).
+    t : numpy.ndarray
+        The record's time axis [s].
+    title : str
+        Figure title.
+    window : (float, float), optional
+        Zoom window [s] (default :func:`zoom_window` of each row's time axis).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(11, 2.4 * len(panels) + 0.6), layout="constrained")
+    axes = fig.subplots(len(panels), 2, squeeze=False, width_ratios=(3, 2))
+    for panel, (whole, near) in zip(panels, axes, strict=True):
+        draw: Callable[[Any], None] = panel[0]
+        a, b = window or zoom_window(panel[2] if len(panel) > 2 else t)
+        for ax in (whole, near):
+            draw(ax)
+            ax.grid(True, alpha=0.3)
+        whole.set_ylabel(panel[1])
+        if whole.get_legend() is not None:  # the legend once, beside the close-up
+            whole.get_legend().remove()
+        whole.axvspan(a, b, color="0.5", alpha=0.18, lw=0)
+        near.set_xlim(a, b)
+        near.set_title(f"window {a:.3g}-{b:.3g} s", fontsize=9)
+        _fit_y(near, a, b)
+    axes[0, 0].set_title("whole record (grey: the window on the right)", fontsize=9)
+    for ax in axes[-1]:
+        ax.set_xlabel("time [s]")
+    fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def _fit_y(ax: Any, a: float, b: float) -> None:
+    """Y limits from what the lines show inside [a, b]."""
+    lo, hi = np.inf, -np.inf
+    for line in ax.get_lines():
+        x, y = (np.asarray(v, dtype=float) for v in line.get_data())
+        if x.shape != y.shape:
+            continue
+        inside = y[(x >= a) & (x <= b) & np.isfinite(y)]
+        if inside.size:
+            lo, hi = min(lo, inside.min()), max(hi, inside.max())
+    if np.isfinite(lo) and np.isfinite(hi):
+        pad = 0.08 * (hi - lo) or 1e-9 + 0.05 * abs(hi)
+        ax.set_ylim(lo - pad, hi + pad)
