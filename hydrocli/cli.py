@@ -551,7 +551,8 @@ def runs(
     elif as_csv:
         typer.echo(table.to_csv(), nl=False)
     elif not quiet:
-        _echo(table.to_text())
+        for line in table.to_text().splitlines():
+            _echo(line)
 
 
 @app.command()

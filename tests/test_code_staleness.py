@@ -44,12 +44,15 @@ def test_editing_a_stage_module_makes_status_stale(tmp_path, write_manifest):
     res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
     assert res.returncode == 0, res.stdout
 
-    stage = copy / "hydrocli" / "stages" / "sizing.py"
+    import hydrocli.stages.sizing as sizing
+
+    rel = Path(sizing.__file__).resolve().relative_to(Path(hydrocli.__file__).resolve().parent)
+    stage = copy / "hydrocli" / rel  # stages/sizing.py, or stages/sizing/__init__.py
     stage.write_text(stage.read_text() + "\nEDITED = True\n")
     res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
     assert res.returncode == 1
     line = next(x for x in res.stdout.splitlines() if x.startswith("sizing"))
-    assert "stale" in line and "code changed: hydrocli source (stages/sizing.py)" in line
+    assert "stale" in line and f"code changed: hydrocli source ({rel.as_posix()})" in line
 
     res = _hydrocli(copy, "status", str(m), "--exit-code", "--ignore-code", cwd=tmp_path)
     assert res.returncode == 0, res.stdout
@@ -79,7 +82,9 @@ def test_code_record_is_in_the_provenance_and_bytes_stay_reproducible(tmp_path, 
     a, b = (artefacts.read(o / "sizing.h5") for o in outs)
     code = a.provenance["code"]
     assert code == runner.stage_code("sizing")
-    assert "stages/sizing.py" in code["files"] and "runner.py" in code["files"]
+    assert (
+        any(f.startswith("stages/sizing") for f in code["files"]) and "runner.py" in code["files"]
+    )
     assert "report/html.py" not in code["files"]
     assert set(code["libraries"]) >= {"numpy", "scipy", "h5py"}
     assert (outs[0] / "sizing.h5").read_bytes() == (outs[1] / "sizing.h5").read_bytes()
@@ -100,7 +105,8 @@ def test_source_digest_follows_imports_and_is_cached():
         p.relative_to(sourcecode.PACKAGE).as_posix()
         for p in sourcecode.module_files(["hydrocli.stages.sizing"])
     }
-    assert {"__init__.py", "stages/__init__.py", "stages/sizing.py"} <= files
+    assert {"__init__.py", "stages/__init__.py"} <= files
+    assert any(f.startswith("stages/sizing") for f in files)
     assert not any(f.startswith("report/") for f in files)
     d = sourcecode.source_digest(["hydrocli.stages.sizing"])
     assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])

@@ -3,12 +3,13 @@ zoomable figures, figure formats."""
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 from hydrocli import artefacts, manifest, runner, stages
-from hydrocli.doe import present
 from hydrocli.report import collect, sections
 from hydrocli.report.spec import compare
 from hydrocli.stages.plotting import active_end, whole_and_zoom, zoom_window
@@ -55,7 +56,8 @@ def test_unstable_run_is_named_by_number_and_cut_where_it_leaves_the_plot():
     t = np.linspace(0, 1, 1001)
     y = np.exp(20 * t) * np.sin(200 * t)  # divergent oscillation
     ax = Figure().subplots()
-    present._unstable_run(ax, t, y, 16, -0.2, 1.8)
+    figs = importlib.import_module("hydrocli.stages.orthogonal.figures")  # the module
+    figs._unstable_run(ax, t, y, 16, -0.2, 1.8)
     line = ax.get_lines()[0]
     assert line.get_label().startswith("unstable run #16")
     assert len(line.get_xdata()) < 50  # only until it leaves the window, no hatching

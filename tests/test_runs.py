@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import shutil
 
 import pytest
@@ -35,7 +36,11 @@ def test_table_rows_are_runs_and_columns_keys(two_runs, cli):
     assert all(c.startswith("tune.metrics.unit_step.") for c in cols[:-1])
     art = artefacts.read(a / "tune.h5")
     pid = art.results["metrics"]["unit_step"]["pid"]["step"]["settling_time_2"]
-    assert data["runs"][0]["results"]["tune.metrics.unit_step.pid.step.settling_time_2"] == pid
+    got = data["runs"][0]["results"]["tune.metrics.unit_step.pid.step.settling_time_2"]
+    assert got == pid or (got is None and math.isnan(pid))  # not settled: null in JSON
+    assert (
+        data["runs"][1]["results"]["sizing.bore"] == artefacts.read(b / "sizing.h5").results["bore"]
+    )
     text = cli("runs", str(a), str(b), "-k", "sizing.bore").stdout.splitlines()
     assert text[0].split() == ["run", "sizing.bore"] and len(text) == 3
 

@@ -1010,7 +1010,7 @@ ZOOMABLE: dict[str, frozenset[str]] = {
     "pressure_sweep": frozenset({"step_responses"}),
     "orthogonal": frozenset({"step_responses"}),
     "datagen": frozenset({"input_output"}),
-    "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals"}),
+    "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals", "bode_audit"}),
     "tune": frozenset({"step_responses", "step_responses_full", "bppid_gains", "scenarios"}),
     "bench": frozenset({"response", "tracking_error", "valve_command"}),
 }
