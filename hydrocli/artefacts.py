@@ -727,6 +727,16 @@ def read_table(path: Path) -> Any:
     import pandas as pd
 
     try:
+        _check_csv_header(path)
+    except FileNotFoundError:
+        from hydrocli.errors import InputError
+
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeError) as exc:
+        from hydrocli.errors import InputError
+
+        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
+    try:
         return pd.read_csv(path)
     except FileNotFoundError:
         from hydrocli.errors import InputError
@@ -736,6 +746,24 @@ def read_table(path: Path) -> Any:
         from hydrocli.errors import InputError
 
         raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
+
+
+def _check_csv_header(path: Path) -> None:
+    """Refuse a header naming a column twice (pandas would rename the second ``x.1``)."""
+    import csv
+
+    from hydrocli.errors import InputError
+
+    with open(path, newline="", encoding="utf-8", errors="replace") as f:
+        header = next(csv.reader([f.readline(1 << 20)]), [])
+    seen: dict[str, int] = {}
+    for i, name in enumerate(header, 1):
+        if name in seen:
+            raise InputError(
+                f"{path}: column {name!r} appears twice in the header (columns {seen[name]} "
+                f"and {i}); rename one"
+            )
+        seen[name] = i
 
 
 # --------------------------------------------------------------------------- lock

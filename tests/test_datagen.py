@@ -293,6 +293,21 @@ def test_a_resample_beyond_the_record_budget_is_refused_before_allocating(cli, w
     assert "at most 1e+07" in line
 
 
+def test_a_duplicated_csv_column_is_one_line_exit_2(cli, write_manifest):
+    """pandas would silently rename the second 'force_N' to 'force_N.1'."""
+    folder = write_manifest(text="x: 1").parent
+    rows = ["time_s,valve_V,force_N,force_N"] + [f"{k / 100!r},0.1,{k},{-k}" for k in range(50)]
+    (folder / "rec.csv").write_text("\n".join(rows) + "\n")
+    spec = {"file": "rec.csv", "time": "time_s", "input": "valve_V", "force": "force_N"}
+    m = {"experiment": "imp", "artefacts": {"datagen": "datagen.h5"}}
+    m["stages"] = {"datagen": {"import": spec}}
+    r = cli("datagen", str(write_manifest(m)))
+    assert r.exit_code == 2, r.output
+    errors = [x for x in r.output.splitlines() if "error" in x]
+    assert len(errors) == 1 and "Traceback" not in r.output, r.output
+    assert "rec.csv: column 'force_N' appears twice in the header (columns 3 and 4)" in errors[0]
+
+
 def test_the_stage_reads_no_file_itself(tmp_path):
     """The runner reads the recording (sources.imported_files); the stage only gets arrays."""
     (tmp_path / "recording.csv").write_text((DATA / "recording.csv").read_text())
