@@ -27,6 +27,8 @@ def run_import(p, folder):
 
 def params(**kw):
     kw.setdefault("duration", 1.0)
+    kw.setdefault("sample_time", 0.01)
+    kw.setdefault("configuration", "closed_loop")
     kw.setdefault("excitation", {"kind": "random_steps", "n_steps": 100, "high": "10 kN"})
     return datagen.Params.model_validate(kw)
 

@@ -20,7 +20,9 @@ def record(tmp_path_factory):
     """A 4 s closed-loop record of the nonlinear plant (paper excitation density), as read back."""
     p = datagen.Params.model_validate(
         {
+            "configuration": "closed_loop",
             "duration": "4 s",
+            "sample_time": "10 ms",
             "noise_std": "10 N",
             "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
         }
@@ -268,7 +270,9 @@ def test_audit_against_the_linearisation(result):
     r = result.results
     a = r["audit"]
     assert a["truth"].startswith("linearisation of the nonlinear simulator")
-    assert a["band"]["high"] == pytest.approx(np.pi / 0.01)  # random steps at 10 ms: Nyquist
+    # random steps held 10 ms: their -3 dB edge 2.78 / 10 ms, below the 314 rad/s Nyquist
+    assert a["band"]["high"] == pytest.approx(2.78 / 0.01)
+    assert a["band"]["high_reason"] == "excitation band edge"
     assert a["band"]["low"] == pytest.approx(2 * np.pi / 2.0)  # the 2 s estimation window
     dc = a["dc_gain"]
     assert dc["model"] == pytest.approx(r["dc_gain"])

@@ -145,6 +145,13 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "source": _K("", "simulated or imported"),
         "configuration": _K("", "closed_loop or open_loop (simulated)"),
+        "loop": _K("", "the loop the record was made in: closed_loop or open_loop (simulated)"),
+        "record_rules": _K(
+            "", "each derived value (duration, sample_time, hold, levels): used, source, rule"
+        ),
+        "excitation_band": _K("rad/s", "low and high edge of the excitation's band (simulated)"),
+        "checks": _K("", "record against the plant (CHECKS_CONVENTION)"),
+        "checks_failed": _K("", "names of the failed checks"),
         "excitation": _K("", "kind, levels and settings of the excitation (simulated)"),
         "noise_std": _K("N", "force-sensor noise standard deviation used (simulated)"),
         "adc": _K("", "ADC bits and range [V], or null (simulated)"),

@@ -31,9 +31,11 @@ import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli.errors import InputError
+from hydrocli.ident.design import NYQUIST_FACTOR, RECORD_FACTOR
 from hydrocli.manifest import MAX_SAMPLES, StageConfig, Strict
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.datagen.figures import figures
+from hydrocli.stages.datagen.summary import summary_markdown
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
 __all__ = [
@@ -50,6 +52,8 @@ __all__ = [
     "run",
     "decimation",
     "figures",
+    "summary_markdown",
+    "Checks",
 ]
 
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
@@ -67,23 +71,42 @@ SAMPLE_PERIOD_RAW_MIN = 1e-6
 
 # --------------------------------------------------------------------------- excitation
 class _Excitation(Strict):
-    low: Level = Field(0.0, description="lowest level: N in closed loop, V in open loop")
-    high: Level = Field("10 kN", description="highest level: N in closed loop, V in open loop")
+    low: Level | None = Field(
+        None,
+        description="lowest level: N in closed loop, V in open loop (default: from the bench, "
+        "docs/identification.md)",
+    )
+    high: Level | None = Field(
+        None,
+        description="highest level: N in closed loop, V in open loop (default: from the bench)",
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _low_from_zero(cls, data: Any) -> Any:
+        # high alone: from zero (no force in closed loop, the valve's null in open loop)
+        if isinstance(data, dict) and data.get("high") is not None and data.get("low") is None:
+            return {**data, "low": 0.0}
+        return data
 
 
 class RandomSteps(_Excitation):
     """Piecewise-constant uniform random levels."""
 
     kind: Literal["random_steps"] = Field("random_steps", description="excitation type")
-    # TODO(issue 13): derive from the bench (record length, plant bandwidth)
-    n_steps: int = Field(1002, ge=1, description="number of levels over the duration")
+    n_steps: int | None = Field(
+        None,
+        ge=1,
+        description="number of levels over the duration (default: duration / the hold the "
+        "bench's loop crossover implies)",
+    )
 
 
 class Prbs(_Excitation):
     """Maximum-length binary sequence between low and high."""
 
     kind: Literal["prbs"] = Field("prbs", description="excitation type")
-    hold: Duration = Field(0.01, description="bit (clock) period")
+    hold: Duration | None = Field(None, description="bit (clock) period (default: from the bench)")
     nbits: int = Field(10, ge=2, le=30, description="shift-register length (period 2^n - 1)")
 
 
@@ -91,7 +114,7 @@ class Gbn(_Excitation):
     """Generalised binary noise: switches with probability p_switch every hold."""
 
     kind: Literal["gbn"] = Field("gbn", description="excitation type")
-    hold: Duration = Field(0.01, description="clock period")
+    hold: Duration | None = Field(None, description="clock period (default: from the bench)")
     p_switch: float = Field(0.1, gt=0.0, le=1.0, description="switching probability per tick")
 
 
@@ -99,8 +122,8 @@ class Chirp(_Excitation):
     """Swept sine over the duration."""
 
     kind: Literal["chirp"] = Field("chirp", description="excitation type")
-    f0: Frequency = Field(0.1, description="start frequency")
-    f1: Frequency = Field(20.0, description="end frequency")
+    f0: Frequency | None = Field(None, description="start frequency (default: the band's low edge)")
+    f1: Frequency | None = Field(None, description="end frequency (default: the band's high edge)")
     method: Literal["linear", "logarithmic"] = Field(
         "logarithmic", description="frequency sweep law"
     )
@@ -110,8 +133,8 @@ class Multisine(_Excitation):
     """Harmonics of 1/duration in [f_min, f_max]."""
 
     kind: Literal["multisine"] = Field("multisine", description="excitation type")
-    f_min: Frequency = Field(0.1, description="lowest frequency")
-    f_max: Frequency = Field(20.0, description="highest frequency")
+    f_min: Frequency | None = Field(None, description="lowest frequency (default: from the bench)")
+    f_max: Frequency | None = Field(None, description="highest frequency (default: from the bench)")
     n_lines: int | None = Field(None, ge=1, description="number of lines (default: all)")
     phases: Literal["schroeder", "random"] = Field(
         "schroeder", description="phases of the lines (Schroeder: low crest factor)"
@@ -212,16 +235,43 @@ class ImportSpec(Strict):
 
 
 # --------------------------------------------------------------------------- params
+class Checks(Strict):
+    """Thresholds of datagen's checks (``results["checks"]``)."""
+
+    min_record_factor: float = Field(
+        RECORD_FACTOR,
+        gt=0.0,
+        description="record length over the slowest time constant of the bench's "
+        "linearisation: in 10 tau a step settles to < 1e-4, and the estimation half still "
+        "spans 5 tau, enough to pin the static gain",
+    )
+    min_nyquist_factor: float = Field(
+        NYQUIST_FACTOR,
+        gt=0.0,
+        description="the record's Nyquist frequency over the loop crossover: 5x keeps the "
+        "phase that sets the margins (the hold's half-sample delay is < 18 deg there) inside "
+        "the data",
+    )
+
+
 class Params(StageConfig):
     """Manifest keys of the ``datagen`` stage."""
 
     configuration: Literal["closed_loop", "open_loop"] = Field(
-        "closed_loop", description="closed loop with the manifest's controller, or open loop"
+        "open_loop",
+        description="open loop (valve command excited around the null; the default: it "
+        "identifies the bench's static gain best, docs/identification.md) or closed loop with "
+        "the manifest's controller (the paper's procedure)",
     )
-    # TODO(issue 13): derive duration and sample time from the bench (plant bandwidth)
-    duration: Duration = Field(10.0, description="length of the experiment")
-    sample_time: Duration = Field(
-        0.01, description="recording sample time (an integer multiple of the controller's)"
+    duration: Duration | None = Field(
+        None,
+        description="length of the experiment (default: 10 x the slowest time constant of the "
+        "bench's linearisation)",
+    )
+    sample_time: Duration | None = Field(
+        None,
+        description="recording sample time, an integer multiple of the controller's (default: "
+        "Nyquist >= 5 x the loop crossover on the bench's linearisation)",
     )
     excitation: Excitation = Field(
         default_factory=RandomSteps, description="the excitation signal;"
@@ -237,6 +287,7 @@ class Params(StageConfig):
     import_: ImportSpec | None = Field(
         None, alias="import", description="use a recording instead of simulating"
     )
+    checks: Checks = Field(Checks(), description="thresholds of the stage's checks")
 
     model_config = {**StageConfig.model_config, "populate_by_name": True}
 
@@ -260,13 +311,20 @@ class Params(StageConfig):
             return self
         unit = "N" if self.configuration == "closed_loop" else "V"
         ex = self.excitation
-        low = _level(ex.low, unit, "excitation.low")
-        high = _level(ex.high, unit, "excitation.high")
-        if not high > low:
-            raise ValueError(
-                f"excitation.high ({high} {unit}) must exceed excitation.low ({low} {unit})"
-            )
-        if self.sample_time > self.duration / 10:
+        if ex.low is not None and ex.high is None:
+            raise ValueError("excitation: low is given without high (give high, or neither)")
+        if ex.low is not None and ex.high is not None:
+            low = _level(ex.low, unit, "excitation.low")
+            high = _level(ex.high, unit, "excitation.high")
+            if not high > low:
+                raise ValueError(
+                    f"excitation.high ({high} {unit}) must exceed excitation.low ({low} {unit})"
+                )
+        if (
+            self.sample_time is not None
+            and self.duration is not None
+            and self.sample_time > self.duration / 10
+        ):
             raise ValueError(f"sample_time ({self.sample_time} s) leaves < 10 samples in duration")
         return self
 
@@ -328,26 +386,27 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     return _simulated(params, ctx)
 
 
-def _excite(params: Params, t: np.ndarray, ctx: StageContext) -> np.ndarray:
+def _excite(params: Any, t: np.ndarray, ctx: StageContext) -> np.ndarray:
+    """The excitation of the resolved keys (every level and clock filled in)."""
     from hydrocli import signals
 
     unit = "N" if params.configuration == "closed_loop" else "V"
-    ex = params.excitation
+    ex: Any = params.excitation
     low, high = _level(ex.low, unit, "low"), _level(ex.high, unit, "high")
     rng = ctx.rng("excitation")
     T = params.duration
-    if isinstance(ex, RandomSteps):
+    if ex.kind == "random_steps":
         return signals.random_steps(t, ex.n_steps, T, low, high, rng)
-    if isinstance(ex, Prbs):
+    if ex.kind == "prbs":
         return signals.prbs(t, ex.hold, low, high, ex.nbits)
-    if isinstance(ex, Gbn):
+    if ex.kind == "gbn":
         return signals.gbn(t, ex.hold, ex.p_switch, low, high, rng)
-    if isinstance(ex, Chirp):
+    if ex.kind == "chirp":
         return signals.chirp(t, ex.f0, ex.f1, T, low, high, ex.method)
     return signals.multisine(t, ex.f_min, ex.f_max, T, low, high, ex.n_lines, ex.phases, rng)
 
 
-def _excitation_record(params: Params) -> dict:
+def _excitation_record(params: Any) -> dict:
     """The excitation's settings with its levels in SI (N closed loop, V open loop)."""
     unit = "N" if params.configuration == "closed_loop" else "V"
     rec = params.excitation.model_dump()
@@ -386,12 +445,16 @@ def decimation(sample_time: float, controller_time: float) -> int:
     return int(round(k))
 
 
-def _simulated(params: Params, ctx: StageContext) -> StageOutput:
+def _simulated(params: Any, ctx: StageContext) -> StageOutput:
     from hydrocli import signals
+    from hydrocli.stages.datagen.design import record_checks, resolve
     from hydrocli.plant import nonlinear
     from hydrocli.stages.physics import pid_settings, plant_params
 
     plant = plant_params(ctx.bench, ctx.inputs)
+    if params.supply_pressure is not None:
+        plant = plant.with_(p_relief=params.supply_pressure)
+    params, derived = resolve(params, plant, ctx)
     noise = ctx.bench.sensor.noise if params.noise_std is None else params.noise_std
     n = int(round(params.duration / params.sample_time))
     closed = params.configuration == "closed_loop"
@@ -431,6 +494,9 @@ def _simulated(params: Params, ctx: StageContext) -> StageOutput:
     how = {
         "source": "simulated",
         "configuration": params.configuration,
+        "loop": params.configuration,
+        **derived,
+        **record_checks(params, derived),
         "excitation": _excitation_record(params),
         "noise_std": noise,
         "adc": params.adc.model_dump() if params.adc else None,

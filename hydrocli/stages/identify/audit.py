@@ -15,9 +15,9 @@ from typing import Any
 import control
 import numpy as np
 
-from hydrocli.control.design import loop_tf
 from hydrocli.control.pid import PID
 from hydrocli.ident import audit as ia
+from hydrocli.ident.design import gain_crossover
 from hydrocli.plant.linear import linearise
 from hydrocli.plant.nonlinear import settled_supply_pressure
 from hydrocli.stages.base import Dataset, StageContext
@@ -46,33 +46,6 @@ class Audit:
 
     results: dict = field(default_factory=dict)
     datasets: dict = field(default_factory=dict)
-
-
-def gain_crossover(num: np.ndarray, den: np.ndarray, pid: PID) -> float | None:
-    """Highest frequency where the sampled loop ``C(z) G_zoh(z)`` has unit gain [rad/s].
-
-    Parameters
-    ----------
-    num, den : numpy.ndarray
-        Continuous plant, controller output [V] -> sensor [V].
-    pid : hydrocli.control.pid.PID
-        The manifest's controller.
-
-    Returns
-    -------
-    float or None
-        ``None`` if the loop gain never crosses 1 below the controller's Nyquist frequency.
-    """
-    L = loop_tf(control.tf(num, den), pid)
-    w = np.logspace(-3, np.log10(np.pi / pid.sample_time) - 1e-6, 4000)
-    mag = np.abs(np.asarray(L(np.exp(1j * w * pid.sample_time))).ravel())
-    above = np.flatnonzero(mag >= 1.0)
-    if above.size == 0 or above[-1] == w.size - 1:
-        return None
-    k = above[-1]  # log-linear interpolation of |L| = 1 between k and k + 1
-    a, b = np.log(mag[k]), np.log(mag[k + 1])
-    f = a / (a - b) if a != b else 0.0
-    return float(np.exp(np.log(w[k]) + f * (np.log(w[k + 1]) - np.log(w[k]))))
 
 
 def _truth(dg: Any, ctx: StageContext, y_volts: np.ndarray) -> dict | None:

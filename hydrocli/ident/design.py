@@ -1,0 +1,282 @@
+"""Identification experiment design from the plant: record length, sample time, band, amplitude.
+
+The rules (docs/identification.md states them with their reasons):
+
+* **record** ``T >= RECORD_FACTOR * tau_slow`` -- the slowest time constant of the bench's
+  linearisation sets the static gain; a record shorter than a few of them cannot see it;
+* **sample time** ``pi / dt >= NYQUIST_FACTOR * omega_c`` -- the data's Nyquist frequency lies
+  well above the loop crossover of the manifest's controller on the linearisation, so the part
+  of the model that sets the margins is identified, not assumed; ``dt`` is a whole multiple
+  of the controller's sample time;
+* **hold** of a piecewise-constant excitation ``h <= HOLD_RULE / (BAND_FACTOR * omega_c)`` --
+  a random step sequence of hold ``h`` has its -3 dB edge at ``2.78 / h`` (``|sinc|`` falls to
+  ``1/sqrt 2`` at ``omega h / 2 = 1.39``), which then lies at ``BAND_FACTOR`` times the
+  crossover;
+* **amplitude** -- open loop: the valve-command span that moves the force by about
+  ``FORCE_FRACTION`` of the sensor range at the plant's response to the hold-length steps;
+  closed loop: a force band of ``FORCE_FRACTION`` of the sensor range around its middle,
+  narrowed so the controller's first-sample kick ``kp * span * K_fF`` stays inside its output
+  limit.
+
+Pure functions on floats (the caller linearises the plant).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from hydrocli.control.pid import PID
+
+__all__ = [
+    "RECORD_FACTOR",
+    "NYQUIST_FACTOR",
+    "BAND_FACTOR",
+    "HOLD_RULE",
+    "FORCE_FRACTION",
+    "PlantFacts",
+    "Design",
+    "gain_crossover",
+    "plant_facts",
+    "design",
+    "hold_band_edge",
+]
+
+#: Record length in slowest time constants (a step settles to < 1e-4 in 10 tau; the
+#: estimation half of the record still spans 5 tau).
+RECORD_FACTOR = 10.0
+#: Nyquist frequency over the loop crossover.
+NYQUIST_FACTOR = 5.0
+#: Excitation band edge over the loop crossover.
+BAND_FACTOR = 2.0
+#: ``omega h`` at the -3 dB edge of a random step sequence of hold ``h``.
+HOLD_RULE = 2.78
+#: Fraction of the sensor range the excitation moves the force over.
+FORCE_FRACTION = 0.2
+
+
+@dataclass(frozen=True)
+class PlantFacts:
+    """What the design needs from the bench's linearisation at the operating point.
+
+    Parameters
+    ----------
+    slowest_time_constant : float
+        ``1 / min |Re p|`` over the linearisation's poles [s].
+    crossover : float or None
+        Loop gain crossover of the manifest's controller on the linearisation [rad/s].
+    dc_gain : float
+        Static gain, valve command [V] -> sensor [V].
+    poles : numpy.ndarray
+        The linearisation's poles [rad/s].
+    """
+
+    slowest_time_constant: float
+    crossover: float | None
+    dc_gain: float
+    poles: np.ndarray
+
+
+@dataclass(frozen=True)
+class Design:
+    """A derived identification experiment.
+
+    Parameters
+    ----------
+    duration, sample_time, hold : float
+        Record length, recording sample time and excitation hold [s].
+    low, high : float
+        Excitation levels (N closed loop, V open loop).
+    band : tuple of float
+        ``(low, high)`` excitation band [rad/s].
+    rules : dict
+        Each derived value with its rule and the numbers it came from.
+    """
+
+    duration: float
+    sample_time: float
+    hold: float
+    low: float
+    high: float
+    band: tuple[float, float]
+    rules: dict
+
+
+def gain_crossover(num: np.ndarray, den: np.ndarray, pid: PID) -> float | None:
+    """Highest frequency where the sampled loop ``C(z) G_zoh(z)`` has unit gain [rad/s].
+
+    Parameters
+    ----------
+    num, den : numpy.ndarray
+        Continuous plant, controller output [V] -> sensor [V].
+    pid : hydrocli.control.pid.PID
+        The controller.
+
+    Returns
+    -------
+    float or None
+        ``None`` if the loop gain never crosses 1 below the controller's Nyquist frequency.
+    """
+    import control
+
+    from hydrocli.control.design import loop_tf
+
+    L = loop_tf(control.tf(num, den), pid)
+    w = np.logspace(-3, np.log10(np.pi / pid.sample_time) - 1e-6, 4000)
+    mag = np.abs(np.asarray(L(np.exp(1j * w * pid.sample_time))).ravel())
+    above = np.flatnonzero(mag >= 1.0)
+    if above.size == 0 or above[-1] == w.size - 1:
+        return None
+    k = above[-1]  # log-linear interpolation of |L| = 1 between k and k + 1
+    a, b = np.log(mag[k]), np.log(mag[k + 1])
+    f = a / (a - b) if a != b else 0.0
+    return float(np.exp(np.log(w[k]) + f * (np.log(w[k + 1]) - np.log(w[k]))))
+
+
+def plant_facts(ss: Any, pid: PID) -> PlantFacts:
+    """Slowest time constant, crossover, static gain and poles of a linearisation.
+
+    Parameters
+    ----------
+    ss : control.StateSpace
+        The bench's linearisation (valve command [V] -> sensor [V]).
+    pid : hydrocli.control.pid.PID
+        The manifest's controller.
+
+    Returns
+    -------
+    PlantFacts
+    """
+    import control
+
+    poles = np.linalg.eigvals(np.asarray(ss.A, float))
+    tf = control.ss2tf(ss)
+    num, den = np.ravel(tf.num[0][0]), np.ravel(tf.den[0][0])
+    return PlantFacts(
+        slowest_time_constant=float(1.0 / np.min(np.abs(poles.real))),
+        crossover=gain_crossover(num, den, pid),
+        dc_gain=float(np.real(control.dcgain(ss))),
+        poles=poles,
+    )
+
+
+def hold_band_edge(hold: float) -> float:
+    """-3 dB edge of a random step sequence of hold ``hold`` [rad/s].
+
+    Parameters
+    ----------
+    hold : float
+        Hold time [s].
+
+    Returns
+    -------
+    float
+    """
+    return HOLD_RULE / hold
+
+
+def _multiple(limit: float, unit: float) -> float:
+    """The largest whole multiple (>= 1) of ``unit`` not above ``limit``."""
+    return unit * max(1, math.floor(limit / unit + 1e-9))
+
+
+def design(
+    facts: PlantFacts,
+    controller_time: float,
+    sensor_range: float,
+    sensor_gain: float,
+    loop: str,
+    kp: float,
+    output_limit: float,
+) -> Design:
+    """The identification experiment the rules of this module give for a plant.
+
+    Parameters
+    ----------
+    facts : PlantFacts
+        The bench's linearisation at the operating point.
+    controller_time : float
+        Controller sample time [s] (``dt`` and the hold are whole multiples of it).
+    sensor_range : float
+        Force-sensor range [N].
+    sensor_gain : float
+        Sensor gain [V/N].
+    loop : str
+        ``"closed_loop"`` (levels in N) or ``"open_loop"`` (levels in V).
+    kp : float
+        The controller's proportional gain (per sample, V/V).
+    output_limit : float
+        The controller's output limit [V].
+
+    Returns
+    -------
+    Design
+    """
+    tau = facts.slowest_time_constant
+    wc = facts.crossover if facts.crossover is not None else math.pi / controller_time / 10
+    duration = float(math.ceil(RECORD_FACTOR * tau))
+    dt = _multiple(math.pi / (NYQUIST_FACTOR * wc), controller_time)
+    hold = _multiple(HOLD_RULE / (BAND_FACTOR * wc), dt)
+    band = (1.0 / tau, min(hold_band_edge(hold), math.pi / dt))
+    rules: dict = {
+        "duration": {
+            "value": duration,
+            "rule": f"record >= {RECORD_FACTOR:g} x slowest time constant "
+            f"({tau:.4g} s), rounded up to a whole second",
+        },
+        "sample_time": {
+            "value": dt,
+            "rule": f"Nyquist pi/dt >= {NYQUIST_FACTOR:g} x loop crossover ({wc:.4g} rad/s), "
+            f"a whole multiple of the controller's {controller_time:g} s",
+        },
+        "hold": {
+            "value": hold,
+            "rule": f"random-step -3 dB edge {HOLD_RULE:g}/hold >= {BAND_FACTOR:g} x crossover, "
+            "a whole multiple of the sample time",
+        },
+        "crossover": wc,
+        "crossover_source": "manifest controller on the linearisation"
+        if facts.crossover is not None
+        else "none found: a tenth of the controller's Nyquist frequency",
+        "slowest_time_constant": tau,
+        "dc_gain": facts.dc_gain,
+    }
+    if loop == "open_loop":
+        low, high = _open_levels(facts, hold, sensor_range * sensor_gain, output_limit, rules)
+    else:
+        low, high = _closed_levels(sensor_range, sensor_gain, kp, output_limit, rules)
+    return Design(duration, dt, hold, low, high, band, rules)
+
+
+def _open_levels(facts, hold, range_v, output_limit, rules) -> tuple[float, float]:
+    # random steps of hold h through a pole at 1/tau: the force's std is about
+    # a * |K| * sqrt(h / (2 tau)) for uniform levels in [-a, a] (a/sqrt 3 rms, h << tau)
+    spread = abs(facts.dc_gain) * math.sqrt(hold / (2.0 * facts.slowest_time_constant) / 3.0)
+    a = min(FORCE_FRACTION * range_v / max(spread, 1e-12), output_limit)
+    rules["levels"] = {
+        "value": [-a, a],
+        "unit": "V",
+        "rule": f"valve command +-a around the null: force std ~ {FORCE_FRACTION:g} x sensor "
+        f"range ({range_v:g} V) at the plant's static gain {facts.dc_gain:.4g} through the "
+        "slowest pole, within the controller's output limit",
+    }
+    return -a, a
+
+
+def _closed_levels(sensor_range, sensor_gain, kp, output_limit, rules) -> tuple[float, float]:
+    kick = output_limit / (abs(kp) * sensor_gain) if kp else math.inf
+    span = min(FORCE_FRACTION * sensor_range, kick)
+    mid = 0.5 * sensor_range
+    low, high = mid - span / 2, mid + span / 2
+    rules["levels"] = {
+        "value": [low, high],
+        "unit": "N",
+        "rule": f"force band of {FORCE_FRACTION:g} x sensor range ({sensor_range:g} N) around "
+        f"its middle, span <= output limit / (kp K_fF) = {kick:.4g} N (the first-sample kick)",
+    }
+    return low, high
