@@ -447,8 +447,8 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 def _simulated(params: Any, ctx: StageContext) -> StageOutput:
     from hydrocli import signals
-    from hydrocli.stages.datagen.design import record_checks, resolve
     from hydrocli.plant import nonlinear
+    from hydrocli.stages.datagen.design import record_checks, resolve
     from hydrocli.stages.physics import pid_settings, plant_params
 
     plant = plant_params(ctx.bench, ctx.inputs)
