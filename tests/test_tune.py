@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -204,3 +205,29 @@ def test_cli_run_all_tunes_on_the_identified_model(quick_run):
     figs = {p.name for p in (out / "figures" / "tune").iterdir()}
     assert {"step_responses.png", "bppid_gains.png", "control_effort.png"} <= figs
     assert (out / "tune.md").exists()
+
+
+def test_a_tune_of_32_scenarios_stores_its_results(tmp_path, cli):
+    """Results over HDF5's 64 KiB attribute cap (24 scenarios took 57 KB) are stored, read
+    back whole, shown, exported and summarised: a small plant, 50 ms scenarios."""
+    scenarios = [{"name": f"step_{i}", "force": f"{250 * (i + 1)} N"} for i in range(32)]
+    params = tune.Params.model_validate(
+        {
+            "model": "nominal",
+            "duration": 0.05,
+            "optimiser": {"maxiter": 1, "popsize": 2},
+            "bppid": {"credit_seeds": 2},
+            "scenarios": scenarios,
+        }
+    )
+    out = tune.run(params, _ctx())
+    assert len(artefacts.canonical_json(out.results)) > 64 * 1024
+    path = tmp_path / "tune.h5"
+    artefacts.write(path, "tune", out, {"params": params.model_dump(mode="json"), "seed": 7})
+    art = artefacts.read(path, "tune")
+    assert art.results == json.loads(artefacts.canonical_json(out.results))
+    assert set(art.results["metrics"]) == {s["name"] for s in scenarios}
+    assert "step_31" in tune.summary_markdown(art)
+    res = cli("show", str(path), "--json")
+    assert res.exit_code == 0 and json.loads(res.stdout)["results"]["metrics"]["step_31"]
+    assert cli("export", str(path), "--format", "csv", "-q").exit_code == 0
