@@ -19,7 +19,9 @@
 #                      differences are logged, the exit code is 0)
 #   -q, --quiet        write to the log only (for cron: no mail unless something fails)
 # With no baseline yet, the run becomes the baseline (first night).  The comparison is saved
-# as OUTPUT/compare.json, what ran as OUTPUT/run-all.json.  HYDROCLI overrides the command
+# as OUTPUT/compare.json, what ran as OUTPUT/run-all.json; a dated run also gets
+# OUTPUT/trend.csv and trend.png (`hydrocli runs`: key results of every dated run under ROOT).
+# Stages rerun when their inputs, parameters or code changed.  HYDROCLI overrides the command
 # (default "hydrocli").
 # Exit codes: 0 no regression; 1 regression (a result outside tolerance, a result or artefact
 #   missing) or a stage still stale after the run; otherwise hydrocli's code (2 bad manifest or
@@ -39,7 +41,7 @@ update_baseline=0
 quiet=0
 read -r -a hydrocli <<<"${HYDROCLI:-hydrocli}"
 
-usage() { sed -n '2,29s/^# \{0,1\}//p' "$0"; }
+usage() { sed -n '2,28s/^# \{0,1\}//p' "$0"; }
 need() { [[ -n "${2:-}" ]] || { echo "nightly.sh: $1 needs a value" >&2; exit 2; }; }
 
 while (($#)); do
@@ -137,6 +139,17 @@ PY
         "${hydrocli[@]}" report "$manifest" --output "$output" --quiet || rc=$?
         if ((rc)); then say "FAILED: report exited with $rc"; return "$rc"; fi
         say "report built in $output"
+    fi
+
+    if ((dated)); then
+        # the key results of every dated run under ROOT, oldest first: a table and a figure
+        local dated_runs=("$root"/[0-9][0-9][0-9][0-9]-[0-9][0-9]-[0-9][0-9])
+        if "${hydrocli[@]}" runs "${dated_runs[@]}" --csv --trend "$output/trend.png" \
+            >"$output/trend.csv"; then
+            say "trend over ${#dated_runs[@]} run(s): $output/trend.png, $output/trend.csv"
+        else
+            say "trend not drawn (hydrocli runs failed; the comparison goes on)"
+        fi
     fi
 
     if [[ ! -d "$baseline" ]]; then

@@ -110,17 +110,20 @@ def test_nightly_logic(fake, tmp_path):
     root = tmp_path / "nightly"
     # first night: no baseline yet, the run becomes it; a dated folder and a 'latest' link
     res, calls = fake("nightly.sh", "-r", str(root), "--force")
-    assert res.returncode == 0 and calls == ["run-all", "status"]
+    assert res.returncode == 0 and calls == ["run-all", "status", "runs"]  # runs: the trend
     dated = sorted(p.name for p in root.iterdir())
     assert dated[0].startswith("20") and set(dated[1:]) == {"baseline", "latest"}
     assert (root / "baseline" / "sizing.h5").exists()
     assert "--force" in (tmp_path / "calls.txt").read_text()
     # later nights compare; each failure keeps its exit code
     res, calls = fake("nightly.sh", "-r", str(root))
-    assert res.returncode == 0 and calls == ["run-all", "status", "compare"]
+    assert res.returncode == 0 and calls == ["run-all", "status", "runs", "compare"]
     res, calls = fake("nightly.sh", "-r", str(root), "--datasets", "--report")
-    assert res.returncode == 0 and calls == ["run-all", "status", "report", "compare"]
+    assert res.returncode == 0 and calls == ["run-all", "status", "report", "runs", "compare"]
     assert "--datasets" in (tmp_path / "calls.txt").read_text()
+    # a failing trend is logged, never fatal
+    res, calls = fake("nightly.sh", "-r", str(root), FAKE_RC_runs="2")
+    assert res.returncode == 0 and "trend not drawn" in res.stdout and "compare" in calls
     assert fake("nightly.sh", "-r", str(root), "--report", FAKE_RC_report="3")[0].returncode == 3
     assert fake("nightly.sh", "-r", str(root), FAKE_RC_compare="1")[0].returncode == 1
     assert fake("nightly.sh", "-r", str(root), FAKE_RC_compare="3")[0].returncode == 3

@@ -309,6 +309,14 @@ def test_report_renders_in_headless_chromium(quick, tmp_path):
     assert mark.group(1) == f"images={n_images};broken=0;errors=0;zoomable={zoomable}"
     console = [ln for ln in dom.stderr.splitlines() if "CONSOLE" in ln]
     assert not console, console
+    # wheel over a clicked figure zooms it (scale 1.25 about the cursor); double-click resets
+    zoom = _browser(
+        exe, tmp_path / "pz", "--virtual-time-budget=5000", "--dump-dom", page + "#zoom-selftest"
+    )
+    check = re.search(r'data-zoom-check="([^"]*)"', zoom.stdout)
+    assert check, zoom.stderr[-2000:]
+    zoomed, reset = check.group(1).split("|")
+    assert "scale(1.25)" in zoomed and "scale(1)" in reset, check.group(1)
     shot = tmp_path / "report.png"
     res = _browser(exe, tmp_path / "p2", "--window-size=1200,2400", f"--screenshot={shot}", page)
     assert res.returncode == 0 and shot.exists(), res.stderr[-2000:]

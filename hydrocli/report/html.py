@@ -119,7 +119,15 @@ for(var i=0;i<imgs.length;i++){if(!imgs[i].complete||imgs[i].naturalWidth===0){b
 var boxes=document.querySelectorAll('.zoom-box');
 for(var j=0;j<boxes.length;j++){zoomable(boxes[j]);}
 document.documentElement.setAttribute('data-report-check',
-'images='+imgs.length+';broken='+bad+';errors='+errs+';zoomable='+boxes.length);});})();
+'images='+imgs.length+';broken='+bad+';errors='+errs+';zoomable='+boxes.length);
+if(location.hash==='#zoom-selftest'&&boxes.length){var b=boxes[0],r=b.getBoundingClientRect();
+b.dispatchEvent(new MouseEvent('mousedown',{bubbles:true,clientX:r.left+5,clientY:r.top+5}));
+window.dispatchEvent(new MouseEvent('mouseup'));
+b.dispatchEvent(new WheelEvent('wheel',{bubbles:true,cancelable:true,deltaY:-100,
+clientX:r.left+r.width/2,clientY:r.top+r.height/2}));
+var t1=b.querySelector('img').style.transform;b.dispatchEvent(new MouseEvent('dblclick'));
+document.documentElement.setAttribute('data-zoom-check',t1+'|'+
+b.querySelector('img').style.transform);}});})();
 """
 
 
