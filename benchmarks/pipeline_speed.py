@@ -126,7 +126,7 @@ def bench_rows(pid, bp, repeat: int) -> list[tuple[str, float, float]]:
     from hydrocli.daq.target import SimulatorTarget
     from hydrocli.manifest import Bench
     from hydrocli.plant.nonlinear import NonlinearPlant
-    from hydrocli.plant.params import from_bench
+    from hydrocli.stages.physics import from_bench
 
     class RefPID(PID):  # a subclass runs the per-sample Python loop
         pass
