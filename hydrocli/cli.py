@@ -597,13 +597,15 @@ def export(
         typer.echo(f"{artefact} -> {result.output} ({len(result.files)} file(s))")
 
 
-def _build_report(m: manifest.Manifest, *, strict: bool = True, force: bool = False) -> Any:
+def _build_report(
+    m: manifest.Manifest, *, strict: bool = True, force: bool = False, to: Path | None = None
+) -> Any:
     """Build the report; after ``run-all`` (``strict=False``) a failure only warns, since the
     stages' artefacts are already written."""
     from hydrocli import report
 
     if strict:
-        return report.build(m, force=force)
+        return report.build(m, force=force, to=to)
     try:
         return report.build(m)
     except Exception as exc:  # noqa: BLE001 - the run itself succeeded
@@ -621,9 +623,17 @@ def report(
     force: Annotated[
         bool, typer.Option("--force", help="Rewrite it even when nothing it shows changed.")
     ] = False,
+    to: Annotated[
+        Path | None,
+        typer.Option(
+            "--to",
+            help="Write the report into this folder instead (created; the output folder is "
+            "only read, no lock: e.g. a read-only archive).",
+        ),
+    ] = None,
 ) -> None:
-    """Write report.html (self-contained) and report.md into the output folder."""
-    built = _build_report(_load(manifest_path, output), force=force)
+    """Write report.html (self-contained) and report.md into the output folder (or --to)."""
+    built = _build_report(_load(manifest_path, output), force=force, to=to)
     if as_json:
         _dump(built.as_dict())
     elif not quiet:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import errno
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -102,3 +103,34 @@ def test_show_into_a_closed_pipe_is_quiet(cli, write_manifest):
     proc = subprocess.run(["bash", "-c", shell], env=env, capture_output=True, text=True)
     assert proc.stderr == "", proc.stderr
     assert proc.stdout.strip() in ("rc=0", "rc=141")
+
+
+def test_a_read_only_archive_is_quiet_about_its_report_and_reports_elsewhere(
+    cli, write_manifest, monkeypatch, tmp_path
+):
+    """An up-to-date report needs no lock; ``report --to DIR`` writes one without writing the
+    archive, its Markdown linking the archive's figures, and leaves it alone when up to date."""
+    path = write_manifest()
+    assert cli("run-all", str(path), "-q").exit_code == 0
+    out = manifest.load(path).output_dir
+    before = {f: f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()}
+
+    def read_only(self):
+        raise EnvironmentFailure(
+            artefacts.io_message(OSError(errno.EROFS, "Read-only file system"), self.path, "lock")
+        )
+
+    monkeypatch.setattr(artefacts.OutputLock, "__enter__", read_only)
+    res = cli("run-all", str(path))
+    assert res.exit_code == 0 and "report" not in res.stderr, res.output  # progress only
+    elsewhere = tmp_path / "elsewhere"
+    res = cli("report", str(path), "--to", str(elsewhere))
+    assert res.exit_code == 0 and "error" not in res.stderr, res.output
+    md = (elsewhere / "report.md").read_text()
+    links = re.findall(r"\]\(([^)]+\.png)\)", md)
+    assert links and all((elsewhere / link).resolve().is_file() for link in links), links
+    assert "hydrocli report inputs" in (elsewhere / "report.html").read_text()
+    assert {f: f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()} == before
+    stamps = {f.name: f.stat().st_mtime_ns for f in elsewhere.iterdir()}
+    assert cli("report", str(path), "--to", str(elsewhere), "-q").exit_code == 0
+    assert {f.name: f.stat().st_mtime_ns for f in elsewhere.iterdir()} == stamps

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,17 +63,24 @@ class Built:
         }
 
 
-def build(manifest: Manifest, force: bool = False) -> Built:
-    """Write ``report.html`` and ``report.md`` into the manifest's output folder.
+def build(manifest: Manifest, force: bool = False, to: Path | None = None) -> Built:
+    """Write ``report.html`` and ``report.md`` into the manifest's output folder (or ``to``).
 
     Both files carry a digest of what they were made from (:func:`inputs_digest`); when it
-    has not changed the files are left alone (not even their times change).
+    has not changed the files are left alone (not even their times change).  Checking that
+    needs no lock, so an up-to-date report of a read-only archive is a no-op; the output
+    folder is locked only to write into it.  Written to another folder (``to``), the report
+    takes no lock on the output folder at all and its Markdown links the figures where they
+    are.
 
     Parameters
     ----------
     manifest : Manifest
     force : bool
         Rewrite the report even when its inputs have not changed.
+    to : pathlib.Path, optional
+        Folder to write the report (and the paper audit's claims files) into instead of the
+        output folder (created if needed): the report of an archive one cannot write.
 
     Returns
     -------
@@ -80,38 +88,58 @@ def build(manifest: Manifest, force: bool = False) -> Built:
         The two paths and a summary of what the report contains.
     """
     out = manifest.output_dir
+    dest = out if to is None else Path(to)
+    digest = inputs_digest(manifest)
+    kept = None if force else _kept(manifest, dest, digest)
+    if kept is not None:  # reading needs no lock
+        return kept
+    if dest.resolve() != out.resolve():
+        dest.mkdir(parents=True, exist_ok=True)
+        return _write(manifest, dest, digest)
     with artefacts.OutputLock(out):
-        digest = inputs_digest(manifest)
-        kept = None if force else _unchanged(out, digest)
-        if kept is not None and not _claims_missing(manifest):
-            return kept
-        from hydrocli.report import html, markdown  # only to rebuild
-        from hydrocli.report.collect import collect
+        digest = inputs_digest(manifest)  # again: another run may have changed the folder
+        kept = None if force else _kept(manifest, dest, digest)
+        return kept or _write(manifest, dest, digest)
 
-        report = collect(manifest)
-        if report.claims:  # beside the report, before it: a stamped report implies them
-            from hydrocli.report import claims
 
-            claims.write(out, report.claims)
-        counts: dict[str, int] = {}
-        for c in report.comparisons:
-            counts[c.verdict] = counts.get(c.verdict, 0) + 1
-        built = Built(
-            out / HTML_NAME,
-            out / MD_NAME,
-            [s.name for s in report.sections if s.ran],
-            [s.name for s in report.sections if not s.ran],
-            counts,
-        )
-        stamp = _stamp(digest, built)
-        page = html.render(report)
-        page = (
-            page.replace("</body>", stamp + "\n</body>", 1) if "</body>" in page else page + stamp
-        )
-        artefacts.write_text(out / HTML_NAME, page)
-        artefacts.write_text(
-            out / MD_NAME, markdown.render(report).rstrip("\n") + "\n\n" + stamp + "\n"
-        )
+def _kept(manifest: Manifest, dest: Path, digest: str) -> Built | None:
+    """The report in ``dest`` when it carries ``digest`` (and the audit files are there)."""
+    kept = _unchanged(dest, digest)
+    return None if kept is None or _claims_missing(manifest, dest) else kept
+
+
+def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
+    from hydrocli.report import html, markdown  # only to rebuild
+    from hydrocli.report.collect import collect
+
+    report = collect(manifest)
+    if dest.resolve() != manifest.output_dir.resolve():  # figures stay where they are
+        for sec in report.sections:
+            sec.figure_files = {
+                n: Path(os.path.relpath(manifest.output_dir / f, dest)).as_posix()
+                for n, f in sec.figure_files.items()
+            }
+    if report.claims:  # beside the report, before it: a stamped report implies them
+        from hydrocli.report import claims
+
+        claims.write(dest, report.claims)
+    counts: dict[str, int] = {}
+    for c in report.comparisons:
+        counts[c.verdict] = counts.get(c.verdict, 0) + 1
+    built = Built(
+        dest / HTML_NAME,
+        dest / MD_NAME,
+        [s.name for s in report.sections if s.ran],
+        [s.name for s in report.sections if not s.ran],
+        counts,
+    )
+    stamp = _stamp(digest, built)
+    page = html.render(report)
+    page = page.replace("</body>", stamp + "\n</body>", 1) if "</body>" in page else page + stamp
+    artefacts.write_text(dest / HTML_NAME, page)
+    artefacts.write_text(
+        dest / MD_NAME, markdown.render(report).rstrip("\n") + "\n\n" + stamp + "\n"
+    )
     return built
 
 
@@ -121,9 +149,8 @@ _STAMP = re.compile(r"<!-- hydrocli report inputs (\{.*?\}) -->")
 _NOT_SHOWN = {HTML_NAME, MD_NAME, "run-record.json", "claims.csv", "claims.json"}
 
 
-def _claims_missing(manifest: Manifest) -> bool:
-    """True when the paper audit's files should be beside the report but are not."""
-    out = manifest.output_dir
+def _claims_missing(manifest: Manifest, out: Path) -> bool:
+    """True when the paper audit's files should be beside the report in ``out`` but are not."""
     wanted = manifest.model.reference == "paper"
     return wanted and not all((out / n).is_file() for n in ("claims.csv", "claims.json"))
 
