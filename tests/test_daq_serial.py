@@ -20,7 +20,7 @@ import pytest
 from hydrocli import artefacts, sources
 from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link, serve
 from hydrocli.errors import DAQError, Interrupted
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench, ControllerConfig, builtin_path
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.sources import RunOptions
 from hydrocli.stages import bench
@@ -230,13 +230,24 @@ def test_socket_emulator(tmp_path):
         th.join(5)
 
 
-def _tune_artefact(folder):
+def _tune_artefact(folder) -> str:
+    """A tune artefact in ``folder``; returns a quick manifest with a pinned operating pressure.
+
+    Pinned, so the bench stage reads no pressure sweep (``operating_pressure: sweep`` would).
+    """
+    import yaml
+
     from hydrocli.control.pid import PID
     from hydrocli.control.store import to_datasets
     from hydrocli.stages.base import StageOutput
 
     ds = to_datasets("pid", PID(CTRL.kp, CTRL.ki, CTRL.kd, CTRL.sample_time))
     artefacts.write(folder / "tune.h5", "tune", StageOutput(ds, {}), {"seed": 0})
+    m = yaml.safe_load(builtin_path("quick").read_text())
+    m["operating_pressure"] = "6 MPa"
+    manifest = folder.parent / f"{folder.name}-quick.yaml"
+    manifest.write_text(yaml.safe_dump(m))
+    return str(manifest)
 
 
 @pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
@@ -246,9 +257,9 @@ def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
 
     from hydrocli.cli import app
 
-    _tune_artefact(tmp_path)
+    quick = _tune_artefact(tmp_path)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hydrocli", "daq-emulator", "quick", "--pty"],
+        [sys.executable, "-m", "hydrocli", "daq-emulator", quick, "--pty"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -258,7 +269,7 @@ def test_cli_bench_over_a_pty_to_the_emulator_subprocess(tmp_path):
         assert port.startswith("/dev/")
         res = CliRunner().invoke(
             app,
-            ["bench", "quick", "-o", str(tmp_path), "--target", "serial", "--port", port, "--json"],
+            ["bench", quick, "-o", str(tmp_path), "--target", "serial", "--port", port, "--json"],
         )
     finally:
         proc.terminate()
@@ -277,10 +288,10 @@ def test_cli_fault_is_one_line_and_exit_5(tmp_path):
 
     from hydrocli.cli import app
 
-    _tune_artefact(tmp_path)
+    quick = _tune_artefact(tmp_path)
     with emulator_pty("stall@0.1") as (port, dev):
         res = CliRunner().invoke(
-            app, ["bench", "quick", "-o", str(tmp_path), "--target", "serial", "--port", port]
+            app, ["bench", quick, "-o", str(tmp_path), "--target", "serial", "--port", port]
         )
         assert device_safe(dev)
     assert res.exit_code == DAQError.exit_code
