@@ -635,9 +635,13 @@ def _write_figures(
     art: artefacts.Artefact,
     formats: tuple[str, ...] = (),
 ) -> None:
+    """PNG of every figure, SVG of the zoomable ones (the report embeds it), and ``formats``."""
+    from hydrocli.stages.plotting import ZOOMABLE
+
     figs = mod.figures(art) if hasattr(mod, "figures") else {}
-    extra = [f for f in dict.fromkeys(formats) if f != "png"]
     for name, fig in figs.items():
+        zoomable = ("svg",) if name in ZOOMABLE.get(stage, ()) else ()
+        extra = [f for f in dict.fromkeys((*formats, *zoomable)) if f != "png"]
         artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png", close=not extra)
         for i, fmt in enumerate(extra):
             path = figure_dir(manifest, stage) / f"{name}.{fmt}"

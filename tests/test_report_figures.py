@@ -109,3 +109,12 @@ def test_figure_formats_are_written_and_reproducible(tmp_path, write_manifest, c
     bad = cli("sizing", str(path), "-o", str(outs[0]), "--figure-format", "bmp")
     assert bad.exit_code == 2 and "png, svg, pdf" in bad.stderr
     assert runner.FIGURE_FORMATS == ("png", "svg", "pdf")
+
+
+def test_zoomable_figures_are_written_as_svg_beside_the_png(quick_run):
+    """The runner writes the report's zoomable figures as SVG, so a report rebuild reads
+    them instead of drawing every figure again."""
+    tune = quick_run.out / "figures" / "tune"
+    assert (tune / "step_responses.svg").is_file() and (tune / "step_responses.png").is_file()
+    assert not (tune / "control_effort.svg").exists()  # not a zoomable figure: PNG only
+    assert b"<svg" in (tune / "step_responses.svg").read_bytes()

@@ -270,9 +270,9 @@ def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
 
 
 def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[str, bytes]:
-    """SVGs of the stage's zoomable figures: the figure folder's (``--figure-format svg``), or
-    drawn now from the artefact."""
-    from hydrocli.report.sections import ZOOMABLE
+    """SVGs of the stage's zoomable figures: the figure folder's (the runner writes them), or
+    drawn now from the artefact (a copied artefact, a folder from an older hydrocli)."""
+    from hydrocli.stages.plotting import ZOOMABLE
 
     names = [n for n in sec.figures if n in ZOOMABLE.get(sec.name, ())]
     out = {n: (folder / f"{n}.svg").read_bytes() for n in names if (folder / f"{n}.svg").is_file()}

@@ -1,7 +1,7 @@
 """The report as one self-contained HTML page.
 
 Figures are embedded as base64 ``data:`` URIs (PNG; SVG for the time-series figures of
-:data:`hydrocli.report.sections.ZOOMABLE`) and the style sheet is inline, so the file opens
+:data:`hydrocli.stages.plotting.ZOOMABLE`) and the style sheet is inline, so the file opens
 anywhere without a network.  A few lines of inline script give the SVG figures wheel zoom
 and drag pan and mark, after loading, whether every image decoded (``data-report-check`` on
 ``<html>``); the browser test reads it.  A print style sheet lays the page out as A4: no

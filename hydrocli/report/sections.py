@@ -12,6 +12,7 @@ from typing import Any
 
 from hydrocli import paper
 from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
+from hydrocli.stages.plotting import ZOOMABLE
 
 __all__ = [
     "nested_table",
@@ -1002,18 +1003,6 @@ BENCH = StageSpec(
         ),
     ),
 )
-
-
-#: Figures the HTML report shows with wheel zoom and drag pan (time series: a long record or a
-#: fast transient is worth a close look); the others are plain images.
-ZOOMABLE: dict[str, frozenset[str]] = {
-    "pressure_sweep": frozenset({"step_responses"}),
-    "orthogonal": frozenset({"step_responses"}),
-    "datagen": frozenset({"input_output"}),
-    "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals", "bode_audit"}),
-    "tune": frozenset({"step_responses", "step_responses_full", "bppid_gains", "scenarios"}),
-    "bench": frozenset({"response", "tracking_error", "valve_command"}),
-}
 
 
 SPECS: dict[str, StageSpec] = {

@@ -9,7 +9,19 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["active_end", "zoom_window", "whole_and_zoom"]
+__all__ = ["ZOOMABLE", "active_end", "zoom_window", "whole_and_zoom"]
+
+#: Figures the HTML report shows with wheel zoom and drag pan (time series and Bode plots: a
+#: long record or a fast transient is worth a close look); the runner writes them as SVG too,
+#: the report embeds that.  The others are plain images.
+ZOOMABLE: dict[str, frozenset[str]] = {
+    "pressure_sweep": frozenset({"step_responses"}),
+    "orthogonal": frozenset({"step_responses"}),
+    "datagen": frozenset({"input_output"}),
+    "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals", "bode_audit"}),
+    "tune": frozenset({"step_responses", "step_responses_full", "bppid_gains", "scenarios"}),
+    "bench": frozenset({"response", "tracking_error", "valve_command"}),
+}
 
 
 def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005) -> float:
