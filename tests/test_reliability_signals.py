@@ -4,16 +4,20 @@ with the lock released, and an interrupt swallowed by a finaliser still exits 13
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import h5py
 import pytest
+import yaml
 
 from hydrocli import artefacts, manifest
 from hydrocli.artefacts import OutputLock
+from tests.conftest import load_builtin
 
 
 def _env() -> dict[str, str]:
@@ -89,3 +93,51 @@ def test_a_second_signal_exits_at_once_with_the_lock_released(tmp_path):
     with OutputLock(out) as lock:
         assert lock.held
     assert manifest.load("quick").stages  # the manifest is untouched
+
+
+def _bench_manifest(tmp_path: Path, quick_run) -> Path:
+    """The session quick run copied, its bench paced to wall-clock time over a long profile."""
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    data = load_builtin("quick")
+    data["output"] = str(out)
+    bench = data["stages"]["bench"]
+    bench["realtime"] = True
+    bench["profile"] = [
+        {"force": "0 N", "duration": "0.05 s"},
+        {"force": "5 kN", "duration": "30 s"},
+    ]
+    path = tmp_path / "bench.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def test_ctrl_c_during_bench_keeps_the_recording_and_leaves_the_valve_safe(tmp_path, quick_run):
+    path = _bench_manifest(tmp_path, quick_run)
+    m = manifest.load(path)
+    recording = m.artefact_path("bench").with_suffix(".recording.h5")
+    proc = _hydrocli("bench", str(path))
+    deadline = time.monotonic() + 60
+    size = None  # wait for the first flushed block: the file grows past its first size
+    while time.monotonic() < deadline and proc.poll() is None:
+        if recording.is_file():
+            size = size or recording.stat().st_size
+            if recording.stat().st_size > size:
+                break
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()[1]
+    proc.send_signal(signal.SIGINT)
+    started = time.monotonic()
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    assert time.monotonic() - started < 5, time.monotonic() - started
+    errors = [line for line in err.splitlines() if "error" in line or "interrupted" in line]
+    assert len(errors) == 1 and "Traceback" not in err, err
+    assert "interrupted by SIGINT" in errors[0] and "safe state: valve set to 0 V" in errors[0]
+    assert artefacts.lock_owner(m.output_dir) is None
+    with h5py.File(recording, "r") as f:  # complete and readable, up to the interrupt
+        status, reason = (f.attrs[k].decode() for k in ("status", "reason"))
+        samples = {g: int(f[g]["force"].shape[0]) for g in f if "force" in f[g]}
+    assert status == "aborted" and "safe state: valve set to 0 V" in reason, reason
+    ((_, n),) = samples.items()  # the first controller's run, cut short
+    assert 0 < n < 30_000 and f"{n} samples saved in" in errors[0], (samples, errors[0])
