@@ -203,3 +203,58 @@ def test_structured_model_discretises_to_the_same_numbers_as_python_control():
         for a, b in zip(fast[:3], (d.A, d.B[:, 0], d.C[0]), strict=True):
             np.testing.assert_array_equal(a, b)
         assert fast[3] == d.D[0, 0]
+
+
+# --------------------------------------------------------------------------- computation delay
+@pytest.mark.parametrize("kind", KINDS)
+def test_pid_kernel_with_a_computation_delay_matches_the_reference(kind):
+    a, b, fast, ref = both(lambda: PID(9.0, 0.9, 0.2, TS, 24.0, 0.002, delay=1), kind)
+    for k in ("y", "u", "e", "gains"):
+        assert rel(a[k], b[k]) <= RTOL, k
+    assert fast._held == pytest.approx(ref._held, rel=RTOL, abs=1e-15)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("learning", [True, False])
+def test_bppid_kernel_with_a_computation_delay_matches_the_reference(kind, learning):
+    def make():
+        c = bppid("model", learning)
+        c.delay = 1
+        return c
+
+    a, b, fast, ref = both(make, kind)
+    for k in ("y", "u", "e", "gains"):
+        assert rel(a[k], b[k]) <= RTOL, k
+    for k in ref.weights:
+        assert rel(fast.weights[k], ref.weights[k]) <= RTOL, k
+
+
+def test_delay_shifts_the_output_by_one_sample():
+    """Same controller, same measurements: the delayed output is the undelayed one, a sample
+    later (0 V first)."""
+    y = np.random.default_rng(1).normal(size=50)
+    for make in (lambda d: PID(9.0, 0.9, 0.2, TS, 24.0, 0.002, delay=d),
+                 lambda d: BPPID(TS, weights=init_weights(12, np.random.default_rng(3)),
+                                 learning=False, delay=d)):  # fmt: skip
+        now, late = make(0), make(1)
+        u0 = [now.update(1.0, v) for v in y]
+        u1 = [late.update(1.0, v) for v in y]
+        assert u1[0] == 0.0 and u1[1:] == u0[:-1]
+
+
+def test_bench_kernel_with_delay_equals_the_python_loop():
+    (a, _), (b, _) = bench_pair(
+        PID(9.0, 0.9, 0.2, 1 / RATE, delay=1), _RefPID(9.0, 0.9, 0.2, 1 / RATE, delay=1), locks()
+    )
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)
+    assert a["valve"][0] == 0.0 and a["valve"][1] != 0.0
+
+
+def test_delay_round_trips_through_settings():
+    from hydrocli.control.store import from_settings, settings_of
+
+    for c in (PID(1.0, 0.1, 0.0, TS, delay=1), BPPID(TS, delay=1)):
+        assert from_settings(settings_of(c)).delay == 1
+    with pytest.raises(ValueError, match="0 or 1"):
+        PID(1.0, 0.1, 0.0, TS, delay=2)

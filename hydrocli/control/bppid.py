@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli.control.pid import derivative_pole, discretise_plant
+from hydrocli.control.pid import check_delay, derivative_pole, discretise_plant
 
 __all__ = [
     "hidden_size",
@@ -216,6 +216,12 @@ class BPPID:
         Online learning on (default) or frozen weights.
     init_scale : float
         Half-width of the uniform initial weights (used when ``weights`` is not given).
+    delay : int
+        Computation delay [samples], 0 or 1 (as :class:`~hydrocli.control.pid.PID`).  The
+        network's input ``u(k-1)`` is its own last computed output.  Learning still pairs
+        e(k) with the output computed at k-1 (which, delayed, first shows in y(k+1)): an
+        approximation that keeps the gradient's sign while the loop's crossover is well below
+        the Nyquist frequency.
 
     Raises
     ------
@@ -242,6 +248,7 @@ class BPPID:
         rng: np.random.Generator | None = None,
         learning: bool = True,
         init_scale: float = 0.5,
+        delay: int = 0,
     ) -> None:
         if not sample_time > 0.0:
             raise ValueError(f"sample_time must be > 0, got {sample_time!r}")
@@ -267,6 +274,7 @@ class BPPID:
         self.output_limit, self.signal_scale = float(output_limit), float(signal_scale)
         self.derivative_filter = float(derivative_filter)
         self.learning = bool(learning)
+        self.delay = check_delay(delay)
         if weights is None:
             weights = init_weights(self.hidden, rng or np.random.default_rng(0), init_scale)
         self.weights = {k: np.array(v, dtype=float) for k, v in weights.items()}
@@ -294,6 +302,7 @@ class BPPID:
         self._y1: float | None = None
         self._cache: tuple | None = None
         self._du_dK = np.zeros(3)
+        self._held = 0.0  # computed output waiting for the next sample (delay=1)
         o, _ = forward(self.weights, np.zeros(4))
         kp, ki, kd = (float(g) for g in self.lo + self.span * o)
         self._gains = (kp, ki, kd)
@@ -347,6 +356,8 @@ class BPPID:
         self._v, self._u2, self._u = v, self._u, u
         self._e1, self._d1, self._y1 = e, d, y
         self._gains = (float(K[0]), float(K[1]), float(K[2]))
+        if self.delay:
+            u, self._held = self._held, u
         return u
 
     def _learn(self, e: float, y: float) -> None:
@@ -383,6 +394,7 @@ class BPPID:
             "derivative_filter": self.derivative_filter,
             "signal_scale": self.signal_scale,
             "learning": self.learning,
+            "delay": self.delay,
             "weights": {k: v.tolist() for k, v in self.weights.items()},
             "velocity": {k: v.tolist() for k, v in self.velocity.items()},
         }

@@ -66,31 +66,38 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
     """State matrix of the sampled loop over [x, u(k-1), e(k-1), d(k-1)] (r = 0, D ignored).
 
     From Eq. 19 with the filtered derivative: e = -C x,
-    u = u1 + (kp + ki + kd(1-a)) e - (kp + kd(1-a)) e1 - kd(1-a) d1.
+    u = u1 + (kp + ki + kd(1-a)) e - (kp + kd(1-a)) e1 - kd(1-a) d1.  With a computation
+    delay (``pid.delay == 1``) the state gains the held output h: the plant is driven by h and
+    h(k+1) = u(k).
 
     Parameters
     ----------
     plant : tuple
         ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time.
     pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+        The controller (per-sample gains, sample time T_s [s], delay).
 
     Returns
     -------
     numpy.ndarray
-        ``(n + 3, n + 3)`` state matrix of the unsaturated closed loop.
+        ``(n + 3 + delay, n + 3 + delay)`` state matrix of the unsaturated closed loop.
     """
     A, B, C, _ = plant
     n = A.shape[0]
+    m = n + 3 + pid.delay
     kp, ki, kd = pid.gains
     a = pid.alpha
     ce, ce1, cd1 = kp + ki + kd * (1 - a), -(kp + kd * (1 - a)), -kd * (1 - a)
-    u_row = np.concatenate([-ce * C, [1.0, ce1, cd1]])  # u(k) in terms of the state
-    e_row = np.concatenate([-C, [0.0, 0.0, 0.0]])
-    d_row = a * np.eye(1, n + 3, n + 2)[0] + (1 - a) * (e_row - np.eye(1, n + 3, n + 1)[0])
-    M = np.zeros((n + 3, n + 3))
+    u_row = np.concatenate([-ce * C, [1.0, ce1, cd1], np.zeros(pid.delay)])  # u(k)
+    e_row = np.concatenate([-C, np.zeros(3 + pid.delay)])
+    d_row = a * np.eye(1, m, n + 2)[0] + (1 - a) * (e_row - np.eye(1, m, n + 1)[0])
+    M = np.zeros((m, m))
     M[:n, :n] = A
-    M[:n] += np.outer(B, u_row)
+    if pid.delay:
+        M[:n, n + 3] = B
+        M[n + 3] = u_row
+    else:
+        M[:n] += np.outer(B, u_row)
     M[n], M[n + 1], M[n + 2] = u_row, e_row, d_row
     return M
 

@@ -63,10 +63,13 @@ _KIND, _LIM, _ALPHA, _KP, _KI, _KD, _SCALE, _ETA, _MOM, _LEARN, _SIGN, _J, _LO, 
     15,
 )
 _HID = 18
-N_CP = 19
+_DELAY = 19
+N_CP = 20
 # signal state cs: v (unsaturated), u(k-1), u(k-2), e(k-1), d(k-1), y(k-1), cache set,
-# du/dK (3), gains (3), network input p (4), outputs o (3), hidden activations a1 (H)
-_V, _U, _U2, _E1, _D1, _Y1, _CACHED, _DU, _G, _P, _O, _A1 = 0, 1, 2, 3, 4, 5, 6, 7, 10, 13, 17, 20
+# du/dK (3), gains (3), network input p (4), outputs o (3), output held for the next sample
+# (delay 1), hidden activations a1 (H)
+_V, _U, _U2, _E1, _D1, _Y1, _CACHED, _DU, _G, _P, _O = 0, 1, 2, 3, 4, 5, 6, 7, 10, 13, 17
+_UH, _A1 = 20, 21
 
 
 def n_state(hidden: int) -> int:
@@ -112,6 +115,7 @@ def pack(controller: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         cs[_V], cs[_E1], cs[_D1] = v, e1, d1
         cs[_U] = lim if v > lim else (-lim if v < -lim else v)
         cs[_G : _G + 3] = controller.gains
+        cp[_DELAY], cs[_UH] = controller.delay, controller._held
         return cp, cs, np.zeros(0), np.zeros(0)
     if type(controller) is BPPID:
         return _pack_bppid(controller)
@@ -129,7 +133,9 @@ def _pack_bppid(c: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     else:
         cp[_J] = c.sensitivity
     cp[_LO : _LO + 3], cp[_SPAN : _SPAN + 3], cp[_HID] = c.lo, c.span, h
+    cp[_DELAY] = c.delay
     cs = np.zeros(n_state(h))
+    cs[_UH] = c._held
     cs[_V], cs[_U], cs[_U2], cs[_E1], cs[_D1] = c._v, c._u, c._u2, c._e1, c._d1
     cs[_DU : _DU + 3] = c._du_dK
     cs[_G : _G + 3] = c.gains
@@ -170,10 +176,12 @@ def unpack(controller: Any, cs: np.ndarray, w: np.ndarray, vel: np.ndarray) -> N
 
     if type(controller) is PID:
         controller.set_state((cs[_V], cs[_E1], cs[_D1]))
+        controller._held = float(cs[_UH])
         return
     c, h = controller, controller.hidden
     c._v, c._u, c._u2, c._e1, c._d1 = (float(cs[i]) for i in (_V, _U, _U2, _E1, _D1))
     c._du_dK = cs[_DU : _DU + 3].copy()
+    c._held = float(cs[_UH])
     c._gains = tuple(float(g) for g in cs[_G : _G + 3])
     if cs[_CACHED]:
         c._y1 = float(cs[_Y1])
@@ -186,6 +194,16 @@ def unpack(controller: Any, cs: np.ndarray, w: np.ndarray, vel: np.ndarray) -> N
 @njit(cache=True, inline="always")
 def _clamp(v, lim):
     return lim if v > lim else (-lim if v < -lim else v)
+
+
+@njit(cache=True, inline="always")
+def _delayed(cp, cs, u):
+    """The output to apply now: ``u`` itself, or with a computation delay the one held."""
+    if cp[_DELAY] == 0.0:
+        return u
+    held = cs[_UH]
+    cs[_UH] = u
+    return held
 
 
 @njit(cache=True)
@@ -201,7 +219,7 @@ def _pid_step(cp, cs, r, y):
         v = vi
     u = _clamp(v, lim)
     cs[_V], cs[_E1], cs[_D1], cs[_U2], cs[_U] = v, e, d, cs[_U], u
-    return u
+    return _delayed(cp, cs, u)
 
 
 @njit(cache=True)
@@ -281,7 +299,7 @@ def _bppid_step(cp, cs, w, vel, scratch, r, y):
     cs[_CACHED] = 1.0
     cs[_V], cs[_U2], cs[_U] = v, cs[_U], u
     cs[_E1], cs[_D1], cs[_Y1] = e, d, y
-    return u
+    return _delayed(cp, cs, u)
 
 
 @njit(cache=True)
@@ -316,7 +334,10 @@ def _linear_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y,
     for m in rows:
         x, cs, w, vel = X[m], CS[m], W[m], VEL[m]
         a, b, c, dd = A[m], B[m], C[m], D[m]
-        u_held = cs[_U]
+        if k0[m] > 0:  # continuing after a plant change: the output applied last
+            u_held = U[m, k0[m] - 1]
+        else:
+            u_held = 0.0 if cp[_DELAY] != 0.0 else cs[_U]
         for k in range(k0[m], k1[m]):
             y = dd * u_held
             for i in range(n):

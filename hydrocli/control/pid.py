@@ -11,6 +11,9 @@ Eq. 19 while the output is inside its limits.  The gains are per-sample gains of
 incremental form; the equivalent continuous PID ``Kp + Ki_c/s + Kd_c s`` at sample time ``T_s``
 has ``Ki_c = Ki / T_s`` [1/s] and ``Kd_c = Kd T_s`` [s] (see ``docs/controllers.md``).
 
+With ``delay=1`` (a one-sample computation delay) the output computed from ``y(k)`` is
+applied at ``k + 1``: ``update`` returns the previous sample's result (0 V at the first).
+
 Anti-windup is conditional integration: while ``v`` is beyond a limit and the error pushes it
 further out, the ``Ki e(k)`` increment is skipped.  ``v`` is then the positional
 ``Kp e + I + Kd d`` with a clamped integral ``I``.  (The common alternative -- feeding back the
@@ -34,6 +37,7 @@ from hydrocli.plant.linear import LinearModel, zoh
 
 __all__ = [
     "DiscreteController",
+    "check_delay",
     "derivative_pole",
     "PID",
     "discretise_plant",
@@ -75,6 +79,28 @@ class DiscreteController(Protocol):
         ...
 
 
+def check_delay(delay: int) -> int:
+    """A computation delay in samples: 0 or 1.
+
+    Parameters
+    ----------
+    delay : int
+        Samples between the measurement and the output computed from it being applied.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    ValueError
+        For anything but 0 or 1.
+    """
+    if delay not in (0, 1) or isinstance(delay, bool):
+        raise ValueError(f"delay must be 0 or 1 samples, got {delay!r}")
+    return int(delay)
+
+
 def derivative_pole(filter_time: float, sample_time: float) -> float:
     """Pole a = T_f / (T_f + T_s) of the first-order filter on the derivative (0 = none).
 
@@ -107,6 +133,9 @@ class PID:
         Symmetric output saturation [V] (> 0).
     derivative_filter : float
         First-order filter time constant T_f on the derivative [s] (0 = none).
+    delay : int
+        Computation delay [samples], 0 or 1: with 1 the output computed at sample k is
+        applied at k + 1.
     """
 
     def __init__(
@@ -117,6 +146,7 @@ class PID:
         sample_time: float,
         output_limit: float = 24.0,
         derivative_filter: float = 0.0,
+        delay: int = 0,
     ) -> None:
         for name, v in (
             ("kp", kp),
@@ -130,6 +160,7 @@ class PID:
             raise ValueError(f"sample_time must be > 0, got {sample_time!r}")
         if not output_limit > 0.0:
             raise ValueError(f"output_limit must be > 0, got {output_limit!r}")
+        self.delay = check_delay(delay)
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.sample_time = float(sample_time)
         self.output_limit = float(output_limit)
@@ -149,7 +180,15 @@ class PID:
         -------
         PID
         """
-        return cls(c.kp, c.ki, c.kd, c.sample_time, c.output_limit, c.derivative_filter)
+        return cls(
+            c.kp,
+            c.ki,
+            c.kd,
+            c.sample_time,
+            c.output_limit,
+            c.derivative_filter,
+            getattr(c, "delay", 0),
+        )
 
     @property
     def alpha(self) -> float:
@@ -170,6 +209,7 @@ class PID:
         self._u = 0.0
         self._e1 = 0.0
         self._d1 = 0.0
+        self._held = 0.0  # computed output waiting for the next sample (delay=1)
 
     def update(self, r: float, y: float) -> float:
         """One sample: reference and measurement [V] -> controller output [V].
@@ -200,7 +240,10 @@ class PID:
         if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
             v = vi  # integrate unless that pushes a saturated output further out
         self._u, self._e1, self._d1 = v, e, d
-        return lim if v > lim else (-lim if v < -lim else v)
+        u = lim if v > lim else (-lim if v < -lim else v)
+        if self.delay:
+            u, self._held = self._held, u
+        return u
 
     def state(self) -> tuple[float, float, float]:
         """The signal history (v(k-1), e(k-1), d(k-1)), to restore with :meth:`set_state`.
@@ -225,8 +268,8 @@ class PID:
     def tf_discrete(self) -> control.TransferFunction:
         """Linear (unsaturated) controller as a discrete transfer function.
 
-        C(z) = Kp + Ki / (1 - z^-1) + Kd (1 - a)(1 - z^-1) / (1 - a z^-1); the incremental
-        form is the difference of this positional PID.
+        C(z) = Kp + Ki / (1 - z^-1) + Kd (1 - a)(1 - z^-1) / (1 - a z^-1), times z^-1 with a
+        computation delay; the incremental form is the difference of this positional PID.
         """
         a, ts = self.alpha, self.sample_time
         z = control.tf([1.0, 0.0], [1.0], ts)
@@ -234,7 +277,8 @@ class PID:
         c = self.kp * one + self.ki * z / (z - 1.0)
         if self.kd:
             c = c + self.kd * (1.0 - a) * (z - 1.0) / (z - a)
-        return control.minreal(c, verbose=False) if self.kd else c
+        c = control.minreal(c, verbose=False) if self.kd else c
+        return c * control.tf([1.0], [1.0, 0.0], ts) if self.delay else c
 
     def as_dict(self) -> dict[str, Any]:
         """The settings as a JSON-able dict (``type: pid``, gains, times in s, limit in V).
@@ -251,12 +295,14 @@ class PID:
             "sample_time": self.sample_time,
             "output_limit": self.output_limit,
             "derivative_filter": self.derivative_filter,
+            "delay": self.delay,
         }
 
     def __repr__(self) -> str:
+        extra = f", delay={self.delay}" if self.delay else ""
         return (
             f"PID(kp={self.kp:.6g}, ki={self.ki:.6g}, kd={self.kd:.6g}, "
-            f"sample_time={self.sample_time:g})"
+            f"sample_time={self.sample_time:g}{extra})"
         )
 
 
