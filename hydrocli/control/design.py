@@ -1,10 +1,13 @@
 """Fixed-gain PID design on a linear model: optimised baseline and stability margins.
 
-:func:`optimise_pid` finds per-sample gains (Eq. 19) that minimise the ITAE of the sampled
-unit-step response, with penalties for overshoot, control effort (peak |u|) and poorly damped
-closed-loop poles, and a closed-loop stability check: a global search
-(:func:`scipy.optimize.differential_evolution`, seeded) over log-gains, polished by
-Nelder-Mead.  :func:`loop_margins` gives gain and phase margins of the sampled loop
+:func:`optimise_pid` finds per-sample gains (Eq. 19) and, if asked, the derivative filter's
+time constant that minimise the ITAE of the sampled unit-step response, with penalties for
+overshoot, control effort (peak |u|), sensor-noise amplification (:func:`noise_gain`, the
+RMS of u per RMS of white sensor noise) and poorly damped closed-loop poles, and a
+closed-loop stability check: a global search
+(:func:`scipy.optimize.differential_evolution`, seeded) over log-parameters, polished by
+Nelder-Mead.  :func:`hf_gain` is the controller's gain at the Nyquist frequency,
+|C(z = -1)|.  :func:`loop_margins` gives gain and phase margins of the sampled loop
 ``C(z) G_zoh(z)`` with :func:`control.stability_margins`.
 """
 
@@ -30,6 +33,8 @@ __all__ = [
     "closed_loop_stable",
     "worst_damping",
     "loop_margins",
+    "noise_gain",
+    "hf_gain",
     "OptimisedPID",
     "step_cost",
     "optimise_pid",
@@ -138,6 +143,81 @@ def closed_loop_stable(model: Any, pid: PID) -> bool:
     return bool(np.all(np.abs(closed_loop_poles(model, pid)) < 1.0 - 1e-9))
 
 
+def noise_gain(model: Any, pid: PID) -> float:
+    """RMS controller output per RMS of white sensor noise: the H2 norm of -C/(1 + C G).
+
+    From the closed-loop state matrix (:func:`closed_loop_matrix`) and its controllability
+    Gramian (the discrete Lyapunov equation, summed by doubling); linear, unsaturated loop.
+    Multiply by the sensor-noise std [V] for the output noise [V].
+
+    Parameters
+    ----------
+    model : LinearModel, control.TransferFunction or (A, B, C, D)
+        Continuous plant (or ZOH-sampled at the PID's T_s).
+    pid : hydrocli.control.pid.PID
+        The controller.
+
+    Returns
+    -------
+    float
+        [V/V]; ``inf`` for an unstable loop.
+    """
+    plant = discretise_plant(model, pid.sample_time)
+    M = closed_loop_matrix(plant, pid)
+    if not np.all(np.abs(np.linalg.eigvals(M)) < 1.0 - 1e-9):
+        return math.inf
+    A, B, C, _ = plant
+    n = A.shape[0]
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    ce = kp + ki + kd * (1 - a)
+    b = np.zeros(M.shape[0])  # d state(k+1) / d noise(k): the noise enters as e = -C x - n
+    b[n], b[n + 1], b[n + 2] = -ce, -1.0, -(1.0 - a)
+    if pid.delay:
+        b[n + 3] = -ce
+    else:
+        b[:n] = -ce * B
+    W = _gramian(M, np.outer(b, b))
+    c = M[n]  # u(k) as a function of the state, plus -ce n(k) directly
+    return float(math.sqrt(max(0.0, ce * ce + c @ W @ c)))
+
+
+def _gramian(M: np.ndarray, Q: np.ndarray, iterations: int = 40) -> np.ndarray:
+    """sum_k M^k Q M'^k by doubling (W <- W + P W P', P <- P P).
+
+    Accurate with poles near z = 1, where a direct Lyapunov solve is ill-conditioned.
+    """
+    W, P = Q.copy(), M.copy()
+    for _ in range(iterations):
+        W = W + P @ W @ P.T
+        P = P @ P
+        if not np.any(P):
+            break
+        if np.max(np.abs(P)) < 1e-17:
+            break
+    return W
+
+
+def hf_gain(pid: PID) -> float:
+    """The controller's gain at the Nyquist frequency, |C(z = -1)| [V/V].
+
+    ``kp + ki / 2 + 2 kd (1 - a) / (1 + a)`` for Eq. 19 with the filtered derivative: what the
+    sensor noise near the Nyquist frequency sees.
+
+    Parameters
+    ----------
+    pid : hydrocli.control.pid.PID
+        The controller.
+
+    Returns
+    -------
+    float
+    """
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    return float(abs(kp + ki / 2.0 + 2.0 * kd * (1.0 - a) / (1.0 + a)))
+
+
 def worst_damping(poles_z: np.ndarray, sample_time: float) -> float:
     """Smallest damping ratio of the poles' continuous equivalents s = ln(z) / T_s.
 
@@ -242,8 +322,10 @@ def step_cost(
     overshoot_max: float = 5.0,
     effort_max: float | None = None,
     damping_min: float = 0.0,
+    noise_gain_max: float | None = None,
 ) -> float:
-    """ITAE of the sampled step response plus penalties for overshoot, peak |u| and damping.
+    """ITAE of the sampled step response plus penalties for overshoot, peak |u|, noise and
+    damping.
 
     ``damping_min`` is the least damping ratio allowed for any closed-loop pole
     (:func:`worst_damping`).
@@ -267,6 +349,8 @@ def step_cost(
         Allowed peak |u| [V] (default: no limit beyond the output saturation).
     damping_min : float, optional
         Least damping ratio [-] of any closed-loop pole.
+    noise_gain_max : float, optional
+        Allowed :func:`noise_gain` [V/V] (default: no limit).
 
     Returns
     -------
@@ -290,6 +374,8 @@ def step_cost(
         cost += PENALTY * 0.1
     if damping_min > 0.0:
         cost += PENALTY * max(0.0, damping_min - worst_damping(poles, pid.sample_time))
+    if noise_gain_max is not None:
+        cost += PENALTY * max(0.0, noise_gain(model, pid) - noise_gain_max) / noise_gain_max
     return float(cost)
 
 
@@ -309,6 +395,9 @@ def optimise_pid(
     maxiter: int = 30,
     popsize: int = 10,
     x0: tuple[float, float, float] | None = None,
+    noise_gain_max: float | None = None,
+    filter_bounds: tuple[float, float] | None = None,
+    delay: int = 0,
 ) -> OptimisedPID:
     """Fixed (kp, ki, kd) per-sample gains minimising :func:`step_cost` on ``model``.
 
@@ -334,7 +423,7 @@ def optimise_pid(
     output_limit : float
         Controller output clamp [V].
     derivative_filter : float
-        Time constant of the derivative filter [s] (0: unfiltered).
+        Time constant of the derivative filter [s] (0: unfiltered), when not searched.
     seed : int
         Seed of the global search (reproducible).
     maxiter : int
@@ -343,19 +432,28 @@ def optimise_pid(
         Population per searched parameter.
     x0 : (kp, ki, kd), optional
         A starting point included in the initial population (e.g. the manifest's gains).
+    noise_gain_max : float, optional
+        Allowed :func:`noise_gain` [V/V] (default: no limit).
+    filter_bounds : (lo, hi), optional
+        Search the derivative filter's time constant in this range [s] (lo > 0, in log)
+        instead of fixing it to ``derivative_filter``.
+    delay : int
+        Computation delay of the designed PID [samples], 0 or 1.
 
     Returns
     -------
     OptimisedPID
     """
     model = discretise_plant(model, sample_time)  # once, not per evaluation
-    lo = np.log10([b[0] for b in bounds])
-    hi = np.log10([b[1] for b in bounds])
+    every = list(bounds) + ([filter_bounds] if filter_bounds is not None else [])
+    lo = np.log10([b[0] for b in every])
+    hi = np.log10([b[1] for b in every])
     evals = [0]
 
     def make(x: np.ndarray) -> PID:
-        kp, ki, kd = np.clip(10.0 ** np.asarray(x), 10.0**lo, 10.0**hi)
-        return PID(kp, ki, kd, sample_time, output_limit, derivative_filter)
+        p = np.clip(10.0 ** np.asarray(x), 10.0**lo, 10.0**hi)
+        tf = float(p[3]) if filter_bounds is not None else derivative_filter
+        return PID(p[0], p[1], p[2], sample_time, output_limit, tf, delay)
 
     def cost(x: np.ndarray) -> float:
         evals[0] += 1
@@ -367,12 +465,16 @@ def optimise_pid(
             overshoot_max=overshoot_max,
             effort_max=effort_max,
             damping_min=damping_min,
+            noise_gain_max=noise_gain_max,
         )
 
     rng = np.random.default_rng(seed)
-    init = lo + (hi - lo) * rng.random((popsize * 3, 3))
+    init = lo + (hi - lo) * rng.random((popsize * lo.size, lo.size))
     if x0 is not None:
-        init[0] = np.clip(np.log10(np.maximum(x0, 10.0**lo)), lo, hi)
+        start = np.array(x0, dtype=float)
+        if filter_bounds is not None:  # the filter starts mid-range (geometric mean)
+            start = np.append(start, math.sqrt(filter_bounds[0] * filter_bounds[1]))
+        init[0] = np.clip(np.log10(np.maximum(start, 10.0**lo)), lo, hi)
     de = optimize.differential_evolution(
         cost,
         list(zip(lo, hi, strict=True)),
