@@ -33,6 +33,7 @@ __all__ = [
     "closed_loop_stable",
     "worst_damping",
     "loop_margins",
+    "margins_on_grid",
     "noise_gain",
     "hf_gain",
     "OptimisedPID",
@@ -289,6 +290,68 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
         "gain_crossover": num(wgcs[pm_i]) if pm_i >= 0 else None,
         "stable": closed_loop_stable(model, pid),
     }
+
+
+def margins_on_grid(plant: tuple, pid: PID, points: int = 1000) -> tuple[float, float]:
+    """Gain margin [dB] and phase margin [deg] of the sampled loop, on a frequency grid.
+
+    A fast version of :func:`loop_margins` for Monte Carlo draws: ``L(e^{jwT})`` evaluated on
+    ``points`` log-spaced frequencies up to the Nyquist frequency (the ZOH plant's state space,
+    batched solves), crossings interpolated.  The gain margin is how far the gain may rise
+    (the first -180 deg crossing above the gain crossover, or at Nyquist); the phase margin is
+    the smallest over the 0 dB crossings.
+
+    Parameters
+    ----------
+    plant : tuple
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller (its delay included).
+    points : int, optional
+        Grid size.
+
+    Returns
+    -------
+    gain_margin_db, phase_margin_deg : float
+        ``inf`` when there is no crossing; NaN when the closed loop is unstable.
+    """
+    A, B, C, D = plant
+    ts = pid.sample_time
+    if not np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(plant, pid))) < 1.0 - 1e-9):
+        return math.nan, math.nan
+    w = np.geomspace(1e-2, math.pi / ts, points)
+    z = np.exp(1j * w * ts)
+    n = A.shape[0]
+    rhs = np.broadcast_to(B.astype(complex)[:, None], (points, n, 1))
+    G = np.linalg.solve(z[:, None, None] * np.eye(n) - A, rhs)[:, :, 0]
+    g = G @ C + D
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
+    L = c * g * (z ** (-pid.delay))
+    mag, ph = np.abs(L), np.unwrap(np.angle(L))
+    pm = math.inf
+    cross = np.flatnonzero((mag[:-1] - 1.0) * (mag[1:] - 1.0) <= 0.0)
+    for i in cross:  # the smallest phase margin over the 0 dB crossings
+        f = (1.0 - mag[i]) / (mag[i + 1] - mag[i]) if mag[i + 1] != mag[i] else 0.0
+        p = math.degrees(ph[i] + f * (ph[i + 1] - ph[i])) + 180.0
+        p = (p + 180.0) % 360.0 - 180.0
+        pm = p if abs(p) < abs(pm) else pm
+    gm = math.inf
+    k = (ph + math.pi) / (2 * math.pi)  # -180 deg (mod 360) crossings: k integer
+    turns = np.flatnonzero(np.floor(k[:-1]) != np.floor(k[1:]))
+    start = cross[-1] if cross.size else 0
+    above = [i for i in turns if i >= start]
+    if above:
+        i = above[0]
+        target = math.floor(max(k[i], k[i + 1])) * 2 * math.pi - math.pi
+        f = (target - ph[i]) / (ph[i + 1] - ph[i])
+        m = mag[i] + f * (mag[i + 1] - mag[i])
+        gm = -20.0 * math.log10(m) if m > 0 else math.inf
+    elif abs((ph[-1] + math.pi) % (2 * math.pi)) < 1e-6 or abs(abs(L[-1].imag)) < 1e-9 * mag[-1]:
+        if L[-1].real < 0:
+            gm = -20.0 * math.log10(mag[-1])
+    return float(gm), float(pm)
 
 
 @dataclass

@@ -14,6 +14,14 @@ distributions, 1,000 draws give 0.7 percentile points (95 % interval about +/-1.
 reported p95 is a true 93.6-96.4 % quantile); the former 64 gave +/-5.4 points, i.e. a "p95"
 anywhere between the 90th and the 100th percentile.  Hence the default of 1,000.
 
+Where the draws come from (``draw``): ``covariance`` draws the identified parameters from a
+normal distribution with the identification's covariance (:func:`draw_covariance`: the
+model's own uncertainty, scaled by ``covariance_scale``); ``spreads`` scales chosen parameters
+by fixed relative spreads (manufacturing and operating tolerances the identification cannot
+see); ``auto`` uses the covariance when the tuned model comes with one.  For every fixed-gain
+loop each draw also gives its gain and phase margins (:func:`~hydrocli.control.design.
+margins_on_grid`), so the margins are reported as distributions (p5 / median / p95).
+
 All factors are drawn before batching, from the stage's seeded generator, so the result is the
 same whichever executor (and however many workers) ran the draws.
 """
@@ -37,6 +45,7 @@ if TYPE_CHECKING:  # imported where used (light imports)
 __all__ = [
     "RobustnessSettings",
     "draw_factors",
+    "draw_covariance",
     "evaluate_batch",
     "monte_carlo",
     "summarise",
@@ -44,7 +53,14 @@ __all__ = [
 ]
 
 #: Metrics recorded per draw and controller, with units.
-METRICS = {"settling_time": "s", "overshoot": "%", "iae": "V*s", "settled": ""}
+METRICS = {
+    "settling_time": "s",
+    "overshoot": "%",
+    "iae": "V*s",
+    "settled": "",
+    "gain_margin": "dB",
+    "phase_margin": "deg",
+}
 #: Normal draws are truncated at this many standard deviations (keeps parameters positive).
 TRUNCATE = 3.0
 
@@ -67,6 +83,17 @@ class RobustnessSettings(Strict):
     )
     scenario: str | None = Field(
         None, description="tuning scenario whose reference is used (default: the first)"
+    )
+    draw: Literal["auto", "covariance", "spreads"] = Field(
+        "auto",
+        description="plants from the identified parameters' covariance, from the fixed "
+        "spreads, or auto: the covariance when the identify artefact has one",
+    )
+    covariance_scale: float = Field(
+        1.0,
+        gt=0.0,
+        description="multiplier on the identified standard errors (they understate the "
+        "uncertainty when the residuals are not white)",
     )
 
     @field_validator("spreads")
@@ -117,6 +144,65 @@ def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.n
     return 1.0 + z * s
 
 
+def draw_covariance(
+    values: np.ndarray,
+    cov: np.ndarray,
+    draws: int,
+    rng: np.random.Generator,
+    scale: float = 1.0,
+) -> np.ndarray:
+    """Multipliers ``theta / theta_hat`` of parameters drawn from N(theta_hat, scale^2 cov).
+
+    Truncated at 3 standard deviations (as :func:`draw_factors`) and to positive values: a
+    draw with a parameter at or below zero is drawn again (the physical parameters are
+    positive).
+
+    Parameters
+    ----------
+    values : numpy.ndarray
+        The estimates theta_hat (all > 0).
+    cov : numpy.ndarray
+        Their covariance (symmetric positive semi-definite).
+    draws : int
+        Number of draws.
+    rng : numpy.random.Generator
+        Seeded stream.
+    scale : float, optional
+        Multiplier on the standard errors.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(draws, len(values))``.
+
+    Raises
+    ------
+    ValueError
+        If the covariance is not finite or not positive semi-definite.
+    """
+    values = np.asarray(values, dtype=float)
+    cov = np.asarray(cov, dtype=float) * scale**2
+    if not np.all(np.isfinite(cov)):
+        raise ValueError("the covariance is not finite (parameters not identifiable)")
+    w, V = np.linalg.eigh(0.5 * (cov + cov.T))
+    if np.min(w) < -1e-9 * max(1.0, float(np.max(np.abs(w)))):
+        raise ValueError("the covariance is not positive semi-definite")
+    L = V * np.sqrt(np.clip(w, 0.0, None))
+    out = np.empty((draws, values.size))
+    todo = np.arange(draws)
+    for _ in range(100):
+        z = np.clip(rng.standard_normal((todo.size, values.size)), -TRUNCATE, TRUNCATE)
+        x = values + z @ L.T
+        ok = np.all(x > 0.0, axis=1)
+        out[todo[ok]] = x[ok] / values
+        todo = todo[~ok]
+        if todo.size == 0:
+            break
+    if todo.size:
+        raise ValueError("the covariance keeps drawing non-positive parameters")
+    return out
+
+
 def evaluate_batch(
     centre: Mapping[str, float],
     names: Sequence[str],
@@ -150,11 +236,14 @@ def evaluate_batch(
     -------
     ndarray
         ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled) [s],
-        overshoot [%], IAE [V s], settled (1/0), in the order of :data:`METRICS`.
+        overshoot [%], IAE [V s], settled (1/0), gain and phase margin [dB, deg] (fixed-gain
+        controllers; NaN for a BP-PID and for an unstable loop), in the order of
+        :data:`METRICS`.
     """
     from hydrocli.control import kernels
+    from hydrocli.control.design import margins_on_grid
     from hydrocli.control.metrics import step_metrics
-    from hydrocli.control.pid import discretise_plant
+    from hydrocli.control.pid import PID, discretise_plant
 
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
@@ -171,12 +260,14 @@ def evaluate_batch(
         c.reset()
         sim = kernels.simulate_batch(plants, c, r)
         for i in range(len(factors)):
+            if type(ctrl) is PID:
+                out[i, j, 4:6] = margins_on_grid(plants[i], ctrl)
             y, u = sim["y"][i], sim["u"][i]
             if not np.all(np.isfinite(y)):
                 out[i, j, 3] = 0.0
                 continue
             m = step_metrics(t, y, r=r, u=u)
-            out[i, j] = (m.settling_time_2, m.overshoot, m.iae, float(m.settled))
+            out[i, j, :4] = (m.settling_time_2, m.overshoot, m.iae, float(m.settled))
     return out
 
 
@@ -189,6 +280,7 @@ def monte_carlo(
     rng: np.random.Generator,
     executor: Any,
     progress: Any = None,
+    drawn: tuple[Sequence[str], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Draw the plants and evaluate every controller on them.
 
@@ -206,17 +298,20 @@ def monte_carlo(
         The stage's seeded stream (all draws are made here, before batching).
     executor : hydrocli.executors.Executor
     progress : object with ``advance(n)``, optional
+    drawn : (names, factors), optional
+        Multipliers drawn elsewhere (e.g. :func:`draw_covariance`) and the parameters they
+        scale, instead of ``settings.spreads``.
 
     Returns
     -------
     factors : ndarray (draws, parameters)
     values : ndarray (draws, controllers, metrics)
     """
-    factors = draw_factors(settings, rng)
+    names, factors = drawn if drawn is not None else (settings.spreads, draw_factors(settings, rng))
     fn = partial(
         evaluate_batch,
         dict(centre),
-        tuple(settings.spreads),
+        tuple(names),
         dict(controllers),
         np.ascontiguousarray(r, dtype=float),
         float(sample_time),
@@ -261,7 +356,7 @@ def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, A
     for j, name in enumerate(names):
         v = values[:, j]
         settled = v[:, keys.index("settled")]
-        out[name] = {k: _stats(v[:, keys.index(k)]) for k in keys if k != "settled"}
+        out[name] = {k: _stats(v[:, keys.index(k)]) for k in keys[: v.shape[1]] if k != "settled"}
         out[name]["settled_fraction"] = float(np.mean(settled == 1.0))
         out[name]["diverged"] = int(np.sum(np.isnan(v[:, keys.index("iae")])))
     return out

@@ -137,7 +137,8 @@ stages:
     model: identified           # the identify artefact's model/num, model/den
     duration: 1 s
     controllers: [pid, optimised, bppid]
-    bppid: {hidden: 12, learning_rate: 5, momentum: 0.05, sensitivity: model, export: trained}
+    bppid: {hidden: 12, learning_rate: 5, momentum: 0.05, sensitivity: model, export: trained,
+            kp_range: [0, 20], ki_range: [0, 2], kd_range: [0, 1]}   # default: 0 to 2 x PID
     optimiser: {overshoot_max: 5, damping_min: 0.3}
     # scenarios (default): unit_step, force_2kN/5kN/8kN, plant_change (K_q x 0.5 half-way), noise
     # Monte Carlo over manufacturing/operating spreads (relative std, truncated normal): how the

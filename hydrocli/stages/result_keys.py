@@ -221,6 +221,7 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
         "model": _K("", "plant model used: source, num, den (V -> V, highest power first)"),
         "sample_time": _K("s", "controller sample time"),
+        "computation_delay": _K("", "samples between a measurement and its output (0 or 1)"),
         "duration": _K("s", "simulated time per scenario"),
         "controller_order": _K("", "controllers, in the order run"),
         "scenario_order": _K("", "scenarios, in the order run"),

@@ -50,7 +50,7 @@ def _variants(net: BPPID) -> dict[str, Any]:
 
     frozen = net.copy()
     frozen.learning = False
-    fixed = PID(*net.gains, net.sample_time, net.output_limit, net.derivative_filter)
+    fixed = PID(*net.gains, net.sample_time, net.output_limit, net.derivative_filter, net.delay)
     return {"learning": net.copy(), "frozen": frozen, "initial_gains": fixed}
 
 

@@ -53,23 +53,29 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
     from matplotlib.figure import Figure
 
     rob = art.results["robustness"]
-    sym = "sd " if rob["distribution"] == "normal" else "+/-"
-    fig = Figure(figsize=(10, 4), layout="constrained")
-    axes = fig.subplots(1, 2)
-    for ax, (metric, label) in zip(
-        axes,
-        (("settling_time", "settling time (2 %) [s]"), ("overshoot", "overshoot [%]")),
-        strict=True,
-    ):
-        data = [art[f"robustness/{n}/{metric}"] for n in names]
+    panels = [("settling_time", "settling time (2 %) [s]"), ("overshoot", "overshoot [%]")]
+    fixed = [n for n in names if n in rob.get("margins", {})]
+    if fixed:
+        panels += [("gain_margin", "gain margin [dB]"), ("phase_margin", "phase margin [deg]")]
+    fig = Figure(figsize=(4.2 * len(panels), 4), layout="constrained")
+    axes = fig.subplots(1, len(panels))
+    for ax, (metric, label) in zip(axes, panels, strict=True):
+        who = fixed if metric.endswith("margin") else names
+        data = [art[f"robustness/{n}/{metric}"] for n in who]
         data = [d[np.isfinite(d)] for d in data]
-        ax.boxplot(data, tick_labels=names, whis=(5, 95), showfliers=True)
+        ax.boxplot(data, tick_labels=who, whis=(5, 95), showfliers=True)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
+    if rob.get("spreads"):
+        sym = "sd " if rob["distribution"] == "normal" else "+/-"
+        how = ", ".join(f"{k} {sym}{100 * v:g} %" for k, v in rob["spreads"].items())
+    else:
+        how = (
+            f"{', '.join(rob['parameters'])} from the identified covariance "
+            f"(x {rob['covariance_scale']:g})"
+        )
     fig.suptitle(
-        f"{rob['draws']} plants drawn around the {rob['centre']} model "
-        f"({', '.join(f'{k} {sym}{100 * v:g} %' for k, v in rob['spreads'].items())}); "
-        "whiskers 5-95 %",
+        f"{rob['draws']} plants drawn around the {rob['centre']} model ({how}); whiskers 5-95 %",
         fontsize=9,
     )
     return fig

@@ -44,9 +44,15 @@ class BPPIDSettings(Strict):
     hidden: int = Field(12, ge=1, description="hidden-layer neurons (Eq. 16)")
     learning_rate: float = Field(5.0, ge=0.0, description="eta of the online update")
     momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
-    kp_range: tuple[float, float] = Field((0.0, 20.0), description="Kp output range")
-    ki_range: tuple[float, float] = Field((0.0, 2.0), description="Ki output range (per sample)")
-    kd_range: tuple[float, float] = Field((0.0, 1.0), description="Kd output range (per sample)")
+    kp_range: tuple[float, float] | None = Field(
+        None, description="Kp output range (default: 0 to twice the manifest PID's kp)"
+    )
+    ki_range: tuple[float, float] | None = Field(
+        None, description="Ki output range, per sample (default: 0 to twice the PID's ki)"
+    )
+    kd_range: tuple[float, float] | None = Field(
+        None, description="Kd output range, per sample (default: 0 to twice the PID's kd)"
+    )
     sensitivity: Literal["model", "sign"] = Field(
         "model",
         description="plant dy/du: the model's first Markov parameter, or the sign of "
@@ -67,21 +73,77 @@ class BPPIDSettings(Strict):
 
     @field_validator("kp_range", "ki_range", "kd_range")
     @classmethod
-    def _ok(cls, v: tuple[float, float], info: Any) -> tuple[float, float]:
-        return _range(info.field_name, v)
+    def _ok(cls, v: tuple[float, float] | None, info: Any) -> tuple[float, float] | None:
+        return None if v is None else _range(info.field_name, v)
+
+    def ranges(self, pid: tuple[float, float, float]) -> list[tuple[float, float]]:
+        """The (kp, ki, kd) output ranges: as given, or 0 to twice the manifest PID's gains
+        (a network output of one half then gives that PID).
+
+        Parameters
+        ----------
+        pid : (kp, ki, kd)
+            The manifest PID's per-sample gains.
+
+        Returns
+        -------
+        list of (lo, hi)
+        """
+        given = (self.kp_range, self.ki_range, self.kd_range)
+        out = []
+        for name, g, k in zip(("kp", "ki", "kd"), given, pid, strict=True):
+            if g is None and not k > 0.0:
+                raise ValueError(
+                    f"bppid.{name}_range: the manifest PID's {name} is 0, so no default "
+                    "range follows from it; give the range"
+                )
+            out.append(g if g is not None else (0.0, 2.0 * k))
+        return out
 
 
 class OptimiserSettings(Strict):
     """The PID gain search: constraints and differential-evolution budget."""
 
     overshoot_max: float = Field(5.0, ge=0.0, description="allowed overshoot [%]")
-    effort_max: Voltage | None = Field(None, description="allowed peak |u| (default: limit)")
+    effort_max: Voltage | None = Field(
+        None, description="allowed peak |u| on the design step (default: effort_ratio x PID's)"
+    )
+    effort_ratio: float = Field(
+        1.0,
+        gt=0.0,
+        description="default effort_max as a multiple of the manifest PID's peak |u| on the "
+        "design step (1: no more effort than the PID the bench runs)",
+    )
+    noise_gain_max: float | None = Field(
+        None,
+        gt=0.0,
+        description="allowed RMS of u per RMS of sensor noise [V/V] (default: noise_ratio x "
+        "the manifest PID's)",
+    )
+    noise_ratio: float = Field(
+        1.0,
+        gt=0.0,
+        description="default noise_gain_max as a multiple of the manifest PID's noise gain "
+        "(1: no noisier valve command than the PID the bench runs)",
+    )
+    filter_samples: tuple[float, float] | None = Field(
+        (0.5, 20.0),
+        description="search the derivative filter's time constant in this range of sample "
+        "periods (null: keep controller.derivative_filter)",
+    )
     damping_min: float = Field(0.3, ge=0.0, lt=1.0, description="least closed-loop pole damping")
     kp_bounds: tuple[float, float] = Field((0.01, 100.0), description="kp search range")
     ki_bounds: tuple[float, float] = Field((1e-5, 10.0), description="ki search range")
     kd_bounds: tuple[float, float] = Field((1e-5, 10.0), description="kd search range")
     maxiter: int = Field(30, ge=1, description="differential-evolution generations")
     popsize: int = Field(10, ge=2, description="population per parameter")
+
+    @field_validator("filter_samples")
+    @classmethod
+    def _filter(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        if v is not None and not 0.0 < v[0] < v[1]:
+            raise ValueError(f"filter_samples must be [lo, hi] with 0 < lo < hi, got {list(v)}")
+        return v
 
     @field_validator("kp_bounds", "ki_bounds", "kd_bounds")
     @classmethod
@@ -140,6 +202,11 @@ class Params(StageConfig):
     )
     pid: PIDGains | None = Field(None, description="fixed PID gains (default: controller:)")
     sample_time: Duration | None = Field(None, description="default controller.sample_time")
+    computation_delay: Literal[0, 1] = Field(
+        0,
+        description="samples between a measurement and the output computed from it (every "
+        "controller; the bench simulator runs the same delay)",
+    )
     duration: Duration = Field(1.0, description="simulated time per scenario")
     bppid: BPPIDSettings = Field(BPPIDSettings(), description="the BP-PID controller")
     optimiser: OptimiserSettings = Field(

@@ -21,6 +21,8 @@ if TYPE_CHECKING:  # imported where used: the stage's Params load without them
 
 __all__ = [
     "plant_model",
+    "design_amplitude",
+    "constraints",
     "make_bppid",
     "build_controllers",
     "scenario_inputs",
@@ -30,6 +32,7 @@ __all__ = [
     "segments",
     "results_of",
     "robustness",
+    "identified_covariance",
 ]
 
 
@@ -92,7 +95,80 @@ def _fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
 
     g = params.pid or ctx.controller
     c = ctx.controller
-    return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter)
+    return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter, params.computation_delay)
+
+
+def design_amplitude(params: Params, ctx: StageContext) -> float:
+    """The optimiser's design step [V]: the first scenario's step (its force, or amplitude).
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (the scenarios).
+    ctx : hydrocli.stages.base.StageContext
+        The bench's sensor gain [V/N].
+
+    Returns
+    -------
+    float
+    """
+    sc = params.scenarios[0]
+    return float(sc.force * ctx.bench.sensor.gain if sc.force is not None else sc.amplitude)
+
+
+def constraints(
+    params: Params, ctx: StageContext, ts: float, plant: tuple, pid: PID
+) -> dict[str, Any]:
+    """The optimised PID's constraints, resolved against the manifest PID on this model.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``optimiser``).
+    ctx : hydrocli.stages.base.StageContext
+        For the design step.
+    ts : float
+        Sample time [s].
+    plant : tuple
+        The ZOH-sampled plant.
+    pid : hydrocli.control.pid.PID
+        The manifest PID (the reference of the default effort and noise limits).
+
+    Returns
+    -------
+    dict
+        ``amplitude`` [V], ``overshoot_max`` [%], ``effort_max`` [V], ``noise_gain_max``
+        [V/V], ``damping_min``, ``derivative_filter_range`` [s] (or None) and ``basis``: how
+        each limit was set, in words.
+    """
+    from hydrocli.control.design import noise_gain
+    from hydrocli.control.pid import step_response
+
+    o = params.optimiser
+    amp = design_amplitude(params, ctx)
+    peak = float(np.max(np.abs(step_response(plant, pid, amp, params.duration)["u"])))
+    ng = noise_gain(plant, pid)
+    effort = o.effort_max if o.effort_max is not None else o.effort_ratio * peak
+    noise = o.noise_gain_max if o.noise_gain_max is not None else o.noise_ratio * ng
+    fr = None if o.filter_samples is None else [f * ts for f in o.filter_samples]
+    return {
+        "amplitude": amp,
+        "overshoot_max": o.overshoot_max,
+        "effort_max": float(effort),
+        "noise_gain_max": float(noise),
+        "damping_min": o.damping_min,
+        "derivative_filter_range": fr,
+        "basis": {
+            "effort_max": "given"
+            if o.effort_max is not None
+            else f"{o.effort_ratio:g} x the manifest PID's peak |u| ({peak:.3g} V) on the "
+            f"{amp:g} V design step",
+            "noise_gain_max": "given"
+            if o.noise_gain_max is not None
+            else f"{o.noise_ratio:g} x the manifest PID's noise gain ({ng:.3g} V/V: RMS of u "
+            "per RMS of white sensor noise)",
+        },
+    }
 
 
 def make_bppid(
@@ -122,12 +198,17 @@ def make_bppid(
     b, c = params.bppid, ctx.controller
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
     w = init_weights(b.hidden, rng, b.init_scale)
+    g = params.pid or c
+    try:
+        kp_r, ki_r, kd_r = b.ranges((g.kp, g.ki, g.kd))
+    except ValueError as exc:
+        raise InputError(f"tune: {exc}") from None
     return BPPID(
         ts,
         b.hidden,
-        b.kp_range,
-        b.ki_range,
-        b.kd_range,
+        kp_r,
+        ki_r,
+        kd_r,
         b.learning_rate,
         b.momentum,
         sens,
@@ -136,30 +217,38 @@ def make_bppid(
         ctx.bench.sensor.range * ctx.bench.sensor.gain,
         weights=w,
         learning=b.learning,
+        delay=params.computation_delay,
     )
 
 
-def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, x0: tuple) -> tuple:
+def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, pid: PID) -> tuple:
     from hydrocli.control.design import optimise_pid
 
     o, c = params.optimiser, ctx.controller
     seed = int(ctx.rng("optimiser").integers(2**31 - 1))
+    lim = constraints(params, ctx, ts, plant, pid)
+    fr = lim["derivative_filter_range"]
     res = optimise_pid(
         plant,
         ts,
         bounds=(o.kp_bounds, o.ki_bounds, o.kd_bounds),
         duration=params.duration,
+        amplitude=lim["amplitude"],
         overshoot_max=o.overshoot_max,
-        effort_max=o.effort_max,
+        effort_max=lim["effort_max"],
         damping_min=o.damping_min,
         output_limit=c.output_limit,
         derivative_filter=c.derivative_filter,
         seed=seed,
         maxiter=o.maxiter,
         popsize=o.popsize,
-        x0=x0,
+        x0=pid.gains,
+        noise_gain_max=lim["noise_gain_max"],
+        filter_bounds=None if fr is None else (fr[0], fr[1]),
+        delay=params.computation_delay,
     )
-    return res.pid_, {"cost": res.cost_, "evaluations": res.n_evaluations_, "seed": seed}
+    info = {"cost": res.cost_, "evaluations": res.n_evaluations_, "seed": seed}
+    return res.pid_, {**info, "constraints": lim}
 
 
 def build_controllers(
@@ -192,7 +281,7 @@ def build_controllers(
         if name == "pid":
             ctrls[name] = pid
         elif name == "optimised":
-            ctrls[name], info["optimiser"] = _optimised(params, ctx, ts, plant, pid.gains)
+            ctrls[name], info["optimiser"] = _optimised(params, ctx, ts, plant, pid)
         else:
             ctrls[name] = make_bppid(params, ctx, ts, plant, ctx.rng("bppid", "weights"))
     return ctrls, info
@@ -363,6 +452,7 @@ def robustness(
         from hydrocli.stages.physics import plant_params
 
         centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
+    drawn, basis = _draws(s, art if source == "identified" else None, ctx)
     with ctx.progress("robustness draws", s.draws) as task:
         factors, values = rb.monte_carlo(
             centre,
@@ -373,11 +463,13 @@ def robustness(
             ctx.rng("robustness"),
             ctx.executor,
             task,
+            drawn=drawn,
         )
     names = list(ctrls)
+    drawn_names = list(drawn[0]) if drawn is not None else list(s.spreads)
     ds = {
         "robustness/factors": Dataset(
-            factors, "", f"parameter multipliers per draw: {', '.join(s.spreads)}"
+            factors, "", f"parameter multipliers per draw: {', '.join(drawn_names)}"
         )
     }
     for j, name in enumerate(names):
@@ -388,13 +480,86 @@ def robustness(
     summary = rb.summarise(names, values)
     return ds, {
         "draws": s.draws,
-        "distribution": s.distribution,
-        "spreads": dict(s.spreads),
+        "drawn_from": basis,
+        "parameters": drawn_names,
+        "distribution": s.distribution if drawn is None else "normal (covariance)",
+        "spreads": dict(s.spreads) if drawn is None else None,
+        "covariance_scale": s.covariance_scale if drawn is not None else None,
         "scenario": sc.name,
         "centre": source,
         "summary": summary,
+        "margins": _margin_table(summary),
         "verdict": rb.verdict(summary),
     }
+
+
+def _margin_table(summary: dict[str, Any]) -> dict[str, Any]:
+    """Per fixed-gain controller: gain and phase margin p5 / median / p95 over the draws."""
+    out = {}
+    for name, st in summary.items():
+        gm, pm = st.get("gain_margin", {}), st.get("phase_margin", {})
+        if gm.get("median") is None and pm.get("median") is None:
+            continue
+        out[name] = {
+            "gain_margin_db": [gm.get("p05"), gm.get("median"), gm.get("p95")],
+            "phase_margin_deg": [pm.get("p05"), pm.get("median"), pm.get("p95")],
+        }
+    return out
+
+
+def identified_covariance(art: Any) -> tuple[list[str], np.ndarray, np.ndarray] | None:
+    """The identified parameters, their estimates and covariance, from an identify artefact.
+
+    Reads ``results["estimators"][results["model_source"]]``: ``covariance`` if stored, else
+    ``std_error`` and ``correlation`` (cov = s_i s_j rho_ij).
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact or None
+        The identify artefact.
+
+    Returns
+    -------
+    (names, values, cov) or None
+        None when the artefact holds no finite covariance of positive estimates.
+    """
+    if art is None:
+        return None
+    r = art.results
+    est = (r.get("estimators") or {}).get(r.get("model_source") or "")
+    if not est or "parameters" not in est:
+        return None
+    names = list(est["parameters"])
+    values = np.array([est["parameters"][k] for k in names], dtype=float)
+    if "covariance" in est:
+        cov = np.asarray(est["covariance"], dtype=float)
+    elif "std_error" in est and "correlation" in est:
+        se = np.array([est["std_error"][k] for k in names], dtype=float)
+        cov = np.outer(se, se) * np.asarray(est["correlation"], dtype=float)
+    else:
+        return None
+    ok = cov.shape == (values.size, values.size) and np.all(np.isfinite(cov))
+    return (names, values, cov) if ok and np.all(values > 0) else None
+
+
+def _draws(s: Any, art: Any, ctx: StageContext) -> tuple[tuple | None, str]:
+    """Multipliers from the identified covariance, or None (the spreads), and the basis."""
+    if s.draw == "spreads":
+        return None, "spreads"
+    found = identified_covariance(art)
+    if found is None:
+        if s.draw == "covariance":
+            raise InputError(
+                "tune: robustness.draw is 'covariance' but the identify artefact holds no "
+                "finite covariance of the model's parameters (use draw: spreads)"
+            )
+        return None, "spreads (the model carries no covariance)"
+    names, values, cov = found
+    try:
+        f = rb.draw_covariance(values, cov, s.draws, ctx.rng("robustness"), s.covariance_scale)
+    except ValueError as exc:
+        raise InputError(f"tune: robustness: {exc}") from None
+    return (names, f), "covariance of the identified parameters"
 
 
 def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float) -> tuple:
@@ -519,10 +684,18 @@ def results_of(
     dict
     """
     from hydrocli.control.bppid import BPPID
-    from hydrocli.control.design import closed_loop_poles, loop_margins, step_cost, worst_damping
+    from hydrocli.control.design import (
+        closed_loop_poles,
+        hf_gain,
+        loop_margins,
+        noise_gain,
+        step_cost,
+        worst_damping,
+    )
     from hydrocli.control.pid import PID
 
     num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
+    lim = info.get("optimiser", {}).get("constraints", {})
     out_c: dict[str, Any] = {}
     for name, c in ctrls.items():
         entry: dict[str, Any] = {
@@ -531,16 +704,21 @@ def results_of(
         }
         if isinstance(c, PID):
             entry["continuous_gains"] = list(c.continuous_gains())
+            entry["derivative_filter"] = c.derivative_filter
             entry["margins"] = loop_margins(tf, c)
             entry["step_cost"] = step_cost(
                 tf,
                 c,
                 duration=params.duration,
+                amplitude=lim.get("amplitude", 1.0),
                 overshoot_max=params.optimiser.overshoot_max,
-                effort_max=params.optimiser.effort_max,
+                effort_max=lim.get("effort_max"),
                 damping_min=params.optimiser.damping_min,
+                noise_gain_max=lim.get("noise_gain_max"),
             )
             entry["worst_damping"] = worst_damping(closed_loop_poles(tf, c), ts)
+            entry["noise_gain"] = noise_gain(tf, c)
+            entry["hf_gain"] = hf_gain(c)
         else:
             first = params.scenarios[0].name
             entry["final_gains"] = list(exported[name].gains)
@@ -553,6 +731,7 @@ def results_of(
     return {
         "model": {"source": source, "num": num, "den": den},
         "sample_time": ts,
+        "computation_delay": params.computation_delay,
         "duration": params.duration,
         "controller_order": list(ctrls),
         "scenario_order": [sc.name for sc in params.scenarios],

@@ -52,23 +52,32 @@ def summary_markdown(art: Any) -> str:
                 f"{_fmt(v['improvement_percent'])} |"
             )
     if "robustness" in r:
-        rob = r["robustness"]
-        lines += [
-            "",
-            f"## Robustness: {rob['draws']} plants ({rob['distribution']}, {rob['scenario']})",
-            "",
-            "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
-            "overshoot p95 [%] | settled |",
-            "|---|---|---|---|---|---|",
-        ]
-        for name, s in rob["summary"].items():
-            st, ov = s["settling_time"], s["overshoot"]
-            lines.append(
-                f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
-                f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
-                f"{100 * s['settled_fraction']:.0f} % |"
-            )
+        lines += ["", *_robustness(r["robustness"])]
     return "\n".join(lines) + "\n"
+
+
+def _robustness(rob: dict[str, Any]) -> list[str]:
+    """Settling, overshoot and the margins' p5 / median / p95 over the drawn plants."""
+    out = [
+        f"## Robustness: {rob['draws']} plants ({rob.get('drawn_from', rob['distribution'])}, "
+        f"{rob['scenario']})",
+        "",
+        "| controller | t_s median [s] | t_s p95 [s] | overshoot median [%] | "
+        "overshoot p95 [%] | settled | GM p5 / p50 / p95 [dB] | PM p5 / p50 / p95 [deg] |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    margins = rob.get("margins", {})
+    for name, s in rob["summary"].items():
+        st, ov = s["settling_time"], s["overshoot"]
+        m = margins.get(name)
+        gm = _fmt(m["gain_margin_db"]) if m else "- (time-varying gains)"
+        pm = _fmt(m["phase_margin_deg"]) if m else "-"
+        out.append(
+            f"| {name} | {_fmt(st['median'])} | {_fmt(st['p95'])} | "
+            f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
+            f"{100 * s['settled_fraction']:.0f} % | {gm} | {pm} |"
+        )
+    return out
 
 
 def _credit(c: dict[str, Any]) -> list[str]:
