@@ -131,3 +131,39 @@ def test_default_and_paper_draws_are_enough_for_p5_p95():
     m = manifest.load("paper")
     params = tune.Params.model_validate(m.stages["tune"].model_dump(exclude={"reads", "writes"}))
     assert params.robustness is not None and params.robustness.draws >= 1000
+
+
+def test_covariance_draws_have_the_covariance():
+    from hydrocli.control.robustness import draw_covariance
+
+    values = np.array([2.0, 50.0])
+    cov = np.array([[0.04, 0.3], [0.3, 6.25]])  # sd 0.2 and 2.5, correlation 0.6
+    f = draw_covariance(values, cov, 20000, np.random.default_rng(3))
+    x = f * values
+    np.testing.assert_allclose(np.cov(x.T), cov, rtol=0.05)
+    assert np.all(x > 0)
+    wide = draw_covariance(values, cov, 2000, np.random.default_rng(3), scale=2.0)
+    assert np.std(wide[:, 0] * 2.0) == pytest.approx(0.4, rel=0.08)
+    with pytest.raises(ValueError, match="not finite"):
+        draw_covariance(values, np.full((2, 2), np.inf), 5, np.random.default_rng(0))
+
+
+def test_margins_per_draw_match_the_exact_margins(setup):
+    from hydrocli.control.design import loop_margins
+
+    lm, ctrls, r = setup
+    rows = np.array([[0.8], [1.0], [1.25]])
+    out = evaluate_batch(lm.as_dict(), ("K_q",), ctrls, r, TS, rows)
+    keys = list(METRICS)
+    names = list(ctrls)
+    for i, f in enumerate(rows[:, 0]):
+        exact = loop_margins(lm.with_(K_q=lm.K_q * f), ctrls["pid"])
+        j = names.index("pid")
+        assert out[i, j, keys.index("gain_margin")] == pytest.approx(
+            exact["gain_margin_db"], abs=0.02
+        )
+        assert out[i, j, keys.index("phase_margin")] == pytest.approx(
+            exact["phase_margin_deg"], abs=0.05
+        )
+    if "bppid" in names:  # time-varying gains: no margins
+        assert np.all(np.isnan(out[:, names.index("bppid"), keys.index("gain_margin")]))

@@ -56,7 +56,7 @@ def test_initial_gains_reference_is_a_fixed_pid_at_the_networks_first_gains(out)
     """Recomputed by hand: a PID at gains[0] through the readable reference loop."""
     g = out.datasets["credit/network_gains"].data[0]
     assert list(g) == out.results["controllers"]["bppid"]["initial_gains"]
-    plant = from_physical(from_bench(Bench())).tf()
+    plant = from_physical(from_bench(Bench()), valve_lag=True).tf()  # the nominal model
     pid = PID(*g, 1e-3, 24.0)
     r = np.ones(301)
     ref = simulate_loop(plant, pid, r, 1e-3, compiled=False)

@@ -79,7 +79,8 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
     from hydrocli.plant.linear import from_physical
     from hydrocli.stages.physics import plant_params
 
-    return from_physical(plant_params(ctx.bench, ctx.inputs)).tf(), "nominal"
+    # with the bench's spool lag: the linearisation of the plant the bench simulator runs
+    return from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).tf(), "nominal"
 
 
 def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
@@ -447,11 +448,13 @@ def robustness(
     art = ctx.inputs.get("identify")
     if source == "identified" and art is not None and "model" in art.results:
         centre = dict(art.results["model"])
+        # the identified structure's spool lag (the artefact's model dict may predate tau_v)
+        centre.setdefault("tau_v", float(art.results.get("valve_time_constant") or 0.0))
     else:
         from hydrocli.plant.linear import from_physical
         from hydrocli.stages.physics import plant_params
 
-        centre = from_physical(plant_params(ctx.bench, ctx.inputs)).as_dict()
+        centre = from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).as_dict()
     drawn, basis = _draws(s, art if source == "identified" else None, ctx)
     with ctx.progress("robustness draws", s.draws) as task:
         factors, values = rb.monte_carlo(
