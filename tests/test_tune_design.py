@@ -109,6 +109,7 @@ class _FakeIdentify:
 def test_robustness_draws_from_the_identified_covariance_and_reports_margins():
     lm = from_physical(from_bench(Bench()), valve_lag=True)
     art = _FakeIdentify(lm)
+    art.results["model"]["tau_v"] = 0.0  # as identify stores it: the lag is in num/den only
     p = tune.Params.model_validate(
         {**SMALL, "model": "identified", "controllers": ["pid"], "robustness": {"draws": 40}}
     )
@@ -122,8 +123,10 @@ def test_robustness_draws_from_the_identified_covariance_and_reports_margins():
     assert np.corrcoef(f.T)[0, 1] == pytest.approx(0.4, abs=0.3)
     gm = rob["margins"]["pid"]["gain_margin_db"]
     assert gm[0] <= gm[1] <= gm[2]
-    nominal = out.results["controllers"]["pid"]["margins"]["gain_margin_db"]
-    assert gm[0] - 0.5 <= nominal <= gm[2] + 0.5
+    for key in ("gain_margin_db", "phase_margin_deg"):  # the draws are around the tuned model
+        lo, _, hi = rob["margins"]["pid"][key]
+        nominal = out.results["controllers"]["pid"]["margins"][key]
+        assert lo - 0.05 * abs(nominal) <= nominal <= hi + 0.05 * abs(nominal), key
     spreads = tune.run(
         tune.Params.model_validate(
             {**p.model_dump(), "robustness": {"draws": 5, "draw": "spreads"}}

@@ -33,6 +33,7 @@ __all__ = [
     "bench_at",
     "from_bench",
     "operating_point",
+    "reference_force",
     "pid_settings",
     "plant_params",
     "sized_bench",
@@ -164,6 +165,27 @@ def plant_params(bench: Bench, inputs: dict[str, Any] | None = None) -> PlantPar
     PlantParams
     """
     return from_bench(sized_bench(bench, inputs))
+
+
+def reference_force(bench: Bench, inputs: dict[str, Any] | None = None) -> float:
+    """The force the bench-relative defaults are fractions of [N].
+
+    The smaller of the force sensor's range and the stall force at the relief setting,
+    ``A_p p_relief``: a step to a fraction of it is measurable and within reach.
+
+    Parameters
+    ----------
+    bench : Bench
+        The bench (at the study's operating point, as stages get it in ``ctx.bench``).
+    inputs : dict, optional
+        A stage's ``ctx.inputs`` (a sized cylinder).
+
+    Returns
+    -------
+    float
+    """
+    p = plant_params(bench, inputs)
+    return float(min(bench.sensor.range, p.A_p * p.p_relief))
 
 
 def operating_point(

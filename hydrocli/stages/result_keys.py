@@ -251,6 +251,15 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         "samples_per_run": _K("", "samples per controller run"),
         "controllers": _K("", "per controller: first step and every level's metrics, timing"),
         "table": _K("", "per controller: first-step settling_time_2 [s], overshoot [%]"),
+        "profile_forces": _K("N", "force command of each profile segment"),
+        "force_limit": _K("N", "the force interlock used (default 1.05 x sensor range)"),
+        "predicted": _K(
+            "",
+            "per controller: first-step metrics on tune's model and on the bench's "
+            "linearisation (if a tune artefact was read)",
+        ),
+        "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
+        "checks_failed": _K("", "names of the failed checks"),
     },
 }
 

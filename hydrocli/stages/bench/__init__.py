@@ -28,7 +28,7 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import (
@@ -41,7 +41,12 @@ from hydrocli.daq.loop import (
 )
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.manifest import StageConfig, Strict
+from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.bench import consistency
+from hydrocli.stages.bench.figures import figures
+from hydrocli.stages.bench.summary import summary_markdown
+from hydrocli.stages.physics import reference_force
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
 __all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "summary_markdown"]
@@ -56,23 +61,37 @@ class Step(Strict):
 
     Parameters
     ----------
-    force : float
+    force : float, optional
         Force command held over the segment [N] (manifest: a number or e.g. ``"5 kN"``).
+    fraction : float, optional
+        The command as a fraction of the bench's reference force (min(sensor range,
+        A_p x relief pressure)); give ``force`` or ``fraction``.
     duration : float
         How long the command holds [s].
     """
 
-    force: Quantity("N", nonneg=True) = Field(description="force command")  # type: ignore[valid-type]
+    force: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
+        None, description="force command"
+    )
+    fraction: float | None = Field(
+        None, ge=0.0, le=1.0, description="command as a fraction of the reference force"
+    )
     duration: Duration = Field(description="how long the command holds")
 
+    @model_validator(mode="after")
+    def _one_level(self) -> Step:
+        if (self.force is None) == (self.fraction is None):
+            raise ValueError("give the segment's force or its fraction (one of them)")
+        return self
 
-# TODO(issue 13): derive the levels from the bench (fractions of bench.sensor.range)
+
+#: Default profile: rest, then 50, 20, 80 and 50 % of the bench's reference force.
 DEFAULT_PROFILE = (
-    Step(force=0.0, duration=0.1),
-    Step(force=5000.0, duration=1.5),
-    Step(force=2000.0, duration=1.0),
-    Step(force=8000.0, duration=1.0),
-    Step(force=5000.0, duration=1.0),
+    Step(fraction=0.0, duration=0.1),
+    Step(fraction=0.5, duration=1.5),
+    Step(fraction=0.2, duration=1.0),
+    Step(fraction=0.8, duration=1.0),
+    Step(fraction=0.5, duration=1.0),
 )
 
 
@@ -88,7 +107,16 @@ class Params(StageConfig):
     )
     profile: tuple[Step, ...] = Field(DEFAULT_PROFILE, description="force command segments")
     controllers: list[str] | None = Field(None, description="controllers to run (default all)")
-    force_limit: Force = Field(1.05e4, description="interlock on |force|")
+    force_limit: Force | None = Field(
+        None, description="interlock on |force|; default 1.05 x the force sensor's range"
+    )
+    overshoot_tolerance: float = Field(
+        5.0,
+        ge=0.0,
+        description="check: the bench's first-step overshoot may differ from tune's prediction "
+        "(its model, same controller, same step) by this many percentage points (5: what "
+        "a linear model of the nonlinear plant keeps to on the paper's bench)",
+    )
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"
     )
@@ -147,7 +175,9 @@ class Params(StageConfig):
 
 
 # --------------------------------------------------------------------------- run
-def command_profile(profile: tuple[Step, ...], period: float) -> tuple[np.ndarray, np.ndarray]:
+def command_profile(
+    profile: tuple[Step, ...], period: float, reference: float = math.nan
+) -> tuple[np.ndarray, np.ndarray]:
     """Force command per sample and the sample index where each segment starts.
 
     Parameters
@@ -156,6 +186,8 @@ def command_profile(profile: tuple[Step, ...], period: float) -> tuple[np.ndarra
         The command segments, in order.
     period : float
         Loop sample period [s]; each segment lasts ``max(1, round(duration / period))`` samples.
+    reference : float, optional
+        The reference force [N] of segments given as a fraction.
 
     Returns
     -------
@@ -166,7 +198,10 @@ def command_profile(profile: tuple[Step, ...], period: float) -> tuple[np.ndarra
     """
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
-    return np.repeat([s.force for s in profile], counts).astype(float), starts
+    levels = [s.force if s.force is not None else (s.fraction or 0.0) * reference for s in profile]
+    if not np.all(np.isfinite(levels)):
+        raise ValueError("a segment given as a fraction needs the reference force")
+    return np.repeat(levels, counts).astype(float), starts
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
@@ -199,7 +234,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     """
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
-    command, starts = command_profile(params.profile, period)
+    command, starts = command_profile(
+        params.profile, period, reference_force(ctx.bench, ctx.inputs)
+    )
     target = ctx.target
     if target is None:
         raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
@@ -219,19 +256,26 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             on_device = _on_device(params, kind, ctrl)
             _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
             with ctx.progress(f"bench {name}", len(command)) as task:
-                res = run_loop(
-                    target,
-                    None if on_device else ctrl,
-                    command,
-                    K_fF=ctx.bench.sensor.gain,
-                    interlocks=_supervising(lock, params) if on_device else lock,
-                    sink=sink,
-                    group=name,
-                    host_timing=host_timing,
-                    block=params.flush_every,
-                    on_block=task.advance,
-                    device_run=on_device,
-                )
+                try:
+                    res = run_loop(
+                        target,
+                        None if on_device else ctrl,
+                        command,
+                        K_fF=ctx.bench.sensor.gain,
+                        interlocks=_supervising(lock, params) if on_device else lock,
+                        sink=sink,
+                        group=name,
+                        host_timing=host_timing,
+                        block=params.flush_every,
+                        on_block=task.advance,
+                        device_run=on_device,
+                    )
+                except DAQError as exc:
+                    if kind != "simulator" or "interlock" not in exc.message:
+                        raise  # a real bench stops at a trip; a link fault is no check
+                    per[name] = {"tripped": exc.message, "loop": "host"}
+                    sink = NullSink()  # the recording ended 'aborted' with the reason
+                    continue
             target.stop()
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
@@ -252,14 +296,21 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     finally:
         target.close()
     sink.close("complete")
-    results = {
+    results: dict[str, Any] = {
         "target": kind,
         "identity": target.identity,
         "rate": 1.0 / period,
         "samples_per_run": int(command.size),
+        "profile_forces": [float(command[i]) for i in starts],
+        "force_limit": lock.force_limit,
         "controllers": per,
         "table": _table(per),
     }
+    tune = ctx.inputs.get("tune")
+    if tune is not None and "model" in getattr(tune, "results", {}):
+        results["predicted"] = consistency.predictions(tune, controllers, command, starts, ctx)
+    results["checks"] = consistency.checks(per, results.get("predicted"), params)
+    results["checks_failed"] = checks_failed(results["checks"])
     return StageOutput(datasets, results)
 
 
@@ -306,7 +357,7 @@ def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
     return P.Configure(
         rate=1.0 / period,
         channels=tuple(P.ALL_CHANNELS),
-        force_limit=params.force_limit,
+        force_limit=_force_limit(params, ctx),
         pressure_limit=_pressure_limit(params, ctx),
         valve_limit=params.valve_limit or ctx.bench.amplifier.supply_voltage,
         watchdog=params.watchdog,
@@ -344,6 +395,10 @@ def _supervising(lock: Interlocks, params: Params) -> Interlocks:
     return dataclasses.replace(lock, sample_timeout=timeout)
 
 
+def _force_limit(params: Params, ctx: StageContext) -> float:
+    return params.force_limit or 1.05 * ctx.bench.sensor.range
+
+
 def _pressure_limit(params: Params, ctx: StageContext) -> float:
     return params.pressure_limit or 1.5 * ctx.bench.relief.pressure
 
@@ -354,7 +409,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
     timeout = params.sample_timeout or max(0.25, 10 * period)
     rng = ctx.bench.sensor.range
     return Interlocks(
-        force_limit=params.force_limit,
+        force_limit=_force_limit(params, ctx),
         pressure_limit=_pressure_limit(params, ctx),
         force_range=rng,
         sample_timeout=timeout,
@@ -406,7 +461,7 @@ def _summary(
 def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
     rows = []
     for name, s in per.items():
-        step = s.get("step", {})
+        step = s.get("step") or {}
         rows.append(
             {
                 "controller": name,
@@ -415,114 +470,3 @@ def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
             }
         )
     return rows
-
-
-# --------------------------------------------------------------------------- report
-def figures(artefact: Any) -> dict[str, Any]:
-    """Response, tracking error and valve command of every controller, one figure each.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The bench stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (force in N, valve command in V, time in s).
-    """
-    from matplotlib.figure import Figure
-
-    names = list(artefact.results.get("controllers", {}))
-    figs: dict[str, Any] = {}
-    for key, col, label in (
-        ("response", "force", "force [N]"),
-        ("tracking_error", "error", "error r - y [N]"),
-        ("valve_command", "valve", "valve command [V]"),
-    ):
-        fig = Figure(figsize=(7, 4))
-        ax = fig.add_subplot()
-        for n in names:
-            ax.plot(artefact[f"{n}/t"], artefact[f"{n}/{col}"], label=n, lw=1)
-        if key == "response" and names:
-            ax.plot(
-                artefact[f"{names[0]}/t"],
-                artefact[f"{names[0]}/command"],
-                "k--",
-                lw=0.8,
-                label="command",
-            )
-            ax.text(
-                0.99,
-                0.03,
-                _settling_note(artefact.results),
-                transform=ax.transAxes,
-                ha="right",
-                va="bottom",
-                fontsize=7,
-                family="monospace",
-                bbox={"facecolor": "white", "alpha": 0.8, "edgecolor": "0.8"},
-            )
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(label)
-        ax.set_title(f"bench ({artefact.results.get('target')}): {key.replace('_', ' ')}")
-        ax.grid(True, alpha=0.3)
-        ax.legend()
-        figs[key] = fig
-    timed = [n for n in names if f"{n}/period" in artefact]
-    if timed:
-        fig = Figure(figsize=(7, 4))
-        ax = fig.add_subplot()
-        for n in timed:
-            ax.hist(artefact[f"{n}/period"][1:] * 1e3, bins=60, alpha=0.6, label=n)
-        nominal = 1e3 / float(artefact.results.get("rate", 1e3))
-        ax.axvline(nominal, color="k", ls="--", lw=0.8, label=f"nominal {nominal:g} ms")
-        ax.set_xlabel("host loop period [ms]")
-        ax.set_ylabel("samples")
-        ax.set_yscale("log")
-        ax.set_title(f"bench ({artefact.results.get('target')}): loop period")
-        ax.legend()
-        figs["loop_period"] = fig
-    return figs
-
-
-def _settling_note(results: dict[str, Any]) -> str:
-    """First step's 2 % settling time per controller."""
-    lines = ["first step, 2 % settling"]
-    for row in results.get("table", []):
-        lines.append(f"{row['controller']:>10}: {_fmt(row['settling_time_2'])} s")
-    return "\n".join(lines)
-
-
-def summary_markdown(artefact: Any) -> str:
-    """The bench table: first-step settling, overshoot and loop overruns per controller.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The bench stage's artefact.
-
-    Returns
-    -------
-    str
-        Markdown: one row per controller with settling time [s], overshoot [%] and overruns.
-    """
-    r = artefact.results
-    lines = [
-        f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",
-        "",
-        "| controller | settling 2 % [s] | overshoot [%] | overruns |",
-        "|---|---|---|---|",
-    ]
-    for row in r.get("table", []):
-        s = r["controllers"][row["controller"]]
-        lines.append(
-            f"| {row['controller']} | {_fmt(row['settling_time_2'])} | "
-            f"{_fmt(row['overshoot'])} | {s['timing']['overruns']} |"
-        )
-    lines.append("")
-    return "\n".join(lines)
-
-
-def _fmt(v: Any) -> str:
-    return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.3g}"

@@ -159,8 +159,21 @@ class Scenario(Strict):
     name: str = Field(pattern=r"^[A-Za-z0-9_]+$", description="scenario name")
     amplitude: float = Field(1.0, description="reference step [sensor V] (unit step = 1)")
     force: Force | None = Field(None, description="step as a force (overrides amplitude)")
+    fraction: float | None = Field(
+        None,
+        gt=0.0,
+        le=1.0,
+        description="step as a fraction of the bench's reference force, min(sensor range, "
+        "A_p x relief pressure) (overrides amplitude and force)",
+    )
     noise: Quantity("N", nonneg=True) = Field(  # type: ignore[valid-type]
         0.0, description="force-sensor noise std"
+    )
+    noise_fraction: float | None = Field(
+        None,
+        ge=0.0,
+        lt=1.0,
+        description="force-sensor noise std as a fraction of the reference force (overrides noise)",
     )
     change_at: Duration | None = Field(None, description="time of a plant change")
     change_gain: float = Field(
@@ -170,7 +183,8 @@ class Scenario(Strict):
 
 
 def default_scenarios(duration: float) -> tuple[Scenario, ...]:
-    """Unit step, three force levels, a halved plant gain half-way, sensor noise.
+    """Unit step (1 V), three force levels (20, 50, 80 % of the bench's reference force), a
+    halved plant gain half-way, sensor noise (0.1 % of the reference force).
 
     Parameters
     ----------
@@ -183,11 +197,11 @@ def default_scenarios(duration: float) -> tuple[Scenario, ...]:
     """
     return (
         Scenario(name="unit_step"),
-        Scenario(name="force_2kN", force=2000.0),
-        Scenario(name="force_5kN", force=5000.0),
-        Scenario(name="force_8kN", force=8000.0),
+        Scenario(name="force_20pct", fraction=0.2),
+        Scenario(name="force_50pct", fraction=0.5),
+        Scenario(name="force_80pct", fraction=0.8),
         Scenario(name="plant_change", change_at=duration / 2, change_gain=0.5, after=2.0),
-        Scenario(name="noise", noise=10.0),
+        Scenario(name="noise", noise_fraction=1e-3),
     )
 
 
@@ -220,7 +234,8 @@ class Params(StageConfig):
     scenarios: tuple[Scenario, ...] = Field(
         default_scenarios(1.0),
         min_length=1,
-        description="default: unit_step, force_2kN/5kN/8kN, plant_change (at duration/2), noise",
+        description="default: unit_step (1 V), force_20pct/50pct/80pct (of the bench's "
+        "reference force), plant_change (at duration/2), noise (0.1 % of it)",
     )
 
     @field_validator("scenarios")

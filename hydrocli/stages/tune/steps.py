@@ -10,6 +10,7 @@ import numpy as np
 from hydrocli.control import robustness as rb
 from hydrocli.errors import InputError
 from hydrocli.stages.base import Dataset, StageContext
+from hydrocli.stages.physics import reference_force
 from hydrocli.stages.tune.params import Params, Scenario
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
@@ -21,6 +22,7 @@ if TYPE_CHECKING:  # imported where used: the stage's Params load without them
 
 __all__ = [
     "plant_model",
+    "step_volts",
     "design_amplitude",
     "constraints",
     "make_bppid",
@@ -83,9 +85,35 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
     return from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).tf(), "nominal"
 
 
-def _reference(sc: Scenario, n: int, ts: float, K_fF: float) -> np.ndarray:
-    amp = sc.force * K_fF if sc.force is not None else sc.amplitude
-    r = np.full(n, float(amp))
+def step_volts(sc: Scenario, ctx: StageContext) -> float:
+    """A scenario's step in sensor volts: its fraction of the reference force, its force, or
+    its amplitude.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario.
+    ctx : hydrocli.stages.base.StageContext
+        The bench (sensor gain [V/N], reference force).
+
+    Returns
+    -------
+    float
+    """
+    K_fF = ctx.bench.sensor.gain
+    if sc.fraction is not None:
+        return float(sc.fraction * reference_force(ctx.bench, ctx.inputs) * K_fF)
+    return float(sc.force * K_fF if sc.force is not None else sc.amplitude)
+
+
+def _noise_volts(sc: Scenario, ctx: StageContext) -> float:
+    if sc.noise_fraction is not None:
+        return sc.noise_fraction * reference_force(ctx.bench, ctx.inputs) * ctx.bench.sensor.gain
+    return float(sc.noise) * ctx.bench.sensor.gain
+
+
+def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray:
+    r = np.full(n, step_volts(sc, ctx))
     if sc.change_at is not None and sc.after is not None:
         r[int(round(sc.change_at / ts)) :] = sc.after
     return r
@@ -113,8 +141,7 @@ def design_amplitude(params: Params, ctx: StageContext) -> float:
     -------
     float
     """
-    sc = params.scenarios[0]
-    return float(sc.force * ctx.bench.sensor.gain if sc.force is not None else sc.amplitude)
+    return step_volts(params.scenarios[0], ctx)
 
 
 def constraints(
@@ -444,12 +471,15 @@ def robustness(
     s = params.robustness
     assert s is not None
     sc = next(x for x in params.scenarios if x.name == (s.scenario or params.scenarios[0].name))
-    r = _reference(sc, n, ts, ctx.bench.sensor.gain)
+    r = _reference(sc, n, ts, ctx)
     art = ctx.inputs.get("identify")
     if source == "identified" and art is not None and "model" in art.results:
         centre = dict(art.results["model"])
-        # the identified structure's spool lag (the artefact's model dict may predate tau_v)
-        centre.setdefault("tau_v", float(art.results.get("valve_time_constant") or 0.0))
+        # the identified structure's spool lag: model/num, model/den carry it, the structured
+        # parameters (Eq. 12) may not
+        tau = art.results.get("valve_time_constant")
+        if tau:
+            centre["tau_v"] = float(tau)
     else:
         from hydrocli.plant.linear import from_physical
         from hydrocli.stages.physics import plant_params
@@ -588,9 +618,9 @@ def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float)
     """
     from hydrocli.control.pid import discretise_plant
 
-    K_fF = ctx.bench.sensor.gain
-    r = _reference(sc, n, ts, K_fF)
-    noise = ctx.rng("noise", sc.name).normal(0.0, sc.noise * K_fF, n) if sc.noise else None
+    r = _reference(sc, n, ts, ctx)
+    sd = _noise_volts(sc, ctx)
+    noise = ctx.rng("noise", sc.name).normal(0.0, sd, n) if sd > 0 else None
     if sc.change_at is None:
         return r, noise, None
     return r, noise, (int(round(sc.change_at / ts)), discretise_plant(sc.change_gain * tf, ts))

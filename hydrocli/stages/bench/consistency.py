@@ -1,0 +1,164 @@
+"""Does the bench behave as tune predicted?  Predictions and the bench stage's checks.
+
+For each controller the bench ran, tune's model (the identify artefact's, or the bench's
+linearised physics, whichever tune used; stored in the tune artefact) is simulated on the same
+force profile, with the same controller from rest, at the same sample time: the linear
+prediction of what the bench should show.  The same profile through the bench's own
+linearisation at the step's final load (spool lag included) is reported beside it, so a
+disagreement can be placed: identified model vs linearisation (identification), linearisation
+vs bench (nonlinearity: valve flow with pressure, saturation, the operating point).
+
+Checks (:func:`hydrocli.outputs.check`):
+
+``<controller>_interlock``
+    the run ended without an interlock trip (a trip is a failed check, never green);
+``<controller>_overshoot_vs_tune``
+    |bench first-step overshoot - predicted| <= ``overshoot_tolerance`` points.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hydrocli.outputs import check
+from hydrocli.stages.base import StageContext
+
+__all__ = ["predictions", "checks"]
+
+
+def _copy(ctrl: Any) -> Any:
+    from hydrocli.control.store import from_settings, settings_of
+
+    return from_settings(settings_of(ctrl))
+
+
+def _tune_model(tune: Any) -> Any:
+    import control
+
+    m = tune.results["model"]
+    return control.tf(np.asarray(m["num"], dtype=float), np.asarray(m["den"], dtype=float))
+
+
+def _linearised(ctx: StageContext, force: float) -> Any:
+    from hydrocli.plant.linear import from_physical
+    from hydrocli.stages.physics import plant_params
+
+    p = plant_params(ctx.bench, ctx.inputs)
+    return from_physical(p, p_L=force / p.A_p, valve_lag=True).tf()
+
+
+def _first_step(y: np.ndarray, u: np.ndarray, command: np.ndarray, starts: np.ndarray, ts: float):
+    from hydrocli.control.metrics import step_metrics
+
+    a = int(starts[1])
+    b = int(starts[2]) if len(starts) > 2 else command.size
+    t = np.arange(command.size) * ts
+    return step_metrics(
+        t[a:b], y[a:b], r=float(command[a]), y0=float(command[a - 1]), u=u[a:b]
+    ).as_dict()
+
+
+def predictions(
+    tune: Any,
+    controllers: dict[str, Any],
+    command: np.ndarray,
+    starts: np.ndarray,
+    ctx: StageContext,
+) -> dict[str, dict[str, Any]]:
+    """First-step metrics predicted by tune's model and by the bench's linearisation.
+
+    Parameters
+    ----------
+    tune : hydrocli.artefacts.Artefact
+        The tune artefact (``results["model"]``: num, den, source).
+    controllers : dict
+        Name -> controller as the bench ran it (copied; not changed).
+    command : numpy.ndarray
+        The bench's force profile per sample [N].
+    starts : numpy.ndarray
+        First sample of each segment.
+    ctx : hydrocli.stages.base.StageContext
+        The bench (sensor gain, linearisation).
+
+    Returns
+    -------
+    dict
+        Controller -> ``model`` (tune's model: ``source`` and step metrics) and
+        ``linearised`` (the bench's linearisation at the first step's final load).
+    """
+    from hydrocli.control.pid import simulate_loop
+
+    K_fF = ctx.bench.sensor.gain
+    r = command * K_fF
+    plants = {
+        "model": _tune_model(tune),
+        "linearised": _linearised(ctx, float(command[starts[1]])),
+    }
+    out: dict[str, dict[str, Any]] = {}
+    for name, ctrl in controllers.items():
+        ts = float(ctrl.sample_time)
+        out[name] = {}
+        for key, plant in plants.items():
+            sim = simulate_loop(plant, _copy(ctrl), r, ts)
+            if not np.all(np.isfinite(sim["y"])):
+                out[name][key] = {"overshoot": math.nan, "settling_time_2": math.nan}
+                continue
+            out[name][key] = _first_step(sim["y"] / K_fF, sim["u"], command, starts, ts)
+        out[name]["model"]["source"] = tune.results["model"].get("source", "")
+    return out
+
+
+def checks(
+    per: dict[str, Any], predicted: dict[str, Any] | None, params: Any
+) -> list[dict[str, Any]]:
+    """The bench stage's checks: no interlock trip, overshoot as tune predicted.
+
+    Parameters
+    ----------
+    per : dict
+        Controller -> the bench's summary (``tripped`` when an interlock stopped it).
+    predicted : dict or None
+        What :func:`predictions` returned (None without a tune artefact: no comparison).
+    params : hydrocli.stages.bench.Params
+        ``overshoot_tolerance`` [percentage points].
+
+    Returns
+    -------
+    list of dict
+    """
+    out = []
+    for name, s in per.items():
+        trip = s.get("tripped")
+        out.append(
+            check(
+                f"{name}_interlock",
+                1.0 if trip else 0.0,
+                0.0,
+                "trips",
+                "<=",
+                f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
+            )
+        )
+        if trip or predicted is None or name not in predicted:
+            continue
+        bench = (s.get("step") or {}).get("overshoot", math.nan)
+        pred = predicted[name]["model"]["overshoot"]
+        diff = abs(bench - pred) if math.isfinite(bench) and math.isfinite(pred) else math.nan
+        lin = predicted[name]["linearised"]["overshoot"]
+        out.append(
+            check(
+                f"{name}_overshoot_vs_tune",
+                diff,
+                params.overshoot_tolerance,
+                "%",
+                "<=",
+                f"{name}: first-step overshoot {bench:.3g} % on the bench vs {pred:.3g} % "
+                f"predicted by tune's {predicted[name]['model']['source']} model "
+                f"({lin:.3g} % on the bench's linearisation); allowed difference "
+                f"{params.overshoot_tolerance:g} points",
+            )
+        )
+    return out
