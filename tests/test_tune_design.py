@@ -164,3 +164,11 @@ def test_bppid_ranges_default_to_twice_the_manifest_pid():
     s = json.loads(out.datasets["controllers/bppid/settings"].data)
     assert s["kp_range"] == [0.0, 18.0] and s["ki_range"] == [0.0, 1.8]
     assert s["kd_range"] == pytest.approx([0.0, 0.4])
+
+
+def test_a_zero_manifest_gain_still_gets_a_range():
+    from hydrocli.stages.tune.params import BPPIDSettings
+
+    assert BPPIDSettings().ranges((0.65, 0.003, 0.0))[2] == pytest.approx((0.0, 0.13))
+    with pytest.raises(ValueError, match="kp is 0"):
+        BPPIDSettings().ranges((0.0, 0.1, 0.1))

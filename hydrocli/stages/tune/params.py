@@ -48,10 +48,14 @@ class BPPIDSettings(Strict):
         None, description="Kp output range (default: 0 to twice the manifest PID's kp)"
     )
     ki_range: tuple[float, float] | None = Field(
-        None, description="Ki output range, per sample (default: 0 to twice the PID's ki)"
+        None,
+        description="Ki output range, per sample (default: 0 to twice the PID's ki, "
+        "or to 0.2 kp if its ki is 0)",
     )
     kd_range: tuple[float, float] | None = Field(
-        None, description="Kd output range, per sample (default: 0 to twice the PID's kd)"
+        None,
+        description="Kd output range, per sample (default: 0 to twice the PID's kd, "
+        "or to 0.2 kp if its kd is 0)",
     )
     sensitivity: Literal["model", "sign"] = Field(
         "model",
@@ -78,7 +82,8 @@ class BPPIDSettings(Strict):
 
     def ranges(self, pid: tuple[float, float, float]) -> list[tuple[float, float]]:
         """The (kp, ki, kd) output ranges: as given, or 0 to twice the manifest PID's gains
-        (a network output of one half then gives that PID).
+        (a network output of one half then gives that PID); a gain the PID leaves at 0 gets
+        0 to a tenth of kp's range, so the network may still use it.
 
         Parameters
         ----------
@@ -88,16 +93,22 @@ class BPPIDSettings(Strict):
         Returns
         -------
         list of (lo, hi)
+
+        Raises
+        ------
+        ValueError
+            If a range is left to default and the manifest PID's kp is 0.
         """
         given = (self.kp_range, self.ki_range, self.kd_range)
+        if any(g is None for g in given) and not pid[0] > 0.0:
+            raise ValueError(
+                "bppid: the manifest PID's kp is 0, so no default gain range follows from it; "
+                "give kp_range, ki_range and kd_range"
+            )
         out = []
-        for name, g, k in zip(("kp", "ki", "kd"), given, pid, strict=True):
-            if g is None and not k > 0.0:
-                raise ValueError(
-                    f"bppid.{name}_range: the manifest PID's {name} is 0, so no default "
-                    "range follows from it; give the range"
-                )
-            out.append(g if g is not None else (0.0, 2.0 * k))
+        for g, k in zip(given, pid, strict=True):
+            hi = 2.0 * k if k > 0.0 else 0.2 * pid[0]
+            out.append(g if g is not None else (0.0, hi))
         return out
 
 
