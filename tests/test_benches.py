@@ -165,22 +165,11 @@ def test_tuned_and_bench_overshoot_agree(bench_runs, name):
 def test_report_has_no_paper_value_or_wording(bench_runs, name):
     out, code, _ = bench_runs(name)
     assert code == 0
-    hits = {}
     for f in ("report.md", "report.html", *(p.name for p in out.glob("*.md"))):
         # the text a reader sees: embedded figures (base64) are no wording
         text = re.sub(r"data:image/png;base64,[A-Za-z0-9+/=]+", "", (out / f).read_text("utf-8"))
         found = [m for m in PAPER_MARKS if m in text or m == "paper" and "Paper" in text]
-        if found:
-            hits[f] = found
-            # the identify stage still names its model by the paper's equation number
-            if found == ["Eq. "] and text.count("Eq. ") == text.count("Eq. 13"):
-                continue
-            pytest.fail(f"{f}: {found}")
-    if hits:
-        pytest.xfail(
-            f"'Eq. 13' (the paper's numbering) in {sorted(hits)}: the identify stage's summary "
-            "and description (helper i14-identify)"
-        )
+        assert not found, f"{f}: {found}"
 
 
 @pytest.mark.parametrize("name", BENCHES)

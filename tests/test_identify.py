@@ -121,7 +121,11 @@ def test_pure_gain_valve_is_eq13(record):
         params(parameters=["K_q", "omega_r"], valve_time_constant="0 s", closed_loop_fit=False),
         ctx(record),
     )
-    assert out.datasets["model/den"].data.size == 4 and out.results["structure"] == "Eq. 13"
+    assert (
+        out.datasets["model/den"].data.size == 4
+        and out.results["structure"].startswith("cylinder TF")
+        and "valve lag" not in out.results["structure"]
+    )
     assert out.datasets["model_plain/den"].data.size == 5
     plain = out.results["estimators"]["plain_tf_oe"]
     assert len(plain["parameters"]) == 7

@@ -115,7 +115,7 @@ class Params(StageConfig):
         ge=0.0,
         description="check: the bench's first-step overshoot may differ from tune's prediction "
         "(its model, same controller, same step) by this many percentage points (5: what "
-        "a linear model of the nonlinear plant keeps to on the paper's bench)",
+        "a linear model of the nonlinear plant keeps to on the shipped benches)",
     )
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"

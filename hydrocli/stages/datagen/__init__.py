@@ -261,7 +261,7 @@ class Params(StageConfig):
         "open_loop",
         description="open loop (valve command excited around the null; the default: it "
         "identifies the bench's static gain best, docs/identification.md) or closed loop with "
-        "the manifest's controller (the paper's procedure)",
+        "the manifest's controller (the usual force-loop record)",
     )
     duration: Duration | None = Field(
         None,

@@ -1,4 +1,4 @@
-"""``identify``: fit the plant model G(s) (Eq. 13) to the datagen record; honest fit %.
+"""``identify``: fit the cylinder's transfer function G(s) to the datagen record; honest fit %.
 
 What is identified.  The structured TF of Eq. 13 with a few free parameters.  The tuning stage
 needs the *plant*, from the controller
@@ -254,7 +254,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         ),
         "model": fits.final.as_dict(),
         "model_source": fits.model_source,
-        "structure": "Eq. 13" + (f" x 1/({tau_v:g} s + 1) (valve lag)" if tau_v > 0 else ""),
+        "structure": "cylinder TF K (s^2/w_m^2 + 1)/((s/w_r + 1)(s^2/w_h^2 + 2 xi_h s/w_h + 1))"
+        + (f" x 1/({tau_v:g} s + 1) (valve lag)" if tau_v > 0 else ""),
         "valve_time_constant": tau_v,
         "free": list(free),
         "parameters_source": source,
@@ -554,7 +555,7 @@ def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
     fit = (table.get("nominal", {}).get("raw_full") or {}).get(params.initial)
     if fit is not None and fit < 0:
         warnings.append(
-            f"the nominal model (the bench's Eq. 13 linearised at zero load) fits {fit:.0f} % "
+            f"the nominal model (the bench's cylinder TF linearised at zero load) fits {fit:.0f} % "
             "on the raw record, worse than the record's mean: simulated open loop from u, its "
             "slow leakage pole integrates every input offset the linearisation does not "
             "predict (the valve's load-dependent flow gain, the controller's holding "
