@@ -12,6 +12,10 @@ def main() -> None:
         cli_main()
     except KeyboardInterrupt:  # during start-up, before the CLI's own handling
         interrupts.exit_now()
+    except Exception:  # an import broken by a signal ("initialization failed") is the signal's
+        if not interrupts.requested():
+            raise
+        interrupts.exit_now()
 
 
 if __name__ == "__main__":

@@ -171,6 +171,9 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
             _err(artefacts.io_message(exc, getattr(exc, "filename", None) or "?", "failed"))
             raise typer.Exit(EXIT_ENVIRONMENT) from None
         except Exception as exc:
+            if interrupts.requested():  # a signal broke something mid-way (e.g. an import):
+                _err(Interrupted("interrupted").message)  # the interrupt, not a bug
+                raise typer.Exit(EXIT_INTERRUPTED) from None
             if os.environ.get("HYDROCLI_DEBUG"):
                 raise
             _err(f"internal error: {type(exc).__name__}: {exc} (set HYDROCLI_DEBUG=1 for details)")
@@ -895,6 +898,7 @@ def main() -> None:
     except SystemExit as exc:
         if exc.code == Interrupted.exit_code or interrupts.requested():
             interrupts.exit_now(None if exc.code == Interrupted.exit_code else "interrupted")
+        interrupts.finished()
         try:
             sys.stdout.flush()  # here, not at interpreter exit, so that a closed pipe is quiet
         except BrokenPipeError:

@@ -23,7 +23,15 @@ from typing import Any
 
 from hydrocli.errors import EXIT_INTERRUPTED
 
-__all__ = ["install", "requested", "check", "on_second_signal", "exit_now", "installed"]
+__all__ = [
+    "install",
+    "requested",
+    "check",
+    "on_second_signal",
+    "exit_now",
+    "installed",
+    "finished",
+]
 
 EXIT_CODE = EXIT_INTERRUPTED
 _state = {"signals": 0, "installed": False}
@@ -49,6 +57,17 @@ def _handler(signum: int, frame: Any) -> None:
     if _state["signals"] > 1:
         exit_now(f"{signal.Signals(signum).name} again: stopping now")
     raise KeyboardInterrupt
+
+
+def finished() -> None:
+    """The work is over: hold further SIGINT/SIGTERM until the process has left.
+
+    Python restores the default handlers while it shuts down, so a signal arriving then
+    would kill the process (exit -15) although its outcome is already decided; blocked,
+    the signal is dropped with the process and the real exit code stands.
+    """
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
 
 
 def requested() -> bool:

@@ -62,6 +62,35 @@ def test_an_interrupt_swallowed_by_a_finaliser_still_exits_130():
     assert proc.returncode == 130, proc.stderr
 
 
+BROKEN_IMPORT = r"""
+import os, signal, sys
+sys.argv = ["hydrocli", "validate", "quick"]
+from hydrocli import interrupts
+interrupts.install()
+from hydrocli import manifest
+def load(*args, **kwargs):  # what a C extension does when a signal lands in its init
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+    except KeyboardInterrupt:
+        raise ImportError("initialization failed") from None
+manifest.load = load
+from hydrocli.__main__ import main
+main()
+"""
+
+
+def test_an_error_caused_by_the_signal_is_the_interrupt_not_an_internal_error():
+    proc = subprocess.run(
+        [sys.executable, "-c", BROKEN_IMPORT],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert proc.returncode == 130, proc.stderr
+    assert proc.stderr.strip() == "hydrocli: error: interrupted", proc.stderr
+
+
 @pytest.mark.parametrize("command", ["validate", "report"])
 def test_sigterm_at_any_moment_is_130_or_done(tmp_path, command):
     args = [command, "quick"] + (["-o", str(tmp_path / "out")] if command == "report" else [])
