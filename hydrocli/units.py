@@ -1,7 +1,8 @@
 """Physical quantities in manifests: ``"63 mm"``, ``"6 MPa"``, ``"20 L/min"`` -> SI floats.
 
-Units are parsed once, at manifest load, with pint (an SI prefix on the unit itself, "6 MPa",
-without it); everything inside hydrocli is SI.
+Units are parsed once, at manifest load: an SI prefix on the unit itself ("6 MPa") and the
+common units of :data:`_FACTORS` with pint's own factors, any other unit with pint (which takes
+~0.5 s to load); everything inside hydrocli is SI.
 A bare number is taken as already SI.
 """
 
@@ -80,9 +81,9 @@ def to_si(value: Any, unit: str) -> float:
     number = _finite(float(m.group(1)), value, unit)
     if not m.group(2) or m.group(2) == unit:
         return number
-    prefixed = _si_prefixed(number, m.group(2), unit)
-    if prefixed is not None:
-        return _finite(prefixed, value, unit)
+    factor = _known_factor(m.group(2), unit)
+    if factor is not None:
+        return _finite(number * factor, value, unit)
     import pint  # loaded by registry()
 
     ureg = registry()
@@ -108,11 +109,41 @@ _PREFIXES = {"k": 1e3, "M": 1e6, "G": 1e9, "m": 1e-3, "u": 1e-6, "µ": 1e-6, "n"
 _PREFIXABLE = frozenset({"Pa", "m", "N", "s", "V", "A", "W", "Hz"})  # not kg: no "mkg"
 
 
-def _si_prefixed(number: float, text: str, unit: str) -> float | None:
+#: Other units manifests use, with pint's conversion factor to the SI unit (pint converts
+#: ``x`` to ``x * factor`` with exactly these floats, tested), so the common manifests never
+#: load pint; any other unit text goes to pint.
+_FACTORS = {
+    ("L", "m^3"): 0.0010000000000000002,
+    ("mL", "m^3"): 1.0000000000000002e-06,
+    ("cm^3", "m^3"): 1.0000000000000002e-06,
+    ("mm^3", "m^3"): 1e-09,
+    ("mm^2", "m^2"): 1e-06,
+    ("cm^2", "m^2"): 0.0001,
+    ("cm", "m"): 0.01,
+    ("g", "kg"): 0.001,
+    ("bar", "Pa"): 100000.0,
+    ("min", "s"): 60.0,
+    ("h", "s"): 3600.0,
+    ("L/min", "m^3/s"): 1.666666666666667e-05,
+    ("L/s", "m^3/s"): 0.0010000000000000002,
+    ("mL/rev", "m^3/rad"): 1.5915494309189538e-07,
+    ("cm^3/rev", "m^3/rad"): 1.5915494309189538e-07,
+    ("rpm", "rad/s"): 0.10471975511965977,
+    ("mm/s", "m/s"): 0.001,
+    ("mA/V", "A/V"): 0.001,
+    ("mV/N", "V/N"): 0.001,
+    ("N/mm", "N/m"): 1000.0,
+    ("kN/mm", "N/m"): 1000000.0,
+    ("MN/m", "N/m"): 1000000.0,
+    ("kN*s/m", "N*s/m"): 1000.0,
+}
+
+
+def _known_factor(text: str, unit: str) -> float | None:
+    """The factor from ``text`` to ``unit`` without pint, or None when pint must read it."""
     if unit in _PREFIXABLE and len(text) == len(unit) + 1 and text[1:] == unit:
-        factor = _PREFIXES.get(text[0])
-        return None if factor is None else number * factor
-    return None
+        return _PREFIXES.get(text[0])
+    return _FACTORS.get((text, unit))
 
 
 def _finite(x: float, value: Any, unit: str) -> float:

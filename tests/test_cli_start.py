@@ -56,6 +56,27 @@ def test_validate_loads_no_simulation_or_plotting_library(name):
     assert not set(loaded) & {"matplotlib", "numba", "control"}, loaded
 
 
+def test_units_of_the_shipped_manifests_read_without_pint():
+    """Every quantity in the shipped experiments reads from the prefix/factor tables."""
+    loaded = loaded_after(
+        "from hydrocli import manifest, stages\n"
+        "for name in ('paper', 'quick', 'small', 'large', 'low-pressure', 'slow-valve',"
+        " 'soft-load', 'stiff-load'):\n    manifest.load(name)"
+    )
+    assert "pint" not in loaded and "scipy" not in loaded, loaded
+
+
+@pytest.mark.parametrize(("text", "unit"), sorted(units._FACTORS))
+def test_the_factor_table_gives_pint_s_numbers(text, unit):
+    ureg = units.registry()
+    numbers = np.concatenate(
+        [np.round(np.random.default_rng(5).uniform(0, 1e4, 300), 3), [0.1, 0.3, 18, 20, 1440]]
+    )
+    for x in numbers:
+        ref = float(ureg.Quantity(float(x), ureg.parse_units(text)).to(unit).magnitude)
+        assert units.to_si(f"{float(x)!r} {text}", unit) == ref, (x, text)
+
+
 @pytest.mark.parametrize("unit", ["Pa", "m", "N", "s", "V", "A", "W", "Hz"])
 @pytest.mark.parametrize("prefix", ["", "k", "M", "G", "m", "u", "µ", "n"])
 def test_si_prefixes_read_without_pint_give_pint_s_numbers(unit, prefix):

@@ -87,3 +87,20 @@ def test_assign_uses_first_matching_columns():
     arr = arrays.get("L18(2^1 3^7)")
     assert arrays.assign(arr, [3, 2, 3]) == [1, 0, 2]
     assert arrays.assign(arrays.get("L9(3^4)"), [4]) is None
+
+
+def test_the_static_level_table_is_the_catalogue_pydoe3_builds():
+    """Names are resolved and designs fitted from arrays.LEVELS (no numpy, no pyDOE3): it must
+    be exactly the arrays built from pyDOE3, in the same order."""
+    built = arrays.catalogue()
+    assert list(arrays.LEVELS) == list(built)
+    for name, arr in built.items():
+        assert arrays.LEVELS[name] == arr.levels, name
+        assert arrays.resolve(name) == name
+
+
+@pytest.mark.parametrize("counts", [[4] * 5, [2, 3, 3], [3] * 4, [5, 2], [2] * 12, [6, 3]])
+def test_fitting_by_name_and_by_array_agree(counts):
+    name = arrays.smallest_fitting_name(counts)
+    assert arrays.smallest_fitting(counts).name == name
+    assert arrays.assign(name, counts) == arrays.assign(arrays.get(name), counts)

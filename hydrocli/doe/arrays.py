@@ -17,10 +17,15 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
+    "LEVELS",
+    "resolve",
+    "smallest_fitting_name",
     "Array",
     "column_levels",
     "standard_name",
@@ -31,6 +36,30 @@ __all__ = [
     "smallest_fitting",
     "is_orthogonal",
 ]
+
+#: The column levels of every offered array, smallest first (the order of :func:`catalogue`):
+#: names are resolved and designs fitted from this table alone, without numpy or pyDOE3 (which
+#: loads scipy.stats, ~0.7 s), so validating a manifest builds no array.  Tested to equal the
+#: arrays built from pyDOE3.
+LEVELS: dict[str, tuple[int, ...]] = {
+    "L4(2^3)": (2,) * 3,
+    "L8(2^7)": (2,) * 7,
+    "L9(3^4)": (3,) * 4,
+    "L12(2^11)": (2,) * 11,
+    "L16(2^15)": (2,) * 15,
+    "L16(4^5)": (4,) * 5,
+    "L18(2^1 3^7)": (2,) + (3,) * 7,
+    "L18(3^6 6^1)": (6,) + (3,) * 6,
+    "L25(5^6)": (5,) * 6,
+    "L27(3^13)": (3,) * 13,
+    "L32(2^31)": (2,) * 31,
+    "L32(2^1 4^9)": (2,) + (4,) * 9,
+    "L36(2^11 3^12)": (2,) * 11 + (3,) * 12,
+    "L50(2^1 5^11)": (2,) + (5,) * 11,
+    "L54(2^1 3^25)": (2,) + (3,) * 25,
+    "L64(4^21)": (4,) * 21,
+    "L81(3^40)": (3,) * 40,
+}
 
 #: pyDOE3 tables to skip: ``L64(2^31)`` in pyDOE3 1.6 has unbalanced column pairs.
 _SKIP = {"L64(2^31)"}
@@ -74,6 +103,8 @@ def column_levels(table: np.ndarray) -> tuple[int, ...]:
     -------
     tuple of int
     """
+    import numpy as np
+
     return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
 
 
@@ -97,6 +128,8 @@ def standard_name(runs: int, levels: Sequence[int]) -> str:
 
 def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
     """Replace an (a*b)-level first column by an a-level and a b-level column."""
+    import numpy as np
+
     col = table[:, 0]
     return np.column_stack([col // b, col % b, table[:, 1:]])
 
@@ -104,6 +137,7 @@ def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
 @lru_cache(maxsize=1)
 def catalogue() -> dict[str, Array]:
     """All offered arrays, smallest first, keyed by standard name."""
+    import numpy as np
     import pyDOE3
 
     found: dict[str, Array] = {}
@@ -127,7 +161,7 @@ def catalogue() -> dict[str, Array]:
 
 def names() -> list[str]:
     """Names of the offered arrays, smallest first."""
-    return list(catalogue())
+    return list(LEVELS)
 
 
 _NAME = re.compile(r"^L(\d+)(?:\((.*)\))?$")
@@ -144,6 +178,46 @@ def _parse(name: str) -> tuple[int, frozenset | None] | None:
     if not terms or len(terms) != len(m.group(2).split()):
         return None
     return int(m.group(1)), frozenset((int(s), int(n)) for s, n in terms)
+
+
+def resolve(name: str) -> str:
+    """The standard name of the array ``name`` means, from :data:`LEVELS` (no array is built).
+
+    The order of the level terms and spaces do not matter; a bare ``"L9"`` works when only one
+    array has that many runs.
+
+    Parameters
+    ----------
+    name : str
+        The array's name, e.g. ``"l18( 6^1 3^6 )"``.
+
+    Returns
+    -------
+    str
+        Its standard name, e.g. ``"L18(3^6 6^1)"``.
+
+    Raises
+    ------
+    ValueError
+        Naming the known arrays.
+    """
+    parsed = _parse(str(name))
+    matches = []
+    if parsed is not None:
+        runs, terms = parsed
+        for standard, levels in LEVELS.items():
+            mix = frozenset(Counter(levels).items())
+            if _runs(standard) == runs and (terms is None or terms == mix):
+                matches.append(standard)
+    if len(matches) == 1:
+        return matches[0]
+    if len(matches) > 1:
+        raise ValueError(f"orthogonal array {name!r} is ambiguous ({', '.join(matches)})")
+    raise ValueError(f"unknown orthogonal array {name!r} (known: {', '.join(names())})")
+
+
+def _runs(standard: str) -> int:
+    return int(standard[1 : standard.index("(")])
 
 
 def get(name: str) -> Array:
@@ -165,24 +239,10 @@ def get(name: str) -> Array:
     ValueError
         Naming the known arrays.
     """
-    parsed = _parse(str(name))
-    matches = []
-    if parsed is not None:
-        runs, terms = parsed
-        for arr in catalogue().values():
-            mix = frozenset(Counter(arr.levels).items())
-            if arr.runs == runs and (terms is None or terms == mix):
-                matches.append(arr)
-    if len(matches) == 1:
-        return matches[0]
-    if len(matches) > 1:
-        raise ValueError(
-            f"orthogonal array {name!r} is ambiguous ({', '.join(a.name for a in matches)})"
-        )
-    raise ValueError(f"unknown orthogonal array {name!r} (known: {', '.join(names())})")
+    return catalogue()[resolve(name)]
 
 
-def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
+def assign(array: Array | str, level_counts: Sequence[int]) -> list[int] | None:
     """Columns of ``array`` for factors with these level counts, or None if they do not fit.
 
     Factors take, in order, the first free column with exactly their number of levels (for the
@@ -190,8 +250,8 @@ def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
 
     Parameters
     ----------
-    array : Array
-        The orthogonal array.
+    array : Array or str
+        The orthogonal array, or its standard name (then no array is built).
     level_counts : sequence of int
         Number of levels of each factor, in order.
 
@@ -200,15 +260,43 @@ def assign(array: Array, level_counts: Sequence[int]) -> list[int] | None:
     list of int or None
         Zero-based column of each factor.
     """
-    free = list(range(len(array.levels)))
+    levels = LEVELS[array] if isinstance(array, str) else array.levels
+    free = list(range(len(levels)))
     columns: list[int] = []
     for n in level_counts:
-        col = next((c for c in free if array.levels[c] == n), None)
+        col = next((c for c in free if levels[c] == n), None)
         if col is None:
             return None
         free.remove(col)
         columns.append(col)
     return columns
+
+
+def smallest_fitting_name(level_counts: Sequence[int]) -> str:
+    """The standard name of the smallest offered array that fits (see :func:`smallest_fitting`).
+
+    Parameters
+    ----------
+    level_counts : sequence of int
+        Number of levels of each factor.
+
+    Returns
+    -------
+    str
+
+    Raises
+    ------
+    ValueError
+        If no array fits (saying what was asked for).
+    """
+    for name in LEVELS:
+        if assign(name, level_counts) is not None:
+            return name
+    asked = ", ".join(f"{n} at {s} levels" for s, n in sorted(Counter(level_counts).items()))
+    raise ValueError(
+        f"no standard orthogonal array fits {len(level_counts)} factors ({asked}); "
+        f"known: {', '.join(names())}"
+    )
 
 
 def smallest_fitting(level_counts: Sequence[int]) -> Array:
@@ -228,14 +316,7 @@ def smallest_fitting(level_counts: Sequence[int]) -> Array:
     ValueError
         If no array fits (saying what was asked for).
     """
-    for arr in catalogue().values():
-        if assign(arr, level_counts) is not None:
-            return arr
-    asked = ", ".join(f"{n} at {s} levels" for s, n in sorted(Counter(level_counts).items()))
-    raise ValueError(
-        f"no standard orthogonal array fits {len(level_counts)} factors ({asked}); "
-        f"known: {', '.join(names())}"
-    )
+    return catalogue()[smallest_fitting_name(level_counts)]
 
 
 def is_orthogonal(table: np.ndarray) -> bool:
@@ -250,6 +331,8 @@ def is_orthogonal(table: np.ndarray) -> bool:
     -------
     bool
     """
+    import numpy as np
+
     table = np.asarray(table)
     levels = column_levels(table)
     for i, j in itertools.combinations(range(table.shape[1]), 2):

@@ -200,17 +200,17 @@ class Params(StageConfig):
             return v
         counts = [f.count for f in factors.values()]
         if v.strip().lower() == "auto":
-            arrays.smallest_fitting(counts)
+            arrays.smallest_fitting_name(counts)
             return "auto"
-        arr = arrays.get(v)
-        if arrays.assign(arr, counts) is None:
-            have = ", ".join(str(n) for n in arr.levels)
+        name = arrays.resolve(v)  # from the static table: no array is built to validate
+        if arrays.assign(name, counts) is None:
+            have = ", ".join(str(n) for n in arrays.LEVELS[name])
             need = ", ".join(f"{k}: {f.count}" for k, f in factors.items())
             raise ValueError(
-                f"{arr.name} has no room for these factors (levels {need}; its columns have "
+                f"{name} has no room for these factors (levels {need}; its columns have "
                 f"{have} levels); change the level counts or use 'auto'"
             )
-        return arr.name
+        return name
 
     @field_validator("select")
     @classmethod
