@@ -111,3 +111,49 @@ def test_source_digest_follows_imports_and_is_cached():
     d = sourcecode.source_digest(["hydrocli.stages.sizing"])
     assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])
     assert d != sourcecode.source_digest(["hydrocli.stages.tune"])
+
+
+def _ast_imports(path: Path) -> frozenset[str]:
+    """The hydrocli modules ``path`` imports, by parsing it (the reference for the scanner)."""
+    import ast
+
+    package = sourcecode._module_of(path).split(".")
+    if path.name != "__init__.py":
+        package = package[:-1]
+    names: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_bytes())):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                head = package[: len(package) - node.level + 1]
+                base = ".".join([*head, *([base] if base else [])])
+            names.add(base)
+            names.update(f"{base}.{a.name}" for a in node.names)
+    return frozenset(n for n in names if n.startswith("hydrocli"))
+
+
+def test_the_import_scanner_finds_every_import_ast_finds():
+    """The fast (regex) import scanner never misses an import of any package module."""
+    files = sourcecode._modules().values()
+    assert len(files) > 50
+    for f in files:
+        missed = _ast_imports(f) - sourcecode._info(f)[1]
+        assert not missed, (f, missed)
+
+
+def test_the_import_scanner_reads_every_statement_form(tmp_path, monkeypatch):
+    pkg = tmp_path / "hydrocli" / "stages"
+    pkg.mkdir(parents=True)
+    src = pkg / "fake.py"
+    src.write_text(
+        "import hydrocli.a, hydrocli.b as bee  # note\n"
+        "from hydrocli.c import (\n    d,  # why\n    e as eee,\n)\n"
+        "def f():\n    from . import g\n    from ..h import i; import hydrocli.j\n"
+        "if True:\n    from hydrocli.k import l\n"
+    )
+    monkeypatch.setattr(sourcecode, "PACKAGE", tmp_path / "hydrocli")
+    want = _ast_imports(src)
+    assert sourcecode._file_info(src, 0, 0)[1] == want
+    assert {"hydrocli.a", "hydrocli.b", "hydrocli.c.e", "hydrocli.stages.g", "hydrocli.h.i"} <= want
