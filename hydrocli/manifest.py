@@ -86,7 +86,7 @@ MAX_ARRAY_VALUES = ARRAY_BUDGET_BYTES // 8
 class Strict(BaseModel):
     """Base for every manifest section: unknown keys are errors."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, defer_build=True)
 
 
 # --------------------------------------------------------------------------- bench

@@ -100,3 +100,18 @@ def test_other_units_still_go_through_pint():
         units.to_si("6 MN", "Pa")
     with pytest.raises(ValueError, match="unknown unit"):
         units.to_si("5 mkg", "kg")  # as pint: no prefix on a prefixed unit
+
+
+def test_stage_summaries_are_the_module_docstrings_first_lines():
+    """The CLI reads each stage's one-line summary without parsing (or importing) the module."""
+    import ast
+    import importlib.util
+    import re
+
+    from hydrocli import stages
+
+    for name in stages.NAMES:
+        origin = importlib.util.find_spec(f"hydrocli.stages.{name}").origin
+        doc = ast.get_docstring(ast.parse(open(origin, encoding="utf-8").read()))
+        first = re.sub(r"^(Stage\s+)?``[a-z_]+``\s*:\s*", "", doc.strip().splitlines()[0])
+        assert stages.summary(name) == first[:1].upper() + first[1:]

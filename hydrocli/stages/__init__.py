@@ -95,6 +95,10 @@ def required_inputs(name: str) -> tuple[str, ...]:
     return tuple(getattr(module(name), "REQUIRES", ()))
 
 
+#: A module's docstring: its first statement, a triple-quoted string (after comments).
+_DOCSTRING = re.compile(r"\s*(?:#[^\n]*\n\s*)*[rRuU]?(\"\"\"|\'\'\')(.*?)\1", re.DOTALL)
+
+
 def summary(name: str) -> str:
     """First line of the stage module's docstring, read without importing it (fast CLI start).
 
@@ -108,11 +112,10 @@ def summary(name: str) -> str:
     str
         What the stage does, capitalised, without the leading "Stage ``name``:".
     """
-    import ast
-
     spec = importlib.util.find_spec(f"hydrocli.stages.{name}")
     source = open(spec.origin, encoding="utf-8").read() if spec and spec.origin else ""
-    line = (ast.get_docstring(ast.parse(source)) or name).strip().splitlines()[0]
+    m = _DOCSTRING.match(source)  # not ast.parse: the CLI reads this for every stage at start
+    line = ((m.group(2) if m else "") or name).strip().splitlines()[0]
     # module docstrings open with "Stage ``name``: what it does." -- keep what it does
     line = re.sub(r"^(Stage\s+)?``[a-z_]+``\s*:\s*", "", line)
     return line[:1].upper() + line[1:]
