@@ -14,6 +14,7 @@ import contextlib
 import hashlib
 import json
 import os
+import re
 import socket
 import stat
 import tempfile
@@ -708,12 +709,17 @@ def read_json(path: Path) -> Any:
 
 
 def read_table(path: Path) -> Any:
-    """Read a CSV table (e.g. ``orthogonal --from-table``) into a pandas DataFrame.
+    """Read a CSV table (an imported recording, ``orthogonal --from-table``) into a DataFrame.
+
+    Data loggers write CSV in more than one dialect; accepted are leading metadata lines
+    starting with ``#`` (skipped), a comma, semicolon or tab delimiter (the header line
+    decides), and with a semicolon or tab delimiter a decimal comma (``1,25``), as
+    spreadsheet exports in many locales write it.
 
     Parameters
     ----------
     path : pathlib.Path
-        The CSV file (header row first).
+        The CSV file (optional ``#`` lines, then the header row, then the data).
 
     Returns
     -------
@@ -726,36 +732,38 @@ def read_table(path: Path) -> Any:
     """
     import pandas as pd
 
-    try:
-        _check_csv_header(path)
-    except FileNotFoundError:
-        from hydrocli.errors import InputError
+    from hydrocli.errors import InputError
 
+    try:
+        dialect = _csv_dialect(path)
+    except FileNotFoundError:
         raise InputError(f"{path}: file not found") from None
     except (OSError, UnicodeError) as exc:
-        from hydrocli.errors import InputError
-
         raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
     try:
-        return pd.read_csv(path)
+        return pd.read_csv(path, **dialect)
     except FileNotFoundError:
-        from hydrocli.errors import InputError
-
         raise InputError(f"{path}: file not found") from None
     except Exception as exc:  # pandas raises many parser errors
-        from hydrocli.errors import InputError
-
         raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
 
 
-def _check_csv_header(path: Path) -> None:
-    """Refuse a header naming a column twice (pandas would rename the second ``x.1``)."""
+def _csv_dialect(path: Path) -> dict[str, Any]:
+    """``pandas.read_csv`` keywords for this file's dialect (see :func:`read_table`); refuse
+    a header naming a column twice (pandas would rename the second ``x.1``)."""
     import csv
 
     from hydrocli.errors import InputError
 
+    skip = 0
     with open(path, newline="", encoding="utf-8", errors="replace") as f:
-        header = next(csv.reader([f.readline(1 << 20)]), [])
+        line = f.readline(1 << 20)
+        while line.lstrip().startswith("#"):
+            skip += 1
+            line = f.readline(1 << 20)
+        sample = f.readline(1 << 20)
+    sep = max((",", ";", "\t"), key=line.count) if line.strip() else ","
+    header = next(csv.reader([line], delimiter=sep), [])
     seen: dict[str, int] = {}
     for i, name in enumerate(header, 1):
         if name in seen:
@@ -764,6 +772,8 @@ def _check_csv_header(path: Path) -> None:
                 f"and {i}); rename one"
             )
         seen[name] = i
+    decimal = "," if sep != "," and re.search(r"\d,\d", sample) else "."
+    return {"skiprows": skip, "sep": sep, "decimal": decimal}
 
 
 # --------------------------------------------------------------------------- lock

@@ -141,6 +141,29 @@ def test_import_units_and_sensor_volts(tmp_path):
         np.testing.assert_allclose(out.datasets[k].data, ref.datasets[k].data, rtol=1e-5)
 
 
+@pytest.mark.parametrize(
+    "dialect",
+    [
+        {"comments": ["# logger v3", "# channel map: ai0 force, ao0 valve"]},
+        {"sep": ";", "decimal": ","},
+        {"sep": "\t", "decimal": ","},
+        {"sep": "\t", "comments": ["#exported 2026-12-01"]},
+    ],
+    ids=["comment-lines", "semicolon-decimal-comma", "tab-decimal-comma", "tab"],
+)
+def test_import_reads_the_csv_dialects_of_data_loggers(tmp_path, dialect):
+    sep, decimal = dialect.get("sep", ","), dialect.get("decimal", ".")
+    src = (DATA / "recording.csv").read_text().splitlines()
+    rows = [src[0].replace(",", sep)] + [
+        sep.join(v.replace(".", decimal) for v in r.split(",")) for r in src[1:]
+    ]
+    (tmp_path / "r.csv").write_text("\n".join(dialect.get("comments", []) + rows) + "\n")
+    out = run_import(imp(file="r.csv"), tmp_path)
+    ref = run_import(imp(), DATA)
+    for k in ("t", "u", "y"):
+        np.testing.assert_array_equal(out.datasets[k].data, ref.datasets[k].data)
+
+
 def test_import_hdf5(tmp_path):
     ref = run_import(imp(), DATA).datasets
     with h5py.File(tmp_path / "r.h5", "w") as f:
