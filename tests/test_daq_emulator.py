@@ -1,5 +1,7 @@
 """The emulator's device logic, driven tick by tick (no port, no clock)."""
 
+import contextlib
+
 import numpy as np
 import pytest
 
@@ -369,3 +371,121 @@ def test_the_trip_sample_carries_the_valve_held_before_the_check():
     trip, after = out[i - 1], [m for m in out[i + 1 :] if isinstance(m, P.Sample)]
     assert isinstance(trip, P.Sample) and trip.values[0] > 4000.0 and trip.valve == 1.5
     assert after and all(m.valve == 0.0 and m.cmd_seq == -1 for m in after)
+
+
+# --------------------------------------------------------------------------- timing (round 3)
+class FakeCPU:
+    """CPU time of the emulator thread: 1 us per reading (a tick computes in a few us)."""
+
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        self.t += 1e-6
+        return self.t
+
+
+def _timed_device(*faults, rate=100.0, mode=P.StartMode.DEVICE_RUN, ctrl=None):
+    d = Device(FakePlant(), np.random.default_rng(0), faults=tuple(faults), cpu_clock=FakeCPU())
+    messages(d.handle(P.encode(P.Hello(2), 0)))
+    ctrl = ctrl or P.PidGains(0.5, 0.25, 0.0, 10.0, 0.0, 2.0**-10)
+    stats = []
+    d.on_run_end = stats.append
+    for i, m in enumerate(
+        [P.Configure(rate, valve_limit=10.0, watchdog=5.0), ctrl, P.Setpoints(0, (1e3,))]
+    ):
+        (ack,) = messages(d.handle(P.encode(m, i + 1, 2)))
+        assert isinstance(ack, P.Ack), ack
+    (ack,) = messages(d.handle(P.encode(P.Start(mode), 4, 2)))
+    assert isinstance(ack, P.Ack)
+    return d, stats
+
+
+def test_a_slow_computation_is_a_device_overrun():
+    """Ticks 5..7 compute for 1.5 periods (CPU): three overruns, in DSAMPLE from the next
+    tick on and in the run's statistics."""
+    d, stats = _timed_device(FaultSpec("slow", 0.05, 3.0))
+    out = [m for _ in range(12) for m in messages(d.tick())]
+    assert [m.overruns for m in out] == [0] * 6 + [1, 2] + [3] * 4
+    messages(d.handle(P.encode(P.Stop(), 9, 2)))
+    (s,) = stats
+    assert s["ticks"] == 12 and s["overruns"] == 3 and s["compute_max"] >= 0.015
+    assert s["late_ticks"] == 0  # the emulator woke on time: nothing else to blame
+
+
+def test_waking_late_is_the_emulators_latency_not_a_device_overrun():
+    """The emulator woke 50 ms late for ticks 3..7 (its thread descheduled): no overrun;
+    the latency is in the run's statistics, and the stamps are the clock's readings."""
+    d, stats = _timed_device()
+    late = {3: 0.05, 4: 0.041, 5: 0.032, 6: 0.023, 7: 0.014}
+    out = []
+    for k in range(10):
+        stamp = k / 100.0 + late.get(k, 2e-5)
+        out += messages(d.tick(stamp, late.get(k, 2e-5)))
+    assert [m.overruns for m in out] == [0] * 10
+    assert [m.timestamp for m in out] == pytest.approx(
+        [k / 100 + late.get(k, 2e-5) for k in range(10)], abs=1e-6
+    )
+    messages(d.handle(P.encode(P.Stop(), 9, 2)))
+    (s,) = stats
+    assert s["overruns"] == 0 and s["late_ticks"] == 5 and s["latency_max"] == 0.05
+
+
+def test_device_run_computation_delay():
+    """A downloaded PID with a one-tick computation delay applies at tick k the output
+    computed at k - 1 (hydrocli.control.pid.PID with delay=1, tick by tick)."""
+    from hydrocli.control.pid import PID
+
+    d, _ = _timed_device(ctrl=P.PidGains(0.5, 0.25, 0.0, 10.0, 0.0, 2.0**-10, delay=1))
+    out = [m for _ in range(8) for m in messages(d.tick())]
+    ref = PID(0.5, 0.25, 0.0, 0.01, 10.0, delay=1)
+    kf = 2.0**-10
+    assert out[0].valve == 0.0
+    for m in out:
+        assert m.valve == pytest.approx(ref.update(m.setpoint * kf, m.values[0] * kf))
+    assert out[-1].valve != 0.0
+
+
+def test_run_link_keeps_an_absolute_schedule_through_a_late_wake_up():
+    """run_link over a pty with a clock that jumps 50 ms at tick 20 (as if the
+    emulator's thread were descheduled): it catches the due ticks up, stamps them with the
+    clock's readings, and counts no overrun (the computation is measured in CPU time)."""
+    import os
+    import time
+    import tty
+
+    from hydrocli.daq.emulator import _Link, run_link
+
+    d, stats = _timed_device(mode=P.StartMode.HOST_RUN)
+    jump = {"at": None}
+
+    def clock():
+        if jump["at"] is None and d.k >= 20:
+            jump["at"] = time.perf_counter()
+        return time.perf_counter() + (0.05 if jump["at"] is not None else 0.0)
+
+    master, slave = os.openpty()
+    tty.setraw(slave)
+    guard = time.monotonic() + 60  # a hang guard only
+    link = _Link(fd=master)
+    try:
+        d.streaming = False  # START again, under run_link's clock
+        messages(d.handle(P.encode(P.Start(), 5, 2)))
+        run_link(link, d, clock=clock, should_stop=lambda: d.k >= 40 or time.monotonic() > guard)
+        os.set_blocking(slave, False)
+        data = b""
+        with contextlib.suppress(BlockingIOError):
+            while chunk := os.read(slave, 1 << 16):
+                data += chunk
+    finally:
+        link.close()
+        os.close(slave)
+    samples = [m for m in messages(data) if isinstance(m, P.Sample)]
+    assert [m.sample_seq for m in samples] == list(range(40))
+    lags = [m.timestamp - m.sample_seq / 100.0 for m in samples]
+    assert min(lags) > -2e-6  # never early: an absolute schedule
+    # the clock jumped after tick 19 ran, so tick 20 ran at least 40 ms late: stamped so
+    assert lags[20] >= 0.04 - 2e-6
+    d.end_run()
+    s = stats[-1]
+    assert s["overruns"] == 0 and s["late_ticks"] >= 3 and s["latency_max"] >= 0.04

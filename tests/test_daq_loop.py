@@ -6,7 +6,7 @@ import pytest
 from hydrocli import artefacts
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import Interlocks, run_loop, timing_stats
+from hydrocli.daq.loop import Interlocks, device_clock_stats, run_loop, timing_stats
 from hydrocli.daq.target import Reading, SimulatorTarget
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
@@ -222,12 +222,51 @@ def test_lost_samples_are_reported():
 
 
 def test_a_half_rate_device_is_a_fault():
-    """Before: a device stamping 2 ms per sample at a configured 1 kHz completed normally."""
-    readings = [Reading(k, 2 * k / RATE, 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(10)]
-    with pytest.raises(DAQError, match=r"device clock: sample 1 .* runs at 250 Hz, configured 500"):
+    """Before: a device stamping 2 ms per sample at a configured 1 kHz completed normally.
+    Every stamp of a whole clock window (2 x the 50 ms host watchdog: 50 samples) is late."""
+    readings = [Reading(k, 2 * k / RATE, 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(100)]
+    with pytest.raises(
+        DAQError,
+        match=r"device clock: sample 1 stamped .* \(late, as every stamp for 50 "
+        r"samples\): the device runs at 250 Hz, configured 500 Hz",
+    ) as e:
+        run_loop(
+            _Scripted(readings), pid(), np.full(100, 5.0), K_fF=1e-3, interlocks=LOCKS, rate=RATE
+        )
+    assert "51 samples saved" in str(e.value)  # found once the window (1..50) is full
+
+
+def test_a_fast_device_clock_is_a_fault_at_once():
+    readings = [Reading(k, 0.5 * k / RATE, 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(10)]
+    with pytest.raises(DAQError, match=r"sample 2 stamped .* \(early\).* runs at 1000 Hz"):
         run_loop(
             _Scripted(readings), pid(), np.full(10, 5.0), K_fF=1e-3, interlocks=LOCKS, rate=RATE
         )
+
+
+def test_late_stamps_are_jitter_not_a_rate_fault():
+    """A device that woke 40 ms late for tick 10 (shorter than the 50 ms host watchdog) and
+    caught up at 0.5 ms a tick (stamps late until tick 36) keeps its rate; the host reports
+    the jitter and does not stop."""
+    late = {k: 0.06 + (k - 10) * 0.5e-3 for k in range(10, 37)}  # woke at 60 ms, caught up
+    stamps = [late.get(k, k / RATE) for k in range(200)]
+    readings = [Reading(k, stamps[k], 0.0, 3e6, 3e6, 6e6, k - 1) for k in range(200)]
+    res = run_loop(
+        _Scripted(readings), pid(), np.full(200, 5.0), K_fF=1e-3, interlocks=LOCKS, rate=RATE
+    )
+    assert res.data["seq"].size == 200
+    clock = device_clock_stats(res.data["t"], res.data["seq"], 1 / RATE)
+    assert clock["device_period_p50"] == pytest.approx(1 / RATE)
+    assert clock["device_jitter_max"] == pytest.approx(0.06 - 9 / RATE - 1 / RATE)
+    assert clock["device_period_mean"] == pytest.approx(1 / RATE)
+
+
+def test_device_clock_stats_skip_gaps_and_unwrap():
+    wrap = 2**32 * 1e-6
+    t = (np.array([0, 1, 2, 4, 5]) * 1e-3 + wrap - 2.5e-3) % wrap
+    stats = device_clock_stats(t, np.array([0, 1, 2, 4, 5]), 1e-3)
+    assert stats["device_period_p50"] == pytest.approx(1e-3)
+    assert stats["device_jitter_max"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_device_timestamps_may_wrap():

@@ -188,6 +188,21 @@ V2_MESSAGES = [
         tuple(float(i) / 4 for i in range(6)),
         (0.25, 0.5, 0.75),
     ),
+    P.PidGains(2.0, 0.125, 0.5, 24.0, 0.25, 2.0**-10, delay=1),
+    P.BppidWeights(
+        1,
+        (0.0,) * 3,
+        (1.0,) * 3,
+        24.0,
+        0.0,
+        10.0,
+        2.0**-10,
+        (0.5,) * 4,
+        (0.0,),
+        (0.25,) * 3,
+        (0.0,) * 3,
+        delay=1,
+    ),  # fmt: skip
     P.Setpoints(126, (0.0, 5000.0, 2500.0)),
     P.Heartbeat(),
     P.DSample(5, 0.005, 5000.0, 1.25, (2.0, 0.125, 0.0), P.FLAG_HELD, 3, (5000.0, 3e6, 1e6, 6e6)),
@@ -201,6 +216,19 @@ def test_v2_round_trip(msg):
     frames, rest, errors = P.decode_frames(raw)
     assert rest == b"" and errors == [] and frames[0].version == 2
     assert P.decode(frames[0]) == msg  # chosen values are exact in float32
+
+
+def test_controller_options_byte():
+    """The computation delay is one options byte after the base layout (absent when off, so
+    a controller without options has the base length); unknown option bits are refused."""
+    base = P.encode_payload(P.PidGains(2.0, 0.1, 0.0, 24.0, 0.0, 1e-3))
+    delayed = P.encode_payload(P.PidGains(2.0, 0.1, 0.0, 24.0, 0.0, 1e-3, delay=1))
+    assert len(base) == 25 and delayed == base + b"\x01"
+    bad = P.Frame(P.MsgType.CONTROLLER, 0, base + b"\x02")
+    with pytest.raises(ValueError, match="unknown CONTROLLER options 0x02"):
+        P.decode(bad)
+    with pytest.raises(ValueError, match="delay must be 0 or 1"):
+        P.encode_payload(P.PidGains(2.0, 0.1, 0.0, 24.0, 0.0, 1e-3, delay=2))
 
 
 def test_hello_is_always_a_v1_frame():

@@ -150,14 +150,22 @@ def _replay(applied: np.ndarray) -> np.ndarray:
         ("loss@0.1", r"link: \d+ of \d+ samples lost \(\d+\.\d %"),
         ("fault@0.1:5", r"DAQ fault: overrun \(injected fault 5\)"),
         ("fault@0.1:6", r"DAQ fault: internal"),
-        ("slowclock@0:0.5", r"device clock: sample 1 stamped t = 0.010000 s.*runs at 100 Hz"),
+        (
+            "slowclock@0:0.5",
+            r"device clock: sample \d+ stamped .*\(late, as every stamp for "
+            r"100 samples\): the device runs at (9\d|10\d)(\.\d+)? Hz, configured 200 Hz",
+        ),
         ("nack-valve@0.1", r"device refused VALVE \(seq \d+\): bad payload"),
     ],
 )
 def test_each_fault_ends_safe_with_the_data_saved(tmp_path, fault, message):
+    # a slow clock shows once every stamp of a clock window (2 x the 0.25 s host watchdog)
+    # lags: the run must be longer than that
+    longer = {"profile": [*PROFILE[:1], {"force": 5000, "duration": 0.8}]}
+    p = params(**longer) if fault.startswith("slowclock") else params()
     with emulator_pty(fault) as (port, dev):
         with pytest.raises(DAQError, match=message) as e:
-            bench.run(params(), context(tmp_path, target="serial", port=port))
+            bench.run(p, context(tmp_path, target="serial", port=port))
         if "disconnect" not in fault:
             assert device_safe(dev)  # the host put the device in the safe state
     # each step of the safe sequence is reported as it went, in the message and the file
@@ -398,6 +406,18 @@ def test_device_run_loop_matches_the_simulator(tmp_path):
     assert np.abs(force - ref).max() < 1e-3 * 5000.0  # float32 on the wire only
     assert np.allclose(out.datasets["pid/valve"].data, out.datasets["pid/valve_applied"].data)
     assert out.datasets["pid/kp"].data.tolist() == [pytest.approx(CTRL.kp)] * N
+
+
+def test_a_slow_device_computation_is_counted_as_an_overrun(tmp_path):
+    """Three device-run ticks compute for 1.5 periods (the emulator busy on its CPU): the
+    device counts them (DSAMPLE) and the host reports them; waking late would not count."""
+    with emulator_pty("slow@0.1:3") as (port, dev):
+        out = bench.run(params(loop="device"), context(tmp_path, target="serial", port=port))
+        assert device_safe(dev)
+    r = out.results["controllers"]["pid"]
+    assert r["loop"] == "device" and r["timing"]["overruns"] >= 3
+    over = out.datasets["pid/overrun"].data
+    assert over[: round(0.1 * RATE)].sum() == 0 and over.sum() >= 3
 
 
 @pytest.mark.slow

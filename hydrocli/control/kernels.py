@@ -38,6 +38,7 @@ __all__ = [
     "controller_step",
     "n_state",
     "pack",
+    "packed_gains",
     "simulate_batch",
     "unpack",
 ]
@@ -146,6 +147,21 @@ def _pack_bppid(c: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
         cs[_CACHED] = 1.0
         cs[_P : _P + 4], cs[_O : _O + 3], cs[_A1 : _A1 + h] = p, o, a1
     return cp, cs, _flat(c.weights), _flat(c.velocity)
+
+
+def packed_gains(cs: np.ndarray) -> tuple[float, float, float]:
+    """The gains (kp, ki, kd) a packed controller used at its last step.
+
+    Parameters
+    ----------
+    cs : ndarray
+        Signal state as :func:`pack` lays it out.
+
+    Returns
+    -------
+    tuple of float
+    """
+    return float(cs[_G]), float(cs[_G + 1]), float(cs[_G + 2])
 
 
 def _flat(w: dict) -> np.ndarray:

@@ -6,9 +6,20 @@ per sample period, time counted in ticks -- so it is deterministic and tested wi
 :func:`serve` runs it in real time over a pty (``os.openpty``) or a loopback TCP socket.
 
 It speaks protocol v1 and v2 (``max_version``).  In v2 it runs the *device-run loop*: the
-controller downloaded with CONTROLLER is built with the same code the simulator target uses
-(:class:`hydrocli.control.pid.PID`, :class:`hydrocli.control.bppid.BPPID` with frozen weights)
-and closes the loop at every tick on the setpoint table (SETPOINTS).
+controller downloaded with CONTROLLER is packed for the compiled kernel the simulator target
+runs (:func:`hydrocli.control.kernels.controller_step`: the PID of
+:class:`hydrocli.control.pid.PID`, the BP-PID of :class:`hydrocli.control.bppid.BPPID` with
+frozen weights, with or without the one-tick computation delay) and closes the loop at every
+tick on the setpoint table (SETPOINTS).
+
+Timing (:func:`run_link`): the device's tick is its hardware timer, so the emulator runs an
+absolute schedule (tick ``k`` due at ``k`` periods after START; it sleeps to each deadline) and
+stamps every sample with a real clock reading taken at the tick.  When the emulator's own OS
+thread was descheduled past a deadline, it runs the due ticks at once (the plant still advances
+exactly one period per tick) and records how late it woke -- the *emulator host's scheduling
+latency*, reported per run apart from the device's overruns.  A device **overrun** is a tick
+whose computation (reading, checks, controller, framing; CPU time of the emulator thread, not
+the plant model) took longer than the period.
 
 Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START (see
 :data:`KINDS` and ``docs/daq-protocol.md`` section 8 for the list).
@@ -23,6 +34,7 @@ import math
 import os
 import select
 import socket
+import sys
 import time
 import tty
 from collections.abc import Callable
@@ -31,13 +43,23 @@ from typing import Any
 
 import numpy as np
 
+from hydrocli.control import kernels
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Plant, sensor_noise
 from hydrocli.plant.params import PlantParams
 
-__all__ = ["FaultSpec", "parse_fault", "Device", "run_link", "serve", "split_tcp", "run_emulator"]
+__all__ = [
+    "FaultSpec",
+    "parse_fault",
+    "Device",
+    "run_link",
+    "serve",
+    "split_tcp",
+    "run_emulator",
+    "describe_run",
+]
 
 IDENTITY = "hydrocli daq-emulator (nonlinear plant)"
 MAX_RATE = 5000.0
@@ -63,6 +85,7 @@ KINDS: dict[str, float | None] = {
     "short-ident": None,  # IDENT with a 3-byte payload
     "version": 3.0,  # IDENT claims protocol version ARG
     "nack-valve": None,  # NACK the first VALVE after T (bad payload)
+    "slow": 3.0,  # N ticks whose computation takes 1.5 periods (device overruns)
 }
 HANDSHAKE = ("nack-hello", "short-ident", "version")
 
@@ -124,7 +147,7 @@ def _controller(msg: P.PidGains | P.BppidWeights, period: float, limit: float) -
     tf = a * period / (1.0 - a)  # alpha = T_f / (T_f + T_s)
     out = min(msg.output_limit, limit)
     if isinstance(msg, P.PidGains):
-        return PID(msg.kp, msg.ki, msg.kd, period, out, tf)
+        return PID(msg.kp, msg.ki, msg.kd, period, out, tf, delay=msg.delay)
     h = msg.hidden
     lo, hi = np.array(msg.lo), np.array(msg.lo) + np.array(msg.span)
     weights = {
@@ -144,6 +167,7 @@ def _controller(msg: P.PidGains | P.BppidWeights, period: float, limit: float) -
         signal_scale=msg.signal_scale,
         weights=weights,
         learning=False,
+        delay=msg.delay,
     )
 
 
@@ -160,7 +184,14 @@ def _valid_controller(msg: P.PidGains | P.BppidWeights) -> bool:
         and msg.output_limit > 0
         and 0 <= msg.alpha < 1
         and msg.sensor_gain > 0
+        and msg.delay in (0, 1)
     )
+
+
+def _warm_kernels() -> None:
+    """Load the compiled controller kernel now, not at the first tick (an overrun)."""
+    cp, cs, w, vel = kernels.pack(PID(1.0, 0.0, 0.0, 1.0))
+    kernels.controller_step(cp, cs, w, vel, np.zeros(1), 0.0, 0.0)
 
 
 class Device:
@@ -184,6 +215,11 @@ class Device:
         Highest protocol version the device speaks (1 emulates a v1 device).
     buffer : int
         Samples its FIFO holds while the host does not read (v2 IDENT).
+    cpu_clock : callable, optional
+        CPU time of the emulator thread [s] (``time.thread_time``): a tick's computation is
+        measured with it, so being descheduled is not an overrun (tests inject a fake).
+    on_run_end : callable, optional
+        Receives :meth:`run_stats` when a run ends (STOP, or the host leaves).
     """
 
     def __init__(
@@ -197,6 +233,8 @@ class Device:
         max_rate: float = MAX_RATE,
         max_version: int = P.VERSION,
         buffer: int = BUFFER,
+        cpu_clock: Callable[[], float] = time.thread_time,
+        on_run_end: Callable[[dict[str, Any]], None] | None = None,
     ):
         self.plant, self.rng = plant, rng
         self.noise = (float(force_noise), float(pressure_noise))
@@ -204,6 +242,8 @@ class Device:
         self.max_version, self.buffer = int(max_version), int(buffer)
         plant.advance(0.0, 1e-4)  # load the compiled integrator now, not at the first tick
         plant.reset()
+        _warm_kernels()
+        self.cpu_clock, self.on_run_end = cpu_clock, on_run_end
         self.decoder = P.Decoder()
         self.cfg: P.Configure | None = None
         self.version = 1
@@ -215,9 +255,12 @@ class Device:
         self.table_len = 0
         self._seq = 0
         self.k, self.u, self.cmd_ref, self.last_cmd_k, self.last_host_k = 0, 0.0, -1, 0, 0
-        self.overruns = 0
+        self.overruns = self.runs = 0
         self._budget: dict[str, float] = {}
         self._faulted: set[str] = set()
+        self._packed: tuple[np.ndarray, ...] = ()
+        self._latency: list[float] = []  # per tick: how late the emulator woke [s]
+        self._compute: list[float] = []  # per tick: the device's computation (CPU) [s]
 
     @property
     def period(self) -> float:
@@ -270,6 +313,7 @@ class Device:
             case P.Start():
                 return self._start_cmd(f, msg)
             case P.Stop():
+                self.end_run()
                 self.streaming, self.u = False, 0.0
                 return self._ack(f)  # also when idle: STOP is always safe to send
             case P.PidGains() | P.BppidWeights():
@@ -370,24 +414,78 @@ class Device:
         self.k, self.u, self.cmd_ref, self.last_cmd_k, self.last_host_k = 0, 0.0, -1, 0, 0
         self.streaming, self.safe, self.stalled, self.mode = True, False, False, mode
         self.overruns = 0
+        self.runs += 1
         self._faulted = set()
         self._stuck: float | None = None
-        self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in _COUNTED}
-        self.controller = None
+        self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in _BUDGETED}
+        self._latency, self._compute = [], []
+        self.controller, self._packed = None, ()
         if mode == P.StartMode.DEVICE_RUN and self.download is not None:
             self.controller = _controller(self.download, self.period, self.c.valve_limit)
+            self._packed = (*kernels.pack(self.controller), np.zeros(max(1, self._hidden())))
+
+    def _hidden(self) -> int:
+        return self.download.hidden if isinstance(self.download, P.BppidWeights) else 0
+
+    def end_run(self) -> None:
+        """End the current run (if any): hand :meth:`run_stats` to ``on_run_end``."""
+        if self.streaming and self.on_run_end is not None and self._compute:
+            self.on_run_end(self.run_stats())
+        self._latency, self._compute = [], []
+
+    def run_stats(self) -> dict[str, Any]:
+        """Timing of the run so far: the device's overruns and the emulator's own latency.
+
+        Returns
+        -------
+        dict
+            ``ticks``, ``rate`` [Hz], ``mode``; ``overruns`` (ticks whose computation took
+            longer than the period) with ``compute_p99`` and ``compute_max`` [s] (CPU time);
+            the emulator host's scheduling latency (how late it woke for a tick)
+            ``latency_p50``, ``latency_p99``, ``latency_max`` [s] and ``late_ticks`` (woke
+            more than a period late: ticks it caught up, not device overruns).
+        """
+        lat = np.asarray(self._latency or [0.0])
+        comp = np.asarray(self._compute or [0.0])
+        return {
+            "ticks": len(self._compute),
+            "rate": 1.0 / self.period if self.cfg else 0.0,
+            "mode": "device" if self.mode == P.StartMode.DEVICE_RUN else "host",
+            "overruns": self.overruns,
+            "compute_p99": float(np.percentile(comp, 99)),
+            "compute_max": float(comp.max()),
+            "latency_p50": float(np.percentile(lat, 50)),
+            "latency_p99": float(np.percentile(lat, 99)),
+            "latency_max": float(lat.max()),
+            "late_ticks": int((lat > self.tick_interval).sum()),
+        }
 
     # ----------------------------------------------------------------- device clock
-    def tick(self) -> bytes:
-        """One sample period: hold the command, advance the plant, sample, check, send."""
+    def tick(self, stamp: float | None = None, latency: float = 0.0) -> bytes:
+        """One sample period: hold the command, advance the plant, sample, check, send.
+
+        Parameters
+        ----------
+        stamp : float, optional
+            The device clock's reading at this tick [s since START] (real time:
+            :func:`run_link` passes it); default the ideal ``k`` periods (tests).
+        latency : float, optional
+            How late the emulator woke for this tick [s] (its own scheduling latency).
+
+        Returns
+        -------
+        bytes
+            The frames of this tick (SAMPLE or DSAMPLE, then any FAULT).
+        """
         if not self.streaming:
             return b""
         out = []
         dt = self.tick_interval
-        t = self._time()
+        t = self._time() if stamp is None else float(stamp)
         held = 0.0 if self.safe else self.u  # what the valve held over the period just ended
         if self.k > 0:
-            self.state = self.plant.advance(held, dt)
+            self.state = self.plant.advance(held, dt)  # physics: not the device's computation
+        c0 = self.cpu_clock()
         out.append(self._watchdog())
         values = self._measure(t)
         trip = self._check_limits(values)
@@ -400,8 +498,23 @@ class Device:
         out.insert(0, self._inject(t, self._send(sample)))
         out.append(trip)  # the SAMPLE that showed the trip comes first, then the FAULT
         out.append(self._forced_fault(t))
+        self._slow_computation(c0)
+        compute = self.cpu_clock() - c0
+        if compute > self.period:
+            self.overruns += 1  # reported from the next DSAMPLE on
+        self._latency.append(float(latency))
+        self._compute.append(compute)
         self.k += 1
         return b"" if self.stalled else b"".join(out)
+
+    def _slow_computation(self, c0: float) -> None:
+        """``slow`` fault: this tick's computation takes 1.5 periods of CPU (busy)."""
+        for _ in self._active(self._time(), "slow"):
+            if self._budget.get("slow", 0) > 0:
+                self._budget["slow"] -= 1
+                while self.cpu_clock() - c0 < 1.5 * self.period:
+                    pass
+                return
 
     def _time(self) -> float:
         """The device's timestamp of this tick (its own clock: slow with ``slowclock``)."""
@@ -412,13 +525,14 @@ class Device:
         held = self.k >= self.table_len
         r = float(self.table[min(self.k, self.table_len - 1)])
         kf = self.download.sensor_gain if self.download else 1.0
-        if self.safe or self.controller is None:
+        if self.safe or not self._packed:
             self.u, gains = 0.0, (0.0, 0.0, 0.0)
         else:
-            u = self.controller.update(r * kf, values[0] * kf)
+            cp, cs, w, vel, scratch = self._packed
+            u = kernels.controller_step(cp, cs, w, vel, scratch, r * kf, values[0] * kf)
             lim = self.c.valve_limit
             self.u = min(max(u, -lim), lim) if math.isfinite(u) else 0.0
-            gains = self.controller.gains
+            gains = kernels.packed_gains(cs)
         flags = (P.FLAG_SAFE if self.safe else 0) | (P.FLAG_HELD if held else 0)
         return P.DSample(self.k, t, r, self.u, gains, flags, self.overruns, values)
 
@@ -526,6 +640,7 @@ class Device:
 
 
 _COUNTED = ("drop", "crc", "garbage", "truncate", "fakelen")
+_BUDGETED = (*_COUNTED, "slow")
 
 
 def _corrupt(kind: str, frame: bytes, rng: np.random.Generator, arg: float | None) -> bytes:
@@ -608,10 +723,12 @@ def run_link(
 ) -> str:
     """Serve one connected host in real time until it leaves or a disconnect fault fires.
 
-    Host-run: when the emulator itself is descheduled for more than a period it pauses its
-    clock (a burst of ticks would be answered late anyway).  Device-run: it catches up the
-    missed ticks (the plant runs on ticks, the samples are buffered) and counts each tick it
-    ran more than a period late as a device overrun (reported in DSAMPLE).
+    The device's ticks follow an absolute schedule, like a hardware timer: tick ``k`` is due
+    ``k`` tick intervals after START, the emulator sleeps to each deadline (waiting on the
+    link meanwhile) and stamps the sample with the clock's reading at the tick.  Woken late
+    (its own thread descheduled), it runs each due tick in turn, reading the link between
+    them, and passes how late it woke to :meth:`Device.tick` (the emulator host's scheduling
+    latency, kept apart from the device's overruns).
 
     Parameters
     ----------
@@ -620,7 +737,7 @@ def run_link(
     device : Device
         The emulated device.
     clock : callable, optional
-        Wall clock [s] the sample ticks follow.
+        Wall clock [s] the ticks follow and are stamped with.
     should_stop : callable, optional
         Polled between ticks; True ends the session (tests).
 
@@ -629,10 +746,11 @@ def run_link(
     str
         Why the session ended.
     """
-    next_tick: float | None = None
+    origin: float | None = None  # clock reading of tick 0 (the device's START)
+    run = device.runs
     while not should_stop():
-        now = clock()
-        wait = 0.05 if next_tick is None else max(0.0, next_tick - now)
+        due = math.inf if origin is None else origin + device.k * device.tick_interval
+        wait = 0.05 if origin is None else min(0.05, max(0.0, due - clock()))
         ready, _, _ = select.select([link], [], [], wait)
         if ready:
             data = link.read()
@@ -643,23 +761,15 @@ def run_link(
         if link.gone:
             return "host disconnected"
         if not device.streaming:
-            next_tick = None
+            origin = None
             link.write(b"")  # flush what is queued
             continue
         now = clock()
-        if next_tick is None:
-            next_tick = now
-        while now >= next_tick and device.streaming:
-            link.write(device.tick())
-            next_tick += device.tick_interval
-            late = clock() - next_tick
-            if late <= device.tick_interval:
-                break
-            if device.mode != P.StartMode.DEVICE_RUN:
-                next_tick += math.ceil(late / device.tick_interval) * device.tick_interval
-                break
-            device.overruns += 1  # running behind: catch up, tick by tick
-            now = clock()
+        if origin is None or device.runs != run:
+            origin = due = now  # START was just acknowledged: tick 0 is now
+            run = device.runs
+        if now >= due:  # one tick per pass: the link is read between catch-up ticks
+            link.write(device.tick(now - origin, now - due))
         if device.disconnected:
             return "disconnect fault"
     return "stopped"
@@ -700,6 +810,8 @@ def serve(
         try:
             run_link(link, device, should_stop=should_stop)
         finally:
+            device.end_run()
+            device.streaming = False
             link.close()
             os.close(slave)
         return
@@ -717,6 +829,7 @@ def serve(
             try:
                 run_link(link, device, should_stop=should_stop)
             finally:
+                device.end_run()
                 device.streaming = False
                 link.close()
 
@@ -779,6 +892,7 @@ def run_emulator(
     announce: Callable[[str], None] = print,
     listen_all: bool = False,
     max_version: int = P.VERSION,
+    report: Callable[[dict[str, Any]], None] | None = None,
 ) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``params`` and :func:`serve` it.
 
@@ -804,6 +918,9 @@ def run_emulator(
         Allow a ``--tcp`` address that listens on every interface.
     max_version : int, optional
         Highest protocol version the device speaks (1 emulates a v1 device).
+    report : callable, optional
+        Receives :meth:`Device.run_stats` at the end of every run; default one line on
+        stderr (:func:`describe_run`).
 
     Raises
     ------
@@ -830,8 +947,32 @@ def run_emulator(
         pressure_noise,
         specs,
         max_version=max_version,
+        on_run_end=report or (lambda s: print(describe_run(s), file=sys.stderr, flush=True)),
     )
     try:
         serve(device, pty=pty, tcp=tcp, announce=announce)
     except OSError as exc:
         raise InputError(f"daq-emulator: cannot open the link: {exc}") from None
+
+
+def describe_run(stats: dict[str, Any]) -> str:
+    """One line on a run's timing: the device's overruns and the emulator's own latency.
+
+    Parameters
+    ----------
+    stats : dict
+        :meth:`Device.run_stats`.
+
+    Returns
+    -------
+    str
+    """
+    ms = 1e3
+    return (
+        f"daq-emulator: {stats['mode']}-run of {stats['ticks']} ticks at {stats['rate']:g} Hz: "
+        f"{stats['overruns']} device overruns (tick computation longer than the period; "
+        f"p99 {stats['compute_p99'] * ms:.3f} ms, max {stats['compute_max'] * ms:.3f} ms); "
+        f"emulator wake-up latency p50 {stats['latency_p50'] * ms:.3f} / p99 "
+        f"{stats['latency_p99'] * ms:.3f} / max {stats['latency_max'] * ms:.1f} ms, "
+        f"{stats['late_ticks']} ticks woken more than a period late (caught up)"
+    )

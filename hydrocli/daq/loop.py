@@ -15,6 +15,7 @@ state (valve 0 V, stream stopped), appends the rows recorded so far, marks the s
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import math
 import queue
@@ -40,6 +41,7 @@ __all__ = [
     "stop_on_signals",
     "run_loop",
     "timing_stats",
+    "device_clock_stats",
 ]
 
 #: Recorded columns: name -> (dtype, units, description).
@@ -250,8 +252,12 @@ class Interlocks:
     stuck_error : "large" tracking error for the stuck-sensor check [N]
     max_lost_fraction : most samples lost in all (beyond ``max_missed``), as a fraction of those
         expected so far
-    clock_tolerance : largest difference between a device timestamp and ``seq / rate``, in
-        periods (a device that does not keep its configured rate)
+    clock_tolerance : how far a device timestamp may be from ``seq / rate``, in periods: an
+        earlier stamp means a fast clock; if every stamp over ``clock_window`` is later, the
+        device does not keep its rate (single late stamps are jitter: a device that was late
+        for a tick)
+    clock_window : the window of that check [s] (default twice ``sample_timeout``: a device
+        that stalls longer is a stalled stream anyway)
     fault_tail : after a device FAULT, how long the host keeps recording the stream [s]
     """
 
@@ -264,7 +270,13 @@ class Interlocks:
     stuck_error: float = 200.0
     max_lost_fraction: float = 0.01
     clock_tolerance: float = 0.5
+    clock_window: float | None = None
     fault_tail: float = 0.05
+
+    @property
+    def clock_span(self) -> float:
+        """The clock check's window [s]."""
+        return self.clock_window if self.clock_window is not None else 2 * self.sample_timeout
 
     def check(self, s: Reading, r: float, stuck: int) -> str | None:
         """The reason this reading must stop the run, or None.
@@ -574,6 +586,10 @@ class _Run:
         self.warnings: list[str] = []
         self.t_beat = -math.inf
         self.dev_over0: int | None = None
+        # the clock check's window: (seq, lag behind seq / rate [s], stamp), lags increasing
+        self.lags: collections.deque[tuple[int, float, float]] = collections.deque()
+        self.first_seq: int | None = None
+        self.first_t = 0.0
 
     @property
     def expected(self) -> int:
@@ -664,20 +680,41 @@ class _Run:
             )
 
     def _check_clock(self, s: Reading) -> str | None:
-        """A device timestamp far from ``seq / rate``: the device does not keep its rate."""
+        """The device does not keep its rate: a stamp earlier than ``seq / rate`` (fast), or
+        every stamp over the clock window later (slow).  A late stamp alone is jitter."""
         if not self.rate:
             return None
+        if self.first_seq is None:
+            self.first_seq, self.first_t = s.seq, s.t
         nominal = s.seq / self.rate
         wrap = 2**32 * 1e-6
-        diff = (s.t - nominal + wrap / 2) % wrap - wrap / 2  # u32 microseconds wrap (71 min)
-        if abs(diff) > self.lock.clock_tolerance / self.rate + 2e-6 and s.seq > 0:
-            actual = s.seq / (nominal + diff)
-            return (
-                f"device clock: sample {s.seq} stamped t = {s.t:.6f} s, expected "
-                f"{nominal:.6f} s: the device runs at {actual:.4g} Hz, configured "
-                f"{self.rate:g} Hz"
+        lag = (s.t - nominal + wrap / 2) % wrap - wrap / 2  # u32 microseconds wrap (71 min)
+        tol = self.lock.clock_tolerance / self.rate + 2e-6
+        if lag < -tol and s.seq > 0:
+            return self._clock_fault(s, s.seq, s.t, lag, "early")
+        window = round(self.lock.clock_span * self.rate)
+        lags = self.lags
+        while lags and lags[-1][1] >= lag:
+            lags.pop()
+        lags.append((s.seq, lag, s.t))
+        while lags[0][0] <= s.seq - window:
+            lags.popleft()
+        seq0, lag0, t0 = lags[0]  # the least late stamp of the window
+        if lag0 > tol and s.seq - self.first_seq >= window:
+            return self._clock_fault(
+                s, seq0, t0, lag0, f"late, as every stamp for {window} samples"
             )
         return None
+
+    def _clock_fault(self, s: Reading, seq: int, t: float, lag: float, how: str) -> str:
+        """The fault message, with the rate the stamps show since the first sample."""
+        nominal = seq / self.rate  # type: ignore[operator]
+        span = (s.t - self.first_t) % (2**32 * 1e-6)
+        actual = (s.seq - (self.first_seq or 0)) / span if span > 0 else math.inf
+        return (
+            f"device clock: sample {seq} stamped t = {t:.6f} s, expected {nominal:.6f} s "
+            f"({how}): the device runs at {actual:.4g} Hz, configured {self.rate:g} Hz"
+        )
 
     def record_tail(self) -> None:
         """After a device FAULT, record what the device streams for ``fault_tail`` seconds
@@ -775,7 +812,8 @@ def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
     -------
     dict
         ``samples``, ``rate`` [Hz], ``overruns`` and, with host timing, period and latency
-        percentiles [s] and ``host_rate``, the sample rate measured by the host's clock [Hz].
+        percentiles [s], ``host_rate``, the sample rate measured by the host's clock [Hz], and
+        the device clock's period from its timestamps (:func:`device_clock_stats`).
     """
     out: dict[str, Any] = {
         "samples": int(data["seq"].size),
@@ -800,4 +838,41 @@ def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
             # timestamps claim the configured rate (host stalls only delay, they average out)
             host_rate=float((data["seq"][-1] - data["seq"][0]) / period.sum()),
         )
+        out.update(device_clock_stats(data["t"], data["seq"], nominal))
     return out
+
+
+def device_clock_stats(t: np.ndarray, seq: np.ndarray, nominal: float) -> dict[str, float]:
+    """The device clock's period and jitter, from its own timestamps.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        Device timestamps [s] (u32 microseconds on the wire: wraps after 71.6 min).
+    seq : numpy.ndarray
+        Their sample numbers (lost samples leave gaps; only consecutive pairs are periods).
+    nominal : float
+        Configured period [s].
+
+    Returns
+    -------
+    dict
+        ``device_period_mean`` (first to last stamp), ``device_period_p50``,
+        ``device_period_max`` [s] and ``device_jitter_p99``, ``device_jitter_max`` [s]
+        (``|period - nominal|``); empty with fewer than two consecutive samples.
+    """
+    wrap = 2**32 * 1e-6
+    dt = np.diff(np.asarray(t, dtype=float))
+    dt = np.where(dt < -wrap / 2, dt + wrap, dt)
+    dseq = np.diff(np.asarray(seq, dtype=np.int64))
+    period = dt[dseq == 1]
+    if period.size == 0:
+        return {}
+    jitter = np.abs(period - nominal)
+    return {
+        "device_period_mean": float(dt.sum() / dseq.sum()),
+        "device_period_p50": float(np.percentile(period, 50)),
+        "device_period_max": float(period.max()),
+        "device_jitter_p99": float(np.percentile(jitter, 99)),
+        "device_jitter_max": float(jitter.max()),
+    }

@@ -477,6 +477,9 @@ class PidGains:
         Derivative filter pole ``T_f / (T_f + T_s)`` (0 = none).
     sensor_gain : float
         K_fF [V/N]: setpoints and force are converted to sensor volts.
+    delay : int, optional
+        Computation delay [ticks], 0 or 1: with 1 the output computed at tick k is applied at
+        tick k + 1 (sent as the options byte, bit 0; omitted when 0).
     """
 
     kp: float
@@ -485,6 +488,7 @@ class PidGains:
     output_limit: float
     alpha: float  # derivative filter pole a = T_f / (T_f + T_s), 0 = none
     sensor_gain: float  # K_fF [V/N]: setpoints and force are converted to sensor volts
+    delay: int = 0  # computation delay [ticks], 0 or 1 (options byte, bit 0)
     TYPE: ClassVar[MsgType] = MsgType.CONTROLLER
 
 
@@ -508,6 +512,8 @@ class BppidWeights:
         K_fF [V/N].
     W1, b1, W2, b2 : tuple of float
         Weights, row-major: H x 4, H, 3 x H, 3.
+    delay : int, optional
+        Computation delay [ticks], 0 or 1 (as :class:`PidGains`).
     """
 
     hidden: int
@@ -521,6 +527,7 @@ class BppidWeights:
     b1: tuple[float, ...]  # hidden
     W2: tuple[float, ...]  # 3 x hidden, row-major
     b2: tuple[float, ...]  # 3
+    delay: int = 0  # computation delay [ticks], 0 or 1 (options byte, bit 0)
     TYPE: ClassVar[MsgType] = MsgType.CONTROLLER
 
 
@@ -821,7 +828,7 @@ def encode_payload(msg: Message) -> bytes:
                 msg.output_limit,
                 msg.alpha,
                 msg.sensor_gain,
-            )
+            ) + _options(msg.delay)
         case BppidWeights():
             return _bppid_bytes(msg)
         case Setpoints():
@@ -890,7 +897,25 @@ def _bppid_bytes(msg: BppidWeights) -> bytes:
         msg.sensor_gain,
     )
     flat = (*msg.W1, *msg.b1, *msg.W2, *msg.b2)
-    return head + struct.pack(f"<{len(flat)}f", *flat)
+    return head + struct.pack(f"<{len(flat)}f", *flat) + _options(msg.delay)
+
+
+OPTION_DELAY = 1  # CONTROLLER options bit 0: one-tick computation delay
+
+
+def _options(delay: int) -> bytes:
+    """The CONTROLLER options byte: absent when every option is off (the v2 base layout)."""
+    if delay not in (0, 1):
+        raise ValueError(f"computation delay must be 0 or 1 ticks, got {delay!r}")
+    return bytes([OPTION_DELAY]) if delay else b""
+
+
+def _delay(options: bytes) -> int:
+    if not options:
+        return 0
+    if len(options) != 1 or options[0] & ~OPTION_DELAY:
+        raise struct.error(f"unknown CONTROLLER options 0x{options.hex()}")
+    return options[0] & OPTION_DELAY
 
 
 def encode(msg: Message, seq: int, version: int = 1) -> bytes:
@@ -995,18 +1020,21 @@ def _start(p: bytes) -> Start:
 
 def _controller(p: bytes) -> PidGains | BppidWeights:
     if p[0] == ControllerKind.PID:
-        return PidGains(*_PID.unpack(p)[1:])
+        _, kp, ki, kd, out_lim, alpha, gain = _PID.unpack_from(p)
+        return PidGains(kp, ki, kd, out_lim, alpha, gain, _delay(p[_PID.size :]))
     if p[0] != ControllerKind.BPPID:
         raise struct.error(f"unknown controller kind {p[0]}")
     _, h, *head = _BP_HEAD.unpack_from(p)
-    flat = _floats(p[_BP_HEAD.size :], "weights")
+    rest = p[_BP_HEAD.size :]
+    cut = len(rest) - len(rest) % 4  # an options byte follows the weights
+    flat, delay = _floats(rest[:cut], "weights"), _delay(rest[cut:])
     if not 1 <= h <= MAX_HIDDEN or len(flat) != 8 * h + 3:
         raise struct.error(f"{len(flat)} weights for {h} hidden neurons (expected {8 * h + 3})")
     W1, b1 = flat[: 4 * h], flat[4 * h : 5 * h]
     W2, b2 = flat[5 * h : 8 * h], flat[8 * h :]
     lo, span = (head[0], head[1], head[2]), (head[3], head[4], head[5])
     out_lim, alpha, scale, gain = head[6:10]
-    return BppidWeights(h, lo, span, out_lim, alpha, scale, gain, W1, b1, W2, b2)
+    return BppidWeights(h, lo, span, out_lim, alpha, scale, gain, W1, b1, W2, b2, delay)
 
 
 def _setpoints(p: bytes) -> Setpoints:

@@ -448,7 +448,7 @@ def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.Bp
 
     if isinstance(controller, PID):
         c = controller
-        return P.PidGains(c.kp, c.ki, c.kd, c.output_limit, c.alpha, sensor_gain)
+        return P.PidGains(c.kp, c.ki, c.kd, c.output_limit, c.alpha, sensor_gain, c.delay)
     if isinstance(controller, BPPID):
         if controller.learning:
             raise DAQError(
@@ -469,6 +469,7 @@ def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.Bp
             tuple(float(v) for v in w["b1"]),
             tuple(float(v) for v in w["W2"].ravel()),
             tuple(float(v) for v in w["b2"]),
+            controller.delay,
         )
     raise DAQError(f"no device-run form for a {type(controller).__name__} controller")
 

@@ -117,6 +117,13 @@ class Params(StageConfig):
         "(its model, same controller, same step) by this many percentage points (5: what "
         "a linear model of the nonlinear plant keeps to on the shipped benches)",
     )
+    clock_rate_tolerance: float = Field(
+        1.0,
+        gt=0.0,
+        description="check: the device's median sample period (from its timestamps) may "
+        "differ from the configured one by this many % (1: the stamps are whole "
+        "microseconds, 0.5 % of a 5 kHz period)",
+    )
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"
     )

@@ -123,7 +123,7 @@ def checks(
     predicted : dict or None
         What :func:`predictions` returned (None without a tune artefact: no comparison).
     params : hydrocli.stages.bench.Params
-        ``overshoot_tolerance`` [percentage points].
+        ``overshoot_tolerance`` [percentage points], ``clock_rate_tolerance`` [%].
 
     Returns
     -------
@@ -142,6 +142,9 @@ def checks(
                 f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
             )
         )
+        clock = _device_rate(name, s, params)
+        if clock is not None:
+            out.append(clock)
         if trip or predicted is None or name not in predicted:
             continue
         bench = (s.get("step") or {}).get("overshoot", math.nan)
@@ -162,3 +165,24 @@ def checks(
             )
         )
     return out
+
+
+def _device_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | None:
+    """The device's median period from its stamps against the configured one (runs that
+    record host timing only: the as-fast-as-possible simulator stamps the ideal schedule)."""
+    timing = s.get("timing") or {}
+    if "device_period_p50" not in timing:
+        return None
+    nominal = 1.0 / timing["rate"]
+    err = 100.0 * abs(timing["device_period_p50"] / nominal - 1.0)
+    return check(
+        f"{name}_device_rate",
+        err,
+        params.clock_rate_tolerance,
+        "%",
+        "<=",
+        f"{name}: the device's median period {timing['device_period_p50'] * 1e3:.4g} ms is "
+        f"{err:.2g} % from the configured {nominal * 1e3:.4g} ms (jitter p99 "
+        f"{timing['device_jitter_p99'] * 1e3:.3g} ms, max {timing['device_jitter_max'] * 1e3:.3g} "
+        f"ms); allowed {params.clock_rate_tolerance:g} %",
+    )
