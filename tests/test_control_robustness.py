@@ -167,3 +167,18 @@ def test_margins_per_draw_match_the_exact_margins(setup):
         )
     if "bppid" in names:  # time-varying gains: no margins
         assert np.all(np.isnan(out[:, names.index("bppid"), keys.index("gain_margin")]))
+
+
+def test_batched_grid_margins_are_the_single_plant_numbers(setup):
+    """One stacked solve for all draws gives exactly (bit for bit) each draw's own margins,
+    an unstable draw included (NaN)."""
+    from hydrocli.control.design import margins_on_grid, margins_on_grid_batch
+
+    lm, ctrls, _ = setup
+    factors = [0.5, 0.8, 1.0, 1.25, 2.0, 40.0]  # the last one destabilises the loop
+    plants = [discretise_plant(lm.with_(K_q=lm.K_q * f), TS) for f in factors]
+    batch = margins_on_grid_batch(plants, ctrls["pid"])
+    single = [margins_on_grid(p, ctrls["pid"]) for p in plants]
+    assert np.isnan(batch[-1]).all() and np.isfinite(batch[2]).all()
+    np.testing.assert_array_equal(np.array(batch), np.array(single))
+    assert margins_on_grid_batch([], ctrls["pid"]) == []

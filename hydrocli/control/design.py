@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -34,6 +35,7 @@ __all__ = [
     "worst_damping",
     "loop_margins",
     "margins_on_grid",
+    "margins_on_grid_batch",
     "noise_gain",
     "hf_gain",
     "OptimisedPID",
@@ -315,20 +317,61 @@ def margins_on_grid(plant: tuple, pid: PID, points: int = 1000) -> tuple[float, 
     gain_margin_db, phase_margin_deg : float
         ``inf`` when there is no crossing; NaN when the closed loop is unstable.
     """
-    A, B, C, D = plant
+    return margins_on_grid_batch([plant], pid, points)[0]
+
+
+def margins_on_grid_batch(
+    plants: Sequence[tuple], pid: PID, points: int = 1000
+) -> list[tuple[float, float]]:
+    """:func:`margins_on_grid` of one controller on many plants (Monte Carlo draws).
+
+    The frequency grid and the controller's response are computed once, and the plants'
+    frequency responses in one stacked solve: the same arithmetic per plant as one call each
+    (so the same numbers, tested), without the per-call overhead.
+
+    Parameters
+    ----------
+    plants : sequence of tuple
+        ZOH-sampled ``(A, B, C, D)`` of one state dimension, at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller (its delay included).
+    points : int, optional
+        Grid size.
+
+    Returns
+    -------
+    list of (float, float)
+        Gain margin [dB] and phase margin [deg] of each plant, as :func:`margins_on_grid`.
+    """
     ts = pid.sample_time
-    if not np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(plant, pid))) < 1.0 - 1e-9):
-        return math.nan, math.nan
+    stable = [
+        bool(np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(p, pid))) < 1.0 - 1e-9))
+        for p in plants
+    ]
+    out = [(math.nan, math.nan)] * len(plants)
+    rows = [i for i, ok in enumerate(stable) if ok]
+    if not rows:
+        return out
     w = np.geomspace(1e-2, math.pi / ts, points)
     z = np.exp(1j * w * ts)
-    n = A.shape[0]
-    rhs = np.broadcast_to(B.astype(complex)[:, None], (points, n, 1))
-    G = np.linalg.solve(z[:, None, None] * np.eye(n) - A, rhs)[:, :, 0]
-    g = G @ C + D
     kp, ki, kd = pid.gains
     a = pid.alpha
     c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
-    L = c * g * (z ** (-pid.delay))
+    delay = z ** (-pid.delay)
+    n = plants[rows[0]][0].shape[0]
+    lhs = np.stack([z[:, None, None] * np.eye(n) - plants[i][0] for i in rows])
+    rhs = np.stack(
+        [np.broadcast_to(plants[i][1].astype(complex)[:, None], (points, n, 1)) for i in rows]
+    )
+    G = np.linalg.solve(lhs, rhs)[..., 0]
+    for k, i in enumerate(rows):
+        _, _, C, D = plants[i]
+        out[i] = _grid_margins(c * (G[k] @ C + D) * delay)
+    return out
+
+
+def _grid_margins(L: np.ndarray) -> tuple[float, float]:
+    """Gain and phase margin from the loop's response ``L`` on a rising frequency grid."""
     mag, ph = np.abs(L), np.unwrap(np.angle(L))
     pm = math.inf
     cross = np.flatnonzero((mag[:-1] - 1.0) * (mag[1:] - 1.0) <= 0.0)

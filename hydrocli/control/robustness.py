@@ -241,7 +241,7 @@ def evaluate_batch(
         :data:`METRICS`.
     """
     from hydrocli.control import kernels
-    from hydrocli.control.design import margins_on_grid
+    from hydrocli.control.design import margins_on_grid_batch
     from hydrocli.control.metrics import step_metrics
     from hydrocli.control.pid import PID, discretise_plant
 
@@ -259,9 +259,9 @@ def evaluate_batch(
         c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
         c.reset()
         sim = kernels.simulate_batch(plants, c, r)
+        if type(ctrl) is PID and plants:
+            out[:, j, 4:6] = margins_on_grid_batch(plants, ctrl)
         for i in range(len(factors)):
-            if type(ctrl) is PID:
-                out[i, j, 4:6] = margins_on_grid(plants[i], ctrl)
             y, u = sim["y"][i], sim["u"][i]
             if not np.all(np.isfinite(y)):
                 out[i, j, 3] = 0.0
