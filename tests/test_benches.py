@@ -28,6 +28,9 @@ from hydrocli import artefacts
 from hydrocli.cli import app
 from hydrocli.manifest import builtin_path
 
+#: six full run-alls (~2 min on 2 cores): CI runs them (python -m pytest); -m 'not slow' skips
+pytestmark = pytest.mark.slow
+
 BENCHES = ("small", "large", "low-pressure", "stiff-load", "soft-load", "slow-valve")
 #: identification's trust threshold (the identify stage's validation_fit check) [%]
 FIT_THRESHOLD = 70.0
