@@ -5,11 +5,18 @@ Not a test.  Starts ``hydrocli daq-emulator --pty`` in a subprocess (its own pro
 device) and runs a PID on a square-wave force command through the serial driver at 100 Hz and
 1 kHz, in both modes side by side:
 
-* host-run: the host answers every SAMPLE with a VALVE (overruns counted exactly from the
-  SAMPLE's ``cmd_seq``: commands the device received after its next tick);
+* host-run: the host answers every SAMPLE with a VALVE (late commands counted exactly from
+  the SAMPLE's ``cmd_seq``: commands the device received after its next tick);
 * device-run (protocol v2): the PID and the profile are downloaded, the device closes the loop
-  on its own clock and the host records from the buffered DSAMPLE stream (overruns: ticks the
-  device itself ran late, from DSAMPLE).
+  on its own clock and the host records from the buffered DSAMPLE stream.
+
+In both modes three timings are kept apart, all measured in the same run: the device's
+**overruns** (ticks whose computation took longer than the period: DSAMPLE, and the
+emulator's per-run report), the **device clock** (period and jitter from the device's own
+timestamps, read at each tick, as the host records them), and the **emulator host's
+scheduling latency** (how late the emulator process woke for each tick, from its per-run
+report) -- a firmware device has no such latency, so when the clock jitter matches it, the
+jitter is the emulator's OS, not the device model.
 
 During each run a helper process stops the host (SIGSTOP) for ``--stall`` seconds, ``--stalls``
 times, evenly spread.  The host-run device watchdog is set longer than the stall (2 s) so the
@@ -26,10 +33,13 @@ whole loop step on the simulator target (plant included).
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import queue
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import numpy as np
@@ -61,9 +71,20 @@ for t in at:
 """
 
 
-def start_emulator() -> tuple[subprocess.Popen, str]:
+EMULATOR = """
+import json, sys
+from hydrocli.daq.emulator import run_emulator
+from hydrocli.manifest import Bench
+from hydrocli.stages.physics import plant_params
+report = lambda s: print("RUN " + json.dumps(s), file=sys.stderr, flush=True)
+run_emulator(plant_params(Bench()), pty=True, report=report)
+"""
+
+
+def start_emulator() -> tuple[subprocess.Popen, str, queue.Queue]:
+    """The emulator in its own process; its per-run timing reports arrive on the queue."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "hydrocli", "daq-emulator", "--pty"],
+        [sys.executable, "-c", EMULATOR],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -72,7 +93,15 @@ def start_emulator() -> tuple[subprocess.Popen, str]:
     if not line:
         proc.kill()
         raise SystemExit(f"the emulator did not start: {proc.stderr.read()}")
-    return proc, line
+    reports: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        for text in proc.stderr:
+            if text.startswith("RUN "):
+                reports.put(json.loads(text[4:]))
+
+    threading.Thread(target=read, daemon=True).start()
+    return proc, line, reports
 
 
 def square_wave(n: int, rate: float, every: float = 1.6) -> np.ndarray:
@@ -90,9 +119,16 @@ def stall_host(seconds: float, stall: float, count: int) -> subprocess.Popen:
 
 
 def serial_run(
-    port: str, rate: float, seconds: float, mode: str, stall: float, stalls: int
+    port: str,
+    rate: float,
+    seconds: float,
+    mode: str,
+    stall: float,
+    stalls: int,
+    reports: queue.Queue,
 ) -> dict:
-    """One run of ``mode`` (``host`` or ``device``) with the host stalled; its statistics."""
+    """One run of ``mode`` (``host`` or ``device``) with the host stalled; its statistics,
+    with the emulator's report of the run under ``emulator``."""
     target = SerialTarget(port)
     target.open()
     n = int(seconds * rate)
@@ -123,7 +159,6 @@ def serial_run(
         out["missed"], out["expected"] = res.missed, res.expected
         err = res.data["error"][int(0.5 * rate) :]
         out["rms_error"] = float(np.sqrt(np.mean(err**2)))
-        out["late_ticks"] = int(res.data["overrun"].sum())
     except DAQError as exc:
         out["aborted"] = exc.message
     finally:
@@ -131,6 +166,10 @@ def serial_run(
             staller.wait(seconds + 10)
             os.kill(os.getpid(), signal.SIGCONT)  # never leave the host stopped
         target.close()
+    try:  # the emulator reports every run when it stops (STOP, or the safe state's STOP)
+        out["emulator"] = reports.get(timeout=10)
+    except queue.Empty:
+        out["emulator"] = {}
     return out
 
 
@@ -182,6 +221,7 @@ def main() -> None:
     ap.add_argument("--stall", type=float, default=1.0, help="each host stall [s]")
     ap.add_argument("--stalls", type=int, default=2, help="host stalls per run")
     ap.add_argument("--modes", default="host,device", help="comma-separated: host, device")
+    ap.add_argument("--rates", default="100,1000", help="comma-separated rates [Hz]")
     ap.add_argument("--no-costs", action="store_true", help="skip the per-step costs")
     ap.add_argument(
         "--rt",
@@ -200,7 +240,7 @@ def main() -> None:
     )
     args = ap.parse_args()
     load = os.getloadavg()
-    proc, port = start_emulator()
+    proc, port, reports = start_emulator()
     if args.rt:  # what a lab PC would do for a 1 kHz loop (needs CAP_SYS_NICE)
         for pid in (0, proc.pid):
             os.sched_setscheduler(pid, os.SCHED_FIFO, os.sched_param(args.rt))
@@ -208,14 +248,15 @@ def main() -> None:
         os.sched_setscheduler(proc.pid, os.SCHED_FIFO, os.sched_param(args.device_rt))
     runs = []
     try:
-        for rate in GAINS:
+        for rate in (float(r) for r in args.rates.split(",")):
             for mode in args.modes.split(","):
-                runs.append(serial_run(port, rate, args.seconds, mode, args.stall, args.stalls))
+                runs.append(
+                    serial_run(port, rate, args.seconds, mode, args.stall, args.stalls, reports)
+                )
                 print(f"  done: {mode}-run {rate:g} Hz", file=sys.stderr, flush=True)
     finally:
         proc.terminate()
         proc.wait(10)
-    ms = 1e3
     print(
         f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
         f"{os.cpu_count()} CPUs; scheduling: "
@@ -223,28 +264,17 @@ def main() -> None:
         f"{args.seconds:g} s per run, host stopped {args.stalls} x {args.stall:g} s"
     )
     print()
-    print(
-        "| mode | rate | samples | lost | overruns (*) | longest host gap [s] "
-        "| host period p50 / p99 [ms] | latency p99 [ms] | rms error [N] |"
-    )
-    print("|---|---:|---:|---:|---:|---:|---|---:|---:|")
-    for s in runs:
-        head = f"| {s['mode']}-run | {s['rate']:g} Hz |"
-        if "aborted" in s:
-            print(f"{head} aborted: {s['aborted']} | | | | | | |")
-            continue
-        print(
-            f"{head} {s['samples']} | {s['missed']} | "
-            f"{s['overruns']} ({100 * s['overruns'] / s['samples']:.1f} %) | "
-            f"{s['period_max']:.2f} | {s['period_p50'] * ms:.3f} / {s['period_p99'] * ms:.3f} | "
-            f"{s['latency_p99'] * ms:.3f} | {s['rms_error']:.1f} |"
-        )
+    _table(runs)
     print()
     print(
-        "(*) host-run: commands that reached the device after its next tick (the loop ran "
-        "open for those ticks). device-run: ticks the emulator process itself ran more than a "
-        "period late (descheduled by the OS; it catches up and its plant advances exactly one "
-        "tick per sample, so the emulated loop is unaffected; a real device reports FAULT 5)."
+        "lost: samples missing from the recording. late cmds: host-run commands that reached "
+        "the device after its next tick (from cmd_seq; the loop ran open for those ticks). "
+        "device overruns: ticks whose computation took longer than the period (DSAMPLE / the "
+        "emulator's report; CPU time, so the emulator being descheduled is not one). device "
+        "clock: period p50 and |period - nominal| p99 / max from the device's timestamps. "
+        "emulator wake-up: how late the emulator process woke for a tick (its OS's scheduling "
+        "latency, measured by the emulator in the same run), and the ticks it woke more than "
+        "a period late and caught up."
     )
     if args.no_costs:
         return
@@ -254,6 +284,43 @@ def main() -> None:
     print("|---|---:|")
     for name, t in costs.items():
         print(f"| {name} | {t * 1e6:.1f} |")
+
+
+def _table(runs: list[dict]) -> None:
+    ms = 1e3
+    print(
+        "| mode | rate | samples | lost | late cmds | device overruns (computation p99 / max "
+        "[ms]) | device clock p50 / "
+        "jitter p99 / max [ms] | emulator wake-up p99 / max [ms], late ticks | longest host "
+        "gap [s] | rms error [N] |"
+    )
+    print("|---|---:|---:|---:|---:|---:|---|---|---:|---:|")
+    for s in runs:
+        head = f"| {s['mode']}-run | {s['rate']:g} Hz |"
+        emu = s.get("emulator") or {}
+        wake = (
+            f"{emu['latency_p99'] * ms:.2f} / {emu['latency_max'] * ms:.1f}, {emu['late_ticks']}"
+            if emu
+            else "n/a"
+        )
+        over = (
+            f"{emu['overruns']} ({emu['compute_p99'] * ms:.3f} / {emu['compute_max'] * ms:.2f})"
+            if emu
+            else "n/a"
+        )
+        if "aborted" in s:
+            print(f"{head} aborted: {s['aborted']} | | | {over} | | {wake} | | |")
+            continue
+        late = "" if s["mode"] == "device" else f"{s['overruns']}"
+        late += f" ({100 * s['overruns'] / s['samples']:.1f} %)" if late else "-"
+        clock = (
+            f"{s['device_period_p50'] * ms:.3f} / {s['device_jitter_p99'] * ms:.3f} / "
+            f"{s['device_jitter_max'] * ms:.1f}"
+        )
+        print(
+            f"{head} {s['samples']} | {s['missed']} | {late} | {over} | {clock} | {wake} | "
+            f"{s['period_max']:.2f} | {s['rms_error']:.1f} |"
+        )
 
 
 def _scheduling(args: argparse.Namespace) -> str:

@@ -234,3 +234,72 @@ def test_the_stage_opens_no_target_of_its_own(tune):
     c.target = None
     with pytest.raises(StageError, match="no target given"):
         bench.run(bench.Params(profile=PROFILE), c)
+
+
+# --------------------------------------------------------------------------- device-run (r3)
+def test_simulator_device_run_is_the_host_run_loop_on_the_same_kernel(tune):
+    """loop: device on the simulator runs the emulator's device loop (the compiled kernel
+    on the target's side); the PID gives the same samples as host-run, bit for bit, and a
+    learning BP-PID stays host-run (said in the results)."""
+    host = bench.run(bench.Params(profile=PROFILE), ctx(tune))
+    dev = bench.run(bench.Params(profile=PROFILE, loop="device"), ctx(tune))
+    loops = {n: c["loop"] for n, c in dev.results["controllers"].items()}
+    assert loops == {"pid": "device", "bppid": "host"}
+    for col in ("force", "valve", "p1", "kp"):
+        a, b = host.datasets[f"pid/{col}"].data, dev.datasets[f"pid/{col}"].data
+        assert np.array_equal(a, b), col
+    # as a DSAMPLE: the output applied from this tick on (host-run: over the last period)
+    assert np.array_equal(dev.datasets["pid/valve_applied"].data, dev.datasets["pid/valve"].data)
+    assert dev.results["checks_failed"] == []
+
+
+def test_simulator_device_run_honours_the_computation_delay():
+    """A PID with delay=1: device-run and host-run agree, and differ from delay=0."""
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.loop import Interlocks, run_loop
+    from hydrocli.daq.target import SimulatorTarget
+    from hydrocli.plant.nonlinear import NonlinearPlant
+    from hydrocli.stages.physics import from_bench
+
+    lock = Interlocks(1.05e4, 9e6, 1e4, sample_timeout=0.05)
+    command = np.r_[np.zeros(10), np.full(190, 4000.0)]
+
+    def loop(delay, device):
+        t = SimulatorTarget(NonlinearPlant(from_bench(Bench())), np.random.default_rng(4), 5.0)
+        t.configure(P.Configure(500.0, valve_limit=24.0))
+        ctrl = PID(3.0, 0.5, 0.0, TS, delay=delay)
+        if device:
+            t.start_device_run(ctrl, command, 1e-3)
+        else:
+            t.start()
+        res = run_loop(
+            t, None if device else ctrl, command, K_fF=1e-3, interlocks=lock,
+            host_timing=False, device_run=device,
+        )  # fmt: skip
+        return res.data
+
+    d1, h1, d0 = loop(1, True), loop(1, False), loop(0, True)
+    assert np.array_equal(d1["force"], h1["force"]) and np.array_equal(d1["valve"], h1["valve"])
+    # the step's output (kp x 4 V) waits a tick with the delay
+    assert abs(d1["valve"][10]) < 0.1 < 1.0 < abs(d0["valve"][10]) and abs(d1["valve"][11]) > 1
+    assert not np.array_equal(d1["force"], d0["force"])
+
+
+def test_simulator_device_run_trip_is_a_device_fault_with_the_tail_recorded():
+    """The target's own force limit (CONFIGURE) trips: 0 V latched, FAULT at the next read,
+    the host records the tail and reports the device fault."""
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.loop import Interlocks, run_loop
+    from hydrocli.daq.target import SimulatorTarget
+    from hydrocli.plant.nonlinear import NonlinearPlant
+    from hydrocli.stages.physics import from_bench
+
+    t = SimulatorTarget(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0))
+    t.configure(P.Configure(500.0, force_limit=3000.0, valve_limit=24.0))
+    t.start_device_run(PID(3.0, 0.5, 0.0, TS), np.full(300, 5000.0), 1e-3)
+    lenient = Interlocks(1e5, 1e9, 1e5, sample_timeout=0.05, fault_tail=0.0)
+    with pytest.raises(DAQError, match=r"DAQ fault: force limit \(force \d+ N beyond 3000 N\)"):
+        run_loop(t, None, np.full(300, 5000.0), K_fF=1e-3, interlocks=lenient, device_run=True,
+                 host_timing=False)  # fmt: skip
+    with pytest.raises(DAQError, match="online-learning"):
+        t.start_device_run(BPPID(TS, rng=np.random.default_rng(1)), np.zeros(3), 1e-3)

@@ -489,3 +489,25 @@ def test_run_link_keeps_an_absolute_schedule_through_a_late_wake_up():
     d.end_run()
     s = stats[-1]
     assert s["overruns"] == 0 and s["late_ticks"] >= 3 and s["latency_max"] >= 0.04
+
+
+def test_cpu_time_the_machine_charges_once_is_interference_not_an_overrun():
+    """Tick 4's CPU time jumps by two periods once (an interrupt or hypervisor exit charged
+    to the thread): re-timed, the computation is fast, so it is no overrun; the run says
+    how many ticks that happened to."""
+    d, stats = _timed_device()
+    cpu = d.cpu_clock
+    calls = {"n": 0}  # readings during tick 4
+
+    def jumpy():
+        calls["n"] += d.k == 4
+        if calls["n"] == 2:  # inside tick 4's computation (its first reading is the start)
+            cpu.t += 0.02
+        return cpu()
+
+    d.cpu_clock = jumpy
+    out = [m for _ in range(8) for m in messages(d.tick())]
+    assert [m.overruns for m in out] == [0] * 8
+    messages(d.handle(P.encode(P.Stop(), 9, 2)))
+    (s,) = stats
+    assert s["overruns"] == 0 and s["interfered"] == 1 and s["compute_max"] >= 0.02

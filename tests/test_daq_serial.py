@@ -13,6 +13,7 @@ import sys
 import threading
 import time
 import tty
+import types
 
 import numpy as np
 import pytest
@@ -390,13 +391,21 @@ def test_device_side_fault_report_reaches_the_host():
             t.close()
 
 
-def test_device_run_loop_matches_the_simulator(tmp_path):
-    """loop: device downloads the PID and the profile; the emulator closes the loop with the
-    same controller code as the simulator target, so the two force traces agree."""
-    sim = bench.run(params(force_noise=0.0), context(tmp_path / "sim"))
+@pytest.mark.parametrize("delay", [0, 1])
+def test_device_run_loop_matches_the_simulator(tmp_path, delay):
+    """loop: device downloads the PID (with its computation delay) and the profile; the
+    emulator closes the loop with the compiled kernel the simulator target's device loop
+    runs, so the two force traces agree (float32 on the wire only)."""
+    ctrl = types.SimpleNamespace(**CTRL.model_dump(), delay=delay)  # PID.from_settings reads it
+    sim_ctx = context(tmp_path / "sim")
+    sim_ctx.controller = ctrl
+    sim = bench.run(params(force_noise=0.0, loop="device"), sim_ctx)
+    assert sim.results["controllers"]["pid"]["loop"] == "device"
     with emulator_pty() as (port, dev):
-        out = bench.run(params(loop="device"), context(tmp_path, target="serial", port=port))
-        assert device_safe(dev) and dev.mode == 1
+        ctx = context(tmp_path, target="serial", port=port)
+        ctx.controller = ctrl
+        out = bench.run(params(loop="device"), ctx)
+        assert device_safe(dev) and dev.mode == 1 and dev.download.delay == delay
     r = out.results["controllers"]["pid"]
     assert r["loop"] == "device" and r["missed"] == 0 and r["timing"]["overruns"] >= 0
     rec = recording(tmp_path)

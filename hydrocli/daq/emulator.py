@@ -19,7 +19,10 @@ thread was descheduled past a deadline, it runs the due ticks at once (the plant
 exactly one period per tick) and records how late it woke -- the *emulator host's scheduling
 latency*, reported per run apart from the device's overruns.  A device **overrun** is a tick
 whose computation (reading, checks, controller, framing; CPU time of the emulator thread, not
-the plant model) took longer than the period.
+the plant model) took longer than the period -- reproducibly: a tick over the period is
+re-timed (the controller step on a copy of its state, the framing, any injected slow work),
+and one that is fast the second time is counted as *interference* (CPU time the machine
+charged to the thread: interrupts, hypervisor exits), apart from the overruns.
 
 Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START (see
 :data:`KINDS` and ``docs/daq-protocol.md`` section 8 for the list).
@@ -259,6 +262,7 @@ class Device:
         self._budget: dict[str, float] = {}
         self._faulted: set[str] = set()
         self._packed: tuple[np.ndarray, ...] = ()
+        self._interfered = 0  # ticks slow once but not when re-timed (the machine's)
         self._latency: list[float] = []  # per tick: how late the emulator woke [s]
         self._compute: list[float] = []  # per tick: the device's computation (CPU) [s]
 
@@ -419,6 +423,7 @@ class Device:
         self._stuck: float | None = None
         self._budget = {s.kind: s.arg or 0.0 for s in self.faults if s.kind in _BUDGETED}
         self._latency, self._compute = [], []
+        self._interfered = 0
         self.controller, self._packed = None, ()
         if mode == P.StartMode.DEVICE_RUN and self.download is not None:
             self.controller = _controller(self.download, self.period, self.c.valve_limit)
@@ -440,7 +445,9 @@ class Device:
         -------
         dict
             ``ticks``, ``rate`` [Hz], ``mode``; ``overruns`` (ticks whose computation took
-            longer than the period) with ``compute_p99`` and ``compute_max`` [s] (CPU time);
+            longer than the period, also when re-timed) with ``compute_p99`` and
+            ``compute_max`` [s] (CPU time, as first measured); ``interfered`` (ticks over the
+            period once but not when re-timed: CPU time the machine charged to the thread);
             the emulator host's scheduling latency (how late it woke for a tick)
             ``latency_p50``, ``latency_p99``, ``latency_max`` [s] and ``late_ticks`` (woke
             more than a period late: ticks it caught up, not device overruns).
@@ -452,6 +459,7 @@ class Device:
             "rate": 1.0 / self.period if self.cfg else 0.0,
             "mode": "device" if self.mode == P.StartMode.DEVICE_RUN else "host",
             "overruns": self.overruns,
+            "interfered": self._interfered,
             "compute_p99": float(np.percentile(comp, 99)),
             "compute_max": float(comp.max()),
             "latency_p50": float(np.percentile(lat, 50)),
@@ -498,23 +506,45 @@ class Device:
         out.insert(0, self._inject(t, self._send(sample)))
         out.append(trip)  # the SAMPLE that showed the trip comes first, then the FAULT
         out.append(self._forced_fault(t))
-        self._slow_computation(c0)
+        slow = self._slow_computation(c0)
         compute = self.cpu_clock() - c0
-        if compute > self.period:
-            self.overruns += 1  # reported from the next DSAMPLE on
+        if compute > self.period:  # reproducible, or CPU time the machine charged to us?
+            if self._replay(sample, slow) > self.period:
+                self.overruns += 1  # reported from the next DSAMPLE on
+            else:
+                self._interfered += 1
         self._latency.append(float(latency))
         self._compute.append(compute)
         self.k += 1
         return b"" if self.stalled else b"".join(out)
 
-    def _slow_computation(self, c0: float) -> None:
-        """``slow`` fault: this tick's computation takes 1.5 periods of CPU (busy)."""
+    def _slow_computation(self, c0: float) -> float:
+        """``slow`` fault: this tick's computation takes 1.5 periods of CPU (busy); returns
+        the CPU time the fault adds to the tick's work (0 without it)."""
         for _ in self._active(self._time(), "slow"):
             if self._budget.get("slow", 0) > 0:
                 self._budget["slow"] -= 1
                 while self.cpu_clock() - c0 < 1.5 * self.period:
                     pass
-                return
+                return 1.5 * self.period
+        return 0.0
+
+    def _replay(self, sample: P.Sample | P.DSample, slow: float) -> float:
+        """CPU time of the tick's work done again: the controller step on a copy of its
+        state, the framing, and any injected slow work.  A computation that is really slow
+        is slow again; a one-off excess was the machine's (interrupts, hypervisor exits
+        charged to the thread's CPU time)."""
+        c0 = self.cpu_clock()
+        if self._packed:
+            cp, cs, w, vel, scratch = self._packed
+            r = sample.setpoint if isinstance(sample, P.DSample) else 0.0
+            kf = self.download.sensor_gain if self.download else 1.0
+            y = sample.values[0] if sample.values else 0.0
+            kernels.controller_step(cp, cs.copy(), w.copy(), vel.copy(), scratch, r * kf, y * kf)
+        P.encode(sample, 0, self.version)
+        while self.cpu_clock() - c0 < slow:
+            pass
+        return self.cpu_clock() - c0
 
     def _time(self) -> float:
         """The device's timestamp of this tick (its own clock: slow with ``slowclock``)."""
@@ -970,8 +1000,10 @@ def describe_run(stats: dict[str, Any]) -> str:
     ms = 1e3
     return (
         f"daq-emulator: {stats['mode']}-run of {stats['ticks']} ticks at {stats['rate']:g} Hz: "
-        f"{stats['overruns']} device overruns (tick computation longer than the period; "
-        f"p99 {stats['compute_p99'] * ms:.3f} ms, max {stats['compute_max'] * ms:.3f} ms); "
+        f"{stats['overruns']} device overruns (tick computation longer than the period, "
+        f"also when re-timed; p99 {stats['compute_p99'] * ms:.3f} ms, max "
+        f"{stats['compute_max'] * ms:.3f} ms; {stats['interfered']} ticks over it once only: "
+        "CPU time the machine charged); "
         f"emulator wake-up latency p50 {stats['latency_p50'] * ms:.3f} / p99 "
         f"{stats['latency_p99'] * ms:.3f} / max {stats['latency_max'] * ms:.1f} ms, "
         f"{stats['late_ticks']} ticks woken more than a period late (caught up)"

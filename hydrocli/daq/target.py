@@ -23,7 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hydrocli.daq.protocol import Configure, FaultCode
+from hydrocli.daq.protocol import FLAG_HELD, FLAG_SAFE, Configure, FaultCode
 from hydrocli.errors import DAQError
 
 
@@ -215,6 +215,14 @@ def sensor_noise(rng: np.random.Generator, force_std: float, pressure_std: float
 class SimulatorTarget:
     """The nonlinear plant stepped at the loop rate, with sensor noise.
 
+    Host-run (:meth:`start`): the host computes the controller and writes each command.
+    Device-run (:meth:`start_device_run`): the target closes the loop itself, as a v2 DAQ
+    does, with the compiled controller kernel the DAQ emulator's device loop runs
+    (:func:`hydrocli.control.kernels.controller_step`, computation delay included), its own
+    limits from the configuration (a trip latches 0 V and is reported as a device FAULT at
+    the next read), and device-run readings (setpoint, applied valve, gains).  It has no clock
+    of its own to fall behind, so it reports no device overruns.
+
     Parameters
     ----------
     plant : Plant
@@ -247,6 +255,9 @@ class SimulatorTarget:
         self.link_errors: dict[str, int] = {}
         self.cfg: Configure | None = None
         self._running = False
+        self._device: tuple | None = None  # device-run: packed controller, table, gain
+        self._fault: DAQFault | None = None
+        self._safe = False
 
     def open(self) -> None:
         """Open the link (or prepare the simulator)."""
@@ -272,6 +283,36 @@ class SimulatorTarget:
         self._state = self.plant.advance(0.0, 0.0)
         self._t0 = self.clock()
         self._running = True
+        self._device, self._fault, self._safe = None, None, False
+
+    def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
+        """Start a device-run loop: the target runs ``controller`` on ``command`` itself.
+
+        Parameters
+        ----------
+        controller : PID or BPPID
+            Packed for the compiled kernel in its current state (call ``reset()`` first for
+            rest); an online-learning BP-PID is refused, as the protocol refuses it.
+        command : numpy.ndarray
+            Force setpoint per tick [N] (the last one is held past the end).
+        sensor_gain : float
+            K_fF [V/N]: the controller works in sensor volts.
+        """
+        from hydrocli.control import kernels
+
+        if getattr(controller, "learning", False):
+            raise DAQError(
+                "an online-learning BP-PID runs host-run only (the device runs frozen weights)"
+            )
+        self.start()
+        cp, cs, w, vel = kernels.pack(controller)
+        scratch = np.zeros(max(1, int(getattr(controller, "hidden", 0))))
+        table = np.asarray(command, dtype=float)
+        self._device = (cp, cs, w, vel, scratch, table, float(sensor_gain))
+
+    def heartbeat(self) -> None:
+        """Device-run supervision: the simulator needs no sign of life."""
+        pass
 
     def read(self, timeout: float) -> Reading:
         """The next sample.
@@ -287,6 +328,9 @@ class SimulatorTarget:
         """
         if self.cfg is None:
             raise RuntimeError("configure() and start() before read()")
+        if self._fault is not None:  # a device-run trip: the FAULT after its sample
+            fault, self._fault = self._fault, None
+            raise fault
         period = 1.0 / self.cfg.rate
         if self._k > 0:
             self._state = self.plant.advance(self._u, period)
@@ -296,6 +340,8 @@ class SimulatorTarget:
                 time.sleep(delay)
         s = self._state
         n = sensor_noise(self.rng, self.force_noise, self.pressure_noise)
+        if self._device is not None:
+            return self._device_tick(s, n, period)
         r = Reading(
             self._k,
             self._k * period,
@@ -309,6 +355,44 @@ class SimulatorTarget:
         self._k += 1
         self._cmd = -1  # until the host answers this sample
         return r
+
+    def _device_tick(self, s: dict[str, float], n: np.ndarray, period: float) -> Reading:
+        """One tick of the device-run loop (the emulator's ``Device._control``)."""
+        from hydrocli.control import kernels
+
+        cp, cs, w, vel, scratch, table, kf = self._device  # type: ignore[misc]
+        cfg = self.cfg
+        assert cfg is not None
+        k = self._k
+        f, p1, p2, ps = s["force"] + n[0], s["p1"] + n[1], s["p2"] + n[2], s["p_s"] + n[3]
+        if not self._safe:
+            self._check_device_limits(cfg, f, (p1, p2, ps))
+        r = float(table[min(k, table.size - 1)])
+        if self._safe:
+            self._u, gains = 0.0, (0.0, 0.0, 0.0)
+        else:
+            u = kernels.controller_step(cp, cs, w, vel, scratch, r * kf, f * kf)
+            lim = cfg.valve_limit
+            self._u = min(max(u, -lim), lim) if math.isfinite(u) else 0.0
+            gains = kernels.packed_gains(cs)
+        flags = (FLAG_SAFE if self._safe else 0) | (FLAG_HELD if k >= table.size else 0)
+        self._k += 1
+        return Reading(
+            k, k * period, f, p1, p2, ps, k - 1, self._u, setpoint=r, gains=gains, flags=flags
+        )
+
+    def _check_device_limits(self, cfg: Configure, f: float, ps: tuple[float, ...]) -> None:
+        """The device's own limits (CONFIGURE): a trip latches 0 V and a FAULT follows."""
+        if not all(math.isfinite(v) for v in (f, *ps)):
+            self._fault = DAQFault(FaultCode.SENSOR, math.nan, "a channel reads NaN")
+        elif abs(f) > cfg.force_limit:
+            text = f"force {f:.0f} N beyond {cfg.force_limit:.0f} N"
+            self._fault = DAQFault(FaultCode.FORCE_LIMIT, f, text)
+        elif max(ps) > cfg.pressure_limit:
+            p = max(ps)
+            text = f"pressure {p / 1e6:.2f} MPa beyond {cfg.pressure_limit / 1e6:.2f} MPa"
+            self._fault = DAQFault(FaultCode.PRESSURE_LIMIT, p, text)
+        self._safe = self._fault is not None
 
     @property
     def compiled(self) -> bool:

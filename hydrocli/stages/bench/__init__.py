@@ -157,9 +157,10 @@ class Params(StageConfig):
     flush_every: int = Field(200, ge=1, description="samples per recorded (flushed) block")
     loop: Literal["host", "device"] = Field(
         "host",
-        description="who closes the loop on a serial target: the host (any controller), or "
-        "the DAQ (protocol v2: the PID or a frozen BP-PID and the profile are downloaded; an "
-        "online-learning BP-PID still runs on the host)",
+        description="who closes the loop: the host (any controller), or the DAQ (protocol "
+        "v2: the PID or a frozen BP-PID and the profile are downloaded; an online-learning "
+        "BP-PID still runs on the host); on the simulator, device runs the emulator's "
+        "device loop (same compiled controller kernel, the target's own limits)",
     )
     supervisor_watchdog: Duration = Field(
         3.0,
@@ -280,7 +281,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                 except DAQError as exc:
                     if kind != "simulator" or "interlock" not in exc.message:
                         raise  # a real bench stops at a trip; a link fault is no check
-                    per[name] = {"tripped": exc.message, "loop": "host"}
+                    per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
                     continue
             target.stop()
@@ -372,9 +373,9 @@ def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
 
 
 def _on_device(params: Params, kind: str, ctrl: Any) -> bool:
-    """Device-run for this controller: asked for, on a DAQ, and downloadable (an
-    online-learning BP-PID stays host-run)."""
-    return params.loop == "device" and kind == "serial" and not getattr(ctrl, "learning", False)
+    """Device-run for this controller: asked for and downloadable (an online-learning BP-PID
+    stays host-run), on a DAQ or on the simulator (which then runs the emulator's loop)."""
+    return params.loop == "device" and not getattr(ctrl, "learning", False)
 
 
 def _start(
@@ -393,7 +394,10 @@ def _start(
     from hydrocli.daq.serial_target import start_on_device
 
     target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
-    start_on_device(target, ctrl, command, sensor_gain)
+    if target.name == "simulator":
+        target.start_device_run(ctrl, command, sensor_gain)
+    else:
+        start_on_device(target, ctrl, command, sensor_gain)
 
 
 def _supervising(lock: Interlocks, params: Params) -> Interlocks:
