@@ -1,9 +1,12 @@
 """A CLI that starts at once: the stage parameter schemas and ``--help`` load no numerical
-library; ``validate`` loads none of the simulation/plotting stack (units may need pint)."""
+library; ``validate`` loads numpy at most (no scipy, pint or pyDOE3); ``status`` and a no-op
+``run-all`` add h5py and nothing of the simulation/plotting stack.  Import graphs, not
+timings (benchmarks/pipeline_speed.py measures those)."""
 
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -12,10 +15,10 @@ import pytest
 
 from hydrocli import units
 
-#: What the stages compute and plot with (pint imports the top-level scipy package only).
+#: What the stages compute and plot with.
 STACK = ("matplotlib", "numba", "control", "scipy.linalg", "scipy.signal", "scipy.optimize",
          "scipy.stats", "scipy.integrate")  # fmt: skip
-HEAVY = (*STACK, "scipy", "pint", "h5py", "dask")
+HEAVY = (*STACK, "scipy", "pint", "pyDOE3", "h5py", "dask")
 
 
 def loaded_after(code: str) -> list[str]:
@@ -46,14 +49,28 @@ def test_help_loads_no_numerical_library():
 
 @pytest.mark.parametrize("name", ["paper", "quick"])
 def test_validate_loads_no_simulation_or_plotting_library(name):
-    """scipy may load: pint imports it, and so does pyDOE3 (the orthogonal-array catalogue
-    the orthogonal stage's design is checked against)."""
+    """Not even scipy or pint: common units come from a table of pint's own factors, and the
+    orthogonal design is fitted from a static table of the arrays' column levels."""
     loaded = loaded_after(
         "import sys\nfrom hydrocli.cli import app\n"
         f"sys.argv = ['hydrocli', 'validate', '{name}']\n"
         "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
     )
-    assert not set(loaded) & {"matplotlib", "numba", "control"}, loaded
+    assert not set(loaded) & {*HEAVY, "pyDOE3"} - {"numpy"}, loaded
+
+
+@pytest.mark.parametrize("command", ["status", "run-all"])
+def test_up_to_date_check_loads_no_simulation_or_plotting_library(quick_run, tmp_path, command):
+    """``status`` and a no-op ``run-all`` read the artefacts (h5py) and nothing heavier."""
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    loaded = loaded_after(
+        "import sys\nfrom hydrocli.cli import app\n"
+        f"sys.argv = ['hydrocli', '{command}', 'quick', '-o', {str(out)!r}, '-q']\n"
+        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
+    )
+    assert "h5py" in loaded  # it did read the artefacts
+    assert not set(loaded) & {*STACK, "scipy", "pint", "pyDOE3", "dask"}, loaded
 
 
 def test_units_of_the_shipped_manifests_read_without_pint():
