@@ -404,12 +404,13 @@ def run(
     _check_inputs(manifest, chosen, inputs_from)
     with _output_lock(manifest, chosen, force, ignore_code), _sigterm_as_interrupt():
         runs: list[StageRun] = []
-        states: dict[str, StageStatus] = {}
+        changed = _stale_before(manifest, chosen[0], ignore_code) if chosen else set()
         for stage in chosen:
             interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
-            # the states change only when a stage runs: checked again after each run only
-            states = states or {s.stage: s for s in status(manifest, ignore_code=ignore_code)}
-            st = states[stage]
+            # each stage is checked when its turn comes, after the earlier ones ran: those
+            # are up to date then, so only the stale stages before the range propagate
+            # (what status() would say now, without re-reading every artefact each time)
+            st = _stage_status(manifest, stage, changed, ignore_code)
             forced = force is True or (isinstance(force, set) and stage in force)
             if st.state == UP_TO_DATE and not forced:
                 _figures_if_missing(manifest, stage, figure_formats)
@@ -422,8 +423,21 @@ def run(
             runs.append(
                 _run_stage(manifest, stage, reason, strict, options, reporter, figure_formats)
             )
-            states = {}
         return runs
+
+
+def _stale_before(manifest: Manifest, first: str, ignore_code: bool) -> set[str]:
+    """Artefacts of the stages before ``first`` (outside the range) that are not up to date.
+
+    No stage of the range can change them (a stage reads only earlier stages' artefacts).
+    """
+    changed: set[str] = set()
+    for stage in manifest.stages:
+        if stage == first:
+            break
+        if _stage_status(manifest, stage, changed, ignore_code).state != UP_TO_DATE:
+            changed.add(manifest.writes(stage))
+    return changed
 
 
 def upstream(manifest: Manifest, chosen: list[str]) -> list[str]:
