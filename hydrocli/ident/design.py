@@ -13,7 +13,12 @@ The rules (docs/identification.md states them with their reasons):
   ``1/sqrt 2`` at ``omega h / 2 = 1.39``), which then lies at ``BAND_FACTOR`` times the
   crossover;
 * **amplitude** -- open loop: the valve-command span that moves the force by about
-  ``FORCE_FRACTION`` of the sensor range at the plant's response to the hold-length steps;
+  ``FORCE_FRACTION`` of the sensor range at the plant's response to the hold-length steps,
+  at most the *small-signal* command: the opening at which the metering edges' pressure-flow
+  coefficient ``K_q |x_v| / (2 (p_s - |p_L|))`` reaches ``SMALL_SIGNAL_FRACTION`` of the
+  leakage coefficient the linearisation has at the null (a critically centred valve's
+  ``K_ce`` grows with the opening, and ``K_ce`` sets the static gain ``K_q A_p / K_ce``: a
+  larger excitation identifies a large-signal gain several times below the linearisation's);
   closed loop: a force band of ``FORCE_FRACTION`` of the sensor range around its middle,
   narrowed so the controller's first-sample kick ``kp * span * K_fF`` stays inside its output
   limit.
@@ -38,7 +43,9 @@ __all__ = [
     "BAND_FACTOR",
     "HOLD_RULE",
     "FORCE_FRACTION",
+    "SMALL_SIGNAL_FRACTION",
     "PlantFacts",
+    "small_signal_command",
     "Design",
     "gain_crossover",
     "plant_facts",
@@ -57,6 +64,10 @@ BAND_FACTOR = 2.0
 HOLD_RULE = 2.78
 #: Fraction of the sensor range the excitation moves the force over.
 FORCE_FRACTION = 0.2
+#: Largest opening's orifice pressure-flow coefficient over the null leakage coefficient: over
+#: uniform levels in [-a, a] the mean opening is a / 2, so the effective K_ce (and the static
+#: gain) stays within 1 + SMALL_SIGNAL_FRACTION / 2 = 1.25x of the linearisation's.
+SMALL_SIGNAL_FRACTION = 0.5
 
 
 @dataclass(frozen=True)
@@ -73,12 +84,16 @@ class PlantFacts:
         Static gain, valve command [V] -> sensor [V].
     poles : numpy.ndarray
         The linearisation's poles [rad/s].
+    small_signal : float or None, optional
+        Largest valve command [V] around the operating point for which the linearisation
+        holds (:func:`small_signal_command`); None: not known (no bound).
     """
 
     slowest_time_constant: float
     crossover: float | None
     dc_gain: float
     poles: np.ndarray
+    small_signal: float | None = None
 
 
 @dataclass(frozen=True)
@@ -162,6 +177,34 @@ def plant_facts(ss: Any, pid: PID) -> PlantFacts:
         dc_gain=float(np.real(control.dcgain(ss))),
         poles=poles,
     )
+
+
+def small_signal_command(
+    flow_gain: float, leakage: float, pressure_drop: float, command_to_opening: float
+) -> float:
+    """Largest valve command [V] for which the null linearisation's ``K_ce`` still holds.
+
+    A metering edge open by ``x_v`` adds ``K_q |x_v| / (2 dp)`` to the pressure-flow
+    coefficient; this is the command at which that reaches :data:`SMALL_SIGNAL_FRACTION` of
+    the leakage coefficient ``C_l + C_tp`` the linearisation has at the null.
+
+    Parameters
+    ----------
+    flow_gain : float
+        ``K_q``, flow per unit opening at the operating point [m^3/s].
+    leakage : float
+        Null leakage plus cross leakage, ``C_l + C_tp`` [m^3/s/Pa].
+    pressure_drop : float
+        ``p_s - |p_L|`` at the operating point [Pa].
+    command_to_opening : float
+        Opening per volt of valve command, ``K_a / i_n`` [1/V].
+
+    Returns
+    -------
+    float
+    """
+    opening = SMALL_SIGNAL_FRACTION * leakage * 2.0 * pressure_drop / flow_gain
+    return opening / command_to_opening
 
 
 def hold_band_edge(hold: float) -> float:
@@ -257,12 +300,25 @@ def _open_levels(facts, hold, range_v, output_limit, rules) -> tuple[float, floa
     # a * |K| * sqrt(h / (2 tau)) for uniform levels in [-a, a] (a/sqrt 3 rms, h << tau)
     spread = abs(facts.dc_gain) * math.sqrt(hold / (2.0 * facts.slowest_time_constant) / 3.0)
     a = min(FORCE_FRACTION * range_v / max(spread, 1e-12), output_limit)
+    small = facts.small_signal
+    limited = small is not None and small < a
+    if limited:
+        a = float(small)  # type: ignore[arg-type]
     rules["levels"] = {
         "value": [-a, a],
         "unit": "V",
         "rule": f"valve command +-a around the null: force std ~ {FORCE_FRACTION:g} x sensor "
         f"range ({range_v:g} V) at the plant's static gain {facts.dc_gain:.4g} through the "
-        "slowest pole, within the controller's output limit",
+        "slowest pole, within the controller's output limit"
+        + (
+            f", at most the small-signal command {small:.4g} V (the valve's pressure-flow "
+            f"coefficient at the largest opening <= {SMALL_SIGNAL_FRACTION:g} x the null "
+            "leakage: a larger opening lowers the static gain the record shows)"
+            if small is not None
+            else ""
+        ),
+        "small_signal": small,
+        "limited_by": "small_signal" if limited else "force_spread_or_output_limit",
     }
     return -a, a
 

@@ -25,6 +25,10 @@ if TYPE_CHECKING:  # imported where used (light imports)
 
 __all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_point", "linearise"]
 
+#: Largest scaled residual of an accepted equilibrium (:func:`operating_point`): 1 Pa/s of
+#: pressure rate, 1 um/s^2 of acceleration, 1 Pa of load-pressure error.
+EQUILIBRIUM_TOLERANCE = 1e-6
+
 #: Parameters of :class:`LinearModel`, in the order of its fields.
 PARAMETERS = (
     "K_a",
@@ -308,7 +312,9 @@ def operating_point(
     leak = (p.C_l + p.C_tp) * p_L / (p.K_v * np.sqrt(max(p_s - abs(p_L), 1.0) / 2.0))
     z0 = np.array([leak, (p_s + p_L) / 2, (p_s - p_L) / 2, p.A_p * p_L / p.K, p_s]) / scale
     z, _, ok, msg = fsolve(residual, z0, full_output=True, xtol=1e-13)
-    if ok != 1:
+    if ok != 1 and not np.max(np.abs(residual(z))) <= EQUILIBRIUM_TOLERANCE:
+        # "not making good progress" also ends a solve stuck at rounding level: accept a
+        # solution whose residual is that small, else fail
         raise ValueError(f"no equilibrium at p_s={p_s} Pa, p_L={p_L} Pa: {msg}")
     xv, p1, p2, x, ps = z * scale
     return np.array([xv, p1, p2, x, 0.0, ps]), float(xv), par

@@ -11,6 +11,7 @@ compare the record actually made with the plant.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -27,8 +28,14 @@ __all__ = ["resolve", "record_checks"]
 
 def _facts(plant: PlantParams, ctx: StageContext, force: float) -> ed.PlantFacts:
     p_s = float(settled_supply_pressure(plant, plant.p_relief))
-    ss = linearise(plant, p_s, force / plant.A_p)
-    return ed.plant_facts(ss, PID.from_settings(ctx.controller))
+    p_L = force / plant.A_p
+    ss = linearise(plant, p_s, p_L)
+    facts = ed.plant_facts(ss, PID.from_settings(ctx.controller))
+    drop = max(p_s - abs(p_L), 1.0)
+    small = ed.small_signal_command(
+        plant.K_v * math.sqrt(drop / 2.0), plant.C_l + plant.C_tp, drop, plant.K_a / plant.i_n
+    )
+    return dataclasses.replace(facts, small_signal=small)
 
 
 def _excitation_update(ex: Any, d: ed.Design, duration: float) -> dict:
