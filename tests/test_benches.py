@@ -6,6 +6,8 @@ each).  For each bench:
 - every orthogonal run is stable, or the stage says why not ("no conclusion" with a reason);
 - identification's validation fit reaches the stage's trust threshold, 70 % (NRMSE fit):
   below it the model explains too little of the validation record to tune a controller on;
+- the identified static gain is compared with the simulator's linearisation (the
+  ``dc_gain_factor`` check is evaluated, not skipped) and lies within its 1.5x factor;
 - the tuned and the bench-simulator overshoot of each controller agree within 5 percentage
   points on the same half-range step (tune simulates the identified linear model, bench the
   nonlinear plant: a larger gap means the tuning's prediction cannot be trusted on this bench);
@@ -53,12 +55,8 @@ PAPER_MARKS = (
     "Kp=0.53",
 )
 
-#: Known shortfalls of stages other than sizing/pressure_sweep (their helpers' work), by bench
-KNOWN_LOW_FIT = {
-    "stiff-load": "the orthogonal selection frees K_q and omega_r only; on the stiff load "
-    "(omega_h ~ 1300 rad/s) the fitted Eq.-12 structure stays near 67 % (identify/orthogonal "
-    "stages, helpers i14-identify and i14-orthogonal)",
-}
+#: identify's static-gain factor limit (the dc_gain_factor check) [x]
+DC_GAIN_FACTOR = 1.5
 
 _RUNS: dict[str, tuple[Path, int, str]] = {}
 
@@ -109,10 +107,25 @@ def test_identification_fit_is_trustworthy(bench_runs, name):
     assert code == 0
     fit = next(c for c in results(out, "identify")["checks"] if c["name"] == "validation_fit")
     assert fit["limit"] == FIT_THRESHOLD
-    ok = fit["value"] is not None and fit["value"] >= FIT_THRESHOLD
-    if not ok and name in KNOWN_LOW_FIT:
-        pytest.xfail(f"{fit['message']}: {KNOWN_LOW_FIT[name]}")
-    assert ok, fit["message"]
+    assert fit["value"] is not None and fit["value"] >= FIT_THRESHOLD, fit["message"]
+
+
+@pytest.mark.parametrize("name", BENCHES)
+def test_identified_static_gain_matches_the_linearisation(bench_runs, name):
+    out, code, _ = bench_runs(name)
+    assert code == 0
+    r = results(out, "identify")
+    assert not any(c["name"] == "dc_gain_factor" for c in r["checks_not_evaluated"])
+    dc = next(c for c in r["checks"] if c["name"] == "dc_gain_factor")
+    assert dc["limit"] == DC_GAIN_FACTOR
+    assert dc["passed"] and dc["value"] <= DC_GAIN_FACTOR, dc["message"]
+    # the check's number is the audit's ratio of the model to the simulator's linearisation
+    ratio = r["audit"]["dc_gain"]["ratio"]
+    assert math.isclose(dc["value"], max(ratio, 1 / ratio))
+    assert math.isclose(ratio, r["dc_gain"] / r["audit"]["dc_gain"]["linearisation"])
+    # the record the bench derives sees the slowest pole (datagen's design rule)
+    rec = r["audit"]["record"]
+    assert rec["duration"] >= 0.9 * rec["record_needed"]
 
 
 def _tune_overshoot(tune: dict, controller: str) -> float:
@@ -136,25 +149,6 @@ def test_tuned_and_bench_overshoot_agree(bench_runs, name):
         c = row["controller"]
         gaps[c] = abs(_tune_overshoot(tune, c) - float(row["overshoot"]))
     bad = {c: round(g, 1) for c, g in gaps.items() if not (g <= OVERSHOOT_TOLERANCE)}
-    # the bench stage simulates tune's model and the bench's own linearisation on its profile:
-    # when the linearisation matches the bench and the identified model does not, the gap is
-    # the identification's (identify stage), and the bench's check says so
-    ident = {
-        c
-        for c in bad
-        if abs(
-            bench["predicted"][c]["linearised"]["overshoot"]
-            - bench["controllers"][c]["step"]["overshoot"]
-        )
-        <= OVERSHOOT_TOLERANCE
-        and f"{c}_overshoot_vs_tune" in bench["checks_failed"]
-    }
-    if bad and set(bad) <= ident | {"bppid"}:
-        pytest.xfail(
-            f"tuned vs bench overshoot differ {bad}: the bench's linearisation agrees with the "
-            "bench, tune's identified model does not (identification; the bench stage's "
-            "overshoot_vs_tune check fails and says so)"
-        )
     if set(bad) == {"bppid"}:
         pytest.xfail(
             f"BP-PID tuned vs bench overshoot differ by {bad['bppid']} points: its default "

@@ -1,7 +1,7 @@
 # Stiff load: 50 mm bore pushing against a 20 kN/mm frame (20 kg moving mass).
 # One of the six bench manifests that CI runs end to end (tests/test_benches.py).  Stage
-# parameters are sized for a short run (short sweeps and records); remove them to get the
-# bench-derived defaults.  Keys marked REQUIREMENT say what the bench must do; DERIVED ones
+# parameters are sized for a short run (short sweeps, tuning and bench profile; the
+# identification record is the bench-derived one); remove them to get the bench defaults.  Keys marked REQUIREMENT say what the bench must do; DERIVED ones
 # follow from other values (the comment says from what); the rest are data-sheet values.
 experiment: stiff-load
 description: >
@@ -94,18 +94,13 @@ stages:
       xi_h: {scale: [0.8, 1.0, 1.2]}
     amplitude: 1 V            # DERIVED: 10 % of the sensor range (0.8 kN)
     duration: 0.5 s
-  datagen:                    # short record for CI
-    writes: datagen
-    configuration: closed_loop
-    duration: 6 s
-    sample_time: 2 ms
-    excitation: {kind: random_steps, n_steps: 150, low: 0 N, high: 6.4 kN}   # DERIVED: 0-80 % of the range
+  datagen:                    # the bench's own experiment: open loop around the valve's
+    writes: datagen           # null, record >= 10 x the slowest time constant, sample
+                              # time, hold and small-signal levels from the linearisation
     noise_std: 8 N            # DERIVED: 0.1 % of the range
-  identify:
+  identify:                   # estimation / validation: the record's halves
     reads: [datagen, orthogonal]
     writes: identify
-    estimation: {start: 0 s, stop: 3 s}
-    validation: {start: 3 s, stop: 6 s}
   tune:
     reads: [identify]
     writes: tune

@@ -9,7 +9,7 @@ the mean, and it is unbounded below.  It depends on how the model's initial stat
 from __future__ import annotations
 
 import numpy as np
-from scipy import stats
+from scipy import signal, stats
 
 __all__ = ["fit_percent", "residual_analysis"]
 
@@ -48,7 +48,8 @@ def _xcorr(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
     a, b = a - a.mean(), b - b.mean()
     n = a.size
     scale = n * a.std() * b.std()
-    full = np.correlate(a, b, mode="full")  # lags -(n-1)..(n-1)
+    # lags -(n-1)..(n-1); by FFT: the direct sum is O(n^2), minutes on a 10^5-sample record
+    full = signal.correlate(a, b, mode="full", method="fft")
     mid = n - 1
     r = full[mid - max_lag : mid + max_lag + 1]
     return r / scale if scale > 0 else np.zeros_like(r)

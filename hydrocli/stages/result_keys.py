@@ -211,6 +211,10 @@ RESULT_KEYS: dict[str, dict[str, ResultKey]] = {
         ),
         "checks": _K("", "each conclusion against its threshold (name, value, limit, passed)"),
         "checks_failed": _K("", "names of the failed checks"),
+        "checks_not_evaluated": _K("", "checks that cannot be evaluated here: name, reason"),
+        "confounded": _K(
+            "", "parameters fixed at nominal as confounded: pair, correlation, fixed, value (SI)"
+        ),
     },
     "tune": {
         "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),

@@ -106,6 +106,15 @@ class Checks(Strict):
         "95 % interval of about +-20 %, the spread of the plant's own tolerances (flow gain, "
         "leakage); beyond it the data do not pin the parameter down",
     )
+    max_parameter_correlation: float = Field(
+        0.99,
+        gt=0.0,
+        lt=1.0,
+        description="largest |correlation| of two identified parameters (from the output-error "
+        "fit's Fisher information): above it the data determine only their combination (two "
+        "parameters acting alike on the record, e.g. a pole far below the record's band and "
+        "the gain), and one of them is fixed at its nominal value (``confounded``)",
+    )
     max_dc_gain_factor: float = Field(
         1.5,
         gt=1.0,
@@ -125,6 +134,19 @@ class Params(StageConfig):
         None,
         description="known spool lag added to Eq. 13 (default: bench.valve.time_constant; "
         "0 = Eq. 13 exactly, a pure-gain valve)",
+    )
+    gain_parameter: str | None = Field(
+        "K_q",
+        description="freed beside the orthogonal selection when that selection has no "
+        "parameter that moves the static gain (K_a, K_sv, K_q, K_ce, A_p, K_fF): the leakage "
+        "pole alone cannot set it, and the audit's static-gain check needs it free; null: "
+        "take the selection as it is (the check is then reported as not evaluable)",
+    )
+    confounded: Literal["fix", "warn"] = Field(
+        "fix",
+        description="two identified parameters correlated above checks.max_parameter_"
+        "correlation: fix the later-listed one at its nominal value and fit again (fix), or "
+        "only warn (warn)",
     )
     fixed: dict[str, float] = Field(
         default_factory=dict,
@@ -167,6 +189,15 @@ class Params(StageConfig):
         bad = [n for n in v if n not in fields]
         if bad:
             raise ValueError(f"unknown parameter(s) {bad}; known: {fields}")
+        return v
+
+    @field_validator("gain_parameter")
+    @classmethod
+    def _gain_known(cls, v: str | None) -> str | None:
+        from hydrocli.ident.model import GAIN_PARAMETERS
+
+        if v is not None and v not in GAIN_PARAMETERS:
+            raise ValueError(f"{v!r} does not move the static gain; use one of {GAIN_PARAMETERS}")
         return v
 
     @field_validator("parameters")
@@ -218,7 +249,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         If ``require_convergence`` is set and the output-error fit did not converge.
     """
     from hydrocli.ident.evaluate import fit_table
-    from hydrocli.ident.model import Structured
     from hydrocli.stages.identify import audit
 
     rec = _record(ctx)
@@ -229,9 +259,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         if params.valve_time_constant is None
         else params.valve_time_constant
     )
-    structure = Structured(nominal, tuple(free), tau_v)
     prep = _prepare(params, rec.t, rec.u, rec.y)
-    fits = _fit_all(structure, params, rec, prep, warnings)
+    structure, fits, confounded = _fit_unconfounded(
+        nominal, free, tau_v, params, rec, prep, warnings
+    )
+    free = list(structure.free)
     windows = _windows(rec, prep, params)
     table = fit_table(_models(structure, fits), windows)
     ds = _model_and_fit_datasets(fits, windows, params)
@@ -242,12 +274,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             "model misses dynamics or nonlinearity, and the standard errors, which assume white "
             "residuals, understate the real uncertainty"
         )
-    _collinearity(fits.pre["oe"], warnings)
+    _collinearity(fits.pre["oe"], warnings, params.checks.max_parameter_correlation)
     _plain_uncertainty(fits.plain, params, warnings)
     _nominal_note(table, params, warnings)
     a = audit.audit(fits, structure, prep, rec.dg, ctx)
     ds |= a.datasets
-    checks = _checks(params, table, fits, a.results)
+    checks, not_evaluated = _checks(params, table, fits, a.results, structure)
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
@@ -259,6 +291,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "valve_time_constant": tau_v,
         "free": list(free),
         "parameters_source": source,
+        "confounded": confounded,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
         "experiment": _experiment(rec.dg),
@@ -274,6 +307,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "audit": a.results,
         "checks": checks,
         "checks_failed": checks_failed(checks),
+        "checks_not_evaluated": not_evaluated,
         "warnings": warnings,
     }
     closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF, warnings)
@@ -357,6 +391,57 @@ class Fits:
     final: LinearModel
     model_source: str
     final_tf: tuple
+
+
+def _fit_unconfounded(
+    nominal: LinearModel,
+    free: list[str],
+    tau_v: float,
+    params: Params,
+    rec: Record,
+    prep,
+    warnings: list[str],
+) -> tuple[Structured, Fits, list[dict]]:
+    """Fit; while two free parameters are confounded (``confounded: fix``), fix one and refit.
+
+    Of the most correlated pair the later-listed parameter is fixed at its nominal value (the
+    orthogonal ranking and a manifest list name the more important one first); the fit is
+    repeated with the others until no pair exceeds ``checks.max_parameter_correlation``.
+    """
+    from hydrocli.ident.model import Structured
+
+    limit = params.checks.max_parameter_correlation
+    confounded: list[dict] = []
+    while True:
+        structure = Structured(nominal, tuple(free), tau_v)
+        fits = _fit_all(structure, params, rec, prep, warnings)
+        pair = _most_correlated(fits.pre["oe"], limit)
+        if pair is None or params.confounded != "fix" or len(free) < 2:
+            return structure, fits, confounded
+        (a, b), corr = pair
+        value = float(getattr(nominal, b))
+        confounded.append({"pair": [a, b], "correlation": corr, "fixed": b, "value": value})
+        warnings.append(
+            f"{a} and {b} are confounded on this record (correlation {corr:+.4f}, above "
+            f"{limit:g}): the data determine only their combination, so {b} is fixed at its "
+            f"nominal {value:.4g} and the fit repeated with {[n for n in free if n != b]}"
+        )
+        free = [n for n in free if n != b]
+
+
+def _most_correlated(e: Estimate, limit: float) -> tuple[tuple[str, str], float] | None:
+    """The pair of parameters most correlated above ``limit`` (Fisher information), if any.
+
+    A non-finite correlation (rank-deficient Jacobian) counts as confounded.
+    """
+    c = np.asarray(e.correlation, float)
+    best: tuple[tuple[str, str], float] | None = None
+    for i in range(len(e.names)):
+        for j in range(i + 1, len(e.names)):
+            r = float(c[i, j]) if np.isfinite(c[i, j]) else 1.0
+            if abs(r) > limit and (best is None or abs(r) > abs(best[1])):
+                best = ((e.names[i], e.names[j]), r)
+    return best
 
 
 def _fit_all(structure, params: Params, rec: Record, prep, warnings: list[str]) -> Fits:
@@ -463,8 +548,16 @@ def _experiment(dg: Any) -> dict:
     return {"source": source, "configuration": configuration, "approach": approach}
 
 
-def _checks(params: Params, table: dict, fits: Fits, a: dict) -> list[dict]:
-    """The stage's conclusions, each against its threshold (CHECKS_CONVENTION)."""
+def _checks(
+    params: Params, table: dict, fits: Fits, a: dict, structure: Structured
+) -> tuple[list[dict], list[dict]]:
+    """The stage's conclusions against their thresholds, and those that cannot be evaluated.
+
+    Returns ``(checks, not_evaluated)`` (CHECKS_CONVENTION); each entry of ``not_evaluated``
+    has the check's ``name`` and the ``reason``.
+    """
+    from hydrocli.ident.model import GAIN_PARAMETERS
+
     c = params.checks
     src = "oe_nls" if fits.model_source == "oe_nls" else "svf_ls"
     fit = table[src]["validation"][params.initial]
@@ -496,7 +589,25 @@ def _checks(params: Params, table: dict, fits: Fits, a: dict) -> list[dict]:
         )
     )
     dc = a["dc_gain"]
-    if dc.get("ratio") is not None:
+    not_evaluated: list[dict] = []
+    if not any(n in GAIN_PARAMETERS for n in structure.free):
+        ratio = dc.get("ratio")
+        not_evaluated.append(
+            {
+                "name": "dc_gain_factor",
+                "reason": f"no free parameter ({', '.join(structure.free)}) moves the static "
+                "gain: the model's gain is the nominal "
+                f"{dc['model']:.3g}, not identified"
+                + (f" (ratio to the linearisation {ratio:.3g})" if ratio is not None else "")
+                + "; free one of "
+                + ", ".join(GAIN_PARAMETERS),
+            }
+        )
+    elif dc.get("ratio") is None:
+        not_evaluated.append(
+            {"name": "dc_gain_factor", "reason": "no truth: imported record (no linearisation)"}
+        )
+    else:
         ratio = dc["ratio"]
         factor = max(ratio, 1.0 / ratio) if ratio > 0 else float("inf")
         out.append(
@@ -530,7 +641,7 @@ def _checks(params: Params, table: dict, fits: Fits, a: dict) -> list[dict]:
             + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
         )
     )
-    return out
+    return out, not_evaluated
 
 
 def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) -> None:
@@ -590,6 +701,13 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
         raise InputError(
             f"{orth.path}: the orthogonal artefact selects no usable parameter ({selected}); "
             "set stages.identify.parameters"
+        )
+    gain = params.gain_parameter
+    if gain is not None and not any(f in GAIN_PARAMETERS for f in free):
+        free.append(gain)
+        warnings.append(
+            f"the orthogonal selection {free[:-1]} has no parameter that moves the static "
+            f"gain: {gain} is freed beside it (stages.identify.gain_parameter)"
         )
     return free, "orthogonal", warnings
 
@@ -695,7 +813,7 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
     return num, den
 
 
-def _collinearity(e: Estimate, warnings: list[str], limit: float = 0.99) -> None:
+def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
     """Warn when two parameters are nearly collinear: the data fix mainly a combination."""
     c = e.correlation
     for i in range(len(e.names)):

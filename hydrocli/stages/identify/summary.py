@@ -19,6 +19,8 @@ def _checks(r: dict) -> list[str]:
             f"| {c['name']} | {_g(c['value'])} {c['unit']} | {c['kind']} {_g(c['limit'])} "
             f"| {verdict}: {c['message']} |"
         )
+    for c in r.get("checks_not_evaluated") or []:
+        rows.append(f"| {c['name']} | — | — | not evaluable: {c['reason']} |")
     return rows
 
 
@@ -79,6 +81,11 @@ def summary_markdown(art: Any) -> str:
         f"experiment: {(r.get('experiment') or {}).get('configuration')}.",
         "",
         *(f"- {k} = {v:.4g}" for k, v in (r.get("parameters") or {}).items()),
+        *(
+            f"- {c['fixed']} fixed at its nominal {c['value']:.4g}: confounded with "
+            f"{c['pair'][0]} (correlation {c['correlation']:+.4f})"
+            for c in r.get("confounded") or []
+        ),
         f"- validation fit: {_g(fit, '.1f')} %",
         "",
         "## Audit",
