@@ -54,8 +54,39 @@ def ctx():
     return StageContext("datagen", Bench(), ControllerConfig(), 7)
 
 
-def test_bench_defaults_pass_their_checks():
-    out = datagen.run(datagen.Params(noise_std="10 N"), ctx())
+@pytest.fixture(scope="module")
+def default_record():
+    """The bench-default experiment (open loop, every value derived), noise 10 N."""
+    return datagen.run(datagen.Params(noise_std="10 N"), ctx())
+
+
+def test_small_signal_command_keeps_the_orifice_term_below_the_leakage():
+    plant = from_bench(Bench())
+    p_s = 6e6
+    K_q = plant.K_v * math.sqrt(p_s / 2)
+    leak = plant.C_l + plant.C_tp
+    a = ed.small_signal_command(K_q, leak, p_s, plant.K_a / plant.i_n)
+    opening = a * plant.K_a / plant.i_n
+    # at that command the metering edges' K_c is SMALL_SIGNAL_FRACTION of the null leakage
+    assert K_q * opening / (2 * p_s) == pytest.approx(ed.SMALL_SIGNAL_FRACTION * leak)
+    f = facts()
+    c, s = ControllerConfig(), Bench().sensor
+    args = (c.sample_time, s.range, s.gain, "open_loop", c.kp, c.output_limit)
+    free = ed.design(f, *args)
+    bound = ed.design(
+        ed.PlantFacts(
+            *(getattr(f, k) for k in ("slowest_time_constant", "crossover", "dc_gain", "poles")),
+            small_signal=0.5 * free.high,
+        ),
+        *args,
+    )
+    assert bound.high == pytest.approx(0.5 * free.high)
+    assert bound.rules["levels"]["limited_by"] == "small_signal"
+    assert free.rules["levels"]["limited_by"] != "small_signal"
+
+
+def test_bench_defaults_pass_their_checks(default_record):
+    out = default_record
     r = out.results
     assert r["loop"] == "open_loop"
     assert r["record_rules"]["duration"]["source"] == "derived"
@@ -66,9 +97,32 @@ def test_bench_defaults_pass_their_checks():
         "nyquist_above_crossover",
     }
     assert r["excitation_band"]["high"] >= 2 * r["record_rules"]["crossover"] * 0.99
-    # the force moves over a useful part of the sensor range, inside it
+    # the levels keep the valve in its small-signal range (the linearisation's K_ce), and the
+    # force still moves well above the sensor noise, inside the range
+    levels = r["record_rules"]["levels"]
+    assert levels["limited_by"] == "small_signal"
+    assert r["excitation"]["high"] == pytest.approx(levels["small_signal"])
     y = out.datasets["y"].data
-    assert 0.05 * 1e4 < np.std(y) < 0.5 * 1e4
+    assert 5 * 10.0 < np.std(y) < 0.5 * 1e4
+
+
+def test_bench_default_record_identifies_the_static_gain(default_record):
+    """Open loop, record >= 10 slowest time constants, small-signal levels: the identified
+    static gain matches the simulator's linearisation (the identify stage's check passes)."""
+    from hydrocli.stages import identify
+
+    class Art:
+        data = {k: v.data for k, v in default_record.datasets.items()}
+        results = default_record.results
+
+        def __getitem__(self, k):
+            return self.data[k]
+
+    ictx = StageContext("identify", Bench(), ControllerConfig(), 1, inputs={"datagen": Art()})
+    r = identify.run(identify.Params(parameters=["omega_r", "K_q"], plain_tf=None), ictx).results
+    dc = next(c for c in r["checks"] if c["name"] == "dc_gain_factor")
+    assert dc["passed"], dc["message"]
+    assert r["confounded"] == []
 
 
 def test_short_coarse_record_fails_its_checks():

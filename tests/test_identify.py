@@ -148,6 +148,37 @@ def test_orthogonal_selection_confounded_gain_dropped(record):
     assert any("K_ce is confounded" in w for w in out.results["warnings"])
 
 
+def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
+    """omega_h, xi_h leave the static gain at nominal: K_q (gain_parameter) is freed too."""
+    out = identify.run(
+        params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"]))
+    )
+    assert out.results["free"] == ["omega_r", "xi_h", "K_q"]
+    assert any("K_q is freed" in w for w in out.results["warnings"])
+    assert "dc_gain_factor" in [c["name"] for c in out.results["checks"]]
+    with pytest.raises(ValueError, match="does not move the static gain"):
+        params(gain_parameter="omega_r")
+
+
+def test_static_gain_check_not_evaluable_without_a_gain_parameter(record):
+    """No free parameter moves the gain: the check is not listed (it would pass trivially at
+    the nominal gain) and the results, summary say why."""
+    out = identify.run(
+        params(plain_tf=None, gain_parameter=None, confounded="warn"),
+        ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"])),
+    )
+    r = out.results
+    assert r["free"] == ["omega_r", "xi_h"]
+    assert "dc_gain_factor" not in [c["name"] for c in r["checks"]]
+    (ne,) = r["checks_not_evaluated"]
+    assert ne["name"] == "dc_gain_factor" and "no free parameter" in ne["reason"]
+    assert r["audit"]["dc_gain"]["model"] == pytest.approx(
+        r["audit"]["dc_gain"]["linearisation"] * r["audit"]["dc_gain"]["ratio"]
+    )
+    path_md = identify.summary_markdown(type("A", (), {"results": r})())
+    assert "not evaluable: no free parameter" in path_md
+
+
 def test_no_parameters_is_an_error(record):
     with pytest.raises(InputError, match="no parameters to identify"):
         identify.run(params(), ctx(record))
@@ -210,16 +241,16 @@ def test_imported_linear_record_recovers_its_parameters():
     a = out.results["audit"]  # no truth for a recording: data only, no static-gain check
     assert a["truth"].startswith("none") and "linearisation" not in a["dc_gain"]
     assert "dc_gain_factor" not in [c["name"] for c in out.results["checks"]]
+    (ne,) = out.results["checks_not_evaluated"]
+    assert ne["name"] == "dc_gain_factor" and "no truth" in ne["reason"]
     assert "audit/data/magnitude" in out.datasets
     assert "audit/linearisation/magnitude" not in out.datasets
     assert out.results["checks"][0]["name"] == "validation_fit"
     assert out.results["checks"][0]["passed"]
 
 
-def test_small_signal_open_loop_agrees_with_the_linearisation():
-    """Open-loop small-signal data of the nonlinear plant: Eq. 13 x valve lag reproduces them
-    and the identified K_q omega_r (the integrator gain, which these data fix) matches the
-    linearisation; K_q and omega_r separately are nearly collinear, and that is reported."""
+def _short_open_loop_record():
+    """2 s of open-loop small-signal data: far shorter than the slow pole's 14 s."""
     p = datagen.Params.model_validate(
         {
             "configuration": "open_loop",
@@ -242,21 +273,51 @@ def test_small_signal_open_loop_agrees_with_the_linearisation():
         def __getitem__(self, k):
             return self.data[k]
 
-    out = identify.run(
+    return Art()
+
+
+def _identify_short(**keys):
+    return identify.run(
         params(
             parameters=["K_q", "omega_r"],
             plain_tf=None,
             estimation={"stop": "1 s"},
             validation={"start": "1 s"},
+            **keys,
         ),
-        ctx(Art()),
-    )
-    r = out.results
+        ctx(_short_open_loop_record()),
+    ).results
+
+
+def test_small_signal_open_loop_agrees_with_the_linearisation():
+    """Eq. 13 x valve lag reproduces open-loop small-signal data of the nonlinear plant and the
+    identified K_q omega_r (the integrator gain, which these data fix) matches the
+    linearisation; K_q and omega_r separately are nearly collinear (``confounded: warn``: both
+    kept free, and that is reported)."""
+    r = _identify_short(confounded="warn")
     assert r["fit_percent"]["oe_nls"]["validation"]["carried"] > 99.0
     got = r["parameters"]["K_q"] * r["parameters"]["omega_r"]
     nominal = r["nominal_parameters"]["K_q"] * r["nominal_parameters"]["omega_r"]
     assert got == pytest.approx(nominal, rel=0.02)
     assert any("nearly collinear" in w for w in r["warnings"])
+    assert r["confounded"] == [] and r["free"] == ["K_q", "omega_r"]
+
+
+def test_confounded_parameters_one_fixed_at_nominal_and_refitted():
+    """The default (``confounded: fix``): of the collinear pair the later-listed omega_r is
+    fixed at its nominal value, the fit repeated with K_q alone, and the result says so; the
+    integrator gain the data fix is still matched."""
+    r = _identify_short()
+    (c,) = r["confounded"]
+    assert c["pair"] == ["K_q", "omega_r"] and c["fixed"] == "omega_r"
+    assert abs(c["correlation"]) > 0.99
+    assert r["free"] == ["K_q"] and list(r["parameters"]) == ["K_q"]
+    assert r["model"]["omega_r"] == c["value"]
+    got = r["model"]["K_q"] * r["model"]["omega_r"]
+    nominal = r["nominal_parameters"]["K_q"] * c["value"]
+    assert got == pytest.approx(nominal, rel=0.05)
+    assert any("confounded" in w and "omega_r is fixed" in w for w in r["warnings"])
+    assert not any("nearly collinear" in w for w in r["warnings"])
 
 
 def test_figures_and_summary(result, tmp_path):
