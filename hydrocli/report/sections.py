@@ -701,6 +701,23 @@ def _estimates_table(r: dict) -> Table | None:
     )
 
 
+def _not_evaluated(r: dict) -> str:
+    items = r.get("checks_not_evaluated") or []
+    return "; ".join(f"{c['name']}: {c['reason']}" for c in items) or "none"
+
+
+def _confounded(r: dict) -> str:
+    items = r.get("confounded") or []
+    return (
+        "; ".join(
+            f"{c['fixed']} fixed at nominal {c['value']:.4g} (correlation with "
+            f"{c['pair'][0]} {c['correlation']:+.4f})"
+            for c in items
+        )
+        or "none"
+    )
+
+
 def _not_identified(r: dict) -> str:
     return (
         f"not identified in this run: the free parameters were {', '.join(r['free'])} "
@@ -722,6 +739,8 @@ IDENTIFY = StageSpec(
         Row(_fit("final", "validation"), "fit, validation window", "%", 1.0, ".1f"),
         Row(_fit("plain_tf", "validation"), "plain TF fit, validation window", "%", 1.0, ".1f"),
         Row("estimators.oe_nls.converged", "output-error fit converged"),
+        Row(_confounded, "confounded parameters"),
+        Row(_not_evaluated, "checks not evaluable"),
         Row("io", "input → output"),
         Row("warnings", "warnings"),
     ),
