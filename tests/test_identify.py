@@ -155,6 +155,13 @@ def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
     )
     assert out.results["free"] == ["omega_r", "xi_h", "K_q"]
     assert any("K_q is freed" in w for w in out.results["warnings"])
+    # a selection without the slow pole gets it as well (it sets the gain with K_q)
+    out = identify.run(
+        params(plain_tf=None, confounded="warn"),
+        ctx(record, orthogonal=FakeOrthogonal(["xi_h"])),
+    )
+    assert out.results["free"] == ["xi_h", "K_q", "omega_r"]
+    assert any("freed too" in w for w in out.results["warnings"])
     assert "dc_gain_factor" in [c["name"] for c in out.results["checks"]]
     with pytest.raises(ValueError, match="does not move the static gain"):
         params(gain_parameter="omega_r")

@@ -142,6 +142,13 @@ class Params(StageConfig):
         "pole alone cannot set it, and the audit's static-gain check needs it free; null: "
         "take the selection as it is (the check is then reported as not evaluable)",
     )
+    slow_pole: bool = Field(
+        True,
+        description="free omega_r beside an orthogonal selection that lacks it: with the gain "
+        "parameter it sets the static gain, and a record of >= 10 slowest time constants (the "
+        "datagen default) sees it; on a shorter record the two are confounded and omega_r is "
+        "fixed again (``confounded``)",
+    )
     confounded: Literal["fix", "warn"] = Field(
         "fix",
         description="two identified parameters correlated above checks.max_parameter_"
@@ -708,6 +715,12 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
         warnings.append(
             f"the orthogonal selection {free[:-1]} has no parameter that moves the static "
             f"gain: {gain} is freed beside it (stages.identify.gain_parameter)"
+        )
+    if params.slow_pole and "omega_r" not in free:
+        free.append("omega_r")
+        warnings.append(
+            f"the orthogonal selection {selected} leaves out the slow pole omega_r, which sets "
+            "the static gain with the gain parameter: it is freed too (stages.identify.slow_pole)"
         )
     return free, "orthogonal", warnings
 
