@@ -11,8 +11,10 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
   the bench's simulator target (nonlinear RK4 plant, interlocks) with PID and BP-PID;
 * the robustness Monte Carlo: 1,000 draws x the tuned controllers, compiled, serial;
 * ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
-  that import, ``hydrocli --help``, ``status``, ``validate`` and a no-op ``run-all``;
-* a forced ``run-all``: total wall time and each stage's own time (its ``--json`` output).
+  the bare interpreter, that import, ``hydrocli --help``, ``status``, ``validate`` and a no-op
+  ``run-all``, each with its CPU time (user + system: it moves less with the load);
+* a forced ``run-all``: total wall and CPU time and each stage's own time, its figures
+  included (its ``--json`` output).
 
 The load average is printed before and after: on a shared machine the numbers move with it.
 """
@@ -22,8 +24,10 @@ from __future__ import annotations
 import argparse
 import copy
 import json
+import math
 import os
 import re
+import resource
 import statistics
 import subprocess
 import sys
@@ -43,14 +47,24 @@ def load() -> str:
     return f"{a:.2f} {b:.2f} {c:.2f}"
 
 
-def wall(cmd: list[str], repeat: int) -> float:
-    """Median wall time of a command [s] (it must succeed)."""
-    times = []
+def children_cpu() -> float:
+    """CPU time (user + system) of the finished child processes so far [s]."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def wall(cmd: list[str], repeat: int) -> tuple[float, float]:
+    """Median wall time and median CPU time of a command [s] (it must succeed).
+
+    The CPU time moves less with the machine's load than the wall time does.
+    """
+    times, cpu = [], []
     for _ in range(repeat):
-        t = time.perf_counter()
+        c, t = children_cpu(), time.perf_counter()
         subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True)
         times.append(time.perf_counter() - t)
-    return statistics.median(times)
+        cpu.append(children_cpu() - c)
+    return statistics.median(times), statistics.median(cpu)
 
 
 def import_time_self() -> float:
@@ -61,16 +75,17 @@ def import_time_self() -> float:
     return int(re.split(r"\s*\|\s*", rows[-1])[1]) / 1e6
 
 
-def forced_run(manifest: str, out: Path) -> tuple[float, dict[str, float]]:
+def forced_run(manifest: str, out: Path) -> tuple[float, float, dict[str, float]]:
+    """Wall and CPU time of a forced ``run-all`` [s], and each stage's own wall time."""
     hydro = [sys.executable, "-m", "hydrocli"]
-    t = time.perf_counter()
+    c, t = children_cpu(), time.perf_counter()
     res = subprocess.run(
         [*hydro, "run-all", manifest, "--force", "--json", "--output", str(out)],
         env=ENV, cwd=ROOT, check=True, capture_output=True, text=True,
     )  # fmt: skip
     total = time.perf_counter() - t
     stages = {s["stage"]: s["seconds"] for s in json.loads(res.stdout)["stages"]}
-    return total, stages
+    return total, children_cpu() - c, stages
 
 
 def per_step(fn, n_steps: int, repeat: int) -> float:
@@ -192,10 +207,17 @@ def main() -> None:
         forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
         forced = [forced_run(args.manifest, out) for _ in range(args.repeat)]
         total = statistics.median(f[0] for f in forced)
-        stage_s = {k: statistics.median(f[1][k] for f in forced) for k in forced[0][1]}
+        total_cpu = statistics.median(f[1] for f in forced)
+        stage_s = {k: statistics.median(f[2][k] for f in forced) for k in forced[0][2]}
         m = [args.manifest, "--output", str(out)]
         cli = {
-            "python -X importtime -c 'import hydrocli.cli' (self-reported)": import_time_self(),
+            "python -X importtime -c 'import hydrocli.cli' (self-reported)": (
+                import_time_self(),
+                math.nan,
+            ),
+            "python -c pass (the interpreter alone)": wall(
+                [sys.executable, "-c", "pass"], args.repeat
+            ),
             "python -c 'import hydrocli.cli'": wall(
                 [sys.executable, "-c", "import hydrocli.cli"], args.repeat
             ),
@@ -212,14 +234,16 @@ def main() -> None:
     for name, fast, ref in loops:
         print(f"| {name} | {fast:.2f} | {ref:.1f} | {ref / fast:.0f}x |")
     print()
-    print("| what | wall [s] |")
-    print("|---|---:|")
-    print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} |")
-    for name, s in cli.items():
-        print(f"| `{name}` | {s:.2f} |")
-    print(f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} |")
+    print("| what | wall [s] | CPU [s] |")
+    print("|---|---:|---:|")
+    print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} | |")
+    for name, (s, c) in cli.items():
+        print(f"| `{name}` | {s:.2f} | {'' if math.isnan(c) else f'{c:.2f}'} |")
+    print(
+        f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} | {total_cpu:.2f} |"
+    )
     for stage, s in stage_s.items():
-        print(f"| stage {stage} (forced) | {s:.2f} |")
+        print(f"| stage {stage} (forced, its figures included) | {s:.2f} | |")
     print()
     print(f"load average after: {load()}; median of {args.repeat} runs")
 
