@@ -8,7 +8,6 @@ import os
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,6 +22,7 @@ from pathlib import Path
 from hydrocli.artefacts import OutputLock
 from hydrocli.errors import LockError
 folder, go, rounds = Path(sys.argv[1]), Path(sys.argv[2]), int(sys.argv[3])
+print("ready", flush=True)
 while not go.exists():
     time.sleep(0.001)
 held = overlaps = 0
@@ -64,7 +64,8 @@ def test_simultaneous_starts_never_have_two_holders(tmp_path, stale):
         )
         for _ in range(5)
     ]
-    time.sleep(1.0)  # let every interpreter start and wait for the go file
+    for p in procs:  # every interpreter has started and waits for the go file
+        assert p.stdout is not None and p.stdout.readline().strip() == "ready"
     go.touch()
     counts = [tuple(map(int, p.communicate(timeout=60)[0].split())) for p in procs]
     assert sum(c[1] for c in counts) == 0, counts  # never two holders
