@@ -419,8 +419,10 @@ def _fit_unconfounded(
 
     limit = params.checks.max_parameter_correlation
     confounded: list[dict] = []
+    before = list(warnings)  # the warnings of a discarded fit are dropped with it
     while True:
         structure = Structured(nominal, tuple(free), tau_v)
+        warnings[:] = before
         fits = _fit_all(structure, params, rec, prep, warnings)
         pair = _most_correlated(fits.pre["oe"], limit)
         if pair is None or params.confounded != "fix" or len(free) < 2:
@@ -428,7 +430,7 @@ def _fit_unconfounded(
         (a, b), corr = pair
         value = float(getattr(nominal, b))
         confounded.append({"pair": [a, b], "correlation": corr, "fixed": b, "value": value})
-        warnings.append(
+        before.append(
             f"{a} and {b} are confounded on this record (correlation {corr:+.4f}, above "
             f"{limit:g}): the data determine only their combination, so {b} is fixed at its "
             f"nominal {value:.4g} and the fit repeated with {[n for n in free if n != b]}"
