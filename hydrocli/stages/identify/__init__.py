@@ -5,8 +5,12 @@ needs the *plant*, from the controller
 output u [V] to the force-sensor voltage y = K_fF F [V], so that is the model fitted here --
 with the parameters named in the manifest (``parameters:``, which wins) or else those the
 orthogonal stage selected (``results["selected"]`` of its artefact), the rest fixed at the
-linearisation of the manifest's bench (``from_physical(from_bench(bench))``).  A plain TF of
-given orders is fitted alongside for comparison.
+linearisation of the manifest's bench (``from_physical(from_bench(bench))``).  An orthogonal
+selection is completed with a parameter that moves the static gain (``gain_parameter``) and
+with the slow pole ``omega_r`` (``slow_pole``) where it lacks them; two free parameters the
+data cannot tell apart (correlation above ``checks.max_parameter_correlation``) lose the
+later-listed one to its nominal value (``confounded``).  A plain TF of given orders is fitted
+alongside for comparison.
 
 Estimators: (a) SVF equation-error least squares (:mod:`hydrocli.ident.svf`), then (b) the
 output-error fit on the exact ZOH simulation (:mod:`hydrocli.ident.oe`) started from (a) (or
