@@ -269,8 +269,10 @@ def main() -> None:
     print(
         "lost: samples missing from the recording. late cmds: host-run commands that reached "
         "the device after its next tick (from cmd_seq; the loop ran open for those ticks). "
-        "device overruns: ticks whose computation took longer than the period (DSAMPLE / the "
-        "emulator's report; CPU time, so the emulator being descheduled is not one). device "
+        "device overruns: ticks whose computation took longer than the period, also when "
+        "re-timed (DSAMPLE / the emulator's report; CPU time, so the emulator being "
+        "descheduled is not one; 'once only': over the period at first but not re-timed, CPU "
+        "time the machine charged to the emulator thread). device "
         "clock: period p50 and |period - nominal| p99 / max from the device's timestamps. "
         "emulator wake-up: how late the emulator process woke for a tick (its OS's scheduling "
         "latency, measured by the emulator in the same run), and the ticks it woke more than "
@@ -290,7 +292,7 @@ def _table(runs: list[dict]) -> None:
     ms = 1e3
     print(
         "| mode | rate | samples | lost | late cmds | device overruns (computation p99 / max "
-        "[ms]) | device clock p50 / "
+        "[ms]; ticks over the period once only) | device clock p50 / "
         "jitter p99 / max [ms] | emulator wake-up p99 / max [ms], late ticks | longest host "
         "gap [s] | rms error [N] |"
     )
@@ -304,7 +306,8 @@ def _table(runs: list[dict]) -> None:
             else "n/a"
         )
         over = (
-            f"{emu['overruns']} ({emu['compute_p99'] * ms:.3f} / {emu['compute_max'] * ms:.2f})"
+            f"{emu['overruns']} ({emu['compute_p99'] * ms:.3f} / {emu['compute_max'] * ms:.2f}; "
+            f"{emu['interfered']} once only)"
             if emu
             else "n/a"
         )

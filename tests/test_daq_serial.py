@@ -106,6 +106,9 @@ def test_serial_matches_simulator_within_noise(tmp_path):
     assert device_safe(dev)
     timing = r["controllers"]["pid"]["timing"]
     assert {"period_p50", "period_p99", "latency_max", "overruns"} <= set(timing)
+    # the device clock, from the emulator's stamps (real clock readings at each tick)
+    assert {"device_period_p50", "device_jitter_p99", "device_jitter_max"} <= set(timing)
+    assert "pid_device_rate" in {c["name"] for c in r["checks"]}
     assert "pid/period" in out.datasets and "pid/period" not in sim.datasets
     force = out.datasets["pid/force"].data
     applied = out.datasets["pid/valve_applied"].data

@@ -20,9 +20,10 @@ exactly one period per tick) and records how late it woke -- the *emulator host'
 latency*, reported per run apart from the device's overruns.  A device **overrun** is a tick
 whose computation (reading, checks, controller, framing; CPU time of the emulator thread, not
 the plant model) took longer than the period -- reproducibly: a tick over the period is
-re-timed (the controller step on a copy of its state, the framing, any injected slow work),
-and one that is fast the second time is counted as *interference* (CPU time the machine
-charged to the thread: interrupts, hypervisor exits), apart from the overruns.
+re-timed :data:`RETIMES` times (the controller step on a copy of its state, the framing, any
+injected slow work), and one that is within the period at any re-timing is counted as
+*interference* (CPU time the machine charged to the thread: interrupts, hypervisor exits),
+apart from the overruns.
 
 Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START (see
 :data:`KINDS` and ``docs/daq-protocol.md`` section 8 for the list).
@@ -68,6 +69,9 @@ IDENTITY = "hydrocli daq-emulator (nonlinear plant)"
 MAX_RATE = 5000.0
 BUFFER = 4096  # samples the device holds while the host does not read (4.1 s at 1 kHz)
 PROFILE_CAPACITY = 1 << 20  # setpoints the device's table holds (17 min at 1 kHz)
+#: Times a tick over the period is re-timed; an overrun is over the period every time (the
+#: machine's CPU-time jumps come in bursts, and one may span the first re-timing).
+RETIMES = 3
 #: Fault kinds and their default argument.
 KINDS: dict[str, float | None] = {
     "drop": 10.0,  # N SAMPLE frames not sent
@@ -509,7 +513,7 @@ class Device:
         slow = self._slow_computation(c0)
         compute = self.cpu_clock() - c0
         if compute > self.period:  # reproducible, or CPU time the machine charged to us?
-            if self._replay(sample, slow) > self.period:
+            if min(self._replay(sample, slow) for _ in range(RETIMES)) > self.period:
                 self.overruns += 1  # reported from the next DSAMPLE on
             else:
                 self._interfered += 1
