@@ -142,8 +142,10 @@ _FACTORS = {
 def _known_factor(text: str, unit: str) -> float | None:
     """The factor from ``text`` to ``unit`` without pint, or None when pint must read it."""
     if unit in _PREFIXABLE and len(text) == len(unit) + 1 and text[1:] == unit:
-        return _PREFIXES.get(text[0])
-    return _FACTORS.get((text, unit))
+        factor = _PREFIXES.get(text[0])
+        if factor is not None:
+            return factor
+    return _FACTORS.get((text, unit))  # "cm" has a prefix of no _PREFIXES entry
 
 
 def _finite(x: float, value: Any, unit: str) -> float:

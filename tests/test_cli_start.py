@@ -108,6 +108,18 @@ def test_si_prefixes_read_without_pint_give_pint_s_numbers(unit, prefix):
         assert got == ref, (x, text)
 
 
+def test_a_table_unit_with_a_prefix_letter_reads_without_pint(monkeypatch):
+    """A centimetre looks like a prefixed metre ("c" is no entry of the prefix table): the
+    factor table reads it, pint is not asked."""
+
+    def no_pint():
+        raise AssertionError("pint asked")
+
+    monkeypatch.setattr(units, "registry", no_pint)
+    assert units.to_si("63 cm", "m") == 63 * units._FACTORS[("cm", "m")]
+    assert units.to_si("6 MPa", "Pa") == 6e6
+
+
 def test_other_units_still_go_through_pint():
     assert units.to_si("20 L/min", "m^3/s") == pytest.approx(20e-3 / 60)
     assert units.to_si("1440 rpm", "rad/s") == pytest.approx(1440 * 2 * np.pi / 60)
