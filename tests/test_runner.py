@@ -248,3 +248,24 @@ def test_interrupt_while_drawing_figures_leaves_the_stage_to_rerun(chain, monkey
         runner.run(m)
     assert not m.artefact_path("a").exists()
     assert runner.status(m)[0].state == runner.MISSING
+
+
+def test_each_stage_state_is_checked_once_per_run(quick_run, tmp_path, monkeypatch):
+    """A run checks a stage's state when its turn comes, once: rerunning the first stage does
+    not make it re-read and re-verify every artefact before each later stage."""
+    import shutil
+
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    m = manifest.load("quick").with_output(out)
+    checked: list[str] = []
+    check = runner._stage_status
+
+    def counting(manifest, stage, *args, **kwargs):
+        checked.append(stage)
+        return check(manifest, stage, *args, **kwargs)
+
+    monkeypatch.setattr(runner, "_stage_status", counting)
+    runs = runner.run(m, force={"sizing"})
+    assert [r.action for r in runs] == ["ran"] + ["skipped"] * (len(m.stages) - 1)
+    assert checked == list(m.stages)  # once each, in order
