@@ -172,7 +172,11 @@ def test_margins_per_draw_match_the_exact_margins(setup):
 def test_batched_grid_margins_are_the_single_plant_numbers(setup):
     """One stacked solve for all draws gives exactly (bit for bit) each draw's own margins,
     an unstable draw included (NaN)."""
-    from hydrocli.control.design import margins_on_grid, margins_on_grid_batch
+    from hydrocli.control.design import (
+        margins_on_grid,
+        margins_on_grid_batch,
+        margins_on_grid_many,
+    )
 
     lm, ctrls, _ = setup
     factors = [0.5, 0.8, 1.0, 1.25, 2.0, 40.0]  # the last one destabilises the loop
@@ -182,3 +186,11 @@ def test_batched_grid_margins_are_the_single_plant_numbers(setup):
     assert np.isnan(batch[-1]).all() and np.isfinite(batch[2]).all()
     np.testing.assert_array_equal(np.array(batch), np.array(single))
     assert margins_on_grid_batch([], ctrls["pid"]) == []
+    # two controllers share the plants' responses: still each one's own numbers
+    other = PID(0.3, 40.0, 0.0, TS)
+    both = margins_on_grid_many(plants, [ctrls["pid"], other])
+    assert np.isfinite(np.array(both[1])).any() and np.isnan(np.array(both[1])).any()
+    np.testing.assert_array_equal(np.array(both[0]), np.array(single))
+    np.testing.assert_array_equal(
+        np.array(both[1]), np.array([margins_on_grid(p, other) for p in plants])
+    )

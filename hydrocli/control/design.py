@@ -36,6 +36,7 @@ __all__ = [
     "loop_margins",
     "margins_on_grid",
     "margins_on_grid_batch",
+    "margins_on_grid_many",
     "noise_gain",
     "hf_gain",
     "OptimisedPID",
@@ -325,9 +326,7 @@ def margins_on_grid_batch(
 ) -> list[tuple[float, float]]:
     """:func:`margins_on_grid` of one controller on many plants (Monte Carlo draws).
 
-    The frequency grid and the controller's response are computed once, and the plants'
-    frequency responses in one stacked solve: the same arithmetic per plant as one call each
-    (so the same numbers, tested), without the per-call overhead.
+    See :func:`margins_on_grid_many` (here with one controller).
 
     Parameters
     ----------
@@ -343,31 +342,78 @@ def margins_on_grid_batch(
     list of (float, float)
         Gain margin [dB] and phase margin [deg] of each plant, as :func:`margins_on_grid`.
     """
-    ts = pid.sample_time
+    return margins_on_grid_many(plants, [pid], points)[0]
+
+
+def margins_on_grid_many(
+    plants: Sequence[tuple], pids: Sequence[PID], points: int = 1000
+) -> list[list[tuple[float, float]]]:
+    """:func:`margins_on_grid` of several controllers on many plants (Monte Carlo draws).
+
+    The frequency grid, each controller's response and the plants' frequency responses are
+    computed once -- a plant's response does not depend on the controller -- the latter in
+    one stacked solve: the same arithmetic per plant and controller as one
+    :func:`margins_on_grid` call each (so the same numbers, tested), without repeating it.
+
+    Parameters
+    ----------
+    plants : sequence of tuple
+        ZOH-sampled ``(A, B, C, D)`` of one state dimension, at the PIDs' sample time.
+    pids : sequence of hydrocli.control.pid.PID
+        The controllers (their delays included).
+    points : int, optional
+        Grid size.
+
+    Returns
+    -------
+    list of list of (float, float)
+        Per controller, the gain margin [dB] and phase margin [deg] of each plant.
+    """
     stable = [
-        bool(np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(p, pid))) < 1.0 - 1e-9))
-        for p in plants
+        [
+            bool(np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(p, pid))) < 1.0 - 1e-9))
+            for p in plants
+        ]
+        for pid in pids
     ]
-    out = [(math.nan, math.nan)] * len(plants)
-    rows = [i for i, ok in enumerate(stable) if ok]
-    if not rows:
-        return out
+    responses: dict[float, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
+    for ts in dict.fromkeys(pid.sample_time for pid in pids):
+        rows = sorted(
+            {i for pid, ok in zip(pids, stable, strict=True) if pid.sample_time == ts
+             for i, s in enumerate(ok) if s}
+        )  # fmt: skip
+        responses[ts] = _plant_responses(plants, rows, ts, points)
+    out = []
+    for pid, ok in zip(pids, stable, strict=True):
+        z, G = responses[pid.sample_time]
+        kp, ki, kd = pid.gains
+        a = pid.alpha
+        c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
+        delay = z ** (-pid.delay)
+        res = [(math.nan, math.nan)] * len(plants)
+        for i, s in enumerate(ok):
+            if s:
+                _, _, C, D = plants[i]
+                res[i] = _grid_margins(c * (G[i] @ C + D) * delay)
+        out.append(res)
+    return out
+
+
+def _plant_responses(
+    plants: Sequence[tuple], rows: list[int], ts: float, points: int
+) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+    """The grid ``z`` and ``(zI - A)^-1 B`` of the plants ``rows``, in one stacked solve."""
     w = np.geomspace(1e-2, math.pi / ts, points)
     z = np.exp(1j * w * ts)
-    kp, ki, kd = pid.gains
-    a = pid.alpha
-    c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
-    delay = z ** (-pid.delay)
+    if not rows:
+        return z, {}
     n = plants[rows[0]][0].shape[0]
     lhs = np.stack([z[:, None, None] * np.eye(n) - plants[i][0] for i in rows])
     rhs = np.stack(
         [np.broadcast_to(plants[i][1].astype(complex)[:, None], (points, n, 1)) for i in rows]
     )
     G = np.linalg.solve(lhs, rhs)[..., 0]
-    for k, i in enumerate(rows):
-        _, _, C, D = plants[i]
-        out[i] = _grid_margins(c * (G[k] @ C + D) * delay)
-    return out
+    return z, {i: G[k] for k, i in enumerate(rows)}
 
 
 def _grid_margins(L: np.ndarray) -> tuple[float, float]:

@@ -241,7 +241,7 @@ def evaluate_batch(
         :data:`METRICS`.
     """
     from hydrocli.control import kernels
-    from hydrocli.control.design import margins_on_grid_batch
+    from hydrocli.control.design import margins_on_grid_many
     from hydrocli.control.metrics import step_metrics
     from hydrocli.control.pid import PID, discretise_plant
 
@@ -255,12 +255,16 @@ def evaluate_batch(
         )
         for row in factors
     ]
+    fixed = {j: c for j, c in enumerate(controllers.values()) if type(c) is PID}
+    if fixed and plants:  # the plants' frequency responses once for every fixed-gain PID
+        for j, margins in zip(
+            fixed, margins_on_grid_many(plants, list(fixed.values())), strict=True
+        ):
+            out[:, j, 4:6] = margins
     for j, ctrl in enumerate(controllers.values()):
         c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
         c.reset()
         sim = kernels.simulate_batch(plants, c, r)
-        if type(ctrl) is PID and plants:
-            out[:, j, 4:6] = margins_on_grid_batch(plants, ctrl)
         for i in range(len(factors)):
             y, u = sim["y"][i], sim["u"][i]
             if not np.all(np.isfinite(y)):
