@@ -493,7 +493,8 @@ class Device:
             return b""
         out = []
         dt = self.tick_interval
-        t = self._time() if stamp is None else float(stamp)
+        t = self._time()  # the tick's time on the device's timer: faults are scheduled on it
+        stamp = t if stamp is None else float(stamp)  # what the clock read: the timestamp
         held = 0.0 if self.safe else self.u  # what the valve held over the period just ended
         if self.k > 0:
             self.state = self.plant.advance(held, dt)  # physics: not the device's computation
@@ -503,9 +504,9 @@ class Device:
         trip = self._check_limits(values)
         sample: P.Sample | P.DSample
         if self.mode == P.StartMode.DEVICE_RUN:
-            sample = self._control(t, values)
+            sample = self._control(stamp, values)
         else:
-            sample = P.Sample(self.k, t, self.cmd_ref, held, values)
+            sample = P.Sample(self.k, stamp, self.cmd_ref, held, values)
             self.cmd_ref = -1
         out.insert(0, self._inject(t, self._send(sample)))
         out.append(trip)  # the SAMPLE that showed the trip comes first, then the FAULT
