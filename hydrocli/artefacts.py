@@ -22,14 +22,15 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, cast
+from typing import TYPE_CHECKING, Any, cast
 
-import h5py
-import numpy as np
-
-from hydrocli import __version__, interrupts
+from hydrocli import __version__, interrupts, state
 from hydrocli.errors import ArtefactError, HydroError, LockError
 from hydrocli.outputs import Dataset, StageOutput
+
+if TYPE_CHECKING:  # imported where used: status and a no-op run open no artefact
+    import h5py
+    import numpy as np
 
 __all__ = [
     "Artefact",
@@ -38,6 +39,7 @@ __all__ = [
     "digest",
     "write",
     "read",
+    "provenance",
     "check_regular",
     "is_valid",
     "save_figure",
@@ -141,6 +143,8 @@ def canonical_json(obj: Any) -> str:
 
 
 def _json(o: Any) -> Any:
+    import numpy as np
+
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -168,6 +172,8 @@ def params_hash(params: Any) -> str:
 def digest(path: Path) -> str:
     """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
 
+    A file unchanged since it was last hashed is not read again (:mod:`hydrocli.state`).
+
     Parameters
     ----------
     path : pathlib.Path
@@ -178,20 +184,29 @@ def digest(path: Path) -> str:
     str
         Hex digest.
     """
+    sig = state.signature(path)
+    known = state.lookup(path, "sha256")  # the file is unchanged since it was hashed
+    if isinstance(known, str):
+        return known
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
+    state.record(path, "sha256", h.hexdigest(), sig)
     return h.hexdigest()
 
 
 def _ascii(s: str) -> np.bytes_:
+    import numpy as np
+
     b = s.encode("ascii", "backslashreplace")
     # indexing a 0-d bytes array gives its np.bytes_ scalar (numpy types it as an array)
     return cast(np.bytes_, np.array(b, dtype=f"S{max(1, len(b))}")[()])
 
 
 def _as_array(value: Any) -> np.ndarray:
+    import numpy as np
+
     arr = np.asarray(value)
     if arr.dtype.kind == "U" or (arr.dtype == object and arr.size and isinstance(arr.flat[0], str)):
         items = [str(x).encode("ascii", "backslashreplace") for x in arr.ravel()]
@@ -209,6 +224,8 @@ def _content_digest(
 ) -> str:
     """SHA-256 over every dataset (name, dtype, shape, bytes, units, description) and every
     root attribute but the digest itself, so one changed digit anywhere is detected."""
+    import numpy as np
+
     h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
@@ -336,6 +353,8 @@ def pending(
 
 
 def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+    import h5py
+
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
     labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
     results = canonical_json(output.results)
@@ -393,6 +412,8 @@ def read(path: Path, stage: str | None = None) -> Artefact:
         root attribute differs from what the content digest covers), not a hydrocli artefact,
         of another stage, or of another schema version.
     """
+    import h5py
+
     path = Path(path)
     check_regular(path, "artefact", "run the stage that writes it first")
     raw: dict[str, np.ndarray] = {}
@@ -426,6 +447,38 @@ def read(path: Path, stage: str | None = None) -> Artefact:
     art.units = {k: u for k, (u, _) in labels.items()}
     art.descriptions = {k: d for k, (_, d) in labels.items()}
     return art
+
+
+def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
+    """An artefact's provenance, verified as by :func:`read`.
+
+    A file unchanged since it was last read and verified is not opened again
+    (:mod:`hydrocli.state`): the up-to-date check of ``status`` and a no-op ``run-all``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str, optional
+        The stage it must come from (default: any).
+
+    Returns
+    -------
+    dict
+        :attr:`Artefact.provenance`.
+
+    Raises
+    ------
+    ArtefactError
+        As :func:`read`.
+    """
+    sig = state.signature(path)
+    known = state.lookup(path, "provenance")
+    if isinstance(known, dict) and (stage is None or known.get("stage") == stage):
+        return cast(dict[str, Any], known["provenance"])
+    art = read(path, stage)
+    state.record(path, "provenance", {"stage": art.stage, "provenance": art.provenance}, sig)
+    return art.provenance
 
 
 def check_regular(path: Path, what: str, hint: str) -> None:
@@ -506,6 +559,8 @@ def _json_object(text: str) -> dict[str, Any]:
 def _collect(
     path: Path, name: str, obj: Any, raw: dict, labels: dict[str, tuple[str, str]]
 ) -> None:
+    import h5py
+
     if name.split("/")[0] == RESULTS_DATASET.split("/")[0] or not isinstance(obj, h5py.Dataset):
         return
     if obj.external or obj.is_virtual:
@@ -525,6 +580,8 @@ def _label(v: Any) -> str:
 
 
 def _decode(v: Any) -> Any:
+    import numpy as np
+
     if isinstance(v, bytes | np.bytes_):
         return v.decode("ascii")
     if isinstance(v, np.generic):
@@ -533,6 +590,8 @@ def _decode(v: Any) -> Any:
 
 
 def _decode_array(a: Any) -> Any:
+    import numpy as np
+
     if isinstance(a, np.ndarray) and a.dtype.kind == "S":
         return np.char.decode(a, "ascii")
     if isinstance(a, bytes):
@@ -1074,6 +1133,8 @@ class Recording:
     """
 
     def __init__(self, path: Path, attrs: dict[str, Any] | None = None, chunk: int = 1024):
+        import h5py
+
         self.path = Path(path)
         self.where = str(self.path)
         self.chunk = int(chunk)
@@ -1122,6 +1183,8 @@ class Recording:
         ArtefactError
             If the recording is already closed.
         """
+        import numpy as np
+
         if self.f is None:
             raise ArtefactError(f"{self.path}: recording already closed")
         g = self.f.require_group(group)
@@ -1226,6 +1289,8 @@ def keep_real_bench_recording(path: Path) -> Path | None:
     Path or None
         Where the old recording now is, or None if there was none to keep.
     """
+    import h5py
+
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
@@ -1254,6 +1319,8 @@ def read_recording(path: Path) -> dict[str, Any]:
     ArtefactError
         If the file is missing or not a hydrocli recording.
     """
+    import h5py
+
     try:
         with h5py.File(path, "r") as f:
             attrs = {k: _decode(v) for k, v in f.attrs.items()}
@@ -1289,6 +1356,8 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
     InputError
         If the file is missing or cannot be parsed.
     """
+    import h5py
+
     from hydrocli.errors import InputError
 
     path = Path(path)
@@ -1311,6 +1380,8 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
 def _imported_column(path: Path, name: str, obj: Any, cols: dict[str, np.ndarray]) -> None:
     """Collect a 1-D dataset of an imported file; never read data stored outside the file
     (external storage, virtual datasets: an untrusted recording could point at any file)."""
+    import h5py
+
     if not isinstance(obj, h5py.Dataset) or obj.ndim != 1:
         return
     if obj.external or obj.is_virtual:
@@ -1478,6 +1549,8 @@ def hdf5_format(path: Path) -> str | None:
     -------
     str or None
     """
+    import h5py
+
     try:
         with h5py.File(path, "r") as f:
             return str(_decode(f.attrs.get("format", "")))

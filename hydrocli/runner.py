@@ -217,13 +217,12 @@ def _stage_status(
     if not path.exists():
         return StageStatus(stage, MISSING, "no artefact yet", path)
     try:
-        art = artefacts.read(path, stage)
+        prov = artefacts.provenance(path, stage)  # verified; not re-read while unchanged
     except ArtefactError as exc:
         return StageStatus(stage, INVALID, exc.message, path)
     upstream = [a for a in manifest.stages[stage].reads if a in changed]
     if upstream:
         return StageStatus(stage, STALE, f"input {upstream[0]!r} will change", path)
-    prov = art.provenance
     if prov["hydrocli_version"] != __version__:
         return StageStatus(stage, STALE, f"made by hydrocli {prov['hydrocli_version']}", path)
     if prov["params_hash"] != artefacts.params_hash(stage_params(manifest, stage)):

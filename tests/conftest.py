@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,6 +15,15 @@ matplotlib.use("Agg")
 
 from hydrocli.cli import app  # noqa: E402
 from hydrocli.manifest import builtin_path  # noqa: E402
+
+
+@pytest.fixture(scope="session", autouse=True)
+def state_db(tmp_path_factory) -> Path:
+    """The session's own digest cache (:mod:`hydrocli.state`), not the user's; subprocesses
+    inherit it."""
+    path = tmp_path_factory.mktemp("state") / "state.sqlite"
+    os.environ["HYDROCLI_STATE"] = str(path)
+    return path
 
 
 @pytest.fixture

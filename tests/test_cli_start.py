@@ -73,6 +73,23 @@ def test_up_to_date_check_loads_no_simulation_or_plotting_library(quick_run, tmp
     assert not set(loaded) & {*STACK, "scipy", "pint", "pyDOE3", "dask"}, loaded
 
 
+@pytest.mark.parametrize("command", ["status", "run-all"])
+def test_an_unchanged_artefact_is_not_opened_again(quick_run, tmp_path, command):
+    """Once checked, an artefact unchanged since (the digest cache, :mod:`hydrocli.state`)
+    is neither opened nor hashed: no h5py at all."""
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    call = (
+        "import sys\nfrom hydrocli.cli import app\n"
+        f"sys.argv = ['hydrocli', '{command}', 'quick', '-o', {str(out)!r}, '-q']\n"
+        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
+    )
+    # the copies are seconds old: let the first check record them (no racy window)
+    assert "h5py" in loaded_after(f"from hydrocli import state\nstate.RACY_SECONDS = 0\n{call}")
+    loaded = loaded_after(call)
+    assert not set(loaded) & {"h5py", *STACK, "scipy", "pint", "pyDOE3", "dask"}, loaded
+
+
 def test_units_of_the_shipped_manifests_read_without_pint():
     """Every quantity in the shipped experiments reads from the prefix/factor tables."""
     loaded = loaded_after(

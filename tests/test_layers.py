@@ -39,7 +39,7 @@ import hydrocli
 PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode"),
+    ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode", "state"),
     ("manifest", "outputs"),
     ("plant", "signals"),
     ("control",),

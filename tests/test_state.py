@@ -1,0 +1,106 @@
+"""The digest cache (hydrocli.state): an unchanged file is not hashed or opened again, a
+changed one always is -- even edited in place to the same size with its mtime put back."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+
+import h5py
+import pytest
+
+from hydrocli import artefacts, state
+from hydrocli.errors import ArtefactError
+
+
+@pytest.fixture
+def settled(monkeypatch):
+    """Files count as settled at once (no racy window), so a test can record them."""
+    monkeypatch.setattr(state, "RACY_SECONDS", 0.0)
+
+
+def flip_byte_in_place(path, offset: int) -> None:
+    """Change one byte without changing the size, then put the mtime back."""
+    st = os.stat(path)
+    with open(path, "r+b") as f:
+        f.seek(offset)
+        b = f.read(1)
+        f.seek(offset)
+        f.write(bytes([b[0] ^ 0xFF]))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert os.stat(path).st_size == st.st_size
+    assert os.stat(path).st_mtime_ns == st.st_mtime_ns
+
+
+def chunk_offset(path) -> int:
+    """Where the first chunked dataset's data starts in the file."""
+    with h5py.File(path, "r") as f:
+        names: list[str] = []
+        f.visititems(lambda n, o: names.append(n) if getattr(o, "chunks", None) else None)
+        return f[names[0]].id.get_chunk_info(0).byte_offset + 8
+
+
+def test_an_unchanged_file_is_not_hashed_again(settled, tmp_path, monkeypatch):
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"x" * 5000)
+    assert artefacts.digest(p) == hashlib.sha256(b"x" * 5000).hexdigest()
+    assert state.lookup(p, "sha256") == artefacts.digest(p)
+
+    def no_read(*args, **kwargs):
+        raise AssertionError("the file was read again")
+
+    monkeypatch.setattr(artefacts, "open", no_read, raising=False)
+    assert artefacts.digest(p) == hashlib.sha256(b"x" * 5000).hexdigest()
+
+
+def test_a_same_size_same_mtime_edit_is_detected_by_its_ctime(settled, tmp_path):
+    p = tmp_path / "a.bin"
+    p.write_bytes(bytes(range(256)) * 20)
+    before = artefacts.digest(p)
+    flip_byte_in_place(p, 1000)
+    assert state.lookup(p, "sha256") is None  # the ctime moved: the entry no longer holds
+    assert artefacts.digest(p) == hashlib.sha256(p.read_bytes()).hexdigest() != before
+
+
+def test_a_replaced_file_is_hashed_again(settled, tmp_path):
+    p, q = tmp_path / "a.bin", tmp_path / "b.bin"
+    p.write_bytes(b"old")
+    q.write_bytes(b"new")
+    artefacts.digest(p)
+    shutil.copystat(p, q)
+    os.replace(q, p)  # another inode at the same path
+    assert artefacts.digest(p) == hashlib.sha256(b"new").hexdigest()
+
+
+def test_a_file_just_written_is_not_recorded(tmp_path):
+    """Within the racy window a later write could share the file's timestamps."""
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"fresh")
+    assert artefacts.digest(p) == hashlib.sha256(b"fresh").hexdigest()
+    assert state.lookup(p, "sha256") is None
+
+
+def test_a_corrupted_artefact_is_read_and_refused_again(settled, quick_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    path = out / "sizing.h5"
+    prov = artefacts.provenance(path, "sizing")
+    assert prov == artefacts.read(path, "sizing").provenance
+    assert state.lookup(path, "provenance")["provenance"] == prov
+    assert artefacts.provenance(path, "sizing") == prov  # from the cache
+    with pytest.raises(ArtefactError, match="is a 'sizing' artefact, expected 'tune'"):
+        artefacts.provenance(path, "tune")  # a cached entry of another stage is no answer
+    flip_byte_in_place(path, chunk_offset(path))
+    with pytest.raises(ArtefactError, match="corrupt"):
+        artefacts.provenance(path, "sizing")
+
+
+def test_an_unusable_database_only_costs_time(settled, tmp_path, monkeypatch):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("HYDROCLI_STATE", str(blocker / "state.sqlite"))
+    p = tmp_path / "a.bin"
+    p.write_bytes(b"abc")
+    assert artefacts.digest(p) == hashlib.sha256(b"abc").hexdigest()
+    assert state.lookup(p, "sha256") is None
