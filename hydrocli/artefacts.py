@@ -17,6 +17,7 @@ import os
 import re
 import socket
 import stat
+import sys
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -44,6 +45,7 @@ __all__ = [
     "is_valid",
     "save_figure",
     "figure_bytes",
+    "lay_out_once",
     "FIGURE_METADATA",
     "write_text",
     "write_bytes",
@@ -656,10 +658,43 @@ def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 110, salt: str = "hydroc
 
     import matplotlib
 
+    lay_out_once(fig, dpi)
     buf = io.BytesIO()
     with matplotlib.rc_context({"svg.hashsalt": salt}):
         fig.savefig(buf, format=fmt, dpi=dpi, metadata=FIGURE_METADATA[fmt])
     return buf.getvalue()
+
+
+def lay_out_once(fig: Any, dpi: int = 110) -> None:
+    """Run a figure's layout engine (constrained, tight) once, then fix the axes where it put
+    them.
+
+    ``savefig`` of a figure with a layout engine draws it twice (a dry run for the layout,
+    then the real one), and again for every further format; laid out once, each save is one
+    draw.  The layout is computed on an Agg canvas at ``dpi``, as a PNG save would.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure (changed in place: it has no layout engine afterwards).
+    dpi : int, optional
+        Resolution the layout is computed at [dots per inch].
+    """
+    import matplotlib
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not isinstance(fig.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(fig)
+    engine = fig.get_layout_engine()
+    if engine is None:
+        return
+    fig.dpi = dpi
+    engine.execute(fig)
+    # no engine at all ("none" would leave a placeholder, and savefig dry-runs any engine)
+    with matplotlib.rc_context(
+        {"figure.autolayout": False, "figure.constrained_layout.use": False}
+    ):
+        fig.set_layout_engine(None)
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 110, close: bool = True) -> None:
@@ -676,13 +711,12 @@ def save_figure(fig: Any, path: Path, dpi: int = 110, close: bool = True) -> Non
     close : bool, optional
         Close the figure afterwards (False to save it in another format next).
     """
-    import matplotlib.pyplot as plt
-
     fmt = Path(path).suffix.lstrip(".").lower()
     data = figure_bytes(fig, fmt, dpi, salt=Path(path).stem)
     with _atomic(path) as tmp:
         tmp.write_bytes(data)
-    if close:
+    plt = sys.modules.get("matplotlib.pyplot")  # only a pyplot figure needs closing
+    if close and plt is not None:
         plt.close(fig)
 
 

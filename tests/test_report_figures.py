@@ -118,3 +118,37 @@ def test_zoomable_figures_are_written_as_svg_beside_the_png(quick_run):
     assert (tune / "step_responses.svg").is_file() and (tune / "step_responses.png").is_file()
     assert not (tune / "control_effort.svg").exists()  # not a zoomable figure: PNG only
     assert b"<svg" in (tune / "step_responses.svg").read_bytes()
+
+
+def _laid_out_figure() -> Figure:
+    """A figure whose layout matters: two panels, labels, a legend and a title."""
+    fig = Figure(figsize=(6, 3), layout="constrained")
+    axes = fig.subplots(1, 2)
+    t = np.linspace(0, 1, 200)
+    for i, ax in enumerate(axes):
+        ax.plot(t, np.sin(2 * np.pi * (i + 1) * t), label=f"mode {i + 1}")
+        ax.set_ylabel("force [kN]")
+        ax.set_xlabel("time [s]")
+    axes[1].legend()
+    fig.suptitle("two panels")
+    return fig
+
+
+def test_a_figure_is_laid_out_once_and_drawn_once_per_format(monkeypatch):
+    """savefig with a layout engine dry-runs the whole figure before drawing it, for every
+    format; laid out once beforehand, the PNG has the same pixels and each save is one draw."""
+    import io
+
+    plain = io.BytesIO()  # matplotlib's own constrained-layout save
+    _laid_out_figure().savefig(
+        plain, format="png", dpi=110, metadata=artefacts.FIGURE_METADATA["png"]
+    )
+    draws: list[object] = []
+    real_draw = Figure.draw
+    monkeypatch.setattr(Figure, "draw", lambda self, r: draws.append(r) or real_draw(self, r))
+    fig = _laid_out_figure()
+    png = artefacts.figure_bytes(fig, "png")
+    assert fig.get_layout_engine() is None and len(draws) == 1
+    assert png == plain.getvalue()  # the same layout, the same bytes
+    assert b"<svg" in artefacts.figure_bytes(fig, "svg") and len(draws) == 2
+    assert artefacts.figure_bytes(fig, "png") == png  # nothing moved in between
