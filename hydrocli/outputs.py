@@ -18,11 +18,12 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple, Protocol
-
-import numpy as np
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
 
 from hydrocli.manifest import Bench, ControllerConfig
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "Dataset",
@@ -109,6 +110,8 @@ def check(
     ValueError
         If ``kind`` is neither ``"<="`` nor ``">="``.
     """
+    import numpy as np
+
     if kind not in ("<=", ">="):
         raise ValueError(f"check {name!r}: kind must be '<=' or '>=', got {kind!r}")
     v, lim = float(value), float(limit)
@@ -450,6 +453,8 @@ class StageContext:
         -------
         numpy.random.Generator
         """
+        import numpy as np
+
         words = [self.stage, *map(str, stream)]
         digest = hashlib.sha256("/".join(words).encode()).digest()
         return np.random.default_rng([self.seed, int.from_bytes(digest[:8], "little")])

@@ -17,15 +17,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from hydrocli import artefacts, executors, stages
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ExecutorSettings, Manifest
 from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
 from hydrocli.stages import physics
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "RunOptions",

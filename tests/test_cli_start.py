@@ -1,7 +1,8 @@
-"""A CLI that starts at once: the stage parameter schemas and ``--help`` load no numerical
-library; ``validate`` loads numpy at most (no scipy, pint or pyDOE3); ``status`` and a no-op
-``run-all`` add h5py and nothing of the simulation/plotting stack.  Import graphs, not
-timings (benchmarks/pipeline_speed.py measures those)."""
+"""A CLI that starts at once: the stage parameter schemas, ``--help`` and ``validate`` load
+no numerical library (not even numpy); ``status`` and a no-op ``run-all`` open (h5py) only the
+artefacts that changed since they were last verified, and load nothing of the
+simulation/plotting stack.  Import graphs, not timings (benchmarks/pipeline_speed.py measures
+those)."""
 
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ def test_stage_schemas_and_the_cli_import_without_the_numerical_stack():
         "import hydrocli.cli\nfrom hydrocli import stages\n"
         "for s in stages.NAMES: stages.params_class(s).model_json_schema()"
     )
-    assert not set(loaded) & set(HEAVY), loaded
+    assert loaded == [], loaded
 
 
 def test_help_loads_no_numerical_library():
@@ -49,14 +50,15 @@ def test_help_loads_no_numerical_library():
 
 @pytest.mark.parametrize("name", ["paper", "quick"])
 def test_validate_loads_no_simulation_or_plotting_library(name):
-    """Not even scipy or pint: common units come from a table of pint's own factors, and the
-    orthogonal design is fitted from a static table of the arrays' column levels."""
+    """Not even numpy, scipy or pint: common units come from a table of pint's own factors,
+    the orthogonal design is fitted from a static table of the arrays' column levels, and
+    the stage modules import numpy inside the functions that compute."""
     loaded = loaded_after(
         "import sys\nfrom hydrocli.cli import app\n"
         f"sys.argv = ['hydrocli', 'validate', '{name}']\n"
         "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
     )
-    assert not set(loaded) & {*HEAVY, "pyDOE3"} - {"numpy"}, loaded
+    assert loaded == [], loaded
 
 
 @pytest.mark.parametrize("command", ["status", "run-all"])
@@ -76,7 +78,7 @@ def test_up_to_date_check_loads_no_simulation_or_plotting_library(quick_run, tmp
 @pytest.mark.parametrize("command", ["status", "run-all"])
 def test_an_unchanged_artefact_is_not_opened_again(quick_run, tmp_path, command):
     """Once checked, an artefact unchanged since (the digest cache, :mod:`hydrocli.state`)
-    is neither opened nor hashed: no h5py at all."""
+    is neither opened nor hashed: no h5py, and no numpy either."""
     out = tmp_path / "out"
     shutil.copytree(quick_run.out, out)
     call = (
@@ -86,8 +88,7 @@ def test_an_unchanged_artefact_is_not_opened_again(quick_run, tmp_path, command)
     )
     # the copies are seconds old: let the first check record them (no racy window)
     assert "h5py" in loaded_after(f"from hydrocli import state\nstate.RACY_SECONDS = 0\n{call}")
-    loaded = loaded_after(call)
-    assert not set(loaded) & {"h5py", *STACK, "scipy", "pint", "pyDOE3", "dask"}, loaded
+    assert loaded_after(call) == []
 
 
 def test_units_of_the_shipped_manifests_read_without_pint():

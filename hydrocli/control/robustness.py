@@ -32,13 +32,14 @@ from collections.abc import Mapping, Sequence
 from functools import partial
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
 
 if TYPE_CHECKING:  # imported where used (light imports)
+    import numpy as np
+
     pass
 
 
@@ -135,6 +136,8 @@ def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.n
     numpy.ndarray
         ``1 + z * spread`` per draw and parameter (z truncated normal or uniform in [-1, 1]).
     """
+    import numpy as np
+
     s = np.array(list(settings.spreads.values()))
     shape = (settings.draws, s.size)
     if settings.distribution == "normal":
@@ -180,6 +183,8 @@ def draw_covariance(
     ValueError
         If the covariance is not finite or not positive semi-definite.
     """
+    import numpy as np
+
     values = np.asarray(values, dtype=float)
     cov = np.asarray(cov, dtype=float) * scale**2
     if not np.all(np.isfinite(cov)):
@@ -240,6 +245,8 @@ def evaluate_batch(
         controllers; NaN for a BP-PID and for an unstable loop), in the order of
         :data:`METRICS`.
     """
+    import numpy as np
+
     from hydrocli.control import kernels
     from hydrocli.control.design import margins_on_grid_many
     from hydrocli.control.metrics import step_metrics
@@ -311,6 +318,8 @@ def monte_carlo(
     factors : ndarray (draws, parameters)
     values : ndarray (draws, controllers, metrics)
     """
+    import numpy as np
+
     names, factors = drawn if drawn is not None else (settings.spreads, draw_factors(settings, rng))
     fn = partial(
         evaluate_batch,
@@ -325,6 +334,8 @@ def monte_carlo(
 
 
 def _stats(x: np.ndarray) -> dict[str, float | None]:
+    import numpy as np
+
     ok = x[np.isfinite(x)]
     if ok.size == 0:
         return {k: None for k in ("mean", "median", "p05", "p95", "min", "max")}
@@ -355,6 +366,8 @@ def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, A
         Controller -> metric -> statistics (median, percentiles; ``None`` where undefined),
         plus ``settled_fraction`` and the number of ``diverged`` draws.
     """
+    import numpy as np
+
     keys = list(METRICS)
     out: dict[str, dict[str, Any]] = {}
     for j, name in enumerate(names):

@@ -32,10 +32,11 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:
+    import numpy as np
+
     from hydrocli.control.pid import PID
+
 
 __all__ = [
     "RECORD_FACTOR",
@@ -137,6 +138,7 @@ def gain_crossover(num: np.ndarray, den: np.ndarray, pid: PID) -> float | None:
         ``None`` if the loop gain never crosses 1 below the controller's Nyquist frequency.
     """
     import control
+    import numpy as np
 
     from hydrocli.control.design import loop_tf
 
@@ -167,6 +169,7 @@ def plant_facts(ss: Any, pid: PID) -> PlantFacts:
     PlantFacts
     """
     import control
+    import numpy as np
 
     poles = np.linalg.eigvals(np.asarray(ss.A, float))
     tf = control.ss2tf(ss)

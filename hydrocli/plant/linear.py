@@ -15,12 +15,11 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from hydrocli.plant.params import PlantParams
 
 if TYPE_CHECKING:  # imported where used (light imports)
     import control
+    import numpy as np
 
 
 __all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_point", "linearise"]
@@ -103,6 +102,8 @@ class LinearModel:
 
     def num_den(self) -> tuple[np.ndarray, np.ndarray]:
         """Numerator and denominator coefficients (highest power first)."""
+        import numpy as np
+
         num = self.gain * np.array([1.0 / self.omega_m**2, 2.0 * self.xi_m / self.omega_m, 1.0])
         den = np.polymul(
             [1.0 / self.omega_r, 1.0],
@@ -169,6 +170,8 @@ def from_physical(
         K_ce = C_l + C_tp (null leakage of a critically centred valve plus cross leakage) plus,
         away from p_L = 0, the orifice term of Eq. 3 at the opening that holds p_L.
     """
+    import numpy as np
+
     p = params
     if p_s is None:
         from hydrocli.plant.nonlinear import settled_supply_pressure
@@ -250,6 +253,8 @@ def simulate_zoh(
     numpy.ndarray
         Output per sample, same length as ``u``.
     """
+    import numpy as np
+
     d = zoh(sys, dt)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (d.A, d.B, d.C, d.D))
     x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, dtype=float)
@@ -291,6 +296,7 @@ def operating_point(
     par : ndarray
         The packed parameter row used (with the chosen relief setting).
     """
+    import numpy as np
     from scipy.optimize import fsolve
 
     from hydrocli.plant import nonlinear as nl
@@ -342,6 +348,7 @@ def linearise(
         plus the slow common-mode and supply-node poles the Eq. 12 structure leaves out.
     """
     import control
+    import numpy as np
 
     from hydrocli.plant import nonlinear as nl
 

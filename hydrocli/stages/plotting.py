@@ -5,9 +5,11 @@ records drawn whole beside a zoomed window (a 10 s record at 1 kHz is solid ink 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
+
 
 __all__ = ["ZOOMABLE", "active_end", "zoom_window", "whole_and_zoom"]
 
@@ -44,6 +46,8 @@ def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005)
     float
         Time [s].
     """
+    import numpy as np
+
     t = np.asarray(t, dtype=float)
     last = 0
     for y in signals:
@@ -133,6 +137,8 @@ def whole_and_zoom(
 
 def _fit_y(ax: Any, a: float, b: float) -> None:
     """Y limits from what the lines show inside [a, b]."""
+    import numpy as np
+
     lo, hi = np.inf, -np.inf
     for line in ax.get_lines():
         x, y = (np.asarray(v, dtype=float) for v in line.get_data())

@@ -25,20 +25,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import (
-    COLUMNS,
-    BackgroundSink,
-    Interlocks,
-    NullSink,
-    run_loop,
-    timing_stats,
-)
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.outputs import checks_failed
@@ -48,6 +38,12 @@ from hydrocli.stages.bench.figures import figures
 from hydrocli.stages.bench.summary import summary_markdown
 from hydrocli.stages.physics import reference_force
 from hydrocli.units import Duration, Force, Pressure, Quantity
+
+if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
+    from hydrocli.daq import protocol as P
+    from hydrocli.daq.loop import Interlocks
 
 __all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "summary_markdown"]
 
@@ -171,6 +167,8 @@ class Params(StageConfig):
     @field_validator("watchdog", "supervisor_watchdog")
     @classmethod
     def _wire_watchdog(cls, v: float) -> float:
+        from hydrocli.daq import protocol as P
+
         P.watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
         return v
 
@@ -204,6 +202,8 @@ def command_profile(
     starts : numpy.ndarray
         Index of the first sample of each segment, int.
     """
+    import numpy as np
+
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
     levels = [s.force if s.force is not None else (s.fraction or 0.0) * reference for s in profile]
@@ -240,6 +240,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.HydroError
         When an interlock trips or the link fails; the recording is then closed ``aborted``.
     """
+    from hydrocli.daq.loop import COLUMNS, NullSink, run_loop
+
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
     command, starts = command_profile(
@@ -362,6 +364,8 @@ def _period(params: Params, controllers: dict[str, Any]) -> float:
 
 
 def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
+    from hydrocli.daq import protocol as P
+
     return P.Configure(
         rate=1.0 / period,
         channels=tuple(P.ALL_CHANNELS),
@@ -415,6 +419,8 @@ def _pressure_limit(params: Params, ctx: StageContext) -> float:
 
 
 def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
+    from hydrocli.daq.loop import Interlocks
+
     # generous: a general-purpose OS can deschedule a process for tens of ms (measured up to
     # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
     timeout = params.sample_timeout or max(0.25, 10 * period)
@@ -432,6 +438,8 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
 
 
 def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
+    from hydrocli.daq.loop import BackgroundSink, NullSink
+
     factory = ctx.recorder
     if factory is None:
         return NullSink()
@@ -444,6 +452,7 @@ def _summary(
     res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
 ) -> dict[str, Any]:
     from hydrocli.control.metrics import step_metrics
+    from hydrocli.daq.loop import timing_stats
 
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
     levels = []

@@ -19,12 +19,13 @@ Checks (:func:`hydrocli.outputs.check`):
 from __future__ import annotations
 
 import math
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from hydrocli.outputs import check
 from hydrocli.stages.base import StageContext
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = ["predictions", "checks"]
 
@@ -37,6 +38,7 @@ def _copy(ctrl: Any) -> Any:
 
 def _tune_model(tune: Any) -> Any:
     import control
+    import numpy as np
 
     m = tune.results["model"]
     return control.tf(np.asarray(m["num"], dtype=float), np.asarray(m["den"], dtype=float))
@@ -51,6 +53,8 @@ def _linearised(ctx: StageContext, force: float) -> Any:
 
 
 def _first_step(y: np.ndarray, u: np.ndarray, command: np.ndarray, starts: np.ndarray, ts: float):
+    import numpy as np
+
     from hydrocli.control.metrics import step_metrics
 
     a = int(starts[1])
@@ -89,6 +93,8 @@ def predictions(
         Controller -> ``model`` (tune's model: ``source`` and step metrics) and
         ``linearised`` (the bench's linearisation at the first step's final load).
     """
+    import numpy as np
+
     from hydrocli.control.pid import simulate_loop
 
     K_fF = ctx.bench.sensor.gain

@@ -25,9 +25,8 @@ plausible units) and turned into the same artefact.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
-import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli.errors import InputError
@@ -37,6 +36,9 @@ from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.datagen.figures import figures
 from hydrocli.stages.datagen.summary import summary_markdown
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "RandomSteps",
@@ -446,6 +448,8 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 
 def _simulated(params: Any, ctx: StageContext) -> StageOutput:
+    import numpy as np
+
     from hydrocli import signals
     from hydrocli.plant import nonlinear
     from hydrocli.stages.datagen.design import record_checks, resolve
@@ -515,6 +519,8 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
+    import numpy as np
+
     recording = ctx.files.get(spec.file)  # read by the runner (hydrocli.sources)
     if recording is None:
         raise InputError(
@@ -569,6 +575,8 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
 
 
 def _column(cols: dict[str, Any], name: str, path: Path) -> np.ndarray:
+    import numpy as np
+
     if name not in cols:
         raise InputError(
             f"{path}: column {name!r} not found (columns: {', '.join(sorted(cols)) or 'none'})"
@@ -595,6 +603,8 @@ def _force(x: np.ndarray, unit: str, ctx: StageContext) -> np.ndarray:
 
 
 def _check_time(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
+    import numpy as np
+
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
     if bad.size:
@@ -630,6 +640,8 @@ def _check_length(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
 
 
 def _check_plausible(y: np.ndarray, spec: ImportSpec, path: Path, ctx: StageContext) -> None:
+    import numpy as np
+
     limit = 10.0 * ctx.bench.sensor.range
     if np.max(np.abs(y)) > limit:
         raise InputError(
@@ -639,6 +651,8 @@ def _check_plausible(y: np.ndarray, spec: ImportSpec, path: Path, ctx: StageCont
 
 
 def _resample(t, u, y, cmd, ts):
+    import numpy as np
+
     grid = np.arange(t[0], t[-1] + 1e-12 * ts, ts)
     idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 1)
     u_new = u[idx]  # the valve command is held between its samples
@@ -660,10 +674,14 @@ _DESCRIPTIONS = {
 
 
 def _datasets(rec: dict[str, np.ndarray]) -> dict[str, Dataset]:
+    import numpy as np
+
     return {k: Dataset(np.asarray(v, float), *_DESCRIPTIONS[k]) for k, v in rec.items()}
 
 
 def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
+    import numpy as np
+
     y, u = rec["y"], rec["u"]
     out = {
         **how,

@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
@@ -44,6 +43,8 @@ from hydrocli.stages.physics import plant_params
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
     from hydrocli.ident.estimate import Estimate
     from hydrocli.ident.evaluate import Window
     from hydrocli.ident.model import Structured
@@ -352,6 +353,8 @@ class Record:
 
 
 def _record(ctx: StageContext) -> Record:
+    import numpy as np
+
     dg = ctx.inputs["datagen"]
     K_fF = ctx.bench.sensor.gain
     t, u, y = (np.asarray(dg[k], float) for k in ("t", "u", "y"))
@@ -447,6 +450,8 @@ def _most_correlated(e: Estimate, limit: float) -> tuple[tuple[str, str], float]
 
     A non-finite correlation (rank-deficient Jacobian) counts as confounded.
     """
+    import numpy as np
+
     c = np.asarray(e.correlation, float)
     best: tuple[tuple[str, str], float] | None = None
     for i in range(len(e.names)):
@@ -518,6 +523,8 @@ def _model_and_fit_datasets(fits: Fits, windows: dict, params: Params) -> dict[s
 
 def _residuals(final_tf: tuple, windows: dict, params: Params, ds: dict) -> dict:
     """Residual tests of the final model on both windows (datasets added to ``ds``)."""
+    import numpy as np
+
     from hydrocli.ident.evaluate import simulate_window
     from hydrocli.ident.fit import residual_analysis
 
@@ -569,6 +576,8 @@ def _checks(
     Returns ``(checks, not_evaluated)`` (CHECKS_CONVENTION); each entry of ``not_evaluated``
     has the check's ``name`` and the ``reason``.
     """
+    import numpy as np
+
     from hydrocli.ident.model import GAIN_PARAMETERS
 
     c = params.checks
@@ -659,6 +668,8 @@ def _checks(
 
 def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) -> None:
     """Say so when the plain TF's coefficients are not determined by the data."""
+    import numpy as np
+
     if plain is None:
         return
     e = plain["oe"]
@@ -733,6 +744,8 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
 
 def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
+    import numpy as np
+
     from hydrocli.ident.oe import OutputErrorNLS
     from hydrocli.ident.svf import SVFLeastSquares
 
@@ -767,6 +780,8 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     """Eq. 13 fitted from the force command (as sensor volts) to the force.  That is the closed
     loop's response, not the plant's, so it is reported beside the plant model, never used as
     it."""
+    import numpy as np
+
     from hydrocli.ident.evaluate import Window, fit_table
 
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
@@ -826,6 +841,8 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
     the data's band, so the start model's response is the structure's, with every
     coefficient non-zero (a zero leading coefficient would drop the order in the fit).
     """
+    import numpy as np
+
     tau = dt / (10.0 * np.pi)
     while den.size - 1 < na:
         den = np.polymul(den, [tau, 1.0])
@@ -834,6 +851,8 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
 
 def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
     """Warn when two parameters are nearly collinear: the data fix mainly a combination."""
+    import numpy as np
+
     c = e.correlation
     for i in range(len(e.names)):
         for j in range(i + 1, len(e.names)):
@@ -845,6 +864,8 @@ def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
 
 
 def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel, str]:
+
+    import numpy as np
 
     s: Structured = pre["structure"]
     if pre["oe"].converged:
@@ -871,6 +892,8 @@ def _dc_gain(num: np.ndarray, den: np.ndarray) -> float | None:
 
 
 def _pairs(z: np.ndarray) -> np.ndarray:
+    import numpy as np
+
     z = np.sort_complex(np.asarray(z, complex))
     return np.c_[z.real, z.imag] if z.size else np.zeros((0, 2))
 
@@ -881,6 +904,8 @@ def _num_den(tf: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
+    import numpy as np
+
     num, den = np.asarray(num, float), np.asarray(den, float)
     out = {
         f"{prefix}/num": Dataset(num, "", f"{what}: numerator, highest power of s first"),
@@ -896,6 +921,8 @@ def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
 
 
 def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[str, Dataset]:
+    import numpy as np
+
     from hydrocli.ident.evaluate import simulate_window
 
     ds: dict[str, Dataset] = {}

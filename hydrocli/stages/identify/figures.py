@@ -6,9 +6,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    pass
     from matplotlib.figure import Figure
 
 
@@ -145,6 +144,7 @@ def figures(artefact: Any) -> dict[str, Figure]:
 
 def _fig_bode(art: Any) -> Figure:
     """Bode plot of the data (Welch), the model with its 95 % band, and the linearisation."""
+    import numpy as np
     from matplotlib.figure import Figure
 
     a = art.results.get("audit", {})

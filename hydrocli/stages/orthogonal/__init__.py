@@ -24,8 +24,6 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from hydrocli.doe import arrays
 from hydrocli.outputs import check
 from hydrocli.stages.base import StageContext, StageOutput
@@ -51,6 +49,8 @@ from hydrocli.stages.orthogonal.steps import level_values
 from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
     from hydrocli.doe import responses as simulation
 
 

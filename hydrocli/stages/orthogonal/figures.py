@@ -5,9 +5,11 @@ check against the nonlinear plant.  Each reads only the stage's artefact.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
+
 
 __all__ = [
     "figures",
@@ -58,6 +60,7 @@ def main_effects(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     res = art.results
@@ -100,6 +103,7 @@ def step_responses(art: Any) -> Any:
     matplotlib.figure.Figure
         Sensor voltage [V] against time [s].
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     from hydrocli.doe.responses import UNSTABLE
@@ -153,6 +157,7 @@ def sensitivity_vs_range(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     res = art.results
@@ -194,6 +199,7 @@ def robustness(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     res = art.results
@@ -249,6 +255,7 @@ def nominal_check(art: Any) -> Any:
     matplotlib.figure.Figure
         Force [N] against time [s].
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     t = np.asarray(art["nominal_check/t"], dtype=float)
@@ -296,6 +303,8 @@ def nominal_check(art: Any) -> Any:
 def _unstable_run(ax: Any, t: np.ndarray, y: np.ndarray, run: int, lo: float, hi: float) -> None:
     """An unstable run up to where it leaves [lo, hi] (its divergent oscillation would ink
     over the whole plot), a cross there, and its run number: "unstable run #16"."""
+    import numpy as np
+
     outside = np.flatnonzero(~np.isfinite(y) | (y < lo) | (y > hi))
     k = int(outside[0]) if outside.size else len(y)
     label = f"unstable run #{run}"

@@ -10,15 +10,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
 from hydrocli.plant.linear import PARAMETERS
 from hydrocli.stages.base import Dataset, StageOutput
 from hydrocli.stages.orthogonal.params import GAIN_GROUP, UNITS, Params
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "analyse",
@@ -68,6 +69,8 @@ def analyse(
         ``rank_by, goal, ranking, selected, responses, warnings`` (and
         ``not_selected_confounded`` when a gain-only factor was passed over).
     """
+    import numpy as np
+
     from hydrocli.doe import analysis
     from hydrocli.doe import responses as simulation
 
@@ -160,6 +163,8 @@ def select_factors(
 
 
 def _best_value(X: np.ndarray, levels: np.ndarray, j: int, best: int) -> float | None:
+    import numpy as np
+
     rows = np.nonzero(levels[:, j] == best - 1)[0]
     return _num(X[rows[0], j]) if best > 0 and rows.size else None
 
@@ -173,6 +178,8 @@ def _anova(
     resp: str,
     ds: dict[str, Dataset],
 ) -> dict[str, Any]:
+    import numpy as np
+
     from hydrocli.doe import analysis
 
     if not np.isfinite(y).all():
@@ -216,6 +223,8 @@ def _num(x: Any) -> float | None:
 
 
 def _nums(a: Any) -> list[float | None]:
+    import numpy as np
+
     return [_num(v) for v in np.asarray(a, dtype=float).ravel()]
 
 
@@ -239,6 +248,8 @@ def design_datasets(
     -------
     dict of str to Dataset
     """
+    import numpy as np
+
     ds = {
         "design/factors": Dataset(np.array(names), "", "factor names (columns of levels/values)"),
         "design/levels": Dataset(levels + 1, "", "level of each factor in each run (1-based)"),
@@ -295,6 +306,8 @@ def effect_check(
         (spread below ``min_spread`` of its largest magnitude, or fewer than two runs with a
         value).
     """
+    import numpy as np
+
     resp = res["rank_by"]
     finite = y[np.isfinite(y)]
     R = [v for v in res["responses"][resp]["R"].values() if v is not None]
@@ -396,6 +409,7 @@ def analyse_table(
         When no factor or response column is found, or a named column is missing or not
         numeric.
     """
+    import numpy as np
     import pandas as pd
 
     from hydrocli.doe import arrays

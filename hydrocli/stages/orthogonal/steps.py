@@ -19,8 +19,6 @@ from dataclasses import dataclass
 from functools import partial
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from hydrocli.doe import arrays
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
@@ -31,6 +29,8 @@ from hydrocli.stages.orthogonal.ranking import select_factors, selection_key
 from hydrocli.stages.physics import pid_settings, plant_params
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
     from hydrocli.doe import responses as simulation
     from hydrocli.plant.linear import LinearModel
 
@@ -96,6 +96,8 @@ class Design:
         numpy.ndarray
             Index into :attr:`rows` per run.
         """
+        import numpy as np
+
         where = {tuple(int(v) for v in r): i for i, r in enumerate(self.rows)}
         return np.array([where[tuple(int(v) for v in r)] for r in levels], dtype=np.int64)
 
@@ -172,6 +174,8 @@ def nominal_check(
     info : dict
         Step force, overshoots [%] and the difference without the spool lag.
     """
+    import numpy as np
+
     from hydrocli.control.pid import PID, step_response
     from hydrocli.plant import nonlinear as nl
 
@@ -272,6 +276,8 @@ def models_for(
         ``(runs, factors)`` values (SI).
     models : list of LinearModel
     """
+    import numpy as np
+
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in rows])
     models = [nominal.with_(**dict(zip(names, map(float, x), strict=True))) for x in X]
     return X, models
@@ -347,6 +353,8 @@ def _runs(runs: list[int]) -> str:
 
 
 def _unstable_message(design: Design, X: np.ndarray, rho: np.ndarray, why: str) -> str:
+    import numpy as np
+
     rows = design.index(design.levels)
     bad = [(i + 1, k) for i, k in enumerate(rows) if rho[k] >= 1]
     if not bad:  # only rows of other assignments
@@ -553,6 +561,8 @@ def sensitivity(
         ``sensitivity_agrees`` [% of the range selection also selected by |S|]; None when a
         derivative is undefined (an unstable or unsettled perturbed run).
     """
+    import numpy as np
+
     from hydrocli.doe import responses as simulation
 
     S = simulation.sensitivities(runs, params.sensitivity_step)

@@ -33,8 +33,6 @@ from dataclasses import dataclass
 from functools import partial
 from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
-from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError
@@ -49,6 +47,8 @@ from hydrocli.stages.pressure_sweep.summary import summary_markdown
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
     from hydrocli.doe.optimum import MinimumVerdict
 
 
@@ -275,6 +275,8 @@ def grid(
     pressures, forces : ndarray
         [Pa] and [N].
     """
+    import numpy as np
+
     load = max_load(params, bench, inputs)
     if params.pressures is None:
         lo, hi = default_band(plant_params(bench, inputs), bench, load)
@@ -312,6 +314,8 @@ def error_measures(
         ``late_window`` [N]; ``peak`` = |max F - ref| [N], the overshoot if the response
         passes the command, the shortfall if it never reaches it.
     """
+    import numpy as np
+
     e = np.abs(ref - force)
     n_late = max(1, int(round(late_window / sample_time)))
     return {
@@ -342,6 +346,9 @@ def fitted_minimum(p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001
         inside the range, not an end), ``coefficients`` (in the fit's scaled domain, as numpy's
         ``Polynomial.fit``), ``domain``, and ``r2`` (coefficient of determination).
     """
+    import numpy as np
+    from numpy.polynomial import Polynomial
+
     poly = Polynomial.fit(p, y, degree)
     lo, hi = float(np.min(p)), float(np.max(p))
     grid = np.linspace(lo, hi, n_eval)
@@ -396,6 +403,8 @@ def simulate_cells(
     numpy.ndarray
         ``(cells, n)`` force responses [N].
     """
+    import numpy as np
+
     from hydrocli.plant import nonlinear as nl
 
     ref = np.empty((rows.shape[0], n))
@@ -407,6 +416,8 @@ def simulate_cells(
 
 
 def _reference(params: Params, forces: np.ndarray, n_pre: int, n_step: int) -> np.ndarray:
+    import numpy as np
+
     ref = np.empty((forces.size, n_pre + n_step))
     ref[:, :n_pre] = params.preload
     ref[:, n_pre:] = forces[:, None]
@@ -467,6 +478,8 @@ def _grid(params: Params, ctx: StageContext, plant: PlantParams) -> Grid:
 
 def _simulate(params: Params, ctx: StageContext, plant: PlantParams, g: Grid) -> np.ndarray:
     """Every cell's force response, ``(pressures, forces, samples)`` [N]."""
+    import numpy as np
+
     nP, nF = g.pressures.size, g.forces.size
     n = g.ref.shape[1]
     noise = float(ctx.bench.sensor.noise)
@@ -514,6 +527,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         When the default band is empty: no settable pressure reaches the max load.
     """
+    import numpy as np
+
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     g = _grid(params, ctx, plant)
     resp = _simulate(params, ctx, plant, g)
@@ -528,6 +543,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:
+    import numpy as np
+
     crit = params.criterion
     unreachable = np.abs(g.forces)[None, :] > g.max_force[:, None]
     ds: dict[str, Dataset] = {
@@ -564,6 +581,9 @@ def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[s
 def _output(
     params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict
 ) -> StageOutput:
+    import numpy as np
+    from numpy.polynomial import Polynomial
+
     crit = params.criterion
     pressures, forces = g.pressures, g.forces
     summed = {m: errors[m].sum(axis=1) for m in MEASURES}
@@ -638,6 +658,8 @@ def _output(
 
 
 def _by_measure(params: Params, pressures: np.ndarray, summed: dict) -> dict[str, Any]:
+    import numpy as np
+
     out = {}
     for m in MEASURES:
         fm = fitted_minimum(pressures, summed[m], params.degree, params.fit_points)
@@ -687,6 +709,8 @@ def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) ->
 
 def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVerdict:
     """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
+    import numpy as np
+
     from hydrocli.doe.optimum import judge_minimum
 
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
@@ -707,6 +731,8 @@ def _load_check(p_L_max: float, limit: float) -> dict:
 
 def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
     """The pressure passed on lies inside the swept range, by at least half a grid step."""
+    import numpy as np
+
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
     inside = min(chosen - lo, hi - chosen)
@@ -755,6 +781,8 @@ def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
 
 def _trend(y: np.ndarray) -> str:
     """``falling`` / ``rising`` if the summed error is monotonic over the pressures, else ``no``."""
+    import numpy as np
+
     d = np.diff(y)
     if d.size and np.all(d < 0):
         return "falling"

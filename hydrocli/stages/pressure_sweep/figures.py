@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
     from matplotlib.figure import Figure
 
 
@@ -36,6 +35,7 @@ def figures(artefact: Any) -> dict[str, Figure]:
 def _surface(art: Any) -> Figure:
     """Heat map of the error over pressure x force; the colour scale is set by the cells the
     supply can reach (an unreachable cell's error is the missing force, not tracking)."""
+    import numpy as np
     from matplotlib.figure import Figure
 
     crit = art.results["criterion"]
@@ -60,6 +60,8 @@ def _surface(art: Any) -> Figure:
 
 def _edges(x: np.ndarray) -> np.ndarray:
     """Cell edges around centres ``x`` (midpoints; a single value gets a unit-wide cell)."""
+    import numpy as np
+
     if x.size == 1:
         return np.array([x[0] - 0.5, x[0] + 0.5])
     mid = (x[1:] + x[:-1]) / 2
@@ -104,6 +106,7 @@ def _fit(art: Any) -> Figure:
 
 
 def _steps(art: Any) -> Figure:
+    import numpy as np
     from matplotlib.figure import Figure
 
     from hydrocli.stages.plotting import active_end

@@ -14,9 +14,8 @@ The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
 from pydantic import Field, model_validator
 
 from hydrocli.errors import InputError
@@ -27,6 +26,9 @@ from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.sizing.figures import figures
 from hydrocli.stages.sizing.summary import summary_markdown
 from hydrocli.units import Force, Length, Pressure, Quantity, Speed, Voltage
+
+if TYPE_CHECKING:
+    import numpy as np
 
 __all__ = [
     "REQUIRES",
@@ -611,6 +613,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         If no ISO 3320 cylinder can carry the max load (one line, exit 2).
     """
+    import numpy as np
+
     sized = size(params.requirements, ctx.bench)
     datasets = {
         f"quantities/{k}": Dataset(np.float64(v), u, d)
@@ -639,4 +643,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 def _column(checks: list[dict[str, Any]], key: str) -> np.ndarray:
     """One field of the checks as floats (a non-finite value, stored as None, is NaN)."""
+    import numpy as np
+
     return np.array([np.nan if c[key] is None else c[key] for c in checks], dtype=float)

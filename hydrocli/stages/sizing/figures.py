@@ -4,9 +4,8 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    pass
     from matplotlib.figure import Figure
 
 
@@ -25,6 +24,7 @@ def figures(art: Any) -> dict[str, Figure]:
     -------
     dict of str to matplotlib.figure.Figure
     """
+    import numpy as np
     from matplotlib.figure import Figure
 
     r = art.results

@@ -21,13 +21,13 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.tune.params import Params
 from hydrocli.stages.tune.steps import make_bppid, run_scenarios
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    import numpy as np
+
     from hydrocli.control.bppid import BPPID
 
 
@@ -55,6 +55,8 @@ def _variants(net: BPPID) -> dict[str, Any]:
 
 
 def _metrics(sim: dict) -> tuple[float, float, float]:
+    import numpy as np
+
     from hydrocli.control.metrics import step_metrics
 
     m = step_metrics(sim["t"], sim["y"], r=sim["r"], u=sim["u"])
@@ -63,6 +65,8 @@ def _metrics(sim: dict) -> tuple[float, float, float]:
 
 
 def _stats(x: np.ndarray) -> dict[str, float | None]:
+    import numpy as np
+
     ok = x[np.isfinite(x)]
     if ok.size == 0:
         return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
@@ -116,6 +120,8 @@ def bppid_credit(
         Per variant the statistics over seeds, the paired learning effects, the seed-0 values
         and the headline sentence.
     """
+    import numpy as np
+
     names = [sc.name for sc in params.scenarios]
     nets = _networks(params, ctx, ctrls["bppid"], ts, plant)
     step = {v: np.full((len(nets), len(_METRICS)), np.nan) for v in VARIANTS}
@@ -153,6 +159,8 @@ def _step_end(params: Params, ts: float, n: int) -> int:
 
 
 def _summarise(names: list[str], step: dict, iae: dict, gains: np.ndarray) -> dict[str, Any]:
+    import numpy as np
+
     learn = step["learning"]
     out: dict[str, Any] = {
         "seeds": int(gains.shape[0]),

@@ -5,9 +5,8 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
+    pass
     from matplotlib.figure import Figure
 
 
@@ -50,6 +49,7 @@ def figures(art: Any) -> dict[str, Figure]:
 
 
 def _fig_robustness(art: Any, names: list[str]) -> Figure:
+    import numpy as np
     from matplotlib.figure import Figure
 
     rob = art.results["robustness"]
@@ -83,6 +83,7 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
 
 def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
     """Step responses; ``trim``: only until every signal has stopped changing."""
+    import numpy as np
     from matplotlib.figure import Figure
 
     from hydrocli.stages.plotting import active_end
@@ -128,6 +129,7 @@ def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
 
 
 def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
+    import numpy as np
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 4), layout="constrained")
@@ -153,6 +155,7 @@ def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
 
 
 def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
+    import numpy as np
     from matplotlib.figure import Figure
 
     cols = min(3, len(scen))
@@ -183,6 +186,7 @@ _LABELS = {
 
 def _fig_credit(art: Any) -> Figure:
     """Seed 0's responses (manifest PID and the three BP-PID variants); per-seed spread."""
+    import numpy as np
     from matplotlib.figure import Figure
 
     c = art.results["bppid_credit"]
@@ -215,6 +219,8 @@ def _fig_credit(art: Any) -> Figure:
 
 
 def _finite_max(art: Any, prefix: str) -> float:
+    import numpy as np
+
     x = art[f"{prefix}/settling_time_2"]
     x = x[np.isfinite(x)]
     return float(x.max()) if x.size else 0.25

@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from hydrocli.control import robustness as rb
 from hydrocli.errors import InputError
 from hydrocli.stages.base import Dataset, StageContext
@@ -15,6 +13,7 @@ from hydrocli.stages.tune.params import Params, Scenario
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
     import control
+    import numpy as np
 
     from hydrocli.control.bppid import BPPID
     from hydrocli.control.pid import PID
@@ -62,6 +61,7 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
         finite transfer function.
     """
     import control
+    import numpy as np
 
     art = ctx.inputs.get("identify")
     if art is not None and params.model == "identified":
@@ -113,6 +113,8 @@ def _noise_volts(sc: Scenario, ctx: StageContext) -> float:
 
 
 def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray:
+    import numpy as np
+
     r = np.full(n, step_volts(sc, ctx))
     if sc.change_at is not None and sc.after is not None:
         r[int(round(sc.change_at / ts)) :] = sc.after
@@ -169,6 +171,8 @@ def constraints(
         [V/V], ``damping_min``, ``derivative_filter_range`` [s] (or None) and ``basis``: how
         each limit was set, in words.
     """
+    import numpy as np
+
     from hydrocli.control.design import noise_gain
     from hydrocli.control.pid import step_response
 
@@ -398,6 +402,8 @@ def scenario_datasets(
     metrics : dict
         Scenario -> controller -> segment (``step``, ``after_change``) -> step metrics.
     """
+    import numpy as np
+
     datasets: dict[str, Dataset] = {}
     metrics: dict[str, dict[str, Any]] = {}
     for i, sc in enumerate(params.scenarios):
@@ -556,6 +562,8 @@ def identified_covariance(art: Any) -> tuple[list[str], np.ndarray, np.ndarray] 
     (names, values, cov) or None
         None when the artefact holds no finite covariance of positive estimates.
     """
+    import numpy as np
+
     if art is None:
         return None
     r = art.results
@@ -647,6 +655,8 @@ def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple
     state : tuple
         The packed end states ``(cs, w, vel)`` (rows: scenarios).
     """
+    import numpy as np
+
     from hydrocli.control import kernels
 
     c.reset()
@@ -664,6 +674,8 @@ def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple
 
 def _learning_effect(sim: dict, frozen: dict) -> dict[str, float]:
     """IAE with online learning vs the same initial network frozen: does learning help?"""
+    import numpy as np
+
     iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
     return {
         "iae_learning": iae(sim),
@@ -716,6 +728,8 @@ def results_of(
     -------
     dict
     """
+    import numpy as np
+
     from hydrocli.control.bppid import BPPID
     from hydrocli.control.design import (
         closed_loop_poles,
