@@ -18,7 +18,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, interrupts, sourcecode, stages
+from hydrocli import __version__, artefacts, figure_helper, interrupts, sourcecode, stages
 from hydrocli.errors import (
     ArtefactError,
     EnvironmentFailure,
@@ -652,13 +652,14 @@ def _write_figures(
     from hydrocli.stages.plotting import ZOOMABLE
 
     figs = mod.figures(art) if hasattr(mod, "figures") else {}
-    for name, fig in figs.items():
-        zoomable = ("svg",) if name in ZOOMABLE.get(stage, ()) else ()
-        extra = [f for f in dict.fromkeys((*formats, *zoomable)) if f != "png"]
-        artefacts.save_figure(fig, figure_dir(manifest, stage) / f"{name}.png", close=not extra)
-        for i, fmt in enumerate(extra):
-            path = figure_dir(manifest, stage) / f"{name}.{fmt}"
-            artefacts.save_figure(fig, path, close=i == len(extra) - 1)
+    zoomable = ZOOMABLE.get(stage, ())
+    wanted = {
+        name: tuple(dict.fromkeys(("png", *formats, *(("svg",) if name in zoomable else ()))))
+        for name in figs
+    }
+    for name, files in figure_helper.render(figs, wanted).items():
+        for fmt, data in files.items():
+            artefacts.write_bytes(figure_dir(manifest, stage) / f"{name}.{fmt}", data)
 
 
 def _figures_if_missing(manifest: Manifest, stage: str, formats: tuple[str, ...] = ()) -> None:

@@ -14,7 +14,8 @@ own layer only if that sibling is listed before it; it never imports upwards.
 4. ``control`` (controllers, closed loops, controller settings <-> datasets).
 5. ``ident``, ``doe``, ``daq`` (identification, designed experiments, the bench link).
 6. ``stages``: pure functions ``run(params, ctx) -> StageOutput``; no file or port I/O.
-7. ``artefacts`` (all file I/O), ``executors`` (where batches run), ``sources`` (builds what
+7. ``artefacts`` (all file I/O), ``figure_helper`` (a second process drawing figures),
+   ``executors`` (where batches run), ``sources`` (builds what
    the runner injects into a stage: the bench target, the recording sink, imported
    recordings).
 8. ``dag``, ``runner``, ``compare``, ``export``, ``runs`` (key results across folders).
@@ -45,7 +46,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("control",),
     ("ident", "doe", "daq"),
     ("stages",),
-    ("artefacts", "executors", "sources"),
+    ("artefacts", "figure_helper", "executors", "sources"),
     ("dag", "runner", "compare", "export", "runs"),
     ("report",),
     ("docgen", "cli", "__main__"),

@@ -1,0 +1,71 @@
+"""The figure helper process: the same bytes as drawing here, a fallback on any failure, no
+inherited lock, and gone when its parent's pipe closes."""
+
+from __future__ import annotations
+
+import os
+from collections import deque
+from pathlib import Path
+from threading import Lock
+
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+
+from hydrocli import artefacts, figure_helper
+
+
+def _figure(k: int) -> Figure:
+    fig = Figure(figsize=(5, 3), layout="constrained")
+    ax = fig.subplots()
+    t = np.linspace(0, 1, 500)
+    ax.plot(t, np.sin(2 * np.pi * k * t), label=f"mode {k}")
+    ax.set_xlabel("time [s]")
+    ax.legend()
+    return fig
+
+
+@pytest.fixture
+def helper():
+    h = figure_helper._Helper()
+    yield h
+    h.stop()
+
+
+def test_the_helper_draws_the_same_bytes_as_this_process(helper):
+    formats = ("png", "svg")
+    here = {fmt: artefacts.figure_bytes(_figure(3), fmt, salt="f") for fmt in formats}
+    assert helper.draw(_figure(3), formats, "f") == here
+    assert helper.draw(_figure(2), ("png",), "g")["png"] != here["png"]  # it drew that one
+
+
+def test_render_gives_every_figure_in_order_with_or_without_the_helper(monkeypatch):
+    figs = {f"f{k}": _figure(k) for k in range(1, 5)}
+    wanted = {n: ("png",) for n in figs}
+    monkeypatch.setattr(figure_helper, "ENABLED", False)
+    alone = figure_helper.render(figs, wanted)
+    monkeypatch.setattr(figure_helper, "ENABLED", True)
+    both = figure_helper.render({n: _figure(int(n[1])) for n in figs}, wanted)
+    assert list(both) == list(figs) and both == alone
+
+
+def test_a_figure_the_helper_cannot_take_is_left_to_this_process(helper, monkeypatch):
+    monkeypatch.setattr(figure_helper, "_FAILED", [])
+    fig = _figure(1)
+    fig.axes[0].xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g} s"))  # no pickle
+    todo, done = deque(["odd"]), {}
+    figure_helper._feed(helper, {"odd": fig}, {"odd": ("png",)}, todo, done, Lock())
+    assert list(todo) == ["odd"] and not done  # handed back, to be drawn here
+    assert figure_helper._FAILED and figure_helper._helper() is None  # not used again
+
+
+def test_the_helper_holds_no_lock_and_leaves_when_its_pipe_closes(helper, tmp_path: Path):
+    with artefacts.OutputLock(tmp_path) as lock:
+        assert lock.held
+        helper.draw(_figure(1), ("png",), "f")  # it runs: started, imported, served
+        fds = os.listdir(f"/proc/{helper.proc.pid}/fd")
+        targets = {os.readlink(f"/proc/{helper.proc.pid}/fd/{fd}") for fd in fds}
+        assert not any(str(tmp_path) in t for t in targets), targets
+    helper.proc.stdin.close()  # what the kernel does when the parent dies
+    assert helper.proc.wait(timeout=60) == 0
