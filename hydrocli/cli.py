@@ -65,6 +65,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: --help loads no rich (the CLI starts at once)
     context_settings={"help_option_names": ["-h", "--help"]},
 )
 
@@ -863,6 +864,13 @@ def _announce(address: str, *, quiet: bool, as_json: bool) -> None:
         print(json.dumps({"port": address}), flush=True)
     elif not quiet:
         print(address, flush=True)
+
+
+# --help is click's plain formatter (rich would add ~0.1 s to every start): each command's
+# line there is its docstring's first paragraph in full, not cut after 45 characters
+for _info in app.registered_commands:
+    if _info.short_help is None and _info.callback is not None and _info.callback.__doc__:
+        _info.short_help = " ".join(_info.callback.__doc__.strip().split("\n\n")[0].split())
 
 
 def _rewrite_force(argv: list[str]) -> list[str]:

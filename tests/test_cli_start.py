@@ -22,14 +22,15 @@ STACK = ("matplotlib", "numba", "control", "scipy.linalg", "scipy.signal", "scip
 HEAVY = (*STACK, "scipy", "pint", "pyDOE3", "h5py", "dask")
 
 
-def loaded_after(code: str) -> list[str]:
-    """The heavy (sub)packages a fresh interpreter holds after running ``code``."""
+def loaded_after(code: str, also: tuple[str, ...] = ()) -> list[str]:
+    """The heavy (sub)packages (and ``also``) a fresh interpreter holds after running
+    ``code``."""
     probe = f"{code}\nimport json, sys\nprint(json.dumps(sorted(sys.modules)))"
     out = subprocess.run(
         [sys.executable, "-c", probe], capture_output=True, text=True, check=True
     ).stdout
     modules = set(json.loads(out.splitlines()[-1]))
-    return [m for m in (*HEAVY, "numpy") if m in modules]
+    return [m for m in (*HEAVY, "numpy", *also) if m in modules]
 
 
 def test_stage_schemas_and_the_cli_import_without_the_numerical_stack():
@@ -40,12 +41,26 @@ def test_stage_schemas_and_the_cli_import_without_the_numerical_stack():
     assert loaded == [], loaded
 
 
-def test_help_loads_no_numerical_library():
+def test_help_loads_no_numerical_library_and_no_rich():
+    """Click's plain help formatter: rich (and markdown-it, pygments) load only for a
+    progress bar."""
     loaded = loaded_after(
         "import sys\nfrom hydrocli.cli import app\nsys.argv = ['hydrocli', '--help']\n"
-        "try:\n    app()\nexcept SystemExit:\n    pass"
+        "try:\n    app()\nexcept SystemExit:\n    pass",
+        also=("rich", "markdown_it", "pygments"),
     )
     assert loaded == [], loaded
+
+
+def test_help_lists_each_command_with_its_whole_summary(cli):
+    res = cli("--help")
+    assert res.exit_code == 0
+    text = " ".join(res.stdout.split())
+    for name in ("status", "run-all", "sizing", "bench"):
+        assert f"{name} " in text
+    assert "Run every stage of the manifest in order, skipping those already up to date." in text
+    commands = res.stdout.split("Commands:", 1)[1].splitlines()
+    assert not [line for line in commands if line.rstrip().endswith("...")]  # none cut short
 
 
 @pytest.mark.parametrize("name", ["paper", "quick"])
