@@ -11,8 +11,10 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
   the bench's simulator target (nonlinear RK4 plant, interlocks) with PID and BP-PID;
 * the robustness Monte Carlo: 1,000 draws x the tuned controllers, compiled, serial;
 * ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
-  the bare interpreter, that import, ``hydrocli --help``, ``status``, ``validate`` and a no-op
-  ``run-all``, each with its CPU time (user + system: it moves less with the load);
+  the bare interpreter, that import, ``hydrocli --help``, ``status`` (with an empty digest
+  cache, and with the cache of an earlier check), ``validate`` and a no-op ``run-all``, each
+  with its CPU time (user + system: it moves less with the load), bytecode cached as for an
+  installed CLI;
 * a forced ``run-all``: total wall and CPU time and each stage's own time, its figures
   included (its ``--json`` output).
 
@@ -28,6 +30,7 @@ import math
 import os
 import re
 import resource
+import shutil
 import statistics
 import subprocess
 import sys
@@ -39,7 +42,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+#: The children run as an installed CLI does: bytecode cached (pip compiles it; a
+#: PYTHONDONTWRITEBYTECODE environment would recompile hydrocli's modules on every start),
+#: in a folder of the run's own, and with a digest cache (hydrocli.state) of the run's own.
+_TMP = tempfile.mkdtemp(prefix="pipeline_speed-")
+ENV = {
+    **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
+    "PYTHONPATH": str(ROOT),
+    "PYTHONPYCACHEPREFIX": str(Path(_TMP) / "pycache"),
+    "HYDROCLI_STATE": str(Path(_TMP) / "state.sqlite"),
+}
 
 
 def load() -> str:
@@ -53,18 +65,28 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def wall(cmd: list[str], repeat: int) -> tuple[float, float]:
+def wall(cmd: list[str], repeat: int, cold: bool = False) -> tuple[float, float]:
     """Median wall time and median CPU time of a command [s] (it must succeed).
 
-    The CPU time moves less with the machine's load than the wall time does.
+    The CPU time moves less with the machine's load than the wall time does.  ``cold``: each
+    run with an empty digest cache (every artefact opened and hashed).
     """
     times, cpu = [], []
-    for _ in range(repeat):
+    for i in range(repeat):
+        env = {**ENV, "HYDROCLI_STATE": f"{_TMP}/cold-{i}.sqlite"} if cold else ENV
         c, t = children_cpu(), time.perf_counter()
-        subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True)
         times.append(time.perf_counter() - t)
         cpu.append(children_cpu() - c)
     return statistics.median(times), statistics.median(cpu)
+
+
+def settle() -> None:
+    """Wait until the newest file of the run is older than the digest cache's racy window
+    (a file changed so recently is not cached: :data:`hydrocli.state.RACY_SECONDS`)."""
+    from hydrocli import state
+
+    time.sleep(state.RACY_SECONDS + 0.1)
 
 
 def import_time_self() -> float:
@@ -210,6 +232,9 @@ def main() -> None:
         total_cpu = statistics.median(f[1] for f in forced)
         stage_s = {k: statistics.median(f[2][k] for f in forced) for k in forced[0][2]}
         m = [args.manifest, "--output", str(out)]
+        settle()
+        cold = wall([*hydro, "status", *m], args.repeat, cold=True)
+        subprocess.run([*hydro, "status", *m], env=ENV, check=True, capture_output=True)
         cli = {
             "python -X importtime -c 'import hydrocli.cli' (self-reported)": (
                 import_time_self(),
@@ -222,6 +247,7 @@ def main() -> None:
                 [sys.executable, "-c", "import hydrocli.cli"], args.repeat
             ),
             "hydrocli --help": wall([*hydro, "--help"], args.repeat),
+            "hydrocli status (digest cache empty: every artefact read)": cold,
             "hydrocli status": wall([*hydro, "status", *m], args.repeat),
             "hydrocli validate": wall([*hydro, "validate", args.manifest], args.repeat),
             "hydrocli run-all (everything up to date)": wall([*hydro, "run-all", *m], args.repeat),
@@ -246,6 +272,7 @@ def main() -> None:
         print(f"| stage {stage} (forced, its figures included) | {s:.2f} | |")
     print()
     print(f"load average after: {load()}; median of {args.repeat} runs")
+    shutil.rmtree(_TMP, ignore_errors=True)
 
 
 if __name__ == "__main__":
