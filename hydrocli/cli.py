@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from hydrocli import __version__, interrupts, manifest, stages
+from hydrocli import __version__, interrupts, stages
 from hydrocli.errors import (
     EXIT_BROKEN_PIPE,
     EXIT_ENVIRONMENT,
@@ -39,8 +39,8 @@ from hydrocli.errors import (
 
 
 class _Lazy:
-    """A module imported on first use: ``hydrocli --help`` and ``validate`` never load the
-    artefact layer (h5py, numpy) or the runner."""
+    """A module imported on first use: ``hydrocli --help`` never loads the manifest schemas
+    (pydantic), ``validate`` never the artefact layer (h5py, numpy) or the runner."""
 
     def __init__(self, name: str):
         self._name = name
@@ -52,11 +52,12 @@ class _Lazy:
 
 
 if TYPE_CHECKING:
-    from hydrocli import artefacts, runner
+    from hydrocli import artefacts, manifest, runner
 
     _Reporter = runner.Reporter
 else:
     artefacts, runner = _Lazy("hydrocli.artefacts"), _Lazy("hydrocli.runner")
+    manifest = _Lazy("hydrocli.manifest")
     _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
 
 app = typer.Typer(

@@ -7,17 +7,18 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
 
 This module holds schemas only and imports no stage: the stage sections are validated against
-the :class:`StageRegistry` that :mod:`hydrocli.stages` hands over (:func:`use_stages`, called
-when that package is imported), or one passed to :func:`load` explicitly.
+a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :func:`use_stages`,
+else :mod:`hydrocli.stages` once that package is imported (looked up, never imported here).
 """
 
 from __future__ import annotations
 
 import importlib.resources
 import posixpath
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal, Protocol
+from typing import Any, Literal, Protocol, cast
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -490,7 +491,7 @@ def use_stages(registry: StageRegistry) -> None:
     Parameters
     ----------
     registry : StageRegistry
-        The known stages; :mod:`hydrocli.stages` registers itself when imported.
+        The known stages; without one, :mod:`hydrocli.stages` once it is imported.
     """
     _REGISTRY[:] = [registry]
 
@@ -498,6 +499,8 @@ def use_stages(registry: StageRegistry) -> None:
 def _stages(registry: StageRegistry | None) -> StageRegistry:
     if registry is not None:
         return registry
+    if not _REGISTRY and "hydrocli.stages" in sys.modules:  # imported, so in use (no import)
+        return cast(StageRegistry, sys.modules["hydrocli.stages"])
     if not _REGISTRY:
         raise RuntimeError(
             "hydrocli.manifest: no stage registry (import hydrocli.stages, or pass stages=)"

@@ -41,13 +41,13 @@ def test_stage_schemas_and_the_cli_import_without_the_numerical_stack():
     assert loaded == [], loaded
 
 
-def test_help_loads_no_numerical_library_and_no_rich():
+def test_help_loads_no_numerical_library_no_schema_and_no_rich():
     """Click's plain help formatter: rich (and markdown-it, pygments) load only for a
-    progress bar."""
+    progress bar; the manifest's schemas (pydantic, yaml) only when a manifest is read."""
     loaded = loaded_after(
         "import sys\nfrom hydrocli.cli import app\nsys.argv = ['hydrocli', '--help']\n"
         "try:\n    app()\nexcept SystemExit:\n    pass",
-        also=("rich", "markdown_it", "pygments"),
+        also=("rich", "markdown_it", "pygments", "pydantic", "yaml", "hydrocli.manifest"),
     )
     assert loaded == [], loaded
 

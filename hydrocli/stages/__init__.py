@@ -17,11 +17,11 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import re
-import sys
 from types import ModuleType
+from typing import TYPE_CHECKING
 
-from hydrocli import manifest
-from hydrocli.manifest import StageConfig
+if TYPE_CHECKING:  # not imported: --help loads no pydantic (manifest finds this registry)
+    from hydrocli.manifest import StageConfig
 
 __all__ = [
     "ORDER",
@@ -134,8 +134,3 @@ def cli_name(name: str) -> str:
     str
     """
     return name.replace("_", "-")
-
-
-# manifest validation checks the stage sections against this registry (manifest.py imports
-# no stage module)
-manifest.use_stages(sys.modules[__name__])
