@@ -21,6 +21,7 @@ from __future__ import annotations
 import atexit
 import os
 import pickle
+import select
 import signal
 import subprocess
 import sys
@@ -31,11 +32,12 @@ from typing import IO, Any
 
 from hydrocli import artefacts
 
-__all__ = ["ENABLED", "render", "close"]
+__all__ = ["ENABLED", "start", "render", "close"]
 
 #: Whether :func:`render` may use the helper process (tests switch it off to compare).
 ENABLED = True
 _HEADER = 8  # bytes of a message's length prefix
+_READY = b"R"  # the helper's first byte: imports done, waiting for figures
 
 
 def render(
@@ -60,6 +62,8 @@ def render(
     done: dict[str, dict[str, bytes]] = {}
     lock = threading.Lock()
     helper = _helper() if len(figs) > 1 else None
+    if helper is not None and not helper.ready():
+        helper = None  # still starting: never wait for it, draw them all here this time
     thread = None
     if helper is not None:
         thread = threading.Thread(
@@ -127,9 +131,24 @@ class _Helper:
             env=env,
             close_fds=True,
         )
+        self._ready = False
+
+    def ready(self) -> bool:
+        """Whether it has started (its imports done), without waiting for it."""
+        assert self.proc.stdout is not None
+        if not self._ready and select.select([self.proc.stdout], [], [], 0)[0]:
+            if self.proc.stdout.read(1) != _READY:
+                _FAILED.append(True)
+                close()
+                return False
+            self._ready = True
+        return self._ready
 
     def draw(self, fig: Any, formats: tuple[str, ...], salt: str) -> dict[str, bytes]:
         assert self.proc.stdin is not None and self.proc.stdout is not None
+        if not self._ready and _exactly(self.proc.stdout, 1) != _READY:
+            raise RuntimeError("figure helper: it did not start")
+        self._ready = True
         _send(self.proc.stdin, pickle.dumps((fig, formats, salt), pickle.HIGHEST_PROTOCOL))
         reply = pickle.loads(_receive(self.proc.stdout))
         if not isinstance(reply, dict):
@@ -146,6 +165,15 @@ class _Helper:
 
 _HELPERS: list[_Helper] = []
 _FAILED: list[bool] = []
+
+
+def start() -> None:
+    """Start the helper process now (if it may run), so that it is ready when figures come.
+
+    The runner calls this before a stage with figures runs: the helper's start-up (an
+    interpreter, numpy, matplotlib) overlaps the stage's computation.
+    """
+    _helper()
 
 
 def _helper() -> _Helper | None:
@@ -189,6 +217,11 @@ def _serve() -> None:
     """The helper's loop: a pickled (figure, formats, salt) in, its bytes (or why not) out."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the parent acts
     inp, out = sys.stdin.buffer, sys.stdout.buffer
+    import matplotlib.backends.backend_agg  # noqa: F401 - what every figure needs, loaded now
+    import matplotlib.figure  # noqa: F401
+
+    out.write(_READY)
+    out.flush()
     while True:
         try:
             fig, formats, salt = pickle.loads(_receive(inp))

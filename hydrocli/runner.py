@@ -585,6 +585,8 @@ def _run_stage(
         # the runner opens what the stage reads (recordings) and builds what it drives (the
         # bench target, the recording sink, the executor): the stage itself stays pure
         ctx = stage_context(manifest, stage, mod, inputs, options, reporter.progress)
+        if hasattr(mod, "figures"):
+            figure_helper.start()  # it starts while the stage computes, ready for its figures
         output = mod.run(cfg, ctx)
         if getattr(mod, "RECORDS", False):  # a real bench's result is never overwritten
             artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))

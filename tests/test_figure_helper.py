@@ -64,8 +64,25 @@ def test_the_helper_holds_no_lock_and_leaves_when_its_pipe_closes(helper, tmp_pa
     with artefacts.OutputLock(tmp_path) as lock:
         assert lock.held
         helper.draw(_figure(1), ("png",), "f")  # it runs: started, imported, served
+        assert helper.ready()
         fds = os.listdir(f"/proc/{helper.proc.pid}/fd")
         targets = {os.readlink(f"/proc/{helper.proc.pid}/fd/{fd}") for fd in fds}
         assert not any(str(tmp_path) in t for t in targets), targets
     helper.proc.stdin.close()  # what the kernel does when the parent dies
     assert helper.proc.wait(timeout=60) == 0
+
+
+def test_render_never_waits_for_a_helper_that_is_still_starting(monkeypatch):
+    """A helper not yet through its imports gets no figure: all are drawn here."""
+
+    class Starting:
+        def ready(self) -> bool:
+            return False
+
+        def draw(self, *args):
+            raise AssertionError("a starting helper was given a figure")
+
+    monkeypatch.setattr(figure_helper, "_helper", lambda: Starting())
+    figs = {"a": _figure(1), "b": _figure(2)}
+    out = figure_helper.render(figs, {"a": ("png",), "b": ("png",)})
+    assert list(out) == ["a", "b"] and out["a"]["png"] != out["b"]["png"]
