@@ -247,6 +247,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     command, starts = command_profile(
         params.profile, period, reference_force(ctx.bench, ctx.inputs)
     )
+    # predicted before the runs: a learning BP-PID changes its weights in place as it runs
+    predicted = consistency.predictions_of(
+        ctx.inputs.get("tune"), controllers, command, starts, ctx
+    )
     target = ctx.target
     if target is None:
         raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
@@ -316,10 +320,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "controllers": per,
         "table": _table(per),
     }
-    tune = ctx.inputs.get("tune")
-    if tune is not None and "model" in getattr(tune, "results", {}):
-        results["predicted"] = consistency.predictions(tune, controllers, command, starts, ctx)
-    results["checks"] = consistency.checks(per, results.get("predicted"), params)
+    if predicted is not None:
+        results["predicted"] = predicted
+    results["checks"] = consistency.checks(per, predicted, params)
     results["checks_failed"] = checks_failed(results["checks"])
     return StageOutput(datasets, results)
 

@@ -2,8 +2,9 @@
 
 For each controller the bench ran, tune's model (the identify artefact's, or the bench's
 linearised physics, whichever tune used; stored in the tune artefact) is simulated on the same
-force profile, with the same controller from rest, at the same sample time: the linear
-prediction of what the bench should show.  The same profile through the bench's own
+force profile, with the same controller from rest (as the bench starts it: tune's exported
+controller, before a learning BP-PID's bench run changes its weights), at the same sample
+time: the linear prediction of what the bench should show.  The same profile through the bench's own
 linearisation at the step's final load (spool lag included) is reported beside it, so a
 disagreement can be placed: identified model vs linearisation (identification), linearisation
 vs bench (nonlinearity: valve flow with pressure, saturation, the operating point).
@@ -27,7 +28,7 @@ from hydrocli.stages.base import StageContext
 if TYPE_CHECKING:
     import numpy as np
 
-__all__ = ["predictions", "checks"]
+__all__ = ["predictions", "predictions_of", "checks"]
 
 
 def _copy(ctrl: Any) -> Any:
@@ -63,6 +64,37 @@ def _first_step(y: np.ndarray, u: np.ndarray, command: np.ndarray, starts: np.nd
     return step_metrics(
         t[a:b], y[a:b], r=float(command[a]), y0=float(command[a - 1]), u=u[a:b]
     ).as_dict()
+
+
+def predictions_of(
+    tune: Any, controllers: dict[str, Any], command: np.ndarray, starts: np.ndarray, ctx: Any
+) -> dict[str, dict[str, Any]] | None:
+    """:func:`predictions`, or None without a tune artefact holding its model.
+
+    Call it before the bench runs the controllers: an online-learning BP-PID's run changes its
+    weights in place, and the prediction is of the controller the bench starts with (the one
+    tune exported), not of the network the bench run has left behind.
+
+    Parameters
+    ----------
+    tune : hydrocli.artefacts.Artefact or None
+        The tune artefact.
+    controllers : dict
+        Name -> controller as the bench will start it (copied; not changed).
+    command : numpy.ndarray
+        The bench's force profile per sample [N].
+    starts : numpy.ndarray
+        First sample of each segment.
+    ctx : hydrocli.stages.base.StageContext
+        The bench (sensor gain, linearisation).
+
+    Returns
+    -------
+    dict or None
+    """
+    if tune is None or "model" not in getattr(tune, "results", {}):
+        return None
+    return predictions(tune, controllers, command, starts, ctx)
 
 
 def predictions(

@@ -42,7 +42,22 @@ class BPPIDSettings(Strict):
     """The BP-neural-network PID: network size, online learning and gain ranges."""
 
     hidden: int = Field(12, ge=1, description="hidden-layer neurons (Eq. 16)")
-    learning_rate: float = Field(5.0, ge=0.0, description="eta of the online update")
+    learning_rate: float | None = Field(
+        None,
+        ge=0.0,
+        description="eta of the online update (default: adaptation / (|J| x Kp span x S^2), "
+        "J the plant sensitivity the update uses, S the sensor full scale [V])",
+    )
+    adaptation: float = Field(
+        1.0,
+        gt=0.0,
+        description="default learning_rate as a bench-free adaptation speed: the weight step "
+        "is eta |J| span e^2, so eta = adaptation / (|J| span S^2) gives every bench the same "
+        "step for the same error relative to its sensor range (1: a half-range step moves "
+        "the Kp output a few % of its range in a sample; measured 0-16 % IAE gain on the "
+        "shipped benches' half-range step, where the old absolute eta = 5 pinned Kp to its "
+        "range's top in one sample)",
+    )
     momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
     kp_range: tuple[float, float] | None = Field(
         None, description="Kp output range (default: 0 to twice the manifest PID's kp)"
@@ -79,6 +94,42 @@ class BPPIDSettings(Strict):
     @classmethod
     def _ok(cls, v: tuple[float, float] | None, info: Any) -> tuple[float, float] | None:
         return None if v is None else _range(info.field_name, v)
+
+    def rate(self, sensitivity: float, kp_span: float, signal_scale: float) -> float:
+        """eta of the online update: as given, or ``adaptation / (|J| span S^2)``.
+
+        The update's weight step is ``eta e(k+1) J du/dK span`` with ``du/dK ~ e`` (Eq.
+        22-24), so an absolute eta adapts at a different speed on every bench (its plant's
+        sensitivity, gain range and sensor scale); normalised, the same error as a fraction of
+        the sensor range moves the network's outputs by the same amount on any bench.
+
+        Parameters
+        ----------
+        sensitivity : float
+            |dy(k+1)/du(k)| the update uses [V/V] (1 with ``sensitivity: sign``).
+        kp_span : float
+            Width of the Kp output range.
+        signal_scale : float
+            Sensor full scale [V].
+
+        Returns
+        -------
+        float
+
+        Raises
+        ------
+        ValueError
+            If the default is asked for but the sensitivity, span or scale is not positive.
+        """
+        if self.learning_rate is not None:
+            return self.learning_rate
+        scale = abs(sensitivity) * kp_span * signal_scale**2
+        if not (math.isfinite(scale) and scale > 0.0):
+            raise ValueError(
+                f"bppid: no default learning_rate: |J| x Kp span x S^2 = {scale:g} (J "
+                f"{sensitivity:g} V/V, span {kp_span:g}, S {signal_scale:g} V); give learning_rate"
+            )
+        return self.adaptation / scale
 
     def ranges(self, pid: tuple[float, float, float]) -> list[tuple[float, float]]:
         """The (kp, ki, kd) output ranges: as given, or 0 to twice the manifest PID's gains

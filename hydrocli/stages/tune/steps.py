@@ -231,8 +231,10 @@ def make_bppid(
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
     w = init_weights(b.hidden, rng, b.init_scale)
     g = params.pid or c
+    scale = ctx.bench.sensor.range * ctx.bench.sensor.gain
     try:
         kp_r, ki_r, kd_r = b.ranges((g.kp, g.ki, g.kd))
+        eta = b.rate(1.0 if sens == "sign" else float(sens), kp_r[1] - kp_r[0], scale)
     except ValueError as exc:
         raise InputError(f"tune: {exc}") from None
     return BPPID(
@@ -241,12 +243,12 @@ def make_bppid(
         kp_r,
         ki_r,
         kd_r,
-        b.learning_rate,
+        eta,
         b.momentum,
         sens,
         c.output_limit,
         c.derivative_filter,
-        ctx.bench.sensor.range * ctx.bench.sensor.gain,
+        scale,
         weights=w,
         learning=b.learning,
         delay=params.computation_delay,
@@ -772,6 +774,7 @@ def results_of(
             entry["exported"] = params.bppid.export + (
                 f" (after {first})" if params.bppid.export == "trained" else ""
             )
+            entry.update(_learning_rate_of(params, c))
         out_c[name] = entry
     if "optimiser" in info:
         out_c["optimised"]["optimiser"] = info["optimiser"]
@@ -785,6 +788,23 @@ def results_of(
         "controllers": out_c,
         "metrics": metrics,
         "table": _table(metrics),
+    }
+
+
+def _learning_rate_of(params: Params, c: BPPID) -> dict[str, Any]:
+    """The BP-PID's eta, the plant sensitivity its update uses, and how eta was set."""
+    J = 1.0 if c.sensitivity == "sign" else float(c.sensitivity)
+    b = params.bppid
+    basis = (
+        "given"
+        if b.learning_rate is not None
+        else f"adaptation {b.adaptation:g} / (|J| {abs(J):.4g} V/V x Kp span {c.span[0]:.4g} "
+        f"x S^2 {c.signal_scale:.4g}^2 V^2)"
+    )
+    return {
+        "learning_rate": c.learning_rate,
+        "sensitivity": c.sensitivity,
+        "learning_rate_basis": basis,
     }
 
 
