@@ -109,3 +109,44 @@ def test_a_segment_gives_its_force_or_its_fraction():
         bench.Step(duration=0.1)
     cmd, _ = bench.command_profile((bench.Step(fraction=0.5, duration=0.01),), 1e-3, 8000.0)
     assert np.all(cmd == 4000.0)
+
+
+def test_the_prediction_is_of_the_controller_the_bench_starts_with(tmp_path):
+    """A learning BP-PID's bench run changes its weights in place: tune's prediction is made
+    with the network tune exported (before the run), not with the one the run left behind."""
+    from hydrocli.control.bppid import BPPID, model_jacobian
+    from hydrocli.control.pid import simulate_loop
+    from hydrocli.control.store import load_controllers
+    from hydrocli.stages.bench import consistency
+
+    model = from_physical(from_bench(Bench()), valve_lag=True)
+    J = model_jacobian(model.tf(), TS)
+    net = BPPID(TS, 6, (0.0, 18.0), (0.0, 1.8), (0.0, 0.4), 5.0, sensitivity=J,
+                rng=np.random.default_rng(3))  # fmt: skip
+    num, den = model.num_den()
+    path = tmp_path / "tune.h5"
+    results = {"model": {"source": "nominal", "num": list(num), "den": list(den)}}
+    artefacts.write(path, "tune", StageOutput(to_datasets("bppid", net), results), {"seed": 0})
+    tune = artefacts.read(path, "tune")
+    p = bench.Params(profile=PROFILE)
+    ctx = _ctx(tune, p)
+    r = bench.run(p, ctx).results
+    cmd, starts = bench.command_profile(p.profile, TS)
+    K = ctx.bench.sensor.gain
+
+    def first_step_overshoot(ctrl):
+        sim = simulate_loop(model.tf(), ctrl, cmd * K, TS)
+        return consistency._first_step(sim["y"] / K, sim["u"], cmd, starts, TS)["overshoot"]
+
+    exported = load_controllers(tune)["bppid"]
+    assert r["predicted"]["bppid"]["model"]["overshoot"] == first_step_overshoot(exported)
+    # the same network after a bench run (what the check compared with before) predicts another
+    after = load_controllers(tune)["bppid"]
+    ctx2 = _ctx(tune, p)
+    ctx2.target.open()
+    ctx2.target.configure(bench._configure(p, ctx2, TS))
+    ctx2.target.start()
+    bench.run_loop(ctx2.target, after, cmd, K_fF=K, interlocks=bench._interlocks(p, ctx2, TS))
+    ctx2.target.close()
+    assert not np.allclose(after.weights["W2"], exported.weights["W2"])
+    assert first_step_overshoot(after) != r["predicted"]["bppid"]["model"]["overshoot"]

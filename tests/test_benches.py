@@ -10,7 +10,9 @@ each).  For each bench:
   ``dc_gain_factor`` check is evaluated, not skipped) and lies within its 1.5x factor;
 - the tuned and the bench-simulator overshoot of each controller agree within 5 percentage
   points on the same half-range step (tune simulates the identified linear model, bench the
-  nonlinear plant: a larger gap means the tuning's prediction cannot be trusted on this bench);
+  nonlinear plant: a larger gap means the tuning's prediction cannot be trusted on this bench),
+  and so does the bench's own check (the BP-PID as exported, its default learning rate
+  normalised by the bench's sensitivity, gain range and sensor scale);
 - no interlock trips in the simulator bench (a trip ends run-all with exit 5, and every
   controller's run is recorded);
 - the report carries no paper value or wording (these manifests ask for no paper reference);
@@ -149,13 +151,14 @@ def test_tuned_and_bench_overshoot_agree(bench_runs, name):
         c = row["controller"]
         gaps[c] = abs(_tune_overshoot(tune, c) - float(row["overshoot"]))
     bad = {c: round(g, 1) for c, g in gaps.items() if not (g <= OVERSHOOT_TOLERANCE)}
-    if set(bad) == {"bppid"}:
-        pytest.xfail(
-            f"BP-PID tuned vs bench overshoot differ by {bad['bppid']} points: its default "
-            "gain ranges and learning rate are not scaled to this bench yet (tune stage, "
-            "issue 13 item 1, helper i14-tune)"
-        )
     assert not bad, gaps
+    # the bench's own check compares like with like (the controller as tune exported it, the
+    # BP-PID's trained network included, on tune's model and on the plant): it passes too
+    checks = {c["name"]: c for c in bench["checks"]}
+    for c in gaps:
+        check = checks[f"{c}_overshoot_vs_tune"]
+        assert check["limit"] == OVERSHOOT_TOLERANCE
+        assert check["passed"], check["message"]
 
 
 @pytest.mark.parametrize("name", BENCHES)

@@ -231,3 +231,43 @@ def test_a_tune_of_32_scenarios_stores_its_results(tmp_path, cli):
     res = cli("show", str(path), "--json")
     assert res.exit_code == 0 and json.loads(res.stdout)["results"]["metrics"]["step_31"]
     assert cli("export", str(path), "--format", "csv", "-q").exit_code == 0
+
+
+def test_the_default_learning_rate_is_normalised_and_recorded(nominal):
+    _, out = nominal
+    b = out.results["controllers"]["bppid"]
+    span, scale = 18.0, 10.0  # 0 to twice the manifest PID's kp; the sensor's full scale [V]
+    assert b["learning_rate"] == pytest.approx(1.0 / (abs(b["sensitivity"]) * span * scale**2))
+    assert b["learning_rate_basis"].startswith("adaptation 1 / (|J|")
+    given = tune.Params.model_validate({"model": "nominal", **SMALL, "bppid": {"learning_rate": 5}})
+    assert tune.run(given, _ctx()).results["controllers"]["bppid"]["learning_rate_basis"] == "given"
+
+
+@pytest.mark.parametrize("normalised", [True, False])
+def test_a_bench_with_every_volt_doubled_adapts_alike_with_the_normalised_rate(normalised):
+    """Sensor gain x2 (so the manifest PID's gains / 2): the same bench in other volts.  The
+    normalised rate gives the same adaptation (output x2, gains / 2, to rounding); an absolute
+    eta adapts four times as fast there (e^2 x4, J x2, Kp span / 2)."""
+    from hydrocli.control.bppid import model_jacobian
+    from hydrocli.control.pid import simulate_loop
+
+    model, ts, s = (
+        from_physical(from_bench(Bench()), valve_lag=True).tf(),
+        1e-3,
+        tune.BPPIDSettings(),
+    )
+
+    def run(k):
+        plant, J = k * model, model_jacobian(k * model, ts)
+        ranges = [(0.0, 18.0 / k), (0.0, 1.8 / k), (0.0, 0.4 / k)]
+        eta = s.rate(J, ranges[0][1], 10.0 * k) if normalised else 0.5
+        c = BPPID(ts, 12, *ranges, eta, sensitivity=J, signal_scale=10.0 * k,
+                  rng=np.random.default_rng(1))  # fmt: skip
+        return simulate_loop(plant, c, np.full(300, 5.0 * k), ts)
+
+    a, b = run(1.0), run(2.0)
+    same = np.allclose(b["y"], 2.0 * a["y"], rtol=1e-8, atol=1e-9) and np.allclose(
+        b["gains"], a["gains"] / 2.0, rtol=1e-8
+    )
+    assert same == normalised
+    assert not np.allclose(a["gains"][-1], a["gains"][0], rtol=1e-3)  # it did learn
