@@ -117,6 +117,7 @@ def test_the_prediction_is_of_the_controller_the_bench_starts_with(tmp_path):
     from hydrocli.control.bppid import BPPID, model_jacobian
     from hydrocli.control.pid import simulate_loop
     from hydrocli.control.store import load_controllers
+    from hydrocli.daq.loop import run_loop
     from hydrocli.stages.bench import consistency
 
     model = from_physical(from_bench(Bench()), valve_lag=True)
@@ -146,7 +147,7 @@ def test_the_prediction_is_of_the_controller_the_bench_starts_with(tmp_path):
     ctx2.target.open()
     ctx2.target.configure(bench._configure(p, ctx2, TS))
     ctx2.target.start()
-    bench.run_loop(ctx2.target, after, cmd, K_fF=K, interlocks=bench._interlocks(p, ctx2, TS))
+    run_loop(ctx2.target, after, cmd, K_fF=K, interlocks=bench._interlocks(p, ctx2, TS))
     ctx2.target.close()
     assert not np.allclose(after.weights["W2"], exported.weights["W2"])
     assert first_step_overshoot(after) != r["predicted"]["bppid"]["model"]["overshoot"]
