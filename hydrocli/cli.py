@@ -14,6 +14,7 @@ option; 3 bad artefact; 4 output folder locked by another run; 5 bench/DAQ fault
 from __future__ import annotations
 
 import functools
+import gc
 import json
 import math
 import os
@@ -897,7 +898,13 @@ def _rewrite_force(argv: list[str]) -> list[str]:
 
 def main() -> None:
     """The ``hydrocli`` command: exit 130 whenever a SIGINT/SIGTERM arrived, even one whose
-    KeyboardInterrupt a finaliser swallowed; leave without interpreter shutdown then."""
+    KeyboardInterrupt a finaliser swallowed; leave without interpreter shutdown then.
+
+    The command done, what is still alive is frozen out of the garbage collector (atexit
+    handlers and finalisers still run): the interpreter's shutdown collections would
+    otherwise scan the ~40,000 objects of the schemas and libraries again, ~0.1 s of a
+    ``validate``.
+    """
     interrupts.install()
     args = sys.argv[1:]
     if args and args[0] == "run-all":
@@ -913,6 +920,7 @@ def main() -> None:
         except BrokenPipeError:
             _silence_stdout()
             raise SystemExit(EXIT_BROKEN_PIPE) from None
+        gc.freeze()
         raise
     except KeyboardInterrupt:
         interrupts.exit_now()
