@@ -8,12 +8,14 @@ is free takes the next one.  A figure is pickled to the helper and drawn there b
 :func:`hydrocli.artefacts.figure_bytes`, so its bytes do not depend on which side drew it
 (the tests compare both).
 
-The helper is only an accelerator: it ignores Ctrl-C (the parent handles it), writes no file
-(the caller writes the bytes, before its artefact), has no output (stdout is the pipe,
-stderr goes nowhere) and inherits no descriptor but its pipes (so never the output folder's
-lock).  It exits when its input pipe closes, which the kernel does when this process ends
-in any way, SIGKILL included.  Any failure (it cannot start, dies, cannot pickle a figure)
-stops using it and the remaining figures are drawn here: same bytes, only slower.
+It is used only while a core is idle (:func:`idle_core`: the load average); on a busy
+machine everything is drawn here.  The helper is only an accelerator: it ignores Ctrl-C (the
+parent handles it), writes no file (the caller writes the bytes, before its artefact), has
+no output (stdout is the pipe, stderr goes nowhere) and inherits no descriptor but its pipes
+(so never the output folder's lock).  It exits when its input pipe closes, which the kernel
+does when this process ends in any way, SIGKILL included.  Any failure (it cannot start,
+dies, cannot pickle a figure) stops using it and the remaining figures are drawn here: same
+bytes, only slower.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from typing import IO, Any
 
 from hydrocli import artefacts
 
-__all__ = ["ENABLED", "start", "render", "close"]
+__all__ = ["ENABLED", "idle_core", "start", "render", "close"]
 
 #: Whether :func:`render` may use the helper process (tests switch it off to compare).
 ENABLED = True
@@ -176,9 +178,25 @@ def start() -> None:
     _helper()
 
 
+def idle_core() -> bool:
+    """Whether a core is free for the helper: the 1-minute load average (this process's own
+    1.0 included) is at least half a core below the cores this process may use.
+
+    On a busy machine a second process only competes for the same cores (and pickling the
+    figures costs ~15 % more CPU in all), so the figures are drawn here alone, like
+    ``make -l``.
+
+    Returns
+    -------
+    bool
+    """
+    cores = len(os.sched_getaffinity(0))
+    return cores >= 2 and os.getloadavg()[0] < cores - 0.5
+
+
 def _helper() -> _Helper | None:
-    """The running helper, started on first use; None when off, failed or on one core."""
-    if not ENABLED or _FAILED or len(os.sched_getaffinity(0)) < 2:
+    """The running helper, started on first use; None when off, failed or no core is idle."""
+    if not ENABLED or _FAILED or not idle_core():
         return None
     if not _HELPERS:
         try:

@@ -86,3 +86,14 @@ def test_render_never_waits_for_a_helper_that_is_still_starting(monkeypatch):
     figs = {"a": _figure(1), "b": _figure(2)}
     out = figure_helper.render(figs, {"a": ("png",), "b": ("png",)})
     assert list(out) == ["a", "b"] and out["a"]["png"] != out["b"]["png"]
+
+
+def test_no_helper_while_the_machine_is_busy(monkeypatch):
+    monkeypatch.setattr(figure_helper, "_HELPERS", [])
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.6, 1.0, 1.0))  # 2 cores, ~2 busy
+    assert not figure_helper.idle_core() and figure_helper._helper() is None
+    monkeypatch.setattr(os, "getloadavg", lambda: (1.2, 1.0, 1.0))  # this process + a bit
+    assert figure_helper.idle_core()
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
+    assert not figure_helper.idle_core()  # one core: nothing to share
