@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import time
 
 import h5py
 import pytest
@@ -16,8 +17,19 @@ from hydrocli.errors import ArtefactError
 
 @pytest.fixture
 def settled(monkeypatch):
-    """Files count as settled at once (no racy window), so a test can record them."""
-    monkeypatch.setattr(state, "RACY_SECONDS", 0.0)
+    """A short racy window (file times tick far faster than 50 ms), so a test can record a
+    file once it is that old (:func:`aged`), and any later write moves its ctime."""
+    monkeypatch.setattr(state, "RACY_SECONDS", 0.05)
+    return aged
+
+
+def aged(*paths) -> None:
+    """Wait until each file's last change is older than the racy window (a condition on
+    the file's own timestamps, not a timing assertion)."""
+    for p in paths:
+        st = os.stat(p)
+        while time.time_ns() - max(st.st_mtime_ns, st.st_ctime_ns) < state.RACY_SECONDS * 1e9:
+            time.sleep(0.01)
 
 
 def flip_byte_in_place(path, offset: int) -> None:
@@ -44,6 +56,7 @@ def chunk_offset(path) -> int:
 def test_an_unchanged_file_is_not_hashed_again(settled, tmp_path, monkeypatch):
     p = tmp_path / "a.bin"
     p.write_bytes(b"x" * 5000)
+    aged(p)
     assert artefacts.digest(p) == hashlib.sha256(b"x" * 5000).hexdigest()
     assert state.lookup(p, "sha256") == artefacts.digest(p)
 
@@ -57,7 +70,9 @@ def test_an_unchanged_file_is_not_hashed_again(settled, tmp_path, monkeypatch):
 def test_a_same_size_same_mtime_edit_is_detected_by_its_ctime(settled, tmp_path):
     p = tmp_path / "a.bin"
     p.write_bytes(bytes(range(256)) * 20)
+    aged(p)
     before = artefacts.digest(p)
+    assert state.lookup(p, "sha256") == before
     flip_byte_in_place(p, 1000)
     assert state.lookup(p, "sha256") is None  # the ctime moved: the entry no longer holds
     assert artefacts.digest(p) == hashlib.sha256(p.read_bytes()).hexdigest() != before
@@ -67,14 +82,17 @@ def test_a_replaced_file_is_hashed_again(settled, tmp_path):
     p, q = tmp_path / "a.bin", tmp_path / "b.bin"
     p.write_bytes(b"old")
     q.write_bytes(b"new")
+    aged(p)
     artefacts.digest(p)
+    assert state.lookup(p, "sha256") == hashlib.sha256(b"old").hexdigest()
     shutil.copystat(p, q)
     os.replace(q, p)  # another inode at the same path
     assert artefacts.digest(p) == hashlib.sha256(b"new").hexdigest()
 
 
-def test_a_file_just_written_is_not_recorded(tmp_path):
+def test_a_file_just_written_is_not_recorded(tmp_path, monkeypatch):
     """Within the racy window a later write could share the file's timestamps."""
+    monkeypatch.setattr(state, "RACY_SECONDS", 1e6)  # "just": whatever the machine's load
     p = tmp_path / "a.bin"
     p.write_bytes(b"fresh")
     assert artefacts.digest(p) == hashlib.sha256(b"fresh").hexdigest()
@@ -85,6 +103,7 @@ def test_a_corrupted_artefact_is_read_and_refused_again(settled, quick_run, tmp_
     out = tmp_path / "out"
     shutil.copytree(quick_run.out, out)
     path = out / "sizing.h5"
+    aged(path)
     prov = artefacts.provenance(path, "sizing")
     assert prov == artefacts.read(path, "sizing").provenance
     assert state.lookup(path, "provenance")["provenance"] == prov
@@ -102,5 +121,6 @@ def test_an_unusable_database_only_costs_time(settled, tmp_path, monkeypatch):
     monkeypatch.setenv("HYDROCLI_STATE", str(blocker / "state.sqlite"))
     p = tmp_path / "a.bin"
     p.write_bytes(b"abc")
+    aged(p)
     assert artefacts.digest(p) == hashlib.sha256(b"abc").hexdigest()
     assert state.lookup(p, "sha256") is None
