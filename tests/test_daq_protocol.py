@@ -41,7 +41,9 @@ def test_round_trip(msg):
 
 def _close(a, b):
     for x, y in zip(a.__dict__.values(), b.__dict__.values(), strict=True):
-        if isinstance(x, tuple):
+        if isinstance(x, str | bytes):
+            assert x == y
+        elif isinstance(x, tuple):
             assert x == pytest.approx(y, rel=1e-6)
         else:
             assert x == pytest.approx(y, rel=1e-6, abs=1e-6)
