@@ -130,7 +130,8 @@ class OutputErrorNLS:
             ci = np.c_[theta - half, theta + half]
         else:
             cov = cov_q * np.outer(theta, theta)  # delta method from log space
-            ci = np.c_[theta * np.exp(-half), theta * np.exp(half)]
+            with np.errstate(over="ignore"):  # an undetermined parameter: an unbounded interval
+                ci = np.c_[theta * np.exp(-half), theta * np.exp(half)]
         notes = []
         if not np.all(np.isfinite(cov)):
             notes.append(

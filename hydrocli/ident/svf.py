@@ -299,7 +299,8 @@ class SVFLeastSquares:
         cov_q = covariance(res.jac, res.fun, dof)
         cov = cov_q * np.outer(values, values)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov_q), 0, None))
-        ci = np.c_[values * np.exp(-half), values * np.exp(half)]
+        with np.errstate(over="ignore"):  # an undetermined parameter: an unbounded interval
+            ci = np.c_[values * np.exp(-half), values * np.exp(half)]
         return Estimate(
             "svf_ls",
             s.names,
