@@ -40,8 +40,6 @@ from hydrocli.plant.linear import PARAMETERS, LinearModel
 if TYPE_CHECKING:  # imported where used (light imports)
     import numpy as np
 
-    pass
-
 
 __all__ = [
     "RobustnessSettings",

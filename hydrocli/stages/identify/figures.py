@@ -7,7 +7,6 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    pass
     from matplotlib.figure import Figure
 
 
