@@ -170,6 +170,11 @@ def noise_gain(model: Any, pid: PID) -> float:
     M = closed_loop_matrix(plant, pid)
     if not np.all(np.abs(np.linalg.eigvals(M)) < 1.0 - 1e-9):
         return math.inf
+    return _noise_gain(plant, pid, M)
+
+
+def _noise_gain(plant: tuple, pid: PID, M: np.ndarray, gramian: Any = None) -> float:
+    """:func:`noise_gain` of a stable loop with state matrix ``M`` (``gramian``: its sum)."""
     A, B, C, _ = plant
     n = A.shape[0]
     kp, ki, kd = pid.gains
@@ -181,7 +186,7 @@ def noise_gain(model: Any, pid: PID) -> float:
         b[n + 3] = -ce
     else:
         b[:n] = -ce * B
-    W = _gramian(M, np.outer(b, b))
+    W = (gramian or _gramian)(M, np.outer(b, b))
     c = M[n]  # u(k) as a function of the state, plus -ce n(k) directly
     return float(math.sqrt(max(0.0, ce * ce + c @ W @ c)))
 
@@ -408,10 +413,10 @@ def _plant_responses(
     if not rows:
         return z, {}
     n = plants[rows[0]][0].shape[0]
-    lhs = np.stack([z[:, None, None] * np.eye(n) - plants[i][0] for i in rows])
-    rhs = np.stack(
-        [np.broadcast_to(plants[i][1].astype(complex)[:, None], (points, n, 1)) for i in rows]
-    )
+    A = np.array([plants[i][0] for i in rows])  # (plants, n, n)
+    B = np.array([plants[i][1] for i in rows]).astype(complex)  # (plants, n)
+    lhs = (z[:, None, None] * np.eye(n))[None] - A[:, None]  # broadcast, no per-plant copies
+    rhs = np.broadcast_to(B[:, None, :, None], (len(rows), points, n, 1))
     G = np.linalg.solve(lhs, rhs)[..., 0]
     return z, {i: G[k] for k, i in enumerate(rows)}
 
@@ -509,14 +514,22 @@ def step_cost(
     float
         The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
+    from hydrocli.control import design_kernels as dk
+
     model = discretise_plant(model, pid.sample_time)
-    poles = closed_loop_poles(model, pid)
+    M = closed_loop_matrix(model, pid)
+    poles = np.linalg.eigvals(M)  # closed_loop_poles
     if not np.all(np.abs(poles) < 1.0 - 1e-9):
         return 1e6
-    out = step_response(model, pid, amplitude=amplitude, duration=duration)
-    if not np.all(np.isfinite(out["y"])):
-        return 1e6
-    m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
+    if type(pid) is PID:  # the compiled step response and metrics: the same numbers
+        m = dk.pid_step_metrics(model, pid, amplitude, duration)
+        if m is None:
+            return 1e6
+    else:
+        out = step_response(model, pid, amplitude=amplitude, duration=duration)
+        if not np.all(np.isfinite(out["y"])):
+            return 1e6
+        m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
     scale = abs(amplitude) * duration**2 / 2.0  # ITAE of an output stuck at zero
     cost = m.itae / scale
     cost += PENALTY * max(0.0, m.overshoot - overshoot_max) / 100.0
@@ -527,8 +540,28 @@ def step_cost(
     if damping_min > 0.0:
         cost += PENALTY * max(0.0, damping_min - worst_damping(poles, pid.sample_time))
     if noise_gain_max is not None:
-        cost += PENALTY * max(0.0, noise_gain(model, pid) - noise_gain_max) / noise_gain_max
+        cost += PENALTY * max(0.0, _noise_excess(model, pid, M, noise_gain_max)) / noise_gain_max
     return float(cost)
+
+
+#: The compiled Gramian decides "within the noise limit" only this far inside it (it agrees
+#: with :func:`_gramian` to about 1e-15 relative, tested to 1e-12).
+_NOISE_MARGIN = 1e-9
+
+
+def _noise_excess(plant: tuple, pid: PID, M: np.ndarray, limit: float) -> float:
+    """``noise_gain - limit`` of a stable loop, or 0.0 when the gain is clearly within it.
+
+    The compiled Gramian (:func:`hydrocli.control.design_kernels.gramian`) settles the usual
+    case, a gain well inside the limit, where the penalty is zero whatever the last bits;
+    near or beyond the limit the penalty uses :func:`noise_gain`'s own numbers, so the cost
+    is the reference's bit for bit.
+    """
+    from hydrocli.control.design_kernels import gramian
+
+    if _noise_gain(plant, pid, M, gramian) <= limit * (1.0 - _NOISE_MARGIN):
+        return 0.0
+    return _noise_gain(plant, pid, M) - limit
 
 
 def optimise_pid(

@@ -60,6 +60,9 @@ METRICS = {
     "gain_margin": "dB",
     "phase_margin": "deg",
 }
+#: The step-metric columns (:data:`hydrocli.control.design_kernels.FIELDS`) of the first
+#: four metrics: settling time (2 %), overshoot, IAE, settled.
+_COLUMNS = [1, 3, 7, 10]
 #: Normal draws are truncated at this many standard deviations (keeps parameters positive).
 TRUNCATE = 3.0
 
@@ -247,7 +250,7 @@ def evaluate_batch(
 
     from hydrocli.control import kernels
     from hydrocli.control.design import margins_on_grid_many
-    from hydrocli.control.metrics import step_metrics
+    from hydrocli.control.design_kernels import step_metrics_rows
     from hydrocli.control.pid import PID, discretise_plant
 
     base = LinearModel(**centre)
@@ -270,13 +273,10 @@ def evaluate_batch(
         c = ctrl.copy() if hasattr(ctrl, "copy") else ctrl  # same start every draw
         c.reset()
         sim = kernels.simulate_batch(plants, c, r)
-        for i in range(len(factors)):
-            y, u = sim["y"][i], sim["u"][i]
-            if not np.all(np.isfinite(y)):
-                out[i, j, 3] = 0.0
-                continue
-            m = step_metrics(t, y, r=r, u=u)
-            out[i, j, :4] = (m.settling_time_2, m.overshoot, m.iae, float(m.settled))
+        finite = np.all(np.isfinite(sim["y"]), axis=1)
+        m = step_metrics_rows(t, sim["y"], r, sim["u"])  # step_metrics per row, compiled
+        out[finite, j, :4] = m[finite][:, _COLUMNS]
+        out[~finite, j, 3] = 0.0
     return out
 
 

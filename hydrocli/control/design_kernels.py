@@ -1,0 +1,369 @@
+"""Compiled step metrics for the design loops: the Monte Carlo draws and the optimiser.
+
+:func:`hydrocli.control.metrics.step_metrics` stays the readable reference; this module runs
+the same arithmetic in numba, batched over rows (the Monte Carlo draws of one controller):
+
+* :func:`step_metrics_rows` -- every :class:`~hydrocli.control.metrics.StepMetrics` field of
+  each row's step response, from ``t[0]``, with the reference given per sample.  The
+  integrals and the final-value mean sum their terms in numpy's pairwise order
+  (:func:`_pairwise_sum`, as ``np.add.reduce`` does on a contiguous array), so the numbers are
+  those of the reference bit for bit (tested), not merely close;
+* :func:`pid_step_metrics` -- a PID's closed-loop step response (the loop of
+  :func:`hydrocli.control.kernels.simulate_batch`) and its metrics in one compiled call: the
+  optimiser's cost (:func:`hydrocli.control.design.step_cost`) without the Python around it;
+* :func:`gramian` -- the doubling sum behind :func:`hydrocli.control.design.noise_gain` in
+  compiled loops.  Its sums run in another order than BLAS (about 1e-15 relative apart,
+  tested to 1e-12), so the cost uses it only to see that a gain lies clearly inside its limit,
+  where the penalty is zero whatever the last bits.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from hydrocli.control.kernels import _linear_rows
+from hydrocli.control.metrics import StepMetrics, _tail_len
+
+__all__ = ["FIELDS", "as_step_metrics", "gramian", "pid_step_metrics", "step_metrics_rows"]
+
+#: Columns of :func:`step_metrics_rows`: the fields of StepMetrics, in their order.
+FIELDS = (
+    "rise_time",
+    "settling_time_2",
+    "settling_time_5",
+    "overshoot",
+    "peak",
+    "peak_time",
+    "steady_state_error",
+    "iae",
+    "itae",
+    "control_effort",
+    "settled",
+    "y0",
+    "yf",
+    "control_peak",
+)
+#: numpy's pairwise-summation block (``PW_BLOCKSIZE`` in its loops_utils.h)
+_BLOCK = 128
+
+
+@njit(cache=True)
+def _block_sum(a, lo, n):
+    """``sum(a[lo:lo + n])`` for ``n <= 128`` as numpy sums a block: 8 partial sums."""
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """``sum(a[lo:lo + n])`` in numpy's pairwise order (``np.add.reduce``, contiguous).
+
+    numpy halves a range (the first half a multiple of 8 long) until it is at most 128 long
+    and adds the halves' sums; this walks the same tree with an explicit stack (numba's
+    cache does not take recursive functions).
+    """
+    task_lo = np.empty(128, np.int64)  # pending: a range (n > 0) or "add the top two" (n < 0)
+    task_n = np.empty(128, np.int64)
+    value = np.empty(64)
+    nt, nv = 1, 0
+    task_lo[0], task_n[0] = lo, n
+    while nt:
+        nt -= 1
+        tl, tn = task_lo[nt], task_n[nt]
+        if tn < 0:
+            nv -= 1
+            value[nv - 1] = value[nv - 1] + value[nv]
+        elif tn <= _BLOCK:
+            value[nv] = _block_sum(a, tl, tn)
+            nv += 1
+        else:
+            n2 = tn // 2
+            n2 -= n2 % 8
+            task_lo[nt], task_n[nt] = 0, -1  # after both halves: left + right
+            task_lo[nt + 1], task_n[nt + 1] = tl + n2, tn - n2
+            task_lo[nt + 2], task_n[nt + 2] = tl, n2  # the left half first
+            nt += 3
+    return value[0]
+
+
+@njit(cache=True)
+def _trapezoid(f, ts, work):
+    """``np.trapezoid(f, ts)``: the same terms, summed in the same order."""
+    n = f.size
+    for i in range(n - 1):
+        work[i] = (ts[i + 1] - ts[i]) * (f[i + 1] + f[i]) / 2.0
+    return _pairwise_sum(work, 0, n - 1)
+
+
+@njit(cache=True)
+def _nanmax(a):
+    """``np.max(a)``: NaN if any element is NaN."""
+    m = a[0]
+    for i in range(1, a.size):
+        if not math.isnan(m) and (a[i] > m or math.isnan(a[i])):
+            m = a[i]
+    return m
+
+
+@njit(cache=True)
+def _settling(ts, z, threshold, tail):
+    """Settling time into ``|z - 1| < threshold`` (NaN unless it holds for the tail)."""
+    n = z.size
+    first_in = 0
+    for i in range(n - 1, -1, -1):
+        if abs(z[i] - 1.0) >= threshold:
+            first_in = i + 1
+            break
+    if first_in >= n - tail + 1:
+        return math.nan, False
+    return ts[first_in], True
+
+
+@njit(cache=True)
+def _row_metrics(ts, y, r, u, tail, out, work, z):
+    n = y.size
+    y_end = _pairwise_sum(y, n - tail, tail) / tail
+    ref = r[n - 1]
+    y0 = y[0]
+    for i in range(n):
+        z[i] = abs(r[i] - y[i])
+    iae = _trapezoid(z, ts, work)
+    for i in range(n):
+        z[i] = ts[i] * abs(r[i] - y[i])
+    itae = _trapezoid(z, ts, work)
+    for i in range(n):
+        z[i] = abs(u[i])
+    upeak = _nanmax(z)
+    effort = _trapezoid(z, ts, work)
+    step = ref - y0
+    out[6], out[7], out[8], out[9] = ref - y_end, iae, itae, effort
+    out[11], out[12], out[13] = y0, ref, upeak
+    if step == 0.0 or not math.isfinite(step):
+        out[0], out[1], out[2], out[3] = math.nan, math.nan, math.nan, math.nan
+        out[4], out[5], out[10] = y0, 0.0, 0.0
+        return
+    sgn = math.copysign(1.0, step)
+    for i in range(n):
+        z[i] = sgn * (y[i] - y0) / abs(step)
+    lo, hi = -1, -1
+    for i in range(n):
+        if lo < 0 and z[i] >= 0.1:
+            lo = i
+        if hi < 0 and z[i] >= 0.9:
+            hi = i
+    zmax = _nanmax(z)
+    ipk, dpk = 0, abs(y[0] - y0)
+    for i in range(1, n):  # np.argmax: the first maximum, or the first NaN
+        d = abs(y[i] - y0)
+        if not math.isnan(dpk) and (d > dpk or math.isnan(d)):
+            ipk, dpk = i, d
+    out[0] = math.nan if lo < 0 or hi < 0 else ts[hi] - ts[lo]
+    out[1], ok2 = _settling(ts, z, 0.02, tail)
+    out[2], _ = _settling(ts, z, 0.05, tail)
+    x = zmax - 1.0
+    out[3] = (x if x > 0.0 else 0.0) * 100.0
+    out[4], out[5], out[10] = y[ipk], ts[ipk], 1.0 if ok2 else 0.0
+
+
+@njit(cache=True)
+def _metrics_rows(t, Y, R, U, tail, out):
+    rows, n = Y.shape
+    ts = np.empty(n)
+    for i in range(n):
+        ts[i] = t[i] - t[0]
+    work, z = np.empty(n), np.empty(n)
+    for m in range(rows):
+        _row_metrics(ts, Y[m], R[m], U[m], tail, out[m], work, z)
+
+
+def step_metrics_rows(t: np.ndarray, Y: np.ndarray, r: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """:func:`~hydrocli.control.metrics.step_metrics` of many step responses, compiled.
+
+    The same numbers as ``step_metrics(t, Y[i], r=r, u=U[i])`` per row (bit for bit), the
+    step applied at ``t[0]``.
+
+    Parameters
+    ----------
+    t : numpy.ndarray
+        ``(samples,)`` sample times [s].
+    Y : numpy.ndarray
+        ``(rows, samples)`` outputs.
+    r : numpy.ndarray
+        ``(samples,)`` reference shared by every row, or ``(rows, samples)`` one per row.
+    U : numpy.ndarray
+        ``(rows, samples)`` controller outputs [V].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(rows, len(FIELDS))``; ``settled`` as 1.0 / 0.0.
+    """
+    Y = np.ascontiguousarray(Y, dtype=float)
+    rows, n = Y.shape
+    if n < 2 or np.shape(t) != (n,):
+        raise ValueError("t and the rows of Y must be 1-D of one length (at least 2 samples)")
+    R = np.ascontiguousarray(np.broadcast_to(np.asarray(r, dtype=float), (rows, n)))
+    out = np.empty((rows, len(FIELDS)))
+    _metrics_rows(
+        np.ascontiguousarray(t, dtype=float), Y, R, np.ascontiguousarray(U, dtype=float),
+        _tail_len(n), out,
+    )  # fmt: skip
+    return out
+
+
+def as_step_metrics(row: np.ndarray) -> StepMetrics:
+    """One row of :func:`step_metrics_rows` as a :class:`StepMetrics`.
+
+    Parameters
+    ----------
+    row : numpy.ndarray
+        ``(len(FIELDS),)``.
+
+    Returns
+    -------
+    StepMetrics
+    """
+    values = {k: float(v) for k, v in zip(FIELDS, row, strict=True)}
+    values["settled"] = bool(values["settled"])  # type: ignore[assignment]
+    return StepMetrics(**values)  # type: ignore[arg-type]
+
+
+# --------------------------------------------------------------------------- optimiser
+@njit(cache=True)
+def _loop_step_metrics(A, B, C, D, cp, cs, r, t, tail, out):
+    """One closed-loop step response (the kernel of ``simulate_batch``) and its metrics."""
+    n = r.size
+    R = r.reshape(1, n)
+    Y, U, E = np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n))
+    zeros = np.zeros((1, n))
+    CS = cs.reshape(1, cs.size).copy()
+    none = np.zeros((1, 0))
+    _linear_rows(
+        A, B, C, D, np.zeros((1, A.shape[1])), R, zeros, zeros, np.zeros(1, np.int64),
+        np.full(1, n, np.int64), np.zeros(1, np.int64), cp, CS, none, none.copy(), Y, U, E,
+        np.zeros((1, n, 3)),
+    )  # fmt: skip
+    for k in range(n):
+        if not math.isfinite(Y[0, k]):
+            return False
+    _row_metrics(t, Y[0], r, U[0], tail, out, np.empty(n), np.empty(n))
+    return True
+
+
+def pid_step_metrics(
+    plant: tuple, pid: Any, amplitude: float, duration: float
+) -> StepMetrics | None:
+    """Metrics of a PID's closed-loop step response from rest, compiled.
+
+    The numbers of ``step_metrics(t, y, r=amplitude, u=u)`` on
+    :func:`~hydrocli.control.pid.step_response` ``(plant, pid, amplitude, duration)``, bit
+    for bit (the same compiled loop, the metrics as :func:`step_metrics_rows`), without the
+    Python around them: the optimiser's cost evaluates it thousands of times.
+
+    Parameters
+    ----------
+    plant : tuple
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller (from rest: its state is not used).
+    amplitude : float
+        Reference step [V].
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    StepMetrics or None
+        None when the response is not finite.
+    """
+    from hydrocli.control.kernels import pack
+
+    ts = pid.sample_time
+    n = int(round(duration / ts)) + 1
+    A, B, C, D = plant
+    c = pid.copy() if hasattr(pid, "copy") else pid
+    c.reset()
+    cp, cs, _, _ = pack(c)
+    out = np.empty(len(FIELDS))
+    ok = _loop_step_metrics(
+        np.ascontiguousarray(A, dtype=float)[None], np.ascontiguousarray(B, dtype=float)[None],
+        np.ascontiguousarray(C, dtype=float)[None], np.array([float(D)]), cp, cs,
+        np.full(n, float(amplitude)), np.arange(n) * ts, _tail_len(n), out,
+    )  # fmt: skip
+    return as_step_metrics(out) if ok else None
+
+
+@njit(cache=True)
+def _matmul(X, Y, out):
+    n, m, p = X.shape[0], X.shape[1], Y.shape[1]
+    for i in range(n):
+        for j in range(p):
+            s = 0.0
+            for k in range(m):
+                s += X[i, k] * Y[k, j]
+            out[i, j] = s
+
+
+@njit(cache=True)
+def gramian(M, Q, iterations=40):
+    """``sum_k M^k Q M'^k`` by doubling, as :func:`hydrocli.control.design._gramian`.
+
+    The same iteration and stopping rule in compiled loops (its sums in another order than
+    BLAS: equal to about 1e-15 relative, not bit for bit).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        ``(n, n)`` stable state matrix.
+    Q : numpy.ndarray
+        ``(n, n)`` input covariance.
+    iterations : int, optional
+        Doubling steps at most.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, n)``.
+    """
+    n = M.shape[0]
+    W, P = Q.copy(), M.copy()
+    T, S = np.empty((n, n)), np.empty((n, n))
+    for _ in range(iterations):
+        _matmul(P, W, T)
+        _matmul(T, P.T, S)
+        W += S
+        _matmul(P, P, T)
+        P[:, :] = T
+        big = 0.0
+        for i in range(n):
+            for j in range(n):
+                big = max(big, abs(P[i, j]))
+        if big < 1e-17:  # also when P is all zero
+            break
+    return W
