@@ -13,12 +13,14 @@ else :mod:`hydrocli.stages` once that package is imported (looked up, never impo
 
 from __future__ import annotations
 
+import functools
 import importlib.resources
 import posixpath
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal, Protocol, cast
+from typing import Any, Literal, Protocol, TypeVar, cast
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -45,6 +47,7 @@ from hydrocli.units import (
 
 __all__ = [
     "Strict",
+    "defaults",
     "Cylinder",
     "Fluid",
     "Load",
@@ -88,6 +91,49 @@ class Strict(BaseModel):
     """Base for every manifest section: unknown keys are errors."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, defer_build=True)
+
+    @classmethod
+    def model_json_schema(cls, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        """Pydantic's JSON Schema of the section, its defaults shown.
+
+        Parameters
+        ----------
+        *args, **kwargs
+            As :meth:`pydantic.BaseModel.model_json_schema`.
+
+        Returns
+        -------
+        dict
+        """
+        _build_all(Strict)  # a default made by defaults() is shown by its class's serialiser
+        return super().model_json_schema(*args, **kwargs)
+
+
+_S = TypeVar("_S", bound=BaseModel)
+
+
+def defaults(section: type[_S], **keys: Any) -> _S:
+    """A section with the given keys and every other at its default, made without validation.
+
+    For the defaults of the schemas (``Bench.cylinder``, the bench stage's default profile):
+    pydantic never validates a default, and the keys given are what validating them would
+    give (a test checks each), so this is the object ``section(**keys)`` would be, with the
+    same fields set -- but made without the section's schema, which the class then builds
+    only when it is first used (``defer_build``): importing the schemas builds none of them.
+
+    Parameters
+    ----------
+    section : type
+        A :class:`Strict` model.
+    **keys
+        Values of its keys, as validated.
+
+    Returns
+    -------
+    Strict
+        The instance, equal to ``section(**keys)``.
+    """
+    return section.model_construct(**keys)
 
 
 # --------------------------------------------------------------------------- bench
@@ -195,15 +241,17 @@ class Lines(Strict):
 class Bench(Strict):
     """The bench's physical parameters (defaults: the set of docs/plant-parameters.md)."""
 
-    cylinder: Cylinder = Field(Cylinder(), description="the actuator")
-    fluid: Fluid = Field(Fluid(), description="the hydraulic oil")
-    load: Load = Field(Load(), description="the mechanical load on the rod")
-    valve: Valve = Field(Valve(), description="the servo valve")
-    amplifier: Amplifier = Field(Amplifier(), description="the servo amplifier")
-    sensor: Sensor = Field(Sensor(), description="the force sensor")
-    pump: Pump = Field(Pump(), description="the pump and its motor")
-    relief: Relief = Field(Relief(), description="the relief valve that sets the supply pressure")
-    lines: Lines = Field(Lines(), description="the supply and return lines")
+    cylinder: Cylinder = Field(defaults(Cylinder), description="the actuator")
+    fluid: Fluid = Field(defaults(Fluid), description="the hydraulic oil")
+    load: Load = Field(defaults(Load), description="the mechanical load on the rod")
+    valve: Valve = Field(defaults(Valve), description="the servo valve")
+    amplifier: Amplifier = Field(defaults(Amplifier), description="the servo amplifier")
+    sensor: Sensor = Field(defaults(Sensor), description="the force sensor")
+    pump: Pump = Field(defaults(Pump), description="the pump and its motor")
+    relief: Relief = Field(
+        defaults(Relief), description="the relief valve that sets the supply pressure"
+    )
+    lines: Lines = Field(defaults(Lines), description="the supply and return lines")
 
 
 class ControllerConfig(Strict):
@@ -297,7 +345,7 @@ class ManifestModel(Strict):
         description="published study to compare this run with in the report (paper: Fang, "
         "Wang & Zhang 2024); absent: the report covers this bench only",
     )
-    bench: Bench = Field(Bench(), description="the bench hardware")
+    bench: Bench = Field(defaults(Bench), description="the bench hardware")
     operating_pressure: Literal["sweep"] | Pressure = Field(
         "sweep",
         description="supply pressure (settled gauge pressure, valve closed) at which datagen, "
@@ -306,10 +354,10 @@ class ManifestModel(Strict):
         "of those stages records the value and its source",
     )
     controller: ControllerConfig = Field(
-        ControllerConfig(), description="the PID of the simulated loop"
+        defaults(ControllerConfig), description="the PID of the simulated loop"
     )
     executor: ExecutorSettings = Field(
-        ExecutorSettings(),
+        defaults(ExecutorSettings),
         description="where batch simulations run (see `hydrocli.executors`); the CLI's "
         "`--executor` / `--scheduler` override it; never part of a stage's parameters",
     )
@@ -617,10 +665,56 @@ def _read_bounded(path: Path) -> str:
         raise ManifestError(path, "", f"not UTF-8 text (byte {exc.start})") from None
 
 
-def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
-    """Safe YAML load that also records each key's line and rejects duplicate keys."""
-    loader = yaml.SafeLoader(text)
+#: Text libyaml reads as PyYAML does: printable ASCII, tabs and line ends (PyYAML counts
+#: more characters as line breaks, and checks others as unprintable, than libyaml does).
+_PLAIN_TEXT = re.compile(r"[\t\n\r\x20-\x7e]*")
+
+
+@functools.lru_cache(maxsize=1)
+def _fast_loader() -> type | None:
+    """PyYAML's safe loader on libyaml's parser (~8x faster), or None without libyaml.
+
+    Like ``yaml.CSafeLoader`` but with PyYAML's own (Python) composer: the C composer
+    recurses on the C stack, so a deeply nested document crashes the interpreter instead of
+    raising ``RecursionError``.
+    """
     try:
+        from yaml._yaml import CParser
+    except ImportError:
+        return None
+    from yaml.composer import Composer
+    from yaml.constructor import SafeConstructor
+    from yaml.resolver import Resolver
+
+    class _FastSafeLoader(Composer, CParser, SafeConstructor, Resolver):  # type: ignore[misc]
+        def __init__(self, stream: str):
+            CParser.__init__(self, stream)
+            Composer.__init__(self)
+            SafeConstructor.__init__(self)
+            Resolver.__init__(self)
+
+    return _FastSafeLoader
+
+
+def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
+    """Safe YAML load that also records each key's line and rejects duplicate keys.
+
+    Plain ASCII text is parsed by libyaml (:func:`_fast_loader`); whatever that refuses is
+    read again by PyYAML's own parser, so that every error and its message is PyYAML's.
+    """
+    fast = _fast_loader() if _PLAIN_TEXT.fullmatch(text) else None
+    if fast is not None:
+        try:
+            return _parse(path, text, fast)
+        except Exception:  # noqa: BLE001 - PyYAML says what is wrong, in its own words
+            pass
+    return _parse(path, text, yaml.SafeLoader)
+
+
+def _parse(path: Path, text: str, loader_class: Any) -> tuple[Any, dict[tuple[str, ...], int]]:
+    loader = None
+    try:
+        loader = loader_class(text)
         node = loader.get_single_node()
         if node is None:
             return None, {}
@@ -631,11 +725,17 @@ def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
         raise ManifestError(path, "", f"nested deeper than {MAX_YAML_DEPTH} levels") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "?"
+        if mark:
+            where = f"line {mark.line + 1}"
+        elif isinstance(exc, yaml.reader.ReaderError):  # an unprintable character
+            where = f"line {text.count(chr(10), 0, exc.position) + 1}"
+        else:
+            where = "?"
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         raise ManifestError(path, where, f"YAML syntax error: {problem}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 @dataclass
@@ -989,8 +1089,9 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
     dict
     """
     registry = _stages(stages)
+    params = {n: registry.params_class(n) for n in registry.NAMES}
     schema = ManifestModel.model_json_schema()
-    props = {n: registry.params_class(n).model_json_schema() for n in registry.NAMES}
+    props = {n: p.model_json_schema() for n, p in params.items()}
     schema["properties"]["stages"] = {
         "type": "object",
         "description": "per stage: its parameters and the artefacts it reads and writes",
@@ -998,3 +1099,12 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
         "additionalProperties": False,
     }
     return schema
+
+
+def _build_all(base: type[BaseModel]) -> None:
+    """Build the schema of every subclass of ``base`` not built yet (:func:`defaults` makes
+    instances of classes that may never have been used)."""
+    for cls in base.__subclasses__():
+        if not cls.__pydantic_complete__:
+            cls.model_rebuild()
+        _build_all(cls)

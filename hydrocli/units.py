@@ -252,7 +252,7 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
         low, bound = {"minimum": 0.0}, Field(ge=0.0, le=top)
     else:
         low, bound = {"minimum": -top}, Field(ge=-top, le=top)
-    return Annotated[
+    quantity = Annotated[
         float,
         BeforeValidator(lambda v: to_si(v, unit)),
         bound,
@@ -266,6 +266,27 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
             }
         ),
     ]
+    return Annotated[float, _OnceBuilt(quantity)]
+
+
+class _OnceBuilt:
+    """Pydantic metadata: the core schema of a quantity type, generated at its first field and
+    shared by every later one (pydantic would otherwise work through the parser, the bounds
+    and the JSON Schema again for each of the manifest's ~200 quantity fields: ~0.3 ms each).
+
+    The schema is the same whichever model asks (a float, its parser and its bounds: no
+    reference to any model), and pydantic only wraps it (in the field's default), never
+    changes it.
+    """
+
+    def __init__(self, annotated: Any):
+        self._annotated = annotated
+        self._schema: Any = None
+
+    def __get_pydantic_core_schema__(self, source: Any, handler: Any) -> Any:
+        if self._schema is None:
+            self._schema = handler.generate_schema(self._annotated)
+        return self._schema
 
 
 Pressure = Quantity("Pa")

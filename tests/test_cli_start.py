@@ -67,13 +67,30 @@ def test_help_lists_each_command_with_its_whole_summary(cli):
 def test_validate_loads_no_simulation_or_plotting_library(name):
     """Not even numpy, scipy or pint: common units come from a table of pint's own factors,
     the orthogonal design is fitted from a static table of the arrays' column levels, and
-    the stage modules import numpy inside the functions that compute."""
+    the stage modules import numpy inside the functions that compute; the bench's watchdog
+    is checked against the wire's limits (daq.limits) without the protocol's codec."""
     loaded = loaded_after(
         "import sys\nfrom hydrocli.cli import app\n"
         f"sys.argv = ['hydrocli', 'validate', '{name}']\n"
-        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
+        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code",
+        also=("hydrocli.daq.protocol",),
     )
     assert loaded == [], loaded
+
+
+def test_importing_the_schemas_builds_none_of_them():
+    """Every section's schema is built when it is first used (``defer_build``), not when its
+    module is imported: a default instance is made by ``manifest.defaults``, unvalidated."""
+    probe = (
+        "from hydrocli import manifest, stages\n"
+        "for s in stages.NAMES: stages.params_class(s)\n"
+        "def walk(c):\n    for k in c.__subclasses__():\n        yield k\n"
+        "        yield from walk(k)\n"
+        "print(sorted(c.__name__ for c in walk(manifest.Strict) if c.__pydantic_complete__))"
+    )
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
 
 
 @pytest.mark.parametrize("command", ["status", "run-all"])

@@ -160,3 +160,104 @@ def test_units_convert_to_si():
     assert to_si(3, "Pa") == 3.0
     with pytest.raises(ValueError, match="wrong unit"):
         to_si("6 mm", "Pa")
+
+
+#: YAML that exercises the parser: anchors, flow and block styles, scalars of every kind, and
+#: documents libyaml or PyYAML refuse (each says why in PyYAML's words, whichever parsed).
+YAML_CASES = [
+    "experiment: x\nbench: &b {load: {mass: 3 kg}}\nother: *b\n",
+    "experiment: 'q''uoted'\ndescription: |\n  block\n   kept\nseed: 0x1F\n",
+    "experiment: x\ndescription: >-\n  folded\n  text\nlist: [1, 2.5, .inf, ~, yes, 1e3]\n",
+    "experiment: x  # comment\n? complex\n: key\nstamp: 2024-02-01\n",
+    "experiment: x\nstages:\n  - a\n  -\n    - b\n",
+    "%YAML 1.1\n---\nexperiment: x\n...\n",
+    "%YAML 1.2\n---\nexperiment: x\n",
+    "experiment: x\n---\nexperiment: y\n",
+    "experiment: x\n  bad: : :\n",
+    "experiment: [x\n",
+    "experiment: x\n\tseed: 1\n",
+    "experiment: x\nseed: 1\nseed: 2\n",
+    "a: &a [*a]\n",
+    "experiment: *nothing\n",
+    "experiment: " + "[" * 100_000,
+    "experiment: x\x07\n",
+    "experiment: x\x85seed: 1\n",
+    "experiment: caf\u00e9\nseed: 1\n",
+    "",
+    "# only a comment\n",
+]
+
+
+def _outcome(fn):
+    try:
+        return "ok", fn()
+    except ManifestError as exc:
+        return "error", str(exc)
+
+
+@pytest.mark.parametrize("text", YAML_CASES + [manifest.builtin_path(n).read_text() for n in
+                                               sorted(manifest.BUILTIN)])  # fmt: skip
+def test_a_manifest_reads_as_pyyaml_reads_it(text, tmp_path):
+    """libyaml parses plain ASCII (~8x faster): the data, every key's line and every error
+    message are PyYAML's own, and a deep nesting is an error, not a crash."""
+    path = tmp_path / "m.yaml"
+    pyyaml = _outcome(lambda: manifest._parse(path, text, __import__("yaml").SafeLoader))
+    assert _outcome(lambda: manifest._load_yaml(path, text)) == pyyaml
+
+
+def test_the_shipped_manifests_are_parsed_by_libyaml(tmp_path):
+    fast = manifest._fast_loader()
+    if fast is None:
+        pytest.skip("PyYAML built without libyaml")
+    for name in sorted(manifest.BUILTIN):
+        text = manifest.builtin_path(name).read_text()
+        assert manifest._PLAIN_TEXT.fullmatch(text), name
+        assert manifest._parse(tmp_path, text, fast)[1]  # no error: nothing read twice
+
+
+def test_an_unprintable_character_is_a_one_line_error_naming_its_line(cli, write_manifest):
+    path = write_manifest(text="experiment: x\nseed: 1\x07\n")
+    result = cli("validate", str(path))
+    assert result.exit_code == 2, result.output
+    assert result.stderr.strip() == (
+        f"hydrocli: error: {path}: line 2: YAML syntax error: unacceptable character #x0007: "
+        "special characters are not allowed"
+    )
+
+
+def _presets():
+    """Every default of a section's key that ``manifest.defaults`` made (a section or a tuple
+    of them), and the tune stage's default scenarios at a few durations."""
+    from pydantic import BaseModel
+
+    from hydrocli import stages
+    from hydrocli.stages.tune.params import default_scenarios
+
+    for s in stages.NAMES:
+        stages.params_class(s)
+
+    def walk(cls):
+        for sub in cls.__subclasses__():
+            yield sub
+            yield from walk(sub)
+
+    for cls in walk(manifest.Strict):
+        for name, f in cls.model_fields.items():
+            items = f.default if isinstance(f.default, tuple | list) else [f.default]
+            for x in items:
+                if isinstance(x, BaseModel):
+                    yield f"{cls.__name__}.{name}", x
+    for duration in (1e-3, 0.7, 1.0, 3.3, 1e5):
+        for x in default_scenarios(duration):
+            yield f"default_scenarios({duration})", x
+
+
+def test_each_default_section_is_what_validating_its_keys_gives():
+    """``manifest.defaults`` makes the defaults without validating them: each equals the
+    section validated from its keys, with the same keys set."""
+    presets = list(_presets())
+    assert len(presets) > 40
+    for where, x in presets:
+        again = type(x).model_validate({k: getattr(x, k) for k in x.model_fields_set})
+        assert again == x and again.model_fields_set == x.model_fields_set, where
+        assert repr(again) == repr(x), where

@@ -20,12 +20,14 @@ length is caught at the header.  Both sides also check the length against the me
 from __future__ import annotations
 
 import binascii
-import math
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import ClassVar
+
+# the wire's limits, which a manifest is validated against without this codec
+from hydrocli.daq.limits import WATCHDOG_RANGE_MS, watchdog_ms
 
 __all__ = [
     "MsgType",
@@ -58,6 +60,7 @@ __all__ = [
     "Nack",
     "channel_mask",
     "mask_channels",
+    "WATCHDOG_RANGE_MS",
     "watchdog_ms",
     "encode_payload",
     "encode",
@@ -75,8 +78,6 @@ HEADER_SIZE = len(SYNC) + _HEADER.size
 HEADER_SIZE_V2 = HEADER_SIZE + 2  # + u16 header CRC
 OVERHEAD = HEADER_SIZE + 2
 OVERHEAD_V2 = HEADER_SIZE_V2 + 2
-#: Watchdog on the wire: a u16 of whole milliseconds, 1 .. 65535 (0 is refused).
-WATCHDOG_RANGE_MS = (1, 0xFFFF)
 NO_SEQ = 0xFFFFFFFF  # "no command" in SAMPLE.cmd_seq; VALVE.ref_seq of an unsolicited VALVE
 
 
@@ -759,34 +760,6 @@ def mask_channels(mask: int) -> tuple[int, ...]:
     tuple of int
     """
     return tuple(c for c in ALL_CHANNELS if mask >> int(c) & 1)
-
-
-def watchdog_ms(seconds: float) -> int:
-    """The watchdog as the wire carries it: whole milliseconds within :data:`WATCHDOG_RANGE_MS`.
-
-    Parameters
-    ----------
-    seconds : float
-        The watchdog [s].
-
-    Returns
-    -------
-    int
-        Milliseconds.
-
-    Raises
-    ------
-    ValueError
-        If ``seconds`` is not a whole number of milliseconds in range (no silent rounding).
-    """
-    ms = seconds * 1e3
-    lo, hi = WATCHDOG_RANGE_MS
-    if not (math.isfinite(ms) and lo <= round(ms) <= hi and abs(ms - round(ms)) < 1e-6):
-        raise ValueError(
-            f"watchdog {seconds * 1e3:g} ms: the DAQ protocol carries whole milliseconds "
-            f"{lo} .. {hi} ms"
-        )
-    return round(ms)
 
 
 def encode_payload(msg: Message) -> bytes:

@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import DAQError, HydroError, StageError
-from hydrocli.manifest import StageConfig, Strict
+from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.bench import consistency
@@ -83,11 +83,11 @@ class Step(Strict):
 
 #: Default profile: rest, then 50, 20, 80 and 50 % of the bench's reference force.
 DEFAULT_PROFILE = (
-    Step(fraction=0.0, duration=0.1),
-    Step(fraction=0.5, duration=1.5),
-    Step(fraction=0.2, duration=1.0),
-    Step(fraction=0.8, duration=1.0),
-    Step(fraction=0.5, duration=1.0),
+    defaults(Step, fraction=0.0, duration=0.1),
+    defaults(Step, fraction=0.5, duration=1.5),
+    defaults(Step, fraction=0.2, duration=1.0),
+    defaults(Step, fraction=0.8, duration=1.0),
+    defaults(Step, fraction=0.5, duration=1.0),
 )
 
 
@@ -167,9 +167,9 @@ class Params(StageConfig):
     @field_validator("watchdog", "supervisor_watchdog")
     @classmethod
     def _wire_watchdog(cls, v: float) -> float:
-        from hydrocli.daq import protocol as P
+        from hydrocli.daq.limits import watchdog_ms
 
-        P.watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
+        watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
         return v
 
     @field_validator("profile")

@@ -31,7 +31,7 @@ from pydantic import Discriminator, Field, Tag, model_validator
 
 from hydrocli.errors import InputError
 from hydrocli.ident.design import NYQUIST_FACTOR, RECORD_FACTOR
-from hydrocli.manifest import MAX_SAMPLES, StageConfig, Strict
+from hydrocli.manifest import MAX_SAMPLES, StageConfig, Strict, defaults
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.datagen.figures import figures
 from hydrocli.stages.datagen.summary import summary_markdown
@@ -215,7 +215,7 @@ class ImportSpec(Strict):
     input: str = Field("u", description="plant-input column (controller output / valve command)")
     force: str = Field("force", description="measured-force column")
     command: str | None = Field(None, description="force-command column (optional)")
-    units: ImportUnits = Field(ImportUnits(), description="units of the columns")
+    units: ImportUnits = Field(defaults(ImportUnits), description="units of the columns")
     resample: Duration | None = Field(
         None,
         description="resample onto this uniform sample time (input held, force linear); "
@@ -289,7 +289,7 @@ class Params(StageConfig):
     import_: ImportSpec | None = Field(
         None, alias="import", description="use a recording instead of simulating"
     )
-    checks: Checks = Field(Checks(), description="thresholds of the stage's checks")
+    checks: Checks = Field(defaults(Checks), description="thresholds of the stage's checks")
 
     model_config = {**StageConfig.model_config, "populate_by_name": True}
 

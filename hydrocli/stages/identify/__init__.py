@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
-from hydrocli.manifest import StageConfig, Strict
+from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -180,19 +180,19 @@ class Params(StageConfig):
     lowpass: AngularSpeed | None = Field(None, description="zero-phase low-pass corner")
     lowpass_order: int = Field(4, ge=1, le=10, description="Butterworth order of the low-pass")
     decimate: int = Field(1, ge=1, le=100, description="keep one sample in this many")
-    svf: Svf = Field(Svf(), description="state-variable filter of the equation-error fit")
+    svf: Svf = Field(defaults(Svf), description="state-variable filter of the equation-error fit")
     initial: Literal["estimated", "zero", "carried"] = Field(
         "estimated", description="initial-condition convention during the output-error fit"
     )
     start: Literal["svf", "nominal"] = Field("svf", description="output-error start values")
     max_nfev: int = Field(200, ge=1, description="residual evaluations allowed")
-    plain_tf: Plain | None = Field(Plain(), description="plain TF fitted for comparison")
+    plain_tf: Plain | None = Field(defaults(Plain), description="plain TF fitted for comparison")
     residual_lags: int = Field(25, ge=1, description="lags of the residual correlation tests")
     require_convergence: bool = Field(False, description="fail unless the OE fit converged")
     closed_loop_fit: bool = Field(
         True, description="also fit Eq. 13 from force command to force (closed-loop data)"
     )
-    checks: Checks = Field(Checks(), description="thresholds of the stage's checks")
+    checks: Checks = Field(defaults(Checks), description="thresholds of the stage's checks")
 
     @field_validator("fixed")
     @classmethod

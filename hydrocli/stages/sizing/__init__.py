@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 from pydantic import Field, model_validator
 
 from hydrocli.errors import InputError
-from hydrocli.manifest import Bench, StageConfig, Strict
+from hydrocli.manifest import Bench, StageConfig, Strict, defaults
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.params import annulus_area
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -134,7 +134,7 @@ class Params(StageConfig):
     """Manifest keys of the ``sizing`` stage."""
 
     requirements: Requirements = Field(
-        Requirements(), description="what the bench must achieve and the design rules"
+        defaults(Requirements), description="what the bench must achieve and the design rules"
     )
 
     @model_validator(mode="after")

@@ -8,7 +8,7 @@ from typing import Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.control import robustness as rb
-from hydrocli.manifest import StageConfig, Strict
+from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Force, Quantity, Voltage
 
 __all__ = [
@@ -258,12 +258,12 @@ def default_scenarios(duration: float) -> tuple[Scenario, ...]:
     tuple of Scenario
     """
     return (
-        Scenario(name="unit_step"),
-        Scenario(name="force_20pct", fraction=0.2),
-        Scenario(name="force_50pct", fraction=0.5),
-        Scenario(name="force_80pct", fraction=0.8),
-        Scenario(name="plant_change", change_at=duration / 2, change_gain=0.5, after=2.0),
-        Scenario(name="noise", noise_fraction=1e-3),
+        defaults(Scenario, name="unit_step"),
+        defaults(Scenario, name="force_20pct", fraction=0.2),
+        defaults(Scenario, name="force_50pct", fraction=0.5),
+        defaults(Scenario, name="force_80pct", fraction=0.8),
+        defaults(Scenario, name="plant_change", change_at=duration / 2, change_gain=0.5, after=2.0),
+        defaults(Scenario, name="noise", noise_fraction=1e-3),
     )
 
 
@@ -284,9 +284,9 @@ class Params(StageConfig):
         "controller; the bench simulator runs the same delay)",
     )
     duration: Duration = Field(1.0, description="simulated time per scenario")
-    bppid: BPPIDSettings = Field(BPPIDSettings(), description="the BP-PID controller")
+    bppid: BPPIDSettings = Field(defaults(BPPIDSettings), description="the BP-PID controller")
     optimiser: OptimiserSettings = Field(
-        OptimiserSettings(), description="the optimised PID's gain search"
+        defaults(OptimiserSettings), description="the optimised PID's gain search"
     )
     robustness: rb.RobustnessSettings | None = Field(
         None,
