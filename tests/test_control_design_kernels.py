@@ -156,3 +156,34 @@ def test_step_cost_is_the_reference_cost_bit_for_bit(limit):
         kw.update(damping_min=0.3, noise_gain_max=1.0)
         assert design.step_cost(p, PIDS[4], **kw) == reference_cost(p, PIDS[4], **kw)
     assert limit >= 1.0 or active
+
+
+def test_compiled_grid_margins_agree_with_the_reference():
+    """Stable, unstable (NaN), no-crossing (inf) loops; delay 0 and 1; filter on and off."""
+    plants = [discretise_plant(BASE.with_(K_q=BASE.K_q * f), TS) for f in (0.05, 0.5, 1.0, 3.0)]
+    plants += PLANTS
+    pids = PIDS + [PID(1e-3, 1e-7, 0.0, TS), PID(0.3, 40.0, 0.0, TS, delay=1)]
+    got = np.array(design.margins_on_grid_many(plants, pids))
+    ref = np.array(design.margins_on_grid_many(plants, pids, compiled=False))
+    np.testing.assert_array_equal(np.isnan(got), np.isnan(ref))
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(ref))
+    finite = np.isfinite(ref)
+    assert np.isnan(ref).any() and np.isinf(ref).any() and finite.sum() > 20
+    np.testing.assert_allclose(got[finite], ref[finite], rtol=1e-12)
+
+
+def test_compiled_grid_margins_of_a_plant_do_not_depend_on_the_batch():
+    many = design.margins_on_grid_many(PLANTS, PIDS[:2])
+    for i, p in enumerate(PLANTS):
+        one = design.margins_on_grid_many([p], PIDS[:2])
+        np.testing.assert_array_equal(np.array([m[i] for m in many]), np.array([m[0] for m in one]))
+
+
+@pytest.mark.parametrize("pid", range(len(PIDS)))
+def test_stacked_closed_loop_matrices_are_each_plants_own(pid):
+    plants = PLANTS + [discretise_plant(BASE.with_(K_q=BASE.K_q * f), TS) for f in (0.1, 3.0)]
+    M = design._closed_loop_matrices(plants, PIDS[pid])
+    for i, p in enumerate(plants):
+        assert M[i].tobytes() == design.closed_loop_matrix(p, PIDS[pid]).tobytes()
+    eig = np.linalg.eigvals(M)
+    assert all(eig[i].tobytes() == np.linalg.eigvals(M[i]).tobytes() for i in range(len(M)))

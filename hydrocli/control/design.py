@@ -111,6 +111,34 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
     return M
 
 
+def _closed_loop_matrices(plants: Sequence[tuple], pid: PID) -> np.ndarray:
+    """:func:`closed_loop_matrix` of many plants of one state size, ``(plants, m, m)``.
+
+    The same elementwise arithmetic, broadcast over the plants (so the same numbers).
+    """
+    A = np.array([p[0] for p in plants], dtype=float)
+    B = np.array([p[1] for p in plants], dtype=float)
+    C = np.array([p[2] for p in plants], dtype=float)
+    rows, n = B.shape
+    d = pid.delay
+    m = n + 3 + d
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    ce, ce1, cd1 = kp + ki + kd * (1 - a), -(kp + kd * (1 - a)), -kd * (1 - a)
+    u_row = np.concatenate([-ce * C, np.tile([1.0, ce1, cd1], (rows, 1)), np.zeros((rows, d))], 1)
+    e_row = np.concatenate([-C, np.zeros((rows, 3 + d))], axis=1)
+    d_row = a * np.eye(1, m, n + 2) + (1 - a) * (e_row - np.eye(1, m, n + 1))
+    M = np.zeros((rows, m, m))
+    M[:, :n, :n] = A
+    if d:
+        M[:, :n, n + 3] = B
+        M[:, n + 3] = u_row
+    else:
+        M[:, :n] += B[:, :, None] * u_row[:, None, :]
+    M[:, n], M[:, n + 1], M[:, n + 2] = u_row, e_row, d_row
+    return M
+
+
 def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
     """Closed-loop poles in z (linear, unsaturated loop; the extra z = 0 poles included).
 
@@ -351,14 +379,16 @@ def margins_on_grid_batch(
 
 
 def margins_on_grid_many(
-    plants: Sequence[tuple], pids: Sequence[PID], points: int = 1000
+    plants: Sequence[tuple], pids: Sequence[PID], points: int = 1000, compiled: bool = True
 ) -> list[list[tuple[float, float]]]:
     """:func:`margins_on_grid` of several controllers on many plants (Monte Carlo draws).
 
     The frequency grid, each controller's response and the plants' frequency responses are
-    computed once -- a plant's response does not depend on the controller -- the latter in
-    one stacked solve: the same arithmetic per plant and controller as one
-    :func:`margins_on_grid` call each (so the same numbers, tested), without repeating it.
+    computed once -- a plant's response does not depend on the controller.  Compiled
+    (:func:`hydrocli.control.design_kernels.grid_margins_many`, the default) or, with
+    ``compiled=False``, the readable reference: the plants' responses in one stacked numpy
+    solve, the crossings in :func:`_grid_margins` (the two agree to about 1e-13 relative,
+    tested).
 
     Parameters
     ----------
@@ -368,6 +398,8 @@ def margins_on_grid_many(
         The controllers (their delays included).
     points : int, optional
         Grid size.
+    compiled : bool, optional
+        Run the compiled kernel (default) or the Python reference.
 
     Returns
     -------
@@ -375,12 +407,15 @@ def margins_on_grid_many(
         Per controller, the gain margin [dB] and phase margin [deg] of each plant.
     """
     stable = [
-        [
-            bool(np.all(np.abs(np.linalg.eigvals(closed_loop_matrix(p, pid))) < 1.0 - 1e-9))
-            for p in plants
-        ]
+        np.all(
+            np.abs(np.linalg.eigvals(_closed_loop_matrices(plants, pid))) < 1.0 - 1e-9, axis=1
+        ).tolist()
+        if plants
+        else []
         for pid in pids
-    ]
+    ]  # closed_loop_stable per plant: the same matrices and eigenvalues, stacked
+    if compiled:
+        return _margins_compiled(plants, pids, points, stable)
     responses: dict[float, tuple[np.ndarray, dict[int, np.ndarray]]] = {}
     for ts in dict.fromkeys(pid.sample_time for pid in pids):
         rows = sorted(
@@ -391,10 +426,7 @@ def margins_on_grid_many(
     out = []
     for pid, ok in zip(pids, stable, strict=True):
         z, G = responses[pid.sample_time]
-        kp, ki, kd = pid.gains
-        a = pid.alpha
-        c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
-        delay = z ** (-pid.delay)
+        c, delay = _controller_response(pid, z)
         res = [(math.nan, math.nan)] * len(plants)
         for i, s in enumerate(ok):
             if s:
@@ -404,12 +436,48 @@ def margins_on_grid_many(
     return out
 
 
+def _grid(ts: float, points: int) -> np.ndarray:
+    """The grid ``z = e^{j w T_s}``: ``points`` log-spaced frequencies up to Nyquist."""
+    w = np.geomspace(1e-2, math.pi / ts, points)
+    return np.exp(1j * w * ts)
+
+
+def _controller_response(pid: PID, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 19 with the filtered derivative, ``C(z)``, and the delay ``z^-d`` on the grid."""
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    c = kp + ki * z / (z - 1.0) + kd * (1.0 - a) * (z - 1.0) / (z - a)
+    return c, z ** (-pid.delay)
+
+
+def _margins_compiled(
+    plants: Sequence[tuple], pids: Sequence[PID], points: int, stable: list[list[bool]]
+) -> list[list[tuple[float, float]]]:
+    """:func:`margins_on_grid_many` in the compiled kernel, per sample time."""
+    from hydrocli.control.design_kernels import grid_margins_many
+
+    out: list[list[tuple[float, float]]] = [[] for _ in pids]
+    for ts in dict.fromkeys(pid.sample_time for pid in pids):
+        which = [k for k, pid in enumerate(pids) if pid.sample_time == ts]
+        z = _grid(ts, points)
+        cz = [_controller_response(pids[k], z) for k in which]
+        res = grid_margins_many(
+            list(plants),
+            z,
+            np.array([c for c, _ in cz]),
+            np.array([d for _, d in cz]),
+            np.array([stable[k] for k in which], dtype=bool).reshape(len(which), len(plants)),
+        )
+        for j, k in enumerate(which):
+            out[k] = [(float(g), float(p)) for g, p in res[j]]
+    return out
+
+
 def _plant_responses(
     plants: Sequence[tuple], rows: list[int], ts: float, points: int
 ) -> tuple[np.ndarray, dict[int, np.ndarray]]:
     """The grid ``z`` and ``(zI - A)^-1 B`` of the plants ``rows``, in one stacked solve."""
-    w = np.geomspace(1e-2, math.pi / ts, points)
-    z = np.exp(1j * w * ts)
+    z = _grid(ts, points)
     if not rows:
         return z, {}
     n = plants[rows[0]][0].shape[0]

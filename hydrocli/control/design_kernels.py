@@ -28,7 +28,14 @@ from numba import njit
 from hydrocli.control.kernels import _linear_rows
 from hydrocli.control.metrics import StepMetrics, _tail_len
 
-__all__ = ["FIELDS", "as_step_metrics", "gramian", "pid_step_metrics", "step_metrics_rows"]
+__all__ = [
+    "FIELDS",
+    "as_step_metrics",
+    "gramian",
+    "grid_margins_many",
+    "pid_step_metrics",
+    "step_metrics_rows",
+]
 
 #: Columns of :func:`step_metrics_rows`: the fields of StepMetrics, in their order.
 FIELDS = (
@@ -367,3 +374,175 @@ def gramian(M, Q, iterations=40):
         if big < 1e-17:  # also when P is all zero
             break
     return W
+
+
+# --------------------------------------------------------------------------- margins
+@njit(cache=True)
+def _plant_response(A, B, C, D, z, h, M):
+    """``h[w] = C (z_w I - A)^-1 B + D``: Gaussian elimination with partial pivoting."""
+    n = A.shape[0]
+    for w in range(z.size):
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = -A[i, j]
+            M[i, i] += z[w]
+            M[i, n] = B[i]
+        for k in range(n):
+            p, best = k, abs(M[k, k].real) + abs(M[k, k].imag)
+            for i in range(k + 1, n):
+                size = abs(M[i, k].real) + abs(M[i, k].imag)
+                if size > best:
+                    p, best = i, size
+            if p != k:
+                for j in range(k, n + 1):
+                    M[k, j], M[p, j] = M[p, j], M[k, j]
+            inv = 1.0 / M[k, k]
+            for i in range(k + 1, n):
+                f = M[i, k] * inv
+                for j in range(k + 1, n + 1):
+                    M[i, j] -= f * M[k, j]
+        s = D + 0j
+        for i in range(n - 1, -1, -1):
+            g = M[i, n]
+            for j in range(i + 1, n):
+                g -= M[i, j] * M[j, n]
+            M[i, n] = g / M[i, i]
+            s += C[i] * M[i, n]
+        h[w] = s
+
+
+@njit(cache=True)
+def _pymod(a, b):
+    """Python's (and numpy's) float ``a % b``: the sign of ``b``."""
+    m = np.fmod(a, b)
+    if m != 0.0 and (b < 0.0) != (m < 0.0):
+        m += b
+    return m
+
+
+@njit(cache=True)
+def _unwrap(ph):
+    """``np.unwrap`` of a phase in place (jumps beyond pi corrected by whole turns)."""
+    n = ph.size
+    correction = 0.0
+    prev = ph[0]
+    for i in range(1, n):
+        dd = ph[i] - prev
+        prev = ph[i]
+        ddmod = _pymod(dd + math.pi, 2.0 * math.pi) - math.pi
+        if ddmod == -math.pi and dd > 0.0:
+            ddmod = math.pi
+        if abs(dd) >= math.pi:
+            correction += ddmod - dd
+        ph[i] += correction
+
+
+@njit(cache=True)
+def _margins(L, mag, ph):
+    """Gain [dB] and phase margin [deg] of ``L`` on a rising grid, as ``_grid_margins``."""
+    n = L.size
+    for i in range(n):
+        mag[i] = abs(L[i])
+        ph[i] = math.atan2(L[i].imag, L[i].real)
+    _unwrap(ph)
+    pm = math.inf
+    last_cross = -1
+    for i in range(n - 1):  # the smallest phase margin over the 0 dB crossings
+        if (mag[i] - 1.0) * (mag[i + 1] - 1.0) <= 0.0:
+            last_cross = i
+            f = (1.0 - mag[i]) / (mag[i + 1] - mag[i]) if mag[i + 1] != mag[i] else 0.0
+            p = math.degrees(ph[i] + f * (ph[i + 1] - ph[i])) + 180.0
+            p = _pymod(p + 180.0, 360.0) - 180.0
+            if abs(p) < abs(pm):
+                pm = p
+    gm = math.inf
+    start = last_cross if last_cross >= 0 else 0
+    turn = -1
+    for i in range(start, n - 1):  # the first -180 deg (mod 360) crossing after it
+        k0 = (ph[i] + math.pi) / (2 * math.pi)
+        k1 = (ph[i + 1] + math.pi) / (2 * math.pi)
+        if math.floor(k0) != math.floor(k1):
+            turn = i
+            break
+    if turn >= 0:
+        i = turn
+        k0 = (ph[i] + math.pi) / (2 * math.pi)
+        k1 = (ph[i + 1] + math.pi) / (2 * math.pi)
+        target = math.floor(max(k0, k1)) * 2 * math.pi - math.pi
+        f = (target - ph[i]) / (ph[i + 1] - ph[i])
+        m = mag[i] + f * (mag[i + 1] - mag[i])
+        gm = -20.0 * math.log10(m) if m > 0 else math.inf
+    elif (
+        abs(_pymod(ph[n - 1] + math.pi, 2 * math.pi)) < 1e-6
+        or abs(L[n - 1].imag) < 1e-9 * mag[n - 1]
+    ):
+        if L[n - 1].real < 0:
+            gm = -20.0 * math.log10(mag[n - 1])
+    return gm, pm
+
+
+@njit(cache=True)
+def _margins_many(A, B, C, D, z, ctrl, delay, stable, out):
+    plants, n = A.shape[0], A.shape[1]
+    points = z.size
+    h = np.empty(points, np.complex128)
+    L = np.empty(points, np.complex128)
+    M = np.empty((n, n + 1), np.complex128)
+    mag, ph = np.empty(points), np.empty(points)
+    for p in range(plants):
+        if not np.any(stable[:, p]):
+            continue
+        _plant_response(A[p], B[p], C[p], D[p], z, h, M)
+        for k in range(ctrl.shape[0]):
+            if stable[k, p]:
+                for w in range(points):
+                    L[w] = ctrl[k, w] * h[w] * delay[k, w]
+                out[k, p, 0], out[k, p, 1] = _margins(L, mag, ph)
+
+
+def grid_margins_many(
+    plants: list[tuple],
+    z: np.ndarray,
+    controllers: np.ndarray,
+    delays: np.ndarray,
+    stable: np.ndarray,
+) -> np.ndarray:
+    """Gain and phase margins of every controller on every plant on a frequency grid.
+
+    The compiled :func:`hydrocli.control.design.margins_on_grid_many`: each plant's
+    frequency response ``C (zI - A)^-1 B + D`` by Gaussian elimination with partial pivoting
+    (LAPACK's method, its sums in another order: the margins agree with the reference to about
+    1e-13 relative, tested to 1e-12), then the crossings as ``_grid_margins`` finds them.
+
+    Parameters
+    ----------
+    plants : list of tuple
+        ZOH-sampled ``(A, B, C, D)`` of one state size.
+    z : numpy.ndarray
+        ``(points,)`` grid ``e^{j w T_s}`` on rising frequencies.
+    controllers : numpy.ndarray
+        ``(controllers, points)`` each controller's response ``C(z)`` on the grid.
+    delays : numpy.ndarray
+        ``(controllers, points)`` each controller's computation delay ``z^-d`` on the grid.
+    stable : numpy.ndarray
+        ``(controllers, plants)`` bool: closed loop stable (margins NaN where not).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(controllers, plants, 2)``: gain margin [dB], phase margin [deg]; ``inf`` when there
+        is no crossing.
+    """
+    out = np.full((controllers.shape[0], len(plants), 2), np.nan)
+    if not plants:
+        return out
+    A = np.ascontiguousarray([p[0] for p in plants], dtype=float)
+    B = np.ascontiguousarray([p[1] for p in plants], dtype=float)
+    C = np.ascontiguousarray([p[2] for p in plants], dtype=float)
+    D = np.array([float(p[3]) for p in plants])
+    _margins_many(
+        A, B, C, D, np.ascontiguousarray(z, dtype=complex),
+        np.ascontiguousarray(controllers, dtype=complex),
+        np.ascontiguousarray(delays, dtype=complex), np.ascontiguousarray(stable), out,
+    )  # fmt: skip
+    return out
