@@ -21,6 +21,8 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from hydrocli import state
+
 __all__ = [
     "LIBRARIES",
     "PACKAGE",
@@ -58,10 +60,15 @@ def library_versions() -> dict[str, str]:
 
 
 def _modules() -> dict[str, Path]:
-    """Every module of the package: dotted name -> file."""
+    """Every module of the package: dotted name -> file (listed once per process)."""
+    return _package_modules(PACKAGE)
+
+
+@functools.lru_cache(maxsize=4)
+def _package_modules(package: Path) -> dict[str, Path]:
     out = {}
-    for f in PACKAGE.rglob("*.py"):
-        rel = f.relative_to(PACKAGE.parent).with_suffix("")
+    for f in package.rglob("*.py"):
+        rel = f.relative_to(package.parent).with_suffix("")
         parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
         out[".".join(parts)] = f
     return out
@@ -88,7 +95,31 @@ def _imported_names(clause: str) -> list[str]:
 
 @functools.lru_cache(maxsize=512)
 def _file_info(path: Path, mtime_ns: int, size: int) -> tuple[str, frozenset[str]]:
-    """SHA-256 of a file and the absolute module names it imports (cached while unchanged)."""
+    """SHA-256 of a file and the absolute module names it imports (cached while unchanged:
+    in the process, and across processes in the digest cache, :mod:`hydrocli.state`)."""
+    sig, kind = state.signature(path), _scanner()
+    known = state.lookup(path, kind)
+    if isinstance(known, list) and len(known) == 2:
+        return str(known[0]), frozenset(known[1])
+    digest, names = _scan(path)
+    state.record(path, kind, [digest, sorted(names)], sig)
+    return digest, names
+
+
+@functools.lru_cache(maxsize=4)
+def _scanner_for(package: Path) -> str:
+    """The digest cache's kind for what :func:`_scan` found: it names this module's own
+    source (a changed scanner reads every file again) and the package (relative imports)."""
+    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
+    return f"source-imports:{own}:{package}"
+
+
+def _scanner() -> str:
+    return _scanner_for(PACKAGE)
+
+
+def _scan(path: Path) -> tuple[str, frozenset[str]]:
+    """SHA-256 of a file and the absolute hydrocli module names it imports."""
     data = path.read_bytes()
     names: set[str] = set()
     package = _module_of(path).split(".")
@@ -167,9 +198,12 @@ def source_digest(modules: Iterable[str]) -> str:
 
 
 def _file_digests(modules: Iterable[str]) -> dict[str, str]:
-    return {
-        f.relative_to(PACKAGE).as_posix(): _info(f)[0][:16] for f in module_files(list(modules))
-    }
+    return {_relative(f, PACKAGE): _info(f)[0][:16] for f in module_files(list(modules))}
+
+
+@functools.lru_cache(maxsize=1024)
+def _relative(path: Path, package: Path) -> str:
+    return path.relative_to(package).as_posix()
 
 
 def _digest(files: dict[str, str]) -> str:

@@ -4,8 +4,9 @@ Layers, lowest first.  A module may import any module of a lower layer, and a si
 own layer only if that sibling is listed before it; it never imports upwards.
 
 1. ``hydrocli`` (the package root: ``__version__`` only), ``errors`` (the error classes and
-   every exit code), ``interrupts`` (signal handling), ``units``, ``paper``, ``sourcecode``
-   (digest of the package's own source): no dependencies inside hydrocli beyond each other.
+   every exit code), ``interrupts`` (signal handling), ``units``, ``paper``, ``state`` (the
+   digest cache of unchanged files), ``sourcecode`` (digest of the package's own source,
+   through that cache): no dependencies inside hydrocli beyond each other.
    ``paper`` holds the paper's numbers and is read by ``report/`` only.
 2. ``manifest`` (the YAML schemas, nothing else), then ``outputs`` (what stages receive and
    return: ``Dataset``, ``StageOutput``, ``StageContext``, the progress ``Task``, and the small
@@ -40,7 +41,7 @@ import hydrocli
 PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode", "state"),
+    ("hydrocli", "errors", "interrupts", "units", "paper", "state", "sourcecode"),
     ("manifest", "outputs"),
     ("plant", "signals"),
     ("control",),
