@@ -194,3 +194,32 @@ def test_stage_summaries_are_the_module_docstrings_first_lines():
         doc = ast.get_docstring(ast.parse(open(origin, encoding="utf-8").read()))
         first = re.sub(r"^(Stage\s+)?``[a-z_]+``\s*:\s*", "", doc.strip().splitlines()[0])
         assert stages.summary(name) == first[:1].upper() + first[1:]
+
+
+def test_an_unchanged_source_file_is_not_read_again(tmp_path):
+    """The code record of every stage (``status`` checks it) comes from the digest cache once
+    the files were scanned: the same record, with the scanner made to fail."""
+    import os
+
+    env = {**os.environ, "HYDROCLI_STATE": str(tmp_path / "state.sqlite")}
+    code = (
+        "import json\nfrom hydrocli import runner, stages, sourcecode, state\n"
+        "state.RACY_SECONDS = 0\n{}\n"
+        "print(json.dumps([runner.stage_code(s) for s in stages.NAMES], sort_keys=True))"
+    )
+
+    def record(patch: str) -> str:
+        out = subprocess.run([sys.executable, "-c", code.format(patch)], env=env,
+                             capture_output=True, text=True)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    first = record("")
+    no_reading = (  # but its own source: the cache's entries name the scanner that made them
+        "import pathlib\nread = pathlib.Path.read_bytes\n"
+        "def guarded(path):\n"
+        "    assert path.name == 'sourcecode.py', path\n"
+        "    return read(path)\n"
+        "pathlib.Path.read_bytes = guarded"
+    )
+    assert record(no_reading) == first
