@@ -6,7 +6,7 @@ import pytest
 from hydrocli.control import design
 from hydrocli.control import design_kernels as dk
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_plant, step_response
+from hydrocli.control.pid import PID, discretise_models, discretise_plant, step_response
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench
@@ -187,3 +187,40 @@ def test_stacked_closed_loop_matrices_are_each_plants_own(pid):
         assert M[i].tobytes() == design.closed_loop_matrix(p, PIDS[pid]).tobytes()
     eig = np.linalg.eigvals(M)
     assert all(eig[i].tobytes() == np.linalg.eigvals(M[i]).tobytes() for i in range(len(M)))
+
+
+def drawn_models(count=40):
+    rng = np.random.default_rng(5)
+    out = []
+    for i in range(count):
+        f = 1.0 + 0.2 * rng.standard_normal(5)
+        m = BASE.with_(
+            K_q=BASE.K_q * f[0], omega_r=BASE.omega_r * f[1], omega_h=BASE.omega_h * f[2],
+            xi_h=BASE.xi_h * f[3], tau_v=0.0 if i % 3 == 0 else BASE.tau_v * f[4],
+        )  # fmt: skip
+        out.append(m)
+    return out
+
+
+def test_num_den_is_the_polynomial_product():
+    for m in drawn_models():
+        num, den = m.num_den()
+        ref = np.polymul(
+            [1.0 / m.omega_r, 1.0], [1.0 / m.omega_h**2, 2.0 * m.xi_h / m.omega_h, 1.0]
+        )
+        if m.tau_v > 0:
+            ref = np.polymul(ref, [m.tau_v, 1.0])
+        assert den.tobytes() == ref.tobytes()
+
+
+def test_discretised_models_are_each_models_own_bit_for_bit():
+    """Two model orders (with and without the spool lag) and a numerator scipy trims."""
+    models = drawn_models() + [BASE.with_(K_q=1e-30)]
+    with pytest.warns(Warning, match="Badly conditioned"):
+        got = discretise_models(models, TS)
+    with pytest.warns(Warning, match="Badly conditioned"):
+        ref = [discretise_plant(m, TS) for m in models]
+    assert len(got) == len(ref)
+    for p, q in zip(got, ref, strict=True):
+        assert [np.asarray(x).tobytes() for x in p] == [np.asarray(x).tobytes() for x in q]
+        assert isinstance(p[3], float) and p[1].ndim == 1 and p[2].ndim == 1

@@ -28,6 +28,7 @@ at the sample time (:func:`hydrocli.plant.linear.zoh`).  At sample ``k`` the con
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import control
@@ -40,6 +41,7 @@ __all__ = [
     "check_delay",
     "derivative_pole",
     "PID",
+    "discretise_models",
     "discretise_plant",
     "map_state",
     "simulate_loop",
@@ -346,6 +348,59 @@ def _zoh_arrays(num: np.ndarray, den: np.ndarray, sample_time: float) -> tuple[A
     Ad, Bd, Cd, Dd, _ = signal.cont2discrete((A, B, C, D), sample_time, method="zoh")
     A_, B_, C_ = (np.ascontiguousarray(np.asarray(m, dtype=float)) for m in (Ad, Bd, Cd))
     return A_, B_[:, 0].copy(), C_[0].copy(), float(Dd[0, 0])
+
+
+def discretise_models(models: Sequence[LinearModel], sample_time: float) -> list[tuple]:
+    """:func:`discretise_plant` of many structured models at once (Monte Carlo draws).
+
+    The realisation and the matrix exponentials of :func:`_zoh_arrays` (scipy's ``tf2ss``
+    and ``cont2discrete``), their elementwise steps broadcast over the models of one order
+    and the exponentials in one stacked :func:`scipy.linalg.expm` (which works slice by
+    slice): the same numbers (tested), without the per-model Python.  A model whose
+    normalised numerator has a leading coefficient scipy would trim (``|b0| <= 1e-14``) is
+    discretised on its own.
+
+    Parameters
+    ----------
+    models : sequence of hydrocli.plant.linear.LinearModel
+        Continuous plants.
+    sample_time : float
+        T_s [s].
+
+    Returns
+    -------
+    list of tuple
+        ``(A, B, C, D)`` per model, as :func:`discretise_plant`.
+    """
+    from scipy import linalg
+
+    pairs = [m.num_den() for m in models]
+    out: list[tuple | None] = [None] * len(pairs)
+    for order in {den.size for _, den in pairs}:
+        idx = [i for i, (num, den) in enumerate(pairs) if den.size == order]
+        num = np.array([pairs[i][0] for i in idx])
+        den = np.array([pairs[i][1] for i in idx])
+        lead = den[:, 0] != 0.0  # else scipy trims the denominator
+        num, den = num / den[:, :1], den / den[:, :1]  # scipy's normalize
+        ok = lead & (np.abs(num[:, 0]) > 1e-14) & np.all(np.isfinite(den), axis=1)
+        for i in (i for i, good in zip(idx, ok, strict=True) if not good):
+            out[i] = discretise_plant(models[i], sample_time)
+        idx = [i for i, good in zip(idx, ok, strict=True) if good]
+        if not idx:
+            continue
+        num, den = num[ok], den[ok]
+        rows, n = len(idx), order - 1
+        num = np.hstack((np.zeros((rows, order - num.shape[1])), num))  # tf2ss
+        em = np.zeros((rows, n + 1, n + 1))
+        em[:, 0, :n] = -den[:, 1:]
+        em[:, 1:n, :n] = np.eye(n - 1, n)
+        em[:, :n, n] = np.eye(n, 1)[:, 0]
+        C = num[:, 1:] - num[:, :1] * den[:, 1:]
+        ms = linalg.expm(sample_time * em)  # cont2discrete, zoh
+        for k, i in enumerate(idx):
+            A_, B_ = np.ascontiguousarray(ms[k, :n, :n]), ms[k, :n, n].copy()
+            out[i] = (A_, B_, np.ascontiguousarray(C[k]), float(num[k, 0]))
+    return [p for p in out if p is not None]
 
 
 def _observability(A: np.ndarray, C: np.ndarray) -> np.ndarray:

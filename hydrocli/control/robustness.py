@@ -251,18 +251,18 @@ def evaluate_batch(
     from hydrocli.control import kernels
     from hydrocli.control.design import margins_on_grid_many
     from hydrocli.control.design_kernels import step_metrics_rows
-    from hydrocli.control.pid import PID, discretise_plant
+    from hydrocli.control.pid import PID, discretise_models
 
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
     out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)
-    plants = [
-        discretise_plant(
-            base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)}),
-            sample_time,
-        )
-        for row in factors
-    ]
+    plants = discretise_models(
+        [
+            base.with_(**{n: centre[n] * float(f) for n, f in zip(names, row, strict=True)})
+            for row in factors
+        ],
+        sample_time,
+    )
     fixed = {j: c for j, c in enumerate(controllers.values()) if type(c) is PID}
     if fixed and plants:  # the plants' frequency responses once for every fixed-gain PID
         for j, margins in zip(

@@ -105,12 +105,14 @@ class LinearModel:
         import numpy as np
 
         num = self.gain * np.array([1.0 / self.omega_m**2, 2.0 * self.xi_m / self.omega_m, 1.0])
-        den = np.polymul(
+        # np.convolve is what np.polymul computes (without its poly1d wrapping: the Monte
+        # Carlo builds a model per draw); the leading coefficients here are never zero
+        den = np.convolve(
             [1.0 / self.omega_r, 1.0],
             [1.0 / self.omega_h**2, 2.0 * self.xi_h / self.omega_h, 1.0],
         )
         if self.tau_v > 0:
-            den = np.polymul(den, [self.tau_v, 1.0])
+            den = np.convolve(den, [self.tau_v, 1.0])
         return num, den
 
     def tf(self) -> control.TransferFunction:
