@@ -343,7 +343,60 @@ def controller_step(cp, cs, w, vel, scratch, r, y):
 
 # --------------------------------------------------------------------------- linear plant
 @njit(cache=True)
+def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
+    """:func:`_linear_rows` of a PID: :func:`_pid_step`'s arithmetic with its state in locals.
+
+    The same operations in the same order (so the same numbers, tested against
+    :func:`_linear_rows`), ~2x faster: the signal state stays in registers, not in ``cs``.
+    """
+    n = X.shape[1]
+    xn = np.empty(n)
+    al, kp, ki, kd, lim = cp[_ALPHA], cp[_KP], cp[_KI], cp[_KD], cp[_LIM]
+    delayed = cp[_DELAY] != 0.0
+    for m in rows:
+        x, cs = X[m], CS[m]
+        a, b, c, dd = A[m], B[m], C[m], D[m]
+        if k0[m] > 0:  # continuing after a plant change: the output applied last
+            u_held = U[m, k0[m] - 1]
+        else:
+            u_held = 0.0 if delayed else cs[_U]
+        v, e1, d1, u1, u2, held = cs[_V], cs[_E1], cs[_D1], cs[_U], cs[_U2], cs[_UH]
+        g0, g1, g2 = cs[_G], cs[_G + 1], cs[_G + 2]
+        for k in range(k0[m], k1[m]):
+            y = dd * u_held
+            for i in range(n):
+                y += c[i] * x[i]
+            ym = y + NOISE[m, k]
+            e = R[m, k] - ym
+            d = al * d1 + (1.0 - al) * (e - e1)
+            vv = v + kp * (e - e1) + kd * (d - d1)
+            vi = vv + ki * e
+            if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+                vv = vi
+            uc = _clamp(vv, lim)
+            v, e1, d1, u2, u1 = vv, e, d, u1, uc
+            if delayed:  # _delayed: apply the output held from the last sample
+                u, held = held, uc
+            else:
+                u = uc
+            uin = u + DIST[m, k]
+            for i in range(n):
+                s = b[i] * uin
+                for j in range(n):
+                    s += a[i, j] * x[j]
+                xn[i] = s
+            x[:] = xn
+            Y[m, k], U[m, k], E[m, k] = y, u, e
+            G[m, k, 0], G[m, k, 1], G[m, k, 2] = g0, g1, g2
+            u_held = u
+        cs[_V], cs[_E1], cs[_D1], cs[_U2], cs[_U], cs[_UH] = v, e1, d1, u2, u1, held
+
+
+@njit(cache=True)
 def _linear_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
+    if cp[_KIND] == PID_KIND:
+        _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G)
+        return
     n = X.shape[1]
     xn = np.empty(n)
     scratch = np.empty(max(1, int(cp[_HID])))
