@@ -61,15 +61,16 @@ else:
     manifest = _Lazy("hydrocli.manifest")
     _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
 
-app = typer.Typer(
-    name="hydrocli",
-    help="Reproducible experiment pipeline for electro-hydraulic force servo test benches.",
-    no_args_is_help=True,
-    add_completion=False,
-    pretty_exceptions_enable=False,
-    rich_markup_mode=None,  # plain help: --help loads no rich (the CLI starts at once)
-    context_settings={"help_option_names": ["-h", "--help"]},
-)
+_SETTINGS: dict[str, Any] = {
+    "name": "hydrocli",
+    "help": "Reproducible experiment pipeline for electro-hydraulic force servo test benches.",
+    "no_args_is_help": True,
+    "add_completion": False,
+    "pretty_exceptions_enable": False,
+    "rich_markup_mode": None,  # plain help: --help loads no rich (the CLI starts at once)
+    "context_settings": {"help_option_names": ["-h", "--help"]},
+}
+app = typer.Typer(**_SETTINGS)
 
 
 def _print_version(value: bool) -> None:
@@ -896,6 +897,28 @@ def _rewrite_force(argv: list[str]) -> list[str]:
     return out
 
 
+def _command_name(info: Any) -> str | None:
+    if info.name:
+        return str(info.name)
+    return typer.main.get_command_name(info.callback.__name__) if info.callback else None
+
+
+def _app_for(args: list[str]) -> typer.Typer:
+    """The app, with only the command that ``args`` start with when they name one.
+
+    Typer builds every command's click parameters before it parses anything (~1 ms each, 21
+    commands); one command's usage, options and errors do not depend on the others.  Without
+    a command name (``--help``, ``--version``, a mistyped name) it is the whole app.
+    """
+    chosen = [c for c in app.registered_commands if args and _command_name(c) == args[0]]
+    if len(chosen) != 1:
+        return app
+    one = typer.Typer(**_SETTINGS)
+    one.registered_callback = app.registered_callback  # a group still: 'hydrocli NAME ...'
+    one.registered_commands = chosen
+    return one
+
+
 def main() -> None:
     """The ``hydrocli`` command: exit 130 whenever a SIGINT/SIGTERM arrived, even one whose
     KeyboardInterrupt a finaliser swallowed; leave without interpreter shutdown then.
@@ -910,7 +933,7 @@ def main() -> None:
     if args and args[0] == "run-all":
         args = _rewrite_force(args)
     try:
-        app(args, prog_name="hydrocli")
+        _app_for(args)(args, prog_name="hydrocli")
     except SystemExit as exc:
         if exc.code == Interrupted.exit_code or interrupts.requested():
             interrupts.exit_now(None if exc.code == Interrupted.exit_code else "interrupted")

@@ -223,3 +223,32 @@ def test_an_unchanged_source_file_is_not_read_again(tmp_path):
         "pathlib.Path.read_bytes = guarded"
     )
     assert record(no_reading) == first
+
+
+def _command_names() -> list[str]:
+    from hydrocli import cli
+
+    return [cli._command_name(c) for c in cli.app.registered_commands]
+
+
+@pytest.mark.parametrize("name", _command_names())
+def test_a_command_behaves_the_same_in_the_app_built_for_it_alone(name):
+    """``hydrocli NAME ...`` builds only that command's parameters: its help, usage errors and
+    exit codes are those of the whole app."""
+    from typer.testing import CliRunner
+
+    from hydrocli import cli
+
+    alone = cli._app_for([name])
+    assert [cli._command_name(c) for c in alone.registered_commands] == [name]
+    for args in ([name, "--help"], [name, "--no-such-option"], [name, "a", "b", "c", "d"]):
+        want = CliRunner().invoke(cli.app, args, prog_name="hydrocli")
+        got = CliRunner().invoke(alone, args, prog_name="hydrocli")
+        assert (got.exit_code, got.output) == (want.exit_code, want.output), args
+
+
+@pytest.mark.parametrize("args", [[], ["--help"], ["--version"], ["no-such-command"], ["-q"]])
+def test_without_a_command_name_it_is_the_whole_app(args):
+    from hydrocli import cli
+
+    assert cli._app_for(args) is cli.app
