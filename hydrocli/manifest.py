@@ -48,6 +48,8 @@ from hydrocli.units import (
 __all__ = [
     "Strict",
     "defaults",
+    "new_list",
+    "new_dict",
     "Cylinder",
     "Fluid",
     "Load",
@@ -110,6 +112,30 @@ class Strict(BaseModel):
 
 
 _S = TypeVar("_S", bound=BaseModel)
+
+
+def new_list() -> list[Any]:
+    """A new empty list: the default factory of a list key.
+
+    A Python function, not ``list``: pydantic reads a factory's signature, and a builtin's is
+    parsed from its text by the tokenizer (~0.5 ms each, and ~7 ms for the tokenizer's
+    patterns the first time).
+
+    Returns
+    -------
+    list
+    """
+    return []
+
+
+def new_dict() -> dict[Any, Any]:
+    """A new empty dict: the default factory of a mapping key (see :func:`new_list`).
+
+    Returns
+    -------
+    dict
+    """
+    return {}
 
 
 def defaults(section: type[_S], **keys: Any) -> _S:
@@ -275,7 +301,7 @@ class ControllerConfig(Strict):
 class StageConfig(Strict):
     """Common keys of every stage: the artefacts it reads and the one it writes."""
 
-    reads: list[str] = Field(default_factory=list, description="artefact names read")
+    reads: list[str] = Field(default_factory=new_list, description="artefact names read")
     writes: str | None = Field(None, description="artefact name written (default: stage name)")
 
     def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
@@ -362,10 +388,10 @@ class ManifestModel(Strict):
         "`--executor` / `--scheduler` override it; never part of a stage's parameters",
     )
     artefacts: dict[str, str] = Field(
-        default_factory=dict, description="artefact name -> path relative to the output folder"
+        default_factory=new_dict, description="artefact name -> path relative to the output folder"
     )
     stages: dict[str, dict[str, Any]] = Field(
-        default_factory=dict, description="the stages to run and their parameters"
+        default_factory=new_dict, description="the stages to run and their parameters"
     )
 
 

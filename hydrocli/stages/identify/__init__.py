@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any, Literal
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
-from hydrocli.manifest import StageConfig, Strict, defaults
+from hydrocli.manifest import StageConfig, Strict, defaults, new_dict
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -161,7 +161,7 @@ class Params(StageConfig):
         "only warn (warn)",
     )
     fixed: dict[str, float] = Field(
-        default_factory=dict,
+        default_factory=new_dict,
         description="override nominal values of model parameters (SI), e.g. from a datasheet",
     )
     estimation: TimeWindow | None = Field(
