@@ -225,6 +225,7 @@ def limit(unit: str) -> float:
     return LIMITS.get(unit, DEFAULT_LIMIT)
 
 
+@lru_cache(maxsize=256)
 def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     """A pydantic field type holding a finite SI float parsed from a number or a unit string.
 
@@ -243,7 +244,8 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     Returns
     -------
     typing.Annotated
-        ``Annotated[float, ...]`` with the parser, the bounds and its JSON Schema.
+        ``Annotated[float, ...]`` with the parser, the bounds and its JSON Schema; the same
+        object for the same arguments (its schema is generated once: :class:`_OnceBuilt`).
     """
     top = limit(unit)
     if positive and not nonneg:
