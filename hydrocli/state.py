@@ -81,6 +81,9 @@ def _db() -> Any:
             path.parent.mkdir(parents=True, exist_ok=True)
             con = sqlite3.connect(path, timeout=2.0, isolation_level=None)
             con.execute("PRAGMA journal_mode=WAL")
+            # a cache: no fsync per entry (a cold status records ~100); WAL stays consistent,
+            # and an entry a power cut loses is only computed again
+            con.execute("PRAGMA synchronous=NORMAL")
             con.execute(_SCHEMA)
             _connections[key] = con
         except (sqlite3.Error, OSError):
