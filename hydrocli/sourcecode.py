@@ -198,7 +198,17 @@ def source_digest(modules: Iterable[str]) -> str:
 
 
 def _file_digests(modules: Iterable[str]) -> dict[str, str]:
-    return {_relative(f, PACKAGE): _info(f)[0][:16] for f in module_files(list(modules))}
+    """Path inside the package -> digest of each file ``modules`` need; kept in the digest
+    cache while no file of the package changed (nor the set of its files)."""
+    names = sorted(set(modules))
+    sig = state.files_signature(sorted(_modules().values()))
+    key, kind = f"package:{PACKAGE}", f"{_scanner()}:files:{','.join(names)}"
+    known = state.lookup_files(key, kind, sig)
+    if isinstance(known, dict):
+        return {str(k): str(v) for k, v in known.items()}
+    files = {_relative(f, PACKAGE): _info(f)[0][:16] for f in module_files(names)}
+    state.record_files(key, kind, files, sig)
+    return files
 
 
 @functools.lru_cache(maxsize=1024)

@@ -18,14 +18,25 @@ read again.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import threading
 import time
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["RACY_SECONDS", "location", "signature", "lookup", "record"]
+__all__ = [
+    "RACY_SECONDS",
+    "location",
+    "signature",
+    "lookup",
+    "record",
+    "files_signature",
+    "lookup_files",
+    "record_files",
+]
 
 #: A file whose ctime or mtime is this close to the clock is not recorded [s].
 RACY_SECONDS = 2.0
@@ -156,6 +167,96 @@ def record(path: Path, kind: str, value: Any, sig: str | None) -> None:
         db.execute(
             "INSERT OR REPLACE INTO state (path, kind, sig, value) VALUES (?, ?, ?, ?)",
             (_key(path), kind, sig, json.dumps(value, sort_keys=True)),
+        )
+    except sqlite3.Error:
+        return
+
+
+def files_signature(paths: Iterable[Path]) -> str | None:
+    """The stat signature of a set of files: theirs (with their paths) hashed, and the newest
+    of their times, so that a change to any one of them, or another set, changes it.
+
+    Parameters
+    ----------
+    paths : iterable of pathlib.Path
+        The files, in a fixed order.
+
+    Returns
+    -------
+    str or None
+        None when one of them cannot be stat'ed.
+    """
+    h = hashlib.sha256()
+    newest = 0
+    for path in paths:
+        sig = signature(path)
+        if sig is None:
+            return None
+        h.update(f"{path}\0{sig}\0".encode())
+        newest = max(newest, *(int(x) for x in sig.split(":")[3:]))
+    return f"{h.hexdigest()}:{newest}"
+
+
+def lookup_files(key: str, kind: str, sig: str | None) -> Any:
+    """What was recorded about a set of files (:func:`record_files`) while its signature is
+    ``sig``.
+
+    Parameters
+    ----------
+    key : str
+        Names the set, e.g. ``"package:/path/to/hydrocli"``.
+    kind : str
+        What was recorded.
+    sig : str or None
+        :func:`files_signature` of the set now.
+
+    Returns
+    -------
+    object or None
+        The JSON value recorded, or None (no entry, a file changed, or no database).
+    """
+    import sqlite3
+
+    db = _db()
+    if sig is None or db is None:
+        return None
+    try:
+        row = db.execute(
+            "SELECT sig, value FROM state WHERE path = ? AND kind = ?", (key, kind)
+        ).fetchone()
+    except sqlite3.Error:
+        return None
+    return json.loads(row[1]) if row and row[0] == sig else None
+
+
+def record_files(key: str, kind: str, value: Any, sig: str | None) -> None:
+    """Remember ``value`` about a set of files while its :func:`files_signature` is ``sig``.
+
+    As :func:`record`: nothing is recorded when one of the files was changed within
+    :data:`RACY_SECONDS` of now.
+
+    Parameters
+    ----------
+    key : str
+        Names the set.
+    kind : str
+        What ``value`` is.
+    value : object
+        JSON-able.
+    sig : str or None
+        :func:`files_signature` taken before the files were read.
+    """
+    import sqlite3
+
+    if sig is None or time.time_ns() - int(sig.rsplit(":", 1)[1]) < RACY_SECONDS * 1e9:
+        return
+    db = _db()
+    if db is None:
+        return
+    try:
+        db.execute(
+            "INSERT OR REPLACE INTO state (path, kind, sig, value) VALUES (?, ?, ?, ?)",
+            (key, kind, sig, json.dumps(value, sort_keys=True)),
         )
     except sqlite3.Error:
         return

@@ -252,3 +252,44 @@ def test_without_a_command_name_it_is_the_whole_app(args):
     from hydrocli import cli
 
     assert cli._app_for(args) is cli.app
+
+
+def test_a_changed_source_file_changes_the_code_record_the_cache_keeps(tmp_path):
+    """The digest cache keeps a stage's code record while no file of the package changed:
+    an edited file (or a new one) is read again, even when the edit keeps its size."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    import hydrocli
+
+    site = tmp_path / "site"
+    shutil.copytree(Path(hydrocli.__file__).parent, site / "hydrocli",
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": str(site), "HYDROCLI_STATE": str(tmp_path / "s.sqlite")}
+    code = (
+        "import json\nfrom hydrocli import runner, state\nstate.RACY_SECONDS = 0\n"
+        "print(json.dumps(runner.stage_code('sizing')['files'], sort_keys=True))"
+    )
+
+    def files() -> dict:
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, cwd=tmp_path)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    first = files()
+    assert files() == first  # now from the cache
+    units = site / "hydrocli" / "units.py"  # sizing imports it
+    text = units.read_text()
+    units.write_text(text.replace("Units are parsed once", "Units are parsed ONCE"))
+    edited = files()
+    assert edited["units.py"] != first["units.py"]
+    assert {k: v for k, v in edited.items() if k != "units.py"} == {
+        k: v for k, v in first.items() if k != "units.py"
+    }
+    (site / "hydrocli" / "stages" / "sizing" / "extra.py").write_text("X = 1\n")
+    (site / "hydrocli" / "stages" / "sizing" / "__init__.py").open("a").write(
+        "\nfrom hydrocli.stages.sizing import extra  # noqa\n"
+    )
+    assert "stages/sizing/extra.py" in files()
