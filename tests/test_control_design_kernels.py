@@ -224,3 +224,14 @@ def test_discretised_models_are_each_models_own_bit_for_bit():
     for p, q in zip(got, ref, strict=True):
         assert [np.asarray(x).tobytes() for x in p] == [np.asarray(x).tobytes() for x in q]
         assert isinstance(p[3], float) and p[1].ndim == 1 and p[2].ndim == 1
+
+
+@pytest.mark.parametrize("plant", range(len(PLANTS)))
+@pytest.mark.parametrize("pid", range(len(PIDS)))
+def test_cost_terms_are_the_loop_matrix_and_the_step_metrics(plant, pid):
+    p, c = PLANTS[plant], PIDS[pid]
+    M, m = dk.pid_cost_terms(p, c, 1.5, 0.6)
+    assert M.tobytes() == design.closed_loop_matrix(p, c).tobytes()
+    ref = dk.pid_step_metrics(p, c, 1.5, 0.6)
+    assert (m is None) == (ref is None)
+    assert m is None or bits(m) == bits(ref)

@@ -585,19 +585,19 @@ def step_cost(
     from hydrocli.control import design_kernels as dk
 
     model = discretise_plant(model, pid.sample_time)
-    M = closed_loop_matrix(model, pid)
+    if type(pid) is PID:  # compiled: the loop's matrix, step response and metrics at once
+        M, m = dk.pid_cost_terms(model, pid, amplitude, duration)
+    else:
+        M, m = closed_loop_matrix(model, pid), None
     poles = np.linalg.eigvals(M)  # closed_loop_poles
     if not np.all(np.abs(poles) < 1.0 - 1e-9):
         return 1e6
-    if type(pid) is PID:  # the compiled step response and metrics: the same numbers
-        m = dk.pid_step_metrics(model, pid, amplitude, duration)
-        if m is None:
-            return 1e6
-    else:
+    if type(pid) is not PID:
         out = step_response(model, pid, amplitude=amplitude, duration=duration)
-        if not np.all(np.isfinite(out["y"])):
-            return 1e6
-        m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
+        if np.all(np.isfinite(out["y"])):
+            m = step_metrics(out["t"], out["y"], r=amplitude, u=out["u"])
+    if m is None:  # not finite
+        return 1e6
     scale = abs(amplitude) * duration**2 / 2.0  # ITAE of an output stuck at zero
     cost = m.itae / scale
     cost += PENALTY * max(0.0, m.overshoot - overshoot_max) / 100.0

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from hydrocli.control.kernels import _linear_rows
+from hydrocli.control.kernels import _ALPHA, _DELAY, _KD, _KI, _KP, _linear_rows
 from hydrocli.control.metrics import StepMetrics, _tail_len
 
 __all__ = [
@@ -33,6 +33,7 @@ __all__ = [
     "as_step_metrics",
     "gramian",
     "grid_margins_many",
+    "pid_cost_terms",
     "pid_step_metrics",
     "step_metrics_rows",
 ]
@@ -283,6 +284,97 @@ def _loop_step_metrics(A, B, C, D, cp, cs, r, t, tail, out):
     return True
 
 
+@njit(cache=True)
+def _closed_loop_matrix(A, B, C, kp, ki, kd, a, delay, M):
+    """:func:`hydrocli.control.design.closed_loop_matrix` into ``M``: its elementwise
+    operations, one by one (the same numbers)."""
+    n = A.shape[0]
+    m = n + 3 + delay
+    ce, ce1, cd1 = kp + ki + kd * (1 - a), -(kp + kd * (1 - a)), -kd * (1 - a)
+    u_row, e_row = np.zeros(m), np.zeros(m)
+    for j in range(n):
+        u_row[j], e_row[j] = -ce * C[j], -C[j]
+    u_row[n], u_row[n + 1], u_row[n + 2] = 1.0, ce1, cd1
+    M[:, :] = 0.0
+    for j in range(m):  # a e_(n+2) + (1 - a) (e_row - e_(n+1))
+        M[n + 2, j] = a * (1.0 if j == n + 2 else 0.0) + (1 - a) * (
+            e_row[j] - (1.0 if j == n + 1 else 0.0)
+        )
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = A[i, j]
+    if delay:
+        for i in range(n):
+            M[i, n + 3] = B[i]
+        M[n + 3, :] = u_row
+    else:
+        for i in range(n):
+            for j in range(m):
+                M[i, j] = M[i, j] + B[i] * u_row[j]
+    M[n, :] = u_row
+    M[n + 1, :] = e_row
+
+
+@njit(cache=True)
+def _cost_terms(A, B, C, D, cp, cs, r, t, tail, M, out):
+    _closed_loop_matrix(A[0], B[0], C[0], cp[_KP], cp[_KI], cp[_KD], cp[_ALPHA], int(cp[_DELAY]), M)
+    return _loop_step_metrics(A, B, C, D, cp, cs, r, t, tail, out)
+
+
+def pid_cost_terms(
+    plant: tuple, pid: Any, amplitude: float, duration: float
+) -> tuple[np.ndarray, StepMetrics | None]:
+    """A PID's closed-loop state matrix and its step metrics, in one compiled call.
+
+    :func:`hydrocli.control.design.closed_loop_matrix` and :func:`pid_step_metrics` (the
+    same numbers, bit for bit): what :func:`hydrocli.control.design.step_cost` needs per
+    evaluation besides the eigenvalues.
+
+    Parameters
+    ----------
+    plant : tuple
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
+    pid : hydrocli.control.pid.PID
+        The controller (from rest).
+    amplitude : float
+        Reference step [V].
+    duration : float
+        Simulated time [s].
+
+    Returns
+    -------
+    M : numpy.ndarray
+        The closed-loop state matrix.
+    metrics : StepMetrics or None
+        None when the response is not finite.
+    """
+    args, n_state = _step_args(plant, pid, amplitude, duration)
+    M = np.empty((n_state + 3 + pid.delay,) * 2)
+    out = np.empty(len(FIELDS))
+    ok = _cost_terms(*args, M, out)  # type: ignore[call-arg]
+    return M, (as_step_metrics(out) if ok else None)
+
+
+def _step_args(plant: tuple, pid: Any, amplitude: float, duration: float) -> tuple:
+    """The compiled step response's arguments (the plant as a batch of one, the packed PID
+    from rest, reference, times, tail) and the plant's state size."""
+    from hydrocli.control.kernels import pack
+
+    ts = pid.sample_time
+    n = int(round(duration / ts)) + 1
+    A, B, C, D = plant
+    c = pid.copy() if hasattr(pid, "copy") else pid
+    c.reset()
+    cp, cs, _, _ = pack(c)
+    A = np.ascontiguousarray(A, dtype=float)
+    args = (
+        A[None], np.ascontiguousarray(B, dtype=float)[None],
+        np.ascontiguousarray(C, dtype=float)[None], np.array([float(D)]), cp, cs,
+        np.full(n, float(amplitude)), np.arange(n) * ts, _tail_len(n),
+    )  # fmt: skip
+    return args, A.shape[0]
+
+
 def pid_step_metrics(
     plant: tuple, pid: Any, amplitude: float, duration: float
 ) -> StepMetrics | None:
@@ -309,20 +401,9 @@ def pid_step_metrics(
     StepMetrics or None
         None when the response is not finite.
     """
-    from hydrocli.control.kernels import pack
-
-    ts = pid.sample_time
-    n = int(round(duration / ts)) + 1
-    A, B, C, D = plant
-    c = pid.copy() if hasattr(pid, "copy") else pid
-    c.reset()
-    cp, cs, _, _ = pack(c)
+    args, _ = _step_args(plant, pid, amplitude, duration)
     out = np.empty(len(FIELDS))
-    ok = _loop_step_metrics(
-        np.ascontiguousarray(A, dtype=float)[None], np.ascontiguousarray(B, dtype=float)[None],
-        np.ascontiguousarray(C, dtype=float)[None], np.array([float(D)]), cp, cs,
-        np.full(n, float(amplitude)), np.arange(n) * ts, _tail_len(n), out,
-    )  # fmt: skip
+    ok = _loop_step_metrics(*args, out)  # type: ignore[call-arg]
     return as_step_metrics(out) if ok else None
 
 

@@ -55,13 +55,17 @@ def _variants(net: BPPID) -> dict[str, Any]:
 
 
 def _metrics(sim: dict) -> tuple[float, float, float]:
-    import numpy as np
-
     from hydrocli.control.metrics import step_metrics
 
     m = step_metrics(sim["t"], sim["y"], r=sim["r"], u=sim["u"])
-    iae = float(np.trapezoid(np.abs(sim["r"] - sim["y"]), sim["t"]))
-    return m.settling_time_2, m.overshoot, iae
+    return m.settling_time_2, m.overshoot, _iae(sim)
+
+
+def _iae(sim: dict) -> float:
+    """The whole run's IAE, integral |r - y| dt [V s] (trapezoidal)."""
+    import numpy as np
+
+    return float(np.trapezoid(np.abs(sim["r"] - sim["y"]), sim["t"]))
 
 
 def _stats(x: np.ndarray) -> dict[str, float | None]:
@@ -134,7 +138,7 @@ def bppid_credit(
             k = _step_end(params, ts, sims[0]["t"].size)
             first = {key: a[:k] if key != "gains" else a for key, a in sims[0].items()}
             step[v][i] = _metrics(first)
-            iae[v][i] = [_metrics(s)[2] for s in sims]
+            iae[v][i] = [_iae(s) for s in sims]
             if i == 0:
                 seed0[v] = sims[0]["y"]
     ds = {"credit/network_gains": Dataset(gains, "", "per seed: the network's initial gains")}
