@@ -69,6 +69,7 @@ __all__ = [
     "read_text",
     "hdf5_format",
     "pending",
+    "PendingArtefact",
     "confine",
 ]
 
@@ -347,11 +348,66 @@ def pending(
     Artefact
         The artefact as it will be (``path`` set to the destination).
     """
-    with _atomic(path) as tmp:
-        _write_h5(tmp, stage, output, provenance)
-        art = read(tmp, stage)
-        art.path = path
-        yield art
+    written = PendingArtefact(path, stage, output, provenance)
+    try:
+        yield written.artefact
+    except BaseException as exc:
+        written.discard(exc)
+        raise
+    written.commit()
+
+
+class PendingArtefact:
+    """An artefact written to a temporary file beside its destination, renamed into place by
+    :meth:`commit` (or removed by :meth:`discard`): :func:`pending` in two steps, for a
+    caller that commits it later (once its figures are drawn elsewhere).
+
+    Parameters
+    ----------
+    path : Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name.
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params``, ``inputs``, ``seed`` (and ``code``), as for :func:`pending`.
+
+    Attributes
+    ----------
+    tmp : pathlib.Path
+        The temporary file (complete; read it, never change it).
+    artefact : Artefact
+        The artefact as read back from it (``path`` set to the destination).
+    """
+
+    def __init__(
+        self, path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]
+    ) -> None:
+        self._stack = contextlib.ExitStack()
+        self.tmp = self._stack.enter_context(_atomic(path))
+        try:
+            _write_h5(self.tmp, stage, output, provenance)
+            self.artefact = read(self.tmp, stage)
+        except BaseException as exc:
+            self.discard(exc)
+            raise
+        self.artefact.path = path
+
+    def commit(self) -> None:
+        """Rename the artefact into place (synced to disk)."""
+        self._stack.close()
+
+    def discard(self, exc: BaseException | None = None) -> None:
+        """Remove the temporary file: the destination is left as it was.
+
+        Parameters
+        ----------
+        exc : BaseException, optional
+            Why (passed to the atomic write, which then renames nothing).
+        """
+        exc = exc or ArtefactError(f"{self.tmp}: discarded")
+        self._stack.__exit__(type(exc), exc, exc.__traceback__)
 
 
 def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:

@@ -16,6 +16,14 @@ no output (stdout is the pipe, stderr goes nowhere) and inherits no descriptor b
 does when this process ends in any way, SIGKILL included.  Any failure (it cannot start,
 dies, cannot pickle a figure) stops using it and the remaining figures are drawn here: same
 bytes, only slower.
+
+A whole stage's figures can also go to the helper while this process goes on with the next
+stage (:func:`submit`): the helper reads the stage's artefact from its temporary file, makes
+the figures (``figures(artefact)``) and draws them; the runner renames the artefact into place
+only once their bytes are written (:meth:`StageJob.result`), so a kill still never leaves an
+artefact without its figures.  Jobs go to the helper in order; a job it has not started yet
+can be taken back (:meth:`StageJob.take_back`) and drawn here, by a caller that would
+otherwise wait.
 """
 
 from __future__ import annotations
@@ -34,12 +42,76 @@ from typing import IO, Any
 
 from hydrocli import artefacts
 
-__all__ = ["ENABLED", "idle_core", "start", "render", "close"]
+__all__ = [
+    "ENABLED",
+    "idle_core",
+    "start",
+    "wanted_formats",
+    "render",
+    "stage_files",
+    "StageJob",
+    "submit",
+    "close",
+]
 
 #: Whether :func:`render` may use the helper process (tests switch it off to compare).
 ENABLED = True
 _HEADER = 8  # bytes of a message's length prefix
 _READY = b"R"  # the helper's first byte: imports done, waiting for figures
+
+
+def wanted_formats(
+    stage: str, names: Any, formats: tuple[str, ...] = ()
+) -> dict[str, tuple[str, ...]]:
+    """The formats each figure of a stage is written in: PNG (the report embeds it), those
+    asked for (``--figure-format``), and SVG for the zoomable ones (the report embeds that).
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    names : iterable of str
+        Its figures' names.
+    formats : tuple of str, optional
+        Further formats (``"svg"``, ``"pdf"``).
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Figure name -> formats, PNG first.
+    """
+    from hydrocli.stages.plotting import ZOOMABLE
+
+    zoomable = ZOOMABLE.get(stage, ())
+    return {
+        name: tuple(dict.fromkeys(("png", *formats, *(("svg",) if name in zoomable else ()))))
+        for name in names
+    }
+
+
+def stage_files(
+    stage: str, module: Any, art: Any, formats: tuple[str, ...] = ()
+) -> dict[str, dict[str, bytes]]:
+    """A stage's figures made from its artefact and drawn (with the helper, if it is free).
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    module : module
+        The stage's module (its ``figures(artefact)`` makes them).
+    art : hydrocli.artefacts.Artefact
+        The stage's artefact.
+    formats : tuple of str, optional
+        Further formats besides PNG (:func:`wanted_formats`).
+
+    Returns
+    -------
+    dict of str to dict of str to bytes
+        Figure name -> format -> bytes.
+    """
+    figs = module.figures(art)
+    return render(figs, wanted_formats(stage, figs, formats))
 
 
 def render(
@@ -63,7 +135,7 @@ def render(
     todo = deque(figs)
     done: dict[str, dict[str, bytes]] = {}
     lock = threading.Lock()
-    helper = _helper() if len(figs) > 1 else None
+    helper = _helper() if len(figs) > 1 and not _busy() else None
     if helper is not None and not helper.ready():
         helper = None  # still starting: never wait for it, draw them all here this time
     thread = None
@@ -147,11 +219,15 @@ class _Helper:
         return self._ready
 
     def draw(self, fig: Any, formats: tuple[str, ...], salt: str) -> dict[str, bytes]:
+        return self.ask(("figure", fig, formats, salt))
+
+    def ask(self, request: tuple[Any, ...]) -> dict[str, Any]:
+        """Send one request, wait for its reply (a dict; anything else is why it failed)."""
         assert self.proc.stdin is not None and self.proc.stdout is not None
         if not self._ready and _exactly(self.proc.stdout, 1) != _READY:
             raise RuntimeError("figure helper: it did not start")
         self._ready = True
-        _send(self.proc.stdin, pickle.dumps((fig, formats, salt), pickle.HIGHEST_PROTOCOL))
+        _send(self.proc.stdin, pickle.dumps(request, pickle.HIGHEST_PROTOCOL))
         reply = pickle.loads(_receive(self.proc.stdout))
         if not isinstance(reply, dict):
             raise RuntimeError(f"figure helper: {reply}")
@@ -207,9 +283,132 @@ def _helper() -> _Helper | None:
     return _HELPERS[0]
 
 
+class StageJob:
+    """A stage's figures, drawn by the helper process from the artefact's temporary file.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    path : pathlib.Path
+        The artefact as written so far (its temporary file), which the helper reads.
+    destination : pathlib.Path
+        Where the artefact will be (the artefact's ``path`` while its figures are made).
+    formats : tuple of str
+        Further formats besides PNG (:func:`wanted_formats`).
+    """
+
+    def __init__(self, stage: str, path: Path, destination: Path, formats: tuple[str, ...]) -> None:
+        self.request = ("stage", stage, str(path), str(destination), tuple(formats))
+        self.files: dict[str, dict[str, bytes]] | None = None
+        self.done = threading.Event()
+
+    def take_back(self) -> bool:
+        """Withdraw the job if the helper has not started it (the caller then draws it).
+
+        Returns
+        -------
+        bool
+            True if it was withdrawn: :meth:`result` is None at once.
+        """
+        with _JOBS_CHANGED:
+            if self not in _JOBS:
+                return False
+            _JOBS.remove(self)
+        self.done.set()
+        return True
+
+    def result(self) -> dict[str, dict[str, bytes]] | None:
+        """Wait for the helper to finish the job.
+
+        Returns
+        -------
+        dict of str to dict of str to bytes or None
+            Figure name -> format -> bytes, or None when the helper did not draw them (it
+            failed, was stopped, or the job was taken back): draw them here then.
+        """
+        self.done.wait()
+        return self.files
+
+
+_JOBS: deque[StageJob] = deque()  # submitted, not yet sent to the helper
+_JOBS_CHANGED = threading.Condition()
+_ACTIVE: list[StageJob] = []  # the job the helper is drawing now
+_DISPATCHER: list[threading.Thread] = []
+
+
+def submit(
+    stage: str, path: Path, destination: Path, formats: tuple[str, ...] = ()
+) -> StageJob | None:
+    """Queue a stage's figures for the helper process, without waiting.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name (its module is ``hydrocli.stages.<stage>``: the helper imports it).
+    path : pathlib.Path
+        The artefact's temporary file, complete (it is not changed until the job is done).
+    destination : pathlib.Path
+        Where the artefact will be.
+    formats : tuple of str, optional
+        Further formats besides PNG.
+
+    Returns
+    -------
+    StageJob or None
+        None when the helper may not be used now (off, failed, no idle core): draw here.
+    """
+    if _helper() is None:
+        return None
+    job = StageJob(stage, path, destination, formats)
+    with _JOBS_CHANGED:
+        _JOBS.append(job)
+        _JOBS_CHANGED.notify_all()
+        if not _DISPATCHER or not _DISPATCHER[0].is_alive():
+            _DISPATCHER[:] = [threading.Thread(target=_dispatch, daemon=True)]
+            _DISPATCHER[0].start()
+    return job
+
+
+def _busy() -> bool:
+    """Whether stage jobs hold the helper (then :func:`render` draws alone)."""
+    with _JOBS_CHANGED:
+        return bool(_JOBS or _ACTIVE)
+
+
+def _dispatch() -> None:
+    """Thread: send the queued stage jobs to the helper one by one, in order."""
+    while True:
+        with _JOBS_CHANGED:
+            while not _JOBS:
+                if not _JOBS_CHANGED.wait(timeout=30):  # idle: the thread ends
+                    if not _JOBS:
+                        _DISPATCHER.clear()
+                        return
+            job = _JOBS.popleft()
+            _ACTIVE.append(job)
+        helper = _HELPERS[0] if _HELPERS and not _FAILED else None
+        try:
+            job.files = helper.ask(job.request) if helper is not None else None
+        except Exception:  # noqa: BLE001 - any failure: the caller draws them here
+            if helper in _HELPERS:  # it failed (not stopped by close()): not used again
+                _FAILED.append(True)
+                close()
+        finally:
+            with _JOBS_CHANGED:
+                _ACTIVE.clear()
+            job.done.set()
+
+
 @atexit.register
 def close() -> None:
-    """Stop the helper process (if any); :func:`render` then draws everything here."""
+    """Stop the helper process (if any); :func:`render` then draws everything here, and the
+    stage jobs still queued come back to their callers undrawn."""
+    with _JOBS_CHANGED:
+        queued = list(_JOBS)
+        _JOBS.clear()
+    for job in queued:
+        job.done.set()
     while _HELPERS:
         _HELPERS.pop().stop()
 
@@ -231,8 +430,23 @@ def _exactly(pipe: IO[bytes], n: int) -> bytes:
     return data
 
 
+def _answer(request: tuple[Any, ...]) -> Any:
+    """A figure's bytes, or a stage's figures' bytes made from its artefact's file."""
+    if request[0] == "figure":
+        _, fig, formats, salt = request
+        return _draw(fig, formats, salt)
+    _, stage, path, destination, extra = request
+    from hydrocli import stages
+
+    art = artefacts.read(Path(path), stage)
+    art.path = Path(destination)
+    figs = stages.module(stage).figures(art)
+    wanted = wanted_formats(stage, figs, extra)
+    return {name: _draw(fig, wanted[name], name) for name, fig in figs.items()}
+
+
 def _serve() -> None:
-    """The helper's loop: a pickled (figure, formats, salt) in, its bytes (or why not) out."""
+    """The helper's loop: a pickled request in (:func:`_answer`), its bytes (or why not) out."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the parent acts
     inp, out = sys.stdin.buffer, sys.stdout.buffer
     import matplotlib.backends.backend_agg  # noqa: F401 - what every figure needs, loaded now
@@ -242,11 +456,11 @@ def _serve() -> None:
     out.flush()
     while True:
         try:
-            fig, formats, salt = pickle.loads(_receive(inp))
+            request = pickle.loads(_receive(inp))
         except EOFError:  # the parent is gone or done
             return
         try:
-            reply: Any = _draw(fig, formats, salt)
+            reply: Any = _answer(request)
         except Exception as exc:  # noqa: BLE001 - reported to the parent, which draws it
             reply = f"{type(exc).__name__}: {exc}"
         _send(out, pickle.dumps(reply, pickle.HIGHEST_PROTOCOL))

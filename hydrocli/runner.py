@@ -155,11 +155,17 @@ def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
     return out
 
 
-def _input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
-    """Digests of the input artefacts and of any outside file the stage reads (a recording)."""
+def _input_digests(
+    manifest: Manifest, stage: str, pending: dict[str, Path] | None = None
+) -> dict[str, str | None]:
+    """Digests of the input artefacts and of any outside file the stage reads (a recording).
+
+    ``pending`` maps an artefact written this run but not yet renamed into place (its figures
+    are still being drawn) to its temporary file: the same bytes it will have.
+    """
     out: dict[str, str | None] = {}
     for name in manifest.stages[stage].reads:
-        p = manifest.artefact_path(name)
+        p = (pending or {}).get(name) or manifest.artefact_path(name)
         out[name] = artefacts.digest(p) if p.exists() else None
     external = getattr(stages.module(stage), "external_files", None)
     for rel in external(manifest.stages[stage]) if external else []:
@@ -211,7 +217,11 @@ def stage_code(stage: str) -> dict[str, Any]:
 
 
 def _stage_status(
-    manifest: Manifest, stage: str, changed: set[str], ignore_code: bool = False
+    manifest: Manifest,
+    stage: str,
+    changed: set[str],
+    ignore_code: bool = False,
+    pending: dict[str, Path] | None = None,
 ) -> StageStatus:
     path = manifest.artefact_path(manifest.writes(stage))
     if not path.exists():
@@ -233,7 +243,7 @@ def _stage_status(
     code = None if ignore_code else sourcecode.code_change(prov.get("code"), stage_code(stage))
     if code:
         return StageStatus(stage, STALE, code, path)
-    if prov["inputs"] != _input_digests(manifest, stage):
+    if prov["inputs"] != _input_digests(manifest, stage, pending):
         return StageStatus(stage, STALE, "an input artefact changed", path)
     return StageStatus(stage, UP_TO_DATE, "artefact matches parameters and inputs", path)
 
@@ -404,24 +414,29 @@ def run(
     with _output_lock(manifest, chosen, force, ignore_code), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         changed = _stale_before(manifest, chosen[0], ignore_code) if chosen else set()
-        for stage in chosen:
-            interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
-            # each stage is checked when its turn comes, after the earlier ones ran: those
-            # are up to date then, so only the stale stages before the range propagate
-            # (what status() would say now, without re-reading every artefact each time)
-            st = _stage_status(manifest, stage, changed, ignore_code)
-            forced = force is True or (isinstance(force, set) and stage in force)
-            if st.state == UP_TO_DATE and not forced:
-                _figures_if_missing(manifest, stage, figure_formats)
-                r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
-                reporter.stage_done(r)
-                runs.append(r)
-                continue
-            reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
-            reporter.stage_start(stage, reason)
-            runs.append(
-                _run_stage(manifest, stage, reason, strict, options, reporter, figure_formats)
-            )
+        queue = _Commits(manifest)
+        with queue:
+            for stage in chosen:
+                interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
+                queue.commit_drawn()
+                # each stage is checked when its turn comes, after the earlier ones ran: those
+                # are up to date then, so only the stale stages before the range propagate
+                # (what status() would say now, without re-reading every artefact each time)
+                st = _stage_status(manifest, stage, changed, ignore_code, queue.pending())
+                forced = force is True or (isinstance(force, set) and stage in force)
+                if st.state == UP_TO_DATE and not forced:
+                    _figures_if_missing(manifest, stage, figure_formats)
+                    r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
+                    reporter.stage_done(r)
+                    runs.append(r)
+                    continue
+                reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
+                reporter.stage_start(stage, reason)
+                runs.append(
+                    _run_stage(
+                        manifest, stage, reason, strict, options, reporter, figure_formats, queue
+                    )
+                )
         return runs
 
 
@@ -565,15 +580,13 @@ def _run_stage(
     strict: bool,
     options: RunOptions | None,
     reporter: Reporter,
-    figure_formats: tuple[str, ...] = (),
+    figure_formats: tuple[str, ...],
+    queue: _Commits,
 ) -> StageRun:
     mod = stages.module(stage)
     cfg = manifest.stages[stage]
     out_path = manifest.artefact_path(manifest.writes(stage))
-    inputs = {
-        manifest.producer(a): artefacts.read(manifest.artefact_path(a), manifest.producer(a))
-        for a in cfg.reads
-    }
+    inputs = {manifest.producer(a): queue.read(a) for a in cfg.reads}
     writes = [out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"]
     if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
         writes.append(out_path.with_suffix(".recording.h5"))
@@ -596,30 +609,199 @@ def _run_stage(
         provenance = {
             "params": stage_params(manifest, stage),
             "seed": manifest.seed,
-            "inputs": _input_digests(manifest, stage),
+            "inputs": _input_digests(manifest, stage, queue.pending()),
             "code": stage_code(stage),
         }
-        # figures and summary first, the artefact last: a kill anywhere leaves no artefact
-        # without them, so the stage reruns whole
-        with artefacts.pending(out_path, stage, output, provenance) as art:
-            _write_figures(manifest, stage, mod, art, figure_formats)
-            if hasattr(mod, "summary_markdown"):
-                artefacts.write_text(out_path.with_suffix(".md"), mod.summary_markdown(art))
-            interrupts.check()
+        # summary and figures first, the artefact last: a kill anywhere leaves no artefact
+        # without them, so the stage reruns whole.  The figures may be drawn by the helper
+        # process while the next stage computes: the artefact waits in its temporary file
+        # (which the next stage reads) until they are written (_Commits)
+        written = artefacts.PendingArtefact(out_path, stage, output, provenance)
+        queue.add(stage, mod, written, figure_formats, wall, started)
+        if hasattr(mod, "summary_markdown"):
+            artefacts.write_text(
+                out_path.with_suffix(".md"), mod.summary_markdown(written.artefact)
+            )
+        interrupts.check()
+        queue.start_figures(stage)
     except KeyboardInterrupt:
+        queue.discard(stage)
         _record(manifest, stage, wall, time.perf_counter() - started, "interrupted")
         raise Interrupted(f"{stage}: interrupted; earlier artefacts are intact") from None
     except HydroError:
+        queue.discard(stage)
         _record(manifest, stage, wall, time.perf_counter() - started, "failed")
         raise
+    except BaseException:
+        queue.discard(stage)
+        raise
     seconds = time.perf_counter() - started
-    _record(manifest, stage, wall, seconds, "ran")
     result = StageRun(stage, "ran", reason, seconds, output.results, str(out_path))
     reporter.stage_done(result)
     failed = output.results.get("checks_failed") or []
     if strict and failed:
         raise StageError(f"{stage}: design check(s) failed under --strict: {', '.join(failed)}")
     return result
+
+
+@dataclass
+class _Waiting:
+    """A stage's artefact in its temporary file, waiting for its figures."""
+
+    stage: str
+    module: Any
+    written: artefacts.PendingArtefact
+    formats: tuple[str, ...]
+    wall: str
+    started: float
+    job: Any = None  # figure_helper.StageJob: the helper process draws them
+    files: dict[str, dict[str, bytes]] | None = None  # drawn here
+
+
+class _Commits:
+    """The artefacts written this run that are not yet in place, renamed in stage order.
+
+    A stage's artefact is renamed into place only after its figures and summary are written,
+    and only after every earlier stage's: an interrupted run leaves only complete artefacts
+    (it discards the waiting ones), a failed stage leaves the earlier ones committed.  While
+    the helper process draws a stage's figures (:func:`hydrocli.figure_helper.submit`), the
+    next stages read the artefact from its temporary file (the same bytes).
+    """
+
+    def __init__(self, manifest: Manifest) -> None:
+        self.manifest = manifest
+        self.waiting: list[_Waiting] = []
+
+    def __enter__(self) -> _Commits:
+        return self
+
+    def __exit__(self, kind: Any, exc: BaseException | None, tb: Any) -> None:
+        if isinstance(exc, Interrupted):
+            self.discard_all()
+            return
+        first = self.waiting[0].stage if self.waiting else "run"
+        try:
+            if isinstance(exc, KeyboardInterrupt):
+                raise exc
+            self.commit_all()  # done, or a later stage failed: the earlier ones ran well
+        except KeyboardInterrupt:
+            self.discard_all()
+            raise Interrupted(f"{first}: interrupted; earlier artefacts are intact") from None
+        except BaseException:
+            self.discard_all()
+            raise
+
+    def pending(self) -> dict[str, Path]:
+        """Artefact name -> its temporary file, for the artefacts not yet in place."""
+        return {self.manifest.writes(w.stage): w.written.tmp for w in self.waiting}
+
+    def read(self, name: str) -> artefacts.Artefact:
+        """An input artefact: the one written this run if it is still waiting, else the file.
+
+        Parameters
+        ----------
+        name : str
+            Artefact name.
+
+        Returns
+        -------
+        hydrocli.artefacts.Artefact
+        """
+        stage = self.manifest.producer(name)
+        for w in self.waiting:
+            if w.stage == stage:
+                return w.written.artefact
+        return artefacts.read(self.manifest.artefact_path(name), stage)
+
+    def add(
+        self,
+        stage: str,
+        module: Any,
+        written: artefacts.PendingArtefact,
+        formats: tuple[str, ...],
+        wall: str,
+        started: float,
+    ) -> None:
+        """Queue a stage's artefact (its figures are started by :meth:`start_figures`)."""
+        self.waiting.append(_Waiting(stage, module, written, formats, wall, started))
+
+    def start_figures(self, stage: str) -> None:
+        """Hand the stage's figures to the helper process, or draw them here now; then commit
+        what is complete."""
+        w = self._entry(stage)
+        assert w is not None
+        if not hasattr(w.module, "figures"):
+            w.files = {}
+        elif _helper_can_make(stage, w.module):
+            w.job = figure_helper.submit(stage, w.written.tmp, w.written.artefact.path, w.formats)
+        if w.job is None and w.files is None:
+            w.files = figure_helper.stage_files(stage, w.module, w.written.artefact, w.formats)
+        self.commit_drawn()
+
+    def commit_drawn(self) -> None:
+        """Commit, in order, the leading artefacts whose figures are drawn (never waits)."""
+        while self.waiting and (
+            self.waiting[0].files is not None
+            or (self.waiting[0].job is not None and self.waiting[0].job.done.is_set())
+        ):
+            self._commit(self.waiting[0])
+
+    def commit_all(self) -> None:
+        """Commit every waiting artefact, in order.  This process draws, last first, the
+        figures the helper has not started (it would only wait for them)."""
+        for w in reversed(self.waiting):
+            if w.job is not None and w.files is None and w.job.take_back():
+                w.files = self._draw_here(w)
+        while self.waiting:
+            self._commit(self.waiting[0])
+
+    def discard(self, stage: str) -> None:
+        """Drop a stage's waiting artefact (its run failed or was interrupted)."""
+        w = self._entry(stage)
+        if w is not None:
+            self.waiting.remove(w)
+            if w.job is not None and not w.job.take_back():
+                figure_helper.close()  # it is drawing them: stop it, they are not wanted
+            w.written.discard()
+
+    def discard_all(self) -> None:
+        """Drop every waiting artefact (the run was interrupted): none is left in place."""
+        for w in reversed(list(self.waiting)):
+            self.discard(w.stage)
+            _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "interrupted")
+
+    def _entry(self, stage: str) -> _Waiting | None:
+        return next((w for w in self.waiting if w.stage == stage), None)
+
+    def _draw_here(self, w: _Waiting) -> dict[str, dict[str, bytes]]:
+        art = artefacts.read(w.written.tmp, w.stage)  # as written, whatever read it since
+        art.path = w.written.artefact.path
+        return figure_helper.stage_files(w.stage, w.module, art, w.formats)
+
+    def _commit(self, w: _Waiting) -> None:
+        try:
+            files = w.files
+            if files is None and w.job is not None:
+                files = w.job.result()
+            if files is None:  # the helper did not draw them
+                files = self._draw_here(w)
+            _write_figure_files(self.manifest, w.stage, files)
+            interrupts.check()
+            w.written.commit()
+        except HydroError:
+            self.discard(w.stage)
+            _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "failed")
+            raise
+        self.waiting.remove(w)
+        _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "ran")
+
+
+def _helper_can_make(stage: str, module: Any) -> bool:
+    """Whether the helper process, importing ``hydrocli.stages.<stage>``, makes the same
+    figures: the stage is hydrocli's own, its ``figures`` its module's (not replaced)."""
+    name = getattr(module, "__name__", "")
+    origin = getattr(getattr(module, "figures", None), "__module__", "") or ""
+    return name == f"hydrocli.stages.{stage}" and (origin == name or origin.startswith(name + "."))
 
 
 def figure_dir(manifest: Manifest, stage: str) -> Path:
@@ -651,16 +833,13 @@ def _write_figures(
     formats: tuple[str, ...] = (),
 ) -> None:
     """PNG of every figure, SVG of the zoomable ones (the report embeds it), and ``formats``."""
-    from hydrocli.stages.plotting import ZOOMABLE
+    if hasattr(mod, "figures"):
+        _write_figure_files(manifest, stage, figure_helper.stage_files(stage, mod, art, formats))
 
-    figs = mod.figures(art) if hasattr(mod, "figures") else {}
-    zoomable = ZOOMABLE.get(stage, ())
-    wanted = {
-        name: tuple(dict.fromkeys(("png", *formats, *(("svg",) if name in zoomable else ()))))
-        for name in figs
-    }
-    for name, files in figure_helper.render(figs, wanted).items():
-        for fmt, data in files.items():
+
+def _write_figure_files(manifest: Manifest, stage: str, files: dict[str, dict[str, bytes]]) -> None:
+    for name, by_format in files.items():
+        for fmt, data in by_format.items():
             artefacts.write_bytes(figure_dir(manifest, stage) / f"{name}.{fmt}", data)
 
 
