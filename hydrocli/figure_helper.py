@@ -9,10 +9,11 @@ is free takes the next one.  A figure is pickled to the helper and drawn there b
 (the tests compare both).
 
 It is used only while a core is idle (:func:`idle_core`: the load average); on a busy
-machine everything is drawn here.  The helper is only an accelerator: it ignores Ctrl-C (the
-parent handles it), writes no file (the caller writes the bytes, before its artefact), has
-no output (stdout is the pipe, stderr goes nowhere) and inherits no descriptor but its pipes
-(so never the output folder's lock).  It exits when its input pipe closes, which the kernel
+machine everything is drawn here (``$HYDROCLI_FIGURE_HELPER`` overrides: :data:`MODE_VARIABLE`).
+The helper is only an accelerator: it ignores Ctrl-C (the parent handles it), writes no
+file (the caller writes the bytes, before its artefact), has no output (stdout is the pipe,
+stderr goes nowhere) and inherits no descriptor but its pipes (so never the output folder's
+lock).  It exits when its input pipe closes, which the kernel
 does when this process ends in any way, SIGKILL included.  Any failure (it cannot start,
 dies, cannot pickle a figure) stops using it and the remaining figures are drawn here: same
 bytes, only slower.
@@ -44,6 +45,7 @@ from hydrocli import artefacts
 
 __all__ = [
     "ENABLED",
+    "MODE_VARIABLE",
     "idle_core",
     "start",
     "wanted_formats",
@@ -56,6 +58,9 @@ __all__ = [
 
 #: Whether :func:`render` may use the helper process (tests switch it off to compare).
 ENABLED = True
+#: ``never``: no helper process; ``always``: one even on a busy machine (benchmarks, tests
+#: of the overlap); ``auto`` (default): only while a core is idle (:func:`idle_core`).
+MODE_VARIABLE = "HYDROCLI_FIGURE_HELPER"
 _HEADER = 8  # bytes of a message's length prefix
 _READY = b"R"  # the helper's first byte: imports done, waiting for figures
 
@@ -272,7 +277,8 @@ def idle_core() -> bool:
 
 def _helper() -> _Helper | None:
     """The running helper, started on first use; None when off, failed or no core is idle."""
-    if not ENABLED or _FAILED or not idle_core():
+    mode = os.environ.get(MODE_VARIABLE, "auto")
+    if not ENABLED or _FAILED or mode == "never" or (mode != "always" and not idle_core()):
         return None
     if not _HELPERS:
         try:

@@ -97,3 +97,29 @@ def test_no_helper_while_the_machine_is_busy(monkeypatch):
     assert figure_helper.idle_core()
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0})
     assert not figure_helper.idle_core()  # one core: nothing to share
+
+
+def test_figures_the_helper_draws_beside_the_next_stages_have_the_same_bytes(
+    quick_run, tmp_path: Path, monkeypatch
+):
+    """Every stage's figures drawn by the helper process from the artefact's temporary file,
+    while this process runs the next stages: the same files as the shared quick run."""
+    from hydrocli import manifest, runner
+
+    monkeypatch.setenv(figure_helper.MODE_VARIABLE, "always")
+    monkeypatch.setattr(figure_helper, "_FAILED", [])
+    monkeypatch.setattr(figure_helper.StageJob, "take_back", lambda self: False)  # all to it
+    jobs: list = []
+    submit = figure_helper.submit
+    monkeypatch.setattr(figure_helper, "submit", lambda *a: jobs.append(submit(*a)) or jobs[-1])
+    out = tmp_path / "out"
+    runner.run(manifest.load("quick").with_output(out), until="datagen")
+    assert len(jobs) == 4 and all(j is not None and j.files for j in jobs)  # it drew them all
+    made = sorted(
+        p.relative_to(out)
+        for p in out.rglob("*")
+        if p.suffix in (".h5", ".png", ".svg", ".md") and not p.name.endswith(".recording.h5")
+    )
+    assert any(p.suffix == ".svg" for p in made) and len(made) > 10
+    for rel in made:
+        assert (out / rel).read_bytes() == (quick_run.out / rel).read_bytes(), rel

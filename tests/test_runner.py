@@ -269,3 +269,117 @@ def test_each_stage_state_is_checked_once_per_run(quick_run, tmp_path, monkeypat
     runs = runner.run(m, force={"sizing"})
     assert [r.action for r in runs] == ["ran"] + ["skipped"] * (len(m.stages) - 1)
     assert checked == list(m.stages)  # once each, in order
+
+
+# ------------------------------------------- figures drawn by the helper while the next stage runs
+class _Job:
+    """A stage job of the figure helper, finished by the test (``finish``)."""
+
+    def __init__(self, jobs: list) -> None:
+        import threading
+
+        self.done, self.files = threading.Event(), None
+        jobs.append(self)
+
+    def finish(self, files: dict | None) -> None:
+        self.files = files
+        self.done.set()
+
+    def take_back(self) -> bool:
+        return False  # the helper has it
+
+    def result(self):
+        self.done.wait(timeout=60)  # hang guard only: every test finishes its jobs
+        return self.files
+
+
+@pytest.fixture
+def helper_jobs(chain, monkeypatch):
+    """alpha's figures go to a (fake) helper job; beta gets a stage function of its own."""
+    from hydrocli import figure_helper
+
+    fakes, data, write = chain
+    fakes["alpha"].figures = lambda art: {}
+    jobs: list[_Job] = []
+    monkeypatch.setattr(runner, "_helper_can_make", lambda stage, mod: stage == "alpha")
+    monkeypatch.setattr(figure_helper, "submit", lambda *args: _Job(jobs))
+    return fakes, manifest.load(write(data)), jobs
+
+
+def test_the_next_stage_runs_while_the_figures_are_drawn_and_the_artefact_waits_for_them(
+    helper_jobs,
+):
+    fakes, m, jobs = helper_jobs
+    seen = {}
+    beta = fakes["beta"].run
+
+    def beta_run(params, ctx):
+        seen["alpha in place"] = m.artefact_path("a").exists()
+        jobs[0].finish({"f": {"png": b"drawn by the helper"}})
+        return beta(params, ctx)
+
+    fakes["beta"].run = beta_run
+    runs = runner.run(m)
+    assert [r.action for r in runs] == ["ran", "ran"]
+    assert seen == {"alpha in place": False}  # beta read alpha's artefact from its temporary file
+    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn by the helper"
+    assert artefacts.read(m.artefact_path("b"), "beta")["x"] == 1.0
+    # beta recorded the digest of the file alpha's artefact became: both are up to date
+    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
+    assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
+
+
+def test_figures_the_helper_did_not_draw_are_drawn_here(helper_jobs):
+    from matplotlib.figure import Figure
+
+    fakes, m, jobs = helper_jobs
+    fakes["alpha"].figures = lambda art: {"f": Figure(figsize=(2, 1))}
+    beta = fakes["beta"].run
+
+    def beta_run(params, ctx):
+        jobs[0].finish(None)  # the helper failed
+        return beta(params, ctx)
+
+    fakes["beta"].run = beta_run
+    runner.run(m)
+    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes()[:4] == b"\x89PNG"
+    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
+
+
+def test_an_interrupt_while_the_helper_draws_leaves_no_artefact_without_its_figures(helper_jobs):
+    from hydrocli.errors import Interrupted
+
+    fakes, m, jobs = helper_jobs
+
+    def beta_run(params, ctx):
+        raise KeyboardInterrupt
+
+    fakes["beta"].run = beta_run
+    with pytest.raises(Interrupted):
+        runner.run(m)
+    assert not m.artefact_path("a").exists() and not m.artefact_path("b").exists()
+    assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
+    outcomes = {
+        r["stage"]: r["outcome"]
+        for r in artefacts.read_json(m.output_dir / runner.RUN_RECORD)["runs"]
+    }
+    assert outcomes == {"alpha": "interrupted", "beta": "interrupted"}
+    jobs[0].finish(None)
+
+
+def test_a_later_stage_failing_leaves_the_earlier_artefact_with_its_figures(helper_jobs):
+    from hydrocli.errors import StageError
+
+    fakes, m, jobs = helper_jobs
+
+    def beta_run(params, ctx):
+        jobs[0].finish({"f": {"png": b"drawn"}})
+        raise StageError("beta: went unstable")
+
+    fakes["beta"].run = beta_run
+    with pytest.raises(StageError):
+        runner.run(m)
+    assert artefacts.is_valid(m.artefact_path("a"), "alpha")
+    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn"
+    assert not m.artefact_path("b").exists()
+    assert runner.status(m)[0].state == runner.UP_TO_DATE
