@@ -708,10 +708,12 @@ class _Commits:
         hydrocli.artefacts.Artefact
         """
         stage = self.manifest.producer(name)
-        for w in self.waiting:
-            if w.stage == stage:
-                return w.written.artefact
-        return artefacts.read(self.manifest.artefact_path(name), stage)
+        w = self._entry(stage)
+        if w is None:
+            return artefacts.read(self.manifest.artefact_path(name), stage)
+        art = artefacts.read(w.written.tmp, stage)  # read afresh, as from its final file
+        art.path = w.written.artefact.path
+        return art
 
     def add(
         self,
@@ -774,9 +776,7 @@ class _Commits:
         return next((w for w in self.waiting if w.stage == stage), None)
 
     def _draw_here(self, w: _Waiting) -> dict[str, dict[str, bytes]]:
-        art = artefacts.read(w.written.tmp, w.stage)  # as written, whatever read it since
-        art.path = w.written.artefact.path
-        return figure_helper.stage_files(w.stage, w.module, art, w.formats)
+        return figure_helper.stage_files(w.stage, w.module, w.written.artefact, w.formats)
 
     def _commit(self, w: _Waiting) -> None:
         try:
