@@ -15,8 +15,11 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
   cache, and with the cache of an earlier check), ``validate`` and a no-op ``run-all``, each
   with its CPU time (user + system: it moves less with the load), bytecode cached as for an
   installed CLI;
-* a forced ``run-all``: total wall and CPU time and each stage's own time, its figures
-  included (its ``--json`` output).
+* a forced ``run-all``: total wall and CPU time and each stage's own time (its ``--json``
+  output: its figures included when they are drawn in the run's own process, not when the
+  helper process draws them beside the next stages); the same with the figure helper off
+  (``HYDROCLI_FIGURE_HELPER=never``: every figure drawn in the run's process, in turn) and
+  on whatever the load (``always``: each stage's figures drawn beside the next stages).
 
 The load average is printed before and after: on a shared machine the numbers move with it.
 """
@@ -97,13 +100,19 @@ def import_time_self() -> float:
     return int(re.split(r"\s*\|\s*", rows[-1])[1]) / 1e6
 
 
-def forced_run(manifest: str, out: Path) -> tuple[float, float, dict[str, float]]:
-    """Wall and CPU time of a forced ``run-all`` [s], and each stage's own wall time."""
+def forced_run(
+    manifest: str, out: Path, helper: str = "auto"
+) -> tuple[float, float, dict[str, float]]:
+    """Wall and CPU time of a forced ``run-all`` [s], and each stage's own wall time.
+
+    ``helper``: ``$HYDROCLI_FIGURE_HELPER`` (``auto``, ``never``, ``always``).
+    """
     hydro = [sys.executable, "-m", "hydrocli"]
+    env = {**ENV, "HYDROCLI_FIGURE_HELPER": helper}
     c, t = children_cpu(), time.perf_counter()
     res = subprocess.run(
         [*hydro, "run-all", manifest, "--force", "--json", "--output", str(out)],
-        env=ENV, cwd=ROOT, check=True, capture_output=True, text=True,
+        env=env, cwd=ROOT, check=True, capture_output=True, text=True,
     )  # fmt: skip
     total = time.perf_counter() - t
     stages = {s["stage"]: s["seconds"] for s in json.loads(res.stdout)["stages"]}
@@ -227,10 +236,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
         forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
-        forced = [forced_run(args.manifest, out) for _ in range(args.repeat)]
+        modes = ("auto", "never", "always")
+        runs: dict[str, list] = {h: [] for h in modes}
+        for _ in range(args.repeat):  # interleaved: a change of the load hits them alike
+            for h in modes:
+                runs[h].append(forced_run(args.manifest, out, h))
+        forced = runs["auto"]
         total = statistics.median(f[0] for f in forced)
         total_cpu = statistics.median(f[1] for f in forced)
         stage_s = {k: statistics.median(f[2][k] for f in forced) for k in forced[0][2]}
+        by_mode = {
+            h: (statistics.median(f[0] for f in runs[h]), statistics.median(f[1] for f in runs[h]))
+            for h in modes[1:]
+        }
         m = [args.manifest, "--output", str(out)]
         settle()
         cold = wall([*hydro, "status", *m], args.repeat, cold=True)
@@ -268,8 +286,10 @@ def main() -> None:
     print(
         f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} | {total_cpu:.2f} |"
     )
+    for h, (s, c) in by_mode.items():
+        print(f"| the same, `HYDROCLI_FIGURE_HELPER={h}` | {s:.2f} | {c:.2f} |")
     for stage, s in stage_s.items():
-        print(f"| stage {stage} (forced, its figures included) | {s:.2f} | |")
+        print(f"| stage {stage} (forced; its figures unless the helper drew them) | {s:.2f} | |")
     print()
     print(f"load average after: {load()}; median of {args.repeat} runs")
     shutil.rmtree(_TMP, ignore_errors=True)
