@@ -89,6 +89,7 @@ def test_render_never_waits_for_a_helper_that_is_still_starting(monkeypatch):
 
 
 def test_no_helper_while_the_machine_is_busy(monkeypatch):
+    monkeypatch.delenv(figure_helper.MODE_VARIABLE, raising=False)  # auto
     monkeypatch.setattr(figure_helper, "_HELPERS", [])
     monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 1})
     monkeypatch.setattr(os, "getloadavg", lambda: (1.6, 1.0, 1.0))  # 2 cores, ~2 busy
@@ -123,3 +124,19 @@ def test_figures_the_helper_draws_beside_the_next_stages_have_the_same_bytes(
     assert any(p.suffix == ".svg" for p in made) and len(made) > 10
     for rel in made:
         assert (out / rel).read_bytes() == (quick_run.out / rel).read_bytes(), rel
+
+
+def test_the_helper_can_be_switched_off_or_used_whatever_the_load(monkeypatch):
+    class Started:  # stands for the started process
+        pass
+
+    monkeypatch.setattr(figure_helper, "_HELPERS", [Started()])
+    monkeypatch.setattr(figure_helper, "_FAILED", [])
+    monkeypatch.setattr(figure_helper, "idle_core", lambda: False)  # a busy machine
+    monkeypatch.setenv(figure_helper.MODE_VARIABLE, "always")
+    assert isinstance(figure_helper._helper(), Started)
+    monkeypatch.setattr(figure_helper, "idle_core", lambda: True)
+    monkeypatch.setenv(figure_helper.MODE_VARIABLE, "never")
+    assert (
+        figure_helper._helper() is None and figure_helper.submit("sizing", Path(), Path()) is None
+    )
