@@ -194,6 +194,33 @@ def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
+def test_a_spread_left_at_its_first_unstable_run_gives_the_same_stage_output(monkeypatch):
+    """A spread with a run still unstable is left without the other runs' radii: the output
+    is the one of computing every radius at every spread, bit for bit."""
+    calls: list[int] = []
+    radii = responses.radii
+    monkeypatch.setattr(responses, "radii", lambda m, c: calls.append(len(m)) or radii(m, c))
+    quick = orthogonal.run(unstable_params(), ctx())
+    monkeypatch.setattr(responses, "first_unstable", lambda models, controller: None)
+    full_calls = len(calls)
+    full = orthogonal.run(unstable_params(), ctx())
+    assert len(calls) - full_calls > full_calls  # more spreads were computed in full
+    assert quick.results == full.results
+    assert quick.datasets.keys() == full.datasets.keys()
+    for name, ds in full.datasets.items():
+        a, b = np.asarray(quick.datasets[name].data), np.asarray(ds.data)
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"), name
+
+
+def test_first_unstable_finds_the_first_unstable_loop():
+    nominal = from_physical(from_bench(Bench()), valve_lag=True)
+    models = [nominal, nominal.with_(K_q=20 * nominal.K_q), nominal]
+    rho = responses.radii(models, ControllerConfig())
+    assert rho[1] >= 1 > rho[0]  # the premise
+    assert responses.first_unstable(models, ControllerConfig()) == 1
+    assert responses.first_unstable([nominal], ControllerConfig()) is None
+
+
 def test_unstable_runs_are_refused_naming_run_and_levels():
     with pytest.raises(InputError, match=r"run 3 \(and 1 more\) has an unstable closed loop.*K_q="):
         orthogonal.run(unstable_params(on_unstable="refuse"), ctx())

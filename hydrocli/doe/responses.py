@@ -22,6 +22,7 @@ __all__ = [
     "Runs",
     "pole_radius",
     "radii",
+    "first_unstable",
     "simulate",
     "concat",
     "flag_names",
@@ -115,6 +116,28 @@ def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
     """
     pid = PID.from_settings(controller)
     return np.array([pole_radius(discretise_plant(m, pid.sample_time), pid) for m in models])
+
+
+def first_unstable(models: Sequence[LinearModel], controller: object) -> int | None:
+    """The first model whose loop is unstable (pole radius >= 1), looking no further.
+
+    Parameters
+    ----------
+    models : sequence of LinearModel
+        The plants, in the order to look at them.
+    controller : hydrocli.manifest.ControllerConfig
+        The manifest's PID settings.
+
+    Returns
+    -------
+    int or None
+        Its index in ``models``; None when every loop is stable.
+    """
+    pid = PID.from_settings(controller)
+    for i, m in enumerate(models):
+        if pole_radius(discretise_plant(m, pid.sample_time), pid) >= 1:
+            return i
+    return None
 
 
 def sensitivity_models(

@@ -318,11 +318,20 @@ def stable_spread(
 
     design_rows = design.index(design.levels)
     unstable_first: list[int] = []
+    likely: list[int] = []  # the runs unstable at the spread before: looked at first
     for spread in SPREADS:
         X, models = models_for(
             design.rows, design.names, level_values(params, nominal, spread), nominal
         )
+        if likely and spread != SPREADS[-1]:
+            # one run still unstable is enough to go on to a smaller spread: the radii of
+            # all runs are computed only where they are used (the spread chosen, the last)
+            k = simulation.first_unstable([models[i] for i in likely], ctx.controller)
+            if k is not None:
+                likely.insert(0, likely.pop(k))
+                continue
         rho = simulation.radii(models, ctx.controller)
+        likely = [i for i, r in enumerate(rho) if r >= 1]
         if spread == SPREADS[0]:
             unstable_first = [i + 1 for i, r in enumerate(rho[design_rows]) if r >= 1]
             if (rho >= 1).any() and params.on_unstable == "refuse":
