@@ -11,6 +11,7 @@ renamed into place, so a killed run never leaves a half file that looks valid.
 from __future__ import annotations
 
 import contextlib
+import copy
 import hashlib
 import json
 import os
@@ -40,6 +41,7 @@ __all__ = [
     "digest",
     "write",
     "read",
+    "read_once",
     "provenance",
     "check_regular",
     "is_valid",
@@ -449,6 +451,30 @@ def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> Non
     d.attrs["description"] = _ascii(ds.description)
 
 
+_READ_ONCE: list[dict[tuple[str, str], Artefact]] = []
+
+
+@contextlib.contextmanager
+def read_once() -> Iterator[None]:
+    """Within the block, an artefact already read and verified is not read again while its
+    file is unchanged (the same stat signature): :func:`read` and :func:`provenance` give a
+    copy of what was read.
+
+    For a reader that looks at every artefact several times in a moment (the report: the
+    stages' states, their sections, the paper audit), with the output folder locked.  Unlike
+    :mod:`hydrocli.state` this holds files just written too, for the block only.
+
+    Yields
+    ------
+    None
+    """
+    _READ_ONCE.append({})
+    try:
+        yield
+    finally:
+        _READ_ONCE.pop()
+
+
 def read(path: Path, stage: str | None = None) -> Artefact:
     """Read and verify an artefact.
 
@@ -470,10 +496,27 @@ def read(path: Path, stage: str | None = None) -> Artefact:
         root attribute differs from what the content digest covers), not a hydrocli artefact,
         of another stage, or of another schema version.
     """
-    import h5py
-
     path = Path(path)
     check_regular(path, "artefact", "run the stage that writes it first")
+    if not _READ_ONCE:
+        return _read(path, stage)
+    sig = state.signature(path)
+    key = (str(path.resolve()), sig or "")
+    known = _READ_ONCE[-1].get(key) if sig else None
+    if known is None:
+        known = _read(path, None)
+        if sig:
+            _READ_ONCE[-1][key] = known
+    if stage is not None and known.stage != stage:
+        return _read(path, stage)  # the error it raises
+    art = copy.deepcopy(known)
+    art.path = path
+    return art
+
+
+def _read(path: Path, stage: str | None) -> Artefact:
+    import h5py
+
     raw: dict[str, np.ndarray] = {}
     labels: dict[str, tuple[str, str]] = {}
     try:

@@ -183,3 +183,27 @@ def test_a_real_bench_artefact_is_kept_aside_from_a_simulated_run(tmp_path):
     assert artefacts.read(kept, "bench").results["target"] == "serial"
     artefacts.write(path, "bench", StageOutput({}, {"target": "simulator"}), {"seed": 0})
     assert artefacts.keep_real_bench_artefact(path, "simulator") is None
+
+
+def test_read_once_reads_an_unchanged_artefact_once_and_a_changed_one_again(tmp_path, monkeypatch):
+    p = tmp_path / "a.h5"
+    artefacts.write(p, "sizing", _output(), PROV)
+    opened: list[Path] = []
+    real = artefacts._read
+    monkeypatch.setattr(
+        artefacts, "_read", lambda path, stage: opened.append(path) or real(path, stage)
+    )
+    with artefacts.read_once():
+        first = artefacts.read(p, "sizing")
+        first.results["mutated"] = True  # a copy: the next read does not see it
+        first.data["t"][0] = -1.0
+        again = artefacts.read(p, "sizing")
+        assert artefacts.provenance(p, "sizing") == first.provenance
+        assert len(opened) == 1 and "mutated" not in again.results and again["t"][0] != -1.0
+        with pytest.raises(ArtefactError, match="expected .tune."):
+            artefacts.read(p, "tune")  # another stage's: refused as always
+        artefacts.write(p, "sizing", _output(7), PROV)  # replaced: read again
+        assert len(artefacts.read(p, "sizing")["t"]) == 7
+    n = len(opened)
+    artefacts.read(p, "sizing")
+    assert len(opened) == n + 1  # outside the block every read opens the file

@@ -112,7 +112,8 @@ def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
     from hydrocli.report import html, markdown  # only to rebuild
     from hydrocli.report.collect import collect
 
-    report = collect(manifest)
+    with artefacts.read_once():  # states, sections and the paper audit read each one once
+        report = collect(manifest)
     if dest.resolve() != manifest.output_dir.resolve():  # figures stay where they are
         for sec in report.sections:
             sec.figure_files = {
