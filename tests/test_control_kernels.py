@@ -258,3 +258,38 @@ def test_delay_round_trips_through_settings():
         assert from_settings(settings_of(c)).delay == 1
     with pytest.raises(ValueError, match="0 or 1"):
         PID(1.0, 0.1, 0.0, TS, delay=2)
+
+
+SPECIALISED = {
+    "pid": lambda: PID(9.0, 0.9, 0.2, TS, 24.0, 0.002),
+    "pid_delay_saturating": lambda: PID(30.0, 0.9, 0.0, TS, 2.0, 0.0, 1),
+    "bppid_sign": lambda: bppid("sign", True),
+    "bppid_model_frozen": lambda: bppid("model", False),
+    "bppid_model_saturating": lambda: bppid("model", True, limit=2.0),
+    "bppid_delay": lambda: _delayed(bppid("sign", True)),
+}
+
+
+def _delayed(c):
+    c.delay = 1
+    return c
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("name", list(SPECIALISED))
+def test_specialised_rows_are_the_per_sample_loop_bit_for_bit(kind, name, monkeypatch):
+    """_pid_rows / _bppid_rows against the loop through controller_step, row by row."""
+    r, noise, dist, change = scenario(kind)
+    plants = [PLANT, discretise_plant(0.7 * TF, TS)]
+    changes = [None, (N // 2, change[1])] if change else None
+    if name == "bppid_model_frozen":
+        plants.append(discretise_plant(1.3 * TF, TS))
+        changes = changes and changes + [None]
+    fast = kernels.simulate_batch(plants, SPECIALISED[name](), r, noise, dist, changes)
+    monkeypatch.setattr(kernels, "_linear_rows", kernels._generic_rows)
+    slow = kernels.simulate_batch(plants, SPECIALISED[name](), r, noise, dist, changes)
+    for key in ("y", "u", "e", "gains"):
+        assert fast[key].tobytes() == slow[key].tobytes(), key
+    for a, b in zip(fast["state"], slow["state"], strict=True):
+        assert a.tobytes() == b.tobytes()
+    assert np.ptp(fast["gains"][0, :, 0]) > 0 or name.startswith("pid") or "frozen" in name

@@ -263,24 +263,34 @@ def as_step_metrics(row: np.ndarray) -> StepMetrics:
 
 
 # --------------------------------------------------------------------------- optimiser
-@njit(cache=True)
-def _loop_step_metrics(A, B, C, D, cp, cs, r, t, tail, out):
-    """One closed-loop step response (the kernel of ``simulate_batch``) and its metrics."""
+def _loop_step_metrics(args: tuple, out: np.ndarray) -> bool:
+    """One closed-loop step response (the kernel of ``simulate_batch``) and its metrics.
+
+    The loop is called from Python, not compiled into this module's functions: numba's
+    cache keys each function on its own file, so a compiled-in copy of
+    :mod:`hydrocli.control.kernels` would go stale when that file changes.
+    """
+    A, B, C, D, cp, cs, r, t, tail = args
     n = r.size
-    R = r.reshape(1, n)
-    Y, U, E = np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n))
-    zeros = np.zeros((1, n))
-    CS = cs.reshape(1, cs.size).copy()
+    Y, U, zeros = np.zeros((1, n)), np.zeros((1, n)), np.zeros((1, n))
     none = np.zeros((1, 0))
     _linear_rows(
-        A, B, C, D, np.zeros((1, A.shape[1])), R, zeros, zeros, np.zeros(1, np.int64),
-        np.full(1, n, np.int64), np.zeros(1, np.int64), cp, CS, none, none.copy(), Y, U, E,
+        A, B, C, D, np.zeros((1, A.shape[1])), r.reshape(1, n), zeros, zeros,
+        np.zeros(1, np.int64), np.full(1, n, np.int64), np.zeros(1, np.int64), cp,
+        cs.reshape(1, cs.size).copy(), none, none.copy(), Y, U, np.zeros((1, n)),
         np.zeros((1, n, 3)),
     )  # fmt: skip
+    return _finite_metrics(t, Y[0], r, U[0], tail, out)
+
+
+@njit(cache=True)
+def _finite_metrics(t, y, r, u, tail, out):
+    """:func:`_row_metrics` of a finite response (False, nothing written, if it is not)."""
+    n = y.size
     for k in range(n):
-        if not math.isfinite(Y[0, k]):
+        if not math.isfinite(y[k]):
             return False
-    _row_metrics(t, Y[0], r, U[0], tail, out, np.empty(n), np.empty(n))
+    _row_metrics(t, y, r, u, tail, out, np.empty(n), np.empty(n))
     return True
 
 
@@ -315,10 +325,10 @@ def _closed_loop_matrix(A, B, C, kp, ki, kd, a, delay, M):
     M[n + 1, :] = e_row
 
 
-@njit(cache=True)
-def _cost_terms(A, B, C, D, cp, cs, r, t, tail, M, out):
+def _cost_terms(args: tuple, M: np.ndarray, out: np.ndarray) -> bool:
+    A, B, C, _, cp = args[:5]
     _closed_loop_matrix(A[0], B[0], C[0], cp[_KP], cp[_KI], cp[_KD], cp[_ALPHA], int(cp[_DELAY]), M)
-    return _loop_step_metrics(A, B, C, D, cp, cs, r, t, tail, out)
+    return _loop_step_metrics(args, out)
 
 
 def pid_cost_terms(
@@ -351,7 +361,7 @@ def pid_cost_terms(
     args, n_state = _step_args(plant, pid, amplitude, duration)
     M = np.empty((n_state + 3 + pid.delay,) * 2)
     out = np.empty(len(FIELDS))
-    ok = _cost_terms(*args, M, out)  # type: ignore[call-arg]
+    ok = _cost_terms(args, M, out)
     return M, (as_step_metrics(out) if ok else None)
 
 
@@ -403,7 +413,7 @@ def pid_step_metrics(
     """
     args, _ = _step_args(plant, pid, amplitude, duration)
     out = np.empty(len(FIELDS))
-    ok = _loop_step_metrics(*args, out)  # type: ignore[call-arg]
+    ok = _loop_step_metrics(args, out)
     return as_step_metrics(out) if ok else None
 
 

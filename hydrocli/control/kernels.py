@@ -13,6 +13,10 @@ draws):
   bench's simulator target, with the host interlocks evaluated per sample
   (:func:`hydrocli.daq.loop.run_loop` uses it).
 
+The linear-plant rows run in one loop per controller type (:func:`_pid_rows`,
+:func:`_bppid_rows`: the controller's signal state in locals, its settings read once), held
+bit for bit to the generic loop through :func:`controller_step` (:func:`_generic_rows`).
+
 A controller is packed into flat float arrays (:func:`pack`): settings ``cp``, signal state
 ``cs``, weights ``w`` and momentum ``vel`` (empty for a PID); :func:`unpack` writes a row's
 final state back into the Python object.  The tests check every kernel against the reference
@@ -392,11 +396,144 @@ def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
         cs[_V], cs[_E1], cs[_D1], cs[_U2], cs[_U], cs[_UH] = v, e1, d1, u2, u1, held
 
 
+@njit(cache=True, inline="always")
+def _bppid_learn(cs, w, vel, d1, e, y, h, sign, Jc, eta, mom, span0, span1, span2):
+    """:func:`_learn` with the settings passed in (hoisted out of the sample loop)."""
+    if sign:
+        prod = (y - cs[_Y1]) * (cs[_U] - cs[_U2])
+        J = 1.0 if prod > 0.0 else (-1.0 if prod < 0.0 else (0.0 if prod == 0.0 else prod))
+    else:
+        J = Jc
+    if J == 0.0:
+        return
+    c = -e * J
+    iw2, ib2 = 5 * h, 8 * h
+    d2_0 = c * cs[_DU] * span0 * cs[_O] * (1.0 - cs[_O])
+    d2_1 = c * cs[_DU + 1] * span1 * cs[_O + 1] * (1.0 - cs[_O + 1])
+    d2_2 = c * cs[_DU + 2] * span2 * cs[_O + 2] * (1.0 - cs[_O + 2])
+    for i in range(h):
+        a = cs[_A1 + i]
+        s = w[iw2 + i] * d2_0 + w[iw2 + h + i] * d2_1 + w[iw2 + 2 * h + i] * d2_2
+        d1[i] = s * (1.0 - a * a)
+    p0, p1, p2, p3 = cs[_P], cs[_P + 1], cs[_P + 2], cs[_P + 3]
+    for i in range(h):
+        k = 4 * i
+        di = d1[i]
+        vel[k] = vel[k] * mom - eta * (di * p0)
+        w[k] += vel[k]
+        vel[k + 1] = vel[k + 1] * mom - eta * (di * p1)
+        w[k + 1] += vel[k + 1]
+        vel[k + 2] = vel[k + 2] * mom - eta * (di * p2)
+        w[k + 2] += vel[k + 2]
+        vel[k + 3] = vel[k + 3] * mom - eta * (di * p3)
+        w[k + 3] += vel[k + 3]
+        k = 4 * h + i
+        vel[k] = vel[k] * mom - eta * di
+        w[k] += vel[k]
+    for m in range(3):
+        d2 = d2_0 if m == 0 else (d2_1 if m == 1 else d2_2)
+        for i in range(h):
+            k = iw2 + m * h + i
+            vel[k] = vel[k] * mom - eta * (d2 * cs[_A1 + i])
+            w[k] += vel[k]
+        k = ib2 + m
+        vel[k] = vel[k] * mom - eta * d2
+        w[k] += vel[k]
+
+
+@njit(cache=True)
+def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
+    """:func:`_linear_rows` of a BP-PID: :func:`_bppid_step`'s arithmetic, its settings read
+    once and its learning step inlined (the same operations in the same order, so the same
+    numbers, tested against the per-sample :func:`_generic_rows`; ~1.5x faster)."""
+    n = X.shape[1]
+    xn = np.empty(n)
+    h = int(cp[_HID])
+    scratch = np.empty(max(1, h))
+    lim, scale, al = cp[_LIM], cp[_SCALE], cp[_ALPHA]
+    learning = cp[_LEARN] != 0.0 and cp[_ETA] > 0.0
+    sign = cp[_SIGN] != 0.0
+    Jc, eta, mom = cp[_J], cp[_ETA], cp[_MOM]
+    lo0, lo1, lo2 = cp[_LO], cp[_LO + 1], cp[_LO + 2]
+    sp0, sp1, sp2 = cp[_SPAN], cp[_SPAN + 1], cp[_SPAN + 2]
+    delayed = cp[_DELAY] != 0.0
+    for m in rows:
+        x, cs, w, vel = X[m], CS[m], W[m], VEL[m]
+        a, b, c, dd = A[m], B[m], C[m], D[m]
+        if k0[m] > 0:
+            u_held = U[m, k0[m] - 1]
+        else:
+            u_held = 0.0 if delayed else cs[_U]
+        for k in range(k0[m], k1[m]):
+            y = dd * u_held
+            for i in range(n):
+                y += c[i] * x[i]
+            ym = y + NOISE[m, k]
+            r = R[m, k]
+            e = r - ym
+            if learning and cs[_CACHED] != 0.0:
+                _bppid_learn(cs, w, vel, scratch, e, ym, h, sign, Jc, eta, mom, sp0, sp1, sp2)
+            p0, p1, p2, p3 = r / scale, ym / scale, e / scale, cs[_U] / lim
+            for i in range(h):
+                z = w[4 * i] * p0 + w[4 * i + 1] * p1 + w[4 * i + 2] * p2 + w[4 * i + 3] * p3
+                cs[_A1 + i] = math.tanh(z + w[4 * h + i])
+            iw2 = 5 * h
+            for mm in range(3):
+                z = 0.0
+                for i in range(h):
+                    z += w[iw2 + mm * h + i] * cs[_A1 + i]
+                o = 1.0 / (1.0 + math.exp(-(z + w[8 * h + mm])))
+                cs[_O + mm] = o
+            kp = lo0 + sp0 * cs[_O]
+            ki = lo1 + sp1 * cs[_O + 1]
+            kd = lo2 + sp2 * cs[_O + 2]
+            e1, d1 = cs[_E1], cs[_D1]
+            d = al * d1 + (1.0 - al) * (e - e1)
+            du0, du2 = e - e1, d - d1
+            v = cs[_V] + kp * du0 + kd * du2
+            vi = v + ki * e
+            if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+                v = vi
+            if abs(v) >= lim:
+                uc = math.copysign(lim, v)
+                cs[_DU], cs[_DU + 1], cs[_DU + 2] = 0.0, 0.0, 0.0
+            else:
+                uc = v
+                cs[_DU], cs[_DU + 1], cs[_DU + 2] = du0, e, du2
+            cs[_P], cs[_P + 1], cs[_P + 2], cs[_P + 3] = p0, p1, p2, p3
+            cs[_CACHED] = 1.0
+            cs[_V], cs[_U2], cs[_U] = v, cs[_U], uc
+            cs[_E1], cs[_D1], cs[_Y1] = e, d, ym
+            cs[_G], cs[_G + 1], cs[_G + 2] = kp, ki, kd
+            if delayed:
+                u = cs[_UH]
+                cs[_UH] = uc
+            else:
+                u = uc
+            uin = u + DIST[m, k]
+            for i in range(n):
+                s = b[i] * uin
+                for j in range(n):
+                    s += a[i, j] * x[j]
+                xn[i] = s
+            x[:] = xn
+            Y[m, k], U[m, k], E[m, k] = y, u, e
+            G[m, k, 0], G[m, k, 1], G[m, k, 2] = kp, ki, kd
+            u_held = u
+
+
 @njit(cache=True)
 def _linear_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
     if cp[_KIND] == PID_KIND:
         _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G)
-        return
+    else:
+        _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G)
+
+
+@njit(cache=True)
+def _generic_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
+    """The rows sample by sample through :func:`controller_step` (what :func:`_pid_rows` and
+    :func:`_bppid_rows` specialise; the tests hold them to it bit for bit)."""
     n = X.shape[1]
     xn = np.empty(n)
     scratch = np.empty(max(1, int(cp[_HID])))
