@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import re
+import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -43,11 +45,21 @@ PACKAGE = Path(__file__).resolve().parent
 def library_versions() -> dict[str, str]:
     """Installed versions of :data:`LIBRARIES` (absent ones are left out).
 
+    Kept in the digest cache (:mod:`hydrocli.state`) while no folder of ``sys.path`` changed:
+    installing, upgrading or removing a distribution adds or removes its ``.dist-info``
+    folder there, which changes that folder's times.
+
     Returns
     -------
     dict of str to str
         Distribution name -> version string.
     """
+    folders = [Path(p or ".").absolute() for p in sys.path if os.path.isdir(p or ".")]
+    sig = state.files_signature(folders)
+    key, kind = "sys.path:" + os.pathsep.join(map(str, folders)), ",".join(LIBRARIES)
+    known = state.lookup_files(key, f"library-versions:{kind}", sig)
+    if isinstance(known, dict):
+        return {str(k): str(v) for k, v in known.items()}
     from importlib import metadata
 
     out: dict[str, str] = {}
@@ -56,6 +68,7 @@ def library_versions() -> dict[str, str]:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             continue
+    state.record_files(key, f"library-versions:{kind}", out, sig)
     return out
 
 

@@ -293,3 +293,37 @@ def test_a_changed_source_file_changes_the_code_record_the_cache_keeps(tmp_path)
         "\nfrom hydrocli.stages.sizing import extra  # noqa\n"
     )
     assert "stages/sizing/extra.py" in files()
+
+
+def test_an_upgraded_library_is_seen_though_its_version_was_cached(tmp_path):
+    """Library versions are kept in the digest cache while no folder of sys.path changed; an
+    upgrade replaces the distribution's .dist-info folder, so the new version is read."""
+    import os
+    import sqlite3
+
+    site, cwd = tmp_path / "site", tmp_path / "cwd"
+    (site / "fakelib-1.0.dist-info").mkdir(parents=True)
+    (site / "fakelib-1.0.dist-info" / "METADATA").write_text("Name: fakelib\nVersion: 1.0\n")
+    cwd.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), *sys.path]),
+           "HYDROCLI_STATE": str(tmp_path / "state" / "s.sqlite")}  # fmt: skip
+    code = (
+        "from hydrocli import sourcecode, state\nstate.RACY_SECONDS = 0\n"
+        "sourcecode.LIBRARIES = ('fakelib', 'numpy')\n"
+        "print(sourcecode.library_versions()['fakelib'])"
+    )
+
+    def version() -> str:
+        out = subprocess.run([sys.executable, "-c", code], env=env,
+                             capture_output=True, text=True, cwd=cwd)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    assert version() == "1.0"
+    with sqlite3.connect(tmp_path / "state" / "s.sqlite") as db:  # kept for the next status
+        kinds = [k for (k,) in db.execute("SELECT kind FROM state")]
+    assert "library-versions:fakelib,numpy" in kinds
+    new = site / "fakelib-2.0.dist-info"
+    (site / "fakelib-1.0.dist-info").rename(new)  # as pip does: the old folder goes
+    (new / "METADATA").write_text("Name: fakelib\nVersion: 2.0\n")
+    assert version() == "2.0"
