@@ -11,12 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_plant, step_response
-from hydrocli.plant.linear import LinearModel
+if TYPE_CHECKING:  # imported where used: the flags and names load without python-control
+    from hydrocli.control.pid import PID
+    from hydrocli.plant.linear import LinearModel
 
 __all__ = [
     "Runs",
@@ -114,6 +115,8 @@ def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
     numpy.ndarray
         ``(runs,)``; a run is stable iff its value is below 1.
     """
+    from hydrocli.control.pid import PID, discretise_plant
+
     pid = PID.from_settings(controller)
     return np.array([pole_radius(discretise_plant(m, pid.sample_time), pid) for m in models])
 
@@ -133,6 +136,8 @@ def first_unstable(models: Sequence[LinearModel], controller: object) -> int | N
     int or None
         Its index in ``models``; None when every loop is stable.
     """
+    from hydrocli.control.pid import PID, discretise_plant
+
     pid = PID.from_settings(controller)
     for i, m in enumerate(models):
         if pole_radius(discretise_plant(m, pid.sample_time), pid) >= 1:
@@ -213,6 +218,9 @@ def simulate(
         Unstable runs have every response NaN; runs that never settle have a NaN settling
         time but keep the other responses (they are defined relative to the reference).
     """
+    from hydrocli.control.metrics import step_metrics
+    from hydrocli.control.pid import PID, discretise_plant, step_response
+
     pid = PID.from_settings(controller)
     ys, us, flags, radius = [], [], [], []
     values = {k: np.full(len(models), np.nan) for k in RESPONSES}
