@@ -120,6 +120,10 @@ def test_compiled_gramian_agrees_with_the_reference():
         np.testing.assert_allclose(dk.gramian(M, Q), ref, rtol=1e-12, atol=atol)
         ng = design._noise_gain(p, c, M, dk.gramian)
         assert ng == pytest.approx(design.noise_gain(p, c), rel=1e-12)
+        kp, ki, kd = c.gains
+        ce = kp + ki + kd * (1 - c.alpha)
+        est = dk.noise_gain_estimate(M, p[1], ce, c.alpha, c.delay)
+        assert est == pytest.approx(design.noise_gain(p, c), rel=1e-12)
 
 
 def reference_cost(model, pid, **kw):

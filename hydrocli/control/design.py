@@ -620,14 +620,20 @@ _NOISE_MARGIN = 1e-9
 def _noise_excess(plant: tuple, pid: PID, M: np.ndarray, limit: float) -> float:
     """``noise_gain - limit`` of a stable loop, or 0.0 when the gain is clearly within it.
 
-    The compiled Gramian (:func:`hydrocli.control.design_kernels.gramian`) settles the usual
-    case, a gain well inside the limit, where the penalty is zero whatever the last bits;
+    The compiled estimate (:func:`hydrocli.control.design_kernels.noise_gain_estimate`)
+    settles the usual case, a gain well inside the limit, where the penalty is zero whatever
+    the last bits;
     near or beyond the limit the penalty uses :func:`noise_gain`'s own numbers, so the cost
     is the reference's bit for bit.
     """
-    from hydrocli.control.design_kernels import gramian
+    from hydrocli.control.design_kernels import noise_gain_estimate
 
-    if _noise_gain(plant, pid, M, gramian) <= limit * (1.0 - _NOISE_MARGIN):
+    kp, ki, kd = pid.gains
+    a = pid.alpha
+    B = np.ascontiguousarray(plant[1], dtype=float)
+    if noise_gain_estimate(M, B, kp + ki + kd * (1 - a), a, pid.delay) <= limit * (
+        1.0 - _NOISE_MARGIN
+    ):
         return 0.0
     return _noise_gain(plant, pid, M) - limit
 

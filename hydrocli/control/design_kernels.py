@@ -11,8 +11,8 @@ the same arithmetic in numba, batched over rows (the Monte Carlo draws of one co
 * :func:`pid_step_metrics` -- a PID's closed-loop step response (the loop of
   :func:`hydrocli.control.kernels.simulate_batch`) and its metrics in one compiled call: the
   optimiser's cost (:func:`hydrocli.control.design.step_cost`) without the Python around it;
-* :func:`gramian` -- the doubling sum behind :func:`hydrocli.control.design.noise_gain` in
-  compiled loops.  Its sums run in another order than BLAS (about 1e-15 relative apart,
+* :func:`gramian`, :func:`noise_gain_estimate` -- the doubling sum and the noise gain of
+  :func:`hydrocli.control.design.noise_gain` in compiled loops.  Its sums run in another order than BLAS (about 1e-15 relative apart,
   tested to 1e-12), so the cost uses it only to see that a gain lies clearly inside its limit,
   where the penalty is zero whatever the last bits.
 """
@@ -33,6 +33,7 @@ __all__ = [
     "as_step_metrics",
     "gramian",
     "grid_margins_many",
+    "noise_gain_estimate",
     "pid_cost_terms",
     "pid_step_metrics",
     "step_metrics_rows",
@@ -637,3 +638,44 @@ def grid_margins_many(
         np.ascontiguousarray(delays, dtype=complex), np.ascontiguousarray(stable), out,
     )  # fmt: skip
     return out
+
+
+@njit(cache=True)
+def noise_gain_estimate(M, B, ce, alpha, delay):
+    """:func:`hydrocli.control.design.noise_gain` of a stable loop, compiled.
+
+    The same noise input, :func:`gramian` and quadratic form as the reference (its sums in
+    another order: about 1e-15 relative apart, tested to 1e-12).
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        The loop's state matrix (:func:`hydrocli.control.design.closed_loop_matrix`).
+    B : numpy.ndarray
+        The sampled plant's input vector.
+    ce : float
+        ``kp + ki + kd (1 - a)``: the PID's gain on the present error.
+    alpha : float
+        Derivative filter pole ``a``.
+    delay : int
+        Computation delay [samples], 0 or 1.
+
+    Returns
+    -------
+    float
+        [V/V].
+    """
+    m, n = M.shape[0], B.size
+    b = np.zeros(m)  # d state(k+1) / d noise(k)
+    b[n], b[n + 1], b[n + 2] = -ce, -1.0, -(1.0 - alpha)
+    if delay:
+        b[n + 3] = -ce
+    else:
+        for i in range(n):
+            b[i] = -ce * B[i]
+    W = gramian(M, np.outer(b, b))
+    q = ce * ce
+    for i in range(m):
+        for j in range(m):
+            q += M[n, i] * W[i, j] * M[n, j]
+    return math.sqrt(max(0.0, q))
