@@ -8,13 +8,20 @@ the same arithmetic in numba, batched over rows (the Monte Carlo draws of one co
   integrals and the final-value mean sum their terms in numpy's pairwise order
   (:func:`_pairwise_sum`, as ``np.add.reduce`` does on a contiguous array), so the numbers are
   those of the reference bit for bit (tested), not merely close;
-* :func:`pid_step_metrics` -- a PID's closed-loop step response (the loop of
-  :func:`hydrocli.control.kernels.simulate_batch`) and its metrics in one compiled call: the
-  optimiser's cost (:func:`hydrocli.control.design.step_cost`) without the Python around it;
+* :func:`pid_step_metrics`, :func:`pid_cost_terms` -- a PID's closed-loop step response (the
+  loop of :func:`hydrocli.control.kernels.simulate_batch`), its metrics and the loop's state
+  matrix (:func:`hydrocli.control.design.closed_loop_matrix`, element by element): what the
+  optimiser's cost (:func:`hydrocli.control.design.step_cost`) needs, bit for bit, without
+  the Python around it;
 * :func:`gramian`, :func:`noise_gain_estimate` -- the doubling sum and the noise gain of
-  :func:`hydrocli.control.design.noise_gain` in compiled loops.  Its sums run in another order than BLAS (about 1e-15 relative apart,
-  tested to 1e-12), so the cost uses it only to see that a gain lies clearly inside its limit,
-  where the penalty is zero whatever the last bits.
+  :func:`hydrocli.control.design.noise_gain` in compiled loops.  Their sums run in another
+  order than BLAS (about 1e-15 relative apart, tested to 1e-12), so the cost uses them only
+  to see that a gain lies clearly inside its limit, where the penalty is zero whatever the
+  last bits;
+* :func:`grid_margins_many` -- the Monte Carlo's gain and phase margins
+  (:func:`hydrocli.control.design.margins_on_grid_many`): the plants' frequency responses by
+  Gaussian elimination and the crossings, agreeing with the numpy reference to about 1e-15
+  relative (tested to 1e-12), not bit for bit.
 """
 
 from __future__ import annotations
