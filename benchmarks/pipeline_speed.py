@@ -10,6 +10,9 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
   ZOH model (a forced run's ``identify`` artefact, the paper manifest's tune settings), and
   the bench's simulator target (nonlinear RK4 plant, interlocks) with PID and BP-PID;
 * the robustness Monte Carlo: 1,000 draws x the tuned controllers, compiled, serial;
+* the tune stage's design kernels (:mod:`hydrocli.control.design_kernels`) against their
+  readable references as the peer: the draws' step metrics, grid margins and ZOH
+  discretisation, and one evaluation of the optimiser's cost;
 * ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
   the bare interpreter, that import, ``hydrocli --help``, ``status`` (with an empty digest
   cache, and with the cache of an earlier check), ``validate`` and a no-op ``run-all``, each
@@ -225,6 +228,85 @@ def robustness(out: Path, draws: int) -> float:
     return time.perf_counter() - t
 
 
+def per_call(fn, repeat: int) -> float:
+    """Median wall time of ``fn()`` [s]."""
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def design_kernels(out: Path, draws: int, repeat: int) -> list[tuple[str, float, float]]:
+    """(what, compiled [s], Python reference [s]) for the tune stage's design kernels:
+    the Monte Carlo's step metrics and grid margins, and the optimiser's cost."""
+    from hydrocli import artefacts
+    from hydrocli.control import design, kernels
+    from hydrocli.control import robustness as rb
+    from hydrocli.control.design_kernels import step_metrics_rows
+    from hydrocli.control.metrics import step_metrics
+    from hydrocli.control.pid import PID, discretise_models, discretise_plant
+    from hydrocli.control.store import load_controllers
+    from hydrocli.plant.linear import LinearModel
+
+    centre = artefacts.read(out / "identify.h5", "identify").results["model"]
+    tune = artefacts.read(out / "tune.h5", "tune")
+    ctrls = load_controllers(tune)
+    pids = [c for c in ctrls.values() if type(c) is PID]
+    ts = pids[0].sample_time
+    s = rb.RobustnessSettings(draws=draws)
+    factors = rb.draw_factors(s, np.random.default_rng(0))
+    base = LinearModel(**centre)
+    models = [
+        base.with_(**{k: centre[k] * float(f) for k, f in zip(s.spreads, row, strict=True)})
+        for row in factors
+    ]
+    plants = discretise_models(models, ts)
+    r = np.full(int(round(1.0 / ts)) + 1, 1.0)
+    t = np.arange(r.size) * ts
+    sim = kernels.simulate_batch(plants, pids[0], r)
+    c = tune.results["controllers"]["optimised"]["optimiser"]["constraints"]
+    kw = {
+        "duration": 1.0,
+        "amplitude": c["amplitude"],
+        "overshoot_max": c["overshoot_max"],
+        "effort_max": c["effort_max"],
+        "damping_min": c["damping_min"],
+        "noise_gain_max": c["noise_gain_max"],
+    }
+
+    class RefPID(PID):  # a subclass: the per-sample Python loop and step_metrics
+        pass
+
+    ref_pid = RefPID(*pids[0].gains, ts, pids[0].output_limit, pids[0].derivative_filter)
+    return [
+        (
+            f"step metrics of {draws} responses (bit for bit)",
+            per_call(lambda: step_metrics_rows(t, sim["y"], r, sim["u"]), repeat),
+            per_call(
+                lambda: [step_metrics(t, sim["y"][i], r=r, u=sim["u"][i]) for i in range(draws)],
+                repeat,
+            ),
+        ),
+        (
+            f"grid margins of {draws} plants x {len(pids)} PIDs (to ~1e-15)",
+            per_call(lambda: design.margins_on_grid_many(plants, pids), repeat),
+            per_call(lambda: design.margins_on_grid_many(plants, pids, compiled=False), repeat),
+        ),
+        (
+            f"ZOH discretisation of {draws} drawn plants (bit for bit)",
+            per_call(lambda: discretise_models(models, ts), repeat),
+            per_call(lambda: [discretise_plant(m, ts) for m in models], repeat),
+        ),
+        (
+            "optimiser cost, one evaluation (bit for bit)",
+            per_call(lambda: design.step_cost(plants[0], pids[0], **kw), 20 * repeat),
+            per_call(lambda: design.step_cost(plants[0], ref_pid, **kw), 5 * repeat),
+        ),
+    ]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--manifest", default="paper")
@@ -272,11 +354,17 @@ def main() -> None:
         }
         loops = kernels(out, args.repeat)
         mc = robustness(out, args.draws)
+        design = design_kernels(out, args.draws, args.repeat)
     print()
     print("| closed loop | compiled [us/sample] | Python reference [us/sample] | speed-up |")
     print("|---|---:|---:|---:|")
     for name, fast, ref in loops:
         print(f"| {name} | {fast:.2f} | {ref:.1f} | {ref / fast:.0f}x |")
+    print()
+    print("| tune design kernel | compiled [ms] | Python reference [ms] | speed-up |")
+    print("|---|---:|---:|---:|")
+    for name, fast, ref in design:
+        print(f"| {name} | {1e3 * fast:.2f} | {1e3 * ref:.1f} | {ref / fast:.0f}x |")
     print()
     print("| what | wall [s] | CPU [s] |")
     print("|---|---:|---:|")
