@@ -1,8 +1,16 @@
-"""Shared fixtures: a CLI runner and manifests written into a temporary folder."""
+"""Shared fixtures: a CLI runner, manifests written into a temporary folder, and the runs
+that many tests read (made once per test session, even when pytest-xdist's workers share it).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import json
 import os
+import shutil
+import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -63,24 +71,110 @@ def write_manifest(tmp_path: Path):
     return write
 
 
+@contextlib.contextmanager
+def _exclusive(lock: Path) -> Iterator[None]:
+    """Hold an exclusive lock on the file ``lock`` (other processes wait for it)."""
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def shared_folder(tmp_path_factory, name: str, make: Callable[[Path], None]) -> Path:
+    """A folder that ``make`` fills once per test session, then only read.
+
+    Under pytest-xdist every worker has its own base temporary folder inside the session's;
+    the folder is made there, in the session's, by the first worker that asks, under a file
+    lock: the others wait for it and read the same folder (pytest-xdist's recipe for
+    session-scoped data).  Read it, never change it: copy it (``shutil.copytree``) first.
+
+    Parameters
+    ----------
+    tmp_path_factory : pytest.TempPathFactory
+    name : str
+        The folder's name, unique in the session.
+    make : callable
+        ``make(folder)`` writes into the (empty) folder; an exception leaves nothing made,
+        so the next worker that asks tries again (and fails the same way).
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent  # the session's, shared by its workers
+    folder, done = root / "shared" / name, root / "shared" / f"{name}.done"
+    folder.parent.mkdir(exist_ok=True)
+    with _exclusive(root / "shared" / f"{name}.lock"):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            make(folder)
+            done.touch()
+    return folder
+
+
 @dataclass(frozen=True)
 class QuickRun:
-    """The output folder of a run-all of the quick manifest, and what it printed."""
+    """The output folder of a run-all of the quick manifest, what it printed, and how long
+    it took [s]."""
 
     out: Path
     stdout: str
+    seconds: float
 
 
 @pytest.fixture(scope="session")
 def quick_run(tmp_path_factory) -> QuickRun:
     """One run-all of the built-in quick manifest for the whole session.
 
-    Shared by the end-to-end tests: read it, never change it -- copy the folder
-    (``shutil.copytree``) to alter anything.
+    Shared by the end-to-end tests (and by pytest-xdist's workers, :func:`shared_folder`):
+    read it, never change it -- copy the folder (``shutil.copytree``) to alter anything.
     """
-    out = tmp_path_factory.mktemp("quick_run") / "out"
-    res = CliRunner().invoke(
-        app, ["run-all", "quick", "--output", str(out)], catch_exceptions=False
-    )
-    assert res.exit_code == 0, res.output
-    return QuickRun(out, res.stdout)
+
+    def make(folder: Path) -> None:
+        started = time.monotonic()
+        res = CliRunner().invoke(
+            app, ["run-all", "quick", "--output", str(folder / "out")], catch_exceptions=False
+        )
+        assert res.exit_code == 0, res.output
+        info = {"stdout": res.stdout, "seconds": time.monotonic() - started}
+        (folder / "run.json").write_text(json.dumps(info))
+
+    folder = shared_folder(tmp_path_factory, "quick_run", make)
+    info = json.loads((folder / "run.json").read_text())
+    return QuickRun(folder / "out", info["stdout"], info["seconds"])
+
+
+@dataclass(frozen=True)
+class QuickPaperReport:
+    """A copy of the session's quick run, reported for the quick manifest plus
+    ``reference: paper``: the folder, its manifest, and the first build's verdict counts."""
+
+    out: Path
+    manifest_path: Path
+    comparisons: dict[str, int]
+
+
+@pytest.fixture(scope="session")
+def quick_paper_report(quick_run, tmp_path_factory) -> QuickPaperReport:
+    """The quick run's artefacts reported against the paper, once for the session (shared
+    like :func:`quick_run`): read it, never change it."""
+    from hydrocli import manifest, report
+
+    def make(folder: Path) -> None:
+        shutil.copytree(quick_run.out, folder / "out")
+        data = load_builtin()
+        data["reference"] = "paper"
+        (folder / "quick_paper.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+        m = manifest.load(folder / "quick_paper.yaml").with_output(folder / "out")
+        built = report.build(m)
+        assert built.rebuilt
+        (folder / "built.json").write_text(json.dumps(built.comparisons))
+
+    folder = shared_folder(tmp_path_factory, "quick_paper_report", make)
+    comparisons = json.loads((folder / "built.json").read_text())
+    return QuickPaperReport(folder / "out", folder / "quick_paper.yaml", comparisons)

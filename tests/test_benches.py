@@ -21,6 +21,7 @@ each).  For each bench:
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from pathlib import Path
@@ -31,6 +32,7 @@ from typer.testing import CliRunner
 from hydrocli import artefacts
 from hydrocli.cli import app
 from hydrocli.manifest import builtin_path
+from tests.conftest import shared_folder
 
 #: six full run-alls (~2 min on 2 cores): CI runs them (python -m pytest); -m 'not slow' skips
 pytestmark = pytest.mark.slow
@@ -60,22 +62,24 @@ PAPER_MARKS = (
 #: identify's static-gain factor limit (the dc_gain_factor check) [x]
 DC_GAIN_FACTOR = 1.5
 
-_RUNS: dict[str, tuple[Path, int, str]] = {}
-
 
 @pytest.fixture(scope="session")
 def bench_runs(tmp_path_factory):
-    """``name -> (output folder, exit code, output)``, each bench run once per session."""
+    """``name -> (output folder, exit code, output)``, each bench run once per session (by
+    whichever pytest-xdist worker asks first: the others read its folder)."""
 
     def get(name: str) -> tuple[Path, int, str]:
-        if name not in _RUNS:
-            out = tmp_path_factory.mktemp(f"bench_{name}") / "out"
-            manifest = builtin_path(name)
+        def make(folder: Path) -> None:
             res = CliRunner().invoke(
-                app, ["run-all", str(manifest), "--output", str(out), "-q"], catch_exceptions=False
+                app,
+                ["run-all", str(builtin_path(name)), "--output", str(folder / "out"), "-q"],
+                catch_exceptions=False,
             )
-            _RUNS[name] = (out, res.exit_code, res.output)
-        return _RUNS[name]
+            (folder / "run.json").write_text(json.dumps([res.exit_code, res.output]))
+
+        folder = shared_folder(tmp_path_factory, f"bench_{name}", make)
+        code, output = json.loads((folder / "run.json").read_text())
+        return folder / "out", code, output
 
     return get
 

@@ -10,11 +10,9 @@ import shutil
 
 import numpy as np
 import pytest
-import yaml
 
 from hydrocli import manifest, paper, report
 from hydrocli.report import claims
-from tests.conftest import load_builtin
 
 PAPER_TEXT_COUNTS = {"Eq.": 24, "Table": 4, "Fig.": 18}
 
@@ -173,17 +171,11 @@ def test_sweep_claims_read_the_per_force_errors():
     assert rows2["no_change_above_6375"].verdict == claims.REPRODUCED
 
 
-@pytest.fixture(scope="module")
-def paper_report(quick_run, tmp_path_factory):
-    out = tmp_path_factory.mktemp("claims") / "out"
-    shutil.copytree(quick_run.out, out)
-    data = load_builtin()
-    data["reference"] = "paper"
-    path = out.parent / "quick_paper.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    m = manifest.load(path).with_output(out)
-    report.build(m)
-    return m, out
+@pytest.fixture
+def paper_report(quick_paper_report):
+    """The session's paper-reference report of the quick run (read only) and its manifest."""
+    m = manifest.load(quick_paper_report.manifest_path).with_output(quick_paper_report.out)
+    return m, quick_paper_report.out
 
 
 def test_report_has_the_errata_section_and_the_files(paper_report):
@@ -206,8 +198,11 @@ def test_report_has_the_errata_section_and_the_files(paper_report):
         assert mis.reason.split(";")[0][:40].replace("'", "&#x27;") in html
 
 
-def test_claims_files_are_byte_reproducible_and_rewritten_when_missing(paper_report):
-    m, out = paper_report
+def test_claims_files_are_byte_reproducible_and_rewritten_when_missing(paper_report, tmp_path):
+    m, shared = paper_report
+    out = tmp_path / "out"
+    shutil.copytree(shared, out)  # the session's copy is read only
+    m = m.with_output(out)
     before = {n: (out / n).read_bytes() for n in ("claims.csv", "claims.json")}
     report.build(m, force=True)
     assert {n: (out / n).read_bytes() for n in before} == before

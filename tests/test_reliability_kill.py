@@ -8,7 +8,6 @@ import random
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -65,21 +64,21 @@ def _run_all(manifest_path: Path, out: Path) -> subprocess.Popen:
 
 
 @pytest.mark.slow
-def test_sigkill_anywhere_then_rerun_reproduces_the_uninterrupted_bytes(tmp_path):
-    quick = manifest.builtin_path("quick")
-    ref = tmp_path / "ref"
-    started = time.monotonic()
-    assert _run_all(quick, ref).wait() == 0
-    full = time.monotonic() - started
-    expected = _tree(ref)
+def test_sigkill_anywhere_then_rerun_reproduces_the_uninterrupted_bytes(tmp_path, quick_run):
+    """The uninterrupted bytes are the session's quick run (byte-reproducible: the same
+    artefacts, figures and summaries as any other run of the quick manifest); each kill
+    lands at a random moment within as long as that run took (at least 1 s)."""
+    expected = _tree(quick_run.out)
     assert any(k.endswith(".png") for k in expected) and "sizing.h5" in expected
     rng = random.Random(17)
     out = tmp_path / "killed"
     for _ in range(4):
-        proc = _run_all(quick, out)
-        time.sleep(rng.uniform(0.5, max(1.0, full)))
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-    assert _run_all(quick, out).wait() == 0
+        proc = _run_all(manifest.builtin_path("quick"), out)
+        try:  # a run that ends before its moment comes is not killed (nothing left to hit)
+            proc.wait(timeout=rng.uniform(0.5, max(1.0, quick_run.seconds)))
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+    assert _run_all(manifest.builtin_path("quick"), out).wait() == 0
     assert _tree(out) == expected
     assert not list(out.rglob(artefacts.TMP_GLOB))

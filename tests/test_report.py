@@ -45,18 +45,13 @@ def quick(quick_run):
     }
 
 
-@pytest.fixture(scope="module")
-def quick_paper(quick, tmp_path_factory):
-    """The same artefacts, reported for the quick manifest plus ``reference: paper``."""
-    out = tmp_path_factory.mktemp("quick_paper") / "out"
-    shutil.copytree(quick["out"], out)
-    data = load_builtin()
-    data["reference"] = "paper"
-    path = out.parent / "quick_paper.yaml"
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    m = manifest.load(path).with_output(out)
-    built = report.build(m)
-    return {"out": out, "manifest": m, "built": built}
+@pytest.fixture
+def quick_paper(quick_paper_report):
+    """The same artefacts, reported for the quick manifest plus ``reference: paper`` (the
+    session's, read only)."""
+    out = quick_paper_report.out
+    m = manifest.load(quick_paper_report.manifest_path).with_output(out)
+    return {"out": out, "manifest": m, "comparisons": quick_paper_report.comparisons}
 
 
 def _html(quick) -> str:
@@ -100,7 +95,7 @@ def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick_paper)
         assert f"## {sections.spec_for(name).title} (`{stages.cli_name(name)}`): up-to-date" in md
     assert "## Paper comparison" in md and 'id="paper"' in html
     assert "Paper Table 4 (overshoot, as printed)" in md
-    assert quick_paper["built"].comparisons  # verdict counts for run-all --json
+    assert quick_paper["comparisons"]  # verdict counts for run-all --json
 
 
 def test_without_reference_the_report_has_no_paper_rows_or_wording(quick):
