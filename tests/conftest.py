@@ -25,6 +25,14 @@ from hydrocli.cli import app  # noqa: E402
 from hydrocli.manifest import builtin_path  # noqa: E402
 
 
+def pytest_collection_modifyitems(config, items) -> None:
+    """Under pytest-xdist, the long end-to-end runs (the ``slow`` marker) go first, each to
+    the next free worker (``--maxschedchunk=1``): the workers then finish together instead
+    of one of them starting a long run last."""
+    if hasattr(config, "workerinput"):  # a worker: every worker sorts the same way
+        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+
+
 @pytest.fixture(scope="session", autouse=True)
 def state_db(tmp_path_factory) -> Path:
     """The session's own digest cache (:mod:`hydrocli.state`), not the user's; subprocesses
