@@ -91,11 +91,31 @@ def test_an_error_caused_by_the_signal_is_the_interrupt_not_an_internal_error():
     assert proc.stderr.strip() == "hydrocli: error: interrupted", proc.stderr
 
 
+def _catches(pid: int, sig: signal.Signals) -> bool:
+    """Whether process ``pid`` has a handler for ``sig`` (its SigCgt mask in /proc)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return False
+    caught = next(ln.split()[1] for ln in status.splitlines() if ln.startswith("SigCgt:"))
+    return bool(int(caught, 16) >> (sig - 1) & 1)
+
+
+def _started(proc: subprocess.Popen) -> None:
+    """Wait until hydrocli has installed its signal handlers (its first instant: before
+    that the interpreter itself is starting, and SIGTERM's default action ends it)."""
+    deadline = time.monotonic() + 60  # a hang guard only
+    while not _catches(proc.pid, signal.SIGTERM) and proc.poll() is None:
+        assert time.monotonic() < deadline, "hydrocli never installed its handlers"
+        time.sleep(0.002)
+
+
 @pytest.mark.parametrize("command", ["validate", "report"])
 def test_sigterm_at_any_moment_is_130_or_done(tmp_path, command):
     args = [command, "quick"] + (["-o", str(tmp_path / "out")] if command == "report" else [])
-    for delay in (0.15, 0.4, 0.8, 1.3):
+    for delay in (0.15, 0.4, 0.8, 1.3):  # from the moment its handlers are in place
         proc = _hydrocli(*args)
+        _started(proc)
         time.sleep(delay)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
