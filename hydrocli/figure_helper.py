@@ -53,6 +53,7 @@ __all__ = [
     "stage_files",
     "StageJob",
     "submit",
+    "backlog",
     "close",
 ]
 
@@ -374,6 +375,19 @@ def submit(
             _DISPATCHER[:] = [threading.Thread(target=_dispatch, daemon=True)]
             _DISPATCHER[0].start()
     return job
+
+
+def backlog() -> int:
+    """Stage jobs submitted and not yet started by the helper.
+
+    Returns
+    -------
+    int
+        A caller with figures of its own draws them itself while this is not 0: the helper
+        has work enough, and both processes draw.
+    """
+    with _JOBS_CHANGED:
+        return len(_JOBS)
 
 
 def _busy() -> bool:

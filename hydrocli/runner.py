@@ -734,7 +734,9 @@ class _Commits:
         assert w is not None
         if not hasattr(w.module, "figures"):
             w.files = {}
-        elif _helper_can_make(stage, w.module):
+        elif _helper_can_make(stage, w.module) and not figure_helper.backlog():
+            # the helper takes them unless it has a stage waiting already: then this
+            # process draws them, and both draw while the computation goes on
             w.job = figure_helper.submit(stage, w.written.tmp, w.written.artefact.path, w.formats)
         if w.job is None and w.files is None:
             w.files = figure_helper.stage_files(stage, w.module, w.written.artefact, w.formats)

@@ -110,6 +110,7 @@ def test_figures_the_helper_draws_beside_the_next_stages_have_the_same_bytes(
     monkeypatch.setenv(figure_helper.MODE_VARIABLE, "always")
     monkeypatch.setattr(figure_helper, "_FAILED", [])
     monkeypatch.setattr(figure_helper.StageJob, "take_back", lambda self: False)  # all to it
+    monkeypatch.setattr(figure_helper, "backlog", lambda: 0)  # even with a stage waiting
     jobs: list = []
     submit = figure_helper.submit
     monkeypatch.setattr(figure_helper, "submit", lambda *a: jobs.append(submit(*a)) or jobs[-1])

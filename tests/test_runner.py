@@ -383,3 +383,27 @@ def test_a_later_stage_failing_leaves_the_earlier_artefact_with_its_figures(help
     assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn"
     assert not m.artefact_path("b").exists()
     assert runner.status(m)[0].state == runner.UP_TO_DATE
+
+
+def test_while_the_helper_has_a_stage_waiting_the_next_stage_draws_its_own(
+    helper_jobs, monkeypatch
+):
+    from matplotlib.figure import Figure
+
+    from hydrocli import figure_helper
+
+    fakes, m, jobs = helper_jobs
+    fakes["beta"].figures = lambda art: {"g": Figure(figsize=(2, 1))}
+    monkeypatch.setattr(runner, "_helper_can_make", lambda stage, mod: True)
+    monkeypatch.setattr(figure_helper, "backlog", lambda: sum(not j.done.is_set() for j in jobs))
+
+    def result(job=None):  # the helper finishes alpha's when it is waited for
+        jobs[0].finish({"f": {"png": b"drawn by the helper"}})
+        return jobs[0].files
+
+    monkeypatch.setattr(_Job, "result", lambda self: result())
+    runner.run(m)
+    assert len(jobs) == 1  # alpha's went to the helper; beta's were drawn here meanwhile
+    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn by the helper"
+    assert (runner.figure_dir(m, "beta") / "g.png").read_bytes()[:4] == b"\x89PNG"
+    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
