@@ -24,7 +24,8 @@ the figures (``figures(artefact)``) and draws them; the runner renames the artef
 only once their bytes are written (:meth:`StageJob.result`), so a kill still never leaves an
 artefact without its figures.  Jobs go to the helper in order; a job it has not started yet
 can be taken back (:meth:`StageJob.take_back`) and drawn here, by a caller that would
-otherwise wait.
+otherwise wait, and while one is waiting (:func:`backlog`) the runner draws the next stage's
+figures here: both processes draw when the figures take longer than the computation.
 """
 
 from __future__ import annotations
