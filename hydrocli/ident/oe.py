@@ -95,7 +95,8 @@ class OutputErrorNLS:
         scale = np.where(theta_start != 0, theta_start, 1.0)
 
         def theta_of(q: np.ndarray) -> np.ndarray:
-            return scale * (1.0 + q) if plain else theta_start * np.exp(q)
+            with np.errstate(over="ignore"):  # a trial step that far is rejected as inf
+                return scale * (1.0 + q) if plain else theta_start * np.exp(q)
 
         def resid(q: np.ndarray) -> np.ndarray:
             num, den = self.structure.num_den(theta_of(q))
