@@ -8,6 +8,7 @@ import contextlib
 import fcntl
 import json
 import os
+import re
 import shutil
 import time
 from collections.abc import Callable, Iterator
@@ -28,9 +29,16 @@ from hydrocli.manifest import builtin_path  # noqa: E402
 def pytest_collection_modifyitems(config, items) -> None:
     """Under pytest-xdist, the long end-to-end runs (the ``slow`` marker) go first, each to
     the next free worker (``--maxschedchunk=1``): the workers then finish together instead
-    of one of them starting a long run last."""
+    of one of them starting a long run last.  Of those, the ones that read the session's
+    quick run come first, so it is made while the other workers start on the benches (not
+    later, with a worker waiting for it)."""
     if hasattr(config, "workerinput"):  # a worker: every worker sorts the same way
-        items.sort(key=lambda item: item.get_closest_marker("slow") is None)
+        items.sort(
+            key=lambda item: (
+                item.get_closest_marker("slow") is None,
+                "quick_run" not in item.fixturenames,
+            )
+        )
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -51,6 +59,21 @@ def cli():
         return runner.invoke(app, list(args), catch_exceptions=False)
 
     return invoke
+
+
+#: Python's own report of a KeyboardInterrupt raised inside a finaliser (a weakref callback,
+#: a ``__del__``), which it swallows: a signal lands there by chance; hydrocli remembers it
+#: and still exits 130 (test_an_interrupt_swallowed_by_a_finaliser_still_exits_130).
+SWALLOWED_INTERRUPT = re.compile(
+    r"Exception ignored in: [^\n]*\nTraceback \(most recent call last\):\n"
+    r"(?:[ \t][^\n]*\n)*KeyboardInterrupt:?[^\n]*\n"
+)
+
+
+def without_swallowed_interrupts(stderr: str) -> str:
+    """``stderr`` less Python's reports of swallowed interrupts (:data:`SWALLOWED_INTERRUPT`):
+    what is left is hydrocli's own output, which never holds a traceback."""
+    return SWALLOWED_INTERRUPT.sub("", stderr)
 
 
 def load_builtin(name: str = "quick", only: tuple[str, ...] | None = None) -> dict:

@@ -17,6 +17,7 @@ from hydrocli.executors import ExecutorError, get_executor, merge, settings, spl
 from hydrocli.manifest import Bench, ControllerConfig, ExecutorSettings
 from hydrocli.plant import nonlinear
 from hydrocli.stages.physics import from_bench
+from tests.conftest import without_swallowed_interrupts
 
 N_SAMPLES = 200
 
@@ -388,7 +389,7 @@ def test_ctrl_c_during_a_process_sweep_writes_nothing_and_leaves_no_workers(writ
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
+    assert "interrupted" in err and "Traceback" not in without_swallowed_interrupts(err), err
     assert not (path.parent / "out" / "pressure_sweep.h5").exists()
     deadline = time.monotonic() + 10
     while _marked(mark) and time.monotonic() < deadline:
