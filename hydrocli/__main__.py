@@ -5,8 +5,8 @@ from hydrocli import interrupts
 
 def main() -> None:
     """Install the signal handlers before anything heavy is imported, then run the CLI."""
-    interrupts.install()
     try:
+        interrupts.install()  # a Ctrl-C landing inside it is an interrupt as well
         from hydrocli.cli import main as cli_main
 
         cli_main()
