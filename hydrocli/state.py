@@ -121,19 +121,7 @@ def lookup(path: Path, kind: str) -> Any:
     object or None
         The JSON value recorded, or None (no entry, the file changed, or no database).
     """
-    import sqlite3
-
-    sig = signature(path)
-    db = _db()
-    if sig is None or db is None:
-        return None
-    try:
-        row = db.execute(
-            "SELECT sig, value FROM state WHERE path = ? AND kind = ?", (_key(path), kind)
-        ).fetchone()
-    except sqlite3.Error:
-        return None
-    return json.loads(row[1]) if row and row[0] == sig else None
+    return _get(_key(path), kind, signature(path))
 
 
 def record(path: Path, kind: str, value: Any, sig: str | None) -> None:
@@ -153,23 +141,11 @@ def record(path: Path, kind: str, value: Any, sig: str | None) -> None:
     sig : str or None
         :func:`signature` taken before the file was read.
     """
-    import sqlite3
-
     if sig is None or signature(path) != sig:
         return
     mtime_ns, ctime_ns = (int(x) for x in sig.split(":")[3:])
-    if time.time_ns() - max(mtime_ns, ctime_ns) < RACY_SECONDS * 1e9:
-        return
-    db = _db()
-    if db is None:
-        return
-    try:
-        db.execute(
-            "INSERT OR REPLACE INTO state (path, kind, sig, value) VALUES (?, ?, ?, ?)",
-            (_key(path), kind, sig, json.dumps(value, sort_keys=True)),
-        )
-    except sqlite3.Error:
-        return
+    if time.time_ns() - max(mtime_ns, ctime_ns) >= RACY_SECONDS * 1e9:
+        _put(_key(path), kind, sig, value)
 
 
 def files_signature(paths: Iterable[Path]) -> str | None:
@@ -215,18 +191,7 @@ def lookup_files(key: str, kind: str, sig: str | None) -> Any:
     object or None
         The JSON value recorded, or None (no entry, a file changed, or no database).
     """
-    import sqlite3
-
-    db = _db()
-    if sig is None or db is None:
-        return None
-    try:
-        row = db.execute(
-            "SELECT sig, value FROM state WHERE path = ? AND kind = ?", (key, kind)
-        ).fetchone()
-    except sqlite3.Error:
-        return None
-    return json.loads(row[1]) if row and row[0] == sig else None
+    return _get(key, kind, sig)
 
 
 def record_files(key: str, kind: str, value: Any, sig: str | None) -> None:
@@ -246,10 +211,30 @@ def record_files(key: str, kind: str, value: Any, sig: str | None) -> None:
     sig : str or None
         :func:`files_signature` taken before the files were read.
     """
+    if sig is not None and time.time_ns() - int(sig.rsplit(":", 1)[1]) >= RACY_SECONDS * 1e9:
+        _put(key, kind, sig, value)
+
+
+def _get(key: str, kind: str, sig: str | None) -> Any:
+    """The value recorded under ``(key, kind)`` if it was recorded at signature ``sig``."""
     import sqlite3
 
-    if sig is None or time.time_ns() - int(sig.rsplit(":", 1)[1]) < RACY_SECONDS * 1e9:
-        return
+    db = _db()
+    if sig is None or db is None:
+        return None
+    try:
+        row = db.execute(
+            "SELECT sig, value FROM state WHERE path = ? AND kind = ?", (key, kind)
+        ).fetchone()
+    except sqlite3.Error:
+        return None
+    return json.loads(row[1]) if row and row[0] == sig else None
+
+
+def _put(key: str, kind: str, sig: str, value: Any) -> None:
+    """Record ``value`` under ``(key, kind)`` at signature ``sig`` (no database: nothing)."""
+    import sqlite3
+
     db = _db()
     if db is None:
         return
