@@ -243,82 +243,18 @@ def _pid_step(cp, cs, r, y):
 
 
 @njit(cache=True)
-def _learn(cp, cs, w, vel, d1, e, y):
-    h = int(cp[_HID])
-    if cp[_SIGN] != 0.0:
-        prod = (y - cs[_Y1]) * (cs[_U] - cs[_U2])
-        J = 1.0 if prod > 0.0 else (-1.0 if prod < 0.0 else (0.0 if prod == 0.0 else prod))
-    else:
-        J = cp[_J]
-    if J == 0.0:
-        return
-    c = -e * J
-    iw2, ib2 = 5 * h, 8 * h
-    d2_0 = c * cs[_DU] * cp[_SPAN] * cs[_O] * (1.0 - cs[_O])
-    d2_1 = c * cs[_DU + 1] * cp[_SPAN + 1] * cs[_O + 1] * (1.0 - cs[_O + 1])
-    d2_2 = c * cs[_DU + 2] * cp[_SPAN + 2] * cs[_O + 2] * (1.0 - cs[_O + 2])
-    for i in range(h):
-        a = cs[_A1 + i]
-        s = w[iw2 + i] * d2_0 + w[iw2 + h + i] * d2_1 + w[iw2 + 2 * h + i] * d2_2
-        d1[i] = s * (1.0 - a * a)
-    eta, mom = cp[_ETA], cp[_MOM]
-    for i in range(h):  # W1 (h, 4), b1 (h)
-        for j in range(4):
-            k = 4 * i + j
-            vel[k] = vel[k] * mom - eta * (d1[i] * cs[_P + j])
-            w[k] += vel[k]
-        k = 4 * h + i
-        vel[k] = vel[k] * mom - eta * d1[i]
-        w[k] += vel[k]
-    for m in range(3):  # W2 (3, h), b2 (3)
-        d2 = d2_0 if m == 0 else (d2_1 if m == 1 else d2_2)
-        for i in range(h):
-            k = iw2 + m * h + i
-            vel[k] = vel[k] * mom - eta * (d2 * cs[_A1 + i])
-            w[k] += vel[k]
-        k = ib2 + m
-        vel[k] = vel[k] * mom - eta * d2
-        w[k] += vel[k]
-
-
-@njit(cache=True)
 def _bppid_step(cp, cs, w, vel, scratch, r, y):
     h = int(cp[_HID])
     e = r - y
     if cp[_LEARN] != 0.0 and cs[_CACHED] != 0.0 and cp[_ETA] > 0.0:
-        _learn(cp, cs, w, vel, scratch, e, y)
-    lim, scale = cp[_LIM], cp[_SCALE]
-    p0, p1, p2, p3 = r / scale, y / scale, e / scale, cs[_U] / lim
-    for i in range(h):
-        z = w[4 * i] * p0 + w[4 * i + 1] * p1 + w[4 * i + 2] * p2 + w[4 * i + 3] * p3
-        cs[_A1 + i] = math.tanh(z + w[4 * h + i])
-    iw2 = 5 * h
-    for m in range(3):
-        z = 0.0
-        for i in range(h):
-            z += w[iw2 + m * h + i] * cs[_A1 + i]
-        o = 1.0 / (1.0 + math.exp(-(z + w[8 * h + m])))
-        cs[_O + m] = o
-        cs[_G + m] = cp[_LO + m] + cp[_SPAN + m] * o
-    kp, ki, kd = cs[_G], cs[_G + 1], cs[_G + 2]
-    a = cp[_ALPHA]
-    e1, d1 = cs[_E1], cs[_D1]
-    d = a * d1 + (1.0 - a) * (e - e1)
-    du0, du2 = e - e1, d - d1
-    v = cs[_V] + kp * du0 + kd * du2
-    vi = v + ki * e
-    if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
-        v = vi
-    if abs(v) >= lim:
-        u = math.copysign(lim, v)
-        cs[_DU], cs[_DU + 1], cs[_DU + 2] = 0.0, 0.0, 0.0
-    else:
-        u = v
-        cs[_DU], cs[_DU + 1], cs[_DU + 2] = du0, e, du2
-    cs[_P], cs[_P + 1], cs[_P + 2], cs[_P + 3] = p0, p1, p2, p3
-    cs[_CACHED] = 1.0
-    cs[_V], cs[_U2], cs[_U] = v, cs[_U], u
-    cs[_E1], cs[_D1], cs[_Y1] = e, d, y
+        _learn(
+            cs, w, vel, scratch, e, y, h, cp[_SIGN] != 0.0, cp[_J], cp[_ETA], cp[_MOM],
+            cp[_SPAN], cp[_SPAN + 1], cp[_SPAN + 2],
+        )  # fmt: skip
+    u = _bppid_output(
+        cs, w, h, r, y, e, cp[_LIM], cp[_SCALE], cp[_ALPHA],
+        cp[_LO], cp[_LO + 1], cp[_LO + 2], cp[_SPAN], cp[_SPAN + 1], cp[_SPAN + 2],
+    )  # fmt: skip
     return _delayed(cp, cs, u)
 
 
@@ -397,8 +333,9 @@ def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
 
 
 @njit(cache=True, inline="always")
-def _bppid_learn(cs, w, vel, d1, e, y, h, sign, Jc, eta, mom, span0, span1, span2):
-    """:func:`_learn` with the settings passed in (hoisted out of the sample loop)."""
+def _learn(cs, w, vel, d1, e, y, h, sign, Jc, eta, mom, span0, span1, span2):
+    """The BP-PID's backward pass and momentum update from the last sample's cache (the
+    settings passed in, so that a sample loop reads them once)."""
     if sign:
         prod = (y - cs[_Y1]) * (cs[_U] - cs[_U2])
         J = 1.0 if prod > 0.0 else (-1.0 if prod < 0.0 else (0.0 if prod == 0.0 else prod))
@@ -441,11 +378,50 @@ def _bppid_learn(cs, w, vel, d1, e, y, h, sign, Jc, eta, mom, span0, span1, span
         w[k] += vel[k]
 
 
+@njit(cache=True, inline="always")
+def _bppid_output(cs, w, h, r, y, e, lim, scale, al, lo0, lo1, lo2, sp0, sp1, sp2):
+    """The network's forward pass and the incremental PID law at its gains (Eq. 19): the
+    output before any computation delay [V]; the signal state and the cache that the next
+    sample's :func:`_learn` reads are updated in ``cs``."""
+    p0, p1, p2, p3 = r / scale, y / scale, e / scale, cs[_U] / lim
+    for i in range(h):
+        z = w[4 * i] * p0 + w[4 * i + 1] * p1 + w[4 * i + 2] * p2 + w[4 * i + 3] * p3
+        cs[_A1 + i] = math.tanh(z + w[4 * h + i])
+    iw2 = 5 * h
+    for m in range(3):
+        z = 0.0
+        for i in range(h):
+            z += w[iw2 + m * h + i] * cs[_A1 + i]
+        cs[_O + m] = 1.0 / (1.0 + math.exp(-(z + w[8 * h + m])))
+    kp = lo0 + sp0 * cs[_O]
+    ki = lo1 + sp1 * cs[_O + 1]
+    kd = lo2 + sp2 * cs[_O + 2]
+    e1, d1 = cs[_E1], cs[_D1]
+    d = al * d1 + (1.0 - al) * (e - e1)
+    du0, du2 = e - e1, d - d1
+    v = cs[_V] + kp * du0 + kd * du2
+    vi = v + ki * e
+    if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
+        v = vi
+    if abs(v) >= lim:
+        u = math.copysign(lim, v)
+        cs[_DU], cs[_DU + 1], cs[_DU + 2] = 0.0, 0.0, 0.0
+    else:
+        u = v
+        cs[_DU], cs[_DU + 1], cs[_DU + 2] = du0, e, du2
+    cs[_P], cs[_P + 1], cs[_P + 2], cs[_P + 3] = p0, p1, p2, p3
+    cs[_CACHED] = 1.0
+    cs[_V], cs[_U2], cs[_U] = v, cs[_U], u
+    cs[_E1], cs[_D1], cs[_Y1] = e, d, y
+    cs[_G], cs[_G + 1], cs[_G + 2] = kp, ki, kd
+    return u
+
+
 @njit(cache=True)
 def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
-    """:func:`_linear_rows` of a BP-PID: :func:`_bppid_step`'s arithmetic, its settings read
-    once and its learning step inlined (the same operations in the same order, so the same
-    numbers, tested against the per-sample :func:`_generic_rows`; ~1.5x faster)."""
+    """:func:`_linear_rows` of a BP-PID: :func:`_bppid_step`'s :func:`_learn` and
+    :func:`_bppid_output` with the settings read once (the same numbers, tested against the
+    per-sample :func:`_generic_rows`; ~1.5x faster)."""
     n = X.shape[1]
     xn = np.empty(n)
     h = int(cp[_HID])
@@ -472,39 +448,10 @@ def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, 
             r = R[m, k]
             e = r - ym
             if learning and cs[_CACHED] != 0.0:
-                _bppid_learn(cs, w, vel, scratch, e, ym, h, sign, Jc, eta, mom, sp0, sp1, sp2)
-            p0, p1, p2, p3 = r / scale, ym / scale, e / scale, cs[_U] / lim
-            for i in range(h):
-                z = w[4 * i] * p0 + w[4 * i + 1] * p1 + w[4 * i + 2] * p2 + w[4 * i + 3] * p3
-                cs[_A1 + i] = math.tanh(z + w[4 * h + i])
-            iw2 = 5 * h
-            for mm in range(3):
-                z = 0.0
-                for i in range(h):
-                    z += w[iw2 + mm * h + i] * cs[_A1 + i]
-                o = 1.0 / (1.0 + math.exp(-(z + w[8 * h + mm])))
-                cs[_O + mm] = o
-            kp = lo0 + sp0 * cs[_O]
-            ki = lo1 + sp1 * cs[_O + 1]
-            kd = lo2 + sp2 * cs[_O + 2]
-            e1, d1 = cs[_E1], cs[_D1]
-            d = al * d1 + (1.0 - al) * (e - e1)
-            du0, du2 = e - e1, d - d1
-            v = cs[_V] + kp * du0 + kd * du2
-            vi = v + ki * e
-            if not ((vi > lim and e > 0.0) or (vi < -lim and e < 0.0)):
-                v = vi
-            if abs(v) >= lim:
-                uc = math.copysign(lim, v)
-                cs[_DU], cs[_DU + 1], cs[_DU + 2] = 0.0, 0.0, 0.0
-            else:
-                uc = v
-                cs[_DU], cs[_DU + 1], cs[_DU + 2] = du0, e, du2
-            cs[_P], cs[_P + 1], cs[_P + 2], cs[_P + 3] = p0, p1, p2, p3
-            cs[_CACHED] = 1.0
-            cs[_V], cs[_U2], cs[_U] = v, cs[_U], uc
-            cs[_E1], cs[_D1], cs[_Y1] = e, d, ym
-            cs[_G], cs[_G + 1], cs[_G + 2] = kp, ki, kd
+                _learn(cs, w, vel, scratch, e, ym, h, sign, Jc, eta, mom, sp0, sp1, sp2)
+            uc = _bppid_output(
+                cs, w, h, r, ym, e, lim, scale, al, lo0, lo1, lo2, sp0, sp1, sp2
+            )  # fmt: skip
             if delayed:
                 u = cs[_UH]
                 cs[_UH] = uc
@@ -518,7 +465,7 @@ def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, 
                 xn[i] = s
             x[:] = xn
             Y[m, k], U[m, k], E[m, k] = y, u, e
-            G[m, k, 0], G[m, k, 1], G[m, k, 2] = kp, ki, kd
+            G[m, k, 0], G[m, k, 1], G[m, k, 2] = cs[_G], cs[_G + 1], cs[_G + 2]
             u_held = u
 
 
