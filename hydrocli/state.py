@@ -13,7 +13,8 @@ The database is one SQLite file in the user's cache folder (``$HYDROCLI_STATE``,
 ``$XDG_CACHE_HOME/hydrocli/state.sqlite``, else ``~/.cache/hydrocli/state.sqlite``), never in
 the output folder: a no-op run touches none of its files.  The cache is an optimisation only:
 when it cannot be read or written (a read-only home, a locked database) every file is simply
-read again.
+read again.  It stays bounded: above :data:`PRUNE_ABOVE` entries the first write of a process
+drops those of files that no longer exist (:func:`_prune`).
 """
 
 from __future__ import annotations
@@ -36,14 +37,20 @@ __all__ = [
     "files_signature",
     "lookup_files",
     "record_files",
+    "PRUNE_ABOVE",
 ]
 
 #: A file whose ctime or mtime is this close to the clock is not recorded [s].
 RACY_SECONDS = 2.0
+#: Entries the database may hold; above it, a process's first write prunes the entries of
+#: files that no longer exist, and empties the table if over half of them are left.
+PRUNE_ABOVE = 50_000
 _SCHEMA = "CREATE TABLE IF NOT EXISTS state (path TEXT, kind TEXT, sig TEXT, value TEXT, " \
     "PRIMARY KEY (path, kind))"  # fmt: skip
 #: (database, process, thread) -> its connection; None when the database is unusable.
 _connections: dict[tuple[Path, int, int], Any] = {}
+#: Databases this process has checked for pruning (:func:`_prune`).
+_checked: set[Path] = set()
 
 
 def location() -> Path:
@@ -239,9 +246,30 @@ def _put(key: str, kind: str, sig: str, value: Any) -> None:
     if db is None:
         return
     try:
+        if location() not in _checked:
+            _checked.add(location())
+            _prune(db)
         db.execute(
             "INSERT OR REPLACE INTO state (path, kind, sig, value) VALUES (?, ?, ?, ?)",
             (key, kind, sig, json.dumps(value, sort_keys=True)),
         )
     except sqlite3.Error:
         return
+
+
+def _prune(db: Any) -> None:
+    """Keep the database bounded: above :data:`PRUNE_ABOVE` entries, drop those of files
+    that no longer exist (an output folder deleted, a venv removed); if over half are left,
+    empty it (a cache: its files are only read again)."""
+    (n,) = db.execute("SELECT COUNT(*) FROM state").fetchone()
+    if n <= PRUNE_ABOVE:
+        return
+    gone = [
+        (key,)
+        for (key,) in db.execute("SELECT DISTINCT path FROM state").fetchall()
+        if os.path.isabs(key) and not os.path.exists(key)
+    ]
+    db.executemany("DELETE FROM state WHERE path = ?", gone)
+    (n,) = db.execute("SELECT COUNT(*) FROM state").fetchone()
+    if n > PRUNE_ABOVE // 2:
+        db.execute("DELETE FROM state")

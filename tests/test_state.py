@@ -124,3 +124,32 @@ def test_an_unusable_database_only_costs_time(settled, tmp_path, monkeypatch):
     aged(p)
     assert artefacts.digest(p) == hashlib.sha256(b"abc").hexdigest()
     assert state.lookup(p, "sha256") is None
+
+
+def test_the_database_is_pruned_of_files_that_are_gone(settled, tmp_path, monkeypatch):
+    """Above PRUNE_ABOVE entries, a process's first write drops the entries of deleted files
+    and keeps the others; a database still mostly live is emptied."""
+    monkeypatch.setenv("HYDROCLI_STATE", str(tmp_path / "state.sqlite"))
+    monkeypatch.setattr(state, "PRUNE_ABOVE", 4)
+    files = [tmp_path / f"f{i}.bin" for i in range(6)]
+    for p in files:
+        p.write_bytes(p.name.encode())
+    aged(*files)
+    for p in files:
+        state.record(p, "sha256", p.name, state.signature(p))
+    assert all(state.lookup(p, "sha256") == p.name for p in files)
+    for p in files[:4]:  # four of six gone: two left, not over half of the limit
+        p.unlink()
+    monkeypatch.setattr(state, "_checked", set())  # a new process
+    late = tmp_path / "late.bin"
+    late.write_bytes(b"late")
+    aged(late)
+    state.record(late, "sha256", "late", state.signature(late))
+    db = state._db()
+    kept = {k for (k,) in db.execute("SELECT path FROM state").fetchall()}
+    assert kept == {os.path.realpath(p) for p in (*files[4:], late)}
+
+    monkeypatch.setattr(state, "PRUNE_ABOVE", 2)  # every file alive, over the limit: emptied
+    monkeypatch.setattr(state, "_checked", set())
+    state.record(late, "other", 1, state.signature(late))
+    assert [k for (k,) in db.execute("SELECT kind FROM state").fetchall()] == ["other"]
