@@ -1,0 +1,226 @@
+"""The paper audit's internal-consistency computations, on the paper's printed numbers alone.
+
+Each function recomputes one of the paper's figures from its other printed numbers (Eq. 14's
+omega_m, Eq. 15's poles, Table 4 from Table 3, ...); tests check each against a hand
+calculation.  :mod:`hydrocli.report.claims` re-exports them; only :mod:`hydrocli.report`
+imports this module.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hydrocli import paper
+
+__all__ = [
+    "eq14_omega_m",
+    "eq15_omega_m",
+    "eq14_denominator",
+    "eq15_poles",
+    "eq14_poles",
+    "eq15_dc_gain",
+    "eq14_dc_gain",
+    "improvement_percent",
+    "inlet_pressure_table1",
+    "table4_recomputed",
+    "eq16_hidden_range",
+    "sensor_gain_with_g0",
+    "valve_coefficient_ratio",
+]
+
+
+def eq14_omega_m() -> float:
+    """omega_m [rad/s] of Eq. 14's numerator ``107.74 s^2 + 8.62e4`` (= s^2/omega_m^2 + 1).
+
+    Returns
+    -------
+    float
+        ``sqrt(8.62e4 / 107.74)``.
+    """
+    a, _, c = paper.EQ14_NUMERATOR
+    return math.sqrt(c / a)
+
+
+def eq15_omega_m() -> float:
+    """omega_m [rad/s] of Eq. 15's numerator ``5.92e-2 s^2 + 3.26``.
+
+    Returns
+    -------
+    float
+        ``sqrt(3.26 / 5.92e-2)``.
+    """
+    a, _, c = paper.EQ15_NUMERATOR
+    return math.sqrt(c / a)
+
+
+def eq14_denominator(omega_r: float | None = None) -> tuple[float, ...]:
+    """Eq. 14's denominator ``(s/omega_r + 1)(s^2/59536 + 1.64e-3 s + 1)``, expanded.
+
+    Parameters
+    ----------
+    omega_r : float, optional
+        Default: the paper's identified 0.277.
+
+    Returns
+    -------
+    tuple of float
+        Coefficients, highest power first (its s coefficient is ``1.64e-3 + 1/omega_r``).
+    """
+    w = paper.value("omega_r") if omega_r is None else omega_r
+    return paper.expand_eq14(paper.value("K_q"), w)[1]
+
+
+def eq15_poles() -> np.ndarray:
+    """Poles of Eq. 15 as printed (roots of its denominator), sorted.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex poles [rad/s].
+    """
+    return np.sort_complex(np.roots(paper.EQ15_DENOMINATOR))
+
+
+def eq14_poles(omega_r: float | None = None) -> np.ndarray:
+    """Poles of Eq. 14's structure at ``omega_r`` (default 0.277), sorted.
+
+    Parameters
+    ----------
+    omega_r : float, optional
+        The real pole's frequency.
+
+    Returns
+    -------
+    numpy.ndarray
+        Complex poles [rad/s]: ``-omega_r`` and the hydraulic pair.
+    """
+    return np.sort_complex(np.roots(eq14_denominator(omega_r)))
+
+
+def eq15_dc_gain() -> float:
+    """DC gain of Eq. 15 as printed (numerator over denominator constant).
+
+    Returns
+    -------
+    float
+    """
+    return paper.EQ15_NUMERATOR[-1] / paper.EQ15_DENOMINATOR[-1]
+
+
+def eq14_dc_gain() -> float:
+    """DC gain of Eq. 14 at the identified K_q: ``K_q 8.62e4``.
+
+    Returns
+    -------
+    float
+    """
+    return paper.value("K_q") * paper.EQ14_NUMERATOR[-1]
+
+
+def improvement_percent() -> float:
+    """The BP-PID's settling-time improvement from the paper's own settling times [%].
+
+    Returns
+    -------
+    float
+        ``100 (0.9 - 0.02) / 0.9``.
+    """
+    t_pid, t_bp = paper.value("pid_settling_time"), paper.value("bppid_settling_time")
+    return 100.0 * (t_pid - t_bp) / t_pid
+
+
+def inlet_pressure_table1() -> float:
+    """Load pressure [Pa] at the paper's 10 kN on Table 1's cylinder (D 63 mm, d 35 mm).
+
+    Returns
+    -------
+    float
+    """
+    area = paper.annulus_area(paper.value("bore"), paper.value("rod"))
+    return paper.value("max_load") / area
+
+
+def table4_recomputed() -> dict[str, tuple[list[float], list[float], float]]:
+    """Table 4 recomputed from Table 3's 16 runs: factor -> (K1-4, k1-4, R).
+
+    Returns
+    -------
+    dict
+    """
+    out = {}
+    for column, name in enumerate(paper.FACTOR_LETTERS):
+        _, K, k, R = paper.range_analysis(paper.TABLE3, column)
+        out[name] = (K, k, R)
+    return out
+
+
+def _table4_mismatches(rel: float = 2e-3) -> list[str]:
+    """Cells of the printed Table 4 that Table 3 does not give (relative ``rel``)."""
+    bad = []
+    for name, (K, k, R) in table4_recomputed().items():
+        pK, pk, pR = paper.TABLE4[name]
+        cells = [(f"K{i + 1}", a, b) for i, (a, b) in enumerate(zip(pK, K, strict=True))]
+        cells += [(f"k{i + 1}", a, b) for i, (a, b) in enumerate(zip(pk, k, strict=True))]
+        cells += [("R", pR, R)]
+        letter = paper.FACTOR_LETTERS[name]
+        bad += [
+            f"{letter} {cell} printed {a:.6g}, Table 3 gives {b:.6g}"
+            for cell, a, b in cells
+            if abs(a - b) > rel * max(abs(b), 1e-12)
+        ]
+    return bad
+
+
+def eq16_hidden_range(inputs: int, outputs: int) -> dict[str, tuple[float, float]]:
+    """Hidden-layer sizes Eq. 16 allows, as printed and in its common form.
+
+    Parameters
+    ----------
+    inputs, outputs : int
+        S and S_2 (the paper: 4 and 3).
+
+    Returns
+    -------
+    dict
+        ``printed``: ``sqrt(S + S_2 + a)`` for a = 1 and 10; ``common``:
+        ``sqrt(S + S_2) + a`` for a = 1 and 10.
+    """
+    n = inputs + outputs
+    return {
+        "printed": (math.sqrt(n + 1), math.sqrt(n + 10)),
+        "common": (math.sqrt(n) + 1, math.sqrt(n) + 10),
+    }
+
+
+def sensor_gain_with_g0() -> float:
+    """Eq. 10's gain [V/N] with Table 1's 1000 kg range at standard gravity.
+
+    Returns
+    -------
+    float
+        ``10 V / (1000 kg x 9.80665 m/s^2)``.
+    """
+    return paper.value("sensor_output_range") / paper.value("sensor_range")
+
+
+def valve_coefficient_ratio(p_s: float, p_L: float, x_v: float) -> tuple[float, float]:
+    """Eq. 2 / Eq. 3 and Eq. 4's ``2 (p_s - p_L) / x_v`` at one operating point.
+
+    Parameters
+    ----------
+    p_s, p_L : float
+        Supply and load pressure [Pa] (``p_s > p_L``).
+    x_v : float
+        Spool opening [m] (> 0).
+
+    Returns
+    -------
+    ratio, eq4 : float
+        ``K_q / K_c`` from Eq. 2 and 3 (any C_d W and rho cancel) and Eq. 4's expression.
+    """
+    cdw, rho = 0.61 * 0.01, 870.0  # cancel in the ratio; any positive values do
+    k_q = cdw * math.sqrt((p_s - p_L) / rho)
+    k_c = cdw * x_v * math.sqrt((p_s - p_L) / rho) / (2.0 * (p_s - p_L))
+    return k_q / k_c, 2.0 * (p_s - p_L) / x_v
