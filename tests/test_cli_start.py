@@ -73,7 +73,7 @@ def test_validate_loads_no_simulation_or_plotting_library(name):
         "import sys\nfrom hydrocli.cli import app\n"
         f"sys.argv = ['hydrocli', 'validate', '{name}']\n"
         "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code",
-        also=("hydrocli.daq.protocol",),
+        also=("hydrocli.daq.protocol", "hydrocli.daq.framing", "hydrocli.daq.messages"),
     )
     assert loaded == [], loaded
 
