@@ -10,16 +10,7 @@ It is split in three modules, and every name of the protocol is importable from 
 (the message dataclasses and the enumerations of their fields) and this module (each
 message's payload codec: :func:`encode_payload`, :func:`encode`, :func:`decode`).
 
-Frames (all integers little-endian)::
-
-    v1  | A5 5A | type | seq u16 | len u16 |                | payload | crc16 u16 |
-    v2  | A5 5B | type | seq u16 | len u16 | hcrc16 u16     | payload | crc16 u16 |
-
-``crc16`` is CRC-16/CCITT-FALSE (poly 0x1021, init 0xFFFF, no reflection, no final XOR;
-check value 0x29B1 for ``b"123456789"``) over every byte after the sync pattern up to the end
-of the payload; in v2 ``hcrc16`` is the same CRC over ``type, seq, len`` alone, so a corrupted
-length is caught at the header.  Both sides also check the length against the message type
-(:data:`LENGTHS`).  The version is negotiated at HELLO (always sent as a v1 frame).
+The frame layout and its CRCs are described in :mod:`hydrocli.daq.framing`.
 """
 
 from __future__ import annotations
