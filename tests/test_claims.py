@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from hydrocli import manifest, paper, report
-from hydrocli.report import claims
+from hydrocli.report import claims, paper_maths
 
 PAPER_TEXT_COUNTS = {"Eq.": 24, "Table": 4, "Fig.": 18}
 
@@ -20,14 +20,14 @@ PAPER_TEXT_COUNTS = {"Eq.": 24, "Table": 4, "Fig.": 18}
 # --------------------------------------------------------------------------- hand calculations
 def test_eq14_omega_m_by_hand():
     # 107.74 s^2 + 8.62e4 = 107.74 (s^2 + 800.07): omega_m = sqrt(800.07) = 28.286
-    assert claims.eq14_omega_m() == pytest.approx(28.286, abs=1e-3)
+    assert paper_maths.eq14_omega_m() == pytest.approx(28.286, abs=1e-3)
     # Eq. 15: 5.92e-2 s^2 + 3.26 -> omega_m^2 = 55.07 -> 7.421
-    assert claims.eq15_omega_m() == pytest.approx(7.421, abs=1e-3)
+    assert paper_maths.eq15_omega_m() == pytest.approx(7.421, abs=1e-3)
 
 
 def test_eq14_denominator_s_coefficient_by_hand():
     # (s/0.277 + 1)(s^2/59536 + 1.64e-3 s + 1): s^1 = 1.64e-3 + 1/0.277 = 3.6117
-    d = claims.eq14_denominator()
+    d = paper_maths.eq14_denominator()
     assert d[2] == pytest.approx(1.64e-3 + 3.610108, rel=1e-6)
     assert d[2] == pytest.approx(3.6117, abs=1e-4)
     assert d[1] == pytest.approx(1 / 59536 + 1.64e-3 / 0.277, rel=1e-9)  # 5.937e-3
@@ -36,13 +36,13 @@ def test_eq14_denominator_s_coefficient_by_hand():
 
 
 def test_poles_of_eq14_structure_and_of_printed_eq15():
-    p14 = claims.eq14_poles()
+    p14 = paper_maths.eq14_poles()
     # -omega_r, and omega_h = 244, xi = 1.64e-3 * 244 / 2 = 0.2001: -48.8 +- 239.1j
     assert np.min(np.abs(p14 + 0.277)) < 1e-9
     pair = p14[np.abs(p14.imag) > 1]
     assert np.allclose(np.abs(pair), 244.0, rtol=1e-9)
     assert np.allclose(pair.real, -0.2001 * 244.0, rtol=1e-3)
-    p15 = claims.eq15_poles()
+    p15 = paper_maths.eq15_poles()
     # the printed cubic 6.02e-5 s^3 + 5.92e-2 s^2 + 1.64e-3 s + 1: its roots multiply to -1/6.02e-5
     assert np.prod(p15).real == pytest.approx(-1 / 6.02e-5, rel=1e-9)
     assert np.sum(p15).real == pytest.approx(-5.92e-2 / 6.02e-5, rel=1e-9)  # about -983.4
@@ -52,44 +52,44 @@ def test_poles_of_eq14_structure_and_of_printed_eq15():
 
 
 def test_dc_gains_by_hand():
-    assert claims.eq15_dc_gain() == pytest.approx(3.26)
-    assert claims.eq14_dc_gain() == pytest.approx(3.78e-5 * 8.62e4)  # 3.258
-    assert claims.eq14_dc_gain() == pytest.approx(3.258, abs=1e-3)
+    assert paper_maths.eq15_dc_gain() == pytest.approx(3.26)
+    assert paper_maths.eq14_dc_gain() == pytest.approx(3.78e-5 * 8.62e4)  # 3.258
+    assert paper_maths.eq14_dc_gain() == pytest.approx(3.258, abs=1e-3)
 
 
 def test_improvement_and_settling_difference_by_hand():
-    assert claims.improvement_percent() == pytest.approx(0.88 / 0.9 * 100)  # 97.78 %
-    assert claims.improvement_percent() == pytest.approx(97.78, abs=0.01)
+    assert paper_maths.improvement_percent() == pytest.approx(0.88 / 0.9 * 100)  # 97.78 %
+    assert paper_maths.improvement_percent() == pytest.approx(97.78, abs=0.01)
 
 
 def test_inlet_pressure_from_table1_by_hand():
     area = math.pi / 4 * (0.063**2 - 0.035**2)  # 2.1551e-3 m^2
     assert area == pytest.approx(2.1551e-3, rel=1e-4)
-    assert claims.inlet_pressure_table1() == pytest.approx(1e4 / area)  # 4.640 MPa
-    assert claims.inlet_pressure_table1() == pytest.approx(4.640e6, rel=1e-3)
+    assert paper_maths.inlet_pressure_table1() == pytest.approx(1e4 / area)  # 4.640 MPa
+    assert paper_maths.inlet_pressure_table1() == pytest.approx(4.640e6, rel=1e-3)
 
 
 def test_table4_column_c_by_hand():
     # C (K_ce) level 6.4 in runs 1, 6, 11, 16: 0.503 + 0.820 + 0.811 + 0.889 = 3.023
-    K, k, R = claims.table4_recomputed()["K_ce"]
+    K, k, R = paper_maths.table4_recomputed()["K_ce"]
     assert K[0] == pytest.approx(3.023)
     assert k[0] == pytest.approx(0.75575)
     # level means: 3.023, 2.867, 2.683, 2.718 (runs 4, 7, 10, 13: .704+.515+.700+.575 = 2.494)
     assert K[3] == pytest.approx(0.704 + 0.515 + 0.700 + 0.575)
     assert R == pytest.approx(0.75575 - 0.6235)  # 0.13225, printed 0.1265
-    bad = claims._table4_mismatches()
+    bad = paper_maths._table4_mismatches()
     assert all(b.startswith("C ") for b in bad) and len(bad) == 3  # K1, k1, R of column C
 
 
 def test_eq16_hidden_range_by_hand():
-    rng = claims.eq16_hidden_range(4, 3)
+    rng = paper_maths.eq16_hidden_range(4, 3)
     assert rng["printed"] == pytest.approx((math.sqrt(8), math.sqrt(17)))  # 2.83-4.12
     assert rng["common"] == pytest.approx((math.sqrt(7) + 1, math.sqrt(7) + 10))  # 3.65-12.65
 
 
 def test_conventions_by_hand():
-    assert claims.sensor_gain_with_g0() == pytest.approx(10 / (1000 * 9.80665))  # 1.0197e-3
-    ratio, eq4 = claims.valve_coefficient_ratio(6e6, 1e6, 2e-4)
+    assert paper_maths.sensor_gain_with_g0() == pytest.approx(10 / (1000 * 9.80665))  # 1.0197e-3
+    ratio, eq4 = paper_maths.valve_coefficient_ratio(6e6, 1e6, 2e-4)
     assert ratio == pytest.approx(eq4) and eq4 == pytest.approx(2 * 5e6 / 2e-4)
 
 

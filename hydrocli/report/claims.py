@@ -17,8 +17,8 @@ This module is the engine (the evidence, the registry :data:`CHECKS`, :func:`eva
 the writers); the checks themselves live in :mod:`hydrocli.report.claim_checks_design` and
 :mod:`hydrocli.report.claim_checks_study`, imported at the end so that each registers
 itself.  The internal-consistency computations (:func:`eq14_omega_m`, :func:`eq15_poles`,
-...) live in :mod:`hydrocli.report.paper_maths`, re-exported here; they use only the
-paper's printed numbers, and tests check each against a hand calculation.  Only
+...) live in :mod:`hydrocli.report.paper_maths`; they use only the paper's printed
+numbers, and tests check each against a hand calculation.  Only
 :mod:`hydrocli.report` imports this module, and only for a manifest with ``reference: paper``.
 """
 
@@ -35,22 +35,6 @@ from typing import Any
 import numpy as np
 
 from hydrocli import paper
-from hydrocli.report.paper_maths import _table4_mismatches as _table4_mismatches  # for tests
-from hydrocli.report.paper_maths import (
-    eq14_dc_gain,
-    eq14_denominator,
-    eq14_omega_m,
-    eq14_poles,
-    eq15_dc_gain,
-    eq15_omega_m,
-    eq15_poles,
-    eq16_hidden_range,
-    improvement_percent,
-    inlet_pressure_table1,
-    sensor_gain_with_g0,
-    table4_recomputed,
-    valve_coefficient_ratio,
-)
 
 __all__ = [
     "REPRODUCED",
@@ -70,19 +54,6 @@ __all__ = [
     "write",
     "to_csv",
     "to_json",
-    "eq14_omega_m",
-    "eq15_omega_m",
-    "eq14_denominator",
-    "eq15_poles",
-    "eq14_poles",
-    "eq15_dc_gain",
-    "eq14_dc_gain",
-    "improvement_percent",
-    "inlet_pressure_table1",
-    "table4_recomputed",
-    "eq16_hidden_range",
-    "sensor_gain_with_g0",
-    "valve_coefficient_ratio",
 ]
 
 REPRODUCED = "reproduced"

@@ -2,8 +2,7 @@
 
 Each function recomputes one of the paper's figures from its other printed numbers (Eq. 14's
 omega_m, Eq. 15's poles, Table 4 from Table 3, ...); tests check each against a hand
-calculation.  :mod:`hydrocli.report.claims` re-exports them; only :mod:`hydrocli.report`
-imports this module.
+calculation.  Only :mod:`hydrocli.report` imports this module (the paper audit's checks).
 """
 
 from __future__ import annotations
