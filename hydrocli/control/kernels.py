@@ -282,6 +282,27 @@ def controller_step(cp, cs, w, vel, scratch, r, y):
 
 
 # --------------------------------------------------------------------------- linear plant
+@njit(cache=True, inline="always")
+def _plant_output(c, dd, x, u):
+    """The sampled plant's output ``y = C x + D u`` (the input held from the last sample)."""
+    y = dd * u
+    for i in range(x.size):
+        y += c[i] * x[i]
+    return y
+
+
+@njit(cache=True, inline="always")
+def _plant_step(a, b, x, xn, u):
+    """One sample of the sampled plant, ``x <- A x + B u`` in place (``xn``: work space)."""
+    n = x.size
+    for i in range(n):
+        s = b[i] * u
+        for j in range(n):
+            s += a[i, j] * x[j]
+        xn[i] = s
+    x[:] = xn
+
+
 @njit(cache=True)
 def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
     """:func:`_linear_rows` of a PID: :func:`_pid_step`'s arithmetic with its state in locals.
@@ -289,8 +310,7 @@ def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
     The same operations in the same order (so the same numbers, tested against
     :func:`_linear_rows`), ~2x faster: the signal state stays in registers, not in ``cs``.
     """
-    n = X.shape[1]
-    xn = np.empty(n)
+    xn = np.empty(X.shape[1])
     al, kp, ki, kd, lim = cp[_ALPHA], cp[_KP], cp[_KI], cp[_KD], cp[_LIM]
     delayed = cp[_DELAY] != 0.0
     for m in rows:
@@ -303,9 +323,7 @@ def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
         v, e1, d1, u1, u2, held = cs[_V], cs[_E1], cs[_D1], cs[_U], cs[_U2], cs[_UH]
         g0, g1, g2 = cs[_G], cs[_G + 1], cs[_G + 2]
         for k in range(k0[m], k1[m]):
-            y = dd * u_held
-            for i in range(n):
-                y += c[i] * x[i]
+            y = _plant_output(c, dd, x, u_held)
             ym = y + NOISE[m, k]
             e = R[m, k] - ym
             d = al * d1 + (1.0 - al) * (e - e1)
@@ -320,12 +338,7 @@ def _pid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, Y, U, E, G):
             else:
                 u = uc
             uin = u + DIST[m, k]
-            for i in range(n):
-                s = b[i] * uin
-                for j in range(n):
-                    s += a[i, j] * x[j]
-                xn[i] = s
-            x[:] = xn
+            _plant_step(a, b, x, xn, uin)
             Y[m, k], U[m, k], E[m, k] = y, u, e
             G[m, k, 0], G[m, k, 1], G[m, k, 2] = g0, g1, g2
             u_held = u
@@ -422,8 +435,7 @@ def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, 
     """:func:`_linear_rows` of a BP-PID: :func:`_bppid_step`'s :func:`_learn` and
     :func:`_bppid_output` with the settings read once (the same numbers, tested against the
     per-sample :func:`_generic_rows`; ~1.5x faster)."""
-    n = X.shape[1]
-    xn = np.empty(n)
+    xn = np.empty(X.shape[1])
     h = int(cp[_HID])
     scratch = np.empty(max(1, h))
     lim, scale, al = cp[_LIM], cp[_SCALE], cp[_ALPHA]
@@ -441,9 +453,7 @@ def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, 
         else:
             u_held = 0.0 if delayed else cs[_U]
         for k in range(k0[m], k1[m]):
-            y = dd * u_held
-            for i in range(n):
-                y += c[i] * x[i]
+            y = _plant_output(c, dd, x, u_held)
             ym = y + NOISE[m, k]
             r = R[m, k]
             e = r - ym
@@ -458,12 +468,7 @@ def _bppid_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, 
             else:
                 u = uc
             uin = u + DIST[m, k]
-            for i in range(n):
-                s = b[i] * uin
-                for j in range(n):
-                    s += a[i, j] * x[j]
-                xn[i] = s
-            x[:] = xn
+            _plant_step(a, b, x, xn, uin)
             Y[m, k], U[m, k], E[m, k] = y, u, e
             G[m, k, 0], G[m, k, 1], G[m, k, 2] = cs[_G], cs[_G + 1], cs[_G + 2]
             u_held = u
@@ -481,8 +486,7 @@ def _linear_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y,
 def _generic_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y, U, E, G):
     """The rows sample by sample through :func:`controller_step` (what :func:`_pid_rows` and
     :func:`_bppid_rows` specialise; the tests hold them to it bit for bit)."""
-    n = X.shape[1]
-    xn = np.empty(n)
+    xn = np.empty(X.shape[1])
     scratch = np.empty(max(1, int(cp[_HID])))
     for m in rows:
         x, cs, w, vel = X[m], CS[m], W[m], VEL[m]
@@ -492,18 +496,11 @@ def _generic_rows(A, B, C, D, X, R, NOISE, DIST, k0, k1, rows, cp, CS, W, VEL, Y
         else:
             u_held = 0.0 if cp[_DELAY] != 0.0 else cs[_U]
         for k in range(k0[m], k1[m]):
-            y = dd * u_held
-            for i in range(n):
-                y += c[i] * x[i]
+            y = _plant_output(c, dd, x, u_held)
             ym = y + NOISE[m, k]
             u = controller_step(cp, cs, w, vel, scratch, R[m, k], ym)
             uin = u + DIST[m, k]
-            for i in range(n):
-                s = b[i] * uin
-                for j in range(n):
-                    s += a[i, j] * x[j]
-                xn[i] = s
-            x[:] = xn
+            _plant_step(a, b, x, xn, uin)
             Y[m, k], U[m, k], E[m, k] = y, u, R[m, k] - ym
             G[m, k, 0], G[m, k, 1], G[m, k, 2] = cs[_G], cs[_G + 1], cs[_G + 2]
             u_held = u
