@@ -111,7 +111,7 @@ def predictions(
     tune : hydrocli.artefacts.Artefact
         The tune artefact (``results["model"]``: num, den, source).
     controllers : dict
-        Name -> controller as the bench ran it (copied; not changed).
+        Name -> controller as the bench will start it (copied; not changed).
     command : numpy.ndarray
         The bench's force profile per sample [N].
     starts : numpy.ndarray
