@@ -406,7 +406,7 @@ def margins_on_grid_many(
     list of list of (float, float)
         Per controller, the gain margin [dB] and phase margin [deg] of each plant.
     """
-    stable = [
+    stable: list[list[bool]] = [
         np.all(
             np.abs(np.linalg.eigvals(_closed_loop_matrices(plants, pid))) < 1.0 - 1e-9, axis=1
         ).tolist()
