@@ -137,7 +137,8 @@ def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
     import control
 
     from hydrocli import artefacts
-    from hydrocli.control.pid import discretise_plant, simulate_loop
+    from hydrocli.control.closed_loop import simulate_loop
+    from hydrocli.control.pid import discretise_plant
     from hydrocli.control.store import load_controllers
 
     ident = artefacts.read(out / "identify.h5", "identify")

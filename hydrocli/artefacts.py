@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import csv
+import errno
 import hashlib
+import io
 import json
 import os
 import re
@@ -24,15 +27,19 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, cast
+from typing import Any, cast
+
+import h5py
+import matplotlib
+import numpy as np
+import pandas as pd
+import scipy.io
+import yaml
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 
 from hydrocli import __version__, interrupts, state
-from hydrocli.errors import ArtefactError, HydroError, LockError
+from hydrocli.errors import ArtefactError, EnvironmentFailure, HydroError, InputError, LockError
 from hydrocli.outputs import Dataset, StageOutput
-
-if TYPE_CHECKING:  # imported where used: status and a no-op run open no artefact
-    import h5py
-    import numpy as np
 
 __all__ = [
     "Artefact",
@@ -148,7 +155,6 @@ def canonical_json(obj: Any) -> str:
 
 
 def _json(o: Any) -> Any:
-    import numpy as np
 
     if isinstance(o, np.generic):
         return o.item()
@@ -202,7 +208,6 @@ def digest(path: Path) -> str:
 
 
 def _ascii(s: str) -> np.bytes_:
-    import numpy as np
 
     b = s.encode("ascii", "backslashreplace")
     # indexing a 0-d bytes array gives its np.bytes_ scalar (numpy types it as an array)
@@ -210,7 +215,6 @@ def _ascii(s: str) -> np.bytes_:
 
 
 def _as_array(value: Any) -> np.ndarray:
-    import numpy as np
 
     arr = np.asarray(value)
     if arr.dtype.kind == "U" or (arr.dtype == object and arr.size and isinstance(arr.flat[0], str)):
@@ -229,7 +233,6 @@ def _content_digest(
 ) -> str:
     """SHA-256 over every dataset (name, dtype, shape, bytes, units, description) and every
     root attribute but the digest itself, so one changed digit anywhere is detected."""
-    import numpy as np
 
     h = hashlib.sha256()
     for name in sorted(arrays):
@@ -287,14 +290,12 @@ def _errno(exc: OSError) -> int | None:
     """The errno of an OSError, also when HDF5 only spells it in the message."""
     if exc.errno:
         return exc.errno
-    import re
 
     m = re.search(r"errno = (\d+)", str(exc))
     return int(m.group(1)) if m else None
 
 
 def _env_failure(exc: OSError, path: Path) -> Exception:
-    from hydrocli.errors import EnvironmentFailure
 
     return EnvironmentFailure(io_message(exc, path, "cannot write"))
 
@@ -413,7 +414,6 @@ class PendingArtefact:
 
 
 def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
-    import h5py
 
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
     labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
@@ -515,7 +515,6 @@ def read(path: Path, stage: str | None = None) -> Artefact:
 
 
 def _read(path: Path, stage: str | None) -> Artefact:
-    import h5py
 
     raw: dict[str, np.ndarray] = {}
     labels: dict[str, tuple[str, str]] = {}
@@ -660,7 +659,6 @@ def _json_object(text: str) -> dict[str, Any]:
 def _collect(
     path: Path, name: str, obj: Any, raw: dict, labels: dict[str, tuple[str, str]]
 ) -> None:
-    import h5py
 
     if name.split("/")[0] == RESULTS_DATASET.split("/")[0] or not isinstance(obj, h5py.Dataset):
         return
@@ -681,7 +679,6 @@ def _label(v: Any) -> str:
 
 
 def _decode(v: Any) -> Any:
-    import numpy as np
 
     if isinstance(v, bytes | np.bytes_):
         return v.decode("ascii")
@@ -691,7 +688,6 @@ def _decode(v: Any) -> Any:
 
 
 def _decode_array(a: Any) -> Any:
-    import numpy as np
 
     if isinstance(a, np.ndarray) and a.dtype.kind == "S":
         return np.char.decode(a, "ascii")
@@ -753,9 +749,6 @@ def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 110, salt: str = "hydroc
     -------
     bytes
     """
-    import io
-
-    import matplotlib
 
     lay_out_once(fig, dpi)
     buf = io.BytesIO()
@@ -779,8 +772,6 @@ def lay_out_once(fig: Any, dpi: int = 110) -> None:
     dpi : int, optional
         Resolution the layout is computed at [dots per inch].
     """
-    import matplotlib
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     if not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
@@ -922,9 +913,6 @@ def read_table(path: Path) -> Any:
     hydrocli.errors.InputError
         If the file is missing or cannot be parsed as CSV.
     """
-    import pandas as pd
-
-    from hydrocli.errors import InputError
 
     try:
         dialect = _csv_dialect(path)
@@ -943,9 +931,6 @@ def read_table(path: Path) -> Any:
 def _csv_dialect(path: Path) -> dict[str, Any]:
     """``pandas.read_csv`` keywords for this file's dialect (see :func:`read_table`); refuse
     a header naming a column twice (pandas would rename the second ``x.1``)."""
-    import csv
-
-    from hydrocli.errors import InputError
 
     skip = 0
     with open(path, newline="", encoding="utf-8", errors="replace") as f:
@@ -1032,7 +1017,6 @@ class OutputLock:
 
 
 def _open_lock_file(path: Path) -> int:
-    from hydrocli.errors import EnvironmentFailure
 
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -1049,8 +1033,6 @@ def _open_lock_file(path: Path) -> int:
 
 def _try_flock(fd: int, path: Path) -> bool:
     import fcntl
-
-    from hydrocli.errors import EnvironmentFailure
 
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -1075,7 +1057,6 @@ def _same_file(fd: int, path: Path) -> bool:
 
 
 def _owner_record() -> dict[str, Any]:
-    from datetime import UTC, datetime
 
     return {
         "pid": os.getpid(),
@@ -1222,7 +1203,6 @@ def io_message(exc: OSError, path: Path | str, what: str) -> str:
     -------
     str
     """
-    import errno
 
     hints = {
         errno.EROFS: "the file system is read-only; use --output on a writable folder",
@@ -1266,7 +1246,6 @@ class Recording:
     """
 
     def __init__(self, path: Path, attrs: dict[str, Any] | None = None, chunk: int = 1024):
-        import h5py
 
         self.path = Path(path)
         self.where = str(self.path)
@@ -1316,7 +1295,6 @@ class Recording:
         ArtefactError
             If the recording is already closed.
         """
-        import numpy as np
 
         if self.f is None:
             raise ArtefactError(f"{self.path}: recording already closed")
@@ -1422,7 +1400,6 @@ def keep_real_bench_recording(path: Path) -> Path | None:
     Path or None
         Where the old recording now is, or None if there was none to keep.
     """
-    import h5py
 
     path = Path(path)
     try:
@@ -1452,7 +1429,6 @@ def read_recording(path: Path) -> dict[str, Any]:
     ArtefactError
         If the file is missing or not a hydrocli recording.
     """
-    import h5py
 
     try:
         with h5py.File(path, "r") as f:
@@ -1489,9 +1465,6 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
     InputError
         If the file is missing or cannot be parsed.
     """
-    import h5py
-
-    from hydrocli.errors import InputError
 
     path = Path(path)
     if not path.is_file():
@@ -1513,7 +1486,6 @@ def read_signals(path: Path) -> dict[str, np.ndarray]:
 def _imported_column(path: Path, name: str, obj: Any, cols: dict[str, np.ndarray]) -> None:
     """Collect a 1-D dataset of an imported file; never read data stored outside the file
     (external storage, virtual datasets: an untrusted recording could point at any file)."""
-    import h5py
 
     if not isinstance(obj, h5py.Dataset) or obj.ndim != 1:
         return
@@ -1547,7 +1519,6 @@ def confine(path: Path, root: Path) -> Path:
     EnvironmentFailure
         Naming the link to remove.
     """
-    from hydrocli.errors import EnvironmentFailure
 
     top = Path(root).resolve()
     if path.is_symlink():
@@ -1604,9 +1575,6 @@ def read_yaml(path: Path) -> Any:
     hydrocli.errors.InputError
         If the file is missing or cannot be parsed.
     """
-    import yaml
-
-    from hydrocli.errors import InputError
 
     try:
         return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
@@ -1640,7 +1608,6 @@ def write_mat(path: Path, variables: dict[str, Any]) -> None:
     variables : dict
         MATLAB variable name -> value.
     """
-    import scipy.io
 
     with _atomic(path) as tmp:
         with open(tmp, "wb") as f:
@@ -1682,7 +1649,6 @@ def hdf5_format(path: Path) -> str | None:
     -------
     str or None
     """
-    import h5py
 
     try:
         with h5py.File(path, "r") as f:

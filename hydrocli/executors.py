@@ -52,6 +52,7 @@ from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wai
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
+import numba
 from pydantic import ValidationError
 
 from hydrocli.errors import EXIT_FAILED, HydroError, InputError
@@ -208,7 +209,6 @@ def _run_batch(fn: Callable[[Any], Any], batch: Any, threads: int | None) -> Any
     """
     if threads is None or "numba" not in sys.modules:
         return fn(batch)
-    import numba
 
     previous = numba.get_num_threads()
     # numba.config sets its attributes from the environment at import time (untyped)

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from hydrocli import artefacts
 from hydrocli.errors import InputError
@@ -291,7 +292,6 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     hydrocli.errors.InputError
         If ``folder`` exists and is not a folder.
     """
-    import pandas as pd
 
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: exists and is not a folder (CSV export writes a folder)")

@@ -42,7 +42,8 @@ from collections import deque
 from pathlib import Path
 from typing import IO, Any
 
-from hydrocli import artefacts
+from hydrocli import artefacts, stages
+from hydrocli.stages.plotting import ZOOMABLE
 
 __all__ = [
     "ENABLED",
@@ -87,7 +88,6 @@ def wanted_formats(
     dict of str to tuple of str
         Figure name -> formats, PNG first.
     """
-    from hydrocli.stages.plotting import ZOOMABLE
 
     zoomable = ZOOMABLE.get(stage, ())
     return {
@@ -457,7 +457,6 @@ def _answer(request: tuple[Any, ...]) -> Any:
         _, fig, formats, salt = request
         return _draw(fig, formats, salt)
     _, stage, path, destination, extra = request
-    from hydrocli import stages
 
     art = artefacts.read(Path(path), stage)
     art.path = Path(destination)
@@ -470,8 +469,6 @@ def _serve() -> None:
     """The helper's loop: a pickled request in (:func:`_answer`), its bytes (or why not) out."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the parent acts
     inp, out = sys.stdin.buffer, sys.stdout.buffer
-    import matplotlib.backends.backend_agg  # noqa: F401 - what every figure needs, loaded now
-    import matplotlib.figure  # noqa: F401
 
     out.write(_READY)
     out.flush()

@@ -18,12 +18,11 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol
+
+import numpy as np
 
 from hydrocli.manifest import Bench, ControllerConfig
-
-if TYPE_CHECKING:
-    import numpy as np
 
 __all__ = [
     "Dataset",
@@ -110,7 +109,6 @@ def check(
     ValueError
         If ``kind`` is neither ``"<="`` nor ``">="``.
     """
-    import numpy as np
 
     if kind not in ("<=", ">="):
         raise ValueError(f"check {name!r}: kind must be '<=' or '>=', got {kind!r}")
@@ -453,7 +451,6 @@ class StageContext:
         -------
         numpy.random.Generator
         """
-        import numpy as np
 
         words = [self.stage, *map(str, stream)]
         digest = hashlib.sha256("/".join(words).encode()).digest()

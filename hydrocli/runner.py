@@ -10,6 +10,7 @@ and the versions of numpy, scipy, control, numba and h5py (:mod:`hydrocli.source
 from __future__ import annotations
 
 import contextlib
+import shutil
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -506,7 +507,6 @@ def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Pat
     hydrocli.errors.ArtefactError
         If one is missing or corrupt in ``folder``, or here already with other bytes.
     """
-    import shutil
 
     copied = []
     for name in upstream(manifest, chosen):

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from matplotlib.figure import Figure
+
 from hydrocli import artefacts
 from hydrocli.compare import artefact_files
 from hydrocli.errors import InputError
@@ -206,7 +208,6 @@ def trend_figure(table: RunsTable) -> Any:
     hydrocli.errors.InputError
         If no chosen key is numeric.
     """
-    from matplotlib.figure import Figure
 
     numeric = [
         k

@@ -20,6 +20,7 @@ import os
 import re
 import sys
 from collections.abc import Iterable
+from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -60,7 +61,6 @@ def library_versions() -> dict[str, str]:
     known = state.lookup_files(key, f"library-versions:{kind}", sig)
     if isinstance(known, dict):
         return {str(k): str(v) for k, v in known.items()}
-    from importlib import metadata
 
     out: dict[str, str] = {}
     for dist in LIBRARIES:

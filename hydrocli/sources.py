@@ -17,16 +17,19 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+import numpy as np
 
 from hydrocli import artefacts, executors, stages
+from hydrocli.daq.serial_target import SerialTarget
+from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ExecutorSettings, Manifest
 from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
+from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages import physics
-
-if TYPE_CHECKING:
-    import numpy as np
+from hydrocli.stages.physics import plant_params
 
 __all__ = [
     "RunOptions",
@@ -129,14 +132,9 @@ def bench_target(
     opts = options or RunOptions()
     kind = opts.target or params.target
     if kind == "simulator":
-        from hydrocli.daq.target import SimulatorTarget
-        from hydrocli.plant.nonlinear import NonlinearPlant
-        from hydrocli.stages.physics import plant_params
-
         noise = bench.sensor.noise if params.force_noise is None else params.force_noise
         plant = NonlinearPlant(plant_params(bench, inputs))
         return SimulatorTarget(plant, rng, noise, params.pressure_noise, realtime=params.realtime)
-    from hydrocli.daq.serial_target import SerialTarget
 
     port = opts.port or params.port
     if not port:

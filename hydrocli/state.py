@@ -22,6 +22,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import sqlite3
 import threading
 import time
 from collections.abc import Iterable
@@ -89,7 +90,6 @@ def signature(path: Path) -> str | None:
 
 def _db() -> Any:
     """The open database of :func:`location`, or None when it is unusable."""
-    import sqlite3
 
     path = location()
     # a connection serves the process and thread that opened it (never a forked copy)
@@ -224,7 +224,6 @@ def record_files(key: str, kind: str, value: Any, sig: str | None) -> None:
 
 def _get(key: str, kind: str, sig: str | None) -> Any:
     """The value recorded under ``(key, kind)`` if it was recorded at signature ``sig``."""
-    import sqlite3
 
     db = _db()
     if sig is None or db is None:
@@ -240,7 +239,6 @@ def _get(key: str, kind: str, sig: str | None) -> Any:
 
 def _put(key: str, kind: str, sig: str, value: Any) -> None:
     """Record ``value`` under ``(key, kind)`` at signature ``sig`` (no database: nothing)."""
-    import sqlite3
 
     db = _db()
     if db is None:

@@ -11,15 +11,12 @@ from __future__ import annotations
 import math
 import re
 from functools import lru_cache
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated, Any
 
+import pint
 from pydantic import BeforeValidator, Field, WithJsonSchema
 
 __all__ = ["registry", "to_si", "Quantity", "limit"]
-
-
-if TYPE_CHECKING:
-    import pint
 
 
 @lru_cache(maxsize=1)
@@ -31,7 +28,6 @@ def registry() -> pint.UnitRegistry[Any]:
     pint.UnitRegistry
         Built on first call and cached.
     """
-    import pint  # only when a quantity carries a unit (pint takes ~0.5 s to load)
 
     ureg: pint.UnitRegistry[Any] = pint.UnitRegistry()
     ureg.define("rev = revolution")
@@ -84,7 +80,6 @@ def to_si(value: Any, unit: str) -> float:
     factor = _known_factor(m.group(2), unit)
     if factor is not None:
         return _finite(number * factor, value, unit)
-    import pint  # loaded by registry()
 
     ureg = registry()
     try:

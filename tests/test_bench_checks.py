@@ -115,7 +115,7 @@ def test_the_prediction_is_of_the_controller_the_bench_starts_with(tmp_path):
     """A learning BP-PID's bench run changes its weights in place: tune's prediction is made
     with the network tune exported (before the run), not with the one the run left behind."""
     from hydrocli.control.bppid import BPPID, model_jacobian
-    from hydrocli.control.pid import simulate_loop
+    from hydrocli.control.closed_loop import simulate_loop
     from hydrocli.control.store import load_controllers
     from hydrocli.daq.loop import run_loop
     from hydrocli.stages.bench import consistency

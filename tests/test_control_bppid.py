@@ -15,7 +15,7 @@ from hydrocli.control.bppid import (
     model_jacobian,
     online_gradient,
 )
-from hydrocli.control.pid import simulate_loop
+from hydrocli.control.closed_loop import simulate_loop
 
 SPAN = np.array([5.0, 0.5, 1.0])
 

@@ -4,6 +4,7 @@ import control
 import numpy as np
 import pytest
 
+from hydrocli.control.closed_loop import step_response
 from hydrocli.control.design import (
     closed_loop_matrix,
     closed_loop_stable,
@@ -12,7 +13,7 @@ from hydrocli.control.design import (
     optimise_pid,
     step_cost,
 )
-from hydrocli.control.pid import PID, discretise_plant, step_response
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench
@@ -71,8 +72,8 @@ def test_closed_loop_matrix_with_delay_has_the_feedback_poles():
 @pytest.mark.parametrize("delay", [0, 1])
 def test_noise_gain_is_the_simulated_output_noise(delay):
     """H2 norm from the Lyapunov equation vs the RMS of u in a long noisy simulation."""
+    from hydrocli.control.closed_loop import simulate_loop
     from hydrocli.control.design import noise_gain
-    from hydrocli.control.pid import simulate_loop
 
     pid = PID(9.0, 0.9, 0.2, TS, output_limit=1e9, derivative_filter=0.001, delay=delay)
     n = 40000

@@ -5,8 +5,9 @@ import pytest
 
 from hydrocli.control import design
 from hydrocli.control import design_kernels as dk
+from hydrocli.control.closed_loop import step_response
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_models, discretise_plant, step_response
+from hydrocli.control.pid import PID, discretise_models, discretise_plant
 from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench

@@ -6,7 +6,8 @@ import pytest
 
 from hydrocli.control import kernels
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-from hydrocli.control.pid import PID, discretise_plant, simulate_loop
+from hydrocli.control.closed_loop import simulate_loop
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import Interlocks, run_loop
 from hydrocli.daq.target import SimulatorTarget

@@ -4,7 +4,8 @@ import control
 import numpy as np
 import pytest
 
-from hydrocli.control.pid import PID, simulate_loop, step_response
+from hydrocli.control.closed_loop import simulate_loop, step_response
+from hydrocli.control.pid import PID
 from hydrocli.manifest import ControllerConfig
 from hydrocli.plant.linear import LinearModel, zoh
 

@@ -8,8 +8,9 @@ from pydantic import ValidationError
 
 from hydrocli import executors
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+from hydrocli.control.closed_loop import simulate_loop
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_plant, simulate_loop
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.robustness import (
     METRICS,
     TRUNCATE,

@@ -10,8 +10,9 @@ import pandas as pd
 import pytest
 
 from hydrocli import artefacts
+from hydrocli.control.closed_loop import step_response
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, step_response
+from hydrocli.control.pid import PID
 from hydrocli.doe import arrays, responses
 from hydrocli.errors import InputError
 from hydrocli.executors import get_executor

@@ -249,7 +249,7 @@ def test_a_bench_with_every_volt_doubled_adapts_alike_with_the_normalised_rate(n
     normalised rate gives the same adaptation (output x2, gains / 2, to rounding); an absolute
     eta adapts four times as fast there (e^2 x4, J x2, Kp span / 2)."""
     from hydrocli.control.bppid import model_jacobian
-    from hydrocli.control.pid import simulate_loop
+    from hydrocli.control.closed_loop import simulate_loop
 
     model, ts, s = (
         from_physical(from_bench(Bench()), valve_lag=True).tf(),

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from hydrocli.control.bppid import BPPID
-from hydrocli.control.pid import PID, simulate_loop
+from hydrocli.control.closed_loop import simulate_loop
+from hydrocli.control.pid import PID
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages import tune

@@ -23,8 +23,11 @@ import control
 import numpy as np
 from scipy import optimize
 
+from hydrocli.control import design_kernels as dk
+from hydrocli.control.closed_loop import step_response
+from hydrocli.control.design_kernels import grid_margins_many, noise_gain_estimate
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, discretise_plant, step_response
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.plant.linear import LinearModel, zoh
 
 __all__ = [
@@ -454,7 +457,6 @@ def _margins_compiled(
     plants: Sequence[tuple], pids: Sequence[PID], points: int, stable: list[list[bool]]
 ) -> list[list[tuple[float, float]]]:
     """:func:`margins_on_grid_many` in the compiled kernel, per sample time."""
-    from hydrocli.control.design_kernels import grid_margins_many
 
     out: list[list[tuple[float, float]]] = [[] for _ in pids]
     for ts in dict.fromkeys(pid.sample_time for pid in pids):
@@ -582,7 +584,6 @@ def step_cost(
     float
         The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
-    from hydrocli.control import design_kernels as dk
 
     model = discretise_plant(model, pid.sample_time)
     if type(pid) is PID:  # compiled: the loop's matrix, step response and metrics at once
@@ -626,7 +627,6 @@ def _noise_excess(plant: tuple, pid: PID, M: np.ndarray, limit: float) -> float:
     near or beyond the limit the penalty uses :func:`noise_gain`'s own numbers, so the cost
     is the reference's bit for bit.
     """
-    from hydrocli.control.design_kernels import noise_gain_estimate
 
     kp, ki, kd = pid.gains
     a = pid.alpha

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from hydrocli.control.kernels import _ALPHA, _DELAY, _KD, _KI, _KP, _linear_rows
+from hydrocli.control.kernels import _ALPHA, _DELAY, _KD, _KI, _KP, _linear_rows, pack
 from hydrocli.control.metrics import StepMetrics, _tail_len
 
 __all__ = [
@@ -376,7 +376,6 @@ def pid_cost_terms(
 def _step_args(plant: tuple, pid: Any, amplitude: float, duration: float) -> tuple:
     """The compiled step response's arguments (the plant as a batch of one, the packed PID
     from rest, reference, times, tail) and the plant's state size."""
-    from hydrocli.control.kernels import pack
 
     ts = pid.sample_time
     n = int(round(duration / ts)) + 1
@@ -399,7 +398,7 @@ def pid_step_metrics(
     """Metrics of a PID's closed-loop step response from rest, compiled.
 
     The numbers of ``step_metrics(t, y, r=amplitude, u=u)`` on
-    :func:`~hydrocli.control.pid.step_response` ``(plant, pid, amplitude, duration)``, bit
+    :func:`~hydrocli.control.closed_loop.step_response` ``(plant, pid, amplitude, duration)``, bit
     for bit (the same compiled loop, the metrics as :func:`step_metrics_rows`), without the
     Python around them: the optimiser's cost evaluates it thousands of times.
 

@@ -32,6 +32,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID, map_state
 from hydrocli.plant import nonlinear as nl
 
 __all__ = [
@@ -107,8 +109,6 @@ def pack(controller: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
         Settings, signal state, flat weights ``W1, b1, W2, b2`` and their momentum (empty
         for a PID).
     """
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
 
     if type(controller) is PID:
         cp = np.zeros(N_CP)
@@ -192,7 +192,6 @@ def unpack(controller: Any, cs: np.ndarray, w: np.ndarray, vel: np.ndarray) -> N
     cs, w, vel : ndarray
         Signal state, weights and momentum as :func:`pack` lays them out.
     """
-    from hydrocli.control.pid import PID
 
     if type(controller) is PID:
         controller.set_state((cs[_V], cs[_E1], cs[_D1]))
@@ -557,10 +556,9 @@ def simulate_batch(
     -------
     dict
         ``y, u, e`` ``(rows, samples)``, ``gains`` ``(rows, samples, 3)`` as
-        :func:`~hydrocli.control.pid.simulate_loop`, and ``state``: the packed
+        :func:`~hydrocli.control.closed_loop.simulate_loop`, and ``state``: the packed
         ``(cs, w, vel)`` rows at the end (for :func:`unpack`).
     """
-    from hydrocli.control.pid import map_state
 
     rows = len(plants)
     n = np.shape(r)[-1]

@@ -10,6 +10,7 @@ jumps there).  It lives in control/, not plant/, because it closes the loop with
 
 from __future__ import annotations
 
+import control
 import numpy as np
 from scipy.integrate import solve_ivp
 
@@ -149,7 +150,6 @@ def closed_loop_nlsys(
     numpy.ndarray
         Force per sample [N].
     """
-    import control
 
     kw = {"rtol": rtol, "atol": rtol * state_scale()}
     systems: dict[str, control.NonlinearIOSystem] = {}

@@ -30,16 +30,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from functools import partial
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli.control import kernels
+from hydrocli.control.design import margins_on_grid_many
+from hydrocli.control.design_kernels import step_metrics_rows
+from hydrocli.control.pid import PID, discretise_models
 from hydrocli.manifest import Strict
 from hydrocli.plant.linear import PARAMETERS, LinearModel
-
-if TYPE_CHECKING:  # imported where used (light imports)
-    import numpy as np
-
 
 __all__ = [
     "RobustnessSettings",
@@ -137,7 +138,6 @@ def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.n
     numpy.ndarray
         ``1 + z * spread`` per draw and parameter (z truncated normal or uniform in [-1, 1]).
     """
-    import numpy as np
 
     s = np.array(list(settings.spreads.values()))
     shape = (settings.draws, s.size)
@@ -184,7 +184,6 @@ def draw_covariance(
     ValueError
         If the covariance is not finite or not positive semi-definite.
     """
-    import numpy as np
 
     values = np.asarray(values, dtype=float)
     cov = np.asarray(cov, dtype=float) * scale**2
@@ -246,12 +245,6 @@ def evaluate_batch(
         controllers; NaN for a BP-PID and for an unstable loop), in the order of
         :data:`METRICS`.
     """
-    import numpy as np
-
-    from hydrocli.control import kernels
-    from hydrocli.control.design import margins_on_grid_many
-    from hydrocli.control.design_kernels import step_metrics_rows
-    from hydrocli.control.pid import PID, discretise_models
 
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
@@ -316,7 +309,6 @@ def monte_carlo(
     factors : ndarray (draws, parameters)
     values : ndarray (draws, controllers, metrics)
     """
-    import numpy as np
 
     names, factors = drawn if drawn is not None else (settings.spreads, draw_factors(settings, rng))
     fn = partial(
@@ -332,7 +324,6 @@ def monte_carlo(
 
 
 def _stats(x: np.ndarray) -> dict[str, float | None]:
-    import numpy as np
 
     ok = x[np.isfinite(x)]
     if ok.size == 0:
@@ -364,7 +355,6 @@ def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, A
         Controller -> metric -> statistics (median, percentiles; ``None`` where undefined),
         plus ``settled_fraction`` and the number of ``diverged`` draws.
     """
-    import numpy as np
 
     keys = list(METRICS)
     out: dict[str, dict[str, Any]] = {}

@@ -52,6 +52,8 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import Plant, sensor_noise
+from hydrocli.errors import InputError
+from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.plant.params import PlantParams
 
 __all__ = [
@@ -962,8 +964,6 @@ def run_emulator(
     InputError
         For a bad fault switch or link choice (one line naming it).
     """
-    from hydrocli.errors import InputError
-    from hydrocli.plant.nonlinear import NonlinearPlant
 
     if pty == bool(tcp):
         raise InputError("daq-emulator: give exactly one of --pty or --tcp HOST:PORT")

@@ -28,6 +28,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hydrocli.control import kernels
+from hydrocli.control.closed_loop import _has_kernel
 from hydrocli.daq.target import DAQFault, Reading, Target
 from hydrocli.errors import DAQError, HydroError, Interrupted
 
@@ -733,12 +735,6 @@ class _Run:
             self.last_seq, self.t_prev = s.seq, t_rx
 
 
-def _has_kernel(controller: Any) -> bool:
-    from hydrocli.control.pid import _has_kernel
-
-    return _has_kernel(controller)
-
-
 def _compiled_samples(
     target: Any,
     controller: Any,
@@ -753,7 +749,6 @@ def _compiled_samples(
 
     Same rows, interlocks and trip messages; signals are seen between blocks.
     """
-    from hydrocli.control import kernels
 
     packed = kernels.pack(controller)
     limits = np.array(

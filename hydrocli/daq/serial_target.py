@@ -26,6 +26,8 @@ from typing import Any
 
 import serial
 
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
 from hydrocli.daq.target import DAQFault, Reading
 from hydrocli.errors import DAQError
@@ -443,8 +445,6 @@ def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.Bp
         For an online-learning BP-PID (its learning step is not part of the protocol: it runs
         host-run only) or a controller of another kind.
     """
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
 
     if isinstance(controller, PID):
         c = controller

@@ -23,8 +23,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from hydrocli.control import kernels
 from hydrocli.daq.protocol import FLAG_HELD, FLAG_SAFE, Configure, FaultCode
 from hydrocli.errors import DAQError
+from hydrocli.plant.nonlinear import substeps
 
 
 class DAQFault(DAQError):
@@ -298,7 +300,6 @@ class SimulatorTarget:
         sensor_gain : float
             K_fF [V/N]: the controller works in sensor volts.
         """
-        from hydrocli.control import kernels
 
         if getattr(controller, "learning", False):
             raise DAQError(
@@ -358,7 +359,6 @@ class SimulatorTarget:
 
     def _device_tick(self, s: dict[str, float], n: np.ndarray, period: float) -> Reading:
         """One tick of the device-run loop (the emulator's ``Device._control``)."""
-        from hydrocli.control import kernels
 
         cp, cs, w, vel, scratch, table, kf = self._device  # type: ignore[misc]
         cfg = self.cfg
@@ -436,8 +436,6 @@ class SimulatorTarget:
             The recorded rows (:data:`hydrocli.control.kernels.BENCH_COLUMNS`); fewer than
             ``count`` when the last one tripped an interlock (the controller was not run on it).
         """
-        from hydrocli.control import kernels
-        from hydrocli.plant.nonlinear import substeps
 
         if self.cfg is None:
             raise RuntimeError("configure() and start() before run_compiled()")

@@ -7,19 +7,18 @@ that validating an orthogonal stage's design needs only :mod:`hydrocli.doe.array
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    from hydrocli.doe.analysis import Anova, RangeAnalysis, anova, range_analysis
-    from hydrocli.doe.arrays import (
-        Array,
-        assign,
-        catalogue,
-        get,
-        is_orthogonal,
-        names,
-        smallest_fitting,
-    )
+from hydrocli.doe.analysis import Anova, RangeAnalysis, anova, range_analysis
+from hydrocli.doe.arrays import (
+    Array,
+    assign,
+    catalogue,
+    get,
+    is_orthogonal,
+    names,
+    smallest_fitting,
+)
 
 _HOME = {
     "Anova": "analysis",

@@ -17,10 +17,9 @@ from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:
-    import numpy as np
+import numpy as np
+import pyDOE3
 
 __all__ = [
     "LEVELS",
@@ -103,7 +102,6 @@ def column_levels(table: np.ndarray) -> tuple[int, ...]:
     -------
     tuple of int
     """
-    import numpy as np
 
     return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
 
@@ -128,7 +126,6 @@ def standard_name(runs: int, levels: Sequence[int]) -> str:
 
 def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
     """Replace an (a*b)-level first column by an a-level and a b-level column."""
-    import numpy as np
 
     col = table[:, 0]
     return np.column_stack([col // b, col % b, table[:, 1:]])
@@ -137,8 +134,6 @@ def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
 @lru_cache(maxsize=1)
 def catalogue() -> dict[str, Array]:
     """All offered arrays, smallest first, keyed by standard name."""
-    import numpy as np
-    import pyDOE3
 
     found: dict[str, Array] = {}
     for raw in pyDOE3.list_orthogonal_arrays():
@@ -331,7 +326,6 @@ def is_orthogonal(table: np.ndarray) -> bool:
     -------
     bool
     """
-    import numpy as np
 
     table = np.asarray(table)
     levels = column_levels(table)

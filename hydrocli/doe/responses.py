@@ -11,13 +11,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:  # imported where used: the flags and names load without python-control
-    from hydrocli.control.pid import PID
-    from hydrocli.plant.linear import LinearModel
+from hydrocli.control.closed_loop import step_response
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, discretise_plant
+from hydrocli.plant.linear import LinearModel
 
 __all__ = [
     "Runs",
@@ -71,7 +71,7 @@ def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
     """Largest |z| of the unsaturated closed loop around a ZOH plant ``(A, B, C, D)``.
 
     The loop's state is the plant state plus the controller's (v(k-1), e(k-1), d(k-1)); one
-    sample of Eq. 19 (as :func:`hydrocli.control.pid.simulate_loop` runs it) with r = 0 is a
+    sample of Eq. 19 (as :func:`hydrocli.control.closed_loop.simulate_loop` runs it) with r = 0 is a
     linear map z -> M z, built here column by column; the loop is stable iff max |eig M| < 1.
 
     Parameters
@@ -115,7 +115,6 @@ def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
     numpy.ndarray
         ``(runs,)``; a run is stable iff its value is below 1.
     """
-    from hydrocli.control.pid import PID, discretise_plant
 
     pid = PID.from_settings(controller)
     return np.array([pole_radius(discretise_plant(m, pid.sample_time), pid) for m in models])
@@ -136,7 +135,6 @@ def first_unstable(models: Sequence[LinearModel], controller: object) -> int | N
     int or None
         Its index in ``models``; None when every loop is stable.
     """
-    from hydrocli.control.pid import PID, discretise_plant
 
     pid = PID.from_settings(controller)
     for i, m in enumerate(models):
@@ -218,8 +216,6 @@ def simulate(
         Unstable runs have every response NaN; runs that never settle have a NaN settling
         time but keep the other responses (they are defined relative to the reference).
     """
-    from hydrocli.control.metrics import step_metrics
-    from hydrocli.control.pid import PID, discretise_plant, step_response
 
     pid = PID.from_settings(controller)
     ys, us, flags, radius = [], [], [], []

@@ -30,13 +30,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    import numpy as np
+import control
+import numpy as np
 
-    from hydrocli.control.pid import PID
-
+from hydrocli.control.design import loop_tf
+from hydrocli.control.pid import PID
 
 __all__ = [
     "RECORD_FACTOR",
@@ -137,10 +137,6 @@ def gain_crossover(num: np.ndarray, den: np.ndarray, pid: PID) -> float | None:
     float or None
         ``None`` if the loop gain never crosses 1 below the controller's Nyquist frequency.
     """
-    import control
-    import numpy as np
-
-    from hydrocli.control.design import loop_tf
 
     L = loop_tf(control.tf(num, den), pid)
     w = np.logspace(-3, np.log10(np.pi / pid.sample_time) - 1e-6, 4000)
@@ -168,8 +164,6 @@ def plant_facts(ss: Any, pid: PID) -> PlantFacts:
     -------
     PlantFacts
     """
-    import control
-    import numpy as np
 
     poles = np.linalg.eigvals(np.asarray(ss.A, float))
     tf = control.ss2tf(ss)

@@ -16,6 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
+from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.params import PlantParams
 
 __all__ = ["OperatingPoint", "at_supply", "at_relief", "at_operating_point"]
@@ -76,7 +77,6 @@ def at_supply(plant: PlantParams, supply: float, source: str, detail: str = "") 
     -------
     OperatingPoint
     """
-    from hydrocli.plant import nonlinear as nl
 
     cracking = float(nl.cracking_for_supply(plant, supply))
     return OperatingPoint(float(supply), cracking, source, detail)
@@ -98,7 +98,6 @@ def at_relief(plant: PlantParams, relief: float, source: str, detail: str = "") 
     -------
     OperatingPoint
     """
-    from hydrocli.plant import nonlinear as nl
 
     supply = float(nl.settled_supply_pressure(plant, relief))
     return OperatingPoint(supply, float(relief), source, detail)

@@ -13,14 +13,14 @@ G is then dimensionless (V/V).
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
-from typing import TYPE_CHECKING
 
+import control
+import numpy as np
+from scipy.optimize import fsolve
+
+from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.nonlinear import settled_supply_pressure
 from hydrocli.plant.params import PlantParams
-
-if TYPE_CHECKING:  # imported where used (light imports)
-    import control
-    import numpy as np
-
 
 __all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_point", "linearise"]
 
@@ -102,7 +102,6 @@ class LinearModel:
 
     def num_den(self) -> tuple[np.ndarray, np.ndarray]:
         """Numerator and denominator coefficients (highest power first)."""
-        import numpy as np
 
         num = self.gain * np.array([1.0 / self.omega_m**2, 2.0 * self.xi_m / self.omega_m, 1.0])
         # np.convolve is what np.polymul computes (without its poly1d wrapping: the Monte
@@ -117,7 +116,6 @@ class LinearModel:
 
     def tf(self) -> control.TransferFunction:
         """The model as a python-control transfer function."""
-        import control
 
         num, den = self.num_den()
         return control.tf(num, den)
@@ -172,12 +170,9 @@ def from_physical(
         K_ce = C_l + C_tp (null leakage of a critically centred valve plus cross leakage) plus,
         away from p_L = 0, the orifice term of Eq. 3 at the opening that holds p_L.
     """
-    import numpy as np
 
     p = params
     if p_s is None:
-        from hydrocli.plant.nonlinear import settled_supply_pressure
-
         p_s = float(settled_supply_pressure(p))
     if p_s <= abs(p_L):
         raise ValueError(f"supply pressure {p_s} Pa must exceed |p_L| = {abs(p_L)} Pa")
@@ -223,7 +218,6 @@ def zoh(sys: control.TransferFunction | control.StateSpace, dt: float) -> contro
     control.StateSpace
         The discrete system, sample time ``dt``.
     """
-    import control
 
     return control.c2d(control.ss(sys), dt, method="zoh")
 
@@ -255,7 +249,6 @@ def simulate_zoh(
     numpy.ndarray
         Output per sample, same length as ``u``.
     """
-    import numpy as np
 
     d = zoh(sys, dt)
     A, B, C, D = (np.asarray(m, dtype=float) for m in (d.A, d.B, d.C, d.D))
@@ -298,10 +291,6 @@ def operating_point(
     par : ndarray
         The packed parameter row used (with the chosen relief setting).
     """
-    import numpy as np
-    from scipy.optimize import fsolve
-
-    from hydrocli.plant import nonlinear as nl
 
     p = params
     p_s = p.p_relief if p_s is None else float(p_s)
@@ -349,10 +338,6 @@ def linearise(
         ``tau_v = 0`` it is comparable to :meth:`LinearModel.tf` of :func:`from_physical`
         plus the slow common-mode and supply-node poles the Eq. 12 structure leaves out.
     """
-    import control
-    import numpy as np
-
-    from hydrocli.plant import nonlinear as nl
 
     s0, cmd, par = operating_point(params, p_s, p_L)
     h = np.array([1e-7, 10.0, 10.0, 1e-9, 1e-8, 10.0])

@@ -17,6 +17,8 @@ from pathlib import Path
 
 from hydrocli import __version__, artefacts, sourcecode, stages
 from hydrocli.manifest import Manifest
+from hydrocli.report import claims, html, markdown
+from hydrocli.report.collect import collect, environment
 
 __all__ = ["Built", "build", "inputs_digest"]
 
@@ -109,8 +111,6 @@ def _kept(manifest: Manifest, dest: Path, digest: str) -> Built | None:
 
 
 def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
-    from hydrocli.report import html, markdown  # only to rebuild
-    from hydrocli.report.collect import collect
 
     with artefacts.read_once():  # states, sections and the paper audit read each one once
         report = collect(manifest)
@@ -121,8 +121,6 @@ def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
                 for n, f in sec.figure_files.items()
             }
     if report.claims:  # beside the report, before it: a stamped report implies them
-        from hydrocli.report import claims
-
         claims.write(dest, report.claims)
     counts: dict[str, int] = {}
     for c in report.comparisons:
@@ -174,7 +172,6 @@ def inputs_digest(manifest: Manifest) -> str:
     -------
     str
     """
-    from hydrocli.report.collect import environment
 
     h = hashlib.sha256(b"hydrocli-report-1\0")
 

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from hydrocli import paper
+from hydrocli.doe.optimum import judge_minimum
 from hydrocli.report.claims import (
     DASH,
     DIFFERS,
@@ -34,6 +35,7 @@ from hydrocli.report.paper_maths import (
     sensor_gain_with_g0,
     valve_coefficient_ratio,
 )
+from hydrocli.stages.pressure_sweep import fitted_minimum
 
 __all__: list[str] = []
 
@@ -238,8 +240,6 @@ def _check_fig3_optimum(ev: Evidence) -> Outcome:
 
 @_check
 def _check_fig3_polynomial_minimum(ev: Evidence) -> Outcome:
-    from hydrocli.doe.optimum import judge_minimum
-    from hydrocli.stages.pressure_sweep import fitted_minimum
 
     r = ev.r("pressure_sweep")
     p = np.asarray(ev.array("pressures"), float)

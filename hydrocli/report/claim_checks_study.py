@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from hydrocli import paper
+from hydrocli import doe, paper
 from hydrocli.report.claims import (
     DASH,
     DIFFERS,
@@ -58,7 +58,6 @@ def _check_table2_levels(ev: Evidence) -> Outcome:
 
 @_check
 def _check_table3_array(ev: Evidence) -> Outcome:
-    from hydrocli import doe
 
     r = ev.r("orthogonal")
     idx = np.array(

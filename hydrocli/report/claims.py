@@ -34,7 +34,9 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli import paper
+from hydrocli import artefacts, paper
+from hydrocli.errors import HydroError
+from hydrocli.report.spec import fmt
 
 __all__ = [
     "REPRODUCED",
@@ -143,8 +145,6 @@ class Evidence:
         -------
         Evidence
         """
-        from hydrocli import artefacts
-        from hydrocli.errors import HydroError
 
         results = {s.name: s.results for s in sections}
         sweep: dict[str, np.ndarray] = {}
@@ -253,7 +253,6 @@ def misprint_rows() -> list[list[str]]:
     -------
     list of list of str
     """
-    from hydrocli.report.spec import fmt
 
     def show(v: Any, unit: str) -> str:
         if v is None:
@@ -288,7 +287,6 @@ def write(folder: Path, rows: list[ClaimRow]) -> tuple[Path, Path]:
     -------
     csv_path, json_path : pathlib.Path
     """
-    from hydrocli import artefacts
 
     paths = (Path(folder) / CSV_NAME, Path(folder) / JSON_NAME)
     artefacts.write_text(paths[0], to_csv(rows))

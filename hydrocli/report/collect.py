@@ -7,15 +7,18 @@ one stage is missing or has changed its results.
 
 from __future__ import annotations
 
+import platform
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, runner, stages
+from hydrocli import __version__, artefacts, runner, sourcecode, stages
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
+from hydrocli.report import claims
 from hydrocli.report.sections import spec_for
 from hydrocli.report.spec import MISSING, PaperComparison, Table, compare, fmt, lookup
+from hydrocli.stages.plotting import ZOOMABLE
 
 __all__ = ["StageSection", "Report", "collect", "environment", "flatten", "paper_claims"]
 
@@ -189,16 +192,12 @@ def paper_claims(manifest: Manifest, sections: list[StageSection]) -> list[Any]:
     """
     if manifest.model.reference != "paper":
         return []
-    from hydrocli.report import claims
 
     return claims.evaluate(claims.Evidence.read(manifest.output_dir, sections))
 
 
 def environment() -> dict[str, str]:
     """Versions of Python and the numerical libraries (results can depend on them)."""
-    import platform
-
-    from hydrocli import sourcecode
 
     return {"python": platform.python_version(), **sourcecode.library_versions()}
 
@@ -272,7 +271,6 @@ def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
 def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[str, bytes]:
     """SVGs of the stage's zoomable figures: the figure folder's (the runner writes them), or
     drawn now from the artefact (a copied artefact, a folder from an older hydrocli)."""
-    from hydrocli.stages.plotting import ZOOMABLE
 
     names = [n for n in sec.figures if n in ZOOMABLE.get(sec.name, ())]
     out = {n: (folder / f"{n}.svg").read_bytes() for n in names if (folder / f"{n}.svg").is_file()}

@@ -13,6 +13,8 @@ from __future__ import annotations
 import base64
 from html import escape
 
+from hydrocli.report import overview
+from hydrocli.report.claims import SELF, misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import PaperComparison, Table
 
@@ -214,7 +216,6 @@ def _overview(report: Report) -> str:
 
 
 def _verdict(report: Report) -> str:
-    from hydrocli.report import overview
 
     v = overview.verdict(report.sections)
     cls = {overview.PASSED: "up-to-date", overview.FAILED: "fail"}.get(v.state, "stale")
@@ -225,7 +226,6 @@ def _verdict(report: Report) -> str:
 
 
 def _warnings(report: Report) -> str:
-    from hydrocli.report import overview
 
     found = overview.warnings(report.sections)
     if not found:
@@ -238,7 +238,6 @@ def _warnings(report: Report) -> str:
 
 
 def _chain(report: Report) -> str:
-    from hydrocli.report import overview
 
     rows = overview.chain(report.sections)
     if not rows:
@@ -277,7 +276,6 @@ def _comparison(report: Report) -> str:
 
 def _errata(report: Report) -> str:
     """The paper's misprints together, then every claim with this run's verdict."""
-    from hydrocli.report.claims import misprint_rows, verdict_counts
 
     mis = _table(
         ["where", "kind", "printed", "corrected", "why"],
@@ -311,7 +309,6 @@ def _errata(report: Report) -> str:
 
 def _verdict_badge(verdict: str) -> str:
     """A claim's verdict badge (the self-contradiction verdict gets a short class name)."""
-    from hydrocli.report.claims import SELF
 
     if verdict == SELF:
         return f'<span class="badge self-contradicted">{escape(verdict)}</span>'

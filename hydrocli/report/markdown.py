@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from hydrocli.report import overview
+from hydrocli.report.claims import misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import PaperComparison, Table
 
@@ -121,7 +123,6 @@ def render(report: Report) -> str:
 
 def _overview_checks(report: Report) -> list[str]:
     """The verdict, every failed check, and the operating pressure's chain."""
-    from hydrocli.report import overview
 
     v = overview.verdict(report.sections)
     out = [f"**Verdict: {v.state}** — {v.text}", ""]
@@ -140,7 +141,6 @@ def _overview_checks(report: Report) -> list[str]:
 
 def _errata(report: Report) -> list[str]:
     """The paper's misprints together, then every claim with this run's verdict."""
-    from hydrocli.report.claims import misprint_rows, verdict_counts
 
     counts = ", ".join(f"{n} {v}" for v, n in verdict_counts(report.claims).items())
     out = ["## Errata and claims", "", "**Misprints and inconsistencies**", ""]

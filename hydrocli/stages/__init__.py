@@ -18,10 +18,8 @@ import importlib
 import importlib.util
 import re
 from types import ModuleType
-from typing import TYPE_CHECKING
 
-if TYPE_CHECKING:  # not imported: --help loads no pydantic (manifest finds this registry)
-    from hydrocli.manifest import StageConfig
+from hydrocli.manifest import StageConfig
 
 __all__ = [
     "ORDER",

@@ -5,11 +5,10 @@ records drawn whole beside a zoomed window (a 10 s record at 1 kHz is solid ink 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    import numpy as np
-
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["ZOOMABLE", "active_end", "zoom_window", "whole_and_zoom"]
 
@@ -46,7 +45,6 @@ def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005)
     float
         Time [s].
     """
-    import numpy as np
 
     t = np.asarray(t, dtype=float)
     last = 0
@@ -111,7 +109,6 @@ def whole_and_zoom(
     -------
     matplotlib.figure.Figure
     """
-    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(11, 2.4 * len(panels) + 0.6), layout="constrained")
     axes = fig.subplots(len(panels), 2, squeeze=False, width_ratios=(3, 2))
@@ -137,7 +134,6 @@ def whole_and_zoom(
 
 def _fit_y(ax: Any, a: float, b: float) -> None:
     """Y limits from what the lines show inside [a, b]."""
-    import numpy as np
 
     lo, hi = np.inf, -np.inf
     for line in ax.get_lines():

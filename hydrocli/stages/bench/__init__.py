@@ -25,10 +25,18 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID
+from hydrocli.control.store import load_controllers
+from hydrocli.daq import protocol as P
+from hydrocli.daq.limits import watchdog_ms
+from hydrocli.daq.loop import COLUMNS, BackgroundSink, Interlocks, NullSink, run_loop, timing_stats
+from hydrocli.daq.serial_target import start_on_device
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.outputs import checks_failed
@@ -38,12 +46,6 @@ from hydrocli.stages.bench.figures import figures
 from hydrocli.stages.bench.summary import summary_markdown
 from hydrocli.stages.physics import reference_force
 from hydrocli.units import Duration, Force, Pressure, Quantity
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.daq import protocol as P
-    from hydrocli.daq.loop import Interlocks
 
 __all__ = ["REQUIRES", "Step", "Params", "command_profile", "run", "figures", "summary_markdown"]
 
@@ -167,7 +169,6 @@ class Params(StageConfig):
     @field_validator("watchdog", "supervisor_watchdog")
     @classmethod
     def _wire_watchdog(cls, v: float) -> float:
-        from hydrocli.daq.limits import watchdog_ms
 
         watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
         return v
@@ -202,7 +203,6 @@ def command_profile(
     starts : numpy.ndarray
         Index of the first sample of each segment, int.
     """
-    import numpy as np
 
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
@@ -240,7 +240,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.HydroError
         When an interlock trips or the link fails; the recording is then closed ``aborted``.
     """
-    from hydrocli.daq.loop import COLUMNS, NullSink, run_loop
 
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
@@ -328,7 +327,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
-    from hydrocli.control.pid import PID
 
     tune = ctx.inputs.get("tune")
     if tune is None:
@@ -347,7 +345,6 @@ def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
 
 
 def _load_controllers(tune: Any) -> dict[str, Any]:
-    from hydrocli.control.store import load_controllers
 
     return load_controllers(tune)
 
@@ -367,7 +364,6 @@ def _period(params: Params, controllers: dict[str, Any]) -> float:
 
 
 def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
-    from hydrocli.daq import protocol as P
 
     return P.Configure(
         rate=1.0 / period,
@@ -398,7 +394,6 @@ def _start(
         target.configure(cfg)
         target.start()
         return
-    from hydrocli.daq.serial_target import start_on_device
 
     target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
     if target.name == "simulator":
@@ -422,7 +417,6 @@ def _pressure_limit(params: Params, ctx: StageContext) -> float:
 
 
 def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
-    from hydrocli.daq.loop import Interlocks
 
     # generous: a general-purpose OS can deschedule a process for tens of ms (measured up to
     # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
@@ -441,7 +435,6 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
 
 
 def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
-    from hydrocli.daq.loop import BackgroundSink, NullSink
 
     factory = ctx.recorder
     if factory is None:
@@ -454,8 +447,6 @@ def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
 def _summary(
     res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
 ) -> dict[str, Any]:
-    from hydrocli.control.metrics import step_metrics
-    from hydrocli.daq.loop import timing_stats
 
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
     levels = []

@@ -20,43 +20,40 @@ Checks (:func:`hydrocli.outputs.check`):
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import control
+import numpy as np
+
+from hydrocli.control.closed_loop import simulate_loop
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.store import from_settings, settings_of
 from hydrocli.outputs import check
+from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
-
-if TYPE_CHECKING:
-    import numpy as np
+from hydrocli.stages.physics import plant_params
 
 __all__ = ["predictions", "predictions_of", "checks"]
 
 
 def _copy(ctrl: Any) -> Any:
-    from hydrocli.control.store import from_settings, settings_of
 
     return from_settings(settings_of(ctrl))
 
 
 def _tune_model(tune: Any) -> Any:
-    import control
-    import numpy as np
 
     m = tune.results["model"]
     return control.tf(np.asarray(m["num"], dtype=float), np.asarray(m["den"], dtype=float))
 
 
 def _linearised(ctx: StageContext, force: float) -> Any:
-    from hydrocli.plant.linear import from_physical
-    from hydrocli.stages.physics import plant_params
 
     p = plant_params(ctx.bench, ctx.inputs)
     return from_physical(p, p_L=force / p.A_p, valve_lag=True).tf()
 
 
 def _first_step(y: np.ndarray, u: np.ndarray, command: np.ndarray, starts: np.ndarray, ts: float):
-    import numpy as np
-
-    from hydrocli.control.metrics import step_metrics
 
     a = int(starts[1])
     b = int(starts[2]) if len(starts) > 2 else command.size
@@ -125,9 +122,6 @@ def predictions(
         Controller -> ``model`` (tune's model: ``source`` and step metrics) and
         ``linearised`` (the bench's linearisation at the first step's final load).
     """
-    import numpy as np
-
-    from hydrocli.control.pid import simulate_loop
 
     K_fF = ctx.bench.sensor.gain
     r = command * K_fF

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from matplotlib.figure import Figure
+
 from hydrocli.stages.bench.summary import _fmt
 
 __all__ = ["figures"]
@@ -22,7 +24,6 @@ def figures(artefact: Any) -> dict[str, Any]:
     dict of str to matplotlib.figure.Figure
         Figure name -> figure (force in N, valve command in V, time in s).
     """
-    from matplotlib.figure import Figure
 
     names = [n for n in artefact.results.get("controllers", {}) if f"{n}/t" in artefact]
     figs: dict[str, Any] = {}

@@ -25,20 +25,22 @@ plausible units) and turned into the same artefact.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, Literal
+from typing import Annotated, Any, Literal
 
+import numpy as np
 from pydantic import Discriminator, Field, Tag, model_validator
 
+from hydrocli import signals
 from hydrocli.errors import InputError
 from hydrocli.ident.design import NYQUIST_FACTOR, RECORD_FACTOR
 from hydrocli.manifest import MAX_SAMPLES, StageConfig, Strict, defaults
+from hydrocli.plant import nonlinear
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.datagen.design import record_checks, resolve
 from hydrocli.stages.datagen.figures import figures
 from hydrocli.stages.datagen.summary import summary_markdown
+from hydrocli.stages.physics import pid_settings, plant_params
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
-
-if TYPE_CHECKING:
-    import numpy as np
 
 __all__ = [
     "RandomSteps",
@@ -390,7 +392,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 def _excite(params: Any, t: np.ndarray, ctx: StageContext) -> np.ndarray:
     """The excitation of the resolved keys (every level and clock filled in)."""
-    from hydrocli import signals
 
     unit = "N" if params.configuration == "closed_loop" else "V"
     ex: Any = params.excitation
@@ -448,12 +449,6 @@ def decimation(sample_time: float, controller_time: float) -> int:
 
 
 def _simulated(params: Any, ctx: StageContext) -> StageOutput:
-    import numpy as np
-
-    from hydrocli import signals
-    from hydrocli.plant import nonlinear
-    from hydrocli.stages.datagen.design import record_checks, resolve
-    from hydrocli.stages.physics import pid_settings, plant_params
 
     plant = plant_params(ctx.bench, ctx.inputs)
     if params.supply_pressure is not None:
@@ -519,7 +514,6 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
-    import numpy as np
 
     recording = ctx.files.get(spec.file)  # read by the runner (hydrocli.sources)
     if recording is None:
@@ -575,7 +569,6 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
 
 
 def _column(cols: dict[str, Any], name: str, path: Path) -> np.ndarray:
-    import numpy as np
 
     if name not in cols:
         raise InputError(
@@ -603,7 +596,6 @@ def _force(x: np.ndarray, unit: str, ctx: StageContext) -> np.ndarray:
 
 
 def _check_time(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
-    import numpy as np
 
     steps = np.diff(t)
     bad = np.flatnonzero(steps <= 0)
@@ -640,7 +632,6 @@ def _check_length(t: np.ndarray, path: Path, spec: ImportSpec) -> None:
 
 
 def _check_plausible(y: np.ndarray, spec: ImportSpec, path: Path, ctx: StageContext) -> None:
-    import numpy as np
 
     limit = 10.0 * ctx.bench.sensor.range
     if np.max(np.abs(y)) > limit:
@@ -651,7 +642,6 @@ def _check_plausible(y: np.ndarray, spec: ImportSpec, path: Path, ctx: StageCont
 
 
 def _resample(t, u, y, cmd, ts):
-    import numpy as np
 
     grid = np.arange(t[0], t[-1] + 1e-12 * ts, ts)
     idx = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, t.size - 1)
@@ -674,13 +664,11 @@ _DESCRIPTIONS = {
 
 
 def _datasets(rec: dict[str, np.ndarray]) -> dict[str, Dataset]:
-    import numpy as np
 
     return {k: Dataset(np.asarray(v, float), *_DESCRIPTIONS[k]) for k, v in rec.items()}
 
 
 def _summary(rec: dict[str, np.ndarray], sample_time: float, how: dict) -> dict:
-    import numpy as np
 
     y, u = rec["y"], rec["u"]
     out = {

@@ -3,11 +3,11 @@ known, the experiment design against it)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    from matplotlib.figure import Figure
+from matplotlib.figure import Figure
 
+from hydrocli.stages.plotting import whole_and_zoom
 
 __all__ = ["figures"]
 
@@ -25,7 +25,6 @@ def figures(artefact: Any) -> dict[str, Figure]:
     dict of str to matplotlib.figure.Figure
         Figure name -> figure (force in kN, plant input in V, time in s).
     """
-    from hydrocli.stages.plotting import whole_and_zoom
 
     t = artefact["t"]
 

@@ -28,27 +28,28 @@ converge, the SVF model, with a warning -- an error under ``require_convergence`
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field, field_validator, model_validator
 
 from hydrocli.errors import InputError, StageError
+from hydrocli.ident.estimate import Estimate
+from hydrocli.ident.evaluate import Window, fit_table, simulate_window
+from hydrocli.ident.fit import residual_analysis
+from hydrocli.ident.model import GAIN_PARAMETERS, PlainTF, Structured
+from hydrocli.ident.oe import OutputErrorNLS
+from hydrocli.ident.preprocess import prepare
+from hydrocli.ident.svf import SVFLeastSquares
 from hydrocli.manifest import StageConfig, Strict, defaults, new_dict
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
+from hydrocli.stages.identify import audit
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params
 from hydrocli.units import AngularSpeed, Duration, Quantity
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.ident.estimate import Estimate
-    from hydrocli.ident.evaluate import Window
-    from hydrocli.ident.model import Structured
-
 
 __all__ = [
     "REQUIRES",
@@ -206,7 +207,6 @@ class Params(StageConfig):
     @field_validator("gain_parameter")
     @classmethod
     def _gain_known(cls, v: str | None) -> str | None:
-        from hydrocli.ident.model import GAIN_PARAMETERS
 
         if v is not None and v not in GAIN_PARAMETERS:
             raise ValueError(f"{v!r} does not move the static gain; use one of {GAIN_PARAMETERS}")
@@ -215,7 +215,6 @@ class Params(StageConfig):
     @field_validator("parameters")
     @classmethod
     def _known(cls, v: list[str] | None) -> list[str] | None:
-        from hydrocli.ident.model import GAIN_PARAMETERS
 
         if v is None:
             return v
@@ -260,8 +259,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.StageError
         If ``require_convergence`` is set and the output-error fit did not converge.
     """
-    from hydrocli.ident.evaluate import fit_table
-    from hydrocli.stages.identify import audit
 
     rec = _record(ctx)
     free, source, warnings = _free_parameters(params, ctx)
@@ -353,7 +350,6 @@ class Record:
 
 
 def _record(ctx: StageContext) -> Record:
-    import numpy as np
 
     dg = ctx.inputs["datagen"]
     K_fF = ctx.bench.sensor.gain
@@ -370,7 +366,6 @@ def _windows_of(params: Params, t: np.ndarray) -> tuple[tuple, tuple]:
 
 
 def _prepare(params: Params, t: np.ndarray, u: np.ndarray, y: np.ndarray):
-    from hydrocli.ident.preprocess import prepare
 
     est, val = _windows_of(params, t)
     try:
@@ -422,7 +417,6 @@ def _fit_unconfounded(
     orthogonal ranking and a manifest list name the more important one first); the fit is
     repeated with the others until no pair exceeds ``checks.max_parameter_correlation``.
     """
-    from hydrocli.ident.model import Structured
 
     limit = params.checks.max_parameter_correlation
     confounded: list[dict] = []
@@ -450,7 +444,6 @@ def _most_correlated(e: Estimate, limit: float) -> tuple[tuple[str, str], float]
 
     A non-finite correlation (rank-deficient Jacobian) counts as confounded.
     """
-    import numpy as np
 
     c = np.asarray(e.correlation, float)
     best: tuple[tuple[str, str], float] | None = None
@@ -485,7 +478,6 @@ def _models(structure, fits: Fits) -> dict:
 
 
 def _windows(rec: Record, prep, params: Params) -> dict[str, Window]:
-    from hydrocli.ident.evaluate import Window
 
     u, y, dt = rec.u, rec.y, rec.dt
     return {
@@ -523,10 +515,6 @@ def _model_and_fit_datasets(fits: Fits, windows: dict, params: Params) -> dict[s
 
 def _residuals(final_tf: tuple, windows: dict, params: Params, ds: dict) -> dict:
     """Residual tests of the final model on both windows (datasets added to ``ds``)."""
-    import numpy as np
-
-    from hydrocli.ident.evaluate import simulate_window
-    from hydrocli.ident.fit import residual_analysis
 
     resid = {}
     for name in ("estimation", "validation"):
@@ -576,9 +564,6 @@ def _checks(
     Returns ``(checks, not_evaluated)`` (CHECKS_CONVENTION); each entry of ``not_evaluated``
     has the check's ``name`` and the ``reason``.
     """
-    import numpy as np
-
-    from hydrocli.ident.model import GAIN_PARAMETERS
 
     c = params.checks
     src = "oe_nls" if fits.model_source == "oe_nls" else "svf_ls"
@@ -668,7 +653,6 @@ def _checks(
 
 def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) -> None:
     """Say so when the plain TF's coefficients are not determined by the data."""
-    import numpy as np
 
     if plain is None:
         return
@@ -700,7 +684,6 @@ def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
 
 def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str, list[str]]:
     """Manifest ``parameters`` win; else the orthogonal selection; else an error."""
-    from hydrocli.ident.model import GAIN_PARAMETERS
 
     warnings: list[str] = []
     if params.parameters is not None:
@@ -744,10 +727,6 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
 
 def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
-    import numpy as np
-
-    from hydrocli.ident.oe import OutputErrorNLS
-    from hydrocli.ident.svf import SVFLeastSquares
 
     try:
         svf = SVFLeastSquares(structure, params.svf.kind, params.svf.cutoff, params.svf.order)
@@ -780,9 +759,6 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     """Eq. 13 fitted from the force command (as sensor volts) to the force.  That is the closed
     loop's response, not the plant's, so it is reported beside the plant model, never used as
     it."""
-    import numpy as np
-
-    from hydrocli.ident.evaluate import Window, fit_table
 
     if not params.closed_loop_fit or "command" not in getattr(dg, "data", {}):
         return None
@@ -808,9 +784,6 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
 
 def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | None:
     """Plain TF of the manifest's orders: SVF, then OE started from the structured OE model."""
-    from hydrocli.ident.model import PlainTF
-    from hydrocli.ident.oe import OutputErrorNLS
-    from hydrocli.ident.svf import SVFLeastSquares
 
     if params.plain_tf is None:
         return None
@@ -841,7 +814,6 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
     the data's band, so the start model's response is the structure's, with every
     coefficient non-zero (a zero leading coefficient would drop the order in the fit).
     """
-    import numpy as np
 
     tau = dt / (10.0 * np.pi)
     while den.size - 1 < na:
@@ -851,7 +823,6 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
 
 def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
     """Warn when two parameters are nearly collinear: the data fix mainly a combination."""
-    import numpy as np
 
     c = e.correlation
     for i in range(len(e.names)):
@@ -864,8 +835,6 @@ def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
 
 
 def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel, str]:
-
-    import numpy as np
 
     s: Structured = pre["structure"]
     if pre["oe"].converged:
@@ -892,7 +861,6 @@ def _dc_gain(num: np.ndarray, den: np.ndarray) -> float | None:
 
 
 def _pairs(z: np.ndarray) -> np.ndarray:
-    import numpy as np
 
     z = np.sort_complex(np.asarray(z, complex))
     return np.c_[z.real, z.imag] if z.size else np.zeros((0, 2))
@@ -904,7 +872,6 @@ def _num_den(tf: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
-    import numpy as np
 
     num, den = np.asarray(num, float), np.asarray(den, float)
     out = {
@@ -921,9 +888,6 @@ def _model_datasets(prefix: str, num, den, what: str) -> dict[str, Dataset]:
 
 
 def _fit_datasets(tfs: dict, windows: dict[str, Window], initial: str) -> dict[str, Dataset]:
-    import numpy as np
-
-    from hydrocli.ident.evaluate import simulate_window
 
     ds: dict[str, Dataset] = {}
     for name, tf in tfs.items():

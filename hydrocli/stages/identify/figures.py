@@ -4,11 +4,12 @@ simulator's linearisation where the run is simulated)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    from matplotlib.figure import Figure
+import numpy as np
+from matplotlib.figure import Figure
 
+from hydrocli.stages.plotting import whole_and_zoom
 
 __all__ = ["figures"]
 
@@ -19,7 +20,6 @@ def _fit_label(art: Any, model: str, window: str, conv: str) -> str:
 
 
 def _fig_raw(art: Any) -> Figure:
-    from hydrocli.stages.plotting import whole_and_zoom
 
     t = art["fit/raw_full/t"]
     key = next(k for k in art.data if k.startswith("fit/raw_full/y_hat_"))
@@ -40,7 +40,6 @@ def _fig_raw(art: Any) -> Figure:
 
 
 def _fig_windows(art: Any) -> Figure:
-    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 3.2))
     ax = fig.subplots()
@@ -58,7 +57,6 @@ def _fig_windows(art: Any) -> Figure:
 
 
 def _fig_fit(art: Any) -> Figure:
-    from hydrocli.stages.plotting import whole_and_zoom
 
     src = art.results.get("model_source", "oe_nls")
     key = next(k for k in art.data if k.startswith("fit/estimation/y_hat_"))
@@ -93,7 +91,6 @@ def _fig_fit(art: Any) -> Figure:
 
 
 def _fig_residuals(art: Any) -> Figure:
-    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 6.5))
     ax0, ax1, ax2 = fig.subplots(3, 1)
@@ -143,8 +140,6 @@ def figures(artefact: Any) -> dict[str, Figure]:
 
 def _fig_bode(art: Any) -> Figure:
     """Bode plot of the data (Welch), the model with its 95 % band, and the linearisation."""
-    import numpy as np
-    from matplotlib.figure import Figure
 
     a = art.results.get("audit", {})
     fig = Figure(figsize=(8, 6.5))

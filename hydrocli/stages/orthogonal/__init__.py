@@ -22,9 +22,12 @@ The stage's figures are in :mod:`.figures`, its summary in :mod:`.summary`.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
+
+import numpy as np
 
 from hydrocli.doe import arrays
+from hydrocli.doe import responses as simulation
 from hydrocli.outputs import check
 from hydrocli.stages.base import StageContext, StageOutput
 from hydrocli.stages.orthogonal import steps
@@ -47,12 +50,6 @@ from hydrocli.stages.orthogonal.ranking import (
 )
 from hydrocli.stages.orthogonal.steps import level_values
 from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.doe import responses as simulation
-
 
 __all__ = [
     "DEFAULT_FACTORS",
@@ -124,7 +121,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         If a table given in ``from_table`` has no factor or response column, or a run's
         closed loop is unstable and cannot be made stable (see ``on_unstable``).
     """
-    from hydrocli.doe import responses as simulation
 
     if ctx.from_table is not None:
         return analyse_table(ctx.from_table, params)
@@ -165,7 +161,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 def _stable_check(runs: simulation.Runs) -> dict[str, Any]:
     """``runs_stable``: how many runs of the design were simulated unstable (0 expected)."""
-    from hydrocli.doe import responses as simulation
 
     bad = [i + 1 for i, f in enumerate(runs.flags) if f & simulation.UNSTABLE]
     return check(
@@ -187,7 +182,6 @@ def _simulated_results(
     runs: simulation.Runs,
     spread_info: dict[str, Any],
 ) -> dict[str, Any]:
-    from hydrocli.doe import responses as simulation
 
     base = nominal.as_dict()
     return {

@@ -5,11 +5,12 @@ check against the nonlinear plant.  Each reads only the stage's artefact.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:
-    import numpy as np
+import numpy as np
+from matplotlib.figure import Figure
 
+from hydrocli.doe.responses import UNSTABLE
 
 __all__ = [
     "figures",
@@ -60,8 +61,6 @@ def main_effects(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    import numpy as np
-    from matplotlib.figure import Figure
 
     res = art.results
     resp = res["rank_by"]
@@ -103,10 +102,6 @@ def step_responses(art: Any) -> Any:
     matplotlib.figure.Figure
         Sensor voltage [V] against time [s].
     """
-    import numpy as np
-    from matplotlib.figure import Figure
-
-    from hydrocli.doe.responses import UNSTABLE
 
     t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
     r = float(art["step/r"])
@@ -157,8 +152,6 @@ def sensitivity_vs_range(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    import numpy as np
-    from matplotlib.figure import Figure
 
     res = art.results
     resp = res["rank_by"]
@@ -199,8 +192,6 @@ def robustness(art: Any) -> Any:
     -------
     matplotlib.figure.Figure
     """
-    import numpy as np
-    from matplotlib.figure import Figure
 
     res = art.results
     rob = res["robustness"]
@@ -255,8 +246,6 @@ def nominal_check(art: Any) -> Any:
     matplotlib.figure.Figure
         Force [N] against time [s].
     """
-    import numpy as np
-    from matplotlib.figure import Figure
 
     t = np.asarray(art["nominal_check/t"], dtype=float)
     nlin = np.asarray(art["nominal_check/nonlinear"], dtype=float)
@@ -303,7 +292,6 @@ def nominal_check(art: Any) -> Any:
 def _unstable_run(ax: Any, t: np.ndarray, y: np.ndarray, run: int, lo: float, hi: float) -> None:
     """An unstable run up to where it leaves [lo, hi] (its divergent oscillation would ink
     over the whole plot), a cross there, and its run number: "unstable run #16"."""
-    import numpy as np
 
     outside = np.flatnonzero(~np.isfinite(y) | (y < lo) | (y > hi))
     k = int(outside[0]) if outside.size else len(y)

@@ -8,6 +8,7 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
+from hydrocli.doe import arrays
 from hydrocli.manifest import StageConfig, Strict
 from hydrocli.plant.linear import PARAMETERS
 from hydrocli.units import Duration, Force, Voltage, to_si
@@ -193,7 +194,6 @@ class Params(StageConfig):
     @field_validator("array")
     @classmethod
     def _array_fits(cls, v: str, info: ValidationInfo) -> str:
-        from hydrocli.doe import arrays
 
         factors = info.data.get("factors")
         if not factors:

@@ -10,16 +10,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import numpy as np
+import pandas as pd
+
+from hydrocli.doe import analysis, arrays
+from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
 from hydrocli.plant.linear import PARAMETERS
 from hydrocli.stages.base import Dataset, StageOutput
 from hydrocli.stages.orthogonal.params import GAIN_GROUP, UNITS, Params
-
-if TYPE_CHECKING:
-    import numpy as np
 
 __all__ = [
     "analyse",
@@ -69,10 +71,6 @@ def analyse(
         ``rank_by, goal, ranking, selected, responses, warnings`` (and
         ``not_selected_confounded`` when a gain-only factor was passed over).
     """
-    import numpy as np
-
-    from hydrocli.doe import analysis
-    from hydrocli.doe import responses as simulation
 
     ds: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
@@ -163,7 +161,6 @@ def select_factors(
 
 
 def _best_value(X: np.ndarray, levels: np.ndarray, j: int, best: int) -> float | None:
-    import numpy as np
 
     rows = np.nonzero(levels[:, j] == best - 1)[0]
     return _num(X[rows[0], j]) if best > 0 and rows.size else None
@@ -178,9 +175,6 @@ def _anova(
     resp: str,
     ds: dict[str, Dataset],
 ) -> dict[str, Any]:
-    import numpy as np
-
-    from hydrocli.doe import analysis
 
     if not np.isfinite(y).all():
         return {"skipped": f"{int((~np.isfinite(y)).sum())} run(s) without a value"}
@@ -223,7 +217,6 @@ def _num(x: Any) -> float | None:
 
 
 def _nums(a: Any) -> list[float | None]:
-    import numpy as np
 
     return [_num(v) for v in np.asarray(a, dtype=float).ravel()]
 
@@ -248,7 +241,6 @@ def design_datasets(
     -------
     dict of str to Dataset
     """
-    import numpy as np
 
     ds = {
         "design/factors": Dataset(np.array(names), "", "factor names (columns of levels/values)"),
@@ -306,7 +298,6 @@ def effect_check(
         (spread below ``min_spread`` of its largest magnitude, or fewer than two runs with a
         value).
     """
-    import numpy as np
 
     resp = res["rank_by"]
     finite = y[np.isfinite(y)]
@@ -409,10 +400,6 @@ def analyse_table(
         When no factor or response column is found, or a named column is missing or not
         numeric.
     """
-    import numpy as np
-    import pandas as pd
-
-    from hydrocli.doe import arrays
 
     params = params or Params()
     cols = [str(c) for c in df.columns]

@@ -17,23 +17,24 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import numpy as np
+
+from hydrocli.control.closed_loop import step_response
+from hydrocli.control.pid import PID
 from hydrocli.doe import arrays
+from hydrocli.doe import responses as simulation
+from hydrocli.doe import robustness as perm
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
+from hydrocli.plant import nonlinear as nl
+from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.orthogonal.params import UNITS, Params
 from hydrocli.stages.orthogonal.ranking import select_factors, selection_key
 from hydrocli.stages.physics import pid_settings, plant_params
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.doe import responses as simulation
-    from hydrocli.plant.linear import LinearModel
-
 
 __all__ = [
     "Design",
@@ -96,7 +97,6 @@ class Design:
         numpy.ndarray
             Index into :attr:`rows` per run.
         """
-        import numpy as np
 
         where = {tuple(int(v) for v in r): i for i, r in enumerate(self.rows)}
         return np.array([where[tuple(int(v) for v in r)] for r in levels], dtype=np.int64)
@@ -116,7 +116,6 @@ def make_design(params: Params, ctx: StageContext) -> Design:
     -------
     Design
     """
-    from hydrocli.doe import robustness as perm
 
     counts = [f.count for f in params.factors.values()]
     arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
@@ -142,7 +141,6 @@ def nominal_model(ctx: StageContext) -> tuple[LinearModel, PlantParams]:
         the nonlinear simulator starts from).
     plant : PlantParams
     """
-    from hydrocli.plant.linear import from_physical
 
     plant = plant_params(ctx.bench, ctx.inputs)
     return from_physical(plant, valve_lag=True), plant
@@ -174,10 +172,6 @@ def nominal_check(
     info : dict
         Step force, overshoots [%] and the difference without the spool lag.
     """
-    import numpy as np
-
-    from hydrocli.control.pid import PID, step_response
-    from hydrocli.plant import nonlinear as nl
 
     force = params.check_force or 0.005 * float(ctx.bench.sensor.range)
     pid = PID.from_settings(ctx.controller)
@@ -276,7 +270,6 @@ def models_for(
         ``(runs, factors)`` values (SI).
     models : list of LinearModel
     """
-    import numpy as np
 
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in rows])
     models = [nominal.with_(**dict(zip(names, map(float, x), strict=True))) for x in X]
@@ -314,7 +307,6 @@ def stable_spread(
         run stable (the nominal loop itself, or absolute levels, are unstable): the message
         names the runs and their factor levels.
     """
-    from hydrocli.doe import responses as simulation
 
     design_rows = design.index(design.levels)
     unstable_first: list[int] = []
@@ -362,7 +354,6 @@ def _runs(runs: list[int]) -> str:
 
 
 def _unstable_message(design: Design, X: np.ndarray, rho: np.ndarray, why: str) -> str:
-    import numpy as np
 
     rows = design.index(design.levels)
     bad = [(i + 1, k) for i, k in enumerate(rows) if rho[k] >= 1]
@@ -405,7 +396,6 @@ def simulate(models: list[LinearModel], params: Params, ctx: StageContext) -> si
     -------
     hydrocli.doe.responses.Runs
     """
-    from hydrocli.doe import responses as simulation
 
     batch = partial(
         simulation.simulate,
@@ -432,7 +422,6 @@ def take(runs: simulation.Runs, idx: np.ndarray | slice) -> simulation.Runs:
     -------
     Runs
     """
-    from hydrocli.doe import responses as simulation
 
     return simulation.Runs(
         runs.t,
@@ -458,7 +447,6 @@ def run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
     -------
     dict of str to Dataset
     """
-    from hydrocli.doe import responses as simulation
 
     ds = {
         f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
@@ -498,7 +486,6 @@ def robustness(
         ``ranking_robust`` [% of assignments giving the same selection]; None when the array
         offers a single assignment.
     """
-    from hydrocli.doe import robustness as perm
 
     if len(design.assignments) < 2:
         return {"skipped": "the array offers a single factor-to-column assignment"}, None
@@ -570,9 +557,6 @@ def sensitivity(
         ``sensitivity_agrees`` [% of the range selection also selected by |S|]; None when a
         derivative is undefined (an unstable or unsettled perturbed run).
     """
-    import numpy as np
-
-    from hydrocli.doe import responses as simulation
 
     S = simulation.sensitivities(runs, params.sensitivity_step)
     resp = res["rank_by"]

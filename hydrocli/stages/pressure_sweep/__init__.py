@@ -31,13 +31,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
+import numpy as np
+from numpy.polynomial import Polynomial
 from pydantic import Field, field_validator, model_validator
 
+from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, StageConfig
 from hydrocli.outputs import check, checks_failed
+from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_relief, at_supply
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
@@ -45,12 +49,6 @@ from hydrocli.stages.physics import pid_settings, plant_params
 from hydrocli.stages.pressure_sweep.figures import figures
 from hydrocli.stages.pressure_sweep.summary import summary_markdown
 from hydrocli.units import Duration, Force, Pressure, Quantity
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.doe.optimum import MinimumVerdict
-
 
 __all__ = [
     "REQUIRES",
@@ -275,7 +273,6 @@ def grid(
     pressures, forces : ndarray
         [Pa] and [N].
     """
-    import numpy as np
 
     load = max_load(params, bench, inputs)
     if params.pressures is None:
@@ -314,7 +311,6 @@ def error_measures(
         ``late_window`` [N]; ``peak`` = |max F - ref| [N], the overshoot if the response
         passes the command, the shortfall if it never reaches it.
     """
-    import numpy as np
 
     e = np.abs(ref - force)
     n_late = max(1, int(round(late_window / sample_time)))
@@ -346,8 +342,6 @@ def fitted_minimum(p: np.ndarray, y: np.ndarray, degree: int, n_eval: int = 2001
         inside the range, not an end), ``coefficients`` (in the fit's scaled domain, as numpy's
         ``Polynomial.fit``), ``domain``, and ``r2`` (coefficient of determination).
     """
-    import numpy as np
-    from numpy.polynomial import Polynomial
 
     poly = Polynomial.fit(p, y, degree)
     lo, hi = float(np.min(p)), float(np.max(p))
@@ -403,9 +397,6 @@ def simulate_cells(
     numpy.ndarray
         ``(cells, n)`` force responses [N].
     """
-    import numpy as np
-
-    from hydrocli.plant import nonlinear as nl
 
     ref = np.empty((rows.shape[0], n))
     ref[:, :n_pre] = preload
@@ -416,7 +407,6 @@ def simulate_cells(
 
 
 def _reference(params: Params, forces: np.ndarray, n_pre: int, n_step: int) -> np.ndarray:
-    import numpy as np
 
     ref = np.empty((forces.size, n_pre + n_step))
     ref[:, :n_pre] = params.preload
@@ -455,7 +445,6 @@ class Grid:
 
 
 def _grid(params: Params, ctx: StageContext, plant: PlantParams) -> Grid:
-    from hydrocli.plant import nonlinear as nl
 
     ts = float(ctx.controller.sample_time)
     pressures, forces = grid(params, ctx.bench, ctx.inputs)
@@ -478,7 +467,6 @@ def _grid(params: Params, ctx: StageContext, plant: PlantParams) -> Grid:
 
 def _simulate(params: Params, ctx: StageContext, plant: PlantParams, g: Grid) -> np.ndarray:
     """Every cell's force response, ``(pressures, forces, samples)`` [N]."""
-    import numpy as np
 
     nP, nF = g.pressures.size, g.forces.size
     n = g.ref.shape[1]
@@ -527,7 +515,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         When the default band is empty: no settable pressure reaches the max load.
     """
-    import numpy as np
 
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     g = _grid(params, ctx, plant)
@@ -543,7 +530,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 
 def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:
-    import numpy as np
 
     crit = params.criterion
     unreachable = np.abs(g.forces)[None, :] > g.max_force[:, None]
@@ -581,8 +567,6 @@ def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[s
 def _output(
     params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict
 ) -> StageOutput:
-    import numpy as np
-    from numpy.polynomial import Polynomial
 
     crit = params.criterion
     pressures, forces = g.pressures, g.forces
@@ -658,7 +642,6 @@ def _output(
 
 
 def _by_measure(params: Params, pressures: np.ndarray, summed: dict) -> dict[str, Any]:
-    import numpy as np
 
     out = {}
     for m in MEASURES:
@@ -697,7 +680,6 @@ def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) ->
     rule : str
         One line: which of the two, and why.
     """
-    from hydrocli.doe.optimum import SUPPORTED
 
     if verdict.verdict == SUPPORTED:
         return fitted, f"the fitted minimum {fitted / 1e6:.4g} MPa (supported by the data)"
@@ -709,9 +691,6 @@ def operating_choice(verdict: MinimumVerdict, fitted: float, raw_best: float) ->
 
 def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVerdict:
     """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
-    import numpy as np
-
-    from hydrocli.doe.optimum import judge_minimum
 
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
 
@@ -731,7 +710,6 @@ def _load_check(p_L_max: float, limit: float) -> dict:
 
 def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
     """The pressure passed on lies inside the swept range, by at least half a grid step."""
-    import numpy as np
 
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
@@ -781,7 +759,6 @@ def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
 
 def _trend(y: np.ndarray) -> str:
     """``falling`` / ``rising`` if the summed error is monotonic over the pressures, else ``no``."""
-    import numpy as np
 
     d = np.diff(y)
     if d.size and np.all(d < 0):

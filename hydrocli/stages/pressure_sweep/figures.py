@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-    from matplotlib.figure import Figure
+import numpy as np
+from matplotlib.figure import Figure
 
+from hydrocli.stages.plotting import active_end
 
 __all__ = ["figures"]
 
@@ -35,8 +35,6 @@ def figures(artefact: Any) -> dict[str, Figure]:
 def _surface(art: Any) -> Figure:
     """Heat map of the error over pressure x force; the colour scale is set by the cells the
     supply can reach (an unreachable cell's error is the missing force, not tracking)."""
-    import numpy as np
-    from matplotlib.figure import Figure
 
     crit = art.results["criterion"]
     P, F = art["pressures"] / 1e6, art["forces"] / 1e3
@@ -60,7 +58,6 @@ def _surface(art: Any) -> Figure:
 
 def _edges(x: np.ndarray) -> np.ndarray:
     """Cell edges around centres ``x`` (midpoints; a single value gets a unit-wide cell)."""
-    import numpy as np
 
     if x.size == 1:
         return np.array([x[0] - 0.5, x[0] + 0.5])
@@ -69,7 +66,6 @@ def _edges(x: np.ndarray) -> np.ndarray:
 
 
 def _fit(art: Any) -> Figure:
-    from matplotlib.figure import Figure
 
     r = art.results
     fig = Figure(figsize=(7, 4.5))
@@ -106,10 +102,6 @@ def _fit(art: Any) -> Figure:
 
 
 def _steps(art: Any) -> Figure:
-    import numpy as np
-    from matplotlib.figure import Figure
-
-    from hydrocli.stages.plotting import active_end
 
     P = art["pressures"]
     t = art["response/t"]

@@ -14,8 +14,9 @@ The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from hydrocli.errors import InputError
@@ -26,9 +27,6 @@ from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.sizing.figures import figures
 from hydrocli.stages.sizing.summary import summary_markdown
 from hydrocli.units import Force, Length, Pressure, Quantity, Speed, Voltage
-
-if TYPE_CHECKING:
-    import numpy as np
 
 __all__ = [
     "REQUIRES",
@@ -613,7 +611,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         If no ISO 3320 cylinder can carry the max load (one line, exit 2).
     """
-    import numpy as np
 
     sized = size(params.requirements, ctx.bench)
     datasets = {
@@ -643,6 +640,5 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
 def _column(checks: list[dict[str, Any]], key: str) -> np.ndarray:
     """One field of the checks as floats (a non-finite value, stored as None, is NaN)."""
-    import numpy as np
 
     return np.array([np.nan if c[key] is None else c[key] for c in checks], dtype=float)

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    from matplotlib.figure import Figure
-
+import numpy as np
+from matplotlib.figure import Figure
 
 __all__ = ["figures"]
 
@@ -23,8 +22,6 @@ def figures(art: Any) -> dict[str, Figure]:
     -------
     dict of str to matplotlib.figure.Figure
     """
-    import numpy as np
-    from matplotlib.figure import Figure
 
     r = art.results
     checks = r["checks"]

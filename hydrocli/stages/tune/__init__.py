@@ -20,8 +20,12 @@ and the effect of the BP-PID's online learning.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID, discretise_plant
+from hydrocli.control.store import load_controllers as load
+from hydrocli.control.store import to_datasets
 from hydrocli.stages.base import StageContext, StageOutput
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
@@ -36,10 +40,6 @@ from hydrocli.stages.tune.params import (
 )
 from hydrocli.stages.tune.steps import plant_model
 from hydrocli.stages.tune.summary import summary_markdown
-
-if TYPE_CHECKING:
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
 
 __all__ = [
     "Params",
@@ -85,8 +85,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     hydrocli.errors.InputError
         If the plant model cannot be had (see :func:`plant_model`).
     """
-    from hydrocli.control.pid import discretise_plant
-    from hydrocli.control.store import to_datasets
 
     ts = params.sample_time or ctx.controller.sample_time
     tf, source = plant_model(params, ctx)
@@ -126,6 +124,5 @@ def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
     dict
         ``{name: PID | BPPID}`` in the stored order.
     """
-    from hydrocli.control.store import load_controllers as load
 
     return load(artefact)

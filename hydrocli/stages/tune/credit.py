@@ -19,17 +19,16 @@ minus reference) over the seeds are the learning effect, reported with their spr
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import numpy as np
+
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.tune.params import Params
 from hydrocli.stages.tune.steps import make_bppid, run_scenarios
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import numpy as np
-
-    from hydrocli.control.bppid import BPPID
-
 
 __all__ = ["VARIANTS", "bppid_credit", "headline"]
 
@@ -46,7 +45,6 @@ def _networks(params: Params, ctx: StageContext, tuned: BPPID, ts: float, plant:
 
 
 def _variants(net: BPPID) -> dict[str, Any]:
-    from hydrocli.control.pid import PID
 
     frozen = net.copy()
     frozen.learning = False
@@ -55,7 +53,6 @@ def _variants(net: BPPID) -> dict[str, Any]:
 
 
 def _metrics(sim: dict) -> tuple[float, float, float]:
-    from hydrocli.control.metrics import step_metrics
 
     m = step_metrics(sim["t"], sim["y"], r=sim["r"], u=sim["u"])
     return m.settling_time_2, m.overshoot, _iae(sim)
@@ -63,13 +60,11 @@ def _metrics(sim: dict) -> tuple[float, float, float]:
 
 def _iae(sim: dict) -> float:
     """The whole run's IAE, integral |r - y| dt [V s] (trapezoidal)."""
-    import numpy as np
 
     return float(np.trapezoid(np.abs(sim["r"] - sim["y"]), sim["t"]))
 
 
 def _stats(x: np.ndarray) -> dict[str, float | None]:
-    import numpy as np
 
     ok = x[np.isfinite(x)]
     if ok.size == 0:
@@ -124,7 +119,6 @@ def bppid_credit(
         Per variant the statistics over seeds, the paired learning effects, the seed-0 values
         and the headline sentence.
     """
-    import numpy as np
 
     names = [sc.name for sc in params.scenarios]
     nets = _networks(params, ctx, ctrls["bppid"], ts, plant)
@@ -163,7 +157,6 @@ def _step_end(params: Params, ts: float, n: int) -> int:
 
 
 def _summarise(names: list[str], step: dict, iae: dict, gains: np.ndarray) -> dict[str, Any]:
-    import numpy as np
 
     learn = step["learning"]
     out: dict[str, Any] = {

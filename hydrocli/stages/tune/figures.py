@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    from matplotlib.figure import Figure
+import numpy as np
+from matplotlib.figure import Figure
 
+from hydrocli.stages.plotting import active_end
 
 __all__ = ["figures"]
 
@@ -48,8 +49,6 @@ def figures(art: Any) -> dict[str, Figure]:
 
 
 def _fig_robustness(art: Any, names: list[str]) -> Figure:
-    import numpy as np
-    from matplotlib.figure import Figure
 
     rob = art.results["robustness"]
     panels = [("settling_time", "settling time (2 %) [s]"), ("overshoot", "overshoot [%]")]
@@ -82,10 +81,6 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
 
 def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
     """Step responses; ``trim``: only until every signal has stopped changing."""
-    import numpy as np
-    from matplotlib.figure import Figure
-
-    from hydrocli.stages.plotting import active_end
 
     fig = Figure(figsize=(8, 4.5), layout="constrained")
     ax = fig.add_subplot()
@@ -110,7 +105,6 @@ def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
 
 
 def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
-    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, 2.6 * len(scen) + 0.5), layout="constrained")
     axes = fig.subplots(len(scen), 1, squeeze=False)[:, 0]
@@ -128,8 +122,6 @@ def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
 
 
 def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
-    import numpy as np
-    from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 4), layout="constrained")
     ax1, ax2 = fig.subplots(1, 2)
@@ -154,8 +146,6 @@ def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
 
 
 def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
-    import numpy as np
-    from matplotlib.figure import Figure
 
     cols = min(3, len(scen))
     rows = math.ceil(len(scen) / cols)
@@ -185,8 +175,6 @@ _LABELS = {
 
 def _fig_credit(art: Any) -> Figure:
     """Seed 0's responses (manifest PID and the three BP-PID variants); per-seed spread."""
-    import numpy as np
-    from matplotlib.figure import Figure
 
     c = art.results["bppid_credit"]
     sc = c["scenario"]
@@ -218,7 +206,6 @@ def _fig_credit(art: Any) -> Figure:
 
 
 def _finite_max(art: Any, prefix: str) -> float:
-    import numpy as np
 
     x = art[f"{prefix}/settling_time_2"]
     x = x[np.isfinite(x)]

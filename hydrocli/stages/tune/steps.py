@@ -3,21 +3,31 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+import control
+import numpy as np
+
+from hydrocli.control import kernels
 from hydrocli.control import robustness as rb
+from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
+from hydrocli.control.closed_loop import step_response
+from hydrocli.control.design import (
+    closed_loop_poles,
+    hf_gain,
+    loop_margins,
+    noise_gain,
+    optimise_pid,
+    step_cost,
+    worst_damping,
+)
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.errors import InputError
+from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import Dataset, StageContext
-from hydrocli.stages.physics import reference_force
+from hydrocli.stages.physics import plant_params, reference_force
 from hydrocli.stages.tune.params import Params, Scenario
-
-if TYPE_CHECKING:  # imported where used: the stage's Params load without them
-    import control
-    import numpy as np
-
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
-
 
 __all__ = [
     "plant_model",
@@ -60,8 +70,6 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
         If ``model`` is ``identified`` but there is no identify artefact, or its model is not a
         finite transfer function.
     """
-    import control
-    import numpy as np
 
     art = ctx.inputs.get("identify")
     if art is not None and params.model == "identified":
@@ -78,8 +86,6 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
             "tune: model 'identified' needs the identify artefact (add "
             "'reads: [identify]'), or set stages.tune.model: nominal"
         )
-    from hydrocli.plant.linear import from_physical
-    from hydrocli.stages.physics import plant_params
 
     # with the bench's spool lag: the linearisation of the plant the bench simulator runs
     return from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).tf(), "nominal"
@@ -113,7 +119,6 @@ def _noise_volts(sc: Scenario, ctx: StageContext) -> float:
 
 
 def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray:
-    import numpy as np
 
     r = np.full(n, step_volts(sc, ctx))
     if sc.change_at is not None and sc.after is not None:
@@ -122,7 +127,6 @@ def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray
 
 
 def _fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
-    from hydrocli.control.pid import PID
 
     g = params.pid or ctx.controller
     c = ctx.controller
@@ -171,10 +175,6 @@ def constraints(
         [V/V], ``damping_min``, ``derivative_filter_range`` [s] (or None) and ``basis``: how
         each limit was set, in words.
     """
-    import numpy as np
-
-    from hydrocli.control.design import noise_gain
-    from hydrocli.control.pid import step_response
 
     o = params.optimiser
     amp = design_amplitude(params, ctx)
@@ -225,7 +225,6 @@ def make_bppid(
     -------
     hydrocli.control.bppid.BPPID
     """
-    from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 
     b, c = params.bppid, ctx.controller
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
@@ -256,7 +255,6 @@ def make_bppid(
 
 
 def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, pid: PID) -> tuple:
-    from hydrocli.control.design import optimise_pid
 
     o, c = params.optimiser, ctx.controller
     seed = int(ctx.rng("optimiser").integers(2**31 - 1))
@@ -356,8 +354,6 @@ def simulate(
     learning : dict
         Scenario -> whole-run IAE with learning and with the same network frozen.
     """
-    from hydrocli.control import kernels
-    from hydrocli.control.bppid import BPPID
 
     sims: dict[str, list[dict]] = {}
     exported = dict(ctrls)
@@ -404,7 +400,6 @@ def scenario_datasets(
     metrics : dict
         Scenario -> controller -> segment (``step``, ``after_change``) -> step metrics.
     """
-    import numpy as np
 
     datasets: dict[str, Dataset] = {}
     metrics: dict[str, dict[str, Any]] = {}
@@ -434,7 +429,6 @@ def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
     dict
         ``step`` (and ``after_change``) -> :meth:`StepMetrics.as_dict`.
     """
-    from hydrocli.control.metrics import step_metrics
 
     t, y, r, u = sim["t"], sim["y"], sim["r"], sim["u"]
     if sc.change_at is None:
@@ -489,9 +483,6 @@ def robustness(
         if tau:
             centre["tau_v"] = float(tau)
     else:
-        from hydrocli.plant.linear import from_physical
-        from hydrocli.stages.physics import plant_params
-
         centre = from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).as_dict()
     drawn, basis = _draws(s, art if source == "identified" else None, ctx)
     with ctx.progress("robustness draws", s.draws) as task:
@@ -564,7 +555,6 @@ def identified_covariance(art: Any) -> tuple[list[str], np.ndarray, np.ndarray] 
     (names, values, cov) or None
         None when the artefact holds no finite covariance of positive estimates.
     """
-    import numpy as np
 
     if art is None:
         return None
@@ -626,7 +616,6 @@ def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float)
     tuple
         ``(r, noise or None, (sample, plant) or None)``.
     """
-    from hydrocli.control.pid import discretise_plant
 
     r = _reference(sc, n, ts, ctx)
     sd = _noise_volts(sc, ctx)
@@ -657,9 +646,6 @@ def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple
     state : tuple
         The packed end states ``(cs, w, vel)`` (rows: scenarios).
     """
-    import numpy as np
-
-    from hydrocli.control import kernels
 
     c.reset()
     n = inputs[0][0].size
@@ -676,7 +662,6 @@ def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple
 
 def _learning_effect(sim: dict, frozen: dict) -> dict[str, float]:
     """IAE with online learning vs the same initial network frozen: does learning help?"""
-    import numpy as np
 
     iae = lambda out: float(np.trapezoid(np.abs(out["r"] - out["y"]), out["t"]))  # noqa: E731
     return {
@@ -730,18 +715,6 @@ def results_of(
     -------
     dict
     """
-    import numpy as np
-
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.design import (
-        closed_loop_poles,
-        hf_gain,
-        loop_margins,
-        noise_gain,
-        step_cost,
-        worst_damping,
-    )
-    from hydrocli.control.pid import PID
 
     num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
     lim = info.get("optimiser", {}).get("constraints", {})
