@@ -32,7 +32,7 @@ from hydrocli.control import reference
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
-from hydrocli.stages.pressure_sweep import Params as SweepParams
+from hydrocli.stages.pressure_sweep.stage import Params as SweepParams
 
 TOLERANCES = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 LIMIT_N = 1.0

@@ -35,8 +35,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydrocli import executors  # noqa: E402
 from hydrocli.manifest import Bench, ControllerConfig  # noqa: E402
-from hydrocli.stages import pressure_sweep as ps  # noqa: E402
 from hydrocli.stages.base import StageContext  # noqa: E402
+from hydrocli.stages.pressure_sweep import stage as ps  # noqa: E402
 
 
 def grid(n: int, duration: float) -> ps.Params:

@@ -731,7 +731,7 @@ def orthogonal_command(
     scheduler: SchedulerOpt = None,
 ) -> None:
     """Orthogonal test: rank the model parameters by their effect on the step response."""
-    from hydrocli.stages import orthogonal
+    from hydrocli.stages.orthogonal import stage as orthogonal
 
     m = _load(manifest_path, output)
     if from_table is None:

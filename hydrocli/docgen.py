@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import artefacts, manifest, runner, stages
-from hydrocli.stages import result_keys
+from hydrocli.stages.registry import STAGES
 
 __all__ = [
     "Key",
@@ -423,10 +423,7 @@ def _cell(text: str) -> str:
 
 
 def _stage_summary(name: str) -> str:
-    try:
-        doc = stages.module(name).__doc__ or ""
-    except ImportError:
-        return ""
+    doc = stages.doc(name)
     return _clean(doc.strip().split("\n\n")[0])
 
 
@@ -540,7 +537,7 @@ def artefact_reference(output_dir: Path, manifest_obj: manifest.Manifest | None 
 
 def _result_keys(stage: str, results: dict) -> list[str]:
     """The stage's ``results`` keys as a table (unit, meaning), undocumented ones flagged."""
-    known = result_keys.RESULT_KEYS.get(stage, {})
+    known = STAGES[stage].result_keys
     lines = [
         f"`results` keys of `{stage}` (SI units):",
         "",
@@ -548,7 +545,7 @@ def _result_keys(stage: str, results: dict) -> list[str]:
         "|---|---|---|",
     ]
     lines += [f"| `{k}` | {_cell(v.unit)} | {_cell(v.meaning)} |" for k, v in known.items()]
-    lines += [f"| `{k}` | ? | **undocumented** |" for k in result_keys.undocumented(stage, results)]
+    lines += [f"| `{k}` | ? | **undocumented** |" for k in STAGES[stage].undocumented(results)]
     return lines
 
 

@@ -42,8 +42,9 @@ from collections import deque
 from pathlib import Path
 from typing import IO, Any
 
-from hydrocli import artefacts, stages
+from hydrocli import artefacts
 from hydrocli.stages.plotting import ZOOMABLE
+from hydrocli.stages.registry import STAGES
 
 __all__ = [
     "ENABLED",
@@ -460,7 +461,7 @@ def _answer(request: tuple[Any, ...]) -> Any:
 
     art = artefacts.read(Path(path), stage)
     art.path = Path(destination)
-    figs = stages.module(stage).figures(art)
+    figs = STAGES[stage].figures(art)
     wanted = wanted_formats(stage, figs, extra)
     return {name: _draw(fig, wanted[name], name) for name, fig in figs.items()}
 

@@ -7,8 +7,8 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
 
 This module holds schemas only and imports no stage: the stage sections are validated against
-a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :func:`use_stages`,
-else :mod:`hydrocli.stages` once that package is imported (looked up, never imported here).
+a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :func:`use_stages`
+(:mod:`hydrocli.stages` gives itself when it is imported).
 """
 
 from __future__ import annotations
@@ -17,10 +17,9 @@ import functools
 import importlib.resources
 import posixpath
 import re
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal, Protocol, TypeVar, cast
+from typing import Any, Literal, Protocol, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -573,8 +572,6 @@ def use_stages(registry: StageRegistry) -> None:
 def _stages(registry: StageRegistry | None) -> StageRegistry:
     if registry is not None:
         return registry
-    if not _REGISTRY and "hydrocli.stages" in sys.modules:  # imported, so in use (no import)
-        return cast(StageRegistry, sys.modules["hydrocli.stages"])
     if not _REGISTRY:
         raise RuntimeError(
             "hydrocli.manifest: no stage registry (import hydrocli.stages, or pass stages=)"

@@ -31,6 +31,7 @@ from hydrocli.errors import (
 from hydrocli.manifest import Manifest
 from hydrocli.outputs import null_progress
 from hydrocli.sources import RunOptions, stage_context
+from hydrocli.stages.registry import STAGES
 
 __all__ = [
     "StageStatus",
@@ -168,7 +169,7 @@ def _input_digests(
     for name in manifest.stages[stage].reads:
         p = (pending or {}).get(name) or manifest.artefact_path(name)
         out[name] = artefacts.digest(p) if p.exists() else None
-    external = getattr(stages.module(stage), "external_files", None)
+    external = STAGES[stage].external_files
     for rel in external(manifest.stages[stage]) if external else []:
         p = manifest.path.parent / rel
         out[f"file:{rel}"] = artefacts.digest(p) if p.is_file() else None
@@ -213,8 +214,7 @@ def stage_code(stage: str) -> dict[str, Any]:
     dict
         See :func:`hydrocli.sourcecode.stage_code`.
     """
-    name = getattr(stages.module(stage), "__name__", "")  # a stage outside hydrocli: no file
-    return sourcecode.stage_code([name, __name__])
+    return sourcecode.stage_code([STAGES[stage].module, __name__])
 
 
 def _stage_status(
@@ -583,12 +583,12 @@ def _run_stage(
     figure_formats: tuple[str, ...],
     queue: _Commits,
 ) -> StageRun:
-    mod = stages.module(stage)
+    st = STAGES[stage]
     cfg = manifest.stages[stage]
     out_path = manifest.artefact_path(manifest.writes(stage))
     inputs = {manifest.producer(a): queue.read(a) for a in cfg.reads}
     writes = [out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"]
-    if getattr(mod, "RECORDS", False):  # written while it runs (bench): see stages/bench.py
+    if st.records:  # written while it runs (the bench)
         writes.append(out_path.with_suffix(".recording.h5"))
     for target in writes:
         artefacts.confine(target, manifest.output_dir)
@@ -597,11 +597,10 @@ def _run_stage(
     try:
         # the runner opens what the stage reads (recordings) and builds what it drives (the
         # bench target, the recording sink, the executor): the stage itself stays pure
-        ctx = stage_context(manifest, stage, mod, inputs, options, reporter.progress)
-        if hasattr(mod, "figures"):
-            figure_helper.start()  # it starts while the stage computes, ready for its figures
-        output = mod.run(cfg, ctx)
-        if getattr(mod, "RECORDS", False):  # a real bench's result is never overwritten
+        ctx = stage_context(manifest, stage, st, inputs, options, reporter.progress)
+        figure_helper.start()  # it starts while the stage computes, ready for its figures
+        output = st.run(cfg, ctx)
+        if st.records:  # a real bench's result is never overwritten
             artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))
         if ctx.operating_point is not None:  # which operating point it ran at, and why
             for key, value in ctx.operating_point.as_results().items():
@@ -617,11 +616,8 @@ def _run_stage(
         # process while the next stage computes: the artefact waits in its temporary file
         # (which the next stage reads) until they are written (_Commits)
         written = artefacts.PendingArtefact(out_path, stage, output, provenance)
-        queue.add(stage, mod, written, figure_formats, wall, started)
-        if hasattr(mod, "summary_markdown"):
-            artefacts.write_text(
-                out_path.with_suffix(".md"), mod.summary_markdown(written.artefact)
-            )
+        queue.add(stage, st, written, figure_formats, wall, started)
+        artefacts.write_text(out_path.with_suffix(".md"), st.summary(written.artefact))
         interrupts.check()
         queue.start_figures(stage)
     except KeyboardInterrupt:
@@ -732,9 +728,7 @@ class _Commits:
         what is complete."""
         w = self._entry(stage)
         assert w is not None
-        if not hasattr(w.module, "figures"):
-            w.files = {}
-        elif _helper_can_make(stage, w.module) and not figure_helper.backlog():
+        if _helper_can_make(stage, w.module) and not figure_helper.backlog():
             # the helper takes them unless it has a stage waiting already: then this
             # process draws them, and both draw while the computation goes on
             w.job = figure_helper.submit(stage, w.written.tmp, w.written.artefact.path, w.formats)
@@ -801,9 +795,8 @@ class _Commits:
 def _helper_can_make(stage: str, module: Any) -> bool:
     """Whether the helper process, importing ``hydrocli.stages.<stage>``, makes the same
     figures: the stage is hydrocli's own, its ``figures`` its module's (not replaced)."""
-    name = getattr(module, "__name__", "")
-    origin = getattr(getattr(module, "figures", None), "__module__", "") or ""
-    return name == f"hydrocli.stages.{stage}" and (origin == name or origin.startswith(name + "."))
+    origin = getattr(module.figures, "__module__", "") or ""
+    return module is STAGES.get(stage) and origin.startswith(f"hydrocli.stages.{stage}.")
 
 
 def figure_dir(manifest: Manifest, stage: str) -> Path:
@@ -835,8 +828,7 @@ def _write_figures(
     formats: tuple[str, ...] = (),
 ) -> None:
     """PNG of every figure, SVG of the zoomable ones (the report embeds it), and ``formats``."""
-    if hasattr(mod, "figures"):
-        _write_figure_files(manifest, stage, figure_helper.stage_files(stage, mod, art, formats))
+    _write_figure_files(manifest, stage, figure_helper.stage_files(stage, mod, art, formats))
 
 
 def _write_figure_files(manifest: Manifest, stage: str, files: dict[str, dict[str, bytes]]) -> None:
@@ -849,10 +841,8 @@ def _figures_if_missing(manifest: Manifest, stage: str, formats: tuple[str, ...]
     """Figures are made when the stage runs; an up-to-date stage whose figure folder is gone
     (deleted, or a copied artefact), or lacks a format asked for now (``--figure-format``),
     gets them again, else nothing is touched."""
-    mod = stages.module(stage)
+    mod = STAGES[stage]
     folder = figure_dir(manifest, stage)
-    if not hasattr(mod, "figures"):
-        return
     if folder.is_dir() and all(any(folder.glob(f"*.{f}")) for f in ("png", *formats)):
         return
     art = artefacts.read(manifest.artefact_path(manifest.writes(stage)), stage)

@@ -29,6 +29,7 @@ from hydrocli.manifest import Bench, ExecutorSettings, Manifest
 from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages import physics
+from hydrocli.stages.base import Stage
 from hydrocli.stages.physics import plant_params
 
 __all__ = [
@@ -64,13 +65,13 @@ class RunOptions:
     baud: int | None = None
 
 
-def imported_files(stage_module: Any, params: Any, folder: Path) -> dict[str, ImportedFile]:
+def imported_files(stage: Stage, params: Any, folder: Path) -> dict[str, ImportedFile]:
     """Read the outside files a stage's parameters name (``external_files(params)``).
 
     Parameters
     ----------
-    stage_module : module
-        The stage's module; one without ``external_files`` reads none.
+    stage : hydrocli.stages.base.Stage
+        The stage; one without ``external_files`` reads none.
     params : StageConfig
         The stage's parameters.
     folder : Path
@@ -86,7 +87,7 @@ def imported_files(stage_module: Any, params: Any, folder: Path) -> dict[str, Im
     InputError
         If a file is missing or cannot be parsed (one line naming it).
     """
-    external = getattr(stage_module, "external_files", None)
+    external = stage.external_files
     out: dict[str, ImportedFile] = {}
     for rel in external(params) if external else []:
         path = Path(rel)
@@ -164,7 +165,7 @@ def recorder(path: Path) -> Callable[..., RecordingSink]:
 def stage_context(
     manifest: Manifest,
     stage: str,
-    stage_module: Any,
+    declared: Stage,
     inputs: dict[str, Any],
     options: RunOptions | None = None,
     progress: Callable[[str, int], Any] = null_progress,
@@ -175,9 +176,10 @@ def stage_context(
     ----------
     manifest : Manifest
     stage : str
-    stage_module : module
-        The stage's module: ``external_files`` (files it imports), ``RECORDS`` (writes a
-        recording while it runs) and ``TARGET`` (drives a bench target) say what it needs.
+    declared : hydrocli.stages.base.Stage
+        The stage's declaration: ``external_files`` (files it imports), ``records`` (writes a
+        recording while it runs) and ``drives_target`` (drives a bench target) say what it
+        needs.
     inputs : dict
         Producer stage -> the artefact it wrote, already read.
     options : RunOptions, optional
@@ -199,14 +201,14 @@ def stage_context(
         inputs=inputs,
         progress=progress,
         executor=executors.get_executor({"executor": opts.executor}),
-        files=imported_files(stage_module, cfg, manifest.path.parent),
+        files=imported_files(declared, cfg, manifest.path.parent),
         operating_point=op,
     )
     out_path = manifest.artefact_path(manifest.writes(stage))
-    if getattr(stage_module, "RECORDS", False):
+    if declared.records:
         rec = artefacts.confine(out_path.with_suffix(".recording.h5"), manifest.output_dir)
         ctx.recorder = recorder(rec)
-    if getattr(stage_module, "TARGET", False):
+    if declared.drives_target:
         ctx.target = bench_target(cfg, bench, inputs, ctx.rng("noise"), opts)
     return ctx
 

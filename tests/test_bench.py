@@ -12,8 +12,8 @@ from hydrocli.control.store import to_datasets
 from hydrocli.errors import DAQError, InputError, StageError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.sources import RunOptions
-from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
+from hydrocli.stages.bench import stage as bench
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 

@@ -10,8 +10,8 @@ from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.sources import RunOptions
-from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext, StageOutput
+from hydrocli.stages.bench import stage as bench
 from hydrocli.stages.physics import from_bench, reference_force
 
 TS = 0.002

@@ -44,7 +44,7 @@ def test_editing_a_stage_module_makes_status_stale(tmp_path, write_manifest):
     res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
     assert res.returncode == 0, res.stdout
 
-    import hydrocli.stages.sizing as sizing
+    from hydrocli.stages.sizing import stage as sizing
 
     rel = Path(sizing.__file__).resolve().relative_to(Path(hydrocli.__file__).resolve().parent)
     stage = copy / "hydrocli" / rel  # stages/sizing.py, or stages/sizing/__init__.py

@@ -7,14 +7,13 @@ import pytest
 from pydantic import ValidationError
 
 from hydrocli import executors
+from hydrocli.control import TRUNCATE
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 from hydrocli.control.closed_loop import simulate_loop
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.robustness import (
     METRICS,
-    TRUNCATE,
-    RobustnessSettings,
     draw_factors,
     evaluate_batch,
     monte_carlo,
@@ -24,6 +23,7 @@ from hydrocli.control.robustness import (
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.tune.params import RobustnessSettings
 
 TS = 1e-3
 
@@ -124,7 +124,7 @@ def test_summary_counts_settled_and_ignores_nan():
 def test_default_and_paper_draws_are_enough_for_p5_p95():
     """1,000 draws: the empirical p95 is within about +/-1.4 percentile points (95 %)."""
     from hydrocli import manifest
-    from hydrocli.stages import tune
+    from hydrocli.stages.tune import stage as tune
 
     assert RobustnessSettings().draws == 1000
     half_width = 1.96 * np.sqrt(0.05 * 0.95 / 1000)

@@ -206,8 +206,8 @@ def test_bench_closes_the_port_when_the_handshake_fails(tmp_path):
     """Before: target.open() sat outside bench.run's try/finally, so a failed handshake left
     the port open."""
     from hydrocli.manifest import Bench, ControllerConfig
-    from hydrocli.stages import bench
     from hydrocli.stages.base import StageContext
+    from hydrocli.stages.bench import stage as bench
 
     port = ScriptedPort([(P.Stop(), []), (P.Hello(2), [nack(P.NackReason.BAD_STATE)])])
     ctx = StageContext(

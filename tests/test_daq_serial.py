@@ -24,8 +24,8 @@ from hydrocli.errors import DAQError, Interrupted
 from hydrocli.manifest import Bench, ControllerConfig, builtin_path
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.sources import RunOptions
-from hydrocli.stages import bench
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.bench import stage as bench
 from hydrocli.stages.physics import from_bench
 
 RATE = 200.0

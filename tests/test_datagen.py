@@ -10,8 +10,8 @@ from pydantic import ValidationError
 from hydrocli import sources
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ControllerConfig
-from hydrocli.stages import datagen
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.datagen import stage as datagen
 
 DATA = Path(__file__).parent / "data"
 

@@ -12,8 +12,8 @@ from hydrocli.control.pid import PID
 from hydrocli.ident import design as ed
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import linearise
-from hydrocli.stages import datagen
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.datagen import stage as datagen
 from hydrocli.stages.physics import from_bench
 
 
@@ -109,7 +109,7 @@ def test_bench_defaults_pass_their_checks(default_record):
 def test_bench_default_record_identifies_the_static_gain(default_record):
     """Open loop, record >= 10 slowest time constants, small-signal levels: the identified
     static gain matches the simulator's linearisation (the identify stage's check passes)."""
-    from hydrocli.stages import identify
+    from hydrocli.stages.identify import stage as identify
 
     class Art:
         data = {k: v.data for k, v in default_record.datasets.items()}

@@ -9,8 +9,9 @@ import pytest
 from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
 from hydrocli.manifest import Bench, ControllerConfig
-from hydrocli.stages import datagen, identify
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.datagen import stage as datagen
+from hydrocli.stages.identify import stage as identify
 
 DATA = Path(__file__).parent / "data"
 

@@ -18,8 +18,8 @@ from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import orthogonal
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.physics import from_bench
 from tests.conftest import load_builtin
 

@@ -13,9 +13,9 @@ from hydrocli.doe.optimum import MinimumVerdict
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
-from hydrocli.stages import pressure_sweep as ps
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.pressure_sweep import stage as ps
 
 TINY = {
     "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],

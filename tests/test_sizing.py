@@ -8,7 +8,7 @@ import pytest
 
 from hydrocli import manifest
 from hydrocli.manifest import Bench
-from hydrocli.stages import sizing
+from hydrocli.stages.sizing import stage as sizing
 from tests.conftest import load_builtin
 
 

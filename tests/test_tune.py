@@ -15,9 +15,9 @@ from hydrocli.control.pid import PID
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.tune import stage as tune
 from tests.conftest import load_builtin
 
 SMALL = {

@@ -10,9 +10,9 @@ from hydrocli.control.closed_loop import simulate_loop
 from hydrocli.control.pid import PID
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.tune import stage as tune
 
 SMALL = {
     "model": "nominal",

@@ -9,9 +9,9 @@ import pytest
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.tune import stage as tune
 
 SMALL = {
     "model": "nominal",

@@ -10,8 +10,8 @@ from hydrocli import artefacts
 from hydrocli.control.robustness import METRICS
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
-from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.tune import stage as tune
 
 SMALL = {
     "model": "nominal",

@@ -8,4 +8,8 @@ Modules: :mod:`~hydrocli.control.pid` (Eq. 19 PID, ZOH loop simulation),
 ``load_controllers(artefact) -> {name: PID | BPPID}``, pure functions over the arrays).
 """
 
-__all__: list[str] = []
+__all__ = ["TRUNCATE"]
+
+#: Normal Monte Carlo draws are truncated at this many standard deviations (keeps parameters
+#: positive); here so that the tune stage's manifest keys can check spreads against it.
+TRUNCATE = 3.0

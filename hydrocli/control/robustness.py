@@ -30,20 +30,17 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from functools import partial
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
 
-from hydrocli.control import kernels
+from hydrocli.control import TRUNCATE, kernels
 from hydrocli.control.design import margins_on_grid_many
 from hydrocli.control.design_kernels import step_metrics_rows
 from hydrocli.control.pid import PID, discretise_models
-from hydrocli.manifest import Strict
-from hydrocli.plant.linear import PARAMETERS, LinearModel
+from hydrocli.plant.linear import LinearModel
 
 __all__ = [
-    "RobustnessSettings",
     "draw_factors",
     "draw_covariance",
     "evaluate_batch",
@@ -64,71 +61,14 @@ METRICS = {
 #: The step-metric columns (:data:`hydrocli.control.design_kernels.FIELDS`) of the first
 #: four metrics: settling time (2 %), overshoot, IAE, settled.
 _COLUMNS = [1, 3, 7, 10]
-#: Normal draws are truncated at this many standard deviations (keeps parameters positive).
-TRUNCATE = 3.0
 
 
-class RobustnessSettings(Strict):
-    """``stages.tune.robustness``: the Monte Carlo over plant-parameter spreads."""
-
-    draws: int = Field(
-        1000,
-        ge=2,
-        description="number of random plants (1000: the p5/p95 estimates then lie within "
-        "about +/-1.4 percentile points, 95 % confidence)",
-    )
-    distribution: Literal["normal", "uniform"] = Field(
-        "normal", description="normal (truncated at 3 sigma) or uniform factors"
-    )
-    spreads: dict[str, float] = Field(
-        default_factory=lambda: {"K_q": 0.1, "omega_r": 0.2, "omega_h": 0.1, "xi_h": 0.2},
-        description="LinearModel parameter -> relative std (normal) or half-width (uniform)",
-    )
-    scenario: str | None = Field(
-        None, description="tuning scenario whose reference is used (default: the first)"
-    )
-    draw: Literal["auto", "covariance", "spreads"] = Field(
-        "auto",
-        description="plants from the identified parameters' covariance, from the fixed "
-        "spreads, or auto: the covariance when the identify artefact has one",
-    )
-    covariance_scale: float = Field(
-        1.0,
-        gt=0.0,
-        description="multiplier on the identified standard errors (they understate the "
-        "uncertainty when the residuals are not white)",
-    )
-
-    @field_validator("spreads")
-    @classmethod
-    def _known(cls, v: dict[str, float]) -> dict[str, float]:
-        if not v:
-            raise ValueError("give at least one parameter spread, e.g. {K_q: 0.1}")
-        for name, s in v.items():
-            if name not in PARAMETERS:
-                raise ValueError(f"unknown parameter {name!r} (known: {', '.join(PARAMETERS)})")
-            if not (0.0 <= s < 1.0):
-                raise ValueError(f"spread of {name} must be in [0, 1), got {s}")
-        return v
-
-    @model_validator(mode="after")
-    def _positive(self) -> RobustnessSettings:
-        if self.distribution == "normal":
-            for name, s in self.spreads.items():
-                if s * TRUNCATE >= 1.0:
-                    raise ValueError(
-                        f"spreads.{name}: a normal spread must be < "
-                        f"{1 / TRUNCATE:.3f} so the parameter stays positive"
-                    )
-        return self
-
-
-def draw_factors(settings: RobustnessSettings, rng: np.random.Generator) -> np.ndarray:
+def draw_factors(settings: Any, rng: np.random.Generator) -> np.ndarray:
     """Multipliers, ``(draws, len(spreads))``, in the order of ``settings.spreads``.
 
     Parameters
     ----------
-    settings : RobustnessSettings
+    settings : hydrocli.stages.tune.params.RobustnessSettings
         Number of draws, distribution and relative spreads.
     rng : numpy.random.Generator
         The seeded stream the draws come from.
@@ -278,7 +218,7 @@ def monte_carlo(
     controllers: Mapping[str, Any],
     r: np.ndarray,
     sample_time: float,
-    settings: RobustnessSettings,
+    settings: Any,
     rng: np.random.Generator,
     executor: Any,
     progress: Any = None,
@@ -295,7 +235,7 @@ def monte_carlo(
     r : ndarray
         Reference [V] per sample.
     sample_time : float
-    settings : RobustnessSettings
+    settings : hydrocli.stages.tune.params.RobustnessSettings
     rng : numpy.random.Generator
         The stage's seeded stream (all draws are made here, before batching).
     executor : hydrocli.executors.Executor

@@ -12,7 +12,6 @@ which keeps every pair of columns balanced.
 from __future__ import annotations
 
 import itertools
-import re
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -20,6 +19,8 @@ from functools import lru_cache
 
 import numpy as np
 import pyDOE3
+
+from hydrocli.doe.levels import LEVELS, assign, names, resolve, smallest_fitting_name, standard_name
 
 __all__ = [
     "LEVELS",
@@ -36,29 +37,6 @@ __all__ = [
     "is_orthogonal",
 ]
 
-#: The column levels of every offered array, smallest first (the order of :func:`catalogue`):
-#: names are resolved and designs fitted from this table alone, without numpy or pyDOE3 (which
-#: loads scipy.stats, ~0.7 s), so validating a manifest builds no array.  Tested to equal the
-#: arrays built from pyDOE3.
-LEVELS: dict[str, tuple[int, ...]] = {
-    "L4(2^3)": (2,) * 3,
-    "L8(2^7)": (2,) * 7,
-    "L9(3^4)": (3,) * 4,
-    "L12(2^11)": (2,) * 11,
-    "L16(2^15)": (2,) * 15,
-    "L16(4^5)": (4,) * 5,
-    "L18(2^1 3^7)": (2,) + (3,) * 7,
-    "L18(3^6 6^1)": (6,) + (3,) * 6,
-    "L25(5^6)": (5,) * 6,
-    "L27(3^13)": (3,) * 13,
-    "L32(2^31)": (2,) * 31,
-    "L32(2^1 4^9)": (2,) + (4,) * 9,
-    "L36(2^11 3^12)": (2,) * 11 + (3,) * 12,
-    "L50(2^1 5^11)": (2,) + (5,) * 11,
-    "L54(2^1 3^25)": (2,) + (3,) * 25,
-    "L64(4^21)": (4,) * 21,
-    "L81(3^40)": (3,) * 40,
-}
 
 #: pyDOE3 tables to skip: ``L64(2^31)`` in pyDOE3 1.6 has unbalanced column pairs.
 _SKIP = {"L64(2^31)"}
@@ -106,24 +84,6 @@ def column_levels(table: np.ndarray) -> tuple[int, ...]:
     return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
 
 
-def standard_name(runs: int, levels: Sequence[int]) -> str:
-    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities.
-
-    Parameters
-    ----------
-    runs : int
-        Number of runs.
-    levels : sequence of int
-        Number of levels of each column.
-
-    Returns
-    -------
-    str
-    """
-    counts = sorted(Counter(levels).items())
-    return f"L{runs}(" + " ".join(f"{s}^{n}" for s, n in counts) + ")"
-
-
 def _split_first_column(table: np.ndarray, a: int, b: int) -> np.ndarray:
     """Replace an (a*b)-level first column by an a-level and a b-level column."""
 
@@ -154,67 +114,6 @@ def catalogue() -> dict[str, Array]:
     return {a.name: a for a in order}
 
 
-def names() -> list[str]:
-    """Names of the offered arrays, smallest first."""
-    return list(LEVELS)
-
-
-_NAME = re.compile(r"^L(\d+)(?:\((.*)\))?$")
-
-
-def _parse(name: str) -> tuple[int, frozenset | None] | None:
-    """``"L18(6^1 3^6)"`` -> (18, {(3, 6), (6, 1)}); ``"L9"`` -> (9, None)."""
-    m = _NAME.match(re.sub(r"\s+", " ", name.strip()).upper())
-    if not m:
-        return None
-    if m.group(2) is None:
-        return int(m.group(1)), None
-    terms = re.findall(r"(\d+)\^(\d+)", m.group(2))
-    if not terms or len(terms) != len(m.group(2).split()):
-        return None
-    return int(m.group(1)), frozenset((int(s), int(n)) for s, n in terms)
-
-
-def resolve(name: str) -> str:
-    """The standard name of the array ``name`` means, from :data:`LEVELS` (no array is built).
-
-    The order of the level terms and spaces do not matter; a bare ``"L9"`` works when only one
-    array has that many runs.
-
-    Parameters
-    ----------
-    name : str
-        The array's name, e.g. ``"l18( 6^1 3^6 )"``.
-
-    Returns
-    -------
-    str
-        Its standard name, e.g. ``"L18(3^6 6^1)"``.
-
-    Raises
-    ------
-    ValueError
-        Naming the known arrays.
-    """
-    parsed = _parse(str(name))
-    matches = []
-    if parsed is not None:
-        runs, terms = parsed
-        for standard, levels in LEVELS.items():
-            mix = frozenset(Counter(levels).items())
-            if _runs(standard) == runs and (terms is None or terms == mix):
-                matches.append(standard)
-    if len(matches) == 1:
-        return matches[0]
-    if len(matches) > 1:
-        raise ValueError(f"orthogonal array {name!r} is ambiguous ({', '.join(matches)})")
-    raise ValueError(f"unknown orthogonal array {name!r} (known: {', '.join(names())})")
-
-
-def _runs(standard: str) -> int:
-    return int(standard[1 : standard.index("(")])
-
-
 def get(name: str) -> Array:
     """An array by name: ``"L16(4^5)"``; the order of the level terms and spaces do not matter.
 
@@ -235,63 +134,6 @@ def get(name: str) -> Array:
         Naming the known arrays.
     """
     return catalogue()[resolve(name)]
-
-
-def assign(array: Array | str, level_counts: Sequence[int]) -> list[int] | None:
-    """Columns of ``array`` for factors with these level counts, or None if they do not fit.
-
-    Factors take, in order, the first free column with exactly their number of levels (for the
-    paper's five 4-level factors in L16(4^5) this is columns 0-4, the layout of its Table 3).
-
-    Parameters
-    ----------
-    array : Array or str
-        The orthogonal array, or its standard name (then no array is built).
-    level_counts : sequence of int
-        Number of levels of each factor, in order.
-
-    Returns
-    -------
-    list of int or None
-        Zero-based column of each factor.
-    """
-    levels = LEVELS[array] if isinstance(array, str) else array.levels
-    free = list(range(len(levels)))
-    columns: list[int] = []
-    for n in level_counts:
-        col = next((c for c in free if levels[c] == n), None)
-        if col is None:
-            return None
-        free.remove(col)
-        columns.append(col)
-    return columns
-
-
-def smallest_fitting_name(level_counts: Sequence[int]) -> str:
-    """The standard name of the smallest offered array that fits (see :func:`smallest_fitting`).
-
-    Parameters
-    ----------
-    level_counts : sequence of int
-        Number of levels of each factor.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    ValueError
-        If no array fits (saying what was asked for).
-    """
-    for name in LEVELS:
-        if assign(name, level_counts) is not None:
-            return name
-    asked = ", ".join(f"{n} at {s} levels" for s, n in sorted(Counter(level_counts).items()))
-    raise ValueError(
-        f"no standard orthogonal array fits {len(level_counts)} factors ({asked}); "
-        f"known: {', '.join(names())}"
-    )
 
 
 def smallest_fitting(level_counts: Sequence[int]) -> Array:

@@ -37,6 +37,7 @@ import numpy as np
 
 from hydrocli.control.design import loop_tf
 from hydrocli.control.pid import PID
+from hydrocli.ident import NYQUIST_FACTOR, RECORD_FACTOR
 
 __all__ = [
     "RECORD_FACTOR",
@@ -54,11 +55,6 @@ __all__ = [
     "hold_band_edge",
 ]
 
-#: Record length in slowest time constants (a step settles to < 1e-4 in 10 tau; the
-#: estimation half of the record still spans 5 tau).
-RECORD_FACTOR = 10.0
-#: Nyquist frequency over the loop crossover.
-NYQUIST_FACTOR = 5.0
 #: Excitation band edge over the loop crossover.
 BAND_FACTOR = 2.0
 #: ``omega h`` at the -3 dB edge of a random step sequence of hold ``h``.

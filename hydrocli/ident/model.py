@@ -21,11 +21,10 @@ import numpy as np
 from scipy import signal as sps
 
 from hydrocli.plant.linear import LinearModel
+from hydrocli.plant.params import GAIN_PARAMETERS
 
 __all__ = ["Structured", "PlainTF", "zoh_coefficients", "free_basis", "respond", "simulate"]
 
-#: Parameters that enter G(s) only through its static gain K_a K_sv K_q A_p K_fF / K_ce.
-GAIN_PARAMETERS = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
 #: Initial-condition conventions understood by :func:`respond`.
 CONVENTIONS = ("zero", "carried", "estimated")
 

@@ -23,7 +23,8 @@ from scipy import optimize
 from scipy import signal as sps
 
 from hydrocli.ident.estimate import Estimate, covariance, t_quantile
-from hydrocli.ident.model import GAIN_PARAMETERS, PlainTF, Structured
+from hydrocli.ident.model import PlainTF, Structured
+from hydrocli.plant.params import GAIN_PARAMETERS
 
 __all__ = ["filtered", "transient_samples", "SVFLeastSquares"]
 

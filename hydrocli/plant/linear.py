@@ -28,22 +28,6 @@ __all__ = ["LinearModel", "from_physical", "zoh", "simulate_zoh", "operating_poi
 #: pressure rate, 1 um/s^2 of acceleration, 1 Pa of load-pressure error.
 EQUILIBRIUM_TOLERANCE = 1e-6
 
-#: Parameters of :class:`LinearModel`, in the order of its fields.
-PARAMETERS = (
-    "K_a",
-    "K_sv",
-    "K_q",
-    "K_ce",
-    "A_p",
-    "K_fF",
-    "omega_m",
-    "omega_r",
-    "omega_h",
-    "xi_h",
-    "xi_m",
-    "tau_v",
-)
-
 
 @dataclass(frozen=True)
 class LinearModel:

@@ -14,6 +14,24 @@ from typing import Any
 
 __all__ = ["PIDSettings", "PlantParams", "annulus_area"]
 
+#: Parameters of :class:`LinearModel`, in the order of its fields.
+PARAMETERS = (
+    "K_a",
+    "K_sv",
+    "K_q",
+    "K_ce",
+    "A_p",
+    "K_fF",
+    "omega_m",
+    "omega_r",
+    "omega_h",
+    "xi_h",
+    "xi_m",
+    "tau_v",
+)
+#: Parameters that enter G(s) only through its static gain K_a K_sv K_q A_p K_fF / K_ce.
+GAIN_PARAMETERS = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
+
 
 @dataclass(frozen=True)
 class PlantParams:

@@ -15,10 +15,11 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from hydrocli import __version__, artefacts, sourcecode, stages
+from hydrocli import __version__, artefacts, sourcecode
 from hydrocli.manifest import Manifest
 from hydrocli.report import claims, html, markdown
 from hydrocli.report.collect import collect, environment
+from hydrocli.stages.registry import STAGES
 
 __all__ = ["Built", "build", "inputs_digest"]
 
@@ -191,7 +192,7 @@ def inputs_digest(manifest: Manifest) -> str:
             add(rel.as_posix(), artefacts.digest(f))
     # the report's own code and every stage module (their figures and summaries), with all
     # they import: the same source digest a stage's up-to-date check uses
-    add(sourcecode.source_digest([__name__, *(stages.module(n).__name__ for n in stages.NAMES)]))
+    add(sourcecode.source_digest([__name__, *(s.module for s in STAGES.values())]))
     return h.hexdigest()
 
 

@@ -35,7 +35,7 @@ from hydrocli.report.paper_maths import (
     sensor_gain_with_g0,
     valve_coefficient_ratio,
 )
-from hydrocli.stages.pressure_sweep import fitted_minimum
+from hydrocli.stages.pressure_sweep.stage import fitted_minimum
 
 __all__: list[str] = []
 

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from hydrocli import doe, paper
+from hydrocli import paper
+from hydrocli.doe import arrays
 from hydrocli.report.claims import (
     DASH,
     DIFFERS,
@@ -66,8 +67,8 @@ def _check_table3_array(ev: Evidence) -> Outcome:
             for run in paper.TABLE3
         ]
     )
-    orth = doe.is_orthogonal(idx)
-    smallest = doe.smallest_fitting([4] * 5).name
+    orth = arrays.is_orthogonal(idx)
+    smallest = arrays.smallest_fitting([4] * 5).name
     return (
         f"this run: {r['array']}, {r['runs']} runs",
         REPRODUCED if orth and smallest == paper.value("orthogonal_array") else SELF,

@@ -19,6 +19,7 @@ from hydrocli.report import claims
 from hydrocli.report.sections import spec_for
 from hydrocli.report.spec import MISSING, PaperComparison, Table, compare, fmt, lookup
 from hydrocli.stages.plotting import ZOOMABLE
+from hydrocli.stages.registry import STAGES
 
 __all__ = ["StageSection", "Report", "collect", "environment", "flatten", "paper_claims"]
 
@@ -278,7 +279,7 @@ def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[
     if not todo:
         return out
     try:
-        figs = stages.module(sec.name).figures(art)
+        figs = STAGES[sec.name].figures(art)
     except Exception as exc:
         sec.problems.append(f"zoomable figures: {type(exc).__name__}: {exc}")
         return out
@@ -291,8 +292,7 @@ def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[
 def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, bytes]:
     """Figures made in memory when the figure files are absent (e.g. a copied artefact)."""
     try:
-        mod = stages.module(sec.name)
-        figs = mod.figures(art) if hasattr(mod, "figures") else {}
+        figs = STAGES[sec.name].figures(art)
     except Exception as exc:
         sec.problems.append(f"figures: {type(exc).__name__}: {exc}")
         return {}
@@ -303,10 +303,7 @@ def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, byt
 
 
 def _summary(name: str) -> str:
-    try:
-        doc = stages.module(name).__doc__ or ""
-    except ImportError:
-        return ""
+    doc = stages.doc(name)
     first = doc.strip().split("\n\n")[0]
     return " ".join(first.split())
 

@@ -8,9 +8,9 @@ from typing import Any, Literal
 
 from pydantic import Field, ValidationInfo, field_validator, model_validator
 
-from hydrocli.doe import arrays
+from hydrocli.doe import levels
 from hydrocli.manifest import StageConfig, Strict
-from hydrocli.plant.linear import PARAMETERS
+from hydrocli.plant.params import PARAMETERS
 from hydrocli.units import Duration, Force, Voltage, to_si
 
 __all__ = ["DEFAULT_FACTORS", "DEFAULT_SCALE", "GAIN_GROUP", "UNITS", "Factor", "Params"]
@@ -39,6 +39,9 @@ GAIN_GROUP = ("K_a", "K_sv", "K_q", "K_ce", "A_p", "K_fF")
 #: nominal (linearised) model.
 DEFAULT_FACTORS = ("K_sv", "K_q", "K_ce", "omega_r", "omega_h")
 DEFAULT_SCALE = (0.7, 0.9, 1.1, 1.3)
+
+#: Stages whose artefacts this stage must read (others it reads are optional).
+REQUIRES: tuple[str, ...] = ()
 
 
 def _default_factors() -> dict[str, Any]:
@@ -200,11 +203,11 @@ class Params(StageConfig):
             return v
         counts = [f.count for f in factors.values()]
         if v.strip().lower() == "auto":
-            arrays.smallest_fitting_name(counts)
+            levels.smallest_fitting_name(counts)
             return "auto"
-        name = arrays.resolve(v)  # from the static table: no array is built to validate
-        if arrays.assign(name, counts) is None:
-            have = ", ".join(str(n) for n in arrays.LEVELS[name])
+        name = levels.resolve(v)  # from the static table: no array is built to validate
+        if levels.assign(name, counts) is None:
+            have = ", ".join(str(n) for n in levels.LEVELS[name])
             need = ", ".join(f"{k}: {f.count}" for k, f in factors.items())
             raise ValueError(
                 f"{name} has no room for these factors (levels {need}; its columns have "

@@ -19,7 +19,7 @@ from hydrocli.doe import analysis, arrays
 from hydrocli.doe import responses as simulation
 from hydrocli.errors import InputError
 from hydrocli.outputs import check
-from hydrocli.plant.linear import PARAMETERS
+from hydrocli.plant.params import PARAMETERS
 from hydrocli.stages.base import Dataset, StageOutput
 from hydrocli.stages.orthogonal.params import GAIN_GROUP, UNITS, Params
 

@@ -7,8 +7,9 @@ from typing import Any, Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.control import robustness as rb
+from hydrocli.control import TRUNCATE
 from hydrocli.manifest import StageConfig, Strict, defaults
+from hydrocli.plant.params import PARAMETERS
 from hydrocli.units import Duration, Force, Quantity, Voltage
 
 __all__ = [
@@ -21,6 +22,9 @@ __all__ = [
 ]
 
 CONTROLLERS = ("pid", "optimised", "bppid")
+
+#: Stages whose artefacts this stage must read (others it reads are optional).
+REQUIRES = ("identify",)
 
 
 def _range(name: str, v: tuple[float, float]) -> tuple[float, float]:
@@ -267,6 +271,61 @@ def default_scenarios(duration: float) -> tuple[Scenario, ...]:
     )
 
 
+class RobustnessSettings(Strict):
+    """``stages.tune.robustness``: the Monte Carlo over plant-parameter spreads."""
+
+    draws: int = Field(
+        1000,
+        ge=2,
+        description="number of random plants (1000: the p5/p95 estimates then lie within "
+        "about +/-1.4 percentile points, 95 % confidence)",
+    )
+    distribution: Literal["normal", "uniform"] = Field(
+        "normal", description="normal (truncated at 3 sigma) or uniform factors"
+    )
+    spreads: dict[str, float] = Field(
+        default_factory=lambda: {"K_q": 0.1, "omega_r": 0.2, "omega_h": 0.1, "xi_h": 0.2},
+        description="LinearModel parameter -> relative std (normal) or half-width (uniform)",
+    )
+    scenario: str | None = Field(
+        None, description="tuning scenario whose reference is used (default: the first)"
+    )
+    draw: Literal["auto", "covariance", "spreads"] = Field(
+        "auto",
+        description="plants from the identified parameters' covariance, from the fixed "
+        "spreads, or auto: the covariance when the identify artefact has one",
+    )
+    covariance_scale: float = Field(
+        1.0,
+        gt=0.0,
+        description="multiplier on the identified standard errors (they understate the "
+        "uncertainty when the residuals are not white)",
+    )
+
+    @field_validator("spreads")
+    @classmethod
+    def _known(cls, v: dict[str, float]) -> dict[str, float]:
+        if not v:
+            raise ValueError("give at least one parameter spread, e.g. {K_q: 0.1}")
+        for name, s in v.items():
+            if name not in PARAMETERS:
+                raise ValueError(f"unknown parameter {name!r} (known: {', '.join(PARAMETERS)})")
+            if not (0.0 <= s < 1.0):
+                raise ValueError(f"spread of {name} must be in [0, 1), got {s}")
+        return v
+
+    @model_validator(mode="after")
+    def _positive(self) -> RobustnessSettings:
+        if self.distribution == "normal":
+            for name, s in self.spreads.items():
+                if s * TRUNCATE >= 1.0:
+                    raise ValueError(
+                        f"spreads.{name}: a normal spread must be < "
+                        f"{1 / TRUNCATE:.3f} so the parameter stays positive"
+                    )
+        return self
+
+
 class Params(StageConfig):
     """Manifest keys of the ``tune`` stage."""
 
@@ -288,7 +347,7 @@ class Params(StageConfig):
     optimiser: OptimiserSettings = Field(
         defaults(OptimiserSettings), description="the optimised PID's gain search"
     )
-    robustness: rb.RobustnessSettings | None = Field(
+    robustness: RobustnessSettings | None = Field(
         None,
         description="Monte Carlo over plant-parameter spreads: settling-time and "
         "overshoot distributions per controller (runs on the --executor)",

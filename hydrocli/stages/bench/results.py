@@ -1,0 +1,29 @@
+"""The ``bench`` stage's ``results`` keys: one spelling each, with its SI unit and meaning."""
+
+from __future__ import annotations
+
+from hydrocli.stages.base import ResultKey as _K
+
+RESULT_KEYS: dict[str, _K] = {
+    "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+    "operating_pressure_source": _K(
+        "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+    ),
+    "operating_pressure_detail": _K("", "how the source chose it, in words"),
+    "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
+    "target": _K("", "simulator or serial"),
+    "identity": _K("", "what the target says it is"),
+    "rate": _K("Hz", "loop rate"),
+    "samples_per_run": _K("", "samples per controller run"),
+    "controllers": _K("", "per controller: first step and every level's metrics, timing"),
+    "table": _K("", "per controller: first-step settling_time_2 [s], overshoot [%]"),
+    "profile_forces": _K("N", "force command of each profile segment"),
+    "force_limit": _K("N", "the force interlock used (default 1.05 x sensor range)"),
+    "predicted": _K(
+        "",
+        "per controller: first-step metrics on tune's model and on the bench's "
+        "linearisation (if a tune artefact was read)",
+    ),
+    "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
+    "checks_failed": _K("", "names of the failed checks"),
+}

@@ -1,0 +1,375 @@
+"""Bench validation: the tuned controllers in closed loop on the simulator or a real DAQ.
+
+Each controller from the tune artefact runs on the command profile (default: a 5000 N step,
+then a few other levels) at the controllers' sample rate, against the target the
+manifest names (``target: simulator`` or ``serial``; the CLI's ``--target/--port/--baud``
+override it).  See :mod:`hydrocli.daq.loop` for the interlocks and what happens on a fault.
+
+Target and recording: ``run()`` opens no port and no file itself.  The runner builds the
+target (:func:`hydrocli.sources.bench_target`, for a stage declared ``drives_target``) and hands
+it over unopened in ``ctx.target``; the stage opens, drives and closes it.  A bench run must be
+written *while* it runs, so the runner passes a recorder factory in ``ctx.recorder`` (a callable
+``recorder(attrs) -> Sink``, an :class:`hydrocli.artefacts.Recording` on
+``<artefact>.recording.h5``) for a stage declared ``records``.  Without one (tests,
+library use) the rows are kept in memory only.  The recording ends ``complete`` -- the same
+rows are then in the artefact -- or ``aborted`` with the reason, holding every sample up to the
+fault.
+
+Ports: with ``target: serial`` the stage talks to the DAQ through :mod:`hydrocli.daq` (the one
+package that touches ports); the simulator target does no I/O, and as fast as possible it
+records no wall-clock timing, so its artefact is byte-reproducible.  Serial and real-time runs
+record host loop timing (period, latency), which no run repeats exactly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from hydrocli.control.metrics import step_metrics
+from hydrocli.control.pid import PID
+from hydrocli.control.store import load_controllers
+from hydrocli.daq import protocol as P
+from hydrocli.daq.loop import COLUMNS, BackgroundSink, Interlocks, NullSink, run_loop, timing_stats
+from hydrocli.daq.serial_target import start_on_device
+from hydrocli.errors import DAQError, HydroError, StageError
+from hydrocli.outputs import checks_failed
+from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
+from hydrocli.stages.bench import consistency
+from hydrocli.stages.bench.figures import figures
+from hydrocli.stages.bench.params import REQUIRES, Params, Step
+from hydrocli.stages.bench.results import RESULT_KEYS
+from hydrocli.stages.bench.summary import summary_markdown
+from hydrocli.stages.physics import reference_force
+
+__all__ = [
+    "STAGE",
+    "REQUIRES",
+    "Step",
+    "Params",
+    "command_profile",
+    "run",
+    "figures",
+    "summary_markdown",
+]
+
+
+# --------------------------------------------------------------------------- run
+def command_profile(
+    profile: tuple[Step, ...], period: float, reference: float = math.nan
+) -> tuple[np.ndarray, np.ndarray]:
+    """Force command per sample and the sample index where each segment starts.
+
+    Parameters
+    ----------
+    profile : tuple of Step
+        The command segments, in order.
+    period : float
+        Loop sample period [s]; each segment lasts ``max(1, round(duration / period))`` samples.
+    reference : float, optional
+        The reference force [N] of segments given as a fraction.
+
+    Returns
+    -------
+    command : numpy.ndarray
+        Force command per sample [N], float64.
+    starts : numpy.ndarray
+        Index of the first sample of each segment, int.
+    """
+
+    counts = [max(1, round(s.duration / period)) for s in profile]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
+    levels = [s.force if s.force is not None else (s.fraction or 0.0) * reference for s in profile]
+    if not np.all(np.isfinite(levels)):
+        raise ValueError("a segment given as a fraction needs the reference force")
+    return np.repeat(levels, counts).astype(float), starts
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Run each tuned controller in closed loop on the bench target and summarise the steps.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Bench, controller and seed from the manifest; ``ctx.inputs["tune"]`` holds the tuned
+        controllers (without it, the manifest's PID runs alone); ``ctx.target`` is the bench
+        target (built by the runner, opened and closed here); ``ctx.recorder``, if given, makes
+        the recording written while the run goes.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Per controller the recorded columns (``<controller>/<column>``: time [s], force [N],
+        valve command [V], pressures [Pa], ...) and ``results`` with per-step settling time [s],
+        overshoot [%] and loop overruns.
+
+    Raises
+    ------
+    hydrocli.errors.StageError
+        On an unknown controller name, when the controllers' sample times differ or disagree
+        with ``rate``, or without a target.
+    hydrocli.errors.HydroError
+        When an interlock trips or the link fails; the recording is then closed ``aborted``.
+    """
+
+    controllers = _controllers(params, ctx)
+    period = _period(params, controllers)
+    command, starts = command_profile(
+        params.profile, period, reference_force(ctx.bench, ctx.inputs)
+    )
+    # predicted before the runs: a learning BP-PID changes its weights in place as it runs
+    predicted = consistency.predictions_of(
+        ctx.inputs.get("tune"), controllers, command, starts, ctx
+    )
+    target = ctx.target
+    if target is None:
+        raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
+    kind = target.name
+    cfg = _configure(params, ctx, period)
+    lock = _interlocks(params, ctx, period)
+    host_timing = kind == "serial" or params.realtime
+    sink: Any = NullSink()
+    datasets: dict[str, Dataset] = {}
+    per: dict[str, Any] = {}
+    try:
+        target.open()  # inside the try: a failed handshake still closes the port
+        sink = _sink(ctx, kind, target, period)
+        for name, ctrl in controllers.items():
+            if kind == "simulator":
+                target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
+            on_device = _on_device(params, kind, ctrl)
+            _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
+            with ctx.progress(f"bench {name}", len(command)) as task:
+                try:
+                    res = run_loop(
+                        target,
+                        None if on_device else ctrl,
+                        command,
+                        K_fF=ctx.bench.sensor.gain,
+                        interlocks=_supervising(lock, params) if on_device else lock,
+                        sink=sink,
+                        group=name,
+                        host_timing=host_timing,
+                        block=params.flush_every,
+                        on_block=task.advance,
+                        device_run=on_device,
+                    )
+                except DAQError as exc:
+                    if kind != "simulator" or "interlock" not in exc.message:
+                        raise  # a real bench stops at a trip; a link fault is no check
+                    per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
+                    sink = NullSink()  # the recording ended 'aborted' with the reason
+                    continue
+            target.stop()
+            for col, arr in res.data.items():
+                datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
+            per[name] = _summary(res, command, starts, period, params)
+            per[name]["loop"] = "device" if on_device else "host"
+    except BaseException as exc:  # also Ctrl-C between runs or during the handshake
+        safe = target.safe()
+        reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
+        if "safe state:" in reason:  # the loop said it all (and closed the recording)
+            raise
+        saved = sum(int(v["timing"]["samples"]) for v in per.values())
+        sink.close("aborted", f"{reason}; safe state: {safe}")
+        if isinstance(exc, DAQError):  # a fault between runs: say the same three things
+            raise DAQError(
+                f"{reason}; safe state: {safe}; {saved} samples saved in {sink.where}"
+            ) from None
+        raise
+    finally:
+        target.close()
+    sink.close("complete")
+    results: dict[str, Any] = {
+        "target": kind,
+        "identity": target.identity,
+        "rate": 1.0 / period,
+        "samples_per_run": int(command.size),
+        "profile_forces": [float(command[i]) for i in starts],
+        "force_limit": lock.force_limit,
+        "controllers": per,
+        "table": _table(per),
+    }
+    if predicted is not None:
+        results["predicted"] = predicted
+    results["checks"] = consistency.checks(per, predicted, params)
+    results["checks_failed"] = checks_failed(results["checks"])
+    return StageOutput(datasets, results)
+
+
+def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
+
+    tune = ctx.inputs.get("tune")
+    if tune is None:
+        found: dict[str, Any] = {"pid": PID.from_settings(ctx.controller)}
+    else:
+        found = dict(_load_controllers(tune))
+    if params.controllers is not None:
+        missing = [c for c in params.controllers if c not in found]
+        if missing:
+            raise StageError(
+                f"bench: controller(s) {', '.join(missing)} not in the tune "
+                f"artefact (has: {', '.join(found)})"
+            )
+        found = {c: found[c] for c in params.controllers}
+    return found
+
+
+def _load_controllers(tune: Any) -> dict[str, Any]:
+
+    return load_controllers(tune)
+
+
+def _period(params: Params, controllers: dict[str, Any]) -> float:
+    times = {round(float(c.sample_time), 12) for c in controllers.values()}
+    if len(times) != 1:
+        raise StageError(f"bench: controllers have different sample times {sorted(times)}")
+    ts = times.pop()
+    if params.rate is not None and not math.isclose(params.rate * ts, 1.0, rel_tol=1e-9):
+        raise StageError(
+            f"bench: rate {params.rate:g} Hz differs from the controllers' sample time "
+            f"{ts:g} s (their per-sample gains hold at that rate only); tune at the bench "
+            "rate (controller.sample_time) or drop stages.bench.rate"
+        )
+    return ts
+
+
+def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
+
+    return P.Configure(
+        rate=1.0 / period,
+        channels=tuple(P.ALL_CHANNELS),
+        force_limit=_force_limit(params, ctx),
+        pressure_limit=_pressure_limit(params, ctx),
+        valve_limit=params.valve_limit or ctx.bench.amplifier.supply_voltage,
+        watchdog=params.watchdog,
+    )
+
+
+def _on_device(params: Params, kind: str, ctrl: Any) -> bool:
+    """Device-run for this controller: asked for and downloadable (an online-learning BP-PID
+    stays host-run), on a DAQ or on the simulator (which then runs the emulator's loop)."""
+    return params.loop == "device" and not getattr(ctrl, "learning", False)
+
+
+def _start(
+    target: Any,
+    cfg: P.Configure,
+    params: Params,
+    ctrl: Any,
+    command: np.ndarray,
+    sensor_gain: float,
+    on_device: bool,
+) -> None:
+    if not on_device:
+        target.configure(cfg)
+        target.start()
+        return
+
+    target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
+    if target.name == "simulator":
+        target.start_device_run(ctrl, command, sensor_gain)
+    else:
+        start_on_device(target, ctrl, command, sensor_gain)
+
+
+def _supervising(lock: Interlocks, params: Params) -> Interlocks:
+    """Device-run: the device's buffer covers host stalls, so the host waits longer."""
+    timeout = max(lock.sample_timeout, params.supervisor_watchdog)
+    return dataclasses.replace(lock, sample_timeout=timeout)
+
+
+def _force_limit(params: Params, ctx: StageContext) -> float:
+    return params.force_limit or 1.05 * ctx.bench.sensor.range
+
+
+def _pressure_limit(params: Params, ctx: StageContext) -> float:
+    return params.pressure_limit or 1.5 * ctx.bench.relief.pressure
+
+
+def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
+
+    # generous: a general-purpose OS can deschedule a process for tens of ms (measured up to
+    # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
+    timeout = params.sample_timeout or max(0.25, 10 * period)
+    rng = ctx.bench.sensor.range
+    return Interlocks(
+        force_limit=_force_limit(params, ctx),
+        pressure_limit=_pressure_limit(params, ctx),
+        force_range=rng,
+        sample_timeout=timeout,
+        max_missed=params.max_missed,
+        max_lost_fraction=params.max_lost_fraction,
+        stuck_samples=params.stuck_samples or 2**62,
+        stuck_error=0.02 * rng,
+    )
+
+
+def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
+
+    factory = ctx.recorder
+    if factory is None:
+        return NullSink()
+    return BackgroundSink(
+        factory({"target": kind, "identity": target.identity, "rate": 1.0 / period})
+    )
+
+
+def _summary(
+    res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
+) -> dict[str, Any]:
+
+    t, y, u = res.data["t"], res.data["force"], res.data["valve"]
+    levels = []
+    bounds = [*starts.tolist(), command.size]
+    for i in range(1, len(starts)):
+        a, b = bounds[i], bounds[i + 1]
+        sel = (res.data["seq"] >= a) & (res.data["seq"] < b)
+        if sel.sum() < 3:
+            continue
+        y0 = float(command[a - 1])
+        m = step_metrics(t[sel], y[sel], r=float(command[a]), y0=y0, u=u[sel])
+        levels.append({"from": y0, "to": float(command[a]), **m.as_dict()})
+    kp, ki, kd = (res.data[g] for g in ("kp", "ki", "kd"))
+    return {
+        "step": levels[0] if levels else {},
+        "levels": levels,
+        "timing": timing_stats(res.data, period),
+        "missed": res.missed,
+        "expected": res.expected,
+        "lost_fraction": res.lost_fraction,
+        "link_errors": res.link_errors,
+        "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])],
+    }
+
+
+def _table(per: dict[str, Any]) -> list[dict[str, Any]]:
+    rows = []
+    for name, s in per.items():
+        step = s.get("step") or {}
+        rows.append(
+            {
+                "controller": name,
+                "settling_time_2": step.get("settling_time_2"),
+                "overshoot": step.get("overshoot"),
+            }
+        )
+    return rows
+
+
+STAGE = Stage(
+    name="bench",
+    params=Params,
+    requires=REQUIRES,
+    run=run,
+    figures=figures,
+    summary=summary_markdown,
+    result_keys=RESULT_KEYS,
+    records=True,
+    drives_target=True,
+)

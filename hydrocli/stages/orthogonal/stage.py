@@ -1,0 +1,219 @@
+"""Orthogonal test: which model parameters move the closed-loop response most -- checked.
+
+Each factor is a parameter of the linear model (:data:`hydrocli.plant.params.PARAMETERS`) with
+a list of levels: multipliers of the bench's nominal value (``scale: [0.7, 0.9, 1.1, 1.3]``,
+the default) or absolute values with units (``levels: ["214 rad/s", ...]``).  The nominal
+model is the bench's physics linearised into Eq. 12 with the spool lag when the valve has one,
+and is checked against the nonlinear plant on a small closed-loop step.  Every run's closed
+loop is checked (its poles) before it is simulated: unstable runs are refused or the spread of
+the ``scale`` factors is shrunk until every run is stable (``on_unstable``), so no run is
+dropped.  Every row of the array is one model; its step response with the manifest's PID gives
+overshoot, rise time, settling time (2 %), peak and IAE.  The range analysis (K, k, R) and
+ANOVA rank the factors; the ranking is repeated under the other factor-to-column assignments
+of the array and set beside the local sensitivities d response / d ln p at nominal.  When no R
+stands out of the response's spread, or the selection is not robust, the stage concludes "no
+conclusion" and ``results["selected"]`` (what identify reads) is a stated fallback.
+
+With ``--from-table runs.csv`` the same analysis runs on a table of levels (or values) and
+measured responses instead of simulations (:func:`analyse_table`).
+
+The stage's figures are in :mod:`.figures`, its summary in :mod:`.summary`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from hydrocli.doe import arrays
+from hydrocli.doe import responses as simulation
+from hydrocli.outputs import check
+from hydrocli.stages.base import Stage, StageContext, StageOutput
+from hydrocli.stages.orthogonal import steps
+from hydrocli.stages.orthogonal.figures import figures
+from hydrocli.stages.orthogonal.params import (
+    DEFAULT_FACTORS,
+    DEFAULT_SCALE,
+    GAIN_GROUP,
+    REQUIRES,
+    UNITS,
+    Factor,
+    Params,
+)
+from hydrocli.stages.orthogonal.ranking import (
+    analyse,
+    analyse_table,
+    conclude,
+    design_datasets,
+    effect_check,
+    select_factors,
+)
+from hydrocli.stages.orthogonal.results import RESULT_KEYS
+from hydrocli.stages.orthogonal.steps import level_values
+from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
+
+__all__ = [
+    "STAGE",
+    "DEFAULT_FACTORS",
+    "DEFAULT_SCALE",
+    "GAIN_GROUP",
+    "REQUIRES",
+    "UNITS",
+    "Factor",
+    "Params",
+    "analyse_table",
+    "design",
+    "figures",
+    "format_table",
+    "level_values",
+    "run",
+    "select_factors",
+    "summary_markdown",
+]
+
+
+def design(params: Params) -> tuple[arrays.Array, list[int], np.ndarray]:
+    """The array, the column of each factor, and the (runs, factors) zero-based levels.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (``factors`` and ``array``).
+
+    Returns
+    -------
+    array : hydrocli.doe.arrays.Array
+        The orthogonal array used (``auto``: the smallest that fits the factors' level counts).
+    columns : list of int
+        Zero-based array column of each factor, in the order of ``params.factors``.
+    levels : numpy.ndarray
+        ``(runs, factors)`` zero-based level indices.
+    """
+    counts = [f.count for f in params.factors.values()]
+    arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
+    columns = arrays.assign(arr, counts)
+    assert columns is not None  # checked by the Params validator
+    return arr, columns, arr.table[:, columns]
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Check the nominal model, simulate every row, analyse, cross-check and conclude.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        Bench and controller give the nominal model and the loop; ``ctx.executor`` runs the
+        rows; ``ctx.from_table`` may hold a table of measured responses to analyse instead.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        The design, each run's step response (``step/...``: time [s], force [N]), the
+        responses (overshoot [%], rise/settling time [s], ...), range analysis and ANOVA, the
+        nominal-model check; ``results`` with the ranking, its robustness, the local
+        sensitivities, the checks, the conclusion and the selected factors.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If a table given in ``from_table`` has no factor or response column, or a run's
+        closed loop is unstable and cannot be made stable (see ``on_unstable``).
+    """
+
+    if ctx.from_table is not None:
+        return analyse_table(ctx.from_table, params)
+    nominal, plant = steps.nominal_model(ctx)
+    ds, nominal_ok, nominal_info = steps.nominal_check(nominal, plant, params, ctx)
+    dsg = steps.make_design(params, ctx)
+    spread, spread_info = steps.stable_spread(params, dsg, nominal, ctx)
+    values = level_values(params, nominal, spread)
+    X_rows, models = steps.models_for(dsg.rows, dsg.names, values, nominal)
+    sens_models = simulation.sensitivity_models(nominal, dsg.names, params.sensitivity_step)
+    sim = steps.simulate(models + sens_models, params, ctx)
+    rows_sim = steps.take(sim, slice(0, len(models)))
+    idx = dsg.index(dsg.levels)
+    runs = steps.take(rows_sim, idx)
+    X = X_rows[idx]
+    ds.update(design_datasets(dsg.names, dsg.levels, X, dsg.array.table))
+    ds.update(steps.run_datasets(runs, params.amplitude))
+    ana, res = analyse(dsg.levels, runs.values, dsg.names, params, len(idx) - 1, X)
+    ds.update(ana)
+    checks = [
+        nominal_ok,
+        _stable_check(runs),
+        effect_check(res, runs.values[res["rank_by"]], params.min_effect, params.min_spread),
+    ]
+    rob, rob_check = steps.robustness(dsg, rows_sim.values[res["rank_by"]], params, res["selected"])
+    sens, sens_ranking, sens_check = steps.sensitivity(
+        steps.take(sim, slice(len(models), None)), dsg.names, values, params, res
+    )
+    checks += [c for c in (rob_check, sens_check) if c is not None]
+    res["checks"] = checks
+    res.update(_simulated_results(params, dsg, values, nominal, runs, spread_info))
+    res.update({"nominal_check": nominal_info, "robustness": rob, "sensitivity": sens})
+    if spread < 1.0:
+        res["warnings"].append(spread_info["reason"])
+    conclude(res, params, sens_ranking)
+    return StageOutput(ds, res)
+
+
+def _stable_check(runs: simulation.Runs) -> dict[str, Any]:
+    """``runs_stable``: how many runs of the design were simulated unstable (0 expected)."""
+
+    bad = [i + 1 for i, f in enumerate(runs.flags) if f & simulation.UNSTABLE]
+    return check(
+        "runs_stable",
+        float(len(bad)),
+        0.0,
+        "runs",
+        "<=",
+        f"{len(bad)} of {len(runs.flags)} runs unstable"
+        + (f" (runs {', '.join(map(str, bad))})" if bad else ""),
+    )
+
+
+def _simulated_results(
+    params: Params,
+    dsg: steps.Design,
+    values: dict[str, list],
+    nominal: Any,
+    runs: simulation.Runs,
+    spread_info: dict[str, Any],
+) -> dict[str, Any]:
+
+    base = nominal.as_dict()
+    return {
+        "array": dsg.array.name,
+        "runs": int(dsg.levels.shape[0]),
+        "mode": "simulated",
+        "factors": {
+            f: {
+                "column": c + 1,
+                "levels": values[f],
+                "unit": UNITS[f],
+                "given_as": "levels" if params.factors[f].levels is not None else "scale",
+                "nominal": base[f],
+            }
+            for f, c in zip(dsg.names, dsg.columns, strict=True)
+        },
+        "unassigned_columns": len(dsg.array.levels) - len(dsg.columns),
+        "spread": spread_info,
+        "flags": {
+            k: [i + 1 for i, fl in enumerate(runs.flags) if fl & bit]
+            for k, bit in simulation.FLAGS.items()
+        },
+    }
+
+
+STAGE = Stage(
+    name="orthogonal",
+    params=Params,
+    requires=REQUIRES,
+    run=run,
+    figures=figures,
+    summary=summary_markdown,
+    result_keys=RESULT_KEYS,
+)

@@ -1,0 +1,598 @@
+"""Stage ``sizing``: size and check the bench's components from its requirements.
+
+Every computed quantity is a dataset with units; every check is recorded as pass/fail with its
+margin and a one-line message (:func:`hydrocli.outputs.check`).  Requirements the manifest does
+not give come from the bench section (:func:`resolve`): the sensor range is the largest load,
+the relief setting the rated pressure, the cylinder's stroke the stroke, and the piston speed
+is what the valve gives at the max-load point.  A failed check is reported, not hidden (the
+report's overview turns red); ``--strict`` makes it exit 1.  Input that no bench can meet
+(no ISO 3320 bore carries the load) is a one-line error, exit 2.
+
+The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from hydrocli.errors import InputError
+from hydrocli.manifest import Bench
+from hydrocli.outputs import check, checks_failed
+from hydrocli.plant.params import annulus_area
+from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
+from hydrocli.stages.sizing.figures import figures
+from hydrocli.stages.sizing.params import REQUIRES, Params, Requirements
+from hydrocli.stages.sizing.results import RESULT_KEYS
+from hydrocli.stages.sizing.summary import summary_markdown
+from hydrocli.units import Quantity
+
+__all__ = [
+    "STAGE",
+    "REQUIRES",
+    "Requirements",
+    "Params",
+    "choose_cylinder",
+    "motor_power_needed",
+    "valve_flow_at_drop",
+    "resolve",
+    "requirement_sources",
+    "DERIVED_FROM",
+    "size",
+    "run",
+    "summary_markdown",
+    "figures",
+]
+
+#: ISO 3320 cylinder bores and piston-rod diameters [mm].
+ISO3320_BORES = (8, 10, 12, 16, 20, 25, 32, 40, 50, 63, 80, 100, 125, 160, 200, 250, 320, 400, 500)
+ISO3320_RODS = (
+    4,
+    5,
+    6,
+    8,
+    10,
+    12,
+    14,
+    16,
+    18,
+    20,
+    22,
+    25,
+    28,
+    32,
+    36,
+    40,
+    45,
+    50,
+    56,
+    63,
+    70,
+    80,
+    90,
+    100,
+    110,
+    125,
+    140,
+    160,
+    180,
+    200,
+    220,
+    250,
+    280,
+    320,
+    360,
+)
+
+Ratio = Quantity("")
+
+
+def choose_cylinder(
+    max_load: float, p_s: float, ratio: float, rod_ratio: float
+) -> tuple[float, float]:
+    """Smallest ISO 3320 bore (with the nearest standard rod) that keeps p_L <= ratio * p_s.
+
+    Parameters
+    ----------
+    max_load : float
+        Largest force the cylinder must apply [N].
+    p_s : float
+        Rated supply (relief) pressure [Pa].
+    ratio : float
+        Design limit of the load pressure, ``p_L / p_s`` (e.g. 2/3).
+    rod_ratio : float
+        Rod-to-bore diameter ratio ``d/D`` the rod is chosen nearest to.
+
+    Returns
+    -------
+    bore, rod : float
+        Bore and rod diameters [m].
+
+    Raises
+    ------
+    ValueError
+        If no ISO 3320 bore is large enough.
+    """
+    for bore_mm in ISO3320_BORES:
+        rod_mm = min(ISO3320_RODS, key=lambda r: abs(r - rod_ratio * bore_mm))
+        if rod_mm >= bore_mm:
+            continue
+        area = annulus_area(bore_mm * 1e-3, rod_mm * 1e-3)
+        if max_load / area <= ratio * p_s:
+            return bore_mm * 1e-3, rod_mm * 1e-3
+    raise ValueError(f"no ISO 3320 bore up to 500 mm carries {max_load:.0f} N at {p_s:.3g} Pa")
+
+
+def motor_power_needed(pressure: float, q_theoretical: float, eta_m: float) -> float:
+    """Electric motor power the pump needs: ``P = p Q_th / eta_m``.
+
+    The pump delivers ``Q = eta_v Q_th`` at ``p``; its shaft takes ``p Q / (eta_v eta_m)``
+    (total efficiency ``eta_v eta_m``), which is ``p Q_th / eta_m``: the volumetric
+    efficiency counts once, and cancels.
+
+    Parameters
+    ----------
+    pressure : float
+        Pump outlet pressure [Pa].
+    q_theoretical : float
+        Theoretical pump flow, displacement x speed [m^3/s].
+    eta_m : float
+        Mechanical (hydro-mechanical) efficiency of the pump.
+
+    Returns
+    -------
+    float
+        Shaft power [W].
+    """
+    return pressure * q_theoretical / eta_m
+
+
+def valve_flow_at_drop(rated_flow: float, rated_drop: float, drop: float) -> float:
+    """Flow through a fully open servo valve at the pressure drop ``drop``.
+
+    The rated-drop convention of servo-valve data sheets: ``q = q_N sqrt(dp / dp_N)``, ``dp``
+    the drop over the valve (both metering edges), ``q_N`` the flow at ``dp_N``.
+
+    Parameters
+    ----------
+    rated_flow : float
+        ``q_N`` [m^3/s].
+    rated_drop : float
+        ``dp_N`` [Pa].
+    drop : float
+        The actual drop [Pa]; none (<= 0) passes no flow.
+
+    Returns
+    -------
+    float
+        [m^3/s].
+    """
+    return rated_flow * math.sqrt(max(drop, 0.0) / rated_drop)
+
+
+def resolve(req: Requirements, bench: Bench) -> Requirements:
+    """The requirements with every unset one taken from the bench section.
+
+    Parameters
+    ----------
+    req : Requirements
+        As in the manifest.
+    bench : Bench
+        The manifest's bench.
+
+    Returns
+    -------
+    Requirements
+        ``max_load`` = sensor range, ``rated_pressure`` = relief setting, ``stroke`` = the
+        cylinder's stroke, where not given (``max_piston_speed`` needs the area: see
+        :func:`size`).
+    """
+    derived = {
+        "max_load": bench.sensor.range,
+        "rated_pressure": bench.relief.pressure,
+        "stroke": bench.cylinder.stroke,
+    }
+    unset = {k: v for k, v in derived.items() if getattr(req, k) is None}
+    return req.model_copy(update=unset) if unset else req
+
+
+#: Where each requirement comes from when the manifest leaves it out.
+DERIVED_FROM = {
+    "max_load": "bench.sensor.range",
+    "rated_pressure": "bench.relief.pressure",
+    "stroke": "bench.cylinder.stroke",
+    "max_piston_speed": "valve flow at the max-load point / A_p",
+}
+
+
+def _cylinder(req: Requirements, bench: Bench) -> tuple[float, float, bool]:
+    """Bore and rod (given, or the smallest ISO pair that meets the 2/3 rule) and whether
+    they were chosen."""
+    cyl = bench.cylinder
+    if cyl.bore is not None and cyl.rod is not None:
+        return cyl.bore, cyl.rod, False
+    assert req.max_load is not None and req.rated_pressure is not None
+    try:
+        bore, rod = choose_cylinder(
+            req.max_load, req.rated_pressure, req.load_pressure_ratio, req.rod_ratio
+        )
+    except ValueError:
+        raise InputError(
+            f"sizing: requirements.max_load {req.max_load / 1e3:g} kN at rated_pressure "
+            f"{req.rated_pressure / 1e6:.4g} MPa: no ISO 3320 bore up to 500 mm keeps p_L <= "
+            f"{req.load_pressure_ratio:.3g} p_s (raise the pressure or lower the load)"
+        ) from None
+    return bore, rod, True
+
+
+def requirement_sources(req: Requirements) -> dict[str, str]:
+    """Where each requirement comes from: ``manifest`` or the bench key it is derived from.
+
+    Parameters
+    ----------
+    req : Requirements
+        As in the manifest (before :func:`resolve`).
+
+    Returns
+    -------
+    dict of str to str
+    """
+    return {k: "manifest" if getattr(req, k) is not None else d for k, d in DERIVED_FROM.items()}
+
+
+def size(req: Requirements, bench: Bench) -> dict[str, Any]:
+    """Compute the sizing quantities and checks (pure; SI in, SI out).
+
+    Parameters
+    ----------
+    req : Requirements
+        What the bench must achieve (unset ones come from ``bench``, see :func:`resolve`).
+    bench : hydrocli.manifest.Bench
+        The bench hardware; a cylinder without bore or rod is chosen here.
+
+    Returns
+    -------
+    dict
+        ``quantities``: name -> (value, SI unit, description); ``checks``: one
+        :func:`hydrocli.outputs.check` per design check; ``requirements``: name -> value, unit
+        and where it came from; ``cylinder_chosen``: whether the cylinder was chosen.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the cylinder must be chosen and no ISO 3320 bore is large enough.
+    """
+    sources = requirement_sources(req)
+    req = resolve(req, bench)
+    bore, rod, chosen = _cylinder(req, bench)
+    assert req.max_load is not None and req.rated_pressure is not None
+    A_p = annulus_area(bore, rod)
+    dp_valve = req.rated_pressure - req.max_load / A_p  # the valve's drop at the max load
+    v = bench.valve
+    q_valve = valve_flow_at_drop(v.rated_flow, v.rated_pressure_drop, dp_valve)
+    if req.max_piston_speed is None:
+        req = req.model_copy(update={"max_piston_speed": q_valve / A_p})
+    q = _quantities(req, bench, bore, rod, chosen, dp_valve, q_valve)
+    checks = _checks(req, bench, q, valve=sources["max_piston_speed"] == "manifest")
+    units = {"max_load": "N", "rated_pressure": "Pa", "stroke": "m", "max_piston_speed": "m/s"}
+    requirements = {
+        k: {"value": float(getattr(req, k)), "unit": u, "from": sources[k]}
+        for k, u in units.items()
+    }
+    return {
+        "quantities": q,
+        "checks": checks,
+        "requirements": requirements,
+        "cylinder_chosen": chosen,
+    }
+
+
+Quantities = dict[str, tuple[float, str, str]]
+
+
+def _quantities(
+    req: Requirements,
+    bench: Bench,
+    bore: float,
+    rod: float,
+    chosen: bool,
+    dp_valve: float,
+    q_valve: float,
+) -> Quantities:
+    """Every sized quantity: name -> (SI value, unit, how it is computed)."""
+    assert req.max_load is not None and req.rated_pressure is not None
+    assert req.stroke is not None and req.max_piston_speed is not None
+    cyl = bench.cylinder
+    A_p = annulus_area(bore, rod)
+    p_L = req.max_load / A_p
+    p_s = req.rated_pressure
+    p_work = p_L / req.load_pressure_ratio  # supply pressure the 2/3 rule asks for
+    q_demand = A_p * req.max_piston_speed
+    n = bench.pump.motor_speed / (2 * math.pi)  # rev/s
+    disp_rev = bench.pump.displacement * 2 * math.pi  # m^3/rev
+    q_pump_th = disp_rev * n
+    q_pump = q_pump_th * req.volumetric_efficiency
+    power = motor_power_needed(max(p_s, p_work), q_pump_th, req.mechanical_efficiency)
+    d_pressure = math.sqrt(4 * q_pump / (math.pi * req.pressure_line_velocity))
+    V_t = 2 * (A_p * req.stroke + cyl.line_volume)
+    K_h = 4 * bench.fluid.bulk_modulus * A_p**2 / V_t
+    m_t = bench.load.mass
+    u_in = req.amplifier_input_range or bench.amplifier.supply_voltage
+    tag = " (chosen, ISO 3320)" if chosen else ""
+    q: Quantities = {
+        "bore": (bore, "m", "piston diameter D" + tag),
+        "rod": (rod, "m", "rod diameter d" + tag),
+        "annulus_area": (A_p, "m^2", "A_p = pi/4 (D^2 - d^2)"),
+        "max_load_pressure": (p_L, "Pa", "p_L at max load = F_max / A_p"),
+        "required_supply_pressure": (p_work, "Pa", "p_L / (2/3): supply the design rule asks"),
+        "flow_demand": (q_demand, "m^3/s", "A_p * v_max"),
+        "pump_flow_theoretical": (q_pump_th, "m^3/s", "displacement * motor speed"),
+        "pump_flow": (q_pump, "m^3/s", "theoretical * eta_v"),
+        "pump_displacement_needed": (
+            q_demand / (n * req.volumetric_efficiency),
+            "m^3/rev",
+            "flow demand / (n eta_v)",
+        ),
+        "motor_power_needed": (power, "W", "max(p_s, p_L / (2/3)) * Q_th / eta_m"),
+        "valve_pressure_drop": (dp_valve, "Pa", "p_s - p_L at the max load"),
+        "valve_flow_at_drop": (q_valve, "m^3/s", "q_N sqrt((p_s - p_L) / dp_N)"),
+        "pressure_line_diameter": (d_pressure, "m", "sqrt(4 Q / (pi v)), pressure line"),
+        "return_line_diameter": (
+            math.sqrt(4 * q_pump / (math.pi * req.return_line_velocity)),
+            "m",
+            "return line",
+        ),
+        "suction_line_diameter": (
+            math.sqrt(4 * q_pump_th / (math.pi * req.suction_line_velocity)),
+            "m",
+            "suction line",
+        ),
+        "hydraulic_stiffness": (K_h, "N/m", "K_h = 4 beta_e A_p^2 / V_t"),
+        "omega_h": (math.sqrt(K_h / m_t), "rad/s", "sqrt(4 beta_e A_p^2 / (V_t m_t))"),
+        "omega_h_with_load_spring": (
+            math.sqrt((K_h + bench.load.stiffness) / m_t),
+            "rad/s",
+            "sqrt((K_h + K) / m_t)",
+        ),
+        "sensor_gain": (req.sensor_output_range / bench.sensor.range, "V/N", "U_max / F_range"),
+        "amplifier_gain": (bench.amplifier.max_current / u_in, "A/V", "i_max / U_in"),
+    }
+    q.update(_pipe(req, bench, p_work, q_pump, d_pressure))
+    return q
+
+
+def _pipe(
+    req: Requirements, bench: Bench, p_work: float, q_pump: float, d_pressure: float
+) -> Quantities:
+    """Barlow wall of the pressure line (the chosen pipe's, or for the computed diameter)."""
+    assert req.rated_pressure is not None
+    sigma = req.pipe_tensile_strength / req.pipe_safety_factor
+    p_pipe = max(req.rated_pressure, p_work, bench.relief.pressure)
+    if req.pipe_inner_diameter is None:
+        wall = p_pipe * d_pressure / (2 * sigma)
+        return {"pipe_wall_needed": (wall, "m", "Barlow wall for the computed line diameter")}
+    d_i = req.pipe_inner_diameter
+    return {
+        "pipe_wall_needed": (p_pipe * d_i / (2 * sigma), "m", "Barlow: t = p d / (2 sigma/S)"),
+        "pipe_velocity": (4 * q_pump / (math.pi * d_i**2), "m/s", "mean velocity, chosen pipe"),
+    }
+
+
+def _mpa(x: float) -> str:
+    return f"{x / 1e6:.3g} MPa"
+
+
+def _lpm(x: float) -> str:
+    return f"{x * 6e4:.4g} L/min"
+
+
+def _kn(x: float) -> str:
+    return f"{x / 1e3:.4g} kN"
+
+
+def _verb(ok: bool, yes: str, no: str) -> str:
+    return yes if ok else no
+
+
+def _checks(req: Requirements, bench: Bench, q: Quantities, valve: bool) -> list[dict[str, Any]]:
+    """The design checks, each with a message naming the requirement and the numbers.
+
+    ``valve``: the piston speed is a requirement (not derived from the valve), so the valve
+    can be checked against it.
+    """
+    assert req.max_load is not None and req.rated_pressure is not None
+    assert req.stroke is not None
+    val = {k: v for k, (v, _, _) in q.items()}
+    F, p_s, ratio = req.max_load, req.rated_pressure, req.load_pressure_ratio
+    p_L, demand, pump = val["max_load_pressure"], val["flow_demand"], val["pump_flow"]
+    f_reach = val["annulus_area"] * p_s
+    out = [
+        check(
+            "load_pressure_within_2/3_supply",
+            p_L,
+            ratio * p_s,
+            "Pa",
+            "<=",
+            f"p_L at the max load {_kn(F)} is {_mpa(p_L)}, "
+            + _verb(p_L <= ratio * p_s, "within", "above")
+            + f" {ratio:.3g} x rated {_mpa(p_s)} = {_mpa(ratio * p_s)}",
+        ),
+        check(
+            "force_reachable_at_rated_pressure",
+            f_reach,
+            F,
+            "N",
+            ">=",
+            f"A_p p_s = {_kn(f_reach)} at rated {_mpa(p_s)} "
+            + _verb(f_reach >= F, "reaches", "falls short of")
+            + f" the max load {_kn(F)}",
+        ),
+        check(
+            "sensor_range_covers_max_load",
+            bench.sensor.range,
+            F,
+            "N",
+            ">=",
+            f"sensor range {_kn(bench.sensor.range)} "
+            + _verb(bench.sensor.range >= F, "covers", "is below")
+            + f" the max load {_kn(F)}",
+        ),
+        check(
+            "cylinder_stroke_covers_requirement",
+            bench.cylinder.stroke,
+            req.stroke,
+            "m",
+            ">=",
+            f"cylinder stroke {bench.cylinder.stroke * 1e3:.4g} mm against the required "
+            f"{req.stroke * 1e3:.4g} mm",
+        ),
+        check(
+            "pump_flow_covers_demand",
+            pump,
+            demand,
+            "m^3/s",
+            ">=",
+            f"pump delivers {_lpm(pump)} against {_lpm(demand)} demanded "
+            f"(A_p x {req.max_piston_speed:.3g} m/s)",
+        ),
+        check(
+            "motor_power_sufficient",
+            val["motor_power_needed"],
+            bench.pump.motor_power,
+            "W",
+            "<=",
+            f"the pump needs {val['motor_power_needed'] / 1e3:.4g} kW (p Q_th / eta_m); the "
+            f"motor gives {bench.pump.motor_power / 1e3:.4g} kW",
+        ),
+    ]
+    if valve:
+        out.append(
+            check(
+                "valve_flow_covers_demand",
+                val["valve_flow_at_drop"],
+                demand,
+                "m^3/s",
+                ">=",
+                f"the valve passes {_lpm(val['valve_flow_at_drop'])} at its drop p_s - p_L = "
+                f"{_mpa(val['valve_pressure_drop'])} against {_lpm(demand)} demanded "
+                f"(A_p x {req.max_piston_speed:.3g} m/s)",
+            )
+        )
+    out += _relief_checks(bench, val)
+    out += _pipe_checks(req, val)
+    return out
+
+
+def _relief_checks(bench: Bench, val: dict[str, float]) -> list[dict[str, Any]]:
+    rel, q_th, p_work = bench.relief, val["pump_flow_theoretical"], val["required_supply_pressure"]
+    return [
+        check(
+            "relief_rated_flow_covers_pump",
+            rel.rated_flow,
+            q_th,
+            "m^3/s",
+            ">=",
+            f"relief valve rated {_lpm(rel.rated_flow)} against the pump's {_lpm(q_th)}",
+        ),
+        check(
+            "relief_range_covers_working_pressure",
+            rel.max_pressure,
+            p_work,
+            "Pa",
+            ">=",
+            f"relief settable to {_mpa(rel.max_pressure)}; the 2/3 rule asks {_mpa(p_work)}",
+        ),
+    ]
+
+
+def _pipe_checks(req: Requirements, val: dict[str, float]) -> list[dict[str, Any]]:
+    if req.pipe_inner_diameter is None or req.pipe_wall is None:
+        return []
+    v, wall = val["pipe_velocity"], val["pipe_wall_needed"]
+    return [
+        check(
+            "pipe_diameter_keeps_velocity",
+            v,
+            req.pressure_line_velocity,
+            "m/s",
+            "<=",
+            f"mean velocity {v:.3g} m/s in the {req.pipe_inner_diameter * 1e3:.3g} mm pipe "
+            f"against {req.pressure_line_velocity:.3g} m/s allowed",
+        ),
+        check(
+            "pipe_wall_holds_pressure",
+            req.pipe_wall,
+            wall,
+            "m",
+            ">=",
+            f"pipe wall {req.pipe_wall * 1e3:.3g} mm against {wall * 1e3:.3g} mm (Barlow)",
+        ),
+    ]
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys (the requirements).
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.bench`` is the hardware to check.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Datasets ``quantities/<name>`` (SI, unit attribute) and ``checks/...``; ``results``
+        with the same quantities, the requirements used (and where each came from), the
+        checks and the names of the failed ones.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If no ISO 3320 cylinder can carry the max load (one line, exit 2).
+    """
+
+    sized = size(params.requirements, ctx.bench)
+    datasets = {
+        f"quantities/{k}": Dataset(np.float64(v), u, d)
+        for k, (v, u, d) in sized["quantities"].items()
+    }
+    checks = sized["checks"]
+    datasets["checks/name"] = Dataset([c["name"] for c in checks], "", "design check")
+    datasets["checks/passed"] = Dataset(np.array([c["passed"] for c in checks]), "", "1 = pass")
+    datasets["checks/value"] = Dataset(_column(checks, "value"), "", "value")
+    datasets["checks/limit"] = Dataset(_column(checks, "limit"), "", "limit")
+    datasets["checks/margin"] = Dataset(
+        _column(checks, "margin"),
+        "",
+        "limit - value (<=) or value - limit (>=); < 0 fails",
+    )
+    datasets["checks/unit"] = Dataset([c["unit"] for c in checks], "", "unit of value/limit")
+    results = {
+        **{k: v for k, (v, _, _) in sized["quantities"].items()},
+        "cylinder_chosen": sized["cylinder_chosen"],
+        "requirements": sized["requirements"],
+        "checks": checks,
+        "checks_failed": checks_failed(checks),
+    }
+    return StageOutput(datasets, results)
+
+
+def _column(checks: list[dict[str, Any]], key: str) -> np.ndarray:
+    """One field of the checks as floats (a non-finite value, stored as None, is NaN)."""
+
+    return np.array([np.nan if c[key] is None else c[key] for c in checks], dtype=float)
+
+
+STAGE = Stage(
+    name="sizing",
+    params=Params,
+    requires=REQUIRES,
+    run=run,
+    figures=figures,
+    summary=summary_markdown,
+    result_keys=RESULT_KEYS,
+)

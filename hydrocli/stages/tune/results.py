@@ -1,0 +1,32 @@
+"""The ``tune`` stage's ``results`` keys: one spelling each, with its SI unit and meaning."""
+
+from __future__ import annotations
+
+from hydrocli.stages.base import ResultKey as _K
+
+RESULT_KEYS: dict[str, _K] = {
+    "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
+    "operating_pressure_source": _K(
+        "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
+    ),
+    "operating_pressure_detail": _K("", "how the source chose it, in words"),
+    "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
+    "model": _K("", "plant model used: source, num, den (V -> V, highest power first)"),
+    "sample_time": _K("s", "controller sample time"),
+    "computation_delay": _K("", "samples between a measurement and its output (0 or 1)"),
+    "duration": _K("s", "simulated time per scenario"),
+    "controller_order": _K("", "controllers, in the order run"),
+    "scenario_order": _K("", "scenarios, in the order run"),
+    "controllers": _K("", "per controller: gains, margins, step cost, exported weights"),
+    "metrics": _K("", "scenario -> controller -> segment -> step metrics (s, %, V s)"),
+    "table": _K("", "the same metrics as rows: scenario, controller, segment, ..."),
+    "bppid_learning": _K("", "per scenario: IAE learning vs frozen [V s], change [%]"),
+    "bppid_credit": _K(
+        "",
+        "learning vs a fixed PID at the network's initial gains and vs the frozen network, "
+        "over bppid.credit_seeds networks: per variant statistics (s, %, V s), paired "
+        "learning effects, seed 0's values (if bppid is run)",
+    ),
+    "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
+    "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
+}

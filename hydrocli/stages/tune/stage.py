@@ -1,0 +1,139 @@
+"""Stage ``tune``: compare PID, BP-PID and an optimised PID on the identified model.
+
+The plant is the identified
+continuous transfer function (identify artefact, datasets ``model/num`` and ``model/den``,
+highest power first, V -> V), sampled with a zero-order hold at the controller sample time; or,
+with ``model: nominal``, the linearised physics of the manifest's bench.
+
+Controllers
+    ``pid``        the manifest's fixed gains (per sample, Eq. 19);
+    ``optimised``  fixed gains minimising ITAE with overshoot and peak-|u| limits (scipy);
+    ``bppid``      the 4-12-3 BP network tuning Eq. 19 online, from seeded initial weights.
+Each runs every scenario (unit step, force levels, a plant-gain change part-way, sensor noise)
+from rest; BP-PID starts every scenario from the same initial weights and learns online.
+
+Artefact: per scenario ``<scenario>/t`` and ``<scenario>/<controller>/{r,y,u,e,gains}``; the
+tuned controllers under ``controllers/`` (:mod:`hydrocli.control.store`; rebuild them with
+:func:`load_controllers`); ``results`` has the metrics table, margins, the robustness summary
+and the effect of the BP-PID's online learning.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID, discretise_plant
+from hydrocli.control.store import load_controllers as load
+from hydrocli.control.store import to_datasets
+from hydrocli.stages.base import Stage, StageContext, StageOutput
+from hydrocli.stages.tune import steps as S
+from hydrocli.stages.tune.credit import bppid_credit
+from hydrocli.stages.tune.figures import figures
+from hydrocli.stages.tune.params import (
+    REQUIRES,
+    BPPIDSettings,
+    OptimiserSettings,
+    Params,
+    PIDGains,
+    Scenario,
+    default_scenarios,
+)
+from hydrocli.stages.tune.results import RESULT_KEYS
+from hydrocli.stages.tune.steps import plant_model
+from hydrocli.stages.tune.summary import summary_markdown
+
+__all__ = [
+    "STAGE",
+    "Params",
+    "REQUIRES",
+    "run",
+    "figures",
+    "load_controllers",
+    "summary_markdown",
+    "PIDGains",
+    "BPPIDSettings",
+    "OptimiserSettings",
+    "Scenario",
+    "default_scenarios",
+    "plant_model",
+]
+
+
+def run(params: Params, ctx: StageContext) -> StageOutput:
+    """Tune and compare the PID, the optimised PID and the BP-PID on every scenario.
+
+    Parameters
+    ----------
+    params : Params
+        The stage's manifest keys.
+    ctx : hydrocli.stages.base.StageContext
+        ``ctx.inputs["identify"]`` gives the plant model (or the bench's physics with
+        ``model: nominal``); ``ctx.controller`` the PID gains and sample time [s];
+        ``ctx.executor`` runs the robustness draws.
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        Per scenario and controller the time series (``<scenario>/<controller>/...``:
+        reference and output [V], control effort [V], gains), the exported controllers, and
+        ``results`` with step metrics (settling time [s], overshoot [%], ...), the effect of
+        the BP-PID's online learning and, if asked, the robustness distributions.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the plant model cannot be had (see :func:`plant_model`).
+    """
+
+    ts = params.sample_time or ctx.controller.sample_time
+    tf, source = plant_model(params, ctx)
+    plant = discretise_plant(tf, ts)
+    n = int(round(params.duration / ts)) + 1
+    ctrls, info = S.build_controllers(params, ctx, ts, plant)
+    inputs = [S.scenario_inputs(sc, ctx, tf, n, ts) for sc in params.scenarios]
+    sims, exported, learning = S.simulate(params, ctx, ctrls, plant, inputs, ts)
+    datasets, metrics = S.scenario_datasets(params, ctrls, sims, n, ts)
+    for key, c in exported.items():
+        datasets.update(to_datasets(key, c))
+    results = S.results_of(params, ctrls, exported, metrics, info, tf, source, ts)
+    if learning:
+        results["bppid_learning"] = learning
+    if "bppid" in ctrls:
+        credit_ds, results["bppid_credit"] = bppid_credit(
+            params, ctx, ctrls, plant, inputs, ts, metrics
+        )
+        datasets.update(credit_ds)
+        results["headline"] = results["bppid_credit"]["headline"]
+    if params.robustness is not None:
+        rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
+        datasets.update(rob_datasets)
+    return StageOutput(datasets, results)
+
+
+def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
+    """The tuned controllers of a tune artefact (:func:`hydrocli.control.store.load_controllers`).
+
+    Parameters
+    ----------
+    artefact : hydrocli.artefacts.Artefact
+        A tune artefact.
+
+    Returns
+    -------
+    dict
+        ``{name: PID | BPPID}`` in the stored order.
+    """
+
+    return load(artefact)
+
+
+STAGE = Stage(
+    name="tune",
+    params=Params,
+    requires=REQUIRES,
+    run=run,
+    figures=figures,
+    summary=summary_markdown,
+    result_keys=RESULT_KEYS,
+)
