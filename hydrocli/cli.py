@@ -1,33 +1,40 @@
 """The ``hydrocli`` command line: thin commands over the library.
 
 Each command parses options, calls one library function and prints the result.  Errors from
-the library (:class:`~hydrocli.errors.HydroError`) become one line on stderr and the error's
-exit code; only this module knows about exit codes.
+the library (:class:`~hydrocli.errors.HydroError`) become one line on stderr (and, under
+``--json``, a JSON object on stdout) and the error's exit code; only this module knows about
+exit codes.
 
 Exit codes (named in :mod:`hydrocli.errors`, ``EXIT_*``; this module writes no literal one):
 0 ok; 1 a stage failed, or ``status --exit-code`` found stale stages; 2 bad manifest, input or
 option; 3 bad artefact; 4 output folder locked by another run; 5 bench/DAQ fault or interlock;
-6 the operating system refused (read-only or full disk, permissions, a path in the way);
-130 interrupted; 141 stdout closed by its reader.
+6 the operating system refused (read-only or full disk, permissions, a path in the way, stdout
+closed or full); 130 interrupted; 141 stdout closed by its reader.
+
+Start-up: this module imports the light layers only (typer, the manifest schemas, each
+stage's ``params.py``), so ``--help`` and ``validate`` never load the simulation or plotting
+stack.  A command that needs a heavy layer imports it in its body, marked
+``# start-up boundary``: the one kind of function-local import in the package.
 """
 
 from __future__ import annotations
 
+import difflib
+import errno
 import functools
-import gc
 import json
 import math
 import os
 import re
 import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any
+from typing import Annotated, Any, Protocol, TextIO
 
 import typer
+from typer._click import ClickException  # typer's own click: its usage errors
 
-from hydrocli import __version__, interrupts, stages
+from hydrocli import __version__, interrupts, manifest, stages
 from hydrocli.errors import (
     EXIT_BROKEN_PIPE,
     EXIT_ENVIRONMENT,
@@ -36,41 +43,18 @@ from hydrocli.errors import (
     HydroError,
     InputError,
     Interrupted,
+    ManifestError,
 )
 
-
-class _Lazy:
-    """A module imported on first use: ``hydrocli --help`` never loads the manifest schemas
-    (pydantic), ``validate`` never the artefact layer (h5py, numpy) or the runner."""
-
-    def __init__(self, name: str):
-        self._name = name
-
-    def __getattr__(self, attr: str) -> Any:
-        import importlib
-
-        return getattr(importlib.import_module(self._name), attr)
-
-
-if TYPE_CHECKING:
-    from hydrocli import artefacts, manifest, runner
-
-    _Reporter = runner.Reporter
-else:
-    artefacts, runner = _Lazy("hydrocli.artefacts"), _Lazy("hydrocli.runner")
-    manifest = _Lazy("hydrocli.manifest")
-    _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
-
-_SETTINGS: dict[str, Any] = {
-    "name": "hydrocli",
-    "help": "Reproducible experiment pipeline for electro-hydraulic force servo test benches.",
-    "no_args_is_help": True,
-    "add_completion": False,
-    "pretty_exceptions_enable": False,
-    "rich_markup_mode": None,  # plain help: --help loads no rich (the CLI starts at once)
-    "context_settings": {"help_option_names": ["-h", "--help"]},
-}
-app = typer.Typer(**_SETTINGS)
+app = typer.Typer(
+    name="hydrocli",
+    help="Reproducible experiment pipeline for electro-hydraulic force servo test benches.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain text help, the same on a terminal, in a pipe and in a log
+    context_settings={"help_option_names": ["-h", "--help"]},
+)
 
 
 def _print_version(value: bool) -> None:
@@ -100,7 +84,7 @@ ManifestArg = Annotated[
     typer.Argument(help="YAML manifest, or 'paper' / 'quick' (built-in). Default: paper."),
 ]
 Quiet = Annotated[bool, typer.Option("--quiet", "-q", help="Print nothing but errors.")]
-Json = Annotated[bool, typer.Option("--json", help="Print a JSON result on stdout.")]
+Json = Annotated[bool, typer.Option("--json", help="Print a JSON result (or error) on stdout.")]
 Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
@@ -153,60 +137,79 @@ def _err(msg: str) -> None:
     typer.echo(f"hydrocli: error: {_printable(msg)}", err=True)
 
 
+def _did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """``"; did you mean 'tune'?"`` for the closest of ``choices``, or ``""``."""
+    close = difflib.get_close_matches(word, list(choices), n=1)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+class _OutputFailed(Exception):
+    """stdout cannot be written (closed, full, its reader gone): no OSError, so that neither
+    typer nor an ``except OSError`` in a command takes it for a file of the command's own."""
+
+    def __init__(self, code: int | None):
+        super().__init__(os.strerror(code) if code else "stdout is closed")
+        self.errno = code
+
+
+def _error_json(message: str, code: int, kind: str) -> None:
+    """Under ``--json`` an error is a JSON object on stdout too (the line is on stderr)."""
+    try:
+        _dump({"error": message, "exit_code": code, "kind": kind})
+    except _OutputFailed:
+        pass  # stdout is gone as well: the line on stderr is all there is
+
+
 def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
-    """Map library errors to one line on stderr and the error's exit code."""
+    """Map library errors to one line on stderr (a JSON object on stdout under ``--json``)
+    and the error's exit code."""
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
+        as_json = bool(kwargs.get("as_json"))
         try:
             return fn(*args, **kwargs)
         except HydroError as exc:
-            _err(exc.message)
-            raise typer.Exit(exc.exit_code) from None
+            message, code, kind = exc.message, exc.exit_code, type(exc).__name__
         except KeyboardInterrupt:
-            _err(Interrupted("interrupted").message)
-            raise typer.Exit(EXIT_INTERRUPTED) from None
+            message, code, kind = (
+                Interrupted("interrupted").message,
+                EXIT_INTERRUPTED,
+                "Interrupted",
+            )
         except (typer.Exit, typer.Abort):
             raise
-        except BrokenPipeError:  # the reader went away (``show | head``): quiet, like Unix tools
-            _silence_stdout()
-            raise typer.Exit(EXIT_BROKEN_PIPE) from None
+        except _OutputFailed as exc:
+            raise typer.Exit(_output_failed(exc)) from None
         except OSError as exc:
-            _err(artefacts.io_message(exc, getattr(exc, "filename", None) or "?", "failed"))
-            raise typer.Exit(EXIT_ENVIRONMENT) from None
+            # start-up boundary: the artefact layer words the OS's refusals
+            from hydrocli.artefacts import io_message
+
+            message = io_message(exc, getattr(exc, "filename", None) or "?", "failed")
+            code, kind = EXIT_ENVIRONMENT, "EnvironmentFailure"
         except Exception as exc:
             if interrupts.requested():  # a signal broke something mid-way (e.g. an import):
-                _err(Interrupted("interrupted").message)  # the interrupt, not a bug
-                raise typer.Exit(EXIT_INTERRUPTED) from None
-            if os.environ.get("HYDROCLI_DEBUG"):
+                message, code, kind = "interrupted", EXIT_INTERRUPTED, "Interrupted"
+            elif os.environ.get("HYDROCLI_DEBUG"):
                 raise
-            _err(f"internal error: {type(exc).__name__}: {exc} (set HYDROCLI_DEBUG=1 for details)")
-            raise typer.Exit(EXIT_FAILED) from None
+            else:
+                message = f"internal error: {type(exc).__name__}: {exc} (set HYDROCLI_DEBUG=1)"
+                code, kind = EXIT_FAILED, "InternalError"
+        _err(message)
+        if as_json:
+            _error_json(message, code, kind)
+        raise typer.Exit(code)
 
     return wrapper
 
 
-def _silence_stdout() -> None:
-    """Point stdout at /dev/null so that the interpreter's final flush cannot fail again."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-    except (OSError, ValueError):
-        pass
-
-
-def _formats(given: list[str] | None) -> tuple[str, ...]:
-    """``--figure-format`` values, checked (one-line error, exit 2)."""
-    out = tuple(f.lower() for f in given or [])
-    bad = [f for f in out if f not in runner.FIGURE_FORMATS]
-    if bad:
-        raise InputError(
-            f"--figure-format {bad[0]!r}: expected one of {', '.join(runner.FIGURE_FORMATS)}"
-        )
-    return out
-
-
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
+    if arg and not Path(arg).exists() and arg not in manifest.BUILTIN:
+        raise InputError(
+            f"{arg}: no such manifest file, and no built-in manifest of that name"
+            f"{_did_you_mean(arg, sorted(manifest.BUILTIN))} "
+            f"(built-in: {', '.join(sorted(manifest.BUILTIN))})"
+        )
     m = manifest.load(arg)
     return m.with_output(output.resolve()) if output else m
 
@@ -227,58 +230,34 @@ def _dump(obj: Any) -> None:
     typer.echo(text)
 
 
-class ConsoleReporter(_Reporter):
-    """Prints why each stage runs, and progress bars when stderr is a terminal."""
+class _Row(Protocol):
+    stage: str
 
-    def __init__(self, quiet: bool):
-        self.quiet = quiet
-        self.bars = not quiet and sys.stderr.isatty()
-
-    def stage_start(self, stage: str, reason: str) -> None:
-        if not self.quiet:
-            typer.echo(f"> {stages.cli_name(stage)}: running ({reason})", err=True)
-
-    def stage_done(self, run: runner.StageRun) -> None:
-        if self.quiet:
-            return
-        name = stages.cli_name(run.stage)
-        if run.action == "skipped":
-            typer.echo(f"  {name}: up to date", err=True)
-        else:
-            typer.echo(f"  {name}: done in {run.seconds:.2f} s -> {run.artefact}", err=True)
-
-    @contextmanager
-    def progress(self, description: str, total: int) -> Iterator[Any]:
-        if not self.bars:
-            with runner.null_progress(description, total) as task:
-                yield task
-            return
-        from rich.progress import Progress
-
-        with Progress(transient=True, console=_stderr_console()) as bar:
-            task_id = bar.add_task(description, total=total)
-
-            class _Task:
-                def advance(self, n: int = 1) -> None:
-                    bar.advance(task_id, n)
-
-            yield _Task()
+    def as_dict(self) -> dict[str, Any]: ...
 
 
-@functools.lru_cache(maxsize=1)
-def _stderr_console() -> Any:
-    from rich.console import Console
-
-    return Console(stderr=True)
-
-
-def _runs_json(m: manifest.Manifest, runs: list[runner.StageRun], **extra: Any) -> dict:
+def _runs_json(m: manifest.Manifest, runs: Iterable[_Row], **extra: Any) -> dict:
     return {
         "experiment": m.experiment,
         "output": str(m.output_dir),
         "stages": [r.as_dict() for r in runs],
         **extra,
     }
+
+
+def _stage_option(m: manifest.Manifest, option: str, name: str | None) -> str | None:
+    """A ``--from`` / ``--until`` / ``--force`` stage name (either spelling), checked against
+    the manifest's stages."""
+    if name is None:
+        return None
+    key = name.replace("-", "_")
+    if key not in m.stages:
+        names = [stages.cli_name(s) for s in m.stages]
+        raise InputError(
+            f"{option} {name!r} is not a stage of this manifest"
+            f"{_did_you_mean(stages.cli_name(key), names)} (stages: {', '.join(names)})"
+        )
+    return key
 
 
 def _execute(
@@ -288,15 +267,34 @@ def _execute(
     as_json: bool,
     executor: str | None = None,
     scheduler: str | None = None,
+    figure_formats: list[str] | None = None,
+    bench: dict[str, Any] | None = None,
     **kw: Any,
-) -> list[runner.StageRun]:
-    from hydrocli.executors import merge
+) -> list[Any]:
+    """Run stages (``runner.run``) with the console's progress and the command line's
+    executor, figure formats and bench options."""
+    # start-up boundary: running stages loads the runner and, through it, the numerics
+    from hydrocli import executors, runner
+    from hydrocli.console import ConsoleReporter
     from hydrocli.sources import RunOptions
 
+    formats = tuple(f.lower() for f in figure_formats or [])
+    bad = [f for f in formats if f not in runner.FIGURE_FORMATS]
+    if bad:
+        raise InputError(
+            f"--figure-format {bad[0]!r}: expected one of {', '.join(runner.FIGURE_FORMATS)}"
+        )
     # the CLI's --executor/--scheduler override the manifest's executor: section
-    bench = kw.pop("bench", {})
-    kw["options"] = RunOptions(merge(m.model.executor, executor, scheduler), **bench)
-    runs = runner.run(m, reporter=ConsoleReporter(quiet or as_json), **kw)
+    settings = executors.merge(m.model.executor, executor, scheduler)
+    if settings.kind == "dask" and settings.scheduler and not kw.get("dry_run"):
+        executors.connect(settings.scheduler, settings.timeout)  # before any stage runs
+    runs = runner.run(
+        m,
+        reporter=ConsoleReporter(quiet or as_json),
+        options=RunOptions(settings, **(bench or {})),
+        figure_formats=formats,
+        **kw,
+    )
     if as_json:
         _dump(_runs_json(m, runs))
     elif kw.get("dry_run") and not quiet:
@@ -337,19 +335,21 @@ def run_all(
 ) -> None:
     """Run every stage of the manifest in order, skipping those already up to date."""
     m = _load(manifest_path, output)
-    forced: bool | set[str] = force or {f.replace("-", "_") for f in force_stage or []}
+    forced: bool | set[str] = force or {
+        str(_stage_option(m, "--force", f)) for f in force_stage or []
+    }
     runs = _execute(
         m,
         quiet=quiet or as_json,
         as_json=False,
         force=forced,
         dry_run=dry_run,
-        start=start and start.replace("-", "_"),
-        until=until and until.replace("-", "_"),
+        start=_stage_option(m, "--from", start),
+        until=_stage_option(m, "--until", until),
         inputs_from=inputs_from,
         strict=strict,
         ignore_code=ignore_code,
-        figure_formats=_formats(figure_format),
+        figure_formats=figure_format,
         executor=executor,
         scheduler=scheduler,
     )
@@ -375,6 +375,9 @@ def status(
     ignore_code: IgnoreCode = False,
 ) -> None:
     """Show which stages are up to date, stale or missing, and why."""
+    # start-up boundary: the up-to-date check reads artefacts (h5py) and the stage registry
+    from hydrocli import runner
+
     m = _load(manifest_path, output)
     rows = runner.status(m, ignore_code=ignore_code)
     if as_json:
@@ -391,8 +394,10 @@ def status(
 def validate(
     manifest_path: ManifestArg = None, quiet: Quiet = False, as_json: Json = False
 ) -> None:
-    """Check a manifest without running anything."""
+    """Check a manifest without running anything (and that the recordings it imports hold
+    the columns it names)."""
     m = _load(manifest_path)
+    _check_recordings(m)
     names = [stages.cli_name(s) for s in m.stages]
     info = {
         "manifest": str(m.path),
@@ -407,12 +412,52 @@ def validate(
         typer.echo(f"{m.path}: valid; stages: {', '.join(names)}")
 
 
+def _check_recordings(m: manifest.Manifest) -> None:
+    """A recording datagen imports exists, and holds every column the manifest names."""
+    spec = getattr(m.stages.get("datagen"), "import_", None)
+    if spec is None:
+        return
+    # start-up boundary: reading a recording needs pandas (CSV) or h5py
+    from hydrocli import artefacts
+
+    path = Path(spec.file) if Path(spec.file).is_absolute() else m.path.parent / spec.file
+    key = "stages.datagen.import"
+    if not path.is_file():
+        raise ManifestError(m.path, f"{key}.file", f"{path}: no such recording")
+    found = sorted(artefacts.read_signals(path))
+    named = {"time": spec.time, "input": spec.input, "force": spec.force}
+    if spec.command is not None:
+        named["command"] = spec.command
+    for field, column in named.items():
+        if column not in found:
+            raise ManifestError(
+                m.path,
+                f"{key}.{field}",
+                f"{path.name} has no column {column!r}{_did_you_mean(column, found)} "
+                f"(columns: {', '.join(found) or 'none'})",
+            )
+
+
 @app.command()
 @handle_errors
 def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
     if not quiet:
         _dump(manifest.json_schema())
+
+
+def _folder_message(folder: Path) -> str:
+    """What to do with a folder given where an artefact belongs (nothing is touched)."""
+    found = sorted(p.name for p in folder.glob("*.h5"))
+    name = (
+        f"one of its artefacts, e.g. 'hydrocli show {folder / found[0]}'"
+        if found
+        else ("an artefact (.h5) a stage wrote")
+    )
+    return (
+        f"{folder}: a folder, not an artefact; give {name} "
+        f"(or 'hydrocli runs {folder}' for the key results of an output folder)"
+    )
 
 
 @app.command()
@@ -423,6 +468,11 @@ def show(
     as_json: Json = False,
 ) -> None:
     """Print what an artefact holds: provenance, results and datasets."""
+    # start-up boundary: reading an artefact needs h5py and numpy
+    from hydrocli import artefacts
+
+    if artefact.is_dir():
+        raise InputError(_folder_message(artefact))
     art = artefacts.read(artefact)  # with --quiet: only the check that it is a valid artefact
     if quiet and not as_json:
         return
@@ -467,6 +517,9 @@ def unlock(
     as_json: Json = False,
 ) -> None:
     """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
+    # start-up boundary: the output folder's lock lives in the artefact layer
+    from hydrocli import artefacts
+
     m = _load(manifest_path, output)
     message = artefacts.clear_lock(m.output_dir, force=force)
     if as_json:
@@ -513,6 +566,7 @@ def compare(
     as_json: Json = False,
 ) -> None:
     """Compare the results of two output folders or artefacts; exit 1 outside tolerance."""
+    # start-up boundary: comparing reads artefacts (h5py, numpy)
     from hydrocli import compare as cmp
 
     result = cmp.compare(a, b, cmp.load_tolerances(tolerances, rtol, atol, ignore), datasets)
@@ -548,6 +602,8 @@ def runs(
     as_json: Json = False,
 ) -> None:
     """Key results across output folders: rows = runs, columns = result keys."""
+    # start-up boundary: the table reads artefacts, the trend draws (matplotlib)
+    from hydrocli import artefacts
     from hydrocli import runs as across
 
     table = across.collect(list(folders), key)
@@ -573,6 +629,7 @@ def dag(
     as_json: Json = False,
 ) -> None:
     """Print the stage graph (stages, and the artefacts on their edges); --json = --format json."""
+    # start-up boundary: the graph is read from the stage registry
     from hydrocli import dag as graph
 
     text = graph.render(graph.build(_load(manifest_path)), "json" if as_json else fmt)
@@ -595,6 +652,7 @@ def export(
     as_json: Json = False,
 ) -> None:
     """Export an artefact as CSV files (with units) or a MATLAB .mat file."""
+    # start-up boundary: exporting reads artefacts, writes CSV (pandas) or MATLAB (scipy.io)
     from hydrocli import export as exporter
 
     result = exporter.export(artefact, fmt, output)
@@ -609,6 +667,7 @@ def _build_report(
 ) -> Any:
     """Build the report; after ``run-all`` (``strict=False``) a failure only warns, since the
     stages' artefacts are already written."""
+    # start-up boundary: the report reads every artefact and the paper's numbers
     from hydrocli import report
 
     if strict:
@@ -663,6 +722,7 @@ def docs(
     as_json: Json = False,
 ) -> None:
     """Generate docs/manifest.md (from the schema) and docs/artefacts.md (from a quick run)."""
+    # start-up boundary: the artefact reference comes from a quick run
     from hydrocli import docgen as gen
 
     rows = gen.generate(folder, check=check, artefact_docs=not no_artefacts)
@@ -702,7 +762,7 @@ def _stage_command(name: str) -> Callable[..., None]:
             force=force,
             strict=strict,
             ignore_code=ignore_code,
-            figure_formats=_formats(figure_format),
+            figure_formats=figure_format,
             executor=executor,
             scheduler=scheduler,
         )
@@ -731,6 +791,8 @@ def orthogonal_command(
     scheduler: SchedulerOpt = None,
 ) -> None:
     """Orthogonal test: rank the model parameters by their effect on the step response."""
+    # start-up boundary: the orthogonal analysis (numpy, scipy) and the CSV reader (pandas)
+    from hydrocli import artefacts
     from hydrocli.stages.orthogonal import stage as orthogonal
 
     m = _load(manifest_path, output)
@@ -743,7 +805,7 @@ def orthogonal_command(
             force=force,
             strict=strict,
             ignore_code=ignore_code,
-            figure_formats=_formats(figure_format),
+            figure_formats=figure_format,
             executor=executor,
             scheduler=scheduler,
         )
@@ -794,7 +856,7 @@ def bench_command(
         force=force or hardware,
         strict=strict,
         ignore_code=ignore_code,
-        figure_formats=_formats(figure_format),
+        figure_formats=figure_format,
         bench=opts,
     )
 
@@ -844,6 +906,7 @@ def daq_emulator(
     as_json: Json = False,
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
+    # start-up boundary: the emulator simulates the nonlinear plant (numba)
     from hydrocli.daq.emulator import run_emulator
     from hydrocli.stages.physics import plant_params
 
@@ -869,8 +932,8 @@ def _announce(address: str, *, quiet: bool, as_json: bool) -> None:
         print(address, flush=True)
 
 
-# --help is click's plain formatter (rich would add ~0.1 s to every start): each command's
-# line there is its docstring's first paragraph in full, not cut after 45 characters
+# --help lists each command with its docstring's first paragraph in full (click's plain
+# formatter would cut it after 45 characters)
 for _info in app.registered_commands:
     if _info.short_help is None and _info.callback is not None and _info.callback.__doc__:
         _info.short_help = " ".join(_info.callback.__doc__.strip().split("\n\n")[0].split())
@@ -879,16 +942,17 @@ for _info in app.registered_commands:
 def _rewrite_force(argv: list[str]) -> list[str]:
     """``run-all --force STAGE`` / ``--force=STAGE`` -> ``--force-stage STAGE``.
 
-    ``--force`` alone (or followed by a manifest path or another option) forces every stage.
+    ``--force`` alone (or followed by a manifest path or another option) forces every stage;
+    a word after it that is no manifest but close to a stage name is taken for a mistyped
+    stage, so that ``run_all`` says which stage was meant.
     """
-    names = {stages.cli_name(n) for n in stages.NAMES} | set(stages.NAMES)
     out: list[str] = []
     i = 0
     while i < len(argv):
         a = argv[i]
         if a.startswith("--force="):
             out += [f"--force-stage={s}" for s in a.split("=", 1)[1].split(",") if s]
-        elif a == "--force" and i + 1 < len(argv) and argv[i + 1] in names:
+        elif a == "--force" and i + 1 < len(argv) and _names_a_stage(argv[i + 1]):
             out += ["--force-stage", argv[i + 1]]
             i += 1
         else:
@@ -897,53 +961,126 @@ def _rewrite_force(argv: list[str]) -> list[str]:
     return out
 
 
-def _command_name(info: Any) -> str | None:
-    if info.name:
-        return str(info.name)
-    return typer.main.get_command_name(info.callback.__name__) if info.callback else None
+def _names_a_stage(word: str) -> bool:
+    names = [stages.cli_name(n) for n in stages.NAMES]
+    if word in names or word in stages.NAMES:
+        return True
+    if word.startswith("-") or word in manifest.BUILTIN or Path(word).exists():
+        return False
+    return bool(difflib.get_close_matches(stages.cli_name(word), names, n=1))
 
 
-def _app_for(args: list[str]) -> typer.Typer:
-    """The app, with only the command that ``args`` start with when they name one.
+class _Guarded:
+    """A standard stream whose failed writes (closed at start, a full device, its reader gone)
+    raise :class:`_OutputFailed` (stdout) or are dropped (stderr: nowhere left to say so);
+    after a failure, writes are dropped."""
 
-    Typer builds every command's click parameters before it parses anything (~1 ms each, 21
-    commands); one command's usage, options and errors do not depend on the others.  Without
-    a command name (``--help``, ``--version``, a mistyped name) it is the whole app.
-    """
-    chosen = [c for c in app.registered_commands if args and _command_name(c) == args[0]]
-    if len(chosen) != 1:
-        return app
-    one = typer.Typer(**_SETTINGS)
-    one.registered_callback = app.registered_callback  # a group still: 'hydrocli NAME ...'
-    one.registered_commands = chosen
-    return one
+    def __init__(self, stream: TextIO | None, raises: bool):
+        self._stream = stream
+        self._raises = raises
+        self.failed = False
+        self.encoding = getattr(stream, "encoding", None) or "utf-8"
+        self.errors = getattr(stream, "errors", None) or "strict"
+
+    def _fail(self, code: int | None) -> None:
+        self.failed = True
+        if self._raises:
+            raise _OutputFailed(code)
+
+    def write(self, text: str) -> int:
+        if not isinstance(text, str):
+            raise TypeError("a text stream")  # click probes for a binary stream this way
+        if self.failed or not text:  # click probes with "": not a write
+            return len(text)
+        if self._stream is None:
+            self._fail(errno.EBADF)
+            return len(text)
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            self._fail(exc.errno)
+            return len(text)
+
+    def flush(self) -> None:
+        if self._stream is None or self.failed:
+            return
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            self._fail(exc.errno)
+
+    def isatty(self) -> bool:
+        return self._stream is not None and not self.failed and self._stream.isatty()
+
+    def fileno(self) -> int:
+        if self._stream is None:
+            raise OSError(errno.EBADF, "closed at start")
+        return self._stream.fileno()
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def _guard_streams() -> None:
+    """stdout and stderr as :class:`_Guarded` streams.  A standard descriptor closed at start
+    (``1>&-``) is opened on /dev/null first, so that no file the run opens takes its number
+    (and a child process's output); writing stdout still fails, as it should."""
+    for fd in (0, 1, 2):
+        try:
+            os.fstat(fd)
+        except OSError:
+            os.open(os.devnull, os.O_RDWR)  # the lowest free descriptor: this one
+    sys.stdout = _Guarded(sys.stdout, raises=True)  # type: ignore[assignment]
+    sys.stderr = _Guarded(sys.stderr, raises=False)  # type: ignore[assignment]
+
+
+def _output_failed(exc: _OutputFailed) -> int:
+    """Stop writing stdout: quietly (141) when its reader went away, else one line (6)."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)  # what is still buffered goes nowhere, without a second error
+    except OSError:
+        pass
+    if exc.errno == errno.EPIPE:
+        return EXIT_BROKEN_PIPE
+    _err(f"stdout: cannot write ({exc}); the rest of the output is lost")
+    return EXIT_ENVIRONMENT
+
+
+def _invoke(args: list[str]) -> int:
+    """Run the command line; a usage error is printed here (and, under ``--json``, also as
+    a JSON object on stdout)."""
+    try:
+        result = typer.main.get_command(app).main(args, prog_name="hydrocli", standalone_mode=False)
+    except ClickException as exc:
+        exc.show()
+        if "--json" in args:
+            _error_json(exc.format_message(), exc.exit_code, "UsageError")
+        return exc.exit_code
+    except typer.Abort:
+        _err("aborted")
+        return EXIT_FAILED
+    return result if isinstance(result, int) else 0
 
 
 def main() -> None:
     """The ``hydrocli`` command: exit 130 whenever a SIGINT/SIGTERM arrived, even one whose
-    KeyboardInterrupt a finaliser swallowed; leave without interpreter shutdown then.
-
-    The command done, what is still alive is frozen out of the garbage collector (atexit
-    handlers and finalisers still run): the interpreter's shutdown collections would
-    otherwise scan the ~40,000 objects of the schemas and libraries again, ~0.1 s of a
-    ``validate``.
-    """
+    KeyboardInterrupt a finaliser swallowed (then without interpreter shutdown); a stdout
+    that cannot be written ends the command with its code, never a traceback."""
     interrupts.install()
+    _guard_streams()
     args = sys.argv[1:]
-    if args and args[0] == "run-all":
+    if args[:1] == ["run-all"]:
         args = _rewrite_force(args)
     try:
-        _app_for(args)(args, prog_name="hydrocli")
-    except SystemExit as exc:
-        if exc.code == Interrupted.exit_code or interrupts.requested():
-            interrupts.exit_now(None if exc.code == Interrupted.exit_code else "interrupted")
-        interrupts.finished()
-        try:
-            sys.stdout.flush()  # here, not at interpreter exit, so that a closed pipe is quiet
-        except BrokenPipeError:
-            _silence_stdout()
-            raise SystemExit(EXIT_BROKEN_PIPE) from None
-        gc.freeze()
-        raise
+        code = _invoke(args)
+        sys.stdout.flush()  # here, not at interpreter exit, so that a failure is reported
+    except _OutputFailed as exc:
+        code = _output_failed(exc)
     except KeyboardInterrupt:
-        interrupts.exit_now()
+        code = EXIT_INTERRUPTED
+        _err(Interrupted("interrupted").message)
+    if code == EXIT_INTERRUPTED or interrupts.requested():
+        interrupts.exit_now(None if code == EXIT_INTERRUPTED else "interrupted")
+    interrupts.finished()
+    raise SystemExit(code)

@@ -21,7 +21,8 @@ own layer only if that sibling is listed before it; it never imports upwards.
    recordings).
 8. ``dag``, ``runner``, ``compare``, ``export``, ``runs`` (key results across folders).
 9. ``report`` (reads artefacts and the paper module).
-10. ``docgen`` (generated docs: runs the pipeline), ``cli``, ``__main__``.
+10. ``docgen`` (generated docs: runs the pipeline), ``console`` (what a run prints on stderr),
+    ``cli``, ``__main__``.
 
 Every import counts: module level or inside a function, absolute or relative, and
 ``importlib.import_module`` / ``find_spec`` of a literal ``hydrocli...`` name.  A module whose
@@ -50,7 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("artefacts", "figure_helper", "executors", "sources"),
     ("dag", "runner", "compare", "export", "runs"),
     ("report",),
-    ("docgen", "cli", "__main__"),
+    ("docgen", "console", "cli", "__main__"),
 )
 #: top-level unit -> (layer number, position in the listed order)
 RANK = {name: (i + 1, j) for i, layer in enumerate(LAYERS) for j, name in enumerate(layer)}
