@@ -6,7 +6,9 @@ from hydrocli import interrupts
 def main() -> None:
     """Install the signal handlers before anything heavy is imported, then run the CLI."""
     try:
-        interrupts.install()  # a Ctrl-C landing inside it is an interrupt as well
+        interrupts.install()
+        # start-up boundary: the handlers first, so that a Ctrl-C landing in the imports of
+        # typer and the schemas is an interrupt (exit 130) as well
         from hydrocli.cli import main as cli_main
 
         cli_main()

@@ -69,7 +69,7 @@ def doc(name: str) -> str:
 def summary(name: str) -> str:
     """What stage ``name`` does: the first line of its package's docstring, capitalised."""
     line = doc(name).strip().splitlines()[0]
-    line = line.split(":", 1)[1].strip() if line.startswith("Stage ``") else line
+    line = line.split(":", 1)[1].strip() if line.startswith(("Stage ``", "``")) else line
     return line[:1].upper() + line[1:]
 
 
