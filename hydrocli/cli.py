@@ -607,6 +607,9 @@ def runs(
     from hydrocli import runs as across
 
     table = across.collect(list(folders), key)
+    if not quiet:
+        for note in table.skipped:
+            typer.echo(f"hydrocli: note: {_printable(note)}", err=True)
     if trend is not None:
         artefacts.save_figure(across.trend_figure(table), trend.with_suffix(".png"))
     if as_json:

@@ -6,7 +6,12 @@ figure (one panel per numeric key, runs in the order given) for nightly baseline
 
 Keys are ``<stage>.<dotted key>`` with ``[i]`` for list elements -- the spelling of
 ``hydrocli compare`` -- and may be globs (:mod:`fnmatch`: ``tune.metrics.*.pid.step.settling*``);
-a glob becomes one column per key it matches, in the order met.
+a glob becomes one column per key it matches, in the order met.  Each column has its SI unit
+(the stage's declared result unit, or the step metric's or model parameter's).
+
+A folder given twice -- ``results/nightly/latest`` is a link to a dated run, the nightly
+baseline a copy of one (its :data:`BASELINE_MARKER` names the run it was copied from) -- is
+one run, not two points of the trend: the later mention is skipped, and said so.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import csv
 import fnmatch
 import io
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -24,8 +30,30 @@ from matplotlib.figure import Figure
 from hydrocli import artefacts
 from hydrocli.compare import artefact_files
 from hydrocli.errors import InputError
+from hydrocli.stages.orthogonal.params import UNITS as PARAMETER_UNITS
+from hydrocli.stages.registry import STAGES
 
-__all__ = ["DEFAULT_KEYS", "RunsTable", "collect", "results_of", "trend_figure"]
+__all__ = [
+    "BASELINE_MARKER",
+    "DEFAULT_KEYS",
+    "RunsTable",
+    "collect",
+    "results_of",
+    "trend_figure",
+    "unit_of",
+]
+
+#: A file in a copied output folder (pipelines/nightly.sh's baseline) holding the path of the
+#: folder it was copied from.
+BASELINE_MARKER = ".hydrocli-copy-of"
+#: Units of the step metrics (:mod:`hydrocli.control.metrics`) by their key.
+STEP_UNITS = {
+    "settling_time_2": "s",
+    "settling_time_5": "s",
+    "rise_time": "s",
+    "peak_time": "s",
+    "overshoot": "%",
+}
 
 #: The key results a nightly baseline is watched for, when no ``--key`` is given.
 DEFAULT_KEYS = (
@@ -50,14 +78,23 @@ class RunsTable:
         Columns: the result keys matched.
     values : list of dict, optional
         Per run: key -> value (a key the run lacks is absent).
+    skipped : list of str, optional
+        Folders left out, each with why (a link to, or a copy of, another one given).
     """
 
     runs: list[str]
     keys: list[str]
     values: list[dict[str, Any]] = field(default_factory=list)
+    skipped: list[str] = field(default_factory=list)
+
+    def header(self, key: str) -> str:
+        """``key [unit]`` (``key`` when it has none)."""
+        unit = unit_of(key)
+        return f"{key} [{unit}]" if unit else key
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-able form: ``keys`` and one ``{"run", "results"}`` per row (absent: null).
+        """JSON-able form: ``keys``, their ``units``, the ``skipped`` folders and one
+        ``{"run", "results"}`` per row (absent: null).
 
         Returns
         -------
@@ -65,6 +102,8 @@ class RunsTable:
         """
         return {
             "keys": self.keys,
+            "units": {k: unit_of(k) for k in self.keys},
+            "skipped": self.skipped,
             "runs": [
                 {"run": r, "results": {k: v.get(k) for k in self.keys}}
                 for r, v in zip(self.runs, self.values, strict=True)
@@ -72,7 +111,8 @@ class RunsTable:
         }
 
     def to_csv(self) -> str:
-        """CSV text: a ``run`` column, then one column per key (absent: empty).
+        """CSV text: a ``run`` column, then one column per key headed ``key [unit]``
+        (absent: empty).
 
         Returns
         -------
@@ -80,19 +120,19 @@ class RunsTable:
         """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["run", *self.keys])
+        w.writerow(["run", *(self.header(k) for k in self.keys)])
         for run, vals in zip(self.runs, self.values, strict=True):
             w.writerow([run, *(_csv_cell(vals.get(k)) for k in self.keys)])
         return buf.getvalue()
 
     def to_text(self) -> str:
-        """An aligned text table, keys as columns (absent: ``-``).
+        """An aligned text table, keys (with units) as columns (absent: ``-``).
 
         Returns
         -------
         str
         """
-        rows = [["run", *self.keys]] + [
+        rows = [["run", *(self.header(k) for k in self.keys)]] + [
             [run, *(_text_cell(vals.get(k)) for k in self.keys)]
             for run, vals in zip(self.runs, self.values, strict=True)
         ]
@@ -177,6 +217,7 @@ def collect(folders: list[Path], keys: list[str] | None = None) -> RunsTable:
     """
     if not folders:
         raise InputError("runs: give at least one output folder")
+    folders, skipped = _distinct(folders)
     patterns = list(keys or DEFAULT_KEYS)
     values = [results_of(Path(f)) for f in folders]
     columns: list[str] = []
@@ -188,7 +229,63 @@ def collect(folders: list[Path], keys: list[str] | None = None) -> RunsTable:
                 f"'tune.metrics.unit_step.pid.step.settling_time_2'; 'hydrocli show' lists them)"
             )
         columns += [k for k in dict.fromkeys(found) if k not in columns]
-    return RunsTable([str(f) for f in folders], columns, values)
+    return RunsTable([str(f) for f in folders], columns, values, skipped)
+
+
+def _distinct(folders: list[Path]) -> tuple[list[Path], list[str]]:
+    """The folders less a second mention of one run: a link to a folder given (or the same
+    folder twice), or a copy whose :data:`BASELINE_MARKER` names a folder given."""
+    given = {Path(f).resolve() for f in folders}
+    seen: dict[Path, Path] = {}
+    keep, skipped = [], []
+    for f in map(Path, folders):
+        real = f.resolve()
+        copy_of = _copied_from(f)
+        if real in seen:
+            skipped.append(f"{f}: the same run as {seen[real]} (skipped)")
+        elif copy_of is not None and copy_of != real and copy_of in given:
+            skipped.append(f"{f}: a copy of {copy_of} (skipped)")
+        else:
+            seen[real] = f
+            keep.append(f)
+    return keep, skipped
+
+
+def _copied_from(folder: Path) -> Path | None:
+    try:
+        text = (folder / BASELINE_MARKER).read_text(encoding="utf-8").strip()
+    except (OSError, UnicodeError):
+        return None
+    return Path(text).resolve() if text else None
+
+
+def unit_of(key: str) -> str:
+    """The SI unit of a result key (``""`` when dimensionless, text or unknown).
+
+    Parameters
+    ----------
+    key : str
+        ``<stage>.<dotted key>``, e.g. ``sizing.max_load_pressure`` or
+        ``tune.metrics.unit_step.pid.step.overshoot``.
+
+    Returns
+    -------
+    str
+        The stage's declared unit of the top-level key, else the unit of the step metric or
+        model parameter the key ends in.
+    """
+    parts = [p for p in re.split(r"[.\[\]]", key) if p]
+    if len(parts) < 2:
+        return ""
+    declared = STAGES[parts[0]].result_keys.get(parts[1]) if parts[0] in STAGES else None
+    if declared is not None and declared.unit not in ("", "SI"):
+        return declared.unit
+    leaf = parts[-1]
+    if leaf in STEP_UNITS:
+        return STEP_UNITS[leaf]
+    if declared is not None and declared.unit == "SI":
+        return PARAMETER_UNITS.get(leaf, "")
+    return ""
 
 
 def trend_figure(table: RunsTable) -> Any:
@@ -224,7 +321,7 @@ def trend_figure(table: RunsTable) -> Any:
     for ax, key in zip(axes, numeric, strict=True):
         y = [float(v[key]) if _is_number(v.get(key)) else math.nan for v in table.values]
         ax.plot(x, y, "o-", lw=1, ms=4)
-        ax.set_title(key, fontsize=8, loc="left")
+        ax.set_title(table.header(key), fontsize=8, loc="left")
         ax.grid(alpha=0.3)
     axes[-1].set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
     fig.suptitle("key results across runs", fontsize=10)

@@ -62,6 +62,7 @@ jobs:
         with: {python-version: "3.11", cache: pip}
       - run: pip install -e .
       - name: Restore the baseline
+        id: baseline
         uses: actions/cache/restore@v4
         with:
           path: results/nightly/baseline
@@ -72,8 +73,9 @@ jobs:
           pipelines/nightly.sh -m experiments/paper.yaml -r results/nightly
           -t pipelines/tolerances.example.yaml
           ${{ inputs.update_baseline && '--update-baseline' || '' }}
+      # only a new baseline is saved: the first night's (none was restored) or an accepted one
       - name: Save the baseline (first run, or accepted update)
-        if: success()
+        if: success() && (steps.baseline.outputs.cache-matched-key == '' || inputs.update_baseline)
         uses: actions/cache/save@v4
         with:
           path: results/nightly/baseline

@@ -20,12 +20,14 @@
 #   -q, --quiet        write to the log only (for cron: no mail unless something fails)
 # With no baseline yet, the run becomes the baseline (first night).  The comparison is saved
 # as OUTPUT/compare.json, what ran as OUTPUT/run-all.json; a dated run also gets
-# OUTPUT/trend.csv and trend.png (`hydrocli runs`: key results of every dated run under ROOT).
+# OUTPUT/trend.csv and trend.png (`hydrocli runs`: key results of every dated run under ROOT),
+# and ROOT/latest links to it as the night starts, so a failing night's log is latest's.
 # Stages rerun when their inputs, parameters or code changed.  HYDROCLI overrides the command
 # (default "hydrocli").
 # Exit codes: 0 no regression; 1 regression (a result outside tolerance, a result or artefact
 #   missing) or a stage still stale after the run; otherwise hydrocli's code (2 bad manifest or
-#   tolerance file, 3 bad artefact, 4 output folder locked, 5 DAQ fault, 130 interrupted).
+#   tolerance file, 3 bad artefact, 4 output folder locked, 5 DAQ fault, 6 disk full or
+#   permissions, 130 interrupted).
 set -euo pipefail
 
 manifest="${HYDROCLI_MANIFEST:-paper}"
@@ -41,7 +43,7 @@ update_baseline=0
 quiet=0
 read -r -a hydrocli <<<"${HYDROCLI:-hydrocli}"
 
-usage() { sed -n '2,28s/^# \{0,1\}//p' "$0"; }
+usage() { sed -n '2,/^set -euo/{/^#/s/^# \{0,1\}//p}' "$0"; }
 need() { [[ -n "${2:-}" ]] || { echo "nightly.sh: $1 needs a value" >&2; exit 2; }; }
 
 while (($#)); do
@@ -104,6 +106,8 @@ store_baseline() {
     rm -rf "$tmp"
     mkdir -p "$(dirname "$baseline")"
     cp -a "$output/." "$tmp/"
+    # which run this is a copy of: `hydrocli runs ROOT/*` shows it once, not twice
+    (cd "$output" && pwd -P) >"$tmp/.hydrocli-copy-of"
     rm -rf "$baseline.old"
     if [[ -e "$baseline" ]]; then mv "$baseline" "$baseline.old"; fi
     mv "$tmp" "$baseline"
@@ -114,6 +118,8 @@ store_baseline() {
 nightly() {
     local rc=0
     say "start: manifest $manifest, output $output, baseline $baseline"
+    # latest is tonight's folder from the start: on a failing night it names the failing log
+    if ((dated)); then ln -sfn "$(basename "$output")" "$root/latest"; fi
 
     # run-all's JSON (which stages ran or were skipped, their key results) is kept as a record.
     local run_opts=(--output "$output" --json)
@@ -126,7 +132,6 @@ for s in json.load(open(sys.argv[1]))["stages"]:
     print(f"  {s['stage']}: {s['action']} ({s['reason']}; {s['seconds']} s)")
 PY
     say "run-all finished"
-    if ((dated)); then ln -sfn "$(basename "$output")" "$root/latest"; fi
 
     "${hydrocli[@]}" status "$manifest" --output "$output" --exit-code >"$output/status.txt" || rc=$?
     if ((rc)); then

@@ -18,7 +18,7 @@ import pytest
 import yaml
 from conftest import load_builtin
 
-from hydrocli import artefacts, manifest, runner
+from hydrocli import artefacts, manifest, runner, runs
 from hydrocli.stages.base import Dataset, StageOutput
 
 PIPELINES = Path(__file__).resolve().parents[1] / "pipelines"
@@ -138,6 +138,40 @@ def test_nightly_logic(fake, tmp_path):
     assert not (root / "baseline" / "marker").exists()
     # a missing tolerance file is a bad input
     assert fake("nightly.sh", "-r", str(root), "-t", "nope.yaml")[0].returncode == 2
+
+
+def test_a_failing_night_is_latest(fake, tmp_path):
+    """The cron line mails 'see ROOT/latest/nightly.log': on a night whose run fails, latest
+    must already be that night's folder, not the previous night's."""
+    root = tmp_path / "nightly"
+    (root / "2020-01-01").mkdir(parents=True)
+    (root / "latest").symlink_to("2020-01-01")
+    res, calls = fake("nightly.sh", "-r", str(root), "-q", FAKE_RC_run_all="4")
+    assert res.returncode == 4 and calls == ["run-all"]
+    latest = (root / "latest").resolve()
+    assert latest.name != "2020-01-01" and latest.parent == root.resolve()
+    assert "FAILED: run-all exited with 4" in (latest / "nightly.log").read_text()
+
+
+def test_the_baseline_names_the_run_it_copies(fake, tmp_path):
+    """``hydrocli runs ROOT/*`` shows the baseline once (runs.BASELINE_MARKER)."""
+    root = tmp_path / "nightly"
+    res, _ = fake("nightly.sh", "-r", str(root))
+    assert res.returncode == 0, res.stdout + res.stderr
+    marker = root / "baseline" / runs.BASELINE_MARKER
+    assert Path(marker.read_text().strip()) == (root / "latest").resolve()
+
+
+def test_ci_saves_the_baseline_only_when_it_is_new():
+    """The first night (no baseline restored) or an accepted update: not every good night."""
+    ci = yaml.safe_load((PIPELINES / "ci-workflow.example.yml").read_text())
+    steps = ci["jobs"]["nightly"]["steps"]
+    restore = next(s for s in steps if "cache/restore" in s.get("uses", ""))
+    save = next(s for s in steps if "cache/save" in s.get("uses", ""))
+    cond = save["if"]
+    assert f"steps.{restore['id']}.outputs.cache-matched-key == ''" in cond
+    assert "inputs.update_baseline" in cond and "success()" in cond
+    assert cond != "success()"
 
 
 @pytest.mark.parametrize("script", SCRIPTS)

@@ -42,7 +42,40 @@ def test_table_rows_are_runs_and_columns_keys(two_runs, cli):
         data["runs"][1]["results"]["sizing.bore"] == artefacts.read(b / "sizing.h5").results["bore"]
     )
     text = cli("runs", str(a), str(b), "-k", "sizing.bore").stdout.splitlines()
-    assert text[0].split() == ["run", "sizing.bore"] and len(text) == 3
+    assert text[0].split() == ["run", "sizing.bore", "[m]"] and len(text) == 3
+    assert data["units"]["sizing.bore"] == "m"
+    assert data["units"]["tune.metrics.unit_step.pid.step.settling_time_2"] == "s"
+
+
+def test_units_of_declared_keys_step_metrics_and_parameters():
+    assert runs.unit_of("sizing.max_load_pressure") == "Pa"
+    assert runs.unit_of("tune.metrics.unit_step.pid.step.overshoot") == "%"
+    assert runs.unit_of("bench.controllers.pid.step.settling_time_2") == "s"
+    assert runs.unit_of("identify.parameters.omega_h") == "rad/s"
+    assert runs.unit_of("identify.parameters.xi_h") == ""
+    assert runs.unit_of("tune.headline") == "" and runs.unit_of("nostage.x") == ""
+
+
+def test_nightly_links_and_the_baseline_copy_are_one_run_each(two_runs, cli, tmp_path):
+    """``hydrocli runs results/nightly/*``: ``latest`` (a link) and ``baseline`` (a copy that
+    names its run) are not extra points of the trend."""
+    a, b = two_runs
+    root = tmp_path / "nightly"
+    root.mkdir()
+    for night in (a, b):
+        (root / night.name).symlink_to(night)
+    shutil.copytree(a, root / "baseline")
+    (root / "baseline" / runs.BASELINE_MARKER).write_text(f"{a.resolve()}\n")
+    (root / "latest").symlink_to(b.name)
+    given = [str(p) for p in sorted(root.iterdir())]  # the shell's glob: baseline, latest too
+    res = cli("runs", *given, "-k", "sizing.bore", "--json")
+    assert res.exit_code == 0, res.output
+    data = json.loads(res.stdout)
+    assert [r["run"] for r in data["runs"]] == [str(root / a.name), str(root / b.name)]
+    assert len(data["skipped"]) == 2
+    assert "the same run as" in res.stderr and "a copy of" in res.stderr
+    alone = cli("runs", str(root / "baseline"), "-k", "sizing.bore", "--json")
+    assert len(json.loads(alone.stdout)["runs"]) == 1  # its run not given: it is a run
 
 
 def test_csv_and_trend_figure(two_runs, cli, tmp_path):
@@ -52,8 +85,8 @@ def test_csv_and_trend_figure(two_runs, cli, tmp_path):
     assert res.exit_code == 0, res.output
     rows = list(csv.reader(io.StringIO(res.stdout)))
     assert rows[0][0] == "run" and [r[0] for r in rows[1:]] == [str(a), str(b)]
-    assert "sizing.max_load_pressure" in rows[0]
-    i = rows[0].index("sizing.max_load_pressure")
+    assert "sizing.max_load_pressure [Pa]" in rows[0]
+    i = rows[0].index("sizing.max_load_pressure [Pa]")
     assert float(rows[1][i]) == artefacts.read(a / "sizing.h5").results["max_load_pressure"]
     assert trend.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
