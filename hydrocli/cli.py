@@ -423,7 +423,12 @@ def _check_recordings(m: manifest.Manifest) -> None:
     path = Path(spec.file) if Path(spec.file).is_absolute() else m.path.parent / spec.file
     key = "stages.datagen.import"
     if not path.is_file():
-        raise ManifestError(m.path, f"{key}.file", f"{path}: no such recording")
+        raise ManifestError(
+            m.path,
+            f"{key}.file",
+            f"{spec.file!r}: no such file (looked for {path}; a relative path starts at the "
+            "manifest's folder)",
+        )
     found = sorted(artefacts.read_signals(path))
     named = {"time": spec.time, "input": spec.input, "force": spec.force}
     if spec.command is not None:
