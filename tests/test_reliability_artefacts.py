@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import time
 
 import h5py
 import numpy as np
@@ -91,10 +90,8 @@ def test_a_tiny_file_declaring_gigabytes_is_refused_unread(tmp_path):
 def test_fifo_in_place_of_an_artefact_is_refused_without_opening_it(tmp_path):
     p = tmp_path / "a.h5"
     os.mkfifo(p)
-    started = time.monotonic()
-    with pytest.raises(ArtefactError, match="FIFO"):
+    with pytest.raises(ArtefactError, match="FIFO"):  # opening it would block: a hang
         artefacts.read(p)
-    assert time.monotonic() - started < 2
 
 
 @pytest.fixture

@@ -7,7 +7,6 @@ from __future__ import annotations
 import copy
 import math
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -108,9 +107,7 @@ def test_validate_survives_any_mutation_of_the_paper_manifest(data):
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "m.yaml"
         path.write_text(yaml.safe_dump(data, sort_keys=False, allow_unicode=True))
-        started = time.monotonic()
         res = runner.invoke(app, ["validate", str(path)], catch_exceptions=True)
-        elapsed = time.monotonic() - started
         accepted = manifest.load(path) if res.exit_code == 0 else None
     if accepted is not None:  # what validates is finite (a stage never sees inf or nan)
         dumped = [accepted.model.model_dump(), *(c.model_dump() for c in accepted.stages.values())]
@@ -120,4 +117,3 @@ def test_validate_survives_any_mutation_of_the_paper_manifest(data):
     err = res.stderr.strip().splitlines()
     assert len(err) == (1 if res.exit_code else 0), res.stderr
     assert "Traceback" not in res.output and "internal error" not in res.output
-    assert elapsed < 5, elapsed

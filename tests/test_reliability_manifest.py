@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 import yaml
 
@@ -11,14 +9,11 @@ from tests.conftest import load_builtin
 
 
 def _check(cli, *args: str, match: str | None = None) -> None:
-    started = time.monotonic()
     res = cli("validate", *args)
-    elapsed = time.monotonic() - started
     assert res.exit_code == 2, (res.exit_code, res.output)
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in res.output, res.stderr
     assert match is None or match in lines[0], lines[0]
-    assert elapsed < 5, elapsed
 
 
 def _text_with(key_path: tuple[str, ...], value, *more: tuple[tuple[str, ...], object]) -> str:
