@@ -28,6 +28,10 @@ whole loop step on the simulator target (plant included).
     python benchmarks/bench_loop.py --seconds 20      # shorter
     python benchmarks/bench_loop.py --rt 50           # host and emulator under SCHED_FIFO 50
     python benchmarks/bench_loop.py --device-rt 50    # only the emulator (the device) real-time
+    python benchmarks/bench_loop.py --smoke           # 2 s at 100 Hz each way: does it work?
+
+The machine, the date and a yardstick measured in the same run (:mod:`yardstick`) head the
+tables.
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ import threading
 import time
 
 import numpy as np
+from yardstick import YARDSTICK, machine, yardstick
 
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
@@ -238,7 +243,10 @@ def main() -> None:
         help="run only the emulator (the device) under SCHED_FIFO: a dedicated controller "
         "board beside a general-purpose host",
     )
+    ap.add_argument("--smoke", action="store_true", help="2 s per run, 100 Hz, one short stall")
     args = ap.parse_args()
+    if args.smoke:
+        args.seconds, args.stall, args.stalls, args.rates = 2.0, 0.2, 1, "100"
     load = os.getloadavg()
     proc, port, reports = start_emulator()
     if args.rt:  # what a lab PC would do for a 1 kHz loop (needs CAP_SYS_NICE)
@@ -257,6 +265,8 @@ def main() -> None:
     finally:
         proc.terminate()
         proc.wait(10)
+    print(f"machine: {machine()}")
+    print(f'yardstick: `python -c "{YARDSTICK}"` = {yardstick(1 if args.smoke else 3):.2f} s CPU')
     print(
         f"load average before: {load[0]:.1f} (1 min), after: {os.getloadavg()[0]:.1f}; "
         f"{os.cpu_count()} CPUs; scheduling: "

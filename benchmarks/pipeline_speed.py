@@ -2,6 +2,7 @@
 
     python benchmarks/pipeline_speed.py              # ~1-2 min on 2 idle cores
     python benchmarks/pipeline_speed.py --repeat 5 --manifest quick
+    python benchmarks/pipeline_speed.py --smoke      # the smallest run: does it still work?
 
 What is measured (wall clock, the median of ``--repeat`` runs unless noted):
 
@@ -13,18 +14,17 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
 * the tune stage's design kernels (:mod:`hydrocli.control.design_kernels`) against their
   readable references as the peer: the draws' step metrics, grid margins and ZOH
   discretisation, and one evaluation of the optimiser's cost;
-* ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
-  the bare interpreter, that import, ``hydrocli --help``, ``status`` (with an empty digest
-  cache, and with the cache of an earlier check), ``validate`` and a no-op ``run-all``, each
-  with its CPU time (user + system: it moves less with the load), bytecode cached as for an
-  installed CLI;
 * a forced ``run-all``: total wall and CPU time and each stage's own time (its ``--json``
   output: its figures included when they are drawn in the run's own process, not when the
   helper process draws them beside the next stages); the same with the figure helper off
   (``HYDROCLI_FIGURE_HELPER=never``: every figure drawn in the run's process, in turn) and
   on whatever the load (``always``: each stage's figures drawn beside the next stages).
 
-The load average is printed before and after: on a shared machine the numbers move with it.
+* a no-op ``run-all`` (everything up to date).  The CLI's start is benchmarks/startup.py's.
+
+Every compiled figure has its reference beside it; the whole-run rows are also given as a
+ratio to the yardstick measured in the same run (:mod:`yardstick`), with the machine and
+the date, since on a shared machine the numbers move with the load.
 """
 
 from __future__ import annotations
@@ -32,10 +32,7 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import math
 import os
-import re
-import resource
 import shutil
 import statistics
 import subprocess
@@ -44,13 +41,34 @@ import tempfile
 import time
 from pathlib import Path
 
+import control
 import numpy as np
+from yardstick import ROOT, YARDSTICK, children_cpu, machine, run_cpu, yardstick
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from hydrocli import artefacts  # noqa: E402
+from hydrocli.control import design as control_design  # noqa: E402
+from hydrocli.control import kernels as control_kernels  # noqa: E402
+from hydrocli.control import robustness as rb  # noqa: E402
+from hydrocli.control.bppid import BPPID  # noqa: E402
+from hydrocli.control.closed_loop import simulate_loop  # noqa: E402
+from hydrocli.control.design_kernels import step_metrics_rows  # noqa: E402
+from hydrocli.control.metrics import step_metrics  # noqa: E402
+from hydrocli.control.pid import PID, discretise_models, discretise_plant  # noqa: E402
+from hydrocli.control.store import load_controllers  # noqa: E402
+from hydrocli.daq import protocol as P  # noqa: E402
+from hydrocli.daq.loop import Interlocks, run_loop  # noqa: E402
+from hydrocli.daq.target import SimulatorTarget  # noqa: E402
+from hydrocli.manifest import Bench  # noqa: E402
+from hydrocli.plant.linear import LinearModel  # noqa: E402
+from hydrocli.plant.nonlinear import NonlinearPlant  # noqa: E402
+from hydrocli.stages.physics import from_bench  # noqa: E402
+from hydrocli.stages.tune.params import RobustnessSettings  # noqa: E402
+
 #: The children run as an installed CLI does: bytecode cached (pip compiles it; a
 #: PYTHONDONTWRITEBYTECODE environment would recompile hydrocli's modules on every start),
-#: in a folder of the run's own, and with a digest cache (hydrocli.state) of the run's own.
+#: in a folder of the run's own, with a state file of the run's own.
 _TMP = tempfile.mkdtemp(prefix="pipeline_speed-")
 ENV = {
     **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
@@ -63,44 +81,6 @@ ENV = {
 def load() -> str:
     a, b, c = os.getloadavg()
     return f"{a:.2f} {b:.2f} {c:.2f}"
-
-
-def children_cpu() -> float:
-    """CPU time (user + system) of the finished child processes so far [s]."""
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
-def wall(cmd: list[str], repeat: int, cold: bool = False) -> tuple[float, float]:
-    """Median wall time and median CPU time of a command [s] (it must succeed).
-
-    The CPU time moves less with the machine's load than the wall time does.  ``cold``: each
-    run with an empty digest cache (every artefact opened and hashed).
-    """
-    times, cpu = [], []
-    for i in range(repeat):
-        env = {**ENV, "HYDROCLI_STATE": f"{_TMP}/cold-{i}.sqlite"} if cold else ENV
-        c, t = children_cpu(), time.perf_counter()
-        subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True)
-        times.append(time.perf_counter() - t)
-        cpu.append(children_cpu() - c)
-    return statistics.median(times), statistics.median(cpu)
-
-
-def settle() -> None:
-    """Wait until the newest file of the run is older than the digest cache's racy window
-    (a file changed so recently is not cached: :data:`hydrocli.state.RACY_SECONDS`)."""
-    from hydrocli import state
-
-    time.sleep(state.RACY_SECONDS + 0.1)
-
-
-def import_time_self() -> float:
-    """What ``-X importtime`` reports for ``import hydrocli.cli`` (cumulative, [s])."""
-    cmd = [sys.executable, "-X", "importtime", "-c", "import hydrocli.cli"]
-    err = subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True, text=True).stderr
-    rows = [r for r in err.splitlines() if r.rstrip().endswith(" hydrocli.cli")]
-    return int(re.split(r"\s*\|\s*", rows[-1])[1]) / 1e6
 
 
 def forced_run(
@@ -123,7 +103,9 @@ def forced_run(
 
 
 def per_step(fn, n_steps: int, repeat: int) -> float:
-    """Median time of ``fn()`` per step [us]."""
+    """Median time of ``fn()`` per step [us], after one untimed call (numba's compile or
+    cache load is not a step)."""
+    fn()
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -134,13 +116,6 @@ def per_step(fn, n_steps: int, repeat: int) -> float:
 
 def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
     """(what, compiled us/step, reference us/step) for each closed loop."""
-    import control
-
-    from hydrocli import artefacts
-    from hydrocli.control.closed_loop import simulate_loop
-    from hydrocli.control.pid import discretise_plant
-    from hydrocli.control.store import load_controllers
-
     ident = artefacts.read(out / "identify.h5", "identify")
     tune = load_controllers(artefacts.read(out / "tune.h5", "tune"))
     pid, bp = tune["pid"], tune["bppid"]
@@ -169,15 +144,6 @@ def kernels(out: Path, repeat: int) -> list[tuple[str, float, float]]:
 
 
 def bench_rows(pid, bp, repeat: int) -> list[tuple[str, float, float]]:
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
-    from hydrocli.daq import protocol as P
-    from hydrocli.daq.loop import Interlocks, run_loop
-    from hydrocli.daq.target import SimulatorTarget
-    from hydrocli.manifest import Bench
-    from hydrocli.plant.nonlinear import NonlinearPlant
-    from hydrocli.stages.physics import from_bench
-
     class RefPID(PID):  # a subclass runs the per-sample Python loop
         pass
 
@@ -213,15 +179,11 @@ def bench_rows(pid, bp, repeat: int) -> list[tuple[str, float, float]]:
 
 def robustness(out: Path, draws: int) -> float:
     """Wall time [s] of ``draws`` Monte Carlo plants x the tuned controllers (serial)."""
-    from hydrocli import artefacts
-    from hydrocli.control import robustness as rb
-    from hydrocli.control.store import load_controllers
-
     centre = artefacts.read(out / "identify.h5", "identify").results["model"]
     tune = artefacts.read(out / "tune.h5", "tune")
     ctrls = load_controllers(tune)
     ts = next(iter(ctrls.values())).sample_time
-    s = rb.RobustnessSettings(draws=draws)
+    s = RobustnessSettings(draws=draws)
     factors = rb.draw_factors(s, np.random.default_rng(0))
     r = np.full(int(round(1.0 / ts)) + 1, 1.0)
     t = time.perf_counter()
@@ -230,7 +192,8 @@ def robustness(out: Path, draws: int) -> float:
 
 
 def per_call(fn, repeat: int) -> float:
-    """Median wall time of ``fn()`` [s]."""
+    """Median wall time of ``fn()`` [s], after one untimed call."""
+    fn()
     times = []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -242,21 +205,12 @@ def per_call(fn, repeat: int) -> float:
 def design_kernels(out: Path, draws: int, repeat: int) -> list[tuple[str, float, float]]:
     """(what, compiled [s], Python reference [s]) for the tune stage's design kernels:
     the Monte Carlo's step metrics and grid margins, and the optimiser's cost."""
-    from hydrocli import artefacts
-    from hydrocli.control import design, kernels
-    from hydrocli.control import robustness as rb
-    from hydrocli.control.design_kernels import step_metrics_rows
-    from hydrocli.control.metrics import step_metrics
-    from hydrocli.control.pid import PID, discretise_models, discretise_plant
-    from hydrocli.control.store import load_controllers
-    from hydrocli.plant.linear import LinearModel
-
     centre = artefacts.read(out / "identify.h5", "identify").results["model"]
     tune = artefacts.read(out / "tune.h5", "tune")
     ctrls = load_controllers(tune)
     pids = [c for c in ctrls.values() if type(c) is PID]
     ts = pids[0].sample_time
-    s = rb.RobustnessSettings(draws=draws)
+    s = RobustnessSettings(draws=draws)
     factors = rb.draw_factors(s, np.random.default_rng(0))
     base = LinearModel(**centre)
     models = [
@@ -266,7 +220,7 @@ def design_kernels(out: Path, draws: int, repeat: int) -> list[tuple[str, float,
     plants = discretise_models(models, ts)
     r = np.full(int(round(1.0 / ts)) + 1, 1.0)
     t = np.arange(r.size) * ts
-    sim = kernels.simulate_batch(plants, pids[0], r)
+    sim = control_kernels.simulate_batch(plants, pids[0], r)
     c = tune.results["controllers"]["optimised"]["optimiser"]["constraints"]
     kw = {
         "duration": 1.0,
@@ -292,8 +246,10 @@ def design_kernels(out: Path, draws: int, repeat: int) -> list[tuple[str, float,
         ),
         (
             f"grid margins of {draws} plants x {len(pids)} PIDs (to ~1e-15)",
-            per_call(lambda: design.margins_on_grid_many(plants, pids), repeat),
-            per_call(lambda: design.margins_on_grid_many(plants, pids, compiled=False), repeat),
+            per_call(lambda: control_design.margins_on_grid_many(plants, pids), repeat),
+            per_call(
+                lambda: control_design.margins_on_grid_many(plants, pids, compiled=False), repeat
+            ),
         ),
         (
             f"ZOH discretisation of {draws} drawn plants (bit for bit)",
@@ -302,8 +258,8 @@ def design_kernels(out: Path, draws: int, repeat: int) -> list[tuple[str, float,
         ),
         (
             "optimiser cost, one evaluation (bit for bit)",
-            per_call(lambda: design.step_cost(plants[0], pids[0], **kw), 20 * repeat),
-            per_call(lambda: design.step_cost(plants[0], ref_pid, **kw), 5 * repeat),
+            per_call(lambda: control_design.step_cost(plants[0], pids[0], **kw), 20 * repeat),
+            per_call(lambda: control_design.step_cost(plants[0], ref_pid, **kw), 5 * repeat),
         ),
     ]
 
@@ -313,13 +269,16 @@ def main() -> None:
     ap.add_argument("--manifest", default="paper")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--draws", type=int, default=1000)
+    ap.add_argument("--smoke", action="store_true", help="the smallest run: quick, once, 20 draws")
     args = ap.parse_args()
+    if args.smoke:
+        args.manifest, args.repeat, args.draws = "quick", 1, 20
     hydro = [sys.executable, "-m", "hydrocli"]
     print(f"load average before: {load()}  (cores: {os.cpu_count()})")
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
         forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
-        modes = ("auto", "never", "always")
+        modes = ("auto",) if args.smoke else ("auto", "never", "always")
         runs: dict[str, list] = {h: [] for h in modes}
         for _ in range(args.repeat):  # interleaved: a change of the load hits them alike
             for h in modes:
@@ -332,30 +291,13 @@ def main() -> None:
             h: (statistics.median(f[0] for f in runs[h]), statistics.median(f[1] for f in runs[h]))
             for h in modes[1:]
         }
-        m = [args.manifest, "--output", str(out)]
-        settle()
-        cold = wall([*hydro, "status", *m], args.repeat, cold=True)
-        subprocess.run([*hydro, "status", *m], env=ENV, check=True, capture_output=True)
-        cli = {
-            "python -X importtime -c 'import hydrocli.cli' (self-reported)": (
-                import_time_self(),
-                math.nan,
-            ),
-            "python -c pass (the interpreter alone)": wall(
-                [sys.executable, "-c", "pass"], args.repeat
-            ),
-            "python -c 'import hydrocli.cli'": wall(
-                [sys.executable, "-c", "import hydrocli.cli"], args.repeat
-            ),
-            "hydrocli --help": wall([*hydro, "--help"], args.repeat),
-            "hydrocli status (digest cache empty: every artefact read)": cold,
-            "hydrocli status": wall([*hydro, "status", *m], args.repeat),
-            "hydrocli validate": wall([*hydro, "validate", args.manifest], args.repeat),
-            "hydrocli run-all (everything up to date)": wall([*hydro, "run-all", *m], args.repeat),
-        }
+        noop = run_cpu([*hydro, "run-all", args.manifest, "--output", str(out)], args.repeat, ENV)
         loops = kernels(out, args.repeat)
         mc = robustness(out, args.draws)
         design = design_kernels(out, args.draws, args.repeat)
+        stick = yardstick(args.repeat, ENV)
+    print(f"machine: {machine()}; median of {args.repeat} runs")
+    print(f'yardstick: `python -c "{YARDSTICK}"` = {stick:.2f} s CPU')
     print()
     print("| closed loop | compiled [us/sample] | Python reference [us/sample] | speed-up |")
     print("|---|---:|---:|---:|")
@@ -367,20 +309,20 @@ def main() -> None:
     for name, fast, ref in design:
         print(f"| {name} | {1e3 * fast:.2f} | {1e3 * ref:.1f} | {ref / fast:.0f}x |")
     print()
-    print("| what | wall [s] | CPU [s] |")
-    print("|---|---:|---:|")
-    print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} | |")
-    for name, (s, c) in cli.items():
-        print(f"| `{name}` | {s:.2f} | {'' if math.isnan(c) else f'{c:.2f}'} |")
-    print(
-        f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} | {total_cpu:.2f} |"
-    )
-    for h, (s, c) in by_mode.items():
-        print(f"| the same, `HYDROCLI_FIGURE_HELPER={h}` | {s:.2f} | {c:.2f} |")
+    print("| what | wall [s] | CPU [s] | CPU / yardstick |")
+    print("|---|---:|---:|---:|")
+    print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} | | |")
+    rows = [
+        (f"`hydrocli run-all --force` ({args.manifest}), total", total, total_cpu),
+        *((f"the same, `HYDROCLI_FIGURE_HELPER={h}`", s, c) for h, (s, c) in by_mode.items()),
+        ("`hydrocli run-all` (everything up to date)", *noop),
+    ]
+    for name, s, c in rows:
+        print(f"| {name} | {s:.2f} | {c:.2f} | {c / stick:.1f} |")
     for stage, s in stage_s.items():
-        print(f"| stage {stage} (forced; its figures unless the helper drew them) | {s:.2f} | |")
+        print(f"| stage {stage} (forced; its figures unless the helper drew them) | {s:.2f} | | |")
     print()
-    print(f"load average after: {load()}; median of {args.repeat} runs")
+    print(f"load average after: {load()}")
     shutil.rmtree(_TMP, ignore_errors=True)
 
 

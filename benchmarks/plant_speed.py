@@ -17,6 +17,10 @@ per scenario does not depend on the others).
 Wall times are medians over ``--repeats`` (ours, default 5) and ``--peer-repeats`` (default 1).
 
 Run:  python benchmarks/plant_speed.py [--repeats 5] [--peer-repeats 1] [--subset 11] [--markdown]
+      python benchmarks/plant_speed.py --smoke     # the smallest run: does it still work?
+
+The machine, the date and a yardstick measured in the same run (:mod:`yardstick`) are printed
+with the table.
 """
 
 from __future__ import annotations
@@ -27,21 +31,21 @@ import time
 
 import numba
 import numpy as np
+from yardstick import YARDSTICK, machine, yardstick
 
+from hydrocli import manifest
 from hydrocli.control import reference
-from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
-from hydrocli.stages.pressure_sweep.stage import Params as SweepParams
 
 TOLERANCES = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
 LIMIT_N = 1.0
 
 
-def scenarios(duration: float, ts: float):
-    """(cracking settings, reference forces (n, N)) of the paper sweep."""
-    sweep = SweepParams()
-    plant = from_bench(Bench())
+def scenarios(paper: manifest.Manifest, duration: float, ts: float):
+    """(plant, cracking settings, reference forces (n, N)) of the paper manifest's sweep."""
+    sweep = paper.stages["pressure_sweep"]
+    plant = from_bench(paper.bench)
     supply = np.repeat(np.asarray(sweep.pressures), len(sweep.forces))
     forces = np.tile(np.asarray(sweep.forces), len(sweep.pressures))
     n = int(round(duration / ts))
@@ -91,11 +95,17 @@ def main() -> None:
     )
     ap.add_argument("--duration", type=float, default=1.0, help="simulated seconds per scenario")
     ap.add_argument("--markdown", action="store_true", help="also print a README table")
+    ap.add_argument(
+        "--smoke", action="store_true", help="the smallest run: 0.05 s, peers on 2 scenarios"
+    )
     a = ap.parse_args()
+    if a.smoke:
+        a.repeats, a.subset, a.duration, a.markdown = 1, 2, 0.05, True
 
-    ctrl = ControllerConfig()
+    paper = manifest.load("paper")
+    ctrl = paper.controller
     ts = float(ctrl.sample_time)
-    plant, cracking, ref = scenarios(a.duration, ts)
+    plant, cracking, ref = scenarios(paper, a.duration, ts)
     n = ref.shape[0]
     print(
         f"paper sweep: {n} scenarios x {a.duration:g} s, sample {ts * 1e3:g} ms, "
@@ -169,6 +179,8 @@ def main() -> None:
     if any(r[3] for r in rows):
         print(f"* timed on {idx.size} of {n} scenarios, scaled to {n}")
     if a.markdown:
+        print(f"\nmachine: {machine()}")
+        print(f'yardstick: `python -c "{YARDSTICK}"` = {yardstick(3):.2f} s CPU')
         print(
             "\n| method | setting | paper sweep wall time [s] | slower than ours "
             "(all threads / 1 thread) | max force error [N] |"

@@ -7,6 +7,7 @@ fits), without writing the artefact; the stage batches one pressure row (all for
 
     python benchmarks/scaling.py                 # the README table (~3 min on 2 idle cores)
     python benchmarks/scaling.py --sizes 10 100 --executors serial-1 processes
+    python benchmarks/scaling.py --smoke         # the smallest run: does it still work?
 
 Executors compared (2 workers where it applies, each pinned to 1 numba thread):
 
@@ -15,6 +16,8 @@ Executors compared (2 workers where it applies, each pinned to 1 numba thread):
 * ``processes``  ProcessPoolExecutor, forkserver, one worker per core;
 * ``dask``       a ``distributed.LocalCluster`` (2 worker processes x 1 thread) over TCP.
 
+Speed-ups are ratios to ``serial-1`` in the same run; the machine, the date and a yardstick
+(:mod:`yardstick`) are printed first.
 Wall times exclude starting the engine (reported separately) and include everything else:
 batching, pickling, scheduling, simulating, gathering, measuring.  The best of ``--repeat``
 runs is kept, and every executor's responses must be byte-identical to the first one's.
@@ -27,16 +30,25 @@ import math
 import os
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
+from distributed import LocalCluster
+from yardstick import YARDSTICK, machine, yardstick
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from hydrocli import executors  # noqa: E402
+from hydrocli.control import robustness as rb  # noqa: E402
+from hydrocli.control.bppid import BPPID, init_weights, model_jacobian  # noqa: E402
+from hydrocli.control.pid import PID, discretise_plant  # noqa: E402
 from hydrocli.manifest import Bench, ControllerConfig  # noqa: E402
+from hydrocli.plant.linear import from_physical  # noqa: E402
 from hydrocli.stages.base import StageContext  # noqa: E402
+from hydrocli.stages.physics import from_bench  # noqa: E402
 from hydrocli.stages.pressure_sweep import stage as ps  # noqa: E402
+from hydrocli.stages.tune.params import RobustnessSettings  # noqa: E402
 
 
 def grid(n: int, duration: float) -> ps.Params:
@@ -54,7 +66,9 @@ def grid(n: int, duration: float) -> ps.Params:
 
 
 def sweep(params: ps.Params, opts: dict) -> tuple[float, np.ndarray]:
-    ctx = StageContext("pressure_sweep", Bench(), ControllerConfig(), seed=0, options=opts)
+    ctx = StageContext(
+        "pressure_sweep", Bench(), ControllerConfig(), seed=0, executor=executors.get_executor(opts)
+    )
     t = time.perf_counter()
     out = ps.run(params, ctx)
     return time.perf_counter() - t, out.datasets["response/force"].data
@@ -73,12 +87,6 @@ def options(kind: str, workers: int, cluster) -> dict:
 
 def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
     """Wall time of the tune stage's Monte Carlo: PID + BP-PID (python loop) per draw."""
-    from hydrocli.control import robustness as rb
-    from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
-    from hydrocli.control.pid import PID, discretise_plant
-    from hydrocli.plant.linear import from_physical
-    from hydrocli.stages.physics import from_bench
-
     ts, lm = 1e-3, from_physical(from_bench(Bench()))
     bp = BPPID(
         ts,
@@ -94,7 +102,7 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
         ctrls,
         np.ones(501),
         ts,
-        rb.RobustnessSettings(draws=draws),
+        RobustnessSettings(draws=draws),
         np.random.default_rng(1),
         executors.get_executor(opts),
     )
@@ -103,10 +111,6 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
 
 def simulator_only(params: ps.Params, opts: dict) -> float:
     """Wall time of just the executor map of the stage's batch function (no stage work)."""
-    from functools import partial
-
-    from hydrocli.stages.physics import from_bench
-
     n = round(params.duration / ControllerConfig().sample_time)
     rows = np.column_stack(
         [
@@ -151,16 +155,16 @@ def main(argv: list[str] | None = None) -> int:
         metavar="DRAWS",
         help="also time the tune robustness Monte Carlo (0: skip)",
     )
+    ap.add_argument("--smoke", action="store_true", help="the smallest run (4 scenarios)")
     args = ap.parse_args(argv)
+    if args.smoke:
+        args.sizes, args.executors, args.repeat = [4], ["serial-1", "serial"], 1
+        args.duration, args.robustness = 0.05, 4
 
-    print(
-        f"{os.cpu_count()} cores; load average before: "
-        f"{', '.join(f'{x:.2f}' for x in os.getloadavg())}"
-    )
+    print(f"machine: {machine()}")
+    print(f'yardstick: `python -c "{YARDSTICK}"` = {yardstick(1 if args.smoke else 3):.2f} s CPU')
     cluster = None
     if "dask" in args.executors:
-        from distributed import LocalCluster
-
         t0 = time.perf_counter()
         cluster = LocalCluster(
             n_workers=args.workers,
@@ -208,6 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.robustness:
         print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
+        robustness(options("serial", args.workers, cluster), 1)  # compile the kernels
         best: dict[str, float] = {}
         digests = set()
         for _ in range(args.repeat):
