@@ -103,14 +103,14 @@ def test_artefact_without_a_code_record_is_stale(tmp_path, write_manifest, monke
 def test_source_digest_follows_imports_and_is_cached():
     files = {
         p.relative_to(sourcecode.PACKAGE).as_posix()
-        for p in sourcecode.module_files(["hydrocli.stages.sizing"])
+        for p in sourcecode.module_files(["hydrocli.stages.sizing.stage"])
     }
     assert {"__init__.py", "stages/__init__.py"} <= files
     assert any(f.startswith("stages/sizing") for f in files)
     assert not any(f.startswith("report/") for f in files)
-    d = sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d != sourcecode.source_digest(["hydrocli.stages.tune"])
+    d = sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d == sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d != sourcecode.source_digest(["hydrocli.stages.tune.stage"])
 
 
 def _ast_imports(path: Path) -> frozenset[str]:

@@ -300,7 +300,7 @@ def _sweep_manifest(**extra) -> dict:
 @pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
     from hydrocli import artefacts, manifest, runner
-    from hydrocli.stages import module
+    from hydrocli.stages.registry import STAGES
     from hydrocli.stages.base import StageContext
 
     m = manifest.load(write_manifest(_sweep_manifest()))
@@ -316,7 +316,7 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
             ctx = StageContext(
                 stage, m.bench, m.controller, m.seed, executor=get_executor({"executor": opts})
             )
-            out = module(stage).run(m.stages[stage], ctx)
+            out = STAGES[stage].run(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"
             artefacts.write(
                 path,

@@ -11,7 +11,8 @@ from hydrocli.manifest import Bench
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_operating_point, at_relief, at_supply
 from hydrocli.sources import stage_context
-from hydrocli.stages import OPERATING_STAGES, module, physics
+from hydrocli.stages import OPERATING_STAGES, physics
+from hydrocli.stages.registry import STAGES
 from tests.conftest import load_builtin
 
 SWEPT = {"pressure_sweep": {"operating_pressure": 5.5e6, "relief_setting": 5.1e6}}
@@ -76,10 +77,10 @@ def test_context_round_trip():
 def test_every_operating_stage_gets_the_bench_at_that_point(write_manifest):
     m = manifest.load(write_manifest(load_builtin()))
     for stage in OPERATING_STAGES:
-        ctx = stage_context(m, stage, module(stage), SWEPT)
+        ctx = stage_context(m, stage, STAGES[stage], SWEPT)
         assert ctx.bench.relief.pressure == 5.1e6, stage
         assert ctx.operating_point.source == "pressure_sweep"
-    ctx = stage_context(m, "orthogonal", module("orthogonal"), {})
+    ctx = stage_context(m, "orthogonal", STAGES["orthogonal"], {})
     assert ctx.operating_point is None and ctx.bench.relief.pressure == m.bench.relief.pressure
 
 

@@ -236,18 +236,18 @@ def test_comparison_verdicts():
 
 def test_every_result_key_is_documented_once(quick):
     """docs/artefacts.md lists every key a stage writes, with its unit and meaning."""
-    from hydrocli.stages import result_keys
+    from hydrocli.stages.registry import STAGES
 
     m = quick["manifest"]
     for name in m.stages:
         art = artefacts.read(m.artefact_path(m.writes(name)), name)
-        assert not result_keys.undocumented(name, art.results), name
-        for key, k in result_keys.RESULT_KEYS[name].items():
+        assert not STAGES[name].undocumented(art.results), name
+        for key, k in STAGES[name].result_keys.items():
             assert k.meaning, (name, key)
             assert not re.search(r"_(s|N|V|Pa)$", key), f"unit in the key: {name}.{key}"
     committed = (ROOT / "docs" / docs.ARTEFACTS_DOC).read_text(encoding="utf-8")
     assert "| `sample_time` | s | record sample time |" in committed
-    assert result_keys.undocumented("tune", {"comparison": [], "sample_time": 1}) == ["comparison"]
+    assert STAGES["tune"].undocumented({"comparison": [], "sample_time": 1}) == ["comparison"]
 
 
 def test_artefact_docs_match_a_quick_run(quick):

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from hydrocli import artefacts, manifest, runner, stages
+from hydrocli import artefacts, manifest, runner
 from hydrocli.report import collect, sections
 from hydrocli.report.spec import compare
 from hydrocli.stages.plotting import active_end, whole_and_zoom, zoom_window
+from hydrocli.stages.registry import STAGES
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +84,7 @@ def test_whole_and_zoom_shows_the_whole_record_and_a_window():
 
 def test_pressure_sweep_colour_scale_ignores_unreachable_cells(quick_run):
     art = artefacts.read(quick_run.out / "pressure_sweep.h5")
-    fig = stages.module("pressure_sweep").figures(art)["error_surface"]
+    fig = STAGES["pressure_sweep"].figures(art)["error_surface"]
     mesh = fig.axes[0].collections[0]
     crit = art.results["criterion"]
     e = np.asarray(art[f"error/{crit}"], dtype=float)

@@ -128,11 +128,23 @@ class _Fake:
 @pytest.fixture
 def chain(monkeypatch, write_manifest):
     from hydrocli import stages
+    from hydrocli.stages import registry
+    from hydrocli.stages.base import Stage
 
     fakes = {"alpha": _Fake("alpha"), "beta": _Fake("beta", ("alpha",))}
-    real_module = stages.module
     monkeypatch.setattr(stages, "NAMES", (*stages.NAMES, "alpha", "beta"))
-    monkeypatch.setattr(stages, "module", lambda n: fakes.get(n) or real_module(n))
+    for name, fake in fakes.items():
+        monkeypatch.setitem(stages._PARAMS, name, fake)
+        declared = Stage(  # late-bound: a test replaces a fake's run or figures
+            name,
+            fake.Params,
+            fake.REQUIRES,
+            lambda params, ctx, f=fake: f.run(params, ctx),
+            lambda art, f=fake: f.figures(art) if hasattr(f, "figures") else {},
+            lambda art, f=fake: f.summary_markdown(art) if hasattr(f, "summary_markdown") else "",
+            {},
+        )
+        monkeypatch.setitem(registry.STAGES, name, declared)
     data = {
         "experiment": "chain",
         "artefacts": {"a": "a.h5", "b": "b.h5"},

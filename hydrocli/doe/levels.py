@@ -12,6 +12,8 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
+__all__ = ["names", "LEVELS", "standard_name", "resolve", "assign", "smallest_fitting_name"]
+
 
 def names() -> list[str]:
     """Standard names of the offered arrays, smallest first."""

@@ -17,8 +17,7 @@ from pathlib import Path
 
 from hydrocli import __version__, artefacts, sourcecode
 from hydrocli.manifest import Manifest
-from hydrocli.report import claims, html, markdown
-from hydrocli.report.collect import collect, environment
+from hydrocli.report import claims, collect, html, markdown
 from hydrocli.stages.registry import STAGES
 
 __all__ = ["Built", "build", "inputs_digest"]
@@ -114,7 +113,7 @@ def _kept(manifest: Manifest, dest: Path, digest: str) -> Built | None:
 def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
 
     with artefacts.read_once():  # states, sections and the paper audit read each one once
-        report = collect(manifest)
+        report = collect.collect(manifest)
     if dest.resolve() != manifest.output_dir.resolve():  # figures stay where they are
         for sec in report.sections:
             sec.figure_files = {
@@ -180,7 +179,7 @@ def inputs_digest(manifest: Manifest) -> str:
         for p in parts:
             h.update(str(p).encode() + b"\0")
 
-    add(__version__, json.dumps(environment(), sort_keys=True), manifest.path)
+    add(__version__, json.dumps(collect.environment(), sort_keys=True), manifest.path)
     add(artefacts.digest(manifest.path) if manifest.path.is_file() else "-")
     add(manifest.output_dir, artefacts.canonical_json(manifest.model.model_dump(mode="json")))
     for name, cfg in manifest.stages.items():

@@ -40,8 +40,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ResultKey:
-    """One top-level key of a stage's ``results``: its SI unit (``""``: dimensionless, text,
-    or a mapping whose entries say) and what the value is."""
+    """One top-level key of a stage's ``results``.
+
+    Attributes
+    ----------
+    unit : str
+        SI unit of the value (``""``: dimensionless, text, or a mapping whose entries say).
+    meaning : str
+        What the value is.
+    """
 
     unit: str
     meaning: str
@@ -94,5 +101,11 @@ class Stage:
         return f"hydrocli.stages.{self.name}.stage"
 
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list (sorted)."""
+        """The keys of ``results`` that :attr:`result_keys` does not list (sorted).
+
+        Parameters
+        ----------
+        results : mapping
+            The stage's results.
+        """
         return sorted(k for k in results if k not in self.result_keys)

@@ -20,3 +20,5 @@ package that touches ports); the simulator target does no I/O, and as fast as po
 records no wall-clock timing, so its artefact is byte-reproducible.  Serial and real-time runs
 record host loop timing (period, latency), which no run repeats exactly.
 """
+
+__all__: list[str] = []

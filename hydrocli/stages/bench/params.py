@@ -10,6 +10,8 @@ from hydrocli.daq.limits import watchdog_ms
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
+__all__ = ["REQUIRES", "Step", "DEFAULT_PROFILE", "Params"]
+
 REQUIRES = ("tune",)
 
 

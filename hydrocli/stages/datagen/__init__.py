@@ -21,3 +21,5 @@ optionally the force command), column names and units from the manifest, checked
 present, numeric, finite, time increasing, uniform sampling unless ``resample`` is set,
 plausible units) and turned into the same artefact.
 """
+
+__all__: list[str] = []

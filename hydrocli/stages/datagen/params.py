@@ -10,6 +10,25 @@ from hydrocli.ident import NYQUIST_FACTOR, RECORD_FACTOR
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
+__all__ = [
+    "Level",
+    "REQUIRES",
+    "SAMPLE_PERIOD_MIN",
+    "SAMPLE_PERIOD_MAX",
+    "SAMPLE_PERIOD_RAW_MIN",
+    "RandomSteps",
+    "Prbs",
+    "Gbn",
+    "Chirp",
+    "Multisine",
+    "Excitation",
+    "Adc",
+    "ImportUnits",
+    "ImportSpec",
+    "Checks",
+    "Params",
+]
+
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
 #: Stages whose artefacts this stage must read (others it reads are optional).

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(

@@ -24,3 +24,5 @@ from the record start, estimated); they differ a lot on a slow plant.  The artef
 ``model/num`` and ``model/den`` are the preprocessed output-error model (or, if it did not
 converge, the SVF model, with a warning -- an error under ``require_convergence``).
 """
+
+__all__: list[str] = []

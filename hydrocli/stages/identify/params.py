@@ -10,6 +10,8 @@ from hydrocli.manifest import StageConfig, Strict, defaults, new_dict
 from hydrocli.plant.params import GAIN_PARAMETERS, PARAMETERS
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
+__all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Checks", "Params"]
+
 REQUIRES = ("datagen",)
 
 

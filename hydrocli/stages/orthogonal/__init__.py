@@ -19,3 +19,5 @@ measured responses instead of simulations (:func:`analyse_table`).
 
 The stage's figures are in :mod:`.figures`, its summary in :mod:`.summary`.
 """
+
+__all__: list[str] = []

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "array": _K("", "orthogonal array used, e.g. L16(4^5)"),
     "runs": _K("", "number of runs"),

@@ -26,3 +26,5 @@ minimum is not passed on as if it were an optimum, and the checks say so.
 
 Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
+
+__all__: list[str] = []

@@ -9,6 +9,18 @@ from pydantic import Field, field_validator, model_validator
 from hydrocli.manifest import StageConfig
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
+__all__ = [
+    "DEFAULT_PRESSURE_POINTS",
+    "DEFAULT_FORCE_POINTS",
+    "MEASURES",
+    "UNITS",
+    "LOAD_PRESSURE_RATIO",
+    "NonnegDuration",
+    "NonnegForce",
+    "Params",
+    "REQUIRES",
+]
+
 #: Default grid, relative to the bench: pressures over :func:`default_band`, forces as
 #: fractions of the max load.
 DEFAULT_PRESSURE_POINTS = 11

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "criterion": _K("", "error measure fitted: iae, late_mean_abs or peak"),
     "degree": _K("", "polynomial degree whose minimum is the optimal pressure"),

@@ -10,3 +10,5 @@ report's overview turns red); ``--strict`` makes it exit 1.  Input that no bench
 
 The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
 """
+
+__all__: list[str] = []

@@ -7,6 +7,8 @@ from pydantic import Field, model_validator
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Force, Length, Pressure, Speed, Voltage
 
+__all__ = ["Requirements", "Params", "REQUIRES"]
+
 
 class Requirements(Strict):
     """What the bench must achieve, and the design rules the sizing applies (SI units).

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "bore": _K("m", "piston diameter D (given, or chosen from ISO 3320)"),
     "rod": _K("m", "rod diameter d (given, or chosen)"),

@@ -17,3 +17,5 @@ tuned controllers under ``controllers/`` (:mod:`hydrocli.control.store`; rebuild
 :func:`load_controllers`); ``results`` has the metrics table, margins, the robustness summary
 and the effect of the BP-PID's online learning.
 """
+
+__all__: list[str] = []

@@ -13,6 +13,7 @@ from hydrocli.plant.params import PARAMETERS
 from hydrocli.units import Duration, Force, Quantity, Voltage
 
 __all__ = [
+    "RobustnessSettings",
     "Params",
     "PIDGains",
     "BPPIDSettings",
