@@ -13,9 +13,10 @@ import json
 import re
 from dataclasses import dataclass, field
 
-from hydrocli import stages as registry
 from hydrocli.errors import InputError
 from hydrocli.manifest import Manifest
+from hydrocli.stages import cli_name
+from hydrocli.stages import params as registry
 
 __all__ = ["Edge", "Graph", "build", "render", "to_text", "to_dot", "to_mermaid"]
 
@@ -175,21 +176,21 @@ def to_text(graph: Graph) -> str:
     -------
     str
     """
-    width = max([len(registry.cli_name(s)) for s in graph.stages] + [5])
+    width = max([len(cli_name(s)) for s in graph.stages] + [5])
     lines = [f"experiment {graph.experiment}: {len(graph.stages)} stage(s)", ""]
     for i, s in enumerate(graph.stages, 1):
         reads = [e.artefact + ("" if e.required else "?") for e in graph.edges if e.consumer == s]
         art = graph.writes[s]
         lines.append(
-            f"{i:2}. {registry.cli_name(s):{width}}  reads: {', '.join(reads) or '-'}"
+            f"{i:2}. {cli_name(s):{width}}  reads: {', '.join(reads) or '-'}"
             f"  writes: {art} ({graph.paths[art]})"
         )
     if graph.edges:
         lines += ["", "edges (? = optional input):"]
         for e in graph.edges:
             lines.append(
-                f"  {registry.cli_name(e.producer)} --[{e.artefact}"
-                f"{'' if e.required else '?'}]--> {registry.cli_name(e.consumer)}"
+                f"  {cli_name(e.producer)} --[{e.artefact}"
+                f"{'' if e.required else '?'}]--> {cli_name(e.consumer)}"
             )
     return "\n".join(lines)
 
@@ -218,7 +219,7 @@ def to_dot(graph: Graph) -> str:
         '  edge [fontname="Helvetica", fontsize=10];',
     ]
     for s in graph.stages:
-        lines.append(f"  {_quote(s)} [label={_quote(registry.cli_name(s))}];")
+        lines.append(f"  {_quote(s)} [label={_quote(cli_name(s))}];")
     for e in graph.edges:
         style = "" if e.required else ", style=dashed"
         lines.append(
@@ -251,7 +252,7 @@ def to_mermaid(graph: Graph) -> str:
     """
     lines = ["flowchart LR"]
     for s in graph.stages:
-        lines.append(f'  {_mid(s)}["{_mlabel(registry.cli_name(s))}"]')
+        lines.append(f'  {_mid(s)}["{_mlabel(cli_name(s))}"]')
     for e in graph.edges:
         arrow = "-->" if e.required else "-.->"
         lines.append(

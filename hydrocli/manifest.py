@@ -7,19 +7,19 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
 
 This module holds schemas only and imports no stage: the stage sections are validated against
-a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :func:`use_stages`
-(:mod:`hydrocli.stages` gives itself when it is imported).
+a :class:`StageRegistry`: one passed to :func:`load`, else :mod:`hydrocli.stages.params`.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib
 import importlib.resources
 import posixpath
 import re
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal, Protocol, TypeVar
+from typing import Any, Literal, Protocol, TypeVar, cast
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -65,7 +65,6 @@ __all__ = [
     "ManifestModel",
     "Manifest",
     "StageRegistry",
-    "use_stages",
     "builtin_path",
     "resolve_path",
     "load",
@@ -555,28 +554,12 @@ class StageRegistry(Protocol):
         ...
 
 
-_REGISTRY: list[StageRegistry] = []
-
-
-def use_stages(registry: StageRegistry) -> None:
-    """Make ``registry`` the default for :func:`load` and :func:`json_schema`.
-
-    Parameters
-    ----------
-    registry : StageRegistry
-        The known stages; without one, :mod:`hydrocli.stages` once it is imported.
-    """
-    _REGISTRY[:] = [registry]
-
-
 def _stages(registry: StageRegistry | None) -> StageRegistry:
+    # The stages sit above this module (their params import it), so it never imports them at
+    # its top; by default it takes their registry by name when a manifest is first loaded.
     if registry is not None:
         return registry
-    if not _REGISTRY:
-        raise RuntimeError(
-            "hydrocli.manifest: no stage registry (import hydrocli.stages, or pass stages=)"
-        )
-    return _REGISTRY[0]
+    return cast(StageRegistry, importlib.import_module("hydrocli.stages.params"))
 
 
 # --------------------------------------------------------------------------- loading
@@ -640,7 +623,7 @@ def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> 
     arg : str or Path, optional
         Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages`, once imported).
+        The known stages (default: :mod:`hydrocli.stages.params`).
 
     Returns
     -------
@@ -1105,7 +1088,7 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
     Parameters
     ----------
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages`, once imported).
+        The known stages (default: :mod:`hydrocli.stages.params`).
 
     Returns
     -------

@@ -300,8 +300,8 @@ def _sweep_manifest(**extra) -> dict:
 @pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
     from hydrocli import artefacts, manifest, runner
-    from hydrocli.stages.registry import STAGES
     from hydrocli.stages.base import StageContext
+    from hydrocli.stages.registry import STAGES
 
     m = manifest.load(write_manifest(_sweep_manifest()))
     kinds = {

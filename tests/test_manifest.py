@@ -230,11 +230,11 @@ def _presets():
     of them), and the tune stage's default scenarios at a few durations."""
     from pydantic import BaseModel
 
-    from hydrocli import stages
+    from hydrocli.stages import NAMES, params
     from hydrocli.stages.tune.params import default_scenarios
 
-    for s in stages.NAMES:
-        stages.params_class(s)
+    for s in NAMES:
+        params.params_class(s)
 
     def walk(cls):
         for sub in cls.__subclasses__():

@@ -128,13 +128,13 @@ class _Fake:
 @pytest.fixture
 def chain(monkeypatch, write_manifest):
     from hydrocli import stages
-    from hydrocli.stages import registry
+    from hydrocli.stages import params, registry
     from hydrocli.stages.base import Stage
 
     fakes = {"alpha": _Fake("alpha"), "beta": _Fake("beta", ("alpha",))}
-    monkeypatch.setattr(stages, "NAMES", (*stages.NAMES, "alpha", "beta"))
+    monkeypatch.setattr(params, "NAMES", (*stages.NAMES, "alpha", "beta"))
     for name, fake in fakes.items():
-        monkeypatch.setitem(stages._PARAMS, name, fake)
+        monkeypatch.setitem(params._PARAMS, name, fake)
         declared = Stage(  # late-bound: a test replaces a fake's run or figures
             name,
             fake.Params,

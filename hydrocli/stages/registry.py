@@ -4,6 +4,7 @@ and the docs read (the CLI and ``validate`` read only :mod:`hydrocli.stages`).""
 from __future__ import annotations
 
 from hydrocli.stages import ORDER
+from hydrocli.stages import params as manifest_keys
 from hydrocli.stages.base import Stage
 from hydrocli.stages.bench.stage import STAGE as bench
 from hydrocli.stages.datagen.stage import STAGE as datagen
@@ -20,3 +21,4 @@ STAGES: dict[str, Stage] = {
     s.name: s for s in (sizing, pressure_sweep, orthogonal, datagen, identify, tune, bench)
 }
 assert tuple(STAGES) == ORDER
+assert all(s.params is manifest_keys.params_class(s.name) for s in STAGES.values())
