@@ -11,9 +11,10 @@ option; 3 bad artefact; 4 output folder locked by another run; 5 bench/DAQ fault
 6 the operating system refused (read-only or full disk, permissions, a path in the way, stdout
 closed or full); 130 interrupted; 141 stdout closed by its reader.
 
-Start-up: this module imports the light layers only (typer, the manifest schemas, each
-stage's ``params.py``), so ``--help`` and ``validate`` never load the simulation or plotting
-stack.  A command that needs a heavy layer imports it in its body, marked
+Start-up: this module imports the light layers only (typer, the stages' names and
+docstrings), so ``--help`` loads no pydantic; a command that reads a manifest loads the schemas
+(each stage's ``params.py``), and ``validate`` stops there: it never loads the simulation or
+plotting stack.  A command that needs a heavy layer imports it in its body, marked
 ``# start-up boundary``: the one kind of function-local import in the package.
 """
 
@@ -34,7 +35,7 @@ from typing import Annotated, Any, Protocol, TextIO
 import typer
 from typer._click import ClickException  # typer's own click: its usage errors
 
-from hydrocli import __version__, interrupts, manifest, stages
+from hydrocli import __version__, interrupts, stages
 from hydrocli.errors import (
     EXIT_BROKEN_PIPE,
     EXIT_ENVIRONMENT,
@@ -45,6 +46,10 @@ from hydrocli.errors import (
     Interrupted,
     ManifestError,
 )
+
+#: :class:`hydrocli.Manifest`: the schemas (pydantic, pint) load when a command reads
+#: a manifest, not for ``--help``
+Manifest = Any
 
 app = typer.Typer(
     name="hydrocli",
@@ -203,7 +208,10 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
     return wrapper
 
 
-def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
+def _load(arg: str | None, output: Path | None = None) -> Manifest:
+    # start-up boundary: the manifest schemas (pydantic, pint, each stage's params)
+    from hydrocli import manifest
+
     if arg and not Path(arg).exists() and arg not in manifest.BUILTIN:
         raise InputError(
             f"{arg}: no such manifest file, and no built-in manifest of that name"
@@ -236,7 +244,7 @@ class _Row(Protocol):
     def as_dict(self) -> dict[str, Any]: ...
 
 
-def _runs_json(m: manifest.Manifest, runs: Iterable[_Row], **extra: Any) -> dict:
+def _runs_json(m: Manifest, runs: Iterable[_Row], **extra: Any) -> dict:
     return {
         "experiment": m.experiment,
         "output": str(m.output_dir),
@@ -245,7 +253,7 @@ def _runs_json(m: manifest.Manifest, runs: Iterable[_Row], **extra: Any) -> dict
     }
 
 
-def _stage_option(m: manifest.Manifest, option: str, name: str | None) -> str | None:
+def _stage_option(m: Manifest, option: str, name: str | None) -> str | None:
     """A ``--from`` / ``--until`` / ``--force`` stage name (either spelling), checked against
     the manifest's stages."""
     if name is None:
@@ -261,7 +269,7 @@ def _stage_option(m: manifest.Manifest, option: str, name: str | None) -> str | 
 
 
 def _execute(
-    m: manifest.Manifest,
+    m: Manifest,
     *,
     quiet: bool,
     as_json: bool,
@@ -412,7 +420,7 @@ def validate(
         typer.echo(f"{m.path}: valid; stages: {', '.join(names)}")
 
 
-def _check_recordings(m: manifest.Manifest) -> None:
+def _check_recordings(m: Manifest) -> None:
     """A recording datagen imports exists, and holds every column the manifest names."""
     spec = getattr(m.stages.get("datagen"), "import_", None)
     if spec is None:
@@ -447,6 +455,9 @@ def _check_recordings(m: manifest.Manifest) -> None:
 @handle_errors
 def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
+    # start-up boundary: the manifest schemas (pydantic, pint, each stage's params)
+    from hydrocli import manifest
+
     if not quiet:
         _dump(manifest.json_schema())
 
@@ -671,7 +682,7 @@ def export(
 
 
 def _build_report(
-    m: manifest.Manifest, *, strict: bool = True, force: bool = False, to: Path | None = None
+    m: Manifest, *, strict: bool = True, force: bool = False, to: Path | None = None
 ) -> Any:
     """Build the report; after ``run-all`` (``strict=False``) a failure only warns, since the
     stages' artefacts are already written."""
@@ -973,7 +984,10 @@ def _names_a_stage(word: str) -> bool:
     names = [stages.cli_name(n) for n in stages.NAMES]
     if word in names or word in stages.NAMES:
         return True
-    if word.startswith("-") or word in manifest.BUILTIN or Path(word).exists():
+    # start-up boundary: run-all reads a manifest anyway
+    from hydrocli.manifest import BUILTIN
+
+    if word.startswith("-") or word in BUILTIN or Path(word).exists():
         return False
     return bool(difflib.get_close_matches(stages.cli_name(word), names, n=1))
 

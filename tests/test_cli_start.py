@@ -28,9 +28,9 @@ STACK = ("scipy.signal", "control", "numba", "matplotlib", "h5py")
 BOUNDARY = "# start-up boundary:"
 
 
-def loaded_after(*argv: str) -> list[str]:
-    """The :data:`STACK` modules a fresh interpreter holds after ``hydrocli ARGV`` (run by
-    :func:`hydrocli.cli.main`, as the installed command runs it)."""
+def loaded_after(*argv: str, also: tuple[str, ...] = ()) -> list[str]:
+    """The :data:`STACK` modules (and ``also``) a fresh interpreter holds after
+    ``hydrocli ARGV`` (run by :func:`hydrocli.cli.main`, as the installed command runs it)."""
     probe = (
         "import json, sys\n"
         "from hydrocli import cli\n"
@@ -41,11 +41,13 @@ def loaded_after(*argv: str) -> list[str]:
     out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True)
     code, modules = json.loads(out.stderr.strip().splitlines()[-1])
     assert code == 0, out.stderr
-    return [m for m in STACK if m in modules]
+    return [m for m in (*STACK, *also) if m in modules]
 
 
-def test_help_loads_no_simulation_or_plotting_library():
-    assert loaded_after("--help") == []
+def test_help_loads_no_simulation_or_plotting_library_and_no_schema():
+    """``--help`` reads the stages' names and docstrings: not even the manifest schemas."""
+    schemas = ("hydrocli.manifest", "pydantic", "pint")
+    assert loaded_after("--help", also=schemas) == []
     assert loaded_after("status", "--help") == []
 
 
@@ -98,7 +100,8 @@ def test_each_import_inside_a_command_is_a_marked_start_up_boundary(module):
 
 
 def test_the_cli_imports_the_light_layers_at_its_top():
-    """typer, errors, manifest and stages (the params) at the top; no other hydrocli module."""
+    """typer, errors and the stages' names at the top; no other hydrocli module (the
+    manifest schemas load when a command reads a manifest)."""
     tree = ast.parse((PACKAGE / "cli.py").read_text(encoding="utf-8"))
     top = set()
     for node in tree.body:
@@ -107,8 +110,8 @@ def test_the_cli_imports_the_light_layers_at_its_top():
         elif isinstance(node, ast.Import):
             top |= {a.name for a in node.names}
     ours = {m for m in top if m.startswith("hydrocli")}
-    assert {"hydrocli.manifest", "hydrocli.stages"} <= ours
-    allowed = ("hydrocli.errors.", "hydrocli.manifest", "hydrocli.stages", "hydrocli.interrupts",
+    assert "hydrocli.stages" in ours
+    allowed = ("hydrocli.errors.", "hydrocli.stages", "hydrocli.interrupts",
                "hydrocli.__version__")  # fmt: skip
     assert not [m for m in ours if not m.startswith(allowed)], ours
     assert "typer" in top
@@ -130,7 +133,8 @@ def test_importing_the_schemas_builds_none_of_them():
     module is imported: a default instance is made by ``manifest.defaults``, unvalidated."""
     probe = (
         "from hydrocli import manifest, stages\n"
-        "for s in stages.NAMES: stages.params_class(s)\n"
+        "from hydrocli.stages import params\n"
+        "for s in stages.NAMES: params.params_class(s)\n"
         "def walk(c):\n    for k in c.__subclasses__():\n        yield k\n"
         "        yield from walk(k)\n"
         "print(sorted(c.__name__ for c in walk(manifest.Strict) if c.__pydantic_complete__))"
