@@ -212,7 +212,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.robustness:
         print(f"\ntune robustness Monte Carlo, {args.robustness} draws x (PID + BP-PID), 0.5 s:")
-        robustness(options("serial", args.workers, cluster), 1)  # compile the kernels
+        robustness(options("serial", args.workers, cluster), 2)  # compile the kernels
         best: dict[str, float] = {}
         digests = set()
         for _ in range(args.repeat):
