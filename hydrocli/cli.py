@@ -674,6 +674,8 @@ def export(
     # start-up boundary: exporting reads artefacts, writes CSV (pandas) or MATLAB (scipy.io)
     from hydrocli import export as exporter
 
+    if artefact.is_dir():
+        raise InputError(_folder_message(artefact))
     result = exporter.export(artefact, fmt, output)
     if as_json:
         _dump(result.as_dict())

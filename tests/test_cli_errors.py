@@ -110,6 +110,8 @@ def test_show_on_an_output_folder_says_what_to_do_and_touches_nothing(cli, quick
     line = one_line(res.stderr)
     assert "a folder, not an artefact" in line and f"hydrocli show {out}/" in line
     assert f"hydrocli runs {out}" in line and "remove" not in line
+    res = cli("export", str(out), "-o", str(tmp_path / "csv"))
+    assert res.exit_code == EXIT_USAGE and "a folder, not an artefact" in one_line(res.stderr)
     assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
