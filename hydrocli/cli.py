@@ -1042,6 +1042,8 @@ class _Guarded:
         return self._stream.fileno()
 
     def __getattr__(self, name: str) -> Any:
+        if name == "_stream":  # not set yet (a copy being made): no recursion
+            raise AttributeError(name)
         return getattr(self._stream, name)
 
 
