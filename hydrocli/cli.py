@@ -462,6 +462,12 @@ def schema(quiet: Quiet = False, as_json: Json = False) -> None:
         _dump(manifest.json_schema())
 
 
+def _output_folder(path: Path) -> bool:
+    """A folder given where an artefact belongs (a folder named ``*.h5`` is a damaged
+    artefact: the artefact layer says so)."""
+    return path.is_dir() and path.suffix.lower() != ".h5"
+
+
 def _folder_message(folder: Path) -> str:
     """What to do with a folder given where an artefact belongs (nothing is touched)."""
     found = sorted(p.name for p in folder.glob("*.h5"))
@@ -487,7 +493,7 @@ def show(
     # start-up boundary: reading an artefact needs h5py and numpy
     from hydrocli import artefacts
 
-    if artefact.is_dir():
+    if _output_folder(artefact):
         raise InputError(_folder_message(artefact))
     art = artefacts.read(artefact)  # with --quiet: only the check that it is a valid artefact
     if quiet and not as_json:
@@ -674,7 +680,7 @@ def export(
     # start-up boundary: exporting reads artefacts, writes CSV (pandas) or MATLAB (scipy.io)
     from hydrocli import export as exporter
 
-    if artefact.is_dir():
+    if _output_folder(artefact):
         raise InputError(_folder_message(artefact))
     result = exporter.export(artefact, fmt, output)
     if as_json:
