@@ -207,7 +207,9 @@ def _formats(given: list[str] | None) -> tuple[str, ...]:
 
 
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
-    m = manifest.load(arg)
+    from hydrocli.stages import params  # start-up boundary: the manifest keys, not for --help
+
+    m = manifest.load(arg, stages=params)
     return m.with_output(output.resolve()) if output else m
 
 
@@ -412,7 +414,9 @@ def validate(
 def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
     if not quiet:
-        _dump(manifest.json_schema())
+        from hydrocli.stages import params  # start-up boundary: the manifest keys
+
+        _dump(manifest.json_schema(stages=params))
 
 
 @app.command()

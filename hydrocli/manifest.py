@@ -7,7 +7,8 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
 
 This module holds schemas only and imports no stage: the stage sections are validated against
-a :class:`StageRegistry`: one passed to :func:`load`, else :mod:`hydrocli.stages.params`.
+a :class:`StageRegistry`: one passed to :func:`load`, else the one :func:`use_stages` was given
+(:mod:`hydrocli.stages.params` gives itself when imported).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ import posixpath
 import re
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
-from typing import Any, Literal, Protocol, TypeVar, cast
+from typing import Any, Literal, Protocol, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
@@ -65,6 +66,7 @@ __all__ = [
     "ManifestModel",
     "Manifest",
     "StageRegistry",
+    "use_stages",
     "builtin_path",
     "resolve_path",
     "load",
@@ -554,12 +556,29 @@ class StageRegistry(Protocol):
         ...
 
 
+_REGISTRY: list[StageRegistry] = []
+
+
+def use_stages(registry: StageRegistry) -> None:
+    """Make ``registry`` the default for :func:`load` and :func:`json_schema`.
+
+    :mod:`hydrocli.stages.params` gives itself when it is imported: the stages sit above this
+    module (their manifest keys import it), so it never imports them.
+
+    Parameters
+    ----------
+    registry : StageRegistry
+        The known stages.
+    """
+    _REGISTRY[:] = [registry]
+
+
 def _stages(registry: StageRegistry | None) -> StageRegistry:
-    # The stages sit above this module (their params import it), so it never imports them at
-    # its top; by default it takes their registry by name when a manifest is first loaded.
     if registry is not None:
         return registry
-    return cast(StageRegistry, importlib.import_module("hydrocli.stages.params"))
+    if not _REGISTRY:
+        raise RuntimeError("no stage registry: import hydrocli.stages.params, or pass stages=")
+    return _REGISTRY[0]
 
 
 # --------------------------------------------------------------------------- loading
@@ -623,7 +642,7 @@ def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> 
     arg : str or Path, optional
         Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages.params`).
+        The known stages (default: the one given to :func:`use_stages`).
 
     Returns
     -------
@@ -1088,7 +1107,7 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
     Parameters
     ----------
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages.params`).
+        The known stages (default: the one given to :func:`use_stages`).
 
     Returns
     -------

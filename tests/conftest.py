@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 
 from hydrocli.cli import app  # noqa: E402
 from hydrocli.manifest import builtin_path  # noqa: E402
+from hydrocli.stages import params as _stage_params  # noqa: E402, F401  (manifest.load's stages)
 
 
 def pytest_collection_modifyitems(config, items) -> None:

@@ -1,13 +1,18 @@
 """Every stage's manifest keys: the registry :func:`hydrocli.manifest.load` validates with.
 
-:mod:`hydrocli.manifest` (below the stages) takes it by name when a manifest is loaded.  Each
-``<stage>/params.py`` is pydantic only: no computation is loaded to check a manifest.
+Importing this module gives it to :mod:`hydrocli.manifest` (below the stages, so it imports
+none of them): the CLI imports it to load a manifest, the runner through
+:mod:`hydrocli.stages.registry`.  Each ``<stage>/params.py`` is pydantic only: no computation
+is loaded to check a manifest.
 """
 
 from __future__ import annotations
 
+import sys
+
+from hydrocli import manifest
 from hydrocli.manifest import StageConfig
-from hydrocli.stages import NAMES
+from hydrocli.stages import NAMES, OPERATING_SOURCE, OPERATING_STAGES
 from hydrocli.stages.bench import params as _bench
 from hydrocli.stages.datagen import params as _datagen
 from hydrocli.stages.identify import params as _identify
@@ -16,7 +21,7 @@ from hydrocli.stages.pressure_sweep import params as _pressure_sweep
 from hydrocli.stages.sizing import params as _sizing
 from hydrocli.stages.tune import params as _tune
 
-__all__ = ["NAMES", "params_class", "required_inputs"]
+__all__ = ["NAMES", "OPERATING_SOURCE", "OPERATING_STAGES", "params_class", "required_inputs"]
 
 _PARAMS = {
     "sizing": _sizing,
@@ -49,3 +54,6 @@ def required_inputs(name: str) -> tuple[str, ...]:
         Stage name as in the manifest, e.g. ``"tune"``.
     """
     return tuple(_PARAMS[name].REQUIRES)
+
+
+manifest.use_stages(sys.modules[__name__])
