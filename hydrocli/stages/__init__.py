@@ -23,11 +23,19 @@ __all__ = [
 ]
 
 #: The study's stage order.
-ORDER = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
-NAMES = ORDER
+ORDER: tuple[str, ...] = (
+    "sizing",
+    "pressure_sweep",
+    "orthogonal",
+    "datagen",
+    "identify",
+    "tune",
+    "bench",
+)
+NAMES: tuple[str, ...] = ORDER
 #: Stages that run at the study's operating point (``operating_pressure``), and the stage whose
 #: chosen pressure ``operating_pressure: sweep`` takes (see :mod:`hydrocli.stages.physics`).
-OPERATING_STAGES = ("datagen", "identify", "tune", "bench")
+OPERATING_STAGES: tuple[str, ...] = ("datagen", "identify", "tune", "bench")
 OPERATING_SOURCE = "pressure_sweep"
 
 
