@@ -17,6 +17,15 @@ void device_init(device_t *d)
     decoder_init(&d->dec);
     fifo_init(&d->fifo);
     hal_valve_write(0.0);
+    hal_valve_enable(0);
+}
+
+/* The safe state: valve command 0 V, the amplifier input disconnected. */
+static void go_safe(device_t *d)
+{
+    d->u = 0.0;
+    hal_valve_write(0.0);
+    hal_valve_enable(0);
 }
 
 /* ------------------------------------------------------------------ replies */
@@ -132,6 +141,7 @@ static void start_run(device_t *d, uint8_t mode)
     if (mode == MODE_DEVICE_RUN)
         ctrl_reset(&d->cs, &d->ctrl, d->cfg.valve_limit);
     hal_valve_write(0.0);
+    hal_valve_enable(1);
     hal_run_start(1.0 / d->cfg.rate);
 }
 
@@ -156,8 +166,7 @@ static void on_start(device_t *d, const frame_t *f)
 static void stop_run(device_t *d)
 {
     d->streaming = 0;
-    d->u = 0.0;
-    hal_valve_write(0.0);
+    go_safe(d);
 }
 
 static void on_controller(device_t *d, const frame_t *f)
@@ -331,14 +340,15 @@ static uint8_t dsample_payload(device_t *d, uint8_t *p, uint32_t stamp, const fl
     float r = d->table[held ? d->table_len - 1 : d->k];
     double g[3] = {0.0, 0.0, 0.0};
     if (d->safe)
-        d->u = 0.0;
+        go_safe(d);
     else {
         double kf = d->ctrl.sensor_gain;
         double u = ctrl_step(&d->ctrl, &d->cs, (double)r * kf, (double)v[0] * kf);
         d->u = isfinite(u) ? clamp(u, d->cfg.valve_limit) : 0.0;
         memcpy(g, d->cs.gains, sizeof g);
     }
-    hal_valve_write(d->u);
+    if (!d->safe)
+        hal_valve_write(d->u);
     put_u32(p, d->k);
     put_u32(p + 4, stamp);
     put_f32(p + 8, r);
@@ -363,8 +373,7 @@ static void count_overrun(device_t *d, uint32_t c0)
         d->overruns++;
     if (++d->overrun_streak >= HYDROCLI_OVERRUN_FAULT_TICKS && !d->safe) {
         d->safe = 1;
-        d->u = 0.0;
-        hal_valve_write(0.0);
+        go_safe(d);
         fault(d, FAULT_OVERRUN, (float)d->overrun_streak, "the device cannot keep its rate");
     }
 }
@@ -382,8 +391,7 @@ void device_tick(device_t *d, uint32_t stamp)
     uint8_t code = d->safe ? 0 : check(d, v, &value, &text);
     if (code) {
         d->safe = 1;
-        d->u = 0.0;
-        hal_valve_write(0.0);
+        go_safe(d);
     }
     uint8_t p[48];
     if (d->mode == MODE_DEVICE_RUN)

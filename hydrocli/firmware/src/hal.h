@@ -31,6 +31,10 @@ void hal_adc_read(double volts[4]);
 /* Set the servo amplifier's input [V] (the core has clamped it to the valve limit). */
 void hal_valve_write(double volts);
 
+/* Connect (1) or disconnect (0) the amplifier input: 0 is the hardware half of the safe
+ * state (a relay or the amplifier's enable line holds the input at 0 V, also unpowered). */
+void hal_valve_enable(int on);
+
 /* The board's own health at a tick: 0, or a FAULT code (4 sensor, 6 internal) to trip. */
 int hal_self_check(void);
 

@@ -242,7 +242,16 @@ void hal_adc_read(double volts[4])
         volts[i] = (v[i] - sensor_offset[i]) / sensor_gain[i];
 }
 
-void hal_valve_write(double volts) { valve_volts = volts; }
+static int valve_on;
+
+void hal_valve_write(double volts) { valve_volts = valve_on ? volts : 0.0; }
+
+void hal_valve_enable(int on)
+{
+    valve_on = on;
+    if (!on)
+        valve_volts = 0.0; /* the relay holds the amplifier input at 0 V */
+}
 
 int hal_self_check(void)
 {
