@@ -861,6 +861,30 @@ def daq_emulator(
     )
 
 
+firmware = _Lazy("hydrocli.firmware")
+
+
+@app.command("firmware-export")
+@handle_errors
+def firmware_export(
+    manifest_path: ManifestArg = None,
+    to: Annotated[Path, typer.Option("--to", help="Folder to write the sources into.")] = Path(
+        "firmware"
+    ),
+    board: Annotated[
+        str, typer.Option("--board", help="host (Linux, plant in the loop) or stm32f4.")
+    ] = "host",
+    tune: Annotated[
+        Path | None, typer.Option("--tune", help="A tune.h5 whose controllers go in the header.")
+    ] = None,
+    quiet: Quiet = False,
+) -> None:
+    """The reference DAQ firmware's C sources with a config header for this manifest."""
+    written = firmware.export_manifest(_load(manifest_path), to, board=board, tune=tune)
+    if not quiet:
+        print(f"{len(written)} files written to {to} (build: make -C {to} {board})")
+
+
 def _announce(address: str, *, quiet: bool, as_json: bool) -> None:
     """The emulator's address (pty path or socket:// URL), as text or one JSON line."""
     if as_json:

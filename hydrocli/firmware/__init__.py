@@ -25,11 +25,20 @@ from hydrocli.control.store import load_controllers
 from hydrocli.daq import protocol as P
 from hydrocli.daq.serial_target import controller_message
 from hydrocli.errors import InputError
-from hydrocli.manifest import Bench
+from hydrocli.manifest import Bench, Manifest
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import plant_params
 
-__all__ = ["BOARDS", "DSAMPLE_RECORD", "FirmwareConfig", "config_header", "export", "sources"]
+__all__ = [
+    "BOARDS",
+    "DSAMPLE_RECORD",
+    "FirmwareConfig",
+    "config_header",
+    "export",
+    "export_manifest",
+    "manifest_rate",
+    "sources",
+]
 
 VERSION = "1.0"
 #: Bytes one DSAMPLE with the four channels takes in the FIFO (type, length, payload).
@@ -41,7 +50,7 @@ BOARDS: dict[str, tuple[int, int, float]] = {
 }
 #: The least a FIFO must hold (docs/daq-protocol.md section 5) [s].
 MIN_BUFFER = 2.0
-_SKIP = ("__init__.py", "__pycache__")
+_SKIP = ("__init__.py", "__pycache__", "build")
 
 
 class FirmwareConfig:
@@ -177,7 +186,8 @@ def config_header(cfg: FirmwareConfig) -> str:
     ]
     names = ", ".join(f'"{n}"' for n, _ in tuned) or '""'
     lines.append(f"#define HYDROCLI_TUNED_NAMES {{{names}}}")
-    lines.append(f"#define HYDROCLI_TUNED_SIZES {{{', '.join(str(len(p)) for _, p in tuned) or 0}}}")
+    sizes = ", ".join(str(len(p)) for _, p in tuned) or "0"
+    lines.append(f"#define HYDROCLI_TUNED_SIZES {{{sizes}}}")
     data = ", ".join("{" + ", ".join(f"0x{x:02x}" for x in p) + "}" for _, p in tuned)
     lines.append(f"#define HYDROCLI_TUNED_PAYLOADS {{{data or '{0}'}}}")
     lines.append(f"#define HYDROCLI_TUNED_MAX {max([len(p) for _, p in tuned] or [1])}")
@@ -216,8 +226,49 @@ def export(
     cfg = FirmwareConfig(bench, board, rate, controllers)
     written = []
     for rel, data in sources().items():
+        if rel == "hydrocli_config.h":
+            continue  # the generated one below
         artefacts.write_bytes(to / rel, data)
         written.append(to / rel)
     artefacts.write_text(to / "hydrocli_config.h", config_header(cfg))
     written.append(to / "hydrocli_config.h")
     return written
+
+
+def manifest_rate(m: Manifest) -> float:
+    """The loop rate a manifest's bench runs at: ``stages.bench.rate``, else the controller's.
+
+    Parameters
+    ----------
+    m : Manifest
+
+    Returns
+    -------
+    float
+        [Hz]
+    """
+    rate = getattr(m.stages.get("bench"), "rate", None)
+    return float(rate) if rate else 1.0 / m.controller.sample_time
+
+
+def export_manifest(
+    m: Manifest, to: Path, board: str = "host", tune: Path | None = None
+) -> list[Path]:
+    """:func:`export` for a loaded manifest: its bench section at its bench's rate.
+
+    Parameters
+    ----------
+    m : Manifest
+    to : pathlib.Path
+        Destination folder.
+    board : str, optional
+        One of :data:`BOARDS`.
+    tune : pathlib.Path, optional
+        A tune artefact whose controllers go into the header.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
+    return export(m.bench, to, board=board, rate=manifest_rate(m), tune=tune)

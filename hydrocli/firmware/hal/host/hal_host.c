@@ -231,7 +231,7 @@ void hal_adc_read(double volts[4])
         v[0] = stuck_force;
     }
     if ((f = active("overshoot", t)))
-        v[0] = f->has_arg ? f->arg : 1.2 * HYDROCLI_FORCE_RANGE;
+        v[0] = f->has_arg ? f->arg : 1.26 * HYDROCLI_FORCE_RANGE; /* 1.2 x the default limit */
     if ((f = active("nan", t))) {
         int c = f->has_arg ? (int)f->arg : 1;
         v[c < 1 ? 1 : (c > 3 ? 3 : c)] = NAN;
