@@ -233,7 +233,7 @@ def test_a_half_rate_device_is_a_fault():
         run_loop(
             _Scripted(readings), pid(), np.full(100, 5.0), K_fF=1e-3, interlocks=LOCKS, rate=RATE
         )
-    assert "51 samples saved" in str(e.value)  # found once the window (1..50) is full
+    assert "51 samples kept in memory" in str(e.value)  # found once the window (1..50) is full
 
 
 def test_a_fast_device_clock_is_a_fault_at_once():

@@ -28,7 +28,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from hydrocli.daq.target import DAQFault, Reading, Target
+from hydrocli.daq.messages import FLAG_HELD, FLAG_SAFE
+from hydrocli.daq.target import DAQFault, Reading, StreamStalled, Target
 from hydrocli.errors import DAQError, HydroError, Interrupted
 
 __all__ = [
@@ -42,6 +43,7 @@ __all__ = [
     "run_loop",
     "timing_stats",
     "device_clock_stats",
+    "samples_kept",
 ]
 
 #: Recorded columns: name -> (dtype, units, description).
@@ -259,6 +261,11 @@ class Interlocks:
     clock_window : the window of that check [s] (default twice ``sample_timeout``: a device
         that stalls longer is a stalled stream anyway)
     fault_tail : after a device FAULT, how long the host keeps recording the stream [s]
+    max_late_fraction : host-run: most commands that may arrive after the next tick, as a
+        fraction of the samples so far (checked from ``late_after`` samples on)
+    late_after : samples before the late-command bound applies
+    latched_samples : host-run: consecutive samples with no command applied and the valve at
+        0 V that mean the device has latched its safe state (its FAULT report lost)
     """
 
     force_limit: float
@@ -272,6 +279,9 @@ class Interlocks:
     clock_tolerance: float = 0.5
     clock_window: float | None = None
     fault_tail: float = 0.05
+    max_late_fraction: float = 0.5
+    late_after: int = 50
+    latched_samples: int = 5
 
     @property
     def clock_span(self) -> float:
@@ -519,6 +529,7 @@ def run_loop(
         rate or (cfg.rate if cfg is not None else None),
         device_run,
         heartbeat,
+        host_timing,
     )
     compiled = (
         not host_timing
@@ -542,11 +553,31 @@ def run_loop(
             rows.flush()
             reason, err = _reason(exc, flag)
             sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
-            raise err(
-                f"{group}: {reason}; safe state: {safe}; {rows.n} samples saved in {sink.where}"
-            ) from None
+            kept = samples_kept(rows.n, sink.where)
+            raise err(f"{group}: {reason}; safe state: {safe}; {kept}") from None
     rows.flush()
     return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
+
+
+def samples_kept(n: int, where: str) -> str:
+    """Where a run's samples went, as the error that ends it says.
+
+    Parameters
+    ----------
+    n : int
+        Samples recorded.
+    where : str
+        The sink's ``where`` (a file, or ``memory``).
+
+    Returns
+    -------
+    str
+    """
+    if n == 0:
+        return "no samples recorded"
+    if where == "memory":
+        return f"{n} samples kept in memory (no recording file)"
+    return f"{n} samples saved in {where}"
 
 
 def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]:
@@ -577,6 +608,7 @@ class _Run:
         rate: float | None,
         device_run: bool,
         heartbeat: float,
+        host_clock: bool = False,
     ):
         self.target, self.controller, self.command, self.K_fF = target, controller, command, K_fF
         self.lock, self.rows, self.clock, self.on_block = lock, rows, clock, on_block
@@ -589,7 +621,9 @@ class _Run:
         # the clock check's window: (seq, lag behind seq / rate [s], stamp), lags increasing
         self.lags: collections.deque[tuple[int, float, float]] = collections.deque()
         self.first_seq: int | None = None
-        self.first_t = 0.0
+        self.first_t = self.first_rx = 0.0
+        self.idle = self.late = 0
+        self.host_clock = host_clock
 
     @property
     def expected(self) -> int:
@@ -600,8 +634,7 @@ class _Run:
         while self.last_seq < n - 1:
             if flag.reason:
                 raise _Signalled(flag.reason)
-            self._beat()
-            s = self.target.read(self.lock.sample_timeout)
+            s = self._read()
             self.step(s, self.clock())
 
     def _beat(self) -> None:
@@ -610,6 +643,22 @@ class _Run:
             if now - self.t_beat >= self.heartbeat:
                 self.target.heartbeat()  # type: ignore[attr-defined]
                 self.t_beat = now
+
+    def _read(self) -> Reading:
+        """The next sample within ``sample_timeout``; in device-run the wait is cut into
+        heartbeat periods, so the device's supervisor hears from the host while it waits."""
+        timeout = self.lock.sample_timeout
+        if not self.device_run:
+            return self.target.read(timeout)
+        deadline = time.monotonic() + timeout
+        while True:
+            self._beat()
+            left = deadline - time.monotonic()
+            try:
+                return self.target.read(max(0.0, min(self.heartbeat, left)))
+            except StreamStalled:
+                if left <= self.heartbeat:
+                    raise StreamStalled(timeout) from None
 
     def step(self, s: Reading, t_rx: float) -> None:
         """Check one reading, answer it (host-run), record it; raise to end the run."""
@@ -621,7 +670,12 @@ class _Run:
         lock = self.lock
         same = s.force == self.last_force and abs(r - s.force) > lock.stuck_error
         self.stuck = self.stuck + 1 if same else 0
-        reason = lock.check(s, r, self.stuck) or self._check_clock(s)
+        reason = (
+            lock.check(s, r, self.stuck)
+            or self._check_device(s)
+            or self._check_clock(s, t_rx)
+            or self._check_late(s)
+        )
         u = 0.0
         if self.device_run:
             u = s.valve
@@ -639,6 +693,56 @@ class _Run:
         self.last_seq, self.last_force, self.t_prev = s.seq, s.force, t_rx
         if self.on_block and self.rows.n % self.rows.block == 0:
             self.on_block(self.rows.block)
+
+    def _check_device(self, s: Reading) -> str | None:
+        """What the device says it did, against what the host asked: device-run, its latched
+        and held flags and its setpoint against the download; host-run, a stream of samples
+        with no command applied at 0 V (a latched device whose FAULT report was lost)."""
+        # the FAULT frame follows the tripping sample at once (read() raises it): only a
+        # latched stream without one is this check's
+        if self.device_run:
+            latched = bool(s.flags & FLAG_SAFE)
+        else:
+            latched = s.seq > 0 and s.cmd_seq < 0 and s.valve == 0.0
+        self.idle = self.idle + 1 if latched else 0
+        if self.idle >= self.lock.latched_samples:
+            what = "flag latched" if self.device_run else "no valve command applied, 0 V"
+            return (
+                f"DAQ latched its safe state: {self.idle} samples to {s.seq} with {what}, "
+                "and no FAULT report received"
+            )
+        if not self.device_run:
+            return None
+        n = len(self.command)
+        if s.flags & FLAG_HELD and s.seq < n:
+            return (
+                f"DAQ setpoint table ran out at tick {s.seq} of a {n}-tick profile (flag "
+                "held): the device kept fewer setpoints than were downloaded"
+            )
+        sent = float(self.command[min(s.seq, n - 1)])
+        want = float(np.float32(sent))  # float32 on the wire
+        if math.isfinite(s.setpoint) and s.setpoint not in (sent, want):
+            return (
+                f"DAQ setpoint at tick {s.seq} is {s.setpoint:g} N, {want:g} N was "
+                "downloaded (the device's table differs from the profile)"
+            )
+        return None
+
+    def _check_late(self, s: Reading) -> str | None:
+        """Host-run: too many commands arrived after the next tick (the host cannot keep up,
+        so the loop runs on stale commands)."""
+        if self.device_run:
+            return None
+        answered = s.seq > 0 and s.seq - 1 == self.last_seq  # a lost sample got no answer
+        self.late += answered and s.cmd_seq != s.seq - 1
+        got = s.seq + 1
+        if got >= self.lock.late_after and self.late > self.lock.max_late_fraction * got:
+            return (
+                f"host-run: {self.late} of {got} commands late ({100 * self.late / got:.0f} %, "
+                f"more than {100 * self.lock.max_late_fraction:g} %): the host cannot keep up "
+                "at this rate; use loop: device or a lower rate"
+            )
+        return None
 
     def _gains(self, s: Reading) -> tuple[float, float, float]:
         if self.device_run:
@@ -679,13 +783,15 @@ class _Run:
                 f"{100 * lock.max_lost_fraction:g} %; link errors: {_errors(self.target)})"
             )
 
-    def _check_clock(self, s: Reading) -> str | None:
+    def _check_clock(self, s: Reading, t_rx: float) -> str | None:
         """The device does not keep its rate: a stamp earlier than ``seq / rate`` (fast), or
-        every stamp over the clock window later (slow).  A late stamp alone is jitter."""
+        every stamp over the clock window later (slow).  A late stamp alone is jitter.  Its
+        stamps may also lie (a slow crystal times both its ticks and its stamps): the host's
+        own clock then sees fewer samples than the rate gives, by more than the window."""
         if not self.rate:
             return None
         if self.first_seq is None:
-            self.first_seq, self.first_t = s.seq, s.t
+            self.first_seq, self.first_t, self.first_rx = s.seq, s.t, t_rx
         nominal = s.seq / self.rate
         wrap = 2**32 * 1e-6
         lag = (s.t - nominal + wrap / 2) % wrap - wrap / 2  # u32 microseconds wrap (71 min)
@@ -704,7 +810,21 @@ class _Run:
             return self._clock_fault(
                 s, seq0, t0, lag0, f"late, as every stamp for {window} samples"
             )
-        return None
+        return self._check_host_clock(s, t_rx)
+
+    def _check_host_clock(self, s: Reading, t_rx: float) -> str | None:
+        """Stamps that claim the rate while the host's clock sees fewer samples than it gives,
+        by more than the clock window's worth (a slow crystal times ticks and stamps alike)."""
+        assert self.rate and self.first_seq is not None
+        behind = (t_rx - self.first_rx) * self.rate - (s.seq - self.first_seq)
+        if not self.host_clock or behind <= self.lock.clock_span * self.rate:
+            return None
+        got, span = s.seq - self.first_seq, t_rx - self.first_rx
+        return (
+            f"device clock: {got} samples in {span:.3f} s of the host's clock (its stamps say "
+            f"{(s.t - self.first_t):.3f} s): the device runs at {got / span:.4g} Hz, "
+            f"configured {self.rate:g} Hz"
+        )
 
     def _clock_fault(self, s: Reading, seq: int, t: float, lag: float, how: str) -> str:
         """The fault message, with the rate the stamps show since the first sample."""

@@ -26,15 +26,28 @@ from typing import Any
 
 import serial
 
+from hydrocli.control.bppid import BPPID
+from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.target import DAQFault, Reading
+from hydrocli.daq.target import DAQFault, Reading, StreamStalled
 from hydrocli.errors import DAQError
 
-__all__ = ["SerialTarget", "controller_message", "start_on_device"]
+__all__ = [
+    "SerialTarget",
+    "controller_message",
+    "device_run_refusal",
+    "start_on_device",
+]
 
 #: Longest wait for bytes per read [s]: short, so waits return to check deadlines and signals.
 #: The port itself is opened non-blocking (timeout 0); waiting is a select() on it.
 POLL = 0.002
+
+
+#: A command unanswered for this long is sent again [s] ...
+RETRY_AFTER = 0.25
+#: ... at most this many times (within the reply timeout).
+RETRIES = 3
 
 
 @dataclass(frozen=True)
@@ -88,6 +101,8 @@ class SerialTarget:
         self.mode = P.StartMode.HOST_RUN
         self._seq = 0
         self._pending: collections.deque[Any] = collections.deque()
+        self._late_faults: list[P.Fault] = []
+        self.after_run = ""  # a FAULT reported between a run's last sample and its STOP
         self._streaming = False
 
     # ----------------------------------------------------------------- transport
@@ -132,10 +147,7 @@ class SerialTarget:
                     )
                 return msg
             if isinstance(msg, _Malformed):
-                raise DAQError(
-                    f"{self.url}: malformed IDENT from the device ({msg.error}; an IDENT "
-                    f"carries at least 5 B: u8 version, f32 max_rate)"
-                )
+                raise DAQError(f"{self.url}: malformed IDENT from the device ({msg.error})")
             reason = _enum_name(P.NackReason, msg.reason)
             if msg.reason == P.NackReason.BAD_VERSION and offer > 1:
                 return self._handshake(offer - 1)
@@ -231,10 +243,17 @@ class SerialTarget:
         self._streaming = True
 
     def stop(self) -> None:
-        """Valve to 0 V, then STOP (acknowledged)."""
+        """Valve to 0 V, then STOP (acknowledged).  A FAULT the device reports after the
+        run's last sample (its watchdog between the last VALVE and the STOP) does not fail
+        it: it is kept in :attr:`after_run` as ``DAQ fault: ...`` (empty if none)."""
         self._streaming = False
         self._send(P.Valve(P.NO_SEQ, 0.0))
-        self._command(P.Stop())
+        faults = [m for m in self._pending if isinstance(m, P.Fault)]
+        self._pending.clear()  # the run is over: its unread samples are not the STOP's reply
+        self._command(P.Stop(), raise_faults=False)
+        faults += self._late_faults
+        self._late_faults = []
+        self.after_run = "; ".join(str(DAQFault(f.code, f.value, f.text)) for f in faults)
 
     def safe(self) -> str:
         """Every step of the safe sequence, each tried on its own; never raises.
@@ -317,7 +336,7 @@ class SerialTarget:
         want = P.DSample if self.mode == P.StartMode.DEVICE_RUN else P.Sample
         msg = self._wait(lambda m: isinstance(m, want), timeout, refuse=True)
         if msg is None:
-            raise DAQError(f"no sample from the DAQ for {timeout * 1e3:.0f} ms (stream stalled)")
+            raise StreamStalled(timeout)
         v = msg.values
         if len(v) < 4:
             raise DAQError(f"sample has {len(v)} channels, expected force, p1, p2, p_s")
@@ -356,18 +375,40 @@ class SerialTarget:
             raise DAQError(f"DAQ link lost while sending {msg.TYPE.name}: {_short(exc)}") from None
         return seq
 
-    def _command(self, msg: P.Message) -> None:
-        seq = self._send(msg)
+    def _command(self, msg: P.Message, raise_faults: bool = True) -> None:
+        """Send a command and wait for its ACK, by the retry rule (docs/daq-protocol.md
+        section 3): unanswered for :data:`RETRY_AFTER` it is sent again (a new frame seq;
+        the answer to any copy counts), at most :data:`RETRIES` times within
+        ``reply_timeout``.  A START is also answered by its run's first sample, and a NACK
+        ``bad state`` to a repeated START means an earlier copy started the run."""
+        seqs: list[int] = []
+        deadline = time.monotonic() + self.reply_timeout
+        start = isinstance(msg, P.Start)
 
         def reply(m: Any) -> bool:
-            return isinstance(m, P.Ack | P.Nack) and m.ref_seq == seq
+            if isinstance(m, P.Ack | P.Nack):
+                return m.ref_seq in seqs and m.ref_type == msg.TYPE
+            return start and isinstance(m, P.Sample | P.DSample) and m.sample_seq == 0
 
-        ans = self._wait(reply, self.reply_timeout)
+        ans = None
+        for attempt in range(RETRIES + 1):
+            seqs.append(self._send(msg))
+            left = deadline - time.monotonic()
+            ans = self._wait(reply, left if attempt == RETRIES else min(RETRY_AFTER, left),
+                             raise_faults=raise_faults)  # fmt: skip
+            if ans is not None or time.monotonic() >= deadline:
+                break
+        if isinstance(ans, P.Sample | P.DSample):
+            self._pending.appendleft(ans)  # the run's first sample: read() returns it
+            return
         if ans is None:
             raise DAQError(
-                f"{self.url}: no ACK for {msg.TYPE.name} within {self.reply_timeout:g} s"
+                f"{self.url}: no ACK for {msg.TYPE.name} within {self.reply_timeout:g} s "
+                f"({len(seqs)} copies sent)"
             )
         if isinstance(ans, P.Nack):
+            if start and ans.reason == P.NackReason.BAD_STATE and ans.ref_seq != seqs[0]:
+                return  # an earlier copy's ACK was lost: that START runs
             reason = _enum_name(P.NackReason, ans.reason)
             raise DAQError(f"{self.url}: device refused {msg.TYPE.name} ({reason})")
 
@@ -384,8 +425,11 @@ class SerialTarget:
         while True:
             while self._pending:
                 m = self._pending.popleft()
-                if isinstance(m, P.Fault) and raise_faults:
-                    raise DAQFault(m.code, m.value, m.text)
+                if isinstance(m, P.Fault):
+                    if raise_faults:
+                        raise DAQFault(m.code, m.value, m.text)
+                    self._late_faults.append(m)
+                    continue
                 if want(m):
                     return m
                 if refuse and isinstance(m, P.Nack):
@@ -443,9 +487,6 @@ def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.Bp
         For an online-learning BP-PID (its learning step is not part of the protocol: it runs
         host-run only) or a controller of another kind.
     """
-    from hydrocli.control.bppid import BPPID
-    from hydrocli.control.pid import PID
-
     if isinstance(controller, PID):
         c = controller
         return P.PidGains(c.kp, c.ki, c.kd, c.output_limit, c.alpha, sensor_gain, c.delay)
@@ -495,20 +536,81 @@ def start_on_device(
     DAQError
         If the device cannot run the loop (v1, no capability, table too small) or refuses.
     """
-    if not target.can_run_on_device:
-        raise DAQError(
-            f"{target.url}: the device cannot run the loop itself (protocol v{target.version}, "
-            "no device-run capability); use loop: host"
-        )
-    ident = target.ident
-    if ident is not None and ident.profile_capacity and len(command) > ident.profile_capacity:
-        raise DAQError(
-            f"{target.url}: profile of {len(command)} setpoints exceeds the device's table "
-            f"of {ident.profile_capacity}"
-        )
+    cfg = target.cfg
+    why = device_run_refusal(
+        target, controller, cfg.rate if cfg else 0.0, cfg.watchdog if cfg else 0.0, len(command)
+    )
+    if why:
+        raise DAQError(f"{target.url}: {why}")
     target.load_controller(controller_message(controller, sensor_gain))
     target.load_setpoints(0, [float(v) for v in command])
     target.start(P.StartMode.DEVICE_RUN)
+
+
+#: The least a device's FIFO must hold (docs/daq-protocol.md section 5) [s].
+MIN_BUFFER = 2.0
+_CAPS = {
+    P.Capability.DEVICE_PID: "PID",
+    P.Capability.DEVICE_BPPID: "frozen BP-PID",
+    P.Capability.PROFILE: "setpoint table",
+}
+
+
+def device_run_refusal(
+    target: SerialTarget, controller: Any, rate: float, supervisor: float, ticks: int
+) -> str | None:
+    """Why ``target`` cannot run ``controller`` device-run, from its IDENT alone (checked
+    before anything is downloaded), or None.
+
+    Parameters
+    ----------
+    target : SerialTarget
+        Opened (its IDENT is known).
+    controller : PID or BPPID
+        The controller to download.
+    rate : float
+        The run's rate [Hz].
+    supervisor : float
+        The device-run watchdog [s]: the longest host stall the run rides through, which the
+        device's FIFO must hold.
+    ticks : int
+        Setpoints in the profile.
+
+    Returns
+    -------
+    str or None
+    """
+    if target.version < 2 or target.ident is None:
+        return (
+            f"the device cannot run the loop itself (protocol v{target.version}: no "
+            "device-run); use loop: host"
+        )
+    ident = target.ident
+    need = P.Capability.DEVICE_BPPID if isinstance(controller, BPPID) else P.Capability.DEVICE_PID
+    missing = [b for b in (need, P.Capability.PROFILE) if not ident.capabilities >> b & 1]
+    if missing:
+        has = [name for b, name in _CAPS.items() if ident.capabilities >> b & 1] or ["none"]
+        return (
+            f"the device cannot run a {_CAPS[need]} on its own (IDENT capabilities: "
+            f"{', '.join(has)}; missing: {', '.join(_CAPS[b] for b in missing)}); use loop: "
+            "host, or leave this controller out (stages.bench.controllers)"
+        )
+    if ident.profile_capacity and ticks > ident.profile_capacity:
+        cap = ident.profile_capacity
+        return f"profile of {ticks} setpoints exceeds the device's table of {cap}"
+    held = ident.buffer / rate if rate > 0 else math.inf
+    if held < MIN_BUFFER:
+        return (
+            f"the device's FIFO holds {ident.buffer} samples, {held:.2f} s at {rate:g} Hz; "
+            f"the protocol needs {MIN_BUFFER:g} s (lower the rate or use loop: host)"
+        )
+    if held <= supervisor:
+        return (
+            f"a host stall the {supervisor:g} s supervisor watchdog allows would overflow the "
+            f"device's FIFO ({ident.buffer} samples, {held:.2f} s at {rate:g} Hz): set "
+            f"stages.bench.supervisor_watchdog below {held:.2f} s"
+        )
+    return None
 
 
 def _answers_hello(m: Any) -> bool:

@@ -49,7 +49,29 @@ class DAQFault(DAQError):
         self.code, self.value, self.text = code, value, text
 
 
-__all__ = ["DAQFault", "Reading", "Target", "Plant", "sensor_noise", "SimulatorTarget"]
+__all__ = [
+    "DAQFault",
+    "StreamStalled",
+    "Reading",
+    "Target",
+    "Plant",
+    "sensor_noise",
+    "SimulatorTarget",
+]
+
+
+class StreamStalled(DAQError):
+    """No sample arrived within the host watchdog.
+
+    Parameters
+    ----------
+    timeout : float
+        How long the host waited [s].
+    """
+
+    def __init__(self, timeout: float):
+        super().__init__(f"no sample from the DAQ for {timeout * 1e3:.0f} ms (stream stalled)")
+        self.timeout = timeout
 
 
 @dataclass(frozen=True)

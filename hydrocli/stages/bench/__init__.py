@@ -116,9 +116,9 @@ class Params(StageConfig):
     clock_rate_tolerance: float = Field(
         1.0,
         gt=0.0,
-        description="check: the device's median sample period (from its timestamps) may "
-        "differ from the configured one by this many % (1: the stamps are whole "
-        "microseconds, 0.5 % of a 5 kHz period)",
+        description="check: the device's mean sample period (from its timestamps) and the rate "
+        "the host's clock measures may differ from the configured ones by this many % (1: the "
+        "stamps are whole microseconds, 0.5 % of a 5 kHz period)",
     )
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"
@@ -132,6 +132,14 @@ class Params(StageConfig):
         None, description="host watchdog on missing samples; default max(250 ms, 10 periods)"
     )
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
+    max_late_fraction: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="host-run: most valve commands that may arrive after the next sample, as "
+        "a fraction of the samples so far, from the 50th on (beyond it the host cannot keep "
+        "up: a fault)",
+    )
     max_lost_fraction: float = Field(
         0.01, ge=0, le=1, description="most samples lost in all, as a fraction of those sent"
     )
@@ -264,6 +272,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     try:
         target.open()  # inside the try: a failed handshake still closes the port
         sink = _sink(ctx, kind, target, period)
+        _check_device_run(target, controllers, params, period, len(command))
         for name, ctrl in controllers.items():
             if kind == "simulator":
                 target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
@@ -290,11 +299,14 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                     per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
                     continue
-            target.stop()
+            target.stop()  # a trip after the run's last sample: reported, not fatal
+            after = getattr(target, "after_run", "")
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
             per[name] = _summary(res, command, starts, period, params)
             per[name]["loop"] = "device" if on_device else "host"
+            if after:
+                per[name]["after_run"] = f"{name}: after its last sample, before STOP: {after}"
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
         safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
@@ -303,9 +315,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         saved = sum(int(v["timing"]["samples"]) for v in per.values())
         sink.close("aborted", f"{reason}; safe state: {safe}")
         if isinstance(exc, DAQError):  # a fault between runs: say the same three things
-            raise DAQError(
-                f"{reason}; safe state: {safe}; {saved} samples saved in {sink.where}"
-            ) from None
+            from hydrocli.daq.loop import samples_kept
+
+            kept = samples_kept(saved, sink.where)
+            raise DAQError(f"{reason}; safe state: {safe}; {kept}") from None
         raise
     finally:
         target.close()
@@ -407,6 +420,22 @@ def _start(
         start_on_device(target, ctrl, command, sensor_gain)
 
 
+def _check_device_run(
+    target: Any, controllers: dict[str, Any], params: Params, period: float, ticks: int
+) -> None:
+    """Before any run: every controller that is to run on the DAQ can (its IDENT's
+    capabilities, table and FIFO), so that a refusal never comes after other runs."""
+    from hydrocli.daq.serial_target import device_run_refusal
+
+    if target.name != "serial":
+        return
+    for name, ctrl in controllers.items():
+        if _on_device(params, target.name, ctrl):
+            why = device_run_refusal(target, ctrl, 1.0 / period, params.supervisor_watchdog, ticks)
+            if why:
+                raise DAQError(f"bench: {name}: {target.url}: {why}")
+
+
 def _supervising(lock: Interlocks, params: Params) -> Interlocks:
     """Device-run: the device's buffer covers host stalls, so the host waits longer."""
     timeout = max(lock.sample_timeout, params.supervisor_watchdog)
@@ -435,6 +464,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
         sample_timeout=timeout,
         max_missed=params.max_missed,
         max_lost_fraction=params.max_lost_fraction,
+        max_late_fraction=params.max_late_fraction,
         stuck_samples=params.stuck_samples or 2**62,
         stuck_error=0.02 * rng,
     )

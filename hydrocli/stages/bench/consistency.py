@@ -180,9 +180,9 @@ def checks(
                 f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
             )
         )
-        clock = _device_rate(name, s, params)
-        if clock is not None:
-            out.append(clock)
+        for clock in (_device_rate(name, s, params), _host_rate(name, s, params)):
+            if clock is not None:
+                out.append(clock)
         if trip or predicted is None or name not in predicted:
             continue
         bench = (s.get("step") or {}).get("overshoot", math.nan)
@@ -206,21 +206,46 @@ def checks(
 
 
 def _device_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | None:
-    """The device's median period from its stamps against the configured one (runs that
+    """The device's mean period from its stamps (first to last: a device that catches up in
+    bursts has a short median but keeps its rate) against the configured one (runs that
     record host timing only: the as-fast-as-possible simulator stamps the ideal schedule)."""
     timing = s.get("timing") or {}
-    if "device_period_p50" not in timing:
+    if "device_period_mean" not in timing:
         return None
     nominal = 1.0 / timing["rate"]
-    err = 100.0 * abs(timing["device_period_p50"] / nominal - 1.0)
+    err = 100.0 * abs(timing["device_period_mean"] / nominal - 1.0)
     return check(
         f"{name}_device_rate",
         err,
         params.clock_rate_tolerance,
         "%",
         "<=",
-        f"{name}: the device's median period {timing['device_period_p50'] * 1e3:.4g} ms is "
+        f"{name}: the device's mean period {timing['device_period_mean'] * 1e3:.4g} ms is "
         f"{err:.2g} % from the configured {nominal * 1e3:.4g} ms (jitter p99 "
         f"{timing['device_jitter_p99'] * 1e3:.3g} ms, max {timing['device_jitter_max'] * 1e3:.3g} "
         f"ms); allowed {params.clock_rate_tolerance:g} %",
+    )
+
+
+def _host_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | None:
+    """The rate the host's own clock measured (a slow crystal times the device's stamps too,
+    so only the host sees it) against the configured one: allowed the clock tolerance plus
+    what the host's arrival jitter resolves over the run (2 x its p99 period spread)."""
+    timing = s.get("timing") or {}
+    if "host_rate" not in timing or timing.get("samples", 0) < 3:
+        return None
+    rate = timing["rate"]
+    span = (timing["samples"] - 1) / timing["host_rate"]
+    resolution = 100.0 * 2.0 * abs(timing["period_p99"] - 1.0 / rate) / span
+    allowed = params.clock_rate_tolerance + resolution
+    err = 100.0 * abs(timing["host_rate"] / rate - 1.0)
+    return check(
+        f"{name}_host_rate",
+        err,
+        allowed,
+        "%",
+        "<=",
+        f"{name}: the host's clock measured {timing['host_rate']:.5g} Hz, {err:.2g} % from the "
+        f"configured {rate:g} Hz; allowed {allowed:.2g} % ({params.clock_rate_tolerance:g} % "
+        f"and {resolution:.2g} % the host's timing resolves over {span:.3g} s)",
     )
