@@ -382,3 +382,13 @@ def test_tuned_controllers_become_controller_payloads():
     )
     assert '#define HYDROCLI_TUNED_NAMES {"pid"}' in text  # learning: host-run only
     assert "#define HYDROCLI_TUNED_SIZES {25}" in text
+
+
+def test_a_device_whose_stamps_claim_the_rate_it_does_not_keep(host_build, tmp_path):
+    """A crystal at half its frequency times the ticks and the stamps alike (stamps claim
+    200 Hz, the device runs at 100 Hz): the host's own clock catches it."""
+    longer = params(profile=[{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 1.5}])
+    with device(host_build, "crystal@0:0.5") as port, pytest.raises(DAQError) as e:
+        bench.run(longer, context(tmp_path, target="serial", port=port))
+    assert "device clock:" in str(e.value) and "of the host's clock" in str(e.value)
+    assert "configured 200 Hz" in str(e.value)

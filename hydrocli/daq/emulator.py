@@ -93,8 +93,11 @@ KINDS: dict[str, float | None] = {
     "version": 3.0,  # IDENT claims protocol version ARG
     "nack-valve": None,  # NACK the first VALVE after T (bad payload)
     "slow": 3.0,  # N ticks whose computation takes 1.5 periods (device overruns)
+    "lostfault": 4.0,  # the device trips with FAULT ARG and latches, the FAULT frame is lost
+    "table": 300.0,  # the device keeps only ARG setpoints of what it is sent, silently
+    "caps": 7.0,  # IDENT capability bits ARG (1 PID, 2 BP-PID, 4 setpoint table)
 }
-HANDSHAKE = ("nack-hello", "short-ident", "version")
+HANDSHAKE = ("nack-hello", "short-ident", "version", "caps")
 
 
 @dataclass(frozen=True)
@@ -346,7 +349,8 @@ class Device:
         version = int(claim.arg) if claim and claim.arg else self.version
         caps = 0
         if self.version >= 2:
-            caps = sum(1 << b for b in P.Capability)
+            claimed = self._first("caps")
+            caps = sum(1 << b for b in P.Capability) if claimed is None else int(claimed.arg or 0)
         ident = P.Ident(version, self.max_rate, self.identity, caps, self.buffer, PROFILE_CAPACITY)
         return self._send(ident)
 
@@ -395,8 +399,20 @@ class Device:
         end = msg.first + len(msg.values)
         if self.version < 2:
             return self._nack(f, P.NackReason.UNKNOWN_TYPE)
-        if end > PROFILE_CAPACITY or not all(math.isfinite(v) for v in msg.values):
+        if msg.first > self.table_len or end > PROFILE_CAPACITY:
+            return self._nack(f, P.NackReason.BAD_PAYLOAD)  # a gap, or beyond the table
+        if not msg.values and msg.first == 0:  # clears the table (never while streaming)
+            if self.streaming:
+                return self._nack(f, P.NackReason.BAD_STATE)
+            self.table_len = 0
+            return self._ack(f)
+        if not all(math.isfinite(v) for v in msg.values):
             return self._nack(f, P.NackReason.BAD_PAYLOAD)
+        short = self._first("table")
+        if short is not None and end > int(short.arg or 0):  # the faulty device's silent cut
+            keep = max(0, int(short.arg or 0) - msg.first)
+            msg = P.Setpoints(msg.first, msg.values[:keep])
+            end = msg.first + len(msg.values)
         if self.table.size < end:
             grown = np.zeros(max(end, 2 * self.table.size, 1024))
             grown[: self.table.size] = self.table
@@ -622,11 +638,12 @@ class Device:
         return b""
 
     def _forced_fault(self, t: float) -> bytes:
-        for spec in self._active(t, "fault"):
-            if "fault" not in self._faulted:
-                self._faulted.add("fault")
+        for spec in self._active(t, "fault", "lostfault"):
+            if spec.kind not in self._faulted:
+                self._faulted.add(spec.kind)
                 code = int(spec.arg or P.FaultCode.SENSOR)
-                return self._trip(code, 0.0, f"injected fault {code}")
+                report = self._trip(code, 0.0, f"injected fault {code}")
+                return b"" if spec.kind == "lostfault" else report
         return b""
 
     def _trip(self, code: int, value: float, text: str) -> bytes:
