@@ -878,10 +878,13 @@ def firmware_export(
         Path | None, typer.Option("--tune", help="A tune.h5 whose controllers go in the header.")
     ] = None,
     quiet: Quiet = False,
+    as_json: Json = False,
 ) -> None:
     """The reference DAQ firmware's C sources with a config header for this manifest."""
     written = firmware.export_manifest(_load(manifest_path), to, board=board, tune=tune)
-    if not quiet:
+    if as_json:
+        print(json.dumps({"to": str(to), "board": board, "files": [str(p) for p in written]}))
+    elif not quiet:
         print(f"{len(written)} files written to {to} (build: make -C {to} {board})")
 
 

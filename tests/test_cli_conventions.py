@@ -62,6 +62,7 @@ def _args(name: str, out: Path, tmp: Path) -> list[str]:
         "dag": ["quick"],
         "export": [str(out / "sizing.h5"), "-o", str(tmp / "export")],
         "docs": ["--check", "--no-artefacts", "--dir", str(ROOT / "docs")],
+        "firmware-export": ["quick", "--to", str(tmp / "fw")],
     }
     return by_name.get(name, ["quick", "-o", str(out)])
 
