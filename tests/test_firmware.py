@@ -28,6 +28,7 @@ from hydrocli.control import kernels
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
+from hydrocli.daq.emulator import Device
 from hydrocli.daq.serial_target import SerialTarget, start_on_device
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import DAQError
@@ -210,6 +211,7 @@ FAULTS = [
     ("drop@0.1:20", "consecutive samples lost"),
     ("crc@0.1:20", r"consecutive samples lost .*crc \d+"),
     ("truncate@0.1:20", "consecutive samples lost"),
+    ("fakelen@0.1:20", "consecutive samples lost"),
     ("stall@0.1", "stream stalled"),
     ("disconnect@0.1", "link lost"),
     ("stuck@0.02:0", "force stuck at 0.0 N"),
@@ -240,6 +242,13 @@ def test_each_fault_ends_safe_with_the_data_saved(host_build, tmp_path, fault, m
     assert seq.size > 0 and seq[-1] >= (0.05 if "disconnect" in fault else 0.1) * RATE - 1
 
 
+def test_garbage_on_the_link_costs_nothing(host_build, tmp_path):
+    with device(host_build, "garbage@0.1:5") as port:
+        out = bench.run(params(loop="device"), context(tmp_path, target="serial", port=port))
+    r = out.results["controllers"]["pid"]
+    assert r["missed"] == 0 and out.datasets["pid/seq"].data.tolist() == list(range(N))
+
+
 # --------------------------------------------------------------------------- document
 def _exchange(port, frames, settle=0.3):
     """Send ``frames`` to the device; the frames it answered with (raw bytes, decoded)."""
@@ -254,21 +263,23 @@ def _exchange(port, frames, settle=0.3):
     return frames_out, data
 
 
+EXAMPLE_ORDER = [
+    "HELLO v2 (seq 0)",
+    "CONFIGURE 1 kHz, all channels, 10.5 kN, 9 MPa, 24 V, 50 ms (seq 1)",
+    "CONTROLLER PID kp 2, ki 0.1, kd 0, 24 V, no filter, 1 mV/N (seq 2)",
+    "SETPOINTS from tick 0: 0 N, 5000 N (seq 3)",
+    "START device-run (seq 4)",
+    "HEARTBEAT (seq 5)",
+]
+
+
 def test_the_documents_example_frames_drive_the_firmware(host_build):
     """The host frames of docs/daq-protocol.md section 8, sent as they are: the device
     answers each as the document says, and every frame it sends is the reference codec's
     encoding of what it decodes to, byte for byte."""
     ex = _doc_examples()
-    order = [
-        "HELLO v2 (seq 0)",
-        "CONFIGURE 1 kHz, all channels, 10.5 kN, 9 MPa, 24 V, 50 ms (seq 1)",
-        "CONTROLLER PID kp 2, ki 0.1, kd 0, 24 V, no filter, 1 mV/N (seq 2)",
-        "SETPOINTS from tick 0: 0 N, 5000 N (seq 3)",
-        "START device-run (seq 4)",
-        "HEARTBEAT (seq 5)",
-    ]
     with device(host_build) as port:
-        frames, data = _exchange(port, [ex[k] for k in order], settle=0.02)
+        frames, data = _exchange(port, [ex[k] for k in EXAMPLE_ORDER], settle=0.02)
         _exchange(port, [P.encode(P.Stop(), 6, 2)])
     msgs = [P.decode(f) for f in frames]
     ident = msgs[0]
@@ -281,6 +292,37 @@ def test_the_documents_example_frames_drive_the_firmware(host_build):
     assert ds[1].setpoint == 5000.0 and all(m.flags & P.FLAG_HELD for m in ds[2:])
     for f in frames:
         assert P.encode(P.decode(f), f.seq, 2) in data
+
+
+def _replies(msgs):
+    """What a device answered, without what differs by design (identity, sizes, stamps)."""
+    out = []
+    for m in msgs:
+        if isinstance(m, P.Ident):
+            out.append(("IDENT", m.version, m.capabilities))
+        elif isinstance(m, P.Ack | P.Nack):
+            out.append((type(m).__name__, m.ref_seq, m.ref_type, getattr(m, "reason", 0)))
+        elif isinstance(m, P.DSample):
+            out.append(("DSAMPLE", m.sample_seq, m.setpoint, m.gains, m.flags & P.FLAG_HELD))
+    return out
+
+
+def test_the_emulator_and_the_firmware_answer_the_example_frames_alike(host_build):
+    """The document's host frames (HELLO, CONFIGURE, CONTROLLER, SETPOINTS, START): the
+    emulator (its protocol logic, ticked by hand) and the firmware give the same replies."""
+    ex = _doc_examples()
+    frames = [ex[k] for k in EXAMPLE_ORDER[:5]]
+    dev = Device(NonlinearPlant(from_bench(Bench())), np.random.default_rng(0))
+    emu = b"".join(dev.handle(f) for f in frames)
+    emu += b"".join(dev.tick() for _ in range(3))
+    with device(host_build) as port:
+        got, _ = _exchange(port, frames, settle=0.0)
+        time.sleep(0.01)
+        _exchange(port, [P.encode(P.Stop(), 6, 2)])
+    fw = _replies(P.decode(f) for f in got)
+    emulated = _replies(P.decode(f) for f in P.Decoder().feed(emu)[0])
+    assert len(emulated) == 8 and len(fw) >= 8  # IDENT, 4 ACKs, the first 3 samples
+    assert fw[:8] == emulated
 
 
 def test_the_firmware_refuses_what_the_document_refuses(host_build):
@@ -371,6 +413,21 @@ def test_a_fifo_too_small_for_the_rate_is_refused():
 def test_the_shipped_header_is_the_generated_one():
     shipped = firmware.sources()["hydrocli_config.h"].decode()
     assert shipped == firmware.config_header(firmware.FirmwareConfig(Bench()))
+
+
+def test_the_tuned_controllers_parse_with_the_firmwares_own_parser(tmp_path):
+    if CC is None:
+        pytest.skip("no C compiler (cc/gcc) on PATH")
+    pid = PID(3.0, 0.5, 0.1, 1 / RATE, 24.0, 0.002, delay=1)
+    cfg = firmware.FirmwareConfig(Bench(), rate=RATE, controllers={"pid": pid, "bp": _bppid()})
+    firmware.export(Bench(), tmp_path, rate=RATE)
+    (tmp_path / "hydrocli_config.h").write_text(firmware.config_header(cfg))
+    subprocess.run(["make", "-s", "-C", str(tmp_path), "host", f"CC={CC}"], check=True)
+    out = subprocess.run(
+        [str(tmp_path / "build" / "hydrocli-fw-host"), "--check-tuned"],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    assert out.stdout.splitlines() == ["pid: PID hidden 0 delay 1", "bp: BP-PID hidden 5 delay 0"]
 
 
 def test_tuned_controllers_become_controller_payloads():

@@ -24,6 +24,7 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "control.h"
 #include "firmware.h"
 #include "frame.h"
 #include "hal.h"
@@ -370,9 +371,30 @@ static int open_tcp(const char *addr)
     return 0;
 }
 
+/* Parse the tuned controllers of the config header with the device's own parser. */
+static int check_tuned(void)
+{
+    static const uint8_t payloads[][HYDROCLI_TUNED_MAX] = HYDROCLI_TUNED_PAYLOADS;
+    static const unsigned sizes[] = HYDROCLI_TUNED_SIZES;
+    static const char *const names[] = HYDROCLI_TUNED_NAMES;
+    int bad = 0;
+    for (int i = 0; i < HYDROCLI_TUNED_COUNT; i++) {
+        ctrl_settings_t c;
+        int err = ctrl_parse(&c, payloads[i], (uint16_t)sizes[i]);
+        printf("%s: %s", names[i], err ? "bad payload" : (c.kind == CTRL_PID ? "PID" : "BP-PID"));
+        if (!err)
+            printf(" hidden %u delay %u\n", (unsigned)c.hidden, (unsigned)c.delay);
+        else
+            printf("\n");
+        bad |= err;
+    }
+    return bad ? 1 : 0;
+}
+
 static int usage(void)
 {
-    fprintf(stderr, "usage: hydrocli-fw-host (--pty | --tcp HOST:PORT) [--fault KIND@T[:ARG]]...\n");
+    fprintf(stderr, "usage: hydrocli-fw-host (--pty | --tcp HOST:PORT) [--fault KIND@T[:ARG]]...\n"
+                    "       hydrocli-fw-host --check-tuned\n");
     return 2;
 }
 
@@ -381,6 +403,8 @@ int main(int argc, char **argv)
     int ok = -1;
     signal(SIGPIPE, SIG_IGN);
     for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--check-tuned"))
+            return check_tuned();
         if (!strcmp(argv[i], "--pty"))
             ok = open_pty();
         else if (!strcmp(argv[i], "--tcp") && i + 1 < argc)
