@@ -43,6 +43,8 @@ from pathlib import Path
 from typing import IO, Any
 
 from hydrocli import artefacts
+from hydrocli.stages.plotting import ZOOMABLE
+from hydrocli.stages.registry import STAGES
 
 __all__ = [
     "ENABLED",
@@ -87,7 +89,6 @@ def wanted_formats(
     dict of str to tuple of str
         Figure name -> formats, PNG first.
     """
-    from hydrocli.stages.plotting import ZOOMABLE
 
     zoomable = ZOOMABLE.get(stage, ())
     return {
@@ -457,11 +458,10 @@ def _answer(request: tuple[Any, ...]) -> Any:
         _, fig, formats, salt = request
         return _draw(fig, formats, salt)
     _, stage, path, destination, extra = request
-    from hydrocli import stages
 
     art = artefacts.read(Path(path), stage)
     art.path = Path(destination)
-    figs = stages.module(stage).figures(art)
+    figs = STAGES[stage].figures(art)
     wanted = wanted_formats(stage, figs, extra)
     return {name: _draw(fig, wanted[name], name) for name, fig in figs.items()}
 
@@ -470,8 +470,6 @@ def _serve() -> None:
     """The helper's loop: a pickled request in (:func:`_answer`), its bytes (or why not) out."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the group: the parent acts
     inp, out = sys.stdin.buffer, sys.stdout.buffer
-    import matplotlib.backends.backend_agg  # noqa: F401 - what every figure needs, loaded now
-    import matplotlib.figure  # noqa: F401
 
     out.write(_READY)
     out.flush()

@@ -44,7 +44,7 @@ def test_editing_a_stage_module_makes_status_stale(tmp_path, write_manifest):
     res = _hydrocli(copy, "status", str(m), "--exit-code", cwd=tmp_path)
     assert res.returncode == 0, res.stdout
 
-    import hydrocli.stages.sizing as sizing
+    from hydrocli.stages.sizing import stage as sizing
 
     rel = Path(sizing.__file__).resolve().relative_to(Path(hydrocli.__file__).resolve().parent)
     stage = copy / "hydrocli" / rel  # stages/sizing.py, or stages/sizing/__init__.py
@@ -103,14 +103,14 @@ def test_artefact_without_a_code_record_is_stale(tmp_path, write_manifest, monke
 def test_source_digest_follows_imports_and_is_cached():
     files = {
         p.relative_to(sourcecode.PACKAGE).as_posix()
-        for p in sourcecode.module_files(["hydrocli.stages.sizing"])
+        for p in sourcecode.module_files(["hydrocli.stages.sizing.stage"])
     }
     assert {"__init__.py", "stages/__init__.py"} <= files
     assert any(f.startswith("stages/sizing") for f in files)
     assert not any(f.startswith("report/") for f in files)
-    d = sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d != sourcecode.source_digest(["hydrocli.stages.tune"])
+    d = sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d == sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d != sourcecode.source_digest(["hydrocli.stages.tune.stage"])
 
 
 def _ast_imports(path: Path) -> frozenset[str]:

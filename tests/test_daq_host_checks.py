@@ -17,7 +17,6 @@ from test_daq_serial import CTRL, RATE, context, params, recording
 
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
-from hydrocli.daq import loop as daq_loop
 from hydrocli.daq import protocol as P
 from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link
 from hydrocli.daq.loop import Interlocks, run_loop
@@ -27,8 +26,8 @@ from hydrocli.daq.target import Reading
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.stages import bench
 from hydrocli.stages.bench import consistency
+from hydrocli.stages.bench import stage as bench
 from hydrocli.stages.physics import from_bench
 
 
@@ -227,14 +226,14 @@ def test_heartbeats_go_on_while_no_sample_arrives(tmp_path):
 def test_a_trip_between_runs_is_named_and_the_run_kept(tmp_path, monkeypatch):
     """The device's watchdog (50 ms) fires between the run's last VALVE and its STOP (the
     host is slow to stop): the run's data stands, the results name the controller."""
-    real = daq_loop.run_loop
+    real = bench.run_loop
 
     def slow_to_stop(*a, **kw):
         out = real(*a, **kw)
         time.sleep(0.2)
         return out
 
-    monkeypatch.setattr(daq_loop, "run_loop", slow_to_stop)
+    monkeypatch.setattr(bench, "run_loop", slow_to_stop)
     with emulator() as (port, _):
         out = serial(tmp_path, port, params(watchdog=0.05))
     after = out.results["controllers"]["pid"]["after_run"]

@@ -34,7 +34,7 @@ from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
-from hydrocli.stages import bench
+from hydrocli.stages.bench import stage as bench
 from hydrocli.stages.physics import from_bench
 
 CC = shutil.which("cc") or shutil.which("gcc")

@@ -10,15 +10,16 @@ import pandas as pd
 import pytest
 
 from hydrocli import artefacts
+from hydrocli.control.closed_loop import step_response
 from hydrocli.control.metrics import step_metrics
-from hydrocli.control.pid import PID, step_response
+from hydrocli.control.pid import PID
 from hydrocli.doe import arrays, responses
 from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import orthogonal
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.physics import from_bench
 from tests.conftest import load_builtin
 

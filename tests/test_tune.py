@@ -15,9 +15,9 @@ from hydrocli.control.pid import PID
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
-from hydrocli.stages import tune
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
+from hydrocli.stages.tune import stage as tune
 from tests.conftest import load_builtin
 
 SMALL = {
@@ -249,7 +249,7 @@ def test_a_bench_with_every_volt_doubled_adapts_alike_with_the_normalised_rate(n
     normalised rate gives the same adaptation (output x2, gains / 2, to rounding); an absolute
     eta adapts four times as fast there (e^2 x4, J x2, Kp span / 2)."""
     from hydrocli.control.bppid import model_jacobian
-    from hydrocli.control.pid import simulate_loop
+    from hydrocli.control.closed_loop import simulate_loop
 
     model, ts, s = (
         from_physical(from_bench(Bench()), valve_lag=True).tf(),

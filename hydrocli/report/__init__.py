@@ -15,8 +15,10 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
-from hydrocli import __version__, artefacts, sourcecode, stages
+from hydrocli import __version__, artefacts, sourcecode
 from hydrocli.manifest import Manifest
+from hydrocli.report import claims, collect, html, markdown
+from hydrocli.stages.registry import STAGES
 
 __all__ = ["Built", "build", "inputs_digest"]
 
@@ -109,11 +111,9 @@ def _kept(manifest: Manifest, dest: Path, digest: str) -> Built | None:
 
 
 def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
-    from hydrocli.report import html, markdown  # only to rebuild
-    from hydrocli.report.collect import collect
 
     with artefacts.read_once():  # states, sections and the paper audit read each one once
-        report = collect(manifest)
+        report = collect.collect(manifest)
     if dest.resolve() != manifest.output_dir.resolve():  # figures stay where they are
         for sec in report.sections:
             sec.figure_files = {
@@ -121,8 +121,6 @@ def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
                 for n, f in sec.figure_files.items()
             }
     if report.claims:  # beside the report, before it: a stamped report implies them
-        from hydrocli.report import claims
-
         claims.write(dest, report.claims)
     counts: dict[str, int] = {}
     for c in report.comparisons:
@@ -174,7 +172,6 @@ def inputs_digest(manifest: Manifest) -> str:
     -------
     str
     """
-    from hydrocli.report.collect import environment
 
     h = hashlib.sha256(b"hydrocli-report-1\0")
 
@@ -182,7 +179,7 @@ def inputs_digest(manifest: Manifest) -> str:
         for p in parts:
             h.update(str(p).encode() + b"\0")
 
-    add(__version__, json.dumps(environment(), sort_keys=True), manifest.path)
+    add(__version__, json.dumps(collect.environment(), sort_keys=True), manifest.path)
     add(artefacts.digest(manifest.path) if manifest.path.is_file() else "-")
     add(manifest.output_dir, artefacts.canonical_json(manifest.model.model_dump(mode="json")))
     for name, cfg in manifest.stages.items():
@@ -194,7 +191,7 @@ def inputs_digest(manifest: Manifest) -> str:
             add(rel.as_posix(), artefacts.digest(f))
     # the report's own code and every stage module (their figures and summaries), with all
     # they import: the same source digest a stage's up-to-date check uses
-    add(sourcecode.source_digest([__name__, *(stages.module(n).__name__ for n in stages.NAMES)]))
+    add(sourcecode.source_digest([__name__, *(s.module for s in STAGES.values())]))
     return h.hexdigest()
 
 
