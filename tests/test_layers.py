@@ -48,7 +48,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ident", "doe", "daq"),
     ("stages",),
     ("artefacts", "figure_helper", "executors", "sources"),
-    ("dag", "runner", "compare", "export", "runs"),
+    ("dag", "runner", "compare", "export", "runs", "firmware"),
     ("report",),
     ("docgen", "cli", "__main__"),
 )
