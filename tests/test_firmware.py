@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from conftest import shared_folder
 from test_daq_protocol import _doc_examples
-from test_daq_serial import CTRL, RATE, N, context, params, recording
+from test_daq_serial import CTRL, RATE, N, _replay, context, params, recording
 
 from hydrocli import firmware
 from hydrocli.control import kernels
@@ -148,9 +148,11 @@ def test_bench_host_run_matches_the_simulator(host_build, tmp_path):
     r = out.results["controllers"]["pid"]
     assert r["loop"] == "host" and r["missed"] == 0
     force, ref = out.datasets["pid/force"].data, sim.datasets["pid/force"].data
-    # every command in time: the simulator's loop; a late one (a loaded machine) shifts it
-    bound = FORCE_AGREEMENT if r["timing"]["overruns"] == 0 else 0.1 * 5000.0
-    assert np.abs(force - ref).max() < bound
+    # open loop: the simulator target fed the commands the firmware applied gives its forces
+    replay = _replay(out.datasets["pid/valve_applied"].data)
+    assert np.abs(replay - force).max() < FORCE_AGREEMENT
+    if r["timing"]["overruns"] == 0:  # every command in time: the simulator's closed loop
+        assert np.abs(force - ref).max() < FORCE_AGREEMENT
 
 
 def _bppid(delay=0):
