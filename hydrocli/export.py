@@ -439,7 +439,7 @@ def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
         descriptions=descriptions,
         dataset_paths=paths,
         stage=art.stage,
-        results_json=json.dumps(art.results, sort_keys=True, default=artefacts._json),
-        provenance_json=json.dumps(art.provenance, sort_keys=True, default=artefacts._json),
+        results_json=json.dumps(art.results, sort_keys=True, default=artefacts.json_default),
+        provenance_json=json.dumps(art.provenance, sort_keys=True, default=artefacts.json_default),
     )
     return variables

@@ -202,7 +202,7 @@ class _Helper:
     """The helper process and its two pipes."""
 
     def __init__(self) -> None:
-        root = str(Path(artefacts.__file__).resolve().parents[1])  # this very hydrocli
+        root = str(Path(artefacts.__file__).resolve().parents[2])  # this very hydrocli
         path = os.environ.get("PYTHONPATH")
         env = {**os.environ, "PYTHONPATH": root + (os.pathsep + path if path else "")}
         self.proc = subprocess.Popen(

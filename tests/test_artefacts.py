@@ -189,9 +189,9 @@ def test_read_once_reads_an_unchanged_artefact_once_and_a_changed_one_again(tmp_
     p = tmp_path / "a.h5"
     artefacts.write(p, "sizing", _output(), PROV)
     opened: list[Path] = []
-    real = artefacts._read
+    real = artefacts.hdf5._read
     monkeypatch.setattr(
-        artefacts, "_read", lambda path, stage: opened.append(path) or real(path, stage)
+        artefacts.hdf5, "_read", lambda path, stage: opened.append(path) or real(path, stage)
     )
     with artefacts.read_once():
         first = artefacts.read(p, "sizing")

@@ -29,7 +29,7 @@ runner.run(manifest.load(sys.argv[1]))
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[1])}
+    return {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[2])}
 
 
 def test_kill_after_the_summary_leaves_the_stage_to_rerun(write_manifest):

@@ -54,7 +54,7 @@ def test_simultaneous_starts_never_have_two_holders(tmp_path, stale):
         record = {"pid": dead.pid, "host": socket.gethostname()}
         (folder / OutputLock.NAME).write_text(json.dumps(record))
     go = tmp_path / "go"
-    env = {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[2])}
     procs = [
         subprocess.Popen(
             [sys.executable, "-c", CONTENDER, str(folder), str(go), "150"],

@@ -98,7 +98,7 @@ def test_show_into_a_closed_pipe_is_quiet(cli, write_manifest):
     path = write_manifest()
     assert cli("run-all", str(path), "-q").exit_code == 0
     art = manifest.load(path).artefact_path("sizing")
-    env = {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[1])}
+    env = {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[2])}
     shell = f"{sys.executable} -m hydrocli show {art} --json | true; echo rc=${{PIPESTATUS[0]}}"
     proc = subprocess.run(["bash", "-c", shell], env=env, capture_output=True, text=True)
     assert proc.stderr == "", proc.stderr

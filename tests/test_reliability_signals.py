@@ -21,7 +21,7 @@ from tests.conftest import load_builtin, without_swallowed_interrupts
 
 
 def _env() -> dict[str, str]:
-    return {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[1])}
+    return {**os.environ, "PYTHONPATH": str(Path(artefacts.__file__).resolve().parents[2])}
 
 
 def _hydrocli(*args: str) -> subprocess.Popen:

@@ -1,0 +1,121 @@
+"""Every file hydrocli writes or reads besides the manifest: HDF5 artefacts, figures,
+summaries, run records and the output-folder lock.
+
+The package's modules, lowest first: :mod:`~hydrocli.artefacts.digests` (canonical JSON,
+hashes), :mod:`~hydrocli.artefacts.files` (atomic writes, plain reads, confinement of reads and
+writes to their folder), :mod:`~hydrocli.artefacts.hdf5` (stage artefacts and imported
+recordings), :mod:`~hydrocli.artefacts.recording` (bench recordings),
+:mod:`~hydrocli.artefacts.figures` (figure bytes) and :mod:`~hydrocli.artefacts.lock` (the
+output-folder lock).  Use them through this package: ``from hydrocli import artefacts;
+artefacts.read(path)``.
+"""
+
+from __future__ import annotations
+
+from hydrocli.artefacts.digests import (
+    canonical_json,
+    digest,
+    json_default,
+    params_hash,
+)
+from hydrocli.artefacts.figures import (
+    FIGURE_METADATA,
+    figure_bytes,
+    lay_out_once,
+    save_figure,
+)
+from hydrocli.artefacts.files import (
+    TMP_GLOB,
+    check_regular,
+    confine,
+    io_message,
+    read_json,
+    read_pngs,
+    read_table,
+    read_text,
+    read_yaml,
+    remove_leftovers,
+    write_bytes,
+    write_csv,
+    write_json,
+    write_mat,
+    write_text,
+)
+from hydrocli.artefacts.hdf5 import (
+    FORMAT,
+    MAX_DATASET_BYTES,
+    RESULTS_ATTR_MAX,
+    RESULTS_DATASET,
+    SCHEMA_VERSION,
+    Artefact,
+    PendingArtefact,
+    hdf5_format,
+    is_valid,
+    pending,
+    provenance,
+    read,
+    read_once,
+    read_signals,
+    write,
+)
+from hydrocli.artefacts.lock import (
+    OutputLock,
+    clear_lock,
+    lock_owner,
+)
+from hydrocli.artefacts.recording import (
+    RECORDING_FORMAT,
+    Recording,
+    keep_real_bench_artefact,
+    keep_real_bench_recording,
+    read_recording,
+)
+
+__all__ = [
+    "Artefact",
+    "canonical_json",
+    "params_hash",
+    "digest",
+    "write",
+    "read",
+    "read_once",
+    "provenance",
+    "check_regular",
+    "is_valid",
+    "save_figure",
+    "figure_bytes",
+    "lay_out_once",
+    "FIGURE_METADATA",
+    "write_text",
+    "write_bytes",
+    "write_json",
+    "read_json",
+    "read_table",
+    "OutputLock",
+    "lock_owner",
+    "clear_lock",
+    "remove_leftovers",
+    "io_message",
+    "Recording",
+    "keep_real_bench_recording",
+    "keep_real_bench_artefact",
+    "read_recording",
+    "read_signals",
+    "read_pngs",
+    "read_yaml",
+    "write_csv",
+    "write_mat",
+    "read_text",
+    "hdf5_format",
+    "pending",
+    "PendingArtefact",
+    "confine",
+    "FORMAT",
+    "SCHEMA_VERSION",
+    "RESULTS_ATTR_MAX",
+    "RESULTS_DATASET",
+    "MAX_DATASET_BYTES",
+    "RECORDING_FORMAT",
+    "TMP_GLOB",
+    "json_default",
+]

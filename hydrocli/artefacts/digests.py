@@ -1,0 +1,83 @@
+"""Content identities: canonical JSON, the parameters' hash and a file's SHA-256."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hydrocli import state
+
+
+def canonical_json(obj: Any) -> str:
+    """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
+
+    Parameters
+    ----------
+    obj : object
+        JSON-able value (numpy scalars and arrays are converted).
+
+    Returns
+    -------
+    str
+        Compact, deterministic JSON.
+    """
+    return json.dumps(
+        obj, sort_keys=True, ensure_ascii=True, separators=(",", ":"), default=json_default
+    )
+
+
+def json_default(o: Any) -> Any:
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+def params_hash(params: Any) -> str:
+    """Short content hash of a stage's parameters (first 16 hex digits of SHA-256).
+
+    Parameters
+    ----------
+    params : object
+        JSON-able parameters (hashed via :func:`canonical_json`).
+
+    Returns
+    -------
+    str
+    """
+    return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
+
+
+def digest(path: Path) -> str:
+    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
+
+    A file unchanged since it was last hashed is not read again (:mod:`hydrocli.state`).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
+    sig = state.signature(path)
+    known = state.lookup(path, "sha256")  # the file is unchanged since it was hashed
+    if isinstance(known, str):
+        return known
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    state.record(path, "sha256", h.hexdigest(), sig)
+    return h.hexdigest()

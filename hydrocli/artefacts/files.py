@@ -1,0 +1,454 @@
+"""Plain files: atomic writes (a temporary file renamed into place), reads of JSON, YAML, CSV
+and text, the checks that keep a read or a write inside its folder, and the one-line message
+of an operating-system failure."""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import errno
+import json
+import os
+import re
+import stat
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import scipy.io
+import yaml
+
+from hydrocli.artefacts.digests import json_default
+from hydrocli.errors import ArtefactError, EnvironmentFailure, HydroError, InputError
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def _atomic(path: Path) -> Iterator[Path]:
+    """Yield a temporary path beside ``path``; rename it into place only on success.
+
+    An operating-system failure (read-only or full disk, a folder in the way, ...) becomes an
+    :class:`~hydrocli.errors.EnvironmentFailure` naming the file and what to do.
+    """
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise _env_failure(exc, path) from None
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp_path, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual mode
+        os.replace(tmp_path, path)
+        with contextlib.suppress(OSError):
+            dfd = os.open(path.parent, os.O_RDONLY)
+            try:
+                os.fsync(dfd)
+            finally:
+                os.close(dfd)
+    except OSError as exc:
+        if isinstance(exc, HydroError) or _errno(exc) is None:  # ours (LockError, ...) as is
+            raise
+        raise _env_failure(exc, path) from None
+    finally:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+
+
+def _errno(exc: OSError) -> int | None:
+    """The errno of an OSError, also when HDF5 only spells it in the message."""
+    if exc.errno:
+        return exc.errno
+
+    m = re.search(r"errno = (\d+)", str(exc))
+    return int(m.group(1)) if m else None
+
+
+def _env_failure(exc: OSError, path: Path) -> Exception:
+
+    return EnvironmentFailure(io_message(exc, path, "cannot write"))
+
+
+def io_message(exc: OSError, path: Path | str, what: str) -> str:
+    """One line for an operating-system failure: what failed, where, and what to do.
+
+    Parameters
+    ----------
+    exc : OSError
+        The failure.
+    path : pathlib.Path or str
+        The file concerned (the exception's own file name wins when it has one).
+    what : str
+        What was being done, e.g. ``"cannot write"``.
+
+    Returns
+    -------
+    str
+    """
+
+    hints = {
+        errno.EROFS: "the file system is read-only; use --output on a writable folder",
+        errno.EACCES: "permission denied; use --output on a folder you can write",
+        errno.EPERM: "operation not permitted; use --output on a folder you can write",
+        errno.ENOSPC: "the disk is full; free space and rerun",
+        errno.EDQUOT: "the disk quota is exceeded; free space and rerun",
+        errno.ENAMETOOLONG: "the path is too long; use a shorter --output or artefact name",
+        errno.ENOTDIR: "a part of the path is a file, not a folder",
+        errno.EEXIST: "a file is in the way",
+        errno.EISDIR: "a folder is in the way",
+        errno.ELOOP: "too many symbolic links (or a symlink where none is allowed)",
+    }
+    code = _errno(exc) or 0
+    hint = hints.get(code) or (os.strerror(code) if code else _short(exc))
+    where = path if exc.filename is None else exc.filename
+    return f"{where}: {what}: {hint}"
+
+
+def _short(exc: Exception) -> str:
+    return str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
+
+
+def check_regular(path: Path, what: str, hint: str) -> None:
+    """Refuse anything but a regular file before opening it (a FIFO would block forever).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file to check.
+    what : str
+        What the file is, for the message (e.g. ``"artefact"``).
+    hint : str
+        What to do about it, appended to the message.
+
+    Raises
+    ------
+    ArtefactError
+        If ``path`` is missing or is a folder, FIFO, device or socket.
+    """
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        raise ArtefactError(f"{path}: {what} not found ({hint})") from None
+    except OSError as exc:
+        raise ArtefactError(io_message(exc, path, f"cannot read the {what}")) from None
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO or device, not a file"
+        raise ArtefactError(f"{path}: {what} is {kind}; remove it and rerun the stage")
+
+
+def write_text(path: Path, text: str) -> None:
+    """Write a UTF-8 text file atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    text : str
+        The content.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
+    with _atomic(path) as tmp:
+        tmp.write_text(text, encoding="utf-8")
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write a binary file atomically (a temporary file renamed into place).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    data : bytes
+        The content.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
+    with _atomic(path) as tmp:
+        tmp.write_bytes(data)
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON with sorted keys, atomically.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    obj : object
+        JSON-able value (numpy values are converted).
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write (read-only or full disk, permissions).
+    """
+    write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=json_default) + "\n")
+
+
+def read_json(path: Path) -> Any:
+    """Read a JSON file; ``None`` if it does not exist.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    object or None
+
+    Raises
+    ------
+    ArtefactError
+        If the file exists but cannot be read or parsed.
+    """
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        return None
+    except (OSError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable JSON ({_short(exc)})") from None
+
+
+def read_table(path: Path) -> Any:
+    """Read a CSV table (an imported recording, ``orthogonal --from-table``) into a DataFrame.
+
+    Data loggers write CSV in more than one dialect; accepted are leading metadata lines
+    starting with ``#`` (skipped), a comma, semicolon or tab delimiter (the header line
+    decides), and with a semicolon or tab delimiter a decimal comma (``1,25``), as
+    spreadsheet exports in many locales write it.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The CSV file (optional ``#`` lines, then the header row, then the data).
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the file is missing or cannot be parsed as CSV.
+    """
+
+    try:
+        dialect = _csv_dialect(path)
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeError) as exc:
+        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
+    try:
+        return pd.read_csv(path, **dialect)
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except Exception as exc:  # pandas raises many parser errors
+        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
+
+
+def _csv_dialect(path: Path) -> dict[str, Any]:
+    """``pandas.read_csv`` keywords for this file's dialect (see :func:`read_table`); refuse
+    a header naming a column twice (pandas would rename the second ``x.1``)."""
+
+    skip = 0
+    with open(path, newline="", encoding="utf-8", errors="replace") as f:
+        line = f.readline(1 << 20)
+        while line.lstrip().startswith("#"):
+            skip += 1
+            line = f.readline(1 << 20)
+        sample = f.readline(1 << 20)
+    sep = max((",", ";", "\t"), key=line.count) if line.strip() else ","
+    header = next(csv.reader([line], delimiter=sep), [])
+    seen: dict[str, int] = {}
+    for i, name in enumerate(header, 1):
+        if name in seen:
+            raise InputError(
+                f"{path}: column {name!r} appears twice in the header (columns {seen[name]} "
+                f"and {i}); rename one"
+            )
+        seen[name] = i
+    decimal = "," if sep != "," and re.search(r"\d,\d", sample) else "."
+    return {"skiprows": skip, "sep": sep, "decimal": decimal}
+
+
+def read_yaml(path: Path) -> Any:
+    """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    object
+        The parsed content.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        If the file is missing or cannot be parsed.
+    """
+
+    try:
+        return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise InputError(f"{path}: cannot read as YAML ({_short(exc)})") from None
+
+
+def write_csv(path: Path, frame: Any) -> None:
+    """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN").
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    frame : pandas.DataFrame
+        The table.
+    """
+    with _atomic(path) as tmp:
+        frame.to_csv(tmp, index=False, na_rep="NaN", lineterminator="\n")
+
+
+def write_mat(path: Path, variables: dict[str, Any]) -> None:
+    """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination.
+    variables : dict
+        MATLAB variable name -> value.
+    """
+
+    with _atomic(path) as tmp:
+        with open(tmp, "wb") as f:
+            scipy.io.savemat(
+                f, variables, long_field_names=True, oned_as="column", do_compression=True
+            )
+
+
+def read_text(path: Path) -> str | None:
+    """A UTF-8 text file's content, or None if it does not exist (generated docs).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str or None
+    """
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+
+
+def confine(path: Path, root: Path) -> Path:
+    """Refuse a write that would leave ``root`` through a symbolic link.
+
+    ``path`` itself must not be a symlink, and its folder, with every link resolved, must lie
+    inside ``root`` (resolved too: a symlinked output folder itself is the user's choice).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file about to be written.
+    root : pathlib.Path
+        The output folder it must stay in.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``, unchanged.
+
+    Raises
+    ------
+    EnvironmentFailure
+        Naming the link to remove.
+    """
+
+    top = Path(root).resolve()
+    if path.is_symlink():
+        raise EnvironmentFailure(
+            f"{path}: is a symbolic link; hydrocli does not write through links in the output "
+            "folder (remove it)"
+        )
+    real = path.parent.resolve()
+    if real != top and top not in real.parents:
+        raise EnvironmentFailure(
+            f"{path}: its folder leads outside the output folder {root} through a symbolic "
+            f"link (to {real}); remove the link"
+        )
+    return path
+
+
+def read_pngs(folder: Path) -> dict[str, bytes]:
+    """The PNG figures in ``folder`` (name without suffix -> bytes), sorted by name.
+
+    A missing folder gives an empty dict (the stage made no figures, or has not run).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        A stage's figure folder.
+
+    Returns
+    -------
+    dict of str to bytes
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        return {}
+    return {p.stem: p.read_bytes() for p in sorted(folder.glob("*.png"))}
+
+
+#: Temporary files of :func:`_atomic` are named ``.<name>.<random>.tmp``.
+TMP_GLOB = ".*.tmp"
+
+
+def remove_leftovers(folder: Path) -> list[Path]:
+    """Delete the temporary files killed writes left in ``folder`` (call with the lock held).
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The output folder (searched recursively, symlinked folders not followed).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files removed.
+    """
+    removed = []
+    for root, dirs, files in os.walk(folder):  # does not follow symlinked folders
+        for name in files:
+            p = Path(root) / name
+            if p.match(TMP_GLOB) and not p.is_symlink():
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
+        dirs[:] = [d for d in dirs if not (Path(root) / d).is_symlink()]
+    return removed

@@ -1,0 +1,587 @@
+"""Stage artefacts (one HDF5 file per stage output) and imported HDF5 or CSV recordings.
+
+Each dataset carries ``units`` and ``description``; the root carries provenance (hydrocli
+version, stage, resolved parameters and their hash, input digests, seed, schema version) and
+the stage's JSON ``results``.  Files are byte-for-byte reproducible (no timestamps) and written
+to a temporary file, fsynced, then renamed into place, so a killed run never leaves a half file
+that looks valid.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import hashlib
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, cast
+
+import h5py
+import numpy as np
+
+from hydrocli import __version__, state
+from hydrocli.artefacts.digests import canonical_json, params_hash
+from hydrocli.artefacts.files import (
+    _atomic,
+    _short,
+    check_regular,
+    read_table,
+)
+from hydrocli.errors import ArtefactError, InputError
+from hydrocli.outputs import Dataset, StageOutput
+
+FORMAT = "hydrocli-artefact"
+SCHEMA_VERSION = 2  # 2: the content digest covers dataset labels and root attributes
+#: Results JSON longer than this goes into a dataset (HDF5 caps an attribute at 64 KiB).
+RESULTS_ATTR_MAX = 48_000
+RESULTS_DATASET = "_hydrocli/results"
+#: A dataset that declares more bytes than this is refused unread (a crafted or damaged file).
+MAX_DATASET_BYTES = 4 << 30
+
+
+@dataclass
+class Artefact:
+    """A stage's artefact as read back: arrays, their units, provenance and results.
+
+    ``artefact["name"]`` is the array ``name`` (an :class:`~hydrocli.errors.ArtefactError`
+    naming the file if it is missing); ``"name" in artefact`` tests for it.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The HDF5 file it was read from.
+    stage : str
+        The stage that wrote it.
+    provenance : dict
+        Manifest, parameters, inputs' digests and versions the stage ran with.
+    results : dict
+        The stage's JSON-able summary (SI unless a key names its unit).
+    data : dict of str to numpy.ndarray, optional
+        Dataset path -> array.
+    units : dict of str to str, optional
+        Dataset path -> its unit.
+    descriptions : dict of str to str, optional
+        Dataset path -> its one-line description.
+    """
+
+    path: Path
+    stage: str
+    provenance: dict[str, Any]
+    results: dict[str, Any]
+    data: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    descriptions: dict[str, str] = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[name]
+        except KeyError:
+            raise ArtefactError(
+                f"{self.path}: dataset {name!r} is missing from this {self.stage} artefact"
+            ) from None
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.data
+
+
+def _ascii(s: str) -> np.bytes_:
+
+    b = s.encode("ascii", "backslashreplace")
+    # indexing a 0-d bytes array gives its np.bytes_ scalar (numpy types it as an array)
+    return cast(np.bytes_, np.array(b, dtype=f"S{max(1, len(b))}")[()])
+
+
+def _as_array(value: Any) -> np.ndarray:
+
+    arr = np.asarray(value)
+    if arr.dtype.kind == "U" or (arr.dtype == object and arr.size and isinstance(arr.flat[0], str)):
+        items = [str(x).encode("ascii", "backslashreplace") for x in arr.ravel()]
+        width = max([1, *map(len, items)])
+        return np.array(items, dtype=f"S{width}").reshape(arr.shape)
+    if arr.dtype == bool:
+        return arr.astype(np.uint8)
+    if arr.dtype == object:
+        raise ArtefactError(f"cannot store an object array ({arr!r:.60})")
+    return arr
+
+
+def _content_digest(
+    arrays: dict[str, np.ndarray], labels: dict[str, tuple[str, str]], root: dict[str, Any]
+) -> str:
+    """SHA-256 over every dataset (name, dtype, shape, bytes, units, description) and every
+    root attribute but the digest itself, so one changed digit anywhere is detected."""
+
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(str(a.dtype).encode() + str(a.shape).encode())
+        h.update(a.tobytes())
+        h.update(canonical_json(list(labels.get(name, ("", "")))).encode())
+    h.update(canonical_json({k: v for k, v in root.items() if k != "content_digest"}).encode())
+    return h.hexdigest()
+
+
+def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+    """Write a stage's output atomically and reproducibly (see :func:`pending`).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name (stored, and checked by :func:`read`).
+    output : hydrocli.stages.base.StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses the write.
+    """
+    with pending(path, stage, output, provenance):
+        pass
+
+
+@contextlib.contextmanager
+def pending(
+    path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]
+) -> Iterator[Artefact]:
+    """Write the artefact to a temporary file and yield it as read back; it is renamed into
+    place only when the block ends without an error.
+
+    What the block writes from the artefact (figures, summary) therefore lands before the
+    artefact itself: a run killed at any point never leaves an artefact without them, so the
+    stage is never taken for up to date with its figures missing.
+
+    Parameters
+    ----------
+    path : Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name (stored, and checked by :func:`read`).
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
+
+    Yields
+    ------
+    Artefact
+        The artefact as it will be (``path`` set to the destination).
+    """
+    written = PendingArtefact(path, stage, output, provenance)
+    try:
+        yield written.artefact
+    except BaseException as exc:
+        written.discard(exc)
+        raise
+    written.commit()
+
+
+class PendingArtefact:
+    """An artefact written to a temporary file beside its destination, renamed into place by
+    :meth:`commit` (or removed by :meth:`discard`): :func:`pending` in two steps, for a
+    caller that commits it later (once its figures are drawn elsewhere).
+
+    Parameters
+    ----------
+    path : Path
+        Destination ``.h5`` file.
+    stage : str
+        Stage name.
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params``, ``inputs``, ``seed`` (and ``code``), as for :func:`pending`.
+
+    Attributes
+    ----------
+    tmp : pathlib.Path
+        The temporary file (complete; read it, never change it).
+    artefact : Artefact
+        The artefact as read back from it (``path`` set to the destination).
+    """
+
+    def __init__(
+        self, path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]
+    ) -> None:
+        self._stack = contextlib.ExitStack()
+        self.tmp = self._stack.enter_context(_atomic(path))
+        try:
+            _write_h5(self.tmp, stage, output, provenance)
+            self.artefact = read(self.tmp, stage)
+        except BaseException as exc:
+            self.discard(exc)
+            raise
+        self.artefact.path = path
+
+    def commit(self) -> None:
+        """Rename the artefact into place (synced to disk)."""
+        self._stack.close()
+
+    def discard(self, exc: BaseException | None = None) -> None:
+        """Remove the temporary file: the destination is left as it was.
+
+        Parameters
+        ----------
+        exc : BaseException, optional
+            Why (passed to the atomic write, which then renames nothing).
+        """
+        exc = exc or ArtefactError(f"{self.tmp}: discarded")
+        self._stack.__exit__(type(exc), exc, exc.__traceback__)
+
+
+def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+
+    arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
+    labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
+    results = canonical_json(output.results)
+    root: dict[str, Any] = {
+        "format": FORMAT,
+        "schema_version": SCHEMA_VERSION,
+        "hydrocli_version": __version__,
+        "stage": stage,
+        "params": canonical_json(provenance.get("params", {})),
+        "params_hash": params_hash(provenance.get("params", {})),
+        "inputs": canonical_json(provenance.get("inputs", {})),
+        "seed": int(provenance.get("seed", 0)),
+    }
+    if provenance.get("code"):  # what code made it (hydrocli.sourcecode.stage_code)
+        root["code"] = canonical_json(provenance["code"])
+    if len(results) <= RESULTS_ATTR_MAX:
+        root["results"] = results
+    root["content_digest"] = _content_digest(arrays, labels, {**root, "results": results})
+    with h5py.File(tmp, "w", track_order=False) as f:
+        for name in sorted(arrays):
+            _write_dataset(f, name, arrays[name], output.datasets[name])
+        if "results" not in root:  # too long for an attribute: a scalar string dataset
+            f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
+        for key, value in root.items():
+            f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+
+
+def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> None:
+    kwargs: dict[str, Any] = {"track_times": False}
+    if arr.ndim >= 1 and arr.size > 0:
+        kwargs.update(chunks=True, fletcher32=True)
+    d = f.create_dataset(name, data=arr, **kwargs)
+    d.attrs["units"] = _ascii(ds.units)
+    d.attrs["description"] = _ascii(ds.description)
+
+
+_READ_ONCE: list[dict[tuple[str, str], Artefact]] = []
+
+
+@contextlib.contextmanager
+def read_once() -> Iterator[None]:
+    """Within the block, an artefact already read and verified is not read again while its
+    file is unchanged (the same stat signature): :func:`read` and :func:`provenance` give a
+    copy of what was read.
+
+    For a reader that looks at every artefact several times in a moment (the report: the
+    stages' states, their sections, the paper audit), with the output folder locked.  Unlike
+    :mod:`hydrocli.state` this holds files just written too, for the block only.
+
+    Yields
+    ------
+    None
+    """
+    _READ_ONCE.append({})
+    try:
+        yield
+    finally:
+        _READ_ONCE.pop()
+
+
+def read(path: Path, stage: str | None = None) -> Artefact:
+    """Read and verify an artefact.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str, optional
+        The stage it must come from (default: any).
+
+    Returns
+    -------
+    Artefact
+
+    Raises
+    ------
+    ArtefactError
+        If the file is missing, not a regular file, truncated, corrupt (any dataset, label or
+        root attribute differs from what the content digest covers), not a hydrocli artefact,
+        of another stage, or of another schema version.
+    """
+    path = Path(path)
+    check_regular(path, "artefact", "run the stage that writes it first")
+    if not _READ_ONCE:
+        return _read(path, stage)
+    sig = state.signature(path)
+    key = (str(path.resolve()), sig or "")
+    known = _READ_ONCE[-1].get(key) if sig else None
+    if known is None:
+        known = _read(path, None)
+        if sig:
+            _READ_ONCE[-1][key] = known
+    if stage is not None and known.stage != stage:
+        return _read(path, stage)  # the error it raises
+    art = copy.deepcopy(known)
+    art.path = path
+    return art
+
+
+def _read(path: Path, stage: str | None) -> Artefact:
+
+    raw: dict[str, np.ndarray] = {}
+    labels: dict[str, tuple[str, str]] = {}
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _decode(v) for k, v in f.attrs.items()}
+            _check_header(path, attrs, stage)
+            results = _results_text(f, attrs)
+            f.visititems(lambda n, o: _collect(path, n, o, raw, labels))
+        if _content_digest(raw, labels, {**attrs, "results": results}) != attrs["content_digest"]:
+            raise ArtefactError(f"{path}: content digest mismatch (corrupt artefact)")
+        art = Artefact(
+            path=path,
+            stage=attrs["stage"],
+            provenance={
+                "hydrocli_version": attrs["hydrocli_version"],
+                "params": _json_object(attrs["params"]),
+                "params_hash": attrs["params_hash"],
+                "inputs": _json_object(attrs["inputs"]),
+                "seed": attrs["seed"],
+                "code": _json_object(attrs["code"]) if "code" in attrs else {},
+            },
+            results=_json_object(results),
+        )
+    except ArtefactError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise ArtefactError(f"{path}: unreadable or corrupt artefact ({_short(exc)})") from None
+    art.data = {k: _decode_array(v) for k, v in raw.items()}
+    art.units = {k: u for k, (u, _) in labels.items()}
+    art.descriptions = {k: d for k, (_, d) in labels.items()}
+    return art
+
+
+def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
+    """An artefact's provenance, verified as by :func:`read`.
+
+    A file unchanged since it was last read and verified is not opened again
+    (:mod:`hydrocli.state`): the up-to-date check of ``status`` and a no-op ``run-all``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str, optional
+        The stage it must come from (default: any).
+
+    Returns
+    -------
+    dict
+        :attr:`Artefact.provenance`.
+
+    Raises
+    ------
+    ArtefactError
+        As :func:`read`.
+    """
+    sig = state.signature(path)
+    known = state.lookup(path, "provenance")
+    if isinstance(known, dict) and (stage is None or known.get("stage") == stage):
+        return cast(dict[str, Any], known["provenance"])
+    art = read(path, stage)
+    state.record(path, "provenance", {"stage": art.stage, "provenance": art.provenance}, sig)
+    return art.provenance
+
+
+#: Root attributes every artefact carries, and their type once decoded.
+_ROOT_TYPES: dict[str, type] = {
+    "format": str,
+    "schema_version": int,
+    "hydrocli_version": str,
+    "stage": str,
+    "params": str,
+    "params_hash": str,
+    "inputs": str,
+    "seed": int,
+    "content_digest": str,
+}
+
+
+def _check_header(path: Path, attrs: dict[str, Any], stage: str | None) -> None:
+    if attrs.get("format") != FORMAT:
+        raise ArtefactError(f"{path}: not a hydrocli artefact")
+    if attrs.get("schema_version") != SCHEMA_VERSION:
+        raise ArtefactError(
+            f"{path}: schema version {attrs.get('schema_version')!r:.20} "
+            f"(this hydrocli reads {SCHEMA_VERSION}); rerun the stage"
+        )
+    for key, kind in _ROOT_TYPES.items():
+        value = attrs.get(key)
+        if not isinstance(value, kind) or isinstance(value, bool):
+            raise ArtefactError(
+                f"{path}: root attribute {key!r} is missing or not a {kind.__name__} "
+                "(corrupt artefact)"
+            )
+    if stage is not None and attrs["stage"] != stage:
+        raise ArtefactError(f"{path}: is a {attrs['stage']!r:.40} artefact, expected {stage!r}")
+
+
+def _results_text(f: h5py.File, attrs: dict[str, Any]) -> str:
+    value = attrs["results"] if "results" in attrs else _decode(f[RESULTS_DATASET][()])
+    if not isinstance(value, str):
+        raise TypeError("results is not a string")
+    return value
+
+
+def _json_object(text: str) -> dict[str, Any]:
+    obj = json.loads(text)
+    if not isinstance(obj, dict):
+        raise TypeError("expected a JSON object")
+    return obj
+
+
+def _collect(
+    path: Path, name: str, obj: Any, raw: dict, labels: dict[str, tuple[str, str]]
+) -> None:
+
+    if name.split("/")[0] == RESULTS_DATASET.split("/")[0] or not isinstance(obj, h5py.Dataset):
+        return
+    if obj.external or obj.is_virtual:
+        raise ArtefactError(f"{path}: dataset {name!r} points outside the file (refused)")
+    nbytes = (obj.size or 0) * obj.dtype.itemsize
+    if nbytes > MAX_DATASET_BYTES:
+        raise ArtefactError(
+            f"{path}: dataset {name!r} declares {nbytes / 2**30:.1f} GiB (damaged or crafted)"
+        )
+    raw[name] = obj[()] if obj.shape == () else obj[...]
+    labels[name] = (_label(obj.attrs.get("units", b"")), _label(obj.attrs.get("description", b"")))
+
+
+def _label(v: Any) -> str:
+    v = _decode(v)
+    return v if isinstance(v, str) else repr(v)
+
+
+def _decode(v: Any) -> Any:
+
+    if isinstance(v, bytes | np.bytes_):
+        return v.decode("ascii")
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _decode_array(a: Any) -> Any:
+
+    if isinstance(a, np.ndarray) and a.dtype.kind == "S":
+        return np.char.decode(a, "ascii")
+    if isinstance(a, bytes):
+        return a.decode("ascii")
+    return a
+
+
+def is_valid(path: Path, stage: str) -> bool:
+    """Whether ``path`` is a readable, uncorrupted artefact of ``stage``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The artefact's HDF5 file.
+    stage : str
+        The stage it must come from.
+
+    Returns
+    -------
+    bool
+    """
+    try:
+        read(path, stage)
+    except ArtefactError:
+        return False
+    return True
+
+
+def hdf5_format(path: Path) -> str | None:
+    """The root ``format`` attribute of an HDF5 file ("" if absent), None if not readable.
+
+    Lets ``compare`` skip HDF5 files in an output folder that are not artefacts (bench
+    recordings, imported data) while a truncated artefact still fails loudly in :func:`read`.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Returns
+    -------
+    str or None
+    """
+
+    try:
+        with h5py.File(path, "r") as f:
+            return str(_decode(f.attrs.get("format", "")))
+    except (OSError, ValueError):
+        return None
+
+
+def read_signals(path: Path) -> dict[str, np.ndarray]:
+    """Read the columns of a recorded data file (CSV with a header row, or HDF5).
+
+    CSV: one column per header name (pandas).  HDF5: every 1-D dataset, keyed by its path
+    inside the file (``"force"``, ``"run1/force"``).  Values are returned as read; the caller
+    checks names, types and sampling.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The data file (``.csv``, ``.h5`` or ``.hdf5``).
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+
+    Raises
+    ------
+    InputError
+        If the file is missing or cannot be parsed.
+    """
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: data file not found")
+    if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
+        cols: dict[str, np.ndarray] = {}
+        try:
+            with h5py.File(path, "r") as f:
+                f.visititems(lambda n, o: _imported_column(path, n, o, cols))
+        except ArtefactError as exc:
+            raise InputError(exc.message) from None
+        except (OSError, ValueError, TypeError) as exc:
+            raise InputError(f"{path}: cannot read as HDF5 ({_short(exc)})") from None
+        return cols
+    table = read_table(path)
+    return {str(c): table[c].to_numpy() for c in table.columns}
+
+
+def _imported_column(path: Path, name: str, obj: Any, cols: dict[str, np.ndarray]) -> None:
+    """Collect a 1-D dataset of an imported file; never read data stored outside the file
+    (external storage, virtual datasets: an untrusted recording could point at any file)."""
+
+    if not isinstance(obj, h5py.Dataset) or obj.ndim != 1:
+        return
+    if obj.external or obj.is_virtual:
+        raise ArtefactError(f"{path}: dataset {name!r} is stored outside the file (refused)")
+    if (obj.size or 0) * obj.dtype.itemsize > MAX_DATASET_BYTES:
+        raise ArtefactError(f"{path}: dataset {name!r} is larger than the import limit")
+    cols[name] = obj[...]

@@ -1,0 +1,242 @@
+"""Bench recordings: the raw HDF5 record written while a bench run goes on, and the rule
+that a real bench's record is never overwritten."""
+
+from __future__ import annotations
+
+import contextlib
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from hydrocli import __version__
+from hydrocli.artefacts.files import (
+    _short,
+)
+from hydrocli.artefacts.hdf5 import (
+    _ascii,
+    _decode,
+    read,
+)
+from hydrocli.errors import ArtefactError
+
+RECORDING_FORMAT = "hydrocli-recording"
+
+
+class Recording:
+    """An HDF5 file written while a bench run goes on, so a fault or a kill loses nothing.
+
+    Each group (one per controller run) holds chunked, resizable, ``fletcher32`` 1-D datasets;
+    :meth:`append` adds a block of rows and flushes, so a killed process leaves a file that
+    is readable up to the last block.  :meth:`close` records ``status`` (``complete`` or
+    ``aborted``) and the reason.  Unlike artefacts this file is not atomic or reproducible:
+    it is the raw record of what the bench did, written in place.
+
+    Parameters
+    ----------
+    path : Path
+        The file (e.g. ``bench.partial.h5`` beside the bench artefact).
+    attrs : dict, optional
+        Root attributes (strings or numbers), e.g. the target and its identity.
+    chunk : int
+        Rows per chunk.
+    """
+
+    def __init__(self, path: Path, attrs: dict[str, Any] | None = None, chunk: int = 1024):
+
+        self.path = Path(path)
+        self.where = str(self.path)
+        self.chunk = int(chunk)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.kept = keep_real_bench_recording(self.path)
+        self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
+        for key, value in {
+            "format": RECORDING_FORMAT,
+            "status": "running",
+            "reason": "",
+            "hydrocli_version": __version__,
+            **(attrs or {}),
+        }.items():
+            self.set_attr(key, value)
+        if self.kept is not None:
+            self.set_attr("previous_serial_recording", str(self.kept))
+        self.f.flush()
+
+    def set_attr(self, key: str, value: Any) -> None:
+        """Set a root attribute (strings stored as fixed-length ASCII).
+
+        Parameters
+        ----------
+        key : str
+            Attribute name.
+        value : str or float or int
+            Attribute value.
+        """
+        if self.f is not None:
+            self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+
+    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
+        """Append equal-length 1-D columns to ``group`` and flush.
+
+        Parameters
+        ----------
+        group : str
+            Group name (one per controller run).
+        block : dict of str to numpy.ndarray
+            Column name -> the new rows.
+        units : dict of str to str
+            Column name -> unit, stored with a new dataset.
+
+        Raises
+        ------
+        ArtefactError
+            If the recording is already closed.
+        """
+
+        if self.f is None:
+            raise ArtefactError(f"{self.path}: recording already closed")
+        g = self.f.require_group(group)
+        for name, values in block.items():
+            arr = np.asarray(values)
+            if name not in g:
+                d = g.create_dataset(
+                    name,
+                    shape=(0,),
+                    maxshape=(None,),
+                    dtype=arr.dtype,
+                    chunks=(self.chunk,),
+                    fletcher32=True,
+                    track_times=False,
+                )
+                d.attrs["units"] = _ascii(units.get(name, ""))
+            d = g[name]
+            n = d.shape[0]
+            d.resize((n + arr.size,))
+            d[n:] = arr
+        self.f.flush()
+
+    def close(self, status: str, reason: str = "") -> None:
+        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file.
+
+        Parameters
+        ----------
+        status : str
+            ``"complete"`` or ``"aborted"``.
+        reason : str, optional
+            Why the run was aborted.
+        """
+        if self.f is None:
+            return
+        self.set_attr("status", status)
+        self.set_attr("reason", reason)
+        self.f.close()
+        self.f = None
+
+    def discard(self) -> None:
+        """Close and delete (the complete data went into the artefact)."""
+        if self.f is not None:
+            self.f.close()
+            self.f = None
+        with contextlib.suppress(FileNotFoundError):
+            self.path.unlink()
+
+
+def keep_real_bench_artefact(path: Path, new_target: str) -> Path | None:
+    """Move a bench artefact made on a real bench (``results.target = serial``) out of the
+    way before a run on another target replaces it (``<name>.<modification time>.h5``).
+
+    Parameters
+    ----------
+    path : Path
+        The artefact about to be written.
+    new_target : str
+        The target of the run about to write it; a serial run replaces a serial artefact as
+        usual (its recording is kept by :func:`keep_real_bench_recording`).
+
+    Returns
+    -------
+    Path or None
+        Where the old artefact now is, or None if nothing was kept.
+    """
+    path = Path(path)
+    if new_target == "serial" or not path.exists():
+        return None
+    try:
+        old = read(path)
+    except ArtefactError:
+        return None
+    if old.results.get("target") != "serial":
+        return None
+    return _rename_aside(path)
+
+
+def _rename_aside(path: Path) -> Path:
+    stamp = datetime.fromtimestamp(path.stat().st_mtime, UTC).strftime("%Y%m%dT%H%M%S")
+    kept = path.with_name(f"{path.stem}.{stamp}{path.suffix}")
+    n = 1
+    while kept.exists():
+        kept = path.with_name(f"{path.stem}.{stamp}-{n}{path.suffix}")
+        n += 1
+    path.rename(kept)
+    return kept
+
+
+def keep_real_bench_recording(path: Path) -> Path | None:
+    """Move a recording of a real bench (``target = serial``) out of the way of a new one.
+
+    A real-bench record cannot be made again, so it is never overwritten: it is renamed to
+    ``<name>.<modification time>.h5`` beside it (e.g. ``bench.recording.20260101T120000.h5``).
+
+    Parameters
+    ----------
+    path : Path
+        Where the new recording is about to be written.
+
+    Returns
+    -------
+    Path or None
+        Where the old recording now is, or None if there was none to keep.
+    """
+
+    path = Path(path)
+    try:
+        with h5py.File(path, "r") as f:
+            target = _decode(f.attrs.get("target", ""))
+    except (OSError, ValueError):
+        return None  # no file, or not a readable recording: nothing real to keep
+    if target != "serial":
+        return None
+    return _rename_aside(path)
+
+
+def read_recording(path: Path) -> dict[str, Any]:
+    """Read a :class:`Recording`: ``{"attrs": {...}, "groups": {group: {column: array}}}``.
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The recording file.
+
+    Returns
+    -------
+    dict
+
+    Raises
+    ------
+    ArtefactError
+        If the file is missing or not a hydrocli recording.
+    """
+
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: _decode(v) for k, v in f.attrs.items()}
+            if attrs.get("format") != RECORDING_FORMAT:
+                raise ArtefactError(f"{path}: not a hydrocli recording")
+            groups = {g: {n: d[...] for n, d in f[g].items()} for g in f}
+    except ArtefactError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise ArtefactError(f"{path}: unreadable recording ({_short(exc)})") from None
+    return {"attrs": attrs, "groups": groups}
