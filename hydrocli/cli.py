@@ -461,12 +461,15 @@ def unlock(
     manifest_path: ManifestArg = None,
     output: Output = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Break a lock whose holder is gone (another host).")
+        bool,
+        typer.Option(
+            "--force", help="Also clear another host's owner record of a lock nobody holds."
+        ),
     ] = False,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
-    """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
+    """Clean the output folder's lock left by a run that is gone (a held lock is never broken)."""
     m = _load(manifest_path, output)
     message = artefacts.clear_lock(m.output_dir, force=force)
     if as_json:

@@ -25,11 +25,11 @@ class OutputLock:
 
     The lock is the operating system's (``fcntl.flock`` on ``.hydrocli.lock``): the kernel
     releases it when the holder exits however it exits, so a killed run never leaves a lock
-    behind and two runs can never both hold it.  The lock file itself is never deleted (only
-    ``hydrocli unlock --force`` does, see :func:`clear_lock`); a holder that finds the file
-    replaced under it retries on the new one.  Who holds the lock (pid, host, start time) is
-    written atomically to ``.hydrocli.lock.owner`` for messages only.  On taking the lock,
-    leftover temporary files of killed writes (``.*.tmp``) are removed.
+    behind and two runs can never both hold it.  The lock file itself is never deleted (not
+    even by ``hydrocli unlock``, see :func:`clear_lock`); a holder that finds the file
+    replaced under it (by hand) retries on the new one.  Who holds the lock (pid, host, start
+    time) is written atomically to ``.hydrocli.lock.owner`` beside it, for messages only.  On
+    taking the lock, leftover temporary files of killed writes (``.*.tmp``) are removed.
 
     Parameters
     ----------
@@ -55,7 +55,7 @@ class OutputLock:
                 raise LockError(_held_message(self.folder, self.owner))
             if _same_file(fd, self.path):
                 break
-            os.close(fd)  # the lock file was replaced (hydrocli unlock --force): lock the new one
+            os.close(fd)  # the lock file was replaced (by hand): lock the new one
         else:
             raise LockError(f"{self.path}: the lock file keeps changing; is 'unlock' looping?")
         self._fd, self.held = fd, True
@@ -157,66 +157,117 @@ def _held_message(folder: Path, owner: Path) -> str:
             f"another hydrocli run (pid {rec.get('pid')} on {rec.get('host')}, "
             f"since {rec.get('started', '?')})"
         )
-    return (
-        f"{folder}: {who} is using this output folder; wait for it, use --output, or if that "
-        f"run is gone (another host crashed) clear it with "
-        f"'hydrocli unlock --output {folder} --force'"
-    )
+    return f"{folder}: {who} is using this output folder; wait for it or use another --output"
+
+
+#: The kernel's table of file locks (Linux): who on this host holds which file's lock.
+PROC_LOCKS = Path("/proc/locks")
+
+
+def local_holders(path: Path) -> list[int] | None:
+    """The pids on this host that hold a lock on ``path`` (from ``/proc/locks``).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The lock file.
+
+    Returns
+    -------
+    list of int or None
+        Holders' pids (0 for one outside this pid namespace), empty if no process on this
+        host holds it; None if the kernel's lock table cannot be read (not Linux).
+    """
+    try:
+        st = os.stat(path, follow_symlinks=False)
+        table = PROC_LOCKS.read_text(encoding="ascii", errors="replace")
+    except OSError:
+        return None
+    key = f"{os.major(st.st_dev):02x}:{os.minor(st.st_dev):02x}:{st.st_ino}"
+    pids = []
+    for line in table.splitlines():
+        f = line.split()
+        # "1: FLOCK  ADVISORY  WRITE 1234 fe:00:5678 0 EOF"; "1: -> FLOCK ..." is a waiter
+        if len(f) >= 6 and f[1] != "->" and f[5] == key:
+            pids.append(int(f[4]) if f[4].isdigit() else 0)
+    return pids
 
 
 def clear_lock(folder: Path, *, force: bool = False) -> str:
-    """Clear a folder's lock: what ``hydrocli unlock`` does.
+    """Clear what a run that is gone left beside a folder's lock: what ``hydrocli unlock`` does.
 
-    A lock no process holds is simply cleaned (owner record, leftover temporary files).  A held
-    lock is only broken with ``force``, and never when its owner is a live process on this
-    host: the lock file is then deleted, so later runs lock a fresh file.
+    The lock file itself is never removed (so no two processes can ever lock different files
+    of one folder), and a held lock is never broken: while any process holds it (the kernel
+    says so), ``unlock`` refuses, with or without ``force``.  A lock nobody holds is cleaned
+    (the stale owner record, leftover temporary files) while ``unlock`` holds it itself.  An
+    owner record naming another host, on a lock nobody here holds, may be a run on a file
+    system whose locks do not reach across hosts: it is cleared only with ``force``.
 
     Parameters
     ----------
     folder : pathlib.Path
         The output folder.
     force : bool, optional
-        Break a lock held by a process that is not alive on this host.
+        Clear an owner record of another host whose lock nobody holds.
 
     Returns
     -------
     str
-        One line saying what was done.
+        One line saying what was cleared.
 
     Raises
     ------
     LockError
-        If the lock is held and ``force`` is not given, or its owner is alive on this host.
+        If a process holds the lock, or without ``force`` if the owner record names
+        another host.
     """
     folder = Path(folder)
     path = folder / OutputLock.NAME
     if not path.exists() and not path.is_symlink():
         return f"{folder}: not locked"
+    fd = _open_lock_file(path)
     try:
-        with OutputLock(folder):
-            pass
-        return f"{folder}: not locked (cleaned up)"
-    except LockError:
-        pass
+        if not _try_flock(fd, path):
+            raise LockError(_held_refusal(folder, path))
+        return _clean_free_lock(folder, force)
+    finally:
+        with contextlib.suppress(OSError):
+            os.close(fd)
+
+
+def _held_refusal(folder: Path, path: Path) -> str:
+    """Why a held lock is not cleared: who holds it (this host's kernel, or the owner record)."""
     rec = lock_owner(folder) or {}
-    if rec.get("host") == socket.gethostname() and _pid_alive(rec.get("pid")):
-        raise LockError(
-            f"{folder}: held by pid {rec.get('pid')} on this host, which is running; "
-            "stop it (kill) instead of clearing its lock"
+    pids = local_holders(path)
+    if pids is None or pids:
+        pid = next((p for p in pids or [] if p), rec.get("pid", "?"))
+        return (
+            f"{folder}: the lock is held by pid {pid} on this host, which is running; "
+            "hydrocli never breaks a held lock: wait for that run or stop it (kill)"
         )
-    if not force:
-        raise LockError(_held_message(folder, folder / OutputLock.OWNER))
-    path.unlink()
+    return (
+        f"{folder}: the lock is held through the file server by pid {rec.get('pid', '?')} on "
+        f"{rec.get('host', 'another host')}; hydrocli never breaks a held lock: stop that run, "
+        "or if its host crashed the server releases the lock when that host's lease ends"
+    )
+
+
+def _clean_free_lock(folder: Path, force: bool) -> str:
+    """Remove a stale owner record and leftovers of a lock this process now holds."""
+    rec = lock_owner(folder)
+    here = socket.gethostname()
+    if rec is not None and rec.get("host") != here and not force:
+        raise LockError(
+            f"{folder}: nobody here holds the lock, but its owner record names pid "
+            f"{rec.get('pid')} on {rec.get('host')} (since {rec.get('started', '?')}); if that "
+            f"run is gone, clear it with 'hydrocli unlock --output {folder} --force'"
+        )
     with contextlib.suppress(OSError):
         (folder / OutputLock.OWNER).unlink()
-    return f"{folder}: lock of pid {rec.get('pid', '?')} on {rec.get('host', '?')} cleared"
-
-
-def _pid_alive(pid: Any) -> bool:
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return False
-    except (PermissionError, ValueError, TypeError, OverflowError):
-        return True
-    return True
+    left = remove_leftovers(folder)
+    what = []
+    if rec is not None:
+        what.append(f"the owner record of pid {rec.get('pid', '?')} on {rec.get('host', '?')}")
+    if left:
+        what.append(f"{len(left)} temporary file{'s' if len(left) != 1 else ''} of killed writes")
+    return f"{folder}: not locked" + (f"; cleared {' and '.join(what)}" if what else "")
