@@ -372,10 +372,11 @@ def artefact_files(folder: Path, required: bool = True) -> list[str]:
         If ``required`` and the folder holds no artefact.
     """
     found = []
-    for p in sorted(folder.rglob("*.h5")):
+    for p in artefacts.walk(folder):
         rel = p.relative_to(folder)
-        if not p.is_file() or any(part.startswith(".") for part in rel.parts):
+        if p.suffix != ".h5" or any(part.startswith(".") for part in rel.parts):
             continue
+        artefacts.check_inside(p, folder, "artefact")  # no link out of the folder, no FIFO
         if artefacts.hdf5_format(p) in (None, artefacts.FORMAT):
             found.append(rel.as_posix())
     if not found and required:

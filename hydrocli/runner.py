@@ -10,7 +10,6 @@ and the versions of numpy, scipy, control, numba and h5py (:mod:`hydrocli.source
 from __future__ import annotations
 
 import contextlib
-import shutil
 import signal
 import time
 from collections.abc import Callable, Iterator
@@ -514,6 +513,7 @@ def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Pat
         rel = here.relative_to(manifest.output_dir)
         there = folder / rel
         stage = manifest.producer(name)
+        artefacts.check_inside(there, folder, "artefact")  # a regular file, no link out
         artefacts.read(there, stage)  # exists, is whole, is of that stage
         if here.exists():
             if artefacts.digest(here) != artefacts.digest(there):
@@ -522,17 +522,24 @@ def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Pat
                 )
             continue
         artefacts.confine(here, manifest.output_dir)
-        artefacts.write_bytes(here, there.read_bytes())
+        data = artefacts.read_inside(there, folder, "artefact")
         summary = there.with_suffix(".md")
-        if summary.is_file():
-            artefacts.write_text(here.with_suffix(".md"), summary.read_text(encoding="utf-8"))
+        text = artefacts.read_inside(summary, folder, "summary") if _present(summary) else None
         figs = folder / "figures" / stage
         if figs.is_dir() and not figure_dir(manifest, stage).exists():
-            shutil.copytree(
-                figs, artefacts.confine(figure_dir(manifest, stage), manifest.output_dir)
+            artefacts.copy_folder(figs, figure_dir(manifest, stage), folder, manifest.output_dir)
+        if text is not None:
+            artefacts.write_bytes(
+                artefacts.confine(here.with_suffix(".md"), manifest.output_dir), text
             )
+        artefacts.write_bytes(here, data)
         copied.append(here)
     return copied
+
+
+def _present(path: Path) -> bool:
+    """Whether anything is at ``path`` (a dangling link too: it is refused, not skipped)."""
+    return path.exists() or path.is_symlink()
 
 
 def _check_inputs(manifest: Manifest, chosen: list[str], inputs_from: Path | None) -> None:

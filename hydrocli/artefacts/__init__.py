@@ -2,8 +2,9 @@
 summaries, run records and the output-folder lock.
 
 The package's modules, lowest first: :mod:`~hydrocli.artefacts.digests` (canonical JSON,
-hashes), :mod:`~hydrocli.artefacts.files` (atomic writes, plain reads, confinement of reads and
-writes to their folder), :mod:`~hydrocli.artefacts.hdf5` (stage artefacts and imported
+hashes), :mod:`~hydrocli.artefacts.files` (atomic writes, plain reads, confinement of writes to
+the output folder), :mod:`~hydrocli.artefacts.folders` (bounded walks, reads of regular files
+inside a folder only), :mod:`~hydrocli.artefacts.hdf5` (stage artefacts and imported
 recordings), :mod:`~hydrocli.artefacts.recording` (bench recordings),
 :mod:`~hydrocli.artefacts.figures` (figure bytes) and :mod:`~hydrocli.artefacts.lock` (the
 output-folder lock).  Use them through this package: ``from hydrocli import artefacts;
@@ -25,21 +26,30 @@ from hydrocli.artefacts.figures import (
     save_figure,
 )
 from hydrocli.artefacts.files import (
-    TMP_GLOB,
     check_regular,
     confine,
     io_message,
     read_json,
-    read_pngs,
     read_table,
     read_text,
     read_yaml,
-    remove_leftovers,
     write_bytes,
     write_csv,
     write_json,
     write_mat,
     write_text,
+)
+from hydrocli.artefacts.folders import (
+    TMP_GLOB,
+    WALK_DEPTH,
+    WALK_ENTRIES,
+    check_folder_inside,
+    check_inside,
+    copy_folder,
+    read_inside,
+    read_pngs,
+    remove_leftovers,
+    walk,
 )
 from hydrocli.artefacts.hdf5 import (
     FORMAT,
@@ -117,5 +127,12 @@ __all__ = [
     "MAX_DATASET_BYTES",
     "RECORDING_FORMAT",
     "TMP_GLOB",
+    "WALK_DEPTH",
+    "WALK_ENTRIES",
+    "walk",
+    "check_inside",
+    "check_folder_inside",
+    "read_inside",
+    "copy_folder",
     "json_default",
 ]

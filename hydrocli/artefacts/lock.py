@@ -12,11 +12,8 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import interrupts
-from hydrocli.artefacts.files import (
-    io_message,
-    remove_leftovers,
-    write_text,
-)
+from hydrocli.artefacts.files import io_message, write_text
+from hydrocli.artefacts.folders import remove_leftovers
 from hydrocli.errors import EnvironmentFailure, HydroError, LockError
 
 

@@ -186,10 +186,10 @@ def inputs_digest(manifest: Manifest) -> str:
     for name, cfg in manifest.stages.items():
         add(name, artefacts.canonical_json(cfg.model_dump(mode="json")))
     out = manifest.output_dir
-    for f in sorted(out.rglob("*")):
+    for f in artefacts.walk(out):
         rel = f.relative_to(out)
         if f.is_file() and rel.as_posix() not in _NOT_SHOWN and not rel.name.startswith("."):
-            add(rel.as_posix(), artefacts.digest(f))
+            add(rel.as_posix(), artefacts.digest(artefacts.check_inside(f, out, "file")))
     # the report's own code and every stage module (their figures and summaries), with all
     # they import: the same source digest a stage's up-to-date check uses
     add(sourcecode.source_digest([__name__, *(s.module for s in STAGES.values())]))

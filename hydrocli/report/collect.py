@@ -254,6 +254,7 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
 
 def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
     try:
+        artefacts.check_inside(path, manifest.output_dir, "artefact")
         art = artefacts.read(path, sec.name)
     except ArtefactError as exc:
         sec.state, sec.reason = runner.INVALID, exc.message
@@ -262,19 +263,22 @@ def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
     sec.provenance = art.provenance
     sec.digest = artefacts.digest(path)
     folder = runner.figure_dir(manifest, sec.name)
-    sec.figures = artefacts.read_pngs(folder)
+    sec.figures = artefacts.read_pngs(folder, manifest.output_dir)
     sec.figure_files = {n: _rel(folder / f"{n}.png", manifest.output_dir) for n in sec.figures}
     if not sec.figures:
         sec.figures = _render_figures(sec, art)
-    sec.zoomable = _zoomable(sec, art, folder)
+    sec.zoomable = _zoomable(sec, art, folder, manifest.output_dir)
 
 
-def _zoomable(sec: StageSection, art: artefacts.Artefact, folder: Path) -> dict[str, bytes]:
+def _zoomable(
+    sec: StageSection, art: artefacts.Artefact, folder: Path, root: Path
+) -> dict[str, bytes]:
     """SVGs of the stage's zoomable figures: the figure folder's (the runner writes them), or
     drawn now from the artefact (a copied artefact, a folder from an older hydrocli)."""
 
     names = [n for n in sec.figures if n in ZOOMABLE.get(sec.name, ())]
-    out = {n: (folder / f"{n}.svg").read_bytes() for n in names if (folder / f"{n}.svg").is_file()}
+    svgs = artefacts.read_pngs(folder, root, ".svg")
+    out = {n: svgs[n] for n in names if n in svgs}
     todo = [n for n in names if n not in out]
     if not todo:
         return out
