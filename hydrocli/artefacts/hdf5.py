@@ -213,7 +213,9 @@ class PendingArtefact:
         self._stack = contextlib.ExitStack()
         self.tmp = self._stack.enter_context(_atomic(path))
         try:
-            _write_h5(self.tmp, stage, output, provenance)
+            # built in memory, then written as plain bytes: a full disk is an ordinary OSError
+            # of the atomic write, never a failure inside HDF5 (which can crash the process)
+            self.tmp.write_bytes(h5_image(stage, output, provenance))
             self.artefact = read(self.tmp, stage)
         except BaseException as exc:
             self.discard(exc)
@@ -236,8 +238,43 @@ class PendingArtefact:
         self._stack.__exit__(type(exc), exc, exc.__traceback__)
 
 
-def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+def h5_image(stage: str, output: StageOutput, provenance: dict[str, Any]) -> bytes:
+    """The bytes of a stage's artefact file, built in memory (HDF5's core driver, no backing
+    store): the same bytes HDF5 writes to a file on disk for the same data.
 
+    Parameters
+    ----------
+    stage : str
+        Stage name.
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params``, ``inputs``, ``seed`` (and ``code``), as for :func:`pending`.
+
+    Returns
+    -------
+    bytes
+    """
+    with h5py.File(f"{stage}.h5", "w", driver="core", backing_store=False, track_order=False) as f:
+        fill_h5(f, stage, output, provenance)
+        f.flush()
+        return bytes(f.id.get_file_image())
+
+
+def fill_h5(f: h5py.File, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
+    """Write a stage's artefact into an open, empty HDF5 file (see :func:`h5_image`).
+
+    Parameters
+    ----------
+    f : h5py.File
+        The file, opened for writing with ``track_order=False``.
+    stage : str
+        Stage name.
+    output : StageOutput
+        Datasets and results.
+    provenance : dict
+        ``params``, ``inputs``, ``seed`` (and ``code``).
+    """
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
     labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
     results = canonical_json(output.results)
@@ -256,13 +293,12 @@ def _write_h5(tmp: Path, stage: str, output: StageOutput, provenance: dict[str, 
     if len(results) <= RESULTS_ATTR_MAX:
         root["results"] = results
     root["content_digest"] = _content_digest(arrays, labels, {**root, "results": results})
-    with h5py.File(tmp, "w", track_order=False) as f:
-        for name in sorted(arrays):
-            _write_dataset(f, name, arrays[name], output.datasets[name])
-        if "results" not in root:  # too long for an attribute: a scalar string dataset
-            f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
-        for key, value in root.items():
-            f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+    for name in sorted(arrays):
+        _write_dataset(f, name, arrays[name], output.datasets[name])
+    if "results" not in root:  # too long for an attribute: a scalar string dataset
+        f.create_dataset(RESULTS_DATASET, data=_ascii(results), track_times=False)
+    for key, value in root.items():
+        f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
 
 def _write_dataset(f: h5py.File, name: str, arr: np.ndarray, ds: Dataset) -> None:

@@ -4,6 +4,8 @@ that a real bench's record is never overwritten."""
 from __future__ import annotations
 
 import contextlib
+import os
+from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -12,17 +14,18 @@ import h5py
 import numpy as np
 
 from hydrocli import __version__
-from hydrocli.artefacts.files import (
-    _short,
-)
+from hydrocli.artefacts.files import _short, io_message
 from hydrocli.artefacts.hdf5 import (
     _ascii,
     _decode,
     read,
 )
-from hydrocli.errors import ArtefactError
+from hydrocli.errors import ArtefactError, EnvironmentFailure
 
 RECORDING_FORMAT = "hydrocli-recording"
+#: Free space a recording keeps on its disk beyond the next block [bytes]: HDF5 cannot fail a
+#: write cleanly (a full disk mid-flush can crash the process), so the recording stops first.
+SPARE_BYTES = 1 << 20
 
 
 class Recording:
@@ -51,18 +54,25 @@ class Recording:
         self.chunk = int(chunk)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.kept = keep_real_bench_recording(self.path)
-        self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
-        for key, value in {
+        with self._writing(0):
+            self.f: h5py.File | None = h5py.File(self.path, "w", track_order=False)
+        root = {
             "format": RECORDING_FORMAT,
             "status": "running",
             "reason": "",
             "hydrocli_version": __version__,
             **(attrs or {}),
-        }.items():
-            self.set_attr(key, value)
+        }
         if self.kept is not None:
-            self.set_attr("previous_serial_recording", str(self.kept))
-        self.f.flush()
+            root["previous_serial_recording"] = str(self.kept)
+        try:
+            for key, value in root.items():
+                self.set_attr(key, value)
+            with self._writing(0):
+                self.f.flush()
+        except EnvironmentFailure:
+            self.discard()  # nothing recorded yet
+            raise
 
     def set_attr(self, key: str, value: Any) -> None:
         """Set a root attribute (strings stored as fixed-length ASCII).
@@ -75,7 +85,8 @@ class Recording:
             Attribute value.
         """
         if self.f is not None:
-            self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
+            with self._writing(1024):
+                self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
         """Append equal-length 1-D columns to ``group`` and flush.
@@ -97,25 +108,52 @@ class Recording:
 
         if self.f is None:
             raise ArtefactError(f"{self.path}: recording already closed")
-        g = self.f.require_group(group)
-        for name, values in block.items():
-            arr = np.asarray(values)
-            if name not in g:
-                d = g.create_dataset(
-                    name,
-                    shape=(0,),
-                    maxshape=(None,),
-                    dtype=arr.dtype,
-                    chunks=(self.chunk,),
-                    fletcher32=True,
-                    track_times=False,
-                )
-                d.attrs["units"] = _ascii(units.get(name, ""))
-            d = g[name]
-            n = d.shape[0]
-            d.resize((n + arr.size,))
-            d[n:] = arr
-        self.f.flush()
+        arrays = {name: np.asarray(values) for name, values in block.items()}
+        with self._writing(sum(a.nbytes for a in arrays.values())):
+            g = self.f.require_group(group)
+            for name, arr in arrays.items():
+                if name not in g:
+                    d = g.create_dataset(
+                        name,
+                        shape=(0,),
+                        maxshape=(None,),
+                        dtype=arr.dtype,
+                        chunks=(self.chunk,),
+                        fletcher32=True,
+                        track_times=False,
+                    )
+                    d.attrs["units"] = _ascii(units.get(name, ""))
+                d = g[name]
+                n = d.shape[0]
+                d.resize((n + arr.size,))
+                d[n:] = arr
+            self.f.flush()
+
+    @contextlib.contextmanager
+    def _writing(self, nbytes: int | None) -> Iterator[None]:
+        """Refuse a write the disk has no room for (before HDF5 tries it), and make any
+        failure of HDF5 one :class:`~hydrocli.errors.EnvironmentFailure` naming the file."""
+        try:
+            st = None if nbytes is None else os.statvfs(self.path.parent)
+        except OSError:
+            st = None
+        if (
+            st is not None
+            and nbytes is not None
+            and st.f_bavail * st.f_frsize < 2 * nbytes + SPARE_BYTES
+        ):
+            raise EnvironmentFailure(
+                io_message(OSError(28, "full"), self.path, "cannot write the recording")
+            )
+        try:
+            yield
+        except (OSError, RuntimeError) as exc:  # h5py spells a full disk or an I/O error
+            if isinstance(exc, EnvironmentFailure):
+                raise
+            failure = exc if isinstance(exc, OSError) else OSError(str(exc))
+            raise EnvironmentFailure(
+                io_message(failure, self.path, "cannot write the recording")
+            ) from None
 
     def close(self, status: str, reason: str = "") -> None:
         """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file.
@@ -129,16 +167,24 @@ class Recording:
         """
         if self.f is None:
             return
-        self.set_attr("status", status)
-        self.set_attr("reason", reason)
-        self.f.close()
+        f, failed = self.f, None
+        try:
+            self.set_attr("status", status)
+            self.set_attr("reason", reason)
+        except EnvironmentFailure as exc:  # no room to mark it: close it as it is
+            failed = exc
         self.f = None
+        with self._writing(None):
+            f.close()
+        if failed is not None and status != "aborted":
+            raise failed
 
     def discard(self) -> None:
         """Close and delete (the complete data went into the artefact)."""
-        if self.f is not None:
-            self.f.close()
-            self.f = None
+        f, self.f = self.f, None
+        if f is not None:
+            with contextlib.suppress(OSError, RuntimeError):
+                f.close()
         with contextlib.suppress(FileNotFoundError):
             self.path.unlink()
 

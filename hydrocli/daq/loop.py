@@ -31,7 +31,7 @@ import numpy as np
 from hydrocli.control import kernels
 from hydrocli.control.closed_loop import _has_kernel
 from hydrocli.daq.target import DAQFault, Reading, Target
-from hydrocli.errors import DAQError, HydroError, Interrupted
+from hydrocli.errors import DAQError, EnvironmentFailure, HydroError, Interrupted
 
 __all__ = [
     "ForceController",
@@ -188,6 +188,8 @@ class BackgroundSink:
                     self._error = exc
 
     def _check(self) -> None:
+        if isinstance(self._error, EnvironmentFailure):  # a full disk: exit 6, not a DAQ fault
+            raise EnvironmentFailure(self._error.message)
         if self._error is not None:
             raise DAQError(f"recording to {self.where} failed: {self._error}")
 
@@ -554,6 +556,8 @@ def run_loop(
 def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]:
     if isinstance(exc, _Signalled | KeyboardInterrupt):
         return f"interrupted by {flag.reason or 'SIGINT'}", Interrupted
+    if isinstance(exc, EnvironmentFailure):  # the recording's disk is full: exit 6
+        return exc.message, EnvironmentFailure
     if isinstance(exc, HydroError):
         return exc.message, DAQError
     return f"internal error {type(exc).__name__}: {exc}", DAQError
