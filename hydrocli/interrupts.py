@@ -5,8 +5,9 @@
 whenever the signal arrives (start-up, a stage, the report).  A second signal exits at once
 (130) after the registered quick cleanups (e.g. dropping the lock's owner record; the OS lock
 itself goes with the process).  An interrupt that was swallowed (raised inside a finaliser,
-where Python only prints "Exception ignored") is remembered: :func:`check` re-raises it and
-:func:`requested` lets the CLI exit 130 instead of 0.
+where Python would print "Exception ignored" and a traceback; it prints nothing) is
+remembered: :func:`check` re-raises it and :func:`requested` lets the CLI exit 130 instead of
+0.
 
 Only the standard library (and :mod:`hydrocli.errors`, for the exit code) is imported here,
 so installing costs nothing.
@@ -44,7 +45,18 @@ def install() -> None:
         return
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, _handler)
+    sys.unraisablehook = _unraisable
     _state["installed"] = True
+
+
+def _unraisable(info: Any) -> None:
+    """Keep Python from printing a traceback for an interrupt raised inside a finaliser (a
+    weakref callback, a ``__del__``): the signal is counted, so :func:`check` and
+    :func:`requested` still end the run with 130 and one line.  Anything else is printed as
+    Python prints it."""
+    if isinstance(info.exc_value, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(info)
 
 
 def installed() -> bool:

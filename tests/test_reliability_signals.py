@@ -58,8 +58,9 @@ def test_an_interrupt_swallowed_by_a_finaliser_still_exits_130():
     proc = subprocess.run(
         [sys.executable, "-c", SWALLOWED], env=_env(), capture_output=True, text=True, timeout=60
     )
-    assert "Exception ignored" in proc.stderr  # Python did swallow it
     assert proc.returncode == 130, proc.stderr
+    # Python swallowed it, and would print "Exception ignored" and a traceback: one line only
+    assert proc.stderr.strip() == "hydrocli: error: interrupted", proc.stderr
 
 
 BROKEN_IMPORT = r"""
@@ -120,8 +121,51 @@ def test_sigterm_at_any_moment_is_130_or_done(tmp_path, command):
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
         assert proc.returncode in (0, 130), (delay, proc.returncode, err)
-        err = without_swallowed_interrupts(err)
         assert "Traceback" not in err and len(err.strip().splitlines()) <= 1, err
+
+
+def test_sigterm_at_20_moments_of_the_report_build_is_one_line_and_no_half_report(
+    tmp_path, quick_run
+):
+    """The quick run's report rebuilt (--force) and SIGTERMed at 20 moments spread over the
+    build: exit 130 and one line each time (or 0 if it had finished), and report.html and
+    report.md are each the old file or the new one, never a part."""
+    ref = tmp_path / "ref"
+    shutil.copytree(quick_run.out, ref)
+    names = ("report.html", "report.md")
+    for name in names:  # the old report: told apart from the new one by a last line
+        with open(ref / name, "a", encoding="utf-8") as f:
+            f.write("\n<!-- the old report -->\n")
+    old = {n: (ref / n).read_bytes() for n in names}
+    build = ["report", "quick", "-o", str(ref), "--force", "-q"]
+    proc = _hydrocli(*build)
+    _started(proc)
+    began = time.monotonic()
+    assert proc.wait(timeout=300) == 0, proc.stderr.read() if proc.stderr else ""
+    duration = time.monotonic() - began
+    assert all((ref / n).read_bytes() != old[n] for n in names)
+    interrupted = 0
+    for i in range(20):
+        out = tmp_path / f"run{i}"
+        shutil.copytree(quick_run.out, out)
+        for name in names:
+            (out / name).write_bytes(old[name])
+        proc = _hydrocli(*build[:3], str(out), *build[4:])
+        _started(proc)
+        time.sleep(duration * (i + 0.5) / 20)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=300)
+        assert proc.returncode in (0, 130), (i, proc.returncode, err)
+        assert err.strip() == ("hydrocli: error: interrupted" if proc.returncode else ""), err
+        interrupted += proc.returncode == 130
+        left = {n: (out / n).read_bytes() for n in names}
+        if left != old:  # the new report (it names its folder): whole, as built unhindered
+            assert _hydrocli(*build[:3], str(out), *build[4:]).wait(timeout=300) == 0
+        for name in names:
+            assert left[name] in (old[name], (out / name).read_bytes()), (i, name)
+        assert not list(out.rglob(artefacts.TMP_GLOB)), i
+        shutil.rmtree(out)
+    assert interrupted >= 15, interrupted  # the moments fell inside the build
 
 
 def test_a_second_signal_exits_at_once_with_the_lock_released(tmp_path):

@@ -456,7 +456,7 @@ def _rst(text: str) -> str:
 
 
 def _figure(s: StageSection, name: str, png: bytes) -> str:
-    caption = name.replace("_", " ")
+    caption = escape(name.replace("_", " "))  # a figure's name is its file's name
     src = s.figure_files.get(name)
     if src:
         caption += f" — <code>{escape(src)}</code>"

@@ -2,16 +2,77 @@
 
 from __future__ import annotations
 
+import re
+from urllib.parse import quote
+
 from hydrocli.report import overview
 from hydrocli.report.claims import misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import PaperComparison, Table
 
-__all__ = ["table", "render"]
+__all__ = ["table", "render", "md_text", "md_code", "md_url"]
+
+
+class Markdown(str):
+    """Text that is Markdown already (a table cell :func:`table` does not escape)."""
+
+
+def md_text(text: object) -> str:
+    """Plain text as Markdown that shows it and nothing else: no HTML (``<`` as an entity), no
+    link or image (``[``, ``]`` escaped), no code span, no table cell break, one line.
+
+    Parameters
+    ----------
+    text : object
+        Text from a manifest, an artefact or a file name.
+
+    Returns
+    -------
+    str
+    """
+    out = re.sub(r"\s+", " ", str(text)).replace("\\", "\\\\")
+    out = re.sub(r"&(?=#?\w+;)", "&amp;", out)  # an entity would be decoded
+    out = re.sub(r"<(?=[A-Za-z/!?])", "&lt;", out)  # what would open a tag, comment or link
+    for c in "[]`|":
+        out = out.replace(c, "\\" + c)
+    return out
+
+
+def md_code(text: object) -> Markdown:
+    """Text as a Markdown code span (fenced by more backticks than it holds in a row).
+
+    Parameters
+    ----------
+    text : object
+        Text from a manifest, an artefact or a file name.
+
+    Returns
+    -------
+    Markdown
+    """
+    one = re.sub(r"\s+", " ", str(text)).replace("|", "\\|")
+    fence = "`" * (max(map(len, re.findall("`+", one)), default=0) + 1)
+    pad = " " if one.startswith("`") or one.endswith("`") else ""
+    return Markdown(f"{fence}{pad}{one}{pad}{fence}")
+
+
+def md_url(path: str) -> str:
+    """A relative file path as a link destination (percent-encoded: no ``)``, space or ``<``).
+
+    Parameters
+    ----------
+    path : str
+        POSIX path.
+
+    Returns
+    -------
+    str
+    """
+    return quote(path, safe="/")
 
 
 def _cell(text: str) -> str:
-    return str(text).replace("|", "\\|").replace("\n", " ")
+    return text if isinstance(text, Markdown) else md_text(text)
 
 
 def table(header: list[str], rows: list[list[str]]) -> list[str]:
@@ -59,9 +120,9 @@ def render(report: Report) -> str:
     str
         The paper comparison is included only when ``report.reference`` is ``"paper"``.
     """
-    out = [f"# hydrocli report: {report.experiment}", ""]
+    out = [f"# hydrocli report: {md_text(report.experiment)}", ""]
     if report.description:
-        out += [report.description, ""]
+        out += [_paragraph(report.description), ""]
     out += ["Open `report.html` (beside this file) for the full report with embedded figures.", ""]
     out += ["## Overview", ""]
     if report.reference == "paper":
@@ -91,8 +152,11 @@ def render(report: Report) -> str:
     out += table(
         ["", ""],
         [
-            ["manifest", f"`{report.manifest}`" + (" (built-in)" if report.builtin else "")],
-            ["manifest sha256", f"`{report.manifest_digest}`"],
+            [
+                "manifest",
+                Markdown(md_code(report.manifest) + (" (built-in)" if report.builtin else "")),
+            ],
+            ["manifest sha256", md_code(report.manifest_digest)],
             ["seed", str(report.seed)],
             ["hydrocli version", report.version],
             ["environment", ", ".join(f"{k} {v}" for k, v in report.environment.items())],
@@ -103,14 +167,16 @@ def render(report: Report) -> str:
         [
             [
                 s.cli,
-                f"`{s.artefact}`",
-                f"`{s.digest[:16]}`",
-                f"`{s.provenance.get('params_hash', '')}`",
-                ", ".join(
-                    f"{k} `{str(v)[:16]}`"
-                    for k, v in sorted((s.provenance.get("inputs") or {}).items())
-                )
-                or "—",
+                md_code(s.artefact),
+                md_code(s.digest[:16]),
+                md_code(s.provenance.get("params_hash", "")),
+                Markdown(
+                    ", ".join(
+                        f"{md_text(k)} {md_code(str(v)[:16])}"
+                        for k, v in sorted((s.provenance.get("inputs") or {}).items())
+                    )
+                    or "—"
+                ),
             ]
             for s in report.sections
             if s.ran
@@ -125,7 +191,7 @@ def _overview_checks(report: Report) -> list[str]:
     """The verdict, every failed check, and the operating pressure's chain."""
 
     v = overview.verdict(report.sections)
-    out = [f"**Verdict: {v.state}** — {v.text}", ""]
+    out = [f"**Verdict: {md_text(v.state)}** — {md_text(v.text)}", ""]
     found = overview.warnings(report.sections)
     if found:
         out += ["**Warnings: failed checks**", ""]
@@ -156,15 +222,15 @@ def _errata(report: Report) -> list[str]:
 
 
 def _section(s: StageSection) -> list[str]:
-    out = [f"## {s.title} (`{s.cli}`): {_state(s)}", ""]
+    out = [f"## {md_text(s.title)} ({md_code(s.cli)}): {md_text(_state(s))}", ""]
     if s.paper_section:
-        out += [f"Paper: {s.paper_section}.", ""]
+        out += [f"Paper: {md_text(s.paper_section)}.", ""]
     if s.summary:
-        out += [s.summary.replace("``", "`"), ""]
+        out += [s.summary.replace("``", "`"), ""]  # hydrocli's own docstring text
     if not s.ran:
-        return out + [f"Not run: {s.reason}.", ""]
+        return out + [f"Not run: {md_text(s.reason)}.", ""]
     if s.state != "up-to-date":
-        out += [f"Stale: {s.reason}; shown as last run.", ""]
+        out += [f"Stale: {md_text(s.reason)}; shown as last run.", ""]
     if s.rows:
         out += table(["quantity", "value"], [list(r) for r in s.rows])
     for t in s.tables:
@@ -176,9 +242,16 @@ def _section(s: StageSection) -> list[str]:
             [_cmp(c, False) for c in s.comparisons],
         )
     for name, path in s.figure_files.items():
-        out += [f"![{s.cli}: {name}]({path})", ""]
+        out += [f"![{md_text(s.cli)}: {md_text(name)}]({md_url(path)})", ""]
     return out
 
 
 def _table(t: Table) -> list[str]:
-    return [f"**{t.title}**", ""] + table(t.header, t.rows) + ([t.note, ""] if t.note else [])
+    note = [md_text(t.note), ""] if t.note else []
+    return [f"**{md_text(t.title)}**", ""] + table(t.header, t.rows) + note
+
+
+def _paragraph(text: str) -> str:
+    """Free text as one Markdown paragraph (a leading block marker escaped)."""
+    out = md_text(text).strip()
+    return "\\" + out if re.match(r"[#>+\-=*]|\d+[.)]", out) else out
