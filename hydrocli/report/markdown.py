@@ -247,8 +247,9 @@ def _section(s: StageSection) -> list[str]:
 
 
 def _table(t: Table) -> list[str]:
-    note = [md_text(t.note), ""] if t.note else []
-    return [f"**{md_text(t.title)}**", ""] + table(t.header, t.rows) + note
+    note = [_paragraph(t.note), ""] if t.note.strip() else []
+    title = [f"**{md_text(t.title)}**", ""] if t.title.strip() else []
+    return title + table(t.header, t.rows) + note
 
 
 def _paragraph(text: str) -> str:
