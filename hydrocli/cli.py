@@ -211,6 +211,7 @@ def handle_errors(fn: Callable[..., Any]) -> Callable[..., Any]:
 def _load(arg: str | None, output: Path | None = None) -> Manifest:
     # start-up boundary: the manifest schemas (pydantic, pint, each stage's params)
     from hydrocli import manifest
+    from hydrocli.stages import params
 
     if arg and not Path(arg).exists() and arg not in manifest.BUILTIN:
         raise InputError(
@@ -218,7 +219,7 @@ def _load(arg: str | None, output: Path | None = None) -> Manifest:
             f"{_did_you_mean(arg, sorted(manifest.BUILTIN))} "
             f"(built-in: {', '.join(sorted(manifest.BUILTIN))})"
         )
-    m = manifest.load(arg)
+    m = manifest.load(arg, stages=params)
     return m.with_output(output.resolve()) if output else m
 
 
@@ -457,9 +458,10 @@ def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
     # start-up boundary: the manifest schemas (pydantic, pint, each stage's params)
     from hydrocli import manifest
+    from hydrocli.stages import params
 
     if not quiet:
-        _dump(manifest.json_schema())
+        _dump(manifest.json_schema(stages=params))
 
 
 def _output_folder(path: Path) -> bool:
@@ -533,12 +535,15 @@ def unlock(
     manifest_path: ManifestArg = None,
     output: Output = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Break a lock whose holder is gone (another host).")
+        bool,
+        typer.Option(
+            "--force", help="Also clear another host's owner record of a lock nobody holds."
+        ),
     ] = False,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
-    """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
+    """Clean the output folder's lock left by a run that is gone (a held lock is never broken)."""
     # start-up boundary: the output folder's lock lives in the artefact layer
     from hydrocli import artefacts
 
@@ -949,6 +954,33 @@ def daq_emulator(
         listen_all=listen_all,
         max_version=protocol,
     )
+
+
+@app.command("firmware-export")
+@handle_errors
+def firmware_export(
+    manifest_path: ManifestArg = None,
+    to: Annotated[Path, typer.Option("--to", help="Folder to write the sources into.")] = Path(
+        "firmware"
+    ),
+    board: Annotated[
+        str, typer.Option("--board", help="host (Linux, plant in the loop) or stm32f4.")
+    ] = "host",
+    tune: Annotated[
+        Path | None, typer.Option("--tune", help="A tune.h5 whose controllers go in the header.")
+    ] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """The reference DAQ firmware's C sources with a config header for this manifest."""
+    # start-up boundary: the firmware's config header is made from the plant and controllers
+    from hydrocli import firmware
+
+    written = firmware.export_manifest(_load(manifest_path), to, board=board, tune=tune)
+    if as_json:
+        _dump({"to": str(to), "board": board, "files": [str(p) for p in written]})
+    elif not quiet:
+        typer.echo(f"{len(written)} files written to {to} (build: make -C {to} {board})")
 
 
 def _announce(address: str, *, quiet: bool, as_json: bool) -> None:

@@ -49,7 +49,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ident", "doe", "daq"),
     ("stages",),
     ("artefacts", "figure_helper", "executors", "sources"),
-    ("dag", "runner", "compare", "export", "runs"),
+    ("dag", "runner", "compare", "export", "runs", "firmware"),
     ("report",),
     ("docgen", "console", "cli", "__main__"),
 )
