@@ -36,6 +36,7 @@ from yardstick import YARDSTICK, machine, yardstick
 from hydrocli import manifest
 from hydrocli.control import reference
 from hydrocli.plant import nonlinear as nl
+from hydrocli.stages import params
 from hydrocli.stages.physics import from_bench
 
 TOLERANCES = (1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9)
@@ -102,7 +103,7 @@ def main() -> None:
     if a.smoke:
         a.repeats, a.subset, a.duration, a.markdown = 1, 2, 0.05, True
 
-    paper = manifest.load("paper")
+    paper = manifest.load("paper", stages=params)
     ctrl = paper.controller
     ts = float(ctrl.sample_time)
     plant, cracking, ref = scenarios(paper, a.duration, ts)
