@@ -13,19 +13,32 @@ a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :fun
 
 from __future__ import annotations
 
-import functools
 import importlib.resources
-import posixpath
-import re
 from dataclasses import dataclass, field
-from pathlib import Path, PurePosixPath
+from pathlib import Path
 from typing import Any, Literal, Protocol, TypeVar
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
-from pydantic_core import ErrorDetails
 
 from hydrocli.errors import ManifestError
+from hydrocli.manifest_checks import (
+    ARRAY_BUDGET_BYTES,
+    MAX_ARRAY_VALUES,
+    MAX_SAMPLES,
+    RESERVED_SUFFIXES,
+    check_array_sizes,
+    check_artefacts,
+    check_record_lengths,
+    check_required_inputs,
+    execution_order,
+)
+from hydrocli.manifest_yaml import (
+    key_at,
+    load_yaml,
+    pattern_message,
+    read_bounded,
+    validation_error,
+)
 from hydrocli.units import (
     AngularSpeed,
     Current,
@@ -71,21 +84,14 @@ __all__ = [
     "load",
     "json_schema",
     "pattern_message",
+    "MAX_SAMPLES",
+    "ARRAY_BUDGET_BYTES",
+    "MAX_ARRAY_VALUES",
+    "RESERVED_SUFFIXES",
 ]
 
 #: Largest seed: numpy's SeedSequence takes any non-negative int, the artefact stores an int64.
 SEED_MAX = 2**63 - 1
-#: Bounds on what a manifest may ask for, so that validation and runs stay fast and in memory.
-MAX_MANIFEST_BYTES = 1 << 20
-MAX_YAML_NODES = 100_000  # after alias expansion
-MAX_YAML_DEPTH = 40
-MAX_SAMPLES = 10_000_000  # samples in one record: duration / sample time
-#: The memory rule for every count and size a manifest gives: the largest array a stage would
-#: allocate from them must fit in ARRAY_BUDGET_BYTES of float64 values.  A bare count (levels,
-#: evaluation points, draws, neurons, seeds, ...) sizes at least one axis, so it is held to
-#: MAX_ARRAY_VALUES itself; a stage states its larger products in StageConfig.array_sizes.
-ARRAY_BUDGET_BYTES = 256 << 20
-MAX_ARRAY_VALUES = ARRAY_BUDGET_BYTES // 8
 
 
 class Strict(BaseModel):
@@ -653,234 +659,18 @@ def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> 
     """
     registry = _stages(stages)
     path, builtin = resolve_path(arg)
-    text = _read_bounded(path)
-    data, lines = _load_yaml(path, text)
+    text = read_bounded(path)
+    data, lines = load_yaml(path, text)
     if not isinstance(data, dict):
         raise ManifestError(path, "", "expected a mapping at the top level (experiment:, ...)")
     try:
         model = ManifestModel.model_validate(data)
     except ValidationError as exc:
-        raise _manifest_error(path, exc, lines, ManifestModel) from None
+        raise validation_error(path, exc, lines, ManifestModel) from None
     configs = _validate_stages(path, model, lines, registry)
     base = Path.cwd() if builtin else path.parent
     out = base / model.output if model.output else Path.cwd() / "results" / model.experiment
     return Manifest(path, model, configs, out, builtin, lines)
-
-
-def _read_bounded(path: Path) -> str:
-    """The manifest's text, reading at most :data:`MAX_MANIFEST_BYTES` (``/dev/zero`` ends)."""
-    try:
-        if path.is_dir():
-            raise ManifestError(path, "", "is a folder (expected a YAML manifest)")
-        with open(path, "rb") as f:
-            data = f.read(MAX_MANIFEST_BYTES + 1)
-    except FileNotFoundError:
-        raise ManifestError(path, "", "file not found (expected a YAML manifest)") from None
-    except OSError as exc:
-        raise ManifestError(path, "", f"cannot read the file ({exc.strerror or exc})") from None
-    if len(data) > MAX_MANIFEST_BYTES:
-        raise ManifestError(
-            path, "", f"larger than {MAX_MANIFEST_BYTES >> 10} KiB (not a manifest)"
-        )
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ManifestError(path, "", f"not UTF-8 text (byte {exc.start})") from None
-
-
-#: Text libyaml reads as PyYAML does: printable ASCII, tabs and line ends (PyYAML counts
-#: more characters as line breaks, and checks others as unprintable, than libyaml does).
-_PLAIN_TEXT = re.compile(r"[\t\n\r\x20-\x7e]*")
-
-
-@functools.lru_cache(maxsize=1)
-def _fast_loader() -> type | None:
-    """PyYAML's safe loader on libyaml's parser (~8x faster), or None without libyaml.
-
-    Like ``yaml.CSafeLoader`` but with PyYAML's own (Python) composer: the C composer
-    recurses on the C stack, so a deeply nested document crashes the interpreter instead of
-    raising ``RecursionError``.
-    """
-    try:
-        from yaml._yaml import CParser
-    except ImportError:
-        return None
-    from yaml.composer import Composer
-    from yaml.constructor import SafeConstructor
-    from yaml.resolver import Resolver
-
-    class _FastSafeLoader(Composer, CParser, SafeConstructor, Resolver):  # type: ignore[misc]
-        def __init__(self, stream: str):
-            CParser.__init__(self, stream)
-            Composer.__init__(self)
-            SafeConstructor.__init__(self)
-            Resolver.__init__(self)
-
-    return _FastSafeLoader
-
-
-def _load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
-    """Safe YAML load that also records each key's line and rejects duplicate keys.
-
-    Plain ASCII text is parsed by libyaml (:func:`_fast_loader`); whatever that refuses is
-    read again by PyYAML's own parser, so that every error and its message is PyYAML's.
-    """
-    fast = _fast_loader() if _PLAIN_TEXT.fullmatch(text) else None
-    if fast is not None:
-        try:
-            return _parse(path, text, fast)
-        except Exception:  # noqa: BLE001 - PyYAML says what is wrong, in its own words
-            pass
-    return _parse(path, text, yaml.SafeLoader)
-
-
-def _parse(path: Path, text: str, loader_class: Any) -> tuple[Any, dict[tuple[str, ...], int]]:
-    loader = None
-    try:
-        loader = loader_class(text)
-        node = loader.get_single_node()
-        if node is None:
-            return None, {}
-        lines: dict[tuple[str, ...], int] = {}
-        _walk(path, node, (), lines, _Budget())
-        return loader.construct_document(node), lines
-    except RecursionError:
-        raise ManifestError(path, "", f"nested deeper than {MAX_YAML_DEPTH} levels") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        if mark:
-            where = f"line {mark.line + 1}"
-        elif isinstance(exc, yaml.reader.ReaderError):  # an unprintable character
-            where = f"line {text.count(chr(10), 0, exc.position) + 1}"
-        else:
-            where = "?"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ManifestError(path, where, f"YAML syntax error: {problem}") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
-
-
-@dataclass
-class _Budget:
-    """Nodes visited so far (aliases count each time they are used) and the open ancestors."""
-
-    nodes: int = 0
-    open: set[int] = field(default_factory=set)
-
-
-def _walk(path: Path, node: yaml.Node, key: tuple[str, ...], lines: dict, budget: _Budget) -> None:
-    budget.nodes += 1
-    where = ".".join(key)
-    if budget.nodes > MAX_YAML_NODES:
-        raise ManifestError(
-            path, where, f"more than {MAX_YAML_NODES} values after expanding aliases"
-        )
-    if len(key) > MAX_YAML_DEPTH:
-        raise ManifestError(path, where, f"nested deeper than {MAX_YAML_DEPTH} levels")
-    if id(node) in budget.open:
-        raise ManifestError(path, where, "a YAML alias refers to itself (recursive structure)")
-    if isinstance(node, yaml.MappingNode):
-        budget.open.add(id(node))
-        seen: set[str] = set()
-        for k, v in node.value:
-            name = str(k.value)[:80]
-            if name in seen:
-                raise ManifestError(
-                    path, ".".join((*key, name)), f"duplicate key (line {k.start_mark.line + 1})"
-                )
-            seen.add(name)
-            lines[(*key, name)] = k.start_mark.line + 1
-            _walk(path, v, (*key, name), lines, budget)
-        budget.open.discard(id(node))
-    elif isinstance(node, yaml.SequenceNode):
-        budget.open.add(id(node))
-        for i, v in enumerate(node.value):
-            lines[(*key, str(i))] = v.start_mark.line + 1
-            _walk(path, v, (*key, str(i)), lines, budget)
-        budget.open.discard(id(node))
-
-
-def _manifest_error(
-    path: Path,
-    exc: ValidationError,
-    lines: dict,
-    root: type[BaseModel],
-    prefix: tuple[str, ...] = (),
-) -> ManifestError:
-    err = exc.errors()[0]
-    loc = tuple(str(p) for p in (*prefix, *err["loc"]))
-    key = ".".join(loc)
-    line = _nearest_line(lines, loc)
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "extra_forbidden":
-        msg = "unknown key" + _allowed_keys(root, err)
-    elif err["type"] == "missing":
-        msg = "required key is missing"
-    elif err["type"] in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-        ctx = err["ctx"]
-        op, bound = next((o, ctx[k]) for k, o in _BOUNDS.items() if k in ctx)
-        msg = f"must be {op} {bound:g}, got {err.get('input')!r:.40}"
-    elif err["type"] == "string_pattern_mismatch":
-        msg = pattern_message(err, _field_description(root, err))
-    if line:
-        key = f"{key} (line {line})"
-    return ManifestError(path, key, msg)
-
-
-_BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
-
-
-def pattern_message(err: ErrorDetails, description: str | None) -> str:
-    """A string that does not have the required form, said in words rather than as a regex.
-
-    Parameters
-    ----------
-    err : pydantic_core.ErrorDetails
-        A ``string_pattern_mismatch`` error.
-    description : str or None
-        The field's description (what it should look like).
-
-    Returns
-    -------
-    str
-    """
-    what = description or "a value of the documented form"
-    return f"{err.get('input')!r:.60} is not valid; expected {what}"
-
-
-def _field_description(root: type[BaseModel], err: ErrorDetails) -> str | None:
-    try:
-        model = _model_at(root, err["loc"][:-1])
-        return model.model_fields[str(err["loc"][-1])].description if model else None
-    except Exception:
-        return None
-
-
-def _allowed_keys(root: type[BaseModel], err: ErrorDetails) -> str:
-    try:
-        model = _model_at(root, err["loc"][:-1])
-    except Exception:
-        return ""
-    return f" (allowed: {', '.join(model.model_fields)})" if model else ""
-
-
-def _model_at(root: type[BaseModel], loc: tuple) -> type[BaseModel] | None:
-    """The model of the mapping at ``loc`` inside ``root`` (None if not a plain model)."""
-    model: Any = root
-    for part in loc:
-        if model is None or not hasattr(model, "model_fields"):
-            return None
-        f = model.model_fields.get(part)
-        model = f.annotation if f else None
-    return model if model is not None and hasattr(model, "model_fields") else None
-
-
-def _nearest_line(lines: dict, loc: tuple[str, ...]) -> int | None:
-    for n in range(len(loc), 0, -1):
-        if loc[:n] in lines:
-            return lines[loc[:n]]
-    return None
 
 
 def _validate_stages(
@@ -891,20 +681,20 @@ def _validate_stages(
         if name not in registry.NAMES:
             raise ManifestError(
                 path,
-                _k(lines, "stages", name),
+                key_at(lines, "stages", name),
                 f"unknown stage (known: {', '.join(registry.NAMES)})",
             )
         params = registry.params_class(name)
         try:
             configs[name] = params.model_validate(raw or {})
         except ValidationError as exc:
-            raise _manifest_error(path, exc, lines, params, ("stages", name)) from None
-    _check_artefacts(path, model, configs, lines)
+            raise validation_error(path, exc, lines, params, ("stages", name)) from None
+    check_artefacts(path, model.artefacts, configs, lines)
     configs = _operating_reads(model, configs, registry)
-    _check_record_lengths(path, model, configs, lines)
-    _check_array_sizes(path, model, configs, lines)
-    order = _topological(path, configs, lines, registry)
-    _check_required_inputs(path, configs, order, lines, registry)
+    check_record_lengths(path, model.controller.sample_time, configs, lines)
+    check_array_sizes(path, model.controller.sample_time, configs, lines)
+    order = execution_order(path, configs, lines, registry.NAMES)
+    check_required_inputs(path, configs, order, lines, registry.required_inputs)
     return {n: configs[n] for n in order}
 
 
@@ -922,181 +712,6 @@ def _operating_reads(
         if cfg is not None and art not in cfg.reads:
             out[name] = cfg.model_copy(update={"reads": [*cfg.reads, art]})
     return out
-
-
-def _k(lines: dict, *key: str) -> str:
-    line = _nearest_line(lines, key)
-    return ".".join(key) + (f" (line {line})" if line else "")
-
-
-def _record_seconds(cfg: StageConfig) -> float:
-    """How long the stage's record is: its ``duration``, or the sum of its profile's segments."""
-    duration = getattr(cfg, "duration", None)
-    if isinstance(duration, float):
-        return duration
-    segments = getattr(cfg, "profile", None) or []
-    return float(sum(getattr(seg, "duration", 0.0) or 0.0 for seg in segments))
-
-
-def _check_record_lengths(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
-    """Refuse records longer than :data:`MAX_SAMPLES` at the finest sample time they use."""
-    for stage, cfg in configs.items():
-        steps = [model.controller.sample_time, getattr(cfg, "sample_time", None)]
-        step = min(s for s in steps if isinstance(s, float))
-        samples = _record_seconds(cfg) / step
-        if samples > MAX_SAMPLES:
-            raise ManifestError(
-                path,
-                _k(lines, "stages", stage, "duration"),
-                f"{samples:.3g} samples at a {step:g} s sample time (at most {MAX_SAMPLES:g}); "
-                "shorten the record or lengthen the sample time",
-            )
-
-
-def _counts(node: Any, key: tuple[str, ...]) -> dict[tuple[str, ...], int]:
-    """Every integer inside a stage's validated parameters, by key path (aliases used)."""
-    if isinstance(node, bool):
-        return {}
-    if isinstance(node, int):
-        return {key: node}
-    if isinstance(node, BaseModel):
-        fields = type(node).model_fields
-        items = [(f.alias or n, getattr(node, n)) for n, f in fields.items()]
-    elif isinstance(node, dict):
-        items = [(str(k), v) for k, v in node.items()]
-    elif isinstance(node, list | tuple):
-        items = [(str(i), v) for i, v in enumerate(node)]
-    else:
-        return {}
-    out: dict[tuple[str, ...], int] = {}
-    for k, v in items:
-        out.update(_counts(v, (*key, k)))
-    return out
-
-
-def _check_array_sizes(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
-    """Refuse a count or product of counts making an array over :data:`ARRAY_BUDGET_BYTES`."""
-    budget = f"at most {MAX_ARRAY_VALUES} values, {ARRAY_BUDGET_BYTES >> 20} MiB of float64"
-    for stage, cfg in configs.items():
-        sizes = {k: (float(v), "a count sizes an array") for k, v in _counts(cfg, ()).items()}
-        for dotted, size in cfg.array_sizes(model.controller.sample_time).items():
-            sizes[tuple(dotted.split("."))] = size
-        for key, (values, what) in sizes.items():
-            if values > MAX_ARRAY_VALUES:
-                raise ManifestError(
-                    path,
-                    _k(lines, "stages", stage, *key),
-                    f"{values:.3g} values in one array ({what}); {budget}",
-                )
-
-
-#: Files stages write beside an artefact ``x.h5``: the bench recording ``x.recording.h5``.
-RESERVED_SUFFIXES = (".recording.h5",)
-
-
-def _check_artefacts(path: Path, model: ManifestModel, configs: dict, lines: dict) -> None:
-    files: dict[str, str] = {}
-    for name, rel in model.artefacts.items():
-        norm = posixpath.normpath(rel.strip()).casefold()
-        if norm in files:
-            raise ManifestError(
-                path,
-                _k(lines, "artefacts", name),
-                f"path {rel!r} is the same file as artefact {files[norm]!r}",
-            )
-        if norm.endswith(RESERVED_SUFFIXES):
-            raise ManifestError(
-                path,
-                _k(lines, "artefacts", name),
-                f"path {rel!r} ends in {RESERVED_SUFFIXES[0]!r}, reserved for bench recordings",
-            )
-        files[norm] = name
-        p = PurePosixPath(rel)
-        if p.is_absolute() or Path(rel).is_absolute() or ".." in p.parts or not rel.strip():
-            raise ManifestError(
-                path,
-                _k(lines, "artefacts", name),
-                f"path {rel!r} must be relative and stay inside the output folder (no '..')",
-            )
-        if not rel.endswith(".h5"):
-            raise ManifestError(path, _k(lines, "artefacts", name), f"path {rel!r} must end in .h5")
-    writers: dict[str, str] = {}
-    for stage, cfg in configs.items():
-        out = cfg.writes or stage
-        if out not in model.artefacts:
-            raise ManifestError(
-                path,
-                _k(lines, "stages", stage, "writes"),
-                f"artefact {out!r} is not in the artefacts table (add 'artefacts.{out}: {out}.h5')",
-            )
-        if out in writers:
-            raise ManifestError(
-                path,
-                _k(lines, "stages", stage, "writes"),
-                f"artefact {out!r} is already written by stage {writers[out]!r}",
-            )
-        writers[out] = stage
-    for stage, cfg in configs.items():
-        for i, a in enumerate(cfg.reads):
-            if a not in model.artefacts:
-                raise ManifestError(
-                    path,
-                    _k(lines, "stages", stage, "reads", str(i)),
-                    f"artefact {a!r} is not in the artefacts table",
-                )
-            if a not in writers:
-                raise ManifestError(
-                    path,
-                    _k(lines, "stages", stage, "reads", str(i)),
-                    f"artefact {a!r} is not written by any stage in this manifest",
-                )
-            if writers[a] == stage:
-                raise ManifestError(
-                    path,
-                    _k(lines, "stages", stage, "reads", str(i)),
-                    f"stage reads its own output {a!r}",
-                )
-
-
-def _topological(path: Path, configs: dict, lines: dict, registry: StageRegistry) -> list[str]:
-    writer = {(c.writes or s): s for s, c in configs.items()}
-    deps = {s: {writer[a] for a in c.reads} for s, c in configs.items()}
-    rank = {n: i for i, n in enumerate(registry.NAMES)}
-    order: list[str] = []
-    state: dict[str, int] = {}
-
-    def visit(s: str, trail: tuple[str, ...]) -> None:
-        if state.get(s) == 2:
-            return
-        if state.get(s) == 1:
-            cycle = " -> ".join((*trail[trail.index(s) :], s))
-            raise ManifestError(
-                path, _k(lines, "stages", s, "reads"), f"stages form a cycle: {cycle}"
-            )
-        state[s] = 1
-        for d in sorted(deps[s], key=rank.__getitem__):
-            visit(d, (*trail, s))
-        state[s] = 2
-        order.append(s)
-
-    for s in sorted(configs, key=rank.__getitem__):
-        visit(s, ())
-    return order
-
-
-def _check_required_inputs(
-    path: Path, configs: dict, order: list[str], lines: dict, registry: StageRegistry
-) -> None:
-    writer = {(c.writes or s): s for s, c in configs.items()}
-    for stage in order:
-        have = {writer[a] for a in configs[stage].reads}
-        for needed in registry.required_inputs(stage):
-            if needed not in have:
-                raise ManifestError(
-                    path,
-                    _k(lines, "stages", stage, "reads"),
-                    f"stage {stage!r} needs the artefact written by stage {needed!r}",
-                )
 
 
 def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:

@@ -8,7 +8,9 @@ own layer only if that sibling is listed before it; it never imports upwards.
    digest cache of unchanged files), ``sourcecode`` (digest of the package's own source,
    through that cache): no dependencies inside hydrocli beyond each other.
    ``paper`` holds the paper's numbers and is read by ``report/`` only.
-2. ``manifest`` (the YAML schemas, nothing else), then ``outputs`` (what stages receive and
+2. ``manifest_yaml`` (a bounded, safe YAML read keeping each key's line; errors in one line),
+   ``manifest_checks`` (the cross-checks: artefacts table, reads/writes, sizes), ``manifest``
+   (the YAML schemas and :func:`~hydrocli.manifest.load`), then ``outputs`` (what stages receive and
    return: ``Dataset``, ``StageOutput``, ``StageContext``, the progress ``Task``, and the small
    protocols of injected things: ``Executor``, ``Target``, ``RecordingSink``).
 3. ``plant`` (physics on plain dataclasses: never a pydantic model), ``signals``.
@@ -42,7 +44,7 @@ PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("hydrocli", "errors", "interrupts", "units", "paper", "state", "sourcecode"),
-    ("manifest", "outputs"),
+    ("manifest_yaml", "manifest_checks", "manifest", "outputs"),
     ("plant", "signals"),
     ("control",),
     ("ident", "doe", "daq"),

@@ -6,7 +6,7 @@ import copy
 
 import pytest
 
-from hydrocli import manifest
+from hydrocli import manifest, manifest_yaml
 from hydrocli.errors import ManifestError
 from tests.conftest import load_builtin
 
@@ -201,18 +201,18 @@ def test_a_manifest_reads_as_pyyaml_reads_it(text, tmp_path):
     """libyaml parses plain ASCII (~8x faster): the data, every key's line and every error
     message are PyYAML's own, and a deep nesting is an error, not a crash."""
     path = tmp_path / "m.yaml"
-    pyyaml = _outcome(lambda: manifest._parse(path, text, __import__("yaml").SafeLoader))
-    assert _outcome(lambda: manifest._load_yaml(path, text)) == pyyaml
+    pyyaml = _outcome(lambda: manifest_yaml.parse(path, text, __import__("yaml").SafeLoader))
+    assert _outcome(lambda: manifest_yaml.load_yaml(path, text)) == pyyaml
 
 
 def test_the_shipped_manifests_are_parsed_by_libyaml(tmp_path):
-    fast = manifest._fast_loader()
+    fast = manifest_yaml.fast_loader()
     if fast is None:
         pytest.skip("PyYAML built without libyaml")
     for name in sorted(manifest.BUILTIN):
         text = manifest.builtin_path(name).read_text()
-        assert manifest._PLAIN_TEXT.fullmatch(text), name
-        assert manifest._parse(tmp_path, text, fast)[1]  # no error: nothing read twice
+        assert manifest_yaml.PLAIN_TEXT.fullmatch(text), name
+        assert manifest_yaml.parse(tmp_path, text, fast)[1]  # no error: nothing read twice
 
 
 def test_an_unprintable_character_is_a_one_line_error_naming_its_line(cli, write_manifest):
