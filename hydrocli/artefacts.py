@@ -37,7 +37,7 @@ import scipy.io
 import yaml
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from hydrocli import __version__, interrupts, state
+from hydrocli import __version__, interrupts
 from hydrocli.errors import ArtefactError, EnvironmentFailure, HydroError, InputError, LockError
 from hydrocli.outputs import Dataset, StageOutput
 
@@ -183,8 +183,6 @@ def params_hash(params: Any) -> str:
 def digest(path: Path) -> str:
     """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
 
-    A file unchanged since it was last hashed is not read again (:mod:`hydrocli.state`).
-
     Parameters
     ----------
     path : pathlib.Path
@@ -195,15 +193,10 @@ def digest(path: Path) -> str:
     str
         Hex digest.
     """
-    sig = state.signature(path)
-    known = state.lookup(path, "sha256")  # the file is unchanged since it was hashed
-    if isinstance(known, str):
-        return known
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
-    state.record(path, "sha256", h.hexdigest(), sig)
     return h.hexdigest()
 
 
@@ -461,8 +454,7 @@ def read_once() -> Iterator[None]:
     copy of what was read.
 
     For a reader that looks at every artefact several times in a moment (the report: the
-    stages' states, their sections, the paper audit), with the output folder locked.  Unlike
-    :mod:`hydrocli.state` this holds files just written too, for the block only.
+    stages' states, their sections, the paper audit), with the output folder locked.
 
     Yields
     ------
@@ -500,13 +492,12 @@ def read(path: Path, stage: str | None = None) -> Artefact:
     check_regular(path, "artefact", "run the stage that writes it first")
     if not _READ_ONCE:
         return _read(path, stage)
-    sig = state.signature(path)
-    key = (str(path.resolve()), sig or "")
-    known = _READ_ONCE[-1].get(key) if sig else None
+    st = path.stat()
+    key = (str(path.resolve()), f"{st.st_ino}:{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}")
+    known = _READ_ONCE[-1].get(key)
     if known is None:
         known = _read(path, None)
-        if sig:
-            _READ_ONCE[-1][key] = known
+        _READ_ONCE[-1][key] = known
     if stage is not None and known.stage != stage:
         return _read(path, stage)  # the error it raises
     art = copy.deepcopy(known)
@@ -552,9 +543,6 @@ def _read(path: Path, stage: str | None) -> Artefact:
 def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
     """An artefact's provenance, verified as by :func:`read`.
 
-    A file unchanged since it was last read and verified is not opened again
-    (:mod:`hydrocli.state`): the up-to-date check of ``status`` and a no-op ``run-all``.
-
     Parameters
     ----------
     path : pathlib.Path
@@ -572,13 +560,7 @@ def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
     ArtefactError
         As :func:`read`.
     """
-    sig = state.signature(path)
-    known = state.lookup(path, "provenance")
-    if isinstance(known, dict) and (stage is None or known.get("stage") == stage):
-        return cast(dict[str, Any], known["provenance"])
-    art = read(path, stage)
-    state.record(path, "provenance", {"stage": art.stage, "provenance": art.provenance}, sig)
-    return art.provenance
+    return read(path, stage).provenance
 
 
 def check_regular(path: Path, what: str, hint: str) -> None:

@@ -53,12 +53,13 @@ class _Lazy:
 
 
 if TYPE_CHECKING:
-    from hydrocli import artefacts, manifest, runner
+    from hydrocli import artefacts, manifest, runner, staleness
 
     _Reporter = runner.Reporter
 else:
     artefacts, runner = _Lazy("hydrocli.artefacts"), _Lazy("hydrocli.runner")
     manifest = _Lazy("hydrocli.manifest")
+    staleness = _Lazy("hydrocli.staleness")  # status imports no stage
     _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
 
 _SETTINGS: dict[str, Any] = {
@@ -376,13 +377,13 @@ def status(
 ) -> None:
     """Show which stages are up to date, stale or missing, and why."""
     m = _load(manifest_path, output)
-    rows = runner.status(m, ignore_code=ignore_code)
+    rows = staleness.status(m, ignore_code=ignore_code)
     if as_json:
         _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
     elif not quiet:
         for r in rows:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
-    if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
+    if exit_code and any(r.state != staleness.UP_TO_DATE for r in rows):
         raise typer.Exit(EXIT_FAILED)
 
 

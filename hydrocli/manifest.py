@@ -327,6 +327,14 @@ class StageConfig(Strict):
         """
         return {}
 
+    def external_files(self) -> list[str]:
+        """Files outside the output folder the stage reads, relative to the manifest's folder.
+
+        Their digests count in the up-to-date check (editing a recording reruns the stage);
+        a stage that imports files overrides it.
+        """
+        return []
+
 
 class ExecutorSettings(Strict):
     """Where batch simulations run (see :mod:`hydrocli.executors`); the CLI's ``--executor`` /

@@ -1,10 +1,12 @@
-"""Stage order, up-to-date checks, the output-folder lock, progress and run records.
+"""Running the chosen stages: status -> context -> run -> write, under the output-folder lock.
 
-A stage is up to date when its artefact exists, is a valid artefact of that stage, and was made
-from the same resolved parameters, the same input digests, the same hydrocli version and the
-same code: the source of the stage's module and of every hydrocli module it imports, the runner,
-and the versions of numpy, scipy, control, numba and h5py (:mod:`hydrocli.sourcecode`;
-``ignore_code`` / ``--ignore-code`` leaves the code out).
+For each stage, in the manifest's order, the runner asks :mod:`hydrocli.staleness` whether it
+is up to date; if not, it reads the stage's inputs, builds what the stage receives
+(:func:`hydrocli.sources.stage_context`), runs it (collecting its
+:class:`~hydrocli.errors.HydroWarning` s into ``results["warnings"]``), and writes the
+summary, the figures and then the artefact, in that order and in this process: a kill at
+any point never leaves an artefact without its figures, so the stage reruns whole.  Run
+records (wall-clock times) live beside the artefacts, never inside them.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, figure_helper, interrupts, sourcecode, stages
+from hydrocli import __version__, artefacts, interrupts, stages
 from hydrocli.errors import (
     ArtefactError,
     EnvironmentFailure,
@@ -29,62 +31,33 @@ from hydrocli.errors import (
     StageError,
 )
 from hydrocli.manifest import Manifest
-from hydrocli.outputs import null_progress
+from hydrocli.outputs import StageOutput, null_progress
 from hydrocli.sources import RunOptions, stage_context
+from hydrocli.stages.base import Stage
+from hydrocli.stages.plotting import ZOOMABLE
 from hydrocli.stages.registry import STAGES
+from hydrocli.staleness import (
+    UP_TO_DATE,
+    input_digests,
+    stage_code,
+    stage_params,
+    stage_status,
+    status,
+)
 
 __all__ = [
-    "StageStatus",
     "StageRun",
-    "stage_params",
-    "stage_code",
     "upstream",
     "take_inputs",
-    "status",
     "select",
     "Reporter",
     "run",
     "figure_dir",
+    "wanted_formats",
+    "FIGURE_FORMATS",
 ]
 
-UP_TO_DATE, STALE, MISSING, INVALID = "up-to-date", "stale", "missing", "invalid"
 RUN_RECORD = "run-record.json"
-
-
-@dataclass
-class StageStatus:
-    """Where one stage stands: its state, the reason, and its artefact path.
-
-    Parameters
-    ----------
-    stage : str
-        Stage name.
-    state : str
-        ``up-to-date``, ``stale``, ``missing`` or ``invalid``.
-    reason : str
-        Why, in a few words (e.g. which input changed).
-    artefact : pathlib.Path
-        Where its artefact is (or would be) written.
-    """
-
-    stage: str
-    state: str
-    reason: str
-    artefact: Path
-
-    def as_dict(self) -> dict[str, str]:
-        """JSON-able form (the artefact path as a string).
-
-        Returns
-        -------
-        dict of str to str
-        """
-        return {
-            "stage": self.stage,
-            "state": self.state,
-            "reason": self.reason,
-            "artefact": str(self.artefact),
-        }
 
 
 @dataclass
@@ -129,136 +102,6 @@ class StageRun:
             "artefact": self.artefact,
             "results": self.results,
         }
-
-
-def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
-    """Everything the stage's output depends on besides its inputs (hashed into the artefact).
-
-    Parameters
-    ----------
-    manifest : hydrocli.manifest.Manifest
-        The loaded manifest.
-    stage : str
-        Stage name.
-
-    Returns
-    -------
-    dict
-        JSON-able ``stage`` (its parameters), ``bench`` and ``controller`` sections, and the
-        manifest's ``operating_pressure`` for the stages that run at it.
-    """
-    out: dict[str, Any] = {
-        "stage": manifest.stages[stage].model_dump(mode="json"),
-        "bench": manifest.bench.model_dump(mode="json"),
-        "controller": manifest.controller.model_dump(mode="json"),
-    }
-    if stage in stages.OPERATING_STAGES:
-        out["operating_pressure"] = manifest.model.operating_pressure
-    return out
-
-
-def _input_digests(
-    manifest: Manifest, stage: str, pending: dict[str, Path] | None = None
-) -> dict[str, str | None]:
-    """Digests of the input artefacts and of any outside file the stage reads (a recording).
-
-    ``pending`` maps an artefact written this run but not yet renamed into place (its figures
-    are still being drawn) to its temporary file: the same bytes it will have.
-    """
-    out: dict[str, str | None] = {}
-    for name in manifest.stages[stage].reads:
-        p = (pending or {}).get(name) or manifest.artefact_path(name)
-        out[name] = artefacts.digest(p) if p.exists() else None
-    external = STAGES[stage].external_files
-    for rel in external(manifest.stages[stage]) if external else []:
-        p = manifest.path.parent / rel
-        out[f"file:{rel}"] = artefacts.digest(p) if p.is_file() else None
-    return out
-
-
-def status(manifest: Manifest, *, ignore_code: bool = False) -> list[StageStatus]:
-    """State of every stage, in execution order; staleness propagates downstream.
-
-    Parameters
-    ----------
-    manifest : hydrocli.manifest.Manifest
-        The loaded manifest.
-    ignore_code : bool, optional
-        Do not count a change of hydrocli's source or of a library version
-        (:mod:`hydrocli.sourcecode`) as a reason to rerun (``--ignore-code``).
-
-    Returns
-    -------
-    list of StageStatus
-    """
-    result: list[StageStatus] = []
-    changed: set[str] = set()
-    for stage in manifest.stages:
-        st = _stage_status(manifest, stage, changed, ignore_code)
-        if st.state != UP_TO_DATE:
-            changed.add(manifest.writes(stage))
-        result.append(st)
-    return result
-
-
-def stage_code(stage: str) -> dict[str, Any]:
-    """The code record of a stage: its module, what it imports, and the runner that writes it.
-
-    Parameters
-    ----------
-    stage : str
-        Stage name.
-
-    Returns
-    -------
-    dict
-        See :func:`hydrocli.sourcecode.stage_code`.
-    """
-    return sourcecode.stage_code([STAGES[stage].module, __name__])
-
-
-def _stage_status(
-    manifest: Manifest,
-    stage: str,
-    changed: set[str],
-    ignore_code: bool = False,
-    pending: dict[str, Path] | None = None,
-) -> StageStatus:
-    path = manifest.artefact_path(manifest.writes(stage))
-    if not path.exists():
-        return StageStatus(stage, MISSING, "no artefact yet", path)
-    try:
-        prov = artefacts.provenance(path, stage)  # verified; not re-read while unchanged
-    except ArtefactError as exc:
-        return StageStatus(stage, INVALID, exc.message, path)
-    upstream = [a for a in manifest.stages[stage].reads if a in changed]
-    if upstream:
-        return StageStatus(stage, STALE, f"input {upstream[0]!r} will change", path)
-    if prov["hydrocli_version"] != __version__:
-        return StageStatus(stage, STALE, f"made by hydrocli {prov['hydrocli_version']}", path)
-    if prov["params_hash"] != artefacts.params_hash(stage_params(manifest, stage)):
-        reason = _changed_key(prov["params"], stage_params(manifest, stage))
-        return StageStatus(stage, STALE, reason, path)
-    if prov["seed"] != manifest.seed:
-        return StageStatus(stage, STALE, "seed changed", path)
-    code = None if ignore_code else sourcecode.code_change(prov.get("code"), stage_code(stage))
-    if code:
-        return StageStatus(stage, STALE, code, path)
-    if prov["inputs"] != _input_digests(manifest, stage, pending):
-        return StageStatus(stage, STALE, "an input artefact changed", path)
-    return StageStatus(stage, UP_TO_DATE, "artefact matches parameters and inputs", path)
-
-
-def _changed_key(old: dict, new: dict, prefix: str = "") -> str:
-    """Name the first parameter that differs (why a stage reruns)."""
-    for key in sorted(set(old) | set(new)):
-        a, b = old.get(key), new.get(key)
-        if a != b:
-            if isinstance(a, dict) and isinstance(b, dict):
-                return _changed_key(a, b, f"{prefix}{key}.")
-            label = f"{prefix}{key}".removeprefix("stage.")
-            return f"parameter {label} changed ({a!r} -> {b!r})"
-    return "parameters changed"
 
 
 def select(
@@ -415,29 +258,24 @@ def run(
     with _output_lock(manifest, chosen, force, ignore_code), _sigterm_as_interrupt():
         runs: list[StageRun] = []
         changed = _stale_before(manifest, chosen[0], ignore_code) if chosen else set()
-        queue = _Commits(manifest)
-        with queue:
-            for stage in chosen:
-                interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
-                queue.commit_drawn()
-                # each stage is checked when its turn comes, after the earlier ones ran: those
-                # are up to date then, so only the stale stages before the range propagate
-                # (what status() would say now, without re-reading every artefact each time)
-                st = _stage_status(manifest, stage, changed, ignore_code, queue.pending())
-                forced = force is True or (isinstance(force, set) and stage in force)
-                if st.state == UP_TO_DATE and not forced:
-                    _figures_if_missing(manifest, stage, figure_formats)
-                    r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
-                    reporter.stage_done(r)
-                    runs.append(r)
-                    continue
-                reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
-                reporter.stage_start(stage, reason)
-                runs.append(
-                    _run_stage(
-                        manifest, stage, reason, strict, options, reporter, figure_formats, queue
-                    )
-                )
+        for stage in chosen:
+            interrupts.check()  # a Ctrl-C swallowed somewhere still stops the run
+            # each stage is checked when its turn comes, after the earlier ones ran: those
+            # are up to date then, so only the stale stages before the range propagate
+            # (what status() would say now, without re-reading every artefact each time)
+            st = stage_status(manifest, stage, changed, ignore_code)
+            forced = force is True or (isinstance(force, set) and stage in force)
+            if st.state == UP_TO_DATE and not forced:
+                _figures_if_missing(manifest, stage, figure_formats)
+                r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
+                reporter.stage_done(r)
+                runs.append(r)
+                continue
+            reason = "forced" if forced and st.state == UP_TO_DATE else st.reason
+            reporter.stage_start(stage, reason)
+            runs.append(
+                _run_stage(manifest, stage, reason, strict, options, reporter, figure_formats)
+            )
         return runs
 
 
@@ -450,7 +288,7 @@ def _stale_before(manifest: Manifest, first: str, ignore_code: bool) -> set[str]
     for stage in manifest.stages:
         if stage == first:
             break
-        if _stage_status(manifest, stage, changed, ignore_code).state != UP_TO_DATE:
+        if stage_status(manifest, stage, changed, ignore_code).state != UP_TO_DATE:
             changed.add(manifest.writes(stage))
     return changed
 
@@ -581,12 +419,15 @@ def _run_stage(
     options: RunOptions | None,
     reporter: Reporter,
     figure_formats: tuple[str, ...],
-    queue: _Commits,
 ) -> StageRun:
+    """Read the stage's inputs, run it, write what it made; record how it went."""
     st = STAGES[stage]
     cfg = manifest.stages[stage]
     out_path = manifest.artefact_path(manifest.writes(stage))
-    inputs = {manifest.producer(a): queue.read(a) for a in cfg.reads}
+    inputs = {
+        manifest.producer(a): artefacts.read(manifest.artefact_path(a), manifest.producer(a))
+        for a in cfg.reads
+    }
     writes = [out_path, out_path.with_suffix(".md"), figure_dir(manifest, stage) / "x"]
     if st.records:  # written while it runs (the bench)
         writes.append(out_path.with_suffix(".recording.h5"))
@@ -598,7 +439,6 @@ def _run_stage(
         # the runner opens what the stage reads (recordings) and builds what it drives (the
         # bench target, the recording sink, the executor): the stage itself stays pure
         ctx = stage_context(manifest, stage, st, inputs, options, reporter.progress)
-        figure_helper.start()  # it starts while the stage computes, ready for its figures
         output = st.run(cfg, ctx)
         if st.records:  # a real bench's result is never overwritten
             artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))
@@ -608,30 +448,18 @@ def _run_stage(
         provenance = {
             "params": stage_params(manifest, stage),
             "seed": manifest.seed,
-            "inputs": _input_digests(manifest, stage, queue.pending()),
+            "inputs": input_digests(manifest, stage),
             "code": stage_code(stage),
         }
-        # summary and figures first, the artefact last: a kill anywhere leaves no artefact
-        # without them, so the stage reruns whole.  The figures may be drawn by the helper
-        # process while the next stage computes: the artefact waits in its temporary file
-        # (which the next stage reads) until they are written (_Commits)
-        written = artefacts.PendingArtefact(out_path, stage, output, provenance)
-        queue.add(stage, st, written, figure_formats, wall, started)
-        artefacts.write_text(out_path.with_suffix(".md"), st.summary(written.artefact))
-        interrupts.check()
-        queue.start_figures(stage)
+        _write(manifest, st, output, provenance, figure_formats)
     except KeyboardInterrupt:
-        queue.discard(stage)
         _record(manifest, stage, wall, time.perf_counter() - started, "interrupted")
         raise Interrupted(f"{stage}: interrupted; earlier artefacts are intact") from None
     except HydroError:
-        queue.discard(stage)
         _record(manifest, stage, wall, time.perf_counter() - started, "failed")
         raise
-    except BaseException:
-        queue.discard(stage)
-        raise
     seconds = time.perf_counter() - started
+    _record(manifest, stage, wall, seconds, "ran")
     result = StageRun(stage, "ran", reason, seconds, output.results, str(out_path))
     reporter.stage_done(result)
     failed = output.results.get("checks_failed") or []
@@ -640,163 +468,32 @@ def _run_stage(
     return result
 
 
-@dataclass
-class _Waiting:
-    """A stage's artefact in its temporary file, waiting for its figures."""
+def _write(
+    manifest: Manifest,
+    st: Stage,
+    output: StageOutput,
+    provenance: dict[str, Any],
+    formats: tuple[str, ...],
+) -> None:
+    """Summary, figures, then the artefact: a kill anywhere leaves no artefact without them.
 
-    stage: str
-    module: Any
-    written: artefacts.PendingArtefact
-    formats: tuple[str, ...]
-    wall: str
-    started: float
-    job: Any = None  # figure_helper.StageJob: the helper process draws them
-    files: dict[str, dict[str, bytes]] | None = None  # drawn here
-
-
-class _Commits:
-    """The artefacts written this run that are not yet in place, renamed in stage order.
-
-    A stage's artefact is renamed into place only after its figures and summary are written,
-    and only after every earlier stage's: an interrupted run leaves only complete artefacts
-    (it discards the waiting ones), a failed stage leaves the earlier ones committed.  While
-    the helper process draws a stage's figures (:func:`hydrocli.figure_helper.submit`), the
-    next stages read the artefact from its temporary file (the same bytes).
+    The figures are drawn only when the artefact's bytes change (a forced rerun that makes
+    the same artefact keeps the figures drawn from it, unless some are missing).
     """
-
-    def __init__(self, manifest: Manifest) -> None:
-        self.manifest = manifest
-        self.waiting: list[_Waiting] = []
-
-    def __enter__(self) -> _Commits:
-        return self
-
-    def __exit__(self, kind: Any, exc: BaseException | None, tb: Any) -> None:
-        if isinstance(exc, Interrupted):
-            self.discard_all()
-            return
-        first = self.waiting[0].stage if self.waiting else "run"
-        try:
-            if isinstance(exc, KeyboardInterrupt):
-                raise exc
-            self.commit_all()  # done, or a later stage failed: the earlier ones ran well
-        except KeyboardInterrupt:
-            self.discard_all()
-            raise Interrupted(f"{first}: interrupted; earlier artefacts are intact") from None
-        except BaseException:
-            self.discard_all()
-            raise
-
-    def pending(self) -> dict[str, Path]:
-        """Artefact name -> its temporary file, for the artefacts not yet in place."""
-        return {self.manifest.writes(w.stage): w.written.tmp for w in self.waiting}
-
-    def read(self, name: str) -> artefacts.Artefact:
-        """An input artefact: the one written this run if it is still waiting, else the file.
-
-        Parameters
-        ----------
-        name : str
-            Artefact name.
-
-        Returns
-        -------
-        hydrocli.artefacts.Artefact
-        """
-        stage = self.manifest.producer(name)
-        w = self._entry(stage)
-        if w is None:
-            return artefacts.read(self.manifest.artefact_path(name), stage)
-        art = artefacts.read(w.written.tmp, stage)  # read afresh, as from its final file
-        art.path = w.written.artefact.path
-        return art
-
-    def add(
-        self,
-        stage: str,
-        module: Any,
-        written: artefacts.PendingArtefact,
-        formats: tuple[str, ...],
-        wall: str,
-        started: float,
-    ) -> None:
-        """Queue a stage's artefact (its figures are started by :meth:`start_figures`)."""
-        self.waiting.append(_Waiting(stage, module, written, formats, wall, started))
-
-    def start_figures(self, stage: str) -> None:
-        """Hand the stage's figures to the helper process, or draw them here now; then commit
-        what is complete."""
-        w = self._entry(stage)
-        assert w is not None
-        if _helper_can_make(stage, w.module) and not figure_helper.backlog():
-            # the helper takes them unless it has a stage waiting already: then this
-            # process draws them, and both draw while the computation goes on
-            w.job = figure_helper.submit(stage, w.written.tmp, w.written.artefact.path, w.formats)
-        if w.job is None and w.files is None:
-            w.files = figure_helper.stage_files(stage, w.module, w.written.artefact, w.formats)
-        self.commit_drawn()
-
-    def commit_drawn(self) -> None:
-        """Commit, in order, the leading artefacts whose figures are drawn (never waits)."""
-        while self.waiting and (
-            self.waiting[0].files is not None
-            or (self.waiting[0].job is not None and self.waiting[0].job.done.is_set())
-        ):
-            self._commit(self.waiting[0])
-
-    def commit_all(self) -> None:
-        """Commit every waiting artefact, in order.  This process draws, last first, the
-        figures the helper has not started (it would only wait for them)."""
-        for w in reversed(self.waiting):
-            if w.job is not None and w.files is None and w.job.take_back():
-                w.files = self._draw_here(w)
-        while self.waiting:
-            self._commit(self.waiting[0])
-
-    def discard(self, stage: str) -> None:
-        """Drop a stage's waiting artefact (its run failed or was interrupted)."""
-        w = self._entry(stage)
-        if w is not None:
-            self.waiting.remove(w)
-            if w.job is not None and not w.job.take_back():
-                figure_helper.close()  # it is drawing them: stop it, they are not wanted
-            w.written.discard()
-
-    def discard_all(self) -> None:
-        """Drop every waiting artefact (the run was interrupted): none is left in place."""
-        for w in reversed(list(self.waiting)):
-            self.discard(w.stage)
-            _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "interrupted")
-
-    def _entry(self, stage: str) -> _Waiting | None:
-        return next((w for w in self.waiting if w.stage == stage), None)
-
-    def _draw_here(self, w: _Waiting) -> dict[str, dict[str, bytes]]:
-        return figure_helper.stage_files(w.stage, w.module, w.written.artefact, w.formats)
-
-    def _commit(self, w: _Waiting) -> None:
-        try:
-            files = w.files
-            if files is None and w.job is not None:
-                files = w.job.result()
-            if files is None:  # the helper did not draw them
-                files = self._draw_here(w)
-            _write_figure_files(self.manifest, w.stage, files)
-            interrupts.check()
-            w.written.commit()
-        except HydroError:
-            self.discard(w.stage)
-            _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "failed")
-            raise
-        self.waiting.remove(w)
-        _record(self.manifest, w.stage, w.wall, time.perf_counter() - w.started, "ran")
-
-
-def _helper_can_make(stage: str, module: Any) -> bool:
-    """Whether the helper process, importing ``hydrocli.stages.<stage>``, makes the same
-    figures: the stage is hydrocli's own, its ``figures`` its module's (not replaced)."""
-    origin = getattr(module.figures, "__module__", "") or ""
-    return module is STAGES.get(stage) and origin.startswith(f"hydrocli.stages.{stage}.")
+    path = manifest.artefact_path(manifest.writes(st.name))
+    before = artefacts.digest(path) if path.is_file() else None
+    written = artefacts.PendingArtefact(path, st.name, output, provenance)
+    try:
+        artefacts.write_text(path.with_suffix(".md"), st.summary(written.artefact))
+        if before != artefacts.digest(written.tmp):
+            _write_figures(manifest, st, written.artefact, formats)
+        elif not _figures_complete(manifest, st.name, formats):
+            _write_figures(manifest, st, written.artefact, formats)
+        interrupts.check()
+    except BaseException as exc:
+        written.discard(exc)
+        raise
+    written.commit()
 
 
 def figure_dir(manifest: Manifest, stage: str) -> Path:
@@ -820,33 +517,39 @@ def figure_dir(manifest: Manifest, stage: str) -> Path:
 FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
+def wanted_formats(stage: str, names: Any, formats: tuple[str, ...] = ()) -> dict[str, tuple]:
+    """Figure name -> its formats: PNG (the report embeds it), ``formats`` (``--figure-format``)
+    and SVG for the stage's zoomable figures (the report embeds that too)."""
+    zoomable = ZOOMABLE.get(stage, ())
+    return {
+        name: tuple(dict.fromkeys(("png", *formats, *(("svg",) if name in zoomable else ()))))
+        for name in names
+    }
+
+
 def _write_figures(
-    manifest: Manifest,
-    stage: str,
-    mod: Any,
-    art: artefacts.Artefact,
-    formats: tuple[str, ...] = (),
+    manifest: Manifest, st: Stage, art: artefacts.Artefact, formats: tuple[str, ...] = ()
 ) -> None:
-    """PNG of every figure, SVG of the zoomable ones (the report embeds it), and ``formats``."""
-    _write_figure_files(manifest, stage, figure_helper.stage_files(stage, mod, art, formats))
+    """Draw the stage's figures from its artefact and write each in its formats."""
+    figs = st.figures(art)
+    for name, fmts in wanted_formats(st.name, figs, formats).items():
+        for fmt in fmts:
+            data = artefacts.figure_bytes(figs[name], fmt, salt=name)
+            artefacts.write_bytes(figure_dir(manifest, st.name) / f"{name}.{fmt}", data)
 
 
-def _write_figure_files(manifest: Manifest, stage: str, files: dict[str, dict[str, bytes]]) -> None:
-    for name, by_format in files.items():
-        for fmt, data in by_format.items():
-            artefacts.write_bytes(figure_dir(manifest, stage) / f"{name}.{fmt}", data)
+def _figures_complete(manifest: Manifest, stage: str, formats: tuple[str, ...] = ()) -> bool:
+    """Whether the stage's figure folder has figures in PNG and in each of ``formats``."""
+    folder = figure_dir(manifest, stage)
+    return folder.is_dir() and all(any(folder.glob(f"*.{f}")) for f in ("png", *formats))
 
 
 def _figures_if_missing(manifest: Manifest, stage: str, formats: tuple[str, ...] = ()) -> None:
-    """Figures are made when the stage runs; an up-to-date stage whose figure folder is gone
-    (deleted, or a copied artefact), or lacks a format asked for now (``--figure-format``),
-    gets them again, else nothing is touched."""
-    mod = STAGES[stage]
-    folder = figure_dir(manifest, stage)
-    if folder.is_dir() and all(any(folder.glob(f"*.{f}")) for f in ("png", *formats)):
-        return
-    art = artefacts.read(manifest.artefact_path(manifest.writes(stage)), stage)
-    _write_figures(manifest, stage, mod, art, formats)
+    """An up-to-date stage whose figures are gone (deleted, or a copied artefact), or lack a
+    format asked for now (``--figure-format``), gets them again; else nothing is touched."""
+    if not _figures_complete(manifest, stage, formats):
+        art = artefacts.read(manifest.artefact_path(manifest.writes(stage)), stage)
+        _write_figures(manifest, STAGES[stage], art, formats)
 
 
 def _record(manifest: Manifest, stage: str, started: str, seconds: float, outcome: str) -> None:

@@ -8,23 +8,20 @@ so ``hydrocli status`` can say "code changed: hydrocli source (stages/tune.py)" 
 changed: numpy 2.1.0 -> 2.2.0".  The report's rebuild digest uses the same
 :func:`source_digest`.
 
-Files are hashed by content (not by time) and each file is read once per process while it is
-unchanged, so the check costs a few milliseconds.
+Files are hashed by content (not by time), each read once per process while its stat
+signature (inode, size, mtime and ctime in ns) is unchanged, so the check costs a few
+milliseconds; nothing is kept between processes.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
-import os
 import re
-import sys
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
 from typing import Any
-
-from hydrocli import state
 
 __all__ = [
     "LIBRARIES",
@@ -46,29 +43,17 @@ PACKAGE = Path(__file__).resolve().parent
 def library_versions() -> dict[str, str]:
     """Installed versions of :data:`LIBRARIES` (absent ones are left out).
 
-    Kept in the digest cache (:mod:`hydrocli.state`) while no folder of ``sys.path`` changed:
-    installing, upgrading or removing a distribution adds or removes its ``.dist-info``
-    folder there, which changes that folder's times.
-
     Returns
     -------
     dict of str to str
         Distribution name -> version string.
     """
-    folders = [Path(p or ".").absolute() for p in sys.path if os.path.isdir(p or ".")]
-    sig = state.files_signature(folders)
-    key, kind = "sys.path:" + os.pathsep.join(map(str, folders)), ",".join(LIBRARIES)
-    known = state.lookup_files(key, f"library-versions:{kind}", sig)
-    if isinstance(known, dict):
-        return {str(k): str(v) for k, v in known.items()}
-
     out: dict[str, str] = {}
     for dist in LIBRARIES:
         try:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             continue
-    state.record_files(key, f"library-versions:{kind}", out, sig)
     return out
 
 
@@ -106,29 +91,10 @@ def _imported_names(clause: str) -> list[str]:
     return [part.split()[0] for part in text.split(",") if part.split()]
 
 
-@functools.lru_cache(maxsize=512)
-def _file_info(path: Path, mtime_ns: int, size: int) -> tuple[str, frozenset[str]]:
-    """SHA-256 of a file and the absolute module names it imports (cached while unchanged:
-    in the process, and across processes in the digest cache, :mod:`hydrocli.state`)."""
-    sig, kind = state.signature(path), _scanner()
-    known = state.lookup(path, kind)
-    if isinstance(known, list) and len(known) == 2:
-        return str(known[0]), frozenset(known[1])
-    digest, names = _scan(path)
-    state.record(path, kind, [digest, sorted(names)], sig)
-    return digest, names
-
-
-@functools.lru_cache(maxsize=4)
-def _scanner_for(package: Path) -> str:
-    """The digest cache's kind for what :func:`_scan` found: it names this module's own
-    source (a changed scanner reads every file again) and the package (relative imports)."""
-    own = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()[:16]
-    return f"source-imports:{own}:{package}"
-
-
-def _scanner() -> str:
-    return _scanner_for(PACKAGE)
+@functools.lru_cache(maxsize=1024)
+def _file_info(path: Path, signature: tuple[int, ...]) -> tuple[str, frozenset[str]]:
+    """:func:`_scan`, once per process while the file's stat ``signature`` is unchanged."""
+    return _scan(path)
 
 
 def _scan(path: Path) -> tuple[str, frozenset[str]]:
@@ -161,10 +127,10 @@ def _module_of(path: Path) -> str:
 
 def _info(path: Path) -> tuple[str, frozenset[str]]:
     st = path.stat()
-    return _file_info(path, st.st_mtime_ns, st.st_size)
+    return _file_info(path, (st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns))
 
 
-def module_files(modules: Iterable[str]) -> list[Path]:
+def module_files(modules: Iterable[str], skip: Iterable[str] = ()) -> list[Path]:
     """The files of ``modules`` and of every hydrocli module they import, transitively.
 
     Importing ``hydrocli.a.b`` also runs ``hydrocli/__init__.py`` and ``hydrocli/a/__init__.py``,
@@ -173,7 +139,9 @@ def module_files(modules: Iterable[str]) -> list[Path]:
     Parameters
     ----------
     modules : iterable of str
-        Dotted module names, e.g. ``"hydrocli.stages.tune"``.
+        Dotted module names, e.g. ``"hydrocli.stages.tune.stage"``.
+    skip : iterable of str, optional
+        Modules left out, with what only they import.
 
     Returns
     -------
@@ -181,7 +149,7 @@ def module_files(modules: Iterable[str]) -> list[Path]:
         Sorted by path.
     """
     known = _modules()
-    seen: set[str] = set()
+    seen: set[str] = set(skip)
     todo = list(modules)
     while todo:
         name = todo.pop()
@@ -191,7 +159,7 @@ def module_files(modules: Iterable[str]) -> list[Path]:
             if mod in known and mod not in seen:
                 seen.add(mod)
                 todo.extend(_info(known[mod])[1])
-    return sorted(known[m] for m in seen)
+    return sorted(known[m] for m in seen - set(skip) if m in known)
 
 
 def source_digest(modules: Iterable[str]) -> str:
@@ -210,18 +178,9 @@ def source_digest(modules: Iterable[str]) -> str:
     return _digest(_file_digests(modules))
 
 
-def _file_digests(modules: Iterable[str]) -> dict[str, str]:
-    """Path inside the package -> digest of each file ``modules`` need; kept in the digest
-    cache while no file of the package changed (nor the set of its files)."""
-    names = sorted(set(modules))
-    sig = state.files_signature(sorted(_modules().values()))
-    key, kind = f"package:{PACKAGE}", f"{_scanner()}:files:{','.join(names)}"
-    known = state.lookup_files(key, kind, sig)
-    if isinstance(known, dict):
-        return {str(k): str(v) for k, v in known.items()}
-    files = {_relative(f, PACKAGE): _info(f)[0][:16] for f in module_files(names)}
-    state.record_files(key, kind, files, sig)
-    return files
+def _file_digests(modules: Iterable[str], skip: Iterable[str] = ()) -> dict[str, str]:
+    """Path inside the package -> first 16 hex digits of each needed file's SHA-256."""
+    return {_relative(f, PACKAGE): _info(f)[0][:16] for f in module_files(modules, skip)}
 
 
 @functools.lru_cache(maxsize=1024)
@@ -236,13 +195,15 @@ def _digest(files: dict[str, str]) -> str:
     return h.hexdigest()
 
 
-def stage_code(modules: Iterable[str]) -> dict[str, Any]:
+def stage_code(modules: Iterable[str], skip: Iterable[str] = ()) -> dict[str, Any]:
     """The code record stored in an artefact's provenance.
 
     Parameters
     ----------
     modules : iterable of str
         The stage's module and the modules that write its artefact (the runner).
+    skip : iterable of str, optional
+        Modules not followed (:func:`module_files`).
 
     Returns
     -------
@@ -251,7 +212,7 @@ def stage_code(modules: Iterable[str]) -> dict[str, Any]:
         SHA-256) and ``libraries`` (:func:`library_versions`).  Paths are relative, so the
         record is the same wherever the package or the output folder lives.
     """
-    files = _file_digests(modules)
+    files = _file_digests(modules, skip)
     return {"source": _digest(files), "files": files, "libraries": library_versions()}
 
 

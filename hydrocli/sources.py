@@ -25,7 +25,7 @@ from hydrocli import artefacts, executors, stages
 from hydrocli.daq.serial_target import SerialTarget
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import InputError
-from hydrocli.manifest import Bench, ExecutorSettings, Manifest
+from hydrocli.manifest import Bench, ExecutorSettings, Manifest, StageConfig
 from hydrocli.outputs import ImportedFile, RecordingSink, StageContext, Target, null_progress
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages import physics
@@ -65,13 +65,11 @@ class RunOptions:
     baud: int | None = None
 
 
-def imported_files(stage: Stage, params: Any, folder: Path) -> dict[str, ImportedFile]:
-    """Read the outside files a stage's parameters name (``external_files(params)``).
+def imported_files(params: StageConfig, folder: Path) -> dict[str, ImportedFile]:
+    """Read the outside files a stage's parameters name (``params.external_files()``).
 
     Parameters
     ----------
-    stage : hydrocli.stages.base.Stage
-        The stage; one without ``external_files`` reads none.
     params : StageConfig
         The stage's parameters.
     folder : Path
@@ -87,9 +85,8 @@ def imported_files(stage: Stage, params: Any, folder: Path) -> dict[str, Importe
     InputError
         If a file is missing or cannot be parsed (one line naming it).
     """
-    external = stage.external_files
     out: dict[str, ImportedFile] = {}
-    for rel in external(params) if external else []:
+    for rel in params.external_files():
         path = Path(rel)
         if not path.is_absolute():
             path = Path(folder) / path
@@ -177,9 +174,9 @@ def stage_context(
     manifest : Manifest
     stage : str
     declared : hydrocli.stages.base.Stage
-        The stage's declaration: ``external_files`` (files it imports), ``records`` (writes a
-        recording while it runs) and ``drives_target`` (drives a bench target) say what it
-        needs.
+        The stage's declaration: ``records`` (writes a recording while it runs) and
+        ``drives_target`` (drives a bench target) say what it needs; the files it imports
+        are its parameters' ``external_files()``.
     inputs : dict
         Producer stage -> the artefact it wrote, already read.
     options : RunOptions, optional
@@ -201,7 +198,7 @@ def stage_context(
         inputs=inputs,
         progress=progress,
         executor=executors.get_executor({"executor": opts.executor}),
-        files=imported_files(declared, cfg, manifest.path.parent),
+        files=imported_files(cfg, manifest.path.parent),
         operating_point=op,
     )
     out_path = manifest.artefact_path(manifest.writes(stage))

@@ -41,15 +41,6 @@ def pytest_collection_modifyitems(config, items) -> None:
         )
 
 
-@pytest.fixture(scope="session", autouse=True)
-def state_db(tmp_path_factory) -> Path:
-    """The session's own digest cache (:mod:`hydrocli.state`), not the user's; subprocesses
-    inherit it."""
-    path = tmp_path_factory.mktemp("state") / "state.sqlite"
-    os.environ["HYDROCLI_STATE"] = str(path)
-    return path
-
-
 @pytest.fixture
 def cli():
     """Invoke the real CLI: ``cli("run-all", str(path))`` -> click Result."""

@@ -107,22 +107,6 @@ def test_up_to_date_check_loads_no_simulation_or_plotting_library(quick_run, tmp
     assert not set(loaded) & {*STACK, "scipy", "pint", "pyDOE3", "dask"}, loaded
 
 
-@pytest.mark.parametrize("command", ["status", "run-all"])
-def test_an_unchanged_artefact_is_not_opened_again(quick_run, tmp_path, command):
-    """Once checked, an artefact unchanged since (the digest cache, :mod:`hydrocli.state`)
-    is neither opened nor hashed: no h5py, and no numpy either."""
-    out = tmp_path / "out"
-    shutil.copytree(quick_run.out, out)
-    call = (
-        "import sys\nfrom hydrocli.cli import app\n"
-        f"sys.argv = ['hydrocli', '{command}', 'quick', '-o', {str(out)!r}, '-q']\n"
-        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code"
-    )
-    # the copies are seconds old: let the first check record them (no racy window)
-    assert "h5py" in loaded_after(f"from hydrocli import state\nstate.RACY_SECONDS = 0\n{call}")
-    assert loaded_after(call) == []
-
-
 def test_units_of_the_shipped_manifests_read_without_pint():
     """Every quantity in the shipped experiments reads from the prefix/factor tables."""
     loaded = loaded_after(
@@ -196,35 +180,6 @@ def test_stage_summaries_are_the_module_docstrings_first_lines():
         assert stages.summary(name) == first[:1].upper() + first[1:]
 
 
-def test_an_unchanged_source_file_is_not_read_again(tmp_path):
-    """The code record of every stage (``status`` checks it) comes from the digest cache once
-    the files were scanned: the same record, with the scanner made to fail."""
-    import os
-
-    env = {**os.environ, "HYDROCLI_STATE": str(tmp_path / "state.sqlite")}
-    code = (
-        "import json\nfrom hydrocli import runner, stages, sourcecode, state\n"
-        "state.RACY_SECONDS = 0\n{}\n"
-        "print(json.dumps([runner.stage_code(s) for s in stages.NAMES], sort_keys=True))"
-    )
-
-    def record(patch: str) -> str:
-        out = subprocess.run([sys.executable, "-c", code.format(patch)], env=env,
-                             capture_output=True, text=True)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        return out.stdout
-
-    first = record("")
-    no_reading = (  # but its own source: the cache's entries name the scanner that made them
-        "import pathlib\nread = pathlib.Path.read_bytes\n"
-        "def guarded(path):\n"
-        "    assert path.name == 'sourcecode.py', path\n"
-        "    return read(path)\n"
-        "pathlib.Path.read_bytes = guarded"
-    )
-    assert record(no_reading) == first
-
-
 def _command_names() -> list[str]:
     from hydrocli import cli
 
@@ -252,78 +207,3 @@ def test_without_a_command_name_it_is_the_whole_app(args):
     from hydrocli import cli
 
     assert cli._app_for(args) is cli.app
-
-
-def test_a_changed_source_file_changes_the_code_record_the_cache_keeps(tmp_path):
-    """The digest cache keeps a stage's code record while no file of the package changed:
-    an edited file (or a new one) is read again, even when the edit keeps its size."""
-    import os
-    import shutil
-    from pathlib import Path
-
-    import hydrocli
-
-    site = tmp_path / "site"
-    shutil.copytree(Path(hydrocli.__file__).parent, site / "hydrocli",
-                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
-    env = {**os.environ, "PYTHONPATH": str(site), "HYDROCLI_STATE": str(tmp_path / "s.sqlite")}
-    code = (
-        "import json\nfrom hydrocli import runner, state\nstate.RACY_SECONDS = 0\n"
-        "print(json.dumps(runner.stage_code('sizing')['files'], sort_keys=True))"
-    )
-
-    def files() -> dict:
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                             text=True, cwd=tmp_path)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        return json.loads(out.stdout)
-
-    first = files()
-    assert files() == first  # now from the cache
-    units = site / "hydrocli" / "units.py"  # sizing imports it
-    text = units.read_text()
-    units.write_text(text.replace("Units are parsed once", "Units are parsed ONCE"))
-    edited = files()
-    assert edited["units.py"] != first["units.py"]
-    assert {k: v for k, v in edited.items() if k != "units.py"} == {
-        k: v for k, v in first.items() if k != "units.py"
-    }
-    (site / "hydrocli" / "stages" / "sizing" / "extra.py").write_text("X = 1\n")
-    (site / "hydrocli" / "stages" / "sizing" / "__init__.py").open("a").write(
-        "\nfrom hydrocli.stages.sizing import extra  # noqa\n"
-    )
-    assert "stages/sizing/extra.py" in files()
-
-
-def test_an_upgraded_library_is_seen_though_its_version_was_cached(tmp_path):
-    """Library versions are kept in the digest cache while no folder of sys.path changed; an
-    upgrade replaces the distribution's .dist-info folder, so the new version is read."""
-    import os
-    import sqlite3
-
-    site, cwd = tmp_path / "site", tmp_path / "cwd"
-    (site / "fakelib-1.0.dist-info").mkdir(parents=True)
-    (site / "fakelib-1.0.dist-info" / "METADATA").write_text("Name: fakelib\nVersion: 1.0\n")
-    cwd.mkdir()
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), *sys.path]),
-           "HYDROCLI_STATE": str(tmp_path / "state" / "s.sqlite")}  # fmt: skip
-    code = (
-        "from hydrocli import sourcecode, state\nstate.RACY_SECONDS = 0\n"
-        "sourcecode.LIBRARIES = ('fakelib', 'numpy')\n"
-        "print(sourcecode.library_versions()['fakelib'])"
-    )
-
-    def version() -> str:
-        out = subprocess.run([sys.executable, "-c", code], env=env,
-                             capture_output=True, text=True, cwd=cwd)  # fmt: skip
-        assert out.returncode == 0, out.stderr
-        return out.stdout.strip()
-
-    assert version() == "1.0"
-    with sqlite3.connect(tmp_path / "state" / "s.sqlite") as db:  # kept for the next status
-        kinds = [k for (k,) in db.execute("SELECT kind FROM state")]
-    assert "library-versions:fakelib,numpy" in kinds
-    new = site / "fakelib-2.0.dist-info"
-    (site / "fakelib-1.0.dist-info").rename(new)  # as pip does: the old folder goes
-    (new / "METADATA").write_text("Name: fakelib\nVersion: 2.0\n")
-    assert version() == "2.0"

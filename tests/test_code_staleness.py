@@ -3,6 +3,7 @@ stale, and ``--ignore-code`` opts out."""
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -10,7 +11,7 @@ import sys
 from pathlib import Path
 
 import hydrocli
-from hydrocli import artefacts, manifest, runner, sourcecode
+from hydrocli import artefacts, manifest, runner, sourcecode, staleness
 
 
 def _hydrocli(package_root: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess:
@@ -65,13 +66,13 @@ def test_editing_a_stage_module_makes_status_stale(tmp_path, write_manifest):
 def test_library_version_change_is_named(tmp_path, write_manifest, monkeypatch):
     m = manifest.load(write_manifest()).with_output(tmp_path / "out")
     runner.run(m)
-    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE]
+    assert [s.state for s in staleness.status(m)] == [staleness.UP_TO_DATE]
     real = sourcecode.library_versions()
     monkeypatch.setattr(sourcecode, "library_versions", lambda: {**real, "numpy": "0.0.1"})
-    (st,) = runner.status(m)
-    assert st.state == runner.STALE
+    (st,) = staleness.status(m)
+    assert st.state == staleness.STALE
     assert st.reason == f"code changed: numpy {real['numpy']} -> 0.0.1"
-    assert runner.status(m, ignore_code=True)[0].state == runner.UP_TO_DATE
+    assert staleness.status(m, ignore_code=True)[0].state == staleness.UP_TO_DATE
 
 
 def test_code_record_is_in_the_provenance_and_bytes_stay_reproducible(tmp_path, write_manifest):
@@ -81,7 +82,7 @@ def test_code_record_is_in_the_provenance_and_bytes_stay_reproducible(tmp_path, 
         runner.run(manifest.load(path).with_output(out))
     a, b = (artefacts.read(o / "sizing.h5") for o in outs)
     code = a.provenance["code"]
-    assert code == runner.stage_code("sizing")
+    assert code == staleness.stage_code("sizing")
     assert (
         any(f.startswith("stages/sizing") for f in code["files"]) and "runner.py" in code["files"]
     )
@@ -96,21 +97,32 @@ def test_artefact_without_a_code_record_is_stale(tmp_path, write_manifest, monke
     monkeypatch.setattr(runner, "stage_code", lambda stage: {})
     runner.run(m)
     monkeypatch.undo()
-    (st,) = runner.status(m)
-    assert st.state == runner.STALE and "not recorded" in st.reason
+    (st,) = staleness.status(m)
+    assert st.state == staleness.STALE and "not recorded" in st.reason
 
 
-def test_source_digest_follows_imports_and_is_cached():
+def test_source_digest_follows_imports():
     files = {
         p.relative_to(sourcecode.PACKAGE).as_posix()
-        for p in sourcecode.module_files(["hydrocli.stages.sizing"])
+        for p in sourcecode.module_files(["hydrocli.stages.sizing.stage"])
     }
-    assert {"__init__.py", "stages/__init__.py"} <= files
-    assert any(f.startswith("stages/sizing") for f in files)
+    assert {"__init__.py", "stages/__init__.py", "stages/sizing/stage.py"} <= files
     assert not any(f.startswith("report/") for f in files)
-    d = sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d == sourcecode.source_digest(["hydrocli.stages.sizing"])
-    assert d != sourcecode.source_digest(["hydrocli.stages.tune"])
+    d = sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d == sourcecode.source_digest(["hydrocli.stages.sizing.stage"])
+    assert d != sourcecode.source_digest(["hydrocli.stages.tune.stage"])
+
+
+def test_a_stage_s_code_is_its_own_closure_not_every_stage_the_runner_registers():
+    """The runner imports the registry, which imports every stage: the code record follows
+    the runner's imports but not the registry's, so editing tune leaves sizing up to date."""
+    files = staleness.stage_code("sizing")["files"]
+    assert "runner.py" in files and "stages/sizing/stage.py" in files
+    assert "stages/registry.py" not in files
+    others = [f for f in files if f.startswith(("stages/tune/", "stages/bench/"))]
+    # the manifest keys of every stage are part of every stage's start-up (hydrocli.stages)
+    assert all(f.endswith(("/params.py", "/__init__.py")) for f in others), others
+    assert "stages/tune/stage.py" in staleness.stage_code("tune")["files"]
 
 
 def _ast_imports(path: Path) -> frozenset[str]:
@@ -155,5 +167,69 @@ def test_the_import_scanner_reads_every_statement_form(tmp_path, monkeypatch):
     )
     monkeypatch.setattr(sourcecode, "PACKAGE", tmp_path / "hydrocli")
     want = _ast_imports(src)
-    assert sourcecode._file_info(src, 0, 0)[1] == want
+    assert sourcecode._file_info(src, (0,))[1] == want
     assert {"hydrocli.a", "hydrocli.b", "hydrocli.c.e", "hydrocli.stages.g", "hydrocli.h.i"} <= want
+
+
+def _copy_package(site: Path) -> Path:
+    shutil.copytree(Path(hydrocli.__file__).parent, site / "hydrocli",
+                    ignore=shutil.ignore_patterns("__pycache__"))  # fmt: skip
+    return site / "hydrocli"
+
+
+def test_a_same_size_edit_or_a_new_module_changes_the_code_record(tmp_path):
+    """Each process hashes the files it needs: an edit keeping the file's size, or a new
+    module imported, is in the next record (nothing is kept between processes)."""
+    package = _copy_package(tmp_path / "site")
+    env = {**os.environ, "PYTHONPATH": str(tmp_path / "site")}
+    code = (
+        "import json\nfrom hydrocli import staleness\n"
+        "print(json.dumps(staleness.stage_code('sizing')['files'], sort_keys=True))"
+    )
+
+    def files() -> dict:
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, cwd=tmp_path)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return json.loads(out.stdout)
+
+    first = files()
+    units = package / "units.py"  # sizing imports it
+    stat = units.stat()
+    text = units.read_text()
+    units.write_text(text.replace("Units are parsed once", "Units are parsed ONCE"))
+    os.utime(units, ns=(stat.st_atime_ns, stat.st_mtime_ns))  # same size, same mtime
+    edited = files()
+    assert edited["units.py"] != first["units.py"]
+    assert {k: v for k, v in edited.items() if k != "units.py"} == {
+        k: v for k, v in first.items() if k != "units.py"
+    }
+    (package / "stages" / "sizing" / "extra.py").write_text("X = 1\n")
+    (package / "stages" / "sizing" / "__init__.py").open("a").write(
+        "\nfrom hydrocli.stages.sizing import extra  # noqa\n"
+    )
+    assert "stages/sizing/extra.py" in files()
+
+
+def test_an_upgraded_library_is_named(tmp_path):
+    site, cwd = tmp_path / "site", tmp_path / "cwd"
+    (site / "fakelib-1.0.dist-info").mkdir(parents=True)
+    (site / "fakelib-1.0.dist-info" / "METADATA").write_text("Name: fakelib\nVersion: 1.0\n")
+    cwd.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), *sys.path])}
+    code = (
+        "from hydrocli import sourcecode\nsourcecode.LIBRARIES = ('fakelib', 'numpy')\n"
+        "print(sourcecode.library_versions()['fakelib'])"
+    )
+
+    def version() -> str:
+        out = subprocess.run([sys.executable, "-c", code], env=env,
+                             capture_output=True, text=True, cwd=cwd)  # fmt: skip
+        assert out.returncode == 0, out.stderr
+        return out.stdout.strip()
+
+    assert version() == "1.0"
+    new = site / "fakelib-2.0.dist-info"
+    (site / "fakelib-1.0.dist-info").rename(new)  # as pip does: the old folder goes
+    (new / "METADATA").write_text("Name: fakelib\nVersion: 2.0\n")
+    assert version() == "2.0"

@@ -22,7 +22,7 @@ def ctx(seed=1, files=None):
 
 def run_import(p, folder):
     """Run an import as the runner does: it reads the file, the stage gets the columns."""
-    return datagen.run(p, ctx(files=sources.imported_files(datagen, p, folder)))
+    return datagen.run(p, ctx(files=sources.imported_files(p, folder)))
 
 
 def params(**kw):
@@ -338,7 +338,7 @@ def test_the_stage_reads_no_file_itself(tmp_path):
     (tmp_path / "recording.csv").write_text((DATA / "recording.csv").read_text())
     with pytest.raises(InputError, match="'recording.csv' was not handed to the stage"):
         datagen.run(imp(), ctx())  # no files in the context: no silent read from disk
-    files = sources.imported_files(datagen, imp(), tmp_path)
+    files = sources.imported_files(imp(), tmp_path)
     assert files["recording.csv"].path == tmp_path / "recording.csv"
     (tmp_path / "recording.csv").unlink()  # gone from disk: the stage still has the columns
     out = datagen.run(imp(), ctx(files=files))

@@ -299,7 +299,7 @@ def _sweep_manifest(**extra) -> dict:
 
 @pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
-    from hydrocli import artefacts, manifest, runner
+    from hydrocli import artefacts, manifest, staleness
     from hydrocli.stages import module
     from hydrocli.stages.base import StageContext
 
@@ -322,7 +322,7 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
                 path,
                 stage,
                 out,
-                {"params": runner.stage_params(m, stage), "seed": m.seed, "inputs": {}},
+                {"params": staleness.stage_params(m, stage), "seed": m.seed, "inputs": {}},
             )
             blobs[name].append(path.read_bytes())
     assert blobs["processes"] == blobs["serial"]

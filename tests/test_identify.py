@@ -219,7 +219,7 @@ IMPORT = {
 
 
 def _files(folder):
-    return sources.imported_files(datagen, datagen.Params.model_validate(IMPORT), folder)
+    return sources.imported_files(datagen.Params.model_validate(IMPORT), folder)
 
 
 def test_imported_linear_record_recovers_its_parameters():

@@ -3,10 +3,10 @@
 Layers, lowest first.  A module may import any module of a lower layer, and a sibling of its
 own layer only if that sibling is listed before it; it never imports upwards.
 
-1. ``hydrocli`` (the package root: ``__version__`` only), ``errors`` (the error classes and
-   every exit code), ``interrupts`` (signal handling), ``units``, ``paper``, ``state`` (the
-   digest cache of unchanged files), ``sourcecode`` (digest of the package's own source,
-   through that cache): no dependencies inside hydrocli beyond each other.
+1. ``hydrocli`` (the package root: ``__version__`` only), ``errors`` (the error and warning
+   classes and every exit code), ``interrupts`` (signal handling), ``units``, ``paper``,
+   ``sourcecode`` (digest of the package's own source, read without importing it): no
+   dependencies inside hydrocli beyond each other.
    ``paper`` holds the paper's numbers and is read by ``report/`` only.
 2. ``manifest_yaml`` (a bounded, safe YAML read keeping each key's line; errors in one line),
    ``manifest_checks`` (the cross-checks: artefacts table, reads/writes, sizes), ``manifest``
@@ -17,11 +17,11 @@ own layer only if that sibling is listed before it; it never imports upwards.
 4. ``control`` (controllers, closed loops, controller settings <-> datasets).
 5. ``ident``, ``doe``, ``daq`` (identification, designed experiments, the bench link).
 6. ``stages``: pure functions ``run(params, ctx) -> StageOutput``; no file or port I/O.
-7. ``artefacts`` (all file I/O), ``figure_helper`` (a second process drawing figures),
-   ``executors`` (where batches run), ``sources`` (builds what
+7. ``artefacts`` (all file I/O), ``executors`` (where batches run), ``sources`` (builds what
    the runner injects into a stage: the bench target, the recording sink, imported
    recordings).
-8. ``dag``, ``runner``, ``compare``, ``export``, ``runs`` (key results across folders).
+8. ``dag``, ``staleness`` (whether each stage is up to date; imports no stage), ``runner``,
+   ``compare``, ``export``, ``runs`` (key results across folders).
 9. ``report`` (reads artefacts and the paper module).
 10. ``docgen`` (generated docs: runs the pipeline), ``cli``, ``__main__``.
 
@@ -43,14 +43,14 @@ import hydrocli
 PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("hydrocli", "errors", "interrupts", "units", "paper", "state", "sourcecode"),
+    ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode"),
     ("manifest_yaml", "manifest_checks", "manifest", "outputs"),
     ("plant", "signals"),
     ("control",),
     ("ident", "doe", "daq"),
     ("stages",),
-    ("artefacts", "figure_helper", "executors", "sources"),
-    ("dag", "runner", "compare", "export", "runs"),
+    ("artefacts", "executors", "sources"),
+    ("dag", "staleness", "runner", "compare", "export", "runs"),
     ("report",),
     ("docgen", "cli", "__main__"),
 )

@@ -12,12 +12,12 @@ from pathlib import Path
 
 import pytest
 
-from hydrocli import artefacts, manifest, runner
+from hydrocli import artefacts, manifest, runner, staleness
 
 DIE_AFTER_SUMMARY = r"""
 import os, signal, sys
 from pathlib import Path
-from hydrocli import artefacts, manifest, runner
+from hydrocli import artefacts, manifest, runner, staleness
 real = artefacts.write_text
 def write_then_die(path, text):
     real(path, text)
@@ -38,9 +38,9 @@ def test_kill_after_the_summary_leaves_the_stage_to_rerun(write_manifest):
     assert proc.returncode == -signal.SIGKILL
     m = manifest.load(path)
     assert (m.output_dir / "sizing.md").exists()
-    assert runner.status(m)[0].state != runner.UP_TO_DATE  # never up to date without figures
+    assert staleness.status(m)[0].state != staleness.UP_TO_DATE  # never up to date without figures
     runner.run(m)
-    assert runner.status(m)[0].state == runner.UP_TO_DATE
+    assert staleness.status(m)[0].state == staleness.UP_TO_DATE
     assert (runner.figure_dir(m, "sizing") / "checks.png").exists()
 
 

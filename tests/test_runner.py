@@ -3,11 +3,20 @@
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
+import numpy as np
 import pytest
+from matplotlib.figure import Figure
+from pydantic import Field
 
-from hydrocli import artefacts, manifest, runner
+from hydrocli import artefacts, manifest, runner, stages, staleness
 from hydrocli.artefacts import OutputLock
+from hydrocli.errors import Interrupted, StageError
+from hydrocli.manifest import StageConfig
+from hydrocli.outputs import Dataset, StageOutput
+from hydrocli.stages.registry import STAGES
 from tests.conftest import load_builtin
 
 
@@ -86,7 +95,7 @@ def test_invalid_artefact_is_rerun(cli, write_manifest):
     m = manifest.load(path)
     art = m.artefact_path("sizing")
     art.write_bytes(b"garbage")
-    assert runner.status(m)[0].state == runner.INVALID
+    assert staleness.status(m)[0].state == staleness.INVALID
     cli("run-all", str(path), "-q")
     assert artefacts.is_valid(art, "sizing")
 
@@ -102,37 +111,43 @@ def test_show_prints_datasets_and_results(cli, write_manifest):
 
 # --------------------------------------------------------------------------- a two-stage chain
 class _Fake:
-    """A tiny stage module: ``alpha`` writes a number, ``beta`` doubles what alpha wrote."""
+    """A tiny stage declaration: ``alpha`` writes a number, ``beta`` doubles what alpha wrote.
+
+    Mutable (unlike :class:`~hydrocli.stages.base.Stage`), so a test can swap its ``run`` or
+    ``figures``; it counts the runs and the figure drawings.
+    """
 
     def __init__(self, name, requires=()):
-        import numpy as np
-        from pydantic import Field
-
-        from hydrocli.manifest import StageConfig
-        from hydrocli.stages.base import Dataset, StageOutput
-
         class Params(StageConfig):
             gain: float = Field(1.0, gt=0)
 
         Params.__name__ = f"{name.title()}Params"
-        self.Params, self.REQUIRES, self.calls = Params, requires, 0
-        self._np, self._Dataset, self._Out = np, Dataset, StageOutput
-        self.__doc__ = f"fake stage {name}"
+        self.name, self.params, self.requires = name, Params, requires
+        self.Params, self.REQUIRES = Params, requires
+        self.records = self.drives_target = False
+        self.result_keys: dict = {}
+        self.calls = self.drawn = 0
 
     def run(self, params, ctx):
         self.calls += 1
         base = ctx.inputs["alpha"]["x"] if "alpha" in ctx.inputs else 1.0
-        return self._Out({"x": self._Dataset(self._np.float64(base * params.gain), "", "")})
+        return StageOutput({"x": Dataset(np.float64(base * params.gain), "", "")})
+
+    def figures(self, art):
+        self.drawn += 1
+        return {"f": Figure(figsize=(2, 1))}
+
+    def summary(self, art):
+        return f"# {self.name}\n"
 
 
 @pytest.fixture
 def chain(monkeypatch, write_manifest):
-    from hydrocli import stages
-
     fakes = {"alpha": _Fake("alpha"), "beta": _Fake("beta", ("alpha",))}
-    real_module = stages.module
     monkeypatch.setattr(stages, "NAMES", (*stages.NAMES, "alpha", "beta"))
-    monkeypatch.setattr(stages, "module", lambda n: fakes.get(n) or real_module(n))
+    for name, fake in fakes.items():
+        monkeypatch.setitem(stages._PARAMS, name, fake)
+        monkeypatch.setitem(STAGES, name, fake)
     data = {
         "experiment": "chain",
         "artefacts": {"a": "a.h5", "b": "b.h5"},
@@ -156,7 +171,7 @@ def test_change_reruns_that_stage_and_those_after_it(chain):
     assert (fakes["alpha"].calls, fakes["beta"].calls) == (1, 1)
     data["stages"]["alpha"]["gain"] = 3.0
     write(data)
-    states = [s.state for s in runner.status(manifest.load(path))]
+    states = [s.state for s in staleness.status(manifest.load(path))]
     assert states == ["stale", "stale"]
     runner.run(manifest.load(path))
     assert (fakes["alpha"].calls, fakes["beta"].calls) == (2, 2)
@@ -206,7 +221,6 @@ def test_failing_stage_leaves_earlier_artefacts(chain, cli):
 
 
 def test_editing_an_imported_recording_reruns_datagen(cli, write_manifest, tmp_path):
-    from pathlib import Path
 
     data_dir = Path(__file__).parent / "data"
     rec = tmp_path / "rec.csv"
@@ -242,168 +256,82 @@ def test_interrupt_while_drawing_figures_leaves_the_stage_to_rerun(chain, monkey
         raise KeyboardInterrupt
 
     fakes["alpha"].figures = interrupted
-    from hydrocli.errors import Interrupted
-
     with pytest.raises(Interrupted):
         runner.run(m)
     assert not m.artefact_path("a").exists()
-    assert runner.status(m)[0].state == runner.MISSING
+    assert staleness.status(m)[0].state == staleness.MISSING
 
 
 def test_each_stage_state_is_checked_once_per_run(quick_run, tmp_path, monkeypatch):
     """A run checks a stage's state when its turn comes, once: rerunning the first stage does
     not make it re-read and re-verify every artefact before each later stage."""
-    import shutil
 
     out = tmp_path / "out"
     shutil.copytree(quick_run.out, out)
     m = manifest.load("quick").with_output(out)
     checked: list[str] = []
-    check = runner._stage_status
+    check = staleness.stage_status
 
     def counting(manifest, stage, *args, **kwargs):
         checked.append(stage)
         return check(manifest, stage, *args, **kwargs)
 
-    monkeypatch.setattr(runner, "_stage_status", counting)
+    monkeypatch.setattr(runner, "stage_status", counting)
     runs = runner.run(m, force={"sizing"})
     assert [r.action for r in runs] == ["ran"] + ["skipped"] * (len(m.stages) - 1)
     assert checked == list(m.stages)  # once each, in order
 
 
-# ------------------------------------------- figures drawn by the helper while the next stage runs
-class _Job:
-    """A stage job of the figure helper, finished by the test (``finish``)."""
-
-    def __init__(self, jobs: list) -> None:
-        import threading
-
-        self.done, self.files = threading.Event(), None
-        jobs.append(self)
-
-    def finish(self, files: dict | None) -> None:
-        self.files = files
-        self.done.set()
-
-    def take_back(self) -> bool:
-        return False  # the helper has it
-
-    def result(self):
-        self.done.wait(timeout=60)  # hang guard only: every test finishes its jobs
-        return self.files
-
-
-@pytest.fixture
-def helper_jobs(chain, monkeypatch):
-    """alpha's figures go to a (fake) helper job; beta gets a stage function of its own."""
-    from hydrocli import figure_helper
-
+# --------------------------------------------------------------- figures, in the stage's process
+def test_a_later_stage_failing_leaves_the_earlier_artefact_with_its_figures(chain):
     fakes, data, write = chain
-    fakes["alpha"].figures = lambda art: {}
-    jobs: list[_Job] = []
-    monkeypatch.setattr(runner, "_helper_can_make", lambda stage, mod: stage == "alpha")
-    monkeypatch.setattr(figure_helper, "submit", lambda *args: _Job(jobs))
-    return fakes, manifest.load(write(data)), jobs
-
-
-def test_the_next_stage_runs_while_the_figures_are_drawn_and_the_artefact_waits_for_them(
-    helper_jobs,
-):
-    fakes, m, jobs = helper_jobs
-    seen = {}
-    beta = fakes["beta"].run
+    m = manifest.load(write(data))
 
     def beta_run(params, ctx):
-        seen["alpha in place"] = m.artefact_path("a").exists()
-        jobs[0].finish({"f": {"png": b"drawn by the helper"}})
-        return beta(params, ctx)
-
-    fakes["beta"].run = beta_run
-    runs = runner.run(m)
-    assert [r.action for r in runs] == ["ran", "ran"]
-    assert seen == {"alpha in place": False}  # beta read alpha's artefact from its temporary file
-    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn by the helper"
-    assert artefacts.read(m.artefact_path("b"), "beta")["x"] == 1.0
-    # beta recorded the digest of the file alpha's artefact became: both are up to date
-    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
-    assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
-
-
-def test_figures_the_helper_did_not_draw_are_drawn_here(helper_jobs):
-    from matplotlib.figure import Figure
-
-    fakes, m, jobs = helper_jobs
-    fakes["alpha"].figures = lambda art: {"f": Figure(figsize=(2, 1))}
-    beta = fakes["beta"].run
-
-    def beta_run(params, ctx):
-        jobs[0].finish(None)  # the helper failed
-        return beta(params, ctx)
-
-    fakes["beta"].run = beta_run
-    runner.run(m)
-    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes()[:4] == b"\x89PNG"
-    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
-
-
-def test_an_interrupt_while_the_helper_draws_leaves_no_artefact_without_its_figures(helper_jobs):
-    from hydrocli.errors import Interrupted
-
-    fakes, m, jobs = helper_jobs
-
-    def beta_run(params, ctx):
-        raise KeyboardInterrupt
-
-    fakes["beta"].run = beta_run
-    with pytest.raises(Interrupted):
-        runner.run(m)
-    assert not m.artefact_path("a").exists() and not m.artefact_path("b").exists()
-    assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
-    outcomes = {
-        r["stage"]: r["outcome"]
-        for r in artefacts.read_json(m.output_dir / runner.RUN_RECORD)["runs"]
-    }
-    assert outcomes == {"alpha": "interrupted", "beta": "interrupted"}
-    jobs[0].finish(None)
-
-
-def test_a_later_stage_failing_leaves_the_earlier_artefact_with_its_figures(helper_jobs):
-    from hydrocli.errors import StageError
-
-    fakes, m, jobs = helper_jobs
-
-    def beta_run(params, ctx):
-        jobs[0].finish({"f": {"png": b"drawn"}})
         raise StageError("beta: went unstable")
 
     fakes["beta"].run = beta_run
     with pytest.raises(StageError):
         runner.run(m)
     assert artefacts.is_valid(m.artefact_path("a"), "alpha")
-    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn"
+    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes()[:4] == b"\x89PNG"
     assert not m.artefact_path("b").exists()
-    assert runner.status(m)[0].state == runner.UP_TO_DATE
+    assert staleness.status(m)[0].state == staleness.UP_TO_DATE
+    runs = artefacts.read_json(m.output_dir / runner.RUN_RECORD)["runs"]
+    assert [r["outcome"] for r in runs] == ["ran", "failed"]
 
 
-def test_while_the_helper_has_a_stage_waiting_the_next_stage_draws_its_own(
-    helper_jobs, monkeypatch
-):
-    from matplotlib.figure import Figure
+def test_a_forced_rerun_making_the_same_artefact_keeps_its_figures(chain):
+    """Figures are drawn when the artefact's bytes change, not on every run."""
+    fakes, data, write = chain
+    path = write(data)
+    runner.run(manifest.load(path))
+    assert (fakes["alpha"].drawn, fakes["beta"].drawn) == (1, 1)
+    figure = runner.figure_dir(manifest.load(path), "alpha") / "f.png"
+    drawn = figure.read_bytes()
+    runner.run(manifest.load(path), force=True)
+    assert (fakes["alpha"].calls, fakes["beta"].calls) == (2, 2)  # both ran again ...
+    assert (fakes["alpha"].drawn, fakes["beta"].drawn) == (1, 1)  # ... and drew nothing
+    assert figure.read_bytes() == drawn
+    figure.unlink()  # a figure missing: drawn again though the artefact is the same
+    runner.run(manifest.load(path), force={"alpha"})
+    assert fakes["alpha"].drawn == 2 and figure.is_file()
+    data["stages"]["alpha"]["gain"] = 2.0  # another artefact: its figures are drawn
+    runner.run(manifest.load(write(data)))
+    assert (fakes["alpha"].drawn, fakes["beta"].drawn) == (3, 2)
 
-    from hydrocli import figure_helper
 
-    fakes, m, jobs = helper_jobs
-    fakes["beta"].figures = lambda art: {"g": Figure(figsize=(2, 1))}
-    monkeypatch.setattr(runner, "_helper_can_make", lambda stage, mod: True)
-    monkeypatch.setattr(figure_helper, "backlog", lambda: sum(not j.done.is_set() for j in jobs))
+def test_an_interrupt_while_drawing_leaves_no_artefact_and_the_earlier_one_in_place(chain):
+    fakes, data, write = chain
+    m = manifest.load(write(data))
 
-    def result(job=None):  # the helper finishes alpha's when it is waited for
-        jobs[0].finish({"f": {"png": b"drawn by the helper"}})
-        return jobs[0].files
+    def interrupted(art):
+        raise KeyboardInterrupt
 
-    monkeypatch.setattr(_Job, "result", lambda self: result())
-    runner.run(m)
-    assert len(jobs) == 1  # alpha's went to the helper; beta's were drawn here meanwhile
-    assert (runner.figure_dir(m, "alpha") / "f.png").read_bytes() == b"drawn by the helper"
-    assert (runner.figure_dir(m, "beta") / "g.png").read_bytes()[:4] == b"\x89PNG"
-    assert [s.state for s in runner.status(m)] == [runner.UP_TO_DATE] * 2
+    fakes["beta"].figures = interrupted
+    with pytest.raises(Interrupted):
+        runner.run(m)
+    assert artefacts.is_valid(m.artefact_path("a"), "alpha")
+    assert not m.artefact_path("b").exists()
+    assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
+    assert [s.state for s in staleness.status(m)] == [staleness.UP_TO_DATE, staleness.MISSING]

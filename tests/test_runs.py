@@ -10,7 +10,7 @@ import shutil
 
 import pytest
 
-from hydrocli import artefacts, manifest, runner, runs
+from hydrocli import artefacts, manifest, runner, runs, staleness
 from hydrocli.errors import InputError
 
 
@@ -89,8 +89,8 @@ def test_from_until_in_a_new_folder_takes_inputs_from_another(quick_run, cli, tm
     )
     assert res.exit_code == 0, res.output
     m = manifest.load("quick").with_output(new)
-    states = {s.stage: s.state for s in runner.status(m)}
-    assert states["datagen"] == states["identify"] == states["tune"] == runner.UP_TO_DATE
+    states = {s.stage: s.state for s in staleness.status(m)}
+    assert states["datagen"] == states["identify"] == states["tune"] == staleness.UP_TO_DATE
     assert not (new / "bench.h5").exists()  # --until tune
     # same manifest, inputs and code: the same bytes as the run they came from
     for name in ("datagen.h5", "identify.h5", "tune.h5"):

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, runner, sourcecode, stages
+from hydrocli import __version__, artefacts, runner, sourcecode, stages, staleness
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
 from hydrocli.report import claims
@@ -39,7 +39,7 @@ class StageSection:
     summary : str
         One line on what the stage does.
     state, reason : str
-        Its :func:`hydrocli.runner.status` and why.
+        Its :func:`hydrocli.staleness.status` and why.
     artefact, digest : str, optional
         Its artefact path and SHA-256.
     provenance : dict, optional
@@ -156,7 +156,7 @@ def collect(manifest: Manifest) -> Report:
     -------
     Report
     """
-    states = {s.stage: s for s in runner.status(manifest)}
+    states = {s.stage: s for s in staleness.status(manifest)}
     names = list(stages.ORDER) + [n for n in manifest.stages if n not in stages.ORDER]
     sections = [_section(manifest, name, states.get(name)) for name in names]
     return Report(
@@ -203,7 +203,7 @@ def environment() -> dict[str, str]:
     return {"python": platform.python_version(), **sourcecode.library_versions()}
 
 
-def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> StageSection:
+def _section(manifest: Manifest, name: str, st: staleness.StageStatus | None) -> StageSection:
     spec = spec_for(name)
     summary = _summary(name)
     with_paper = manifest.model.reference == "paper"
@@ -227,7 +227,7 @@ def _section(manifest: Manifest, name: str, st: runner.StageStatus | None) -> St
             st.reason,
             artefact=_rel(st.artefact, manifest.output_dir),
         )
-        if st.state in (runner.UP_TO_DATE, runner.STALE):
+        if st.state in (staleness.UP_TO_DATE, staleness.STALE):
             _fill(sec, manifest, st.artefact)
     ran = sec.ran
     paper_rows = spec.paper if with_paper else ()
@@ -256,7 +256,7 @@ def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:
     try:
         art = artefacts.read(path, sec.name)
     except ArtefactError as exc:
-        sec.state, sec.reason = runner.INVALID, exc.message
+        sec.state, sec.reason = staleness.INVALID, exc.message
         return
     sec.results = art.results
     sec.provenance = art.provenance

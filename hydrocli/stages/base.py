@@ -73,8 +73,6 @@ class Stage:
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
-    external_files : callable, optional
-        ``external_files(params) -> [path]``: files it imports, whose content makes it stale.
     """
 
     name: str
@@ -86,7 +84,6 @@ class Stage:
     result_keys: Mapping[str, ResultKey]
     records: bool = False
     drives_target: bool = False
-    external_files: Callable[[Any], list[str]] | None = None
 
     @property
     def module(self) -> str:

@@ -251,6 +251,10 @@ class Params(StageConfig):
 
     model_config = {**StageConfig.model_config, "populate_by_name": True}
 
+    def external_files(self) -> list[str]:
+        """The imported recording's path, or none when the record is simulated."""
+        return [self.import_.file] if self.import_ is not None else []
+
     @model_validator(mode="after")
     def _consistent(self) -> Params:
         if self.import_ is not None:

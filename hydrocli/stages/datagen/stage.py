@@ -70,32 +70,12 @@ __all__ = [
     "ImportUnits",
     "ImportSpec",
     "Params",
-    "external_files",
     "run",
     "decimation",
     "figures",
     "summary_markdown",
     "Checks",
 ]
-
-
-def external_files(params: Params) -> list[str]:
-    """Files outside the output folder this stage reads (relative to the manifest's folder).
-
-    A runner should add their digests to the up-to-date check, so that editing the recording
-    reruns the stage (``results["sha256"]`` records the digest of the file that was used).
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-
-    Returns
-    -------
-    list of str
-        The imported recording's path, or an empty list when the record is simulated.
-    """
-    return [params.import_.file] if params.import_ is not None else []
 
 
 # --------------------------------------------------------------------------- run
@@ -433,5 +413,4 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
-    external_files=external_files,
 )
