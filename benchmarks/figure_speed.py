@@ -1,20 +1,13 @@
 """How long the paper run's figures take: built and drawn (every PNG, the zoomable SVGs).
 
-    python benchmarks/figure_speed.py                  # ~1-2 min on 2 cores
+    python benchmarks/figure_speed.py                  # ~1 min on 2 cores
     python benchmarks/figure_speed.py --tree /work/wt/old --repeat 5
 
 Each measurement is a fresh process that reads a forced paper run's artefacts (made first,
-in a temporary folder), then builds and draws all its figures as the runner does:
-
-* ``alone``: in that process only (``figure_helper.ENABLED = False``);
-* ``helper``: with :mod:`hydrocli.figure_helper`'s helper process, started and ready first
-  (the runner starts it while a stage computes), whatever the load average;
-* ``--tree PATH``: also ``alone`` with another checkout's code (an older commit's worktree),
-  for a before/after on the same artefacts.
-
-Modes alternate, so a change of the machine's load hits them alike; the table gives the
-median wall time and this process's CPU time (the helper's own CPU beside it), and the
-load average.
+in a temporary folder), then builds and draws all its figures as the runner does; with
+``--tree PATH`` also with another checkout's code (an older commit's worktree), for a
+before/after on the same artefacts.  Trees alternate, so a change of the machine's load hits
+them alike; the table gives the median wall and CPU time, and the load average.
 """
 
 from __future__ import annotations
@@ -30,50 +23,33 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 DRAW = r"""
-import os, sys, time
+import sys, time
 from pathlib import Path
-from hydrocli import artefacts, stages
+from hydrocli import artefacts
 from hydrocli.stages.plotting import ZOOMABLE
-out, mode = Path(sys.argv[1]), sys.argv[2]
-names = ("sizing", "pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
-arts = {st: (stages.module(st), artefacts.read(out / f"{st}.h5", st)) for st in names}
+from hydrocli.stages.registry import STAGES
+out = Path(sys.argv[1])
+arts = {st: artefacts.read(out / f"{st}.h5", st) for st in STAGES}
 import matplotlib.figure  # noqa: F401 - loaded before the clock starts, as in a run
-helper = None
-if mode == "helper":
-    from hydrocli import figure_helper
-    figure_helper.idle_core = lambda: True
-    figure_helper.start()
-    helper = figure_helper._HELPERS[0]
-    while not helper.ready():
-        time.sleep(0.01)
-def helper_cpu():
-    if helper is None:
-        return 0.0
-    f = open(f"/proc/{helper.proc.pid}/stat").read().split()
-    return (int(f[13]) + int(f[14])) / os.sysconf("SC_CLK_TCK")
-h, c, t = helper_cpu(), time.process_time(), time.perf_counter()
-for st, (mod, art) in arts.items():
-    figs = mod.figures(art)
-    wanted = {n: ("png",) + (("svg",) if n in ZOOMABLE.get(st, ()) else ()) for n in figs}
-    if mode == "helper":
-        figure_helper.render(figs, wanted)
-    else:  # the plain loop (works on older code too)
-        for n, f in figs.items():
-            for fmt in wanted[n]:
-                artefacts.figure_bytes(f, fmt, salt=n)
-print(time.perf_counter() - t, time.process_time() - c, helper_cpu() - h)
+c, t = time.process_time(), time.perf_counter()
+for st, art in arts.items():
+    figs = STAGES[st].figures(art)
+    for n, f in figs.items():
+        for fmt in ("png",) + (("svg",) if n in ZOOMABLE.get(st, ()) else ()):
+            artefacts.figure_bytes(f, fmt, salt=n)
+print(time.perf_counter() - t, time.process_time() - c)
 """
 
 
-def measure(tree: Path, out: Path, mode: str) -> tuple[float, float, float]:
-    """(wall, main CPU, helper CPU) [s] of drawing every figure once, in a fresh process."""
+def measure(tree: Path, out: Path) -> tuple[float, float]:
+    """(wall, CPU) [s] of drawing every figure once, in a fresh process with ``tree``'s code."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     res = subprocess.run(
-        [sys.executable, "-c", DRAW, str(out), mode],
+        [sys.executable, "-c", DRAW, str(out)],
         env=env, cwd=tree, check=True, capture_output=True, text=True,
     )  # fmt: skip
-    wall, cpu, helper = (float(v) for v in res.stdout.split())
-    return wall, cpu, helper
+    wall, cpu = (float(v) for v in res.stdout.split())
+    return wall, cpu
 
 
 def main() -> None:
@@ -81,9 +57,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--tree", type=Path, help="another checkout, measured 'alone' too")
     args = ap.parse_args()
-    runs = [("alone", ROOT, "alone"), ("helper", ROOT, "helper")]
+    runs = [("this tree", ROOT)]
     if args.tree:
-        runs.insert(0, (f"alone, {args.tree}", args.tree.resolve(), "alone"))
+        runs.insert(0, (str(args.tree), args.tree.resolve()))
     loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
@@ -91,16 +67,16 @@ def main() -> None:
             [sys.executable, "-m", "hydrocli", "run-all", "paper", "--force", "-q", "-o", str(out)],
             env={**os.environ, "PYTHONPATH": str(ROOT)}, cwd=ROOT, check=True,
         )  # fmt: skip
-        rows: dict[str, list[tuple[float, float, float]]] = {name: [] for name, _, _ in runs}
+        rows: dict[str, list[tuple[float, float]]] = {name: [] for name, _ in runs}
         for r in range(args.repeat):
-            for name, tree, mode in runs if r % 2 == 0 else runs[::-1]:
-                rows[name].append(measure(tree, out, mode))
+            for name, tree in runs if r % 2 == 0 else runs[::-1]:
+                rows[name].append(measure(tree, out))
                 loads.append(os.getloadavg()[0])
-    print("| figures drawn | wall [s] | this process CPU [s] | helper CPU [s] |")
-    print("|---|---:|---:|---:|")
+    print("| figures drawn by | wall [s] | CPU [s] |")
+    print("|---|---:|---:|")
     for name, values in rows.items():
-        wall, cpu, helper = (statistics.median(v[i] for v in values) for i in range(3))
-        print(f"| {name} | {wall:.2f} | {cpu:.2f} | {helper:.2f} |")
+        wall, cpu = (statistics.median(v[i] for v in values) for i in range(2))
+        print(f"| {name} | {wall:.2f} | {cpu:.2f} |")
     print(f"\nload average (1 min) {min(loads):.2f}-{max(loads):.2f}; median of {args.repeat}")
 
 

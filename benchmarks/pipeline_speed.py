@@ -14,15 +14,13 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
   readable references as the peer: the draws' step metrics, grid margins and ZOH
   discretisation, and one evaluation of the optimiser's cost;
 * ``python -X importtime -c "import hydrocli.cli"`` (self-reported total) and the wall time of
-  the bare interpreter, that import, ``hydrocli --help``, ``status`` (with an empty digest
-  cache, and with the cache of an earlier check), ``validate`` and a no-op ``run-all``, each
-  with its CPU time (user + system: it moves less with the load), bytecode cached as for an
+  the bare interpreter, that import, ``hydrocli --help``, ``status`` (every artefact opened
+  and verified, every source file hashed), ``validate`` and a no-op ``run-all``, each with
+  its CPU time (user + system: it moves less with the load), bytecode cached as for an
   installed CLI;
-* a forced ``run-all``: total wall and CPU time and each stage's own time (its ``--json``
-  output: its figures included when they are drawn in the run's own process, not when the
-  helper process draws them beside the next stages); the same with the figure helper off
-  (``HYDROCLI_FIGURE_HELPER=never``: every figure drawn in the run's process, in turn) and
-  on whatever the load (``always``: each stage's figures drawn beside the next stages).
+* a forced ``run-all`` into an empty output folder (every figure drawn) and over its own
+  output (the same artefacts: their figures are kept): total wall and CPU time and each
+  stage's own time (its ``--json`` output, figures included).
 
 The load average is printed before and after: on a shared machine the numbers move with it.
 """
@@ -50,13 +48,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 #: The children run as an installed CLI does: bytecode cached (pip compiles it; a
 #: PYTHONDONTWRITEBYTECODE environment would recompile hydrocli's modules on every start),
-#: in a folder of the run's own, and with a digest cache (hydrocli.state) of the run's own.
+#: in a folder of the run's own.
 _TMP = tempfile.mkdtemp(prefix="pipeline_speed-")
 ENV = {
     **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
     "PYTHONPATH": str(ROOT),
     "PYTHONPYCACHEPREFIX": str(Path(_TMP) / "pycache"),
-    "HYDROCLI_STATE": str(Path(_TMP) / "state.sqlite"),
 }
 
 
@@ -71,28 +68,18 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def wall(cmd: list[str], repeat: int, cold: bool = False) -> tuple[float, float]:
+def wall(cmd: list[str], repeat: int) -> tuple[float, float]:
     """Median wall time and median CPU time of a command [s] (it must succeed).
 
-    The CPU time moves less with the machine's load than the wall time does.  ``cold``: each
-    run with an empty digest cache (every artefact opened and hashed).
+    The CPU time moves less with the machine's load than the wall time does.
     """
     times, cpu = [], []
-    for i in range(repeat):
-        env = {**ENV, "HYDROCLI_STATE": f"{_TMP}/cold-{i}.sqlite"} if cold else ENV
+    for _ in range(repeat):
         c, t = children_cpu(), time.perf_counter()
-        subprocess.run(cmd, env=env, cwd=ROOT, check=True, capture_output=True)
+        subprocess.run(cmd, env=ENV, cwd=ROOT, check=True, capture_output=True)
         times.append(time.perf_counter() - t)
         cpu.append(children_cpu() - c)
     return statistics.median(times), statistics.median(cpu)
-
-
-def settle() -> None:
-    """Wait until the newest file of the run is older than the digest cache's racy window
-    (a file changed so recently is not cached: :data:`hydrocli.state.RACY_SECONDS`)."""
-    from hydrocli import state
-
-    time.sleep(state.RACY_SECONDS + 0.1)
 
 
 def import_time_self() -> float:
@@ -103,19 +90,18 @@ def import_time_self() -> float:
     return int(re.split(r"\s*\|\s*", rows[-1])[1]) / 1e6
 
 
-def forced_run(
-    manifest: str, out: Path, helper: str = "auto"
-) -> tuple[float, float, dict[str, float]]:
+def forced_run(manifest: str, out: Path, fresh: bool = True) -> tuple[float, float, dict]:
     """Wall and CPU time of a forced ``run-all`` [s], and each stage's own wall time.
 
-    ``helper``: ``$HYDROCLI_FIGURE_HELPER`` (``auto``, ``never``, ``always``).
+    ``fresh``: into an empty folder (every figure drawn), else over the folder's artefacts.
     """
     hydro = [sys.executable, "-m", "hydrocli"]
-    env = {**ENV, "HYDROCLI_FIGURE_HELPER": helper}
+    if fresh:
+        shutil.rmtree(out, ignore_errors=True)
     c, t = children_cpu(), time.perf_counter()
     res = subprocess.run(
         [*hydro, "run-all", manifest, "--force", "--json", "--output", str(out)],
-        env=env, cwd=ROOT, check=True, capture_output=True, text=True,
+        env=ENV, cwd=ROOT, check=True, capture_output=True, text=True,
     )  # fmt: skip
     total = time.perf_counter() - t
     stages = {s["stage"]: s["seconds"] for s in json.loads(res.stdout)["stages"]}
@@ -319,23 +305,19 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
         forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
-        modes = ("auto", "never", "always")
-        runs: dict[str, list] = {h: [] for h in modes}
+        runs: dict[bool, list] = {True: [], False: []}
         for _ in range(args.repeat):  # interleaved: a change of the load hits them alike
-            for h in modes:
-                runs[h].append(forced_run(args.manifest, out, h))
-        forced = runs["auto"]
+            for fresh in runs:
+                runs[fresh].append(forced_run(args.manifest, out, fresh))
+        forced = runs[True]
         total = statistics.median(f[0] for f in forced)
         total_cpu = statistics.median(f[1] for f in forced)
         stage_s = {k: statistics.median(f[2][k] for f in forced) for k in forced[0][2]}
-        by_mode = {
-            h: (statistics.median(f[0] for f in runs[h]), statistics.median(f[1] for f in runs[h]))
-            for h in modes[1:]
-        }
+        over = (
+            statistics.median(f[0] for f in runs[False]),
+            statistics.median(f[1] for f in runs[False]),
+        )
         m = [args.manifest, "--output", str(out)]
-        settle()
-        cold = wall([*hydro, "status", *m], args.repeat, cold=True)
-        subprocess.run([*hydro, "status", *m], env=ENV, check=True, capture_output=True)
         cli = {
             "python -X importtime -c 'import hydrocli.cli' (self-reported)": (
                 import_time_self(),
@@ -348,7 +330,6 @@ def main() -> None:
                 [sys.executable, "-c", "import hydrocli.cli"], args.repeat
             ),
             "hydrocli --help": wall([*hydro, "--help"], args.repeat),
-            "hydrocli status (digest cache empty: every artefact read)": cold,
             "hydrocli status": wall([*hydro, "status", *m], args.repeat),
             "hydrocli validate": wall([*hydro, "validate", args.manifest], args.repeat),
             "hydrocli run-all (everything up to date)": wall([*hydro, "run-all", *m], args.repeat),
@@ -375,10 +356,9 @@ def main() -> None:
     print(
         f"| `hydrocli run-all --force` ({args.manifest}), total | {total:.2f} | {total_cpu:.2f} |"
     )
-    for h, (s, c) in by_mode.items():
-        print(f"| the same, `HYDROCLI_FIGURE_HELPER={h}` | {s:.2f} | {c:.2f} |")
+    print(f"| the same over its own output (figures kept) | {over[0]:.2f} | {over[1]:.2f} |")
     for stage, s in stage_s.items():
-        print(f"| stage {stage} (forced; its figures unless the helper drew them) | {s:.2f} | |")
+        print(f"| stage {stage} (forced, into an empty folder; figures included) | {s:.2f} | |")
     print()
     print(f"load average after: {load()}; median of {args.repeat} runs")
     shutil.rmtree(_TMP, ignore_errors=True)

@@ -46,7 +46,7 @@ def library_versions() -> dict[str, str]:
     Returns
     -------
     dict of str to str
-        Distribution name -> version string.
+        Distribution name -> version string, sorted by name.
     """
     out: dict[str, str] = {}
     for dist in LIBRARIES:
@@ -54,7 +54,7 @@ def library_versions() -> dict[str, str]:
             out[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:
             continue
-    return out
+    return dict(sorted(out.items()))
 
 
 def _modules() -> dict[str, Path]:
