@@ -10,6 +10,10 @@ value from the user); :class:`LockError` and :class:`EnvironmentFailure` are :cl
 (a damaged or foreign file's *content*) and :class:`DAQError` (which also covers a tripped
 interlock: the bench working as designed) are not ``OSError`` s: a caller retrying I/O on
 ``OSError`` must not retry on a corrupt artefact or swallow a force-limit trip.
+
+A problem that does not stop a stage (a parameter the data cannot determine, a fit that fell
+back to its start) is a :class:`HydroWarning`, emitted with ``warnings.warn(message,
+HydroWarning)``; the runner collects them into the artefact's ``results["warnings"]``.
 """
 
 from __future__ import annotations
@@ -69,6 +73,7 @@ __all__ = [
     "DAQError",
     "Interrupted",
     "EnvironmentFailure",
+    "HydroWarning",
 ]
 
 
@@ -154,3 +159,12 @@ class EnvironmentFailure(HydroError, OSError):
     an :class:`OSError`."""
 
     exit_code = EXIT_ENVIRONMENT
+
+
+class HydroWarning(UserWarning):
+    """A problem that weakens a stage's result without stopping it (one line, for a person).
+
+    Stages emit it with ``warnings.warn(message, HydroWarning)``;
+    :meth:`hydrocli.stages.base.Stage.execute` collects the messages, in order, into
+    ``results["warnings"]`` (the artefact keeps them; the summary and the report list them).
+    """

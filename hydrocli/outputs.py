@@ -14,6 +14,7 @@ docs/architecture.md.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from hydrocli.errors import HydroWarning
 from hydrocli.manifest import Bench, ControllerConfig
 
 __all__ = [
@@ -36,6 +38,7 @@ __all__ = [
     "Task",
     "check",
     "checks_failed",
+    "collect_warnings",
     "null_progress",
 ]
 
@@ -140,6 +143,29 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
     list of str
     """
     return [c["name"] for c in checks if not c["passed"]]
+
+
+@contextmanager
+def collect_warnings() -> Iterator[list[str]]:
+    """Collect the :class:`~hydrocli.errors.HydroWarning` messages emitted in the block.
+
+    Every one is kept, in the order emitted (also a repeated message); any other warning is
+    passed on, after the block, as if it had not been caught.
+
+    Yields
+    ------
+    list of str
+        Filled with the messages when the block ends.
+    """
+    found: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", HydroWarning)
+        yield found
+    for w in caught:
+        if issubclass(w.category, HydroWarning):
+            found.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
 # --------------------------------------------------------------------------- progress

@@ -439,7 +439,7 @@ def _run_stage(
         # the runner opens what the stage reads (recordings) and builds what it drives (the
         # bench target, the recording sink, the executor): the stage itself stays pure
         ctx = stage_context(manifest, stage, st, inputs, options, reporter.progress)
-        output = st.run(cfg, ctx)
+        output = st.execute(cfg, ctx)  # its HydroWarnings in results['warnings']
         if st.records:  # a real bench's result is never overwritten
             artefacts.keep_real_bench_artefact(out_path, str(output.results.get("target")))
         if ctx.operating_point is not None:  # which operating point it ran at, and why

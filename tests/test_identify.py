@@ -55,7 +55,7 @@ def params(**kw):
 
 @pytest.fixture(scope="module")
 def result(record):
-    return identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+    return identify.STAGE.execute(params(parameters=["K_q", "omega_r"]), ctx(record))
 
 
 def test_nonlinear_plant_validation_fit(result):
@@ -104,7 +104,7 @@ def test_closed_loop_fit_reported_beside(result):
 
 
 def test_reproducible(record, result):
-    again = identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+    again = identify.STAGE.execute(params(parameters=["K_q", "omega_r"]), ctx(record))
     assert again.results == result.results
     for k, d in result.datasets.items():
         np.testing.assert_array_equal(d.data, again.datasets[k].data)
@@ -118,7 +118,7 @@ def test_residual_analysis_reported(result):
 
 def test_pure_gain_valve_is_eq13(record):
     """valve_time_constant 0 with the default plain TF (2/4) used to crash in zip()."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], valve_time_constant="0 s", closed_loop_fit=False),
         ctx(record),
     )
@@ -133,7 +133,7 @@ def test_pure_gain_valve_is_eq13(record):
 
 
 def test_manifest_parameters_win_over_orthogonal(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q"], plain_tf=None),
         ctx(record, orthogonal=FakeOrthogonal(["omega_h", "xi_h"])),
     )
@@ -141,7 +141,7 @@ def test_manifest_parameters_win_over_orthogonal(record):
 
 
 def test_orthogonal_selection_confounded_gain_dropped(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "K_q", "K_ce"]))
     )
     assert out.results["free"] == ["omega_r", "K_q"]
@@ -151,13 +151,13 @@ def test_orthogonal_selection_confounded_gain_dropped(record):
 
 def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
     """omega_h, xi_h leave the static gain at nominal: K_q (gain_parameter) is freed too."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"]))
     )
     assert out.results["free"] == ["omega_r", "xi_h", "K_q"]
     assert any("K_q is freed" in w for w in out.results["warnings"])
     # a selection without the slow pole gets it as well (it sets the gain with K_q)
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None, confounded="warn"),
         ctx(record, orthogonal=FakeOrthogonal(["xi_h"])),
     )
@@ -171,7 +171,7 @@ def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
 def test_static_gain_check_not_evaluable_without_a_gain_parameter(record):
     """No free parameter moves the gain: the check is not listed (it would pass trivially at
     the nominal gain) and the results, summary say why."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None, gain_parameter=None, confounded="warn"),
         ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"])),
     )
@@ -189,7 +189,7 @@ def test_static_gain_check_not_evaluable_without_a_gain_parameter(record):
 
 def test_no_parameters_is_an_error(record):
     with pytest.raises(InputError, match="no parameters to identify"):
-        identify.run(params(), ctx(record))
+        identify.STAGE.execute(params(), ctx(record))
     with pytest.raises(ValueError, match="at most one"):
         params(parameters=["K_q", "K_sv"])
     with pytest.raises(ValueError, match="unknown parameter"):
@@ -197,7 +197,7 @@ def test_no_parameters_is_an_error(record):
 
 
 def test_non_convergence_reported_not_success(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None), ctx(record)
     )
     r = out.results
@@ -205,7 +205,7 @@ def test_non_convergence_reported_not_success(record):
     assert r["model_source"] == "svf_ls"
     assert any("did not converge" in w for w in r["warnings"])
     with pytest.raises(StageError, match="did not converge"):
-        identify.run(
+        identify.STAGE.execute(
             params(
                 parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None, require_convergence=True
             ),
@@ -237,7 +237,7 @@ def test_imported_linear_record_recovers_its_parameters():
 
     true = json.loads((DATA / "recording.json").read_text())  # the generating model
     fixed = {k: v for k, v in true.items() if k not in ("K_q", "omega_r")}
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed, valve_time_constant=0.0),
         ctx(Art()),
     )  # generated without lag
@@ -285,7 +285,7 @@ def _short_open_loop_record():
 
 
 def _identify_short(**keys):
-    return identify.run(
+    return identify.STAGE.execute(
         params(
             parameters=["K_q", "omega_r"],
             plain_tf=None,

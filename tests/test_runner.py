@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -13,9 +14,10 @@ from pydantic import Field
 
 from hydrocli import artefacts, manifest, runner, stages, staleness
 from hydrocli.artefacts import OutputLock
-from hydrocli.errors import Interrupted, StageError
+from hydrocli.errors import HydroWarning, Interrupted, StageError
 from hydrocli.manifest import StageConfig
 from hydrocli.outputs import Dataset, StageOutput
+from hydrocli.stages.base import Stage
 from hydrocli.stages.registry import STAGES
 from tests.conftest import load_builtin
 
@@ -139,6 +141,8 @@ class _Fake:
 
     def summary(self, art):
         return f"# {self.name}\n"
+
+    execute = Stage.execute
 
 
 @pytest.fixture
@@ -335,3 +339,25 @@ def test_an_interrupt_while_drawing_leaves_no_artefact_and_the_earlier_one_in_pl
     assert not m.artefact_path("b").exists()
     assert not list(m.output_dir.rglob(artefacts.TMP_GLOB))
     assert [s.state for s in staleness.status(m)] == [staleness.UP_TO_DATE, staleness.MISSING]
+
+
+# ------------------------------------------------------------------------ non-fatal problems
+def test_a_stage_s_hydro_warnings_land_in_its_results_in_order_and_others_pass_on(chain):
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+    alpha = fakes["alpha"].run
+
+    def warning_run(params, ctx):
+        warnings.warn("the record is short", HydroWarning, stacklevel=1)
+        warnings.warn("numpy says so", RuntimeWarning, stacklevel=1)
+        warnings.warn("the record is short", HydroWarning, stacklevel=1)  # kept twice
+        warnings.warn("a fit fell back", HydroWarning, stacklevel=1)
+        return alpha(params, ctx)
+
+    fakes["alpha"].run = warning_run
+    with pytest.warns(RuntimeWarning, match="numpy says so"):
+        runs = runner.run(m)
+    want = ["the record is short", "the record is short", "a fit fell back"]
+    assert runs[0].results["warnings"] == want
+    assert artefacts.read(m.artefact_path("a"), "alpha").results["warnings"] == want
+    assert "warnings" not in artefacts.read(m.artefact_path("b"), "beta").results  # none

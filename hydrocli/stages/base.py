@@ -20,6 +20,7 @@ from hydrocli.outputs import (
     StageOutput,
     Target,
     Task,
+    collect_warnings,
     null_progress,
 )
 
@@ -89,6 +90,29 @@ class Stage:
     def module(self) -> str:
         """The module whose import closure is the stage's code (its staleness)."""
         return f"hydrocli.stages.{self.name}.stage"
+
+    def execute(self, params: Any, ctx: StageContext) -> StageOutput:
+        """:attr:`run`, with the :class:`~hydrocli.errors.HydroWarning` s it emits put in
+        ``results["warnings"]`` (after any the stage put there itself), as the runner calls it.
+
+        The key is written when the stage declares it in :attr:`result_keys` or warned.
+
+        Parameters
+        ----------
+        params : StageConfig
+            The stage's validated manifest keys.
+        ctx : StageContext
+            What the runner hands it.
+
+        Returns
+        -------
+        StageOutput
+        """
+        with collect_warnings() as found:
+            output = self.run(params, ctx)
+        if found or "warnings" in self.result_keys:
+            output.results["warnings"] = [*output.results.get("warnings", []), *found]
+        return output
 
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
         """The keys of ``results`` that :attr:`result_keys` does not list (sorted)."""

@@ -27,12 +27,13 @@ converge, the SVF model, with a warning -- an error under ``require_convergence`
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from hydrocli.errors import InputError, StageError
+from hydrocli.errors import HydroWarning, InputError, StageError
 from hydrocli.ident.estimate import Estimate
 from hydrocli.ident.evaluate import Window, fit_table, simulate_window
 from hydrocli.ident.fit import residual_analysis
@@ -40,7 +41,7 @@ from hydrocli.ident.model import PlainTF, Structured
 from hydrocli.ident.oe import OutputErrorNLS
 from hydrocli.ident.preprocess import prepare
 from hydrocli.ident.svf import SVFLeastSquares
-from hydrocli.outputs import check, checks_failed
+from hydrocli.outputs import check, checks_failed, collect_warnings
 from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import GAIN_PARAMETERS
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
@@ -96,7 +97,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     """
 
     rec = _record(ctx)
-    free, source, warnings = _free_parameters(params, ctx)
+    free, source = _free_parameters(params, ctx)
     nominal = from_physical(plant_params(ctx.bench, ctx.inputs)).with_(**params.fixed)
     tau_v = (
         ctx.bench.valve.time_constant
@@ -104,9 +105,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         else params.valve_time_constant
     )
     prep = _prepare(params, rec.t, rec.u, rec.y)
-    structure, fits, confounded = _fit_unconfounded(
-        nominal, free, tau_v, params, rec, prep, warnings
-    )
+    structure, fits, confounded = _fit_unconfounded(nominal, free, tau_v, params, rec, prep)
     free = list(structure.free)
     windows = _windows(rec, prep, params)
     table = fit_table(_models(structure, fits), windows)
@@ -118,9 +117,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             "model misses dynamics or nonlinearity, and the standard errors, which assume white "
             "residuals, understate the real uncertainty"
         )
-    _collinearity(fits.pre["oe"], warnings, params.checks.max_parameter_correlation)
-    _plain_uncertainty(fits.plain, params, warnings)
-    _nominal_note(table, params, warnings)
+    _collinearity(fits.pre["oe"], params.checks.max_parameter_correlation)
+    _plain_uncertainty(fits.plain, params)
+    _nominal_note(table, params)
     a = audit.audit(fits, structure, prep, rec.dg, ctx)
     ds |= a.datasets
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
@@ -152,9 +151,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "checks": checks,
         "checks_failed": checks_failed(checks),
         "checks_not_evaluated": not_evaluated,
-        "warnings": warnings,
     }
-    closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF, warnings)
+    closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF)
     if closed is not None:
         results["closed_loop"] = closed
     return StageOutput(ds, results)
@@ -244,34 +242,40 @@ def _fit_unconfounded(
     params: Params,
     rec: Record,
     prep,
-    warnings: list[str],
 ) -> tuple[Structured, Fits, list[dict]]:
     """Fit; while two free parameters are confounded (``confounded: fix``), fix one and refit.
 
     Of the most correlated pair the later-listed parameter is fixed at its nominal value (the
     orthogonal ranking and a manifest list name the more important one first); the fit is
-    repeated with the others until no pair exceeds ``checks.max_parameter_correlation``.
+    repeated with the others until no pair exceeds ``checks.max_parameter_correlation``;
+    only the kept fit's warnings are emitted.
     """
 
     limit = params.checks.max_parameter_correlation
     confounded: list[dict] = []
-    before = list(warnings)  # the warnings of a discarded fit are dropped with it
     while True:
         structure = Structured(nominal, tuple(free), tau_v)
-        warnings[:] = before
-        fits = _fit_all(structure, params, rec, prep, warnings)
+        with collect_warnings() as found:  # a discarded fit's warnings are dropped with it
+            fits = _fit_all(structure, params, rec, prep)
         pair = _most_correlated(fits.pre["oe"], limit)
         if pair is None or params.confounded != "fix" or len(free) < 2:
+            for message in found:
+                _warn(message)
             return structure, fits, confounded
         (a, b), corr = pair
         value = float(getattr(nominal, b))
         confounded.append({"pair": [a, b], "correlation": corr, "fixed": b, "value": value})
-        before.append(
+        _warn(
             f"{a} and {b} are confounded on this record (correlation {corr:+.4f}, above "
             f"{limit:g}): the data determine only their combination, so {b} is fixed at its "
             f"nominal {value:.4g} and the fit repeated with {[n for n in free if n != b]}"
         )
         free = [n for n in free if n != b]
+
+
+def _warn(message: str) -> None:
+    """Emit a :class:`~hydrocli.errors.HydroWarning` (the runner files it in the results)."""
+    warnings.warn(message, HydroWarning, stacklevel=3)
 
 
 def _most_correlated(e: Estimate, limit: float) -> tuple[tuple[str, str], float] | None:
@@ -290,12 +294,13 @@ def _most_correlated(e: Estimate, limit: float) -> tuple[tuple[str, str], float]
     return best
 
 
-def _fit_all(structure, params: Params, rec: Record, prep, warnings: list[str]) -> Fits:
+def _fit_all(structure, params: Params, rec: Record, prep) -> Fits:
+    """The raw and preprocessed fits, the model chosen from them, and the plain TF."""
     full = slice(0, rec.t.size)
-    raw = _identify(structure, params, rec.u, rec.y, rec.dt, full, warnings, "raw")
-    pre = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "")
-    final, model_source = _choose(pre, params, warnings)
-    plain = _plain(params, prep, structure.num_den(pre["oe"].values), warnings)
+    raw = _identify(structure, params, rec.u, rec.y, rec.dt, full, "raw")
+    pre = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, "")
+    final, model_source = _choose(pre, params)
+    plain = _plain(params, prep, structure.num_den(pre["oe"].values))
     num, den = final.num_den()
     return Fits(raw, pre, plain, final, model_source, (num, structure.valve_factor(den)))
 
@@ -486,7 +491,7 @@ def _checks(
     return out, not_evaluated
 
 
-def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) -> None:
+def _plain_uncertainty(plain: dict | None, params: Params) -> None:
     """Say so when the plain TF's coefficients are not determined by the data."""
 
     if plain is None:
@@ -496,7 +501,7 @@ def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) 
         rel = e.std_error / np.abs(e.values)
     worst = float(np.nanmax(rel)) if np.any(np.isfinite(rel)) else float("inf")
     if not worst <= params.checks.max_relative_std_error:
-        warnings.append(
+        _warn(
             f"plain TF {params.plain_tf.nb}/{params.plain_tf.na}: relative standard errors "  # type: ignore[union-attr]
             f"up to {100 * worst:.3g} % (> {100 * params.checks.max_relative_std_error:g} %): "
             "these data do not determine its coefficients (over-parametrised); compare its "
@@ -504,11 +509,11 @@ def _plain_uncertainty(plain: dict | None, params: Params, warnings: list[str]) 
         )
 
 
-def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
+def _nominal_note(table: dict, params: Params) -> None:
     """Explain a nominal model that fits worse than the record's mean (fit < 0 %)."""
     fit = (table.get("nominal", {}).get("raw_full") or {}).get(params.initial)
     if fit is not None and fit < 0:
-        warnings.append(
+        _warn(
             f"the nominal model (the bench's cylinder TF linearised at zero load) fits {fit:.0f} % "
             "on the raw record, worse than the record's mean: simulated open loop from u, its "
             "slow leakage pole integrates every input offset the linearisation does not "
@@ -517,12 +522,11 @@ def _nominal_note(table: dict, params: Params, warnings: list[str]) -> None:
         )
 
 
-def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str, list[str]]:
+def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str]:
     """Manifest ``parameters`` win; else the orthogonal selection; else an error."""
 
-    warnings: list[str] = []
     if params.parameters is not None:
-        return list(params.parameters), "manifest", warnings
+        return list(params.parameters), "manifest"
     orth = ctx.inputs.get("orthogonal")
     if orth is None:
         raise InputError(
@@ -534,9 +538,9 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
     free: list[str] = []
     for n in selected:
         if n not in fields:
-            warnings.append(f"orthogonal selection {n!r} is not a model parameter: skipped")
+            _warn(f"orthogonal selection {n!r} is not a model parameter: skipped")
         elif n in GAIN_PARAMETERS and any(f in GAIN_PARAMETERS for f in free):
-            warnings.append(f"{n} is confounded with {free} through the gain: kept at nominal")
+            _warn(f"{n} is confounded with {free} through the gain: kept at nominal")
         else:
             free.append(n)
     if not free:
@@ -547,20 +551,20 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
     gain = params.gain_parameter
     if gain is not None and not any(f in GAIN_PARAMETERS for f in free):
         free.append(gain)
-        warnings.append(
+        _warn(
             f"the orthogonal selection {free[:-1]} has no parameter that moves the static "
             f"gain: {gain} is freed beside it (stages.identify.gain_parameter)"
         )
     if params.slow_pole and "omega_r" not in free:
         free.append("omega_r")
-        warnings.append(
+        _warn(
             f"the orthogonal selection {selected} leaves out the slow pole omega_r, which sets "
             "the static gain with the gain parameter: it is freed too (stages.identify.slow_pole)"
         )
-    return free, "orthogonal", warnings
+    return free, "orthogonal"
 
 
-def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[str, Any]:
+def _identify(structure, params, u, y, dt, est: slice, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
 
     try:
@@ -573,11 +577,11 @@ def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[st
     theta0 = e_svf.values if (params.start == "svf" and usable) else structure.theta0
     start = "svf" if (params.start == "svf" and usable) else "nominal"
     if params.start == "svf" and not usable:
-        warnings.append(f"{tag or 'preprocessed'}: SVF estimate not physical; OE from nominal")
+        _warn(f"{tag or 'preprocessed'}: SVF estimate not physical; OE from nominal")
     oe = OutputErrorNLS(structure, params.initial, params.max_nfev)
     oe.fit(u[: est.stop], y[est], dt, theta0, start=est.start)
     if not oe.estimate_.converged:
-        warnings.append(
+        _warn(
             f"{tag or 'preprocessed'}: output-error fit did not converge ({oe.estimate_.message})"
         )
     return {
@@ -590,7 +594,7 @@ def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[st
     }
 
 
-def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | None:
+def _closed_loop(params: Params, structure, dg, t, y, K_fF) -> dict | None:
     """Eq. 13 fitted from the force command (as sensor volts) to the force.  That is the closed
     loop's response, not the plant's, so it is reported beside the plant model, never used as
     it."""
@@ -599,9 +603,7 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
         return None
     r = np.asarray(dg["command"], float) * K_fF
     prep = _prepare(params, t, r, y)
-    fit = _identify(
-        structure, params, prep.u, prep.y, prep.dt, prep.estimation, warnings, "closed loop"
-    )
+    fit = _identify(structure, params, prep.u, prep.y, prep.dt, prep.estimation, "closed loop")
     windows = {
         name: Window(prep.u, prep.y, prep.dt, getattr(prep, name))
         for name in ("estimation", "validation")
@@ -617,7 +619,7 @@ def _closed_loop(params: Params, structure, dg, t, y, K_fF, warnings) -> dict | 
     }
 
 
-def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | None:
+def _plain(params: Params, prep, start: tuple) -> dict | None:
     """Plain TF of the manifest's orders: SVF, then OE started from the structured OE model."""
 
     if params.plain_tf is None:
@@ -637,7 +639,7 @@ def _plain(params: Params, prep, start: tuple, warnings: list[str]) -> dict | No
     oe = OutputErrorNLS(p, params.initial, 3 * params.max_nfev)
     oe.fit(prep.u[: est.stop], prep.y[est], prep.dt, theta0, start=est.start)
     if not oe.estimate_.converged:
-        warnings.append(f"plain TF: output-error fit did not converge ({oe.estimate_.message})")
+        _warn(f"plain TF: output-error fit did not converge ({oe.estimate_.message})")
     return {"svf": svf.estimate_, "oe": oe.estimate_, "oe_tf": (oe.num_, oe.den_)}
 
 
@@ -656,20 +658,21 @@ def _pad_order(num: np.ndarray, den: np.ndarray, na: int, dt: float) -> tuple:
     return num, den
 
 
-def _collinearity(e: Estimate, warnings: list[str], limit: float) -> None:
+def _collinearity(e: Estimate, limit: float) -> None:
     """Warn when two parameters are nearly collinear: the data fix mainly a combination."""
 
     c = e.correlation
     for i in range(len(e.names)):
         for j in range(i + 1, len(e.names)):
             if np.isfinite(c[i, j]) and abs(c[i, j]) > limit:
-                warnings.append(
+                _warn(
                     f"{e.names[i]} and {e.names[j]} are nearly collinear (correlation "
                     f"{c[i, j]:+.4f}): these data determine mainly their combination"
                 )
 
 
-def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel, str]:
+def _choose(pre: dict, params: Params) -> tuple[LinearModel, str]:
+    """The model used downstream: the output-error fit, else the SVF estimate, else nominal."""
 
     s: Structured = pre["structure"]
     if pre["oe"].converged:
@@ -681,9 +684,9 @@ def _choose(pre: dict, params: Params, warnings: list[str]) -> tuple[LinearModel
         )
     values = pre["svf"].values
     if np.all(np.isfinite(values)) and np.all(values > 0):
-        warnings.append("model/* is the SVF estimate because the output-error fit did not converge")
+        _warn("model/* is the SVF estimate because the output-error fit did not converge")
         return s.model(values), "svf_ls"
-    warnings.append("model/* is the nominal model: neither estimator gave a usable result")
+    _warn("model/* is the nominal model: neither estimator gave a usable result")
     return s.nominal, "nominal"
 
 
