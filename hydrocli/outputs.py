@@ -290,17 +290,22 @@ class InProcessExecutor:
 
 
 class Target(Protocol):
-    """A bench target as the bench stage drives it: the nonlinear-plant simulator or a DAQ
-    behind a serial link, built (not yet opened) by the runner.
+    """A bench target: the nonlinear-plant simulator or a DAQ behind a serial link, built (not
+    yet opened) by the runner, driven by :func:`hydrocli.daq.loop.run_loop` (the one protocol
+    of a target; :mod:`hydrocli.daq` implements it).
 
-    The same interface as :class:`hydrocli.daq.target.Target` (which names the protocol's
-    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`; mypy checks
-    that the two agree (sources.bench_target returns one as the other).
+    Callers ask its capabilities, never its name: ``is_simulator`` (the simulated plant: its
+    sensor noise is drawn from the stage's generator, and an interlock trip is a result to
+    record, not a fault) and ``records_real_hardware`` (a real bench: samples come at the
+    device's pace, so the host loop runs on wall time, and its artefact is never overwritten
+    by a simulated run).
     """
 
-    name: str
+    name: str  # "simulator" or "serial": what the artefact records as results["target"]
     identity: str
     link_errors: dict[str, int]
+    is_simulator: bool
+    records_real_hardware: bool
 
     def open(self) -> None:
         """Connect (a serial target handshakes here); may raise DAQError."""
@@ -346,6 +351,20 @@ class Target(Protocol):
         """
         ...
 
+    def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
+        """Start a run whose loop the device closes itself (a downloaded PID and profile).
+
+        Parameters
+        ----------
+        controller : hydrocli.control.pid.PID
+            The controller whose gains and limits the device runs.
+        command : numpy.ndarray
+            The force profile [N], one value a sample.
+        sensor_gain : float
+            Force sensor gain K_fF [V/N].
+        """
+        ...
+
     def stop(self) -> None:
         """End the run: valve to 0 V, stream stopped."""
         ...
@@ -366,8 +385,8 @@ class Target(Protocol):
 
 
 class RecordingSink(Protocol):
-    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`;
-    the loop's view of it is :class:`hydrocli.daq.loop.Sink`)."""
+    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`,
+    or the loop's :class:`~hydrocli.daq.loop.BackgroundSink` around one)."""
 
     where: str
 

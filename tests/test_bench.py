@@ -204,6 +204,7 @@ class _DeadLink:
     """A serial-like target whose handshake fails: the stage must still close it."""
 
     name, identity, link_errors = "serial", "", {}
+    is_simulator, records_real_hardware = False, True
 
     def __init__(self):
         self.calls = []

@@ -81,7 +81,8 @@ def test_a_trip_on_a_real_bench_still_stops_the_run(tune, monkeypatch):
     """Only the simulator turns a trip into a check; the serial target raises (safety)."""
     p = bench.Params(profile=PROFILE, force_limit=3000.0)
     c = _ctx(tune, p)
-    monkeypatch.setattr(type(c.target), "name", "serial", raising=False)
+    monkeypatch.setattr(type(c.target), "is_simulator", False)  # a real bench, as it says
+    monkeypatch.setattr(type(c.target), "records_real_hardware", True)
     with pytest.raises(DAQError, match="interlock"):
         bench.run(p, c)
 

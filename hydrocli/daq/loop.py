@@ -24,18 +24,18 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from hydrocli.control import kernels
 from hydrocli.control.closed_loop import _has_kernel
-from hydrocli.daq.target import DAQFault, Reading, Target
+from hydrocli.control.pid import DiscreteController
+from hydrocli.daq.target import DAQFault, Reading
 from hydrocli.errors import DAQError, HydroError, Interrupted
+from hydrocli.outputs import RecordingSink, Target
 
 __all__ = [
-    "ForceController",
-    "Sink",
     "NullSink",
     "BackgroundSink",
     "Interlocks",
@@ -67,64 +67,6 @@ COLUMNS: dict[str, tuple[str, str, str]] = {
     "latency": ("f8", "s", "host time from receiving the sample to sending the command"),
 }
 HOST_TIMING = ("period", "latency")
-
-
-class ForceController(Protocol):
-    """What :func:`run_loop` needs from a controller (PID, BPPID)."""
-
-    def update(self, r: float, y: float) -> float:
-        """One sample: reference and measurement [V] -> controller output [V].
-
-        Parameters
-        ----------
-        r : float
-            Reference [V] (sensor volts).
-        y : float
-            Measured output [V].
-
-        Returns
-        -------
-        float
-            Valve command [V].
-        """
-        ...
-
-    @property
-    def gains(self) -> tuple[float, float, float]:
-        """The per-sample gains (kp, ki, kd) in use."""
-        ...
-
-
-class Sink(Protocol):
-    """Where recorded rows go as they are made (an incremental file, or nothing)."""
-
-    where: str
-
-    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-        """
-        ...
-
-    def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
-        ...
 
 
 class NullSink:
@@ -168,11 +110,11 @@ class BackgroundSink:
 
     Parameters
     ----------
-    sink : Sink
+    sink : RecordingSink
         The sink that does the writing (e.g. a :class:`~hydrocli.artefacts.Recording`).
     """
 
-    def __init__(self, sink: Sink):
+    def __init__(self, sink: RecordingSink):
         self.sink, self.where = sink, sink.where
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._error: BaseException | None = None
@@ -404,7 +346,7 @@ class _Rows:
     """Preallocated rows (one float64 row per sample: one assignment, not one per column),
     appended to the sink every ``block`` rows as typed columns."""
 
-    def __init__(self, n: int, names: tuple[str, ...], sink: Sink, group: str, block: int):
+    def __init__(self, n: int, names: tuple[str, ...], sink: RecordingSink, group: str, block: int):
         self.names = names
         self.buf = np.zeros((n, len(names)))
         self.units = {c: COLUMNS[c][1] for c in names}
@@ -441,12 +383,12 @@ class _Rows:
 
 def run_loop(
     target: Target,
-    controller: ForceController | None,
+    controller: DiscreteController | None,
     command: np.ndarray,
     *,
     K_fF: float,
     interlocks: Interlocks,
-    sink: Sink | None = None,
+    sink: RecordingSink | None = None,
     group: str = "run",
     host_timing: bool = True,
     block: int = 200,
@@ -462,7 +404,7 @@ def run_loop(
     ----------
     target : Target
         Configured and started; this function writes valve commands and reads samples only.
-    controller : ForceController or None
+    controller : DiscreteController or None
         ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``; None when the
         device runs the loop (``device_run``).
     command : ndarray
@@ -470,7 +412,7 @@ def run_loop(
     K_fF : float
         Sensor gain [V/N]: the controller works in sensor volts, as in the paper.
     interlocks : Interlocks
-    sink : Sink, optional
+    sink : RecordingSink, optional
         Receives rows every ``block`` samples (and the rest on abort).
     group : str
         Name of this run in the sink (the controller's name).
@@ -569,7 +511,7 @@ class _Run:
     def __init__(
         self,
         target: Target,
-        controller: ForceController | None,
+        controller: DiscreteController | None,
         command: np.ndarray,
         K_fF: float,
         lock: Interlocks,

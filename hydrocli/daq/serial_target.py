@@ -67,6 +67,8 @@ class SerialTarget:
     """
 
     name = "serial"
+    is_simulator = False
+    records_real_hardware = True
 
     def __init__(
         self,
@@ -160,6 +162,11 @@ class SerialTarget:
         caps = self.ident.capabilities if self.ident else 0
         need = (1 << P.Capability.DEVICE_PID) | (1 << P.Capability.PROFILE)
         return self.version >= 2 and caps & need == need
+
+    def start_device_run(self, controller: Any, command: Any, sensor_gain: float) -> None:
+        """Download the controller and the profile, then start the device-run
+        (:func:`start_on_device`)."""
+        start_on_device(self, controller, command, sensor_gain)
 
     @property
     def buffer(self) -> int:

@@ -51,7 +51,7 @@ class DAQFault(DAQError):
         self.code, self.value, self.text = code, value, text
 
 
-__all__ = ["DAQFault", "Reading", "Target", "Plant", "sensor_noise", "SimulatorTarget"]
+__all__ = ["DAQFault", "Reading", "Plant", "sensor_noise", "SimulatorTarget"]
 
 
 @dataclass(frozen=True)
@@ -96,77 +96,6 @@ class Reading:
     gains: tuple[float, float, float] | None = None  # device-run: the gains the device used
     flags: int = 0  # device-run: DSAMPLE flags (safe state, setpoint held)
     device_overruns: int = 0  # device-run: ticks the device was late for since START
-
-
-class Target(Protocol):
-    """What the closed loop needs from a bench target."""
-
-    name: str
-    identity: str
-    link_errors: dict[str, int]
-
-    def open(self) -> None:
-        """Open the link (or prepare the simulator)."""
-        ...
-
-    def configure(self, cfg: Configure) -> None:
-        """Send the run's configuration; takes effect at the next :meth:`start`.
-
-        Parameters
-        ----------
-        cfg : hydrocli.daq.protocol.Configure
-            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
-            watchdog [s].
-        """
-        ...
-
-    def start(self) -> None:
-        """Start streaming samples (a new run from rest)."""
-        ...
-
-    def read(self, timeout: float) -> Reading:
-        """The next sample.
-
-        Parameters
-        ----------
-        timeout : float
-            Longest wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
-        """
-        ...
-
-    def write_valve(self, volts: float, ref_seq: int) -> None:
-        """Command the valve for the interval after sample ``ref_seq``.
-
-        Parameters
-        ----------
-        volts : float
-            Valve command [V] (the device clamps it to its valve limit).
-        ref_seq : int
-            Sequence number of the sample this command answers.
-        """
-        ...
-
-    def stop(self) -> None:
-        """Stop the stream; the valve goes to 0 V."""
-        ...
-
-    def safe(self) -> str:
-        """Force the valve to the safe value (0 V) and stop; never raises.
-
-        Returns
-        -------
-        str
-            What reached the device, step by step (for the abort reason).
-        """
-        ...
-
-    def close(self) -> None:
-        """Close the link."""
-        ...
 
 
 class Plant(Protocol):
@@ -240,6 +169,8 @@ class SimulatorTarget:
     """
 
     name = "simulator"
+    is_simulator = True
+    records_real_hardware = False
 
     def __init__(
         self,

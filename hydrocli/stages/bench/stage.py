@@ -34,7 +34,6 @@ from hydrocli.control.pid import PID
 from hydrocli.control.store import load_controllers
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import COLUMNS, BackgroundSink, Interlocks, NullSink, run_loop, timing_stats
-from hydrocli.daq.serial_target import start_on_device
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
@@ -132,7 +131,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     kind = target.name
     cfg = _configure(params, ctx, period)
     lock = _interlocks(params, ctx, period)
-    host_timing = kind == "serial" or params.realtime
+    host_timing = target.records_real_hardware or params.realtime
     sink: Any = NullSink()
     datasets: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
@@ -140,9 +139,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         target.open()  # inside the try: a failed handshake still closes the port
         sink = _sink(ctx, kind, target, period)
         for name, ctrl in controllers.items():
-            if kind == "simulator":
+            if target.is_simulator:
                 target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
-            on_device = _on_device(params, kind, ctrl)
+            on_device = _on_device(params, ctrl)
             _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
             with ctx.progress(f"bench {name}", len(command)) as task:
                 try:
@@ -160,7 +159,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                         device_run=on_device,
                     )
                 except DAQError as exc:
-                    if kind != "simulator" or "interlock" not in exc.message:
+                    if not target.is_simulator or "interlock" not in exc.message:
                         raise  # a real bench stops at a trip; a link fault is no check
                     per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
@@ -251,7 +250,7 @@ def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
     )
 
 
-def _on_device(params: Params, kind: str, ctrl: Any) -> bool:
+def _on_device(params: Params, ctrl: Any) -> bool:
     """Device-run for this controller: asked for and downloadable (an online-learning BP-PID
     stays host-run), on a DAQ or on the simulator (which then runs the emulator's loop)."""
     return params.loop == "device" and not getattr(ctrl, "learning", False)
@@ -272,10 +271,7 @@ def _start(
         return
 
     target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
-    if target.name == "simulator":
-        target.start_device_run(ctrl, command, sensor_gain)
-    else:
-        start_on_device(target, ctrl, command, sensor_gain)
+    target.start_device_run(ctrl, command, sensor_gain)
 
 
 def _supervising(lock: Interlocks, params: Params) -> Interlocks:
