@@ -100,3 +100,47 @@ def test_bad_inputs():
         step_metrics([0.0, 1.0], [0.0])
     flat = step_metrics(np.arange(10.0), np.ones(10))
     assert not flat.settled and math.isnan(flat.overshoot)
+
+
+# ---------------------------------------- where control.step_info is not used, and why
+def test_step_info_calls_a_response_entering_the_band_at_its_last_sample_settled():
+    """The 5 % tail rule: step_info gives a settling time; ours says it did not settle."""
+    t = np.linspace(0.0, 1.0, 1001)
+    y = np.minimum(t / 0.999, 1.0)
+    info = control.step_info(y, T=t, yfinal=1.0)
+    assert info["SettlingTime"] == pytest.approx(0.98, abs=2e-3)  # a number that looks fine
+    m = step_metrics(t, y, r=1.0)
+    assert math.isnan(m.settling_time_2) and not m.settled
+
+
+def test_step_info_raises_where_the_response_never_reaches_90_percent():
+    t = np.linspace(0.0, 5.0, 501)
+    y = 0.5 * (1.0 - np.exp(-3.0 * t))
+    with pytest.raises(IndexError):
+        control.step_info(y, T=t, yfinal=1.0)
+    m = step_metrics(t, y, yf=1.0)
+    assert math.isnan(m.rise_time) and math.isnan(m.settling_time_5)
+
+
+def test_overshoot_is_ours_because_step_info_rounds_it_differently():
+    """step_info's 100 (max - yf) / yf and our (max z - 1) 100 agree to 1e-13 but not in the
+    last bits, and the artefacts store the bits: keeping ours keeps them."""
+    t = np.linspace(0.0, 30.0, 3001)
+    _, y = control.step_response(SYSTEMS[1], t)
+    yf = float(control.dcgain(SYSTEMS[1]))
+    ours = step_metrics(t, y, yf=yf).overshoot
+    theirs = control.step_info(y, T=t, yfinal=yf)["Overshoot"]
+    assert ours == pytest.approx(theirs, rel=1e-13)
+    a, b = 1.3, 0.7  # a response peaking at 1.3 b (from a preload of 2) towards b
+    y = np.array([2.0, 2.0 + a * b, 2.0 + b, 2.0 + b])
+    ours = step_metrics(np.arange(4.0), y, yf=2.0 + b).overshoot
+    theirs = control.step_info(y - 2.0, T=np.arange(4.0), yfinal=b)["Overshoot"]
+    assert ours == pytest.approx(theirs, rel=1e-13) and ours != theirs
+
+
+def test_peak_is_the_output_with_its_preload_step_info_gives_the_excursion():
+    t = np.linspace(0.0, 30.0, 3001)
+    _, ys = control.step_response(SYSTEMS[1], t)
+    y = 3.0 + ys  # a force loop from a preload of 3
+    m = step_metrics(t, y, yf=3.0 + float(control.dcgain(SYSTEMS[1])))
+    assert m.peak == pytest.approx(3.0 + control.step_info(ys, T=t)["Peak"], rel=1e-12)

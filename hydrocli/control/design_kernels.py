@@ -188,10 +188,10 @@ def _row_metrics(ts, y, r, u, tail, out, work, z):
     for i in range(n):
         z[i] = sgn * (y[i] - y0) / abs(step)
     lo, hi = -1, -1
-    for i in range(n):
-        if lo < 0 and z[i] >= 0.1:
+    for i in range(n):  # as control.step_info finds them (the reference asks it)
+        if lo < 0 and sgn * ((y[i] - y0) - 0.1 * step) >= 0.0:
             lo = i
-        if hi < 0 and z[i] >= 0.9:
+        if hi < 0 and sgn * ((y[i] - y0) - 0.9 * step) >= 0.0:
             hi = i
     zmax = _nanmax(z)
     ipk, dpk = 0, abs(y[0] - y0)

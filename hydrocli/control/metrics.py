@@ -4,18 +4,23 @@ A force loop starts from a preload, not from zero, so every metric here is compu
 excursion ``y - y0`` from the value ``y0`` held when the step is applied (time ``t_step``) towards
 the final value ``yf``.  Times are measured from ``t_step``.
 
-Conventions (chosen to agree with :func:`control.step_info` on a step from zero at ``t[0]``):
+Rise and settling times are :func:`control.step_info`'s, of the excursion ``y - y0`` towards
+``yf - y0``.  This module keeps its own arithmetic only where ``step_info`` is wrong for a
+force loop or would move the artefacts' numbers (each case has a test in
+tests/test_control_metrics.py):
 
 - rise time: first sample at or beyond 10 % of the excursion to the first at or beyond 90 %
-  (no interpolation between samples, like ``step_info``);
+  (``step_info``; NaN where it raises because the response never gets there);
 - settling time (2 % and 5 %): time of the first sample after the last sample outside the band
-  ``|y - yf| < threshold * |yf - y0|``;
-- a settling time exists only if the response stays inside that band for at least the last 5 %
-  of the record, else it is NaN; ``settled`` means the 2 % band is held (a response that never
-  settles is never reported as a number that looks good);
+  ``|y - yf| < threshold * |yf - y0|`` (``step_info``), but only if the response stays inside
+  that band for at least the last 5 % of the record, else NaN (``step_info`` calls a response
+  settled that enters the band at its last sample); ``settled`` means the 2 % band is held;
 - overshoot [%]: largest excursion beyond ``yf`` in the direction of the step, relative to the
-  step size ``|yf - y0|``; 0 if the response never passes ``yf``;
-- peak: the output value at the largest excursion from ``y0``; peak_time from ``t_step``;
+  step size ``|yf - y0|``; 0 if the response never passes ``yf`` (computed here as
+  ``(max z - 1) * 100`` on the normalised excursion ``z``: ``step_info``'s
+  ``100 (max - yf) / yf`` rounds differently in the last bits);
+- peak: the output value at the largest excursion from ``y0`` (``step_info``'s ``Peak`` is
+  the excursion's size, without the preload); peak_time from ``t_step``;
 - steady-state error: reference (``r`` if given, else ``yf``) minus the mean of the last 5 % of y;
 - IAE = integral |e| dt, ITAE = integral (t - t_step) |e| dt over t >= t_step, trapezoidal,
   e = reference - y;
@@ -28,6 +33,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import control
 import numpy as np
 
 __all__ = ["StepMetrics", "step_metrics", "summarise"]
@@ -158,12 +164,11 @@ def step_metrics(
             yf,
             upeak,
         )
-    sgn = math.copysign(1.0, step)
-    z = sgn * (ys - y0) / abs(step)  # normalised excursion: 0 -> 1
-    rise = _rise_time(ts, z)
-    ts2, ok2 = _settling(ts, z, 0.02)
-    ts5, _ = _settling(ts, z, 0.05)
-    settled = ok2
+    x = ys - y0  # the excursion
+    rise, ts2 = _step_info(ts, x, step, 0.02)
+    _, ts5 = _step_info(ts, x, step, 0.05)
+    settled = not math.isnan(ts2)
+    z = math.copysign(1.0, step) * x / abs(step)  # normalised excursion: 0 -> 1
     over = max(0.0, float(z.max()) - 1.0) * 100.0
     ipk = int(np.argmax(np.abs(ys - y0)))
     return StepMetrics(
@@ -188,21 +193,17 @@ def _tail_len(n: int) -> int:
     return max(1, int(round(TAIL * n)))
 
 
-def _rise_time(ts: np.ndarray, z: np.ndarray) -> float:
-    lo = np.nonzero(z >= 0.1)[0]
-    hi = np.nonzero(z >= 0.9)[0]
-    if lo.size == 0 or hi.size == 0:
-        return math.nan
-    return float(ts[hi[0]] - ts[lo[0]])
-
-
-def _settling(ts: np.ndarray, z: np.ndarray, threshold: float) -> tuple[float, bool]:
-    """Settling time into ``|z - 1| < threshold`` and whether it holds for the final tail."""
-    outside = np.nonzero(np.abs(z - 1.0) >= threshold)[0]
-    first_in = 0 if outside.size == 0 else int(outside[-1]) + 1
-    if first_in >= z.size - _tail_len(z.size) + 1:
-        return math.nan, False
-    return float(ts[first_in]), True
+def _step_info(ts: np.ndarray, x: np.ndarray, final: float, threshold: float) -> tuple:
+    """Rise time and settling time of the excursion ``x`` towards ``final``, by
+    :func:`control.step_info`; NaN where it raises (the 90 % is never reached) and a settling
+    time only if the last 5 % of the record stays in the band."""
+    try:
+        info = control.step_info(x, T=ts, yfinal=final, SettlingTimeThreshold=threshold)
+    except IndexError:  # no sample reaches 10 % or 90 %: it neither rises nor settles
+        return math.nan, math.nan
+    tail = x[-_tail_len(x.size) :] / final
+    held = bool(np.all(np.abs(tail - 1.0) < threshold))
+    return info["RiseTime"], info["SettlingTime"] if held else math.nan
 
 
 def _effort(u: np.ndarray | None, k0: int, ts: np.ndarray) -> tuple[float, float]:
