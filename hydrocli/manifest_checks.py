@@ -104,6 +104,7 @@ RESERVED_SUFFIXES = (".recording.h5",)
 
 
 def check_artefacts(path: Path, artefacts: dict[str, str], configs: dict, lines: dict) -> None:
+    """The artefacts table's paths, and that each stage writes one artefact and reads others'."""
     files: dict[str, str] = {}
     for name, rel in artefacts.items():
         norm = posixpath.normpath(rel.strip()).casefold()
@@ -203,6 +204,7 @@ def check_required_inputs(
     lines: dict,
     required_inputs: Callable[[str], tuple[str, ...]],
 ) -> None:
+    """Every stage reads the artefacts of the stages it requires (``REQUIRES``)."""
     writer = {(c.writes or s): s for s, c in configs.items()}
     for stage in order:
         have = {writer[a] for a in configs[stage].reads}

@@ -105,6 +105,7 @@ def load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
 
 
 def parse(path: Path, text: str, loader_class: Any) -> tuple[Any, dict[tuple[str, ...], int]]:
+    """The document and its key lines, read by ``loader_class``; YAML errors as one line."""
     loader = None
     try:
         loader = loader_class(text)
@@ -178,6 +179,7 @@ def validation_error(
     root: type[BaseModel],
     prefix: tuple[str, ...] = (),
 ) -> ManifestError:
+    """pydantic's first error as a ManifestError naming the key (and its line)."""
     err = exc.errors()[0]
     loc = tuple(str(p) for p in (*prefix, *err["loc"]))
     key = ".".join(loc)

@@ -518,8 +518,22 @@ FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 def wanted_formats(stage: str, names: Any, formats: tuple[str, ...] = ()) -> dict[str, tuple]:
-    """Figure name -> its formats: PNG (the report embeds it), ``formats`` (``--figure-format``)
-    and SVG for the stage's zoomable figures (the report embeds that too)."""
+    """The formats each figure of a stage is written in.
+
+    Parameters
+    ----------
+    stage : str
+        Stage name (its zoomable figures get an SVG too: the report embeds it).
+    names : iterable of str
+        Its figures' names.
+    formats : tuple of str, optional
+        Formats asked for besides PNG (``--figure-format``).
+
+    Returns
+    -------
+    dict of str to tuple of str
+        Figure name -> formats, PNG first.
+    """
     zoomable = ZOOMABLE.get(stage, ())
     return {
         name: tuple(dict.fromkeys(("png", *formats, *(("svg",) if name in zoomable else ()))))

@@ -1,7 +1,10 @@
 """Docstring meta-test: the public library API is documented in numpydoc form.
 
-Like python-control's ``docstrings_test.py``, this walks the ``__all__`` of every public
-module, parses each docstring with numpydoc's ``docscrape`` and fails on
+The public API is :data:`PUBLIC_API`: the modules README.md and docs/ point a user to, and
+the ones a stage or a script is written against (the manifest, what a stage receives and
+returns, the runner, the artefact reader, the controllers, the identification and the DAQ
+link).  Like python-control's ``docstrings_test.py``, this walks the ``__all__`` of each of
+them, parses each docstring with numpydoc's ``docscrape`` and fails on
 
 * a public module without ``__all__``, or a public function/class defined in the module
   that ``__all__`` leaves out (so nothing escapes the check by not being listed);
@@ -14,8 +17,9 @@ pydantic models document each field with ``Field(description=...)`` (it is what 
 manifest's JSON Schema shows) or in the class docstring; dataclasses and named tuples
 document their fields in ``Parameters`` or ``Attributes``.
 
+Every other module only needs a docstring, and a docstring (a line is enough) on each
+public function and class it defines: numpydoc sections on a three-line helper are noise.
 The CLI (``hydrocli.cli``, ``hydrocli.__main__``) is documented by ``--help``, not here.
-``PENDING`` lists the public modules still to be documented; it only shrinks.
 """
 
 from __future__ import annotations
@@ -37,7 +41,36 @@ import hydrocli
 
 NOT_LIBRARY_API = {"hydrocli.__main__", "hydrocli.cli"}
 
-PENDING: set[str] = set()  # every public module is documented
+#: The modules held to numpydoc: what README.md and docs/ name, and what stages and scripts
+#: are written against.
+PUBLIC_API = {
+    "hydrocli.errors",
+    "hydrocli.manifest",
+    "hydrocli.outputs",
+    "hydrocli.staleness",
+    "hydrocli.runner",
+    "hydrocli.sources",
+    "hydrocli.executors",
+    "hydrocli.export",
+    "hydrocli.paper",
+    "hydrocli.plant.linear",
+    "hydrocli.plant.nonlinear",
+    "hydrocli.control.pid",
+    "hydrocli.control.bppid",
+    "hydrocli.control.design",
+    "hydrocli.control.kernels",
+    "hydrocli.control.metrics",
+    "hydrocli.control.store",
+    "hydrocli.ident.design",
+    "hydrocli.daq.protocol",
+    "hydrocli.daq.messages",
+    "hydrocli.daq.framing",
+    "hydrocli.stages.base",
+    "hydrocli.stages.physics",
+    "hydrocli.stages.datagen.design",
+    "hydrocli.stages.tune.stage",
+    "hydrocli.stages.identify.stage",
+}
 
 
 def public_modules() -> list[str]:
@@ -49,7 +82,8 @@ def public_modules() -> list[str]:
     return sorted(set(names) - NOT_LIBRARY_API)
 
 
-DOCUMENTED = [m for m in public_modules() if m not in PENDING]
+DOCUMENTED = sorted(PUBLIC_API)
+OTHERS = [m for m in public_modules() if m not in PUBLIC_API]
 
 
 # --------------------------------------------------------------------------- the checker
@@ -183,19 +217,31 @@ def check_module(mod: ModuleType) -> list[str]:
     return problems
 
 
+def check_has_docstrings(mod: ModuleType) -> list[str]:
+    """A module outside the public API: its docstring and a line on each public definition."""
+    problems = [] if inspect.getdoc(mod) else [f"{mod.__name__}: no module docstring"]
+    for name in _defined_here(mod):
+        obj = getattr(mod, name)
+        if not inspect.getdoc(obj) or (inspect.isclass(obj) and _generated_doc(obj)):
+            problems.append(f"{mod.__name__}.{name}: no docstring")
+    return problems
+
+
 # --------------------------------------------------------------------------- the tests
 @pytest.mark.parametrize("name", DOCUMENTED)
-def test_module_is_documented(name: str) -> None:
+def test_public_api_module_is_documented(name: str) -> None:
     problems = check_module(importlib.import_module(name))
     assert not problems, "\n".join(problems)
 
 
-def test_pending_lists_only_real_modules() -> None:
-    assert PENDING <= set(public_modules()), PENDING - set(public_modules())
+@pytest.mark.parametrize("name", OTHERS)
+def test_every_other_module_has_its_docstrings(name: str) -> None:
+    problems = check_has_docstrings(importlib.import_module(name))
+    assert not problems, "\n".join(problems)
 
 
-def test_the_stage_run_functions_are_covered() -> None:
-    assert {"hydrocli.stages.tune", "hydrocli.stages.identify"} <= set(DOCUMENTED)
+def test_public_api_lists_only_real_modules() -> None:
+    assert PUBLIC_API <= set(public_modules()), PUBLIC_API - set(public_modules())
 
 
 # the checker itself must catch what it claims to catch

@@ -41,8 +41,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ResultKey:
-    """One top-level key of a stage's ``results``: its SI unit (``""``: dimensionless, text,
-    or a mapping whose entries say) and what the value is."""
+    """One top-level key of a stage's ``results``.
+
+    Parameters
+    ----------
+    unit : str
+        Its SI unit (``""``: dimensionless, text, or a mapping whose entries say).
+    meaning : str
+        What the value is.
+    """
 
     unit: str
     meaning: str
@@ -115,5 +122,16 @@ class Stage:
         return output
 
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list (sorted)."""
+        """The keys of ``results`` that :attr:`result_keys` does not list.
+
+        Parameters
+        ----------
+        results : mapping
+            A run's results.
+
+        Returns
+        -------
+        list of str
+            Sorted.
+        """
         return sorted(k for k in results if k not in self.result_keys)
