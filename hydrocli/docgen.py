@@ -108,30 +108,47 @@ def manifest_reference() -> str:
     top = [k for k in props if k not in ("bench", "controller", "stages")]
     out += ["## Top level", ""]
     out += _key_table(_keys({k: props[k] for k in top}, defs, "", required))
-    if "bench" in props:
-        bench = _resolve(props["bench"], defs)
-        out += ["## bench", "", _clean(bench.get("description", "")), ""]
-        for name, sub in bench.get("properties", {}).items():
-            node = _resolve(sub, defs)
-            out += [f"### bench.{name}", ""]
-            if node.get("description"):
-                out += [_clean(node["description"]), ""]
-            out += _key_table(
-                _keys(
-                    node.get("properties", {}),
-                    _merge(defs, node),
-                    f"bench.{name}.",
-                    set(node.get("required", [])),
-                )
-            )
-    if "controller" in props:
-        node = _resolve(props["controller"], defs)
-        out += ["## controller", "", _clean(node.get("description", "")), ""]
+    out += _bench_section(props, defs) + _controller_section(props, defs)
+    out += _stages_section(props, defs)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _bench_section(props: dict, defs: dict) -> list[str]:
+    """``## bench``: a table per group of the bench section."""
+    if "bench" not in props:
+        return []
+    bench = _resolve(props["bench"], defs)
+    out = ["## bench", "", _clean(bench.get("description", "")), ""]
+    for name, sub in bench.get("properties", {}).items():
+        node = _resolve(sub, defs)
+        out += [f"### bench.{name}", ""]
+        if node.get("description"):
+            out += [_clean(node["description"]), ""]
         out += _key_table(
-            _keys(node.get("properties", {}), defs, "controller.", set(node.get("required", [])))
+            _keys(
+                node.get("properties", {}),
+                _merge(defs, node),
+                f"bench.{name}.",
+                set(node.get("required", [])),
+            )
         )
-    stage_props = props.get("stages", {}).get("properties", {})
-    out += [
+    return out
+
+
+def _controller_section(props: dict, defs: dict) -> list[str]:
+    """``## controller``: its keys."""
+    if "controller" not in props:
+        return []
+    node = _resolve(props["controller"], defs)
+    out = ["## controller", "", _clean(node.get("description", "")), ""]
+    return out + _key_table(
+        _keys(node.get("properties", {}), defs, "controller.", set(node.get("required", [])))
+    )
+
+
+def _stages_section(props: dict, defs: dict) -> list[str]:
+    """``## stages``: per stage, what it does, its command and its keys."""
+    out = [
         "## stages",
         "",
         "Each stage's block also takes `reads` (artefact names it reads) and `writes` (the "
@@ -139,7 +156,7 @@ def manifest_reference() -> str:
         "(`pressure_sweep`); the command line uses hyphens (`pressure-sweep`).",
         "",
     ]
-    for name, node in stage_props.items():
+    for name, node in props.get("stages", {}).get("properties", {}).items():
         out += [f"### stages.{name}", ""]
         summary = _stage_summary(name) or _clean(node.get("description", ""))
         if summary:
@@ -153,7 +170,7 @@ def manifest_reference() -> str:
                 set(node.get("required", [])),
             )
         )
-    return "\n".join(out).rstrip() + "\n"
+    return out
 
 
 def _section_names(props: dict, defs: dict) -> list[str]:
@@ -186,93 +203,72 @@ def _resolve(node: dict, defs: dict) -> dict:
 def _keys(
     props: dict, defs: dict, prefix: str, required: set[str], depth: int = 0
 ) -> Iterator[Key]:
+    """One row per key of ``props``: nested models, kinds, lists and maps of models expanded."""
     for name, raw in props.items():
-        path = f"{prefix}{name}"
-        node = _resolve(raw, defs)
-        model = _model_of(raw, defs)
-        if model is not None and depth < 4:
-            yield Key(
-                path,
-                "mapping",
-                "",
-                "",
-                _describe(raw, node) or _clean(model.get("description", "")),
-            )
-            yield from _keys(
-                model.get("properties", {}),
-                _merge(defs, model),
-                f"{path}.",
-                set(model.get("required", [])),
-                depth + 1,
-            )
-            continue
-        variants = _variants(node, defs)
-        if variants and depth < 4:
-            key = (node.get("discriminator") or {}).get("propertyName", "kind")
-            names = ", ".join(f"`{v}`" for v in variants)
-            yield Key(
-                path,
-                f"one of {len(variants)} kinds, chosen by `{key}`",
-                "",
-                _default(raw, name in required),
-                _join(_describe(raw, node), f"`{key}`: {names}"),
-            )
-            shared: dict[Key, list[str]] = {}  # same key in several kinds: one row
-            for kind, model in variants.items():
-                for k in _keys(
-                    model.get("properties", {}),
-                    _merge(defs, model),
-                    f"{path}.",
-                    set(model.get("required", [])),
-                    depth + 1,
-                ):
-                    if k.path != f"{path}.{key}":
-                        shared.setdefault(k, []).append(f"`{kind}`")
-            for k, kinds in shared.items():
-                tag = "all kinds" if len(kinds) == len(variants) else f"{key} {', '.join(kinds)}"
-                yield Key(k.path, k.type, k.unit, k.default, _join(f"({tag})", k.description))
-            continue
-        items = _list_of_model(node, defs)
-        if items is not None and depth < 4:
-            yield Key(
-                path,
-                f"list of {items.get('title', 'mapping')}",
-                "",
-                _default(raw, name in required),
-                _describe(raw, node),
-            )
-            yield from _keys(
-                items.get("properties", {}),
-                _merge(defs, items),
-                f"{path}[].",
-                set(items.get("required", [])),
-                depth + 1,
-            )
-            continue
-        value = _dict_of_model(node, defs)
-        if value is not None and depth < 4:
-            yield Key(
-                path,
-                f"mapping: name → {value.get('title', 'object')}",
-                "",
-                _default(raw, name in required),
-                _describe(raw, node),
-            )
-            yield from _keys(
-                value.get("properties", {}),
-                _merge(defs, value),
-                f"{path}.<name>.",
-                set(value.get("required", [])),
-                depth + 1,
-            )
-            continue
-        yield Key(
-            path,
-            _type(node, defs),
-            _unit(node),
-            _default(raw, name in required),
-            _describe(raw, node),
-        )
+        yield from _key_rows(f"{prefix}{name}", raw, defs, name in required, depth)
+
+
+def _nested(model: dict, defs: dict, prefix: str, depth: int) -> Iterator[Key]:
+    """The rows of a nested model's keys, one level deeper."""
+    return _keys(
+        model.get("properties", {}),
+        _merge(defs, model),
+        prefix,
+        set(model.get("required", [])),
+        depth + 1,
+    )
+
+
+def _key_rows(path: str, raw: dict, defs: dict, required: bool, depth: int) -> Iterator[Key]:
+    """The row of one key, and below it the rows of what it holds (down to four levels)."""
+    node = _resolve(raw, defs)
+    model = _model_of(raw, defs)
+    if model is not None and depth < 4:
+        described = _describe(raw, node) or _clean(model.get("description", ""))
+        yield Key(path, "mapping", "", "", described)
+        yield from _nested(model, defs, f"{path}.", depth)
+        return
+    variants = _variants(node, defs)
+    if variants and depth < 4:
+        yield from _variant_rows(path, raw, node, defs, variants, required, depth)
+        return
+    items = _list_of_model(node, defs)
+    if items is not None and depth < 4:
+        kind = f"list of {items.get('title', 'mapping')}"
+        yield Key(path, kind, "", _default(raw, required), _describe(raw, node))
+        yield from _nested(items, defs, f"{path}[].", depth)
+        return
+    value = _dict_of_model(node, defs)
+    if value is not None and depth < 4:
+        kind = f"mapping: name → {value.get('title', 'object')}"
+        yield Key(path, kind, "", _default(raw, required), _describe(raw, node))
+        yield from _nested(value, defs, f"{path}.<name>.", depth)
+        return
+    yield Key(path, _type(node, defs), _unit(node), _default(raw, required), _describe(raw, node))
+
+
+def _variant_rows(
+    path: str, raw: dict, node: dict, defs: dict, variants: dict, required: bool, depth: int
+) -> Iterator[Key]:
+    """A key that is one of several kinds: its row, then each kind's keys (one row for a key
+    several kinds share, saying which)."""
+    key = (node.get("discriminator") or {}).get("propertyName", "kind")
+    names = ", ".join(f"`{v}`" for v in variants)
+    yield Key(
+        path,
+        f"one of {len(variants)} kinds, chosen by `{key}`",
+        "",
+        _default(raw, required),
+        _join(_describe(raw, node), f"`{key}`: {names}"),
+    )
+    shared: dict[Key, list[str]] = {}  # same key in several kinds: one row
+    for kind, model in variants.items():
+        for k in _nested(model, defs, f"{path}.", depth):
+            if k.path != f"{path}.{key}":
+                shared.setdefault(k, []).append(f"`{kind}`")
+    for k, kinds in shared.items():
+        tag = "all kinds" if len(kinds) == len(variants) else f"{key} {', '.join(kinds)}"
+        yield Key(k.path, k.type, k.unit, k.default, _join(f"({tag})", k.description))
 
 
 def _model_of(raw: dict, defs: dict) -> dict | None:

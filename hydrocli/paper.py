@@ -502,6 +502,9 @@ def _eq14_at_identified() -> tuple[tuple[float, ...], tuple[float, ...]]:
 
 
 def _misprints() -> dict[str, Misprint]:
+    """Every known misprint, its correction computed from the paper's own numbers."""
+    # a table, not logic: one entry per misprint (a function only so that the corrections
+    # are computed from the values above, not typed in)
     load, bore, rod = value("max_load"), value("bore"), value("rod")
     p_table1 = load / annulus_area(bore, rod)
     t_pid, t_bp = value("pid_settling_time"), value("bppid_settling_time")

@@ -121,8 +121,23 @@ class OutputErrorNLS:
             gtol=self.gtol,
         )
         theta = theta_of(res.x)
+        self.estimate_ = self._estimate(res, theta, scale, plain, y.size)
+        self.num_, self.den_ = self.structure.num_den(theta)
+        self.y_hat_ = y - res.fun
+        return self
+
+    def _estimate(
+        self,
+        res: optimize.OptimizeResult,
+        theta: np.ndarray,
+        scale: np.ndarray,
+        plain: bool,
+        n: int,
+    ) -> Estimate:
+        """The fit's estimate: covariance and 95 % intervals from the Jacobian at the solution
+        (through the log parametrisation, or the relative one of a plain TF), and notes."""
         n_state = (self.structure.num_den(theta)[1].size - 1) if self.initial == "estimated" else 0
-        dof = y.size - theta.size - n_state
+        dof = n - theta.size - n_state
         cov_q = covariance(res.jac, res.fun, dof)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov_q), 0, None))
         if plain:
@@ -142,7 +157,7 @@ class OutputErrorNLS:
         blown = bool(np.all(res.fun == _BLOWUP))
         if blown:
             notes.append("the simulation overflowed (unstable model) at the final parameters")
-        self.estimate_ = Estimate(
+        return Estimate(
             "oe_nls",
             tuple(self.structure.names),
             theta,
@@ -157,6 +172,3 @@ class OutputErrorNLS:
             str(res.message),
             notes,
         )
-        self.num_, self.den_ = self.structure.num_den(theta)
-        self.y_hat_ = y - res.fun
-        return self
