@@ -703,6 +703,7 @@ def optimise_pid(
     -------
     OptimisedPID
     """
+    # long for its documented options; the search itself is the fifty lines below
     model = discretise_plant(model, sample_time)  # once, not per evaluation
     every = list(bounds) + ([filter_bounds] if filter_bounds is not None else [])
     lo = np.log10([b[0] for b in every])

@@ -662,6 +662,8 @@ def bench_block(
     int
         Rows written (fewer than ``k1 - k0`` when the last one tripped).
     """
+    # one compiled loop on purpose: a call per sample to a helper would cost more than it
+    # reads better, and the arithmetic must stay that of the Python target it copies
     k1_ = np.empty(nl._NSTATE)
     k2_ = np.empty(nl._NSTATE)
     k3_ = np.empty(nl._NSTATE)

@@ -147,23 +147,11 @@ def step_metrics(
     iae = float(np.trapezoid(np.abs(e), ts))
     itae = float(np.trapezoid(ts * np.abs(e), ts))
     effort, upeak = _effort(u, k0, ts)
-    if step == 0.0 or not np.isfinite(step):
-        return StepMetrics(
-            math.nan,
-            math.nan,
-            math.nan,
-            math.nan,
-            float(ys[0]),
-            0.0,
-            target - y_end,
-            iae,
-            itae,
-            effort,
-            False,
-            y0,
-            yf,
-            upeak,
-        )
+    if step == 0.0 or not np.isfinite(step):  # no step: no times, no overshoot
+        nan = math.nan
+        sse = target - y_end
+        return StepMetrics(nan, nan, nan, nan, float(ys[0]), 0.0, sse, iae, itae, effort, False,
+                           y0, yf, upeak)  # fmt: skip
     x = ys - y0  # the excursion
     rise, ts2 = _step_info(ts, x, step, 0.02)
     _, ts5 = _step_info(ts, x, step, 0.05)
