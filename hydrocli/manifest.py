@@ -107,10 +107,6 @@ class Strict(BaseModel):
         ----------
         *args, **kwargs
             As :meth:`pydantic.BaseModel.model_json_schema`.
-
-        Returns
-        -------
-        dict
         """
         _build_all(Strict)  # a default made by defaults() is shown by its class's serialiser
         return super().model_json_schema(*args, **kwargs)
@@ -125,21 +121,12 @@ def new_list() -> list[Any]:
     A Python function, not ``list``: pydantic reads a factory's signature, and a builtin's is
     parsed from its text by the tokenizer (~0.5 ms each, and ~7 ms for the tokenizer's
     patterns the first time).
-
-    Returns
-    -------
-    list
     """
     return []
 
 
 def new_dict() -> dict[Any, Any]:
-    """A new empty dict: the default factory of a mapping key (see :func:`new_list`).
-
-    Returns
-    -------
-    dict
-    """
+    """A new empty dict: the default factory of a mapping key (see :func:`new_list`)."""
     return {}
 
 
@@ -462,10 +449,6 @@ class Manifest:
         ----------
         stage : str
             Stage name.
-
-        Returns
-        -------
-        str
         """
         return self.stages[stage].writes or stage
 
@@ -476,10 +459,6 @@ class Manifest:
         ----------
         name : str
             Artefact name.
-
-        Returns
-        -------
-        pathlib.Path
         """
         return self.output_dir / self.model.artefacts[name]
 
@@ -512,10 +491,6 @@ class Manifest:
         ----------
         output : pathlib.Path
             The output folder.
-
-        Returns
-        -------
-        Manifest
         """
         return Manifest(self.path, self.model, self.stages, output, self.builtin, self.lines)
 
@@ -547,10 +522,6 @@ class StageRegistry(Protocol):
         ----------
         name : str
             A name in :attr:`NAMES`.
-
-        Returns
-        -------
-        type[StageConfig]
         """
         ...
 
@@ -561,10 +532,6 @@ class StageRegistry(Protocol):
         ----------
         name : str
             A name in :attr:`NAMES`.
-
-        Returns
-        -------
-        tuple of str
         """
         ...
 
@@ -614,10 +581,6 @@ def builtin_path(name: str) -> Path:
     ----------
     name : str
         Built-in manifest name.
-
-    Returns
-    -------
-    pathlib.Path
     """
     res = importlib.resources.files("hydrocli") / "experiments" / f"{name}.yaml"
     return Path(str(res))
@@ -729,10 +692,6 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
     ----------
     stages : StageRegistry, optional
         The known stages (default: :mod:`hydrocli.stages`, once imported).
-
-    Returns
-    -------
-    dict
     """
     registry = _stages(stages)
     params = {n: registry.params_class(n) for n in registry.NAMES}

@@ -212,10 +212,6 @@ def pattern_message(err: ErrorDetails, description: str | None) -> str:
         A ``string_pattern_mismatch`` error.
     description : str or None
         The field's description (what it should look like).
-
-    Returns
-    -------
-    str
     """
     what = description or "a value of the documented form"
     return f"{err.get('input')!r:.60} is not valid; expected {what}"

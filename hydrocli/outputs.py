@@ -137,10 +137,6 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
     ----------
     checks : sequence of dict
         Entries built by :func:`check`.
-
-    Returns
-    -------
-    list of str
     """
     return [c["name"] for c in checks if not c["passed"]]
 
@@ -332,10 +328,6 @@ class Target(Protocol):
         ----------
         timeout : float
             How long to wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
         """
         ...
 
@@ -491,10 +483,6 @@ class StageContext:
         ----------
         *stream : int or str
             Names of the stream within the stage.
-
-        Returns
-        -------
-        numpy.random.Generator
         """
 
         words = [self.stage, *map(str, stream)]

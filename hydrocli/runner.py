@@ -88,12 +88,7 @@ class StageRun:
     artefact: str = ""
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-able form (seconds rounded to ms).
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form (seconds rounded to ms)."""
         return {
             "stage": self.stage,
             "action": self.action,
@@ -242,10 +237,6 @@ def run(
     ------
     hydrocli.errors.ArtefactError
         If a chosen stage's input is missing and no chosen stage writes it (exit 3).
-
-    Returns
-    -------
-    list of StageRun
     """
     reporter = reporter or Reporter()
     chosen = select(manifest, only=only, start=start, until=until)
@@ -505,10 +496,6 @@ def figure_dir(manifest: Manifest, stage: str) -> Path:
         The loaded manifest.
     stage : str
         Stage name.
-
-    Returns
-    -------
-    pathlib.Path
     """
     return manifest.output_dir / "figures" / stage
 

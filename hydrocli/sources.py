@@ -147,10 +147,6 @@ def recorder(path: Path) -> Callable[..., RecordingSink]:
     ----------
     path : Path
         The recording file, e.g. ``bench.recording.h5`` beside the artefact.
-
-    Returns
-    -------
-    callable
     """
 
     def factory(attrs: dict[str, Any] | None = None) -> RecordingSink:
@@ -181,10 +177,6 @@ def stage_context(
         Producer stage -> the artefact it wrote, already read.
     options : RunOptions, optional
     progress : callable, optional
-
-    Returns
-    -------
-    StageContext
     """
     opts = options or RunOptions()
     cfg = manifest.stages[stage]

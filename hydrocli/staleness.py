@@ -154,10 +154,6 @@ def status(manifest: Manifest, *, ignore_code: bool = False) -> list[StageStatus
     ignore_code : bool, optional
         Do not count a change of hydrocli's source or of a library version
         (:mod:`hydrocli.sourcecode`) as a reason to rerun (``--ignore-code``).
-
-    Returns
-    -------
-    list of StageStatus
     """
     result: list[StageStatus] = []
     changed: set[str] = set()
@@ -184,10 +180,6 @@ def stage_status(
         Artefacts of earlier stages that are not up to date (a stage reading one is stale).
     ignore_code : bool, optional
         As for :func:`status`.
-
-    Returns
-    -------
-    StageStatus
     """
     path = manifest.artefact_path(manifest.writes(stage))
     if not path.exists():

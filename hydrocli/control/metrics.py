@@ -123,10 +123,6 @@ def step_metrics(
         Controller output, for the control-effort metrics.
     t_step : float, optional
         Time the step is applied; default ``t[0]``.
-
-    Returns
-    -------
-    StepMetrics
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -208,9 +204,5 @@ def summarise(metrics: dict[str, StepMetrics]) -> dict[str, dict]:
     ----------
     metrics : dict of str to StepMetrics
         Name (e.g. controller) -> its metrics.
-
-    Returns
-    -------
-    dict of str to dict
     """
     return {k: metrics[k].as_dict() for k in sorted(metrics)}

@@ -110,10 +110,6 @@ class Stage:
             The stage's validated manifest keys.
         ctx : StageContext
             What the runner hands it.
-
-        Returns
-        -------
-        StageOutput
         """
         with collect_warnings() as found:
             output = self.run(params, ctx)
