@@ -233,3 +233,25 @@ def test_an_upgraded_library_is_named(tmp_path):
     (site / "fakelib-1.0.dist-info").rename(new)  # as pip does: the old folder goes
     (new / "METADATA").write_text("Name: fakelib\nVersion: 2.0\n")
     assert version() == "2.0"
+
+
+def test_status_imports_no_stage_and_no_simulation_library(quick_run, tmp_path):
+    """``hydrocli status`` reads artefacts and source files: no stage's code is imported (the
+    code record is read from the files) and no simulation or control library."""
+    out = tmp_path / "out"
+    shutil.copytree(quick_run.out, out)
+    probe = (
+        "import json, sys\nfrom hydrocli.cli import app\n"
+        f"sys.argv = ['hydrocli', 'status', 'quick', '-o', {str(out)!r}, '--exit-code']\n"
+        "try:\n    app()\nexcept SystemExit as e:\n    assert not e.code, e.code\n"
+        "print(json.dumps(sorted(sys.modules)))"
+    )
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         cwd=tmp_path, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    loaded = set(json.loads(res.stdout.splitlines()[-1]))
+    assert "up-to-date" in res.stdout and "h5py" in loaded  # it did read the artefacts
+    stage_code = sorted(m for m in loaded if m.startswith("hydrocli.stages.") and "." in m[16:])
+    assert all(m.endswith(".params") for m in stage_code), stage_code
+    assert not loaded & {"hydrocli.runner", "hydrocli.stages.registry", "numba", "control",
+                         "scipy.signal", "scipy.optimize"}, loaded  # fmt: skip
