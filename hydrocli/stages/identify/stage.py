@@ -111,15 +111,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     table = fit_table(_models(structure, fits), windows)
     ds = _model_and_fit_datasets(fits, windows, params)
     resid = _residuals(fits.final_tf, windows, params, ds)
-    if resid["validation"]["autocorr_outside"] > 0.01 * params.residual_lags + 1:
-        fits.pre["oe"].notes.append(
-            "validation residuals are not white (autocorrelation outside the 99 % bound): the "
-            "model misses dynamics or nonlinearity, and the standard errors, which assume white "
-            "residuals, understate the real uncertainty"
-        )
-    _collinearity(fits.pre["oe"], params.checks.max_parameter_correlation)
-    _plain_uncertainty(fits.plain, params)
-    _nominal_note(table, params)
+    _comment(fits, table, resid, params)
     a = audit.audit(fits, structure, prep, rec.dg, ctx)
     ds |= a.datasets
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
@@ -435,60 +427,75 @@ def _checks(
             f"{100 * c.max_relative_std_error:g} %",
         )
     )
+    gain, not_evaluated = _dc_gain_check(c, a, structure)
+    return [*out, *gain, _crossover_check(a)], not_evaluated
+
+
+def _dc_gain_check(c: Checks, a: dict, structure: Structured) -> tuple[list[dict], list[dict]]:
+    """The static gain against the linearisation's: the check, or why it cannot be made."""
     dc = a["dc_gain"]
-    not_evaluated: list[dict] = []
     if not any(n in GAIN_PARAMETERS for n in structure.free):
         ratio = dc.get("ratio")
-        not_evaluated.append(
-            {
-                "name": "dc_gain_factor",
-                "reason": f"no free parameter ({', '.join(structure.free)}) moves the static "
-                "gain: the model's gain is the nominal "
-                f"{dc['model']:.3g}, not identified"
-                + (f" (ratio to the linearisation {ratio:.3g})" if ratio is not None else "")
-                + "; free one of "
-                + ", ".join(GAIN_PARAMETERS),
-            }
+        reason = (
+            f"no free parameter ({', '.join(structure.free)}) moves the static "
+            "gain: the model's gain is the nominal "
+            f"{dc['model']:.3g}, not identified"
+            + (f" (ratio to the linearisation {ratio:.3g})" if ratio is not None else "")
+            + "; free one of "
+            + ", ".join(GAIN_PARAMETERS)
         )
-    elif dc.get("ratio") is None:
-        not_evaluated.append(
-            {"name": "dc_gain_factor", "reason": "no truth: imported record (no linearisation)"}
-        )
-    else:
-        ratio = dc["ratio"]
-        factor = max(ratio, 1.0 / ratio) if ratio > 0 else float("inf")
-        out.append(
-            check(
-                "dc_gain_factor",
-                factor,
-                c.max_dc_gain_factor,
-                "x",
-                "<=",
-                f"identified static gain {dc['model']:.3g} vs the simulator's linearisation "
-                f"{dc['linearisation']:.3g} at {a['operating_point']['force'] / 1e3:.3g} kN: "
-                f"off by {factor:.3g}x (limit {c.max_dc_gain_factor:g}x); the record lasts "
-                f"{a['record']['duration']:.3g} s, seeing the slowest pole "
-                f"(tau {a['record']['slowest_time_constant']:.3g} s) needs about "
-                f"{a['record']['record_needed']:.3g} s",
-            )
-        )
-    wc, band = a["crossover"]["model"], a["band"]
-    out.append(
-        check(
-            "crossover_in_band",
-            float("nan") if wc is None else wc,
-            band["high"],
-            "rad/s",
-            "<=",
-            "the manifest's loop on the model never reaches unit gain"
-            if wc is None
-            else f"loop crossover {wc:.4g} rad/s (manifest PID on the model) "
-            + ("inside" if wc <= band["high"] else "above")
-            + f" the validated band's top {band['high']:.4g} rad/s ({band['high_reason']}): "
-            + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
-        )
+        return [], [{"name": "dc_gain_factor", "reason": reason}]
+    if dc.get("ratio") is None:
+        reason = "no truth: imported record (no linearisation)"
+        return [], [{"name": "dc_gain_factor", "reason": reason}]
+    ratio = dc["ratio"]
+    factor = max(ratio, 1.0 / ratio) if ratio > 0 else float("inf")
+    gain = check(
+        "dc_gain_factor",
+        factor,
+        c.max_dc_gain_factor,
+        "x",
+        "<=",
+        f"identified static gain {dc['model']:.3g} vs the simulator's linearisation "
+        f"{dc['linearisation']:.3g} at {a['operating_point']['force'] / 1e3:.3g} kN: "
+        f"off by {factor:.3g}x (limit {c.max_dc_gain_factor:g}x); the record lasts "
+        f"{a['record']['duration']:.3g} s, seeing the slowest pole "
+        f"(tau {a['record']['slowest_time_constant']:.3g} s) needs about "
+        f"{a['record']['record_needed']:.3g} s",
     )
-    return out, not_evaluated
+    return [gain], []
+
+
+def _crossover_check(a: dict) -> dict:
+    """The manifest loop's crossover on the model inside the validated band."""
+    wc, band = a["crossover"]["model"], a["band"]
+    return check(
+        "crossover_in_band",
+        float("nan") if wc is None else wc,
+        band["high"],
+        "rad/s",
+        "<=",
+        "the manifest's loop on the model never reaches unit gain"
+        if wc is None
+        else f"loop crossover {wc:.4g} rad/s (manifest PID on the model) "
+        + ("inside" if wc <= band["high"] else "above")
+        + f" the validated band's top {band['high']:.4g} rad/s ({band['high_reason']}): "
+        + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
+    )
+
+
+def _comment(fits: Fits, table: dict, resid: dict, params: Params) -> None:
+    """What weakens the fit: a note on non-white residuals, warnings on collinear parameters,
+    an undetermined plain TF and a nominal model worse than the record's mean."""
+    if resid["validation"]["autocorr_outside"] > 0.01 * params.residual_lags + 1:
+        fits.pre["oe"].notes.append(
+            "validation residuals are not white (autocorrelation outside the 99 % bound): the "
+            "model misses dynamics or nonlinearity, and the standard errors, which assume white "
+            "residuals, understate the real uncertainty"
+        )
+    _collinearity(fits.pre["oe"], params.checks.max_parameter_correlation)
+    _plain_uncertainty(fits.plain, params)
+    _nominal_note(table, params)
 
 
 def _plain_uncertainty(plain: dict | None, params: Params) -> None:
