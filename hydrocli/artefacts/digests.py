@@ -29,7 +29,7 @@ def canonical_json(obj: Any) -> str:
 
 
 def json_default(o: Any) -> Any:
-
+    """numpy scalars and arrays as plain JSON values (``json.dumps(default=...)``)."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
