@@ -47,7 +47,8 @@ import numpy as np
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import Interlocks, run_loop, timing_stats
+from hydrocli.daq.loop import Interlocks, run_loop
+from hydrocli.daq.recording import timing_stats
 from hydrocli.daq.serial_target import SerialTarget, start_on_device
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import DAQError
@@ -73,7 +74,7 @@ for t in at:
 
 EMULATOR = """
 import json, sys
-from hydrocli.daq.emulator import run_emulator
+from hydrocli.daq.emulator_link import run_emulator
 from hydrocli.manifest import Bench
 from hydrocli.stages.physics import plant_params
 report = lambda s: print("RUN " + json.dumps(s), file=sys.stderr, flush=True)

@@ -852,7 +852,7 @@ def daq_emulator(
     as_json: Json = False,
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
-    from hydrocli.daq.emulator import run_emulator
+    from hydrocli.daq.emulator_link import run_emulator
     from hydrocli.stages.physics import plant_params
 
     m = _load(manifest_path)

@@ -378,7 +378,7 @@ class Target(Protocol):
 
 class RecordingSink(Protocol):
     """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`,
-    or the loop's :class:`~hydrocli.daq.loop.BackgroundSink` around one)."""
+    or the loop's :class:`~hydrocli.daq.recording.BackgroundSink` around one)."""
 
     where: str
 

@@ -288,7 +288,7 @@ def test_frame_faults_cost_at_most_their_frame(kind, errors):
 
 
 def test_tcp_addresses_are_validated():
-    from hydrocli.daq.emulator import split_tcp
+    from hydrocli.daq.emulator_link import split_tcp
 
     assert split_tcp("127.0.0.1:5555") == ("127.0.0.1", 5555)
     with pytest.raises(ValueError, match="port 99999 is not within 0 .. 65535"):
@@ -325,7 +325,7 @@ def test_a_connection_reset_does_not_kill_the_emulator():
     import threading
     import time
 
-    from hydrocli.daq.emulator import serve
+    from hydrocli.daq.emulator_link import serve
 
     d = device()
     d.streaming = False
@@ -454,7 +454,7 @@ def test_run_link_keeps_an_absolute_schedule_through_a_late_wake_up():
     import time
     import tty
 
-    from hydrocli.daq.emulator import _Link, run_link
+    from hydrocli.daq.emulator_link import _Link, run_link
 
     d, stats = _timed_device(mode=P.StartMode.HOST_RUN)
     jump = {"at": None}

@@ -18,7 +18,8 @@ from test_daq_serial import CTRL, RATE, context, params, recording
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link
+from hydrocli.daq.emulator import Device, parse_fault
+from hydrocli.daq.emulator_link import _Link, run_link
 from hydrocli.daq.loop import Interlocks, run_loop
 from hydrocli.daq.scripted import ScriptedPort, ack
 from hydrocli.daq.serial_target import SerialTarget

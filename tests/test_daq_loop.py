@@ -6,7 +6,8 @@ import pytest
 from hydrocli import artefacts
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import Interlocks, device_clock_stats, run_loop, timing_stats
+from hydrocli.daq.loop import Interlocks, run_loop
+from hydrocli.daq.recording import device_clock_stats, timing_stats
 from hydrocli.daq.target import Reading, SimulatorTarget
 from hydrocli.errors import DAQError
 from hydrocli.manifest import Bench
@@ -174,7 +175,7 @@ def test_a_killed_writer_leaves_a_readable_recording(tmp_path):
 
 
 def test_background_sink_keeps_order_and_reports_write_errors(tmp_path):
-    from hydrocli.daq.loop import BackgroundSink
+    from hydrocli.daq.recording import BackgroundSink
 
     rec = artefacts.Recording(tmp_path / "r.h5")
     bg = BackgroundSink(rec)

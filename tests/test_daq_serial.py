@@ -19,7 +19,8 @@ import numpy as np
 import pytest
 
 from hydrocli import artefacts, sources
-from hydrocli.daq.emulator import Device, _Link, parse_fault, run_link, serve
+from hydrocli.daq.emulator import Device, parse_fault
+from hydrocli.daq.emulator_link import _Link, run_link, serve
 from hydrocli.errors import DAQError, Interrupted
 from hydrocli.manifest import Bench, ControllerConfig, builtin_path
 from hydrocli.plant.nonlinear import NonlinearPlant

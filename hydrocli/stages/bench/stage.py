@@ -33,15 +33,8 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID
 from hydrocli.control.store import load_controllers
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import (
-    COLUMNS,
-    BackgroundSink,
-    Interlocks,
-    NullSink,
-    run_loop,
-    samples_kept,
-    timing_stats,
-)
+from hydrocli.daq.loop import COLUMNS, Interlocks, run_loop, samples_kept
+from hydrocli.daq.recording import BackgroundSink, NullSink, timing_stats
 from hydrocli.daq.serial_target import device_run_refusal
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.outputs import checks_failed
