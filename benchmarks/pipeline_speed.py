@@ -14,11 +14,9 @@ What is measured (wall clock, the median of ``--repeat`` runs unless noted):
 * the tune stage's design kernels (:mod:`hydrocli.control.design_kernels`) against their
   readable references as the peer: the draws' step metrics, grid margins and ZOH
   discretisation, and one evaluation of the optimiser's cost;
-* a forced ``run-all``: total wall and CPU time and each stage's own time (its ``--json``
-  output: its figures included when they are drawn in the run's own process, not when the
-  helper process draws them beside the next stages); the same with the figure helper off
-  (``HYDROCLI_FIGURE_HELPER=never``: every figure drawn in the run's process, in turn) and
-  on whatever the load (``always``: each stage's figures drawn beside the next stages).
+* a forced ``run-all`` into an empty output folder (every figure drawn) and over its own
+  output (the same artefacts: their figures are kept): total wall and CPU time and each
+  stage's own time (its ``--json`` output, figures included).
 
 * a no-op ``run-all`` (everything up to date).  The CLI's start is benchmarks/startup.py's.
 
@@ -68,13 +66,12 @@ from hydrocli.stages.tune.params import RobustnessSettings  # noqa: E402
 
 #: The children run as an installed CLI does: bytecode cached (pip compiles it; a
 #: PYTHONDONTWRITEBYTECODE environment would recompile hydrocli's modules on every start),
-#: in a folder of the run's own, with a state file of the run's own.
+#: in a folder of the run's own.
 _TMP = tempfile.mkdtemp(prefix="pipeline_speed-")
 ENV = {
     **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
     "PYTHONPATH": str(ROOT),
     "PYTHONPYCACHEPREFIX": str(Path(_TMP) / "pycache"),
-    "HYDROCLI_STATE": str(Path(_TMP) / "state.sqlite"),
 }
 
 
@@ -83,19 +80,18 @@ def load() -> str:
     return f"{a:.2f} {b:.2f} {c:.2f}"
 
 
-def forced_run(
-    manifest: str, out: Path, helper: str = "auto"
-) -> tuple[float, float, dict[str, float]]:
+def forced_run(manifest: str, out: Path, fresh: bool = True) -> tuple[float, float, dict]:
     """Wall and CPU time of a forced ``run-all`` [s], and each stage's own wall time.
 
-    ``helper``: ``$HYDROCLI_FIGURE_HELPER`` (``auto``, ``never``, ``always``).
+    ``fresh``: into an empty folder (every figure drawn), else over the folder's artefacts.
     """
     hydro = [sys.executable, "-m", "hydrocli"]
-    env = {**ENV, "HYDROCLI_FIGURE_HELPER": helper}
+    if fresh:
+        shutil.rmtree(out, ignore_errors=True)
     c, t = children_cpu(), time.perf_counter()
     res = subprocess.run(
         [*hydro, "run-all", manifest, "--force", "--json", "--output", str(out)],
-        env=env, cwd=ROOT, check=True, capture_output=True, text=True,
+        env=ENV, cwd=ROOT, check=True, capture_output=True, text=True,
     )  # fmt: skip
     total = time.perf_counter() - t
     stages = {s["stage"]: s["seconds"] for s in json.loads(res.stdout)["stages"]}
@@ -278,19 +274,18 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "out"
         forced_run(args.manifest, out)  # warm-up: numba caches, OS file cache
-        modes = ("auto",) if args.smoke else ("auto", "never", "always")
-        runs: dict[str, list] = {h: [] for h in modes}
+        runs: dict[bool, list] = {True: [], False: []}
         for _ in range(args.repeat):  # interleaved: a change of the load hits them alike
-            for h in modes:
-                runs[h].append(forced_run(args.manifest, out, h))
-        forced = runs["auto"]
+            for fresh in runs:
+                runs[fresh].append(forced_run(args.manifest, out, fresh))
+        forced = runs[True]
         total = statistics.median(f[0] for f in forced)
         total_cpu = statistics.median(f[1] for f in forced)
         stage_s = {k: statistics.median(f[2][k] for f in forced) for k in forced[0][2]}
-        by_mode = {
-            h: (statistics.median(f[0] for f in runs[h]), statistics.median(f[1] for f in runs[h]))
-            for h in modes[1:]
-        }
+        over = (
+            statistics.median(f[0] for f in runs[False]),
+            statistics.median(f[1] for f in runs[False]),
+        )
         noop = run_cpu([*hydro, "run-all", args.manifest, "--output", str(out)], args.repeat, ENV)
         loops = kernels(out, args.repeat)
         mc = robustness(out, args.draws)
@@ -313,14 +308,14 @@ def main() -> None:
     print("|---|---:|---:|---:|")
     print(f"| robustness Monte Carlo, {args.draws} draws x 3 controllers, serial | {mc:.2f} | | |")
     rows = [
-        (f"`hydrocli run-all --force` ({args.manifest}), total", total, total_cpu),
-        *((f"the same, `HYDROCLI_FIGURE_HELPER={h}`", s, c) for h, (s, c) in by_mode.items()),
+        (f"`hydrocli run-all --force` ({args.manifest}), into an empty folder", total, total_cpu),
+        ("the same over its own output (figures kept)", *over),
         ("`hydrocli run-all` (everything up to date)", *noop),
     ]
     for name, s, c in rows:
         print(f"| {name} | {s:.2f} | {c:.2f} | {c / stick:.1f} |")
     for stage, s in stage_s.items():
-        print(f"| stage {stage} (forced; its figures unless the helper drew them) | {s:.2f} | | |")
+        print(f"| stage {stage} (forced, into an empty folder; figures included) | {s:.2f} | | |")
     print()
     print(f"load average after: {load()}")
     shutil.rmtree(_TMP, ignore_errors=True)

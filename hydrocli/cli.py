@@ -384,17 +384,17 @@ def status(
     ignore_code: IgnoreCode = False,
 ) -> None:
     """Show which stages are up to date, stale or missing, and why."""
-    # start-up boundary: the up-to-date check reads artefacts (h5py) and the stage registry
-    from hydrocli import runner
+    # start-up boundary: the up-to-date check reads the artefacts (h5py)
+    from hydrocli import staleness
 
     m = _load(manifest_path, output)
-    rows = runner.status(m, ignore_code=ignore_code)
+    rows = staleness.status(m, ignore_code=ignore_code)
     if as_json:
         _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
     elif not quiet:
         for r in rows:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
-    if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
+    if exit_code and any(r.state != staleness.UP_TO_DATE for r in rows):
         raise typer.Exit(EXIT_FAILED)
 
 
@@ -939,7 +939,7 @@ def daq_emulator(
 ) -> None:
     """A DAQ device speaking the hydrocli protocol, backed by the nonlinear plant in real time."""
     # start-up boundary: the emulator simulates the nonlinear plant (numba)
-    from hydrocli.daq.emulator import run_emulator
+    from hydrocli.daq.emulator_link import run_emulator
     from hydrocli.stages.physics import plant_params
 
     m = _load(manifest_path)

@@ -14,6 +14,7 @@ docs/architecture.md.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
+from hydrocli.errors import HydroWarning
 from hydrocli.manifest import Bench, ControllerConfig
 
 __all__ = [
@@ -36,6 +38,7 @@ __all__ = [
     "Task",
     "check",
     "checks_failed",
+    "collect_warnings",
     "null_progress",
 ]
 
@@ -134,12 +137,31 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
     ----------
     checks : sequence of dict
         Entries built by :func:`check`.
-
-    Returns
-    -------
-    list of str
     """
     return [c["name"] for c in checks if not c["passed"]]
+
+
+@contextmanager
+def collect_warnings() -> Iterator[list[str]]:
+    """Collect the :class:`~hydrocli.errors.HydroWarning` messages emitted in the block.
+
+    Every one is kept, in the order emitted (also a repeated message); any other warning is
+    passed on, after the block, as if it had not been caught.
+
+    Yields
+    ------
+    list of str
+        Filled with the messages when the block ends.
+    """
+    found: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", HydroWarning)
+        yield found
+    for w in caught:
+        if issubclass(w.category, HydroWarning):
+            found.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
 
 
 # --------------------------------------------------------------------------- progress
@@ -264,17 +286,22 @@ class InProcessExecutor:
 
 
 class Target(Protocol):
-    """A bench target as the bench stage drives it: the nonlinear-plant simulator or a DAQ
-    behind a serial link, built (not yet opened) by the runner.
+    """A bench target: the nonlinear-plant simulator or a DAQ behind a serial link, built (not
+    yet opened) by the runner, driven by :func:`hydrocli.daq.loop.run_loop` (the one protocol
+    of a target; :mod:`hydrocli.daq` implements it).
 
-    The same interface as :class:`hydrocli.daq.target.Target` (which names the protocol's
-    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`; mypy checks
-    that the two agree (sources.bench_target returns one as the other).
+    Callers ask its capabilities, never its name: ``is_simulator`` (the simulated plant: its
+    sensor noise is drawn from the stage's generator, and an interlock trip is a result to
+    record, not a fault) and ``records_real_hardware`` (a real bench: samples come at the
+    device's pace, so the host loop runs on wall time, and its artefact is never overwritten
+    by a simulated run).
     """
 
-    name: str
+    name: str  # "simulator" or "serial": what the artefact records as results["target"]
     identity: str
     link_errors: dict[str, int]
+    is_simulator: bool
+    records_real_hardware: bool
 
     def open(self) -> None:
         """Connect (a serial target handshakes here); may raise DAQError."""
@@ -301,10 +328,6 @@ class Target(Protocol):
         ----------
         timeout : float
             How long to wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
         """
         ...
 
@@ -317,6 +340,20 @@ class Target(Protocol):
             Valve command [V].
         ref_seq : int
             The sample it answers.
+        """
+        ...
+
+    def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
+        """Start a run whose loop the device closes itself (a downloaded PID and profile).
+
+        Parameters
+        ----------
+        controller : hydrocli.control.pid.PID
+            The controller whose gains and limits the device runs.
+        command : numpy.ndarray
+            The force profile [N], one value a sample.
+        sensor_gain : float
+            Force sensor gain K_fF [V/N].
         """
         ...
 
@@ -340,8 +377,8 @@ class Target(Protocol):
 
 
 class RecordingSink(Protocol):
-    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`;
-    the loop's view of it is :class:`hydrocli.daq.loop.Sink`)."""
+    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`,
+    or the loop's :class:`~hydrocli.daq.recording.BackgroundSink` around one)."""
 
     where: str
 
@@ -446,10 +483,6 @@ class StageContext:
         ----------
         *stream : int or str
             Names of the stream within the stage.
-
-        Returns
-        -------
-        numpy.random.Generator
         """
 
         words = [self.stage, *map(str, stream)]

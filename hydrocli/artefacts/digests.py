@@ -9,8 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli import state
-
 
 def canonical_json(obj: Any) -> str:
     """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
@@ -31,7 +29,7 @@ def canonical_json(obj: Any) -> str:
 
 
 def json_default(o: Any) -> Any:
-
+    """numpy scalars and arrays as plain JSON values (``json.dumps(default=...)``)."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -59,8 +57,6 @@ def params_hash(params: Any) -> str:
 def digest(path: Path) -> str:
     """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
 
-    A file unchanged since it was last hashed is not read again (:mod:`hydrocli.state`).
-
     Parameters
     ----------
     path : pathlib.Path
@@ -71,13 +67,8 @@ def digest(path: Path) -> str:
     str
         Hex digest.
     """
-    sig = state.signature(path)
-    known = state.lookup(path, "sha256")  # the file is unchanged since it was hashed
-    if isinstance(known, str):
-        return known
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
-    state.record(path, "sha256", h.hexdigest(), sig)
     return h.hexdigest()

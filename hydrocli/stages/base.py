@@ -20,6 +20,7 @@ from hydrocli.outputs import (
     StageOutput,
     Target,
     Task,
+    collect_warnings,
     null_progress,
 )
 
@@ -42,10 +43,10 @@ __all__ = [
 class ResultKey:
     """One top-level key of a stage's ``results``.
 
-    Attributes
+    Parameters
     ----------
     unit : str
-        SI unit of the value (``""``: dimensionless, text, or a mapping whose entries say).
+        Its SI unit (``""``: dimensionless, text, or a mapping whose entries say).
     meaning : str
         What the value is.
     """
@@ -80,8 +81,6 @@ class Stage:
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
-    external_files : callable, optional
-        ``external_files(params) -> [path]``: files it imports, whose content makes it stale.
     """
 
     name: str
@@ -93,19 +92,42 @@ class Stage:
     result_keys: Mapping[str, ResultKey]
     records: bool = False
     drives_target: bool = False
-    external_files: Callable[[Any], list[str]] | None = None
 
     @property
     def module(self) -> str:
         """The module whose import closure is the stage's code (its staleness)."""
         return f"hydrocli.stages.{self.name}.stage"
 
+    def execute(self, params: Any, ctx: StageContext) -> StageOutput:
+        """:attr:`run`, with the :class:`~hydrocli.errors.HydroWarning` s it emits put in
+        ``results["warnings"]`` (after any the stage put there itself), as the runner calls it.
+
+        The key is written when the stage declares it in :attr:`result_keys` or warned.
+
+        Parameters
+        ----------
+        params : StageConfig
+            The stage's validated manifest keys.
+        ctx : StageContext
+            What the runner hands it.
+        """
+        with collect_warnings() as found:
+            output = self.run(params, ctx)
+        if found or "warnings" in self.result_keys:
+            output.results["warnings"] = [*output.results.get("warnings", []), *found]
+        return output
+
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list (sorted).
+        """The keys of ``results`` that :attr:`result_keys` does not list.
 
         Parameters
         ----------
         results : mapping
-            The stage's results.
+            A run's results.
+
+        Returns
+        -------
+        list of str
+            Sorted.
         """
         return sorted(k for k in results if k not in self.result_keys)
