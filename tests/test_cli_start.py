@@ -147,5 +147,3 @@ def test_stage_summaries_are_the_module_docstrings_first_lines():
         doc = ast.get_docstring(ast.parse(open(origin, encoding="utf-8").read()))
         first = re.sub(r"^(Stage\s+)?``[a-z_]+``\s*:\s*", "", doc.strip().splitlines()[0])
         assert stages.summary(name) == first[:1].upper() + first[1:]
-
-
