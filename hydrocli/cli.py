@@ -138,7 +138,12 @@ def _echo(text: str) -> None:
     typer.echo(_printable(text))
 
 
+#: The error lines printed so far: an exit 130 without one gets main's "interrupted".
+_SAID: set[str] = set()
+
+
 def _err(msg: str) -> None:
+    _SAID.add(msg)
     typer.echo(f"hydrocli: error: {_printable(msg)}", err=True)
 
 
@@ -1141,10 +1146,10 @@ def main() -> None:
         sys.stdout.flush()  # here, not at interpreter exit, so that a failure is reported
     except _OutputFailed as exc:
         code = _output_failed(exc)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # outside a command (typer turns one inside parsing into 130)
         code = EXIT_INTERRUPTED
-        _err(Interrupted("interrupted").message)
     if code == EXIT_INTERRUPTED or interrupts.requested():
-        interrupts.exit_now(None if code == EXIT_INTERRUPTED else "interrupted")
+        said = code == EXIT_INTERRUPTED and _SAID  # the command's own line said it
+        interrupts.exit_now(None if said else "interrupted")
     interrupts.finished()
     raise SystemExit(code)
