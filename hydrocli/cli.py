@@ -208,7 +208,9 @@ def _formats(given: list[str] | None) -> tuple[str, ...]:
 
 
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
-    m = manifest.load(arg)
+    from hydrocli.stages import params  # start-up boundary: the manifest keys, not for --help
+
+    m = manifest.load(arg, stages=params)
     return m.with_output(output.resolve()) if output else m
 
 
@@ -413,7 +415,9 @@ def validate(
 def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
     if not quiet:
-        _dump(manifest.json_schema())
+        from hydrocli.stages import params  # start-up boundary: the manifest keys
+
+        _dump(manifest.json_schema(stages=params))
 
 
 @app.command()
@@ -860,6 +864,33 @@ def daq_emulator(
         listen_all=listen_all,
         max_version=protocol,
     )
+
+
+firmware = _Lazy("hydrocli.firmware")
+
+
+@app.command("firmware-export")
+@handle_errors
+def firmware_export(
+    manifest_path: ManifestArg = None,
+    to: Annotated[Path, typer.Option("--to", help="Folder to write the sources into.")] = Path(
+        "firmware"
+    ),
+    board: Annotated[
+        str, typer.Option("--board", help="host (Linux, plant in the loop) or stm32f4.")
+    ] = "host",
+    tune: Annotated[
+        Path | None, typer.Option("--tune", help="A tune.h5 whose controllers go in the header.")
+    ] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """The reference DAQ firmware's C sources with a config header for this manifest."""
+    written = firmware.export_manifest(_load(manifest_path), to, board=board, tune=tune)
+    if as_json:
+        print(json.dumps({"to": str(to), "board": board, "files": [str(p) for p in written]}))
+    elif not quiet:
+        print(f"{len(written)} files written to {to} (build: make -C {to} {board})")
 
 
 def _announce(address: str, *, quiet: bool, as_json: bool) -> None:

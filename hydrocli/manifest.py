@@ -7,8 +7,8 @@ reads and writes (like a DVC stage's deps/outs).  Every problem is a one-line
 :class:`~hydrocli.errors.ManifestError` naming the file, the key path and what is expected.
 
 This module holds schemas only and imports no stage: the stage sections are validated against
-a :class:`StageRegistry`: one passed to :func:`load`, else the one given to :func:`use_stages`
-(:mod:`hydrocli.stages` gives itself when it is imported).
+a :class:`StageRegistry`: one passed to :func:`load`, else the one :func:`use_stages` was given
+(:mod:`hydrocli.stages.params` gives itself when imported).
 """
 
 from __future__ import annotations
@@ -542,10 +542,13 @@ _REGISTRY: list[StageRegistry] = []
 def use_stages(registry: StageRegistry) -> None:
     """Make ``registry`` the default for :func:`load` and :func:`json_schema`.
 
+    :mod:`hydrocli.stages.params` gives itself when it is imported: the stages sit above this
+    module (their manifest keys import it), so it never imports them.
+
     Parameters
     ----------
     registry : StageRegistry
-        The known stages; without one, :mod:`hydrocli.stages` once it is imported.
+        The known stages.
     """
     _REGISTRY[:] = [registry]
 
@@ -554,9 +557,7 @@ def _stages(registry: StageRegistry | None) -> StageRegistry:
     if registry is not None:
         return registry
     if not _REGISTRY:
-        raise RuntimeError(
-            "hydrocli.manifest: no stage registry (import hydrocli.stages, or pass stages=)"
-        )
+        raise RuntimeError("no stage registry: import hydrocli.stages.params, or pass stages=")
     return _REGISTRY[0]
 
 
@@ -617,7 +618,7 @@ def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> 
     arg : str or Path, optional
         Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages`, once imported).
+        The known stages (default: the one given to :func:`use_stages`).
 
     Returns
     -------
@@ -691,7 +692,7 @@ def json_schema(stages: StageRegistry | None = None) -> dict[str, Any]:
     Parameters
     ----------
     stages : StageRegistry, optional
-        The known stages (default: :mod:`hydrocli.stages`, once imported).
+        The known stages (default: the one given to :func:`use_stages`).
     """
     registry = _stages(stages)
     params = {n: registry.params_class(n) for n in registry.NAMES}

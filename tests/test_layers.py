@@ -21,7 +21,8 @@ own layer only if that sibling is listed before it; it never imports upwards.
    the runner injects into a stage: the bench target, the recording sink, imported
    recordings).
 8. ``dag``, ``staleness`` (whether each stage is up to date; imports no stage), ``runner``,
-   ``compare``, ``export``, ``runs`` (key results across folders).
+   ``compare``, ``export``, ``runs`` (key results across folders), ``firmware`` (the reference
+   DAQ firmware's export).
 9. ``report`` (reads artefacts and the paper module).
 10. ``docgen`` (generated docs: runs the pipeline), ``cli``, ``__main__``.
 
@@ -50,7 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("ident", "doe", "daq"),
     ("stages",),
     ("artefacts", "executors", "sources"),
-    ("dag", "staleness", "runner", "compare", "export", "runs"),
+    ("dag", "staleness", "runner", "compare", "export", "runs", "firmware"),
     ("report",),
     ("docgen", "cli", "__main__"),
 )

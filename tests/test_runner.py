@@ -17,6 +17,7 @@ from hydrocli.artefacts import OutputLock
 from hydrocli.errors import HydroWarning, Interrupted, StageError
 from hydrocli.manifest import StageConfig
 from hydrocli.outputs import Dataset, StageOutput
+from hydrocli.stages import params
 from hydrocli.stages.base import Stage
 from hydrocli.stages.registry import STAGES
 from tests.conftest import load_builtin
@@ -148,9 +149,9 @@ class _Fake:
 @pytest.fixture
 def chain(monkeypatch, write_manifest):
     fakes = {"alpha": _Fake("alpha"), "beta": _Fake("beta", ("alpha",))}
-    monkeypatch.setattr(stages, "NAMES", (*stages.NAMES, "alpha", "beta"))
+    monkeypatch.setattr(params, "NAMES", (*stages.NAMES, "alpha", "beta"))
     for name, fake in fakes.items():
-        monkeypatch.setitem(stages._PARAMS, name, fake)
+        monkeypatch.setitem(params._PARAMS, name, fake)
         monkeypatch.setitem(STAGES, name, fake)
     data = {
         "experiment": "chain",

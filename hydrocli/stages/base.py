@@ -43,10 +43,10 @@ __all__ = [
 class ResultKey:
     """One top-level key of a stage's ``results``.
 
-    Parameters
+    Attributes
     ----------
     unit : str
-        Its SI unit (``""``: dimensionless, text, or a mapping whose entries say).
+        SI unit of the value (``""``: dimensionless, text, or a mapping whose entries say).
     meaning : str
         What the value is.
     """
@@ -118,16 +118,11 @@ class Stage:
         return output
 
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list.
+        """The keys of ``results`` that :attr:`result_keys` does not list (sorted).
 
         Parameters
         ----------
         results : mapping
-            A run's results.
-
-        Returns
-        -------
-        list of str
-            Sorted.
+            The stage's results.
         """
         return sorted(k for k in results if k not in self.result_keys)
