@@ -159,9 +159,9 @@ def test_only_report_imports_the_paper_module():
         module = ".".join(rel.parts)
         if _imports_paper(ast.parse(path.read_text(encoding="utf-8")), module):
             readers.append(module)
-    outside = [m for m in readers if not m.startswith("hydrocli.report.")]
+    outside = [m for m in readers if not m.startswith(("hydrocli.report.", "hydrocli.paper."))]
     assert not outside, f"only hydrocli.report may import hydrocli.paper: {outside}"
-    assert "hydrocli.report.sections" in readers  # the scan does find imports
+    assert "hydrocli.report.sections_design" in readers  # the scan does find imports
 
 
 def test_the_ast_scan_catches_every_spelling():
