@@ -6,6 +6,7 @@ import json
 import shutil
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -17,6 +18,7 @@ from hydrocli.artefacts import OutputLock
 from hydrocli.errors import HydroWarning, Interrupted, StageError
 from hydrocli.manifest import StageConfig
 from hydrocli.outputs import Dataset, StageOutput
+from hydrocli.report import overview
 from hydrocli.stages import params
 from hydrocli.stages.base import Stage
 from hydrocli.stages.registry import STAGES
@@ -362,3 +364,11 @@ def test_a_stage_s_hydro_warnings_land_in_its_results_in_order_and_others_pass_o
     assert runs[0].results["warnings"] == want
     assert artefacts.read(m.artefact_path("a"), "alpha").results["warnings"] == want
     assert "warnings" not in artefacts.read(m.artefact_path("b"), "beta").results  # none
+
+
+def test_the_report_overview_lists_each_stage_s_recorded_warnings():
+    ran = SimpleNamespace(ran=True, cli="identify", results={"warnings": ["a fit fell back"]})
+    quiet = SimpleNamespace(ran=True, cli="sizing", results={})
+    gone = SimpleNamespace(ran=False, cli="tune", results={"warnings": ["old"]})
+    rows = overview.stage_warnings([quiet, ran, gone])  # type: ignore[list-item]
+    assert rows == [["identify", "a fit fell back"]]

@@ -212,6 +212,7 @@ def _overview(report: Report) -> str:
         + _table(header, rows, raw=True)
         + _warnings(report)
         + _chain(report)
+        + _stage_warnings(report)
     )
 
 
@@ -250,6 +251,16 @@ def _chain(report: Report) -> str:
         + _table(
             ["stage", "supply pressure", "relief setting", "from", "how"], rows, numeric=(1, 2)
         )
+    )
+
+
+def _stage_warnings(report: Report) -> str:
+    """The stages' recorded warnings (their HydroWarnings), one row each."""
+    rows = overview.stage_warnings(report.sections)
+    if not rows:
+        return ""
+    return '<h3 id="stage-warnings">Warnings the stages recorded</h3>' + _table(
+        ["stage", "warning"], rows
     )
 
 

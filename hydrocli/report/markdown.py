@@ -136,6 +136,10 @@ def _overview_checks(report: Report) -> list[str]:
     if rows:
         out += ["**Operating pressure through the study**", ""]
         out += table(["stage", "supply pressure", "relief setting", "from", "how"], rows)
+    recorded = overview.stage_warnings(report.sections)
+    if recorded:
+        out += ["**Warnings the stages recorded** (results weakened, not stopped)", ""]
+        out += table(["stage", "warning"], recorded)
     return out
 
 

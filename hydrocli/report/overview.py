@@ -22,6 +22,7 @@ __all__ = [
     "PASSED",
     "FAILED",
     "INCOMPLETE",
+    "stage_warnings",
     "CheckWarning",
     "Verdict",
     "warnings",
@@ -232,3 +233,25 @@ def chain(sections: Sequence[StageSection]) -> list[list[str]]:
             [s.cli, _mpa(r["operating_pressure"]), _mpa(r.get("relief_setting")), source, how]
         )
     return rows
+
+
+def stage_warnings(sections: Sequence[StageSection]) -> list[list[str]]:
+    """Every non-fatal problem a stage that ran recorded (its ``results["warnings"]``: the
+    :class:`~hydrocli.errors.HydroWarning` s it emitted), in pipeline order.
+
+    Parameters
+    ----------
+    sections : sequence of StageSection
+        The report's stage sections.
+
+    Returns
+    -------
+    list of list of str
+        Rows ``[stage, warning]``.
+    """
+    return [
+        [s.cli, str(w)]
+        for s in sections
+        if s.ran
+        for w in ((s.results or {}).get("warnings") or [])
+    ]
