@@ -76,31 +76,7 @@ def analyse(
     per: dict[str, Any] = {}
     nlev = [int(levels[:, j].max()) + 1 for j in range(len(names))]
     for resp, y in values.items():
-        ra = analysis.range_analysis(levels, y, names, params.goal)
-        unit = simulation.RESPONSES.get(resp, "")
-        ds[f"range/{resp}/K"] = Dataset(ra.K, unit, "K_mn: response summed over level n")
-        ds[f"range/{resp}/k"] = Dataset(ra.k, unit, "k_mn: mean response at level n")
-        ds[f"range/{resp}/n"] = Dataset(ra.n, "", "valid runs at each level")
-        ds[f"range/{resp}/R"] = Dataset(ra.R, unit, "R_m = max_n k_mn - min_n k_mn")
-        ds[f"range/{resp}/best"] = Dataset(ra.best, "", f"best level (1-based, {params.goal})")
-        entry: dict[str, Any] = {
-            "unit": unit,
-            "n_valid": int(np.isfinite(y).sum()),
-            "K": {f: _nums(ra.K[j, : nlev[j]]) for j, f in enumerate(names)},
-            "k": {f: _nums(ra.k[j, : nlev[j]]) for j, f in enumerate(names)},
-            "R": {f: _num(ra.R[j]) for j, f in enumerate(names)},
-            "best_level": {f: int(ra.best[j]) for j, f in enumerate(names)},
-            "best_value": {
-                f: _best_value(X, levels, j, int(ra.best[j])) for j, f in enumerate(names)
-            },
-            "ranking": ra.ranking,
-        }
-        entry["anova"] = (
-            _anova(levels, y, names, params, dof_total, resp, ds)
-            if orthogonal
-            else {"skipped": "the design is not orthogonal"}
-        )
-        per[resp] = entry
+        per[resp] = _response(levels, y, resp, names, nlev, params, dof_total, X, orthogonal, ds)
     rank_by = params.rank_by if params.rank_by in values else next(iter(values))
     ranking = per[rank_by]["ranking"]
     selected, skipped = select_factors(ranking, params.select, params.distinct)
@@ -124,6 +100,44 @@ def analyse(
     if skipped:
         res["not_selected_confounded"] = skipped
     return ds, res
+
+
+def _response(
+    levels: np.ndarray,
+    y: np.ndarray,
+    resp: str,
+    names: list[str],
+    nlev: list[int],
+    params: Params,
+    dof_total: int,
+    X: np.ndarray,
+    orthogonal: bool,
+    ds: dict[str, Dataset],
+) -> dict[str, Any]:
+    """Range analysis (and ANOVA) of one response: its datasets into ``ds``, its results."""
+    ra = analysis.range_analysis(levels, y, names, params.goal)
+    unit = simulation.RESPONSES.get(resp, "")
+    ds[f"range/{resp}/K"] = Dataset(ra.K, unit, "K_mn: response summed over level n")
+    ds[f"range/{resp}/k"] = Dataset(ra.k, unit, "k_mn: mean response at level n")
+    ds[f"range/{resp}/n"] = Dataset(ra.n, "", "valid runs at each level")
+    ds[f"range/{resp}/R"] = Dataset(ra.R, unit, "R_m = max_n k_mn - min_n k_mn")
+    ds[f"range/{resp}/best"] = Dataset(ra.best, "", f"best level (1-based, {params.goal})")
+    entry: dict[str, Any] = {
+        "unit": unit,
+        "n_valid": int(np.isfinite(y).sum()),
+        "K": {f: _nums(ra.K[j, : nlev[j]]) for j, f in enumerate(names)},
+        "k": {f: _nums(ra.k[j, : nlev[j]]) for j, f in enumerate(names)},
+        "R": {f: _num(ra.R[j]) for j, f in enumerate(names)},
+        "best_level": {f: int(ra.best[j]) for j, f in enumerate(names)},
+        "best_value": {f: _best_value(X, levels, j, int(ra.best[j])) for j, f in enumerate(names)},
+        "ranking": ra.ranking,
+    }
+    entry["anova"] = (
+        _anova(levels, y, names, params, dof_total, resp, ds)
+        if orthogonal
+        else {"skipped": "the design is not orthogonal"}
+    )
+    return entry
 
 
 def select_factors(
@@ -369,6 +383,38 @@ def conclude(res: dict[str, Any], params: Params, sensitivity: list[str] | None)
 _IGNORED = {"run", "runs", "serial", "serial_number", "no", "index", "trial"}
 
 
+def _table_columns(
+    df: pd.DataFrame, factors: Sequence[str] | None, responses: Sequence[str] | None
+) -> tuple[list[str], list[str]]:
+    """The table's factor columns (named after model parameters) and numeric responses."""
+    cols = [str(c) for c in df.columns]
+    factors = list(factors) if factors else [c for c in cols if c in PARAMETERS]
+    if not factors:
+        raise InputError(
+            f"no factor columns in the table (columns: {', '.join(cols)}); name them after "
+            f"linear-model parameters ({', '.join(PARAMETERS)})"
+        )
+    resp = (
+        list(responses)
+        if responses
+        else [
+            c
+            for c in cols
+            if c not in factors
+            and c.lower() not in _IGNORED
+            and pd.api.types.is_numeric_dtype(df[c])
+        ]
+    )
+    if not resp:
+        raise InputError("no response columns in the table (numeric columns besides factors)")
+    for c in [*factors, *resp]:
+        if c not in cols:
+            raise InputError(f"column {c!r} is not in the table (columns: {', '.join(cols)})")
+        if not pd.api.types.is_numeric_dtype(df[c]):
+            raise InputError(f"column {c!r} must be numeric")
+    return factors, resp
+
+
 def analyse_table(
     df: Any,
     params: Params | None = None,
@@ -402,31 +448,7 @@ def analyse_table(
     """
 
     params = params or Params()
-    cols = [str(c) for c in df.columns]
-    factors = list(factors) if factors else [c for c in cols if c in PARAMETERS]
-    if not factors:
-        raise InputError(
-            f"no factor columns in the table (columns: {', '.join(cols)}); name them after "
-            f"linear-model parameters ({', '.join(PARAMETERS)})"
-        )
-    resp = (
-        list(responses)
-        if responses
-        else [
-            c
-            for c in cols
-            if c not in factors
-            and c.lower() not in _IGNORED
-            and pd.api.types.is_numeric_dtype(df[c])
-        ]
-    )
-    if not resp:
-        raise InputError("no response columns in the table (numeric columns besides factors)")
-    for c in [*factors, *resp]:
-        if c not in cols:
-            raise InputError(f"column {c!r} is not in the table (columns: {', '.join(cols)})")
-        if not pd.api.types.is_numeric_dtype(df[c]):
-            raise InputError(f"column {c!r} must be numeric")
+    factors, resp = _table_columns(df, factors, responses)
     X = df[factors].to_numpy(dtype=float)
     if not np.isfinite(X).all():
         raise InputError("factor columns must have a value in every row")
