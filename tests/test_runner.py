@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import warnings
 from pathlib import Path
 from types import SimpleNamespace
 
+import h5py
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -103,6 +105,27 @@ def test_invalid_artefact_is_rerun(cli, write_manifest):
     assert staleness.status(m)[0].state == staleness.INVALID
     cli("run-all", str(path), "-q")
     assert artefacts.is_valid(art, "sizing")
+
+
+def test_an_artefact_tampered_in_place_is_invalid_though_its_size_and_mtime_are_kept(chain):
+    """Status reads the file, not a remembered stat signature: one byte changed in place,
+    the size the same and the mtime put back, is still seen (a digest cache keyed by the
+    signature, with a clock too coarse for ctime, took this file for verified)."""
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+    runner.run(m)
+    path = m.artefact_path("a")
+    assert staleness.status(m)[0].state == staleness.UP_TO_DATE
+    st = path.stat()
+    raw = bytearray(path.read_bytes())
+    with h5py.File(path, "r") as f:
+        offset = f["x"].id.get_offset()  # the stored number itself
+    raw[offset] ^= 0x01
+    path.write_bytes(bytes(raw))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_size == st.st_size and path.stat().st_mtime_ns == st.st_mtime_ns
+    states = [s.state for s in staleness.status(m)]
+    assert states[0] == staleness.INVALID and "digest" in staleness.status(m)[0].reason
 
 
 def test_show_prints_datasets_and_results(cli, write_manifest):
