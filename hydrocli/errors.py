@@ -71,6 +71,7 @@ __all__ = [
     "StageError",
     "LockError",
     "DAQError",
+    "InterlockTrip",
     "Interrupted",
     "EnvironmentFailure",
     "HydroWarning",
@@ -146,6 +147,15 @@ class DAQError(HydroError):
     """The bench link or device failed, or an interlock tripped."""
 
     exit_code = EXIT_DAQ
+
+
+class InterlockTrip(DAQError):
+    """A host interlock stopped the run: the force or a pressure beyond its limit.
+
+    The bench working as designed, not a fault of the link or a sensor: on the simulator
+    the bench stage records it as a failed check; on a real bench the run stops (a
+    :class:`DAQError`, exit 5).
+    """
 
 
 class Interrupted(HydroError):

@@ -9,7 +9,7 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import Interlocks, run_loop
 from hydrocli.daq.recording import device_clock_stats, timing_stats
 from hydrocli.daq.target import Reading, SimulatorTarget
-from hydrocli.errors import DAQError
+from hydrocli.errors import DAQError, InterlockTrip
 from hydrocli.manifest import Bench
 from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages.physics import from_bench
@@ -304,3 +304,16 @@ def test_a_non_finite_controller_output_is_never_written():
     with pytest.raises(DAQError, match=r"controller: output nan V \(not sent"):
         run_loop(target, _NaNController(), np.full(10, 5.0), K_fF=1e-3, interlocks=LOCKS)
     assert target.written == [] and target.safe_calls == 1
+
+
+def test_a_limit_is_an_interlock_trip_and_a_broken_sensor_is_not():
+    """The bench asks the error's type, not its text: InterlockTrip for a limit, on the
+    compiled loop and on the Python one (host timing), a plain DAQError for a sensor."""
+    lock = Interlocks(force_limit=3000.0, pressure_limit=9e6, force_range=1e4, sample_timeout=0.05)
+    for timed in (False, True):
+        with pytest.raises(InterlockTrip, match="interlock: force"):
+            run_loop(simulator(), pid(), step(), K_fF=1e-3, interlocks=lock, host_timing=timed)
+    with pytest.raises(DAQError, match="sensor: force reads") as e:
+        target = _Scripted([_r(0), _r(1, force=13000.0)])
+        run_loop(target, pid(), np.full(100, 5000.0), K_fF=1e-3, interlocks=LOCKS)
+    assert not isinstance(e.value, InterlockTrip)

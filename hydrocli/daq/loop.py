@@ -33,7 +33,7 @@ from hydrocli.control.pid import DiscreteController
 from hydrocli.daq.messages import FLAG_HELD, FLAG_SAFE
 from hydrocli.daq.recording import NullSink
 from hydrocli.daq.target import DAQFault, Reading, StreamStalled
-from hydrocli.errors import DAQError, EnvironmentFailure, HydroError, Interrupted
+from hydrocli.errors import DAQError, EnvironmentFailure, HydroError, InterlockTrip, Interrupted
 from hydrocli.outputs import RecordingSink, Target
 
 __all__ = [
@@ -136,6 +136,16 @@ class Interlocks:
         str or None
         """
         return self._plausible(s) or self._limits(s) or self._stuck(s, r, stuck)
+
+    def tripped(self, s: Reading) -> bool:
+        """Whether :meth:`check` stops ``s`` for a limit (an interlock trip), not a sensor.
+
+        Parameters
+        ----------
+        s : hydrocli.daq.target.Reading
+            The sample.
+        """
+        return self._plausible(s) is None and self._limits(s) is not None
 
     def _plausible(self, s: Reading) -> str | None:
         named = (("force", s.force), ("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s))
@@ -413,6 +423,8 @@ def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]
         return f"interrupted by {flag.reason or 'SIGINT'}", Interrupted
     if isinstance(exc, EnvironmentFailure):  # the recording's disk is full: exit 6
         return exc.message, EnvironmentFailure
+    if isinstance(exc, InterlockTrip):
+        return exc.message, InterlockTrip
     if isinstance(exc, HydroError):
         return exc.message, DAQError
     return f"internal error {type(exc).__name__}: {exc}", DAQError
@@ -500,12 +512,8 @@ class _Run:
         lock = self.lock
         same = s.force == self.last_force and abs(r - s.force) > lock.stuck_error
         self.stuck = self.stuck + 1 if same else 0
-        reason = (
-            lock.check(s, r, self.stuck)
-            or self._check_device(s)
-            or self._check_clock(s, t_rx)
-            or self._check_late(s)
-        )
+        stop = lock.check(s, r, self.stuck)
+        reason = stop or self._check_device(s) or self._check_clock(s, t_rx) or self._check_late(s)
         u = 0.0
         if self.device_run:
             u = s.valve
@@ -519,7 +527,7 @@ class _Run:
         t_tx = self.clock()
         self._record(s, r, u, t_rx, t_tx)
         if reason:
-            raise DAQError(reason)
+            raise (InterlockTrip if stop and lock.tripped(s) else DAQError)(reason)
         self.last_seq, self.last_force, self.t_prev = s.seq, s.force, t_rx
         if self.on_block and self.rows.n % self.rows.block == 0:
             self.on_block(self.rows.block)
@@ -719,20 +727,24 @@ def _compiled_samples(
             block = target.run_compiled(packed, command, K_fF, limits, loop_state, count)
             rows.add_rows(block)
             if len(block) < count:  # the last row tripped: the same message as _Run.step
-                raise DAQError(_trip_reason(lock, block[-1], int(loop_state[1])))
+                raise _trip(lock, block[-1], int(loop_state[1]))
             if on_block and rows.n % rows.block == 0:
                 on_block(rows.block)
     finally:
         kernels.unpack(controller, *packed[1:])
 
 
-def _trip_reason(lock: Interlocks, row: np.ndarray, stuck: int) -> str:
+def _trip(lock: Interlocks, row: np.ndarray, stuck: int) -> DAQError:
+    """Why the compiled loop stopped at ``row``: the same error as :meth:`_Run.step`'s."""
     c = {name: row[j] for j, name in enumerate(COLUMNS) if j < len(row)}
     s = Reading(
         int(c["seq"]), c["t"], c["force"], c["p1"], c["p2"], c["p_s"], int(c["cmd_seq"]),
         c["valve_applied"],
     )  # fmt: skip
-    return lock.check(s, c["command"], stuck) or "interlock"
+    reason = lock.check(s, c["command"], stuck)
+    if reason is None or lock.tripped(s):
+        return InterlockTrip(reason or "interlock")
+    return DAQError(reason)
 
 
 def _errors(target: Target) -> str:

@@ -36,7 +36,7 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import COLUMNS, Interlocks, run_loop, samples_kept
 from hydrocli.daq.recording import BackgroundSink, NullSink, timing_stats
 from hydrocli.daq.serial_target import device_run_refusal
-from hydrocli.errors import DAQError, HydroError, StageError
+from hydrocli.errors import DAQError, HydroError, InterlockTrip, StageError
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.bench import consistency
@@ -161,9 +161,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                         on_block=task.advance,
                         device_run=on_device,
                     )
-                except DAQError as exc:
-                    if not target.is_simulator or "interlock" not in exc.message:
-                        raise  # a real bench stops at a trip; a link fault is no check
+                except InterlockTrip as exc:
+                    if not target.is_simulator:
+                        raise  # a real bench stops at a trip (a link fault is no check)
                     per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
                     continue
