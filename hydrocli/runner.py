@@ -476,16 +476,19 @@ def _write(
     """Summary, figures, then the artefact: a kill anywhere leaves no artefact without them.
 
     The figures are drawn only when the artefact's bytes change (a forced rerun that makes
-    the same artefact keeps the figures drawn from it, unless some are missing).
+    the same artefact keeps the figures drawn from it, unless some are missing).  When they
+    change, the old artefact goes first: a kill while the new summary and figures are written
+    must not leave it beside them (it would look up to date if the manifest went back).
     """
     path = manifest.artefact_path(manifest.writes(st.name))
     before = artefacts.digest(path) if path.is_file() else None
     written = artefacts.PendingArtefact(path, st.name, output, provenance)
     try:
+        changed = before != artefacts.digest(written.tmp)
+        if changed and not st.records:  # a bench's (perhaps real) result stays until replaced
+            artefacts.remove(path)
         artefacts.write_text(path.with_suffix(".md"), st.summary(written.artefact))
-        if before != artefacts.digest(written.tmp):
-            _write_figures(manifest, st, written.artefact, formats)
-        elif not _figures_complete(manifest, st.name, formats):
+        if changed or not _figures_complete(manifest, st.name, formats):
             _write_figures(manifest, st, written.artefact, formats)
         interrupts.check()
     except BaseException as exc:

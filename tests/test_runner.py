@@ -395,3 +395,27 @@ def test_the_report_overview_lists_each_stage_s_recorded_warnings():
     gone = SimpleNamespace(ran=False, cli="tune", results={"warnings": ["old"]})
     rows = overview.stage_warnings([quiet, ran, gone])  # type: ignore[list-item]
     assert rows == [["identify", "a fit fell back"]]
+
+
+def test_a_kill_while_a_changed_artefact_s_figures_are_drawn_leaves_no_old_artefact(chain):
+    """The old artefact goes before the new summary and figures are written: after the kill
+    the stage is missing (it reruns whole), even when the manifest goes back to what made
+    the old artefact, which would otherwise look up to date beside the new figures."""
+    fakes, data, write = chain
+    path = write(data)
+    runner.run(manifest.load(path))
+    data["stages"]["alpha"]["gain"] = 2.0
+    m = manifest.load(write(data))
+
+    def interrupted(art):
+        raise KeyboardInterrupt
+
+    drawn = fakes["alpha"].figures
+    fakes["alpha"].figures = interrupted
+    with pytest.raises(Interrupted):
+        runner.run(m)
+    del data["stages"]["alpha"]["gain"]  # back to the manifest that made the old artefact
+    m = manifest.load(write(data))
+    assert staleness.status(m)[0].state == staleness.MISSING
+    fakes["alpha"].figures = drawn
+    assert [r.action for r in runner.run(m)] == ["ran", "skipped"]  # alpha as it was

@@ -184,6 +184,25 @@ def write_bytes(path: Path, data: bytes) -> None:
         tmp.write_bytes(data)
 
 
+def remove(path: Path) -> None:
+    """Delete a file if it is there (its absence is what the caller wants).
+
+    Parameters
+    ----------
+    path : pathlib.Path
+        The file.
+
+    Raises
+    ------
+    hydrocli.errors.EnvironmentFailure
+        If the operating system refuses (read-only disk, permissions).
+    """
+    try:
+        path.unlink(missing_ok=True)
+    except OSError as exc:
+        raise _env_failure(exc, path) from None
+
+
 def write_json(path: Path, obj: Any) -> None:
     """Write ``obj`` as indented JSON with sorted keys, atomically.
 
