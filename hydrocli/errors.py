@@ -85,9 +85,16 @@ class HydroError(Exception):
     ----------
     message : str
         The one-line message the user sees.
+
+    Attributes
+    ----------
+    safe_state : str or None
+        Set when the error stopped a bench run that already put the bench in its safe state
+        and closed the recording: what reached the device (None otherwise).
     """
 
     exit_code = EXIT_FAILED
+    safe_state: str | None = None
 
     def __init__(self, message: str):
         super().__init__(message)

@@ -311,8 +311,9 @@ def test_a_limit_is_an_interlock_trip_and_a_broken_sensor_is_not():
     compiled loop and on the Python one (host timing), a plain DAQError for a sensor."""
     lock = Interlocks(force_limit=3000.0, pressure_limit=9e6, force_range=1e4, sample_timeout=0.05)
     for timed in (False, True):
-        with pytest.raises(InterlockTrip, match="interlock: force"):
+        with pytest.raises(InterlockTrip, match="interlock: force") as trip:
             run_loop(simulator(), pid(), step(), K_fF=1e-3, interlocks=lock, host_timing=timed)
+        assert trip.value.safe_state  # the loop made the bench safe (the caller asks this)
     with pytest.raises(DAQError, match="sensor: force reads") as e:
         target = _Scripted([_r(0), _r(1, force=13000.0)])
         run_loop(target, pid(), np.full(100, 5000.0), K_fF=1e-3, interlocks=LOCKS)

@@ -392,7 +392,9 @@ def run_loop(
             reason, err = _reason(exc, flag)
             sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
             kept = samples_kept(rows.n, sink.where)
-            raise err(f"{group}: {reason}; safe state: {safe}; {kept}") from None
+            stopped = err(f"{group}: {reason}; safe state: {safe}; {kept}")
+            stopped.safe_state = safe  # the bench is safe and the recording closed
+            raise stopped from None
     rows.flush()
     return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
 

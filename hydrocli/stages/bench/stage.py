@@ -178,8 +178,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
         safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
-        if "safe state:" in reason:  # the loop said it all (and closed the recording)
-            raise
+        if isinstance(exc, HydroError) and exc.safe_state is not None:
+            raise  # the loop made the bench safe, closed the recording and said so
         saved = sum(int(v["timing"]["samples"]) for v in per.values())
         sink.close("aborted", f"{reason}; safe state: {safe}")
         if isinstance(exc, DAQError):  # a fault between runs: say the same three things
