@@ -24,7 +24,8 @@ own layer only if that sibling is listed before it; it never imports upwards.
    ``compare``, ``export``, ``runs`` (key results across folders), ``firmware`` (the reference
    DAQ firmware's export).
 9. ``report`` (reads artefacts and the paper module).
-10. ``docgen`` (generated docs: runs the pipeline), ``cli``, ``__main__``.
+10. ``docgen`` (generated docs: runs the pipeline), ``console`` (what a run prints on stderr),
+    ``cli``, ``__main__``.
 
 Every import counts: module level or inside a function, absolute or relative, and
 ``importlib.import_module`` / ``find_spec`` of a literal ``hydrocli...`` name.  A module whose
@@ -53,7 +54,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("artefacts", "executors", "sources"),
     ("dag", "staleness", "runner", "compare", "export", "runs", "firmware"),
     ("report",),
-    ("docgen", "cli", "__main__"),
+    ("docgen", "console", "cli", "__main__"),
 )
 #: top-level unit -> (layer number, position in the listed order)
 RANK = {name: (i + 1, j) for i, layer in enumerate(LAYERS) for j, name in enumerate(layer)}

@@ -59,7 +59,7 @@ def summary(name: str) -> str:
         Stage name as in the manifest, e.g. ``"pressure_sweep"``.
     """
     line = doc(name).strip().splitlines()[0]
-    line = line.split(":", 1)[1].strip() if line.startswith("Stage ``") else line
+    line = line.split(":", 1)[1].strip() if line.startswith(("Stage ``", "``")) else line
     return line[:1].upper() + line[1:]
 
 
