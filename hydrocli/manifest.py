@@ -59,6 +59,7 @@ __all__ = [
     "Relief",
     "Lines",
     "Bench",
+    "ControllerDesign",
     "ControllerConfig",
     "StageConfig",
     "ExecutorSettings",
@@ -279,21 +280,77 @@ class Bench(Strict):
     lines: Lines = Field(defaults(Lines), description="the supply and return lines")
 
 
+class ControllerDesign(Strict):
+    """How the study's PID is designed from the bench, and what a manifest PID must meet.
+
+    Without gains in the ``controller`` section the PID is designed on the bench's
+    linearisation at the operating point (:mod:`hydrocli.control.margin_design`): the largest
+    integral gain whose sampled loop keeps these margins, within the command and noise limits.
+    Gains given in the manifest are checked on the same linearisation before any stage
+    simulates with them, against the ``accept_*`` margins.
+    """
+
+    phase_margin: float = Field(50.0, gt=0.0, lt=90.0, description="designed phase margin [deg]")
+    gain_margin: float = Field(8.0, gt=0.0, le=40.0, description="designed gain margin [dB]")
+    noise_gain_max: float = Field(
+        10.0,
+        gt=0.0,
+        description="largest controller gain at the Nyquist frequency |C(z=-1)| [V/V] (sensor "
+        "noise near Nyquist reaches the valve amplified by it)",
+    )
+    accept_phase_margin: float = Field(
+        20.0, ge=0.0, lt=90.0, description="least phase margin of a manifest PID [deg]"
+    )
+    accept_gain_margin: float = Field(
+        6.0, ge=0.0, le=40.0, description="least gain margin of a manifest PID [dB]"
+    )
+
+
 class ControllerConfig(Strict):
     """Discrete incremental PID (paper Eq. 19) that closes the loop in simulated stages.
 
     Gains act on the sensor-volt error; the output is the amplifier input voltage.
-    ``ki`` and ``kd`` are per-sample gains of the incremental form, as in the paper.
+    ``ki`` and ``kd`` are per-sample gains of the incremental form, as in the paper.  Without
+    gains (the default) the PID is designed from the bench (``design``); the output limit
+    actually used is the valve's effective command limit, ``min(output_limit, min(i_max,
+    i_n) / K_a)``: beyond it the amplifier's current limit or the spool's full opening holds.
     """
 
-    kp: float = Field(9.0, ge=0.0, description="proportional gain [V/V]")
-    ki: float = Field(0.9, ge=0.0, description="integral gain per sample [V/V]")
-    kd: float = Field(0.2, ge=0.0, description="derivative gain per sample [V/V]")
+    kp: float | None = Field(
+        None, ge=0.0, description="proportional gain [V/V] (null: designed from the bench)"
+    )
+    ki: float | None = Field(
+        None, ge=0.0, description="integral gain per sample [V/V] (null: designed)"
+    )
+    kd: float | None = Field(
+        None, ge=0.0, description="derivative gain per sample [V/V] (null: designed)"
+    )
     sample_time: Duration = Field(1e-3, description="controller sample time")
-    output_limit: Voltage = Field(24.0, description="+/- limit on the controller output")
+    output_limit: Voltage | None = Field(
+        None,
+        description="+/- limit on the controller output (null: the valve's effective command "
+        "limit min(i_max, i_n) / K_a)",
+    )
     derivative_filter: Quantity("s", nonneg=True) = Field(  # type: ignore[valid-type]
         0.0, description="first-order filter time constant on the derivative (0 = none)"
     )
+    design: ControllerDesign = Field(
+        defaults(ControllerDesign), description="margins of the bench-derived design and checks"
+    )
+
+    @model_validator(mode="after")
+    def _all_gains_or_none(self) -> ControllerConfig:
+        given = [k for k in ("kp", "ki", "kd") if getattr(self, k) is not None]
+        if given and len(given) != 3:
+            raise ValueError(
+                "give kp, ki and kd together, or none of them for a PID designed from the bench"
+            )
+        return self
+
+    @property
+    def designed(self) -> bool:
+        """No gains given: the PID is designed from the bench."""
+        return self.kp is None
 
 
 # --------------------------------------------------------------------------- stages
@@ -379,7 +436,8 @@ class ManifestModel(Strict):
         "of those stages records the value and its source",
     )
     controller: ControllerConfig = Field(
-        defaults(ControllerConfig), description="the PID of the simulated loop"
+        defaults(ControllerConfig),
+        description="the PID of the simulated loop (without gains: designed from the bench)",
     )
     executor: ExecutorSettings = Field(
         defaults(ExecutorSettings),

@@ -22,7 +22,7 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench
 
 __all__ = [
     "Dataset",
@@ -143,6 +143,24 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
 
 
 # --------------------------------------------------------------------------- progress
+class LoopController(Protocol):
+    """The study's PID as the stages get it (:class:`hydrocli.plant.params.PIDSettings`,
+    resolved from the manifest and the bench: every value given)."""
+
+    @property
+    def kp(self) -> float: ...
+    @property
+    def ki(self) -> float: ...
+    @property
+    def kd(self) -> float: ...
+    @property
+    def sample_time(self) -> float: ...
+    @property
+    def output_limit(self) -> float: ...
+    @property
+    def derivative_filter(self) -> float: ...
+
+
 class Task(Protocol):
     """A progress-bar task: what ``ctx.progress(...)`` yields."""
 
@@ -400,8 +418,11 @@ class StageContext:
     ----------
     stage : str
         The stage's name (seeds its random streams).
-    bench, controller : Bench, ControllerConfig
-        The manifest's sections.
+    bench : Bench
+        The manifest's bench section (at the stage's operating point).
+    controller : LoopController
+        The study's PID: the manifest's gains, or designed from the bench, with the valve's
+        effective command limit (:func:`hydrocli.stages.physics.study_controller`).
     seed : int
         The manifest's seed.
     inputs : dict
@@ -422,11 +443,14 @@ class StageContext:
     operating_point : object, optional
         The study's operating point (:class:`hydrocli.plant.context.OperatingPoint`) for the
         stages that run at it; ``bench.relief.pressure`` is then already set for it.
+    controller_record : dict
+        How ``controller`` came about (:func:`hydrocli.stages.physics.study_controller`):
+        designed from the bench or the manifest's, its margins, and checks for the stage.
     """
 
     stage: str
     bench: Bench
-    controller: ControllerConfig
+    controller: LoopController
     seed: int
     inputs: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[str, int], Any] = null_progress
@@ -436,6 +460,7 @@ class StageContext:
     files: dict[str, ImportedFile] = field(default_factory=dict)
     from_table: Any = None
     operating_point: Any = None
+    controller_record: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *stream: int | str) -> np.random.Generator:
         """A generator seeded from the manifest seed, the stage name and ``stream``.

@@ -193,10 +193,15 @@ def stage_context(
     cfg = manifest.stages[stage]
     op = operating_point(manifest, stage, inputs)
     bench = manifest.bench if op is None else physics.bench_at(manifest.bench, op)
+    controller: Any = manifest.controller  # sizing closes no loop: the section as given
+    record: dict[str, Any] = {}
+    if declared.closes_loop:  # checked or designed on the bench before the stage simulates
+        controller, record = physics.study_controller(manifest.controller, bench, inputs)
     ctx = StageContext(
         stage=stage,
         bench=bench,
-        controller=manifest.controller,
+        controller=controller,
+        controller_record=dict(record),
         seed=manifest.seed,
         inputs=inputs,
         progress=progress,

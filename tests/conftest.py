@@ -23,7 +23,7 @@ from typer.testing import CliRunner
 matplotlib.use("Agg")
 
 from hydrocli.cli import app  # noqa: E402
-from hydrocli.manifest import builtin_path  # noqa: E402
+from hydrocli.manifest import ControllerConfig, builtin_path  # noqa: E402
 
 
 def pytest_collection_modifyitems(config, items) -> None:
@@ -209,3 +209,9 @@ def quick_paper_report(quick_run, tmp_path_factory) -> QuickPaperReport:
     folder = shared_folder(tmp_path_factory, "quick_paper_report", make)
     comparisons = json.loads((folder / "built.json").read_text())
     return QuickPaperReport(folder / "out", folder / "quick_paper.yaml", comparisons)
+
+
+#: The paper's PID (Eq. 19), stated: a controller section without gains is designed from the
+#: bench, so tests that mean the paper's loop say so.
+PAPER_GAINS = {"kp": 9.0, "ki": 0.9, "kd": 0.2, "output_limit": 24.0}
+PAPER_PID = ControllerConfig(**PAPER_GAINS)

@@ -3,6 +3,7 @@ reproducible artefact bytes, figures, the summary table and parameter validation
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import artefacts, sources
@@ -51,7 +52,7 @@ def ctx(tune=None, params=None, recorder=None, **options):
     c = StageContext(
         stage="bench",
         bench=Bench(),
-        controller=ControllerConfig(sample_time=TS),
+        controller=ControllerConfig(**PAPER_GAINS, sample_time=TS),
         seed=7,
         inputs={"tune": tune} if tune else {},
         recorder=recorder,

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli import artefacts, sources
 from hydrocli.control.pid import PID
@@ -34,7 +35,11 @@ def tune(tmp_path_factory):
 
 def _ctx(tune, params, bench_=None):
     c = StageContext(
-        "bench", bench_ or Bench(), ControllerConfig(sample_time=TS), 7, inputs={"tune": tune}
+        "bench",
+        bench_ or Bench(),
+        ControllerConfig(**PAPER_GAINS, sample_time=TS),
+        7,
+        inputs={"tune": tune},
     )
     c.target = sources.bench_target(params, c.bench, c.inputs, c.rng("noise"), RunOptions())
     return c

@@ -44,7 +44,7 @@ def test_linear_part_equals_its_transfer_function():
 
 
 def test_from_settings_and_continuous_gains():
-    c = ControllerConfig(kp=9.0, ki=0.9, kd=0.2, sample_time=0.001)
+    c = ControllerConfig(kp=9.0, ki=0.9, kd=0.2, sample_time=0.001, output_limit=24.0)
     pid = PID.from_settings(c)
     assert pid.gains == (9.0, 0.9, 0.2)
     assert pid.continuous_gains() == pytest.approx((9.0, 900.0, 2e-4))

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import executors
@@ -31,7 +32,7 @@ TS = 1e-3
 @pytest.fixture(scope="module")
 def setup():
     lm = from_physical(from_bench(Bench()))
-    pid = PID.from_settings(ControllerConfig())
+    pid = PID.from_settings(ControllerConfig(**PAPER_GAINS))
     bp = BPPID(
         TS,
         6,

@@ -4,6 +4,7 @@ a device-run exchange."""
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import Interlocks, run_loop
@@ -211,7 +212,10 @@ def test_bench_closes_the_port_when_the_handshake_fails(tmp_path):
 
     port = ScriptedPort([(P.Stop(), []), (P.Hello(2), [nack(P.NackReason.BAD_STATE)])])
     ctx = StageContext(
-        stage="bench", bench=Bench(), controller=ControllerConfig(sample_time=0.005), seed=0
+        stage="bench",
+        bench=Bench(),
+        controller=ControllerConfig(**PAPER_GAINS, sample_time=0.005),
+        seed=0,
     )
     ctx.target = SerialTarget("scripted", transport=port, reply_timeout=0.2)
     with pytest.raises(DAQError, match=r"device refused HELLO v2 \(bad state\)"):

@@ -32,7 +32,7 @@ RATE = 200.0
 PROFILE = [{"force": 0, "duration": 0.04}, {"force": 5000, "duration": 0.4}]
 N = round(0.44 * RATE)
 # modest gains: robust to the odd command that arrives one sample late
-CTRL = ControllerConfig(kp=3, ki=0.5, kd=0.0, sample_time=1 / RATE)
+CTRL = ControllerConfig(kp=3, ki=0.5, kd=0.0, sample_time=1 / RATE, output_limit=24.0)
 
 
 def params(**kw) -> bench.Params:
@@ -209,7 +209,9 @@ class MemorySink:
 def test_nack_on_a_rate_the_device_cannot_do(tmp_path):
     with emulator_pty() as (port, _), pytest.raises(DAQError, match="exceeds the device"):
         ctx = context(tmp_path, target="serial", port=port)
-        ctx.controller = ControllerConfig(kp=9, ki=0.9, kd=0.2, sample_time=1e-4)  # 10 kHz
+        ctx.controller = ControllerConfig(
+            kp=9, ki=0.9, kd=0.2, sample_time=1e-4, output_limit=24.0
+        )  # 10 kHz
         bench.run(params(), ctx)
 
 

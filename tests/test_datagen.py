@@ -5,6 +5,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import sources
@@ -17,7 +18,9 @@ DATA = Path(__file__).parent / "data"
 
 
 def ctx(seed=1, files=None):
-    return StageContext("datagen", Bench(), ControllerConfig(), seed, files=files or {})
+    return StageContext(
+        "datagen", Bench(), ControllerConfig(**PAPER_GAINS), seed, files=files or {}
+    )
 
 
 def run_import(p, folder):
@@ -40,7 +43,7 @@ def test_closed_loop_record():
     assert all(v.shape == (100,) for v in d.values())
     np.testing.assert_allclose(np.diff(d["t"]), 0.01)
     assert d["command"].min() >= 0 and d["command"].max() <= 1e4
-    assert np.abs(d["u"]).max() <= ControllerConfig().output_limit + 1e-9
+    assert np.abs(d["u"]).max() <= ControllerConfig(**PAPER_GAINS).output_limit + 1e-9
     r = out.results
     assert r["controller_samples_per_record_sample"] == 10
     assert r["noise_rms"] == pytest.approx(20.0, rel=0.3)

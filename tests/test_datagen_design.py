@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.control.pid import PID
 from hydrocli.ident import design as ed
@@ -20,13 +21,14 @@ from hydrocli.stages.physics import from_bench
 def facts(force=0.0):
     plant = from_bench(Bench())
     return ed.plant_facts(
-        linearise(plant, None, force / plant.A_p), PID.from_settings(ControllerConfig())
+        linearise(plant, None, force / plant.A_p),
+        PID.from_settings(ControllerConfig(**PAPER_GAINS)),
     )
 
 
 def test_rules_follow_the_plant():
     f = facts()
-    c, s = ControllerConfig(), Bench().sensor
+    c, s = ControllerConfig(**PAPER_GAINS), Bench().sensor
     d = ed.design(f, c.sample_time, s.range, s.gain, "open_loop", c.kp, c.output_limit)
     assert d.duration >= ed.RECORD_FACTOR * f.slowest_time_constant
     assert d.duration < ed.RECORD_FACTOR * f.slowest_time_constant + 1
@@ -37,7 +39,7 @@ def test_rules_follow_the_plant():
 
 
 def test_closed_loop_levels_respect_the_first_sample_kick():
-    c, s = ControllerConfig(), Bench().sensor
+    c, s = ControllerConfig(**PAPER_GAINS), Bench().sensor
     d = ed.design(facts(), c.sample_time, s.range, s.gain, "closed_loop", 100.0, c.output_limit)
     assert (d.high - d.low) * 100.0 * s.gain <= c.output_limit + 1e-9
     assert 0 <= d.low < d.high <= s.range
@@ -51,7 +53,7 @@ def test_slower_plant_longer_record():
 
 
 def ctx():
-    return StageContext("datagen", Bench(), ControllerConfig(), 7)
+    return StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7)
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +72,7 @@ def test_small_signal_command_keeps_the_orifice_term_below_the_leakage():
     # at that command the metering edges' K_c is SMALL_SIGNAL_FRACTION of the null leakage
     assert K_q * opening / (2 * p_s) == pytest.approx(ed.SMALL_SIGNAL_FRACTION * leak)
     f = facts()
-    c, s = ControllerConfig(), Bench().sensor
+    c, s = ControllerConfig(**PAPER_GAINS), Bench().sensor
     args = (c.sample_time, s.range, s.gain, "open_loop", c.kp, c.output_limit)
     free = ed.design(f, *args)
     bound = ed.design(
@@ -118,7 +120,9 @@ def test_bench_default_record_identifies_the_static_gain(default_record):
         def __getitem__(self, k):
             return self.data[k]
 
-    ictx = StageContext("identify", Bench(), ControllerConfig(), 1, inputs={"datagen": Art()})
+    ictx = StageContext(
+        "identify", Bench(), ControllerConfig(**PAPER_GAINS), 1, inputs={"datagen": Art()}
+    )
     r = identify.run(identify.Params(parameters=["omega_r", "K_q"], plain_tf=None), ictx).results
     dc = next(c for c in r["checks"] if c["name"] == "dc_gain_factor")
     assert dc["passed"], dc["message"]

@@ -17,7 +17,7 @@ from hydrocli.executors import ExecutorError, get_executor, merge, settings, spl
 from hydrocli.manifest import Bench, ControllerConfig, ExecutorSettings
 from hydrocli.plant import nonlinear
 from hydrocli.stages.physics import from_bench
-from tests.conftest import without_swallowed_interrupts
+from tests.conftest import PAPER_GAINS, without_swallowed_interrupts
 
 N_SAMPLES = 200
 
@@ -51,7 +51,7 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def sweep_fn():
-    return partial(sweep_batch, from_bench(Bench()), ControllerConfig())
+    return partial(sweep_batch, from_bench(Bench()), ControllerConfig(**PAPER_GAINS))
 
 
 def _dask(cluster, **kw) -> dict:

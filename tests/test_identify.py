@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
@@ -28,7 +29,7 @@ def record(tmp_path_factory):
             "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
         }
     )
-    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 7))
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
     path = tmp_path_factory.mktemp("dg") / "datagen.h5"
     artefacts.write(path, "datagen", out, {})
     return artefacts.read(path, "datagen")
@@ -43,7 +44,11 @@ class FakeOrthogonal:
 
 def ctx(record, **inputs):
     return StageContext(
-        "identify", Bench(), ControllerConfig(), 1, inputs={"datagen": record, **inputs}
+        "identify",
+        Bench(),
+        ControllerConfig(**PAPER_GAINS),
+        1,
+        inputs={"datagen": record, **inputs},
     )
 
 
@@ -226,7 +231,7 @@ def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
         datagen.Params.model_validate(IMPORT),
-        StageContext("datagen", Bench(), ControllerConfig(), 1, files=_files(DATA)),
+        StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1, files=_files(DATA)),
     )
 
     class Art:
@@ -273,7 +278,7 @@ def _short_open_loop_record():
             },
         }
     )
-    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 1))
+    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1))
 
     class Art:
         data = {k: v.data for k, v in dg.datasets.items()}

@@ -21,7 +21,7 @@ from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.physics import from_bench
-from tests.conftest import load_builtin
+from tests.conftest import PAPER_GAINS, load_builtin
 
 TABLE3 = Path(__file__).parent / "data" / "paper_table3.csv"
 FACTORS = ["K_sv", "K_q", "K_ce", "omega_r", "omega_h"]  # the paper's A..E
@@ -47,7 +47,7 @@ MISPRINTS = {("K", 0, "K_ce"), ("k", 0, "K_ce"), ("R", None, "K_ce")}
 
 
 def ctx() -> StageContext:
-    return StageContext("orthogonal", Bench(), ControllerConfig(), 0)
+    return StageContext("orthogonal", Bench(), ControllerConfig(**PAPER_GAINS), 0)
 
 
 # --------------------------------------------------------------------------- paper table
@@ -147,7 +147,9 @@ def test_simulated_design_values_and_responses():
     np.testing.assert_allclose(ds["design/values/omega_h"].data, [220, 270, 220, 270])
     # run 3 is the model with those values, simulated and measured on its own
     m = nominal.with_(K_q=nominal.K_q * 1.2, omega_h=220.0, xi_h=nominal.xi_h * 1.2)
-    sim = step_response(m, PID.from_settings(ControllerConfig()), amplitude=1.0, duration=0.4)
+    sim = step_response(
+        m, PID.from_settings(ControllerConfig(**PAPER_GAINS)), amplitude=1.0, duration=0.4
+    )
     met = step_metrics(sim["t"], sim["y"], r=1.0, y0=0.0, u=sim["u"])
     assert ds["runs/overshoot"].data[2] == pytest.approx(met.overshoot)
     assert ds["runs/settling_time"].data[2] == pytest.approx(met.settling_time_2)
@@ -191,7 +193,7 @@ def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
     values = orthogonal.level_values(unstable_params(), nominal, bigger)
     levels = ds["design/levels"].data - 1
     _, models = orthogonal.steps.models_for(levels, ["K_q", "omega_h", "xi_h"], values, nominal)
-    assert (responses.radii(models, ControllerConfig()) >= 1).any()
+    assert (responses.radii(models, ControllerConfig(**PAPER_GAINS)) >= 1).any()
     json.dumps(res, allow_nan=False)  # NaN never leaks into results
 
 
@@ -216,10 +218,10 @@ def test_a_spread_left_at_its_first_unstable_run_gives_the_same_stage_output(mon
 def test_first_unstable_finds_the_first_unstable_loop():
     nominal = from_physical(from_bench(Bench()), valve_lag=True)
     models = [nominal, nominal.with_(K_q=20 * nominal.K_q), nominal]
-    rho = responses.radii(models, ControllerConfig())
+    rho = responses.radii(models, ControllerConfig(**PAPER_GAINS))
     assert rho[1] >= 1 > rho[0]  # the premise
-    assert responses.first_unstable(models, ControllerConfig()) == 1
-    assert responses.first_unstable([nominal], ControllerConfig()) is None
+    assert responses.first_unstable(models, ControllerConfig(**PAPER_GAINS)) == 1
+    assert responses.first_unstable([nominal], ControllerConfig(**PAPER_GAINS)) is None
 
 
 def test_unstable_runs_are_refused_naming_run_and_levels():
@@ -258,7 +260,7 @@ def test_robustness_and_sensitivity_are_reported_beside_r():
     assert sens["step"] == 0.05 and set(sens["ranking"]) == {"K_q", "omega_h", "xi_h"}
     # the derivative is a central difference of the overshoot at nominal x exp(+-h)
     nominal = from_physical(from_bench(Bench()), valve_lag=True)
-    pid = PID.from_settings(ControllerConfig())
+    pid = PID.from_settings(ControllerConfig(**PAPER_GAINS))
 
     def overshoot(m):
         out = step_response(m, pid, amplitude=1.0, duration=0.4)
@@ -427,7 +429,7 @@ def test_batched_runs_give_the_same_result_as_one_batch():
     c = StageContext(
         "orthogonal",
         Bench(),
-        ControllerConfig(),
+        ControllerConfig(**PAPER_GAINS),
         0,
         executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
     )

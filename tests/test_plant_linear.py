@@ -5,6 +5,7 @@ from __future__ import annotations
 import control
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.control.pid import PID
 from hydrocli.manifest import Bench, ControllerConfig
@@ -78,7 +79,7 @@ def _linear_closed_loop(model: linear.LinearModel, tau_v: float, ctrl: Controlle
 
 
 def test_small_closed_loop_steps_agree():
-    ctrl = ControllerConfig()
+    ctrl = ControllerConfig(**PAPER_GAINS)
     force = 100.0  # p_L = 46 kPa: small against p_s
     ref = np.full(800, force)
     sim = nl.simulate_closed_loop(PARAMS, ctrl, ref, nl.cracking_for_supply(PARAMS, 6e6))

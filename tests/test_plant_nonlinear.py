@@ -5,6 +5,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.control import reference
 from hydrocli.manifest import Bench, ControllerConfig
@@ -12,7 +13,7 @@ from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.physics import from_bench
 
 PARAMS = from_bench(Bench())
-CTRL = ControllerConfig()
+CTRL = ControllerConfig(**PAPER_GAINS)
 
 
 def steps(force: float, n: int, preload_samples: int = 0) -> np.ndarray:

@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import artefacts
@@ -28,7 +29,9 @@ TINY = {
 
 
 def ctx(controller: ControllerConfig | None = None) -> StageContext:
-    return StageContext("pressure_sweep", Bench(), controller or ControllerConfig(), seed=1)
+    return StageContext(
+        "pressure_sweep", Bench(), controller or ControllerConfig(**PAPER_GAINS), seed=1
+    )
 
 
 @pytest.fixture(scope="module")
@@ -141,7 +144,9 @@ def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
 
 
 def test_controller_gain_changes_the_result(tiny):
-    other = ps.run(ps.Params.model_validate(TINY), ctx(ControllerConfig(kp=4.0)))
+    other = ps.run(
+        ps.Params.model_validate(TINY), ctx(ControllerConfig(**{**PAPER_GAINS, "kp": 4.0}))
+    )
     a, b = tiny.datasets["summed_error"].data, other.datasets["summed_error"].data
     assert np.all(np.abs(a - b) > 1e-3 * np.abs(a))
 
@@ -149,18 +154,22 @@ def test_controller_gain_changes_the_result(tiny):
 def test_batching_and_noise_do_not_change_the_result():
     noisy = Bench.model_validate({"sensor": {"noise": "10 N"}})
     params = ps.Params.model_validate({**TINY, "pressures": ["5 MPa", "6 MPa", "6.3 MPa"]})
-    a = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=4))
+    a = ps.run(
+        params, StageContext("pressure_sweep", noisy, ControllerConfig(**PAPER_GAINS), seed=4)
+    )
     b = ps.run(
         params,
         StageContext(
             "pressure_sweep",
             noisy,
-            ControllerConfig(),
+            ControllerConfig(**PAPER_GAINS),
             seed=4,
             executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
         ),
     )
-    c = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=5))
+    c = ps.run(
+        params, StageContext("pressure_sweep", noisy, ControllerConfig(**PAPER_GAINS), seed=5)
+    )
     np.testing.assert_array_equal(
         a.datasets["response/force"].data, b.datasets["response/force"].data
     )
@@ -174,12 +183,19 @@ def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
     open_bench = Bench.model_validate({"cylinder": {"bore": None, "rod": None}})
     params = ps.Params.model_validate({**TINY, "forces": ["9.5 kN"]})
     with pytest.raises(InputError, match="sizing"):
-        ps.run(params, StageContext("pressure_sweep", open_bench, ControllerConfig(), seed=1))
+        ps.run(
+            params,
+            StageContext("pressure_sweep", open_bench, ControllerConfig(**PAPER_GAINS), seed=1),
+        )
     sized = {"quantities/bore": 0.08, "quantities/rod": 0.045}  # an ISO pair, A_p = 3.43e-3
     out = ps.run(
         params,
         StageContext(
-            "pressure_sweep", open_bench, ControllerConfig(), seed=1, inputs={"sizing": sized}
+            "pressure_sweep",
+            open_bench,
+            ControllerConfig(**PAPER_GAINS),
+            seed=1,
+            inputs={"sizing": sized},
         ),
     )
     area = np.pi / 4 * (0.08**2 - 0.045**2)

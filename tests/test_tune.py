@@ -18,7 +18,7 @@ from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
 from hydrocli.stages.tune import stage as tune
-from tests.conftest import load_builtin
+from tests.conftest import PAPER_GAINS, load_builtin
 
 SMALL = {
     "duration": 0.3,
@@ -33,7 +33,7 @@ SMALL = {
 
 
 def _ctx(inputs=None):
-    return StageContext("tune", Bench(), ControllerConfig(), 7, inputs=inputs or {})
+    return StageContext("tune", Bench(), ControllerConfig(**PAPER_GAINS), 7, inputs=inputs or {})
 
 
 @pytest.fixture(scope="module")

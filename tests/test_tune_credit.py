@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.closed_loop import simulate_loop
@@ -27,7 +28,7 @@ SMALL = {
 
 
 def _ctx():
-    return StageContext("tune", Bench(), ControllerConfig(), 7, inputs={})
+    return StageContext("tune", Bench(), ControllerConfig(**PAPER_GAINS), 7, inputs={})
 
 
 @pytest.fixture(scope="module")

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, ControllerConfig
@@ -23,7 +24,7 @@ SMALL = {
 
 
 def _ctx(inputs=None):
-    return StageContext("tune", Bench(), ControllerConfig(), 7, inputs=inputs or {})
+    return StageContext("tune", Bench(), ControllerConfig(**PAPER_GAINS), 7, inputs=inputs or {})
 
 
 @pytest.fixture(scope="module")

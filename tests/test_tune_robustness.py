@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import artefacts
@@ -24,7 +25,9 @@ SMALL = {
 
 def _run(options: dict | None = None, **change) -> tuple[tune.Params, object]:
     params = tune.Params.model_validate({**SMALL, **change})
-    ctx = StageContext("tune", Bench(), ControllerConfig(), 7, executor=get_executor(options))
+    ctx = StageContext(
+        "tune", Bench(), ControllerConfig(**PAPER_GAINS), 7, executor=get_executor(options)
+    )
     return params, tune.run(params, ctx)
 
 
@@ -67,7 +70,7 @@ def test_artefact_identical_on_processes_and_figure_made(serial, tmp_path):
 def test_seed_changes_the_draws(serial):
     _, a = serial
     params = tune.Params.model_validate(SMALL)
-    b = tune.run(params, StageContext("tune", Bench(), ControllerConfig(), 8))
+    b = tune.run(params, StageContext("tune", Bench(), ControllerConfig(**PAPER_GAINS), 8))
     assert not np.array_equal(
         a.datasets["robustness/factors"].data, b.datasets["robustness/factors"].data
     )

@@ -75,6 +75,9 @@ class Stage:
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
     external_files : callable, optional
         ``external_files(params) -> [path]``: files it imports, whose content makes it stale.
+    closes_loop : bool
+        It runs the study's controller (``ctx.controller``, resolved from the bench by the
+        runner when the manifest gives no gains): every stage but sizing.
     """
 
     name: str
@@ -87,6 +90,7 @@ class Stage:
     records: bool = False
     drives_target: bool = False
     external_files: Callable[[Any], list[str]] | None = None
+    closes_loop: bool = True
 
     @property
     def module(self) -> str:

@@ -14,16 +14,32 @@ the default, when the manifest has that stage), a pinned one (``operating_pressu
 or, without a sweep, the bench's relief setting.  The runner hands each of them the bench with
 its relief set for that point (:func:`bench_at`), so every ``plant_params(ctx.bench, ...)``
 simulates there, and records the point in the stage's results.
+
+The study's controller (:func:`study_controller`): the manifest's PID when it gives gains,
+checked on the bench's linearisation before any stage simulates with it; else a PID designed
+there to the manifest's margins (:mod:`hydrocli.control.margin_design`).  Either way its output
+limit is the valve's effective command limit (:func:`command_limit`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
+from hydrocli.control.margin_design import (
+    MarginTargets,
+    NoDesign,
+    check_margins,
+    design_pid,
+    margin_summary,
+)
+from hydrocli.control.pid import PID
 from hydrocli.errors import InputError, ManifestError
 from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.outputs import check
 from hydrocli.plant.context import OperatingPoint, at_relief, at_supply
+from hydrocli.plant.linear import from_physical
 from hydrocli.plant.params import PIDSettings, PlantParams, annulus_area
 from hydrocli.stages import OPERATING_SOURCE, OPERATING_STAGES
 
@@ -31,6 +47,8 @@ __all__ = [
     "OPERATING_STAGES",
     "OPERATING_SOURCE",
     "bench_at",
+    "command_limit",
+    "study_controller",
     "from_bench",
     "operating_point",
     "reference_force",
@@ -95,18 +113,20 @@ def from_bench(bench: Bench) -> PlantParams:
     )
 
 
-def pid_settings(controller: ControllerConfig) -> PIDSettings:
-    """The manifest's controller section as the simulator's :class:`PIDSettings`.
+def pid_settings(controller: Any) -> PIDSettings:
+    """The study's controller as the simulator's :class:`PIDSettings`.
 
     Parameters
     ----------
-    controller : ControllerConfig
-        The manifest's controller section (or anything with its fields).
+    controller : PIDSettings or ControllerConfig
+        ``ctx.controller``, or a controller section with its gains and limit given.
 
     Returns
     -------
     PIDSettings
     """
+    if isinstance(controller, PIDSettings):
+        return controller
     return PIDSettings(
         kp=float(controller.kp),
         ki=float(controller.ki),
@@ -256,3 +276,162 @@ def bench_at(bench: Bench, op: OperatingPoint) -> Bench:
     """
     relief = bench.relief.model_copy(update={"pressure": op.relief_setting})
     return bench.model_copy(update={"relief": relief})
+
+
+# --------------------------------------------------------------------------- controller
+def command_limit(controller: ControllerConfig, bench: Bench) -> tuple[float, str]:
+    """The valve's effective command limit [V] and what sets it.
+
+    ``min(output_limit, min(i_max, i_n) / K_a)``: above ``i_max / K_a`` the amplifier holds
+    its current limit, above ``i_n / K_a`` the spool is fully open (the valve's flow
+    saturation); a controller output beyond either moves nothing.
+
+    Parameters
+    ----------
+    controller : ControllerConfig
+        The manifest's controller section (``output_limit`` may be null).
+    bench : Bench
+        The bench (amplifier gain and current limit, valve rated current).
+
+    Returns
+    -------
+    limit : float
+        [V].
+    rule : str
+        One line: which of the three binds.
+    """
+    amp, valve = bench.amplifier, bench.valve
+    options = {
+        "the amplifier's current limit max_current / gain": amp.max_current / amp.gain,
+        "the valve's full opening rated_current / gain": valve.rated_current / amp.gain,
+    }
+    if controller.output_limit is not None:
+        options["controller.output_limit"] = float(controller.output_limit)
+    rule = min(options, key=lambda k: options[k])
+    return float(options[rule]), f"{options[rule]:.4g} V: {rule}"
+
+
+def study_controller(
+    controller: ControllerConfig, bench: Bench, inputs: dict[str, Any] | None = None
+) -> tuple[PIDSettings, dict[str, Any]]:
+    """The PID every closed-loop stage runs, and how it came about.
+
+    The bench's linearisation (Eq. 12 with the spool lag, at its relief setting -- the
+    operating point for the stages that run at one -- and zero load pressure) is the model.
+    Without gains in the manifest a PID is designed on it (``controller.design``); with
+    gains, their margins on it must reach ``design.accept_phase_margin`` and
+    ``accept_gain_margin``.  The output limit is :func:`command_limit`.
+
+    Parameters
+    ----------
+    controller : ControllerConfig
+        The manifest's controller section.
+    bench : Bench
+        The bench at the stage's operating point.
+    inputs : dict, optional
+        A stage's ``ctx.inputs`` (a cylinder left to sizing).
+
+    Returns
+    -------
+    controller : PIDSettings
+        Gains, sample time, output limit and derivative filter.
+    record : dict
+        JSON-able: ``source`` (``manifest`` / ``designed``), ``gains``, ``output_limit`` and
+        its ``output_limit_rule``, ``supply_pressure`` of the linearisation [Pa], ``margins``,
+        ``summary`` (one line), the design's details and ``checks`` (CHECKS_CONVENTION) for the
+        stage to add to its own.
+
+    Raises
+    ------
+    hydrocli.errors.InputError
+        A manifest PID below the acceptance margins, or no PID meeting the design margins:
+        one line naming the margins.
+    """
+    return _study_controller(controller, sized_bench(bench, inputs))
+
+
+@functools.lru_cache(maxsize=16)
+def _study_controller(c: ControllerConfig, bench: Bench) -> tuple[PIDSettings, dict]:
+    plant = from_bench(bench)
+    model = from_physical(plant, valve_lag=True)
+    limit, rule = command_limit(c, bench)
+    d = c.design
+    where = f"the bench's linearisation at {plant.p_relief / 1e6:.4g} MPa relief, p_L = 0"
+    record: dict[str, Any] = {"supply_pressure": float(plant.p_relief)}
+    if c.designed:
+        step = reference_force(bench) * bench.sensor.gain
+        targets = MarginTargets(d.phase_margin, d.gain_margin, d.noise_gain_max, limit, step)
+        try:
+            pid, info = design_pid(model, c.sample_time, targets, c.derivative_filter)
+        except NoDesign as exc:
+            raise InputError(
+                f"controller: no PID designed from the bench: on {where}, {exc}; give "
+                "controller.kp/ki/kd or relax controller.design"
+            ) from None
+        record |= {"source": "designed", **info}
+        margins = info["margins"]
+    else:
+        given = (c.kp or 0.0, c.ki or 0.0, c.kd or 0.0)  # all three given (validated)
+        pid = PID(*given, c.sample_time, limit, c.derivative_filter)
+        passed, margins = check_margins(model, pid, d.accept_phase_margin, d.accept_gain_margin)
+        if not passed:
+            raise InputError(
+                f"controller: the manifest's PID (kp {c.kp:g}, ki {c.ki:g}, kd {c.kd:g}) on "
+                f"{where}: {margin_summary(margins)}; a manifest PID needs phase margin >= "
+                f"{d.accept_phase_margin:g} deg and gain margin >= {d.accept_gain_margin:g} "
+                "dB: retune it, or remove kp/ki/kd to design one from the bench"
+            )
+        record |= {"source": "manifest", "margins": margins}
+    kp, ki, kd = (float(g) for g in pid.gains)
+    out = PIDSettings(kp, ki, kd, float(c.sample_time), limit, float(c.derivative_filter))
+    record |= {
+        "gains": list(pid.gains),
+        "output_limit": limit,
+        "output_limit_rule": rule,
+        "summary": f"{'designed from the bench' if c.designed else 'the manifest PID'} "
+        f"(kp {pid.gains[0]:.4g}, ki {pid.gains[1]:.4g}, kd {pid.gains[2]:.4g}, output "
+        f"limit {limit:.4g} V) on {where}: {margin_summary(margins)}",
+        "checks": [_limit_check(c, limit, rule)],
+    }
+    return out, record
+
+
+def _limit_check(c: ControllerConfig, limit: float, rule: str) -> dict:
+    """The manifest's output limit is one the valve can act on."""
+    asked = float(c.output_limit) if c.output_limit is not None else limit
+    return check(
+        "controller_output_within_valve_limit",
+        asked,
+        limit,
+        "V",
+        "<=",
+        f"controller output limit {asked:.4g} V; the valve's effective command limit is {rule}"
+        + ("" if asked <= limit * (1 + 1e-9) else "; the study clamps the controller there"),
+    )
+
+
+def record_controller(output: Any, ctx: Any) -> Any:
+    """``output`` (a StageOutput) with the study's controller in its results.
+
+    ``results["controller"]`` is ``ctx.controller_record`` without its checks; those join
+    the stage's own ``checks`` (and ``checks_failed``).
+
+    Parameters
+    ----------
+    output : hydrocli.stages.base.StageOutput
+    ctx : hydrocli.stages.base.StageContext
+
+    Returns
+    -------
+    hydrocli.stages.base.StageOutput
+        The same object.
+    """
+    record = dict(ctx.controller_record)
+    if not record:
+        return output
+    extra = record.pop("checks", [])
+    r = output.results
+    r["controller"] = record
+    r["checks"] = [*r.get("checks", []), *extra]
+    r["checks_failed"] = [c["name"] for c in r["checks"] if not c["passed"]]
+    return output

@@ -26,4 +26,9 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
     "checks_failed": _K("", "names of the failed checks"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }

@@ -43,7 +43,7 @@ from hydrocli.stages.bench.figures import figures
 from hydrocli.stages.bench.params import REQUIRES, Params, Step
 from hydrocli.stages.bench.results import RESULT_KEYS
 from hydrocli.stages.bench.summary import summary_markdown
-from hydrocli.stages.physics import reference_force
+from hydrocli.stages.physics import record_controller, reference_force
 
 __all__ = [
     "STAGE",
@@ -199,7 +199,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         results["predicted"] = predicted
     results["checks"] = consistency.checks(per, predicted, params)
     results["checks_failed"] = checks_failed(results["checks"])
-    return StageOutput(datasets, results)
+    return record_controller(StageOutput(datasets, results), ctx)
 
 
 def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:

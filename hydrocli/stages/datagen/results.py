@@ -42,4 +42,9 @@ RESULT_KEYS: dict[str, _K] = {
     "u": _K("V", "min, max and rms of the plant input"),
     "noise_rms": _K("N", "rms of recorded minus noise-free force (simulated)"),
     "tracking_rms": _K("N", "rms of command minus force (if there is a command)"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }

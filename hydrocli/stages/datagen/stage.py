@@ -56,7 +56,7 @@ from hydrocli.stages.datagen.params import (
 )
 from hydrocli.stages.datagen.results import RESULT_KEYS
 from hydrocli.stages.datagen.summary import summary_markdown
-from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.physics import pid_settings, plant_params, record_controller
 from hydrocli.units import to_si
 
 __all__ = [
@@ -249,7 +249,9 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
         if k > 1
         else "controller output held over the interval",
     }
-    return StageOutput(_datasets(rec), _summary(rec, params.sample_time, how))
+    return record_controller(
+        StageOutput(_datasets(rec), _summary(rec, params.sample_time, how)), ctx
+    )
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:

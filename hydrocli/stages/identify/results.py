@@ -44,4 +44,9 @@ RESULT_KEYS: dict[str, _K] = {
     "confounded": _K(
         "", "parameters fixed at nominal as confounded: pair, correlation, fixed, value (SI)"
     ),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }

@@ -49,7 +49,7 @@ from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
 from hydrocli.stages.identify.results import RESULT_KEYS
 from hydrocli.stages.identify.summary import summary_markdown
-from hydrocli.stages.physics import plant_params
+from hydrocli.stages.physics import plant_params, record_controller
 
 __all__ = [
     "STAGE",
@@ -157,7 +157,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF, warnings)
     if closed is not None:
         results["closed_loop"] = closed
-    return StageOutput(ds, results)
+    return record_controller(StageOutput(ds, results), ctx)
 
 
 @dataclass(frozen=True)

@@ -30,4 +30,9 @@ RESULT_KEYS: dict[str, _K] = {
     "nominal_check": _K("", "nominal linear model vs nonlinear plant, small step (simulated)"),
     "robustness": _K("", "selection under other factor-to-column assignments"),
     "sensitivity": _K("", "d response / d ln p at nominal, beside R (simulated)"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }

@@ -52,6 +52,7 @@ from hydrocli.stages.orthogonal.ranking import (
 from hydrocli.stages.orthogonal.results import RESULT_KEYS
 from hydrocli.stages.orthogonal.steps import level_values
 from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
+from hydrocli.stages.physics import record_controller
 
 __all__ = [
     "STAGE",
@@ -157,7 +158,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     if spread < 1.0:
         res["warnings"].append(spread_info["reason"])
     conclude(res, params, sens_ranking)
-    return StageOutput(ds, res)
+    return record_controller(StageOutput(ds, res), ctx)
 
 
 def _stable_check(runs: simulation.Runs) -> dict[str, Any]:

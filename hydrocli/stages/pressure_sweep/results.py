@@ -40,4 +40,9 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }

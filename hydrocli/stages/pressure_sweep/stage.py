@@ -44,7 +44,7 @@ from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_relief, at_supply
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
-from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.physics import pid_settings, plant_params, record_controller
 from hydrocli.stages.pressure_sweep.figures import figures
 from hydrocli.stages.pressure_sweep.params import (
     LOAD_PRESSURE_RATIO,
@@ -414,7 +414,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     for j, f in enumerate(g.forces):
         for m, v in error_measures(after[:, j], f, g.sample_time, params.late_window).items():
             errors[m][:, j] = v
-    return _output(params, plant, g, resp, errors)
+    return record_controller(_output(params, plant, g, resp, errors), ctx)
 
 
 def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:

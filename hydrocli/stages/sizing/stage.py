@@ -595,4 +595,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    closes_loop=False,
 )

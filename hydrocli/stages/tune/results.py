@@ -29,4 +29,11 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
     "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
+    "checks": _K("", "the stage's checks (CHECKS_CONVENTION)"),
+    "checks_failed": _K("", "names of the failed checks"),
 }

@@ -27,6 +27,7 @@ from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.store import load_controllers as load
 from hydrocli.control.store import to_datasets
 from hydrocli.stages.base import Stage, StageContext, StageOutput
+from hydrocli.stages.physics import record_controller
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
 from hydrocli.stages.tune.figures import figures
@@ -108,7 +109,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     if params.robustness is not None:
         rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
-    return StageOutput(datasets, results)
+    return record_controller(StageOutput(datasets, results), ctx)
 
 
 def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:

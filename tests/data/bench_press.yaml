@@ -1,0 +1,109 @@
+# Press rig: 160/90 mm cylinder, 25 MPa, 160 L/min valve, 2 t platen.
+# A bench a new user brings (issue 25): no controller section -- the PID is designed from the
+# bench's linearisation at the operating point to the default margins.  Stage parameters are
+# short for CI; data-sheet values where given, DERIVED ones say from what.
+experiment: press
+description: >
+  Press rig: 160/90 mm cylinder, 25 MPa, 160 L/min valve, 2 t platen.
+seed: 3
+
+bench:
+  cylinder:
+    bore: 160 mm
+    rod: 90 mm
+    stroke: 200 mm
+    line_volume: 0.001 m^3
+    cross_leakage: 1e-13 m^3/s/Pa
+  fluid:
+    bulk_modulus: 800 MPa
+    density: 870 kg/m^3
+  load:
+    mass: 2000 kg
+    damping: 2.045e+05 N*s/m     # DERIVED: xi = 0.2 at sqrt((K_h + K) / m) = 255.6 rad/s
+    stiffness: 5e+07 N/m
+  valve:
+    rated_flow: 160 L/min
+    rated_pressure_drop: 7 MPa
+    rated_current: 40 mA
+    time_constant: 5 ms
+    null_leakage: 2e-13 m^3/s/Pa
+    transition_pressure: 0.1 MPa
+  amplifier:
+    gain: 4 mA/V             # DERIVED: rated current over a 10 V command
+    max_current: 40 mA
+    supply_voltage: 24 V
+  sensor:
+    gain: 0.03333 mV/N           # DERIVED: 10 V over the range
+    range: 300 kN
+    noise: 0 N
+  pump:
+    displacement: 132.4 mL/rev   # DERIVED: 1.2 x the valve's rated flow at 1450 rpm
+    motor_speed: 1450 rpm
+    motor_power: 110 kW             # DERIVED: next motor above p Q / 0.85 + 15 %
+    leakage: 1.024e-11 m^3/s/Pa     # DERIVED: eta_v = 0.92 at the relief setting
+  relief:
+    pressure: 25 MPa
+    override: 9.6e-09 m^3/s/Pa   # DERIVED: 1.5 x the pump flow over 0.5 MPa
+    rated_flow: 250 L/min
+    max_pressure: 35 MPa
+  lines:
+    supply_volume: 1 L
+    supply_bulk_modulus: 800 MPa
+    supply_loss: 2.812e+10 Pa*s^2/m^6    # DERIVED: 0.2 MPa at the valve's rated flow
+    return_loss: 9.844e+09 Pa*s^2/m^6    # DERIVED: 0.07 MPa at the valve's rated flow
+
+artefacts:
+  sizing: sizing.h5
+  pressure_sweep: pressure_sweep.h5
+  orthogonal: orthogonal.h5
+  datagen: datagen.h5
+  identify: identify.h5
+  tune: tune.h5
+  bench: bench.h5
+
+stages:
+  sizing:
+    writes: sizing
+    requirements: {}
+  pressure_sweep:
+    reads: [sizing]
+    writes: pressure_sweep
+    points: 4
+    force_points: 2
+    duration: 0.3 s
+    late_window: 0.1 s
+    fit_degrees: [2]
+    degree: 2
+  orthogonal:
+    writes: orthogonal
+    array: auto
+    factors:
+      K_q: {scale: [0.8, 1.0, 1.2]}
+      omega_r: {scale: [0.7, 1.0, 1.3]}
+      omega_h: {scale: [0.9, 1.0, 1.1]}
+      xi_h: {scale: [0.8, 1.0, 1.2]}
+    duration: 0.3 s
+  datagen:
+    writes: datagen
+    noise_std: 300 N           # DERIVED: 0.1 % of the range
+  identify:
+    reads: [datagen, orthogonal]
+    writes: identify
+  tune:
+    reads: [identify]
+    writes: tune
+    duration: 0.3 s
+    optimiser: {maxiter: 4, popsize: 4}
+    bppid: {credit_seeds: 2}
+    scenarios:
+      - {name: unit_step}
+      - {name: force_half, force: 150 kN}   # DERIVED: half the range
+  bench:
+    reads: [tune]
+    writes: bench
+    watchdog: 0.5 s
+    sample_timeout: 0.25 s
+    force_limit: 315 kN
+    profile:
+      - {force: 0 N, duration: 0.05 s}
+      - {force: 150 kN, duration: 0.3 s}
