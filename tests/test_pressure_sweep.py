@@ -11,6 +11,7 @@ from pydantic import ValidationError
 
 from hydrocli import artefacts
 from hydrocli.doe.optimum import MinimumVerdict
+from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
@@ -236,7 +237,7 @@ def test_cli_end_to_end_tiny_grid(cli, write_manifest):
 def test_cli_controller_gain_in_manifest_changes_sweep(cli, write_manifest):
     results = []
     for kp in (9.0, 5.0):
-        path = write_manifest(manifest(TINY, {"kp": kp}), name=f"m{kp}.yaml")
+        path = write_manifest(manifest(TINY, {**PAPER_GAINS, "kp": kp}), name=f"m{kp}.yaml")
         res = cli("pressure-sweep", str(path), "-q", "--json", "-o", str(path.parent / f"o{kp}"))
         assert res.exit_code == 0, res.output
         results.append(json.loads(res.stdout)["stages"][0]["results"]["summed_error"]["iae"])
@@ -288,8 +289,40 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
         "optimum_bracketed_by_data",
         "fitted_minimum_near_data_minimum",
         "operating_pressure_inside_swept_range",
+        "sweep_loops_stable",
     ]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
+
+
+def test_sweep_checks_every_loop_and_leaves_unstable_pressures_out(tiny):
+    """Issue 25: a limit-cycling run is never passed on as a result."""
+    stable = next(c for c in tiny.results["checks"] if c["name"] == "sweep_loops_stable")
+    assert stable["passed"] and tiny.results["unstable_pressures"] == []
+    assert np.all(
+        tiny.datasets["loop_radius"].data[np.isfinite(tiny.datasets["loop_radius"].data)] < 1
+    )
+    # the paper's kp 9 at 8x the gain is unstable everywhere: refused before any simulation
+    hot = ControllerConfig(**{**PAPER_GAINS, "kp": 72.0})
+    with pytest.raises(InputError, match="unstable on the bench's linearisation"):
+        ps.run(ps.Params.model_validate(TINY), ctx(hot))
+
+
+def test_sweep_leaves_out_the_pressures_where_the_loop_is_unstable():
+    # kp 26: stable up to 10 MPa, unstable at 14 and 18 MPa (K_q grows with sqrt(p_s))
+    pressures = ["3 MPa", "4 MPa", "5 MPa", "6 MPa", "10 MPa", "14 MPa", "18 MPa"]
+    params = ps.Params.model_validate({**TINY, "pressures": pressures, "degree": 2})
+    c = ctx(ControllerConfig(**{**PAPER_GAINS, "kp": 26.0}))
+    rho = ps.loop_radii(
+        ps.plant_params(Bench()), ps._grid(params, c, ps.plant_params(Bench())), c.controller
+    )
+    unstable = np.any(rho >= 1, axis=1)
+    assert unstable[:4].tolist() == [False] * 4 and unstable[-1]  # the top end only
+    out = ps.run(params, c)
+    r = out.results
+    check = next(c for c in r["checks"] if c["name"] == "sweep_loops_stable")
+    assert not check["passed"] and "left out of the fit" in check["message"]
+    assert r["unstable_pressures"] and r["operating_pressure"] not in r["unstable_pressures"]
+    assert r["operating_pressure"] <= min(r["unstable_pressures"])
     assert all(c["message"] for c in r["checks"])
 
 

@@ -836,6 +836,7 @@ TUNE = StageSpec(
     rows=(
         Row("model.source", "plant model"),
         Row("sample_time", "sample time", "s"),
+        Row("controller.summary", "the study's PID: where it comes from, its margins"),
         Row("controller_order", "controllers"),
         Row("headline", "BP-PID credit (initial gains vs learning)"),
         Row(_step("pid"), "PID settling time (2 %)", "s", 1.0, ".3g"),
@@ -913,7 +914,7 @@ TUNE = StageSpec(
             "controllers.pid.initial_gains",
             "pid_gains",
             spec=".3g",
-            note="the manifest's controller gains",
+            note="the study's PID: the manifest's gains, or designed from the bench",
         ),
     ),
     tables=(

@@ -374,7 +374,7 @@ def _unstable_message(design: Design, X: np.ndarray, rho: np.ndarray, why: str) 
         "loop is stable"
     )
     return (
-        f"stages.orthogonal: {where} has an unstable closed loop with the manifest's PID "
+        f"stages.orthogonal: {where} has an unstable closed loop with the study's PID "
         f"(largest pole |z| = {rho[k]:.4f}) at {levels}; {tail}"
     )
 

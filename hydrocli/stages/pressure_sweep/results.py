@@ -45,4 +45,7 @@ RESULT_KEYS: dict[str, _K] = {
         "the study's PID: source (manifest or designed from the bench), gains, output limit "
         "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
+    "unstable_pressures": _K(
+        "Pa", "swept pressures with an unstable loop at some force: left out of fit and choice"
+    ),
 }

@@ -36,12 +36,15 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from hydrocli.control.design import closed_loop_poles
+from hydrocli.control.pid import PID
 from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_relief, at_supply
+from hydrocli.plant.linear import from_physical
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.physics import pid_settings, plant_params, record_controller
@@ -68,6 +71,7 @@ __all__ = [
     "fitted_minimum",
     "grid",
     "simulate_cells",
+    "loop_radii",
     "run",
     "figures",
     "summary_markdown",
@@ -379,6 +383,37 @@ def _simulate(params: Params, ctx: StageContext, plant: PlantParams, g: Grid) ->
     return np.concatenate(parts).reshape(nP, nF, n)
 
 
+def loop_radii(plant: PlantParams, g: Grid, controller: Any) -> np.ndarray:
+    """Largest closed-loop pole magnitude of every cell's loop on its linearisation.
+
+    The study's PID on the bench's linearisation (Eq. 12 with the spool lag) at the cell's
+    settled supply and load pressure ``F / A_p``: ``>= 1`` is a loop that does not settle
+    there (the nonlinear run limit-cycles against the valve's limits instead).
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The bench's plant.
+    g : Grid
+        The swept grid (settled supplies [Pa], forces [N]).
+    controller : LoopController
+        The study's PID.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(pressures, forces)``; NaN where the force is beyond ``A_p p_s``.
+    """
+    pid = PID.from_settings(controller)
+    rho = np.full((g.supply.size, g.forces.size), np.nan)
+    for i, p_s in enumerate(g.supply):
+        for j, f in enumerate(g.forces):
+            if abs(f) / plant.A_p < p_s:
+                model = from_physical(plant, float(p_s), float(f) / plant.A_p, valve_lag=True)
+                rho[i, j] = float(np.max(np.abs(closed_loop_poles(model, pid))))
+    return rho
+
+
 def run(params: Params, ctx: StageContext) -> StageOutput:
     """Simulate the grid, measure the errors, fit the summed error, choose the pressure.
 
@@ -406,6 +441,17 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     g = _grid(params, ctx, plant)
+    rho = loop_radii(plant, g, ctx.controller)
+    stable = ~np.any(rho >= 1.0, axis=1)  # NaN (unreachable) cells are not unstable
+    if stable.sum() < params.degree + 1:
+        i, j = np.unravel_index(int(np.nanargmax(rho)), rho.shape)
+        raise InputError(
+            f"pressure_sweep: the study's PID is unstable on the bench's linearisation at "
+            f"{int((rho >= 1).sum())} of {rho.size} cells (|z| up to {rho[i, j]:.3g} at "
+            f"{g.supply[i] / 1e6:.4g} MPa, {g.forces[j] / 1e3:.4g} kN): only "
+            f"{int(stable.sum())} pressures are left for a degree-{params.degree} fit; "
+            "retune controller.kp/ki/kd or narrow stages.pressure_sweep.pressures"
+        )
     resp = _simulate(params, ctx, plant, g)
     n_pre = int(round(params.preload_time / g.sample_time))
     after = resp[:, :, n_pre:]
@@ -414,7 +460,14 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     for j, f in enumerate(g.forces):
         for m, v in error_measures(after[:, j], f, g.sample_time, params.late_window).items():
             errors[m][:, j] = v
-    return record_controller(_output(params, plant, g, resp, errors), ctx)
+    out = _output(params, plant, g, resp, errors, stable)
+    out.datasets["loop_radius"] = Dataset(
+        rho, "", "largest closed-loop pole |z| on the cell's linearisation (>= 1: unstable)"
+    )
+    out.results["checks"].append(_stable_check(rho, g))
+    out.results["checks_failed"] = checks_failed(out.results["checks"])
+    out.results["unstable_pressures"] = [float(p) for p in g.pressures[~stable]]
+    return record_controller(out, ctx)
 
 
 def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:
@@ -453,12 +506,12 @@ def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[s
 
 
 def _output(
-    params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict
+    params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict, stable: Any
 ) -> StageOutput:
-
+    """Fit, judge and choose on the pressures whose every loop is stable (``stable``)."""
     crit = params.criterion
-    pressures, forces = g.pressures, g.forces
-    summed = {m: errors[m].sum(axis=1) for m in MEASURES}
+    pressures, forces = g.pressures[stable], g.forces
+    summed = {m: errors[m][stable].sum(axis=1) for m in MEASURES}
     y = summed[crit]
     degrees = sorted({*params.fit_degrees, params.degree})
     fits = {d: fitted_minimum(pressures, y, d, params.fit_points) for d in degrees}
@@ -507,10 +560,10 @@ def _output(
         "fitted_minimum_spread": float(max(minima) - min(minima)),
         "by_measure": _by_measure(params, pressures, summed),
         "monotonic": _trend(y),
-        "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
+        "summed_error": {m: [float(v) for v in errors[m].sum(axis=1)] for m in MEASURES},
         "error_units": UNITS,
         "unreachable": [
-            [float(pressures[i]), float(forces[j])]
+            [float(g.pressures[i]), float(forces[j])]
             for i, j in zip(*np.nonzero(unreachable), strict=True)
         ],
         "load_pressure_check": {
@@ -581,6 +634,28 @@ def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVe
     """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
 
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
+
+
+def _stable_check(rho: np.ndarray, g: Grid) -> dict:
+    """Every simulated loop settles: no cell's linearisation has a pole on or outside |z| = 1."""
+    bad = int(np.sum(rho >= 1.0))
+    worst = float(np.nanmax(rho)) if np.isfinite(rho).any() else float("nan")
+    where = ""
+    if bad:
+        i = np.flatnonzero(np.any(rho >= 1.0, axis=1))
+        where = (
+            f"; pressures {', '.join(f'{p / 1e6:.4g}' for p in g.pressures[i])} MPa are left "
+            "out of the fit and the choice"
+        )
+    return check(
+        "sweep_loops_stable",
+        bad,
+        0,
+        "",
+        "<=",
+        f"{bad} of {rho.size} cells have an unstable loop on their linearisation (largest "
+        f"|z| {worst:.4g}){where}",
+    )
 
 
 def _load_check(p_L_max: float, limit: float) -> dict:
