@@ -173,6 +173,11 @@ class Cylinder(Strict):
     cross_leakage: Quantity("m^3/s/Pa", nonneg=True) = Field(  # type: ignore[valid-type]
         1e-13, description="cross-piston leakage coefficient C_tp"
     )
+    rated_pressure: Pressure | None = Field(
+        None,
+        description="highest working pressure on the cylinder's data sheet (null: the relief "
+        "setting, the pressure the bench is built for)",
+    )
 
     @model_validator(mode="after")
     def _rod_smaller_than_bore(self) -> Cylinder:
@@ -250,6 +255,15 @@ class Relief(Strict):
     rated_flow: Flow = Field(30 / 60000, description="rated flow")
     max_pressure: Pressure = Field(20e6, description="highest settable pressure")
 
+    @model_validator(mode="after")
+    def _setting_within_range(self) -> Relief:
+        if self.pressure > self.max_pressure:
+            raise ValueError(
+                f"pressure {self.pressure / 1e6:.4g} MPa is above the valve's own "
+                f"max_pressure {self.max_pressure / 1e6:.4g} MPa"
+            )
+        return self
+
 
 class Lines(Strict):
     """The supply node and the supply/return line losses."""
@@ -278,6 +292,16 @@ class Bench(Strict):
         defaults(Relief), description="the relief valve that sets the supply pressure"
     )
     lines: Lines = Field(defaults(Lines), description="the supply and return lines")
+
+    @model_validator(mode="after")
+    def _relief_within_cylinder_rating(self) -> Bench:
+        rated = self.cylinder.rated_pressure
+        if rated is not None and self.relief.pressure > rated:
+            raise ValueError(
+                f"relief.pressure {self.relief.pressure / 1e6:.4g} MPa is above "
+                f"cylinder.rated_pressure {rated / 1e6:.4g} MPa"
+            )
+        return self
 
 
 class ControllerDesign(Strict):

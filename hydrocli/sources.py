@@ -197,6 +197,10 @@ def stage_context(
     record: dict[str, Any] = {}
     if declared.closes_loop:  # checked or designed on the bench before the stage simulates
         controller, record = physics.study_controller(manifest.controller, bench, inputs)
+        record = {**record, "checks": list(record["checks"])}
+        if op is not None:  # above the bench's ratings only where the manifest asks
+            what = f"the operating pressure (from {op.source})"
+            record["checks"].append(physics.rating_check(manifest.bench, op.supply_pressure, what))
     ctx = StageContext(
         stage=stage,
         bench=bench,

@@ -75,10 +75,10 @@ def test_the_papers_pid_on_the_paper_bench_passes_the_acceptance_margins():
 
 def test_check_margins_fails_a_poorly_damped_loop():
     model = from_physical(physics.plant_params(_rig("bench_long_hose.yaml").bench), valve_lag=True)
-    ok, m = check_margins(model, PID(10.0, 6e-4, 0.0, 1e-3, 10.0), 20.0, 6.0)
+    ok, m = check_margins(model, PID(5.0, 3e-4, 0.0, 1e-3, 10.0), 20.0, 6.0)
     assert ok and m["phase_margin_deg"] > 30
-    # stable, but 4.3 dB and 11 deg: rings for many periods -- refused
-    bad, m = check_margins(model, PID(30.0, 1.8e-3, 0.0, 1e-3, 10.0), 20.0, 6.0)
+    # stable, but 3.3 dB and 8.6 deg: rings for many periods -- refused
+    bad, m = check_margins(model, PID(20.0, 1.2e-3, 0.0, 1e-3, 10.0), 20.0, 6.0)
     assert m["stable"] and not bad and m["phase_margin_deg"] < 20
 
 
@@ -115,3 +115,48 @@ def test_cli_stops_a_stage_before_it_simulates_with_an_unstable_manifest_pid(cli
     assert res.exit_code == 2
     assert "the manifest's PID" in res.stderr and "Traceback" not in res.output
     assert not (tmp_path / "out" / "orthogonal.h5").exists()
+
+
+# --------------------------------------------------------------------------- bad benches
+def test_a_relief_set_above_its_own_maximum_is_refused(cli, tmp_path):
+    """Issue 25: 40 MPa on a 35 MPa relief valve ran with exit 0."""
+    doc = yaml.safe_load((DATA / "bench_press.yaml").read_text())
+    doc["bench"]["relief"]["pressure"] = "40 MPa"
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    res = cli("validate", str(path))
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    assert (
+        "bench.relief" in res.stderr and "above the valve's own max_pressure 35 MPa" in res.stderr
+    )
+
+
+def test_a_relief_above_the_cylinder_rating_is_refused():
+    with pytest.raises(ValueError, match="above cylinder.rated_pressure 16 MPa"):
+        manifest.Bench.model_validate(
+            {
+                "cylinder": {"rated_pressure": "16 MPa"},
+                "relief": {"pressure": "21 MPa", "max_pressure": "31.5 MPa"},
+            }
+        )
+
+
+def test_the_ceiling_is_the_least_rating_and_a_run_above_it_is_flagged():
+    """Issue 26.3: an 80/45 mm bench ran at 29.9 MPa on a 21 MPa relief, a motor short."""
+    bench = manifest.Bench.model_validate(
+        {
+            "cylinder": {"bore": "80 mm", "rod": "45 mm", "rated_pressure": "25 MPa"},
+            "relief": {"pressure": "21 MPa", "max_pressure": "31.5 MPa"},
+            "pump": {
+                "displacement": "40 mL/rev",
+                "motor_speed": "1450 rpm",
+                "motor_power": "22 kW",
+            },
+        }
+    )
+    ceiling, rule = physics.pressure_ceiling(bench)
+    q_th = 40e-6 * 1450 / 60
+    assert ceiling == pytest.approx(22e3 * 0.9 / q_th) and "motor" in rule  # 20.5 MPa
+    c = physics.rating_check(bench, 29.9e6, "the operating pressure")
+    assert not c["passed"] and "as the manifest asks" in c["message"]
+    assert physics.rating_check(bench, 20e6, "the operating pressure")["passed"]

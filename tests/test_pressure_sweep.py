@@ -69,11 +69,12 @@ def test_default_grid_is_relative_to_the_bench():
     assert pressures.size == 11
     # by hand: A_p = pi/4 (63^2 - 35^2) mm^2 = 2.1551e-3 m^2; 20 kN -> p_L = 9.2803 MPa; lines
     # (2.7e12 + 9e11) Pa s^2/m^6 at the valve's 20 L/min (below the pump's 25.92): 0.4 MPa;
-    # top: max(10 MPa relief, 9.2803 / (2/3) = 13.920 MPa), within the relief's 20 MPa range
+    # top: the bench's ceiling, its 10 MPa relief setting (below the 11.46 MPa at which the
+    # pump's 25.92 L/min takes the 5.5 kW motor at eta_m 0.9): not the 2/3 rule's 13.92 MPa
     a = np.pi / 4 * (0.063**2 - 0.035**2)
     lo = 20e3 / a + 3.6e12 * (20 / 60000) ** 2
     assert pressures[0] == pytest.approx(lo, rel=1e-9) and lo == pytest.approx(9.6803e6, rel=1e-4)
-    assert pressures[-1] == pytest.approx(20e3 / a * 1.5, rel=1e-9)
+    assert pressures[-1] == pytest.approx(10e6, rel=1e-12)
     np.testing.assert_allclose(forces, [2e3 * k for k in range(1, 11)])
     # the max load comes from sizing's requirement when the sweep reads it
     sizing = type("Art", (), {"results": {"requirements": {"max_load": {"value": 5e3}}}})()
@@ -290,8 +291,21 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
         "fitted_minimum_near_data_minimum",
         "operating_pressure_inside_swept_range",
         "sweep_loops_stable",
+        "within_bench_ratings",
     ]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
+
+
+def test_swept_pressures_above_the_bench_ratings_are_flagged(tiny):
+    """Issue 26.3: TINY lists 6.2 MPa on a bench set up for (relief) 6 MPa."""
+    c = next(c for c in tiny.results["checks"] if c["name"] == "within_bench_ratings")
+    assert not c["passed"] and "6.2" in c["message"] and "as the manifest asks" in c["message"]
+    assert "relief setting" in c["message"]
+    params = ps.Params.model_validate({**TINY, "pressures": ["4.3 MPa", "5.2 MPa", "5.9 MPa"]})
+    ok = next(
+        c for c in ps.run(params, ctx()).results["checks"] if c["name"] == "within_bench_ratings"
+    )
+    assert ok["passed"]
 
 
 def test_sweep_checks_every_loop_and_leaves_unstable_pressures_out(tiny):
@@ -327,11 +341,11 @@ def test_sweep_leaves_out_the_pressures_where_the_loop_is_unstable():
 
 
 def test_no_settable_pressure_reaches_the_load_is_one_line_exit_2(cli, write_manifest):
-    # 60 kN on the 2.1551e-3 m^2 annulus needs 27.8 MPa; the relief valve goes to 20 MPa
+    # 60 kN on the 2.1551e-3 m^2 annulus needs 27.8 MPa; the bench's ceiling is its 6 MPa relief
     data = manifest({"duration": "0.2 s", "late_window": "0.1 s", "max_load": "60 kN"})
     res = cli("pressure-sweep", str(write_manifest(data)), "-q")
     assert res.exit_code == 2
-    assert "max load 60 kN" in res.stderr and "bench.relief.max_pressure" in res.stderr
+    assert "max load 60 kN" in res.stderr and "the bench's ceiling is 6 MPa" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -10,6 +11,8 @@ from hydrocli import manifest
 from hydrocli.manifest import Bench
 from hydrocli.stages.sizing import stage as sizing
 from tests.conftest import load_builtin
+
+DATA = Path(__file__).parent / "data"
 
 
 @pytest.fixture
@@ -85,13 +88,48 @@ def test_unset_requirements_come_from_the_bench():
     assert req["max_load"] == {"value": 5e3, "unit": "N", "from": "bench.sensor.range"}
     assert req["rated_pressure"]["value"] == 10e6
     assert req["stroke"]["from"] == "bench.cylinder.stroke"
-    # the speed is what the valve gives at the max load: q_N sqrt((p_s - p_L)/dp_N) / A_p
+    # the speed is what the pump delivers over A_p (18 mL/rev x 1440 rpm x 0.92), not what
+    # the valve gives: the valve is checked against the power unit, never against itself
     a = math.pi / 4 * (0.063**2 - 0.035**2)
-    v = 20 / 60000 * math.sqrt((10e6 - 5e3 / a) / 7e6) / a
+    v = 25.92 / 60000 * 0.92 / a
     assert req["max_piston_speed"]["value"] == pytest.approx(v, rel=1e-12)
-    assert req["max_piston_speed"]["from"] != "manifest"
-    # ... so the valve is not checked against itself
-    assert "valve_flow_covers_demand" not in {c["name"] for c in sized["checks"]}
+    assert req["max_piston_speed"]["from"] == "the pump's delivered flow / A_p"
+    assert "valve_flow_covers_demand" in {c["name"] for c in sized["checks"]}
+
+
+def test_a_tiny_valve_on_a_press_is_flagged():
+    """Issue 25: a 2.5 L/min valve on the 160 mm press, requirements from the bench."""
+    press = manifest.load(DATA / "bench_press.yaml").bench
+    tiny = press.model_copy(
+        update={"valve": press.valve.model_copy(update={"rated_flow": 2.5 / 60000})}
+    )
+    failed = {
+        c["name"] for c in sizing.size(sizing.Requirements(), tiny)["checks"] if not c["passed"]
+    }
+    assert "valve_flow_covers_demand" in failed
+    ok = {c["name"] for c in sizing.size(sizing.Requirements(), press)["checks"] if not c["passed"]}
+    assert "valve_flow_covers_demand" not in ok
+
+
+def test_no_drop_left_across_the_valve_is_a_failed_check_not_a_pass():
+    """Issue 26.3: 'valve drop p_s - p_L at max load -8.103 MPa' was printed and passed."""
+    bench = Bench.model_validate({"sensor": {"range": 30e3}})
+    sized = sizing.size(sizing.Requirements(max_load=30e3), bench)
+    c = check(sized, "valve_drop_positive_at_max_load")
+    assert not c["passed"] and c["value"] < 0 and "no drop" in c["message"]
+    assert not check(sized, "valve_flow_covers_demand")["passed"]  # 0 L/min against the pump's
+    assert q(sized, "flow_demand") > 0
+
+
+def test_valve_bandwidth_against_the_load_resonance():
+    slow = Bench.model_validate({"valve": {"time_constant": "10 ms"}})
+    c = check(sizing.size(sizing.Requirements(), slow), "valve_bandwidth_above_load_resonance")
+    # 1.4 / 10 ms = 140 rad/s against 3 x the paper bench's ~244 rad/s
+    assert not c["passed"] and c["value"] == pytest.approx(140.0)
+    fast = Bench.model_validate({"valve": {"time_constant": "0.5 ms"}})
+    assert check(sizing.size(sizing.Requirements(), fast), "valve_bandwidth_above_load_resonance")[
+        "passed"
+    ]
 
 
 def test_every_check_carries_a_message(paper):

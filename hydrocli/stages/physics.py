@@ -42,12 +42,18 @@ from hydrocli.plant.context import OperatingPoint, at_relief, at_supply
 from hydrocli.plant.linear import from_physical
 from hydrocli.plant.params import PIDSettings, PlantParams, annulus_area
 from hydrocli.stages import OPERATING_SOURCE, OPERATING_STAGES
+from hydrocli.stages.sizing.params import Requirements
+
+#: Pump mechanical efficiency behind the motor's pressure limit (sizing's default).
+MECHANICAL_EFFICIENCY = float(Requirements.model_fields["mechanical_efficiency"].default)
 
 __all__ = [
     "OPERATING_STAGES",
     "OPERATING_SOURCE",
     "bench_at",
     "command_limit",
+    "pressure_ceiling",
+    "rating_check",
     "study_controller",
     "from_bench",
     "operating_point",
@@ -435,3 +441,69 @@ def record_controller(output: Any, ctx: Any) -> Any:
     r["checks"] = [*r.get("checks", []), *extra]
     r["checks_failed"] = [c["name"] for c in r["checks"] if not c["passed"]]
     return output
+
+
+# --------------------------------------------------------------------------- ratings
+def pressure_ceiling(bench: Bench) -> tuple[float, str]:
+    """The highest supply pressure the study runs at unless the manifest asks for more [Pa].
+
+    The least of the relief setting (what the bench is set up for), the cylinder's rated
+    pressure (its data sheet; null: the relief setting) and the pressure at which the pump's
+    full flow takes the motor's rated power, ``P_motor eta_m / Q_th`` (eta_m as sizing's
+    default).
+
+    Parameters
+    ----------
+    bench : Bench
+        The manifest's bench (its own relief setting, not an operating point's).
+
+    Returns
+    -------
+    pressure : float
+        [Pa].
+    rule : str
+        One line: which rating binds.
+    """
+    q_th = bench.pump.displacement * bench.pump.motor_speed
+    options = {
+        "the relief setting bench.relief.pressure": float(bench.relief.pressure),
+        f"what the {bench.pump.motor_power / 1e3:.4g} kW motor drives at the pump's "
+        f"{q_th * 6e4:.4g} L/min (eta_m {MECHANICAL_EFFICIENCY:g})": float(
+            bench.pump.motor_power * MECHANICAL_EFFICIENCY / q_th
+        ),
+    }
+    if bench.cylinder.rated_pressure is not None:
+        options["the cylinder's rated_pressure"] = float(bench.cylinder.rated_pressure)
+    rule = min(options, key=lambda k: options[k])
+    return options[rule], f"{options[rule] / 1e6:.4g} MPa, {rule}"
+
+
+def rating_check(bench: Bench, pressure: float, what: str) -> dict[str, Any]:
+    """A check that ``pressure`` stays within the bench's ratings (:func:`pressure_ceiling`).
+
+    Parameters
+    ----------
+    bench : Bench
+        The manifest's bench.
+    pressure : float
+        The highest pressure the stage runs at [Pa].
+    what : str
+        What that pressure is, for the message (e.g. ``"the operating pressure"``).
+
+    Returns
+    -------
+    dict
+        ``within_bench_ratings`` (CHECKS_CONVENTION): fails above the ceiling -- the manifest
+        asked for it explicitly, and the warning says what it exceeds.
+    """
+    ceiling, rule = pressure_ceiling(bench)
+    return check(
+        "within_bench_ratings",
+        pressure,
+        ceiling * (1 + 1e-9),
+        "Pa",
+        "<=",
+        f"{what} {pressure / 1e6:.4g} MPa "
+        + ("is within" if pressure <= ceiling * (1 + 1e-9) else "is above, as the manifest asks,")
+        + f" the bench's ceiling {rule}",
+    )

@@ -33,17 +33,17 @@ bench:
     max_current: 40 mA
     supply_voltage: 24 V
   sensor:
-    gain: 1 mV/N           # DERIVED: 10 V over the range
-    range: 10 kN
+    gain: 1.667 mV/N           # DERIVED: 10 V over the range
+    range: 6 kN
     noise: 0 N
   pump:
-    displacement: 33.1 mL/rev   # DERIVED: 1.2 x the valve's rated flow at 1450 rpm
+    displacement: 15.26 mL/rev   # DERIVED: the valve's flow at its max-load drop, at 1450 rpm
     motor_speed: 1450 rpm
-    motor_power: 5.5 kW             # DERIVED: next motor above p Q / 0.85 + 15 %
-    leakage: 1.28e-11 m^3/s/Pa     # DERIVED: eta_v = 0.92 at the relief setting
+    motor_power: 3 kW             # DERIVED: next motor above p Q / 0.85 + 15 %
+    leakage: 5.901e-12 m^3/s/Pa     # DERIVED: eta_v = 0.92 at the relief setting
   relief:
     pressure: 5 MPa
-    override: 2.4e-09 m^3/s/Pa   # DERIVED: 1.5 x the pump flow over 0.5 MPa
+    override: 1.106e-09 m^3/s/Pa   # DERIVED: 1.5 x the pump flow over 0.5 MPa
     rated_flow: 60 L/min
     max_pressure: 10 MPa
   lines:
@@ -85,7 +85,7 @@ stages:
     duration: 0.3 s
   datagen:
     writes: datagen
-    noise_std: 10 N           # DERIVED: 0.1 % of the range
+    noise_std: 6 N           # DERIVED: 0.1 % of the range
   identify:
     reads: [datagen, orthogonal]
     writes: identify
@@ -97,13 +97,13 @@ stages:
     bppid: {credit_seeds: 2}
     scenarios:
       - {name: unit_step}
-      - {name: force_half, force: 5 kN}   # DERIVED: half the range
+      - {name: force_half, force: 3 kN}   # DERIVED: half the range
   bench:
     reads: [tune]
     writes: bench
     watchdog: 0.5 s
     sample_timeout: 0.25 s
-    force_limit: 10.5 kN
+    force_limit: 6.3 kN
     profile:
       - {force: 0 N, duration: 0.05 s}
-      - {force: 5 kN, duration: 0.3 s}
+      - {force: 3 kN, duration: 0.3 s}

@@ -37,13 +37,13 @@ bench:
     range: 5 kN
     noise: 0 N
   pump:
-    displacement: 3.31 mL/rev   # DERIVED: 1.2 x the valve's rated flow at 1450 rpm
+    displacement: 2.905 mL/rev   # DERIVED: the valve's flow at its max-load drop, at 1450 rpm
     motor_speed: 1450 rpm
-    motor_power: 3 kW             # DERIVED: next motor above p Q / 0.85 + 15 %
-    leakage: 3.048e-13 m^3/s/Pa     # DERIVED: eta_v = 0.92 at the relief setting
+    motor_power: 2.2 kW             # DERIVED: next motor above p Q / 0.85 + 15 %
+    leakage: 2.675e-13 m^3/s/Pa     # DERIVED: eta_v = 0.92 at the relief setting
   relief:
     pressure: 21 MPa
-    override: 2.4e-10 m^3/s/Pa   # DERIVED: 1.5 x the pump flow over 0.5 MPa
+    override: 2.106e-10 m^3/s/Pa   # DERIVED: 1.5 x the pump flow over 0.5 MPa
     rated_flow: 10 L/min
     max_pressure: 31.5 MPa
   lines:

@@ -47,7 +47,13 @@ from hydrocli.plant.context import at_relief, at_supply
 from hydrocli.plant.linear import from_physical
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
-from hydrocli.stages.physics import pid_settings, plant_params, record_controller
+from hydrocli.stages.physics import (
+    pid_settings,
+    plant_params,
+    pressure_ceiling,
+    rating_check,
+    record_controller,
+)
 from hydrocli.stages.pressure_sweep.figures import figures
 from hydrocli.stages.pressure_sweep.params import (
     LOAD_PRESSURE_RATIO,
@@ -109,8 +115,9 @@ def default_band(plant: PlantParams, bench: Bench, load: float) -> tuple[float, 
 
     From the lowest supply that holds ``load`` (``p_L = load / A_p``) plus the supply and
     return lines' loss at the valve's rated flow (capped by the pump's), ``(k_s + k_r) q^2``,
-    up to the higher of the rated setting (``bench.relief.pressure``) and what the 2/3 rule
-    asks (``p_L / (2/3)``), capped by the relief valve's range (``bench.relief.max_pressure``).
+    up to the bench's ceiling (:func:`hydrocli.stages.physics.pressure_ceiling`: the relief
+    setting, the cylinder's rating, what the motor drives): the study does not run the bench
+    above its ratings unless the manifest lists such pressures (and then a check says so).
 
     Parameters
     ----------
@@ -129,18 +136,18 @@ def default_band(plant: PlantParams, bench: Bench, load: float) -> tuple[float, 
     Raises
     ------
     hydrocli.errors.InputError
-        When no pressure the relief valve can be set to reaches the load (one line).
+        When the bench's ceiling does not reach the load (one line).
     """
     p_L = load / plant.A_p
     q = min(plant.Q_n, plant.Q_pump)
     lo = p_L + (plant.k_s + plant.k_r) * q**2
-    hi = min(bench.relief.max_pressure, max(bench.relief.pressure, p_L / LOAD_PRESSURE_RATIO))
+    hi, rule = pressure_ceiling(bench)
     if lo >= hi:
         raise InputError(
             f"pressure_sweep: the max load {load / 1e3:.4g} kN needs a supply of "
-            f"{lo / 1e6:.3g} MPa (p_L {p_L / 1e6:.3g} MPa + line losses); the relief valve "
-            f"goes to {bench.relief.max_pressure / 1e6:.3g} MPa (bench.relief.max_pressure): "
-            "give stages.pressure_sweep.pressures or a larger cylinder"
+            f"{lo / 1e6:.3g} MPa (p_L {p_L / 1e6:.3g} MPa + line losses); the bench's ceiling "
+            f"is {rule}: give stages.pressure_sweep.pressures (runs above the ratings are "
+            "then flagged), a smaller max_load or a larger cylinder"
         )
     return lo, hi
 
@@ -464,7 +471,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     out.datasets["loop_radius"] = Dataset(
         rho, "", "largest closed-loop pole |z| on the cell's linearisation (>= 1: unstable)"
     )
-    out.results["checks"].append(_stable_check(rho, g))
+    out.results["checks"] += [
+        _stable_check(rho, g),
+        rating_check(ctx.bench, float(g.supply.max()), "the highest swept supply"),
+    ]
     out.results["checks_failed"] = checks_failed(out.results["checks"])
     out.results["unstable_pressures"] = [float(p) for p in g.pressures[~stable]]
     return record_controller(out, ctx)

@@ -26,8 +26,9 @@ class Requirements(Strict):
     )
     max_piston_speed: Speed | None = Field(
         None,
-        description="largest piston speed under the max load (default: what the valve gives "
-        "there, q_N sqrt((p_s - p_L) / dp_N) / A_p; the valve check is then not listed)",
+        description="largest piston speed under the max load (default: the pump's delivered "
+        "flow / A_p, what the power unit was chosen to move; the pump check is then not "
+        "listed, the valve is checked against it)",
     )
     load_pressure_ratio: float = Field(2 / 3, gt=0, lt=1, description="design limit p_L / p_s")
     volumetric_efficiency: float = Field(0.92, gt=0, le=1, description="pump eta_v")

@@ -4,7 +4,9 @@ Every computed quantity is a dataset with units; every check is recorded as pass
 margin and a one-line message (:func:`hydrocli.outputs.check`).  Requirements the manifest does
 not give come from the bench section (:func:`resolve`): the sensor range is the largest load,
 the relief setting the rated pressure, the cylinder's stroke the stroke, and the piston speed
-is what the valve gives at the max-load point.  A failed check is reported, not hidden (the
+what the pump delivers over the piston area (never what the valve gives: the valve is checked
+against it, with its drop at the max load and its bandwidth against the load's resonance, at
+least 3 x, the valve makers' rule).  A failed check is reported, not hidden (the
 report's overview turns red); ``--strict`` makes it exit 1.  Input that no bench can meet
 (no ISO 3320 bore carries the load) is a one-line error, exit 2.
 
@@ -203,8 +205,15 @@ DERIVED_FROM = {
     "max_load": "bench.sensor.range",
     "rated_pressure": "bench.relief.pressure",
     "stroke": "bench.cylinder.stroke",
-    "max_piston_speed": "valve flow at the max-load point / A_p",
+    "max_piston_speed": "the pump's delivered flow / A_p",
 }
+
+#: Servo-valve makers' rule: the valve's 90 deg phase frequency at least this many times the
+#: load's hydraulic resonance, so the valve adds little phase where the loop crosses over.
+VALVE_BANDWIDTH_FACTOR = 3.0
+#: A first-order spool lag ``tau_v`` read as the second-order valve of damping 0.7 with the same
+#: low-frequency lag (``2 zeta / omega_n = tau_v``): its 90 deg phase frequency is 1.4 / tau_v.
+VALVE_90_DEG = 1.4
 
 
 def _cylinder(req: Requirements, bench: Bench) -> tuple[float, float, bool]:
@@ -272,10 +281,11 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
     dp_valve = req.rated_pressure - req.max_load / A_p  # the valve's drop at the max load
     v = bench.valve
     q_valve = valve_flow_at_drop(v.rated_flow, v.rated_pressure_drop, dp_valve)
-    if req.max_piston_speed is None:
-        req = req.model_copy(update={"max_piston_speed": q_valve / A_p})
+    if req.max_piston_speed is None:  # what the power unit was chosen to move, not the valve
+        q_pump = bench.pump.displacement * bench.pump.motor_speed * req.volumetric_efficiency
+        req = req.model_copy(update={"max_piston_speed": q_pump / A_p})
     q = _quantities(req, bench, bore, rod, chosen, dp_valve, q_valve)
-    checks = _checks(req, bench, q, valve=sources["max_piston_speed"] == "manifest")
+    checks = _checks(req, bench, q, sourced_speed=sources["max_piston_speed"] == "manifest")
     units = {"max_load": "N", "rated_pressure": "Pa", "stroke": "m", "max_piston_speed": "m/s"}
     requirements = {
         k: {"value": float(getattr(req, k)), "unit": u, "from": sources[k]}
@@ -396,11 +406,13 @@ def _verb(ok: bool, yes: str, no: str) -> str:
     return yes if ok else no
 
 
-def _checks(req: Requirements, bench: Bench, q: Quantities, valve: bool) -> list[dict[str, Any]]:
+def _checks(
+    req: Requirements, bench: Bench, q: Quantities, sourced_speed: bool
+) -> list[dict[str, Any]]:
     """The design checks, each with a message naming the requirement and the numbers.
 
-    ``valve``: the piston speed is a requirement (not derived from the valve), so the valve
-    can be checked against it.
+    ``sourced_speed``: the piston speed is the manifest's requirement; derived from the pump,
+    the pump is not checked against itself.
     """
     assert req.max_load is not None and req.rated_pressure is not None
     assert req.stroke is not None
@@ -449,15 +461,6 @@ def _checks(req: Requirements, bench: Bench, q: Quantities, valve: bool) -> list
             f"{req.stroke * 1e3:.4g} mm",
         ),
         check(
-            "pump_flow_covers_demand",
-            pump,
-            demand,
-            "m^3/s",
-            ">=",
-            f"pump delivers {_lpm(pump)} against {_lpm(demand)} demanded "
-            f"(A_p x {req.max_piston_speed:.3g} m/s)",
-        ),
-        check(
             "motor_power_sufficient",
             val["motor_power_needed"],
             bench.pump.motor_power,
@@ -467,22 +470,69 @@ def _checks(req: Requirements, bench: Bench, q: Quantities, valve: bool) -> list
             f"motor gives {bench.pump.motor_power / 1e3:.4g} kW",
         ),
     ]
-    if valve:
-        out.append(
-            check(
-                "valve_flow_covers_demand",
-                val["valve_flow_at_drop"],
-                demand,
-                "m^3/s",
-                ">=",
-                f"the valve passes {_lpm(val['valve_flow_at_drop'])} at its drop p_s - p_L = "
-                f"{_mpa(val['valve_pressure_drop'])} against {_lpm(demand)} demanded "
-                f"(A_p x {req.max_piston_speed:.3g} m/s)",
-            )
-        )
+    if sourced_speed:  # a speed derived from the pump is not checked against the pump
+        out.insert(4, _pump_check(req, pump, demand))
+    out += _valve_checks(req, bench, val)
     out += _relief_checks(bench, val)
     out += _pipe_checks(req, val)
     return out
+
+
+def _pump_check(req: Requirements, pump: float, demand: float) -> dict[str, Any]:
+    return check(
+        "pump_flow_covers_demand",
+        pump,
+        demand,
+        "m^3/s",
+        ">=",
+        f"pump delivers {_lpm(pump)} against {_lpm(demand)} demanded "
+        f"(A_p x {req.max_piston_speed:.3g} m/s)",
+    )
+
+
+def _valve_checks(req: Requirements, bench: Bench, val: dict[str, float]) -> list[dict[str, Any]]:
+    """The valve's drop and flow at the max load, and its bandwidth against the resonance."""
+    dp, demand = val["valve_pressure_drop"], val["flow_demand"]
+    w_load = val["omega_h_with_load_spring"]
+    tau = bench.valve.time_constant
+    w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
+    need = VALVE_BANDWIDTH_FACTOR * w_load
+    return [
+        check(
+            "valve_drop_positive_at_max_load",
+            dp,
+            0.0,
+            "Pa",
+            ">=",
+            f"the valve is left p_s - p_L = {_mpa(dp)} at the max load"
+            + ("" if dp > 0 else ": no drop, no flow -- the load needs more than the supply"),
+        ),
+        check(
+            "valve_flow_covers_demand",
+            val["valve_flow_at_drop"],
+            demand,
+            "m^3/s",
+            ">=",
+            f"the valve passes {_lpm(val['valve_flow_at_drop'])} at its drop p_s - p_L = "
+            f"{_mpa(dp)} against {_lpm(demand)} demanded "
+            f"(A_p x {req.max_piston_speed:.3g} m/s)",
+        ),
+        check(
+            "valve_bandwidth_above_load_resonance",
+            w90,
+            need,
+            "rad/s",
+            ">=",
+            (
+                f"the valve's 90 deg phase frequency {w90:.4g} rad/s ({VALVE_90_DEG:g} / tau_v, "
+                f"tau_v {tau * 1e3:.3g} ms)"
+                if tau > 0
+                else "the valve is modelled as a pure gain (tau_v 0)"
+            )
+            + f" against {VALVE_BANDWIDTH_FACTOR:g} x the load resonance {w_load:.4g} rad/s "
+            "(valve makers' rule)",
+        ),
+    ]
 
 
 def _relief_checks(bench: Bench, val: dict[str, float]) -> list[dict[str, Any]]:
