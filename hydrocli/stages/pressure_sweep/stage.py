@@ -451,11 +451,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     rho = loop_radii(plant, g, ctx.controller)
     stable = ~np.any(rho >= 1.0, axis=1)  # NaN (unreachable) cells are not unstable
     if stable.sum() < params.degree + 1:
-        i, j = np.unravel_index(int(np.nanargmax(rho)), rho.shape)
+        iw, jw = (int(k) for k in np.unravel_index(int(np.nanargmax(rho)), rho.shape))
         raise InputError(
             f"pressure_sweep: the study's PID is unstable on the bench's linearisation at "
-            f"{int((rho >= 1).sum())} of {rho.size} cells (|z| up to {rho[i, j]:.3g} at "
-            f"{g.supply[i] / 1e6:.4g} MPa, {g.forces[j] / 1e3:.4g} kN): only "
+            f"{int((rho >= 1).sum())} of {rho.size} cells (|z| up to {rho[iw, jw]:.3g} at "
+            f"{g.supply[iw] / 1e6:.4g} MPa, {g.forces[jw] / 1e3:.4g} kN): only "
             f"{int(stable.sum())} pressures are left for a degree-{params.degree} fit; "
             "retune controller.kp/ki/kd or narrow stages.pressure_sweep.pressures"
         )
