@@ -9,7 +9,7 @@ import yaml
 from conftest import PAPER_GAINS
 
 import hydrocli.stages  # noqa: F401  (registers the stages for manifest.load)
-from hydrocli import manifest
+from hydrocli import artefacts, manifest
 from hydrocli.control.design import loop_margins
 from hydrocli.control.margin_design import MarginTargets, NoDesign, check_margins, design_pid
 from hydrocli.control.pid import PID
@@ -160,3 +160,18 @@ def test_the_ceiling_is_the_least_rating_and_a_run_above_it_is_flagged():
     c = physics.rating_check(bench, 29.9e6, "the operating pressure")
     assert not c["passed"] and "as the manifest asks" in c["message"]
     assert physics.rating_check(bench, 20e6, "the operating pressure")["passed"]
+
+
+# --------------------------------------------------------------------------- valve limits
+def test_tune_and_the_bench_agree_on_a_saturating_step(cli, tmp_path):
+    """Issue 25, item 3: tune clamps where the valve does (before: 14.8 % vs 20.5 %)."""
+    res = cli("run-all", str(DATA / "saturating_step.yaml"), "-q", "-o", str(tmp_path / "o"))
+    assert res.exit_code == 0, res.output
+    bench = artefacts.read(tmp_path / "o" / "bench.h5").results
+    predicted = bench["predicted"]["pid"]["model"]
+    assert predicted["control_peak"] == pytest.approx(10.0)  # the step saturates the valve
+    measured = bench["table"][0]["overshoot"]
+    assert measured > 5.0 and abs(measured - predicted["overshoot"]) <= 5.0
+    checks = {c["name"]: c for c in bench["checks"]}
+    assert checks["pid_overshoot_vs_tune"]["passed"]
+    assert not checks["controller_output_within_valve_limit"]["passed"]
