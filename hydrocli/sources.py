@@ -199,8 +199,8 @@ def stage_context(
         controller, record = physics.study_controller(manifest.controller, bench, inputs)
         record = {**record, "checks": list(record["checks"])}
         if op is not None:  # above the bench's ratings only where the manifest asks
-            what = f"the operating pressure (from {op.source})"
-            record["checks"].append(physics.rating_check(manifest.bench, op.supply_pressure, what))
+            what = f"the relief setting of the operating point (from {op.source})"
+            record["checks"].append(physics.rating_check(manifest.bench, op.relief_setting, what))
     ctx = StageContext(
         stage=stage,
         bench=bench,

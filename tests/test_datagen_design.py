@@ -14,6 +14,7 @@ from hydrocli.ident import design as ed
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import linearise
 from hydrocli.stages.base import StageContext
+from hydrocli.stages.datagen import design as dg_design
 from hydrocli.stages.datagen import stage as datagen
 from hydrocli.stages.physics import from_bench
 
@@ -97,6 +98,8 @@ def test_bench_defaults_pass_their_checks(default_record):
     assert {c["name"] for c in r["checks"]} == {
         "record_covers_slowest_time_constant",
         "nyquist_above_crossover",
+        "nyquist_above_resonance",
+        "record_has_enough_samples",
     }
     assert r["excitation_band"]["high"] >= 2 * r["record_rules"]["crossover"] * 0.99
     # the levels keep the valve in its small-signal range (the linearisation's K_ce), and the
@@ -141,6 +144,8 @@ def test_short_coarse_record_fails_its_checks():
     assert set(r["checks_failed"]) == {
         "record_covers_slowest_time_constant",
         "nyquist_above_crossover",
+        "nyquist_above_resonance",  # the paper's 10 ms: Nyquist 314 rad/s, 1.29 x 244 rad/s
+        "record_has_enough_samples",  # 1000
     }
     assert r["record_rules"]["duration"] == {
         "value": 10.0,
@@ -148,3 +153,32 @@ def test_short_coarse_record_fails_its_checks():
         "derived": r["record_rules"]["duration"]["derived"],
     }
     assert r["record_rules"]["duration"]["derived"] > 100
+
+
+def test_a_tiny_valve_cannot_starve_the_record():
+    """Issue 25, item 4: a tiny valve's loop crossover alone gave 0.198 s and 35 samples."""
+    bench = Bench.model_validate({"valve": {"rated_flow": "0.3 L/min"}})
+    c = StageContext(
+        "datagen", bench, ControllerConfig(kp=1.0, ki=1e-4, kd=0.0, output_limit=24.0), 1
+    )
+    r = datagen.run(datagen.Params(), c).results
+    assert r["samples"] >= 2000 and r["checks_failed"] == []
+    rule = r["record_rules"]["sample_time"]["rule"]
+    assert "hydraulic resonance" in rule or "samples" in rule
+    assert math.pi / r["sample_time"] >= 2 * r["record_rules"]["resonance"] * (1 - 1e-9)
+
+
+def test_the_resonance_check_fails_when_the_record_misses_it():
+    facts = ed.PlantFacts(1.0, 100.0, 1.0, np.array([-1.0, -200 + 2290j, -200 - 2290j]))
+    assert facts.resonance == pytest.approx(abs(-200 + 2290j))
+    d = ed.design(facts, 1e-3, 1e4, 1e-3, "open_loop", 1.0, 10.0)
+    # the controller's 1 ms cannot reach 2 x 2299 rad/s: 1 ms it is, and the check says so
+    assert d.sample_time == pytest.approx(1e-3)
+    p = datagen.Params(duration=d.duration, sample_time=d.sample_time)
+    info = {"record_rules": {**d.rules, "crossover": 100.0}}
+    out = dg_design.record_checks(p, info)
+    failed = {c["name"]: c for c in out["checks"] if not c["passed"]}
+    assert (
+        "nyquist_above_resonance" in failed
+        and "outside the data" in failed["nyquist_above_resonance"]["message"]
+    )

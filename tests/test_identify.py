@@ -409,3 +409,14 @@ def test_run_all_writes_the_model(cli, write_manifest):
     art = artefacts.read(path.parent / "out" / "identify.h5", "identify")
     assert art["model/num"].size == 3 and art["model/den"].size == 5  # Eq. 13 x valve lag
     assert (path.parent / "out" / "figures" / "identify").is_dir()
+
+
+def test_an_estimation_window_too_short_is_a_design_failure_not_a_crash(tmp_path):
+    """Issue 25, item 4: 35 samples at 0.198 s ended in 'window too short for SVF'."""
+    p = datagen.Params.model_validate({"duration": "6.93 s", "sample_time": "198 ms"})
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
+    assert "record_has_enough_samples" in out.results["checks_failed"]
+    artefacts.write(tmp_path / "datagen.h5", "datagen", out, {})
+    short = artefacts.read(tmp_path / "datagen.h5", "datagen")
+    with pytest.raises(InputError, match=r"estimation window holds \d+ samples at 0.198 s, fewer than the 100"):
+        identify.run(identify.Params(parameters=["K_q"]), ctx(short))

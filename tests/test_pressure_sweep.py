@@ -297,15 +297,13 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
 
 
 def test_swept_pressures_above_the_bench_ratings_are_flagged(tiny):
-    """Issue 26.3: TINY lists 6.2 MPa on a bench set up for (relief) 6 MPa."""
-    c = next(c for c in tiny.results["checks"] if c["name"] == "within_bench_ratings")
-    assert not c["passed"] and "6.2" in c["message"] and "as the manifest asks" in c["message"]
-    assert "relief setting" in c["message"]
-    params = ps.Params.model_validate({**TINY, "pressures": ["4.3 MPa", "5.2 MPa", "5.9 MPa"]})
-    ok = next(
-        c for c in ps.run(params, ctx()).results["checks"] if c["name"] == "within_bench_ratings"
-    )
-    assert ok["passed"]
+    """Issue 26.3: a sweep to 7 MPa supply (relief 6.61 MPa) on a bench set for 6 MPa."""
+    assert next(c for c in tiny.results["checks"] if c["name"] == "within_bench_ratings")["passed"]
+    params = ps.Params.model_validate({**TINY, "pressures": ["4.3 MPa", "5.2 MPa", "7 MPa"]})
+    checks = ps.run(params, ctx()).results["checks"]
+    c = next(c for c in checks if c["name"] == "within_bench_ratings")
+    assert not c["passed"] and "as the manifest asks" in c["message"]
+    assert "relief setting" in c["message"] and c["value"] > 6e6
 
 
 def test_sweep_checks_every_loop_and_leaves_unstable_pressures_out(tiny):

@@ -5,9 +5,13 @@ The rules (docs/identification.md states them with their reasons):
 * **record** ``T >= RECORD_FACTOR * tau_slow`` -- the slowest time constant of the bench's
   linearisation sets the static gain; a record shorter than a few of them cannot see it;
 * **sample time** ``pi / dt >= NYQUIST_FACTOR * omega_c`` -- the data's Nyquist frequency lies
-  well above the loop crossover of the manifest's controller on the linearisation, so the part
-  of the model that sets the margins is identified, not assumed; ``dt`` is a whole multiple
-  of the controller's sample time;
+  well above the loop crossover of the study's controller on the linearisation, so the part
+  of the model that sets the margins is identified, not assumed -- and
+  ``pi / dt >= RESONANCE_FACTOR * omega_h``, above the hydraulic resonance (the fastest lightly
+  damped pole pair), where the gain margin of a force loop sits; and at most
+  ``T / MIN_RECORD_SAMPLES``, so no record starves the estimator; ``dt`` is a whole multiple
+  of the controller's sample time (the record then grows to ``MIN_RECORD_SAMPLES`` samples
+  if the controller's sample time is the binding bound);
 * **hold** of a piecewise-constant excitation ``h <= HOLD_RULE / (BAND_FACTOR * omega_c)`` --
   a random step sequence of hold ``h`` has its -3 dB edge at ``2.78 / h`` (``|sinc|`` falls to
   ``1/sqrt 2`` at ``omega h / 2 = 1.39``), which then lies at ``BAND_FACTOR`` times the
@@ -37,11 +41,13 @@ import numpy as np
 
 from hydrocli.control.design import loop_tf
 from hydrocli.control.pid import PID
-from hydrocli.ident import NYQUIST_FACTOR, RECORD_FACTOR
+from hydrocli.ident import MIN_RECORD_SAMPLES, NYQUIST_FACTOR, RECORD_FACTOR, RESONANCE_FACTOR
 
 __all__ = [
     "RECORD_FACTOR",
     "NYQUIST_FACTOR",
+    "RESONANCE_FACTOR",
+    "MIN_RECORD_SAMPLES",
     "BAND_FACTOR",
     "HOLD_RULE",
     "FORCE_FRACTION",
@@ -91,6 +97,13 @@ class PlantFacts:
     dc_gain: float
     poles: np.ndarray
     small_signal: float | None = None
+
+    @property
+    def resonance(self) -> float | None:
+        """The hydraulic resonance: the largest |p| of a complex pole pair [rad/s] (or None)."""
+        p = np.asarray(self.poles, complex)
+        pairs = p[np.abs(p.imag) > 1e-6 * np.abs(p)]
+        return float(np.max(np.abs(pairs))) if pairs.size else None
 
 
 @dataclass(frozen=True)
@@ -254,20 +267,33 @@ def design(
     """
     tau = facts.slowest_time_constant
     wc = facts.crossover if facts.crossover is not None else math.pi / controller_time / 10
+    wr = facts.resonance
     duration = float(math.ceil(RECORD_FACTOR * tau))
-    dt = _multiple(math.pi / (NYQUIST_FACTOR * wc), controller_time)
+    bounds = {
+        f"Nyquist pi/dt >= {NYQUIST_FACTOR:g} x loop crossover ({wc:.4g} rad/s)": math.pi
+        / (NYQUIST_FACTOR * wc),
+        f"at least {MIN_RECORD_SAMPLES} samples in the {duration:g} s record": duration
+        / MIN_RECORD_SAMPLES,
+    }
+    if wr is not None:
+        bounds[f"Nyquist pi/dt >= {RESONANCE_FACTOR:g} x the hydraulic resonance ({wr:.4g} "
+               "rad/s)"] = math.pi / (RESONANCE_FACTOR * wr)  # fmt: skip
+    binding = min(bounds, key=lambda k: bounds[k])
+    dt = _multiple(bounds[binding], controller_time)
+    if duration / dt < MIN_RECORD_SAMPLES:  # the controller's sample time binds: lengthen
+        duration = float(math.ceil(MIN_RECORD_SAMPLES * dt))
     hold = _multiple(HOLD_RULE / (BAND_FACTOR * wc), dt)
     band = (1.0 / tau, min(hold_band_edge(hold), math.pi / dt))
     rules: dict = {
         "duration": {
             "value": duration,
             "rule": f"record >= {RECORD_FACTOR:g} x slowest time constant "
-            f"({tau:.4g} s), rounded up to a whole second",
+            f"({tau:.4g} s), rounded up to a whole second, and >= {MIN_RECORD_SAMPLES} samples",
         },
         "sample_time": {
             "value": dt,
-            "rule": f"Nyquist pi/dt >= {NYQUIST_FACTOR:g} x loop crossover ({wc:.4g} rad/s), "
-            f"a whole multiple of the controller's {controller_time:g} s",
+            "rule": f"{binding} (the binding one of: {'; '.join(bounds)}), a whole multiple "
+            f"of the controller's {controller_time:g} s",
         },
         "hold": {
             "value": hold,
@@ -279,6 +305,7 @@ def design(
         if facts.crossover is not None
         else "none found: a tenth of the controller's Nyquist frequency",
         "slowest_time_constant": tau,
+        "resonance": wr,
         "dc_gain": facts.dc_gain,
     }
     if loop == "open_loop":

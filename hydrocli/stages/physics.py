@@ -445,7 +445,7 @@ def record_controller(output: Any, ctx: Any) -> Any:
 
 # --------------------------------------------------------------------------- ratings
 def pressure_ceiling(bench: Bench) -> tuple[float, str]:
-    """The highest supply pressure the study runs at unless the manifest asks for more [Pa].
+    """The highest relief setting the study uses unless the manifest asks for more [Pa].
 
     The least of the relief setting (what the bench is set up for), the cylinder's rated
     pressure (its data sheet; null: the relief setting) and the pressure at which the pump's
@@ -486,7 +486,7 @@ def rating_check(bench: Bench, pressure: float, what: str) -> dict[str, Any]:
     bench : Bench
         The manifest's bench.
     pressure : float
-        The highest pressure the stage runs at [Pa].
+        The highest relief setting the stage runs at [Pa].
     what : str
         What that pressure is, for the message (e.g. ``"the operating pressure"``).
 

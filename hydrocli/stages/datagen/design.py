@@ -101,7 +101,8 @@ def resolve(params: Any, plant: PlantParams, ctx: StageContext) -> tuple[Any, di
 def _rules(params: Any, d: ed.Design, up: dict) -> dict:
     r = d.rules
     out: dict[str, Any] = {
-        k: r[k] for k in ("crossover", "crossover_source", "slowest_time_constant", "dc_gain")
+        k: r[k]
+        for k in ("crossover", "crossover_source", "slowest_time_constant", "resonance", "dc_gain")
     }
     for key, mine in (("duration", params.duration), ("sample_time", params.sample_time)):
         out[key] = (
@@ -177,5 +178,40 @@ def record_checks(params: Any, info: dict) -> dict:
             f"Nyquist {math.pi / params.sample_time:.4g} rad/s is {nyq:.3g} x the loop "
             f"crossover {wc:.4g} rad/s on the bench's linearisation",
         ),
+        _samples_check(params, lim.min_samples),
     ]
+    if r.get("resonance") is not None:
+        checks.append(_resonance_check(params, r["resonance"], lim.min_resonance_factor))
     return {"checks": checks, "checks_failed": checks_failed(checks)}
+
+
+def _samples_check(params: Any, least: int) -> dict:
+    n = int(round(params.duration / params.sample_time))
+    return check(
+        "record_has_enough_samples",
+        n,
+        least,
+        "",
+        ">=",
+        f"the record holds {n} samples ({params.duration:g} s at {params.sample_time:g} s); "
+        f"its estimation half then has about {n // 2}",
+    )
+
+
+def _resonance_check(params: Any, resonance: float, factor: float) -> dict:
+    nyq = math.pi / params.sample_time
+    return check(
+        "nyquist_above_resonance",
+        nyq / resonance,
+        factor,
+        "x",
+        ">=",
+        f"Nyquist {nyq:.4g} rad/s is {nyq / resonance:.3g} x the hydraulic resonance "
+        f"{resonance:.4g} rad/s of the bench's linearisation"
+        + (
+            ""
+            if nyq >= factor * resonance
+            else ": the resonance and the loop's gain margin near it lie outside the data -- "
+            "the margin identify reports there is the model's extrapolation"
+        ),
+    )

@@ -6,7 +6,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Discriminator, Field, Tag, model_validator
 
-from hydrocli.ident import NYQUIST_FACTOR, RECORD_FACTOR
+from hydrocli.ident import MIN_RECORD_SAMPLES, NYQUIST_FACTOR, RECORD_FACTOR, RESONANCE_FACTOR
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
@@ -211,6 +211,18 @@ class Checks(Strict):
         description="the record's Nyquist frequency over the loop crossover: 5x keeps the "
         "phase that sets the margins (the hold's half-sample delay is < 18 deg there) inside "
         "the data",
+    )
+    min_resonance_factor: float = Field(
+        RESONANCE_FACTOR,
+        gt=0.0,
+        description="the record's Nyquist frequency over the hydraulic resonance of the "
+        "bench's linearisation: a force loop's gain margin sits near it, so it must lie inside "
+        "the data",
+    )
+    min_samples: int = Field(
+        MIN_RECORD_SAMPLES,
+        ge=10,
+        description="fewest samples in the record (its estimation half feeds the estimators)",
     )
 
 

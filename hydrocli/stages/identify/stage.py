@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hydrocli.errors import InputError, StageError
+from hydrocli.ident import MIN_WINDOW_SAMPLES
 from hydrocli.ident.estimate import Estimate
 from hydrocli.ident.evaluate import Window, fit_table, simulate_window
 from hydrocli.ident.fit import residual_analysis
@@ -563,6 +564,14 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str,
 def _identify(structure, params, u, y, dt, est: slice, warnings, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
 
+    n = len(u[est])
+    if n < MIN_WINDOW_SAMPLES:
+        raise InputError(
+            f"stages.identify: the estimation window holds {n} samples at {dt:.4g} s, fewer "
+            f"than the {MIN_WINDOW_SAMPLES} identification needs: the record is too short or "
+            "too coarse -- leave stages.datagen.duration and sample_time to the bench-derived "
+            "design (at least 2000 samples) or widen stages.identify.estimation"
+        )
     try:
         svf = SVFLeastSquares(structure, params.svf.kind, params.svf.cutoff, params.svf.order)
         svf.fit(u[est], y[est], dt)

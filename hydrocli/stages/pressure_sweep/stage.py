@@ -473,7 +473,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     )
     out.results["checks"] += [
         _stable_check(rho, g),
-        rating_check(ctx.bench, float(g.supply.max()), "the highest swept supply"),
+        rating_check(ctx.bench, float(g.cracking.max()), "the highest swept relief setting"),
     ]
     out.results["checks_failed"] = checks_failed(out.results["checks"])
     out.results["unstable_pressures"] = [float(p) for p in g.pressures[~stable]]
