@@ -361,7 +361,15 @@ def test_audit_against_the_linearisation(result):
     assert a["record"]["record_needed"] > 10 * a["record"]["estimation_window"]
     assert a["errors"]["max_magnitude_error_db"] >= a["errors"]["rms_magnitude_error_db"] > 0
     names = [c["name"] for c in r["checks"]]
-    assert names == ["validation_fit", "relative_std_error", "dc_gain_factor", "crossover_in_band"]
+    assert names == [
+        "validation_fit",
+        "relative_std_error",
+        "dc_gain_factor",
+        "crossover_in_band",
+        "residual_whiteness",
+        "input_residual_independence",
+        "closed_loop_gain_bias",
+    ]
     by = {c["name"]: c for c in r["checks"]}
     # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so
     assert not by["dc_gain_factor"]["passed"] and by["dc_gain_factor"]["value"] > 1.5
@@ -370,6 +378,11 @@ def test_audit_against_the_linearisation(result):
     # the manifest's loop crosses over above the 314 rad/s Nyquist frequency of 10 ms data
     assert by["crossover_in_band"]["value"] > np.pi / 0.01 and not by["crossover_in_band"]["passed"]
     assert set(r["checks_failed"]) >= {"dc_gain_factor", "crossover_in_band"}
+    # a closed-loop record identified directly: the static gain's bias is a failed check
+    assert (
+        not by["closed_loop_gain_bias"]["passed"]
+        and "open-loop record" in (by["closed_loop_gain_bias"]["message"])
+    )
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     d = result.datasets
     assert d["audit/model/magnitude_low"].data.shape == d["audit/omega"].data.shape
@@ -418,5 +431,7 @@ def test_an_estimation_window_too_short_is_a_design_failure_not_a_crash(tmp_path
     assert "record_has_enough_samples" in out.results["checks_failed"]
     artefacts.write(tmp_path / "datagen.h5", "datagen", out, {})
     short = artefacts.read(tmp_path / "datagen.h5", "datagen")
-    with pytest.raises(InputError, match=r"estimation window holds \d+ samples at 0.198 s, fewer than the 100"):
+    with pytest.raises(
+        InputError, match=r"estimation window holds \d+ samples at 0.198 s, fewer than the 100"
+    ):
         identify.run(identify.Params(parameters=["K_q"]), ctx(short))

@@ -27,6 +27,7 @@ __all__ = [
     "frequency_grid",
     "response",
     "ss_response",
+    "coherent_top",
     "valid_band",
     "empirical_tf",
     "confidence_band",
@@ -177,7 +178,45 @@ def phase_deg(H: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(np.angle(H)))
 
 
-def valid_band(window: float, dt: float, excitation_high: float | None = None) -> Band:
+def coherent_top(omega: np.ndarray, coherence: np.ndarray, level: float) -> float | None:
+    """Top of the band where the data are coherent [rad/s], or None if nowhere.
+
+    The first run of frequencies (from the lowest one whose coherence reaches ``level``)
+    with coherence at or above ``level``, a single bin below it tolerated (a Welch estimate of
+    few segments scatters); its highest frequency.
+
+    Parameters
+    ----------
+    omega : numpy.ndarray
+        Frequencies [rad/s], rising.
+    coherence : numpy.ndarray
+        Magnitude-squared coherence there (:func:`scipy.signal.coherence`).
+    level : float
+        Least coherence of the validated band.
+
+    Returns
+    -------
+    float or None
+    """
+    ok = np.asarray(coherence, float) >= level
+    idx = np.flatnonzero(ok)
+    if idx.size == 0:
+        return None
+    top = idx[0]
+    for k in idx[1:]:
+        if k - top > 2:  # two or more bins in a row below the level end the band
+            break
+        top = k
+    return float(omega[top])
+
+
+def valid_band(
+    window: float,
+    dt: float,
+    excitation_high: float | None = None,
+    coherent_high: float | None = None,
+    level: float | None = None,
+) -> Band:
     """The band an identification record supports.
 
     Parameters
@@ -190,16 +229,25 @@ def valid_band(window: float, dt: float, excitation_high: float | None = None) -
     excitation_high : float, optional
         Upper band edge of the excitation [rad/s] (-3 dB of its spectrum); above it the input
         carries little power and the model is assumed rather than identified.
+    coherent_high : float, optional
+        Top of the band where input and output are coherent (:func:`coherent_top`); above it
+        the data carry no signal the model could be judged by.
+    level : float, optional
+        The coherence level behind ``coherent_high`` (for the reason's text).
 
     Returns
     -------
     Band
+        The lowest of the three upper edges, and which one it is.
     """
     low = 2.0 * np.pi / window
-    nyquist = np.pi / dt
-    if excitation_high is not None and excitation_high < nyquist:
-        return Band(low, float(excitation_high), "estimation window", "excitation band edge")
-    return Band(low, nyquist, "estimation window", "Nyquist frequency")
+    edges = {"Nyquist frequency": np.pi / dt}
+    if excitation_high is not None:
+        edges["excitation band edge"] = float(excitation_high)
+    if coherent_high is not None:  # 0: no frequency with coherent data
+        edges[f"coherence of the data >= {level:g}" if level else "coherence"] = coherent_high
+    reason = min(edges, key=lambda k: edges[k])
+    return Band(low, float(edges[reason]), "estimation window", reason)
 
 
 def empirical_tf(

@@ -247,7 +247,10 @@ def zoh_coefficients(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.nd
     M[0, :n] = -den[1:]
     M[1:n, : n - 1] = np.eye(n - 1)
     M[0, n] = 1.0
-    E = _expm(M * dt)
+    with np.errstate(all="ignore"):
+        E = _expm(M * dt)
+    if not np.all(np.isfinite(E)):  # a pole so far in the right half-plane the ZOH overflows
+        return np.full(n + 1, np.nan), np.full(n + 1, np.nan)
     Ad, Bd = E[:n, :n], E[:n, n]
     a = np.poly(Ad).real
     b = np.poly(Ad - np.outer(Bd, c)).real - a + D * a

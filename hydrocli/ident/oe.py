@@ -126,7 +126,8 @@ class OutputErrorNLS:
         cov_q = covariance(res.jac, res.fun, dof)
         half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov_q), 0, None))
         if plain:
-            cov = cov_q * np.outer(scale, scale)
+            with np.errstate(invalid="ignore"):  # inf x 0: a coefficient the data do not fix
+                cov = cov_q * np.outer(scale, scale)
             half = half * np.abs(scale)
             ci = np.c_[theta - half, theta + half]
         else:

@@ -173,6 +173,12 @@ class ImportSpec(Strict):
     input: str = Field("u", description="plant-input column (controller output / valve command)")
     force: str = Field("force", description="measured-force column")
     command: str | None = Field(None, description="force-command column (optional)")
+    configuration: Literal["closed_loop", "open_loop"] | None = Field(
+        None,
+        description="how the recording was taken: closed_loop (the controller drove the "
+        "valve), open_loop (the valve command was the excitation), or null (a command column "
+        "means closed loop; else identify tests the data for feedback)",
+    )
     units: ImportUnits = Field(defaults(ImportUnits), description="units of the columns")
     resample: Duration | None = Field(
         None,

@@ -12,7 +12,12 @@ RESULT_KEYS: dict[str, _K] = {
     "operating_pressure_detail": _K("", "how the source chose it, in words"),
     "relief_setting": _K("Pa", "relief cracking setting simulated for it"),
     "source": _K("", "simulated or imported"),
-    "configuration": _K("", "closed_loop or open_loop (simulated)"),
+    "configuration": _K(
+        "", "closed_loop or open_loop (simulated; imported: declared, or null if unknown)"
+    ),
+    "configuration_source": _K(
+        "", "imported: declared, the command column, or not declared (identify tests for it)"
+    ),
     "loop": _K("", "the loop the record was made in: closed_loop or open_loop (simulated)"),
     "record_rules": _K(
         "", "each derived value (duration, sample_time, hold, levels): used, source, rule"

@@ -292,8 +292,13 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     rec = {"t": t, "u": u, "y": y}
     if cmd is not None:
         rec["command"] = cmd
+    declared = spec.configuration or ("closed_loop" if cmd is not None else None)
     how = {
         "source": "imported",
+        "configuration": declared,
+        "configuration_source": "declared"
+        if spec.configuration
+        else ("the command column" if cmd is not None else "not declared"),
         "file": spec.file,
         "sha256": recording.sha256,
         "columns": {

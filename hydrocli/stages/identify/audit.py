@@ -84,7 +84,9 @@ def _pairs(z: np.ndarray) -> list[list[float]]:
     return [[float(v.real), float(v.imag)] for v in z]
 
 
-def audit(fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext) -> Audit:
+def audit(
+    fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext, min_coherence: float = 0.8
+) -> Audit:
     """Compare the identified model with the truth (simulated) or the data (always).
 
     Parameters
@@ -99,20 +101,27 @@ def audit(fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext) -> A
         The datagen artefact.
     ctx : hydrocli.stages.base.StageContext
         Bench and controller of the manifest; ``ctx.rng("audit")`` draws the parameters.
+    min_coherence : float, optional
+        Least coherence of the validated band: its top is where the data stop being
+        coherent (:func:`hydrocli.ident.audit.coherent_top`), the excitation's edge or
+        Nyquist, whichever is lowest.
 
     Returns
     -------
     Audit
-        ``results``: ``band`` [rad/s], ``dc_gain`` (model, linearisation, ratio, range),
-        ``errors`` over the band (dB, deg), ``poles`` side by side [rad/s], ``crossover``
-        [rad/s] of the manifest's loop on the model (and on the linearisation), the record's
-        length against the one that would see the slowest pole, and the empirical estimate's
-        method; ``datasets`` the Bode curves.
+        ``results``: ``band`` [rad/s] and the ``coherence`` behind it, ``dc_gain`` (model,
+        linearisation, ratio, range), ``errors`` over the band (dB, deg), ``poles`` side by
+        side [rad/s], ``crossover`` [rad/s] of the study's loop on the model (and on the
+        linearisation), the record's length against the one that would see the slowest pole,
+        and the empirical estimate's method; ``datasets`` the Bode curves.
     """
     num, den = fits.final_tf
     est_window = (prep.estimation.stop - prep.estimation.start) * prep.dt
     edge = ((getattr(dg, "results", {}) or {}).get("excitation_band") or {}).get("high")
-    band = ia.valid_band(est_window, prep.dt, edge)
+    emp = _empirical(dg, prep.dt, ctx.bench.sensor.gain)
+    level = min_coherence
+    top = ia.coherent_top(emp.omega, emp.coherence, level)
+    band = ia.valid_band(est_window, prep.dt, edge, 0.0 if top is None else top, level)
     truth = _truth(dg, ctx, np.asarray(dg["y"], float) * ctx.bench.sensor.gain)
     lo = min(band.low, 1.0 / truth["slowest_time_constant"]) / 3 if truth else band.low / 3
     pid = PID.from_settings(ctx.controller)
@@ -128,7 +137,6 @@ def audit(fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext) -> A
     for k, v in (cb or {}).items():
         unit = "dB" if k.startswith("magnitude") else "deg"
         ds[f"audit/model/{k}"] = Dataset(v, unit, f"identified model, 95 % band: {k}")
-    emp = _empirical(dg, prep.dt, ctx.bench.sensor.gain)
     ds |= {
         "audit/data/omega": Dataset(emp.omega, "rad/s", "frequencies of the empirical estimate"),
         "audit/data/magnitude": Dataset(ia.magnitude_db(emp.H), "dB", "empirical |G| (Welch)"),
@@ -140,6 +148,7 @@ def audit(fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext) -> A
     out: dict[str, Any] = {
         "truth": "none: imported record (the Bode plot shows the empirical estimate)",
         "band": band.as_dict(),
+        "coherence": {"level": level, "top": top, "of": emp.method.split(" (")[0]},
         "empirical": emp.method,
         "dc_gain": {"model": _dc(num, den)},
         "poles": {"model": _pairs(np.roots(den))},

@@ -73,6 +73,22 @@ class Checks(Strict):
         "linearisation at the record's operating point by at most this factor either way "
         "(1.5: about the gain change of the plant itself across a +-20 % load band)",
     )
+    min_coherence: float = Field(
+        0.8,
+        gt=0.0,
+        lt=1.0,
+        description="least input-output coherence (scipy.signal.coherence, Welch) of the "
+        "validated band: 0.8 is a noise-to-signal ratio of 0.25 in power, the band where the "
+        "data, not the model structure, speak",
+    )
+    max_lags_outside: float = Field(
+        0.05,
+        ge=0.0,
+        lt=1.0,
+        description="largest fraction of lags (at least one) at which the validation "
+        "residuals' autocorrelation, or their cross-correlation with the input, leaves its "
+        "99 % bound (by chance: 1 %)",
+    )
 
 
 class Params(StageConfig):

@@ -31,7 +31,12 @@ RESULT_KEYS: dict[str, _K] = {
     "dc_gain": _K("V/V", "DC gain of the model used downstream"),
     "warnings": _K("", "what weakens the identification"),
     "closed_loop": _K("", "Eq. 13 fitted from force command to force (if closed_loop_fit)"),
-    "experiment": _K("", "how the record was made: source, configuration, approach"),
+    "experiment": _K(
+        "",
+        "how the record was made: source, configuration (closed/open loop) and where that "
+        "comes from (datagen, declared, the command column, or detected from the input "
+        "answering the output: feedback_test's partial correlation and z), approach",
+    ),
     "audit": _K(
         "",
         "model against the truth (simulated: the linearisation at the operating point) "

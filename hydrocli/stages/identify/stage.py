@@ -46,6 +46,7 @@ from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import GAIN_PARAMETERS
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.identify import audit
+from hydrocli.stages.identify.data_checks import data_checks
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
 from hydrocli.stages.identify.results import RESULT_KEYS
@@ -122,9 +123,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     _collinearity(fits.pre["oe"], warnings, params.checks.max_parameter_correlation)
     _plain_uncertainty(fits.plain, params, warnings)
     _nominal_note(table, params, warnings)
-    a = audit.audit(fits, structure, prep, rec.dg, ctx)
+    a = audit.audit(fits, structure, prep, rec.dg, ctx, params.checks.min_coherence)
     ds |= a.datasets
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
+    experiment = _experiment(rec.dg)
+    checks += data_checks(params, experiment, resid, ds, rec.u, rec.y)
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
@@ -139,7 +142,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "confounded": confounded,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
-        "experiment": _experiment(rec.dg),
+        "experiment": experiment,
         "sample_time": prep.dt,
         "estimators": _estimators(fits),
         "oe_start": fits.pre["start"],
@@ -378,18 +381,19 @@ def _estimators(fits: Fits) -> dict:
 
 
 def _experiment(dg: Any) -> dict:
-    """How the record was made, as identify used it (``configuration``: closed or open loop)."""
+    """How the record was made (``configuration``: closed or open loop, None if nobody says)."""
     r = getattr(dg, "results", {}) or {}
     source = r.get("source", "unknown")
     configuration = r.get("configuration") or (
-        "closed_loop" if "command" in getattr(dg, "data", {}) else "open_loop"
+        "closed_loop" if "command" in getattr(dg, "data", {}) else None
     )
-    approach = (
-        "direct: u -> y of closed-loop data (the controller output is the plant input)"
-        if configuration == "closed_loop"
-        else "open loop: u is the excitation"
-    )
-    return {"source": source, "configuration": configuration, "approach": approach}
+    origin = r.get("configuration_source") or ("datagen" if configuration else None)
+    return {
+        "source": source,
+        "configuration": configuration,
+        "configuration_source": origin,
+        "approach": "direct: u -> y (the controller output, or the excitation, is the input)",
+    }
 
 
 def _checks(
@@ -476,9 +480,9 @@ def _checks(
             band["high"],
             "rad/s",
             "<=",
-            "the manifest's loop on the model never reaches unit gain"
+            "the study's loop on the model never reaches unit gain"
             if wc is None
-            else f"loop crossover {wc:.4g} rad/s (manifest PID on the model) "
+            else f"loop crossover {wc:.4g} rad/s (the study's PID on the model) "
             + ("inside" if wc <= band["high"] else "above")
             + f" the validated band's top {band['high']:.4g} rad/s ({band['high_reason']}): "
             + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
