@@ -17,6 +17,8 @@ from hydrocli.errors import InputError
 from hydrocli.manifest import ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages import physics
+from hydrocli.stages.base import StageContext
+from hydrocli.stages.tune import stage as tune
 
 DATA = Path(__file__).parent / "data"
 RIGS = ("bench_press.yaml", "bench_miniature.yaml", "bench_long_hose.yaml")
@@ -175,3 +177,31 @@ def test_tune_and_the_bench_agree_on_a_saturating_step(cli, tmp_path):
     checks = {c["name"]: c for c in bench["checks"]}
     assert checks["pid_overshoot_vs_tune"]["passed"]
     assert not checks["controller_output_within_valve_limit"]["passed"]
+
+
+# --------------------------------------------------------------------------- BP-PID learning
+def test_learning_that_makes_a_scenario_worse_is_a_failed_check_naming_it():
+    """Issue 25, item 6: learning 52 % worse on the miniature's half-range step, unchecked."""
+    m = _rig("bench_miniature.yaml")
+    pid, _ = physics.study_controller(m.controller, m.bench)
+    params = tune.Params.model_validate(
+        {
+            "model": "nominal",
+            "duration": "0.3 s",
+            "controllers": ["pid", "bppid"],
+            "bppid": {"credit_seeds": 2},
+            "optimiser": {"maxiter": 2, "popsize": 3},
+            "scenarios": [{"name": "unit_step"}, {"name": "half", "force": "2.5 kN"}],
+        }
+    )
+    r = tune.run(params, StageContext("tune", m.bench, pid, 3)).results
+    half = r["bppid_learning"]["half"]["improvement_percent"]
+    c = next(c for c in r["checks"] if c["name"] == "bppid_learning_half")
+    assert half < -10.0 and not c["passed"] and "scenario half" in c["message"]
+    assert f"{-half:.3g} % worse" in c["message"]
+    assert "bppid_learning_half" in r["checks_failed"]
+    lenient = params.model_copy(
+        update={"bppid": params.bppid.model_copy(update={"max_learning_loss": 1000.0})}
+    )
+    r2 = tune.run(lenient, StageContext("tune", m.bench, pid, 3)).results
+    assert next(c for c in r2["checks"] if c["name"] == "bppid_learning_half")["passed"]

@@ -58,9 +58,10 @@ class BPPIDSettings(Strict):
         description="default learning_rate as a bench-free adaptation speed: the weight step "
         "is eta |J| span e^2, so eta = adaptation / (|J| span S^2) gives every bench the same "
         "step for the same error relative to its sensor range (1: a half-range step moves "
-        "the Kp output a few % of its range in a sample; measured 0-16 % IAE gain on the "
-        "shipped benches' half-range step, where the old absolute eta = 5 pinned Kp to its "
-        "range's top in one sample)",
+        "the Kp output a few % of its range in a sample; measured on the half-range step: "
+        "-1.5 to +15 % IAE change against the frozen network on the shipped benches, -27 to "
+        "-51 % on three new ones (docs/controllers.md), where the old absolute eta = 5 "
+        "pinned Kp to its range's top in one sample)",
     )
     momentum: float = Field(0.05, ge=0.0, lt=1.0, description="alpha of the online update")
     kp_range: tuple[float, float] | None = Field(
@@ -92,6 +93,14 @@ class BPPIDSettings(Strict):
         description="networks (seed 0: the tuned one) over which the learning effect is "
         "measured against a fixed PID at their initial gains and the frozen network "
         "(20: the mean's standard error is about a quarter of the seed-to-seed spread)",
+    )
+    max_learning_loss: float = Field(
+        10.0,
+        ge=0.0,
+        description="largest IAE increase [%] online learning may cause on a scenario against "
+        "the same network frozen before the check bppid_learning_<scenario> fails (measured "
+        "on the shipped and three new benches' half-range step: from 15 % better to 51 % "
+        "worse, docs/controllers.md)",
     )
 
     @field_validator("kp_range", "ki_range", "kd_range")

@@ -26,11 +26,13 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.store import load_controllers as load
 from hydrocli.control.store import to_datasets
+from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.physics import record_controller
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
 from hydrocli.stages.tune.figures import figures
+from hydrocli.stages.tune.learning import learning_checks
 from hydrocli.stages.tune.params import (
     REQUIRES,
     BPPIDSettings,
@@ -100,6 +102,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     results = S.results_of(params, ctrls, exported, metrics, info, tf, source, ts)
     if learning:
         results["bppid_learning"] = learning
+        results["checks"] = learning_checks(learning, params.bppid.max_learning_loss)
+        results["checks_failed"] = checks_failed(results["checks"])
     if "bppid" in ctrls:
         credit_ds, results["bppid_credit"] = bppid_credit(
             params, ctx, ctrls, plant, inputs, ts, metrics
