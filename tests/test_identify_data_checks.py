@@ -72,6 +72,9 @@ def test_a_closed_loop_import_warns_of_the_static_gain_bias_with_the_remedy(clos
     assert not c["passed"] and "the command column" in c["message"]
     assert "open-loop record" in c["message"] and "instrumental variables" in c["message"]
     assert r["experiment"]["configuration"] == "closed_loop"
+    # friction and the loop leave the residuals correlated with the input they follow
+    c = _check(r, "input_residual_independence")
+    assert not c["passed"] and c["value"] > c["limit"]
 
 
 def test_the_validated_band_is_where_the_data_are_coherent(closed):

@@ -59,7 +59,7 @@ class BPPIDSettings(Strict):
         "is eta |J| span e^2, so eta = adaptation / (|J| span S^2) gives every bench the same "
         "step for the same error relative to its sensor range (1: a half-range step moves "
         "the Kp output a few % of its range in a sample; measured on the half-range step: "
-        "-1.5 to +15 % IAE change against the frozen network on the shipped benches, -27 to "
+        "-1.5 to +15 % IAE change against the frozen network on the shipped benches, -30 to "
         "-51 % on three new ones (docs/controllers.md), where the old absolute eta = 5 "
         "pinned Kp to its range's top in one sample)",
     )
