@@ -128,3 +128,10 @@ def test_coherent_top():
     assert ia.coherent_top(w, np.zeros(10), 0.8) is None
     b = ia.valid_band(5.0, 0.01, 300.0, 40.0, 0.8)
     assert b.high == 40.0 and b.high_reason == "coherence of the data >= 0.8"
+
+
+def test_the_model_is_judged_against_the_data_at_the_loop_crossover(closed):
+    bad = _check(closed["command"], "model_matches_data_at_crossover")
+    assert not bad["passed"] and bad["value"] > 6.0
+    good = _check(closed["open"], "model_matches_data_at_crossover")
+    assert good["passed"] and good["value"] <= 6.0

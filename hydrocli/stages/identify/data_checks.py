@@ -7,6 +7,9 @@ residuals, and the closed-loop static-gain bias.
 * ``input_residual_independence`` -- the same for their cross-correlation with the input at
   lags where the input leads (``k >= 0``): a model that explains the input's effect leaves
   nothing there.
+* ``model_matches_data_at_crossover`` -- where the loop crossover lies inside the validated
+  band, the model's magnitude there is within ``checks.max_crossover_error_db`` of the data's
+  own (Welch) estimate: the margins tune designs for rest on it.
 * ``closed_loop_gain_bias`` -- a record taken in closed loop (declared by datagen or the
   import, a command column, or *detected*: given both signals' pasts, the input's innovation
   correlates with the output's at the same sample -- a controller answering the measured
@@ -24,7 +27,14 @@ import numpy as np
 
 from hydrocli.outputs import check
 
-__all__ = ["FEEDBACK_LAGS", "FEEDBACK_Z", "lags_allowed", "feedback_test", "data_checks"]
+__all__ = [
+    "FEEDBACK_LAGS",
+    "FEEDBACK_Z",
+    "lags_allowed",
+    "feedback_test",
+    "crossover_agreement",
+    "data_checks",
+]
 
 #: Past samples of each signal in :func:`feedback_test`, and the |z| above which a record is
 #: taken as closed loop (two-sided p < 0.3 %).
@@ -79,6 +89,43 @@ def feedback_test(u: np.ndarray, y: np.ndarray, lags: int = FEEDBACK_LAGS) -> tu
     r = float(e[:, 0] @ e[:, 1] / den) if den > 0 else 0.0
     z = float(np.arctanh(np.clip(r, -0.999999, 0.999999)) * np.sqrt(rows.size - X.shape[1] - 1))
     return r, z
+
+
+def crossover_agreement(audit: dict, ds: dict, limit_db: float) -> dict | None:
+    """The model against the data's own estimate at the loop crossover, when it lies in band.
+
+    Parameters
+    ----------
+    audit : dict
+        ``results["audit"]`` (``crossover.model`` [rad/s], ``band``).
+    ds : dict
+        The audit's Bode datasets (``audit/omega``, ``audit/model/magnitude``,
+        ``audit/data/omega``, ``audit/data/magnitude`` [dB]).
+    limit_db : float
+        Largest |model - data| at the crossover [dB].
+
+    Returns
+    -------
+    dict or None
+        ``model_matches_data_at_crossover`` (CHECKS_CONVENTION), or None when the crossover is
+        outside the validated band (``crossover_in_band`` then fails instead).
+    """
+    wc, band = audit["crossover"]["model"], audit["band"]
+    if wc is None or not band["low"] <= wc <= band["high"]:
+        return None
+    w_m, m_db = ds["audit/omega"].data, ds["audit/model/magnitude"].data
+    w_d, d_db = ds["audit/data/omega"].data, ds["audit/data/magnitude"].data
+    lw = np.log(wc)
+    gap = float(np.interp(lw, np.log(w_m), m_db) - np.interp(lw, np.log(w_d), d_db))
+    return check(
+        "model_matches_data_at_crossover",
+        abs(gap),
+        limit_db,
+        "dB",
+        "<=",
+        f"at the loop crossover {wc:.4g} rad/s the model's |G| is {gap:+.3g} dB from the data's "
+        f"own estimate (allowed {limit_db:g} dB)",
+    )
 
 
 def data_checks(

@@ -81,6 +81,12 @@ class Checks(Strict):
         "validated band: 0.8 is a noise-to-signal ratio of 0.25 in power, the band where the "
         "data, not the model structure, speak",
     )
+    max_crossover_error_db: float = Field(
+        6.0,
+        gt=0.0,
+        description="largest |model - data| of |G| at the loop crossover [dB], where it lies in "
+        "the validated band: 6 dB is a factor 2 in loop gain, the whole of a typical gain margin",
+    )
     max_lags_outside: float = Field(
         0.05,
         ge=0.0,

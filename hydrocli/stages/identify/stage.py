@@ -46,7 +46,7 @@ from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import GAIN_PARAMETERS
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.identify import audit
-from hydrocli.stages.identify.data_checks import data_checks
+from hydrocli.stages.identify.data_checks import crossover_agreement, data_checks
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
 from hydrocli.stages.identify.results import RESULT_KEYS
@@ -128,6 +128,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
     experiment = _experiment(rec.dg)
     checks += data_checks(params, experiment, resid, ds, rec.u, rec.y)
+    agree = crossover_agreement(a.results, ds, params.checks.max_crossover_error_db)
+    checks += [agree] if agree is not None else []
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
