@@ -84,3 +84,13 @@ def test_bad_input_raises():
         judge_minimum([1.0], [2.0], 1.0)
     with pytest.raises(ValueError):
         judge_minimum([1.0, 2.0], [2.0, 3.0, 4.0], 1.0)
+
+
+def test_at_edge_names_the_end_the_fit_is_at():
+    """Issue 25: 'best at the low end (20.25 MPa)' on a 13.5-21 MPa band."""
+    p = np.array([13.5, 15.0, 16.5, 18.0, 19.5, 20.25, 21.0]) * 1e6
+    y = np.array([9.0, 8.0, 7.0, 6.0, 5.0, 4.0, 4.2])
+    v = judge_minimum(p, y, 21e6, 0.5, scale=1e-6, unit="MPa")  # 21 MPa ties 20.25 MPa
+    assert v.verdict == AT_EDGE
+    assert "high end of the range (21 MPa)" in v.reason and "20.25 MPa" in v.reason
+    assert "low end" not in v.reason

@@ -135,6 +135,11 @@ def _spacing(x: np.ndarray, k: int) -> float:
     return float(max(near)) if near else 0.0
 
 
+def _end(x: np.ndarray, v: float) -> str:
+    """Which end of the sorted grid ``x`` the value ``v`` is nearer: ``"low"`` or ``"high"``."""
+    return "high" if x[-1] - v <= v - x[0] else "low"
+
+
 def judge_minimum(
     x: Any,
     y: Any,
@@ -190,8 +195,10 @@ def judge_minimum(
         f"fitted minimum at {at(fitted)} lies within one grid step of it",
         DISPLACED: f"the data's best point is {at(x[k])}, but the fitted minimum at "
         f"{at(fitted)} lies {at(distance)} from it, more than the grid step {at(spacing)}",
-        AT_EDGE: f"the data are best at the {'high' if k == x.size - 1 else 'low'} end "
-        f"({at(x[k])}) and so is the fit: no optimum inside the range",
+        AT_EDGE: f"the fitted minimum is at the {_end(x, fitted)} end of the range "
+        f"({at(fitted)}), the data's best point at {at(x[k])}"
+        + ("" if k in (0, x.size - 1) else " (not clearly below its neighbours)")
+        + ": no optimum inside the range",
         SPURIOUS: (
             "the data are flat within the tolerance: no point of the range is better"
             if t == "flat"
