@@ -15,8 +15,8 @@ residuals, and the closed-loop static-gain bias.
   correlates with the output's at the same sample -- a controller answering the measured
   force; in open loop a strictly proper plant cannot answer within the sample) identified
   directly ``u -> y`` gives a biased static gain (docs/identification.md measures 3-16x low on
-  the paper bench's simulated records and 2.6x high on an imported record of a plant with a
-  valve lag and Coulomb friction); the check fails and names the remedy.
+  simulated records of a 63/35 mm 6 MPa bench and 2.6x high on an imported record of a plant
+  with a valve lag and Coulomb friction); the check fails and names the remedy.
 """
 
 from __future__ import annotations
@@ -203,9 +203,9 @@ def _bias_check(experiment: dict) -> dict:
         "<=",
         (
             f"closed-loop record ({where}) identified directly u -> y: feedback correlates the "
-            "input with the noise and the static gain comes out biased (3-16x low on the paper "
-            "bench's simulated records, 2.6x high on a recorded valve-lag and Coulomb-friction "
-            f"plant: docs/identification.md); {REMEDY}"
+            "input with the noise and the static gain comes out biased (3-16x low on simulated "
+            "records of a 63/35 mm 6 MPa bench, 2.6x high on a recorded valve-lag and "
+            f"Coulomb-friction plant: docs/identification.md); {REMEDY}"
         )
         if closed
         else f"open-loop record ({where}): the direct estimate is consistent",
