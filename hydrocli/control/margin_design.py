@@ -1,15 +1,18 @@
 """A PID designed to stated stability margins on a linear model: the study's controller when
 the manifest gives none.
 
-The rule (Astrom & Hagglund's MIGO idea, on the sampled loop): among the PIDs of Eq. 19 whose
-loop ``C(z) G_zoh(z)`` is stable with at least the stated phase and gain margins, whose gain at
-the Nyquist frequency ``|C(z = -1)|`` (what sensor noise near Nyquist sees) stays within a
-noise limit, and whose first-sample response to the design step, ``(kp + kd) r``, stays within
-the valve's command limit, take the one with the largest integral gain -- the best rejection
-of a slow load disturbance and the fastest approach to a constant force that the margins
-allow.  The gains are searched on a log grid scaled by the plant's static gain, then on a finer
-grid around the best point; the margins of the answer are those of
-:func:`hydrocli.control.design.loop_margins` (python-control), not the grid's.
+The rule: among the PIDs of Eq. 19 whose sampled loop ``C(z) G_zoh(z)`` is stable with at least
+the stated phase and gain margins, whose gain at the Nyquist frequency ``|C(z = -1)|`` (what
+sensor noise near Nyquist sees) stays within a noise limit, and whose first-sample response to
+the design step, ``(kp + kd) r``, stays within the valve's command limit (so the linear design
+holds on a full-range step), take the one of least ITAE on that step
+(:func:`hydrocli.control.design.step_cost`, overshoot beyond 5 % penalised).  The margins are
+constraints, the step response the objective -- the usual form of a robustly constrained PID
+design (Astrom & Hagglund's MIGO maximises the integral gain instead; on these force servos
+that alone gave closed-loop damping ratios of 0.08).  The gains are searched on a log grid
+below the largest proportional gain the limits allow, then on a finer grid around the best
+point; the margins of the answer are those of :func:`hydrocli.control.design.loop_margins`
+(python-control), not the grid's.
 
 :func:`check_margins` judges a given PID on the same loop against acceptance margins.
 """
