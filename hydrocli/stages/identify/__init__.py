@@ -23,4 +23,10 @@ Fit % is reported for every model, window and initial-condition convention (zero
 from the record start, estimated); they differ a lot on a slow plant.  The artefact's
 ``model/num`` and ``model/den`` are the preprocessed output-error model (or, if it did not
 converge, the SVF model, with a warning -- an error under ``require_convergence``).
+
+The record is judged by its data (:mod:`.data_checks`): the validated band ends where input and
+output stop being coherent; residual whiteness, the input's independence of the residuals and
+the model against the data's own estimate at the loop crossover are checks; a closed-loop
+record (declared, a command column, or detected) identified directly is a failed check naming
+its static-gain bias and the remedy.
 """
