@@ -346,7 +346,7 @@ def study_controller(
         Gains, sample time, output limit and derivative filter.
     record : dict
         JSON-able: ``source`` (``manifest`` / ``designed``), ``gains``, ``output_limit`` and
-        its ``output_limit_rule``, ``supply_pressure`` of the linearisation [Pa], ``margins``,
+        its ``output_limit_rule``, ``relief_setting`` of the linearisation [Pa], ``margins``,
         ``summary`` (one line), the design's details and ``checks`` (CHECKS_CONVENTION) for the
         stage to add to its own.
 
@@ -366,7 +366,7 @@ def _study_controller(c: ControllerConfig, bench: Bench) -> tuple[PIDSettings, d
     limit, rule = command_limit(c, bench)
     d = c.design
     where = f"the bench's linearisation at {plant.p_relief / 1e6:.4g} MPa relief, p_L = 0"
-    record: dict[str, Any] = {"supply_pressure": float(plant.p_relief)}
+    record: dict[str, Any] = {"relief_setting": float(plant.p_relief)}
     if c.designed:
         step = reference_force(bench) * bench.sensor.gain
         targets = MarginTargets(d.phase_margin, d.gain_margin, d.noise_gain_max, limit, step)
