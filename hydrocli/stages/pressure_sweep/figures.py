@@ -49,6 +49,14 @@ def _surface(art: Any) -> Figure:
     if bad.any():
         i, j = np.nonzero(bad)
         ax.scatter(P[i], F[j], marker="x", color="#c0392b", s=40, label="unreachable (F > A_p p_s)")
+    rho = np.asarray(art["loop_radius"], dtype=float) if "loop_radius" in art.data else None
+    if rho is not None and (rho >= 1.0).any():
+        i, j = np.nonzero(rho >= 1.0)
+        ax.scatter(
+            P[i], F[j], marker="o", facecolors="none", edgecolors="#e67e22", s=80,
+            label="unstable loop (|z| >= 1): left out",
+        )  # fmt: skip
+    if bad.any() or (rho is not None and (rho >= 1.0).any()):
         ax.legend(loc="upper right", fontsize=8)
     ax.set_xlabel("relief pressure [MPa]")
     ax.set_ylabel("force command [kN]")
