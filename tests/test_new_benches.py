@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import yaml
 from typer.testing import CliRunner
 
 from hydrocli import artefacts
@@ -43,3 +44,21 @@ def test_a_bench_without_a_controller_runs_to_a_report_with_its_designed_pid(nam
     )
     html = (out / "report.html").read_text()
     assert "designed from the bench" in html and "phase margin" in html
+
+
+def test_a_bench_with_a_tiny_valve_identifies_instead_of_crashing(tmp_path):
+    """0.3 L/min on the long-hose rig: the loop crossover alone gave 83 samples 2 s apart."""
+    doc = yaml.safe_load((DATA / "bench_long_hose.yaml").read_text())
+    doc["bench"]["valve"]["rated_flow"] = "0.3 L/min"
+    doc["stages"] = {
+        "datagen": {"writes": "datagen", "noise_std": "6 N"},
+        "identify": {"reads": ["datagen"], "writes": "identify", "parameters": ["K_q", "omega_r"]},
+    }
+    doc["artefacts"] = {"datagen": "datagen.h5", "identify": "identify.h5"}
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    res = CliRunner().invoke(app, ["run-all", str(path), "-o", str(tmp_path / "o"), "-q"])
+    assert res.exit_code == 0, res.output
+    dg = artefacts.read(tmp_path / "o" / "datagen.h5").results
+    assert dg["samples"] >= 2000 and "record_has_enough_samples" not in dg["checks_failed"]
+    assert artefacts.read(tmp_path / "o" / "identify.h5").results["fit_percent_final"]
