@@ -117,7 +117,7 @@ def test_no_drop_left_across_the_valve_is_a_failed_check_not_a_pass():
     sized = sizing.size(sizing.Requirements(max_load=30e3), bench)
     c = check(sized, "valve_drop_positive_at_max_load")
     assert not c["passed"] and c["value"] < 0 and "no drop" in c["message"]
-    assert not check(sized, "valve_flow_covers_demand")["passed"]  # 0 L/min against the pump's
+    assert not check(sized, "valve_flow_covers_demand")["passed"]  # 18.5 vs the pump's 23.8
     assert q(sized, "flow_demand") > 0
 
 

@@ -74,7 +74,7 @@ artefacts:
 stages:
   sizing:                     # requirements default to the bench: max_load = sensor range,
     writes: sizing            # rated_pressure = relief setting, stroke = cylinder stroke,
-    requirements: {}          # piston speed = what the valve gives at the max load
+    requirements: {}          # piston speed = the pump's flow / A_p (no load)
   pressure_sweep:             # band and forces default from the bench (short grid for CI)
     reads: [sizing]
     writes: pressure_sweep

@@ -27,8 +27,8 @@ class Requirements(Strict):
     max_piston_speed: Speed | None = Field(
         None,
         description="largest piston speed under the max load (default: the pump's delivered "
-        "flow / A_p, what the power unit was chosen to move; the pump check is then not "
-        "listed, the valve is checked against it)",
+        "flow / A_p at no load, what the power unit was chosen to move: the valve is checked "
+        "against it with the whole supply across it, the pump not against itself)",
     )
     load_pressure_ratio: float = Field(2 / 3, gt=0, lt=1, description="design limit p_L / p_s")
     volumetric_efficiency: float = Field(0.92, gt=0, le=1, description="pump eta_v")

@@ -4,10 +4,11 @@ Every computed quantity is a dataset with units; every check is recorded as pass
 margin and a one-line message (:func:`hydrocli.outputs.check`).  Requirements the manifest does
 not give come from the bench section (:func:`resolve`): the sensor range is the largest load,
 the relief setting the rated pressure, the cylinder's stroke the stroke, and the piston speed
-what the pump delivers over the piston area (never what the valve gives: the valve is checked
-against it, with its drop at the max load and its bandwidth against the load's resonance, at
-least 3 x, the valve makers' rule).  A failed check is reported, not hidden (the
-report's overview turns red); ``--strict`` makes it exit 1.  Input that no bench can meet
+what the pump delivers over the piston area (never what the valve gives: the valve must pass
+it with the whole supply across it; a stated speed is checked at the max load's drop) -- and
+the valve's bandwidth against the load's resonance, at least 3 x, the valve makers' rule.  A
+failed check is reported, not hidden (the report's overview turns red); ``--strict`` makes it
+exit 1.  Input that no bench can meet
 (no ISO 3320 bore carries the load) is a one-line error, exit 2.
 
 The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
@@ -472,7 +473,7 @@ def _checks(
     ]
     if sourced_speed:  # a speed derived from the pump is not checked against the pump
         out.insert(4, _pump_check(req, pump, demand))
-    out += _valve_checks(req, bench, val)
+    out += _valve_checks(req, bench, val, sourced_speed)
     out += _relief_checks(bench, val)
     out += _pipe_checks(req, val)
     return out
@@ -490,9 +491,26 @@ def _pump_check(req: Requirements, pump: float, demand: float) -> dict[str, Any]
     )
 
 
-def _valve_checks(req: Requirements, bench: Bench, val: dict[str, float]) -> list[dict[str, Any]]:
-    """The valve's drop and flow at the max load, and its bandwidth against the resonance."""
+def _valve_checks(
+    req: Requirements, bench: Bench, val: dict[str, float], sourced_speed: bool
+) -> list[dict[str, Any]]:
+    """The valve's drop at the max load, its flow, and its bandwidth against the resonance.
+
+    A stated piston speed is checked at the max load (the drop ``p_s - p_L`` left there); the
+    default, the pump's flow, at no load (the whole supply across the valve): can the valve pass
+    what the power unit delivers at all.
+    """
     dp, demand = val["valve_pressure_drop"], val["flow_demand"]
+    if sourced_speed:
+        q_v, where = val["valve_flow_at_drop"], f"its drop p_s - p_L = {_mpa(dp)} at the max load"
+    else:
+        assert req.rated_pressure is not None
+        v = bench.valve
+        q_v = valve_flow_at_drop(v.rated_flow, v.rated_pressure_drop, req.rated_pressure)
+        where = (
+            f"no load (the whole {_mpa(req.rated_pressure)} across it; no speed requirement "
+            "given: the pump's flow)"
+        )
     w_load = val["omega_h_with_load_spring"]
     tau = bench.valve.time_constant
     w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
@@ -509,12 +527,11 @@ def _valve_checks(req: Requirements, bench: Bench, val: dict[str, float]) -> lis
         ),
         check(
             "valve_flow_covers_demand",
-            val["valve_flow_at_drop"],
+            q_v,
             demand,
             "m^3/s",
             ">=",
-            f"the valve passes {_lpm(val['valve_flow_at_drop'])} at its drop p_s - p_L = "
-            f"{_mpa(dp)} against {_lpm(demand)} demanded "
+            f"the valve passes {_lpm(q_v)} at {where} against {_lpm(demand)} demanded "
             f"(A_p x {req.max_piston_speed:.3g} m/s)",
         ),
         check(
