@@ -53,12 +53,13 @@ class _Lazy:
 
 
 if TYPE_CHECKING:
-    from hydrocli import artefacts, manifest, runner
+    from hydrocli import artefacts, manifest, runner, staleness
 
     _Reporter = runner.Reporter
 else:
     artefacts, runner = _Lazy("hydrocli.artefacts"), _Lazy("hydrocli.runner")
     manifest = _Lazy("hydrocli.manifest")
+    staleness = _Lazy("hydrocli.staleness")  # status imports no stage
     _Reporter = object  # runner.Reporter's interface (runner.run only calls its methods)
 
 _SETTINGS: dict[str, Any] = {
@@ -207,7 +208,9 @@ def _formats(given: list[str] | None) -> tuple[str, ...]:
 
 
 def _load(arg: str | None, output: Path | None = None) -> manifest.Manifest:
-    m = manifest.load(arg)
+    from hydrocli.stages import params  # start-up boundary: the manifest keys, not for --help
+
+    m = manifest.load(arg, stages=params)
     return m.with_output(output.resolve()) if output else m
 
 
@@ -376,13 +379,13 @@ def status(
 ) -> None:
     """Show which stages are up to date, stale or missing, and why."""
     m = _load(manifest_path, output)
-    rows = runner.status(m, ignore_code=ignore_code)
+    rows = staleness.status(m, ignore_code=ignore_code)
     if as_json:
         _dump({"experiment": m.experiment, "stages": [r.as_dict() for r in rows]})
     elif not quiet:
         for r in rows:
             typer.echo(f"{stages.cli_name(r.stage):16} {r.state:11} {r.reason}")
-    if exit_code and any(r.state != runner.UP_TO_DATE for r in rows):
+    if exit_code and any(r.state != staleness.UP_TO_DATE for r in rows):
         raise typer.Exit(EXIT_FAILED)
 
 
@@ -412,7 +415,9 @@ def validate(
 def schema(quiet: Quiet = False, as_json: Json = False) -> None:
     """Print the manifest's JSON Schema (for editors); it is JSON with or without --json."""
     if not quiet:
-        _dump(manifest.json_schema())
+        from hydrocli.stages import params  # start-up boundary: the manifest keys
+
+        _dump(manifest.json_schema(stages=params))
 
 
 @app.command()
@@ -461,12 +466,15 @@ def unlock(
     manifest_path: ManifestArg = None,
     output: Output = None,
     force: Annotated[
-        bool, typer.Option("--force", help="Break a lock whose holder is gone (another host).")
+        bool,
+        typer.Option(
+            "--force", help="Also clear another host's owner record of a lock nobody holds."
+        ),
     ] = False,
     quiet: Quiet = False,
     as_json: Json = False,
 ) -> None:
-    """Clear the output folder's lock left by a run that is gone (e.g. on a crashed host)."""
+    """Clean the output folder's lock left by a run that is gone (a held lock is never broken)."""
     m = _load(manifest_path, output)
     message = artefacts.clear_lock(m.output_dir, force=force)
     if as_json:
@@ -859,6 +867,33 @@ def daq_emulator(
         listen_all=listen_all,
         max_version=protocol,
     )
+
+
+firmware = _Lazy("hydrocli.firmware")
+
+
+@app.command("firmware-export")
+@handle_errors
+def firmware_export(
+    manifest_path: ManifestArg = None,
+    to: Annotated[Path, typer.Option("--to", help="Folder to write the sources into.")] = Path(
+        "firmware"
+    ),
+    board: Annotated[
+        str, typer.Option("--board", help="host (Linux, plant in the loop) or stm32f4.")
+    ] = "host",
+    tune: Annotated[
+        Path | None, typer.Option("--tune", help="A tune.h5 whose controllers go in the header.")
+    ] = None,
+    quiet: Quiet = False,
+    as_json: Json = False,
+) -> None:
+    """The reference DAQ firmware's C sources with a config header for this manifest."""
+    written = firmware.export_manifest(_load(manifest_path), to, board=board, tune=tune)
+    if as_json:
+        print(json.dumps({"to": str(to), "board": board, "files": [str(p) for p in written]}))
+    elif not quiet:
+        print(f"{len(written)} files written to {to} (build: make -C {to} {board})")
 
 
 def _announce(address: str, *, quiet: bool, as_json: bool) -> None:

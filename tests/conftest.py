@@ -24,6 +24,7 @@ matplotlib.use("Agg")
 
 from hydrocli.cli import app  # noqa: E402
 from hydrocli.manifest import ControllerConfig, builtin_path  # noqa: E402
+from hydrocli.stages import params as _stage_params  # noqa: E402, F401  (manifest.load's stages)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
@@ -39,15 +40,6 @@ def pytest_collection_modifyitems(config, items) -> None:
                 "quick_run" not in item.fixturenames,
             )
         )
-
-
-@pytest.fixture(scope="session", autouse=True)
-def state_db(tmp_path_factory) -> Path:
-    """The session's own digest cache (:mod:`hydrocli.state`), not the user's; subprocesses
-    inherit it."""
-    path = tmp_path_factory.mktemp("state") / "state.sqlite"
-    os.environ["HYDROCLI_STATE"] = str(path)
-    return path
 
 
 @pytest.fixture

@@ -33,8 +33,16 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID
 from hydrocli.control.store import load_controllers
 from hydrocli.daq import protocol as P
-from hydrocli.daq.loop import COLUMNS, BackgroundSink, Interlocks, NullSink, run_loop, timing_stats
-from hydrocli.daq.serial_target import start_on_device
+from hydrocli.daq.loop import (
+    COLUMNS,
+    BackgroundSink,
+    Interlocks,
+    NullSink,
+    run_loop,
+    samples_kept,
+    timing_stats,
+)
+from hydrocli.daq.serial_target import device_run_refusal
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
@@ -132,17 +140,18 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     kind = target.name
     cfg = _configure(params, ctx, period)
     lock = _interlocks(params, ctx, period)
-    host_timing = kind == "serial" or params.realtime
+    host_timing = target.records_real_hardware or params.realtime
     sink: Any = NullSink()
     datasets: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
     try:
         target.open()  # inside the try: a failed handshake still closes the port
         sink = _sink(ctx, kind, target, period)
+        _check_device_run(target, controllers, params, period, len(command))
         for name, ctrl in controllers.items():
-            if kind == "simulator":
+            if target.is_simulator:
                 target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
-            on_device = _on_device(params, kind, ctrl)
+            on_device = _on_device(params, ctrl)
             _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
             with ctx.progress(f"bench {name}", len(command)) as task:
                 try:
@@ -160,16 +169,19 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                         device_run=on_device,
                     )
                 except DAQError as exc:
-                    if kind != "simulator" or "interlock" not in exc.message:
+                    if not target.is_simulator or "interlock" not in exc.message:
                         raise  # a real bench stops at a trip; a link fault is no check
                     per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
                     continue
-            target.stop()
+            target.stop()  # a trip after the run's last sample: reported, not fatal
+            after = getattr(target, "after_run", "")
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
             per[name] = _summary(res, command, starts, period, params)
             per[name]["loop"] = "device" if on_device else "host"
+            if after:
+                per[name]["after_run"] = f"{name}: after its last sample, before STOP: {after}"
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
         safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
@@ -178,9 +190,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         saved = sum(int(v["timing"]["samples"]) for v in per.values())
         sink.close("aborted", f"{reason}; safe state: {safe}")
         if isinstance(exc, DAQError):  # a fault between runs: say the same three things
-            raise DAQError(
-                f"{reason}; safe state: {safe}; {saved} samples saved in {sink.where}"
-            ) from None
+            kept = samples_kept(saved, sink.where)
+            raise DAQError(f"{reason}; safe state: {safe}; {kept}") from None
         raise
     finally:
         target.close()
@@ -251,7 +262,7 @@ def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
     )
 
 
-def _on_device(params: Params, kind: str, ctrl: Any) -> bool:
+def _on_device(params: Params, ctrl: Any) -> bool:
     """Device-run for this controller: asked for and downloadable (an online-learning BP-PID
     stays host-run), on a DAQ or on the simulator (which then runs the emulator's loop)."""
     return params.loop == "device" and not getattr(ctrl, "learning", False)
@@ -272,10 +283,21 @@ def _start(
         return
 
     target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
-    if target.name == "simulator":
-        target.start_device_run(ctrl, command, sensor_gain)
-    else:
-        start_on_device(target, ctrl, command, sensor_gain)
+    target.start_device_run(ctrl, command, sensor_gain)
+
+
+def _check_device_run(
+    target: Any, controllers: dict[str, Any], params: Params, period: float, ticks: int
+) -> None:
+    """Before any run: every controller that is to run on the DAQ can (its IDENT's
+    capabilities, table and FIFO), so that a refusal never comes after other runs."""
+    if target.is_simulator:
+        return
+    for name, ctrl in controllers.items():
+        if _on_device(params, ctrl):
+            why = device_run_refusal(target, ctrl, 1.0 / period, params.supervisor_watchdog, ticks)
+            if why:
+                raise DAQError(f"bench: {name}: {target.url}: {why}")
 
 
 def _supervising(lock: Interlocks, params: Params) -> Interlocks:
@@ -305,6 +327,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
         sample_timeout=timeout,
         max_missed=params.max_missed,
         max_lost_fraction=params.max_lost_fraction,
+        max_late_fraction=params.max_late_fraction,
         stuck_samples=params.stuck_samples or 2**62,
         stuck_error=0.02 * rng,
     )

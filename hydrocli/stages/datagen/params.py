@@ -10,6 +10,25 @@ from hydrocli.ident import MIN_RECORD_SAMPLES, NYQUIST_FACTOR, RECORD_FACTOR, RE
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
 
+__all__ = [
+    "Level",
+    "REQUIRES",
+    "SAMPLE_PERIOD_MIN",
+    "SAMPLE_PERIOD_MAX",
+    "SAMPLE_PERIOD_RAW_MIN",
+    "RandomSteps",
+    "Prbs",
+    "Gbn",
+    "Chirp",
+    "Multisine",
+    "Excitation",
+    "Adc",
+    "ImportUnits",
+    "ImportSpec",
+    "Checks",
+    "Params",
+]
+
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
 #: Stages whose artefacts this stage must read (others it reads are optional).
@@ -268,6 +287,10 @@ class Params(StageConfig):
     checks: Checks = Field(defaults(Checks), description="thresholds of the stage's checks")
 
     model_config = {**StageConfig.model_config, "populate_by_name": True}
+
+    def external_files(self) -> list[str]:
+        """The imported recording's path, or none when the record is simulated."""
+        return [self.import_.file] if self.import_ is not None else []
 
     @model_validator(mode="after")
     def _consistent(self) -> Params:

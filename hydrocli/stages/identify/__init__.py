@@ -30,3 +30,5 @@ the model against the data's own estimate at the loop crossover are checks; a cl
 record (declared, a command column, or detected) identified directly is a failed check naming
 its static-gain bias and the remedy.
 """
+
+__all__: list[str] = []

@@ -152,7 +152,7 @@ def audit(
         "empirical": emp.method,
         "dc_gain": {"model": _dc(num, den)},
         "poles": {"model": _pairs(np.roots(den))},
-        "crossover": {"model": wc, "controller": "manifest PID"},
+        "crossover": {"model": wc, "controller": "the study's PID"},
         "confidence_band": "95 % of 200 parameter draws from the covariance"
         if cb
         else "none: the covariance is not finite",

@@ -13,3 +13,5 @@ exit 1.  Input that no bench can meet
 
 The figure and the Markdown summary are in :mod:`.figures` and :mod:`.summary`.
 """
+
+__all__: list[str] = []
