@@ -40,6 +40,7 @@ __all__ = [
     "checks_failed",
     "collect_warnings",
     "null_progress",
+    "LoopController",
 ]
 
 
@@ -170,17 +171,28 @@ class LoopController(Protocol):
     resolved from the manifest and the bench: every value given)."""
 
     @property
-    def kp(self) -> float: ...
+    def kp(self) -> float:
+        """Proportional gain [V/V]."""
+
     @property
-    def ki(self) -> float: ...
+    def ki(self) -> float:
+        """Integral gain per sample [V/V]."""
+
     @property
-    def kd(self) -> float: ...
+    def kd(self) -> float:
+        """Derivative gain per sample [V/V]."""
+
     @property
-    def sample_time(self) -> float: ...
+    def sample_time(self) -> float:
+        """Sample time [s]."""
+
     @property
-    def output_limit(self) -> float: ...
+    def output_limit(self) -> float:
+        """+/- output limit: the valve's effective command limit [V]."""
+
     @property
-    def derivative_filter(self) -> float: ...
+    def derivative_filter(self) -> float:
+        """Derivative filter time constant [s] (0: none)."""
 
 
 class Task(Protocol):

@@ -128,6 +128,7 @@ class _Fake:
         self.name, self.params, self.requires = name, Params, requires
         self.Params, self.REQUIRES = Params, requires
         self.records = self.drives_target = False
+        self.closes_loop = False  # no loop: the runner resolves no controller for it
         self.result_keys: dict = {}
         self.calls = self.drawn = 0
 

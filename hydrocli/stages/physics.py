@@ -55,6 +55,7 @@ __all__ = [
     "OPERATING_SOURCE",
     "bench_at",
     "command_limit",
+    "record_controller",
     "pressure_ceiling",
     "rating_check",
     "study_controller",
