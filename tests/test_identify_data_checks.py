@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 from hydrocli import artefacts
 from hydrocli.cli import app
 from hydrocli.ident import audit as ia
-from hydrocli.stages.identify.data_checks import FEEDBACK_Z, feedback_test
+from hydrocli.stages.base import Dataset
+from hydrocli.stages.identify.data_checks import FEEDBACK_Z, crossover_agreement, feedback_test
 
 DATA = Path(__file__).parent / "data"
 
@@ -83,6 +84,10 @@ def test_the_validated_band_is_where_the_data_are_coherent(closed):
         assert band["high_reason"] == "coherence of the data >= 0.8"
         assert band["high"] == pytest.approx(r["audit"]["coherence"]["top"])
         assert band["high"] < np.pi / 0.002 / 3  # far below the 1571 rad/s Nyquist
+        assert band["low"] >= r["audit"]["coherence"]["low"]
+    # the closed loop's 2 rad/s crossover lies below the data's coherent band: not identified
+    c = _check(closed["command"], "crossover_in_band")
+    assert not c["passed"] and "below the validated band's bottom" in c["message"]
 
 
 def test_feedback_is_detected_in_a_record_that_does_not_say(closed):
@@ -121,17 +126,33 @@ def test_feedback_test_on_known_signals():
     assert z_closed < -FEEDBACK_Z
 
 
-def test_coherent_top():
+def test_coherent_range():
     w = np.arange(1.0, 11.0)
-    coh = np.array([0.95, 0.9, 0.7, 0.9, 0.85, 0.5, 0.4, 0.9, 0.3, 0.2])
-    assert ia.coherent_top(w, coh, 0.8) == 5.0  # one bin below tolerated, two end the band
-    assert ia.coherent_top(w, np.zeros(10), 0.8) is None
-    b = ia.valid_band(5.0, 0.01, 300.0, 40.0, 0.8)
-    assert b.high == 40.0 and b.high_reason == "coherence of the data >= 0.8"
+    coh = np.array([0.5, 0.9, 0.7, 0.9, 0.85, 0.5, 0.4, 0.9, 0.3, 0.2])
+    # from the first coherent bin; one bin below tolerated, two end the band
+    assert ia.coherent_range(w, coh, 0.8) == (2.0, 5.0)
+    assert ia.coherent_range(w, np.r_[0.9, coh[1:]], 0.8) == (0.0, 5.0)  # coherent from below
+    assert ia.coherent_range(w, np.zeros(10), 0.8) is None
+    b = ia.valid_band(5.0, 0.01, 300.0, (3.0, 40.0), 0.8)
+    assert (b.low, b.high) == (3.0, 40.0) and b.high_reason == "coherence of the data >= 0.8"
+    assert b.low_reason == "coherence of the data >= 0.8"
+    b = ia.valid_band(5.0, 0.01, 300.0, (0.5, 40.0), 0.8)
+    assert b.low == pytest.approx(2 * np.pi / 5.0) and b.low_reason == "estimation window"
 
 
-def test_the_model_is_judged_against_the_data_at_the_loop_crossover(closed):
-    bad = _check(closed["command"], "model_matches_data_at_crossover")
-    assert not bad["passed"] and bad["value"] > 6.0
-    good = _check(closed["open"], "model_matches_data_at_crossover")
-    assert good["passed"] and good["value"] <= 6.0
+def test_the_model_is_judged_against_the_data_at_the_loop_crossover():
+    w = np.geomspace(1.0, 1e3, 50)
+    model = -20 * np.log10(w)  # an integrator
+    ds = {
+        "audit/omega": Dataset(w, "rad/s", ""),
+        "audit/model/magnitude": Dataset(model, "dB", ""),
+        "audit/data/omega": Dataset(w, "rad/s", ""),
+        "audit/data/magnitude": Dataset(model + 2.0, "dB", ""),
+    }
+    audit = {"crossover": {"model": 30.0}, "band": {"low": 2.0, "high": 200.0}}
+    ok = crossover_agreement(audit, ds, 6.0)
+    assert ok["passed"] and ok["value"] == pytest.approx(2.0)
+    ds["audit/data/magnitude"] = Dataset(model + 28.0, "dB", "")  # the 28 dB
+    bad = crossover_agreement(audit, ds, 6.0)
+    assert not bad["passed"] and "-28 dB from the data's own estimate" in bad["message"]
+    assert crossover_agreement({**audit, "band": {"low": 2.0, "high": 25.0}}, ds, 6.0) is None

@@ -27,7 +27,7 @@ __all__ = [
     "frequency_grid",
     "response",
     "ss_response",
-    "coherent_top",
+    "coherent_range",
     "valid_band",
     "empirical_tf",
     "confidence_band",
@@ -178,12 +178,16 @@ def phase_deg(H: np.ndarray) -> np.ndarray:
     return np.degrees(np.unwrap(np.angle(H)))
 
 
-def coherent_top(omega: np.ndarray, coherence: np.ndarray, level: float) -> float | None:
-    """Top of the band where the data are coherent [rad/s], or None if nowhere.
+def coherent_range(
+    omega: np.ndarray, coherence: np.ndarray, level: float
+) -> tuple[float, float] | None:
+    """The band where the data are coherent [rad/s], or None if nowhere.
 
     The first run of frequencies (from the lowest one whose coherence reaches ``level``)
     with coherence at or above ``level``, a single bin below it tolerated (a Welch estimate of
-    few segments scatters); its highest frequency.
+    few segments scatters): its lowest and highest frequency.  When the lowest estimated
+    frequency is already coherent the low edge is 0: below the estimate's resolution the
+    coherence is unknown, not absent (the estimation window bounds the band there).
 
     Parameters
     ----------
@@ -196,7 +200,7 @@ def coherent_top(omega: np.ndarray, coherence: np.ndarray, level: float) -> floa
 
     Returns
     -------
-    float or None
+    (float, float) or None
     """
     ok = np.asarray(coherence, float) >= level
     idx = np.flatnonzero(ok)
@@ -207,14 +211,14 @@ def coherent_top(omega: np.ndarray, coherence: np.ndarray, level: float) -> floa
         if k - top > 2:  # two or more bins in a row below the level end the band
             break
         top = k
-    return float(omega[top])
+    return (float(omega[idx[0]]) if idx[0] > 0 else 0.0), float(omega[top])
 
 
 def valid_band(
     window: float,
     dt: float,
     excitation_high: float | None = None,
-    coherent_high: float | None = None,
+    coherent: tuple[float, float] | None = None,
     level: float | None = None,
 ) -> Band:
     """The band an identification record supports.
@@ -229,25 +233,27 @@ def valid_band(
     excitation_high : float, optional
         Upper band edge of the excitation [rad/s] (-3 dB of its spectrum); above it the input
         carries little power and the model is assumed rather than identified.
-    coherent_high : float, optional
-        Top of the band where input and output are coherent (:func:`coherent_top`); above it
-        the data carry no signal the model could be judged by.
+    coherent : (float, float), optional
+        The band where input and output are coherent (:func:`coherent_range`); outside it
+        the data carry no signal the model could be judged by.  ``(0, 0)``: nowhere.
     level : float, optional
-        The coherence level behind ``coherent_high`` (for the reason's text).
+        The coherence level behind ``coherent`` (for the reasons' text).
 
     Returns
     -------
     Band
-        The lowest of the three upper edges, and which one it is.
+        The highest of the lower edges and the lowest of the upper ones, and which they are.
     """
-    low = 2.0 * np.pi / window
+    lows = {"estimation window": 2.0 * np.pi / window}
     edges = {"Nyquist frequency": np.pi / dt}
     if excitation_high is not None:
         edges["excitation band edge"] = float(excitation_high)
-    if coherent_high is not None:  # 0: no frequency with coherent data
-        edges[f"coherence of the data >= {level:g}" if level else "coherence"] = coherent_high
-    reason = min(edges, key=lambda k: edges[k])
-    return Band(low, float(edges[reason]), "estimation window", reason)
+    if coherent is not None:
+        what = f"coherence of the data >= {level:g}" if level else "coherence"
+        lows[what], edges[what] = float(coherent[0]), float(coherent[1])
+    low = max(lows, key=lambda k: lows[k])
+    high = min(edges, key=lambda k: edges[k])
+    return Band(float(lows[low]), float(edges[high]), low, high)
 
 
 def empirical_tf(

@@ -102,9 +102,9 @@ def audit(
     ctx : hydrocli.stages.base.StageContext
         Bench and controller of the manifest; ``ctx.rng("audit")`` draws the parameters.
     min_coherence : float, optional
-        Least coherence of the validated band: its top is where the data stop being
-        coherent (:func:`hydrocli.ident.audit.coherent_top`), the excitation's edge or
-        Nyquist, whichever is lowest.
+        Least coherence of the validated band: it spans where the data are coherent
+        (:func:`hydrocli.ident.audit.coherent_range`), within the estimation window's lowest
+        frequency, the excitation's edge and Nyquist.
 
     Returns
     -------
@@ -120,10 +120,11 @@ def audit(
     edge = ((getattr(dg, "results", {}) or {}).get("excitation_band") or {}).get("high")
     emp = _empirical(dg, prep.dt, ctx.bench.sensor.gain)
     level = min_coherence
-    top = ia.coherent_top(emp.omega, emp.coherence, level)
-    band = ia.valid_band(est_window, prep.dt, edge, 0.0 if top is None else top, level)
+    span = ia.coherent_range(emp.omega, emp.coherence, level)
+    band = ia.valid_band(est_window, prep.dt, edge, (0.0, 0.0) if span is None else span, level)
     truth = _truth(dg, ctx, np.asarray(dg["y"], float) * ctx.bench.sensor.gain)
-    lo = min(band.low, 1.0 / truth["slowest_time_constant"]) / 3 if truth else band.low / 3
+    lo = min(band.low, 2.0 * np.pi / est_window)
+    lo = min(lo, 1.0 / truth["slowest_time_constant"]) / 3 if truth else lo / 3
     pid = PID.from_settings(ctx.controller)
     wc = gain_crossover(num, den, pid)
     w = ia.frequency_grid(lo, max(np.pi / prep.dt, 1.5 * (wc or 0.0)), 300)
@@ -148,7 +149,12 @@ def audit(
     out: dict[str, Any] = {
         "truth": "none: imported record (the Bode plot shows the empirical estimate)",
         "band": band.as_dict(),
-        "coherence": {"level": level, "top": top, "of": emp.method.split(" (")[0]},
+        "coherence": {
+            "level": level,
+            "low": None if span is None else span[0],
+            "top": None if span is None else span[1],
+            "of": emp.method.split(" (")[0],
+        },
         "empirical": emp.method,
         "dc_gain": {"model": _dc(num, den)},
         "poles": {"model": _pairs(np.roots(den))},

@@ -108,13 +108,16 @@ def crossover_agreement(audit: dict, ds: dict, limit_db: float) -> dict | None:
     -------
     dict or None
         ``model_matches_data_at_crossover`` (CHECKS_CONVENTION), or None when the crossover is
-        outside the validated band (``crossover_in_band`` then fails instead).
+        outside the validated band (``crossover_in_band`` then fails instead) or below the
+        data estimate's lowest frequency.
     """
     wc, band = audit["crossover"]["model"], audit["band"]
     if wc is None or not band["low"] <= wc <= band["high"]:
         return None
     w_m, m_db = ds["audit/omega"].data, ds["audit/model/magnitude"].data
     w_d, d_db = ds["audit/data/omega"].data, ds["audit/data/magnitude"].data
+    if not w_d[0] <= wc <= w_d[-1]:  # below the estimate's resolution: nothing to compare
+        return None
     lw = np.log(wc)
     gap = float(np.interp(lw, np.log(w_m), m_db) - np.interp(lw, np.log(w_d), d_db))
     return check(

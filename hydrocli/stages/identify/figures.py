@@ -142,14 +142,15 @@ def _fig_bode(art: Any) -> Figure:
     """Bode plot of the data (Welch), the model with its 95 % band, and the linearisation."""
 
     a = art.results.get("audit", {})
-    fig = Figure(figsize=(8, 6.5))
-    ax_m, ax_p = fig.subplots(2, 1, sharex=True)
+    level = float((a.get("coherence") or {}).get("level", 0.5))
+    fig = Figure(figsize=(8, 8))
+    ax_m, ax_p, ax_c = fig.subplots(3, 1, sharex=True, height_ratios=(3, 3, 1.4))
     w = art["audit/omega"]
     wd, coh = art["audit/data/omega"], art["audit/data/coherence"]
-    good = coh >= 0.5
+    good = coh >= level
     for ax, key in ((ax_m, "magnitude"), (ax_p, "phase")):
         d = art[f"audit/data/{key}"]
-        ax.plot(wd[good], d[good], ".", ms=3, color="0.45", label="data (Welch, coherence >= 0.5)")
+        ax.plot(wd[good], d[good], ".", ms=3, color="0.45", label=f"data (coherence >= {level:g})")
         ax.plot(wd[~good], d[~good], ".", ms=2, color="0.8")
         if f"audit/linearisation/{key}" in art.data:
             ax.plot(
@@ -178,9 +179,20 @@ def _fig_bode(art: Any) -> Figure:
             ax.axvline(wc, color="C2", ls="--", lw=0.9, label=f"loop crossover {wc:.0f} rad/s")
         ax.set_xscale("log")
         ax.grid(True, which="both", alpha=0.3)
+    band = a.get("band", {})
+    ax_c.plot(wd, coh, ".-", ms=3, lw=0.6, color="0.35")
+    ax_c.axhline(level, color="C1", ls="--", lw=0.9, label=f"level {level:g}")
+    ax_c.axvspan(band.get("high", wd[-1]), max(w[-1], wd[-1]), color="0.9", zorder=0)
+    ax_c.set_xscale("log")
+    ax_c.set_ylim(0, 1.05)
+    ax_c.grid(True, which="both", alpha=0.3)
+    ax_c.legend(fontsize=7, loc="lower left")
     ax_m.set_ylabel("|G| [dB]")
     ax_p.set_ylabel("phase [deg]")
-    ax_p.set_xlabel("frequency [rad/s] (grey: outside the validated band)")
+    ax_c.set_ylabel("coherence")
+    ax_c.set_xlabel(
+        f"frequency [rad/s] (grey: outside the validated band, top: {band.get('high_reason', '?')})"
+    )
     dc = a.get("dc_gain", {})
     title = "identified model against " + (
         "the simulator's linearisation" if "linearisation" in dc else "the data"

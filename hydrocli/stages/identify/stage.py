@@ -480,8 +480,19 @@ def _dc_gain_check(c: Checks, a: dict, structure: Structured) -> tuple[list[dict
 
 
 def _crossover_check(a: dict) -> dict:
-    """The manifest loop's crossover on the model inside the validated band."""
+    """The study loop's crossover on the model inside the validated band (either edge)."""
     wc, band = a["crossover"]["model"], a["band"]
+    if wc is not None and wc < band["low"]:
+        return check(
+            "crossover_in_band",
+            wc,
+            band["low"],
+            "rad/s",
+            ">=",
+            f"loop crossover {wc:.4g} rad/s (the study's PID on the model) below the validated "
+            f"band's bottom {band['low']:.4g} rad/s ({band['low_reason']}): the margins rest on "
+            "dynamics the data do not show",
+        )
     return check(
         "crossover_in_band",
         float("nan") if wc is None else wc,
