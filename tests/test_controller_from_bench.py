@@ -8,7 +8,6 @@ import pytest
 import yaml
 from conftest import PAPER_GAINS
 
-import hydrocli.stages  # noqa: F401  (registers the stages for manifest.load)
 from hydrocli import artefacts, manifest
 from hydrocli.control.design import loop_margins
 from hydrocli.control.margin_design import MarginTargets, NoDesign, check_margins, design_pid
