@@ -182,10 +182,19 @@ def stage_context(
     cfg = manifest.stages[stage]
     op = operating_point(manifest, stage, inputs)
     bench = manifest.bench if op is None else physics.bench_at(manifest.bench, op)
+    controller: Any = manifest.controller  # sizing closes no loop: the section as given
+    record: dict[str, Any] = {}
+    if declared.closes_loop:  # checked or designed on the bench before the stage simulates
+        controller, record = physics.study_controller(manifest.controller, bench, inputs)
+        record = {**record, "checks": list(record["checks"])}
+        if op is not None:  # above the bench's ratings only where the manifest asks
+            what = f"the relief setting of the operating point (from {op.source})"
+            record["checks"].append(physics.rating_check(manifest.bench, op.relief_setting, what))
     ctx = StageContext(
         stage=stage,
         bench=bench,
-        controller=manifest.controller,
+        controller=controller,
+        controller_record=dict(record),
         seed=manifest.seed,
         inputs=inputs,
         progress=progress,

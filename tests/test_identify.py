@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
@@ -28,7 +29,7 @@ def record(tmp_path_factory):
             "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
         }
     )
-    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 7))
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
     path = tmp_path_factory.mktemp("dg") / "datagen.h5"
     artefacts.write(path, "datagen", out, {})
     return artefacts.read(path, "datagen")
@@ -43,7 +44,11 @@ class FakeOrthogonal:
 
 def ctx(record, **inputs):
     return StageContext(
-        "identify", Bench(), ControllerConfig(), 1, inputs={"datagen": record, **inputs}
+        "identify",
+        Bench(),
+        ControllerConfig(**PAPER_GAINS),
+        1,
+        inputs={"datagen": record, **inputs},
     )
 
 
@@ -226,7 +231,7 @@ def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
         datagen.Params.model_validate(IMPORT),
-        StageContext("datagen", Bench(), ControllerConfig(), 1, files=_files(DATA)),
+        StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1, files=_files(DATA)),
     )
 
     class Art:
@@ -273,7 +278,7 @@ def _short_open_loop_record():
             },
         }
     )
-    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 1))
+    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1))
 
     class Art:
         data = {k: v.data for k, v in dg.datasets.items()}
@@ -356,7 +361,15 @@ def test_audit_against_the_linearisation(result):
     assert a["record"]["record_needed"] > 10 * a["record"]["estimation_window"]
     assert a["errors"]["max_magnitude_error_db"] >= a["errors"]["rms_magnitude_error_db"] > 0
     names = [c["name"] for c in r["checks"]]
-    assert names == ["validation_fit", "relative_std_error", "dc_gain_factor", "crossover_in_band"]
+    assert names == [
+        "validation_fit",
+        "relative_std_error",
+        "dc_gain_factor",
+        "crossover_in_band",
+        "residual_whiteness",
+        "input_residual_independence",
+        "closed_loop_gain_bias",
+    ]
     by = {c["name"]: c for c in r["checks"]}
     # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so
     assert not by["dc_gain_factor"]["passed"] and by["dc_gain_factor"]["value"] > 1.5
@@ -365,6 +378,11 @@ def test_audit_against_the_linearisation(result):
     # the manifest's loop crosses over above the 314 rad/s Nyquist frequency of 10 ms data
     assert by["crossover_in_band"]["value"] > np.pi / 0.01 and not by["crossover_in_band"]["passed"]
     assert set(r["checks_failed"]) >= {"dc_gain_factor", "crossover_in_band"}
+    # a closed-loop record identified directly: the static gain's bias is a failed check
+    assert (
+        not by["closed_loop_gain_bias"]["passed"]
+        and "open-loop record" in (by["closed_loop_gain_bias"]["message"])
+    )
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     d = result.datasets
     assert d["audit/model/magnitude_low"].data.shape == d["audit/omega"].data.shape
@@ -404,3 +422,16 @@ def test_run_all_writes_the_model(cli, write_manifest):
     art = artefacts.read(path.parent / "out" / "identify.h5", "identify")
     assert art["model/num"].size == 3 and art["model/den"].size == 5  # Eq. 13 x valve lag
     assert (path.parent / "out" / "figures" / "identify").is_dir()
+
+
+def test_an_estimation_window_too_short_is_a_design_failure_not_a_crash(tmp_path):
+    """Issue 25, item 4: 35 samples at 0.198 s ended in 'window too short for SVF'."""
+    p = datagen.Params.model_validate({"duration": "6.93 s", "sample_time": "198 ms"})
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
+    assert "record_has_enough_samples" in out.results["checks_failed"]
+    artefacts.write(tmp_path / "datagen.h5", "datagen", out, {})
+    short = artefacts.read(tmp_path / "datagen.h5", "datagen")
+    with pytest.raises(
+        InputError, match=r"estimation window holds \d+ samples at 0.198 s, fewer than the 100"
+    ):
+        identify.run(identify.Params(parameters=["K_q"]), ctx(short))

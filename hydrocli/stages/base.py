@@ -81,6 +81,9 @@ class Stage:
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
+    closes_loop : bool
+        It runs the study's controller (``ctx.controller``, resolved from the bench by the
+        runner when the manifest gives no gains): every stage but sizing.
     """
 
     name: str
@@ -92,6 +95,7 @@ class Stage:
     result_keys: Mapping[str, ResultKey]
     records: bool = False
     drives_target: bool = False
+    closes_loop: bool = True
 
     @property
     def module(self) -> str:

@@ -33,7 +33,12 @@ RESULT_KEYS: dict[str, _K] = {
     "dc_gain": _K("V/V", "DC gain of the model used downstream"),
     "warnings": _K("", "what weakens the identification"),
     "closed_loop": _K("", "Eq. 13 fitted from force command to force (if closed_loop_fit)"),
-    "experiment": _K("", "how the record was made: source, configuration, approach"),
+    "experiment": _K(
+        "",
+        "how the record was made: source, configuration (closed/open loop) and where that "
+        "comes from (datagen, declared, the command column, or detected from the input "
+        "answering the output: feedback_test's partial correlation and z), approach",
+    ),
     "audit": _K(
         "",
         "model against the truth (simulated: the linearisation at the operating point) "
@@ -45,5 +50,10 @@ RESULT_KEYS: dict[str, _K] = {
     "checks_not_evaluated": _K("", "checks that cannot be evaluated here: name, reason"),
     "confounded": _K(
         "", "parameters fixed at nominal as confounded: pair, correlation, fixed, value (SI)"
+    ),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
 }
