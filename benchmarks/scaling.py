@@ -46,7 +46,10 @@ from hydrocli.control.pid import PID, discretise_plant  # noqa: E402
 from hydrocli.manifest import Bench, ControllerConfig  # noqa: E402
 from hydrocli.plant.linear import from_physical  # noqa: E402
 from hydrocli.stages.base import StageContext  # noqa: E402
-from hydrocli.stages.physics import from_bench  # noqa: E402
+from hydrocli.stages.physics import (
+    from_bench,  # noqa: E402
+    study_controller,
+)
 from hydrocli.stages.pressure_sweep import stage as ps  # noqa: E402
 from hydrocli.stages.tune.params import RobustnessSettings  # noqa: E402
 
@@ -66,8 +69,9 @@ def grid(n: int, duration: float) -> ps.Params:
 
 
 def sweep(params: ps.Params, opts: dict) -> tuple[float, np.ndarray]:
+    pid, _ = study_controller(ControllerConfig(), Bench())  # as the runner hands it over
     ctx = StageContext(
-        "pressure_sweep", Bench(), ControllerConfig(), seed=0, executor=executors.get_executor(opts)
+        "pressure_sweep", Bench(), pid, seed=0, executor=executors.get_executor(opts)
     )
     t = time.perf_counter()
     out = ps.run(params, ctx)
@@ -95,7 +99,10 @@ def robustness(opts: dict, draws: int) -> tuple[float, bytes]:
         sensitivity=model_jacobian(discretise_plant(lm, ts), ts),
         weights=init_weights(12, np.random.default_rng(0)),
     )
-    ctrls = {"pid": PID.from_settings(ControllerConfig()), "bppid": bp}
+    ctrls = {
+        "pid": PID.from_settings(study_controller(ControllerConfig(), Bench())[0]),
+        "bppid": bp,
+    }
     t = time.perf_counter()
     _, values = rb.monte_carlo(
         lm.as_dict(),
@@ -121,7 +128,7 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
     fn = partial(
         ps.simulate_cells,
         plant=from_bench(Bench()),
-        controller=ControllerConfig(),
+        controller=study_controller(ControllerConfig(), Bench())[0],
         n_pre=0,
         n=n,
         preload=0.0,

@@ -301,9 +301,11 @@ def _sweep_manifest(**extra) -> dict:
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
     from hydrocli import artefacts, manifest, staleness
     from hydrocli.stages.base import StageContext
+    from hydrocli.stages.physics import study_controller
     from hydrocli.stages.registry import STAGES
 
     m = manifest.load(write_manifest(_sweep_manifest()))
+    controller, _ = study_controller(m.controller, m.bench)  # as the runner hands it over
     kinds = {
         "serial": {"kind": "serial"},
         "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
@@ -314,7 +316,7 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
         blobs[name] = []
         for stage in ("pressure_sweep", "orthogonal"):  # what the runner does, minus figures
             ctx = StageContext(
-                stage, m.bench, m.controller, m.seed, executor=get_executor({"executor": opts})
+                stage, m.bench, controller, m.seed, executor=get_executor({"executor": opts})
             )
             out = STAGES[stage].run(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"

@@ -140,7 +140,7 @@ def test_unknown_key_names_its_line(write_manifest):
 
 def test_missing_file_is_exit_2(cli, tmp_path):
     result = cli("validate", str(tmp_path / "nope.yaml"))
-    assert result.exit_code == 2 and "file not found" in result.stderr
+    assert result.exit_code == 2 and "no such manifest file" in result.stderr
 
 
 def test_schema_command_prints_json_schema(cli):
