@@ -71,6 +71,7 @@ __all__ = [
     "StageError",
     "LockError",
     "DAQError",
+    "InterlockTrip",
     "Interrupted",
     "EnvironmentFailure",
     "HydroWarning",
@@ -84,9 +85,16 @@ class HydroError(Exception):
     ----------
     message : str
         The one-line message the user sees.
+
+    Attributes
+    ----------
+    safe_state : str or None
+        Set when the error stopped a bench run that already put the bench in its safe state
+        and closed the recording: what reached the device (None otherwise).
     """
 
     exit_code = EXIT_FAILED
+    safe_state: str | None = None
 
     def __init__(self, message: str):
         super().__init__(message)
@@ -146,6 +154,15 @@ class DAQError(HydroError):
     """The bench link or device failed, or an interlock tripped."""
 
     exit_code = EXIT_DAQ
+
+
+class InterlockTrip(DAQError):
+    """A host interlock stopped the run: the force or a pressure beyond its limit.
+
+    The bench working as designed, not a fault of the link or a sensor: on the simulator
+    the bench stage records it as a failed check; on a real bench the run stops (a
+    :class:`DAQError`, exit 5).
+    """
 
 
 class Interrupted(HydroError):

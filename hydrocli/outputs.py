@@ -24,7 +24,7 @@ from typing import Any, NamedTuple, Protocol
 import numpy as np
 
 from hydrocli.errors import HydroWarning
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench
 
 __all__ = [
     "Dataset",
@@ -40,6 +40,7 @@ __all__ = [
     "checks_failed",
     "collect_warnings",
     "null_progress",
+    "LoopController",
 ]
 
 
@@ -165,6 +166,35 @@ def collect_warnings() -> Iterator[list[str]]:
 
 
 # --------------------------------------------------------------------------- progress
+class LoopController(Protocol):
+    """The study's PID as the stages get it (:class:`hydrocli.plant.params.PIDSettings`,
+    resolved from the manifest and the bench: every value given)."""
+
+    @property
+    def kp(self) -> float:
+        """Proportional gain [V/V]."""
+
+    @property
+    def ki(self) -> float:
+        """Integral gain per sample [V/V]."""
+
+    @property
+    def kd(self) -> float:
+        """Derivative gain per sample [V/V]."""
+
+    @property
+    def sample_time(self) -> float:
+        """Sample time [s]."""
+
+    @property
+    def output_limit(self) -> float:
+        """+/- output limit: the valve's effective command limit [V]."""
+
+    @property
+    def derivative_filter(self) -> float:
+        """Derivative filter time constant [s] (0: none)."""
+
+
 class Task(Protocol):
     """A progress-bar task: what ``ctx.progress(...)`` yields."""
 
@@ -437,8 +467,11 @@ class StageContext:
     ----------
     stage : str
         The stage's name (seeds its random streams).
-    bench, controller : Bench, ControllerConfig
-        The manifest's sections.
+    bench : Bench
+        The manifest's bench section (at the stage's operating point).
+    controller : LoopController
+        The study's PID: the manifest's gains, or designed from the bench, with the valve's
+        effective command limit (:func:`hydrocli.stages.physics.study_controller`).
     seed : int
         The manifest's seed.
     inputs : dict
@@ -459,11 +492,14 @@ class StageContext:
     operating_point : object, optional
         The study's operating point (:class:`hydrocli.plant.context.OperatingPoint`) for the
         stages that run at it; ``bench.relief.pressure`` is then already set for it.
+    controller_record : dict
+        How ``controller`` came about (:func:`hydrocli.stages.physics.study_controller`):
+        designed from the bench or the manifest's, its margins, and checks for the stage.
     """
 
     stage: str
     bench: Bench
-    controller: ControllerConfig
+    controller: LoopController
     seed: int
     inputs: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[str, int], Any] = null_progress
@@ -473,6 +509,7 @@ class StageContext:
     files: dict[str, ImportedFile] = field(default_factory=dict)
     from_table: Any = None
     operating_point: Any = None
+    controller_record: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *stream: int | str) -> np.random.Generator:
         """A generator seeded from the manifest seed, the stage name and ``stream``.

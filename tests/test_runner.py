@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
+import h5py
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -17,6 +20,7 @@ from hydrocli.artefacts import OutputLock
 from hydrocli.errors import HydroWarning, Interrupted, StageError
 from hydrocli.manifest import StageConfig
 from hydrocli.outputs import Dataset, StageOutput
+from hydrocli.report import overview
 from hydrocli.stages import params
 from hydrocli.stages.base import Stage
 from hydrocli.stages.registry import STAGES
@@ -103,6 +107,27 @@ def test_invalid_artefact_is_rerun(cli, write_manifest):
     assert artefacts.is_valid(art, "sizing")
 
 
+def test_an_artefact_tampered_in_place_is_invalid_though_its_size_and_mtime_are_kept(chain):
+    """Status reads the file, not a remembered stat signature: one byte changed in place,
+    the size the same and the mtime put back, is still seen (a digest cache keyed by the
+    signature, with a clock too coarse for ctime, took this file for verified)."""
+    fakes, data, write = chain
+    m = manifest.load(write(data))
+    runner.run(m)
+    path = m.artefact_path("a")
+    assert staleness.status(m)[0].state == staleness.UP_TO_DATE
+    st = path.stat()
+    raw = bytearray(path.read_bytes())
+    with h5py.File(path, "r") as f:
+        offset = f["x"].id.get_offset()  # the stored number itself
+    raw[offset] ^= 0x01
+    path.write_bytes(bytes(raw))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_size == st.st_size and path.stat().st_mtime_ns == st.st_mtime_ns
+    states = [s.state for s in staleness.status(m)]
+    assert states[0] == staleness.INVALID and "digest" in staleness.status(m)[0].reason
+
+
 def test_show_prints_datasets_and_results(cli, write_manifest):
     path = write_manifest()
     cli("run-all", str(path), "-q")
@@ -128,6 +153,7 @@ class _Fake:
         self.name, self.params, self.requires = name, Params, requires
         self.Params, self.REQUIRES = Params, requires
         self.records = self.drives_target = False
+        self.closes_loop = False  # no loop: the runner resolves no controller for it
         self.result_keys: dict = {}
         self.calls = self.drawn = 0
 
@@ -362,3 +388,35 @@ def test_a_stage_s_hydro_warnings_land_in_its_results_in_order_and_others_pass_o
     assert runs[0].results["warnings"] == want
     assert artefacts.read(m.artefact_path("a"), "alpha").results["warnings"] == want
     assert "warnings" not in artefacts.read(m.artefact_path("b"), "beta").results  # none
+
+
+def test_the_report_overview_lists_each_stage_s_recorded_warnings():
+    ran = SimpleNamespace(ran=True, cli="identify", results={"warnings": ["a fit fell back"]})
+    quiet = SimpleNamespace(ran=True, cli="sizing", results={})
+    gone = SimpleNamespace(ran=False, cli="tune", results={"warnings": ["old"]})
+    rows = overview.stage_warnings([quiet, ran, gone])  # type: ignore[list-item]
+    assert rows == [["identify", "a fit fell back"]]
+
+
+def test_a_kill_while_a_changed_artefact_s_figures_are_drawn_leaves_no_old_artefact(chain):
+    """The old artefact goes before the new summary and figures are written: after the kill
+    the stage is missing (it reruns whole), even when the manifest goes back to what made
+    the old artefact, which would otherwise look up to date beside the new figures."""
+    fakes, data, write = chain
+    path = write(data)
+    runner.run(manifest.load(path))
+    data["stages"]["alpha"]["gain"] = 2.0
+    m = manifest.load(write(data))
+
+    def interrupted(art):
+        raise KeyboardInterrupt
+
+    drawn = fakes["alpha"].figures
+    fakes["alpha"].figures = interrupted
+    with pytest.raises(Interrupted):
+        runner.run(m)
+    del data["stages"]["alpha"]["gain"]  # back to the manifest that made the old artefact
+    m = manifest.load(write(data))
+    assert staleness.status(m)[0].state == staleness.MISSING
+    fakes["alpha"].figures = drawn
+    assert [r.action for r in runner.run(m)] == ["ran", "skipped"]  # alpha as it was

@@ -43,10 +43,10 @@ __all__ = [
 class ResultKey:
     """One top-level key of a stage's ``results``.
 
-    Parameters
+    Attributes
     ----------
     unit : str
-        Its SI unit (``""``: dimensionless, text, or a mapping whose entries say).
+        SI unit of the value (``""``: dimensionless, text, or a mapping whose entries say).
     meaning : str
         What the value is.
     """
@@ -81,6 +81,9 @@ class Stage:
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
+    closes_loop : bool
+        It runs the study's controller (``ctx.controller``, resolved from the bench by the
+        runner when the manifest gives no gains): every stage but sizing.
     """
 
     name: str
@@ -92,6 +95,7 @@ class Stage:
     result_keys: Mapping[str, ResultKey]
     records: bool = False
     drives_target: bool = False
+    closes_loop: bool = True
 
     @property
     def module(self) -> str:
@@ -118,16 +122,11 @@ class Stage:
         return output
 
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list.
+        """The keys of ``results`` that :attr:`result_keys` does not list (sorted).
 
         Parameters
         ----------
         results : mapping
-            A run's results.
-
-        Returns
-        -------
-        list of str
-            Sorted.
+            The stage's results.
         """
         return sorted(k for k in results if k not in self.result_keys)

@@ -36,7 +36,7 @@ from hydrocli.daq import protocol as P
 from hydrocli.daq.loop import COLUMNS, Interlocks, run_loop, samples_kept
 from hydrocli.daq.recording import BackgroundSink, NullSink, timing_stats
 from hydrocli.daq.serial_target import device_run_refusal
-from hydrocli.errors import DAQError, HydroError, StageError
+from hydrocli.errors import DAQError, HydroError, InterlockTrip, StageError
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.bench import consistency
@@ -44,7 +44,7 @@ from hydrocli.stages.bench.figures import figures
 from hydrocli.stages.bench.params import REQUIRES, Params, Step
 from hydrocli.stages.bench.results import RESULT_KEYS
 from hydrocli.stages.bench.summary import summary_markdown
-from hydrocli.stages.physics import reference_force
+from hydrocli.stages.physics import record_controller, reference_force
 
 __all__ = [
     "STAGE",
@@ -161,9 +161,9 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
                         on_block=task.advance,
                         device_run=on_device,
                     )
-                except DAQError as exc:
-                    if not target.is_simulator or "interlock" not in exc.message:
-                        raise  # a real bench stops at a trip; a link fault is no check
+                except InterlockTrip as exc:
+                    if not target.is_simulator:
+                        raise  # a real bench stops at a trip (a link fault is no check)
                     per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
                     sink = NullSink()  # the recording ended 'aborted' with the reason
                     continue
@@ -178,8 +178,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
         safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
-        if "safe state:" in reason:  # the loop said it all (and closed the recording)
-            raise
+        if isinstance(exc, HydroError) and exc.safe_state is not None:
+            raise  # the loop made the bench safe, closed the recording and said so
         saved = sum(int(v["timing"]["samples"]) for v in per.values())
         sink.close("aborted", f"{reason}; safe state: {safe}")
         if isinstance(exc, DAQError):  # a fault between runs: say the same three things
@@ -203,7 +203,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         results["predicted"] = predicted
     results["checks"] = consistency.checks(per, predicted, params)
     results["checks_failed"] = checks_failed(results["checks"])
-    return StageOutput(datasets, results)
+    return record_controller(StageOutput(datasets, results), ctx)
 
 
 def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:

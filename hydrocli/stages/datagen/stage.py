@@ -56,7 +56,7 @@ from hydrocli.stages.datagen.params import (
 )
 from hydrocli.stages.datagen.results import RESULT_KEYS
 from hydrocli.stages.datagen.summary import summary_markdown
-from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.physics import pid_settings, plant_params, record_controller
 from hydrocli.units import to_si
 
 __all__ = [
@@ -229,7 +229,9 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
         if k > 1
         else "controller output held over the interval",
     }
-    return StageOutput(_datasets(rec), _summary(rec, params.sample_time, how))
+    return record_controller(
+        StageOutput(_datasets(rec), _summary(rec, params.sample_time, how)), ctx
+    )
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
@@ -270,8 +272,13 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     rec = {"t": t, "u": u, "y": y}
     if cmd is not None:
         rec["command"] = cmd
+    declared = spec.configuration or ("closed_loop" if cmd is not None else None)
     how = {
         "source": "imported",
+        "configuration": declared,
+        "configuration_source": "declared"
+        if spec.configuration
+        else ("the command column" if cmd is not None else "not declared"),
         "file": spec.file,
         "sha256": recording.sha256,
         "columns": {

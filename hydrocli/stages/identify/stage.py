@@ -23,6 +23,12 @@ Fit % is reported for every model, window and initial-condition convention (zero
 from the record start, estimated); they differ a lot on a slow plant.  The artefact's
 ``model/num`` and ``model/den`` are the preprocessed output-error model (or, if it did not
 converge, the SVF model, with a warning -- an error under ``require_convergence``).
+
+The record is judged by its data (:mod:`.data_checks`): the validated band ends where input and
+output stop being coherent; residual whiteness, the input's independence of the residuals and
+the model against the data's own estimate at the loop crossover are checks; a closed-loop
+record (declared, a command column, or detected) identified directly is a failed check naming
+its static-gain bias and the remedy.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from hydrocli.errors import HydroWarning, InputError, StageError
+from hydrocli.ident import MIN_WINDOW_SAMPLES
 from hydrocli.ident.estimate import Estimate
 from hydrocli.ident.evaluate import Window, fit_table, simulate_window
 from hydrocli.ident.fit import residual_analysis
@@ -46,11 +53,12 @@ from hydrocli.plant.linear import LinearModel, from_physical
 from hydrocli.plant.params import GAIN_PARAMETERS
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.identify import audit
+from hydrocli.stages.identify.data_checks import crossover_agreement, data_checks
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
 from hydrocli.stages.identify.results import RESULT_KEYS
 from hydrocli.stages.identify.summary import summary_markdown
-from hydrocli.stages.physics import plant_params
+from hydrocli.stages.physics import plant_params, record_controller
 
 __all__ = [
     "STAGE",
@@ -112,9 +120,13 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     ds = _model_and_fit_datasets(fits, windows, params)
     resid = _residuals(fits.final_tf, windows, params, ds)
     _comment(fits, table, resid, params)
-    a = audit.audit(fits, structure, prep, rec.dg, ctx)
+    a = audit.audit(fits, structure, prep, rec.dg, ctx, params.checks.min_coherence)
     ds |= a.datasets
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
+    experiment = _experiment(rec.dg)
+    checks += data_checks(params, experiment, resid, ds, rec.u, rec.y)
+    agree = crossover_agreement(a.results, ds, params.checks.max_crossover_error_db)
+    checks += [agree] if agree is not None else []
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
@@ -129,7 +141,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "confounded": confounded,
         "nominal_parameters": {n: float(getattr(nominal, n)) for n in free},
         "io": "u = controller output [V] -> y = K_fF * force [V]",
-        "experiment": _experiment(rec.dg),
+        "experiment": experiment,
         "sample_time": prep.dt,
         "estimators": _estimators(fits),
         "oe_start": fits.pre["start"],
@@ -147,7 +159,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF)
     if closed is not None:
         results["closed_loop"] = closed
-    return StageOutput(ds, results)
+    return record_controller(StageOutput(ds, results), ctx)
 
 
 @dataclass(frozen=True)
@@ -374,18 +386,19 @@ def _estimators(fits: Fits) -> dict:
 
 
 def _experiment(dg: Any) -> dict:
-    """How the record was made, as identify used it (``configuration``: closed or open loop)."""
+    """How the record was made (``configuration``: closed or open loop, None if nobody says)."""
     r = getattr(dg, "results", {}) or {}
     source = r.get("source", "unknown")
     configuration = r.get("configuration") or (
-        "closed_loop" if "command" in getattr(dg, "data", {}) else "open_loop"
+        "closed_loop" if "command" in getattr(dg, "data", {}) else None
     )
-    approach = (
-        "direct: u -> y of closed-loop data (the controller output is the plant input)"
-        if configuration == "closed_loop"
-        else "open loop: u is the excitation"
-    )
-    return {"source": source, "configuration": configuration, "approach": approach}
+    origin = r.get("configuration_source") or ("datagen" if configuration else None)
+    return {
+        "source": source,
+        "configuration": configuration,
+        "configuration_source": origin,
+        "approach": "direct: u -> y (the controller output, or the excitation, is the input)",
+    }
 
 
 def _checks(
@@ -467,17 +480,28 @@ def _dc_gain_check(c: Checks, a: dict, structure: Structured) -> tuple[list[dict
 
 
 def _crossover_check(a: dict) -> dict:
-    """The manifest loop's crossover on the model inside the validated band."""
+    """The study loop's crossover on the model inside the validated band (either edge)."""
     wc, band = a["crossover"]["model"], a["band"]
+    if wc is not None and wc < band["low"]:
+        return check(
+            "crossover_in_band",
+            wc,
+            band["low"],
+            "rad/s",
+            ">=",
+            f"loop crossover {wc:.4g} rad/s (the study's PID on the model) below the validated "
+            f"band's bottom {band['low']:.4g} rad/s ({band['low_reason']}): the margins rest on "
+            "dynamics the data do not show",
+        )
     return check(
         "crossover_in_band",
         float("nan") if wc is None else wc,
         band["high"],
         "rad/s",
         "<=",
-        "the manifest's loop on the model never reaches unit gain"
+        "the study's loop on the model never reaches unit gain"
         if wc is None
-        else f"loop crossover {wc:.4g} rad/s (manifest PID on the model) "
+        else f"loop crossover {wc:.4g} rad/s (the study's PID on the model) "
         + ("inside" if wc <= band["high"] else "above")
         + f" the validated band's top {band['high']:.4g} rad/s ({band['high_reason']}): "
         + ("identified" if wc <= band["high"] else "the margins rest on assumed dynamics"),
@@ -574,6 +598,14 @@ def _free_parameters(params: Params, ctx: StageContext) -> tuple[list[str], str]
 def _identify(structure, params, u, y, dt, est: slice, tag) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
 
+    n = len(u[est])
+    if n < MIN_WINDOW_SAMPLES:
+        raise InputError(
+            f"stages.identify: the estimation window holds {n} samples at {dt:.4g} s, fewer "
+            f"than the {MIN_WINDOW_SAMPLES} identification needs: the record is too short or "
+            "too coarse -- leave stages.datagen.duration and sample_time to the bench-derived "
+            "design (at least 2000 samples) or widen stages.identify.estimation"
+        )
     try:
         svf = SVFLeastSquares(structure, params.svf.kind, params.svf.cutoff, params.svf.order)
         svf.fit(u[est], y[est], dt)
