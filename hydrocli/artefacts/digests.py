@@ -11,6 +11,13 @@ import numpy as np
 
 from hydrocli import state
 
+__all__ = [
+    "canonical_json",
+    "json_default",
+    "params_hash",
+    "digest",
+]
+
 
 def canonical_json(obj: Any) -> str:
     """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
@@ -31,6 +38,22 @@ def canonical_json(obj: Any) -> str:
 
 
 def json_default(o: Any) -> Any:
+    """``json.dumps``'s ``default``: numpy scalars and arrays as Python values, paths as text.
+
+    Parameters
+    ----------
+    o : object
+        What ``json`` cannot serialise itself.
+
+    Returns
+    -------
+    object
+
+    Raises
+    ------
+    TypeError
+        For anything else.
+    """
 
     if isinstance(o, np.generic):
         return o.item()

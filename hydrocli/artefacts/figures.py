@@ -14,6 +14,13 @@ from hydrocli.artefacts.files import (
     _atomic,
 )
 
+__all__ = [
+    "FIGURE_METADATA",
+    "figure_bytes",
+    "lay_out_once",
+    "save_figure",
+]
+
 #: Figure formats: matplotlib's metadata entries that would carry a time or a version (left
 #: out, so that the same figure gives the same bytes).
 FIGURE_METADATA: dict[str, dict[str, None]] = {

@@ -23,6 +23,21 @@ import yaml
 from hydrocli.artefacts.digests import json_default
 from hydrocli.errors import ArtefactError, EnvironmentFailure, HydroError, InputError
 
+__all__ = [
+    "io_message",
+    "check_regular",
+    "write_text",
+    "write_bytes",
+    "write_json",
+    "read_json",
+    "read_table",
+    "read_yaml",
+    "write_csv",
+    "write_mat",
+    "read_text",
+    "confine",
+]
+
 
 def _umask() -> int:
     mask = os.umask(0)

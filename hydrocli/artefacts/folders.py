@@ -18,6 +18,19 @@ from pathlib import Path
 from hydrocli.artefacts.files import confine, io_message, write_bytes
 from hydrocli.errors import ArtefactError
 
+__all__ = [
+    "WALK_DEPTH",
+    "WALK_ENTRIES",
+    "TMP_GLOB",
+    "walk",
+    "check_inside",
+    "read_inside",
+    "copy_folder",
+    "check_folder_inside",
+    "read_pngs",
+    "remove_leftovers",
+]
+
 #: A walk goes at most this many folders deep below the folder it was given.
 WALK_DEPTH = 40
 #: A walk lists at most this many files and folders in all.

@@ -32,6 +32,26 @@ from hydrocli.artefacts.files import (
 from hydrocli.errors import ArtefactError, InputError
 from hydrocli.outputs import Dataset, StageOutput
 
+__all__ = [
+    "FORMAT",
+    "SCHEMA_VERSION",
+    "RESULTS_ATTR_MAX",
+    "RESULTS_DATASET",
+    "MAX_DATASET_BYTES",
+    "Artefact",
+    "write",
+    "pending",
+    "PendingArtefact",
+    "h5_image",
+    "fill_h5",
+    "read_once",
+    "read",
+    "provenance",
+    "is_valid",
+    "hdf5_format",
+    "read_signals",
+]
+
 FORMAT = "hydrocli-artefact"
 SCHEMA_VERSION = 2  # 2: the content digest covers dataset labels and root attributes
 #: Results JSON longer than this goes into a dataset (HDF5 caps an attribute at 64 KiB).

@@ -16,6 +16,14 @@ from hydrocli.artefacts.files import io_message, write_text
 from hydrocli.artefacts.folders import remove_leftovers
 from hydrocli.errors import EnvironmentFailure, HydroError, LockError
 
+__all__ = [
+    "OutputLock",
+    "lock_owner",
+    "PROC_LOCKS",
+    "local_holders",
+    "clear_lock",
+]
+
 
 class OutputLock:
     """An exclusive lock on an output folder, held by one run at a time.

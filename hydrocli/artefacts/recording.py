@@ -22,6 +22,15 @@ from hydrocli.artefacts.hdf5 import (
 )
 from hydrocli.errors import ArtefactError, EnvironmentFailure
 
+__all__ = [
+    "RECORDING_FORMAT",
+    "SPARE_BYTES",
+    "Recording",
+    "keep_real_bench_artefact",
+    "keep_real_bench_recording",
+    "read_recording",
+]
+
 RECORDING_FORMAT = "hydrocli-recording"
 #: Free space a recording keeps on its disk beyond the next block [bytes]: HDF5 cannot fail a
 #: write cleanly (a full disk mid-flush can crash the process), so the recording stops first.

@@ -10,7 +10,7 @@ from hydrocli.report.claims import misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
 from hydrocli.report.spec import PaperComparison, Table
 
-__all__ = ["table", "render", "md_text", "md_code", "md_url"]
+__all__ = ["table", "render", "Markdown", "md_text", "md_code", "md_url"]
 
 
 class Markdown(str):
