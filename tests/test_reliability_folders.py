@@ -148,3 +148,15 @@ def test_a_1500_level_tree_is_one_line(cli, source, quick_run, command):
     assert res.exit_code == 3, res.output
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "nested more than" in lines[0], lines
+
+
+def test_a_tree_past_the_bound_leaves_the_lock_free(tmp_path):
+    _deep(tmp_path, 45)
+    try:
+        with pytest.raises(ArtefactError, match="nested more than"):
+            artefacts.OutputLock(tmp_path).__enter__()
+        assert artefacts.lock_owner(tmp_path) is None
+    finally:
+        _undeep(tmp_path)
+    with artefacts.OutputLock(tmp_path) as lock:  # not held by the failed attempt
+        assert lock.held

@@ -71,7 +71,11 @@ class OutputLock:
             raise
         except OSError:
             pass
-        remove_leftovers(self.folder)
+        try:
+            remove_leftovers(self.folder)
+        except BaseException:  # a tree past the walk's bounds: leave the lock as found
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(self, *exc: Any) -> None:
