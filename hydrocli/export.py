@@ -136,11 +136,15 @@ def export(artefact: Path, fmt: str, output: Path | None = None) -> ExportResult
         Unknown format (exit 2).
     ArtefactError
         The artefact is missing or corrupt (exit 3).
+    EnvironmentFailure
+        The default destination leads out of the artefact's folder through a symbolic link.
     """
     if fmt not in FORMATS:
         raise InputError(f"--format {fmt!r}: expected one of {', '.join(FORMATS)}")
     art = artefacts.read(Path(artefact))
     out = Path(output) if output is not None else default_output(Path(artefact), fmt)
+    if output is None:  # beside the artefact, in a folder someone else may have written
+        artefacts.confine(out / "index.csv" if fmt == "csv" else out, Path(artefact).parent)
     result = ExportResult(Path(artefact), fmt, out)
     if fmt == "csv":
         result.files = to_csv(art, out)

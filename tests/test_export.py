@@ -232,3 +232,21 @@ def test_colliding_names_are_disambiguated_never_dropped(tmp_path):
     again = export(path, "csv", tmp_path / "y").output
     for f in sorted(p.name for p in folder.iterdir()):
         assert (folder / f).read_bytes() == (again / f).read_bytes(), f
+
+
+@pytest.mark.parametrize("fmt", ["csv", "mat"])
+def test_the_default_destination_is_not_followed_out_of_the_folder(art_path, tmp_path, cli, fmt):
+    """A folder from someone else: its ``x-csv`` (or ``x.mat``) a link to your files."""
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "index.csv").write_text("precious")
+    folder = tmp_path / "shared"
+    folder.mkdir()
+    art = folder / art_path.name
+    art.write_bytes(art_path.read_bytes())
+    target = mine if fmt == "csv" else mine / "index.csv"
+    default_output(art, fmt).symlink_to(target)
+    res = cli("export", str(art), "--format", fmt)
+    assert res.exit_code == 6 and "symbolic link" in res.stderr, res.output
+    assert (mine / "index.csv").read_text() == "precious"
+    assert [p.name for p in mine.iterdir()] == ["index.csv"]
