@@ -10,6 +10,10 @@ value from the user); :class:`LockError` and :class:`EnvironmentFailure` are :cl
 (a damaged or foreign file's *content*) and :class:`DAQError` (which also covers a tripped
 interlock: the bench working as designed) are not ``OSError`` s: a caller retrying I/O on
 ``OSError`` must not retry on a corrupt artefact or swallow a force-limit trip.
+
+A problem that does not stop a stage (a parameter the data cannot determine, a fit that fell
+back to its start) is a :class:`HydroWarning`, emitted with ``warnings.warn(message,
+HydroWarning)``; the runner collects them into the artefact's ``results["warnings"]``.
 """
 
 from __future__ import annotations
@@ -67,8 +71,10 @@ __all__ = [
     "StageError",
     "LockError",
     "DAQError",
+    "InterlockTrip",
     "Interrupted",
     "EnvironmentFailure",
+    "HydroWarning",
 ]
 
 
@@ -79,9 +85,16 @@ class HydroError(Exception):
     ----------
     message : str
         The one-line message the user sees.
+
+    Attributes
+    ----------
+    safe_state : str or None
+        Set when the error stopped a bench run that already put the bench in its safe state
+        and closed the recording: what reached the device (None otherwise).
     """
 
     exit_code = EXIT_FAILED
+    safe_state: str | None = None
 
     def __init__(self, message: str):
         super().__init__(message)
@@ -143,6 +156,15 @@ class DAQError(HydroError):
     exit_code = EXIT_DAQ
 
 
+class InterlockTrip(DAQError):
+    """A host interlock stopped the run: the force or a pressure beyond its limit.
+
+    The bench working as designed, not a fault of the link or a sensor: on the simulator
+    the bench stage records it as a failed check; on a real bench the run stops (a
+    :class:`DAQError`, exit 5).
+    """
+
+
 class Interrupted(HydroError):
     """The run was interrupted (Ctrl-C or SIGTERM)."""
 
@@ -154,3 +176,12 @@ class EnvironmentFailure(HydroError, OSError):
     an :class:`OSError`."""
 
     exit_code = EXIT_ENVIRONMENT
+
+
+class HydroWarning(UserWarning):
+    """A problem that weakens a stage's result without stopping it (one line, for a person).
+
+    Stages emit it with ``warnings.warn(message, HydroWarning)``;
+    :meth:`hydrocli.stages.base.Stage.execute` collects the messages, in order, into
+    ``results["warnings"]`` (the artefact keeps them; the summary and the report list them).
+    """

@@ -5,6 +5,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import sources
@@ -17,12 +18,14 @@ DATA = Path(__file__).parent / "data"
 
 
 def ctx(seed=1, files=None):
-    return StageContext("datagen", Bench(), ControllerConfig(), seed, files=files or {})
+    return StageContext(
+        "datagen", Bench(), ControllerConfig(**PAPER_GAINS), seed, files=files or {}
+    )
 
 
 def run_import(p, folder):
     """Run an import as the runner does: it reads the file, the stage gets the columns."""
-    return datagen.run(p, ctx(files=sources.imported_files(datagen, p, folder)))
+    return datagen.run(p, ctx(files=sources.imported_files(p, folder)))
 
 
 def params(**kw):
@@ -40,7 +43,7 @@ def test_closed_loop_record():
     assert all(v.shape == (100,) for v in d.values())
     np.testing.assert_allclose(np.diff(d["t"]), 0.01)
     assert d["command"].min() >= 0 and d["command"].max() <= 1e4
-    assert np.abs(d["u"]).max() <= ControllerConfig().output_limit + 1e-9
+    assert np.abs(d["u"]).max() <= ControllerConfig(**PAPER_GAINS).output_limit + 1e-9
     r = out.results
     assert r["controller_samples_per_record_sample"] == 10
     assert r["noise_rms"] == pytest.approx(20.0, rel=0.3)
@@ -338,7 +341,7 @@ def test_the_stage_reads_no_file_itself(tmp_path):
     (tmp_path / "recording.csv").write_text((DATA / "recording.csv").read_text())
     with pytest.raises(InputError, match="'recording.csv' was not handed to the stage"):
         datagen.run(imp(), ctx())  # no files in the context: no silent read from disk
-    files = sources.imported_files(datagen, imp(), tmp_path)
+    files = sources.imported_files(imp(), tmp_path)
     assert files["recording.csv"].path == tmp_path / "recording.csv"
     (tmp_path / "recording.csv").unlink()  # gone from disk: the stage still has the columns
     out = datagen.run(imp(), ctx(files=files))

@@ -17,7 +17,7 @@ from hydrocli.executors import ExecutorError, get_executor, merge, settings, spl
 from hydrocli.manifest import Bench, ControllerConfig, ExecutorSettings
 from hydrocli.plant import nonlinear
 from hydrocli.stages.physics import from_bench
-from tests.conftest import without_swallowed_interrupts
+from tests.conftest import PAPER_GAINS, without_swallowed_interrupts
 
 N_SAMPLES = 200
 
@@ -51,7 +51,7 @@ def cluster():
 
 @pytest.fixture(scope="module")
 def sweep_fn():
-    return partial(sweep_batch, from_bench(Bench()), ControllerConfig())
+    return partial(sweep_batch, from_bench(Bench()), ControllerConfig(**PAPER_GAINS))
 
 
 def _dask(cluster, **kw) -> dict:
@@ -299,11 +299,13 @@ def _sweep_manifest(**extra) -> dict:
 
 @pytest.mark.slow  # long end-to-end run: CI runs it (python -m pytest), -m 'not slow' skips
 def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_manifest, tmp_path):
-    from hydrocli import artefacts, manifest, runner
-    from hydrocli.stages import module
+    from hydrocli import artefacts, manifest, staleness
     from hydrocli.stages.base import StageContext
+    from hydrocli.stages.physics import study_controller
+    from hydrocli.stages.registry import STAGES
 
     m = manifest.load(write_manifest(_sweep_manifest()))
+    controller, _ = study_controller(m.controller, m.bench)  # as the runner hands it over
     kinds = {
         "serial": {"kind": "serial"},
         "processes": {"kind": "processes", "workers": 2, "batch_size": 2},
@@ -314,15 +316,15 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
         blobs[name] = []
         for stage in ("pressure_sweep", "orthogonal"):  # what the runner does, minus figures
             ctx = StageContext(
-                stage, m.bench, m.controller, m.seed, executor=get_executor({"executor": opts})
+                stage, m.bench, controller, m.seed, executor=get_executor({"executor": opts})
             )
-            out = module(stage).run(m.stages[stage], ctx)
+            out = STAGES[stage].run(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"
             artefacts.write(
                 path,
                 stage,
                 out,
-                {"params": runner.stage_params(m, stage), "seed": m.seed, "inputs": {}},
+                {"params": staleness.stage_params(m, stage), "seed": m.seed, "inputs": {}},
             )
             blobs[name].append(path.read_bytes())
     assert blobs["processes"] == blobs["serial"]

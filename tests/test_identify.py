@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli import artefacts, sources
 from hydrocli.errors import InputError, StageError
@@ -28,7 +29,7 @@ def record(tmp_path_factory):
             "excitation": {"kind": "random_steps", "n_steps": 400, "high": "10 kN"},
         }
     )
-    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 7))
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
     path = tmp_path_factory.mktemp("dg") / "datagen.h5"
     artefacts.write(path, "datagen", out, {})
     return artefacts.read(path, "datagen")
@@ -43,7 +44,11 @@ class FakeOrthogonal:
 
 def ctx(record, **inputs):
     return StageContext(
-        "identify", Bench(), ControllerConfig(), 1, inputs={"datagen": record, **inputs}
+        "identify",
+        Bench(),
+        ControllerConfig(**PAPER_GAINS),
+        1,
+        inputs={"datagen": record, **inputs},
     )
 
 
@@ -55,7 +60,7 @@ def params(**kw):
 
 @pytest.fixture(scope="module")
 def result(record):
-    return identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+    return identify.STAGE.execute(params(parameters=["K_q", "omega_r"]), ctx(record))
 
 
 def test_nonlinear_plant_validation_fit(result):
@@ -104,7 +109,7 @@ def test_closed_loop_fit_reported_beside(result):
 
 
 def test_reproducible(record, result):
-    again = identify.run(params(parameters=["K_q", "omega_r"]), ctx(record))
+    again = identify.STAGE.execute(params(parameters=["K_q", "omega_r"]), ctx(record))
     assert again.results == result.results
     for k, d in result.datasets.items():
         np.testing.assert_array_equal(d.data, again.datasets[k].data)
@@ -118,7 +123,7 @@ def test_residual_analysis_reported(result):
 
 def test_pure_gain_valve_is_eq13(record):
     """valve_time_constant 0 with the default plain TF (2/4) used to crash in zip()."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], valve_time_constant="0 s", closed_loop_fit=False),
         ctx(record),
     )
@@ -133,7 +138,7 @@ def test_pure_gain_valve_is_eq13(record):
 
 
 def test_manifest_parameters_win_over_orthogonal(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q"], plain_tf=None),
         ctx(record, orthogonal=FakeOrthogonal(["omega_h", "xi_h"])),
     )
@@ -141,7 +146,7 @@ def test_manifest_parameters_win_over_orthogonal(record):
 
 
 def test_orthogonal_selection_confounded_gain_dropped(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "K_q", "K_ce"]))
     )
     assert out.results["free"] == ["omega_r", "K_q"]
@@ -151,13 +156,13 @@ def test_orthogonal_selection_confounded_gain_dropped(record):
 
 def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
     """omega_h, xi_h leave the static gain at nominal: K_q (gain_parameter) is freed too."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None), ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"]))
     )
     assert out.results["free"] == ["omega_r", "xi_h", "K_q"]
     assert any("K_q is freed" in w for w in out.results["warnings"])
     # a selection without the slow pole gets it as well (it sets the gain with K_q)
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None, confounded="warn"),
         ctx(record, orthogonal=FakeOrthogonal(["xi_h"])),
     )
@@ -171,7 +176,7 @@ def test_orthogonal_selection_without_a_gain_parameter_gets_one(record):
 def test_static_gain_check_not_evaluable_without_a_gain_parameter(record):
     """No free parameter moves the gain: the check is not listed (it would pass trivially at
     the nominal gain) and the results, summary say why."""
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(plain_tf=None, gain_parameter=None, confounded="warn"),
         ctx(record, orthogonal=FakeOrthogonal(["omega_r", "xi_h"])),
     )
@@ -189,7 +194,7 @@ def test_static_gain_check_not_evaluable_without_a_gain_parameter(record):
 
 def test_no_parameters_is_an_error(record):
     with pytest.raises(InputError, match="no parameters to identify"):
-        identify.run(params(), ctx(record))
+        identify.STAGE.execute(params(), ctx(record))
     with pytest.raises(ValueError, match="at most one"):
         params(parameters=["K_q", "K_sv"])
     with pytest.raises(ValueError, match="unknown parameter"):
@@ -197,7 +202,7 @@ def test_no_parameters_is_an_error(record):
 
 
 def test_non_convergence_reported_not_success(record):
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None), ctx(record)
     )
     r = out.results
@@ -205,7 +210,7 @@ def test_non_convergence_reported_not_success(record):
     assert r["model_source"] == "svf_ls"
     assert any("did not converge" in w for w in r["warnings"])
     with pytest.raises(StageError, match="did not converge"):
-        identify.run(
+        identify.STAGE.execute(
             params(
                 parameters=["K_q", "omega_r"], max_nfev=1, plain_tf=None, require_convergence=True
             ),
@@ -219,14 +224,14 @@ IMPORT = {
 
 
 def _files(folder):
-    return sources.imported_files(datagen, datagen.Params.model_validate(IMPORT), folder)
+    return sources.imported_files(datagen.Params.model_validate(IMPORT), folder)
 
 
 def test_imported_linear_record_recovers_its_parameters():
     """End to end: import the linear-model fixture (omega_r = 2 rad/s), identify it."""
     dg = datagen.run(
         datagen.Params.model_validate(IMPORT),
-        StageContext("datagen", Bench(), ControllerConfig(), 1, files=_files(DATA)),
+        StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1, files=_files(DATA)),
     )
 
     class Art:
@@ -237,7 +242,7 @@ def test_imported_linear_record_recovers_its_parameters():
 
     true = json.loads((DATA / "recording.json").read_text())  # the generating model
     fixed = {k: v for k, v in true.items() if k not in ("K_q", "omega_r")}
-    out = identify.run(
+    out = identify.STAGE.execute(
         params(parameters=["K_q", "omega_r"], plain_tf=None, fixed=fixed, valve_time_constant=0.0),
         ctx(Art()),
     )  # generated without lag
@@ -273,7 +278,7 @@ def _short_open_loop_record():
             },
         }
     )
-    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(), 1))
+    dg = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 1))
 
     class Art:
         data = {k: v.data for k, v in dg.datasets.items()}
@@ -285,7 +290,7 @@ def _short_open_loop_record():
 
 
 def _identify_short(**keys):
-    return identify.run(
+    return identify.STAGE.execute(
         params(
             parameters=["K_q", "omega_r"],
             plain_tf=None,
@@ -356,7 +361,15 @@ def test_audit_against_the_linearisation(result):
     assert a["record"]["record_needed"] > 10 * a["record"]["estimation_window"]
     assert a["errors"]["max_magnitude_error_db"] >= a["errors"]["rms_magnitude_error_db"] > 0
     names = [c["name"] for c in r["checks"]]
-    assert names == ["validation_fit", "relative_std_error", "dc_gain_factor", "crossover_in_band"]
+    assert names == [
+        "validation_fit",
+        "relative_std_error",
+        "dc_gain_factor",
+        "crossover_in_band",
+        "residual_whiteness",
+        "input_residual_independence",
+        "closed_loop_gain_bias",
+    ]
     by = {c["name"]: c for c in r["checks"]}
     # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so
     assert not by["dc_gain_factor"]["passed"] and by["dc_gain_factor"]["value"] > 1.5
@@ -365,6 +378,11 @@ def test_audit_against_the_linearisation(result):
     # the manifest's loop crosses over above the 314 rad/s Nyquist frequency of 10 ms data
     assert by["crossover_in_band"]["value"] > np.pi / 0.01 and not by["crossover_in_band"]["passed"]
     assert set(r["checks_failed"]) >= {"dc_gain_factor", "crossover_in_band"}
+    # a closed-loop record identified directly: the static gain's bias is a failed check
+    assert (
+        not by["closed_loop_gain_bias"]["passed"]
+        and "open-loop record" in (by["closed_loop_gain_bias"]["message"])
+    )
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     d = result.datasets
     assert d["audit/model/magnitude_low"].data.shape == d["audit/omega"].data.shape
@@ -404,3 +422,16 @@ def test_run_all_writes_the_model(cli, write_manifest):
     art = artefacts.read(path.parent / "out" / "identify.h5", "identify")
     assert art["model/num"].size == 3 and art["model/den"].size == 5  # Eq. 13 x valve lag
     assert (path.parent / "out" / "figures" / "identify").is_dir()
+
+
+def test_an_estimation_window_too_short_is_a_design_failure_not_a_crash(tmp_path):
+    """Issue 25, item 4: 35 samples at 0.198 s ended in 'window too short for SVF'."""
+    p = datagen.Params.model_validate({"duration": "6.93 s", "sample_time": "198 ms"})
+    out = datagen.run(p, StageContext("datagen", Bench(), ControllerConfig(**PAPER_GAINS), 7))
+    assert "record_has_enough_samples" in out.results["checks_failed"]
+    artefacts.write(tmp_path / "datagen.h5", "datagen", out, {})
+    short = artefacts.read(tmp_path / "datagen.h5", "datagen")
+    with pytest.raises(
+        InputError, match=r"estimation window holds \d+ samples at 0.198 s, fewer than the 100"
+    ):
+        identify.run(identify.Params(parameters=["K_q"]), ctx(short))

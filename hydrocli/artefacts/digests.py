@@ -9,8 +9,6 @@ from typing import Any
 
 import numpy as np
 
-from hydrocli import state
-
 __all__ = [
     "canonical_json",
     "json_default",
@@ -38,23 +36,7 @@ def canonical_json(obj: Any) -> str:
 
 
 def json_default(o: Any) -> Any:
-    """``json.dumps``'s ``default``: numpy scalars and arrays as Python values, paths as text.
-
-    Parameters
-    ----------
-    o : object
-        What ``json`` cannot serialise itself.
-
-    Returns
-    -------
-    object
-
-    Raises
-    ------
-    TypeError
-        For anything else.
-    """
-
+    """numpy values as plain JSON values, paths as text (``json.dumps(default=...)``)."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):
@@ -82,8 +64,6 @@ def params_hash(params: Any) -> str:
 def digest(path: Path) -> str:
     """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
 
-    A file unchanged since it was last hashed is not read again (:mod:`hydrocli.state`).
-
     Parameters
     ----------
     path : pathlib.Path
@@ -94,13 +74,8 @@ def digest(path: Path) -> str:
     str
         Hex digest.
     """
-    sig = state.signature(path)
-    known = state.lookup(path, "sha256")  # the file is unchanged since it was hashed
-    if isinstance(known, str):
-        return known
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
-    state.record(path, "sha256", h.hexdigest(), sig)
     return h.hexdigest()

@@ -21,7 +21,7 @@ from typing import Any, cast
 import h5py
 import numpy as np
 
-from hydrocli import __version__, state
+from hydrocli import __version__
 from hydrocli.artefacts.digests import canonical_json, params_hash
 from hydrocli.artefacts.files import (
     _atomic,
@@ -340,8 +340,7 @@ def read_once() -> Iterator[None]:
     copy of what was read.
 
     For a reader that looks at every artefact several times in a moment (the report: the
-    stages' states, their sections, the paper audit), with the output folder locked.  Unlike
-    :mod:`hydrocli.state` this holds files just written too, for the block only.
+    stages' states, their sections, the paper audit), with the output folder locked.
 
     Yields
     ------
@@ -379,13 +378,12 @@ def read(path: Path, stage: str | None = None) -> Artefact:
     check_regular(path, "artefact", "run the stage that writes it first")
     if not _READ_ONCE:
         return _read(path, stage)
-    sig = state.signature(path)
-    key = (str(path.resolve()), sig or "")
-    known = _READ_ONCE[-1].get(key) if sig else None
+    st = path.stat()
+    key = (str(path.resolve()), f"{st.st_ino}:{st.st_size}:{st.st_mtime_ns}:{st.st_ctime_ns}")
+    known = _READ_ONCE[-1].get(key)
     if known is None:
         known = _read(path, None)
-        if sig:
-            _READ_ONCE[-1][key] = known
+        _READ_ONCE[-1][key] = known
     if stage is not None and known.stage != stage:
         return _read(path, stage)  # the error it raises
     art = copy.deepcopy(known)
@@ -431,9 +429,6 @@ def _read(path: Path, stage: str | None) -> Artefact:
 def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
     """An artefact's provenance, verified as by :func:`read`.
 
-    A file unchanged since it was last read and verified is not opened again
-    (:mod:`hydrocli.state`): the up-to-date check of ``status`` and a no-op ``run-all``.
-
     Parameters
     ----------
     path : pathlib.Path
@@ -451,13 +446,7 @@ def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
     ArtefactError
         As :func:`read`.
     """
-    sig = state.signature(path)
-    known = state.lookup(path, "provenance")
-    if isinstance(known, dict) and (stage is None or known.get("stage") == stage):
-        return cast(dict[str, Any], known["provenance"])
-    art = read(path, stage)
-    state.record(path, "provenance", {"stage": art.stage, "provenance": art.provenance}, sig)
-    return art.provenance
+    return read(path, stage).provenance
 
 
 #: Root attributes every artefact carries, and their type once decoded.

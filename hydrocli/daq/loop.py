@@ -18,32 +18,30 @@ from __future__ import annotations
 import collections
 import contextlib
 import math
-import queue
 import signal
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 
 from hydrocli.control import kernels
 from hydrocli.control.closed_loop import _has_kernel
-from hydrocli.daq.target import DAQFault, Reading, Target
-from hydrocli.errors import DAQError, EnvironmentFailure, HydroError, Interrupted
+from hydrocli.control.pid import DiscreteController
+from hydrocli.daq.messages import FLAG_HELD, FLAG_SAFE
+from hydrocli.daq.recording import NullSink
+from hydrocli.daq.target import DAQFault, Reading, StreamStalled
+from hydrocli.errors import DAQError, EnvironmentFailure, HydroError, InterlockTrip, Interrupted
+from hydrocli.outputs import RecordingSink, Target
 
 __all__ = [
-    "ForceController",
-    "Sink",
-    "NullSink",
-    "BackgroundSink",
     "Interlocks",
     "LoopResult",
     "stop_on_signals",
     "run_loop",
-    "timing_stats",
-    "device_clock_stats",
+    "samples_kept",
 ]
 
 #: Recorded columns: name -> (dtype, units, description).
@@ -69,178 +67,6 @@ COLUMNS: dict[str, tuple[str, str, str]] = {
 HOST_TIMING = ("period", "latency")
 
 
-class ForceController(Protocol):
-    """What :func:`run_loop` needs from a controller (PID, BPPID)."""
-
-    def update(self, r: float, y: float) -> float:
-        """One sample: reference and measurement [V] -> controller output [V].
-
-        Parameters
-        ----------
-        r : float
-            Reference [V] (sensor volts).
-        y : float
-            Measured output [V].
-
-        Returns
-        -------
-        float
-            Valve command [V].
-        """
-        ...
-
-    @property
-    def gains(self) -> tuple[float, float, float]:
-        """The per-sample gains (kp, ki, kd) in use."""
-        ...
-
-
-class Sink(Protocol):
-    """Where recorded rows go as they are made (an incremental file, or nothing)."""
-
-    where: str
-
-    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-        """
-        ...
-
-    def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
-        ...
-
-
-class NullSink:
-    """Keeps nothing (the rows are still returned by :func:`run_loop`)."""
-
-    where = "memory"
-
-    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-        """
-        pass
-
-    def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
-        self.status, self.reason = status, reason
-
-
-class BackgroundSink:
-    """Runs another sink's appends on a worker thread, in order, so that disk I/O (an HDF5
-    append and flush takes milliseconds, with tails of tens) never delays the loop.
-
-    :meth:`close` first drains the queue, so every row handed over is in the file before the
-    run's outcome is recorded.  A write error is raised (as DAQError) at the next append.
-
-    Parameters
-    ----------
-    sink : Sink
-        The sink that does the writing (e.g. a :class:`~hydrocli.artefacts.Recording`).
-    """
-
-    def __init__(self, sink: Sink):
-        self.sink, self.where = sink, sink.where
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._error: BaseException | None = None
-        self._thread = threading.Thread(target=self._work, name="hydrocli-recorder", daemon=True)
-        self._thread.start()
-
-    def _work(self) -> None:
-        while (item := self._queue.get()) is not None:
-            if self._error is None:
-                try:
-                    self.sink.append(*item)
-                except BaseException as exc:  # reported to the loop at its next append
-                    self._error = exc
-
-    def _check(self) -> None:
-        if isinstance(self._error, EnvironmentFailure):  # a full disk: exit 6, not a DAQ fault
-            raise EnvironmentFailure(self._error.message)
-        if self._error is not None:
-            raise DAQError(f"recording to {self.where} failed: {self._error}")
-
-    def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-
-        Raises
-        ------
-        hydrocli.errors.DAQError
-            If an earlier append failed on the worker thread.
-        """
-        self._check()
-        self._queue.put((group, block, units))
-
-    def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
-        if self._thread.is_alive():
-            self._queue.put(None)
-            _join_through_interrupts(self._thread)
-        self.sink.close(status, reason)
-        if status != "aborted":
-            self._check()
-
-
-def _join_through_interrupts(thread: threading.Thread) -> None:
-    """Join the recorder even through a Ctrl-C: the HDF5 file must not be closed (nor the
-    interpreter shut down) while the recorder is mid-append, which can hang or crash."""
-    while thread.is_alive():
-        try:
-            thread.join()
-        except KeyboardInterrupt:
-            continue
-
-
 @dataclass(frozen=True)
 class Interlocks:
     """Host-side safety limits (the device gets the same limits in CONFIGURE).
@@ -263,6 +89,11 @@ class Interlocks:
     clock_window : the window of that check [s] (default twice ``sample_timeout``: a device
         that stalls longer is a stalled stream anyway)
     fault_tail : after a device FAULT, how long the host keeps recording the stream [s]
+    max_late_fraction : host-run: most commands that may arrive after the next tick, as a
+        fraction of the samples so far (checked from ``late_after`` samples on)
+    late_after : samples before the late-command bound applies
+    latched_samples : host-run: consecutive samples with no command applied and the valve at
+        0 V that mean the device has latched its safe state (its FAULT report lost)
     """
 
     force_limit: float
@@ -276,6 +107,9 @@ class Interlocks:
     clock_tolerance: float = 0.5
     clock_window: float | None = None
     fault_tail: float = 0.05
+    max_late_fraction: float = 0.5
+    late_after: int = 50
+    latched_samples: int = 5
 
     @property
     def clock_span(self) -> float:
@@ -302,6 +136,16 @@ class Interlocks:
         str or None
         """
         return self._plausible(s) or self._limits(s) or self._stuck(s, r, stuck)
+
+    def tripped(self, s: Reading) -> bool:
+        """Whether :meth:`check` stops ``s`` for a limit (an interlock trip), not a sensor.
+
+        Parameters
+        ----------
+        s : hydrocli.daq.target.Reading
+            The sample.
+        """
+        return self._plausible(s) is None and self._limits(s) is not None
 
     def _plausible(self, s: Reading) -> str | None:
         named = (("force", s.force), ("p1", s.p1), ("p2", s.p2), ("p_s", s.p_s))
@@ -406,7 +250,7 @@ class _Rows:
     """Preallocated rows (one float64 row per sample: one assignment, not one per column),
     appended to the sink every ``block`` rows as typed columns."""
 
-    def __init__(self, n: int, names: tuple[str, ...], sink: Sink, group: str, block: int):
+    def __init__(self, n: int, names: tuple[str, ...], sink: RecordingSink, group: str, block: int):
         self.names = names
         self.buf = np.zeros((n, len(names)))
         self.units = {c: COLUMNS[c][1] for c in names}
@@ -443,12 +287,12 @@ class _Rows:
 
 def run_loop(
     target: Target,
-    controller: ForceController | None,
+    controller: DiscreteController | None,
     command: np.ndarray,
     *,
     K_fF: float,
     interlocks: Interlocks,
-    sink: Sink | None = None,
+    sink: RecordingSink | None = None,
     group: str = "run",
     host_timing: bool = True,
     block: int = 200,
@@ -464,7 +308,7 @@ def run_loop(
     ----------
     target : Target
         Configured and started; this function writes valve commands and reads samples only.
-    controller : ForceController or None
+    controller : DiscreteController or None
         ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``; None when the
         device runs the loop (``device_run``).
     command : ndarray
@@ -472,7 +316,7 @@ def run_loop(
     K_fF : float
         Sensor gain [V/N]: the controller works in sensor volts, as in the paper.
     interlocks : Interlocks
-    sink : Sink, optional
+    sink : RecordingSink, optional
         Receives rows every ``block`` samples (and the rest on abort).
     group : str
         Name of this run in the sink (the controller's name).
@@ -523,6 +367,7 @@ def run_loop(
         rate or (cfg.rate if cfg is not None else None),
         device_run,
         heartbeat,
+        host_timing,
     )
     compiled = (
         not host_timing
@@ -546,11 +391,33 @@ def run_loop(
             rows.flush()
             reason, err = _reason(exc, flag)
             sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
-            raise err(
-                f"{group}: {reason}; safe state: {safe}; {rows.n} samples saved in {sink.where}"
-            ) from None
+            kept = samples_kept(rows.n, sink.where)
+            stopped = err(f"{group}: {reason}; safe state: {safe}; {kept}")
+            stopped.safe_state = safe  # the bench is safe and the recording closed
+            raise stopped from None
     rows.flush()
     return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
+
+
+def samples_kept(n: int, where: str) -> str:
+    """Where a run's samples went, as the error that ends it says.
+
+    Parameters
+    ----------
+    n : int
+        Samples recorded.
+    where : str
+        The sink's ``where`` (a file, or ``memory``).
+
+    Returns
+    -------
+    str
+    """
+    if n == 0:
+        return "no samples recorded"
+    if where == "memory":
+        return f"{n} samples kept in memory (no recording file)"
+    return f"{n} samples saved in {where}"
 
 
 def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]:
@@ -558,6 +425,8 @@ def _reason(exc: BaseException, flag: _StopFlag) -> tuple[str, type[HydroError]]
         return f"interrupted by {flag.reason or 'SIGINT'}", Interrupted
     if isinstance(exc, EnvironmentFailure):  # the recording's disk is full: exit 6
         return exc.message, EnvironmentFailure
+    if isinstance(exc, InterlockTrip):
+        return exc.message, InterlockTrip
     if isinstance(exc, HydroError):
         return exc.message, DAQError
     return f"internal error {type(exc).__name__}: {exc}", DAQError
@@ -573,7 +442,7 @@ class _Run:
     def __init__(
         self,
         target: Target,
-        controller: ForceController | None,
+        controller: DiscreteController | None,
         command: np.ndarray,
         K_fF: float,
         lock: Interlocks,
@@ -583,6 +452,7 @@ class _Run:
         rate: float | None,
         device_run: bool,
         heartbeat: float,
+        host_clock: bool = False,
     ):
         self.target, self.controller, self.command, self.K_fF = target, controller, command, K_fF
         self.lock, self.rows, self.clock, self.on_block = lock, rows, clock, on_block
@@ -595,7 +465,9 @@ class _Run:
         # the clock check's window: (seq, lag behind seq / rate [s], stamp), lags increasing
         self.lags: collections.deque[tuple[int, float, float]] = collections.deque()
         self.first_seq: int | None = None
-        self.first_t = 0.0
+        self.first_t = self.first_rx = 0.0
+        self.idle = self.late = 0
+        self.host_clock = host_clock
 
     @property
     def expected(self) -> int:
@@ -606,8 +478,7 @@ class _Run:
         while self.last_seq < n - 1:
             if flag.reason:
                 raise _Signalled(flag.reason)
-            self._beat()
-            s = self.target.read(self.lock.sample_timeout)
+            s = self._read()
             self.step(s, self.clock())
 
     def _beat(self) -> None:
@@ -616,6 +487,22 @@ class _Run:
             if now - self.t_beat >= self.heartbeat:
                 self.target.heartbeat()  # type: ignore[attr-defined]
                 self.t_beat = now
+
+    def _read(self) -> Reading:
+        """The next sample within ``sample_timeout``; in device-run the wait is cut into
+        heartbeat periods, so the device's supervisor hears from the host while it waits."""
+        timeout = self.lock.sample_timeout
+        if not self.device_run:
+            return self.target.read(timeout)
+        deadline = time.monotonic() + timeout
+        while True:
+            self._beat()
+            left = deadline - time.monotonic()
+            try:
+                return self.target.read(max(0.0, min(self.heartbeat, left)))
+            except StreamStalled:
+                if left <= self.heartbeat:
+                    raise StreamStalled(timeout) from None
 
     def step(self, s: Reading, t_rx: float) -> None:
         """Check one reading, answer it (host-run), record it; raise to end the run."""
@@ -627,7 +514,8 @@ class _Run:
         lock = self.lock
         same = s.force == self.last_force and abs(r - s.force) > lock.stuck_error
         self.stuck = self.stuck + 1 if same else 0
-        reason = lock.check(s, r, self.stuck) or self._check_clock(s)
+        stop = lock.check(s, r, self.stuck)
+        reason = stop or self._check_device(s) or self._check_clock(s, t_rx) or self._check_late(s)
         u = 0.0
         if self.device_run:
             u = s.valve
@@ -641,10 +529,60 @@ class _Run:
         t_tx = self.clock()
         self._record(s, r, u, t_rx, t_tx)
         if reason:
-            raise DAQError(reason)
+            raise (InterlockTrip if stop and lock.tripped(s) else DAQError)(reason)
         self.last_seq, self.last_force, self.t_prev = s.seq, s.force, t_rx
         if self.on_block and self.rows.n % self.rows.block == 0:
             self.on_block(self.rows.block)
+
+    def _check_device(self, s: Reading) -> str | None:
+        """What the device says it did, against what the host asked: device-run, its latched
+        and held flags and its setpoint against the download; host-run, a stream of samples
+        with no command applied at 0 V (a latched device whose FAULT report was lost)."""
+        # the FAULT frame follows the tripping sample at once (read() raises it): only a
+        # latched stream without one is this check's
+        if self.device_run:
+            latched = bool(s.flags & FLAG_SAFE)
+        else:
+            latched = s.seq > 0 and s.cmd_seq < 0 and s.valve == 0.0
+        self.idle = self.idle + 1 if latched else 0
+        if self.idle >= self.lock.latched_samples:
+            what = "flag latched" if self.device_run else "no valve command applied, 0 V"
+            return (
+                f"DAQ latched its safe state: {self.idle} samples to {s.seq} with {what}, "
+                "and no FAULT report received"
+            )
+        if not self.device_run:
+            return None
+        n = len(self.command)
+        if s.flags & FLAG_HELD and s.seq < n:
+            return (
+                f"DAQ setpoint table ran out at tick {s.seq} of a {n}-tick profile (flag "
+                "held): the device kept fewer setpoints than were downloaded"
+            )
+        sent = float(self.command[min(s.seq, n - 1)])
+        want = float(np.float32(sent))  # float32 on the wire
+        if math.isfinite(s.setpoint) and s.setpoint not in (sent, want):
+            return (
+                f"DAQ setpoint at tick {s.seq} is {s.setpoint:g} N, {want:g} N was "
+                "downloaded (the device's table differs from the profile)"
+            )
+        return None
+
+    def _check_late(self, s: Reading) -> str | None:
+        """Host-run: too many commands arrived after the next tick (the host cannot keep up,
+        so the loop runs on stale commands)."""
+        if self.device_run:
+            return None
+        answered = s.seq > 0 and s.seq - 1 == self.last_seq  # a lost sample got no answer
+        self.late += answered and s.cmd_seq != s.seq - 1
+        got = s.seq + 1
+        if got >= self.lock.late_after and self.late > self.lock.max_late_fraction * got:
+            return (
+                f"host-run: {self.late} of {got} commands late ({100 * self.late / got:.0f} %, "
+                f"more than {100 * self.lock.max_late_fraction:g} %): the host cannot keep up "
+                "at this rate; use loop: device or a lower rate"
+            )
+        return None
 
     def _gains(self, s: Reading) -> tuple[float, float, float]:
         if self.device_run:
@@ -685,13 +623,15 @@ class _Run:
                 f"{100 * lock.max_lost_fraction:g} %; link errors: {_errors(self.target)})"
             )
 
-    def _check_clock(self, s: Reading) -> str | None:
+    def _check_clock(self, s: Reading, t_rx: float) -> str | None:
         """The device does not keep its rate: a stamp earlier than ``seq / rate`` (fast), or
-        every stamp over the clock window later (slow).  A late stamp alone is jitter."""
+        every stamp over the clock window later (slow).  A late stamp alone is jitter.  Its
+        stamps may also lie (a slow crystal times both its ticks and its stamps): the host's
+        own clock then sees fewer samples than the rate gives, by more than the window."""
         if not self.rate:
             return None
         if self.first_seq is None:
-            self.first_seq, self.first_t = s.seq, s.t
+            self.first_seq, self.first_t, self.first_rx = s.seq, s.t, t_rx
         nominal = s.seq / self.rate
         wrap = 2**32 * 1e-6
         lag = (s.t - nominal + wrap / 2) % wrap - wrap / 2  # u32 microseconds wrap (71 min)
@@ -710,7 +650,21 @@ class _Run:
             return self._clock_fault(
                 s, seq0, t0, lag0, f"late, as every stamp for {window} samples"
             )
-        return None
+        return self._check_host_clock(s, t_rx)
+
+    def _check_host_clock(self, s: Reading, t_rx: float) -> str | None:
+        """Stamps that claim the rate while the host's clock sees fewer samples than it gives,
+        by more than the clock window's worth (a slow crystal times ticks and stamps alike)."""
+        assert self.rate and self.first_seq is not None
+        behind = (t_rx - self.first_rx) * self.rate - (s.seq - self.first_seq)
+        if not self.host_clock or behind <= self.lock.clock_span * self.rate:
+            return None
+        got, span = s.seq - self.first_seq, t_rx - self.first_rx
+        return (
+            f"device clock: {got} samples in {span:.3f} s of the host's clock (its stamps say "
+            f"{(s.t - self.first_t):.3f} s): the device runs at {got / span:.4g} Hz, "
+            f"configured {self.rate:g} Hz"
+        )
 
     def _clock_fault(self, s: Reading, seq: int, t: float, lag: float, how: str) -> str:
         """The fault message, with the rate the stamps show since the first sample."""
@@ -775,103 +729,26 @@ def _compiled_samples(
             block = target.run_compiled(packed, command, K_fF, limits, loop_state, count)
             rows.add_rows(block)
             if len(block) < count:  # the last row tripped: the same message as _Run.step
-                raise DAQError(_trip_reason(lock, block[-1], int(loop_state[1])))
+                raise _trip(lock, block[-1], int(loop_state[1]))
             if on_block and rows.n % rows.block == 0:
                 on_block(rows.block)
     finally:
         kernels.unpack(controller, *packed[1:])
 
 
-def _trip_reason(lock: Interlocks, row: np.ndarray, stuck: int) -> str:
+def _trip(lock: Interlocks, row: np.ndarray, stuck: int) -> DAQError:
+    """Why the compiled loop stopped at ``row``: the same error as :meth:`_Run.step`'s."""
     c = {name: row[j] for j, name in enumerate(COLUMNS) if j < len(row)}
     s = Reading(
         int(c["seq"]), c["t"], c["force"], c["p1"], c["p2"], c["p_s"], int(c["cmd_seq"]),
         c["valve_applied"],
     )  # fmt: skip
-    return lock.check(s, c["command"], stuck) or "interlock"
+    reason = lock.check(s, c["command"], stuck)
+    if reason is None or lock.tripped(s):
+        return InterlockTrip(reason or "interlock")
+    return DAQError(reason)
 
 
 def _errors(target: Target) -> str:
     errs = {k: v for k, v in target.link_errors.items() if v}
     return ", ".join(f"{k} {v}" for k, v in errs.items()) or "none"
-
-
-# --------------------------------------------------------------------------- statistics
-def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
-    """Loop-timing statistics of one run (host period/latency percentiles, overruns).
-
-    Parameters
-    ----------
-    data : dict of str to numpy.ndarray
-        The run's columns (``seq``, ``overrun`` and, with host timing, ``period``, ``latency``).
-    nominal : float
-        Nominal sample period [s].
-
-    Returns
-    -------
-    dict
-        ``samples``, ``rate`` [Hz], ``overruns`` and, with host timing, period and latency
-        percentiles [s], ``host_rate``, the sample rate measured by the host's clock [Hz], and
-        the device clock's period from its timestamps (:func:`device_clock_stats`).
-    """
-    out: dict[str, Any] = {
-        "samples": int(data["seq"].size),
-        "rate": 1.0 / nominal,
-        "overruns": int(data["overrun"].sum()),
-    }
-    if "period" in data and data["period"].size > 2:
-        period = data["period"][1:]
-        lat = data["latency"]
-        jitter = np.abs(period - nominal)
-        out.update(
-            period_p50=float(np.percentile(period, 50)),
-            period_p99=float(np.percentile(period, 99)),
-            period_max=float(period.max()),
-            jitter_p50=float(np.percentile(jitter, 50)),
-            jitter_p99=float(np.percentile(jitter, 99)),
-            jitter_max=float(jitter.max()),
-            latency_p50=float(np.percentile(lat, 50)),
-            latency_p99=float(np.percentile(lat, 99)),
-            latency_max=float(lat.max()),
-            # samples per second of host time: a device off its rate shows here even when its
-            # timestamps claim the configured rate (host stalls only delay, they average out)
-            host_rate=float((data["seq"][-1] - data["seq"][0]) / period.sum()),
-        )
-        out.update(device_clock_stats(data["t"], data["seq"], nominal))
-    return out
-
-
-def device_clock_stats(t: np.ndarray, seq: np.ndarray, nominal: float) -> dict[str, float]:
-    """The device clock's period and jitter, from its own timestamps.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Device timestamps [s] (u32 microseconds on the wire: wraps after 71.6 min).
-    seq : numpy.ndarray
-        Their sample numbers (lost samples leave gaps; only consecutive pairs are periods).
-    nominal : float
-        Configured period [s].
-
-    Returns
-    -------
-    dict
-        ``device_period_mean`` (first to last stamp), ``device_period_p50``,
-        ``device_period_max`` [s] and ``device_jitter_p99``, ``device_jitter_max`` [s]
-        (``|period - nominal|``); empty with fewer than two consecutive samples.
-    """
-    wrap = 2**32 * 1e-6
-    dt = np.diff(np.asarray(t, dtype=float))
-    dt = np.where(dt < -wrap / 2, dt + wrap, dt)
-    dseq = np.diff(np.asarray(seq, dtype=np.int64))
-    period = dt[dseq == 1]
-    if period.size == 0:
-        return {}
-    jitter = np.abs(period - nominal)
-    return {
-        "device_period_mean": float(dt.sum() / dseq.sum()),
-        "device_period_p50": float(np.percentile(period, 50)),
-        "device_period_max": float(period.max()),
-        "device_jitter_p99": float(np.percentile(jitter, 99)),
-        "device_jitter_max": float(jitter.max()),
-    }

@@ -6,9 +6,28 @@ from typing import Annotated, Any, Literal
 
 from pydantic import Discriminator, Field, Tag, model_validator
 
-from hydrocli.ident import NYQUIST_FACTOR, RECORD_FACTOR
+from hydrocli.ident import MIN_RECORD_SAMPLES, NYQUIST_FACTOR, RECORD_FACTOR, RESONANCE_FACTOR
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Frequency, Pressure, Quantity, to_si
+
+__all__ = [
+    "Level",
+    "REQUIRES",
+    "SAMPLE_PERIOD_MIN",
+    "SAMPLE_PERIOD_MAX",
+    "SAMPLE_PERIOD_RAW_MIN",
+    "RandomSteps",
+    "Prbs",
+    "Gbn",
+    "Chirp",
+    "Multisine",
+    "Excitation",
+    "Adc",
+    "ImportUnits",
+    "ImportSpec",
+    "Checks",
+    "Params",
+]
 
 Level = float | str  # unit depends on the configuration: N (closed loop) or V (open loop)
 
@@ -173,6 +192,12 @@ class ImportSpec(Strict):
     input: str = Field("u", description="plant-input column (controller output / valve command)")
     force: str = Field("force", description="measured-force column")
     command: str | None = Field(None, description="force-command column (optional)")
+    configuration: Literal["closed_loop", "open_loop"] | None = Field(
+        None,
+        description="how the recording was taken: closed_loop (the controller drove the "
+        "valve), open_loop (the valve command was the excitation), or null (a command column "
+        "means closed loop; else identify tests the data for feedback)",
+    )
     units: ImportUnits = Field(defaults(ImportUnits), description="units of the columns")
     resample: Duration | None = Field(
         None,
@@ -212,6 +237,18 @@ class Checks(Strict):
         "phase that sets the margins (the hold's half-sample delay is < 18 deg there) inside "
         "the data",
     )
+    min_resonance_factor: float = Field(
+        RESONANCE_FACTOR,
+        gt=0.0,
+        description="the record's Nyquist frequency over the hydraulic resonance of the "
+        "bench's linearisation: a force loop's gain margin sits near it, so it must lie inside "
+        "the data",
+    )
+    min_samples: int = Field(
+        MIN_RECORD_SAMPLES,
+        ge=10,
+        description="fewest samples in the record (its estimation half feeds the estimators)",
+    )
 
 
 class Params(StageConfig):
@@ -250,6 +287,10 @@ class Params(StageConfig):
     checks: Checks = Field(defaults(Checks), description="thresholds of the stage's checks")
 
     model_config = {**StageConfig.model_config, "populate_by_name": True}
+
+    def external_files(self) -> list[str]:
+        """The imported recording's path, or none when the record is simulated."""
+        return [self.import_.file] if self.import_ is not None else []
 
     @model_validator(mode="after")
     def _consistent(self) -> Params:

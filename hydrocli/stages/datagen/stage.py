@@ -56,7 +56,7 @@ from hydrocli.stages.datagen.params import (
 )
 from hydrocli.stages.datagen.results import RESULT_KEYS
 from hydrocli.stages.datagen.summary import summary_markdown
-from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.physics import pid_settings, plant_params, record_controller
 from hydrocli.units import to_si
 
 __all__ = [
@@ -70,32 +70,12 @@ __all__ = [
     "ImportUnits",
     "ImportSpec",
     "Params",
-    "external_files",
     "run",
     "decimation",
     "figures",
     "summary_markdown",
     "Checks",
 ]
-
-
-def external_files(params: Params) -> list[str]:
-    """Files outside the output folder this stage reads (relative to the manifest's folder).
-
-    A runner should add their digests to the up-to-date check, so that editing the recording
-    reruns the stage (``results["sha256"]`` records the digest of the file that was used).
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-
-    Returns
-    -------
-    list of str
-        The imported recording's path, or an empty list when the record is simulated.
-    """
-    return [params.import_.file] if params.import_ is not None else []
 
 
 # --------------------------------------------------------------------------- run
@@ -249,7 +229,9 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
         if k > 1
         else "controller output held over the interval",
     }
-    return StageOutput(_datasets(rec), _summary(rec, params.sample_time, how))
+    return record_controller(
+        StageOutput(_datasets(rec), _summary(rec, params.sample_time, how)), ctx
+    )
 
 
 def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
@@ -290,8 +272,13 @@ def _imported(spec: ImportSpec, ctx: StageContext) -> StageOutput:
     rec = {"t": t, "u": u, "y": y}
     if cmd is not None:
         rec["command"] = cmd
+    declared = spec.configuration or ("closed_loop" if cmd is not None else None)
     how = {
         "source": "imported",
+        "configuration": declared,
+        "configuration_source": "declared"
+        if spec.configuration
+        else ("the command column" if cmd is not None else "not declared"),
         "file": spec.file,
         "sha256": recording.sha256,
         "columns": {
@@ -433,5 +420,4 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
-    external_files=external_files,
 )

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "criterion": _K("", "error measure fitted: iae, late_mean_abs or peak"),
     "degree": _K("", "polynomial degree whose minimum is the optimal pressure"),
@@ -40,4 +42,12 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
+    "unstable_pressures": _K(
+        "Pa", "swept pressures with an unstable loop at some force: left out of fit and choice"
+    ),
 }
