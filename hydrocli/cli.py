@@ -138,7 +138,12 @@ def _echo(text: str) -> None:
     typer.echo(_printable(text))
 
 
+#: The error lines printed so far (an interrupt that typer turned into exit 130 printed none).
+_SAID: list[str] = []
+
+
 def _err(msg: str) -> None:
+    _SAID.append(msg)
     typer.echo(f"hydrocli: error: {_printable(msg)}", err=True)
 
 
@@ -1145,6 +1150,7 @@ def main() -> None:
         code = EXIT_INTERRUPTED
         _err(Interrupted("interrupted").message)
     if code == EXIT_INTERRUPTED or interrupts.requested():
-        interrupts.exit_now(None if code == EXIT_INTERRUPTED else "interrupted")
+        said = code == EXIT_INTERRUPTED and bool(_SAID)  # typer's own 130 says nothing
+        interrupts.exit_now(None if said else "interrupted")
     interrupts.finished()
     raise SystemExit(code)
