@@ -9,6 +9,13 @@ from typing import Any
 
 import numpy as np
 
+__all__ = [
+    "canonical_json",
+    "json_default",
+    "params_hash",
+    "digest",
+]
+
 
 def canonical_json(obj: Any) -> str:
     """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
@@ -29,7 +36,7 @@ def canonical_json(obj: Any) -> str:
 
 
 def json_default(o: Any) -> Any:
-    """numpy scalars and arrays as plain JSON values (``json.dumps(default=...)``)."""
+    """numpy values as plain JSON values, paths as text (``json.dumps(default=...)``)."""
     if isinstance(o, np.generic):
         return o.item()
     if isinstance(o, np.ndarray):

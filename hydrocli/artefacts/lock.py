@@ -16,6 +16,14 @@ from hydrocli.artefacts.files import io_message, write_text
 from hydrocli.artefacts.folders import remove_leftovers
 from hydrocli.errors import EnvironmentFailure, HydroError, LockError
 
+__all__ = [
+    "OutputLock",
+    "lock_owner",
+    "PROC_LOCKS",
+    "local_holders",
+    "clear_lock",
+]
+
 
 class OutputLock:
     """An exclusive lock on an output folder, held by one run at a time.
@@ -63,7 +71,11 @@ class OutputLock:
             raise
         except OSError:
             pass
-        remove_leftovers(self.folder)
+        try:
+            remove_leftovers(self.folder)
+        except BaseException:  # a tree past the walk's bounds: leave the lock as found
+            self.__exit__(None, None, None)
+            raise
         return self
 
     def __exit__(self, *exc: Any) -> None:
