@@ -127,7 +127,7 @@ def test_tiny_sweep_results(tiny):
     assert np.allclose(s, tiny.datasets["error/iae"].data.sum(axis=1))
     chk = r["load_pressure_check"]
     assert chk["p_L_max"] == pytest.approx(9.5e3 / from_bench(Bench()).A_p)
-    assert chk["passed"] == (chk["p_L_max"] <= 2 / 3 * r["optimal_pressure"])
+    assert chk["passed"] == (chk["p_L_max"] <= 2 / 3 * r["operating_pressure"])
 
 
 def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
@@ -267,12 +267,17 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
     }
     assert all("minimum" in m and "trend" in m for m in r["by_measure"].values())
     names = [c["name"] for c in r["checks"]]
-    assert names == [
+    # the paper's criterion is reported beside the recommendation; its checks count only
+    # when it is the rule that passes a pressure on
+    assert names == ["load_pressure_within_2/3_supply", "operating_pressure_inside_swept_range"]
+    paper = ps.run(ps.Params.model_validate({**TINY, "recommend": "paper_fit"}), ctx()).results
+    assert [c["name"] for c in paper["checks"]] == [
         "load_pressure_within_2/3_supply",
         "optimum_bracketed_by_data",
         "fitted_minimum_near_data_minimum",
         "operating_pressure_inside_swept_range",
     ]
+    assert paper["operating_pressure"] == paper["recommendations"]["paper_fit"]["pressure"]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     assert all(c["message"] for c in r["checks"])
 
@@ -300,11 +305,38 @@ def test_operating_pressure_rule():
 
 def test_sweep_passes_on_a_pressure_and_its_relief_setting(tiny):
     r = tiny.results
-    assert r["operating_pressure"] in (r["optimal_pressure"], r["raw_best_pressure"])
+    assert r["recommend"] == "within_best"
+    assert r["operating_pressure"] == r["recommendations"]["within_best"]["pressure"]
+    assert r["operating_pressure"] == r["recommended_pressure"]
     plant = from_bench(Bench())
     # supply pressures: the relief setting is the cracking pressure that settles there
     assert r["relief_setting"] == pytest.approx(
         float(nl.cracking_for_supply(plant, r["operating_pressure"]))
     )
     inside = next(c for c in r["checks"] if c["name"] == "operating_pressure_inside_swept_range")
-    assert inside["passed"] == (r["operating_pressure"] not in (4.3e6, 6.2e6))
+    assert inside["passed"] == (r["recommendations"]["within_best"]["edge"] == "")
+
+
+def test_recommendation_on_the_paper_benchs_sums_is_interior():
+    """The paper bench's summed IAE (hydrocli run-all paper, this round) keeps falling to the
+    top: the paper's argmin sits at the edge, the trade-off rules inside."""
+    p = np.array([4.246, 4.468, 4.684, 4.904, 5.122, 5.34, 5.558, 5.776, 5.994, 6.225, 6.375])
+    y = np.array([3102.3, 2565.1, 2151.9, 2037.5, 1942.8, 1861.6, 1790.6, 1724.7, 1665.2,
+                  1610.6, 1576.9])  # fmt: skip
+    params = ps.Params.model_validate({"pressures": [f"{x} MPa" for x in p]})
+    power = 2.5e3 * p / p[-1]
+    recs = ps.recommendations(params, p * 1e6, y, power)
+    assert 5.6e6 < recs["within_best"].pressure < 5.9e6 and recs["within_best"].edge == ""
+    assert 5.2e6 < recs["error_power"].pressure < 6.2e6 and recs["error_power"].edge == ""
+    check = ps._inside_check(p * 1e6, recs["within_best"].pressure)
+    assert check["passed"]
+
+
+def test_inside_check_fails_at_the_edge_for_the_reason_it_names():
+    p = np.linspace(4e6, 6e6, 5)
+    steep = 1e3 * np.array([10.0, 9.0, 8.0, 7.0, 1.0])  # still falling steeply at the top
+    params = ps.Params.model_validate({"pressures": [f"{x / 1e6} MPa" for x in p], "degree": 2})
+    rec = ps.recommendations(params, p, steep, p)["within_best"]
+    assert rec.edge == "high" and "extend the range upward" in rec.reason
+    c = ps._inside_check(p, rec.pressure)
+    assert not c["passed"] and "at the edge" in c["message"]

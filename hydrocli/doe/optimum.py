@@ -19,6 +19,19 @@ by higher points on both sides -- and labels it:
     the data are monotone (or flat) within the tolerance, yet the fit reports an interior
     minimum -- or the data are flat, so no point is better than another.
 
+A fitted minimum of an error that keeps falling answers "which pressure?" with "the highest",
+which a user cannot act on: more pressure always tracks better and always costs more hydraulic
+power, throttling heat, noise and wear.  :func:`recommend_within_best` and
+:func:`recommend_error_power` state the trade-off instead and have an interior answer whenever
+the returns diminish:
+
+``within_best``
+    the lowest pressure whose error is within ``fraction`` of the best achieved over the range
+    (the data interpolated monotonically, :class:`scipy.interpolate.PchipInterpolator`);
+``error_power``
+    the pressure minimising ``error x power^weight``: with ``weight = 1`` the point past which
+    a 1 % rise in hydraulic power buys less than 1 % less error.
+
 Pure functions of arrays: no units, no files.
 """
 
@@ -28,6 +41,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
 __all__ = [
     "SUPPORTED",
@@ -37,6 +51,10 @@ __all__ = [
     "MinimumVerdict",
     "trend",
     "judge_minimum",
+    "Recommendation",
+    "recommend_within_best",
+    "recommend_error_power",
+    "edge_of",
 ]
 
 SUPPORTED = "supported"
@@ -221,3 +239,177 @@ def _verdict(t: str, interior: bool, bracketed: bool, near: bool) -> str:
     if bracketed:
         return SUPPORTED if near else DISPLACED
     return DISPLACED if interior and not near else AT_EDGE
+
+
+# --------------------------------------------------------------------------- recommendations
+WITHIN_BEST = "within_best"
+ERROR_POWER = "error_power"
+
+
+@dataclass(frozen=True)
+class Recommendation:
+    """A pressure recommended by a stated trade-off rule.
+
+    Attributes
+    ----------
+    rule : str
+        :data:`WITHIN_BEST` or :data:`ERROR_POWER`.
+    parameter : float
+        The rule's parameter (the fraction, or the power's weight).
+    pressure : float
+        The recommended abscissa.
+    error : float
+        The (interpolated) error there, unit of the data.
+    best_error, best_pressure : float
+        The least interpolated error over the range and where it is.
+    edge : str
+        ``""`` (interior), ``"low"`` or ``"high"``: within half a grid step of that end.
+    reason : str
+        The recommendation in one sentence.
+    """
+
+    rule: str
+    parameter: float
+    pressure: float
+    error: float
+    best_error: float
+    best_pressure: float
+    edge: str
+    reason: str
+
+    def as_dict(self) -> dict[str, Any]:
+        """The recommendation as plain JSON-able values."""
+        return asdict(self)
+
+
+def edge_of(x: Any, value: float) -> str:
+    """``"low"``/``"high"`` if ``value`` lies within half the largest grid step of that end of
+    ``x``, else ``""``."""
+    x = np.sort(np.asarray(x, dtype=float))
+    half = 0.5 * float(np.max(np.diff(x))) if x.size > 1 else 0.0
+    if value - x[0] < half:
+        return "low"
+    if x[-1] - value < half:
+        return "high"
+    return ""
+
+
+def _dense(x: Any, y: Any, n_eval: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if x.shape != y.shape or x.ndim != 1 or x.size < 2:
+        raise ValueError("a recommendation needs two equally long 1-D arrays of 2 or more points")
+    order = np.argsort(x, kind="stable")
+    x, y = x[order], y[order]
+    fine = np.linspace(x[0], x[-1], n_eval)
+    return x, y, fine, PchipInterpolator(x, y)(fine)
+
+
+def recommend_within_best(
+    x: Any, y: Any, fraction: float, *, n_eval: int = 2001, scale: float = 1.0, unit: str = ""
+) -> Recommendation:
+    """The lowest ``x`` whose error is within ``fraction`` of the least error over the range.
+
+    Parameters
+    ----------
+    x, y : array_like
+        Pressures and the error there (any order).
+    fraction : float
+        Allowed excess over the best error (0.1: within 10 %).
+    n_eval : int, optional
+        Points of the monotone interpolation searched.
+    scale, unit : float, str, optional
+        How the reason shows abscissae.
+
+    Returns
+    -------
+    Recommendation
+    """
+    xs, _, fine, yf = _dense(x, y, n_eval)
+    k = int(np.argmin(yf))
+    best = float(yf[k])
+    ok = np.nonzero(yf <= best + fraction * abs(best))[0]
+    i = int(ok[0])
+    edge = edge_of(xs, float(fine[i]))
+    at = f"{fine[i] * scale:.4g} {unit}".strip()
+    reason = (
+        f"the lowest pressure whose error is within {fraction:.0%} of the best "
+        f"({best:.4g} at {fine[k] * scale:.4g} {unit}) is {at}"
+    )
+    return Recommendation(
+        WITHIN_BEST,
+        float(fraction),
+        float(fine[i]),
+        float(yf[i]),
+        best,
+        float(fine[k]),
+        edge,
+        reason + _edge_words(edge),
+    )
+
+
+def recommend_error_power(
+    x: Any,
+    y: Any,
+    power: Any,
+    weight: float = 1.0,
+    *,
+    n_eval: int = 2001,
+    scale: float = 1.0,
+    unit: str = "",
+) -> Recommendation:
+    """The ``x`` minimising ``error x power^weight`` (power interpolated linearly).
+
+    Parameters
+    ----------
+    x, y : array_like
+        Pressures and the error there.
+    power : array_like
+        The cost at each ``x`` (hydraulic power [W]), positive.
+    weight : float, optional
+        Exponent of the power: 1 trades 1 % of power against 1 % of error.
+    n_eval : int, optional
+        Points of the interpolation searched.
+    scale, unit : float, str, optional
+        How the reason shows abscissae.
+
+    Returns
+    -------
+    Recommendation
+    """
+    xs, _, fine, yf = _dense(x, y, n_eval)
+    order = np.argsort(np.asarray(x, dtype=float), kind="stable")
+    pw = np.interp(fine, xs, np.asarray(power, dtype=float)[order])
+    cost = yf * (pw / float(np.max(pw))) ** weight
+    i = int(np.argmin(cost))
+    k = int(np.argmin(yf))
+    edge = edge_of(xs, float(fine[i]))
+    reason = (
+        f"error x power^{weight:g} is least at {fine[i] * scale:.4g} {unit}".rstrip()
+        + ": above it a 1 % rise in hydraulic power buys less than "
+        f"{weight:g} % less error"
+    )
+    return Recommendation(
+        ERROR_POWER,
+        float(weight),
+        float(fine[i]),
+        float(yf[i]),
+        float(yf[k]),
+        float(fine[k]),
+        edge,
+        reason + _edge_words(edge),
+    )
+
+
+def _edge_words(edge: str) -> str:
+    if edge == "high":
+        return (
+            " -- at the top of the range: the error still falls steeply there; extend the "
+            "range upward (the returns have not diminished yet)"
+        )
+    if edge == "low":
+        return (
+            " -- at the bottom of the range: the lowest pressure already performs as well; "
+            "a lower one may do (extend the range downward if the load allows)"
+        )
+    return ""

@@ -25,11 +25,51 @@ def figures(artefact: Any) -> dict[str, Figure]:
     dict of str to matplotlib.figure.Figure
         Figure name -> figure (pressure in MPa, force in N, time in s).
     """
-    return {
+    out = {
         "error_surface": _surface(artefact),
         "error_fit": _fit(artefact),
         "step_responses": _steps(artefact),
     }
+    if "recommendations" in artefact.results and "hydraulic_power" in artefact:
+        out["pressure_tradeoff"] = _tradeoff(artefact)
+    return out
+
+
+def _tradeoff(art: Any) -> Figure:
+    """Summed error against pressure and against hydraulic power, every rule's answer marked."""
+
+    r = art.results
+    P = np.asarray(art["pressures"], dtype=float) / 1e6
+    y = np.asarray(art["summed_error"], dtype=float)
+    kw = np.asarray(art["hydraulic_power"], dtype=float) / 1e3
+    recs = r["recommendations"]
+    unit = r["error_units"][r["criterion"]]
+    fig = Figure(figsize=(10, 4.2), layout="constrained")
+    a1, a2 = fig.subplots(1, 2)
+    a1.plot(P, y, "ko-", label=f"summed {r['criterion']}")
+    wb = recs.get("within_best")
+    if wb:
+        a1.axhspan(wb["best_error"], wb["best_error"] * (1 + wb["parameter"]), color="C2",
+                   alpha=0.15, label=f"within {wb['parameter']:.0%} of the best")  # fmt: skip
+    a2.plot(kw, y, "ko-")
+    marks = [(k, v["pressure"]) for k, v in recs.items() if "pressure" in v]
+    for i, (rule, p) in enumerate(marks):
+        chosen = rule == r.get("recommend")
+        e = float(np.interp(p / 1e6, P, y))
+        w = float(np.interp(p / 1e6, P, kw))
+        style = {"color": f"C{i + 1}", "lw": 2.0 if chosen else 1.0, "ls": "-" if chosen else "--"}
+        tag = f"{rule}: {p / 1e6:.3f} MPa" + (" (passed on)" if chosen else "")
+        a1.axvline(p / 1e6, label=tag, **style)
+        a2.plot([w], [e], "o", ms=9 if chosen else 6, color=style["color"], label=tag)
+    a1.set_xlabel("supply pressure [MPa]")
+    a1.set_ylabel(f"summed {r['criterion']} [{unit}]")
+    a1.set_title("Error against pressure: where the returns diminish")
+    a2.set_xlabel("hydraulic power p_s Q [kW] (almost all throttled to heat while holding)")
+    a2.set_title("Error against hydraulic power")
+    for ax in (a1, a2):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return fig
 
 
 def _surface(art: Any) -> Figure:

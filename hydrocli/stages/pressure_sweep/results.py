@@ -5,6 +5,18 @@ from __future__ import annotations
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
+    "recommend": _K(
+        "", "rule that chose the pressure passed on: within_best, error_power, paper_fit"
+    ),
+    "recommended_pressure": _K("Pa", "the pressure that rule recommends (= operating_pressure)"),
+    "recommendations": _K(
+        "",
+        "per rule: rule, parameter, pressure [Pa], error, best_error, best_pressure [Pa], edge "
+        "(low, high or ''), reason; paper_fit: pressure [Pa], reason",
+    ),
+    "hydraulic_power": _K(
+        "W", "p_s x pump delivery: at_recommended, at_highest (top of the range), saved"
+    ),
     "criterion": _K("", "error measure fitted: iae, late_mean_abs or peak"),
     "degree": _K("", "polynomial degree whose minimum is the optimal pressure"),
     "optimal_pressure": _K("Pa", "fitted minimum of the summed error"),
@@ -36,7 +48,9 @@ RESULT_KEYS: dict[str, _K] = {
     "error_units": _K("", "unit of each error measure (N*s or N)"),
     "unreachable": _K("", "(pressure [Pa], force [N]) pairs the supply cannot reach"),
     "load_pressure_check": _K(
-        "", "p_L at the max force vs ratio x optimum: max_force [N], p_L_max, limit [Pa], ..."
+        "",
+        "p_L at the max force vs ratio x the pressure passed on: max_force [N], p_L_max, "
+        "limit [Pa], ...",
     ),
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),

@@ -19,10 +19,15 @@ pressure or what the 2/3 rule asks, whichever is higher, capped by the relief va
 the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep reads it, else
 the sensor range).
 
-The chosen operating pressure (``operating_pressure`` in the results) is what the later stages
-run at under ``operating_pressure: sweep``: the fitted minimum when the data support it
-(verdict ``supported``), else the raw best swept point -- a spurious, displaced or edge
-minimum is not passed on as if it were an optimum, and the checks say so.
+The error falls with pressure on every bench (a fixed-gain loop gets faster as K_q grows with
+sqrt(p_s - p_L)), so the paper's "minimum of the cumulative error" picks the top of whatever
+range is swept.  The pressure recommended and passed on (``operating_pressure``, run by the
+later stages under ``operating_pressure: sweep``) is chosen by a stated trade-off instead
+(``recommend``, :mod:`hydrocli.doe.optimum`): the lowest pressure within ``within`` (10 %) of
+the best summed error, or the least error x hydraulic power (``p_s`` times the pump's delivery,
+nearly all of it throttled to heat while a force servo holds).  The paper's criterion (the
+fitted minimum if the data support it, else the raw best point) is reported beside it and
+can be chosen (``recommend: paper_fit``).
 
 Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
@@ -36,7 +41,15 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import Polynomial
 
-from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
+from hydrocli.doe.optimum import (
+    SUPPORTED,
+    MinimumVerdict,
+    Recommendation,
+    edge_of,
+    judge_minimum,
+    recommend_error_power,
+    recommend_within_best,
+)
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench
 from hydrocli.outputs import check, checks_failed
@@ -63,6 +76,8 @@ __all__ = [
     "default_band",
     "Grid",
     "operating_choice",
+    "hydraulic_power",
+    "recommendations",
     "max_load",
     "error_measures",
     "fitted_minimum",
@@ -466,7 +481,6 @@ def _output(
     p_opt = chosen["pressure"]
     raw_best = int(np.argmin(y))
     p_L_max = float(np.max(np.abs(forces)) / plant.A_p)
-    limit = LOAD_PRESSURE_RATIO * p_opt
     ds = _datasets(params, g, resp, errors)
     fine = np.linspace(pressures.min(), pressures.max(), 201)
     ds["fit/pressure"] = Dataset(fine, "Pa", "pressures where the fitted curves are evaluated")
@@ -476,17 +490,26 @@ def _output(
     minima = [f["pressure"] for f in fits.values()]
     judged = {d: _judge(pressures, y, f["pressure"], params.tie_tolerance) for d, f in fits.items()}
     verdict = judged[params.degree]
-    op_pressure, rule = operating_choice(verdict, p_opt, float(pressures[raw_best]))
+    power = hydraulic_power(plant, g.supply)
+    ds["hydraulic_power"] = Dataset(power, "W", "p_s x the pump's delivery at p_s, per pressure")
+    op_pressure, rule, chosen_by = _choose(params, pressures, y, power, verdict, p_opt, p_L_max)
+    limit = LOAD_PRESSURE_RATIO * op_pressure
     op = (at_supply if params.pressure_is == "supply" else at_relief)(
         plant, op_pressure, "pressure_sweep", rule
     )
     unreachable = ds["unreachable"].data.astype(bool)
     checks = [
         _load_check(p_L_max, limit),
-        *_optimum_checks(verdict, params.degree, crit),
+        *(_optimum_checks(verdict, params.degree, crit) if params.recommend == "paper_fit" else []),
         _inside_check(pressures, op_pressure),
     ]
     results = {
+        **chosen_by,
+        "hydraulic_power": {
+            "at_recommended": float(np.interp(op_pressure, pressures, power)),
+            "at_highest": float(power[-1]),
+            "saved": float(power[-1] - np.interp(op_pressure, pressures, power)),
+        },
         "criterion": crit,
         "degree": params.degree,
         "optimal_pressure": p_opt,
@@ -527,6 +550,96 @@ def _output(
         + f" Fitted minimum {verdict.verdict}: {verdict.reason}. Passed on: {rule}.",
     }
     return StageOutput(ds, results)
+
+
+def _choose(
+    params: Params,
+    pressures: np.ndarray,
+    y: np.ndarray,
+    power: np.ndarray,
+    verdict: MinimumVerdict,
+    p_opt: float,
+    p_L_max: float,
+) -> tuple[float, str, dict[str, Any]]:
+    """The pressure passed on, its rule in words, and every rule's answer (for the results)."""
+
+    paper_pressure, paper_rule = operating_choice(verdict, p_opt, float(pressures[np.argmin(y)]))
+    recs = recommendations(params, pressures, y, power)
+    if params.recommend == "paper_fit":
+        op_pressure, rule = paper_pressure, f"the paper's criterion: {paper_rule}"
+    else:
+        rec = recs[params.recommend]
+        op_pressure, rule = rec.pressure, f"{rec.rule}: {rec.reason}"
+    floor = p_L_max / LOAD_PRESSURE_RATIO
+    if params.load_rule and op_pressure < floor <= float(pressures.max()):
+        op_pressure = floor
+        rule += f"; raised to p_L(max load) / (2/3) = {floor / 1e6:.4g} MPa (the 2/3 design rule)"
+    return (
+        op_pressure,
+        rule,
+        {
+            "recommend": params.recommend,
+            "recommended_pressure": op_pressure,
+            "recommendations": {
+                **{k: r.as_dict() for k, r in recs.items()},
+                "paper_fit": {"pressure": paper_pressure, "reason": paper_rule},
+            },
+        },
+    )
+
+
+def hydraulic_power(plant: PlantParams, supply: np.ndarray) -> np.ndarray:
+    """Hydraulic power the pump delivers at each settled supply: ``p_s (Q_pump - C_pump p_s)``.
+
+    Holding a force the piston barely moves, so nearly all of it leaves as heat through the
+    relief valve and the servo valve's lands (throttling).
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The bench's plant (pump flow and leakage).
+    supply : numpy.ndarray
+        Settled supply pressures [Pa].
+
+    Returns
+    -------
+    numpy.ndarray
+        [W].
+    """
+    ps = np.asarray(supply, dtype=float)
+    return ps * np.maximum(plant.Q_pump - plant.C_pump * ps, 0.0)
+
+
+def recommendations(
+    params: Params, pressures: np.ndarray, summed: np.ndarray, power: np.ndarray
+) -> dict[str, Recommendation]:
+    """The trade-off rules' recommended pressures on the summed error (both, always).
+
+    Parameters
+    ----------
+    params : Params
+        ``within``, ``power_weight`` and ``fit_points``.
+    pressures : numpy.ndarray
+        Swept pressures [Pa].
+    summed : numpy.ndarray
+        The criterion summed over the forces, per pressure.
+    power : numpy.ndarray
+        Hydraulic power per pressure [W].
+
+    Returns
+    -------
+    dict
+        ``within_best`` and ``error_power`` -> :class:`hydrocli.doe.optimum.Recommendation`.
+    """
+    n = params.fit_points
+    return {
+        "within_best": recommend_within_best(
+            pressures, summed, params.within, n_eval=n, scale=1e-6, unit="MPa"
+        ),
+        "error_power": recommend_error_power(
+            pressures, summed, power, params.power_weight, n_eval=n, scale=1e-6, unit="MPa"
+        ),
+    }
 
 
 def _by_measure(params: Params, pressures: np.ndarray, summed: dict) -> dict[str, Any]:
@@ -602,7 +715,7 @@ def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
     inside = min(chosen - lo, hi - chosen)
-    edge = "the lowest" if chosen - lo <= hi - chosen else "the highest"
+    edge = "the lowest" if edge_of(pressures, chosen) == "low" else "the highest"
     return check(
         "operating_pressure_inside_swept_range",
         inside,

@@ -11,6 +11,10 @@ def _mpa(x: Any) -> str:
     return "n/a" if x is None else f"{x / 1e6:.4g} MPa"
 
 
+def _kw(x: Any) -> str:
+    return "n/a" if x is None else f"{x / 1e3:.3g} kW"
+
+
 def summary_markdown(art: Any) -> str:
     """The optimum, its verdict, the pressure passed on, and the checks.
 
@@ -31,7 +35,15 @@ def summary_markdown(art: Any) -> str:
         "| quantity | value |",
         "|---|---|",
         f"| swept | {_mpa(min(art['pressures']))} to {_mpa(max(art['pressures']))} |",
-        f"| fitted minimum (degree {r['degree']}, {r['criterion']}) | "
+        f"| recommended ({r.get('recommend', 'n/a')}) | {_mpa(r.get('recommended_pressure'))} |",
+        *(
+            f"| {k} | {_mpa(v.get('pressure'))}: {v.get('reason', '')} |"
+            for k, v in (r.get("recommendations") or {}).items()
+        ),
+        f"| hydraulic power there / at the top | "
+        f"{_kw((r.get('hydraulic_power') or {}).get('at_recommended'))} / "
+        f"{_kw((r.get('hydraulic_power') or {}).get('at_highest'))} |",
+        f"| paper's criterion: fitted minimum (degree {r['degree']}, {r['criterion']}) | "
         f"{_mpa(r['optimal_pressure'])} |",
         f"| verdict | {v.get('verdict', 'n/a')}: {v.get('reason', '')} |",
         f"| raw best swept point | {_mpa(r['raw_best_pressure'])} |",
