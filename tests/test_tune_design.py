@@ -111,7 +111,12 @@ def test_robustness_draws_from_the_identified_covariance_and_reports_margins():
     art = _FakeIdentify(lm)
     art.results["model"]["tau_v"] = 0.0  # as identify stores it: the lag is in num/den only
     p = tune.Params.model_validate(
-        {**SMALL, "model": "identified", "controllers": ["pid"], "robustness": {"draws": 40}}
+        {
+            **SMALL,
+            "model": "identified",
+            "controllers": ["pid"],
+            "robustness": {"draws": 40, "draw": "covariance"},
+        }
     )
     out = tune.run(p, _ctx({"identify": art}))
     rob = out.results["robustness"]
@@ -133,7 +138,7 @@ def test_robustness_draws_from_the_identified_covariance_and_reports_margins():
         ),
         _ctx({"identify": art}),
     ).results["robustness"]
-    assert spreads["drawn_from"] == "spreads" and spreads["spreads"]
+    assert spreads["drawn_from"] == "manifest spreads" and spreads["spreads"]
 
 
 def test_covariance_asked_for_but_missing_is_an_input_error():

@@ -18,7 +18,11 @@ Where the draws come from (``draw``): ``covariance`` draws the identified parame
 normal distribution with the identification's covariance (:func:`draw_covariance`: the
 model's own uncertainty, scaled by ``covariance_scale``); ``spreads`` scales chosen parameters
 by fixed relative spreads (manufacturing and operating tolerances the identification cannot
-see); ``auto`` uses the covariance when the tuned model comes with one.  For every fixed-gain
+see); ``auto`` (the default) draws from the union of what is known (:func:`union`): the
+spreads, the covariance when the model comes with one, and the model error the
+identification's audit measured (:func:`model_error_factors`) -- a covariance alone describes
+the estimator's scatter under the assumed structure, not how far that structure is from the
+plant.  For every fixed-gain
 loop each draw also gives its gain and phase margins (:func:`~hydrocli.control.design.
 margins_on_grid`), so the margins are reported as distributions (p5 / median / p95).
 
@@ -43,6 +47,8 @@ from hydrocli.plant.linear import LinearModel
 __all__ = [
     "draw_factors",
     "draw_covariance",
+    "model_error_factors",
+    "union",
     "evaluate_batch",
     "monte_carlo",
     "summarise",
@@ -146,6 +152,102 @@ def draw_covariance(
     if todo.size:
         raise ValueError("the covariance keeps drawing non-positive parameters")
     return out
+
+
+def union(draws: int, parts: Sequence[tuple[Sequence[str], np.ndarray]]) -> tuple[list, Any]:
+    """Multipliers of independent sources combined: the union of their parameters, the
+    product of their factors where two sources scale the same parameter.
+
+    Parameters
+    ----------
+    draws : int
+        Rows of every part.
+    parts : sequence of (names, factors)
+        Each source's parameters and ``(draws, len(names))`` multipliers.
+
+    Returns
+    -------
+    names : list of str
+    factors : numpy.ndarray
+        ``(draws, len(names))``.
+    """
+    names = list(dict.fromkeys(n for ns, _ in parts for n in ns))
+    out = np.ones((draws, len(names)))
+    for ns, f in parts:
+        for j, n in enumerate(ns):
+            out[:, names.index(n)] *= f[:, j]
+    return names, out
+
+
+def model_error_factors(
+    audit: Mapping[str, Any], draws: int, rng: np.random.Generator, unvalidated: float
+) -> tuple[list[str], np.ndarray, dict[str, str]]:
+    """Multipliers that cover the model error the identification's audit measured.
+
+    * Frequency-response magnitude error over the validated band (RMS, dB): the loop gain
+      (``K_q``, which scales only the gain) is log-normal with that standard deviation.
+    * Static-gain error (``dc_gain.ratio`` = model / reference): ``K_ce`` and ``omega_r``
+      are scaled together by ``ratio^u``, ``u`` uniform in [0, 1] -- the static gain then
+      spans the model's to the reference's while the gain above ``omega_r`` (``~ omega_r /
+      K_ce``), where the loop crosses over, stays.
+    * The unvalidated band: when the loop's gain crossover lies above the validated band,
+      ``omega_h``, ``xi_h`` and ``tau_v`` get the relative spread ``unvalidated`` (truncated
+      normal): the margins are then set where no data checked the model.
+
+    Parameters
+    ----------
+    audit : mapping
+        The identify artefact's ``results["audit"]`` (band, dc_gain, errors, crossover).
+    draws : int
+        Number of draws.
+    rng : numpy.random.Generator
+        Seeded stream.
+    unvalidated : float
+        Relative spread above the validated band.
+
+    Returns
+    -------
+    names : list of str
+    factors : numpy.ndarray
+        ``(draws, len(names))``.
+    sources : dict
+        Parameter -> what its spread stands for, in words.
+    """
+    names: list[str] = []
+    cols: list[np.ndarray] = []
+    why: dict[str, str] = {}
+    rms = (audit.get("errors") or {}).get("rms_magnitude_error_db")
+    if isinstance(rms, int | float) and rms > 0:
+        sigma = float(rms) * np.log(10.0) / 20.0
+        z = np.clip(rng.standard_normal(draws), -TRUNCATE, TRUNCATE)
+        names.append("K_q")
+        cols.append(np.exp(sigma * z))
+        why["K_q"] = f"loop gain: log-normal, {rms:.3g} dB RMS magnitude error in the band"
+    ratio = (audit.get("dc_gain") or {}).get("ratio")
+    if isinstance(ratio, int | float) and ratio > 0 and abs(np.log(ratio)) > 1e-3:
+        m = float(ratio) ** rng.uniform(0.0, 1.0, draws)
+        for n in ("K_ce", "omega_r"):
+            names.append(n)
+            cols.append(m)
+            why[n] = f"static gain: x1 to x{1 / ratio:.3g} (the audit's model/reference)"
+    band_high = (audit.get("band") or {}).get("high")
+    crossover = (audit.get("crossover") or {}).get("model")
+    if (
+        unvalidated > 0
+        and isinstance(band_high, int | float)
+        and isinstance(crossover, int | float)
+        and crossover > band_high
+    ):
+        for n in ("omega_h", "xi_h", "tau_v"):
+            z = np.clip(rng.standard_normal(draws), -TRUNCATE, TRUNCATE)
+            names.append(n)
+            cols.append(np.clip(1.0 + unvalidated * z, 1e-3, None))
+            why[n] = (
+                f"unvalidated band: +/-{unvalidated:.0%} (crossover {crossover:.4g} rad/s "
+                f"above the validated {band_high:.4g} rad/s)"
+            )
+    f = np.column_stack(cols) if cols else np.ones((draws, 0))
+    return names, f, why
 
 
 def evaluate_batch(

@@ -292,8 +292,16 @@ class RobustnessSettings(Strict):
     )
     draw: Literal["auto", "covariance", "spreads"] = Field(
         "auto",
-        description="plants from the identified parameters' covariance, from the fixed "
-        "spreads, or auto: the covariance when the identify artefact has one",
+        description="plants from the identified parameters' covariance only, from the fixed "
+        "spreads only, or auto: the union of what is known -- the spreads, the covariance "
+        "and the model error the identify audit measured, each when there is one",
+    )
+    unvalidated_spread: float = Field(
+        0.2,
+        ge=0.0,
+        lt=1.0 / TRUNCATE,
+        description="relative spread of omega_h, xi_h and tau_v when the loop crosses over "
+        "above the band the identification validated (auto only; hydrocli's choice: 20 %)",
     )
     covariance_scale: float = Field(
         1.0,

@@ -28,5 +28,12 @@ RESULT_KEYS: dict[str, _K] = {
         "learning effects, seed 0's values (if bppid is run)",
     ),
     "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
-    "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
+    "robustness": _K(
+        "",
+        "Monte Carlo over plant spreads (if on): draws, parameters, sources (per parameter, "
+        "where its spread came from), relative_spread, summary, margins (p5/median/p95, dB "
+        "and deg), linearisation_margins (the simulator's, dB and deg), checks, verdict",
+    ),
+    "checks": _K("", "checks: name, value, limit, unit, kind (<=, >=), margin, passed, message"),
+    "checks_failed": _K("", "names of the failed checks"),
 }

@@ -26,6 +26,7 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.store import load_controllers as load
 from hydrocli.control.store import to_datasets
+from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
@@ -40,6 +41,7 @@ from hydrocli.stages.tune.params import (
     default_scenarios,
 )
 from hydrocli.stages.tune.results import RESULT_KEYS
+from hydrocli.stages.tune.robustness import robustness
 from hydrocli.stages.tune.steps import plant_model
 from hydrocli.stages.tune.summary import summary_markdown
 
@@ -106,8 +108,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         datasets.update(credit_ds)
         results["headline"] = results["bppid_credit"]["headline"]
     if params.robustness is not None:
-        rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
+        rob_datasets, results["robustness"] = robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
+        results["checks"] = [*results.get("checks", []), *results["robustness"]["checks"]]
+    if "checks" in results:
+        results["checks_failed"] = checks_failed(results["checks"])
     return StageOutput(datasets, results)
 
 

@@ -9,7 +9,6 @@ import control
 import numpy as np
 
 from hydrocli.control import kernels
-from hydrocli.control import robustness as rb
 from hydrocli.control.bppid import BPPID, init_weights, model_jacobian
 from hydrocli.control.closed_loop import step_response
 from hydrocli.control.design import (
@@ -42,8 +41,6 @@ __all__ = [
     "scenario_datasets",
     "segments",
     "results_of",
-    "robustness",
-    "identified_covariance",
 ]
 
 
@@ -437,162 +434,6 @@ def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
     out = {"step": step_metrics(t[:k], y[:k], r=r[:k], u=u[:k]).as_dict()}
     out["after_change"] = step_metrics(t[k:], y[k:], r=r[k:], u=u[k:], t_step=t[k]).as_dict()
     return out
-
-
-def robustness(
-    params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str, ts: float, n: int
-) -> tuple[dict[str, Dataset], dict[str, Any]]:
-    """Every controller, from its initial state, on plants drawn around the tuned model.
-
-    The spreads scale parameters of the structured model (Eq. 12): the identify artefact's
-    ``results["model"]``, or the bench's linearised physics with ``model: nominal``.  Only the
-    scenario's reference is used (not its noise or plant change).
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``robustness``).
-    ctx : hydrocli.stages.base.StageContext
-        Inputs, bench, seeded stream, executor and progress.
-    ctrls : dict
-        Name -> controller in its initial state.
-    source : str
-        ``identified`` or ``nominal``.
-    ts : float
-        Sample time [s].
-    n : int
-        Samples per draw.
-
-    Returns
-    -------
-    datasets : dict
-        Factors per draw and the metrics per controller and draw.
-    summary : dict
-        Settings, distributions and verdict.
-    """
-    s = params.robustness
-    assert s is not None
-    sc = next(x for x in params.scenarios if x.name == (s.scenario or params.scenarios[0].name))
-    r = _reference(sc, n, ts, ctx)
-    art = ctx.inputs.get("identify")
-    if source == "identified" and art is not None and "model" in art.results:
-        centre = dict(art.results["model"])
-        # the identified structure's spool lag: model/num, model/den carry it, the structured
-        # parameters (Eq. 12) may not
-        tau = art.results.get("valve_time_constant")
-        if tau:
-            centre["tau_v"] = float(tau)
-    else:
-        centre = from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).as_dict()
-    drawn, basis = _draws(s, art if source == "identified" else None, ctx)
-    with ctx.progress("robustness draws", s.draws) as task:
-        factors, values = rb.monte_carlo(
-            centre,
-            ctrls,
-            r,
-            ts,
-            s,
-            ctx.rng("robustness"),
-            ctx.executor,
-            task,
-            drawn=drawn,
-        )
-    names = list(ctrls)
-    drawn_names = list(drawn[0]) if drawn is not None else list(s.spreads)
-    ds = {
-        "robustness/factors": Dataset(
-            factors, "", f"parameter multipliers per draw: {', '.join(drawn_names)}"
-        )
-    }
-    for j, name in enumerate(names):
-        for k, (metric, unit) in enumerate(rb.METRICS.items()):
-            ds[f"robustness/{name}/{metric}"] = Dataset(
-                values[:, j, k], unit, f"{metric} per draw ({sc.name}; NaN: undefined)"
-            )
-    summary = rb.summarise(names, values)
-    return ds, {
-        "draws": s.draws,
-        "drawn_from": basis,
-        "parameters": drawn_names,
-        "distribution": s.distribution if drawn is None else "normal (covariance)",
-        "spreads": dict(s.spreads) if drawn is None else None,
-        "covariance_scale": s.covariance_scale if drawn is not None else None,
-        "scenario": sc.name,
-        "centre": source,
-        "summary": summary,
-        "margins": _margin_table(summary),
-        "verdict": rb.verdict(summary),
-    }
-
-
-def _margin_table(summary: dict[str, Any]) -> dict[str, Any]:
-    """Per fixed-gain controller: gain and phase margin p5 / median / p95 over the draws."""
-    out = {}
-    for name, st in summary.items():
-        gm, pm = st.get("gain_margin", {}), st.get("phase_margin", {})
-        if gm.get("median") is None and pm.get("median") is None:
-            continue
-        out[name] = {
-            "gain_margin_db": [gm.get("p05"), gm.get("median"), gm.get("p95")],
-            "phase_margin_deg": [pm.get("p05"), pm.get("median"), pm.get("p95")],
-        }
-    return out
-
-
-def identified_covariance(art: Any) -> tuple[list[str], np.ndarray, np.ndarray] | None:
-    """The identified parameters, their estimates and covariance, from an identify artefact.
-
-    Reads ``results["estimators"][results["model_source"]]``: ``covariance`` if stored, else
-    ``std_error`` and ``correlation`` (cov = s_i s_j rho_ij).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact or None
-        The identify artefact.
-
-    Returns
-    -------
-    (names, values, cov) or None
-        None when the artefact holds no finite covariance of positive estimates.
-    """
-
-    if art is None:
-        return None
-    r = art.results
-    est = (r.get("estimators") or {}).get(r.get("model_source") or "")
-    if not est or "parameters" not in est:
-        return None
-    names = list(est["parameters"])
-    values = np.array([est["parameters"][k] for k in names], dtype=float)
-    if "covariance" in est:
-        cov = np.asarray(est["covariance"], dtype=float)
-    elif "std_error" in est and "correlation" in est:
-        se = np.array([est["std_error"][k] for k in names], dtype=float)
-        cov = np.outer(se, se) * np.asarray(est["correlation"], dtype=float)
-    else:
-        return None
-    ok = cov.shape == (values.size, values.size) and np.all(np.isfinite(cov))
-    return (names, values, cov) if ok and np.all(values > 0) else None
-
-
-def _draws(s: Any, art: Any, ctx: StageContext) -> tuple[tuple | None, str]:
-    """Multipliers from the identified covariance, or None (the spreads), and the basis."""
-    if s.draw == "spreads":
-        return None, "spreads"
-    found = identified_covariance(art)
-    if found is None:
-        if s.draw == "covariance":
-            raise InputError(
-                "tune: robustness.draw is 'covariance' but the identify artefact holds no "
-                "finite covariance of the model's parameters (use draw: spreads)"
-            )
-        return None, "spreads (the model carries no covariance)"
-    names, values, cov = found
-    try:
-        f = rb.draw_covariance(values, cov, s.draws, ctx.rng("robustness"), s.covariance_scale)
-    except ValueError as exc:
-        raise InputError(f"tune: robustness: {exc}") from None
-    return (names, f), "covariance of the identified parameters"
 
 
 def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float) -> tuple:

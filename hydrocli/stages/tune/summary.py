@@ -77,6 +77,11 @@ def _robustness(rob: dict[str, Any]) -> list[str]:
             f"{_fmt(ov['median'])} | {_fmt(ov['p95'])} | "
             f"{100 * s['settled_fraction']:.0f} % | {gm} | {pm} |"
         )
+    if rob.get("sources"):
+        out += ["", "| parameter | spread from |", "|---|---|"]
+        out += [f"| {n} | {'; '.join(v)} |" for n, v in rob["sources"].items()]
+    for c in rob.get("checks", []):
+        out += ["", f"- {'pass' if c['passed'] else '**FAIL**'} {c['name']}: {c['message']}"]
     return out
 
 
