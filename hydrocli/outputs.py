@@ -34,8 +34,11 @@ __all__ = [
     "StageOutput",
     "Target",
     "Task",
+    "CAUSES",
     "check",
     "checks_failed",
+    "declare_checks",
+    "declared_checks",
     "null_progress",
 ]
 
@@ -78,8 +81,68 @@ class StageOutput:
 
 
 # --------------------------------------------------------------------------- checks
+#: Why a check can fail: the cause a failed check is grouped under on the report's overview.
+CAUSES: dict[str, str] = {
+    "bench design": "the bench's components or sizing (change the hardware or the requirement)",
+    "experiment design": "how the experiment was run on this plant (record, sampling, range)",
+    "manifest assumption": "a value the manifest assumes rather than measures",
+    "model limits": "what the model structure or the identified model cannot represent",
+    "hydrocli choice": "a threshold or method hydrocli chose where the study states none",
+    "software failure": "hydrocli did not compute what it should (a bug to report)",
+}
+_DECLARED: dict[str, str] = {}
+
+
+def declare_checks(causes: dict[str, str]) -> tuple[str, ...]:
+    """Declare a stage's checks and the cause each stands for (its ``results.CHECKS``).
+
+    A name may hold ``{controller}`` for checks made per controller.
+
+    Parameters
+    ----------
+    causes : dict of str to str
+        Check name -> one of :data:`CAUSES`.
+
+    Returns
+    -------
+    tuple of str
+        The names, in order.
+
+    Raises
+    ------
+    ValueError
+        If a cause is not in :data:`CAUSES`.
+    """
+    for name, cause in causes.items():
+        if cause not in CAUSES:
+            raise ValueError(f"check {name!r}: cause {cause!r} is not one of {list(CAUSES)}")
+    _DECLARED.update(causes)
+    return tuple(causes)
+
+
+def declared_checks() -> dict[str, str]:
+    """Every check name declared so far (by the stages' ``results`` modules), with its cause."""
+    return dict(_DECLARED)
+
+
+def _declared_cause(name: str) -> str:
+    if name in _DECLARED:
+        return _DECLARED[name]
+    for pattern, cause in _DECLARED.items():
+        head, _, tail = pattern.partition("{controller}")
+        if _ and name.startswith(head) and name.endswith(tail) and len(name) > len(head + tail):
+            return cause
+    return "undeclared"
+
+
 def check(
-    name: str, value: float, limit: float, unit: str, kind: str, message: str = ""
+    name: str,
+    value: float,
+    limit: float,
+    unit: str,
+    kind: str,
+    message: str = "",
+    cause: str | None = None,
 ) -> dict[str, Any]:
     """One entry of a stage's ``results["checks"]`` (docs: tools' CHECKS_CONVENTION).
 
@@ -97,21 +160,26 @@ def check(
         ``"<="`` passes when ``value <= limit``, ``">="`` when ``value >= limit``.
     message : str, optional
         One line a person reads in the report (what was found against what).
+    cause : str, optional
+        One of :data:`CAUSES`; default the cause the stage declared for ``name``
+        (:func:`declare_checks`), ``"undeclared"`` if none did.
 
     Returns
     -------
     dict
-        ``name, value, limit, unit, kind, margin, passed, message``; a non-finite value fails
-        (and is stored as ``None``, JSON-safe).
+        ``name, value, limit, unit, kind, margin, passed, message, cause``; a non-finite value
+        fails (and is stored as ``None``, JSON-safe).
 
     Raises
     ------
     ValueError
-        If ``kind`` is neither ``"<="`` nor ``">="``.
+        If ``kind`` is neither ``"<="`` nor ``">="``, or ``cause`` is not in :data:`CAUSES`.
     """
 
     if kind not in ("<=", ">="):
         raise ValueError(f"check {name!r}: kind must be '<=' or '>=', got {kind!r}")
+    if cause is not None and cause not in CAUSES:
+        raise ValueError(f"check {name!r}: cause {cause!r} is not one of {list(CAUSES)}")
     v, lim = float(value), float(limit)
     finite = bool(np.isfinite(v))
     margin = (lim - v if kind == "<=" else v - lim) if finite else float("nan")
@@ -124,6 +192,7 @@ def check(
         "margin": margin if finite else None,
         "passed": bool(finite and margin >= 0),
         "message": message,
+        "cause": cause or _declared_cause(name),
     }
 
 

@@ -3,6 +3,8 @@ operating pressure's chain through the study."""
 
 from __future__ import annotations
 
+import pytest
+
 from hydrocli.outputs import check, checks_failed
 from hydrocli.report import overview
 from hydrocli.report.collect import StageSection
@@ -25,7 +27,39 @@ def test_green_only_when_every_check_of_every_stage_passed():
     assert overview.verdict([section("sizing", [OK]), section("tune", [OK])]).green
     v = overview.verdict([section("sizing", [OK, BAD]), section("tune", [OK])])
     assert not v.green and v.state == overview.FAILED
-    assert v.text.startswith("1 of 3 checks failed (in sizing)")
+    assert v.text.startswith("1 of 3 checks failed (in sizing; by cause: 1 manifest assumption)")
+
+
+def test_failed_checks_are_grouped_by_cause_in_a_fixed_order():
+    design = check("pipe", 2.0, 1.0, "m/s", "<=", "fast", cause="bench design")
+    model = check("fit", 50.0, 70.0, "%", ">=", "poor", cause="model limits")
+    odd = check("mystery_check_nobody_declared", 2.0, 1.0, "", "<=")
+    assert odd["cause"] == "undeclared" and BAD["cause"] == "manifest assumption"
+    found = overview.warnings([section("sizing", [model, BAD, odd, design])])
+    groups = overview.by_cause(found)
+    assert [g[0] for g in groups] == [
+        "bench design",
+        "manifest assumption",
+        "model limits",
+        "undeclared",
+    ]
+    assert [w.check for w in groups[2][2]] == ["fit"]
+    with pytest.raises(ValueError, match="cause"):
+        check("x", 1.0, 2.0, "", "<=", cause="bad luck")
+
+
+def test_overview_settings_show_shrink_spreads_and_noise_gains():
+    orth = section("orthogonal", [], spread={"used": 0.4, "requested": 1.0, "reason": "unstable"})
+    tune = section(
+        "tune",
+        [],
+        robustness={"drawn_from": "manifest spreads", "relative_spread": {"K_q": 0.1}},
+        controllers={"pid": {"noise_gain": 11.1}, "bppid": {"noise_gain": None}},
+    )
+    rows = overview.settings([orth, tune])
+    assert rows[0][2].startswith("0.4 of 1: unstable")
+    assert rows[1][2] == "manifest spreads (K_q 10 %)"
+    assert rows[2][2] == "pid 11.1, bppid n/a"
 
 
 def test_a_stage_not_run_is_not_green():

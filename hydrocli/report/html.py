@@ -228,13 +228,21 @@ def _verdict(report: Report) -> str:
 def _warnings(report: Report) -> str:
 
     found = overview.warnings(report.sections)
-    if not found:
-        return ""
-    return '<h3 id="warnings">Warnings: failed checks</h3>' + _table(
-        ["stage", "check", "value", "threshold", "what it means"],
-        [w.row() for w in found],
-        numeric=(2, 3),
-    )
+    out = ""
+    if found:
+        out = '<h3 id="warnings">Warnings: failed checks, by cause</h3>'
+        for cause, meaning, group in overview.by_cause(found):
+            out += f"<h4>{escape(cause)} ({len(group)}): {escape(meaning)}</h4>" + _table(
+                ["stage", "check", "value", "threshold", "what it means"],
+                [w.row() for w in group],
+                numeric=(2, 3),
+            )
+    rows = overview.settings(report.sections)
+    if rows:
+        out += '<h3 id="study-settings">Settings the numbers depend on</h3>' + _table(
+            ["stage", "what", "value"], rows
+        )
+    return out
 
 
 def _chain(report: Report) -> str:

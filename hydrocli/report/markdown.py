@@ -128,10 +128,16 @@ def _overview_checks(report: Report) -> list[str]:
     out = [f"**Verdict: {v.state}** — {v.text}", ""]
     found = overview.warnings(report.sections)
     if found:
-        out += ["**Warnings: failed checks**", ""]
-        out += table(
-            ["stage", "check", "value", "threshold", "what it means"], [w.row() for w in found]
-        )
+        out += ["**Warnings: failed checks, by cause**", ""]
+        for cause, meaning, group in overview.by_cause(found):
+            out += [f"*{cause}* ({len(group)}): {meaning}", ""]
+            out += table(
+                ["stage", "check", "value", "threshold", "what it means"], [w.row() for w in group]
+            )
+    settings = overview.settings(report.sections)
+    if settings:
+        out += ["**Settings the numbers depend on**", ""]
+        out += table(["stage", "what", "value"], settings)
     rows = overview.chain(report.sections)
     if rows:
         out += ["**Operating pressure through the study**", ""]

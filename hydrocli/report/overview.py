@@ -16,6 +16,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from hydrocli.outputs import CAUSES
 from hydrocli.report.collect import StageSection
 
 __all__ = [
@@ -25,6 +26,8 @@ __all__ = [
     "CheckWarning",
     "Verdict",
     "warnings",
+    "by_cause",
+    "settings",
     "verdict",
     "chain",
     "show_value",
@@ -78,6 +81,8 @@ class CheckWarning:
         Its number and its limit (with the comparison), formatted with units.
     message : str
         The stage's one line on it.
+    cause : str
+        What kind of cause it stands for (:data:`hydrocli.outputs.CAUSES`).
     """
 
     stage: str
@@ -85,6 +90,7 @@ class CheckWarning:
     value: str
     threshold: str
     message: str
+    cause: str = "undeclared"
 
     def row(self) -> list[str]:
         """The warning as table cells: stage, check, value, threshold, message.
@@ -154,12 +160,90 @@ def warnings(sections: Sequence[StageSection]) -> list[CheckWarning]:
                     show_value(c.get("value"), unit),
                     f"{c.get('kind', '')} {show_value(c.get('limit'), unit)}".strip(),
                     str(c.get("message", "")),
+                    str(c.get("cause") or "undeclared"),
                 )
             )
         for name in (s.results or {}).get("checks_failed") or []:
             if name not in named:
-                out.append(CheckWarning(s.cli, str(name), "?", "?", "listed as failed"))
+                out.append(
+                    CheckWarning(s.cli, str(name), "?", "?", "listed as failed", "software failure")
+                )
     return out
+
+
+def by_cause(found: Sequence[CheckWarning]) -> list[tuple[str, str, list[CheckWarning]]]:
+    """Failed checks grouped by cause, in the order of :data:`hydrocli.outputs.CAUSES`.
+
+    Parameters
+    ----------
+    found : sequence of CheckWarning
+        What :func:`warnings` returned.
+
+    Returns
+    -------
+    list of (cause, what it means, warnings)
+        Only causes with at least one failure; an undeclared cause comes last.
+    """
+    order = [*CAUSES, "undeclared"]
+    groups: dict[str, list[CheckWarning]] = {}
+    for w in found:
+        groups.setdefault(w.cause if w.cause in CAUSES else "undeclared", []).append(w)
+    meaning = {**CAUSES, "undeclared": "a check whose stage declares no cause for it"}
+    return [(c, meaning[c], groups[c]) for c in order if c in groups]
+
+
+def _counts(found: Sequence[CheckWarning]) -> str:
+    return ", ".join(f"{len(ws)} {c}" for c, _, ws in by_cause(found))
+
+
+def settings(sections: Sequence[StageSection]) -> list[list[str]]:
+    """What the study did that a reader must know to read its numbers: the orthogonal test's
+    automatic spread shrink, the spreads the robustness drew from, the controllers' noise
+    gains.
+
+    Parameters
+    ----------
+    sections : sequence of StageSection
+        The report's stage sections.
+
+    Returns
+    -------
+    list of list of str
+        Rows ``[stage, what, value]``; empty when no stage recorded any.
+    """
+    rows = []
+    for s in sections:
+        r = s.results or {}
+        if not s.ran:
+            continue
+        spread = r.get("spread")
+        if s.name == "orthogonal" and isinstance(spread, dict) and spread.get("used") is not None:
+            used, asked = spread.get("used"), spread.get("requested")
+            rows.append(
+                [s.cli, "factor spread used (of the requested, in log)", f"{used:g} of {asked:g}"]
+            )
+            if used != asked:
+                rows[-1][2] += f": {spread.get('reason', '')}"
+        rob = r.get("robustness")
+        if s.name == "tune" and isinstance(rob, dict):
+            rel = rob.get("relative_spread") or {}
+            text = ", ".join(f"{k} {100 * v:.3g} %" for k, v in rel.items())
+            rows.append(
+                [s.cli, "robustness: plants drawn from", f"{rob.get('drawn_from', '?')} ({text})"]
+            )
+        if s.name == "tune" and isinstance(r.get("controllers"), dict):
+            gains = {k: (v or {}).get("noise_gain") for k, v in r["controllers"].items()}
+            rows.append(
+                [
+                    s.cli,
+                    "noise gain (sensor noise to valve command, RMS ratio)",
+                    ", ".join(
+                        f"{k} {g:.4g}" if isinstance(g, int | float) else f"{k} n/a"
+                        for k, g in gains.items()
+                    ),
+                ]
+            )
+    return rows
 
 
 def verdict(sections: Sequence[StageSection]) -> Verdict:
@@ -184,8 +268,8 @@ def verdict(sections: Sequence[StageSection]) -> Verdict:
         by_stage = sorted({w.stage for w in failed}, key=[s.cli for s in ran].index)
         return Verdict(
             FAILED,
-            f"{len(failed)} of {n_checks} checks failed (in {', '.join(by_stage)})"
-            + (f"; not run: {', '.join(missing)}" if missing else ""),
+            f"{len(failed)} of {n_checks} checks failed (in {', '.join(by_stage)}; by cause: "
+            f"{_counts(failed)})" + (f"; not run: {', '.join(missing)}" if missing else ""),
         )
     if missing or stale:
         what = [f"not run: {', '.join(missing)}"] if missing else []
@@ -221,8 +305,8 @@ def chain(sections: Sequence[StageSection]) -> list[list[str]]:
         if "operating_pressure_rule" in r:  # the stage that chooses it
             v = (r.get("optimum_verdict") or {}).get("verdict", "?")
             how = (
-                f"fitted optimum {_mpa(r.get('optimal_pressure'))} ({v}); passed on "
-                f"{r['operating_pressure_rule']}"
+                f"passed on {r['operating_pressure_rule']}; the paper's criterion (fitted "
+                f"minimum of the summed error): {_mpa(r.get('optimal_pressure'))} ({v})"
             )
             source = "chosen here"
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -27,3 +28,13 @@ RESULT_KEYS: dict[str, _K] = {
     "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
     "checks_failed": _K("", "names of the failed checks"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "{controller}_interlock": "model limits",
+        "{controller}_overshoot_vs_tune": "model limits",
+        "{controller}_device_rate": "bench design",
+    }
+)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -43,3 +44,12 @@ RESULT_KEYS: dict[str, _K] = {
     "noise_rms": _K("N", "rms of recorded minus noise-free force (simulated)"),
     "tracking_rms": _K("N", "rms of command minus force (if there is a command)"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "record_covers_slowest_time_constant": "experiment design",
+        "nyquist_above_crossover": "experiment design",
+    }
+)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -45,3 +46,14 @@ RESULT_KEYS: dict[str, _K] = {
         "", "parameters fixed at nominal as confounded: pair, correlation, fixed, value (SI)"
     ),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "validation_fit": "model limits",
+        "relative_std_error": "experiment design",
+        "dc_gain_factor": "model limits",
+        "crossover_in_band": "experiment design",
+    }
+)

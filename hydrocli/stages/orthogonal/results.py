@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -31,3 +32,15 @@ RESULT_KEYS: dict[str, _K] = {
     "robustness": _K("", "selection under other factor-to-column assignments"),
     "sensitivity": _K("", "d response / d ln p at nominal, beside R (simulated)"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "nominal_matches_plant": "model limits",
+        "runs_stable": "experiment design",
+        "ranking_effect": "experiment design",
+        "ranking_robust": "hydrocli choice",
+        "sensitivity_agrees": "model limits",
+    }
+)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -55,3 +56,14 @@ RESULT_KEYS: dict[str, _K] = {
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "load_pressure_within_2/3_supply": "bench design",
+        "operating_pressure_inside_swept_range": "experiment design",
+        "optimum_bracketed_by_data": "experiment design",
+        "fitted_minimum_near_data_minimum": "experiment design",
+    }
+)

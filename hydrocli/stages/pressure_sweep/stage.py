@@ -705,7 +705,7 @@ def _load_check(p_L_max: float, limit: float) -> dict:
         "<=",
         f"p_L at the largest force {p_L_max / 1e6:.3f} MPa "
         + ("is within" if p_L_max <= limit else "exceeds")
-        + f" 2/3 of the optimum, {limit / 1e6:.3f} MPa",
+        + f" 2/3 of the pressure passed on, {limit / 1e6:.3f} MPa",
     )
 
 
@@ -741,7 +741,7 @@ def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
             "optimum_bracketed_by_data",
             v.bracket,
             v.tolerance,
-            "",
+            UNITS[crit],
             ">=",
             f"{what}: {v.reason}"
             if v.bracket < v.tolerance

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -38,3 +39,21 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks_failed": _K("", "names of the failed checks"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "load_pressure_within_2/3_supply": "bench design",
+        "force_reachable_at_rated_pressure": "bench design",
+        "sensor_range_covers_max_load": "bench design",
+        "cylinder_stroke_covers_requirement": "bench design",
+        "pump_flow_covers_demand": "bench design",
+        "motor_power_sufficient": "bench design",
+        "valve_flow_covers_demand": "manifest assumption",
+        "relief_rated_flow_covers_pump": "bench design",
+        "relief_range_covers_working_pressure": "bench design",
+        "pipe_diameter_keeps_velocity": "bench design",
+        "pipe_wall_holds_pressure": "bench design",
+    }
+)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
@@ -37,3 +38,12 @@ RESULT_KEYS: dict[str, _K] = {
     "checks": _K("", "checks: name, value, limit, unit, kind (<=, >=), margin, passed, message"),
     "checks_failed": _K("", "names of the failed checks"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "linearisation_gain_margin_inside_family": "model limits",
+        "linearisation_phase_margin_inside_family": "model limits",
+    }
+)
