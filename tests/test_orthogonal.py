@@ -185,7 +185,9 @@ def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
     assert (ds["runs/pole_radius"].data < 1).all() and not (ds["runs/flags"].data & 1).any()
     assert np.isfinite(ds["runs/overshoot"].data).all()
     assert res["responses"]["overshoot"]["n_valid"] == 4
-    assert "runs_stable" not in res["checks_failed"]
+    # the design as requested was unstable: runs_stable fails and says the spread was shrunk
+    (stable,) = [c for c in res["checks"] if c["name"] == "runs_stable"]
+    assert not stable["passed"] and "shrunk to" in stable["message"]
     # one step larger would have made a run unstable (the spread is the largest of the grid)
     bigger = min(s for s in orthogonal.steps.SPREADS if s > spread["used"])
     values = orthogonal.level_values(unstable_params(), nominal, bigger)

@@ -143,7 +143,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     ds.update(ana)
     checks = [
         nominal_ok,
-        _stable_check(runs),
+        _stable_check(runs, spread_info),
         effect_check(res, runs.values[res["rank_by"]], params.min_effect, params.min_spread),
     ]
     rob, rob_check = steps.robustness(dsg, rows_sim.values[res["rank_by"]], params, res["selected"])
@@ -160,10 +160,18 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     return StageOutput(ds, res)
 
 
-def _stable_check(runs: simulation.Runs) -> dict[str, Any]:
-    """``runs_stable``: how many runs of the design were simulated unstable (0 expected)."""
+def _stable_check(runs: simulation.Runs, spread_info: dict[str, Any]) -> dict[str, Any]:
+    """``runs_stable``: runs unstable at the requested levels, or in the simulation (0 expected).
 
-    bad = [i + 1 for i, f in enumerate(runs.flags) if f & simulation.UNSTABLE]
+    The automatic shrink makes every simulated run stable, so the simulation alone could never
+    fail this check; the design *as requested* can: a shrunk design answers a narrower
+    question than the one asked.
+    """
+
+    asked = list(spread_info.get("unstable_as_requested") or [])
+    simulated = [i + 1 for i, f in enumerate(runs.flags) if f & simulation.UNSTABLE]
+    bad = sorted({*asked, *simulated})
+    used = spread_info.get("used", 1.0)
     return check(
         "runs_stable",
         float(len(bad)),
@@ -171,7 +179,13 @@ def _stable_check(runs: simulation.Runs) -> dict[str, Any]:
         "runs",
         "<=",
         f"{len(bad)} of {len(runs.flags)} runs unstable"
-        + (f" (runs {', '.join(map(str, bad))})" if bad else ""),
+        + (f" (runs {', '.join(map(str, bad))})" if bad else "")
+        + (
+            f" at the requested levels: the 'scale' spreads were shrunk to {used:g} of the "
+            "requested (in log) to run the test"
+            if asked
+            else ""
+        ),
     )
 
 
