@@ -583,6 +583,7 @@ def _stages(registry: StageRegistry | None) -> StageRegistry:
 #: Packaged manifests: the paper's study, its quick variant, and six benches of other sizes.
 BUILTIN = {
     "paper",
+    "paper-derived",
     "quick",
     "small",
     "large",

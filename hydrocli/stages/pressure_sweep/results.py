@@ -10,6 +10,9 @@ RESULT_KEYS: dict[str, _K] = {
         "", "rule that chose the pressure passed on: within_best, error_power, paper_fit"
     ),
     "recommended_pressure": _K("Pa", "the pressure that rule recommends (= operating_pressure)"),
+    "rule_pressure": _K(
+        "Pa", "the rule's pick before the 2/3 rule's floor (judged by the edge check)"
+    ),
     "recommendations": _K(
         "",
         "per rule: rule, parameter, pressure [Pa], error, best_error, best_pressure [Pa], edge "

@@ -493,6 +493,7 @@ def _output(
     power = hydraulic_power(plant, g.supply)
     ds["hydraulic_power"] = Dataset(power, "W", "p_s x the pump's delivery at p_s, per pressure")
     op_pressure, rule, chosen_by = _choose(params, pressures, y, power, verdict, p_opt, p_L_max)
+    pick = chosen_by["rule_pressure"]
     limit = LOAD_PRESSURE_RATIO * op_pressure
     op = (at_supply if params.pressure_is == "supply" else at_relief)(
         plant, op_pressure, "pressure_sweep", rule
@@ -501,7 +502,7 @@ def _output(
     checks = [
         _load_check(p_L_max, limit),
         *(_optimum_checks(verdict, params.degree, crit) if params.recommend == "paper_fit" else []),
-        _inside_check(pressures, op_pressure),
+        _inside_check(pressures, pick),
     ]
     results = {
         **chosen_by,
@@ -570,6 +571,7 @@ def _choose(
     else:
         rec = recs[params.recommend]
         op_pressure, rule = rec.pressure, f"{rec.rule}: {rec.reason}"
+    pick = op_pressure
     floor = p_L_max / LOAD_PRESSURE_RATIO
     if params.load_rule and op_pressure < floor <= float(pressures.max()):
         op_pressure = floor
@@ -580,6 +582,7 @@ def _choose(
         {
             "recommend": params.recommend,
             "recommended_pressure": op_pressure,
+            "rule_pressure": pick,
             "recommendations": {
                 **{k: r.as_dict() for k, r in recs.items()},
                 "paper_fit": {"pressure": paper_pressure, "reason": paper_rule},
@@ -710,7 +713,9 @@ def _load_check(p_L_max: float, limit: float) -> dict:
 
 
 def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
-    """The pressure passed on lies inside the swept range, by at least half a grid step."""
+    """The rule's pick lies inside the swept range, by at least half a grid step (a pick the
+    2/3 rule then raises to the top of the range is the rule's floor, not a trend that goes on
+    beyond the range: the pick before the floor is judged)."""
 
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
@@ -722,7 +727,7 @@ def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
         step,
         "Pa",
         ">=",
-        f"the pressure passed on, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
+        f"the rule's pick, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
         f"{edge} swept pressure ("
         + (
             "inside the range"
