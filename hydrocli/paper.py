@@ -704,6 +704,11 @@ CLAIMS: tuple[Claim, ...] = _claims(
         "Fig. 3, text",
         "11 points for curve fitting using 'Polynomial' ... minimum ... 5.58MPa",
     ),
+    Claim(
+        "optimum_vs_load_rule",
+        "Conclusion; Hydraulic control system design, text",
+        "the optimal working pressure ... 5.58MPa; ... the design criterion P_L <= 2/3 P_s",
+    ),
     # --- modelling (Eq. 1-13, Figs 4-5)
     Claim("fig4_control_scheme", "Fig. 4", "control scheme diagram of electro-hydraulic servo"),
     Claim(
@@ -780,6 +785,11 @@ CLAIMS: tuple[Claim, ...] = _claims(
         "Figs 6-8, text",
         "1002 groups of step signals ... in 10s ... 0 to 10000 ... sampling time ... 0.01",
     ),
+    Claim(
+        "sampling_nyquist",
+        "Fig. 8, text; Eq. 14",
+        "The sampling time is set to 0.01 ...; (s^2/59536 + ...): omega_h = 244 rad/s",
+    ),
     Claim("fig9_fit", "Fig. 9, text", "the fit is not satisfactory, only 45.7%"),
     Claim(
         "fig10_windows",
@@ -791,6 +801,11 @@ CLAIMS: tuple[Claim, ...] = _claims(
         "fig11_parameters",
         "Fig. 11, text",
         "Kq-flow gain coefficient is 3.78e-5 and the Wr-stiffness damping ratio is 0.277",
+    ),
+    Claim(
+        "omega_r_window",
+        "Fig. 10-11, text",
+        "the first 5s for model identification ...; the Wr ... is 0.277",
     ),
     Claim(
         "accurate_model",
@@ -819,6 +834,11 @@ CLAIMS: tuple[Claim, ...] = _claims(
         "eq20_24_learning",
         "Eq. 20-24",
         "weight coefficients are updated using the gradient descent method",
+    ),
+    Claim(
+        "eq22_supervised",
+        "Eq. 22; Abstract",
+        "E(W,B) = 1/2 sum (t_z - W_z)^2; ... self-learning ... Realize the adaptive control",
     ),
     Claim("fig15_gains", "Fig. 15, text; Conclusion", "Kp=0.53, Ki=0.49, Kd=0.39"),
     Claim("fig16_settling", "Fig. 16, text; Abstract", "the overtime ts is only 0.02 s"),
@@ -853,6 +873,11 @@ CLAIMS: tuple[Claim, ...] = _claims(
         "fig18_bppid",
         "Fig. 18, text",
         "the adjustment time ... is 0.4s, with a slight decrease in the overshooting amount",
+    ),
+    Claim(
+        "bench_improvement",
+        "Fig. 18, text; Abstract",
+        "0.8s (PID) ... 0.4s (BP-PID) on the bench; '96% higher' in the abstract",
     ),
     Claim("fig19_reference", "Experiment, text", "Figure 19 shows the test bench using the BP-PID"),
 )

@@ -158,8 +158,8 @@ def test_sweep_claims_read_the_per_force_errors():
     assert below.verdict == claims.REPRODUCED
     assert "5 % at 1 kN" in below.measured and "70 % at 10 kN" in below.measured
     above = rows["no_change_above_6375"]
-    assert above.verdict == claims.UNTESTABLE and "wider" not in above.reason
-    assert "beyond 6.375 MPa" in above.reason
+    # no artefact to simulate beyond the grid with: not testable, and it says why
+    assert above.verdict == claims.UNTESTABLE and "beyond 6.375 MPa" in above.reason
     poly = rows["fig3_polynomial_minimum"]
     assert "degree-2 minimum" in poly.measured and "spurious" in poly.measured
     # a sweep that goes on above 6.375 MPa and levels off reproduces "no change"

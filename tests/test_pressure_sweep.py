@@ -267,17 +267,17 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
     }
     assert all("minimum" in m and "trend" in m for m in r["by_measure"].values())
     names = [c["name"] for c in r["checks"]]
-    # the paper's criterion is reported beside the recommendation; its checks count only
+    # the fitted-minimum criterion is reported beside the recommendation; its checks count only
     # when it is the rule that passes a pressure on
     assert names == ["load_pressure_within_2/3_supply", "operating_pressure_inside_swept_range"]
-    paper = ps.run(ps.Params.model_validate({**TINY, "recommend": "paper_fit"}), ctx()).results
+    paper = ps.run(ps.Params.model_validate({**TINY, "recommend": "fitted_minimum"}), ctx()).results
     assert [c["name"] for c in paper["checks"]] == [
         "load_pressure_within_2/3_supply",
         "optimum_bracketed_by_data",
         "fitted_minimum_near_data_minimum",
         "operating_pressure_inside_swept_range",
     ]
-    assert paper["operating_pressure"] == paper["recommendations"]["paper_fit"]["pressure"]
+    assert paper["operating_pressure"] == paper["recommendations"]["fitted_minimum"]["pressure"]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
     assert all(c["message"] for c in r["checks"])
 

@@ -11,8 +11,11 @@ import math
 
 import numpy as np
 
-from hydrocli import paper
+from hydrocli import artefacts, paper
 from hydrocli.doe.optimum import judge_minimum
+from hydrocli.errors import HydroError
+from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.plant import nonlinear as nl
 from hydrocli.report.claims import (
     DASH,
     DIFFERS,
@@ -32,10 +35,13 @@ from hydrocli.report.claims import (
 )
 from hydrocli.report.paper_maths import (
     inlet_pressure_table1,
+    optimum_load_limit,
     sensor_gain_with_g0,
     valve_coefficient_ratio,
 )
-from hydrocli.stages.pressure_sweep.stage import fitted_minimum
+from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.pressure_sweep.stage import Params as SweepParams
+from hydrocli.stages.pressure_sweep.stage import error_measures, fitted_minimum, simulate_cells
 
 __all__: list[str] = []
 
@@ -123,6 +129,37 @@ def _check_max_working_pressure(ev: Evidence) -> Outcome:
     )
 
 
+def _sweep_beyond(ev: Evidence, pressures: np.ndarray) -> np.ndarray:
+    """The sweep's summed IAE at further supply pressures, simulated as the sweep did
+    (its bench, controller, forces and durations from the artefact's provenance; no noise).
+
+    Raises
+    ------
+    Absent
+        When the sweep's artefact or its provenance cannot give the set-up.
+    """
+    if ev.sweep_path is None:
+        raise Absent("the pressure-sweep artefact is not available")
+    try:
+        params = artefacts.provenance(ev.sweep_path, "pressure_sweep")["params"]
+        bench = Bench.model_validate(params["bench"])
+        ctrl = ControllerConfig.model_validate(params["controller"])
+        sp = SweepParams.model_validate(params["stage"])
+        plant = plant_params(bench)
+    except (HydroError, KeyError, TypeError, ValueError) as exc:
+        raise Absent(f"the sweep's set-up cannot be rebuilt ({exc})") from None
+    ts = float(ctrl.sample_time)
+    n_pre = int(round(sp.preload_time / ts))
+    n = n_pre + max(2, int(round(sp.duration / ts)))
+    forces = np.asarray(ev.array("forces"), float)
+    cracking = nl.cracking_for_supply(plant, pressures) if sp.pressure_is == "supply" else pressures
+    rows = np.column_stack([np.repeat(cracking, forces.size), np.tile(forces, pressures.size)])
+    force = simulate_cells(rows, plant, pid_settings(ctrl), n_pre, n, float(sp.preload))
+    force = force.reshape(pressures.size, forces.size, n)[:, :, n_pre:]
+    iae = [error_measures(force[:, j], f, ts, sp.late_window)["iae"] for j, f in enumerate(forces)]
+    return np.sum(iae, axis=0)
+
+
 @_check
 def _check_no_change_above_6375(ev: Evidence) -> Outcome:
     p, y = _sweep_iae(ev)
@@ -133,25 +170,33 @@ def _check_no_change_above_6375(ev: Evidence) -> Outcome:
         raise Absent("the sweep has fewer than two points up to 6.375 MPa")
     i0, i1 = below[0], below[-1]
     band = (y[i1] - y[i0]) / y[i0]
-    last = (y[i1] - y[below[-2]]) / y[below[-2]]
-    if above.size == 0:
-        return (
-            f"summed IAE still falls at the top: {100 * last:+.1f} % from "
-            f"{_mpa(p[below[-2]])} to {_mpa(p[i1])} ({100 * band:+.0f} % over the sweep); "
-            "no point above 6.375 MPa",
-            UNTESTABLE,
-            "this sweep stops at 6.375 MPa and its error is still falling there, so the data "
-            "show no plateau; a sweep beyond 6.375 MPa (up to the relief valve's rating) "
-            "would settle whether the error stops changing",
-        )
-    j = above[-1]
-    change = (y[j] - y[i1]) / y[i1]
+    top = float(p[i1])
+    if above.size:
+        hi, change, how = float(p[above[-1]]), (y[above[-1]] - y[i1]) / y[i1], "swept"
+    else:
+        # the simulator, swept further than the grid with the sweep's own set-up: the top
+        # point again (noise-free, so only the pressure differs) and up to 1.5 x it
+        further = np.array([top, 1.1 * top, 1.25 * top, 1.5 * top])
+        try:
+            y2 = _sweep_beyond(ev, further)
+        except Absent as exc:
+            raise Absent(
+                f"the sweep stops at 6.375 MPa and {exc}: nothing beyond 6.375 MPa"
+            ) from None
+        hi, change, how = float(further[-1]), (y2[-1] - y2[0]) / y2[0], "simulated further"
     flat = abs(change) <= 0.1 * abs(band)
     return (
-        f"summed IAE {100 * change:+.1f} % from {_mpa(p[i1])} to {_mpa(p[j])}, "
-        f"{100 * band:+.0f} % from {_mpa(p[i0])} to {_mpa(p[i1])}",
+        f"summed IAE ({how}) {100 * change:+.1f} % from {_mpa(top)} to {_mpa(hi)}; "
+        f"{100 * band:+.0f} % from {_mpa(p[i0])} to {_mpa(top)}",
         REPRODUCED if flat else DIFFERS,
-        "'no change' read as a change above 6.375 MPa of at most a tenth of the change below it",
+        "'no change' read as a change above 6.375 MPa of at most a tenth of the change "
+        "below it"
+        + (
+            "; the points above are simulated by the report with the sweep's own bench, "
+            "controller and forces (noise-free)"
+            if how != "swept"
+            else ""
+        ),
     )
 
 
@@ -270,6 +315,27 @@ def _monotone(y: np.ndarray) -> bool:
 
 # --------------------------------------------------------------------------- model
 @_check
+def _check_optimum_vs_load_rule(ev: Evidence) -> Outcome:
+    allowed = optimum_load_limit()
+    printed = float(paper.value("max_inlet_pressure"))
+    measured = DASH
+    r = ev.results.get("pressure_sweep")
+    if r and "load_pressure_check" in r:
+        c = r["load_pressure_check"]
+        measured = (
+            f"this run: p_L {_mpa(c['p_L_max'])} against 2/3 x {_mpa(r['operating_pressure'])}"
+            f" = {_mpa(c['limit'])} at the pressure it recommends"
+        )
+    return (
+        measured,
+        SELF,
+        f"2/3 x 5.58 MPa = {_mpa(allowed)}, below the paper's own p_L = {_mpa(printed)} at "
+        f"10 kN: its optimum breaks its design criterion, which asks for "
+        f"{_mpa(printed / float(paper.value('load_pressure_ratio')))}",
+    )
+
+
+@_check
 def _check_fig4_control_scheme(ev: Evidence) -> Outcome:
     return (
         DASH,
@@ -312,10 +378,12 @@ def _check_eq8_cylinder_tf(ev: Evidence) -> Outcome:
     return (
         f"structured model (omega_m, omega_r, omega_h pair) validation fit {ours:.1f} %, "
         f"unstructured TF of the same orders {plain:.1f} %",
-        REPRODUCED if ours >= plain - 5.0 else DIFFERS,
-        "the structure is reproduced if it fits within 5 points of an unstructured model; "
-        "its gain K_sv/(A_p K_ce) is not Eq. 12's K_sv K_q A_p/K_ce (they differ by the "
-        "factor K_q A_p^2)",
+        SELF,
+        "Eq. 8's gain K_sv/(A_p K_ce) is not a force per valve opening: with K_sv [m/A], A_p "
+        "[m^2] and K_ce [m^3/(s Pa)] it is Pa s/(A m^4), where Eq. 7 gives the cylinder "
+        "F/X_v = K_q A_p/K_ce [N/m]; and Eq. 12 multiplies K_sv (K_q/K_ce) A_p, which differs "
+        "from Eq. 8's gain by the factor K_q A_p^2.  The structure (the poles and zeros) is "
+        "the one this run fits",
     )
 
 
@@ -341,11 +409,11 @@ def _check_eq10_sensor_gain(ev: Evidence) -> Outcome:
     printed = paper.value("sensor_gain")
     return (
         f"{r['sensor_gain'] * 1e3:.4g} mV/N (the manifest's 10 kN range)",
-        SELF,
-        f"convention: Table 1's range is 1000 kg = {paper.value('sensor_range') / 1e3:.4g} kN; "
-        f"Eq. 10 divides by 10 000 N (g = 10 m/s^2); with g = {paper.G0} it is "
-        f"{g0 * 1e3:.4g} mV/N ({_pct(g0, printed)}); this run's value equals Eq. 10 by "
-        "construction",
+        UNTESTABLE,
+        f"a convention, not an error: Table 1's range is 1000 kg = "
+        f"{paper.value('sensor_range') / 1e3:.4g} kN, which Eq. 10 reads as 10 000 N (g = 10 "
+        f"m/s^2); with g = {paper.G0} it is {g0 * 1e3:.4g} mV/N ({_pct(g0, printed)}); this "
+        "run takes the manifest's gain, equal to Eq. 10 by construction, so it cannot test it",
     )
 
 
@@ -365,13 +433,12 @@ def _check_eq11_amplifier_gain(ev: Evidence) -> Outcome:
 @_check
 def _check_eq12_13_system_model(ev: Evidence) -> Outcome:
     r = ev.r("identify")
-    m = r["model"]
-    gain = m["K_a"] * m["K_sv"] * m["K_q"] / m["K_ce"] * m["A_p"] * m["K_fF"]
-    ok = math.isclose(gain, r["dc_gain"], rel_tol=1e-3)
     return (
-        f"K_a K_sv K_q/K_ce A_p K_fF = {gain:.4g} from this run's parameters; identified "
+        f"this run's model is Eq. 12's structure ({r.get('structure', 'Eq. 13')}); identified "
         f"DC gain {r['dc_gain']:.4g}",
-        REPRODUCED if ok else DIFFERS,
-        "Eq. 12's gain and structure are this run's model "
-        f"({r.get('structure', 'Eq. 13')}): the gains multiply as printed",
+        UNTESTABLE,
+        "this run builds its model from Eq. 12, so comparing its gain with Eq. 12's product "
+        "compares a formula with itself and cannot fail; how well the structure fits the "
+        "plant is the identification's validation fit and static-gain audit (the rows of "
+        "Fig. 11 and Eq. 15)",
     )

@@ -14,6 +14,7 @@ import numpy as np
 
 from hydrocli import paper
 from hydrocli.doe import arrays
+from hydrocli.plant.params import GAIN_PARAMETERS
 from hydrocli.report.claims import (
     DASH,
     DIFFERS,
@@ -29,6 +30,7 @@ from hydrocli.report.claims import (
 )
 from hydrocli.report.paper_maths import (
     _table4_mismatches,
+    bench_improvement_percent,
     eq14_dc_gain,
     eq14_omega_m,
     eq14_poles,
@@ -37,6 +39,8 @@ from hydrocli.report.paper_maths import (
     eq15_poles,
     eq16_hidden_range,
     improvement_percent,
+    nyquist_over_omega_h,
+    omega_r_window_ratio,
     table4_recomputed,
 )
 
@@ -109,19 +113,26 @@ def _check_table4_text_ranking(ev: Evidence) -> Outcome:
     )
 
 
+def _as_classes(names: list[str]) -> set[str]:
+    """Gain-only parameters (Eq. 12's K_a K_sv K_q / K_ce A_p K_fF) count as one: the gain."""
+    return {"static gain" if n in GAIN_PARAMETERS else n for n in names}
+
+
 @_check
 def _check_identified_parameters(ev: Evidence) -> Outcome:
     r = ev.r("orthogonal")
     sel = list(r["selected"])
-    want = set(paper.value("identified_parameters"))
+    want = list(paper.value("identified_parameters"))
     skipped = r.get("not_selected_confounded") or []
+    ours, theirs = _as_classes(sel), _as_classes(want)
     return (
         f"selected {', '.join(sel)}"
         + (f" ({', '.join(skipped)} skipped: confounded)" if skipped else ""),
-        REPRODUCED if set(sel) == want else DIFFERS,
-        f"this run ranks {' > '.join(r['ranking'])} on its own plant and levels; a gain "
-        "parameter that enters Eq. 12 only through the DC gain is confounded with the one "
-        "already selected",
+        REPRODUCED if ours == theirs else DIFFERS,
+        f"compared as classes ({', '.join(sorted(theirs))} for the paper's "
+        f"{', '.join(want)}): K_sv, K_q and K_ce enter Eq. 12 only as the product "
+        "K_sv K_q / K_ce, so the step response cannot tell one from another and the stage "
+        f"selects at most one of them; this run ranks {' > '.join(r['ranking'])}",
     )
 
 
@@ -228,6 +239,20 @@ def _check_eq15_poles(ev: Evidence) -> Outcome:
 def _check_eq15_dc_gain(ev: Evidence) -> Outcome:
     r = ev.r("identify")
     ours = r["dc_gain"]
+    lin = ((r.get("audit") or {}).get("dc_gain") or {}).get("linearisation")
+    rejected = any(
+        c.get("name") == "dc_gain_factor" and not c.get("passed") for c in r.get("checks") or []
+    )
+    if rejected and isinstance(lin, int | float):
+        return (
+            f"the simulator's linearisation {lin:.3g} ({_pct(lin, eq15_dc_gain())}); the "
+            f"identified {ours:.3g} is rejected by this run's audit",
+            _within(lin, eq15_dc_gain(), 0.05),
+            "compared with the simulator's static gain, the truth of a simulated run: the "
+            "identified gain fails the dc_gain_factor check (the record is too short to see "
+            f"it), so comparing it would test the record, not Eq. 15; Eq. 15's 3.26 agrees "
+            f"with Eq. 14's K_q x 8.62e4 = {eq14_dc_gain():.4g}",
+        )
     return (
         f"identified DC gain {ours:.3g} ({_pct(ours, eq15_dc_gain())})",
         _within(ours, eq15_dc_gain(), 0.05),
@@ -256,6 +281,23 @@ def _fit_outcome(ev: Evidence, value: float, ref_key: str, what: str) -> Outcome
         _within(value, ref, 0.1),
         "fit = 100 (1 - |y - y_hat| / |y - mean y|); paper: AMESim data, initial-state "
         "convention not stated; within 10 % counts as reproduced",
+    )
+
+
+@_check
+def _check_sampling_nyquist(ev: Evidence) -> Outcome:
+    ratio = nyquist_over_omega_h()
+    measured = DASH
+    r = ev.results.get("datagen")
+    if r and "sample_time" in r:
+        measured = f"this run: sample time {r['sample_time'] * 1e3:.3g} ms"
+    return (
+        measured,
+        SELF,
+        f"at 0.01 s the Nyquist frequency is {math.pi / 0.01:.4g} rad/s, only {ratio:.2f} x "
+        "the omega_h = 244 rad/s the paper identifies: the hydraulic resonance sits at 0.78 of "
+        "Nyquist, where the sampled response is strongly warped and a few samples span a "
+        "period (5 x crossover is the usual minimum)",
     )
 
 
@@ -302,10 +344,35 @@ def _check_fig11_parameters(ev: Evidence) -> Outcome:
 def _check_accurate_model(ev: Evidence) -> Outcome:
     r = ev.r("identify")
     v = r["fit_percent_final"]["validation"][_conv(r)]
+    limit = next(
+        (c["limit"] for c in r.get("checks") or [] if c.get("name") == "validation_fit"), 70.0
+    )
     return (
         f"validation fit {v:.1f} %",
-        REPRODUCED if v >= 60.0 else DIFFERS,
-        "'accurate' read as a validation fit of 60 % or more (the paper: 78.4 %)",
+        REPRODUCED if v >= limit else DIFFERS,
+        f"'accurate' read as the identify stage's own trust threshold, a validation fit of "
+        f"{limit:g} % or more (the paper: 78.4 %)",
+    )
+
+
+@_check
+def _check_omega_r_window(ev: Evidence) -> Outcome:
+    tau, ratio = omega_r_window_ratio()
+    measured = DASH
+    r = ev.results.get("identify")
+    rec = ((r or {}).get("audit") or {}).get("record") or {}
+    if rec:
+        measured = (
+            f"this run: estimation window {rec['estimation_window']:.3g} s, slowest time "
+            f"constant {rec['slowest_time_constant']:.3g} s"
+        )
+    return (
+        measured,
+        SELF,
+        f"omega_r = 0.277 rad/s is a time constant of {tau:.3g} s; the paper estimates it "
+        f"from a 5 s window, {ratio:.2f} time constants: a step in it has not settled "
+        f"({100 * math.exp(-ratio):.0f} % still to go), so the window cannot pin the pole or "
+        "the static gain it sets (about 5 time constants, 18 s, would)",
     )
 
 
@@ -382,6 +449,20 @@ def _check_eq20_24_learning(ev: Evidence) -> Outcome:
         UNTESTABLE,
         "definitions; Eq. 23-24 leave the plant sensitivity dW/du and the learning rate "
         "open, so the network's trajectory cannot be reproduced",
+    )
+
+
+@_check
+def _check_eq22_supervised(ev: Evidence) -> Outcome:
+    return (
+        DASH,
+        SELF,
+        "Eq. 22's error E = 1/2 sum (t_z - W_z)^2 compares the network's outputs (Kp, Ki, Kd) "
+        "with target values t_z: supervised learning, which needs the optimal gains known "
+        "beforehand; the paper never says where t_z comes from, yet calls the controller "
+        "self-learning and adaptive.  Online self-tuning needs the tracking error propagated "
+        "through the plant (Eq. 23's dW/du(k) hints at it, without the plant Jacobian); this "
+        "run implements that form",
     )
 
 
@@ -503,6 +584,23 @@ def _check_fig18_bppid(ev: Evidence) -> Outcome:
         f"{pid['overshoot']:.3g} %)",
         _within(s["settling_time_2"], paper.value("bench_bppid_settling_time"), 0.15),
         "overshoot " + ("lower than PID's, as the paper says" if lower else "not lower than PID's"),
+    )
+
+
+@_check
+def _check_bench_improvement(ev: Evidence) -> Outcome:
+    printed = bench_improvement_percent()
+    measured = DASH
+    r = ev.results.get("bench")
+    if r:
+        pid, bp = _bench(r, "pid")["settling_time_2"], _bench(r, "bppid")["settling_time_2"]
+        measured = f"this run's bench: {100 * (pid - bp) / pid:.0f} %"
+    return (
+        measured,
+        SELF,
+        f"the paper's own bench improves 0.8 s -> 0.4 s, {printed:.0f} %; the abstract's "
+        f"96 % is from simulation (0.9 s -> 0.02 s, itself {improvement_percent():.1f} %), "
+        "not what the experiment showed",
     )
 
 

@@ -82,10 +82,14 @@ class Evidence:
         Stage name -> its results (None when it has not run).
     sweep : dict of str to numpy.ndarray
         The pressure sweep's ``pressures``, ``forces``, ``error/iae`` and ``unreachable``.
+    sweep_path : pathlib.Path or None
+        The pressure sweep's artefact (its provenance holds the bench, controller and grid a
+        check may simulate further), when there is one.
     """
 
     results: dict[str, dict | None]
     sweep: dict[str, np.ndarray]
+    sweep_path: Path | None = None
 
     def r(self, stage: str) -> dict:
         """The stage's results.
@@ -148,15 +152,17 @@ class Evidence:
 
         results = {s.name: s.results for s in sections}
         sweep: dict[str, np.ndarray] = {}
+        path = None
         for s in sections:
             if s.name == "pressure_sweep" and s.ran and s.artefact:
                 try:
-                    art = artefacts.read(Path(output_dir) / s.artefact, s.name)
+                    path = Path(output_dir) / s.artefact
+                    art = artefacts.read(path, s.name)
                     for key in ("pressures", "forces", "error/iae", "unreachable"):
                         sweep[key] = np.asarray(art[key])
                 except (HydroError, KeyError):
-                    sweep = {}
-        return cls(results, sweep)
+                    sweep, path = {}, None
+        return cls(results, sweep, path)
 
 
 @dataclass(frozen=True)

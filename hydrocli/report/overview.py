@@ -305,7 +305,7 @@ def chain(sections: Sequence[StageSection]) -> list[list[str]]:
         if "operating_pressure_rule" in r:  # the stage that chooses it
             v = (r.get("optimum_verdict") or {}).get("verdict", "?")
             how = (
-                f"passed on {r['operating_pressure_rule']}; the paper's criterion (fitted "
+                f"passed on {r['operating_pressure_rule']}; the fitted-minimum criterion ("
                 f"minimum of the summed error): {_mpa(r.get('optimal_pressure'))} ({v})"
             )
             source = "chosen here"

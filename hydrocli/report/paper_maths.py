@@ -27,6 +27,10 @@ __all__ = [
     "eq16_hidden_range",
     "sensor_gain_with_g0",
     "valve_coefficient_ratio",
+    "optimum_load_limit",
+    "bench_improvement_percent",
+    "omega_r_window_ratio",
+    "nyquist_over_omega_h",
 ]
 
 
@@ -223,3 +227,50 @@ def valve_coefficient_ratio(p_s: float, p_L: float, x_v: float) -> tuple[float, 
     k_q = cdw * math.sqrt((p_s - p_L) / rho)
     k_c = cdw * x_v * math.sqrt((p_s - p_L) / rho) / (2.0 * (p_s - p_L))
     return k_q / k_c, 2.0 * (p_s - p_L) / x_v
+
+
+def optimum_load_limit() -> float:
+    """The load pressure the paper's own 2/3 rule allows at its optimum: 2/3 x 5.58 MPa [Pa].
+
+    Returns
+    -------
+    float
+        ``load_pressure_ratio x optimal_pressure`` (3.72 MPa), against the printed 4.25 MPa.
+    """
+    return float(paper.value("load_pressure_ratio")) * float(paper.value("optimal_pressure"))
+
+
+def bench_improvement_percent() -> float:
+    """The bench's settling-time improvement, PID 0.8 s -> BP-PID 0.4 s (Fig. 18) [%].
+
+    Returns
+    -------
+    float
+        ``(0.8 - 0.4) / 0.8 x 100`` = 50 %.
+    """
+    pid = float(paper.value("bench_pid_settling_time"))
+    return 100.0 * (pid - float(paper.value("bench_bppid_settling_time"))) / pid
+
+
+def omega_r_window_ratio() -> tuple[float, float]:
+    """The identified pole's time constant and the estimation window in units of it.
+
+    Returns
+    -------
+    tau, ratio : float
+        ``1 / 0.277`` = 3.61 s, and the 5 s window over it, 1.39.
+    """
+    tau = 1.0 / float(paper.value("omega_r"))
+    start, stop = paper.value("estimation_window")
+    return tau, (stop - start) / tau
+
+
+def nyquist_over_omega_h() -> float:
+    """The Nyquist frequency of the paper's 0.01 s sampling over its omega_h = 244 rad/s.
+
+    Returns
+    -------
+    float
+        ``pi / 0.01 / 244`` = 1.29.
+    """
+    return math.pi / float(paper.value("datagen_sample_time")) / float(paper.value("omega_h"))

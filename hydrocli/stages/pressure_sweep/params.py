@@ -75,21 +75,21 @@ class Params(StageConfig):
     fit_degrees: list[int] = Field([2, 3, 4], description="polynomial degrees fitted and reported")
     degree: int = Field(3, ge=1, description="degree whose minimum is the optimal pressure")
     fit_points: int = Field(2001, ge=11, description="evaluation points for the fitted minimum")
-    recommend: Literal["within_best", "error_power", "paper_fit"] = Field(
+    recommend: Literal["within_best", "error_power", "fitted_minimum"] = Field(
         "within_best",
         description="rule that picks the pressure passed on: within_best (the lowest pressure "
         "whose summed error is within `within` of the best over the range), error_power (the "
         "least error x hydraulic-power^power_weight, power = p_s x the pump's delivery), or "
-        "paper_fit (the paper's criterion: the fitted minimum of the summed error, if the data "
-        "support it, else the best swept point). Whichever is chosen, all three are reported",
+        "fitted_minimum (the classic criterion: the fitted minimum of the summed error if the "
+        "data support it, else the best swept point). Whichever is chosen, all three are "
+        "reported",
     )
     within: float = Field(
         0.10,
         gt=0.0,
         lt=1.0,
         description="within_best's allowed excess over the best summed error (hydrocli's "
-        "choice, not the paper's: 10 %, about what a step-response measure varies with the "
-        "load's set-up)",
+        "choice, not derived from the bench: 10 %)",
     )
     power_weight: float = Field(
         1.0,

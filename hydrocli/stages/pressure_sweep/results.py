@@ -7,7 +7,7 @@ from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
     "recommend": _K(
-        "", "rule that chose the pressure passed on: within_best, error_power, paper_fit"
+        "", "rule that chose the pressure passed on: within_best, error_power, fitted_minimum"
     ),
     "recommended_pressure": _K("Pa", "the pressure that rule recommends (= operating_pressure)"),
     "rule_pressure": _K(
@@ -16,7 +16,7 @@ RESULT_KEYS: dict[str, _K] = {
     "recommendations": _K(
         "",
         "per rule: rule, parameter, pressure [Pa], error, best_error, best_pressure [Pa], edge "
-        "(low, high or ''), reason; paper_fit: pressure [Pa], reason",
+        "(low, high or ''), reason; fitted_minimum: pressure [Pa], reason",
     ),
     "hydraulic_power": _K(
         "W", "p_s x pump delivery: at_recommended, at_highest (top of the range), saved"

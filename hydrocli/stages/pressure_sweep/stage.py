@@ -20,14 +20,14 @@ the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep r
 the sensor range).
 
 The error falls with pressure on every bench (a fixed-gain loop gets faster as K_q grows with
-sqrt(p_s - p_L)), so the paper's "minimum of the cumulative error" picks the top of whatever
+sqrt(p_s - p_L)), so the "minimum of the cumulative error" criterion picks the top of whatever
 range is swept.  The pressure recommended and passed on (``operating_pressure``, run by the
 later stages under ``operating_pressure: sweep``) is chosen by a stated trade-off instead
 (``recommend``, :mod:`hydrocli.doe.optimum`): the lowest pressure within ``within`` (10 %) of
 the best summed error, or the least error x hydraulic power (``p_s`` times the pump's delivery,
-nearly all of it throttled to heat while a force servo holds).  The paper's criterion (the
+nearly all of it throttled to heat while a force servo holds).  The fitted-minimum criterion (the
 fitted minimum if the data support it, else the raw best point) is reported beside it and
-can be chosen (``recommend: paper_fit``).
+can be chosen (``recommend: fitted_minimum``).
 
 Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
@@ -501,7 +501,11 @@ def _output(
     unreachable = ds["unreachable"].data.astype(bool)
     checks = [
         _load_check(p_L_max, limit),
-        *(_optimum_checks(verdict, params.degree, crit) if params.recommend == "paper_fit" else []),
+        *(
+            _optimum_checks(verdict, params.degree, crit)
+            if params.recommend == "fitted_minimum"
+            else []
+        ),
         _inside_check(pressures, pick),
     ]
     results = {
@@ -564,10 +568,10 @@ def _choose(
 ) -> tuple[float, str, dict[str, Any]]:
     """The pressure passed on, its rule in words, and every rule's answer (for the results)."""
 
-    paper_pressure, paper_rule = operating_choice(verdict, p_opt, float(pressures[np.argmin(y)]))
+    fit_pressure, fit_rule = operating_choice(verdict, p_opt, float(pressures[np.argmin(y)]))
     recs = recommendations(params, pressures, y, power)
-    if params.recommend == "paper_fit":
-        op_pressure, rule = paper_pressure, f"the paper's criterion: {paper_rule}"
+    if params.recommend == "fitted_minimum":
+        op_pressure, rule = fit_pressure, f"the fitted-minimum criterion: {fit_rule}"
     else:
         rec = recs[params.recommend]
         op_pressure, rule = rec.pressure, f"{rec.rule}: {rec.reason}"
@@ -585,7 +589,7 @@ def _choose(
             "rule_pressure": pick,
             "recommendations": {
                 **{k: r.as_dict() for k, r in recs.items()},
-                "paper_fit": {"pressure": paper_pressure, "reason": paper_rule},
+                "fitted_minimum": {"pressure": fit_pressure, "reason": fit_rule},
             },
         },
     )

@@ -43,7 +43,7 @@ def summary_markdown(art: Any) -> str:
         f"| hydraulic power there / at the top | "
         f"{_kw((r.get('hydraulic_power') or {}).get('at_recommended'))} / "
         f"{_kw((r.get('hydraulic_power') or {}).get('at_highest'))} |",
-        f"| paper's criterion: fitted minimum (degree {r['degree']}, {r['criterion']}) | "
+        f"| fitted-minimum criterion (degree {r['degree']}, {r['criterion']}) | "
         f"{_mpa(r['optimal_pressure'])} |",
         f"| verdict | {v.get('verdict', 'n/a')}: {v.get('reason', '')} |",
         f"| raw best swept point | {_mpa(r['raw_best_pressure'])} |",
