@@ -6,6 +6,13 @@ from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 RESULT_KEYS: dict[str, _K] = {
+    "identifiability": _K(
+        "",
+        "on the estimation window at nominal: names, sensitivity (RMS dy/dln theta over RMS "
+        "y), correlation, acting_as_one, singular_values, relative_std_bound (Cramer-Rao), "
+        "estimable, reasons, limits, sigma [V]; free, and free_estimable (which of them it "
+        "can estimate)",
+    ),
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(
         "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."

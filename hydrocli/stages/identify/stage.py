@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from hydrocli.errors import InputError, StageError
+from hydrocli.ident import identifiability as ident_identifiability
 from hydrocli.ident.estimate import Estimate
 from hydrocli.ident.evaluate import Window, fit_table, simulate_window
 from hydrocli.ident.fit import residual_analysis
@@ -50,6 +51,9 @@ from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf
 from hydrocli.stages.identify.results import RESULT_KEYS
 from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params
+
+#: Parameters the identifiability analysis looks at beside the free ones.
+IDENTIFIABILITY_CANDIDATES = ("K_q", "K_ce", "omega_r", "omega_h", "xi_h")
 
 __all__ = [
     "STAGE",
@@ -104,6 +108,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         else params.valve_time_constant
     )
     prep = _prepare(params, rec.t, rec.u, rec.y)
+    ident = identifiability(nominal.with_(tau_v=tau_v), free, prep, rec, warnings)
     structure, fits, confounded = _fit_unconfounded(
         nominal, free, tau_v, params, rec, prep, warnings
     )
@@ -153,6 +158,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "checks_failed": checks_failed(checks),
         "checks_not_evaluated": not_evaluated,
         "warnings": warnings,
+        "identifiability": ident,
     }
     closed = _closed_loop(params, structure, rec.dg, rec.t, rec.y, rec.K_fF, warnings)
     if closed is not None:
@@ -182,6 +188,31 @@ class Record:
     dt: float
     K_fF: float
     dg: Any
+
+
+def identifiability(
+    model: Any, free: list[str], prep: Any, rec: Record, warnings: list[str]
+) -> dict:
+    """Which of ``free`` the estimation window can estimate, at nominal, on the window's own
+    input (:mod:`hydrocli.ident.identifiability`), beside the orthogonal ranking.
+
+    Advisory: a parameter the analysis finds not estimable gets a warning, not a fixed value
+    -- the analysis is local to the nominal model, and a nominal far from the plant can make
+    two parameters look like one that the fit then separates (measured: on a 4 s closed-loop
+    record, fixing omega_r at nominal because it acts as one with K_q there drops the
+    validation fit from above 30 % to 7 %); the fit's own correlation (``confounded``) acts on
+    the estimate.  Output noise: the record's (datagen's ``noise_std``), else 0.1 % of the
+    output's RMS (hydrocli's choice: a noise-free record would pin everything).
+    """
+
+    u, y = prep.u[prep.estimation], prep.y[prep.estimation]
+    noise = float((getattr(rec.dg, "results", None) or {}).get("noise_std") or 0.0) * rec.K_fF
+    sigma = noise if noise > 0 else 1e-3 * float(np.sqrt(np.mean(np.square(y))))
+    names = list(dict.fromkeys([*free, *IDENTIFIABILITY_CANDIDATES]))
+    a = ident_identifiability.analyse_model(model, names, u, prep.dt, sigma)
+    estimable, doubtful = ident_identifiability.decide(a, free)
+    warnings += [f"identifiability at nominal on the estimation window: {d}" for d in doubtful]
+    return {**a.as_dict(), "free": list(free), "free_estimable": estimable}
 
 
 def _record(ctx: StageContext) -> Record:

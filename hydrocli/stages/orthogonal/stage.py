@@ -28,6 +28,7 @@ import numpy as np
 
 from hydrocli.doe import arrays
 from hydrocli.doe import responses as simulation
+from hydrocli.ident.identifiability import CORRELATION_LIMIT
 from hydrocli.outputs import check
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.orthogonal import steps
@@ -156,6 +157,13 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     res.update({"nominal_check": nominal_info, "robustness": rob, "sensitivity": sens})
     if spread < 1.0:
         res["warnings"].append(spread_info["reason"])
+    for group in sens.get("acting_as_one") or []:
+        res["warnings"].append(
+            f"{' and '.join(group)} act as one on the {params.rank_by} step response (their "
+            "local sensitivities, as time series, are parallel within "
+            f"{100 * (1 - CORRELATION_LIMIT):g} %): the ranking cannot say which of them to "
+            "identify -- the identify stage's identifiability analysis on its own record does"
+        )
     conclude(res, params, sens_ranking)
     return StageOutput(ds, res)
 

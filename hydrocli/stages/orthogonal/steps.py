@@ -27,6 +27,7 @@ from hydrocli.doe import arrays
 from hydrocli.doe import responses as simulation
 from hydrocli.doe import robustness as perm
 from hydrocli.errors import InputError
+from hydrocli.ident.identifiability import CORRELATION_LIMIT, acting_as_one, correlation
 from hydrocli.outputs import check
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.linear import LinearModel, from_physical
@@ -576,6 +577,12 @@ def sensitivity(
             for j, f in enumerate(names)
         },
     }
+    # the step responses' sensitivities as time series: factors whose columns are parallel
+    # move the response the same way, so no ranking can tell which of them to identify
+    Y = (runs.y[0::2] - runs.y[1::2]).T / (2.0 * params.sensitivity_step)
+    C = correlation(np.nan_to_num(Y))
+    table["acting_as_one"] = acting_as_one(names, C, CORRELATION_LIMIT)
+    table["correlation"] = [[float(c) for c in row] for row in C]
     if not np.isfinite(s).all():
         return table, ranking, None
     by_s = select_factors(ranking, params.select, params.distinct)[0]
