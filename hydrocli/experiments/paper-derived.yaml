@@ -67,8 +67,8 @@ controller:          # the paper's empirically tuned PID (Eq. 19, per-sample gai
   kp: 9
   ki: 0.9
   kd: 0.2
-  sample_time: 1 ms
-  output_limit: 24 V
+  sample_time: 1 ms           # hydrocli's choice: the paper states no controller rate
+  output_limit: 24 V          # hydrocli's choice: the amplifier's supply; no limit stated
 
 artefacts:
   sizing: sizing.h5

@@ -62,8 +62,8 @@ controller:          # the paper's empirically tuned PID (Eq. 19, per-sample gai
   kp: 9
   ki: 0.9
   kd: 0.2
-  sample_time: 1 ms
-  output_limit: 24 V
+  sample_time: 1 ms           # hydrocli's choice: the paper states no controller rate
+  output_limit: 24 V          # hydrocli's choice: the amplifier's supply; no limit stated
 
 artefacts:
   sizing: sizing.h5
@@ -137,8 +137,10 @@ stages:
     model: identified           # the identify artefact's model/num, model/den
     duration: 1 s
     controllers: [pid, optimised, bppid]
+    # hidden 12 is the paper's (Fig. 14); learning_rate, momentum and the gain ranges are
+    # hydrocli's choices: the paper states none of them (default ranges: 0 to 2 x the PID)
     bppid: {hidden: 12, learning_rate: 5, momentum: 0.05, sensitivity: model, export: trained,
-            kp_range: [0, 20], ki_range: [0, 2], kd_range: [0, 1]}   # default: 0 to 2 x PID
+            kp_range: [0, 20], ki_range: [0, 2], kd_range: [0, 1]}
     optimiser: {overshoot_max: 5, damping_min: 0.3}
     # scenarios (default): unit_step, force_2kN/5kN/8kN, plant_change (K_q x 0.5 half-way), noise
     # Monte Carlo over manufacturing/operating spreads (relative std, truncated normal): how the
@@ -149,8 +151,9 @@ stages:
     reads: [tune]
     writes: bench
     target: simulator           # a real bench: hydrocli bench --target serial --port /dev/ttyUSB0
-    # rate: the tuned controllers' sample rate (controller.sample_time: 1 ms -> 1 kHz); the
-    # paper's bench ran at 100 Hz, which needs controllers tuned at 10 ms
+    # rate: the tuned controllers' sample rate (controller.sample_time: 1 ms -> 1 kHz, hydrocli's
+    # choice); the paper states no bench or controller rate (its identification data were
+    # sampled at 10 ms)
     profile:                    # the paper's 5 kN step (Fig. 18), then a few other levels
       - {force: 0 N, duration: 0.1 s}
       - {force: 5 kN, duration: 1.5 s}
