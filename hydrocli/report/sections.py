@@ -12,6 +12,7 @@ from typing import Any
 
 from hydrocli import paper
 from hydrocli.report.spec import DASH, MISSING, PaperRow, Row, StageSpec, Table, fmt, lookup
+from hydrocli.stages.orthogonal.params import UNITS as PARAMETER_UNITS
 from hydrocli.stages.plotting import ZOOMABLE
 
 __all__ = [
@@ -676,6 +677,7 @@ def _estimates_table(r: dict) -> Table | None:
                     name,
                     par,
                     fmt(value),
+                    PARAMETER_UNITS.get(par, "") or "dimensionless",
                     fmt(rel, 100.0, ".2g", "%"),
                     fmt(lookup(e, f"ci95.{par}")),
                     fmt(e.get("converged")),
@@ -689,6 +691,7 @@ def _estimates_table(r: dict) -> Table | None:
                 "estimator",
                 "parameter",
                 "value",
+                "unit (SI)",
                 "rel. std error",
                 "95 % interval",
                 "converged",

@@ -332,6 +332,8 @@ def _delta(ours: Any, paper: Any, row: PaperRow) -> tuple[str, str]:
         rel = (ours - paper) / abs(paper) if paper else math.inf
         if not row.comparable:
             return DASH, "not comparable"
+        if row.unit == "%":  # a percentage: its difference in points, not relative
+            return f"{ours - paper:+.1f} points", "agrees" if abs(rel) <= row.tol else "differs"
         text = (
             f"{100 * rel:+.0f} %"
             if math.isfinite(rel) and abs(rel) < 1e3
