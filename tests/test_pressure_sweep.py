@@ -209,7 +209,7 @@ def test_cli_end_to_end_tiny_grid(cli, write_manifest):
     assert json.loads(res.stdout)["stages"][0]["results"]["optimal_pressure"] == pytest.approx(
         art.results["optimal_pressure"]
     )
-    for name in ("error_surface", "error_fit", "step_responses"):
+    for name in ("error_surface", "error_fit", "step_responses", "pressure_tradeoff"):
         assert (out / "figures" / "pressure_sweep" / f"{name}.png").stat().st_size > 5_000
     # reproducible: a forced rerun writes the same bytes
     first = (out / "pressure_sweep.h5").read_bytes()

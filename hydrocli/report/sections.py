@@ -373,6 +373,15 @@ PRESSURE_SWEEP = StageSpec(
     "pressure_sweep",
     "Pressure sweep",
     rows=(
+        Row("recommended_pressure", "supply pressure to set (recommended)", "MPa", MPa, ".3f"),
+        Row("operating_pressure_rule", "rule that recommends it"),
+        Row(
+            "hydraulic_power.saved",
+            "hydraulic power saved against the top of the range",
+            "kW",
+            1e-3,
+            ".3g",
+        ),
         Row("criterion", "error criterion"),
         Row("degree", "fit degree"),
         Row("optimal_pressure", "optimal working pressure (fit)", "MPa", MPa, ".3f"),
