@@ -58,13 +58,20 @@ def _tradeoff(art: Any) -> Figure:
         e = float(np.interp(p / 1e6, P, y))
         w = float(np.interp(p / 1e6, P, kw))
         style = {"color": f"C{i + 1}", "lw": 2.0 if chosen else 1.0, "ls": "-" if chosen else "--"}
-        tag = f"{rule}: {p / 1e6:.3f} MPa" + (" (passed on)" if chosen else "")
+        passed = chosen and abs(p - r["recommended_pressure"]) <= 1e-9 * p
+        tag = f"{rule}: {p / 1e6:.3f} MPa" + (" (passed on)" if passed else "")
         a1.axvline(p / 1e6, label=tag, **style)
         a2.plot([w], [e], "o", ms=9 if chosen else 6, color=style["color"], label=tag)
+    rec = float(r.get("recommended_pressure", np.nan))
+    pick = float(r.get("rule_pressure", rec))
+    if np.isfinite(rec) and abs(rec - pick) > 1e-9 * rec:
+        tag = f"passed on: {rec / 1e6:.3f} MPa (raised to the 2/3 rule)"
+        a1.axvline(rec / 1e6, color="k", lw=2.0, label=tag)
+        a2.plot([np.interp(rec / 1e6, P, kw)], [np.interp(rec / 1e6, P, y)], "ks", ms=8, label=tag)
     a1.set_xlabel("supply pressure [MPa]")
     a1.set_ylabel(f"summed {r['criterion']} [{unit}]")
     a1.set_title("Error against pressure: where the returns diminish")
-    a2.set_xlabel("hydraulic power p_s Q [kW] (almost all throttled to heat while holding)")
+    a2.set_xlabel("hydraulic power p_s Q [kW] (throttled to heat while holding)")
     a2.set_title("Error against hydraulic power")
     for ax in (a1, a2):
         ax.grid(alpha=0.3)
