@@ -199,6 +199,11 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("identify", "relative_std_error"): lambda: _identify(rse=0.5),
     ("identify", "dc_gain_factor"): lambda: _identify(ratio=0.031),
     ("identify", "crossover_in_band"): lambda: _identify(wc=430.0),
+    ("identify", "free_parameters_estimable"): lambda: [
+        identify.identifiability_check(
+            {"free": ["K_q", "omega_r"], "free_estimable": ["K_q"], "reasons": {"omega_r": "x"}}
+        )
+    ],
     ("tune", "linearisation_gain_margin_inside_family"): lambda: _family(8.0, 35.0),
     ("tune", "linearisation_phase_margin_inside_family"): lambda: _family(12.0, 26.3),
     ("bench", "{controller}_interlock"): lambda: _bench({"pid": {"tripped": "interlock: force"}}),

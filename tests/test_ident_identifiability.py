@@ -75,3 +75,5 @@ def test_identify_reports_the_analysis_of_its_estimation_window(record):  # noqa
     assert ["K_q", "omega_r", "K_ce"] in a["acting_as_one"]  # 2 s against tau = 1/omega_r
     assert a["free_estimable"] == ["K_q"]
     assert any("identifiability at nominal" in w and "omega_r" in w for w in r["warnings"])
+    (c,) = [c for c in r["checks"] if c["name"] == "free_parameters_estimable"]
+    assert not c["passed"] and c["value"] == 1.0 and "not omega_r: acts as one" in c["message"]

@@ -356,7 +356,13 @@ def test_audit_against_the_linearisation(result):
     assert a["record"]["record_needed"] > 10 * a["record"]["estimation_window"]
     assert a["errors"]["max_magnitude_error_db"] >= a["errors"]["rms_magnitude_error_db"] > 0
     names = [c["name"] for c in r["checks"]]
-    assert names == ["validation_fit", "relative_std_error", "dc_gain_factor", "crossover_in_band"]
+    assert names == [
+        "validation_fit",
+        "relative_std_error",
+        "dc_gain_factor",
+        "crossover_in_band",
+        "free_parameters_estimable",
+    ]
     by = {c["name"]: c for c in r["checks"]}
     # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so
     assert not by["dc_gain_factor"]["passed"] and by["dc_gain_factor"]["value"] > 1.5

@@ -62,5 +62,6 @@ CHECKS: tuple[str, ...] = declare_checks(
         "relative_std_error": "experiment design",
         "dc_gain_factor": "model limits",
         "crossover_in_band": "experiment design",
+        "free_parameters_estimable": "experiment design",
     }
 )

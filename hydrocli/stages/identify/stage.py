@@ -129,6 +129,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     a = audit.audit(fits, structure, prep, rec.dg, ctx)
     ds |= a.datasets
     checks, not_evaluated = _checks(params, table, fits, a.results, structure)
+    checks.append(identifiability_check(ident))
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
@@ -213,6 +214,21 @@ def identifiability(
     estimable, doubtful = ident_identifiability.decide(a, free)
     warnings += [f"identifiability at nominal on the estimation window: {d}" for d in doubtful]
     return {**a.as_dict(), "free": list(free), "free_estimable": estimable}
+
+
+def identifiability_check(ident: dict) -> dict:
+    """``free_parameters_estimable``: free parameters the estimation window cannot estimate."""
+    bad = [n for n in ident["free"] if n not in ident["free_estimable"]]
+    why = "; ".join(f"{n}: {ident['reasons'].get(n, 'not estimable')}" for n in bad)
+    return check(
+        "free_parameters_estimable",
+        float(len(bad)),
+        0.0,
+        "parameters",
+        "<=",
+        f"at nominal the estimation window can estimate {', '.join(ident['free_estimable'])} "
+        f"of the free {', '.join(ident['free'])}" + (f"; not {why}" if bad else ""),
+    )
 
 
 def _record(ctx: StageContext) -> Record:
