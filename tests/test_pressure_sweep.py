@@ -340,3 +340,7 @@ def test_inside_check_fails_at_the_edge_for_the_reason_it_names():
     assert rec.edge == "high" and "extend the range upward" in rec.reason
     c = ps._inside_check(p, rec.pressure)
     assert not c["passed"] and "at the edge" in c["message"]
+    # a pick at the bottom that the 2/3 rule raises is the rule's, not a trend beyond the range
+    assert not ps._inside_check(p, 4.0e6)["passed"]
+    assert ps._inside_check(p, 4.0e6, raised=True)["passed"]
+    assert not ps._inside_check(p, 6.0e6, raised=True)["passed"]

@@ -506,7 +506,7 @@ def _output(
             if params.recommend == "fitted_minimum"
             else []
         ),
-        _inside_check(pressures, pick),
+        _inside_check(pressures, pick, raised=op_pressure > pick),
     ]
     results = {
         **chosen_by,
@@ -716,15 +716,18 @@ def _load_check(p_L_max: float, limit: float) -> dict:
     )
 
 
-def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
-    """The rule's pick lies inside the swept range, by at least half a grid step (a pick the
-    2/3 rule then raises to the top of the range is the rule's floor, not a trend that goes on
-    beyond the range: the pick before the floor is judged)."""
+def _inside_check(pressures: np.ndarray, chosen: float, raised: bool = False) -> dict:
+    """The rule's pick lies inside the swept range, by at least half a grid step.
+
+    The pick before the 2/3 rule's floor is judged: a floor at the top of a bench-derived band
+    is the design rule, not a trend that goes on beyond the range.  When the floor ``raised``
+    the pick, only the top edge counts -- a pick at the bottom would be raised all the same.
+    """
 
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
-    inside = min(chosen - lo, hi - chosen)
-    edge = "the lowest" if edge_of(pressures, chosen) == "low" else "the highest"
+    inside = hi - chosen if raised else min(chosen - lo, hi - chosen)
+    edge = "the highest" if raised or edge_of(pressures, chosen) != "low" else "the lowest"
     return check(
         "operating_pressure_inside_swept_range",
         inside,
@@ -734,7 +737,7 @@ def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
         f"the rule's pick, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
         f"{edge} swept pressure ("
         + (
-            "inside the range"
+            "inside the range" + ("; the 2/3 rule raises it" if raised else "")
             if inside >= step
             else "at the edge: the best pressure may lie beyond the range; extend it"
         )
