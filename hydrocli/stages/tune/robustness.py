@@ -25,15 +25,10 @@ from hydrocli.plant.nonlinear import settled_supply_pressure
 from hydrocli.stages.base import Dataset, StageContext
 from hydrocli.stages.physics import plant_params
 from hydrocli.stages.tune.params import Params
+from hydrocli.stages.tune.results import CHECKS
 from hydrocli.stages.tune.steps import step_volts
 
 __all__ = ["robustness", "identified_covariance", "truth_margins", "family_checks", "CHECKS"]
-
-#: The checks this part of the stage registers.
-CHECKS = (
-    "linearisation_gain_margin_inside_family",
-    "linearisation_phase_margin_inside_family",
-)
 
 
 def robustness(
