@@ -177,6 +177,13 @@ def _sensitivity_md(r: dict[str, Any], names: list[str]) -> list[str]:
     ]
     for n in names:
         out.append(f"| {n} | {_md(e['R'][n])} | {_md(d[n])} | {_md(sens['predicted_R'][n])} |")
+    for group in sens.get("acting_as_one") or []:
+        out += [
+            "",
+            f"**{', '.join(group)} act as one** on this step response: their sensitivities, as "
+            "time series, are parallel, so the ranking cannot say which of them to identify "
+            "(the identify stage's identifiability analysis, on its own record, does).",
+        ]
     return out
 
 
