@@ -62,9 +62,14 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
         data = [art[f"robustness/{n}/{metric}"] for n in who]
         data = [d[np.isfinite(d)] for d in data]
         ax.boxplot(data, tick_labels=who, whis=(5, 95), showfliers=True)
+        if metric.endswith("margin"):
+            _truth_marks(ax, rob.get("linearisation_margins") or [], who, metric)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
-    if rob.get("spreads"):
+    if "relative_spread" in rob:
+        how = ", ".join(f"{k} {100 * v:.2g} %" for k, v in rob["relative_spread"].items())
+        how = f"{rob['drawn_from']}: {how}"
+    elif rob.get("spreads"):
         sym = "sd " if rob["distribution"] == "normal" else "+/-"
         how = ", ".join(f"{k} {sym}{100 * v:g} %" for k, v in rob["spreads"].items())
     else:
@@ -73,10 +78,26 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
             f"(x {rob['covariance_scale']:g})"
         )
     fig.suptitle(
-        f"{rob['draws']} plants drawn around the {rob['centre']} model ({how}); whiskers 5-95 %",
-        fontsize=9,
+        f"{rob['draws']} plants around the {rob['centre']} model ({how}); whiskers 5-95 %",
+        fontsize=8,
     )
     return fig
+
+
+def _truth_marks(ax: Any, truth: list[dict], who: list[str], metric: str) -> None:
+    """The simulator's linearisation's margins (the truth of a simulated run) on the boxes."""
+    key = "gain_margin_db" if metric == "gain_margin" else "phase_margin_deg"
+    forces = sorted({t["force"] for t in truth})
+    for t in truth:
+        if t["controller"] not in who or t[key] is None:
+            continue
+        k = forces.index(t["force"])
+        label = f"linearisation at {t['force'] / 1e3:.3g} kN"
+        first = t["controller"] == next(x["controller"] for x in truth if x["force"] == t["force"])
+        ax.plot([who.index(t["controller"]) + 1], [t[key]], "D", color=f"C{3 + k}", ms=6,
+                label=label if first else None)  # fmt: skip
+    if truth:
+        ax.legend(fontsize=7)
 
 
 def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
