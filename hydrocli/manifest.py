@@ -580,7 +580,8 @@ def _stages(registry: StageRegistry | None) -> StageRegistry:
 
 
 # --------------------------------------------------------------------------- loading
-#: Packaged manifests: the paper's study, its quick variant, and six benches of other sizes.
+#: Packaged manifests: the paper's study, its quick variant, the paper's bench with bench-derived
+#: experiments (paper-derived), and six benches of other sizes.
 BUILTIN = {
     "paper",
     "paper-derived",
