@@ -500,7 +500,7 @@ def _output(
     )
     unreachable = ds["unreachable"].data.astype(bool)
     checks = [
-        _load_check(p_L_max, limit),
+        _load_check(p_L_max, limit, float(pressures.max())),
         *(
             _optimum_checks(verdict, params.degree, crit)
             if params.recommend == "fitted_minimum"
@@ -703,7 +703,10 @@ def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVe
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
 
 
-def _load_check(p_L_max: float, limit: float) -> dict:
+def _load_check(p_L_max: float, limit: float, top: float = float("inf")) -> dict:
+    """p_L at the largest force within 2/3 of the pressure passed on (``top``: the band's)."""
+    needed = p_L_max / LOAD_PRESSURE_RATIO
+    short = needed > top
     return check(
         "load_pressure_within_2/3_supply",
         p_L_max,
@@ -712,7 +715,13 @@ def _load_check(p_L_max: float, limit: float) -> dict:
         "<=",
         f"p_L at the largest force {p_L_max / 1e6:.3f} MPa "
         + ("is within" if p_L_max <= limit else "exceeds")
-        + f" 2/3 of the pressure passed on, {limit / 1e6:.3f} MPa",
+        + f" 2/3 of the pressure passed on, {limit / 1e6:.3f} MPa"
+        + (
+            f"; the rule asks {needed / 1e6:.3f} MPa, above the swept band's top "
+            f"{top / 1e6:.4g} MPa"
+            if short and p_L_max > limit
+            else ""
+        ),
     )
 
 
