@@ -111,11 +111,13 @@ def declare_checks(causes: dict[str, str]) -> tuple[str, ...]:
     Raises
     ------
     ValueError
-        If a cause is not in :data:`CAUSES`.
+        If a cause is not in :data:`CAUSES`, or a name already declared with another cause.
     """
     for name, cause in causes.items():
         if cause not in CAUSES:
             raise ValueError(f"check {name!r}: cause {cause!r} is not one of {list(CAUSES)}")
+        if _DECLARED.get(name, cause) != cause:  # one name, one cause, whichever stage
+            raise ValueError(f"check {name!r}: declared as {_DECLARED[name]!r}, now {cause!r}")
     _DECLARED.update(causes)
     return tuple(causes)
 
