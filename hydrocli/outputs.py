@@ -14,6 +14,7 @@ docs/architecture.md.
 from __future__ import annotations
 
 import hashlib
+import warnings
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -22,7 +23,8 @@ from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.errors import HydroWarning
+from hydrocli.manifest import Bench
 
 __all__ = [
     "Dataset",
@@ -37,9 +39,11 @@ __all__ = [
     "CAUSES",
     "check",
     "checks_failed",
+    "collect_warnings",
     "declare_checks",
     "declared_checks",
     "null_progress",
+    "LoopController",
 ]
 
 
@@ -205,15 +209,63 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
     ----------
     checks : sequence of dict
         Entries built by :func:`check`.
-
-    Returns
-    -------
-    list of str
     """
     return [c["name"] for c in checks if not c["passed"]]
 
 
+@contextmanager
+def collect_warnings() -> Iterator[list[str]]:
+    """Collect the :class:`~hydrocli.errors.HydroWarning` messages emitted in the block.
+
+    Every one is kept, in the order emitted (also a repeated message); any other warning is
+    passed on, after the block, as if it had not been caught.
+
+    Yields
+    ------
+    list of str
+        Filled with the messages when the block ends.
+    """
+    found: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", HydroWarning)
+        yield found
+    for w in caught:
+        if issubclass(w.category, HydroWarning):
+            found.append(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, source=w.source)
+
+
 # --------------------------------------------------------------------------- progress
+class LoopController(Protocol):
+    """The study's PID as the stages get it (:class:`hydrocli.plant.params.PIDSettings`,
+    resolved from the manifest and the bench: every value given)."""
+
+    @property
+    def kp(self) -> float:
+        """Proportional gain [V/V]."""
+
+    @property
+    def ki(self) -> float:
+        """Integral gain per sample [V/V]."""
+
+    @property
+    def kd(self) -> float:
+        """Derivative gain per sample [V/V]."""
+
+    @property
+    def sample_time(self) -> float:
+        """Sample time [s]."""
+
+    @property
+    def output_limit(self) -> float:
+        """+/- output limit: the valve's effective command limit [V]."""
+
+    @property
+    def derivative_filter(self) -> float:
+        """Derivative filter time constant [s] (0: none)."""
+
+
 class Task(Protocol):
     """A progress-bar task: what ``ctx.progress(...)`` yields."""
 
@@ -335,17 +387,22 @@ class InProcessExecutor:
 
 
 class Target(Protocol):
-    """A bench target as the bench stage drives it: the nonlinear-plant simulator or a DAQ
-    behind a serial link, built (not yet opened) by the runner.
+    """A bench target: the nonlinear-plant simulator or a DAQ behind a serial link, built (not
+    yet opened) by the runner, driven by :func:`hydrocli.daq.loop.run_loop` (the one protocol
+    of a target; :mod:`hydrocli.daq` implements it).
 
-    The same interface as :class:`hydrocli.daq.target.Target` (which names the protocol's
-    types), so that a stage can hand it to :func:`hydrocli.daq.loop.run_loop`; mypy checks
-    that the two agree (sources.bench_target returns one as the other).
+    Callers ask its capabilities, never its name: ``is_simulator`` (the simulated plant: its
+    sensor noise is drawn from the stage's generator, and an interlock trip is a result to
+    record, not a fault) and ``records_real_hardware`` (a real bench: samples come at the
+    device's pace, so the host loop runs on wall time, and its artefact is never overwritten
+    by a simulated run).
     """
 
-    name: str
+    name: str  # "simulator" or "serial": what the artefact records as results["target"]
     identity: str
     link_errors: dict[str, int]
+    is_simulator: bool
+    records_real_hardware: bool
 
     def open(self) -> None:
         """Connect (a serial target handshakes here); may raise DAQError."""
@@ -372,10 +429,6 @@ class Target(Protocol):
         ----------
         timeout : float
             How long to wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
         """
         ...
 
@@ -388,6 +441,20 @@ class Target(Protocol):
             Valve command [V].
         ref_seq : int
             The sample it answers.
+        """
+        ...
+
+    def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
+        """Start a run whose loop the device closes itself (a downloaded PID and profile).
+
+        Parameters
+        ----------
+        controller : hydrocli.control.pid.PID
+            The controller whose gains and limits the device runs.
+        command : numpy.ndarray
+            The force profile [N], one value a sample.
+        sensor_gain : float
+            Force sensor gain K_fF [V/N].
         """
         ...
 
@@ -411,8 +478,8 @@ class Target(Protocol):
 
 
 class RecordingSink(Protocol):
-    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`;
-    the loop's view of it is :class:`hydrocli.daq.loop.Sink`)."""
+    """Where a bench run is written *while* it runs (:class:`hydrocli.artefacts.Recording`,
+    or the loop's :class:`~hydrocli.daq.recording.BackgroundSink` around one)."""
 
     where: str
 
@@ -471,8 +538,11 @@ class StageContext:
     ----------
     stage : str
         The stage's name (seeds its random streams).
-    bench, controller : Bench, ControllerConfig
-        The manifest's sections.
+    bench : Bench
+        The manifest's bench section (at the stage's operating point).
+    controller : LoopController
+        The study's PID: the manifest's gains, or designed from the bench, with the valve's
+        effective command limit (:func:`hydrocli.stages.physics.study_controller`).
     seed : int
         The manifest's seed.
     inputs : dict
@@ -493,11 +563,14 @@ class StageContext:
     operating_point : object, optional
         The study's operating point (:class:`hydrocli.plant.context.OperatingPoint`) for the
         stages that run at it; ``bench.relief.pressure`` is then already set for it.
+    controller_record : dict
+        How ``controller`` came about (:func:`hydrocli.stages.physics.study_controller`):
+        designed from the bench or the manifest's, its margins, and checks for the stage.
     """
 
     stage: str
     bench: Bench
-    controller: ControllerConfig
+    controller: LoopController
     seed: int
     inputs: dict[str, Any] = field(default_factory=dict)
     progress: Callable[[str, int], Any] = null_progress
@@ -507,6 +580,7 @@ class StageContext:
     files: dict[str, ImportedFile] = field(default_factory=dict)
     from_table: Any = None
     operating_point: Any = None
+    controller_record: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *stream: int | str) -> np.random.Generator:
         """A generator seeded from the manifest seed, the stage name and ``stream``.
@@ -517,10 +591,6 @@ class StageContext:
         ----------
         *stream : int or str
             Names of the stream within the stage.
-
-        Returns
-        -------
-        numpy.random.Generator
         """
 
         words = [self.stage, *map(str, stream)]

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 
 from hydrocli import artefacts, sources
 from hydrocli.control.pid import PID
@@ -34,7 +35,11 @@ def tune(tmp_path_factory):
 
 def _ctx(tune, params, bench_=None):
     c = StageContext(
-        "bench", bench_ or Bench(), ControllerConfig(sample_time=TS), 7, inputs={"tune": tune}
+        "bench",
+        bench_ or Bench(),
+        ControllerConfig(**PAPER_GAINS, sample_time=TS),
+        7,
+        inputs={"tune": tune},
     )
     c.target = sources.bench_target(params, c.bench, c.inputs, c.rng("noise"), RunOptions())
     return c
@@ -81,7 +86,8 @@ def test_a_trip_on_a_real_bench_still_stops_the_run(tune, monkeypatch):
     """Only the simulator turns a trip into a check; the serial target raises (safety)."""
     p = bench.Params(profile=PROFILE, force_limit=3000.0)
     c = _ctx(tune, p)
-    monkeypatch.setattr(type(c.target), "name", "serial", raising=False)
+    monkeypatch.setattr(type(c.target), "is_simulator", False)  # a real bench, as it says
+    monkeypatch.setattr(type(c.target), "records_real_hardware", True)
     with pytest.raises(DAQError, match="interlock"):
         bench.run(p, c)
 

@@ -212,6 +212,7 @@ def _overview(report: Report) -> str:
         + _table(header, rows, raw=True)
         + _warnings(report)
         + _chain(report)
+        + _stage_warnings(report)
     )
 
 
@@ -258,6 +259,16 @@ def _chain(report: Report) -> str:
         + _table(
             ["stage", "supply pressure", "relief setting", "from", "how"], rows, numeric=(1, 2)
         )
+    )
+
+
+def _stage_warnings(report: Report) -> str:
+    """The stages' recorded warnings (their HydroWarnings), one row each."""
+    rows = overview.stage_warnings(report.sections)
+    if not rows:
+        return ""
+    return '<h3 id="stage-warnings">Warnings the stages recorded</h3>' + _table(
+        ["stage", "warning"], rows
     )
 
 
@@ -464,7 +475,7 @@ def _rst(text: str) -> str:
 
 
 def _figure(s: StageSection, name: str, png: bytes) -> str:
-    caption = name.replace("_", " ")
+    caption = escape(name.replace("_", " "))  # a figure's name is its file's name
     src = s.figure_files.get(name)
     if src:
         caption += f" — <code>{escape(src)}</code>"

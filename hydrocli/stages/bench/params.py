@@ -10,6 +10,8 @@ from hydrocli.daq.limits import watchdog_ms
 from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.units import Duration, Force, Pressure, Quantity
 
+__all__ = ["REQUIRES", "Step", "DEFAULT_PROFILE", "Params"]
+
 REQUIRES = ("tune",)
 
 
@@ -77,9 +79,9 @@ class Params(StageConfig):
     clock_rate_tolerance: float = Field(
         1.0,
         gt=0.0,
-        description="check: the device's median sample period (from its timestamps) may "
-        "differ from the configured one by this many % (1: the stamps are whole "
-        "microseconds, 0.5 % of a 5 kHz period)",
+        description="check: the device's mean sample period (from its timestamps) and the rate "
+        "the host's clock measures may differ from the configured ones by this many % (1: the "
+        "stamps are whole microseconds, 0.5 % of a 5 kHz period)",
     )
     pressure_limit: Pressure | None = Field(
         None, description="interlock on any pressure; default 1.5 x the relief setting"
@@ -93,6 +95,14 @@ class Params(StageConfig):
         None, description="host watchdog on missing samples; default max(250 ms, 10 periods)"
     )
     max_missed: int = Field(3, ge=0, description="most consecutive samples lost on the link")
+    max_late_fraction: float = Field(
+        0.5,
+        ge=0,
+        le=1,
+        description="host-run: most valve commands that may arrive after the next sample, as "
+        "a fraction of the samples so far, from the 50th on (beyond it the host cannot keep "
+        "up: a fault)",
+    )
     max_lost_fraction: float = Field(
         0.01, ge=0, le=1, description="most samples lost in all, as a fraction of those sent"
     )

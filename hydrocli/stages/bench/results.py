@@ -5,6 +5,8 @@ from __future__ import annotations
 from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(
@@ -27,6 +29,11 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
     "checks_failed": _K("", "names of the failed checks"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }
 
 #: The checks this stage registers, each with the cause it stands for (the report's overview

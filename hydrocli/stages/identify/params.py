@@ -10,6 +10,8 @@ from hydrocli.manifest import StageConfig, Strict, defaults, new_dict
 from hydrocli.plant.params import GAIN_PARAMETERS, PARAMETERS
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
+__all__ = ["REQUIRES", "TimeWindow", "Svf", "Plain", "Checks", "Params"]
+
 REQUIRES = ("datagen",)
 
 
@@ -72,6 +74,28 @@ class Checks(Strict):
         description="simulated runs: the identified static gain may differ from the simulator's "
         "linearisation at the record's operating point by at most this factor either way "
         "(1.5: about the gain change of the plant itself across a +-20 % load band)",
+    )
+    min_coherence: float = Field(
+        0.8,
+        gt=0.0,
+        lt=1.0,
+        description="least input-output coherence (scipy.signal.coherence, Welch) of the "
+        "validated band: 0.8 is a noise-to-signal ratio of 0.25 in power, the band where the "
+        "data, not the model structure, speak",
+    )
+    max_crossover_error_db: float = Field(
+        6.0,
+        gt=0.0,
+        description="largest |model - data| of |G| at the loop crossover [dB], where it lies in "
+        "the validated band: 6 dB is a factor 2 in loop gain, the whole of a typical gain margin",
+    )
+    max_lags_outside: float = Field(
+        0.05,
+        ge=0.0,
+        lt=1.0,
+        description="largest fraction of lags (at least one) at which the validation "
+        "residuals' autocorrelation, or their cross-correlation with the input, leaves its "
+        "99 % bound (by chance: 1 %)",
     )
 
 

@@ -5,6 +5,8 @@ from __future__ import annotations
 from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "recommend": _K(
         "", "rule that chose the pressure passed on: within_best, error_power, fitted_minimum"
@@ -58,6 +60,14 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
+    "unstable_pressures": _K(
+        "Pa", "swept pressures with an unstable loop at some force: left out of fit and choice"
+    ),
 }
 
 #: The checks this stage registers, each with the cause it stands for (the report's overview

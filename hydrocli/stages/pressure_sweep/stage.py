@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from hydrocli.control.design import closed_loop_poles
+from hydrocli.control.pid import PID
 from hydrocli.doe.optimum import (
     SUPPORTED,
     MinimumVerdict,
@@ -55,9 +57,16 @@ from hydrocli.manifest import Bench
 from hydrocli.outputs import check, checks_failed
 from hydrocli.plant import nonlinear as nl
 from hydrocli.plant.context import at_relief, at_supply
+from hydrocli.plant.linear import from_physical
 from hydrocli.plant.params import PlantParams
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
-from hydrocli.stages.physics import pid_settings, plant_params
+from hydrocli.stages.physics import (
+    pid_settings,
+    plant_params,
+    pressure_ceiling,
+    rating_check,
+    record_controller,
+)
 from hydrocli.stages.pressure_sweep.figures import figures
 from hydrocli.stages.pressure_sweep.params import (
     LOAD_PRESSURE_RATIO,
@@ -83,6 +92,7 @@ __all__ = [
     "fitted_minimum",
     "grid",
     "simulate_cells",
+    "loop_radii",
     "run",
     "figures",
     "summary_markdown",
@@ -120,8 +130,9 @@ def default_band(plant: PlantParams, bench: Bench, load: float) -> tuple[float, 
 
     From the lowest supply that holds ``load`` (``p_L = load / A_p``) plus the supply and
     return lines' loss at the valve's rated flow (capped by the pump's), ``(k_s + k_r) q^2``,
-    up to the higher of the rated setting (``bench.relief.pressure``) and what the 2/3 rule
-    asks (``p_L / (2/3)``), capped by the relief valve's range (``bench.relief.max_pressure``).
+    up to the bench's ceiling (:func:`hydrocli.stages.physics.pressure_ceiling`: the relief
+    setting, the cylinder's rating, what the motor drives): the study does not run the bench
+    above its ratings unless the manifest lists such pressures (and then a check says so).
 
     Parameters
     ----------
@@ -140,18 +151,18 @@ def default_band(plant: PlantParams, bench: Bench, load: float) -> tuple[float, 
     Raises
     ------
     hydrocli.errors.InputError
-        When no pressure the relief valve can be set to reaches the load (one line).
+        When the bench's ceiling does not reach the load (one line).
     """
     p_L = load / plant.A_p
     q = min(plant.Q_n, plant.Q_pump)
     lo = p_L + (plant.k_s + plant.k_r) * q**2
-    hi = min(bench.relief.max_pressure, max(bench.relief.pressure, p_L / LOAD_PRESSURE_RATIO))
+    hi, rule = pressure_ceiling(bench)
     if lo >= hi:
         raise InputError(
             f"pressure_sweep: the max load {load / 1e3:.4g} kN needs a supply of "
-            f"{lo / 1e6:.3g} MPa (p_L {p_L / 1e6:.3g} MPa + line losses); the relief valve "
-            f"goes to {bench.relief.max_pressure / 1e6:.3g} MPa (bench.relief.max_pressure): "
-            "give stages.pressure_sweep.pressures or a larger cylinder"
+            f"{lo / 1e6:.3g} MPa (p_L {p_L / 1e6:.3g} MPa + line losses); the bench's ceiling "
+            f"is {rule}: give stages.pressure_sweep.pressures (runs above the ratings are "
+            "then flagged), a smaller max_load or a larger cylinder"
         )
     return lo, hi
 
@@ -394,6 +405,37 @@ def _simulate(params: Params, ctx: StageContext, plant: PlantParams, g: Grid) ->
     return np.concatenate(parts).reshape(nP, nF, n)
 
 
+def loop_radii(plant: PlantParams, g: Grid, controller: Any) -> np.ndarray:
+    """Largest closed-loop pole magnitude of every cell's loop on its linearisation.
+
+    The study's PID on the bench's linearisation (Eq. 12 with the spool lag) at the cell's
+    settled supply and load pressure ``F / A_p``: ``>= 1`` is a loop that does not settle
+    there (the nonlinear run limit-cycles against the valve's limits instead).
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The bench's plant.
+    g : Grid
+        The swept grid (settled supplies [Pa], forces [N]).
+    controller : LoopController
+        The study's PID.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(pressures, forces)``; NaN where the force is beyond ``A_p p_s``.
+    """
+    pid = PID.from_settings(controller)
+    rho = np.full((g.supply.size, g.forces.size), np.nan)
+    for i, p_s in enumerate(g.supply):
+        for j, f in enumerate(g.forces):
+            if abs(f) / plant.A_p < p_s:
+                model = from_physical(plant, float(p_s), float(f) / plant.A_p, valve_lag=True)
+                rho[i, j] = float(np.max(np.abs(closed_loop_poles(model, pid))))
+    return rho
+
+
 def run(params: Params, ctx: StageContext) -> StageOutput:
     """Simulate the grid, measure the errors, fit the summed error, choose the pressure.
 
@@ -421,6 +463,17 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
 
     plant = plant_params(ctx.bench, ctx.inputs)  # a cylinder left to sizing comes from it
     g = _grid(params, ctx, plant)
+    rho = loop_radii(plant, g, ctx.controller)
+    stable = ~np.any(rho >= 1.0, axis=1)  # NaN (unreachable) cells are not unstable
+    if stable.sum() < params.degree + 1:
+        iw, jw = (int(k) for k in np.unravel_index(int(np.nanargmax(rho)), rho.shape))
+        raise InputError(
+            f"pressure_sweep: the study's PID is unstable on the bench's linearisation at "
+            f"{int((rho >= 1).sum())} of {rho.size} cells (|z| up to {rho[iw, jw]:.3g} at "
+            f"{g.supply[iw] / 1e6:.4g} MPa, {g.forces[jw] / 1e3:.4g} kN): only "
+            f"{int(stable.sum())} pressures are left for a degree-{params.degree} fit; "
+            "retune controller.kp/ki/kd or narrow stages.pressure_sweep.pressures"
+        )
     resp = _simulate(params, ctx, plant, g)
     n_pre = int(round(params.preload_time / g.sample_time))
     after = resp[:, :, n_pre:]
@@ -429,7 +482,17 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     for j, f in enumerate(g.forces):
         for m, v in error_measures(after[:, j], f, g.sample_time, params.late_window).items():
             errors[m][:, j] = v
-    return _output(params, plant, g, resp, errors)
+    out = _output(params, plant, g, resp, errors, stable)
+    out.datasets["loop_radius"] = Dataset(
+        rho, "", "largest closed-loop pole |z| on the cell's linearisation (>= 1: unstable)"
+    )
+    out.results["checks"] += [
+        _stable_check(rho, g),
+        rating_check(ctx.bench, float(g.cracking.max()), "the highest swept relief setting"),
+    ]
+    out.results["checks_failed"] = checks_failed(out.results["checks"])
+    out.results["unstable_pressures"] = [float(p) for p in g.pressures[~stable]]
+    return record_controller(out, ctx)
 
 
 def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[str, Dataset]:
@@ -468,12 +531,12 @@ def _datasets(params: Params, g: Grid, resp: np.ndarray, errors: dict) -> dict[s
 
 
 def _output(
-    params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict
+    params: Params, plant: PlantParams, g: Grid, resp: np.ndarray, errors: dict, stable: Any
 ) -> StageOutput:
-
+    """Fit, judge and choose on the pressures whose every loop is stable (``stable``)."""
     crit = params.criterion
-    pressures, forces = g.pressures, g.forces
-    summed = {m: errors[m].sum(axis=1) for m in MEASURES}
+    pressures, forces = g.pressures[stable], g.forces
+    summed = {m: errors[m][stable].sum(axis=1) for m in MEASURES}
     y = summed[crit]
     degrees = sorted({*params.fit_degrees, params.degree})
     fits = {d: fitted_minimum(pressures, y, d, params.fit_points) for d in degrees}
@@ -490,8 +553,11 @@ def _output(
     minima = [f["pressure"] for f in fits.values()]
     judged = {d: _judge(pressures, y, f["pressure"], params.tie_tolerance) for d, f in fits.items()}
     verdict = judged[params.degree]
-    power = hydraulic_power(plant, g.supply)
-    ds["hydraulic_power"] = Dataset(power, "W", "p_s x the pump's delivery at p_s, per pressure")
+    power_all = hydraulic_power(plant, g.supply)
+    ds["hydraulic_power"] = Dataset(
+        power_all, "W", "p_s x the pump's delivery at p_s, per pressure"
+    )
+    power = power_all[stable]
     op_pressure, rule, chosen_by = _choose(params, pressures, y, power, verdict, p_opt, p_L_max)
     pick = chosen_by["rule_pressure"]
     limit = LOAD_PRESSURE_RATIO * op_pressure
@@ -535,10 +601,10 @@ def _output(
         "fitted_minimum_spread": float(max(minima) - min(minima)),
         "by_measure": _by_measure(params, pressures, summed),
         "monotonic": _trend(y),
-        "summed_error": {m: [float(v) for v in summed[m]] for m in MEASURES},
+        "summed_error": {m: [float(v) for v in errors[m].sum(axis=1)] for m in MEASURES},
         "error_units": UNITS,
         "unreachable": [
-            [float(pressures[i]), float(forces[j])]
+            [float(g.pressures[i]), float(forces[j])]
             for i, j in zip(*np.nonzero(unreachable), strict=True)
         ],
         "load_pressure_check": {
@@ -701,6 +767,28 @@ def _judge(p: np.ndarray, y: np.ndarray, fitted: float, tie: float) -> MinimumVe
     """The fitted minimum against the data (ties: ``tie`` x the largest summed error)."""
 
     return judge_minimum(p, y, fitted, tie * float(np.max(np.abs(y))), scale=1e-6, unit="MPa")
+
+
+def _stable_check(rho: np.ndarray, g: Grid) -> dict:
+    """Every simulated loop settles: no cell's linearisation has a pole on or outside |z| = 1."""
+    bad = int(np.sum(rho >= 1.0))
+    worst = float(np.nanmax(rho)) if np.isfinite(rho).any() else float("nan")
+    where = ""
+    if bad:
+        i = np.flatnonzero(np.any(rho >= 1.0, axis=1))
+        where = (
+            f"; pressures {', '.join(f'{p / 1e6:.4g}' for p in g.pressures[i])} MPa are left "
+            "out of the fit and the choice"
+        )
+    return check(
+        "sweep_loops_stable",
+        bad,
+        0,
+        "",
+        "<=",
+        f"{bad} of {rho.size} cells have an unstable loop on their linearisation (largest "
+        f"|z| {worst:.4g}){where}",
+    )
 
 
 def _load_check(p_L_max: float, limit: float, top: float = float("inf")) -> dict:

@@ -5,6 +5,8 @@ from __future__ import annotations
 from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(
@@ -35,7 +37,12 @@ RESULT_KEYS: dict[str, _K] = {
         "where its spread came from), relative_spread, summary, margins (p5/median/p95, dB "
         "and deg), linearisation_margins (the simulator's, dB and deg), checks, verdict",
     ),
-    "checks": _K("", "checks: name, value, limit, unit, kind (<=, >=), margin, passed, message"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
+    "checks": _K("", "the stage's checks (CHECKS_CONVENTION)"),
     "checks_failed": _K("", "names of the failed checks"),
 }
 

@@ -28,9 +28,11 @@ from hydrocli.control.store import load_controllers as load
 from hydrocli.control.store import to_datasets
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
+from hydrocli.stages.physics import record_controller
 from hydrocli.stages.tune import steps as S
 from hydrocli.stages.tune.credit import bppid_credit
 from hydrocli.stages.tune.figures import figures
+from hydrocli.stages.tune.learning import learning_checks
 from hydrocli.stages.tune.params import (
     REQUIRES,
     BPPIDSettings,
@@ -101,6 +103,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     results = S.results_of(params, ctrls, exported, metrics, info, tf, source, ts)
     if learning:
         results["bppid_learning"] = learning
+        results["checks"] = learning_checks(learning, params.bppid.max_learning_loss)
+        results["checks_failed"] = checks_failed(results["checks"])
     if "bppid" in ctrls:
         credit_ds, results["bppid_credit"] = bppid_credit(
             params, ctx, ctrls, plant, inputs, ts, metrics
@@ -111,9 +115,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         rob_datasets, results["robustness"] = robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
         results["checks"] = [*results.get("checks", []), *results["robustness"]["checks"]]
-    if "checks" in results:
         results["checks_failed"] = checks_failed(results["checks"])
-    return StageOutput(datasets, results)
+    return record_controller(StageOutput(datasets, results), ctx)
 
 
 def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
