@@ -100,7 +100,8 @@ _DECLARED: dict[str, str] = {}
 def declare_checks(causes: dict[str, str]) -> tuple[str, ...]:
     """Declare a stage's checks and the cause each stands for (its ``results.CHECKS``).
 
-    A name may hold ``{controller}`` for checks made per controller.
+    A name may hold one placeholder (``{controller}``, ``{scenario}``) for checks made per
+    controller or per scenario.
 
     Parameters
     ----------
@@ -135,8 +136,9 @@ def _declared_cause(name: str) -> str:
     if name in _DECLARED:
         return _DECLARED[name]
     for pattern, cause in _DECLARED.items():
-        head, _, tail = pattern.partition("{controller}")
-        if _ and name.startswith(head) and name.endswith(tail) and len(name) > len(head + tail):
+        head, brace, rest = pattern.partition("{")
+        tail = rest.partition("}")[2]
+        if brace and name.startswith(head) and name.endswith(tail) and len(name) > len(head + tail):
             return cause
     return "undeclared"
 

@@ -11,6 +11,7 @@ defect of the check: it needs a scenario here, or it goes.
 from __future__ import annotations
 
 import importlib
+import re
 from collections.abc import Callable
 from functools import cache
 from types import SimpleNamespace
@@ -21,17 +22,22 @@ import pytest
 from hydrocli import manifest
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.outputs import CAUSES, declared_checks
+from hydrocli.stages import physics
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.bench import consistency
+from hydrocli.stages.datagen import design as datagen_design
 from hydrocli.stages.datagen.design import record_checks
 from hydrocli.stages.datagen.params import Checks as DatagenChecks
+from hydrocli.stages.identify import data_checks as identify_data
 from hydrocli.stages.identify import stage as identify
 from hydrocli.stages.identify.params import Checks as IdentifyChecks
 from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.pressure_sweep import stage as ps
 from hydrocli.stages.registry import STAGES
 from hydrocli.stages.sizing import stage as sizing
+from hydrocli.stages.tune.learning import learning_checks
 from hydrocli.stages.tune.robustness import family_checks
+from tests.conftest import PAPER_PID
 
 Checks = list[dict]
 
@@ -60,7 +66,7 @@ def _tiny_sweep() -> Checks:
             "degree": 2,
         }
     )
-    ctx = StageContext("pressure_sweep", Bench(), ControllerConfig(), seed=1)
+    ctx = StageContext("pressure_sweep", Bench(), PAPER_PID, seed=1)
     return ps.run(params, ctx).results["checks"]
 
 
@@ -91,7 +97,7 @@ def _orthogonal(**kw) -> Checks:
         },
         "duration": "0.4 s",
     }
-    ctx = StageContext("orthogonal", Bench(), ControllerConfig(), 0)
+    ctx = StageContext("orthogonal", Bench(), PAPER_PID, 0)
     return orthogonal.run(orthogonal.Params.model_validate({**base, **kw}), ctx).results["checks"]
 
 
@@ -133,7 +139,7 @@ def _identify(fit: float = 90.0, rse: float = 0.01, ratio: float = 1.0, wc: floa
         "operating_point": {"force": 4600.0},
         "record": {"duration": 10.0, "slowest_time_constant": 13.0, "record_needed": 130.0},
         "crossover": {"model": wc},
-        "band": {"high": 279.0, "high_reason": "excitation band edge"},
+        "band": {"low": 1.0, "high": 279.0, "high_reason": "excitation band edge"},
     }
     structure = SimpleNamespace(free=["K_ce", "omega_r"])
     return identify._checks(params, table, fits, audit, structure)[0]
@@ -154,10 +160,61 @@ def _bench(per: dict, predicted: dict | None = None) -> Checks:
 
 _PREDICTED = {"pid": {"model": {"overshoot": 10.0, "source": "identified"},
                       "linearised": {"overshoot": 11.0}}}  # fmt: skip
+_SLOW_HOST = {"timing": {"rate": 1000.0, "host_rate": 900.0, "samples": 1000, "period_p99": 1.0e-3}}
 _SLOW_CLOCK = {
-    "timing": {"rate": 1000.0, "device_period_p50": 1.1e-3, "device_jitter_p99": 1e-5,
+    "timing": {"rate": 1000.0, "device_period_mean": 1.1e-3, "device_period_p50": 1.1e-3,
+               "device_jitter_p99": 1e-5,
                "device_jitter_max": 2e-5}
 }  # fmt: skip
+
+
+# --------------------------------------------------------------------------- shared
+def _valve_limit() -> Checks:
+    """An output limit of 24 V on a valve whose amplifier saturates at 10 V."""
+    c = ControllerConfig.model_validate({"output_limit": "24 V"})
+    return [physics._limit_check(c, 10.0, "40 mA / 4 mA/V = 10 V")]
+
+
+def _ratings() -> Checks:
+    """A relief setting asked above the bench's ceiling (the relief valve's 6 MPa setting)."""
+    return [physics.rating_check(Bench(), 9e6, "the operating pressure")]
+
+
+def _resonance() -> Checks:
+    params = SimpleNamespace(duration=10.0, sample_time=0.01)
+    return [
+        datagen_design._resonance_check(params, 244.0, 2.0),
+        datagen_design._samples_check(params, 5000),
+    ]
+
+
+def _residuals(outside: int = 20, ahead: float = 0.9, configuration: str = "closed_loop") -> Checks:
+    params = SimpleNamespace(residual_lags=25, checks=SimpleNamespace(max_lags_outside=0.05))
+    lags = np.arange(-25, 26)
+    ds = {
+        "residuals/validation/xlags": SimpleNamespace(data=lags),
+        "residuals/validation/xcorr": SimpleNamespace(data=np.full(lags.size, ahead)),
+    }
+    resid = {"validation": {"autocorr_outside": outside, "xcorr_bound": 0.1}}
+    experiment = {"configuration": configuration, "configuration_source": "declared"}
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=400)
+    return identify_data.data_checks(params, experiment, resid, ds, u, np.cumsum(u))
+
+
+def _crossover_mismatch() -> Checks:
+    """The model's |G| at crossover 10 dB off the data's own estimate, inside the band."""
+    w = np.linspace(1.0, 100.0, 50)
+    audit = {"crossover": {"model": 20.0}, "band": {"low": 1.0, "high": 100.0}}
+    ds = {
+        "audit/omega": SimpleNamespace(data=w),
+        "audit/model/magnitude": SimpleNamespace(data=np.zeros_like(w)),
+        "audit/data/omega": SimpleNamespace(data=w),
+        "audit/data/magnitude": SimpleNamespace(data=np.full_like(w, 10.0)),
+    }
+    c = identify_data.crossover_agreement(audit, ds, 6.0)
+    return [c] if c is not None else []
+
 
 #: (stage, check) -> a scenario whose checks include that one, failed.
 SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
@@ -211,6 +268,33 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
         {"pid": {"step": {"overshoot": 30.0}}}, _PREDICTED
     ),
     ("bench", "{controller}_device_rate"): lambda: _bench({"pid": _SLOW_CLOCK}),
+    ("bench", "{controller}_host_rate"): lambda: _bench({"pid": _SLOW_HOST}),
+    ("sizing", "valve_drop_positive_at_max_load"): lambda: _sized(
+        {"max_load": 20e3}, {"sensor": {"range": 20e3}}
+    ),
+    ("sizing", "valve_bandwidth_above_load_resonance"): lambda: _sized(
+        {}, {"valve": {"time_constant": "50 ms"}}
+    ),
+    ("pressure_sweep", "sweep_loops_stable"): lambda: [
+        ps._stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))
+    ],
+    ("datagen", "record_has_enough_samples"): _resonance,
+    ("datagen", "nyquist_above_resonance"): _resonance,
+    ("identify", "residual_whiteness"): _residuals,
+    ("identify", "input_residual_independence"): _residuals,
+    ("identify", "closed_loop_gain_bias"): _residuals,
+    ("identify", "model_matches_data_at_crossover"): _crossover_mismatch,
+    ("tune", "bppid_learning_{scenario}"): lambda: learning_checks(
+        {"pid": {"improvement_percent": -30.0, "iae_learning": 1.3, "iae_frozen": 1.0}}, 5.0
+    ),
+    **{
+        (stage, "controller_output_within_valve_limit"): _valve_limit
+        for stage in ("pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
+    },
+    **{
+        (stage, "within_bench_ratings"): _ratings
+        for stage in ("pressure_sweep", "orthogonal", "datagen", "identify", "tune", "bench")
+    },
 }
 
 
@@ -236,7 +320,7 @@ def test_every_declared_check_has_a_failing_scenario_and_a_cause():
 @pytest.mark.parametrize("key", sorted(SCENARIOS), ids=lambda k: f"{k[0]}:{k[1]}")
 def test_the_scenario_fails_the_check(key):
     stage, name = key
-    concrete = name.replace("{controller}", "pid")
+    concrete = re.sub(r"\{[a-z]+\}", "pid", name)  # {controller}, {scenario}
     checks = SCENARIOS[key]()
     found = [c for c in checks if c["name"] == concrete]
     assert found, f"{concrete} not among {[c['name'] for c in checks]}"

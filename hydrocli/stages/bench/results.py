@@ -43,5 +43,8 @@ CHECKS: tuple[str, ...] = declare_checks(
         "{controller}_interlock": "model limits",
         "{controller}_overshoot_vs_tune": "model limits",
         "{controller}_device_rate": "bench design",
+        "{controller}_host_rate": "bench design",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )

@@ -63,5 +63,9 @@ CHECKS: tuple[str, ...] = declare_checks(
     {
         "record_covers_slowest_time_constant": "experiment design",
         "nyquist_above_crossover": "experiment design",
+        "record_has_enough_samples": "experiment design",
+        "nyquist_above_resonance": "experiment design",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )

@@ -75,5 +75,11 @@ CHECKS: tuple[str, ...] = declare_checks(
         "dc_gain_factor": "model limits",
         "crossover_in_band": "experiment design",
         "free_parameters_estimable": "experiment design",
+        "residual_whiteness": "model limits",
+        "input_residual_independence": "model limits",
+        "closed_loop_gain_bias": "experiment design",
+        "model_matches_data_at_crossover": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )

@@ -49,5 +49,7 @@ CHECKS: tuple[str, ...] = declare_checks(
         "ranking_effect": "experiment design",
         "ranking_robust": "hydrocli choice",
         "sensitivity_agrees": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )

@@ -78,5 +78,8 @@ CHECKS: tuple[str, ...] = declare_checks(
         "operating_pressure_inside_swept_range": "experiment design",
         "optimum_bracketed_by_data": "experiment design",
         "fitted_minimum_near_data_minimum": "experiment design",
+        "sweep_loops_stable": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )

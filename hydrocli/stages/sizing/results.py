@@ -57,5 +57,7 @@ CHECKS: tuple[str, ...] = declare_checks(
         "relief_range_covers_working_pressure": "bench design",
         "pipe_diameter_keeps_velocity": "bench design",
         "pipe_wall_holds_pressure": "bench design",
+        "valve_drop_positive_at_max_load": "bench design",
+        "valve_bandwidth_above_load_resonance": "bench design",
     }
 )

@@ -52,5 +52,8 @@ CHECKS: tuple[str, ...] = declare_checks(
     {
         "linearisation_gain_margin_inside_family": "model limits",
         "linearisation_phase_margin_inside_family": "model limits",
+        "bppid_learning_{scenario}": "hydrocli choice",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
     }
 )
