@@ -257,7 +257,7 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("identify", "dc_gain_factor"): lambda: _identify(ratio=0.031),
     ("identify", "crossover_in_band"): lambda: _identify(wc=430.0),
     ("identify", "free_parameters_estimable"): lambda: [
-        identify.identifiability_check(
+        identify._identifiability_check(
             {"free": ["K_q", "omega_r"], "free_estimable": ["K_q"], "reasons": {"omega_r": "x"}}
         )
     ],

@@ -7,12 +7,14 @@ import numpy as np
 import pytest
 
 from hydrocli.ident import identifiability as idf
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench
+from hydrocli.outputs import collect_warnings
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.physics import from_bench
 from tests import test_identify as tid
+from tests.conftest import PAPER_PID
 
 record = tid.record  # the 4 s closed-loop record of the nonlinear plant (a fixture)
 NOMINAL = from_physical(from_bench(Bench()), valve_lag=True)
@@ -63,17 +65,18 @@ def test_orthogonal_names_factors_that_act_as_one():
         "xi_h": {"scale": [0.8, 1.2]},
     }
     params = orthogonal.Params.model_validate({"factors": factors, "duration": "0.4 s"})
-    r = orthogonal.run(params, StageContext("orthogonal", Bench(), ControllerConfig(), 0)).results
+    r = orthogonal.run(params, StageContext("orthogonal", Bench(), PAPER_PID, 0)).results
     assert r["sensitivity"]["acting_as_one"] == [["K_q", "omega_r"]]
     assert any("K_q and omega_r act as one" in w for w in r["warnings"])
 
 
 def test_identify_reports_the_analysis_of_its_estimation_window(record):  # noqa: F811
-    r = tid.identify.run(tid.params(parameters=["K_q", "omega_r"]), tid.ctx(record)).results
+    with collect_warnings() as warned:
+        r = tid.identify.run(tid.params(parameters=["K_q", "omega_r"]), tid.ctx(record)).results
     a = r["identifiability"]
     assert a["free"] == r["free"] == ["K_q", "omega_r"]  # advisory: nothing fixed
     assert ["K_q", "omega_r", "K_ce"] in a["acting_as_one"]  # 2 s against tau = 1/omega_r
     assert a["free_estimable"] == ["K_q"]
-    assert any("identifiability at nominal" in w and "omega_r" in w for w in r["warnings"])
+    assert any("identifiability at nominal" in w and "omega_r" in w for w in warned)
     (c,) = [c for c in r["checks"] if c["name"] == "free_parameters_estimable"]
     assert not c["passed"] and c["value"] == 1.0 and "not omega_r: acts as one" in c["message"]

@@ -287,7 +287,12 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
     names = [c["name"] for c in r["checks"]]
     # the fitted-minimum criterion is reported beside the recommendation; its checks count only
     # when it is the rule that passes a pressure on
-    assert names == ["load_pressure_within_2/3_supply", "operating_pressure_inside_swept_range"]
+    assert names == [
+        "load_pressure_within_2/3_supply",
+        "operating_pressure_inside_swept_range",
+        "sweep_loops_stable",
+        "within_bench_ratings",
+    ]
     paper = ps.run(ps.Params.model_validate({**TINY, "recommend": "fitted_minimum"}), ctx()).results
     assert [c["name"] for c in paper["checks"]] == [
         "load_pressure_within_2/3_supply",

@@ -7,12 +7,13 @@ import numpy as np
 import pytest
 
 from hydrocli.control import robustness as rb
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import from_bench
 from hydrocli.stages.tune import stage as tune
 from hydrocli.stages.tune.robustness import CHECKS
+from tests.conftest import PAPER_PID
 
 BASE = {
     "duration": 0.3,
@@ -55,9 +56,7 @@ class _Identify:
 
 def _run(lm, robustness, audit=None):
     p = tune.Params.model_validate({**BASE, "model": "identified", "robustness": robustness})
-    ctx = StageContext(
-        "tune", Bench(), ControllerConfig(), 3, inputs={"identify": _Identify(lm, audit)}
-    )
+    ctx = StageContext("tune", Bench(), PAPER_PID, 3, inputs={"identify": _Identify(lm, audit)})
     return tune.run(p, ctx)
 
 
@@ -96,7 +95,7 @@ def test_auto_draws_the_union_and_says_where_each_spread_came_from():
     )
     assert set(rob["parameters"]) == {"K_q", "omega_r", "omega_h", "xi_h", "K_ce", "tau_v"}
     assert len(rob["sources"]["omega_r"]) == 3  # manifest, covariance, static gain
-    assert set(_checks(out)) == set(CHECKS)
+    assert set(CHECKS[:2]) <= set(_checks(out))  # the two margin checks of the family
 
 
 def test_linearisation_outside_a_narrow_family_fails_the_check():

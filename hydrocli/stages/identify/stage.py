@@ -117,7 +117,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         else params.valve_time_constant
     )
     prep = _prepare(params, rec.t, rec.u, rec.y)
-    ident = identifiability(nominal.with_(tau_v=tau_v), free, prep, rec)
+    ident = _identifiability(nominal.with_(tau_v=tau_v), free, prep, rec)
     structure, fits, confounded = _fit_unconfounded(nominal, free, tau_v, params, rec, prep)
     free = list(structure.free)
     windows = _windows(rec, prep, params)
@@ -132,7 +132,7 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     checks += data_checks(params, experiment, resid, ds, rec.u, rec.y)
     agree = crossover_agreement(a.results, ds, params.checks.max_crossover_error_db)
     checks += [agree] if agree is not None else []
-    checks.append(identifiability_check(ident))
+    checks.append(_identifiability_check(ident))
     results = {
         "parameters": dict(
             zip(free, map(float, [getattr(fits.final, n) for n in free]), strict=True)
@@ -193,7 +193,7 @@ class Record:
     dg: Any
 
 
-def identifiability(model: Any, free: list[str], prep: Any, rec: Record) -> dict:
+def _identifiability(model: Any, free: list[str], prep: Any, rec: Record) -> dict:
     """Which of ``free`` the estimation window can estimate, at nominal, on the window's own
     input (:mod:`hydrocli.ident.identifiability`), beside the orthogonal ranking.
 
@@ -217,7 +217,7 @@ def identifiability(model: Any, free: list[str], prep: Any, rec: Record) -> dict
     return {**a.as_dict(), "free": list(free), "free_estimable": estimable}
 
 
-def identifiability_check(ident: dict) -> dict:
+def _identifiability_check(ident: dict) -> dict:
     """``free_parameters_estimable``: free parameters the estimation window cannot estimate."""
     bad = [n for n in ident["free"] if n not in ident["free_estimable"]]
     why = "; ".join(f"{n}: {ident['reasons'].get(n, 'not estimable')}" for n in bad)
