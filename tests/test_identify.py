@@ -369,6 +369,7 @@ def test_audit_against_the_linearisation(result):
         "residual_whiteness",
         "input_residual_independence",
         "closed_loop_gain_bias",
+        "free_parameters_estimable",
     ]
     by = {c["name"]: c for c in r["checks"]}
     # the 4 s record cannot see the ~15 s pole: the static gain is far off, and said so

@@ -7,6 +7,7 @@ from typing import Any
 from hydrocli import paper
 from hydrocli.report.spec import PaperRow, Row, StageSpec, Table, fmt, lookup
 from hydrocli.report.tables import nested_table, rows_table
+from hydrocli.stages.orthogonal.params import UNITS as PARAMETER_UNITS
 
 __all__ = ["DATAGEN", "IDENTIFY", "TUNE", "BENCH"]
 
@@ -129,6 +130,7 @@ def _estimates_table(r: dict) -> Table | None:
                     name,
                     par,
                     fmt(value),
+                    PARAMETER_UNITS.get(par, "") or "dimensionless",
                     fmt(rel, 100.0, ".2g", "%"),
                     fmt(lookup(e, f"ci95.{par}")),
                     fmt(e.get("converged")),
@@ -142,6 +144,7 @@ def _estimates_table(r: dict) -> Table | None:
                 "estimator",
                 "parameter",
                 "value",
+                "unit (SI)",
                 "rel. std error",
                 "95 % interval",
                 "converged",

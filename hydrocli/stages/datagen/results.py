@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 __all__ = ["RESULT_KEYS"]
@@ -55,3 +56,16 @@ RESULT_KEYS: dict[str, _K] = {
         "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "record_covers_slowest_time_constant": "experiment design",
+        "nyquist_above_crossover": "experiment design",
+        "record_has_enough_samples": "experiment design",
+        "nyquist_above_resonance": "experiment design",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
+    }
+)

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 __all__ = ["RESULT_KEYS"]
 
 RESULT_KEYS: dict[str, _K] = {
+    "identifiability": _K(
+        "",
+        "on the estimation window at nominal: names, sensitivity (RMS dy/dln theta over RMS "
+        "y), correlation, acting_as_one, singular_values, relative_std_bound (Cramer-Rao), "
+        "estimable, reasons, limits, sigma [V]; free, and free_estimable (which of them it "
+        "can estimate)",
+    ),
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(
         "", "where it came from: pressure_sweep, operating_pressure, bench.relief.pressure, ..."
@@ -57,3 +65,21 @@ RESULT_KEYS: dict[str, _K] = {
         "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "validation_fit": "model limits",
+        "relative_std_error": "experiment design",
+        "dc_gain_factor": "model limits",
+        "crossover_in_band": "experiment design",
+        "free_parameters_estimable": "experiment design",
+        "residual_whiteness": "model limits",
+        "input_residual_independence": "model limits",
+        "closed_loop_gain_bias": "experiment design",
+        "model_matches_data_at_crossover": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
+    }
+)

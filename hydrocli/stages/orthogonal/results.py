@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 __all__ = ["RESULT_KEYS"]
@@ -38,3 +39,17 @@ RESULT_KEYS: dict[str, _K] = {
         "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "nominal_matches_plant": "model limits",
+        "runs_stable": "experiment design",
+        "ranking_effect": "experiment design",
+        "ranking_robust": "hydrocli choice",
+        "sensitivity_agrees": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
+    }
+)

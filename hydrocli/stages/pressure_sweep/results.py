@@ -2,11 +2,27 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 __all__ = ["RESULT_KEYS"]
 
 RESULT_KEYS: dict[str, _K] = {
+    "recommend": _K(
+        "", "rule that chose the pressure passed on: within_best, error_power, fitted_minimum"
+    ),
+    "recommended_pressure": _K("Pa", "the pressure that rule recommends (= operating_pressure)"),
+    "rule_pressure": _K(
+        "Pa", "the rule's pick before the 2/3 rule's floor (judged by the edge check)"
+    ),
+    "recommendations": _K(
+        "",
+        "per rule: rule, parameter, pressure [Pa], error, best_error, best_pressure [Pa], edge "
+        "(low, high or ''), reason; fitted_minimum: pressure [Pa], reason",
+    ),
+    "hydraulic_power": _K(
+        "W", "p_s x pump delivery: at_recommended, at_highest (top of the range), saved"
+    ),
     "criterion": _K("", "error measure fitted: iae, late_mean_abs or peak"),
     "degree": _K("", "polynomial degree whose minimum is the optimal pressure"),
     "optimal_pressure": _K("Pa", "fitted minimum of the summed error"),
@@ -38,7 +54,9 @@ RESULT_KEYS: dict[str, _K] = {
     "error_units": _K("", "unit of each error measure (N*s or N)"),
     "unreachable": _K("", "(pressure [Pa], force [N]) pairs the supply cannot reach"),
     "load_pressure_check": _K(
-        "", "p_L at the max force vs ratio x optimum: max_force [N], p_L_max, limit [Pa], ..."
+        "",
+        "p_L at the max force vs ratio x the pressure passed on: max_force [N], p_L_max, "
+        "limit [Pa], ...",
     ),
     "checks_failed": _K("", "names of the failed checks"),
     "note": _K("", "how robust the optimum is, in words"),
@@ -51,3 +69,17 @@ RESULT_KEYS: dict[str, _K] = {
         "Pa", "swept pressures with an unstable loop at some force: left out of fit and choice"
     ),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "load_pressure_within_2/3_supply": "bench design",
+        "operating_pressure_inside_swept_range": "experiment design",
+        "optimum_bracketed_by_data": "experiment design",
+        "fitted_minimum_near_data_minimum": "experiment design",
+        "sweep_loops_stable": "model limits",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
+    }
+)

@@ -19,10 +19,15 @@ pressure or what the 2/3 rule asks, whichever is higher, capped by the relief va
 the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep reads it, else
 the sensor range).
 
-The chosen operating pressure (``operating_pressure`` in the results) is what the later stages
-run at under ``operating_pressure: sweep``: the fitted minimum when the data support it
-(verdict ``supported``), else the raw best swept point -- a spurious, displaced or edge
-minimum is not passed on as if it were an optimum, and the checks say so.
+The error falls with pressure on every bench (a fixed-gain loop gets faster as K_q grows with
+sqrt(p_s - p_L)), so the "minimum of the cumulative error" criterion picks the top of whatever
+range is swept.  The pressure recommended and passed on (``operating_pressure``, run by the
+later stages under ``operating_pressure: sweep``) is chosen by a stated trade-off instead
+(``recommend``, :mod:`hydrocli.doe.optimum`): the lowest pressure within ``within`` (10 %) of
+the best summed error, or the least error x hydraulic power (``p_s`` times the pump's delivery,
+nearly all of it throttled to heat while a force servo holds).  The fitted-minimum criterion (the
+fitted minimum if the data support it, else the raw best point) is reported beside it and
+can be chosen (``recommend: fitted_minimum``).
 
 Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
@@ -38,7 +43,15 @@ from numpy.polynomial import Polynomial
 
 from hydrocli.control.design import closed_loop_poles
 from hydrocli.control.pid import PID
-from hydrocli.doe.optimum import SUPPORTED, MinimumVerdict, judge_minimum
+from hydrocli.doe.optimum import (
+    SUPPORTED,
+    MinimumVerdict,
+    Recommendation,
+    edge_of,
+    judge_minimum,
+    recommend_error_power,
+    recommend_within_best,
+)
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench
 from hydrocli.outputs import check, checks_failed
@@ -72,6 +85,8 @@ __all__ = [
     "default_band",
     "Grid",
     "operating_choice",
+    "hydraulic_power",
+    "recommendations",
     "max_load",
     "error_measures",
     "fitted_minimum",
@@ -529,7 +544,6 @@ def _output(
     p_opt = chosen["pressure"]
     raw_best = int(np.argmin(y))
     p_L_max = float(np.max(np.abs(forces)) / plant.A_p)
-    limit = LOAD_PRESSURE_RATIO * p_opt
     ds = _datasets(params, g, resp, errors)
     fine = np.linspace(pressures.min(), pressures.max(), 201)
     ds["fit/pressure"] = Dataset(fine, "Pa", "pressures where the fitted curves are evaluated")
@@ -539,17 +553,34 @@ def _output(
     minima = [f["pressure"] for f in fits.values()]
     judged = {d: _judge(pressures, y, f["pressure"], params.tie_tolerance) for d, f in fits.items()}
     verdict = judged[params.degree]
-    op_pressure, rule = operating_choice(verdict, p_opt, float(pressures[raw_best]))
+    power_all = hydraulic_power(plant, g.supply)
+    ds["hydraulic_power"] = Dataset(
+        power_all, "W", "p_s x the pump's delivery at p_s, per pressure"
+    )
+    power = power_all[stable]
+    op_pressure, rule, chosen_by = _choose(params, pressures, y, power, verdict, p_opt, p_L_max)
+    pick = chosen_by["rule_pressure"]
+    limit = LOAD_PRESSURE_RATIO * op_pressure
     op = (at_supply if params.pressure_is == "supply" else at_relief)(
         plant, op_pressure, "pressure_sweep", rule
     )
     unreachable = ds["unreachable"].data.astype(bool)
     checks = [
-        _load_check(p_L_max, limit),
-        *_optimum_checks(verdict, params.degree, crit),
-        _inside_check(pressures, op_pressure),
+        _load_check(p_L_max, limit, float(pressures.max())),
+        *(
+            _optimum_checks(verdict, params.degree, crit)
+            if params.recommend == "fitted_minimum"
+            else []
+        ),
+        _inside_check(pressures, pick, raised=op_pressure > pick),
     ]
     results = {
+        **chosen_by,
+        "hydraulic_power": {
+            "at_recommended": float(np.interp(op_pressure, pressures, power)),
+            "at_highest": float(power[-1]),
+            "saved": float(power[-1] - np.interp(op_pressure, pressures, power)),
+        },
         "criterion": crit,
         "degree": params.degree,
         "optimal_pressure": p_opt,
@@ -590,6 +621,98 @@ def _output(
         + f" Fitted minimum {verdict.verdict}: {verdict.reason}. Passed on: {rule}.",
     }
     return StageOutput(ds, results)
+
+
+def _choose(
+    params: Params,
+    pressures: np.ndarray,
+    y: np.ndarray,
+    power: np.ndarray,
+    verdict: MinimumVerdict,
+    p_opt: float,
+    p_L_max: float,
+) -> tuple[float, str, dict[str, Any]]:
+    """The pressure passed on, its rule in words, and every rule's answer (for the results)."""
+
+    fit_pressure, fit_rule = operating_choice(verdict, p_opt, float(pressures[np.argmin(y)]))
+    recs = recommendations(params, pressures, y, power)
+    if params.recommend == "fitted_minimum":
+        op_pressure, rule = fit_pressure, f"the fitted-minimum criterion: {fit_rule}"
+    else:
+        rec = recs[params.recommend]
+        op_pressure, rule = rec.pressure, f"{rec.rule}: {rec.reason}"
+    pick = op_pressure
+    floor = p_L_max / LOAD_PRESSURE_RATIO
+    if params.load_rule and op_pressure < floor <= float(pressures.max()):
+        op_pressure = floor
+        rule += f"; raised to p_L(max load) / (2/3) = {floor / 1e6:.4g} MPa (the 2/3 design rule)"
+    return (
+        op_pressure,
+        rule,
+        {
+            "recommend": params.recommend,
+            "recommended_pressure": op_pressure,
+            "rule_pressure": pick,
+            "recommendations": {
+                **{k: r.as_dict() for k, r in recs.items()},
+                "fitted_minimum": {"pressure": fit_pressure, "reason": fit_rule},
+            },
+        },
+    )
+
+
+def hydraulic_power(plant: PlantParams, supply: np.ndarray) -> np.ndarray:
+    """Hydraulic power the pump delivers at each settled supply: ``p_s (Q_pump - C_pump p_s)``.
+
+    Holding a force the piston barely moves, so nearly all of it leaves as heat through the
+    relief valve and the servo valve's lands (throttling).
+
+    Parameters
+    ----------
+    plant : PlantParams
+        The bench's plant (pump flow and leakage).
+    supply : numpy.ndarray
+        Settled supply pressures [Pa].
+
+    Returns
+    -------
+    numpy.ndarray
+        [W].
+    """
+    ps = np.asarray(supply, dtype=float)
+    return ps * np.maximum(plant.Q_pump - plant.C_pump * ps, 0.0)
+
+
+def recommendations(
+    params: Params, pressures: np.ndarray, summed: np.ndarray, power: np.ndarray
+) -> dict[str, Recommendation]:
+    """The trade-off rules' recommended pressures on the summed error (both, always).
+
+    Parameters
+    ----------
+    params : Params
+        ``within``, ``power_weight`` and ``fit_points``.
+    pressures : numpy.ndarray
+        Swept pressures [Pa].
+    summed : numpy.ndarray
+        The criterion summed over the forces, per pressure.
+    power : numpy.ndarray
+        Hydraulic power per pressure [W].
+
+    Returns
+    -------
+    dict
+        ``within_best`` and ``error_power`` -> :class:`hydrocli.doe.optimum.Recommendation`.
+    """
+    n = params.fit_points
+    return {
+        "within_best": recommend_within_best(
+            pressures, summed, params.within, n_eval=n, scale=1e-6, unit="MPa"
+        ),
+        "error_power": recommend_error_power(
+            pressures, summed, power, params.power_weight, n_eval=n, scale=1e-6, unit="MPa"
+        ),
+    }
 
 
 def _by_measure(params: Params, pressures: np.ndarray, summed: dict) -> dict[str, Any]:
@@ -668,7 +791,10 @@ def _stable_check(rho: np.ndarray, g: Grid) -> dict:
     )
 
 
-def _load_check(p_L_max: float, limit: float) -> dict:
+def _load_check(p_L_max: float, limit: float, top: float = float("inf")) -> dict:
+    """p_L at the largest force within 2/3 of the pressure passed on (``top``: the band's)."""
+    needed = p_L_max / LOAD_PRESSURE_RATIO
+    short = needed > top
     return check(
         "load_pressure_within_2/3_supply",
         p_L_max,
@@ -677,27 +803,38 @@ def _load_check(p_L_max: float, limit: float) -> dict:
         "<=",
         f"p_L at the largest force {p_L_max / 1e6:.3f} MPa "
         + ("is within" if p_L_max <= limit else "exceeds")
-        + f" 2/3 of the optimum, {limit / 1e6:.3f} MPa",
+        + f" 2/3 of the pressure passed on, {limit / 1e6:.3f} MPa"
+        + (
+            f"; the rule asks {needed / 1e6:.3f} MPa, above the swept band's top "
+            f"{top / 1e6:.4g} MPa"
+            if short and p_L_max > limit
+            else ""
+        ),
     )
 
 
-def _inside_check(pressures: np.ndarray, chosen: float) -> dict:
-    """The pressure passed on lies inside the swept range, by at least half a grid step."""
+def _inside_check(pressures: np.ndarray, chosen: float, raised: bool = False) -> dict:
+    """The rule's pick lies inside the swept range, by at least half a grid step.
+
+    The pick before the 2/3 rule's floor is judged: a floor at the top of a bench-derived band
+    is the design rule, not a trend that goes on beyond the range.  When the floor ``raised``
+    the pick, only the top edge counts -- a pick at the bottom would be raised all the same.
+    """
 
     lo, hi = float(pressures.min()), float(pressures.max())
     step = 0.5 * float(np.max(np.diff(pressures))) if pressures.size > 1 else 0.0
-    inside = min(chosen - lo, hi - chosen)
-    edge = "the lowest" if chosen - lo <= hi - chosen else "the highest"
+    inside = hi - chosen if raised else min(chosen - lo, hi - chosen)
+    edge = "the highest" if raised or edge_of(pressures, chosen) != "low" else "the lowest"
     return check(
         "operating_pressure_inside_swept_range",
         inside,
         step,
         "Pa",
         ">=",
-        f"the pressure passed on, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
+        f"the rule's pick, {chosen / 1e6:.4g} MPa, lies {inside / 1e6:.3g} MPa from "
         f"{edge} swept pressure ("
         + (
-            "inside the range"
+            "inside the range" + ("; the 2/3 rule raises it" if raised else "")
             if inside >= step
             else "at the edge: the best pressure may lie beyond the range; extend it"
         )
@@ -713,7 +850,7 @@ def _optimum_checks(v: MinimumVerdict, degree: int, crit: str) -> list[dict]:
             "optimum_bracketed_by_data",
             v.bracket,
             v.tolerance,
-            "",
+            UNITS[crit],
             ">=",
             f"{what}: {v.reason}"
             if v.bracket < v.tolerance

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from hydrocli.outputs import declare_checks
 from hydrocli.stages.base import ResultKey as _K
 
 __all__ = ["RESULT_KEYS"]
@@ -30,7 +31,12 @@ RESULT_KEYS: dict[str, _K] = {
         "learning effects, seed 0's values (if bppid is run)",
     ),
     "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
-    "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
+    "robustness": _K(
+        "",
+        "Monte Carlo over plant spreads (if on): draws, parameters, sources (per parameter, "
+        "where its spread came from), relative_spread, summary, margins (p5/median/p95, dB "
+        "and deg), linearisation_margins (the simulator's, dB and deg), checks, verdict",
+    ),
     "controller": _K(
         "",
         "the study's PID: source (manifest or designed from the bench), gains, output limit "
@@ -39,3 +45,15 @@ RESULT_KEYS: dict[str, _K] = {
     "checks": _K("", "the stage's checks (CHECKS_CONVENTION)"),
     "checks_failed": _K("", "names of the failed checks"),
 }
+
+#: The checks this stage registers, each with the cause it stands for (the report's overview
+#: groups failures by it; tests/test_checks_fail.py makes every one fail).
+CHECKS: tuple[str, ...] = declare_checks(
+    {
+        "linearisation_gain_margin_inside_family": "model limits",
+        "linearisation_phase_margin_inside_family": "model limits",
+        "bppid_learning_{scenario}": "hydrocli choice",
+        "controller_output_within_valve_limit": "bench design",
+        "within_bench_ratings": "manifest assumption",
+    }
+)

@@ -43,6 +43,7 @@ from hydrocli.stages.tune.params import (
     default_scenarios,
 )
 from hydrocli.stages.tune.results import RESULT_KEYS
+from hydrocli.stages.tune.robustness import robustness
 from hydrocli.stages.tune.steps import plant_model
 from hydrocli.stages.tune.summary import summary_markdown
 
@@ -111,8 +112,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         datasets.update(credit_ds)
         results["headline"] = results["bppid_credit"]["headline"]
     if params.robustness is not None:
-        rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
+        rob_datasets, results["robustness"] = robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
+        results["checks"] = [*results.get("checks", []), *results["robustness"]["checks"]]
+        results["checks_failed"] = checks_failed(results["checks"])
     return record_controller(StageOutput(datasets, results), ctx)
 
 
