@@ -18,6 +18,7 @@ __all__ = [
     "BPPIDSettings",
     "OptimiserSettings",
     "Scenario",
+    "LoopLimits",
     "default_scenarios",
 ]
 
@@ -326,6 +327,43 @@ class RobustnessSettings(Strict):
         return self
 
 
+class LoopLimits(Strict):
+    """``stages.tune.limits``: what every tuned loop must meet (tune's checks).
+
+    Each controller, in every scenario, on the plant tune designed on and, in a simulated run,
+    on the bench's linearisation at each scenario's load: settle within
+    ``settling_time_max``, keep ``gain_margin_min`` and ``phase_margin_min`` (a BP-PID at the
+    gains it starts and ends each scenario with), and no more sensor-noise gain and peak
+    effort than the optimised PID is held to (``optimiser.noise_gain_max``, ``effort_max``).
+    """
+
+    settling_time_max: Duration | None = Field(
+        None,
+        description="longest settling time allowed (default: settling_periods x the bench's "
+        "hydraulic natural period 2 pi / omega_h)",
+    )
+    settling_periods: float = Field(
+        10.0,
+        gt=0.0,
+        description="default settling_time_max in hydraulic natural periods (10: a loop "
+        "crossing over near omega_h / 2 with 30-60 deg of phase margin settles in 3-6 of "
+        "them; 10 leaves room for the integral tail, not for a loop 4x slower)",
+    )
+    gain_margin_min: float = Field(
+        6.0, ge=0.0, description="least gain margin [dB] (6: the gain may double)"
+    )
+    phase_margin_min: float = Field(
+        30.0, ge=0.0, lt=90.0, description="least phase margin [deg] (30: the textbook floor)"
+    )
+    noise_band_sigmas: float = Field(
+        5.0,
+        gt=0.0,
+        description="settling band in a scenario with noise: max(2 %, this x the output's "
+        "measured noise std / step), so that noise alone does not cross it (5: 6e-7 per "
+        "sample for Gaussian noise; 4 was crossed by the noise on the paper bench)",
+    )
+
+
 class Params(StageConfig):
     """Manifest keys of the ``tune`` stage."""
 
@@ -351,6 +389,9 @@ class Params(StageConfig):
         None,
         description="Monte Carlo over plant-parameter spreads: settling-time and "
         "overshoot distributions per controller (runs on the --executor)",
+    )
+    limits: LoopLimits = Field(
+        defaults(LoopLimits), description="settling time, margins and noise band every loop keeps"
     )
     scenarios: tuple[Scenario, ...] = Field(
         default_scenarios(1.0),

@@ -18,8 +18,21 @@ RESULT_KEYS: dict[str, _K] = {
     "controller_order": _K("", "controllers, in the order run"),
     "scenario_order": _K("", "scenarios, in the order run"),
     "controllers": _K("", "per controller: gains, margins, step cost, exported weights"),
-    "metrics": _K("", "scenario -> controller -> segment -> step metrics (s, %, V s)"),
+    "metrics": _K(
+        "",
+        "scenario -> controller -> segment -> step metrics (s, %, V s); settling_time [s] on "
+        "settling_band (fraction of the step: 2 %, wider where sensor noise would cross it)",
+    ),
     "table": _K("", "the same metrics as rows: scenario, controller, segment, ..."),
+    "loop": _K(
+        "",
+        "tune's loop checks: limits (settling_time_max [s], gain_margin_min [dB], "
+        "phase_margin_min [deg], noise_gain_max [V/V], effort_max [V], their basis), "
+        "linearisations (scenario, force [N], num, den), validated_band [rad/s], per "
+        "controller gain_sets and per plant (model, linearised) settling [s] and margins",
+    ),
+    "checks": _K("", "the stage's checks (CHECKS_CONVENTION): settling, margins, noise, effort"),
+    "checks_failed": _K("", "names of the failed checks"),
     "bppid_learning": _K("", "per scenario: IAE learning vs frozen [V s], change [%]"),
     "bppid_credit": _K(
         "",

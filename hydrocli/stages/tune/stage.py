@@ -26,8 +26,10 @@ from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID, discretise_plant
 from hydrocli.control.store import load_controllers as load
 from hydrocli.control.store import to_datasets
+from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.tune import steps as S
+from hydrocli.stages.tune.checks import loop_checks
 from hydrocli.stages.tune.credit import bppid_credit
 from hydrocli.stages.tune.figures import figures
 from hydrocli.stages.tune.params import (
@@ -96,7 +98,12 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     datasets, metrics = S.scenario_datasets(params, ctrls, sims, n, ts)
     for key, c in exported.items():
         datasets.update(to_datasets(key, c))
+    limits = info.get("optimiser", {}).get("constraints") or S.constraints(
+        params, ctx, ts, plant, S.fixed_pid(params, ctx, ts)
+    )
+    loop, checks = loop_checks(params, ctx, ctrls, exported, sims, metrics, inputs, tf, ts, limits)
     results = S.results_of(params, ctrls, exported, metrics, info, tf, source, ts)
+    results["loop"] = loop
     if learning:
         results["bppid_learning"] = learning
     if "bppid" in ctrls:
@@ -108,6 +115,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     if params.robustness is not None:
         rob_datasets, results["robustness"] = S.robustness(params, ctx, ctrls, source, ts, n)
         datasets.update(rob_datasets)
+    results["checks"] = [*results.get("checks", []), *checks]
+    results["checks_failed"] = checks_failed(results["checks"])
     return StageOutput(datasets, results)
 
 

@@ -31,6 +31,7 @@ from hydrocli.stages.tune.params import Params, Scenario
 
 __all__ = [
     "plant_model",
+    "fixed_pid",
     "step_volts",
     "design_amplitude",
     "constraints",
@@ -126,8 +127,8 @@ def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray
     return r
 
 
-def _fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
-
+def fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
+    """The manifest's PID (``stages.tune.pid`` or ``controller:``) at sample time ``ts``."""
     g = params.pid or ctx.controller
     c = ctx.controller
     return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter, params.computation_delay)
@@ -306,7 +307,7 @@ def build_controllers(
     info : dict
         ``optimiser``: cost, evaluations and seed of the optimised PID's search (if run).
     """
-    pid = _fixed_pid(params, ctx, ts)
+    pid = fixed_pid(params, ctx, ts)
     ctrls: dict[str, Any] = {}
     info: dict[str, Any] = {}
     for name in params.controllers:
@@ -796,6 +797,8 @@ def _table(metrics: dict) -> list[dict[str, Any]]:
                             for k in (
                                 "settling_time_2",
                                 "settling_time_5",
+                                "settling_time",
+                                "settling_band",
                                 "overshoot",
                                 "rise_time",
                                 "iae",
