@@ -45,8 +45,9 @@ def test_prediction_agrees_and_the_checks_pass(tune):
     r = bench.run(p, _ctx(tune, p)).results
     assert r["checks_failed"] == []
     names = [c["name"] for c in r["checks"]]
-    assert names == ["pid_interlock", "pid_overshoot_vs_tune", "soft_interlock",
-                     "soft_overshoot_vs_tune"]  # fmt: skip
+    assert names == [f"{c}_{k}" for c in ("pid", "soft")
+                     for k in ("interlock", "settling_vs_tune", "overshoot_vs_tune",
+                               "iae_vs_tune")]  # fmt: skip
     for name in ("pid", "soft"):
         bench_ov = r["controllers"][name]["step"]["overshoot"]
         assert abs(bench_ov - r["predicted"][name]["model"]["overshoot"]) <= 5.0
@@ -57,8 +58,8 @@ def test_prediction_agrees_and_the_checks_pass(tune):
 def test_a_tolerance_of_zero_fails_the_overshoot_check(tune):
     p = bench.Params(profile=PROFILE, overshoot_tolerance=0.0, controllers=["pid"])
     r = bench.run(p, _ctx(tune, p)).results
-    assert r["checks_failed"] == ["pid_overshoot_vs_tune"]
-    bad = next(c for c in r["checks"] if not c["passed"])
+    assert "pid_overshoot_vs_tune" in r["checks_failed"]
+    bad = next(c for c in r["checks"] if c["name"] == "pid_overshoot_vs_tune")
     assert "predicted by tune's nominal model" in bad["message"] and bad["limit"] == 0.0
 
 

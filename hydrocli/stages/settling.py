@@ -73,9 +73,7 @@ def band(step: float, sigma: float, k: float) -> float:
     return max(BASE_BAND, k * sigma / abs(step))
 
 
-def band_settling(
-    t: np.ndarray, y: np.ndarray, y0: float, yf: float, width: float
-) -> float:
+def band_settling(t: np.ndarray, y: np.ndarray, y0: float, yf: float, width: float) -> float:
     """Time after ``t[0]`` from which ``|y - yf| < width |yf - y0|`` holds to the end.
 
     The same rule as :func:`hydrocli.control.metrics.step_metrics` (the band must hold for at

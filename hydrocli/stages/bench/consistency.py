@@ -9,12 +9,23 @@ linearisation at the step's final load (spool lag included) is reported beside i
 disagreement can be placed: identified model vs linearisation (identification), linearisation
 vs bench (nonlinearity: valve flow with pressure, saturation, the operating point).
 
-Checks (:func:`hydrocli.outputs.check`):
+Checks (:func:`hydrocli.outputs.check`; each failed one names its cause):
 
 ``<controller>_interlock``
     the run ended without an interlock trip (a trip is a failed check, never green);
+``<controller>_settling_vs_tune``
+    |bench first-step settling time - predicted| / predicted <= ``settling_tolerance`` [%]
+    (both on the bench's band: 2 %, or wider where the measured sensor noise would cross it);
 ``<controller>_overshoot_vs_tune``
-    |bench first-step overshoot - predicted| <= ``overshoot_tolerance`` points.
+    |bench first-step overshoot - predicted| <= ``overshoot_tolerance`` points;
+``<controller>_iae_vs_tune``
+    |bench first-step IAE - predicted| / predicted <= ``iae_tolerance`` [%].
+
+A disagreement is placed by the three numbers: tune's model against the linearisation
+(identification: the model's static gain when the two DC gains differ by more than 25 %, its
+dynamics otherwise; cause ``model limits``), the valve command saturated longer on the bench
+than predicted (``bench design``), or the bench against its own linearisation (unmodelled
+dynamics: valve flow with load pressure, the operating point; ``model limits``).
 """
 
 from __future__ import annotations
@@ -30,10 +41,24 @@ from hydrocli.control.metrics import step_metrics
 from hydrocli.control.store import from_settings, settings_of
 from hydrocli.outputs import check
 from hydrocli.plant.linear import from_physical
+from hydrocli.stages import settling
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import plant_params
 
-__all__ = ["predictions", "predictions_of", "checks"]
+__all__ = ["METRICS", "UNITS", "predictions", "predictions_of", "on_band", "versus_table", "checks"]
+
+#: Compared metrics: name -> (step-metrics key, relative difference?, what it is).
+METRICS = {
+    "settling": ("settling_time", True, "settling time"),
+    "overshoot": ("overshoot", False, "overshoot"),
+    "iae": ("iae", True, "IAE"),
+}
+
+#: Tune's model and the linearisation "agree on the static gain" within this ratio.
+DC_RATIO = 1.25
+
+#: Longer saturation on the bench than predicted, as a fraction of the step, that is named.
+SATURATION_EXCESS = 0.05
 
 
 def _copy(ctrl: Any) -> Any:
@@ -53,19 +78,49 @@ def _linearised(ctx: StageContext, force: float) -> Any:
     return from_physical(p, p_L=force / p.A_p, valve_lag=True).tf()
 
 
-def _first_step(y: np.ndarray, u: np.ndarray, command: np.ndarray, starts: np.ndarray, ts: float):
+def _first_step(
+    y: np.ndarray,
+    u: np.ndarray,
+    command: np.ndarray,
+    starts: np.ndarray,
+    ts: float,
+    limit: float = math.inf,
+):
 
     a = int(starts[1])
     b = int(starts[2]) if len(starts) > 2 else command.size
     t = np.arange(command.size) * ts
-    return step_metrics(
-        t[a:b], y[a:b], r=float(command[a]), y0=float(command[a - 1]), u=u[a:b]
-    ).as_dict()
+    m = step_metrics(t[a:b], y[a:b], r=float(command[a]), y0=float(command[a - 1]), u=u[a:b])
+    return {**m.as_dict(), "saturated": saturated(u[a:b], limit)}
+
+
+def saturated(u: np.ndarray, limit: float) -> float:
+    """Fraction of samples with the command at its limit (within 0.1 %).
+
+    Parameters
+    ----------
+    u : numpy.ndarray
+        Controller output [V].
+    limit : float
+        Its limit [V].
+
+    Returns
+    -------
+    float
+    """
+    u = np.asarray(u, dtype=float)
+    return float(np.mean(np.abs(u) >= 0.999 * limit)) if u.size and math.isfinite(limit) else 0.0
+
+
+def _dc(tf: Any) -> float:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = float(np.real(control.dcgain(tf)))
+    return abs(g) if math.isfinite(g) else math.inf
 
 
 def predictions_of(
     tune: Any, controllers: dict[str, Any], command: np.ndarray, starts: np.ndarray, ctx: Any
-) -> dict[str, dict[str, Any]] | None:
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, np.ndarray]]] | None:
     """:func:`predictions`, or None without a tune artefact holding its model.
 
     Call it before the bench runs the controllers: an online-learning BP-PID's run changes its
@@ -87,7 +142,7 @@ def predictions_of(
 
     Returns
     -------
-    dict or None
+    (dict, dict) or None
     """
     if tune is None or "model" not in getattr(tune, "results", {}):
         return None
@@ -100,7 +155,7 @@ def predictions(
     command: np.ndarray,
     starts: np.ndarray,
     ctx: StageContext,
-) -> dict[str, dict[str, Any]]:
+) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, np.ndarray]]]:
     """First-step metrics predicted by tune's model and by the bench's linearisation.
 
     Parameters
@@ -118,9 +173,12 @@ def predictions(
 
     Returns
     -------
-    dict
-        Controller -> ``model`` (tune's model: ``source`` and step metrics) and
-        ``linearised`` (the bench's linearisation at the first step's final load).
+    metrics : dict
+        Controller -> ``model`` (tune's model: ``source``, step metrics, ``saturated``
+        fraction of the step, ``dc_gain`` [V/V]) and ``linearised`` (the bench's
+        linearisation at the first step's final load, the same keys).
+    series : dict
+        Controller -> plant -> predicted force over the whole profile [N].
     """
 
     K_fF = ctx.bench.sensor.gain
@@ -129,33 +187,122 @@ def predictions(
         "model": _tune_model(tune),
         "linearised": _linearised(ctx, float(command[starts[1]])),
     }
+    dc = {k: _dc(p) for k, p in plants.items()}
     out: dict[str, dict[str, Any]] = {}
+    series: dict[str, dict[str, np.ndarray]] = {}
     for name, ctrl in controllers.items():
         ts = float(ctrl.sample_time)
-        out[name] = {}
+        out[name], series[name] = {}, {}
         for key, plant in plants.items():
             sim = simulate_loop(plant, _copy(ctrl), r, ts)
-            if not np.all(np.isfinite(sim["y"])):
-                out[name][key] = {"overshoot": math.nan, "settling_time_2": math.nan}
-                continue
-            out[name][key] = _first_step(sim["y"] / K_fF, sim["u"], command, starts, ts)
+            y = sim["y"] / K_fF
+            series[name][key] = y
+            if not np.all(np.isfinite(y)):
+                out[name][key] = {k: math.nan for k, _, _ in METRICS.values()}
+                out[name][key].update(settling_time_2=math.nan, saturated=math.nan)
+            else:
+                limit = float(getattr(ctrl, "output_limit", math.inf))
+                out[name][key] = _first_step(y, sim["u"], command, starts, ts, limit)
+            out[name][key]["dc_gain"] = dc[key]
         out[name]["model"]["source"] = tune.results["model"].get("source", "")
-    return out
+    return out, series
+
+
+def on_band(
+    predicted: dict[str, Any],
+    series: dict[str, dict[str, np.ndarray]],
+    per: dict[str, Any],
+    command: np.ndarray,
+    starts: np.ndarray,
+    period: float,
+) -> None:
+    """The predictions' first-step settling time on the bench's own band (in place).
+
+    Adds ``settling_time`` [s] and ``settling_band`` to each prediction: the band the bench's
+    first step was measured on (2 %, or wider where its measured noise would cross it).
+
+    Parameters
+    ----------
+    predicted, series : dict
+        What :func:`predictions` returned.
+    per : dict
+        Controller -> the bench's summary (``step``: ``settling_band``).
+    command, starts : numpy.ndarray
+        The profile [N] and its segments' first samples.
+    period : float
+        Sample time [s].
+    """
+    a = int(starts[1])
+    b = int(starts[2]) if len(starts) > 2 else command.size
+    t = np.arange(command.size) * period
+    for name, p in predicted.items():
+        w = ((per.get(name) or {}).get("step") or {}).get("settling_band", settling.BASE_BAND)
+        for key in ("model", "linearised"):
+            y = series[name][key]
+            p[key]["settling_band"] = w
+            p[key]["settling_time"] = settling.band_settling(
+                t[a:b], y[a:b], float(command[a - 1]), float(command[a]), w
+            )
+
+
+#: Unit of each compared metric.
+UNITS = {"settling": "s", "overshoot": "%", "iae": "N s"}
+
+
+def versus_table(per: dict[str, Any], predicted: dict[str, Any]) -> list[dict[str, Any]]:
+    """Tune's prediction beside the bench, per controller and metric (first step).
+
+    Parameters
+    ----------
+    per : dict
+        Controller -> the bench's summary.
+    predicted : dict
+        What :func:`predictions` returned, after :func:`on_band`.
+
+    Returns
+    -------
+    list of dict
+        ``controller, metric, unit, predicted`` (tune's model), ``linearised``, ``bench``,
+        ``difference`` (bench - predicted), ``band`` (settling band, fraction of the step);
+        NaN where a loop does not settle or tripped.
+    """
+    rows = []
+    for name, p in predicted.items():
+        s = per.get(name) or {}
+        step = {} if s.get("tripped") else (s.get("step") or {})
+        for metric, (key, _, _) in METRICS.items():
+            b = float(step.get(key, math.nan))
+            m = float(p["model"].get(key, math.nan))
+            rows.append(
+                {
+                    "controller": name,
+                    "metric": metric,
+                    "unit": UNITS[metric],
+                    "predicted": m,
+                    "linearised": float(p["linearised"].get(key, math.nan)),
+                    "bench": b,
+                    "difference": b - m,
+                    "band": p["model"].get("settling_band") if metric == "settling" else None,
+                }
+            )
+    return rows
 
 
 def checks(
     per: dict[str, Any], predicted: dict[str, Any] | None, params: Any
 ) -> list[dict[str, Any]]:
-    """The bench stage's checks: no interlock trip, overshoot as tune predicted.
+    """The bench stage's checks: no interlock trip; settling, overshoot, IAE as predicted.
 
     Parameters
     ----------
     per : dict
         Controller -> the bench's summary (``tripped`` when an interlock stopped it).
     predicted : dict or None
-        What :func:`predictions` returned (None without a tune artefact: no comparison).
+        What :func:`predictions` returned, with :func:`on_band`'s settling times (None
+        without a tune artefact: no comparison).
     params : hydrocli.stages.bench.Params
-        ``overshoot_tolerance`` [percentage points], ``clock_rate_tolerance`` [%].
+        ``settling_tolerance`` [%], ``overshoot_tolerance`` [percentage points],
+        ``iae_tolerance`` [%], ``clock_rate_tolerance`` [%].
 
     Returns
     -------
@@ -164,39 +311,114 @@ def checks(
     out = []
     for name, s in per.items():
         trip = s.get("tripped")
-        out.append(
-            check(
-                f"{name}_interlock",
-                1.0 if trip else 0.0,
-                0.0,
-                "trips",
-                "<=",
-                f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
-            )
+        c = check(
+            f"{name}_interlock",
+            1.0 if trip else 0.0,
+            0.0,
+            "trips",
+            "<=",
+            f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
         )
+        c["cause"] = "bench design"
+        out.append(c)
         clock = _device_rate(name, s, params)
         if clock is not None:
             out.append(clock)
         if trip or predicted is None or name not in predicted:
             continue
-        bench = (s.get("step") or {}).get("overshoot", math.nan)
-        pred = predicted[name]["model"]["overshoot"]
-        diff = abs(bench - pred) if math.isfinite(bench) and math.isfinite(pred) else math.nan
-        lin = predicted[name]["linearised"]["overshoot"]
-        out.append(
-            check(
-                f"{name}_overshoot_vs_tune",
-                diff,
-                params.overshoot_tolerance,
-                "%",
-                "<=",
-                f"{name}: first-step overshoot {bench:.3g} % on the bench vs {pred:.3g} % "
-                f"predicted by tune's {predicted[name]['model']['source']} model "
-                f"({lin:.3g} % on the bench's linearisation); allowed difference "
-                f"{params.overshoot_tolerance:g} points",
-            )
-        )
+        step = {**(s.get("step") or {}), "period": s.get("period", 0.0)}
+        for metric in METRICS:
+            out.append(_versus(name, metric, step, predicted[name], params))
     return out
+
+
+def _difference(a: float, b: float, relative: bool, floor: float = 0.0) -> float:
+    """|a - b| (relative: in % of b, at least ``floor``); NaN if either is not finite."""
+    if not (math.isfinite(a) and math.isfinite(b)):
+        return math.nan
+    return 100.0 * abs(a - b) / max(abs(b), floor) if relative else abs(a - b)
+
+
+def _tolerance(metric: str, params: Any) -> float:
+    return float(getattr(params, f"{metric}_tolerance"))
+
+
+def _versus(
+    name: str, metric: str, bench: dict[str, Any], pred: dict[str, Any], params: Any
+) -> dict[str, Any]:
+    """One bench-against-prediction check, its cause named when it fails."""
+    key, relative, what = METRICS[metric]
+    model, lin = pred["model"], pred["linearised"]
+    b, m, li = (float(x.get(key, math.nan)) for x in (bench, model, lin))
+    floor = 10 * float(bench.get("period", 0.0) or 0.0) if metric == "settling" else 0.0
+    tol = _tolerance(metric, params)
+    value = _difference(b, m, relative, floor)
+    unit = "%"
+    w = float(bench.get("settling_band", settling.BASE_BAND))
+    band = f" on a {100 * w:.3g} % band" if metric == "settling" else ""
+    digits = ".4g" if metric == "iae" else ".3g"
+
+    def fmt(v: float) -> str:
+        return f"{v:{digits}} {UNITS[metric]}"
+
+    allowed = f"{tol:g} %" if relative else f"{tol:g} points"
+    msg = (
+        f"{name}: first-step {what}{band} {_or(b, fmt, 'not settled')} on the bench vs "
+        f"{_or(m, fmt, 'not settled')} predicted by tune's {model.get('source', '')} model "
+        f"({_or(li, fmt, 'not settled')} on the bench's linearisation); allowed difference "
+        f"{allowed}"
+    )
+    c = check(f"{name}_{metric}_vs_tune", value, tol, unit, "<=", msg)
+    cause, why = _diagnose(metric, b, m, li, relative, floor, tol, bench, pred)
+    if not c["passed"]:
+        c["message"] += f" -- {why}"
+    c["cause"] = cause
+    return c
+
+
+def _or(v: float, fmt: Any, nan: str) -> str:
+    return fmt(v) if math.isfinite(v) else nan
+
+
+def _diagnose(
+    metric: str,
+    b: float,
+    m: float,
+    li: float,
+    relative: bool,
+    floor: float,
+    tol: float,
+    bench: dict[str, Any],
+    pred: dict[str, Any],
+) -> tuple[str, str]:
+    """Where a bench-prediction difference comes from: (cause, the reason in words)."""
+    d_ml = _difference(li, m, relative, floor)
+    d_lb = _difference(b, li, relative, floor)
+    dc_m, dc_l = pred["model"].get("dc_gain", math.nan), pred["linearised"].get("dc_gain", math.nan)
+    sat_b = float(bench.get("saturated", 0.0) or 0.0)
+    sat_l = float(pred["linearised"].get("saturated", 0.0) or 0.0)
+    rank = lambda d: math.inf if math.isnan(d) else d  # noqa: E731 (NaN: one does not settle)
+    if rank(d_ml) >= rank(d_lb):  # tune's model is further from the truth than the bench is
+        ratio = dc_m / dc_l if dc_l and math.isfinite(dc_l) else math.nan
+        if not (1 / DC_RATIO <= ratio <= DC_RATIO):
+            return "model limits", (
+                f"model static gain: tune's model's DC gain {dc_m:.3g} V/V is {ratio:.3g} x "
+                f"the linearisation's {dc_l:.3g} V/V, and the linearisation predicts the bench "
+                "(the identification experiment did not reach the plant's slow poles)"
+            )
+        return "model limits", (
+            "model dynamics: tune's model and the bench's linearisation differ (same static "
+            "gain); the linearisation is the nearer prediction"
+        )
+    if sat_b - sat_l > SATURATION_EXCESS:
+        return "bench design", (
+            f"saturation: the valve command sat at its limit for {100 * sat_b:.0f} % of the "
+            f"step on the bench against {100 * sat_l:.0f} % predicted"
+        )
+    return "model limits", (
+        "unmodelled dynamics: the bench differs from its own linearisation (valve flow with "
+        "load pressure, the operating point moving through the step)"
+    )
 
 
 def _device_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | None:
@@ -207,7 +429,7 @@ def _device_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | 
         return None
     nominal = 1.0 / timing["rate"]
     err = 100.0 * abs(timing["device_period_p50"] / nominal - 1.0)
-    return check(
+    c = check(
         f"{name}_device_rate",
         err,
         params.clock_rate_tolerance,
@@ -218,3 +440,5 @@ def _device_rate(name: str, s: dict[str, Any], params: Any) -> dict[str, Any] | 
         f"{timing['device_jitter_p99'] * 1e3:.3g} ms, max {timing['device_jitter_max'] * 1e3:.3g} "
         f"ms); allowed {params.clock_rate_tolerance:g} %",
     )
+    c["cause"] = "bench design"
+    return c

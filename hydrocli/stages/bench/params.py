@@ -74,6 +74,27 @@ class Params(StageConfig):
         "(its model, same controller, same step) by this many percentage points (5: what "
         "a linear model of the nonlinear plant keeps to on the shipped benches)",
     )
+    settling_tolerance: float = Field(
+        50.0,
+        ge=0.0,
+        description="check: the bench's first-step settling time may differ from tune's "
+        "prediction by this many % of the prediction (50: the 2 % settling time jumps by a "
+        "period of the loop's oscillation when an overshoot crosses the band's edge; a 4x "
+        "slower loop is 300 %)",
+    )
+    iae_tolerance: float = Field(
+        20.0,
+        ge=0.0,
+        description="check: the bench's first-step IAE may differ from tune's prediction by "
+        "this many % (20: on the paper bench the bench's IAE lies 6-13 % above tune's model "
+        "and its linearisation, the sensor noise the prediction lacks included)",
+    )
+    noise_band_sigmas: float = Field(
+        5.0,
+        gt=0.0,
+        description="settling band: max(2 %, this x the force reading's scatter at rest / "
+        "step), so that noise alone does not cross it",
+    )
     clock_rate_tolerance: float = Field(
         1.0,
         gt=0.0,

@@ -15,15 +15,30 @@ RESULT_KEYS: dict[str, _K] = {
     "identity": _K("", "what the target says it is"),
     "rate": _K("Hz", "loop rate"),
     "samples_per_run": _K("", "samples per controller run"),
-    "controllers": _K("", "per controller: first step and every level's metrics, timing"),
+    "controllers": _K(
+        "",
+        "per controller: first step and every level's metrics (with noise_sigma [N] at "
+        "rest, settling_band, settling_time [s] on it, saturated fraction), timing",
+    ),
     "table": _K("", "per controller: first-step settling_time_2 [s], overshoot [%]"),
     "profile_forces": _K("N", "force command of each profile segment"),
     "force_limit": _K("N", "the force interlock used (default 1.05 x sensor range)"),
     "predicted": _K(
         "",
         "per controller: first-step metrics on tune's model and on the bench's "
-        "linearisation (if a tune artefact was read)",
+        "linearisation (if a tune artefact was read), with saturated (fraction of the step "
+        "at the command limit), dc_gain [V/V], settling_time [s] on the bench's band",
     ),
-    "checks": _K("", "the stage's checks (CHECKS_CONVENTION): interlock, overshoot vs tune"),
+    "versus": _K(
+        "",
+        "tune's prediction beside the bench, per controller and metric (settling [s], "
+        "overshoot [%], iae [N s]): predicted (tune's model), linearised, bench, difference "
+        "(bench - predicted), band (settling band, fraction of the step)",
+    ),
+    "checks": _K(
+        "",
+        "the stage's checks (CHECKS_CONVENTION): interlock, settling / overshoot / IAE vs "
+        "tune (each failure names its cause), device clock rate",
+    ),
     "checks_failed": _K("", "names of the failed checks"),
 }

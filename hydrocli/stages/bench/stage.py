@@ -37,6 +37,7 @@ from hydrocli.daq.loop import COLUMNS, BackgroundSink, Interlocks, NullSink, run
 from hydrocli.daq.serial_target import start_on_device
 from hydrocli.errors import DAQError, HydroError, StageError
 from hydrocli.outputs import checks_failed
+from hydrocli.stages import settling
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.bench import consistency
 from hydrocli.stages.bench.figures import figures
@@ -123,9 +124,8 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         params.profile, period, reference_force(ctx.bench, ctx.inputs)
     )
     # predicted before the runs: a learning BP-PID changes its weights in place as it runs
-    predicted = consistency.predictions_of(
-        ctx.inputs.get("tune"), controllers, command, starts, ctx
-    )
+    found = consistency.predictions_of(ctx.inputs.get("tune"), controllers, command, starts, ctx)
+    predicted, series = found if found is not None else (None, {})
     target = ctx.target
     if target is None:
         raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
@@ -168,8 +168,11 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
             target.stop()
             for col, arr in res.data.items():
                 datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
-            per[name] = _summary(res, command, starts, period, params)
+            per[name] = _summary(
+                res, command, starts, period, params, _noise(params, ctx), ctrl.output_limit
+            )
             per[name]["loop"] = "device" if on_device else "host"
+            per[name]["period"] = period
     except BaseException as exc:  # also Ctrl-C between runs or during the handshake
         safe = target.safe()
         reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
@@ -196,7 +199,10 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
         "table": _table(per),
     }
     if predicted is not None:
+        consistency.on_band(predicted, series, per, command, starts, period)
         results["predicted"] = predicted
+        results["versus"] = consistency.versus_table(per, predicted)
+        datasets.update(_predicted_datasets(series, per))
     results["checks"] = consistency.checks(per, predicted, params)
     results["checks_failed"] = checks_failed(results["checks"])
     return StageOutput(datasets, results)
@@ -320,11 +326,32 @@ def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
     )
 
 
+def _noise(params: Params, ctx: StageContext) -> float:
+    """The force sensor's stated noise std [N] (what the simulator adds)."""
+    return float(ctx.bench.sensor.noise if params.force_noise is None else params.force_noise)
+
+
+def _rest_noise(res: Any, starts: np.ndarray, stated: float) -> float:
+    """The force reading's scatter at rest (the first segment) [N]; the stated noise when
+    that segment is too short to measure (< 20 samples)."""
+    sel = res.data["seq"] < starts[1]
+    f = res.data["force"][sel]
+    return settling.noise_sigma(f, tail=1.0) if f.size >= 20 else stated
+
+
 def _summary(
-    res: Any, command: np.ndarray, starts: np.ndarray, period: float, params: Params
+    res: Any,
+    command: np.ndarray,
+    starts: np.ndarray,
+    period: float,
+    params: Params,
+    stated_noise: float = 0.0,
+    u_limit: float = math.inf,
 ) -> dict[str, Any]:
 
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
+    sigma = _rest_noise(res, starts, stated_noise)
+    limit = min(params.valve_limit or math.inf, u_limit)
     levels = []
     bounds = [*starts.tolist(), command.size]
     for i in range(1, len(starts)):
@@ -332,9 +359,20 @@ def _summary(
         sel = (res.data["seq"] >= a) & (res.data["seq"] < b)
         if sel.sum() < 3:
             continue
-        y0 = float(command[a - 1])
-        m = step_metrics(t[sel], y[sel], r=float(command[a]), y0=y0, u=u[sel])
-        levels.append({"from": y0, "to": float(command[a]), **m.as_dict()})
+        y0, yf = float(command[a - 1]), float(command[a])
+        m = step_metrics(t[sel], y[sel], r=yf, y0=y0, u=u[sel])
+        w = settling.band(yf - y0, sigma, params.noise_band_sigmas)
+        levels.append(
+            {
+                "from": y0,
+                "to": yf,
+                **m.as_dict(),
+                "noise_sigma": sigma,
+                "settling_band": w,
+                "settling_time": settling.band_settling(t[sel], y[sel], y0, yf, w),
+                "saturated": consistency.saturated(u[sel], limit),
+            }
+        )
     kp, ki, kd = (res.data[g] for g in ("kp", "ki", "kd"))
     return {
         "step": levels[0] if levels else {},
@@ -346,6 +384,19 @@ def _summary(
         "link_errors": res.link_errors,
         "final_gains": [float(kp[-1]), float(ki[-1]), float(kd[-1])],
     }
+
+
+def _predicted_datasets(series: dict[str, Any], per: dict[str, Any]) -> dict[str, Dataset]:
+    out = {}
+    for name, by in series.items():
+        if name not in per or per[name].get("tripped"):
+            continue
+        for key, y in by.items():
+            what = "tune's model" if key == "model" else "the bench's linearisation"
+            out[f"predicted/{name}/{key}"] = Dataset(
+                np.asarray(y, dtype=float), "N", f"force predicted on {what} (same profile)"
+            )
+    return out
 
 
 def _table(per: dict[str, Any]) -> list[dict[str, Any]]:

@@ -108,7 +108,8 @@ def noise_bands(
             sim = sims[name][i]
             for seg, m in segs.items():
                 if noise is None:
-                    m["settling_band"], m["settling_time"] = settling.BASE_BAND, m["settling_time_2"]
+                    m["settling_band"] = settling.BASE_BAND
+                    m["settling_time"] = m["settling_time_2"]
                     continue
                 a, b = _segment(sc, seg, sim["t"].size, float(sim["t"][1] - sim["t"][0]))
                 sigma = min(settling.noise_sigma(sim["y"][a:b]), float(np.std(noise)))
@@ -173,7 +174,8 @@ def _gain_sets(name: str, c: Any, exported: Any, sims: list[dict]) -> list[tuple
 
 
 def _frozen(c: Any, gains: tuple) -> PID:
-    return PID(*gains, c.sample_time, c.output_limit, c.derivative_filter, c.delay)
+    kp, ki, kd = gains
+    return PID(kp, ki, kd, c.sample_time, c.output_limit, c.derivative_filter, c.delay)
 
 
 def _worst_margins(
@@ -319,7 +321,8 @@ def _limit_checks(
         if limit is None or (name == "pid" and basis.get(limit_key, "given") != "given"):
             continue  # the PID the limit is derived from would pass by construction
         v, allowed = values[key], float(limit) * (1.0 + SLACK)
-        gains = " (worst over its gain sets)" if isinstance(c, BPPID) and key == "noise_gain" else ""
+        worst = isinstance(c, BPPID) and key == "noise_gain"
+        gains = " (worst over its gain sets)" if worst else ""
         ck = check(
             f"{name}_{key}", v, allowed, unit, "<=",
             f"{name}: {what} {v:.3g} {unit}{gains}; allowed {float(limit):.3g} {unit} "
