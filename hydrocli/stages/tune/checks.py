@@ -131,10 +131,8 @@ def _segment(sc: Scenario, seg: str, n: int, ts: float) -> tuple[int, int]:
 
 def _simulated(ctx: StageContext) -> bool:
     """Is the bench's linearisation the truth (no imported record behind the model)?"""
-    ident = ctx.inputs.get("identify")
-    if ident is None:
-        return True
-    return (ident.results.get("experiment") or {}).get("source", "simulated") == "simulated"
+    results = getattr(ctx.inputs.get("identify"), "results", None) or {}
+    return (results.get("experiment") or {}).get("source", "simulated") == "simulated"
 
 
 def linearisations(
@@ -419,7 +417,8 @@ def loop_checks(
     t_max, t_basis = settling_limit(params, ctx)
     lim = params.limits
     ident = ctx.inputs.get("identify")
-    band = ((ident.results.get("audit") or {}).get("band") if ident is not None else None) or {}
+    results = getattr(ident, "results", None) or {}
+    band = (results.get("audit") or {}).get("band") or {}
     loop: dict[str, Any] = {
         "limits": {
             "settling_time_max": t_max,
