@@ -4,13 +4,50 @@ records drawn whole beside a zoomed window (a 10 s record at 1 kHz is solid ink 
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
 
-__all__ = ["ZOOMABLE", "active_end", "zoom_window", "whole_and_zoom"]
+__all__ = [
+    "ZOOMABLE",
+    "CONTROLLER_COLOURS",
+    "controller_colour",
+    "active_end",
+    "zoom_window",
+    "whole_and_zoom",
+]
+
+#: One colour per controller in every figure (tune's and bench's): the colour-blind-safe
+#: Okabe-Ito palette, the shipped controllers first.
+CONTROLLER_COLOURS: dict[str, str] = {
+    "pid": "#0072B2",  # blue
+    "optimised": "#D55E00",  # vermilion
+    "bppid": "#009E73",  # bluish green
+}
+_MORE = ("#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
+
+
+def controller_colour(name: str) -> str:
+    """The colour of a controller in every figure.
+
+    Parameters
+    ----------
+    name : str
+        The controller's name (``pid``, ``optimised``, ``bppid`` or a manifest's own).
+
+    Returns
+    -------
+    str
+        A hex colour; other names get one of the remaining palette colours, the same for the
+        same name in every figure and run.
+    """
+    if name in CONTROLLER_COLOURS:
+        return CONTROLLER_COLOURS[name]
+    return _MORE[zlib.crc32(name.encode()) % len(_MORE)]
+
 
 #: Figures the HTML report shows with wheel zoom and drag pan (time series and Bode plots: a
 #: long record or a fast transient is worth a close look); the runner writes them as SVG too,
@@ -20,8 +57,10 @@ ZOOMABLE: dict[str, frozenset[str]] = {
     "orthogonal": frozenset({"step_responses"}),
     "datagen": frozenset({"input_output"}),
     "identify": frozenset({"fit_raw", "windows", "fit_windows", "residuals", "bode_audit"}),
-    "tune": frozenset({"step_responses", "step_responses_full", "bppid_gains", "scenarios"}),
-    "bench": frozenset({"response", "tracking_error", "valve_command"}),
+    "tune": frozenset(
+        {"step_responses", "step_responses_full", "bppid_gains", "scenarios", "loop_bode"}
+    ),
+    "bench": frozenset({"response", "tracking_error", "valve_command", "versus_prediction"}),
 }
 
 

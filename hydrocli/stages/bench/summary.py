@@ -9,8 +9,7 @@ __all__ = ["summary_markdown"]
 
 
 def summary_markdown(artefact: Any) -> str:
-    """The bench table (first-step settling, overshoot, tune's prediction, overruns) and the
-    checks.
+    """The bench table, tune's prediction beside the bench, and the checks.
 
     Parameters
     ----------
@@ -20,35 +19,59 @@ def summary_markdown(artefact: Any) -> str:
     Returns
     -------
     str
-        Markdown: one row per controller with settling time [s], overshoot [%], predicted
-        overshoot [%] and overruns; then every check with its verdict.
+        Markdown: one row per controller with settling time [s] (and its band), overshoot [%]
+        and overruns; per controller and metric tune's prediction (its model, the bench's
+        linearisation), the bench and the difference; then every check with its verdict.
     """
     r = artefact.results
     lines = [
         f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",
         "",
-        "| controller | settling 2 % [s] | overshoot [%] | predicted by tune [%] | "
-        "on the linearisation [%] | overruns |",
-        "|---|---|---|---|---|---|",
+        "| controller | settling [s] | band [%] | overshoot [%] | overruns |",
+        "|---|---|---|---|---|",
     ]
-    pred = r.get("predicted") or {}
     for row in r.get("table", []):
         name = row["controller"]
         s = r["controllers"][name]
-        p = pred.get(name, {})
+        step = s.get("step") or {}
         over = "tripped" if s.get("tripped") else _fmt(row["overshoot"])
+        band = step.get("settling_band")
         lines.append(
-            f"| {name} | {_fmt(row['settling_time_2'])} | {over} | "
-            f"{_fmt(p.get('model', {}).get('overshoot'))} | "
-            f"{_fmt(p.get('linearised', {}).get('overshoot'))} | "
+            f"| {name} | {_fmt(step.get('settling_time', row['settling_time_2']))} | "
+            f"{_fmt(None if band is None else 100 * band)} | {over} | "
             f"{s.get('timing', {}).get('overruns', '-')} |"
         )
+    if r.get("versus"):
+        lines += ["", *_versus(r)]
     if r.get("checks"):
-        lines += ["", "| check | passed | message |", "|---|---|---|"]
+        lines += ["", "| check | passed | cause | message |", "|---|---|---|---|"]
         for c in r["checks"]:
-            lines.append(f"| {c['name']} | {'yes' if c['passed'] else 'NO'} | {c['message']} |")
+            lines.append(
+                f"| {c['name']} | {'yes' if c['passed'] else 'NO'} | {c.get('cause', '')} | "
+                f"{c['message']} |"
+            )
     lines.append("")
     return "\n".join(lines)
+
+
+def _versus(r: dict[str, Any]) -> list[str]:
+    """Tune's prediction beside the bench, per controller and metric (first step)."""
+    passed = {c["name"]: c["passed"] for c in r.get("checks", [])}
+    out = [
+        "## Tune's prediction beside the bench (first step)",
+        "",
+        "| controller | metric | tune's model | linearisation | bench | difference | check |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for v in r["versus"]:
+        ok = passed.get(f"{v['controller']}_{v['metric']}_vs_tune")
+        verdict = "-" if ok is None else ("passed" if ok else "FAILED")
+        out.append(
+            f"| {v['controller']} | {v['metric']} [{v['unit']}] | {_fmt(v['predicted'])} | "
+            f"{_fmt(v['linearised'])} | {_fmt(v['bench'])} | {_fmt(v['difference'])} | "
+            f"{verdict} |"
+        )
+    return out
 
 
 def _fmt(v: Any) -> str:

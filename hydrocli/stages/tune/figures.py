@@ -1,16 +1,26 @@
-"""Figures of the ``tune`` stage: step responses, BP-PID gains, effort, robustness."""
+"""Figures of the ``tune`` stage: step responses, BP-PID gains, effort, robustness, the loop.
+
+The loop drawn: per controller the open loop L = C G_zoh of the sampled loop, as Bode and
+Nyquist plots, on tune's model (solid) and on the bench's linearisation (dashed), gain and
+phase margins marked, the identify stage's validated band shaded.  A BP-PID is drawn as the
+fixed PID at the gains it hands the bench (its exported gains).
+"""
 
 from __future__ import annotations
 
 import math
 from typing import Any
 
+import control
 import numpy as np
 from matplotlib.figure import Figure
 
-from hydrocli.stages.plotting import active_end
+from hydrocli.control.design import loop_margins, loop_tf
+from hydrocli.control.pid import PID
+from hydrocli.control.store import load_controllers
+from hydrocli.stages.plotting import active_end, controller_colour
 
-__all__ = ["figures"]
+__all__ = ["figures", "loop_figures"]
 
 
 def figures(art: Any) -> dict[str, Figure]:
@@ -45,6 +55,7 @@ def figures(art: Any) -> dict[str, Figure]:
         figs["robustness"] = _fig_robustness(art, names)
     if len(scen) > 1:
         figs["scenarios"] = _fig_scenarios(art, scen, names)
+    figs.update(loop_figures(art))
     return figs
 
 
@@ -61,7 +72,9 @@ def _fig_robustness(art: Any, names: list[str]) -> Figure:
         who = fixed if metric.endswith("margin") else names
         data = [art[f"robustness/{n}/{metric}"] for n in who]
         data = [d[np.isfinite(d)] for d in data]
-        ax.boxplot(data, tick_labels=who, whis=(5, 95), showfliers=True)
+        box = ax.boxplot(data, tick_labels=who, whis=(5, 95), showfliers=True, patch_artist=True)
+        for patch, n in zip(box["boxes"], who, strict=True):
+            patch.set(facecolor=controller_colour(n), alpha=0.45)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     if rob.get("spreads"):
@@ -90,9 +103,11 @@ def _fig_steps(art: Any, sc: str, names: list[str], trim: bool) -> Figure:
         ax.set_xlim(float(t[0]), active_end(t, ys))
     ax.plot(t, art[f"{sc}/{names[0]}/r"], "k--", lw=0.8, label="reference")
     for n in names:
-        ts = art.results["metrics"][sc][n]["step"]["settling_time_2"]
-        lab = f"{n} (t_s,2% = {ts:.3f} s)" if np.isfinite(ts) else f"{n} (not settled)"
-        ax.plot(t, art[f"{sc}/{n}/y"], label=lab)
+        m = art.results["metrics"][sc][n]["step"]
+        ts, band = m.get("settling_time", m["settling_time_2"]), m.get("settling_band", 0.02)
+        lab = f"{n} (t_s = {ts:.3f} s, {100 * band:.3g} % band)" if np.isfinite(ts) else (
+            f"{n} (not settled)")  # fmt: skip
+        ax.plot(t, art[f"{sc}/{n}/y"], label=lab, color=controller_colour(n))
     ax.set_xlabel("time [s]")
     ax.set_ylabel("force-sensor output [V]")
     ax.set_title(
@@ -127,7 +142,7 @@ def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
     ax1, ax2 = fig.subplots(1, 2)
     t = art[f"{scen[0]}/t"]
     for n in names:
-        ax1.plot(t, art[f"{scen[0]}/{n}/u"], label=n)
+        ax1.plot(t, art[f"{scen[0]}/{n}/u"], label=n, color=controller_colour(n))
     ax1.set_xlabel("time [s]")
     ax1.set_ylabel("controller output u [V]")
     ax1.set_title(f"control signal, {scen[0]}", fontsize=10)
@@ -137,7 +152,7 @@ def _fig_effort(art: Any, scen: list[str], names: list[str]) -> Figure:
     x = np.arange(len(scen))
     for i, n in enumerate(names):
         vals = [art.results["metrics"][s][n]["step"]["control_effort"] for s in scen]
-        ax2.bar(x + i * w, vals, w, label=n)
+        ax2.bar(x + i * w, vals, w, label=n, color=controller_colour(n))
     ax2.set_xticks(x + w * (len(names) - 1) / 2, scen, rotation=30, fontsize=8)
     ax2.set_ylabel("integral |u| dt [V s]")
     ax2.set_title("control effort per scenario (first step)", fontsize=10)
@@ -155,7 +170,7 @@ def _fig_scenarios(art: Any, scen: list[str], names: list[str]) -> Figure:
         t = art[f"{sc}/t"]
         ax.plot(t, art[f"{sc}/{names[0]}/r"], "k--", lw=0.8)
         for n in names:
-            ax.plot(t, art[f"{sc}/{n}/y"], label=n, lw=1)
+            ax.plot(t, art[f"{sc}/{n}/y"], label=n, lw=1, color=controller_colour(n))
         ax.set_title(sc, fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes[len(scen) :]:
@@ -173,6 +188,15 @@ _LABELS = {
 }
 
 
+#: The BP-PID's variants in its own colour (learning solid, frozen dashed); the fixed PID at
+#: its initial gains in grey: no controller's colour is reused for another.
+_VARIANT_STYLE: dict[str, dict[str, Any]] = {
+    "learning": {"color": controller_colour("bppid")},
+    "frozen": {"color": controller_colour("bppid"), "ls": "--"},
+    "initial_gains": {"color": "0.45", "ls": "-."},
+}
+
+
 def _fig_credit(art: Any) -> Figure:
     """Seed 0's responses (manifest PID and the three BP-PID variants); per-seed spread."""
 
@@ -182,9 +206,9 @@ def _fig_credit(art: Any) -> Figure:
     ax1, ax2, ax3 = fig.subplots(1, 3, width_ratios=(2.2, 1, 1))
     t = art[f"{sc}/t"]
     if "pid" in art.results["controller_order"]:
-        ax1.plot(t, art[f"{sc}/pid/y"], color="0.5", lw=1, label="manifest PID")
+        ax1.plot(t, art[f"{sc}/pid/y"], color=controller_colour("pid"), lw=1, label="manifest PID")
     for v, lab in _LABELS.items():
-        ax1.plot(t, art[f"credit/seed0/{v}/y"], lw=1, label=lab)
+        ax1.plot(t, art[f"credit/seed0/{v}/y"], lw=1, label=lab, **_VARIANT_STYLE[v])
     ax1.set_xlim(0, min(t[-1], 4 * max(1e-3, _finite_max(art, "credit/initial_gains"))))
     ax1.set_xlabel("time [s]")
     ax1.set_ylabel("output [V]")
@@ -210,3 +234,165 @@ def _finite_max(art: Any, prefix: str) -> float:
     x = art[f"{prefix}/settling_time_2"]
     x = x[np.isfinite(x)]
     return float(x.max()) if x.size else 0.25
+
+
+# --------------------------------------------------------------------------- the loop
+def loop_figures(art: Any) -> dict[str, Figure]:
+    """Open-loop Bode and Nyquist plots per controller, margins marked, validated band shaded.
+
+    Parameters
+    ----------
+    art : hydrocli.artefacts.Artefact
+        The tune stage's artefact (``results["loop"]`` and the exported controllers).
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``loop_bode`` and ``loop_nyquist`` (frequency in rad/s, gain in dB, phase in deg);
+        empty for an artefact without ``results["loop"]``.
+    """
+    loop = art.results.get("loop")
+    if not loop:
+        return {}
+    plants = _loop_plants(art.results)
+    loops = _loops(art, plants)
+    return {
+        "loop_bode": _fig_bode(loops, loop.get("validated_band")),
+        "loop_nyquist": _fig_nyquist(loops),
+    }
+
+
+def _loop_plants(r: dict[str, Any]) -> dict[str, tuple[Any, str]]:
+    """Tune's model and the linearisation at the first scenario's load, with their labels."""
+    m = r["model"]
+    out = {"model": (control.tf(m["num"], m["den"]), f"tune's {m['source']} model")}
+    lins = r["loop"].get("linearisations") or []
+    if lins:
+        lin = lins[0]
+        out["linearised"] = (
+            control.tf(lin["num"], lin["den"]),
+            f"linearisation at {lin['force'] / 1e3:.3g} kN ({lin['scenario']})",
+        )
+    return out
+
+
+def _frozen(c: Any) -> PID:
+    kp, ki, kd = c.gains
+    return PID(kp, ki, kd, c.sample_time, c.output_limit, c.derivative_filter, c.delay)
+
+
+def _loops(art: Any, plants: dict[str, tuple[Any, str]]) -> dict[str, dict[str, Any]]:
+    """Controller -> plant -> frequency response of L and its margins."""
+    out: dict[str, dict[str, Any]] = {}
+    for name, c in load_controllers(art).items():
+        pid = _frozen(c)
+        w = np.logspace(-1, math.log10(math.pi / pid.sample_time), 600)
+        out[name] = {}
+        for key, (tf, label) in plants.items():
+            L = loop_tf(tf, pid)
+            resp = np.asarray(L(np.exp(1j * w * pid.sample_time))).ravel()
+            out[name][key] = {"w": w, "L": resp, "margins": loop_margins(tf, pid), "label": label}
+    return out
+
+
+def _fig_bode(loops: dict[str, dict[str, Any]], band: list[float] | None) -> Figure:
+
+    names = list(loops)
+    fig = Figure(figsize=(4.2 * len(names), 6), layout="constrained")
+    axes = fig.subplots(2, len(names), squeeze=False, sharex=True)
+    for j, name in enumerate(names):
+        mag, ph = axes[0, j], axes[1, j]
+        colour = controller_colour(name)
+        for key, ls in (("model", "-"), ("linearised", "--")):
+            if key not in loops[name]:
+                continue
+            d = loops[name][key]
+            w, L = d["w"], d["L"]
+            mag.semilogx(w, 20 * np.log10(np.abs(L)), ls=ls, color=colour, label=d["label"])
+            ph.semilogx(w, np.degrees(np.unwrap(np.angle(L))), ls=ls, color=colour)
+            _mark_margins(mag, ph, d["margins"], ls, colour)
+        for ax in (mag, ph):
+            if band:
+                ax.axvspan(band[0], band[1], color="0.6", alpha=0.15, lw=0)
+            ax.grid(True, which="both", alpha=0.3)
+        mag.axhline(0.0, color="k", lw=0.6)
+        ph.axhline(-180.0, color="k", lw=0.6)
+        mag.set_title(_margin_title(name, loops[name]), fontsize=9)
+        mag.legend(fontsize=7, loc="lower left")
+        ph.set_xlabel("frequency [rad/s]")
+    axes[0, 0].set_ylabel("|L| [dB]")
+    axes[1, 0].set_ylabel("phase of L [deg]")
+    shade = f"; grey: identify's validated band {band[0]:.3g}-{band[1]:.3g} rad/s" if band else ""
+    fig.suptitle(
+        "open loop L = C G (sampled, ZOH): solid tune's model, dashed the bench's "
+        f"linearisation; GM at the -180 deg crossing, PM at |L| = 0 dB{shade}",
+        fontsize=9,
+    )
+    return fig
+
+
+def _mark_margins(mag: Any, ph: Any, m: dict[str, Any], ls: str, colour: str) -> None:
+    """GM as a bar from |L| to 0 dB at the phase crossover; PM as a bar from -180 deg to the
+    phase at the gain crossover."""
+    if m.get("gain_margin_db") is not None and m.get("phase_crossover"):
+        w = m["phase_crossover"]
+        mag.plot([w, w], [-m["gain_margin_db"], 0.0], color=colour, ls=ls, lw=2.2, alpha=0.8)
+        mag.plot([w], [-m["gain_margin_db"]], "o", color=colour, ms=4)
+    if m.get("phase_margin_deg") is not None and m.get("gain_crossover"):
+        w = m["gain_crossover"]
+        ph.plot([w, w], [-180.0, -180.0 + m["phase_margin_deg"]], color=colour, ls=ls, lw=2.2,
+                alpha=0.8)  # fmt: skip
+        ph.plot([w], [-180.0 + m["phase_margin_deg"]], "o", color=colour, ms=4)
+
+
+def _margin_title(name: str, per: dict[str, Any]) -> str:
+    parts = []
+    for key, what in (("model", "model"), ("linearised", "lin.")):
+        if key in per:
+            m = per[key]["margins"]
+            parts.append(
+                f"{what}: GM {_db(m.get('gain_margin_db'))} dB, PM {_db(m.get('phase_margin_deg'))}"
+                " deg"
+            )
+    return f"{name}\n" + "\n".join(parts)
+
+
+def _db(x: Any) -> str:
+    return "inf" if x is None else f"{x:.3g}"
+
+
+def _fig_nyquist(loops: dict[str, dict[str, Any]]) -> Figure:
+
+    names = list(loops)
+    fig = Figure(figsize=(4.2 * len(names), 4.4), layout="constrained")
+    axes = fig.subplots(1, len(names), squeeze=False)[0]
+    theta = np.linspace(0, 2 * np.pi, 200)
+    for ax, name in zip(axes, names, strict=True):
+        colour = controller_colour(name)
+        ax.plot(np.cos(theta), np.sin(theta), color="0.6", lw=0.7)
+        ax.plot([-1], [0], "k+", ms=10, mew=1.5)
+        for key, ls in (("model", "-"), ("linearised", "--")):
+            if key not in loops[name]:
+                continue
+            d = loops[name][key]
+            ax.plot(d["L"].real, d["L"].imag, ls=ls, color=colour, label=d["label"])
+            m = d["margins"]
+            if m.get("gain_margin_db") is not None:
+                ax.plot([-(10 ** (-m["gain_margin_db"] / 20))], [0], "o", color=colour, ms=4)
+            if m.get("phase_margin_deg") is not None:
+                a = math.radians(-180.0 + m["phase_margin_deg"])
+                ax.plot([math.cos(a)], [math.sin(a)], "s", color=colour, ms=4)
+        ax.set_xlim(-3, 1)
+        ax.set_ylim(-2, 2)
+        ax.set_aspect("equal")
+        ax.set_xlabel("Re L")
+        ax.set_title(_margin_title(name, loops[name]), fontsize=9)
+        ax.legend(fontsize=7, loc="lower left")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_ylabel("Im L")
+    fig.suptitle(
+        "Nyquist plot near -1 (+): circle where the gain margin's crossing lies, square "
+        "where the phase margin's (unit circle); solid tune's model, dashed the linearisation",
+        fontsize=9,
+    )
+    return fig
