@@ -89,3 +89,20 @@ def test_quick_report_shows_verdict_warnings_and_chain(quick_run):
     assert "**Operating pressure through the study**" in md
     for stage in ("datagen", "identify", "tune", "bench"):
         assert f"| {stage} | " in md.split("**Operating pressure through the study**")[1]
+
+
+def test_why_is_filled_for_every_stage_and_names_the_failed_checks():
+    ok, bad, missing = section("sizing", [OK]), section("tune", [OK, BAD]), section("bench", None)
+    missing.reason = "no artefact yet"
+    assert overview.why(ok) == (
+        "artefact matches the manifest, its inputs and the code; all 1 checks passed"
+    )
+    assert overview.why(bad).endswith("1 of 2 checks failed: valve_flow_covers_demand")
+    assert overview.why(missing) == "no artefact yet"
+    assert overview.why(section("datagen", [])).endswith("the stage has no checks")
+
+
+def test_a_threshold_without_a_unit_says_so():
+    bare = check("optimum_bracketed_by_data", 0.0, 31.02, "", ">=", "not bracketed")
+    (w,) = overview.warnings([section("pressure_sweep", [bare])])
+    assert w.threshold == ">= 31.02 [no unit stated]" and w.value == "0 [no unit stated]"

@@ -2,9 +2,11 @@
 
 Figures are embedded as base64 ``data:`` URIs (PNG; SVG for the time-series figures of
 :data:`hydrocli.stages.plotting.ZOOMABLE`) and the style sheet is inline, so the file opens
-anywhere without a network.  A few lines of inline script give the SVG figures wheel zoom
-and drag pan and mark, after loading, whether every image decoded (``data-report-check`` on
-``<html>``); the browser test reads it.  A print style sheet lays the page out as A4: no
+anywhere without a network.  A few lines of inline script give the SVG figures a wheel
+magnifier (a lens over the figure shows it enlarged about the cursor; the figure, its axes and
+their labels stay in place, so the values under the lens are read off the axes) and mark,
+after loading, whether every image decoded (``data-report-check`` on ``<html>``); the browser
+test reads it.  A print style sheet lays the page out as A4: no
 navigation, no zoom controls, tables wrapped to the page width, figures kept whole.
 """
 
@@ -58,8 +60,13 @@ table.cmp{width:100%}table.cmp td:last-child{min-width:20em}
 .zoom-box{overflow:hidden;position:relative;border:1px solid var(--line);cursor:grab;
 touch-action:none}
 .zoom-box.active{outline:2px solid var(--accent);outline-offset:1px}
-.zoom-box img{display:block;width:100%;height:auto;border:0;transform-origin:0 0;
+.zoom-box img{display:block;width:100%;height:auto;border:0;
 user-select:none;-webkit-user-drag:none}
+.zoom-lens{position:absolute;display:none;width:46%;height:56%;pointer-events:none;
+background-color:#fff;background-repeat:no-repeat;border:2px solid var(--accent);
+border-radius:4px;box-shadow:0 2px 10px rgba(0,0,0,.25)}
+.zoom-lens:after{content:"";position:absolute;left:50%;top:50%;width:9px;height:9px;
+margin:-5px 0 0 -5px;border:1px solid var(--accent);border-radius:50%}
 .zoom-bar{display:flex;gap:6px;align-items:center;margin:4px 0;font-size:12.5px;
 color:var(--muted)}
 .zoom-bar button{font:inherit;padding:0 8px;border:1px solid var(--line);border-radius:4px;
@@ -69,7 +76,7 @@ details.full{margin:-6px 0 18px}
 @media print{
 body{font-size:9.5pt;line-height:1.35}
 main{max-width:none;padding:0}
-nav,.zoom-bar,details,script{display:none!important}
+nav,.zoom-bar,.zoom-lens,details,script{display:none!important}
 h1{font-size:17pt}h2{font-size:13pt;margin:14pt 0 4pt;break-after:avoid}
 h3{font-size:10.5pt;margin:8pt 0 3pt;break-after:avoid}
 .scroll{overflow:visible}
@@ -88,34 +95,41 @@ a{color:inherit;text-decoration:none}
 """
 
 # Marks load problems for the browser test (and anyone curious), and gives the time-series
-# figures wheel zoom and drag pan (click a figure first, so that the wheel still scrolls the
-# page); the report reads fine without script.
+# figures a wheel magnifier (click a figure first, so that the wheel still scrolls the page):
+# scaling the whole picture pushed the axes and their labels out of view; the lens leaves them
+# where they are.  The report reads fine without script.
 _SCRIPT = """
 (function(){var errs=0;
 window.addEventListener('error',function(){errs++;},true);
-function zoomable(box){var img=box.querySelector('img'),s=1,x=0,y=0,drag=null;
-function clamp(){var w=box.clientWidth,h=box.clientHeight;
-x=Math.min(0,Math.max(w-w*s,x));y=Math.min(0,Math.max(h-h*s,y));}
-function show(){clamp();img.style.transform='translate('+x+'px,'+y+'px) scale('+s+')';}
-function at(f,cx,cy){var n=Math.min(40,Math.max(1,s*f));x=cx-(cx-x)*n/s;y=cy-(cy-y)*n/s;
-s=n;show();}
-function mid(f){at(f,box.clientWidth/2,box.clientHeight/2);}
-function reset(){s=1;x=0;y=0;show();}
+function zoomable(box){var img=box.querySelector('img'),s=1,cx=-1,cy=-1,
+lens=document.createElement('div');lens.className='zoom-lens';box.appendChild(lens);
+lens.style.backgroundImage='url("'+img.src+'")';
+function show(){var w=box.clientWidth,h=box.clientHeight;
+box.setAttribute('data-zoom','scale('+s+')');
+if(s<=1||cx<0){lens.style.display='none';return;}
+lens.style.display='block';var lw=lens.offsetWidth,lh=lens.offsetHeight;
+lens.style.left=Math.min(w-lw,Math.max(0,cx-lw/2))+'px';
+lens.style.top=Math.min(h-lh,Math.max(0,cy-lh/2))+'px';
+lens.style.backgroundSize=(w*s)+'px '+(h*s)+'px';
+lens.style.backgroundPosition=(lw/2-cx*s)+'px '+(lh/2-cy*s)+'px';}
+function at(f,x,y){s=Math.min(40,Math.max(1,s*f));cx=x;cy=y;show();}
+function mid(f){at(f,cx<0?box.clientWidth/2:cx,cy<0?box.clientHeight/2:cy);}
+function reset(){s=1;show();}
 box.addEventListener('wheel',function(e){if(!box.classList.contains('active')){return;}
 e.preventDefault();var r=box.getBoundingClientRect();
 at(e.deltaY<0?1.25:0.8,e.clientX-r.left,e.clientY-r.top);},{passive:false});
 box.addEventListener('mousedown',function(e){box.classList.add('active');box.focus();
-drag={x:e.clientX-x,y:e.clientY-y};e.preventDefault();});
-window.addEventListener('mousemove',function(e){if(drag){x=e.clientX-drag.x;
-y=e.clientY-drag.y;show();}});
-window.addEventListener('mouseup',function(){drag=null;});
+e.preventDefault();});
+box.addEventListener('mousemove',function(e){var r=box.getBoundingClientRect();
+cx=e.clientX-r.left;cy=e.clientY-r.top;show();});
+box.addEventListener('mouseleave',function(){lens.style.display='none';});
 box.addEventListener('dblclick',reset);
 box.addEventListener('blur',function(){box.classList.remove('active');});
 box.addEventListener('keydown',function(e){if(e.key==='+'||e.key==='='){mid(1.25);}
 else if(e.key==='-'){mid(0.8);}else if(e.key==='0'){reset();}});
 var bar=box.nextElementSibling;if(bar){bar.addEventListener('click',function(e){
 var a=e.target.getAttribute('data-zoom');if(a==='in'){mid(1.25);}
-else if(a==='out'){mid(0.8);}else if(a==='reset'){reset();}});}}
+else if(a==='out'){mid(0.8);}else if(a==='reset'){reset();}});}show();}
 window.addEventListener('load',function(){var imgs=document.images,bad=0;
 for(var i=0;i<imgs.length;i++){if(!imgs[i].complete||imgs[i].naturalWidth===0){bad++;}}
 var boxes=document.querySelectorAll('.zoom-box');
@@ -127,9 +141,9 @@ b.dispatchEvent(new MouseEvent('mousedown',{bubbles:true,clientX:r.left+5,client
 window.dispatchEvent(new MouseEvent('mouseup'));
 b.dispatchEvent(new WheelEvent('wheel',{bubbles:true,cancelable:true,deltaY:-100,
 clientX:r.left+r.width/2,clientY:r.top+r.height/2}));
-var t1=b.querySelector('img').style.transform;b.dispatchEvent(new MouseEvent('dblclick'));
-document.documentElement.setAttribute('data-zoom-check',t1+'|'+
-b.querySelector('img').style.transform);}});})();
+var t1=b.getAttribute('data-zoom');b.dispatchEvent(new MouseEvent('dblclick'));
+document.documentElement.setAttribute('data-zoom-check',t1+'|'+b.getAttribute('data-zoom'));
+}});})();
 """
 
 
@@ -197,7 +211,7 @@ def _overview(report: Report) -> str:
     for s in report.sections:
         failed = (s.results or {}).get("checks_failed") or []
         extra = f' <span class="fail">{len(failed)} check(s) failed</span>' if failed else ""
-        why = s.reason if not s.ran or s.state != "up-to-date" else ""
+        why = overview.why(s)
         row = [
             f'<a href="#stage-{s.name}">{escape(s.cli)}</a>',
             escape(s.title),
@@ -475,7 +489,8 @@ def _figure(s: StageSection, name: str, png: bytes) -> str:
         '<div class="zoom-bar"><button type="button" data-zoom="in">+</button>'
         '<button type="button" data-zoom="out">&minus;</button>'
         '<button type="button" data-zoom="reset">reset</button>'
-        "<span>click the figure, then wheel to zoom and drag to pan; double-click resets"
+        "<span>click the figure, then wheel to magnify under the cursor (the figure and its "
+        "axes stay in place; the ring marks the cursor's point); double-click resets"
         "</span></div>"
         f"<figcaption>{caption}</figcaption></figure>"
     )

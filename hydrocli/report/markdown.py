@@ -66,8 +66,11 @@ def render(report: Report) -> str:
     out += ["## Overview", ""]
     if report.reference == "paper":
         out += table(
-            ["stage", "what", "state", "paper"],
-            [[s.cli, s.title, _state(s), s.paper_section] for s in report.sections],
+            ["stage", "what", "state", "why", "paper"],
+            [
+                [s.cli, s.title, _state(s), overview.why(s), s.paper_section]
+                for s in report.sections
+            ],
         )
         out += _overview_checks(report)
         out += [
@@ -84,7 +87,8 @@ def render(report: Report) -> str:
         out += _errata(report)
     else:
         out += table(
-            ["stage", "what", "state"], [[s.cli, s.title, _state(s)] for s in report.sections]
+            ["stage", "what", "state", "why"],
+            [[s.cli, s.title, _state(s), overview.why(s)] for s in report.sections],
         )
         out += _overview_checks(report)
     out += ["## Provenance", ""]

@@ -28,6 +28,7 @@ __all__ = [
     "verdict",
     "chain",
     "show_value",
+    "why",
 ]
 
 PASSED, FAILED, INCOMPLETE = "all checks passed", "checks failed", "incomplete"
@@ -62,6 +63,44 @@ def show_value(value: Any, unit: str) -> str:
         return str(value)
     scale, shown = _SHOWN.get(unit, (1.0, unit))
     return f"{value * scale:.4g} {shown}".strip()
+
+
+def _with_unit(value: Any, unit: str) -> str:
+    """:func:`show_value`, saying so when the stage gave the number no unit."""
+    text = show_value(value, unit)
+    return text if unit or value is None else f"{text} [no unit stated]"
+
+
+def why(s: StageSection) -> str:
+    """The overview's "why" for a stage: why it is in its state, and what its checks found.
+
+    Parameters
+    ----------
+    s : StageSection
+        The stage's section.
+
+    Returns
+    -------
+    str
+        For a stage not run or stale, the runner's reason; for one up to date, that its
+        artefact matches the manifest, its inputs and the code, and how many of its checks
+        passed (the failed ones named).
+    """
+    if not s.ran:
+        return s.reason or "no artefact"
+    checks = _checks(s)
+    failed = [str(c.get("name", "")) for c in checks if not c.get("passed")]
+    state = (
+        "artefact matches the manifest, its inputs and the code"
+        if s.state == "up-to-date"
+        else s.reason or s.state
+    )
+    if not checks:
+        return f"{state}; the stage has no checks"
+    if not failed:
+        return f"{state}; all {len(checks)} checks passed"
+    named = ", ".join(failed[:4]) + (f" and {len(failed) - 4} more" if len(failed) > 4 else "")
+    return f"{state}; {len(failed)} of {len(checks)} checks failed: {named}"
 
 
 @dataclass(frozen=True)
@@ -151,8 +190,8 @@ def warnings(sections: Sequence[StageSection]) -> list[CheckWarning]:
                 CheckWarning(
                     s.cli,
                     str(c.get("name", "")),
-                    show_value(c.get("value"), unit),
-                    f"{c.get('kind', '')} {show_value(c.get('limit'), unit)}".strip(),
+                    _with_unit(c.get("value"), unit),
+                    f"{c.get('kind', '')} {_with_unit(c.get('limit'), unit)}".strip(),
                     str(c.get("message", "")),
                 )
             )

@@ -49,7 +49,7 @@ def controller_colour(name: str) -> str:
     return _MORE[zlib.crc32(name.encode()) % len(_MORE)]
 
 
-#: Figures the HTML report shows with wheel zoom and drag pan (time series and Bode plots: a
+#: Figures the HTML report shows with a wheel magnifier (time series and Bode plots: a
 #: long record or a fast transient is worth a close look); the runner writes them as SVG too,
 #: the report embeds that.  The others are plain images.
 ZOOMABLE: dict[str, frozenset[str]] = {
