@@ -60,7 +60,8 @@ def test_loop_bode_marks_the_margins_and_shades_the_validated_band(quick_run):
     # the titles carry each plant's margins, the same numbers tune's results hold
     m = tune.results["controllers"]["pid"]["margins"]
     title = bode.axes[names.index("pid")].get_title()
-    assert f"GM {m['gain_margin_db']:.3g} dB" in title and f"PM {m['phase_margin_deg']:.3g}" in title
+    assert f"GM {m['gain_margin_db']:.3g} dB" in title
+    assert f"PM {m['phase_margin_deg']:.3g}" in title
     assert "lin.:" in title  # the linearisation beside the model (a simulated run)
 
 

@@ -48,7 +48,7 @@ def summary_markdown(artefact: Any) -> str:
         for c in r["checks"]:
             lines.append(
                 f"| {c['name']} | {'yes' if c['passed'] else 'NO'} | {c.get('cause', '')} | "
-                f"{c['message']} |"
+                f"{_cell(c['message'])} |"
             )
     lines.append("")
     return "\n".join(lines)
@@ -72,6 +72,11 @@ def _versus(r: dict[str, Any]) -> list[str]:
             f"{verdict} |"
         )
     return out
+
+
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (a literal | would end the cell)."""
+    return str(text).replace("|", "\\|")
 
 
 def _fmt(v: Any) -> str:

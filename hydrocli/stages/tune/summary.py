@@ -24,18 +24,22 @@ def summary_markdown(art: Any) -> str:
     lines = [
         f"# tune: {r['model']['source']} model, Ts = {r['sample_time']:g} s",
         "",
-        "| scenario | controller | segment | t_s 2 % [s] | t_s 5 % [s] | overshoot [%] "
-        "| IAE | effort [V s] |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | controller | segment | t_s [s] | band [%] | t_s 5 % [s] | overshoot [%] "
+        "| IAE [V s] | effort [V s] |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for row in r["table"]:
+        band = row.get("settling_band")
         lines.append(
             f"| {row['scenario']} | {row['controller']} | {row['segment']} | "
-            f"{_fmt(row['settling_time_2'], 'not settled')} | "
+            f"{_fmt(row.get('settling_time', row['settling_time_2']), 'not settled')} | "
+            f"{_fmt(None if band is None else 100 * band)} | "
             f"{_fmt(row['settling_time_5'], 'not settled')} | "
             f"{_fmt(row['overshoot'])} | {_fmt(row['iae'])} | "
             f"{_fmt(row['control_effort'])} |"
         )
+    if r.get("checks"):
+        lines += ["", *_checks(r)]
     if "bppid_credit" in r:
         lines += ["", *_credit(r["bppid_credit"])]
     if "bppid_learning" in r:
@@ -54,6 +58,30 @@ def summary_markdown(art: Any) -> str:
     if "robustness" in r:
         lines += ["", *_robustness(r["robustness"])]
     return "\n".join(lines) + "\n"
+
+
+def _checks(r: dict[str, Any]) -> list[str]:
+    """Tune's loop checks: every one with its verdict, cause and message."""
+    lim = (r.get("loop") or {}).get("limits") or {}
+    out = [
+        "## Loop checks",
+        "",
+        f"Settling within {_fmt(lim.get('settling_time_max'))} s "
+        f"({lim.get('settling_time_max_basis', '')}), gain margin >= "
+        f"{_fmt(lim.get('gain_margin_min'))} dB, phase margin >= "
+        f"{_fmt(lim.get('phase_margin_min'))} deg, on tune's model and (simulated run) on the "
+        "bench's linearisation at each scenario's load.",
+        "",
+        "| check | value | limit | passed | cause | message |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in r["checks"]:
+        out.append(
+            f"| {c['name']} | {_fmt(c['value'])} {c['unit']} | {c['kind']} "
+            f"{_fmt(c['limit'])} {c['unit']} | {'yes' if c['passed'] else 'NO'} | "
+            f"{c.get('cause', '')} | {_cell(c['message'])} |"
+        )
+    return out
 
 
 def _robustness(rob: dict[str, Any]) -> list[str]:
@@ -111,6 +139,11 @@ def _credit(c: dict[str, Any]) -> list[str]:
         ]
         out.append(f"| {label} | " + " | ".join(cells) + " |")
     return out
+
+
+def _cell(text: str) -> str:
+    """Text for a Markdown table cell (a literal | would end the cell)."""
+    return str(text).replace("|", "\\|")
 
 
 def _fmt(v: Any, nan: str = "n/a") -> str:
