@@ -118,3 +118,21 @@ def test_settling_on_a_band_noise_cannot_cross():
     assert on_2 > 1.0 or math.isnan(on_2)
     assert w > 0.05 and on_noise < 0.1
     assert settling.band(1.0, 1e-6, 5.0) == settling.BASE_BAND  # noiseless: the usual 2 %
+
+
+def test_a_loop_that_settles_neither_predicted_nor_on_the_bench_agrees(tmp_path):
+    """No settling anywhere is agreement (tune's own settling check fails on it); a bench
+    that settles where tune's model does not is a disagreement."""
+    lazy = PID(0.3, 1e-5, 0.0, TS)
+    out = _run(_tune(tmp_path, _truth(), {"lazy": lazy}))
+    c = _checks(out)["lazy_settling_vs_tune"]
+    assert c["passed"] and "neither settles" in c["message"]
+    G = _truth()
+    s = control.tf("s")
+    slow = -float(np.real(G.poles()).max())
+    small_dc = G * (s + slow) / (s + 2.5)
+    out = _run(_tune(tmp_path, small_dc, {"slowi": PID(9.0, 0.02, 0.2, TS)}))
+    c = _checks(out)["slowi_settling_vs_tune"]
+    assert math.isnan(out.results["predicted"]["slowi"]["model"]["settling_time"])
+    assert out.results["controllers"]["slowi"]["step"]["settling_time"] < 0.2
+    assert not c["passed"] and c["value"] is None and "model static gain" in c["message"]

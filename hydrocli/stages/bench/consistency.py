@@ -333,7 +333,10 @@ def checks(
 
 
 def _difference(a: float, b: float, relative: bool, floor: float = 0.0) -> float:
-    """|a - b| (relative: in % of b, at least ``floor``); NaN if either is not finite."""
+    """|a - b| (relative: in % of b, at least ``floor``); NaN if one is not finite (one loop
+    does not settle), 0 if neither is (they agree: tune's own settling check fails then)."""
+    if not (math.isfinite(a) or math.isfinite(b)):
+        return 0.0
     if not (math.isfinite(a) and math.isfinite(b)):
         return math.nan
     return 100.0 * abs(a - b) / max(abs(b), floor) if relative else abs(a - b)
@@ -368,6 +371,8 @@ def _versus(
         f"({_or(li, fmt, 'not settled')} on the bench's linearisation); allowed difference "
         f"{allowed}"
     )
+    if not (math.isfinite(b) or math.isfinite(m)):
+        msg += " (neither settles: they agree; tune's settling check names the loop)"
     c = check(f"{name}_{metric}_vs_tune", value, tol, unit, "<=", msg)
     cause, why = _diagnose(metric, b, m, li, relative, floor, tol, bench, pred)
     if not c["passed"]:

@@ -253,7 +253,9 @@ def _why(name: str, plant: str, on_model_ok: bool) -> str:
         return "tune's model does not predict the bench here (see identify's audit)"
     if name == "pid":
         return "the manifest's gains do not suit this bench"
-    return "the design left it so (optimiser limits, BP-PID gain ranges)"
+    if name == "optimised":
+        return "the optimiser designs on the first scenario's step only (stages.tune.optimiser)"
+    return "its gain ranges and online learning take it there (stages.tune.bppid)"
 
 
 def _plant_checks(
