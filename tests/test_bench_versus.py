@@ -131,7 +131,7 @@ def test_a_loop_that_settles_neither_predicted_nor_on_the_bench_agrees(tmp_path)
     s = control.tf("s")
     slow = -float(np.real(G.poles()).max())
     small_dc = G * (s + slow) / (s + 2.5)
-    out = _run(_tune(tmp_path, small_dc, {"slowi": PID(9.0, 0.02, 0.2, TS)}))
+    out = _run(_tune(tmp_path, small_dc, {"slowi": PID(9.0, 0.01, 0.2, TS)}))
     c = _checks(out)["slowi_settling_vs_tune"]
     assert math.isnan(out.results["predicted"]["slowi"]["model"]["settling_time"])
     assert out.results["controllers"]["slowi"]["step"]["settling_time"] < 0.2
