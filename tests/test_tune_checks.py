@@ -59,8 +59,12 @@ def test_the_default_settling_limit_follows_the_bench():
     params = tune.Params.model_validate(BASE)
     stiff = Bench.model_validate({"load": {"stiffness": "400 MN/m"}})
     lim, basis = settling_limit(params, StageContext("tune", Bench(), ControllerConfig(), 7))
-    lim_stiff, _ = settling_limit(params, StageContext("tune", stiff, ControllerConfig(), 7))
-    assert "hydraulic natural period" in basis and lim_stiff != lim
+    lim_stiff, b_stiff = settling_limit(params, StageContext("tune", stiff, ControllerConfig(), 7))
+    assert "hydraulic natural period" in basis and lim_stiff < lim
+    # a load so stiff that the spool is the slower: its period sets the limit
+    assert "spool period" in b_stiff
+    tau_v = from_physical(from_bench(stiff), valve_lag=True).tau_v
+    assert lim_stiff == pytest.approx(10 * 2 * math.pi * tau_v)
     given = tune.Params.model_validate({**BASE, "limits": {"settling_time_max": 0.2}})
     assert settling_limit(given, StageContext("tune", Bench(), ControllerConfig(), 7)) == (
         0.2,

@@ -72,11 +72,18 @@ def settling_limit(params: Params, ctx: StageContext) -> tuple[float, str]:
     lim = params.limits
     if lim.settling_time_max is not None:
         return float(lim.settling_time_max), "given"
-    w_h = from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True).omega_h
-    period = 2.0 * math.pi / w_h
+    m = from_physical(plant_params(ctx.bench, ctx.inputs), valve_lag=True)
+    w_v = 1.0 / m.tau_v if m.tau_v > 0 else math.inf
+    w = min(m.omega_h, w_v)
+    what = (
+        f"hydraulic natural period 2 pi / omega_h (omega_h {m.omega_h:.4g} rad/s)"
+        if w == m.omega_h
+        else f"spool period 2 pi tau_v (tau_v {m.tau_v * 1e3:.3g} ms, slower than omega_h "
+        f"{m.omega_h:.4g} rad/s)"
+    )
+    period = 2.0 * math.pi / w
     return lim.settling_periods * period, (
-        f"{lim.settling_periods:g} x the bench's hydraulic natural period "
-        f"2 pi / omega_h = {period * 1e3:.3g} ms (omega_h {w_h:.4g} rad/s)"
+        f"{lim.settling_periods:g} x the bench's {what} = {period * 1e3:.3g} ms"
     )
 
 

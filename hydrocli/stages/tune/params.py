@@ -340,14 +340,15 @@ class LoopLimits(Strict):
     settling_time_max: Duration | None = Field(
         None,
         description="longest settling time allowed (default: settling_periods x the bench's "
-        "hydraulic natural period 2 pi / omega_h)",
+        "slower of the hydraulic natural period 2 pi / omega_h and the spool's 2 pi tau_v)",
     )
     settling_periods: float = Field(
         10.0,
         gt=0.0,
-        description="default settling_time_max in hydraulic natural periods (10: a loop "
-        "crossing over near omega_h / 2 with 30-60 deg of phase margin settles in 3-6 of "
-        "them; 10 leaves room for the integral tail, not for a loop 4x slower)",
+        description="default settling_time_max in periods of the bench's slowest loop "
+        "dynamics, the load resonance or the spool (10: a loop crossing over near half of "
+        "it with 30-60 deg of phase margin settles in 3-6 of them; 10 leaves room for the "
+        "integral tail, not for a loop 4x slower)",
     )
     gain_margin_min: float = Field(
         6.0, ge=0.0, description="least gain margin [dB] (6: the gain may double)"
