@@ -45,7 +45,16 @@ from hydrocli.stages import settling
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import plant_params
 
-__all__ = ["METRICS", "UNITS", "predictions", "predictions_of", "on_band", "versus_table", "checks"]
+__all__ = [
+    "METRICS",
+    "UNITS",
+    "saturated",
+    "predictions",
+    "predictions_of",
+    "on_band",
+    "versus_table",
+    "checks",
+]
 
 #: Compared metrics: name -> (step-metrics key, relative difference?, what it is).
 METRICS = {

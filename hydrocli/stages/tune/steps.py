@@ -128,7 +128,21 @@ def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray
 
 
 def fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
-    """The manifest's PID (``stages.tune.pid`` or ``controller:``) at sample time ``ts``."""
+    """The manifest's PID (``stages.tune.pid`` or ``controller:``) at sample time ``ts``.
+
+    Parameters
+    ----------
+    params : Params
+        ``pid`` (per-sample gains) and ``computation_delay``.
+    ctx : hydrocli.stages.base.StageContext
+        ``controller``: gains if ``pid`` is not given, output limit, derivative filter.
+    ts : float
+        Sample time [s].
+
+    Returns
+    -------
+    hydrocli.control.pid.PID
+    """
     g = params.pid or ctx.controller
     c = ctx.controller
     return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter, params.computation_delay)
