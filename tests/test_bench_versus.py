@@ -136,3 +136,20 @@ def test_a_loop_that_settles_neither_predicted_nor_on_the_bench_agrees(tmp_path)
     assert math.isnan(out.results["predicted"]["slowi"]["model"]["settling_time"])
     assert out.results["controllers"]["slowi"]["step"]["settling_time"] < 0.2
     assert not c["passed"] and c["value"] is None and "model static gain" in c["message"]
+
+
+def test_a_noisy_bench_settles_on_a_band_its_noise_does_not_cross(tmp_path):
+    """Sensor noise of 0.8 % of the step: the 2 % band (2.5 sigma) is the noise's, so the bench measures the
+    scatter at rest and widens the band (the prediction is judged on the same band)."""
+    A_p = from_bench(Bench()).A_p
+    G = from_physical(from_bench(Bench()), p_L=5000.0 / A_p, valve_lag=True).tf()
+    out = _run(_tune(tmp_path, G, {"pid": PID(9.0, 0.9, 0.2, TS)}), force_noise=40.0)
+    step = out.results["controllers"]["pid"]["step"]
+    assert step["noise_sigma"] == pytest.approx(40.0, rel=0.5)
+    assert step["settling_band"] == pytest.approx(5 * step["noise_sigma"] / 5000.0)
+    assert math.isnan(step["settling_time_2"]) or step["settling_time_2"] > step["settling_time"]
+    p = out.results["predicted"]["pid"]["model"]
+    assert p["settling_band"] == step["settling_band"]
+    c = _checks(out)["pid_settling_vs_tune"]
+    assert c["passed"], c["message"]
+    assert f"on a {100 * step['settling_band']:.3g} % band" in c["message"]
