@@ -139,8 +139,9 @@ def test_a_loop_that_settles_neither_predicted_nor_on_the_bench_agrees(tmp_path)
 
 
 def test_a_noisy_bench_settles_on_a_band_its_noise_does_not_cross(tmp_path):
-    """Sensor noise of 0.8 % of the step: the 2 % band (2.5 sigma) is the noise's, so the bench measures the
-    scatter at rest and widens the band (the prediction is judged on the same band)."""
+    """Sensor noise of 0.8 % of the step: the 2 % band (2.5 sigma) is the noise's (its 2 %
+    settling time 0.55 s), so the bench measures the scatter at rest and widens the band (0.12
+    s on it, as predicted on the same band)."""
     A_p = from_bench(Bench()).A_p
     G = from_physical(from_bench(Bench()), p_L=5000.0 / A_p, valve_lag=True).tf()
     out = _run(_tune(tmp_path, G, {"pid": PID(9.0, 0.9, 0.2, TS)}), force_noise=40.0)
