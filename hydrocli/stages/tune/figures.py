@@ -287,7 +287,7 @@ def _loops(art: Any, plants: dict[str, tuple[Any, str]]) -> dict[str, dict[str, 
     for name, c in load_controllers(art).items():
         pid = _frozen(c)
         w = np.logspace(-1, math.log10(math.pi / pid.sample_time), 600)
-        out[name] = {}
+        out[name] = {"learning": not isinstance(c, PID)}
         for key, (tf, label) in plants.items():
             L = loop_tf(tf, pid)
             resp = np.asarray(L(np.exp(1j * w * pid.sample_time))).ravel()
@@ -298,7 +298,7 @@ def _loops(art: Any, plants: dict[str, tuple[Any, str]]) -> dict[str, dict[str, 
 def _fig_bode(loops: dict[str, dict[str, Any]], band: list[float] | None) -> Figure:
 
     names = list(loops)
-    fig = Figure(figsize=(4.2 * len(names), 6), layout="constrained")
+    fig = Figure(figsize=(4.4 * len(names), 6.2), layout="constrained")
     axes = fig.subplots(2, len(names), squeeze=False, sharex=True)
     for j, name in enumerate(names):
         mag, ph = axes[0, j], axes[1, j]
@@ -354,7 +354,8 @@ def _margin_title(name: str, per: dict[str, Any]) -> str:
                 f"{what}: GM {_db(m.get('gain_margin_db'))} dB, PM {_db(m.get('phase_margin_deg'))}"
                 " deg"
             )
-    return f"{name}\n" + "\n".join(parts)
+    held = " (fixed at its exported gains)" if per.get("learning") else ""
+    return f"{name}{held}\n" + "\n".join(parts)
 
 
 def _db(x: Any) -> str:
