@@ -78,16 +78,17 @@ class Params(StageConfig):
         50.0,
         ge=0.0,
         description="check: the bench's first-step settling time may differ from tune's "
-        "prediction by this many % of the prediction (50: the 2 % settling time jumps by a "
-        "period of the loop's oscillation when an overshoot crosses the band's edge; a 4x "
-        "slower loop is 300 %)",
+        "prediction by this many % of the prediction (50: where both settle, the seven "
+        "shipped benches differ by 1-14 %, but for the paper's optimised PID (239 %: the "
+        "model's static gain) and stiff-load's PID (73 %: the model's dynamics); the 2 % "
+        "settling time jumps by an oscillation period when an overshoot meets the band)",
     )
     iae_tolerance: float = Field(
         20.0,
         ge=0.0,
         description="check: the bench's first-step IAE may differ from tune's prediction by "
-        "this many % (20: on the paper bench the bench's IAE lies 6-13 % above tune's model "
-        "and its linearisation, the sensor noise the prediction lacks included)",
+        "this many % (20: 0.4-17 % on the seven shipped benches, the sensor noise the "
+        "prediction lacks included)",
     )
     noise_band_sigmas: float = Field(
         5.0,
