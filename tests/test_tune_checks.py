@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import control
 import numpy as np
 import pytest
 
@@ -109,9 +110,12 @@ def test_a_loop_near_instability_fails_the_margin_checks():
     assert not pm["passed"] and pm["value"] < 30.0 and "least phase margin" in pm["message"]
 
 
-def _identified(tmp_path, scale, source="simulated"):
-    """An identify artefact whose model is the bench's linearisation x ``scale``."""
+def _identified(tmp_path, scale, source="simulated", model=None):
+    """An identify artefact whose model is the bench's linearisation x ``scale`` (or
+    ``model``)."""
     num, den = from_physical(from_bench(Bench()), valve_lag=True).num_den()
+    if model is not None:
+        num, den = model.num[0][0], model.den[0][0]
     ds = {
         "model/num": Dataset(scale * np.asarray(num, dtype=float)),
         "model/den": Dataset(np.asarray(den, dtype=float)),
@@ -138,6 +142,21 @@ def test_a_margin_lost_only_on_the_linearisation_is_the_models_limit(tmp_path):
     assert not lin["passed"] and lin["cause"] == "model limits"
     assert "does not predict the bench" in lin["message"]
     assert r["loop"]["validated_band"] == [5.0, 300.0]
+
+
+def test_a_model_whose_static_gain_is_too_small_settles_only_on_paper(tmp_path):
+    """The identified-model case: the slow pole placed too fast (DC gain ~6 % of the plant's);
+    a PID with little integral action settles in 0.09 s on it and in 0.43 s on the bench's
+    physics: the linearised settling check fails, and names the model."""
+    G = from_physical(from_bench(Bench()), valve_lag=True).tf()
+    s = control.tf("s")
+    slow = -float(np.real(G.poles()).max())
+    model = G * (s + slow) / (s + 1.0)
+    r = _run_on(_identified(tmp_path, 1.0, model=model), pid={"kp": 9.0, "ki": 0.02, "kd": 0.2})
+    c = _checks(r)
+    assert c["pid_settling"]["passed"] and c["pid_settling"]["value"] < 0.15
+    lin = c["pid_settling_linearised"]
+    assert not lin["passed"] and lin["value"] > 0.3 and lin["cause"] == "model limits"
 
 
 def test_an_imported_record_is_not_checked_on_the_linearisation(tmp_path):
