@@ -126,8 +126,9 @@ def _fig_gains(art: Any, scen: list[str], name: str) -> Figure:
     for ax, sc in zip(axes, scen, strict=True):
         g = art[f"{sc}/{name}/gains"]
         t = art[f"{sc}/t"]
-        for j, lab in enumerate(("Kp", "Ki", "Kd")):
-            ax.plot(t, g[:, j], label=f"{lab} (final {g[-1, j]:.3g})")
+        for j, (lab, ls) in enumerate((("Kp", "-"), ("Ki", "--"), ("Kd", ":"))):
+            ax.plot(t, g[:, j], ls=ls, color=controller_colour(name),
+                    label=f"{lab} (final {g[-1, j]:.3g})")  # fmt: skip
         ax.set_title(f"BP-PID gains, {sc}", fontsize=10)
         ax.set_ylabel("per-sample gain")
         ax.legend(fontsize=8)
