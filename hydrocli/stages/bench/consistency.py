@@ -380,10 +380,10 @@ def _versus(
         f"({_or(li, fmt, 'not settled')} on the bench's linearisation); allowed difference "
         f"{allowed}"
     )
-    if not (math.isfinite(b) or math.isfinite(m)):
+    if metric == "settling" and not (math.isfinite(b) or math.isfinite(m)):
         msg += " (neither settles: they agree; tune's settling check names the loop)"
     c = check(f"{name}_{metric}_vs_tune", value, tol, unit, "<=", msg)
-    cause, why = _diagnose(metric, b, m, li, relative, floor, tol, bench, pred)
+    cause, why = _diagnose(b, m, li, relative, floor, bench, pred)
     if not c["passed"]:
         c["message"] += f" -- {why}"
     c["cause"] = cause
@@ -394,14 +394,17 @@ def _or(v: float, fmt: Any, nan: str) -> str:
     return fmt(v) if math.isfinite(v) else nan
 
 
+def _rank(d: float) -> float:
+    """A difference for ordering: NaN (one loop does not settle) is the largest."""
+    return math.inf if math.isnan(d) else d
+
+
 def _diagnose(
-    metric: str,
     b: float,
     m: float,
     li: float,
     relative: bool,
     floor: float,
-    tol: float,
     bench: dict[str, Any],
     pred: dict[str, Any],
 ) -> tuple[str, str]:
@@ -411,8 +414,7 @@ def _diagnose(
     dc_m, dc_l = pred["model"].get("dc_gain", math.nan), pred["linearised"].get("dc_gain", math.nan)
     sat_b = float(bench.get("saturated", 0.0) or 0.0)
     sat_l = float(pred["linearised"].get("saturated", 0.0) or 0.0)
-    rank = lambda d: math.inf if math.isnan(d) else d  # noqa: E731 (NaN: one does not settle)
-    if rank(d_ml) >= rank(d_lb):  # tune's model is further from the truth than the bench is
+    if _rank(d_ml) >= _rank(d_lb):  # tune's model is further from the truth than the bench is
         ratio = dc_m / dc_l if dc_l and math.isfinite(dc_l) else math.nan
         if not (1 / DC_RATIO <= ratio <= DC_RATIO):
             return "model limits", (
