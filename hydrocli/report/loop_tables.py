@@ -113,7 +113,8 @@ def loop_table(r: dict) -> Table | None:
         f"peak |u| [V] (<= {fmt(lim.get('effort_max'))})",
     ]
     note = (
-        "every scenario; a BP-PID's margins are the fixed PID's at every gain set it holds; "
+        "every scenario; a BP-PID's margins are the fixed PID's at the gains it holds (initial, "
+        "exported, each scenario's final and most aggressive); "
         f"settling limit: {lim.get('settling_time_max_basis', '')}"
     )
     return Table("Tune's loop checks", header, out, note)

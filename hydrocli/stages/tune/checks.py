@@ -5,11 +5,12 @@ Every controller, in every scenario, must settle within ``limits.settling_time_m
 in a simulated run, on the bench's linearisation at each scenario's load (the truth the
 bench simulator runs): a controller that settles on an identified model whose static gain is
 30 times too small, but 4 times slower on the bench, fails here before the bench runs it.  A
-BP-PID's gains move, so its margins are those of the fixed PID at every gain set it holds
-(its initial gains, its gains at the end of every scenario, the exported ones): the frozen-gain
-margins, the worst of them.  Every controller is held to the noise-gain and peak-effort limits
-the optimised PID is designed to (:func:`hydrocli.stages.tune.steps.constraints`); the PID those
-limits are derived from is not checked against itself (that check could not fail).
+BP-PID's gains move, so its margins are those of the fixed PID at the gain sets it holds (its
+initial and exported gains and, in every scenario, its final gains and its most aggressive
+ones, the largest gain at the Nyquist frequency): the frozen-gain margins, the worst of them.
+Every controller is held to the noise-gain and peak-effort limits the optimised PID is
+designed to (:func:`hydrocli.stages.tune.steps.constraints`); the PID those limits are
+derived from is not checked against itself (that check could not fail).
 
 Settling in a scenario with sensor noise is measured on the band
 ``max(2 %, limits.noise_band_sigmas x the output's measured noise std / step)``
@@ -170,11 +171,17 @@ def linearisations(
 
 
 def _gain_sets(name: str, c: Any, exported: Any, sims: list[dict]) -> list[tuple]:
-    """The fixed gains to take margins at: a PID's own; a BP-PID's every held set."""
+    """The fixed gains to take margins at: a PID's own; a BP-PID's initial and exported
+    gains, and per scenario its final and its most aggressive (largest |C(z = -1)|) ones."""
     if not isinstance(c, BPPID):
         return [tuple(c.gains)]
     sets = [tuple(c.gains), tuple(exported.gains)]
-    sets += [tuple(float(g) for g in s["gains"][-1]) for s in sims]
+    a = c.alpha
+    for s in sims:
+        g = np.asarray(s["gains"], dtype=float)
+        hf = g[:, 0] + g[:, 1] / 2 + 2 * g[:, 2] * (1 - a) / (1 + a)  # design.hf_gain per row
+        for row in (g[-1], g[int(np.argmax(hf))]):
+            sets.append(tuple(float(x) for x in row))
     return list(dict.fromkeys(sets))
 
 
