@@ -23,7 +23,8 @@ from typer.testing import CliRunner
 matplotlib.use("Agg")
 
 from hydrocli.cli import app  # noqa: E402
-from hydrocli.manifest import builtin_path  # noqa: E402
+from hydrocli.manifest import ControllerConfig, builtin_path  # noqa: E402
+from hydrocli.stages import params as _stage_params  # noqa: E402, F401  (manifest.load's stages)
 
 
 def pytest_collection_modifyitems(config, items) -> None:
@@ -39,15 +40,6 @@ def pytest_collection_modifyitems(config, items) -> None:
                 "quick_run" not in item.fixturenames,
             )
         )
-
-
-@pytest.fixture(scope="session", autouse=True)
-def state_db(tmp_path_factory) -> Path:
-    """The session's own digest cache (:mod:`hydrocli.state`), not the user's; subprocesses
-    inherit it."""
-    path = tmp_path_factory.mktemp("state") / "state.sqlite"
-    os.environ["HYDROCLI_STATE"] = str(path)
-    return path
 
 
 @pytest.fixture
@@ -209,3 +201,9 @@ def quick_paper_report(quick_run, tmp_path_factory) -> QuickPaperReport:
     folder = shared_folder(tmp_path_factory, "quick_paper_report", make)
     comparisons = json.loads((folder / "built.json").read_text())
     return QuickPaperReport(folder / "out", folder / "quick_paper.yaml", comparisons)
+
+
+#: The paper's PID (Eq. 19), stated: a controller section without gains is designed from the
+#: bench, so tests that mean the paper's loop say so.
+PAPER_GAINS = {"kp": 9.0, "ki": 0.9, "kd": 0.2, "output_limit": 24.0}
+PAPER_PID = ControllerConfig(**PAPER_GAINS)

@@ -6,10 +6,12 @@ import json
 
 import numpy as np
 import pytest
+from conftest import PAPER_GAINS
 from pydantic import ValidationError
 
 from hydrocli import artefacts
 from hydrocli.doe.optimum import MinimumVerdict
+from hydrocli.errors import InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
@@ -28,7 +30,9 @@ TINY = {
 
 
 def ctx(controller: ControllerConfig | None = None) -> StageContext:
-    return StageContext("pressure_sweep", Bench(), controller or ControllerConfig(), seed=1)
+    return StageContext(
+        "pressure_sweep", Bench(), controller or ControllerConfig(**PAPER_GAINS), seed=1
+    )
 
 
 @pytest.fixture(scope="module")
@@ -65,11 +69,12 @@ def test_default_grid_is_relative_to_the_bench():
     assert pressures.size == 11
     # by hand: A_p = pi/4 (63^2 - 35^2) mm^2 = 2.1551e-3 m^2; 20 kN -> p_L = 9.2803 MPa; lines
     # (2.7e12 + 9e11) Pa s^2/m^6 at the valve's 20 L/min (below the pump's 25.92): 0.4 MPa;
-    # top: max(10 MPa relief, 9.2803 / (2/3) = 13.920 MPa), within the relief's 20 MPa range
+    # top: the bench's ceiling, its 10 MPa relief setting (below the 11.46 MPa at which the
+    # pump's 25.92 L/min takes the 5.5 kW motor at eta_m 0.9): not the 2/3 rule's 13.92 MPa
     a = np.pi / 4 * (0.063**2 - 0.035**2)
     lo = 20e3 / a + 3.6e12 * (20 / 60000) ** 2
     assert pressures[0] == pytest.approx(lo, rel=1e-9) and lo == pytest.approx(9.6803e6, rel=1e-4)
-    assert pressures[-1] == pytest.approx(20e3 / a * 1.5, rel=1e-9)
+    assert pressures[-1] == pytest.approx(10e6, rel=1e-12)
     np.testing.assert_allclose(forces, [2e3 * k for k in range(1, 11)])
     # the max load comes from sizing's requirement when the sweep reads it
     sizing = type("Art", (), {"results": {"requirements": {"max_load": {"value": 5e3}}}})()
@@ -141,7 +146,9 @@ def test_supply_pressure_is_the_settled_gauge_pressure(tiny):
 
 
 def test_controller_gain_changes_the_result(tiny):
-    other = ps.run(ps.Params.model_validate(TINY), ctx(ControllerConfig(kp=4.0)))
+    other = ps.run(
+        ps.Params.model_validate(TINY), ctx(ControllerConfig(**{**PAPER_GAINS, "kp": 4.0}))
+    )
     a, b = tiny.datasets["summed_error"].data, other.datasets["summed_error"].data
     assert np.all(np.abs(a - b) > 1e-3 * np.abs(a))
 
@@ -149,18 +156,22 @@ def test_controller_gain_changes_the_result(tiny):
 def test_batching_and_noise_do_not_change_the_result():
     noisy = Bench.model_validate({"sensor": {"noise": "10 N"}})
     params = ps.Params.model_validate({**TINY, "pressures": ["5 MPa", "6 MPa", "6.3 MPa"]})
-    a = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=4))
+    a = ps.run(
+        params, StageContext("pressure_sweep", noisy, ControllerConfig(**PAPER_GAINS), seed=4)
+    )
     b = ps.run(
         params,
         StageContext(
             "pressure_sweep",
             noisy,
-            ControllerConfig(),
+            ControllerConfig(**PAPER_GAINS),
             seed=4,
             executor=get_executor({"executor": {"kind": "serial", "batch_size": 1}}),
         ),
     )
-    c = ps.run(params, StageContext("pressure_sweep", noisy, ControllerConfig(), seed=5))
+    c = ps.run(
+        params, StageContext("pressure_sweep", noisy, ControllerConfig(**PAPER_GAINS), seed=5)
+    )
     np.testing.assert_array_equal(
         a.datasets["response/force"].data, b.datasets["response/force"].data
     )
@@ -174,12 +185,19 @@ def test_cylinder_left_to_sizing_comes_from_the_sizing_artefact():
     open_bench = Bench.model_validate({"cylinder": {"bore": None, "rod": None}})
     params = ps.Params.model_validate({**TINY, "forces": ["9.5 kN"]})
     with pytest.raises(InputError, match="sizing"):
-        ps.run(params, StageContext("pressure_sweep", open_bench, ControllerConfig(), seed=1))
+        ps.run(
+            params,
+            StageContext("pressure_sweep", open_bench, ControllerConfig(**PAPER_GAINS), seed=1),
+        )
     sized = {"quantities/bore": 0.08, "quantities/rod": 0.045}  # an ISO pair, A_p = 3.43e-3
     out = ps.run(
         params,
         StageContext(
-            "pressure_sweep", open_bench, ControllerConfig(), seed=1, inputs={"sizing": sized}
+            "pressure_sweep",
+            open_bench,
+            ControllerConfig(**PAPER_GAINS),
+            seed=1,
+            inputs={"sizing": sized},
         ),
     )
     area = np.pi / 4 * (0.08**2 - 0.045**2)
@@ -220,7 +238,7 @@ def test_cli_end_to_end_tiny_grid(cli, write_manifest):
 def test_cli_controller_gain_in_manifest_changes_sweep(cli, write_manifest):
     results = []
     for kp in (9.0, 5.0):
-        path = write_manifest(manifest(TINY, {"kp": kp}), name=f"m{kp}.yaml")
+        path = write_manifest(manifest(TINY, {**PAPER_GAINS, "kp": kp}), name=f"m{kp}.yaml")
         res = cli("pressure-sweep", str(path), "-q", "--json", "-o", str(path.parent / f"o{kp}"))
         assert res.exit_code == 0, res.output
         results.append(json.loads(res.stdout)["stages"][0]["results"]["summed_error"]["iae"])
@@ -272,17 +290,60 @@ def test_sweep_results_carry_verdicts_and_checks(tiny):
         "optimum_bracketed_by_data",
         "fitted_minimum_near_data_minimum",
         "operating_pressure_inside_swept_range",
+        "sweep_loops_stable",
+        "within_bench_ratings",
     ]
     assert r["checks_failed"] == [c["name"] for c in r["checks"] if not c["passed"]]
+
+
+def test_swept_pressures_above_the_bench_ratings_are_flagged(tiny):
+    """Issue 26.3: a sweep to 7 MPa supply (relief 6.61 MPa) on a bench set for 6 MPa."""
+    assert next(c for c in tiny.results["checks"] if c["name"] == "within_bench_ratings")["passed"]
+    params = ps.Params.model_validate({**TINY, "pressures": ["4.3 MPa", "5.2 MPa", "7 MPa"]})
+    checks = ps.run(params, ctx()).results["checks"]
+    c = next(c for c in checks if c["name"] == "within_bench_ratings")
+    assert not c["passed"] and "as the manifest asks" in c["message"]
+    assert "relief setting" in c["message"] and c["value"] > 6e6
+
+
+def test_sweep_checks_every_loop_and_leaves_unstable_pressures_out(tiny):
+    """Issue 25: a limit-cycling run is never passed on as a result."""
+    stable = next(c for c in tiny.results["checks"] if c["name"] == "sweep_loops_stable")
+    assert stable["passed"] and tiny.results["unstable_pressures"] == []
+    assert np.all(
+        tiny.datasets["loop_radius"].data[np.isfinite(tiny.datasets["loop_radius"].data)] < 1
+    )
+    # the paper's kp 9 at 8x the gain is unstable everywhere: refused before any simulation
+    hot = ControllerConfig(**{**PAPER_GAINS, "kp": 72.0})
+    with pytest.raises(InputError, match="unstable on the bench's linearisation"):
+        ps.run(ps.Params.model_validate(TINY), ctx(hot))
+
+
+def test_sweep_leaves_out_the_pressures_where_the_loop_is_unstable():
+    # kp 26: stable up to 10 MPa, unstable at 14 and 18 MPa (K_q grows with sqrt(p_s))
+    pressures = ["3 MPa", "4 MPa", "5 MPa", "6 MPa", "10 MPa", "14 MPa", "18 MPa"]
+    params = ps.Params.model_validate({**TINY, "pressures": pressures, "degree": 2})
+    c = ctx(ControllerConfig(**{**PAPER_GAINS, "kp": 26.0}))
+    rho = ps.loop_radii(
+        ps.plant_params(Bench()), ps._grid(params, c, ps.plant_params(Bench())), c.controller
+    )
+    unstable = np.any(rho >= 1, axis=1)
+    assert unstable[:4].tolist() == [False] * 4 and unstable[-1]  # the top end only
+    out = ps.run(params, c)
+    r = out.results
+    check = next(c for c in r["checks"] if c["name"] == "sweep_loops_stable")
+    assert not check["passed"] and "left out of the fit" in check["message"]
+    assert r["unstable_pressures"] and r["operating_pressure"] not in r["unstable_pressures"]
+    assert r["operating_pressure"] <= min(r["unstable_pressures"])
     assert all(c["message"] for c in r["checks"])
 
 
 def test_no_settable_pressure_reaches_the_load_is_one_line_exit_2(cli, write_manifest):
-    # 60 kN on the 2.1551e-3 m^2 annulus needs 27.8 MPa; the relief valve goes to 20 MPa
+    # 60 kN on the 2.1551e-3 m^2 annulus needs 27.8 MPa; the bench's ceiling is its 6 MPa relief
     data = manifest({"duration": "0.2 s", "late_window": "0.1 s", "max_load": "60 kN"})
     res = cli("pressure-sweep", str(write_manifest(data)), "-q")
     assert res.exit_code == 2
-    assert "max load 60 kN" in res.stderr and "bench.relief.max_pressure" in res.stderr
+    assert "max load 60 kN" in res.stderr and "the bench's ceiling is 6 MPa" in res.stderr
     assert len(res.stderr.strip().splitlines()) == 1
 
 

@@ -20,6 +20,7 @@ from hydrocli.outputs import (
     StageOutput,
     Target,
     Task,
+    collect_warnings,
     null_progress,
 )
 
@@ -40,8 +41,15 @@ __all__ = [
 
 @dataclass(frozen=True)
 class ResultKey:
-    """One top-level key of a stage's ``results``: its SI unit (``""``: dimensionless, text,
-    or a mapping whose entries say) and what the value is."""
+    """One top-level key of a stage's ``results``.
+
+    Attributes
+    ----------
+    unit : str
+        SI unit of the value (``""``: dimensionless, text, or a mapping whose entries say).
+    meaning : str
+        What the value is.
+    """
 
     unit: str
     meaning: str
@@ -73,8 +81,9 @@ class Stage:
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
         It drives a bench target (``ctx.target``, simulator or serial DAQ).
-    external_files : callable, optional
-        ``external_files(params) -> [path]``: files it imports, whose content makes it stale.
+    closes_loop : bool
+        It runs the study's controller (``ctx.controller``, resolved from the bench by the
+        runner when the manifest gives no gains): every stage but sizing.
     """
 
     name: str
@@ -86,13 +95,38 @@ class Stage:
     result_keys: Mapping[str, ResultKey]
     records: bool = False
     drives_target: bool = False
-    external_files: Callable[[Any], list[str]] | None = None
+    closes_loop: bool = True
 
     @property
     def module(self) -> str:
         """The module whose import closure is the stage's code (its staleness)."""
         return f"hydrocli.stages.{self.name}.stage"
 
+    def execute(self, params: Any, ctx: StageContext) -> StageOutput:
+        """:attr:`run`, with the :class:`~hydrocli.errors.HydroWarning` s it emits put in
+        ``results["warnings"]`` (after any the stage put there itself), as the runner calls it.
+
+        The key is written when the stage declares it in :attr:`result_keys` or warned.
+
+        Parameters
+        ----------
+        params : StageConfig
+            The stage's validated manifest keys.
+        ctx : StageContext
+            What the runner hands it.
+        """
+        with collect_warnings() as found:
+            output = self.run(params, ctx)
+        if found or "warnings" in self.result_keys:
+            output.results["warnings"] = [*output.results.get("warnings", []), *found]
+        return output
+
     def undocumented(self, results: Mapping[str, Any]) -> list[str]:
-        """The keys of ``results`` that :attr:`result_keys` does not list (sorted)."""
+        """The keys of ``results`` that :attr:`result_keys` does not list (sorted).
+
+        Parameters
+        ----------
+        results : mapping
+            The stage's results.
+        """
         return sorted(k for k in results if k not in self.result_keys)

@@ -34,7 +34,7 @@ def _audit(a: dict) -> list[str]:
         f" (ratio {_g(dc.get('ratio'), '.3g')}; over the record's 5-95 % force range "
         f"{_g((dc.get('linearisation_range') or [None])[0], '.3g')} to "
         f"{_g((dc.get('linearisation_range') or [None, None])[-1], '.3g')})",
-        f"- loop crossover (manifest PID): model {_g(a.get('crossover', {}).get('model'))} "
+        f"- loop crossover (the study's PID): model {_g(a.get('crossover', {}).get('model'))} "
         f"rad/s, linearisation {_g(a.get('crossover', {}).get('linearisation'))} rad/s",
     ]
     if "slowest_time_constant" in rec:

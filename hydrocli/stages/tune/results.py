@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from hydrocli.stages.base import ResultKey as _K
 
+__all__ = ["RESULT_KEYS"]
+
 RESULT_KEYS: dict[str, _K] = {
     "operating_pressure": _K("Pa", "supply pressure this stage ran at (settled, valve closed)"),
     "operating_pressure_source": _K(
@@ -31,7 +33,11 @@ RESULT_KEYS: dict[str, _K] = {
         "linearisations (scenario, force [N], num, den), validated_band [rad/s], per "
         "controller gain_sets and per plant (model, linearised) settling [s] and margins",
     ),
-    "checks": _K("", "the stage's checks (CHECKS_CONVENTION): settling, margins, noise, effort"),
+    "checks": _K(
+        "",
+        "the stage's checks (CHECKS_CONVENTION): the BP-PID's learning, each loop's "
+        "settling, margins, noise gain and effort",
+    ),
     "checks_failed": _K("", "names of the failed checks"),
     "bppid_learning": _K("", "per scenario: IAE learning vs frozen [V s], change [%]"),
     "bppid_credit": _K(
@@ -42,4 +48,9 @@ RESULT_KEYS: dict[str, _K] = {
     ),
     "headline": _K("", "one sentence: the BP-PID's credit, initial gains vs learning"),
     "robustness": _K("", "Monte Carlo over plant spreads: draws, summary, verdict (if on)"),
+    "controller": _K(
+        "",
+        "the study's PID: source (manifest or designed from the bench), gains, output limit "
+        "[V] and its rule, margins on the bench's linearisation, how it was designed",
+    ),
 }
