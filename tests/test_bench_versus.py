@@ -16,6 +16,7 @@ from hydrocli.stages import settling
 from hydrocli.stages.base import StageContext, StageOutput
 from hydrocli.stages.bench import stage as bench
 from hydrocli.stages.physics import from_bench
+from tests.conftest import PAPER_GAINS
 
 TS = 0.002
 PROFILE = [{"force": 0, "duration": 0.1}, {"force": 5000, "duration": 0.6}]
@@ -38,7 +39,8 @@ def _tune(tmp_path, model, controllers, source="identified"):
 
 def _run(tune, **params):
     p = bench.Params(profile=PROFILE, **params)
-    c = StageContext("bench", Bench(), ControllerConfig(sample_time=TS), 7, inputs={"tune": tune})
+    cfg = ControllerConfig(**PAPER_GAINS, sample_time=TS)
+    c = StageContext("bench", Bench(), cfg, 7, inputs={"tune": tune})
     c.target = sources.bench_target(p, c.bench, c.inputs, c.rng("noise"), RunOptions())
     return bench.run(p, c)
 

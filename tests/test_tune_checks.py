@@ -9,12 +9,13 @@ import numpy as np
 import pytest
 
 from hydrocli import artefacts
-from hydrocli.manifest import Bench, ControllerConfig
+from hydrocli.manifest import Bench
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import Dataset, StageContext, StageOutput
 from hydrocli.stages.physics import from_bench
 from hydrocli.stages.tune import stage as tune
 from hydrocli.stages.tune.checks import settling_limit
+from tests.conftest import PAPER_PID
 
 BASE = {
     "model": "nominal",
@@ -27,7 +28,7 @@ SOFT = {"kp": 5.0, "ki": 0.5, "kd": 0.1}  # well inside the margins on the defau
 
 def _run(**keys):
     params = tune.Params.model_validate({**BASE, **keys})
-    ctx = StageContext("tune", Bench(), ControllerConfig(), 7)
+    ctx = StageContext("tune", Bench(), PAPER_PID, 7)
     return tune.run(params, ctx).results
 
 
@@ -59,15 +60,15 @@ def test_a_well_tuned_loop_passes_settling_and_margins_on_model_and_linearisatio
 def test_the_default_settling_limit_follows_the_bench():
     params = tune.Params.model_validate(BASE)
     stiff = Bench.model_validate({"load": {"stiffness": "400 MN/m"}})
-    lim, basis = settling_limit(params, StageContext("tune", Bench(), ControllerConfig(), 7))
-    lim_stiff, b_stiff = settling_limit(params, StageContext("tune", stiff, ControllerConfig(), 7))
+    lim, basis = settling_limit(params, StageContext("tune", Bench(), PAPER_PID, 7))
+    lim_stiff, b_stiff = settling_limit(params, StageContext("tune", stiff, PAPER_PID, 7))
     assert "hydraulic natural period" in basis and lim_stiff < lim
     # a load so stiff that the spool is the slower: its period sets the limit
     assert "spool period" in b_stiff
     tau_v = from_physical(from_bench(stiff), valve_lag=True).tau_v
     assert lim_stiff == pytest.approx(10 * 2 * math.pi * tau_v)
     given = tune.Params.model_validate({**BASE, "limits": {"settling_time_max": 0.2}})
-    assert settling_limit(given, StageContext("tune", Bench(), ControllerConfig(), 7)) == (
+    assert settling_limit(given, StageContext("tune", Bench(), PAPER_PID, 7)) == (
         0.2,
         "given",
     )
@@ -128,7 +129,7 @@ def _identified(tmp_path, scale, source="simulated", model=None):
 
 def _run_on(ident, **keys):
     params = tune.Params.model_validate({**BASE, "model": "identified", **keys})
-    ctx = StageContext("tune", Bench(), ControllerConfig(), 7, inputs={"identify": ident})
+    ctx = StageContext("tune", Bench(), PAPER_PID, 7, inputs={"identify": ident})
     return tune.run(params, ctx).results
 
 
