@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from hydrocli import paper
+from hydrocli.report.loop_tables import loop_table, versus_table
 from hydrocli.report.spec import PaperRow, Row, StageSpec, Table, fmt, lookup
 from hydrocli.report.tables import nested_table, rows_table
 from hydrocli.stages.orthogonal.params import UNITS as PARAMETER_UNITS
@@ -378,8 +379,15 @@ TUNE = StageSpec(
             "table",
             "Step metrics per scenario and controller",
             "first step of each scenario on the model; signals in sensor volts",
-            units={"iae": "V·s", "itae": "V·s²", "control_effort": "V·s"},
+            units={
+                "iae": "V·s",
+                "itae": "V·s²",
+                "control_effort": "V·s",
+                "settling_time": "s",
+                "settling_band": "fraction of the step",
+            },
         ),
+        loop_table,
         nested_table(
             "bppid_credit.variants",
             "BP-PID: learning vs the same network frozen vs a fixed PID at its initial gains "
@@ -470,6 +478,7 @@ BENCH = StageSpec(
         ),
     ),
     tables=(
+        versus_table,
         rows_table("table", "Bench step (first step of the profile)"),  # s and % (METRIC_UNITS)
         nested_table(
             "controllers",

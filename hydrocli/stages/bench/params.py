@@ -76,6 +76,28 @@ class Params(StageConfig):
         "(its model, same controller, same step) by this many percentage points (5: what "
         "a linear model of the nonlinear plant keeps to on the shipped benches)",
     )
+    settling_tolerance: float = Field(
+        50.0,
+        ge=0.0,
+        description="check: the bench's first-step settling time may differ from tune's "
+        "prediction by this many % of the prediction (50: where both settle, the seven "
+        "shipped benches differ by 1-14 %, but for the paper's optimised PID (239 %: the "
+        "model's static gain) and stiff-load's PID (73 %: the model's dynamics); the 2 % "
+        "settling time jumps by an oscillation period when an overshoot meets the band)",
+    )
+    iae_tolerance: float = Field(
+        20.0,
+        ge=0.0,
+        description="check: the bench's first-step IAE may differ from tune's prediction by "
+        "this many % (20: 0.4-17 % on the seven shipped benches, the sensor noise the "
+        "prediction lacks included)",
+    )
+    noise_band_sigmas: float = Field(
+        5.0,
+        gt=0.0,
+        description="settling band: max(2 %, this x the force reading's scatter at rest / "
+        "step), so that noise alone does not cross it",
+    )
     clock_rate_tolerance: float = Field(
         1.0,
         gt=0.0,

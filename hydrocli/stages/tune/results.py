@@ -21,8 +21,25 @@ RESULT_KEYS: dict[str, _K] = {
     "controller_order": _K("", "controllers, in the order run"),
     "scenario_order": _K("", "scenarios, in the order run"),
     "controllers": _K("", "per controller: gains, margins, step cost, exported weights"),
-    "metrics": _K("", "scenario -> controller -> segment -> step metrics (s, %, V s)"),
+    "metrics": _K(
+        "",
+        "scenario -> controller -> segment -> step metrics (s, %, V s); settling_time [s] on "
+        "settling_band (fraction of the step: 2 %, wider where sensor noise would cross it)",
+    ),
     "table": _K("", "the same metrics as rows: scenario, controller, segment, ..."),
+    "loop": _K(
+        "",
+        "tune's loop checks: limits (settling_time_max [s], gain_margin_min [dB], "
+        "phase_margin_min [deg], noise_gain_max [V/V], effort_max [V], their basis), "
+        "linearisations (scenario, force [N], num, den), validated_band [rad/s], per "
+        "controller gain_sets and per plant (model, linearised) settling [s] and margins",
+    ),
+    "checks": _K(
+        "",
+        "the stage's checks (CHECKS_CONVENTION): the BP-PID's learning, each loop's "
+        "settling, margins, noise gain and effort",
+    ),
+    "checks_failed": _K("", "names of the failed checks"),
     "bppid_learning": _K("", "per scenario: IAE learning vs frozen [V s], change [%]"),
     "bppid_credit": _K(
         "",
@@ -42,8 +59,6 @@ RESULT_KEYS: dict[str, _K] = {
         "the study's PID: source (manifest or designed from the bench), gains, output limit "
         "[V] and its rule, margins on the bench's linearisation, how it was designed",
     ),
-    "checks": _K("", "the stage's checks (CHECKS_CONVENTION)"),
-    "checks_failed": _K("", "names of the failed checks"),
 }
 
 #: The checks this stage registers, each with the cause it stands for (the report's overview
