@@ -154,7 +154,12 @@ def _family(gm: float, pm: float) -> Checks:
 
 # --------------------------------------------------------------------------- bench
 def _bench(per: dict, predicted: dict | None = None) -> Checks:
-    params = SimpleNamespace(overshoot_tolerance=5.0, clock_rate_tolerance=2.0)
+    params = SimpleNamespace(
+        overshoot_tolerance=5.0,
+        clock_rate_tolerance=2.0,
+        settling_tolerance=50.0,
+        iae_tolerance=20.0,
+    )
     return consistency.checks(per, predicted, params)
 
 

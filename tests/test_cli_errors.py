@@ -96,7 +96,7 @@ def test_a_mistyped_built_in_manifest_is_named(cli, tmp_path, monkeypatch):
     assert res.exit_code == EXIT_USAGE
     line = one_line(res.stderr)
     assert "smal: no such manifest file" in line and "did you mean 'small'?" in line
-    assert "built-in: large, low-pressure, paper, quick" in line
+    assert "built-in: large, low-pressure, paper, paper-derived, quick" in line
     assert "did you mean" not in cli("validate", "zzzz").stderr  # nothing close: no guess
 
 

@@ -328,7 +328,7 @@ def checks(
             "<=",
             f"{name}: {trip}" if trip else f"{name}: ran the whole profile, no trip",
         )
-        c["cause"] = "bench design"
+        c["cause"] = "model limits"  # a loop tuned on the model drove the force past a limit
         out.append(c)
         for clock in (_device_rate(name, s, params), _host_rate(name, s, params)):
             if clock is not None:

@@ -81,7 +81,7 @@ class Params(StageConfig):
         ge=0.0,
         description="check: the bench's first-step settling time may differ from tune's "
         "prediction by this many % of the prediction (50: where both settle, the seven "
-        "shipped benches differ by 1-14 %, but for the paper's optimised PID (239 %: the "
+        "shipped benches differ by 1-14 %, but for one manifest's optimised PID (239 %: the "
         "model's static gain) and stiff-load's PID (73 %: the model's dynamics); the 2 % "
         "settling time jumps by an oscillation period when an overshoot meets the band)",
     )

@@ -379,7 +379,7 @@ class LoopLimits(Strict):
         gt=0.0,
         description="settling band in a scenario with noise: max(2 %, this x the output's "
         "measured noise std / step), so that noise alone does not cross it (5: 6e-7 per "
-        "sample for Gaussian noise; 4 was crossed by the noise on the paper bench)",
+        "sample for Gaussian noise; 4 was crossed by noise alone on a shipped bench)",
     )
 
 
