@@ -27,6 +27,7 @@ from yardstick import ROOT, YARDSTICK, machine, yardstick
 DRAW = r"""
 import sys, time
 from pathlib import Path
+from hydrocli.artefacts import figures as figure_files
 from hydrocli import artefacts
 from hydrocli.stages.plotting import ZOOMABLE
 from hydrocli.stages.registry import STAGES
@@ -38,7 +39,7 @@ for st, art in arts.items():
     figs = STAGES[st].figures(art)
     for n, f in figs.items():
         for fmt in ("png",) + (("svg",) if n in ZOOMABLE.get(st, ()) else ()):
-            artefacts.figure_bytes(f, fmt, salt=n)
+            figure_files.figure_bytes(f, fmt, salt=n)
 print(time.perf_counter() - t, time.process_time() - c)
 """
 

@@ -635,15 +635,15 @@ def runs(
 ) -> None:
     """Key results across output folders: rows = runs, columns = result keys."""
     # start-up boundary: the table reads artefacts, the trend draws (matplotlib)
-    from hydrocli import artefacts
     from hydrocli import runs as across
+    from hydrocli.artefacts import figures as figure_files
 
     table = across.collect(list(folders), key)
     if not quiet:
         for note in table.skipped:
             typer.echo(f"hydrocli: note: {_printable(note)}", err=True)
     if trend is not None:
-        artefacts.save_figure(across.trend_figure(table), trend.with_suffix(".png"))
+        figure_files.save_figure(across.trend_figure(table), trend.with_suffix(".png"))
     if as_json:
         _dump(table.as_dict())
     elif as_csv:

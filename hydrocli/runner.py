@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import __version__, artefacts, interrupts, stages
+from hydrocli.artefacts import figures as figure_files
 from hydrocli.errors import (
     ArtefactError,
     EnvironmentFailure,
@@ -545,7 +546,7 @@ def _write_figures(
     figs = st.figures(art)
     for name, fmts in wanted_formats(st.name, figs, formats).items():
         for fmt in fmts:
-            data = artefacts.figure_bytes(figs[name], fmt, salt=name)
+            data = figure_files.figure_bytes(figs[name], fmt, salt=name)
             artefacts.write_bytes(figure_dir(manifest, st.name) / f"{name}.{fmt}", data)
 
 

@@ -10,6 +10,7 @@ import pytest
 from matplotlib.figure import Figure
 
 from hydrocli import artefacts, manifest, runner
+from hydrocli.artefacts import figures as figure_files
 from hydrocli.report import collect, sections
 from hydrocli.report.spec import compare
 from hydrocli.stages.plotting import active_end, whole_and_zoom, zoom_window
@@ -142,14 +143,14 @@ def test_a_figure_is_laid_out_once_and_drawn_once_per_format(monkeypatch):
 
     plain = io.BytesIO()  # matplotlib's own constrained-layout save
     _laid_out_figure().savefig(
-        plain, format="png", dpi=110, metadata=artefacts.FIGURE_METADATA["png"]
+        plain, format="png", dpi=110, metadata=figure_files.FIGURE_METADATA["png"]
     )
     draws: list[object] = []
     real_draw = Figure.draw
     monkeypatch.setattr(Figure, "draw", lambda self, r: draws.append(r) or real_draw(self, r))
     fig = _laid_out_figure()
-    png = artefacts.figure_bytes(fig, "png")
+    png = figure_files.figure_bytes(fig, "png")
     assert fig.get_layout_engine() is None and len(draws) == 1
     assert png == plain.getvalue()  # the same layout, the same bytes
-    assert b"<svg" in artefacts.figure_bytes(fig, "svg") and len(draws) == 2
-    assert artefacts.figure_bytes(fig, "png") == png  # nothing moved in between
+    assert b"<svg" in figure_files.figure_bytes(fig, "svg") and len(draws) == 2
+    assert figure_files.figure_bytes(fig, "png") == png  # nothing moved in between

@@ -19,12 +19,6 @@ from hydrocli.artefacts.digests import (
     json_default,
     params_hash,
 )
-from hydrocli.artefacts.figures import (
-    FIGURE_METADATA,
-    figure_bytes,
-    lay_out_once,
-    save_figure,
-)
 from hydrocli.artefacts.files import (
     check_regular,
     confine,
@@ -93,10 +87,6 @@ __all__ = [
     "provenance",
     "check_regular",
     "is_valid",
-    "save_figure",
-    "figure_bytes",
-    "lay_out_once",
-    "FIGURE_METADATA",
     "write_text",
     "write_bytes",
     "remove",

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from hydrocli import __version__, artefacts, runner, sourcecode, stages, staleness
+from hydrocli.artefacts import figures as figure_files
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
 from hydrocli.report import claims
@@ -289,7 +290,7 @@ def _zoomable(
         return out
     for n in todo:
         if n in figs:
-            out[n] = artefacts.figure_bytes(figs[n], "svg", salt=f"{sec.name}-{n}")
+            out[n] = figure_files.figure_bytes(figs[n], "svg", salt=f"{sec.name}-{n}")
     return {n: out[n] for n in names if n in out}
 
 
@@ -302,7 +303,7 @@ def _render_figures(sec: StageSection, art: artefacts.Artefact) -> dict[str, byt
         return {}
     out = {}
     for name, fig in sorted(figs.items()):
-        out[name] = artefacts.figure_bytes(fig, "png")
+        out[name] = figure_files.figure_bytes(fig, "png")
     return out
 
 
