@@ -6,11 +6,11 @@ manifest names (``target: simulator`` or ``serial``; the CLI's ``--target/--port
 override it).  See :mod:`hydrocli.daq.loop` for the interlocks and what happens on a fault.
 
 Target and recording: ``run()`` opens no port and no file itself.  The runner builds the
-target (:func:`hydrocli.sources.bench_target`, for stages that set ``TARGET = True``) and hands
+target (:func:`hydrocli.sources.bench_target`, for a stage declared ``drives_target``) and hands
 it over unopened in ``ctx.target``; the stage opens, drives and closes it.  A bench run must be
 written *while* it runs, so the runner passes a recorder factory in ``ctx.recorder`` (a callable
 ``recorder(attrs) -> Sink``, an :class:`hydrocli.artefacts.Recording` on
-``<artefact>.recording.h5``) for stages that set ``RECORDS = True``.  Without one (tests,
+``<artefact>.recording.h5``) for a stage declared ``records``.  Without one (tests,
 library use) the rows are kept in memory only.  The recording ends ``complete`` -- the same
 rows are then in the artefact -- or ``aborted`` with the reason, holding every sample up to the
 fault.

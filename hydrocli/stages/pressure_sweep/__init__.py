@@ -19,10 +19,15 @@ pressure or what the 2/3 rule asks, whichever is higher, capped by the relief va
 the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep reads it, else
 the sensor range).
 
-The chosen operating pressure (``operating_pressure`` in the results) is what the later stages
-run at under ``operating_pressure: sweep``: the fitted minimum when the data support it
-(verdict ``supported``), else the raw best swept point -- a spurious, displaced or edge
-minimum is not passed on as if it were an optimum, and the checks say so.
+The error falls with pressure on every bench (a fixed-gain loop gets faster as K_q grows with
+sqrt(p_s - p_L)), so the "minimum of the cumulative error" criterion picks the top of whatever
+range is swept.  The pressure recommended and passed on (``operating_pressure``, run by the
+later stages under ``operating_pressure: sweep``) is chosen by a stated trade-off instead
+(``recommend``, :mod:`hydrocli.doe.optimum`): the lowest pressure within ``within`` (10 %) of
+the best summed error, or the least error x hydraulic power (``p_s`` times the pump's delivery,
+nearly all of it throttled to heat while a force servo holds).  The fitted-minimum criterion (the
+fitted minimum if the data support it, else the raw best point) is reported beside it and
+can be chosen (``recommend: fitted_minimum``).
 
 Figures are in :mod:`.figures`, the Markdown summary in :mod:`.summary`.
 """
