@@ -162,22 +162,8 @@ def check_regular(path: Path, what: str, hint: str) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
-    """Write a UTF-8 text file atomically (a temporary file renamed into place).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination.
-    text : str
-        The content.
-
-    Raises
-    ------
-    hydrocli.errors.EnvironmentFailure
-        If the operating system refuses the write (read-only or full disk, permissions).
-    """
-    with _atomic(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
+    """Write a UTF-8 text file atomically, as :func:`write_bytes` does."""
+    write_bytes(path, text.encode("utf-8"))
 
 
 def write_bytes(path: Path, data: bytes) -> None:
