@@ -432,7 +432,7 @@ def _check_recordings(m: Manifest) -> None:
     if spec is None:
         return
     # start-up boundary: reading a recording needs pandas (CSV) or h5py
-    from hydrocli import artefacts
+    from hydrocli.artefacts import tables
 
     path = Path(spec.file) if Path(spec.file).is_absolute() else m.path.parent / spec.file
     key = "stages.datagen.import"
@@ -443,7 +443,7 @@ def _check_recordings(m: Manifest) -> None:
             f"{spec.file!r}: no such file (looked for {path}; a relative path starts at the "
             "manifest's folder)",
         )
-    found = sorted(artefacts.read_signals(path))
+    found = sorted(tables.read_signals(path))
     named = {"time": spec.time, "input": spec.input, "force": spec.force}
     if spec.command is not None:
         named["command"] = spec.command
@@ -829,7 +829,7 @@ def orthogonal_command(
 ) -> None:
     """Orthogonal test: rank the model parameters by their effect on the step response."""
     # start-up boundary: the orthogonal analysis (numpy, scipy) and the CSV reader (pandas)
-    from hydrocli import artefacts
+    from hydrocli.artefacts import tables
     from hydrocli.stages.orthogonal import stage as orthogonal
 
     m = _load(manifest_path, output)
@@ -850,7 +850,7 @@ def orthogonal_command(
     params = m.stages.get("orthogonal")
     if not isinstance(params, orthogonal.Params):  # no orthogonal stage in the manifest
         params = orthogonal.Params()
-    out = orthogonal.analyse_table(artefacts.read_table(from_table), params)
+    out = orthogonal.analyse_table(tables.read_table(from_table), params)
     if as_json:
         _dump(out.results)
     elif not quiet:

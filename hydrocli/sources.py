@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from hydrocli import artefacts, executors, stages
+from hydrocli.artefacts import tables
 from hydrocli.daq.serial_target import SerialTarget
 from hydrocli.daq.target import SimulatorTarget
 from hydrocli.errors import InputError
@@ -90,7 +91,7 @@ def imported_files(params: StageConfig, folder: Path) -> dict[str, ImportedFile]
         path = Path(rel)
         if not path.is_absolute():
             path = Path(folder) / path
-        columns = artefacts.read_signals(path)
+        columns = tables.read_signals(path)
         out[rel] = ImportedFile(path, columns, artefacts.digest(path))
     return out
 

@@ -55,12 +55,13 @@ def test_validate_loads_no_simulation_or_plotting_library(name):
 
 
 def test_status_loads_no_stage_computation(quick_run, tmp_path):
-    """``status`` reads the artefacts (h5py; the artefact layer's figure writer brings
-    matplotlib) and imports no stage: no simulation library."""
+    """``status`` reads the artefacts (h5py) and imports no stage: no simulation library, no
+    plotting, and not the table readers and writers (pandas, scipy.io): an imported recording
+    is hashed, never parsed."""
     out = tmp_path / "out"
     shutil.copytree(quick_run.out, out)
-    loaded = loaded_after("status", "quick", "-o", str(out), "-q")
-    assert "h5py" in loaded and not {"scipy.signal", "control", "numba"} & set(loaded), loaded
+    loaded = loaded_after("status", "quick", "-o", str(out), "-q", also=("pandas", "scipy.io"))
+    assert loaded == ["h5py"], loaded
 
 
 def _function_imports(path: Path) -> list[tuple[int, str]]:

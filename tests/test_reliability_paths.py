@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from hydrocli import artefacts, manifest
+from hydrocli.artefacts import tables
 from hydrocli.errors import EnvironmentFailure, InputError
 
 
@@ -58,7 +59,7 @@ def test_an_import_with_external_storage_is_refused(tmp_path):
         f.create_dataset("force", shape=(8,), dtype="<f8", external=[(str(secret), 0, 64)])
         f["time"] = np.arange(8.0)
     with pytest.raises(InputError, match="outside the file"):
-        artefacts.read_signals(rec)
+        tables.read_signals(rec)
 
 
 def test_a_read_only_archive_still_runs_all_as_a_no_op(cli, write_manifest, monkeypatch):

@@ -24,14 +24,11 @@ from hydrocli.artefacts.files import (
     confine,
     io_message,
     read_json,
-    read_table,
     read_text,
     read_yaml,
     remove,
     write_bytes,
-    write_csv,
     write_json,
-    write_mat,
     write_text,
 )
 from hydrocli.artefacts.folders import (
@@ -60,7 +57,6 @@ from hydrocli.artefacts.hdf5 import (
     provenance,
     read,
     read_once,
-    read_signals,
     write,
 )
 from hydrocli.artefacts.lock import (
@@ -92,7 +88,6 @@ __all__ = [
     "remove",
     "write_json",
     "read_json",
-    "read_table",
     "OutputLock",
     "lock_owner",
     "clear_lock",
@@ -102,11 +97,8 @@ __all__ = [
     "keep_real_bench_recording",
     "keep_real_bench_artefact",
     "read_recording",
-    "read_signals",
     "read_pngs",
     "read_yaml",
-    "write_csv",
-    "write_mat",
     "read_text",
     "hdf5_format",
     "pending",

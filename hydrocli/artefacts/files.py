@@ -5,7 +5,6 @@ of an operating-system failure."""
 from __future__ import annotations
 
 import contextlib
-import csv
 import errno
 import json
 import os
@@ -16,8 +15,6 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import pandas as pd
-import scipy.io
 import yaml
 
 from hydrocli.artefacts.digests import json_default
@@ -30,10 +27,7 @@ __all__ = [
     "write_bytes",
     "write_json",
     "read_json",
-    "read_table",
     "read_yaml",
-    "write_csv",
-    "write_mat",
     "read_text",
     "confine",
 ]
@@ -247,68 +241,6 @@ def read_json(path: Path) -> Any:
         raise ArtefactError(f"{path}: unreadable JSON ({_short(exc)})") from None
 
 
-def read_table(path: Path) -> Any:
-    """Read a CSV table (an imported recording, ``orthogonal --from-table``) into a DataFrame.
-
-    Data loggers write CSV in more than one dialect; accepted are leading metadata lines
-    starting with ``#`` (skipped), a comma, semicolon or tab delimiter (the header line
-    decides), and with a semicolon or tab delimiter a decimal comma (``1,25``), as
-    spreadsheet exports in many locales write it.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The CSV file (optional ``#`` lines, then the header row, then the data).
-
-    Returns
-    -------
-    pandas.DataFrame
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If the file is missing or cannot be parsed as CSV.
-    """
-
-    try:
-        dialect = _csv_dialect(path)
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except (OSError, UnicodeError) as exc:
-        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
-    try:
-        return pd.read_csv(path, **dialect)
-    except FileNotFoundError:
-        raise InputError(f"{path}: file not found") from None
-    except Exception as exc:  # pandas raises many parser errors
-        raise InputError(f"{path}: cannot read as CSV ({_short(exc)})") from None
-
-
-def _csv_dialect(path: Path) -> dict[str, Any]:
-    """``pandas.read_csv`` keywords for this file's dialect (see :func:`read_table`); refuse
-    a header naming a column twice (pandas would rename the second ``x.1``)."""
-
-    skip = 0
-    with open(path, newline="", encoding="utf-8", errors="replace") as f:
-        line = f.readline(1 << 20)
-        while line.lstrip().startswith("#"):
-            skip += 1
-            line = f.readline(1 << 20)
-        sample = f.readline(1 << 20)
-    sep = max((",", ";", "\t"), key=line.count) if line.strip() else ","
-    header = next(csv.reader([line], delimiter=sep), [])
-    seen: dict[str, int] = {}
-    for i, name in enumerate(header, 1):
-        if name in seen:
-            raise InputError(
-                f"{path}: column {name!r} appears twice in the header (columns {seen[name]} "
-                f"and {i}); rename one"
-            )
-        seen[name] = i
-    decimal = "," if sep != "," and re.search(r"\d,\d", sample) else "."
-    return {"skiprows": skip, "sep": sep, "decimal": decimal}
-
-
 def read_yaml(path: Path) -> Any:
     """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file.
 
@@ -334,38 +266,6 @@ def read_yaml(path: Path) -> Any:
         raise InputError(f"{path}: file not found") from None
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
         raise InputError(f"{path}: cannot read as YAML ({_short(exc)})") from None
-
-
-def write_csv(path: Path, frame: Any) -> None:
-    """Write a pandas DataFrame as CSV atomically (shortest round-trip floats, NaN as "NaN").
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination.
-    frame : pandas.DataFrame
-        The table.
-    """
-    with _atomic(path) as tmp:
-        frame.to_csv(tmp, index=False, na_rep="NaN", lineterminator="\n")
-
-
-def write_mat(path: Path, variables: dict[str, Any]) -> None:
-    """Write a MATLAB .mat (v5) file atomically with :func:`scipy.io.savemat`.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination.
-    variables : dict
-        MATLAB variable name -> value.
-    """
-
-    with _atomic(path) as tmp:
-        with open(tmp, "wb") as f:
-            scipy.io.savemat(
-                f, variables, long_field_names=True, oned_as="column", do_compression=True
-            )
 
 
 def read_text(path: Path) -> str | None:

@@ -1,4 +1,4 @@
-"""Stage artefacts (one HDF5 file per stage output) and imported HDF5 or CSV recordings.
+"""Stage artefacts: one HDF5 file per stage output.
 
 Each dataset carries ``units`` and ``description``; the root carries provenance (hydrocli
 version, stage, resolved parameters and their hash, input digests, seed, schema version) and
@@ -23,13 +23,8 @@ import numpy as np
 
 from hydrocli import __version__
 from hydrocli.artefacts.digests import canonical_json, params_hash
-from hydrocli.artefacts.files import (
-    _atomic,
-    _short,
-    check_regular,
-    read_table,
-)
-from hydrocli.errors import ArtefactError, InputError
+from hydrocli.artefacts.files import _atomic, _short, check_regular
+from hydrocli.errors import ArtefactError
 from hydrocli.outputs import Dataset, StageOutput
 
 __all__ = [
@@ -49,7 +44,6 @@ __all__ = [
     "provenance",
     "is_valid",
     "hdf5_format",
-    "read_signals",
 ]
 
 FORMAT = "hydrocli-artefact"
@@ -578,55 +572,3 @@ def hdf5_format(path: Path) -> str | None:
             return str(_decode(f.attrs.get("format", "")))
     except (OSError, ValueError):
         return None
-
-
-def read_signals(path: Path) -> dict[str, np.ndarray]:
-    """Read the columns of a recorded data file (CSV with a header row, or HDF5).
-
-    CSV: one column per header name (pandas).  HDF5: every 1-D dataset, keyed by its path
-    inside the file (``"force"``, ``"run1/force"``).  Values are returned as read; the caller
-    checks names, types and sampling.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The data file (``.csv``, ``.h5`` or ``.hdf5``).
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-
-    Raises
-    ------
-    InputError
-        If the file is missing or cannot be parsed.
-    """
-
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: data file not found")
-    if path.suffix.lower() in (".h5", ".hdf5", ".hdf"):
-        cols: dict[str, np.ndarray] = {}
-        try:
-            with h5py.File(path, "r") as f:
-                f.visititems(lambda n, o: _imported_column(path, n, o, cols))
-        except ArtefactError as exc:
-            raise InputError(exc.message) from None
-        except (OSError, ValueError, TypeError) as exc:
-            raise InputError(f"{path}: cannot read as HDF5 ({_short(exc)})") from None
-        return cols
-    table = read_table(path)
-    return {str(c): table[c].to_numpy() for c in table.columns}
-
-
-def _imported_column(path: Path, name: str, obj: Any, cols: dict[str, np.ndarray]) -> None:
-    """Collect a 1-D dataset of an imported file; never read data stored outside the file
-    (external storage, virtual datasets: an untrusted recording could point at any file)."""
-
-    if not isinstance(obj, h5py.Dataset) or obj.ndim != 1:
-        return
-    if obj.external or obj.is_virtual:
-        raise ArtefactError(f"{path}: dataset {name!r} is stored outside the file (refused)")
-    if (obj.size or 0) * obj.dtype.itemsize > MAX_DATASET_BYTES:
-        raise ArtefactError(f"{path}: dataset {name!r} is larger than the import limit")
-    cols[name] = obj[...]
