@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from hydrocli import artefacts
-from hydrocli.artefacts import tables
+from hydrocli.artefacts import tables as table_files
 from hydrocli.errors import InputError
 
 __all__ = ["ExportResult", "default_output", "export", "to_csv", "matlab_name", "mat_variables"]
@@ -150,7 +150,7 @@ def export(artefact: Path, fmt: str, output: Path | None = None) -> ExportResult
     if fmt == "csv":
         result.files = to_csv(art, out)
     else:
-        tables.write_mat(out, mat_variables(art))
+        table_files.write_mat(out, mat_variables(art))
         result.files = [out]
     return result
 
@@ -334,7 +334,7 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     )
     written: list[Path] = []
     for name in sorted(frames):
-        tables.write_csv(folder / name, frames[name])
+        table_files.write_csv(folder / name, frames[name])
         written.append(folder / name)
     for name, obj in (("results.json", art.results), ("provenance.json", art.provenance)):
         artefacts.write_json(folder / name, obj)

@@ -1,14 +1,12 @@
-"""Every file hydrocli writes or reads besides the manifest: HDF5 artefacts, figures,
-summaries, run records and the output-folder lock.
+"""Every file hydrocli writes or reads besides the manifest.
 
-The package's modules, lowest first: :mod:`~hydrocli.artefacts.digests` (canonical JSON,
-hashes), :mod:`~hydrocli.artefacts.files` (atomic writes, plain reads, confinement of writes to
-the output folder), :mod:`~hydrocli.artefacts.folders` (bounded walks, reads of regular files
-inside a folder only), :mod:`~hydrocli.artefacts.hdf5` (stage artefacts and imported
-recordings), :mod:`~hydrocli.artefacts.recording` (bench recordings),
-:mod:`~hydrocli.artefacts.figures` (figure bytes) and :mod:`~hydrocli.artefacts.lock` (the
-output-folder lock).  Use them through this package: ``from hydrocli import artefacts;
-artefacts.read(path)``.
+Its modules, lowest first: ``digests`` (canonical JSON, hashes), ``files`` (atomic writes,
+plain reads, writes confined to the output folder), ``folders`` (bounded walks, reads of
+regular files inside a folder only), ``hdf5`` (stage artefacts), ``recording`` (bench
+recordings) and ``lock`` (the output-folder lock), used through this package
+(``artefacts.read(path)``); and, imported by name because they load heavy libraries that
+``status`` does not need, ``tables`` (imported recordings, CSV and MAT exports: pandas,
+scipy.io) and ``figures`` (figure bytes: matplotlib).
 """
 
 from __future__ import annotations
@@ -53,7 +51,6 @@ from hydrocli.artefacts.hdf5 import (
     PendingArtefact,
     hdf5_format,
     is_valid,
-    pending,
     provenance,
     read,
     read_once,
@@ -101,7 +98,6 @@ __all__ = [
     "read_yaml",
     "read_text",
     "hdf5_format",
-    "pending",
     "PendingArtefact",
     "confine",
     "FORMAT",

@@ -18,18 +18,7 @@ __all__ = [
 
 
 def canonical_json(obj: Any) -> str:
-    """JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB).
-
-    Parameters
-    ----------
-    obj : object
-        JSON-able value (numpy scalars and arrays are converted).
-
-    Returns
-    -------
-    str
-        Compact, deterministic JSON.
-    """
+    """Compact JSON with sorted keys, ASCII only (fixed-length ASCII attributes for MATLAB)."""
     return json.dumps(
         obj, sort_keys=True, ensure_ascii=True, separators=(",", ":"), default=json_default
     )
@@ -47,33 +36,12 @@ def json_default(o: Any) -> Any:
 
 
 def params_hash(params: Any) -> str:
-    """Short content hash of a stage's parameters (first 16 hex digits of SHA-256).
-
-    Parameters
-    ----------
-    params : object
-        JSON-able parameters (hashed via :func:`canonical_json`).
-
-    Returns
-    -------
-    str
-    """
+    """Short content hash of JSON-able parameters (first 16 hex digits of SHA-256)."""
     return hashlib.sha256(canonical_json(params).encode()).hexdigest()[:16]
 
 
 def digest(path: Path) -> str:
-    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    str
-        Hex digest.
-    """
+    """SHA-256 of a file's bytes (artefacts are reproducible, so this is a content id)."""
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):

@@ -10,9 +10,7 @@ from typing import Any
 import matplotlib
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-from hydrocli.artefacts.files import (
-    _atomic,
-)
+from hydrocli.artefacts.files import _atomic
 
 __all__ = [
     "FIGURE_METADATA",
@@ -31,24 +29,9 @@ FIGURE_METADATA: dict[str, dict[str, None]] = {
 
 
 def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 110, salt: str = "hydrocli") -> bytes:
-    """A matplotlib figure as PNG, SVG or PDF bytes, without timestamps or version metadata.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure.
-    fmt : {"png", "svg", "pdf"}
-        Format.
-    dpi : int, optional
-        Resolution of a PNG [dots per inch].
-    salt : str, optional
-        Seeds the element ids of an SVG (give each figure of one page its own).
-
-    Returns
-    -------
-    bytes
+    """A matplotlib figure as PNG, SVG or PDF bytes, without timestamps or version metadata
+    (``salt`` seeds an SVG's element ids: give each figure of one page its own).
     """
-
     lay_out_once(fig, dpi)
     buf = io.BytesIO()
     with matplotlib.rc_context({"svg.hashsalt": salt}):
@@ -57,21 +40,12 @@ def figure_bytes(fig: Any, fmt: str = "png", dpi: int = 110, salt: str = "hydroc
 
 
 def lay_out_once(fig: Any, dpi: int = 110) -> None:
-    """Run a figure's layout engine (constrained, tight) once, then fix the axes where it put
-    them.
+    """Run a figure's layout engine once at ``dpi`` on an Agg canvas, then fix the axes where it
+    put them (the figure has no layout engine afterwards).
 
-    ``savefig`` of a figure with a layout engine draws it twice (a dry run for the layout,
-    then the real one), and again for every further format; laid out once, each save is one
-    draw.  The layout is computed on an Agg canvas at ``dpi``, as a PNG save would.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure (changed in place: it has no layout engine afterwards).
-    dpi : int, optional
-        Resolution the layout is computed at [dots per inch].
+    ``savefig`` with a layout engine draws twice (a dry run for the layout, then the real one),
+    and again for every further format; laid out once, each save is one draw.
     """
-
     if not isinstance(fig.canvas, FigureCanvasAgg):
         FigureCanvasAgg(fig)
     engine = fig.get_layout_engine()
@@ -87,18 +61,8 @@ def lay_out_once(fig: Any, dpi: int = 110) -> None:
 
 
 def save_figure(fig: Any, path: Path, dpi: int = 110, close: bool = True) -> None:
-    """Save a matplotlib figure (format from the suffix: .png, .svg, .pdf) reproducibly.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure.
-    path : pathlib.Path
-        Destination (written atomically).
-    dpi : int, optional
-        Resolution [dots per inch].
-    close : bool, optional
-        Close the figure afterwards (False to save it in another format next).
+    """Save a figure reproducibly and atomically, the format from the suffix (.png, .svg, .pdf);
+    ``close=False`` keeps it open to save in another format next.
     """
     fmt = Path(path).suffix.lstrip(".").lower()
     data = figure_bytes(fig, fmt, dpi, salt=Path(path).stem)

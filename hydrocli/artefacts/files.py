@@ -1,6 +1,7 @@
-"""Plain files: atomic writes (a temporary file renamed into place), reads of JSON, YAML, CSV
-and text, the checks that keep a read or a write inside its folder, and the one-line message
-of an operating-system failure."""
+"""Plain files: atomic writes (a temporary file renamed into place), reads of JSON, YAML and
+text, the checks that keep a read or a write inside its folder, and the one-line message of an
+operating-system failure.
+"""
 
 from __future__ import annotations
 
@@ -43,8 +44,8 @@ def _umask() -> int:
 def _atomic(path: Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it into place only on success.
 
-    An operating-system failure (read-only or full disk, a folder in the way, ...) becomes an
-    :class:`~hydrocli.errors.EnvironmentFailure` naming the file and what to do.
+    An OS failure (read-only or full disk, a folder in the way) becomes an EnvironmentFailure
+    naming the file and what to do.
     """
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -84,27 +85,13 @@ def _errno(exc: OSError) -> int | None:
 
 
 def _env_failure(exc: OSError, path: Path) -> Exception:
-
     return EnvironmentFailure(io_message(exc, path, "cannot write"))
 
 
 def io_message(exc: OSError, path: Path | str, what: str) -> str:
-    """One line for an operating-system failure: what failed, where, and what to do.
-
-    Parameters
-    ----------
-    exc : OSError
-        The failure.
-    path : pathlib.Path or str
-        The file concerned (the exception's own file name wins when it has one).
-    what : str
-        What was being done, e.g. ``"cannot write"``.
-
-    Returns
-    -------
-    str
+    """One line for an OS failure: ``"<file>: <what>: <hint>"`` (the exception's own file
+    name wins over ``path``).
     """
-
     hints = {
         errno.EROFS: "the file system is read-only; use --output on a writable folder",
         errno.EACCES: "permission denied; use --output on a folder you can write",
@@ -128,22 +115,7 @@ def _short(exc: Exception) -> str:
 
 
 def check_regular(path: Path, what: str, hint: str) -> None:
-    """Refuse anything but a regular file before opening it (a FIFO would block forever).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file to check.
-    what : str
-        What the file is, for the message (e.g. ``"artefact"``).
-    hint : str
-        What to do about it, appended to the message.
-
-    Raises
-    ------
-    ArtefactError
-        If ``path`` is missing or is a folder, FIFO, device or socket.
-    """
+    """Refuse anything but a regular file before opening it (a FIFO would block it forever)."""
     try:
         mode = os.stat(path).st_mode
     except FileNotFoundError:
@@ -156,42 +128,18 @@ def check_regular(path: Path, what: str, hint: str) -> None:
 
 
 def write_text(path: Path, text: str) -> None:
-    """Write a UTF-8 text file atomically, as :func:`write_bytes` does."""
+    """Write a UTF-8 text file atomically."""
     write_bytes(path, text.encode("utf-8"))
 
 
 def write_bytes(path: Path, data: bytes) -> None:
-    """Write a binary file atomically (a temporary file renamed into place).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination.
-    data : bytes
-        The content.
-
-    Raises
-    ------
-    hydrocli.errors.EnvironmentFailure
-        If the operating system refuses the write (read-only or full disk, permissions).
-    """
+    """Write a binary file atomically (EnvironmentFailure if the OS refuses)."""
     with _atomic(path) as tmp:
         tmp.write_bytes(data)
 
 
 def remove(path: Path) -> None:
-    """Delete a file if it is there (its absence is what the caller wants).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Raises
-    ------
-    hydrocli.errors.EnvironmentFailure
-        If the operating system refuses (read-only disk, permissions).
-    """
+    """Delete a file if it is there (EnvironmentFailure if the OS refuses)."""
     try:
         path.unlink(missing_ok=True)
     except OSError as exc:
@@ -199,40 +147,12 @@ def remove(path: Path) -> None:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` as indented JSON with sorted keys, atomically.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination.
-    obj : object
-        JSON-able value (numpy values are converted).
-
-    Raises
-    ------
-    hydrocli.errors.EnvironmentFailure
-        If the operating system refuses the write (read-only or full disk, permissions).
-    """
+    """Write ``obj`` as indented JSON with sorted keys, atomically (numpy values converted)."""
     write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=json_default) + "\n")
 
 
 def read_json(path: Path) -> Any:
-    """Read a JSON file; ``None`` if it does not exist.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    object or None
-
-    Raises
-    ------
-    ArtefactError
-        If the file exists but cannot be read or parsed.
-    """
+    """A JSON file's content; None if it does not exist, ArtefactError if unreadable."""
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -242,24 +162,7 @@ def read_json(path: Path) -> Any:
 
 
 def read_yaml(path: Path) -> Any:
-    """Read a small YAML (or JSON) file safely, e.g. a ``compare`` tolerance file.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    object
-        The parsed content.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If the file is missing or cannot be parsed.
-    """
-
+    """A small YAML (or JSON) file's content, read safely (e.g. a ``compare`` tolerance file)."""
     try:
         return yaml.safe_load(Path(path).read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -269,17 +172,7 @@ def read_yaml(path: Path) -> Any:
 
 
 def read_text(path: Path) -> str | None:
-    """A UTF-8 text file's content, or None if it does not exist (generated docs).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    str or None
-    """
+    """A UTF-8 text file's content, or None if it does not exist."""
     try:
         return Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -287,29 +180,11 @@ def read_text(path: Path) -> str | None:
 
 
 def confine(path: Path, root: Path) -> Path:
-    """Refuse a write that would leave ``root`` through a symbolic link.
+    """Refuse (EnvironmentFailure) a write that would leave ``root`` through a symbolic link.
 
-    ``path`` itself must not be a symlink, and its folder, with every link resolved, must lie
-    inside ``root`` (resolved too: a symlinked output folder itself is the user's choice).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file about to be written.
-    root : pathlib.Path
-        The output folder it must stay in.
-
-    Returns
-    -------
-    pathlib.Path
-        ``path``, unchanged.
-
-    Raises
-    ------
-    EnvironmentFailure
-        Naming the link to remove.
+    ``path`` itself must not be a link, and its folder, links resolved, must lie inside ``root``
+    (resolved too: a symlinked output folder itself is the user's choice).
     """
-
     top = Path(root).resolve()
     if path.is_symlink():
         raise EnvironmentFailure(
@@ -317,7 +192,7 @@ def confine(path: Path, root: Path) -> Path:
             "folder (remove it)"
         )
     real = path.parent.resolve()
-    if real != top and top not in real.parents:
+    if not real.is_relative_to(top):
         raise EnvironmentFailure(
             f"{path}: its folder leads outside the output folder {root} through a symbolic "
             f"link (to {real}); remove the link"

@@ -40,28 +40,11 @@ TMP_GLOB = ".*.tmp"
 
 
 def walk(folder: Path, *, depth: int = WALK_DEPTH, entries: int = WALK_ENTRIES) -> list[Path]:
-    """Every entry below ``folder`` that is not a folder, sorted; symlinked folders not entered.
+    """Every entry below ``folder`` that is not a folder, sorted, as found (check one with
+    :func:`check_inside` before reading it); symlinked folders are not entered.
 
-    The entries are as found (files, symbolic links, FIFOs, ...): check one with
-    :func:`check_inside` before reading it.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The folder (a missing one has no entries).
-    depth : int, optional
-        How many folders deep the walk may go.
-    entries : int, optional
-        How many files and folders it may list in all.
-
-    Returns
-    -------
-    list of pathlib.Path
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        Past either bound, or if a folder cannot be listed.
+    Iterative and bounded in depth and entries: a crafted tree is an ArtefactError, never a
+    RecursionError or a hang.
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -95,29 +78,10 @@ def walk(folder: Path, *, depth: int = WALK_DEPTH, entries: int = WALK_ENTRIES) 
 
 
 def check_inside(path: Path, root: Path, what: str) -> Path:
-    """Refuse to read anything but a regular file inside ``root``.
+    """The resolved path of a regular file inside ``root``, or an ArtefactError naming it.
 
-    A symbolic link is followed only while it stays inside ``root`` (``root`` itself may be a
-    link: that is the user's choice).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file about to be read.
-    root : pathlib.Path
-        The folder it must stay in.
-    what : str
-        What the file is, for the message (e.g. ``"figure"``).
-
-    Returns
-    -------
-    pathlib.Path
-        The file with every link resolved (read that one).
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        Naming the path: missing, leading outside ``root``, or not a regular file.
+    A link is followed only while it stays inside ``root`` (``root`` itself may be a link: the
+    user's choice).
     """
     top = Path(root).resolve()
     try:
@@ -127,7 +91,7 @@ def check_inside(path: Path, root: Path, what: str) -> Path:
         raise ArtefactError(f"{path}: {what} not found (or a link to nothing)") from None
     except (OSError, RuntimeError) as exc:  # a symlink loop is a RuntimeError in pathlib
         raise ArtefactError(f"{path}: cannot read the {what} ({exc})") from None
-    if real != top and top not in real.parents:
+    if not real.is_relative_to(top):
         raise ArtefactError(
             f"{path}: the {what} leads outside {root} through a symbolic link; refused"
         )
@@ -138,26 +102,7 @@ def check_inside(path: Path, root: Path, what: str) -> Path:
 
 
 def read_inside(path: Path, root: Path, what: str) -> bytes:
-    """The bytes of a regular file inside ``root`` (see :func:`check_inside`).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-    root : pathlib.Path
-        The folder it must stay in.
-    what : str
-        What the file is, for the message.
-
-    Returns
-    -------
-    bytes
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        As :func:`check_inside`, or if the file cannot be read.
-    """
+    """The bytes of a regular file inside ``root`` (see :func:`check_inside`)."""
     real = check_inside(path, root, what)
     try:  # no link and no FIFO swapped in since the check (a FIFO would block the open)
         fd = os.open(real, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
@@ -170,31 +115,9 @@ def read_inside(path: Path, root: Path, what: str) -> bytes:
 
 
 def copy_folder(src: Path, dst: Path, src_root: Path, dst_root: Path) -> list[Path]:
-    """Copy the regular files of ``src`` (inside ``src_root``) to ``dst`` (inside ``dst_root``).
-
-    Every file is checked as by :func:`read_inside` and written atomically; hidden files
-    (temporary files of killed writes) are not copied.
-
-    Parameters
-    ----------
-    src : pathlib.Path
-        The folder copied.
-    dst : pathlib.Path
-        Where its files go (same relative paths).
-    src_root : pathlib.Path
-        The folder ``src`` must stay in.
-    dst_root : pathlib.Path
-        The folder ``dst`` must stay in.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files written.
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        If a file of ``src`` leads outside ``src_root`` or is not a regular file.
+    """Copy the regular files of ``src`` (inside ``src_root``) to ``dst`` (inside
+    ``dst_root``), each checked as by :func:`read_inside` and written atomically; hidden files
+    (temporary files of killed writes) are not copied.  Returns the files written.
     """
     src, dst = Path(src), Path(dst)
     check_folder_inside(src, src_root)
@@ -209,49 +132,17 @@ def copy_folder(src: Path, dst: Path, src_root: Path, dst_root: Path) -> list[Pa
 
 
 def check_folder_inside(folder: Path, root: Path) -> None:
-    """Refuse a folder that leads outside ``root`` through a symbolic link.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The folder about to be read.
-    root : pathlib.Path
-        The folder it must stay in.
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        Naming the folder.
-    """
+    """Refuse (ArtefactError) a folder that leads outside ``root`` through a symbolic link."""
     top, real = Path(root).resolve(), Path(folder).resolve()
-    if real != top and top not in real.parents:
+    if not real.is_relative_to(top):
         raise ArtefactError(
             f"{folder}: the folder leads outside {root} through a symbolic link; refused"
         )
 
 
 def read_pngs(folder: Path, root: Path | None = None, suffix: str = ".png") -> dict[str, bytes]:
-    """The figures in ``folder`` (name without suffix -> bytes), sorted by name.
-
-    A missing folder gives an empty dict (the stage made no figures, or has not run).
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        A stage's figure folder.
-    root : pathlib.Path, optional
-        The output folder every figure must be a regular file inside (default ``folder``).
-    suffix : str, optional
-        The figures' file suffix.
-
-    Returns
-    -------
-    dict of str to bytes
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        If the folder or a figure leads outside ``root``, or a figure is not a regular file.
+    """The figures in ``folder`` (name without suffix -> bytes), sorted by name; each a regular
+    file inside ``root`` (default ``folder``).  A missing folder has none.
     """
     folder = Path(folder)
     root = folder if root is None else Path(root)
@@ -266,17 +157,8 @@ def read_pngs(folder: Path, root: Path | None = None, suffix: str = ".png") -> d
 
 
 def remove_leftovers(folder: Path) -> list[Path]:
-    """Delete the temporary files killed writes left in ``folder`` (call with the lock held).
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The output folder (searched as by :func:`walk`, symlinked folders not followed).
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files removed.
+    """Delete the temporary files killed writes left in ``folder`` (call with the lock
+    held); returns the files removed.
     """
     removed = []
     for p in walk(folder):

@@ -1,10 +1,10 @@
 """Stage artefacts: one HDF5 file per stage output.
 
 Each dataset carries ``units`` and ``description``; the root carries provenance (hydrocli
-version, stage, resolved parameters and their hash, input digests, seed, schema version) and
-the stage's JSON ``results``.  Files are byte-for-byte reproducible (no timestamps) and written
-to a temporary file, fsynced, then renamed into place, so a killed run never leaves a half file
-that looks valid.
+version, stage, resolved parameters and their hash, input digests, seed, schema version), the
+stage's JSON ``results`` and a content digest over all of it.  Files are byte-for-byte
+reproducible (no timestamps) and written to a temporary file, fsynced, then renamed into
+place, so a killed run never leaves a half file that looks valid.
 """
 
 from __future__ import annotations
@@ -35,7 +35,6 @@ __all__ = [
     "MAX_DATASET_BYTES",
     "Artefact",
     "write",
-    "pending",
     "PendingArtefact",
     "h5_image",
     "fill_h5",
@@ -57,27 +56,11 @@ MAX_DATASET_BYTES = 4 << 30
 
 @dataclass
 class Artefact:
-    """A stage's artefact as read back: arrays, their units, provenance and results.
+    """A stage's artefact as read back: arrays with their units and descriptions, provenance
+    and results (SI unless a key names its unit).
 
-    ``artefact["name"]`` is the array ``name`` (an :class:`~hydrocli.errors.ArtefactError`
-    naming the file if it is missing); ``"name" in artefact`` tests for it.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The HDF5 file it was read from.
-    stage : str
-        The stage that wrote it.
-    provenance : dict
-        Manifest, parameters, inputs' digests and versions the stage ran with.
-    results : dict
-        The stage's JSON-able summary (SI unless a key names its unit).
-    data : dict of str to numpy.ndarray, optional
-        Dataset path -> array.
-    units : dict of str to str, optional
-        Dataset path -> its unit.
-    descriptions : dict of str to str, optional
-        Dataset path -> its one-line description.
+    ``artefact["name"]`` is an array (an ArtefactError naming the file if it is missing);
+    ``"name" in artefact`` tests for one.
     """
 
     path: Path
@@ -101,14 +84,12 @@ class Artefact:
 
 
 def _ascii(s: str) -> np.bytes_:
-
     b = s.encode("ascii", "backslashreplace")
     # indexing a 0-d bytes array gives its np.bytes_ scalar (numpy types it as an array)
     return cast(np.bytes_, np.array(b, dtype=f"S{max(1, len(b))}")[()])
 
 
 def _as_array(value: Any) -> np.ndarray:
-
     arr = np.asarray(value)
     if arr.dtype.kind == "U" or (arr.dtype == object and arr.size and isinstance(arr.flat[0], str)):
         items = [str(x).encode("ascii", "backslashreplace") for x in arr.ravel()]
@@ -125,8 +106,8 @@ def _content_digest(
     arrays: dict[str, np.ndarray], labels: dict[str, tuple[str, str]], root: dict[str, Any]
 ) -> str:
     """SHA-256 over every dataset (name, dtype, shape, bytes, units, description) and every
-    root attribute but the digest itself, so one changed digit anywhere is detected."""
-
+    root attribute but the digest itself, so one changed digit anywhere is detected.
+    """
     h = hashlib.sha256()
     for name in sorted(arrays):
         a = np.ascontiguousarray(arrays[name])
@@ -139,86 +120,17 @@ def _content_digest(
 
 
 def write(path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
-    """Write a stage's output atomically and reproducibly (see :func:`pending`).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        Destination ``.h5`` file.
-    stage : str
-        Stage name (stored, and checked by :func:`read`).
-    output : hydrocli.stages.base.StageOutput
-        Datasets and results.
-    provenance : dict
-        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
-
-    Raises
-    ------
-    hydrocli.errors.EnvironmentFailure
-        If the operating system refuses the write.
-    """
-    with pending(path, stage, output, provenance):
-        pass
-
-
-@contextlib.contextmanager
-def pending(
-    path: Path, stage: str, output: StageOutput, provenance: dict[str, Any]
-) -> Iterator[Artefact]:
-    """Write the artefact to a temporary file and yield it as read back; it is renamed into
-    place only when the block ends without an error.
-
-    What the block writes from the artefact (figures, summary) therefore lands before the
-    artefact itself: a run killed at any point never leaves an artefact without them, so the
-    stage is never taken for up to date with its figures missing.
-
-    Parameters
-    ----------
-    path : Path
-        Destination ``.h5`` file.
-    stage : str
-        Stage name (stored, and checked by :func:`read`).
-    output : StageOutput
-        Datasets and results.
-    provenance : dict
-        ``params`` (resolved, JSON-able), ``inputs`` (name -> digest), ``seed``.
-
-    Yields
-    ------
-    Artefact
-        The artefact as it will be (``path`` set to the destination).
-    """
-    written = PendingArtefact(path, stage, output, provenance)
-    try:
-        yield written.artefact
-    except BaseException as exc:
-        written.discard(exc)
-        raise
-    written.commit()
+    """Write a stage's output as an artefact, atomically and reproducibly."""
+    PendingArtefact(path, stage, output, provenance).commit()
 
 
 class PendingArtefact:
-    """An artefact written to a temporary file beside its destination, renamed into place by
-    :meth:`commit` (or removed by :meth:`discard`): :func:`pending` in two steps, for a
-    caller that commits it later (once its figures are drawn elsewhere).
+    """An artefact written to a temporary file (``tmp``, complete: read it, never change
+    it) beside its destination and read back (``artefact``, its path the destination); renamed
+    into place by :meth:`commit`, removed by :meth:`discard`.
 
-    Parameters
-    ----------
-    path : Path
-        Destination ``.h5`` file.
-    stage : str
-        Stage name.
-    output : StageOutput
-        Datasets and results.
-    provenance : dict
-        ``params``, ``inputs``, ``seed`` (and ``code``), as for :func:`pending`.
-
-    Attributes
-    ----------
-    tmp : pathlib.Path
-        The temporary file (complete; read it, never change it).
-    artefact : Artefact
-        The artefact as read back from it (``path`` set to the destination).
+    What the caller writes from it in between (summary, figures) thus lands before the artefact:
+    a run killed at any point never leaves an artefact without them, which would look up to date.
     """
 
     def __init__(
@@ -241,33 +153,14 @@ class PendingArtefact:
         self._stack.close()
 
     def discard(self, exc: BaseException | None = None) -> None:
-        """Remove the temporary file: the destination is left as it was.
-
-        Parameters
-        ----------
-        exc : BaseException, optional
-            Why (passed to the atomic write, which then renames nothing).
-        """
+        """Remove the temporary file, leaving the destination as it was (``exc``: why)."""
         exc = exc or ArtefactError(f"{self.tmp}: discarded")
         self._stack.__exit__(type(exc), exc, exc.__traceback__)
 
 
 def h5_image(stage: str, output: StageOutput, provenance: dict[str, Any]) -> bytes:
-    """The bytes of a stage's artefact file, built in memory (HDF5's core driver, no backing
-    store): the same bytes HDF5 writes to a file on disk for the same data.
-
-    Parameters
-    ----------
-    stage : str
-        Stage name.
-    output : StageOutput
-        Datasets and results.
-    provenance : dict
-        ``params``, ``inputs``, ``seed`` (and ``code``), as for :func:`pending`.
-
-    Returns
-    -------
-    bytes
+    """The bytes of a stage's artefact, built in memory (HDF5's core driver): the same bytes
+    HDF5 would write to a file.
     """
     with h5py.File(f"{stage}.h5", "w", driver="core", backing_store=False, track_order=False) as f:
         fill_h5(f, stage, output, provenance)
@@ -276,19 +169,7 @@ def h5_image(stage: str, output: StageOutput, provenance: dict[str, Any]) -> byt
 
 
 def fill_h5(f: h5py.File, stage: str, output: StageOutput, provenance: dict[str, Any]) -> None:
-    """Write a stage's artefact into an open, empty HDF5 file (see :func:`h5_image`).
-
-    Parameters
-    ----------
-    f : h5py.File
-        The file, opened for writing with ``track_order=False``.
-    stage : str
-        Stage name.
-    output : StageOutput
-        Datasets and results.
-    provenance : dict
-        ``params``, ``inputs``, ``seed`` (and ``code``).
-    """
+    """Write a stage's artefact into an open, empty HDF5 file (``track_order=False``)."""
     arrays = {name: _as_array(ds.data) for name, ds in output.datasets.items()}
     labels = {name: (ds.units, ds.description) for name, ds in output.datasets.items()}
     results = canonical_json(output.results)
@@ -330,15 +211,10 @@ _READ_ONCE: list[dict[tuple[str, str], Artefact]] = []
 @contextlib.contextmanager
 def read_once() -> Iterator[None]:
     """Within the block, an artefact already read and verified is not read again while its
-    file is unchanged (the same stat signature): :func:`read` and :func:`provenance` give a
-    copy of what was read.
+    file keeps its stat signature: :func:`read` gives a copy of what was read.
 
-    For a reader that looks at every artefact several times in a moment (the report: the
-    stages' states, their sections, the paper audit), with the output folder locked.
-
-    Yields
-    ------
-    None
+    For a reader that looks at every artefact several times in a moment (the report) with the
+    output folder locked.
     """
     _READ_ONCE.append({})
     try:
@@ -348,25 +224,10 @@ def read_once() -> Iterator[None]:
 
 
 def read(path: Path, stage: str | None = None) -> Artefact:
-    """Read and verify an artefact.
+    """Read and verify an artefact (of ``stage``, if given).
 
-    Parameters
-    ----------
-    path : pathlib.Path
-        The artefact's HDF5 file.
-    stage : str, optional
-        The stage it must come from (default: any).
-
-    Returns
-    -------
-    Artefact
-
-    Raises
-    ------
-    ArtefactError
-        If the file is missing, not a regular file, truncated, corrupt (any dataset, label or
-        root attribute differs from what the content digest covers), not a hydrocli artefact,
-        of another stage, or of another schema version.
+    ArtefactError if the file is missing, not a regular file, truncated, corrupt (anything the
+    content digest covers differs), not a hydrocli artefact, of another stage or schema version.
     """
     path = Path(path)
     check_regular(path, "artefact", "run the stage that writes it first")
@@ -386,7 +247,6 @@ def read(path: Path, stage: str | None = None) -> Artefact:
 
 
 def _read(path: Path, stage: str | None) -> Artefact:
-
     raw: dict[str, np.ndarray] = {}
     labels: dict[str, tuple[str, str]] = {}
     try:
@@ -421,25 +281,7 @@ def _read(path: Path, stage: str | None) -> Artefact:
 
 
 def provenance(path: Path, stage: str | None = None) -> dict[str, Any]:
-    """An artefact's provenance, verified as by :func:`read`.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The artefact's HDF5 file.
-    stage : str, optional
-        The stage it must come from (default: any).
-
-    Returns
-    -------
-    dict
-        :attr:`Artefact.provenance`.
-
-    Raises
-    ------
-    ArtefactError
-        As :func:`read`.
-    """
+    """An artefact's provenance, verified as by :func:`read`."""
     return read(path, stage).provenance
 
 
@@ -493,9 +335,9 @@ def _json_object(text: str) -> dict[str, Any]:
 def _collect(
     path: Path, name: str, obj: Any, raw: dict, labels: dict[str, tuple[str, str]]
 ) -> None:
-
     if name.split("/")[0] == RESULTS_DATASET.split("/")[0] or not isinstance(obj, h5py.Dataset):
         return
+    # an artefact is self-contained: data stored elsewhere is a crafted file reaching for one
     if obj.external or obj.is_virtual:
         raise ArtefactError(f"{path}: dataset {name!r} points outside the file (refused)")
     nbytes = (obj.size or 0) * obj.dtype.itemsize
@@ -513,7 +355,6 @@ def _label(v: Any) -> str:
 
 
 def _decode(v: Any) -> Any:
-
     if isinstance(v, bytes | np.bytes_):
         return v.decode("ascii")
     if isinstance(v, np.generic):
@@ -522,7 +363,6 @@ def _decode(v: Any) -> Any:
 
 
 def _decode_array(a: Any) -> Any:
-
     if isinstance(a, np.ndarray) and a.dtype.kind == "S":
         return np.char.decode(a, "ascii")
     if isinstance(a, bytes):
@@ -531,19 +371,7 @@ def _decode_array(a: Any) -> Any:
 
 
 def is_valid(path: Path, stage: str) -> bool:
-    """Whether ``path`` is a readable, uncorrupted artefact of ``stage``.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The artefact's HDF5 file.
-    stage : str
-        The stage it must come from.
-
-    Returns
-    -------
-    bool
-    """
+    """Whether ``path`` is a readable, uncorrupted artefact of ``stage``."""
     try:
         read(path, stage)
     except ArtefactError:
@@ -552,21 +380,11 @@ def is_valid(path: Path, stage: str) -> bool:
 
 
 def hdf5_format(path: Path) -> str | None:
-    """The root ``format`` attribute of an HDF5 file ("" if absent), None if not readable.
+    """The root ``format`` attribute of an HDF5 file ("" if absent), None if unreadable.
 
-    Lets ``compare`` skip HDF5 files in an output folder that are not artefacts (bench
-    recordings, imported data) while a truncated artefact still fails loudly in :func:`read`.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-
-    Returns
-    -------
-    str or None
+    Lets ``compare`` skip HDF5 files that are not artefacts (recordings, imported data) while a
+    truncated artefact still fails loudly in :func:`read`.
     """
-
     try:
         with h5py.File(path, "r") as f:
             return str(_decode(f.attrs.get("format", "")))

@@ -26,20 +26,15 @@ __all__ = [
 
 
 class OutputLock:
-    """An exclusive lock on an output folder, held by one run at a time.
+    """An exclusive lock on an output folder, held by one run at a time
+    (``with OutputLock(folder): ...``).
 
-    The lock is the operating system's (``fcntl.flock`` on ``.hydrocli.lock``): the kernel
-    releases it when the holder exits however it exits, so a killed run never leaves a lock
-    behind and two runs can never both hold it.  The lock file itself is never deleted (not
-    even by ``hydrocli unlock``, see :func:`clear_lock`); a holder that finds the file
-    replaced under it (by hand) retries on the new one.  Who holds the lock (pid, host, start
-    time) is written atomically to ``.hydrocli.lock.owner`` beside it, for messages only.  On
-    taking the lock, leftover temporary files of killed writes (``.*.tmp``) are removed.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The output folder to lock (``with OutputLock(folder): ...``).
+    The lock is the kernel's (``fcntl.flock`` on ``.hydrocli.lock``): released when the holder
+    exits however it exits, so a killed run never leaves a lock behind and two runs never both
+    hold it.  The lock file is never deleted (not even by :func:`clear_lock`); a holder that finds
+    it replaced (by hand) retries on the new one.  Who holds it (pid, host, start time) is written
+    to ``.hydrocli.lock.owner``, for messages only.  Taking it removes the temporary files of
+    killed writes.
     """
 
     NAME = ".hydrocli.lock"
@@ -92,9 +87,10 @@ class OutputLock:
 
 
 def _open_lock_file(path: Path) -> int:
-
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
+        # O_NOFOLLOW: a symbolic link planted as the lock file would make a run create and
+        # lock a file wherever it points
         return os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
     except IsADirectoryError:
         raise EnvironmentFailure(
@@ -130,7 +126,6 @@ def _same_file(fd: int, path: Path) -> bool:
 
 
 def _owner_record() -> dict[str, Any]:
-
     return {
         "pid": os.getpid(),
         "host": socket.gethostname(),
@@ -139,17 +134,7 @@ def _owner_record() -> dict[str, Any]:
 
 
 def lock_owner(folder: Path) -> dict[str, Any] | None:
-    """The owner record of a folder's lock (pid, host, started), None if absent or unreadable.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The output folder.
-
-    Returns
-    -------
-    dict or None
-    """
+    """The owner record of a folder's lock (pid, host, started); None if absent or unreadable."""
     try:
         rec = json.loads((Path(folder) / OutputLock.OWNER).read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -174,18 +159,8 @@ PROC_LOCKS = Path("/proc/locks")
 
 
 def local_holders(path: Path) -> list[int] | None:
-    """The pids on this host that hold a lock on ``path`` (from ``/proc/locks``).
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The lock file.
-
-    Returns
-    -------
-    list of int or None
-        Holders' pids (0 for one outside this pid namespace), empty if no process on this
-        host holds it; None if the kernel's lock table cannot be read (not Linux).
+    """The pids on this host holding a lock on ``path`` (0: outside this pid namespace),
+    from ``/proc/locks``; None if the kernel's lock table cannot be read (not Linux).
     """
     try:
         st = os.stat(path, follow_symlinks=False)
@@ -203,32 +178,14 @@ def local_holders(path: Path) -> list[int] | None:
 
 
 def clear_lock(folder: Path, *, force: bool = False) -> str:
-    """Clear what a run that is gone left beside a folder's lock: what ``hydrocli unlock`` does.
+    """Clear what a run that is gone left beside a folder's lock (``hydrocli unlock``); one
+    line saying what.
 
-    The lock file itself is never removed (so no two processes can ever lock different files
-    of one folder), and a held lock is never broken: while any process holds it (the kernel
-    says so), ``unlock`` refuses, with or without ``force``.  A lock nobody holds is cleaned
-    (the stale owner record, leftover temporary files) while ``unlock`` holds it itself.  An
-    owner record naming another host, on a lock nobody here holds, may be a run on a file
-    system whose locks do not reach across hosts: it is cleared only with ``force``.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The output folder.
-    force : bool, optional
-        Clear an owner record of another host whose lock nobody holds.
-
-    Returns
-    -------
-    str
-        One line saying what was cleared.
-
-    Raises
-    ------
-    LockError
-        If a process holds the lock, or without ``force`` if the owner record names
-        another host.
+    The lock file itself is never removed (so no two processes ever lock different files of one
+    folder), and a held lock is never broken: while any process holds it, this raises LockError,
+    ``force`` or not.  A free lock is cleaned (stale owner record, leftovers) while this holds it.
+    An owner record of another host, on a lock nobody here holds, may be a run on a file system
+    whose locks do not reach across hosts: it is cleared only with ``force``.
     """
     folder = Path(folder)
     path = folder / OutputLock.NAME

@@ -15,11 +15,7 @@ import numpy as np
 
 from hydrocli import __version__
 from hydrocli.artefacts.files import _short, io_message
-from hydrocli.artefacts.hdf5 import (
-    _ascii,
-    _decode,
-    read,
-)
+from hydrocli.artefacts.hdf5 import _ascii, _decode, read
 from hydrocli.errors import ArtefactError, EnvironmentFailure
 
 __all__ = [
@@ -40,24 +36,13 @@ SPARE_BYTES = 1 << 20
 class Recording:
     """An HDF5 file written while a bench run goes on, so a fault or a kill loses nothing.
 
-    Each group (one per controller run) holds chunked, resizable, ``fletcher32`` 1-D datasets;
-    :meth:`append` adds a block of rows and flushes, so a killed process leaves a file that
-    is readable up to the last block.  :meth:`close` records ``status`` (``complete`` or
-    ``aborted``) and the reason.  Unlike artefacts this file is not atomic or reproducible:
-    it is the raw record of what the bench did, written in place.
-
-    Parameters
-    ----------
-    path : Path
-        The file (e.g. ``bench.partial.h5`` beside the bench artefact).
-    attrs : dict, optional
-        Root attributes (strings or numbers), e.g. the target and its identity.
-    chunk : int
-        Rows per chunk.
+    One group per controller run of chunked, resizable, ``fletcher32`` 1-D datasets; each
+    :meth:`append` flushes, so a killed process leaves a file readable up to the last block, and
+    :meth:`close` records ``status`` (``complete``/``aborted``) and the reason.  Unlike an artefact
+    it is written in place, neither atomic nor reproducible: the raw record of what the bench did.
     """
 
     def __init__(self, path: Path, attrs: dict[str, Any] | None = None, chunk: int = 1024):
-
         self.path = Path(path)
         self.where = str(self.path)
         self.chunk = int(chunk)
@@ -84,37 +69,13 @@ class Recording:
             raise
 
     def set_attr(self, key: str, value: Any) -> None:
-        """Set a root attribute (strings stored as fixed-length ASCII).
-
-        Parameters
-        ----------
-        key : str
-            Attribute name.
-        value : str or float or int
-            Attribute value.
-        """
+        """Set a root attribute (strings stored as fixed-length ASCII)."""
         if self.f is not None:
             with self._writing(1024):
                 self.f.attrs[key] = _ascii(value) if isinstance(value, str) else value
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Append equal-length 1-D columns to ``group`` and flush.
-
-        Parameters
-        ----------
-        group : str
-            Group name (one per controller run).
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows.
-        units : dict of str to str
-            Column name -> unit, stored with a new dataset.
-
-        Raises
-        ------
-        ArtefactError
-            If the recording is already closed.
-        """
-
+        """Append equal-length 1-D columns to ``group`` and flush (``units``: for new datasets)."""
         if self.f is None:
             raise ArtefactError(f"{self.path}: recording already closed")
         arrays = {name: np.asarray(values) for name, values in block.items()}
@@ -141,7 +102,8 @@ class Recording:
     @contextlib.contextmanager
     def _writing(self, nbytes: int | None) -> Iterator[None]:
         """Refuse a write the disk has no room for (before HDF5 tries it), and make any
-        failure of HDF5 one :class:`~hydrocli.errors.EnvironmentFailure` naming the file."""
+        failure of HDF5 one EnvironmentFailure naming the file.
+        """
         try:
             st = None if nbytes is None else os.statvfs(self.path.parent)
         except OSError:
@@ -165,15 +127,7 @@ class Recording:
             ) from None
 
     def close(self, status: str, reason: str = "") -> None:
-        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
+        """Mark the run ``complete`` or ``aborted`` (with the reason) and close the file."""
         if self.f is None:
             return
         f, failed = self.f, None
@@ -199,21 +153,9 @@ class Recording:
 
 
 def keep_real_bench_artefact(path: Path, new_target: str) -> Path | None:
-    """Move a bench artefact made on a real bench (``results.target = serial``) out of the
-    way before a run on another target replaces it (``<name>.<modification time>.h5``).
-
-    Parameters
-    ----------
-    path : Path
-        The artefact about to be written.
-    new_target : str
-        The target of the run about to write it; a serial run replaces a serial artefact as
-        usual (its recording is kept by :func:`keep_real_bench_recording`).
-
-    Returns
-    -------
-    Path or None
-        Where the old artefact now is, or None if nothing was kept.
+    """Move a bench artefact made on a real bench (``results.target = serial``) out
+    of the way of a run on another target (to ``<name>.<modification time>.h5``); where it went, or
+    None.  A serial run replaces a serial artefact as usual (its recording is kept).
     """
     path = Path(path)
     if new_target == "serial" or not path.exists():
@@ -239,22 +181,10 @@ def _rename_aside(path: Path) -> Path:
 
 
 def keep_real_bench_recording(path: Path) -> Path | None:
-    """Move a recording of a real bench (``target = serial``) out of the way of a new one.
-
-    A real-bench record cannot be made again, so it is never overwritten: it is renamed to
-    ``<name>.<modification time>.h5`` beside it (e.g. ``bench.recording.20260101T120000.h5``).
-
-    Parameters
-    ----------
-    path : Path
-        Where the new recording is about to be written.
-
-    Returns
-    -------
-    Path or None
-        Where the old recording now is, or None if there was none to keep.
+    """Move a recording of a real bench (``target = serial``) out of the way of a
+    new one, to ``<name>.<modification time>.h5`` (a real-bench record cannot be made again); where
+    it went, or None.
     """
-
     path = Path(path)
     try:
         with h5py.File(path, "r") as f:
@@ -267,23 +197,7 @@ def keep_real_bench_recording(path: Path) -> Path | None:
 
 
 def read_recording(path: Path) -> dict[str, Any]:
-    """Read a :class:`Recording`: ``{"attrs": {...}, "groups": {group: {column: array}}}``.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The recording file.
-
-    Returns
-    -------
-    dict
-
-    Raises
-    ------
-    ArtefactError
-        If the file is missing or not a hydrocli recording.
-    """
-
+    """Read a :class:`Recording`: ``{"attrs": {...}, "groups": {group: {column: array}}}``."""
     try:
         with h5py.File(path, "r") as f:
             attrs = {k: _decode(v) for k, v in f.attrs.items()}
