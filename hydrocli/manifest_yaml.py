@@ -7,7 +7,6 @@ the key (with its line) and what is expected.
 
 from __future__ import annotations
 
-import functools
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,9 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ValidationError
 from pydantic_core import ErrorDetails
+from yaml.composer import Composer
+from yaml.constructor import SafeConstructor
+from yaml.resolver import Resolver
 
 from hydrocli.errors import ManifestError
 
@@ -63,22 +65,16 @@ def read_bounded(path: Path) -> str:
 PLAIN_TEXT = re.compile(r"[\t\n\r\x20-\x7e]*")
 
 
-@functools.lru_cache(maxsize=1)
-def fast_loader() -> type | None:
-    """PyYAML's safe loader on libyaml's parser (~8x faster), or None without libyaml.
+try:  # libyaml's parser, ~8x faster; PyYAML may be built without it
+    from yaml._yaml import CParser
+except ImportError:
+    CParser = None
 
-    Like ``yaml.CSafeLoader`` but with PyYAML's own (Python) composer: the C composer
-    recurses on the C stack, so a deeply nested document crashes the interpreter instead of
-    raising ``RecursionError``.
-    """
-    try:
-        from yaml._yaml import CParser
-    except ImportError:
-        return None
-    from yaml.composer import Composer
-    from yaml.constructor import SafeConstructor
-    from yaml.resolver import Resolver
-
+if CParser is None:
+    FAST_LOADER: type | None = None
+else:
+    # yaml.CSafeLoader, but with PyYAML's own (Python) composer: the C composer recurses on the
+    # C stack, so a deeply nested document would crash the interpreter, not raise RecursionError
     class _FastSafeLoader(Composer, CParser, SafeConstructor, Resolver):  # type: ignore[misc]
         def __init__(self, stream: str):
             CParser.__init__(self, stream)
@@ -86,16 +82,16 @@ def fast_loader() -> type | None:
             SafeConstructor.__init__(self)
             Resolver.__init__(self)
 
-    return _FastSafeLoader
+    FAST_LOADER = _FastSafeLoader
 
 
 def load_yaml(path: Path, text: str) -> tuple[Any, dict[tuple[str, ...], int]]:
     """Safe YAML load that also records each key's line and rejects duplicate keys.
 
-    Plain ASCII text is parsed by libyaml (:func:`fast_loader`); whatever that refuses is
+    Plain ASCII text is parsed by libyaml (:data:`FAST_LOADER`); whatever that refuses is
     read again by PyYAML's own parser, so that every error and its message is PyYAML's.
     """
-    fast = fast_loader() if PLAIN_TEXT.fullmatch(text) else None
+    fast = FAST_LOADER if PLAIN_TEXT.fullmatch(text) else None
     if fast is not None:
         try:
             return parse(path, text, fast)
@@ -204,15 +200,7 @@ _BOUNDS = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
 
 
 def pattern_message(err: ErrorDetails, description: str | None) -> str:
-    """A string that does not have the required form, said in words rather than as a regex.
-
-    Parameters
-    ----------
-    err : pydantic_core.ErrorDetails
-        A ``string_pattern_mismatch`` error.
-    description : str or None
-        The field's description (what it should look like).
-    """
+    """A ``string_pattern_mismatch`` said in words (the field's ``description``), not as a regex."""
     what = description or "a value of the documented form"
     return f"{err.get('input')!r:.60} is not valid; expected {what}"
 

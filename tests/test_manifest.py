@@ -206,7 +206,7 @@ def test_a_manifest_reads_as_pyyaml_reads_it(text, tmp_path):
 
 
 def test_the_shipped_manifests_are_parsed_by_libyaml(tmp_path):
-    fast = manifest_yaml.fast_loader()
+    fast = manifest_yaml.FAST_LOADER
     if fast is None:
         pytest.skip("PyYAML built without libyaml")
     for name in sorted(manifest.BUILTIN):

@@ -40,35 +40,17 @@ OPERATING_SOURCE = "pressure_sweep"
 
 
 def doc(name: str) -> str:
-    """The docstring of stage ``name``'s package (what it does, its artefact).
-
-    Parameters
-    ----------
-    name : str
-        Stage name as in the manifest, e.g. ``"pressure_sweep"``.
-    """
+    """The docstring of stage ``name``'s package (what it does, its artefact)."""
     return importlib.import_module(f"hydrocli.stages.{name}").__doc__ or name
 
 
 def summary(name: str) -> str:
-    """What stage ``name`` does: the first line of its package's docstring, capitalised.
-
-    Parameters
-    ----------
-    name : str
-        Stage name as in the manifest, e.g. ``"pressure_sweep"``.
-    """
+    """What stage ``name`` does: its package docstring's first line, capitalised."""
     line = doc(name).strip().splitlines()[0]
     line = line.split(":", 1)[1].strip() if line.startswith(("Stage ``", "``")) else line
     return line[:1].upper() + line[1:]
 
 
 def cli_name(name: str) -> str:
-    """The stage name as the CLI spells it: ``pressure_sweep`` -> ``pressure-sweep``.
-
-    Parameters
-    ----------
-    name : str
-        Stage name as in the manifest, e.g. ``"pressure_sweep"``.
-    """
+    """The stage name as the CLI spells it: ``pressure_sweep`` -> ``pressure-sweep``."""
     return name.replace("_", "-")

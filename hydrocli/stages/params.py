@@ -35,24 +35,12 @@ _PARAMS = {
 
 
 def params_class(name: str) -> type[StageConfig]:
-    """The pydantic model of stage ``name``'s manifest keys.
-
-    Parameters
-    ----------
-    name : str
-        Stage name as in the manifest, e.g. ``"pressure_sweep"``.
-    """
+    """The pydantic model of stage ``name``'s manifest keys."""
     return _PARAMS[name].Params
 
 
 def required_inputs(name: str) -> tuple[str, ...]:
-    """Stages whose artefacts stage ``name`` must read (others it reads are optional).
-
-    Parameters
-    ----------
-    name : str
-        Stage name as in the manifest, e.g. ``"tune"``.
-    """
+    """The stages whose artefacts stage ``name`` must read (others it reads are optional)."""
     return tuple(_PARAMS[name].REQUIRES)
 
 
