@@ -56,7 +56,8 @@ import numba
 from pydantic import ValidationError
 
 from hydrocli.errors import EXIT_FAILED, HydroError, InputError
-from hydrocli.manifest import ExecutorSettings, pattern_message
+from hydrocli.manifest import ExecutorSettings
+from hydrocli.manifest_yaml import pattern_message
 
 __all__ = [
     "ExecutorError",
@@ -73,7 +74,6 @@ __all__ = [
     "DaskExecutor",
 ]
 
-KINDS = ("serial", "processes", "dask")
 #: Batches per worker when no batch size is given: enough to balance uneven batches, few
 #: enough that per-batch overhead (pickling, scheduling) stays small.
 BATCHES_PER_WORKER = 4
@@ -96,17 +96,13 @@ class ExecutorError(HydroError):
 
 # --------------------------------------------------------------------------- settings
 def settings(options: dict[str, Any] | None = None) -> ExecutorSettings:
-    """The executor settings in ``options["executor"]`` (a kind, a dict or the model).
+    """The executor settings in ``options["executor"]``: missing (serial), a kind name, a mapping
+    of :class:`~hydrocli.manifest.ExecutorSettings` fields, or the model; InputError if malformed.
 
     Parameters
     ----------
     options : dict, optional
-        The run's options; ``options["executor"]`` may be missing (serial), a kind
-        name, a mapping of :class:`~hydrocli.manifest.ExecutorSettings` fields or the model.
-
-    Returns
-    -------
-    ExecutorSettings
+        The run's options.
     """
     raw = (options or {}).get("executor")
     if raw is None:
@@ -138,14 +134,8 @@ def merge(
     ----------
     base : hydrocli.manifest.ExecutorSettings or None
         The manifest's section (default settings when None).
-    kind : str, optional
-        ``--executor``: ``serial``, ``processes`` or ``dask``.
-    scheduler : str, optional
-        ``--scheduler`` address, e.g. ``tcp://host:8786``.
-
-    Returns
-    -------
-    hydrocli.manifest.ExecutorSettings
+    kind, scheduler : str, optional
+        ``--executor`` (``serial``, ``processes`` or ``dask``); ``--scheduler`` address.
     """
     base = base or ExecutorSettings()
     if kind is None and scheduler is None:
@@ -159,18 +149,13 @@ def merge(
 
 
 def get_executor(options: dict[str, Any] | None = None) -> Executor:
-    """The executor a stage should use (the runner puts it in ``ctx.executor``).
+    """The executor a stage should use (the runner puts it in ``ctx.executor``); engines
+    (process pools, Dask clients) are reused across the stages of a run and closed at exit.
 
     Parameters
     ----------
     options : dict, optional
         ``{"executor": settings}`` (see :func:`settings`).
-
-    Returns
-    -------
-    Executor
-        Use it as a context manager or just call :meth:`Executor.map_batches`; engines
-        (process pools, Dask clients) are reused across stages of one run and closed at exit.
     """
     s = settings(options)
     cls = {"serial": SerialExecutor, "processes": ProcessExecutor, "dask": DaskExecutor}[s.kind]
@@ -178,23 +163,12 @@ def get_executor(options: dict[str, Any] | None = None) -> Executor:
 
 
 def split(n: int, batch_size: int) -> list[slice]:
-    """Contiguous slices of ``range(n)`` of at most ``batch_size`` items, in order.
+    """Contiguous slices of ``range(n)`` of at most ``batch_size`` (>= 1) items, in order.
 
     Parameters
     ----------
-    n : int
-        Number of items.
-    batch_size : int
-        Most items per slice (>= 1).
-
-    Returns
-    -------
-    list of slice
-
-    Raises
-    ------
-    ValueError
-        If ``batch_size < 1``.
+    n, batch_size : int
+        Number of items; most items per slice.
     """
     if batch_size < 1:
         raise ValueError("batch_size must be >= 1")
@@ -249,17 +223,9 @@ class Executor:
     def __exit__(self, *exc: object) -> None:
         pass
 
-    def describe(self) -> str:
-        """One line naming the executor and its workers, e.g. ``"processes (4 workers)"``.
-
-        Returns
-        -------
-        str
-        """
-        return f"{self.kind} ({self.workers} worker{'s' if self.workers != 1 else ''})"
-
     def batch_size(self, n: int, suggested: int | None = None) -> int:
-        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic.
+        """Items per batch, between 1 and ``n``: the manifest's ``batch_size``, else the
+        stage's, else automatic.
 
         Parameters
         ----------
@@ -267,11 +233,6 @@ class Executor:
             Number of items.
         suggested : int, optional
             The stage's batch size (e.g. one pressure's forces).
-
-        Returns
-        -------
-        int
-            Between 1 and ``n``.
         """
         size = self.settings.batch_size or suggested
         if size is None:
@@ -285,7 +246,7 @@ class Executor:
         batch_size: int | None = None,
         progress: Any = None,
     ) -> list[Any]:
-        """Call ``fn(items[a:b])`` for consecutive batches; return the results in batch order.
+        """Call ``fn(items[a:b])`` for consecutive batches; ``fn``'s results in batch order.
 
         Parameters
         ----------
@@ -299,11 +260,6 @@ class Executor:
             ``executor.batch_size`` overrides it.
         progress : object with ``advance(n)``, optional
             Advanced by the batch length as each batch finishes.
-
-        Returns
-        -------
-        list
-            ``fn``'s result for each batch, in order of the batches.
         """
         n = len(items)
         if n == 0:
@@ -488,7 +444,10 @@ _CLIENTS: dict[str, Any] = {}
 
 
 def connect(address: str, timeout: float) -> Any:
-    """A :class:`distributed.Client` for ``address`` (cached), or a one-line ExecutorError.
+    """A cached :class:`distributed.Client` for ``address``.
+
+    ExecutorError if distributed is missing or the scheduler unreachable within ``timeout``;
+    InputError if ``address`` is not a scheduler address.
 
     Parameters
     ----------
@@ -496,17 +455,6 @@ def connect(address: str, timeout: float) -> Any:
         Scheduler address, e.g. ``tcp://host:8786``.
     timeout : float
         Connection timeout [s].
-
-    Returns
-    -------
-    distributed.Client
-
-    Raises
-    ------
-    ExecutorError
-        If distributed is not installed or the scheduler cannot be reached.
-    hydrocli.errors.InputError
-        If ``address`` is not a scheduler address.
     """
     client = _CLIENTS.get(address)
     if client is not None and client.status == "running":
@@ -534,17 +482,12 @@ def connect(address: str, timeout: float) -> Any:
 
 
 class DaskExecutor(Executor):
-    """Batches as tasks on a Dask ``distributed`` cluster.
+    """Batches as tasks on a Dask ``distributed`` cluster (InputError without a scheduler).
 
     Parameters
     ----------
     s : hydrocli.manifest.ExecutorSettings
         The executor section (workers, threads, batch size, scheduler, timeout [s]).
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If no scheduler address is given.
     """
 
     kind = "dask"
@@ -569,31 +512,15 @@ class DaskExecutor(Executor):
         return self._client
 
     def batch_size(self, n: int, suggested: int | None = None) -> int:
-        """Items per batch: the manifest's ``batch_size``, else the stage's, else automatic.
+        """As :meth:`Executor.batch_size`, once connected (the worker count decides it).
 
         Parameters
         ----------
-        n : int
-            Number of items.
-        suggested : int, optional
-            The stage's batch size (e.g. one pressure's forces).
-
-        Returns
-        -------
-        int
-            Between 1 and ``n``.
+        n, suggested
+            As for :meth:`Executor.batch_size`.
         """
         _ = self.client  # the worker count decides the automatic batch size
         return super().batch_size(n, suggested)
-
-    def describe(self) -> str:
-        """One line naming the scheduler and its worker threads.
-
-        Returns
-        -------
-        str
-        """
-        return f"dask at {self.settings.scheduler} ({self.workers} threads)"
 
     def _map(self, fn: Callable, batches: list[Any], progress: Any) -> list[Any]:
         from distributed import as_completed

@@ -35,7 +35,6 @@ from hydrocli.manifest_checks import (
 from hydrocli.manifest_yaml import (
     key_at,
     load_yaml,
-    pattern_message,
     read_bounded,
     validation_error,
 )
@@ -60,8 +59,6 @@ from hydrocli.units import (
 __all__ = [
     "Strict",
     "defaults",
-    "new_list",
-    "new_dict",
     "Cylinder",
     "Fluid",
     "Load",
@@ -84,7 +81,6 @@ __all__ = [
     "resolve_path",
     "load",
     "json_schema",
-    "pattern_message",
     "MAX_SAMPLES",
     "ARRAY_BUDGET_BYTES",
     "MAX_ARRAY_VALUES",
@@ -116,29 +112,13 @@ class Strict(BaseModel):
 _S = TypeVar("_S", bound=BaseModel)
 
 
-def new_list() -> list[Any]:
-    """A new empty list: the default factory of a list key.
-
-    A Python function, not ``list``: pydantic reads a factory's signature, and a builtin's is
-    parsed from its text by the tokenizer (~0.5 ms each, and ~7 ms for the tokenizer's
-    patterns the first time).
-    """
-    return []
-
-
-def new_dict() -> dict[Any, Any]:
-    """A new empty dict: the default factory of a mapping key (see :func:`new_list`)."""
-    return {}
-
-
 def defaults(section: type[_S], **keys: Any) -> _S:
-    """A section with the given keys and every other at its default, made without validation.
+    """A section with the given keys (as validated) and every other at its default, made
+    without validation: ``section(**keys)``, with the same fields set.
 
-    For the defaults of the schemas (``Bench.cylinder``, the bench stage's default profile):
-    pydantic never validates a default, and the keys given are what validating them would
-    give (a test checks each), so this is the object ``section(**keys)`` would be, with the
-    same fields set -- but made without the section's schema, which the class then builds
-    only when it is first used (``defer_build``): importing the schemas builds none of them.
+    For the schemas' defaults (``Bench.cylinder``, the bench stage's default profile): pydantic
+    never validates a default, and a test checks each against validation, so the section's schema
+    is built only when first used (``defer_build``): importing the schemas builds none.
 
     Parameters
     ----------
@@ -146,11 +126,6 @@ def defaults(section: type[_S], **keys: Any) -> _S:
         A :class:`Strict` model.
     **keys
         Values of its keys, as validated.
-
-    Returns
-    -------
-    Strict
-        The instance, equal to ``section(**keys)``.
     """
     return section.model_construct(**keys)
 
@@ -374,32 +349,26 @@ class ControllerConfig(Strict):
 class StageConfig(Strict):
     """Common keys of every stage: the artefacts it reads and the one it writes."""
 
-    reads: list[str] = Field(default_factory=new_list, description="artefact names read")
+    reads: list[str] = Field(default_factory=list, description="artefact names read")
     writes: str | None = Field(None, description="artefact name written (default: stage name)")
 
     def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
-        """The largest arrays the stage would allocate from products of its keys.
+        """The largest arrays the stage would allocate from products of its keys: dotted
+        key -> (values in that array, what it is).
 
-        Validation refuses any above :data:`MAX_ARRAY_VALUES` (a bare count is checked
-        without this method); a stage whose arrays multiply counts overrides it.
+        Validation refuses any over :data:`MAX_ARRAY_VALUES`; a stage whose arrays multiply
+        counts overrides this (a bare count is checked without it).
 
         Parameters
         ----------
         sample_time : float
             The manifest's controller sample time [s].
-
-        Returns
-        -------
-        dict of str to (float, str)
-            Dotted key inside the stage -> (values in that array, what the array is).
         """
         return {}
 
     def external_files(self) -> list[str]:
-        """Files outside the output folder the stage reads, relative to the manifest's folder.
-
-        Their digests count in the up-to-date check (editing a recording reruns the stage);
-        a stage that imports files overrides it.
+        """Files outside the output folder the stage reads, relative to the manifest's folder
+        (their digests count in the up-to-date check); a stage that imports files overrides it.
         """
         return []
 
@@ -470,10 +439,10 @@ class ManifestModel(Strict):
         "`--executor` / `--scheduler` override it; never part of a stage's parameters",
     )
     artefacts: dict[str, str] = Field(
-        default_factory=new_dict, description="artefact name -> path relative to the output folder"
+        default_factory=dict, description="artefact name -> path relative to the output folder"
     )
     stages: dict[str, dict[str, Any]] = Field(
-        default_factory=new_dict, description="the stages to run and their parameters"
+        default_factory=dict, description="the stages to run and their parameters"
     )
 
 
@@ -545,21 +514,12 @@ class Manifest:
         return self.output_dir / self.model.artefacts[name]
 
     def producer(self, artefact: str) -> str:
-        """The stage that writes the artefact ``artefact``.
+        """The stage that writes the artefact ``artefact`` (KeyError if none does).
 
         Parameters
         ----------
         artefact : str
             Artefact name.
-
-        Returns
-        -------
-        str
-
-        Raises
-        ------
-        KeyError
-            If no stage writes it.
         """
         for name in self.stages:
             if self.writes(name) == artefact:
@@ -624,8 +584,8 @@ _REGISTRY: list[StageRegistry] = []
 def use_stages(registry: StageRegistry) -> None:
     """Make ``registry`` the default for :func:`load` and :func:`json_schema`.
 
-    :mod:`hydrocli.stages.params` gives itself when it is imported: the stages sit above this
-    module (their manifest keys import it), so it never imports them.
+    :mod:`hydrocli.stages.params` gives itself when imported: the stages sit above this module
+    (their manifest keys import it), so it never imports them.
 
     Parameters
     ----------
@@ -672,19 +632,13 @@ def builtin_path(name: str) -> Path:
 
 
 def resolve_path(arg: str | Path | None) -> tuple[Path, bool]:
-    """Map a CLI argument to a manifest file; ``None`` or ``paper``/``quick`` are built-in.
+    """Map a CLI argument to ``(manifest file, whether packaged)``; ``None`` is ``paper``, and a
+    built-in name that is not a file is the packaged manifest.
 
     Parameters
     ----------
     arg : str or pathlib.Path or None
         The CLI's manifest argument.
-
-    Returns
-    -------
-    path : pathlib.Path
-        The manifest file.
-    builtin : bool
-        Whether it is a packaged manifest.
     """
     if arg is None:
         return builtin_path("paper"), True
@@ -695,7 +649,7 @@ def resolve_path(arg: str | Path | None) -> tuple[Path, bool]:
 
 
 def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> Manifest:
-    """Load and validate a manifest.
+    """Load and validate a manifest (ManifestError naming file, key and what is expected).
 
     Parameters
     ----------
@@ -703,15 +657,6 @@ def load(arg: str | Path | None = None, stages: StageRegistry | None = None) -> 
         Path to a YAML manifest, or ``"paper"`` / ``"quick"`` / ``None`` for a built-in one.
     stages : StageRegistry, optional
         The known stages (default: the one given to :func:`use_stages`).
-
-    Returns
-    -------
-    Manifest
-
-    Raises
-    ------
-    ManifestError
-        On any problem, naming the file, key path and what is expected.
     """
     registry = _stages(stages)
     path, builtin = resolve_path(arg)

@@ -76,6 +76,8 @@ else:
     # yaml.CSafeLoader, but with PyYAML's own (Python) composer: the C composer recurses on the
     # C stack, so a deeply nested document would crash the interpreter, not raise RecursionError
     class _FastSafeLoader(Composer, CParser, SafeConstructor, Resolver):  # type: ignore[misc]
+        """PyYAML's safe loader on libyaml's parser, with PyYAML's composer."""
+
         def __init__(self, stream: str):
             CParser.__init__(self, stream)
             Composer.__init__(self)

@@ -1,14 +1,11 @@
 """What a stage receives and returns: the neutral vocabulary of the pipeline.
 
-A stage is a function ``run(params, ctx) -> StageOutput``.  Everything it needs besides its
-parameters comes in the :class:`StageContext`: the bench and controller sections, the seed,
-the artefacts it reads (already loaded, in memory), and the *injected* sources -- an executor
-for batches of simulations, a bench target, a recording sink factory, imported recordings.
-The runner builds them (:mod:`hydrocli.sources`); a stage never opens a file or a port.
-
-This module sits low in the layers (just above :mod:`hydrocli.manifest`) so that both the
-stages and the artefact writer (:mod:`hydrocli.artefacts`) can use it; see
-docs/architecture.md.
+A stage is a function ``run(params, ctx) -> StageOutput``.  Everything besides its parameters
+comes in the :class:`StageContext`: bench and controller, the seed, the artefacts it reads
+(loaded), and the injected sources (an executor for batches of simulations, a bench target, a
+recording sink factory, imported recordings) that the runner builds (:mod:`hydrocli.sources`):
+a stage never opens a file or a port.  It sits just above :mod:`hydrocli.manifest`, so that
+the stages and the artefact writer can both use it.
 """
 
 from __future__ import annotations
@@ -54,10 +51,8 @@ class Dataset(NamedTuple):
     ----------
     data : array_like
         The values (any array or scalar h5py can store).
-    units : str, optional
-        Unit of ``data`` (SI, e.g. ``"N"`` or ``"V"``); empty for dimensionless values.
-    description : str, optional
-        One line saying what the values are.
+    units, description : str, optional
+        Unit of ``data`` (SI, e.g. ``"N"``; empty if dimensionless); one line on what it is.
     """
 
     data: Any
@@ -67,17 +62,15 @@ class Dataset(NamedTuple):
 
 @dataclass
 class StageOutput:
-    """A stage's result: datasets (path -> Dataset) and a JSON-able ``results`` summary.
-
-    ``results`` holds the key numbers (shown by ``show``/``--json``, compared by ``compare``,
-    used by the report); big arrays belong in ``datasets``.
+    """A stage's result: datasets and a JSON-able ``results`` summary.
 
     Parameters
     ----------
     datasets : dict of str to Dataset
         HDF5 dataset path (e.g. ``"fit/validation/y"``) -> array with unit and description.
     results : dict, optional
-        JSON-able summary of the stage (numbers in SI units, unless a key names its unit).
+        The key numbers (SI unless a key names its unit), shown by ``show``/``--json``, compared
+        by ``compare``, used by the report; big arrays belong in ``datasets``.
     """
 
     datasets: dict[str, Dataset]
@@ -100,8 +93,9 @@ _DECLARED: dict[str, str] = {}
 def declare_checks(causes: dict[str, str]) -> tuple[str, ...]:
     """Declare a stage's checks and the cause each stands for (its ``results.CHECKS``).
 
-    A name may hold one placeholder (``{controller}``, ``{scenario}``) for checks made per
-    controller or per scenario.
+    A name may hold one placeholder (``{controller}``, ``{scenario}``) for checks per controller
+    or scenario.  ValueError if a cause is not in :data:`CAUSES`, or a name was declared with
+    another cause.
 
     Parameters
     ----------
@@ -112,11 +106,6 @@ def declare_checks(causes: dict[str, str]) -> tuple[str, ...]:
     -------
     tuple of str
         The names, in order.
-
-    Raises
-    ------
-    ValueError
-        If a cause is not in :data:`CAUSES`, or a name already declared with another cause.
     """
     for name, cause in causes.items():
         if cause not in CAUSES:
@@ -158,32 +147,24 @@ def check(
     ----------
     name : str
         Short identifier of the check (e.g. ``"validation_fit"``).
-    value : float
-        The measured number.
-    limit : float
-        The threshold.
+    value, limit : float
+        The measured number and its threshold.
     unit : str
-        Unit of ``value`` and ``limit`` (empty if dimensionless).
+        Unit of both (empty if dimensionless).
     kind : str
         ``"<="`` passes when ``value <= limit``, ``">="`` when ``value >= limit``.
     message : str, optional
         One line a person reads in the report (what was found against what).
     cause : str, optional
-        One of :data:`CAUSES`; default the cause the stage declared for ``name``
-        (:func:`declare_checks`), ``"undeclared"`` if none did.
+        One of :data:`CAUSES`; default the cause declared for ``name`` (:func:`declare_checks`),
+        ``"undeclared"`` if none was.
 
     Returns
     -------
     dict
         ``name, value, limit, unit, kind, margin, passed, message, cause``; a non-finite value
-        fails (and is stored as ``None``, JSON-safe).
-
-    Raises
-    ------
-    ValueError
-        If ``kind`` is neither ``"<="`` nor ``">="``, or ``cause`` is not in :data:`CAUSES`.
+        fails (stored as ``None``, JSON-safe).  ValueError on an unknown ``kind`` or ``cause``.
     """
-
     if kind not in ("<=", ">="):
         raise ValueError(f"check {name!r}: kind must be '<=' or '>=', got {kind!r}")
     if cause is not None and cause not in CAUSES:
@@ -217,15 +198,10 @@ def checks_failed(checks: Sequence[dict[str, Any]]) -> list[str]:
 
 @contextmanager
 def collect_warnings() -> Iterator[list[str]]:
-    """Collect the :class:`~hydrocli.errors.HydroWarning` messages emitted in the block.
+    """Collect the messages of the :class:`~hydrocli.errors.HydroWarning` emitted in the block.
 
-    Every one is kept, in the order emitted (also a repeated message); any other warning is
-    passed on, after the block, as if it had not been caught.
-
-    Yields
-    ------
-    list of str
-        Filled with the messages when the block ends.
+    Every one is kept, in order (a repeated one too); any other warning is passed on after the
+    block as if it had not been caught.  Yields the list, filled when the block ends.
     """
     found: list[str] = []
     with warnings.catch_warnings(record=True) as caught:
@@ -293,15 +269,8 @@ def null_progress(description: str, total: int) -> Iterator[Task]:
 
     Parameters
     ----------
-    description : str
-        What is being counted (ignored).
-    total : int
-        How many steps there are (ignored).
-
-    Yields
-    ------
-    Task
-        A task whose ``advance`` does nothing.
+    description, total : str, int
+        What is counted and how many steps (both ignored).
     """
     yield _NullTask()
 
@@ -318,7 +287,7 @@ class Executor(Protocol):
         batch_size: int | None = None,
         progress: Any = None,
     ) -> list[Any]:
-        """Call ``fn(items[a:b])`` for consecutive batches; return the results in batch order.
+        """Call ``fn(items[a:b])`` for consecutive batches; ``fn``'s results in batch order.
 
         Parameters
         ----------
@@ -331,11 +300,6 @@ class Executor(Protocol):
             The stage's preferred batch size.
         progress : Task, optional
             Advanced by each batch's length as it finishes.
-
-        Returns
-        -------
-        list
-            ``fn``'s result per batch, in order of the batches.
         """
         ...
 
@@ -359,23 +323,12 @@ class InProcessExecutor:
         batch_size: int | None = None,
         progress: Any = None,
     ) -> list[Any]:
-        """Call ``fn(items[a:b])`` for consecutive batches; return the results in order.
+        """As :meth:`Executor.map_batches`, one batch after another.
 
         Parameters
         ----------
-        fn : callable
-            Takes a slice of ``items``.
-        items : sequence or ndarray
-            Independent scenarios, sliced along the first axis.
-        batch_size : int, optional
-            The stage's preferred batch size.
-        progress : Task, optional
-            Advanced by each batch's length.
-
-        Returns
-        -------
-        list
-            ``fn``'s result per batch.
+        fn, items, batch_size, progress
+            As for :meth:`Executor.map_batches`.
         """
         n = len(items)
         size = max(1, min(int(self.forced or batch_size or n or 1), max(n, 1)))
@@ -439,10 +392,8 @@ class Target(Protocol):
 
         Parameters
         ----------
-        volts : float
-            Valve command [V].
-        ref_seq : int
-            The sample it answers.
+        volts, ref_seq : float, int
+            Valve command [V]; the sample it answers.
         """
         ...
 
@@ -465,12 +416,8 @@ class Target(Protocol):
         ...
 
     def safe(self) -> str:
-        """Force the valve to 0 V and stop the stream; never raises.
-
-        Returns
-        -------
-        str
-            What reached the device, step by step (for the abort reason).
+        """Force the valve to 0 V and stop the stream, never raising; what reached the device, step
+        by step (for the abort reason).
         """
         ...
 
@@ -486,16 +433,14 @@ class RecordingSink(Protocol):
     where: str
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Append equal-length columns to ``group``.
+        """Append equal-length columns to ``group`` (the controller's name).
 
         Parameters
         ----------
         group : str
-            The run's group (the controller's name).
-        block : dict of str to ndarray
-            Column name -> the new rows.
-        units : dict of str to str
-            Column name -> unit.
+            The run's group.
+        block, units : dict of str to ndarray, dict of str to str
+            Column name -> the new rows; column name -> unit.
         """
         ...
 
@@ -504,10 +449,8 @@ class RecordingSink(Protocol):
 
         Parameters
         ----------
-        status : str
-            ``complete`` or ``aborted``.
-        reason : str, optional
-            Why it was aborted.
+        status, reason : str
+            ``complete`` or ``aborted``; why it was aborted.
         """
         ...
 
@@ -585,16 +528,14 @@ class StageContext:
     controller_record: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *stream: int | str) -> np.random.Generator:
-        """A generator seeded from the manifest seed, the stage name and ``stream``.
-
-        Each stage (and each named stream in it) gets independent, reproducible numbers.
+        """A generator seeded from the manifest seed, the stage name and ``stream``: each stage,
+        and each named stream in it, gets independent, reproducible numbers.
 
         Parameters
         ----------
         *stream : int or str
             Names of the stream within the stage.
         """
-
         words = [self.stage, *map(str, stream)]
         digest = hashlib.sha256("/".join(words).encode()).digest()
         return np.random.default_rng([self.seed, int.from_bytes(digest[:8], "little")])

@@ -68,10 +68,8 @@ class StageRun:
     ----------
     stage : str
         Stage name.
-    action : str
-        ``ran``, ``skipped``, ``failed`` or ``would-run`` (dry run).
-    reason : str
-        Why (e.g. "parameters changed", "up to date").
+    action, reason : str
+        ``ran``, ``skipped``, ``failed`` or ``would-run`` (dry run); why (e.g. "up to date").
     seconds : float, optional
         Wall-clock time the stage took [s].
     results : dict, optional
@@ -106,28 +104,18 @@ def select(
     start: str | None = None,
     until: str | None = None,
 ) -> list[str]:
-    """Stages to consider, in order, honouring ``--from`` / ``--until`` / a single stage.
+    """Stages to consider, in order: one stage (``only``) or the range ``start`` .. ``until``
+    (``--from`` / ``--until``).
+
+    InputError if a named stage is not in the manifest, or the range is empty (``--from`` after
+    ``--until``: an error, not a silent no-op).
 
     Parameters
     ----------
     manifest : hydrocli.manifest.Manifest
         The loaded manifest.
-    only : str, optional
-        Run this stage only.
-    start : str, optional
-        First stage of the range (``--from``).
-    until : str, optional
-        Last stage of the range (``--until``).
-
-    Returns
-    -------
-    list of str
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If a named stage is not in the manifest, or ``--from`` comes after ``--until`` (an
-        empty range runs nothing: it is an error, not a silent no-op).
+    only, start, until : str, optional
+        A single stage; the first and last stage of the range.
     """
     order = list(manifest.stages)
     listed = ", ".join(map(stages.cli_name, order))
@@ -157,10 +145,8 @@ class Reporter:
 
         Parameters
         ----------
-        stage : str
-            Stage name.
-        reason : str
-            Why it runs.
+        stage, reason : str
+            Stage name; why it runs.
         """
         ...
 
@@ -175,19 +161,12 @@ class Reporter:
         ...
 
     def progress(self, description: str, total: int) -> Any:
-        """A progress context for a long loop inside a stage.
+        """A progress context for a long loop inside a stage, yielding a task with ``advance(n)``.
 
         Parameters
         ----------
-        description : str
-            What is being done.
-        total : int
-            Units of work.
-
-        Returns
-        -------
-        contextlib.AbstractContextManager
-            Yields a task with ``advance(n)``.
+        description, total : str, int
+            What is being done; units of work.
         """
         return null_progress(description, total)
 
@@ -208,6 +187,8 @@ def run(
     inputs_from: Path | None = None,
 ) -> list[StageRun]:
     """Run the selected stages in order, skipping those already up to date.
+
+    ArtefactError (exit 3) if a chosen stage's input is missing and no chosen stage writes it.
 
     Parameters
     ----------
@@ -232,11 +213,6 @@ def run(
         Another output folder: the artefacts the chosen stages read but do not write (and
         those they depend on) are copied from it first, with their figures and summaries
         (``--inputs-from``; an artefact already here must be the same file).
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        If a chosen stage's input is missing and no chosen stage writes it (exit 3).
     """
     reporter = reporter or Reporter()
     chosen = select(manifest, only=only, start=start, until=until)
@@ -255,7 +231,7 @@ def run(
             # are up to date then, so only the stale stages before the range propagate
             # (what status() would say now, without re-reading every artefact each time)
             st = stage_status(manifest, stage, changed, ignore_code)
-            forced = force is True or (isinstance(force, set) and stage in force)
+            forced = _forced(force, stage)
             if st.state == UP_TO_DATE and not forced:
                 _figures_if_missing(manifest, stage, figure_formats)
                 r = StageRun(stage, "skipped", "up to date", artefact=str(st.artefact))
@@ -285,7 +261,7 @@ def _stale_before(manifest: Manifest, first: str, ignore_code: bool) -> set[str]
 
 
 def upstream(manifest: Manifest, chosen: list[str]) -> list[str]:
-    """Artefacts the chosen stages need but do not write, and everything those depend on.
+    """Artefacts the chosen stages need but do not write, and all those depend on, in stage order.
 
     Parameters
     ----------
@@ -293,11 +269,6 @@ def upstream(manifest: Manifest, chosen: list[str]) -> list[str]:
         The loaded manifest.
     chosen : list of str
         Stages that will run.
-
-    Returns
-    -------
-    list of str
-        Artefact names, in stage order.
     """
     made = {manifest.writes(s) for s in chosen}
     need: set[str] = set()
@@ -312,10 +283,12 @@ def upstream(manifest: Manifest, chosen: list[str]) -> list[str]:
 
 
 def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Path]:
-    """Copy the :func:`upstream` artefacts of ``chosen`` from another output folder.
+    """Copy the :func:`upstream` artefacts of ``chosen`` from another output folder; the
+    artefacts copied (one already here and identical is left alone).
 
-    Each artefact comes with its Markdown summary and figure folder; the copy is byte for
-    byte, so its digest (and the up-to-date check of the stages reading it) is unchanged.
+    Each comes byte for byte (its digest, and so the up-to-date check of its readers, unchanged)
+    with its summary and figures.  ArtefactError if one is missing or corrupt in ``folder``, or
+    here already with other bytes.
 
     Parameters
     ----------
@@ -325,18 +298,7 @@ def take_inputs(manifest: Manifest, chosen: list[str], folder: Path) -> list[Pat
         Stages that will run.
     folder : pathlib.Path
         The output folder to take them from.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The artefacts copied (those already here and identical are left alone).
-
-    Raises
-    ------
-    hydrocli.errors.ArtefactError
-        If one is missing or corrupt in ``folder``, or here already with other bytes.
     """
-
     copied = []
     for name in upstream(manifest, chosen):
         here = manifest.artefact_path(name)
@@ -388,6 +350,10 @@ def _check_inputs(manifest: Manifest, chosen: list[str], inputs_from: Path | Non
             )
 
 
+def _forced(force: bool | set[str], stage: str) -> bool:
+    return force is True or (isinstance(force, set) and stage in force)
+
+
 def _plan(
     manifest: Manifest, chosen: list[str], force: bool | set[str], ignore_code: bool = False
 ) -> list[StageRun]:
@@ -395,7 +361,7 @@ def _plan(
     for st in status(manifest, ignore_code=ignore_code):
         if st.stage not in chosen:
             continue
-        forced = force is True or (isinstance(force, set) and st.stage in force)
+        forced = _forced(force, st.stage)
         if st.state == UP_TO_DATE and not forced:
             plan.append(StageRun(st.stage, "skipped", "up to date", artefact=str(st.artefact)))
         else:
@@ -499,7 +465,7 @@ def _write(
 
 
 def figure_dir(manifest: Manifest, stage: str) -> Path:
-    """Folder of a stage's PNG figures: ``<output>/figures/<stage>``.
+    """Folder of a stage's figures: ``<output>/figures/<stage>``.
 
     Parameters
     ----------
@@ -516,7 +482,7 @@ FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 def wanted_formats(stage: str, names: Any, formats: tuple[str, ...] = ()) -> dict[str, tuple]:
-    """The formats each figure of a stage is written in.
+    """Figure name -> the formats it is written in, PNG first.
 
     Parameters
     ----------
@@ -526,11 +492,6 @@ def wanted_formats(stage: str, names: Any, formats: tuple[str, ...] = ()) -> dic
         Its figures' names.
     formats : tuple of str, optional
         Formats asked for besides PNG (``--figure-format``).
-
-    Returns
-    -------
-    dict of str to tuple of str
-        Figure name -> formats, PNG first.
     """
     zoomable = ZOOMABLE.get(stage, ())
     return {

@@ -67,7 +67,9 @@ class RunOptions:
 
 
 def imported_files(params: StageConfig, folder: Path) -> dict[str, ImportedFile]:
-    """Read the outside files a stage's parameters name (``params.external_files()``).
+    """Read the outside files a stage's parameters name (``params.external_files()``): the
+    manifest's path string -> :class:`~hydrocli.outputs.ImportedFile` (InputError naming a file
+    that is missing or cannot be parsed).
 
     Parameters
     ----------
@@ -75,16 +77,6 @@ def imported_files(params: StageConfig, folder: Path) -> dict[str, ImportedFile]
         The stage's parameters.
     folder : Path
         Where relative paths start (the manifest's folder).
-
-    Returns
-    -------
-    dict
-        The manifest's path string -> :class:`~hydrocli.outputs.ImportedFile`.
-
-    Raises
-    ------
-    InputError
-        If a file is missing or cannot be parsed (one line naming it).
     """
     out: dict[str, ImportedFile] = {}
     for rel in params.external_files():
@@ -103,7 +95,8 @@ def bench_target(
     rng: np.random.Generator,
     options: RunOptions | None = None,
 ) -> Target:
-    """The bench target the bench stage's parameters and the command line name.
+    """The bench target the bench stage's parameters and the command line name, built but not
+    opened (InputError for a serial target without a port).
 
     Parameters
     ----------
@@ -117,16 +110,6 @@ def bench_target(
         The simulator's sensor-noise source.
     options : RunOptions, optional
         ``--target`` / ``--port`` / ``--baud``.
-
-    Returns
-    -------
-    Target
-        Built but not opened.
-
-    Raises
-    ------
-    InputError
-        For a serial target without a port.
     """
     opts = options or RunOptions()
     kind = opts.target or params.target
@@ -213,7 +196,8 @@ def stage_context(
 
 
 def operating_point(manifest: Manifest, stage: str, inputs: dict[str, Any]) -> Any:
-    """The study's operating point for ``stage``, or None if it does not run at one.
+    """The study's :class:`~hydrocli.plant.context.OperatingPoint` for ``stage``, or None if it
+    runs at none; a relief setting the stage's own parameters give (``supply_pressure``) wins.
 
     Parameters
     ----------
@@ -221,11 +205,6 @@ def operating_point(manifest: Manifest, stage: str, inputs: dict[str, Any]) -> A
     stage : str
     inputs : dict
         The stage's input artefacts (the pressure sweep's, under ``operating_pressure: sweep``).
-
-    Returns
-    -------
-    hydrocli.plant.context.OperatingPoint or None
-        A relief setting the stage's own parameters give (``supply_pressure``) wins.
     """
     if stage not in stages.OPERATING_STAGES:
         return None

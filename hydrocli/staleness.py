@@ -1,16 +1,15 @@
 """Whether each stage is up to date: what ``hydrocli status`` says, and the runner asks.
 
 A stage is up to date when its artefact exists, is a valid artefact of that stage, and was made
-from the same resolved parameters, the same input digests, the same hydrocli version and the
-same code: the source of the stage's module ``hydrocli.stages.<name>.stage`` and of every
-hydrocli module it imports, the runner that writes it, and the versions of numpy, scipy,
-control, numba and h5py (:mod:`hydrocli.sourcecode`; ``ignore_code`` / ``--ignore-code``
-leaves the code out).
+from the same resolved parameters, input digests, hydrocli version and code: the source of
+``hydrocli.stages.<name>.stage`` and every hydrocli module it imports, the runner that writes
+it, and the versions of numpy, scipy, control, numba and h5py (:mod:`hydrocli.sourcecode`;
+``--ignore-code`` leaves the code out).
 
 Every answer is read from the files themselves (each artefact opened and verified, each input
-and source file hashed): there is no cache to go stale.  This module needs the manifest, the
-artefact reader and the source scanner only, never a stage's code or the numerical stack, so
-``status`` starts at once.
+and source file hashed; an imported recording is hashed, never parsed): there is no cache to
+go stale.  It needs the manifest, the artefact reader (h5py) and the source scanner only,
+never a stage's code, pandas or the numerical stack, so ``status`` starts at once.
 """
 
 from __future__ import annotations
@@ -53,10 +52,8 @@ class StageStatus:
     ----------
     stage : str
         Stage name.
-    state : str
-        ``up-to-date``, ``stale``, ``missing`` or ``invalid``.
-    reason : str
-        Why, in a few words (e.g. which input changed).
+    state, reason : str
+        ``up-to-date``, ``stale``, ``missing`` or ``invalid``; why, in a few words.
     artefact : pathlib.Path
         Where its artefact is (or would be) written.
     """
@@ -77,7 +74,9 @@ class StageStatus:
 
 
 def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
-    """Everything the stage's output depends on besides its inputs (hashed into the artefact).
+    """Everything the stage's output depends on besides its inputs (hashed into the artefact):
+    its parameters, the ``bench`` and ``controller`` sections, and ``operating_pressure`` for the
+    stages that run at it, as JSON-able dicts.
 
     Parameters
     ----------
@@ -85,12 +84,6 @@ def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
         The loaded manifest.
     stage : str
         Stage name.
-
-    Returns
-    -------
-    dict
-        JSON-able ``stage`` (its parameters), ``bench`` and ``controller`` sections, and the
-        manifest's ``operating_pressure`` for the stages that run at it.
     """
     out: dict[str, Any] = {
         "stage": manifest.stages[stage].model_dump(mode="json"),
@@ -103,23 +96,20 @@ def stage_params(manifest: Manifest, stage: str) -> dict[str, Any]:
 
 
 def stage_code(stage: str) -> dict[str, Any]:
-    """The code record of a stage: its module, what it imports, and the runner that writes it.
+    """The code record of a stage (:func:`hydrocli.sourcecode.stage_code`): its module, what it
+    imports, and the runner that writes it.
 
     Parameters
     ----------
     stage : str
         Stage name.
-
-    Returns
-    -------
-    dict
-        See :func:`hydrocli.sourcecode.stage_code`.
     """
     return sourcecode.stage_code([f"hydrocli.stages.{stage}.stage", WRITER], skip={REGISTRY})
 
 
 def input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
-    """Digests of the stage's input artefacts and of the outside files it reads (a recording).
+    """SHA-256 of the stage's input artefacts (by name) and of the outside files it reads (by
+    ``file:<path>``); None for one absent.
 
     Parameters
     ----------
@@ -127,11 +117,6 @@ def input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:
         The loaded manifest.
     stage : str
         Stage name.
-
-    Returns
-    -------
-    dict of str to str or None
-        Artefact name, or ``file:<path>`` for an outside file -> SHA-256 (None: absent).
     """
     out: dict[str, str | None] = {}
     cfg = manifest.stages[stage]

@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from hydrocli.manifest import StageConfig, Strict, defaults, new_dict
+from hydrocli.manifest import StageConfig, Strict, defaults
 from hydrocli.plant.params import GAIN_PARAMETERS, PARAMETERS
 from hydrocli.units import AngularSpeed, Duration, Quantity
 
@@ -131,7 +131,7 @@ class Params(StageConfig):
         "only warn (warn)",
     )
     fixed: dict[str, float] = Field(
-        default_factory=new_dict,
+        default_factory=dict,
         description="override nominal values of model parameters (SI), e.g. from a datasheet",
     )
     estimation: TimeWindow | None = Field(
