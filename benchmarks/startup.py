@@ -5,7 +5,8 @@
 
 Each command runs as the installed one does (a fresh ``python -m hydrocli``, bytecode
 cached), ``status`` on the quick manifest after a quick run into a folder of this run's own.
-Printed: a Markdown table of each command's median CPU time (user + system), its ratio to the
+Printed: a Markdown table of each command's least and median CPU time (user + system; on a
+shared machine the least is the one the load disturbed least), the median's ratio to the
 yardstick measured in the same run (:mod:`yardstick`: importing numpy, scipy.signal, h5py,
 pandas and matplotlib), the target, and the machine and date.  Targets are what a person
 notices: ``--help`` <= 0.3 s, ``validate`` <= 0.6 s, ``status`` <= 0.8 s of CPU.
@@ -15,12 +16,13 @@ from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
-from yardstick import ROOT, YARDSTICK, machine, run_cpu, yardstick
+from yardstick import ROOT, YARDSTICK, cpu_times, machine, run_cpu, yardstick
 
 #: (label, arguments after ``hydrocli``, target CPU [s])
 COMMANDS = (
@@ -42,7 +44,6 @@ def main(argv: list[str] | None = None) -> int:
             **{k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"},
             "PYTHONPATH": str(ROOT),
             "PYTHONPYCACHEPREFIX": str(Path(tmp) / "pycache"),
-            "HYDROCLI_STATE": str(Path(tmp) / "state.sqlite"),
         }
         out = Path(tmp) / "quick"
         hydro = [sys.executable, "-m", "hydrocli"]
@@ -55,17 +56,18 @@ def main(argv: list[str] | None = None) -> int:
         for label, cmd, target in COMMANDS:
             full = [*hydro, *(a.format(out=out) for a in cmd)]
             run_cpu(full, 1, env)  # warm: bytecode written
-            rows.append((label, run_cpu(full, repeat, env)[1], target))
+            cpus = cpu_times(full, repeat, env)[1]
+            rows.append((label, min(cpus), statistics.median(cpus), target))
         stick = yardstick(repeat, env)
         bare = run_cpu(base, repeat, env)[1]
     print(f"machine: {machine()}; median of {repeat}")
     print(f'yardstick: `python -c "{YARDSTICK}"` = {stick:.2f} s CPU\n')
-    print("| command | CPU [s] | / yardstick | target CPU [s] |")
-    print("|---|---:|---:|---:|")
-    print(f"| `python -c pass` (the interpreter alone) | {bare:.2f} | {bare / stick:.2f} | |")
-    for label, cpu, target in rows:
+    print("| command | least CPU [s] | median CPU [s] | median / yardstick | target CPU [s] |")
+    print("|---|---:|---:|---:|---:|")
+    print(f"| `python -c pass` (the interpreter alone) | | {bare:.2f} | {bare / stick:.2f} | |")
+    for label, least, cpu, target in rows:
         mark = "" if cpu <= target else " (over)"
-        print(f"| {label} | {cpu:.2f} | {cpu / stick:.2f} | {target:.1f}{mark} |")
+        print(f"| {label} | {least:.2f} | {cpu:.2f} | {cpu / stick:.2f} | {target:.1f}{mark} |")
     return 0
 
 

@@ -31,16 +31,24 @@ def children_cpu() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def run_cpu(
+def cpu_times(
     cmd: list[str], repeat: int, env: dict | None = None, cwd: Path = ROOT
-) -> tuple[float, float]:
-    """Median wall and median CPU time of ``cmd`` [s] over ``repeat`` runs (it must succeed)."""
+) -> tuple[list[float], list[float]]:
+    """Wall and CPU time of each of ``repeat`` runs of ``cmd`` [s] (it must succeed)."""
     walls, cpus = [], []
     for _ in range(repeat):
         c, t = children_cpu(), time.perf_counter()
         subprocess.run(cmd, env=env, cwd=cwd, check=True, capture_output=True)
         walls.append(time.perf_counter() - t)
         cpus.append(children_cpu() - c)
+    return walls, cpus
+
+
+def run_cpu(
+    cmd: list[str], repeat: int, env: dict | None = None, cwd: Path = ROOT
+) -> tuple[float, float]:
+    """Median wall and median CPU time of ``cmd`` [s] over ``repeat`` runs (it must succeed)."""
+    walls, cpus = cpu_times(cmd, repeat, env, cwd)
     return statistics.median(walls), statistics.median(cpus)
 
 
