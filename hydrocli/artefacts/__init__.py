@@ -18,7 +18,6 @@ from hydrocli.artefacts.digests import (
     params_hash,
 )
 from hydrocli.artefacts.files import (
-    check_regular,
     confine,
     io_message,
     read_json,
@@ -31,22 +30,15 @@ from hydrocli.artefacts.files import (
 )
 from hydrocli.artefacts.folders import (
     TMP_GLOB,
-    WALK_DEPTH,
-    WALK_ENTRIES,
-    check_folder_inside,
     check_inside,
     copy_folder,
     read_inside,
     read_pngs,
-    remove_leftovers,
     walk,
 )
 from hydrocli.artefacts.hdf5 import (
     FORMAT,
-    MAX_DATASET_BYTES,
-    RESULTS_ATTR_MAX,
     RESULTS_DATASET,
-    SCHEMA_VERSION,
     Artefact,
     PendingArtefact,
     hdf5_format,
@@ -62,10 +54,8 @@ from hydrocli.artefacts.lock import (
     lock_owner,
 )
 from hydrocli.artefacts.recording import (
-    RECORDING_FORMAT,
     Recording,
     keep_real_bench_artefact,
-    keep_real_bench_recording,
     read_recording,
 )
 
@@ -78,7 +68,6 @@ __all__ = [
     "read",
     "read_once",
     "provenance",
-    "check_regular",
     "is_valid",
     "write_text",
     "write_bytes",
@@ -88,10 +77,8 @@ __all__ = [
     "OutputLock",
     "lock_owner",
     "clear_lock",
-    "remove_leftovers",
     "io_message",
     "Recording",
-    "keep_real_bench_recording",
     "keep_real_bench_artefact",
     "read_recording",
     "read_pngs",
@@ -101,17 +88,10 @@ __all__ = [
     "PendingArtefact",
     "confine",
     "FORMAT",
-    "SCHEMA_VERSION",
-    "RESULTS_ATTR_MAX",
     "RESULTS_DATASET",
-    "MAX_DATASET_BYTES",
-    "RECORDING_FORMAT",
     "TMP_GLOB",
-    "WALK_DEPTH",
-    "WALK_ENTRIES",
     "walk",
     "check_inside",
-    "check_folder_inside",
     "read_inside",
     "copy_folder",
     "json_default",
