@@ -131,7 +131,7 @@ def main() -> None:
 
     rows = []
     t_ours, res = timed(lambda: nl.simulate_closed_loop(plant, ctrl, ref, cracking), a.repeats)
-    h, n_sub = nl.substeps(ts)
+    h, _ = nl.substeps(ts)
     err_ours = float(np.max(np.abs(res.force - exact)))
     rows.append(
         ("hydrocli numba RK4 (all threads)", f"dt = {h * 1e6:g} us", t_ours, False, err_ours)
