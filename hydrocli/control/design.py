@@ -662,52 +662,41 @@ def optimise_pid(
 
     Parameters
     ----------
-    model : LinearModel or TransferFunction
-        Continuous plant (V -> V); sampled with a zero-order hold at ``sample_time``.
-    sample_time : float
-        Controller sample time T_s [s].
+    model, sample_time : LinearModel or TransferFunction, float
+        Continuous plant (V -> V), sampled with a zero-order hold at the sample time [s].
     bounds : ((lo, hi),) * 3
         Search ranges of kp, ki, kd (searched in log10; lo > 0).
-    duration : float
-        Simulated step time [s].
-    amplitude : float
-        Reference step [V].
-    overshoot_max : float
-        Allowed overshoot [%] before the penalty starts.
-    effort_max : float, optional
-        Allowed peak |u| [V] for the step (default: no limit beyond the output saturation).
+    duration, amplitude, overshoot_max, effort_max, noise_gain_max
+        The step and its limits, as :func:`step_cost`.
     damping_min : float
         Least damping ratio of any closed-loop pole (keeps the loop from chattering at the
         Nyquist frequency, which ITAE alone does not see).
-    output_limit : float
-        Controller output clamp [V].
-    derivative_filter : float
-        Time constant of the derivative filter [s] (0: unfiltered), when not searched.
-    seed : int
-        Seed of the global search (reproducible).
-    maxiter : int
-        Differential-evolution generations.
-    popsize : int
-        Population per searched parameter.
+    output_limit, derivative_filter, delay : float, float, int
+        The designed PID's output clamp [V], derivative filter time constant [s] (0:
+        unfiltered; unless ``filter_bounds`` searches it) and computation delay [samples].
+    seed, maxiter, popsize : int
+        Seed (reproducible), generations and population per parameter of the global search.
     x0 : (kp, ki, kd), optional
         A starting point included in the initial population (e.g. the manifest's gains).
-    noise_gain_max : float, optional
-        Allowed :func:`noise_gain` [V/V] (default: no limit).
     filter_bounds : (lo, hi), optional
-        Search the derivative filter's time constant in this range [s] (lo > 0, in log)
-        instead of fixing it to ``derivative_filter``.
-    delay : int
-        Computation delay of the designed PID [samples], 0 or 1.
+        Search the derivative filter's time constant in this range [s] (lo > 0, in log).
 
     Returns
     -------
     OptimisedPID
     """
-    # long for its documented options; the search itself is the fifty lines below
     model = discretise_plant(model, sample_time)  # once, not per evaluation
     every = list(bounds) + ([filter_bounds] if filter_bounds is not None else [])
     lo = np.log10([b[0] for b in every])
     hi = np.log10([b[1] for b in every])
+    spec = {
+        "duration": duration,
+        "amplitude": amplitude,
+        "overshoot_max": overshoot_max,
+        "effort_max": effort_max,
+        "damping_min": damping_min,
+        "noise_gain_max": noise_gain_max,
+    }
     evals = [0]
 
     def make(x: np.ndarray) -> PID:
@@ -717,17 +706,28 @@ def optimise_pid(
 
     def cost(x: np.ndarray) -> float:
         evals[0] += 1
-        return step_cost(
-            model,
-            make(x),
-            duration=duration,
-            amplitude=amplitude,
-            overshoot_max=overshoot_max,
-            effort_max=effort_max,
-            damping_min=damping_min,
-            noise_gain_max=noise_gain_max,
-        )
+        return step_cost(model, make(x), **spec)
 
+    init = _initial_population(lo, hi, popsize, seed, x0, filter_bounds)
+    de, nm = _global_then_polish(cost, lo, hi, init, maxiter, seed)
+    best = nm if nm.fun <= de.fun else de
+    return OptimisedPID(
+        make(best.x),
+        float(best.fun),
+        evals[0],
+        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)},
+    )
+
+
+def _initial_population(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    popsize: int,
+    seed: int,
+    x0: tuple[float, float, float] | None,
+    filter_bounds: tuple[float, float] | None,
+) -> np.ndarray:
+    """The first generation in log10 space, ``x0`` (if given) its first member."""
     rng = np.random.default_rng(seed)
     init = lo + (hi - lo) * rng.random((popsize * lo.size, lo.size))
     if x0 is not None:
@@ -735,6 +735,13 @@ def optimise_pid(
         if filter_bounds is not None:  # the filter starts mid-range (geometric mean)
             start = np.append(start, math.sqrt(filter_bounds[0] * filter_bounds[1]))
         init[0] = np.clip(np.log10(np.maximum(start, 10.0**lo)), lo, hi)
+    return init
+
+
+def _global_then_polish(
+    cost: Any, lo: np.ndarray, hi: np.ndarray, init: np.ndarray, maxiter: int, seed: int
+) -> tuple[optimize.OptimizeResult, optimize.OptimizeResult]:
+    """Differential evolution (seeded) over the log-gains, then Nelder-Mead from its best."""
     de = optimize.differential_evolution(
         cost,
         list(zip(lo, hi, strict=True)),
@@ -748,11 +755,4 @@ def optimise_pid(
     nm = optimize.minimize(
         cost, de.x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300}
     )
-    best = nm if nm.fun <= de.fun else de
-    pid = make(best.x)
-    return OptimisedPID(
-        pid,
-        float(best.fun),
-        evals[0],
-        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)},
-    )
+    return de, nm
