@@ -617,6 +617,16 @@ BENCH_COLUMNS = (
 )
 
 
+@njit(cache=True, inline="always")
+def _record(row, k, period, cmd_seq, r, f, u, applied, cs, p1, p2, ps):
+    """One row of :data:`BENCH_COLUMNS` (``overrun``: the host's command was not the one
+    answering the previous sample)."""
+    row[0], row[1], row[2], row[3], row[4], row[5] = k * period, k, cmd_seq, r, f, r - f
+    row[6], row[7], row[8], row[9], row[10] = u, applied, cs[_G], cs[_G + 1], cs[_G + 2]
+    row[11], row[12], row[13] = p1, p2, ps
+    row[14] = 1.0 if (k > 0 and cmd_seq != k - 1) else 0.0
+
+
 @njit(cache=True)
 def bench_block(
     s, par, h, n_sub, period, sim, command, noise, K_fF, lock, cp, cs, w, vel, rec, k0, k1
@@ -629,22 +639,14 @@ def bench_block(
 
     Parameters
     ----------
-    s : ndarray
-        Plant state (updated in place).
-    par : ndarray
-        Packed plant parameters (:func:`hydrocli.plant.nonlinear.pack`, one row).
-    h : float
-        Integrator step [s].
-    n_sub : int
-        Integrator steps per sample.
-    period : float
-        Sample period [s].
+    s, par : ndarray
+        Plant state (updated in place), packed parameters (:func:`hydrocli.plant.nonlinear.pack`).
+    h, n_sub, period : float, int, float
+        Integrator step [s], integrator steps per sample, sample period [s].
     sim : ndarray
         ``[u_applied, cmd_seq, last_force, stuck]``, updated in place.
-    command : ndarray
-        The whole force profile [N].
-    noise : ndarray
-        ``(k1 - k0, 4)`` noise on force, p1, p2, p_s.
+    command, noise : ndarray
+        The whole force profile [N]; ``(k1 - k0, 4)`` noise on force, p1, p2, p_s.
     K_fF : float
         Sensor gain [V/N].
     lock : ndarray
@@ -662,8 +664,6 @@ def bench_block(
     int
         Rows written (fewer than ``k1 - k0`` when the last one tripped).
     """
-    # one compiled loop on purpose: a call per sample to a helper would cost more than it
-    # reads better, and the arithmetic must stay that of the Python target it copies
     k1_ = np.empty(nl._NSTATE)
     k2_ = np.empty(nl._NSTATE)
     k3_ = np.empty(nl._NSTATE)
@@ -679,7 +679,10 @@ def bench_block(
         f = ap * (s[1] - s[2]) + noise[j, 0]
         p1, p2, ps = s[1] + noise[j, 1], s[2] + noise[j, 2], s[5] + noise[j, 3]
         r = command[min(k, n - 1)]
-        if f == sim[2] and abs(r - f) > lock[4]:
+        # The interlocks (those of hydrocli.daq.loop) stay in the loop body: as a helper, even
+        # inline="always", they cost 3 % per sample (0.570 -> 0.589 us CPU, bench_block alone,
+        # PID at 1 kHz, 200k samples, best of 7, three alternated runs).
+        if f == sim[2] and abs(r - f) > lock[4]:  # the force frozen, the error large
             sim[3] += 1.0
         else:
             sim[3] = 0.0
@@ -698,11 +701,7 @@ def bench_block(
             u = controller_step(cp, cs, w, vel, scratch, r * K_fF, f * K_fF)
             sim[0] = min(max(u, -lock[5]), lock[5])
             sim[1] = k
-        row = rec[j]
-        row[0], row[1], row[2], row[3], row[4], row[5] = k * period, k, cmd_seq, r, f, r - f
-        row[6], row[7], row[8], row[9], row[10] = u, applied, cs[_G], cs[_G + 1], cs[_G + 2]
-        row[11], row[12], row[13] = p1, p2, ps
-        row[14] = 1.0 if (k > 0 and cmd_seq != k - 1) else 0.0
+        _record(rec[j], k, period, cmd_seq, r, f, u, applied, cs, p1, p2, ps)
         sim[2] = f
         if trip:
             return j + 1
