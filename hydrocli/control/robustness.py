@@ -1,33 +1,21 @@
 """Monte Carlo robustness of tuned controllers over plant-parameter spreads.
 
-Manufacturing tolerances (valve flow gain, leakage, bulk modulus, load) move the parameters of
-the structured model (Eq. 12, :class:`~hydrocli.plant.linear.LinearModel`).  Each draw scales
-the chosen parameters of the centre model by random factors; every controller then runs the
-same reference from rest on that plant (a BP-PID starts each draw from the same weights and
-learns online, as in the tuning scenarios), and the step metrics are recorded.  The
-distributions of settling time and overshoot say how far the paper's adaptivity claim for the
-BP-PID holds once the plant is not exactly the one it was tuned on.
+Each draw scales parameters of the structured model (Eq. 12,
+:class:`~hydrocli.plant.linear.LinearModel`); every controller runs the same reference from rest
+on that plant (a BP-PID from the same weights, learning online), and its step metrics and, for a
+fixed-gain loop, its gain and phase margins are recorded as distributions.
 
-How many draws: the empirical p-quantile of n draws sits at a true quantile with a standard
-error of ``sqrt(p (1 - p) / n)`` in probability.  For the p5 and p95 that summarise the
-distributions, 1,000 draws give 0.7 percentile points (95 % interval about +/-1.4 points: the
-reported p95 is a true 93.6-96.4 % quantile); the former 64 gave +/-5.4 points, i.e. a "p95"
-anywhere between the 90th and the 100th percentile.  Hence the default of 1,000.
+Why 1,000 draws by default: the empirical p-quantile of n draws has a standard error of
+``sqrt(p (1 - p) / n)`` in probability, so the reported p95 is a true 93.6-96.4 % quantile (95 %
+interval); 64 draws left it anywhere between the 90th and the 100th percentile.
 
-Where the draws come from (``draw``): ``covariance`` draws the identified parameters from a
-normal distribution with the identification's covariance (:func:`draw_covariance`: the
-model's own uncertainty, scaled by ``covariance_scale``); ``spreads`` scales chosen parameters
-by fixed relative spreads (manufacturing and operating tolerances the identification cannot
-see); ``auto`` (the default) draws from the union of what is known (:func:`union`): the
-spreads, the covariance when the model comes with one, and the model error the
-identification's audit measured (:func:`model_error_factors`) -- a covariance alone describes
-the estimator's scatter under the assumed structure, not how far that structure is from the
-plant.  For every fixed-gain
-loop each draw also gives its gain and phase margins (:func:`~hydrocli.control.design.
-margins_on_grid`), so the margins are reported as distributions (p5 / median / p95).
-
-All factors are drawn before batching, from the stage's seeded generator, so the result is the
-same whichever executor (and however many workers) ran the draws.
+Where the draws come from: ``spreads`` (manufacturing and operating tolerances the
+identification cannot see), ``covariance`` (:func:`draw_covariance`, the estimator's own
+scatter) or ``auto``, the union of what is known (:func:`union`): the spreads, the covariance
+and the model error the identification's audit measured (:func:`model_error_factors`) -- a
+covariance alone describes the scatter under the assumed structure, not how far that structure
+is from the plant. All factors are drawn before batching, from the stage's seeded generator, so
+the result does not depend on the executor or its workers.
 """
 
 from __future__ import annotations
@@ -70,21 +58,8 @@ _COLUMNS = [1, 3, 7, 10]
 
 
 def draw_factors(settings: Any, rng: np.random.Generator) -> np.ndarray:
-    """Multipliers, ``(draws, len(spreads))``, in the order of ``settings.spreads``.
-
-    Parameters
-    ----------
-    settings : hydrocli.stages.tune.params.RobustnessSettings
-        Number of draws, distribution and relative spreads.
-    rng : numpy.random.Generator
-        The seeded stream the draws come from.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``1 + z * spread`` per draw and parameter (z truncated normal or uniform in [-1, 1]).
-    """
-
+    """Multipliers ``1 + z * spread``, ``(draws, len(spreads))`` in the order of
+    ``settings.spreads`` (z truncated normal or uniform in [-1, 1])."""
     s = np.array(list(settings.spreads.values()))
     shape = (settings.draws, s.size)
     if settings.distribution == "normal":
@@ -101,36 +76,13 @@ def draw_covariance(
     rng: np.random.Generator,
     scale: float = 1.0,
 ) -> np.ndarray:
-    """Multipliers ``theta / theta_hat`` of parameters drawn from N(theta_hat, scale^2 cov).
+    """Multipliers ``theta / theta_hat`` of parameters drawn from N(theta_hat, scale^2 cov),
+    ``(draws, parameters)``.
 
-    Truncated at 3 standard deviations (as :func:`draw_factors`) and to positive values: a
-    draw with a parameter at or below zero is drawn again (the physical parameters are
-    positive).
-
-    Parameters
-    ----------
-    values : numpy.ndarray
-        The estimates theta_hat (all > 0).
-    cov : numpy.ndarray
-        Their covariance (symmetric positive semi-definite).
-    draws : int
-        Number of draws.
-    rng : numpy.random.Generator
-        Seeded stream.
-    scale : float, optional
-        Multiplier on the standard errors.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(draws, len(values))``.
-
-    Raises
-    ------
-    ValueError
-        If the covariance is not finite or not positive semi-definite.
+    Truncated at 3 standard deviations (as :func:`draw_factors`), and a draw with a parameter at
+    or below zero is drawn again: the physical parameters are positive. Raises ValueError on a
+    covariance that is not finite or not positive semi-definite.
     """
-
     values = np.asarray(values, dtype=float)
     cov = np.asarray(cov, dtype=float) * scale**2
     if not np.all(np.isfinite(cov)):
@@ -155,22 +107,8 @@ def draw_covariance(
 
 
 def union(draws: int, parts: Sequence[tuple[Sequence[str], np.ndarray]]) -> tuple[list, Any]:
-    """Multipliers of independent sources combined: the union of their parameters, the
-    product of their factors where two sources scale the same parameter.
-
-    Parameters
-    ----------
-    draws : int
-        Rows of every part.
-    parts : sequence of (names, factors)
-        Each source's parameters and ``(draws, len(names))`` multipliers.
-
-    Returns
-    -------
-    names : list of str
-    factors : numpy.ndarray
-        ``(draws, len(names))``.
-    """
+    """Multipliers of independent sources combined: the union of their parameters, the product
+    of their factors where two sources scale the same parameter."""
     names = list(dict.fromkeys(n for ns, _ in parts for n in ns))
     out = np.ones((draws, len(names)))
     for ns, f in parts:
@@ -182,36 +120,18 @@ def union(draws: int, parts: Sequence[tuple[Sequence[str], np.ndarray]]) -> tupl
 def model_error_factors(
     audit: Mapping[str, Any], draws: int, rng: np.random.Generator, unvalidated: float
 ) -> tuple[list[str], np.ndarray, dict[str, str]]:
-    """Multipliers that cover the model error the identification's audit measured.
+    """Multipliers ``(names, factors, sources)`` that cover the model error the identification's
+    audit measured.
 
-    * Frequency-response magnitude error over the validated band (RMS, dB): the loop gain
-      (``K_q``, which scales only the gain) is log-normal with that standard deviation.
-    * Static-gain error (``dc_gain.ratio`` = model / reference): ``K_ce`` and ``omega_r``
-      are scaled together by ``ratio^u``, ``u`` uniform in [0, 1] -- the static gain then
-      spans the model's to the reference's while the gain above ``omega_r`` (``~ omega_r /
-      K_ce``), where the loop crosses over, stays.
+    * Magnitude error over the validated band (RMS, dB): the loop gain ``K_q`` (which scales
+      only the gain) is log-normal with that standard deviation.
+    * Static-gain error (``dc_gain.ratio`` = model / reference): ``K_ce`` and ``omega_r`` are
+      scaled together by ``ratio^u``, ``u`` uniform in [0, 1], so the static gain spans the
+      model's to the reference's while the gain above ``omega_r`` (``~ omega_r / K_ce``), where
+      the loop crosses over, stays.
     * The unvalidated band: when the loop's gain crossover lies above the validated band,
       ``omega_h``, ``xi_h`` and ``tau_v`` get the relative spread ``unvalidated`` (truncated
       normal): the margins are then set where no data checked the model.
-
-    Parameters
-    ----------
-    audit : mapping
-        The identify artefact's ``results["audit"]`` (band, dc_gain, errors, crossover).
-    draws : int
-        Number of draws.
-    rng : numpy.random.Generator
-        Seeded stream.
-    unvalidated : float
-        Relative spread above the validated band.
-
-    Returns
-    -------
-    names : list of str
-    factors : numpy.ndarray
-        ``(draws, len(names))``.
-    sources : dict
-        Parameter -> what its spread stands for, in words.
     """
     names: list[str] = []
     cols: list[np.ndarray] = []
@@ -258,36 +178,12 @@ def evaluate_batch(
     sample_time: float,
     factors: np.ndarray,
 ) -> np.ndarray:
-    """Metrics of every controller on the plant of every row of ``factors``.
+    """Metrics ``(rows, controllers, len(METRICS))`` of every controller on the plant of every
+    row of ``factors``.
 
-    Module-level so executors can ship it to worker processes.  Each controller runs all
-    rows in one compiled batch (:func:`hydrocli.control.kernels.simulate_batch`), every row
-    from the controller's initial state.
-
-    Parameters
-    ----------
-    centre : mapping of str to float
-        :class:`~hydrocli.plant.linear.LinearModel` parameters (SI) the factors multiply.
-    names : sequence of str
-        Parameter of each column of ``factors``.
-    controllers : mapping of str to PID or BPPID
-        The controllers, in their initial state (each draw starts from a copy).
-    r : numpy.ndarray
-        Reference per sample [V].
-    sample_time : float
-        T_s [s].
-    factors : numpy.ndarray
-        ``(rows, len(names))`` multipliers, as from :func:`draw_factors`.
-
-    Returns
-    -------
-    ndarray
-        ``(rows, controllers, len(METRICS))``: settling time (2 %, NaN if never settled) [s],
-        overshoot [%], IAE [V s], settled (1/0), gain and phase margin [dB, deg] (fixed-gain
-        controllers; NaN for a BP-PID and for an unstable loop), in the order of
-        :data:`METRICS`.
+    Module-level so executors can ship it to worker processes. Settling time is the 2 % one (NaN
+    if never settled); margins are NaN for a BP-PID and for an unstable loop.
     """
-
     base = LinearModel(**centre)
     t = np.arange(r.size) * sample_time
     out = np.full((len(factors), len(controllers), len(METRICS)), np.nan)
@@ -326,32 +222,8 @@ def monte_carlo(
     progress: Any = None,
     drawn: tuple[Sequence[str], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Draw the plants and evaluate every controller on them.
-
-    Parameters
-    ----------
-    centre : mapping
-        The :class:`LinearModel` parameters the spreads are relative to.
-    controllers : mapping of name -> PID or BPPID
-        Picklable controllers in their initial state.
-    r : ndarray
-        Reference [V] per sample.
-    sample_time : float
-    settings : hydrocli.stages.tune.params.RobustnessSettings
-    rng : numpy.random.Generator
-        The stage's seeded stream (all draws are made here, before batching).
-    executor : hydrocli.executors.Executor
-    progress : object with ``advance(n)``, optional
-    drawn : (names, factors), optional
-        Multipliers drawn elsewhere (e.g. :func:`draw_covariance`) and the parameters they
-        scale, instead of ``settings.spreads``.
-
-    Returns
-    -------
-    factors : ndarray (draws, parameters)
-    values : ndarray (draws, controllers, metrics)
-    """
-
+    """Draw the plants (or take ``drawn``) and evaluate every controller on them:
+    ``(factors, values)``."""
     names, factors = drawn if drawn is not None else (settings.spreads, draw_factors(settings, rng))
     fn = partial(
         evaluate_batch,
@@ -382,22 +254,8 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
 
 
 def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, Any]]:
-    """Per controller: distribution of settling time, overshoot and IAE; settled fraction.
-
-    Parameters
-    ----------
-    names : sequence of str
-        Controller of each column of ``values``.
-    values : numpy.ndarray
-        ``(draws, controllers, len(METRICS))`` from :func:`evaluate_batch`.
-
-    Returns
-    -------
-    dict
-        Controller -> metric -> statistics (median, percentiles; ``None`` where undefined),
-        plus ``settled_fraction`` and the number of ``diverged`` draws.
-    """
-
+    """Per controller: the distribution of each metric (``None`` where undefined), the settled
+    fraction and the number of diverged draws."""
     keys = list(METRICS)
     out: dict[str, dict[str, Any]] = {}
     for j, name in enumerate(names):
@@ -410,17 +268,7 @@ def summarise(names: Sequence[str], values: np.ndarray) -> dict[str, dict[str, A
 
 
 def verdict(summary: Mapping[str, Mapping[str, Any]]) -> str:
-    """One sentence comparing the controllers' median and 95th-percentile settling times.
-
-    Parameters
-    ----------
-    summary : mapping
-        What :func:`summarise` returned.
-
-    Returns
-    -------
-    str
-    """
+    """One sentence comparing the controllers' median and 95th-percentile settling times."""
     parts = []
     for name, s in summary.items():
         st = s["settling_time"]

@@ -90,20 +90,8 @@ def plant_model(params: Params, ctx: StageContext) -> tuple[control.TransferFunc
 
 
 def step_volts(sc: Scenario, ctx: StageContext) -> float:
-    """A scenario's step in sensor volts: its fraction of the reference force, its force, or
-    its amplitude.
-
-    Parameters
-    ----------
-    sc : Scenario
-        The scenario.
-    ctx : hydrocli.stages.base.StageContext
-        The bench (sensor gain [V/N], reference force).
-
-    Returns
-    -------
-    float
-    """
+    """A scenario's step [sensor V]: its fraction of the reference force, its force, or its
+    amplitude."""
     K_fF = ctx.bench.sensor.gain
     if sc.fraction is not None:
         return float(sc.fraction * reference_force(ctx.bench, ctx.inputs) * K_fF)
@@ -125,40 +113,14 @@ def _reference(sc: Scenario, n: int, ts: float, ctx: StageContext) -> np.ndarray
 
 
 def fixed_pid(params: Params, ctx: StageContext, ts: float) -> PID:
-    """The manifest's PID (``stages.tune.pid`` or ``controller:``) at sample time ``ts``.
-
-    Parameters
-    ----------
-    params : Params
-        ``pid`` (per-sample gains) and ``computation_delay``.
-    ctx : hydrocli.stages.base.StageContext
-        ``controller``: gains if ``pid`` is not given, output limit, derivative filter.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    hydrocli.control.pid.PID
-    """
+    """The manifest's PID (``stages.tune.pid`` or ``controller:``) at sample time ``ts`` [s]."""
     g = params.pid or ctx.controller
     c = ctx.controller
     return PID(g.kp, g.ki, g.kd, ts, c.output_limit, c.derivative_filter, params.computation_delay)
 
 
 def design_amplitude(params: Params, ctx: StageContext) -> float:
-    """The optimiser's design step [V]: the first scenario's step (its force, or amplitude).
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (the scenarios).
-    ctx : hydrocli.stages.base.StageContext
-        The bench's sensor gain [V/N].
-
-    Returns
-    -------
-    float
-    """
+    """The optimiser's design step [V]: the first scenario's step."""
     return step_volts(params.scenarios[0], ctx)
 
 
@@ -167,27 +129,9 @@ def constraints(
 ) -> dict[str, Any]:
     """The optimised PID's constraints, resolved against the manifest PID on this model.
 
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``optimiser``).
-    ctx : hydrocli.stages.base.StageContext
-        For the design step.
-    ts : float
-        Sample time [s].
-    plant : tuple
-        The ZOH-sampled plant.
-    pid : hydrocli.control.pid.PID
-        The manifest PID (the reference of the default effort and noise limits).
-
-    Returns
-    -------
-    dict
-        ``amplitude`` [V], ``overshoot_max`` [%], ``effort_max`` [V], ``noise_gain_max``
-        [V/V], ``damping_min``, ``derivative_filter_range`` [s] (or None) and ``basis``: how
-        each limit was set, in words.
+    ``effort_max`` [V] and ``noise_gain_max`` [V/V] default to ratios of what the manifest PID
+    does on the design step; ``basis`` says in words how each was set.
     """
-
     o = params.optimiser
     amp = design_amplitude(params, ctx)
     peak = float(np.max(np.abs(step_response(plant, pid, amp, params.duration)["u"])))
@@ -218,26 +162,7 @@ def constraints(
 def make_bppid(
     params: Params, ctx: StageContext, ts: float, plant: tuple, rng: np.random.Generator
 ) -> BPPID:
-    """The BP-PID of the manifest with initial weights drawn from ``rng``.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``bppid``).
-    ctx : hydrocli.stages.base.StageContext
-        Controller output limit, derivative filter and the bench's sensor scale.
-    ts : float
-        Sample time [s].
-    plant : tuple
-        The ZOH-sampled plant (its first Markov parameter with ``sensitivity: model``).
-    rng : numpy.random.Generator
-        Source of the initial weights.
-
-    Returns
-    -------
-    hydrocli.control.bppid.BPPID
-    """
-
+    """The manifest's BP-PID with initial weights drawn from ``rng``."""
     b, c = params.bppid, ctx.controller
     sens: str | float = "sign" if b.sensitivity == "sign" else model_jacobian(plant, ts)
     w = init_weights(b.hidden, rng, b.init_scale)
@@ -298,26 +223,8 @@ def _optimised(params: Params, ctx: StageContext, ts: float, plant: Any, pid: PI
 def build_controllers(
     params: Params, ctx: StageContext, ts: float, plant: tuple
 ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The controllers the manifest lists, in its order, and what their design found.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-    ctx : hydrocli.stages.base.StageContext
-        Controller settings, bench (sensor scale) and seeded streams.
-    ts : float
-        Controller sample time [s].
-    plant : tuple
-        The ZOH-sampled plant ``(A, B, C, D)`` at ``ts``.
-
-    Returns
-    -------
-    controllers : dict
-        Name -> PID or BPPID in its initial state.
-    info : dict
-        ``optimiser``: cost, evaluations and seed of the optimised PID's search (if run).
-    """
+    """The controllers the manifest lists, in its order, and what their design found
+    (``info["optimiser"]``: the optimised PID's cost, evaluations, seed and constraints)."""
     pid = fixed_pid(params, ctx, ts)
     ctrls: dict[str, Any] = {}
     info: dict[str, Any] = {}
@@ -339,34 +246,12 @@ def simulate(
     inputs: list[tuple],
     ts: float,
 ) -> tuple[dict[str, list[dict]], dict[str, Any], dict[str, dict[str, float]]]:
-    """Every controller on every scenario; the exported controllers; the learning effect.
+    """Every controller on every scenario (series per scenario), the controllers handed to the
+    bench, and the BP-PID's learning effect per scenario.
 
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``bppid.export``).
-    ctx : hydrocli.stages.base.StageContext
-        For the progress display.
-    ctrls : dict
-        Name -> controller in its initial state (not changed).
-    plant : tuple
-        The ZOH-sampled plant.
-    inputs : list of tuple
-        Per scenario, what :func:`scenario_inputs` returned.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    sims : dict
-        Name -> per scenario the time series (``t, r, y, u, e, gains``).
-    exported : dict
-        Name -> the controller handed to the bench (a BP-PID trained on the first scenario
-        with ``export: trained``).
-    learning : dict
-        Scenario -> whole-run IAE with learning and with the same network frozen.
+    A BP-PID is exported as it ended the first scenario with ``bppid.export: trained``; the
+    learning effect compares it with the same initial network frozen.
     """
-
     sims: dict[str, list[dict]] = {}
     exported = dict(ctrls)
     learning: dict[str, dict[str, float]] = {}
@@ -390,29 +275,7 @@ def simulate(
 def scenario_datasets(
     params: Params, ctrls: dict[str, Any], sims: dict[str, list[dict]], n: int, ts: float
 ) -> tuple[dict[str, Dataset], dict[str, dict[str, Any]]]:
-    """The time series as datasets and the step metrics, in scenario then controller order.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (the scenarios).
-    ctrls : dict
-        Name -> controller (the order of the datasets).
-    sims : dict
-        What :func:`simulate` returned.
-    n : int
-        Samples per scenario.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    datasets : dict
-        ``<scenario>/t`` and ``<scenario>/<controller>/{r,y,u,e,gains}``.
-    metrics : dict
-        Scenario -> controller -> segment (``step``, ``after_change``) -> step metrics.
-    """
-
+    """The series as datasets and the step metrics per scenario, controller and segment."""
     datasets: dict[str, Dataset] = {}
     metrics: dict[str, dict[str, Any]] = {}
     for i, sc in enumerate(params.scenarios):
@@ -425,23 +288,7 @@ def scenario_datasets(
 
 
 def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
-    """Step metrics of one simulated scenario: the step, and after the plant change if any.
-
-    Parameters
-    ----------
-    sc : Scenario
-        The scenario (its ``change_at`` splits the run).
-    sim : dict
-        ``t, y, r, u`` of the run.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    dict
-        ``step`` (and ``after_change``) -> :meth:`StepMetrics.as_dict`.
-    """
-
+    """Step metrics of one run: ``step``, and ``after_change`` when the plant changes part-way."""
     t, y, r, u = sim["t"], sim["y"], sim["r"], sim["u"]
     if sc.change_at is None:
         return {"step": step_metrics(t, y, r=r, u=u).as_dict()}
@@ -452,27 +299,8 @@ def segments(sc: Scenario, sim: dict, ts: float) -> dict[str, dict]:
 
 
 def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float) -> tuple:
-    """Reference, sensor noise (or None) and plant change (or None) of one scenario.
-
-    Parameters
-    ----------
-    sc : Scenario
-        The scenario.
-    ctx : hydrocli.stages.base.StageContext
-        The bench's sensor gain and the seeded noise stream.
-    tf : control.TransferFunction
-        The continuous plant (scaled by ``change_gain`` after ``change_at``).
-    n : int
-        Samples.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    tuple
-        ``(r, noise or None, (sample, plant) or None)``.
-    """
-
+    """One scenario's reference [V], sensor noise [V] (or None) and plant change
+    ``(sample, plant)`` (or None)."""
     r = _reference(sc, n, ts, ctx)
     sd = _noise_volts(sc, ctx)
     noise = ctx.rng("noise", sc.name).normal(0.0, sd, n) if sd > 0 else None
@@ -482,27 +310,8 @@ def scenario_inputs(sc: Scenario, ctx: StageContext, tf: Any, n: int, ts: float)
 
 
 def run_scenarios(plant: tuple, c: Any, inputs: list[tuple], ts: float) -> tuple[list, tuple]:
-    """Every scenario from rest in one compiled batch; per-scenario results and end states.
-
-    Parameters
-    ----------
-    plant : tuple
-        The ZOH-sampled plant.
-    c : PID or BPPID
-        The controller (reset first; each scenario starts from its state).
-    inputs : list of tuple
-        Per scenario, what :func:`scenario_inputs` returned.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    sims : list of dict
-        ``t, r, y, u, e, gains`` per scenario.
-    state : tuple
-        The packed end states ``(cs, w, vel)`` (rows: scenarios).
-    """
-
+    """Every scenario from rest in one compiled batch: the series per scenario and the packed
+    end states."""
     c.reset()
     n = inputs[0][0].size
     r = np.array([x[0] for x in inputs])
@@ -548,30 +357,7 @@ def results_of(
     source: str,
     ts: float,
 ) -> dict[str, Any]:
-    """The stage's results: model, controllers (gains, margins, cost), metrics and table.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-    ctrls, exported : dict
-        Name -> controller as tuned / as handed to the bench.
-    metrics : dict
-        From :func:`scenario_datasets`.
-    info : dict
-        From :func:`build_controllers`.
-    tf : control.TransferFunction
-        The continuous plant.
-    source : str
-        ``identified`` or ``nominal``.
-    ts : float
-        Sample time [s].
-
-    Returns
-    -------
-    dict
-    """
-
+    """The stage's results: model, controllers (gains, margins, cost), metrics and table."""
     num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
     lim = info.get("optimiser", {}).get("constraints", {})
     out_c: dict[str, Any] = {}
