@@ -45,37 +45,15 @@ def simulate_loop(
     reset: bool = True,
     compiled: bool = True,
 ) -> dict[str, np.ndarray]:
-    """Closed loop of ``controller`` around ``model`` sampled with a zero-order hold.
+    """Closed loop of ``controller`` around ``model`` sampled with a zero-order hold:
+    ``t, r, y, u, e`` and ``gains`` per sample.
 
-    Parameters
-    ----------
-    model : LinearModel or control.TransferFunction or control.StateSpace
-        Continuous plant from controller output [V] to sensor voltage [V].
-    controller : PID or BPPID
-        Anything with ``reset()``, ``update(r, y)`` and ``gains``; its ``sample_time`` must
-        equal ``sample_time``.
-    r : ndarray
-        Reference [V] at each sample.
-    sample_time : float
-        Loop period [s].
-    noise : ndarray, optional
-        Measurement noise [V] added to what the controller reads (``y`` stays the true output).
-    disturbance : ndarray, optional
-        Input disturbance [V] added to the plant input (an input-referred load change).
-    plant_change : (time, model), optional
-        Switch to another plant at that time (state mapped by :func:`map_state`).
-    reset : bool
-        Call ``controller.reset()`` first (default).
-    compiled : bool
-        Run a PID or BPPID in the compiled kernel (:mod:`hydrocli.control.kernels`, default);
-        False runs the readable reference, ``controller.update`` per sample in Python (any
-        controller with the interface always runs there).
-
-    Returns
-    -------
-    dict
-        ``t, r, y, u, e`` (n,) and ``gains`` (n, 3): the controller's (kp, ki, kd) per sample;
-        ``e`` is the error the controller saw (with noise).
+    ``noise`` [V] is added to what the controller reads (``y`` stays the true output, ``e`` is
+    the error the controller saw); ``disturbance`` [V] to the plant input; ``plant_change``
+    switches plants at a time [s], the state mapped by :func:`map_state`. ``compiled`` runs a
+    PID or BPPID in :mod:`hydrocli.control.kernels`; False (or any other controller with
+    ``reset``, ``update`` and ``gains``) runs ``controller.update`` per sample in Python, the
+    readable reference.
     """
     r = np.ascontiguousarray(r, dtype=float)
     n = r.size
@@ -130,27 +108,8 @@ def step_response(
     duration: float = 1.0,
     sample_time: float | None = None,
 ) -> dict[str, np.ndarray]:
-    """Closed-loop response to a reference step of ``amplitude`` [V] at t = 0 from rest.
-
-    Parameters
-    ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction or control.StateSpace
-        Continuous plant, controller output [V] -> sensor voltage [V]; a ZOH-sampled
-        ``(A, B, C, D)`` tuple (from :func:`discretise_plant`) is used as is.
-    controller : PID or BPPID
-        The controller.
-    amplitude : float, optional
-        Reference step [V].
-    duration : float, optional
-        Simulated time [s].
-    sample_time : float, optional
-        T_s [s] (default the controller's).
-
-    Returns
-    -------
-    dict
-        As :func:`simulate_loop`.
-    """
+    """Closed-loop response to a reference step of ``amplitude`` [V] at t = 0 from rest, as
+    :func:`simulate_loop` (a ZOH-sampled ``(A, B, C, D)`` is used as is)."""
     ts = controller.sample_time if sample_time is None else sample_time
     n = int(round(duration / ts)) + 1
     return simulate_loop(model, controller, np.full(n, float(amplitude)), ts)

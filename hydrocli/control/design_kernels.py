@@ -219,26 +219,11 @@ def _metrics_rows(t, Y, R, U, tail, out):
 
 
 def step_metrics_rows(t: np.ndarray, Y: np.ndarray, r: np.ndarray, U: np.ndarray) -> np.ndarray:
-    """:func:`~hydrocli.control.metrics.step_metrics` of many step responses, compiled.
+    """:func:`~hydrocli.control.metrics.step_metrics` of many step responses ``Y`` (rows),
+    compiled: ``(rows, len(FIELDS))``, ``settled`` as 1.0 / 0.0.
 
-    The same numbers as ``step_metrics(t, Y[i], r=r, u=U[i])`` per row (bit for bit), the
-    step applied at ``t[0]``.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        ``(samples,)`` sample times [s].
-    Y : numpy.ndarray
-        ``(rows, samples)`` outputs.
-    r : numpy.ndarray
-        ``(samples,)`` reference shared by every row, or ``(rows, samples)`` one per row.
-    U : numpy.ndarray
-        ``(rows, samples)`` controller outputs [V].
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(rows, len(FIELDS))``; ``settled`` as 1.0 / 0.0.
+    The same numbers as ``step_metrics(t, Y[i], r=r, u=U[i])`` per row, bit for bit, the step
+    applied at ``t[0]``; ``r`` is shared by every row or given per row.
     """
     Y = np.ascontiguousarray(Y, dtype=float)
     rows, n = Y.shape
@@ -254,17 +239,7 @@ def step_metrics_rows(t: np.ndarray, Y: np.ndarray, r: np.ndarray, U: np.ndarray
 
 
 def as_step_metrics(row: np.ndarray) -> StepMetrics:
-    """One row of :func:`step_metrics_rows` as a :class:`StepMetrics`.
-
-    Parameters
-    ----------
-    row : numpy.ndarray
-        ``(len(FIELDS),)``.
-
-    Returns
-    -------
-    StepMetrics
-    """
+    """One row of :func:`step_metrics_rows` as a :class:`StepMetrics`."""
     values = {k: float(v) for k, v in zip(FIELDS, row, strict=True)}
     values["settled"] = bool(values["settled"])  # type: ignore[assignment]
     return StepMetrics(**values)  # type: ignore[arg-type]
@@ -342,29 +317,12 @@ def _cost_terms(args: tuple, M: np.ndarray, out: np.ndarray) -> bool:
 def pid_cost_terms(
     plant: tuple, pid: Any, amplitude: float, duration: float
 ) -> tuple[np.ndarray, StepMetrics | None]:
-    """A PID's closed-loop state matrix and its step metrics, in one compiled call.
+    """A PID's closed-loop state matrix and its step metrics (None when not finite), in one
+    compiled call.
 
-    :func:`hydrocli.control.design.closed_loop_matrix` and :func:`pid_step_metrics` (the
-    same numbers, bit for bit): what :func:`hydrocli.control.design.step_cost` needs per
-    evaluation besides the eigenvalues.
-
-    Parameters
-    ----------
-    plant : tuple
-        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (from rest).
-    amplitude : float
-        Reference step [V].
-    duration : float
-        Simulated time [s].
-
-    Returns
-    -------
-    M : numpy.ndarray
-        The closed-loop state matrix.
-    metrics : StepMetrics or None
-        None when the response is not finite.
+    :func:`hydrocli.control.design.closed_loop_matrix` and :func:`pid_step_metrics`, bit for
+    bit: what :func:`hydrocli.control.design.step_cost` needs per evaluation besides the
+    eigenvalues.
     """
     args, n_state = _step_args(plant, pid, amplitude, duration)
     M = np.empty((n_state + 3 + pid.delay,) * 2)
@@ -395,28 +353,11 @@ def _step_args(plant: tuple, pid: Any, amplitude: float, duration: float) -> tup
 def pid_step_metrics(
     plant: tuple, pid: Any, amplitude: float, duration: float
 ) -> StepMetrics | None:
-    """Metrics of a PID's closed-loop step response from rest, compiled.
+    """Metrics of a PID's closed-loop step response from rest, compiled (None when not finite).
 
-    The numbers of ``step_metrics(t, y, r=amplitude, u=u)`` on
-    :func:`~hydrocli.control.closed_loop.step_response` ``(plant, pid, amplitude, duration)``, bit
-    for bit (the same compiled loop, the metrics as :func:`step_metrics_rows`), without the
-    Python around them: the optimiser's cost evaluates it thousands of times.
-
-    Parameters
-    ----------
-    plant : tuple
-        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (from rest: its state is not used).
-    amplitude : float
-        Reference step [V].
-    duration : float
-        Simulated time [s].
-
-    Returns
-    -------
-    StepMetrics or None
-        None when the response is not finite.
+    The numbers of ``step_metrics`` on :func:`~hydrocli.control.closed_loop.step_response`, bit
+    for bit, without the Python around them: the optimiser's cost evaluates it thousands of
+    times.
     """
     args, _ = _step_args(plant, pid, amplitude, duration)
     out = np.empty(len(FIELDS))
@@ -439,22 +380,8 @@ def _matmul(X, Y, out):
 def gramian(M, Q, iterations=40):
     """``sum_k M^k Q M'^k`` by doubling, as :func:`hydrocli.control.design._gramian`.
 
-    The same iteration and stopping rule in compiled loops (its sums in another order than
-    BLAS: equal to about 1e-15 relative, not bit for bit).
-
-    Parameters
-    ----------
-    M : numpy.ndarray
-        ``(n, n)`` stable state matrix.
-    Q : numpy.ndarray
-        ``(n, n)`` input covariance.
-    iterations : int, optional
-        Doubling steps at most.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(n, n)``.
+    The same iteration and stopping rule in compiled loops; its sums run in another order than
+    BLAS (equal to about 1e-15 relative, not bit for bit).
     """
     n = M.shape[0]
     W, P = Q.copy(), M.copy()
@@ -605,31 +532,13 @@ def grid_margins_many(
     delays: np.ndarray,
     stable: np.ndarray,
 ) -> np.ndarray:
-    """Gain and phase margins of every controller on every plant on a frequency grid.
+    """Gain [dB] and phase margin [deg] of every controller on every plant on a frequency grid:
+    ``(controllers, plants, 2)``, ``inf`` without a crossing, NaN where ``stable`` is False.
 
-    The compiled :func:`hydrocli.control.design.margins_on_grid_many`: each plant's
-    frequency response ``C (zI - A)^-1 B + D`` by Gaussian elimination with partial pivoting
-    (LAPACK's method, its sums in another order: the margins agree with the reference to about
-    1e-13 relative, tested to 1e-12), then the crossings as ``_grid_margins`` finds them.
-
-    Parameters
-    ----------
-    plants : list of tuple
-        ZOH-sampled ``(A, B, C, D)`` of one state size.
-    z : numpy.ndarray
-        ``(points,)`` grid ``e^{j w T_s}`` on rising frequencies.
-    controllers : numpy.ndarray
-        ``(controllers, points)`` each controller's response ``C(z)`` on the grid.
-    delays : numpy.ndarray
-        ``(controllers, points)`` each controller's computation delay ``z^-d`` on the grid.
-    stable : numpy.ndarray
-        ``(controllers, plants)`` bool: closed loop stable (margins NaN where not).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(controllers, plants, 2)``: gain margin [dB], phase margin [deg]; ``inf`` when there
-        is no crossing.
+    The compiled :func:`hydrocli.control.design.margins_on_grid_many`: each plant's frequency
+    response ``C (zI - A)^-1 B + D`` by Gaussian elimination with partial pivoting (LAPACK's
+    method, its sums in another order: the margins agree with the reference to about 1e-13
+    relative, tested to 1e-12), then the crossings as ``_grid_margins`` finds them.
     """
     out = np.full((controllers.shape[0], len(plants), 2), np.nan)
     if not plants:
@@ -648,28 +557,11 @@ def grid_margins_many(
 
 @njit(cache=True)
 def noise_gain_estimate(M, B, ce, alpha, delay):
-    """:func:`hydrocli.control.design.noise_gain` of a stable loop, compiled.
+    """:func:`hydrocli.control.design.noise_gain` of a stable loop, compiled [V/V].
 
-    The same noise input, :func:`gramian` and quadratic form as the reference (its sums in
-    another order: about 1e-15 relative apart, tested to 1e-12).
-
-    Parameters
-    ----------
-    M : numpy.ndarray
-        The loop's state matrix (:func:`hydrocli.control.design.closed_loop_matrix`).
-    B : numpy.ndarray
-        The sampled plant's input vector.
-    ce : float
-        ``kp + ki + kd (1 - a)``: the PID's gain on the present error.
-    alpha : float
-        Derivative filter pole ``a``.
-    delay : int
-        Computation delay [samples], 0 or 1.
-
-    Returns
-    -------
-    float
-        [V/V].
+    ``ce`` is ``kp + ki + kd (1 - a)``, the PID's gain on the present error. The same noise
+    input, :func:`gramian` and quadratic form as the reference, its sums in another order (about
+    1e-15 relative apart, tested to 1e-12).
     """
     m, n = M.shape[0], B.size
     b = np.zeros(m)  # d state(k+1) / d noise(k)

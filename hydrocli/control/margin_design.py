@@ -52,27 +52,13 @@ OVERSHOOT_MAX = 5.0
 
 @dataclass(frozen=True)
 class MarginTargets:
-    """What a designed PID must meet.
+    """What a designed PID must meet."""
 
-    Parameters
-    ----------
-    phase_margin : float
-        Least phase margin [deg].
-    gain_margin : float
-        Least gain margin (how far the loop gain may rise) [dB].
-    noise_gain_max : float
-        Largest ``|C(z = -1)|`` [V/V].
-    command_limit : float
-        The valve's effective command limit [V].
-    step : float
-        The design step in sensor volts [V]: ``(kp + kd) step <= command_limit``.
-    """
-
-    phase_margin: float
-    gain_margin: float
-    noise_gain_max: float
-    command_limit: float
-    step: float
+    phase_margin: float  # least phase margin [deg]
+    gain_margin: float  # least gain margin, how far the loop gain may rise [dB]
+    noise_gain_max: float  # largest |C(z = -1)| [V/V]
+    command_limit: float  # the valve's effective command limit [V]
+    step: float  # the design step [sensor V]: (kp + kd) step <= command_limit
 
 
 class NoDesign(ValueError):
@@ -106,34 +92,10 @@ def design_pid(
     derivative_filter: float = 0.0,
     duration: float = DURATION,
 ) -> tuple[PID, dict[str, Any]]:
-    """The PID of least step cost among those that meet ``targets`` on ``model``.
+    """The PID of least step cost among those that meet ``targets`` on ``model`` (output limit:
+    the command limit), and a JSON-able account of the design.
 
-    Parameters
-    ----------
-    model : LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    sample_time : float
-        Controller sample time [s].
-    targets : MarginTargets
-        Margins, noise and command limits.
-    derivative_filter : float, optional
-        Time constant of the derivative filter [s].
-    duration : float, optional
-        Length of the design step [s].
-
-    Returns
-    -------
-    pid : hydrocli.control.pid.PID
-        The design (output limit: the command limit).
-    info : dict
-        JSON-able: ``method``, ``targets``, the achieved ``margins`` (python-control),
-        ``noise_gain`` (``|C(-1)|``), ``kick`` [V], ``damping`` of the closed-loop poles and
-        ``step_cost``.
-
-    Raises
-    ------
-    NoDesign
-        When no searched PID meets every target.
+    Raises :class:`NoDesign` when no searched PID meets every target.
     """
     ts, t = float(sample_time), targets
     plant = discretise_plant(model, ts)
@@ -232,23 +194,11 @@ def _why_none(plant: tuple, gains: np.ndarray, ts: float, t: MarginTargets, tf: 
 def check_margins(
     model: Any, pid: PID, phase_margin: float, gain_margin: float
 ) -> tuple[bool, dict[str, Any]]:
-    """A given PID's margins on ``model`` and whether they meet the acceptance margins.
+    """A given PID's margins on ``model`` and whether they meet the acceptance margins [deg,
+    dB].
 
-    Parameters
-    ----------
-    model : LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller.
-    phase_margin, gain_margin : float
-        Least phase margin [deg] and gain margin [dB].
-
-    Returns
-    -------
-    passed : bool
-    margins : dict
-        :func:`~hydrocli.control.design.loop_margins` plus ``spectral_radius`` (largest
-        closed-loop pole magnitude) and ``damping`` (least damping ratio of its poles).
+    The margins are :func:`~hydrocli.control.design.loop_margins` plus ``spectral_radius``
+    (largest closed-loop pole magnitude) and ``damping`` (least damping ratio of its poles).
     """
     m = loop_margins(model, pid)
     z = closed_loop_poles(model, pid)

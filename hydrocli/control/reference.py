@@ -22,18 +22,8 @@ __all__ = ["plant_rhs", "closed_loop", "state_scale", "closed_loop_nlsys"]
 
 
 def plant_rhs(par: np.ndarray):
-    """``f(t, y, cmd)`` for general solvers, wrapping the compiled right-hand side.
-
-    Parameters
-    ----------
-    par : numpy.ndarray
-        One packed parameter row (:func:`hydrocli.plant.nonlinear.pack`).
-
-    Returns
-    -------
-    callable
-        ``f(t, y, cmd) -> dy/dt`` with the state ``[x_v, p1, p2, x, v, p_s]`` (SI).
-    """
+    """``f(t, y, cmd) -> dy/dt`` for general solvers, the state ``[x_v, p1, p2, x, v, p_s]``
+    (SI), wrapping the compiled right-hand side."""
 
     def f(t, y, cmd):
         out = np.empty(6)
@@ -75,28 +65,6 @@ def closed_loop(
     """Force [N] of one scenario, every sample, integrated by ``solve_ivp``.
 
     ``atol`` defaults to a per-state scale (1e-9 opening, 1e-3 Pa, 1e-12 m, 1e-10 m/s).
-
-    Parameters
-    ----------
-    params : hydrocli.plant.params.PlantParams
-        The plant (SI units).
-    controller : hydrocli.plant.params.PIDSettings
-        The loop's PID (per-sample gains, sample time [s], output limit [V]).
-    force_ref : numpy.ndarray
-        Force reference per sample [N].
-    p_relief : float, optional
-        Relief cracking pressure [Pa] (default ``params.p_relief``).
-    method : str, optional
-        ``scipy.integrate.solve_ivp`` method.
-    rtol : float, optional
-        Relative tolerance.
-    atol : float or numpy.ndarray, optional
-        Absolute tolerance, per state (SI).
-
-    Returns
-    -------
-    numpy.ndarray
-        Force per sample [N].
     """
     atol = np.array([1e-9, 1e-3, 1e-3, 1e-12, 1e-10, 1e-3]) if atol is None else atol
 
@@ -108,13 +76,7 @@ def closed_loop(
 
 
 def state_scale() -> np.ndarray:
-    """Typical magnitudes of ``[x_v, p1, p2, x, v, p_s]``, for absolute tolerances.
-
-    Returns
-    -------
-    numpy.ndarray
-        SI (opening [-], Pa, Pa, m, m/s, Pa).
-    """
+    """Typical magnitudes of ``[x_v, p1, p2, x, v, p_s]`` (SI), for absolute tolerances."""
     return np.array([1.0, 1e6, 1e6, 1e-2, 1e-1, 1e6])
 
 
@@ -126,31 +88,9 @@ def closed_loop_nlsys(
     method: str = "RK45",
     rtol: float = 1e-6,
 ) -> np.ndarray:
-    """As :func:`closed_loop`, with the plant as a python-control ``nlsys``.
-
-    It is integrated by ``control.input_output_response`` over each sample interval.
-
-    Parameters
-    ----------
-    params : hydrocli.plant.params.PlantParams
-        The plant (SI units).
-    controller : hydrocli.plant.params.PIDSettings
-        The loop's PID (per-sample gains, sample time [s], output limit [V]).
-    force_ref : numpy.ndarray
-        Force reference per sample [N].
-    p_relief : float, optional
-        Relief cracking pressure [Pa] (default ``params.p_relief``).
-    method : str, optional
-        ``solve_ivp`` method used by python-control.
-    rtol : float, optional
-        Relative tolerance (absolute: ``rtol`` times :func:`state_scale`).
-
-    Returns
-    -------
-    numpy.ndarray
-        Force per sample [N].
-    """
-
+    """As :func:`closed_loop`, with the plant as a python-control ``nlsys`` integrated by
+    ``control.input_output_response`` over each sample interval (absolute tolerance ``rtol`` x
+    :func:`state_scale`)."""
     kw = {"rtol": rtol, "atol": rtol * state_scale()}
     systems: dict[str, control.NonlinearIOSystem] = {}
 
