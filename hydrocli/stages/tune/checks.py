@@ -47,7 +47,7 @@ from hydrocli.stages import settling
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.physics import plant_params
 from hydrocli.stages.tune.params import Params, Scenario
-from hydrocli.stages.tune.steps import segments
+from hydrocli.stages.tune.steps import num_den, segments
 
 __all__ = ["SLACK", "settling_limit", "noise_bands", "linearisations", "loop_checks"]
 
@@ -57,19 +57,8 @@ SLACK = 0.01
 
 
 def settling_limit(params: Params, ctx: StageContext) -> tuple[float, str]:
-    """The longest settling time allowed [s] and how it was set.
-
-    Parameters
-    ----------
-    params : Params
-        ``limits.settling_time_max`` or ``limits.settling_periods``.
-    ctx : hydrocli.stages.base.StageContext
-        The bench (its hydraulic natural frequency).
-
-    Returns
-    -------
-    (float, str)
-    """
+    """The longest settling time allowed [s] and how it was set (given, or periods of the
+    bench's slowest hydraulic mode)."""
     lim = params.limits
     if lim.settling_time_max is not None:
         return float(lim.settling_time_max), "given"
@@ -93,21 +82,10 @@ def noise_bands(
 ) -> None:
     """Add ``settling_band`` (fraction of the step) and ``settling_time`` [s] to every segment.
 
-    Without noise the band is 2 % and ``settling_time`` is ``settling_time_2``; with noise it
-    is ``max(2 %, k sigma / step)``, sigma the output's scatter over the record's end (at
-    most the injected noise's std, so a loop that oscillates is not given a wider band), and
+    Without noise the band is 2 % and ``settling_time`` is ``settling_time_2``; with noise it is
+    ``max(2 %, k sigma / step)``, sigma the output's scatter over the record's end (at most the
+    injected noise's std, so a loop that oscillates is not given a wider band), and
     ``settling_time_2`` is dropped (NaN) when the 2 % band is one the noise crosses.
-
-    Parameters
-    ----------
-    params : Params
-        The scenarios and ``limits.noise_band_sigmas``.
-    metrics : dict
-        Scenario -> controller -> segment -> step metrics (changed in place).
-    sims : dict
-        Controller -> per scenario ``t, y, r``.
-    inputs : list of tuple
-        Per scenario ``(r, noise, change)``.
     """
     k = params.limits.noise_band_sigmas
     for i, sc in enumerate(params.scenarios):
@@ -146,21 +124,8 @@ def _simulated(ctx: StageContext) -> bool:
 def linearisations(
     params: Params, ctx: StageContext, volts: list[float]
 ) -> list[control.TransferFunction]:
-    """The bench's linearisation (spool lag kept) at each scenario's final load.
-
-    Parameters
-    ----------
-    params : Params
-        The scenarios.
-    ctx : hydrocli.stages.base.StageContext
-        The bench.
-    volts : list of float
-        Each scenario's final reference [sensor V].
-
-    Returns
-    -------
-    list of control.TransferFunction
-    """
+    """The bench's linearisation (spool lag kept) at each scenario's final load (``volts``: its
+    final reference [sensor V])."""
     p = plant_params(ctx.bench, ctx.inputs)
     K_fF = ctx.bench.sensor.gain
     return [
@@ -372,15 +337,10 @@ def _on_linearisation(
     noise_bands(params, metrics, sims, lin_inputs)
     K = ctx.bench.sensor.gain
     info = [
-        {"scenario": sc.name, "force": v / K, **_num_den(L)}
+        {"scenario": sc.name, "force": v / K, **num_den(L)}
         for sc, v, L in zip(params.scenarios, volts, tfs, strict=True)
     ]
     return tfs, metrics, info
-
-
-def _num_den(tf: Any) -> dict[str, list[float]]:
-    num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
-    return {"num": num, "den": den}
 
 
 def loop_checks(
@@ -395,60 +355,16 @@ def loop_checks(
     ts: float,
     limits: dict[str, Any],
 ) -> tuple[dict[str, Any], list[dict[str, Any]]]:
-    """Tune's checks of its loops and what they measured (``results["loop"]``).
+    """Tune's checks of its loops and what they measured (``results["loop"]``, documented in
+    :mod:`hydrocli.stages.tune.results`).
 
-    Parameters
-    ----------
-    params : Params
-        ``limits`` and the scenarios.
-    ctx : hydrocli.stages.base.StageContext
-        The bench (linearisation, settling limit) and the identify artefact (simulated or
-        imported record; its validated band).
-    ctrls, exported : dict
-        Name -> controller as tuned (initial state) / as handed to the bench.
-    sims : dict
-        Name -> per scenario the simulated series on tune's model.
-    metrics : dict
-        Scenario -> controller -> segment -> step metrics on tune's model (``settling_band``
-        and ``settling_time`` are added, see :func:`noise_bands`).
-    inputs : list of tuple
-        Per scenario ``(r, noise, change)``.
-    tf : control.TransferFunction
-        Tune's continuous plant model.
-    ts : float
-        Sample time [s].
-    limits : dict
-        The optimiser's resolved constraints (``noise_gain_max``, ``effort_max``, ``basis``).
-
-    Returns
-    -------
-    loop : dict
-        ``limits`` (with their basis), ``linearised`` (whether the linearisation was checked),
-        ``linearisations`` (scenario, force [N], num, den), ``validated_band`` [rad/s] and per
-        controller: ``gain_sets``, per plant ``settling`` [s] and worst ``margins`` [dB, deg],
-        ``noise_gain`` [V/V], ``effort`` [V].
-    checks : list of dict
+    ``metrics`` (on tune's model) gains ``settling_band`` and ``settling_time``
+    (:func:`noise_bands`); ``limits`` are the optimiser's resolved constraints.
     """
     noise_bands(params, metrics, sims, inputs)
     t_max, t_basis = settling_limit(params, ctx)
     lim = params.limits
-    ident = ctx.inputs.get("identify")
-    results = getattr(ident, "results", None) or {}
-    band = (results.get("audit") or {}).get("band") or {}
-    loop: dict[str, Any] = {
-        "limits": {
-            "settling_time_max": t_max,
-            "settling_time_max_basis": t_basis,
-            "gain_margin_min": lim.gain_margin_min,
-            "phase_margin_min": lim.phase_margin_min,
-            "noise_band_sigmas": lim.noise_band_sigmas,
-            "noise_gain_max": limits.get("noise_gain_max"),
-            "effort_max": limits.get("effort_max"),
-        },
-        "linearised": _simulated(ctx),
-        "validated_band": [band["low"], band["high"]] if "low" in band else None,
-        "controllers": {},
-    }
+    loop = _loop_header(params, ctx, limits, t_max, t_basis)
     plants: dict[str, tuple[list[Any], dict[str, Any]]] = {"model": ([tf], metrics)}
     labels = {"model": ["tune's model"], "linearised": [sc.name for sc in params.scenarios]}
     if loop["linearised"]:
@@ -469,3 +385,27 @@ def loop_checks(
         checks += found
         loop["controllers"][name] = entry
     return loop, checks
+
+
+def _loop_header(
+    params: Params, ctx: StageContext, limits: dict[str, Any], t_max: float, t_basis: str
+) -> dict[str, Any]:
+    """``results["loop"]`` before the controllers: the limits, whether the linearisation is
+    checked, and identify's validated band [rad/s]."""
+    lim = params.limits
+    results = getattr(ctx.inputs.get("identify"), "results", None) or {}
+    band = (results.get("audit") or {}).get("band") or {}
+    return {
+        "limits": {
+            "settling_time_max": t_max,
+            "settling_time_max_basis": t_basis,
+            "gain_margin_min": lim.gain_margin_min,
+            "phase_margin_min": lim.phase_margin_min,
+            "noise_band_sigmas": lim.noise_band_sigmas,
+            "noise_gain_max": limits.get("noise_gain_max"),
+            "effort_max": limits.get("effort_max"),
+        },
+        "linearised": _simulated(ctx),
+        "validated_band": [band["low"], band["high"]] if "low" in band else None,
+        "controllers": {},
+    }

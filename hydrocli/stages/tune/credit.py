@@ -87,39 +87,13 @@ def bppid_credit(
     ts: float,
     metrics: dict[str, Any],
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
-    """The learning effect of the BP-PID against a fixed PID at its initial gains and frozen.
+    """The learning effect of the BP-PID against a fixed PID at its initial gains and frozen:
+    ``credit/...`` datasets and the results (statistics over seeds, paired effects, seed 0's
+    values, headline).
 
     The step metrics are those of the first scenario's step (the headline scenario; a plant
     change later in the run is not part of it); the IAE is the whole run's, per scenario.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``bppid.credit_seeds``, the scenarios).
-    ctx : hydrocli.stages.base.StageContext
-        Seeded streams for the extra networks' initial weights.
-    ctrls : dict
-        The tuned controllers (``bppid`` required; ``pid`` used for the headline if present).
-    plant : tuple
-        The ZOH-sampled plant.
-    inputs : list of tuple
-        Per scenario, what :func:`hydrocli.stages.tune.steps.scenario_inputs` returned.
-    ts : float
-        Sample time [s].
-    metrics : dict
-        The tuned controllers' step metrics per scenario (for the manifest PID's).
-
-    Returns
-    -------
-    datasets : dict
-        ``credit/network_gains`` (seeds, 3) and ``credit/<variant>/<metric>`` (seeds,) on the
-        first scenario; ``credit/<variant>/iae_per_scenario`` (seeds, scenarios);
-        ``credit/seed0/<variant>/y``: the tuned network's first-scenario output.
-    results : dict
-        Per variant the statistics over seeds, the paired learning effects, the seed-0 values
-        and the headline sentence.
     """
-
     names = [sc.name for sc in params.scenarios]
     nets = _networks(params, ctx, ctrls["bppid"], ts, plant)
     step = {v: np.full((len(nets), len(_METRICS)), np.nan) for v in VARIANTS}
@@ -192,17 +166,7 @@ def _pm(s: dict[str, Any], spec: str = ".3g") -> str:
 
 
 def headline(res: dict[str, Any]) -> str:
-    """One sentence: where the BP-PID's advantage comes from (initial gains vs learning).
-
-    Parameters
-    ----------
-    res : dict
-        The ``bppid_credit`` results (before the headline is added).
-
-    Returns
-    -------
-    str
-    """
+    """One sentence: where the BP-PID's advantage comes from (initial gains vs learning)."""
     s0, g = res["seed0"], res["initial_gains_seed0"]
     t = lambda v: _t(s0[v]["settling_time_2"])  # noqa: E731
     parts = []

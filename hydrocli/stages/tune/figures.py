@@ -260,19 +260,8 @@ def _finite_max(art: Any, prefix: str) -> float:
 
 # --------------------------------------------------------------------------- the loop
 def loop_figures(art: Any) -> dict[str, Figure]:
-    """Open-loop Bode and Nyquist plots per controller, margins marked, validated band shaded.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The tune stage's artefact (``results["loop"]`` and the exported controllers).
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        ``loop_bode`` and ``loop_nyquist`` (frequency in rad/s, gain in dB, phase in deg);
-        empty for an artefact without ``results["loop"]``.
-    """
+    """``loop_bode`` and ``loop_nyquist`` per controller, margins marked, validated band shaded
+    (none without ``results["loop"]``)."""
     loop = art.results.get("loop")
     if not loop:
         return {}

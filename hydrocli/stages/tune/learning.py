@@ -16,21 +16,8 @@ __all__ = ["learning_checks"]
 
 
 def learning_checks(learning: dict[str, dict[str, float]], max_loss: float) -> list[dict[str, Any]]:
-    """One check per scenario: learning's IAE change against the frozen network.
-
-    Parameters
-    ----------
-    learning : dict
-        Scenario -> ``iae_learning``, ``iae_frozen`` [V s], ``improvement_percent``.
-    max_loss : float
-        Largest allowed IAE increase [%].
-
-    Returns
-    -------
-    list of dict
-        CHECKS_CONVENTION entries, value the improvement [%] (negative: worse), limit
-        ``-max_loss``.
-    """
+    """One check per scenario: learning's IAE change [%] against the frozen network (negative:
+    worse), limit ``-max_loss``."""
     out = []
     for name, v in learning.items():
         gain = float(v["improvement_percent"])

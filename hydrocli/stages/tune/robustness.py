@@ -34,34 +34,12 @@ __all__ = ["robustness", "identified_covariance", "truth_margins", "family_check
 def robustness(
     params: Params, ctx: StageContext, ctrls: dict[str, Any], source: str, ts: float, n: int
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
-    """Every controller, from its initial state, on plants drawn around the tuned model.
+    """Every controller, from its initial state, on plants drawn around the tuned model: the
+    draws' datasets and their summary.
 
     The draws scale parameters of the structured model (Eq. 12): the identify artefact's
-    ``results["model"]``, or the bench's linearised physics with ``model: nominal``.  Only the
+    ``results["model"]``, or the bench's linearised physics with ``model: nominal``. Only the
     scenario's reference is used (not its noise or plant change).
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``robustness``).
-    ctx : hydrocli.stages.base.StageContext
-        Inputs, bench, seeded stream, executor and progress.
-    ctrls : dict
-        Name -> controller in its initial state.
-    source : str
-        ``identified`` or ``nominal``.
-    ts : float
-        Sample time [s].
-    n : int
-        Samples per draw.
-
-    Returns
-    -------
-    datasets : dict
-        Factors per draw and the metrics per controller and draw.
-    summary : dict
-        Settings, the source of each spread, distributions, margins (p5 / median / p95 per
-        controller), the linearisation's margins, checks and verdict.
     """
     s = params.robustness
     assert s is not None
@@ -151,28 +129,12 @@ def _margin_table(summary: dict[str, Any]) -> dict[str, Any]:
 def truth_margins(
     ctx: StageContext, ctrls: dict[str, Any], ts: float, art: Any = None
 ) -> list[dict[str, Any]]:
-    """Each fixed-gain controller's margins on the simulator's linearisation.
+    """Each fixed-gain controller's margins on the simulator's linearisation, at 0 N and, when
+    the identify audit names one, at the identification record's operating point (its load
+    pressure), both at the supply pressure the stage runs at.
 
-    At 0 N and, when the identify audit names one, at the identification record's operating
-    point (its load pressure), both at the supply pressure the stage runs at.
-
-    Parameters
-    ----------
-    ctx : hydrocli.stages.base.StageContext
-        The bench at the study's operating point.
-    ctrls : dict
-        Name -> controller; only fixed-gain PIDs have margins.
-    ts : float
-        Sample time [s].
-    art : hydrocli.artefacts.Artefact, optional
-        The identify artefact (its audit's operating point).
-
-    Returns
-    -------
-    list of dict
-        ``controller, force [N], load_pressure [Pa], gain_margin_db, phase_margin_deg``
-        (``None`` for no crossing; NaN margins of an unstable loop are ``None`` with
-        ``stable`` False).
+    Margins without a crossing are ``None``; an unstable loop has ``None`` margins and
+    ``stable`` False.
     """
     plant = plant_params(ctx.bench, ctx.inputs)
     op = ((getattr(art, "results", None) or {}).get("audit") or {}).get("operating_point") or {}
@@ -207,21 +169,9 @@ def _excess(value: float | None, lo: float | None, hi: float | None) -> float:
 
 
 def family_checks(margins: dict[str, Any], truth: list[dict[str, Any]]) -> list[dict]:
-    """The linearisation's margins lie inside the drawn family's p5-p95 range.
-
-    Parameters
-    ----------
-    margins : dict
-        Per controller ``gain_margin_db`` and ``phase_margin_deg`` as ``[p5, median, p95]``.
-    truth : list of dict
-        :func:`truth_margins`.
-
-    Returns
-    -------
-    list of dict
-        One check per margin (:data:`CHECKS`): the largest excess outside the range over the
-        controllers and operating points [dB, deg].
-    """
+    """The linearisation's margins lie inside the drawn family's p5-p95 range: one check per
+    margin (:data:`CHECKS`), valued at the largest excess over the controllers and operating
+    points [dB, deg]."""
     out = []
     for name, key, unit in (
         (CHECKS[0], "gain_margin_db", "dB"),
@@ -255,22 +205,12 @@ def family_checks(margins: dict[str, Any], truth: list[dict[str, Any]]) -> list[
 
 
 def identified_covariance(art: Any) -> tuple[list[str], np.ndarray, np.ndarray] | None:
-    """The identified parameters, their estimates and covariance, from an identify artefact.
+    """The identified parameters ``(names, values, cov)`` of an identify artefact, or None
+    without a finite covariance of positive estimates.
 
     Reads ``results["estimators"][results["model_source"]]``: ``covariance`` if stored, else
     ``std_error`` and ``correlation`` (cov = s_i s_j rho_ij).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact or None
-        The identify artefact.
-
-    Returns
-    -------
-    (names, values, cov) or None
-        None when the artefact holds no finite covariance of positive estimates.
     """
-
     if art is None:
         return None
     r = art.results

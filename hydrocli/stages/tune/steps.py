@@ -42,6 +42,7 @@ __all__ = [
     "scenario_datasets",
     "segments",
     "results_of",
+    "num_den",
 ]
 
 
@@ -358,7 +359,6 @@ def results_of(
     ts: float,
 ) -> dict[str, Any]:
     """The stage's results: model, controllers (gains, margins, cost), metrics and table."""
-    num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
     lim = info.get("optimiser", {}).get("constraints", {})
     out_c: dict[str, Any] = {}
     for name, c in ctrls.items():
@@ -394,7 +394,7 @@ def results_of(
     if "optimiser" in info:
         out_c["optimised"]["optimiser"] = info["optimiser"]
     return {
-        "model": {"source": source, "num": num, "den": den},
+        "model": {"source": source, **num_den(tf)},
         "sample_time": ts,
         "computation_delay": params.computation_delay,
         "duration": params.duration,
@@ -404,6 +404,12 @@ def results_of(
         "metrics": metrics,
         "table": _table(metrics),
     }
+
+
+def num_den(tf: Any) -> dict[str, list[float]]:
+    """A SISO transfer function's ``num`` and ``den``, highest power first (JSON-able)."""
+    num, den = (np.asarray(a, dtype=float).ravel().tolist() for a in (tf.num[0][0], tf.den[0][0]))
+    return {"num": num, "den": den}
 
 
 def _learning_rate_of(params: Params, c: BPPID) -> dict[str, Any]:
