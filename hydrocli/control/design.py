@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import control
@@ -530,14 +530,11 @@ class OptimisedPID:
         Its :func:`step_cost`.
     n_evaluations_ : int
         Cost evaluations the search used.
-    info_ : dict, optional
-        Search details (JSON-able).
     """
 
     pid_: PID
     cost_: float
     n_evaluations_: int
-    info_: dict[str, Any] = field(default_factory=dict)
 
 
 def step_cost(
@@ -709,14 +706,8 @@ def optimise_pid(
         return step_cost(model, make(x), **spec)
 
     init = _initial_population(lo, hi, popsize, seed, x0, filter_bounds)
-    de, nm = _global_then_polish(cost, lo, hi, init, maxiter, seed)
-    best = nm if nm.fun <= de.fun else de
-    return OptimisedPID(
-        make(best.x),
-        float(best.fun),
-        evals[0],
-        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)},
-    )
+    best = _global_then_polish(cost, lo, hi, init, maxiter, seed)
+    return OptimisedPID(make(best.x), float(best.fun), evals[0])
 
 
 def _initial_population(
@@ -740,8 +731,9 @@ def _initial_population(
 
 def _global_then_polish(
     cost: Any, lo: np.ndarray, hi: np.ndarray, init: np.ndarray, maxiter: int, seed: int
-) -> tuple[optimize.OptimizeResult, optimize.OptimizeResult]:
-    """Differential evolution (seeded) over the log-gains, then Nelder-Mead from its best."""
+) -> optimize.OptimizeResult:
+    """Differential evolution (seeded) over the log-gains, then Nelder-Mead from its best; the
+    better of the two."""
     de = optimize.differential_evolution(
         cost,
         list(zip(lo, hi, strict=True)),
@@ -755,4 +747,4 @@ def _global_then_polish(
     nm = optimize.minimize(
         cost, de.x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300}
     )
-    return de, nm
+    return nm if nm.fun <= de.fun else de

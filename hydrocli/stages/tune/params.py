@@ -23,8 +23,6 @@ __all__ = [
     "default_scenarios",
 ]
 
-CONTROLLERS = ("pid", "optimised", "bppid")
-
 #: Stages whose artefacts this stage must read (others it reads are optional).
 REQUIRES = ("identify",)
 
