@@ -60,10 +60,9 @@ def loop_tf(model: Any, pid: PID) -> control.TransferFunction:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -84,10 +83,8 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
 
     Parameters
     ----------
-    plant : tuple
-        ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s], delay).
+    plant, pid : tuple, PID
+        ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time; the controller.
 
     Returns
     -------
@@ -147,11 +144,10 @@ def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
         A ZOH-sampled ``(A, B, C, D)`` tuple is used as is.
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -166,10 +162,9 @@ def closed_loop_stable(model: Any, pid: PID) -> bool:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -179,23 +174,22 @@ def closed_loop_stable(model: Any, pid: PID) -> bool:
 
 
 def noise_gain(model: Any, pid: PID) -> float:
-    """RMS controller output per RMS of white sensor noise: the H2 norm of -C/(1 + C G).
+    """RMS controller output per RMS of white sensor noise: the H2 norm of -C/(1 + C G) [V/V].
 
     From the closed-loop state matrix (:func:`closed_loop_matrix`) and its controllability
-    Gramian (the discrete Lyapunov equation, summed by doubling); linear, unsaturated loop.
-    Multiply by the sensor-noise std [V] for the output noise [V].
+    Gramian (the discrete Lyapunov equation, summed by doubling); linear, unsaturated loop;
+    ``inf`` for an unstable loop.  Multiply by the sensor-noise std [V] for the output noise.
 
     Parameters
     ----------
-    model : LinearModel, control.TransferFunction or (A, B, C, D)
-        Continuous plant (or ZOH-sampled at the PID's T_s).
-    pid : hydrocli.control.pid.PID
-        The controller.
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
+        A ZOH-sampled ``(A, B, C, D)`` tuple is used as is.
 
     Returns
     -------
     float
-        [V/V]; ``inf`` for an unstable loop.
     """
     plant = discretise_plant(model, pid.sample_time)
     M = closed_loop_matrix(plant, pid)
@@ -259,22 +253,20 @@ def hf_gain(pid: PID) -> float:
 
 
 def worst_damping(poles_z: np.ndarray, sample_time: float) -> float:
-    """Smallest damping ratio of the poles' continuous equivalents s = ln(z) / T_s.
+    """Smallest damping ratio [-] of the poles' continuous equivalents s = ln(z) / T_s.
 
     Catches what ITAE alone rewards: a pole near z = -1 (the loop chattering at the Nyquist
-    frequency) has a damping ratio near zero even when the loop is stable.
+    frequency) has a damping ratio near zero even when the loop is stable.  1 when all poles
+    are at z = 0.
 
     Parameters
     ----------
-    poles_z : numpy.ndarray
-        Discrete-time poles.
-    sample_time : float
-        T_s [s].
+    poles_z, sample_time : numpy.ndarray, float
+        Discrete-time poles; T_s [s].
 
     Returns
     -------
     float
-        Damping ratio [-] (1 when all poles are at z = 0).
     """
     z = poles_z[np.abs(poles_z) > 1e-9].astype(complex)
     if z.size == 0:
@@ -290,10 +282,9 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -342,10 +333,9 @@ def margins_on_grid(plant: tuple, pid: PID, points: int = 1000) -> tuple[float, 
 
     Parameters
     ----------
-    plant : tuple
-        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (its delay included).
+    plant, pid : tuple, PID
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time; the controller (its delay
+        included).
     points : int, optional
         Grid size.
 
@@ -362,16 +352,10 @@ def margins_on_grid_batch(
 ) -> list[tuple[float, float]]:
     """:func:`margins_on_grid` of one controller on many plants (Monte Carlo draws).
 
-    See :func:`margins_on_grid_many` (here with one controller).
-
     Parameters
     ----------
-    plants : sequence of tuple
-        ZOH-sampled ``(A, B, C, D)`` of one state dimension, at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (its delay included).
-    points : int, optional
-        Grid size.
+    plants, pid, points
+        As :func:`margins_on_grid_many`, with one controller.
 
     Returns
     -------
@@ -551,28 +535,22 @@ def step_cost(
     """ITAE of the sampled step response plus penalties for overshoot, peak |u|, noise and
     damping.
 
-    ``damping_min`` is the least damping ratio allowed for any closed-loop pole
-    (:func:`worst_damping`).
-
     Unstable or non-finite responses cost ``inf``-like large values (so any optimiser avoids
     them); the penalty is linear in the violation so the search sees a slope.
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
-    duration : float, optional
-        Simulated time [s].
-    amplitude : float, optional
-        Reference step [V].
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
+    duration, amplitude : float, optional
+        Simulated time [s] and reference step [V].
     overshoot_max : float, optional
         Allowed overshoot [%] before the penalty starts.
     effort_max : float, optional
         Allowed peak |u| [V] (default: no limit beyond the output saturation).
     damping_min : float, optional
-        Least damping ratio [-] of any closed-loop pole.
+        Least damping ratio [-] of any closed-loop pole (:func:`worst_damping`).
     noise_gain_max : float, optional
         Allowed :func:`noise_gain` [V/V] (default: no limit).
 
@@ -581,7 +559,6 @@ def step_cost(
     float
         The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
-
     model = discretise_plant(model, pid.sample_time)
     if type(pid) is PID:  # compiled: the loop's matrix, step response and metrics at once
         M, m = dk.pid_cost_terms(model, pid, amplitude, duration)
