@@ -1,11 +1,13 @@
-"""Controllers (discrete PID, BP-neural-network PID), closed-loop simulation, step metrics.
+"""Controllers, their closed loops and their design.
 
-Modules: :mod:`~hydrocli.control.pid` (Eq. 19 PID, ZOH loop simulation),
-:mod:`~hydrocli.control.bppid` (Eq. 16-24 network), :mod:`~hydrocli.control.metrics`
-(step metrics), :mod:`~hydrocli.control.design` (optimised PID, margins),
-:mod:`~hydrocli.control.reference` (the closed loop integrated by general ODE solvers),
-:mod:`~hydrocli.control.store` (controllers to and from datasets:
-``load_controllers(artefact) -> {name: PID | BPPID}``, pure functions over the arrays).
+:mod:`~hydrocli.control.pid` (Eq. 19) and :mod:`~hydrocli.control.bppid` (Eq. 16-24) are the
+readable controllers; :mod:`~hydrocli.control.closed_loop` closes them around a sampled plant,
+:mod:`~hydrocli.control.kernels` does the same in numba; :mod:`~hydrocli.control.metrics`
+measures steps; :mod:`~hydrocli.control.design` (optimised PID, margins, compiled parts in
+:mod:`~hydrocli.control.design_kernels`) and :mod:`~hydrocli.control.margin_design` design
+them; :mod:`~hydrocli.control.robustness` draws plants around a model;
+:mod:`~hydrocli.control.reference` integrates the loop with general ODE solvers;
+:mod:`~hydrocli.control.store` stores controllers as datasets.
 """
 
 __all__ = ["TRUNCATE"]
