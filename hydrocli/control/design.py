@@ -663,7 +663,7 @@ def optimise_pid(
     every = list(bounds) + ([filter_bounds] if filter_bounds is not None else [])
     lo = np.log10([b[0] for b in every])
     hi = np.log10([b[1] for b in every])
-    spec = {
+    spec: dict[str, Any] = {
         "duration": duration,
         "amplitude": amplitude,
         "overshoot_max": overshoot_max,
