@@ -51,6 +51,7 @@ from hydrocli.stages.physics import (
     study_controller,
 )
 from hydrocli.stages.pressure_sweep import stage as ps  # noqa: E402
+from hydrocli.stages.pressure_sweep import sweep as ps_sweep  # noqa: E402
 from hydrocli.stages.tune.params import RobustnessSettings  # noqa: E402
 
 
@@ -126,7 +127,7 @@ def simulator_only(params: ps.Params, opts: dict) -> float:
         ]
     )
     fn = partial(
-        ps.simulate_cells,
+        ps_sweep.simulate_cells,
         plant=from_bench(Bench()),
         controller=study_controller(ControllerConfig(), Bench())[0],
         n_pre=0,

@@ -32,6 +32,8 @@ from hydrocli.stages.identify import data_checks as identify_data
 from hydrocli.stages.identify import stage as identify
 from hydrocli.stages.identify.params import Checks as IdentifyChecks
 from hydrocli.stages.orthogonal import stage as orthogonal
+from hydrocli.stages.pressure_sweep import checks as ps_checks
+from hydrocli.stages.pressure_sweep import choice as ps_choice
 from hydrocli.stages.pressure_sweep import stage as ps
 from hydrocli.stages.registry import STAGES
 from hydrocli.stages.sizing import stage as sizing
@@ -75,16 +77,18 @@ def _sweep_at_edge() -> Checks:
     p = np.linspace(4e6, 6e6, 5)
     y = np.array([10.0, 9.0, 8.0, 7.0, 1.0])
     params = ps.Params.model_validate({"pressures": [f"{x} Pa" for x in p], "degree": 2})
-    rec = ps.recommendations(params, p, y, p)["within_best"]
-    return [ps._inside_check(p, rec.pressure)]
+    rec = ps_choice.recommendations(params, p, y, p)["within_best"]
+    return [ps_checks.inside_check(p, rec.pressure)]
 
 
 def _sweep_spurious_fit() -> Checks:
     """A monotone error fitted by a parabola: the vertex is the fit's, not the data's."""
     p = np.linspace(4.25e6, 6.375e6, 11)
     y = 866.0 * np.exp(-(p - 4.25e6) / 2.0e5)
-    fit = ps.fitted_minimum(p, y, 2)
-    return ps._optimum_checks(ps._judge(p, y, fit["pressure"], 0.01), 2, "late_mean_abs")
+    fit = ps_choice.fitted_minimum(p, y, 2)
+    return ps_checks.optimum_checks(
+        ps_choice.judge(p, y, fit["pressure"], 0.01), 2, "late_mean_abs"
+    )
 
 
 # --------------------------------------------------------------------------- orthogonal
@@ -281,7 +285,7 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
         {}, {"valve": {"time_constant": "50 ms"}}
     ),
     ("pressure_sweep", "sweep_loops_stable"): lambda: [
-        ps._stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))
+        ps_checks.stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))
     ],
     ("datagen", "record_has_enough_samples"): _resonance,
     ("datagen", "nyquist_above_resonance"): _resonance,

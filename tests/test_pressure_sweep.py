@@ -16,8 +16,11 @@ from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant import nonlinear as nl
 from hydrocli.stages.base import StageContext
-from hydrocli.stages.physics import from_bench
+from hydrocli.stages.physics import from_bench, plant_params
+from hydrocli.stages.pressure_sweep import checks as ps_checks
+from hydrocli.stages.pressure_sweep import choice as ps_choice
 from hydrocli.stages.pressure_sweep import stage as ps
+from hydrocli.stages.pressure_sweep import sweep as ps_sweep
 
 TINY = {
     "pressures": ["4.3 MPa", "5.2 MPa", "6.2 MPa"],
@@ -65,7 +68,7 @@ def test_default_grid_is_relative_to_the_bench():
     p = ps.Params()
     assert p.pressures is None and p.forces is None  # the bench decides
     bench = Bench.model_validate({"relief": {"pressure": "10 MPa"}, "sensor": {"range": "20 kN"}})
-    pressures, forces = ps.grid(p, bench)
+    pressures, forces = ps_sweep.grid(p, bench)
     assert pressures.size == 11
     # by hand: A_p = pi/4 (63^2 - 35^2) mm^2 = 2.1551e-3 m^2; 20 kN -> p_L = 9.2803 MPa; lines
     # (2.7e12 + 9e11) Pa s^2/m^6 at the valve's 20 L/min (below the pump's 25.92): 0.4 MPa;
@@ -78,12 +81,12 @@ def test_default_grid_is_relative_to_the_bench():
     np.testing.assert_allclose(forces, [2e3 * k for k in range(1, 11)])
     # the max load comes from sizing's requirement when the sweep reads it
     sizing = type("Art", (), {"results": {"requirements": {"max_load": {"value": 5e3}}}})()
-    _, forces = ps.grid(p, bench, {"sizing": sizing})
+    _, forces = ps_sweep.grid(p, bench, {"sizing": sizing})
     np.testing.assert_allclose(forces, [5e2 * k for k in range(1, 11)])
     given = ps.Params.model_validate(
         {"pressures": ["6 MPa", "5 MPa"], "degree": 1, "fit_degrees": [1], "forces": ["1 kN"]}
     )
-    pressures, forces = ps.grid(given, bench)
+    pressures, forces = ps_sweep.grid(given, bench)
     assert pressures.tolist() == [5e6, 6e6] and forces.tolist() == [1e3]  # manifest wins
 
 
@@ -93,7 +96,7 @@ def test_error_measures_on_known_signals():
     t = np.arange(100) * ts
     overshoot = np.where(t < 0.5, 1200.0, 1000.0)  # 200 N above, then exact
     short = np.full(100, 900.0)  # never reaches: 100 N short
-    m = ps.error_measures(np.stack([overshoot, short]), 1000.0, ts, late_window=0.2)
+    m = ps_sweep.error_measures(np.stack([overshoot, short]), 1000.0, ts, late_window=0.2)
     np.testing.assert_allclose(m["iae"], [200 * 0.5, 100 * 1.0])
     np.testing.assert_allclose(m["late_mean_abs"], [0.0, 100.0])
     np.testing.assert_allclose(m["peak"], [200.0, 100.0])
@@ -101,10 +104,10 @@ def test_error_measures_on_known_signals():
 
 def test_fitted_minimum_interior_and_edge():
     p = np.linspace(4e6, 6e6, 9)
-    inner = ps.fitted_minimum(p, (p - 5.3e6) ** 2 * 1e-9 + 7.0, 2)
+    inner = ps_choice.fitted_minimum(p, (p - 5.3e6) ** 2 * 1e-9 + 7.0, 2)
     assert inner["interior"] and inner["pressure"] == pytest.approx(5.3e6, rel=1e-6)
     assert inner["r2"] == pytest.approx(1.0)
-    falling = ps.fitted_minimum(p, 1e7 / p, 3)
+    falling = ps_choice.fitted_minimum(p, 1e7 / p, 3)
     assert not falling["interior"] and falling["pressure"] == pytest.approx(6e6)
 
 
@@ -264,11 +267,11 @@ def test_monotone_summed_error_flags_the_fitted_minimum_and_fails_the_checks():
     """The sweep labels every fitted minimum and lists the optimum's checks (issue 19)."""
     y = 866.0 * np.exp(-(np.linspace(4.25e6, 6.375e6, 11) - 4.25e6) / 2.0e5)
     p = np.linspace(4.25e6, 6.375e6, 11)
-    fit = ps.fitted_minimum(p, y, 2)
+    fit = ps_choice.fitted_minimum(p, y, 2)
     assert fit["interior"]  # the polynomial has a vertex inside: the trap
-    v = ps._judge(p, y, fit["pressure"], 0.01)
+    v = ps_choice.judge(p, y, fit["pressure"], 0.01)
     assert v.verdict == "spurious"
-    names = {c["name"]: c for c in ps._optimum_checks(v, 2, "late_mean_abs")}
+    names = {c["name"]: c for c in ps_checks.optimum_checks(v, 2, "late_mean_abs")}
     assert not names["optimum_bracketed_by_data"]["passed"]
     assert not names["fitted_minimum_near_data_minimum"]["passed"]
     assert "spurious" in names["fitted_minimum_near_data_minimum"]["message"]
@@ -334,8 +337,8 @@ def test_sweep_leaves_out_the_pressures_where_the_loop_is_unstable():
     pressures = ["3 MPa", "4 MPa", "5 MPa", "6 MPa", "10 MPa", "14 MPa", "18 MPa"]
     params = ps.Params.model_validate({**TINY, "pressures": pressures, "degree": 2})
     c = ctx(ControllerConfig(**{**PAPER_GAINS, "kp": 26.0}))
-    rho = ps.loop_radii(
-        ps.plant_params(Bench()), ps._grid(params, c, ps.plant_params(Bench())), c.controller
+    rho = ps_sweep.loop_radii(
+        plant_params(Bench()), ps_sweep.make_grid(params, c, plant_params(Bench())), c.controller
     )
     unstable = np.any(rho >= 1, axis=1)
     assert unstable[:4].tolist() == [False] * 4 and unstable[-1]  # the top end only
@@ -363,9 +366,9 @@ def _verdict(name: str) -> MinimumVerdict:
 
 def test_operating_pressure_rule():
     """Only a supported fitted minimum is passed on; otherwise the raw best swept point."""
-    assert ps.operating_choice(_verdict("supported"), 5.2e6, 5.3e6)[0] == 5.2e6
+    assert ps_choice.operating_choice(_verdict("supported"), 5.2e6, 5.3e6)[0] == 5.2e6
     for name in ("spurious", "displaced", "at edge"):
-        p, rule = ps.operating_choice(_verdict(name), 5.2e6, 5.3e6)
+        p, rule = ps_choice.operating_choice(_verdict(name), 5.2e6, 5.3e6)
         assert p == 5.3e6 and name in rule and "raw best" in rule
 
 
@@ -391,10 +394,10 @@ def test_recommendation_on_the_paper_benchs_sums_is_interior():
                   1610.6, 1576.9])  # fmt: skip
     params = ps.Params.model_validate({"pressures": [f"{x} MPa" for x in p]})
     power = 2.5e3 * p / p[-1]
-    recs = ps.recommendations(params, p * 1e6, y, power)
+    recs = ps_choice.recommendations(params, p * 1e6, y, power)
     assert 5.6e6 < recs["within_best"].pressure < 5.9e6 and recs["within_best"].edge == ""
     assert 5.2e6 < recs["error_power"].pressure < 6.2e6 and recs["error_power"].edge == ""
-    check = ps._inside_check(p * 1e6, recs["within_best"].pressure)
+    check = ps_checks.inside_check(p * 1e6, recs["within_best"].pressure)
     assert check["passed"]
 
 
@@ -402,11 +405,11 @@ def test_inside_check_fails_at_the_edge_for_the_reason_it_names():
     p = np.linspace(4e6, 6e6, 5)
     steep = 1e3 * np.array([10.0, 9.0, 8.0, 7.0, 1.0])  # still falling steeply at the top
     params = ps.Params.model_validate({"pressures": [f"{x / 1e6} MPa" for x in p], "degree": 2})
-    rec = ps.recommendations(params, p, steep, p)["within_best"]
+    rec = ps_choice.recommendations(params, p, steep, p)["within_best"]
     assert rec.edge == "high" and "extend the range upward" in rec.reason
-    c = ps._inside_check(p, rec.pressure)
+    c = ps_checks.inside_check(p, rec.pressure)
     assert not c["passed"] and "at the edge" in c["message"]
     # a pick at the bottom that the 2/3 rule raises is the rule's, not a trend beyond the range
-    assert not ps._inside_check(p, 4.0e6)["passed"]
-    assert ps._inside_check(p, 4.0e6, raised=True)["passed"]
-    assert not ps._inside_check(p, 6.0e6, raised=True)["passed"]
+    assert not ps_checks.inside_check(p, 4.0e6)["passed"]
+    assert ps_checks.inside_check(p, 4.0e6, raised=True)["passed"]
+    assert not ps_checks.inside_check(p, 6.0e6, raised=True)["passed"]

@@ -40,8 +40,9 @@ from hydrocli.report.paper_maths import (
     valve_coefficient_ratio,
 )
 from hydrocli.stages.physics import pid_settings, plant_params
-from hydrocli.stages.pressure_sweep.stage import Params as SweepParams
-from hydrocli.stages.pressure_sweep.stage import error_measures, fitted_minimum, simulate_cells
+from hydrocli.stages.pressure_sweep.choice import fitted_minimum
+from hydrocli.stages.pressure_sweep.params import Params as SweepParams
+from hydrocli.stages.pressure_sweep.sweep import error_measures, simulate_cells
 
 __all__: list[str] = []
 
