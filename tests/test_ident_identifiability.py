@@ -65,7 +65,7 @@ def test_orthogonal_names_factors_that_act_as_one():
         "xi_h": {"scale": [0.8, 1.2]},
     }
     params = orthogonal.Params.model_validate({"factors": factors, "duration": "0.4 s"})
-    r = orthogonal.run(params, StageContext("orthogonal", Bench(), PAPER_PID, 0)).results
+    r = orthogonal.STAGE.execute(params, StageContext("orthogonal", Bench(), PAPER_PID, 0)).results
     assert r["sensitivity"]["acting_as_one"] == [["K_q", "omega_r"]]
     assert any("K_q and omega_r act as one" in w for w in r["warnings"])
 

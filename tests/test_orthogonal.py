@@ -174,7 +174,7 @@ def unstable_params(**kw) -> orthogonal.Params:
 
 
 def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
-    out = orthogonal.run(unstable_params(), ctx())
+    out = orthogonal.STAGE.execute(unstable_params(), ctx())  # its HydroWarnings collected
     res, ds = out.results, out.datasets
     spread = res["spread"]
     assert spread["unstable_as_requested"] == [3, 4]  # K_q x 20 in runs 3 and 4

@@ -9,6 +9,7 @@ spread at all, and :func:`analyse_table` runs the lot on a table of measured res
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Sequence
 from typing import Any
 
@@ -17,8 +18,8 @@ import pandas as pd
 
 from hydrocli.doe import analysis, arrays
 from hydrocli.doe import responses as simulation
-from hydrocli.errors import InputError
-from hydrocli.outputs import check
+from hydrocli.errors import HydroWarning, InputError
+from hydrocli.outputs import check, collect_warnings
 from hydrocli.plant.params import PARAMETERS
 from hydrocli.stages.base import Dataset, StageOutput
 from hydrocli.stages.orthogonal.params import GAIN_GROUP, UNITS, Params
@@ -84,18 +85,19 @@ def analyse(
     for r, y in values.items():
         if per[r]["n_valid"] < len(y):
             missing.setdefault(len(y) - per[r]["n_valid"], []).append(r)
-    warnings = [
-        f"{', '.join(rs)}: {n} of {len(levels)} runs without a value; level means average the "
-        "remaining runs, so the design is no longer balanced for them"
-        for n, rs in sorted(missing.items())
-    ]
+    for n, rs in sorted(missing.items()):
+        warnings.warn(
+            f"{', '.join(rs)}: {n} of {len(levels)} runs without a value; level means average "
+            "the remaining runs, so the design is no longer balanced for them",
+            HydroWarning,
+            stacklevel=2,
+        )
     res = {
         "rank_by": rank_by,
         "goal": params.goal,
         "ranking": ranking,
         "selected": selected,
         "responses": per,
-        "warnings": warnings,
     }
     if skipped:
         res["not_selected_confounded"] = skipped
@@ -421,33 +423,25 @@ def analyse_table(
     responses: Sequence[str] | None = None,
     factors: Sequence[str] | None = None,
 ) -> StageOutput:
-    """Range analysis and ANOVA of a table of levels (or values) and measured responses.
+    """Range analysis and ANOVA of a table (a pandas DataFrame, one row per run) of levels
+    (or values) and measured responses.
 
-    Parameters
-    ----------
-    df : pandas.DataFrame
-        One row per run.  Factor columns hold levels (1, 2, ...) or the actual values; the
-        distinct values of each column, sorted, are its levels.
-    params : Params, optional
-        ``rank_by``, ``goal``, ``select``, ``pool`` (defaults if not given).
-    responses : sequence of str, optional
-        Response columns; default every numeric column that is not a factor (and not ``run``).
-    factors : sequence of str, optional
-        Factor columns; default the columns named after linear-model parameters
-        (``K_sv``, ``K_q``, ...).
-
-    Returns
-    -------
-    StageOutput
-
-    Raises
-    ------
-    InputError
-        When no factor or response column is found, or a named column is missing or not
-        numeric.
+    A factor column's distinct values, sorted, are its levels; ``factors`` default to the
+    columns named after linear-model parameters, ``responses`` to every other numeric column
+    (but ``run``).  What weakens the analysis is in ``results["warnings"]`` also outside the
+    runner (the CLI's ``--from-table``).  An :class:`~hydrocli.errors.InputError` when no
+    factor or response column is found, or a named column is missing or not numeric.
     """
+    with collect_warnings() as found:
+        out = _analyse_table(df, params or Params(), responses, factors)
+    out.results["warnings"] = found
+    return out
 
-    params = params or Params()
+
+def _analyse_table(
+    df: Any, params: Params, responses: Sequence[str] | None, factors: Sequence[str] | None
+) -> StageOutput:
+    """:func:`analyse_table`, its problems emitted as :class:`~hydrocli.errors.HydroWarning`."""
     factors, resp = _table_columns(df, factors, responses)
     X = df[factors].to_numpy(dtype=float)
     if not np.isfinite(X).all():
@@ -463,9 +457,11 @@ def analyse_table(
     ana, res = analyse(levels, values, factors, params, len(df) - 1, X, balanced)
     datasets.update(ana)
     if not balanced:
-        res["warnings"].append(
+        warnings.warn(
             "the table's design is not orthogonal (some column pair is not "
-            "balanced): the factor effects are partly confounded"
+            "balanced): the factor effects are partly confounded",
+            HydroWarning,
+            stacklevel=2,
         )
     effect = effect_check(res, values[res["rank_by"]], params.min_effect, params.min_spread)
     res["checks"] = [effect]

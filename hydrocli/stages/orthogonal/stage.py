@@ -3,12 +3,14 @@ and what it writes: :mod:`hydrocli.stages.orthogonal`."""
 
 from __future__ import annotations
 
+import warnings
 from typing import Any
 
 import numpy as np
 
 from hydrocli.doe import arrays
 from hydrocli.doe import responses as simulation
+from hydrocli.errors import HydroWarning
 from hydrocli.ident.identifiability import CORRELATION_LIMIT
 from hydrocli.outputs import check
 from hydrocli.stages.base import Stage, StageContext, StageOutput
@@ -138,13 +140,15 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     res.update(_simulated_results(params, dsg, values, nominal, runs, spread_info))
     res.update({"nominal_check": nominal_info, "robustness": rob, "sensitivity": sens})
     if spread < 1.0:
-        res["warnings"].append(spread_info["reason"])
+        warnings.warn(spread_info["reason"], HydroWarning, stacklevel=2)
     for group in sens.get("acting_as_one") or []:
-        res["warnings"].append(
+        warnings.warn(
             f"{' and '.join(group)} act as one on the {params.rank_by} step response (their "
             "local sensitivities, as time series, are parallel within "
             f"{100 * (1 - CORRELATION_LIMIT):g} %): the ranking cannot say which of them to "
-            "identify -- the identify stage's identifiability analysis on its own record does"
+            "identify -- the identify stage's identifiability analysis on its own record does",
+            HydroWarning,
+            stacklevel=2,
         )
     conclude(res, params, sens_ranking)
     return record_controller(StageOutput(ds, res), ctx)
