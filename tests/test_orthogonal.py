@@ -20,6 +20,7 @@ from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.orthogonal import stage as orthogonal
+from hydrocli.stages.orthogonal import steps
 from hydrocli.stages.physics import from_bench
 from tests.conftest import PAPER_GAINS, load_builtin
 
@@ -330,8 +331,8 @@ def test_default_factors_are_relative_to_the_nominal_model():
     p = orthogonal.Params()
     assert list(p.factors) == FACTORS
     assert all(f.scale == [0.7, 0.9, 1.1, 1.3] and f.levels is None for f in p.factors.values())
-    arr, cols, _ = orthogonal.design(p)
-    assert arr.name == "L16(4^5)" and cols == [0, 1, 2, 3, 4]
+    dsg = steps.make_design(p, ctx())
+    assert dsg.array.name == "L16(4^5)" and dsg.columns == [0, 1, 2, 3, 4]
 
 
 # --------------------------------------------------------------------------- CLI

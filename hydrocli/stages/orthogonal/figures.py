@@ -23,18 +23,9 @@ __all__ = [
 
 
 def figures(artefact: Any) -> dict[str, Any]:
-    """Every figure the artefact has data for.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        ``main_effects`` always; for simulated runs also ``sensitivity``, ``robustness``
-        (when there was more than one assignment), ``step_responses`` and ``nominal_check``.
+    """Every figure the artefact has data for: ``main_effects`` always; for simulated runs also
+    ``sensitivity``, ``robustness`` (more than one assignment), ``step_responses`` and
+    ``nominal_check``.
     """
     res = artefact.results
     figs = {"main_effects": main_effects(artefact)}
@@ -50,18 +41,7 @@ def figures(artefact: Any) -> dict[str, Any]:
 
 
 def main_effects(art: Any) -> Any:
-    """Mean response per level of each factor (one panel per factor).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-
+    """Mean response per level of each factor (one panel per factor)."""
     res = art.results
     resp = res["rank_by"]
     names = [str(n) for n in art["design/factors"]]
@@ -90,19 +70,7 @@ def main_effects(art: Any) -> Any:
 
 
 def step_responses(art: Any) -> Any:
-    """All runs' closed-loop step responses overlaid; unstable runs dashed red, labelled.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Sensor voltage [V] against time [s].
-    """
-
+    """All runs' closed-loop step responses [V] overlaid; unstable runs dashed red, labelled."""
     t, y = np.asarray(art["step/t"]), np.asarray(art["step/y"], dtype=float)
     r = float(art["step/r"])
     flags = np.asarray(art["runs/flags"])
@@ -141,18 +109,7 @@ def step_responses(art: Any) -> Any:
 
 
 def sensitivity_vs_range(art: Any) -> Any:
-    """R of each factor beside the R its local sensitivity predicts, |S| ln(max/min level).
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact (simulated).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-
+    """R of each factor beside the R its local sensitivity predicts, |S| ln(max/min level)."""
     res = art.results
     resp = res["rank_by"]
     names = [str(n) for n in art["design/factors"]]
@@ -181,18 +138,7 @@ def sensitivity_vs_range(art: Any) -> Any:
 
 
 def robustness(art: Any) -> Any:
-    """How often each factor is selected, and each selection made, over the assignments.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact (simulated, more than one assignment).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-
+    """How often each factor is selected, and each selection made, over the assignments."""
     res = art.results
     rob = res["robustness"]
     names = [str(n) for n in art["design/factors"]]
@@ -234,19 +180,7 @@ def robustness(art: Any) -> Any:
 
 
 def nominal_check(art: Any) -> Any:
-    """The nominal linear model's small closed-loop step against the nonlinear plant's.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact (simulated).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-        Force [N] against time [s].
-    """
-
+    """The nominal linear model's small closed-loop step [N] against the nonlinear plant's."""
     t = np.asarray(art["nominal_check/t"], dtype=float)
     nlin = np.asarray(art["nominal_check/nonlinear"], dtype=float)
     info = art.results["nominal_check"]

@@ -45,34 +45,15 @@ def analyse(
     X: np.ndarray,
     orthogonal: bool = True,
 ) -> tuple[dict[str, Dataset], dict[str, Any]]:
-    """Range analysis and ANOVA of every response; ranking and selection by ``rank_by``.
+    """Range analysis and ANOVA of every response (``values``: NaN where a run has none); the
+    ranking and selection by ``rank_by``.
 
-    Parameters
-    ----------
-    levels : numpy.ndarray
-        ``(runs, factors)`` zero-based levels.
-    values : dict of str to numpy.ndarray
-        Response name -> ``(runs,)`` values (NaN: the run has none).
-    names : list of str
-        Factor names, in column order of ``levels``.
-    params : Params
-        ``rank_by``, ``goal``, ``select``, ``distinct``, ``pool``.
-    dof_total : int
-        Total degrees of freedom (runs - 1).
-    X : numpy.ndarray
-        ``(runs, factors)`` factor values (SI), for the best level's value.
-    orthogonal : bool, optional
-        Whether the design is balanced (ANOVA is skipped otherwise).
-
-    Returns
-    -------
-    datasets : dict of str to Dataset
-        ``range/<response>/{K,k,n,R,best}`` and ``anova/<response>/...``.
-    results : dict
-        ``rank_by, goal, ranking, selected, responses, warnings`` (and
-        ``not_selected_confounded`` when a gain-only factor was passed over).
+    ``levels`` are ``(runs, factors)`` zero-based, ``X`` the factor values (SI) for the best
+    level's value; ANOVA is skipped when the design is not ``orthogonal``.  Returns the datasets
+    ``range/<response>/...`` and ``anova/<response>/...`` and the results (``rank_by, goal,
+    ranking, selected, responses``, and ``not_selected_confounded`` when a gain-only factor was
+    passed over).
     """
-
     ds: dict[str, Dataset] = {}
     per: dict[str, Any] = {}
     nlev = [int(levels[:, j].max()) + 1 for j in range(len(names))]
@@ -145,24 +126,10 @@ def _response(
 def select_factors(
     ranking: list[str], n: int, distinct: bool = True
 ) -> tuple[list[str], list[str]]:
-    """The top ``n`` of ``ranking``, optionally one gain-only parameter at most.
+    """The top ``n`` of ``ranking`` (most influential first), and those passed over as confounded.
 
     With ``distinct``, any gain-only parameter after the first is skipped (they are confounded
     in Eq. 12, so identifying two of them is ill-posed).
-
-    Parameters
-    ----------
-    ranking : list of str
-        Factor names, most influential first.
-    n : int
-        Number of factors to select.
-    distinct : bool, optional
-        Skip gain-only parameters confounded with one already selected.
-
-    Returns
-    -------
-    selected, skipped : list of str
-        The chosen factors, and those passed over as confounded.
     """
     selected: list[str] = []
     skipped: list[str] = []
@@ -240,24 +207,7 @@ def _nums(a: Any) -> list[float | None]:
 def design_datasets(
     names: list[str], levels: np.ndarray, X: np.ndarray, table: np.ndarray | None
 ) -> dict[str, Dataset]:
-    """The design as datasets: factor names, levels (1-based), values per run, the array.
-
-    Parameters
-    ----------
-    names : list of str
-        Factor names.
-    levels : numpy.ndarray
-        ``(runs, factors)`` zero-based levels.
-    X : numpy.ndarray
-        ``(runs, factors)`` factor values (SI).
-    table : numpy.ndarray or None
-        The full orthogonal array (zero-based), if the design came from one.
-
-    Returns
-    -------
-    dict of str to Dataset
-    """
-
+    """The design as datasets: factor names, levels (1-based), values per run (SI), the array."""
     ds = {
         "design/factors": Dataset(np.array(names), "", "factor names (columns of levels/values)"),
         "design/levels": Dataset(levels + 1, "", "level of each factor in each run (1-based)"),
@@ -273,19 +223,8 @@ def design_datasets(
 def selection_key(selection: Sequence[str], distinct: bool = True) -> frozenset[str]:
     """What two selections must share to be the same choice of parameters to identify.
 
-    With ``distinct``, any one gain-only parameter stands for the others (they enter Eq. 12
-    only through the DC gain, so identifying K_q or K_ce is the same model).
-
-    Parameters
-    ----------
-    selection : sequence of str
-        Selected factor names.
-    distinct : bool, optional
-        Collapse the gain-only parameters (:data:`GAIN_GROUP`) into one "gain".
-
-    Returns
-    -------
-    frozenset of str
+    With ``distinct``, any one gain-only parameter (:data:`GAIN_GROUP`) stands for the others
+    (they enter Eq. 12 only through the DC gain, so identifying K_q or K_ce is the same model).
     """
     return frozenset("gain" if distinct and n in GAIN_GROUP else n for n in selection)
 
@@ -293,28 +232,12 @@ def selection_key(selection: Sequence[str], distinct: bool = True) -> frozenset[
 def effect_check(
     res: dict[str, Any], y: np.ndarray, min_effect: float, min_spread: float = 1e-3
 ) -> dict[str, Any]:
-    """Does any factor's range R stand out of the ranking response's spread over the runs?
+    """Check ``ranking_effect``: does any factor's range R stand out of the ranking response's
+    spread ``y`` over the runs (largest R >= ``min_effect`` x (max y - min y))?
 
-    Parameters
-    ----------
-    res : dict
-        Results of :func:`analyse` (``rank_by`` and its ``responses`` entry).
-    y : numpy.ndarray
-        The ranking response of every run (NaN: none).
-    min_effect : float
-        Least ratio largest R / (max y - min y).
-    min_spread : float, optional
-        Least spread max y - min y as a fraction of max |y|: below it the response does not
-        vary and the check fails.
-
-    Returns
-    -------
-    dict
-        The check ``ranking_effect`` [% of the spread]; 0 when the response does not vary
-        (spread below ``min_spread`` of its largest magnitude, or fewer than two runs with a
-        value).
+    Its value is 0 [% of the spread] when the response does not vary: a spread below
+    ``min_spread`` of its largest magnitude, or fewer than two runs with a value.
     """
-
     resp = res["rank_by"]
     finite = y[np.isfinite(y)]
     R = [v for v in res["responses"][resp]["R"].values() if v is not None]
@@ -341,22 +264,12 @@ def effect_check(
 
 
 def conclude(res: dict[str, Any], params: Params, sensitivity: list[str] | None) -> None:
-    """Set ``conclusion``, ``selected`` and ``selection_source`` from the failed checks.
+    """Set ``conclusion``, ``selected``, ``selection_source`` and ``checks_failed`` in ``res``.
 
     The test concludes when its ``ranking_effect`` and ``ranking_robust`` checks pass (those
     listed); otherwise ``selected`` becomes the fallback: the manifest's ``fallback`` names,
     or the top of the local-sensitivity ranking (``sensitivity``), or, for a table, which has
     no model to differentiate, the range selection itself, marked as a fallback.
-
-    Parameters
-    ----------
-    res : dict
-        Results with ``checks`` and the range ``selected``; updated in place (also
-        ``checks_failed``).
-    params : Params
-        ``select``, ``distinct``, ``fallback``.
-    sensitivity : list of str or None
-        Factors by decreasing |local sensitivity| (None: not computed).
     """
     res["checks_failed"] = [c["name"] for c in res["checks"] if not c["passed"]]
     decisive = {"ranking_effect", "ranking_robust"}

@@ -6,9 +6,6 @@ from __future__ import annotations
 import warnings
 from typing import Any
 
-import numpy as np
-
-from hydrocli.doe import arrays
 from hydrocli.doe import responses as simulation
 from hydrocli.errors import HydroWarning
 from hydrocli.ident.identifiability import CORRELATION_LIMIT
@@ -48,7 +45,6 @@ __all__ = [
     "Factor",
     "Params",
     "analyse_table",
-    "design",
     "figures",
     "format_table",
     "level_values",
@@ -58,56 +54,10 @@ __all__ = [
 ]
 
 
-def design(params: Params) -> tuple[arrays.Array, list[int], np.ndarray]:
-    """The array, the column of each factor, and the (runs, factors) zero-based levels.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (``factors`` and ``array``).
-
-    Returns
-    -------
-    array : hydrocli.doe.arrays.Array
-        The orthogonal array used (``auto``: the smallest that fits the factors' level counts).
-    columns : list of int
-        Zero-based array column of each factor, in the order of ``params.factors``.
-    levels : numpy.ndarray
-        ``(runs, factors)`` zero-based level indices.
-    """
-    counts = [f.count for f in params.factors.values()]
-    arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
-    columns = arrays.assign(arr, counts)
-    assert columns is not None  # checked by the Params validator
-    return arr, columns, arr.table[:, columns]
-
-
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Check the nominal model, simulate every row, analyse, cross-check and conclude.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-    ctx : hydrocli.stages.base.StageContext
-        Bench and controller give the nominal model and the loop; ``ctx.executor`` runs the
-        rows; ``ctx.from_table`` may hold a table of measured responses to analyse instead.
-
-    Returns
-    -------
-    hydrocli.stages.base.StageOutput
-        The design, each run's step response (``step/...``: time [s], force [N]), the
-        responses (overshoot [%], rise/settling time [s], ...), range analysis and ANOVA, the
-        nominal-model check; ``results`` with the ranking, its robustness, the local
-        sensitivities, the checks, the conclusion and the selected factors.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If a table given in ``from_table`` has no factor or response column, or a run's
-        closed loop is unstable and cannot be made stable (see ``on_unstable``).
+    """Check the nominal model, simulate every row, analyse, cross-check and conclude (or analyse
+    the measured table ``ctx.from_table``).
     """
-
     if ctx.from_table is not None:
         return analyse_table(ctx.from_table, params)
     nominal, plant = steps.nominal_model(ctx)

@@ -86,38 +86,13 @@ class Design:
         return self.array.table[:, self.columns]
 
     def index(self, levels: np.ndarray) -> np.ndarray:
-        """Position in :attr:`rows` of each row of ``levels``.
-
-        Parameters
-        ----------
-        levels : numpy.ndarray
-            ``(runs, factors)`` zero-based levels, each row one of :attr:`rows`.
-
-        Returns
-        -------
-        numpy.ndarray
-            Index into :attr:`rows` per run.
-        """
-
+        """Position in :attr:`rows` of each row of ``levels`` (``(runs, factors)``)."""
         where = {tuple(int(v) for v in r): i for i, r in enumerate(self.rows)}
         return np.array([where[tuple(int(v) for v in r)] for r in levels], dtype=np.int64)
 
 
 def make_design(params: Params, ctx: StageContext) -> Design:
-    """The design used and up to ``params.permutations`` assignments of it.
-
-    Parameters
-    ----------
-    params : Params
-        ``factors``, ``array``, ``permutations``.
-    ctx : StageContext
-        Seeds the draw of a subset of the assignments.
-
-    Returns
-    -------
-    Design
-    """
-
+    """The design used and up to ``params.permutations`` assignments of it (seeded by ctx)."""
     counts = [f.count for f in params.factors.values()]
     arr = arrays.smallest_fitting(counts) if params.array == "auto" else arrays.get(params.array)
     columns = arrays.assign(arr, counts)
@@ -130,19 +105,9 @@ def make_design(params: Params, ctx: StageContext) -> Design:
 def nominal_model(ctx: StageContext) -> tuple[LinearModel, PlantParams]:
     """The bench's plant and its Eq. 12 linearisation, spool lag included when it has one.
 
-    Parameters
-    ----------
-    ctx : StageContext
-        The bench (and a sizing artefact, if the cylinder is left to sizing).
-
-    Returns
-    -------
-    model : LinearModel
-        Linearised at the settled supply pressure of the relief setting and p_L = 0 (the state
-        the nonlinear simulator starts from).
-    plant : PlantParams
+    Linearised at the settled supply pressure of the relief setting and p_L = 0: the state the
+    nonlinear simulator starts from.
     """
-
     plant = plant_params(ctx.bench, ctx.inputs)
     return from_physical(plant, valve_lag=True), plant
 
@@ -150,30 +115,9 @@ def nominal_model(ctx: StageContext) -> tuple[LinearModel, PlantParams]:
 def nominal_check(
     nominal: LinearModel, plant: PlantParams, params: Params, ctx: StageContext
 ) -> tuple[dict[str, Dataset], dict[str, Any], dict[str, Any]]:
-    """Closed-loop step of the nominal linear model against the nonlinear plant's.
-
-    Parameters
-    ----------
-    nominal : LinearModel
-        The nominal model (with the spool lag).
-    plant : PlantParams
-        The nonlinear plant.
-    params : Params
-        ``check_force`` (default 0.5 % of the sensor range), ``duration``,
-        ``nominal_tolerance``.
-    ctx : StageContext
-        The controller and the sensor range.
-
-    Returns
-    -------
-    datasets : dict
-        ``nominal_check/{t,nonlinear,linear,linear_without_lag}`` [s, N].
-    check : dict
-        ``nominal_matches_plant``: largest difference [% of the step].
-    info : dict
-        Step force, overshoots [%] and the difference without the spool lag.
+    """Closed-loop step of the nominal linear model against the nonlinear plant's: the datasets
+    ``nominal_check/*`` [s, N], check ``nominal_matches_plant`` [% of the step] and its details.
     """
-
     force = params.check_force or 0.005 * float(ctx.bench.sensor.range)
     pid = PID.from_settings(ctx.controller)
     n = int(round(params.duration / pid.sample_time)) + 1
@@ -223,22 +167,10 @@ def nominal_check(
 
 # --------------------------------------------------------------------------- levels
 def level_values(params: Params, nominal: LinearModel, spread: float = 1.0) -> dict[str, list]:
-    """SI value of each level of each factor.
+    """SI value of each level of each factor (see ``UNITS``).
 
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys; a factor gives absolute ``levels`` or ``scale`` multipliers.
-    nominal : hydrocli.plant.linear.LinearModel
-        The nominal model whose values ``scale`` multiplies.
-    spread : float, optional
-        Fraction of the requested spread of the ``scale`` factors, in log: the multiplier
-        ``s`` becomes ``s ** spread`` (absolute levels are kept as given).
-
-    Returns
-    -------
-    dict of str to list of float
-        Factor name -> its level values, in the parameter's SI unit (see ``UNITS``).
+    ``scale`` multipliers ``s`` become ``s ** spread`` times the nominal value (the spread shrunk
+    in log); absolute ``levels`` are kept as given.
     """
     base = nominal.as_dict()
     return {
@@ -252,26 +184,7 @@ def level_values(params: Params, nominal: LinearModel, spread: float = 1.0) -> d
 def models_for(
     rows: np.ndarray, names: list[str], values: dict[str, list], nominal: LinearModel
 ) -> tuple[np.ndarray, list[LinearModel]]:
-    """Factor values and models of level combinations ``rows``.
-
-    Parameters
-    ----------
-    rows : numpy.ndarray
-        ``(runs, factors)`` zero-based levels.
-    names : list of str
-        Factor names.
-    values : dict
-        Factor -> level values (:func:`level_values`).
-    nominal : LinearModel
-        The values of every other parameter.
-
-    Returns
-    -------
-    X : numpy.ndarray
-        ``(runs, factors)`` values (SI).
-    models : list of LinearModel
-    """
-
+    """The ``(runs, factors)`` factor values (SI) and the models of level combinations ``rows``."""
     X = np.array([[values[f][lv] for f, lv in zip(names, row, strict=True)] for row in rows])
     models = [nominal.with_(**dict(zip(names, map(float, x), strict=True))) for x in X]
     return X, models
@@ -280,35 +193,13 @@ def models_for(
 def stable_spread(
     params: Params, design: Design, nominal: LinearModel, ctx: StageContext
 ) -> tuple[float, dict[str, Any]]:
-    """The largest spread (of :data:`SPREADS`) at which every run's closed loop is stable.
+    """The largest spread (of :data:`SPREADS`) at which every run's closed loop is stable, and how
+    it was found (``used``, ``unstable_as_requested`` as 1-based runs, ``reason``, ...).
 
-    Parameters
-    ----------
-    params : Params
-        ``factors``, ``on_unstable``.
-    design : Design
-        The level combinations to check (design and robustness assignments).
-    nominal : LinearModel
-        The nominal model.
-    ctx : StageContext
-        The controller.
-
-    Returns
-    -------
-    spread : float
-        1.0 when every run is stable as requested.
-    info : dict
-        ``requested`` (1), ``used``, ``unstable_as_requested`` (1-based runs of the design),
-        ``largest_pole_radius`` at the spread used, ``reason``.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        When ``on_unstable`` is ``refuse`` and a run is unstable, or no spread makes every
-        run stable (the nominal loop itself, or absolute levels, are unstable): the message
-        names the runs and their factor levels.
+    An :class:`~hydrocli.errors.InputError` naming the runs and their levels when
+    ``on_unstable: refuse`` meets an unstable run, or no spread makes every run stable (the
+    nominal loop itself, or absolute levels, are unstable).
     """
-
     design_rows = design.index(design.levels)
     unstable_first: list[int] = []
     likely: list[int] = []  # the runs unstable at the spread before: looked at first
@@ -382,22 +273,7 @@ def _unstable_message(design: Design, X: np.ndarray, rho: np.ndarray, why: str) 
 
 # --------------------------------------------------------------------------- simulation
 def simulate(models: list[LinearModel], params: Params, ctx: StageContext) -> simulation.Runs:
-    """Closed-loop step of every model, in batches through ``ctx.executor``.
-
-    Parameters
-    ----------
-    models : list of LinearModel
-        The plants.
-    params : Params
-        ``amplitude`` and ``duration``.
-    ctx : StageContext
-        Executor, controller and progress.
-
-    Returns
-    -------
-    hydrocli.doe.responses.Runs
-    """
-
+    """Closed-loop step of every model, in batches through ``ctx.executor``."""
     batch = partial(
         simulation.simulate,
         controller=ctx.controller,
@@ -410,20 +286,7 @@ def simulate(models: list[LinearModel], params: Params, ctx: StageContext) -> si
 
 
 def take(runs: simulation.Runs, idx: np.ndarray | slice) -> simulation.Runs:
-    """The runs at ``idx``.
-
-    Parameters
-    ----------
-    runs : Runs
-        Simulated runs.
-    idx : numpy.ndarray or slice
-        Which.
-
-    Returns
-    -------
-    Runs
-    """
-
+    """The runs at ``idx``."""
     return simulation.Runs(
         runs.t,
         runs.y[idx],
@@ -435,20 +298,7 @@ def take(runs: simulation.Runs, idx: np.ndarray | slice) -> simulation.Runs:
 
 
 def run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
-    """Responses, flags, pole radii and step responses of the design's runs.
-
-    Parameters
-    ----------
-    sim : Runs
-        The design's runs, in run order.
-    amplitude : float
-        Reference step [V].
-
-    Returns
-    -------
-    dict of str to Dataset
-    """
-
+    """Responses, flags, pole radii and step responses [V] of the design's runs."""
     ds = {
         f"runs/{k}": Dataset(v, simulation.RESPONSES[k], f"{k} of each run (NaN: undefined)")
         for k, v in sim.values.items()
@@ -466,28 +316,9 @@ def run_datasets(sim: simulation.Runs, amplitude: float) -> dict[str, Dataset]:
 def robustness(
     design: Design, y_rows: np.ndarray, params: Params, selected: list[str]
 ) -> tuple[dict[str, Any], dict[str, Any] | None]:
-    """The ranking under every assignment of ``design``; check ``ranking_robust``.
-
-    Parameters
-    ----------
-    design : Design
-        With its assignments and distinct rows.
-    y_rows : numpy.ndarray
-        The ranking response of each of ``design.rows``.
-    params : Params
-        ``goal``, ``select``, ``distinct``, ``robust_fraction``.
-    selected : list of str
-        The selection of the design used (by range).
-
-    Returns
-    -------
-    summary : dict
-        ``assignments, same, in_selection, first, selections, threshold``, or ``skipped``.
-    check : dict or None
-        ``ranking_robust`` [% of assignments giving the same selection]; None when the array
-        offers a single assignment.
+    """The ranking under every assignment of ``design`` and check ``ranking_robust`` [% of the
+    assignments giving the same selection]; no check when the array offers a single assignment.
     """
-
     if len(design.assignments) < 2:
         return {"skipped": "the array offers a single factor-to-column assignment"}, None
     lookup = {tuple(int(v) for v in r): float(y) for r, y in zip(design.rows, y_rows, strict=True)}
@@ -532,33 +363,12 @@ def sensitivity(
     params: Params,
     res: dict[str, Any],
 ) -> tuple[dict[str, Any], list[str], dict[str, Any] | None]:
-    """Local sensitivities at nominal beside R; check ``sensitivity_agrees``.
+    """Local sensitivities d response / d ln p at nominal, the ranking by |S| and check
+    ``sensitivity_agrees`` [% of the range selection also selected by |S|].
 
-    Parameters
-    ----------
-    runs : Runs
-        The simulated :func:`~hydrocli.doe.responses.sensitivity_models`.
-    names : list of str
-        Factor names.
-    values : dict
-        Factor -> level values used (for the R the sensitivity predicts).
-    params : Params
-        ``sensitivity_step``, ``select``, ``distinct``, ``rank_by``.
-    res : dict
-        Results so far (``rank_by``, ``selected``, ``responses``).
-
-    Returns
-    -------
-    table : dict
-        ``step``, per response the derivatives, and for ``rank_by`` the ranking by |S| and
-        the R it predicts, |S| ln(max level / min level).
-    ranking : list of str
-        Factors by decreasing |S| of the ranking response.
-    check : dict or None
-        ``sensitivity_agrees`` [% of the range selection also selected by |S|]; None when a
-        derivative is undefined (an unstable or unsettled perturbed run).
+    No check when a derivative is undefined (an unstable or unsettled perturbed run).
+    ``predicted_R`` is the R a sensitivity predicts, |S| ln(max level / min level).
     """
-
     S = simulation.sensitivities(runs, params.sensitivity_step)
     resp = res["rank_by"]
     s = S[resp]

@@ -12,19 +12,7 @@ __all__ = ["format_table", "summary_markdown"]
 
 
 def format_table(results: dict[str, Any], response: str | None = None) -> str:
-    """The K/k/R table of one response (default ``rank_by``) as text.
-
-    Parameters
-    ----------
-    results : dict
-        The orthogonal stage's ``results``.
-    response : str, optional
-        Response to show (default the one the factors are ranked by).
-
-    Returns
-    -------
-    str
-    """
+    """The K/k/R table of one response (default the ``rank_by`` one) as text."""
     resp = response or results["rank_by"]
     entry = results["responses"][resp]
     names = list(entry["R"])
@@ -70,19 +58,8 @@ def format_table(results: dict[str, Any], response: str | None = None) -> str:
 
 
 def summary_markdown(art: Any) -> str:
-    """Markdown summary of the orthogonal stage.
-
-    Design, K/k/R table and ANOVA of the ranking response, ranking and selection, flagged runs
-    and warnings.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The orthogonal stage's artefact.
-
-    Returns
-    -------
-    str
+    """Markdown summary: design, K/k/R table and ANOVA of the ranking response, ranking and
+    selection, flagged runs and warnings.
     """
     r = art.results
     resp = r["rank_by"]
