@@ -80,22 +80,8 @@ class Anova:
 def range_analysis(
     levels: np.ndarray, y: np.ndarray, factors: Sequence[str], goal: str = "min"
 ) -> RangeAnalysis:
-    """K, k and R of each factor for one response.
-
-    Parameters
-    ----------
-    levels : (runs, factors) int array
-        Zero-based level of each factor in each run.
-    y : (runs,) array
-        Response; NaN runs (unstable, not settled) are left out of the sums and means.
-    factors : sequence of str
-        Factor names (columns of ``levels``).
-    goal : {"min", "max"}
-        Which level mean counts as best.
-
-    Returns
-    -------
-    RangeAnalysis
+    """K, k and R of each factor for one response ``y``; NaN runs (unstable, not settled) are left
+    out of the sums and means.  ``goal`` (``min``/``max``) says which level mean is best.
     """
     levels = np.asarray(levels, dtype=np.int64)
     y = np.asarray(y, dtype=float)
@@ -124,27 +110,13 @@ def anova(
     dof_total: int | None = None,
     pool: str | int | Sequence[str] = "auto",
 ) -> Anova:
-    """One-way-per-factor ANOVA of a balanced orthogonal design, with pooling.
+    """One-way-per-factor ANOVA of a balanced orthogonal design (``y`` all finite), with pooling.
 
-    Parameters
-    ----------
-    levels : (runs, factors) int array
-        Zero-based levels of the assigned factors.
-    y : (runs,) array
-        Response, all finite.
-    factors : sequence of str
-    dof_total : int, optional
-        Runs - 1 (default); the error term gets what the factors leave.
-    pool : "auto", int or list of str
-        ``"auto"``: when no error degrees of freedom are left (e.g. five 4-level factors in
-        L16(4^5)), pool the factor with the smallest sum of squares, then keep pooling any factor
-        whose mean square is below the error mean square (F < 1) -- the usual Taguchi practice.
-        An int pools that many weakest factors; a list pools the named ones.  At least one
-        factor is always left unpooled.
-
-    Returns
-    -------
-    Anova
+    ``pool="auto"``: when no error degrees of freedom are left (e.g. five 4-level factors in
+    L16(4^5)), pool the factor with the smallest sum of squares, then keep pooling any factor
+    whose mean square is below the error mean square (F < 1) -- the usual Taguchi practice.  An
+    int pools that many weakest factors; a list pools the named ones.  At least one factor is
+    always left unpooled.
     """
     levels = np.asarray(levels, dtype=np.int64)
     y = np.asarray(y, dtype=float)

@@ -69,18 +69,7 @@ class Array:
 
 
 def column_levels(table: np.ndarray) -> tuple[int, ...]:
-    """Number of distinct levels in each column of ``table``.
-
-    Parameters
-    ----------
-    table : numpy.ndarray
-        Runs x columns matrix of zero-based levels.
-
-    Returns
-    -------
-    tuple of int
-    """
-
+    """Number of distinct levels in each column of ``table`` (runs x columns, zero-based)."""
     return tuple(int(np.unique(table[:, j]).size) for j in range(table.shape[1]))
 
 
@@ -117,21 +106,8 @@ def catalogue() -> dict[str, Array]:
 def get(name: str) -> Array:
     """An array by name: ``"L16(4^5)"``; the order of the level terms and spaces do not matter.
 
-    ``"L18(6^1 3^6)"`` works; a bare ``"L9"`` works when only one array has that many runs.
-
-    Parameters
-    ----------
-    name : str
-        The array's name.
-
-    Returns
-    -------
-    Array
-
-    Raises
-    ------
-    ValueError
-        Naming the known arrays.
+    ``"L18(6^1 3^6)"`` works; a bare ``"L9"`` works when only one array has that many runs.  A
+    ``ValueError`` names the known arrays.
     """
     return catalogue()[resolve(name)]
 
@@ -139,36 +115,13 @@ def get(name: str) -> Array:
 def smallest_fitting(level_counts: Sequence[int]) -> Array:
     """The smallest offered array with a column of the right level count for every factor.
 
-    Parameters
-    ----------
-    level_counts : sequence of int
-        Number of levels of each factor.
-
-    Returns
-    -------
-    Array
-
-    Raises
-    ------
-    ValueError
-        If no array fits (saying what was asked for).
+    A ``ValueError`` says what was asked for when none fits.
     """
     return catalogue()[smallest_fitting_name(level_counts)]
 
 
 def is_orthogonal(table: np.ndarray) -> bool:
-    """True if every pair of columns holds each of its level pairs equally often.
-
-    Parameters
-    ----------
-    table : numpy.ndarray
-        Runs x columns matrix of zero-based levels.
-
-    Returns
-    -------
-    bool
-    """
-
+    """True if every pair of columns holds each of its level pairs equally often."""
     table = np.asarray(table)
     levels = column_levels(table)
     for i, j in itertools.combinations(range(table.shape[1]), 2):

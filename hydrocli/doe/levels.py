@@ -46,19 +46,7 @@ LEVELS: dict[str, tuple[int, ...]] = {
 
 
 def standard_name(runs: int, levels: Sequence[int]) -> str:
-    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities.
-
-    Parameters
-    ----------
-    runs : int
-        Number of runs.
-    levels : sequence of int
-        Number of levels of each column.
-
-    Returns
-    -------
-    str
-    """
+    """``L<runs>(2^1 3^7)``: level counts in increasing order with their multiplicities."""
     counts = sorted(Counter(levels).items())
     return f"L{runs}(" + " ".join(f"{s}^{n}" for s, n in counts) + ")"
 
@@ -80,25 +68,11 @@ def _parse(name: str) -> tuple[int, frozenset | None] | None:
 
 
 def resolve(name: str) -> str:
-    """The standard name of the array ``name`` means, from :data:`LEVELS` (no array is built).
+    """The standard name the array ``name`` means (``"l18( 6^1 3^6 )"`` -> ``"L18(3^6 6^1)"``),
+    from :data:`LEVELS`; no array is built.
 
     The order of the level terms and spaces do not matter; a bare ``"L9"`` works when only one
-    array has that many runs.
-
-    Parameters
-    ----------
-    name : str
-        The array's name, e.g. ``"l18( 6^1 3^6 )"``.
-
-    Returns
-    -------
-    str
-        Its standard name, e.g. ``"L18(3^6 6^1)"``.
-
-    Raises
-    ------
-    ValueError
-        Naming the known arrays.
+    array has that many runs.  A ``ValueError`` names the known arrays.
     """
     parsed = _parse(str(name))
     matches = []
@@ -120,22 +94,11 @@ def _runs(standard: str) -> int:
 
 
 def assign(array: Any, level_counts: Sequence[int]) -> list[int] | None:
-    """Columns of ``array`` for factors with these level counts, or None if they do not fit.
+    """Zero-based columns of ``array`` (or of its standard name: then no array is built) for
+    factors with these level counts, or None if they do not fit.
 
     Factors take, in order, the first free column with exactly their number of levels (for the
     paper's five 4-level factors in L16(4^5) this is columns 0-4, the layout of its Table 3).
-
-    Parameters
-    ----------
-    array : Array or str
-        The orthogonal array, or its standard name (then no array is built).
-    level_counts : sequence of int
-        Number of levels of each factor, in order.
-
-    Returns
-    -------
-    list of int or None
-        Zero-based column of each factor.
     """
     levels = LEVELS[array] if isinstance(array, str) else array.levels
     free = list(range(len(levels)))
@@ -150,22 +113,7 @@ def assign(array: Any, level_counts: Sequence[int]) -> list[int] | None:
 
 
 def smallest_fitting_name(level_counts: Sequence[int]) -> str:
-    """The standard name of the smallest offered array that fits (see :func:`smallest_fitting`).
-
-    Parameters
-    ----------
-    level_counts : sequence of int
-        Number of levels of each factor.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    ValueError
-        If no array fits (saying what was asked for).
-    """
+    """The standard name of the smallest offered array that fits (see :func:`smallest_fitting`)."""
     for name in LEVELS:
         if assign(name, level_counts) is not None:
             return name

@@ -66,19 +66,9 @@ SPURIOUS = "spurious"
 def trend(y: Any, tolerance: float = 0.0) -> str:
     """The trend of ``y`` over its (sorted) abscissa, steps within ``tolerance`` read as ties.
 
-    Parameters
-    ----------
-    y : array_like
-        Values in the order of increasing abscissa.
-    tolerance : float, optional
-        Largest difference (unit of ``y``) read as noise, not as a step.
-
-    Returns
-    -------
-    str
-        ``"flat"`` (the whole spread is within the tolerance), ``"falling"`` (no step rises by
-        more than the tolerance and the last value is below the first by more than it),
-        ``"rising"`` (the mirror image), or ``"no"`` (neither: the data turn).
+    ``"flat"`` (the whole spread is within the tolerance), ``"falling"`` (no step rises by more
+    than the tolerance and the last value is below the first by more than it), ``"rising"`` (the
+    mirror image), or ``"no"`` (neither: the data turn).
     """
     y = np.asarray(y, dtype=float)
     if y.size < 2 or float(np.ptp(y)) <= tolerance:
@@ -167,27 +157,11 @@ def judge_minimum(
     scale: float = 1.0,
     unit: str = "",
 ) -> MinimumVerdict:
-    """Judge the fitted minimum ``fitted`` of data ``y(x)`` against the data themselves.
+    """Judge the fitted minimum ``fitted`` of data ``y(x)`` (any order, at least two points)
+    against the data themselves.
 
-    Parameters
-    ----------
-    x, y : array_like
-        The data (any order; sorted by ``x`` here).  At least two points.
-    fitted : float
-        Abscissa of the fitted curve's minimum on the range of ``x``.
-    tolerance : float, optional
-        Differences of ``y`` up to this are read as noise (ties), not as steps.
-    scale, unit : float, str, optional
-        How the reason shows abscissae (``scale=1e-6, unit="MPa"`` for pascals).
-
-    Returns
-    -------
-    MinimumVerdict
-
-    Raises
-    ------
-    ValueError
-        If there are fewer than two points or ``x`` and ``y`` differ in length.
+    Differences of ``y`` up to ``tolerance`` are ties, not steps; ``scale`` and ``unit`` are how
+    the reason shows abscissae (``scale=1e-6, unit="MPa"`` for pascals).
     """
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -315,22 +289,8 @@ def _dense(x: Any, y: Any, n_eval: int) -> tuple[np.ndarray, np.ndarray, np.ndar
 def recommend_within_best(
     x: Any, y: Any, fraction: float, *, n_eval: int = 2001, scale: float = 1.0, unit: str = ""
 ) -> Recommendation:
-    """The lowest ``x`` whose error is within ``fraction`` of the least error over the range.
-
-    Parameters
-    ----------
-    x, y : array_like
-        Pressures and the error there (any order).
-    fraction : float
-        Allowed excess over the best error (0.1: within 10 %).
-    n_eval : int, optional
-        Points of the monotone interpolation searched.
-    scale, unit : float, str, optional
-        How the reason shows abscissae.
-
-    Returns
-    -------
-    Recommendation
+    """The lowest ``x`` whose error ``y`` is within ``fraction`` (0.1: 10 %) of the least error over
+    the range, searched on ``n_eval`` points of a monotone interpolation.
     """
     xs, _, fine, yf = _dense(x, y, n_eval)
     k = int(np.argmin(yf))
@@ -365,24 +325,8 @@ def recommend_error_power(
     scale: float = 1.0,
     unit: str = "",
 ) -> Recommendation:
-    """The ``x`` minimising ``error x power^weight`` (power interpolated linearly).
-
-    Parameters
-    ----------
-    x, y : array_like
-        Pressures and the error there.
-    power : array_like
-        The cost at each ``x`` (hydraulic power [W]), positive.
-    weight : float, optional
-        Exponent of the power: 1 trades 1 % of power against 1 % of error.
-    n_eval : int, optional
-        Points of the interpolation searched.
-    scale, unit : float, str, optional
-        How the reason shows abscissae.
-
-    Returns
-    -------
-    Recommendation
+    """The ``x`` minimising ``error x power^weight`` (``power``: positive, e.g. hydraulic power [W],
+    interpolated linearly); weight 1 trades 1 % of power against 1 % of error.
     """
     xs, _, fine, yf = _dense(x, y, n_eval)
     order = np.argsort(np.asarray(x, dtype=float), kind="stable")

@@ -71,19 +71,8 @@ def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
     """Largest |z| of the unsaturated closed loop around a ZOH plant ``(A, B, C, D)``.
 
     The loop's state is the plant state plus the controller's (v(k-1), e(k-1), d(k-1)); one
-    sample of Eq. 19 (as :func:`hydrocli.control.closed_loop.simulate_loop` runs it) with r = 0 is a
-    linear map z -> M z, built here column by column; the loop is stable iff max |eig M| < 1.
-
-    Parameters
-    ----------
-    plant : tuple of numpy.ndarray
-        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller.
-
-    Returns
-    -------
-    float
+    sample of Eq. 19 (as :func:`hydrocli.control.closed_loop.simulate_loop` runs it) with r = 0 is
+    a linear map z -> M z, built here column by column; the loop is stable iff max |eig M| < 1.
     """
     A, B, C, D = plant
     n = A.shape[0]
@@ -101,41 +90,13 @@ def pole_radius(plant: tuple[np.ndarray, ...], pid: PID) -> float:
 
 
 def radii(models: Sequence[LinearModel], controller: object) -> np.ndarray:
-    """Largest closed-loop pole magnitude of each model's loop, before any simulation.
-
-    Parameters
-    ----------
-    models : sequence of LinearModel
-        The runs' plants.
-    controller : hydrocli.manifest.ControllerConfig
-        The manifest's PID settings.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(runs,)``; a run is stable iff its value is below 1.
-    """
-
+    """Largest closed-loop pole magnitude of each model's loop (< 1: stable), not simulated."""
     pid = PID.from_settings(controller)
     return np.array([pole_radius(discretise_plant(m, pid.sample_time), pid) for m in models])
 
 
 def first_unstable(models: Sequence[LinearModel], controller: object) -> int | None:
-    """The first model whose loop is unstable (pole radius >= 1), looking no further.
-
-    Parameters
-    ----------
-    models : sequence of LinearModel
-        The plants, in the order to look at them.
-    controller : hydrocli.manifest.ControllerConfig
-        The manifest's PID settings.
-
-    Returns
-    -------
-    int or None
-        Its index in ``models``; None when every loop is stable.
-    """
-
+    """Index of the first model with an unstable loop (pole radius >= 1), or None; no further."""
     pid = PID.from_settings(controller)
     for i, m in enumerate(models):
         if pole_radius(discretise_plant(m, pid.sample_time), pid) >= 1:
@@ -146,21 +107,8 @@ def first_unstable(models: Sequence[LinearModel], controller: object) -> int | N
 def sensitivity_models(
     nominal: LinearModel, names: Sequence[str], step: float
 ) -> list[LinearModel]:
-    """The models of a central difference in log parameter at ``nominal``.
-
-    Parameters
-    ----------
-    nominal : LinearModel
-        The point of the derivatives.
-    names : sequence of str
-        Parameters to perturb, one at a time.
-    step : float
-        Step in ln(parameter): each is multiplied by ``exp(+step)`` and ``exp(-step)``.
-
-    Returns
-    -------
-    list of LinearModel
-        ``[up_0, down_0, up_1, down_1, ...]`` (see :func:`sensitivities`).
+    """The models ``[up_0, down_0, up_1, down_1, ...]`` of a central difference in ln(parameter) at
+    ``nominal``: each of ``names`` multiplied by ``exp(+step)`` and ``exp(-step)`` in turn.
     """
     base = nominal.as_dict()
     return [
@@ -171,20 +119,8 @@ def sensitivity_models(
 
 
 def sensitivities(runs: Runs, step: float) -> dict[str, np.ndarray]:
-    """d(response) / d ln(parameter) from the runs of :func:`sensitivity_models`.
-
-    Parameters
-    ----------
-    runs : Runs
-        The simulated ``[up_0, down_0, ...]`` models.
-    step : float
-        The step in ln(parameter) they were built with.
-
-    Returns
-    -------
-    dict of str to numpy.ndarray
-        Response -> ``(parameters,)`` derivatives [response unit per unit of ln]; NaN where
-        either side has no value (unstable or not settled).
+    """d(response) / d ln(parameter) from the runs of :func:`sensitivity_models`, per response
+    ``(parameters,)``; NaN where either side has no value (unstable or not settled).
     """
     return {k: (v[0::2] - v[1::2]) / (2.0 * step) for k, v in runs.values.items()}
 
@@ -196,27 +132,11 @@ def simulate(
     duration: float,
     advance: Callable[[int], None] | None = None,
 ) -> Runs:
-    """Closed-loop step response and metrics of every model.
+    """Closed-loop step response (``amplitude`` [V], ``duration`` [s]) and metrics of every model.
 
-    Parameters
-    ----------
-    models : sequence of LinearModel
-    controller : hydrocli.manifest.ControllerConfig
-        The manifest's PID settings.
-    amplitude : float
-        Reference step [V of the sensor signal].
-    duration : float
-        Record length [s].
-    advance : callable, optional
-        Called with 1 after each run (progress bar).
-
-    Returns
-    -------
-    Runs
-        Unstable runs have every response NaN; runs that never settle have a NaN settling
-        time but keep the other responses (they are defined relative to the reference).
+    Unstable runs have every response NaN; runs that never settle have a NaN settling time but
+    keep the other responses (they are defined relative to the reference).
     """
-
     pid = PID.from_settings(controller)
     ys, us, flags, radius = [], [], [], []
     values = {k: np.full(len(models), np.nan) for k in RESPONSES}
@@ -258,17 +178,7 @@ def simulate(
 
 
 def concat(parts: Sequence[Runs]) -> Runs:
-    """Join the :class:`Runs` of consecutive batches (in batch order).
-
-    Parameters
-    ----------
-    parts : sequence of Runs
-        One per batch.
-
-    Returns
-    -------
-    Runs
-    """
+    """Join the :class:`Runs` of consecutive batches (in batch order)."""
     return Runs(
         parts[0].t,
         np.concatenate([p.y for p in parts]),
@@ -280,15 +190,5 @@ def concat(parts: Sequence[Runs]) -> Runs:
 
 
 def flag_names(flag: int) -> list[str]:
-    """``5`` -> ``["unstable", "saturated"]``.
-
-    Parameters
-    ----------
-    flag : int
-        Bit mask of :data:`FLAGS`.
-
-    Returns
-    -------
-    list of str
-    """
+    """``5`` -> ``["unstable", "saturated"]`` (a bit mask of :data:`FLAGS`)."""
     return [name for name, bit in FLAGS.items() if flag & bit]

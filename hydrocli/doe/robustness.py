@@ -38,20 +38,7 @@ def _groups(array: Array, level_counts: Sequence[int]) -> dict[int, tuple[list[i
 
 
 def count_assignments(array: Array, level_counts: Sequence[int]) -> int:
-    """Number of injective factor -> column maps that respect the level counts.
-
-    Parameters
-    ----------
-    array : Array
-        The orthogonal array.
-    level_counts : sequence of int
-        Number of levels of each factor.
-
-    Returns
-    -------
-    int
-        0 when some level count has fewer columns than factors.
-    """
+    """Number of injective factor -> column maps that respect the level counts (0: none fits)."""
     n = 1
     for factors, columns in _groups(array, level_counts).values():
         if len(columns) < len(factors):
@@ -67,26 +54,9 @@ def assignments(
     limit: int,
     rng: np.random.Generator,
 ) -> list[list[int]]:
-    """Factor -> column assignments of ``array``: all of them, or ``limit`` drawn at random.
-
-    Parameters
-    ----------
-    array : Array
-        The orthogonal array.
-    level_counts : sequence of int
-        Number of levels of each factor.
-    first : sequence of int
-        The assignment actually used (always the first entry).
-    limit : int
-        Most assignments to return; when there are more, ``first`` and ``limit - 1`` distinct
-        others drawn with ``rng``.
-    rng : numpy.random.Generator
-        Source of the draws (seeded by the caller: the result is reproducible).
-
-    Returns
-    -------
-    list of list of int
-        Zero-based column of each factor, per assignment.
+    """Factor -> column assignments of ``array`` (zero-based columns): all of them, or ``first``
+    (the one used, always first) and ``limit - 1`` distinct others drawn with the caller's
+    seeded ``rng``.
     """
     groups = _groups(array, level_counts)
     total = count_assignments(array, level_counts)
@@ -123,19 +93,8 @@ def _join(parts: Sequence[Mapping[int, int]], n: int) -> list[int]:
 
 
 def union_rows(table: np.ndarray, columns: Sequence[Sequence[int]]) -> np.ndarray:
-    """The distinct level combinations the designs ``table[:, cols]`` need, in first-seen order.
-
-    Parameters
-    ----------
-    table : numpy.ndarray
-        Runs x columns zero-based levels of the array.
-    columns : sequence of sequence of int
-        Assignments (see :func:`assignments`).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(distinct rows, factors)`` zero-based levels.
+    """The ``(distinct rows, factors)`` zero-based level combinations the designs ``table[:, cols]``
+    need, in first-seen order.
     """
     seen: dict[tuple[int, ...], None] = {}
     for cols in columns:
@@ -178,29 +137,12 @@ def ranking_robustness(
     select: Callable[[list[str]], Sequence[str]],
     key: Callable[[Sequence[str]], Hashable] = lambda s: frozenset(s),
 ) -> Robustness:
-    """Range analysis of every assignment and how often its selection matches the first one.
+    """Range analysis of every assignment in ``columns`` (the first: the design used) and how
+    often its selection matches the first one's.
 
-    Parameters
-    ----------
-    table : numpy.ndarray
-        Runs x columns zero-based levels of the array.
-    columns : sequence of sequence of int
-        Assignments; the first is the design actually used.
-    response : callable
-        Level combination (tuple of zero-based levels, factor order) -> response value.
-    factors : sequence of str
-        Factor names.
-    goal : str
-        ``min`` or ``max`` (as :func:`~hydrocli.doe.analysis.range_analysis`).
-    select : callable
-        Ranking -> the selected factors.
-    key : callable, optional
-        Selection -> what two selections must share to count as the same (default: the set
-        of names).
-
-    Returns
-    -------
-    Robustness
+    ``response`` maps a level combination (tuple of zero-based levels, factor order) to its
+    value; ``select`` a ranking to the selected factors; ``key`` a selection to what two
+    selections must share to count as the same (default: the set of names).
     """
     names = list(factors)
     chosen: list[Sequence[str]] = []
