@@ -45,13 +45,8 @@ class OperatingPoint:
     detail: str = ""
 
     def as_results(self) -> dict[str, Any]:
-        """The keys a stage's results record it under.
-
-        Returns
-        -------
-        dict
-            ``operating_pressure`` [Pa], ``operating_pressure_source``, ``relief_setting``
-            [Pa] and ``operating_pressure_detail``.
+        """The keys a stage's results record it under: ``operating_pressure`` [Pa],
+        ``operating_pressure_source``, ``relief_setting`` [Pa] and ``operating_pressure_detail``.
         """
         return {
             "operating_pressure": float(self.supply_pressure),
@@ -62,57 +57,21 @@ class OperatingPoint:
 
 
 def at_supply(plant: PlantParams, supply: float, source: str, detail: str = "") -> OperatingPoint:
-    """The operating point whose settled supply pressure is ``supply``.
+    """The operating point whose settled supply pressure is ``supply`` [Pa].
 
-    Parameters
-    ----------
-    plant : PlantParams
-        The bench's plant (pump flow, leakage and relief override set the offset).
-    supply : float
-        Settled supply pressure [Pa].
-    source, detail : str
-        Where it came from (see :class:`OperatingPoint`).
-
-    Returns
-    -------
-    OperatingPoint
+    The relief setting sits below it by the offset the pump's flow and leakage and the relief
+    override set.
     """
-
     cracking = float(nl.cracking_for_supply(plant, supply))
     return OperatingPoint(float(supply), cracking, source, detail)
 
 
 def at_relief(plant: PlantParams, relief: float, source: str, detail: str = "") -> OperatingPoint:
-    """The operating point of the relief cracking setting ``relief``.
-
-    Parameters
-    ----------
-    plant : PlantParams
-        The bench's plant.
-    relief : float
-        Relief cracking pressure [Pa].
-    source, detail : str
-        Where it came from.
-
-    Returns
-    -------
-    OperatingPoint
-    """
-
+    """The operating point of the relief cracking setting ``relief`` [Pa]."""
     supply = float(nl.settled_supply_pressure(plant, relief))
     return OperatingPoint(supply, float(relief), source, detail)
 
 
 def at_operating_point(plant: PlantParams, op: OperatingPoint) -> PlantParams:
-    """``plant`` with its relief set for the operating point.
-
-    Parameters
-    ----------
-    plant : PlantParams
-    op : OperatingPoint
-
-    Returns
-    -------
-    PlantParams
-    """
+    """``plant`` with its relief set for the operating point."""
     return plant.with_(p_relief=op.relief_setting)

@@ -113,26 +113,11 @@ class PlantParams:
         return 4.0 * self.beta_e * self.A_p**2 / self.V_t
 
     def with_(self, **changes: float) -> PlantParams:
-        """A copy with some parameters changed (e.g. ``p_relief``).
-
-        Parameters
-        ----------
-        **changes : float
-            Field name -> new value (SI).
-
-        Returns
-        -------
-        PlantParams
-        """
+        """A copy with some parameters changed (field name -> SI value, e.g. ``p_relief``)."""
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, Any]:
-        """The parameters as a plain dict (field name -> SI value).
-
-        Returns
-        -------
-        dict of str to float
-        """
+        """The parameters as a plain dict (field name -> SI value)."""
         return asdict(self)
 
 
@@ -157,18 +142,5 @@ class PIDSettings:
 
 
 def annulus_area(bore: float, rod: float) -> float:
-    """Effective area of a double-rod cylinder, pi/4 (D^2 - d^2) [m^2].
-
-    Parameters
-    ----------
-    bore : float
-        Bore diameter D [m].
-    rod : float
-        Rod diameter d [m].
-
-    Returns
-    -------
-    float
-        Annulus area [m^2].
-    """
+    """Effective area of a double-rod cylinder of bore D and rod d [m], pi/4 (D^2 - d^2) [m^2]."""
     return math.pi / 4.0 * (bore**2 - rod**2)

@@ -44,9 +44,6 @@ from hydrocli.plant.params import PIDSettings, PlantParams, annulus_area
 from hydrocli.stages import OPERATING_SOURCE, OPERATING_STAGES
 from hydrocli.stages.sizing.params import Requirements
 
-#: A relief setting within this fraction above the ceiling counts as at it (the setting
-#: accuracy of a pilot-operated relief valve is about 1 %).
-RATING_TOLERANCE = 0.01
 #: Pump mechanical efficiency behind the motor's pressure limit (sizing's default).
 MECHANICAL_EFFICIENCY = float(Requirements.model_fields["mechanical_efficiency"].default)
 

@@ -11,18 +11,7 @@ __all__ = ["figures"]
 
 
 def figures(art: Any) -> dict[str, Figure]:
-    """A check chart: each design check's margin relative to its limit.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The sizing stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-    """
-
+    """A check chart: each design check's margin relative to its limit."""
     r = art.results
     checks = r["checks"]
     fig = Figure(figsize=(8, 0.5 * len(checks) + 1.5), layout="constrained")

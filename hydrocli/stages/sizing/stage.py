@@ -17,7 +17,6 @@ from hydrocli.stages.sizing.figures import figures
 from hydrocli.stages.sizing.params import REQUIRES, Params, Requirements
 from hydrocli.stages.sizing.results import RESULT_KEYS
 from hydrocli.stages.sizing.summary import summary_markdown
-from hydrocli.units import Quantity
 
 __all__ = [
     "STAGE",
@@ -76,34 +75,12 @@ ISO3320_RODS = (
     360,
 )
 
-Ratio = Quantity("")
-
 
 def choose_cylinder(
     max_load: float, p_s: float, ratio: float, rod_ratio: float
 ) -> tuple[float, float]:
-    """Smallest ISO 3320 bore (with the nearest standard rod) that keeps p_L <= ratio * p_s.
-
-    Parameters
-    ----------
-    max_load : float
-        Largest force the cylinder must apply [N].
-    p_s : float
-        Rated supply (relief) pressure [Pa].
-    ratio : float
-        Design limit of the load pressure, ``p_L / p_s`` (e.g. 2/3).
-    rod_ratio : float
-        Rod-to-bore diameter ratio ``d/D`` the rod is chosen nearest to.
-
-    Returns
-    -------
-    bore, rod : float
-        Bore and rod diameters [m].
-
-    Raises
-    ------
-    ValueError
-        If no ISO 3320 bore is large enough.
+    """Smallest ISO 3320 bore and the standard rod nearest ``rod_ratio`` x bore [m] that keep
+    ``p_L <= ratio * p_s`` at ``max_load`` [N] (``ValueError``: no bore is large enough).
     """
     for bore_mm in ISO3320_BORES:
         rod_mm = min(ISO3320_RODS, key=lambda r: abs(r - rod_ratio * bore_mm))
@@ -116,68 +93,29 @@ def choose_cylinder(
 
 
 def motor_power_needed(pressure: float, q_theoretical: float, eta_m: float) -> float:
-    """Electric motor power the pump needs: ``P = p Q_th / eta_m``.
+    """Electric motor power the pump needs, ``P = p Q_th / eta_m`` [W].
 
     The pump delivers ``Q = eta_v Q_th`` at ``p``; its shaft takes ``p Q / (eta_v eta_m)``
     (total efficiency ``eta_v eta_m``), which is ``p Q_th / eta_m``: the volumetric
     efficiency counts once, and cancels.
-
-    Parameters
-    ----------
-    pressure : float
-        Pump outlet pressure [Pa].
-    q_theoretical : float
-        Theoretical pump flow, displacement x speed [m^3/s].
-    eta_m : float
-        Mechanical (hydro-mechanical) efficiency of the pump.
-
-    Returns
-    -------
-    float
-        Shaft power [W].
     """
     return pressure * q_theoretical / eta_m
 
 
 def valve_flow_at_drop(rated_flow: float, rated_drop: float, drop: float) -> float:
-    """Flow through a fully open servo valve at the pressure drop ``drop``.
+    """Flow through a fully open servo valve at the pressure drop ``drop`` [m^3/s].
 
     The rated-drop convention of servo-valve data sheets: ``q = q_N sqrt(dp / dp_N)``, ``dp``
-    the drop over the valve (both metering edges), ``q_N`` the flow at ``dp_N``.
-
-    Parameters
-    ----------
-    rated_flow : float
-        ``q_N`` [m^3/s].
-    rated_drop : float
-        ``dp_N`` [Pa].
-    drop : float
-        The actual drop [Pa]; none (<= 0) passes no flow.
-
-    Returns
-    -------
-    float
-        [m^3/s].
+    the drop over the valve (both metering edges), ``q_N`` the flow at ``dp_N``; no drop
+    (<= 0) passes no flow.
     """
     return rated_flow * math.sqrt(max(drop, 0.0) / rated_drop)
 
 
 def resolve(req: Requirements, bench: Bench) -> Requirements:
-    """The requirements with every unset one taken from the bench section.
-
-    Parameters
-    ----------
-    req : Requirements
-        As in the manifest.
-    bench : Bench
-        The manifest's bench.
-
-    Returns
-    -------
-    Requirements
-        ``max_load`` = sensor range, ``rated_pressure`` = relief setting, ``stroke`` = the
-        cylinder's stroke, where not given (``max_piston_speed`` needs the area: see
-        :func:`size`).
+    """The requirements with every unset one taken from the bench: ``max_load`` = sensor range,
+    ``rated_pressure`` = relief setting, ``stroke`` = the cylinder's (``max_piston_speed`` needs
+    the area: see :func:`size`).
     """
     derived = {
         "max_load": bench.sensor.range,
@@ -225,41 +163,16 @@ def _cylinder(req: Requirements, bench: Bench) -> tuple[float, float, bool]:
 
 
 def requirement_sources(req: Requirements) -> dict[str, str]:
-    """Where each requirement comes from: ``manifest`` or the bench key it is derived from.
-
-    Parameters
-    ----------
-    req : Requirements
-        As in the manifest (before :func:`resolve`).
-
-    Returns
-    -------
-    dict of str to str
-    """
+    """Where each requirement comes from: ``manifest`` or the bench key it is derived from."""
     return {k: "manifest" if getattr(req, k) is not None else d for k, d in DERIVED_FROM.items()}
 
 
 def size(req: Requirements, bench: Bench) -> dict[str, Any]:
-    """Compute the sizing quantities and checks (pure; SI in, SI out).
+    """The sizing quantities (name -> value, SI unit, description), the design checks, the
+    requirements used and where each came from, and whether the cylinder was chosen (pure).
 
-    Parameters
-    ----------
-    req : Requirements
-        What the bench must achieve (unset ones come from ``bench``, see :func:`resolve`).
-    bench : hydrocli.manifest.Bench
-        The bench hardware; a cylinder without bore or rod is chosen here.
-
-    Returns
-    -------
-    dict
-        ``quantities``: name -> (value, SI unit, description); ``checks``: one
-        :func:`hydrocli.outputs.check` per design check; ``requirements``: name -> value, unit
-        and where it came from; ``cylinder_chosen``: whether the cylinder was chosen.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If the cylinder must be chosen and no ISO 3320 bore is large enough.
+    An :class:`~hydrocli.errors.InputError` when the cylinder must be chosen and no ISO 3320
+    bore is large enough.
     """
     sources = requirement_sources(req)
     req = resolve(req, bench)
@@ -587,28 +500,7 @@ def _pipe_checks(req: Requirements, val: dict[str, float]) -> list[dict[str, Any
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (the requirements).
-    ctx : hydrocli.stages.base.StageContext
-        ``ctx.bench`` is the hardware to check.
-
-    Returns
-    -------
-    hydrocli.stages.base.StageOutput
-        Datasets ``quantities/<name>`` (SI, unit attribute) and ``checks/...``; ``results``
-        with the same quantities, the requirements used (and where each came from), the
-        checks and the names of the failed ones.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If no ISO 3320 cylinder can carry the max load (one line, exit 2).
-    """
-
+    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit."""
     sized = size(params.requirements, ctx.bench)
     datasets = {
         f"quantities/{k}": Dataset(np.float64(v), u, d)

@@ -28,17 +28,7 @@ def _value(x: Any) -> str:
 
 
 def summary_markdown(art: Any) -> str:
-    """Markdown tables of the requirements, the quantities and the design checks.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The sizing stage's artefact.
-
-    Returns
-    -------
-    str
-    """
+    """Markdown tables of the requirements, the quantities and the design checks."""
     r = art.results
     lines = ["# Sizing", ""]
     req = r.get("requirements") or {}
