@@ -28,25 +28,11 @@ def random_steps(
     high: float,
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """Piecewise-constant levels drawn uniformly in ``[low, high]`` (the paper's "random" source).
+    """Piecewise-constant levels drawn uniformly in ``[low, high]`` (the paper's "random" source),
+    one per sample instant ``t`` [s].
 
-    Parameters
-    ----------
-    t : ndarray
-        Sample instants [s], starting at 0.
-    n_steps : int
-        Number of levels over ``duration`` (paper: 1002 in 10 s); level ``j`` holds on
-        ``[j duration/n_steps, (j+1) duration/n_steps)``.
-    duration : float
-        Length of the experiment [s].
-    low, high : float
-        Range of the uniform distribution.
-    rng : numpy.random.Generator
-
-    Returns
-    -------
-    ndarray
-        One level per sample instant.
+    Level ``j`` of ``n_steps`` holds on ``[j duration/n_steps, (j+1) duration/n_steps)`` (the
+    paper: 1002 in 10 s).
     """
     _check_levels(low, high)
     if n_steps < 1:
@@ -58,26 +44,10 @@ def random_steps(
 
 
 def prbs(t: np.ndarray, hold: float, low: float, high: float, nbits: int = 10) -> np.ndarray:
-    """Maximum-length pseudo-random binary sequence, one bit per ``hold`` seconds.
+    """Maximum-length pseudo-random binary sequence of ``low``/``high``, one bit per ``hold`` [s].
 
     Deterministic (``scipy.signal.max_len_seq`` from the all-ones state); the sequence repeats
     after ``2**nbits - 1`` bits.  Its spectrum is flat up to about ``0.44 / hold`` Hz.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Sample instants [s], starting at 0.
-    hold : float
-        Bit (clock) period [s].
-    low, high : float
-        The two levels / the range spanned (unit of the caller: N or V).
-    nbits : int, optional
-        Shift-register length.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``low`` or ``high`` per sample instant.
     """
     _check_levels(low, high)
     if hold <= 0:
@@ -95,28 +65,11 @@ def gbn(
     high: float,
     rng: np.random.Generator,
 ) -> np.ndarray:
-    """Generalised binary noise: at each ``hold`` tick the level switches with ``p_switch``.
+    """Generalised binary noise of ``low``/``high``: at each ``hold`` [s] tick the level switches
+    with probability ``p_switch`` in (0, 1].
 
     Small ``p_switch`` puts more power at low frequencies (mean dwell ``hold / p_switch``),
     which suits slow plants better than a PRBS of the same clock.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Sample instants [s], starting at 0.
-    hold : float
-        Clock period [s].
-    p_switch : float
-        Switching probability per tick, in (0, 1].
-    low, high : float
-        The two levels / the range spanned (unit of the caller: N or V).
-    rng : numpy.random.Generator
-        Source of the switching decisions.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``low`` or ``high`` per sample instant.
     """
     _check_levels(low, high)
     if hold <= 0:
@@ -140,25 +93,8 @@ def chirp(
     high: float,
     method: str = "logarithmic",
 ) -> np.ndarray:
-    """Swept sine from ``f0`` to ``f1`` Hz over ``duration``, spanning ``[low, high]``.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Sample instants [s], starting at 0.
-    f0, f1 : float
-        Start and end frequency [Hz].
-    duration : float
-        Sweep length [s].
-    low, high : float
-        The two levels / the range spanned (unit of the caller: N or V).
-    method : {"linear", "logarithmic"}, optional
-        Frequency sweep law.
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """Swept sine (``linear`` or ``logarithmic``) from ``f0`` to ``f1`` Hz over ``duration`` [s],
+    spanning ``[low, high]``."""
     _check_levels(low, high)
     s = sps.chirp(np.asarray(t, dtype=float), f0=f0, t1=duration, f1=f1, method=method, phi=-90)
     return 0.5 * (low + high) + 0.5 * (high - low) * s
@@ -175,29 +111,11 @@ def multisine(
     phases: str = "schroeder",
     rng: np.random.Generator | None = None,
 ) -> np.ndarray:
-    """Sum of sines on harmonics of ``1/duration`` in ``[f_min, f_max]`` Hz, scaled to the range.
+    """Sum of sines on harmonics of ``1/duration`` in ``[f_min, f_max]`` Hz, min-max scaled to
+    exactly ``[low, high]`` over the given instants.
 
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Sample instants [s], starting at 0.
-    f_min, f_max : float
-        Band of the harmonics [Hz].
-    duration : float
-        Period of the signal [s] (the harmonics are multiples of ``1/duration``).
-    low, high : float
-        The two levels / the range spanned (unit of the caller: N or V).
-    n_lines : int, optional
-        Number of harmonics, spread evenly over the band (default: every harmonic in it).
-    phases : {"schroeder", "random"}
-        Schroeder phases give a low crest factor deterministically; random phases need ``rng``.
-    rng : numpy.random.Generator, optional
-        Source of random phases.
-
-    Returns
-    -------
-    ndarray
-        The signal, min-max scaled to exactly ``[low, high]`` over the given instants.
+    ``n_lines`` harmonics spread evenly over the band (default: every harmonic in it).
+    Schroeder phases give a low crest factor deterministically; random phases need ``rng``.
     """
     _check_levels(low, high)
     f0 = 1.0 / duration
@@ -223,22 +141,11 @@ def multisine(
 
 
 def hold_mean(x: np.ndarray, factor: int) -> np.ndarray:
-    """Means of consecutive blocks of ``factor`` samples (last axis).
+    """Means of consecutive blocks of ``factor`` samples (last axis; an incomplete last block is
+    dropped).
 
     The mean of a held command over a recording interval is its zero-order-hold equivalent for
     the integrating part of a plant: the integral over the interval is preserved.
-
-    Parameters
-    ----------
-    x : numpy.ndarray
-        Signal, samples on the last axis.
-    factor : int
-        Block length (samples).
-
-    Returns
-    -------
-    numpy.ndarray
-        One mean per block (an incomplete last block is dropped).
     """
     x = np.asarray(x, dtype=float)
     n = x.shape[-1] // factor
@@ -246,21 +153,7 @@ def hold_mean(x: np.ndarray, factor: int) -> np.ndarray:
 
 
 def quantise(x: np.ndarray, bits: int, lo: float, hi: float) -> np.ndarray:
-    """Mid-tread ADC quantisation to ``bits`` over ``[lo, hi]``, with clipping at the range.
-
-    Parameters
-    ----------
-    x : numpy.ndarray
-        Signal (e.g. sensor voltage [V]).
-    bits : int
-        ADC resolution.
-    lo, hi : float
-        ADC input range, same unit as ``x``.
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """Mid-tread ADC quantisation to ``bits`` over ``[lo, hi]`` (unit of ``x``), clipped there."""
     if bits < 1:
         raise ValueError(f"bits must be >= 1, got {bits}")
     q = (hi - lo) / (2**bits - 1)

@@ -31,18 +31,9 @@ _MORE = ("#CC79A7", "#E69F00", "#56B4E9", "#F0E442", "#000000")
 
 
 def controller_colour(name: str) -> str:
-    """The colour of a controller in every figure.
-
-    Parameters
-    ----------
-    name : str
-        The controller's name (``pid``, ``optimised``, ``bppid`` or a manifest's own).
-
-    Returns
-    -------
-    str
-        A hex colour; other names get one of the remaining palette colours, the same for the
-        same name in every figure and run.
+    """The hex colour of a controller (``pid``, ``optimised``, ``bppid`` or a manifest's own) in
+    every figure; other names get one of the remaining palette colours, the same for the same
+    name in every figure and run.
     """
     if name in CONTROLLER_COLOURS:
         return CONTROLLER_COLOURS[name]
@@ -65,26 +56,12 @@ ZOOMABLE: dict[str, frozenset[str]] = {
 
 
 def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005) -> float:
-    """The time after which every signal stays within ``tol`` of its span around its final value.
+    """The time [s] after which every signal stays within ``tol`` of its span around its final
+    value (non-finite samples count as changing).
 
     Plus a quarter of the transient (at least 5 samples) as margin, capped at the record's end:
     the time-axis limit that shows the whole transient and a little of the steady state.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Time axis [s].
-    signals : sequence of numpy.ndarray
-        Signals on ``t`` (non-finite samples count as changing).
-    tol : float, optional
-        Band, as a fraction of each signal's span.
-
-    Returns
-    -------
-    float
-        Time [s].
     """
-
     t = np.asarray(t, dtype=float)
     last = 0
     for y in signals:
@@ -103,20 +80,8 @@ def active_end(t: np.ndarray, signals: Sequence[np.ndarray], tol: float = 0.005)
 
 
 def zoom_window(t: np.ndarray, width: float | None = None) -> tuple[float, float]:
-    """A window of a long record worth a close look: ``width`` (default: a tenth of the
-    record, at most 1 s) centred at 35 % of it.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Time axis [s].
-    width : float, optional
-        Window length [s].
-
-    Returns
-    -------
-    (float, float)
-        Start and end [s].
+    """A window (start, end) [s] of a long record worth a close look: ``width`` (default: a tenth
+    of the record, at most 1 s) centred at 35 % of it.
     """
     t0, t1 = float(t[0]), float(t[-1])
     w = min(width or min(1.0, (t1 - t0) / 10), t1 - t0)
@@ -132,23 +97,10 @@ def whole_and_zoom(
 ) -> Any:
     """One row per panel: the whole record on the left, a zoomed window on the right.
 
-    Parameters
-    ----------
-    panels : sequence of (callable, str) or (callable, str, numpy.ndarray)
-        ``draw(ax)`` draws a panel's lines on an axis; the string is its y label; a third
-        element is the panel's own time axis (a row of another record gets its own window).
-    t : numpy.ndarray
-        The record's time axis [s].
-    title : str
-        Figure title.
-    window : (float, float), optional
-        Zoom window [s] (default :func:`zoom_window` of each row's time axis).
-
-    Returns
-    -------
-    matplotlib.figure.Figure
+    Each panel is ``(draw, ylabel)`` or ``(draw, ylabel, t)``: ``draw(ax)`` draws its lines, a
+    third element is the panel's own time axis (a row of another record gets its own window);
+    ``window`` [s] defaults to :func:`zoom_window` of each row's time axis.
     """
-
     fig = Figure(figsize=(11, 2.4 * len(panels) + 0.6), layout="constrained")
     axes = fig.subplots(len(panels), 2, squeeze=False, width_ratios=(3, 2))
     for panel, (whole, near) in zip(panels, axes, strict=True):

@@ -13,11 +13,11 @@ valve closed and the pump flow passing the relief (``pressure_is: supply``, the 
 ``A_p p_s`` is the largest force reachable at that pressure; ``pressure_is: cracking`` takes
 the values as cracking settings instead (the supply then sits above them by the override).
 
-Defaults come from the bench (:func:`default_band`): the pressures span from the lowest supply
-that reaches the max load, plus the lines' loss at the valve's rated flow, up to the rated
-pressure or what the 2/3 rule asks, whichever is higher, capped by the relief valve's range;
-the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep reads it, else
-the sensor range).
+Defaults come from the bench (:func:`.sweep.default_band`): the pressures span from the
+lowest supply that reaches the max load, plus the lines' loss at the valve's rated flow, up to
+the bench's ceiling (the least of the relief setting, the cylinder's rating and what the
+motor drives); the forces are 10 %, 20 %, ... 100 % of the max load (sizing's, when the sweep
+reads it, else the sensor range).
 
 The error falls with pressure on every bench (a fixed-gain loop gets faster as K_q grows with
 sqrt(p_s - p_L)), so the "minimum of the cumulative error" criterion picks the top of whatever

@@ -13,18 +13,7 @@ __all__ = ["figures"]
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Error surface, summed-error fit, step responses at three pressures.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The pressure-sweep stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (pressure in MPa, force in N, time in s).
-    """
+    """Error surface, summed-error fit, step responses at three pressures (MPa, N, s)."""
     out = {
         "error_surface": _surface(artefact),
         "error_fit": _fit(artefact),

@@ -159,17 +159,8 @@ class Params(StageConfig):
         return self
 
     def array_sizes(self, sample_time: float) -> dict[str, tuple[float, str]]:
-        """The step responses of every cell, held together: pressures x forces x samples.
-
-        Parameters
-        ----------
-        sample_time : float
-            The controller sample time [s] the loop runs at.
-
-        Returns
-        -------
-        dict of str to (float, str)
-        """
+        """The step responses of every cell at ``sample_time`` [s], held together: pressures x
+        forces x samples."""
         n_p = self.points if self.pressures is None else len(self.pressures)
         n_f = self.force_points if self.forces is None else len(self.forces)
         samples = (self.preload_time + self.duration) / sample_time + 1

@@ -16,17 +16,7 @@ def _kw(x: Any) -> str:
 
 
 def summary_markdown(art: Any) -> str:
-    """The optimum, its verdict, the pressure passed on, and the checks.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The pressure sweep's artefact.
-
-    Returns
-    -------
-    str
-    """
+    """The optimum, its verdict, the pressure passed on, and the checks."""
     r = art.results
     v = r.get("optimum_verdict") or {}
     lines = [
