@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from numpy.polynomial import Polynomial
 
+from hydrocli.doe.optimum import MinimumVerdict
 from hydrocli.errors import InputError
 from hydrocli.outputs import checks_failed
 from hydrocli.plant.context import at_relief, at_supply
@@ -157,15 +158,7 @@ def _results(
     op = (at_supply if params.pressure_is == "supply" else at_relief)(
         plant, op_pressure, "pressure_sweep", rule
     )
-    found = [
-        checks.load_check(p_L_max, limit, float(pressures.max())),
-        *(
-            checks.optimum_checks(verdict, params.degree, crit)
-            if params.recommend == "fitted_minimum"
-            else []
-        ),
-        checks.inside_check(pressures, pick, raised=op_pressure > pick),
-    ]
+    found = _checks(params, verdict, pressures, p_L_max, pick, op_pressure)
     at_op = float(np.interp(op_pressure, pressures, power))
     return {
         **chosen_by,
@@ -213,6 +206,27 @@ def _results(
         "note": choice.note(p_opt, chosen["interior"], pressures[raw_best], minima, choice.trend(y))
         + f" Fitted minimum {verdict.verdict}: {verdict.reason}. Passed on: {rule}.",
     }
+
+
+def _checks(
+    params: Params,
+    verdict: MinimumVerdict,
+    pressures: np.ndarray,
+    p_L_max: float,
+    pick: float,
+    op_pressure: float,
+) -> list[dict]:
+    """The 2/3 load rule at the pressure passed on, the optimum's checks (under the
+    fitted-minimum rule) and the rule's pick inside the swept range."""
+    return [
+        checks.load_check(p_L_max, LOAD_PRESSURE_RATIO * op_pressure, float(pressures.max())),
+        *(
+            checks.optimum_checks(verdict, params.degree, params.criterion)
+            if params.recommend == "fitted_minimum"
+            else []
+        ),
+        checks.inside_check(pressures, pick, raised=op_pressure > pick),
+    ]
 
 
 STAGE = Stage(
