@@ -14,7 +14,7 @@ from hydrocli.control.closed_loop import step_response
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID
 from hydrocli.doe import arrays, responses
-from hydrocli.errors import InputError
+from hydrocli.errors import HydroWarning, InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
@@ -172,6 +172,13 @@ def unstable_params(**kw) -> orthogonal.Params:
         },
         **kw,
     )
+
+
+def test_the_stage_s_non_fatal_problems_are_hydro_warnings():
+    """Emitted as HydroWarnings (the runner collects them), not returned in a list by hand."""
+    with pytest.warns(HydroWarning, match="shrunk to 0.3 of the requested"):
+        res = orthogonal.run(unstable_params(), ctx()).results
+    assert "warnings" not in res
 
 
 def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
