@@ -111,20 +111,11 @@ class LinearModel:
         ----------
         **changes : float
             Field name -> new value (SI).
-
-        Returns
-        -------
-        LinearModel
         """
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        """The parameters as a plain dict (field name -> SI value).
-
-        Returns
-        -------
-        dict of str to float
-        """
+        """The parameters as a plain dict (field name -> SI value)."""
         return asdict(self)
 
 

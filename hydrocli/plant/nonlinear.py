@@ -539,10 +539,6 @@ def simulate_closed_loop(
     noise : ndarray, optional
         The sensor noise itself [N], shaped like ``force_ref`` (overrides ``noise_std``):
         for callers that draw it before splitting scenarios into batches.
-
-    Returns
-    -------
-    SimResult
     """
     ref = _batch(force_ref)
     n = ref.shape[0]
@@ -590,10 +586,6 @@ def simulate_open_loop(
         Force-sensor noise standard deviation [N] added to ``force_meas``.
     rng : numpy.random.Generator, optional
         Source of the noise (default a fresh unseeded generator).
-
-    Returns
-    -------
-    SimResult
     """
     ub = _batch(u)
     n = ub.shape[0]

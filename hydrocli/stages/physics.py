@@ -73,10 +73,6 @@ def from_bench(bench: Bench) -> PlantParams:
     bench : Bench
         The manifest's bench section, with bore and rod given.
 
-    Returns
-    -------
-    PlantParams
-
     Raises
     ------
     ManifestError
@@ -127,10 +123,6 @@ def pid_settings(controller: Any) -> PIDSettings:
     ----------
     controller : PIDSettings or ControllerConfig
         ``ctx.controller``, or a controller section with its gains and limit given.
-
-    Returns
-    -------
-    PIDSettings
     """
     if isinstance(controller, PIDSettings):
         return controller
@@ -153,10 +145,6 @@ def sized_bench(bench: Bench, inputs: dict[str, Any] | None = None) -> Bench:
         The manifest's bench section.
     inputs : dict, optional
         A stage's ``ctx.inputs`` (producer stage -> Artefact).
-
-    Returns
-    -------
-    Bench
 
     Raises
     ------
@@ -186,10 +174,6 @@ def plant_params(bench: Bench, inputs: dict[str, Any] | None = None) -> PlantPar
         The manifest's bench section.
     inputs : dict, optional
         A stage's ``ctx.inputs``.
-
-    Returns
-    -------
-    PlantParams
     """
     return from_bench(sized_bench(bench, inputs))
 
@@ -206,10 +190,6 @@ def reference_force(bench: Bench, inputs: dict[str, Any] | None = None) -> float
         The bench (at the study's operating point, as stages get it in ``ctx.bench``).
     inputs : dict, optional
         A stage's ``ctx.inputs`` (a sized cylinder).
-
-    Returns
-    -------
-    float
     """
     p = plant_params(bench, inputs)
     return float(min(bench.sensor.range, p.A_p * p.p_relief))
@@ -238,10 +218,6 @@ def operating_point(
         ``supply_pressure``); it wins over everything.
     override_key : str, optional
         That parameter's manifest key, recorded as the source.
-
-    Returns
-    -------
-    hydrocli.plant.context.OperatingPoint
     """
     inputs = inputs or {}
     plant = plant_params(bench, inputs)
