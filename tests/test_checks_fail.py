@@ -29,7 +29,7 @@ from hydrocli.stages.datagen import design as datagen_design
 from hydrocli.stages.datagen.design import record_checks
 from hydrocli.stages.datagen.params import Checks as DatagenChecks
 from hydrocli.stages.identify import data_checks as identify_data
-from hydrocli.stages.identify import stage as identify
+from hydrocli.stages.identify import model_checks as identify
 from hydrocli.stages.identify.params import Checks as IdentifyChecks
 from hydrocli.stages.orthogonal import stage as orthogonal
 from hydrocli.stages.pressure_sweep import stage as ps
@@ -142,7 +142,7 @@ def _identify(fit: float = 90.0, rse: float = 0.01, ratio: float = 1.0, wc: floa
         "band": {"low": 1.0, "high": 279.0, "high_reason": "excitation band edge"},
     }
     structure = SimpleNamespace(free=["K_ce", "omega_r"])
-    return identify._checks(params, table, fits, audit, structure)[0]
+    return identify.fit_checks(params, table, fits, audit, structure)[0]
 
 
 # --------------------------------------------------------------------------- tune
@@ -262,7 +262,7 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("identify", "dc_gain_factor"): lambda: _identify(ratio=0.031),
     ("identify", "crossover_in_band"): lambda: _identify(wc=430.0),
     ("identify", "free_parameters_estimable"): lambda: [
-        identify._identifiability_check(
+        identify.identifiability_check(
             {"free": ["K_q", "omega_r"], "free_estimable": ["K_q"], "reasons": {"omega_r": "x"}}
         )
     ],

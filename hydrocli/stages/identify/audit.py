@@ -16,33 +16,25 @@ import control
 import numpy as np
 
 from hydrocli.control.pid import PID
+from hydrocli.ident import RECORD_FACTOR
 from hydrocli.ident import audit as ia
 from hydrocli.ident.design import gain_crossover
 from hydrocli.plant.linear import linearise
 from hydrocli.plant.nonlinear import settled_supply_pressure
 from hydrocli.stages.base import Dataset, StageContext
+from hydrocli.stages.identify.validation import dc_gain
 from hydrocli.stages.physics import plant_params
 
-__all__ = ["Audit", "RECORD_FACTOR", "audit", "gain_crossover"]
+__all__ = ["Audit", "audit"]
 
-#: Record length in slowest time constants of the plant that sees its static gain (the
-#: datagen design rule; the estimation half then lasts 5 tau, a step settles to < 1 %).
-RECORD_FACTOR = 10.0
 #: Parameter draws for the model's confidence band.
 DRAWS = 200
 
 
 @dataclass
 class Audit:
-    """What the audit found: JSON-able ``results`` and the Bode curves as ``datasets``.
-
-    Parameters
-    ----------
-    results : dict
-        Band, DC gains, errors, poles, crossovers (see :func:`audit`).
-    datasets : dict of str to Dataset
-        ``audit/...`` curves for the figure.
-    """
+    """What the audit found: JSON-able ``results`` and the ``audit/...`` Bode curves as
+    ``datasets``."""
 
     results: dict = field(default_factory=dict)
     datasets: dict = field(default_factory=dict)
@@ -78,7 +70,8 @@ def _truth(dg: Any, ctx: StageContext, y_volts: np.ndarray) -> dict | None:
     }
 
 
-def _pairs(z: np.ndarray) -> list[list[float]]:
+def _pole_list(z: np.ndarray) -> list[list[float]]:
+    """Poles as [re, im] pairs [rad/s], slowest first."""
     z = np.asarray(z, complex)
     z = z[np.argsort(np.abs(z))]
     return [[float(v.real), float(v.imag)] for v in z]
@@ -89,39 +82,20 @@ def audit(
 ) -> Audit:
     """Compare the identified model with the truth (simulated) or the data (always).
 
-    Parameters
-    ----------
-    fits : hydrocli.stages.identify.Fits
-        The run's estimates (``final_tf``, ``pre["oe"]``).
-    structure : hydrocli.ident.model.Structured
-        The identified structure (for the confidence band's parameter draws).
-    prep : hydrocli.ident.preprocess.Prepared
-        The preprocessed record (sample time, estimation window).
-    dg : hydrocli.artefacts.Artefact
-        The datagen artefact.
-    ctx : hydrocli.stages.base.StageContext
-        Bench and controller of the manifest; ``ctx.rng("audit")`` draws the parameters.
-    min_coherence : float, optional
-        Least coherence of the validated band: it spans where the data are coherent
-        (:func:`hydrocli.ident.audit.coherent_range`), within the estimation window's lowest
-        frequency, the excitation's edge and Nyquist.
-
-    Returns
-    -------
-    Audit
-        ``results``: ``band`` [rad/s] and the ``coherence`` behind it, ``dc_gain`` (model,
-        linearisation, ratio, range), ``errors`` over the band (dB, deg), ``poles`` side by
-        side [rad/s], ``crossover`` [rad/s] of the study's loop on the model (and on the
-        linearisation), the record's length against the one that would see the slowest pole,
-        and the empirical estimate's method; ``datasets`` the Bode curves.
+    The validated band spans where the data are coherent (coherence >= ``min_coherence``),
+    within the estimation window's lowest frequency, the excitation's edge and Nyquist.
+    ``results``: ``band`` [rad/s] and the ``coherence`` behind it, ``dc_gain``, ``errors`` over
+    the band (dB, deg), ``poles`` [rad/s], the study loop's ``crossover`` [rad/s] on the model
+    (and on the linearisation) and the record's length against the one that would see the
+    slowest pole; ``datasets``: the Bode curves.
     """
     num, den = fits.final_tf
     est_window = (prep.estimation.stop - prep.estimation.start) * prep.dt
     edge = ((getattr(dg, "results", {}) or {}).get("excitation_band") or {}).get("high")
     emp = _empirical(dg, prep.dt, ctx.bench.sensor.gain)
-    level = min_coherence
-    span = ia.coherent_range(emp.omega, emp.coherence, level)
-    band = ia.valid_band(est_window, prep.dt, edge, (0.0, 0.0) if span is None else span, level)
+    span = ia.coherent_range(emp.omega, emp.coherence, min_coherence)
+    coherent = (0.0, 0.0) if span is None else span
+    band = ia.valid_band(est_window, prep.dt, edge, coherent, min_coherence)
     truth = _truth(dg, ctx, np.asarray(dg["y"], float) * ctx.bench.sensor.gain)
     lo = min(band.low, 2.0 * np.pi / est_window)
     lo = min(lo, 1.0 / truth["slowest_time_constant"]) / 3 if truth else lo / 3
@@ -129,37 +103,22 @@ def audit(
     wc = gain_crossover(num, den, pid)
     w = ia.frequency_grid(lo, max(np.pi / prep.dt, 1.5 * (wc or 0.0)), 300)
     H = ia.response(num, den, w)
-    ds = {
-        "audit/omega": Dataset(w, "rad/s", "frequencies of the audit's Bode curves"),
-        "audit/model/magnitude": Dataset(ia.magnitude_db(H), "dB", "identified model |G|"),
-        "audit/model/phase": Dataset(ia.phase_deg(H), "deg", "identified model phase"),
-    }
     cb = ia.confidence_band(structure, fits.pre["oe"], w, ctx.rng("audit"), DRAWS)
-    for k, v in (cb or {}).items():
-        unit = "dB" if k.startswith("magnitude") else "deg"
-        ds[f"audit/model/{k}"] = Dataset(v, unit, f"identified model, 95 % band: {k}")
-    ds |= {
-        "audit/data/omega": Dataset(emp.omega, "rad/s", "frequencies of the empirical estimate"),
-        "audit/data/magnitude": Dataset(ia.magnitude_db(emp.H), "dB", "empirical |G| (Welch)"),
-        "audit/data/phase": Dataset(
-            np.degrees(np.angle(emp.H)), "deg", "empirical phase (wrapped)"
-        ),
-        "audit/data/coherence": Dataset(emp.coherence, "", "coherence of the estimate"),
-    }
+    ds = _bode_datasets(w, H, cb, emp)
     out: dict[str, Any] = {
         "truth": "none: imported record (the Bode plot shows the empirical estimate)",
         "band": band.as_dict(),
         "coherence": {
-            "level": level,
+            "level": min_coherence,
             "low": None if span is None else span[0],
             "top": None if span is None else span[1],
             "of": emp.method.split(" (")[0],
         },
         "empirical": emp.method,
-        "dc_gain": {"model": _dc(num, den)},
-        "poles": {"model": _pairs(np.roots(den))},
+        "dc_gain": {"model": dc_gain(num, den)},
+        "poles": {"model": _pole_list(np.roots(den))},
         "crossover": {"model": wc, "controller": "the study's PID"},
-        "confidence_band": "95 % of 200 parameter draws from the covariance"
+        "confidence_band": f"95 % of {DRAWS} parameter draws from the covariance"
         if cb
         else "none: the covariance is not finite",
         "record": {
@@ -168,11 +127,32 @@ def audit(
         },
     }
     if truth is not None:
-        _against_truth(out, ds, truth, num, den, w, band, pid)
+        _against_truth(out, ds, truth, H, w, band, pid)
     return Audit(out, ds)
 
 
-def _against_truth(out, ds, truth, num, den, w, band, pid) -> None:
+def _bode_datasets(w: np.ndarray, H: np.ndarray, cb: dict | None, emp: ia.EmpiricalTF) -> dict:
+    """``audit/...``: the model's Bode curves with its band, and the empirical estimate."""
+    ds = {
+        "audit/omega": Dataset(w, "rad/s", "frequencies of the audit's Bode curves"),
+        "audit/model/magnitude": Dataset(ia.magnitude_db(H), "dB", "identified model |G|"),
+        "audit/model/phase": Dataset(ia.phase_deg(H), "deg", "identified model phase"),
+    }
+    for k, v in (cb or {}).items():
+        unit = "dB" if k.startswith("magnitude") else "deg"
+        ds[f"audit/model/{k}"] = Dataset(v, unit, f"identified model, 95 % band: {k}")
+    return ds | {
+        "audit/data/omega": Dataset(emp.omega, "rad/s", "frequencies of the empirical estimate"),
+        "audit/data/magnitude": Dataset(ia.magnitude_db(emp.H), "dB", "empirical |G| (Welch)"),
+        "audit/data/phase": Dataset(
+            np.degrees(np.angle(emp.H)), "deg", "empirical phase (wrapped)"
+        ),
+        "audit/data/coherence": Dataset(emp.coherence, "", "coherence of the estimate"),
+    }
+
+
+def _against_truth(out, ds, truth, Hm, w, band, pid) -> None:
+    """Add the linearisation's Bode curves, and the model's errors against it, to the audit."""
     ss = truth["ss"]
     A, B, C, D = (np.asarray(m, float) for m in (ss.A, ss.B, ss.C, ss.D))
     Ht = ia.ss_response(A, B, C, D, w)
@@ -183,7 +163,6 @@ def _against_truth(out, ds, truth, num, den, w, band, pid) -> None:
         ia.phase_deg(Ht), "deg", "simulator's linearisation phase at the operating point"
     )
     inside = (w >= band.low) & (w <= band.high)
-    Hm = ia.response(num, den, w)
     model_dc = out["dc_gain"]["model"]
     out["truth"] = "linearisation of the nonlinear simulator at the record's operating point"
     out["operating_point"] = truth["operating_point"]
@@ -194,19 +173,16 @@ def _against_truth(out, ds, truth, num, den, w, band, pid) -> None:
         force_range=truth["force_range"],
     )
     out["errors"] = ia.compare(Hm[inside], Ht[inside]) if inside.any() else {}
-    out["poles"]["linearisation"] = _pairs(truth["poles"])
-    num_t, den_t = control.ss2tf(ss).num[0][0], control.ss2tf(ss).den[0][0]
-    out["crossover"]["linearisation"] = gain_crossover(np.ravel(num_t), np.ravel(den_t), pid)
+    out["poles"]["linearisation"] = _pole_list(truth["poles"])
+    tf = control.ss2tf(ss)
+    num_t, den_t = np.ravel(tf.num[0][0]), np.ravel(tf.den[0][0])
+    out["crossover"]["linearisation"] = gain_crossover(num_t, den_t, pid)
     tau = truth["slowest_time_constant"]
     out["record"].update(
         slowest_time_constant=tau,
         record_needed=RECORD_FACTOR * tau,
         record_factor=RECORD_FACTOR,
     )
-
-
-def _dc(num: np.ndarray, den: np.ndarray) -> float | None:
-    return float(num[-1] / den[-1]) if den[-1] != 0 else None
 
 
 def _empirical(dg: Any, dt: float, K_fF: float) -> ia.EmpiricalTF:

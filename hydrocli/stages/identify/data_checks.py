@@ -32,6 +32,7 @@ __all__ = [
     "FEEDBACK_Z",
     "lags_allowed",
     "feedback_test",
+    "experiment_of",
     "crossover_agreement",
     "data_checks",
 ]
@@ -50,31 +51,36 @@ REMEDY = (
 )
 
 
+def experiment_of(dg: Any) -> dict:
+    """How the record was made (``configuration``: closed or open loop, None if nobody says)."""
+    r = getattr(dg, "results", {}) or {}
+    source = r.get("source", "unknown")
+    configuration = r.get("configuration") or (
+        "closed_loop" if "command" in getattr(dg, "data", {}) else None
+    )
+    origin = r.get("configuration_source") or ("datagen" if configuration else None)
+    return {
+        "source": source,
+        "configuration": configuration,
+        "configuration_source": origin,
+        "approach": "direct: u -> y (the controller output, or the excitation, is the input)",
+    }
+
+
 def lags_allowed(lags: int, fraction: float) -> int:
     """Lags allowed outside a 99 % bound: ``fraction`` of them, at least one."""
     return max(1, int(np.floor(fraction * lags)))
 
 
 def feedback_test(u: np.ndarray, y: np.ndarray, lags: int = FEEDBACK_LAGS) -> tuple[float, float]:
-    """Evidence of feedback in a record: the partial correlation of ``u(t)`` and ``y(t)``.
+    """Evidence of feedback in a record: the partial correlation of ``u(t)`` and ``y(t)``, and
+    its z statistic (about N(0, 1) without feedback).
 
     Both are regressed on ``lags`` past samples of each (and a constant); the correlation of
-    the two residuals -- their innovations -- is Fisher-transformed into a z statistic.  In
-    open loop ``u(t)`` is the experimenter's, independent of the output's innovation at that
-    instant (the plant is strictly proper); under feedback the controller computes ``u(t)``
-    from the measured ``y(t)`` (negative feedback: ``z < 0``).
-
-    Parameters
-    ----------
-    u, y : numpy.ndarray
-        Input and output on the same samples.
-    lags : int, optional
-        Past samples of each in the regression.
-
-    Returns
-    -------
-    r, z : float
-        The partial correlation and its z statistic (about N(0, 1) without feedback).
+    the two residuals -- their innovations -- is Fisher-transformed.  In open loop ``u(t)`` is
+    the experimenter's, independent of the output's innovation at that instant (the plant is
+    strictly proper); under feedback the controller computes ``u(t)`` from the measured
+    ``y(t)`` (negative feedback: ``z < 0``).
     """
     u, y = np.asarray(u, float) - np.mean(u), np.asarray(y, float) - np.mean(y)
     rows = np.arange(lags, u.size)
@@ -92,25 +98,9 @@ def feedback_test(u: np.ndarray, y: np.ndarray, lags: int = FEEDBACK_LAGS) -> tu
 
 
 def crossover_agreement(audit: dict, ds: dict, limit_db: float) -> dict | None:
-    """The model against the data's own estimate at the loop crossover, when it lies in band.
-
-    Parameters
-    ----------
-    audit : dict
-        ``results["audit"]`` (``crossover.model`` [rad/s], ``band``).
-    ds : dict
-        The audit's Bode datasets (``audit/omega``, ``audit/model/magnitude``,
-        ``audit/data/omega``, ``audit/data/magnitude`` [dB]).
-    limit_db : float
-        Largest |model - data| at the crossover [dB].
-
-    Returns
-    -------
-    dict or None
-        ``model_matches_data_at_crossover`` (CHECKS_CONVENTION), or None when the crossover is
-        outside the validated band (``crossover_in_band`` then fails instead) or below the
-        data estimate's lowest frequency.
-    """
+    """``model_matches_data_at_crossover``: the model's |G| against the data's own (Welch)
+    estimate at the loop crossover; None when the crossover is outside the validated band
+    (``crossover_in_band`` then fails instead) or below the estimate's lowest frequency."""
     wc, band = audit["crossover"]["model"], audit["band"]
     if wc is None or not band["low"] <= wc <= band["high"]:
         return None
@@ -134,27 +124,8 @@ def crossover_agreement(audit: dict, ds: dict, limit_db: float) -> dict | None:
 def data_checks(
     params: Any, experiment: dict, resid: dict, ds: dict, u: np.ndarray, y: np.ndarray
 ) -> list[dict]:
-    """The three checks (CHECKS_CONVENTION) and the experiment's loop, found or declared.
-
-    Parameters
-    ----------
-    params : hydrocli.stages.identify.Params
-        ``residual_lags`` and ``checks.max_lags_outside``.
-    experiment : dict
-        ``results["experiment"]``: ``configuration`` (closed_loop, open_loop or None) and
-        its ``configuration_source``; updated with ``feedback_lags`` and, if the record did not
-        say, the configuration the test found.
-    resid : dict
-        ``results["residuals"]`` (validation: ``autocorr_outside``, ``xcorr_bound``).
-    ds : dict
-        The datasets, with ``residuals/validation/xlags`` and ``xcorr``.
-    u, y : numpy.ndarray
-        The record's input and output (for :func:`feedback_test`).
-
-    Returns
-    -------
-    list of dict
-    """
+    """The record's three checks (CHECKS_CONVENTION); ``experiment`` gets the feedback test and,
+    if the record did not say, the configuration the test found."""
     v = resid["validation"]
     lags = params.residual_lags
     allowed = lags_allowed(lags, params.checks.max_lags_outside)
@@ -196,6 +167,7 @@ def data_checks(
 
 
 def _bias_check(experiment: dict) -> dict:
+    """``closed_loop_gain_bias``: a closed-loop record identified directly u -> y."""
     closed = experiment.get("configuration") == "closed_loop"
     where = experiment.get("configuration_source") or "declared"
     return check(
