@@ -1,16 +1,6 @@
-"""Audit of an identified model: frequency responses, the band the data support, comparison
-with a reference (the simulator's linearisation, or an empirical estimate from the data).
-
-* :func:`valid_band` -- the frequencies an identification record can speak for: above the
-  lowest frequency the estimation window resolves (one period in it), below the Nyquist
-  frequency and the excitation's upper band edge;
-* :func:`empirical_tf` -- a non-parametric transfer-function estimate from the record
-  (``scipy.signal.csd`` / ``welch``): from the command to both signals when the loop was
-  closed (the command is uncorrelated with the noise the loop feeds back), else ``u -> y``;
-* :func:`confidence_band` -- the model's frequency response over parameter draws from the
-  estimate's covariance (log-normal: the output-error fit works in log space);
-* :func:`compare` -- static-gain ratio and magnitude/phase errors over a band.
-"""
+"""Audit of an identified model: frequency responses, the band a record supports, an empirical
+(Welch) estimate from the data, the model's confidence band over its covariance, and its errors
+against a reference (the simulator's linearisation, or the estimate)."""
 
 from __future__ import annotations
 
@@ -39,15 +29,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class Band:
-    """A frequency band [rad/s] and what bounds it.
-
-    Parameters
-    ----------
-    low, high : float
-        Edges [rad/s].
-    low_reason, high_reason : str
-        What sets each edge (e.g. ``"estimation window"``, ``"Nyquist frequency"``).
-    """
+    """A frequency band [rad/s] and what sets each edge (e.g. ``"Nyquist frequency"``)."""
 
     low: float
     high: float
@@ -66,19 +48,8 @@ class Band:
 
 @dataclass(frozen=True)
 class EmpiricalTF:
-    """A non-parametric frequency-response estimate.
-
-    Parameters
-    ----------
-    omega : numpy.ndarray
-        Frequencies [rad/s] (DC excluded).
-    H : numpy.ndarray
-        Complex response at ``omega``.
-    coherence : numpy.ndarray
-        Magnitude-squared coherence of the estimate's input and output, 0..1.
-    method : str
-        How it was estimated (one line).
-    """
+    """A non-parametric frequency-response estimate: ``H`` at ``omega`` [rad/s] (DC excluded),
+    the magnitude-squared ``coherence`` (0..1) of its input and output, and ``method`` in a line."""
 
     omega: np.ndarray
     H: np.ndarray
@@ -87,37 +58,12 @@ class EmpiricalTF:
 
 
 def frequency_grid(low: float, high: float, n: int = 200) -> np.ndarray:
-    """``n`` log-spaced frequencies from ``low`` to ``high`` [rad/s].
-
-    Parameters
-    ----------
-    low, high : float
-        Band edges [rad/s], ``0 < low < high``.
-    n : int, optional
-        Number of points.
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """``n`` log-spaced frequencies from ``low`` to ``high`` [rad/s]."""
     return np.logspace(np.log10(low), np.log10(high), n)
 
 
 def response(num: np.ndarray, den: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Frequency response of a continuous TF (highest power of s first).
-
-    Parameters
-    ----------
-    num, den : numpy.ndarray
-        Coefficients.
-    omega : numpy.ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    numpy.ndarray
-        Complex ``G(j omega)``.
-    """
+    """Complex frequency response ``G(j omega)`` of a continuous TF (highest power of s first)."""
     s = 1j * np.asarray(omega, dtype=float)
     return np.polyval(np.asarray(num, float), s) / np.polyval(np.asarray(den, float), s)
 
@@ -125,20 +71,7 @@ def response(num: np.ndarray, den: np.ndarray, omega: np.ndarray) -> np.ndarray:
 def ss_response(
     A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, omega: np.ndarray
 ) -> np.ndarray:
-    """Frequency response ``C (j omega I - A)^-1 B + D`` of a SISO state-space model.
-
-    Parameters
-    ----------
-    A, B, C, D : numpy.ndarray
-        State-space matrices (continuous time).
-    omega : numpy.ndarray
-        Frequencies [rad/s].
-
-    Returns
-    -------
-    numpy.ndarray
-        Complex response.
-    """
+    """Frequency response ``C (j omega I - A)^-1 B + D`` of a continuous SISO state-space model."""
     A, B, C = (np.asarray(m, dtype=float) for m in (A, B, C))
     d = float(np.asarray(D, dtype=float).ravel()[0]) if np.size(D) else 0.0
     eye = np.eye(A.shape[0])
@@ -148,33 +81,13 @@ def ss_response(
 
 
 def magnitude_db(H: np.ndarray) -> np.ndarray:
-    """``20 log10 |H|`` [dB].
-
-    Parameters
-    ----------
-    H : numpy.ndarray
-        Complex response.
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """``20 log10 |H|`` [dB]."""
     with np.errstate(divide="ignore"):
         return 20.0 * np.log10(np.abs(H))
 
 
 def phase_deg(H: np.ndarray) -> np.ndarray:
-    """Unwrapped phase [deg] (unwrapped along the frequency axis).
-
-    Parameters
-    ----------
-    H : numpy.ndarray
-        Complex response.
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """Phase [deg], unwrapped along the frequency axis."""
     return np.degrees(np.unwrap(np.angle(H)))
 
 
@@ -185,22 +98,9 @@ def coherent_range(
 
     The first run of frequencies (from the lowest one whose coherence reaches ``level``)
     with coherence at or above ``level``, a single bin below it tolerated (a Welch estimate of
-    few segments scatters): its lowest and highest frequency.  When the lowest estimated
-    frequency is already coherent the low edge is 0: below the estimate's resolution the
-    coherence is unknown, not absent (the estimation window bounds the band there).
-
-    Parameters
-    ----------
-    omega : numpy.ndarray
-        Frequencies [rad/s], rising.
-    coherence : numpy.ndarray
-        Magnitude-squared coherence there (:func:`scipy.signal.coherence`).
-    level : float
-        Least coherence of the validated band.
-
-    Returns
-    -------
-    (float, float) or None
+    few segments scatters).  When the lowest estimated frequency is already coherent the low
+    edge is 0: below the estimate's resolution the coherence is unknown, not absent (the
+    estimation window bounds the band there).
     """
     ok = np.asarray(coherence, float) >= level
     idx = np.flatnonzero(ok)
@@ -221,28 +121,14 @@ def valid_band(
     coherent: tuple[float, float] | None = None,
     level: float | None = None,
 ) -> Band:
-    """The band an identification record supports.
+    """The band an identification record supports: the highest of the lower edges and the
+    lowest of the upper ones.
 
-    Parameters
-    ----------
-    window : float
-        Length of the estimation window [s]: below ``2 pi / window`` it holds less than one
-        period, so a model's response there is extrapolated, not identified.
-    dt : float
-        Sample time [s]: nothing above the Nyquist frequency ``pi / dt`` is in the data.
-    excitation_high : float, optional
-        Upper band edge of the excitation [rad/s] (-3 dB of its spectrum); above it the input
-        carries little power and the model is assumed rather than identified.
-    coherent : (float, float), optional
-        The band where input and output are coherent (:func:`coherent_range`); outside it
-        the data carry no signal the model could be judged by.  ``(0, 0)``: nowhere.
-    level : float, optional
-        The coherence level behind ``coherent`` (for the reasons' text).
-
-    Returns
-    -------
-    Band
-        The highest of the lower edges and the lowest of the upper ones, and which they are.
+    Below ``2 pi / window`` (the estimation window [s]) it holds less than one period, so a
+    model's response there is extrapolated; above Nyquist ``pi / dt`` nothing is in the data;
+    above the excitation's -3 dB edge ``excitation_high`` [rad/s] the input carries little power;
+    outside the ``coherent`` band (:func:`coherent_range` at ``level``; ``(0, 0)``: nowhere)
+    the data carry no signal the model could be judged by.
     """
     lows = {"estimation window": 2.0 * np.pi / window}
     edges = {"Nyquist frequency": np.pi / dt}
@@ -263,45 +149,27 @@ def empirical_tf(
     command: np.ndarray | None = None,
     segments: int = 8,
 ) -> EmpiricalTF:
-    """Welch estimate of the transfer function ``u -> y`` from a record.
+    """Welch estimate (about ``segments`` Hann segments, 50 % overlap) of ``u -> y``.
 
-    Parameters
-    ----------
-    u, y : numpy.ndarray
-        Plant input and output (same sample instants).
-    dt : float
-        Sample time [s].
-    command : numpy.ndarray, optional
-        The closed loop's command: then ``H = S_ry / S_ru`` (indirect estimate, consistent
-        under feedback because the command is uncorrelated with the noise), and the
-        coherence is that of ``r -> y``.  Without it, ``H = S_uy / S_uu`` (H1).
-    segments : int, optional
-        About this many Hann-windowed segments (50 % overlap) are averaged.
-
-    Returns
-    -------
-    EmpiricalTF
+    With the closed loop's ``command``, ``H = S_ry / S_ru`` (indirect: consistent under
+    feedback because the command is uncorrelated with the noise) and the coherence is that of
+    ``r -> y``; without it ``H = S_uy / S_uu`` (H1).
     """
     u, y = np.asarray(u, float), np.asarray(y, float)
     nper = int(2 ** np.floor(np.log2(max(16, u.size // max(1, segments)))))
     nper = min(nper, u.size)
     fs = 1.0 / dt
     kw = dict(fs=fs, nperseg=nper, detrend="constant")
-    if command is not None:
-        r = np.asarray(command, float)
-        f, s_ry = sps.csd(r, y, **kw)
-        _, s_ru = sps.csd(r, u, **kw)
-        _, coh = sps.coherence(r, y, **kw)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            H = s_ry / s_ru
-        method = f"S_ry / S_ru (command -> force over command -> input), Welch, {nper} samples"
-    else:
-        f, s_uy = sps.csd(u, y, **kw)
-        _, s_uu = sps.welch(u, **kw)
-        _, coh = sps.coherence(u, y, **kw)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            H = s_uy / s_uu
+    x = u if command is None else np.asarray(command, float)
+    f, s_xy = sps.csd(x, y, **kw)
+    _, s_xu = sps.welch(u, **kw) if command is None else sps.csd(x, u, **kw)
+    _, coh = sps.coherence(x, y, **kw)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        H = s_xy / s_xu
+    if command is None:
         method = f"S_uy / S_uu (H1), Welch, {nper} samples"
+    else:
+        method = f"S_ry / S_ru (command -> force over command -> input), Welch, {nper} samples"
     keep = f > 0
     return EmpiricalTF(2.0 * np.pi * f[keep], H[keep], coh[keep], method)
 
@@ -314,31 +182,12 @@ def confidence_band(
     draws: int = 200,
     level: float = 0.95,
 ) -> dict[str, np.ndarray] | None:
-    """Pointwise band of the model's Bode plot over parameter draws from the covariance.
+    """Pointwise ``level`` band of the model's Bode plot over parameter draws from the covariance:
+    ``magnitude_low/high`` [dB], ``phase_low/high`` [deg]; None when the covariance is not
+    finite (parameters not identifiable).
 
     Parameters are drawn log-normally, ``theta exp(q)`` with ``q ~ N(0, cov / theta theta^T)``
     (the output-error fit's log parametrisation, where its covariance is linearised).
-
-    Parameters
-    ----------
-    structure : hydrocli.ident.model.Structured
-        The model structure (``num_den(theta)``).
-    estimate : Estimate
-        The fit: ``values`` and ``cov``.
-    omega : numpy.ndarray
-        Frequencies [rad/s].
-    rng : numpy.random.Generator
-        Source of the draws.
-    draws : int, optional
-        Number of parameter draws.
-    level : float, optional
-        Coverage of the band.
-
-    Returns
-    -------
-    dict or None
-        ``magnitude_low/high`` [dB] and ``phase_low/high`` [deg] at ``omega``; ``None`` when
-        the covariance is not finite (parameters not identifiable).
     """
     theta = np.asarray(estimate.values, float)
     cov = np.asarray(estimate.cov, float)
@@ -363,19 +212,8 @@ def confidence_band(
 
 
 def compare(model: np.ndarray, reference: np.ndarray) -> dict[str, float]:
-    """Magnitude and phase errors of a model's response against a reference, over a grid.
-
-    Parameters
-    ----------
-    model, reference : numpy.ndarray
-        Complex responses on the same frequencies (the band to judge).
-
-    Returns
-    -------
-    dict
-        ``max_magnitude_error_db``, ``rms_magnitude_error_db`` and ``max_phase_error_deg``
-        (the phase difference wrapped to +-180 deg).
-    """
+    """Magnitude [dB] and phase [deg] errors of a model's response against a reference on the
+    same frequencies (the phase difference wrapped to +-180 deg)."""
     dm = magnitude_db(model) - magnitude_db(reference)
     dp = np.degrees(np.angle(model / reference))
     return {

@@ -1,33 +1,6 @@
-"""Identification experiment design from the plant: record length, sample time, band, amplitude.
-
-The rules (docs/identification.md states them with their reasons):
-
-* **record** ``T >= RECORD_FACTOR * tau_slow`` -- the slowest time constant of the bench's
-  linearisation sets the static gain; a record shorter than a few of them cannot see it;
-* **sample time** ``pi / dt >= NYQUIST_FACTOR * omega_c`` -- the data's Nyquist frequency lies
-  well above the loop crossover of the study's controller on the linearisation, so the part
-  of the model that sets the margins is identified, not assumed -- and
-  ``pi / dt >= RESONANCE_FACTOR * omega_h``, above the hydraulic resonance (the fastest lightly
-  damped pole pair), where the gain margin of a force loop sits; and at most
-  ``T / MIN_RECORD_SAMPLES``, so no record starves the estimator; ``dt`` is a whole multiple
-  of the controller's sample time (the record then grows to ``MIN_RECORD_SAMPLES`` samples
-  if the controller's sample time is the binding bound);
-* **hold** of a piecewise-constant excitation ``h <= HOLD_RULE / (BAND_FACTOR * omega_c)`` --
-  a random step sequence of hold ``h`` has its -3 dB edge at ``2.78 / h`` (``|sinc|`` falls to
-  ``1/sqrt 2`` at ``omega h / 2 = 1.39``), which then lies at ``BAND_FACTOR`` times the
-  crossover;
-* **amplitude** -- open loop: the valve-command span that moves the force by about
-  ``FORCE_FRACTION`` of the sensor range at the plant's response to the hold-length steps,
-  at most the *small-signal* command: the opening at which the metering edges' pressure-flow
-  coefficient ``K_q |x_v| / (2 (p_s - |p_L|))`` reaches ``SMALL_SIGNAL_FRACTION`` of the
-  leakage coefficient the linearisation has at the null (a critically centred valve's
-  ``K_ce`` grows with the opening, and ``K_ce`` sets the static gain ``K_q A_p / K_ce``: a
-  larger excitation identifies a large-signal gain several times below the linearisation's);
-  closed loop: a force band of ``FORCE_FRACTION`` of the sensor range around its middle,
-  narrowed so the controller's first-sample kick ``kp * span * K_fF`` stays inside its output
-  limit.
-
-Pure functions on floats (the caller linearises the plant).
+"""Identification experiment design from the plant: record length, sample time, excitation hold
+and levels, each from a rule on the bench's linearisation (the rules and their reasons:
+docs/identification.md).  Pure functions on floats (the caller linearises the plant).
 """
 
 from __future__ import annotations
@@ -168,10 +141,6 @@ def plant_facts(ss: Any, pid: PID) -> PlantFacts:
         The bench's linearisation (valve command [V] -> sensor [V]).
     pid : hydrocli.control.pid.PID
         The manifest's controller.
-
-    Returns
-    -------
-    PlantFacts
     """
 
     poles = np.linalg.eigvals(np.asarray(ss.A, float))
@@ -204,10 +173,6 @@ def small_signal_command(
         ``p_s - |p_L|`` at the operating point [Pa].
     command_to_opening : float
         Opening per volt of valve command, ``K_a / i_n`` [1/V].
-
-    Returns
-    -------
-    float
     """
     opening = SMALL_SIGNAL_FRACTION * leakage * 2.0 * pressure_drop / flow_gain
     return opening / command_to_opening
@@ -220,10 +185,6 @@ def hold_band_edge(hold: float) -> float:
     ----------
     hold : float
         Hold time [s].
-
-    Returns
-    -------
-    float
     """
     return HOLD_RULE / hold
 
@@ -260,10 +221,6 @@ def design(
         The controller's proportional gain (per sample, V/V).
     output_limit : float
         The controller's output limit [V].
-
-    Returns
-    -------
-    Design
     """
     tau = facts.slowest_time_constant
     wc = facts.crossover if facts.crossover is not None else math.pi / controller_time / 10

@@ -14,37 +14,11 @@ __all__ = ["Estimate", "t_quantile", "covariance"]
 class Estimate:
     """Estimated parameters with their linearised uncertainty.
 
-    ``cov`` is the covariance of ``values``; ``ci95`` are 95 % intervals (Student t on ``dof``
-    degrees of freedom; for log-parametrised fits the interval is computed in log space, so it
-    is asymmetric and stays positive).  ``converged`` is the solver's own verdict and is False
-    whenever it stopped on an iteration/evaluation limit or failed.
-
-    Parameters
-    ----------
-    method : str
-        Estimator name (e.g. ``"svf_ls"``, ``"oe_nls"``).
-    names : tuple of str
-        Parameter names, in the order of ``values``.
-    values : numpy.ndarray
-        Estimates, each in its parameter's SI unit.
-    cov : numpy.ndarray
-        ``(n, n)`` covariance of ``values`` (``inf`` when not identifiable).
-    ci95 : numpy.ndarray
-        ``(n, 2)`` 95 % confidence intervals.
-    cost : float
-        0.5 * sum of squared residuals at the solution [V^2].
-    dof : int
-        Residual degrees of freedom.
-    iterations, nfev : int
-        Solver iterations and residual evaluations.
-    converged : bool
-        The solver's own convergence verdict.
-    status : int
-        The solver's status code.
-    message : str
-        The solver's message.
-    notes : list of str, optional
-        Warnings about the estimate (e.g. a non-physical value).
+    ``values`` are in each parameter's SI unit, ``cov`` their covariance (``inf`` when not
+    identifiable); ``ci95`` are 95 % intervals (Student t on ``dof`` degrees of freedom; for
+    log-parametrised fits the interval is computed in log space, so it is asymmetric and stays
+    positive).  ``converged`` is the solver's own verdict and is False whenever it stopped on an
+    iteration/evaluation limit or failed.
     """
 
     method: str
@@ -105,19 +79,7 @@ def _num(v: float) -> float | None:
 
 
 def t_quantile(dof: int, level: float = 0.95) -> float:
-    """Two-sided Student t quantile for a ``level`` confidence interval.
-
-    Parameters
-    ----------
-    dof : int
-        Degrees of freedom (at least 1 is used).
-    level : float, optional
-        Confidence level.
-
-    Returns
-    -------
-    float
-    """
+    """Two-sided Student t quantile of a ``level`` interval (at least 1 degree of freedom)."""
     return float(stats.t.ppf(0.5 + level / 2.0, max(dof, 1)))
 
 
@@ -126,20 +88,6 @@ def covariance(jac: np.ndarray, residual: np.ndarray, dof: int) -> np.ndarray:
 
     The columns are normalised first, so parameters of very different magnitude (a plain TF's
     coefficients span decades) are not mistaken for a rank deficiency.
-
-    Parameters
-    ----------
-    jac : numpy.ndarray
-        ``(n_residuals, n_parameters)`` Jacobian of the residuals at the solution.
-    residual : numpy.ndarray
-        Residuals at the solution.
-    dof : int
-        Residual degrees of freedom.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(n_parameters, n_parameters)`` covariance.
     """
     jac = np.asarray(jac, dtype=float)
     s2 = float(residual @ residual) / max(dof, 1)

@@ -14,19 +14,8 @@ __all__ = ["Window", "simulate_window", "fit_table"]
 
 @dataclass(frozen=True)
 class Window:
-    """A window ``sl`` of a record (``u``, ``y`` from the record start, sample time ``dt``).
-
-    Parameters
-    ----------
-    u : numpy.ndarray
-        Plant input of the whole record [V].
-    y : numpy.ndarray
-        Measured output of the whole record (sensor voltage) [V].
-    dt : float
-        Sample time [s].
-    sl : slice
-        The window's samples.
-    """
+    """A window ``sl`` of a record: input ``u`` [V] and measured sensor voltage ``y`` [V] of the
+    whole record, sample time ``dt`` [s]."""
 
     u: np.ndarray
     y: np.ndarray
@@ -40,22 +29,8 @@ class Window:
 
 
 def simulate_window(num: np.ndarray, den: np.ndarray, w: Window, convention: str) -> np.ndarray:
-    """Model output on the window under ``convention`` (see :func:`~.model.respond`).
-
-    Parameters
-    ----------
-    num, den : numpy.ndarray
-        Continuous transfer function coefficients, highest power of s first.
-    w : Window
-        The data window.
-    convention : {"zero", "carried", "estimated"}
-        Initial-condition convention.
-
-    Returns
-    -------
-    numpy.ndarray
-        Simulated output on the window [V].
-    """
+    """Model output [V] on the window under an initial-condition ``convention`` (see
+    :func:`~.model.respond`)."""
     b, a = zoh_coefficients(num, den, w.dt)
     with np.errstate(all="ignore"):
         if convention == "carried":
@@ -66,20 +41,8 @@ def simulate_window(num: np.ndarray, den: np.ndarray, w: Window, convention: str
 def fit_table(
     models: dict[str, tuple[np.ndarray, np.ndarray]], windows: dict[str, Window]
 ) -> dict[str, dict[str, dict[str, float | None]]]:
-    """``{model: {window: {convention: fit %}}}`` (``None`` where the simulation overflows).
-
-    Parameters
-    ----------
-    models : dict of str to (num, den)
-        Continuous transfer functions, highest power of s first.
-    windows : dict of str to Window
-        The data windows.
-
-    Returns
-    -------
-    dict
-        Fit percentages (see :func:`~hydrocli.ident.fit.fit_percent`), rounded to 3 decimals.
-    """
+    """``{model: {window: {convention: fit %}}}``, rounded to 3 decimals (``None`` where the
+    simulation overflows)."""
     table: dict = {}
     for m, (num, den) in models.items():
         table[m] = {}

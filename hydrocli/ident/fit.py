@@ -15,25 +15,7 @@ __all__ = ["fit_percent", "residual_analysis"]
 
 
 def fit_percent(y: np.ndarray, y_hat: np.ndarray) -> float:
-    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)``; ``nan`` for a constant ``y``.
-
-    Parameters
-    ----------
-    y : numpy.ndarray
-        Measured output.
-    y_hat : numpy.ndarray
-        Model output, same shape and unit.
-
-    Returns
-    -------
-    float
-        Normalised-RMSE fit [%] (100 = perfect, can be negative).
-
-    Raises
-    ------
-    ValueError
-        If the shapes differ.
-    """
+    """``100 (1 - ||y - y_hat|| / ||y - mean(y)||)`` [%]; ``nan`` for a constant ``y``."""
     y, y_hat = np.asarray(y, dtype=float), np.asarray(y_hat, dtype=float)
     if y.shape != y_hat.shape:
         raise ValueError(f"shapes differ: {y.shape} vs {y_hat.shape}")
@@ -60,24 +42,10 @@ def residual_analysis(
 ) -> dict:
     """Whiteness of the residuals and their independence of the input (as MATLAB ``resid``).
 
-    Parameters
-    ----------
-    e : ndarray
-        Residuals ``y - y_hat``.
-    u : ndarray
-        Input on the same samples.
-    max_lag : int
-        Largest lag examined.
-    confidence : float
-        Confidence level of the bounds (0.99 as ``resid``).
-
-    Returns
-    -------
-    dict
-        ``lags`` (0..M) and ``autocorr`` with the bound ``z/sqrt(N)``; ``xlags`` (-M..M) and
-        ``xcorr`` (input leads residual for positive lags) with the bound
-        ``z sqrt(sum_k r_ee(k) r_uu(k)) / sqrt(N)``, which allows for a coloured input (a white
-        bound would flag every lag for a slow input); and how many lags lie outside each.
+    ``lags`` (0..M) and ``autocorr`` with the bound ``z/sqrt(N)``; ``xlags`` (-M..M) and
+    ``xcorr`` (input leads residual for positive lags) with the bound
+    ``z sqrt(sum_k r_ee(k) r_uu(k)) / sqrt(N)``, which allows for a coloured input (a white
+    bound would flag every lag for a slow input); and how many lags lie outside each.
     """
     e, u = np.asarray(e, dtype=float), np.asarray(u, dtype=float)
     n = e.size

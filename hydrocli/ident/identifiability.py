@@ -49,29 +49,10 @@ MAX_RELATIVE_STD = 0.1
 
 @dataclass(frozen=True)
 class Identifiability:
-    """What the experiment can estimate.
-
-    Attributes
-    ----------
-    names : list of str
-        The candidates, in the order given.
-    sensitivity : dict
-        Candidate -> RMS of ``dy / d ln theta`` over RMS of ``y`` (dimensionless).
-    correlation : list of list of float
-        Correlation of the sensitivities (candidates x candidates).
-    acting_as_one : list of list of str
-        Groups whose sensitivities are (anti-)parallel within the limit.
-    singular_values : list of float
-        Of the column-normalised sensitivity matrix, largest first.
-    relative_std_bound : dict
-        Candidate -> Cramer-Rao relative std with every candidate free (None: singular).
-    estimable : list of str
-        The greedy estimable set.
-    reasons : dict
-        Candidate -> why it is or is not in the estimable set.
-    correlation_limit, max_relative_std, sigma : float
-        The limits used, and the output noise std [unit of y].
-    """
+    """What the experiment can estimate (:func:`analyse`); ``sensitivity`` is the RMS of
+    ``dy / d ln theta`` over the RMS of ``y``, ``relative_std_bound`` the Cramer-Rao bound with
+    every candidate free (None: singular), ``reasons`` why each is or is not estimable,
+    ``sigma`` the output noise std [unit of y]."""
 
     names: list[str]
     sensitivity: dict[str, float]
@@ -96,23 +77,8 @@ def output_sensitivities(
     names: Sequence[str],
     step: float = 0.01,
 ) -> np.ndarray:
-    """``dy / d ln theta`` per candidate by central differences, ``(samples, candidates)``.
-
-    Parameters
-    ----------
-    respond : callable
-        Parameters (a full dict) -> the output per sample.
-    nominal : dict of str to float
-        Where the derivatives are taken.
-    names : sequence of str
-        The candidates.
-    step : float, optional
-        Step in ln(parameter).
-
-    Returns
-    -------
-    numpy.ndarray
-    """
+    """``dy / d ln theta`` per candidate by central differences of ``respond`` (parameters ->
+    output per sample) at ``nominal``, ``(samples, candidates)``."""
     cols = []
     for n in names:
         up = respond({**nominal, n: nominal[n] * float(np.exp(step))})
@@ -134,20 +100,8 @@ def correlation(S: np.ndarray) -> np.ndarray:
 def acting_as_one(
     names: Sequence[str], C: np.ndarray, limit: float = CORRELATION_LIMIT
 ) -> list[list[str]]:
-    """Groups of candidates whose sensitivities are (anti-)parallel (|corr| >= ``limit``).
-
-    Parameters
-    ----------
-    names : sequence of str
-    C : numpy.ndarray
-        :func:`correlation`.
-    limit : float, optional
-
-    Returns
-    -------
-    list of list of str
-        Each group of two or more, in the order of ``names`` (connected components).
-    """
+    """Groups of two or more candidates whose sensitivities are (anti-)parallel (|corr| >=
+    ``limit``): the connected components of :func:`correlation`, in the order of ``names``."""
     seen: set[int] = set()
     groups = []
     for i in range(len(names)):
@@ -187,24 +141,9 @@ def analyse(
     correlation_limit: float = CORRELATION_LIMIT,
     max_relative_std: float = MAX_RELATIVE_STD,
 ) -> Identifiability:
-    """Sensitivity, correlation, Fisher information and the estimable set of an experiment.
-
-    Parameters
-    ----------
-    names : sequence of str
-        The candidates (columns of ``S``).
-    S : numpy.ndarray
-        ``(samples, candidates)`` output sensitivities to ln(parameter).
-    y : numpy.ndarray
-        The nominal output (for the relative sensitivity).
-    sigma : float
-        Output noise std (unit of y), > 0.
-    correlation_limit, max_relative_std : float, optional
-
-    Returns
-    -------
-    Identifiability
-    """
+    """Sensitivity, correlation, Fisher information and the estimable set of an experiment
+    (``S``: output sensitivities to ln(parameter), one column per candidate; ``y``: the nominal
+    output; ``sigma``: its noise std, > 0)."""
     names = list(names)
     sigma = float(max(sigma, 1e-12))
     rms_y = float(np.sqrt(np.mean(np.square(y)))) or 1.0
@@ -262,29 +201,8 @@ def analyse_model(
     step: float = 0.01,
     **limits: float,
 ) -> Identifiability:
-    """:func:`analyse` of a structured model driven by an experiment's input ``u``.
-
-    Parameters
-    ----------
-    model : LinearModel
-        The nominal model (input [V] -> output [V]).
-    names : sequence of str
-        Candidate parameters (fields of :class:`LinearModel`).
-    u : numpy.ndarray
-        The experiment's input per sample [V] (held between samples).
-    dt : float
-        Sample time [s].
-    sigma : float
-        Output noise std [V].
-    step : float, optional
-        Step in ln(parameter) of the derivatives.
-    **limits : float
-        ``correlation_limit``, ``max_relative_std``.
-
-    Returns
-    -------
-    Identifiability
-    """
+    """:func:`analyse` of a structured model (input [V] -> output [V]) driven by an experiment's
+    input ``u`` [V] held over each sample ``dt`` [s], with output noise std ``sigma`` [V]."""
     base = model.as_dict()
     u = np.asarray(u, dtype=float)
 
@@ -299,24 +217,11 @@ def analyse_model(
 
 
 def decide(analysis: Identifiability, free: Sequence[str]) -> tuple[list[str], list[str]]:
-    """The free parameters the experiment can estimate, and why any is dropped.
+    """The free parameters the experiment can estimate, and a line for each one dropped.
 
     A free parameter stays when the analysis finds it estimable, or when it stands for a
     group acting as one whose estimable member is not itself free (Eq. 12's gain: any one
     of K_sv, K_q, K_ce sets it).  At least one parameter always stays (the most sensitive).
-
-    Parameters
-    ----------
-    analysis : Identifiability
-        :func:`analyse` of the experiment.
-    free : sequence of str
-        The parameters asked to be estimated.
-
-    Returns
-    -------
-    kept : list of str
-    dropped : list of str
-        One line per parameter fixed at nominal, with the reason.
     """
     stands_for = {}
     for group in analysis.acting_as_one:

@@ -34,24 +34,9 @@ CONVENTIONS = ("zero", "carried", "estimated")
 class Structured:
     """Eq. 13 with the parameters ``free`` identified and the others held at ``nominal``.
 
-    ``tau_v > 0`` appends the servo valve's known first-order lag ``1/(tau_v s + 1)`` (Eq. 9
+    ``tau_v > 0`` [s] appends the servo valve's known first-order lag ``1/(tau_v s + 1)`` (Eq. 9
     treats the valve as a pure gain; a bench whose spool lag is not negligible at the data's
-    sample rate is better described with it).
-
-    Parameters
-    ----------
-    nominal : hydrocli.plant.linear.LinearModel
-        Values of the parameters that are not identified (SI).
-    free : tuple of str
-        The :class:`~hydrocli.plant.linear.LinearModel` parameters to identify (at most one
-        of the gain-only parameters).
-    tau_v : float, optional
-        Known valve time constant [s] (0: pure-gain valve).
-
-    Raises
-    ------
-    ValueError
-        On an unknown parameter name or more than one gain-only parameter.
+    sample rate is better described with it).  At most one gain-only parameter can be free.
     """
 
     nominal: LinearModel
@@ -81,66 +66,23 @@ class Structured:
         return np.array([getattr(self.nominal, n) for n in self.free], dtype=float)
 
     def model(self, theta: np.ndarray) -> LinearModel:
-        """The linear model with the free parameters set to ``theta``.
-
-        Parameters
-        ----------
-        theta : numpy.ndarray
-            Values of the free parameters (SI), in the order of :attr:`names`.
-
-        Returns
-        -------
-        hydrocli.plant.linear.LinearModel
-        """
+        """The linear model with the free parameters set to ``theta`` (SI, :attr:`names` order)."""
         return self.nominal.with_(**{n: float(v) for n, v in zip(self.free, theta, strict=True)})
 
     def num_den(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator and denominator of the model at ``theta`` (valve lag included).
-
-        Parameters
-        ----------
-        theta : numpy.ndarray
-            Values of the free parameters (SI).
-
-        Returns
-        -------
-        num, den : numpy.ndarray
-            Highest power of s first; V -> V.
-        """
+        """Numerator and denominator (V -> V, highest power of s first) at ``theta``, valve lag
+        included."""
         num, den = self.model(theta).num_den()
         return num, self.valve_factor(den)
 
     def valve_factor(self, den: np.ndarray) -> np.ndarray:
-        """``den`` times the valve lag (unchanged for a pure-gain valve).
-
-        Parameters
-        ----------
-        den : numpy.ndarray
-            Denominator coefficients, highest power of s first.
-
-        Returns
-        -------
-        numpy.ndarray
-        """
+        """``den`` times the valve lag (unchanged for a pure-gain valve)."""
         return np.polymul(den, [self.tau_v, 1.0]) if self.tau_v > 0 else den
 
 
 @dataclass(frozen=True)
 class PlainTF:
-    """``(b_m s^m + ... + b_0) / (a_n s^n + ... + a_1 s + 1)``; theta = [b_m..b_0, a_n..a_1].
-
-    Parameters
-    ----------
-    nb : int
-        Numerator order m (0 <= m <= n).
-    na : int
-        Denominator order n (>= 1).
-
-    Raises
-    ------
-    ValueError
-        If the orders are not ``0 <= nb <= na >= 1``.
-    """
+    """``(b_m s^m + ... + b_0) / (a_n s^n + ... + a_1 s + 1)``; theta = [b_m..b_0, a_n..a_1]."""
 
     nb: int
     na: int
@@ -159,39 +101,13 @@ class PlainTF:
         return b + a
 
     def num_den(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Numerator and denominator of the TF with coefficients ``theta``.
-
-        Parameters
-        ----------
-        theta : numpy.ndarray
-            ``[b_m..b_0, a_n..a_1]``.
-
-        Returns
-        -------
-        num, den : numpy.ndarray
-            Highest power of s first (``den`` ends in 1).
-        """
+        """Numerator and denominator (highest power of s first; ``den`` ends in 1) of ``theta``."""
         theta = np.asarray(theta, dtype=float)
         return theta[: self.nb + 1].copy(), np.append(theta[self.nb + 1 :], 1.0)
 
     def theta_of(self, num: np.ndarray, den: np.ndarray) -> np.ndarray:
-        """Parameter vector of a TF (normalised so the constant term of ``den`` is 1).
-
-        Parameters
-        ----------
-        num, den : numpy.ndarray
-            Continuous transfer function coefficients, highest power of s first.
-
-        Returns
-        -------
-        numpy.ndarray
-            ``[b_m..b_0, a_n..a_1]`` (leading coefficients 0 where the TF's orders are lower).
-
-        Raises
-        ------
-        ValueError
-            If the TF's orders exceed ``nb`` or ``na``.
-        """
+        """Parameter vector of a TF, normalised so the constant term of ``den`` is 1 (leading
+        coefficients 0 where the TF's orders are lower)."""
         num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
         den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
         if num.size > self.nb + 1 or den.size > self.na + 1:
@@ -214,23 +130,6 @@ def zoh_coefficients(num: np.ndarray, den: np.ndarray, dt: float) -> tuple[np.nd
     ``scipy.signal.lfilter``.  Built from the controllable canonical form, one block matrix
     exponential ``expm([[A, B], [0, 0]] dt)`` and ``num = poly(A_d - B_d C) - poly(A_d) +
     D poly(A_d)`` -- about 20x faster than ``scipy.signal.cont2discrete``.
-
-    Parameters
-    ----------
-    num, den : numpy.ndarray
-        Continuous transfer function coefficients, highest power of s first.
-    dt : float
-        Sample time [s].
-
-    Returns
-    -------
-    b, a : numpy.ndarray
-        Discrete TF coefficients in powers of z^-1.
-
-    Raises
-    ------
-    ValueError
-        If the TF is improper.
     """
     den = np.trim_zeros(np.atleast_1d(np.asarray(den, dtype=float)), "f")
     num = np.trim_zeros(np.atleast_1d(np.asarray(num, dtype=float)), "f")
@@ -278,20 +177,7 @@ def _expm(M: np.ndarray) -> np.ndarray:
 
 
 def free_basis(b: np.ndarray, a: np.ndarray, n_samples: int) -> np.ndarray:
-    """Free responses of the discrete system, one column per initial-state direction.
-
-    Parameters
-    ----------
-    b, a : numpy.ndarray
-        Discrete TF from :func:`zoh_coefficients`.
-    n_samples : int
-        Length of each response.
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(n_samples, order)``.
-    """
+    """Free responses ``(n_samples, order)`` of the discrete system, one per initial state."""
     n = max(a.size, b.size) - 1
     basis = np.empty((n_samples, n))
     zeros = np.zeros(n_samples)
@@ -310,28 +196,12 @@ def respond(
     convention: str = "zero",
     start: int = 0,
 ) -> np.ndarray:
-    """Simulated output of a discrete model under an initial-condition convention.
+    """Simulated output on the window of a discrete model under an initial-condition convention.
 
-    Parameters
-    ----------
-    b, a : ndarray
-        Discrete TF from :func:`zoh_coefficients`.
-    u : ndarray
-        Input.  For ``"carried"`` this is the record from its start (at rest) up to the end of
-        the window, and ``start`` is the window's first sample.
-    y : ndarray, optional
-        Measured output on the window (needed for ``"estimated"``).
-    convention : {"zero", "carried", "estimated"}
-        ``zero``: the model starts at rest at the window's first sample; ``carried``: it starts
-        at rest at the record's first sample and its state is carried into the window;
-        ``estimated``: the initial state is the least-squares fit to ``y`` on the window.
-    start : int
-        First sample of the window in ``u`` (``carried`` only; otherwise 0).
-
-    Returns
-    -------
-    ndarray
-        Simulated output on the window.
+    ``zero``: the model starts at rest at the window's first sample (``u`` is the window's);
+    ``carried``: it starts at rest at the record's first sample and its state is carried into
+    the window (``u`` runs from the record start, ``start`` is the window's first sample);
+    ``estimated``: the initial state is the least-squares fit to the measured ``y`` on the window.
     """
     if convention == "carried":
         return sps.lfilter(b, a, u)[start:]
@@ -350,23 +220,7 @@ def respond(
 
 
 def simulate(num: np.ndarray, den: np.ndarray, u: np.ndarray, dt: float, **kwargs) -> np.ndarray:
-    """ZOH simulation of a continuous TF: :func:`zoh_coefficients` then :func:`respond`.
-
-    Parameters
-    ----------
-    num, den : numpy.ndarray
-        Continuous transfer function coefficients, highest power of s first.
-    u : numpy.ndarray
-        Input per sample [V].
-    dt : float
-        Sample time [s].
-    **kwargs
-        Passed to :func:`respond` (``y``, ``convention``, ``start``).
-
-    Returns
-    -------
-    numpy.ndarray
-        Simulated output.
-    """
+    """ZOH simulation of a continuous TF: :func:`zoh_coefficients`, then :func:`respond` with
+    ``kwargs`` (``y``, ``convention``, ``start``)."""
     b, a = zoh_coefficients(num, den, dt)
     return respond(b, a, np.asarray(u, dtype=float), **kwargs)

@@ -23,24 +23,11 @@ _BLOWUP = 1e6
 
 
 class OutputErrorNLS:
-    """Output-error estimator (settings in ``__init__``; ``fit`` returns self).
+    """Output-error estimator (settings in ``__init__``; ``fit`` returns self and sets
+    ``estimate_``, ``num_``, ``den_``).
 
-    Parameters
-    ----------
-    structure : Structured or PlainTF
-    initial : {"estimated", "zero", "carried"}
-        Initial-condition convention of the simulation during the fit.
-    max_nfev : int
-        Limit on residual evaluations; hitting it is reported as *not converged*.
-    ftol, xtol, gtol : float
-        ``least_squares`` termination tolerances.
-
-    Attributes
-    ----------
-    estimate_ : Estimate
-    num_, den_ : ndarray
-    y_hat_ : ndarray
-        Simulated output on the fitted window.
+    ``initial`` is the initial-condition convention of the simulation during the fit;
+    ``max_nfev`` limits residual evaluations, and hitting it is reported as *not converged*.
     """
 
     def __init__(
@@ -67,21 +54,8 @@ class OutputErrorNLS:
         theta_start: np.ndarray,
         start: int = 0,
     ) -> OutputErrorNLS:
-        """Fit to the window ``y``; ``u`` starts ``start`` samples before it (``carried`` only).
-
-        Parameters
-        ----------
-        u : ndarray
-            Input from the record start (``carried``) or on the window.
-        y : ndarray
-            Measured output on the window.
-        dt : float
-            Sample time [s].
-        theta_start : ndarray
-            Starting values (e.g. the SVF estimate or the nominal values).
-        start : int
-            Index of the window's first sample in ``u``.
-        """
+        """Fit to the window ``y`` from ``theta_start`` (e.g. the SVF estimate); ``u`` starts
+        ``start`` samples before the window (``carried`` only)."""
         u, y = np.asarray(u, float), np.asarray(y, float)
         if self.initial != "carried":
             u, start = u[start:], 0
@@ -123,7 +97,6 @@ class OutputErrorNLS:
         theta = theta_of(res.x)
         self.estimate_ = self._estimate(res, theta, scale, plain, y.size)
         self.num_, self.den_ = self.structure.num_den(theta)
-        self.y_hat_ = y - res.fun
         return self
 
     def _estimate(

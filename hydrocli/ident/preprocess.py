@@ -29,23 +29,8 @@ OFFSETS = ("none", "initial", "mean")
 
 @dataclass
 class Prepared:
-    """Processed full record plus the two windows (as index slices into it).
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Time [s] after decimation.
-    u : numpy.ndarray
-        Plant input [V], processed.
-    y : numpy.ndarray
-        Measured output [V], processed.
-    dt : float
-        Sample time [s] after decimation.
-    estimation, validation : slice
-        The two windows, as slices of ``t``.
-    record : dict, optional
-        What was done (offsets, low-pass, decimation), JSON-able.
-    """
+    """The processed record (time [s], input and output [V] after decimation, sample time [s]),
+    its two windows as slices of ``t``, and ``record``: what was done, JSON-able."""
 
     t: np.ndarray
     u: np.ndarray
@@ -57,28 +42,8 @@ class Prepared:
 
 
 def window(t: np.ndarray, start: float, stop: float | None, name: str) -> slice:
-    """Indices of ``start <= t < stop`` (``stop=None``: to the end); error if empty.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Sample times [s], increasing.
-    start : float
-        Window start [s].
-    stop : float or None
-        Window end [s] (excluded); ``None`` for the record's end.
-    name : str
-        Window name for the error message.
-
-    Returns
-    -------
-    slice
-
-    Raises
-    ------
-    ValueError
-        If the window holds fewer than 10 samples.
-    """
+    """Indices of ``start <= t < stop`` [s] (``stop=None``: to the end); ValueError if the
+    window holds fewer than 10 samples."""
     eps = 1e-9 * (t[1] - t[0]) if t.size > 1 else 0.0
     i0 = int(np.searchsorted(t, start - eps, side="left"))
     i1 = t.size if stop is None else int(np.searchsorted(t, stop - eps, side="left"))
@@ -101,25 +66,8 @@ def prepare(
     lowpass_order: int = 4,
     decimate: int = 1,
 ) -> Prepared:
-    """Apply the preprocessing steps (see the module docstring).
-
-    Parameters
-    ----------
-    t, u, y : ndarray
-        Uniformly sampled record: time [s], input, output.
-    estimation, validation : (start, stop)
-        Windows in seconds; ``stop=None`` means the end of the record.
-    offset : {"none", "initial", "mean"}
-    lowpass : float, optional
-        Corner frequency [rad/s] of a Butterworth low-pass applied forward and backward.
-    lowpass_order : int
-    decimate : int
-        Keep one sample in ``decimate``.
-
-    Returns
-    -------
-    Prepared
-    """
+    """Apply the preprocessing steps (see the module docstring): windows ``(start, stop)`` [s]
+    (``stop=None``: the record's end), ``lowpass`` corner [rad/s], one sample in ``decimate``."""
     t, u, y = (np.asarray(a, dtype=float) for a in (t, u, y))
     dt = float(t[1] - t[0])
     record: dict = {"sample_time_in": dt}

@@ -42,34 +42,11 @@ def _filter_poly(kind: str, cutoff: float, order: int) -> tuple[np.ndarray, np.n
 def filtered(
     x: np.ndarray, dt: float, n_deriv: int, kind: str, cutoff: float, order: int, hold: str
 ) -> np.ndarray:
-    """Columns ``(p/cutoff)^k F(p) x`` for ``k = 0..n_deriv`` (``hold`` = ``zoh`` or ``foh``).
+    """Columns ``(p/cutoff)^k F(p) x`` for ``k = 0..n_deriv``, shape ``(x.size, n_deriv + 1)``.
 
-    Parameters
-    ----------
-    x : numpy.ndarray
-        Signal per sample.
-    dt : float
-        Sample time [s].
-    n_deriv : int
-        Highest filtered derivative.
-    kind : {"poisson", "butterworth"}
-        Filter family F.
-    cutoff : float
-        Filter corner lambda [rad/s].
-    order : int
-        Filter order (>= ``n_deriv``).
-    hold : {"zoh", "foh"}
-        Inter-sample assumption of the discretisation (input held, output linear).
-
-    Returns
-    -------
-    numpy.ndarray
-        ``(x.size, n_deriv + 1)``.
-
-    Raises
-    ------
-    ValueError
-        If ``order < n_deriv``.
+    ``cutoff`` [rad/s] is the corner of the filter ``F`` of family ``kind`` and order ``order``
+    (>= ``n_deriv``); ``hold`` is the inter-sample assumption of the discretisation (``zoh``:
+    the input is held, ``foh``: the output is linear between samples).
     """
     if order < n_deriv:
         raise ValueError(f"SVF order ({order}) must be >= the model's order ({n_deriv})")
@@ -83,45 +60,18 @@ def filtered(
 
 
 def transient_samples(kind: str, cutoff: float, order: int, dt: float) -> int:
-    """Samples to discard while the filters forget their (inconsistent) zero initial state.
-
-    Parameters
-    ----------
-    kind : str
-        Filter family (the settling estimate is the same for both).
-    cutoff : float
-        Filter corner [rad/s].
-    order : int
-        Filter order.
-    dt : float
-        Sample time [s].
-
-    Returns
-    -------
-    int
-    """
+    """Samples to discard while the filters forget their (inconsistent) zero initial state."""
     settle = (order + 3.0 * np.sqrt(order)) / cutoff
     return int(np.ceil(settle / dt))
 
 
 class SVFLeastSquares:
-    """Equation-error estimator (scikit-learn style: settings in ``__init__``, ``fit`` -> self).
+    """Equation-error estimator (scikit-learn style: settings in ``__init__``, ``fit`` -> self,
+    setting ``estimate_`` and the continuous TF ``num_``, ``den_``).
 
-    Parameters
-    ----------
-    structure : Structured or PlainTF
-    kind : {"poisson", "butterworth"}
-        SVF filter: ``lambda^n/(s+lambda)^n`` or an analog Butterworth low-pass.
-    cutoff : float
-        Filter corner ``lambda`` [rad/s]; put it a little above the band of interest.
-    order : int, optional
-        Filter order (default: the model's denominator order).
-
-    Attributes
-    ----------
-    estimate_ : Estimate
-    num_, den_ : ndarray
-        Identified continuous TF (highest power first).
+    ``kind``: the filter ``lambda^n/(s+lambda)^n`` (poisson) or an analog Butterworth low-pass;
+    ``cutoff``: its corner ``lambda`` [rad/s], a little above the band of interest; ``order``:
+    its order (default: the model's denominator order).
     """
 
     def __init__(
@@ -133,27 +83,8 @@ class SVFLeastSquares:
         self.order = order
 
     def fit(self, u: np.ndarray, y: np.ndarray, dt: float) -> SVFLeastSquares:
-        """Estimate the structure's parameters from a record.
-
-        Parameters
-        ----------
-        u : numpy.ndarray
-            Plant input per sample [V].
-        y : numpy.ndarray
-            Measured output per sample [V].
-        dt : float
-            Sample time [s].
-
-        Returns
-        -------
-        SVFLeastSquares
-            ``self``, with the fitted attributes set.
-
-        Raises
-        ------
-        ValueError
-            If the window is too short for the filter transient.
-        """
+        """Estimate the structure's parameters from input ``u`` [V] and output ``y`` [V] sampled
+        every ``dt`` [s]; ValueError if the window is too short for the filter transient."""
         s = self.structure
         na, nb = self._orders()
         order = self.order or na
@@ -202,23 +133,8 @@ class SVFLeastSquares:
         kb = np.arange(s.nb, -1, -1)
         ka = np.arange(s.na, 0, -1)
         scale = np.concatenate([lam ** (-kb.astype(float)), lam ** (-ka.astype(float))])
-        theta = coef * scale
         cov = cov_c * np.outer(scale, scale)
-        half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
-        return Estimate(
-            "svf_ls",
-            s.names,
-            theta,
-            cov,
-            np.c_[theta - half, theta + half],
-            0.5 * float(r @ r),
-            dof,
-            1,
-            1,
-            True,
-            1,
-            "linear least squares (lstsq)",
-        )
+        return _linear_estimate(s.names, coef * scale, cov, r, dof, "linear least squares (lstsq)")
 
     def _fit_linear(self, U: np.ndarray, Y: np.ndarray) -> Estimate:
         """Unknowns: the gain parameter (or 1/K_ce) and/or rho = 1/omega_r."""
@@ -265,25 +181,11 @@ class SVFLeastSquares:
             cov = J @ cov_lin[np.ix_(order, order)] @ J.T  # delta method
         if not np.all(np.isfinite(cov)):
             cov = np.full(cov.shape, np.inf)
-        half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
         notes = []
         if np.any(values <= 0):
             notes.append("an estimate is not positive: the equation-error fit is not physical")
-        return Estimate(
-            "svf_ls",
-            s.names,
-            values,
-            cov,
-            np.c_[values - half, values + half],
-            0.5 * float(r @ r),
-            dof,
-            1,
-            1,
-            True,
-            1,
-            "linear least squares in (gain, 1/omega_r) (lstsq)",
-            notes,
-        )
+        how = "linear least squares in (gain, 1/omega_r) (lstsq)"
+        return _linear_estimate(s.names, values, cov, r, dof, how, notes)
 
     def _fit_nonlinear(self, U: np.ndarray, Y: np.ndarray) -> Estimate:
         s: Structured = self.structure
@@ -330,6 +232,35 @@ def _lstsq(X: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray, n
     r = target - Xs @ coef_s
     cov_s = covariance(Xs, r, X.shape[0] - X.shape[1])
     return coef_s / norms, r, cov_s / np.outer(norms, norms)
+
+
+def _linear_estimate(
+    names: tuple[str, ...],
+    values: np.ndarray,
+    cov: np.ndarray,
+    r: np.ndarray,
+    dof: int,
+    message: str,
+    notes: list[str] | None = None,
+) -> Estimate:
+    """The estimate of a linear least-squares solve, with symmetric 95 % intervals."""
+    half = t_quantile(dof) * np.sqrt(np.clip(np.diag(cov), 0, None))
+    ci = np.c_[values - half, values + half]
+    return Estimate(
+        "svf_ls",
+        names,
+        values,
+        cov,
+        ci,
+        0.5 * float(r @ r),
+        dof,
+        1,
+        1,
+        True,
+        1,
+        message,
+        notes or [],
+    )
 
 
 def _is_linear(s: Structured) -> bool:

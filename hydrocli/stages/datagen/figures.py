@@ -13,19 +13,7 @@ __all__ = ["figures"]
 
 
 def figures(artefact: Any) -> dict[str, Figure]:
-    """Input and output of the record.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The datagen stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (force in kN, plant input in V, time in s).
-    """
-
+    """The record's input and output (force in kN, plant input in V, time in s)."""
     t = artefact["t"]
 
     def force(ax: Any) -> None:

@@ -59,30 +59,9 @@ __all__ = [
 
 # --------------------------------------------------------------------------- run
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Simulate (or import) the identification record.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-    ctx : hydrocli.stages.base.StageContext
-        Bench, controller and seed from the manifest; ``ctx.inputs`` may hold earlier stages'
-        artefacts (e.g. sizing's chosen cylinder); ``ctx.files`` holds an imported recording,
-        read by the runner (:func:`hydrocli.sources.imported_files`).
-
-    Returns
-    -------
-    hydrocli.stages.base.StageOutput
-        Datasets ``t`` [s], ``u`` (plant input) [V], ``y`` (measured force) [N], and for a
-        simulation also ``y_true`` [N], ``p_s`` [Pa], ``x`` [m] and ``command`` [N or V];
-        ``results`` says how the record was made (source, excitation, noise [N], sample times [s]).
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If the sample time is not a whole multiple of the controller's, or an imported file is
-        missing a column, is not uniformly sampled or has implausible values.
-    """
+    """Simulate (or import, from the recording the runner read into ``ctx.files``) the
+    identification record: ``t`` [s], ``u`` [V], ``y`` [N] and, simulated, ``y_true`` [N],
+    ``p_s`` [Pa], ``x`` [m] and ``command`` [N or V]."""
     if params.import_ is not None:
         return _imported(params.import_, ctx)
     return _simulated(params, ctx)
@@ -118,25 +97,7 @@ def _excitation_record(params: Any) -> dict:
 
 
 def decimation(sample_time: float, controller_time: float) -> int:
-    """Controller samples per recording sample; error unless it is a whole number.
-
-    Parameters
-    ----------
-    sample_time : float
-        Recording sample time [s].
-    controller_time : float
-        Controller sample time [s].
-
-    Returns
-    -------
-    int
-        ``sample_time / controller_time``, rounded.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If ``sample_time`` is not an integer multiple (>= 1) of ``controller_time``.
-    """
+    """Controller samples per recording sample; InputError unless a whole number (>= 1)."""
     k = sample_time / controller_time
     if k < 1 - 1e-9 or abs(k - round(k)) > 1e-6 * k:
         raise InputError(
@@ -187,7 +148,7 @@ def _simulated(params: Any, ctx: StageContext) -> StageOutput:
     }
     if closed:
         rec["command"] = signals.hold_mean(excitation, k)  # ZOH equivalent, as u
-    h, n_sub = nonlinear.substeps(ts_sim, params.integrator_step)
+    h, _ = nonlinear.substeps(ts_sim, params.integrator_step)
     how = {
         "source": "simulated",
         "configuration": params.configuration,

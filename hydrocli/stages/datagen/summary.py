@@ -52,18 +52,7 @@ def _checks(r: dict) -> list[str]:
 
 
 def summary_markdown(artefact: Any) -> str:
-    """The record in a few lines: how it was made, from what, and its checks.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The datagen stage's artefact.
-
-    Returns
-    -------
-    str
-        Markdown.
-    """
+    """The record in a few lines of Markdown: how it was made, from what, and its checks."""
     r = artefact.results
     f = r.get("force", {})
     lines = [

@@ -66,10 +66,6 @@ def summary_markdown(art: Any) -> str:
     ----------
     art : hydrocli.artefacts.Artefact
         The identify stage's artefact.
-
-    Returns
-    -------
-    str
     """
     r = art.results
     fit = (r.get("fit_percent_final") or {}).get("validation", {}).get(r.get("initial"))
