@@ -5,19 +5,11 @@ does not say which can be told apart.  Two parameters whose output sensitivities
 (anti-)parallel act as one: only a combination of them is identifiable (Eq. 12's gain
 ``K_sv K_q / K_ce`` is one number whichever of the three moves it; above its corner, the slow
 pole ``omega_r`` enters only as ``omega_r / K_ce``, so a record shorter than its time constant
-cannot separate the two).  Here, for an experiment (its input, sampling and noise):
-
-* the output sensitivity to each candidate, ``S_i = dy / d ln theta_i`` (central differences
-  of the sampled model's response to the experiment's own input);
-* their correlation ``S_i . S_j / (|S_i| |S_j|)`` and the groups that act as one (|corr| above
-  a limit, 0.99 by default);
-* the Fisher information ``F = S^T S / sigma^2`` (white output noise of std ``sigma``) and the
-  Cramer-Rao bound on each relative standard error, ``sqrt((F^-1)_ii)``;
-* a greedy choice of the estimable set: candidates by decreasing sensitivity, each accepted
-  only if it is not collinear with one already accepted and every accepted bound stays below
-  ``max_relative_std``.
-
-Pure functions of arrays and models: no files, no stage.
+cannot separate the two).  For an experiment (its input, sampling and noise): the output
+sensitivities ``S_i = dy / d ln theta_i``, their correlation, the Fisher information
+``S^T S / sigma^2`` with its Cramer-Rao bounds, and a greedy estimable set (by decreasing
+sensitivity, each accepted only if not collinear with one already accepted and every bound
+stays below ``max_relative_std``).
 """
 
 from __future__ import annotations

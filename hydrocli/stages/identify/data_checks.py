@@ -1,22 +1,15 @@
-"""Identify's checks of the record itself: residual whiteness, the input's independence of the
-residuals, and the closed-loop static-gain bias.
+"""Identify's checks of the record itself (docs/identification.md, "Recordings judged by their
+data"):
 
 * ``residual_whiteness`` -- the validation residuals' autocorrelation leaves its 99 % bound at
   no more than ``checks.max_lags_outside`` of the lags (at least one): white residuals are what
-  the standard errors assume; coloured ones mean missed dynamics or nonlinearity.
+  the standard errors assume; coloured ones mean missed dynamics or nonlinearity;
 * ``input_residual_independence`` -- the same for their cross-correlation with the input at
-  lags where the input leads (``k >= 0``): a model that explains the input's effect leaves
-  nothing there.
-* ``model_matches_data_at_crossover`` -- where the loop crossover lies inside the validated
-  band, the model's magnitude there is within ``checks.max_crossover_error_db`` of the data's
-  own (Welch) estimate: the margins tune designs for rest on it.
-* ``closed_loop_gain_bias`` -- a record taken in closed loop (declared by datagen or the
-  import, a command column, or *detected*: given both signals' pasts, the input's innovation
-  correlates with the output's at the same sample -- a controller answering the measured
-  force; in open loop a strictly proper plant cannot answer within the sample) identified
-  directly ``u -> y`` gives a biased static gain (docs/identification.md measures 3-16x low on
-  simulated records of a 63/35 mm 6 MPa bench and 2.6x high on an imported record of a plant
-  with a valve lag and Coulomb friction); the check fails and names the remedy.
+  lags where the input leads (``k >= 0``);
+* ``model_matches_data_at_crossover`` -- inside the validated band, the model's magnitude at
+  the loop crossover is within ``checks.max_crossover_error_db`` of the data's own estimate;
+* ``closed_loop_gain_bias`` -- a record taken in closed loop (declared, a command column, or
+  detected by :func:`feedback_test`) identified directly ``u -> y`` gives a biased static gain.
 """
 
 from __future__ import annotations
