@@ -154,7 +154,15 @@ def _fit_all(structure: Structured, params: Params, rec: Record, prep: Prepared)
     return Fits(raw, pre, plain, final, model_source, (num, structure.valve_factor(den)))
 
 
-def estimate(structure, params: Params, u, y, dt: float, est: slice, tag: str) -> dict[str, Any]:
+def estimate(
+    structure: Structured,
+    params: Params,
+    u: np.ndarray,
+    y: np.ndarray,
+    dt: float,
+    est: slice,
+    tag: str,
+) -> dict[str, Any]:
     """SVF then output error on the window ``est`` of the record (u, y from its start)."""
     n = len(u[est])
     if n < MIN_WINDOW_SAMPLES:
