@@ -19,9 +19,12 @@ from hydrocli.control.pid import PID
 from hydrocli.ident import RECORD_FACTOR
 from hydrocli.ident import audit as ia
 from hydrocli.ident.design import gain_crossover
+from hydrocli.ident.model import Structured
+from hydrocli.ident.preprocess import Prepared
 from hydrocli.plant.linear import linearise
 from hydrocli.plant.nonlinear import settled_supply_pressure
 from hydrocli.stages.base import Dataset, StageContext
+from hydrocli.stages.identify.estimation import Fits
 from hydrocli.stages.identify.validation import dc_gain
 from hydrocli.stages.physics import plant_params
 
@@ -78,7 +81,12 @@ def _pole_list(z: np.ndarray) -> list[list[float]]:
 
 
 def audit(
-    fits: Any, structure: Any, prep: Any, dg: Any, ctx: StageContext, min_coherence: float = 0.8
+    fits: Fits,
+    structure: Structured,
+    prep: Prepared,
+    dg: Any,
+    ctx: StageContext,
+    min_coherence: float = 0.8,
 ) -> Audit:
     """Compare the identified model with the truth (simulated) or the data (always).
 
