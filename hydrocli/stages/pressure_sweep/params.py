@@ -21,7 +21,7 @@ __all__ = [
     "REQUIRES",
 ]
 
-#: Default grid, relative to the bench: pressures over :func:`default_band`, forces as
+#: Default grid, relative to the bench: pressures over :func:`.sweep.default_band`, forces as
 #: fractions of the max load.
 DEFAULT_PRESSURE_POINTS = 11
 
