@@ -12,7 +12,8 @@ own layer only if that sibling is listed before it; it never imports upwards.
    ``manifest_checks`` (the cross-checks: artefacts table, reads/writes, sizes), ``manifest``
    (the YAML schemas and :func:`~hydrocli.manifest.load`), then ``outputs`` (what stages receive and
    return: ``Dataset``, ``StageOutput``, ``StageContext``, the progress ``Task``, and the small
-   protocols of injected things: ``Executor``, ``Target``, ``RecordingSink``).
+   protocols of injected things: ``Executor``, ``Target``, ``RecordingSink``), ``rows`` (what a
+   stage shows in the report: its key-result rows and tables, and how values read).
 3. ``plant`` (physics on plain dataclasses: never a pydantic model), ``signals``.
 4. ``control`` (controllers, closed loops, controller settings <-> datasets).
 5. ``ident``, ``doe``, ``daq`` (identification, designed experiments, the bench link).
@@ -46,7 +47,7 @@ PACKAGE = Path(hydrocli.__file__).parent
 
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("hydrocli", "errors", "interrupts", "units", "paper", "sourcecode"),
-    ("manifest_yaml", "manifest_checks", "manifest", "outputs"),
+    ("manifest_yaml", "manifest_checks", "manifest", "outputs", "rows"),
     ("plant", "signals"),
     ("control",),
     ("ident", "doe", "daq"),

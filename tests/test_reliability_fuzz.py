@@ -34,7 +34,7 @@ from hydrocli.errors import HydroError, LockError
 from hydrocli.report import html as html_report
 from hydrocli.report import markdown as md_report
 from hydrocli.report.collect import StageSection
-from hydrocli.report.spec import Table
+from hydrocli.rows import Table
 from tests.conftest import load_builtin
 
 PAPER = load_builtin("paper")

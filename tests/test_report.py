@@ -5,6 +5,7 @@ headless Chromium with no console errors and every image rendered."""
 from __future__ import annotations
 
 import base64
+import dataclasses
 import os
 import re
 import shutil
@@ -14,9 +15,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from hydrocli import artefacts, manifest, report, stages
+from hydrocli import artefacts, manifest, report, rows, stages
 from hydrocli import docgen as docs
-from hydrocli.report import collect, markdown, sections, spec
+from hydrocli.report import collect, markdown, paper_rows, spec
+from hydrocli.report import html as html_report
+from hydrocli.stages.plotting import ZOOMABLE
+from hydrocli.stages.registry import STAGES
 from tests.conftest import load_builtin
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -70,8 +74,8 @@ def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick_paper)
     for name in stages.ORDER:
         assert f'id="stage-{name}"' in html
         assert f"(`{stages.cli_name(name)}`)" in md
-    for s in sections.SPECS.values():
-        for row in s.paper:
+    for part in paper_rows.PAPER.values():
+        for row in part.rows:
             assert row.label in md, row.label
     for printed in (
         "4.250 MPa",
@@ -92,7 +96,7 @@ def test_every_stage_has_a_section_and_every_paper_number_is_listed(quick_paper)
         assert printed in md, printed
     m = quick_paper["manifest"]
     for name in m.stages:  # every stage of the quick manifest ran, so none is "not run"
-        assert f"## {sections.spec_for(name).title} (`{stages.cli_name(name)}`): up-to-date" in md
+        assert f"## {STAGES[name].report.title} (`{stages.cli_name(name)}`): up-to-date" in md
     assert "## Paper comparison" in md and 'id="paper"' in html
     assert "Paper Table 4 (overshoot, as printed)" in md
     assert quick_paper["comparisons"]  # verdict counts for run-all --json
@@ -194,6 +198,32 @@ def test_report_on_a_manifest_that_never_ran(cli, write_manifest):
     assert html.count("Not run:") == len(stages.ORDER)
 
 
+def test_a_row_declared_only_on_its_stage_appears_in_the_report(quick, monkeypatch):
+    """A new reported number touches the stage's own package only: a row and a table added to
+    the Stage's ``report`` (nothing in report/) show in both renderers, in their units."""
+    stage = STAGES["sizing"]
+    extra = rows.Row("bore", "bore in centimetres (a new row)", "cm", 1e2, ".3f")
+
+    def rod_table(r: dict) -> rows.Table:
+        return rows.Table("A new table", ["what", "value"], [["rod", rows.fmt(r["rod"], 1e3)]])
+
+    shown = dataclasses.replace(
+        stage.report, rows=(*stage.report.rows, extra), tables=(*stage.report.tables, rod_table)
+    )
+    monkeypatch.setitem(STAGES, "sizing", dataclasses.replace(stage, report=shown))
+    m = quick["manifest"]
+    results = artefacts.read(m.artefact_path(m.writes("sizing")), "sizing").results
+    rep = collect.collect(m)
+    md, page = markdown.render(rep), html_report.render(rep)
+    value = f"{100 * results['bore']:.3f} cm"
+    assert f"| bore in centimetres (a new row) | {value} |" in md
+    assert f'<td>bore in centimetres (a new row)</td><td class="num">{value}</td>' in page
+    assert "A new table" in md and "A new table" in page
+    assert f"| rod | {rows.fmt(results['rod'], 1e3)} |" in md
+    monkeypatch.undo()  # the registry's own declaration: no such row
+    assert "a new row" not in markdown.render(collect.collect(m))
+
+
 def test_sections_tolerate_absent_and_odd_results():
     odd = {
         "fits": {"2": {}},
@@ -205,19 +235,20 @@ def test_sections_tolerate_absent_and_odd_results():
         "table": [{"x": 1}],
         "fit_percent": {"m": {"validation": {"estimated": 1.0}}},
     }
-    for s in sections.SPECS.values():
+    for name, stage in STAGES.items():
+        beside = paper_rows.PAPER[name]
         for results in ({}, odd):
-            for row in s.rows:
-                spec.fmt(spec.lookup(results, row.key))
-            for row in s.paper:
-                c = spec.compare(s.name, row, results, ran=True)
+            for row in stage.report.rows:
+                rows.fmt(rows.lookup(results, row.key))
+            for row in beside.rows:
+                c = spec.compare(name, row, results, ran=True)
                 assert c.verdict in ("agrees", "differs", "not comparable", "not reported")
-            for make in s.tables + s.paper_tables:
+            for make in stage.report.tables + beside.tables:
                 try:
                     make(results)
                 except (KeyError, TypeError):  # collect() records these as problems
                     pass
-    assert spec.compare("x", sections.SIZING.paper[0], {}, True).ours == spec.DASH
+    assert spec.compare("x", paper_rows.PAPER["sizing"].rows[0], {}, True).ours == rows.DASH
 
 
 def test_comparison_verdicts():
@@ -296,7 +327,7 @@ def test_report_renders_in_headless_chromium(quick, tmp_path):
     assert mark, "the page's load check did not run"
     zoomable = sum(
         1
-        for stage, names in sections.ZOOMABLE.items()
+        for stage, names in ZOOMABLE.items()
         for n in names
         if (quick["out"] / "figures" / stage / f"{n}.png").is_file()
     )

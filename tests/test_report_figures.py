@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from hydrocli import artefacts, manifest, runner
+from hydrocli import artefacts, manifest, rows, runner
 from hydrocli.artefacts import figures as figure_files
-from hydrocli.report import collect, sections
+from hydrocli.report import collect
+from hydrocli.report.paper_rows import PAPER
 from hydrocli.report.spec import compare
 from hydrocli.stages.plotting import active_end, whole_and_zoom, zoom_window
 from hydrocli.stages.registry import STAGES
@@ -36,23 +37,23 @@ def test_step_metric_tables_have_units(sections_of):
     for stage, title in (("tune", "Step metrics"), ("bench", "Bench step")):
         table = next(t for t in sections_of[stage].tables if t.title.startswith(title))
         assert "settling time 2 % [s]" in table.header and "overshoot [%]" in table.header
-    assert sections.header("iae", {"iae": "V·s"}) == "iae [V·s]"
+    assert rows.header("iae", {"iae": "V·s"}) == "iae [V·s]"
 
 
 def test_bppid_final_gains_are_not_marked_as_differing():
-    row = next(r for r in sections.spec_for("tune").paper if r.label == "BP-PID final Kp")
+    row = next(r for r in PAPER["tune"].rows if r.label == "BP-PID final Kp")
     results = {"controllers": {"bppid": {"final_gains": [13.8, 1.0, 0.1]}}}
     c = compare("tune", row, results, ran=True)
     assert c.verdict == "not comparable" and c.delta == "—"
 
 
 def test_paper_column_never_says_not_settled():
-    assert sections.cell("paper", None) == "— (not in the paper)"
-    assert sections.cell("settling_time_2", float("nan")) == "not settled"
+    assert rows.cell("paper", None) == "— (not in the paper)"
+    assert rows.cell("settling_time_2", float("nan")) == "not settled"
 
 
 def test_unstable_run_is_named_by_number_and_cut_where_it_leaves_the_plot():
-    row = next(r for r in sections.spec_for("orthogonal").rows if "unstable" in r.label)
+    row = next(r for r in STAGES["orthogonal"].report.rows if "unstable" in r.label)
     assert row.key({"flags": {"unstable": [16]}}) == "#16"
     assert row.key({"flags": {"unstable": []}}) == "none"
     t = np.linspace(0, 1, 1001)

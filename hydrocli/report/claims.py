@@ -36,7 +36,7 @@ import numpy as np
 
 from hydrocli import artefacts, paper
 from hydrocli.errors import HydroError
-from hydrocli.report.spec import fmt
+from hydrocli.rows import fmt
 
 __all__ = [
     "REPRODUCED",

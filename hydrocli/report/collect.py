@@ -12,17 +12,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from hydrocli import __version__, artefacts, runner, sourcecode, stages, staleness
+from hydrocli import __version__, artefacts, paper, runner, sourcecode, stages, staleness
 from hydrocli.artefacts import figures as figure_files
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
 from hydrocli.report import claims
-from hydrocli.report.sections import spec_for
-from hydrocli.report.spec import MISSING, PaperComparison, Table, compare, fmt, lookup
+from hydrocli.report.paper_rows import PAPER
+from hydrocli.report.spec import PaperComparison, PaperSection, compare
+from hydrocli.rows import MISSING, StageReport, Table, fmt, lookup
 from hydrocli.stages.plotting import ZOOMABLE
 from hydrocli.stages.registry import STAGES
 
-__all__ = ["StageSection", "Report", "collect", "environment", "flatten", "paper_claims"]
+__all__ = [
+    "StageSection",
+    "Report",
+    "collect",
+    "environment",
+    "flatten",
+    "paper_claims",
+    "show",
+]
 
 NOT_IN_MANIFEST = "not in manifest"
 
@@ -205,41 +214,46 @@ def environment() -> dict[str, str]:
 
 
 def _section(manifest: Manifest, name: str, st: staleness.StageStatus | None) -> StageSection:
-    spec = spec_for(name)
-    summary = _summary(name)
+    stage = STAGES.get(name)
+    shown = stage.report if stage else StageReport(name.replace("_", " ").capitalize())
     with_paper = manifest.model.reference == "paper"
-    section = spec.paper_section if with_paper else ""
+    section = paper.STAGE_SECTIONS.get(name, "") if with_paper else ""
     if st is None:
         sec = StageSection(
             name,
-            spec.title,
+            shown.title,
             section,
-            summary,
+            _summary(name),
             NOT_IN_MANIFEST,
             "the manifest has no such stage",
         )
     else:
         sec = StageSection(
             name,
-            spec.title,
+            shown.title,
             section,
-            summary,
+            _summary(name),
             st.state,
             st.reason,
             artefact=_rel(st.artefact, manifest.output_dir),
         )
         if st.state in (staleness.UP_TO_DATE, staleness.STALE):
             _fill(sec, manifest, st.artefact)
-    ran = sec.ran
-    paper_rows = spec.paper if with_paper else ()
-    sec.comparisons = [compare(name, row, sec.results, ran) for row in paper_rows]
-    if not ran:
-        return sec
+    show(sec, shown, PAPER.get(name, PaperSection()) if with_paper else PaperSection())
+    return sec
+
+
+def show(sec: StageSection, shown: StageReport, beside: PaperSection) -> None:
+    """Fill ``sec``'s rows, tables and paper comparisons from its results: the stage's own
+    (``shown``, its :attr:`~hydrocli.stages.base.Stage.report`) and the paper's (``beside``)."""
+    sec.comparisons = [compare(sec.name, row, sec.results, sec.ran) for row in beside.rows]
+    if not sec.ran:
+        return
     r = sec.results or {}
     sec.rows = [
-        (row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit)) for row in spec.rows
+        (row.label, fmt(lookup(r, row.key), row.scale, row.spec, row.unit)) for row in shown.rows
     ]
-    for make in (spec.paper_tables if with_paper else ()) + spec.tables:
+    for make in beside.tables + shown.tables:
         try:
             table = make(r)
         except Exception as exc:  # a changed result layout must not break the report
@@ -250,7 +264,6 @@ def _section(manifest: Manifest, name: str, st: staleness.StageStatus | None) ->
         if table is not None and table.title not in {t.title for t in sec.tables}:
             sec.tables.append(table)
     sec.all_results = flatten(r)
-    return sec
 
 
 def _fill(sec: StageSection, manifest: Manifest, path: Path) -> None:

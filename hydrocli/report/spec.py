@@ -1,176 +1,33 @@
-"""What the report shows for each stage: a small, data-driven mapping.
+"""The paper's numbers beside ours: what a comparison row is, and the verdict it gets.
 
-Each stage contributes a :class:`StageSpec`: key-result rows (a dotted path into the
-artefact's ``results`` -> label, unit, scale), paper-comparison rows (our key beside a number
-of :mod:`hydrocli.paper`, shown only for a manifest with ``reference: paper``) and optional
-extra tables.  Result keys have one spelling each (docs/artefacts.md); a key a stage did not
-write (e.g. a stage that stopped early) shows as "—".
-
-The paper's numbers are for display beside ours only; nothing computes with them.
+A :class:`PaperRow` names where our value is in a stage's ``results`` and the key of the
+paper's value in :mod:`hydrocli.paper`; :func:`compare` formats both and says whether they
+agree.  The paper's numbers are for display beside ours only; nothing computes with them.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 from hydrocli import paper
+from hydrocli.rows import DASH, MISSING, Keys, TableMaker, fmt, lookup
 
-__all__ = ["lookup", "fmt", "Row", "PaperRow", "Table", "StageSpec", "PaperComparison", "compare"]
-
-MISSING = object()
-DASH = "—"
-
-Keys = str | Sequence[str] | Callable[[dict], Any]
-
-
-def lookup(results: dict | None, keys: Keys | None) -> Any:
-    """The value at the dotted key ``keys`` (``"fits.2.pressure"``), or :data:`MISSING`.
-
-    Parameters
-    ----------
-    results : dict or None
-        A stage's results.
-    keys : str, sequence of str, callable or None
-        A dotted path (a sequence: the first path present wins), or a callable of the results
-        (for derived values; an exception inside it -- a key it needs is absent -- gives
-        :data:`MISSING`).
-
-    Returns
-    -------
-    Any
-        The value, or :data:`MISSING`.
-    """
-    if results is None or keys is None:
-        return MISSING
-    if callable(keys):
-        try:
-            value = keys(results)
-        except Exception:  # a derived value whose inputs are absent or odd: not reported
-            return MISSING
-        return MISSING if value is None else value
-    for key in [keys] if isinstance(keys, str) else keys:
-        value = _path(results, key.split("."))
-        if value is not MISSING and value is not None:
-            return value
-    return MISSING
-
-
-def _path(obj: Any, parts: list[str]) -> Any:
-    for part in parts:
-        if isinstance(obj, dict) and part in obj:
-            obj = obj[part]
-        elif isinstance(obj, list) and _index_ok(part, len(obj)):
-            obj = obj[int(part)]
-        else:
-            return MISSING
-    return obj
-
-
-def _index_ok(part: str, n: int) -> bool:
-    return part.lstrip("-").isdigit() and -n <= int(part) < n
-
-
-def fmt(value: Any, scale: float = 1.0, spec: str = ".4g", unit: str = "") -> str:
-    """A value for display: numbers scaled and formatted, lists joined, absent -> "—".
-
-    Parameters
-    ----------
-    value : object
-        The value (SI).
-    scale : float, optional
-        Multiplier for display (e.g. 1e-6 for MPa).
-    spec : str, optional
-        Format spec of numbers.
-    unit : str, optional
-        Appended after numbers.
-
-    Returns
-    -------
-    str
-    """
-    if value is MISSING or value is None:
-        return DASH
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, int | float):
-        if isinstance(value, float) and not math.isfinite(value):
-            return "not finite" if not math.isnan(value) else "n/a"
-        scaled = value * scale if scale != 1.0 else value
-        try:
-            text = format(scaled, spec)
-        except ValueError:  # e.g. an integer format for a float
-            text = format(scaled, ".4g")
-        return f"{text} {unit}".strip()
-    if isinstance(value, list | tuple):
-        if not value:
-            return "none"
-        if len(value) > 8:
-            return f"{len(value)} values"
-        return ", ".join(fmt(v, scale, spec) for v in value) + (f" {unit}" if unit else "")
-    if isinstance(value, dict):
-        return f"{len(value)} entries"
-    return str(value)
-
-
-@dataclass(frozen=True)
-class Row:
-    """One key result: ``key`` (dotted path(s) or callable) shown as ``value*scale unit``.
-
-    Parameters
-    ----------
-    key : str or tuple of str or callable
-        Where the value is in the results.
-    label : str
-        Row label.
-    unit : str, optional
-        Display unit.
-    scale : float, optional
-        Multiplier from SI to the display unit.
-    spec : str, optional
-        Number format.
-    """
-
-    key: Keys
-    label: str
-    unit: str = ""
-    scale: float = 1.0
-    spec: str = ".4g"
+__all__ = ["PaperRow", "PaperSection", "PaperComparison", "compare"]
 
 
 @dataclass(frozen=True)
 class PaperRow:
     """One number the paper reports, beside ours.
 
-    ``ours``: where our value is; ``ref``: the key of the paper's value in
-    :data:`hydrocli.paper.REFERENCES` (``index`` picks one element of a tuple value).
-    ``unit``/``scale``/``spec`` display both values.  ``tol`` is the relative difference still
-    called agreement; ``comparable=False`` marks numbers in units or conventions that differ
-    (then no agreement is claimed).  ``note`` says why they differ (a string, or a callable of
-    the results).
-
-    Parameters
-    ----------
-    label : str
-        Row label.
-    ours : str or tuple of str or callable or None
-        Where our value is in the results.
-    ref : str
-        Key of the paper's value.
-    index : int, optional
-        Element of a tuple value.
-    unit, scale, spec : optional
-        Display unit, multiplier from SI, number format.
-    tol : float, optional
-        Relative difference still called agreement [-].
-    comparable : bool, optional
-        False for numbers in different units or conventions.
-    note : str or callable, optional
-        Why they differ.
-    missing : str or callable, optional
-        Shown when our results lack the value.
+    ``ours``: where our value is (as :class:`hydrocli.rows.Row`'s ``key``); ``ref``: the key
+    of the paper's value in :data:`hydrocli.paper.REFERENCES` (``index`` picks one element of
+    a tuple value); ``unit``/``scale``/``spec`` display both values.  ``tol`` is the relative
+    difference still called agreement; ``comparable=False`` marks numbers in units or
+    conventions that differ (then no agreement is claimed).  ``note`` says why they differ and
+    ``missing`` why ours is absent (a string, or a callable of the results).
     """
 
     label: str
@@ -192,75 +49,20 @@ class PaperRow:
         return v[self.index] if self.index is not None else v
 
 
-@dataclass
-class Table:
-    """A plain table for both renderers.
-
-    Parameters
-    ----------
-    title : str
-        Table title.
-    header : list of str
-        Column headings.
-    rows : list of list of str
-        Cells.
-    note : str, optional
-        Shown under the table.
-    """
-
-    title: str
-    header: list[str]
-    rows: list[list[str]]
-    note: str = ""
-
-
 @dataclass(frozen=True)
-class StageSpec:
-    """What the report shows for one stage.
+class PaperSection:
+    """The paper's side of a stage's section: comparison rows, and tables shown before the
+    stage's own (one with the same title replaces the stage's)."""
 
-    Parameters
-    ----------
-    name, title : str
-        Stage name and heading.
-    rows : tuple of Row, optional
-        Key results.
-    paper : tuple of PaperRow, optional
-        Numbers compared with the paper.
-    tables : tuple of callable, optional
-        ``make(results) -> Table or None``.
-    paper_tables : tuple of callable, optional
-        Tables shown only with the paper comparison.
-    """
-
-    name: str
-    title: str
-    rows: tuple[Row, ...] = ()
-    paper: tuple[PaperRow, ...] = ()
-    tables: tuple[Callable[[dict], Table | None], ...] = field(default=())
-    paper_tables: tuple[Callable[[dict], Table | None], ...] = field(default=())
-
-    @property
-    def paper_section(self) -> str:
-        """Where the paper treats this step of the study ("" if it does not)."""
-        return paper.STAGE_SECTIONS.get(self.name, "")
+    rows: tuple[PaperRow, ...] = ()
+    tables: tuple[TableMaker, ...] = ()
 
 
 # --------------------------------------------------------------------------- comparison
 @dataclass
 class PaperComparison:
-    """One paper number beside ours, as shown.
-
-    Parameters
-    ----------
-    stage, label : str
-        Stage and row label.
-    paper, ours, delta : str
-        Formatted paper value, our value and their relative difference.
-    verdict : str
-        ``agrees``, ``differs``, ``not comparable``, ``not run`` or ``not reported``.
-    note : str
-        Why.
-    """
+    """One paper number beside ours, as shown: formatted values, their relative difference,
+    the verdict and why."""
 
     stage: str
     label: str
@@ -272,23 +74,7 @@ class PaperComparison:
 
 
 def compare(stage: str, row: PaperRow, results: dict | None, ran: bool) -> PaperComparison:
-    """Our value beside the paper's, the relative difference and a short reason.
-
-    Parameters
-    ----------
-    stage : str
-        The stage's name.
-    row : PaperRow
-        What to compare.
-    results : dict or None
-        The stage's results.
-    ran : bool
-        Whether the stage has results to show.
-
-    Returns
-    -------
-    PaperComparison
-    """
+    """Our value beside the paper's, the relative difference and a short reason."""
     paper_value = row.printed
     ours = lookup(results, row.ours) if ran else MISSING
     paper_txt = fmt(paper_value, row.scale, row.spec, row.unit)

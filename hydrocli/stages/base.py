@@ -23,6 +23,7 @@ from hydrocli.outputs import (
     collect_warnings,
     null_progress,
 )
+from hydrocli.rows import StageReport
 
 __all__ = [
     "Dataset",
@@ -77,6 +78,9 @@ class Stage:
     result_keys : mapping of str to ResultKey
         Every top-level key of its ``results``, with unit and meaning (docs/artefacts.md is
         generated from these; a test fails on a key not listed).
+    report : hydrocli.rows.StageReport
+        Its section of the report: heading, key-result rows and tables (the report adds the
+        paper's numbers beside them for a manifest with ``reference: paper``).
     records : bool
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
@@ -93,6 +97,7 @@ class Stage:
     figures: Callable[[Any], dict[str, Any]]
     summary: Callable[[Any], str]
     result_keys: Mapping[str, ResultKey]
+    report: StageReport
     records: bool = False
     drives_target: bool = False
     closes_loop: bool = True

@@ -23,6 +23,7 @@ from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.bench import consistency
 from hydrocli.stages.bench.figures import figures
 from hydrocli.stages.bench.params import REQUIRES, Params, Step
+from hydrocli.stages.bench.report import REPORT
 from hydrocli.stages.bench.results import RESULT_KEYS
 from hydrocli.stages.bench.summary import summary_markdown
 from hydrocli.stages.physics import record_controller, reference_force
@@ -417,6 +418,7 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
     records=True,
     drives_target=True,
 )

@@ -33,6 +33,7 @@ from hydrocli.stages.datagen.params import (
     _converts,
     _level,
 )
+from hydrocli.stages.datagen.report import REPORT
 from hydrocli.stages.datagen.results import RESULT_KEYS
 from hydrocli.stages.datagen.summary import summary_markdown
 from hydrocli.stages.physics import pid_settings, plant_params, record_controller
@@ -399,4 +400,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )

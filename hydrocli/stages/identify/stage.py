@@ -27,6 +27,7 @@ from hydrocli.stages.identify import audit
 from hydrocli.stages.identify.data_checks import crossover_agreement, data_checks
 from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
+from hydrocli.stages.identify.report import REPORT
 from hydrocli.stages.identify.results import RESULT_KEYS
 from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params, record_controller
@@ -805,4 +806,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )

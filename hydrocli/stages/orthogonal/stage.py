@@ -31,6 +31,7 @@ from hydrocli.stages.orthogonal.ranking import (
     effect_check,
     select_factors,
 )
+from hydrocli.stages.orthogonal.report import REPORT
 from hydrocli.stages.orthogonal.results import RESULT_KEYS
 from hydrocli.stages.orthogonal.steps import level_values
 from hydrocli.stages.orthogonal.summary import format_table, summary_markdown
@@ -220,4 +221,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )

@@ -44,6 +44,7 @@ from hydrocli.stages.pressure_sweep.params import (
     UNITS,
     Params,
 )
+from hydrocli.stages.pressure_sweep.report import REPORT
 from hydrocli.stages.pressure_sweep.results import RESULT_KEYS
 from hydrocli.stages.pressure_sweep.summary import summary_markdown
 
@@ -872,4 +873,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )

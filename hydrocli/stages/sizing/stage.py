@@ -15,6 +15,7 @@ from hydrocli.plant.params import annulus_area
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.sizing.figures import figures
 from hydrocli.stages.sizing.params import REQUIRES, Params, Requirements
+from hydrocli.stages.sizing.report import REPORT
 from hydrocli.stages.sizing.results import RESULT_KEYS
 from hydrocli.stages.sizing.summary import summary_markdown
 from hydrocli.units import Quantity
@@ -649,5 +650,6 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
     closes_loop=False,
 )

@@ -26,6 +26,7 @@ from hydrocli.stages.tune.params import (
     Scenario,
     default_scenarios,
 )
+from hydrocli.stages.tune.report import REPORT
 from hydrocli.stages.tune.results import RESULT_KEYS
 from hydrocli.stages.tune.robustness import robustness
 from hydrocli.stages.tune.steps import plant_model
@@ -134,4 +135,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )
