@@ -11,8 +11,6 @@ unit, or a dimensionless one); ``where`` is the place in the paper (table, figur
 section); ``note`` says how the paper states it when that matters.  Misprints are recorded
 beside the value as printed, with the corrected value and how it was obtained -- computed here
 from the paper's own numbers where possible, not typed in.
-
-This module imports only the standard library, so reading it costs nothing.
 """
 
 from __future__ import annotations
@@ -127,37 +125,28 @@ class Claim:
 
 # --------------------------------------------------------------------------- helpers
 def annulus_area(bore: float, rod: float) -> float:
-    """Annulus area pi/4 (D^2 - d^2) [m^2] of a cylinder of bore ``bore`` and rod ``rod`` [m].
+    """Annulus (effective) area pi/4 (D^2 - d^2) [m^2] of a cylinder.
 
     Parameters
     ----------
     bore, rod : float
         Piston and rod diameter [m].
-
-    Returns
-    -------
-    float
-        The annulus (effective) area [m^2].
     """
     return math.pi / 4.0 * (bore**2 - rod**2)
 
 
 def implied_rod(bore: float, load: float, pressure: float) -> float:
-    """Rod diameter [m] at which ``load`` [N] needs ``pressure`` [Pa] on a bore [m].
+    """Rod diameter ``sqrt(D^2 - 4 F / (pi p))`` [m] at which ``load`` needs ``pressure``;
+    0 when even a rodless piston needs more than ``pressure``.
 
     Parameters
     ----------
     bore : float
-        Piston diameter [m].
+        Piston diameter D [m].
     load : float
-        Force [N].
+        Force F [N].
     pressure : float
-        Load pressure [Pa].
-
-    Returns
-    -------
-    float
-        ``sqrt(D^2 - 4 F / (pi p))``; 0 when even a rodless piston needs more than ``pressure``.
+        Load pressure p [Pa].
     """
     return math.sqrt(max(bore**2 - 4.0 * load / (math.pi * pressure), 0.0))
 
@@ -228,8 +217,9 @@ def _eq14_at_identified() -> tuple[tuple[float, ...], tuple[float, ...]]:
 
 def _misprints() -> dict[str, Misprint]:
     """Every known misprint, its correction computed from the paper's own numbers."""
-    # a table, not logic: one entry per misprint (a function only so that the corrections
-    # are computed from the values above, not typed in)
+    # Over 80 lines because it is a data table, not logic: one entry per misprint, in a
+    # function only so that the corrections are computed from the paper's values, not typed
+    # in.  Splitting it would scatter one table over several functions.
     load, bore, rod = value("max_load"), value("bore"), value("rod")
     p_table1 = load / annulus_area(bore, rod)
     t_pid, t_bp = value("pid_settling_time"), value("bppid_settling_time")
@@ -342,10 +332,6 @@ def misprint(key: str) -> Misprint:
     ----------
     key : str
         A key of :data:`MISPRINTS`.
-
-    Returns
-    -------
-    Misprint
 
     Raises
     ------
@@ -618,10 +604,6 @@ def claim(key: str) -> Claim:
     ----------
     key : str
         A key of one of :data:`CLAIMS`.
-
-    Returns
-    -------
-    Claim
 
     Raises
     ------

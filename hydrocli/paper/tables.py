@@ -290,10 +290,6 @@ def reference(key: str) -> Reference:
     key : str
         A key of :data:`REFERENCES`.
 
-    Returns
-    -------
-    Reference
-
     Raises
     ------
     KeyError
@@ -312,9 +308,5 @@ def value(key: str) -> Any:
     ----------
     key : str
         A key of :data:`REFERENCES`.
-
-    Returns
-    -------
-    Any
     """
     return reference(key).value

@@ -2,8 +2,9 @@
 
 :func:`build` collects every stage's results, figures and provenance (stages that have not run
 are shown as such) and writes one self-contained HTML page (figures embedded, no network
-needed) and a Markdown summary into the output folder.  What each stage contributes is the
-data-driven mapping in :mod:`hydrocli.report.sections`.
+needed) and a Markdown summary into the output folder.  A stage's section is what its
+:class:`~hydrocli.stages.base.Stage` declares (``report``), with the paper's numbers
+(:mod:`hydrocli.report.paper_rows`) beside them for a manifest with ``reference: paper``.
 """
 
 from __future__ import annotations
@@ -28,19 +29,9 @@ MD_NAME = "report.md"
 
 @dataclass(frozen=True)
 class Built:
-    """Where the report went, and a one-line count of what it shows.
-
-    Parameters
-    ----------
-    html, markdown : pathlib.Path
-        ``report.html`` and ``report.md``.
-    stages_run, stages_not_run : list of str
-        Stages with and without results.
-    comparisons : dict of str to int
-        Verdict (``agrees``, ``differs``, ...) -> how many paper comparisons have it.
-    rebuilt : bool, optional
-        False when the report was up to date and left alone.
-    """
+    """Where the report went, and a count of what it shows: the stages with and without
+    results, the paper comparisons per verdict, and whether it was rebuilt (False: it was up
+    to date and left alone)."""
 
     html: Path
     markdown: Path
@@ -50,12 +41,7 @@ class Built:
     rebuilt: bool = True
 
     def as_dict(self) -> dict:
-        """JSON-able form (paths as strings; ``rebuilt`` left out).
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form (paths as strings; ``rebuilt`` left out)."""
         return {
             "html": str(self.html),
             "markdown": str(self.markdown),
@@ -73,21 +59,8 @@ def build(manifest: Manifest, force: bool = False, to: Path | None = None) -> Bu
     needs no lock, so an up-to-date report of a read-only archive is a no-op; the output
     folder is locked only to write into it.  Written to another folder (``to``), the report
     takes no lock on the output folder at all and its Markdown links the figures where they
-    are.
-
-    Parameters
-    ----------
-    manifest : Manifest
-    force : bool
-        Rewrite the report even when its inputs have not changed.
-    to : pathlib.Path, optional
-        Folder to write the report (and the paper audit's claims files) into instead of the
-        output folder (created if needed): the report of an archive one cannot write.
-
-    Returns
-    -------
-    Built
-        The two paths and a summary of what the report contains.
+    are (the report of an archive one cannot write).  ``force`` rewrites it even when its
+    inputs have not changed.
     """
     out = manifest.output_dir
     dest = out if to is None else Path(to)
@@ -111,7 +84,6 @@ def _kept(manifest: Manifest, dest: Path, digest: str) -> Built | None:
 
 
 def _write(manifest: Manifest, dest: Path, digest: str) -> Built:
-
     with artefacts.read_once():  # states, sections and the paper audit read each one once
         report = collect.collect(manifest)
     if dest.resolve() != manifest.output_dir.resolve():  # figures stay where they are
@@ -161,18 +133,9 @@ def inputs_digest(manifest: Manifest) -> str:
     the report itself, the run record and hidden files (artefacts, figures, summaries; by
     content; the stages' states follow from these), hydrocli's version and environment, and
     the source of the report and the stages and everything they import
-    (:func:`hydrocli.sourcecode.source_digest`).  Like a
-    stage's up-to-date check: same digest, same report.
-
-    Parameters
-    ----------
-    manifest : Manifest
-
-    Returns
-    -------
-    str
+    (:func:`hydrocli.sourcecode.source_digest`).  Like a stage's up-to-date check: same
+    digest, same report.
     """
-
     h = hashlib.sha256(b"hydrocli-report-1\0")
 
     def add(*parts: object) -> None:
@@ -189,8 +152,8 @@ def inputs_digest(manifest: Manifest) -> str:
         rel = f.relative_to(out)
         if f.is_file() and rel.as_posix() not in _NOT_SHOWN and not rel.name.startswith("."):
             add(rel.as_posix(), artefacts.digest(artefacts.check_inside(f, out, "file")))
-    # the report's own code and every stage module (their figures and summaries), with all
-    # they import: the same source digest a stage's up-to-date check uses
+    # the report's own code and every stage module (their figures, summaries and report
+    # sections), with all they import: the same source digest a stage's up-to-date check uses
     add(sourcecode.source_digest([__name__, *(s.module for s in STAGES.values())]))
     return h.hexdigest()
 

@@ -131,12 +131,8 @@ def _check_max_working_pressure(ev: Evidence) -> Outcome:
 
 def _sweep_beyond(ev: Evidence, pressures: np.ndarray) -> np.ndarray:
     """The sweep's summed IAE at further supply pressures, simulated as the sweep did
-    (its bench, controller, forces and durations from the artefact's provenance; no noise).
-
-    Raises
-    ------
-    Absent
-        When the sweep's artefact or its provenance cannot give the set-up.
+    (its bench, controller, forces and durations from the artefact's provenance; no noise);
+    :class:`Absent` when the artefact or its provenance cannot give the set-up.
     """
     if ev.sweep_path is None:
         raise Absent("the pressure-sweep artefact is not available")

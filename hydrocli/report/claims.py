@@ -74,81 +74,31 @@ class Absent(Exception):
 
 @dataclass
 class Evidence:
-    """What the checks read: each stage's results, and the sweep's per-force errors.
-
-    Attributes
-    ----------
-    results : dict
-        Stage name -> its results (None when it has not run).
-    sweep : dict of str to numpy.ndarray
-        The pressure sweep's ``pressures``, ``forces``, ``error/iae`` and ``unreachable``.
-    sweep_path : pathlib.Path or None
-        The pressure sweep's artefact (its provenance holds the bench, controller and grid a
-        check may simulate further), when there is one.
-    """
+    """What the checks read: each stage's results (None: not run), the sweep's per-force
+    errors, and its artefact (whose provenance holds the bench, controller and grid a check
+    may simulate further)."""
 
     results: dict[str, dict | None]
     sweep: dict[str, np.ndarray]
     sweep_path: Path | None = None
 
     def r(self, stage: str) -> dict:
-        """The stage's results.
-
-        Parameters
-        ----------
-        stage : str
-            The stage's name.
-
-        Returns
-        -------
-        dict
-
-        Raises
-        ------
-        Absent
-            When the stage has not run.
-        """
+        """The stage's results; :class:`Absent` when it has not run."""
         got = self.results.get(stage)
         if not got:
             raise Absent(f"the {stage.replace('_', '-')} stage has not run")
         return got
 
     def array(self, name: str) -> np.ndarray:
-        """A pressure-sweep dataset.
-
-        Parameters
-        ----------
-        name : str
-            Dataset name (``pressures``, ``forces``, ``error/iae``, ``unreachable``).
-
-        Returns
-        -------
-        numpy.ndarray
-
-        Raises
-        ------
-        Absent
-            When the sweep's artefact is not available.
-        """
+        """A pressure-sweep dataset (``pressures``, ``forces``, ``error/iae``,
+        ``unreachable``); :class:`Absent` when the sweep's artefact is not available."""
         if name not in self.sweep:
             raise Absent("the pressure-sweep artefact is not available")
         return self.sweep[name]
 
     @classmethod
     def read(cls, output_dir: Path, sections: list[Any]) -> Evidence:
-        """Gather the evidence from the report's sections (artefacts read once).
-
-        Parameters
-        ----------
-        output_dir : pathlib.Path
-            The run's output folder.
-        sections : list of hydrocli.report.collect.StageSection
-            The report's sections.
-
-        Returns
-        -------
-        Evidence
-        """
+        """Gather the evidence from the report's sections (artefacts read once)."""
 
         results = {s.name: s.results for s in sections}
         sweep: dict[str, np.ndarray] = {}
@@ -167,23 +117,9 @@ class Evidence:
 
 @dataclass(frozen=True)
 class ClaimRow:
-    """One row of the claims table.
-
-    Attributes
-    ----------
-    key : str
-        The claim's key in :data:`hydrocli.paper.CLAIMS`.
-    where : str
-        Its place in the paper.
-    claim : str
-        The claim, quoted briefly.
-    measured : str
-        What this run measured ("—" for a claim checked on the paper's numbers alone).
-    verdict : str
-        One of :data:`VERDICTS`.
-    reason : str
-        Why, with the numbers computed.
-    """
+    """One row of the claims table: the claim (key in :data:`hydrocli.paper.CLAIMS`, place,
+    brief quote), what this run measured ("—" for a claim checked on the paper's numbers
+    alone), the verdict (one of :data:`VERDICTS`) and why, with the numbers computed."""
 
     key: str
     where: str
@@ -207,19 +143,10 @@ def _check(fn: Callable[[Evidence], Outcome]) -> Callable[[Evidence], Outcome]:
 
 
 def evaluate(ev: Evidence) -> list[ClaimRow]:
-    """Every claim of the paper, checked against this run.
+    """Every claim of the paper, checked against this run, in the paper's order.
 
-    Parameters
-    ----------
-    ev : Evidence
-        The run's results.
-
-    Returns
-    -------
-    list of ClaimRow
-        In the paper's order.  A check whose stage has not run gives "not testable here"
-        with the reason; a check that fails on odd results says so rather than failing the
-        report.
+    A check whose stage has not run gives "not testable here" with the reason; a check that
+    fails on odd results says so rather than failing the report.
     """
     rows = []
     for c in paper.CLAIMS:
@@ -238,27 +165,13 @@ def evaluate(ev: Evidence) -> list[ClaimRow]:
 
 
 def verdict_counts(rows: list[ClaimRow]) -> dict[str, int]:
-    """How many rows carry each verdict (in :data:`VERDICTS` order, zeros left out).
-
-    Parameters
-    ----------
-    rows : list of ClaimRow
-
-    Returns
-    -------
-    dict of str to int
-    """
+    """How many rows carry each verdict (in :data:`VERDICTS` order, zeros left out)."""
     counts = {v: sum(1 for r in rows if r.verdict == v) for v in VERDICTS}
     return {v: n for v, n in counts.items() if n}
 
 
 def misprint_rows() -> list[list[str]]:
-    """The paper's misprints and slips as table rows: where, kind, printed, corrected, why.
-
-    Returns
-    -------
-    list of list of str
-    """
+    """The paper's misprints and slips as table rows: where, kind, printed, corrected, why."""
 
     def show(v: Any, unit: str) -> str:
         if v is None:
@@ -281,18 +194,7 @@ JSON_NAME = "claims.json"
 
 
 def write(folder: Path, rows: list[ClaimRow]) -> tuple[Path, Path]:
-    """Write ``claims.csv`` and ``claims.json`` into ``folder`` (atomically, reproducibly).
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        The report's folder.
-    rows : list of ClaimRow
-
-    Returns
-    -------
-    csv_path, json_path : pathlib.Path
-    """
+    """Write ``claims.csv`` and ``claims.json`` into ``folder`` (atomically, reproducibly)."""
 
     paths = (Path(folder) / CSV_NAME, Path(folder) / JSON_NAME)
     artefacts.write_text(paths[0], to_csv(rows))
@@ -304,16 +206,7 @@ _FIELDS = ("key", "where", "claim", "measured", "verdict", "reason")
 
 
 def to_csv(rows: list[ClaimRow]) -> str:
-    """The claims table as CSV (header row, one row per claim; ``\\n`` line ends).
-
-    Parameters
-    ----------
-    rows : list of ClaimRow
-
-    Returns
-    -------
-    str
-    """
+    """The claims table as CSV (header row, one row per claim; ``\\n`` line ends)."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(_FIELDS)
@@ -323,16 +216,7 @@ def to_csv(rows: list[ClaimRow]) -> str:
 
 
 def to_json(rows: list[ClaimRow]) -> str:
-    """The claims table as JSON (a list of objects; stable key order and spacing).
-
-    Parameters
-    ----------
-    rows : list of ClaimRow
-
-    Returns
-    -------
-    str
-    """
+    """The claims table as JSON (a list of objects; stable key order and spacing)."""
     return json.dumps([r.as_dict() for r in rows], indent=1, ensure_ascii=False) + "\n"
 
 

@@ -38,41 +38,9 @@ NOT_IN_MANIFEST = "not in manifest"
 
 @dataclass
 class StageSection:
-    """Everything the report shows for one stage.
-
-    Parameters
-    ----------
-    name, title : str
-        Stage name and its heading.
-    paper_section : str
-        Where the paper treats this step ("" unless the manifest asks for the paper comparison).
-    summary : str
-        One line on what the stage does.
-    state, reason : str
-        Its :func:`hydrocli.staleness.status` and why.
-    artefact, digest : str, optional
-        Its artefact path and SHA-256.
-    provenance : dict, optional
-        The artefact's provenance.
-    results : dict or None, optional
-        Its results (None: not run).
-    rows : list of (str, str), optional
-        Key results, label -> formatted value with unit.
-    tables : list of Table, optional
-        Tables built from the results.
-    comparisons : list of PaperComparison, optional
-        Our numbers beside the paper's.
-    figures : dict of str to bytes, optional
-        Figure name -> PNG bytes.
-    figure_files : dict of str to str, optional
-        Figure name -> its file, relative to the output folder.
-    zoomable : dict of str to bytes, optional
-        Figure name -> SVG bytes of the figures shown with zoom and pan (time series).
-    all_results : list of (str, str), optional
-        Every scalar result, dotted key -> text (see :func:`flatten`).
-    problems : list of str, optional
-        What went wrong reading it.
-    """
+    """Everything the report shows for one stage: its state, results, provenance, the rows
+    and tables of its declaration, the paper comparisons, its figures (PNG bytes; SVG for the
+    zoomable ones) and every scalar result (:func:`flatten`), and what went wrong reading it."""
 
     name: str
     title: str
@@ -84,12 +52,12 @@ class StageSection:
     digest: str = ""
     provenance: dict[str, Any] = field(default_factory=dict)
     results: dict[str, Any] | None = None
-    rows: list[tuple[str, str]] = field(default_factory=list)
+    rows: list[tuple[str, str]] = field(default_factory=list)  # (label, value with unit)
     tables: list[Table] = field(default_factory=list)
     comparisons: list[PaperComparison] = field(default_factory=list)
     figures: dict[str, bytes] = field(default_factory=dict)
-    figure_files: dict[str, str] = field(default_factory=dict)
-    zoomable: dict[str, bytes] = field(default_factory=dict)
+    figure_files: dict[str, str] = field(default_factory=dict)  # relative to the output folder
+    zoomable: dict[str, bytes] = field(default_factory=dict)  # SVG bytes
     all_results: list[tuple[str, str]] = field(default_factory=list)
     problems: list[str] = field(default_factory=list)
 
@@ -106,33 +74,8 @@ class StageSection:
 
 @dataclass
 class Report:
-    """The report's content, for both renderers.
-
-    Parameters
-    ----------
-    experiment, description : str
-        From the manifest.
-    manifest, manifest_digest : str
-        The manifest file and its SHA-256.
-    builtin : bool
-        Whether it is a packaged manifest.
-    seed : int
-        The manifest's seed.
-    version : str
-        hydrocli's version.
-    output_dir : pathlib.Path
-        The output folder.
-    sections : list of StageSection
-        One per stage, in pipeline order.
-    manifest_text : str, optional
-        The manifest's text (shown in full).
-    environment : dict of str to str, optional
-        Python and library versions.
-    reference : str or None, optional
-        The manifest's ``reference`` (``"paper"``) or None.
-    claims : list of hydrocli.report.claims.ClaimRow, optional
-        The paper audit's rows (only with ``reference: paper``).
-    """
+    """The report's content, for both renderers: the manifest's identity, one section per
+    stage in pipeline order, and the paper audit's rows (only with ``reference: paper``)."""
 
     experiment: str
     description: str
@@ -155,17 +98,7 @@ class Report:
 
 
 def collect(manifest: Manifest) -> Report:
-    """Read every stage's artefact (where present) and assemble the report's content.
-
-    Parameters
-    ----------
-    manifest : Manifest
-        The run's manifest; with ``reference: paper`` the report compares with the paper.
-
-    Returns
-    -------
-    Report
-    """
+    """Read every stage's artefact (where present) and assemble the report's content."""
     states = {s.stage: s for s in staleness.status(manifest)}
     names = list(stages.ORDER) + [n for n in manifest.stages if n not in stages.ORDER]
     sections = [_section(manifest, name, states.get(name)) for name in names]
@@ -187,29 +120,15 @@ def collect(manifest: Manifest) -> Report:
 
 
 def paper_claims(manifest: Manifest, sections: list[StageSection]) -> list[Any]:
-    """The paper audit's rows (:mod:`hydrocli.report.claims`), for ``reference: paper`` only.
-
-    Parameters
-    ----------
-    manifest : Manifest
-        The run's manifest.
-    sections : list of StageSection
-        The stages' sections, as collected.
-
-    Returns
-    -------
-    list of hydrocli.report.claims.ClaimRow
-        Empty unless the manifest asks for the paper comparison.
-    """
+    """The paper audit's rows (:mod:`hydrocli.report.claims`); none without ``reference:
+    paper``."""
     if manifest.model.reference != "paper":
         return []
-
     return claims.evaluate(claims.Evidence.read(manifest.output_dir, sections))
 
 
 def environment() -> dict[str, str]:
     """Versions of Python and the numerical libraries (results can depend on them)."""
-
     return {"python": platform.python_version(), **sourcecode.library_versions()}
 
 
@@ -289,7 +208,6 @@ def _zoomable(
 ) -> dict[str, bytes]:
     """SVGs of the stage's zoomable figures: the figure folder's (the runner writes them), or
     drawn now from the artefact (a copied artefact, a folder from an older hydrocli)."""
-
     names = [n for n in sec.figures if n in ZOOMABLE.get(sec.name, ())]
     svgs = artefacts.read_pngs(folder, root, ".svg")
     out = {n: svgs[n] for n in names if n in svgs}
@@ -334,23 +252,8 @@ def _rel(path: Path, base: Path) -> str:
 
 
 def flatten(obj: Any, prefix: str = "", depth: int = 0, limit: int = 300) -> list[tuple[str, str]]:
-    """Every scalar in the results as (dotted key, text), for the "all results" listing.
-
-    Parameters
-    ----------
-    obj : object
-        A results value (dicts and lists of dicts are walked, 4 levels deep at most).
-    prefix : str, optional
-        Dotted key of ``obj``.
-    depth : int, optional
-        Current depth (recursion).
-    limit : int, optional
-        Most entries returned.
-
-    Returns
-    -------
-    list of (str, str)
-    """
+    """Every scalar in the results as (dotted key, text), for the "all results" listing:
+    dicts and lists of dicts walked 4 levels deep, at most ``limit`` entries."""
     out: list[tuple[str, str]] = []
     if isinstance(obj, dict) and depth < 4:
         for k, v in obj.items():

@@ -149,18 +149,7 @@ document.documentElement.setAttribute('data-zoom-check',t1+'|'+b.getAttribute('d
 
 
 def render(report: Report) -> str:
-    """The whole page as a string (deterministic: no timestamps).
-
-    Parameters
-    ----------
-    report : hydrocli.report.collect.Report
-        What to show.
-
-    Returns
-    -------
-    str
-        A self-contained HTML page (figures inlined).
-    """
+    """The whole page as a string (deterministic: no timestamps)."""
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en">',

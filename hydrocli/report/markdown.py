@@ -19,18 +19,9 @@ class Markdown(str):
 
 
 def md_text(text: object) -> str:
-    """Plain text as Markdown that shows it and nothing else: no HTML (``<`` as an entity), no
-    link or image (``[``, ``]`` escaped), no code span, no table cell break, one line.
-
-    Parameters
-    ----------
-    text : object
-        Text from a manifest, an artefact or a file name.
-
-    Returns
-    -------
-    str
-    """
+    """Plain text (from a manifest, an artefact or a file name) as Markdown that shows it and
+    nothing else: no HTML (``<`` as an entity), no link or image (``[``, ``]`` escaped), no
+    code span, no table cell break, one line."""
     out = re.sub(r"\s+", " ", str(text)).replace("\\", "\\\\")
     out = re.sub(r"&(?=#?\w+;)", "&amp;", out)  # an entity would be decoded
     out = re.sub(r"<(?=[A-Za-z/!?])", "&lt;", out)  # what would open a tag, comment or link
@@ -40,17 +31,7 @@ def md_text(text: object) -> str:
 
 
 def md_code(text: object) -> Markdown:
-    """Text as a Markdown code span (fenced by more backticks than it holds in a row).
-
-    Parameters
-    ----------
-    text : object
-        Text from a manifest, an artefact or a file name.
-
-    Returns
-    -------
-    Markdown
-    """
+    """Text as a Markdown code span (fenced by more backticks than it holds in a row)."""
     one = re.sub(r"\s+", " ", str(text)).replace("|", "\\|")
     fence = "`" * (max(map(len, re.findall("`+", one)), default=0) + 1)
     pad = " " if one.startswith("`") or one.endswith("`") else ""
@@ -58,17 +39,7 @@ def md_code(text: object) -> Markdown:
 
 
 def md_url(path: str) -> str:
-    """A relative file path as a link destination (percent-encoded: no ``)``, space or ``<``).
-
-    Parameters
-    ----------
-    path : str
-        POSIX path.
-
-    Returns
-    -------
-    str
-    """
+    """A relative POSIX path as a link destination (percent-encoded: no ``)``, space or ``<``)."""
     return quote(path, safe="/")
 
 
@@ -77,20 +48,7 @@ def _cell(text: str) -> str:
 
 
 def table(header: list[str], rows: list[list[str]]) -> list[str]:
-    """A GitHub-flavoured Markdown table.
-
-    Parameters
-    ----------
-    header : list of str
-        Column headings.
-    rows : list of list of str
-        Cells.
-
-    Returns
-    -------
-    list of str
-        Its lines.
-    """
+    """A GitHub-flavoured Markdown table, as its lines."""
     lines = [
         "| " + " | ".join(map(_cell, header)) + " |",
         "|" + "|".join("---" for _ in header) + "|",
@@ -109,18 +67,8 @@ def _cmp(c: PaperComparison, stage: bool) -> list[str]:
 
 
 def render(report: Report) -> str:
-    """The summary as Markdown text (deterministic).
-
-    Parameters
-    ----------
-    report : Report
-        What :func:`hydrocli.report.collect.collect` gathered.
-
-    Returns
-    -------
-    str
-        The paper comparison is included only when ``report.reference`` is ``"paper"``.
-    """
+    """The summary as Markdown text (deterministic); the paper comparison only when
+    ``report.reference`` is ``"paper"``."""
     out = [f"# hydrocli report: {md_text(report.experiment)}", ""]
     if report.description:
         out += [_paragraph(report.description), ""]
@@ -135,17 +83,7 @@ def render(report: Report) -> str:
             ],
         )
         out += _overview_checks(report)
-        out += [
-            "## Paper comparison",
-            "",
-            "Every number the paper reports beside this run's; the paper's values are "
-            "references only.",
-            "",
-        ]
-        out += table(
-            ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
-            [_cmp(c, True) for c in report.comparisons],
-        )
+        out += _paper_comparison(report)
         out += _errata(report)
     else:
         out += table(
@@ -153,7 +91,28 @@ def render(report: Report) -> str:
             [[s.cli, s.title, _state(s), overview.why(s)] for s in report.sections],
         )
         out += _overview_checks(report)
-    out += ["## Provenance", ""]
+    out += _provenance(report)
+    for s in report.sections:
+        out += _section(s)
+    return "\n".join(out).rstrip() + "\n"
+
+
+def _paper_comparison(report: Report) -> list[str]:
+    out = [
+        "## Paper comparison",
+        "",
+        "Every number the paper reports beside this run's; the paper's values are references only.",
+        "",
+    ]
+    return out + table(
+        ["stage", "quantity", "paper", "this run", "Δ", "verdict", "why they differ"],
+        [_cmp(c, True) for c in report.comparisons],
+    )
+
+
+def _provenance(report: Report) -> list[str]:
+    """The manifest, seed, version and environment, then each artefact's digests."""
+    out = ["## Provenance", ""]
     out += table(
         ["", ""],
         [
@@ -167,7 +126,7 @@ def render(report: Report) -> str:
             ["environment", ", ".join(f"{k} {v}" for k, v in report.environment.items())],
         ],
     )
-    out += table(
+    return out + table(
         ["stage", "artefact", "sha256", "params hash", "inputs"],
         [
             [
@@ -187,14 +146,10 @@ def render(report: Report) -> str:
             if s.ran
         ],
     )
-    for s in report.sections:
-        out += _section(s)
-    return "\n".join(out).rstrip() + "\n"
 
 
 def _overview_checks(report: Report) -> list[str]:
     """The verdict, every failed check, and the operating pressure's chain."""
-
     v = overview.verdict(report.sections)
     out = [f"**Verdict: {md_text(v.state)}** — {md_text(v.text)}", ""]
     found = overview.warnings(report.sections)
@@ -222,7 +177,6 @@ def _overview_checks(report: Report) -> list[str]:
 
 def _errata(report: Report) -> list[str]:
     """The paper's misprints together, then every claim with this run's verdict."""
-
     counts = ", ".join(f"{n} {v}" for v, n in verdict_counts(report.claims).items())
     out = ["## Errata and claims", "", "**Misprints and inconsistencies**", ""]
     out += table(["where", "kind", "printed", "corrected", "why"], misprint_rows())

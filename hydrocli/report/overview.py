@@ -48,19 +48,7 @@ _SHOWN = {
 
 
 def show_value(value: Any, unit: str) -> str:
-    """A check's number in the unit a reader expects (MPa, L/min, kN, kW, mm).
-
-    Parameters
-    ----------
-    value : float or None
-        In SI units (None: not finite).
-    unit : str
-        Its SI unit.
-
-    Returns
-    -------
-    str
-    """
+    """A check's number in the unit a reader expects (MPa, L/min, kN, kW, mm)."""
     if value is None:
         return "not finite"
     if not isinstance(value, int | float):
@@ -76,20 +64,7 @@ def _with_unit(value: Any, unit: str) -> str:
 
 
 def why(s: StageSection) -> str:
-    """The overview's "why" for a stage: why it is in its state, and what its checks found.
-
-    Parameters
-    ----------
-    s : StageSection
-        The stage's section.
-
-    Returns
-    -------
-    str
-        For a stage not run or stale, the runner's reason; for one up to date, that its
-        artefact matches the manifest, its inputs and the code, and how many of its checks
-        passed (the failed ones named).
-    """
+    """The overview's "why" for a stage: why it is in its state, and what its checks found."""
     if not s.ran:
         return s.reason or "no artefact"
     checks = _checks(s)
@@ -109,21 +84,8 @@ def why(s: StageSection) -> str:
 
 @dataclass(frozen=True)
 class CheckWarning:
-    """One failed check of one stage.
-
-    Attributes
-    ----------
-    stage : str
-        The stage's CLI name.
-    check : str
-        The check's name.
-    value, threshold : str
-        Its number and its limit (with the comparison), formatted with units.
-    message : str
-        The stage's one line on it.
-    cause : str
-        What kind of cause it stands for (:data:`hydrocli.outputs.CAUSES`).
-    """
+    """One failed check of one stage: its number and limit (with the comparison) formatted
+    with units, the stage's one line on it, and its cause (:data:`hydrocli.outputs.CAUSES`)."""
 
     stage: str
     check: str
@@ -133,26 +95,14 @@ class CheckWarning:
     cause: str = "undeclared"
 
     def row(self) -> list[str]:
-        """The warning as table cells: stage, check, value, threshold, message.
-
-        Returns
-        -------
-        list of str
-        """
+        """The warning as table cells: stage, check, value, threshold, message."""
         return [self.stage, self.check, self.value, self.threshold, self.message]
 
 
 @dataclass(frozen=True)
 class Verdict:
-    """The overview's verdict.
-
-    Attributes
-    ----------
-    state : str
-        :data:`PASSED`, :data:`FAILED` or :data:`INCOMPLETE`.
-    text : str
-        One sentence: how many checks of how many stages, what is missing.
-    """
+    """The overview's verdict: :data:`PASSED`, :data:`FAILED` or :data:`INCOMPLETE`, and one
+    sentence (how many checks of how many stages, what is missing)."""
 
     state: str
     text: str
@@ -173,15 +123,6 @@ def warnings(sections: Sequence[StageSection]) -> list[CheckWarning]:
 
     A stage that lists a name in ``checks_failed`` without a matching check still gets a
     warning (its number unknown).
-
-    Parameters
-    ----------
-    sections : sequence of StageSection
-        The report's stage sections.
-
-    Returns
-    -------
-    list of CheckWarning
     """
     out = []
     for s in sections:
@@ -212,18 +153,8 @@ def warnings(sections: Sequence[StageSection]) -> list[CheckWarning]:
 
 
 def by_cause(found: Sequence[CheckWarning]) -> list[tuple[str, str, list[CheckWarning]]]:
-    """Failed checks grouped by cause, in the order of :data:`hydrocli.outputs.CAUSES`.
-
-    Parameters
-    ----------
-    found : sequence of CheckWarning
-        What :func:`warnings` returned.
-
-    Returns
-    -------
-    list of (cause, what it means, warnings)
-        Only causes with at least one failure; an undeclared cause comes last.
-    """
+    """Failed checks as (cause, what it means, warnings), in the order of
+    :data:`hydrocli.outputs.CAUSES`; an undeclared cause comes last."""
     order = [*CAUSES, "undeclared"]
     groups: dict[str, list[CheckWarning]] = {}
     for w in found:
@@ -240,16 +171,6 @@ def settings(sections: Sequence[StageSection]) -> list[list[str]]:
     """What the study did that a reader must know to read its numbers: the orthogonal test's
     automatic spread shrink, the spreads the robustness drew from, the controllers' noise
     gains.
-
-    Parameters
-    ----------
-    sections : sequence of StageSection
-        The report's stage sections.
-
-    Returns
-    -------
-    list of list of str
-        Rows ``[stage, what, value]``; empty when no stage recorded any.
     """
     rows = []
     for s in sections:
@@ -287,17 +208,8 @@ def settings(sections: Sequence[StageSection]) -> list[list[str]]:
 
 
 def verdict(sections: Sequence[StageSection]) -> Verdict:
-    """Green only when every stage ran and every check of every stage passed.
-
-    Parameters
-    ----------
-    sections : sequence of StageSection
-        The report's stage sections (stages not in the manifest are ignored).
-
-    Returns
-    -------
-    Verdict
-    """
+    """Green only when every stage ran and every check of every stage passed (stages not in
+    the manifest are ignored)."""
     present = [s for s in sections if s.ran or s.state != "not in manifest"]
     ran = [s for s in present if s.ran]
     n_checks = sum(len(_checks(s)) for s in ran)
@@ -323,20 +235,8 @@ def _mpa(x: Any) -> str:
 
 
 def chain(sections: Sequence[StageSection]) -> list[list[str]]:
-    """The operating point's path through the study: one row per stage that records one.
-
-    Parameters
-    ----------
-    sections : sequence of StageSection
-        The report's stage sections.
-
-    Returns
-    -------
-    list of list of str
-        Rows ``[stage, supply pressure, relief setting, from, how]``; the pressure sweep's row
-        gives its fitted optimum and verdict, and the pressure it passed on.  Empty when no
-        stage recorded an operating point.
-    """
+    """The operating point's path through the study: ``[stage, supply pressure, relief
+    setting, from, how]`` per stage that records one (the sweep's: its optimum and verdict)."""
     rows = []
     for s in sections:
         r = s.results or {}
@@ -361,16 +261,6 @@ def chain(sections: Sequence[StageSection]) -> list[list[str]]:
 def stage_warnings(sections: Sequence[StageSection]) -> list[list[str]]:
     """Every non-fatal problem a stage that ran recorded (its ``results["warnings"]``: the
     :class:`~hydrocli.errors.HydroWarning` s it emitted), in pipeline order.
-
-    Parameters
-    ----------
-    sections : sequence of StageSection
-        The report's stage sections.
-
-    Returns
-    -------
-    list of list of str
-        Rows ``[stage, warning]``.
     """
     return [
         [s.cli, str(w)]
