@@ -79,8 +79,7 @@ class Stage:
         Every top-level key of its ``results``, with unit and meaning (docs/artefacts.md is
         generated from these; a test fails on a key not listed).
     report : hydrocli.rows.StageReport
-        Its section of the report: heading, key-result rows and tables (the report adds the
-        paper's numbers beside them for a manifest with ``reference: paper``).
+        Its section of the report: heading, key-result rows and tables.
     records : bool
         It writes a recording while it runs (``ctx.recorder``): the bench.
     drives_target : bool
