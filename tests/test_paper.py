@@ -161,7 +161,7 @@ def test_only_report_imports_the_paper_module():
             readers.append(module)
     outside = [m for m in readers if not m.startswith(("hydrocli.report.", "hydrocli.paper."))]
     assert not outside, f"only hydrocli.report may import hydrocli.paper: {outside}"
-    assert "hydrocli.report.spec" in readers  # the scan does find imports
+    assert "hydrocli.report.paper_rows" in readers  # the scan does find imports
 
 
 def test_the_ast_scan_catches_every_spelling():

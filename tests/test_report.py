@@ -17,7 +17,7 @@ import yaml
 
 from hydrocli import artefacts, manifest, report, rows, stages
 from hydrocli import docgen as docs
-from hydrocli.report import collect, markdown, paper_rows, spec
+from hydrocli.report import collect, markdown, paper_rows
 from hydrocli.report import html as html_report
 from hydrocli.stages.plotting import ZOOMABLE
 from hydrocli.stages.registry import STAGES
@@ -241,27 +241,27 @@ def test_sections_tolerate_absent_and_odd_results():
             for row in stage.report.rows:
                 rows.fmt(rows.lookup(results, row.key))
             for row in beside.rows:
-                c = spec.compare(name, row, results, ran=True)
+                c = paper_rows.compare(name, row, results, ran=True)
                 assert c.verdict in ("agrees", "differs", "not comparable", "not reported")
             for make in stage.report.tables + beside.tables:
                 try:
                     make(results)
                 except (KeyError, TypeError):  # collect() records these as problems
                     pass
-    assert spec.compare("x", paper_rows.PAPER["sizing"].rows[0], {}, True).ours == rows.DASH
+    assert paper_rows.compare("x", paper_rows.PAPER["sizing"].rows[0], {}, True).ours == rows.DASH
 
 
 def test_comparison_verdicts():
-    row = spec.PaperRow("p", "v", "pid_settling_time", unit="s", tol=0.05, note="why")
+    row = paper_rows.PaperRow("p", "v", "pid_settling_time", unit="s", tol=0.05, note="why")
     assert row.printed == 0.9  # from hydrocli.paper, not from the stage's results
-    assert spec.compare("s", row, {"v": 0.92}, True).verdict == "agrees"
-    c = spec.compare("s", row, {"v": 1.2, "paper": {"v": 1.1}}, True)
+    assert paper_rows.compare("s", row, {"v": 0.92}, True).verdict == "agrees"
+    c = paper_rows.compare("s", row, {"v": 1.2, "paper": {"v": 1.1}}, True)
     assert (c.verdict, c.paper, c.delta, c.note) == ("differs", "0.9 s", "+33 %", "why")
-    assert spec.compare("s", row, None, False).verdict == "not run"
-    sets = spec.PaperRow("sel", "sel", "identified_parameters")
-    assert spec.compare("s", sets, {"sel": ["omega_r", "K_q"]}, True).verdict == "agrees"
-    assert spec.compare("s", sets, {"sel": ["K_ce", "K_q"]}, True).verdict == "differs"
-    gain = spec.PaperRow("kd", "g", "bppid_final_gains", index=2)
+    assert paper_rows.compare("s", row, None, False).verdict == "not run"
+    sets = paper_rows.PaperRow("sel", "sel", "identified_parameters")
+    assert paper_rows.compare("s", sets, {"sel": ["omega_r", "K_q"]}, True).verdict == "agrees"
+    assert paper_rows.compare("s", sets, {"sel": ["K_ce", "K_q"]}, True).verdict == "differs"
+    gain = paper_rows.PaperRow("kd", "g", "bppid_final_gains", index=2)
     assert gain.printed == 0.39
 
 

@@ -12,8 +12,7 @@ from matplotlib.figure import Figure
 from hydrocli import artefacts, manifest, rows, runner
 from hydrocli.artefacts import figures as figure_files
 from hydrocli.report import collect
-from hydrocli.report.paper_rows import PAPER
-from hydrocli.report.spec import compare
+from hydrocli.report.paper_rows import PAPER, compare
 from hydrocli.stages.plotting import active_end, whole_and_zoom, zoom_window
 from hydrocli.stages.registry import STAGES
 

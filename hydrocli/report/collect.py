@@ -17,8 +17,7 @@ from hydrocli.artefacts import figures as figure_files
 from hydrocli.errors import ArtefactError
 from hydrocli.manifest import Manifest
 from hydrocli.report import claims
-from hydrocli.report.paper_rows import PAPER
-from hydrocli.report.spec import PaperComparison, PaperSection, compare
+from hydrocli.report.paper_rows import PAPER, PaperComparison, PaperSection, compare
 from hydrocli.rows import MISSING, StageReport, Table, fmt, lookup
 from hydrocli.stages.plotting import ZOOMABLE
 from hydrocli.stages.registry import STAGES

@@ -18,7 +18,7 @@ from html import escape
 from hydrocli.report import overview
 from hydrocli.report.claims import SELF, misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
-from hydrocli.report.spec import PaperComparison
+from hydrocli.report.paper_rows import PaperComparison
 from hydrocli.rows import Table
 
 __all__ = ["render"]

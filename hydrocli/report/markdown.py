@@ -8,7 +8,7 @@ from urllib.parse import quote
 from hydrocli.report import overview
 from hydrocli.report.claims import misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
-from hydrocli.report.spec import PaperComparison
+from hydrocli.report.paper_rows import PaperComparison
 from hydrocli.rows import Table
 
 __all__ = ["table", "render", "Markdown", "md_text", "md_code", "md_url"]
