@@ -24,6 +24,7 @@ from hydrocli.stages.identify.figures import figures
 from hydrocli.stages.identify.free_parameters import estimability, free_parameters
 from hydrocli.stages.identify.model_checks import fit_checks, fit_warnings, identifiability_check
 from hydrocli.stages.identify.params import REQUIRES, Checks, Params, Plain, Svf, TimeWindow
+from hydrocli.stages.identify.report import REPORT
 from hydrocli.stages.identify.results import RESULT_KEYS
 from hydrocli.stages.identify.summary import summary_markdown
 from hydrocli.stages.physics import plant_params, record_controller
@@ -152,4 +153,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )
