@@ -115,7 +115,12 @@ def stage_code(stage: str) -> dict[str, Any]:
     dict
         See :func:`hydrocli.sourcecode.stage_code`.
     """
-    return sourcecode.stage_code([f"hydrocli.stages.{stage}.stage", WRITER], skip={REGISTRY})
+    # the stage's report rows (and the row types) only lay out what it wrote: editing them
+    # rebuilds the report, never reruns the stage (on a DAQ bench, a rerun on hardware)
+    layout = {f"hydrocli.stages.{stage}.report", "hydrocli.rows"}
+    return sourcecode.stage_code(
+        [f"hydrocli.stages.{stage}.stage", WRITER], skip={REGISTRY, *layout}
+    )
 
 
 def input_digests(manifest: Manifest, stage: str) -> dict[str, str | None]:

@@ -119,6 +119,8 @@ def test_a_stage_s_code_is_its_own_closure_not_every_stage_the_runner_registers(
     files = staleness.stage_code("sizing")["files"]
     assert "runner.py" in files and "stages/sizing/stage.py" in files
     assert "stages/registry.py" not in files
+    # its report rows lay out what it wrote: editing them rebuilds the report, reruns nothing
+    assert "stages/sizing/report.py" not in files and "rows.py" not in files
     others = [f for f in files if f.startswith(("stages/tune/", "stages/bench/"))]
     # the manifest keys of every stage are part of every stage's start-up (hydrocli.stages)
     assert all(f.endswith(("/params.py", "/__init__.py")) for f in others), others
