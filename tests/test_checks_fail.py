@@ -102,7 +102,8 @@ def _orthogonal(**kw) -> Checks:
         "duration": "0.4 s",
     }
     ctx = StageContext("orthogonal", Bench(), PAPER_PID, 0)
-    return orthogonal.run(orthogonal.Params.model_validate({**base, **kw}), ctx).results["checks"]
+    params = orthogonal.Params.model_validate({**base, **kw})
+    return orthogonal.STAGE.execute(params, ctx).results["checks"]  # its warnings collected
 
 
 def _orthogonal_unstable_as_requested() -> Checks:
@@ -281,8 +282,8 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("sizing", "valve_drop_positive_at_max_load"): lambda: _sized(
         {"max_load": 20e3}, {"sensor": {"range": 20e3}}
     ),
-    ("sizing", "valve_bandwidth_above_load_resonance"): lambda: _sized(
-        {}, {"valve": {"time_constant": "50 ms"}}
+    ("sizing", "valve_bandwidth_covers_force_bandwidth"): lambda: _sized(
+        {"force_bandwidth": "20 Hz"}, {"valve": {"time_constant": "50 ms"}}
     ),
     ("pressure_sweep", "sweep_loops_stable"): lambda: [
         ps_checks.stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))

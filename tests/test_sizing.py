@@ -121,15 +121,27 @@ def test_no_drop_left_across_the_valve_is_a_failed_check_not_a_pass():
     assert q(sized, "flow_demand") > 0
 
 
-def test_valve_bandwidth_against_the_load_resonance():
+def test_valve_bandwidth_against_the_force_bandwidth_asked():
+    """The valve makers' rule against what the force loop must follow, not against the load
+    resonance (a position-servo rule that failed on every shipped force bench)."""
     slow = Bench.model_validate({"valve": {"time_constant": "10 ms"}})
-    c = check(sizing.size(sizing.Requirements(), slow), "valve_bandwidth_above_load_resonance")
-    # 1.4 / 10 ms = 140 rad/s against 3 x the paper bench's ~244 rad/s
+    sized = sizing.size(sizing.Requirements(force_bandwidth="10 Hz"), slow)
+    c = check(sized, "valve_bandwidth_covers_force_bandwidth")
+    # 1.4 / 10 ms = 140 rad/s against 3 x 2 pi 10 Hz = 188.5 rad/s
     assert not c["passed"] and c["value"] == pytest.approx(140.0)
-    fast = Bench.model_validate({"valve": {"time_constant": "0.5 ms"}})
-    assert check(sizing.size(sizing.Requirements(), fast), "valve_bandwidth_above_load_resonance")[
-        "passed"
-    ]
+    assert c["limit"] == pytest.approx(188.5, rel=1e-3) and "10 Hz" in c["message"]
+    assert q(sized, "force_bandwidth_valve_allows") == pytest.approx(140 / 3 / (2 * math.pi))
+    assert sized["requirements"]["force_bandwidth"]["from"] == "manifest"
+    ok = sizing.size(sizing.Requirements(force_bandwidth="5 Hz"), slow)
+    assert check(ok, "valve_bandwidth_covers_force_bandwidth")["passed"]  # 140 >= 94.2
+
+
+def test_no_bandwidth_asked_no_bandwidth_check_but_what_the_valve_allows(paper):
+    names = {c["name"] for c in paper["checks"]}
+    assert "valve_bandwidth_covers_force_bandwidth" not in names
+    gain_only = Bench.model_validate({"valve": {"time_constant": 0}})
+    sized = sizing.size(sizing.Requirements(), gain_only)
+    assert "force_bandwidth_valve_allows" not in sized["quantities"]
 
 
 def test_every_check_carries_a_message(paper):

@@ -5,8 +5,9 @@ margin and a one-line message (:func:`hydrocli.outputs.check`).  Requirements th
 not give come from the bench section (:func:`resolve`): the sensor range is the largest load,
 the relief setting the rated pressure, the cylinder's stroke the stroke, and the piston speed
 what the pump delivers over the piston area (never what the valve gives: the valve must pass
-it with the whole supply across it; a stated speed is checked at the max load's drop) -- and
-the valve's bandwidth against the load's resonance, at least 3 x, the valve makers' rule.  A
+it with the whole supply across it; a stated speed is checked at the max load's drop).  The
+valve's 90 deg phase frequency is checked against 3 x the force bandwidth the manifest asks
+(the valve makers' rule); without one, sizing reports the bandwidth the valve allows.  A
 failed check is reported, not hidden (the report's overview turns red); ``--strict`` makes it
 exit 1.  Input that no bench can meet
 (no ISO 3320 bore carries the load) is a one-line error, exit 2.

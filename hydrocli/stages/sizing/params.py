@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from hydrocli.manifest import StageConfig, Strict, defaults
-from hydrocli.units import Force, Length, Pressure, Speed, Voltage
+from hydrocli.units import Force, Frequency, Length, Pressure, Speed, Voltage
 
 __all__ = ["Requirements", "Params", "REQUIRES"]
 
@@ -31,6 +31,11 @@ class Requirements(Strict):
         description="largest piston speed under the max load (default: the pump's delivered "
         "flow / A_p at no load, what the power unit was chosen to move: the valve is checked "
         "against it with the whole supply across it, the pump not against itself)",
+    )
+    force_bandwidth: Frequency | None = Field(
+        None,
+        description="highest frequency of the force signal the bench must follow (e.g. a "
+        "fatigue test's); null: none required, sizing reports what the valve allows",
     )
     load_pressure_ratio: float = Field(2 / 3, gt=0, lt=1, description="design limit p_L / p_s")
     volumetric_efficiency: float = Field(0.92, gt=0, le=1, description="pump eta_v")

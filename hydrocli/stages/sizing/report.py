@@ -77,6 +77,12 @@ REPORT = StageReport(
         Row("valve_flow_at_drop", "valve flow at that drop", "L/min", LPM),
         Row("pressure_line_diameter", "pressure-line diameter", "mm", 1e3),
         Row("omega_h_with_load_spring", "ω_h (with load spring)", "rad/s"),
+        Row(
+            "force_bandwidth_valve_allows",
+            "force-loop bandwidth the valve allows",
+            "Hz",
+            spec=".3g",
+        ),
         Row("sensor_gain", "sensor gain K_fF", "mV/N", 1e3),
         Row("amplifier_gain", "amplifier gain K_a", "mA/V", 1e3),
         Row("checks_failed", "failed checks"),

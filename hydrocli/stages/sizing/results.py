@@ -26,6 +26,9 @@ RESULT_KEYS: dict[str, _K] = {
     "hydraulic_stiffness": _K("N/m", "K_h = 4 beta_e A_p^2 / V_t"),
     "omega_h": _K("rad/s", "hydraulic natural frequency sqrt(K_h / m_t)"),
     "omega_h_with_load_spring": _K("rad/s", "sqrt((K_h + K) / m_t)"),
+    "force_bandwidth_valve_allows": _K(
+        "Hz", "1.4 / tau_v / 3: the force loop's bandwidth the valve allows (absent: tau_v 0)"
+    ),
     "sensor_gain": _K("V/N", "K_fF = sensor output span / sensor range"),
     "amplifier_gain": _K("A/V", "K_a = max current / input span"),
     "pipe_wall_needed": _K("m", "Barlow wall thickness for the pressure line"),
@@ -58,6 +61,6 @@ CHECKS: tuple[str, ...] = declare_checks(
         "pipe_diameter_keeps_velocity": "bench design",
         "pipe_wall_holds_pressure": "bench design",
         "valve_drop_positive_at_max_load": "bench design",
-        "valve_bandwidth_above_load_resonance": "bench design",
+        "valve_bandwidth_covers_force_bandwidth": "bench design",
     }
 )

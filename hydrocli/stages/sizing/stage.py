@@ -136,7 +136,9 @@ DERIVED_FROM = {
 }
 
 #: Servo-valve makers' rule: the valve's 90 deg phase frequency at least this many times the
-#: load's hydraulic resonance, so the valve adds little phase where the loop crosses over.
+#: bandwidth the force loop must reach, so the valve adds little phase where the loop crosses
+#: over.  (Not the load's hydraulic resonance, the position-servo rule: on a stiff force bench
+#: that resonance lies far above any servo valve, and the rule failed on every shipped bench.)
 VALVE_BANDWIDTH_FACTOR = 3.0
 #: A first-order spool lag ``tau_v`` read as the second-order valve of damping 0.7 with the same
 #: low-frequency lag (``2 zeta / omega_n = tau_v``): its 90 deg phase frequency is 1.4 / tau_v.
@@ -193,6 +195,12 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         k: {"value": float(getattr(req, k)), "unit": u, "from": sources[k]}
         for k, u in units.items()
     }
+    if req.force_bandwidth is not None:  # asked for, never derived
+        requirements["force_bandwidth"] = {
+            "value": req.force_bandwidth,
+            "unit": "Hz",
+            "from": "manifest",
+        }
     return {
         "quantities": q,
         "checks": checks,
@@ -268,11 +276,21 @@ def _quantities(
             "rad/s",
             "sqrt((K_h + K) / m_t)",
         ),
+        **_valve_bandwidth(bench),
         "sensor_gain": (req.sensor_output_range / bench.sensor.range, "V/N", "U_max / F_range"),
         "amplifier_gain": (bench.amplifier.max_current / u_in, "A/V", "i_max / U_in"),
     }
     q.update(_pipe(req, bench, p_work, q_pump, d_pressure))
     return q
+
+
+def _valve_bandwidth(bench: Bench) -> Quantities:
+    """The force-loop bandwidth the valve allows [Hz] (none for a valve modelled as a gain)."""
+    tau = bench.valve.time_constant
+    if tau <= 0:
+        return {}
+    allowed = VALVE_90_DEG / tau / VALVE_BANDWIDTH_FACTOR / (2 * math.pi)
+    return {"force_bandwidth_valve_allows": (allowed, "Hz", "1.4 / tau_v / 3, in Hz")}
 
 
 def _pipe(
@@ -395,7 +413,7 @@ def _pump_check(req: Requirements, pump: float, demand: float) -> dict[str, Any]
 def _valve_checks(
     req: Requirements, bench: Bench, val: dict[str, float], sourced_speed: bool
 ) -> list[dict[str, Any]]:
-    """The valve's drop at the max load, its flow, and its bandwidth against the resonance.
+    """The valve's drop at the max load, its flow, and its bandwidth against the one asked.
 
     A stated piston speed is checked at the max load (the drop ``p_s - p_L`` left there); the
     default, the pump's flow, at no load (the whole supply across the valve): can the valve pass
@@ -412,10 +430,6 @@ def _valve_checks(
             f"no load (the whole {_mpa(req.rated_pressure)} across it; no speed requirement "
             "given: the pump's flow)"
         )
-    w_load = val["omega_h_with_load_spring"]
-    tau = bench.valve.time_constant
-    w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
-    need = VALVE_BANDWIDTH_FACTOR * w_load
     return [
         check(
             "valve_drop_positive_at_max_load",
@@ -435,21 +449,32 @@ def _valve_checks(
             f"the valve passes {_lpm(q_v)} at {where} against {_lpm(demand)} demanded "
             f"(A_p x {req.max_piston_speed:.3g} m/s)",
         ),
+    ] + _bandwidth_checks(req, bench)
+
+
+def _bandwidth_checks(req: Requirements, bench: Bench) -> list[dict[str, Any]]:
+    """The valve's 90 deg phase frequency against 3 x the force bandwidth asked, if asked."""
+    if req.force_bandwidth is None:
+        return []
+    tau = bench.valve.time_constant
+    w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
+    need = VALVE_BANDWIDTH_FACTOR * 2 * math.pi * req.force_bandwidth
+    valve = (
+        f"the valve's 90 deg phase frequency {w90:.4g} rad/s ({VALVE_90_DEG:g} / tau_v, "
+        f"tau_v {tau * 1e3:.3g} ms)"
+        if tau > 0
+        else "the valve is modelled as a pure gain (tau_v 0)"
+    )
+    return [
         check(
-            "valve_bandwidth_above_load_resonance",
+            "valve_bandwidth_covers_force_bandwidth",
             w90,
             need,
             "rad/s",
             ">=",
-            (
-                f"the valve's 90 deg phase frequency {w90:.4g} rad/s ({VALVE_90_DEG:g} / tau_v, "
-                f"tau_v {tau * 1e3:.3g} ms)"
-                if tau > 0
-                else "the valve is modelled as a pure gain (tau_v 0)"
-            )
-            + f" against {VALVE_BANDWIDTH_FACTOR:g} x the load resonance {w_load:.4g} rad/s "
-            "(valve makers' rule)",
-        ),
+            f"{valve} against {VALVE_BANDWIDTH_FACTOR:g} x the force bandwidth asked, "
+            f"{req.force_bandwidth:.3g} Hz ({need:.4g} rad/s; valve makers' rule)",
+        )
     ]
 
 

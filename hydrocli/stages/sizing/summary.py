@@ -18,6 +18,7 @@ _SHOW = (
     ("pressure_line_diameter", 1e3, "mm"),
     ("pipe_wall_needed", 1e3, "mm"),
     ("omega_h_with_load_spring", 1, "rad/s"),
+    ("force_bandwidth_valve_allows", 1, "Hz"),
     ("sensor_gain", 1e3, "mV/N"),
     ("amplifier_gain", 1e3, "mA/V"),
 )
