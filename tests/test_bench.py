@@ -231,6 +231,24 @@ def test_a_failed_handshake_still_closes_the_target(tune, tmp_path):
     assert not (tmp_path / "bench.recording.h5").exists()  # nothing recorded, nothing opened
 
 
+def test_a_fault_between_runs_after_a_simulator_trip_is_the_fault(tune, monkeypatch):
+    """The pid trips (a result on the simulator), then the bppid's start fails: the error is
+    the fault with the safe state and the samples kept, not a KeyError over the trip."""
+    c = ctx(tune)
+    starts = []
+
+    def start():
+        starts.append(1)
+        if len(starts) > 1:
+            raise DAQError("DAQ link lost while sending START")
+        real_start()
+
+    real_start = c.target.start
+    monkeypatch.setattr(c.target, "start", start)
+    with pytest.raises(DAQError, match=r"link lost .*; safe state: valve set to 0 V.*; no samples"):
+        bench.run(bench.Params(profile=PROFILE, force_limit=1000.0), c)
+
+
 def test_the_stage_opens_no_target_of_its_own(tune):
     c = ctx(tune)
     c.target = None

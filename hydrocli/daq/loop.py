@@ -1,16 +1,10 @@
 """The closed loop on a bench target, its safety interlocks and its incremental recording.
 
-:func:`run_loop` runs one controller against one target for a given command profile.  Every
-sample is checked against the :class:`Interlocks` (force and pressure limits, sensor range, a
-stuck force sensor) and the host watchdog (a sample must arrive within ``sample_timeout``; at
-most ``max_missed`` consecutive samples may be lost).  Rows are recorded into memory and, every
-``block`` rows, appended to a *sink* (e.g. :class:`hydrocli.artefacts.Recording`, a chunked
-HDF5 file flushed as it grows).
-
-On any trip, device fault, lost link, Ctrl-C or SIGTERM the loop puts the target in its safe
-state (valve 0 V, stream stopped), appends the rows recorded so far, marks the sink
-``aborted`` with the reason and raises :class:`~hydrocli.errors.DAQError` (exit 5) -- or
-:class:`~hydrocli.errors.Interrupted` (exit 130) for a signal -- with a one-line message.
+Every sample is checked against the :class:`Interlocks` and the host watchdog; rows go to a
+*sink* every ``block`` samples.  On any trip, device fault, lost link, Ctrl-C or SIGTERM the
+loop puts the target in its safe state (valve 0 V, stream stopped), saves the rows recorded so
+far, closes the sink ``aborted`` with the reason and raises :class:`~hydrocli.errors.DAQError`
+(exit 5), or :class:`~hydrocli.errors.Interrupted` (exit 130) for a signal, in one line.
 """
 
 from __future__ import annotations
@@ -69,46 +63,25 @@ HOST_TIMING = ("period", "latency")
 
 @dataclass(frozen=True)
 class Interlocks:
-    """Host-side safety limits (the device gets the same limits in CONFIGURE).
+    """Host-side safety limits (the device gets the same limits in CONFIGURE)."""
 
-    Attributes
-    ----------
-    force_limit : |force| above this trips [N]
-    pressure_limit : any pressure above this trips [Pa]
-    force_range : sensor range [N]; a reading beyond 1.2 x range means a broken sensor
-    sample_timeout : host watchdog: longest wait for a sample [s]
-    max_missed : most consecutive samples that may be lost on the link
-    stuck_samples : identical force readings, while the error is large, that mean a stuck sensor
-    stuck_error : "large" tracking error for the stuck-sensor check [N]
-    max_lost_fraction : most samples lost in all (beyond ``max_missed``), as a fraction of those
-        expected so far
-    clock_tolerance : how far a device timestamp may be from ``seq / rate``, in periods: an
-        earlier stamp means a fast clock; if every stamp over ``clock_window`` is later, the
-        device does not keep its rate (single late stamps are jitter: a device that was late
-        for a tick)
-    clock_window : the window of that check [s] (default twice ``sample_timeout``: a device
-        that stalls longer is a stalled stream anyway)
-    fault_tail : after a device FAULT, how long the host keeps recording the stream [s]
-    max_late_fraction : host-run: most commands that may arrive after the next tick, as a
-        fraction of the samples so far (checked from ``late_after`` samples on)
-    late_after : samples before the late-command bound applies
-    latched_samples : host-run: consecutive samples with no command applied and the valve at
-        0 V that mean the device has latched its safe state (its FAULT report lost)
-    """
-
-    force_limit: float
-    pressure_limit: float
-    force_range: float
-    sample_timeout: float
-    max_missed: int = 3
-    stuck_samples: int = 50
-    stuck_error: float = 200.0
-    max_lost_fraction: float = 0.01
+    force_limit: float  # |force| above this trips [N]
+    pressure_limit: float  # any pressure above this trips [Pa]
+    force_range: float  # sensor range [N]; beyond 1.2 x range the sensor is broken
+    sample_timeout: float  # host watchdog: longest wait for a sample [s]
+    max_missed: int = 3  # most consecutive samples lost on the link
+    stuck_samples: int = 50  # identical force readings, at a large error: a stuck sensor
+    stuck_error: float = 200.0  # that "large" tracking error [N]
+    max_lost_fraction: float = 0.01  # most lost in all (beyond max_missed), of those expected
+    # how far a stamp may be from seq / rate [periods]: earlier means a fast clock; every stamp
+    # later over clock_window means a slow one (a single late stamp is jitter)
     clock_tolerance: float = 0.5
-    clock_window: float | None = None
-    fault_tail: float = 0.05
-    max_late_fraction: float = 0.5
-    late_after: int = 50
+    clock_window: float | None = None  # [s]; default 2 x sample_timeout (longer: stalled)
+    fault_tail: float = 0.05  # how long the stream is recorded after a device FAULT [s]
+    max_late_fraction: float = 0.5  # host-run: most commands late for the next tick ...
+    late_after: int = 50  # ... checked from this many samples on
+    # host-run: samples with no command applied at 0 V that mean the device latched its safe
+    # state and its FAULT report was lost
     latched_samples: int = 5
 
     @property
@@ -117,34 +90,16 @@ class Interlocks:
         return self.clock_window if self.clock_window is not None else 2 * self.sample_timeout
 
     def check(self, s: Reading, r: float, stuck: int) -> str | None:
-        """The reason this reading must stop the run, or None.
+        """Why this reading (command ``r`` [N], ``stuck`` identical readings so far) must stop
+        the run, or None.
 
         Plausibility comes first: a reading no sensor can give (non-finite, beyond 1.2 x the
         force range, a pressure below -1 MPa) is a broken sensor, not an interlock trip.
-
-        Parameters
-        ----------
-        s : hydrocli.daq.target.Reading
-            The sample just read.
-        r : float
-            Force command for it [N].
-        stuck : int
-            Consecutive identical force readings so far.
-
-        Returns
-        -------
-        str or None
         """
         return self._plausible(s) or self._limits(s) or self._stuck(s, r, stuck)
 
     def tripped(self, s: Reading) -> bool:
-        """Whether :meth:`check` stops ``s`` for a limit (an interlock trip), not a sensor.
-
-        Parameters
-        ----------
-        s : hydrocli.daq.target.Reading
-            The sample.
-        """
+        """Whether :meth:`check` stops ``s`` for a limit (an interlock trip), not a sensor."""
         return self._plausible(s) is None and self._limits(s) is not None
 
     def _plausible(self, s: Reading) -> str | None:
@@ -187,26 +142,12 @@ class Interlocks:
 
 @dataclass
 class LoopResult:
-    """Rows recorded by one run, and its link statistics.
-
-    Parameters
-    ----------
-    data : dict of str to numpy.ndarray
-        Column (see :data:`COLUMNS`) -> values per sample.
-    missed : int, optional
-        Samples lost on the link.
-    link_errors : dict of str to int, optional
-        Decoder error counts (``crc``, ``header``, ``length``, ``garbage``, ``payload``).
-    expected : int, optional
-        Samples the device should have sent (the last ``seq`` + 1).
-    warnings : list of str, optional
-        What was worth saying but did not stop the run.
-    """
+    """Rows recorded by one run (:data:`COLUMNS`), and its link statistics."""
 
     data: dict[str, np.ndarray]
-    missed: int = 0
-    link_errors: dict[str, int] = field(default_factory=dict)
-    expected: int = 0  # samples the device should have sent
+    missed: int = 0  # samples lost on the link
+    link_errors: dict[str, int] = field(default_factory=dict)  # decoder error counts
+    expected: int = 0  # samples the device should have sent (the last seq + 1)
     warnings: list[str] = field(default_factory=list)
 
     @property
@@ -302,54 +243,15 @@ def run_loop(
     device_run: bool = False,
     heartbeat: float = 0.1,
 ) -> LoopResult:
-    """Run ``controller`` against a started ``target`` for ``len(command)`` samples.
+    """Run ``controller`` against a configured, started ``target`` for ``len(command)`` samples.
 
-    Parameters
-    ----------
-    target : Target
-        Configured and started; this function writes valve commands and reads samples only.
-    controller : DiscreteController or None
-        ``update(r_volts, y_volts) -> u_volts`` with its current ``gains``; None when the
-        device runs the loop (``device_run``).
-    command : ndarray
-        Force command per sample [N].
-    K_fF : float
-        Sensor gain [V/N]: the controller works in sensor volts, as in the paper.
-    interlocks : Interlocks
-    sink : RecordingSink, optional
-        Receives rows every ``block`` samples (and the rest on abort).
-    group : str
-        Name of this run in the sink (the controller's name).
-    host_timing : bool
-        Record host wall-clock ``period`` and ``latency`` (off for the as-fast-as-possible
-        simulator, whose artefact is then byte-reproducible).
-    block : int
-        Rows per sink append (and per ``on_block`` call).
-    clock : callable
-        Host wall clock [s] for the timing columns.
-    on_block : callable, optional
-        Called with the number of new samples after each block (progress bars).
-    rate : float, optional
-        Configured sample rate [Hz] to check the device timestamps against (default the
-        target's configuration, if it has one).
-    device_run : bool
-        The device runs the downloaded controller: the host only supervises and records
-        (the setpoint, valve and gains come from the device), sending a heartbeat every
-        ``heartbeat`` seconds.
-    heartbeat : float
-        Seconds between HEARTBEATs in device-run.
-
-    Returns
-    -------
-    LoopResult
-
-    Raises
-    ------
-    DAQError
-        A trip, fault or lost link; the target is safe and the rows so far are in the sink.
-        The message says what the safe sequence achieved and where the samples are.
-    Interrupted
-        SIGINT/SIGTERM; same guarantees.
+    The controller works in sensor volts (``K_fF`` [V/N], as in the paper); with
+    ``device_run`` the device runs the downloaded one (``controller`` None) and the host only
+    supervises, records and sends a HEARTBEAT every ``heartbeat`` s.  ``host_timing`` records
+    wall-clock ``period`` and ``latency`` (off for the as-fast-as-possible simulator, whose
+    artefact is then byte-reproducible).  ``rate`` [Hz] (default the target's configuration)
+    is what the device's stamps are checked against.  On a trip, fault, lost link or signal
+    the target is made safe, the rows so far saved, and the error says both.
     """
     sink = sink or NullSink()
     names = tuple(c for c in COLUMNS if host_timing or c not in HOST_TIMING)
@@ -385,34 +287,30 @@ def run_loop(
             else:
                 run.samples(flag)
         except BaseException as exc:
-            if isinstance(exc, DAQFault):
-                run.record_tail()  # the device keeps streaming after a trip: record it
-            safe = target.safe()
-            rows.flush()
-            reason, err = _reason(exc, flag)
-            sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
-            kept = samples_kept(rows.n, sink.where)
-            stopped = err(f"{group}: {reason}; safe state: {safe}; {kept}")
-            stopped.safe_state = safe  # the bench is safe and the recording closed
-            raise stopped from None
+            raise _safe_state(exc, flag, run, sink, group) from None
     rows.flush()
     return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
 
 
+def _safe_state(
+    exc: BaseException, flag: _StopFlag, run: _Run, sink: RecordingSink, group: str
+) -> HydroError:
+    """An aborted run: the target in its safe state, the rows so far saved, the recording
+    closed ``aborted``; the error that says so."""
+    if isinstance(exc, DAQFault):
+        run.record_tail()  # the device keeps streaming after a trip: record it
+    safe = run.target.safe()
+    run.rows.flush()
+    reason, err = _reason(exc, flag)
+    sink.close("aborted", f"{group}: {reason}; safe state: {safe}")
+    kept = samples_kept(run.rows.n, sink.where)
+    stopped = err(f"{group}: {reason}; safe state: {safe}; {kept}")
+    stopped.safe_state = safe  # the bench is safe and the recording closed
+    return stopped
+
+
 def samples_kept(n: int, where: str) -> str:
-    """Where a run's samples went, as the error that ends it says.
-
-    Parameters
-    ----------
-    n : int
-        Samples recorded.
-    where : str
-        The sink's ``where`` (a file, or ``memory``).
-
-    Returns
-    -------
-    str
-    """
+    """Where a run's ``n`` samples went (``where``: a file, or ``memory``), for its error."""
     if n == 0:
         return "no samples recorded"
     if where == "memory":

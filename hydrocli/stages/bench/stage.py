@@ -43,25 +43,11 @@ __all__ = [
 def command_profile(
     profile: tuple[Step, ...], period: float, reference: float = math.nan
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Force command per sample and the sample index where each segment starts.
+    """Force command per sample [N] and the sample index where each segment starts.
 
-    Parameters
-    ----------
-    profile : tuple of Step
-        The command segments, in order.
-    period : float
-        Loop sample period [s]; each segment lasts ``max(1, round(duration / period))`` samples.
-    reference : float, optional
-        The reference force [N] of segments given as a fraction.
-
-    Returns
-    -------
-    command : numpy.ndarray
-        Force command per sample [N], float64.
-    starts : numpy.ndarray
-        Index of the first sample of each segment, int.
+    A segment lasts ``max(1, round(duration / period))`` samples; ``reference`` [N] scales the
+    segments given as a fraction.
     """
-
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
     levels = [s.force if s.force is not None else (s.fraction or 0.0) * reference for s in profile]
@@ -73,32 +59,11 @@ def command_profile(
 def run(params: Params, ctx: StageContext) -> StageOutput:
     """Run each tuned controller in closed loop on the bench target and summarise the steps.
 
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys.
-    ctx : hydrocli.stages.base.StageContext
-        Bench, controller and seed from the manifest; ``ctx.inputs["tune"]`` holds the tuned
-        controllers (without it, the manifest's PID runs alone); ``ctx.target`` is the bench
-        target (built by the runner, opened and closed here); ``ctx.recorder``, if given, makes
-        the recording written while the run goes.
-
-    Returns
-    -------
-    hydrocli.stages.base.StageOutput
-        Per controller the recorded columns (``<controller>/<column>``: time [s], force [N],
-        valve command [V], pressures [Pa], ...) and ``results`` with per-step settling time [s],
-        overshoot [%] and loop overruns.
-
-    Raises
-    ------
-    hydrocli.errors.StageError
-        On an unknown controller name, when the controllers' sample times differ or disagree
-        with ``rate``, or without a target.
-    hydrocli.errors.HydroError
-        When an interlock trips or the link fails; the recording is then closed ``aborted``.
+    ``ctx.target`` comes unopened (this opens and closes it); ``ctx.recorder``, if given, makes
+    the recording written while the runs go.  An interlock trip or a link fault raises
+    :class:`~hydrocli.errors.HydroError` with the valve safe and the recording closed
+    ``aborted``; on the simulator a trip is a failed check instead.
     """
-
     controllers = _controllers(params, ctx)
     period = _period(params, controllers)
     command, starts = command_profile(
@@ -110,75 +75,15 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     target = ctx.target
     if target is None:
         raise StageError("bench: no target given (the runner builds it: hydrocli.sources)")
-    kind = target.name
-    cfg = _configure(params, ctx, period)
-    lock = _interlocks(params, ctx, period)
-    host_timing = target.records_real_hardware or params.realtime
-    sink: Any = NullSink()
-    datasets: dict[str, Dataset] = {}
-    per: dict[str, Any] = {}
-    try:
-        target.open()  # inside the try: a failed handshake still closes the port
-        sink = _sink(ctx, kind, target, period)
-        _check_device_run(target, controllers, params, period, len(command))
-        for name, ctrl in controllers.items():
-            if target.is_simulator:
-                target.rng = ctx.rng("noise", name)  # type: ignore[attr-defined]
-            on_device = _on_device(params, ctrl)
-            _start(target, cfg, params, ctrl, command, ctx.bench.sensor.gain, on_device)
-            with ctx.progress(f"bench {name}", len(command)) as task:
-                try:
-                    res = run_loop(
-                        target,
-                        None if on_device else ctrl,
-                        command,
-                        K_fF=ctx.bench.sensor.gain,
-                        interlocks=_supervising(lock, params) if on_device else lock,
-                        sink=sink,
-                        group=name,
-                        host_timing=host_timing,
-                        block=params.flush_every,
-                        on_block=task.advance,
-                        device_run=on_device,
-                    )
-                except InterlockTrip as exc:
-                    if not target.is_simulator:
-                        raise  # a real bench stops at a trip (a link fault is no check)
-                    per[name] = {"tripped": exc.message, "loop": "device" if on_device else "host"}
-                    sink = NullSink()  # the recording ended 'aborted' with the reason
-                    continue
-            target.stop()  # a trip after the run's last sample: reported, not fatal
-            after = getattr(target, "after_run", "")
-            for col, arr in res.data.items():
-                datasets[f"{name}/{col}"] = Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
-            per[name] = _summary(
-                res, command, starts, period, params, _noise(params, ctx), ctrl.output_limit
-            )
-            per[name]["loop"] = "device" if on_device else "host"
-            per[name]["period"] = period
-            if after:
-                per[name]["after_run"] = f"{name}: after its last sample, before STOP: {after}"
-    except BaseException as exc:  # also Ctrl-C between runs or during the handshake
-        safe = target.safe()
-        reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
-        if isinstance(exc, HydroError) and exc.safe_state is not None:
-            raise  # the loop made the bench safe, closed the recording and said so
-        saved = sum(int(v["timing"]["samples"]) for v in per.values())
-        sink.close("aborted", f"{reason}; safe state: {safe}")
-        if isinstance(exc, DAQError):  # a fault between runs: say the same three things
-            kept = samples_kept(saved, sink.where)
-            raise DAQError(f"{reason}; safe state: {safe}; {kept}") from None
-        raise
-    finally:
-        target.close()
-    sink.close("complete")
+    scenario = _Scenario(params, ctx, target, command, starts, period)
+    datasets, per = _run_scenario(scenario, controllers)
     results: dict[str, Any] = {
-        "target": kind,
+        "target": target.name,
         "identity": target.identity,
         "rate": 1.0 / period,
         "samples_per_run": int(command.size),
         "profile_forces": [float(command[i]) for i in starts],
-        "force_limit": lock.force_limit,
+        "force_limit": scenario.lock.force_limit,
         "controllers": per,
         "table": _table(per),
     }
@@ -192,13 +97,121 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     return record_controller(StageOutput(datasets, results), ctx)
 
 
-def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
+@dataclasses.dataclass
+class _Scenario:
+    """What every controller of one bench session runs under: target, profile, limits."""
 
+    params: Params
+    ctx: StageContext
+    target: Any
+    command: np.ndarray
+    starts: np.ndarray
+    period: float
+
+    def __post_init__(self) -> None:
+        self.cfg = _configure(self.params, self.ctx, self.period)
+        self.lock = _interlocks(self.params, self.ctx, self.period)
+
+
+def _run_scenario(
+    s: _Scenario, controllers: dict[str, Any]
+) -> tuple[dict[str, Dataset], dict[str, Any]]:
+    """Open the target and run every controller on the profile in turn; the recorded
+    columns and each controller's summary."""
+    target = s.target
+    sink: Any = NullSink()
+    datasets: dict[str, Dataset] = {}
+    per: dict[str, Any] = {}
+    try:
+        target.open()  # inside the try: a failed handshake still closes the port
+        sink = _sink(s.ctx, target.name, target, s.period)
+        _check_device_run(target, controllers, s.params, s.period, len(s.command))
+        for name, ctrl in controllers.items():
+            per[name], columns = _run_controller(s, name, ctrl, sink)
+            datasets.update(columns)
+            if "tripped" in per[name]:
+                sink = NullSink()  # the recording ended 'aborted' with the reason
+    except BaseException as exc:  # also Ctrl-C between runs or during the handshake
+        _safe_state(exc, target, sink, per)
+        raise
+    finally:
+        target.close()
+    sink.close("complete")
+    return datasets, per
+
+
+def _run_controller(
+    s: _Scenario, name: str, ctrl: Any, sink: Any
+) -> tuple[dict[str, Any], dict[str, Dataset]]:
+    """Arm the target, run the profile with one controller, stop; its summary and columns.
+
+    On the simulator an interlock trip ends this controller's run only (its summary says
+    ``tripped``); a real bench stops at a trip.
+    """
+    target, params, ctx = s.target, s.params, s.ctx
+    if target.is_simulator:
+        target.rng = ctx.rng("noise", name)
+    on_device = _on_device(params, ctrl)
+    loop = "device" if on_device else "host"
+    _arm(target, s.cfg, params, ctrl, s.command, ctx.bench.sensor.gain, on_device)
+    with ctx.progress(f"bench {name}", len(s.command)) as task:
+        try:
+            res = run_loop(
+                target,
+                None if on_device else ctrl,
+                s.command,
+                K_fF=ctx.bench.sensor.gain,
+                interlocks=_supervising(s.lock, params) if on_device else s.lock,
+                sink=sink,
+                group=name,
+                host_timing=target.records_real_hardware or params.realtime,
+                block=params.flush_every,
+                on_block=task.advance,
+                device_run=on_device,
+            )
+        except InterlockTrip as exc:
+            if not target.is_simulator:
+                raise  # a real bench stops at a trip (a link fault is no check)
+            return {"tripped": exc.message, "loop": loop}, {}
+    target.stop()  # a trip after the run's last sample: reported, not fatal
+    after = getattr(target, "after_run", "")
+    columns = {
+        f"{name}/{col}": Dataset(arr, COLUMNS[col][1], COLUMNS[col][2])
+        for col, arr in res.data.items()
+    }
+    summary = _summary(
+        res, s.command, s.starts, s.period, params, _noise(params, ctx), ctrl.output_limit
+    )
+    summary["loop"] = loop
+    summary["period"] = s.period
+    if after:
+        summary["after_run"] = f"{name}: after its last sample, before STOP: {after}"
+    return summary, columns
+
+
+def _safe_state(exc: BaseException, target: Any, sink: Any, per: dict[str, Any]) -> None:
+    """An aborted session: valve safe, the recording closed ``aborted`` with what it saved.
+
+    A fault inside a run was handled by the loop (``exc.safe_state`` set); one between runs
+    is raised here as a DAQError saying the same three things (reason, safe state, samples).
+    """
+    safe = target.safe()
+    if isinstance(exc, HydroError) and exc.safe_state is not None:
+        return  # the loop made the bench safe, closed the recording and said so
+    reason = exc.message if isinstance(exc, HydroError) else f"{type(exc).__name__}"
+    sink.close("aborted", f"{reason}; safe state: {safe}")
+    if isinstance(exc, DAQError):
+        saved = sum(int(v.get("timing", {}).get("samples", 0)) for v in per.values())
+        raise DAQError(f"{reason}; safe state: {safe}; {samples_kept(saved, sink.where)}") from None
+
+
+def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
+    """The controllers to run: tune's (or the manifest's PID), narrowed to ``controllers``."""
     tune = ctx.inputs.get("tune")
     if tune is None:
         found: dict[str, Any] = {"pid": PID.from_settings(ctx.controller)}
     else:
-        found = dict(_load_controllers(tune))
+        found = dict(load_controllers(tune))
     if params.controllers is not None:
         missing = [c for c in params.controllers if c not in found]
         if missing:
@@ -208,11 +221,6 @@ def _controllers(params: Params, ctx: StageContext) -> dict[str, Any]:
             )
         found = {c: found[c] for c in params.controllers}
     return found
-
-
-def _load_controllers(tune: Any) -> dict[str, Any]:
-
-    return load_controllers(tune)
 
 
 def _period(params: Params, controllers: dict[str, Any]) -> float:
@@ -230,7 +238,6 @@ def _period(params: Params, controllers: dict[str, Any]) -> float:
 
 
 def _configure(params: Params, ctx: StageContext, period: float) -> P.Configure:
-
     return P.Configure(
         rate=1.0 / period,
         channels=tuple(P.ALL_CHANNELS),
@@ -247,7 +254,7 @@ def _on_device(params: Params, ctrl: Any) -> bool:
     return params.loop == "device" and not getattr(ctrl, "learning", False)
 
 
-def _start(
+def _arm(
     target: Any,
     cfg: P.Configure,
     params: Params,
@@ -256,11 +263,12 @@ def _start(
     sensor_gain: float,
     on_device: bool,
 ) -> None:
+    """Configure and start the target for one run; device-run downloads the controller and
+    the profile, under the longer supervisor watchdog (the host only supervises)."""
     if not on_device:
         target.configure(cfg)
         target.start()
         return
-
     target.configure(dataclasses.replace(cfg, watchdog=params.supervisor_watchdog))
     target.start_device_run(ctrl, command, sensor_gain)
 
@@ -294,7 +302,6 @@ def _pressure_limit(params: Params, ctx: StageContext) -> float:
 
 
 def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
-
     # generous: a general-purpose OS can deschedule a process for tens of ms (measured up to
     # ~70 ms on an idle CI container); the device's own watchdog keeps the hardware safe
     timeout = params.sample_timeout or max(0.25, 10 * period)
@@ -313,7 +320,7 @@ def _interlocks(params: Params, ctx: StageContext, period: float) -> Interlocks:
 
 
 def _sink(ctx: StageContext, kind: str, target: Any, period: float) -> Any:
-
+    """The recording, written on a worker thread; in memory only without a recorder."""
     factory = ctx.recorder
     if factory is None:
         return NullSink()
@@ -344,7 +351,7 @@ def _summary(
     stated_noise: float = 0.0,
     u_limit: float = math.inf,
 ) -> dict[str, Any]:
-
+    """Per-level step metrics (settling on the noise-widened band), timing, link losses."""
     t, y, u = res.data["t"], res.data["force"], res.data["valve"]
     sigma = _rest_noise(res, starts, stated_noise)
     limit = min(params.valve_limit or math.inf, u_limit)
