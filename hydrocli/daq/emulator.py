@@ -1,32 +1,14 @@
-"""``hydrocli daq-emulator``: a DAQ device that speaks the hydrocli protocol, backed by the
-nonlinear plant in real time, with switches that inject faults.
+"""``hydrocli daq-emulator``'s device: the hydrocli protocol (v1 and v2) on the nonlinear
+plant, with switches that inject faults (``KIND@T[:ARG]``, :data:`KINDS`; docs/daq-protocol.md
+section 8).
 
-:class:`Device` is the device's protocol logic -- bytes in, bytes out, one :meth:`Device.tick`
-per sample period, time counted in ticks -- so it is deterministic and tested without a port.
-:func:`serve` runs it in real time over a pty (``os.openpty``) or a loopback TCP socket.
-
-It speaks protocol v1 and v2 (``max_version``).  In v2 it runs the *device-run loop*: the
-controller downloaded with CONTROLLER is packed for the compiled kernel the simulator target
-runs (:func:`hydrocli.control.kernels.controller_step`: the PID of
-:class:`hydrocli.control.pid.PID`, the BP-PID of :class:`hydrocli.control.bppid.BPPID` with
-frozen weights, with or without the one-tick computation delay) and closes the loop at every
-tick on the setpoint table (SETPOINTS).
-
-Timing (:func:`run_link`): the device's tick is its hardware timer, so the emulator runs an
-absolute schedule (tick ``k`` due at ``k`` periods after START; it sleeps to each deadline) and
-stamps every sample with a real clock reading taken at the tick.  When the emulator's own OS
-thread was descheduled past a deadline, it runs the due ticks at once (the plant still advances
-exactly one period per tick) and records how late it woke -- the *emulator host's scheduling
-latency*, reported per run apart from the device's overruns.  A device **overrun** is a tick
-whose computation (reading, checks, controller, framing; CPU time of the emulator thread, not
-the plant model) took longer than the period -- reproducibly: a tick over the period is
-re-timed :data:`RETIMES` times (the controller step on a copy of its state, the framing, any
-injected slow work), and one that is within the period at any re-timing is counted as
-*interference* (CPU time the machine charged to the thread: interrupts, hypervisor exits),
-apart from the overruns.
-
-Faults are written ``KIND@T[:ARG]``, ``T`` in seconds of device time after START (see
-:data:`KINDS` and ``docs/daq-protocol.md`` section 8 for the list).
+:class:`Device` is bytes in, bytes out, one :meth:`Device.tick` per sample period, so it is
+deterministic and tested without a port (:mod:`hydrocli.daq.emulator_link` runs it in real
+time).  Device-run closes the loop on the setpoint table with the compiled kernel the simulator
+target runs.  A device **overrun** is a tick whose computation (CPU time of the emulator
+thread, not the plant model) exceeds the period reproducibly: a slow tick is re-timed
+:data:`RETIMES` times, and one within the period at any re-timing is *interference* (CPU time
+the machine charged to the thread), counted apart.
 """
 
 from __future__ import annotations
@@ -83,23 +65,11 @@ KINDS: dict[str, float | None] = {
     "table": 300.0,  # the device keeps only ARG setpoints of what it is sent, silently
     "caps": 7.0,  # IDENT capability bits ARG (1 PID, 2 BP-PID, 4 setpoint table)
 }
-HANDSHAKE = ("nack-hello", "short-ident", "version", "caps")
 
 
 @dataclass(frozen=True)
 class FaultSpec:
-    """A fault to inject: ``kind`` at time ``at``, with an optional value.
-
-    Parameters
-    ----------
-    kind : str
-        One of :data:`KINDS` (``drop``, ``crc``, ``stall``, ``disconnect``, ``stuck``,
-        ``overshoot``).
-    at : float
-        Time after START when it starts [s].
-    arg : float, optional
-        Its value (e.g. samples to drop), default per kind.
-    """
+    """A fault to inject: ``kind`` (:data:`KINDS`) from ``at`` [s] after START, with ``arg``."""
 
     kind: str
     at: float
@@ -107,22 +77,7 @@ class FaultSpec:
 
 
 def parse_fault(text: str) -> FaultSpec:
-    """Parse ``KIND@T[:ARG]`` (e.g. ``drop@0.2:5``); ``KIND`` alone means ``KIND@0``.
-
-    Parameters
-    ----------
-    text : str
-        The ``--fault`` switch.
-
-    Returns
-    -------
-    FaultSpec
-
-    Raises
-    ------
-    ValueError
-        Naming the bad part and the known kinds.
-    """
+    """Parse ``KIND@T[:ARG]`` (e.g. ``drop@0.2:5``); ``KIND`` alone means ``KIND@0``."""
     kind, _, rest = text.strip().partition("@")
     if kind not in KINDS:
         raise ValueError(f"unknown fault {kind!r} (known: {', '.join(KINDS)}; e.g. 'stall@0.2')")
@@ -193,29 +148,9 @@ def _warm_kernels() -> None:
 class Device:
     """The device side of the protocol (what firmware on a DAQ board would do).
 
-    Parameters
-    ----------
-    plant : Plant
-        The plant the device "measures" (reset at every START).
-    rng : numpy.random.Generator
-        Sensor noise source.
-    force_noise, pressure_noise : float
-        Noise standard deviations [N], [Pa].
-    faults : sequence of FaultSpec
-        Faults to inject in every run.
-    identity : str
-        What IDENT reports (vendor, model, firmware).
-    max_rate : float
-        Highest sample rate IDENT reports and CONFIGURE accepts [Hz].
-    max_version : int
-        Highest protocol version the device speaks (1 emulates a v1 device).
-    buffer : int
-        Samples its FIFO holds while the host does not read (v2 IDENT).
-    cpu_clock : callable, optional
-        CPU time of the emulator thread [s] (``time.thread_time``): a tick's computation is
-        measured with it, so being descheduled is not an overrun (tests inject a fake).
-    on_run_end : callable, optional
-        Receives :meth:`run_stats` when a run ends (STOP, or the host leaves).
+    The plant is reset at every START; noise std in [N], [Pa]; ``max_version`` 1 emulates a v1
+    device.  A tick's computation is timed on ``cpu_clock`` (the thread's CPU time), so being
+    descheduled is not an overrun.  ``on_run_end`` receives :meth:`run_stats` when a run ends.
     """
 
     def __init__(
@@ -279,18 +214,7 @@ class Device:
 
     # ----------------------------------------------------------------- host -> device
     def handle(self, data: bytes) -> bytes:
-        """Process bytes from the host; return the bytes to send back.
-
-        Parameters
-        ----------
-        data : bytes
-            Bytes received from the host (any framing boundaries).
-
-        Returns
-        -------
-        bytes
-            Reply frames (IDENT, ACK, NACK, ...), possibly empty.
-        """
+        """Process bytes from the host (any framing boundaries); the reply frames."""
         frames, _ = self.decoder.feed(data)
         return b"".join(self._on_frame(f) for f in frames)
 
@@ -445,19 +369,9 @@ class Device:
         self._latency, self._compute = [], []
 
     def run_stats(self) -> dict[str, Any]:
-        """Timing of the run so far: the device's overruns and the emulator's own latency.
-
-        Returns
-        -------
-        dict
-            ``ticks``, ``rate`` [Hz], ``mode``; ``overruns`` (ticks whose computation took
-            longer than the period, also when re-timed) with ``compute_p99`` and
-            ``compute_max`` [s] (CPU time, as first measured); ``interfered`` (ticks over the
-            period once but not when re-timed: CPU time the machine charged to the thread);
-            the emulator host's scheduling latency (how late it woke for a tick)
-            ``latency_p50``, ``latency_p99``, ``latency_max`` [s] and ``late_ticks`` (woke
-            more than a period late: ticks it caught up, not device overruns).
-        """
+        """Timing of the run so far: the device's overruns (and computation CPU time [s]),
+        ticks ``interfered`` with, and the emulator's own wake-up latency [s]; ``late_ticks``
+        woke more than a period late (caught up: not device overruns)."""
         lat = np.asarray(self._latency or [0.0])
         comp = np.asarray(self._compute or [0.0])
         return {
@@ -476,20 +390,10 @@ class Device:
 
     # ----------------------------------------------------------------- device clock
     def tick(self, stamp: float | None = None, latency: float = 0.0) -> bytes:
-        """One sample period: hold the command, advance the plant, sample, check, send.
+        """One sample period: hold the command, advance the plant, sample, check; the frames.
 
-        Parameters
-        ----------
-        stamp : float, optional
-            The device clock's reading at this tick [s since START] (real time:
-            :func:`run_link` passes it); default the ideal ``k`` periods (tests).
-        latency : float, optional
-            How late the emulator woke for this tick [s] (its own scheduling latency).
-
-        Returns
-        -------
-        bytes
-            The frames of this tick (SAMPLE or DSAMPLE, then any FAULT).
+        ``stamp`` is the device clock at this tick [s since START] (default the ideal ``k``
+        periods); ``latency`` how late the emulator woke for it [s].
         """
         if not self.streaming:
             return b""

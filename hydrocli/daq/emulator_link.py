@@ -88,30 +88,13 @@ def run_link(
     clock: Callable[[], float] = time.perf_counter,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> str:
-    """Serve one connected host in real time until it leaves or a disconnect fault fires.
+    """Serve one connected host in real time until it leaves or a disconnect fault fires;
+    why the session ended.
 
-    The device's ticks follow an absolute schedule, like a hardware timer: tick ``k`` is due
-    ``k`` tick intervals after START, the emulator sleeps to each deadline (waiting on the
-    link meanwhile) and stamps the sample with the clock's reading at the tick.  Woken late
-    (its own thread descheduled), it runs each due tick in turn, reading the link between
-    them, and passes how late it woke to :meth:`Device.tick` (the emulator host's scheduling
-    latency, kept apart from the device's overruns).
-
-    Parameters
-    ----------
-    link : _Link
-        The connected pty or socket.
-    device : Device
-        The emulated device.
-    clock : callable, optional
-        Wall clock [s] the ticks follow and are stamped with.
-    should_stop : callable, optional
-        Polled between ticks; True ends the session (tests).
-
-    Returns
-    -------
-    str
-        Why the session ended.
+    The ticks follow an absolute schedule, like a hardware timer: tick ``k`` is due ``k`` tick
+    intervals after START and stamped with ``clock`` at the tick.  Woken late (its own thread
+    descheduled), the emulator runs each due tick in turn, reading the link between them, and
+    passes how late it woke to :meth:`Device.tick` (its latency, apart from device overruns).
     """
     origin: float | None = None  # clock reading of tick 0 (the device's START)
     run = device.runs
@@ -155,31 +138,15 @@ def serve(
     announce: Callable[[str], None] = print,
     should_stop: Callable[[], bool] = lambda: False,
 ) -> None:
-    """Run the emulator over a pty or a TCP socket until killed.
-
-    Parameters
-    ----------
-    device : Device
-    pty : bool
-        Open a pseudo-terminal and announce the path of its device end.
-    tcp : str, optional
-        ``HOST:PORT`` to listen on (port 0 = any free port); announces ``socket://HOST:PORT``.
-    announce : callable
-        Receives the one line a host needs to connect.
-    should_stop : callable
-        Polled a few times a second; True ends the service (tests, embedding).
-    """
+    """Run the emulator over a pty or on ``tcp`` ``HOST:PORT`` (0: any free port) until
+    killed; ``announce`` gets the one line a host needs to connect."""
     if pty:
         master, slave = os.openpty()
         tty.setraw(slave)  # no echo, no line discipline: a byte pipe like a USB CDC port
         announce(os.ttyname(slave))
-        link = _Link(fd=master, limit=_frame_limit(device))
         try:
-            run_link(link, device, should_stop=should_stop)
+            _session(_Link(fd=master, limit=_frame_limit(device)), device, should_stop)
         finally:
-            device.end_run()
-            device.streaming = False
-            link.close()
             os.close(slave)
         return
     host, port = split_tcp(tcp or "127.0.0.1:0", allow_all=True)
@@ -192,35 +159,21 @@ def serve(
                 conn, _ = server.accept()
             except (TimeoutError, ConnectionError, InterruptedError):
                 continue  # a client that reset before accept() is just gone
-            link = _Link(sock=conn, limit=_frame_limit(device))
-            try:
-                run_link(link, device, should_stop=should_stop)
-            finally:
-                device.end_run()
-                device.streaming = False
-                link.close()
+            _session(_Link(sock=conn, limit=_frame_limit(device)), device, should_stop)
+
+
+def _session(link: _Link, device: Device, should_stop: Callable[[], bool]) -> None:
+    """One host's session; whatever ends it ends the device's run and closes the link."""
+    try:
+        run_link(link, device, should_stop=should_stop)
+    finally:
+        device.end_run()
+        device.streaming = False
+        link.close()
 
 
 def split_tcp(text: str, allow_all: bool = False) -> tuple[str, int]:
-    """``HOST:PORT`` -> (host, port), with port 0 .. 65535.
-
-    Parameters
-    ----------
-    text : str
-        The ``--tcp`` argument.
-    allow_all : bool, optional
-        Accept an address that listens on every interface (``--listen-all``).
-
-    Returns
-    -------
-    (str, int)
-
-    Raises
-    ------
-    ValueError
-        For a malformed address, a port out of range, or (unless ``allow_all``) an address
-        that listens on every interface (``0.0.0.0``, ``::``, empty).
-    """
+    """``HOST:PORT`` -> (host, port); an address on every interface only with ``allow_all``."""
     host, sep, port = text.rpartition(":")
     host = host.strip("[]")
     if not sep or not port.isdigit():
@@ -263,36 +216,8 @@ def run_emulator(
 ) -> None:
     """Build a :class:`Device` on the nonlinear plant of ``params`` and :func:`serve` it.
 
-    Parameters
-    ----------
-    params : hydrocli.plant.params.PlantParams
-        The plant the device measures (the CLI builds it from the manifest's bench section).
-    pty : bool, optional
-        Serve on a new pseudo-terminal (its path is announced).
-    tcp : str, optional
-        Serve on ``HOST:PORT`` instead.
-    faults : sequence of str, optional
-        ``--fault`` switches, ``KIND@T[:ARG]``.
-    seed : int, optional
-        Seed of the sensor noise.
-    force_noise : float, optional
-        Force noise standard deviation [N] (the CLI's default: ``bench.sensor.noise``).
-    pressure_noise : float, optional
-        Pressure noise standard deviation [Pa].
-    announce : callable, optional
-        Receives the one-line "listening on ..." message.
-    listen_all : bool, optional
-        Allow a ``--tcp`` address that listens on every interface.
-    max_version : int, optional
-        Highest protocol version the device speaks (1 emulates a v1 device).
-    report : callable, optional
-        Receives :meth:`Device.run_stats` at the end of every run; default one line on
-        stderr (:func:`describe_run`).
-
-    Raises
-    ------
-    InputError
-        For a bad fault switch or link choice (one line naming it).
+    ``report`` receives :meth:`Device.run_stats` after every run (default: one line on stderr,
+    :func:`describe_run`); a bad fault switch or link choice is an InputError naming it.
     """
 
     if pty == bool(tcp):
@@ -321,17 +246,7 @@ def run_emulator(
 
 
 def describe_run(stats: dict[str, Any]) -> str:
-    """One line on a run's timing: the device's overruns and the emulator's own latency.
-
-    Parameters
-    ----------
-    stats : dict
-        :meth:`Device.run_stats`.
-
-    Returns
-    -------
-    str
-    """
+    """One line on a run's timing (:meth:`Device.run_stats`): device overruns, own latency."""
     ms = 1e3
     return (
         f"daq-emulator: {stats['mode']}-run of {stats['ticks']} ticks at {stats['rate']:g} Hz: "

@@ -21,29 +21,10 @@ class NullSink:
     where = "memory"
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-        """
-        pass
+        """Record nothing of a block of rows (column -> new rows) of run ``group``."""
 
     def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
+        """End the recording: ``complete``, or ``aborted`` with the reason."""
         self.status, self.reason = status, reason
 
 
@@ -53,11 +34,6 @@ class BackgroundSink:
 
     :meth:`close` first drains the queue, so every row handed over is in the file before the
     run's outcome is recorded.  A write error is raised (as DAQError) at the next append.
-
-    Parameters
-    ----------
-    sink : RecordingSink
-        The sink that does the writing (e.g. a :class:`~hydrocli.artefacts.Recording`).
     """
 
     def __init__(self, sink: RecordingSink):
@@ -82,35 +58,12 @@ class BackgroundSink:
             raise DAQError(f"recording to {self.where} failed: {self._error}")
 
     def append(self, group: str, block: dict[str, np.ndarray], units: dict[str, str]) -> None:
-        """Record a block of rows of one run.
-
-        Parameters
-        ----------
-        group : str
-            The run (controller) the rows belong to.
-        block : dict of str to numpy.ndarray
-            Column name -> the new rows (equal lengths).
-        units : dict of str to str
-            Column name -> unit.
-
-        Raises
-        ------
-        hydrocli.errors.DAQError
-            If an earlier append failed on the worker thread.
-        """
+        """Queue a block of rows of run ``group``; raises an earlier append's failure."""
         self._check()
         self._queue.put((group, block, units))
 
     def close(self, status: str, reason: str = "") -> None:
-        """End the recording: ``complete``, or ``aborted`` with the reason.
-
-        Parameters
-        ----------
-        status : str
-            ``"complete"`` or ``"aborted"``.
-        reason : str, optional
-            Why the run was aborted.
-        """
+        """Drain the queue, then end the recording: ``complete``, or ``aborted`` with why."""
         if self._thread.is_alive():
             self._queue.put(None)
             _join_through_interrupts(self._thread)
@@ -131,22 +84,9 @@ def _join_through_interrupts(thread: threading.Thread) -> None:
 
 # --------------------------------------------------------------------------- statistics
 def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
-    """Loop-timing statistics of one run (host period/latency percentiles, overruns).
-
-    Parameters
-    ----------
-    data : dict of str to numpy.ndarray
-        The run's columns (``seq``, ``overrun`` and, with host timing, ``period``, ``latency``).
-    nominal : float
-        Nominal sample period [s].
-
-    Returns
-    -------
-    dict
-        ``samples``, ``rate`` [Hz], ``overruns`` and, with host timing, period and latency
-        percentiles [s], ``host_rate``, the sample rate measured by the host's clock [Hz], and
-        the device clock's period from its timestamps (:func:`device_clock_stats`).
-    """
+    """Loop timing of one run at the ``nominal`` period [s]: samples, rate [Hz], overruns and,
+    with host timing, period and latency percentiles [s], the host-clock rate ``host_rate``
+    [Hz] and :func:`device_clock_stats`."""
     out: dict[str, Any] = {
         "samples": int(data["seq"].size),
         "rate": 1.0 / nominal,
@@ -175,29 +115,13 @@ def timing_stats(data: dict[str, np.ndarray], nominal: float) -> dict[str, Any]:
 
 
 def device_clock_stats(t: np.ndarray, seq: np.ndarray, nominal: float) -> dict[str, float]:
-    """The device clock's period and jitter, from its own timestamps.
-
-    Parameters
-    ----------
-    t : numpy.ndarray
-        Device timestamps [s] (u32 microseconds on the wire: wraps after 71.6 min).
-    seq : numpy.ndarray
-        Their sample numbers (lost samples leave gaps; only consecutive pairs are periods).
-    nominal : float
-        Configured period [s].
-
-    Returns
-    -------
-    dict
-        ``device_period_mean`` (first to last stamp), ``device_period_p50``,
-        ``device_period_max`` [s] and ``device_jitter_p99``, ``device_jitter_max`` [s]
-        (``|period - nominal|``); empty with fewer than two consecutive samples.
-    """
-    wrap = 2**32 * 1e-6
+    """The device clock's period and jitter [s] from its stamps ``t`` [s] at samples ``seq``
+    (mean first to last stamp; empty with fewer than two consecutive samples)."""
+    wrap = 2**32 * 1e-6  # u32 microseconds on the wire: wraps after 71.6 min
     dt = np.diff(np.asarray(t, dtype=float))
     dt = np.where(dt < -wrap / 2, dt + wrap, dt)
     dseq = np.diff(np.asarray(seq, dtype=np.int64))
-    period = dt[dseq == 1]
+    period = dt[dseq == 1]  # lost samples leave gaps: only consecutive pairs are periods
     if period.size == 0:
         return {}
     jitter = np.abs(period - nominal)

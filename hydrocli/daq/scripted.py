@@ -28,39 +28,22 @@ Reply = P.Message | bytes | Callable[[P.Frame], "P.Message | bytes"]
 
 
 def ack(frame: P.Frame) -> P.Message:
-    """The ACK a device sends for ``frame``.
-
-    Parameters
-    ----------
-    frame : Frame
-        The request being acknowledged.
-    """
+    """The ACK a device sends for ``frame``."""
     return P.Ack(frame.seq, frame.type)
 
 
 def nack(reason: int) -> Callable[[P.Frame], P.Message]:
-    """A reply that NACKs the request with ``reason``.
-
-    Parameters
-    ----------
-    reason : int
-        A :class:`~hydrocli.daq.protocol.NackReason`.
-    """
+    """A reply that NACKs the request with ``reason`` (a NackReason)."""
     return lambda frame: P.Nack(frame.seq, frame.type, int(reason))
 
 
 class ScriptedPort:
     """A pyserial-like port that plays a script of (request, replies) pairs.
 
-    Parameters
-    ----------
-    script : sequence of (Message or None, sequence of replies)
-        ``request`` None means the replies are sent unprompted once the exchange reaches them.
-        A reply is a message (framed in the negotiated version), raw bytes (sent as they are),
-        or a callable of the request frame returning either.
-    ignore : tuple of message classes
-        Requests that are recorded in :attr:`sent` but not matched against the script (e.g.
-        :class:`~protocol.Heartbeat`, whose number depends on time).
+    A request None sends its replies unprompted once the exchange reaches them.  A reply is a
+    message (framed in the negotiated version), raw bytes, or a callable of the request frame
+    returning either.  ``ignore``: requests recorded in :attr:`sent` but not matched (e.g.
+    Heartbeat, whose number depends on time).
     """
 
     def __init__(
@@ -82,26 +65,14 @@ class ScriptedPort:
 
     # ------------------------------------------------------------ pyserial interface
     def write(self, data: bytes) -> int:
-        """Take bytes from the host: check each complete frame against the script.
-
-        Parameters
-        ----------
-        data : bytes
-            What the host wrote.
-        """
+        """Take bytes from the host: check each complete frame against the script."""
         frames, _ = self._decoder.feed(bytes(data))
         for f in frames:
             self._on_request(f)
         return len(data)
 
     def read(self, size: int = 1) -> bytes:
-        """Up to ``size`` of the queued reply bytes (never waits).
-
-        Parameters
-        ----------
-        size : int
-            Most bytes to return.
-        """
+        """Up to ``size`` of the queued reply bytes (never waits)."""
         out, self.inbox = self.inbox[:size], self.inbox[size:]
         return out
 

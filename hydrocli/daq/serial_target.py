@@ -1,14 +1,9 @@
-"""The serial DAQ target: the host side of the hydrocli DAQ protocol.
+"""The serial DAQ target: the host side of the hydrocli DAQ protocol (docs/daq-protocol.md).
 
-Layers (like PyMeasure): the *transport* is a pyserial port opened with
-``serial.serial_for_url`` (so ``/dev/ttyUSB0``, a pty path and ``socket://127.0.0.1:5555`` all
-work); the *codec* is :mod:`hydrocli.daq.protocol` (pure functions over bytes); this *driver*
-turns frames into named quantities (:class:`~hydrocli.daq.target.Reading`) and turns every
-link problem into a one-line :class:`~hydrocli.errors.DAQError`.
-
-The protocol version is negotiated at HELLO: the host offers v2; a v1 device answers IDENT v1
-(or NACKs the version, and the host offers v1).  Device-run control (controller downloaded,
-the device closes the loop) needs v2.
+The driver layer over a pyserial port (``serial.serial_for_url``: a device, a pty path or
+``socket://host:port``) and the codec of :mod:`hydrocli.daq.protocol`: frames become
+:class:`~hydrocli.daq.target.Reading` s and every link problem a one-line DAQError.  The host
+offers v2 at HELLO and falls back to v1; device-run needs v2.
 """
 
 from __future__ import annotations
@@ -59,22 +54,10 @@ class _Malformed:
 
 
 class SerialTarget:
-    """A DAQ board speaking the hydrocli protocol.
+    """A DAQ board speaking the hydrocli protocol at ``url`` (or over an open ``transport``).
 
-    Parameters
-    ----------
-    url : str
-        Device path, pty path or pyserial URL (``socket://host:port``, ``loop://``).
-    baud : int
-        Baud rate (ignored by ptys and sockets).
-    reply_timeout : float
-        How long to wait for IDENT / ACK [s].
-    transport : object, optional
-        An already-open pyserial-like port (tests); default ``serial.serial_for_url(url)``.
-    version : int
-        Highest protocol version to offer at HELLO (default :data:`~protocol.VERSION`).
-    safe_timeout : float
-        How long :meth:`safe` waits for the STOP's ACK [s].
+    ``reply_timeout`` [s] bounds the wait for IDENT / ACK, ``safe_timeout`` [s] the wait for the
+    STOP's ACK in :meth:`safe`; ``version`` is the highest offered at HELLO.
     """
 
     name = "serial"
@@ -105,7 +88,6 @@ class SerialTarget:
         self._pending: collections.deque[Any] = collections.deque()
         self._late_faults: list[P.Fault] = []
         self.after_run = ""  # a FAULT reported between a run's last sample and its STOP
-        self._streaming = False
 
     # ----------------------------------------------------------------- transport
     def open(self) -> None:
@@ -160,7 +142,7 @@ class SerialTarget:
         )
 
     def close(self) -> None:
-        """Close the link."""
+        """Close the port."""
         if self.port is not None:
             with contextlib.suppress(Exception):
                 self.port.close()
@@ -185,14 +167,7 @@ class SerialTarget:
 
     # ----------------------------------------------------------------- commands
     def configure(self, cfg: P.Configure) -> None:
-        """Send the run's configuration; takes effect at the next :meth:`start`.
-
-        Parameters
-        ----------
-        cfg : hydrocli.daq.protocol.Configure
-            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
-            watchdog [s].
-        """
+        """Send the run's configuration; takes effect at the next :meth:`start`."""
         if self.max_rate and cfg.rate > self.max_rate:
             raise DAQError(
                 f"{self.url}: rate {cfg.rate:g} Hz exceeds the device's {self.max_rate:g} Hz"
@@ -201,29 +176,13 @@ class SerialTarget:
         self._command(cfg)
 
     def load_controller(self, msg: P.PidGains | P.BppidWeights) -> None:
-        """Download the device-run controller (v2; acknowledged).
-
-        Parameters
-        ----------
-        msg : PidGains or BppidWeights
-            The controller, in sensor volts.
-        """
+        """Download the device-run controller, in sensor volts (v2; acknowledged)."""
         self._need_v2("a device-run controller")
         self._command(msg)
 
     def load_setpoints(self, first: int, values: Sequence[float], wait: bool = True) -> None:
-        """Write force setpoints into the device's table (v2), in frames of
-        :data:`~hydrocli.daq.protocol.MAX_SETPOINTS`.
-
-        Parameters
-        ----------
-        first : int
-            Device tick of ``values[0]``.
-        values : sequence of float
-            Force setpoints [N].
-        wait : bool, optional
-            Wait for each ACK (before START); False while streaming.
-        """
+        """Write force setpoints [N] from tick ``first`` into the device's table (v2); ``wait``
+        for each ACK before START, not while streaming."""
         self._need_v2("setpoints")
         for i in range(0, len(values), P.MAX_SETPOINTS):
             chunk = tuple(float(v) for v in values[i : i + P.MAX_SETPOINTS])
@@ -235,25 +194,17 @@ class SerialTarget:
         self._send(P.Heartbeat())
 
     def start(self, mode: int = P.StartMode.HOST_RUN) -> None:
-        """Start streaming samples (a new run from rest).
-
-        Parameters
-        ----------
-        mode : int, optional
-            :class:`~hydrocli.daq.protocol.StartMode`: host-run (default) or device-run (v2).
-        """
+        """Start streaming samples (a new run from rest), host-run or device-run (v2)."""
         if mode != P.StartMode.HOST_RUN:
             self._need_v2("a device-run loop")
         self._pending.clear()
         self._command(P.Start(mode))
         self.mode = P.StartMode(mode)
-        self._streaming = True
 
     def stop(self) -> None:
         """Valve to 0 V, then STOP (acknowledged).  A FAULT the device reports after the
         run's last sample (its watchdog between the last VALVE and the STOP) does not fail
         it: it is kept in :attr:`after_run` as ``DAQ fault: ...`` (empty if none)."""
-        self._streaming = False
         self._send(P.Valve(P.NO_SEQ, 0.0))
         faults = [m for m in self._pending if isinstance(m, P.Fault)]
         self._pending.clear()  # the run is over: its unread samples are not the STOP's reply
@@ -263,15 +214,8 @@ class SerialTarget:
         self.after_run = "; ".join(str(DAQFault(f.code, f.value, f.text)) for f in faults)
 
     def safe(self) -> str:
-        """Every step of the safe sequence, each tried on its own; never raises.
-
-        Returns
-        -------
-        str
-            What reached the device, e.g. ``"VALVE 0 V sent, STOP acknowledged"`` or
-            ``"VALVE 0 V not sent (link lost: ...), STOP not sent (...)"``.
-        """
-        self._streaming = False
+        """Every step of the safe sequence, each tried on its own; never raises.  What reached
+        the device, e.g. ``VALVE 0 V sent, STOP acknowledged``."""
         if self.port is None:
             return "nothing sent (the port is not open)"
         steps = [self._try(lambda: self._send(P.Valve(P.NO_SEQ, 0.0)), "VALVE 0 V")]
@@ -307,38 +251,17 @@ class SerialTarget:
         return "STOP acknowledged"
 
     def write_valve(self, volts: float, ref_seq: int) -> None:
-        """Command the valve for the interval after sample ``ref_seq``.
-
-        Parameters
-        ----------
-        volts : float
-            Valve command [V] (the device clamps it to its valve limit).
-        ref_seq : int
-            Sequence number of the sample this command answers.
-        """
+        """Command the valve [V] for the interval after sample ``ref_seq`` (the device clamps)."""
         if not math.isfinite(volts):
             raise DAQError(f"refusing to send a non-finite valve command ({volts} V)")
         self._send(P.Valve(ref_seq, float(volts)))
 
     # ----------------------------------------------------------------- samples
     def read(self, timeout: float) -> Reading:
-        """The next sample (SAMPLE in host-run, DSAMPLE in device-run).
+        """The next sample (SAMPLE host-run, DSAMPLE device-run) within ``timeout`` [s].
 
-        Parameters
-        ----------
-        timeout : float
-            Longest wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
-
-        Raises
-        ------
-        DAQFault
-            On a device FAULT report (the stream goes on: read on to record the trip).
-        DAQError
-            On a NACK, a lost link, a malformed sample or no sample within ``timeout``.
+        A device FAULT raises :class:`DAQFault` (the stream goes on: read on to record the
+        trip); a NACK, a lost link or a malformed sample raises DAQError.
         """
         want = P.DSample if self.mode == P.StartMode.DEVICE_RUN else P.Sample
         msg = self._wait(lambda m: isinstance(m, want), timeout, refuse=True)
@@ -476,23 +399,7 @@ class SerialTarget:
 def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.BppidWeights:
     """The CONTROLLER message that makes a device run ``controller`` (protocol v2).
 
-    Parameters
-    ----------
-    controller : PID or BPPID
-        A :class:`hydrocli.control.pid.PID`, or a :class:`hydrocli.control.bppid.BPPID` with
-        frozen weights (``learning=False``).
-    sensor_gain : float
-        K_fF [V/N]: the device converts setpoints and force to sensor volts with it.
-
-    Returns
-    -------
-    PidGains or BppidWeights
-
-    Raises
-    ------
-    DAQError
-        For an online-learning BP-PID (its learning step is not part of the protocol: it runs
-        host-run only) or a controller of another kind.
+    A PID, or a BP-PID with frozen weights: its learning step is not part of the protocol.
     """
     if isinstance(controller, PID):
         c = controller
@@ -525,24 +432,8 @@ def controller_message(controller: Any, sensor_gain: float) -> P.PidGains | P.Bp
 def start_on_device(
     target: SerialTarget, controller: Any, command: Any, sensor_gain: float
 ) -> None:
-    """Download ``controller`` and the setpoint profile, then START the device-run loop.
-
-    Parameters
-    ----------
-    target : SerialTarget
-        Opened and configured, speaking protocol v2.
-    controller : PID or BPPID
-        See :func:`controller_message`.
-    command : array_like
-        Force setpoint per tick [N] (the device holds the last one past the end).
-    sensor_gain : float
-        K_fF [V/N].
-
-    Raises
-    ------
-    DAQError
-        If the device cannot run the loop (v1, no capability, table too small) or refuses.
-    """
+    """Download ``controller`` and the setpoints ``command`` [N] to an opened, configured
+    target, then START the device-run loop (DAQError if the device cannot or refuses)."""
     cfg = target.cfg
     why = device_run_refusal(
         target, controller, cfg.rate if cfg else 0.0, cfg.watchdog if cfg else 0.0, len(command)
@@ -566,26 +457,10 @@ _CAPS = {
 def device_run_refusal(
     target: SerialTarget, controller: Any, rate: float, supervisor: float, ticks: int
 ) -> str | None:
-    """Why ``target`` cannot run ``controller`` device-run, from its IDENT alone (checked
-    before anything is downloaded), or None.
+    """Why ``target`` cannot run ``controller`` device-run, from its IDENT alone, or None.
 
-    Parameters
-    ----------
-    target : SerialTarget
-        Opened (its IDENT is known).
-    controller : PID or BPPID
-        The controller to download.
-    rate : float
-        The run's rate [Hz].
-    supervisor : float
-        The device-run watchdog [s]: the longest host stall the run rides through, which the
-        device's FIFO must hold.
-    ticks : int
-        Setpoints in the profile.
-
-    Returns
-    -------
-    str or None
+    Checked before anything is downloaded.  The FIFO must hold the longest host stall the run
+    rides through: the ``supervisor`` watchdog [s] at ``rate`` [Hz].
     """
     if target.version < 2 or target.ident is None:
         return (

@@ -1,17 +1,11 @@
-"""One interface for every bench target, and the simulator target.
+"""The simulator target, and what every bench target reads (:class:`Reading`) and raises.
 
-A *target* is whatever closes the loop on the far side of the controller: the nonlinear plant
-(:class:`SimulatorTarget`) or a real DAQ board over a serial link
-(:class:`hydrocli.daq.serial_target.SerialTarget`).  Both are *device-timed*: the target
-produces one :class:`Reading` per sample period, and the valve command written after reading
-sample ``k`` is what the device holds over the interval ``(k, k+1]``.  ``Reading.cmd_seq``
-tells which command the device actually applied, so the host counts overruns exactly (a command
-that arrived after the next tick).
-
-Life cycle: ``open()`` -> ``configure(cfg)`` -> ``start()`` -> (``read()`` / ``write_valve()``)*
--> ``stop()`` -> ``close()``; ``start()`` after ``stop()`` begins a new run from rest.
-``safe()`` forces the valve to the safe value (0 V) and stops the stream; it never raises and
-returns what reached the device (each step's outcome), for the run's abort reason.
+Targets are *device-timed*: one :class:`Reading` per sample period, and the valve command
+written after reading sample ``k`` is held over ``(k, k+1]``; ``Reading.cmd_seq`` says which
+command the device applied, so the host counts overruns exactly.  Life cycle (the ``Target``
+protocol of :mod:`hydrocli.outputs`): ``open`` -> ``configure`` -> ``start`` -> (``read`` /
+``write_valve``)* -> ``stop`` -> ``close``; ``safe()`` never raises and says what reached the
+device.
 """
 
 from __future__ import annotations
@@ -30,17 +24,7 @@ from hydrocli.plant.nonlinear import substeps
 
 
 class DAQFault(DAQError):
-    """The device reported a FAULT (it is in its latched safe state and keeps streaming).
-
-    Parameters
-    ----------
-    code : int
-        :class:`~hydrocli.daq.protocol.FaultCode`.
-    value : float, optional
-        The offending reading.
-    text : str, optional
-        The device's text.
-    """
+    """The device reported a FAULT (it is in its latched safe state and keeps streaming)."""
 
     def __init__(self, code: int, value: float = 0.0, text: str = ""):
         try:
@@ -62,13 +46,7 @@ __all__ = [
 
 
 class StreamStalled(DAQError):
-    """No sample arrived within the host watchdog.
-
-    Parameters
-    ----------
-    timeout : float
-        How long the host waited [s].
-    """
+    """No sample arrived within the host watchdog (``timeout`` [s])."""
 
     def __init__(self, timeout: float):
         super().__init__(f"no sample from the DAQ for {timeout * 1e3:.0f} ms (stream stalled)")
@@ -77,33 +55,7 @@ class StreamStalled(DAQError):
 
 @dataclass(frozen=True)
 class Reading:
-    """One sample as the host sees it (SI units).
-
-    Parameters
-    ----------
-    seq : int
-        Device sample counter, 0 at start.
-    t : float
-        Device time since start [s].
-    force : float
-        Measured force [N].
-    p1, p2 : float
-        Chamber pressures [Pa].
-    p_s : float
-        Supply pressure [Pa].
-    cmd_seq : int, optional
-        ``seq`` of the sample whose valve command was applied before this one (-1: none).
-    valve : float, optional
-        Valve command the device applied [V].
-    setpoint : float, optional
-        Device-run: the force setpoint the device used [N].
-    gains : tuple of float, optional
-        Device-run: the gains (kp, ki, kd) the device used.
-    flags : int, optional
-        Device-run: DSAMPLE flags (latched safe state, setpoint held).
-    device_overruns : int, optional
-        Device-run: ticks the device ran late since START.
-    """
+    """One sample as the host sees it (SI units)."""
 
     seq: int  # device sample counter, 0 at start
     t: float  # device time since start [s]
@@ -124,69 +76,23 @@ class Plant(Protocol):
 
     def reset(self) -> None:
         """Back to the settled state (valve closed)."""
-        ...
 
     def advance(self, u_volts: float, duration: float) -> dict[str, float]:
-        """Hold ``u_volts`` [V] for ``duration`` [s] and return the new state.
-
-        Parameters
-        ----------
-        u_volts : float
-            Amplifier input [V].
-        duration : float
-            How long it is held [s].
-
-        Returns
-        -------
-        dict of str to float
-            ``force`` [N], ``p1``, ``p2``, ``p_s`` [Pa], ...
-        """
-        ...
+        """Hold ``u_volts`` [V] for ``duration`` [s]; the new ``force`` [N], ``p1``, ... [Pa]."""
 
 
 def sensor_noise(rng: np.random.Generator, force_std: float, pressure_std: float) -> np.ndarray:
-    """Noise on (force, p1, p2, p_s) for one sample.
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-        Source of the noise.
-    force_std : float
-        Force noise standard deviation [N].
-    pressure_std : float
-        Pressure noise standard deviation [Pa].
-
-    Returns
-    -------
-    numpy.ndarray
-        4 values: [N, Pa, Pa, Pa].
-    """
+    """Noise on (force [N], p1, p2, p_s [Pa]) for one sample."""
     return rng.standard_normal(4) * np.array([force_std, pressure_std, pressure_std, pressure_std])
 
 
 class SimulatorTarget:
-    """The nonlinear plant stepped at the loop rate, with sensor noise.
+    """The nonlinear plant stepped at the loop rate, with sensor noise (std [N], [Pa]).
 
-    Host-run (:meth:`start`): the host computes the controller and writes each command.
-    Device-run (:meth:`start_device_run`): the target closes the loop itself, as a v2 DAQ
-    does, with the compiled controller kernel the DAQ emulator's device loop runs
-    (:func:`hydrocli.control.kernels.controller_step`, computation delay included), its own
-    limits from the configuration (a trip latches 0 V and is reported as a device FAULT at
-    the next read), and device-run readings (setpoint, applied valve, gains).  It has no clock
-    of its own to fall behind, so it reports no device overruns.
-
-    Parameters
-    ----------
-    plant : Plant
-        A :class:`~hydrocli.plant.nonlinear.NonlinearPlant` (or anything with its interface).
-    rng : numpy.random.Generator
-        Source of the sensor noise (seeded: same seed, same run).
-    force_noise, pressure_noise : float
-        Standard deviation of the force [N] and pressure [Pa] noise.
-    realtime : bool
-        Pace samples to wall-clock time (like a device); default as fast as possible.
-    clock : callable, optional
-        Wall clock [s] used for pacing (``time.perf_counter``; tests inject a fake).
+    Device-run (:meth:`start_device_run`) closes the loop as a v2 DAQ does, with the compiled
+    kernel the emulator's device loop runs and the configuration's limits (a trip latches 0 V
+    and is a device FAULT at the next read).  It has no clock of its own to fall behind, so it
+    reports no device overruns.  ``realtime`` paces samples to ``clock``.
     """
 
     name = "simulator"
@@ -214,18 +120,10 @@ class SimulatorTarget:
         self._safe = False
 
     def open(self) -> None:
-        """Open the link (or prepare the simulator)."""
-        pass
+        """Nothing to open."""
 
     def configure(self, cfg: Configure) -> None:
-        """Send the run's configuration; takes effect at the next :meth:`start`.
-
-        Parameters
-        ----------
-        cfg : hydrocli.daq.protocol.Configure
-            Sample rate [Hz], channels, device limits (force [N], pressure [Pa], valve [V]) and the
-            watchdog [s].
-        """
+        """The run's configuration; takes effect at the next :meth:`start`."""
         self.cfg = cfg
 
     def start(self) -> None:
@@ -240,18 +138,8 @@ class SimulatorTarget:
         self._device, self._fault, self._safe = None, None, False
 
     def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
-        """Start a device-run loop: the target runs ``controller`` on ``command`` itself.
-
-        Parameters
-        ----------
-        controller : PID or BPPID
-            Packed for the compiled kernel in its current state (call ``reset()`` first for
-            rest); an online-learning BP-PID is refused, as the protocol refuses it.
-        command : numpy.ndarray
-            Force setpoint per tick [N] (the last one is held past the end).
-        sensor_gain : float
-            K_fF [V/N]: the controller works in sensor volts.
-        """
+        """Start a device-run: the target runs ``controller`` (packed in its current state)
+        on the setpoints ``command`` [N], in sensor volts (``sensor_gain`` [V/N])."""
 
         if getattr(controller, "learning", False):
             raise DAQError(
@@ -264,21 +152,10 @@ class SimulatorTarget:
         self._device = (cp, cs, w, vel, scratch, table, float(sensor_gain))
 
     def heartbeat(self) -> None:
-        """Device-run supervision: the simulator needs no sign of life."""
-        pass
+        """The simulator needs no sign of life."""
 
     def read(self, timeout: float) -> Reading:
-        """The next sample.
-
-        Parameters
-        ----------
-        timeout : float
-            Longest wait for it [s].
-
-        Returns
-        -------
-        hydrocli.daq.target.Reading
-        """
+        """The next sample (``timeout`` is moot: it is always there)."""
         if self.cfg is None:
             raise RuntimeError("configure() and start() before read()")
         if self._fault is not None:  # a device-run trip: the FAULT after its sample
@@ -311,7 +188,6 @@ class SimulatorTarget:
 
     def _device_tick(self, s: dict[str, float], n: np.ndarray, period: float) -> Reading:
         """One tick of the device-run loop (the emulator's ``Device._control``)."""
-
         cp, cs, w, vel, scratch, table, kf = self._device  # type: ignore[misc]
         cfg = self.cfg
         assert cfg is not None
@@ -360,35 +236,14 @@ class SimulatorTarget:
         loop_state: np.ndarray,
         count: int,
     ) -> np.ndarray:
-        """The next ``count`` samples with the controller in the compiled kernel.
+        """The next ``count`` samples with the controller (``packed``) in the compiled kernel.
 
-        Same samples as ``count`` rounds of :meth:`read` and :meth:`write_valve` around
-        ``controller.update`` (:func:`hydrocli.daq.loop.run_loop`), with the host interlocks
-        ``limits = [force_limit, pressure_limit, force_range, stuck_samples, stuck_error]``
-        checked per sample; ``loop_state = [last_force, stuck]`` carries between calls.
-
-        Parameters
-        ----------
-        packed : tuple
-            The controller packed for the kernel: ``(cp, cs, w, vel)``.
-        command : numpy.ndarray
-            Force command [N] for each of the ``count`` samples.
-        K_fF : float
-            Force-sensor gain [V/N].
-        limits : numpy.ndarray
-            ``[force_limit N, pressure_limit Pa, force_range N, stuck_samples, stuck_error N]``.
-        loop_state : numpy.ndarray
-            ``[last_force N, stuck count]``, updated in place.
-        count : int
-            Samples to run.
-
-        Returns
-        -------
-        ndarray
-            The recorded rows (:data:`hydrocli.control.kernels.BENCH_COLUMNS`); fewer than
-            ``count`` when the last one tripped an interlock (the controller was not run on it).
+        The same rows (:data:`hydrocli.control.kernels.BENCH_COLUMNS`) as ``count`` rounds of
+        :meth:`read` / :meth:`write_valve` around ``controller.update``, with the host's
+        ``limits = [force_limit N, pressure_limit Pa, force_range N, stuck_samples,
+        stuck_error N]`` checked per sample; ``loop_state = [last_force N, stuck]`` carries
+        between calls.  Fewer rows than ``count`` when the last one tripped.
         """
-
         if self.cfg is None:
             raise RuntimeError("configure() and start() before run_compiled()")
         plant: Any = self.plant  # a NonlinearPlant (see compiled)
@@ -414,15 +269,7 @@ class SimulatorTarget:
         return rec[:m]
 
     def write_valve(self, volts: float, ref_seq: int) -> None:
-        """Command the valve for the interval after sample ``ref_seq``.
-
-        Parameters
-        ----------
-        volts : float
-            Valve command [V] (the device clamps it to its valve limit).
-        ref_seq : int
-            Sequence number of the sample this command answers.
-        """
+        """Command the valve [V] for the interval after sample ``ref_seq`` (clamped)."""
         lim = self.cfg.valve_limit if self.cfg else math.inf
         self._u = min(max(float(volts), -lim), lim)
         self._cmd = ref_seq
@@ -432,13 +279,7 @@ class SimulatorTarget:
         self._u, self._running = 0.0, False
 
     def safe(self) -> str:
-        """Force the valve to the safe value (0 V) and stop; never raises.
-
-        Returns
-        -------
-        str
-            What was done (the simulator always succeeds).
-        """
+        """Valve to 0 V and stop; what was done (the simulator always succeeds)."""
         self.stop()
         return "valve set to 0 V, stream stopped (simulator)"
 
