@@ -1,9 +1,5 @@
-"""Framing of the hydrocli DAQ protocol: frames, CRC and the frame decoder, over bytes.
-
-The byte level of :mod:`hydrocli.daq.protocol` (which re-exports every name here): nothing
-touches a port or a clock.  The messages a frame carries are in :mod:`hydrocli.daq.messages`
-and their payload codec in :mod:`hydrocli.daq.protocol`.  The wire format is specified in
-``docs/daq-protocol.md``.
+"""Framing of the hydrocli DAQ protocol: frames, CRC and the frame decoder, over bytes
+(re-exported by :mod:`hydrocli.daq.protocol`).
 
 Frames (all integers little-endian)::
 
@@ -108,10 +104,6 @@ def crc16(data: bytes) -> int:
     ----------
     data : bytes
         The bytes covered.
-
-    Returns
-    -------
-    int
     """
     return binascii.crc_hqx(data, 0xFFFF)
 
@@ -167,10 +159,6 @@ def encode_frame(msg_type: int, seq: int, payload: bytes = b"", version: int = 1
         The message payload.
     version : int, optional
         Frame version, 1 or 2.
-
-    Returns
-    -------
-    bytes
 
     Raises
     ------

@@ -1,11 +1,5 @@
-"""Messages of the hydrocli DAQ protocol: one frozen dataclass per message type.
-
-The message level of :mod:`hydrocli.daq.protocol` (which re-exports every name here): the
-dataclasses a frame carries and the enumerations their fields take.  Their payload codec
-(:func:`~hydrocli.daq.protocol.encode`, :func:`~hydrocli.daq.protocol.decode`) is in
-:mod:`hydrocli.daq.protocol`, the framing in :mod:`hydrocli.daq.framing`.  The wire format
-is specified in ``docs/daq-protocol.md``.
-"""
+"""Messages of the hydrocli DAQ protocol: one frozen dataclass per message type, and the
+enumerations their fields take (re-exported by :mod:`hydrocli.daq.protocol`, their codec)."""
 
 from __future__ import annotations
 

@@ -1,16 +1,10 @@
-"""The hydrocli DAQ protocol: framing and messages as pure functions over bytes.
+"""The hydrocli DAQ protocol (``docs/daq-protocol.md``) as pure functions over bytes.
 
-This is the *codec* layer of the bench driver (transport / codec / driver, like PyMeasure):
-nothing here touches a port or a clock, so every function can be tested on its own and the
-same code serves the host driver (:mod:`hydrocli.daq.serial_target`) and the device emulator
-(:mod:`hydrocli.daq.emulator`).  The wire format is specified in ``docs/daq-protocol.md``.
-
-It is split in three modules, and every name of the protocol is importable from this one:
-:mod:`hydrocli.daq.framing` (frames, CRC, the frame decoder), :mod:`hydrocli.daq.messages`
-(the message dataclasses and the enumerations of their fields) and this module (each
-message's payload codec: :func:`encode_payload`, :func:`encode`, :func:`decode`).
-
-The frame layout and its CRCs are described in :mod:`hydrocli.daq.framing`.
+The codec layer of the bench driver: no port, no clock, so the host driver
+(:mod:`hydrocli.daq.serial_target`) and the device emulator share it.  Every name of the
+protocol is importable from here: the frames of :mod:`hydrocli.daq.framing`, the messages of
+:mod:`hydrocli.daq.messages`, and each message's payload codec (:func:`encode_payload`,
+:func:`encode`, :func:`decode`).
 """
 
 from __future__ import annotations
@@ -128,10 +122,6 @@ def channel_mask(channels: tuple[int, ...]) -> int:
     ----------
     channels : tuple of int
         :class:`Channel` numbers.
-
-    Returns
-    -------
-    int
     """
     mask = 0
     for c in channels:
@@ -146,10 +136,6 @@ def mask_channels(mask: int) -> tuple[int, ...]:
     ----------
     mask : int
         Channel bit mask.
-
-    Returns
-    -------
-    tuple of int
     """
     return tuple(c for c in ALL_CHANNELS if mask >> int(c) & 1)
 
@@ -161,10 +147,6 @@ def encode_payload(msg: Message) -> bytes:
     ----------
     msg : Message
         One of the message dataclasses (:class:`Hello`, :class:`Configure`, :class:`Valve`, ...).
-
-    Returns
-    -------
-    bytes
     """
     match msg:
         case Hello():
@@ -295,10 +277,6 @@ def encode(msg: Message, seq: int, version: int = 1) -> bytes:
     version : int, optional
         Frame version negotiated at HELLO (HELLO itself is always a version-1 frame, so that
         any device can read it).
-
-    Returns
-    -------
-    bytes
     """
     v = 1 if isinstance(msg, Hello) else version
     return encode_frame(msg.TYPE, seq, encode_payload(msg), v)
@@ -311,10 +289,6 @@ def decode(frame: Frame) -> Message:
     ----------
     frame : Frame
         A frame from :func:`decode_frames`.
-
-    Returns
-    -------
-    Message
 
     Raises
     ------
