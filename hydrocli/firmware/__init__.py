@@ -23,7 +23,7 @@ from hydrocli import artefacts
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.store import load_controllers
 from hydrocli.daq import protocol as P
-from hydrocli.daq.serial_target import controller_message
+from hydrocli.daq.serial_target import MIN_BUFFER, controller_message
 from hydrocli.errors import InputError
 from hydrocli.manifest import Bench, Manifest
 from hydrocli.plant import nonlinear as nl
@@ -48,26 +48,14 @@ BOARDS: dict[str, tuple[int, int, float]] = {
     "host": (4096, 1 << 16, 5000.0),
     "stm32f4": (2048, 4096, 2000.0),  # 128 KB SRAM at 0x20000000
 }
-#: The least a FIFO must hold (docs/daq-protocol.md section 5) [s].
-MIN_BUFFER = 2.0
 _SKIP = ("__init__.py", "__pycache__", "build")
 
 
 class FirmwareConfig:
-    """What the generated configuration header fixes at compile time.
+    """What the generated configuration header fixes at compile time for a ``board``.
 
-    Parameters
-    ----------
-    bench : Bench
-        The manifest's bench section (sensor gain and range, amplifier supply, plant).
-    board : str
-        One of :data:`BOARDS`.
-    rate : float
-        The rate the bench runs at [Hz] (the FIFO must hold :data:`MIN_BUFFER` at it).
-    controllers : dict
-        Name -> tuned controller (PID or BPPID) to embed as CONTROLLER payloads.
-    pressure_full_scale : float
-        Pressure at 10 V on the transducer inputs [Pa].
+    The FIFO must hold the protocol's ``MIN_BUFFER`` at ``rate`` [Hz]; ``controllers`` are
+    embedded as CONTROLLER payloads; ``pressure_full_scale`` [Pa] is at 10 V on the inputs.
     """
 
     def __init__(
@@ -93,13 +81,7 @@ class FirmwareConfig:
 
 
 def sources() -> dict[str, bytes]:
-    """The firmware's shipped files (C sources, headers, Makefile, linker script).
-
-    Returns
-    -------
-    dict of str to bytes
-        Path relative to the firmware folder -> content.
-    """
+    """The firmware's shipped files (C, headers, Makefile, linker script): path -> bytes."""
     out: dict[str, bytes] = {}
     _collect(resources.files(__name__), "", out)
     return out
@@ -139,17 +121,7 @@ def _payloads(controllers: dict[str, Any], sensor_gain: float) -> list[tuple[str
 
 
 def config_header(cfg: FirmwareConfig) -> str:
-    """The ``hydrocli_config.h`` for ``cfg``.
-
-    Parameters
-    ----------
-    cfg : FirmwareConfig
-
-    Returns
-    -------
-    str
-        C99 header text.
-    """
+    """The ``hydrocli_config.h`` (C99) for ``cfg``."""
     b = cfg.bench
     params = plant_params(b)
     par = nl.pack(params)[0]
@@ -202,25 +174,10 @@ def export(
     rate: float = 1000.0,
     tune: Path | None = None,
 ) -> list[Path]:
-    """Write the firmware sources and their generated configuration header into ``to``.
+    """Write the firmware sources and their configuration header into ``to``; the files.
 
-    Parameters
-    ----------
-    bench : Bench
-        The manifest's bench section.
-    to : pathlib.Path
-        Destination folder (created; files in it are replaced).
-    board : str, optional
-        One of :data:`BOARDS`; the header sizes the FIFO and table for it.
-    rate : float, optional
-        The bench's loop rate [Hz].
-    tune : pathlib.Path, optional
-        A tune artefact: its controllers go into the header.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files written.
+    The header sizes the FIFO and table for ``board``, at the loop ``rate`` [Hz], with the
+    controllers of the ``tune`` artefact, if given.
     """
     controllers = load_controllers(artefacts.read(tune, "tune")) if tune is not None else {}
     cfg = FirmwareConfig(bench, board, rate, controllers)
@@ -236,17 +193,8 @@ def export(
 
 
 def manifest_rate(m: Manifest) -> float:
-    """The loop rate a manifest's bench runs at: ``stages.bench.rate``, else the controller's.
-
-    Parameters
-    ----------
-    m : Manifest
-
-    Returns
-    -------
-    float
-        [Hz]
-    """
+    """The loop rate [Hz] a manifest's bench runs at: ``stages.bench.rate``, else the
+    controller's."""
     rate = getattr(m.stages.get("bench"), "rate", None)
     return float(rate) if rate else 1.0 / m.controller.sample_time
 
@@ -254,21 +202,5 @@ def manifest_rate(m: Manifest) -> float:
 def export_manifest(
     m: Manifest, to: Path, board: str = "host", tune: Path | None = None
 ) -> list[Path]:
-    """:func:`export` for a loaded manifest: its bench section at its bench's rate.
-
-    Parameters
-    ----------
-    m : Manifest
-    to : pathlib.Path
-        Destination folder.
-    board : str, optional
-        One of :data:`BOARDS`.
-    tune : pathlib.Path, optional
-        A tune artefact whose controllers go into the header.
-
-    Returns
-    -------
-    list of pathlib.Path
-        The files written.
-    """
+    """:func:`export` for a loaded manifest: its bench section at its bench's rate."""
     return export(m.bench, to, board=board, rate=manifest_rate(m), tune=tune)

@@ -1,31 +1,16 @@
 """Does the bench behave as tune predicted?  Predictions and the bench stage's checks.
 
-For each controller the bench ran, tune's model (the identify artefact's, or the bench's
-linearised physics, whichever tune used; stored in the tune artefact) is simulated on the same
-force profile, with the same controller from rest (as the bench starts it: tune's exported
-controller, before a learning BP-PID's bench run changes its weights), at the same sample
-time: the linear prediction of what the bench should show.  The same profile through the bench's own
-linearisation at the step's final load (spool lag included) is reported beside it, so a
-disagreement can be placed: identified model vs linearisation (identification), linearisation
-vs bench (nonlinearity: valve flow with pressure, saturation, the operating point).
+Tune's model (stored in the tune artefact) is simulated on the bench's profile with the same
+controller from rest (as the bench starts it, before a learning BP-PID's run changes its
+weights), and so is the bench's own linearisation at the first step's final load.  A
+disagreement is then placed: tune's model against the linearisation (identification: the
+static gain when the DC gains differ by more than :data:`DC_RATIO`, else the dynamics;
+``model limits``), the valve saturated longer on the bench than predicted (``bench design``),
+or the bench against its own linearisation (unmodelled dynamics; ``model limits``).
 
-Checks (:func:`hydrocli.outputs.check`; each failed one names its cause):
-
-``<controller>_interlock``
-    the run ended without an interlock trip (a trip is a failed check, never green);
-``<controller>_settling_vs_tune``
-    |bench first-step settling time - predicted| / predicted <= ``settling_tolerance`` [%]
-    (both on the bench's band: 2 %, or wider where the measured sensor noise would cross it);
-``<controller>_overshoot_vs_tune``
-    |bench first-step overshoot - predicted| <= ``overshoot_tolerance`` points;
-``<controller>_iae_vs_tune``
-    |bench first-step IAE - predicted| / predicted <= ``iae_tolerance`` [%].
-
-A disagreement is placed by the three numbers: tune's model against the linearisation
-(identification: the model's static gain when the two DC gains differ by more than 25 %, its
-dynamics otherwise; cause ``model limits``), the valve command saturated longer on the bench
-than predicted (``bench design``), or the bench against its own linearisation (unmodelled
-dynamics: valve flow with load pressure, the operating point; ``model limits``).
+Checks, per controller: no interlock trip; first-step settling time, overshoot and IAE within
+their tolerances of tune's prediction (settling on the bench's band: 2 %, or wider where its
+measured noise would cross it); the device's and the host's clock rate.
 """
 
 from __future__ import annotations
@@ -71,18 +56,15 @@ SATURATION_EXCESS = 0.05
 
 
 def _copy(ctrl: Any) -> Any:
-
     return from_settings(settings_of(ctrl))
 
 
 def _tune_model(tune: Any) -> Any:
-
     m = tune.results["model"]
     return control.tf(np.asarray(m["num"], dtype=float), np.asarray(m["den"], dtype=float))
 
 
 def _linearised(ctx: StageContext, force: float) -> Any:
-
     p = plant_params(ctx.bench, ctx.inputs)
     return from_physical(p, p_L=force / p.A_p, valve_lag=True).tf()
 
@@ -95,7 +77,7 @@ def _first_step(
     ts: float,
     limit: float = math.inf,
 ):
-
+    """Step metrics (and saturated fraction) of the profile's first step."""
     a = int(starts[1])
     b = int(starts[2]) if len(starts) > 2 else command.size
     t = np.arange(command.size) * ts
@@ -104,19 +86,7 @@ def _first_step(
 
 
 def saturated(u: np.ndarray, limit: float) -> float:
-    """Fraction of samples with the command at its limit (within 0.1 %).
-
-    Parameters
-    ----------
-    u : numpy.ndarray
-        Controller output [V].
-    limit : float
-        Its limit [V].
-
-    Returns
-    -------
-    float
-    """
+    """Fraction of samples with the command ``u`` at its ``limit`` [V] (within 0.1 %)."""
     u = np.asarray(u, dtype=float)
     return float(np.mean(np.abs(u) >= 0.999 * limit)) if u.size and math.isfinite(limit) else 0.0
 
@@ -133,25 +103,7 @@ def predictions_of(
     """:func:`predictions`, or None without a tune artefact holding its model.
 
     Call it before the bench runs the controllers: an online-learning BP-PID's run changes its
-    weights in place, and the prediction is of the controller the bench starts with (the one
-    tune exported), not of the network the bench run has left behind.
-
-    Parameters
-    ----------
-    tune : hydrocli.artefacts.Artefact or None
-        The tune artefact.
-    controllers : dict
-        Name -> controller as the bench will start it (copied; not changed).
-    command : numpy.ndarray
-        The bench's force profile per sample [N].
-    starts : numpy.ndarray
-        First sample of each segment.
-    ctx : hydrocli.stages.base.StageContext
-        The bench (sensor gain, linearisation).
-
-    Returns
-    -------
-    (dict, dict) or None
+    weights in place, and the prediction is of the controller the bench starts with.
     """
     if tune is None or "model" not in getattr(tune, "results", {}):
         return None
@@ -167,27 +119,9 @@ def predictions(
 ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, np.ndarray]]]:
     """First-step metrics predicted by tune's model and by the bench's linearisation.
 
-    Parameters
-    ----------
-    tune : hydrocli.artefacts.Artefact
-        The tune artefact (``results["model"]``: num, den, source).
-    controllers : dict
-        Name -> controller as the bench will start it (copied; not changed).
-    command : numpy.ndarray
-        The bench's force profile per sample [N].
-    starts : numpy.ndarray
-        First sample of each segment.
-    ctx : hydrocli.stages.base.StageContext
-        The bench (sensor gain, linearisation).
-
-    Returns
-    -------
-    metrics : dict
-        Controller -> ``model`` (tune's model: ``source``, step metrics, ``saturated``
-        fraction of the step, ``dc_gain`` [V/V]) and ``linearised`` (the bench's
-        linearisation at the first step's final load, the same keys).
-    series : dict
-        Controller -> plant -> predicted force over the whole profile [N].
+    Per controller (copied, not changed) ``model`` and ``linearised``: step metrics, the
+    ``saturated`` fraction and ``dc_gain`` [V/V]; and the predicted force over the whole
+    profile [N] per plant.
     """
 
     K_fF = ctx.bench.sensor.gain
@@ -225,22 +159,8 @@ def on_band(
     starts: np.ndarray,
     period: float,
 ) -> None:
-    """The predictions' first-step settling time on the bench's own band (in place).
-
-    Adds ``settling_time`` [s] and ``settling_band`` to each prediction: the band the bench's
-    first step was measured on (2 %, or wider where its measured noise would cross it).
-
-    Parameters
-    ----------
-    predicted, series : dict
-        What :func:`predictions` returned.
-    per : dict
-        Controller -> the bench's summary (``step``: ``settling_band``).
-    command, starts : numpy.ndarray
-        The profile [N] and its segments' first samples.
-    period : float
-        Sample time [s].
-    """
+    """Add to each prediction its first-step ``settling_time`` [s] on the band the bench's
+    first step was measured on (``settling_band``), in place."""
     a = int(starts[1])
     b = int(starts[2]) if len(starts) > 2 else command.size
     t = np.arange(command.size) * period
@@ -259,22 +179,8 @@ UNITS = {"settling": "s", "overshoot": "%", "iae": "N s"}
 
 
 def versus_table(per: dict[str, Any], predicted: dict[str, Any]) -> list[dict[str, Any]]:
-    """Tune's prediction beside the bench, per controller and metric (first step).
-
-    Parameters
-    ----------
-    per : dict
-        Controller -> the bench's summary.
-    predicted : dict
-        What :func:`predictions` returned, after :func:`on_band`.
-
-    Returns
-    -------
-    list of dict
-        ``controller, metric, unit, predicted`` (tune's model), ``linearised``, ``bench``,
-        ``difference`` (bench - predicted), ``band`` (settling band, fraction of the step);
-        NaN where a loop does not settle or tripped.
-    """
+    """Tune's prediction beside the bench, per controller and metric (first step); NaN where
+    a loop does not settle or tripped."""
     rows = []
     for name, p in predicted.items():
         s = per.get(name) or {}
@@ -300,23 +206,8 @@ def versus_table(per: dict[str, Any], predicted: dict[str, Any]) -> list[dict[st
 def checks(
     per: dict[str, Any], predicted: dict[str, Any] | None, params: Any
 ) -> list[dict[str, Any]]:
-    """The bench stage's checks: no interlock trip; settling, overshoot, IAE as predicted.
-
-    Parameters
-    ----------
-    per : dict
-        Controller -> the bench's summary (``tripped`` when an interlock stopped it).
-    predicted : dict or None
-        What :func:`predictions` returned, with :func:`on_band`'s settling times (None
-        without a tune artefact: no comparison).
-    params : hydrocli.stages.bench.Params
-        ``settling_tolerance`` [%], ``overshoot_tolerance`` [percentage points],
-        ``iae_tolerance`` [%], ``clock_rate_tolerance`` [%].
-
-    Returns
-    -------
-    list of dict
-    """
+    """The bench stage's checks: no interlock trip; settling, overshoot, IAE as predicted
+    (without a tune artefact, ``predicted`` None: no comparison); the clock rates."""
     out = []
     for name, s in per.items():
         trip = s.get("tripped")

@@ -14,19 +14,8 @@ __all__ = ["figures"]
 
 
 def figures(artefact: Any) -> dict[str, Any]:
-    """Response, tracking error and valve command of every controller, one figure each.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The bench stage's artefact.
-
-    Returns
-    -------
-    dict of str to matplotlib.figure.Figure
-        Figure name -> figure (force in N, valve command in V, time in s).
-    """
-
+    """Response, tracking error and valve command of every controller, one figure each;
+    with a prediction, the first step against it; with host timing, the loop period."""
     order = [row["controller"] for row in artefact.results.get("table", [])]
     order = order or list(artefact.results.get("controllers", {}))
     names = [n for n in order if f"{n}/t" in artefact]

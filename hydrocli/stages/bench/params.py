@@ -16,18 +16,8 @@ REQUIRES = ("tune",)
 
 
 class Step(Strict):
-    """One segment of the bench's force command profile.
-
-    Parameters
-    ----------
-    force : float, optional
-        Force command held over the segment [N] (manifest: a number or e.g. ``"5 kN"``).
-    fraction : float, optional
-        The command as a fraction of the bench's reference force (min(sensor range,
-        A_p x relief pressure)); give ``force`` or ``fraction``.
-    duration : float
-        How long the command holds [s].
-    """
+    """One segment of the bench's force command profile: its ``force``, or its ``fraction``
+    of the reference force (min(sensor range, A_p x relief pressure)), for ``duration``."""
 
     force: Quantity("N", nonneg=True) | None = Field(  # type: ignore[valid-type]
         None, description="force command"
@@ -160,7 +150,6 @@ class Params(StageConfig):
     @field_validator("watchdog", "supervisor_watchdog")
     @classmethod
     def _wire_watchdog(cls, v: float) -> float:
-
         watchdog_ms(v)  # ValueError naming the range: a manifest error (exit 2), not exit 1
         return v
 

@@ -9,20 +9,7 @@ __all__ = ["summary_markdown"]
 
 
 def summary_markdown(artefact: Any) -> str:
-    """The bench table, tune's prediction beside the bench, and the checks.
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        The bench stage's artefact.
-
-    Returns
-    -------
-    str
-        Markdown: one row per controller with settling time [s] (and its band), overshoot [%]
-        and overruns; per controller and metric tune's prediction (its model, the bench's
-        linearisation), the bench and the difference; then every check with its verdict.
-    """
+    """The bench table, tune's prediction beside the bench, and the checks (Markdown)."""
     r = artefact.results
     lines = [
         f"# bench ({r.get('target')}, {r.get('rate', 0):g} Hz)",
