@@ -25,7 +25,7 @@ from hydrocli.control import kernels
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.target import Plant, sensor_noise
+from hydrocli.daq.target import Plant, device_limits, device_step, sensor_noise
 
 __all__ = [
     "FaultSpec",
@@ -469,11 +469,7 @@ class Device:
         if self.safe or not self._packed:
             self.u, gains = 0.0, (0.0, 0.0, 0.0)
         else:
-            cp, cs, w, vel, scratch = self._packed
-            u = kernels.controller_step(cp, cs, w, vel, scratch, r * kf, values[0] * kf)
-            lim = self.c.valve_limit
-            self.u = min(max(u, -lim), lim) if math.isfinite(u) else 0.0
-            gains = kernels.packed_gains(cs)
+            self.u, gains = device_step(self._packed, r, values[0], kf, self.c.valve_limit)
         flags = (P.FLAG_SAFE if self.safe else 0) | (P.FLAG_HELD if held else 0)
         return P.DSample(self.k, t, r, self.u, gains, flags, self.overruns, values)
 
@@ -508,24 +504,8 @@ class Device:
         return tuple(v[c] for c in P.ALL_CHANNELS if c in chans)
 
     def _check_limits(self, values: tuple[float, ...]) -> bytes:
-        if self.safe:
-            return b""
-        if not all(math.isfinite(v) for v in values):
-            return self._trip(P.FaultCode.SENSOR, math.nan, "a channel reads NaN")
-        if abs(values[0]) > self.c.force_limit:
-            return self._trip(
-                P.FaultCode.FORCE_LIMIT,
-                values[0],
-                f"force {values[0]:.0f} N beyond {self.c.force_limit:.0f} N",
-            )
-        for p in values[1:]:
-            if p > self.c.pressure_limit:
-                return self._trip(
-                    P.FaultCode.PRESSURE_LIMIT,
-                    p,
-                    f"pressure {p / 1e6:.2f} MPa beyond {self.c.pressure_limit / 1e6:.2f} MPa",
-                )
-        return b""
+        fault = None if self.safe else device_limits(self.c, values)
+        return b"" if fault is None else self._trip(fault.code, fault.value, fault.text)
 
     def _forced_fault(self, t: float) -> bytes:
         for spec in self._active(t, "fault", "lostfault"):

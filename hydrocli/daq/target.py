@@ -40,6 +40,8 @@ __all__ = [
     "StreamStalled",
     "Reading",
     "Plant",
+    "device_limits",
+    "device_step",
     "sensor_noise",
     "SimulatorTarget",
 ]
@@ -81,6 +83,32 @@ class Plant(Protocol):
         """Hold ``u_volts`` [V] for ``duration`` [s]; the new ``force`` [N], ``p1``, ... [Pa]."""
 
 
+def device_limits(cfg: Configure, values: tuple[float, ...]) -> DAQFault | None:
+    """The fault a device-run tick trips on its own limits (CONFIGURE), or None; ``values``
+    are force [N] then the configured pressures [Pa], checked in order as the firmware does."""
+    if not all(math.isfinite(v) for v in values):
+        return DAQFault(FaultCode.SENSOR, math.nan, "a channel reads NaN")
+    if abs(values[0]) > cfg.force_limit:
+        text = f"force {values[0]:.0f} N beyond {cfg.force_limit:.0f} N"
+        return DAQFault(FaultCode.FORCE_LIMIT, values[0], text)
+    for p in values[1:]:
+        if p > cfg.pressure_limit:
+            text = f"pressure {p / 1e6:.2f} MPa beyond {cfg.pressure_limit / 1e6:.2f} MPa"
+            return DAQFault(FaultCode.PRESSURE_LIMIT, p, text)
+    return None
+
+
+def device_step(
+    packed: tuple, r: float, force: float, sensor_gain: float, valve_limit: float
+) -> tuple[float, tuple[float, float, float]]:
+    """One device-run controller step on setpoint ``r`` and ``force`` [N]: the valve command
+    [V], clamped (a non-finite output is 0 V), and the gains it used."""
+    cp, cs, w, vel, scratch = packed
+    u = kernels.controller_step(cp, cs, w, vel, scratch, r * sensor_gain, force * sensor_gain)
+    u = min(max(u, -valve_limit), valve_limit) if math.isfinite(u) else 0.0
+    return u, kernels.packed_gains(cs)
+
+
 def sensor_noise(rng: np.random.Generator, force_std: float, pressure_std: float) -> np.ndarray:
     """Noise on (force [N], p1, p2, p_s [Pa]) for one sample."""
     return rng.standard_normal(4) * np.array([force_std, pressure_std, pressure_std, pressure_std])
@@ -115,7 +143,7 @@ class SimulatorTarget:
         self.link_errors: dict[str, int] = {}
         self.cfg: Configure | None = None
         self._running = False
-        self._device: tuple | None = None  # device-run: packed controller, table, gain
+        self._device: tuple | None = None  # device-run: packed controller, table, K_fF
         self._fault: DAQFault | None = None
         self._safe = False
 
@@ -140,16 +168,14 @@ class SimulatorTarget:
     def start_device_run(self, controller: Any, command: np.ndarray, sensor_gain: float) -> None:
         """Start a device-run: the target runs ``controller`` (packed in its current state)
         on the setpoints ``command`` [N], in sensor volts (``sensor_gain`` [V/N])."""
-
         if getattr(controller, "learning", False):
             raise DAQError(
                 "an online-learning BP-PID runs host-run only (the device runs frozen weights)"
             )
         self.start()
-        cp, cs, w, vel = kernels.pack(controller)
         scratch = np.zeros(max(1, int(getattr(controller, "hidden", 0))))
-        table = np.asarray(command, dtype=float)
-        self._device = (cp, cs, w, vel, scratch, table, float(sensor_gain))
+        packed = (*kernels.pack(controller), scratch)
+        self._device = (packed, np.asarray(command, dtype=float), float(sensor_gain))
 
     def heartbeat(self) -> None:
         """The simulator needs no sign of life."""
@@ -188,39 +214,24 @@ class SimulatorTarget:
 
     def _device_tick(self, s: dict[str, float], n: np.ndarray, period: float) -> Reading:
         """One tick of the device-run loop (the emulator's ``Device._control``)."""
-        cp, cs, w, vel, scratch, table, kf = self._device  # type: ignore[misc]
+        packed, table, kf = self._device  # type: ignore[misc]
         cfg = self.cfg
         assert cfg is not None
         k = self._k
         f, p1, p2, ps = s["force"] + n[0], s["p1"] + n[1], s["p2"] + n[2], s["p_s"] + n[3]
         if not self._safe:
-            self._check_device_limits(cfg, f, (p1, p2, ps))
+            self._fault = device_limits(cfg, (f, p1, p2, ps))  # a FAULT follows at the next read
+            self._safe = self._fault is not None  # latched: 0 V until the next start
         r = float(table[min(k, table.size - 1)])
         if self._safe:
             self._u, gains = 0.0, (0.0, 0.0, 0.0)
         else:
-            u = kernels.controller_step(cp, cs, w, vel, scratch, r * kf, f * kf)
-            lim = cfg.valve_limit
-            self._u = min(max(u, -lim), lim) if math.isfinite(u) else 0.0
-            gains = kernels.packed_gains(cs)
+            self._u, gains = device_step(packed, r, f, kf, cfg.valve_limit)
         flags = (FLAG_SAFE if self._safe else 0) | (FLAG_HELD if k >= table.size else 0)
         self._k += 1
         return Reading(
             k, k * period, f, p1, p2, ps, k - 1, self._u, setpoint=r, gains=gains, flags=flags
         )
-
-    def _check_device_limits(self, cfg: Configure, f: float, ps: tuple[float, ...]) -> None:
-        """The device's own limits (CONFIGURE): a trip latches 0 V and a FAULT follows."""
-        if not all(math.isfinite(v) for v in (f, *ps)):
-            self._fault = DAQFault(FaultCode.SENSOR, math.nan, "a channel reads NaN")
-        elif abs(f) > cfg.force_limit:
-            text = f"force {f:.0f} N beyond {cfg.force_limit:.0f} N"
-            self._fault = DAQFault(FaultCode.FORCE_LIMIT, f, text)
-        elif max(ps) > cfg.pressure_limit:
-            p = max(ps)
-            text = f"pressure {p / 1e6:.2f} MPa beyond {cfg.pressure_limit / 1e6:.2f} MPa"
-            self._fault = DAQFault(FaultCode.PRESSURE_LIMIT, p, text)
-        self._safe = self._fault is not None
 
     @property
     def compiled(self) -> bool:
