@@ -148,7 +148,6 @@ class LoopResult:
     missed: int = 0  # samples lost on the link
     link_errors: dict[str, int] = field(default_factory=dict)  # decoder error counts
     expected: int = 0  # samples the device should have sent (the last seq + 1)
-    warnings: list[str] = field(default_factory=list)
 
     @property
     def lost_fraction(self) -> float:
@@ -289,7 +288,7 @@ def run_loop(
         except BaseException as exc:
             raise _safe_state(exc, flag, run, sink, group) from None
     rows.flush()
-    return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected, run.warnings)
+    return LoopResult(rows.data(), run.missed, dict(target.link_errors), run.expected)
 
 
 def _safe_state(
@@ -357,7 +356,6 @@ class _Run:
         self.rate, self.device_run, self.heartbeat = rate, device_run, heartbeat
         self.last_seq, self.last_force, self.stuck, self.t_prev = -1, math.nan, 0, math.nan
         self.missed = 0
-        self.warnings: list[str] = []
         self.t_beat = -math.inf
         self.dev_over0: int | None = None
         # the clock check's window: (seq, lag behind seq / rate [s], stamp), lags increasing

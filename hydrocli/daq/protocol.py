@@ -12,6 +12,9 @@ from __future__ import annotations
 import struct
 from collections.abc import Callable
 
+from hydrocli.daq import framing as _framing
+from hydrocli.daq import messages as _messages
+
 # re-exported (``X as X``), every name is importable from here: the framing, the messages and
 # the wire's limits (which a manifest is validated against without this codec)
 from hydrocli.daq.framing import HEADER_SIZE as HEADER_SIZE
@@ -63,38 +66,12 @@ from hydrocli.daq.messages import Stop as Stop
 from hydrocli.daq.messages import Valve as Valve
 
 __all__ = [
-    "MsgType",
-    "Channel",
-    "FaultCode",
-    "NackReason",
-    "Capability",
-    "StartMode",
-    "ControllerKind",
-    "crc16",
-    "Frame",
-    "FrameError",
-    "encode_frame",
-    "decode_frames",
-    "Decoder",
-    "Hello",
-    "Ident",
-    "Configure",
-    "Start",
-    "Stop",
-    "PidGains",
-    "BppidWeights",
-    "Setpoints",
-    "Heartbeat",
-    "Valve",
-    "Sample",
-    "DSample",
-    "Fault",
-    "Ack",
-    "Nack",
-    "channel_mask",
-    "mask_channels",
+    *_framing.__all__,
+    *_messages.__all__,
     "WATCHDOG_RANGE_MS",
     "watchdog_ms",
+    "channel_mask",
+    "mask_channels",
     "encode_payload",
     "encode",
     "decode",
