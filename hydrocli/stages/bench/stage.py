@@ -43,11 +43,8 @@ __all__ = [
 def command_profile(
     profile: tuple[Step, ...], period: float, reference: float = math.nan
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Force command per sample [N] and the sample index where each segment starts.
-
-    A segment lasts ``max(1, round(duration / period))`` samples; ``reference`` [N] scales the
-    segments given as a fraction.
-    """
+    """Force command per sample [N] and each segment's first sample; ``reference`` [N] is
+    what the segments given as a fraction are of."""
     counts = [max(1, round(s.duration / period)) for s in profile]
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(int)
     levels = [s.force if s.force is not None else (s.fraction or 0.0) * reference for s in profile]
