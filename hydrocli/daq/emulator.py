@@ -553,8 +553,7 @@ class Device:
         return self._send(P.Nack(f.seq, f.type, int(reason)))
 
     def _send(self, msg: P.Message) -> bytes:
-        seq, self._seq = self._seq, (self._seq + 1) & 0xFFFF
-        return P.encode(msg, seq, self.version)
+        return self._send_raw(msg.TYPE, P.encode_payload(msg))  # a device sends no HELLO
 
     def _send_raw(self, msg_type: int, payload: bytes) -> bytes:
         seq, self._seq = self._seq, (self._seq + 1) & 0xFFFF
