@@ -7,6 +7,7 @@ import pytest
 
 from hydrocli.daq import protocol as P
 from hydrocli.daq.emulator import Device, FaultSpec, parse_fault
+from hydrocli.daq.target import device_limits
 
 
 class FakePlant:
@@ -511,3 +512,15 @@ def test_cpu_time_the_machine_charges_once_is_interference_not_an_overrun():
     messages(d.handle(P.encode(P.Stop(), 9, 2)))
     (s,) = stats
     assert s["overruns"] == 0 and s["interfered"] == 1 and s["compute_max"] >= 0.02
+
+
+def test_device_limits_report_the_first_channel_over_as_the_firmware_does():
+    """The emulator and the simulator's device-run share one check: force first, then the
+    pressures in channel order (device.c), so p1 is reported though p_s is higher."""
+    cfg = P.Configure(1000.0, force_limit=1e4, pressure_limit=2e7)
+    fault = device_limits(cfg, (0.0, 2.1e7, 0.0, 2.5e7))
+    assert fault is not None and fault.code == P.FaultCode.PRESSURE_LIMIT
+    assert fault.value == 2.1e7 and "pressure 21.00 MPa beyond 20.00 MPa" in fault.text
+    assert device_limits(cfg, (1.5e4, 2.1e7, 0.0, 0.0)).code == P.FaultCode.FORCE_LIMIT
+    assert device_limits(cfg, (0.0, float("nan"), 0.0, 0.0)).code == P.FaultCode.SENSOR
+    assert device_limits(cfg, (9e3, 1.9e7, 1.9e7, 1.9e7)) is None
