@@ -14,12 +14,13 @@ from hydrocli.control.closed_loop import step_response
 from hydrocli.control.metrics import step_metrics
 from hydrocli.control.pid import PID
 from hydrocli.doe import arrays, responses
-from hydrocli.errors import InputError
+from hydrocli.errors import HydroWarning, InputError
 from hydrocli.executors import get_executor
 from hydrocli.manifest import Bench, ControllerConfig
 from hydrocli.plant.linear import from_physical
 from hydrocli.stages.base import StageContext
 from hydrocli.stages.orthogonal import stage as orthogonal
+from hydrocli.stages.orthogonal import steps
 from hydrocli.stages.physics import from_bench
 from tests.conftest import PAPER_GAINS, load_builtin
 
@@ -173,8 +174,15 @@ def unstable_params(**kw) -> orthogonal.Params:
     )
 
 
+def test_the_stage_s_non_fatal_problems_are_hydro_warnings():
+    """Emitted as HydroWarnings (the runner collects them), not returned in a list by hand."""
+    with pytest.warns(HydroWarning, match="shrunk to 0.3 of the requested"):
+        res = orthogonal.run(unstable_params(), ctx()).results
+    assert "warnings" not in res
+
+
 def test_unstable_runs_shrink_the_spread_until_every_run_is_stable():
-    out = orthogonal.run(unstable_params(), ctx())
+    out = orthogonal.STAGE.execute(unstable_params(), ctx())  # its HydroWarnings collected
     res, ds = out.results, out.datasets
     spread = res["spread"]
     assert spread["unstable_as_requested"] == [3, 4]  # K_q x 20 in runs 3 and 4
@@ -330,8 +338,8 @@ def test_default_factors_are_relative_to_the_nominal_model():
     p = orthogonal.Params()
     assert list(p.factors) == FACTORS
     assert all(f.scale == [0.7, 0.9, 1.1, 1.3] and f.levels is None for f in p.factors.values())
-    arr, cols, _ = orthogonal.design(p)
-    assert arr.name == "L16(4^5)" and cols == [0, 1, 2, 3, 4]
+    dsg = steps.make_design(p, ctx())
+    assert dsg.array.name == "L16(4^5)" and dsg.columns == [0, 1, 2, 3, 4]
 
 
 # --------------------------------------------------------------------------- CLI

@@ -40,8 +40,9 @@ from hydrocli.report.paper_maths import (
     valve_coefficient_ratio,
 )
 from hydrocli.stages.physics import pid_settings, plant_params
-from hydrocli.stages.pressure_sweep.stage import Params as SweepParams
-from hydrocli.stages.pressure_sweep.stage import error_measures, fitted_minimum, simulate_cells
+from hydrocli.stages.pressure_sweep.choice import fitted_minimum
+from hydrocli.stages.pressure_sweep.params import Params as SweepParams
+from hydrocli.stages.pressure_sweep.sweep import error_measures, simulate_cells
 
 __all__: list[str] = []
 
@@ -131,12 +132,8 @@ def _check_max_working_pressure(ev: Evidence) -> Outcome:
 
 def _sweep_beyond(ev: Evidence, pressures: np.ndarray) -> np.ndarray:
     """The sweep's summed IAE at further supply pressures, simulated as the sweep did
-    (its bench, controller, forces and durations from the artefact's provenance; no noise).
-
-    Raises
-    ------
-    Absent
-        When the sweep's artefact or its provenance cannot give the set-up.
+    (its bench, controller, forces and durations from the artefact's provenance; no noise);
+    :class:`Absent` when the artefact or its provenance cannot give the set-up.
     """
     if ev.sweep_path is None:
         raise Absent("the pressure-sweep artefact is not available")

@@ -18,7 +18,8 @@ from html import escape
 from hydrocli.report import overview
 from hydrocli.report.claims import SELF, misprint_rows, verdict_counts
 from hydrocli.report.collect import NOT_IN_MANIFEST, Report, StageSection
-from hydrocli.report.spec import PaperComparison, Table
+from hydrocli.report.paper_rows import PaperComparison
+from hydrocli.rows import Table
 
 __all__ = ["render"]
 
@@ -148,18 +149,7 @@ document.documentElement.setAttribute('data-zoom-check',t1+'|'+b.getAttribute('d
 
 
 def render(report: Report) -> str:
-    """The whole page as a string (deterministic: no timestamps).
-
-    Parameters
-    ----------
-    report : hydrocli.report.collect.Report
-        What to show.
-
-    Returns
-    -------
-    str
-        A self-contained HTML page (figures inlined).
-    """
+    """The whole page as a string (deterministic: no timestamps)."""
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en">',

@@ -18,6 +18,7 @@ _SHOW = (
     ("pressure_line_diameter", 1e3, "mm"),
     ("pipe_wall_needed", 1e3, "mm"),
     ("omega_h_with_load_spring", 1, "rad/s"),
+    ("force_bandwidth_valve_allows", 1, "Hz"),
     ("sensor_gain", 1e3, "mV/N"),
     ("amplifier_gain", 1e3, "mA/V"),
 )
@@ -28,17 +29,7 @@ def _value(x: Any) -> str:
 
 
 def summary_markdown(art: Any) -> str:
-    """Markdown tables of the requirements, the quantities and the design checks.
-
-    Parameters
-    ----------
-    art : hydrocli.artefacts.Artefact
-        The sizing stage's artefact.
-
-    Returns
-    -------
-    str
-    """
+    """Markdown tables of the requirements, the quantities and the design checks."""
     r = art.results
     lines = ["# Sizing", ""]
     req = r.get("requirements") or {}
