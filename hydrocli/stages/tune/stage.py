@@ -3,12 +3,8 @@ and what it writes: :mod:`hydrocli.stages.tune`."""
 
 from __future__ import annotations
 
-from typing import Any
-
-from hydrocli.control.bppid import BPPID
-from hydrocli.control.pid import PID, discretise_plant
-from hydrocli.control.store import load_controllers as load
-from hydrocli.control.store import to_datasets
+from hydrocli.control.pid import discretise_plant
+from hydrocli.control.store import load_controllers, to_datasets
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.physics import record_controller
@@ -108,23 +104,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     results["checks"] = [*results.get("checks", []), *checks]
     results["checks_failed"] = checks_failed(results["checks"])
     return record_controller(StageOutput(datasets, results), ctx)
-
-
-def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
-    """The tuned controllers of a tune artefact (:func:`hydrocli.control.store.load_controllers`).
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        A tune artefact.
-
-    Returns
-    -------
-    dict
-        ``{name: PID | BPPID}`` in the stored order.
-    """
-
-    return load(artefact)
 
 
 STAGE = Stage(
