@@ -86,10 +86,6 @@ def n_state(hidden: int) -> int:
     ----------
     hidden : int
         Hidden-layer neurons of a BP-PID (0 for a PID).
-
-    Returns
-    -------
-    int
     """
     return _A1 + hidden
 
@@ -160,10 +156,6 @@ def packed_gains(cs: np.ndarray) -> tuple[float, float, float]:
     ----------
     cs : ndarray
         Signal state as :func:`pack` lays it out.
-
-    Returns
-    -------
-    tuple of float
     """
     return float(cs[_G]), float(cs[_G + 1]), float(cs[_G + 2])
 
@@ -259,7 +251,8 @@ def _bppid_step(cp, cs, w, vel, scratch, r, y):
 
 @njit(cache=True)
 def controller_step(cp, cs, w, vel, scratch, r, y):
-    """One sample of a packed controller (updates ``cs``, ``w``, ``vel`` in place).
+    """One sample of a packed controller: its output [V], saturated (``cs``, ``w``, ``vel``
+    updated in place).
 
     Parameters
     ----------
@@ -269,11 +262,6 @@ def controller_step(cp, cs, w, vel, scratch, r, y):
         Work space of at least ``hidden`` floats.
     r, y : float
         Reference and measurement [V].
-
-    Returns
-    -------
-    float
-        Controller output [V] (saturated).
     """
     if cp[_KIND] == PID_KIND:
         return _pid_step(cp, cs, r, y)
