@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import warnings
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import control
@@ -60,10 +60,9 @@ def loop_tf(model: Any, pid: PID) -> control.TransferFunction:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -84,10 +83,8 @@ def closed_loop_matrix(plant: tuple, pid: PID) -> np.ndarray:
 
     Parameters
     ----------
-    plant : tuple
-        ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s], delay).
+    plant, pid : tuple, PID
+        ZOH-sampled plant ``(A, B, C, D)`` at the PID's sample time; the controller.
 
     Returns
     -------
@@ -147,11 +144,10 @@ def closed_loop_poles(model: Any, pid: PID) -> np.ndarray:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
         A ZOH-sampled ``(A, B, C, D)`` tuple is used as is.
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -166,10 +162,9 @@ def closed_loop_stable(model: Any, pid: PID) -> bool:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -179,23 +174,22 @@ def closed_loop_stable(model: Any, pid: PID) -> bool:
 
 
 def noise_gain(model: Any, pid: PID) -> float:
-    """RMS controller output per RMS of white sensor noise: the H2 norm of -C/(1 + C G).
+    """RMS controller output per RMS of white sensor noise: the H2 norm of -C/(1 + C G) [V/V].
 
     From the closed-loop state matrix (:func:`closed_loop_matrix`) and its controllability
-    Gramian (the discrete Lyapunov equation, summed by doubling); linear, unsaturated loop.
-    Multiply by the sensor-noise std [V] for the output noise [V].
+    Gramian (the discrete Lyapunov equation, summed by doubling); linear, unsaturated loop;
+    ``inf`` for an unstable loop.  Multiply by the sensor-noise std [V] for the output noise.
 
     Parameters
     ----------
-    model : LinearModel, control.TransferFunction or (A, B, C, D)
-        Continuous plant (or ZOH-sampled at the PID's T_s).
-    pid : hydrocli.control.pid.PID
-        The controller.
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
+        A ZOH-sampled ``(A, B, C, D)`` tuple is used as is.
 
     Returns
     -------
     float
-        [V/V]; ``inf`` for an unstable loop.
     """
     plant = discretise_plant(model, pid.sample_time)
     M = closed_loop_matrix(plant, pid)
@@ -259,22 +253,20 @@ def hf_gain(pid: PID) -> float:
 
 
 def worst_damping(poles_z: np.ndarray, sample_time: float) -> float:
-    """Smallest damping ratio of the poles' continuous equivalents s = ln(z) / T_s.
+    """Smallest damping ratio [-] of the poles' continuous equivalents s = ln(z) / T_s.
 
     Catches what ITAE alone rewards: a pole near z = -1 (the loop chattering at the Nyquist
-    frequency) has a damping ratio near zero even when the loop is stable.
+    frequency) has a damping ratio near zero even when the loop is stable.  1 when all poles
+    are at z = 0.
 
     Parameters
     ----------
-    poles_z : numpy.ndarray
-        Discrete-time poles.
-    sample_time : float
-        T_s [s].
+    poles_z, sample_time : numpy.ndarray, float
+        Discrete-time poles; T_s [s].
 
     Returns
     -------
     float
-        Damping ratio [-] (1 when all poles are at z = 0).
     """
     z = poles_z[np.abs(poles_z) > 1e-9].astype(complex)
     if z.size == 0:
@@ -290,10 +282,9 @@ def loop_margins(model: Any, pid: PID) -> dict[str, Any]:
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
 
     Returns
     -------
@@ -342,10 +333,9 @@ def margins_on_grid(plant: tuple, pid: PID, points: int = 1000) -> tuple[float, 
 
     Parameters
     ----------
-    plant : tuple
-        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (its delay included).
+    plant, pid : tuple, PID
+        ZOH-sampled ``(A, B, C, D)`` at the PID's sample time; the controller (its delay
+        included).
     points : int, optional
         Grid size.
 
@@ -362,16 +352,10 @@ def margins_on_grid_batch(
 ) -> list[tuple[float, float]]:
     """:func:`margins_on_grid` of one controller on many plants (Monte Carlo draws).
 
-    See :func:`margins_on_grid_many` (here with one controller).
-
     Parameters
     ----------
-    plants : sequence of tuple
-        ZOH-sampled ``(A, B, C, D)`` of one state dimension, at the PID's sample time.
-    pid : hydrocli.control.pid.PID
-        The controller (its delay included).
-    points : int, optional
-        Grid size.
+    plants, pid, points
+        As :func:`margins_on_grid_many`, with one controller.
 
     Returns
     -------
@@ -530,14 +514,11 @@ class OptimisedPID:
         Its :func:`step_cost`.
     n_evaluations_ : int
         Cost evaluations the search used.
-    info_ : dict, optional
-        Search details (JSON-able).
     """
 
     pid_: PID
     cost_: float
     n_evaluations_: int
-    info_: dict[str, Any] = field(default_factory=dict)
 
 
 def step_cost(
@@ -554,28 +535,22 @@ def step_cost(
     """ITAE of the sampled step response plus penalties for overshoot, peak |u|, noise and
     damping.
 
-    ``damping_min`` is the least damping ratio allowed for any closed-loop pole
-    (:func:`worst_damping`).
-
     Unstable or non-finite responses cost ``inf``-like large values (so any optimiser avoids
     them); the penalty is linear in the violation so the search sees a slope.
 
     Parameters
     ----------
-    model : hydrocli.plant.linear.LinearModel or control.TransferFunction
-        Continuous plant, controller output [V] -> sensor voltage [V].
-    pid : hydrocli.control.pid.PID
-        The controller (per-sample gains, sample time T_s [s]).
-    duration : float, optional
-        Simulated time [s].
-    amplitude : float, optional
-        Reference step [V].
+    model, pid : LinearModel or control.TransferFunction, PID
+        Continuous plant, controller output [V] -> sensor voltage [V]; the controller
+        (per-sample gains, sample time T_s [s]).
+    duration, amplitude : float, optional
+        Simulated time [s] and reference step [V].
     overshoot_max : float, optional
         Allowed overshoot [%] before the penalty starts.
     effort_max : float, optional
         Allowed peak |u| [V] (default: no limit beyond the output saturation).
     damping_min : float, optional
-        Least damping ratio [-] of any closed-loop pole.
+        Least damping ratio [-] of any closed-loop pole (:func:`worst_damping`).
     noise_gain_max : float, optional
         Allowed :func:`noise_gain` [V/V] (default: no limit).
 
@@ -584,7 +559,6 @@ def step_cost(
     float
         The cost (ITAE normalised by that of an output stuck at zero, plus penalties).
     """
-
     model = discretise_plant(model, pid.sample_time)
     if type(pid) is PID:  # compiled: the loop's matrix, step response and metrics at once
         M, m = dk.pid_cost_terms(model, pid, amplitude, duration)
@@ -662,52 +636,41 @@ def optimise_pid(
 
     Parameters
     ----------
-    model : LinearModel or TransferFunction
-        Continuous plant (V -> V); sampled with a zero-order hold at ``sample_time``.
-    sample_time : float
-        Controller sample time T_s [s].
+    model, sample_time : LinearModel or TransferFunction, float
+        Continuous plant (V -> V), sampled with a zero-order hold at the sample time [s].
     bounds : ((lo, hi),) * 3
         Search ranges of kp, ki, kd (searched in log10; lo > 0).
-    duration : float
-        Simulated step time [s].
-    amplitude : float
-        Reference step [V].
-    overshoot_max : float
-        Allowed overshoot [%] before the penalty starts.
-    effort_max : float, optional
-        Allowed peak |u| [V] for the step (default: no limit beyond the output saturation).
+    duration, amplitude, overshoot_max, effort_max, noise_gain_max
+        The step and its limits, as :func:`step_cost`.
     damping_min : float
         Least damping ratio of any closed-loop pole (keeps the loop from chattering at the
         Nyquist frequency, which ITAE alone does not see).
-    output_limit : float
-        Controller output clamp [V].
-    derivative_filter : float
-        Time constant of the derivative filter [s] (0: unfiltered), when not searched.
-    seed : int
-        Seed of the global search (reproducible).
-    maxiter : int
-        Differential-evolution generations.
-    popsize : int
-        Population per searched parameter.
+    output_limit, derivative_filter, delay : float, float, int
+        The designed PID's output clamp [V], derivative filter time constant [s] (0:
+        unfiltered; unless ``filter_bounds`` searches it) and computation delay [samples].
+    seed, maxiter, popsize : int
+        Seed (reproducible), generations and population per parameter of the global search.
     x0 : (kp, ki, kd), optional
         A starting point included in the initial population (e.g. the manifest's gains).
-    noise_gain_max : float, optional
-        Allowed :func:`noise_gain` [V/V] (default: no limit).
     filter_bounds : (lo, hi), optional
-        Search the derivative filter's time constant in this range [s] (lo > 0, in log)
-        instead of fixing it to ``derivative_filter``.
-    delay : int
-        Computation delay of the designed PID [samples], 0 or 1.
+        Search the derivative filter's time constant in this range [s] (lo > 0, in log).
 
     Returns
     -------
     OptimisedPID
     """
-    # long for its documented options; the search itself is the fifty lines below
     model = discretise_plant(model, sample_time)  # once, not per evaluation
     every = list(bounds) + ([filter_bounds] if filter_bounds is not None else [])
     lo = np.log10([b[0] for b in every])
     hi = np.log10([b[1] for b in every])
+    spec: dict[str, Any] = {
+        "duration": duration,
+        "amplitude": amplitude,
+        "overshoot_max": overshoot_max,
+        "effort_max": effort_max,
+        "damping_min": damping_min,
+        "noise_gain_max": noise_gain_max,
+    }
     evals = [0]
 
     def make(x: np.ndarray) -> PID:
@@ -717,17 +680,22 @@ def optimise_pid(
 
     def cost(x: np.ndarray) -> float:
         evals[0] += 1
-        return step_cost(
-            model,
-            make(x),
-            duration=duration,
-            amplitude=amplitude,
-            overshoot_max=overshoot_max,
-            effort_max=effort_max,
-            damping_min=damping_min,
-            noise_gain_max=noise_gain_max,
-        )
+        return step_cost(model, make(x), **spec)
 
+    init = _initial_population(lo, hi, popsize, seed, x0, filter_bounds)
+    best = _global_then_polish(cost, lo, hi, init, maxiter, seed)
+    return OptimisedPID(make(best.x), float(best.fun), evals[0])
+
+
+def _initial_population(
+    lo: np.ndarray,
+    hi: np.ndarray,
+    popsize: int,
+    seed: int,
+    x0: tuple[float, float, float] | None,
+    filter_bounds: tuple[float, float] | None,
+) -> np.ndarray:
+    """The first generation in log10 space, ``x0`` (if given) its first member."""
     rng = np.random.default_rng(seed)
     init = lo + (hi - lo) * rng.random((popsize * lo.size, lo.size))
     if x0 is not None:
@@ -735,6 +703,14 @@ def optimise_pid(
         if filter_bounds is not None:  # the filter starts mid-range (geometric mean)
             start = np.append(start, math.sqrt(filter_bounds[0] * filter_bounds[1]))
         init[0] = np.clip(np.log10(np.maximum(start, 10.0**lo)), lo, hi)
+    return init
+
+
+def _global_then_polish(
+    cost: Any, lo: np.ndarray, hi: np.ndarray, init: np.ndarray, maxiter: int, seed: int
+) -> optimize.OptimizeResult:
+    """Differential evolution (seeded) over the log-gains, then Nelder-Mead from its best; the
+    better of the two."""
     de = optimize.differential_evolution(
         cost,
         list(zip(lo, hi, strict=True)),
@@ -748,11 +724,4 @@ def optimise_pid(
     nm = optimize.minimize(
         cost, de.x, method="Nelder-Mead", options={"xatol": 1e-4, "fatol": 1e-7, "maxiter": 300}
     )
-    best = nm if nm.fun <= de.fun else de
-    pid = make(best.x)
-    return OptimisedPID(
-        pid,
-        float(best.fun),
-        evals[0],
-        {"global_cost": float(de.fun), "polished_cost": float(nm.fun)},
-    )
+    return nm if nm.fun <= de.fun else de

@@ -1,22 +1,19 @@
-"""The hydrocli DAQ protocol: framing and messages as pure functions over bytes.
+"""The hydrocli DAQ protocol (``docs/daq-protocol.md``) as pure functions over bytes.
 
-This is the *codec* layer of the bench driver (transport / codec / driver, like PyMeasure):
-nothing here touches a port or a clock, so every function can be tested on its own and the
-same code serves the host driver (:mod:`hydrocli.daq.serial_target`) and the device emulator
-(:mod:`hydrocli.daq.emulator`).  The wire format is specified in ``docs/daq-protocol.md``.
-
-It is split in three modules, and every name of the protocol is importable from this one:
-:mod:`hydrocli.daq.framing` (frames, CRC, the frame decoder), :mod:`hydrocli.daq.messages`
-(the message dataclasses and the enumerations of their fields) and this module (each
-message's payload codec: :func:`encode_payload`, :func:`encode`, :func:`decode`).
-
-The frame layout and its CRCs are described in :mod:`hydrocli.daq.framing`.
+The codec layer of the bench driver: no port, no clock, so the host driver
+(:mod:`hydrocli.daq.serial_target`) and the device emulator share it.  Every name of the
+protocol is importable from here: the frames of :mod:`hydrocli.daq.framing`, the messages of
+:mod:`hydrocli.daq.messages`, and each message's payload codec (:func:`encode_payload`,
+:func:`encode`, :func:`decode`).
 """
 
 from __future__ import annotations
 
 import struct
 from collections.abc import Callable
+
+from hydrocli.daq import framing as _framing
+from hydrocli.daq import messages as _messages
 
 # re-exported (``X as X``), every name is importable from here: the framing, the messages and
 # the wire's limits (which a manifest is validated against without this codec)
@@ -69,38 +66,12 @@ from hydrocli.daq.messages import Stop as Stop
 from hydrocli.daq.messages import Valve as Valve
 
 __all__ = [
-    "MsgType",
-    "Channel",
-    "FaultCode",
-    "NackReason",
-    "Capability",
-    "StartMode",
-    "ControllerKind",
-    "crc16",
-    "Frame",
-    "FrameError",
-    "encode_frame",
-    "decode_frames",
-    "Decoder",
-    "Hello",
-    "Ident",
-    "Configure",
-    "Start",
-    "Stop",
-    "PidGains",
-    "BppidWeights",
-    "Setpoints",
-    "Heartbeat",
-    "Valve",
-    "Sample",
-    "DSample",
-    "Fault",
-    "Ack",
-    "Nack",
-    "channel_mask",
-    "mask_channels",
+    *_framing.__all__,
+    *_messages.__all__,
     "WATCHDOG_RANGE_MS",
     "watchdog_ms",
+    "channel_mask",
+    "mask_channels",
     "encode_payload",
     "encode",
     "decode",
@@ -128,10 +99,6 @@ def channel_mask(channels: tuple[int, ...]) -> int:
     ----------
     channels : tuple of int
         :class:`Channel` numbers.
-
-    Returns
-    -------
-    int
     """
     mask = 0
     for c in channels:
@@ -146,10 +113,6 @@ def mask_channels(mask: int) -> tuple[int, ...]:
     ----------
     mask : int
         Channel bit mask.
-
-    Returns
-    -------
-    tuple of int
     """
     return tuple(c for c in ALL_CHANNELS if mask >> int(c) & 1)
 
@@ -161,10 +124,6 @@ def encode_payload(msg: Message) -> bytes:
     ----------
     msg : Message
         One of the message dataclasses (:class:`Hello`, :class:`Configure`, :class:`Valve`, ...).
-
-    Returns
-    -------
-    bytes
     """
     match msg:
         case Hello():
@@ -295,10 +254,6 @@ def encode(msg: Message, seq: int, version: int = 1) -> bytes:
     version : int, optional
         Frame version negotiated at HELLO (HELLO itself is always a version-1 frame, so that
         any device can read it).
-
-    Returns
-    -------
-    bytes
     """
     v = 1 if isinstance(msg, Hello) else version
     return encode_frame(msg.TYPE, seq, encode_payload(msg), v)
@@ -311,10 +266,6 @@ def decode(frame: Frame) -> Message:
     ----------
     frame : Frame
         A frame from :func:`decode_frames`.
-
-    Returns
-    -------
-    Message
 
     Raises
     ------

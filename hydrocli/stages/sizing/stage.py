@@ -15,9 +15,9 @@ from hydrocli.plant.params import annulus_area
 from hydrocli.stages.base import Dataset, Stage, StageContext, StageOutput
 from hydrocli.stages.sizing.figures import figures
 from hydrocli.stages.sizing.params import REQUIRES, Params, Requirements
+from hydrocli.stages.sizing.report import REPORT
 from hydrocli.stages.sizing.results import RESULT_KEYS
 from hydrocli.stages.sizing.summary import summary_markdown
-from hydrocli.units import Quantity
 
 __all__ = [
     "STAGE",
@@ -76,34 +76,12 @@ ISO3320_RODS = (
     360,
 )
 
-Ratio = Quantity("")
-
 
 def choose_cylinder(
     max_load: float, p_s: float, ratio: float, rod_ratio: float
 ) -> tuple[float, float]:
-    """Smallest ISO 3320 bore (with the nearest standard rod) that keeps p_L <= ratio * p_s.
-
-    Parameters
-    ----------
-    max_load : float
-        Largest force the cylinder must apply [N].
-    p_s : float
-        Rated supply (relief) pressure [Pa].
-    ratio : float
-        Design limit of the load pressure, ``p_L / p_s`` (e.g. 2/3).
-    rod_ratio : float
-        Rod-to-bore diameter ratio ``d/D`` the rod is chosen nearest to.
-
-    Returns
-    -------
-    bore, rod : float
-        Bore and rod diameters [m].
-
-    Raises
-    ------
-    ValueError
-        If no ISO 3320 bore is large enough.
+    """Smallest ISO 3320 bore and the standard rod nearest ``rod_ratio`` x bore [m] that keep
+    ``p_L <= ratio * p_s`` at ``max_load`` [N] (``ValueError``: no bore is large enough).
     """
     for bore_mm in ISO3320_BORES:
         rod_mm = min(ISO3320_RODS, key=lambda r: abs(r - rod_ratio * bore_mm))
@@ -116,68 +94,29 @@ def choose_cylinder(
 
 
 def motor_power_needed(pressure: float, q_theoretical: float, eta_m: float) -> float:
-    """Electric motor power the pump needs: ``P = p Q_th / eta_m``.
+    """Electric motor power the pump needs, ``P = p Q_th / eta_m`` [W].
 
     The pump delivers ``Q = eta_v Q_th`` at ``p``; its shaft takes ``p Q / (eta_v eta_m)``
     (total efficiency ``eta_v eta_m``), which is ``p Q_th / eta_m``: the volumetric
     efficiency counts once, and cancels.
-
-    Parameters
-    ----------
-    pressure : float
-        Pump outlet pressure [Pa].
-    q_theoretical : float
-        Theoretical pump flow, displacement x speed [m^3/s].
-    eta_m : float
-        Mechanical (hydro-mechanical) efficiency of the pump.
-
-    Returns
-    -------
-    float
-        Shaft power [W].
     """
     return pressure * q_theoretical / eta_m
 
 
 def valve_flow_at_drop(rated_flow: float, rated_drop: float, drop: float) -> float:
-    """Flow through a fully open servo valve at the pressure drop ``drop``.
+    """Flow through a fully open servo valve at the pressure drop ``drop`` [m^3/s].
 
     The rated-drop convention of servo-valve data sheets: ``q = q_N sqrt(dp / dp_N)``, ``dp``
-    the drop over the valve (both metering edges), ``q_N`` the flow at ``dp_N``.
-
-    Parameters
-    ----------
-    rated_flow : float
-        ``q_N`` [m^3/s].
-    rated_drop : float
-        ``dp_N`` [Pa].
-    drop : float
-        The actual drop [Pa]; none (<= 0) passes no flow.
-
-    Returns
-    -------
-    float
-        [m^3/s].
+    the drop over the valve (both metering edges), ``q_N`` the flow at ``dp_N``; no drop
+    (<= 0) passes no flow.
     """
     return rated_flow * math.sqrt(max(drop, 0.0) / rated_drop)
 
 
 def resolve(req: Requirements, bench: Bench) -> Requirements:
-    """The requirements with every unset one taken from the bench section.
-
-    Parameters
-    ----------
-    req : Requirements
-        As in the manifest.
-    bench : Bench
-        The manifest's bench.
-
-    Returns
-    -------
-    Requirements
-        ``max_load`` = sensor range, ``rated_pressure`` = relief setting, ``stroke`` = the
-        cylinder's stroke, where not given (``max_piston_speed`` needs the area: see
-        :func:`size`).
+    """The requirements with every unset one taken from the bench: ``max_load`` = sensor range,
+    ``rated_pressure`` = relief setting, ``stroke`` = the cylinder's (``max_piston_speed`` needs
+    the area: see :func:`size`).
     """
     derived = {
         "max_load": bench.sensor.range,
@@ -197,7 +136,9 @@ DERIVED_FROM = {
 }
 
 #: Servo-valve makers' rule: the valve's 90 deg phase frequency at least this many times the
-#: load's hydraulic resonance, so the valve adds little phase where the loop crosses over.
+#: bandwidth the force loop must reach, so the valve adds little phase where the loop crosses
+#: over.  (Not the load's hydraulic resonance, the position-servo rule: on a stiff force bench
+#: that resonance lies far above any servo valve, and the rule failed on every shipped bench.)
 VALVE_BANDWIDTH_FACTOR = 3.0
 #: A first-order spool lag ``tau_v`` read as the second-order valve of damping 0.7 with the same
 #: low-frequency lag (``2 zeta / omega_n = tau_v``): its 90 deg phase frequency is 1.4 / tau_v.
@@ -225,41 +166,16 @@ def _cylinder(req: Requirements, bench: Bench) -> tuple[float, float, bool]:
 
 
 def requirement_sources(req: Requirements) -> dict[str, str]:
-    """Where each requirement comes from: ``manifest`` or the bench key it is derived from.
-
-    Parameters
-    ----------
-    req : Requirements
-        As in the manifest (before :func:`resolve`).
-
-    Returns
-    -------
-    dict of str to str
-    """
+    """Where each requirement comes from: ``manifest`` or the bench key it is derived from."""
     return {k: "manifest" if getattr(req, k) is not None else d for k, d in DERIVED_FROM.items()}
 
 
 def size(req: Requirements, bench: Bench) -> dict[str, Any]:
-    """Compute the sizing quantities and checks (pure; SI in, SI out).
+    """The sizing quantities (name -> value, SI unit, description), the design checks, the
+    requirements used and where each came from, and whether the cylinder was chosen (pure).
 
-    Parameters
-    ----------
-    req : Requirements
-        What the bench must achieve (unset ones come from ``bench``, see :func:`resolve`).
-    bench : hydrocli.manifest.Bench
-        The bench hardware; a cylinder without bore or rod is chosen here.
-
-    Returns
-    -------
-    dict
-        ``quantities``: name -> (value, SI unit, description); ``checks``: one
-        :func:`hydrocli.outputs.check` per design check; ``requirements``: name -> value, unit
-        and where it came from; ``cylinder_chosen``: whether the cylinder was chosen.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If the cylinder must be chosen and no ISO 3320 bore is large enough.
+    An :class:`~hydrocli.errors.InputError` when the cylinder must be chosen and no ISO 3320
+    bore is large enough.
     """
     sources = requirement_sources(req)
     req = resolve(req, bench)
@@ -279,6 +195,12 @@ def size(req: Requirements, bench: Bench) -> dict[str, Any]:
         k: {"value": float(getattr(req, k)), "unit": u, "from": sources[k]}
         for k, u in units.items()
     }
+    if req.force_bandwidth is not None:  # asked for, never derived
+        requirements["force_bandwidth"] = {
+            "value": req.force_bandwidth,
+            "unit": "Hz",
+            "from": "manifest",
+        }
     return {
         "quantities": q,
         "checks": checks,
@@ -354,11 +276,21 @@ def _quantities(
             "rad/s",
             "sqrt((K_h + K) / m_t)",
         ),
+        **_valve_bandwidth(bench),
         "sensor_gain": (req.sensor_output_range / bench.sensor.range, "V/N", "U_max / F_range"),
         "amplifier_gain": (bench.amplifier.max_current / u_in, "A/V", "i_max / U_in"),
     }
     q.update(_pipe(req, bench, p_work, q_pump, d_pressure))
     return q
+
+
+def _valve_bandwidth(bench: Bench) -> Quantities:
+    """The force-loop bandwidth the valve allows [Hz] (none for a valve modelled as a gain)."""
+    tau = bench.valve.time_constant
+    if tau <= 0:
+        return {}
+    allowed = VALVE_90_DEG / tau / VALVE_BANDWIDTH_FACTOR / (2 * math.pi)
+    return {"force_bandwidth_valve_allows": (allowed, "Hz", "1.4 / tau_v / 3, in Hz")}
 
 
 def _pipe(
@@ -481,7 +413,7 @@ def _pump_check(req: Requirements, pump: float, demand: float) -> dict[str, Any]
 def _valve_checks(
     req: Requirements, bench: Bench, val: dict[str, float], sourced_speed: bool
 ) -> list[dict[str, Any]]:
-    """The valve's drop at the max load, its flow, and its bandwidth against the resonance.
+    """The valve's drop at the max load, its flow, and its bandwidth against the one asked.
 
     A stated piston speed is checked at the max load (the drop ``p_s - p_L`` left there); the
     default, the pump's flow, at no load (the whole supply across the valve): can the valve pass
@@ -498,10 +430,6 @@ def _valve_checks(
             f"no load (the whole {_mpa(req.rated_pressure)} across it; no speed requirement "
             "given: the pump's flow)"
         )
-    w_load = val["omega_h_with_load_spring"]
-    tau = bench.valve.time_constant
-    w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
-    need = VALVE_BANDWIDTH_FACTOR * w_load
     return [
         check(
             "valve_drop_positive_at_max_load",
@@ -521,21 +449,32 @@ def _valve_checks(
             f"the valve passes {_lpm(q_v)} at {where} against {_lpm(demand)} demanded "
             f"(A_p x {req.max_piston_speed:.3g} m/s)",
         ),
+    ] + _bandwidth_checks(req, bench)
+
+
+def _bandwidth_checks(req: Requirements, bench: Bench) -> list[dict[str, Any]]:
+    """The valve's 90 deg phase frequency against 3 x the force bandwidth asked, if asked."""
+    if req.force_bandwidth is None:
+        return []
+    tau = bench.valve.time_constant
+    w90 = VALVE_90_DEG / tau if tau > 0 else math.inf
+    need = VALVE_BANDWIDTH_FACTOR * 2 * math.pi * req.force_bandwidth
+    valve = (
+        f"the valve's 90 deg phase frequency {w90:.4g} rad/s ({VALVE_90_DEG:g} / tau_v, "
+        f"tau_v {tau * 1e3:.3g} ms)"
+        if tau > 0
+        else "the valve is modelled as a pure gain (tau_v 0)"
+    )
+    return [
         check(
-            "valve_bandwidth_above_load_resonance",
+            "valve_bandwidth_covers_force_bandwidth",
             w90,
             need,
             "rad/s",
             ">=",
-            (
-                f"the valve's 90 deg phase frequency {w90:.4g} rad/s ({VALVE_90_DEG:g} / tau_v, "
-                f"tau_v {tau * 1e3:.3g} ms)"
-                if tau > 0
-                else "the valve is modelled as a pure gain (tau_v 0)"
-            )
-            + f" against {VALVE_BANDWIDTH_FACTOR:g} x the load resonance {w_load:.4g} rad/s "
-            "(valve makers' rule)",
-        ),
+            f"{valve} against {VALVE_BANDWIDTH_FACTOR:g} x the force bandwidth asked, "
+            f"{req.force_bandwidth:.3g} Hz ({need:.4g} rad/s; valve makers' rule)",
+        )
     ]
 
 
@@ -587,28 +526,7 @@ def _pipe_checks(req: Requirements, val: dict[str, float]) -> list[dict[str, Any
 
 
 def run(params: Params, ctx: StageContext) -> StageOutput:
-    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit.
-
-    Parameters
-    ----------
-    params : Params
-        The stage's manifest keys (the requirements).
-    ctx : hydrocli.stages.base.StageContext
-        ``ctx.bench`` is the hardware to check.
-
-    Returns
-    -------
-    hydrocli.stages.base.StageOutput
-        Datasets ``quantities/<name>`` (SI, unit attribute) and ``checks/...``; ``results``
-        with the same quantities, the requirements used (and where each came from), the
-        checks and the names of the failed ones.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If no ISO 3320 cylinder can carry the max load (one line, exit 2).
-    """
-
+    """Size the bench (areas, pressures, flows, pump, motor, pipes) and check each limit."""
     sized = size(params.requirements, ctx.bench)
     datasets = {
         f"quantities/{k}": Dataset(np.float64(v), u, d)
@@ -649,5 +567,6 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
     closes_loop=False,
 )

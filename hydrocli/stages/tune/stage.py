@@ -3,12 +3,8 @@ and what it writes: :mod:`hydrocli.stages.tune`."""
 
 from __future__ import annotations
 
-from typing import Any
-
-from hydrocli.control.bppid import BPPID
-from hydrocli.control.pid import PID, discretise_plant
-from hydrocli.control.store import load_controllers as load
-from hydrocli.control.store import to_datasets
+from hydrocli.control.pid import discretise_plant
+from hydrocli.control.store import load_controllers, to_datasets
 from hydrocli.outputs import checks_failed
 from hydrocli.stages.base import Stage, StageContext, StageOutput
 from hydrocli.stages.physics import record_controller
@@ -26,6 +22,7 @@ from hydrocli.stages.tune.params import (
     Scenario,
     default_scenarios,
 )
+from hydrocli.stages.tune.report import REPORT
 from hydrocli.stages.tune.results import RESULT_KEYS
 from hydrocli.stages.tune.robustness import robustness
 from hydrocli.stages.tune.steps import plant_model
@@ -109,23 +106,6 @@ def run(params: Params, ctx: StageContext) -> StageOutput:
     return record_controller(StageOutput(datasets, results), ctx)
 
 
-def load_controllers(artefact: Any) -> dict[str, PID | BPPID]:
-    """The tuned controllers of a tune artefact (:func:`hydrocli.control.store.load_controllers`).
-
-    Parameters
-    ----------
-    artefact : hydrocli.artefacts.Artefact
-        A tune artefact.
-
-    Returns
-    -------
-    dict
-        ``{name: PID | BPPID}`` in the stored order.
-    """
-
-    return load(artefact)
-
-
 STAGE = Stage(
     name="tune",
     params=Params,
@@ -134,4 +114,5 @@ STAGE = Stage(
     figures=figures,
     summary=summary_markdown,
     result_keys=RESULT_KEYS,
+    report=REPORT,
 )
