@@ -2,39 +2,31 @@
 
 A stage splits its independent scenarios (pressure x force cells, orthogonal-array rows, Monte
 Carlo draws) into batches and calls :meth:`Executor.map_batches`; each batch is one call of a
-module-level (picklable) function, which typically hands the whole batch to the numba-compiled
-simulator.  Results come back *in batch order*, whatever finished first, so the artefact is
-byte-identical whichever executor ran it.  Anything random must be drawn before batching (from
-``ctx.rng``): a batch never owns an RNG, so results cannot depend on the number of workers.
+module-level (picklable) function, typically handing the whole batch to the numba-compiled
+simulator.  Results come back in batch order, whatever finished first, and anything random is
+drawn before batching (from ``ctx.rng``), so the artefact is byte-identical whichever executor
+ran it, with however many workers.
 
-Kinds
------
-``serial``
-    The calling process.  numba's ``prange`` already spreads a batch over all cores.
-``processes``
-    A :class:`concurrent.futures.ProcessPoolExecutor` with one worker per local core (default).
-    Workers start with ``forkserver`` (``spawn`` where unavailable), never plain ``fork``:
-    without TBB installed numba's ``prange`` runs on its ``omp`` threading layer (GNU libgomp),
-    which is not fork-safe -- a child forked after the parent ran a parallel kernel (the
-    ``serial`` executor, or an earlier stage of the same run) inherits a dead thread pool and
-    numba terminates it.  The fork server is a fresh interpreter
-    that preloads hydrocli, so each worker is a cheap fork of a clean process whose numba
-    machine code comes from the on-disk cache (``cache=True``).  Each task is pinned to
-    ``threads`` numba threads (default 1), so workers x threads never oversubscribe the cores.
-    A worker that dies (OOM killer, segfault) breaks the pool; the unfinished batches are
-    resubmitted to a fresh pool, up to ``retries`` times.
-``dask``
-    A :class:`distributed.Client` connected to ``scheduler`` (``tcp://host:8786``).  Batches are
-    submitted with ``client.map(..., retries=...)``; a worker lost mid-run is handled by the
-    scheduler, which reschedules its tasks on the remaining workers (up to Dask's
-    ``distributed.scheduler.allowed-failures``).  The workers need the same hydrocli installed.
+``serial``: the calling process (numba's ``prange`` already spreads a batch over all cores).
 
-Faults
-------
+``processes``: a :class:`concurrent.futures.ProcessPoolExecutor`, one worker per local core.
+Workers start from a ``forkserver`` (``spawn`` where unavailable), never plain ``fork``: without
+TBB numba's ``prange`` runs on GNU libgomp, which is not fork-safe (a child forked after the
+parent ran a parallel kernel inherits a dead thread pool and numba terminates it).  The fork
+server preloads hydrocli, so a worker is a cheap fork of a clean process whose machine code
+comes from numba's on-disk cache.  Each task is pinned to ``threads`` numba threads (default
+1), so workers x threads never oversubscribe the cores.  A worker that dies (OOM killer,
+segfault) breaks the pool; the unfinished batches go to a fresh pool, up to ``retries`` times.
+
+``dask``: a :class:`distributed.Client` on ``scheduler`` (``tcp://host:8786``); batches are
+``client.map(..., retries=...)`` tasks, and a lost worker's tasks are rescheduled by the
+scheduler (up to ``distributed.scheduler.allowed-failures``).  The workers need the same
+hydrocli installed.
+
 An unreachable scheduler or a lost pool is an :class:`ExecutorError` (exit 1) naming the
-address; a malformed setting is an :class:`~hydrocli.errors.InputError` (exit 2).  On Ctrl-C
-(``KeyboardInterrupt``) outstanding batches are cancelled (Dask futures released, pool workers
-terminated) and the interrupt propagates, so the runner writes nothing for the stage.
+address; a malformed setting an :class:`~hydrocli.errors.InputError` (exit 2).  On Ctrl-C the
+outstanding batches are cancelled (futures released, pool workers terminated) and the
+interrupt propagates, so the runner writes nothing for the stage.
 """
 
 from __future__ import annotations
