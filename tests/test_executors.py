@@ -318,7 +318,7 @@ def test_stage_artefacts_are_byte_identical_on_every_executor(cluster, write_man
             ctx = StageContext(
                 stage, m.bench, controller, m.seed, executor=get_executor({"executor": opts})
             )
-            out = STAGES[stage].run(m.stages[stage], ctx)
+            out = STAGES[stage].execute(m.stages[stage], ctx)
             path = tmp_path / name / f"{stage}.h5"
             artefacts.write(
                 path,

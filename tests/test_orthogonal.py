@@ -213,10 +213,10 @@ def test_a_spread_left_at_its_first_unstable_run_gives_the_same_stage_output(mon
     calls: list[int] = []
     radii = responses.radii
     monkeypatch.setattr(responses, "radii", lambda m, c: calls.append(len(m)) or radii(m, c))
-    quick = orthogonal.run(unstable_params(), ctx())
+    quick = orthogonal.STAGE.execute(unstable_params(), ctx())
     monkeypatch.setattr(responses, "first_unstable", lambda models, controller: None)
     full_calls = len(calls)
-    full = orthogonal.run(unstable_params(), ctx())
+    full = orthogonal.STAGE.execute(unstable_params(), ctx())
     assert len(calls) - full_calls > full_calls  # more spreads were computed in full
     assert quick.results == full.results
     assert quick.datasets.keys() == full.datasets.keys()
