@@ -86,7 +86,11 @@ def _function_imports(path: Path) -> list[tuple[int, str]]:
     return out
 
 
-@pytest.mark.parametrize("module", ["cli.py", "__main__.py"])
+#: the command line's modules: the ``cli`` package and ``__main__``
+CLI_MODULES = [*sorted(f"cli/{p.name}" for p in (PACKAGE / "cli").glob("*.py")), "__main__.py"]
+
+
+@pytest.mark.parametrize("module", CLI_MODULES)
 def test_each_import_inside_a_command_is_a_marked_start_up_boundary(module):
     imports = _function_imports(PACKAGE / module)
     unmarked = [n for n, above in imports if not above.startswith(BOUNDARY)]
@@ -98,19 +102,21 @@ def test_each_import_inside_a_command_is_a_marked_start_up_boundary(module):
 def test_the_cli_imports_the_light_layers_at_its_top():
     """typer, errors and the stages' names at the top; no other hydrocli module (the
     manifest schemas load when a command reads a manifest)."""
-    tree = ast.parse((PACKAGE / "cli.py").read_text(encoding="utf-8"))
-    top = set()
-    for node in tree.body:
-        if isinstance(node, ast.ImportFrom) and node.module:
-            top |= {f"{node.module}.{a.name}" for a in node.names}
-        elif isinstance(node, ast.Import):
-            top |= {a.name for a in node.names}
-    ours = {m for m in top if m.startswith("hydrocli")}
-    assert "hydrocli.stages" in ours
     allowed = ("hydrocli.errors.", "hydrocli.stages", "hydrocli.interrupts",
-               "hydrocli.__version__")  # fmt: skip
-    assert not [m for m in ours if not m.startswith(allowed)], ours
-    assert "typer" in top
+               "hydrocli.__version__", "hydrocli.cli.")  # fmt: skip
+    every = set()
+    for path in sorted((PACKAGE / "cli").glob("*.py")):
+        top = set()
+        for node in ast.parse(path.read_text(encoding="utf-8")).body:
+            if isinstance(node, ast.ImportFrom) and node.module:
+                top |= {f"{node.module}.{a.name}" for a in node.names}
+            elif isinstance(node, ast.Import):
+                top |= {a.name for a in node.names}
+        ours = {m for m in top if m.startswith("hydrocli")}
+        assert not [m for m in ours if not m.startswith(allowed)], (path.name, ours)
+        every |= top
+    assert "hydrocli.stages" in every
+    assert "typer" in every
 
 
 def test_help_lists_each_command_with_its_whole_summary(cli):

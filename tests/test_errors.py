@@ -58,15 +58,17 @@ def test_every_exit_code_is_named_in_errors():
 
 
 def test_cli_writes_no_literal_exit_code():
-    tree = ast.parse(Path(inspect.getfile(cli_module)).read_text(encoding="utf-8"))
+    paths = sorted(Path(inspect.getfile(cli_module)).parent.glob("*.py"))
+    assert len(paths) > 1  # the package's modules, not its __init__ alone
     literal = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and node.args:
-            name = ast.unparse(node.func)
-            if name.endswith(("Exit", "exit", "SystemExit")) and isinstance(
-                node.args[0], ast.Constant
-            ):
-                literal.append(f"cli.py:{node.lineno}: {ast.unparse(node)}")
+    for path in paths:
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.Call) and node.args:
+                name = ast.unparse(node.func)
+                if name.endswith(("Exit", "exit", "SystemExit")) and isinstance(
+                    node.args[0], ast.Constant
+                ):
+                    literal.append(f"cli/{path.name}:{node.lineno}: {ast.unparse(node)}")
     assert not literal, literal
 
 
