@@ -59,64 +59,26 @@ DEFAULT_ATOL = 0.0
 # --------------------------------------------------------------------------- tolerances
 @dataclass(frozen=True)
 class Tolerance:
-    """Numbers agree when ``|a - b| <= atol + rtol * |a|``.
-
-    Parameters
-    ----------
-    rtol : float, optional
-        Relative tolerance [-].
-    atol : float, optional
-        Absolute tolerance, in the key's own unit.
-    """
+    """Numbers agree when ``|a - b| <= atol + rtol * |a|``."""
 
     rtol: float = DEFAULT_RTOL
-    atol: float = DEFAULT_ATOL
+    atol: float = DEFAULT_ATOL  # in the key's own unit
 
 
 @dataclass
 class Tolerances:
-    """Default tolerance, per-key overrides (glob -> Tolerance) and ignored key globs.
-
-    Parameters
-    ----------
-    default : Tolerance, optional
-        For keys no pattern matches.
-    keys : dict of str to Tolerance, optional
-        Key glob (e.g. ``"tune:metrics.*"``) -> tolerance; the first match wins.
-    ignore : list of str, optional
-        Key globs not compared.
-    """
+    """Default tolerance, per-key overrides (glob -> Tolerance) and ignored key globs."""
 
     default: Tolerance = field(default_factory=Tolerance)
     keys: dict[str, Tolerance] = field(default_factory=dict)
     ignore: list[str] = field(default_factory=list)
 
     def ignored(self, key: str) -> bool:
-        """Whether ``key`` matches an ignore glob.
-
-        Parameters
-        ----------
-        key : str
-            A result or dataset key, ``<stage>:<path>``.
-
-        Returns
-        -------
-        bool
-        """
+        """Whether ``key`` matches an ignore glob."""
         return any(fnmatch.fnmatchcase(key, p) for p in self.ignore)
 
     def for_key(self, key: str) -> Tolerance:
-        """The tolerance of ``key``: the first matching glob's, else the default.
-
-        Parameters
-        ----------
-        key : str
-            A result or dataset key, ``<stage>:<path>``.
-
-        Returns
-        -------
-        Tolerance
-        """
+        """The tolerance of ``key``: the first matching glob's, else the default."""
         for pattern, tol in self.keys.items():
             if fnmatch.fnmatchcase(key, pattern):
                 return tol
@@ -129,26 +91,7 @@ def load_tolerances(
     atol: float | None = None,
     ignore: list[str] | None = None,
 ) -> Tolerances:
-    """Tolerances from an optional file; command-line values override the file's default.
-
-    Parameters
-    ----------
-    path : pathlib.Path or None
-        YAML/JSON tolerance file (``default``, ``keys``, ``ignore``), or None.
-    rtol, atol : float, optional
-        ``--rtol`` / ``--atol``: override the default tolerance.
-    ignore : list of str, optional
-        ``--ignore`` globs, added to the file's.
-
-    Returns
-    -------
-    Tolerances
-
-    Raises
-    ------
-    InputError
-        If the file is missing, unreadable or has an unexpected shape (exit 2).
-    """
+    """Tolerances from an optional file; command-line values override the file's default."""
     tol = Tolerances()
     if path is not None:
         tol = _parse_tolerances(Path(path), artefacts.read_yaml(Path(path)))
@@ -199,29 +142,15 @@ def _nonneg(x: float, name: str) -> float:
 # --------------------------------------------------------------------------- comparison
 @dataclass(frozen=True)
 class Difference:
-    """One key that differs: both values, the excess over tolerance and a reason.
-
-    Parameters
-    ----------
-    artefact : str
-        Artefact (stage) name.
-    key : str
-        The key, ``<stage>:<path>``.
-    a, b : object
-        Reference and candidate values.
-    reason : str
-        Why they differ, in a few words.
-    abs_diff, rel_diff : float, optional
-        ``|a - b|`` and ``|a - b| / |a|`` for numbers.
-    """
+    """One key that differs: both values, the excess over tolerance and a reason."""
 
     artefact: str
     key: str
     a: Any
     b: Any
     reason: str
-    abs_diff: float | None = None
-    rel_diff: float | None = None
+    abs_diff: float | None = None  # |b - a|, for numbers
+    rel_diff: float | None = None  # |b - a| / |a|
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready; NaN and infinities become strings, so the output is strict JSON."""
@@ -250,21 +179,7 @@ def _strict(v: Any) -> Any:
 
 @dataclass
 class ArtefactDiff:
-    """The outcome of :func:`compare`: what was compared and every difference.
-
-    Parameters
-    ----------
-    a, b : pathlib.Path
-        Reference and candidate (folders or artefact files).
-    artefacts : list of str, optional
-        Artefacts present on both sides (compared).
-    only_in_b : list of str, optional
-        Artefacts only the candidate has.
-    differences : list of Difference, optional
-        Every key that differs.
-    compared_keys, ignored_keys : int, optional
-        How many keys were compared and ignored.
-    """
+    """The outcome of :func:`compare`: what was compared and every difference."""
 
     a: Path
     b: Path
@@ -280,12 +195,7 @@ class ArtefactDiff:
         return not self.differences
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-able form (strict JSON: NaN and infinities as strings).
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form (strict JSON: NaN and infinities as strings)."""
         return {
             "a": str(self.a),
             "b": str(self.b),
@@ -301,32 +211,7 @@ class ArtefactDiff:
 def compare(
     a: Path, b: Path, tolerances: Tolerances | None = None, datasets: bool = False
 ) -> ArtefactDiff:
-    """Compare two output folders, or two artefact files.
-
-    Parameters
-    ----------
-    a : Path
-        Reference: an output folder (e.g. a stored baseline) or one artefact.
-    b : Path
-        Candidate, of the same kind as ``a``.
-    tolerances : Tolerances, optional
-    datasets : bool
-        Also compare the datasets (arrays), keyed ``<stage>:<dataset path>``: shapes and
-        units exactly, numbers elementwise within the key's tolerance, strings exactly.
-
-    Returns
-    -------
-    ArtefactDiff
-        ``ok`` is False when anything is outside tolerance or missing from ``b``.
-
-    Raises
-    ------
-    InputError
-        A path is missing, or one is a folder and the other a file, or a folder holds no
-        artefacts (exit 2).
-    ArtefactError
-        An artefact is truncated, corrupt or not a hydrocli artefact (exit 3).
-    """
+    """Compare two output folders, or two artefact files."""
     a, b = Path(a), Path(b)
     tol = tolerances or Tolerances()
     for p in (a, b):
@@ -353,23 +238,6 @@ def artefact_files(folder: Path, required: bool = True) -> list[str]:
 
     Skips hidden and temporary files, and HDF5 files that are not artefacts (bench
     recordings, imported data); an unreadable ``.h5`` is kept, so a corrupt artefact fails.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        An output folder.
-    required : bool, optional
-        A folder without artefacts is an error.
-
-    Returns
-    -------
-    list of str
-        Paths relative to ``folder`` (POSIX), sorted.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If ``required`` and the folder holds no artefact.
     """
     found = []
     for p in artefacts.walk(folder):
@@ -524,19 +392,7 @@ def _leaf(label: str, key: str, a: Any, b: Any, tol: Tolerance) -> Difference | 
 
 # --------------------------------------------------------------------------- rendering
 def format_table(cmp: ArtefactDiff, limit: int = 200) -> str:
-    """A plain-text table of the differences (at most ``limit`` rows), then a summary line.
-
-    Parameters
-    ----------
-    cmp : ArtefactDiff
-        What :func:`compare` returned.
-    limit : int, optional
-        Most rows shown.
-
-    Returns
-    -------
-    str
-    """
+    """A plain-text table of the differences (at most ``limit`` rows), then a summary line."""
     lines = []
     if cmp.differences:
         rows = [

@@ -20,13 +20,7 @@ __all__ = ["ConsoleReporter"]
 
 
 class ConsoleReporter(runner.Reporter):
-    """Prints why each stage runs, and progress bars when stderr is a terminal.
-
-    Parameters
-    ----------
-    quiet : bool
-        Print nothing (``--quiet``, ``--json``).
-    """
+    """Prints why each stage runs, and progress bars when stderr is a terminal."""
 
     def __init__(self, quiet: bool):
         self.quiet = quiet

@@ -2,15 +2,11 @@
 
 :func:`install` (called before anything heavy is imported) makes SIGINT and SIGTERM raise
 :class:`KeyboardInterrupt` in the main thread, so cleanup code runs and the exit code is 130
-whenever the signal arrives (start-up, a stage, the report).  A second signal exits at once
-(130) after the registered quick cleanups (e.g. dropping the lock's owner record; the OS lock
-itself goes with the process).  An interrupt that was swallowed (raised inside a finaliser,
-where Python would print "Exception ignored" and a traceback; it prints nothing) is
-remembered: :func:`check` re-raises it and :func:`requested` lets the CLI exit 130 instead of
-0.
-
-Only the standard library (and :mod:`hydrocli.errors`, for the exit code) is imported here,
-so installing costs nothing.
+wherever the signal lands (start-up, a stage, the report).  A second signal exits at once
+after the quick cleanups registered with :func:`on_second_signal` (the OS lock itself goes
+with the process).  An interrupt swallowed inside a finaliser (where Python would print
+"Exception ignored" and a traceback) is remembered: :func:`check` re-raises it and
+:func:`requested` lets the CLI exit 130 instead of 0.
 """
 
 from __future__ import annotations
@@ -94,15 +90,8 @@ def check() -> None:
 
 
 def on_second_signal(key: int, cleanup: Callable[[], None] | None) -> None:
-    """Register (or, with None, drop) a quick cleanup run before an immediate exit.
-
-    Parameters
-    ----------
-    key : int
-        Identifies the registration (e.g. ``id(owner)``); a new cleanup replaces the old one.
-    cleanup : callable or None
-        Called with no arguments by :func:`exit_now`; None removes the registration.
-    """
+    """Register under ``key`` (replacing the old one), or with None drop, a quick cleanup run
+    before an immediate exit."""
     if cleanup is None:
         _cleanups.pop(key, None)
     else:
@@ -115,11 +104,6 @@ def exit_now(message: str | None = "interrupted") -> None:
     Skipping interpreter shutdown is deliberate: a thread stopped mid-write (an HDF5 append)
     can hold a library lock that shutdown would wait on forever.  Artefacts are written
     atomically, so nothing half-written is left that looks valid.
-
-    Parameters
-    ----------
-    message : str or None, optional
-        The line printed to stderr (None: print nothing).
     """
     for fn in list(_cleanups.values()):
         try:

@@ -21,13 +21,7 @@ __all__ = ["registry", "to_si", "Quantity", "limit"]
 
 @lru_cache(maxsize=1)
 def registry() -> pint.UnitRegistry[Any]:
-    """The shared pint unit registry (with ``rev`` defined as one revolution).
-
-    Returns
-    -------
-    pint.UnitRegistry
-        Built on first call and cached.
-    """
+    """The shared pint unit registry (with ``rev`` defined as one revolution)."""
 
     ureg: pint.UnitRegistry[Any] = pint.UnitRegistry()
     ureg.define("rev = revolution")
@@ -45,25 +39,7 @@ _MAX_TEXT = 80
 
 
 def to_si(value: Any, unit: str) -> float:
-    """Convert ``value`` (number or ``"<number> <unit>"`` string) to a finite float in ``unit``.
-
-    Parameters
-    ----------
-    value : float, int or str
-        A bare number (taken as SI) or a quantity string such as ``"6 MPa"``: a decimal number
-        and a unit (names, ``*``, ``/``, powers up to 9), never an expression.
-    unit : str
-        The SI unit the caller works in, e.g. ``"Pa"`` or ``"m^3/s"``.
-
-    Returns
-    -------
-    float
-
-    Raises
-    ------
-    ValueError
-        With a message saying which unit was expected, or that the value is not finite.
-    """
+    """Convert ``value`` (number or ``"<number> <unit>"`` string) to a finite float in ``unit``."""
     if isinstance(value, bool) or not isinstance(value, int | float | str):
         raise ValueError(f"expected a quantity in {unit} (e.g. '{_example(unit)}'), got {value!r}")
     if isinstance(value, int | float):
@@ -205,18 +181,7 @@ DEFAULT_LIMIT = 1e12
 
 
 def limit(unit: str) -> float:
-    """The largest magnitude accepted for a quantity in ``unit`` (see :data:`LIMITS`).
-
-    Parameters
-    ----------
-    unit : str
-        SI unit, e.g. ``"Pa"``.
-
-    Returns
-    -------
-    float
-        The limit in ``unit`` (``DEFAULT_LIMIT`` for a unit not listed).
-    """
+    """The largest magnitude accepted for a quantity in ``unit`` (see :data:`LIMITS`)."""
     return LIMITS.get(unit, DEFAULT_LIMIT)
 
 
@@ -225,22 +190,8 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
     """A pydantic field type holding a finite SI float parsed from a number or a unit string.
 
     The magnitude is at most :func:`limit` (``unit``); ``positive`` (default) requires > 0,
-    ``nonneg`` >= 0, neither allows negative values down to minus the limit.
-
-    Parameters
-    ----------
-    unit : str
-        The SI unit the field holds, e.g. ``"Pa"``.
-    positive : bool, optional
-        Require a value > 0 (the default).
-    nonneg : bool, optional
-        Require a value >= 0 instead (wins over ``positive``).
-
-    Returns
-    -------
-    typing.Annotated
-        ``Annotated[float, ...]`` with the parser, the bounds and its JSON Schema; the same
-        object for the same arguments (its schema is generated once: :class:`_OnceBuilt`).
+    ``nonneg`` >= 0, neither allows negative values down to minus the limit.  The same
+    object for the same arguments, its core schema built once (:class:`_OnceBuilt`).
     """
     top = limit(unit)
     if positive and not nonneg:
@@ -267,13 +218,12 @@ def Quantity(unit: str, *, positive: bool = True, nonneg: bool = False) -> Any:
 
 
 class _OnceBuilt:
-    """Pydantic metadata: the core schema of a quantity type, generated at its first field and
-    shared by every later one (pydantic would otherwise work through the parser, the bounds
-    and the JSON Schema again for each of the manifest's ~200 quantity fields: ~0.3 ms each).
+    """Pydantic metadata: a quantity type's core schema, generated at its first field and
+    shared by every later one, instead of once per field (~200 in a manifest).
 
-    The schema is the same whichever model asks (a float, its parser and its bounds: no
-    reference to any model), and pydantic only wraps it (in the field's default), never
-    changes it.
+    Safe because the schema refers to no model (a float, its parser and bounds) and pydantic
+    only wraps it.  Measured: ``validate paper`` 0.56 s CPU with it, 0.63 s without (median
+    of 7, loaded machine).
     """
 
     def __init__(self, annotated: Any):
@@ -299,7 +249,6 @@ AngularSpeed = Quantity("rad/s")
 Displacement = Quantity("m^3/rad")
 Current = Quantity("A")
 Voltage = Quantity("V")
-Power = Quantity("W")
 Stiffness = Quantity("N/m")
 Damping = Quantity("N*s/m")
 FlowPressureCoeff = Quantity("m^3/s/Pa")
