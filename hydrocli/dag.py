@@ -25,71 +25,30 @@ FORMATS = ("text", "dot", "mermaid", "json")
 
 @dataclass(frozen=True)
 class Edge:
-    """``producer`` writes ``artefact``, which ``consumer`` reads.
-
-    Parameters
-    ----------
-    producer : str
-        Stage that writes the artefact.
-    artefact : str
-        Artefact name.
-    consumer : str
-        Stage that reads it.
-    required : bool
-        Whether the consumer needs it (else it reads it when present).
-    """
+    """``producer`` writes ``artefact``, which ``consumer`` reads."""
 
     producer: str
     artefact: str
     consumer: str
-    required: bool
+    required: bool  # the consumer needs it (else it reads it when present)
 
 
 @dataclass
 class Graph:
-    """Stages in execution order, the artefacts table and the edges between stages.
-
-    Parameters
-    ----------
-    experiment : str
-        The manifest's experiment name.
-    stages : list of str
-        Stages in execution order.
-    writes : dict of str to str
-        Stage -> the artefact name it writes.
-    paths : dict of str to str
-        Artefact name -> path relative to the output folder.
-    edges : list of Edge, optional
-        Who reads what.
-    """
+    """Stages in execution order, the artefacts table and the edges between stages."""
 
     experiment: str
-    stages: list[str]
+    stages: list[str]  # in execution order
     writes: dict[str, str]  # stage -> artefact name
     paths: dict[str, str]  # artefact name -> path relative to the output folder
     edges: list[Edge] = field(default_factory=list)
 
     def consumers(self, artefact: str) -> list[str]:
-        """Stages that read ``artefact``.
-
-        Parameters
-        ----------
-        artefact : str
-            Artefact name.
-
-        Returns
-        -------
-        list of str
-        """
+        """Stages that read ``artefact``."""
         return [e.consumer for e in self.edges if e.artefact == artefact]
 
     def as_dict(self) -> dict:
-        """JSON-able form: per stage what it writes and reads, and the edges.
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form: per stage what it writes and reads, and the edges."""
         return {
             "experiment": self.experiment,
             "stages": [
@@ -106,16 +65,7 @@ class Graph:
 
 
 def build(manifest: Manifest) -> Graph:
-    """Build the stage graph of a loaded manifest.
-
-    Parameters
-    ----------
-    manifest : Manifest
-
-    Returns
-    -------
-    Graph
-    """
+    """Build the stage graph of a loaded manifest."""
     order = list(manifest.stages)
     writes = {s: manifest.writes(s) for s in order}
     graph = Graph(manifest.experiment, order, writes, dict(manifest.model.artefacts))
@@ -135,24 +85,7 @@ def _requires(stage: str) -> tuple[str, ...]:
 
 
 def render(graph: Graph, fmt: str = "text") -> str:
-    """Render the graph as ``text``, ``dot``, ``mermaid`` or ``json``.
-
-    Parameters
-    ----------
-    graph : Graph
-        The pipeline graph from :func:`build`.
-    fmt : {"text", "dot", "mermaid", "json"}, optional
-        Output format.
-
-    Returns
-    -------
-    str
-
-    Raises
-    ------
-    InputError
-        For an unknown format.
-    """
+    """Render the graph as ``text``, ``dot``, ``mermaid`` or ``json``."""
     renderers = {
         "text": to_text,
         "dot": to_dot,
@@ -165,17 +98,7 @@ def render(graph: Graph, fmt: str = "text") -> str:
 
 
 def to_text(graph: Graph) -> str:
-    """One line per stage (what it reads and writes), then one line per edge.
-
-    Parameters
-    ----------
-    graph : Graph
-        The pipeline graph from :func:`build`.
-
-    Returns
-    -------
-    str
-    """
+    """One line per stage (what it reads and writes), then one line per edge."""
     width = max([len(cli_name(s)) for s in graph.stages] + [5])
     lines = [f"experiment {graph.experiment}: {len(graph.stages)} stage(s)", ""]
     for i, s in enumerate(graph.stages, 1):
@@ -201,17 +124,7 @@ def _leaves(graph: Graph) -> list[str]:
 
 
 def to_dot(graph: Graph) -> str:
-    """Graphviz DOT: stages are boxes, edges carry the artefact; final outputs are notes.
-
-    Parameters
-    ----------
-    graph : Graph
-        The pipeline graph from :func:`build`.
-
-    Returns
-    -------
-    str
-    """
+    """Graphviz DOT: stages are boxes, edges carry the artefact; final outputs are notes."""
     lines = [
         f"digraph {_quote(graph.experiment)} {{",
         "  rankdir=LR;",
@@ -239,17 +152,7 @@ def _quote(s: str) -> str:
 
 
 def to_mermaid(graph: Graph) -> str:
-    """Mermaid flowchart (left to right); optional inputs use dotted arrows.
-
-    Parameters
-    ----------
-    graph : Graph
-        The pipeline graph from :func:`build`.
-
-    Returns
-    -------
-    str
-    """
+    """Mermaid flowchart (left to right); optional inputs use dotted arrows."""
     lines = ["flowchart LR"]
     for s in graph.stages:
         lines.append(f'  {_mid(s)}["{_mlabel(cli_name(s))}"]')

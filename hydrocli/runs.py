@@ -68,24 +68,12 @@ DEFAULT_KEYS = (
 
 @dataclass
 class RunsTable:
-    """Rows = runs (output folders), columns = result keys.
-
-    Parameters
-    ----------
-    runs : list of str
-        The folders, as given.
-    keys : list of str
-        Columns: the result keys matched.
-    values : list of dict, optional
-        Per run: key -> value (a key the run lacks is absent).
-    skipped : list of str, optional
-        Folders left out, each with why (a link to, or a copy of, another one given).
-    """
+    """Rows = runs (output folders), columns = result keys."""
 
     runs: list[str]
     keys: list[str]
-    values: list[dict[str, Any]] = field(default_factory=list)
-    skipped: list[str] = field(default_factory=list)
+    values: list[dict[str, Any]] = field(default_factory=list)  # per run; a key it lacks: absent
+    skipped: list[str] = field(default_factory=list)  # folders left out, each with why
 
     def header(self, key: str) -> str:
         """``key [unit]`` (``key`` when it has none)."""
@@ -95,10 +83,6 @@ class RunsTable:
     def as_dict(self) -> dict[str, Any]:
         """JSON-able form: ``keys``, their ``units``, the ``skipped`` folders and one
         ``{"run", "results"}`` per row (absent: null).
-
-        Returns
-        -------
-        dict
         """
         return {
             "keys": self.keys,
@@ -113,10 +97,6 @@ class RunsTable:
     def to_csv(self) -> str:
         """CSV text: a ``run`` column, then one column per key headed ``key [unit]``
         (absent: empty).
-
-        Returns
-        -------
-        str
         """
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
@@ -126,12 +106,7 @@ class RunsTable:
         return buf.getvalue()
 
     def to_text(self) -> str:
-        """An aligned text table, keys (with units) as columns (absent: ``-``).
-
-        Returns
-        -------
-        str
-        """
+        """An aligned text table, keys (with units) as columns (absent: ``-``)."""
         rows = [["run", *(self.header(k) for k in self.keys)]] + [
             [run, *(_text_cell(vals.get(k)) for k in self.keys)]
             for run, vals in zip(self.runs, self.values, strict=True)
@@ -156,25 +131,7 @@ def _text_cell(v: Any) -> str:
 
 
 def results_of(folder: Path) -> dict[str, Any]:
-    """Every scalar result of every artefact in an output folder, flattened.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        An output folder.
-
-    Returns
-    -------
-    dict
-        ``<stage>.<dotted key>`` (``[i]`` for list elements) -> value, in artefact order.
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If ``folder`` is not a folder or holds no artefacts (exit 2).
-    hydrocli.errors.ArtefactError
-        If an artefact is corrupt (exit 3).
-    """
+    """Every scalar result of every artefact in an output folder, flattened."""
     folder = Path(folder)
     if not folder.is_dir():
         raise InputError(f"{folder}: not an output folder")
@@ -197,24 +154,7 @@ def _flatten(key: str, value: Any, out: dict[str, Any]) -> None:
 
 
 def collect(folders: list[Path], keys: list[str] | None = None) -> RunsTable:
-    """The table of ``keys`` (globs) across ``folders``.
-
-    Parameters
-    ----------
-    folders : list of pathlib.Path
-        Output folders, one row each, in this order.
-    keys : list of str, optional
-        Result keys or globs (default :data:`DEFAULT_KEYS`).
-
-    Returns
-    -------
-    RunsTable
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        No folders, a folder without artefacts, or a key no run has (exit 2).
-    """
+    """The table of ``keys`` (globs) across ``folders``."""
     if not folders:
         raise InputError("runs: give at least one output folder")
     folders, skipped = _distinct(folders)
@@ -260,20 +200,9 @@ def _copied_from(folder: Path) -> Path | None:
 
 
 def unit_of(key: str) -> str:
-    """The SI unit of a result key (``""`` when dimensionless, text or unknown).
-
-    Parameters
-    ----------
-    key : str
-        ``<stage>.<dotted key>``, e.g. ``sizing.max_load_pressure`` or
-        ``tune.metrics.unit_step.pid.step.overshoot``.
-
-    Returns
-    -------
-    str
-        The stage's declared unit of the top-level key, else the unit of the step metric or
-        model parameter the key ends in.
-    """
+    """The SI unit of a result key (``""`` when dimensionless, text or unknown): the stage's
+    declared unit of the top-level key, else that of the step metric or model parameter the
+    key ends in."""
     parts = [p for p in re.split(r"[.\[\]]", key) if p]
     if len(parts) < 2:
         return ""
@@ -289,23 +218,7 @@ def unit_of(key: str) -> str:
 
 
 def trend_figure(table: RunsTable) -> Any:
-    """One panel per numeric key: its value over the runs, in the order given.
-
-    Parameters
-    ----------
-    table : RunsTable
-        From :func:`collect`.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-
-    Raises
-    ------
-    hydrocli.errors.InputError
-        If no chosen key is numeric.
-    """
-
+    """One panel per numeric key: its value over the runs, in the order given."""
     numeric = [
         k
         for k in table.keys
