@@ -41,13 +41,7 @@ PACKAGE = Path(__file__).resolve().parent
 
 @functools.lru_cache(maxsize=1)
 def library_versions() -> dict[str, str]:
-    """Installed versions of :data:`LIBRARIES` (absent ones are left out).
-
-    Returns
-    -------
-    dict of str to str
-        Distribution name -> version string, sorted by name.
-    """
+    """Installed versions of :data:`LIBRARIES` (absent ones are left out)."""
     out: dict[str, str] = {}
     for dist in LIBRARIES:
         try:
@@ -135,18 +129,6 @@ def module_files(modules: Iterable[str], skip: Iterable[str] = ()) -> list[Path]
 
     Importing ``hydrocli.a.b`` also runs ``hydrocli/__init__.py`` and ``hydrocli/a/__init__.py``,
     so those count too.
-
-    Parameters
-    ----------
-    modules : iterable of str
-        Dotted module names, e.g. ``"hydrocli.stages.tune.stage"``.
-    skip : iterable of str, optional
-        Modules left out, with what only they import.
-
-    Returns
-    -------
-    list of pathlib.Path
-        Sorted by path.
     """
     known = _modules()
     seen: set[str] = set(skip)
@@ -163,18 +145,7 @@ def module_files(modules: Iterable[str], skip: Iterable[str] = ()) -> list[Path]
 
 
 def source_digest(modules: Iterable[str]) -> str:
-    """SHA-256 over the source of ``modules`` and everything they import within hydrocli.
-
-    Parameters
-    ----------
-    modules : iterable of str
-        Dotted module names.
-
-    Returns
-    -------
-    str
-        Hex digest over (relative path, content digest) of each file, sorted.
-    """
+    """SHA-256 over the source of ``modules`` and everything they import within hydrocli."""
     return _digest(_file_digests(modules))
 
 
@@ -196,43 +167,19 @@ def _digest(files: dict[str, str]) -> str:
 
 
 def stage_code(modules: Iterable[str], skip: Iterable[str] = ()) -> dict[str, Any]:
-    """The code record stored in an artefact's provenance.
+    """The code record stored in an artefact's provenance: ``source`` (digest), ``files`` (path
+    inside the package -> first 16 hex digits of its SHA-256) and ``libraries``.
 
-    Parameters
-    ----------
-    modules : iterable of str
-        The stage's module and the modules that write its artefact (the runner).
-    skip : iterable of str, optional
-        Modules not followed (:func:`module_files`).
-
-    Returns
-    -------
-    dict
-        ``source`` (digest), ``files`` (path inside the package -> first 16 hex digits of its
-        SHA-256) and ``libraries`` (:func:`library_versions`).  Paths are relative, so the
-        record is the same wherever the package or the output folder lives.
+    The paths are relative, so the record is the same wherever the package or the output
+    folder lives.
     """
     files = _file_digests(modules, skip)
     return {"source": _digest(files), "files": files, "libraries": library_versions()}
 
 
 def code_change(old: dict[str, Any] | None, new: dict[str, Any]) -> str | None:
-    """Why the code that made an artefact is not the code that would make it now.
-
-    Parameters
-    ----------
-    old : dict or None
-        The artefact's record (:func:`stage_code` when it was written); empty or None for an
-        artefact from before code was recorded.
-    new : dict
-        :func:`stage_code` now.
-
-    Returns
-    -------
-    str or None
-        E.g. ``"code changed: hydrocli source (stages/tune.py)"``, ``"code changed: numpy
-        2.1.0 -> 2.2.0"``; None when nothing changed.
-    """
+    """Why the code that made an artefact is not the code that would make it now (e.g.
+    ``"code changed: numpy 2.1.0 -> 2.2.0"``), or None."""
     if not old:
         return "code changed: not recorded in the artefact (made before hydrocli recorded it)"
     parts = []
