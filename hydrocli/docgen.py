@@ -39,21 +39,7 @@ _GENERATED = (
 # --------------------------------------------------------------------------- manifest
 @dataclass(frozen=True)
 class Key:
-    """One row of the manifest reference.
-
-    Parameters
-    ----------
-    path : str
-        Dotted key (``bench.cylinder.bore``).
-    type : str
-        Its type, in words.
-    unit : str
-        SI unit of a quantity ("" otherwise).
-    default : str
-        Default, formatted (or "**required**").
-    description : str
-        What it is, with its bounds.
-    """
+    """One row of the manifest reference."""
 
     path: str
     type: str
@@ -63,14 +49,7 @@ class Key:
 
 
 def manifest_reference() -> str:
-    """The manifest reference (Markdown), generated from the manifest's JSON Schema.
-
-    Returns
-    -------
-    str
-        Deterministic Markdown: one table per section (top level, each bench group,
-        controller, each stage), one row per key.
-    """
+    """The manifest reference (Markdown), generated from the manifest's JSON Schema."""
     schema = manifest.json_schema()
     defs = dict(schema.get("$defs", {}))
     props = schema["properties"]
@@ -490,15 +469,7 @@ controller). "dims" is the number of array dimensions (sizes follow your manifes
 
 
 def artefact_reference(output_dir: Path, manifest_obj: manifest.Manifest | None = None) -> str:
-    """The artefact layout (Markdown) from the artefacts in ``output_dir``.
-
-    Parameters
-    ----------
-    output_dir : Path
-        Output folder of a run (normally of the built-in ``quick`` manifest).
-    manifest_obj : Manifest, optional
-        The manifest of that run (default: built-in ``quick`` with ``output_dir``).
-    """
+    """The artefact layout (Markdown) from the artefacts in ``output_dir``."""
     m = manifest_obj or manifest.load("quick").with_output(Path(output_dir))
     out = [
         _GENERATED.format(src="a run of the built-in `quick` manifest"),
@@ -557,16 +528,6 @@ def quick_output(folder: Path) -> Path:
 
     Forced, because "up to date" does not cover a change of the stage code itself, and the
     layout must be the current code's.
-
-    Parameters
-    ----------
-    folder : pathlib.Path
-        Output folder.
-
-    Returns
-    -------
-    pathlib.Path
-        The output folder written.
     """
     m = manifest.load("quick").with_output(Path(folder))
     runner.run(m, force=True)
@@ -576,15 +537,7 @@ def quick_output(folder: Path) -> Path:
 # --------------------------------------------------------------------------- writing
 @dataclass(frozen=True)
 class DocStatus:
-    """One generated file and whether it differed from the generated text.
-
-    Parameters
-    ----------
-    path : pathlib.Path
-        The file.
-    changed : bool
-        Whether it was (or, with ``check``, would be) rewritten.
-    """
+    """One generated file and whether it differed from the generated text."""
 
     path: Path
     changed: bool
@@ -600,22 +553,6 @@ def generate(
     """Write (or, with ``check``, only compare) the generated docs in ``docs_dir``.
 
     Files are rewritten only when their content changes, so a second call does nothing.
-
-    Parameters
-    ----------
-    docs_dir : pathlib.Path
-        The docs folder.
-    check : bool, optional
-        Compare only; write nothing.
-    artefact_docs : bool, optional
-        Also generate ``artefacts.md`` (runs the quick manifest).
-    quick_dir : pathlib.Path, optional
-        Where the quick run goes (default a temporary folder).
-
-    Returns
-    -------
-    list of DocStatus
-        Each file and whether it differed from the generated text.
     """
     texts = {MANIFEST_DOC: manifest_reference()}
     if artefact_docs and quick_dir is not None:
