@@ -196,14 +196,8 @@ _FIXED_FILES = ("scalars.csv", "index.csv")
 
 
 class _Tables:
-    """The CSV tables being laid out: file -> header -> column, and where each dataset went.
-
-    Names never collide silently: a table whose file name another table took first (group
-    ``a/b`` and group ``a__b``; a 2-D ``a/b`` and a record of group ``a__b``) gets ``_2``,
-    ``_3``, ... in the order datasets are laid out (sorted paths), and so does a column whose
-    header another dataset of the table took (1-D ``gains_0`` beside 2-D ``gains``);
-    ``index.csv`` says where each went.
-    """
+    """The CSV tables being laid out: file -> header -> column, and where each dataset went
+    (a taken file name or header gets ``_2``, ``_3``, ...: the module docstring)."""
 
     def __init__(self, art: artefacts.Artefact):
         self.art = art
@@ -296,7 +290,6 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     hydrocli.errors.InputError
         If ``folder`` exists and is not a folder.
     """
-
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: exists and is not a folder (CSV export writes a folder)")
     tables = _Tables(art)
