@@ -1,19 +1,11 @@
 """One error hierarchy; each error carries the message a user sees and the exit code.
 
-Only :mod:`hydrocli.cli` turns these into exit codes; library code raises them.  Every exit
-code the command line uses is named here (``EXIT_*``); the CLI writes no literal code.
-
-The errors also sit in Python's own hierarchy, so that library callers can catch them the
-usual way: :class:`ManifestError` and :class:`InputError` are :class:`ValueError` s (a bad
-value from the user); :class:`LockError` and :class:`EnvironmentFailure` are :class:`OSError` s
-(the operating system refused, or another process holds the folder).  :class:`ArtefactError`
-(a damaged or foreign file's *content*) and :class:`DAQError` (which also covers a tripped
-interlock: the bench working as designed) are not ``OSError`` s: a caller retrying I/O on
-``OSError`` must not retry on a corrupt artefact or swallow a force-limit trip.
-
-A problem that does not stop a stage (a parameter the data cannot determine, a fit that fell
-back to its start) is a :class:`HydroWarning`, emitted with ``warnings.warn(message,
-HydroWarning)``; the runner collects them into the artefact's ``results["warnings"]``.
+Library code raises them; only :mod:`hydrocli.cli` turns them into exit codes, every one of
+which is named here (``EXIT_*``).  They also sit in Python's own hierarchy (``ValueError``:
+a bad value from the user; ``OSError``: the operating system refused, or another process
+holds the folder), but :class:`ArtefactError` and :class:`DAQError` deliberately are no
+``OSError`` s: a caller retrying I/O must not retry on a corrupt artefact or swallow a
+force-limit trip.  A problem that does not stop a stage is a :class:`HydroWarning`.
 """
 
 from __future__ import annotations
