@@ -81,12 +81,7 @@ class ExportResult:
     files: list[Path] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-able form (paths as strings).
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form (paths as strings)."""
         return {
             "artefact": str(self.artefact),
             "format": self.format,
@@ -104,10 +99,6 @@ def default_output(artefact: Path, fmt: str) -> Path:
         The artefact file.
     fmt : {"csv", "mat"}
         Export format.
-
-    Returns
-    -------
-    pathlib.Path
     """
     artefact = Path(artefact)
     if fmt == "csv":
@@ -125,10 +116,6 @@ def export(artefact: Path, fmt: str, output: Path | None = None) -> ExportResult
     fmt : {"csv", "mat"}
     output : Path, optional
         Folder (csv) or file (mat); see :func:`default_output`.
-
-    Returns
-    -------
-    ExportResult
 
     Raises
     ------
@@ -281,10 +268,6 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     folder : pathlib.Path
         Destination folder (created).
 
-    Returns
-    -------
-    list of pathlib.Path
-
     Raises
     ------
     hydrocli.errors.InputError
@@ -375,10 +358,6 @@ def matlab_name(path: str, taken: set[str]) -> str:
         Dataset path inside the artefact.
     taken : set of str
         Names already used (the new name is added).
-
-    Returns
-    -------
-    str
     """
     name = re.sub(r"[^A-Za-z0-9_]", "_", path).strip("_") or "x"
     if not name[0].isalpha():
@@ -408,17 +387,12 @@ def _mat_value(value: Any) -> Any:
 
 
 def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
-    """The variables of the .mat export (see the module docstring).
+    """The variables of the .mat export, MATLAB name -> value (see the module docstring).
 
     Parameters
     ----------
     art : hydrocli.artefacts.Artefact
         The artefact to export.
-
-    Returns
-    -------
-    dict
-        MATLAB variable name -> value.
     """
     taken: set[str] = set()
     variables: dict[str, Any] = {}
