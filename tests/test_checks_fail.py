@@ -29,9 +29,11 @@ from hydrocli.stages.datagen import design as datagen_design
 from hydrocli.stages.datagen.design import record_checks
 from hydrocli.stages.datagen.params import Checks as DatagenChecks
 from hydrocli.stages.identify import data_checks as identify_data
-from hydrocli.stages.identify import stage as identify
+from hydrocli.stages.identify import model_checks as identify
 from hydrocli.stages.identify.params import Checks as IdentifyChecks
 from hydrocli.stages.orthogonal import stage as orthogonal
+from hydrocli.stages.pressure_sweep import checks as ps_checks
+from hydrocli.stages.pressure_sweep import choice as ps_choice
 from hydrocli.stages.pressure_sweep import stage as ps
 from hydrocli.stages.registry import STAGES
 from hydrocli.stages.sizing import stage as sizing
@@ -75,16 +77,18 @@ def _sweep_at_edge() -> Checks:
     p = np.linspace(4e6, 6e6, 5)
     y = np.array([10.0, 9.0, 8.0, 7.0, 1.0])
     params = ps.Params.model_validate({"pressures": [f"{x} Pa" for x in p], "degree": 2})
-    rec = ps.recommendations(params, p, y, p)["within_best"]
-    return [ps._inside_check(p, rec.pressure)]
+    rec = ps_choice.recommendations(params, p, y, p)["within_best"]
+    return [ps_checks.inside_check(p, rec.pressure)]
 
 
 def _sweep_spurious_fit() -> Checks:
     """A monotone error fitted by a parabola: the vertex is the fit's, not the data's."""
     p = np.linspace(4.25e6, 6.375e6, 11)
     y = 866.0 * np.exp(-(p - 4.25e6) / 2.0e5)
-    fit = ps.fitted_minimum(p, y, 2)
-    return ps._optimum_checks(ps._judge(p, y, fit["pressure"], 0.01), 2, "late_mean_abs")
+    fit = ps_choice.fitted_minimum(p, y, 2)
+    return ps_checks.optimum_checks(
+        ps_choice.judge(p, y, fit["pressure"], 0.01), 2, "late_mean_abs"
+    )
 
 
 # --------------------------------------------------------------------------- orthogonal
@@ -98,7 +102,8 @@ def _orthogonal(**kw) -> Checks:
         "duration": "0.4 s",
     }
     ctx = StageContext("orthogonal", Bench(), PAPER_PID, 0)
-    return orthogonal.run(orthogonal.Params.model_validate({**base, **kw}), ctx).results["checks"]
+    params = orthogonal.Params.model_validate({**base, **kw})
+    return orthogonal.STAGE.execute(params, ctx).results["checks"]  # its warnings collected
 
 
 def _orthogonal_unstable_as_requested() -> Checks:
@@ -142,7 +147,7 @@ def _identify(fit: float = 90.0, rse: float = 0.01, ratio: float = 1.0, wc: floa
         "band": {"low": 1.0, "high": 279.0, "high_reason": "excitation band edge"},
     }
     structure = SimpleNamespace(free=["K_ce", "omega_r"])
-    return identify._checks(params, table, fits, audit, structure)[0]
+    return identify.fit_checks(params, table, fits, audit, structure)[0]
 
 
 # --------------------------------------------------------------------------- tune
@@ -262,7 +267,7 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("identify", "dc_gain_factor"): lambda: _identify(ratio=0.031),
     ("identify", "crossover_in_band"): lambda: _identify(wc=430.0),
     ("identify", "free_parameters_estimable"): lambda: [
-        identify._identifiability_check(
+        identify.identifiability_check(
             {"free": ["K_q", "omega_r"], "free_estimable": ["K_q"], "reasons": {"omega_r": "x"}}
         )
     ],
@@ -277,11 +282,11 @@ SCENARIOS: dict[tuple[str, str], Callable[[], Checks]] = {
     ("sizing", "valve_drop_positive_at_max_load"): lambda: _sized(
         {"max_load": 20e3}, {"sensor": {"range": 20e3}}
     ),
-    ("sizing", "valve_bandwidth_above_load_resonance"): lambda: _sized(
-        {}, {"valve": {"time_constant": "50 ms"}}
+    ("sizing", "valve_bandwidth_covers_force_bandwidth"): lambda: _sized(
+        {"force_bandwidth": "20 Hz"}, {"valve": {"time_constant": "50 ms"}}
     ),
     ("pressure_sweep", "sweep_loops_stable"): lambda: [
-        ps._stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))
+        ps_checks.stable_check(np.array([[0.5, 1.2]]), SimpleNamespace(pressures=np.array([5e6])))
     ],
     ("datagen", "record_has_enough_samples"): _resonance,
     ("datagen", "nyquist_above_resonance"): _resonance,
