@@ -82,12 +82,7 @@ class ExportResult:
     files: list[Path] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
-        """JSON-able form (paths as strings).
-
-        Returns
-        -------
-        dict
-        """
+        """JSON-able form (paths as strings)."""
         return {
             "artefact": str(self.artefact),
             "format": self.format,
@@ -105,10 +100,6 @@ def default_output(artefact: Path, fmt: str) -> Path:
         The artefact file.
     fmt : {"csv", "mat"}
         Export format.
-
-    Returns
-    -------
-    pathlib.Path
     """
     artefact = Path(artefact)
     if fmt == "csv":
@@ -126,10 +117,6 @@ def export(artefact: Path, fmt: str, output: Path | None = None) -> ExportResult
     fmt : {"csv", "mat"}
     output : Path, optional
         Folder (csv) or file (mat); see :func:`default_output`.
-
-    Returns
-    -------
-    ExportResult
 
     Raises
     ------
@@ -197,14 +184,8 @@ _FIXED_FILES = ("scalars.csv", "index.csv")
 
 
 class _Tables:
-    """The CSV tables being laid out: file -> header -> column, and where each dataset went.
-
-    Names never collide silently: a table whose file name another table took first (group
-    ``a/b`` and group ``a__b``; a 2-D ``a/b`` and a record of group ``a__b``) gets ``_2``,
-    ``_3``, ... in the order datasets are laid out (sorted paths), and so does a column whose
-    header another dataset of the table took (1-D ``gains_0`` beside 2-D ``gains``);
-    ``index.csv`` says where each went.
-    """
+    """The CSV tables being laid out: file -> header -> column, and where each dataset went
+    (a taken file name or header gets ``_2``, ``_3``, ...: the module docstring)."""
 
     def __init__(self, art: artefacts.Artefact):
         self.art = art
@@ -288,16 +269,11 @@ def to_csv(art: artefacts.Artefact, folder: Path) -> list[Path]:
     folder : pathlib.Path
         Destination folder (created).
 
-    Returns
-    -------
-    list of pathlib.Path
-
     Raises
     ------
     hydrocli.errors.InputError
         If ``folder`` exists and is not a folder.
     """
-
     if folder.exists() and not folder.is_dir():
         raise InputError(f"{folder}: exists and is not a folder (CSV export writes a folder)")
     tables = _Tables(art)
@@ -383,10 +359,6 @@ def matlab_name(path: str, taken: set[str]) -> str:
         Dataset path inside the artefact.
     taken : set of str
         Names already used (the new name is added).
-
-    Returns
-    -------
-    str
     """
     name = re.sub(r"[^A-Za-z0-9_]", "_", path).strip("_") or "x"
     if not name[0].isalpha():
@@ -416,17 +388,12 @@ def _mat_value(value: Any) -> Any:
 
 
 def mat_variables(art: artefacts.Artefact) -> dict[str, Any]:
-    """The variables of the .mat export (see the module docstring).
+    """The variables of the .mat export, MATLAB name -> value (see the module docstring).
 
     Parameters
     ----------
     art : hydrocli.artefacts.Artefact
         The artefact to export.
-
-    Returns
-    -------
-    dict
-        MATLAB variable name -> value.
     """
     taken: set[str] = set()
     variables: dict[str, Any] = {}
