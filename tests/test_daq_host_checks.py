@@ -4,62 +4,24 @@ acknowledgements, heartbeats while it waits, a trip between runs, late commands 
 device's rate by the host's own clock (issue 27's blind spots; each test fails on the host
 before them)."""
 
-import contextlib
-import os
-import threading
 import time
-import tty
 
 import numpy as np
 import pytest
 from test_daq_scripted import opened
 from test_daq_serial import CTRL, RATE, context, params, recording
+from test_daq_serial import emulator_pty as emulator
 
 from hydrocli.control.bppid import BPPID
 from hydrocli.control.pid import PID
 from hydrocli.daq import protocol as P
-from hydrocli.daq.emulator import Device, parse_fault
-from hydrocli.daq.emulator_link import _Link, run_link
 from hydrocli.daq.loop import Interlocks, run_loop
 from hydrocli.daq.scripted import ScriptedPort, ack
 from hydrocli.daq.serial_target import SerialTarget
 from hydrocli.daq.target import Reading
 from hydrocli.errors import DAQError
-from hydrocli.manifest import Bench
-from hydrocli.plant.nonlinear import NonlinearPlant
 from hydrocli.stages.bench import consistency
 from hydrocli.stages.bench import stage as bench
-from hydrocli.stages.physics import from_bench
-
-
-@contextlib.contextmanager
-def emulator(*faults: str, **kw):
-    """The emulator's device on a fresh pty, served by a thread (``kw``: Device options)."""
-    dev = Device(
-        NonlinearPlant(from_bench(Bench())),
-        np.random.default_rng(0),
-        faults=tuple(parse_fault(f) for f in faults),
-        **kw,
-    )
-    master, slave = os.openpty()
-    tty.setraw(slave)
-    stop = threading.Event()
-
-    def serve():
-        link = _Link(fd=master)
-        try:
-            run_link(link, dev, should_stop=stop.is_set)
-        finally:
-            link.close()
-            os.close(slave)
-
-    th = threading.Thread(target=serve, daemon=True)
-    th.start()
-    try:
-        yield os.ttyname(slave), dev
-    finally:
-        stop.set()
-        th.join(5)
 
 
 def serial(tmp_path, port, p=None):

@@ -52,13 +52,14 @@ def context(tmp_path, p=None, **options) -> StageContext:
 
 
 @contextlib.contextmanager
-def emulator_pty(*faults: str, max_version: int = 2):
-    """The emulator's device on a fresh pty, served in real time by a thread."""
+def emulator_pty(*faults: str, **kw):
+    """The emulator's device on a fresh pty, served in real time by a thread (``kw``: Device
+    options)."""
     dev = Device(
         NonlinearPlant(from_bench(Bench())),
         np.random.default_rng(0),
         faults=tuple(parse_fault(f) for f in faults),
-        max_version=max_version,
+        **kw,
     )
     master, slave = os.openpty()
     tty.setraw(slave)
