@@ -74,6 +74,7 @@ Output = Annotated[
     Path | None, typer.Option("--output", "-o", help="Override the manifest's output folder.")
 ]
 Strict = Annotated[bool, typer.Option("--strict", help="A failed design check is an error.")]
+StageForce = Annotated[bool, typer.Option("--force", help="Run even if up to date.")]
 FigureFormat = Annotated[
     list[str] | None,
     typer.Option(

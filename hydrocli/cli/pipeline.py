@@ -19,6 +19,7 @@ from hydrocli.cli.common import (
     Output,
     Quiet,
     SchedulerOpt,
+    StageForce,
     Strict,
     build_report,
     did_you_mean,
@@ -219,7 +220,7 @@ def stage_command(name: str) -> Callable[..., None]:
 
     def command(
         manifest_path: ManifestArg = None,
-        force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+        force: StageForce = False,
         output: Output = None,
         quiet: Quiet = False,
         as_json: Json = False,
@@ -256,7 +257,7 @@ def orthogonal(
             "--from-table", help="Only analyse this CSV of levels/values and measured responses."
         ),
     ] = None,
-    force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+    force: StageForce = False,
     output: Output = None,
     quiet: Quiet = False,
     as_json: Json = False,
@@ -306,7 +307,7 @@ def bench(
         str | None, typer.Option("--port", help="Serial device, pty path or socket://HOST:PORT.")
     ] = None,
     baud: Annotated[int | None, typer.Option("--baud", help="Serial baud rate.")] = None,
-    force: Annotated[bool, typer.Option("--force", help="Run even if up to date.")] = False,
+    force: StageForce = False,
     output: Output = None,
     quiet: Quiet = False,
     as_json: Json = False,
