@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
 from hydrocli import manifest
 from hydrocli.manifest import Bench
 from hydrocli.stages.sizing import stage as sizing
+from hydrocli.stages.sizing.figures import figures as sizing_figures
 from tests.conftest import load_builtin
 
 DATA = Path(__file__).parent / "data"
@@ -224,3 +226,14 @@ def test_impossible_requirement_exits_2_in_one_line(cli, write_manifest):
     res = cli("sizing", str(write_manifest(data)), "-q")
     assert res.exit_code == 2
     assert "requirements.max_load" in res.stderr and len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_check_against_a_zero_limit_is_labelled_not_drawn_as_zero_margin(paper):
+    """The valve's drop must be > 0 Pa: its margin has no size relative to 0, so the chart
+    says whether it passes instead of showing "+0 %" beside a passing check."""
+    results = {**paper, "bore": 0.063, "rod": 0.035, "max_load_pressure": 4.64e6}
+    fig = sizing_figures(SimpleNamespace(results=results))["checks"]
+    texts = {t.get_text() for t in fig.axes[0].texts}
+    assert "passes (limit 0)" in texts
+    names = [c["name"] for c in paper["checks"]]
+    assert paper["checks"][names.index("valve_drop_positive_at_max_load")]["limit"] == 0

@@ -16,9 +16,14 @@ def figures(art: Any) -> dict[str, Figure]:
     checks = r["checks"]
     fig = Figure(figsize=(8, 0.5 * len(checks) + 1.5), layout="constrained")
     ax = fig.add_subplot()
+    # a margin relative to a limit of 0 (the valve's drop must be positive) has no size: no bar
     rel = [
         100 * c["margin"] / abs(c["limit"]) if c["limit"] and c["margin"] is not None else 0.0
         for c in checks
+    ]
+    labels = [
+        f"{m:+.0f} %" if c["limit"] else ("passes" if c["passed"] else "FAILS") + " (limit 0)"
+        for c, m in zip(checks, rel, strict=True)
     ]
     colors = ["tab:green" if c["passed"] else "tab:red" for c in checks]
     y = np.arange(len(checks))
@@ -27,9 +32,9 @@ def figures(art: Any) -> dict[str, Figure]:
     ax.axvline(0, color="k", lw=0.8)
     ax.invert_yaxis()
     ax.set_xlabel("margin relative to limit [%]  (negative = check fails)")
-    for yi, m in zip(y, rel, strict=True):
+    for yi, m, label in zip(y, rel, labels, strict=True):
         ax.annotate(
-            f"{m:+.0f} %",
+            label,
             (m, yi),
             xytext=(4 if m >= 0 else -4, 0),
             textcoords="offset points",
